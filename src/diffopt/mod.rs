@@ -1,0 +1,1 @@
+//! diffopt (under construction)
