@@ -19,15 +19,20 @@
 //! sit at the edges.
 
 pub mod barrier;
+pub mod batch;
 pub mod control;
 pub mod diffopt;
 pub mod dynamics;
+#[cfg(feature = "mujoco")]
+pub mod episode;
 pub mod error;
 pub mod filter;
-pub mod risk;
-#[cfg(feature = "mujoco")]
-pub mod sim;
+pub mod noise;
 #[cfg(feature = "rerun")]
 pub mod record;
+pub mod risk;
+pub mod scenario;
+#[cfg(feature = "mujoco")]
+pub mod sim;
 
 pub use error::{Error, Result};

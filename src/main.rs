@@ -1,1 +1,499 @@
-fn main() {}
+//! The `drcbf` command-line tool.
+
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+use drcbf::risk::{self, Measure};
+use drcbf::scenario::MeasureName;
+
+/// Distributionally robust safety filters (Wasserstein DR-CBF with CVaR), judged in MuJoCo.
+#[derive(Parser, Debug)]
+#[command(name = "drcbf", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Apply a risk estimator to your own samples.
+    Risk(RiskArgs),
+    /// Run a scenario in MuJoCo with one or more filters, optionally recording to Rerun.
+    #[cfg(feature = "mujoco")]
+    Run(RunArgs),
+    /// Run (or resume) a Monte-Carlo batch, or merge shard outputs.
+    #[cfg(feature = "mujoco")]
+    Batch(BatchArgs),
+    /// Write markdown/JSON tables and PNG/SVG plots of a results file.
+    Report {
+        /// Results file (episodes.jsonl) of a batch.
+        results: PathBuf,
+        /// Output folder (default: beside the results).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// List the built-in scenarios, or print one as TOML.
+    Scenarios {
+        /// Print this built-in's TOML.
+        name: Option<String>,
+    },
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+enum PathArg {
+    ClosedForm,
+    Program,
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+enum Format {
+    Table,
+    Json,
+}
+
+#[derive(Args, Debug)]
+struct RiskArgs {
+    /// mean | worst | cvar | paper-case2 | wasserstein-penalty | wasserstein-ball
+    #[arg(long)]
+    measure: String,
+    /// CVaR level α ∈ (0, 1).
+    #[arg(long, default_value_t = 0.95)]
+    alpha: f64,
+    /// Penalty λ ≥ 0 of the penalised Wasserstein form.
+    #[arg(long, default_value_t = 1.0)]
+    lambda: f64,
+    /// Wasserstein radius ε ≥ 0.
+    #[arg(long, default_value_t = 0.0)]
+    epsilon: f64,
+    /// Noise support LO,HI.
+    #[arg(long, allow_hyphen_values = true)]
+    support: Option<String>,
+    /// Nominal constraint value H: the measure is of c_m = H + w_m.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    h: f64,
+    /// closed-form (default) or program (Clarabel).
+    #[arg(long, value_enum, default_value_t = PathArg::ClosedForm)]
+    path: PathArg,
+    /// table or json.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
+    /// Noise samples w_m, one a line; `-` for standard input.
+    #[arg(long)]
+    samples: String,
+}
+
+#[cfg(feature = "mujoco")]
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// Built-in scenario (dubins, quadcopter); omit with --config.
+    scenario: Option<String>,
+    /// Scenario TOML file.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override a scenario key, e.g. --set filter.alpha=0.9 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Run these filters side by side on identical noise, e.g. cbf,dr-cbf.
+    #[arg(long, value_delimiter = ',')]
+    compare: Vec<String>,
+    /// Override the seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Write a Rerun recording to this .rrd file.
+    #[arg(long)]
+    save: Option<PathBuf>,
+    /// Stream to a Rerun viewer (default url when no value).
+    #[arg(long, num_args = 0..=1, default_missing_value = "")]
+    connect: Option<String>,
+    /// Spawn a Rerun viewer (needs `rerun` on PATH: pip install rerun-sdk==0.36.3).
+    #[arg(long)]
+    spawn: bool,
+    /// Write the summary table as JSON.
+    #[arg(long)]
+    summary: Option<PathBuf>,
+}
+
+#[cfg(feature = "mujoco")]
+#[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
+struct BatchArgs {
+    #[command(subcommand)]
+    merge: Option<BatchSub>,
+    /// Batch file (TOML).
+    batch: Option<PathBuf>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run only shard k of n (`k/n`), e.g. from a Slurm job array.
+    #[arg(long)]
+    shard: Option<String>,
+    /// Results file (default: results/<name>/episodes.jsonl, or episodes.k-of-n.jsonl for a shard).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Skip the report at the end.
+    #[arg(long)]
+    no_report: bool,
+}
+
+#[cfg(feature = "mujoco")]
+#[derive(Subcommand, Debug)]
+enum BatchSub {
+    /// Combine shard outputs into one results file (deduplicated, sorted by key).
+    Merge {
+        /// Output results file.
+        #[arg(long)]
+        out: PathBuf,
+        /// Shard results files.
+        inputs: Vec<PathBuf>,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Risk(a) => cmd_risk(a),
+        #[cfg(feature = "mujoco")]
+        Command::Run(a) => cmd_run(a),
+        #[cfg(feature = "mujoco")]
+        Command::Batch(a) => cmd_batch(a),
+        Command::Report { results, out } => cmd_report(&results, out.as_deref()),
+        Command::Scenarios { name } => cmd_scenarios(name),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One line: the chain of causes joined.
+            let msg = format!("{e:#}").replace('\n', " ");
+            eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn cmd_scenarios(name: Option<String>) -> Result<()> {
+    match name {
+        None => {
+            for (n, text) in drcbf::scenario::BUILTINS {
+                let first = text
+                    .lines()
+                    .find(|l| l.starts_with('#'))
+                    .unwrap_or("")
+                    .trim_start_matches('#')
+                    .trim();
+                println!("{n:<12} {first}");
+            }
+            Ok(())
+        }
+        Some(n) => {
+            let (_, text) = drcbf::scenario::BUILTINS
+                .iter()
+                .find(|(b, _)| *b == n)
+                .ok_or_else(|| anyhow!("unknown scenario `{n}` (built-ins: dubins, quadcopter)"))?;
+            print!("{text}");
+            Ok(())
+        }
+    }
+}
+
+fn parse_support(s: &str) -> Result<[f64; 2]> {
+    let (a, b) = s
+        .split_once(',')
+        .ok_or_else(|| anyhow!("--support `{s}`: expected LO,HI"))?;
+    let lo: f64 = a.trim().parse().map_err(|_| anyhow!("--support: LO `{a}` is not a number"))?;
+    let hi: f64 = b.trim().parse().map_err(|_| anyhow!("--support: HI `{b}` is not a number"))?;
+    Ok([lo, hi])
+}
+
+fn read_samples(src: &str) -> Result<Vec<f64>> {
+    let reader: Box<dyn BufRead> = if src == "-" {
+        Box::new(std::io::BufReader::new(std::io::stdin()))
+    } else {
+        let f = std::fs::File::open(src).with_context(|| format!("cannot read samples file {src}"))?;
+        Box::new(std::io::BufReader::new(f))
+    };
+    let mut out = Vec::new();
+    for (i, line) in reader.lines().enumerate() {
+        let line = line.with_context(|| format!("reading {src}"))?;
+        let t = line.trim();
+        if t.is_empty() || t.starts_with('#') {
+            continue;
+        }
+        let v: f64 = t
+            .parse()
+            .map_err(|_| anyhow!("{src}:{}: `{t}` is not a number", i + 1))?;
+        out.push(v);
+    }
+    if out.is_empty() {
+        bail!("{src}: no samples (N = 0)");
+    }
+    Ok(out)
+}
+
+fn cmd_risk(a: RiskArgs) -> Result<()> {
+    let name = MeasureName::parse(&a.measure).ok_or_else(|| {
+        anyhow!(
+            "unknown measure `{}` (one of mean, worst, cvar, paper-case2, wasserstein-penalty, wasserstein-ball)",
+            a.measure
+        )
+    })?;
+    let support = a.support.as_deref().map(parse_support).transpose()?;
+    let measure: Measure = name
+        .build(a.alpha, a.lambda, a.epsilon, support)
+        .map_err(|e| anyhow!("{e}"))?;
+    let w = read_samples(&a.samples)?;
+    if !a.h.is_finite() {
+        bail!("--h = {} must be finite", a.h);
+    }
+    let c: Vec<f64> = w.iter().map(|wi| a.h + wi).collect();
+    let path = match a.path {
+        PathArg::ClosedForm => risk::Path::ClosedForm,
+        PathArg::Program => risk::Path::Program,
+    };
+    let input = risk::RiskInput::new(&c).with_noise(&w);
+    let est = risk::estimate(&measure, &input, path)?;
+    let path_s = match est.path {
+        risk::Path::ClosedForm => "closed-form",
+        risk::Path::Program => "program",
+    };
+    let status = est.status.to_string();
+    let us = est.solve_time.as_secs_f64() * 1e6;
+    let mut out = std::io::stdout().lock();
+    match a.format {
+        Format::Json => {
+            let j = serde_json::json!({
+                "measure": name.as_str(),
+                "value": est.value,
+                "var": est.var,
+                "weights": est.pi,
+                "path": path_s,
+                "status": status,
+                "solve_time_us": us,
+                "n": c.len(),
+                "nonunique": est.nonunique,
+            });
+            writeln!(out, "{j}")?;
+        }
+        Format::Table => {
+            writeln!(out, "measure        {}", name.as_str())?;
+            writeln!(out, "N              {}", c.len())?;
+            writeln!(out, "value          {:.10}", est.value)?;
+            match est.var {
+                Some(v) => writeln!(out, "VaR (eta)      {v:.10}")?,
+                None => writeln!(out, "VaR (eta)      -")?,
+            }
+            writeln!(out, "path           {path_s}")?;
+            writeln!(out, "status         {status}")?;
+            writeln!(out, "solve time     {us:.2} us")?;
+            writeln!(out, "non-unique     {}", est.nonunique)?;
+            let nz = est.pi.iter().filter(|p| **p > 0.0).count();
+            writeln!(out, "weights > 0    {nz} of {}", est.pi.len())?;
+        }
+    }
+    Ok(())
+}
+
+/// Creates the parent folder of an output and checks it can be written, before any work.
+fn prepare_output(path: &Path) -> Result<()> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create folder {} for {}", parent.display(), path.display()))?;
+    }
+    if path.is_dir() {
+        bail!("{} is a folder, not a file", path.display());
+    }
+    let probe = tmp_path(path);
+    std::fs::File::create(&probe).with_context(|| format!("cannot write {}", path.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+fn tmp_path(path: &Path) -> PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(".partial");
+    PathBuf::from(s)
+}
+
+/// Writes via a temporary file and a rename, so a half-written file never looks complete.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = tmp_path(path);
+    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))?;
+    Ok(())
+}
+
+#[cfg(feature = "mujoco")]
+fn cmd_run(a: RunArgs) -> Result<()> {
+    use drcbf::episode::{self, EpisodeSummary, NoObserver, Observer};
+    use drcbf::filter::FilterKind;
+    use drcbf::scenario::Scenario;
+
+    let mut overrides = a.set.clone();
+    if let Some(seed) = a.seed {
+        overrides.push(format!("seed={seed}"));
+    }
+    let scn = match (&a.scenario, &a.config) {
+        (Some(_), Some(_)) => bail!("give a built-in scenario name or --config FILE, not both"),
+        (Some(name), None) => Scenario::builtin(name, &overrides)?,
+        (None, Some(path)) => Scenario::from_file(path, &overrides)?,
+        (None, None) => bail!("name a scenario (dubins, quadcopter) or give --config FILE"),
+    };
+    let kinds: Vec<(FilterKind, String)> = if a.compare.is_empty() {
+        let k = FilterKind::parse(&scn.filter.kind)
+            .ok_or_else(|| anyhow!("unknown filter `{}` (one of {})", scn.filter.kind, FilterKind::NAMES))?;
+        vec![(k, scn.filter.kind.clone())]
+    } else {
+        a.compare
+            .iter()
+            .map(|s| {
+                let s = s.trim();
+                FilterKind::parse(s)
+                    .map(|k| (k, s.to_owned()))
+                    .ok_or_else(|| anyhow!("unknown controller `{s}` in --compare (one of {})", FilterKind::NAMES))
+            })
+            .collect::<Result<_>>()?
+    };
+    if let Some(p) = &a.summary {
+        prepare_output(p)?;
+    }
+    if let Some(p) = &a.save {
+        prepare_output(p)?;
+    }
+    let shared = episode::load_model(&scn)?;
+
+    #[cfg(feature = "rerun")]
+    let mut recorder = drcbf::episode::recording::open(&scn, &shared, a.save.as_deref(), a.connect.as_deref(), a.spawn)?;
+    #[cfg(not(feature = "rerun"))]
+    if a.save.is_some() || a.connect.is_some() || a.spawn {
+        bail!("this build has no Rerun support (feature `rerun`)");
+    }
+
+    let mut summaries: Vec<EpisodeSummary> = Vec::new();
+    for (kind, label) in &kinds {
+        #[cfg(feature = "rerun")]
+        let obs: &mut dyn Observer = match recorder.as_mut() {
+            Some(r) => r,
+            None => &mut NoObserver,
+        };
+        #[cfg(not(feature = "rerun"))]
+        let obs: &mut dyn Observer = &mut NoObserver;
+        let s = episode::run_episode(&scn, *kind, label, &shared, obs)?;
+        summaries.push(s);
+    }
+    #[cfg(feature = "rerun")]
+    if let Some(r) = recorder {
+        r.finish()?;
+    }
+    print_summary(&scn, &summaries);
+    if let Some(p) = &a.summary {
+        let j = serde_json::json!({
+            "scenario": scn.name,
+            "seed": scn.seed,
+            "shift_w1": scn.shift_w1(),
+            "controllers": summaries,
+        });
+        write_atomic(p, format!("{}\n", serde_json::to_string_pretty(&j)?).as_bytes())?;
+    }
+    Ok(())
+}
+
+#[cfg(feature = "mujoco")]
+fn print_summary(scn: &drcbf::scenario::Scenario, s: &[drcbf::episode::EpisodeSummary]) {
+    println!(
+        "scenario {} · seed {} · true-noise shift W1 = {:.4} · α = {}",
+        scn.name,
+        scn.seed,
+        scn.shift_w1(),
+        scn.filter.alpha
+    );
+    println!(
+        "{:<18} {:<10} {:>9} {:>9} {:>9} {:>9} {:>10} {:>9} {:>8} {:>9} {:>9}",
+        "controller", "outcome", "min clr m", "viol stp", "max P", "collis", "goal s/rmse", "effort", "relaxed", "p50 us", "p99 us"
+    );
+    for e in s {
+        let perf = match (e.time_to_goal_secs, e.tracking_rmse_m) {
+            (Some(t), _) => format!("{t:.2} s"),
+            (None, Some(r)) => format!("{r:.3} m"),
+            _ => "-".to_owned(),
+        };
+        println!(
+            "{:<18} {:<10} {:>9.4} {:>9} {:>9.4} {:>9} {:>10} {:>9.3} {:>8} {:>9.1} {:>9.1}",
+            e.controller,
+            e.outcome.as_str(),
+            e.min_clearance_m,
+            e.steps_violating,
+            e.max_p_violation,
+            e.collision_steps,
+            perf,
+            e.control_effort,
+            e.relaxed_steps,
+            e.latency_p50_us,
+            e.latency_p99_us
+        );
+    }
+}
+
+fn cmd_report(results: &Path, out: Option<&Path>) -> Result<()> {
+    let dir = match out {
+        Some(d) => d.to_path_buf(),
+        None => results
+            .parent()
+            .map(|p| p.join("report"))
+            .unwrap_or_else(|| PathBuf::from("report")),
+    };
+    let files = drcbf::batch::report::write_report(results, &dir)?;
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+#[cfg(feature = "mujoco")]
+fn cmd_batch(a: BatchArgs) -> Result<()> {
+    use drcbf::batch::{self, BatchSpec, RunOptions};
+    if let Some(BatchSub::Merge { out, inputs }) = a.merge {
+        if inputs.is_empty() {
+            bail!("batch merge: give the shard results files to merge");
+        }
+        let n = batch::merge(&inputs, &out)?;
+        println!("merged {n} episodes into {}", out.display());
+        return Ok(());
+    }
+    let path = a
+        .batch
+        .ok_or_else(|| anyhow!("give a batch file: drcbf batch <batch.toml>"))?;
+    let spec = BatchSpec::from_file(&path)?;
+    let shard = a.shard.as_deref().map(batch::parse_shard).transpose()?;
+    let out = match (a.out, shard) {
+        (Some(o), _) => o,
+        (None, Some((k, n))) => PathBuf::from(format!("results/{}/episodes.{k}-of-{n}.jsonl", spec.name)),
+        (None, None) => PathBuf::from(format!("results/{}/episodes.jsonl", spec.name)),
+    };
+    let jobs = match a.jobs {
+        Some(0) => bail!("--jobs must be ≥ 1"),
+        Some(j) => j,
+        None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+    };
+    let opts = RunOptions {
+        jobs,
+        shard,
+        out: out.clone(),
+        progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+    };
+    let t0 = std::time::Instant::now();
+    let (ran, skipped) = batch::run_batch(&spec, &opts)?;
+    let secs = t0.elapsed().as_secs_f64();
+    println!(
+        "batch {}: ran {ran} episodes, skipped {skipped} already done, in {secs:.1} s with {jobs} jobs ({:.1} episodes/s) -> {}",
+        spec.name,
+        if secs > 0.0 { ran as f64 / secs } else { 0.0 },
+        out.display()
+    );
+    if !a.no_report && shard.is_none() {
+        cmd_report(&out, None)?;
+    }
+    Ok(())
+}

@@ -1,1 +1,1204 @@
-//! filter (under construction)
+//! Safety filters: the paper's CLF-CBF QP with a (distributionally robust) barrier
+//! row per obstacle, and its baselines, behind one [`SafetyFilter`].
+//!
+//! Per obstacle `j`, each step, the filter forms a scalar function `φ_j(x)` and its
+//! gradient, then one row `∇φ_j·(f + g u) + κ φ_j ≤ 0` of the QP:
+//!
+//! | kind | `φ` | relative degree |
+//! |---|---|---|
+//! | `cbf` | `h(x, 0)` or `h(x, w₁)` (one noisy measurement) | 1 (2: `ψ = ḣ + κ₁h`) |
+//! | `dr-cbf` | `R(x) = ρ(h(x, w₁..w_N))`, `∇R = Σ π_m ∇h(x, w_m)` | 1 |
+//! | `cvar-cbc` | — rows are `CVaR_α` over samples of the per-sample condition (Long et al. 2022) | 1 or 2 |
+//! | `ho-dr-cbf` approximate | `ρ(ψ₁..ψ_N)`, `ψ_m = ∇h_m·f + κ₁ h_m` (paper Sec. III.C) | 2 |
+//! | `ho-dr-cbf` exact | `ψ = ∇R·f + κ₁R` with `∇ψ = ∇²R f + J_fᵀ∇R + κ₁∇R`, `∇²R = Σ π_m ∇²h_m` | 2 |
+//!
+//! The exact high-order method is the paper's future work 3: because the optimal
+//! dual weights π of the risk program are locally constant, `∇²R = Σ π_m ∇²h_m`
+//! almost everywhere (DESIGN.md fact 7).
+//!
+//! When the barrier rows and the input box conflict, the filter re-solves with a
+//! nonnegative slack on every barrier row at a large penalty and reports
+//! [`FilterStatus::Relaxed`]; if Clarabel fails outright it returns the nominal
+//! input clamped to the box, flagged [`FilterStatus::Fallback`]. Neither panics.
+
+mod qp;
+
+pub use qp::{DenseQp, QpOutcome, QpStats};
+
+use std::time::{Duration, Instant};
+
+use nalgebra::{DMatrix, DVector};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::barrier::{Barrier, NoiseEntry};
+use crate::dynamics::ControlAffine;
+use crate::noise::Noise;
+use crate::risk::{self, Measure, RiskError};
+
+/// Which filter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FilterKind {
+    /// No filter: the nominal input, clamped to the box.
+    None,
+    /// Vanilla CBF on the nominal barrier (the paper's baseline).
+    Cbf,
+    /// The paper's Algorithm 1: barrier row on the risk `R(x)`.
+    DrCbf,
+    /// CVaR over samples of the per-sample barrier condition (Long et al. 2022).
+    CvarCbc,
+    /// High-order DR-CBF, the paper's approximate method (risk of `ψ_m`).
+    HoDrCbfApprox,
+    /// High-order DR-CBF, exact (`∇²R = Σ π_m ∇²h_m`).
+    HoDrCbfExact,
+}
+
+impl FilterKind {
+    /// Parses the CLI spelling: `none`, `cbf`, `dr-cbf`, `cvar-cbc`, `ho-dr-cbf`
+    /// (= exact), `ho-dr-cbf-exact`, `ho-dr-cbf-approx`.
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "none" | "nominal" => FilterKind::None,
+            "cbf" => FilterKind::Cbf,
+            "dr-cbf" => FilterKind::DrCbf,
+            "cvar-cbc" => FilterKind::CvarCbc,
+            "ho-dr-cbf" | "ho-dr-cbf-exact" => FilterKind::HoDrCbfExact,
+            "ho-dr-cbf-approx" | "ho-dr-cbf-approximate" => FilterKind::HoDrCbfApprox,
+            _ => return None,
+        })
+    }
+
+    /// The CLI spelling.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            FilterKind::None => "none",
+            FilterKind::Cbf => "cbf",
+            FilterKind::DrCbf => "dr-cbf",
+            FilterKind::CvarCbc => "cvar-cbc",
+            FilterKind::HoDrCbfApprox => "ho-dr-cbf-approx",
+            FilterKind::HoDrCbfExact => "ho-dr-cbf",
+        }
+    }
+
+    /// All spellings, for error messages.
+    pub const NAMES: &'static str =
+        "none, cbf, dr-cbf, cvar-cbc, ho-dr-cbf (exact), ho-dr-cbf-approx";
+}
+
+/// What the vanilla CBF sees of the noise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CbfMeasurement {
+    /// The noise-free barrier `h(x, 0)`.
+    #[default]
+    NoiseFree,
+    /// One noisy measurement `h(x, w)` per step, `w` from the nominal model.
+    OneSample,
+}
+
+/// How the controller's noise samples are drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Sampling {
+    /// Fresh samples every control step.
+    #[default]
+    PerStep,
+    /// One fixed sample set for the whole episode (the data-driven setting).
+    PerEpisode,
+}
+
+/// The QP objective.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum Objective {
+    /// The paper's CLF-CBF QP: `min uᵀQu + q δ²` with the CLF row
+    /// `∇V·(f + g u) + γ V ≤ δ`, `V = ½‖x − x_goal‖²` (full state, as in the paper).
+    Clf {
+        /// Goal state `x_goal`.
+        goal: Vec<f64>,
+        /// Diagonal of `Q`.
+        q_u: Vec<f64>,
+        /// Weight `q` of the CLF relaxation `δ²`.
+        q_delta: f64,
+        /// CLF rate `γ`.
+        rate: f64,
+    },
+    /// Minimally invasive: `min ‖u − u_nom‖²` for a nominal input supplied each step.
+    MinNorm,
+}
+
+/// Class-K gains of one obstacle: `κ₁` (first order) and `κ₂` (second order).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Gains {
+    /// First-order gain κ₁ (`κ` of a first-order condition).
+    pub k1: f64,
+    /// Second-order gain κ₂ (only used at relative degree 2).
+    pub k2: f64,
+}
+
+/// Configuration of a [`SafetyFilter`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilterConfig {
+    /// Which filter.
+    pub kind: FilterKind,
+    /// What the vanilla CBF sees.
+    pub cbf_measurement: CbfMeasurement,
+    /// Risk measure of the DR filters (and `α` of `cvar-cbc`).
+    pub measure: Measure,
+    /// Closed form or Clarabel program.
+    pub path: risk::Path,
+    /// Number of noise samples `N_s` per step.
+    pub n_samples: usize,
+    /// Fresh samples per step or one set per episode.
+    pub sampling: Sampling,
+    /// The controller's nominal noise model (what it samples), per noise dimension.
+    pub noise: Noise,
+    /// Gains per obstacle (one entry is broadcast to all).
+    pub gains: Vec<Gains>,
+    /// Relative degree of the position barriers (1: unicycle, 2: quadcopter).
+    pub relative_degree: u8,
+    /// The QP objective.
+    pub objective: Objective,
+    /// Penalty on the barrier-row slacks of the relaxed QP.
+    pub slack_penalty: f64,
+    /// Update Clarabel's data in place instead of rebuilding each step.
+    pub reuse_solver: bool,
+    /// Seed of the controller's sampling RNG.
+    pub seed: u64,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        Self {
+            kind: FilterKind::DrCbf,
+            cbf_measurement: CbfMeasurement::NoiseFree,
+            measure: Measure::Worst,
+            path: risk::Path::ClosedForm,
+            n_samples: 100,
+            sampling: Sampling::PerStep,
+            noise: Noise::default(),
+            gains: vec![Gains { k1: 1.0, k2: 1.0 }],
+            relative_degree: 1,
+            objective: Objective::MinNorm,
+            slack_penalty: 1e4,
+            reuse_solver: true,
+            seed: 0,
+        }
+    }
+}
+
+/// Errors of the filter.
+#[derive(Debug, Error)]
+pub enum FilterError {
+    /// A configuration value outside its valid range.
+    #[error("invalid filter setting `{name}` = {value}: {reason}")]
+    InvalidConfig {
+        /// Setting name.
+        name: &'static str,
+        /// The offending value.
+        value: String,
+        /// Why.
+        reason: String,
+    },
+    /// The state handed to the filter has a non-finite entry.
+    #[error("non-finite state: x[{index}] = {value}")]
+    NonFiniteState {
+        /// Index.
+        index: usize,
+        /// Value.
+        value: f64,
+    },
+    /// The risk layer failed (bad input or solver failure).
+    #[error("risk layer, obstacle `{obstacle}`: {source}")]
+    Risk {
+        /// Obstacle name.
+        obstacle: String,
+        /// Cause.
+        #[source]
+        source: RiskError,
+    },
+}
+
+/// Outcome of the control QP.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum FilterStatus {
+    /// The hard QP was solved.
+    Optimal,
+    /// The hard QP was infeasible; the barrier rows were relaxed by slacks.
+    Relaxed {
+        /// Largest slack used.
+        max_slack: f64,
+    },
+    /// No QP solution at all: the nominal input clamped to the box.
+    Fallback {
+        /// Why.
+        reason: String,
+    },
+    /// No filter (`kind = none`).
+    Unfiltered,
+}
+
+impl FilterStatus {
+    /// A small integer for time-series plots: 0 optimal, 1 relaxed, 2 fallback, −1 none.
+    pub fn code(&self) -> i32 {
+        match self {
+            FilterStatus::Optimal => 0,
+            FilterStatus::Relaxed { .. } => 1,
+            FilterStatus::Fallback { .. } => 2,
+            FilterStatus::Unfiltered => -1,
+        }
+    }
+}
+
+/// Per-obstacle diagnostics of a step.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ObstacleDiagnostics {
+    /// Obstacle name.
+    pub name: String,
+    /// Noise-free barrier value `h(x, 0)`.
+    pub h: f64,
+    /// Risk estimate `R(x)` (the value the row keeps ≤ 0; `h` for `cbf`).
+    pub risk: f64,
+    /// VaR / η of the risk program where defined.
+    pub var: Option<f64>,
+    /// Barrier-condition value at the chosen input (≤ 0 when satisfied).
+    pub condition: f64,
+    /// Slack used on this row by the relaxed QP (0 otherwise).
+    pub slack: f64,
+    /// Whether the row is active (positive dual).
+    pub active: bool,
+    /// Whether the risk sensitivities were not unique (a subgradient was used).
+    pub nonunique: bool,
+}
+
+/// Diagnostics of one filter step.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct StepDiagnostics {
+    /// Nominal input.
+    pub u_nom: Vec<f64>,
+    /// Filtered input.
+    pub u: Vec<f64>,
+    /// Per obstacle.
+    pub obstacles: Vec<ObstacleDiagnostics>,
+    /// CLF relaxation δ (0 for min-norm).
+    pub delta: f64,
+    /// QP outcome.
+    pub status: Option<FilterStatus>,
+    /// QP iterations (summed over the hard and relaxed solves).
+    pub qp_iterations: u32,
+    /// Time in sampling + risk + gradients.
+    #[serde(serialize_with = "ser_us")]
+    pub risk_time: Duration,
+    /// Time in the QP(s).
+    #[serde(serialize_with = "ser_us")]
+    pub qp_time: Duration,
+}
+
+fn ser_us<S: serde::Serializer>(d: &Duration, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_f64(d.as_secs_f64() * 1e6)
+}
+
+/// The result of a filter step.
+#[derive(Debug, Clone)]
+pub struct FilterOutput {
+    /// The input to apply.
+    pub u: Vec<f64>,
+    /// Everything the filter used.
+    pub diagnostics: StepDiagnostics,
+}
+
+/// One scalar barrier function `φ(x)` ready for a first-order row.
+struct Row {
+    value: f64,
+    grad: DVector<f64>,
+    gain: f64,
+}
+
+/// A filter over a model and a set of barriers. Holds its RNG, sample buffers and
+/// QP solvers (built once, updated in place each step).
+pub struct SafetyFilter {
+    cfg: FilterConfig,
+    model: Box<dyn ControlAffine + Send + Sync>,
+    barriers: Vec<Box<dyn Barrier>>,
+    gains: Vec<Gains>,
+    rng: ChaCha8Rng,
+    /// Samples per obstacle: `N × noise_dim`, row-major.
+    samples: Vec<Vec<f64>>,
+    episode_samples_drawn: bool,
+    qp_hard: DenseQp,
+    qp_relaxed: DenseQp,
+    layout: Layout,
+    u_lo: DVector<f64>,
+    u_hi: DVector<f64>,
+    // Scratch.
+    grad_buf: Vec<f64>,
+    hess_buf: Vec<f64>,
+    relaxed_count: u64,
+    fallback_count: u64,
+}
+
+impl std::fmt::Debug for SafetyFilter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SafetyFilter")
+            .field("cfg", &self.cfg)
+            .field("barriers", &self.barriers)
+            .finish()
+    }
+}
+
+/// Variable and row layout of the QP.
+///
+/// Variables `z = [u (m) | δ (1 if CLF) | per cvar-cbc obstacle: η, s_1..s_N | slacks σ_j (relaxed only)]`.
+/// Rows, each `aᵀz ≤ b`:
+/// ```text
+///   CLF        ∇V·g u − δ            ≤ −∇V·f − γV                     (if CLF)
+///   barrier j  ∇φ_j·g u  [− σ_j]     ≤ −∇φ_j·f − κ_j φ_j              (not cvar-cbc)
+///   cvar-cbc j η_j + Σ_m p_m s_jm/(1−α) ≤ 0  [− σ_j]
+///              ∇φ_jm·g u − η_j − s_jm ≤ −∇φ_jm·f − κ_j φ_jm,  −s_jm ≤ 0
+///   box        u ≤ u_hi,  −u ≤ −u_lo
+///   slacks     −σ_j ≤ 0                                              (relaxed only)
+/// ```
+#[derive(Debug, Clone, Copy)]
+struct Layout {
+    m: usize,
+    has_delta: bool,
+    n_obs: usize,
+    /// Samples per obstacle in cvar-cbc (0 otherwise).
+    cbc_n: usize,
+}
+
+impl Layout {
+    fn delta(&self) -> usize {
+        self.m
+    }
+    fn cbc_base(&self, j: usize) -> usize {
+        self.m + self.has_delta as usize + j * (1 + self.cbc_n)
+    }
+    fn n_hard(&self) -> usize {
+        self.m + self.has_delta as usize + if self.cbc_n > 0 { self.n_obs * (1 + self.cbc_n) } else { 0 }
+    }
+    fn slack(&self, j: usize) -> usize {
+        self.n_hard() + j
+    }
+    fn rows_barrier(&self) -> usize {
+        if self.cbc_n > 0 {
+            self.n_obs * (1 + 2 * self.cbc_n)
+        } else {
+            self.n_obs
+        }
+    }
+    fn row_clf(&self) -> usize {
+        0
+    }
+    fn row_barrier0(&self) -> usize {
+        self.has_delta as usize
+    }
+    fn row_box0(&self) -> usize {
+        self.row_barrier0() + self.rows_barrier()
+    }
+    fn m_hard(&self) -> usize {
+        self.row_box0() + 2 * self.m
+    }
+}
+
+fn invalid(name: &'static str, value: impl std::fmt::Display, reason: impl Into<String>) -> FilterError {
+    FilterError::InvalidConfig {
+        name,
+        value: value.to_string(),
+        reason: reason.into(),
+    }
+}
+
+/// `α` of a measure for `cvar-cbc` (0.95 when the measure has none).
+fn alpha_of(m: &Measure) -> f64 {
+    match *m {
+        Measure::Cvar { alpha }
+        | Measure::PaperCase2 { alpha, .. }
+        | Measure::WassersteinPenalty { alpha, .. }
+        | Measure::WassersteinBall { alpha, .. } => alpha,
+        Measure::Mean | Measure::Worst => 0.95,
+    }
+}
+
+/// The noise support of a measure, if it has one.
+fn support_of(m: &Measure) -> Option<(f64, f64)> {
+    match m {
+        Measure::PaperCase2 { support, .. } | Measure::WassersteinPenalty { support, .. } => {
+            Some((support.lo, support.hi))
+        }
+        Measure::WassersteinBall { support, .. } => support.as_ref().map(|s| (s.lo, s.hi)),
+        _ => None,
+    }
+}
+
+impl SafetyFilter {
+    /// Builds a filter; checks the configuration against the model and barriers.
+    pub fn new(
+        cfg: FilterConfig,
+        model: Box<dyn ControlAffine + Send + Sync>,
+        barriers: Vec<Box<dyn Barrier>>,
+    ) -> Result<Self, FilterError> {
+        let m = model.input_dim();
+        let n = model.state_dim();
+        let n_obs = barriers.len();
+        if cfg.n_samples == 0 {
+            return Err(invalid("n_samples", 0, "must be ≥ 1"));
+        }
+        if !(cfg.relative_degree == 1 || cfg.relative_degree == 2) {
+            return Err(invalid("relative_degree", cfg.relative_degree, "must be 1 or 2"));
+        }
+        cfg.noise
+            .validate()
+            .map_err(|e| invalid("noise", format!("{:?}", cfg.noise), e.to_string()))?;
+        match cfg.kind {
+            FilterKind::DrCbf if cfg.relative_degree == 2 => {
+                return Err(invalid(
+                    "filter",
+                    "dr-cbf",
+                    "needs relative degree 1; use ho-dr-cbf or ho-dr-cbf-approx for the quadcopter",
+                ))
+            }
+            FilterKind::HoDrCbfApprox | FilterKind::HoDrCbfExact if cfg.relative_degree == 1 => {
+                return Err(invalid(
+                    "filter",
+                    cfg.kind.as_str(),
+                    "is for relative degree 2; use dr-cbf",
+                ))
+            }
+            _ => {}
+        }
+        if !(cfg.slack_penalty.is_finite() && cfg.slack_penalty > 0.0) {
+            return Err(invalid("slack_penalty", cfg.slack_penalty, "must be finite and > 0"));
+        }
+        let gains = match cfg.gains.len() {
+            1 => vec![cfg.gains[0]; n_obs],
+            k if k == n_obs => cfg.gains.clone(),
+            k => {
+                return Err(invalid(
+                    "gains",
+                    k,
+                    format!("give one pair for all obstacles or one per obstacle ({n_obs})"),
+                ))
+            }
+        };
+        for g in &gains {
+            if !(g.k1.is_finite() && g.k1 > 0.0 && g.k2.is_finite() && g.k2 > 0.0) {
+                return Err(invalid("gains", format!("{g:?}"), "κ must be finite and > 0"));
+            }
+        }
+        let has_delta = match &cfg.objective {
+            Objective::Clf {
+                goal,
+                q_u,
+                q_delta,
+                rate,
+            } => {
+                if goal.len() != n {
+                    return Err(invalid("goal", goal.len(), format!("needs {n} entries (the state)")));
+                }
+                if q_u.len() != m || q_u.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                    return Err(invalid("q_u", format!("{q_u:?}"), format!("needs {m} entries > 0")));
+                }
+                if !(q_delta.is_finite() && *q_delta > 0.0) {
+                    return Err(invalid("q_delta", q_delta, "must be > 0"));
+                }
+                if !(rate.is_finite() && *rate > 0.0) {
+                    return Err(invalid("clf_rate", rate, "must be > 0"));
+                }
+                true
+            }
+            Objective::MinNorm => false,
+        };
+        let cbc_n = if cfg.kind == FilterKind::CvarCbc { cfg.n_samples } else { 0 };
+        let layout = Layout {
+            m,
+            has_delta,
+            n_obs,
+            cbc_n,
+        };
+        let qp_hard = DenseQp::new(layout.n_hard(), layout.m_hard(), cfg.reuse_solver);
+        let qp_relaxed =
+            DenseQp::new(layout.n_hard() + n_obs, layout.m_hard() + n_obs, cfg.reuse_solver);
+        let (u_lo, u_hi) = model.input_bounds();
+        let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let samples = barriers
+            .iter()
+            .map(|b| vec![0.0; cfg.n_samples * b.noise_dim()])
+            .collect();
+        let mut f = Self {
+            cfg,
+            model,
+            barriers,
+            gains,
+            rng,
+            samples,
+            episode_samples_drawn: false,
+            qp_hard,
+            qp_relaxed,
+            layout,
+            u_lo,
+            u_hi,
+            grad_buf: vec![0.0; n],
+            hess_buf: vec![0.0; n * n],
+            relaxed_count: 0,
+            fallback_count: 0,
+        };
+        f.init_costs();
+        Ok(f)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &FilterConfig {
+        &self.cfg
+    }
+
+    /// The barriers.
+    pub fn barriers(&self) -> &[Box<dyn Barrier>] {
+        &self.barriers
+    }
+
+    /// The model.
+    pub fn model(&self) -> &(dyn ControlAffine + Send + Sync) {
+        self.model.as_ref()
+    }
+
+    /// Steps that needed the relaxed QP, and steps that fell back, so far.
+    pub fn counts(&self) -> (u64, u64) {
+        (self.relaxed_count, self.fallback_count)
+    }
+
+    /// Reseeds the sampling RNG and forgets per-episode samples (a new episode).
+    pub fn reset(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.episode_samples_drawn = false;
+    }
+
+    /// The current noise samples of obstacle `j` (`N × noise_dim`, row-major).
+    pub fn samples(&self, j: usize) -> &[f64] {
+        &self.samples[j]
+    }
+
+    fn init_costs(&mut self) {
+        let l = self.layout;
+        for qp in [&mut self.qp_hard, &mut self.qp_relaxed] {
+            match &self.cfg.objective {
+                Objective::Clf { q_u, q_delta, .. } => {
+                    // uᵀQu + qδ² = ½ zᵀ (2 diag(Q, q)) z
+                    for (i, qi) in q_u.iter().enumerate() {
+                        qp.set_p(i, i, 2.0 * qi);
+                    }
+                    qp.set_p(l.delta(), l.delta(), 2.0 * q_delta);
+                }
+                Objective::MinNorm => {
+                    for i in 0..l.m {
+                        qp.set_p(i, i, 2.0);
+                    }
+                }
+            }
+        }
+        // Relaxed QP: penalty M (σ² + σ) on each slack: exact for small violations.
+        let pen = self.cfg.slack_penalty;
+        for j in 0..l.n_obs {
+            let s = l.slack(j);
+            self.qp_relaxed.set_p(s, s, 2.0 * pen);
+            self.qp_relaxed.q_mut()[s] = pen;
+        }
+    }
+
+    fn draw_samples(&mut self) {
+        let fresh = match self.cfg.sampling {
+            Sampling::PerStep => true,
+            Sampling::PerEpisode => !self.episode_samples_drawn,
+        };
+        if !fresh {
+            return;
+        }
+        let support = support_of(&self.cfg.measure);
+        for buf in self.samples.iter_mut() {
+            self.cfg.noise.fill(&mut self.rng, buf);
+            if let Some((lo, hi)) = support {
+                // The controller's samples live in the declared support.
+                buf.iter_mut().for_each(|w| *w = w.clamp(lo, hi));
+            }
+        }
+        self.episode_samples_drawn = true;
+    }
+
+    /// One filter step at state `x` and time `t`; `u_nom` is required for the
+    /// min-norm objective (ignored by the CLF objective, which has its own nominal).
+    pub fn step(&mut self, t: f64, x: &[f64], u_nom: Option<&[f64]>) -> Result<FilterOutput, FilterError> {
+        let _ = t;
+        let n = self.model.state_dim();
+        if x.len() != n {
+            return Err(invalid("state", x.len(), format!("needs {n} entries")));
+        }
+        if let Some((index, &value)) = x.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(FilterError::NonFiniteState { index, value });
+        }
+        let l = self.layout;
+        let xv = DVector::from_column_slice(x);
+        let f = self.model.f(&xv);
+        let g = self.model.g(&xv);
+        let jf = self.model.jac_f(&xv);
+
+        let u_nom = match (&self.cfg.objective, u_nom) {
+            (Objective::MinNorm, Some(u)) if u.len() == l.m => DVector::from_column_slice(u),
+            (Objective::MinNorm, _) => {
+                return Err(invalid("u_nom", "missing", format!("min-norm needs {} entries", l.m)))
+            }
+            (Objective::Clf { .. }, _) => self.clf_nominal(&xv, &f, &g),
+        };
+        let mut diag = StepDiagnostics {
+            u_nom: u_nom.iter().copied().collect(),
+            ..Default::default()
+        };
+        if self.cfg.kind == FilterKind::None {
+            let u: Vec<f64> = (0..l.m).map(|i| u_nom[i].clamp(self.u_lo[i], self.u_hi[i])).collect();
+            diag.u = u.clone();
+            diag.status = Some(FilterStatus::Unfiltered);
+            diag.obstacles = self
+                .barriers
+                .iter()
+                .map(|b| {
+                    let h = b.value(x, &[0.0, 0.0]);
+                    ObstacleDiagnostics {
+                        name: b.name().to_owned(),
+                        h,
+                        risk: h,
+                        ..Default::default()
+                    }
+                })
+                .collect();
+            return Ok(FilterOutput { u, diagnostics: diag });
+        }
+
+        // ---- risk and barrier rows --------------------------------------------
+        let t_risk = Instant::now();
+        self.draw_samples();
+        let mut rows: Vec<Row> = Vec::with_capacity(self.barriers.len());
+        let mut cbc_rows: Vec<(Vec<f64>, Vec<DVector<f64>>, f64)> = Vec::new();
+        for j in 0..self.barriers.len() {
+            let h_nom = self.barriers[j].value(x, &[0.0, 0.0]);
+            let mut od = ObstacleDiagnostics {
+                name: self.barriers[j].name().to_owned(),
+                h: h_nom,
+                ..Default::default()
+            };
+            let gains = self.gains[j];
+            match self.cfg.kind {
+                FilterKind::Cbf => {
+                    let w = match self.cfg.cbf_measurement {
+                        CbfMeasurement::NoiseFree => vec![0.0; self.barriers[j].noise_dim()],
+                        CbfMeasurement::OneSample => {
+                            let d = self.barriers[j].noise_dim();
+                            self.samples[j][..d].to_vec()
+                        }
+                    };
+                    let (v, gr, he) = self.eval(j, x, &w);
+                    let row = if self.cfg.relative_degree == 1 {
+                        Row { value: v, grad: gr, gain: gains.k1 }
+                    } else {
+                        let (psi, dpsi) = hocbf_psi(v, &gr, &he, &f, &jf, gains.k1);
+                        Row { value: psi, grad: dpsi, gain: gains.k2 }
+                    };
+                    od.risk = v;
+                    rows.push(row);
+                }
+                FilterKind::DrCbf => {
+                    let est = self.risk_of_h(j, x, false)?;
+                    od.risk = est.value;
+                    od.var = est.var;
+                    od.nonunique = est.nonunique;
+                    rows.push(Row { value: est.value, grad: est.grad, gain: gains.k1 });
+                }
+                FilterKind::HoDrCbfExact => {
+                    let est = self.risk_of_h(j, x, true)?;
+                    od.risk = est.value;
+                    od.var = est.var;
+                    od.nonunique = est.nonunique;
+                    let hess = est.hess.unwrap_or_else(|| DMatrix::zeros(n, n));
+                    let (psi, dpsi) = hocbf_psi(est.value, &est.grad, &hess, &f, &jf, gains.k1);
+                    rows.push(Row { value: psi, grad: dpsi, gain: gains.k2 });
+                }
+                FilterKind::HoDrCbfApprox => {
+                    let est = self.risk_of_psi(j, x, &f, &jf, gains.k1)?;
+                    od.risk = est.value;
+                    od.var = est.var;
+                    od.nonunique = est.nonunique;
+                    rows.push(Row { value: est.value, grad: est.grad, gain: gains.k2 });
+                }
+                FilterKind::CvarCbc => {
+                    // Per-sample φ_m and ∇φ_m (h_m, or ψ_m at relative degree 2).
+                    let d = self.barriers[j].noise_dim();
+                    let ns = self.cfg.n_samples;
+                    let mut vals = Vec::with_capacity(ns);
+                    let mut grads = Vec::with_capacity(ns);
+                    for s in 0..ns {
+                        let w = self.samples[j][s * d..(s + 1) * d].to_vec();
+                        let (v, gr, he) = self.eval(j, x, &w);
+                        if self.cfg.relative_degree == 1 {
+                            vals.push(v);
+                            grads.push(gr);
+                        } else {
+                            let (psi, dpsi) = hocbf_psi(v, &gr, &he, &f, &jf, gains.k1);
+                            vals.push(psi);
+                            grads.push(dpsi);
+                        }
+                    }
+                    od.risk = risk::cvar_closed_form(&vals, alpha_of(&self.cfg.measure));
+                    let gain = if self.cfg.relative_degree == 1 { gains.k1 } else { gains.k2 };
+                    cbc_rows.push((vals, grads, gain));
+                    rows.push(Row { value: od.risk, grad: DVector::zeros(n), gain });
+                }
+                FilterKind::None => {}
+            }
+            diag.obstacles.push(od);
+        }
+        diag.risk_time = t_risk.elapsed();
+
+        // ---- QP ----------------------------------------------------------------
+        let t_qp = Instant::now();
+        self.fill_qp(&xv, &f, &g, &u_nom, &rows, &cbc_rows);
+        let hard = self.qp_hard.solve();
+        diag.qp_iterations = self.qp_hard.stats().iterations;
+        let (z, y, status, qp_used_relaxed) = match hard {
+            QpOutcome::Solved { z, y, .. } => (Some(z), y, FilterStatus::Optimal, false),
+            QpOutcome::Infeasible | QpOutcome::Failed(_) => {
+                let hard_reason = match &hard {
+                    QpOutcome::Failed(r) => r.clone(),
+                    _ => "infeasible".to_owned(),
+                };
+                let relaxed = self.qp_relaxed.solve();
+                diag.qp_iterations += self.qp_relaxed.stats().iterations;
+                match relaxed {
+                    QpOutcome::Solved { z, y, .. } => {
+                        let max_slack = (0..l.n_obs).map(|j| z[l.slack(j)].max(0.0)).fold(0.0, f64::max);
+                        self.relaxed_count += 1;
+                        (Some(z), y, FilterStatus::Relaxed { max_slack }, true)
+                    }
+                    QpOutcome::Infeasible => {
+                        self.fallback_count += 1;
+                        (None, vec![], FilterStatus::Fallback { reason: format!("hard QP {hard_reason}; relaxed QP infeasible") }, false)
+                    }
+                    QpOutcome::Failed(r) => {
+                        self.fallback_count += 1;
+                        (None, vec![], FilterStatus::Fallback { reason: format!("hard QP {hard_reason}; relaxed QP {r}") }, false)
+                    }
+                }
+            }
+        };
+        diag.qp_time = t_qp.elapsed();
+
+        let u: Vec<f64> = match &z {
+            Some(z) => (0..l.m).map(|i| z[i].clamp(self.u_lo[i], self.u_hi[i])).collect(),
+            None => (0..l.m).map(|i| u_nom[i].clamp(self.u_lo[i], self.u_hi[i])).collect(),
+        };
+        if let (Some(z), true) = (&z, l.has_delta) {
+            diag.delta = z[l.delta()];
+        }
+        // Barrier-condition values at the applied input, slacks and activity.
+        let uv = DVector::from_column_slice(&u);
+        let xdot = &f + &g * &uv;
+        for (j, row) in rows.iter().enumerate() {
+            let od = &mut diag.obstacles[j];
+            od.condition = if self.cfg.kind == FilterKind::CvarCbc {
+                let (vals, grads, gain) = &cbc_rows[j];
+                let conds: Vec<f64> = vals.iter().zip(grads).map(|(v, gr)| gr.dot(&xdot) + gain * v).collect();
+                risk::cvar_closed_form(&conds, alpha_of(&self.cfg.measure))
+            } else {
+                row.grad.dot(&xdot) + row.gain * row.value
+            };
+            if let Some(z) = &z {
+                if qp_used_relaxed {
+                    od.slack = z[l.slack(j)].max(0.0);
+                }
+            }
+            let r = self.first_row_of_obstacle(j);
+            od.active = y.get(r).is_some_and(|v| *v > 1e-6);
+        }
+        diag.u = u.clone();
+        diag.status = Some(status);
+        Ok(FilterOutput { u, diagnostics: diag })
+    }
+
+    fn first_row_of_obstacle(&self, j: usize) -> usize {
+        let l = self.layout;
+        if l.cbc_n > 0 {
+            l.row_barrier0() + j * (1 + 2 * l.cbc_n)
+        } else {
+            l.row_barrier0() + j
+        }
+    }
+
+    /// The CLF-QP's own nominal: `min uᵀQu + qδ²` s.t. the CLF row, without
+    /// barriers, in closed form (the row is the only constraint), then clamped.
+    fn clf_nominal(&self, x: &DVector<f64>, f: &DVector<f64>, g: &DMatrix<f64>) -> DVector<f64> {
+        let Objective::Clf { goal, q_u, q_delta, rate } = &self.cfg.objective else {
+            return DVector::zeros(self.layout.m);
+        };
+        let e = x - DVector::from_column_slice(goal);
+        let v = 0.5 * e.norm_squared();
+        let a = g.transpose() * &e; // ∇V·g
+        let b = -e.dot(f) - rate * v;
+        let mut u = DVector::zeros(self.layout.m);
+        if b < 0.0 {
+            // Active: u = −μ Q⁻¹a/2, δ = μ/(2q), μ = −2b/(aᵀQ⁻¹a + 1/q).
+            let aqa: f64 = (0..a.len()).map(|i| a[i] * a[i] / q_u[i]).sum();
+            let mu = -2.0 * b / (aqa + 1.0 / q_delta);
+            for i in 0..a.len() {
+                u[i] = (-mu * a[i] / (2.0 * q_u[i])).clamp(self.u_lo[i], self.u_hi[i]);
+            }
+        }
+        u
+    }
+
+    /// `h`, `∇h`, `∇²h` of obstacle `j` at `(x, w)`.
+    fn eval(&mut self, j: usize, x: &[f64], w: &[f64]) -> (f64, DVector<f64>, DMatrix<f64>) {
+        let n = x.len();
+        let b = &self.barriers[j];
+        let v = b.value(x, w);
+        b.gradient(x, w, &mut self.grad_buf);
+        b.hessian(x, w, &mut self.hess_buf);
+        (
+            v,
+            DVector::from_column_slice(&self.grad_buf),
+            DMatrix::from_row_slice(n, n, &self.hess_buf),
+        )
+    }
+
+    /// `R(x) = ρ(h(x, w_m))` with `∇R` (and `∇²R` when asked) for obstacle `j`.
+    fn risk_of_h(&mut self, j: usize, x: &[f64], want_hess: bool) -> Result<RiskEval, FilterError> {
+        let n = x.len();
+        let ns = self.cfg.n_samples;
+        let d = self.barriers[j].noise_dim();
+        let entry = self.barriers[j].noise_entry(x);
+        let name = self.barriers[j].name().to_owned();
+        let wrap = |source| FilterError::Risk { obstacle: name.clone(), source };
+        if d == 2 {
+            if let Measure::WassersteinBall { alpha, epsilon, .. } = self.cfg.measure {
+                // Uncertain centre: the exact SOCP over the 2-D ball.
+                let (c, r) = self.barriers[j].geometry();
+                let dvec = [x[0] - c[0], x[1] - c[1]];
+                let pts: Vec<[f64; 2]> =
+                    self.samples[j].chunks_exact(2).map(|s| [s[0], s[1]]).collect();
+                let est = risk::uncertain_centre_ball(alpha, epsilon, r, dvec, &pts).map_err(wrap)?;
+                let mut grad = DVector::zeros(n);
+                grad[0] = est.grad[0];
+                grad[1] = est.grad[1];
+                let hess = if want_hess {
+                    let mut h = DMatrix::zeros(n, n);
+                    h[(0, 0)] = est.hess[0];
+                    h[(0, 1)] = est.hess[1];
+                    h[(1, 0)] = est.hess[2];
+                    h[(1, 1)] = est.hess[3];
+                    Some(h)
+                } else {
+                    None
+                };
+                return Ok(RiskEval {
+                    value: est.value,
+                    var: est.var,
+                    grad,
+                    hess,
+                    nonunique: est.nonunique,
+                });
+            }
+        }
+        // Per-sample values and the additive noise as the risk layer sees it.
+        let mut values = Vec::with_capacity(ns);
+        let mut noise = Vec::with_capacity(ns);
+        for s in 0..ns {
+            let w = &self.samples[j][s * d..(s + 1) * d];
+            values.push(self.barriers[j].value(x, w));
+            noise.push(match entry {
+                NoiseEntry::Additive => w[0],
+                NoiseEntry::Scaled { sigma, .. } => sigma * w[0],
+                NoiseEntry::General => 0.0,
+            });
+        }
+        let scale = match entry {
+            NoiseEntry::Additive => 1.0,
+            NoiseEntry::Scaled { sigma, .. } => sigma,
+            NoiseEntry::General => 1.0,
+        };
+        let est = risk_call(&self.cfg.measure, self.cfg.path, &values, &noise, scale, entry)
+            .map_err(wrap)?;
+        // ∇R = Σ π_m ∇h_m + ∂ρ/∂radius · ε ∇σ + ∂ρ/∂c_hi ∇c_hi + ∂ρ/∂c_lo ∇c_lo.
+        let mut grad = DVector::zeros(n);
+        let mut hess = if want_hess { Some(DMatrix::zeros(n, n)) } else { None };
+        for s in 0..ns {
+            let p = est.pi[s];
+            if p == 0.0 {
+                continue;
+            }
+            let w = self.samples[j][s * d..(s + 1) * d].to_vec();
+            let (_, gr, he) = self.eval(j, x, &w);
+            grad.axpy(p, &gr, 1.0);
+            if let Some(h) = hess.as_mut() {
+                *h += he * p;
+            }
+        }
+        self.add_support_terms(j, x, &est, &mut grad);
+        Ok(RiskEval {
+            value: est.value,
+            var: est.var,
+            grad,
+            hess,
+            nonunique: est.nonunique,
+        })
+    }
+
+    /// Adds the state gradient of the support bounds and radius to `grad`.
+    fn add_support_terms(&mut self, j: usize, x: &[f64], est: &RiskSummary, grad: &mut DVector<f64>) {
+        if est.d_hi == 0.0 && est.d_lo == 0.0 && est.d_radius == 0.0 {
+            return;
+        }
+        let entry = self.barriers[j].noise_entry(x);
+        let support = support_of(&self.cfg.measure).unwrap_or((0.0, 0.0));
+        let eps = match self.cfg.measure {
+            Measure::WassersteinBall { epsilon, .. } => epsilon,
+            _ => 0.0,
+        };
+        // c_hi = h₀ + s·w_hi, c_lo = h₀ + s·w_lo, radius = s·ε with s = σ(x) (or 1).
+        let (_, g0, _) = self.eval(j, x, &[0.0]);
+        let ds = match entry {
+            NoiseEntry::Scaled { dsigma, .. } => dsigma,
+            _ => [0.0, 0.0],
+        };
+        let mut dsv = DVector::zeros(x.len());
+        dsv[0] = ds[0];
+        dsv[1] = ds[1];
+        grad.axpy(est.d_hi, &(&g0 + &dsv * support.1), 1.0);
+        grad.axpy(est.d_lo, &(&g0 + &dsv * support.0), 1.0);
+        grad.axpy(est.d_radius * eps, &dsv, 1.0);
+    }
+
+    /// The paper's approximate high-order risk: `ρ(ψ_1..ψ_N)` with
+    /// `ψ_m = ∇h_m·f + κ₁ h_m` and `∇ψ_m = ∇²h_m f + J_fᵀ ∇h_m + κ₁ ∇h_m`.
+    fn risk_of_psi(
+        &mut self,
+        j: usize,
+        x: &[f64],
+        f: &DVector<f64>,
+        jf: &DMatrix<f64>,
+        k1: f64,
+    ) -> Result<RiskEval, FilterError> {
+        let n = x.len();
+        let ns = self.cfg.n_samples;
+        let d = self.barriers[j].noise_dim();
+        let entry = self.barriers[j].noise_entry(x);
+        let name = self.barriers[j].name().to_owned();
+        let mut values = Vec::with_capacity(ns);
+        let mut grads = Vec::with_capacity(ns);
+        for s in 0..ns {
+            let w = self.samples[j][s * d..(s + 1) * d].to_vec();
+            let (v, gr, he) = self.eval(j, x, &w);
+            let (psi, dpsi) = hocbf_psi(v, &gr, &he, f, jf, k1);
+            values.push(psi);
+            grads.push(dpsi);
+        }
+        // ψ_m = ψ₀ + s ξ_m with s = κ₁ (additive) — the noise the risk layer sees.
+        // For state-dependent or general noise the support-aware measures are not
+        // defined on ψ; those combinations are rejected.
+        let noise: Vec<f64> = match entry {
+            NoiseEntry::Additive => (0..ns).map(|s| k1 * self.samples[j][s * d]).collect(),
+            _ => {
+                if support_of(&self.cfg.measure).is_some()
+                    || matches!(self.cfg.measure, Measure::WassersteinBall { .. })
+                {
+                    return Err(invalid(
+                        "measure",
+                        format!("{:?}", self.cfg.measure),
+                        "ho-dr-cbf-approx supports support-aware measures only with additive noise; use ho-dr-cbf (exact)",
+                    ));
+                }
+                vec![0.0; ns]
+            }
+        };
+        let est = scaled_risk_call(&self.cfg.measure, self.cfg.path, &values, &noise, k1)
+            .map_err(|source| FilterError::Risk { obstacle: name, source })?;
+        let mut grad = DVector::zeros(n);
+        for (s, gr) in grads.iter().enumerate() {
+            grad.axpy(est.pi[s], gr, 1.0);
+        }
+        if est.d_hi != 0.0 || est.d_lo != 0.0 {
+            // c_hi = ψ₀ + κ₁ w_hi: ∇c_hi = ∇ψ₀ (additive noise: ∇ψ_m is the same for all m).
+            grad.axpy(est.d_hi + est.d_lo, &grads[0], 1.0);
+        }
+        Ok(RiskEval {
+            value: est.value,
+            var: est.var,
+            grad,
+            hess: None,
+            nonunique: est.nonunique,
+        })
+    }
+
+    fn fill_qp(
+        &mut self,
+        x: &DVector<f64>,
+        f: &DVector<f64>,
+        g: &DMatrix<f64>,
+        u_nom: &DVector<f64>,
+        rows: &[Row],
+        cbc: &[(Vec<f64>, Vec<DVector<f64>>, f64)],
+    ) {
+        let l = self.layout;
+        let alpha = alpha_of(&self.cfg.measure);
+        let clf = match &self.cfg.objective {
+            Objective::Clf { goal, rate, .. } => {
+                let e = x - DVector::from_column_slice(goal);
+                Some((g.transpose() * &e, -e.dot(f) - rate * 0.5 * e.norm_squared()))
+            }
+            Objective::MinNorm => None,
+        };
+        for (qi, qp) in [&mut self.qp_hard, &mut self.qp_relaxed].into_iter().enumerate() {
+            let relaxed = qi == 1;
+            // Cost: −2 u_nom for min-norm; the CLF objective has no linear term.
+            if let Objective::MinNorm = self.cfg.objective {
+                for i in 0..l.m {
+                    qp.q_mut()[i] = -2.0 * u_nom[i];
+                }
+            }
+            if let Some((a, b)) = &clf {
+                let r = l.row_clf();
+                for i in 0..l.m {
+                    qp.set_a(r, i, a[i]);
+                }
+                qp.set_a(r, l.delta(), -1.0);
+                qp.set_b(r, *b);
+            }
+            if l.cbc_n == 0 {
+                for (j, row) in rows.iter().enumerate() {
+                    let r = l.row_barrier0() + j;
+                    let lg = g.transpose() * &row.grad;
+                    for i in 0..l.m {
+                        qp.set_a(r, i, lg[i]);
+                    }
+                    qp.set_b(r, -row.grad.dot(f) - row.gain * row.value);
+                    if relaxed {
+                        qp.set_a(r, l.slack(j), -1.0);
+                    }
+                }
+            } else {
+                let ns = l.cbc_n;
+                let p = 1.0 / ns as f64;
+                for (j, (vals, grads, gain)) in cbc.iter().enumerate() {
+                    let r0 = l.row_barrier0() + j * (1 + 2 * ns);
+                    let base = l.cbc_base(j);
+                    // η + Σ p s_m/(1−α) ≤ 0
+                    qp.set_a(r0, base, 1.0);
+                    for s in 0..ns {
+                        qp.set_a(r0, base + 1 + s, p / (1.0 - alpha));
+                    }
+                    qp.set_b(r0, 0.0);
+                    if relaxed {
+                        qp.set_a(r0, l.slack(j), -1.0);
+                    }
+                    for s in 0..ns {
+                        let r = r0 + 1 + s;
+                        let lg = g.transpose() * &grads[s];
+                        for i in 0..l.m {
+                            qp.set_a(r, i, lg[i]);
+                        }
+                        qp.set_a(r, base, -1.0);
+                        qp.set_a(r, base + 1 + s, -1.0);
+                        qp.set_b(r, -grads[s].dot(f) - gain * vals[s]);
+                        let r2 = r0 + 1 + ns + s;
+                        qp.set_a(r2, base + 1 + s, -1.0);
+                        qp.set_b(r2, 0.0);
+                    }
+                }
+            }
+            let rb = l.row_box0();
+            for i in 0..l.m {
+                qp.set_a(rb + 2 * i, i, 1.0);
+                qp.set_b(rb + 2 * i, self.u_hi[i]);
+                qp.set_a(rb + 2 * i + 1, i, -1.0);
+                qp.set_b(rb + 2 * i + 1, -self.u_lo[i]);
+            }
+            if relaxed {
+                let rs = l.m_hard();
+                for j in 0..l.n_obs {
+                    qp.set_a(rs + j, l.slack(j), -1.0);
+                    qp.set_b(rs + j, 0.0);
+                }
+            }
+        }
+    }
+}
+
+/// What the filter keeps of a risk estimate.
+struct RiskEval {
+    value: f64,
+    var: Option<f64>,
+    grad: DVector<f64>,
+    hess: Option<DMatrix<f64>>,
+    nonunique: bool,
+}
+
+/// Risk-layer output as the filter consumes it.
+struct RiskSummary {
+    value: f64,
+    var: Option<f64>,
+    pi: Vec<f64>,
+    d_hi: f64,
+    d_lo: f64,
+    d_radius: f64,
+    nonunique: bool,
+}
+
+/// Calls the risk layer on values `c_m` whose additive noise part is `noise[m]`,
+/// with the ball radius scaled by `scale` (σ(x) for state-dependent noise).
+fn risk_call(
+    measure: &Measure,
+    path: risk::Path,
+    values: &[f64],
+    noise: &[f64],
+    scale: f64,
+    entry: NoiseEntry,
+) -> Result<RiskSummary, RiskError> {
+    let _ = entry;
+    scaled_risk_call(measure, path, values, noise, scale)
+}
+
+fn scaled_risk_call(
+    measure: &Measure,
+    path: risk::Path,
+    values: &[f64],
+    noise: &[f64],
+    scale: f64,
+) -> Result<RiskSummary, RiskError> {
+    let input = risk::RiskInput::new(values)
+        .with_noise(noise)
+        .with_scale(scale);
+    let est = risk::estimate(measure, &input, path)?;
+    Ok(RiskSummary {
+        value: est.value,
+        var: est.var,
+        pi: est.pi,
+        d_hi: est.d_support_hi,
+        d_lo: est.d_support_lo,
+        d_radius: est.d_radius,
+        nonunique: est.nonunique,
+    })
+}
+
+/// First layer of a high-order CBF: `ψ = ∇φ·f + κ₁ φ`, `∇ψ = ∇²φ f + J_fᵀ∇φ + κ₁∇φ`
+/// (valid when `∇φ·g = 0`, i.e. `φ` has relative degree 2).
+fn hocbf_psi(
+    v: f64,
+    grad: &DVector<f64>,
+    hess: &DMatrix<f64>,
+    f: &DVector<f64>,
+    jf: &DMatrix<f64>,
+    k1: f64,
+) -> (f64, DVector<f64>) {
+    let psi = grad.dot(f) + k1 * v;
+    let dpsi = hess * f + jf.transpose() * grad + grad * k1;
+    (psi, dpsi)
+}

@@ -1,0 +1,464 @@
+//! The closed loop in MuJoCo: read the state → sample → filter → write `ctrl` → step
+//! the substeps → observe. Physical collisions are MuJoCo contacts. An episode ends
+//! at the goal, at timeout, at a collision, or at a non-finite state, and says why.
+//!
+//! Observers ([`Observer`]) see every step as plain data — the Rerun recorder is one;
+//! the loop itself knows nothing of recording.
+
+use std::time::Duration;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::barrier::{Barrier, NoiseEntry};
+use crate::control::{QuadcopterConstants, QuadcopterTracker, TrackerGains};
+use crate::filter::{FilterConfig, FilterKind, FilterStatus, Objective, SafetyFilter, StepDiagnostics};
+use crate::noise::Noise;
+use crate::scenario::{Robot, Scenario, BUILTIN_MODELS};
+use crate::sim::{inject_obstacles, ObstacleSpec, Plant, RobotKind, SharedModel, SimError};
+
+/// Errors that stop an episode before it starts.
+#[derive(Debug, Error)]
+pub enum EpisodeError {
+    /// The model could not be loaded or does not fit the scenario.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The filter configuration is invalid.
+    #[error(transparent)]
+    Filter(#[from] crate::filter::FilterError),
+    /// The scenario and model disagree.
+    #[error("{0}")]
+    Mismatch(String),
+}
+
+/// Why an episode ended.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Outcome {
+    /// Reached the goal (go-to-goal scenarios).
+    Goal,
+    /// Ran for the whole duration (the normal end of a tracking scenario).
+    Timeout,
+    /// A MuJoCo contact between the robot and an obstacle.
+    Collision,
+    /// The state or the simulation became non-finite / unstable, or the filter failed.
+    Failed,
+}
+
+impl Outcome {
+    /// Short label.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Outcome::Goal => "goal",
+            Outcome::Timeout => "timeout",
+            Outcome::Collision => "collision",
+            Outcome::Failed => "failed",
+        }
+    }
+}
+
+/// One step as observers see it.
+pub struct StepView<'a> {
+    /// Controller label.
+    pub controller: &'a str,
+    /// Step index.
+    pub step: usize,
+    /// Simulation time at the start of the step [s].
+    pub time_secs: f64,
+    /// Controller state read from MuJoCo.
+    pub state: &'a [f64],
+    /// The filter's diagnostics.
+    pub diag: &'a StepDiagnostics,
+    /// True per-obstacle violation probability `P_true(h(x, w) > 0)`.
+    pub p_true: &'a [f64],
+    /// Per-obstacle signed clearance [m].
+    pub clearance: &'a [f64],
+    /// Whether MuJoCo clamped the control.
+    pub saturated: bool,
+    /// Names of obstacles in contact during the step.
+    pub contacts: &'a [String],
+    /// The plant (after the step), for drawing.
+    pub plant: &'a Plant,
+}
+
+/// Sees the loop.
+pub trait Observer {
+    /// Before the first step.
+    fn on_start(&mut self, _controller: &str, _plant: &Plant) {}
+    /// After each step.
+    fn on_step(&mut self, _view: &StepView<'_>) {}
+    /// At the end.
+    fn on_end(&mut self, _controller: &str, _summary: &EpisodeSummary) {}
+}
+
+/// An observer that does nothing.
+pub struct NoObserver;
+impl Observer for NoObserver {}
+
+/// What an episode measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpisodeSummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Controller label.
+    pub controller: String,
+    /// Seed.
+    pub seed: u64,
+    /// Outcome.
+    pub outcome: Outcome,
+    /// Why, in words.
+    pub reason: String,
+    /// Steps run.
+    pub steps: usize,
+    /// Simulated time [s].
+    pub sim_time_secs: f64,
+    /// Minimum signed clearance over the run and obstacles [m].
+    pub min_clearance_m: f64,
+    /// Steps where some obstacle's true violation probability exceeds 1 − α.
+    pub steps_violating: usize,
+    /// Largest true violation probability over the run.
+    pub max_p_violation: f64,
+    /// Mean (over steps) of the largest per-obstacle true violation probability.
+    pub mean_p_violation: f64,
+    /// Steps in contact with an obstacle.
+    pub collision_steps: usize,
+    /// Time to goal [s] (go-to-goal, when reached).
+    pub time_to_goal_secs: Option<f64>,
+    /// Tracking RMSE [m] (tracking scenarios).
+    pub tracking_rmse_m: Option<f64>,
+    /// Path length [m].
+    pub path_length_m: f64,
+    /// Control effort `Σ ‖u‖² Δt`.
+    pub control_effort: f64,
+    /// Steps that needed the relaxed QP.
+    pub relaxed_steps: u64,
+    /// Steps that fell back to the clamped nominal.
+    pub fallback_steps: u64,
+    /// Steps where MuJoCo clamped the control.
+    pub saturated_steps: usize,
+    /// Filter latency (risk + QP) median [µs].
+    pub latency_p50_us: f64,
+    /// Filter latency 99th percentile [µs].
+    pub latency_p99_us: f64,
+    /// W1 distance of the true noise to the controller's nominal.
+    pub shift_w1: f64,
+    /// α of the chance constraint.
+    pub alpha: f64,
+}
+
+/// Quantile of a sorted slice (nearest rank).
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1;
+    sorted[i]
+}
+
+/// Loads the scenario's model (built-in or file) with its obstacles injected.
+pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
+    let (xml, source) = match scn.model.strip_prefix("builtin:") {
+        Some(name) => {
+            let xml = BUILTIN_MODELS
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, t)| (*t).to_owned())
+                .ok_or_else(|| EpisodeError::Mismatch(format!("unknown built-in model `{name}`")))?;
+            (xml, format!("builtin:{name}"))
+        }
+        None => {
+            let path = std::path::Path::new(&scn.model);
+            let xml = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            (xml, path.display().to_string())
+        }
+    };
+    let specs: Vec<ObstacleSpec> = scn
+        .obstacles
+        .iter()
+        .map(|o| {
+            let b = o.build().map_err(|e| EpisodeError::Mismatch(e.to_string()))?;
+            let (c, r) = b.geometry();
+            Ok(ObstacleSpec {
+                name: o.name().to_owned(),
+                centre: c,
+                radius_m: r,
+            })
+        })
+        .collect::<Result<_, EpisodeError>>()?;
+    let xml = inject_obstacles(&xml, &specs, &source)?;
+    let kind = match scn.robot {
+        Robot::Unicycle => RobotKind::Unicycle,
+        Robot::PlanarQuadcopter => RobotKind::PlanarQuadcopter,
+    };
+    Ok(SharedModel::from_xml_str(&xml, &source, Some(kind))?)
+}
+
+/// Builds the filter of `kind` for the scenario.
+pub fn build_filter(scn: &Scenario, kind: FilterKind, shared: &SharedModel, seed: u64) -> Result<SafetyFilter, EpisodeError> {
+    let model = shared.analytic_model()?;
+    let barriers: Vec<Box<dyn Barrier>> = scn
+        .obstacles
+        .iter()
+        .map(|o| o.build().map_err(|e| EpisodeError::Mismatch(e.to_string())))
+        .collect::<Result<_, _>>()?;
+    let objective = match scn.qp.objective.as_str() {
+        "clf" => {
+            let goal = scn
+                .goal
+                .as_ref()
+                .ok_or_else(|| EpisodeError::Mismatch("clf objective needs a goal".into()))?;
+            Objective::Clf {
+                goal: goal.state.clone(),
+                q_u: scn.qp.q_u.clone(),
+                q_delta: scn.qp.q_delta,
+                rate: scn.qp.clf_rate,
+            }
+        }
+        _ => Objective::MinNorm,
+    };
+    let cfg = FilterConfig {
+        kind,
+        cbf_measurement: scn.filter.cbf_measurement,
+        measure: scn.measure(),
+        path: scn.filter.path.into(),
+        n_samples: scn.filter.n_samples,
+        sampling: scn.filter.sampling,
+        noise: scn.controller_noise.clone(),
+        gains: scn.gains(),
+        relative_degree: match scn.robot {
+            Robot::Unicycle => 1,
+            Robot::PlanarQuadcopter => 2,
+        },
+        objective,
+        slack_penalty: scn.filter.slack_penalty,
+        reuse_solver: scn.filter.reuse_solver,
+        seed,
+    };
+    Ok(SafetyFilter::new(cfg, Box::new(model), barriers)?)
+}
+
+/// Exact true violation probability `P_true(h(x, w) > 0)` of one barrier when the
+/// noise structure allows it, else a Monte-Carlo estimate over `mc` (fixed samples).
+pub fn violation_probability(b: &dyn Barrier, x: &[f64], truth: &Noise, mc: &[f64]) -> f64 {
+    let h0 = b.value(x, &[0.0, 0.0]);
+    match b.noise_entry(x) {
+        // h₀ + w > 0  ⇔  w > −h₀
+        NoiseEntry::Additive => truth.sf(-h0),
+        // h₀ + σ ξ > 0  ⇔  ξ > −h₀/σ  (σ > 0)
+        NoiseEntry::Scaled { sigma, .. } if sigma > 0.0 => truth.sf(-h0 / sigma),
+        NoiseEntry::Scaled { .. } => (h0 > 0.0) as u8 as f64,
+        NoiseEntry::General => {
+            let d = b.noise_dim();
+            let n = mc.len() / d.max(1);
+            let hits = mc.chunks_exact(d).filter(|w| b.value(x, w) > 0.0).count();
+            hits as f64 / n.max(1) as f64
+        }
+    }
+}
+
+/// Runs one episode of `kind` on a fresh plant.
+pub fn run_episode(
+    scn: &Scenario,
+    kind: FilterKind,
+    label: &str,
+    shared: &SharedModel,
+    observer: &mut dyn Observer,
+) -> Result<EpisodeSummary, EpisodeError> {
+    let seed = scn.seed;
+    let mut filter = build_filter(scn, kind, shared, seed)?;
+    let mut plant = shared.spawn()?;
+    plant.reset(&scn.initial_state)?;
+    let substeps = shared.substeps_for(scn.control_dt_secs)?;
+    let dt = scn.control_dt_secs;
+    let alpha = match scn.measure() {
+        crate::risk::Measure::Mean | crate::risk::Measure::Worst => scn.filter.alpha,
+        _ => scn.filter.alpha,
+    };
+    let tracker = match scn.robot {
+        Robot::PlanarQuadcopter => {
+            let p = shared.quadcopter_params()?;
+            let reference = scn
+                .reference
+                .ok_or_else(|| EpisodeError::Mismatch("quadcopter needs a reference".into()))?;
+            Some(QuadcopterTracker {
+                reference,
+                gains: scn.tracker.unwrap_or_else(TrackerGains::default),
+                constants: QuadcopterConstants {
+                    mass: p.mass_kg(),
+                    inertia: p.inertia_kgm2(),
+                    arm: p.arm_length_m(),
+                    gravity: p.gravity_mps2(),
+                    t_max: p.thrust_max_n(),
+                },
+            })
+        }
+        Robot::Unicycle => None,
+    };
+    // Monte-Carlo draws of the true noise for barriers without a closed-form law.
+    let mut mc_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_7e57);
+    let mc: Vec<f64> = (0..4000).map(|_| scn.true_noise.sample(&mut mc_rng)).collect();
+
+    observer.on_start(label, &plant);
+    let n_steps = scn.n_steps();
+    let mut latencies: Vec<f64> = Vec::with_capacity(n_steps);
+    let mut summary = EpisodeSummary {
+        scenario: scn.name.clone(),
+        controller: label.to_owned(),
+        seed,
+        outcome: Outcome::Timeout,
+        reason: format!("ran the full {} s", scn.duration_secs),
+        steps: 0,
+        sim_time_secs: 0.0,
+        min_clearance_m: f64::INFINITY,
+        steps_violating: 0,
+        max_p_violation: 0.0,
+        mean_p_violation: 0.0,
+        collision_steps: 0,
+        time_to_goal_secs: None,
+        tracking_rmse_m: None,
+        path_length_m: 0.0,
+        control_effort: 0.0,
+        relaxed_steps: 0,
+        fallback_steps: 0,
+        saturated_steps: 0,
+        latency_p50_us: f64::NAN,
+        latency_p99_us: f64::NAN,
+        shift_w1: scn.shift_w1(),
+        alpha,
+    };
+    let mut sq_track = 0.0;
+    let mut prev_pos: Option<[f64; 2]> = None;
+    let mut p_true = vec![0.0; filter.barriers().len()];
+    let mut clearance = vec![0.0; filter.barriers().len()];
+    for step in 0..n_steps {
+        let t = plant.time_secs();
+        let x: Vec<f64> = plant.state().iter().copied().collect();
+        if x.iter().any(|v| !v.is_finite()) {
+            summary.outcome = Outcome::Failed;
+            summary.reason = format!("non-finite state at t = {t:.3} s");
+            break;
+        }
+        let pos = [x[0], x[1]];
+        if let Some(p) = prev_pos {
+            summary.path_length_m += ((pos[0] - p[0]).powi(2) + (pos[1] - p[1]).powi(2)).sqrt();
+        }
+        prev_pos = Some(pos);
+        // Goal check before acting.
+        if let Some(goal) = &scn.goal {
+            let d = ((pos[0] - goal.state[0]).powi(2) + (pos[1] - goal.state[1]).powi(2)).sqrt();
+            if d < goal.tolerance_m {
+                summary.outcome = Outcome::Goal;
+                summary.reason = format!("within {} m of the goal", goal.tolerance_m);
+                summary.time_to_goal_secs = Some(t);
+                break;
+            }
+        }
+        let u_nom = tracker.as_ref().map(|tr| tr.control(t, &x).to_vec());
+        if let Some(tr) = &tracker {
+            let (r, _, _) = tr.reference.at(t);
+            sq_track += (pos[0] - r[0]).powi(2) + (pos[1] - r[1]).powi(2);
+        }
+        let out = match filter.step(t, &x, u_nom.as_deref()) {
+            Ok(o) => o,
+            Err(e) => {
+                summary.outcome = Outcome::Failed;
+                summary.reason = format!("filter: {e}");
+                break;
+            }
+        };
+        latencies.push((out.diagnostics.risk_time + out.diagnostics.qp_time).as_secs_f64() * 1e6);
+        for (j, b) in filter.barriers().iter().enumerate() {
+            p_true[j] = violation_probability(b.as_ref(), &x, &scn.true_noise, &mc);
+            clearance[j] = b.clearance(&x);
+            summary.min_clearance_m = summary.min_clearance_m.min(clearance[j]);
+        }
+        let pmax = p_true.iter().copied().fold(0.0, f64::max);
+        summary.max_p_violation = summary.max_p_violation.max(pmax);
+        summary.mean_p_violation += pmax;
+        if pmax > 1.0 - alpha {
+            summary.steps_violating += 1;
+        }
+        summary.control_effort += out.u.iter().map(|v| v * v).sum::<f64>() * dt;
+        // Disturbances.
+        let gust = scn
+            .gusts
+            .iter()
+            .find(|g| t >= g.start_secs && t < g.start_secs + g.duration_secs);
+        let gust_result = match gust {
+            Some(g) => plant.set_planar_force(g.force),
+            None => {
+                plant.clear_external_wrench();
+                Ok(())
+            }
+        };
+        let stepped = gust_result.and_then(|_| plant.advance(&out.u, substeps));
+        let (ctrl, rep) = match stepped {
+            Ok(v) => v,
+            Err(e) => {
+                summary.outcome = Outcome::Failed;
+                summary.reason = format!("simulation: {e}");
+                summary.steps = step + 1;
+                break;
+            }
+        };
+        if ctrl.saturated {
+            summary.saturated_steps += 1;
+        }
+        let contacts: Vec<String> = rep.contacts.iter().map(|c| c.obstacle_name.clone()).collect();
+        summary.steps = step + 1;
+        summary.sim_time_secs = rep.time_secs;
+        observer.on_step(&StepView {
+            controller: label,
+            step,
+            time_secs: t,
+            state: &x,
+            diag: &out.diagnostics,
+            p_true: &p_true,
+            clearance: &clearance,
+            saturated: ctrl.saturated,
+            contacts: &contacts,
+            plant: &plant,
+        });
+        if !contacts.is_empty() {
+            summary.collision_steps += 1;
+            summary.outcome = Outcome::Collision;
+            summary.reason = format!("contact with {} at t = {:.3} s", contacts.join(", "), rep.time_secs);
+            break;
+        }
+    }
+    let (relaxed, fallback) = filter.counts();
+    summary.relaxed_steps = relaxed;
+    summary.fallback_steps = fallback;
+    if summary.steps > 0 {
+        summary.mean_p_violation /= latencies.len().max(1) as f64;
+    }
+    if tracker.is_some() && !latencies.is_empty() {
+        summary.tracking_rmse_m = Some((sq_track / latencies.len() as f64).sqrt());
+    }
+    latencies.sort_by(f64::total_cmp);
+    summary.latency_p50_us = quantile(&latencies, 0.5);
+    summary.latency_p99_us = quantile(&latencies, 0.99);
+    if !summary.min_clearance_m.is_finite() {
+        summary.min_clearance_m = f64::NAN;
+    }
+    observer.on_end(label, &summary);
+    Ok(summary)
+}
+
+/// Whether a filter status is the hard QP's optimum.
+pub fn is_optimal(s: &Option<FilterStatus>) -> bool {
+    matches!(s, Some(FilterStatus::Optimal))
+}
+
+/// Filter latency of a step (risk + QP).
+pub fn latency(d: &StepDiagnostics) -> Duration {
+    d.risk_time + d.qp_time
+}
+
+#[cfg(feature = "rerun")]
+pub mod recording;

@@ -1,0 +1,290 @@
+//! A small dense QP over Clarabel, built once and updated in place.
+//!
+//! ```text
+//! minimise   ½ zᵀ P z + qᵀ z
+//! subject to A z + s = b,   s ≥ 0         (every row is an inequality  a_iᵀ z ≤ b_i)
+//! ```
+//!
+//! `P` is stored as a full upper triangle and `A` as a full dense CSC matrix, so the
+//! sparsity pattern never changes and Clarabel's in-place updates (`update_P`,
+//! `update_q`, `update_A`, `update_b`) stay legal from one control step to the next
+//! (presolve and zero-dropping are off for that reason).
+
+use std::time::{Duration, Instant};
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus,
+    SupportedConeT,
+};
+
+/// What a QP solve produced. The solution is only reachable when there is one.
+#[derive(Debug, Clone, PartialEq)]
+pub enum QpOutcome {
+    /// Solved (or solved to reduced accuracy): primal `z`, duals `y ≥ 0` of the rows.
+    Solved {
+        /// Primal solution.
+        z: Vec<f64>,
+        /// Dual multipliers of the rows (≥ 0; > 0 on active rows).
+        y: Vec<f64>,
+        /// `true` for Clarabel's `AlmostSolved`.
+        reduced_accuracy: bool,
+    },
+    /// The rows admit no point (Clarabel's primal infeasibility certificate).
+    Infeasible,
+    /// Clarabel stopped without a solution (iterations, numerical error, …).
+    Failed(String),
+}
+
+/// Statistics of the last solve.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct QpStats {
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Wall time of setup (if rebuilt) plus solve.
+    pub time: Duration,
+}
+
+/// A dense QP of fixed size `n` variables × `m` inequality rows.
+pub struct DenseQp {
+    n: usize,
+    m: usize,
+    /// Upper triangle of P, column-major (`n(n+1)/2` entries).
+    p_upper: Vec<f64>,
+    q: Vec<f64>,
+    /// A column-major (`m·n` entries).
+    a: Vec<f64>,
+    b: Vec<f64>,
+    p_csc: CscMatrix<f64>,
+    a_csc: CscMatrix<f64>,
+    solver: Option<DefaultSolver<f64>>,
+    reuse: bool,
+    p_dirty: bool,
+    stats: QpStats,
+}
+
+impl std::fmt::Debug for DenseQp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DenseQp")
+            .field("n", &self.n)
+            .field("m", &self.m)
+            .field("reuse", &self.reuse)
+            .finish()
+    }
+}
+
+fn settings() -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .max_iter(100)
+        .build()
+        .unwrap_or_default()
+}
+
+fn dense_csc(rows: usize, cols: usize, upper_only: bool) -> CscMatrix<f64> {
+    let mut colptr = Vec::with_capacity(cols + 1);
+    let mut rowval = Vec::new();
+    colptr.push(0);
+    for j in 0..cols {
+        let last = if upper_only { (j + 1).min(rows) } else { rows };
+        for i in 0..last {
+            rowval.push(i);
+        }
+        colptr.push(rowval.len());
+    }
+    let nnz = rowval.len();
+    CscMatrix::new(rows, cols, colptr, rowval, vec![0.0; nnz])
+}
+
+impl DenseQp {
+    /// A QP with `n` variables and `m` rows, all data zero. With `reuse`, the
+    /// Clarabel solver is built on the first solve and updated in place afterwards.
+    pub fn new(n: usize, m: usize, reuse: bool) -> Self {
+        Self {
+            n,
+            m,
+            p_upper: vec![0.0; n * (n + 1) / 2],
+            q: vec![0.0; n],
+            a: vec![0.0; m * n],
+            b: vec![0.0; m],
+            p_csc: dense_csc(n, n, true),
+            a_csc: dense_csc(m, n, false),
+            solver: None,
+            reuse,
+            p_dirty: true,
+            stats: QpStats::default(),
+        }
+    }
+
+    /// Number of variables.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Number of rows.
+    pub fn m(&self) -> usize {
+        self.m
+    }
+
+    /// Sets `P[i][j]` (and its mirror); only the upper triangle is stored.
+    pub fn set_p(&mut self, i: usize, j: usize, v: f64) {
+        let (r, c) = if i <= j { (i, j) } else { (j, i) };
+        let k = c * (c + 1) / 2 + r;
+        if self.p_upper[k] != v {
+            self.p_upper[k] = v;
+            self.p_dirty = true;
+        }
+    }
+
+    /// Sets the linear cost.
+    pub fn q_mut(&mut self) -> &mut [f64] {
+        &mut self.q
+    }
+
+    /// Sets `A[row][col]`.
+    pub fn set_a(&mut self, row: usize, col: usize, v: f64) {
+        self.a[col * self.m + row] = v;
+    }
+
+    /// Clears row `row` of `A`.
+    pub fn clear_row(&mut self, row: usize) {
+        for col in 0..self.n {
+            self.a[col * self.m + row] = 0.0;
+        }
+    }
+
+    /// Sets `b[row]`.
+    pub fn set_b(&mut self, row: usize, v: f64) {
+        self.b[row] = v;
+    }
+
+    /// Row `row` of `A` times `z`.
+    pub fn row_dot(&self, row: usize, z: &[f64]) -> f64 {
+        (0..self.n).map(|c| self.a[c * self.m + row] * z[c]).sum()
+    }
+
+    /// `b[row]`.
+    pub fn b(&self, row: usize) -> f64 {
+        self.b[row]
+    }
+
+    /// Statistics of the last solve.
+    pub fn stats(&self) -> QpStats {
+        self.stats
+    }
+
+    /// Solves the current data.
+    pub fn solve(&mut self) -> QpOutcome {
+        let t0 = Instant::now();
+        self.p_csc.nzval.copy_from_slice(&self.p_upper);
+        self.a_csc.nzval.copy_from_slice(&self.a);
+        let updated = match (&mut self.solver, self.reuse) {
+            (Some(s), true) => {
+                let ok_p = if self.p_dirty {
+                    s.update_P(&self.p_csc).is_ok()
+                } else {
+                    true
+                };
+                ok_p && s.update_q(&self.q).is_ok()
+                    && s.update_A(&self.a_csc).is_ok()
+                    && s.update_b(&self.b).is_ok()
+            }
+            _ => false,
+        };
+        if !updated {
+            let cones = [SupportedConeT::NonnegativeConeT(self.m)];
+            match DefaultSolver::new(&self.p_csc, &self.q, &self.a_csc, &self.b, &cones, settings())
+            {
+                Ok(s) => self.solver = Some(s),
+                Err(e) => {
+                    self.solver = None;
+                    self.stats = QpStats {
+                        iterations: 0,
+                        time: t0.elapsed(),
+                    };
+                    return QpOutcome::Failed(format!("setup: {e}"));
+                }
+            }
+        }
+        self.p_dirty = false;
+        let Some(solver) = self.solver.as_mut() else {
+            return QpOutcome::Failed("no solver".into());
+        };
+        solver.solve();
+        let sol = &solver.solution;
+        self.stats = QpStats {
+            iterations: sol.iterations,
+            time: t0.elapsed(),
+        };
+        let out = match sol.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved {
+                z: sol.x.clone(),
+                y: sol.z.clone(),
+                reduced_accuracy: sol.status == SolverStatus::AlmostSolved,
+            },
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                QpOutcome::Infeasible
+            }
+            other => QpOutcome::Failed(format!("{other:?}")),
+        };
+        if !self.reuse {
+            self.solver = None;
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// min ½‖z − (2, 1)‖² s.t. z₀ + z₁ ≤ 1, z ≥ 0  →  z = (1, 0), y = (1, 0, 1)
+    fn fixture(qp: &mut DenseQp) {
+        qp.set_p(0, 0, 1.0);
+        qp.set_p(1, 1, 1.0);
+        qp.q_mut().copy_from_slice(&[-2.0, -1.0]);
+        qp.set_a(0, 0, 1.0);
+        qp.set_a(0, 1, 1.0);
+        qp.set_b(0, 1.0);
+        qp.set_a(1, 0, -1.0);
+        qp.set_a(2, 1, -1.0);
+    }
+
+    #[test]
+    fn solves_small_qp_with_and_without_reuse() {
+        for reuse in [false, true] {
+            let mut qp = DenseQp::new(2, 3, reuse);
+            fixture(&mut qp);
+            for _ in 0..3 {
+                match qp.solve() {
+                    QpOutcome::Solved { z, y, .. } => {
+                        assert!((z[0] - 1.0).abs() < 1e-6 && z[1].abs() < 1e-6, "{z:?}");
+                        assert!((y[0] - 1.0).abs() < 1e-5, "{y:?}");
+                    }
+                    other => panic!("{other:?}"),
+                }
+            }
+            // Change the data in place: now z₀ + z₁ ≤ 3 is inactive → z = (2, 1).
+            qp.set_b(0, 3.0);
+            match qp.solve() {
+                QpOutcome::Solved { z, .. } => {
+                    assert!((z[0] - 2.0).abs() < 1e-6 && (z[1] - 1.0).abs() < 1e-6, "{z:?}")
+                }
+                other => panic!("{other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn reports_infeasibility() {
+        let mut qp = DenseQp::new(1, 2, true);
+        qp.set_p(0, 0, 1.0);
+        qp.set_a(0, 0, 1.0);
+        qp.set_b(0, -1.0); // z ≤ −1
+        qp.set_a(1, 0, -1.0);
+        qp.set_b(1, -1.0); // z ≥ 1
+        assert_eq!(qp.solve(), QpOutcome::Infeasible);
+    }
+}

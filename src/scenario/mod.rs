@@ -1,0 +1,544 @@
+//! Scenarios as TOML: what runs, in which world, with which filter.
+//!
+//! The two built-ins reproduce the paper (`dubins`: Sec. IV.A, `quadcopter`:
+//! Sec. IV.B) and are embedded in the binary. A user file is read with
+//! [`Scenario::from_toml_str`]; `--set key=value` overrides any dotted key
+//! ([`apply_override`]) before validation. Unknown keys are errors.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::barrier::BarrierSpec;
+use crate::control::{CircularReference, TrackerGains};
+use crate::filter::{CbfMeasurement, FilterKind, Gains, Sampling};
+use crate::noise::Noise;
+use crate::risk::{self, Measure};
+
+/// The built-in scenarios: `(name, TOML text)`.
+pub const BUILTINS: &[(&str, &str)] = &[
+    ("dubins", include_str!("../../scenarios/dubins.toml")),
+    ("quadcopter", include_str!("../../scenarios/quadcopter.toml")),
+];
+
+/// The built-in MJCF models: `(name, XML text)` for `model = "builtin:<name>"`.
+pub const BUILTIN_MODELS: &[(&str, &str)] = &[
+    ("unicycle", include_str!("../../models/unicycle.xml")),
+    ("planar_quadcopter", include_str!("../../models/planar_quadcopter.xml")),
+];
+
+/// Errors reading a scenario.
+#[derive(Debug, Error)]
+pub enum ScenarioError {
+    /// Not a built-in and not a file.
+    #[error("unknown scenario `{0}` (built-ins: dubins, quadcopter; or give --config FILE)")]
+    Unknown(String),
+    /// The TOML does not parse or does not match the schema (message carries the line).
+    #[error("{source_name}: {message}")]
+    Toml {
+        /// File or built-in name.
+        source_name: String,
+        /// The parser's message, with line and column.
+        message: String,
+    },
+    /// An override is not `key=value` or names no key.
+    #[error("bad --set `{0}`: {1}")]
+    Override(String, String),
+    /// A value outside its range.
+    #[error("scenario `{scenario}`: `{key}` = {value}: {reason}")]
+    Invalid {
+        /// Scenario name.
+        scenario: String,
+        /// Dotted key.
+        key: String,
+        /// Value.
+        value: String,
+        /// Why.
+        reason: String,
+    },
+    /// A file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// Path.
+        path: String,
+        /// Cause.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Which robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Robot {
+    /// Dubins car / unicycle, state (x, y, θ).
+    Unicycle,
+    /// Planar quadcopter, state (x, y, θ, ẋ, ẏ, θ̇).
+    PlanarQuadcopter,
+}
+
+/// Goal of a go-to-goal scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalSpec {
+    /// Goal state `r_f`.
+    pub state: Vec<f64>,
+    /// The episode succeeds when the position is within this distance [m].
+    pub tolerance_m: f64,
+}
+
+/// A wind gust: a force (and torque) on the robot body over a time window.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gust {
+    /// Start [s].
+    pub start_secs: f64,
+    /// Duration [s].
+    pub duration_secs: f64,
+    /// Force in the plane `(f_x, f_y)` [N].
+    pub force: [f64; 2],
+    /// Torque about the plane normal [N m].
+    #[serde(default)]
+    pub torque: f64,
+}
+
+/// Risk measure name as scenario files and the CLI spell it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MeasureName {
+    /// Mean.
+    Mean,
+    /// Sample maximum (the paper's "case 1").
+    Worst,
+    /// Empirical CVaR.
+    Cvar,
+    /// The paper's case-2 LP as written (degenerate).
+    PaperCase2,
+    /// Penalised Wasserstein form, fixed λ.
+    WassersteinPenalty,
+    /// Exact Wasserstein-ball worst-case CVaR.
+    WassersteinBall,
+}
+
+impl MeasureName {
+    /// Parses the CLI spelling.
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "mean" => Self::Mean,
+            "worst" => Self::Worst,
+            "cvar" => Self::Cvar,
+            "paper-case2" => Self::PaperCase2,
+            "wasserstein-penalty" => Self::WassersteinPenalty,
+            "wasserstein-ball" => Self::WassersteinBall,
+            _ => return None,
+        })
+    }
+
+    /// The spelling.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Mean => "mean",
+            Self::Worst => "worst",
+            Self::Cvar => "cvar",
+            Self::PaperCase2 => "paper-case2",
+            Self::WassersteinPenalty => "wasserstein-penalty",
+            Self::WassersteinBall => "wasserstein-ball",
+        }
+    }
+
+    /// Builds the measure; `support` is required by the penalty and case-2 forms.
+    pub fn build(
+        &self,
+        alpha: f64,
+        lambda: f64,
+        epsilon: f64,
+        support: Option<[f64; 2]>,
+    ) -> Result<Measure, String> {
+        let sup = support.map(|[lo, hi]| risk::Support { lo, hi });
+        let need = |s: Option<risk::Support>| {
+            s.ok_or_else(|| format!("measure {} needs a support [lo, hi]", self.as_str()))
+        };
+        Ok(match self {
+            Self::Mean => Measure::Mean,
+            Self::Worst => Measure::Worst,
+            Self::Cvar => Measure::Cvar { alpha },
+            Self::PaperCase2 => Measure::PaperCase2 {
+                alpha,
+                lambda,
+                support: need(sup)?,
+            },
+            Self::WassersteinPenalty => Measure::WassersteinPenalty {
+                alpha,
+                lambda,
+                support: need(sup)?,
+            },
+            Self::WassersteinBall => Measure::WassersteinBall {
+                alpha,
+                epsilon,
+                support: sup,
+            },
+        })
+    }
+}
+
+/// Filter settings of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FilterSpec {
+    /// Filter kind (`cbf`, `dr-cbf`, `cvar-cbc`, `ho-dr-cbf`, `ho-dr-cbf-approx`, `none`).
+    pub kind: String,
+    /// What the vanilla CBF sees.
+    #[serde(default)]
+    pub cbf_measurement: CbfMeasurement,
+    /// Risk measure.
+    pub measure: MeasureName,
+    /// CVaR level α.
+    #[serde(default = "default_alpha")]
+    pub alpha: f64,
+    /// Penalty λ of the penalised Wasserstein form.
+    #[serde(default = "default_lambda")]
+    pub lambda: f64,
+    /// Wasserstein radius ε.
+    #[serde(default)]
+    pub epsilon: f64,
+    /// Noise support `[lo, hi]` (optional for the ball).
+    #[serde(default)]
+    pub support: Option<[f64; 2]>,
+    /// Closed form or program.
+    #[serde(default)]
+    pub path: PathName,
+    /// Samples per step.
+    pub n_samples: usize,
+    /// Sampling mode.
+    #[serde(default)]
+    pub sampling: Sampling,
+    /// `(κ₁, κ₂)` per obstacle (one pair broadcasts).
+    pub gains: Vec<[f64; 2]>,
+    /// Penalty of the relaxed QP's slacks.
+    #[serde(default = "default_slack_penalty")]
+    pub slack_penalty: f64,
+    /// Update Clarabel in place.
+    #[serde(default = "default_true")]
+    pub reuse_solver: bool,
+}
+
+/// Risk computation path as spelled in files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PathName {
+    /// Closed form where one exists.
+    #[default]
+    ClosedForm,
+    /// The Clarabel program.
+    Program,
+}
+
+impl From<PathName> for risk::Path {
+    fn from(p: PathName) -> Self {
+        match p {
+            PathName::ClosedForm => risk::Path::ClosedForm,
+            PathName::Program => risk::Path::Program,
+        }
+    }
+}
+
+fn default_alpha() -> f64 {
+    0.95
+}
+fn default_lambda() -> f64 {
+    1.0
+}
+fn default_slack_penalty() -> f64 {
+    1e4
+}
+fn default_true() -> bool {
+    true
+}
+
+/// QP settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QpSpec {
+    /// `clf` (the paper's) or `min-norm` (around the nominal tracker).
+    pub objective: String,
+    /// Diagonal of Q (CLF).
+    #[serde(default)]
+    pub q_u: Vec<f64>,
+    /// Weight of δ² (CLF).
+    #[serde(default = "default_q_delta")]
+    pub q_delta: f64,
+    /// CLF rate γ.
+    #[serde(default = "default_rate")]
+    pub clf_rate: f64,
+}
+
+fn default_q_delta() -> f64 {
+    10.0
+}
+fn default_rate() -> f64 {
+    1.0
+}
+
+/// A scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name.
+    pub name: String,
+    /// Robot.
+    pub robot: Robot,
+    /// MJCF path, or `builtin:<name>`.
+    pub model: String,
+    /// Initial controller state.
+    pub initial_state: Vec<f64>,
+    /// Episode length [s].
+    pub duration_secs: f64,
+    /// Control period [s].
+    pub control_dt_secs: f64,
+    /// Seed of everything random in the episode.
+    pub seed: u64,
+    /// Goal (go-to-goal scenarios).
+    #[serde(default)]
+    pub goal: Option<GoalSpec>,
+    /// Reference (tracking scenarios).
+    #[serde(default)]
+    pub reference: Option<CircularReference>,
+    /// Tracker gains (quadcopter).
+    #[serde(default)]
+    pub tracker: Option<TrackerGains>,
+    /// Obstacles.
+    pub obstacles: Vec<BarrierSpec>,
+    /// What the controller samples.
+    pub controller_noise: Noise,
+    /// What the world does.
+    pub true_noise: Noise,
+    /// Filter.
+    pub filter: FilterSpec,
+    /// QP.
+    pub qp: QpSpec,
+    /// Wind gusts.
+    #[serde(default)]
+    pub gusts: Vec<Gust>,
+}
+
+/// Sets `key` (dotted, e.g. `filter.alpha`) in a TOML table to `value`, parsed as a
+/// TOML value when it parses (numbers, booleans, arrays), else as a string.
+pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), ScenarioError> {
+    let bad = |why: &str| ScenarioError::Override(assignment.to_owned(), why.to_owned());
+    let (key, raw) = assignment
+        .split_once('=')
+        .ok_or_else(|| bad("expected key=value"))?;
+    let key = key.trim();
+    let raw = raw.trim();
+    let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_owned())),
+        Err(_) => toml::Value::String(raw.to_owned()),
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(bad("empty key"));
+    }
+    let mut cur = table;
+    for (i, p) in parts.iter().enumerate() {
+        if i + 1 == parts.len() {
+            cur.insert((*p).to_owned(), value);
+            return Ok(());
+        }
+        let entry = cur
+            .entry((*p).to_owned())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cur = match entry {
+            toml::Value::Table(t) => t,
+            _ => return Err(bad(&format!("`{p}` is not a table"))),
+        };
+    }
+    Err(bad("empty key"))
+}
+
+impl Scenario {
+    /// A built-in by name.
+    pub fn builtin(name: &str, overrides: &[String]) -> Result<Self, ScenarioError> {
+        let text = BUILTINS
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, t)| *t)
+            .ok_or_else(|| ScenarioError::Unknown(name.to_owned()))?;
+        Self::from_toml_str(text, name, overrides)
+    }
+
+    /// Reads a scenario file.
+    pub fn from_file(path: &std::path::Path, overrides: &[String]) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string(), overrides)
+    }
+
+    /// Parses TOML text, applies overrides, validates.
+    pub fn from_toml_str(text: &str, source_name: &str, overrides: &[String]) -> Result<Self, ScenarioError> {
+        let toml_err = |e: toml::de::Error| ScenarioError::Toml {
+            source_name: source_name.to_owned(),
+            message: e.to_string().trim().replace('\n', " "),
+        };
+        let mut table: toml::Table = toml::from_str(text).map_err(toml_err)?;
+        for o in overrides {
+            apply_override(&mut table, o)?;
+        }
+        let s: Scenario = toml::Value::Table(table).try_into().map_err(toml_err)?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    fn invalid(&self, key: &str, value: impl std::fmt::Debug, reason: &str) -> ScenarioError {
+        ScenarioError::Invalid {
+            scenario: self.name.clone(),
+            key: key.to_owned(),
+            value: format!("{value:?}"),
+            reason: reason.to_owned(),
+        }
+    }
+
+    /// Checks ranges and consistency.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let n = match self.robot {
+            Robot::Unicycle => 3,
+            Robot::PlanarQuadcopter => 6,
+        };
+        if self.initial_state.len() != n || self.initial_state.iter().any(|v| !v.is_finite()) {
+            return Err(self.invalid("initial_state", &self.initial_state, &format!("needs {n} finite entries")));
+        }
+        if !(self.duration_secs.is_finite() && self.duration_secs > 0.0) {
+            return Err(self.invalid("duration_secs", self.duration_secs, "must be > 0"));
+        }
+        if !(self.control_dt_secs.is_finite() && self.control_dt_secs > 0.0 && self.control_dt_secs <= self.duration_secs) {
+            return Err(self.invalid("control_dt_secs", self.control_dt_secs, "must be > 0 and ≤ duration_secs"));
+        }
+        if FilterKind::parse(&self.filter.kind).is_none() {
+            return Err(self.invalid("filter.kind", &self.filter.kind, &format!("unknown filter; one of {}", FilterKind::NAMES)));
+        }
+        let a = self.filter.alpha;
+        if !(a > 0.0 && a < 1.0) {
+            return Err(self.invalid("filter.alpha", a, "must be in (0, 1)"));
+        }
+        if !(self.filter.epsilon.is_finite() && self.filter.epsilon >= 0.0) {
+            return Err(self.invalid("filter.epsilon", self.filter.epsilon, "must be ≥ 0"));
+        }
+        if !(self.filter.lambda.is_finite() && self.filter.lambda >= 0.0) {
+            return Err(self.invalid("filter.lambda", self.filter.lambda, "must be ≥ 0"));
+        }
+        if let Some([lo, hi]) = self.filter.support {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(self.invalid("filter.support", [lo, hi], "needs lo ≤ hi, finite"));
+            }
+        }
+        if self.filter.n_samples == 0 {
+            return Err(self.invalid("filter.n_samples", 0, "must be ≥ 1"));
+        }
+        if self.filter.gains.is_empty() {
+            return Err(self.invalid("filter.gains", &self.filter.gains, "needs at least one [κ₁, κ₂]"));
+        }
+        self.filter
+            .measure
+            .build(a, self.filter.lambda, self.filter.epsilon, self.filter.support)
+            .map_err(|e| self.invalid("filter.measure", self.filter.measure.as_str(), &e))?;
+        self.controller_noise
+            .validate()
+            .map_err(|e| self.invalid("controller_noise", &self.controller_noise, &e.to_string()))?;
+        self.true_noise
+            .validate()
+            .map_err(|e| self.invalid("true_noise", &self.true_noise, &e.to_string()))?;
+        for o in &self.obstacles {
+            o.build().map_err(|e| self.invalid("obstacles", o.name(), &e.to_string()))?;
+        }
+        match self.qp.objective.as_str() {
+            "clf" => {
+                let goal = self
+                    .goal
+                    .as_ref()
+                    .ok_or_else(|| self.invalid("goal", "missing", "the clf objective needs a goal"))?;
+                if goal.state.len() != n {
+                    return Err(self.invalid("goal.state", &goal.state, &format!("needs {n} entries")));
+                }
+            }
+            "min-norm" => {
+                if self.robot == Robot::PlanarQuadcopter && self.reference.is_none() {
+                    return Err(self.invalid("reference", "missing", "the quadcopter tracker needs a reference"));
+                }
+                if self.robot == Robot::Unicycle && self.goal.is_none() {
+                    return Err(self.invalid("goal", "missing", "the unicycle needs a goal"));
+                }
+            }
+            other => return Err(self.invalid("qp.objective", other, "one of clf, min-norm")),
+        }
+        for g in &self.gusts {
+            if !(g.start_secs.is_finite() && g.duration_secs.is_finite() && g.duration_secs >= 0.0)
+                || g.force.iter().any(|f| !f.is_finite())
+            {
+                return Err(self.invalid("gusts", g, "needs finite start, duration ≥ 0, finite force"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The risk measure of the filter.
+    pub fn measure(&self) -> Measure {
+        self.filter
+            .measure
+            .build(self.filter.alpha, self.filter.lambda, self.filter.epsilon, self.filter.support)
+            .unwrap_or(Measure::Worst)
+    }
+
+    /// Gains as the filter wants them.
+    pub fn gains(&self) -> Vec<Gains> {
+        self.filter.gains.iter().map(|[k1, k2]| Gains { k1: *k1, k2: *k2 }).collect()
+    }
+
+    /// Number of control steps.
+    pub fn n_steps(&self) -> usize {
+        (self.duration_secs / self.control_dt_secs).round() as usize
+    }
+
+    /// W1 distance of the true noise to the controller's nominal noise.
+    pub fn shift_w1(&self) -> f64 {
+        self.controller_noise.w1_distance(&self.true_noise)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtins_parse_and_validate() {
+        for (name, _) in BUILTINS {
+            let s = Scenario::builtin(name, &[]).unwrap();
+            assert_eq!(&s.name, name);
+        }
+    }
+
+    #[test]
+    fn overrides_apply_and_unknown_keys_fail() {
+        let s = Scenario::builtin("dubins", &["filter.alpha=0.9".into(), "filter.kind=cbf".into()]).unwrap();
+        assert_eq!(s.filter.alpha, 0.9);
+        assert_eq!(s.filter.kind, "cbf");
+        let e = Scenario::builtin("dubins", &["filter.alpah=0.9".into()]).unwrap_err();
+        assert!(e.to_string().contains("alpah"), "{e}");
+        let e = Scenario::builtin("dubins", &["filter.alpha=1.5".into()]).unwrap_err();
+        assert!(e.to_string().contains("filter.alpha"), "{e}");
+        let e = Scenario::builtin("dubins", &["nonsense".into()]).unwrap_err();
+        assert!(matches!(e, ScenarioError::Override(..)), "{e}");
+    }
+
+    #[test]
+    fn bad_toml_reports_the_line() {
+        let e = Scenario::from_toml_str("name = \"x\"\nrobot = = 3\n", "bad.toml", &[]).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("bad.toml") && msg.contains("line 2"), "{msg}");
+    }
+
+    #[test]
+    fn unknown_scenario_is_named() {
+        let e = Scenario::builtin("dubbins", &[]).unwrap_err();
+        assert!(e.to_string().contains("dubbins"));
+    }
+}
