@@ -1,1 +1,166 @@
-//! dynamics (under construction)
+//! Control-affine robot models `ẋ = f(x) + g(x) u` — the controller's view of the plant.
+//!
+//! Pure Rust over [`nalgebra`] dynamic vectors; never touches MuJoCo. The two models of
+//! the paper (Sec. IV) are
+//! - [`Unicycle`] (Dubins car, eq. *dubinskinematics*): state `(x, y, θ)`, input the
+//!   body-frame velocities `(v_x, v_y, ω)`, `f = 0`, `g = R(θ)`;
+//! - [`PlanarQuadcopter`] (eq. *Quadkinematics*): state `(x, y, θ, ẋ, ẏ, θ̇)`, input the
+//!   rotor thrusts `(T_r, T_l)`.
+//!
+//! [`RobotModel`] wraps either one behind the same [`ControlAffine`] interface, and
+//! [`rk4_step`] integrates any of them with the input held constant (zero-order hold).
+//!
+//! Vectors are `DVector<f64>` / `DMatrix<f64>` so barriers and filters can be written once
+//! for any state dimension; the dimensions are tiny (3 or 6), so each call costs a few
+//! small heap allocations, negligible next to the risk program and QP of a control step.
+
+mod quadcopter;
+mod unicycle;
+
+pub use quadcopter::{PlanarQuadcopter, QuadcopterParams};
+pub use unicycle::{Unicycle, UnicycleParams};
+
+use nalgebra::{DMatrix, DVector};
+use thiserror::Error;
+
+/// Errors of the dynamics module.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum DynamicsError {
+    /// A model parameter outside its valid range, named with its value.
+    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    InvalidParameter {
+        /// Parameter name (field name of the parameter struct).
+        name: &'static str,
+        /// The offending value.
+        value: f64,
+        /// What the valid range is.
+        reason: &'static str,
+    },
+}
+
+impl From<DynamicsError> for crate::Error {
+    fn from(e: DynamicsError) -> Self {
+        match e {
+            DynamicsError::InvalidParameter {
+                name,
+                value,
+                reason,
+            } => crate::Error::InvalidParameter {
+                name,
+                value: value.to_string(),
+                reason,
+            },
+        }
+    }
+}
+
+/// Checks that `value` is finite and strictly positive.
+pub(crate) fn require_positive(name: &'static str, value: f64) -> Result<(), DynamicsError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(DynamicsError::InvalidParameter {
+            name,
+            value,
+            reason: "must be finite and > 0",
+        })
+    }
+}
+
+/// A control-affine system `ẋ = f(x) + g(x) u` with box input bounds.
+///
+/// Conventions, shared by every implementation:
+/// - `x` has length [`state_dim`](Self::state_dim) `= n`, `u` has length
+///   [`input_dim`](Self::input_dim) `= m`; callers pass correctly sized vectors
+///   (implementations may panic on a size mismatch, as nalgebra does).
+/// - [`jac_f`](Self::jac_f) is the `n × n` matrix `∂f/∂x`.
+/// - [`jac_g`](Self::jac_g) returns `m` matrices, one **per input column**:
+///   entry `j` is the `n × n` Jacobian `∂g_j/∂x` of column `g_j` of `g`, so that
+///   `∂(g(x) u)/∂x = Σ_j u_j ∂g_j/∂x`.
+pub trait ControlAffine {
+    /// State dimension `n`.
+    fn state_dim(&self) -> usize;
+    /// Input dimension `m`.
+    fn input_dim(&self) -> usize;
+    /// Drift `f(x)` (length `n`).
+    fn f(&self, x: &DVector<f64>) -> DVector<f64>;
+    /// Input matrix `g(x)` (`n × m`).
+    fn g(&self, x: &DVector<f64>) -> DMatrix<f64>;
+    /// `∂f/∂x` (`n × n`).
+    fn jac_f(&self, x: &DVector<f64>) -> DMatrix<f64>;
+    /// `∂g_j/∂x` for each input column `j` (`m` matrices of `n × n`).
+    fn jac_g(&self, x: &DVector<f64>) -> Vec<DMatrix<f64>>;
+    /// Box bounds `(u_lo, u_hi)` of the input, elementwise `u_lo ≤ u ≤ u_hi`.
+    fn input_bounds(&self) -> (DVector<f64>, DVector<f64>);
+    /// Planar position `r = (x, y)` used by the barriers (`h = ρ² − ‖r − r_obs‖²`).
+    fn position(&self, x: &DVector<f64>) -> [f64; 2];
+
+    /// The vector field `ẋ = f(x) + g(x) u`.
+    fn xdot(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
+        let mut dx = self.f(x);
+        dx.gemv(1.0, &self.g(x), u, 1.0);
+        dx
+    }
+}
+
+/// One classical Runge–Kutta (RK4) step of `ẋ = f(x) + g(x) u` over `dt` seconds with
+/// `u` held constant:
+/// `k1 = F(x)`, `k2 = F(x + dt/2 k1)`, `k3 = F(x + dt/2 k2)`, `k4 = F(x + dt k3)`,
+/// `x⁺ = x + dt/6 (k1 + 2 k2 + 2 k3 + k4)`.
+pub fn rk4_step<M: ControlAffine + ?Sized>(
+    model: &M,
+    x: &DVector<f64>,
+    u: &DVector<f64>,
+    dt: f64,
+) -> DVector<f64> {
+    let k1 = model.xdot(x, u);
+    let k2 = model.xdot(&(x + &k1 * (0.5 * dt)), u);
+    let k3 = model.xdot(&(x + &k2 * (0.5 * dt)), u);
+    let k4 = model.xdot(&(x + &k3 * dt), u);
+    x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0)
+}
+
+/// Either robot of the paper, behind one [`ControlAffine`] interface (delegates).
+#[derive(Debug, Clone, PartialEq)]
+pub enum RobotModel {
+    /// The Dubins car / unicycle.
+    Unicycle(Unicycle),
+    /// The planar quadcopter.
+    PlanarQuadcopter(PlanarQuadcopter),
+}
+
+macro_rules! delegate {
+    ($self:ident, $m:ident => $e:expr) => {
+        match $self {
+            RobotModel::Unicycle($m) => $e,
+            RobotModel::PlanarQuadcopter($m) => $e,
+        }
+    };
+}
+
+impl ControlAffine for RobotModel {
+    fn state_dim(&self) -> usize {
+        delegate!(self, m => m.state_dim())
+    }
+    fn input_dim(&self) -> usize {
+        delegate!(self, m => m.input_dim())
+    }
+    fn f(&self, x: &DVector<f64>) -> DVector<f64> {
+        delegate!(self, m => m.f(x))
+    }
+    fn g(&self, x: &DVector<f64>) -> DMatrix<f64> {
+        delegate!(self, m => m.g(x))
+    }
+    fn jac_f(&self, x: &DVector<f64>) -> DMatrix<f64> {
+        delegate!(self, m => m.jac_f(x))
+    }
+    fn jac_g(&self, x: &DVector<f64>) -> Vec<DMatrix<f64>> {
+        delegate!(self, m => m.jac_g(x))
+    }
+    fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
+        delegate!(self, m => m.input_bounds())
+    }
+    fn position(&self, x: &DVector<f64>) -> [f64; 2] {
+        delegate!(self, m => m.position(x))
+    }
+}

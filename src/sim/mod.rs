@@ -1,1 +1,35 @@
-//! sim (under construction)
+//! MuJoCo physics plant (feature `mujoco`): the robots of the paper as MJCF models.
+//!
+//! - [`SharedModel`] loads and validates one MJCF model (an `Arc<MjModel>` plus the
+//!   indices of the robot's joints, actuators, sites and obstacle geoms) and reads the
+//!   analytic-model parameters from it ([`SharedModel::unicycle_params`],
+//!   [`SharedModel::quadcopter_params`]). It is cheap to clone and `Send + Sync`: spawn one
+//!   [`Plant`] per rollout / worker thread with [`SharedModel::spawn`].
+//! - [`Plant`] owns one `MjData`: reset to a controller state, read the controller's state
+//!   vector, write clamped controls, step with substeps, report obstacle contacts, apply
+//!   wind-gust wrenches, expose the scene's geoms for recorders.
+//! - [`inject_obstacles`] rewrites the obstacle block of a model file (the region between
+//!   [`OBSTACLES_BEGIN`] and [`OBSTACLES_END`]) so scenarios can place their own obstacles.
+//!
+//! Robot conventions (see `models/*.xml`):
+//!
+//! | kind | joints (qpos) | actuators (ctrl) | controller state |
+//! |---|---|---|---|
+//! | [`RobotKind::Unicycle`] | slide `x`, slide `y`, hinge `theta` (z) | `vx`, `vy`, `omega` (velocity servos, site `base`) | `(x, y, θ)` |
+//! | [`RobotKind::PlanarQuadcopter`] | slide `x`, slide `y` (world z), hinge `theta` (world y) | `thrust_r`, `thrust_l` (motors, sites `rotor_r`, `rotor_l`) | `(x, y, θ, ẋ, ẏ, θ̇)` |
+//!
+//! The "plane" of the paper is MuJoCo's x–y plane for the unicycle and x–z plane for the
+//! quadcopter; obstacle centres and planar forces are given in paper coordinates.
+
+mod error;
+mod model;
+mod obstacles;
+mod plant;
+
+pub use error::SimError;
+pub use model::{GeomInfo, GeomShape, Obstacle, RobotKind, ServoLag, SharedModel};
+pub use obstacles::{inject_obstacles, ObstacleSpec, OBSTACLES_BEGIN, OBSTACLES_END};
+pub use plant::{ControlReport, GeomView, ObstacleContact, Plant, StepReport};
+
+/// Re-export of the MuJoCo model type the plant is built on.
+pub use mujoco_rs::prelude::MjModel;

@@ -1,0 +1,406 @@
+//! One rollout's MuJoCo data: reset, state, controls, stepping, contacts, disturbances.
+
+use std::sync::Arc;
+
+use mujoco_rs::prelude::{MjData, MjModel, MjtWarning};
+use nalgebra::DVector;
+
+use super::model::{GeomInfo, RobotKind, SharedModel};
+use super::SimError;
+
+/// What [`Plant::set_control`] applied.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControlReport {
+    /// The controls written to `ctrl`, after clamping to `ctrlrange`.
+    pub applied: Vec<f64>,
+    /// Per input: was the request outside `ctrlrange`?
+    pub clamped: Vec<bool>,
+    /// Any input clamped.
+    pub saturated: bool,
+}
+
+/// A contact between the robot and an obstacle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObstacleContact {
+    /// Obstacle index into [`SharedModel::obstacles`].
+    pub obstacle: usize,
+    /// Obstacle geom name.
+    pub obstacle_name: String,
+    /// Robot geom id in contact.
+    pub robot_geom: usize,
+    /// Penetration depth `max(0, −dist)` (m); for a step report, the deepest over the steps.
+    pub penetration_m: f64,
+    /// World position of the (deepest) contact point.
+    pub position: [f64; 3],
+    /// Simulation time at which it was (deepest) detected (s).
+    pub time_secs: f64,
+}
+
+/// What happened during [`Plant::step`].
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StepReport {
+    /// Simulation time after the steps (s).
+    pub time_secs: f64,
+    /// Robot–obstacle contacts seen in any substep, one per obstacle (deepest kept).
+    pub contacts: Vec<ObstacleContact>,
+}
+
+impl StepReport {
+    /// Whether the robot touched any obstacle.
+    pub fn collided(&self) -> bool {
+        !self.contacts.is_empty()
+    }
+}
+
+/// A geom's static description and current world pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GeomView<'a> {
+    /// Static description (name, shape, size, colour).
+    pub info: &'a GeomInfo,
+    /// World position of the geom frame (m).
+    pub pos: [f64; 3],
+    /// World orientation, row-major 3×3 (MuJoCo's `geom_xmat`).
+    pub mat: [f64; 9],
+}
+
+const DIVERGENCE_WARNINGS: [(MjtWarning, &str); 3] = [
+    (MjtWarning::mjWARN_BADQPOS, "bad qpos"),
+    (MjtWarning::mjWARN_BADQVEL, "bad qvel"),
+    (MjtWarning::mjWARN_BADQACC, "bad qacc"),
+];
+
+/// One MuJoCo rollout of a [`SharedModel`] (owns one `MjData`; `Send`).
+#[derive(Debug)]
+pub struct Plant {
+    shared: SharedModel,
+    data: MjData<Arc<MjModel>>,
+    warning_counts: [i32; 3],
+}
+
+impl Plant {
+    /// Loads `path` (see [`SharedModel::from_path`]) and spawns one plant.
+    ///
+    /// # Errors
+    /// As [`SharedModel::from_path`] and [`SharedModel::spawn`].
+    pub fn from_path(path: impl AsRef<std::path::Path>) -> Result<Self, SimError> {
+        SharedModel::from_path(path)?.spawn()
+    }
+
+    pub(crate) fn new(shared: SharedModel) -> Result<Self, SimError> {
+        let mut data =
+            MjData::try_new(Arc::clone(shared.model())).map_err(|_| SimError::Allocation {
+                source_name: shared.source_name().to_string(),
+            })?;
+        data.forward();
+        let mut plant = Self {
+            shared,
+            data,
+            warning_counts: [0; 3],
+        };
+        plant.warning_counts = plant.read_warning_counts();
+        Ok(plant)
+    }
+
+    /// The shared model.
+    pub fn shared(&self) -> &SharedModel {
+        &self.shared
+    }
+
+    /// Robot kind.
+    pub fn kind(&self) -> RobotKind {
+        self.shared.kind()
+    }
+
+    /// Escape hatch: the MuJoCo data.
+    pub fn data(&self) -> &MjData<Arc<MjModel>> {
+        &self.data
+    }
+
+    /// Simulation time (s).
+    pub fn time_secs(&self) -> f64 {
+        self.data.time()
+    }
+
+    /// Resets MuJoCo's data (time 0, zero controls and external forces) and sets the
+    /// robot to the controller state `state`: `(x, y, θ)` for the unicycle (at rest),
+    /// `(x, y, θ, ẋ, ẏ, θ̇)` for the quadcopter.
+    ///
+    /// # Errors
+    /// [`SimError::Length`] or [`SimError::NonFinite`] for a bad `state`.
+    pub fn reset(&mut self, state: &[f64]) -> Result<(), SimError> {
+        let kind = self.kind();
+        if state.len() != kind.state_dim() {
+            return Err(SimError::Length {
+                what: "state",
+                expected: kind.state_dim(),
+                got: state.len(),
+            });
+        }
+        if let Some(index) = state.iter().position(|v| !v.is_finite()) {
+            return Err(SimError::NonFinite {
+                what: "state",
+                index,
+                time_secs: self.data.time(),
+            });
+        }
+        self.data.reset();
+        let layout = self.shared.layout();
+        for i in 0..3 {
+            self.data.qpos_mut()[layout.qpos_adr[i]] = state[i];
+            self.data.qvel_mut()[layout.dof_adr[i]] =
+                if state.len() == 6 { state[3 + i] } else { 0.0 };
+        }
+        self.data.forward();
+        self.warning_counts = self.read_warning_counts();
+        Ok(())
+    }
+
+    /// The controller's state read from `qpos` / `qvel` (see [`Plant::reset`]).
+    pub fn state(&self) -> DVector<f64> {
+        let mut x = DVector::zeros(self.kind().state_dim());
+        self.state_into(x.as_mut_slice());
+        x
+    }
+
+    /// Writes the controller's state into `out` (length [`RobotKind::state_dim`]; extra
+    /// entries are left alone, missing ones skipped).
+    pub fn state_into(&self, out: &mut [f64]) {
+        let layout = self.shared.layout();
+        let qpos = self.data.qpos();
+        let qvel = self.data.qvel();
+        for (i, o) in out.iter_mut().take(3).enumerate() {
+            *o = qpos[layout.qpos_adr[i]];
+        }
+        if self.kind() == RobotKind::PlanarQuadcopter {
+            for (i, o) in out.iter_mut().skip(3).take(3).enumerate() {
+                *o = qvel[layout.dof_adr[i]];
+            }
+        }
+    }
+
+    /// Generalised velocities `(ẋ, ẏ, θ̇)` of the robot's joints (world-frame rates; for
+    /// the quadcopter, `ẏ` is the world-z rate).
+    pub fn joint_velocity(&self) -> [f64; 3] {
+        let layout = self.shared.layout();
+        let qvel = self.data.qvel();
+        [0, 1, 2].map(|i| qvel[layout.dof_adr[i]])
+    }
+
+    /// Writes `u` (input order of [`RobotKind::actuators`]) to `ctrl`, clamped to each
+    /// actuator's `ctrlrange`, and reports what was clamped. Controls persist until the
+    /// next call.
+    ///
+    /// # Errors
+    /// [`SimError::Length`] for a wrong length, [`SimError::NonFinite`] for NaN or ±∞
+    /// (nothing is written then).
+    pub fn set_control(&mut self, u: &[f64]) -> Result<ControlReport, SimError> {
+        let layout = self.shared.layout();
+        let n = layout.actuators.len();
+        if u.len() != n {
+            return Err(SimError::Length {
+                what: "control",
+                expected: n,
+                got: u.len(),
+            });
+        }
+        if let Some(index) = u.iter().position(|v| !v.is_finite()) {
+            return Err(SimError::NonFinite {
+                what: "control",
+                index,
+                time_secs: self.data.time(),
+            });
+        }
+        let mut applied = Vec::with_capacity(n);
+        let mut clamped = Vec::with_capacity(n);
+        for (i, &a) in layout.actuators.iter().enumerate() {
+            let v = u[i].clamp(layout.ctrl_lo[i], layout.ctrl_hi[i]);
+            self.data.ctrl_mut()[a] = v;
+            applied.push(v);
+            clamped.push(v != u[i]);
+        }
+        let saturated = clamped.iter().any(|&c| c);
+        Ok(ControlReport {
+            applied,
+            clamped,
+            saturated,
+        })
+    }
+
+    /// Runs `substeps` MuJoCo steps (each of the model timestep) with the current
+    /// controls and external wrench, collecting robot–obstacle contacts.
+    ///
+    /// Contacts come from each step's collision detection, i.e. the state at the start
+    /// of that step.
+    ///
+    /// # Errors
+    /// [`SimError::NonFinite`] if the simulated state becomes non-finite and
+    /// [`SimError::Unstable`] if MuJoCo flags bad qpos/qvel/qacc (MuJoCo then resets its
+    /// data, so the plant must be [`reset`](Self::reset) before further use).
+    pub fn step(&mut self, substeps: usize) -> Result<StepReport, SimError> {
+        let mut report = StepReport::default();
+        for _ in 0..substeps {
+            self.data.step();
+            self.collect_contacts(&mut report.contacts);
+            self.check_health()?;
+        }
+        report.time_secs = self.data.time();
+        Ok(report)
+    }
+
+    /// [`set_control`](Self::set_control) then [`step`](Self::step).
+    ///
+    /// # Errors
+    /// As the two calls.
+    pub fn advance(
+        &mut self,
+        u: &[f64],
+        substeps: usize,
+    ) -> Result<(ControlReport, StepReport), SimError> {
+        let c = self.set_control(u)?;
+        let s = self.step(substeps)?;
+        Ok((c, s))
+    }
+
+    /// Robot–obstacle contacts of the last collision detection.
+    pub fn contacts(&self) -> Vec<ObstacleContact> {
+        let mut out = Vec::new();
+        self.collect_contacts(&mut out);
+        out
+    }
+
+    fn collect_contacts(&self, out: &mut Vec<ObstacleContact>) {
+        let layout = self.shared.layout();
+        let t = self.data.time();
+        for c in self.data.contact() {
+            let (g1, g2) = (c.geom[0], c.geom[1]);
+            if g1 < 0 || g2 < 0 {
+                continue; // flex contacts
+            }
+            let (g1, g2) = (g1 as usize, g2 as usize);
+            let (obstacle, robot_geom) = match (layout.geom_obstacle[g1], layout.geom_obstacle[g2])
+            {
+                (Some(o), None) if layout.geoms[g2].is_robot => (o, g2),
+                (None, Some(o)) if layout.geoms[g1].is_robot => (o, g1),
+                _ => continue,
+            };
+            let penetration_m = (-c.dist).max(0.0);
+            if let Some(prev) = out.iter_mut().find(|p| p.obstacle == obstacle) {
+                if penetration_m > prev.penetration_m {
+                    prev.penetration_m = penetration_m;
+                    prev.position = c.pos;
+                    prev.robot_geom = robot_geom;
+                    prev.time_secs = t;
+                }
+            } else {
+                out.push(ObstacleContact {
+                    obstacle,
+                    obstacle_name: layout.obstacles[obstacle].name.clone(),
+                    robot_geom,
+                    penetration_m,
+                    position: c.pos,
+                    time_secs: t,
+                });
+            }
+        }
+    }
+
+    fn read_warning_counts(&self) -> [i32; 3] {
+        let w = self.data.warning();
+        DIVERGENCE_WARNINGS.map(|(k, _)| w[k as usize].number)
+    }
+
+    fn check_health(&mut self) -> Result<(), SimError> {
+        let counts = self.read_warning_counts();
+        for (i, (_, label)) in DIVERGENCE_WARNINGS.iter().enumerate() {
+            if counts[i] > self.warning_counts[i] {
+                self.warning_counts = counts;
+                return Err(SimError::Unstable {
+                    warning: label,
+                    time_secs: self.data.time(),
+                });
+            }
+        }
+        let layout = self.shared.layout();
+        for i in 0..3 {
+            let ok = self.data.qpos()[layout.qpos_adr[i]].is_finite()
+                && self.data.qvel()[layout.dof_adr[i]].is_finite();
+            if !ok {
+                return Err(SimError::NonFinite {
+                    what: "simulated state",
+                    index: i,
+                    time_secs: self.data.time(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Sets the external wrench on the robot body (MuJoCo `xfrc_applied`): `force_n` and
+    /// `torque_nm` in world coordinates, applied at the body's centre of mass. It persists
+    /// until changed, cleared or [`reset`](Self::reset).
+    ///
+    /// # Errors
+    /// [`SimError::NonFinite`] for a non-finite component (nothing is written then).
+    pub fn set_external_wrench(
+        &mut self,
+        force_n: [f64; 3],
+        torque_nm: [f64; 3],
+    ) -> Result<(), SimError> {
+        for (what, v) in [("force", force_n), ("torque", torque_nm)] {
+            if let Some(index) = v.iter().position(|c| !c.is_finite()) {
+                return Err(SimError::NonFinite {
+                    what,
+                    index,
+                    time_secs: self.data.time(),
+                });
+            }
+        }
+        let b = self.shared.layout().robot_body;
+        let w = &mut self.data.xfrc_applied_mut()[b];
+        w[..3].copy_from_slice(&force_n);
+        w[3..].copy_from_slice(&torque_nm);
+        Ok(())
+    }
+
+    /// Sets a force `(F_x, F_y)` in the paper's plane on the robot's centre of mass
+    /// (world x–y for the unicycle, world x–z for the quadcopter), no torque.
+    ///
+    /// # Errors
+    /// As [`Plant::set_external_wrench`].
+    pub fn set_planar_force(&mut self, force_n: [f64; 2]) -> Result<(), SimError> {
+        let f = self.kind().plane_to_world(force_n);
+        self.set_external_wrench(f, [0.0; 3])
+    }
+
+    /// Removes the external wrench.
+    pub fn clear_external_wrench(&mut self) {
+        let b = self.shared.layout().robot_body;
+        self.data.xfrc_applied_mut()[b] = [0.0; 6];
+    }
+
+    /// The external wrench `(force, torque)` currently applied (world frame).
+    pub fn external_wrench(&self) -> ([f64; 3], [f64; 3]) {
+        let w = self.data.xfrc_applied()[self.shared.layout().robot_body];
+        ([w[0], w[1], w[2]], [w[3], w[4], w[5]])
+    }
+
+    /// Every geom with its current world pose (for drawing the scene).
+    pub fn geoms(&self) -> Vec<GeomView<'_>> {
+        let pos = self.data.geom_xpos();
+        let mat = self.data.geom_xmat();
+        self.shared
+            .geoms()
+            .iter()
+            .map(|info| GeomView {
+                info,
+                pos: pos[info.id],
+                mat: mat[info.id],
+            })
+            .collect()
+    }
+
+    /// World position of the robot body's frame origin (m).
+    pub fn robot_position_world(&self) -> [f64; 3] {
+        self.data.xpos()[self.shared.layout().robot_body]
+    }
+}
