@@ -3,6 +3,7 @@
 //! stated — and justified — per test. Each test also runs a deliberately wrong analytic
 //! model (one sign flipped) and checks that it breaks the tolerance by a wide margin, so
 //! the comparison can fail.
+#![cfg(feature = "mujoco")]
 
 use drcbf::dynamics::{
     rk4_step, ControlAffine, PlanarQuadcopter, QuadcopterParams, RobotModel, Unicycle,

@@ -1,5 +1,6 @@
 //! The MuJoCo plant: loading and validation errors, parameters read from the MJCF,
 //! clamping, contacts, external forces, obstacle injection, scene geoms, threads.
+#![cfg(feature = "mujoco")]
 
 use drcbf::sim::{
     inject_obstacles, GeomShape, ObstacleSpec, Plant, RobotKind, SharedModel, SimError,

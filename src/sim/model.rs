@@ -758,7 +758,7 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
     let ngeom = model.ngeom() as usize;
     let mut geoms = Vec::with_capacity(ngeom);
     let mut obstacles = Vec::new();
-    let mut geom_obstacle = vec![None; ngeom];
+    let mut geom_obstacle = Vec::with_capacity(ngeom);
     let normal = kind.plane_normal();
     for g in 0..ngeom {
         let name = model
@@ -767,6 +767,7 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
         let shape = GeomShape::from_mj(model.geom_type()[g]);
         let body = model.geom_bodyid()[g] as usize;
         let is_obstacle = name.as_deref().is_some_and(|n| n.starts_with("obstacle"));
+        let mut obstacle_index = None;
         if let (true, Some(n)) = (is_obstacle, name.as_deref()) {
             if body != 0 {
                 return Err(invalid(
@@ -788,7 +789,7 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
                     ))
                 }
             }
-            geom_obstacle[g] = Some(obstacles.len());
+            obstacle_index = Some(obstacles.len());
             obstacles.push(Obstacle {
                 name: n.to_string(),
                 geom_id: g,
@@ -796,6 +797,7 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
                 radius_m: model.geom_size()[g][0],
             });
         }
+        geom_obstacle.push(obstacle_index);
         geoms.push(GeomInfo {
             id: g,
             name,
