@@ -27,8 +27,13 @@
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81"/>
 
+  <!-- Scenario defaults (read by name, e.g. SharedModel::numeric): the paper's circular
+       reference (centre, radius in the x-y plane of the paper) with four obstacles on it,
+       at 45, 135, 225 and 315 degrees; the start state lies on the circle at 0 degrees. -->
   <custom>
-    <text name="robot_kind" data="planar_quadcopter"/>
+    <numeric name="reference_centre" data="0 0"/>
+    <numeric name="reference_radius_m" data="2"/>
+    <numeric name="start" data="2 0 0 0 0 0"/>
   </custom>
 
   <default>
@@ -61,10 +66,10 @@
 
     <frame name="obstacle_plane" euler="1.5707963267948966 0 0">
       <!-- OBSTACLES BEGIN -->
-      <geom name="obstacle_0" class="obstacle" pos="2 0 0" size="0.3"/>
-      <geom name="obstacle_1" class="obstacle" pos="0 2 0" size="0.3"/>
-      <geom name="obstacle_2" class="obstacle" pos="-2 0 0" size="0.3"/>
-      <geom name="obstacle_3" class="obstacle" pos="0 -2 0" size="0.3"/>
+      <geom name="obstacle_0" class="obstacle" pos="1.4142135623730951 1.4142135623730951 0" size="0.3"/>
+      <geom name="obstacle_1" class="obstacle" pos="-1.4142135623730951 1.4142135623730951 0" size="0.3"/>
+      <geom name="obstacle_2" class="obstacle" pos="-1.4142135623730951 -1.4142135623730951 0" size="0.3"/>
+      <geom name="obstacle_3" class="obstacle" pos="1.4142135623730951 -1.4142135623730951 0" size="0.3"/>
       <!-- OBSTACLES END -->
     </frame>
   </worldbody>

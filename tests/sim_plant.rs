@@ -77,7 +77,8 @@ fn shipped_models_load_with_their_parameters() {
 fn quadcopter_obstacles_are_circles_in_the_x_z_plane() {
     let q = quadcopter();
     let centres: Vec<[f64; 2]> = q.obstacles().iter().map(|o| o.centre).collect();
-    let expect = [[2.0, 0.0], [0.0, 2.0], [-2.0, 0.0], [0.0, -2.0]];
+    let r = std::f64::consts::SQRT_2;
+    let expect = [[r, r], [-r, r], [-r, -r], [r, -r]];
     for (c, e) in centres.iter().zip(expect) {
         assert!(
             (c[0] - e[0]).abs() < 1e-9 && (c[1] - e[1]).abs() < 1e-9,
@@ -90,8 +91,8 @@ fn quadcopter_obstacles_are_circles_in_the_x_z_plane() {
         .iter()
         .find(|g| g.info.name.as_deref() == Some("obstacle_1"))
         .expect("obstacle_1");
-    // World position (0, 0, 2); the cylinder axis (third column of xmat) along ±y.
-    assert!((ob.pos[0]).abs() < 1e-9 && ob.pos[1].abs() < 1e-9 && (ob.pos[2] - 2.0).abs() < 1e-9);
+    // World position (−√2, 0, √2); the cylinder axis (third column of xmat) along ±y.
+    assert!((ob.pos[0] + r).abs() < 1e-9 && ob.pos[1].abs() < 1e-9 && (ob.pos[2] - r).abs() < 1e-9);
     assert!(
         (ob.mat[5].abs() - 1.0).abs() < 1e-9,
         "axis column {:?}",
@@ -455,4 +456,62 @@ fn plant_from_path_is_a_shortcut() {
     assert_eq!(p.state().len(), 3);
     let e = p.shared().analytic_model().expect("analytic");
     assert_eq!(drcbf::dynamics::ControlAffine::input_dim(&e), 3);
+}
+
+#[test]
+fn scenario_defaults_are_read_from_custom_numerics() {
+    let u = unicycle();
+    assert_eq!(u.numeric("start"), Some(&[0.0, 0.0, 0.0][..]));
+    assert_eq!(u.numeric("goal"), Some(&[3.0, 3.0, 0.0][..]));
+    assert_eq!(u.numeric("nope"), None);
+    assert_eq!(u.numeric_or("nope", &[1.0]), &[1.0]);
+    let q = quadcopter();
+    assert_eq!(q.numeric("reference_radius_m"), Some(&[2.0][..]));
+    let start = q.numeric("start").expect("start");
+    let mut plant = q.spawn().expect("plant");
+    plant.reset(start).expect("start state is valid");
+    // The obstacles lie on the reference circle.
+    for o in q.obstacles() {
+        assert!(
+            (o.centre[0].hypot(o.centre[1]) - 2.0).abs() < 1e-12,
+            "{o:?}"
+        );
+    }
+    let k =
+        SharedModel::from_path_with_kind(model_path("unicycle.xml"), RobotKind::PlanarQuadcopter)
+            .expect_err("a unicycle is not a quadcopter");
+    assert!(
+        k.to_string().contains("thrust_r") || k.to_string().contains("joint"),
+        "{k}"
+    );
+}
+
+/// A wrench so large that the velocity overflows: the plant reports it instead of
+/// silently continuing from MuJoCo's auto-reset.
+#[test]
+fn divergence_is_reported() {
+    let mut plant = quadcopter().spawn().expect("plant");
+    plant.reset(&[0.0; 6]).expect("reset");
+    plant
+        .set_external_wrench([1e300, 0.0, 0.0], [0.0; 3])
+        .expect("finite");
+    let mut err = None;
+    for _ in 0..100 {
+        if let Err(e) = plant.step(10) {
+            err = Some(e);
+            break;
+        }
+    }
+    let e = err.expect("divergence detected");
+    assert!(
+        matches!(e, SimError::Unstable { .. } | SimError::NonFinite { .. }),
+        "{e}"
+    );
+    // Recoverable after a reset; a second divergence is detected too.
+    plant.reset(&[0.0; 6]).expect("reset");
+    plant.step(10).expect("healthy again");
+    plant
+        .set_external_wrench([1e300, 0.0, 0.0], [0.0; 3])
+        .expect("finite");
+    assert!((0..100).any(|_| plant.step(10).is_err()));
 }

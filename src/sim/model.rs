@@ -240,6 +240,17 @@ impl SharedModel {
         Self::from_model(model, source_name, None)
     }
 
+    /// Loads the MJCF file at `path` as the given robot `kind` (no detection).
+    ///
+    /// # Errors
+    /// As [`SharedModel::from_path`].
+    pub fn from_path_with_kind(path: impl AsRef<Path>, kind: RobotKind) -> Result<Self, SimError> {
+        let path = path.as_ref();
+        let source_name = path.display().to_string();
+        let model = MjModel::from_xml(path).map_err(|e| load_error(&source_name, e))?;
+        Self::from_model(model, source_name, Some(kind))
+    }
+
     /// Loads the MJCF file at `path` with its obstacle block replaced by `obstacles`
     /// (see [`inject_obstacles`]). The edited text is loaded from memory, so the file must
     /// not reference other files by relative path (the shipped models do not).
@@ -361,6 +372,21 @@ impl SharedModel {
         }
         // `n` is a finite positive integer here.
         Ok(n as usize)
+    }
+
+    /// The custom numeric field `name` (`<custom><numeric name=… data=…/>`), if present —
+    /// scenario defaults such as `start`, `goal` or `reference_radius_m`.
+    pub fn numeric(&self, name: &str) -> Option<&[f64]> {
+        let m = &self.inner.model;
+        let id = m.name_to_id(MjtObjBase::mjOBJ_NUMERIC, name)?;
+        let adr = usize::try_from(m.numeric_adr()[id]).ok()?;
+        let size = usize::try_from(m.numeric_size()[id]).ok()?;
+        m.numeric_data().get(adr..adr + size)
+    }
+
+    /// The custom numeric field `name`, or `default` when the model lacks it.
+    pub fn numeric_or<'a>(&'a self, name: &str, default: &'a [f64]) -> &'a [f64] {
+        self.numeric(name).unwrap_or(default)
     }
 
     /// The obstacles (geoms named `obstacle*`), in geom order.

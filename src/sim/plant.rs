@@ -239,9 +239,10 @@ impl Plant {
     pub fn step(&mut self, substeps: usize) -> Result<StepReport, SimError> {
         let mut report = StepReport::default();
         for _ in 0..substeps {
+            let before = self.data.time();
             self.data.step();
             self.collect_contacts(&mut report.contacts);
-            self.check_health()?;
+            self.check_health(before)?;
         }
         report.time_secs = self.data.time();
         Ok(report)
@@ -309,8 +310,18 @@ impl Plant {
         DIVERGENCE_WARNINGS.map(|(k, _)| w[k as usize].number)
     }
 
-    fn check_health(&mut self) -> Result<(), SimError> {
+    fn check_health(&mut self, time_before: f64) -> Result<(), SimError> {
         let counts = self.read_warning_counts();
+        // MuJoCo's auto-reset on divergence also clears the warning counters before
+        // counting the new warning, so a repeated divergence may not raise a count: the
+        // clock jumping back to 0 betrays it.
+        if self.data.time() < time_before {
+            self.warning_counts = counts;
+            return Err(SimError::Unstable {
+                warning: "auto-reset",
+                time_secs: time_before,
+            });
+        }
         for (i, (_, label)) in DIVERGENCE_WARNINGS.iter().enumerate() {
             if counts[i] > self.warning_counts[i] {
                 self.warning_counts = counts;
