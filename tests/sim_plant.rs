@@ -490,6 +490,11 @@ fn scenario_defaults_are_read_from_custom_numerics() {
 /// silently continuing from MuJoCo's auto-reset.
 #[test]
 fn divergence_is_reported() {
+    // MuJoCo's default handler appends its warning to MUJOCO_LOG.TXT in the working
+    // directory; keep it out of the source tree (every path in this file is absolute).
+    let scratch = std::env::temp_dir().join("drcbf-sim-mujoco-log");
+    std::fs::create_dir_all(&scratch).expect("scratch dir");
+    std::env::set_current_dir(&scratch).expect("chdir");
     let mut plant = quadcopter().spawn().expect("plant");
     plant.reset(&[0.0; 6]).expect("reset");
     plant

@@ -95,6 +95,12 @@ pub trait ControlAffine {
     /// Planar position `r = (x, y)` used by the barriers (`h = ρ² − ‖r − r_obs‖²`).
     fn position(&self, x: &DVector<f64>) -> [f64; 2];
 
+    /// State indices of the position components: `r = (x[i], x[j])`, so `∂r/∂x` is a
+    /// selection matrix. `[0, 1]` for both models of the paper.
+    fn position_indices(&self) -> [usize; 2] {
+        [0, 1]
+    }
+
     /// The vector field `ẋ = f(x) + g(x) u`.
     fn xdot(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
         let mut dx = self.f(x);
