@@ -430,6 +430,10 @@ fn substeps_for_control_period() {
 /// One shared model, one plant per thread: identical inputs give identical trajectories.
 #[test]
 fn plants_run_in_parallel_threads_deterministically() {
+    fn assert_send<T: Send>() {}
+    fn assert_send_sync<T: Send + Sync>() {}
+    assert_send::<Plant>();
+    assert_send_sync::<SharedModel>();
     let shared = quadcopter();
     let run = |shared: SharedModel| {
         std::thread::spawn(move || -> Vec<f64> {
@@ -464,6 +468,7 @@ fn scenario_defaults_are_read_from_custom_numerics() {
     assert_eq!(u.numeric("start"), Some(&[0.0, 0.0, 0.0][..]));
     assert_eq!(u.numeric("goal"), Some(&[3.0, 3.0, 0.0][..]));
     assert_eq!(u.numeric("nope"), None);
+    assert_eq!(u.numeric("bad\0name"), None);
     assert_eq!(u.numeric_or("nope", &[1.0]), &[1.0]);
     let q = quadcopter();
     assert_eq!(q.numeric("reference_radius_m"), Some(&[2.0][..]));

@@ -377,6 +377,9 @@ impl SharedModel {
     /// The custom numeric field `name` (`<custom><numeric name=… data=…/>`), if present —
     /// scenario defaults such as `start`, `goal` or `reference_radius_m`.
     pub fn numeric(&self, name: &str) -> Option<&[f64]> {
+        if name.contains('\0') {
+            return None; // MuJoCo's name lookup would panic on an interior NUL
+        }
         let m = &self.inner.model;
         let id = m.name_to_id(MjtObjBase::mjOBJ_NUMERIC, name)?;
         let adr = usize::try_from(m.numeric_adr()[id]).ok()?;
