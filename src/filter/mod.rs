@@ -825,6 +825,21 @@ impl SafetyFilter {
         Ok(FilterOutput { u, diagnostics: diag })
     }
 
+    /// The risk `R(x)` of obstacle `j` with `∇R` and `∇²R` (`Σ π_m ∇²h_m`), on the
+    /// current samples (drawn if none are yet; never redrawn here) — what the
+    /// `dr-cbf` row uses. Lets callers check gradients by finite differences.
+    pub fn risk_at(&mut self, j: usize, x: &[f64]) -> Result<(f64, DVector<f64>, DMatrix<f64>), FilterError> {
+        if j >= self.barriers.len() {
+            return Err(invalid("obstacle", j, format!("only {} obstacles", self.barriers.len())));
+        }
+        if !self.episode_samples_drawn {
+            self.draw_samples();
+        }
+        let n = x.len();
+        let est = self.risk_of_h(j, x, true)?;
+        Ok((est.value, est.grad, est.hess.unwrap_or_else(|| DMatrix::zeros(n, n))))
+    }
+
     fn first_row_of_obstacle(&self, j: usize) -> usize {
         let l = self.layout;
         if l.cbc_n > 0 {

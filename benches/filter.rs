@@ -1,0 +1,170 @@
+//! One full control step (sampling + risk + gradient + QP) of each filter, on the
+//! analytic models, at N_s ∈ {10, 100, 1000}. Criterion reports the median; a second
+//! pass times 5 000 single steps per case for the p50/p99 table written to
+//! `target/drcbf-bench/filter-latency.md` (what `scripts/bench-filter` puts in README).
+
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, Criterion};
+use drcbf::barrier::{Barrier, BarrierSpec};
+use drcbf::dynamics::{PlanarQuadcopter, QuadcopterParams, Unicycle, UnicycleParams};
+use drcbf::filter::{FilterConfig, FilterKind, Gains, Objective, SafetyFilter};
+use drcbf::risk::{Measure, Path, Support};
+
+fn dubins_filter(kind: FilterKind, measure: Measure, n: usize) -> SafetyFilter {
+    let model = Unicycle::new(UnicycleParams::symmetric(2.0, 3.0).expect("params"));
+    let barriers: Vec<Box<dyn Barrier>> = vec![BarrierSpec::Circle {
+        name: "obstacle_0".into(),
+        centre: [1.55, 1.45],
+        radius: 0.5,
+    }
+    .build()
+    .expect("barrier")];
+    let cfg = FilterConfig {
+        kind,
+        measure,
+        n_samples: n,
+        gains: vec![Gains { k1: 1.0, k2: 1.0 }],
+        relative_degree: 1,
+        objective: Objective::Clf {
+            goal: vec![3.0, 3.0, 0.0],
+            q_u: vec![1.0, 1.0, 1.0],
+            q_delta: 10.0,
+            rate: 1.0,
+        },
+        ..FilterConfig::default()
+    };
+    SafetyFilter::new(cfg, Box::new(model), barriers).expect("filter")
+}
+
+fn quad_filter(kind: FilterKind, n: usize) -> SafetyFilter {
+    let p = QuadcopterParams::new(0.5, 0.004, 0.15, 9.81, 6.0).expect("params");
+    let model = PlanarQuadcopter::new(p);
+    let barriers: Vec<Box<dyn Barrier>> = (0..4)
+        .map(|i| {
+            let a = std::f64::consts::FRAC_PI_4 + i as f64 * std::f64::consts::FRAC_PI_2;
+            BarrierSpec::Circle {
+                name: format!("obstacle_{i}"),
+                centre: [1.6 * a.cos(), 2.0 + 1.6 * a.sin()],
+                radius: 0.3,
+            }
+            .build()
+            .expect("barrier")
+        })
+        .collect();
+    let cfg = FilterConfig {
+        kind,
+        measure: Measure::Worst,
+        n_samples: n,
+        gains: vec![Gains { k1: 6.0, k2: 2.0 }],
+        relative_degree: 2,
+        objective: Objective::MinNorm,
+        ..FilterConfig::default()
+    };
+    SafetyFilter::new(cfg, Box::new(model), barriers).expect("filter")
+}
+
+struct Case {
+    name: String,
+    filter: SafetyFilter,
+    x: Vec<f64>,
+    u_nom: Option<Vec<f64>>,
+}
+
+fn cases() -> Vec<Case> {
+    let ball = Measure::WassersteinBall {
+        alpha: 0.95,
+        epsilon: 0.01,
+        support: Some(Support { lo: -0.5, hi: 0.5 }),
+    };
+    let mut out = Vec::new();
+    // A state near the obstacle, where the barrier row is active.
+    let xd = vec![0.95, 0.85, 0.7];
+    for n in [10usize, 100, 1000] {
+        for (label, kind, m) in [
+            ("cbf", FilterKind::Cbf, Measure::Worst),
+            ("dr-cbf/worst", FilterKind::DrCbf, Measure::Worst),
+            ("dr-cbf/cvar", FilterKind::DrCbf, Measure::Cvar { alpha: 0.95 }),
+            ("dr-cbf/wasserstein-ball", FilterKind::DrCbf, ball.clone()),
+            ("cvar-cbc", FilterKind::CvarCbc, Measure::Cvar { alpha: 0.95 }),
+        ] {
+            if kind == FilterKind::CvarCbc && n > 100 {
+                continue; // N_s rows in the QP: measured up to 100
+            }
+            out.push(Case {
+                name: format!("dubins/{label}/N={n}"),
+                filter: dubins_filter(kind, m, n),
+                x: xd.clone(),
+                u_nom: None,
+            });
+        }
+        let xq = vec![1.0, 3.0, 0.05, -0.4, 0.6, 0.0];
+        for (label, kind) in [
+            ("ho-dr-cbf", FilterKind::HoDrCbfExact),
+            ("ho-dr-cbf-approx", FilterKind::HoDrCbfApprox),
+        ] {
+            out.push(Case {
+                name: format!("quadcopter/{label}/N={n}"),
+                filter: quad_filter(kind, n),
+                x: xq.clone(),
+                u_nom: Some(vec![2.5, 2.4]),
+            });
+        }
+    }
+    out
+}
+
+fn bench(c: &mut Criterion) {
+    let mut group = c.benchmark_group("filter_step");
+    group.measurement_time(Duration::from_secs(2)).sample_size(30);
+    for mut case in cases() {
+        let x = case.x.clone();
+        let u = case.u_nom.clone();
+        group.bench_function(&case.name, |b| {
+            b.iter(|| case.filter.step(0.0, &x, u.as_deref()).expect("step"))
+        });
+    }
+    group.finish();
+}
+
+fn latency_table() {
+    let mut rows = String::from("| case | p50 [µs] | p99 [µs] | QP share of p50 |\n|---|---:|---:|---:|\n");
+    for mut case in cases() {
+        let x = case.x.clone();
+        let u = case.u_nom.clone();
+        for _ in 0..200 {
+            let _ = case.filter.step(0.0, &x, u.as_deref());
+        }
+        let mut t = Vec::with_capacity(5000);
+        let mut qp = Vec::with_capacity(5000);
+        for _ in 0..5000 {
+            let t0 = Instant::now();
+            let out = case.filter.step(0.0, &x, u.as_deref()).expect("step");
+            t.push(t0.elapsed().as_secs_f64() * 1e6);
+            qp.push(out.diagnostics.qp_time.as_secs_f64() * 1e6);
+        }
+        t.sort_by(f64::total_cmp);
+        qp.sort_by(f64::total_cmp);
+        let p50 = t[t.len() / 2];
+        let p99 = t[(t.len() * 99) / 100];
+        rows.push_str(&format!(
+            "| {} | {:.1} | {:.1} | {:.0}% |\n",
+            case.name,
+            p50,
+            p99,
+            100.0 * qp[qp.len() / 2] / p50
+        ));
+    }
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/drcbf-bench");
+    let _ = std::fs::create_dir_all(&dir);
+    let _ = std::fs::write(dir.join("filter-latency.md"), &rows);
+    println!("{rows}");
+}
+
+criterion_group!(benches, bench);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    latency_table();
+}

@@ -1,0 +1,61 @@
+//! The closed loop in MuJoCo on the built-in scenarios.
+#![cfg(feature = "mujoco")]
+
+use drcbf::episode::{load_model, run_episode, EpisodeSummary, NoObserver, Outcome};
+use drcbf::filter::FilterKind;
+use drcbf::scenario::Scenario;
+
+fn run(scn: &Scenario, kind: FilterKind) -> EpisodeSummary {
+    let shared = load_model(scn).unwrap();
+    run_episode(scn, kind, kind.as_str(), &shared, &mut NoObserver).unwrap()
+}
+
+/// Everything but the wall-clock latencies, which depend on the machine.
+fn deterministic(s: &EpisodeSummary) -> serde_json::Value {
+    let mut v = serde_json::to_value(s).unwrap();
+    let o = v.as_object_mut().unwrap();
+    o.remove("latency_p50_us");
+    o.remove("latency_p99_us");
+    v
+}
+
+#[test]
+fn dubins_dr_cbf_reaches_the_goal_with_more_clearance_than_cbf() {
+    let scn = Scenario::builtin("dubins", &[]).unwrap();
+    let cbf = run(&scn, FilterKind::Cbf);
+    let dr = run(&scn, FilterKind::DrCbf);
+    assert_eq!(dr.outcome, Outcome::Goal, "{dr:?}");
+    assert_eq!(dr.collision_steps, 0);
+    assert!(dr.min_clearance_m > cbf.min_clearance_m, "DR {} vs CBF {}", dr.min_clearance_m, cbf.min_clearance_m);
+    // The vanilla CBF hugs the rim: its true violation probability is near 1/2 there,
+    // while the DR-CBF's worst-case margin keeps it below 1 − α.
+    assert!(cbf.max_p_violation > 0.3, "{cbf:?}");
+    assert!(dr.max_p_violation <= 0.05, "{dr:?}");
+    assert!(dr.time_to_goal_secs.unwrap() > cbf.time_to_goal_secs.unwrap_or(0.0) - 1e-9 || cbf.outcome != Outcome::Goal);
+}
+
+#[test]
+fn quadcopter_high_order_filters_fly_the_lap_without_collision() {
+    let scn = Scenario::builtin("quadcopter", &["duration_secs=13.0".into()]).unwrap();
+    for kind in [FilterKind::HoDrCbfExact, FilterKind::HoDrCbfApprox, FilterKind::Cbf] {
+        let s = run(&scn, kind);
+        assert_eq!(s.outcome, Outcome::Timeout, "{kind:?}: {s:?}");
+        assert_eq!(s.collision_steps, 0, "{kind:?}");
+        assert!(s.min_clearance_m > 0.0, "{kind:?}: {}", s.min_clearance_m);
+        assert!(s.tracking_rmse_m.unwrap() < 0.5, "{kind:?}: {s:?}");
+    }
+    // Unfiltered, the tracker flies into the obstacles: MuJoCo reports the contact.
+    let s = run(&scn, FilterKind::None);
+    assert_eq!(s.outcome, Outcome::Collision, "{s:?}");
+}
+
+#[test]
+fn same_seed_gives_identical_summaries() {
+    let scn = Scenario::builtin("dubins", &["duration_secs=3.0".into()]).unwrap();
+    let a = run(&scn, FilterKind::DrCbf);
+    let b = run(&scn, FilterKind::DrCbf);
+    assert_eq!(deterministic(&a), deterministic(&b));
+    let other = Scenario::builtin("dubins", &["duration_secs=3.0".into(), "seed=99".into()]).unwrap();
+    let c = run(&other, FilterKind::DrCbf);
+    assert_eq!(c.seed, 99);
+}

@@ -1,0 +1,307 @@
+//! Safety filters on the analytic models (RK4 at the control period, no MuJoCo).
+
+use drcbf::barrier::{Barrier, BarrierSpec};
+use drcbf::control::{CircularReference, QuadcopterConstants, QuadcopterTracker, TrackerGains};
+use drcbf::dynamics::{rk4_step, PlanarQuadcopter, QuadcopterParams, Unicycle, UnicycleParams};
+use drcbf::filter::{FilterConfig, FilterKind, FilterStatus, Gains, Objective, SafetyFilter, Sampling};
+use drcbf::noise::Noise;
+use drcbf::risk::{Measure, Support};
+use nalgebra::DVector;
+
+const DT: f64 = 0.01;
+
+fn unicycle() -> Unicycle {
+    Unicycle::new(UnicycleParams::symmetric(2.0, 3.0).unwrap())
+}
+
+fn circle(name: &str, c: [f64; 2], r: f64) -> Box<dyn Barrier> {
+    BarrierSpec::Circle {
+        name: name.into(),
+        centre: c,
+        radius: r,
+    }
+    .build()
+    .unwrap()
+}
+
+fn dubins_cfg(kind: FilterKind, measure: Measure) -> FilterConfig {
+    FilterConfig {
+        kind,
+        measure,
+        n_samples: 100,
+        gains: vec![Gains { k1: 1.0, k2: 1.0 }],
+        relative_degree: 1,
+        objective: Objective::Clf {
+            goal: vec![3.0, 3.0, 0.0],
+            q_u: vec![1.0, 1.0, 1.0],
+            q_delta: 10.0,
+            rate: 1.0,
+        },
+        seed: 7,
+        ..FilterConfig::default()
+    }
+}
+
+struct Run {
+    h_max: f64,
+    risk_max: f64,
+    min_clearance: f64,
+    final_dist: f64,
+    statuses: Vec<FilterStatus>,
+}
+
+fn run_dubins(kind: FilterKind, measure: Measure, barriers: Vec<Box<dyn Barrier>>, steps: usize) -> Run {
+    let model = unicycle();
+    let mut f = SafetyFilter::new(dubins_cfg(kind, measure), Box::new(model.clone()), barriers).unwrap();
+    let mut x = DVector::from_vec(vec![0.0, 0.0, 0.0]);
+    let mut run = Run {
+        h_max: f64::NEG_INFINITY,
+        risk_max: f64::NEG_INFINITY,
+        min_clearance: f64::INFINITY,
+        final_dist: 0.0,
+        statuses: vec![],
+    };
+    for k in 0..steps {
+        let xs: Vec<f64> = x.iter().copied().collect();
+        let out = f.step(k as f64 * DT, &xs, None).unwrap();
+        for (j, o) in out.diagnostics.obstacles.iter().enumerate() {
+            run.h_max = run.h_max.max(o.h);
+            run.risk_max = run.risk_max.max(o.risk);
+            run.min_clearance = run.min_clearance.min(f.barriers()[j].clearance(&xs));
+        }
+        run.statuses.push(out.diagnostics.status.clone().unwrap());
+        x = rk4_step(&model, &x, &DVector::from_vec(out.u), DT);
+    }
+    run.final_dist = ((x[0] - 3.0).powi(2) + (x[1] - 3.0).powi(2)).sqrt();
+    run
+}
+
+/// Discrete-time tolerance: with a zero-order hold over DT the barrier may overshoot
+/// by O(DT²·|ḧ|); for speeds ≤ 2√2 m/s around a 0.5 m disc that is below 1e-3.
+const DT_TOL: f64 = 1e-3;
+
+#[test]
+fn noise_free_cbf_keeps_h_nonpositive_and_reaches_the_goal() {
+    let r = run_dubins(FilterKind::Cbf, Measure::Worst, vec![circle("o", [1.55, 1.45], 0.5)], 1000);
+    assert!(r.h_max <= DT_TOL, "h_max = {}", r.h_max);
+    assert!(r.final_dist < 0.1, "final distance to goal {}", r.final_dist);
+    assert!(r.statuses.iter().all(|s| *s == FilterStatus::Optimal));
+}
+
+#[test]
+fn dr_cbf_keeps_the_risk_nonpositive_and_more_clearance_than_cbf() {
+    for measure in [
+        Measure::Worst,
+        Measure::Cvar { alpha: 0.95 },
+        Measure::WassersteinBall {
+            alpha: 0.95,
+            epsilon: 0.01,
+            support: Some(Support { lo: -0.5, hi: 0.5 }),
+        },
+    ] {
+        let dr = run_dubins(FilterKind::DrCbf, measure.clone(), vec![circle("o", [1.55, 1.45], 0.5)], 1000);
+        let cbf = run_dubins(FilterKind::Cbf, measure.clone(), vec![circle("o", [1.55, 1.45], 0.5)], 1000);
+        // R is re-estimated from fresh samples each step, so it jitters by the
+        // sampling noise of the measure; the row holds it at ≤ 0 up to that.
+        assert!(dr.risk_max <= 0.05, "{measure:?}: R_max = {}", dr.risk_max);
+        assert!(
+            dr.min_clearance >= cbf.min_clearance,
+            "{measure:?}: DR clearance {} < CBF {}",
+            dr.min_clearance,
+            cbf.min_clearance
+        );
+        assert!(dr.min_clearance > 0.1, "{measure:?}: DR clearance {}", dr.min_clearance);
+        assert!(dr.final_dist < 0.15, "{measure:?}: final distance {}", dr.final_dist);
+    }
+}
+
+fn fd_check(barrier: Box<dyn Barrier>, measure: Measure, x: &[f64]) {
+    let cfg = FilterConfig {
+        sampling: Sampling::PerEpisode,
+        noise: Noise::Gaussian { mean: 0.0, std: 0.3 },
+        ..dubins_cfg(FilterKind::DrCbf, measure.clone())
+    };
+    let mut f = SafetyFilter::new(cfg, Box::new(unicycle()), vec![barrier]).unwrap();
+    let (_, g, _) = f.risk_at(0, x).unwrap();
+    let eps = 1e-6;
+    for i in 0..x.len() {
+        let mut xp = x.to_vec();
+        let mut xm = x.to_vec();
+        xp[i] += eps;
+        xm[i] -= eps;
+        let (rp, _, _) = f.risk_at(0, &xp).unwrap();
+        let (rm, _, _) = f.risk_at(0, &xm).unwrap();
+        let fd = (rp - rm) / (2.0 * eps);
+        assert!((fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()), "{measure:?} ∂R/∂x{i}: fd {fd} vs {}", g[i]);
+    }
+}
+
+#[test]
+fn risk_gradient_inside_the_filter_matches_finite_differences() {
+    let x = [0.9, 0.7, 0.3];
+    let measures = [
+        Measure::Worst,
+        Measure::Mean,
+        Measure::Cvar { alpha: 0.9 },
+        Measure::WassersteinBall { alpha: 0.9, epsilon: 0.02, support: None },
+        Measure::WassersteinBall {
+            alpha: 0.9,
+            epsilon: 0.02,
+            support: Some(Support { lo: -2.0, hi: 2.0 }),
+        },
+        Measure::WassersteinPenalty {
+            alpha: 0.9,
+            lambda: 0.5,
+            support: Support { lo: -2.0, hi: 2.0 },
+        },
+    ];
+    for m in measures {
+        fd_check(circle("o", [1.55, 1.45], 0.5), m.clone(), &x);
+        // State-dependent noise: σ(x) varies with the distance to the rim.
+        let rim = BarrierSpec::NoisyRim {
+            name: "rim".into(),
+            centre: [1.55, 1.45],
+            radius: 0.5,
+            sigma0: 0.05,
+            sigma1: 0.3,
+            band: 0.4,
+        }
+        .build()
+        .unwrap();
+        fd_check(rim, m.clone(), &x);
+    }
+    // Uncertain centre with the exact SOCP of the ball.
+    let cen = BarrierSpec::UncertainCentre {
+        name: "c".into(),
+        centre: [1.55, 1.45],
+        radius: 0.5,
+    }
+    .build()
+    .unwrap();
+    fd_check(cen, Measure::WassersteinBall { alpha: 0.9, epsilon: 0.02, support: None }, &x);
+}
+
+fn quad_model() -> PlanarQuadcopter {
+    PlanarQuadcopter::new(QuadcopterParams::new(0.5, 0.004, 0.15, 9.81, 6.0).unwrap())
+}
+
+fn quad_obstacles() -> Vec<Box<dyn Barrier>> {
+    (0..4)
+        .map(|i| {
+            let a = std::f64::consts::FRAC_PI_4 + i as f64 * std::f64::consts::FRAC_PI_2;
+            circle(&format!("obstacle_{i}"), [1.6 * a.cos(), 2.0 + 1.6 * a.sin()], 0.3)
+        })
+        .collect()
+}
+
+fn run_quad(kind: FilterKind, measure: Measure) -> (f64, usize) {
+    let model = quad_model();
+    let cfg = FilterConfig {
+        kind,
+        measure,
+        n_samples: 50,
+        gains: vec![
+            Gains { k1: 6.0, k2: 2.0 },
+            Gains { k1: 12.0, k2: 4.0 },
+            Gains { k1: 15.0, k2: 5.0 },
+            Gains { k1: 8.0, k2: 5.0 },
+        ],
+        relative_degree: 2,
+        objective: Objective::MinNorm,
+        seed: 3,
+        ..FilterConfig::default()
+    };
+    let mut f = SafetyFilter::new(cfg, Box::new(model.clone()), quad_obstacles()).unwrap();
+    let p = model.params();
+    let tracker = QuadcopterTracker {
+        reference: CircularReference {
+            centre: [0.0, 2.0],
+            radius: 1.5,
+            omega: 0.5,
+            phase: 0.0,
+        },
+        gains: TrackerGains::default(),
+        constants: QuadcopterConstants {
+            mass: p.mass_kg(),
+            inertia: p.inertia_kgm2(),
+            arm: p.arm_length_m(),
+            gravity: p.gravity_mps2(),
+            t_max: p.thrust_max_n(),
+        },
+    };
+    let mut x = DVector::from_vec(vec![1.5, 2.0, 0.0, 0.0, 0.75, 0.0]);
+    let mut min_clear = f64::INFINITY;
+    let mut passed = [false; 4];
+    // One full lap: 2π/ω ≈ 12.6 s.
+    for k in 0..1300 {
+        let t = k as f64 * DT;
+        let xs: Vec<f64> = x.iter().copied().collect();
+        let u_nom = tracker.control(t, &xs);
+        let out = f.step(t, &xs, Some(&u_nom)).unwrap();
+        for (j, b) in f.barriers().iter().enumerate() {
+            let c = b.clearance(&xs);
+            min_clear = min_clear.min(c);
+            if c < 0.3 {
+                passed[j] = true;
+            }
+        }
+        x = rk4_step(&model, &x, &DVector::from_vec(out.u), DT);
+    }
+    (min_clear, passed.iter().filter(|p| **p).count())
+}
+
+#[test]
+fn high_order_filters_keep_the_quadcopter_safe_through_four_obstacles() {
+    for kind in [FilterKind::HoDrCbfExact, FilterKind::HoDrCbfApprox] {
+        let (clear, near) = run_quad(kind, Measure::Worst);
+        assert!(clear > 0.0, "{kind:?}: min clearance {clear}");
+        assert_eq!(near, 4, "{kind:?}: the lap must pass close to all four obstacles");
+    }
+    // Without a filter the tracker flies through them.
+    let (clear, _) = run_quad(FilterKind::None, Measure::Worst);
+    assert!(clear < 0.0, "unfiltered clearance {clear}");
+}
+
+#[test]
+fn impossible_layout_falls_back_without_panicking() {
+    // The robot starts inside an obstacle and two more hem it in: no input in the
+    // box satisfies all rows.
+    let barriers = vec![
+        circle("a", [0.0, 0.0], 0.5),
+        circle("b", [0.6, 0.0], 0.5),
+        circle("c", [-0.6, 0.0], 0.5),
+    ];
+    let r = run_dubins(FilterKind::Cbf, Measure::Worst, barriers, 20);
+    assert!(
+        r.statuses.iter().any(|s| matches!(s, FilterStatus::Relaxed { .. } | FilterStatus::Fallback { .. })),
+        "{:?}",
+        &r.statuses[..3]
+    );
+}
+
+#[test]
+fn non_finite_state_is_an_error_not_a_panic() {
+    let mut f = SafetyFilter::new(
+        dubins_cfg(FilterKind::DrCbf, Measure::Worst),
+        Box::new(unicycle()),
+        vec![circle("o", [1.0, 1.0], 0.5)],
+    )
+    .unwrap();
+    let e = f.step(0.0, &[f64::NAN, 0.0, 0.0], None).unwrap_err();
+    assert!(e.to_string().contains("x[0]"), "{e}");
+}
+
+#[test]
+fn wrong_relative_degree_is_rejected() {
+    let e = SafetyFilter::new(
+        FilterConfig {
+            relative_degree: 2,
+            objective: Objective::MinNorm,
+            ..dubins_cfg(FilterKind::DrCbf, Measure::Worst)
+        },
+        Box::new(quad_model()),
+        quad_obstacles(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("ho-dr-cbf"), "{e}");
+}
