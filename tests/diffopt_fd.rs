@@ -2,7 +2,9 @@
 //! non-degenerate LPs and QPs built with a known optimum (x0, y0) and strict
 //! complementarity, and at random SOCPs for the value gradient.
 
-use drcbf::diffopt::{csc_from_triplets, Cone, ConicProgram, DiffOptError, Perturbation, SolveOptions};
+use drcbf::diffopt::{
+    csc_from_triplets, Cone, ConicProgram, DiffOptError, Perturbation, SolveOptions,
+};
 use nalgebra::DMatrix;
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -27,7 +29,11 @@ impl Dense {
                 }
             }
         }
-        let p = if self.p.iter().all(|v| *v == 0.0) { None } else { Some(csc_from_triplets(n, n, &pt)) };
+        let p = if self.p.iter().all(|v| *v == 0.0) {
+            None
+        } else {
+            Some(csc_from_triplets(n, n, &pt))
+        };
         let mut at = Vec::new();
         for i in 0..self.a.nrows() {
             for j in 0..n {
@@ -62,8 +68,8 @@ fn planted(seed: u64, qp: bool) -> Dense {
     let mut y0 = vec![0.0; m];
     let mut s0 = vec![0.0; m];
     y0[0] = rng.random_range(-1.0..1.0);
-    for i in n_eq..n_eq + n_act {
-        y0[i] = rng.random_range(0.5..2.0);
+    for y in y0.iter_mut().skip(n_eq).take(n_act) {
+        *y = rng.random_range(0.5..2.0);
     }
     for s in s0.iter_mut().skip(n_eq + n_act) {
         *s = rng.random_range(0.5..2.0);
@@ -96,15 +102,51 @@ fn check_value_gradient(d: &Dense, h: f64) -> Result<(), TestCaseError> {
         let (mut a, mut b) = (d.q.clone(), d.q.clone());
         a[j] += h;
         b[j] -= h;
-        let fd = (Dense { q: a, ..d.clone_data() }.solve().value - Dense { q: b, ..d.clone_data() }.solve().value) / (2.0 * h);
-        prop_assert!(close(fd, g.dq[j], 1e-5), "dV/dq_{}: fd {} vs {}", j, fd, g.dq[j]);
+        let fd = (Dense {
+            q: a,
+            ..d.clone_data()
+        }
+        .solve()
+        .value
+            - Dense {
+                q: b,
+                ..d.clone_data()
+            }
+            .solve()
+            .value)
+            / (2.0 * h);
+        prop_assert!(
+            close(fd, g.dq[j], 1e-5),
+            "dV/dq_{}: fd {} vs {}",
+            j,
+            fd,
+            g.dq[j]
+        );
     }
     for i in 0..m {
         let (mut a, mut b) = (d.b.clone(), d.b.clone());
         a[i] += h;
         b[i] -= h;
-        let fd = (Dense { b: a, ..d.clone_data() }.solve().value - Dense { b: b, ..d.clone_data() }.solve().value) / (2.0 * h);
-        prop_assert!(close(fd, g.db[i], 1e-5), "dV/db_{}: fd {} vs {}", i, fd, g.db[i]);
+        let fd = (Dense {
+            b: a,
+            ..d.clone_data()
+        }
+        .solve()
+        .value
+            - Dense {
+                b,
+                ..d.clone_data()
+            }
+            .solve()
+            .value)
+            / (2.0 * h);
+        prop_assert!(
+            close(fd, g.db[i], 1e-5),
+            "dV/db_{}: fd {} vs {}",
+            i,
+            fd,
+            g.db[i]
+        );
     }
     // A: every entry (the matrix is stored dense, column-major, like nzval).
     for j in 0..n {
@@ -112,9 +154,28 @@ fn check_value_gradient(d: &Dense, h: f64) -> Result<(), TestCaseError> {
             let (mut a, mut b) = (d.a.clone(), d.a.clone());
             a[(i, j)] += h;
             b[(i, j)] -= h;
-            let fd = (Dense { a, ..d.clone_data() }.solve().value - Dense { a: b, ..d.clone_data() }.solve().value) / (2.0 * h);
+            let fd = (Dense {
+                a,
+                ..d.clone_data()
+            }
+            .solve()
+            .value
+                - Dense {
+                    a: b,
+                    ..d.clone_data()
+                }
+                .solve()
+                .value)
+                / (2.0 * h);
             let k = j * m + i;
-            prop_assert!(close(fd, g.da[k], 1e-5), "dV/dA_{}{}: fd {} vs {}", i, j, fd, g.da[k]);
+            prop_assert!(
+                close(fd, g.da[k], 1e-5),
+                "dV/dA_{}{}: fd {} vs {}",
+                i,
+                j,
+                fd,
+                g.da[k]
+            );
         }
     }
     // P: one diagonal and one off-diagonal entry (symmetric perturbation).
@@ -131,8 +192,27 @@ fn check_value_gradient(d: &Dense, h: f64) -> Result<(), TestCaseError> {
                     a[(col, row)] += h;
                     b[(col, row)] -= h;
                 }
-                let fd = (Dense { p: a, ..d.clone_data() }.solve().value - Dense { p: b, ..d.clone_data() }.solve().value) / (2.0 * h);
-                prop_assert!(close(fd, g.dp[k], 1e-5), "dV/dP_{}{}: fd {} vs {}", row, col, fd, g.dp[k]);
+                let fd = (Dense {
+                    p: a,
+                    ..d.clone_data()
+                }
+                .solve()
+                .value
+                    - Dense {
+                        p: b,
+                        ..d.clone_data()
+                    }
+                    .solve()
+                    .value)
+                    / (2.0 * h);
+                prop_assert!(
+                    close(fd, g.dp[k], 1e-5),
+                    "dV/dP_{}{}: fd {} vs {}",
+                    row,
+                    col,
+                    fd,
+                    g.dp[k]
+                );
                 k += 1;
             }
         }
@@ -142,7 +222,13 @@ fn check_value_gradient(d: &Dense, h: f64) -> Result<(), TestCaseError> {
 
 impl Dense {
     fn clone_data(&self) -> Dense {
-        Dense { p: self.p.clone(), q: self.q.clone(), a: self.a.clone(), b: self.b.clone(), cones: self.cones.clone() }
+        Dense {
+            p: self.p.clone(),
+            q: self.q.clone(),
+            a: self.a.clone(),
+            b: self.b.clone(),
+            cones: self.cones.clone(),
+        }
     }
 }
 
@@ -156,20 +242,60 @@ fn check_jacobian(d: &Dense, seed: u64, h: f64) -> Result<(), TestCaseError> {
         let (mut a, mut b) = (d.q.clone(), d.q.clone());
         a[j] += h;
         b[j] -= h;
-        let (xa, xb) = (Dense { q: a, ..d.clone_data() }.solve().x, Dense { q: b, ..d.clone_data() }.solve().x);
+        let (xa, xb) = (
+            Dense {
+                q: a,
+                ..d.clone_data()
+            }
+            .solve()
+            .x,
+            Dense {
+                q: b,
+                ..d.clone_data()
+            }
+            .solve()
+            .x,
+        );
         for i in 0..n {
             let fd = (xa[i] - xb[i]) / (2.0 * h);
-            prop_assert!(close(fd, jac.dx_dq[(i, j)], 1e-4), "dx_{}/dq_{}: fd {} vs {}", i, j, fd, jac.dx_dq[(i, j)]);
+            prop_assert!(
+                close(fd, jac.dx_dq[(i, j)], 1e-4),
+                "dx_{}/dq_{}: fd {} vs {}",
+                i,
+                j,
+                fd,
+                jac.dx_dq[(i, j)]
+            );
         }
     }
     for r in 0..m {
         let (mut a, mut b) = (d.b.clone(), d.b.clone());
         a[r] += h;
         b[r] -= h;
-        let (xa, xb) = (Dense { b: a, ..d.clone_data() }.solve().x, Dense { b: b, ..d.clone_data() }.solve().x);
+        let (xa, xb) = (
+            Dense {
+                b: a,
+                ..d.clone_data()
+            }
+            .solve()
+            .x,
+            Dense {
+                b,
+                ..d.clone_data()
+            }
+            .solve()
+            .x,
+        );
         for i in 0..n {
             let fd = (xa[i] - xb[i]) / (2.0 * h);
-            prop_assert!(close(fd, jac.dx_db[(i, r)], 1e-4), "dx_{}/db_{}: fd {} vs {}", i, r, fd, jac.dx_db[(i, r)]);
+            prop_assert!(
+                close(fd, jac.dx_db[(i, r)], 1e-4),
+                "dx_{}/db_{}: fd {} vs {}",
+                i,
+                r,
+                fd,
+                jac.dx_db[(i, r)]
+            );
         }
     }
     // A JVP along a random direction in all of (P, q, A, b) at once.
@@ -184,7 +310,15 @@ fn check_jacobian(d: &Dense, seed: u64, h: f64) -> Result<(), TestCaseError> {
         DMatrix::zeros(n, n)
     };
     let jvp = prog
-        .jvp(&sol, &Perturbation { dp: Some(&dp), dq: Some(&dq), da: Some(&da), db: Some(&db) })
+        .jvp(
+            &sol,
+            &Perturbation {
+                dp: Some(&dp),
+                dq: Some(&dq),
+                da: Some(&da),
+                db: Some(&db),
+            },
+        )
         .unwrap();
     let shifted = |t: f64| Dense {
         p: &d.p + &dp * t,
@@ -196,7 +330,13 @@ fn check_jacobian(d: &Dense, seed: u64, h: f64) -> Result<(), TestCaseError> {
     let (xa, xb) = (shifted(h).solve().x, shifted(-h).solve().x);
     for i in 0..n {
         let fd = (xa[i] - xb[i]) / (2.0 * h);
-        prop_assert!(close(fd, jvp[i], 1e-4), "jvp_{}: fd {} vs {}", i, fd, jvp[i]);
+        prop_assert!(
+            close(fd, jvp[i], 1e-4),
+            "jvp_{}: fd {} vs {}",
+            i,
+            fd,
+            jvp[i]
+        );
     }
     Ok(())
 }
@@ -222,7 +362,13 @@ fn socp(seed: u64) -> Dense {
         b[2 + i] = -xc[i];
     }
     let q = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
-    Dense { p: DMatrix::zeros(n, n), q, a, b, cones: vec![Cone::Nonnegative(1), Cone::SecondOrder(n + 1)] }
+    Dense {
+        p: DMatrix::zeros(n, n),
+        q,
+        a,
+        b,
+        cones: vec![Cone::Nonnegative(1), Cone::SecondOrder(n + 1)],
+    }
 }
 
 proptest! {
@@ -258,20 +404,40 @@ proptest! {
 fn degenerate_and_unsupported_points_are_errors() {
     // min x s.t. −x ≤ 0 twice: both rows active, the KKT matrix singular.
     let a = csc_from_triplets(2, 1, &[(0, 0, -1.0), (1, 0, -1.0)]);
-    let prog = ConicProgram::new(None, vec![1.0], a, vec![0.0, 0.0], vec![Cone::Nonnegative(2)]).unwrap();
+    let prog = ConicProgram::new(
+        None,
+        vec![1.0],
+        a,
+        vec![0.0, 0.0],
+        vec![Cone::Nonnegative(2)],
+    )
+    .unwrap();
     let sol = prog.solve(&SolveOptions::default()).unwrap();
-    assert!(matches!(prog.solution_jacobian(&sol), Err(DiffOptError::Degenerate { .. })));
+    assert!(matches!(
+        prog.solution_jacobian(&sol),
+        Err(DiffOptError::Degenerate { .. })
+    ));
     let d = socp(1);
     let prog = d.program();
     let sol = prog.solve(&SolveOptions::default()).unwrap();
-    assert_eq!(prog.solution_jacobian(&sol).unwrap_err(), DiffOptError::Unsupported { cone: 1 });
+    assert_eq!(
+        prog.solution_jacobian(&sol).unwrap_err(),
+        DiffOptError::Unsupported { cone: 1 }
+    );
 }
 
 #[test]
 fn infeasible_program_is_a_typed_error() {
     // x ≤ −1 and −x ≤ −1 (x ≥ 1).
     let a = csc_from_triplets(2, 1, &[(0, 0, 1.0), (1, 0, -1.0)]);
-    let prog = ConicProgram::new(None, vec![1.0], a, vec![-1.0, -1.0], vec![Cone::Nonnegative(2)]).unwrap();
+    let prog = ConicProgram::new(
+        None,
+        vec![1.0],
+        a,
+        vec![-1.0, -1.0],
+        vec![Cone::Nonnegative(2)],
+    )
+    .unwrap();
     match prog.solve(&SolveOptions::default()) {
         Err(DiffOptError::Solver { status, .. }) => assert_eq!(status, "PrimalInfeasible"),
         other => panic!("expected a solver error, got {other:?}"),
@@ -282,16 +448,39 @@ fn infeasible_program_is_a_typed_error() {
 fn construction_errors() {
     let a = csc_from_triplets(1, 2, &[(0, 0, 1.0)]);
     assert!(matches!(
-        ConicProgram::new(None, vec![1.0, 0.0], a.clone(), vec![0.0, 1.0], vec![Cone::Nonnegative(2)]),
+        ConicProgram::new(
+            None,
+            vec![1.0, 0.0],
+            a.clone(),
+            vec![0.0, 1.0],
+            vec![Cone::Nonnegative(2)]
+        ),
         Err(DiffOptError::Dimension { name: "b", .. })
     ));
     let lower = csc_from_triplets(2, 2, &[(1, 0, 1.0)]);
     assert_eq!(
-        ConicProgram::new(Some(lower), vec![1.0, 0.0], a.clone(), vec![0.0], vec![Cone::Nonnegative(1)]).unwrap_err(),
+        ConicProgram::new(
+            Some(lower),
+            vec![1.0, 0.0],
+            a.clone(),
+            vec![0.0],
+            vec![Cone::Nonnegative(1)]
+        )
+        .unwrap_err(),
         DiffOptError::LowerTriangularEntry { row: 1, col: 0 }
     );
     assert!(matches!(
-        ConicProgram::new(None, vec![f64::NAN, 0.0], a, vec![0.0], vec![Cone::Nonnegative(1)]),
-        Err(DiffOptError::NonFinite { name: "q", index: 0, .. })
+        ConicProgram::new(
+            None,
+            vec![f64::NAN, 0.0],
+            a,
+            vec![0.0],
+            vec![Cone::Nonnegative(1)]
+        ),
+        Err(DiffOptError::NonFinite {
+            name: "q",
+            index: 0,
+            ..
+        })
     ));
 }

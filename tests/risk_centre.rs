@@ -104,7 +104,8 @@ fn socp_matches_independent_minimisation() {
         let n = [1, 3, 10, 25][i % 4];
         let (alpha, eps, rho, d, xs) = random_problem(&mut rng, n);
         for norm in [GroundNorm::L2, GroundNorm::L1, GroundNorm::LInf] {
-            let est = uncertain_centre_ball_with_norm(alpha, eps, rho, d, &xs, norm, &opts).unwrap();
+            let est =
+                uncertain_centre_ball_with_norm(alpha, eps, rho, d, &xs, norm, &opts).unwrap();
             let reference = brute(alpha, eps, rho, d, &xs, norm);
             assert!(
                 (est.value - reference).abs() < 1e-7 * (1.0 + reference.abs()),
@@ -127,12 +128,15 @@ fn gradient_in_d_matches_finite_differences() {
         let n = [2, 5, 10, 20][i % 4];
         let (alpha, eps, rho, d, xs) = random_problem(&mut rng, n);
         for norm in [GroundNorm::L2, GroundNorm::L1, GroundNorm::LInf] {
-            let est = uncertain_centre_ball_with_norm(alpha, eps, rho, d, &xs, norm, &opts).unwrap();
+            let est =
+                uncertain_centre_ball_with_norm(alpha, eps, rho, d, &xs, norm, &opts).unwrap();
             for j in 0..2 {
                 let (mut a, mut b) = (d, d);
                 a[j] += h;
                 b[j] -= h;
-                let fd = (brute(alpha, eps, rho, a, &xs, norm) - brute(alpha, eps, rho, b, &xs, norm)) / (2.0 * h);
+                let fd = (brute(alpha, eps, rho, a, &xs, norm)
+                    - brute(alpha, eps, rho, b, &xs, norm))
+                    / (2.0 * h);
                 assert!(
                     (fd - est.gradient[j]).abs() < 1e-5 * (1.0 + fd.abs()),
                     "case {i} {norm:?} ∂/∂d_{j}: fd {fd} vs {}",
@@ -166,15 +170,35 @@ fn centre_errors() {
     ));
     assert!(matches!(
         uncertain_centre_ball(0.9, -0.1, 1.0, [1.0, 0.0], &xs),
-        Err(RiskError::InvalidParameter { name: "epsilon", .. })
+        Err(RiskError::InvalidParameter {
+            name: "epsilon",
+            ..
+        })
     ));
-    assert!(matches!(uncertain_centre_ball(0.9, 0.1, 1.0, [1.0, 0.0], &[]), Err(RiskError::Empty)));
+    assert!(matches!(
+        uncertain_centre_ball(0.9, 0.1, 1.0, [1.0, 0.0], &[]),
+        Err(RiskError::Empty)
+    ));
     assert!(matches!(
         uncertain_centre_ball(0.9, 0.1, 1.0, [f64::NAN, 0.0], &xs),
-        Err(RiskError::NonFinite { name: "d", index: 0, .. })
+        Err(RiskError::NonFinite {
+            name: "d",
+            index: 0,
+            ..
+        })
     ));
     assert!(matches!(
-        uncertain_centre_ball(0.9, 0.1, 1.0, [0.0, 0.0], &[[0.0, 0.0], [f64::INFINITY, 0.0]]),
-        Err(RiskError::NonFinite { name: "samples", index: 1, .. })
+        uncertain_centre_ball(
+            0.9,
+            0.1,
+            1.0,
+            [0.0, 0.0],
+            &[[0.0, 0.0], [f64::INFINITY, 0.0]]
+        ),
+        Err(RiskError::NonFinite {
+            name: "samples",
+            index: 1,
+            ..
+        })
     ));
 }

@@ -21,31 +21,54 @@ struct Case {
 
 impl Case {
     fn input(&self) -> RiskInput<'_> {
-        let mut i = RiskInput::new(&self.c).with_noise(&self.w).with_radius_scale(self.sigma);
+        let mut i = RiskInput::new(&self.c)
+            .with_noise(&self.w)
+            .with_radius_scale(self.sigma);
         if let Some(p) = &self.weights {
             i = i.with_weights(p);
         }
         i
     }
     fn measures(&self) -> Vec<Measure> {
-        let (alpha, lambda, support, epsilon) = (self.alpha, self.lambda, self.support, self.epsilon);
+        let (alpha, lambda, support, epsilon) =
+            (self.alpha, self.lambda, self.support, self.epsilon);
         vec![
             Measure::Mean,
             Measure::Worst,
             Measure::Cvar { alpha },
-            Measure::PaperCase2 { alpha, lambda, support },
-            Measure::WassersteinPenalty { alpha, lambda, support },
-            Measure::WassersteinBall { alpha, epsilon, support: Some(support) },
-            Measure::WassersteinBall { alpha, epsilon, support: None },
+            Measure::PaperCase2 {
+                alpha,
+                lambda,
+                support,
+            },
+            Measure::WassersteinPenalty {
+                alpha,
+                lambda,
+                support,
+            },
+            Measure::WassersteinBall {
+                alpha,
+                epsilon,
+                support: Some(support),
+            },
+            Measure::WassersteinBall {
+                alpha,
+                epsilon,
+                support: None,
+            },
         ]
     }
     fn on_bound(&self) -> bool {
-        self.w.iter().any(|&w| w == self.support.lo || w == self.support.hi)
+        self.w
+            .iter()
+            .any(|&w| w == self.support.lo || w == self.support.hi)
     }
     fn min_gap(&self) -> f64 {
         let mut v = self.c.clone();
         v.sort_by(f64::total_cmp);
-        v.windows(2).map(|p| p[1] - p[0]).fold(f64::INFINITY, f64::min)
+        v.windows(2)
+            .map(|p| p[1] - p[0])
+            .fold(f64::INFINITY, f64::min)
     }
 }
 
@@ -53,7 +76,11 @@ fn random_case(rng: &mut ChaCha8Rng, i: usize) -> Case {
     let ns = [1usize, 2, 3, 5, 10, 20, 37, 100];
     let n = ns[i % ns.len()];
     let alphas = [0.9, 0.95, 0.5, 0.8, 0.99];
-    let alpha = if i % 7 == 6 { rng.random_range(0.05..0.98) } else { alphas[i % alphas.len()] };
+    let alpha = if i % 7 == 6 {
+        rng.random_range(0.05..0.98)
+    } else {
+        alphas[i % alphas.len()]
+    };
     let lo = rng.random_range(-1.0..0.0);
     let hi = rng.random_range(0.0..1.0);
     let h = rng.random_range(-3.0..3.0);
@@ -79,14 +106,26 @@ fn random_case(rng: &mut ChaCha8Rng, i: usize) -> Case {
         weights,
         support: Support { lo, hi },
         alpha,
-        lambda: if i % 11 == 10 { rng.random_range(0.0..3.0) } else { lambdas[i % 4] },
+        lambda: if i % 11 == 10 {
+            rng.random_range(0.0..3.0)
+        } else {
+            lambdas[i % 4]
+        },
         epsilon: rng.random_range(0.0..0.3),
-        sigma: if i % 2 == 0 { 1.0 } else { rng.random_range(0.2..2.0) },
+        sigma: if i.is_multiple_of(2) {
+            1.0
+        } else {
+            rng.random_range(0.2..2.0)
+        },
     }
 }
 
 fn close(a: f64, b: f64, tol: f64) -> bool {
-    let scale = if a.abs().max(b.abs()) > 10.0 { a.abs().max(b.abs()) } else { 1.0 };
+    let scale = if a.abs().max(b.abs()) > 10.0 {
+        a.abs().max(b.abs())
+    } else {
+        1.0
+    };
     (a - b).abs() <= tol * scale
 }
 
@@ -98,7 +137,9 @@ fn closed_forms_match_programs() {
     for i in 0..400 {
         let case = random_case(&mut rng, i);
         for m in case.measures() {
-            let cf = engine.estimate(&m, &case.input(), Path::ClosedForm).unwrap();
+            let cf = engine
+                .estimate(&m, &case.input(), Path::ClosedForm)
+                .unwrap();
             let pr = engine.estimate(&m, &case.input(), Path::Program).unwrap();
             assert!(
                 close(cf.value, pr.value, 1e-7),
@@ -106,21 +147,47 @@ fn closed_forms_match_programs() {
                 cf.value,
                 pr.value
             );
-            assert!(matches!(pr.status, drcbf::risk::SolveStatus::Clarabel { .. }));
+            assert!(matches!(
+                pr.status,
+                drcbf::risk::SolveStatus::Clarabel { .. }
+            ));
             if !cf.nonunique {
                 compared_pi += 1;
                 // Duals are as accurate as the solver's tolerances, relative to their size.
                 let near = |a: f64, b: f64| (a - b).abs() <= 1e-6 * (1.0 + a.abs().max(b.abs()));
                 for (a, b) in cf.pi.iter().zip(&pr.pi) {
-                    assert!(near(*a, *b), "case {i} {m:?}: pi {:?} vs {:?}", cf.pi, pr.pi);
+                    assert!(
+                        near(*a, *b),
+                        "case {i} {m:?}: pi {:?} vs {:?}",
+                        cf.pi,
+                        pr.pi
+                    );
                 }
-                assert!(near(cf.d_support_hi, pr.d_support_hi), "case {i} {m:?} d_hi {} {}", cf.d_support_hi, pr.d_support_hi);
-                assert!(near(cf.d_support_lo, pr.d_support_lo), "case {i} {m:?} d_lo {} {}", cf.d_support_lo, pr.d_support_lo);
-                assert!(near(cf.d_radius, pr.d_radius), "case {i} {m:?} d_radius {} {}", cf.d_radius, pr.d_radius);
+                assert!(
+                    near(cf.d_support_hi, pr.d_support_hi),
+                    "case {i} {m:?} d_hi {} {}",
+                    cf.d_support_hi,
+                    pr.d_support_hi
+                );
+                assert!(
+                    near(cf.d_support_lo, pr.d_support_lo),
+                    "case {i} {m:?} d_lo {} {}",
+                    cf.d_support_lo,
+                    pr.d_support_lo
+                );
+                assert!(
+                    near(cf.d_radius, pr.d_radius),
+                    "case {i} {m:?} d_radius {} {}",
+                    cf.d_radius,
+                    pr.d_radius
+                );
             }
         }
     }
-    assert!(compared_pi > 1000, "too few unique-dual comparisons: {compared_pi}");
+    assert!(
+        compared_pi > 1000,
+        "too few unique-dual comparisons: {compared_pi}"
+    );
 }
 
 #[test]
@@ -132,7 +199,10 @@ fn translation_equivariance_of_sensitivities() {
             for path in [Path::ClosedForm, Path::Program] {
                 let e = estimate(&m, &case.input(), path).unwrap();
                 let total: f64 = e.pi.iter().sum::<f64>() + e.d_support_hi + e.d_support_lo;
-                assert!((total - 1.0).abs() < 1e-6, "case {i} {m:?} {path:?}: Σπ + d = {total}");
+                assert!(
+                    (total - 1.0).abs() < 1e-6,
+                    "case {i} {m:?} {path:?}: Σπ + d = {total}"
+                );
             }
             // ρ(c + t) = ρ(c) + t (noise unchanged: the bounds on c shift with c).
             let t = 0.731;
@@ -151,11 +221,25 @@ fn translation_equivariance_of_sensitivities() {
 fn value_at(m: &Measure, case: &Case) -> f64 {
     let s = case.support;
     let m = match *m {
-        Measure::PaperCase2 { alpha, lambda, .. } => Measure::PaperCase2 { alpha, lambda, support: s },
-        Measure::WassersteinPenalty { alpha, lambda, .. } => Measure::WassersteinPenalty { alpha, lambda, support: s },
-        Measure::WassersteinBall { alpha, epsilon, support: Some(_) } => {
-            Measure::WassersteinBall { alpha, epsilon, support: Some(s) }
-        }
+        Measure::PaperCase2 { alpha, lambda, .. } => Measure::PaperCase2 {
+            alpha,
+            lambda,
+            support: s,
+        },
+        Measure::WassersteinPenalty { alpha, lambda, .. } => Measure::WassersteinPenalty {
+            alpha,
+            lambda,
+            support: s,
+        },
+        Measure::WassersteinBall {
+            alpha,
+            epsilon,
+            support: Some(_),
+        } => Measure::WassersteinBall {
+            alpha,
+            epsilon,
+            support: Some(s),
+        },
         other => other,
     };
     estimate(&m, &case.input(), Path::ClosedForm).unwrap().value
@@ -173,14 +257,24 @@ fn sensitivities_match_finite_differences() {
         }
         for m in case.measures() {
             let e: RiskEstimate = estimate(&m, &case.input(), Path::ClosedForm).unwrap();
-            if let Measure::WassersteinBall { alpha, epsilon, support: Some(_) } = m {
+            if let Measure::WassersteinBall {
+                alpha,
+                epsilon,
+                support: Some(_),
+            } = m
+            {
                 // Skip the cap switch.
                 let k = 1.0 / (1.0 - alpha);
                 let cv = value_at(&Measure::Cvar { alpha }, &case);
                 if (cv + k * epsilon * case.sigma - e.value).abs() < 1e-9 {
                     // uncapped; fine unless the cap is within reach
                     let mut up = case.clone();
-                    up.c = case.c.iter().zip(&case.w).map(|(c, w)| c - w + case.support.hi).collect();
+                    up.c = case
+                        .c
+                        .iter()
+                        .zip(&case.w)
+                        .map(|(c, w)| c - w + case.support.hi)
+                        .collect();
                     let cap = value_at(&Measure::Cvar { alpha }, &up);
                     if (cap - e.value).abs() < 1e-3 {
                         continue;
@@ -195,26 +289,42 @@ fn sensitivities_match_finite_differences() {
                 b.c[j] -= h;
                 b.w[j] -= h;
                 let fd = (value_at(&m, &a) - value_at(&m, &b)) / (2.0 * h);
-                assert!((fd - e.pi[j]).abs() < 1e-5, "case {i} {m:?} π_{j}: fd {fd} vs {}", e.pi[j]);
+                assert!(
+                    (fd - e.pi[j]).abs() < 1e-5,
+                    "case {i} {m:?} π_{j}: fd {fd} vs {}",
+                    e.pi[j]
+                );
             }
             // d_support_hi / lo: shift the noise bounds (c, w fixed).
             let (mut a, mut b) = (case.clone(), case.clone());
             a.support.hi += h;
             b.support.hi -= h;
             let fd = (value_at(&m, &a) - value_at(&m, &b)) / (2.0 * h);
-            assert!((fd - e.d_support_hi).abs() < 1e-5, "case {i} {m:?} d_hi: fd {fd} vs {}", e.d_support_hi);
+            assert!(
+                (fd - e.d_support_hi).abs() < 1e-5,
+                "case {i} {m:?} d_hi: fd {fd} vs {}",
+                e.d_support_hi
+            );
             let (mut a, mut b) = (case.clone(), case.clone());
             a.support.lo += h;
             b.support.lo -= h;
             let fd = (value_at(&m, &a) - value_at(&m, &b)) / (2.0 * h);
-            assert!((fd - e.d_support_lo).abs() < 1e-5, "case {i} {m:?} d_lo: fd {fd} vs {}", e.d_support_lo);
+            assert!(
+                (fd - e.d_support_lo).abs() < 1e-5,
+                "case {i} {m:?} d_lo: fd {fd} vs {}",
+                e.d_support_lo
+            );
             // d_radius: the effective radius σε, moved through σ.
             if case.epsilon > 0.0 {
                 let (mut a, mut b) = (case.clone(), case.clone());
                 a.sigma += h / case.epsilon;
                 b.sigma -= h / case.epsilon;
                 let fd = (value_at(&m, &a) - value_at(&m, &b)) / (2.0 * h);
-                assert!((fd - e.d_radius).abs() < 1e-4, "case {i} {m:?} d_radius: fd {fd} vs {}", e.d_radius);
+                assert!(
+                    (fd - e.d_radius).abs() < 1e-4,
+                    "case {i} {m:?} d_radius: fd {fd} vs {}",
+                    e.d_radius
+                );
             }
             checked += 1;
         }
@@ -226,21 +336,45 @@ fn sensitivities_match_finite_differences() {
 fn cvar_integrality_in_floating_point() {
     // (1 − 0.9)·10 = 0.9999999999999998: k = 1, the maximum.
     let c: Vec<f64> = (0..10).map(|i| i as f64).collect();
-    let e = estimate(&Measure::Cvar { alpha: 0.9 }, &RiskInput::new(&c), Path::ClosedForm).unwrap();
+    let e = estimate(
+        &Measure::Cvar { alpha: 0.9 },
+        &RiskInput::new(&c),
+        Path::ClosedForm,
+    )
+    .unwrap();
     assert_eq!(e.value, 9.0);
     assert_eq!(e.pi[9], 1.0);
     assert!(e.nonunique, "integral k: η is not unique");
     // k = 2.5 at α = 0.75, N = 10: (9 + 8 + 0.5·7)/2.5.
-    let e = estimate(&Measure::Cvar { alpha: 0.75 }, &RiskInput::new(&c), Path::ClosedForm).unwrap();
+    let e = estimate(
+        &Measure::Cvar { alpha: 0.75 },
+        &RiskInput::new(&c),
+        Path::ClosedForm,
+    )
+    .unwrap();
     assert!((e.value - (9.0 + 8.0 + 0.5 * 7.0) / 2.5).abs() < 1e-12);
     assert_eq!(e.var, Some(7.0));
     assert!(!e.nonunique);
     // Weighted, mass 1−α = 0.25 exactly used by the top two samples.
     let p = [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.1, 0.15, 0.15, 0.3];
-    let e = estimate(&Measure::Cvar { alpha: 0.75 }, &RiskInput::new(&c).with_weights(&p), Path::ClosedForm).unwrap();
+    let e = estimate(
+        &Measure::Cvar { alpha: 0.75 },
+        &RiskInput::new(&c).with_weights(&p),
+        Path::ClosedForm,
+    )
+    .unwrap();
     assert!((e.value - 9.0).abs() < 1e-12, "{}", e.value);
-    let e = estimate(&Measure::Cvar { alpha: 0.6 }, &RiskInput::new(&c).with_weights(&p), Path::ClosedForm).unwrap();
-    assert!((e.value - (0.3 * 9.0 + 0.1 * 8.0) / 0.4).abs() < 1e-12, "{}", e.value);
+    let e = estimate(
+        &Measure::Cvar { alpha: 0.6 },
+        &RiskInput::new(&c).with_weights(&p),
+        Path::ClosedForm,
+    )
+    .unwrap();
+    assert!(
+        (e.value - (0.3 * 9.0 + 0.1 * 8.0) / 0.4).abs() < 1e-12,
+        "{}",
+        e.value
+    );
 }
 
 #[test]
@@ -256,16 +390,44 @@ fn design_facts() {
         // Fact 2: case 1 is the maximum, whatever α.
         assert!((value_at(&Measure::Worst, &case) - max).abs() < 1e-12);
         // Fact 3: case 2 is at least h + hi + α/(1−α)(hi − lo).
-        let c2 = value_at(&Measure::PaperCase2 { alpha, lambda: case.lambda, support }, &case);
+        let c2 = value_at(
+            &Measure::PaperCase2 {
+                alpha,
+                lambda: case.lambda,
+                support,
+            },
+            &case,
+        );
         assert!(c2 >= h + support.hi + alpha / (1.0 - alpha) * (support.hi - support.lo) - 1e-9);
         // Fact 4: λ = 1 is the empirical CVaR.
-        let pen = value_at(&Measure::WassersteinPenalty { alpha, lambda: 1.0, support }, &case);
+        let pen = value_at(
+            &Measure::WassersteinPenalty {
+                alpha,
+                lambda: 1.0,
+                support,
+            },
+            &case,
+        );
         assert!((pen - cvar).abs() < 1e-12);
         // Fact 5: the ball.
         let r = case.epsilon * case.sigma;
-        let ball = value_at(&Measure::WassersteinBall { alpha, epsilon: case.epsilon, support: Some(support) }, &case);
+        let ball = value_at(
+            &Measure::WassersteinBall {
+                alpha,
+                epsilon: case.epsilon,
+                support: Some(support),
+            },
+            &case,
+        );
         assert!((ball - (h + support.hi).min(cvar + k * r)).abs() < 1e-9);
-        let ball = value_at(&Measure::WassersteinBall { alpha, epsilon: case.epsilon, support: None }, &case);
+        let ball = value_at(
+            &Measure::WassersteinBall {
+                alpha,
+                epsilon: case.epsilon,
+                support: None,
+            },
+            &case,
+        );
         assert!((ball - (cvar + k * r)).abs() < 1e-9);
     }
 }
@@ -280,7 +442,11 @@ fn single_sample() {
         Measure::Cvar { alpha: 0.95 },
         Measure::Worst,
         Measure::Mean,
-        Measure::WassersteinPenalty { alpha: 0.95, lambda: 0.5, support: s },
+        Measure::WassersteinPenalty {
+            alpha: 0.95,
+            lambda: 0.5,
+            support: s,
+        },
     ] {
         let e = estimate(&m, &inp, Path::ClosedForm).unwrap();
         let p = estimate(&m, &inp, Path::Program).unwrap();
@@ -296,11 +462,15 @@ fn engine_reuses_buffers() {
     let mut engine = RiskEngine::new();
     let mut out = RiskEstimate::default();
     let m = Measure::Cvar { alpha: 0.95 };
-    engine.evaluate(&m, &RiskInput::new(&c), Path::ClosedForm, &mut out).unwrap();
+    engine
+        .evaluate(&m, &RiskInput::new(&c), Path::ClosedForm, &mut out)
+        .unwrap();
     let cap = out.pi.capacity();
     let ptr = out.pi.as_ptr();
     for _ in 0..10 {
-        engine.evaluate(&m, &RiskInput::new(&c), Path::ClosedForm, &mut out).unwrap();
+        engine
+            .evaluate(&m, &RiskInput::new(&c), Path::ClosedForm, &mut out)
+            .unwrap();
     }
     assert_eq!((out.pi.capacity(), out.pi.as_ptr()), (cap, ptr));
 }

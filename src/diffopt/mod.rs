@@ -38,9 +38,13 @@
 //! [`DiffOptError::Solver`] carrying the status and the iteration count.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
+
+type DenseLu = nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>;
 
 /// Errors of the differentiable conic layer.
 #[derive(Debug, Clone, Error, PartialEq)]
@@ -155,7 +159,11 @@ impl Default for SolveOptions {
 
 /// Build a CSC matrix from triplets `(row, col, value)`; repeated entries are
 /// added, explicit zeros are kept (so a later in-place update stays legal).
-pub fn csc_from_triplets(nrows: usize, ncols: usize, triplets: &[(usize, usize, f64)]) -> CscMatrix<f64> {
+pub fn csc_from_triplets(
+    nrows: usize,
+    ncols: usize,
+    triplets: &[(usize, usize, f64)],
+) -> CscMatrix<f64> {
     let (mut i, mut j, mut v) = (
         Vec::with_capacity(triplets.len()),
         Vec::with_capacity(triplets.len()),
@@ -243,7 +251,11 @@ pub struct Perturbation<'a> {
 
 fn check_finite(name: &'static str, v: &[f64]) -> Result<(), DiffOptError> {
     match v.iter().position(|x| !x.is_finite()) {
-        Some(index) => Err(DiffOptError::NonFinite { name, index, value: v[index] }),
+        Some(index) => Err(DiffOptError::NonFinite {
+            name,
+            index,
+            value: v[index],
+        }),
         None => Ok(()),
     }
 }
@@ -284,7 +296,11 @@ impl ConicProgram {
             if expected == got {
                 Ok(())
             } else {
-                Err(DiffOptError::Dimension { name, expected, got })
+                Err(DiffOptError::Dimension {
+                    name,
+                    expected,
+                    got,
+                })
             }
         };
         dim("P rows", n, p.m)?;
@@ -294,7 +310,10 @@ impl ConicProgram {
         dim("cone dimensions", a.m, cones.iter().map(Cone::dim).sum())?;
         for (c, col) in nz_cols(&p).into_iter().enumerate() {
             if p.rowval[c] > col {
-                return Err(DiffOptError::LowerTriangularEntry { row: p.rowval[c], col });
+                return Err(DiffOptError::LowerTriangularEntry {
+                    row: p.rowval[c],
+                    col,
+                });
             }
         }
         check_finite("q", &q)?;
@@ -363,7 +382,7 @@ impl ConicProgram {
     }
 
     /// Active rows at `sol` and the factorised KKT matrix of the active set.
-    fn active_kkt(&self, sol: &ConicSolution) -> Result<(Vec<usize>, nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>), DiffOptError> {
+    fn active_kkt(&self, sol: &ConicSolution) -> Result<(Vec<usize>, DenseLu), DiffOptError> {
         let mut active = Vec::new();
         let mut row = 0;
         for (ci, cone) in self.cones.iter().enumerate() {
@@ -376,7 +395,8 @@ impl ConicProgram {
                         let big = s.max(y);
                         if big < 1e-9 || s.min(y) > 1e-4 * big {
                             return Err(DiffOptError::Degenerate {
-                                reason: "weak complementarity (s and y both near zero, or both large)",
+                                reason:
+                                    "weak complementarity (s and y both near zero, or both large)",
                                 row: Some(r),
                             });
                         }
@@ -409,7 +429,11 @@ impl ConicProgram {
         let lu = kkt.lu();
         // Singularity check relative to the matrix scale.
         let (_, u) = (lu.l(), lu.u());
-        let scale = u.diagonal().iter().fold(0.0_f64, |m, v| m.max(v.abs())).max(1e-300);
+        let scale = u
+            .diagonal()
+            .iter()
+            .fold(0.0_f64, |m, v| m.max(v.abs()))
+            .max(1e-300);
         if u.diagonal().iter().any(|v| v.abs() <= 1e-12 * scale) {
             return Err(DiffOptError::Degenerate {
                 reason: "singular active-set KKT matrix",
@@ -437,32 +461,56 @@ impl ConicProgram {
             }
         }
         let _ = k;
-        Ok(SolutionJacobian { dx_dq, dx_db, active })
+        Ok(SolutionJacobian {
+            dx_dq,
+            dx_db,
+            active,
+        })
     }
 
     /// Directional derivative dz* of the solution of an LP/QP for a data
     /// perturbation (dP, dq, dA, db), at a non-degenerate optimum `sol`.
-    pub fn jvp(&self, sol: &ConicSolution, dir: &Perturbation<'_>) -> Result<DVector<f64>, DiffOptError> {
+    pub fn jvp(
+        &self,
+        sol: &ConicSolution,
+        dir: &Perturbation<'_>,
+    ) -> Result<DVector<f64>, DiffOptError> {
         let n = self.n();
         let m = self.m();
         if let Some(dq) = dir.dq {
             if dq.len() != n {
-                return Err(DiffOptError::Dimension { name: "dq", expected: n, got: dq.len() });
+                return Err(DiffOptError::Dimension {
+                    name: "dq",
+                    expected: n,
+                    got: dq.len(),
+                });
             }
         }
         if let Some(db) = dir.db {
             if db.len() != m {
-                return Err(DiffOptError::Dimension { name: "db", expected: m, got: db.len() });
+                return Err(DiffOptError::Dimension {
+                    name: "db",
+                    expected: m,
+                    got: db.len(),
+                });
             }
         }
         if let Some(dp) = dir.dp {
             if dp.shape() != (n, n) {
-                return Err(DiffOptError::Dimension { name: "dP", expected: n * n, got: dp.len() });
+                return Err(DiffOptError::Dimension {
+                    name: "dP",
+                    expected: n * n,
+                    got: dp.len(),
+                });
             }
         }
         if let Some(da) = dir.da {
             if da.shape() != (m, n) {
-                return Err(DiffOptError::Dimension { name: "dA", expected: m * n, got: da.len() });
+                return Err(DiffOptError::Dimension {
+                    name: "dA",
+                    expected: m * n,
+                    got: da.len(),
+                });
             }
         }
         let (active, lu) = self.active_kkt(sol)?;

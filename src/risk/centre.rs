@@ -92,7 +92,15 @@ pub fn uncertain_centre_ball(
     d: [f64; 2],
     samples: &[[f64; 2]],
 ) -> Result<UncertainCentreEstimate, RiskError> {
-    uncertain_centre_ball_with_norm(alpha, epsilon, radius_obs, d, samples, GroundNorm::L2, &SolveOptions::default())
+    uncertain_centre_ball_with_norm(
+        alpha,
+        epsilon,
+        radius_obs,
+        d,
+        samples,
+        GroundNorm::L2,
+        &SolveOptions::default(),
+    )
 }
 
 /// Worst-case CVaR_α of `c(w) = radius_obs² − ‖d − w‖₂²` over the type-1
@@ -120,7 +128,11 @@ pub fn uncertain_centre_ball_with_norm(
     }
     for (i, &v) in d.iter().enumerate() {
         if !v.is_finite() {
-            return Err(RiskError::NonFinite { name: "d", index: i, value: v });
+            return Err(RiskError::NonFinite {
+                name: "d",
+                index: i,
+                value: v,
+            });
         }
     }
     let n = samples.len();
@@ -130,7 +142,11 @@ pub fn uncertain_centre_ball_with_norm(
     for (m, s) in samples.iter().enumerate() {
         for &v in s {
             if !v.is_finite() {
-                return Err(RiskError::NonFinite { name: "samples", index: m, value: v });
+                return Err(RiskError::NonFinite {
+                    name: "samples",
+                    index: m,
+                    value: v,
+                });
             }
         }
     }
@@ -143,7 +159,10 @@ pub fn uncertain_centre_ball_with_norm(
     let nvar = 2 + 3 * n;
     let mut trip = Vec::with_capacity(16 * n);
     let mut b = Vec::with_capacity(12 * n);
-    let row = |coefs: &[(usize, f64)], rhs: f64, trip: &mut Vec<(usize, usize, f64)>, b: &mut Vec<f64>| {
+    let row = |coefs: &[(usize, f64)],
+               rhs: f64,
+               trip: &mut Vec<(usize, usize, f64)>,
+               b: &mut Vec<f64>| {
         let i = b.len();
         for &(j, v) in coefs {
             trip.push((i, j, v));
@@ -167,7 +186,12 @@ pub fn uncertain_centre_ball_with_norm(
         GroundNorm::LInf => {
             for m in 0..n {
                 for (s1, s2) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
-                    row(&[(z(m, 0), s1), (z(m, 1), s2), (lam, -1.0)], 0.0, &mut trip, &mut b);
+                    row(
+                        &[(z(m, 0), s1), (z(m, 1), s2), (lam, -1.0)],
+                        0.0,
+                        &mut trip,
+                        &mut b,
+                    );
                 }
             }
         }
@@ -186,7 +210,12 @@ pub fn uncertain_centre_ball_with_norm(
     let main0 = b.len();
     for (m, xi) in samples.iter().enumerate() {
         let e = [d[0] - xi[0], d[1] - xi[1]];
-        let a = [(t(m), -1.0), (eta, 1.0 - k), (z(m, 0), -e[0]), (z(m, 1), -e[1])];
+        let a = [
+            (t(m), -1.0),
+            (eta, 1.0 - k),
+            (z(m, 0), -e[0]),
+            (z(m, 1), -e[1]),
+        ];
         row(&a, k - k * rho2, &mut trip, &mut b);
         row(&a, -k - k * rho2, &mut trip, &mut b);
         row(&[(z(m, 0), -1.0)], 0.0, &mut trip, &mut b);

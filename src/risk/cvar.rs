@@ -89,7 +89,9 @@ fn uniform(
     let wj = if frac > 0.0 { frac / k } else { w };
     pi[ie as usize] = wj;
     value += wj * eta;
-    let lower_max = pairs[j + 1..].iter().fold(f64::NEG_INFINITY, |m, p| m.max(p.0));
+    let lower_max = pairs[j + 1..]
+        .iter()
+        .fold(f64::NEG_INFINITY, |m, p| m.max(p.0));
     let ties = lower_max == eta || (frac > 0.0 && upper_min == eta);
     CvarOut {
         value,

@@ -52,7 +52,9 @@ use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
 
 use crate::diffopt::{DiffOptError, SolveOptions};
-pub use centre::{uncertain_centre_ball, uncertain_centre_ball_with_norm, GroundNorm, UncertainCentreEstimate};
+pub use centre::{
+    uncertain_centre_ball, uncertain_centre_ball_with_norm, GroundNorm, UncertainCentreEstimate,
+};
 
 /// Bounds `[lo, hi]` of the additive noise `w` (not of `c`).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -147,7 +149,9 @@ impl Measure {
     }
     fn support(&self) -> Option<Support> {
         match *self {
-            Measure::PaperCase2 { support, .. } | Measure::WassersteinPenalty { support, .. } => Some(support),
+            Measure::PaperCase2 { support, .. } | Measure::WassersteinPenalty { support, .. } => {
+                Some(support)
+            }
             Measure::WassersteinBall { support, .. } => support,
             _ => None,
         }
@@ -365,17 +369,29 @@ fn check_nonneg(name: &'static str, v: f64) -> Result<(), RiskError> {
 
 fn check_finite_slice(name: &'static str, v: &[f64]) -> Result<(), RiskError> {
     match v.iter().position(|x| !x.is_finite()) {
-        Some(index) => Err(RiskError::NonFinite { name, index, value: v[index] }),
+        Some(index) => Err(RiskError::NonFinite {
+            name,
+            index,
+            value: v[index],
+        }),
         None => Ok(()),
     }
 }
 
 pub(crate) fn check_support(s: Support) -> Result<(), RiskError> {
     if !s.lo.is_finite() {
-        return Err(RiskError::NonFinite { name: "support.lo", index: 0, value: s.lo });
+        return Err(RiskError::NonFinite {
+            name: "support.lo",
+            index: 0,
+            value: s.lo,
+        });
     }
     if !s.hi.is_finite() {
-        return Err(RiskError::NonFinite { name: "support.hi", index: 0, value: s.hi });
+        return Err(RiskError::NonFinite {
+            name: "support.hi",
+            index: 0,
+            value: s.hi,
+        });
     }
     if s.lo > s.hi {
         return Err(RiskError::SupportInverted { lo: s.lo, hi: s.hi });
@@ -385,11 +401,18 @@ pub(crate) fn check_support(s: Support) -> Result<(), RiskError> {
 
 pub(crate) fn check_weights(w: &[f64], n: usize) -> Result<(), RiskError> {
     if w.len() != n {
-        return Err(RiskError::LengthMismatch { name: "weights", expected: n, got: w.len() });
+        return Err(RiskError::LengthMismatch {
+            name: "weights",
+            expected: n,
+            got: w.len(),
+        });
     }
     check_finite_slice("weights", w)?;
     if let Some(index) = w.iter().position(|&x| x < 0.0) {
-        return Err(RiskError::NegativeWeight { index, value: w[index] });
+        return Err(RiskError::NegativeWeight {
+            index,
+            value: w[index],
+        });
     }
     let sum: f64 = w.iter().sum();
     if (sum - 1.0).abs() > 1e-9 {
@@ -409,7 +432,11 @@ pub fn validate(measure: &Measure, input: &RiskInput<'_>) -> Result<(), RiskErro
         return Err(RiskError::Empty);
     }
     if n > u32::MAX as usize {
-        return Err(RiskError::LengthMismatch { name: "values", expected: u32::MAX as usize, got: n });
+        return Err(RiskError::LengthMismatch {
+            name: "values",
+            expected: u32::MAX as usize,
+            got: n,
+        });
     }
     check_finite_slice("values", input.values)?;
     if let Some(w) = input.weights {
@@ -419,7 +446,8 @@ pub fn validate(measure: &Measure, input: &RiskInput<'_>) -> Result<(), RiskErro
     match *measure {
         Measure::Mean | Measure::Worst => {}
         Measure::Cvar { alpha } => check_alpha(alpha)?,
-        Measure::PaperCase2 { alpha, lambda, .. } | Measure::WassersteinPenalty { alpha, lambda, .. } => {
+        Measure::PaperCase2 { alpha, lambda, .. }
+        | Measure::WassersteinPenalty { alpha, lambda, .. } => {
             check_alpha(alpha)?;
             check_nonneg("lambda", lambda)?;
         }
@@ -430,13 +458,24 @@ pub fn validate(measure: &Measure, input: &RiskInput<'_>) -> Result<(), RiskErro
     }
     if let Some(s) = measure.support() {
         check_support(s)?;
-        let w = input.noise.ok_or(RiskError::MissingNoise { measure: measure.name() })?;
+        let w = input.noise.ok_or(RiskError::MissingNoise {
+            measure: measure.name(),
+        })?;
         if w.len() != n {
-            return Err(RiskError::LengthMismatch { name: "noise", expected: n, got: w.len() });
+            return Err(RiskError::LengthMismatch {
+                name: "noise",
+                expected: n,
+                got: w.len(),
+            });
         }
         check_finite_slice("noise", w)?;
         if let Some(index) = w.iter().position(|&x| x < s.lo || x > s.hi) {
-            return Err(RiskError::OutsideSupport { index, value: w[index], lo: s.lo, hi: s.hi });
+            return Err(RiskError::OutsideSupport {
+                index,
+                value: w[index],
+                lo: s.lo,
+                hi: s.hi,
+            });
         }
     }
     Ok(())
@@ -471,7 +510,12 @@ impl RiskEngine {
     }
 
     /// Evaluate and return a fresh estimate (allocates `pi`).
-    pub fn estimate(&mut self, measure: &Measure, input: &RiskInput<'_>, path: Path) -> Result<RiskEstimate, RiskError> {
+    pub fn estimate(
+        &mut self,
+        measure: &Measure,
+        input: &RiskInput<'_>,
+        path: Path,
+    ) -> Result<RiskEstimate, RiskError> {
         let mut out = RiskEstimate::default();
         self.evaluate(measure, input, path, &mut out)?;
         Ok(out)
@@ -501,14 +545,23 @@ impl RiskEngine {
             self.upper.clear();
             self.lower.clear();
             // u_m − c_m = hi − w_m ≥ 0 exactly in floating point.
-            self.upper.extend(input.values.iter().zip(w).map(|(&c, &wm)| c + (s.hi - wm)));
-            self.lower.extend(input.values.iter().zip(w).map(|(&c, &wm)| c - (wm - s.lo)));
+            self.upper
+                .extend(input.values.iter().zip(w).map(|(&c, &wm)| c + (s.hi - wm)));
+            self.lower
+                .extend(input.values.iter().zip(w).map(|(&c, &wm)| c - (wm - s.lo)));
         }
         self.closed_form(measure, input, out);
         if path == Path::Program {
             // The closed form has set the uniqueness flag; the program overwrites the numbers.
             let nonunique = out.nonunique;
-            let sol = programs::solve(measure, input, &self.upper, &self.lower, &self.solve_options, out)?;
+            let sol = programs::solve(
+                measure,
+                input,
+                &self.upper,
+                &self.lower,
+                &self.solve_options,
+                out,
+            )?;
             out.nonunique = nonunique;
             out.status = SolveStatus::Clarabel {
                 status: sol.status,
@@ -521,6 +574,8 @@ impl RiskEngine {
         Ok(())
     }
 
+    // The closed forms index c, u, l and π by the same m; keep the loops explicit.
+    #[allow(clippy::needless_range_loop)]
     fn closed_form(&mut self, measure: &Measure, input: &RiskInput<'_>, out: &mut RiskEstimate) {
         let c = input.values;
         let n = c.len();
@@ -577,9 +632,13 @@ impl RiskEngine {
             Measure::WassersteinPenalty { alpha, lambda, .. } => {
                 let lam = lambda.min(1.0);
                 self.shifted.clear();
-                self.shifted
-                    .extend(c.iter().zip(&self.upper).map(|(&cm, &u)| cm + (1.0 - lam) * (u - cm)));
-                let r = cvar::cvar_kernel(&self.shifted, p, 1.0 - alpha, &mut self.pairs, &mut out.pi);
+                self.shifted.extend(
+                    c.iter()
+                        .zip(&self.upper)
+                        .map(|(&cm, &u)| cm + (1.0 - lam) * (u - cm)),
+                );
+                let r =
+                    cvar::cvar_kernel(&self.shifted, p, 1.0 - alpha, &mut self.pairs, &mut out.pi);
                 out.value = r.value;
                 out.var = Some(r.var);
                 out.d_support_hi = 1.0 - lam;
@@ -588,7 +647,11 @@ impl RiskEngine {
                 // a kink in (c_m, u_m) there, and the duals can split.
                 out.nonunique = r.nonunique || on_a_bound(c, &self.upper, &self.lower);
             }
-            Measure::WassersteinBall { alpha, epsilon, support } => {
+            Measure::WassersteinBall {
+                alpha,
+                epsilon,
+                support,
+            } => {
                 let k = 1.0 / (1.0 - alpha);
                 let radius = epsilon * input.radius_scale;
                 let r = cvar::cvar_kernel(c, p, 1.0 - alpha, &mut self.pairs, &mut out.pi);
@@ -600,7 +663,13 @@ impl RiskEngine {
                 if support.is_some() {
                     self.scratch_pi.clear();
                     self.scratch_pi.resize(n, 0.0);
-                    let cap = cvar::cvar_kernel(&self.upper, p, 1.0 - alpha, &mut self.pairs, &mut self.scratch_pi);
+                    let cap = cvar::cvar_kernel(
+                        &self.upper,
+                        p,
+                        1.0 - alpha,
+                        &mut self.pairs,
+                        &mut self.scratch_pi,
+                    );
                     let scale = 1.0 + cap.value.abs().max(ball.abs());
                     if (cap.value - ball).abs() <= 1e-12 * scale {
                         out.nonunique = true;
@@ -612,7 +681,8 @@ impl RiskEngine {
                         out.d_radius = 0.0;
                         out.d_support_hi = 1.0;
                         out.pi.iter_mut().for_each(|q| *q = 0.0);
-                        out.nonunique |= cap.nonunique && self.upper.iter().any(|&u| u != self.upper[0]);
+                        out.nonunique |=
+                            cap.nonunique && self.upper.iter().any(|&u| u != self.upper[0]);
                     }
                 }
             }
@@ -621,11 +691,17 @@ impl RiskEngine {
 }
 
 fn on_a_bound(c: &[f64], upper: &[f64], lower: &[f64]) -> bool {
-    c.iter().zip(upper.iter().zip(lower)).any(|(&cm, (&u, &l))| cm == u || cm == l)
+    c.iter()
+        .zip(upper.iter().zip(lower))
+        .any(|(&cm, (&u, &l))| cm == u || cm == l)
 }
 
 /// One-shot evaluation (allocates an engine; use [`RiskEngine`] in a loop).
-pub fn estimate(measure: &Measure, input: &RiskInput<'_>, path: Path) -> Result<RiskEstimate, RiskError> {
+pub fn estimate(
+    measure: &Measure,
+    input: &RiskInput<'_>,
+    path: Path,
+) -> Result<RiskEstimate, RiskError> {
     RiskEngine::new().estimate(measure, input, path)
 }
 
@@ -645,13 +721,21 @@ pub fn chain_rule(
         return Err(RiskError::Empty);
     }
     if grads.len() != pi.len() {
-        return Err(RiskError::LengthMismatch { name: "grads", expected: pi.len(), got: grads.len() });
+        return Err(RiskError::LengthMismatch {
+            name: "grads",
+            expected: pi.len(),
+            got: grads.len(),
+        });
     }
     let dim = grads[0].len();
     let mut g = DVector::zeros(dim);
     for (gm, &w) in grads.iter().zip(pi) {
         if gm.len() != dim {
-            return Err(RiskError::LengthMismatch { name: "gradient dimension", expected: dim, got: gm.len() });
+            return Err(RiskError::LengthMismatch {
+                name: "gradient dimension",
+                expected: dim,
+                got: gm.len(),
+            });
         }
         g.axpy(w, gm, 1.0);
     }
@@ -659,7 +743,11 @@ pub fn chain_rule(
         None => None,
         Some(hs) => {
             if hs.len() != pi.len() {
-                return Err(RiskError::LengthMismatch { name: "hessians", expected: pi.len(), got: hs.len() });
+                return Err(RiskError::LengthMismatch {
+                    name: "hessians",
+                    expected: pi.len(),
+                    got: hs.len(),
+                });
             }
             let mut h = DMatrix::zeros(dim, dim);
             for (hm, &w) in hs.iter().zip(pi) {

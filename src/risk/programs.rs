@@ -6,6 +6,10 @@
 //! `b_i(c)` and `A_ij(c)`: `π_m = Σ_i (−y_i ∂b_i/∂c_m + y_i x_j ∂A_ij/∂c_m)`.
 //! `u_m`, `l_m` are the per-sample support bounds on c (module docs of `risk`).
 
+// Loops run over the sample index m because each m addresses several rows and
+// variables at computed offsets; iterator chains would hide that layout.
+#![allow(clippy::needless_range_loop)]
+
 use super::{Measure, RiskError, RiskEstimate, RiskInput};
 use crate::diffopt::{csc_from_triplets, Cone, ConicProgram, ConicSolution, SolveOptions};
 
@@ -16,7 +20,10 @@ struct Builder {
 
 impl Builder {
     fn new() -> Self {
-        Self { trip: Vec::new(), b: Vec::new() }
+        Self {
+            trip: Vec::new(),
+            b: Vec::new(),
+        }
     }
     /// Push the row `Σ coef_j x_j ≤ rhs`; returns its index.
     fn row(&mut self, coefs: &[(usize, f64)], rhs: f64) -> usize {
@@ -27,7 +34,12 @@ impl Builder {
         self.b.push(rhs);
         i
     }
-    fn solve(self, q: Vec<f64>, cones: Vec<Cone>, opts: &SolveOptions) -> Result<ConicSolution, RiskError> {
+    fn solve(
+        self,
+        q: Vec<f64>,
+        cones: Vec<Cone>,
+        opts: &SolveOptions,
+    ) -> Result<ConicSolution, RiskError> {
         let a = csc_from_triplets(self.b.len(), q.len(), &self.trip);
         let prog = ConicProgram::new(None, q, a, self.b, cones)?;
         Ok(prog.solve(opts)?)
@@ -192,7 +204,11 @@ pub(crate) fn solve(
             out.d_support_lo = dl;
             Ok(sol)
         }
-        Measure::WassersteinBall { alpha, epsilon, support } => {
+        Measure::WassersteinBall {
+            alpha,
+            epsilon,
+            support,
+        } => {
             // Mohajerin Esfahani & Kuhn (2018), Thm 4.2 / Cor 5.1, for the loss
             // ℓ(c) = max(η, η + K(c − η)) on the support c ≤ u_m (the lower bound
             // never binds), dual variable γ of the upper bound shared by all samples
@@ -214,7 +230,10 @@ pub(crate) fn solve(
             }
             for m in 0..n {
                 if bounded {
-                    bld.row(&[(0, 1.0 - k), (g, upper[m] - c[m]), (2 + m, -1.0)], -k * c[m]);
+                    bld.row(
+                        &[(0, 1.0 - k), (g, upper[m] - c[m]), (2 + m, -1.0)],
+                        -k * c[m],
+                    );
                 } else {
                     bld.row(&[(0, 1.0 - k), (2 + m, -1.0)], -k * c[m]);
                 }
