@@ -16,6 +16,9 @@ struct Dense {
     a: DMatrix<f64>,
     b: Vec<f64>,
     cones: Vec<Cone>,
+    /// The planted active rows have smallest singular value > 0.3: far from a
+    /// degenerate vertex, so finite differences converge at moderate steps.
+    well_conditioned: bool,
 }
 
 impl Dense {
@@ -79,12 +82,15 @@ fn planted(seed: u64, qp: bool) -> Dense {
     let b: Vec<f64> = (0..m).map(|i| ax[i] + s0[i]).collect();
     let y = nalgebra::DVector::from_vec(y0);
     let qv = -(&p * &x) - a.transpose() * &y;
+    let active = a.rows(0, n_eq + n_act).into_owned();
+    let well_conditioned = active.singular_values().min() > 0.3;
     Dense {
         p,
         q: qv.iter().copied().collect(),
         a,
         b,
         cones: vec![Cone::Zero(n_eq), Cone::Nonnegative(n_act + n_inact)],
+        well_conditioned,
     }
 }
 
@@ -92,31 +98,29 @@ fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
 }
 
-fn check_value_gradient(d: &Dense, h: f64) -> Result<(), TestCaseError> {
+/// Richardson-extrapolated central difference of a scalar function at 0.
+fn richardson(f: impl Fn(f64) -> f64, h: f64) -> f64 {
+    let central = |h: f64| (f(h) - f(-h)) / (2.0 * h);
+    (4.0 * central(h / 2.0) - central(h)) / 3.0
+}
+
+fn check_value_gradient(d: &Dense, h: f64, tol: f64) -> Result<(), TestCaseError> {
     let prog = d.program();
     let sol = prog.solve(&SolveOptions::default()).unwrap();
     let g = prog.value_gradient(&sol);
     let n = d.q.len();
     let m = d.b.len();
     for j in 0..n {
-        let (mut a, mut b) = (d.q.clone(), d.q.clone());
-        a[j] += h;
-        b[j] -= h;
-        let fd = (Dense {
-            q: a,
-            ..d.clone_data()
-        }
-        .solve()
-        .value
-            - Dense {
-                q: b,
-                ..d.clone_data()
-            }
-            .solve()
-            .value)
-            / (2.0 * h);
+        let fd = richardson(
+            |t| {
+                let mut e = d.clone_data();
+                e.q[j] += t;
+                e.solve().value
+            },
+            h,
+        );
         prop_assert!(
-            close(fd, g.dq[j], 1e-5),
+            close(fd, g.dq[j], tol),
             "dV/dq_{}: fd {} vs {}",
             j,
             fd,
@@ -124,24 +128,16 @@ fn check_value_gradient(d: &Dense, h: f64) -> Result<(), TestCaseError> {
         );
     }
     for i in 0..m {
-        let (mut a, mut b) = (d.b.clone(), d.b.clone());
-        a[i] += h;
-        b[i] -= h;
-        let fd = (Dense {
-            b: a,
-            ..d.clone_data()
-        }
-        .solve()
-        .value
-            - Dense {
-                b,
-                ..d.clone_data()
-            }
-            .solve()
-            .value)
-            / (2.0 * h);
+        let fd = richardson(
+            |t| {
+                let mut e = d.clone_data();
+                e.b[i] += t;
+                e.solve().value
+            },
+            h,
+        );
         prop_assert!(
-            close(fd, g.db[i], 1e-5),
+            close(fd, g.db[i], tol),
             "dV/db_{}: fd {} vs {}",
             i,
             fd,
@@ -151,25 +147,17 @@ fn check_value_gradient(d: &Dense, h: f64) -> Result<(), TestCaseError> {
     // A: every entry (the matrix is stored dense, column-major, like nzval).
     for j in 0..n {
         for i in 0..m {
-            let (mut a, mut b) = (d.a.clone(), d.a.clone());
-            a[(i, j)] += h;
-            b[(i, j)] -= h;
-            let fd = (Dense {
-                a,
-                ..d.clone_data()
-            }
-            .solve()
-            .value
-                - Dense {
-                    a: b,
-                    ..d.clone_data()
-                }
-                .solve()
-                .value)
-                / (2.0 * h);
+            let fd = richardson(
+                |t| {
+                    let mut e = d.clone_data();
+                    e.a[(i, j)] += t;
+                    e.solve().value
+                },
+                h,
+            );
             let k = j * m + i;
             prop_assert!(
-                close(fd, g.da[k], 1e-5),
+                close(fd, g.da[k], tol),
                 "dV/dA_{}{}: fd {} vs {}",
                 i,
                 j,
@@ -178,35 +166,26 @@ fn check_value_gradient(d: &Dense, h: f64) -> Result<(), TestCaseError> {
             );
         }
     }
-    // P: one diagonal and one off-diagonal entry (symmetric perturbation).
+    // P: every stored upper-triangular entry (a symmetric perturbation).
     if d.p.iter().any(|v| *v != 0.0) {
         let stored = prog.p.clone();
         let mut k = 0;
         for col in 0..n {
             for idx in stored.colptr[col]..stored.colptr[col + 1] {
                 let row = stored.rowval[idx];
-                let (mut a, mut b) = (d.p.clone(), d.p.clone());
-                a[(row, col)] += h;
-                b[(row, col)] -= h;
-                if row != col {
-                    a[(col, row)] += h;
-                    b[(col, row)] -= h;
-                }
-                let fd = (Dense {
-                    p: a,
-                    ..d.clone_data()
-                }
-                .solve()
-                .value
-                    - Dense {
-                        p: b,
-                        ..d.clone_data()
-                    }
-                    .solve()
-                    .value)
-                    / (2.0 * h);
+                let fd = richardson(
+                    |t| {
+                        let mut e = d.clone_data();
+                        e.p[(row, col)] += t;
+                        if row != col {
+                            e.p[(col, row)] += t;
+                        }
+                        e.solve().value
+                    },
+                    h,
+                );
                 prop_assert!(
-                    close(fd, g.dp[k], 1e-5),
+                    close(fd, g.dp[k], tol),
                     "dV/dP_{}{}: fd {} vs {}",
                     row,
                     col,
@@ -228,6 +207,7 @@ impl Dense {
             a: self.a.clone(),
             b: self.b.clone(),
             cones: self.cones.clone(),
+            well_conditioned: self.well_conditioned,
         }
     }
 }
@@ -326,10 +306,18 @@ fn check_jacobian(d: &Dense, seed: u64, h: f64) -> Result<(), TestCaseError> {
         a: &d.a + &da * t,
         b: d.b.iter().zip(&db).map(|(a, b)| a + t * b).collect(),
         cones: d.cones.clone(),
+        well_conditioned: true,
     };
-    let (xa, xb) = (shifted(h).solve().x, shifted(-h).solve().x);
+    // Richardson-extrapolated central difference: the solution is nonlinear in A, P.
+    let central = |h: f64| {
+        let (xa, xb) = (shifted(h).solve().x, shifted(-h).solve().x);
+        (0..n)
+            .map(|i| (xa[i] - xb[i]) / (2.0 * h))
+            .collect::<Vec<f64>>()
+    };
+    let (d1, d2) = (central(h), central(h / 2.0));
     for i in 0..n {
-        let fd = (xa[i] - xb[i]) / (2.0 * h);
+        let fd = (4.0 * d2[i] - d1[i]) / 3.0;
         prop_assert!(
             close(fd, jvp[i], 1e-4),
             "jvp_{}: fd {} vs {}",
@@ -368,6 +356,7 @@ fn socp(seed: u64) -> Dense {
         a,
         b,
         cones: vec![Cone::Nonnegative(1), Cone::SecondOrder(n + 1)],
+        well_conditioned: true,
     }
 }
 
@@ -376,27 +365,38 @@ proptest! {
 
     #[test]
     fn lp_value_gradient(seed in any::<u64>()) {
-        check_value_gradient(&planted(seed, false), 1e-5)?;
+        let d = planted(seed, false);
+        prop_assume!(d.well_conditioned);
+        check_value_gradient(&d, 1e-3, 1e-5)?;
     }
 
     #[test]
     fn qp_value_gradient(seed in any::<u64>()) {
-        check_value_gradient(&planted(seed, true), 1e-5)?;
+        let d = planted(seed, true);
+        prop_assume!(d.well_conditioned);
+        check_value_gradient(&d, 1e-3, 1e-5)?;
     }
 
     #[test]
     fn socp_value_gradient(seed in any::<u64>()) {
-        check_value_gradient(&socp(seed), 1e-5)?;
+        // On a second-order cone with a linear objective the primal point is only
+        // accurate to ~sqrt(gap tolerance) (the optimum is a tangency), so the
+        // envelope gradient z is checked to 2e-4 here (the value itself to 1e-10).
+        check_value_gradient(&socp(seed), 1e-3, 2e-4)?;
     }
 
     #[test]
     fn lp_solution_jacobian(seed in any::<u64>()) {
-        check_jacobian(&planted(seed, false), seed, 1e-5)?;
+        let d = planted(seed, false);
+        prop_assume!(d.well_conditioned);
+        check_jacobian(&d, seed, 1e-3)?;
     }
 
     #[test]
     fn qp_solution_jacobian(seed in any::<u64>()) {
-        check_jacobian(&planted(seed, true), seed, 1e-5)?;
+        let d = planted(seed, true);
+        prop_assume!(d.well_conditioned);
+        check_jacobian(&d, seed, 1e-3)?;
     }
 }
 
@@ -482,5 +482,25 @@ fn construction_errors() {
             index: 0,
             ..
         })
+    ));
+}
+
+#[test]
+fn equilibration_cycle_is_retried() {
+    // A planted strongly convex QP on which Clarabel 0.11.1 with equilibration cycles
+    // to MaxIterations; the layer retries once without equilibration.
+    let d = planted(9147929865541721462, true);
+    let sol = d.solve();
+    assert!(
+        sol.retried,
+        "expected the retry to be needed (and recorded)"
+    );
+    let no_retry = SolveOptions {
+        retry_unequilibrated: false,
+        ..SolveOptions::default()
+    };
+    assert!(matches!(
+        d.program().solve(&no_retry),
+        Err(DiffOptError::Solver { .. })
     ));
 }

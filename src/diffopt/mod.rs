@@ -34,7 +34,8 @@
 //!    rank, the KKT matrix nonsingular). A degenerate point is reported as
 //!    [`DiffOptError::Degenerate`], never answered with a wrong number.
 //!
-//! A solve whose Clarabel status is neither `Solved` nor `AlmostSolved` is a
+//! A solve whose Clarabel status is neither `Solved` nor `AlmostSolved` (after one
+//! retry without equilibration, see [`SolveOptions::retry_unequilibrated`]) is a
 //! [`DiffOptError::Solver`] carrying the status and the iteration count.
 
 use clarabel::algebra::CscMatrix;
@@ -144,6 +145,11 @@ pub struct SolveOptions {
     pub tol_feas: f64,
     /// Iteration limit.
     pub max_iter: u32,
+    /// On a failed solve (not `Solved`/`AlmostSolved`) retry once with Ruiz
+    /// equilibration off. Clarabel 0.11.1 was seen to cycle to `MaxIterations` on a
+    /// well-posed, strongly convex 4-variable QP with equilibration on and to solve
+    /// it in 7 iterations with it off (test `equilibration_cycle_is_retried`).
+    pub retry_unequilibrated: bool,
 }
 
 impl Default for SolveOptions {
@@ -153,6 +159,7 @@ impl Default for SolveOptions {
             tol_gap_rel: 1e-10,
             tol_feas: 1e-10,
             max_iter: 200,
+            retry_unequilibrated: true,
         }
     }
 }
@@ -207,8 +214,10 @@ pub struct ConicSolution {
     pub status: String,
     /// Interior-point iterations.
     pub iterations: u32,
-    /// Clarabel's solve time.
+    /// Clarabel's solve time (of the last attempt).
     pub solve_time: std::time::Duration,
+    /// The first attempt failed and this is the retry without equilibration.
+    pub retried: bool,
 }
 
 /// Gradient of the optimal value in the data.
@@ -335,10 +344,26 @@ impl ConicProgram {
 
     /// Solve with Clarabel. A status other than `Solved`/`AlmostSolved` is an error.
     pub fn solve(&self, opts: &SolveOptions) -> Result<ConicSolution, DiffOptError> {
+        match self.solve_once(opts, true) {
+            Err(DiffOptError::Solver { .. }) if opts.retry_unequilibrated => {
+                let mut sol = self.solve_once(opts, false)?;
+                sol.retried = true;
+                Ok(sol)
+            }
+            other => other,
+        }
+    }
+
+    fn solve_once(
+        &self,
+        opts: &SolveOptions,
+        equilibrate: bool,
+    ) -> Result<ConicSolution, DiffOptError> {
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
+            .equilibrate_enable(equilibrate)
             .tol_gap_abs(opts.tol_gap_abs)
             .tol_gap_rel(opts.tol_gap_rel)
             .tol_feas(opts.tol_feas)
@@ -559,6 +584,7 @@ pub fn solution_of(solver: &DefaultSolver<f64>) -> Result<ConicSolution, DiffOpt
             status: format!("{:?}", sol.status),
             iterations: sol.iterations,
             solve_time: std::time::Duration::from_secs_f64(sol.solve_time.max(0.0)),
+            retried: false,
         }),
         other => Err(DiffOptError::Solver {
             status: format!("{other:?}"),
