@@ -92,6 +92,16 @@ fn bench_measures(c: &mut Criterion) {
                         black_box(out.value)
                     })
                 });
+                // The same, with the Clarabel solver kept and updated in place.
+                let mut kept = RiskEngine::new();
+                kept.reuse_solver = true;
+                group.bench_with_input(BenchmarkId::new("program_reuse", n), &n, |b, _| {
+                    b.iter(|| {
+                        kept.evaluate(&m, black_box(&input), Path::Program, &mut out)
+                            .unwrap();
+                        black_box(out.value)
+                    })
+                });
             }
         }
         group.finish();

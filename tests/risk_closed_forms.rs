@@ -474,3 +474,37 @@ fn engine_reuses_buffers() {
     }
     assert_eq!((out.pi.capacity(), out.pi.as_ptr()), (cap, ptr));
 }
+
+#[test]
+fn reused_solver_gives_the_same_answers() {
+    // Same measure and N, new numbers each call: the kept Clarabel solver is
+    // updated in place (q, A, b all change: α, λ, ε, c, w are redrawn).
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut fresh = RiskEngine::new();
+    let mut kept = RiskEngine::new();
+    kept.reuse_solver = true;
+    for k in 0..7 {
+        for _ in 0..25 {
+            let mut case = random_case(&mut rng, 4); // N = 10 every time
+            case.alpha = rng.random_range(0.5..0.99);
+            case.lambda = rng.random_range(0.0..2.0);
+            let m = case.measures()[k];
+            let a = fresh.estimate(&m, &case.input(), Path::Program).unwrap();
+            let b = kept.estimate(&m, &case.input(), Path::Program).unwrap();
+            assert!(
+                (a.value - b.value).abs() < 1e-8 * (1.0 + a.value.abs()),
+                "{m:?}: {} vs {}",
+                a.value,
+                b.value
+            );
+            for (x, y) in a.pi.iter().zip(&b.pi) {
+                assert!(
+                    (x - y).abs() < 1e-6 * (1.0 + x.abs()),
+                    "{m:?}: pi {:?} vs {:?}",
+                    a.pi,
+                    b.pi
+                );
+            }
+        }
+    }
+}

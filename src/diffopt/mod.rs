@@ -359,6 +359,18 @@ impl ConicProgram {
         opts: &SolveOptions,
         equilibrate: bool,
     ) -> Result<ConicSolution, DiffOptError> {
+        let mut solver = self.build_solver(opts, equilibrate)?;
+        solver.solve();
+        solution_of(&solver)
+    }
+
+    /// A Clarabel solver for this program with in-place updates allowed
+    /// (presolve and zero-dropping off).
+    fn build_solver(
+        &self,
+        opts: &SolveOptions,
+        equilibrate: bool,
+    ) -> Result<DefaultSolver<f64>, DiffOptError> {
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .presolve_enable(false)
@@ -371,10 +383,8 @@ impl ConicProgram {
             .build()
             .map_err(|e| DiffOptError::Setup(format!("{e:?}")))?;
         let cones: Vec<SupportedConeT<f64>> = self.cones.iter().map(|c| c.to_clarabel()).collect();
-        let mut solver = DefaultSolver::new(&self.p, &self.q, &self.a, &self.b, &cones, settings)
-            .map_err(|e| DiffOptError::Setup(format!("{e:?}")))?;
-        solver.solve();
-        solution_of(&solver)
+        DefaultSolver::new(&self.p, &self.q, &self.a, &self.b, &cones, settings)
+            .map_err(|e| DiffOptError::Setup(format!("{e:?}")))
     }
 
     /// Gradient of the optimal value in (q, b, A, P) at `sol` (envelope theorem).
@@ -590,5 +600,69 @@ pub fn solution_of(solver: &DefaultSolver<f64>) -> Result<ConicSolution, DiffOpt
             status: format!("{other:?}"),
             iterations: sol.iterations,
         }),
+    }
+}
+
+/// A Clarabel solver kept across solves of programs that share one structure
+/// (cones, sparsity patterns of P and A, tolerances): each new program's numbers
+/// are written in place (`update_P/q/A/b`), skipping setup and the symbolic
+/// factorisation. A failed in-place solve falls back to a fresh
+/// [`ConicProgram::solve`] (with its retry), so the answer is the same either way.
+pub struct ReusableSolver {
+    solver: DefaultSolver<f64>,
+    cones: Vec<Cone>,
+    a_pattern: (Vec<usize>, Vec<usize>),
+    p_pattern: (Vec<usize>, Vec<usize>),
+    opts: SolveOptions,
+}
+
+impl std::fmt::Debug for ReusableSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ReusableSolver")
+            .field("cones", &self.cones)
+            .field("a_nnz", &self.a_pattern.1.len())
+            .field("opts", &self.opts)
+            .finish_non_exhaustive()
+    }
+}
+
+impl ReusableSolver {
+    /// Set up a solver for `prog`'s structure.
+    pub fn new(prog: &ConicProgram, opts: &SolveOptions) -> Result<Self, DiffOptError> {
+        Ok(Self {
+            solver: prog.build_solver(opts, true)?,
+            cones: prog.cones.clone(),
+            a_pattern: (prog.a.colptr.clone(), prog.a.rowval.clone()),
+            p_pattern: (prog.p.colptr.clone(), prog.p.rowval.clone()),
+            opts: *opts,
+        })
+    }
+
+    /// Whether `prog` has this solver's structure and tolerances.
+    pub fn fits(&self, prog: &ConicProgram, opts: &SolveOptions) -> bool {
+        self.opts == *opts
+            && self.cones == prog.cones
+            && self.a_pattern.0 == prog.a.colptr
+            && self.a_pattern.1 == prog.a.rowval
+            && self.p_pattern.0 == prog.p.colptr
+            && self.p_pattern.1 == prog.p.rowval
+    }
+
+    /// Solve `prog` (which must [`fit`](Self::fits)) with the kept solver.
+    pub fn solve(&mut self, prog: &ConicProgram) -> Result<ConicSolution, DiffOptError> {
+        let updated = self.solver.update_P(&prog.p.nzval).is_ok()
+            && self.solver.update_q(&prog.q).is_ok()
+            && self.solver.update_A(&prog.a.nzval).is_ok()
+            && self.solver.update_b(&prog.b).is_ok();
+        if updated {
+            self.solver.solve();
+            if let Ok(sol) = solution_of(&self.solver) {
+                return Ok(sol);
+            }
+        }
+        let sol = prog.solve(&self.opts)?;
+        // The kept solver may hold a half-updated problem: rebuild it.
+        self.solver = prog.build_solver(&self.opts, true)?;
+        Ok(sol)
     }
 }

@@ -51,7 +51,7 @@ use std::time::{Duration, Instant};
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
 
-use crate::diffopt::{DiffOptError, SolveOptions};
+use crate::diffopt::{DiffOptError, ReusableSolver, SolveOptions};
 pub use centre::{
     uncertain_centre_ball, uncertain_centre_ball_with_norm, GroundNorm, UncertainCentreEstimate,
 };
@@ -484,15 +484,19 @@ pub fn validate(measure: &Measure, input: &RiskInput<'_>) -> Result<(), RiskErro
 /// Reusable buffers (and solver settings) for evaluating measures every control
 /// step. On the closed-form path, once the buffers have grown to N,
 /// [`RiskEngine::evaluate`] does not allocate.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Default)]
 pub struct RiskEngine {
     pairs: Vec<(f64, u32)>,
     upper: Vec<f64>,
     lower: Vec<f64>,
     shifted: Vec<f64>,
     scratch_pi: Vec<f64>,
+    solver: Option<ReusableSolver>,
     /// Clarabel tolerances for the program path.
     pub solve_options: SolveOptions,
+    /// Keep the Clarabel solver between program-path calls of the same structure
+    /// (measure, N, support) and update its data in place.
+    pub reuse_solver: bool,
 }
 
 impl RiskEngine {
@@ -554,14 +558,15 @@ impl RiskEngine {
         if path == Path::Program {
             // The closed form has set the uniqueness flag; the program overwrites the numbers.
             let nonunique = out.nonunique;
-            let sol = programs::solve(
-                measure,
-                input,
-                &self.upper,
-                &self.lower,
-                &self.solve_options,
-                out,
-            )?;
+            let mut run = programs::Runner {
+                opts: &self.solve_options,
+                cache: if self.reuse_solver {
+                    Some(&mut self.solver)
+                } else {
+                    None
+                },
+            };
+            let sol = programs::solve(measure, input, &self.upper, &self.lower, &mut run, out)?;
             out.nonunique = nonunique;
             out.status = SolveStatus::Clarabel {
                 status: sol.status,

@@ -11,7 +11,34 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::{Measure, RiskError, RiskEstimate, RiskInput};
-use crate::diffopt::{csc_from_triplets, Cone, ConicProgram, ConicSolution, SolveOptions};
+use crate::diffopt::{
+    csc_from_triplets, Cone, ConicProgram, ConicSolution, ReusableSolver, SolveOptions,
+};
+
+/// How a built program is solved: afresh each time, or in a kept solver updated in
+/// place when the structure (measure, N, support) is unchanged.
+pub(crate) struct Runner<'a> {
+    pub opts: &'a SolveOptions,
+    pub cache: Option<&'a mut Option<ReusableSolver>>,
+}
+
+impl Runner<'_> {
+    fn solve(&mut self, prog: &ConicProgram) -> Result<ConicSolution, RiskError> {
+        match &mut self.cache {
+            None => Ok(prog.solve(self.opts)?),
+            Some(slot) => {
+                if let Some(s) = slot.as_mut() {
+                    if s.fits(prog, self.opts) {
+                        return Ok(s.solve(prog)?);
+                    }
+                }
+                let sol = prog.solve(self.opts)?;
+                **slot = ReusableSolver::new(prog, self.opts).ok();
+                Ok(sol)
+            }
+        }
+    }
+}
 
 struct Builder {
     trip: Vec<(usize, usize, f64)>,
@@ -38,11 +65,11 @@ impl Builder {
         self,
         q: Vec<f64>,
         cones: Vec<Cone>,
-        opts: &SolveOptions,
+        run: &mut Runner<'_>,
     ) -> Result<ConicSolution, RiskError> {
         let a = csc_from_triplets(self.b.len(), q.len(), &self.trip);
         let prog = ConicProgram::new(None, q, a, self.b, cones)?;
-        Ok(prog.solve(opts)?)
+        run.solve(&prog)
     }
 }
 
@@ -52,7 +79,7 @@ pub(crate) fn solve(
     input: &RiskInput<'_>,
     upper: &[f64],
     lower: &[f64],
-    opts: &SolveOptions,
+    run: &mut Runner<'_>,
     out: &mut RiskEstimate,
 ) -> Result<ConicSolution, RiskError> {
     let c = input.values;
@@ -65,7 +92,7 @@ pub(crate) fn solve(
             // x = [η].  Row (zero cone): η = Σ p_m c_m.  π_m = −y p_m.
             let rhs: f64 = (0..n).map(|m| p(m) * c[m]).sum();
             bld.row(&[(0, 1.0)], rhs);
-            let sol = bld.solve(vec![1.0], vec![Cone::Zero(1)], opts)?;
+            let sol = bld.solve(vec![1.0], vec![Cone::Zero(1)], run)?;
             for m in 0..n {
                 pi[m] = -sol.y[0] * p(m);
             }
@@ -94,7 +121,7 @@ pub(crate) fn solve(
             }
             let mut q = vec![1.0];
             q.extend((0..n).map(|m| k * p(m)));
-            let sol = bld.solve(q, vec![Cone::Nonnegative(3 * n)], opts)?;
+            let sol = bld.solve(q, vec![Cone::Nonnegative(3 * n)], run)?;
             for m in 0..n {
                 pi[m] = sol.y[m] + sol.y[n + m];
             }
@@ -117,7 +144,7 @@ pub(crate) fn solve(
             }
             let mut q = vec![1.0];
             q.extend((0..n).map(|m| k * p(m)));
-            let sol = bld.solve(q, vec![Cone::Nonnegative(2 * n)], opts)?;
+            let sol = bld.solve(q, vec![Cone::Nonnegative(2 * n)], run)?;
             pi[..n].copy_from_slice(&sol.y[..n]);
             out.value = sol.value;
             out.var = Some(sol.x[0]);
@@ -156,7 +183,7 @@ pub(crate) fn solve(
             let mut q = vec![1.0];
             q.extend((0..n).map(|m| k * p(m)));
             q.extend((0..n).map(|m| k * p(m)));
-            let sol = bld.solve(q, vec![Cone::Nonnegative(9 * n)], opts)?;
+            let sol = bld.solve(q, vec![Cone::Nonnegative(9 * n)], run)?;
             let (mut dh, mut dl) = (0.0, 0.0);
             for m in 0..n {
                 let y = &sol.y[9 * m..9 * m + 9];
@@ -190,7 +217,7 @@ pub(crate) fn solve(
             }
             let mut q = vec![1.0];
             q.extend((0..n).map(|m| k * p(m)));
-            let sol = bld.solve(q, vec![Cone::Nonnegative(4 * n)], opts)?;
+            let sol = bld.solve(q, vec![Cone::Nonnegative(4 * n)], run)?;
             let (mut dh, mut dl) = (0.0, 0.0);
             for m in 0..n {
                 let y = &sol.y[4 * m..4 * m + 4];
@@ -253,7 +280,7 @@ pub(crate) fn solve(
                 q[2 + m] = p(m);
             }
             let rows = bld.b.len();
-            let sol = bld.solve(q, vec![Cone::Nonnegative(rows)], opts)?;
+            let sol = bld.solve(q, vec![Cone::Nonnegative(rows)], run)?;
             let gamma = if bounded { sol.x[g] } else { 0.0 };
             let mut dh = 0.0;
             for m in 0..n {
