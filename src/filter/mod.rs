@@ -326,6 +326,7 @@ pub struct SafetyFilter {
     barriers: Vec<Box<dyn Barrier>>,
     gains: Vec<Gains>,
     rng: ChaCha8Rng,
+    engine: risk::RiskEngine,
     /// Samples per obstacle: `N × noise_dim`, row-major.
     samples: Vec<Vec<f64>>,
     episode_samples_drawn: bool,
@@ -535,6 +536,7 @@ impl SafetyFilter {
             barriers,
             gains,
             rng,
+            engine: risk::RiskEngine::new(),
             samples,
             episode_samples_drawn: false,
             qp_hard,
@@ -749,7 +751,7 @@ impl SafetyFilter {
                             grads.push(dpsi);
                         }
                     }
-                    od.risk = risk::cvar_closed_form(&vals, alpha_of(&self.cfg.measure));
+                    od.risk = cvar_value(&mut self.engine, &vals, alpha_of(&self.cfg.measure));
                     let gain = if self.cfg.relative_degree == 1 { gains.k1 } else { gains.k2 };
                     cbc_rows.push((vals, grads, gain));
                     rows.push(Row { value: od.risk, grad: DVector::zeros(n), gain });
@@ -808,7 +810,7 @@ impl SafetyFilter {
             od.condition = if self.cfg.kind == FilterKind::CvarCbc {
                 let (vals, grads, gain) = &cbc_rows[j];
                 let conds: Vec<f64> = vals.iter().zip(grads).map(|(v, gr)| gr.dot(&xdot) + gain * v).collect();
-                risk::cvar_closed_form(&conds, alpha_of(&self.cfg.measure))
+                cvar_value(&mut self.engine, &conds, alpha_of(&self.cfg.measure))
             } else {
                 row.grad.dot(&xdot) + row.gain * row.value
             };
@@ -902,24 +904,23 @@ impl SafetyFilter {
                     self.samples[j].chunks_exact(2).map(|s| [s[0], s[1]]).collect();
                 let est = risk::uncertain_centre_ball(alpha, epsilon, r, dvec, &pts).map_err(wrap)?;
                 let mut grad = DVector::zeros(n);
-                grad[0] = est.grad[0];
-                grad[1] = est.grad[1];
-                let hess = if want_hess {
+                grad[0] = est.gradient[0];
+                grad[1] = est.gradient[1];
+                // Σ π_m ∇²h_m = −2 I on the position block (the SOCP returns no
+                // Hessian; this ignores the curvature of the inner supremum).
+                let hess = want_hess.then(|| {
                     let mut h = DMatrix::zeros(n, n);
-                    h[(0, 0)] = est.hess[0];
-                    h[(0, 1)] = est.hess[1];
-                    h[(1, 0)] = est.hess[2];
-                    h[(1, 1)] = est.hess[3];
-                    Some(h)
-                } else {
-                    None
-                };
+                    let s: f64 = est.pi.iter().sum();
+                    h[(0, 0)] = -2.0 * s;
+                    h[(1, 1)] = -2.0 * s;
+                    h
+                });
                 return Ok(RiskEval {
                     value: est.value,
-                    var: est.var,
+                    var: Some(est.var),
                     grad,
                     hess,
-                    nonunique: est.nonunique,
+                    nonunique: false,
                 });
             }
         }
@@ -936,11 +937,11 @@ impl SafetyFilter {
             });
         }
         let scale = match entry {
-            NoiseEntry::Additive => 1.0,
+            NoiseEntry::Additive | NoiseEntry::General => 1.0,
             NoiseEntry::Scaled { sigma, .. } => sigma,
-            NoiseEntry::General => 1.0,
         };
-        let est = risk_call(&self.cfg.measure, self.cfg.path, &values, &noise, scale, entry)
+        let noise_arg = (!matches!(entry, NoiseEntry::General)).then_some(&noise[..]);
+        let est = scaled_risk_call(&mut self.engine, &self.cfg.measure, self.cfg.path, &values, noise_arg, scale)
             .map_err(wrap)?;
         // ∇R = Σ π_m ∇h_m + ∂ρ/∂radius · ε ∇σ + ∂ρ/∂c_hi ∇c_hi + ∂ρ/∂c_lo ∇c_lo.
         let mut grad = DVector::zeros(n);
@@ -1016,7 +1017,7 @@ impl SafetyFilter {
             values.push(psi);
             grads.push(dpsi);
         }
-        // ψ_m = ψ₀ + s ξ_m with s = κ₁ (additive) — the noise the risk layer sees.
+        // ψ_m = ψ₀ + κ₁ w_m (additive): noise κ₁ w_m, support κ₁·[lo, hi], radius κ₁ε.
         // For state-dependent or general noise the support-aware measures are not
         // defined on ψ; those combinations are rejected.
         let noise: Vec<f64> = match entry {
@@ -1034,7 +1035,8 @@ impl SafetyFilter {
                 vec![0.0; ns]
             }
         };
-        let est = scaled_risk_call(&self.cfg.measure, self.cfg.path, &values, &noise, k1)
+        let noise_arg = matches!(entry, NoiseEntry::Additive).then_some(&noise[..]);
+        let est = scaled_risk_call(&mut self.engine, &self.cfg.measure, self.cfg.path, &values, noise_arg, k1)
             .map_err(|source| FilterError::Risk { obstacle: name, source })?;
         let mut grad = DVector::zeros(n);
         for (s, gr) in grads.iter().enumerate() {
@@ -1167,31 +1169,49 @@ struct RiskSummary {
     nonunique: bool,
 }
 
-/// Calls the risk layer on values `c_m` whose additive noise part is `noise[m]`,
-/// with the ball radius scaled by `scale` (σ(x) for state-dependent noise).
-fn risk_call(
-    measure: &Measure,
-    path: risk::Path,
-    values: &[f64],
-    noise: &[f64],
-    scale: f64,
-    entry: NoiseEntry,
-) -> Result<RiskSummary, RiskError> {
-    let _ = entry;
-    scaled_risk_call(measure, path, values, noise, scale)
+/// Scales the support of a measure by `s` (noise `s ξ` with `ξ ∈ [lo, hi]`).
+fn scaled_measure(measure: &Measure, s: f64) -> Measure {
+    let scale = |sup: &risk::Support| {
+        let (a, b) = (s * sup.lo, s * sup.hi);
+        risk::Support { lo: a.min(b), hi: a.max(b) }
+    };
+    match measure {
+        Measure::PaperCase2 { alpha, lambda, support } => Measure::PaperCase2 {
+            alpha: *alpha,
+            lambda: *lambda,
+            support: scale(support),
+        },
+        Measure::WassersteinPenalty { alpha, lambda, support } => Measure::WassersteinPenalty {
+            alpha: *alpha,
+            lambda: *lambda,
+            support: scale(support),
+        },
+        Measure::WassersteinBall { alpha, epsilon, support } => Measure::WassersteinBall {
+            alpha: *alpha,
+            epsilon: *epsilon,
+            support: support.as_ref().map(scale),
+        },
+        other => other.clone(),
+    }
 }
 
+/// Calls the risk layer on values `c_m = φ₀ + s ξ_m`: `noise` holds the additive
+/// parts `s ξ_m`, the support becomes `s·[lo, hi]` and the ball radius `|s| ε`
+/// (`noise = None` for noise that enters otherwise).
 fn scaled_risk_call(
+    engine: &mut risk::RiskEngine,
     measure: &Measure,
     path: risk::Path,
     values: &[f64],
-    noise: &[f64],
-    scale: f64,
+    noise: Option<&[f64]>,
+    s: f64,
 ) -> Result<RiskSummary, RiskError> {
-    let input = risk::RiskInput::new(values)
-        .with_noise(noise)
-        .with_scale(scale);
-    let est = risk::estimate(measure, &input, path)?;
+    let m = scaled_measure(measure, s);
+    let mut input = risk::RiskInput::new(values).with_radius_scale(s.abs());
+    if let Some(w) = noise {
+        input = input.with_noise(w);
+    }
+    let est = engine.estimate(&m, &input, path)?;
     Ok(RiskSummary {
         value: est.value,
         var: est.var,
@@ -1201,6 +1221,14 @@ fn scaled_risk_call(
         d_radius: est.d_radius,
         nonunique: est.nonunique,
     })
+}
+
+/// Empirical CVaR_α of `values` (closed form), NaN if the input is invalid.
+fn cvar_value(engine: &mut risk::RiskEngine, values: &[f64], alpha: f64) -> f64 {
+    engine
+        .estimate(&Measure::Cvar { alpha }, &risk::RiskInput::new(values), risk::Path::ClosedForm)
+        .map(|e| e.value)
+        .unwrap_or(f64::NAN)
 }
 
 /// First layer of a high-order CBF: `ψ = ∇φ·f + κ₁ φ`, `∇ψ = ∇²φ f + J_fᵀ∇φ + κ₁∇φ`
