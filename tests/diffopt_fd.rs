@@ -445,6 +445,45 @@ fn infeasible_program_is_a_typed_error() {
 }
 
 #[test]
+fn malformed_csc_is_an_error_not_a_panic() {
+    // Built field by field: CscMatrix::new would itself assert.
+    let bad = clarabel::algebra::CscMatrix {
+        m: 1,
+        n: 2,
+        colptr: vec![0, 1],
+        rowval: vec![0],
+        nzval: vec![1.0],
+    };
+    assert!(matches!(
+        ConicProgram::new(
+            None,
+            vec![1.0, 0.0],
+            bad,
+            vec![0.0],
+            vec![Cone::Nonnegative(1)]
+        ),
+        Err(DiffOptError::Dimension { name: "A", .. })
+    ));
+    let row_out = clarabel::algebra::CscMatrix {
+        m: 1,
+        n: 1,
+        colptr: vec![0, 1],
+        rowval: vec![3],
+        nzval: vec![1.0],
+    };
+    assert!(matches!(
+        ConicProgram::new(
+            None,
+            vec![1.0],
+            row_out,
+            vec![0.0],
+            vec![Cone::Nonnegative(1)]
+        ),
+        Err(DiffOptError::Dimension { name: "A", .. })
+    ));
+}
+
+#[test]
 fn construction_errors() {
     let a = csc_from_triplets(1, 2, &[(0, 0, 1.0)]);
     assert!(matches!(

@@ -269,6 +269,33 @@ fn check_finite(name: &'static str, v: &[f64]) -> Result<(), DiffOptError> {
     }
 }
 
+/// A malformed CSC matrix would make index arithmetic panic: reject it first.
+fn check_csc(name: &'static str, m: &CscMatrix<f64>) -> Result<(), DiffOptError> {
+    let bad = |expected, got| {
+        Err(DiffOptError::Dimension {
+            name,
+            expected,
+            got,
+        })
+    };
+    if m.colptr.len() != m.n + 1 {
+        return bad(m.n + 1, m.colptr.len());
+    }
+    if m.rowval.len() != m.nzval.len() {
+        return bad(m.rowval.len(), m.nzval.len());
+    }
+    if m.colptr[0] != 0
+        || m.colptr[m.n] != m.nzval.len()
+        || m.colptr.windows(2).any(|w| w[0] > w[1])
+    {
+        return bad(m.nzval.len(), m.colptr[m.n]);
+    }
+    if let Some(&r) = m.rowval.iter().find(|&&r| r >= m.m) {
+        return bad(m.m, r + 1);
+    }
+    Ok(())
+}
+
 /// Column index of each stored nonzero of a CSC matrix.
 fn nz_cols(m: &CscMatrix<f64>) -> Vec<usize> {
     let mut cols = Vec::with_capacity(m.nzval.len());
@@ -301,6 +328,8 @@ impl ConicProgram {
     ) -> Result<Self, DiffOptError> {
         let n = q.len();
         let p = p.unwrap_or_else(|| CscMatrix::zeros((n, n)));
+        check_csc("P", &p)?;
+        check_csc("A", &a)?;
         let dim = |name, expected, got| {
             if expected == got {
                 Ok(())

@@ -72,7 +72,8 @@ pub enum Measure {
     Mean,
     /// `max_m c_m`, the sample worst case. Its program is the paper's "case 1" LP
     /// (eq. 1stcase): `min η + K Σ p_m s_m  s.t.  c_m − η ≤ s_m, c_m − η ≤ 0, s_m ≥ 0`,
-    /// whose value is the maximum whatever α (DESIGN fact 2). π = 1 on the argmax.
+    /// whose value is the maximum whatever α (DESIGN fact 2; the program path uses
+    /// K = 1 since this measure has no α). π = 1 on the argmax.
     Worst,
     /// Empirical CVaR, `min_η η + K Σ_m p_m (c_m − η)₊` (Rockafellar–Uryasev LP).
     /// Closed form: sort descending, hand out mass 1−α: `π_m = p_m/(1−α)` for the
@@ -495,7 +496,10 @@ pub struct RiskEngine {
     /// Clarabel tolerances for the program path.
     pub solve_options: SolveOptions,
     /// Keep the Clarabel solver between program-path calls of the same structure
-    /// (measure, N, support) and update its data in place.
+    /// (measure, N, support) and update its data in place. Off by default: on this
+    /// machine (2 cores) it saved 10–40 % at N ≤ 100 for most measures (CVaR N = 10:
+    /// 53 → 33 µs) but was within noise or slower in a few cells (ball N = 10:
+    /// 62 → 75 µs); see `benches/risk.rs`, `program_reuse`.
     pub reuse_solver: bool,
 }
 
@@ -617,6 +621,12 @@ impl RiskEngine {
                 out.nonunique = r.nonunique;
             }
             Measure::PaperCase2 { alpha, lambda, .. } => {
+                // Proof of the closed form. Per sample the rows give
+                //   s_m ≥ max(u, l, c) − η = u_m − η,
+                //   L_m ≥ max(c + (1−λ)(u−c), c − (1+λ)(c−l), c) − η = ĉ_m − η,
+                //   η ≤ min(u, l, c) = l_m;
+                // so V = min_{η ≤ min l} η(1 − 2K) + K Σ p (u + ĉ), and 1 − 2K < 0
+                // puts η at min_m l_m.
                 let k = 1.0 / (1.0 - alpha);
                 let lam = lambda.min(1.0);
                 let lmin = self.lower.iter().fold(f64::INFINITY, |a, &l| a.min(l));
