@@ -137,3 +137,70 @@ fn weighted(
         nonunique: below_tie || above_tie || (exact && boundary + 1 < pairs.len()),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The Rockafellar–Uryasev objective is piecewise linear in η with kinks at the
+    /// samples, so its minimum over the sample values is the CVaR.
+    fn brute(c: &[f64], p: &[f64], beta: f64) -> f64 {
+        c.iter()
+            .map(|&eta| {
+                eta + c
+                    .iter()
+                    .zip(p)
+                    .map(|(&x, &w)| w * (x - eta).max(0.0))
+                    .sum::<f64>()
+                    / beta
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn kernel_matches_brute_force_minimisation() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut pairs = Vec::new();
+        for i in 0..500 {
+            let n = 1 + i % 23;
+            let c: Vec<f64> = (0..n).map(|_| rng.random_range(-2.0..2.0)).collect();
+            let beta = if i % 4 == 0 {
+                0.1
+            } else {
+                rng.random_range(0.01..0.99)
+            };
+            let raw: Vec<f64> = (0..n).map(|_| rng.random_range(0.1..1.0)).collect();
+            let s: f64 = raw.iter().sum();
+            let weighted: Vec<f64> = raw.iter().map(|x| x / s).collect();
+            let uniform = vec![1.0 / n as f64; n];
+            for (w, p) in [(None, &uniform), (Some(weighted.as_slice()), &weighted)] {
+                let mut pi = vec![0.0; n];
+                let out = cvar_kernel(&c, w, beta, &mut pairs, &mut pi);
+                let reference = brute(&c, p, beta);
+                assert!(
+                    (out.value - reference).abs() < 1e-10,
+                    "case {i}: {} vs {reference}",
+                    out.value
+                );
+                assert!((pi.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+                // π is a probability vector with π_m ≤ p_m/β.
+                for (q, pm) in pi.iter().zip(p.iter()) {
+                    assert!(*q >= 0.0 && *q <= pm / beta + 1e-9);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn integral_tail_mass_is_recognised() {
+        // (1 − 0.9)·10 = 0.9999999999999998 → k = 1: the maximum, η not unique.
+        let c: Vec<f64> = (0..10).map(f64::from).collect();
+        let mut pi = vec![0.0; 10];
+        let out = cvar_kernel(&c, None, 1.0 - 0.9, &mut Vec::new(), &mut pi);
+        assert_eq!(out.value, 9.0);
+        assert!(out.nonunique);
+        assert_eq!(pi[9], 1.0);
+    }
+}
