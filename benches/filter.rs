@@ -9,7 +9,7 @@ use criterion::{criterion_group, Criterion};
 use drcbf::barrier::{Barrier, BarrierSpec};
 use drcbf::dynamics::{PlanarQuadcopter, QuadcopterParams, Unicycle, UnicycleParams};
 use drcbf::filter::{FilterConfig, FilterKind, Gains, Objective, SafetyFilter};
-use drcbf::risk::{Measure, Path, Support};
+use drcbf::risk::{Measure, Support};
 
 fn dubins_filter(kind: FilterKind, measure: Measure, n: usize) -> SafetyFilter {
     let model = Unicycle::new(UnicycleParams::symmetric(2.0, 3.0).expect("params"));
@@ -29,7 +29,7 @@ fn dubins_filter(kind: FilterKind, measure: Measure, n: usize) -> SafetyFilter {
         objective: Objective::Clf {
             goal: vec![3.0, 3.0, 0.0],
             q_u: vec![1.0, 1.0, 1.0],
-            q_delta: 10.0,
+            q_delta: 1000.0,
             rate: 1.0,
         },
         ..FilterConfig::default()

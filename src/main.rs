@@ -259,7 +259,10 @@ fn cmd_risk(a: RiskArgs) -> Result<()> {
         risk::Path::ClosedForm => "closed-form",
         risk::Path::Program => "program",
     };
-    let status = est.status.to_string();
+    let status = match &est.status {
+        risk::SolveStatus::ClosedForm => "closed-form".to_owned(),
+        risk::SolveStatus::Clarabel { status, iterations } => format!("{status} ({iterations} iterations)"),
+    };
     let us = est.solve_time.as_secs_f64() * 1e6;
     let mut out = std::io::stdout().lock();
     match a.format {

@@ -252,19 +252,21 @@ fn e2s<E: std::fmt::Display>(e: E) -> String {
 /// Draws one plot twice, to `<stem>.png` and `<stem>.svg`.
 macro_rules! render_both {
     ($dir:expr, $stem:expr, $size:expr, |$root:ident| $body:block) => {{
-        let png = $dir.join(format!("{}.png", $stem));
-        let svg = $dir.join(format!("{}.svg", $stem));
-        {
-            let $root = BitMapBackend::new(&png, $size).into_drawing_area();
-            let r: PlotResult = (|| $body)();
-            r?;
-        }
-        {
-            let $root = SVGBackend::new(&svg, $size).into_drawing_area();
-            let r: PlotResult = (|| $body)();
-            r?;
-        }
-        Ok::<Vec<PathBuf>, String>(vec![png, svg])
+        (|| -> Result<Vec<PathBuf>, String> {
+            let png = $dir.join(format!("{}.png", $stem));
+            let svg = $dir.join(format!("{}.svg", $stem));
+            {
+                let $root = BitMapBackend::new(&png, $size).into_drawing_area();
+                let r: PlotResult = $body;
+                r?;
+            }
+            {
+                let $root = SVGBackend::new(&svg, $size).into_drawing_area();
+                let r: PlotResult = $body;
+                r?;
+            }
+            Ok(vec![png, svg])
+        })()
     }};
 }
 
