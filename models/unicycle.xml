@@ -50,8 +50,9 @@
       <joint name="theta" type="hinge" axis="0 0 1"/>
       <!-- Explicit inertial: the servo lag (mass/kv, Izz/kv) does not depend on geom sizes. -->
       <inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
-      <geom name="chassis" class="robot" type="box" size="0.15 0.1 0.05"/>
-      <geom name="nose" class="visual" type="box" pos="0.17 0 0" size="0.02 0.03 0.03" rgba="1 0.8 0.1 1"/>
+      <!-- A round chassis: the barrier inflates each obstacle by this radius (read from the model). -->
+      <geom name="chassis" class="robot" type="cylinder" size="0.1 0.05"/>
+      <geom name="nose" class="visual" type="box" pos="0.08 0 0.055" size="0.03 0.02 0.01" rgba="1 0.8 0.1 1"/>
       <site name="base" pos="0 0 0"/>
     </body>
 

@@ -166,6 +166,18 @@ impl BarrierSpec {
         })
     }
 
+    /// The same barrier with its radius grown by `margin` (e.g. the robot's radius,
+    /// so that a point-robot barrier means no physical contact).
+    pub fn inflated(&self, margin: f64) -> Self {
+        let mut s = self.clone();
+        match &mut s {
+            BarrierSpec::Circle { radius, .. }
+            | BarrierSpec::NoisyRim { radius, .. }
+            | BarrierSpec::UncertainCentre { radius, .. } => *radius += margin,
+        }
+        s
+    }
+
     /// Name of the obstacle.
     pub fn name(&self) -> &str {
         match self {

@@ -198,14 +198,20 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
     Ok(SharedModel::from_xml_str(&xml, &source, Some(kind))?)
 }
 
+/// The scenario's barriers, each obstacle inflated by the robot's radius (read from
+/// the model), so `h ≤ 0` for the robot's centre means no contact.
+pub fn build_barriers(scn: &Scenario, shared: &SharedModel) -> Result<Vec<Box<dyn Barrier>>, EpisodeError> {
+    let r = shared.robot_radius_m();
+    scn.obstacles
+        .iter()
+        .map(|o| o.inflated(r).build().map_err(|e| EpisodeError::Mismatch(e.to_string())))
+        .collect()
+}
+
 /// Builds the filter of `kind` for the scenario.
 pub fn build_filter(scn: &Scenario, kind: FilterKind, shared: &SharedModel, seed: u64) -> Result<SafetyFilter, EpisodeError> {
     let model = shared.analytic_model()?;
-    let barriers: Vec<Box<dyn Barrier>> = scn
-        .obstacles
-        .iter()
-        .map(|o| o.build().map_err(|e| EpisodeError::Mismatch(e.to_string())))
-        .collect::<Result<_, _>>()?;
+    let barriers = build_barriers(scn, shared)?;
     let objective = match scn.qp.objective.as_str() {
         "clf" => {
             let goal = scn
@@ -371,6 +377,9 @@ pub fn run_episode(
                 break;
             }
         };
+        if std::env::var_os("DRCBF_TRACE").is_some() && step % 25 == 0 {
+            eprintln!("{label} t={t:.2} x={:?} u={:?} h={:?}", x, out.u, out.diagnostics.obstacles.iter().map(|o| (o.h, o.risk, o.condition)).collect::<Vec<_>>());
+        }
         latencies.push((out.diagnostics.risk_time + out.diagnostics.qp_time).as_secs_f64() * 1e6);
         for (j, b) in filter.barriers().iter().enumerate() {
             p_true[j] = violation_probability(b.as_ref(), &x, &scn.true_noise, &mc);

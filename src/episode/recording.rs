@@ -99,10 +99,12 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
             }
         }
     }
-    // Noisy band: where ρ² − d² + w = 0 for |w| ≤ 2σ of the controller's noise.
+    // Noisy band of the robot's centre: where ρ² − d² + w = 0 for |w| ≤ 2σ of the
+    // controller's noise, ρ the obstacle radius grown by the robot's.
     let two_sigma = 2.0 * scn.controller_noise.std_dev();
+    let grow = shared.robot_radius_m();
     for o in shared.obstacles() {
-        let r2 = o.radius_m * o.radius_m;
+        let r2 = (o.radius_m + grow).powi(2);
         scene.bands.push(NoiseBand {
             obstacle: o.name.clone(),
             center: kind.plane_to_world(o.centre),

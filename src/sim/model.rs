@@ -397,6 +397,21 @@ impl SharedModel {
         &self.inner.layout.obstacles
     }
 
+    /// Radius of the robot in the plane: the largest horizontal bounding radius of
+    /// its colliding geoms (cylinder/sphere/capsule: the radius; box: its half
+    /// diagonal; geoms are assumed centred on the body). Barriers inflate obstacles by it, so a
+    /// point-robot barrier `h ≤ 0` means no physical contact.
+    pub fn robot_radius_m(&self) -> f64 {
+        self.geoms()
+            .iter()
+            .filter(|g| g.is_robot && g.collides)
+            .map(|g| match g.shape {
+                GeomShape::Box => g.size.iter().map(|v| v * v).sum::<f64>().sqrt(),
+                _ => g.size[0],
+            })
+            .fold(0.0, f64::max)
+    }
+
     /// Static description of every geom, indexed by geom id.
     pub fn geoms(&self) -> &[GeomInfo] {
         &self.inner.layout.geoms
