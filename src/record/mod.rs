@@ -1,1 +1,41 @@
-//! record (under construction)
+//! Rerun recordings of drcbf runs (feature `rerun`).
+//!
+//! A [`Recorder`] wraps a [`rerun::RecordingStream`] opened for one of the
+//! [`RecordSink`]s (`--save file.rrd`, `--connect [url]`, `--spawn`, or memory
+//! for tests). The closed loop hands it plain data — [`Scene`], [`GeomVisual`],
+//! [`StepRecord`] — and small `log_*` helpers turn that into Rerun archetypes at
+//! the entity paths of [`paths`] (the table there is the layout of a recording).
+//! This module knows nothing of MuJoCo or of the filter.
+//!
+//! ```no_run
+//! use drcbf::record::{Recorder, StepRecord, EventLevel};
+//! # fn main() -> Result<(), drcbf::record::RecordError> {
+//! let rec = Recorder::save("run.rrd")?; // fails here if run.rrd cannot be written
+//! for k in 0..10 {
+//!     let step = StepRecord { step: k, time_secs: 0.01 * k as f64, ..Default::default() };
+//!     rec.log_step("dr-cbf", &step)?;
+//! }
+//! rec.log_event("dr-cbf", EventLevel::Info, "episode end: goal reached")?;
+//! rec.finish()?; // only now does run.rrd appear
+//! # Ok(()) }
+//! ```
+//!
+//! Saving writes to `<file>.partial-<pid>` in the same folder and renames it on
+//! [`Recorder::finish`], so a half-written recording (a crash, an error that
+//! skips `finish`) never looks complete; the partial file is left for
+//! inspection.
+
+mod convert;
+mod error;
+pub mod paths;
+mod recorder;
+mod types;
+
+pub use error::RecordError;
+pub use recorder::{
+    DEFAULT_APPLICATION_ID, DEFAULT_TRAJECTORY_MAX_POINTS, RecordConfig, RecordSink, Recorder,
+};
+pub use types::{
+    EventLevel, GeomShape, GeomVisual, Goal, NoiseBand, ObstacleStep, PlacedGeom, Pose, Scene,
+    StepRecord,
+};

@@ -1,0 +1,93 @@
+//! Errors of the recorder.
+
+use std::path::PathBuf;
+
+/// What can go wrong while setting up, writing or finishing a recording.
+///
+/// Rerun's own errors are boxed: they are large, and these paths are cold.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The output path cannot hold a recording (no file name, missing folder, a
+    /// folder in the way).
+    #[error("cannot write recording to {}: {reason}", path.display())]
+    OutputPath {
+        /// The requested output path.
+        path: PathBuf,
+        /// Why it cannot be used.
+        reason: &'static str,
+    },
+    /// The in-progress file beside the output could not be created.
+    #[error("cannot write recording to {} (creating {}): {source}", path.display(), partial.display())]
+    Unwritable {
+        /// The requested output path.
+        path: PathBuf,
+        /// The temporary file that could not be created.
+        partial: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Rerun refused to open the recording stream.
+    #[error("cannot open the Rerun recording stream ({sink}): {source}")]
+    Stream {
+        /// Which sink was being opened, with its path or URL.
+        sink: String,
+        /// Rerun's error.
+        source: Box<rerun::RecordingStreamError>,
+    },
+    /// The viewer could not be spawned (usually: `rerun` is not on `PATH`).
+    #[error(
+        "cannot spawn the Rerun viewer (install it with `pip install rerun-sdk==0.36.3`, or use --save): {source}"
+    )]
+    Spawn {
+        /// Rerun's error.
+        source: Box<rerun::RecordingStreamError>,
+    },
+    /// Logging to an entity failed (serialisation).
+    #[error("cannot log {entity}: {source}")]
+    Log {
+        /// The entity path.
+        entity: String,
+        /// Rerun's error.
+        source: Box<rerun::RecordingStreamError>,
+    },
+    /// Flushing the recording to its sink failed.
+    #[error("cannot flush the recording: {source}")]
+    Flush {
+        /// Rerun's error.
+        source: rerun::sink::SinkFlushError,
+    },
+    /// Encoding the in-memory recording failed.
+    #[error("cannot encode the in-memory recording: {message}")]
+    Encode {
+        /// Rerun's error message.
+        message: String,
+    },
+    /// The finished in-progress file could not be renamed to the output path.
+    #[error("cannot move finished recording {} to {}: {source}", partial.display(), path.display())]
+    Finalize {
+        /// The in-progress file.
+        partial: PathBuf,
+        /// The requested output path.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A controller name that would collide with the scene's entities.
+    #[error("controller name {name:?} is reserved (it names a scene entity under world/)")]
+    ReservedController {
+        /// The offending name.
+        name: String,
+    },
+    /// A step carried a different number of robot geom poses than were registered.
+    #[error(
+        "controller {controller:?}: step has {got} robot geom poses, but {expected} geoms were logged with log_robot_geoms_static"
+    )]
+    GeomCount {
+        /// The controller.
+        controller: String,
+        /// Geoms registered.
+        expected: usize,
+        /// Poses in the step.
+        got: usize,
+    },
+}

@@ -1,0 +1,571 @@
+//! The [`Recorder`]: a Rerun recording stream plus the small `log_*` helpers.
+
+use std::collections::{HashMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, MutexGuard};
+
+use rerun::{
+    EntityPath, LineStrips3D, Points3D, RecordingStream, RecordingStreamBuilder, Scalars,
+    SeriesLines, TextLog, Transform3D, ViewCoordinates, components::TextLogLevel,
+};
+
+use super::convert::{self, ShapeArchetype, Trail};
+use super::error::RecordError;
+use super::paths;
+use super::types::{EventLevel, GeomVisual, Scene, StepRecord};
+
+/// Default application id of drcbf recordings.
+pub const DEFAULT_APPLICATION_ID: &str = "drcbf";
+
+/// Default number of points kept per trajectory strip; see [`RecordConfig::trajectory_max_points`].
+pub const DEFAULT_TRAJECTORY_MAX_POINTS: usize = 512;
+
+/// Where a recording goes (the CLI's `--save`, `--connect`, `--spawn`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RecordSink {
+    /// Write an `.rrd` file. Data goes to `<path>.partial-<pid>` beside it and is
+    /// renamed to `path` only by [`Recorder::finish`], so a file at `path` is
+    /// always a complete recording.
+    Save(PathBuf),
+    /// Stream to a running viewer over gRPC; `None` uses
+    /// [`rerun::DEFAULT_CONNECT_URL`] (`rerun+http://127.0.0.1:9876/proxy`).
+    /// Rerun buffers until the viewer answers, so a missing viewer is not an
+    /// error at construction.
+    Connect(Option<String>),
+    /// Spawn the `rerun` viewer from `PATH` (or reuse one on the default port)
+    /// and stream to it.
+    Spawn,
+    /// Keep everything in memory (tests); read it with [`Recorder::memory_rrd_bytes`].
+    Memory,
+}
+
+/// How to open a recording.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RecordConfig {
+    /// Where the data goes.
+    pub sink: RecordSink,
+    /// Rerun application id (groups recordings in the viewer).
+    pub application_id: String,
+    /// Recording id; processes that pass the same id log into one recording.
+    /// `None`: a fresh random id.
+    pub recording_id: Option<String>,
+    /// Most points kept in each `world/<controller>/trajectory` strip; beyond
+    /// it the strip is thinned (every other point dropped), so the per-step
+    /// cost stays bounded on long episodes.
+    pub trajectory_max_points: usize,
+}
+
+impl RecordConfig {
+    /// A configuration for `sink` with the defaults.
+    pub fn from_sink(sink: RecordSink) -> Self {
+        Self {
+            sink,
+            application_id: DEFAULT_APPLICATION_ID.to_owned(),
+            recording_id: None,
+            trajectory_max_points: DEFAULT_TRAJECTORY_MAX_POINTS,
+        }
+    }
+
+    /// Sets the application id.
+    pub fn with_application_id(mut self, application_id: impl Into<String>) -> Self {
+        self.application_id = application_id.into();
+        self
+    }
+
+    /// Sets the recording id, to share one recording between processes.
+    pub fn with_recording_id(mut self, recording_id: impl Into<String>) -> Self {
+        self.recording_id = Some(recording_id.into());
+        self
+    }
+
+    /// Sets the trajectory point budget (at least 2).
+    pub fn with_trajectory_max_points(mut self, max_points: usize) -> Self {
+        self.trajectory_max_points = max_points;
+        self
+    }
+}
+
+/// What happens to the data when the recording finishes.
+enum Output {
+    File { path: PathBuf, partial: PathBuf },
+    Memory(rerun::sink::MemorySinkStorage),
+    Live,
+}
+
+/// Per-controller state: what has been styled, the trail, the geoms.
+#[derive(Default)]
+struct ControllerState {
+    /// Plot entities whose static `SeriesLines` style has been logged.
+    styled: HashSet<EntityPath>,
+    trail: Option<Trail>,
+    robot_geoms: Vec<EntityPath>,
+    last_qp_status: Option<String>,
+}
+
+/// A Rerun recording of drcbf runs.
+///
+/// All methods take `&self`, and the recorder is `Sync`: several controllers
+/// may log from their own threads. Time is per thread in Rerun, so each thread's
+/// [`Recorder::log_step`] sets its own `step` and `sim_time`.
+///
+/// For [`RecordSink::Save`], call [`Recorder::finish`] at the end: dropping the
+/// recorder without it leaves the data in the `.partial-<pid>` file and never
+/// creates the output file.
+pub struct Recorder {
+    stream: RecordingStream,
+    output: Output,
+    trajectory_max_points: usize,
+    controllers: Mutex<HashMap<String, ControllerState>>,
+}
+
+/// Colours of plot series, cycled by index (Rerun's default look, distinct
+/// on dark backgrounds).
+const PALETTE: [[u8; 3]; 8] = [
+    [31, 119, 180],
+    [255, 127, 14],
+    [44, 160, 44],
+    [214, 39, 40],
+    [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [188, 189, 34],
+];
+
+fn palette(i: usize) -> rerun::Color {
+    let [r, g, b] = PALETTE[i % PALETTE.len()];
+    rerun::Color::from_rgb(r, g, b)
+}
+
+/// The in-progress file for `path`: same folder, so the final rename stays on
+/// one file system and is atomic.
+fn partial_path(path: &Path) -> Option<PathBuf> {
+    let name = path.file_name()?;
+    let mut partial = name.to_os_string();
+    partial.push(format!(".partial-{}", std::process::id()));
+    Some(path.with_file_name(partial))
+}
+
+/// Checks that a recording can be written at `path` and returns its
+/// in-progress file, created empty. Runs before the episode, so a bad path
+/// fails at the door.
+fn prepare_output(path: &Path) -> Result<PathBuf, RecordError> {
+    let bad = |reason| RecordError::OutputPath {
+        path: path.to_owned(),
+        reason,
+    };
+    let partial = partial_path(path).ok_or_else(|| bad("the path has no file name"))?;
+    if path.is_dir() {
+        return Err(bad("a folder is in the way"));
+    }
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !parent.is_dir() {
+        return Err(bad("its folder does not exist"));
+    }
+    std::fs::File::create(&partial).map_err(|source| RecordError::Unwritable {
+        path: path.to_owned(),
+        partial: partial.clone(),
+        source,
+    })?;
+    Ok(partial)
+}
+
+fn level_of(level: EventLevel) -> TextLogLevel {
+    TextLogLevel::from(match level {
+        EventLevel::Debug => TextLogLevel::DEBUG,
+        EventLevel::Info => TextLogLevel::INFO,
+        EventLevel::Warn => TextLogLevel::WARN,
+        EventLevel::Error => TextLogLevel::ERROR,
+    })
+}
+
+fn check_controller(name: &str) -> Result<(), RecordError> {
+    if paths::RESERVED_WORLD_CHILDREN.contains(&name) {
+        return Err(RecordError::ReservedController {
+            name: name.to_owned(),
+        });
+    }
+    Ok(())
+}
+
+impl Recorder {
+    /// Opens a recording as configured.
+    ///
+    /// Errors: [`RecordError::OutputPath`] / [`RecordError::Unwritable`] (naming
+    /// the path) when a file cannot be written there, [`RecordError::Spawn`]
+    /// when no viewer can be started, [`RecordError::Stream`] otherwise.
+    pub fn from_config(config: &RecordConfig) -> Result<Self, RecordError> {
+        let mut builder = RecordingStreamBuilder::new(config.application_id.as_str());
+        if let Some(id) = &config.recording_id {
+            builder = builder.recording_id(id.as_str());
+        }
+        let stream_err = |sink: String| {
+            move |e: rerun::RecordingStreamError| RecordError::Stream {
+                sink,
+                source: Box::new(e),
+            }
+        };
+        let (stream, output) = match &config.sink {
+            RecordSink::Save(path) => {
+                let partial = prepare_output(path)?;
+                let stream = builder
+                    .save(&partial)
+                    .map_err(stream_err(format!("file {}", partial.display())))?;
+                (
+                    stream,
+                    Output::File {
+                        path: path.clone(),
+                        partial,
+                    },
+                )
+            }
+            RecordSink::Connect(url) => {
+                let url = url.as_deref().unwrap_or(rerun::DEFAULT_CONNECT_URL);
+                let stream = builder
+                    .connect_grpc_opts(url)
+                    .map_err(stream_err(format!("connect to {url}")))?;
+                (stream, Output::Live)
+            }
+            RecordSink::Spawn => {
+                let stream = builder.spawn().map_err(|e| RecordError::Spawn {
+                    source: Box::new(e),
+                })?;
+                (stream, Output::Live)
+            }
+            RecordSink::Memory => {
+                let (stream, storage) = builder
+                    .memory()
+                    .map_err(stream_err("memory".to_owned()))?;
+                (stream, Output::Memory(storage))
+            }
+        };
+        let recorder = Self {
+            stream,
+            output,
+            trajectory_max_points: config.trajectory_max_points,
+            controllers: Mutex::new(HashMap::new()),
+        };
+        recorder.log_static(&paths::world(), &ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        Ok(recorder)
+    }
+
+    /// Opens a recording written to `path` (see [`RecordSink::Save`]).
+    pub fn save(path: impl Into<PathBuf>) -> Result<Self, RecordError> {
+        Self::from_config(&RecordConfig::from_sink(RecordSink::Save(path.into())))
+    }
+
+    /// Opens a recording streamed to a viewer at `url` (default URL if `None`).
+    pub fn connect(url: Option<&str>) -> Result<Self, RecordError> {
+        Self::from_config(&RecordConfig::from_sink(RecordSink::Connect(
+            url.map(str::to_owned),
+        )))
+    }
+
+    /// Spawns a viewer and opens a recording streamed to it.
+    pub fn spawn() -> Result<Self, RecordError> {
+        Self::from_config(&RecordConfig::from_sink(RecordSink::Spawn))
+    }
+
+    /// Opens an in-memory recording (for tests).
+    pub fn memory() -> Result<Self, RecordError> {
+        Self::from_config(&RecordConfig::from_sink(RecordSink::Memory))
+    }
+
+    /// The underlying stream, for logging anything the helpers do not cover.
+    pub fn stream(&self) -> &RecordingStream {
+        &self.stream
+    }
+
+    /// The output file for [`RecordSink::Save`] (it exists only after [`Recorder::finish`]).
+    pub fn output_path(&self) -> Option<&Path> {
+        match &self.output {
+            Output::File { path, .. } => Some(path),
+            _ => None,
+        }
+    }
+
+    /// The in-progress file for [`RecordSink::Save`].
+    pub fn partial_path(&self) -> Option<&Path> {
+        match &self.output {
+            Output::File { partial, .. } => Some(partial),
+            _ => None,
+        }
+    }
+
+    fn controllers(&self) -> MutexGuard<'_, HashMap<String, ControllerState>> {
+        // A panic in another logging thread leaves plain bookkeeping behind,
+        // which is still usable.
+        self.controllers
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn log<A: rerun::AsComponents + ?Sized>(
+        &self,
+        entity: &EntityPath,
+        archetype: &A,
+    ) -> Result<(), RecordError> {
+        self.stream
+            .log(entity.clone(), archetype)
+            .map_err(|e| RecordError::Log {
+                entity: entity.to_string(),
+                source: Box::new(e),
+            })
+    }
+
+    fn log_static<A: rerun::AsComponents + ?Sized>(
+        &self,
+        entity: &EntityPath,
+        archetype: &A,
+    ) -> Result<(), RecordError> {
+        self.stream
+            .log_static(entity.clone(), archetype)
+            .map_err(|e| RecordError::Log {
+                entity: entity.to_string(),
+                source: Box::new(e),
+            })
+    }
+
+    fn log_shape(
+        &self,
+        entity: &EntityPath,
+        shape: ShapeArchetype,
+    ) -> Result<(), RecordError> {
+        match shape {
+            ShapeArchetype::Boxes(a) => self.log_static(entity, &a),
+            ShapeArchetype::Ellipsoids(a) => self.log_static(entity, &a),
+            ShapeArchetype::Capsules(a) => self.log_static(entity, &a),
+            ShapeArchetype::Cylinders(a) => self.log_static(entity, &a),
+        }
+    }
+
+    /// Sets this thread's `step` and `sim_time` timelines. [`Recorder::log_step`]
+    /// calls it; call it yourself before events logged outside a step.
+    pub fn set_time(&self, step: i64, time_secs: f64) {
+        self.stream.set_time_sequence(paths::TIMELINE_STEP, step);
+        self.stream
+            .set_duration_secs(paths::TIMELINE_SIM_TIME, time_secs);
+    }
+
+    /// Logs the static scene: floor, obstacles (world frame), their noise bands
+    /// (two rings each), goal and reference path.
+    pub fn log_scene_static(&self, scene: &Scene) -> Result<(), RecordError> {
+        if let Some(floor) = &scene.floor {
+            let shape = convert::shape_archetype(
+                &floor.visual.shape,
+                floor.visual.rgba,
+                Some(&floor.pose),
+                &floor.visual.name,
+            );
+            self.log_shape(&paths::floor(), shape)?;
+        }
+        for obstacle in &scene.obstacles {
+            let shape = convert::shape_archetype(
+                &obstacle.visual.shape,
+                obstacle.visual.rgba,
+                Some(&obstacle.pose),
+                &obstacle.visual.name,
+            );
+            self.log_shape(&paths::obstacle(&obstacle.visual.name), shape)?;
+        }
+        for band in &scene.bands {
+            let rings = LineStrips3D::new([
+                convert::ring(band.center, band.inner_radius_m),
+                convert::ring(band.center, band.outer_radius_m),
+            ])
+            .with_colors([convert::color(band.rgba)])
+            .with_radii([0.005]);
+            self.log_static(&paths::obstacle_band(&band.obstacle), &rings)?;
+        }
+        if let Some(goal) = &scene.goal {
+            let point = Points3D::new([convert::vec3(goal.position)])
+                .with_radii([goal.radius_m as f32])
+                .with_colors([rerun::Color::from_rgb(44, 160, 44)])
+                .with_labels(["goal"]);
+            self.log_static(&paths::goal(), &point)?;
+        }
+        if !scene.reference.is_empty() {
+            let strip: Vec<[f32; 3]> = scene.reference.iter().copied().map(convert::vec3).collect();
+            let line = LineStrips3D::new([strip])
+                .with_colors([rerun::Color::from_unmultiplied_rgba(200, 200, 200, 160)])
+                .with_radii([0.004]);
+            self.log_static(&paths::reference(), &line)?;
+        }
+        Ok(())
+    }
+
+    /// Logs a controller's robot geoms (shapes in their own frames), once.
+    /// Each [`StepRecord::robot_geom_poses`] then poses them, in this order.
+    pub fn log_robot_geoms_static(
+        &self,
+        controller: &str,
+        geoms: &[GeomVisual],
+    ) -> Result<(), RecordError> {
+        check_controller(controller)?;
+        let mut entities = Vec::with_capacity(geoms.len());
+        for geom in geoms {
+            let entity = paths::robot_geom(controller, &geom.name);
+            let shape = convert::shape_archetype(&geom.shape, geom.rgba, None, &geom.name);
+            self.log_shape(&entity, shape)?;
+            entities.push(entity);
+        }
+        self.controllers()
+            .entry(controller.to_owned())
+            .or_default()
+            .robot_geoms = entities;
+        Ok(())
+    }
+
+    /// Logs one scalar, styling its series once (static `SeriesLines`).
+    fn log_scalar(
+        &self,
+        state: &mut ControllerState,
+        entity: EntityPath,
+        name: &str,
+        color_index: usize,
+        value: f64,
+    ) -> Result<(), RecordError> {
+        if !state.styled.contains(&entity) {
+            let style = SeriesLines::new()
+                .with_names([name])
+                .with_colors([palette(color_index)]);
+            self.log_static(&entity, &style)?;
+            state.styled.insert(entity.clone());
+        }
+        self.log(&entity, &Scalars::single(value))
+    }
+
+    /// Logs one control step of `controller`: sets the timelines, poses the
+    /// robot geoms, extends the trajectory, and logs every plot series. A QP
+    /// status different from the previous step's is logged as a debug event.
+    pub fn log_step(&self, controller: &str, step: &StepRecord) -> Result<(), RecordError> {
+        check_controller(controller)?;
+        self.set_time(step.step, step.time_secs);
+        let mut controllers = self.controllers();
+        let state = controllers.entry(controller.to_owned()).or_default();
+
+        if step.robot_geom_poses.len() != state.robot_geoms.len() {
+            return Err(RecordError::GeomCount {
+                controller: controller.to_owned(),
+                expected: state.robot_geoms.len(),
+                got: step.robot_geom_poses.len(),
+            });
+        }
+        for (entity, pose) in state.robot_geoms.iter().zip(&step.robot_geom_poses) {
+            let transform =
+                Transform3D::from_translation_mat3x3(convert::vec3(pose.pos), convert::mat3x3(&pose.mat));
+            self.log(entity, &transform)?;
+        }
+
+        let max_points = self.trajectory_max_points;
+        let strip = state
+            .trail
+            .get_or_insert_with(|| Trail::new(max_points))
+            .push(convert::vec3(step.robot_position));
+        self.log(
+            &paths::trajectory(controller),
+            &LineStrips3D::new([strip]).with_radii([0.01]),
+        )?;
+
+        for (i, o) in step.obstacles.iter().enumerate() {
+            let name = o.name.as_str();
+            self.log_scalar(state, paths::h(controller, name), &format!("h {name}"), i, o.h)?;
+            if let Some(risk) = o.risk {
+                self.log_scalar(state, paths::risk(controller, name), &format!("risk {name}"), i, risk)?;
+            }
+            if let Some(var) = o.var {
+                self.log_scalar(state, paths::var(controller, name), &format!("VaR {name}"), i, var)?;
+            }
+            self.log_scalar(state, paths::slack(controller, name), &format!("condition {name}"), i, o.slack)?;
+        }
+        for (i, &v) in step.u_nom.iter().enumerate() {
+            self.log_scalar(state, paths::u_nom(controller, i), &format!("u_nom[{i}]"), i, v)?;
+        }
+        for (i, &v) in step.u.iter().enumerate() {
+            self.log_scalar(state, paths::u(controller, i), &format!("u[{i}]"), i, v)?;
+        }
+        if let Some(delta) = step.delta {
+            self.log_scalar(state, paths::delta(controller), "δ", 0, delta)?;
+        }
+        self.log_scalar(
+            state,
+            paths::qp_status(controller),
+            "QP status",
+            0,
+            step.qp_status_code as f64,
+        )?;
+        if let Some(t) = step.risk_solve_time_us {
+            self.log_scalar(state, paths::solve_time_us_risk(controller), "risk µs", 0, t)?;
+        }
+        self.log_scalar(
+            state,
+            paths::solve_time_us_qp(controller),
+            "QP µs",
+            1,
+            step.qp_solve_time_us,
+        )?;
+
+        if state.last_qp_status.as_deref() != Some(step.qp_status.as_str()) {
+            let text = match &state.last_qp_status {
+                Some(previous) => format!("QP status {previous} → {}", step.qp_status),
+                None => format!("QP status {}", step.qp_status),
+            };
+            state.last_qp_status = Some(step.qp_status.clone());
+            drop(controllers);
+            self.log_event(controller, EventLevel::Debug, &text)?;
+        }
+        Ok(())
+    }
+
+    /// Logs an event (fallback, collision, saturation, episode end and its
+    /// reason, …) to `events/<controller>` at this thread's current time.
+    pub fn log_event(
+        &self,
+        controller: &str,
+        level: EventLevel,
+        text: &str,
+    ) -> Result<(), RecordError> {
+        check_controller(controller)?;
+        self.log(
+            &paths::events(controller),
+            &TextLog::new(text).with_level(level_of(level)),
+        )
+    }
+
+    /// The recording so far as `.rrd` bytes, for [`RecordSink::Memory`]
+    /// (drains it; `None` for other sinks).
+    pub fn memory_rrd_bytes(&self) -> Result<Option<Vec<u8>>, RecordError> {
+        match &self.output {
+            Output::Memory(storage) => storage
+                .drain_as_bytes()
+                .map(Some)
+                .map_err(|e| RecordError::Encode {
+                    message: e.to_string(),
+                }),
+            _ => Ok(None),
+        }
+    }
+
+    /// Flushes everything to the sink and, for [`RecordSink::Save`], completes
+    /// the file and renames it to the output path, which it returns.
+    pub fn finish(self) -> Result<Option<PathBuf>, RecordError> {
+        self.stream
+            .flush_blocking()
+            .map_err(|source| RecordError::Flush { source })?;
+        match &self.output {
+            Output::File { path, partial } => {
+                // Drops the file sink, which writes the footer and closes the file.
+                self.stream.finalize_deferred_sinks();
+                std::fs::rename(partial, path).map_err(|source| RecordError::Finalize {
+                    partial: partial.clone(),
+                    path: path.clone(),
+                    source,
+                })?;
+                Ok(Some(path.clone()))
+            }
+            Output::Memory(_) | Output::Live => Ok(None),
+        }
+    }
+}
