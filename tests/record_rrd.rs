@@ -6,8 +6,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use drcbf::record::{
-    EventLevel, GeomShape, GeomVisual, Goal, NoiseBand, ObstacleStep, PlacedGeom, Pose,
-    RecordConfig, RecordError, RecordSink, Recorder, Scene, StepRecord, paths,
+    paths, EventLevel, GeomShape, GeomVisual, Goal, NoiseBand, ObstacleStep, PlacedGeom, Pose,
+    RecordConfig, RecordError, RecordSink, Recorder, Scene, StepRecord,
 };
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
@@ -191,7 +191,12 @@ fn expected_rows(events: &BTreeMap<String, usize>) -> BTreeMap<String, Rows> {
     };
     let steps = STEPS as usize;
     let mut e = BTreeMap::new();
-    for p in [paths::world(), paths::floor(), paths::goal(), paths::reference()] {
+    for p in [
+        paths::world(),
+        paths::floor(),
+        paths::goal(),
+        paths::reference(),
+    ] {
         e.insert(p.to_string(), st);
     }
     for o in OBSTACLES {
@@ -267,11 +272,14 @@ fn assert_layout(bytes: &[u8], events: &BTreeMap<String, usize>) {
 }
 
 #[test]
-fn saved_episode_reads_back_with_the_documented_layout() {
+fn record_saved_episode_reads_back_with_the_documented_layout() {
     let dir = scratch("saved");
     let out = dir.join("episode.rrd");
     let rec = Recorder::save(&out).expect("open recording");
-    let partial = rec.partial_path().expect("file sink has a partial path").to_owned();
+    let partial = rec
+        .partial_path()
+        .expect("file sink has a partial path")
+        .to_owned();
     assert!(partial.exists(), "partial file is created at construction");
     assert!(!out.exists(), "output must not exist before finish");
 
@@ -287,7 +295,7 @@ fn saved_episode_reads_back_with_the_documented_layout() {
 }
 
 #[test]
-fn in_memory_episode_has_the_same_layout() {
+fn record_in_memory_episode_has_the_same_layout() {
     let rec = Recorder::memory().expect("open memory recording");
     let events = record_episode(&rec).expect("record episode");
     let bytes = rec
@@ -299,7 +307,7 @@ fn in_memory_episode_has_the_same_layout() {
 }
 
 #[test]
-fn two_recorders_with_one_recording_id_share_the_recording() {
+fn record_two_recorders_with_one_recording_id_share_the_recording() {
     let config = RecordConfig::from_sink(RecordSink::Memory).with_recording_id("shared-run");
     let a = Recorder::from_config(&config).expect("open a");
     let b = Recorder::from_config(&config).expect("open b");
@@ -309,7 +317,7 @@ fn two_recorders_with_one_recording_id_share_the_recording() {
 }
 
 #[test]
-fn dropping_without_finish_leaves_no_output_file() {
+fn record_dropping_without_finish_leaves_no_output_file() {
     let dir = scratch("dropped");
     let out = dir.join("episode.rrd");
     let partial = {
@@ -344,37 +352,57 @@ fn dropping_without_finish_leaves_no_output_file() {
 }
 
 #[test]
-fn unwritable_outputs_fail_at_construction_naming_the_path() {
+fn record_unwritable_outputs_fail_at_construction_naming_the_path() {
     let dir = scratch("unwritable");
 
     // A folder that does not exist.
     let missing = dir.join("no-such-folder").join("episode.rrd");
-    let err = Recorder::save(&missing).err().expect("missing folder fails");
+    let err = Recorder::save(&missing)
+        .err()
+        .expect("missing folder fails");
     assert!(matches!(err, RecordError::OutputPath { .. }), "{err:?}");
-    assert!(err.to_string().contains(&missing.display().to_string()), "{err}");
+    assert!(
+        err.to_string().contains(&missing.display().to_string()),
+        "{err}"
+    );
 
     // A folder in the way of the file.
-    let err = Recorder::save(&dir).err().expect("a folder as output fails");
-    assert!(err.to_string().contains(&dir.display().to_string()), "{err}");
+    let err = Recorder::save(&dir)
+        .err()
+        .expect("a folder as output fails");
+    assert!(
+        err.to_string().contains(&dir.display().to_string()),
+        "{err}"
+    );
 
     // A file where the folder should be.
     let file = dir.join("plain-file");
     std::fs::write(&file, b"x").expect("write");
     let under_file = file.join("episode.rrd");
-    let err = Recorder::save(&under_file).err().expect("file as folder fails");
-    assert!(err.to_string().contains(&under_file.display().to_string()), "{err}");
+    let err = Recorder::save(&under_file)
+        .err()
+        .expect("file as folder fails");
+    assert!(
+        err.to_string().contains(&under_file.display().to_string()),
+        "{err}"
+    );
 
     // A folder nobody can create files in (even root cannot in /proc).
     let proc_out = Path::new("/proc/drcbf-record-test.rrd");
     if Path::new("/proc").is_dir() {
-        let err = Recorder::save(proc_out).err().expect("/proc is not writable");
+        let err = Recorder::save(proc_out)
+            .err()
+            .expect("/proc is not writable");
         assert!(matches!(err, RecordError::Unwritable { .. }), "{err:?}");
-        assert!(err.to_string().contains("/proc/drcbf-record-test.rrd"), "{err}");
+        assert!(
+            err.to_string().contains("/proc/drcbf-record-test.rrd"),
+            "{err}"
+        );
     }
 }
 
 #[test]
-fn reserved_controller_names_are_refused() {
+fn record_reserved_controller_names_are_refused() {
     let rec = Recorder::memory().expect("open");
     for name in paths::RESERVED_WORLD_CHILDREN {
         let err = rec
@@ -385,7 +413,7 @@ fn reserved_controller_names_are_refused() {
 }
 
 #[test]
-fn a_bad_connect_url_is_an_error_naming_it() {
+fn record_a_bad_connect_url_is_an_error_naming_it() {
     let err = Recorder::connect(Some("not a url")).err().expect("bad url");
     assert!(err.to_string().contains("not a url"), "{err}");
 }

@@ -2,7 +2,7 @@
 //! shapes, rings, and the bounded trajectory buffer.
 
 use rerun::{
-    Boxes3D, Capsules3D, Color, Cylinders3D, Ellipsoids3D, FillMode, Quaternion, datatypes::Mat3x3,
+    datatypes::Mat3x3, Boxes3D, Capsules3D, Color, Cylinders3D, Ellipsoids3D, FillMode, Quaternion,
 };
 
 use super::types::{GeomShape, Pose};
@@ -25,11 +25,7 @@ pub(crate) fn vec3(p: [f64; 3]) -> [f32; 3] {
 pub(crate) fn mat3x3(mat: &[f64; 9]) -> Mat3x3 {
     let m = |i: usize| mat[i] as f32;
     // Columns of the matrix: column c is (mat[c], mat[3 + c], mat[6 + c]).
-    Mat3x3::from([
-        [m(0), m(3), m(6)],
-        [m(1), m(4), m(7)],
-        [m(2), m(5), m(8)],
-    ])
+    Mat3x3::from([[m(0), m(3), m(6)], [m(1), m(4), m(7)], [m(2), m(5), m(8)]])
 }
 
 /// Unit quaternion `[x, y, z, w]` of a row-major rotation matrix (Shepperd's
@@ -189,7 +185,7 @@ impl Trail {
 
     /// Adds a position and returns the strip to draw.
     pub(crate) fn push(&mut self, p: [f32; 3]) -> Vec<[f32; 3]> {
-        if self.seen % self.stride == 0 {
+        if self.seen.is_multiple_of(self.stride) {
             self.points.push(p);
             if self.points.len() > self.max_points {
                 // Point i was taken at seen = i·stride; keeping the even ones

@@ -26,6 +26,14 @@ pub enum RecordError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// The application id is not one Rerun accepts.
+    #[error("invalid Rerun application id {id:?}: {message}")]
+    ApplicationId {
+        /// The offending id.
+        id: String,
+        /// Rerun's reason.
+        message: String,
+    },
     /// Rerun refused to open the recording stream.
     #[error("cannot open the Rerun recording stream ({sink}): {source}")]
     Stream {

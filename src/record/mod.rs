@@ -33,7 +33,7 @@ mod types;
 
 pub use error::RecordError;
 pub use recorder::{
-    DEFAULT_APPLICATION_ID, DEFAULT_TRAJECTORY_MAX_POINTS, RecordConfig, RecordSink, Recorder,
+    RecordConfig, RecordSink, Recorder, DEFAULT_APPLICATION_ID, DEFAULT_TRAJECTORY_MAX_POINTS,
 };
 pub use types::{
     EventLevel, GeomShape, GeomVisual, Goal, NoiseBand, ObstacleStep, PlacedGeom, Pose, Scene,

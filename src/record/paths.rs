@@ -156,7 +156,10 @@ mod tests {
     fn paths_render_as_documented() {
         assert_eq!(obstacle("o1").to_string(), "/world/obstacles/o1");
         assert_eq!(obstacle_band("o1").to_string(), "/world/obstacles/o1/band");
-        assert_eq!(robot_geom("cbf", "body").to_string(), "/world/cbf/robot/body");
+        assert_eq!(
+            robot_geom("cbf", "body").to_string(),
+            "/world/cbf/robot/body"
+        );
         assert_eq!(u_nom("cbf", 1).to_string(), "/plots/cbf/u_nom/1");
         assert_eq!(
             solve_time_us_qp("dr").to_string(),

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
 
 use rerun::{
-    EntityPath, LineStrips3D, Points3D, RecordingStream, RecordingStreamBuilder, Scalars,
-    SeriesLines, TextLog, Transform3D, ViewCoordinates, components::TextLogLevel,
+    components::TextLogLevel, EntityPath, LineStrips3D, Points3D, RecordingStream,
+    RecordingStreamBuilder, Scalars, SeriesLines, TextLog, Transform3D, ViewCoordinates,
 };
 
 use super::convert::{self, ShapeArchetype, Trail};
@@ -197,9 +197,16 @@ impl Recorder {
     /// the path) when a file cannot be written there, [`RecordError::Spawn`]
     /// when no viewer can be started, [`RecordError::Stream`] otherwise.
     pub fn from_config(config: &RecordConfig) -> Result<Self, RecordError> {
-        let mut builder = RecordingStreamBuilder::new(config.application_id.as_str());
+        let application_id =
+            rerun::ApplicationId::try_new(config.application_id.clone()).map_err(|e| {
+                RecordError::ApplicationId {
+                    id: config.application_id.clone(),
+                    message: e.to_string(),
+                }
+            })?;
+        let mut builder = RecordingStreamBuilder::new(application_id);
         if let Some(id) = &config.recording_id {
-            builder = builder.recording_id(id.as_str());
+            builder = builder.recording_id(id.clone());
         }
         let stream_err = |sink: String| {
             move |e: rerun::RecordingStreamError| RecordError::Stream {
@@ -235,9 +242,8 @@ impl Recorder {
                 (stream, Output::Live)
             }
             RecordSink::Memory => {
-                let (stream, storage) = builder
-                    .memory()
-                    .map_err(stream_err("memory".to_owned()))?;
+                let (stream, storage) =
+                    builder.memory().map_err(stream_err("memory".to_owned()))?;
                 (stream, Output::Memory(storage))
             }
         };
@@ -328,11 +334,7 @@ impl Recorder {
             })
     }
 
-    fn log_shape(
-        &self,
-        entity: &EntityPath,
-        shape: ShapeArchetype,
-    ) -> Result<(), RecordError> {
+    fn log_shape(&self, entity: &EntityPath, shape: ShapeArchetype) -> Result<(), RecordError> {
         match shape {
             ShapeArchetype::Boxes(a) => self.log_static(entity, &a),
             ShapeArchetype::Ellipsoids(a) => self.log_static(entity, &a),
@@ -454,8 +456,10 @@ impl Recorder {
             });
         }
         for (entity, pose) in state.robot_geoms.iter().zip(&step.robot_geom_poses) {
-            let transform =
-                Transform3D::from_translation_mat3x3(convert::vec3(pose.pos), convert::mat3x3(&pose.mat));
+            let transform = Transform3D::from_translation_mat3x3(
+                convert::vec3(pose.pos),
+                convert::mat3x3(&pose.mat),
+            );
             self.log(entity, &transform)?;
         }
 
@@ -471,17 +475,47 @@ impl Recorder {
 
         for (i, o) in step.obstacles.iter().enumerate() {
             let name = o.name.as_str();
-            self.log_scalar(state, paths::h(controller, name), &format!("h {name}"), i, o.h)?;
+            self.log_scalar(
+                state,
+                paths::h(controller, name),
+                &format!("h {name}"),
+                i,
+                o.h,
+            )?;
             if let Some(risk) = o.risk {
-                self.log_scalar(state, paths::risk(controller, name), &format!("risk {name}"), i, risk)?;
+                self.log_scalar(
+                    state,
+                    paths::risk(controller, name),
+                    &format!("risk {name}"),
+                    i,
+                    risk,
+                )?;
             }
             if let Some(var) = o.var {
-                self.log_scalar(state, paths::var(controller, name), &format!("VaR {name}"), i, var)?;
+                self.log_scalar(
+                    state,
+                    paths::var(controller, name),
+                    &format!("VaR {name}"),
+                    i,
+                    var,
+                )?;
             }
-            self.log_scalar(state, paths::slack(controller, name), &format!("condition {name}"), i, o.slack)?;
+            self.log_scalar(
+                state,
+                paths::slack(controller, name),
+                &format!("condition {name}"),
+                i,
+                o.slack,
+            )?;
         }
         for (i, &v) in step.u_nom.iter().enumerate() {
-            self.log_scalar(state, paths::u_nom(controller, i), &format!("u_nom[{i}]"), i, v)?;
+            self.log_scalar(
+                state,
+                paths::u_nom(controller, i),
+                &format!("u_nom[{i}]"),
+                i,
+                v,
+            )?;
         }
         for (i, &v) in step.u.iter().enumerate() {
             self.log_scalar(state, paths::u(controller, i), &format!("u[{i}]"), i, v)?;
@@ -497,7 +531,13 @@ impl Recorder {
             step.qp_status_code as f64,
         )?;
         if let Some(t) = step.risk_solve_time_us {
-            self.log_scalar(state, paths::solve_time_us_risk(controller), "risk µs", 0, t)?;
+            self.log_scalar(
+                state,
+                paths::solve_time_us_risk(controller),
+                "risk µs",
+                0,
+                t,
+            )?;
         }
         self.log_scalar(
             state,
@@ -538,12 +578,14 @@ impl Recorder {
     /// (drains it; `None` for other sinks).
     pub fn memory_rrd_bytes(&self) -> Result<Option<Vec<u8>>, RecordError> {
         match &self.output {
-            Output::Memory(storage) => storage
-                .drain_as_bytes()
-                .map(Some)
-                .map_err(|e| RecordError::Encode {
-                    message: e.to_string(),
-                }),
+            Output::Memory(storage) => {
+                storage
+                    .drain_as_bytes()
+                    .map(Some)
+                    .map_err(|e| RecordError::Encode {
+                        message: e.to_string(),
+                    })
+            }
             _ => Ok(None),
         }
     }
