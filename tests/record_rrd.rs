@@ -2,7 +2,7 @@
 //! reads it back with Rerun's own decoder, checking the documented layout.
 #![cfg(feature = "rerun")]
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use drcbf::record::{
@@ -158,25 +158,40 @@ struct Rows {
     temporal_rows: usize,
 }
 
-/// Decodes an `.rrd` stream and counts rows per entity path; also returns the
-/// timelines seen on temporal chunks.
-fn read_rrd(bytes: &[u8]) -> (BTreeMap<String, Rows>, BTreeSet<String>) {
-    let mut rows: BTreeMap<String, Rows> = BTreeMap::new();
-    let mut timelines = BTreeSet::new();
+/// What a recording holds, per entity path.
+#[derive(Debug, Default)]
+struct Contents {
+    rows: BTreeMap<String, Rows>,
+    /// Raw time values per (entity, timeline) of temporal rows, sorted.
+    times: BTreeMap<(String, String), Vec<i64>>,
+}
+
+/// Decodes an `.rrd` stream with Rerun's decoder and counts rows per entity.
+fn read_rrd(bytes: &[u8]) -> Contents {
+    let mut out = Contents::default();
     for msg in DecoderApp::decode_lazy(bytes) {
         let msg = msg.expect("decode rrd message");
         if let LogMsg::ArrowMsg(_, arrow) = msg {
             let chunk = Chunk::from_arrow_msg(&arrow).expect("chunk from arrow message");
-            let entry = rows.entry(chunk.entity_path().to_string()).or_default();
+            let entity = chunk.entity_path().to_string();
+            let entry = out.rows.entry(entity.clone()).or_default();
             if chunk.is_static() {
                 entry.static_rows += chunk.num_rows();
             } else {
                 entry.temporal_rows += chunk.num_rows();
-                timelines.extend(chunk.timelines().keys().map(|t| t.as_str().to_owned()));
+                for (name, column) in chunk.timelines() {
+                    out.times
+                        .entry((entity.clone(), name.as_str().to_owned()))
+                        .or_default()
+                        .extend_from_slice(column.times_raw());
+                }
             }
         }
     }
-    (rows, timelines)
+    for values in out.times.values_mut() {
+        values.sort_unstable();
+    }
+    out
 }
 
 /// The layout the module documents, with the row counts this episode must give.
@@ -253,8 +268,9 @@ fn is_rerun_internal(path: &str) -> bool {
 }
 
 fn assert_layout(bytes: &[u8], events: &BTreeMap<String, usize>) {
-    let (rows, timelines) = read_rrd(bytes);
-    let rows: BTreeMap<String, Rows> = rows
+    let contents = read_rrd(bytes);
+    let rows: BTreeMap<String, Rows> = contents
+        .rows
         .into_iter()
         .filter(|(p, _)| !is_rerun_internal(p))
         .collect();
@@ -266,8 +282,23 @@ fn assert_layout(bytes: &[u8], events: &BTreeMap<String, usize>) {
     for (path, want) in &expected {
         assert_eq!(&rows[path], want, "row counts of {path}");
     }
-    for t in [paths::TIMELINE_STEP, paths::TIMELINE_SIM_TIME] {
-        assert!(timelines.contains(t), "timeline {t} missing: {timelines:?}");
+    // Every per-step series sits at steps 0..50 and at sim_time 0.02·k s.
+    let want_steps: Vec<i64> = (0..STEPS).collect();
+    let want_nanos: Vec<i64> = (0..STEPS).map(|k| k * 20_000_000).collect();
+    for c in CONTROLLERS {
+        for p in [paths::h(c, OBSTACLES[1]), paths::robot_geom(c, "chassis")] {
+            let key = |t: &str| (p.to_string(), t.to_owned());
+            assert_eq!(
+                contents.times.get(&key(paths::TIMELINE_STEP)),
+                Some(&want_steps),
+                "step timeline of {p}"
+            );
+            assert_eq!(
+                contents.times.get(&key(paths::TIMELINE_SIM_TIME)),
+                Some(&want_nanos),
+                "sim_time timeline of {p}"
+            );
+        }
     }
 }
 
@@ -304,6 +335,40 @@ fn record_in_memory_episode_has_the_same_layout() {
         .expect("memory sink gives bytes");
     assert_layout(&bytes, &events);
     assert_eq!(rec.finish().expect("finish"), None);
+}
+
+#[test]
+fn record_controllers_logging_from_their_own_threads_keep_their_own_time() {
+    let rec = Recorder::memory().expect("open memory recording");
+    rec.log_scene_static(&scene()).expect("log scene");
+    let events: BTreeMap<String, usize> = std::thread::scope(|scope| {
+        let handles: Vec<_> = CONTROLLERS
+            .iter()
+            .enumerate()
+            .map(|(j, controller)| {
+                let rec = &rec;
+                scope.spawn(move || -> Result<(String, usize), RecordError> {
+                    rec.log_robot_geoms_static(controller, &robot_geoms())?;
+                    let mut n = 2;
+                    for k in 0..STEPS {
+                        rec.log_step(controller, &step_record(k, j as f64))?;
+                        if *controller == "dr-cbf" && k == FALLBACK_STEP {
+                            rec.log_event(controller, EventLevel::Warn, "fallback")?;
+                            n += 1;
+                        }
+                    }
+                    rec.log_event(controller, EventLevel::Info, "episode end: time limit")?;
+                    Ok(((*controller).to_owned(), n + 1))
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("thread").expect("record"))
+            .collect()
+    });
+    let bytes = rec.memory_rrd_bytes().expect("encode").expect("bytes");
+    assert_layout(&bytes, &events);
 }
 
 #[test]
