@@ -204,7 +204,9 @@ impl Recorder {
                     message: e.to_string(),
                 }
             })?;
-        let mut builder = RecordingStreamBuilder::new(application_id);
+        // A sink was asked for explicitly (--save, --connect, --spawn), so the
+        // `RERUN=off` environment switch must not silently produce an empty file.
+        let mut builder = RecordingStreamBuilder::new(application_id).enabled(true);
         if let Some(id) = &config.recording_id {
             builder = builder.recording_id(id.clone());
         }
