@@ -482,3 +482,15 @@ fn record_a_bad_connect_url_is_an_error_naming_it() {
     let err = Recorder::connect(Some("not a url")).err().expect("bad url");
     assert!(err.to_string().contains("not a url"), "{err}");
 }
+
+#[test]
+fn record_finish_without_a_viewer_is_an_error_not_a_hang() {
+    // Port 1 on loopback: nothing listens there. Connecting is lazy, so only
+    // finish() notices (Rerun gives up after about 5 s of trying).
+    let rec = Recorder::connect(Some("rerun+http://127.0.0.1:1/proxy")).expect("connect is lazy");
+    rec.log_event("cbf", EventLevel::Info, "hello")
+        .expect("log");
+    let err = rec.finish().expect_err("no viewer to flush to");
+    assert!(matches!(err, RecordError::Flush { .. }), "{err:?}");
+    assert!(err.to_string().contains("127.0.0.1:1"), "{err}");
+}

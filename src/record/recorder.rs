@@ -30,7 +30,8 @@ pub enum RecordSink {
     /// Stream to a running viewer over gRPC; `None` uses
     /// [`rerun::DEFAULT_CONNECT_URL`] (`rerun+http://127.0.0.1:9876/proxy`).
     /// Rerun buffers until the viewer answers, so a missing viewer is not an
-    /// error at construction.
+    /// error at construction; [`Recorder::finish`] then fails with
+    /// [`RecordError::Flush`] after Rerun's connection timeout (about 5 s).
     Connect(Option<String>),
     /// Spawn the `rerun` viewer from `PATH` (or reuse one on the default port)
     /// and stream to it.
