@@ -84,9 +84,17 @@ fn cases() -> Vec<Case> {
         for (label, kind, m) in [
             ("cbf", FilterKind::Cbf, Measure::Worst),
             ("dr-cbf/worst", FilterKind::DrCbf, Measure::Worst),
-            ("dr-cbf/cvar", FilterKind::DrCbf, Measure::Cvar { alpha: 0.95 }),
+            (
+                "dr-cbf/cvar",
+                FilterKind::DrCbf,
+                Measure::Cvar { alpha: 0.95 },
+            ),
             ("dr-cbf/wasserstein-ball", FilterKind::DrCbf, ball.clone()),
-            ("cvar-cbc", FilterKind::CvarCbc, Measure::Cvar { alpha: 0.95 }),
+            (
+                "cvar-cbc",
+                FilterKind::CvarCbc,
+                Measure::Cvar { alpha: 0.95 },
+            ),
         ] {
             if kind == FilterKind::CvarCbc && n > 100 {
                 continue; // N_s rows in the QP: measured up to 100
@@ -116,7 +124,9 @@ fn cases() -> Vec<Case> {
 
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("filter_step");
-    group.measurement_time(Duration::from_secs(2)).sample_size(30);
+    group
+        .measurement_time(Duration::from_secs(2))
+        .sample_size(30);
     for mut case in cases() {
         let x = case.x.clone();
         let u = case.u_nom.clone();
@@ -128,7 +138,8 @@ fn bench(c: &mut Criterion) {
 }
 
 fn latency_table() {
-    let mut rows = String::from("| case | p50 [µs] | p99 [µs] | QP share of p50 |\n|---|---:|---:|---:|\n");
+    let mut rows =
+        String::from("| case | p50 [µs] | p99 [µs] | QP share of p50 |\n|---|---:|---:|---:|\n");
     for mut case in cases() {
         let x = case.x.clone();
         let u = case.u_nom.clone();

@@ -203,8 +203,14 @@ fn parse_support(s: &str) -> Result<[f64; 2]> {
     let (a, b) = s
         .split_once(',')
         .ok_or_else(|| anyhow!("--support `{s}`: expected LO,HI"))?;
-    let lo: f64 = a.trim().parse().map_err(|_| anyhow!("--support: LO `{a}` is not a number"))?;
-    let hi: f64 = b.trim().parse().map_err(|_| anyhow!("--support: HI `{b}` is not a number"))?;
+    let lo: f64 = a
+        .trim()
+        .parse()
+        .map_err(|_| anyhow!("--support: LO `{a}` is not a number"))?;
+    let hi: f64 = b
+        .trim()
+        .parse()
+        .map_err(|_| anyhow!("--support: HI `{b}` is not a number"))?;
     Ok([lo, hi])
 }
 
@@ -212,7 +218,8 @@ fn read_samples(src: &str) -> Result<Vec<f64>> {
     let reader: Box<dyn BufRead> = if src == "-" {
         Box::new(std::io::BufReader::new(std::io::stdin()))
     } else {
-        let f = std::fs::File::open(src).with_context(|| format!("cannot read samples file {src}"))?;
+        let f =
+            std::fs::File::open(src).with_context(|| format!("cannot read samples file {src}"))?;
         Box::new(std::io::BufReader::new(f))
     };
     let mut out = Vec::new();
@@ -261,7 +268,9 @@ fn cmd_risk(a: RiskArgs) -> Result<()> {
     };
     let status = match &est.status {
         risk::SolveStatus::ClosedForm => "closed-form".to_owned(),
-        risk::SolveStatus::Clarabel { status, iterations } => format!("{status} ({iterations} iterations)"),
+        risk::SolveStatus::Clarabel { status, iterations } => {
+            format!("{status} ({iterations} iterations)")
+        }
     };
     let us = est.solve_time.as_secs_f64() * 1e6;
     let mut out = std::io::stdout().lock();
@@ -302,8 +311,13 @@ fn cmd_risk(a: RiskArgs) -> Result<()> {
 /// Creates the parent folder of an output and checks it can be written, before any work.
 fn prepare_output(path: &Path) -> Result<()> {
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("cannot create folder {} for {}", parent.display(), path.display()))?;
+        std::fs::create_dir_all(parent).with_context(|| {
+            format!(
+                "cannot create folder {} for {}",
+                parent.display(),
+                path.display()
+            )
+        })?;
     }
     if path.is_dir() {
         bail!("{} is a folder, not a file", path.display());
@@ -324,7 +338,8 @@ fn tmp_path(path: &Path) -> PathBuf {
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = tmp_path(path);
     std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))?;
     Ok(())
 }
 
@@ -345,8 +360,13 @@ fn cmd_run(a: RunArgs) -> Result<()> {
         (None, None) => bail!("name a scenario (dubins, quadcopter) or give --config FILE"),
     };
     let kinds: Vec<(FilterKind, String)> = if a.compare.is_empty() {
-        let k = FilterKind::parse(&scn.filter.kind)
-            .ok_or_else(|| anyhow!("unknown filter `{}` (one of {})", scn.filter.kind, FilterKind::NAMES))?;
+        let k = FilterKind::parse(&scn.filter.kind).ok_or_else(|| {
+            anyhow!(
+                "unknown filter `{}` (one of {})",
+                scn.filter.kind,
+                FilterKind::NAMES
+            )
+        })?;
         vec![(k, scn.filter.kind.clone())]
     } else {
         a.compare
@@ -355,7 +375,12 @@ fn cmd_run(a: RunArgs) -> Result<()> {
                 let s = s.trim();
                 FilterKind::parse(s)
                     .map(|k| (k, s.to_owned()))
-                    .ok_or_else(|| anyhow!("unknown controller `{s}` in --compare (one of {})", FilterKind::NAMES))
+                    .ok_or_else(|| {
+                        anyhow!(
+                            "unknown controller `{s}` in --compare (one of {})",
+                            FilterKind::NAMES
+                        )
+                    })
             })
             .collect::<Result<_>>()?
     };
@@ -368,7 +393,13 @@ fn cmd_run(a: RunArgs) -> Result<()> {
     let shared = episode::load_model(&scn)?;
 
     #[cfg(feature = "rerun")]
-    let mut recorder = drcbf::episode::recording::open(&scn, &shared, a.save.as_deref(), a.connect.as_deref(), a.spawn)?;
+    let mut recorder = drcbf::episode::recording::open(
+        &scn,
+        &shared,
+        a.save.as_deref(),
+        a.connect.as_deref(),
+        a.spawn,
+    )?;
     #[cfg(not(feature = "rerun"))]
     if a.save.is_some() || a.connect.is_some() || a.spawn {
         bail!("this build has no Rerun support (feature `rerun`)");
@@ -398,7 +429,10 @@ fn cmd_run(a: RunArgs) -> Result<()> {
             "shift_w1": scn.shift_w1(),
             "controllers": summaries,
         });
-        write_atomic(p, format!("{}\n", serde_json::to_string_pretty(&j)?).as_bytes())?;
+        write_atomic(
+            p,
+            format!("{}\n", serde_json::to_string_pretty(&j)?).as_bytes(),
+        )?;
     }
     Ok(())
 }
@@ -414,7 +448,17 @@ fn print_summary(scn: &drcbf::scenario::Scenario, s: &[drcbf::episode::EpisodeSu
     );
     println!(
         "{:<18} {:<10} {:>9} {:>9} {:>9} {:>9} {:>10} {:>9} {:>8} {:>9} {:>9}",
-        "controller", "outcome", "min clr m", "viol stp", "max P", "collis", "goal s/rmse", "effort", "relaxed", "p50 us", "p99 us"
+        "controller",
+        "outcome",
+        "min clr m",
+        "viol stp",
+        "max P",
+        "collis",
+        "goal s/rmse",
+        "effort",
+        "relaxed",
+        "p50 us",
+        "p99 us"
     );
     for e in s {
         let perf = match (e.time_to_goal_secs, e.tracking_rmse_m) {
@@ -472,13 +516,17 @@ fn cmd_batch(a: BatchArgs) -> Result<()> {
     let shard = a.shard.as_deref().map(batch::parse_shard).transpose()?;
     let out = match (a.out, shard) {
         (Some(o), _) => o,
-        (None, Some((k, n))) => PathBuf::from(format!("results/{}/episodes.{k}-of-{n}.jsonl", spec.name)),
+        (None, Some((k, n))) => {
+            PathBuf::from(format!("results/{}/episodes.{k}-of-{n}.jsonl", spec.name))
+        }
         (None, None) => PathBuf::from(format!("results/{}/episodes.jsonl", spec.name)),
     };
     let jobs = match a.jobs {
         Some(0) => bail!("--jobs must be ≥ 1"),
         Some(j) => j,
-        None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        None => std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
     };
     let opts = RunOptions {
         jobs,

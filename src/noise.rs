@@ -448,16 +448,28 @@ mod tests {
 
     #[test]
     fn w1_of_mean_shift_is_the_shift() {
-        let p = Noise::Gaussian { mean: 0.0, std: 0.1 };
-        let q = Noise::Gaussian { mean: 0.07, std: 0.1 };
+        let p = Noise::Gaussian {
+            mean: 0.0,
+            std: 0.1,
+        };
+        let q = Noise::Gaussian {
+            mean: 0.07,
+            std: 0.1,
+        };
         assert!((p.w1_distance(&q) - 0.07).abs() < 1e-6);
     }
 
     #[test]
     fn w1_of_scale_inflation_matches_closed_form() {
         // W1(N(0,s1), N(0,s2)) = |s1 − s2|·E|Z| = |s1 − s2|·√(2/π)
-        let p = Noise::Gaussian { mean: 0.0, std: 0.1 };
-        let q = Noise::Gaussian { mean: 0.0, std: 0.25 };
+        let p = Noise::Gaussian {
+            mean: 0.0,
+            std: 0.1,
+        };
+        let q = Noise::Gaussian {
+            mean: 0.0,
+            std: 0.25,
+        };
         let expect = 0.15 * (2.0 / std::f64::consts::PI).sqrt();
         assert!((p.w1_distance(&q) - expect).abs() < 1e-6);
     }
@@ -465,11 +477,27 @@ mod tests {
     #[test]
     fn sampling_matches_cdf() {
         let laws = [
-            Noise::Gaussian { mean: 0.1, std: 0.2 },
-            Noise::Laplace { mean: 0.0, scale: 0.1 },
-            Noise::StudentT { mean: 0.0, scale: 0.1, dof: 4.0 },
+            Noise::Gaussian {
+                mean: 0.1,
+                std: 0.2,
+            },
+            Noise::Laplace {
+                mean: 0.0,
+                scale: 0.1,
+            },
+            Noise::StudentT {
+                mean: 0.0,
+                scale: 0.1,
+                dof: 4.0,
+            },
             Noise::Uniform { lo: -0.3, hi: 0.2 },
-            Noise::Mixture { mean1: 0.0, std1: 0.1, mean2: 0.3, std2: 0.05, weight: 0.2 },
+            Noise::Mixture {
+                mean1: 0.0,
+                std1: 0.1,
+                mean2: 0.3,
+                std2: 0.05,
+                weight: 0.2,
+            },
         ];
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         for law in laws {
@@ -479,18 +507,32 @@ mod tests {
             let hits = (0..n).filter(|_| law.sample(&mut rng) <= t).count();
             let emp = hits as f64 / n as f64;
             // 5 binomial standard errors.
-            assert!((emp - law.cdf(t)).abs() < 5.0 * (0.25 / n as f64).sqrt(), "{law:?}");
+            assert!(
+                (emp - law.cdf(t)).abs() < 5.0 * (0.25 / n as f64).sqrt(),
+                "{law:?}"
+            );
             assert!((law.cdf(t) + law.sf(t) - 1.0).abs() < 1e-9);
         }
     }
 
     #[test]
     fn bad_parameters_are_named() {
-        let e = Noise::Gaussian { mean: 0.0, std: -1.0 }.validate().unwrap_err();
+        let e = Noise::Gaussian {
+            mean: 0.0,
+            std: -1.0,
+        }
+        .validate()
+        .unwrap_err();
         assert!(e.to_string().contains("noise.std"));
-        let e = Noise::Mixture { mean1: 0.0, std1: 1.0, mean2: 0.0, std2: 1.0, weight: 2.0 }
-            .validate()
-            .unwrap_err();
+        let e = Noise::Mixture {
+            mean1: 0.0,
+            std1: 1.0,
+            mean2: 0.0,
+            std2: 1.0,
+            weight: 2.0,
+        }
+        .validate()
+        .unwrap_err();
         assert!(e.to_string().contains("noise.weight"));
     }
 }

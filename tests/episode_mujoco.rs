@@ -26,13 +26,24 @@ fn dubins_dr_cbf_reaches_the_goal_with_more_clearance_than_cbf() {
     let dr = run(&scn, FilterKind::DrCbf);
     assert_eq!(dr.outcome, Outcome::Goal, "{dr:?}");
     assert_eq!(dr.collision_steps, 0);
-    assert!(dr.min_clearance_m > cbf.min_clearance_m, "DR {} vs CBF {}", dr.min_clearance_m, cbf.min_clearance_m);
+    assert!(
+        dr.min_clearance_m > cbf.min_clearance_m,
+        "DR {} vs CBF {}",
+        dr.min_clearance_m,
+        cbf.min_clearance_m
+    );
     // The vanilla CBF hugs the rim: its true violation probability is near 1/2 there,
     // while the DR-CBF's worst-case margin keeps it below 1 − α.
-    assert!(cbf.max_p_violation > 0.1 && cbf.steps_violating > 0, "{cbf:?}");
+    assert!(
+        cbf.max_p_violation > 0.1 && cbf.steps_violating > 0,
+        "{cbf:?}"
+    );
     assert_eq!(dr.steps_violating, 0, "{dr:?}");
     assert!(dr.max_p_violation <= 0.05, "{dr:?}");
-    assert!(dr.time_to_goal_secs.unwrap() > cbf.time_to_goal_secs.unwrap_or(0.0) - 1e-9 || cbf.outcome != Outcome::Goal);
+    assert!(
+        dr.time_to_goal_secs.unwrap() > cbf.time_to_goal_secs.unwrap_or(0.0) - 1e-9
+            || cbf.outcome != Outcome::Goal
+    );
 }
 
 #[test]
@@ -62,7 +73,8 @@ fn same_seed_gives_identical_summaries() {
     let a = run(&scn, FilterKind::DrCbf);
     let b = run(&scn, FilterKind::DrCbf);
     assert_eq!(deterministic(&a), deterministic(&b));
-    let other = Scenario::builtin("dubins", &["duration_secs=3.0".into(), "seed=99".into()]).unwrap();
+    let other =
+        Scenario::builtin("dubins", &["duration_secs=3.0".into(), "seed=99".into()]).unwrap();
     let c = run(&other, FilterKind::DrCbf);
     assert_eq!(c.seed, 99);
 }

@@ -3,7 +3,9 @@
 use drcbf::barrier::{Barrier, BarrierSpec};
 use drcbf::control::{CircularReference, QuadcopterConstants, QuadcopterTracker, TrackerGains};
 use drcbf::dynamics::{rk4_step, PlanarQuadcopter, QuadcopterParams, Unicycle, UnicycleParams};
-use drcbf::filter::{FilterConfig, FilterKind, FilterStatus, Gains, Objective, SafetyFilter, Sampling};
+use drcbf::filter::{
+    FilterConfig, FilterKind, FilterStatus, Gains, Objective, SafetyFilter, Sampling,
+};
 use drcbf::noise::Noise;
 use drcbf::risk::{Measure, Support};
 use nalgebra::DVector;
@@ -50,9 +52,15 @@ struct Run {
     statuses: Vec<FilterStatus>,
 }
 
-fn run_dubins(kind: FilterKind, measure: Measure, barriers: Vec<Box<dyn Barrier>>, steps: usize) -> Run {
+fn run_dubins(
+    kind: FilterKind,
+    measure: Measure,
+    barriers: Vec<Box<dyn Barrier>>,
+    steps: usize,
+) -> Run {
     let model = unicycle();
-    let mut f = SafetyFilter::new(dubins_cfg(kind, measure), Box::new(model.clone()), barriers).unwrap();
+    let mut f =
+        SafetyFilter::new(dubins_cfg(kind, measure), Box::new(model.clone()), barriers).unwrap();
     let mut x = DVector::from_vec(vec![0.0, 0.0, 0.0]);
     let mut run = Run {
         h_max: f64::NEG_INFINITY,
@@ -82,9 +90,18 @@ const DT_TOL: f64 = 1e-3;
 
 #[test]
 fn noise_free_cbf_keeps_h_nonpositive_and_reaches_the_goal() {
-    let r = run_dubins(FilterKind::Cbf, Measure::Worst, vec![circle("o", [1.55, 1.45], 0.5)], 1000);
+    let r = run_dubins(
+        FilterKind::Cbf,
+        Measure::Worst,
+        vec![circle("o", [1.55, 1.45], 0.5)],
+        1000,
+    );
     assert!(r.h_max <= DT_TOL, "h_max = {}", r.h_max);
-    assert!(r.final_dist < 0.1, "final distance to goal {}", r.final_dist);
+    assert!(
+        r.final_dist < 0.1,
+        "final distance to goal {}",
+        r.final_dist
+    );
     assert!(r.statuses.iter().all(|s| *s == FilterStatus::Optimal));
 }
 
@@ -99,8 +116,18 @@ fn dr_cbf_keeps_the_risk_nonpositive_and_more_clearance_than_cbf() {
             support: Some(Support { lo: -0.5, hi: 0.5 }),
         },
     ] {
-        let dr = run_dubins(FilterKind::DrCbf, measure.clone(), vec![circle("o", [1.55, 1.45], 0.5)], 1000);
-        let cbf = run_dubins(FilterKind::Cbf, measure.clone(), vec![circle("o", [1.55, 1.45], 0.5)], 1000);
+        let dr = run_dubins(
+            FilterKind::DrCbf,
+            measure.clone(),
+            vec![circle("o", [1.55, 1.45], 0.5)],
+            1000,
+        );
+        let cbf = run_dubins(
+            FilterKind::Cbf,
+            measure.clone(),
+            vec![circle("o", [1.55, 1.45], 0.5)],
+            1000,
+        );
         // R is re-estimated from fresh samples each step, so it jitters by the
         // sampling noise of the measure; the row holds it at ≤ 0 up to that.
         assert!(dr.risk_max <= 0.05, "{measure:?}: R_max = {}", dr.risk_max);
@@ -110,15 +137,26 @@ fn dr_cbf_keeps_the_risk_nonpositive_and_more_clearance_than_cbf() {
             dr.min_clearance,
             cbf.min_clearance
         );
-        assert!(dr.min_clearance > 0.1, "{measure:?}: DR clearance {}", dr.min_clearance);
-        assert!(dr.final_dist < 0.15, "{measure:?}: final distance {}", dr.final_dist);
+        assert!(
+            dr.min_clearance > 0.1,
+            "{measure:?}: DR clearance {}",
+            dr.min_clearance
+        );
+        assert!(
+            dr.final_dist < 0.15,
+            "{measure:?}: final distance {}",
+            dr.final_dist
+        );
     }
 }
 
 fn fd_check(barrier: Box<dyn Barrier>, measure: Measure, x: &[f64]) {
     let cfg = FilterConfig {
         sampling: Sampling::PerEpisode,
-        noise: Noise::Gaussian { mean: 0.0, std: 0.3 },
+        noise: Noise::Gaussian {
+            mean: 0.0,
+            std: 0.3,
+        },
         ..dubins_cfg(FilterKind::DrCbf, measure.clone())
     };
     let mut f = SafetyFilter::new(cfg, Box::new(unicycle()), vec![barrier]).unwrap();
@@ -132,7 +170,11 @@ fn fd_check(barrier: Box<dyn Barrier>, measure: Measure, x: &[f64]) {
         let (rp, _, _) = f.risk_at(0, &xp).unwrap();
         let (rm, _, _) = f.risk_at(0, &xm).unwrap();
         let fd = (rp - rm) / (2.0 * eps);
-        assert!((fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()), "{measure:?} ∂R/∂x{i}: fd {fd} vs {}", g[i]);
+        assert!(
+            (fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()),
+            "{measure:?} ∂R/∂x{i}: fd {fd} vs {}",
+            g[i]
+        );
     }
 }
 
@@ -143,7 +185,11 @@ fn risk_gradient_inside_the_filter_matches_finite_differences() {
         Measure::Worst,
         Measure::Mean,
         Measure::Cvar { alpha: 0.9 },
-        Measure::WassersteinBall { alpha: 0.9, epsilon: 0.02, support: None },
+        Measure::WassersteinBall {
+            alpha: 0.9,
+            epsilon: 0.02,
+            support: None,
+        },
         Measure::WassersteinBall {
             alpha: 0.9,
             epsilon: 0.02,
@@ -178,7 +224,15 @@ fn risk_gradient_inside_the_filter_matches_finite_differences() {
     }
     .build()
     .unwrap();
-    fd_check(cen, Measure::WassersteinBall { alpha: 0.9, epsilon: 0.02, support: None }, &x);
+    fd_check(
+        cen,
+        Measure::WassersteinBall {
+            alpha: 0.9,
+            epsilon: 0.02,
+            support: None,
+        },
+        &x,
+    );
 }
 
 fn quad_model() -> PlanarQuadcopter {
@@ -189,7 +243,11 @@ fn quad_obstacles() -> Vec<Box<dyn Barrier>> {
     (0..4)
         .map(|i| {
             let a = std::f64::consts::FRAC_PI_4 + i as f64 * std::f64::consts::FRAC_PI_2;
-            circle(&format!("obstacle_{i}"), [1.6 * a.cos(), 2.0 + 1.6 * a.sin()], 0.3)
+            circle(
+                &format!("obstacle_{i}"),
+                [1.6 * a.cos(), 2.0 + 1.6 * a.sin()],
+                0.3,
+            )
         })
         .collect()
 }
@@ -245,7 +303,10 @@ fn run_quad(kind: FilterKind, measure: Measure) -> (f64, usize) {
         }
         if k % 50 == 0 && std::env::var("DRCBF_DEBUG").is_ok() {
             let (r, _, _) = tracker.reference.at(t);
-            eprintln!("t={t:.1} x=({:.2},{:.2}) th={:.2} ref=({:.2},{:.2}) u={:?} st={:?}", xs[0], xs[1], xs[2], r[0], r[1], out.u, out.diagnostics.status);
+            eprintln!(
+                "t={t:.1} x=({:.2},{:.2}) th={:.2} ref=({:.2},{:.2}) u={:?} st={:?}",
+                xs[0], xs[1], xs[2], r[0], r[1], out.u, out.diagnostics.status
+            );
         }
         x = rk4_step(&model, &x, &DVector::from_vec(out.u), DT);
     }
@@ -266,7 +327,10 @@ fn high_order_filters_keep_the_quadcopter_safe_through_four_obstacles() {
     for kind in [FilterKind::HoDrCbfExact, FilterKind::HoDrCbfApprox] {
         let (clear, near) = run_quad(kind, Measure::Worst);
         assert!(clear > 0.0, "{kind:?}: min clearance {clear}");
-        assert!(near >= 2, "{kind:?}: the lap should still pass near the obstacles");
+        assert!(
+            near >= 2,
+            "{kind:?}: the lap should still pass near the obstacles"
+        );
     }
 }
 
@@ -281,7 +345,10 @@ fn impossible_layout_falls_back_without_panicking() {
     ];
     let r = run_dubins(FilterKind::Cbf, Measure::Worst, barriers, 20);
     assert!(
-        r.statuses.iter().any(|s| matches!(s, FilterStatus::Relaxed { .. } | FilterStatus::Fallback { .. })),
+        r.statuses.iter().any(|s| matches!(
+            s,
+            FilterStatus::Relaxed { .. } | FilterStatus::Fallback { .. }
+        )),
         "{:?}",
         &r.statuses[..3]
     );

@@ -5,12 +5,11 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use drcbf::record::readback::{self, Contents, Rows};
 use drcbf::record::{
     paths, EventLevel, GeomShape, GeomVisual, Goal, NoiseBand, ObstacleStep, PlacedGeom, Pose,
     RecordConfig, RecordError, RecordSink, Recorder, Scene, StepRecord,
 };
-use rerun::external::re_log_encoding::DecoderApp;
-use rerun::log::{Chunk, LogMsg};
 
 const STEPS: i64 = 50;
 const CONTROLLERS: [&str; 2] = ["cbf", "dr-cbf"];
@@ -152,46 +151,8 @@ fn record_episode(rec: &Recorder) -> Result<BTreeMap<String, usize>, RecordError
     Ok(events)
 }
 
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
-struct Rows {
-    static_rows: usize,
-    temporal_rows: usize,
-}
-
-/// What a recording holds, per entity path.
-#[derive(Debug, Default)]
-struct Contents {
-    rows: BTreeMap<String, Rows>,
-    /// Raw time values per (entity, timeline) of temporal rows, sorted.
-    times: BTreeMap<(String, String), Vec<i64>>,
-}
-
-/// Decodes an `.rrd` stream with Rerun's decoder and counts rows per entity.
 fn read_rrd(bytes: &[u8]) -> Contents {
-    let mut out = Contents::default();
-    for msg in DecoderApp::decode_lazy(bytes) {
-        let msg = msg.expect("decode rrd message");
-        if let LogMsg::ArrowMsg(_, arrow) = msg {
-            let chunk = Chunk::from_arrow_msg(&arrow).expect("chunk from arrow message");
-            let entity = chunk.entity_path().to_string();
-            let entry = out.rows.entry(entity.clone()).or_default();
-            if chunk.is_static() {
-                entry.static_rows += chunk.num_rows();
-            } else {
-                entry.temporal_rows += chunk.num_rows();
-                for (name, column) in chunk.timelines() {
-                    out.times
-                        .entry((entity.clone(), name.as_str().to_owned()))
-                        .or_default()
-                        .extend_from_slice(column.times_raw());
-                }
-            }
-        }
-    }
-    for values in out.times.values_mut() {
-        values.sort_unstable();
-    }
-    out
+    readback::read_rrd(bytes).expect("decode rrd")
 }
 
 /// The layout the module documents, with the row counts this episode must give.

@@ -214,7 +214,9 @@ impl CircularObstacle {
 
     /// Noise-free part `h₀(p) = ρ² − ‖p − c‖²`.
     fn h0(&self, x: &[f64]) -> f64 {
-        self.radius * self.radius - (x[0] - self.centre[0]).powi(2) - (x[1] - self.centre[1]).powi(2)
+        self.radius * self.radius
+            - (x[0] - self.centre[0]).powi(2)
+            - (x[1] - self.centre[1]).powi(2)
     }
 
     /// `∇h₀ = −2 (p − c)` on the position block.
@@ -271,7 +273,14 @@ pub struct NoisyRimObstacle {
 
 impl NoisyRimObstacle {
     /// Builds the obstacle (parameters as in [`BarrierSpec::NoisyRim`]).
-    pub fn new(name: &str, centre: [f64; 2], radius: f64, sigma0: f64, sigma1: f64, band: f64) -> Self {
+    pub fn new(
+        name: &str,
+        centre: [f64; 2],
+        radius: f64,
+        sigma0: f64,
+        sigma1: f64,
+        band: f64,
+    ) -> Self {
         Self {
             base: CircularObstacle::new(name, centre, radius),
             sigma0,
@@ -367,13 +376,19 @@ impl Barrier for UncertainCentreObstacle {
         2
     }
     fn value(&self, x: &[f64], w: &[f64]) -> f64 {
-        let (w0, w1) = (w.first().copied().unwrap_or(0.0), w.get(1).copied().unwrap_or(0.0));
+        let (w0, w1) = (
+            w.first().copied().unwrap_or(0.0),
+            w.get(1).copied().unwrap_or(0.0),
+        );
         self.base.radius.powi(2)
             - (x[0] - self.base.centre[0] - w0).powi(2)
             - (x[1] - self.base.centre[1] - w1).powi(2)
     }
     fn gradient(&self, x: &[f64], w: &[f64], grad: &mut [f64]) {
-        let (w0, w1) = (w.first().copied().unwrap_or(0.0), w.get(1).copied().unwrap_or(0.0));
+        let (w0, w1) = (
+            w.first().copied().unwrap_or(0.0),
+            w.get(1).copied().unwrap_or(0.0),
+        );
         zero(grad);
         grad[0] = -2.0 * (x[0] - self.base.centre[0] - w0);
         grad[1] = -2.0 * (x[1] - self.base.centre[1] - w1);
@@ -406,14 +421,23 @@ mod tests {
             xp[i] += eps;
             xm[i] -= eps;
             let fd = (b.value(&xp, w) - b.value(&xm, w)) / (2.0 * eps);
-            assert!((fd - g[i]).abs() < 1e-6, "{} grad[{i}]: fd {fd} vs {}", b.name(), g[i]);
+            assert!(
+                (fd - g[i]).abs() < 1e-6,
+                "{} grad[{i}]: fd {fd} vs {}",
+                b.name(),
+                g[i]
+            );
             let mut gp = vec![0.0; n];
             let mut gm = vec![0.0; n];
             b.gradient(&xp, w, &mut gp);
             b.gradient(&xm, w, &mut gm);
             for j in 0..n {
                 let fd = (gp[j] - gm[j]) / (2.0 * eps);
-                assert!((fd - hmat[j * n + i]).abs() < 1e-5, "{} hess[{j},{i}]", b.name());
+                assert!(
+                    (fd - hmat[j * n + i]).abs() < 1e-5,
+                    "{} hess[{j},{i}]",
+                    b.name()
+                );
             }
         }
     }

@@ -115,15 +115,23 @@ impl Shift {
         };
         let n = match *self {
             Shift::None => nominal.clone(),
-            Shift::Mean { delta } => Noise::Gaussian { mean: mean + delta, std },
-            Shift::Scale { factor } => Noise::Gaussian { mean, std: factor * std },
+            Shift::Mean { delta } => Noise::Gaussian {
+                mean: mean + delta,
+                std,
+            },
+            Shift::Scale { factor } => Noise::Gaussian {
+                mean,
+                std: factor * std,
+            },
             Shift::Laplace { delta } => Noise::Laplace {
                 mean: mean + delta,
                 scale: std / std::f64::consts::SQRT_2,
             },
             Shift::StudentT { dof } => {
                 if dof <= 2.0 {
-                    return Err(format!("student-t dof = {dof} must exceed 2 (finite variance)"));
+                    return Err(format!(
+                        "student-t dof = {dof} must exceed 2 (finite variance)"
+                    ));
                 }
                 Noise::StudentT {
                     mean,
@@ -333,12 +341,20 @@ impl BatchSpec {
         if spec.n_samples.contains(&0) {
             return Err(bad("`n_samples`: 0 is not allowed".into()));
         }
-        if spec.measures.is_empty() || spec.alphas.is_empty() || spec.epsilons.is_empty() || spec.n_samples.is_empty() || spec.shifts.is_empty() {
-            return Err(bad("`measures`, `alphas`, `epsilons`, `n_samples`, `shifts` must not be empty".into()));
+        if spec.measures.is_empty()
+            || spec.alphas.is_empty()
+            || spec.epsilons.is_empty()
+            || spec.n_samples.is_empty()
+            || spec.shifts.is_empty()
+        {
+            return Err(bad(
+                "`measures`, `alphas`, `epsilons`, `n_samples`, `shifts` must not be empty".into(),
+            ));
         }
         // Every scenario must load, and every shift apply to it.
         for s in &spec.scenarios {
-            let scn = load_scenario(s, &spec.set).map_err(|e| bad(format!("scenario `{s}`: {e}")))?;
+            let scn =
+                load_scenario(s, &spec.set).map_err(|e| bad(format!("scenario `{s}`: {e}")))?;
             for sh in &spec.shifts {
                 sh.apply(&scn.controller_noise)
                     .map_err(|e| bad(format!("`shifts` {}: {e}", sh.label())))?;
@@ -354,12 +370,23 @@ impl BatchSpec {
             for filter in &self.filters {
                 let risk = uses_risk(filter);
                 let measures: Vec<String> = if risk {
-                    self.measures.iter().map(|m| m.as_str().to_owned()).collect()
+                    self.measures
+                        .iter()
+                        .map(|m| m.as_str().to_owned())
+                        .collect()
                 } else {
                     vec!["-".into()]
                 };
-                let eps = if risk { self.epsilons.clone() } else { vec![self.epsilons[0]] };
-                let ns = if risk { self.n_samples.clone() } else { vec![self.n_samples[0]] };
+                let eps = if risk {
+                    self.epsilons.clone()
+                } else {
+                    vec![self.epsilons[0]]
+                };
+                let ns = if risk {
+                    self.n_samples.clone()
+                } else {
+                    vec![self.n_samples[0]]
+                };
                 for measure in &measures {
                     for &alpha in &self.alphas {
                         for &epsilon in &eps {
@@ -531,7 +558,9 @@ impl ResultsWriter {
             source: std::io::Error::other(e),
         })?;
         line.push('\n');
-        self.file.write_all(line.as_bytes()).map_err(io_err(&self.path))?;
+        self.file
+            .write_all(line.as_bytes())
+            .map_err(io_err(&self.path))?;
         self.file.flush().map_err(io_err(&self.path))
     }
 }
@@ -603,7 +632,11 @@ mod runner {
     }
 
     /// Runs one job to a record (a setup failure is a failed record, not an error).
-    pub fn run_job(spec: &BatchSpec, job: &Job, models: &HashMap<String, crate::sim::SharedModel>) -> EpisodeRecord {
+    pub fn run_job(
+        spec: &BatchSpec,
+        job: &Job,
+        models: &HashMap<String, crate::sim::SharedModel>,
+    ) -> EpisodeRecord {
         let t0 = Instant::now();
         let failed = |reason: String| EpisodeRecord {
             key: job.key(),
@@ -652,7 +685,11 @@ mod runner {
                 min_clearance_m: s.min_clearance_m,
                 max_p_violation: s.max_p_violation,
                 mean_p_violation: s.mean_p_violation,
-                frac_steps_above: if s.steps > 0 { s.steps_violating as f64 / s.steps as f64 } else { 0.0 },
+                frac_steps_above: if s.steps > 0 {
+                    s.steps_violating as f64 / s.steps as f64
+                } else {
+                    0.0
+                },
                 collision_steps: s.collision_steps,
                 time_to_goal_secs: s.time_to_goal_secs,
                 tracking_rmse_m: s.tracking_rmse_m,
@@ -768,21 +805,34 @@ seeds = 3
         let mut sorted = all.clone();
         sorted.sort();
         assert_eq!(union, sorted);
-        assert!(parse_shard("0/3").is_err() && parse_shard("4/3").is_err() && parse_shard("x").is_err());
+        assert!(
+            parse_shard("0/3").is_err() && parse_shard("4/3").is_err() && parse_shard("x").is_err()
+        );
         assert_eq!(parse_shard("2/3").unwrap(), (2, 3));
     }
 
     #[test]
     fn bad_batch_names_the_key() {
-        let e = BatchSpec::from_toml_str("name='x'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=1\nsedes=2\n", "b.toml").unwrap_err();
+        let e = BatchSpec::from_toml_str(
+            "name='x'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=1\nsedes=2\n",
+            "b.toml",
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("sedes"), "{e}");
-        let e = BatchSpec::from_toml_str("name='x'\nscenarios=['dubins']\nfilters=['dr-cfb']\nseeds=1\n", "b.toml").unwrap_err();
+        let e = BatchSpec::from_toml_str(
+            "name='x'\nscenarios=['dubins']\nfilters=['dr-cfb']\nseeds=1\n",
+            "b.toml",
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("dr-cfb"), "{e}");
     }
 
     #[test]
     fn shifts_have_the_stated_w1() {
-        let nom = Noise::Gaussian { mean: 0.0, std: 0.1 };
+        let nom = Noise::Gaussian {
+            mean: 0.0,
+            std: 0.1,
+        };
         let m = Shift::Mean { delta: 0.03 }.apply(&nom).unwrap();
         assert!((nom.w1_distance(&m) - 0.03).abs() < 1e-6);
         let t = Shift::StudentT { dof: 4.0 }.apply(&nom).unwrap();

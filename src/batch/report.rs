@@ -33,7 +33,12 @@ impl Estimate {
         let v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
         let n = v.len();
         if n == 0 {
-            return Self { mean: f64::NAN, lo: f64::NAN, hi: f64::NAN, n };
+            return Self {
+                mean: f64::NAN,
+                lo: f64::NAN,
+                hi: f64::NAN,
+                n,
+            };
         }
         let mean = v.iter().sum::<f64>() / n as f64;
         let var = if n > 1 {
@@ -42,13 +47,23 @@ impl Estimate {
             0.0
         };
         let half = 1.96 * (var / n as f64).sqrt();
-        Self { mean, lo: mean - half, hi: mean + half, n }
+        Self {
+            mean,
+            lo: mean - half,
+            hi: mean + half,
+            n,
+        }
     }
 
     /// Wilson score interval of `k` successes in `n`.
     pub fn proportion(k: usize, n: usize) -> Self {
         if n == 0 {
-            return Self { mean: f64::NAN, lo: f64::NAN, hi: f64::NAN, n };
+            return Self {
+                mean: f64::NAN,
+                lo: f64::NAN,
+                hi: f64::NAN,
+                n,
+            };
         }
         let z = 1.96f64;
         let p = k as f64 / n as f64;
@@ -56,7 +71,12 @@ impl Estimate {
         let den = 1.0 + z * z / nn;
         let c = (p + z * z / (2.0 * nn)) / den;
         let h = z * (p * (1.0 - p) / nn + z * z / (4.0 * nn * nn)).sqrt() / den;
-        Self { mean: p, lo: (c - h).max(0.0), hi: (c + h).min(1.0), n }
+        Self {
+            mean: p,
+            lo: (c - h).max(0.0),
+            hi: (c + h).min(1.0),
+            n,
+        }
     }
 
     fn cell(&self, digits: usize) -> String {
@@ -64,7 +84,10 @@ impl Estimate {
             return "–".into();
         }
         if self.n > 1 {
-            format!("{:.*} [{:.*}, {:.*}]", digits, self.mean, digits, self.lo, digits, self.hi)
+            format!(
+                "{:.*} [{:.*}, {:.*}]",
+                digits, self.mean, digits, self.lo, digits, self.hi
+            )
         } else {
             format!("{:.*}", digits, self.mean)
         }
@@ -145,10 +168,16 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
         .values()
         .map(|rs| {
             let j = &rs[0].job;
-            let ok: Vec<&&EpisodeRecord> = rs.iter().filter(|r| r.metrics.outcome != "failed").collect();
+            let ok: Vec<&&EpisodeRecord> = rs
+                .iter()
+                .filter(|r| r.metrics.outcome != "failed")
+                .collect();
             let n = ok.len();
             let thr = 1.0 - j.alpha;
-            let kept = ok.iter().filter(|r| r.metrics.max_p_violation <= thr).count();
+            let kept = ok
+                .iter()
+                .filter(|r| r.metrics.max_p_violation <= thr)
+                .count();
             let succ = ok.iter().filter(|r| r.metrics.success).count();
             let coll = ok.iter().filter(|r| r.metrics.collision_steps > 0).count();
             let m = |f: &dyn Fn(&EpisodeRecord) -> f64| Estimate::of(ok.iter().map(|r| f(r)));
@@ -160,7 +189,11 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                 epsilon: j.epsilon,
                 n_samples: j.n_samples,
                 shift: j.shift.label(),
-                shift_w1: rs.iter().map(|r| r.shift_w1).find(|w| w.is_finite()).unwrap_or(f64::NAN),
+                shift_w1: rs
+                    .iter()
+                    .map(|r| r.shift_w1)
+                    .find(|w| w.is_finite())
+                    .unwrap_or(f64::NAN),
                 episodes: rs.len(),
                 failed: rs.len() - n,
                 kept_every_step: Estimate::proportion(kept, n),
@@ -190,9 +223,16 @@ pub fn markdown(cells: &[CellStats]) -> String {
         s,
         "| scenario | filter | measure | α | ε | N_s | shift | W1 | episodes | P ≤ 1−α every step | success | collision | max P_true | min clearance [m] | time to goal [s] / RMSE [m] | path [m] | relaxed | p50 / p99 [µs] |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for c in cells {
-        let perf = if c.time_to_goal_secs.n > 0 { c.time_to_goal_secs.cell(2) } else { c.tracking_rmse_m.cell(3) };
+        let perf = if c.time_to_goal_secs.n > 0 {
+            c.time_to_goal_secs.cell(2)
+        } else {
+            c.tracking_rmse_m.cell(3)
+        };
         let _ = writeln!(
             s,
             "| {} | {} | {} | {} | {} | {} | {} | {:.4} | {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} |",
@@ -293,8 +333,14 @@ fn draw_trajectories<DB: DrawingBackend>(
         xs.push(g[0]);
         ys.push(g[1]);
     }
-    let (x0, x1) = (xs.iter().copied().fold(f64::INFINITY, f64::min) - 0.2, xs.iter().copied().fold(f64::NEG_INFINITY, f64::max) + 0.2);
-    let (y0, y1) = (ys.iter().copied().fold(f64::INFINITY, f64::min) - 0.2, ys.iter().copied().fold(f64::NEG_INFINITY, f64::max) + 0.2);
+    let (x0, x1) = (
+        xs.iter().copied().fold(f64::INFINITY, f64::min) - 0.2,
+        xs.iter().copied().fold(f64::NEG_INFINITY, f64::max) + 0.2,
+    );
+    let (y0, y1) = (
+        ys.iter().copied().fold(f64::INFINITY, f64::min) - 0.2,
+        ys.iter().copied().fold(f64::NEG_INFINITY, f64::max) + 0.2,
+    );
     // Equal aspect: widen the shorter side.
     let (w, h) = (x1 - x0, y1 - y0);
     let (x0, x1, y0, y1) = if w > h {
@@ -311,7 +357,12 @@ fn draw_trajectories<DB: DrawingBackend>(
         .y_label_area_size(44)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(e2s)?;
-    chart.configure_mesh().x_desc("x [m]").y_desc("y [m]").draw().map_err(e2s)?;
+    chart
+        .configure_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .draw()
+        .map_err(e2s)?;
     let circle = |c: [f64; 2], r: f64| -> Vec<(f64, f64)> {
         (0..=120)
             .map(|i| {
@@ -324,23 +375,36 @@ fn draw_trajectories<DB: DrawingBackend>(
         // Noisy band: where ρ² − d² + w crosses 0 for |w| ≤ 2σ.
         let outer = (r * r + band).sqrt();
         chart
-            .draw_series(std::iter::once(Polygon::new(circle(*c, outer), RGBColor(255, 190, 120).mix(0.35).filled())))
+            .draw_series(std::iter::once(Polygon::new(
+                circle(*c, outer),
+                RGBColor(255, 190, 120).mix(0.35).filled(),
+            )))
             .map_err(e2s)?;
         chart
-            .draw_series(std::iter::once(Polygon::new(circle(*c, *r), RGBColor(200, 60, 50).mix(0.8).filled())))
+            .draw_series(std::iter::once(Polygon::new(
+                circle(*c, *r),
+                RGBColor(200, 60, 50).mix(0.8).filled(),
+            )))
             .map_err(e2s)?;
     }
     for (i, (name, t)) in series.iter().enumerate() {
         let col = COLORS[i % COLORS.len()];
         chart
-            .draw_series(LineSeries::new(t.iter().map(|p| (p[0] as f64, p[1] as f64)), col.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                t.iter().map(|p| (p[0] as f64, p[1] as f64)),
+                col.stroke_width(2),
+            ))
             .map_err(e2s)?
             .label(name.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
     }
     if let Some(g) = goal {
         chart
-            .draw_series(std::iter::once(Cross::new((g[0], g[1]), 8, BLACK.stroke_width(2))))
+            .draw_series(std::iter::once(Cross::new(
+                (g[0], g[1]),
+                8,
+                BLACK.stroke_width(2),
+            )))
             .map_err(e2s)?;
     }
     chart
@@ -362,7 +426,12 @@ fn draw_xy<DB: DrawingBackend>(
 ) -> PlotResult {
     root.fill(&WHITE).map_err(e2s)?;
     let pts = series.iter().flat_map(|(_, v)| v.iter());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for &(x, _, lo, hi) in pts {
         x0 = x0.min(x);
         x1 = x1.max(x);
@@ -383,12 +452,23 @@ fn draw_xy<DB: DrawingBackend>(
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(56)
-        .build_cartesian_2d((x0 - dx)..(x1 + dx), (y0 - dy).max(if y0 >= 0.0 { 0.0 } else { f64::NEG_INFINITY })..(y1 + dy))
+        .build_cartesian_2d(
+            (x0 - dx)..(x1 + dx),
+            (y0 - dy).max(if y0 >= 0.0 { 0.0 } else { f64::NEG_INFINITY })..(y1 + dy),
+        )
         .map_err(e2s)?;
-    chart.configure_mesh().x_desc(xdesc).y_desc(ydesc).draw().map_err(e2s)?;
+    chart
+        .configure_mesh()
+        .x_desc(xdesc)
+        .y_desc(ydesc)
+        .draw()
+        .map_err(e2s)?;
     if let Some((h, label)) = hline {
         chart
-            .draw_series(LineSeries::new(vec![(x0 - dx, h), (x1 + dx, h)], BLACK.stroke_width(1)))
+            .draw_series(LineSeries::new(
+                vec![(x0 - dx, h), (x1 + dx, h)],
+                BLACK.stroke_width(1),
+            ))
             .map_err(e2s)?
             .label(label.to_owned())
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
@@ -398,12 +478,18 @@ fn draw_xy<DB: DrawingBackend>(
         let mut v = v.clone();
         v.sort_by(|a, b| a.0.total_cmp(&b.0));
         chart
-            .draw_series(LineSeries::new(v.iter().map(|p| (p.0, p.1)), col.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                v.iter().map(|p| (p.0, p.1)),
+                col.stroke_width(2),
+            ))
             .map_err(e2s)?
             .label(name.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
         chart
-            .draw_series(v.iter().map(|p| ErrorBar::new_vertical(p.0, p.2, p.1, p.3, col.filled(), 6)))
+            .draw_series(
+                v.iter()
+                    .map(|p| ErrorBar::new_vertical(p.0, p.2, p.1, p.3, col.filled(), 6)),
+            )
             .map_err(e2s)?;
     }
     chart
@@ -415,14 +501,27 @@ fn draw_xy<DB: DrawingBackend>(
     root.present().map_err(e2s)
 }
 
-fn draw_hist<DB: DrawingBackend>(root: &DrawingArea<DB, PlotShift>, title: &str, series: &[(String, Vec<f64>)]) -> PlotResult {
+fn draw_hist<DB: DrawingBackend>(
+    root: &DrawingArea<DB, PlotShift>,
+    title: &str,
+    series: &[(String, Vec<f64>)],
+) -> PlotResult {
     root.fill(&WHITE).map_err(e2s)?;
-    let all: Vec<f64> = series.iter().flat_map(|(_, v)| v.iter().copied()).filter(|x| x.is_finite() && *x > 0.0).collect();
+    let all: Vec<f64> = series
+        .iter()
+        .flat_map(|(_, v)| v.iter().copied())
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .collect();
     if all.is_empty() {
         return Err("no latencies".into());
     }
     let lmax = all.iter().copied().fold(0.0, f64::max).log10().ceil();
-    let lmin = all.iter().copied().fold(f64::INFINITY, f64::min).log10().floor();
+    let lmin = all
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+        .log10()
+        .floor();
     let nb = 40usize;
     let w = (lmax - lmin) / nb as f64;
     let mut hists = Vec::new();
@@ -453,10 +552,14 @@ fn draw_hist<DB: DrawingBackend>(root: &DrawingArea<DB, PlotShift>, title: &str,
         .map_err(e2s)?;
     for (i, (name, h)) in hists.iter().enumerate() {
         let col = COLORS[i % COLORS.len()];
-        let pts: Vec<(f64, f64)> = h.iter().enumerate().flat_map(|(b, y)| {
-            let a = lmin + b as f64 * w;
-            [(a, *y), (a + w, *y)]
-        }).collect();
+        let pts: Vec<(f64, f64)> = h
+            .iter()
+            .enumerate()
+            .flat_map(|(b, y)| {
+                let a = lmin + b as f64 * w;
+                [(a, *y), (a + w, *y)]
+            })
+            .collect();
         chart
             .draw_series(LineSeries::new(pts, col.stroke_width(2)))
             .map_err(e2s)?
@@ -485,7 +588,10 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchErr
     let records = read_records(results)?;
     let io = |p: &Path| {
         let p = p.to_path_buf();
-        move |source| BatchError::Io { path: p.display().to_string(), source }
+        move |source| BatchError::Io {
+            path: p.display().to_string(),
+            source,
+        }
     };
     if records.is_empty() {
         return Err(BatchError::Spec {
@@ -507,32 +613,50 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchErr
     std::fs::write(&md_path, md).map_err(io(&md_path))?;
     files.push(md_path);
     let js_path = dir.join("report.json");
-    let js = serde_json::to_string_pretty(&cells).map_err(|e| BatchError::Io { path: js_path.display().to_string(), source: std::io::Error::other(e) })?;
+    let js = serde_json::to_string_pretty(&cells).map_err(|e| BatchError::Io {
+        path: js_path.display().to_string(),
+        source: std::io::Error::other(e),
+    })?;
     std::fs::write(&js_path, js).map_err(io(&js_path))?;
     files.push(js_path);
 
     register_font();
-    let plot_err = |p: &str, e: String| BatchError::Spec { path: p.to_owned(), message: format!("plot: {e}") };
+    let plot_err = |p: &str, e: String| BatchError::Spec {
+        path: p.to_owned(),
+        message: format!("plot: {e}"),
+    };
     // Trajectory overlays per scenario (first shift, first kept trajectory per cell).
     let mut scen: Vec<String> = records.iter().map(|r| r.job.scenario.clone()).collect();
     scen.sort();
     scen.dedup();
     for s in &scen {
-        let Ok(scn) = load_scenario(s, &[]) else { continue };
+        let Ok(scn) = load_scenario(s, &[]) else {
+            continue;
+        };
         let obstacles: Vec<([f64; 2], f64)> = scn
             .obstacles
             .iter()
             .filter_map(|o| o.build().ok().map(|b| b.geometry()))
             .collect();
         let band = 2.0 * scn.controller_noise.std_dev();
-        let first_shift = records.iter().find(|r| &r.job.scenario == s).map(|r| r.job.shift.label());
+        let first_shift = records
+            .iter()
+            .find(|r| &r.job.scenario == s)
+            .map(|r| r.job.shift.label());
         let mut series: Vec<(String, Vec<[f32; 2]>)> = Vec::new();
         let mut seen = std::collections::BTreeSet::new();
-        let mut recs: Vec<&EpisodeRecord> = records.iter().filter(|r| &r.job.scenario == s && Some(r.job.shift.label()) == first_shift).collect();
+        let mut recs: Vec<&EpisodeRecord> = records
+            .iter()
+            .filter(|r| &r.job.scenario == s && Some(r.job.shift.label()) == first_shift)
+            .collect();
         recs.sort_by(|a, b| a.key.cmp(&b.key));
         for r in recs {
             if let Some(t) = &r.trajectory {
-                let label = if r.job.measure == "-" { r.job.filter.clone() } else { format!("{} ({}, ε={})", r.job.filter, r.job.measure, r.job.epsilon) };
+                let label = if r.job.measure == "-" {
+                    r.job.filter.clone()
+                } else {
+                    format!("{} ({}, ε={})", r.job.filter, r.job.measure, r.job.epsilon)
+                };
                 if seen.insert(label.clone()) {
                     series.push((label, t.clone()));
                 }
@@ -557,7 +681,9 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchErr
         for c in cells.iter().filter(|c| &c.scenario == s) {
             alpha = c.alpha;
             let e = c.max_p_violation;
-            by.entry(series_label(c)).or_default().push((c.shift_w1, e.mean, e.lo, e.hi));
+            by.entry(series_label(c))
+                .or_default()
+                .push((c.shift_w1, e.mean, e.lo, e.hi));
         }
         let distinct_w1 = {
             let mut w: Vec<i64> = by.values().flatten().map(|p| (p.0 * 1e9) as i64).collect();
@@ -573,7 +699,14 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchErr
         let title = format!("{s}: max-over-steps true violation probability");
         let line = format!("1 − α = {:.2}", 1.0 - alpha);
         let out = render_both!(dir, stem, (900, 600), |root| {
-            draw_xy(&root, &title, "W1(true, nominal)", "max_t P_true(h > 0) (mean, 95% CI)", &series, Some((1.0 - alpha, &line)))
+            draw_xy(
+                &root,
+                &title,
+                "W1(true, nominal)",
+                "max_t P_true(h > 0) (mean, 95% CI)",
+                &series,
+                Some((1.0 - alpha, &line)),
+            )
         })
         .map_err(|e| plot_err(&stem, e))?;
         files.extend(out);
@@ -581,9 +714,18 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchErr
     // Conservatism against ε (unshifted cells of DR filters).
     for s in &scen {
         let mut by: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
-        for c in cells.iter().filter(|c| &c.scenario == s && c.measure == "wasserstein-ball" && c.shift == "none") {
-            let e = if c.time_to_goal_secs.n > 0 { c.path_length_m } else { c.tracking_rmse_m };
-            by.entry(c.filter.clone()).or_default().push((c.epsilon, e.mean, e.lo, e.hi));
+        for c in cells
+            .iter()
+            .filter(|c| &c.scenario == s && c.measure == "wasserstein-ball" && c.shift == "none")
+        {
+            let e = if c.time_to_goal_secs.n > 0 {
+                c.path_length_m
+            } else {
+                c.tracking_rmse_m
+            };
+            by.entry(c.filter.clone())
+                .or_default()
+                .push((c.epsilon, e.mean, e.lo, e.hi));
         }
         if by.values().all(|v| v.len() < 2) {
             continue;
@@ -592,7 +734,14 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchErr
         let stem = format!("conservatism-vs-epsilon-{s}");
         let title = format!("{s}: conservatism of the Wasserstein ball");
         let out = render_both!(dir, stem, (900, 600), |root| {
-            draw_xy(&root, &title, "ball radius ε", "path length [m] / tracking RMSE [m]", &series, None)
+            draw_xy(
+                &root,
+                &title,
+                "ball radius ε",
+                "path length [m] / tracking RMSE [m]",
+                &series,
+                None,
+            )
         })
         .map_err(|e| plot_err(&stem, e))?;
         files.extend(out);
@@ -601,12 +750,16 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchErr
     {
         let mut by: BTreeMap<String, Vec<f64>> = BTreeMap::new();
         for r in &records {
-            by.entry(r.job.filter.clone()).or_default().push(r.timing.latency_p50_us);
+            by.entry(r.job.filter.clone())
+                .or_default()
+                .push(r.timing.latency_p50_us);
         }
         let series: Vec<_> = by.into_iter().collect();
         let stem = "latency".to_owned();
-        let out = render_both!(dir, stem, (900, 600), |root| { draw_hist(&root, "filter latency per step", &series) })
-            .map_err(|e| plot_err(&stem, e))?;
+        let out = render_both!(dir, stem, (900, 600), |root| {
+            draw_hist(&root, "filter latency per step", &series)
+        })
+        .map_err(|e| plot_err(&stem, e))?;
         files.extend(out);
     }
     Ok(files)
@@ -619,7 +772,10 @@ mod tests {
     #[test]
     fn wilson_interval_contains_the_share() {
         let e = Estimate::proportion(95, 100);
-        assert!(e.lo < 0.95 && e.hi > 0.95 && e.lo > 0.88 && e.hi < 0.98, "{e:?}");
+        assert!(
+            e.lo < 0.95 && e.hi > 0.95 && e.lo > 0.88 && e.hi < 0.98,
+            "{e:?}"
+        );
         let e = Estimate::proportion(0, 10);
         assert_eq!(e.lo, 0.0);
         assert!(e.hi > 0.2 && e.hi < 0.35);

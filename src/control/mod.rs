@@ -164,7 +164,10 @@ mod tests {
             constants: c,
         };
         let u = tr.control(0.0, &[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
-        assert!((u[0] - 4.905).abs() < 1e-9 && (u[1] - 4.905).abs() < 1e-9, "{u:?}");
+        assert!(
+            (u[0] - 4.905).abs() < 1e-9 && (u[1] - 4.905).abs() < 1e-9,
+            "{u:?}"
+        );
         // Displaced to the left → tilts right (positive θ_d → T_r > T_l).
         let u = tr.control(0.0, &[-0.5, 1.0, 0.0, 0.0, 0.0, 0.0]);
         assert!(u[0] > u[1]);

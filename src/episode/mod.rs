@@ -14,7 +14,9 @@ use thiserror::Error;
 
 use crate::barrier::{Barrier, NoiseEntry};
 use crate::control::{QuadcopterConstants, QuadcopterTracker, TrackerGains};
-use crate::filter::{FilterConfig, FilterKind, FilterStatus, Objective, SafetyFilter, StepDiagnostics};
+use crate::filter::{
+    FilterConfig, FilterKind, FilterStatus, Objective, SafetyFilter, StepDiagnostics,
+};
 use crate::noise::Noise;
 use crate::scenario::{Robot, Scenario, BUILTIN_MODELS};
 use crate::sim::{inject_obstacles, ObstacleSpec, Plant, RobotKind, SharedModel, SimError};
@@ -165,7 +167,9 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
                 .iter()
                 .find(|(n, _)| *n == name)
                 .map(|(_, t)| (*t).to_owned())
-                .ok_or_else(|| EpisodeError::Mismatch(format!("unknown built-in model `{name}`")))?;
+                .ok_or_else(|| {
+                    EpisodeError::Mismatch(format!("unknown built-in model `{name}`"))
+                })?;
             (xml, format!("builtin:{name}"))
         }
         None => {
@@ -181,7 +185,9 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         .obstacles
         .iter()
         .map(|o| {
-            let b = o.build().map_err(|e| EpisodeError::Mismatch(e.to_string()))?;
+            let b = o
+                .build()
+                .map_err(|e| EpisodeError::Mismatch(e.to_string()))?;
             let (c, r) = b.geometry();
             Ok(ObstacleSpec {
                 name: o.name().to_owned(),
@@ -200,16 +206,28 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
 
 /// The scenario's barriers, each obstacle inflated by the robot's radius (read from
 /// the model), so `h ≤ 0` for the robot's centre means no contact.
-pub fn build_barriers(scn: &Scenario, shared: &SharedModel) -> Result<Vec<Box<dyn Barrier>>, EpisodeError> {
+pub fn build_barriers(
+    scn: &Scenario,
+    shared: &SharedModel,
+) -> Result<Vec<Box<dyn Barrier>>, EpisodeError> {
     let r = shared.robot_radius_m();
     scn.obstacles
         .iter()
-        .map(|o| o.inflated(r).build().map_err(|e| EpisodeError::Mismatch(e.to_string())))
+        .map(|o| {
+            o.inflated(r)
+                .build()
+                .map_err(|e| EpisodeError::Mismatch(e.to_string()))
+        })
         .collect()
 }
 
 /// Builds the filter of `kind` for the scenario.
-pub fn build_filter(scn: &Scenario, kind: FilterKind, shared: &SharedModel, seed: u64) -> Result<SafetyFilter, EpisodeError> {
+pub fn build_filter(
+    scn: &Scenario,
+    kind: FilterKind,
+    shared: &SharedModel,
+    seed: u64,
+) -> Result<SafetyFilter, EpisodeError> {
     let model = shared.analytic_model()?;
     let barriers = build_barriers(scn, shared)?;
     let objective = match scn.qp.objective.as_str() {
@@ -307,7 +325,9 @@ pub fn run_episode(
     };
     // Monte-Carlo draws of the true noise for barriers without a closed-form law.
     let mut mc_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_7e57);
-    let mc: Vec<f64> = (0..4000).map(|_| scn.true_noise.sample(&mut mc_rng)).collect();
+    let mc: Vec<f64> = (0..4000)
+        .map(|_| scn.true_noise.sample(&mut mc_rng))
+        .collect();
 
     observer.on_start(label, &plant);
     let n_steps = scn.n_steps();
@@ -377,9 +397,6 @@ pub fn run_episode(
                 break;
             }
         };
-        if std::env::var_os("DRCBF_TRACE").is_some() && step % 25 == 0 {
-            eprintln!("{label} t={t:.2} x={:?} u={:?} h={:?}", x, out.u, out.diagnostics.obstacles.iter().map(|o| (o.h, o.risk, o.condition)).collect::<Vec<_>>());
-        }
         latencies.push((out.diagnostics.risk_time + out.diagnostics.qp_time).as_secs_f64() * 1e6);
         for (j, b) in filter.barriers().iter().enumerate() {
             p_true[j] = violation_probability(b.as_ref(), &x, &scn.true_noise, &mc);
@@ -418,7 +435,11 @@ pub fn run_episode(
         if ctrl.saturated {
             summary.saturated_steps += 1;
         }
-        let contacts: Vec<String> = rep.contacts.iter().map(|c| c.obstacle_name.clone()).collect();
+        let contacts: Vec<String> = rep
+            .contacts
+            .iter()
+            .map(|c| c.obstacle_name.clone())
+            .collect();
         summary.steps = step + 1;
         summary.sim_time_secs = rep.time_secs;
         observer.on_step(&StepView {
@@ -436,7 +457,11 @@ pub fn run_episode(
         if !contacts.is_empty() {
             summary.collision_steps += 1;
             summary.outcome = Outcome::Collision;
-            summary.reason = format!("contact with {} at t = {:.3} s", contacts.join(", "), rep.time_secs);
+            summary.reason = format!(
+                "contact with {} at t = {:.3} s",
+                contacts.join(", "),
+                rep.time_secs
+            );
             break;
         }
     }

@@ -37,7 +37,9 @@ pub fn open(
         (None, None, true) => RecordSink::Spawn,
         (None, None, false) => return Ok(None),
     };
-    let rec = Recorder::from_config(&RecordConfig::from_sink(sink).with_application_id(format!("drcbf-{}", scn.name)))?;
+    let rec = Recorder::from_config(
+        &RecordConfig::from_sink(sink).with_application_id(format!("drcbf-{}", scn.name)),
+    )?;
     Ok(Some(RunRecorder {
         rec,
         scene: scene_of(scn, shared),
@@ -73,7 +75,10 @@ fn shape_of(v: &GeomView<'_>) -> Option<GeomShape> {
 }
 
 fn geom_name(v: &GeomView<'_>) -> String {
-    v.info.name.clone().unwrap_or_else(|| format!("geom_{}", v.info.id))
+    v.info
+        .name
+        .clone()
+        .unwrap_or_else(|| format!("geom_{}", v.info.id))
 }
 
 fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
@@ -90,11 +95,17 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
                     shape,
                     rgba: g.info.rgba,
                 },
-                pose: Pose { pos: g.pos, mat: g.mat },
+                pose: Pose {
+                    pos: g.pos,
+                    mat: g.mat,
+                },
             };
             if g.info.is_obstacle {
                 scene.obstacles.push(placed);
-            } else if !g.info.is_robot && matches!(g.info.shape, sim::GeomShape::Plane) && scene.floor.is_none() {
+            } else if !g.info.is_robot
+                && matches!(g.info.shape, sim::GeomShape::Plane)
+                && scene.floor.is_none()
+            {
                 scene.floor = Some(placed);
             }
         }
@@ -120,7 +131,11 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
         });
     }
     if let Some(r) = &scn.reference {
-        scene.reference = r.polyline(180).into_iter().map(|p| kind.plane_to_world(p)).collect();
+        scene.reference = r
+            .polyline(180)
+            .into_iter()
+            .map(|p| kind.plane_to_world(p))
+            .collect();
     }
     scene
 }
@@ -174,7 +189,10 @@ impl Observer for RunRecorder {
             .geoms()
             .iter()
             .filter(|g| g.info.is_robot && shape_of(g).is_some())
-            .map(|g| Pose { pos: g.pos, mat: g.mat })
+            .map(|g| Pose {
+                pos: g.pos,
+                mat: g.mat,
+            })
             .collect();
         let rec = StepRecord {
             step: v.step as i64,
@@ -215,7 +233,10 @@ impl Observer for RunRecorder {
                     let r = self.rec.log_event(
                         v.controller,
                         EventLevel::Warn,
-                        &format!("t = {:.2} s: barrier rows relaxed (max slack {max_slack:.3e})", v.time_secs),
+                        &format!(
+                            "t = {:.2} s: barrier rows relaxed (max slack {max_slack:.3e})",
+                            v.time_secs
+                        ),
                     );
                     self.keep(r);
                 }
@@ -223,14 +244,20 @@ impl Observer for RunRecorder {
                     let r = self.rec.log_event(
                         v.controller,
                         EventLevel::Warn,
-                        &format!("t = {:.2} s: fallback to the clamped nominal: {reason}", v.time_secs),
+                        &format!(
+                            "t = {:.2} s: fallback to the clamped nominal: {reason}",
+                            v.time_secs
+                        ),
                     );
                     self.keep(r);
                 }
                 _ => {}
             }
         }
-        let was = self.saturated.insert(v.controller.to_owned(), v.saturated).unwrap_or(false);
+        let was = self
+            .saturated
+            .insert(v.controller.to_owned(), v.saturated)
+            .unwrap_or(false);
         if v.saturated && !was {
             let r = self.rec.log_event(
                 v.controller,
@@ -243,7 +270,11 @@ impl Observer for RunRecorder {
             let r = self.rec.log_event(
                 v.controller,
                 EventLevel::Error,
-                &format!("t = {:.2} s: collision with {}", v.time_secs, v.contacts.join(", ")),
+                &format!(
+                    "t = {:.2} s: collision with {}",
+                    v.time_secs,
+                    v.contacts.join(", ")
+                ),
             );
             self.keep(r);
         }

@@ -380,7 +380,13 @@ impl Layout {
         self.m + self.has_delta as usize + j * (1 + self.cbc_n)
     }
     fn n_hard(&self) -> usize {
-        self.m + self.has_delta as usize + if self.cbc_n > 0 { self.n_obs * (1 + self.cbc_n) } else { 0 }
+        self.m
+            + self.has_delta as usize
+            + if self.cbc_n > 0 {
+                self.n_obs * (1 + self.cbc_n)
+            } else {
+                0
+            }
     }
     fn slack(&self, j: usize) -> usize {
         self.n_hard() + j
@@ -406,7 +412,11 @@ impl Layout {
     }
 }
 
-fn invalid(name: &'static str, value: impl std::fmt::Display, reason: impl Into<String>) -> FilterError {
+fn invalid(
+    name: &'static str,
+    value: impl std::fmt::Display,
+    reason: impl Into<String>,
+) -> FilterError {
     FilterError::InvalidConfig {
         name,
         value: value.to_string(),
@@ -450,7 +460,11 @@ impl SafetyFilter {
             return Err(invalid("n_samples", 0, "must be ≥ 1"));
         }
         if !(cfg.relative_degree == 1 || cfg.relative_degree == 2) {
-            return Err(invalid("relative_degree", cfg.relative_degree, "must be 1 or 2"));
+            return Err(invalid(
+                "relative_degree",
+                cfg.relative_degree,
+                "must be 1 or 2",
+            ));
         }
         cfg.noise
             .validate()
@@ -473,7 +487,11 @@ impl SafetyFilter {
             _ => {}
         }
         if !(cfg.slack_penalty.is_finite() && cfg.slack_penalty > 0.0) {
-            return Err(invalid("slack_penalty", cfg.slack_penalty, "must be finite and > 0"));
+            return Err(invalid(
+                "slack_penalty",
+                cfg.slack_penalty,
+                "must be finite and > 0",
+            ));
         }
         let gains = match cfg.gains.len() {
             1 => vec![cfg.gains[0]; n_obs],
@@ -488,7 +506,11 @@ impl SafetyFilter {
         };
         for g in &gains {
             if !(g.k1.is_finite() && g.k1 > 0.0 && g.k2.is_finite() && g.k2 > 0.0) {
-                return Err(invalid("gains", format!("{g:?}"), "κ must be finite and > 0"));
+                return Err(invalid(
+                    "gains",
+                    format!("{g:?}"),
+                    "κ must be finite and > 0",
+                ));
             }
         }
         let has_delta = match &cfg.objective {
@@ -499,10 +521,18 @@ impl SafetyFilter {
                 rate,
             } => {
                 if goal.len() != n {
-                    return Err(invalid("goal", goal.len(), format!("needs {n} entries (the state)")));
+                    return Err(invalid(
+                        "goal",
+                        goal.len(),
+                        format!("needs {n} entries (the state)"),
+                    ));
                 }
                 if q_u.len() != m || q_u.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
-                    return Err(invalid("q_u", format!("{q_u:?}"), format!("needs {m} entries > 0")));
+                    return Err(invalid(
+                        "q_u",
+                        format!("{q_u:?}"),
+                        format!("needs {m} entries > 0"),
+                    ));
                 }
                 if !(q_delta.is_finite() && *q_delta > 0.0) {
                     return Err(invalid("q_delta", q_delta, "must be > 0"));
@@ -514,7 +544,11 @@ impl SafetyFilter {
             }
             Objective::MinNorm => false,
         };
-        let cbc_n = if cfg.kind == FilterKind::CvarCbc { cfg.n_samples } else { 0 };
+        let cbc_n = if cfg.kind == FilterKind::CvarCbc {
+            cfg.n_samples
+        } else {
+            0
+        };
         let layout = Layout {
             m,
             has_delta,
@@ -522,8 +556,11 @@ impl SafetyFilter {
             cbc_n,
         };
         let qp_hard = DenseQp::new(layout.n_hard(), layout.m_hard(), cfg.reuse_solver);
-        let qp_relaxed =
-            DenseQp::new(layout.n_hard() + n_obs, layout.m_hard() + n_obs, cfg.reuse_solver);
+        let qp_relaxed = DenseQp::new(
+            layout.n_hard() + n_obs,
+            layout.m_hard() + n_obs,
+            cfg.reuse_solver,
+        );
         let (u_lo, u_hi) = model.input_bounds();
         let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let samples = barriers
@@ -632,7 +669,12 @@ impl SafetyFilter {
 
     /// One filter step at state `x` and time `t`; `u_nom` is required for the
     /// min-norm objective (ignored by the CLF objective, which has its own nominal).
-    pub fn step(&mut self, t: f64, x: &[f64], u_nom: Option<&[f64]>) -> Result<FilterOutput, FilterError> {
+    pub fn step(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        u_nom: Option<&[f64]>,
+    ) -> Result<FilterOutput, FilterError> {
         let _ = t;
         let n = self.model.state_dim();
         if x.len() != n {
@@ -650,7 +692,11 @@ impl SafetyFilter {
         let u_nom = match (&self.cfg.objective, u_nom) {
             (Objective::MinNorm, Some(u)) if u.len() == l.m => DVector::from_column_slice(u),
             (Objective::MinNorm, _) => {
-                return Err(invalid("u_nom", "missing", format!("min-norm needs {} entries", l.m)))
+                return Err(invalid(
+                    "u_nom",
+                    "missing",
+                    format!("min-norm needs {} entries", l.m),
+                ))
             }
             (Objective::Clf { .. }, _) => self.clf_nominal(&xv, &f, &g),
         };
@@ -659,7 +705,9 @@ impl SafetyFilter {
             ..Default::default()
         };
         if self.cfg.kind == FilterKind::None {
-            let u: Vec<f64> = (0..l.m).map(|i| u_nom[i].clamp(self.u_lo[i], self.u_hi[i])).collect();
+            let u: Vec<f64> = (0..l.m)
+                .map(|i| u_nom[i].clamp(self.u_lo[i], self.u_hi[i]))
+                .collect();
             diag.u = u.clone();
             diag.status = Some(FilterStatus::Unfiltered);
             diag.obstacles = self
@@ -675,7 +723,10 @@ impl SafetyFilter {
                     }
                 })
                 .collect();
-            return Ok(FilterOutput { u, diagnostics: diag });
+            return Ok(FilterOutput {
+                u,
+                diagnostics: diag,
+            });
         }
 
         // ---- risk and barrier rows --------------------------------------------
@@ -702,10 +753,18 @@ impl SafetyFilter {
                     };
                     let (v, gr, he) = self.eval(j, x, &w);
                     let row = if self.cfg.relative_degree == 1 {
-                        Row { value: v, grad: gr, gain: gains.k1 }
+                        Row {
+                            value: v,
+                            grad: gr,
+                            gain: gains.k1,
+                        }
                     } else {
                         let (psi, dpsi) = hocbf_psi(v, &gr, &he, &f, &jf, gains.k1);
-                        Row { value: psi, grad: dpsi, gain: gains.k2 }
+                        Row {
+                            value: psi,
+                            grad: dpsi,
+                            gain: gains.k2,
+                        }
                     };
                     od.risk = v;
                     rows.push(row);
@@ -715,7 +774,11 @@ impl SafetyFilter {
                     od.risk = est.value;
                     od.var = est.var;
                     od.nonunique = est.nonunique;
-                    rows.push(Row { value: est.value, grad: est.grad, gain: gains.k1 });
+                    rows.push(Row {
+                        value: est.value,
+                        grad: est.grad,
+                        gain: gains.k1,
+                    });
                 }
                 FilterKind::HoDrCbfExact => {
                     let est = self.risk_of_h(j, x, true)?;
@@ -724,14 +787,22 @@ impl SafetyFilter {
                     od.nonunique = est.nonunique;
                     let hess = est.hess.unwrap_or_else(|| DMatrix::zeros(n, n));
                     let (psi, dpsi) = hocbf_psi(est.value, &est.grad, &hess, &f, &jf, gains.k1);
-                    rows.push(Row { value: psi, grad: dpsi, gain: gains.k2 });
+                    rows.push(Row {
+                        value: psi,
+                        grad: dpsi,
+                        gain: gains.k2,
+                    });
                 }
                 FilterKind::HoDrCbfApprox => {
                     let est = self.risk_of_psi(j, x, &f, &jf, gains.k1)?;
                     od.risk = est.value;
                     od.var = est.var;
                     od.nonunique = est.nonunique;
-                    rows.push(Row { value: est.value, grad: est.grad, gain: gains.k2 });
+                    rows.push(Row {
+                        value: est.value,
+                        grad: est.grad,
+                        gain: gains.k2,
+                    });
                 }
                 FilterKind::CvarCbc => {
                     // Per-sample φ_m and ∇φ_m (h_m, or ψ_m at relative degree 2).
@@ -752,9 +823,17 @@ impl SafetyFilter {
                         }
                     }
                     od.risk = cvar_value(&mut self.engine, &vals, alpha_of(&self.cfg.measure));
-                    let gain = if self.cfg.relative_degree == 1 { gains.k1 } else { gains.k2 };
+                    let gain = if self.cfg.relative_degree == 1 {
+                        gains.k1
+                    } else {
+                        gains.k2
+                    };
                     cbc_rows.push((vals, grads, gain));
-                    rows.push(Row { value: od.risk, grad: DVector::zeros(n), gain });
+                    rows.push(Row {
+                        value: od.risk,
+                        grad: DVector::zeros(n),
+                        gain,
+                    });
                 }
                 FilterKind::None => {}
             }
@@ -778,17 +857,33 @@ impl SafetyFilter {
                 diag.qp_iterations += self.qp_relaxed.stats().iterations;
                 match relaxed {
                     QpOutcome::Solved { z, y, .. } => {
-                        let max_slack = (0..l.n_obs).map(|j| z[l.slack(j)].max(0.0)).fold(0.0, f64::max);
+                        let max_slack = (0..l.n_obs)
+                            .map(|j| z[l.slack(j)].max(0.0))
+                            .fold(0.0, f64::max);
                         self.relaxed_count += 1;
                         (Some(z), y, FilterStatus::Relaxed { max_slack }, true)
                     }
                     QpOutcome::Infeasible => {
                         self.fallback_count += 1;
-                        (None, vec![], FilterStatus::Fallback { reason: format!("hard QP {hard_reason}; relaxed QP infeasible") }, false)
+                        (
+                            None,
+                            vec![],
+                            FilterStatus::Fallback {
+                                reason: format!("hard QP {hard_reason}; relaxed QP infeasible"),
+                            },
+                            false,
+                        )
                     }
                     QpOutcome::Failed(r) => {
                         self.fallback_count += 1;
-                        (None, vec![], FilterStatus::Fallback { reason: format!("hard QP {hard_reason}; relaxed QP {r}") }, false)
+                        (
+                            None,
+                            vec![],
+                            FilterStatus::Fallback {
+                                reason: format!("hard QP {hard_reason}; relaxed QP {r}"),
+                            },
+                            false,
+                        )
                     }
                 }
             }
@@ -796,8 +891,12 @@ impl SafetyFilter {
         diag.qp_time = t_qp.elapsed();
 
         let u: Vec<f64> = match &z {
-            Some(z) => (0..l.m).map(|i| z[i].clamp(self.u_lo[i], self.u_hi[i])).collect(),
-            None => (0..l.m).map(|i| u_nom[i].clamp(self.u_lo[i], self.u_hi[i])).collect(),
+            Some(z) => (0..l.m)
+                .map(|i| z[i].clamp(self.u_lo[i], self.u_hi[i]))
+                .collect(),
+            None => (0..l.m)
+                .map(|i| u_nom[i].clamp(self.u_lo[i], self.u_hi[i]))
+                .collect(),
         };
         if let (Some(z), true) = (&z, l.has_delta) {
             diag.delta = z[l.delta()];
@@ -809,7 +908,11 @@ impl SafetyFilter {
             let od = &mut diag.obstacles[j];
             od.condition = if self.cfg.kind == FilterKind::CvarCbc {
                 let (vals, grads, gain) = &cbc_rows[j];
-                let conds: Vec<f64> = vals.iter().zip(grads).map(|(v, gr)| gr.dot(&xdot) + gain * v).collect();
+                let conds: Vec<f64> = vals
+                    .iter()
+                    .zip(grads)
+                    .map(|(v, gr)| gr.dot(&xdot) + gain * v)
+                    .collect();
                 cvar_value(&mut self.engine, &conds, alpha_of(&self.cfg.measure))
             } else {
                 row.grad.dot(&xdot) + row.gain * row.value
@@ -824,22 +927,37 @@ impl SafetyFilter {
         }
         diag.u = u.clone();
         diag.status = Some(status);
-        Ok(FilterOutput { u, diagnostics: diag })
+        Ok(FilterOutput {
+            u,
+            diagnostics: diag,
+        })
     }
 
     /// The risk `R(x)` of obstacle `j` with `∇R` and `∇²R` (`Σ π_m ∇²h_m`), on the
     /// current samples (drawn if none are yet; never redrawn here) — what the
     /// `dr-cbf` row uses. Lets callers check gradients by finite differences.
-    pub fn risk_at(&mut self, j: usize, x: &[f64]) -> Result<(f64, DVector<f64>, DMatrix<f64>), FilterError> {
+    pub fn risk_at(
+        &mut self,
+        j: usize,
+        x: &[f64],
+    ) -> Result<(f64, DVector<f64>, DMatrix<f64>), FilterError> {
         if j >= self.barriers.len() {
-            return Err(invalid("obstacle", j, format!("only {} obstacles", self.barriers.len())));
+            return Err(invalid(
+                "obstacle",
+                j,
+                format!("only {} obstacles", self.barriers.len()),
+            ));
         }
         if !self.episode_samples_drawn {
             self.draw_samples();
         }
         let n = x.len();
         let est = self.risk_of_h(j, x, true)?;
-        Ok((est.value, est.grad, est.hess.unwrap_or_else(|| DMatrix::zeros(n, n))))
+        Ok((
+            est.value,
+            est.grad,
+            est.hess.unwrap_or_else(|| DMatrix::zeros(n, n)),
+        ))
     }
 
     fn first_row_of_obstacle(&self, j: usize) -> usize {
@@ -854,7 +972,13 @@ impl SafetyFilter {
     /// The CLF-QP's own nominal: `min uᵀQu + qδ²` s.t. the CLF row, without
     /// barriers, in closed form (the row is the only constraint), then clamped.
     fn clf_nominal(&self, x: &DVector<f64>, f: &DVector<f64>, g: &DMatrix<f64>) -> DVector<f64> {
-        let Objective::Clf { goal, q_u, q_delta, rate } = &self.cfg.objective else {
+        let Objective::Clf {
+            goal,
+            q_u,
+            q_delta,
+            rate,
+        } = &self.cfg.objective
+        else {
             return DVector::zeros(self.layout.m);
         };
         let e = x - DVector::from_column_slice(goal);
@@ -894,15 +1018,21 @@ impl SafetyFilter {
         let d = self.barriers[j].noise_dim();
         let entry = self.barriers[j].noise_entry(x);
         let name = self.barriers[j].name().to_owned();
-        let wrap = |source| FilterError::Risk { obstacle: name.clone(), source };
+        let wrap = |source| FilterError::Risk {
+            obstacle: name.clone(),
+            source,
+        };
         if d == 2 {
             if let Measure::WassersteinBall { alpha, epsilon, .. } = self.cfg.measure {
                 // Uncertain centre: the exact SOCP over the 2-D ball.
                 let (c, r) = self.barriers[j].geometry();
                 let dvec = [x[0] - c[0], x[1] - c[1]];
-                let pts: Vec<[f64; 2]> =
-                    self.samples[j].chunks_exact(2).map(|s| [s[0], s[1]]).collect();
-                let est = risk::uncertain_centre_ball(alpha, epsilon, r, dvec, &pts).map_err(wrap)?;
+                let pts: Vec<[f64; 2]> = self.samples[j]
+                    .chunks_exact(2)
+                    .map(|s| [s[0], s[1]])
+                    .collect();
+                let est =
+                    risk::uncertain_centre_ball(alpha, epsilon, r, dvec, &pts).map_err(wrap)?;
                 let mut grad = DVector::zeros(n);
                 grad[0] = est.gradient[0];
                 grad[1] = est.gradient[1];
@@ -941,11 +1071,22 @@ impl SafetyFilter {
             NoiseEntry::Scaled { sigma, .. } => sigma,
         };
         let noise_arg = (!matches!(entry, NoiseEntry::General)).then_some(&noise[..]);
-        let est = scaled_risk_call(&mut self.engine, &self.cfg.measure, self.cfg.path, &values, noise_arg, scale)
-            .map_err(wrap)?;
+        let est = scaled_risk_call(
+            &mut self.engine,
+            &self.cfg.measure,
+            self.cfg.path,
+            &values,
+            noise_arg,
+            scale,
+        )
+        .map_err(wrap)?;
         // ∇R = Σ π_m ∇h_m + ∂ρ/∂radius · ε ∇σ + ∂ρ/∂c_hi ∇c_hi + ∂ρ/∂c_lo ∇c_lo.
         let mut grad = DVector::zeros(n);
-        let mut hess = if want_hess { Some(DMatrix::zeros(n, n)) } else { None };
+        let mut hess = if want_hess {
+            Some(DMatrix::zeros(n, n))
+        } else {
+            None
+        };
         for s in 0..ns {
             let p = est.pi[s];
             if p == 0.0 {
@@ -969,7 +1110,13 @@ impl SafetyFilter {
     }
 
     /// Adds the state gradient of the support bounds and radius to `grad`.
-    fn add_support_terms(&mut self, j: usize, x: &[f64], est: &RiskSummary, grad: &mut DVector<f64>) {
+    fn add_support_terms(
+        &mut self,
+        j: usize,
+        x: &[f64],
+        est: &RiskSummary,
+        grad: &mut DVector<f64>,
+    ) {
         if est.d_hi == 0.0 && est.d_lo == 0.0 && est.d_radius == 0.0 {
             return;
         }
@@ -1036,8 +1183,18 @@ impl SafetyFilter {
             }
         };
         let noise_arg = matches!(entry, NoiseEntry::Additive).then_some(&noise[..]);
-        let est = scaled_risk_call(&mut self.engine, &self.cfg.measure, self.cfg.path, &values, noise_arg, k1)
-            .map_err(|source| FilterError::Risk { obstacle: name, source })?;
+        let est = scaled_risk_call(
+            &mut self.engine,
+            &self.cfg.measure,
+            self.cfg.path,
+            &values,
+            noise_arg,
+            k1,
+        )
+        .map_err(|source| FilterError::Risk {
+            obstacle: name,
+            source,
+        })?;
         let mut grad = DVector::zeros(n);
         for (s, gr) in grads.iter().enumerate() {
             grad.axpy(est.pi[s], gr, 1.0);
@@ -1069,11 +1226,17 @@ impl SafetyFilter {
         let clf = match &self.cfg.objective {
             Objective::Clf { goal, rate, .. } => {
                 let e = x - DVector::from_column_slice(goal);
-                Some((g.transpose() * &e, -e.dot(f) - rate * 0.5 * e.norm_squared()))
+                Some((
+                    g.transpose() * &e,
+                    -e.dot(f) - rate * 0.5 * e.norm_squared(),
+                ))
             }
             Objective::MinNorm => None,
         };
-        for (qi, qp) in [&mut self.qp_hard, &mut self.qp_relaxed].into_iter().enumerate() {
+        for (qi, qp) in [&mut self.qp_hard, &mut self.qp_relaxed]
+            .into_iter()
+            .enumerate()
+        {
             let relaxed = qi == 1;
             // Cost: −2 u_nom for min-norm; the CLF objective has no linear term.
             if let Objective::MinNorm = self.cfg.objective {
@@ -1173,20 +1336,35 @@ struct RiskSummary {
 fn scaled_measure(measure: &Measure, s: f64) -> Measure {
     let scale = |sup: &risk::Support| {
         let (a, b) = (s * sup.lo, s * sup.hi);
-        risk::Support { lo: a.min(b), hi: a.max(b) }
+        risk::Support {
+            lo: a.min(b),
+            hi: a.max(b),
+        }
     };
     match measure {
-        Measure::PaperCase2 { alpha, lambda, support } => Measure::PaperCase2 {
+        Measure::PaperCase2 {
+            alpha,
+            lambda,
+            support,
+        } => Measure::PaperCase2 {
             alpha: *alpha,
             lambda: *lambda,
             support: scale(support),
         },
-        Measure::WassersteinPenalty { alpha, lambda, support } => Measure::WassersteinPenalty {
+        Measure::WassersteinPenalty {
+            alpha,
+            lambda,
+            support,
+        } => Measure::WassersteinPenalty {
             alpha: *alpha,
             lambda: *lambda,
             support: scale(support),
         },
-        Measure::WassersteinBall { alpha, epsilon, support } => Measure::WassersteinBall {
+        Measure::WassersteinBall {
+            alpha,
+            epsilon,
+            support,
+        } => Measure::WassersteinBall {
             alpha: *alpha,
             epsilon: *epsilon,
             support: support.as_ref().map(scale),
@@ -1226,7 +1404,11 @@ fn scaled_risk_call(
 /// Empirical CVaR_α of `values` (closed form), NaN if the input is invalid.
 fn cvar_value(engine: &mut risk::RiskEngine, values: &[f64], alpha: f64) -> f64 {
     engine
-        .estimate(&Measure::Cvar { alpha }, &risk::RiskInput::new(values), risk::Path::ClosedForm)
+        .estimate(
+            &Measure::Cvar { alpha },
+            &risk::RiskInput::new(values),
+            risk::Path::ClosedForm,
+        )
         .map(|e| e.value)
         .unwrap_or(f64::NAN)
 }

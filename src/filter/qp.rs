@@ -14,8 +14,7 @@ use std::time::{Duration, Instant};
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus,
-    SupportedConeT,
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 
 /// What a QP solve produced. The solution is only reachable when there is one.
@@ -195,8 +194,14 @@ impl DenseQp {
         };
         if !updated {
             let cones = [SupportedConeT::NonnegativeConeT(self.m)];
-            match DefaultSolver::new(&self.p_csc, &self.q, &self.a_csc, &self.b, &cones, settings())
-            {
+            match DefaultSolver::new(
+                &self.p_csc,
+                &self.q,
+                &self.a_csc,
+                &self.b,
+                &cones,
+                settings(),
+            ) {
                 Ok(s) => self.solver = Some(s),
                 Err(e) => {
                     self.solver = None;
@@ -270,7 +275,10 @@ mod tests {
             qp.set_b(0, 3.0);
             match qp.solve() {
                 QpOutcome::Solved { z, .. } => {
-                    assert!((z[0] - 2.0).abs() < 1e-6 && (z[1] - 1.0).abs() < 1e-6, "{z:?}")
+                    assert!(
+                        (z[0] - 2.0).abs() < 1e-6 && (z[1] - 1.0).abs() < 1e-6,
+                        "{z:?}"
+                    )
                 }
                 other => panic!("{other:?}"),
             }

@@ -28,6 +28,7 @@
 mod convert;
 mod error;
 pub mod paths;
+pub mod readback;
 mod recorder;
 mod types;
 

@@ -17,13 +17,19 @@ use crate::risk::{self, Measure};
 /// The built-in scenarios: `(name, TOML text)`.
 pub const BUILTINS: &[(&str, &str)] = &[
     ("dubins", include_str!("../../scenarios/dubins.toml")),
-    ("quadcopter", include_str!("../../scenarios/quadcopter.toml")),
+    (
+        "quadcopter",
+        include_str!("../../scenarios/quadcopter.toml"),
+    ),
 ];
 
 /// The built-in MJCF models: `(name, XML text)` for `model = "builtin:<name>"`.
 pub const BUILTIN_MODELS: &[(&str, &str)] = &[
     ("unicycle", include_str!("../../models/unicycle.xml")),
-    ("planar_quadcopter", include_str!("../../models/planar_quadcopter.xml")),
+    (
+        "planar_quadcopter",
+        include_str!("../../models/planar_quadcopter.xml"),
+    ),
 ];
 
 /// Errors reading a scenario.
@@ -375,7 +381,11 @@ impl Scenario {
     }
 
     /// Parses TOML text, applies overrides, validates.
-    pub fn from_toml_str(text: &str, source_name: &str, overrides: &[String]) -> Result<Self, ScenarioError> {
+    pub fn from_toml_str(
+        text: &str,
+        source_name: &str,
+        overrides: &[String],
+    ) -> Result<Self, ScenarioError> {
         let toml_err = |e: toml::de::Error| ScenarioError::Toml {
             source_name: source_name.to_owned(),
             message: e.to_string().trim().replace('\n', " "),
@@ -405,16 +415,31 @@ impl Scenario {
             Robot::PlanarQuadcopter => 6,
         };
         if self.initial_state.len() != n || self.initial_state.iter().any(|v| !v.is_finite()) {
-            return Err(self.invalid("initial_state", &self.initial_state, &format!("needs {n} finite entries")));
+            return Err(self.invalid(
+                "initial_state",
+                &self.initial_state,
+                &format!("needs {n} finite entries"),
+            ));
         }
         if !(self.duration_secs.is_finite() && self.duration_secs > 0.0) {
             return Err(self.invalid("duration_secs", self.duration_secs, "must be > 0"));
         }
-        if !(self.control_dt_secs.is_finite() && self.control_dt_secs > 0.0 && self.control_dt_secs <= self.duration_secs) {
-            return Err(self.invalid("control_dt_secs", self.control_dt_secs, "must be > 0 and ≤ duration_secs"));
+        if !(self.control_dt_secs.is_finite()
+            && self.control_dt_secs > 0.0
+            && self.control_dt_secs <= self.duration_secs)
+        {
+            return Err(self.invalid(
+                "control_dt_secs",
+                self.control_dt_secs,
+                "must be > 0 and ≤ duration_secs",
+            ));
         }
         if FilterKind::parse(&self.filter.kind).is_none() {
-            return Err(self.invalid("filter.kind", &self.filter.kind, &format!("unknown filter; one of {}", FilterKind::NAMES)));
+            return Err(self.invalid(
+                "filter.kind",
+                &self.filter.kind,
+                &format!("unknown filter; one of {}", FilterKind::NAMES),
+            ));
         }
         let a = self.filter.alpha;
         if !(a > 0.0 && a < 1.0) {
@@ -435,34 +460,51 @@ impl Scenario {
             return Err(self.invalid("filter.n_samples", 0, "must be ≥ 1"));
         }
         if self.filter.gains.is_empty() {
-            return Err(self.invalid("filter.gains", &self.filter.gains, "needs at least one [κ₁, κ₂]"));
+            return Err(self.invalid(
+                "filter.gains",
+                &self.filter.gains,
+                "needs at least one [κ₁, κ₂]",
+            ));
         }
         self.filter
             .measure
-            .build(a, self.filter.lambda, self.filter.epsilon, self.filter.support)
+            .build(
+                a,
+                self.filter.lambda,
+                self.filter.epsilon,
+                self.filter.support,
+            )
             .map_err(|e| self.invalid("filter.measure", self.filter.measure.as_str(), &e))?;
-        self.controller_noise
-            .validate()
-            .map_err(|e| self.invalid("controller_noise", &self.controller_noise, &e.to_string()))?;
+        self.controller_noise.validate().map_err(|e| {
+            self.invalid("controller_noise", &self.controller_noise, &e.to_string())
+        })?;
         self.true_noise
             .validate()
             .map_err(|e| self.invalid("true_noise", &self.true_noise, &e.to_string()))?;
         for o in &self.obstacles {
-            o.build().map_err(|e| self.invalid("obstacles", o.name(), &e.to_string()))?;
+            o.build()
+                .map_err(|e| self.invalid("obstacles", o.name(), &e.to_string()))?;
         }
         match self.qp.objective.as_str() {
             "clf" => {
-                let goal = self
-                    .goal
-                    .as_ref()
-                    .ok_or_else(|| self.invalid("goal", "missing", "the clf objective needs a goal"))?;
+                let goal = self.goal.as_ref().ok_or_else(|| {
+                    self.invalid("goal", "missing", "the clf objective needs a goal")
+                })?;
                 if goal.state.len() != n {
-                    return Err(self.invalid("goal.state", &goal.state, &format!("needs {n} entries")));
+                    return Err(self.invalid(
+                        "goal.state",
+                        &goal.state,
+                        &format!("needs {n} entries"),
+                    ));
                 }
             }
             "min-norm" => {
                 if self.robot == Robot::PlanarQuadcopter && self.reference.is_none() {
-                    return Err(self.invalid("reference", "missing", "the quadcopter tracker needs a reference"));
+                    return Err(self.invalid(
+                        "reference",
+                        "missing",
+                        "the quadcopter tracker needs a reference",
+                    ));
                 }
                 if self.robot == Robot::Unicycle && self.goal.is_none() {
                     return Err(self.invalid("goal", "missing", "the unicycle needs a goal"));
@@ -474,7 +516,11 @@ impl Scenario {
             if !(g.start_secs.is_finite() && g.duration_secs.is_finite() && g.duration_secs >= 0.0)
                 || g.force.iter().any(|f| !f.is_finite())
             {
-                return Err(self.invalid("gusts", g, "needs finite start, duration ≥ 0, finite force"));
+                return Err(self.invalid(
+                    "gusts",
+                    g,
+                    "needs finite start, duration ≥ 0, finite force",
+                ));
             }
         }
         Ok(())
@@ -484,13 +530,22 @@ impl Scenario {
     pub fn measure(&self) -> Measure {
         self.filter
             .measure
-            .build(self.filter.alpha, self.filter.lambda, self.filter.epsilon, self.filter.support)
+            .build(
+                self.filter.alpha,
+                self.filter.lambda,
+                self.filter.epsilon,
+                self.filter.support,
+            )
             .unwrap_or(Measure::Worst)
     }
 
     /// Gains as the filter wants them.
     pub fn gains(&self) -> Vec<Gains> {
-        self.filter.gains.iter().map(|[k1, k2]| Gains { k1: *k1, k2: *k2 }).collect()
+        self.filter
+            .gains
+            .iter()
+            .map(|[k1, k2]| Gains { k1: *k1, k2: *k2 })
+            .collect()
     }
 
     /// Number of control steps.
@@ -518,7 +573,11 @@ mod tests {
 
     #[test]
     fn overrides_apply_and_unknown_keys_fail() {
-        let s = Scenario::builtin("dubins", &["filter.alpha=0.9".into(), "filter.kind=cbf".into()]).unwrap();
+        let s = Scenario::builtin(
+            "dubins",
+            &["filter.alpha=0.9".into(), "filter.kind=cbf".into()],
+        )
+        .unwrap();
         assert_eq!(s.filter.alpha, 0.9);
         assert_eq!(s.filter.kind, "cbf");
         let e = Scenario::builtin("dubins", &["filter.alpah=0.9".into()]).unwrap_err();
@@ -531,7 +590,8 @@ mod tests {
 
     #[test]
     fn bad_toml_reports_the_line() {
-        let e = Scenario::from_toml_str("name = \"x\"\nrobot = = 3\n", "bad.toml", &[]).unwrap_err();
+        let e =
+            Scenario::from_toml_str("name = \"x\"\nrobot = = 3\n", "bad.toml", &[]).unwrap_err();
         let msg = e.to_string();
         assert!(msg.contains("bad.toml") && msg.contains("line 2"), "{msg}");
     }
