@@ -369,7 +369,11 @@ fn scene_geoms_are_exposed_with_poses() {
         .find(|g| g.info.name.as_deref() == Some("chassis"))
         .expect("chassis");
     assert!(chassis.info.is_robot && chassis.info.collides);
-    assert_eq!(chassis.info.shape, GeomShape::Box);
+    assert_eq!(chassis.info.shape, GeomShape::Cylinder);
+    assert!(
+        (shared.robot_radius_m() - 0.1).abs() < 1e-12,
+        "round chassis of radius 0.1"
+    );
     assert!((chassis.pos[0] - 0.5).abs() < 1e-12 && (chassis.pos[1] + 0.5).abs() < 1e-12);
     // xmat row-major: R[0][0] = cos θ, R[1][0] = sin θ.
     assert!(

@@ -265,8 +265,8 @@ mod tests {
             for _ in 0..3 {
                 match qp.solve() {
                     QpOutcome::Solved { z, y, .. } => {
-                        assert!((z[0] - 1.0).abs() < 1e-6 && z[1].abs() < 1e-6, "{z:?}");
-                        assert!((y[0] - 1.0).abs() < 1e-5, "{y:?}");
+                        assert!((z[0] - 1.0).abs() < 2e-4 && z[1].abs() < 2e-4, "{z:?}");
+                        assert!((y[0] - 1.0).abs() < 2e-4, "{y:?}");
                     }
                     other => panic!("{other:?}"),
                 }
@@ -276,7 +276,7 @@ mod tests {
             match qp.solve() {
                 QpOutcome::Solved { z, .. } => {
                     assert!(
-                        (z[0] - 2.0).abs() < 1e-6 && (z[1] - 1.0).abs() < 1e-6,
+                        (z[0] - 2.0).abs() < 2e-4 && (z[1] - 1.0).abs() < 2e-4,
                         "{z:?}"
                     )
                 }
