@@ -89,7 +89,7 @@ fn cases() -> Vec<Case> {
                 FilterKind::DrCbf,
                 Measure::Cvar { alpha: 0.95 },
             ),
-            ("dr-cbf/wasserstein-ball", FilterKind::DrCbf, ball.clone()),
+            ("dr-cbf/wasserstein-ball", FilterKind::DrCbf, ball),
             (
                 "cvar-cbc",
                 FilterKind::CvarCbc,

@@ -118,13 +118,13 @@ fn dr_cbf_keeps_the_risk_nonpositive_and_more_clearance_than_cbf() {
     ] {
         let dr = run_dubins(
             FilterKind::DrCbf,
-            measure.clone(),
+            measure,
             vec![circle("o", [1.55, 1.45], 0.5)],
             1000,
         );
         let cbf = run_dubins(
             FilterKind::Cbf,
-            measure.clone(),
+            measure,
             vec![circle("o", [1.55, 1.45], 0.5)],
             1000,
         );
@@ -157,7 +157,7 @@ fn fd_check(barrier: Box<dyn Barrier>, measure: Measure, x: &[f64]) {
             mean: 0.0,
             std: 0.3,
         },
-        ..dubins_cfg(FilterKind::DrCbf, measure.clone())
+        ..dubins_cfg(FilterKind::DrCbf, measure)
     };
     let mut f = SafetyFilter::new(cfg, Box::new(unicycle()), vec![barrier]).unwrap();
     let (_, g, _) = f.risk_at(0, x).unwrap();
@@ -202,7 +202,7 @@ fn risk_gradient_inside_the_filter_matches_finite_differences() {
         },
     ];
     for m in measures {
-        fd_check(circle("o", [1.55, 1.45], 0.5), m.clone(), &x);
+        fd_check(circle("o", [1.55, 1.45], 0.5), m, &x);
         // State-dependent noise: σ(x) varies with the distance to the rim.
         let rim = BarrierSpec::NoisyRim {
             name: "rim".into(),
@@ -214,7 +214,7 @@ fn risk_gradient_inside_the_filter_matches_finite_differences() {
         }
         .build()
         .unwrap();
-        fd_check(rim, m.clone(), &x);
+        fd_check(rim, m, &x);
     }
     // Uncertain centre with the exact SOCP of the ball.
     let cen = BarrierSpec::UncertainCentre {

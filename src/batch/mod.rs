@@ -625,7 +625,7 @@ mod runner {
     struct Trajectory(Vec<[f32; 2]>);
     impl Observer for Trajectory {
         fn on_step(&mut self, v: &StepView<'_>) {
-            if v.step % 5 == 0 {
+            if v.step.is_multiple_of(5) {
                 self.0.push([v.state[0] as f32, v.state[1] as f32]);
             }
         }

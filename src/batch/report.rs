@@ -416,12 +416,15 @@ fn draw_trajectories<DB: DrawingBackend>(
     root.present().map_err(e2s)
 }
 
+/// A named series of `(x, mean, lo, hi)` points.
+type XySeries = (String, Vec<(f64, f64, f64, f64)>);
+
 fn draw_xy<DB: DrawingBackend>(
     root: &DrawingArea<DB, PlotShift>,
     title: &str,
     xdesc: &str,
     ydesc: &str,
-    series: &[(String, Vec<(f64, f64, f64, f64)>)],
+    series: &[XySeries],
     hline: Option<(f64, &str)>,
 ) -> PlotResult {
     root.fill(&WHITE).map_err(e2s)?;

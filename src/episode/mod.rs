@@ -13,7 +13,7 @@ use serde::Serialize;
 use thiserror::Error;
 
 use crate::barrier::{Barrier, NoiseEntry};
-use crate::control::{QuadcopterConstants, QuadcopterTracker, TrackerGains};
+use crate::control::{QuadcopterConstants, QuadcopterTracker};
 use crate::filter::{
     FilterConfig, FilterKind, FilterStatus, Objective, SafetyFilter, StepDiagnostics,
 };
@@ -311,7 +311,7 @@ pub fn run_episode(
                 .ok_or_else(|| EpisodeError::Mismatch("quadcopter needs a reference".into()))?;
             Some(QuadcopterTracker {
                 reference,
-                gains: scn.tracker.unwrap_or_else(TrackerGains::default),
+                gains: scn.tracker.unwrap_or_default(),
                 constants: QuadcopterConstants {
                     mass: p.mass_kg(),
                     inertia: p.inertia_kgm2(),

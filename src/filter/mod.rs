@@ -311,6 +311,9 @@ pub struct FilterOutput {
     pub diagnostics: StepDiagnostics,
 }
 
+/// Per-sample `φ_m`, `∇φ_m` and the gain of one `cvar-cbc` obstacle.
+type CbcRows = (Vec<f64>, Vec<DVector<f64>>, f64);
+
 /// One scalar barrier function `φ(x)` ready for a first-order row.
 struct Row {
     value: f64,
@@ -733,7 +736,7 @@ impl SafetyFilter {
         let t_risk = Instant::now();
         self.draw_samples();
         let mut rows: Vec<Row> = Vec::with_capacity(self.barriers.len());
-        let mut cbc_rows: Vec<(Vec<f64>, Vec<DVector<f64>>, f64)> = Vec::new();
+        let mut cbc_rows: Vec<CbcRows> = Vec::new();
         for j in 0..self.barriers.len() {
             let h_nom = self.barriers[j].value(x, &[0.0, 0.0]);
             let mut od = ObstacleDiagnostics {
@@ -1219,7 +1222,7 @@ impl SafetyFilter {
         g: &DMatrix<f64>,
         u_nom: &DVector<f64>,
         rows: &[Row],
-        cbc: &[(Vec<f64>, Vec<DVector<f64>>, f64)],
+        cbc: &[CbcRows],
     ) {
         let l = self.layout;
         let alpha = alpha_of(&self.cfg.measure);
@@ -1369,7 +1372,7 @@ fn scaled_measure(measure: &Measure, s: f64) -> Measure {
             epsilon: *epsilon,
             support: support.as_ref().map(scale),
         },
-        other => other.clone(),
+        other => *other,
     }
 }
 
