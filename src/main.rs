@@ -61,13 +61,13 @@ struct RiskArgs {
     #[arg(long)]
     measure: String,
     /// CVaR level α ∈ (0, 1).
-    #[arg(long, default_value_t = 0.95)]
+    #[arg(long, default_value_t = 0.95, allow_hyphen_values = true)]
     alpha: f64,
     /// Penalty λ ≥ 0 of the penalised Wasserstein form.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
     lambda: f64,
     /// Wasserstein radius ε ≥ 0.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     epsilon: f64,
     /// Noise support LO,HI.
     #[arg(long, allow_hyphen_values = true)]
@@ -153,7 +153,30 @@ enum BatchSub {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(
+                e.kind(),
+                ErrorKind::DisplayHelp
+                    | ErrorKind::DisplayVersion
+                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+            ) {
+                let _ = e.print();
+                return ExitCode::SUCCESS;
+            }
+            // One line: clap's first line, without the usage block.
+            let text = e.to_string();
+            let first = text
+                .lines()
+                .next()
+                .unwrap_or("bad arguments")
+                .trim_start_matches("error: ");
+            eprintln!("error: {first} (see drcbf --help)");
+            return ExitCode::from(2);
+        }
+    };
     let result = match cli.command {
         Command::Risk(a) => cmd_risk(a),
         #[cfg(feature = "mujoco")]

@@ -1,0 +1,285 @@
+//! The `drcbf` command line: outputs and errors (exit code 2, one line).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+fn scratch(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(dir: &Path, args: &[&str], stdin: Option<&str>) -> (i32, String, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_drcbf"))
+        .args(args)
+        .current_dir(dir)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    if let Some(s) = stdin {
+        // The tool may exit on a bad flag before reading its input.
+        let _ = child.stdin.take().unwrap().write_all(s.as_bytes());
+    }
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn fails_with(dir: &Path, args: &[&str], stdin: Option<&str>, needle: &str) {
+    let (code, _, err) = run(dir, args, stdin);
+    assert_eq!(code, 2, "{args:?}: {err}");
+    assert_eq!(
+        err.trim().lines().count(),
+        1,
+        "{args:?}: one line expected, got {err}"
+    );
+    assert!(err.contains(needle), "{args:?}: `{needle}` not in {err}");
+}
+
+#[test]
+fn risk_json_has_the_documented_fields() {
+    let d = scratch("risk");
+    let samples = "0.1\n-0.2\n# a comment\n0.3\n\n0.05\n";
+    let (code, out, err) = run(
+        &d,
+        &[
+            "risk",
+            "--measure",
+            "cvar",
+            "--alpha",
+            "0.5",
+            "--h",
+            "-1",
+            "--format",
+            "json",
+            "--samples",
+            "-",
+        ],
+        Some(samples),
+    );
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    for k in [
+        "measure",
+        "value",
+        "var",
+        "weights",
+        "path",
+        "status",
+        "solve_time_us",
+    ] {
+        assert!(v.get(k).is_some(), "missing {k} in {v}");
+    }
+    // CVaR_0.5 of c = −1 + {0.1, −0.2, 0.3, 0.05}: the mean of the two largest.
+    assert!(
+        (v["value"].as_f64().unwrap() - (-1.0 + 0.2)).abs() < 1e-12,
+        "{v}"
+    );
+    let w: Vec<f64> = v["weights"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!(w, vec![0.5, 0.0, 0.5, 0.0]);
+    // The program path agrees.
+    let (_, out2, _) = run(
+        &d,
+        &[
+            "risk",
+            "--measure",
+            "cvar",
+            "--alpha",
+            "0.5",
+            "--h",
+            "-1",
+            "--format",
+            "json",
+            "--path",
+            "program",
+            "--samples",
+            "-",
+        ],
+        Some(samples),
+    );
+    let v2: serde_json::Value = serde_json::from_str(out2.trim()).unwrap();
+    assert!((v2["value"].as_f64().unwrap() - v["value"].as_f64().unwrap()).abs() < 1e-7);
+    assert_eq!(v2["path"], "program");
+}
+
+#[test]
+fn risk_bad_input_exits_2_naming_the_problem() {
+    let d = scratch("risk-bad");
+    let s = Some("0.1\n0.2\n");
+    fails_with(
+        &d,
+        &[
+            "risk",
+            "--measure",
+            "cvar",
+            "--alpha",
+            "1.5",
+            "--samples",
+            "-",
+        ],
+        s,
+        "alpha",
+    );
+    fails_with(
+        &d,
+        &[
+            "risk",
+            "--measure",
+            "wasserstein-ball",
+            "--epsilon",
+            "-1",
+            "--samples",
+            "-",
+        ],
+        s,
+        "epsilon",
+    );
+    fails_with(
+        &d,
+        &["risk", "--measure", "wasserstein-penalty", "--samples", "-"],
+        s,
+        "support",
+    );
+    fails_with(
+        &d,
+        &[
+            "risk",
+            "--measure",
+            "wasserstein-penalty",
+            "--support",
+            "0.5,-0.5",
+            "--samples",
+            "-",
+        ],
+        s,
+        "0.5",
+    );
+    fails_with(
+        &d,
+        &[
+            "risk",
+            "--measure",
+            "wasserstein-ball",
+            "--support",
+            "-0.1,0.1",
+            "--samples",
+            "-",
+        ],
+        s,
+        "0.2",
+    );
+    fails_with(
+        &d,
+        &["risk", "--measure", "cvarr", "--samples", "-"],
+        s,
+        "cvarr",
+    );
+    fails_with(
+        &d,
+        &["risk", "--measure", "cvar", "--samples", "-"],
+        Some("0.1\nabc\n"),
+        ":2:",
+    );
+    fails_with(
+        &d,
+        &["risk", "--measure", "cvar", "--samples", "-"],
+        Some(""),
+        "N = 0",
+    );
+    fails_with(
+        &d,
+        &["risk", "--measure", "cvar", "--samples", "nope.txt"],
+        None,
+        "nope.txt",
+    );
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn run_errors_exit_2_with_one_line() {
+    let d = scratch("run-bad");
+    fails_with(&d, &["run", "dubbins"], None, "dubbins");
+    fails_with(
+        &d,
+        &["run", "dubins", "--compare", "cbf,dr-cfb"],
+        None,
+        "dr-cfb",
+    );
+    fails_with(
+        &d,
+        &["run", "dubins", "--set", "filter.alpah=0.9"],
+        None,
+        "alpah",
+    );
+    fails_with(
+        &d,
+        &["run", "dubins", "--set", "filter.alpha=1.2"],
+        None,
+        "filter.alpha",
+    );
+    fails_with(
+        &d,
+        &["run", "dubins", "--set", "control_dt_secs=-0.01"],
+        None,
+        "control_dt_secs",
+    );
+    fails_with(
+        &d,
+        &["run", "dubins", "--set", "model=missing.xml"],
+        None,
+        "missing.xml",
+    );
+    std::fs::write(d.join("bad.toml"), "name = \"x\"\nrobot = = 1\n").unwrap();
+    fails_with(&d, &["run", "--config", "bad.toml"], None, "line 2");
+    std::fs::create_dir_all(d.join("a-dir")).unwrap();
+    fails_with(&d, &["run", "dubins", "--summary", "a-dir"], None, "a-dir");
+    fails_with(
+        &d,
+        &["run", "dubins", "--summary", "/proc/nope/s.json"],
+        None,
+        "/proc/nope",
+    );
+    assert!(!d.join("a-dir").join("s.json").exists());
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn run_prints_the_table_and_writes_json() {
+    let d = scratch("run-ok");
+    let (code, out, err) = run(
+        &d,
+        &[
+            "run",
+            "dubins",
+            "--compare",
+            "cbf,dr-cbf",
+            "--set",
+            "duration_secs=1.0",
+            "--summary",
+            "out/s.json",
+        ],
+        None,
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("cbf") && out.contains("dr-cbf") && out.contains("seed 1"),
+        "{out}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/s.json")).unwrap()).unwrap();
+    assert_eq!(v["controllers"].as_array().unwrap().len(), 2);
+    assert_eq!(v["seed"], 1);
+    assert!(!d.join("out/s.json.partial").exists());
+}
