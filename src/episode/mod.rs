@@ -296,7 +296,7 @@ pub fn run_episode(
     let seed = scn.seed;
     let mut filter = build_filter(scn, kind, shared, seed)?;
     let mut plant = shared.spawn()?;
-    plant.reset(&scn.initial_state)?;
+    plant.reset(&scn.start_state())?;
     let substeps = shared.substeps_for(scn.control_dt_secs)?;
     let dt = scn.control_dt_secs;
     let alpha = match scn.measure() {

@@ -324,6 +324,10 @@ pub struct Scenario {
     /// Wind gusts.
     #[serde(default)]
     pub gusts: Vec<Gust>,
+    /// Half-widths of a uniform, seeded perturbation of the initial state (one per
+    /// state entry, or empty for none): Monte-Carlo batches vary the start with it.
+    #[serde(default)]
+    pub initial_jitter: Vec<f64>,
 }
 
 /// Sets `key` (dotted, e.g. `filter.alpha`) in a TOML table to `value`, parsed as a
@@ -512,6 +516,11 @@ impl Scenario {
             }
             other => return Err(self.invalid("qp.objective", other, "one of clf, min-norm")),
         }
+        if !self.initial_jitter.is_empty()
+            && (self.initial_jitter.len() != n || self.initial_jitter.iter().any(|v| !(v.is_finite() && *v >= 0.0)))
+        {
+            return Err(self.invalid("initial_jitter", &self.initial_jitter, &format!("needs {n} entries ≥ 0 (or none)")));
+        }
         for g in &self.gusts {
             if !(g.start_secs.is_finite() && g.duration_secs.is_finite() && g.duration_secs >= 0.0)
                 || g.force.iter().any(|f| !f.is_finite())
@@ -545,6 +554,20 @@ impl Scenario {
             .gains
             .iter()
             .map(|[k1, k2]| Gains { k1: *k1, k2: *k2 })
+            .collect()
+    }
+
+    /// The initial state of an episode: `initial_state` plus the seeded jitter.
+    pub fn start_state(&self) -> Vec<f64> {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed ^ 0x1417_5747);
+        self.initial_state
+            .iter()
+            .enumerate()
+            .map(|(i, x)| match self.initial_jitter.get(i) {
+                Some(&j) if j > 0.0 => x + rng.random_range(-j..=j),
+                _ => *x,
+            })
             .collect()
     }
 
