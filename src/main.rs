@@ -332,6 +332,7 @@ fn cmd_risk(a: RiskArgs) -> Result<()> {
 }
 
 /// Creates the parent folder of an output and checks it can be written, before any work.
+#[cfg(feature = "mujoco")]
 fn prepare_output(path: &Path) -> Result<()> {
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).with_context(|| {
@@ -351,6 +352,7 @@ fn prepare_output(path: &Path) -> Result<()> {
     Ok(())
 }
 
+#[cfg(feature = "mujoco")]
 fn tmp_path(path: &Path) -> PathBuf {
     let mut s = path.as_os_str().to_owned();
     s.push(".partial");
@@ -358,6 +360,7 @@ fn tmp_path(path: &Path) -> PathBuf {
 }
 
 /// Writes via a temporary file and a rename, so a half-written file never looks complete.
+#[cfg(feature = "mujoco")]
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = tmp_path(path);
     std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
