@@ -3,26 +3,37 @@
 
 use std::path::PathBuf;
 
+const FIX: &str = "run scripts/fetch-mujoco (or build with --no-default-features)";
+
 fn main() {
     println!("cargo::rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
     println!("cargo::rerun-if-changed=build.rs");
     if std::env::var_os("CARGO_FEATURE_MUJOCO").is_none() {
         return;
     }
+    let manifest = PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_default());
+    let shim = manifest.join("build-support").join("mujoco-link");
     let Some(dir) = std::env::var_os("MUJOCO_DYNAMIC_LINK_DIR").map(PathBuf::from) else {
-        println!(
-            "cargo::error=MUJOCO_DYNAMIC_LINK_DIR is not set: run scripts/fetch-mujoco (or build with --no-default-features)"
-        );
+        println!("cargo::error=MUJOCO_DYNAMIC_LINK_DIR is not set: {FIX}");
         return;
     };
-    let lib = dir.join("libmujoco.so");
-    if !lib.is_file() {
+    // The repo's own setup: the real library lives in .mujoco/lib.
+    let lib_dir = if dir == shim {
+        manifest.join(".mujoco").join("lib")
+    } else {
+        dir
+    };
+    let real = lib_dir.join("libmujoco.so.3.17.0");
+    let link = lib_dir.join("libmujoco.so");
+    println!("cargo::rerun-if-changed={}", real.display());
+    println!("cargo::rerun-if-changed={}", link.display());
+    if !(real.is_file() || link.is_file()) {
         println!(
-            "cargo::error=MuJoCo 3.17.0 not found at {}: run scripts/fetch-mujoco (or build with --no-default-features)",
-            lib.display()
+            "cargo::error=MuJoCo 3.17.0 not found in {}: {FIX}",
+            lib_dir.display()
         );
         return;
     }
-    println!("cargo::rerun-if-changed={}", lib.display());
-    println!("cargo::rustc-link-arg=-Wl,-rpath,{}", dir.display());
+    println!("cargo::rustc-link-search=native={}", lib_dir.display());
+    println!("cargo::rustc-link-arg=-Wl,-rpath,{}", lib_dir.display());
 }

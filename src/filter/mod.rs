@@ -413,6 +413,37 @@ impl Layout {
     fn m_hard(&self) -> usize {
         self.row_box0() + 2 * self.m
     }
+
+    /// Whether `A[row][col]` is a structural entry (the rows listed above).
+    fn stored(&self, row: usize, col: usize, relaxed: bool) -> bool {
+        let is_u = col < self.m;
+        let is_slack = relaxed && col >= self.n_hard();
+        let slack_j = col.wrapping_sub(self.n_hard());
+        if self.has_delta && row == self.row_clf() {
+            return is_u || col == self.delta();
+        }
+        let rb = self.row_barrier0();
+        if row >= rb && row < self.row_box0() {
+            if self.cbc_n == 0 {
+                let j = row - rb;
+                return is_u || (is_slack && slack_j == j);
+            }
+            let per = 1 + 2 * self.cbc_n;
+            let j = (row - rb) / per;
+            let k = (row - rb) % per;
+            let base = self.cbc_base(j);
+            return match k {
+                0 => (col >= base && col <= base + self.cbc_n) || (is_slack && slack_j == j),
+                k if k <= self.cbc_n => is_u || col == base || col == base + k,
+                k => col == base + (k - self.cbc_n),
+            };
+        }
+        if row >= self.row_box0() && row < self.m_hard() {
+            return col == (row - self.row_box0()) / 2;
+        }
+        // Slack rows of the relaxed QP.
+        relaxed && row >= self.m_hard() && is_slack && slack_j == row - self.m_hard()
+    }
 }
 
 fn invalid(

@@ -56,6 +56,10 @@ pub struct DenseQp {
     b: Vec<f64>,
     p_csc: CscMatrix<f64>,
     a_csc: CscMatrix<f64>,
+    /// Dense index (`col·m + row`) of each stored entry of `A`, in CSC order.
+    a_gather: Vec<usize>,
+    /// Which dense entries are stored.
+    a_mask: Vec<bool>,
     solver: Option<DefaultSolver<f64>>,
     reuse: bool,
     p_dirty: bool,
@@ -101,6 +105,36 @@ impl DenseQp {
     /// A QP with `n` variables and `m` rows, all data zero. With `reuse`, the
     /// Clarabel solver is built on the first solve and updated in place afterwards.
     pub fn new(n: usize, m: usize, reuse: bool) -> Self {
+        Self::with_pattern(n, m, reuse, |_, _| true)
+    }
+
+    /// A QP whose `A` stores only the entries where `pattern(row, col)` holds (the
+    /// others must stay zero): large structured programs (e.g. the `cvar-cbc` rows)
+    /// then factor sparse. The pattern is fixed for the solver's life.
+    pub fn with_pattern(
+        n: usize,
+        m: usize,
+        reuse: bool,
+        pattern: impl Fn(usize, usize) -> bool,
+    ) -> Self {
+        let mut colptr = Vec::with_capacity(n + 1);
+        let mut rowval = Vec::new();
+        let mut a_gather = Vec::new();
+        colptr.push(0);
+        for col in 0..n {
+            for row in 0..m {
+                if pattern(row, col) {
+                    rowval.push(row);
+                    a_gather.push(col * m + row);
+                }
+            }
+            colptr.push(rowval.len());
+        }
+        let nnz = rowval.len();
+        let mut a_mask = vec![false; m * n];
+        for &k in &a_gather {
+            a_mask[k] = true;
+        }
         Self {
             n,
             m,
@@ -109,7 +143,9 @@ impl DenseQp {
             a: vec![0.0; m * n],
             b: vec![0.0; m],
             p_csc: dense_csc(n, n, true),
-            a_csc: dense_csc(m, n, false),
+            a_csc: CscMatrix::new(m, n, colptr, rowval, vec![0.0; nnz]),
+            a_gather,
+            a_mask,
             solver: None,
             reuse,
             p_dirty: true,
@@ -144,7 +180,12 @@ impl DenseQp {
 
     /// Sets `A[row][col]`.
     pub fn set_a(&mut self, row: usize, col: usize, v: f64) {
-        self.a[col * self.m + row] = v;
+        let k = col * self.m + row;
+        debug_assert!(
+            self.a_mask[k] || v == 0.0,
+            "A[{row}][{col}] is outside the pattern"
+        );
+        self.a[k] = v;
     }
 
     /// Clears row `row` of `A`.
@@ -178,7 +219,9 @@ impl DenseQp {
     pub fn solve(&mut self) -> QpOutcome {
         let t0 = Instant::now();
         self.p_csc.nzval.copy_from_slice(&self.p_upper);
-        self.a_csc.nzval.copy_from_slice(&self.a);
+        for (v, &k) in self.a_csc.nzval.iter_mut().zip(&self.a_gather) {
+            *v = self.a[k];
+        }
         let updated = match (&mut self.solver, self.reuse) {
             (Some(s), true) => {
                 let ok_p = if self.p_dirty {

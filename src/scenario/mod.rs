@@ -517,9 +517,17 @@ impl Scenario {
             other => return Err(self.invalid("qp.objective", other, "one of clf, min-norm")),
         }
         if !self.initial_jitter.is_empty()
-            && (self.initial_jitter.len() != n || self.initial_jitter.iter().any(|v| !(v.is_finite() && *v >= 0.0)))
+            && (self.initial_jitter.len() != n
+                || self
+                    .initial_jitter
+                    .iter()
+                    .any(|v| !(v.is_finite() && *v >= 0.0)))
         {
-            return Err(self.invalid("initial_jitter", &self.initial_jitter, &format!("needs {n} entries ≥ 0 (or none)")));
+            return Err(self.invalid(
+                "initial_jitter",
+                &self.initial_jitter,
+                &format!("needs {n} entries ≥ 0 (or none)"),
+            ));
         }
         for g in &self.gusts {
             if !(g.start_secs.is_finite() && g.duration_secs.is_finite() && g.duration_secs >= 0.0)
