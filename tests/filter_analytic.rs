@@ -380,3 +380,35 @@ fn wrong_relative_degree_is_rejected() {
     .unwrap_err();
     assert!(e.to_string().contains("ho-dr-cbf"), "{e}");
 }
+
+#[test]
+fn cvar_cbc_keeps_the_cvar_of_the_condition_nonpositive() {
+    let model = unicycle();
+    let cfg = FilterConfig {
+        n_samples: 30,
+        ..dubins_cfg(FilterKind::CvarCbc, Measure::Cvar { alpha: 0.9 })
+    };
+    let mut f = SafetyFilter::new(
+        cfg,
+        Box::new(model.clone()),
+        vec![circle("o", [1.55, 1.45], 0.5)],
+    )
+    .unwrap();
+    let mut x = DVector::from_vec(vec![0.0, 0.0, 0.0]);
+    let mut min_clear = f64::INFINITY;
+    for k in 0..800 {
+        let xs: Vec<f64> = x.iter().copied().collect();
+        let out = f.step(k as f64 * DT, &xs, None).unwrap();
+        let d = &out.diagnostics;
+        assert_eq!(d.status, Some(FilterStatus::Optimal), "step {k}");
+        // CVaR_α over samples of ∇h_m·ẋ + κ h_m at the applied input.
+        assert!(
+            d.obstacles[0].condition <= 1e-5,
+            "step {k}: {}",
+            d.obstacles[0].condition
+        );
+        min_clear = min_clear.min(f.barriers()[0].clearance(&xs));
+        x = rk4_step(&model, &x, &DVector::from_vec(out.u), DT);
+    }
+    assert!(min_clear > 0.0, "{min_clear}");
+}

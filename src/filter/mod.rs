@@ -662,13 +662,13 @@ impl SafetyFilter {
                 Objective::Clf { q_u, q_delta, .. } => {
                     // uᵀQu + qδ² = ½ zᵀ (2 diag(Q, q)) z
                     for (i, qi) in q_u.iter().enumerate() {
-                        qp.set_p(i, i, 2.0 * qi);
+                        qp.set_p_diag(i, 2.0 * qi);
                     }
-                    qp.set_p(l.delta(), l.delta(), 2.0 * q_delta);
+                    qp.set_p_diag(l.delta(), 2.0 * q_delta);
                 }
                 Objective::MinNorm => {
                     for i in 0..l.m {
-                        qp.set_p(i, i, 2.0);
+                        qp.set_p_diag(i, 2.0);
                     }
                 }
             }
@@ -677,7 +677,7 @@ impl SafetyFilter {
         let pen = self.cfg.slack_penalty;
         for j in 0..l.n_obs {
             let s = l.slack(j);
-            self.qp_relaxed.set_p(s, s, 2.0 * pen);
+            self.qp_relaxed.set_p_diag(s, 2.0 * pen);
             self.qp_relaxed.q_mut()[s] = pen;
         }
     }

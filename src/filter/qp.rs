@@ -5,8 +5,8 @@
 //! subject to A z + s = b,   s ≥ 0         (every row is an inequality  a_iᵀ z ≤ b_i)
 //! ```
 //!
-//! `P` is stored as a full upper triangle and `A` as a full dense CSC matrix, so the
-//! sparsity pattern never changes and Clarabel's in-place updates (`update_P`,
+//! `P` is diagonal and `A` has a fixed pattern (dense unless a pattern is given), so
+//! the sparsity pattern never changes and Clarabel's in-place updates (`update_P`,
 //! `update_q`, `update_A`, `update_b`) stay legal from one control step to the next
 //! (presolve and zero-dropping are off for that reason).
 
@@ -48,7 +48,8 @@ pub struct QpStats {
 pub struct DenseQp {
     n: usize,
     m: usize,
-    /// Upper triangle of P, column-major (`n(n+1)/2` entries).
+    /// Diagonal of P (every cost here is separable; a diagonal P keeps the KKT
+    /// system sparse when the `cvar-cbc` rows add hundreds of variables).
     p_upper: Vec<f64>,
     q: Vec<f64>,
     /// A column-major (`m·n` entries).
@@ -84,21 +85,6 @@ fn settings() -> DefaultSettings<f64> {
         .max_iter(100)
         .build()
         .unwrap_or_default()
-}
-
-fn dense_csc(rows: usize, cols: usize, upper_only: bool) -> CscMatrix<f64> {
-    let mut colptr = Vec::with_capacity(cols + 1);
-    let mut rowval = Vec::new();
-    colptr.push(0);
-    for j in 0..cols {
-        let last = if upper_only { (j + 1).min(rows) } else { rows };
-        for i in 0..last {
-            rowval.push(i);
-        }
-        colptr.push(rowval.len());
-    }
-    let nnz = rowval.len();
-    CscMatrix::new(rows, cols, colptr, rowval, vec![0.0; nnz])
 }
 
 impl DenseQp {
@@ -138,11 +124,11 @@ impl DenseQp {
         Self {
             n,
             m,
-            p_upper: vec![0.0; n * (n + 1) / 2],
+            p_upper: vec![0.0; n],
             q: vec![0.0; n],
             a: vec![0.0; m * n],
             b: vec![0.0; m],
-            p_csc: dense_csc(n, n, true),
+            p_csc: CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), vec![0.0; n]),
             a_csc: CscMatrix::new(m, n, colptr, rowval, vec![0.0; nnz]),
             a_gather,
             a_mask,
@@ -163,12 +149,10 @@ impl DenseQp {
         self.m
     }
 
-    /// Sets `P[i][j]` (and its mirror); only the upper triangle is stored.
-    pub fn set_p(&mut self, i: usize, j: usize, v: f64) {
-        let (r, c) = if i <= j { (i, j) } else { (j, i) };
-        let k = c * (c + 1) / 2 + r;
-        if self.p_upper[k] != v {
-            self.p_upper[k] = v;
+    /// Sets the diagonal entry `P[i][i]`.
+    pub fn set_p_diag(&mut self, i: usize, v: f64) {
+        if self.p_upper[i] != v {
+            self.p_upper[i] = v;
             self.p_dirty = true;
         }
     }
@@ -290,8 +274,8 @@ mod tests {
 
     /// min ½‖z − (2, 1)‖² s.t. z₀ + z₁ ≤ 1, z ≥ 0  →  z = (1, 0), y = (1, 0, 1)
     fn fixture(qp: &mut DenseQp) {
-        qp.set_p(0, 0, 1.0);
-        qp.set_p(1, 1, 1.0);
+        qp.set_p_diag(0, 1.0);
+        qp.set_p_diag(1, 1.0);
         qp.q_mut().copy_from_slice(&[-2.0, -1.0]);
         qp.set_a(0, 0, 1.0);
         qp.set_a(0, 1, 1.0);
@@ -331,7 +315,7 @@ mod tests {
     #[test]
     fn reports_infeasibility() {
         let mut qp = DenseQp::new(1, 2, true);
-        qp.set_p(0, 0, 1.0);
+        qp.set_p_diag(0, 1.0);
         qp.set_a(0, 0, 1.0);
         qp.set_b(0, -1.0); // z ≤ −1
         qp.set_a(1, 0, -1.0);
