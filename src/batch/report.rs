@@ -315,6 +315,7 @@ fn draw_trajectories<DB: DrawingBackend>(
     title: &str,
     obstacles: &[([f64; 2], f64)],
     band: f64,
+    grow: f64,
     series: &[(String, Vec<[f32; 2]>)],
     goal: Option<[f64; 2]>,
 ) -> PlotResult {
@@ -642,6 +643,12 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchErr
             .filter_map(|o| o.build().ok().map(|b| b.geometry()))
             .collect();
         let band = 2.0 * scn.controller_noise.std_dev();
+        #[cfg(feature = "mujoco")]
+        let grow = crate::episode::load_model(&scn)
+            .map(|m| m.robot_radius_m())
+            .unwrap_or(0.0);
+        #[cfg(not(feature = "mujoco"))]
+        let grow = 0.0;
         let first_shift = records
             .iter()
             .find(|r| &r.job.scenario == s)
@@ -669,10 +676,12 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchErr
             continue;
         }
         let goal = scn.goal.as_ref().map(|g| [g.state[0], g.state[1]]);
-        let title = format!("{s}: trajectories (shaded: noisy band, ±2σ)");
+        let title = format!(
+            "{s}: robot-centre paths; red: obstacle, shaded: noisy band (±2σ) of the centre"
+        );
         let stem = format!("trajectories-{s}");
         let out = render_both!(dir, stem, (900, 900), |root| {
-            draw_trajectories(&root, &title, &obstacles, band, &series, goal)
+            draw_trajectories(&root, &title, &obstacles, band, grow, &series, goal)
         })
         .map_err(|e| plot_err(&stem, e))?;
         files.extend(out);

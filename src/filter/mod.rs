@@ -589,11 +589,17 @@ impl SafetyFilter {
             n_obs,
             cbc_n,
         };
-        let qp_hard = DenseQp::new(layout.n_hard(), layout.m_hard(), cfg.reuse_solver);
-        let qp_relaxed = DenseQp::new(
+        let qp_hard = DenseQp::with_pattern(
+            layout.n_hard(),
+            layout.m_hard(),
+            cfg.reuse_solver,
+            |r, c| layout.stored(r, c, false),
+        );
+        let qp_relaxed = DenseQp::with_pattern(
             layout.n_hard() + n_obs,
             layout.m_hard() + n_obs,
             cfg.reuse_solver,
+            |r, c| layout.stored(r, c, true),
         );
         let (u_lo, u_hi) = model.input_bounds();
         let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
