@@ -373,12 +373,21 @@ fn draw_trajectories<DB: DrawingBackend>(
             .collect()
     };
     for (c, r) in obstacles {
-        // Noisy band: where ρ² − d² + w crosses 0 for |w| ≤ 2σ.
-        let outer = (r * r + band).sqrt();
+        // Noisy band of the robot's centre: where ρ² − d² + w crosses 0 for
+        // |w| ≤ 2σ, ρ the obstacle radius grown by the robot's.
+        let rho = r + grow;
+        let outer = (rho * rho + band).sqrt();
+        let inner = (rho * rho - band).max(0.0).sqrt();
         chart
             .draw_series(std::iter::once(Polygon::new(
                 circle(*c, outer),
                 RGBColor(255, 190, 120).mix(0.35).filled(),
+            )))
+            .map_err(e2s)?;
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                circle(*c, inner),
+                RGBColor(230, 140, 60),
             )))
             .map_err(e2s)?;
         chart
