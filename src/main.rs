@@ -324,7 +324,7 @@ fn cmd_risk(a: RiskArgs) -> Result<()> {
             writeln!(out, "status         {status}")?;
             writeln!(out, "solve time     {us:.2} us")?;
             writeln!(out, "non-unique     {}", est.nonunique)?;
-            let nz = est.pi.iter().filter(|p| **p > 0.0).count();
+            let nz = est.pi.iter().filter(|p| **p > 1e-9).count();
             writeln!(out, "weights > 0    {nz} of {}", est.pi.len())?;
         }
     }

@@ -811,9 +811,7 @@ impl SafetyFilter {
                 }
                 FilterKind::DrCbf => {
                     let est = self.risk_of_h(j, x, false)?;
-                    od.risk = est.value;
-                    od.var = est.var;
-                    od.nonunique = est.nonunique;
+                    est.describe(&mut od);
                     rows.push(Row {
                         value: est.value,
                         grad: est.grad,
@@ -822,9 +820,7 @@ impl SafetyFilter {
                 }
                 FilterKind::HoDrCbfExact => {
                     let est = self.risk_of_h(j, x, true)?;
-                    od.risk = est.value;
-                    od.var = est.var;
-                    od.nonunique = est.nonunique;
+                    est.describe(&mut od);
                     let hess = est.hess.unwrap_or_else(|| DMatrix::zeros(n, n));
                     let (psi, dpsi) = hocbf_psi(est.value, &est.grad, &hess, &f, &jf, gains.k1);
                     rows.push(Row {
@@ -835,9 +831,7 @@ impl SafetyFilter {
                 }
                 FilterKind::HoDrCbfApprox => {
                     let est = self.risk_of_psi(j, x, &f, &jf, gains.k1)?;
-                    od.risk = est.value;
-                    od.var = est.var;
-                    od.nonunique = est.nonunique;
+                    est.describe(&mut od);
                     rows.push(Row {
                         value: est.value,
                         grad: est.grad,
@@ -1359,6 +1353,15 @@ struct RiskEval {
     grad: DVector<f64>,
     hess: Option<DMatrix<f64>>,
     nonunique: bool,
+}
+
+impl RiskEval {
+    /// Copies the risk, VaR and uniqueness flag into the step's diagnostics.
+    fn describe(&self, od: &mut ObstacleDiagnostics) {
+        od.risk = self.value;
+        od.var = self.var;
+        od.nonunique = self.nonunique;
+    }
 }
 
 /// Risk-layer output as the filter consumes it.
