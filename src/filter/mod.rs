@@ -897,24 +897,19 @@ impl SafetyFilter {
                         self.relaxed_count += 1;
                         (Some(z), y, FilterStatus::Relaxed { max_slack }, true)
                     }
-                    QpOutcome::Infeasible => {
+                    other => {
+                        let relaxed_reason = match other {
+                            QpOutcome::Failed(r) => r,
+                            _ => "infeasible".to_owned(),
+                        };
                         self.fallback_count += 1;
                         (
                             None,
                             vec![],
                             FilterStatus::Fallback {
-                                reason: format!("hard QP {hard_reason}; relaxed QP infeasible"),
-                            },
-                            false,
-                        )
-                    }
-                    QpOutcome::Failed(r) => {
-                        self.fallback_count += 1;
-                        (
-                            None,
-                            vec![],
-                            FilterStatus::Fallback {
-                                reason: format!("hard QP {hard_reason}; relaxed QP {r}"),
+                                reason: format!(
+                                    "hard QP {hard_reason}; relaxed QP {relaxed_reason}"
+                                ),
                             },
                             false,
                         )
