@@ -145,8 +145,14 @@ pub struct SolveOptions {
     pub tol_feas: f64,
     /// Iteration limit.
     pub max_iter: u32,
+    /// Clarabel's iterative refinement of each KKT solve. Off by default: on the
+    /// risk LPs it changed no digit that the tests or the closed forms see (errors
+    /// ~1e-13 either way) and it costs a residual product per solve, about 30% of the
+    /// solve time at N = 100 (measured with `scripts/bench-risk`). The retry below
+    /// turns it on.
+    pub iterative_refinement: bool,
     /// On a failed solve (not `Solved`/`AlmostSolved`) retry once with Ruiz
-    /// equilibration off. Clarabel 0.11.1 was seen to cycle to `MaxIterations` on a
+    /// equilibration off and iterative refinement on. Clarabel 0.11.1 was seen to cycle to `MaxIterations` on a
     /// well-posed, strongly convex 4-variable QP with equilibration on and to solve
     /// it in 7 iterations with it off (test `equilibration_cycle_is_retried`).
     pub retry_unequilibrated: bool,
@@ -159,6 +165,7 @@ impl Default for SolveOptions {
             tol_gap_rel: 1e-10,
             tol_feas: 1e-10,
             max_iter: 200,
+            iterative_refinement: false,
             retry_unequilibrated: true,
         }
     }
@@ -375,7 +382,11 @@ impl ConicProgram {
     pub fn solve(&self, opts: &SolveOptions) -> Result<ConicSolution, DiffOptError> {
         match self.solve_once(opts, true) {
             Err(DiffOptError::Solver { .. }) if opts.retry_unequilibrated => {
-                let mut sol = self.solve_once(opts, false)?;
+                let careful = SolveOptions {
+                    iterative_refinement: true,
+                    ..*opts
+                };
+                let mut sol = self.solve_once(&careful, false)?;
                 sol.retried = true;
                 Ok(sol)
             }
@@ -409,6 +420,7 @@ impl ConicProgram {
             .tol_gap_rel(opts.tol_gap_rel)
             .tol_feas(opts.tol_feas)
             .max_iter(opts.max_iter)
+            .iterative_refinement_enable(opts.iterative_refinement)
             .build()
             .map_err(|e| DiffOptError::Setup(format!("{e:?}")))?;
         let cones: Vec<SupportedConeT<f64>> = self.cones.iter().map(|c| c.to_clarabel()).collect();

@@ -239,11 +239,13 @@ pub(crate) fn solve(
             // Mohajerin Esfahani & Kuhn (2018), Thm 4.2 / Cor 5.1, for the loss
             // ℓ(c) = max(η, η + K(c − η)) on the support c ≤ u_m (the lower bound
             // never binds), dual variable γ of the upper bound shared by all samples
-            // (its optimum (K − λ)₊ is the same for every m);
-            // x = [η, λ, t_1..t_N, γ]  (γ only with a support), r = σε:
-            //   min λ r + Σ p_m t_m
-            //   rows m:    η − t_m ≤ 0                                  (piece η)
-            //   rows N+m:  (1−K)η + (u_m − c_m)γ − t_m ≤ −K c_m         (piece K(c−η)+η)
+            // (its optimum (K − λ)₊ is the same for every m). The epigraph of sample
+            // m is written t_m = η + s_m, so one row per sample is a bare bound
+            // (fewer nonzeros, less fill in the KKT factor than t_m ≥ η rows);
+            // x = [η, λ, s_1..s_N, γ]  (γ only with a support), r = σε:
+            //   min λ r + (Σ p_m) η + Σ p_m s_m
+            //   rows m:    −s_m ≤ 0                                     (piece η)
+            //   rows N+m:  −K η + (u_m − c_m)γ − s_m ≤ −K c_m           (piece K(c−η)+η)
             //   row 2N:    −λ − γ ≤ −K                                  (|Cᵀγ − K| ≤ λ)
             //   row 2N+1:  −λ ≤ 0,   row 2N+2: −γ ≤ 0
             // Without a support γ ≡ 0 and row 2N is −λ ≤ −K.
@@ -253,16 +255,13 @@ pub(crate) fn solve(
             let bounded = support.is_some();
             let g = 2 + n;
             for m in 0..n {
-                bld.row(&[(0, 1.0), (2 + m, -1.0)], 0.0);
+                bld.row(&[(2 + m, -1.0)], 0.0);
             }
             for m in 0..n {
                 if bounded {
-                    bld.row(
-                        &[(0, 1.0 - k), (g, upper[m] - c[m]), (2 + m, -1.0)],
-                        -k * c[m],
-                    );
+                    bld.row(&[(0, -k), (g, upper[m] - c[m]), (2 + m, -1.0)], -k * c[m]);
                 } else {
-                    bld.row(&[(0, 1.0 - k), (2 + m, -1.0)], -k * c[m]);
+                    bld.row(&[(0, -k), (2 + m, -1.0)], -k * c[m]);
                 }
             }
             let mut nvar = 2 + n;
@@ -277,6 +276,7 @@ pub(crate) fn solve(
             let mut q = vec![0.0; nvar];
             q[1] = radius;
             for m in 0..n {
+                q[0] += p(m);
                 q[2 + m] = p(m);
             }
             let rows = bld.b.len();
