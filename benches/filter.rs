@@ -8,10 +8,15 @@ use std::time::{Duration, Instant};
 use criterion::{criterion_group, Criterion};
 use drcbf::barrier::{Barrier, BarrierSpec};
 use drcbf::dynamics::{PlanarQuadcopter, QuadcopterParams, Unicycle, UnicycleParams};
-use drcbf::filter::{FilterConfig, FilterKind, Gains, Objective, SafetyFilter};
+use drcbf::filter::{FilterConfig, FilterKind, Gains, Objective, QpSolver, SafetyFilter};
 use drcbf::risk::{Measure, Support};
 
-fn dubins_filter(kind: FilterKind, measure: Measure, n: usize) -> SafetyFilter {
+fn dubins_filter(
+    kind: FilterKind,
+    measure: Measure,
+    n: usize,
+    qp_solver: QpSolver,
+) -> SafetyFilter {
     let model = Unicycle::new(UnicycleParams::symmetric(2.0, 3.0).expect("params"));
     let barriers: Vec<Box<dyn Barrier>> = vec![BarrierSpec::Circle {
         name: "obstacle_0".into(),
@@ -32,12 +37,13 @@ fn dubins_filter(kind: FilterKind, measure: Measure, n: usize) -> SafetyFilter {
             q_delta: 1000.0,
             rate: 1.0,
         },
+        qp_solver,
         ..FilterConfig::default()
     };
     SafetyFilter::new(cfg, Box::new(model), barriers).expect("filter")
 }
 
-fn quad_filter(kind: FilterKind, n: usize) -> SafetyFilter {
+fn quad_filter(kind: FilterKind, n: usize, qp_solver: QpSolver) -> SafetyFilter {
     let p = QuadcopterParams::new(0.5, 0.004, 0.15, 9.81, 6.0).expect("params");
     let model = PlanarQuadcopter::new(p);
     let barriers: Vec<Box<dyn Barrier>> = (0..4)
@@ -59,6 +65,7 @@ fn quad_filter(kind: FilterKind, n: usize) -> SafetyFilter {
         gains: vec![Gains { k1: 6.0, k2: 2.0 }],
         relative_degree: 2,
         objective: Objective::MinNorm,
+        qp_solver,
         ..FilterConfig::default()
     };
     SafetyFilter::new(cfg, Box::new(model), barriers).expect("filter")
@@ -101,7 +108,7 @@ fn cases() -> Vec<Case> {
             }
             out.push(Case {
                 name: format!("dubins/{label}/N={n}"),
-                filter: dubins_filter(kind, m, n),
+                filter: dubins_filter(kind, m, n, QpSolver::ActiveSet),
                 x: xd.clone(),
                 u_nom: None,
             });
@@ -113,12 +120,25 @@ fn cases() -> Vec<Case> {
         ] {
             out.push(Case {
                 name: format!("quadcopter/{label}/N={n}"),
-                filter: quad_filter(kind, n),
+                filter: quad_filter(kind, n, QpSolver::ActiveSet),
                 x: xq.clone(),
                 u_nom: Some(vec![2.5, 2.4]),
             });
         }
     }
+    // The same steps with every QP on Clarabel (the reference solver).
+    out.push(Case {
+        name: "dubins/dr-cbf/wasserstein-ball/N=100 (QP on Clarabel)".into(),
+        filter: dubins_filter(FilterKind::DrCbf, ball, 100, QpSolver::Clarabel),
+        x: xd.clone(),
+        u_nom: None,
+    });
+    out.push(Case {
+        name: "quadcopter/ho-dr-cbf/N=100 (QP on Clarabel)".into(),
+        filter: quad_filter(FilterKind::HoDrCbfExact, 100, QpSolver::Clarabel),
+        x: vec![1.0, 3.0, 0.05, -0.4, 0.6, 0.0],
+        u_nom: Some(vec![2.5, 2.4]),
+    });
     out
 }
 
@@ -139,7 +159,7 @@ fn bench(c: &mut Criterion) {
 
 fn latency_table() {
     let mut rows =
-        String::from("| case | p50 [µs] | p99 [µs] | QP share of p50 |\n|---|---:|---:|---:|\n");
+        String::from("| case | p50 [µs] | p99 [µs] | QP share of p50 | QP solved by |\n|---|---:|---:|---:|---|\n");
     for mut case in cases() {
         let x = case.x.clone();
         let u = case.u_nom.clone();
@@ -148,22 +168,27 @@ fn latency_table() {
         }
         let mut t = Vec::with_capacity(5000);
         let mut qp = Vec::with_capacity(5000);
+        let mut by = std::collections::BTreeSet::new();
         for _ in 0..5000 {
             let t0 = Instant::now();
             let out = case.filter.step(0.0, &x, u.as_deref()).expect("step");
             t.push(t0.elapsed().as_secs_f64() * 1e6);
             qp.push(out.diagnostics.qp_time.as_secs_f64() * 1e6);
+            if let Some(s) = out.diagnostics.qp_solver {
+                by.insert(s.name());
+            }
         }
         t.sort_by(f64::total_cmp);
         qp.sort_by(f64::total_cmp);
         let p50 = t[t.len() / 2];
         let p99 = t[(t.len() * 99) / 100];
         rows.push_str(&format!(
-            "| {} | {:.1} | {:.1} | {:.0}% |\n",
+            "| {} | {:.1} | {:.1} | {:.0}% | {} |\n",
             case.name,
             p50,
             p99,
-            100.0 * qp[qp.len() / 2] / p50
+            100.0 * qp[qp.len() / 2] / p50,
+            by.into_iter().collect::<Vec<_>>().join(", ")
         ));
     }
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/drcbf-bench");

@@ -261,6 +261,7 @@ pub fn build_filter(
         objective,
         slack_penalty: scn.filter.slack_penalty,
         reuse_solver: scn.filter.reuse_solver,
+        qp_solver: scn.filter.qp_solver,
         seed,
     };
     Ok(SafetyFilter::new(cfg, Box::new(model), barriers)?)

@@ -21,9 +21,10 @@
 //! [`FilterStatus::Relaxed`]; if Clarabel fails outright it returns the nominal
 //! input clamped to the box, flagged [`FilterStatus::Fallback`]. Neither panics.
 
+pub mod active_set;
 mod qp;
 
-pub use qp::{DenseQp, QpOutcome, QpStats};
+pub use qp::{DenseQp, QpOutcome, QpSolver, QpStats};
 
 use std::time::{Duration, Instant};
 
@@ -166,6 +167,8 @@ pub struct FilterConfig {
     pub slack_penalty: f64,
     /// Update Clarabel's data in place instead of rebuilding each step.
     pub reuse_solver: bool,
+    /// The QP solver tried first (the exact active-set method by default).
+    pub qp_solver: QpSolver,
     /// Seed of the controller's sampling RNG.
     pub seed: u64,
 }
@@ -185,6 +188,7 @@ impl Default for FilterConfig {
             objective: Objective::MinNorm,
             slack_penalty: 1e4,
             reuse_solver: true,
+            qp_solver: QpSolver::ActiveSet,
             seed: 0,
         }
     }
@@ -290,6 +294,8 @@ pub struct StepDiagnostics {
     pub status: Option<FilterStatus>,
     /// QP iterations (summed over the hard and relaxed solves).
     pub qp_iterations: u32,
+    /// Which solver answered the last QP of the step (`None` without a QP).
+    pub qp_solver: Option<QpSolver>,
     /// Time in sampling + risk + gradients.
     #[serde(serialize_with = "ser_us")]
     pub risk_time: Duration,
@@ -594,13 +600,15 @@ impl SafetyFilter {
             layout.m_hard(),
             cfg.reuse_solver,
             |r, c| layout.stored(r, c, false),
-        );
+        )
+        .with_solver(cfg.qp_solver);
         let qp_relaxed = DenseQp::with_pattern(
             layout.n_hard() + n_obs,
             layout.m_hard() + n_obs,
             cfg.reuse_solver,
             |r, c| layout.stored(r, c, true),
-        );
+        )
+        .with_solver(cfg.qp_solver);
         let (u_lo, u_hi) = model.input_bounds();
         let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let samples = barriers
@@ -648,6 +656,12 @@ impl SafetyFilter {
     /// Steps that needed the relaxed QP, and steps that fell back, so far.
     pub fn counts(&self) -> (u64, u64) {
         (self.relaxed_count, self.fallback_count)
+    }
+
+    /// QP solves the active-set method left to Clarabel, so far (0 with
+    /// [`QpSolver::Clarabel`]).
+    pub fn qp_handed_over(&self) -> u64 {
+        self.qp_hard.handed_over() + self.qp_relaxed.handed_over()
     }
 
     /// Reseeds the sampling RNG and forgets per-episode samples (a new episode).
@@ -880,6 +894,7 @@ impl SafetyFilter {
         self.fill_qp(&xv, &f, &g, &u_nom, &rows, &cbc_rows);
         let hard = self.qp_hard.solve();
         diag.qp_iterations = self.qp_hard.stats().iterations;
+        diag.qp_solver = Some(self.qp_hard.stats().solver);
         let (z, y, status, qp_used_relaxed) = match hard {
             QpOutcome::Solved { z, y, .. } => (Some(z), y, FilterStatus::Optimal, false),
             QpOutcome::Infeasible | QpOutcome::Failed(_) => {
@@ -889,6 +904,7 @@ impl SafetyFilter {
                 };
                 let relaxed = self.qp_relaxed.solve();
                 diag.qp_iterations += self.qp_relaxed.stats().iterations;
+                diag.qp_solver = Some(self.qp_relaxed.stats().solver);
                 match relaxed {
                     QpOutcome::Solved { z, y, .. } => {
                         let max_slack = (0..l.n_obs)

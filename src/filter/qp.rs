@@ -9,10 +9,19 @@
 //! the sparsity pattern never changes and Clarabel's in-place updates (`update_P`,
 //! `update_q`, `update_A`, `update_b`) stay legal from one control step to the next
 //! (presolve and zero-dropping are off for that reason).
+//!
+//! With [`QpSolver::ActiveSet`] (the default of the filters) a strictly convex QP
+//! (every diagonal entry of `P` positive) is first solved exactly by the dense
+//! active-set method of [`super::active_set`]; Clarabel solves only what that
+//! method does not answer with a checked solution or certificate, and every QP
+//! whose `P` has zero entries (the `cvar-cbc` rows).
 
 use std::time::{Duration, Instant};
 
 use clarabel::algebra::CscMatrix;
+use serde::{Deserialize, Serialize};
+
+use super::active_set::{ActiveSetOutcome, ActiveSetQp};
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
@@ -35,13 +44,37 @@ pub enum QpOutcome {
     Failed(String),
 }
 
+/// Which solver a [`DenseQp`] tries first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum QpSolver {
+    /// The exact dense active-set method for strictly convex QPs, Clarabel for the
+    /// rest and for anything it leaves unanswered.
+    #[default]
+    ActiveSet,
+    /// Clarabel's interior-point method for every QP (the reference).
+    Clarabel,
+}
+
+impl QpSolver {
+    /// The name used in files and diagnostics.
+    pub fn name(self) -> &'static str {
+        match self {
+            QpSolver::ActiveSet => "active-set",
+            QpSolver::Clarabel => "clarabel",
+        }
+    }
+}
+
 /// Statistics of the last solve.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct QpStats {
-    /// Interior-point iterations.
+    /// Iterations: active-set NNLS steps, or Clarabel's interior-point iterations.
     pub iterations: u32,
     /// Wall time of setup (if rebuilt) plus solve.
     pub time: Duration,
+    /// Which solver produced the answer.
+    pub solver: QpSolver,
 }
 
 /// A dense QP of fixed size `n` variables × `m` inequality rows.
@@ -62,6 +95,10 @@ pub struct DenseQp {
     /// Which dense entries are stored.
     a_mask: Vec<bool>,
     solver: Option<DefaultSolver<f64>>,
+    /// The active-set workspace when that solver is tried first.
+    active: Option<ActiveSetQp>,
+    /// Solves the active-set method handed to Clarabel.
+    handed_over: u64,
     reuse: bool,
     p_dirty: bool,
     stats: QpStats,
@@ -73,6 +110,7 @@ impl std::fmt::Debug for DenseQp {
             .field("n", &self.n)
             .field("m", &self.m)
             .field("reuse", &self.reuse)
+            .field("active_set", &self.active.is_some())
             .finish()
     }
 }
@@ -133,10 +171,27 @@ impl DenseQp {
             a_gather,
             a_mask,
             solver: None,
+            active: None,
+            handed_over: 0,
             reuse,
             p_dirty: true,
             stats: QpStats::default(),
         }
+    }
+
+    /// Tries [`QpSolver::ActiveSet`] first (when `P` is positive definite at the
+    /// solve) or solves every QP with Clarabel.
+    pub fn with_solver(mut self, solver: QpSolver) -> Self {
+        self.active = match solver {
+            QpSolver::ActiveSet => Some(ActiveSetQp::new(self.n, self.m)),
+            QpSolver::Clarabel => None,
+        };
+        self
+    }
+
+    /// Solves that the active-set method left to Clarabel (no checked answer).
+    pub fn handed_over(&self) -> u64 {
+        self.handed_over
     }
 
     /// Number of variables.
@@ -202,6 +257,34 @@ impl DenseQp {
     /// Solves the current data.
     pub fn solve(&mut self) -> QpOutcome {
         let t0 = Instant::now();
+        if let Some(active) = self.active.as_mut() {
+            if self.p_upper.iter().all(|v| *v > 0.0) {
+                let got = active.solve(&self.p_upper, &self.q, &self.a, &self.b);
+                let iterations = active.iterations();
+                let solved = |stats: &mut QpStats| {
+                    *stats = QpStats {
+                        iterations,
+                        time: t0.elapsed(),
+                        solver: QpSolver::ActiveSet,
+                    }
+                };
+                match got {
+                    Some(ActiveSetOutcome::Solved { z, y }) => {
+                        solved(&mut self.stats);
+                        return QpOutcome::Solved {
+                            z,
+                            y,
+                            reduced_accuracy: false,
+                        };
+                    }
+                    Some(ActiveSetOutcome::Infeasible) => {
+                        solved(&mut self.stats);
+                        return QpOutcome::Infeasible;
+                    }
+                    None => self.handed_over += 1,
+                }
+            }
+        }
         self.p_csc.nzval.copy_from_slice(&self.p_upper);
         for (v, &k) in self.a_csc.nzval.iter_mut().zip(&self.a_gather) {
             *v = self.a[k];
@@ -235,6 +318,7 @@ impl DenseQp {
                     self.stats = QpStats {
                         iterations: 0,
                         time: t0.elapsed(),
+                        solver: QpSolver::Clarabel,
                     };
                     return QpOutcome::Failed(format!("setup: {e}"));
                 }
@@ -249,6 +333,7 @@ impl DenseQp {
         self.stats = QpStats {
             iterations: sol.iterations,
             time: t0.elapsed(),
+            solver: QpSolver::Clarabel,
         };
         let out = match sol.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved {

@@ -10,7 +10,7 @@ use thiserror::Error;
 
 use crate::barrier::BarrierSpec;
 use crate::control::{CircularReference, TrackerGains};
-use crate::filter::{CbfMeasurement, FilterKind, Gains, Sampling};
+use crate::filter::{CbfMeasurement, FilterKind, Gains, QpSolver, Sampling};
 use crate::noise::Noise;
 use crate::risk::{self, Measure};
 
@@ -225,6 +225,10 @@ pub struct FilterSpec {
     /// Update Clarabel in place.
     #[serde(default = "default_true")]
     pub reuse_solver: bool,
+    /// QP solver tried first: `active-set` (exact, for strictly convex QPs; Clarabel
+    /// for the rest) or `clarabel` (every QP).
+    #[serde(default)]
+    pub qp_solver: QpSolver,
 }
 
 /// Risk computation path as spelled in files.
