@@ -78,3 +78,65 @@ fn same_seed_gives_identical_summaries() {
     let c = run(&other, FilterKind::DrCbf);
     assert_eq!(c.seed, 99);
 }
+
+#[test]
+fn active_set_and_clarabel_qps_fly_the_same_episode() {
+    // The exact active-set QP and Clarabel (1e-8 tolerances) pick the same inputs to
+    // within Clarabel's accuracy, so the MuJoCo episodes agree closely.
+    for (name, kind) in [
+        ("dubins", FilterKind::DrCbf),
+        ("quadcopter", FilterKind::HoDrCbfExact),
+    ] {
+        let fast = Scenario::builtin(name, &["filter.qp_solver=active-set".into()]).unwrap();
+        let slow = Scenario::builtin(name, &["filter.qp_solver=clarabel".into()]).unwrap();
+        let (a, b) = (run(&fast, kind), run(&slow, kind));
+        assert_eq!(a.outcome, b.outcome, "{name}");
+        assert_eq!(a.collision_steps, b.collision_steps, "{name}");
+        assert!(
+            (a.min_clearance_m - b.min_clearance_m).abs() < 1e-3,
+            "{name}: {} vs {}",
+            a.min_clearance_m,
+            b.min_clearance_m
+        );
+        assert!(
+            (a.path_length_m - b.path_length_m).abs() < 1e-2 * b.path_length_m,
+            "{name}: {} vs {}",
+            a.path_length_m,
+            b.path_length_m
+        );
+    }
+}
+
+#[test]
+fn gusts_push_the_robot_through_mujoco() {
+    // A force gust and a torque-only gust each change the MuJoCo rollout; the DR-CBF
+    // still keeps the unicycle off the obstacle.
+    let base = Scenario::builtin("dubins", &[]).unwrap();
+    let force = Scenario::builtin(
+        "dubins",
+        &["gusts=[{start_secs = 2.0, duration_secs = 1.0, force = [0.0, -4.0]}]".into()],
+    )
+    .unwrap();
+    let torque = Scenario::builtin(
+        "dubins",
+        &[
+            "gusts=[{start_secs = 2.0, duration_secs = 1.0, force = [0.0, 0.0], torque = 0.5}]"
+                .into(),
+        ],
+    )
+    .unwrap();
+    let s0 = run(&base, FilterKind::DrCbf);
+    for (what, scn) in [("force", &force), ("torque", &torque)] {
+        let s = run(scn, FilterKind::DrCbf);
+        assert!(
+            (s.path_length_m - s0.path_length_m).abs() > 1e-3
+                || (s.min_clearance_m - s0.min_clearance_m).abs() > 1e-3,
+            "{what} gust changed nothing: {s:?}"
+        );
+        assert_eq!(s.collision_steps, 0, "{what}: {s:?}");
+        eprintln!(
+            "{what} gust: path {} m (no gust {} m), min clearance {} m (no gust {} m)",
+            s.path_length_m, s0.path_length_m, s.min_clearance_m, s0.min_clearance_m
+        );
+    }
+}

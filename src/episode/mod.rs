@@ -417,7 +417,7 @@ pub fn run_episode(
             .iter()
             .find(|g| t >= g.start_secs && t < g.start_secs + g.duration_secs);
         let gust_result = match gust {
-            Some(g) => plant.set_planar_force(g.force),
+            Some(g) => plant.set_planar_wrench(g.force, g.torque),
             None => {
                 plant.clear_external_wrench();
                 Ok(())

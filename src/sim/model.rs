@@ -91,8 +91,9 @@ impl RobotKind {
         }
     }
 
-    /// World axis normal to the paper plane (obstacle cylinder axis).
-    fn plane_normal(self) -> [f64; 3] {
+    /// World axis normal to the paper plane (obstacle cylinder axis; also the axis
+    /// of the heading / pitch hinge, so a positive torque about it increases θ).
+    pub fn plane_normal(self) -> [f64; 3] {
         match self {
             RobotKind::Unicycle => [0.0, 0.0, 1.0],
             RobotKind::PlanarQuadcopter => [0.0, 1.0, 0.0],

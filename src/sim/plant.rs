@@ -383,6 +383,17 @@ impl Plant {
         self.set_external_wrench(f, [0.0; 3])
     }
 
+    /// Sets a force `(F_x, F_y)` in the paper's plane and a torque about the plane's
+    /// normal (the θ hinge's axis: positive turns θ up) on the robot's centre of mass.
+    ///
+    /// # Errors
+    /// As [`Plant::set_external_wrench`].
+    pub fn set_planar_wrench(&mut self, force_n: [f64; 2], torque_nm: f64) -> Result<(), SimError> {
+        let f = self.kind().plane_to_world(force_n);
+        let t = self.kind().plane_normal().map(|a| a * torque_nm);
+        self.set_external_wrench(f, t)
+    }
+
     /// Removes the external wrench.
     pub fn clear_external_wrench(&mut self) {
         let b = self.shared.layout().robot_body;
