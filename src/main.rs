@@ -189,9 +189,20 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            // One line: the chain of causes joined.
-            let msg = format!("{e:#}").replace('\n', " ");
-            eprintln!("error: {msg}");
+            // One line: the chain of causes joined, skipping a cause that its
+            // parent's message already quotes.
+            let mut msg = String::new();
+            for cause in e.chain() {
+                let c = cause.to_string();
+                if msg.contains(&c) {
+                    continue;
+                }
+                if !msg.is_empty() {
+                    msg.push_str(": ");
+                }
+                msg.push_str(&c);
+            }
+            eprintln!("error: {}", msg.replace('\n', " "));
             ExitCode::from(2)
         }
     }
@@ -431,7 +442,10 @@ fn cmd_run(a: RunArgs) -> Result<()> {
         bail!("this build has no Rerun support (feature `rerun`)");
     }
 
+    // Every finished episode is reported even when a later one, or the recording,
+    // fails: the table and the summary file come before the recording is closed.
     let mut summaries: Vec<EpisodeSummary> = Vec::new();
+    let mut failure = None;
     for (kind, label) in &kinds {
         #[cfg(feature = "rerun")]
         let obs: &mut dyn Observer = match recorder.as_mut() {
@@ -440,27 +454,46 @@ fn cmd_run(a: RunArgs) -> Result<()> {
         };
         #[cfg(not(feature = "rerun"))]
         let obs: &mut dyn Observer = &mut NoObserver;
-        let s = episode::run_episode(&scn, *kind, label, &shared, obs)?;
-        summaries.push(s);
+        match episode::run_episode(&scn, *kind, label, &shared, obs) {
+            Ok(s) => summaries.push(s),
+            Err(e) => {
+                failure = Some(anyhow::Error::new(e).context(format!("controller {label}")));
+                break;
+            }
+        }
     }
-    #[cfg(feature = "rerun")]
-    if let Some(r) = recorder {
-        r.finish()?;
+    if !summaries.is_empty() {
+        print_summary(&scn, &summaries);
     }
-    print_summary(&scn, &summaries);
     if let Some(p) = &a.summary {
-        let j = serde_json::json!({
+        let mut j = serde_json::json!({
             "scenario": scn.name,
             "seed": scn.seed,
             "shift_w1": scn.shift_w1(),
+            "complete": failure.is_none(),
             "controllers": summaries,
         });
+        if let Some(e) = &failure {
+            j["error"] = serde_json::Value::String(format!("{e:#}"));
+        }
         write_atomic(
             p,
             format!("{}\n", serde_json::to_string_pretty(&j)?).as_bytes(),
         )?;
     }
-    Ok(())
+    #[cfg(feature = "rerun")]
+    if let Some(r) = recorder {
+        if failure.is_some() {
+            // The recording stays at its .partial path: it is not complete.
+            r.abandon();
+        } else {
+            r.finish()?;
+        }
+    }
+    match failure {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
 }
 
 #[cfg(feature = "mujoco")]

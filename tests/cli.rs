@@ -283,3 +283,62 @@ fn run_prints_the_table_and_writes_json() {
     assert_eq!(v["seed"], 1);
     assert!(!d.join("out/s.json.partial").exists());
 }
+
+fn run_with_path(dir: &Path, args: &[&str], path: &str) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_drcbf"))
+        .args(args)
+        .current_dir(dir)
+        .env("PATH", path)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[cfg(all(feature = "mujoco", feature = "rerun"))]
+#[test]
+fn spawn_without_a_working_viewer_exits_2_and_keeps_the_results() {
+    let dir = scratch("spawn");
+    let args = [
+        "run",
+        "dubins",
+        "--compare",
+        "cbf",
+        "--spawn",
+        "--summary",
+        "summary.json",
+    ];
+    // No viewer on PATH: refused before any episode runs.
+    let (code, out, err) = run_with_path(&dir, &args, "/nonexistent");
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("cannot spawn the Rerun viewer"), "{err}");
+    assert!(out.is_empty(), "{out}");
+    // A viewer that exits at once (a machine without a display): the episode runs,
+    // its table and summary are kept, and the bounded flush ends the run with 2.
+    let bin = dir.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let viewer = bin.join("rerun");
+    std::fs::write(&viewer, "#!/bin/sh\nexit 0\n").unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&viewer, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    let path = format!("{}:/usr/bin:/bin", bin.display());
+    let (code, out, err) = run_with_path(&dir, &args, &path);
+    assert_eq!(code, 2, "{err}");
+    let last = err.trim().lines().last().unwrap_or("");
+    assert!(
+        last.starts_with("error: cannot flush the recording"),
+        "{err}"
+    );
+    assert!(out.lines().any(|l| l.starts_with("cbf ")), "{out}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["controllers"].as_array().map(Vec::len), Some(1));
+}

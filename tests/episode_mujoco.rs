@@ -120,7 +120,7 @@ fn gusts_push_the_robot_through_mujoco() {
     let torque = Scenario::builtin(
         "dubins",
         &[
-            "gusts=[{start_secs = 2.0, duration_secs = 1.0, force = [0.0, 0.0], torque = 0.5}]"
+            "gusts=[{start_secs = 2.0, duration_secs = 1.0, force = [0.0, 0.0], torque = 2.0}]"
                 .into(),
         ],
     )

@@ -529,3 +529,32 @@ fn divergence_is_reported() {
         .expect("finite");
     assert!((0..100).any(|_| plant.step(10).is_err()));
 }
+
+#[test]
+fn planar_torque_turns_theta_up() {
+    // Quadcopter at hover: equal rotor thrusts give no torque, so θ'' = τ / J exactly.
+    let q = quadcopter();
+    let p = q.quadcopter_params().expect("params");
+    let mut plant = q.spawn().expect("plant");
+    plant.reset(&[0.0; 6]).expect("reset");
+    let hover = p.hover_thrust_n();
+    plant.set_control(&[hover, hover]).expect("control");
+    let tau = 1e-3;
+    plant.set_planar_wrench([0.0, 0.0], tau).expect("wrench");
+    assert_eq!(plant.external_wrench().1, [0.0, tau, 0.0]);
+    plant.step(100).expect("0.1 s");
+    let want = tau / p.inertia_kgm2() * 0.1 * 0.1 / 2.0;
+    let theta = plant.state()[2];
+    assert!(
+        (theta - want).abs() < 1e-3 * want,
+        "θ = {theta}, τt²/2J = {want}"
+    );
+    // Unicycle: a torque about +z turns the heading up against the yaw servo.
+    let u = unicycle();
+    let mut plant = u.spawn().expect("plant");
+    plant.reset(&[0.0; 3]).expect("reset");
+    plant.set_control(&[0.0, 0.0, 0.0]).expect("control");
+    plant.set_planar_wrench([0.0, 0.0], 0.1).expect("wrench");
+    plant.step(250).expect("0.5 s");
+    assert!(plant.state()[2] > 0.05, "heading {}", plant.state()[2]);
+}

@@ -147,10 +147,16 @@ impl RunRecorder {
         }
     }
 
+    /// Ends the recording incomplete (a saved file stays at its `.partial` path).
+    pub fn abandon(self) {
+        self.rec.abandon();
+    }
+
     /// Flushes the recording (renaming a saved file into place) and reports the
     /// first logging error, if any.
     pub fn finish(self) -> Result<Option<PathBuf>, RecordError> {
         if let Some(e) = self.error {
+            self.rec.abandon();
             return Err(e);
         }
         self.rec.finish()

@@ -3,6 +3,7 @@
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
+use std::time::Duration;
 
 use rerun::{
     components::TextLogLevel, EntityPath, LineStrips3D, Points3D, RecordingStream,
@@ -19,6 +20,9 @@ pub const DEFAULT_APPLICATION_ID: &str = "drcbf";
 
 /// Default number of points kept per trajectory strip; see [`RecordConfig::trajectory_max_points`].
 pub const DEFAULT_TRAJECTORY_MAX_POINTS: usize = 512;
+
+/// How long [`Recorder::finish`] waits for a live viewer to take the recording.
+pub const LIVE_FLUSH_TIMEOUT: Duration = Duration::from_secs(20);
 
 /// Where a recording goes (the CLI's `--save`, `--connect`, `--spawn`).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -593,12 +597,42 @@ impl Recorder {
         }
     }
 
+    /// Ends the recording without completing it: a saved recording stays at its
+    /// `.partial` path, so it never looks finished.
+    pub fn abandon(self) {
+        match self.output {
+            Output::Live => {
+                if self.stream.flush_with_timeout(LIVE_FLUSH_TIMEOUT).is_err() {
+                    self.abandon_stream();
+                }
+            }
+            Output::File { .. } | Output::Memory(_) => drop(self),
+        }
+    }
+
+    /// Drops the stream unless its live viewer is gone: dropping a stream whose gRPC
+    /// sink can no longer deliver blocks forever in the SDK's forwarding thread, so
+    /// that stream is left to the end of the process instead (a small, bounded leak).
+    fn abandon_stream(self) {
+        match self.output {
+            Output::Live => std::mem::forget(self.stream),
+            Output::File { .. } | Output::Memory(_) => drop(self.stream),
+        }
+    }
+
     /// Flushes everything to the sink and, for [`RecordSink::Save`], completes
     /// the file and renames it to the output path, which it returns.
     pub fn finish(self) -> Result<Option<PathBuf>, RecordError> {
-        self.stream
-            .flush_blocking()
-            .map_err(|source| RecordError::Flush { source })?;
+        let flushed = match &self.output {
+            // A viewer that died (say, no display) can leave a gRPC flush waiting
+            // forever: bound it, so the run ends with an error instead of hanging.
+            Output::Live => self.stream.flush_with_timeout(LIVE_FLUSH_TIMEOUT),
+            Output::File { .. } | Output::Memory(_) => self.stream.flush_blocking(),
+        };
+        if let Err(source) = flushed {
+            self.abandon_stream();
+            return Err(RecordError::Flush { source });
+        }
         match &self.output {
             Output::File { path, partial } => {
                 // Drops the file sink, which writes the footer and closes the file.
