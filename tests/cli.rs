@@ -284,6 +284,7 @@ fn run_prints_the_table_and_writes_json() {
     assert!(!d.join("out/s.json.partial").exists());
 }
 
+#[cfg(all(feature = "mujoco", feature = "rerun"))]
 fn run_with_path(dir: &Path, args: &[&str], path: &str) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_drcbf"))
         .args(args)

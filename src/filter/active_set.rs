@@ -168,8 +168,8 @@ impl ActiveSetQp {
         for i in 0..m {
             if self.u[i] != 0.0 {
                 let col = &self.mat[i * p..(i + 1) * p];
-                for k in 0..p {
-                    self.resid[k] += col[k] * self.u[i];
+                for (r, c) in self.resid.iter_mut().zip(col) {
+                    *r += c * self.u[i];
                 }
             }
         }
@@ -232,8 +232,8 @@ impl ActiveSetQp {
             for i in 0..m {
                 if self.u[i] != 0.0 {
                     let col = &self.mat[i * p..(i + 1) * p];
-                    for k in 0..p {
-                        self.resid[k] -= col[k] * self.u[i];
+                    for (r, c) in self.resid.iter_mut().zip(col) {
+                        *r -= c * self.u[i];
                     }
                 }
             }
@@ -428,7 +428,8 @@ fn farkas_holds(a: &[f64], b: &[f64], n: usize, m: usize, y: &[f64]) -> bool {
     }
     let by: f64 = b.iter().zip(y).map(|(b, y)| b * y).sum();
     let by_scale: f64 = b.iter().zip(y).map(|(b, y)| (b * y).abs()).sum();
-    if !(by < -CHECK_TOL * by_scale.max(f64::MIN_POSITIVE)) {
+    // (Written so that a NaN fails the check.)
+    if by.is_nan() || by >= -CHECK_TOL * by_scale.max(f64::MIN_POSITIVE) {
         return false;
     }
     (0..n).all(|j| {
