@@ -140,3 +140,48 @@ fn gusts_push_the_robot_through_mujoco() {
         );
     }
 }
+
+#[test]
+fn the_active_set_qp_answers_the_closed_loop_steps() {
+    // Count who answered each step's QP in full MuJoCo episodes, relaxed steps
+    // included (the quadcopter lap needs the relaxed QP at a few steps).
+    use drcbf::episode::{Observer, StepView};
+    use drcbf::filter::{FilterStatus, QpSolver};
+    #[derive(Default)]
+    struct Count {
+        steps: usize,
+        active_set: usize,
+        relaxed: usize,
+    }
+    impl Observer for Count {
+        fn on_step(&mut self, v: &StepView<'_>) {
+            self.steps += 1;
+            if v.diag.qp_solver == Some(QpSolver::ActiveSet) {
+                self.active_set += 1;
+            }
+            if matches!(v.diag.status, Some(FilterStatus::Relaxed { .. })) {
+                self.relaxed += 1;
+            }
+        }
+    }
+    for (name, kind) in [
+        ("dubins", FilterKind::DrCbf),
+        ("quadcopter", FilterKind::HoDrCbfExact),
+    ] {
+        let scn = Scenario::builtin(name, &[]).unwrap();
+        let shared = load_model(&scn).unwrap();
+        let mut c = Count::default();
+        run_episode(&scn, kind, kind.as_str(), &shared, &mut c).unwrap();
+        eprintln!(
+            "{name}: {} steps, {} by the active set, {} relaxed",
+            c.steps, c.active_set, c.relaxed
+        );
+        assert!(c.steps > 100, "{name}");
+        assert!(
+            c.active_set * 100 >= c.steps * 99,
+            "{name}: {} of {}",
+            c.active_set,
+            c.steps
+        );
+    }
+}
