@@ -412,3 +412,70 @@ fn cvar_cbc_keeps_the_cvar_of_the_condition_nonpositive() {
     }
     assert!(min_clear > 0.0, "{min_clear}");
 }
+
+#[test]
+fn exact_and_approximate_high_order_filters_agree_under_additive_noise() {
+    // With h(x, w) = h₀(x) + w every measure is translation equivariant, so
+    // ρ(ψ_m) = ∇h·f + κ₁ ρ(h_m): both high-order filters build the same rows and
+    // must choose the same input (README, modelling notes).
+    let measures = [
+        Measure::Worst,
+        Measure::Cvar { alpha: 0.9 },
+        Measure::WassersteinBall {
+            alpha: 0.9,
+            epsilon: 0.02,
+            support: Some(Support { lo: -0.5, hi: 0.5 }),
+        },
+    ];
+    let cfg = |kind, measure| FilterConfig {
+        kind,
+        measure,
+        n_samples: 40,
+        gains: vec![Gains { k1: 6.0, k2: 2.0 }],
+        relative_degree: 2,
+        objective: Objective::MinNorm,
+        seed: 9,
+        ..FilterConfig::default()
+    };
+    let states = [
+        [1.0, 3.0, 0.05, -0.4, 0.6, 0.0],
+        [1.3, 2.9, -0.1, 0.2, 0.3, 0.4],
+        [-1.0, 1.2, 0.2, 0.5, -0.2, -0.3],
+    ];
+    let mut active = 0;
+    for m in measures {
+        let mut exact = SafetyFilter::new(
+            cfg(FilterKind::HoDrCbfExact, m),
+            Box::new(quad_model()),
+            quad_obstacles(),
+        )
+        .unwrap();
+        let mut approx = SafetyFilter::new(
+            cfg(FilterKind::HoDrCbfApprox, m),
+            Box::new(quad_model()),
+            quad_obstacles(),
+        )
+        .unwrap();
+        for x in &states {
+            let u_nom = [2.5, 2.4];
+            let a = exact.step(0.0, x, Some(&u_nom)).unwrap();
+            let b = approx.step(0.0, x, Some(&u_nom)).unwrap();
+            for i in 0..2 {
+                assert!(
+                    (a.u[i] - b.u[i]).abs() < 1e-7,
+                    "{m:?} at {x:?}: exact {:?} vs approx {:?}",
+                    a.u,
+                    b.u
+                );
+            }
+            if a.u.iter().zip(&u_nom).any(|(u, n)| (u - n).abs() > 1e-3) {
+                active += 1;
+            }
+        }
+    }
+    // The comparison means something only if the filters did change the input.
+    assert!(
+        active >= 3,
+        "filters modified the input at {active} of 9 points"
+    );
+}

@@ -1202,12 +1202,23 @@ impl SafetyFilter {
         let name = self.barriers[j].name().to_owned();
         let mut values = Vec::with_capacity(ns);
         let mut grads = Vec::with_capacity(ns);
-        for s in 0..ns {
-            let w = self.samples[j][s * d..(s + 1) * d].to_vec();
-            let (v, gr, he) = self.eval(j, x, &w);
-            let (psi, dpsi) = hocbf_psi(v, &gr, &he, f, jf, k1);
-            values.push(psi);
-            grads.push(dpsi);
+        let additive = matches!(entry, NoiseEntry::Additive);
+        if additive {
+            // h(x, w) = h₀(x) + w: every sample shares ∇h and ∇²h, so ψ_m = ψ₀ + κ₁ w_m
+            // and ∇ψ_m = ∇ψ₀ — one evaluation instead of N (same numbers).
+            let zero = vec![0.0; d];
+            let (v0, g0, he0) = self.eval(j, x, &zero);
+            let (psi0, dpsi0) = hocbf_psi(v0, &g0, &he0, f, jf, k1);
+            values.extend((0..ns).map(|s| psi0 + k1 * self.samples[j][s * d]));
+            grads.push(dpsi0);
+        } else {
+            for s in 0..ns {
+                let w = self.samples[j][s * d..(s + 1) * d].to_vec();
+                let (v, gr, he) = self.eval(j, x, &w);
+                let (psi, dpsi) = hocbf_psi(v, &gr, &he, f, jf, k1);
+                values.push(psi);
+                grads.push(dpsi);
+            }
         }
         // ψ_m = ψ₀ + κ₁ w_m (additive): noise κ₁ w_m, support κ₁·[lo, hi], radius κ₁ε.
         // For state-dependent or general noise the support-aware measures are not
@@ -1241,8 +1252,13 @@ impl SafetyFilter {
             source,
         })?;
         let mut grad = DVector::zeros(n);
-        for (s, gr) in grads.iter().enumerate() {
-            grad.axpy(est.pi[s], gr, 1.0);
+        if additive {
+            // ∇R = (Σ π_m) ∇ψ₀.
+            grad.axpy(est.pi.iter().sum::<f64>(), &grads[0], 1.0);
+        } else {
+            for (s, gr) in grads.iter().enumerate() {
+                grad.axpy(est.pi[s], gr, 1.0);
+            }
         }
         if est.d_hi != 0.0 || est.d_lo != 0.0 {
             // c_hi = ψ₀ + κ₁ w_hi: ∇c_hi = ∇ψ₀ (additive noise: ∇ψ_m is the same for all m).
