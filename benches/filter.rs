@@ -1,6 +1,6 @@
 //! One full control step (sampling + risk + gradient + QP) of each filter, on the
 //! analytic models, at N_s ∈ {10, 100, 1000}. Criterion reports the median; a second
-//! pass times 5 000 single steps per case for the p50/p99 table written to
+//! pass times 5 000 single steps per case (fewer when they take over 10 s) for the p50/p99 table written to
 //! `target/drcbf-bench/filter-latency.md` (what `scripts/bench-filter` puts in README).
 
 use std::time::{Duration, Instant};
@@ -103,9 +103,6 @@ fn cases() -> Vec<Case> {
                 Measure::Cvar { alpha: 0.95 },
             ),
         ] {
-            if kind == FilterKind::CvarCbc && n > 100 {
-                continue; // N_s rows in the QP: measured up to 100
-            }
             out.push(Case {
                 name: format!("dubins/{label}/N={n}"),
                 filter: dubins_filter(kind, m, n, QpSolver::ActiveSet),
@@ -159,7 +156,7 @@ fn bench(c: &mut Criterion) {
 
 fn latency_table() {
     let mut rows =
-        String::from("| case | p50 [µs] | p99 [µs] | QP share of p50 | QP solved by |\n|---|---:|---:|---:|---|\n");
+        String::from("| case | steps | p50 [µs] | p99 [µs] | QP share of p50 | QP solved by |\n|---|---:|---:|---:|---:|---|\n");
     for mut case in cases() {
         let x = case.x.clone();
         let u = case.u_nom.clone();
@@ -169,7 +166,12 @@ fn latency_table() {
         let mut t = Vec::with_capacity(5000);
         let mut qp = Vec::with_capacity(5000);
         let mut by = std::collections::BTreeSet::new();
-        for _ in 0..5000 {
+        // 5 000 steps, or as many as fit in 10 s (the N_s-row QPs of cvar-cbc).
+        let budget = Instant::now();
+        for k in 0..5000 {
+            if k >= 100 && budget.elapsed() > Duration::from_secs(10) {
+                break;
+            }
             let t0 = Instant::now();
             let out = case.filter.step(0.0, &x, u.as_deref()).expect("step");
             t.push(t0.elapsed().as_secs_f64() * 1e6);
@@ -183,8 +185,9 @@ fn latency_table() {
         let p50 = t[t.len() / 2];
         let p99 = t[(t.len() * 99) / 100];
         rows.push_str(&format!(
-            "| {} | {:.1} | {:.1} | {:.0}% | {} |\n",
+            "| {} | {} | {:.1} | {:.1} | {:.0}% | {} |\n",
             case.name,
+            t.len(),
             p50,
             p99,
             100.0 * qp[qp.len() / 2] / p50,
