@@ -460,6 +460,8 @@ fn draw_xy<DB: DrawingBackend>(
     }
     let dx = (x1 - x0).max(1e-3) * 0.08;
     let dy = (y1 - y0).max(1e-3) * 0.1;
+    // Headroom above the data for the legend (upper left), so it covers no line.
+    let top = y1 + 4.0 * dy;
     let mut chart = ChartBuilder::on(root)
         .caption(title, ("sans-serif", 22))
         .margin(12)
@@ -467,7 +469,7 @@ fn draw_xy<DB: DrawingBackend>(
         .y_label_area_size(56)
         .build_cartesian_2d(
             (x0 - dx)..(x1 + dx),
-            (y0 - dy).max(if y0 >= 0.0 { 0.0 } else { f64::NEG_INFINITY })..(y1 + dy),
+            (y0 - dy).max(if y0 >= 0.0 { 0.0 } else { f64::NEG_INFINITY })..top,
         )
         .map_err(e2s)?;
     chart
@@ -507,6 +509,7 @@ fn draw_xy<DB: DrawingBackend>(
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()
@@ -732,37 +735,58 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchErr
         .map_err(|e| plot_err(&stem, e))?;
         files.extend(out);
     }
-    // Conservatism against ε (unshifted cells of DR filters).
+    // Conservatism against ε (unshifted cells of DR filters): time to goal (or
+    // tracking RMSE) and path length, side by side.
     for s in &scen {
-        let mut by: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
+        let mut perf: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
+        let mut path: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
+        let mut reached_goal = false;
         for c in cells
             .iter()
             .filter(|c| &c.scenario == s && c.measure == "wasserstein-ball" && c.shift == "none")
         {
             let e = if c.time_to_goal_secs.n > 0 {
-                c.path_length_m
+                reached_goal = true;
+                c.time_to_goal_secs
             } else {
                 c.tracking_rmse_m
             };
-            by.entry(c.filter.clone())
+            perf.entry(c.filter.clone())
                 .or_default()
                 .push((c.epsilon, e.mean, e.lo, e.hi));
+            let p = c.path_length_m;
+            path.entry(c.filter.clone())
+                .or_default()
+                .push((c.epsilon, p.mean, p.lo, p.hi));
         }
-        if by.values().all(|v| v.len() < 2) {
+        if perf.values().all(|v| v.len() < 2) {
             continue;
         }
-        let series: Vec<_> = by.into_iter().collect();
+        let perf: Vec<_> = perf.into_iter().collect();
+        let path: Vec<_> = path.into_iter().collect();
+        let perf_desc = if reached_goal {
+            "time to goal [s] (mean, 95% CI)"
+        } else {
+            "tracking RMSE [m] (mean, 95% CI)"
+        };
         let stem = format!("conservatism-vs-epsilon-{s}");
-        let title = format!("{s}: conservatism of the Wasserstein ball");
-        let out = render_both!(dir, stem, (900, 600), |root| {
-            draw_xy(
-                &root,
-                &title,
-                "ball radius ε",
-                "path length [m] / tracking RMSE [m]",
-                &series,
-                None,
-            )
+        let left = format!(
+            "{s}: {} against ε",
+            perf_desc.split(" (").next().unwrap_or("")
+        );
+        let right = format!("{s}: path length against ε");
+        let out = render_both!(dir, stem, (1200, 520), |root| {
+            let halves = root.split_evenly((1, 2));
+            draw_xy(&halves[0], &left, "ball radius ε", perf_desc, &perf, None).and_then(|_| {
+                draw_xy(
+                    &halves[1],
+                    &right,
+                    "ball radius ε",
+                    "path length [m] (mean, 95% CI)",
+                    &path,
+                    None,
+                )
+            })
         })
         .map_err(|e| plot_err(&stem, e))?;
         files.extend(out);
