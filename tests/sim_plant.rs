@@ -2,6 +2,7 @@
 //! clamping, contacts, external forces, obstacle injection, scene geoms, threads.
 #![cfg(feature = "mujoco")]
 
+use drcbf::dynamics::QuadcopterParams;
 use drcbf::sim::{
     inject_obstacles, GeomShape, ObstacleSpec, Plant, RobotKind, SharedModel, SimError,
 };
@@ -326,14 +327,20 @@ fn driving_into_an_obstacle_is_reported_as_contact() {
     assert!(!plant.contacts().is_empty() && plant.contacts()[0].penetration_m >= 0.0);
 }
 
-#[test]
-fn external_force_pushes_the_quadcopter() {
+/// The quadcopter at rest at the origin with both rotors at hover thrust.
+fn hovering_quadcopter() -> (QuadcopterParams, Plant) {
     let q = quadcopter();
     let p = q.quadcopter_params().expect("params");
     let mut plant = q.spawn().expect("plant");
     plant.reset(&[0.0; 6]).expect("reset");
     let hover = p.hover_thrust_n();
     plant.set_control(&[hover, hover]).expect("control");
+    (p, plant)
+}
+
+#[test]
+fn external_force_pushes_the_quadcopter() {
+    let (_, mut plant) = hovering_quadcopter();
     plant.set_planar_force([1.0, 0.0]).expect("force");
     assert_eq!(plant.external_wrench().0, [1.0, 0.0, 0.0]);
     plant.step(1000).expect("1 s");
@@ -533,12 +540,7 @@ fn divergence_is_reported() {
 #[test]
 fn planar_torque_turns_theta_up() {
     // Quadcopter at hover: equal rotor thrusts give no torque, so θ'' = τ / J exactly.
-    let q = quadcopter();
-    let p = q.quadcopter_params().expect("params");
-    let mut plant = q.spawn().expect("plant");
-    plant.reset(&[0.0; 6]).expect("reset");
-    let hover = p.hover_thrust_n();
-    plant.set_control(&[hover, hover]).expect("control");
+    let (p, mut plant) = hovering_quadcopter();
     let tau = 1e-3;
     plant.set_planar_wrench([0.0, 0.0], tau).expect("wrench");
     assert_eq!(plant.external_wrench().1, [0.0, tau, 0.0]);

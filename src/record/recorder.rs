@@ -600,23 +600,20 @@ impl Recorder {
     /// Ends the recording without completing it: a saved recording stays at its
     /// `.partial` path, so it never looks finished.
     pub fn abandon(self) {
-        match self.output {
-            Output::Live => {
-                if self.stream.flush_with_timeout(LIVE_FLUSH_TIMEOUT).is_err() {
-                    self.abandon_stream();
-                }
-            }
-            Output::File { .. } | Output::Memory(_) => drop(self),
-        }
+        let delivered = match &self.output {
+            Output::Live => self.stream.flush_with_timeout(LIVE_FLUSH_TIMEOUT).is_ok(),
+            Output::File { .. } | Output::Memory(_) => true,
+        };
+        self.release(delivered);
     }
 
-    /// Drops the stream unless its live viewer is gone: dropping a stream whose gRPC
-    /// sink can no longer deliver blocks forever in the SDK's forwarding thread, so
-    /// that stream is left to the end of the process instead (a small, bounded leak).
-    fn abandon_stream(self) {
+    /// Drops the stream, except a live one that could not deliver: dropping a
+    /// stream whose gRPC sink is stuck blocks forever in the SDK's forwarding
+    /// thread, so that stream is left to the end of the process (a bounded leak).
+    fn release(self, delivered: bool) {
         match self.output {
-            Output::Live => std::mem::forget(self.stream),
-            Output::File { .. } | Output::Memory(_) => drop(self.stream),
+            Output::Live if !delivered => std::mem::forget(self.stream),
+            _ => drop(self.stream),
         }
     }
 
@@ -630,7 +627,7 @@ impl Recorder {
             Output::File { .. } | Output::Memory(_) => self.stream.flush_blocking(),
         };
         if let Err(source) = flushed {
-            self.abandon_stream();
+            self.release(false);
             return Err(RecordError::Flush { source });
         }
         match &self.output {

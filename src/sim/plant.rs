@@ -379,8 +379,7 @@ impl Plant {
     /// # Errors
     /// As [`Plant::set_external_wrench`].
     pub fn set_planar_force(&mut self, force_n: [f64; 2]) -> Result<(), SimError> {
-        let f = self.kind().plane_to_world(force_n);
-        self.set_external_wrench(f, [0.0; 3])
+        self.set_planar_wrench(force_n, 0.0)
     }
 
     /// Sets a force `(F_x, F_y)` in the paper's plane and a torque about the plane's
