@@ -417,14 +417,27 @@ fn cvar_cbc_keeps_the_cvar_of_the_condition_nonpositive() {
 fn exact_and_approximate_high_order_filters_agree_under_additive_noise() {
     // With h(x, w) = h₀(x) + w every measure is translation equivariant, so
     // ρ(ψ_m) = ∇h·f + κ₁ ρ(h_m): both high-order filters build the same rows and
-    // must choose the same input (README, modelling notes).
+    // must choose the same input (README, modelling notes). At α = 0.95, ε = 0.05
+    // the ball is capped by its support (R = h + w_hi, every π = 0): the exact
+    // filter's ∇²R must then come from the support term, ∇²h.
+    let sup = Some(Support { lo: -0.5, hi: 0.5 });
     let measures = [
         Measure::Worst,
         Measure::Cvar { alpha: 0.9 },
         Measure::WassersteinBall {
             alpha: 0.9,
             epsilon: 0.02,
-            support: Some(Support { lo: -0.5, hi: 0.5 }),
+            support: sup,
+        },
+        Measure::WassersteinBall {
+            alpha: 0.95,
+            epsilon: 0.05,
+            support: sup,
+        },
+        Measure::WassersteinBall {
+            alpha: 0.95,
+            epsilon: 0.05,
+            support: None,
         },
     ];
     let cfg = |kind, measure| FilterConfig {
@@ -471,11 +484,23 @@ fn exact_and_approximate_high_order_filters_agree_under_additive_noise() {
             if a.u.iter().zip(&u_nom).any(|(u, n)| (u - n).abs() > 1e-3) {
                 active += 1;
             }
+            // `risk` is R(x) for both (same seed, same samples); the approximate
+            // filter's ρ(ψ_m) is its row value, equal to the exact filter's ψ.
+            for (oa, ob) in a.diagnostics.obstacles.iter().zip(&b.diagnostics.obstacles) {
+                assert!(
+                    (oa.risk - ob.risk).abs() < 1e-9,
+                    "{m:?}: R {} vs {}",
+                    oa.risk,
+                    ob.risk
+                );
+                let (pa, pb) = (oa.row_value.unwrap(), ob.row_value.unwrap());
+                assert!((pa - pb).abs() < 1e-7, "{m:?}: ψ {pa} vs ρ(ψ) {pb}");
+            }
         }
     }
     // The comparison means something only if the filters did change the input.
     assert!(
-        active >= 3,
-        "filters modified the input at {active} of 9 points"
+        active >= 5,
+        "filters modified the input at {active} of 15 points"
     );
 }

@@ -113,6 +113,7 @@ fn step_record(k: i64, offset: f64) -> StepRecord {
                 name: (*name).to_owned(),
                 h: -1.0 + 0.01 * k as f64 + i as f64 * 0.1,
                 risk: Some(-0.8 + 0.01 * k as f64),
+                row_value: Some(-0.7 + 0.01 * k as f64),
                 var: Some(-0.9 + 0.01 * k as f64),
                 slack: -0.05,
             })
@@ -194,6 +195,7 @@ fn expected_rows(events: &BTreeMap<String, usize>) -> BTreeMap<String, Rows> {
             for p in [
                 paths::h(c, o),
                 paths::risk(c, o),
+                paths::row_value(c, o),
                 paths::var(c, o),
                 paths::slack(c, o),
             ] {

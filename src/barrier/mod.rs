@@ -22,12 +22,16 @@ use serde::{Deserialize, Serialize};
 pub enum NoiseEntry {
     /// `h(x, w) = h₀(x) + w`.
     Additive,
-    /// `h(x, ξ) = h₀(x) + σ(x) ξ` with `σ(x)` and its gradient (position part).
+    /// `h(x, ξ) = h₀(x) + σ(x) ξ` with `σ(x)`, its gradient and Hessian (position
+    /// part; both are zero outside the position).
     Scaled {
         /// σ(x).
         sigma: f64,
-        /// ∂σ/∂p (the state gradient is zero outside the position).
+        /// ∂σ/∂p.
         dsigma: [f64; 2],
+        /// ∂²σ/∂p², row-major 2 × 2 (the support bounds `h₀ + σ ξ_hi` and the ball
+        /// radius `σ ε` curve with it, so the high-order filters need it).
+        d2sigma: [f64; 4],
     },
     /// Anything else (e.g. the uncertain centre): only per-sample values count.
     General,
@@ -344,8 +348,12 @@ impl Barrier for NoisyRimObstacle {
         hess[n + 1] += xi * h[3];
     }
     fn noise_entry(&self, x: &[f64]) -> NoiseEntry {
-        let (sigma, dsigma, _) = self.sigma(x);
-        NoiseEntry::Scaled { sigma, dsigma }
+        let (sigma, dsigma, d2sigma) = self.sigma(x);
+        NoiseEntry::Scaled {
+            sigma,
+            dsigma,
+            d2sigma,
+        }
     }
     fn geometry(&self) -> ([f64; 2], f64) {
         self.base.geometry()

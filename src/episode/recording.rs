@@ -210,6 +210,7 @@ impl Observer for RunRecorder {
                     name: o.name.clone(),
                     h: o.h,
                     risk: Some(o.risk),
+                    row_value: o.row_value,
                     var: o.var,
                     slack: o.condition,
                 })

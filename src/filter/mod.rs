@@ -265,8 +265,18 @@ pub struct ObstacleDiagnostics {
     pub name: String,
     /// Noise-free barrier value `h(x, 0)`.
     pub h: f64,
-    /// Risk estimate `R(x)` (the value the row keeps ≤ 0; `h` for `cbf`).
+    /// The risk `R(x) = ρ(h(x, w_1..w_N))` of the filter's measure on the
+    /// controller's samples of this step, for every filter kind (the first-order
+    /// rows of `dr-cbf` keep it ≤ 0; for the others it is observed, not enforced).
+    /// Samples are redrawn every step under `sampling = per-step`, so R can exceed 0
+    /// on a step although the previous step's row held (see README).
     pub risk: f64,
+    /// The function the QP row keeps ≤ 0 when it is not `R` itself: `h(x, 0)` (or
+    /// `h(x, w₁)`) for `cbf`; at relative degree 2 the first high-order layer —
+    /// `ψ = ∇h·f + κ₁h` (`cbf`), `ψ = ∇R·f + κ₁R` (`ho-dr-cbf`), `ρ(ψ_1..ψ_N)`
+    /// (`ho-dr-cbf-approx`); for `cvar-cbc` the (DR) CVaR of the per-sample `φ_m`.
+    /// `None` for `dr-cbf` and `none`, whose row value is `risk`.
+    pub row_value: Option<f64>,
     /// VaR / η of the risk program where defined.
     pub var: Option<f64>,
     /// Barrier-condition value at the chosen input (≤ 0 when satisfied).
@@ -317,8 +327,14 @@ pub struct FilterOutput {
     pub diagnostics: StepDiagnostics,
 }
 
-/// Per-sample `φ_m`, `∇φ_m` and the gain of one `cvar-cbc` obstacle.
-type CbcRows = (Vec<f64>, Vec<DVector<f64>>, f64);
+/// Per-sample `φ_m`, `∇φ_m`, the gain and the distributionally robust margin of one
+/// `cvar-cbc` obstacle (its row reads `CVaR_α(cond_m) + margin ≤ 0`).
+struct CbcRows {
+    vals: Vec<f64>,
+    grads: Vec<DVector<f64>>,
+    gain: f64,
+    margin: f64,
+}
 
 /// One scalar barrier function `φ(x)` ready for a first-order row.
 struct Row {
@@ -464,14 +480,13 @@ fn invalid(
     }
 }
 
-/// `α` of a measure for `cvar-cbc` (0.95 when the measure has none).
-fn alpha_of(m: &Measure) -> f64 {
+/// `α` of the `cvar-cbc` rows: the measure must be `cvar` (Long et al.'s CVaR of
+/// the barrier condition) or `wasserstein-ball` (its distributionally robust
+/// variant); [`SafetyFilter::new`] rejects the others, so α is never defaulted.
+fn cbc_alpha(m: &Measure) -> Option<f64> {
     match *m {
-        Measure::Cvar { alpha }
-        | Measure::PaperCase2 { alpha, .. }
-        | Measure::WassersteinPenalty { alpha, .. }
-        | Measure::WassersteinBall { alpha, .. } => alpha,
-        Measure::Mean | Measure::Worst => 0.95,
+        Measure::Cvar { alpha } | Measure::WassersteinBall { alpha, .. } => Some(alpha),
+        _ => None,
     }
 }
 
@@ -525,6 +540,28 @@ impl SafetyFilter {
                 ))
             }
             _ => {}
+        }
+        if cfg.kind == FilterKind::CvarCbc {
+            if cbc_alpha(&cfg.measure).is_none() {
+                return Err(invalid(
+                    "measure",
+                    format!("{:?}", cfg.measure),
+                    "cvar-cbc is the CVaR_α of the barrier condition: use measure = cvar (α), or wasserstein-ball (α, ε) for its distributionally robust variant",
+                ));
+            }
+            if let Measure::WassersteinBall { epsilon, .. } = cfg.measure {
+                let x0 = vec![0.0; n];
+                if let Some(b) = barriers
+                    .iter()
+                    .find(|b| epsilon > 0.0 && !matches!(b.noise_entry(&x0), NoiseEntry::Additive))
+                {
+                    return Err(invalid(
+                        "obstacle",
+                        b.name(),
+                        "the distributionally robust cvar-cbc needs additive noise (h = h₀ + w: the condition is affine in w with a state-independent slope, so its worst case over the ball is exact); use dr-cbf for this obstacle",
+                    ));
+                }
+            }
         }
         if !(cfg.slack_penalty.is_finite() && cfg.slack_penalty > 0.0) {
             return Err(invalid(
@@ -764,19 +801,16 @@ impl SafetyFilter {
                 .collect();
             diag.u = u.clone();
             diag.status = Some(FilterStatus::Unfiltered);
-            diag.obstacles = self
-                .barriers
-                .iter()
-                .map(|b| {
-                    let h = b.value(x, &[0.0, 0.0]);
-                    ObstacleDiagnostics {
-                        name: b.name().to_owned(),
-                        h,
-                        risk: h,
-                        ..Default::default()
-                    }
-                })
-                .collect();
+            self.draw_samples();
+            for j in 0..self.barriers.len() {
+                let od = ObstacleDiagnostics {
+                    name: self.barriers[j].name().to_owned(),
+                    h: self.barriers[j].value(x, &[0.0, 0.0]),
+                    risk: self.observed_risk(j, x),
+                    ..Default::default()
+                };
+                diag.obstacles.push(od);
+            }
             return Ok(FilterOutput {
                 u,
                 diagnostics: diag,
@@ -820,7 +854,7 @@ impl SafetyFilter {
                             gain: gains.k2,
                         }
                     };
-                    od.risk = v;
+                    od.row_value = Some(row.value);
                     rows.push(row);
                 }
                 FilterKind::DrCbf => {
@@ -837,6 +871,7 @@ impl SafetyFilter {
                     est.describe(&mut od);
                     let hess = est.hess.unwrap_or_else(|| DMatrix::zeros(n, n));
                     let (psi, dpsi) = hocbf_psi(est.value, &est.grad, &hess, &f, &jf, gains.k1);
+                    od.row_value = Some(psi);
                     rows.push(Row {
                         value: psi,
                         grad: dpsi,
@@ -845,7 +880,10 @@ impl SafetyFilter {
                 }
                 FilterKind::HoDrCbfApprox => {
                     let est = self.risk_of_psi(j, x, &f, &jf, gains.k1)?;
-                    est.describe(&mut od);
+                    // ρ(ψ_m) is the row's value, not R(x) (observed below).
+                    od.var = est.var;
+                    od.nonunique = est.nonunique;
+                    od.row_value = Some(est.value);
                     rows.push(Row {
                         value: est.value,
                         grad: est.grad,
@@ -853,41 +891,32 @@ impl SafetyFilter {
                     });
                 }
                 FilterKind::CvarCbc => {
-                    // Per-sample φ_m and ∇φ_m (h_m, or ψ_m at relative degree 2).
-                    let d = self.barriers[j].noise_dim();
-                    let ns = self.cfg.n_samples;
-                    let mut vals = Vec::with_capacity(ns);
-                    let mut grads = Vec::with_capacity(ns);
-                    for s in 0..ns {
-                        let w = self.samples[j][s * d..(s + 1) * d].to_vec();
-                        let (v, gr, he) = self.eval(j, x, &w);
-                        if self.cfg.relative_degree == 1 {
-                            vals.push(v);
-                            grads.push(gr);
-                        } else {
-                            let (psi, dpsi) = hocbf_psi(v, &gr, &he, &f, &jf, gains.k1);
-                            vals.push(psi);
-                            grads.push(dpsi);
-                        }
-                    }
-                    od.risk = cvar_value(&mut self.engine, &vals, alpha_of(&self.cfg.measure));
-                    let gain = if self.cfg.relative_degree == 1 {
-                        gains.k1
-                    } else {
-                        gains.k2
-                    };
-                    cbc_rows.push((vals, grads, gain));
+                    let cbc = self.cbc_rows(j, x, &f, &jf, gains)?;
+                    od.row_value = Some(
+                        cbc_value(&mut self.engine, &self.cfg.measure, &cbc.vals) + cbc.margin,
+                    );
                     rows.push(Row {
-                        value: od.risk,
+                        value: od.row_value.unwrap_or(f64::NAN),
                         grad: DVector::zeros(n),
-                        gain,
+                        gain: cbc.gain,
                     });
+                    cbc_rows.push(cbc);
                 }
                 FilterKind::None => {}
             }
             diag.obstacles.push(od);
         }
         diag.risk_time = t_risk.elapsed();
+        // R(x) of the filters whose rows do not compute it, observed outside the
+        // timed part so that latencies stay comparable.
+        if matches!(
+            self.cfg.kind,
+            FilterKind::Cbf | FilterKind::HoDrCbfApprox | FilterKind::CvarCbc
+        ) {
+            for j in 0..self.barriers.len() {
+                diag.obstacles[j].risk = self.observed_risk(j, x);
+            }
+        }
 
         // ---- QP ----------------------------------------------------------------
         let t_qp = Instant::now();
@@ -952,13 +981,14 @@ impl SafetyFilter {
         for (j, row) in rows.iter().enumerate() {
             let od = &mut diag.obstacles[j];
             od.condition = if self.cfg.kind == FilterKind::CvarCbc {
-                let (vals, grads, gain) = &cbc_rows[j];
-                let conds: Vec<f64> = vals
+                let cbc = &cbc_rows[j];
+                let conds: Vec<f64> = cbc
+                    .vals
                     .iter()
-                    .zip(grads)
-                    .map(|(v, gr)| gr.dot(&xdot) + gain * v)
+                    .zip(&cbc.grads)
+                    .map(|(v, gr)| gr.dot(&xdot) + cbc.gain * v)
                     .collect();
-                cvar_value(&mut self.engine, &conds, alpha_of(&self.cfg.measure))
+                cbc_value(&mut self.engine, &self.cfg.measure, &conds) + cbc.margin
             } else {
                 row.grad.dot(&xdot) + row.gain * row.value
             };
@@ -976,6 +1006,87 @@ impl SafetyFilter {
             u,
             diagnostics: diag,
         })
+    }
+
+    /// The `cvar-cbc` rows of obstacle `j`: per-sample `φ_m` (`h_m`, or `ψ_m` at
+    /// relative degree 2) with `∇φ_m`, and the margin that makes them
+    /// distributionally robust.
+    ///
+    /// With additive noise `h_m = h₀ + w_m` every `∇φ_m` is the same, so the
+    /// condition is `cond_m(u) = a(u) + L w_m` with `L = κ` (`L = κ₁κ₂` at relative
+    /// degree 2): affine in w with a state- and input-independent slope. Its worst
+    /// CVaR over the W1 ball of radius ε around the samples is then
+    /// `a(u) + L·ρ_ball(w) = CVaR_α(cond) + L·Δ` with
+    /// `Δ = ρ_ball(w) − CVaR_α(w) = min(Kε, w_hi − CVaR_α(w))` (`Kε` without a
+    /// support), independent of u: the DR row is Long et al.'s row with the
+    /// right-hand side lowered by `L·Δ`. Δ = 0 for `measure = cvar`.
+    fn cbc_rows(
+        &mut self,
+        j: usize,
+        x: &[f64],
+        f: &DVector<f64>,
+        jf: &DMatrix<f64>,
+        gains: Gains,
+    ) -> Result<CbcRows, FilterError> {
+        let d = self.barriers[j].noise_dim();
+        let ns = self.cfg.n_samples;
+        let mut vals = Vec::with_capacity(ns);
+        let mut grads = Vec::with_capacity(ns);
+        for s in 0..ns {
+            let w = self.samples[j][s * d..(s + 1) * d].to_vec();
+            let (v, gr, he) = self.eval(j, x, &w);
+            if self.cfg.relative_degree == 1 {
+                vals.push(v);
+                grads.push(gr);
+            } else {
+                let (psi, dpsi) = hocbf_psi(v, &gr, &he, f, jf, gains.k1);
+                vals.push(psi);
+                grads.push(dpsi);
+            }
+        }
+        let (gain, slope) = if self.cfg.relative_degree == 1 {
+            (gains.k1, gains.k1)
+        } else {
+            (gains.k2, gains.k1 * gains.k2)
+        };
+        let margin = match self.cfg.measure {
+            Measure::WassersteinBall {
+                alpha,
+                epsilon,
+                support,
+            } if epsilon > 0.0 => {
+                if !matches!(self.barriers[j].noise_entry(x), NoiseEntry::Additive) {
+                    return Err(invalid(
+                        "obstacle",
+                        self.barriers[j].name(),
+                        "the distributionally robust cvar-cbc needs additive noise",
+                    ));
+                }
+                let k = 1.0 / (1.0 - alpha);
+                let w: Vec<f64> = self.samples[j].chunks_exact(d).map(|c| c[0]).collect();
+                let cvar_w = cvar_value(&mut self.engine, &w, alpha);
+                let delta = match support {
+                    Some(s) => (k * epsilon).min(s.hi - cvar_w).max(0.0),
+                    None => k * epsilon,
+                };
+                slope * delta
+            }
+            _ => 0.0,
+        };
+        Ok(CbcRows {
+            vals,
+            grads,
+            gain,
+            margin,
+        })
+    }
+
+    /// `R(x) = ρ(h(x, w_m))` on the current samples, value only (NaN if the risk
+    /// layer rejects the input, which the configuration checks make unreachable).
+    fn observed_risk(&mut self, j: usize, x: &[f64]) -> f64 {
+        self.risk_of_h(j, x, false)
+            .map(|e| e.value)
+            .unwrap_or(f64::NAN)
     }
 
     /// The risk `R(x)` of obstacle `j` with `∇R` and `∇²R` (`Σ π_m ∇²h_m`), on the
@@ -1144,7 +1255,7 @@ impl SafetyFilter {
                 *h += he * p;
             }
         }
-        self.add_support_terms(j, x, &est, &mut grad);
+        self.add_support_terms(j, x, &est, &mut grad, hess.as_mut());
         Ok(RiskEval {
             value: est.value,
             var: est.var,
@@ -1154,35 +1265,73 @@ impl SafetyFilter {
         })
     }
 
-    /// Adds the state gradient of the support bounds and radius to `grad`.
+    /// Adds the state derivatives of the data terms other than the samples, each
+    /// weighted by its sensitivity: the support bounds `c_hi = h₀ + σ ξ_hi`,
+    /// `c_lo = h₀ + σ ξ_lo` and the ball radius `σ ε` (σ = 1 for additive noise):
+    ///
+    /// ```text
+    ///   ∇R  += (d_hi + d_lo) ∇h₀  + (d_hi ξ_hi + d_lo ξ_lo + d_r ε + c_λ) ∇σ
+    ///   ∇²R += (d_hi + d_lo) ∇²h₀ + (d_hi ξ_hi + d_lo ξ_lo + d_r ε + c_λ) ∇²σ
+    /// ```
+    ///
+    /// The duals are locally constant, so the Hessian is the dual-weighted sum of
+    /// every data term's Hessian (dropping the support terms gives ∇²R = 0 on a capped
+    /// ball, where R = h₀ + ξ_hi). `c_λ` is the penalised forms' λ term: on the
+    /// c-scale their penalty is λ/σ(x) (the paper penalises |ξ − ξ_m|), and when
+    /// λ/σ < 1 every sample is moved to the bound, `ĉ_m = h₀ + σ ξ_hi − λ(ξ_hi − ξ_m)`,
+    /// so `∇ĉ_m = ∇c_hi`; the risk layer's split `λ'∇c_m + (1 − λ')∇c_hi` misses
+    /// `c_λ = Σ_m π_m (ξ_hi − ξ_m)` (with `π_m = λ' π̂_m` as it returns them).
     fn add_support_terms(
         &mut self,
         j: usize,
         x: &[f64],
         est: &RiskSummary,
         grad: &mut DVector<f64>,
+        hess: Option<&mut DMatrix<f64>>,
     ) {
-        if est.d_hi == 0.0 && est.d_lo == 0.0 && est.d_radius == 0.0 {
+        let entry = self.barriers[j].noise_entry(x);
+        let (lo, hi) = support_of(&self.cfg.measure).unwrap_or((0.0, 0.0));
+        let c_lambda = match (entry, self.cfg.measure) {
+            (
+                NoiseEntry::Scaled { sigma, .. },
+                Measure::WassersteinPenalty { lambda, .. } | Measure::PaperCase2 { lambda, .. },
+            ) if lambda < sigma => {
+                let d = self.barriers[j].noise_dim();
+                est.pi
+                    .iter()
+                    .zip(self.samples[j].chunks_exact(d))
+                    .map(|(p, w)| p * (hi - w[0]))
+                    .sum()
+            }
+            _ => 0.0,
+        };
+        if est.d_hi == 0.0 && est.d_lo == 0.0 && est.d_radius == 0.0 && c_lambda == 0.0 {
             return;
         }
-        let entry = self.barriers[j].noise_entry(x);
-        let support = support_of(&self.cfg.measure).unwrap_or((0.0, 0.0));
         let eps = match self.cfg.measure {
             Measure::WassersteinBall { epsilon, .. } => epsilon,
             _ => 0.0,
         };
-        // c_hi = h₀ + s·w_hi, c_lo = h₀ + s·w_lo, radius = s·ε with s = σ(x) (or 1).
-        let (_, g0, _) = self.eval(j, x, &[0.0]);
-        let ds = match entry {
-            NoiseEntry::Scaled { dsigma, .. } => dsigma,
-            _ => [0.0, 0.0],
+        let zero = vec![0.0; self.barriers[j].noise_dim()];
+        let (_, g0, h0) = self.eval(j, x, &zero);
+        let (ds, d2s) = match entry {
+            NoiseEntry::Scaled {
+                dsigma, d2sigma, ..
+            } => (dsigma, d2sigma),
+            _ => ([0.0; 2], [0.0; 4]),
         };
-        let mut dsv = DVector::zeros(x.len());
-        dsv[0] = ds[0];
-        dsv[1] = ds[1];
-        grad.axpy(est.d_hi, &(&g0 + &dsv * support.1), 1.0);
-        grad.axpy(est.d_lo, &(&g0 + &dsv * support.0), 1.0);
-        grad.axpy(est.d_radius * eps, &dsv, 1.0);
+        let w_h0 = est.d_hi + est.d_lo;
+        let w_sigma = est.d_hi * hi + est.d_lo * lo + est.d_radius * eps + c_lambda;
+        grad.axpy(w_h0, &g0, 1.0);
+        grad[0] += w_sigma * ds[0];
+        grad[1] += w_sigma * ds[1];
+        if let Some(h) = hess {
+            *h += h0 * w_h0;
+            h[(0, 0)] += w_sigma * d2s[0];
+            h[(0, 1)] += w_sigma * d2s[1];
+            h[(1, 0)] += w_sigma * d2s[2];
+            h[(1, 1)] += w_sigma * d2s[3];
+        }
     }
 
     /// The paper's approximate high-order risk: `ρ(ψ_1..ψ_N)` with
@@ -1283,7 +1432,7 @@ impl SafetyFilter {
         cbc: &[CbcRows],
     ) {
         let l = self.layout;
-        let alpha = alpha_of(&self.cfg.measure);
+        let alpha = cbc_alpha(&self.cfg.measure).unwrap_or(0.5);
         let clf = match &self.cfg.objective {
             Objective::Clf { goal, rate, .. } => {
                 let e = x - DVector::from_column_slice(goal);
@@ -1328,7 +1477,8 @@ impl SafetyFilter {
             } else {
                 let ns = l.cbc_n;
                 let p = 1.0 / ns as f64;
-                for (j, (vals, grads, gain)) in cbc.iter().enumerate() {
+                for (j, rows) in cbc.iter().enumerate() {
+                    let (vals, grads, gain) = (&rows.vals, &rows.grads, rows.gain);
                     let r0 = l.row_barrier0() + j * (1 + 2 * ns);
                     let base = l.cbc_base(j);
                     // η + Σ p s_m/(1−α) ≤ 0
@@ -1336,7 +1486,7 @@ impl SafetyFilter {
                     for s in 0..ns {
                         qp.set_a(r0, base + 1 + s, p / (1.0 - alpha));
                     }
-                    qp.set_b(r0, 0.0);
+                    qp.set_b(r0, -rows.margin);
                     if relaxed {
                         qp.set_a(r0, l.slack(j), -1.0);
                     }
@@ -1402,8 +1552,20 @@ struct RiskSummary {
     nonunique: bool,
 }
 
-/// Scales the support of a measure by `s` (noise `s ξ` with `ξ ∈ [lo, hi]`).
+/// The measure on the c-scale of noise `s ξ` with `ξ ∈ [lo, hi]`: the support
+/// becomes `s·[lo, hi]` and the penalty λ of the penalised forms `λ/|s|`, because
+/// the paper penalises the transport of ξ, `λ|ξ − ξ_m| = (λ/|s|)|sξ − sξ_m|` (the
+/// ball radius is scaled by the caller through the radius scale `|s|`).
 fn scaled_measure(measure: &Measure, s: f64) -> Measure {
+    // s = 0: the noise vanishes and any λ' ≥ 1 gives the same value.
+    let per_c = |lambda: f64| {
+        let l = lambda / s.abs();
+        if l.is_finite() {
+            l
+        } else {
+            f64::MAX
+        }
+    };
     let scale = |sup: &risk::Support| {
         let (a, b) = (s * sup.lo, s * sup.hi);
         risk::Support {
@@ -1418,7 +1580,7 @@ fn scaled_measure(measure: &Measure, s: f64) -> Measure {
             support,
         } => Measure::PaperCase2 {
             alpha: *alpha,
-            lambda: *lambda,
+            lambda: per_c(*lambda),
             support: scale(support),
         },
         Measure::WassersteinPenalty {
@@ -1427,7 +1589,7 @@ fn scaled_measure(measure: &Measure, s: f64) -> Measure {
             support,
         } => Measure::WassersteinPenalty {
             alpha: *alpha,
-            lambda: *lambda,
+            lambda: per_c(*lambda),
             support: scale(support),
         },
         Measure::WassersteinBall {
@@ -1469,6 +1631,15 @@ fn scaled_risk_call(
         d_radius: est.d_radius,
         nonunique: est.nonunique,
     })
+}
+
+/// The (undisturbed) CVaR_α of `cvar-cbc` values: α from the measure, which the
+/// constructor has checked to be `cvar` or `wasserstein-ball`.
+fn cbc_value(engine: &mut risk::RiskEngine, measure: &Measure, values: &[f64]) -> f64 {
+    match cbc_alpha(measure) {
+        Some(alpha) => cvar_value(engine, values, alpha),
+        None => f64::NAN,
+    }
 }
 
 /// Empirical CVaR_α of `values` (closed form), NaN if the input is invalid.

@@ -16,7 +16,8 @@
 //! | `world/<controller>/robot/<geom>` | shape + `Transform3D` | shape static, pose per step | robot geoms in their local frame, posed each step |
 //! | `world/<controller>/trajectory` | `LineStrips3D` | per step | path so far (thinned past a point budget) |
 //! | `plots/<controller>/h/<obstacle>` | `Scalars` (+ `SeriesLines` static) | per step | barrier value h(x), safe when ≤ 0 |
-//! | `plots/<controller>/risk/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | risk R(x) of h |
+//! | `plots/<controller>/risk/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | risk R(x) = ρ(h(x, w_1..w_N)) on the step's samples, every filter |
+//! | `plots/<controller>/row_value/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | what the QP row keeps ≤ 0 when it is not R: ψ (high-order), ρ(ψ_m) (`ho-dr-cbf-approx`), h (`cbf`), the CVaR of the condition (`cvar-cbc`) |
 //! | `plots/<controller>/var/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | value at risk (when the measure has one) |
 //! | `plots/<controller>/slack/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | barrier-condition value ∇R·ẋ + κR (≤ 0 when met) |
 //! | `plots/<controller>/u_nom/<i>` | `Scalars` (+ `SeriesLines`) | per step | nominal control, component i |
@@ -101,6 +102,11 @@ pub fn h(controller: &str, obstacle: &str) -> EntityPath {
 /// `plots/<controller>/risk/<obstacle>`.
 pub fn risk(controller: &str, obstacle: &str) -> EntityPath {
     path([PLOTS, controller, "risk", obstacle])
+}
+
+/// `plots/<controller>/row_value/<obstacle>`.
+pub fn row_value(controller: &str, obstacle: &str) -> EntityPath {
+    path([PLOTS, controller, "row_value", obstacle])
 }
 
 /// `plots/<controller>/var/<obstacle>`.

@@ -498,6 +498,15 @@ impl Recorder {
                     risk,
                 )?;
             }
+            if let Some(row) = o.row_value {
+                self.log_scalar(
+                    state,
+                    paths::row_value(controller, name),
+                    &format!("row value {name}"),
+                    i,
+                    row,
+                )?;
+            }
             if let Some(var) = o.var {
                 self.log_scalar(
                     state,

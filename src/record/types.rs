@@ -134,8 +134,13 @@ pub struct ObstacleStep {
     pub name: String,
     /// Barrier value h(x) at the nominal (noise-free) state; safe when ≤ 0.
     pub h: f64,
-    /// Risk R(x) of the sampled barrier values, when the filter estimates one.
+    /// Risk R(x) = ρ(h(x, w_1..w_N)) of the sampled barrier values, when the filter
+    /// estimates one (every drcbf filter does, whether its row enforces it or not).
     pub risk: Option<f64>,
+    /// The function the filter's QP row keeps ≤ 0 when it is not R itself (ψ of the
+    /// high-order filters, ρ(ψ_m) of the approximate one, the CVaR of the condition
+    /// of `cvar-cbc`).
+    pub row_value: Option<f64>,
     /// Value at risk, when the measure has one.
     pub var: Option<f64>,
     /// Value of the barrier condition (≤ 0 when met), e.g. ∇R·ẋ + κR.
