@@ -28,6 +28,7 @@ pub mod episode;
 pub mod error;
 pub mod filter;
 pub mod noise;
+pub mod premise;
 #[cfg(feature = "rerun")]
 pub mod record;
 pub mod risk;

@@ -506,11 +506,12 @@ fn print_summary(scn: &drcbf::scenario::Scenario, s: &[drcbf::episode::EpisodeSu
         scn.filter.alpha
     );
     println!(
-        "{:<18} {:<10} {:>9} {:>9} {:>9} {:>9} {:>10} {:>9} {:>8} {:>9} {:>9}",
+        "{:<18} {:<10} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>9} {:>8} {:>9} {:>9}",
         "controller",
         "outcome",
         "min clr m",
         "viol stp",
+        "R>0 stp",
         "max P",
         "collis",
         "goal s/rmse",
@@ -526,11 +527,12 @@ fn print_summary(scn: &drcbf::scenario::Scenario, s: &[drcbf::episode::EpisodeSu
             _ => "-".to_owned(),
         };
         println!(
-            "{:<18} {:<10} {:>9.4} {:>9} {:>9.4} {:>9} {:>10} {:>9.3} {:>8} {:>9.1} {:>9.1}",
+            "{:<18} {:<10} {:>9.4} {:>9} {:>9} {:>9.4} {:>9} {:>10} {:>9.3} {:>8} {:>9.1} {:>9.1}",
             e.controller,
             e.outcome.as_str(),
             e.min_clearance_m,
             e.steps_violating,
+            e.risk_positive_steps,
             e.max_p_violation,
             e.collision_steps,
             perf,
@@ -539,6 +541,27 @@ fn print_summary(scn: &drcbf::scenario::Scenario, s: &[drcbf::episode::EpisodeSu
             e.latency_p50_us,
             e.latency_p99_us
         );
+    }
+    // The theorem check: among obstacle-steps where the guarantee's premise held
+    // (W1 to the samples ≤ ε, no mass outside the support, R ≤ 0), none may have
+    // P_true > 1 − α.
+    for e in s {
+        println!(
+            "{:<18} premise held on {} of {} obstacle-steps · theorem violations {} · P_true > 1 − α outside the premise {} · W1 to samples mean {:.4} max {:.4}",
+            e.controller,
+            e.premise_held,
+            e.premise_held + e.premise_failed,
+            e.theorem_violations,
+            e.violations_outside_premise,
+            e.mean_w1_to_samples,
+            e.max_w1_to_samples
+        );
+        if let Some(first) = &e.first_theorem_violation {
+            eprintln!(
+                "THEOREM CHECK FAILED for {}: {} violations, first at {first}",
+                e.controller, e.theorem_violations
+            );
+        }
     }
 }
 

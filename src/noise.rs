@@ -316,6 +316,700 @@ impl Noise {
     }
 }
 
+/// How a reported Wasserstein distance relates to the true one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum W1Kind {
+    /// The distance itself (closed form, or a converged quadrature of the exact
+    /// formula).
+    Exact,
+    /// An upper bound on the distance (see [`Noise::w1_distance_iid2`]).
+    UpperBound,
+}
+
+/// Bounds on the 2-D type-1 Wasserstein distance between two product laws
+/// `P⊗P` and `Q⊗Q` on ℝ² with the Euclidean ground metric.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct W1Iid2d {
+    /// A lower bound, `max(W1₁(P, Q), √2·|E_P − E_Q|)`.
+    pub lower: f64,
+    /// The reported value: the exact distance when `kind` is [`W1Kind::Exact`],
+    /// else the upper bound `min(√2·W2₁(P, Q), 2·W1₁(P, Q))`.
+    pub upper: f64,
+    /// Whether `upper` is the distance itself or only a bound.
+    pub kind: W1Kind,
+}
+
+/// A numerical integral with its error estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Quadrature {
+    /// The integral.
+    pub value: f64,
+    /// Σ over accepted panels of `|I_fine − I_coarse|` (see [`Noise::disc_probability_quadrature`]).
+    pub error: f64,
+    /// `false` if a panel hit the depth/panel cap before meeting the tolerance.
+    pub converged: bool,
+}
+
+/// Absolute tolerance of [`Noise::disc_probability_quadrature`].
+pub const DISC_QUADRATURE_TOL: f64 = 1e-12;
+
+/// Largest Poisson mean `λ/2` for which [`Noise::disc_probability`] uses the
+/// non-central χ² series for Gaussian noise (beyond it: the quadrature).
+const GAUSSIAN_SERIES_MAX_HALF_LAMBDA: f64 = 1.0e4;
+
+impl Noise {
+    /// Probability density `f(t)` (the derivative of [`Noise::cdf`]; at the
+    /// uniform's end points the one-sided value `1/(hi − lo)` is returned).
+    ///
+    /// Gaussian `φ(z)/σ`; Laplace `e^{−|z|}/(2b)`; Student-t
+    /// `Γ((ν+1)/2) / (√(νπ) Γ(ν/2) s) · (1 + z²/ν)^{−(ν+1)/2}`; uniform
+    /// `1/(hi − lo)` on `[lo, hi]`; mixture the weighted sum (`z = (t − μ)/scale`).
+    pub fn pdf(&self, t: f64) -> f64 {
+        match *self {
+            Noise::Gaussian { mean, std } => normal_pdf((t - mean) / std) / std,
+            Noise::Laplace { mean, scale } => (-((t - mean) / scale).abs()).exp() / (2.0 * scale),
+            Noise::StudentT { mean, scale, dof } => {
+                let z = (t - mean) / scale;
+                (student_t_ln_norm(dof) - 0.5 * (dof + 1.0) * (z * z / dof).ln_1p()).exp() / scale
+            }
+            Noise::Uniform { lo, hi } => {
+                if (lo..=hi).contains(&t) {
+                    1.0 / (hi - lo)
+                } else {
+                    0.0
+                }
+            }
+            Noise::Mixture {
+                mean1,
+                std1,
+                mean2,
+                std2,
+                weight,
+            } => {
+                (1.0 - weight) * normal_pdf((t - mean1) / std1) / std1
+                    + weight * normal_pdf((t - mean2) / std2) / std2
+            }
+        }
+    }
+
+    /// Mean of the law (`None` for Student-t with ν ≤ 1, which has none).
+    pub fn mean(&self) -> Option<f64> {
+        match *self {
+            Noise::Gaussian { mean, .. } | Noise::Laplace { mean, .. } => Some(mean),
+            Noise::StudentT { mean, dof, .. } => (dof > 1.0).then_some(mean),
+            Noise::Uniform { lo, hi } => Some(0.5 * (lo + hi)),
+            Noise::Mixture {
+                mean1,
+                mean2,
+                weight,
+                ..
+            } => Some((1.0 - weight) * mean1 + weight * mean2),
+        }
+    }
+
+    /// `P(a < W ≤ b)`, from the survival function when `a` is right of the law's
+    /// centre (no cancellation of `1 − 1` in the upper tail). Both forms are the
+    /// same number; the centre only picks the better-conditioned one.
+    fn interval_mass(&self, a: f64, b: f64) -> f64 {
+        if b <= a {
+            return 0.0;
+        }
+        let centre = match *self {
+            Noise::Gaussian { mean, .. }
+            | Noise::Laplace { mean, .. }
+            | Noise::StudentT { mean, .. } => mean,
+            Noise::Uniform { lo, hi } => 0.5 * (lo + hi),
+            Noise::Mixture {
+                mean1,
+                mean2,
+                weight,
+                ..
+            } => (1.0 - weight) * mean1 + weight * mean2,
+        };
+        if a > centre {
+            (self.sf(a) - self.sf(b)).max(0.0)
+        } else {
+            (self.cdf(b) - self.cdf(a)).max(0.0)
+        }
+    }
+
+    /// [`Noise::pdf`] as a closure with the Student-t normalising constant
+    /// computed once (for quadrature loops).
+    fn density(&self) -> impl Fn(f64) -> f64 + '_ {
+        let ln_c = match *self {
+            Noise::StudentT { dof, .. } => student_t_ln_norm(dof),
+            _ => 0.0,
+        };
+        move |t| match *self {
+            Noise::StudentT { mean, scale, dof } => {
+                let z = (t - mean) / scale;
+                (ln_c - 0.5 * (dof + 1.0) * (z * z / dof).ln_1p()).exp() / scale
+            }
+            _ => self.pdf(t),
+        }
+    }
+
+    /// `(location, scale)` of each smooth bump of the density (one per mixture
+    /// component); quadratures put panel ends around them so no bump is missed.
+    fn bumps(&self) -> Vec<(f64, f64)> {
+        match *self {
+            Noise::Gaussian { mean, std } => vec![(mean, std)],
+            Noise::Laplace { mean, scale } | Noise::StudentT { mean, scale, .. } => {
+                vec![(mean, scale)]
+            }
+            Noise::Uniform { lo, hi } => vec![(0.5 * (lo + hi), 0.5 * (hi - lo))],
+            Noise::Mixture {
+                mean1,
+                std1,
+                mean2,
+                std2,
+                ..
+            } => vec![(mean1, std1), (mean2, std2)],
+        }
+    }
+
+    /// Points where the density is not smooth (Laplace: its location, a kink;
+    /// uniform: its end points, jumps). Quadrature panels end exactly there.
+    fn kinks(&self) -> Vec<f64> {
+        match *self {
+            Noise::Laplace { mean, .. } => vec![mean],
+            Noise::Uniform { lo, hi } => vec![lo, hi],
+            _ => Vec::new(),
+        }
+    }
+
+    /// Probability that the uncertain centre swallows the point:
+    /// `P(‖d − w‖ < ρ)` for `w = (w₁, w₂)` with i.i.d. components drawn from
+    /// `self`, where `d = p − c` is the point relative to the nominal centre.
+    /// This is `P_true(h > 0)` of the uncertain-centre barrier
+    /// `h = ρ² − ‖p − (c + w)‖²`.
+    ///
+    /// * Gaussian `N(μ, σ²)`: exact, [`gaussian_disc_probability`] (non-central χ²
+    ///   with 2 degrees of freedom), relative error ≲ 1e-12; for a Poisson mean
+    ///   `λ/2 > 10⁴` (a point more than ~140 σ from the centre while the disc is
+    ///   wider than ~100 σ) the quadrature below is used instead.
+    /// * every other law: [`Noise::disc_probability_quadrature`], absolute error
+    ///   ≤ its reported `error` (≤ [`DISC_QUADRATURE_TOL`] = 1e-12 when converged).
+    ///
+    /// `ρ ≤ 0` gives 0.
+    pub fn disc_probability(&self, d: [f64; 2], rho: f64) -> f64 {
+        if let Noise::Gaussian { mean, std } = *self {
+            let lam_half = 0.5 * ((d[0] - mean).powi(2) + (d[1] - mean).powi(2)) / (std * std);
+            if std.is_nan()
+                || std <= 0.0
+                || lam_half.is_nan()
+                || lam_half <= GAUSSIAN_SERIES_MAX_HALF_LAMBDA
+            {
+                return gaussian_disc_probability(mean, std, d, rho);
+            }
+        }
+        self.disc_probability_quadrature(d, rho).value
+    }
+
+    /// `P(‖d − w‖ < ρ)` (see [`Noise::disc_probability`]) for any law, by the 1-D
+    /// integral over the first component
+    ///
+    /// `P = ∫ f(w₁) [F(d₂ + s) − F(d₂ − s)] dw₁,  s = √(ρ² − (w₁ − d₁)²)`,
+    ///
+    /// with `w₁ = d₁ + ρ sin θ`, `dw₁ = ρ cos θ dθ`, `s = ρ cos θ`, which removes
+    /// the square-root end-point singularity:
+    ///
+    /// `P = ∫_{−π/2}^{π/2} f(d₁ + ρ sin θ) [F(d₂ + ρ cos θ) − F(d₂ − ρ cos θ)] ρ cos θ dθ`.
+    ///
+    /// Method: θ ∈ [−π/2, π/2] is first cut at every angle where `d₁ + ρ sin θ` or
+    /// `d₂ ± ρ cos θ` crosses a non-smooth point of the law (Laplace location,
+    /// uniform ends: the integrand is smooth on each piece) or a bump marker
+    /// `μ + k·scale`, `k ∈ {0, ±4}` (so no narrow bump falls between
+    /// nodes). Each piece is integrated by adaptive bisection with 10-point
+    /// Gauss–Legendre: a panel's one-rule value `I_n` is compared with the
+    /// two-half-panel value `I_2n`; the panel is accepted (keeping `I_2n`) when
+    /// `|I_2n − I_n| ≤ tol_panel` (the tolerance is halved with each bisection,
+    /// starting from `tol = 1e-12` for the whole interval, so the accepted
+    /// tolerances sum to ≤ 1e-12), or at roundoff level `≤ 1e-14·|I_2n|`.
+    /// Error bound: `|I_2n − I_n|` estimates the error of the *coarse* rule, and
+    /// for an integrand smooth on the panel (guaranteed by the cuts) the error of
+    /// the kept 2n-node value is far smaller, so `error = Σ |I_2n − I_n|` over
+    /// accepted panels is a conservative bound, ≤ 1e-12 (+ roundoff ~1e-16) when
+    /// `converged` (panel depth ≤ 48 and ≤ 20 000 panels).
+    pub fn disc_probability_quadrature(&self, d: [f64; 2], rho: f64) -> Quadrature {
+        if rho.is_nan() || rho <= 0.0 {
+            return Quadrature {
+                value: 0.0,
+                error: 0.0,
+                converged: true,
+            };
+        }
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        let mut cuts = vec![-half_pi, half_pi];
+        let mut marks = self.kinks();
+        for (loc, scale) in self.bumps() {
+            for k in [-4.0, 0.0, 4.0] {
+                marks.push(loc + k * scale);
+            }
+        }
+        for m in marks {
+            // w₁ = d₁ + ρ sin θ = m
+            let s = (m - d[0]) / rho;
+            if s.abs() < 1.0 {
+                cuts.push(s.asin());
+            }
+            // d₂ ± ρ cos θ = m  ⇔  cos θ = |m − d₂| / ρ
+            let c = (m - d[1]).abs() / rho;
+            if c > 0.0 && c < 1.0 {
+                let t = c.acos();
+                cuts.push(t);
+                cuts.push(-t);
+            }
+        }
+        cuts.sort_by(f64::total_cmp);
+        cuts.dedup();
+        let pdf = self.density();
+        let integrand = |theta: f64| {
+            let (s, c) = theta.sin_cos();
+            let half = rho * c.max(0.0);
+            let fw = pdf(d[0] + rho * s);
+            if fw == 0.0 || half == 0.0 {
+                return 0.0;
+            }
+            fw * self.interval_mass(d[1] - half, d[1] + half) * half
+        };
+        let mut q = adaptive_gauss_legendre(&integrand, &cuts, DISC_QUADRATURE_TOL);
+        q.value = q.value.clamp(0.0, 1.0);
+        q
+    }
+
+    /// Quantile at the standard-normal score `z`: `F⁻¹(Φ(z))`, solved by bisection
+    /// on `F(t) = Φ(z)` for `z ≤ 0` and on `1 − F(t) = Φ(−z)` (the survival
+    /// function) for `z > 0`, so both tails keep full relative precision.
+    fn quantile_at_score(&self, z: f64) -> f64 {
+        let (a, b) = self.central_range();
+        if z <= 0.0 {
+            let target = normal_cdf(z);
+            bisect_increasing(|t| self.cdf(t), target, a, b)
+        } else {
+            let target = -normal_cdf(-z);
+            bisect_increasing(|t| -self.sf(t), target, a, b)
+        }
+    }
+
+    /// Quantile `F⁻¹(u)` for `u ∈ (0, 1)` (bisection on the CDF, or on the
+    /// survival function above the median). `u` outside `(0, 1)` gives ∓∞.
+    pub fn quantile(&self, u: f64) -> f64 {
+        if u.is_nan() {
+            return f64::NAN;
+        }
+        if u <= 0.0 {
+            return f64::NEG_INFINITY;
+        }
+        if u >= 1.0 {
+            return f64::INFINITY;
+        }
+        let (a, b) = self.central_range();
+        if u <= 0.5 {
+            bisect_increasing(|t| self.cdf(t), u, a, b)
+        } else {
+            bisect_increasing(|t| -self.sf(t), -(1.0 - u), a, b)
+        }
+    }
+
+    /// Type-2 Wasserstein distance in 1-D,
+    /// `W2(P, Q) = (∫₀¹ (F⁻¹(u) − G⁻¹(u))² du)^{1/2}`.
+    ///
+    /// Two Gaussians: the closed form `√((μ₁ − μ₂)² + (σ₁ − σ₂)²)`. Otherwise the
+    /// integral is taken in the normal score `u = Φ(z)`,
+    /// `∫ (F⁻¹(Φ(z)) − G⁻¹(Φ(z)))² φ(z) dz` over `|z| ≤ 37` (`Φ(−37) < 1e-299`),
+    /// quantiles by bisection, adaptive Gauss–Legendre to a relative 1e-10.
+    /// ∞ when either law has infinite variance (Student-t with ν ≤ 2).
+    pub fn w2_distance(&self, other: &Noise) -> f64 {
+        if let (Noise::Gaussian { mean: m1, std: s1 }, Noise::Gaussian { mean: m2, std: s2 }) =
+            (self, other)
+        {
+            return ((m1 - m2).powi(2) + (s1 - s2).powi(2)).sqrt();
+        }
+        if !(self.std_dev().is_finite() && other.std_dev().is_finite()) {
+            return f64::INFINITY;
+        }
+        let g = |z: f64| {
+            let diff = self.quantile_at_score(z) - other.quantile_at_score(z);
+            diff * diff * normal_pdf(z)
+        };
+        let cuts = [
+            -37.0, -20.0, -10.0, -6.0, -3.0, -1.0, 0.0, 1.0, 3.0, 6.0, 10.0, 20.0, 37.0,
+        ];
+        let rough: f64 = cuts
+            .windows(2)
+            .map(|w| gauss_legendre(&g, w[0], w[1]))
+            .sum();
+        let tol = 1e-10 * rough.abs();
+        adaptive_gauss_legendre(&g, &cuts, tol)
+            .value
+            .max(0.0)
+            .sqrt()
+    }
+
+    /// If `other` is `self` translated by `δ` (same shape, location moved by δ),
+    /// returns δ (a relative 1e-12 tolerance on the shape parameters).
+    pub fn translation_to(&self, other: &Noise) -> Option<f64> {
+        let same = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs());
+        match (self, other) {
+            (&Noise::Gaussian { mean: m1, std: s1 }, &Noise::Gaussian { mean: m2, std: s2 })
+                if same(s1, s2) =>
+            {
+                Some(m2 - m1)
+            }
+            (
+                &Noise::Laplace {
+                    mean: m1,
+                    scale: s1,
+                },
+                &Noise::Laplace {
+                    mean: m2,
+                    scale: s2,
+                },
+            ) if same(s1, s2) => Some(m2 - m1),
+            (
+                &Noise::StudentT {
+                    mean: m1,
+                    scale: s1,
+                    dof: n1,
+                },
+                &Noise::StudentT {
+                    mean: m2,
+                    scale: s2,
+                    dof: n2,
+                },
+            ) if same(s1, s2) && same(n1, n2) => Some(m2 - m1),
+            (&Noise::Uniform { lo: l1, hi: h1 }, &Noise::Uniform { lo: l2, hi: h2 })
+                if same(h1 - l1, h2 - l2) =>
+            {
+                Some(0.5 * ((l2 - l1) + (h2 - h1)))
+            }
+            (
+                &Noise::Mixture {
+                    mean1: a1,
+                    std1: s1,
+                    mean2: b1,
+                    std2: t1,
+                    weight: p1,
+                },
+                &Noise::Mixture {
+                    mean1: a2,
+                    std1: s2,
+                    mean2: b2,
+                    std2: t2,
+                    weight: p2,
+                },
+            ) if same(s1, s2) && same(t1, t2) && same(p1, p2) => {
+                let (da, db) = (a2 - a1, b2 - b1);
+                let tol = 1e-12 * (s1.max(t1) + a1.abs().max(b1.abs()));
+                ((da - db).abs() <= tol).then_some(0.5 * (da + db))
+            }
+            _ => None,
+        }
+    }
+
+    /// Type-1 Wasserstein distance on ℝ² (Euclidean ground metric) between the
+    /// product laws `self⊗self` and `other⊗other` — the 2-D noise of the
+    /// uncertain-centre barrier, whose two components are i.i.d.
+    ///
+    /// * Pure translation (`other` = `self` moved by δ, [`Noise::translation_to`]):
+    ///   the law moves by the vector `(δ, δ)`, so `W1 = √2·|δ|` exactly (the
+    ///   translation coupling attains the mean-difference lower bound).
+    /// * Otherwise an upper bound from the product of the two 1-D comonotone
+    ///   (quantile) couplings, `D = (F⁻¹(U₁) − G⁻¹(U₁), F⁻¹(U₂) − G⁻¹(U₂))`:
+    ///   `E‖D‖ ≤ √(E D₁² + E D₂²) = √2·W2₁` (Jensen) and
+    ///   `E‖D‖ ≤ E|D₁| + E|D₂| = 2·W1₁`; the smaller is reported.
+    ///
+    /// The lower bound is `max(W1₁, √2·|E_P − E_Q|)`: projecting onto a coordinate
+    /// is 1-Lipschitz, and `‖E X − E Y‖ ≤ E‖X − Y‖` for every coupling. For an
+    /// isotropic Gaussian scale change `σ → kσ` the truth is
+    /// `(k − 1)σ·√(π/2) ≈ 1.253 (k−1)σ`, between the lower bound `0.798 (k−1)σ` and
+    /// the upper bound `√2 (k−1)σ`.
+    pub fn w1_distance_iid2(&self, other: &Noise) -> W1Iid2d {
+        let sqrt2 = std::f64::consts::SQRT_2;
+        if let Some(delta) = self.translation_to(other) {
+            let w = sqrt2 * delta.abs();
+            return W1Iid2d {
+                lower: w,
+                upper: w,
+                kind: W1Kind::Exact,
+            };
+        }
+        let w1 = self.w1_distance(other);
+        let w2 = self.w2_distance(other);
+        let upper = (sqrt2 * w2).min(2.0 * w1);
+        let mean_gap = match (self.mean(), other.mean()) {
+            (Some(a), Some(b)) => sqrt2 * (a - b).abs(),
+            _ => 0.0,
+        };
+        W1Iid2d {
+            lower: w1.max(mean_gap).min(upper),
+            upper,
+            kind: W1Kind::UpperBound,
+        }
+    }
+}
+
+/// `P(‖d − w‖ < ρ)` for `w = μ(1, 1) + σ z`, `z ~ N(0, I₂)`: the non-central χ²
+/// law with 2 degrees of freedom, `P(χ'²₂(λ) < x)` with `λ = ‖d − μ(1,1)‖²/σ²`,
+/// `x = ρ²/σ²` (equivalently `1 − Q₁(√λ, √x)`, Marcum Q).
+///
+/// With `a = λ/2`, `y = x/2` the Poisson mixture is
+/// `P = Σ_j e^{−a} a^j / j! · P(j+1, y)`, `P(s, y)` the regularised lower
+/// incomplete gamma — i.e. `P(N_y > N_a)` for independent Poisson variables.
+/// The terms `t_j` are log-concave in `j`, so the sum starts at their peak
+/// (found by bisection on `log t_{j+1} − log t_j` over `[0, ⌊a⌋]`), walks
+/// outwards in log space, and stops in each direction once the geometric bound
+/// on the rest, `t_j·r/(1 − r)` with `r` the current term ratio, is below
+/// `1e-17` of the sum. `P(s, y)` comes from its power series (`y < s + 1`) or
+/// from `1 − Q(s, y)` with the continued fraction for `Q`, both with full
+/// relative precision. Relative error ≈ 1e-15 for moderate λ, ≲ 1e-12 deep in
+/// the tail (P ~ 1e-200, from ln Γ at large `j`; checked against 50-digit mpmath).
+///
+/// Shortcuts: `a = 0` gives `1 − e^{−y}`; a distance more than `38.6 σ` outside
+/// (inside) the disc gives 0 (1), by the Rayleigh bound
+/// `P(‖z − v‖ ≥ r) ≤ e^{−(r − ‖v‖)²/2}` (< 1e-323). `σ = 0` (degenerate) gives
+/// the indicator of `‖d − μ(1,1)‖ < ρ`; `ρ ≤ 0` gives 0.
+pub fn gaussian_disc_probability(mean: f64, std: f64, d: [f64; 2], rho: f64) -> f64 {
+    let r0 = ((d[0] - mean).powi(2) + (d[1] - mean).powi(2)).sqrt();
+    if rho.is_nan() || rho <= 0.0 {
+        return 0.0;
+    }
+    if std.is_nan() || std <= 0.0 {
+        return if r0 < rho { 1.0 } else { 0.0 };
+    }
+    let (r, k) = (r0 / std, rho / std);
+    if r - k > 38.6 {
+        return 0.0;
+    }
+    if k - r > 38.6 {
+        return 1.0;
+    }
+    let a = 0.5 * r * r;
+    let y = 0.5 * k * k;
+    if a == 0.0 {
+        return -(-y).exp_m1();
+    }
+    let ln_a = a.ln();
+    let ln_term = |j: f64| -a + j * ln_a - ln_gamma(j + 1.0) + ln_reg_lower_gamma(j + 1.0, y);
+    // Peak of the log-concave t_j: the first j with t_{j+1} < t_j (≤ ⌊a⌋).
+    let (mut lo, mut hi) = (0.0_f64, a.floor());
+    if ln_term(1.0) - ln_term(0.0) < 0.0 {
+        hi = 0.0;
+    }
+    while hi - lo > 1.0 {
+        let mid = (0.5 * (lo + hi)).floor();
+        if ln_term(mid + 1.0) - ln_term(mid) < 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    let peak = if hi == 0.0 || ln_term(hi) >= ln_term(lo) {
+        hi
+    } else {
+        lo
+    };
+    let ln_peak = ln_term(peak);
+    let mut sum = 1.0;
+    for dir in [1.0, -1.0] {
+        let mut prev = ln_peak;
+        let mut j = peak;
+        for _ in 0..10_000_000u32 {
+            j += dir;
+            if j < 0.0 {
+                break;
+            }
+            let ln_t = ln_term(j);
+            let rel = (ln_t - ln_peak).exp();
+            sum += rel;
+            let ratio = (ln_t - prev).exp();
+            prev = ln_t;
+            if rel == 0.0 || (ratio < 1.0 && rel * ratio / (1.0 - ratio) < 1e-17 * sum) {
+                break;
+            }
+        }
+    }
+    (ln_peak.exp() * sum).clamp(0.0, 1.0)
+}
+
+/// `ln P(s, y)`, `P` the regularised lower incomplete gamma, `s > 0`, `y > 0`:
+/// the series `P = e^{−y} y^s / Γ(s+1) · Σ_k y^k / ((s+1)…(s+k))` for `y < s + 1`,
+/// else `ln(1 − Q)` with the (modified Lentz) continued fraction for `Q`.
+fn ln_reg_lower_gamma(s: f64, y: f64) -> f64 {
+    if y.is_nan() || y <= 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    let ln_front = -y + s * y.ln();
+    if y < s + 1.0 {
+        let (mut term, mut sum, mut n) = (1.0, 1.0, s);
+        for _ in 0..1_000_000u32 {
+            n += 1.0;
+            term *= y / n;
+            sum += term;
+            if term < sum * 1e-17 {
+                break;
+            }
+        }
+        ln_front - ln_gamma(s + 1.0) + sum.ln()
+    } else {
+        let tiny = 1e-300;
+        let mut b = y + 1.0 - s;
+        let mut c = 1.0 / tiny;
+        let mut d = 1.0 / b;
+        let mut h = d;
+        for i in 1..1_000_000u32 {
+            let i = f64::from(i);
+            let an = -i * (i - s);
+            b += 2.0;
+            d = an * d + b;
+            if d.abs() < tiny {
+                d = tiny;
+            }
+            c = b + an / c;
+            if c.abs() < tiny {
+                c = tiny;
+            }
+            d = 1.0 / d;
+            let del = d * c;
+            h *= del;
+            if (del - 1.0).abs() < 1e-16 {
+                break;
+            }
+        }
+        let q = (ln_front - ln_gamma(s) + h.ln()).exp();
+        (-q).ln_1p()
+    }
+}
+
+/// `ln[Γ((ν+1)/2) / (√(νπ) Γ(ν/2))]`, the log normalising constant of Student-t.
+fn student_t_ln_norm(dof: f64) -> f64 {
+    ln_gamma(0.5 * (dof + 1.0)) - ln_gamma(0.5 * dof) - 0.5 * (dof * std::f64::consts::PI).ln()
+}
+
+/// Standard normal density φ(z).
+pub fn normal_pdf(z: f64) -> f64 {
+    (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt()
+}
+
+/// Smallest `t` (to the last few ulps) with `g(t) ≥ target`, `g`
+/// non-decreasing; `[a, b]` is the starting bracket, widened by doubling.
+fn bisect_increasing<G: Fn(f64) -> f64>(g: G, target: f64, a: f64, b: f64) -> f64 {
+    let (mut lo, mut hi) = (a, b);
+    let mut w = (b - a).abs().max(1e-300);
+    for _ in 0..2_000 {
+        if g(lo) < target {
+            break;
+        }
+        lo -= w;
+        w *= 2.0;
+    }
+    let mut w = (b - a).abs().max(1e-300);
+    for _ in 0..2_000 {
+        if g(hi) >= target {
+            break;
+        }
+        hi += w;
+        w *= 2.0;
+    }
+    for _ in 0..2_200 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if g(mid) >= target {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// 10-point Gauss–Legendre nodes (positive half) and weights on [−1, 1].
+const GL10_X: [f64; 5] = [
+    0.148_874_338_981_631_2,
+    0.433_395_394_129_247_2,
+    0.679_409_568_299_024_4,
+    0.865_063_366_688_984_5,
+    0.973_906_528_517_171_7,
+];
+const GL10_W: [f64; 5] = [
+    0.295_524_224_714_752_9,
+    0.269_266_719_309_996_4,
+    0.219_086_362_515_982,
+    0.149_451_349_150_580_6,
+    0.066_671_344_308_688_1,
+];
+
+/// 10-point Gauss–Legendre rule on `[a, b]` (exact for degree ≤ 19).
+fn gauss_legendre<F: Fn(f64) -> f64>(f: &F, a: f64, b: f64) -> f64 {
+    let (m, h) = (0.5 * (a + b), 0.5 * (b - a));
+    let mut s = 0.0;
+    for (x, w) in GL10_X.iter().zip(GL10_W.iter()) {
+        s += w * (f(m - h * x) + f(m + h * x));
+    }
+    s * h
+}
+
+/// Adaptive bisection with 10-point Gauss–Legendre over the pieces between
+/// consecutive `cuts`: a panel is accepted when its one-rule and two-half-rule
+/// values agree to its share of `tol` (halved at each bisection; the initial
+/// pieces share `tol` by length) or to 1e-14 relative.
+fn adaptive_gauss_legendre<F: Fn(f64) -> f64>(f: &F, cuts: &[f64], tol: f64) -> Quadrature {
+    const MAX_DEPTH: u32 = 48;
+    const MAX_PANELS: usize = 20_000;
+    let total = match (cuts.first(), cuts.last()) {
+        (Some(a), Some(b)) if b > a => b - a,
+        _ => {
+            return Quadrature {
+                value: 0.0,
+                error: 0.0,
+                converged: true,
+            }
+        }
+    };
+    let mut out = Quadrature {
+        value: 0.0,
+        error: 0.0,
+        converged: true,
+    };
+    let mut stack: Vec<(f64, f64, f64, f64, u32)> = cuts
+        .windows(2)
+        .filter(|w| w[1] > w[0])
+        .map(|w| {
+            (
+                w[0],
+                w[1],
+                gauss_legendre(f, w[0], w[1]),
+                tol * (w[1] - w[0]) / total,
+                0,
+            )
+        })
+        .collect();
+    let mut panels = 0usize;
+    while let Some((a, b, coarse, t, depth)) = stack.pop() {
+        let m = 0.5 * (a + b);
+        let (l, r) = (gauss_legendre(f, a, m), gauss_legendre(f, m, b));
+        let fine = l + r;
+        let diff = (fine - coarse).abs();
+        panels += 1;
+        let capped = depth >= MAX_DEPTH || panels >= MAX_PANELS || m <= a || m >= b;
+        if diff <= t || diff <= 1e-14 * fine.abs() || capped {
+            if capped && diff > t && diff > 1e-14 * fine.abs() {
+                out.converged = false;
+            }
+            out.value += fine;
+            out.error += diff;
+        } else {
+            stack.push((a, m, l, 0.5 * t, depth + 1));
+            stack.push((m, b, r, 0.5 * t, depth + 1));
+        }
+    }
+    out
+}
+
 /// Standard normal CDF Φ(z) via `erfc`.
 pub fn normal_cdf(z: f64) -> f64 {
     0.5 * erfc(-z / std::f64::consts::SQRT_2)
@@ -494,6 +1188,198 @@ mod tests {
                 "{law:?}"
             );
             assert!((law.cdf(t) + law.sf(t) - 1.0).abs() < 1e-9);
+        }
+    }
+
+    fn all_laws() -> Vec<Noise> {
+        vec![
+            Noise::Gaussian {
+                mean: 0.1,
+                std: 0.2,
+            },
+            Noise::Laplace {
+                mean: 0.05,
+                scale: 0.1,
+            },
+            Noise::StudentT {
+                mean: -0.02,
+                scale: 0.1,
+                dof: 4.0,
+            },
+            Noise::StudentT {
+                mean: 0.0,
+                scale: 0.1,
+                dof: 1.5,
+            },
+            Noise::Uniform { lo: -0.3, hi: 0.2 },
+            Noise::Mixture {
+                mean1: 0.0,
+                std1: 0.1,
+                mean2: 0.3,
+                std2: 0.05,
+                weight: 0.2,
+            },
+        ]
+    }
+
+    #[test]
+    fn gauss_legendre_is_exact_to_degree_19() {
+        let q = gauss_legendre(&|x: f64| x.powi(18) + x.powi(19), -1.0, 1.0);
+        assert!((q - 2.0 / 19.0).abs() < 1e-14, "{q}");
+        let q = gauss_legendre(&|_| 1.0, 0.0, 3.0);
+        assert!((q - 3.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn pdf_is_the_derivative_of_the_cdf() {
+        for law in all_laws() {
+            let kinks = law.kinks();
+            let h = 1e-6;
+            for i in 0..=120 {
+                let t = -0.6 + 0.01 * i as f64 + 1.3e-3;
+                if kinks.iter().any(|k| (t - k).abs() < 10.0 * h) {
+                    continue;
+                }
+                let fd = (law.cdf(t + h) - law.cdf(t - h)) / (2.0 * h);
+                let p = law.pdf(t);
+                assert!(
+                    (fd - p).abs() < 1e-6 * (1.0 + p),
+                    "{law:?} at {t}: fd {fd} vs pdf {p}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn quantile_inverts_the_cdf() {
+        for law in all_laws() {
+            for u in [1e-12, 1e-4, 0.1, 0.5, 0.77, 0.999, 1.0 - 1e-10] {
+                let t = law.quantile(u);
+                // Compare in the tail that was solved (sf above the median).
+                let (got, want) = if u > 0.5 {
+                    (law.sf(t), 1.0 - u)
+                } else {
+                    (law.cdf(t), u)
+                };
+                assert!(
+                    (got - want).abs() < 1e-10 * want + 1e-15,
+                    "{law:?} u={u}: {got} vs {want}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn gaussian_disc_closed_forms() {
+        // Centred: P(‖σz‖ < ρ) = 1 − exp(−ρ²/(2σ²)).
+        let p = gaussian_disc_probability(0.3, 0.2, [0.3, 0.3], 0.25);
+        let e = -(-(0.25f64 * 0.25) / (2.0 * 0.04)).exp_m1();
+        assert!((p - e).abs() < 1e-15, "{p} vs {e}");
+        // Degenerate σ = 0: the indicator; far away: 0; deep inside: 1.
+        assert_eq!(gaussian_disc_probability(0.0, 0.0, [0.1, 0.0], 0.2), 1.0);
+        assert_eq!(gaussian_disc_probability(0.0, 0.0, [0.3, 0.0], 0.2), 0.0);
+        assert_eq!(gaussian_disc_probability(0.0, 0.1, [10.0, 0.0], 0.2), 0.0);
+        assert_eq!(gaussian_disc_probability(0.0, 0.01, [0.0, 0.0], 1.0), 1.0);
+    }
+
+    #[test]
+    fn gaussian_series_matches_quadrature() {
+        let law = Noise::Gaussian {
+            mean: 0.05,
+            std: 0.1,
+        };
+        for d in [
+            [0.0, 0.0],
+            [0.3, -0.2],
+            [0.5, 0.05],
+            [0.9, 0.7],
+            [-1.5, 0.3],
+            [3.0, 3.0],
+        ] {
+            for rho in [0.05, 0.3, 0.6, 2.0] {
+                let s = gaussian_disc_probability(0.05, 0.1, d, rho);
+                let q = law.disc_probability_quadrature(d, rho);
+                assert!(q.converged && q.error < 1e-10, "{d:?} {rho}: {q:?}");
+                assert!((s - q.value).abs() < 1e-12, "{d:?} {rho}: {s} vs {q:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn disc_quadrature_converges_for_every_law() {
+        for law in all_laws() {
+            for d in [[0.0, 0.0], [0.4, -0.1], [0.55, 0.05], [1.0, 1.0]] {
+                let q = law.disc_probability_quadrature(d, 0.5);
+                assert!(q.converged && q.error < 1e-10, "{law:?} {d:?}: {q:?}");
+                assert!((0.0..=1.0).contains(&q.value));
+            }
+        }
+    }
+
+    #[test]
+    fn w2_closed_form_and_numeric_agree() {
+        let p = Noise::Gaussian {
+            mean: 0.0,
+            std: 0.1,
+        };
+        let q = Noise::Gaussian {
+            mean: 0.05,
+            std: 0.2,
+        };
+        let exact = p.w2_distance(&q);
+        assert!((exact - (0.05f64 * 0.05 + 0.01).sqrt()).abs() < 1e-15);
+        // The same pair as one-component mixtures goes through the quadrature.
+        let pm = Noise::Mixture {
+            mean1: 0.0,
+            std1: 0.1,
+            mean2: 0.0,
+            std2: 0.1,
+            weight: 0.0,
+        };
+        let qm = Noise::Mixture {
+            mean1: 0.05,
+            std1: 0.2,
+            mean2: 0.05,
+            std2: 0.2,
+            weight: 0.5,
+        };
+        let num = pm.w2_distance(&qm);
+        assert!((num - exact).abs() < 1e-9 * exact, "{num} vs {exact}");
+        // Uniform pair: W2 of a translation is the shift.
+        let u1 = Noise::Uniform { lo: 0.0, hi: 1.0 };
+        let u2 = Noise::Uniform { lo: 0.0, hi: 2.0 };
+        // F⁻¹(u) = u vs 2u: W2² = ∫ u² du = 1/3.
+        assert!((u1.w2_distance(&u2) - (1.0f64 / 3.0).sqrt()).abs() < 1e-9);
+        let t = Noise::StudentT {
+            mean: 0.0,
+            scale: 1.0,
+            dof: 2.0,
+        };
+        assert!(t.w2_distance(&p).is_infinite());
+    }
+
+    #[test]
+    fn w1_iid2_translation_is_exact() {
+        for (a, b) in [
+            (
+                Noise::Laplace {
+                    mean: 0.0,
+                    scale: 0.1,
+                },
+                Noise::Laplace {
+                    mean: -0.04,
+                    scale: 0.1,
+                },
+            ),
+            (
+                Noise::Uniform { lo: -0.3, hi: 0.2 },
+                Noise::Uniform { lo: -0.2, hi: 0.3 },
+            ),
+        ] {
+            let w = a.w1_distance_iid2(&b);
+            let delta = (a.mean().unwrap() - b.mean().unwrap()).abs();
+            assert_eq!(w.kind, W1Kind::Exact);
+            assert!((w.upper - std::f64::consts::SQRT_2 * delta).abs() < 1e-12);
         }
     }
 

@@ -491,6 +491,29 @@ pub struct Metrics {
     pub relaxed_steps: u64,
     /// Fallback steps.
     pub fallback_steps: u64,
+    /// Steps where the filter's own R(x) > 0 (fresh samples re-estimate it).
+    #[serde(default)]
+    pub risk_positive_steps: usize,
+    /// Obstacle-steps where the premise of the DR guarantee held
+    /// ([`crate::episode::PremiseStep`]).
+    #[serde(default)]
+    pub premise_held: usize,
+    /// Obstacle-steps where it failed.
+    #[serde(default)]
+    pub premise_failed: usize,
+    /// Obstacle-steps with the premise held and P_true > 1 − α (must be 0).
+    #[serde(default)]
+    pub theorem_violations: usize,
+    /// Obstacle-steps with the premise failed and P_true > 1 − α.
+    #[serde(default)]
+    pub violations_outside_premise: usize,
+    /// Mean W1 between the world's law and the controller's samples (`None` when
+    /// not evaluated, e.g. 2-D noise).
+    #[serde(default)]
+    pub mean_w1_to_samples: Option<f64>,
+    /// Largest of them.
+    #[serde(default)]
+    pub max_w1_to_samples: Option<f64>,
 }
 
 /// Machine-dependent numbers.
@@ -697,6 +720,17 @@ mod runner {
                 control_effort: s.control_effort,
                 relaxed_steps: s.relaxed_steps,
                 fallback_steps: s.fallback_steps,
+                risk_positive_steps: s.risk_positive_steps,
+                premise_held: s.premise_held,
+                premise_failed: s.premise_failed,
+                theorem_violations: s.theorem_violations,
+                violations_outside_premise: s.violations_outside_premise,
+                mean_w1_to_samples: s
+                    .mean_w1_to_samples
+                    .is_finite()
+                    .then_some(s.mean_w1_to_samples),
+                max_w1_to_samples: (s.mean_w1_to_samples.is_finite())
+                    .then_some(s.max_w1_to_samples),
             },
             timing: Timing {
                 latency_p50_us: s.latency_p50_us,

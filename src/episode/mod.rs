@@ -15,9 +15,10 @@ use thiserror::Error;
 use crate::barrier::{Barrier, NoiseEntry};
 use crate::control::{QuadcopterConstants, QuadcopterTracker};
 use crate::filter::{
-    FilterConfig, FilterKind, FilterStatus, Objective, SafetyFilter, StepDiagnostics,
+    FilterConfig, FilterKind, FilterStatus, Objective, SafetyFilter, SampleSource, StepDiagnostics,
 };
 use crate::noise::Noise;
+use crate::premise;
 use crate::scenario::{Robot, Scenario, BUILTIN_MODELS};
 use crate::sim::{inject_obstacles, ObstacleSpec, Plant, RobotKind, SharedModel, SimError};
 
@@ -77,6 +78,8 @@ pub struct StepView<'a> {
     pub p_true: &'a [f64],
     /// Per-obstacle signed clearance [m].
     pub clearance: &'a [f64],
+    /// Per-obstacle premise of the distributionally robust guarantee at this step.
+    pub premise: &'a [PremiseStep],
     /// Whether MuJoCo clamped the control.
     pub saturated: bool,
     /// Names of obstacles in contact during the step.
@@ -99,6 +102,26 @@ pub trait Observer {
 pub struct NoObserver;
 impl Observer for NoObserver {}
 
+/// The premise of the DR guarantee for one obstacle at one step (see
+/// [`crate::premise`]): the theorem says `R(x_t) ≤ 0` implies
+/// `P_true(h(x_t, w) > 0) ≤ 1 − α` when the world's law is in the ambiguity set.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct PremiseStep {
+    /// Exact `W1` between the world's law at this step and the empirical law of the
+    /// controller's samples (NaN for noise of dimension ≠ 1: not evaluated).
+    pub w1_to_samples: f64,
+    /// The world's mass outside the declared support (0 without a support).
+    pub mass_outside_support: f64,
+    /// Whether the filter's own `R(x_t) ≤ 0` held on those samples.
+    pub risk_nonpositive: bool,
+    /// `W1 ≤ ε`, no mass outside the support, and `R ≤ 0` (ε = 0 for measures other
+    /// than the ball, so the premise then never holds for a continuous law).
+    pub holds: bool,
+    /// The premise held and `P_true > 1 − α`: the theorem says this cannot happen, so
+    /// it is a defect of the implementation.
+    pub theorem_violated: bool,
+}
+
 /// What an episode measured.
 #[derive(Debug, Clone, Serialize)]
 pub struct EpisodeSummary {
@@ -120,6 +143,34 @@ pub struct EpisodeSummary {
     pub min_clearance_m: f64,
     /// Steps where some obstacle's true violation probability exceeds 1 − α.
     pub steps_violating: usize,
+    /// Steps where the filter's own risk `R(x)` of some obstacle was > 0. Under
+    /// per-step sampling the row keeps R ≤ 0 for the samples of the step it was
+    /// solved with; the next step's fresh samples re-estimate R, which can land above
+    /// 0 by the sampling noise of the measure (README, modelling notes).
+    pub risk_positive_steps: usize,
+    /// Largest `R(x)` over the run and obstacles.
+    pub max_risk: f64,
+    /// Where the controller's samples came from.
+    pub samples: SampleSource,
+    /// Obstacle-steps where the premise of the guarantee held ([`PremiseStep`]).
+    pub premise_held: usize,
+    /// Obstacle-steps where it did not (W1 > ε, mass outside the support, R > 0, or
+    /// not evaluated).
+    pub premise_failed: usize,
+    /// Obstacle-steps with the premise held and `P_true > 1 − α`: must be 0.
+    pub theorem_violations: usize,
+    /// The first of them, in words (step, time, obstacle, P_true, W1), if any.
+    pub first_theorem_violation: Option<String>,
+    /// Obstacle-steps with the premise failed and `P_true > 1 − α` (not covered by
+    /// the guarantee; reported apart from it).
+    pub violations_outside_premise: usize,
+    /// Mean and largest W1 between the world's law and the controller's samples
+    /// over the evaluated obstacle-steps.
+    pub mean_w1_to_samples: f64,
+    /// See `mean_w1_to_samples`.
+    pub max_w1_to_samples: f64,
+    /// Largest mass of the world's law outside the declared support.
+    pub max_mass_outside_support: f64,
     /// Largest true violation probability over the run.
     pub max_p_violation: f64,
     /// Mean (over steps) of the largest per-obstacle true violation probability.
@@ -267,8 +318,20 @@ pub fn build_filter(
     Ok(SafetyFilter::new(cfg, Box::new(model), barriers)?)
 }
 
-/// Exact true violation probability `P_true(h(x, w) > 0)` of one barrier when the
-/// noise structure allows it, else a Monte-Carlo estimate over `mc` (fixed samples).
+/// Exact true violation probability `P_true(h(x, w) > 0)` of one barrier under the
+/// true noise law `truth` (components of a multi-dimensional `w` i.i.d.).
+///
+/// * [`NoiseEntry::Additive`] `h₀ + w`: `P(w > −h₀)`, the survival function.
+/// * [`NoiseEntry::Scaled`] `h₀ + σξ`: `P(ξ > −h₀/σ)` (σ > 0), else the indicator.
+/// * [`NoiseEntry::General`] with the uncertain-centre structure
+///   `h = ρ² − ‖p − (c + w)‖²`, `w ∈ ℝ²` (recognised by checking `h` against that
+///   formula, with `(c, ρ)` from [`Barrier::geometry`], at four probe values of
+///   `w`): `P(‖d − w‖ < ρ)`, `d = p − c`, by [`Noise::disc_probability`] — exact
+///   non-central χ² series for Gaussian noise, adaptive Gauss–Legendre quadrature
+///   (absolute error ≤ 1e-12) for every other law. No Monte Carlo.
+/// * any other `General` barrier (none is built in): a Monte-Carlo estimate over
+///   `mc` (`noise_dim`-sized rows of true-noise draws); when `mc` holds no full row,
+///   over 2000 rows drawn here from `truth` with a fixed seed.
 pub fn violation_probability(b: &dyn Barrier, x: &[f64], truth: &Noise, mc: &[f64]) -> f64 {
     let h0 = b.value(x, &[0.0, 0.0]);
     match b.noise_entry(x) {
@@ -278,10 +341,101 @@ pub fn violation_probability(b: &dyn Barrier, x: &[f64], truth: &Noise, mc: &[f6
         NoiseEntry::Scaled { sigma, .. } if sigma > 0.0 => truth.sf(-h0 / sigma),
         NoiseEntry::Scaled { .. } => (h0 > 0.0) as u8 as f64,
         NoiseEntry::General => {
-            let d = b.noise_dim();
-            let n = mc.len() / d.max(1);
-            let hits = mc.chunks_exact(d).filter(|w| b.value(x, w) > 0.0).count();
+            let (c, rho) = b.geometry();
+            let d = [x[0] - c[0], x[1] - c[1]];
+            let disc = |w: &[f64; 2]| rho * rho - (d[0] - w[0]).powi(2) - (d[1] - w[1]).powi(2);
+            let probes = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-0.7, 0.3]];
+            let is_centre = b.noise_dim() == 2
+                && probes.iter().all(|w| {
+                    let (v, m) = (b.value(x, w), disc(w));
+                    (v - m).abs() <= 1e-9 * (1.0 + m.abs())
+                });
+            if is_centre {
+                // h > 0  ⇔  ‖d − w‖ < ρ
+                return truth.disc_probability(d, rho);
+            }
+            let dim = b.noise_dim().max(1);
+            let own: Vec<f64>;
+            let draws = if mc.len() >= dim {
+                mc
+            } else {
+                let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_7e57);
+                own = (0..2000 * dim).map(|_| truth.sample(&mut rng)).collect();
+                &own
+            };
+            let n = draws.len() / dim;
+            let hits = draws
+                .chunks_exact(dim)
+                .filter(|w| b.value(x, w) > 0.0)
+                .count();
             hits as f64 / n.max(1) as f64
+        }
+    }
+}
+
+/// The controller's samples when they do not come from its own model: fresh draws
+/// from the world's law (`true`), or the last N observed noise values (`window`).
+struct SampleFeed {
+    /// Per obstacle: `N × noise_dim` buffer handed to the filter.
+    sets: Vec<Vec<f64>>,
+    /// Per obstacle: observed noise values, newest last, at most `N × noise_dim`.
+    window: Vec<std::collections::VecDeque<f64>>,
+    dims: Vec<usize>,
+    /// Window length in values, `N × noise_dim`.
+    caps: Vec<usize>,
+    nominal: Noise,
+    /// Draws for `true` and the window's warm-up.
+    data_rng: ChaCha8Rng,
+    /// The world's realised noise, one value per noise dimension and step.
+    world_rng: ChaCha8Rng,
+}
+
+impl SampleFeed {
+    fn new(scn: &Scenario, filter: &SafetyFilter, seed: u64) -> Self {
+        let n = scn.filter.n_samples;
+        let dims: Vec<usize> = filter.barriers().iter().map(|b| b.noise_dim()).collect();
+        Self {
+            sets: dims.iter().map(|d| vec![0.0; n * d]).collect(),
+            window: dims
+                .iter()
+                .map(|d| std::collections::VecDeque::with_capacity(n * d))
+                .collect(),
+            caps: dims.iter().map(|d| n * d).collect(),
+            dims,
+            nominal: scn.controller_noise.clone(),
+            data_rng: ChaCha8Rng::seed_from_u64(seed ^ 0xda7a_5eed),
+            world_rng: ChaCha8Rng::seed_from_u64(seed ^ 0x3041_d0e5),
+        }
+    }
+
+    /// The sample sets for this step.
+    fn samples(&mut self, source: SampleSource, world: &Noise) -> &[Vec<f64>] {
+        for (j, set) in self.sets.iter_mut().enumerate() {
+            match source {
+                SampleSource::True => world.fill(&mut self.data_rng, set),
+                SampleSource::Window | SampleSource::Nominal => {
+                    // Observed values first; the rest (warm-up) from the nominal model.
+                    let seen = self.window[j].len().min(set.len());
+                    for (dst, src) in set.iter_mut().zip(self.window[j].iter()) {
+                        *dst = *src;
+                    }
+                    self.nominal.fill(&mut self.data_rng, &mut set[seen..]);
+                }
+            }
+        }
+        &self.sets
+    }
+
+    /// The world realises this step's noise; the window keeps the last N.
+    fn observe(&mut self, world: &Noise) {
+        for (j, win) in self.window.iter_mut().enumerate() {
+            let cap = self.caps[j];
+            for _ in 0..self.dims[j] {
+                if win.len() >= cap {
+                    win.pop_front();
+                }
+                win.push_back(world.sample(&mut self.world_rng));
+            }
         }
     }
 }
@@ -324,11 +478,6 @@ pub fn run_episode(
         }
         Robot::Unicycle => None,
     };
-    // Monte-Carlo draws of the true noise for barriers without a closed-form law.
-    let mut mc_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_7e57);
-    let mc: Vec<f64> = (0..4000)
-        .map(|_| scn.true_noise.sample(&mut mc_rng))
-        .collect();
 
     observer.on_start(label, &plant);
     let n_steps = scn.n_steps();
@@ -343,6 +492,17 @@ pub fn run_episode(
         sim_time_secs: 0.0,
         min_clearance_m: f64::INFINITY,
         steps_violating: 0,
+        risk_positive_steps: 0,
+        max_risk: f64::NEG_INFINITY,
+        samples: scn.filter.samples,
+        premise_held: 0,
+        premise_failed: 0,
+        theorem_violations: 0,
+        first_theorem_violation: None,
+        violations_outside_premise: 0,
+        mean_w1_to_samples: 0.0,
+        max_w1_to_samples: 0.0,
+        max_mass_outside_support: 0.0,
         max_p_violation: 0.0,
         mean_p_violation: 0.0,
         collision_steps: 0,
@@ -360,8 +520,21 @@ pub fn run_episode(
     };
     let mut sq_track = 0.0;
     let mut prev_pos: Option<[f64; 2]> = None;
-    let mut p_true = vec![0.0; filter.barriers().len()];
-    let mut clearance = vec![0.0; filter.barriers().len()];
+    let n_obs = filter.barriers().len();
+    let mut p_true = vec![0.0; n_obs];
+    let mut clearance = vec![0.0; n_obs];
+    let mut premises = vec![PremiseStep::default(); n_obs];
+    let (epsilon, support) = match scn.measure() {
+        crate::risk::Measure::WassersteinBall {
+            epsilon, support, ..
+        } => (epsilon, support.map(|s| (s.lo, s.hi))),
+        crate::risk::Measure::WassersteinPenalty { support, .. }
+        | crate::risk::Measure::PaperCase2 { support, .. } => (0.0, Some((support.lo, support.hi))),
+        _ => (0.0, None),
+    };
+    let mut sources = SampleFeed::new(scn, &filter, seed);
+    let (mut w1_sum, mut w1_count) = (0.0, 0usize);
+    let mut sorted = Vec::new();
     for step in 0..n_steps {
         let t = plant.time_secs();
         let x: Vec<f64> = plant.state().iter().copied().collect();
@@ -390,7 +563,19 @@ pub fn run_episode(
             let (r, _, _) = tr.reference.at(t);
             sq_track += (pos[0] - r[0]).powi(2) + (pos[1] - r[1]).powi(2);
         }
-        let out = match filter.step(t, &x, u_nom.as_deref()) {
+        let world = scn.world_noise_at(t);
+        let stepped = match scn.filter.samples {
+            SampleSource::Nominal => filter.step(t, &x, u_nom.as_deref()),
+            source => {
+                let sets = sources.samples(source, world);
+                let views: Vec<&[f64]> = sets.iter().map(|s| &s[..]).collect();
+                filter.step_with_samples(t, &x, u_nom.as_deref(), &views)
+            }
+        };
+        if scn.filter.samples == SampleSource::Window {
+            sources.observe(world);
+        }
+        let out = match stepped {
             Ok(o) => o,
             Err(e) => {
                 summary.outcome = Outcome::Failed;
@@ -399,10 +584,63 @@ pub fn run_episode(
             }
         };
         latencies.push((out.diagnostics.risk_time + out.diagnostics.qp_time).as_secs_f64() * 1e6);
+        let risk_max = out
+            .diagnostics
+            .obstacles
+            .iter()
+            .map(|o| o.risk)
+            .fold(f64::NEG_INFINITY, f64::max);
+        summary.max_risk = summary.max_risk.max(risk_max);
+        if risk_max > 0.0 {
+            summary.risk_positive_steps += 1;
+        }
         for (j, b) in filter.barriers().iter().enumerate() {
-            p_true[j] = violation_probability(b.as_ref(), &x, &scn.true_noise, &mc);
+            p_true[j] = violation_probability(b.as_ref(), &x, world, &[]);
             clearance[j] = b.clearance(&x);
             summary.min_clearance_m = summary.min_clearance_m.min(clearance[j]);
+            let pr = &mut premises[j];
+            pr.w1_to_samples = if b.noise_dim() == 1 {
+                premise::w1_to_empirical(world, filter.samples(j), &mut sorted)
+            } else {
+                f64::NAN
+            };
+            pr.mass_outside_support =
+                support.map_or(0.0, |(lo, hi)| premise::mass_outside(world, lo, hi));
+            pr.risk_nonpositive = out.diagnostics.obstacles[j].risk <= 0.0;
+            pr.holds = pr.w1_to_samples <= epsilon
+                && pr.mass_outside_support == 0.0
+                && pr.risk_nonpositive;
+            let exceeds = p_true[j] > 1.0 - alpha;
+            pr.theorem_violated = pr.holds && exceeds;
+            if pr.w1_to_samples.is_finite() {
+                w1_sum += pr.w1_to_samples;
+                w1_count += 1;
+                summary.max_w1_to_samples = summary.max_w1_to_samples.max(pr.w1_to_samples);
+            }
+            summary.max_mass_outside_support = summary
+                .max_mass_outside_support
+                .max(pr.mass_outside_support);
+            if pr.holds {
+                summary.premise_held += 1;
+            } else {
+                summary.premise_failed += 1;
+                if exceeds {
+                    summary.violations_outside_premise += 1;
+                }
+            }
+            if pr.theorem_violated {
+                summary.theorem_violations += 1;
+                if summary.first_theorem_violation.is_none() {
+                    summary.first_theorem_violation = Some(format!(
+                        "step {step} (t = {t:.3} s), obstacle `{}`: P_true = {:.6} > 1 − α = {:.6} with W1 = {:.6} ≤ ε = {epsilon}, R = {:.6} ≤ 0",
+                        b.name(),
+                        p_true[j],
+                        1.0 - alpha,
+                        pr.w1_to_samples,
+                        out.diagnostics.obstacles[j].risk
+                    ));
+                }
+            }
         }
         let pmax = p_true.iter().copied().fold(0.0, f64::max);
         summary.max_p_violation = summary.max_p_violation.max(pmax);
@@ -451,6 +689,7 @@ pub fn run_episode(
             diag: &out.diagnostics,
             p_true: &p_true,
             clearance: &clearance,
+            premise: &premises,
             saturated: ctrl.saturated,
             contacts: &contacts,
             plant: &plant,
@@ -478,6 +717,14 @@ pub fn run_episode(
     latencies.sort_by(f64::total_cmp);
     summary.latency_p50_us = quantile(&latencies, 0.5);
     summary.latency_p99_us = quantile(&latencies, 0.99);
+    summary.mean_w1_to_samples = if w1_count > 0 {
+        w1_sum / w1_count as f64
+    } else {
+        f64::NAN
+    };
+    if !summary.max_risk.is_finite() {
+        summary.max_risk = f64::NAN;
+    }
     if !summary.min_clearance_m.is_finite() {
         summary.min_clearance_m = f64::NAN;
     }

@@ -111,6 +111,25 @@ pub enum Sampling {
     PerEpisode,
 }
 
+/// Where the controller's noise samples come from (the episode loop supplies them
+/// through [`SafetyFilter::step_with_samples`] for all but `Nominal`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SampleSource {
+    /// The controller's nominal noise model (`controller_noise`): model mismatch
+    /// when the world is shifted, the samples never see it.
+    #[default]
+    Nominal,
+    /// N fresh draws from the world's law at each step: the paper's data-driven
+    /// setting, the samples follow a shift at once.
+    True,
+    /// The last N noise values the robot observed, one per control step (the
+    /// world's realised `w_t`). Warm-up: until N are observed the window is topped
+    /// up with draws from the nominal model, so a shift reaches the samples at a
+    /// rate of one per step, as real data does.
+    Window,
+}
+
 /// The QP objective.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case")]
@@ -758,9 +777,76 @@ impl SafetyFilter {
         self.episode_samples_drawn = true;
     }
 
-    /// One filter step at state `x` and time `t`; `u_nom` is required for the
-    /// min-norm objective (ignored by the CLF objective, which has its own nominal).
+    /// One filter step at state `x` and time `t` on samples the filter draws from
+    /// its own noise model (`FilterConfig::noise`, per step or per episode); `u_nom`
+    /// is required for the min-norm objective (ignored by the CLF objective, which
+    /// has its own nominal).
     pub fn step(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        u_nom: Option<&[f64]>,
+    ) -> Result<FilterOutput, FilterError> {
+        self.draw_samples();
+        self.step_on_current_samples(t, x, u_nom)
+    }
+
+    /// One filter step on the caller's samples: `samples[j]` holds obstacle `j`'s
+    /// `N × noise_dim` values, row-major (`N = FilterConfig::n_samples`) — data the
+    /// robot observed, draws from another simulator, or the world's own law. With a
+    /// declared support, samples outside it are clamped into it, as the filter's own
+    /// draws are: the ball is a set of laws on the support.
+    pub fn step_with_samples(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        u_nom: Option<&[f64]>,
+        samples: &[&[f64]],
+    ) -> Result<FilterOutput, FilterError> {
+        if samples.len() != self.barriers.len() {
+            return Err(invalid(
+                "samples",
+                samples.len(),
+                format!(
+                    "needs one sample set per obstacle ({})",
+                    self.barriers.len()
+                ),
+            ));
+        }
+        let support = support_of(&self.cfg.measure);
+        for (j, given) in samples.iter().enumerate() {
+            let want = self.samples[j].len();
+            if given.len() != want {
+                return Err(invalid(
+                    "samples",
+                    given.len(),
+                    format!(
+                        "obstacle `{}` needs N × noise_dim = {want} values",
+                        self.barriers[j].name()
+                    ),
+                ));
+            }
+            if let Some((index, v)) = given.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(invalid(
+                    "samples",
+                    v,
+                    format!(
+                        "non-finite at index {index} of obstacle `{}`",
+                        self.barriers[j].name()
+                    ),
+                ));
+            }
+            let buf = &mut self.samples[j];
+            buf.copy_from_slice(given);
+            if let Some((lo, hi)) = support {
+                buf.iter_mut().for_each(|w| *w = w.clamp(lo, hi));
+            }
+        }
+        self.episode_samples_drawn = true;
+        self.step_on_current_samples(t, x, u_nom)
+    }
+
+    fn step_on_current_samples(
         &mut self,
         t: f64,
         x: &[f64],
@@ -801,7 +887,6 @@ impl SafetyFilter {
                 .collect();
             diag.u = u.clone();
             diag.status = Some(FilterStatus::Unfiltered);
-            self.draw_samples();
             for j in 0..self.barriers.len() {
                 let od = ObstacleDiagnostics {
                     name: self.barriers[j].name().to_owned(),
@@ -819,7 +904,6 @@ impl SafetyFilter {
 
         // ---- risk and barrier rows --------------------------------------------
         let t_risk = Instant::now();
-        self.draw_samples();
         let mut rows: Vec<Row> = Vec::with_capacity(self.barriers.len());
         let mut cbc_rows: Vec<CbcRows> = Vec::new();
         for j in 0..self.barriers.len() {

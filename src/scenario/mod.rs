@@ -10,7 +10,7 @@ use thiserror::Error;
 
 use crate::barrier::BarrierSpec;
 use crate::control::{CircularReference, TrackerGains};
-use crate::filter::{CbfMeasurement, FilterKind, Gains, QpSolver, Sampling};
+use crate::filter::{CbfMeasurement, FilterKind, Gains, QpSolver, SampleSource, Sampling};
 use crate::noise::Noise;
 use crate::risk::{self, Measure};
 
@@ -217,6 +217,11 @@ pub struct FilterSpec {
     /// Sampling mode.
     #[serde(default)]
     pub sampling: Sampling,
+    /// Where the samples come from: `nominal` (the controller's model), `true`
+    /// (fresh draws from the world's law each step) or `window` (the last N
+    /// observed noise values).
+    #[serde(default)]
+    pub samples: SampleSource,
     /// `(κ₁, κ₂)` per obstacle (one pair broadcasts).
     pub gains: Vec<[f64; 2]>,
     /// Penalty of the relaxed QP's slacks.
@@ -321,6 +326,10 @@ pub struct Scenario {
     pub controller_noise: Noise,
     /// What the world does.
     pub true_noise: Noise,
+    /// When the world switches from the controller's nominal law to `true_noise`
+    /// [s]; 0 (the default) means from the start.
+    #[serde(default)]
+    pub shift_start_secs: f64,
     /// Filter.
     pub filter: FilterSpec,
     /// QP.
@@ -431,6 +440,13 @@ impl Scenario {
         }
         if !(self.duration_secs.is_finite() && self.duration_secs > 0.0) {
             return Err(self.invalid("duration_secs", self.duration_secs, "must be > 0"));
+        }
+        if !(self.shift_start_secs.is_finite() && self.shift_start_secs >= 0.0) {
+            return Err(self.invalid(
+                "shift_start_secs",
+                self.shift_start_secs,
+                "must be finite and ≥ 0",
+            ));
         }
         if !(self.control_dt_secs.is_finite()
             && self.control_dt_secs > 0.0
@@ -583,14 +599,63 @@ impl Scenario {
             .collect()
     }
 
+    /// The world's noise law at time `t`: the controller's nominal law before
+    /// `shift_start_secs`, `true_noise` from then on.
+    pub fn world_noise_at(&self, t: f64) -> &Noise {
+        if t < self.shift_start_secs {
+            &self.controller_noise
+        } else {
+            &self.true_noise
+        }
+    }
+
     /// Number of control steps.
     pub fn n_steps(&self) -> usize {
         (self.duration_secs / self.control_dt_secs).round() as usize
     }
 
-    /// W1 distance of the true noise to the controller's nominal noise.
+    /// W1 distance of the true noise to the controller's nominal noise, in the
+    /// noise space the obstacles see.
+    ///
+    /// * All obstacles with scalar noise: the 1-D `W1 = ∫ |F − G| dt`
+    ///   ([`Noise::w1_distance`]), exact up to quadrature.
+    /// * Any uncertain-centre obstacle (`w ∈ ℝ²`, two i.i.d. components): the 2-D
+    ///   distance with the Euclidean ground metric between the product laws
+    ///   ([`Noise::w1_distance_iid2`]) — exactly `√2·|δ|` for a pure translation by
+    ///   δ per component, otherwise the upper bound `min(√2·W2₁, 2·W1₁)` of the
+    ///   comonotone per-component coupling (true value ≥ `max(W1₁, √2·|Δmean|)`).
+    ///   [`Scenario::shift_w1_kind`] says which.
     pub fn shift_w1(&self) -> f64 {
-        self.controller_noise.w1_distance(&self.true_noise)
+        if self.has_centre_noise() {
+            self.controller_noise
+                .w1_distance_iid2(&self.true_noise)
+                .upper
+        } else {
+            self.controller_noise.w1_distance(&self.true_noise)
+        }
+    }
+
+    /// Whether [`Scenario::shift_w1`] is the distance itself
+    /// ([`crate::noise::W1Kind::Exact`]) or an upper bound
+    /// ([`crate::noise::W1Kind::UpperBound`]: 2-D noise, not a translation).
+    pub fn shift_w1_kind(&self) -> crate::noise::W1Kind {
+        if self.has_centre_noise()
+            && self
+                .controller_noise
+                .translation_to(&self.true_noise)
+                .is_none()
+        {
+            crate::noise::W1Kind::UpperBound
+        } else {
+            crate::noise::W1Kind::Exact
+        }
+    }
+
+    /// Some obstacle has an uncertain centre (2-D noise).
+    fn has_centre_noise(&self) -> bool {
+        self.obstacles
+            .iter()
+            .any(|o| matches!(o, BarrierSpec::UncertainCentre { .. }))
     }
 }
 

@@ -1,0 +1,324 @@
+//! The premise of the distributionally robust guarantee, computed exactly.
+//!
+//! The DR-CBF's `R(x) ≤ 0` (worst-case CVaR over the type-1 Wasserstein ball of
+//! radius ε around the controller's samples, optionally restricted to a support
+//! `[lo, hi]`) implies `P(h(x, w) > 0) ≤ 1 − α` for the true law `P` only if `P` is
+//! in that ambiguity set:
+//!
+//! ```text
+//!   W1(P, P̂_N) ≤ ε      and, when a support is declared,  P(w ∉ [lo, hi]) = 0,
+//! ```
+//!
+//! where `P̂_N` is the empirical law of the samples the controller used *at that
+//! step*. This module computes both quantities from the true law's CDF — no
+//! sampling — and the finite-sample radius that covers `P` with a given
+//! confidence.
+//!
+//! ## W1 between a law and samples
+//! In one dimension `W1(P, P̂_N) = ∫ |F(t) − F̂_N(t)| dt`. With the sorted samples
+//! `s_1 ≤ … ≤ s_N`, `F̂_N = k/N` on `[s_k, s_{k+1})`, so the integral splits into the
+//! two tails and `N − 1` pieces on which `F − k/N` changes sign at most once (F is
+//! monotone). Each piece is exact through the integrated CDF
+//! `G(t) = ∫_{−∞}^t F = E[(t − X)₊]`, which every law here has in closed form:
+//!
+//! ```text
+//!   ∫_{−∞}^{s_1} F = G(s_1),    ∫_{s_N}^{∞} (1 − F) = E[(X − s_N)₊] = G(s_N) − s_N + E[X],
+//!   ∫_a^b (F − c) = G(b) − G(a) − c (b − a),   split at F(t*) = c when F − c changes sign.
+//! ```
+
+use crate::noise::{normal_cdf, normal_pdf, student_t_cdf, Noise};
+
+/// `G(t) = ∫_{−∞}^t F(s) ds = E[(t − X)₊]` of a law (∞ for a Student-t with
+/// ν ≤ 1, which has no mean).
+///
+/// Closed forms: Gaussian `(t−μ)Φ(z) + σφ(z)`; Laplace `(b/2)e^{z}` for `z < 0`,
+/// `(t−μ) + (b/2)e^{−z}` otherwise; Student-t `s[z F_ν(z) + (ν+z²)/(ν−1) f_ν(z)]`;
+/// uniform `(t−lo)²/(2(hi−lo))` inside; a mixture the weighted sum.
+pub fn integrated_cdf(law: &Noise, t: f64) -> f64 {
+    match *law {
+        Noise::Gaussian { mean, std } => gaussian_g(t, mean, std),
+        Noise::Laplace { mean, scale } => {
+            let z = (t - mean) / scale;
+            if z < 0.0 {
+                0.5 * scale * z.exp()
+            } else {
+                (t - mean) + 0.5 * scale * (-z).exp()
+            }
+        }
+        Noise::StudentT { mean, scale, dof } => {
+            if dof <= 1.0 {
+                return f64::INFINITY;
+            }
+            let z = (t - mean) / scale;
+            // f_ν(z) = s · pdf(t): the law's density at t times its scale.
+            let f = scale * law.pdf(t);
+            scale * (z * student_t_cdf(z, dof) + (dof + z * z) / (dof - 1.0) * f)
+        }
+        Noise::Uniform { lo, hi } => {
+            if t <= lo {
+                0.0
+            } else if t >= hi {
+                t - 0.5 * (lo + hi)
+            } else {
+                (t - lo).powi(2) / (2.0 * (hi - lo))
+            }
+        }
+        Noise::Mixture {
+            mean1,
+            std1,
+            mean2,
+            std2,
+            weight,
+        } => (1.0 - weight) * gaussian_g(t, mean1, std1) + weight * gaussian_g(t, mean2, std2),
+    }
+}
+
+fn gaussian_g(t: f64, mean: f64, std: f64) -> f64 {
+    let z = (t - mean) / std;
+    (t - mean) * normal_cdf(z) + std * normal_pdf(z)
+}
+
+/// `E[X]` (NaN for a Student-t with ν ≤ 1).
+pub fn mean(law: &Noise) -> f64 {
+    match *law {
+        Noise::Gaussian { mean, .. } | Noise::Laplace { mean, .. } => mean,
+        Noise::StudentT { mean, dof, .. } => {
+            if dof > 1.0 {
+                mean
+            } else {
+                f64::NAN
+            }
+        }
+        Noise::Uniform { lo, hi } => 0.5 * (lo + hi),
+        Noise::Mixture {
+            mean1,
+            mean2,
+            weight,
+            ..
+        } => (1.0 - weight) * mean1 + weight * mean2,
+    }
+}
+
+/// The point `t ∈ [a, b]` with `F(t) = c`, for `F(a) < c < F(b)` (bisection to
+/// the resolution of f64).
+fn crossing(law: &Noise, c: f64, mut a: f64, mut b: f64) -> f64 {
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if m <= a || m >= b {
+            break;
+        }
+        if law.cdf(m) < c {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    0.5 * (a + b)
+}
+
+/// `∫_a^b |F(t) − c| dt` for `a ≤ b`, exact through `G`.
+fn abs_dev(law: &Noise, c: f64, a: f64, b: f64) -> f64 {
+    if b <= a {
+        return 0.0;
+    }
+    let (fa, fb) = (law.cdf(a), law.cdf(b));
+    let (ga, gb) = (integrated_cdf(law, a), integrated_cdf(law, b));
+    let above = |g0: f64, g1: f64, t0: f64, t1: f64| (g1 - g0) - c * (t1 - t0);
+    if fa >= c {
+        above(ga, gb, a, b).max(0.0)
+    } else if fb <= c {
+        (-above(ga, gb, a, b)).max(0.0)
+    } else {
+        let t = crossing(law, c, a, b);
+        let gt = integrated_cdf(law, t);
+        (-above(ga, gt, a, t)).max(0.0) + above(gt, gb, t, b).max(0.0)
+    }
+}
+
+/// Exact `W1(P, P̂_N) = ∫ |F − F̂_N|` between a law and the empirical law of
+/// `samples` (uniform weights; `scratch` is reused for the sorted copy).
+///
+/// ∞ when the law has no mean; NaN for no samples or a non-finite sample.
+pub fn w1_to_empirical(law: &Noise, samples: &[f64], scratch: &mut Vec<f64>) -> f64 {
+    if samples.is_empty() || samples.iter().any(|s| !s.is_finite()) {
+        return f64::NAN;
+    }
+    let mu = mean(law);
+    if !mu.is_finite() {
+        return f64::INFINITY;
+    }
+    scratch.clear();
+    scratch.extend_from_slice(samples);
+    scratch.sort_by(f64::total_cmp);
+    let s = &scratch[..];
+    let n = s.len();
+    let first = s[0];
+    let last = s[n - 1];
+    let mut w = integrated_cdf(law, first).max(0.0);
+    w += (integrated_cdf(law, last) - last + mu).max(0.0);
+    for k in 1..n {
+        w += abs_dev(law, k as f64 / n as f64, s[k - 1], s[k]);
+    }
+    w
+}
+
+/// The mass a law puts outside `[lo, hi]`: `F(lo) + 1 − F(hi)`.
+pub fn mass_outside(law: &Noise, lo: f64, hi: f64) -> f64 {
+    (law.cdf(lo) + law.sf(hi)).clamp(0.0, 1.0)
+}
+
+/// The radius that covers the true law with probability ≥ 1 − β from N samples on
+/// a support of width D, by the Dvoretzky–Kiefer–Wolfowitz inequality
+/// `P(sup|F̂_N − F| > s) ≤ 2e^{−2Ns²}` and `W1 ≤ D · sup|F̂_N − F|`:
+/// `ε = D·sqrt(ln(2/β)/(2N))`. Loose (N = 100, β = 0.05, D = 1 gives 0.136), but a
+/// guarantee; NaN for β ∉ (0, 1), N = 0 or D < 0.
+pub fn dkw_epsilon(width: f64, n: usize, beta: f64) -> f64 {
+    let valid = beta > 0.0 && beta < 1.0 && n > 0 && width >= 0.0;
+    if !valid {
+        return f64::NAN;
+    }
+    width * ((2.0 / beta).ln() / (2.0 * n as f64)).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `∫ |F − F̂_N|` by the midpoint rule, separately on each piece between
+    /// consecutive samples (where F̂_N is constant) and on the two tails.
+    fn w1_numeric(law: &Noise, samples: &[f64], lo: f64, hi: f64) -> f64 {
+        let mut s = samples.to_vec();
+        s.sort_by(f64::total_cmp);
+        let n = s.len() as f64;
+        let mut knots = vec![lo];
+        knots.extend_from_slice(&s);
+        knots.push(hi);
+        let mut total = 0.0;
+        for (k, w) in knots.windows(2).enumerate() {
+            let c = k as f64 / n;
+            let m = 100_000;
+            let h = (w[1] - w[0]) / m as f64;
+            for i in 0..m {
+                let t = w[0] + (i as f64 + 0.5) * h;
+                total += (law.cdf(t) - c).abs() * h;
+            }
+        }
+        total
+    }
+
+    fn laws() -> Vec<Noise> {
+        vec![
+            Noise::Gaussian {
+                mean: 0.02,
+                std: 0.1,
+            },
+            Noise::Laplace {
+                mean: -0.01,
+                scale: 0.07,
+            },
+            Noise::StudentT {
+                mean: 0.0,
+                scale: 0.08,
+                dof: 3.0,
+            },
+            Noise::Uniform { lo: -0.2, hi: 0.3 },
+            Noise::Mixture {
+                mean1: 0.0,
+                std1: 0.1,
+                mean2: 0.3,
+                std2: 0.05,
+                weight: 0.2,
+            },
+        ]
+    }
+
+    #[test]
+    fn integrated_cdf_is_the_integral_of_the_cdf() {
+        for law in laws() {
+            for (a, b) in [(-0.3, -0.1), (-0.05, 0.12), (0.1, 0.6)] {
+                let n = 20_000;
+                let h = (b - a) / n as f64;
+                let num: f64 = (0..n).map(|i| law.cdf(a + (i as f64 + 0.5) * h) * h).sum();
+                let exact = integrated_cdf(&law, b) - integrated_cdf(&law, a);
+                assert!(
+                    (num - exact).abs() < 1e-9,
+                    "{law:?} [{a}, {b}]: {num} vs {exact}"
+                );
+            }
+            // G(t) → 0 far left, G(t) − (t − E X) → 0 far right (the Student-t's
+            // tails are heavy: farther out).
+            let far = 1e3;
+            assert!(integrated_cdf(&law, -far).abs() < 1e-5, "{law:?}");
+            assert!(
+                (integrated_cdf(&law, far) - far + mean(&law)).abs() < 1e-5,
+                "{law:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn w1_to_samples_matches_numerical_integration() {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut scratch = vec![];
+        for law in laws() {
+            for n in [1, 7, 30] {
+                let mut samples = vec![0.0; n];
+                Noise::Gaussian {
+                    mean: 0.0,
+                    std: 0.12,
+                }
+                .fill(&mut rng, &mut samples);
+                if n == 7 {
+                    samples[3] = samples[1]; // a tie
+                }
+                let exact = w1_to_empirical(&law, &samples, &mut scratch);
+                // The numerical reference stops at ±40: negligible for every law
+                // but the Student-t (ν = 3), whose tails beyond hold ≈ 3.6e-7.
+                let num = w1_numeric(&law, &samples, -40.0, 40.0);
+                let tol = if matches!(law, Noise::StudentT { .. }) {
+                    1e-6
+                } else {
+                    // Midpoint error at the CDF's kinks (uniform) and crossings.
+                    1e-7
+                };
+                assert!(
+                    (exact - num).abs() < tol,
+                    "{law:?}, N = {n}: exact {exact} vs numerical {num}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn w1_to_a_single_point_is_the_mean_absolute_deviation() {
+        // W1(P, δ_a) = E|X − a|; for N(0, σ²) at a = 0 that is σ√(2/π).
+        let law = Noise::Gaussian {
+            mean: 0.0,
+            std: 0.1,
+        };
+        let w = w1_to_empirical(&law, &[0.0], &mut vec![]);
+        assert!((w - 0.1 * (2.0 / std::f64::consts::PI).sqrt()).abs() < 1e-14);
+    }
+
+    #[test]
+    fn dkw_radius_matches_the_formula() {
+        assert!((dkw_epsilon(1.0, 100, 0.05) - 0.1358).abs() < 1e-4);
+        assert!(dkw_epsilon(1.0, 0, 0.05).is_nan());
+        assert!(dkw_epsilon(1.0, 10, 1.0).is_nan());
+    }
+
+    #[test]
+    fn mass_outside_the_support() {
+        let law = Noise::Gaussian {
+            mean: 0.0,
+            std: 0.1,
+        };
+        let m = mass_outside(&law, -0.5, 0.5);
+        assert!((m - 2.0 * normal_cdf(-5.0)).abs() < 1e-15, "{m}");
+        assert_eq!(
+            mass_outside(&Noise::Uniform { lo: -0.2, hi: 0.2 }, -0.5, 0.5),
+            0.0
+        );
+    }
+}
