@@ -413,3 +413,56 @@ fn robust_cvar_cbc_row_is_the_worst_case_cvar_of_the_condition_over_the_ball() {
 fn b_clear(x: &[f64]) -> f64 {
     circle().clearance(x)
 }
+
+#[test]
+fn uncertain_centre_hessian_is_the_socp_second_order_sensitivity() {
+    // ∇²R of the uncertain-centre SOCP through the filter, against central
+    // differences of its gradient. The SOCP's gradient is accurate to ~1e-6 at the
+    // filter's default tolerances, so the step is 1e-3 and the tolerance 5e-3
+    // (tests/risk_centre_hessian.rs checks the Hessian at tight tolerances).
+    let cen = || {
+        BarrierSpec::UncertainCentre {
+            name: "c".into(),
+            centre: [1.55, 1.45],
+            radius: 0.5,
+        }
+        .build()
+        .unwrap()
+    };
+    let x = [1.1, 1.2, 0.3];
+    for epsilon in [0.005, 0.01, 0.02] {
+        let m = Measure::WassersteinBall {
+            alpha: 0.9,
+            epsilon,
+            support: None,
+        };
+        let mut f = filter(cen(), m, 0.1);
+        let (_, _, h) = f.risk_at(0, &x).unwrap();
+        let step = 1e-3;
+        let mut worst: f64 = 0.0;
+        for i in 0..2 {
+            let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+            xp[i] += step;
+            xm[i] -= step;
+            let (_, gp, _) = f.risk_at(0, &xp).unwrap();
+            let (_, gm, _) = f.risk_at(0, &xm).unwrap();
+            for r in 0..2 {
+                let fd = (gp[r] - gm[r]) / (2.0 * step);
+                worst = worst.max((fd - h[(r, i)]).abs());
+            }
+        }
+        // The old stand-in −2Σπ I = −2 I.
+        let old = (h[(0, 0)] + 2.0)
+            .abs()
+            .max((h[(1, 1)] + 2.0).abs())
+            .max(h[(0, 1)].abs());
+        println!(
+            "uncertain centre, ε = {epsilon}: |∇²R − FD| ≤ {worst:.2e}; |∇²R − (−2I)| = {old:.3}"
+        );
+        assert!(worst < 5e-3, "ε = {epsilon}: {worst:e}");
+        assert!(
+            old > 0.05,
+            "ε = {epsilon}: the SOCP Hessian should differ from −2I here"
+        );
+    }
+}

@@ -143,6 +143,17 @@ pub struct CellStats {
     pub relaxed_steps: u64,
     /// Fallback steps, total.
     pub fallback_steps: u64,
+    /// Share of obstacle-steps where the guarantee's premise held (W1 from the
+    /// world's law to the controller's samples ≤ ε, no mass outside the support,
+    /// R ≤ 0), over all episodes of the cell.
+    pub premise_held_share: f64,
+    /// Obstacle-steps with the premise held and P_true > 1 − α, total: the theorem
+    /// says 0; anything else is a defect.
+    pub theorem_violations: usize,
+    /// Obstacle-steps with the premise failed and P_true > 1 − α, total.
+    pub violations_outside_premise: usize,
+    /// Mean over episodes of the mean W1 from the world's law to the samples.
+    pub w1_to_samples: Estimate,
     /// Filter latency p50 [µs], median over episodes.
     pub latency_p50_us: f64,
     /// Filter latency p99 [µs], median over episodes.
@@ -209,6 +220,24 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                 control_effort: m(&|r| r.metrics.control_effort),
                 relaxed_steps: ok.iter().map(|r| r.metrics.relaxed_steps).sum(),
                 fallback_steps: ok.iter().map(|r| r.metrics.fallback_steps).sum(),
+                premise_held_share: {
+                    let held: usize = ok.iter().map(|r| r.metrics.premise_held).sum();
+                    let all: usize = ok
+                        .iter()
+                        .map(|r| r.metrics.premise_held + r.metrics.premise_failed)
+                        .sum();
+                    if all > 0 {
+                        held as f64 / all as f64
+                    } else {
+                        f64::NAN
+                    }
+                },
+                theorem_violations: ok.iter().map(|r| r.metrics.theorem_violations).sum(),
+                violations_outside_premise: ok
+                    .iter()
+                    .map(|r| r.metrics.violations_outside_premise)
+                    .sum(),
+                w1_to_samples: m(&|r| r.metrics.mean_w1_to_samples.unwrap_or(f64::NAN)),
                 latency_p50_us: median(ok.iter().map(|r| r.timing.latency_p50_us).collect()),
                 latency_p99_us: median(ok.iter().map(|r| r.timing.latency_p99_us).collect()),
             }
@@ -221,11 +250,11 @@ pub fn markdown(cells: &[CellStats]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "| scenario | filter | measure | α | ε | N_s | shift | W1 | episodes | P ≤ 1−α every step | success | collision | max P_true | min clearance [m] | time to goal [s] / RMSE [m] | path [m] | relaxed | p50 / p99 [µs] |"
+        "| scenario | filter | measure | α | ε | N_s | shift | W1 to nominal | episodes | P ≤ 1−α every step | premise held | theorem violations | P > 1−α outside premise | W1 to samples | success | collision | max P_true | min clearance [m] | time to goal [s] / RMSE [m] | path [m] | relaxed | p50 / p99 [µs] |"
     );
     let _ = writeln!(
         s,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for c in cells {
         let perf = if c.time_to_goal_secs.n > 0 {
@@ -235,7 +264,7 @@ pub fn markdown(cells: &[CellStats]) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {:.4} | {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {:.4} | {}{} | {} | {:.3} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} |",
             c.scenario,
             c.filter,
             c.measure,
@@ -247,6 +276,10 @@ pub fn markdown(cells: &[CellStats]) -> String {
             c.episodes,
             if c.failed > 0 { format!(" ({} failed)", c.failed) } else { String::new() },
             c.kept_every_step.cell(3),
+            c.premise_held_share,
+            c.theorem_violations,
+            c.violations_outside_premise,
+            c.w1_to_samples.cell(4),
             c.success.cell(3),
             c.collision.cell(3),
             c.max_p_violation.cell(3),

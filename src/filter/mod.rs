@@ -8,13 +8,17 @@
 //! |---|---|---|
 //! | `cbf` | `h(x, 0)` or `h(x, w₁)` (one noisy measurement) | 1 (2: `ψ = ḣ + κ₁h`) |
 //! | `dr-cbf` | `R(x) = ρ(h(x, w₁..w_N))`, `∇R = Σ π_m ∇h(x, w_m)` | 1 |
-//! | `cvar-cbc` | — rows are `CVaR_α` over samples of the per-sample condition (Long et al. 2022) | 1 or 2 |
+//! | `cvar-cbc` | — the row is `CVaR_α` over samples of the per-sample barrier condition (Long et al. 2022), or its worst case over the W1 ball (`measure = wasserstein-ball`, additive noise) | 1 or 2 |
 //! | `ho-dr-cbf` approximate | `ρ(ψ₁..ψ_N)`, `ψ_m = ∇h_m·f + κ₁ h_m` (paper Sec. III.C) | 2 |
-//! | `ho-dr-cbf` exact | `ψ = ∇R·f + κ₁R` with `∇ψ = ∇²R f + J_fᵀ∇R + κ₁∇R`, `∇²R = Σ π_m ∇²h_m` | 2 |
+//! | `ho-dr-cbf` exact | `ψ = ∇R·f + κ₁R` with `∇ψ = ∇²R f + J_fᵀ∇R + κ₁∇R` | 2 |
 //!
-//! The exact high-order method is the paper's future work 3: because the optimal
-//! dual weights π of the risk program are locally constant, `∇²R = Σ π_m ∇²h_m`
-//! almost everywhere (DESIGN.md fact 7).
+//! The exact high-order method is the paper's future work 3. For the LP measures
+//! the optimal dual weights are locally constant, so almost everywhere ∇²R is the
+//! dual-weighted sum of the Hessians of *every* data term that depends on x:
+//! `∇²R = Σ π_m ∇²h_m + d_hi ∇²c_hi + d_lo ∇²c_lo + d_r ε ∇²σ` (support bounds
+//! `c_hi = h₀ + σ ξ_hi`, `c_lo = h₀ + σ ξ_lo`, ball radius `σε`; see
+//! `add_support_terms`). Dropping the support terms is wrong exactly where the ball
+//! is capped (`R = h + w_hi`, every π = 0).
 //!
 //! When the barrier rows and the input box conflict, the filter re-solves with a
 //! nonnegative slack on every barrier row at a large penalty and reports
@@ -1276,13 +1280,27 @@ impl SafetyFilter {
                 let mut grad = DVector::zeros(n);
                 grad[0] = est.gradient[0];
                 grad[1] = est.gradient[1];
-                // Σ π_m ∇²h_m = −2 I on the position block (the SOCP returns no
-                // Hessian; this ignores the curvature of the inner supremum).
+                // The SOCP's second-order sensitivity (its duals differentiated
+                // through the KKT conditions) on the position block. Where it is
+                // not defined (a tie at the VaR, a sample on a face of the dual
+                // ball) the sample-Hessian sum −2Σπ I stands in, flagged non-unique.
+                let degenerate = est.hessian.is_none();
                 let hess = want_hess.then(|| {
                     let mut h = DMatrix::zeros(n, n);
-                    let s: f64 = est.pi.iter().sum();
-                    h[(0, 0)] = -2.0 * s;
-                    h[(1, 1)] = -2.0 * s;
+                    match est.hessian {
+                        Some(m) => {
+                            for r in 0..2 {
+                                for c in 0..2 {
+                                    h[(r, c)] = m[r][c];
+                                }
+                            }
+                        }
+                        None => {
+                            let s: f64 = est.pi.iter().sum();
+                            h[(0, 0)] = -2.0 * s;
+                            h[(1, 1)] = -2.0 * s;
+                        }
+                    }
                     h
                 });
                 return Ok(RiskEval {
@@ -1290,7 +1308,7 @@ impl SafetyFilter {
                     var: Some(est.var),
                     grad,
                     hess,
-                    nonunique: false,
+                    nonunique: want_hess && degenerate,
                 });
             }
         }

@@ -72,7 +72,7 @@ pub enum Measure {
     Mean,
     /// `max_m c_m`, the sample worst case. Its program is the paper's "case 1" LP
     /// (eq. 1stcase): `min η + K Σ p_m s_m  s.t.  c_m − η ≤ s_m, c_m − η ≤ 0, s_m ≥ 0`,
-    /// whose value is the maximum whatever α (DESIGN fact 2; the program path uses
+    /// whose value is the maximum whatever α (the program path uses
     /// K = 1 since this measure has no α). π = 1 on the argmax.
     Worst,
     /// Empirical CVaR, `min_η η + K Σ_m p_m (c_m − η)₊` (Rockafellar–Uryasev LP).
@@ -85,7 +85,7 @@ pub enum Measure {
     },
     /// The paper's eq. (2ndcase) **exactly as written** — degenerate, never a default.
     ///
-    /// **Warning (DESIGN fact 3).** Its three "≥ 0" rows per sample force
+    /// **Warning.** Its three "≥ 0" rows per sample force
     /// `η ≤ min_m l_m = h + w_lo`, and as the objective coefficient of η is
     /// `1 − 2K < 0` the optimum sits there. Closed form (proved in the module source,
     /// checked against the LP in the tests):
@@ -107,7 +107,7 @@ pub enum Measure {
         support: Support,
     },
     /// The paper's penalised Wasserstein form with fixed λ and the inner sup exact
-    /// (DESIGN fact 4): `min_η η + K Σ p_m sup_{w∈[lo,hi]} [(h+w−η)₊ − λ|w − w_m|]`.
+    /// (proved in the closed form below): `min_η η + K Σ p_m sup_{w∈[lo,hi]} [(h+w−η)₊ − λ|w − w_m|]`.
     /// The sup is attained at `w_m` or `hi`, so the value is the empirical CVaR of
     /// `ĉ_m = c_m + (1−λ)₊(u_m − c_m)`; with λ ≥ 1 it *is* the empirical CVaR. It
     /// upper-bounds the ball's worst case only after adding `λε/(1−α)`.
@@ -122,7 +122,7 @@ pub enum Measure {
     },
     /// Worst-case CVaR over the type-1 Wasserstein ball of radius ε (ground metric
     /// |·|) around the empirical distribution, λ optimised (Mohajerin Esfahani & Kuhn
-    /// 2018; DESIGN fact 5). Unbounded support: `CVaR_emp + K r`; bounded:
+    /// 2018). Unbounded support: `CVaR_emp + K r`; bounded:
     /// `min(c_hi, CVaR_emp + K r)` with `r = σ ε` the effective radius
     /// ([`RiskInput::radius_scale`]). `w_lo` never matters. With per-sample `h_m` the
     /// closed form is `min(CVaR(u), CVaR(c) + K r)`, the program restricted to
@@ -722,7 +722,7 @@ pub fn estimate(
 
 /// Chain rule through the sensitivities: `∇R = Σ_m π_m ∇c_m` and, when per-sample
 /// Hessians are given, `∇²R = Σ_m π_m ∇²c_m` (exact almost everywhere for the LP
-/// measures, whose π is locally constant — DESIGN fact 7). The support and radius
+/// measures, whose π is locally constant). The support and radius
 /// terms (`d_support_hi ∇c_hi + d_radius ∇(σε)`) are left to the caller.
 ///
 /// `grads[m]` is `∇_x c_m` (all of one dimension n); `hessians[m]` is `∇²_x c_m`

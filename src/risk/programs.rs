@@ -102,7 +102,7 @@ pub(crate) fn solve(
         }
         Measure::Worst => {
             // The paper's "case 1" LP (eq. 1stcase); x = [η, s_1..s_N]. Its s_m are 0
-            // at the optimum whatever the factor K = 1/(1−α) (DESIGN fact 2), so the
+            // at the optimum whatever the factor K = 1/(1−α), so the
             // program of the α-free measure uses K = 1:
             //   min η + Σ p_m s_m
             //   rows m:      −η − s_m ≤ −c_m        (c_m − η ≤ s_m)
