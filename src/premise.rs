@@ -99,37 +99,51 @@ pub fn mean(law: &Noise) -> f64 {
     }
 }
 
-/// The point `t ∈ [a, b]` with `F(t) = c`, for `F(a) < c < F(b)` (bisection to
-/// the resolution of f64).
-fn crossing(law: &Noise, c: f64, mut a: f64, mut b: f64) -> f64 {
-    for _ in 0..200 {
-        let m = 0.5 * (a + b);
-        if m <= a || m >= b {
-            break;
+/// The point `t ∈ [a, b]` with `F(t) = c`, for `F(a) < c < F(b)`: Newton steps
+/// from the secant guess, kept inside the bracket (bisection when a step leaves
+/// it). The integrand |F − c| vanishes at the crossing, so an error δ in `t`
+/// changes the integral by only `f(t)·δ²`.
+fn crossing(law: &Noise, c: f64, (mut a, fa): (f64, f64), (mut b, fb): (f64, f64)) -> f64 {
+    let mut t = a + (c - fa) / (fb - fa) * (b - a);
+    for _ in 0..60 {
+        let ft = law.cdf(t);
+        let r = ft - c;
+        if r == 0.0 {
+            return t;
         }
-        if law.cdf(m) < c {
-            a = m;
+        if r < 0.0 {
+            a = t;
         } else {
-            b = m;
+            b = t;
         }
+        let slope = law.pdf(t);
+        let next = t - r / slope;
+        let next = if slope > 0.0 && next > a && next < b {
+            next
+        } else {
+            0.5 * (a + b)
+        };
+        if (next - t).abs() <= 1e-15 * (1.0 + t.abs()) || b - a <= 1e-15 * (1.0 + t.abs()) {
+            return next;
+        }
+        t = next;
     }
-    0.5 * (a + b)
+    t
 }
 
-/// `∫_a^b |F(t) − c| dt` for `a ≤ b`, exact through `G`.
-fn abs_dev(law: &Noise, c: f64, a: f64, b: f64) -> f64 {
+/// `∫_a^b |F(t) − c| dt` for `a ≤ b`, exact through `G`, given `F` and `G` at the
+/// ends.
+fn abs_dev(law: &Noise, c: f64, (a, fa, ga): (f64, f64, f64), (b, fb, gb): (f64, f64, f64)) -> f64 {
     if b <= a {
         return 0.0;
     }
-    let (fa, fb) = (law.cdf(a), law.cdf(b));
-    let (ga, gb) = (integrated_cdf(law, a), integrated_cdf(law, b));
     let above = |g0: f64, g1: f64, t0: f64, t1: f64| (g1 - g0) - c * (t1 - t0);
     if fa >= c {
         above(ga, gb, a, b).max(0.0)
     } else if fb <= c {
         (-above(ga, gb, a, b)).max(0.0)
     } else {
-        let t = crossing(law, c, a, b);
+        let t = crossing(law, c, (a, fa), (b, fb));
         let gt = integrated_cdf(law, t);
         (-above(ga, gt, a, t)).max(0.0) + above(gt, gb, t, b).max(0.0)
     }
@@ -154,12 +168,53 @@ pub fn w1_to_empirical(law: &Noise, samples: &[f64], scratch: &mut Vec<f64>) -> 
     let n = s.len();
     let first = s[0];
     let last = s[n - 1];
-    let mut w = integrated_cdf(law, first).max(0.0);
-    w += (integrated_cdf(law, last) - last + mu).max(0.0);
-    for k in 1..n {
-        w += abs_dev(law, k as f64 / n as f64, s[k - 1], s[k]);
+    // F and G once per sample, then one piece per gap.
+    let mut prev = (first, law.cdf(first), integrated_cdf(law, first));
+    let mut w = prev.2.max(0.0);
+    for (k, &b) in s.iter().enumerate().skip(1) {
+        let next = if b == prev.0 {
+            prev
+        } else {
+            (b, law.cdf(b), integrated_cdf(law, b))
+        };
+        w += abs_dev(law, k as f64 / n as f64, prev, next);
+        prev = next;
     }
+    w += (prev.2 - last + mu).max(0.0);
     w
+}
+
+/// Exact `W1(T#P, P̂_N)` for the law clamped onto the support, `T(w) = clamp(w, lo,
+/// hi)`, against samples inside `[lo, hi]`: `∫_lo^hi |F − F̂_N|` (both CDFs are 0
+/// below lo and 1 from hi on). Clamping is 1-Lipschitz and fixes the samples, so
+/// `W1(T#P, P̂_N) ≤ W1(P, P̂_N)`, and `T#P` lies on the support: when it is ≤ ε the
+/// ball contains `T#P`, and for additive noise
+/// `P(h > 0) ≤ T#P(h > 0) + P(w ∉ [lo, hi]) ≤ 1 − α + P(w ∉ [lo, hi])` wherever
+/// R ≤ 0. NaN for no samples, a sample outside `[lo, hi]`, or `lo > hi`.
+pub fn w1_clamped_to_empirical(
+    law: &Noise,
+    samples: &[f64],
+    (lo, hi): (f64, f64),
+    scratch: &mut Vec<f64>,
+) -> f64 {
+    if samples.is_empty() || lo > hi || samples.iter().any(|s| !(*s >= lo && *s <= hi)) {
+        return f64::NAN;
+    }
+    scratch.clear();
+    scratch.extend_from_slice(samples);
+    scratch.sort_by(f64::total_cmp);
+    let s = &scratch[..];
+    let n = s.len();
+    let at = |t: f64| (t, law.cdf(t), integrated_cdf(law, t));
+    let mut prev = at(lo);
+    let mut w = 0.0;
+    for (k, &b) in s.iter().enumerate() {
+        let next = if b == prev.0 { prev } else { at(b) };
+        w += abs_dev(law, k as f64 / n as f64, prev, next);
+        prev = next;
+    }
+    let end = at(hi);
+    w + abs_dev(law, 1.0, prev, end)
 }
 
 /// The mass a law puts outside `[lo, hi]`: `F(lo) + 1 − F(hi)`.
@@ -299,6 +354,37 @@ mod tests {
         };
         let w = w1_to_empirical(&law, &[0.0], &mut vec![]);
         assert!((w - 0.1 * (2.0 / std::f64::consts::PI).sqrt()).abs() < 1e-14);
+    }
+
+    #[test]
+    fn w1_of_the_clamped_law_is_the_integral_over_the_support() {
+        let law = Noise::Gaussian {
+            mean: 0.1,
+            std: 0.2,
+        };
+        let samples = [-0.3, -0.1, 0.0, 0.05, 0.2, 0.4];
+        let (lo, hi) = (-0.5, 0.5);
+        let exact = w1_clamped_to_empirical(&law, &samples, (lo, hi), &mut vec![]);
+        // Midpoint rule over [lo, hi] only, split at the samples.
+        let mut knots = vec![lo];
+        knots.extend_from_slice(&samples);
+        knots.push(hi);
+        let mut num = 0.0;
+        for (k, w) in knots.windows(2).enumerate() {
+            let c = k as f64 / samples.len() as f64;
+            let m = 100_000;
+            let h = (w[1] - w[0]) / m as f64;
+            for i in 0..m {
+                num += (law.cdf(w[0] + (i as f64 + 0.5) * h) - c).abs() * h;
+            }
+        }
+        assert!((exact - num).abs() < 1e-9, "{exact} vs {num}");
+        // Never more than the unclamped distance, equal when the support is wide.
+        let full = w1_to_empirical(&law, &samples, &mut vec![]);
+        assert!(exact < full);
+        let wide = w1_clamped_to_empirical(&law, &samples, (-20.0, 20.0), &mut vec![]);
+        assert!((wide - full).abs() < 1e-12, "{wide} vs {full}");
+        assert!(w1_clamped_to_empirical(&law, &[0.7], (lo, hi), &mut vec![]).is_nan());
     }
 
     #[test]

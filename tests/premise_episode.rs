@@ -163,4 +163,13 @@ fn mass_outside_the_support_fails_the_premise_and_is_not_counted() {
     assert!(s.max_p_violation > 0.05, "{}", s.max_p_violation);
     assert!(s.violations_outside_premise > 0);
     assert_eq!(s.theorem_violations, 0);
+    // The premise on the support (the world's law clamped onto [−0.5, 0.5] is
+    // within ε of the clamped samples) does hold, and with it the weaker bound
+    // P_true ≤ 1 − α + P(w ∉ support).
+    println!(
+        "premise on the support held {}, bound violations {}",
+        s.premise_on_support_held, s.support_bound_violations
+    );
+    assert!(s.premise_on_support_held > 100);
+    assert_eq!(s.support_bound_violations, 0);
 }

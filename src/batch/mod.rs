@@ -507,6 +507,13 @@ pub struct Metrics {
     /// Obstacle-steps with the premise failed and P_true > 1 − α.
     #[serde(default)]
     pub violations_outside_premise: usize,
+    /// Obstacle-steps where the premise on the support held (the world's law
+    /// clamped onto the declared support within ε of the samples, R ≤ 0).
+    #[serde(default)]
+    pub premise_on_support_held: usize,
+    /// Obstacle-steps with it held and P_true > 1 − α + P(w ∉ support) (must be 0).
+    #[serde(default)]
+    pub support_bound_violations: usize,
     /// Mean W1 between the world's law and the controller's samples (`None` when
     /// not evaluated, e.g. 2-D noise).
     #[serde(default)]
@@ -725,6 +732,8 @@ mod runner {
                 premise_failed: s.premise_failed,
                 theorem_violations: s.theorem_violations,
                 violations_outside_premise: s.violations_outside_premise,
+                premise_on_support_held: s.premise_on_support_held,
+                support_bound_violations: s.support_bound_violations,
                 mean_w1_to_samples: s
                     .mean_w1_to_samples
                     .is_finite()

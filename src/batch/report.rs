@@ -152,6 +152,14 @@ pub struct CellStats {
     pub theorem_violations: usize,
     /// Obstacle-steps with the premise failed and P_true > 1 − α, total.
     pub violations_outside_premise: usize,
+    /// Obstacle-steps with the premise held, total.
+    pub premise_held: usize,
+    /// Obstacle-steps, total (held + failed).
+    pub obstacle_steps: usize,
+    /// Obstacle-steps with the premise on the support held, total.
+    pub premise_on_support_held: usize,
+    /// Of those, P_true > 1 − α + P(w ∉ support), total (must be 0).
+    pub support_bound_violations: usize,
     /// Mean over episodes of the mean W1 from the world's law to the samples.
     pub w1_to_samples: Estimate,
     /// Filter latency p50 [µs], median over episodes.
@@ -233,6 +241,16 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                     }
                 },
                 theorem_violations: ok.iter().map(|r| r.metrics.theorem_violations).sum(),
+                premise_held: ok.iter().map(|r| r.metrics.premise_held).sum(),
+                obstacle_steps: ok
+                    .iter()
+                    .map(|r| r.metrics.premise_held + r.metrics.premise_failed)
+                    .sum(),
+                premise_on_support_held: ok.iter().map(|r| r.metrics.premise_on_support_held).sum(),
+                support_bound_violations: ok
+                    .iter()
+                    .map(|r| r.metrics.support_bound_violations)
+                    .sum(),
                 violations_outside_premise: ok
                     .iter()
                     .map(|r| r.metrics.violations_outside_premise)
@@ -264,7 +282,7 @@ pub fn markdown(cells: &[CellStats]) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {:.4} | {}{} | {} | {:.3} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {:.4} | {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} |",
             c.scenario,
             c.filter,
             c.measure,
@@ -276,7 +294,11 @@ pub fn markdown(cells: &[CellStats]) -> String {
             c.episodes,
             if c.failed > 0 { format!(" ({} failed)", c.failed) } else { String::new() },
             c.kept_every_step.cell(3),
-            c.premise_held_share,
+            if c.premise_held_share.is_finite() {
+                format!("{:.3}", c.premise_held_share)
+            } else {
+                "–".to_owned()
+            },
             c.theorem_violations,
             c.violations_outside_premise,
             c.w1_to_samples.cell(4),

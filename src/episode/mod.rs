@@ -120,6 +120,14 @@ pub struct PremiseStep {
     /// The premise held and `P_true > 1 − α`: the theorem says this cannot happen, so
     /// it is a defect of the implementation.
     pub theorem_violated: bool,
+    /// `W1` between the world's law *clamped onto the support* and the samples
+    /// (equal to `w1_to_samples` without a support; [`premise::w1_clamped_to_empirical`]).
+    pub w1_clamped: f64,
+    /// The premise on the support: `w1_clamped ≤ ε` and `R ≤ 0`. It implies the
+    /// weaker `P_true ≤ 1 − α + mass_outside_support` (additive noise).
+    pub holds_on_support: bool,
+    /// `holds_on_support` and `P_true > 1 − α + mass_outside_support`: a defect too.
+    pub support_bound_violated: bool,
 }
 
 /// What an episode measured.
@@ -161,6 +169,11 @@ pub struct EpisodeSummary {
     pub theorem_violations: usize,
     /// The first of them, in words (step, time, obstacle, P_true, W1), if any.
     pub first_theorem_violation: Option<String>,
+    /// Obstacle-steps where the premise on the support held
+    /// ([`PremiseStep::holds_on_support`]).
+    pub premise_on_support_held: usize,
+    /// Obstacle-steps with it held and `P_true > 1 − α + P(w ∉ support)`: must be 0.
+    pub support_bound_violations: usize,
     /// Obstacle-steps with the premise failed and `P_true > 1 − α` (not covered by
     /// the guarantee; reported apart from it).
     pub violations_outside_premise: usize,
@@ -499,6 +512,8 @@ pub fn run_episode(
         premise_failed: 0,
         theorem_violations: 0,
         first_theorem_violation: None,
+        premise_on_support_held: 0,
+        support_bound_violations: 0,
         violations_outside_premise: 0,
         mean_w1_to_samples: 0.0,
         max_w1_to_samples: 0.0,
@@ -606,12 +621,24 @@ pub fn run_episode(
             };
             pr.mass_outside_support =
                 support.map_or(0.0, |(lo, hi)| premise::mass_outside(world, lo, hi));
+            pr.w1_clamped = match support {
+                Some(s) if b.noise_dim() == 1 => {
+                    premise::w1_clamped_to_empirical(world, filter.samples(j), s, &mut sorted)
+                }
+                _ => pr.w1_to_samples,
+            };
             pr.risk_nonpositive = out.diagnostics.obstacles[j].risk <= 0.0;
             pr.holds = pr.w1_to_samples <= epsilon
                 && pr.mass_outside_support == 0.0
                 && pr.risk_nonpositive;
             let exceeds = p_true[j] > 1.0 - alpha;
             pr.theorem_violated = pr.holds && exceeds;
+            pr.holds_on_support = pr.w1_clamped <= epsilon && pr.risk_nonpositive;
+            pr.support_bound_violated = pr.holds_on_support
+                && matches!(b.noise_entry(&x), NoiseEntry::Additive)
+                && p_true[j] > 1.0 - alpha + pr.mass_outside_support + 1e-12;
+            summary.premise_on_support_held += pr.holds_on_support as usize;
+            summary.support_bound_violations += pr.support_bound_violated as usize;
             if pr.w1_to_samples.is_finite() {
                 w1_sum += pr.w1_to_samples;
                 w1_count += 1;

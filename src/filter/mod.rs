@@ -980,8 +980,11 @@ impl SafetyFilter {
                 }
                 FilterKind::CvarCbc => {
                     let cbc = self.cbc_rows(j, x, &f, &jf, gains)?;
+                    // The margin L·Δ is on the condition's scale; on φ's it is
+                    // Δ (κ₁Δ at relative degree 2), i.e. margin / gain.
                     od.row_value = Some(
-                        cbc_value(&mut self.engine, &self.cfg.measure, &cbc.vals) + cbc.margin,
+                        cbc_value(&mut self.engine, &self.cfg.measure, &cbc.vals)
+                            + cbc.margin / cbc.gain,
                     );
                     rows.push(Row {
                         value: od.row_value.unwrap_or(f64::NAN),

@@ -17,7 +17,7 @@
 //! | `world/<controller>/trajectory` | `LineStrips3D` | per step | path so far (thinned past a point budget) |
 //! | `plots/<controller>/h/<obstacle>` | `Scalars` (+ `SeriesLines` static) | per step | barrier value h(x), safe when ≤ 0 |
 //! | `plots/<controller>/risk/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | risk R(x) = ρ(h(x, w_1..w_N)) on the step's samples, every filter |
-//! | `plots/<controller>/row_value/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | what the QP row keeps ≤ 0 when it is not R: ψ (high-order), ρ(ψ_m) (`ho-dr-cbf-approx`), h (`cbf`), the CVaR of the condition (`cvar-cbc`) |
+//! | `plots/<controller>/row_value/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | what the QP row keeps ≤ 0 when it is not R: ψ (high-order), ρ(ψ_m) (`ho-dr-cbf-approx`), h (`cbf`), the (DR) CVaR of the per-sample φ_m (`cvar-cbc`) |
 //! | `plots/<controller>/var/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | value at risk (when the measure has one) |
 //! | `plots/<controller>/slack/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | barrier-condition value ∇R·ẋ + κR (≤ 0 when met) |
 //! | `plots/<controller>/u_nom/<i>` | `Scalars` (+ `SeriesLines`) | per step | nominal control, component i |
