@@ -19,6 +19,7 @@
 //! sit at the edges.
 
 pub mod barrier;
+pub mod calibration;
 pub mod batch;
 pub mod control;
 pub mod diffopt;

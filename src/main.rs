@@ -36,11 +36,41 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Choose ε from data: the (1 − β) quantile of W1(P, P̂_N) by simulation for a
+    /// scenario's true noise, next to the DKW bound of its declared support.
+    Calibrate(CalibrateArgs),
     /// List the built-in scenarios, or print one as TOML.
     Scenarios {
         /// Print this built-in's TOML.
         name: Option<String>,
     },
+}
+
+#[derive(Args, Debug)]
+struct CalibrateArgs {
+    /// Built-in scenario (dubins, quadcopter); omit with --config.
+    scenario: Option<String>,
+    /// Scenario TOML file.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override a scenario key (repeatable), e.g. --set 'filter.support=[-0.5, 0.5]'.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Sample counts N, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "10,100,1000")]
+    n: Vec<usize>,
+    /// Confidence levels 1 − β, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "0.9,0.95,0.99")]
+    confidence: Vec<f64>,
+    /// Simulated sample sets per N.
+    #[arg(long, default_value_t = 2000)]
+    reps: usize,
+    /// Seed of the simulation.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -184,6 +214,7 @@ fn main() -> ExitCode {
         #[cfg(feature = "mujoco")]
         Command::Batch(a) => cmd_batch(a),
         Command::Report { results, out } => cmd_report(&results, out.as_deref()),
+        Command::Calibrate(a) => cmd_calibrate(a),
         Command::Scenarios { name } => cmd_scenarios(name),
     };
     match result {
@@ -206,6 +237,65 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+fn cmd_calibrate(a: CalibrateArgs) -> Result<()> {
+    use drcbf::scenario::Scenario;
+    let scn = match (&a.scenario, &a.config) {
+        (Some(_), Some(_)) => bail!("give a built-in scenario name or --config FILE, not both"),
+        (Some(name), None) => Scenario::builtin(name, &a.set)?,
+        (None, Some(path)) => Scenario::from_file(path, &a.set)?,
+        (None, None) => bail!("name a scenario (dubins, quadcopter) or give --config FILE"),
+    };
+    if a.reps == 0 || a.reps > 1_000_000 {
+        bail!("--reps {} must be in 1..=1000000", a.reps);
+    }
+    if let Some(n) = a.n.iter().find(|n| **n == 0 || **n > 100_000) {
+        bail!("--n {n} must be in 1..=100000");
+    }
+    if let Some(c) = a.confidence.iter().find(|c| !(**c > 0.0 && **c < 1.0)) {
+        bail!("--confidence {c} must be in (0, 1)");
+    }
+    let support = scn.filter.support.map(|[lo, hi]| (lo, hi));
+    let mut rows = vec![];
+    for &n in &a.n {
+        for &c in &a.confidence {
+            rows.push(drcbf::calibration::calibrate(
+                &scn.true_noise,
+                n,
+                c,
+                support,
+                a.reps,
+                a.seed,
+            ));
+        }
+    }
+    match a.format {
+        Format::Json => println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "scenario": scn.name,
+                "true_noise": scn.true_noise,
+                "support": scn.filter.support,
+                "rows": rows,
+            }))?
+        ),
+        Format::Table => {
+            println!(
+                "scenario {} · true noise {:?} · support {:?} · {} sets per N · seed {}",
+                scn.name, scn.true_noise, scn.filter.support, a.reps, a.seed
+            );
+            println!("| N | 1 − β | median W1(P, P̂_N) | measured ε (1−β quantile) | DKW ε |");
+            println!("|---:|---:|---:|---:|---:|");
+            for r in &rows {
+                println!(
+                    "| {} | {} | {:.4} | {:.4} | {:.4} |",
+                    r.n, r.confidence, r.median, r.measured, r.dkw
+                );
+            }
+        }
+    }
+    Ok(())
 }
 
 fn cmd_scenarios(name: Option<String>) -> Result<()> {

@@ -114,6 +114,8 @@ fn step_record(k: i64, offset: f64) -> StepRecord {
                 h: -1.0 + 0.01 * k as f64 + i as f64 * 0.1,
                 risk: Some(-0.8 + 0.01 * k as f64),
                 row_value: Some(-0.7 + 0.01 * k as f64),
+                w1_to_samples: Some(0.01),
+                premise_held: Some(k % 2 == 0),
                 var: Some(-0.9 + 0.01 * k as f64),
                 slack: -0.05,
             })
@@ -196,6 +198,8 @@ fn expected_rows(events: &BTreeMap<String, usize>) -> BTreeMap<String, Rows> {
                 paths::h(c, o),
                 paths::risk(c, o),
                 paths::row_value(c, o),
+                paths::premise_w1(c, o),
+                paths::premise_held(c, o),
                 paths::var(c, o),
                 paths::slack(c, o),
             ] {

@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::filter::SampleSource;
 use crate::noise::Noise;
 use crate::scenario::{MeasureName, Scenario, ScenarioError};
 
@@ -177,6 +178,10 @@ pub struct BatchSpec {
     /// True-noise shifts.
     #[serde(default = "default_shifts")]
     pub shifts: Vec<Shift>,
+    /// Where the controller's samples come from (`filter.samples`): `nominal`,
+    /// `true`, `window`.
+    #[serde(default = "default_sources")]
+    pub samples: Vec<SampleSource>,
     /// Seeds per cell.
     pub seeds: u64,
     /// First seed.
@@ -205,6 +210,9 @@ fn default_ns() -> Vec<usize> {
 fn default_shifts() -> Vec<Shift> {
     vec![Shift::None]
 }
+fn default_sources() -> Vec<SampleSource> {
+    vec![SampleSource::Nominal]
+}
 fn default_traj() -> u64 {
     1
 }
@@ -226,6 +234,9 @@ pub struct Job {
     pub n_samples: usize,
     /// Shift.
     pub shift: Shift,
+    /// Where the controller's samples come from.
+    #[serde(default)]
+    pub samples: SampleSource,
     /// Seed.
     pub seed: u64,
     /// Keep a trajectory.
@@ -235,8 +246,13 @@ pub struct Job {
 impl Job {
     /// The cell (everything but the seed).
     pub fn cell(&self) -> String {
+        // The nominal source keeps the keys of records written before the axis.
+        let source = match self.samples {
+            SampleSource::Nominal => String::new(),
+            s => format!("|samples={}", s.as_str()),
+        };
         format!(
-            "{}|{}|{}|a={}|e={}|n={}|{}",
+            "{}|{}|{}|a={}|e={}|n={}|{}{source}",
             self.scenario,
             self.filter,
             self.measure,
@@ -262,6 +278,7 @@ impl Job {
             ov.push(format!("filter.n_samples={}", self.n_samples));
         }
         ov.push(format!("filter.alpha={}", fmt_f(self.alpha)));
+        ov.push(format!("filter.samples=\"{}\"", self.samples.as_str()));
         ov.push(format!("seed={}", self.seed));
         let base = load_scenario(&self.scenario, &ov).map_err(|e| e.to_string())?;
         let mut s = base;
@@ -392,18 +409,21 @@ impl BatchSpec {
                         for &epsilon in &eps {
                             for &n_samples in &ns {
                                 for shift in &self.shifts {
-                                    for i in 0..self.seeds {
-                                        out.push(Job {
-                                            scenario: scenario.clone(),
-                                            filter: filter.clone(),
-                                            measure: measure.clone(),
-                                            alpha,
-                                            epsilon,
-                                            n_samples,
-                                            shift: shift.clone(),
-                                            seed: self.base_seed + i,
-                                            keep_trajectory: i < self.trajectories_per_cell,
-                                        });
+                                    for &samples in &self.samples {
+                                        for i in 0..self.seeds {
+                                            out.push(Job {
+                                                scenario: scenario.clone(),
+                                                filter: filter.clone(),
+                                                measure: measure.clone(),
+                                                alpha,
+                                                epsilon,
+                                                n_samples,
+                                                shift: shift.clone(),
+                                                samples,
+                                                seed: self.base_seed + i,
+                                                keep_trajectory: i < self.trajectories_per_cell,
+                                            });
+                                        }
                                     }
                                 }
                             }
@@ -521,6 +541,12 @@ pub struct Metrics {
     /// Largest of them.
     #[serde(default)]
     pub max_w1_to_samples: Option<f64>,
+    /// A fingerprint of the trajectory (steps, path length, clearance, effort, bit
+    /// for bit): episodes with equal fingerprints drove the same path, e.g. the same
+    /// seed re-scored under another shift when the samples come from the nominal
+    /// model. The report counts distinct ones and puts intervals over them only.
+    #[serde(default)]
+    pub trajectory_fingerprint: u64,
 }
 
 /// Machine-dependent numbers.
@@ -728,6 +754,21 @@ mod runner {
                 relaxed_steps: s.relaxed_steps,
                 fallback_steps: s.fallback_steps,
                 risk_positive_steps: s.risk_positive_steps,
+                trajectory_fingerprint: {
+                    // FNV-1a over the bit patterns: stable across runs and machines.
+                    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+                    for v in [
+                        s.steps as u64,
+                        s.path_length_m.to_bits(),
+                        s.min_clearance_m.to_bits(),
+                        s.control_effort.to_bits(),
+                    ] {
+                        for b in v.to_le_bytes() {
+                            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+                        }
+                    }
+                    h
+                },
                 premise_held: s.premise_held,
                 premise_failed: s.premise_failed,
                 theorem_violations: s.theorem_violations,

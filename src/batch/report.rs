@@ -115,6 +115,17 @@ pub struct CellStats {
     pub shift_w1: f64,
     /// Episodes.
     pub episodes: usize,
+    /// Distinct trajectories among the cell's completed episodes (by
+    /// fingerprint); the intervals below are over these only, one per trajectory.
+    pub distinct_trajectories: usize,
+    /// The trajectory fingerprints of the completed episodes, so that a summary
+    /// over several cells (e.g. every shift at one ε) can count distinct
+    /// trajectories across them.
+    pub fingerprints: Vec<u64>,
+    /// Worst episode: the largest max-over-steps P_true.
+    pub worst_max_p_violation: f64,
+    /// Worst episode: the smallest minimum clearance [m].
+    pub worst_min_clearance_m: f64,
     /// Failed episodes (non-finite state, setup errors).
     pub failed: usize,
     /// Share of episodes with P_true ≤ 1 − α at every step.
@@ -187,9 +198,21 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
         .values()
         .map(|rs| {
             let j = &rs[0].job;
-            let ok: Vec<&&EpisodeRecord> = rs
+            let all_ok: Vec<&&EpisodeRecord> = rs
                 .iter()
                 .filter(|r| r.metrics.outcome != "failed")
+                .collect();
+            // One episode per distinct trajectory: re-scoring the same path under
+            // another shift is not an independent trial. Records without a
+            // fingerprint (written before it existed) count as distinct.
+            let mut seen = std::collections::HashSet::new();
+            let ok: Vec<&&EpisodeRecord> = all_ok
+                .iter()
+                .copied()
+                .filter(|r| {
+                    let f = r.metrics.trajectory_fingerprint;
+                    f == 0 || seen.insert(f)
+                })
                 .collect();
             let n = ok.len();
             let thr = 1.0 - j.alpha;
@@ -214,7 +237,20 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                     .find(|w| w.is_finite())
                     .unwrap_or(f64::NAN),
                 episodes: rs.len(),
-                failed: rs.len() - n,
+                failed: rs.len() - all_ok.len(),
+                distinct_trajectories: n,
+                fingerprints: all_ok
+                    .iter()
+                    .map(|r| r.metrics.trajectory_fingerprint)
+                    .collect(),
+                worst_max_p_violation: all_ok
+                    .iter()
+                    .map(|r| r.metrics.max_p_violation)
+                    .fold(f64::NAN, f64::max),
+                worst_min_clearance_m: all_ok
+                    .iter()
+                    .map(|r| r.metrics.min_clearance_m)
+                    .fold(f64::NAN, f64::min),
                 kept_every_step: Estimate::proportion(kept, n),
                 success: Estimate::proportion(succ, n),
                 collision: Estimate::proportion(coll, n),
@@ -268,11 +304,11 @@ pub fn markdown(cells: &[CellStats]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "| scenario | filter | measure | α | ε | N_s | shift | W1 to nominal | episodes | P ≤ 1−α every step | premise held | theorem violations | P > 1−α outside premise | W1 to samples | success | collision | max P_true | min clearance [m] | time to goal [s] / RMSE [m] | path [m] | relaxed | p50 / p99 [µs] |"
+        "| scenario | filter | measure | α | ε | N_s | shift | W1 to nominal | episodes (distinct) | P ≤ 1−α every step | premise held | theorem violations | P > 1−α outside premise | W1 to samples | success | collision | max P_true | worst max P_true | min clearance [m] | worst min clearance [m] | time to goal [s] / RMSE [m] | path [m] | relaxed | p50 / p99 [µs] |"
     );
     let _ = writeln!(
         s,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for c in cells {
         let perf = if c.time_to_goal_secs.n > 0 {
@@ -282,7 +318,7 @@ pub fn markdown(cells: &[CellStats]) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {:.4} | {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {:.4} | {} ({}){} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {} | {:.3} | {} | {} | {} | {:.1} / {:.1} |",
             c.scenario,
             c.filter,
             c.measure,
@@ -292,6 +328,7 @@ pub fn markdown(cells: &[CellStats]) -> String {
             c.shift,
             c.shift_w1,
             c.episodes,
+            c.distinct_trajectories,
             if c.failed > 0 { format!(" ({} failed)", c.failed) } else { String::new() },
             c.kept_every_step.cell(3),
             if c.premise_held_share.is_finite() {
@@ -305,7 +342,9 @@ pub fn markdown(cells: &[CellStats]) -> String {
             c.success.cell(3),
             c.collision.cell(3),
             c.max_p_violation.cell(3),
+            c.worst_max_p_violation,
             c.min_clearance_m.cell(3),
+            c.worst_min_clearance_m,
             perf,
             c.path_length_m.cell(2),
             c.relaxed_steps,

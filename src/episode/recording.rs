@@ -206,12 +206,19 @@ impl Observer for RunRecorder {
             obstacles: d
                 .obstacles
                 .iter()
-                .map(|o| ObstacleStep {
+                .enumerate()
+                .map(|(j, o)| ObstacleStep {
                     name: o.name.clone(),
                     h: o.h,
                     risk: Some(o.risk),
                     row_value: o.row_value,
                     var: o.var,
+                    w1_to_samples: v
+                        .premise
+                        .get(j)
+                        .map(|p| p.w1_to_samples)
+                        .filter(|w| w.is_finite()),
+                    premise_held: v.premise.get(j).map(|p| p.holds),
                     slack: o.condition,
                 })
                 .collect(),

@@ -134,6 +134,17 @@ pub enum SampleSource {
     Window,
 }
 
+impl SampleSource {
+    /// The spelling in files: `nominal`, `true`, `window`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            SampleSource::Nominal => "nominal",
+            SampleSource::True => "true",
+            SampleSource::Window => "window",
+        }
+    }
+}
+
 /// The QP objective.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case")]

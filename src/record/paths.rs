@@ -18,6 +18,8 @@
 //! | `plots/<controller>/h/<obstacle>` | `Scalars` (+ `SeriesLines` static) | per step | barrier value h(x), safe when ≤ 0 |
 //! | `plots/<controller>/risk/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | risk R(x) = ρ(h(x, w_1..w_N)) on the step's samples, every filter |
 //! | `plots/<controller>/row_value/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | what the QP row keeps ≤ 0 when it is not R: ψ (high-order), ρ(ψ_m) (`ho-dr-cbf-approx`), h (`cbf`), the (DR) CVaR of the per-sample φ_m (`cvar-cbc`) |
+//! | `plots/<controller>/premise/w1/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | W1 from the world's law to the controller's samples (the guarantee needs ≤ ε) |
+//! | `plots/<controller>/premise/held/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | 1 when the premise held (W1 ≤ ε, no mass outside the support, R ≤ 0), else 0 |
 //! | `plots/<controller>/var/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | value at risk (when the measure has one) |
 //! | `plots/<controller>/slack/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | barrier-condition value ∇R·ẋ + κR (≤ 0 when met) |
 //! | `plots/<controller>/u_nom/<i>` | `Scalars` (+ `SeriesLines`) | per step | nominal control, component i |
@@ -107,6 +109,16 @@ pub fn risk(controller: &str, obstacle: &str) -> EntityPath {
 /// `plots/<controller>/row_value/<obstacle>`.
 pub fn row_value(controller: &str, obstacle: &str) -> EntityPath {
     path([PLOTS, controller, "row_value", obstacle])
+}
+
+/// `plots/<controller>/premise/w1/<obstacle>`.
+pub fn premise_w1(controller: &str, obstacle: &str) -> EntityPath {
+    path([PLOTS, controller, "premise", "w1", obstacle])
+}
+
+/// `plots/<controller>/premise/held/<obstacle>`.
+pub fn premise_held(controller: &str, obstacle: &str) -> EntityPath {
+    path([PLOTS, controller, "premise", "held", obstacle])
 }
 
 /// `plots/<controller>/var/<obstacle>`.

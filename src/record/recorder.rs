@@ -507,6 +507,24 @@ impl Recorder {
                     row,
                 )?;
             }
+            if let Some(w1) = o.w1_to_samples {
+                self.log_scalar(
+                    state,
+                    paths::premise_w1(controller, name),
+                    &format!("W1 to samples {name}"),
+                    i,
+                    w1,
+                )?;
+            }
+            if let Some(held) = o.premise_held {
+                self.log_scalar(
+                    state,
+                    paths::premise_held(controller, name),
+                    &format!("premise held {name}"),
+                    i,
+                    f64::from(u8::from(held)),
+                )?;
+            }
             if let Some(var) = o.var {
                 self.log_scalar(
                     state,

@@ -143,6 +143,11 @@ pub struct ObstacleStep {
     pub row_value: Option<f64>,
     /// Value at risk, when the measure has one.
     pub var: Option<f64>,
+    /// W1 between the world's law and the controller's samples at this step, when
+    /// evaluated (the premise of the guarantee is W1 ≤ ε).
+    pub w1_to_samples: Option<f64>,
+    /// Whether the premise of the guarantee held at this step (1) or not (0).
+    pub premise_held: Option<bool>,
     /// Value of the barrier condition (≤ 0 when met), e.g. ∇R·ẋ + κR.
     pub slack: f64,
 }

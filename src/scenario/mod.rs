@@ -203,9 +203,10 @@ pub struct FilterSpec {
     /// Penalty λ of the penalised Wasserstein form.
     #[serde(default = "default_lambda")]
     pub lambda: f64,
-    /// Wasserstein radius ε.
+    /// Wasserstein radius ε: a number, or `{ confidence = 1 − β }` to take the DKW
+    /// radius `D·sqrt(ln(2/β)/(2N))` of the declared support's width D and N.
     #[serde(default)]
-    pub epsilon: f64,
+    pub epsilon: Epsilon,
     /// Noise support `[lo, hi]` (optional for the ball).
     #[serde(default)]
     pub support: Option<[f64; 2]>,
@@ -234,6 +235,52 @@ pub struct FilterSpec {
     /// for the rest) or `clarabel` (every QP).
     #[serde(default)]
     pub qp_solver: QpSolver,
+}
+
+/// The Wasserstein radius as a scenario gives it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Epsilon {
+    /// ε itself.
+    Value(f64),
+    /// ε from N and the support's width at confidence `1 − β`
+    /// ([`crate::premise::dkw_epsilon`]): covers any law on the support with that
+    /// probability.
+    Confidence {
+        /// `1 − β` ∈ (0, 1).
+        confidence: f64,
+    },
+}
+
+impl Default for Epsilon {
+    fn default() -> Self {
+        Epsilon::Value(0.0)
+    }
+}
+
+impl std::fmt::Display for Epsilon {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Epsilon::Value(v) => write!(f, "{v}"),
+            Epsilon::Confidence { confidence } => write!(f, "{{ confidence = {confidence} }}"),
+        }
+    }
+}
+
+impl FilterSpec {
+    /// The radius ε the filter uses: the value, or the DKW radius for the declared
+    /// support and `n_samples` (NaN when a confidence is given without a support).
+    pub fn epsilon_value(&self) -> f64 {
+        match self.epsilon {
+            Epsilon::Value(v) => v,
+            Epsilon::Confidence { confidence } => match self.support {
+                Some([lo, hi]) => {
+                    crate::premise::dkw_epsilon(hi - lo, self.n_samples, 1.0 - confidence)
+                }
+                None => f64::NAN,
+            },
+        }
+    }
 }
 
 /// Risk computation path as spelled in files.
@@ -469,8 +516,28 @@ impl Scenario {
         if !(a > 0.0 && a < 1.0) {
             return Err(self.invalid("filter.alpha", a, "must be in (0, 1)"));
         }
-        if !(self.filter.epsilon.is_finite() && self.filter.epsilon >= 0.0) {
-            return Err(self.invalid("filter.epsilon", self.filter.epsilon, "must be ≥ 0"));
+        match self.filter.epsilon {
+            Epsilon::Value(e) => {
+                if !(e.is_finite() && e >= 0.0) {
+                    return Err(self.invalid("filter.epsilon", e, "must be ≥ 0"));
+                }
+            }
+            Epsilon::Confidence { confidence } => {
+                if !(confidence > 0.0 && confidence < 1.0) {
+                    return Err(self.invalid(
+                        "filter.epsilon.confidence",
+                        confidence,
+                        "must be in (0, 1)",
+                    ));
+                }
+                if self.filter.support.is_none() {
+                    return Err(self.invalid(
+                        "filter.epsilon",
+                        self.filter.epsilon,
+                        "a confidence needs filter.support (the DKW radius scales with its width)",
+                    ));
+                }
+            }
         }
         if !(self.filter.lambda.is_finite() && self.filter.lambda >= 0.0) {
             return Err(self.invalid("filter.lambda", self.filter.lambda, "must be ≥ 0"));
@@ -495,7 +562,7 @@ impl Scenario {
             .build(
                 a,
                 self.filter.lambda,
-                self.filter.epsilon,
+                self.filter.epsilon_value(),
                 self.filter.support,
             )
             .map_err(|e| self.invalid("filter.measure", self.filter.measure.as_str(), &e))?;
@@ -570,7 +637,7 @@ impl Scenario {
             .build(
                 self.filter.alpha,
                 self.filter.lambda,
-                self.filter.epsilon,
+                self.filter.epsilon_value(),
                 self.filter.support,
             )
             .unwrap_or(Measure::Worst)
