@@ -19,8 +19,8 @@
 //! sit at the edges.
 
 pub mod barrier;
-pub mod calibration;
 pub mod batch;
+pub mod calibration;
 pub mod control;
 pub mod diffopt;
 pub mod dynamics;

@@ -60,6 +60,155 @@ pub enum Noise {
         /// Probability of the second component, in [0, 1].
         weight: f64,
     },
+    /// The worst law for the upper CVaR at level `alpha` inside the type-1
+    /// Wasserstein ball of radius `radius` around `base` (transport cost = mass ×
+    /// distance), optionally kept below a support bound `hi`.
+    ///
+    /// It is the push-forward `T#P` of the base law `P` by the monotone map
+    /// (see [`CvarWorstMap`], solved by [`Noise::adversarial_map`])
+    ///
+    /// ```text
+    ///   T(w) = w                 for w < q  or  w > hi,
+    ///   T(w) = min(w + δ, hi)    for q ≤ w ≤ hi,        q = F⁻¹(alpha),
+    /// ```
+    ///
+    /// with `δ` solving `E[(T(W) − W)] = radius`: `δ = radius / P(W ≥ q)` without a
+    /// cap, by bisection through the base's integrated CDF with one. Mass above `hi`
+    /// (a base law not on the support) is left where it is. If even `δ → ∞` cannot
+    /// spend the radius (the cap binds), the tail start is lowered to `q' < q` with
+    /// `E[(hi − W)·1{q' ≤ W ≤ hi}] = radius` and all of `[q', hi]` goes to `hi`.
+    /// Either way `W1(P, T#P) = E|T(W) − W| = radius` (a monotone coupling is
+    /// optimal in 1-D). With a cap the law has an atom at `hi` ([`Noise::atoms`]).
+    ///
+    /// The base must be continuous (not itself an adversarial law); a
+    /// [`Noise::Uniform`] base with `hi` its upper end keeps the law on the support.
+    CvarWorst {
+        /// The nominal law P (continuous).
+        base: Box<Noise>,
+        /// CVaR level α ∈ (0, 1): the upper `1 − α` tail moves.
+        alpha: f64,
+        /// Ball radius r ≥ 0 (the transport budget spent exactly).
+        radius: f64,
+        /// Optional upper support bound: nothing is moved above it.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        hi: Option<f64>,
+    },
+    /// The worst law for the chance `P(W > threshold)` inside the type-1
+    /// Wasserstein ball of radius `radius` around `base`: the mass just below the
+    /// threshold is moved just above it.
+    ///
+    /// Push-forward of the base by `T(w) = t⁺` for `w ∈ [t − d, t]`, else `w`,
+    /// where `t⁺ = t.next_up()` is the smallest `f64` above `t` (so the moved mass
+    /// is *strictly* above the threshold: `cdf(t)` excludes it, `sf(t)` and samples
+    /// `w > t` include it) and `d` solves `∫_{t−d}^{t} (t⁺ − w) dP(w) = radius`
+    /// (bisection through the base's integrated CDF). `W1(P, T#P) = radius`
+    /// exactly; the brief's `∫ (t − w) dP = r` differs by the moved mass times
+    /// one ulp of `t` (≈ 1e-17). `P_T(W > t) = P(W > t) + P(t − d ≤ W ≤ t)`. The
+    /// law has an atom at `t⁺` ([`Noise::atoms`]); see [`ChanceWorstMap`].
+    ChanceWorst {
+        /// The nominal law P (continuous).
+        base: Box<Noise>,
+        /// The threshold t of the chance `P(W > t)`.
+        threshold: f64,
+        /// Ball radius r ≥ 0 (the transport budget spent exactly).
+        radius: f64,
+    },
+}
+
+/// The solved map of a [`Noise::CvarWorst`] law: `T(w) = w` for `w < q` or
+/// `w > hi`; `w + delta` for `q ≤ w < cut`; `hi` for `cut ≤ w ≤ hi`.
+///
+/// Without a cap `cut = hi = +∞` (a rigid shift of the tail). With a cap that
+/// does not bind, `cut = hi − delta ∈ [q, hi]` and `level = alpha`. When it binds,
+/// `q = cut` is the lowered tail start `q'`, `level = F(q') < alpha`, and
+/// `delta = hi − q'` (all of `[q', hi]` collapses onto `hi`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CvarWorstMap {
+    /// Quantile level of the moved tail's start: `alpha`, or `F(q') < alpha`
+    /// when the cap binds.
+    pub level: f64,
+    /// Start of the moved tail, `F⁻¹(level)`.
+    pub q: f64,
+    /// Rigid shift of `[q, cut)`.
+    pub delta: f64,
+    /// Start of the part collapsed onto `hi` (+∞ without a cap).
+    pub cut: f64,
+    /// The cap (+∞ without one).
+    pub hi: f64,
+    /// Mass of the atom at `hi`, `P(cut ≤ W ≤ hi)` (0 without a cap).
+    pub atom_mass: f64,
+    /// Whether the cap bound (the tail start was lowered below `F⁻¹(alpha)`).
+    pub cap_binds: bool,
+    /// Transport cost `E[T(W) − W] = W1(P, T#P)` (the radius when feasible).
+    pub cost: f64,
+}
+
+impl CvarWorstMap {
+    /// The map `T(w)`.
+    pub fn apply(&self, w: f64) -> f64 {
+        if w < self.q || w > self.hi {
+            w
+        } else if w < self.cut {
+            w + self.delta
+        } else {
+            self.hi
+        }
+    }
+}
+
+/// The solved map of a [`Noise::ChanceWorst`] law: `T(w) = atom` for
+/// `lo ≤ w ≤ threshold`, else `w`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChanceWorstMap {
+    /// The threshold t.
+    pub threshold: f64,
+    /// Lower end `t − d` of the moved mass.
+    pub lo: f64,
+    /// Where it goes: `t⁺ = threshold.next_up()`.
+    pub atom: f64,
+    /// Moved mass `m = P(lo ≤ W ≤ t)`.
+    pub mass: f64,
+    /// Transport cost `∫_{lo}^{t} (t⁺ − w) dP = W1(P, T#P)` (the radius when
+    /// feasible).
+    pub cost: f64,
+}
+
+impl ChanceWorstMap {
+    /// The map `T(w)`.
+    pub fn apply(&self, w: f64) -> f64 {
+        if w >= self.lo && w <= self.threshold {
+            self.atom
+        } else {
+            w
+        }
+    }
+}
+
+/// The solved push-forward map of an adversarial law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AdversarialMap {
+    /// Of a [`Noise::CvarWorst`].
+    CvarWorst(CvarWorstMap),
+    /// Of a [`Noise::ChanceWorst`].
+    ChanceWorst(ChanceWorstMap),
+}
+
+impl AdversarialMap {
+    /// The map `T(w)`.
+    pub fn apply(&self, w: f64) -> f64 {
+        match self {
+            AdversarialMap::CvarWorst(m) => m.apply(w),
+            AdversarialMap::ChanceWorst(m) => m.apply(w),
+        }
+    }
+
+    /// Transport cost `E[T(W) − W] = W1(P, T#P)`.
+    pub fn cost(&self) -> f64 {
+        match self {
+            AdversarialMap::CvarWorst(m) => m.cost,
+            AdversarialMap::ChanceWorst(m) => m.cost,
+        }
+    }
 }
 
 impl Default for Noise {
@@ -93,6 +242,45 @@ fn finite(name: &'static str, v: f64) -> Result<(), Error> {
             name,
             value: format!("{v}"),
             reason: "must be finite",
+        })
+    }
+}
+
+fn non_negative(name: &'static str, v: f64) -> Result<(), Error> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::InvalidParameter {
+            name,
+            value: format!("{v}"),
+            reason: "must be finite and ≥ 0",
+        })
+    }
+}
+
+/// The base of an adversarial law: valid and continuous (no atoms), so the
+/// push-forward formulas (values, not quantile levels) are exact.
+fn continuous_base(base: &Noise) -> Result<(), Error> {
+    if base.is_adversarial() {
+        return Err(Error::InvalidParameter {
+            name: "noise.base",
+            value: format!("{base:?}"),
+            reason: "must be a continuous law (not cvar-worst / chance-worst)",
+        });
+    }
+    base.validate()
+}
+
+/// The solvers go through the base's integrated CDF `G(t) = E[(t − W)₊]`,
+/// finite only when the base has a mean.
+fn base_with_mean(base: &Noise) -> Result<(), Error> {
+    if base.mean().is_some() {
+        Ok(())
+    } else {
+        Err(Error::InvalidParameter {
+            name: "noise.base",
+            value: format!("{base:?}"),
+            reason: "needs a finite mean here (Student-t: ν > 1)",
         })
     }
 }
@@ -148,6 +336,56 @@ impl Noise {
                     })
                 }
             }
+            Noise::CvarWorst {
+                ref base,
+                alpha,
+                radius,
+                hi,
+            } => {
+                continuous_base(base)?;
+                if !(alpha > 0.0 && alpha < 1.0) {
+                    return Err(Error::InvalidParameter {
+                        name: "noise.alpha",
+                        value: format!("{alpha}"),
+                        reason: "must be in (0, 1)",
+                    });
+                }
+                non_negative("noise.radius", radius)?;
+                if let Some(h) = hi {
+                    finite("noise.hi", h)?;
+                    base_with_mean(base)?;
+                    // Moving every bit of mass below hi up to hi is the most a
+                    // cap allows: E[(hi − W)₊].
+                    let most = crate::premise::integrated_cdf(base, h);
+                    if radius > most {
+                        return Err(Error::InvalidParameter {
+                            name: "noise.radius",
+                            value: format!("{radius}"),
+                            reason: "exceeds E[(hi − W)₊], the cost of moving all mass below noise.hi onto it",
+                        });
+                    }
+                }
+                Ok(())
+            }
+            Noise::ChanceWorst {
+                ref base,
+                threshold,
+                radius,
+            } => {
+                continuous_base(base)?;
+                finite("noise.threshold", threshold)?;
+                non_negative("noise.radius", radius)?;
+                base_with_mean(base)?;
+                let most = crate::premise::integrated_cdf(base, threshold.next_up());
+                if radius > most {
+                    return Err(Error::InvalidParameter {
+                        name: "noise.radius",
+                        value: format!("{radius}"),
+                        reason: "exceeds E[(t − W)₊], the cost of moving all mass below noise.threshold above it",
+                    });
+                }
+                Ok(())
+            }
         }
     }
 
@@ -182,11 +420,26 @@ impl Noise {
                 let (m, s) = if second { (mean2, std2) } else { (mean1, std1) };
                 Normal::new(m, s).map(|d| d.sample(rng)).unwrap_or(m)
             }
+            // A base draw pushed through the map (exact: the base is continuous,
+            // so the map's boundary points carry no mass). The same seed gives the
+            // base's draw moved, so nominal and adversarial worlds are coupled.
+            Noise::CvarWorst { ref base, .. } | Noise::ChanceWorst { ref base, .. } => {
+                let w = base.sample(rng);
+                self.solved_map().map_or(w, |m| m.apply(w))
+            }
         }
     }
 
     /// Fills `out` with independent samples.
     pub fn fill<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [f64]) {
+        if let (Some(map), Noise::CvarWorst { base, .. } | Noise::ChanceWorst { base, .. }) =
+            (self.solved_map(), self)
+        {
+            for v in out.iter_mut() {
+                *v = map.apply(base.sample(rng));
+            }
+            return;
+        }
         for v in out.iter_mut() {
             *v = self.sample(rng);
         }
@@ -216,6 +469,12 @@ impl Noise {
                 (1.0 - weight) * normal_cdf((t - mean1) / std1)
                     + weight * normal_cdf((t - mean2) / std2)
             }
+            Noise::CvarWorst { ref base, .. } | Noise::ChanceWorst { ref base, .. } => {
+                match self.solved_map() {
+                    Some(m) => base.cdf(m.cdf_argument(t)),
+                    None => f64::NAN,
+                }
+            }
         }
     }
 
@@ -243,6 +502,12 @@ impl Noise {
                 (1.0 - weight) * normal_cdf(-(t - mean1) / std1)
                     + weight * normal_cdf(-(t - mean2) / std2)
             }
+            Noise::CvarWorst { ref base, .. } | Noise::ChanceWorst { ref base, .. } => {
+                match self.solved_map() {
+                    Some(m) => base.sf(m.cdf_argument(t)),
+                    None => f64::NAN,
+                }
+            }
         }
     }
 
@@ -267,15 +532,51 @@ impl Noise {
                 (mean1 - 8.0 * std1).min(mean2 - 8.0 * std2),
                 (mean1 + 8.0 * std1).max(mean2 + 8.0 * std2),
             ),
+            Noise::CvarWorst { ref base, .. } | Noise::ChanceWorst { ref base, .. } => {
+                let (a, b) = base.central_range();
+                match self.solved_map() {
+                    Some(AdversarialMap::CvarWorst(m)) => (
+                        a,
+                        if m.hi.is_finite() {
+                            b.max(m.hi)
+                        } else {
+                            b + m.delta
+                        },
+                    ),
+                    Some(AdversarialMap::ChanceWorst(m)) => (a, b.max(m.atom)),
+                    None => (a, b),
+                }
+            }
         }
     }
 
     /// Type-1 Wasserstein distance `W1(self, other) = ∫ |F − G| dt` (1-D), by
     /// composite Simpson quadrature on a fine grid over both central ranges.
+    ///
+    /// When either law is adversarial ([`Noise::CvarWorst`], [`Noise::ChanceWorst`]:
+    /// atoms and gaps make `|F − G|` jump) the integral is instead adaptive
+    /// 10-point Gauss–Legendre over the pieces between every kink, jump and bump
+    /// marker of both laws, to an absolute 1e-13.
     pub fn w1_distance(&self, other: &Noise) -> f64 {
         let (a1, b1) = self.central_range();
         let (a2, b2) = other.central_range();
         let (a, b) = (a1.min(a2), b1.max(b2));
+        if self.is_adversarial() || other.is_adversarial() {
+            let mut cuts = vec![a, b];
+            for law in [self, other] {
+                cuts.extend(law.kinks());
+                for (loc, scale) in law.bumps() {
+                    for k in [-4.0, -1.0, 0.0, 1.0, 4.0] {
+                        cuts.push(loc + k * scale);
+                    }
+                }
+            }
+            cuts.retain(|c| c.is_finite() && *c >= a && *c <= b);
+            cuts.sort_by(f64::total_cmp);
+            cuts.dedup();
+            let f = |t: f64| (self.cdf(t) - other.cdf(t)).abs();
+            return adaptive_gauss_legendre(&f, &cuts, 1e-13).value;
+        }
         let n = 40_000usize; // even
         let h = (b - a) / n as f64;
         let f = |t: f64| (self.cdf(t) - other.cdf(t)).abs();
@@ -311,6 +612,9 @@ impl Noise {
                 let v = (1.0 - weight) * (std1 * std1 + (mean1 - m).powi(2))
                     + weight * (std2 * std2 + (mean2 - m).powi(2));
                 v.sqrt()
+            }
+            Noise::CvarWorst { ref base, .. } | Noise::ChanceWorst { ref base, .. } => {
+                self.adversarial_std_dev(base)
             }
         }
     }
@@ -390,6 +694,12 @@ impl Noise {
                 (1.0 - weight) * normal_pdf((t - mean1) / std1) / std1
                     + weight * normal_pdf((t - mean2) / std2) / std2
             }
+            Noise::CvarWorst { ref base, .. } | Noise::ChanceWorst { ref base, .. } => {
+                match self.solved_map() {
+                    Some(m) => m.pdf_argument(t).map_or(0.0, |s| base.pdf(s)),
+                    None => f64::NAN,
+                }
+            }
         }
     }
 
@@ -405,6 +715,11 @@ impl Noise {
                 weight,
                 ..
             } => Some((1.0 - weight) * mean1 + weight * mean2),
+            // The map only moves mass up: E[T(W)] = E[W] + cost.
+            Noise::CvarWorst { ref base, .. } | Noise::ChanceWorst { ref base, .. } => {
+                let cost = self.solved_map()?.cost();
+                base.mean().map(|m| m + cost)
+            }
         }
     }
 
@@ -415,7 +730,17 @@ impl Noise {
         if b <= a {
             return 0.0;
         }
-        let centre = match *self {
+        if a > self.centre() {
+            (self.sf(a) - self.sf(b)).max(0.0)
+        } else {
+            (self.cdf(b) - self.cdf(a)).max(0.0)
+        }
+    }
+
+    /// A central location (the median's neighbourhood) that picks the better
+    /// conditioned of `F` and `1 − F` in [`Noise::interval_mass`].
+    fn centre(&self) -> f64 {
+        match *self {
             Noise::Gaussian { mean, .. }
             | Noise::Laplace { mean, .. }
             | Noise::StudentT { mean, .. } => mean,
@@ -426,11 +751,9 @@ impl Noise {
                 weight,
                 ..
             } => (1.0 - weight) * mean1 + weight * mean2,
-        };
-        if a > centre {
-            (self.sf(a) - self.sf(b)).max(0.0)
-        } else {
-            (self.cdf(b) - self.cdf(a)).max(0.0)
+            Noise::CvarWorst { ref base, .. } | Noise::ChanceWorst { ref base, .. } => {
+                base.centre()
+            }
         }
     }
 
@@ -466,15 +789,47 @@ impl Noise {
                 std2,
                 ..
             } => vec![(mean1, std1), (mean2, std2)],
+            Noise::CvarWorst { ref base, .. } | Noise::ChanceWorst { ref base, .. } => {
+                let mut out = base.bumps();
+                if let Some(AdversarialMap::CvarWorst(m)) = self.solved_map() {
+                    if m.delta.is_finite() && m.cut > m.q {
+                        let moved: Vec<_> = out.iter().map(|&(l, s)| (l + m.delta, s)).collect();
+                        out.extend(moved);
+                    }
+                }
+                out
+            }
         }
     }
 
     /// Points where the density is not smooth (Laplace: its location, a kink;
     /// uniform: its end points, jumps). Quadrature panels end exactly there.
+    /// Adversarial laws: the base's kinks and their images, the ends of the gap
+    /// the moved mass left and the atom (jumps of the CDF).
     fn kinks(&self) -> Vec<f64> {
         match *self {
             Noise::Laplace { mean, .. } => vec![mean],
             Noise::Uniform { lo, hi } => vec![lo, hi],
+            Noise::CvarWorst { ref base, .. } | Noise::ChanceWorst { ref base, .. } => {
+                let base_kinks = base.kinks();
+                let mut out = base_kinks.clone();
+                match self.solved_map() {
+                    Some(AdversarialMap::CvarWorst(m)) => {
+                        out.extend(base_kinks.iter().map(|&k| m.apply(k)));
+                        out.push(m.q);
+                        if m.cut > m.q {
+                            out.push(m.q + m.delta);
+                        }
+                        out.push(m.hi);
+                    }
+                    Some(AdversarialMap::ChanceWorst(m)) => {
+                        out.extend([m.lo, m.threshold, m.atom]);
+                    }
+                    None => {}
+                }
+                out.retain(|k| k.is_finite());
+                out
+            }
             _ => Vec::new(),
         }
     }
@@ -575,6 +930,15 @@ impl Noise {
             fw * self.interval_mass(d[1] - half, d[1] + half) * half
         };
         let mut q = adaptive_gauss_legendre(&integrand, &cuts, DISC_QUADRATURE_TOL);
+        // Atoms of the first component (adversarial laws; the density above is
+        // their continuous part): mass × P(|w₂ − d₂| < √(ρ² − (x − d₁)²)).
+        for (x, m) in self.atoms() {
+            let dx = x - d[0];
+            if dx.abs() < rho {
+                let half = (rho * rho - dx * dx).sqrt();
+                q.value += m * self.interval_mass(d[1] - half, d[1] + half);
+            }
+        }
         q.value = q.value.clamp(0.0, 1.0);
         q
     }
@@ -583,6 +947,12 @@ impl Noise {
     /// on `F(t) = Φ(z)` for `z ≤ 0` and on `1 − F(t) = Φ(−z)` (the survival
     /// function) for `z > 0`, so both tails keep full relative precision.
     fn quantile_at_score(&self, z: f64) -> f64 {
+        if let (Some(m), Noise::CvarWorst { base, .. } | Noise::ChanceWorst { base, .. }) =
+            (self.solved_map(), self)
+        {
+            // F_T⁻¹ = T ∘ F⁻¹ (T monotone), up to the boundary levels (measure 0).
+            return m.apply(base.quantile_at_score(z));
+        }
         let (a, b) = self.central_range();
         if z <= 0.0 {
             let target = normal_cdf(z);
@@ -604,6 +974,25 @@ impl Noise {
         }
         if u >= 1.0 {
             return f64::INFINITY;
+        }
+        match (self.solved_map(), self) {
+            (Some(AdversarialMap::CvarWorst(m)), Noise::CvarWorst { base, .. }) => {
+                // Levels above `level` are the moved tail: T(F⁻¹(u)).
+                return if u <= m.level {
+                    base.quantile(u)
+                } else {
+                    m.apply(base.quantile(u).max(m.q))
+                };
+            }
+            (Some(AdversarialMap::ChanceWorst(m)), Noise::ChanceWorst { base, .. }) => {
+                // Levels (F(lo), F(t)] sit on the atom t⁺.
+                return if u <= base.cdf(m.lo) || u > base.cdf(m.threshold) {
+                    base.quantile(u)
+                } else {
+                    m.atom
+                };
+            }
+            _ => {}
         }
         let (a, b) = self.central_range();
         if u <= 0.5 {
@@ -748,6 +1137,341 @@ impl Noise {
             upper,
             kind: W1Kind::UpperBound,
         }
+    }
+}
+
+impl AdversarialMap {
+    /// The point `s` with `F_T(t) = F(s)` (`F` the base CDF), so the pushed law's
+    /// CDF and survival function are the base's at `s` — no cancellation.
+    ///
+    /// CVaR-worst: `t ≥ hi` → `t`; else `t − δ` if that is in the shifted tail
+    /// (`≥ q`), else `min(t, q)` (the gap `[q, q + δ)` is flat). Chance-worst:
+    /// `min(t, lo)` up to the threshold, `t` above it.
+    fn cdf_argument(&self, t: f64) -> f64 {
+        match self {
+            AdversarialMap::CvarWorst(m) => {
+                if t >= m.hi {
+                    t
+                } else {
+                    let s = t - m.delta;
+                    if m.cut > m.q && s >= m.q {
+                        s
+                    } else {
+                        t.min(m.q)
+                    }
+                }
+            }
+            AdversarialMap::ChanceWorst(m) => {
+                if t <= m.threshold {
+                    t.min(m.lo)
+                } else {
+                    t
+                }
+            }
+        }
+    }
+
+    /// Where the base density is read for the pushed law's continuous part at
+    /// `t` (`None`: inside the emptied gap, density 0).
+    fn pdf_argument(&self, t: f64) -> Option<f64> {
+        match self {
+            AdversarialMap::CvarWorst(m) => {
+                if t >= m.hi {
+                    return Some(t);
+                }
+                let s = t - m.delta;
+                if m.cut > m.q && s >= m.q {
+                    Some(s)
+                } else if t < m.q {
+                    Some(t)
+                } else {
+                    None
+                }
+            }
+            AdversarialMap::ChanceWorst(m) => (t < m.lo || t > m.threshold).then_some(t),
+        }
+    }
+}
+
+thread_local! {
+    /// Solved maps of the adversarial laws seen last on this thread (a pure
+    /// memo: the map is a function of the law's parameters; a law with a NaN
+    /// parameter never compares equal and is simply re-solved).
+    static SOLVED_MAPS: std::cell::RefCell<Vec<(Noise, AdversarialMap)>> =
+        const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// How many solved maps [`SOLVED_MAPS`] keeps per thread.
+const SOLVED_MAPS_CAP: usize = 16;
+
+/// A point `c ∈ [lo, hi]` with `g(c) = 0` for a non-decreasing `g` with
+/// `g(lo) ≤ 0 ≤ g(hi)`, by bisection down to adjacent floats.
+fn bisect_root<G: Fn(f64) -> f64>(g: G, mut lo: f64, mut hi: f64) -> f64 {
+    for _ in 0..2_200 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        let v = g(mid);
+        if v == 0.0 {
+            return mid;
+        }
+        if v < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    if g(hi).abs() < g(lo).abs() {
+        hi
+    } else {
+        lo
+    }
+}
+
+/// The largest `c ≤ top` (found by doubling steps down from `top`) with
+/// `spend(c) ≥ target`, for `spend` non-increasing; `None` if none within 2000
+/// doublings (the target is more than the total).
+fn bracket_below<S: Fn(f64) -> f64>(spend: S, target: f64, top: f64, step: f64) -> Option<f64> {
+    let mut w = step.abs().max(1e-300);
+    let mut c = top - w;
+    for _ in 0..2_000 {
+        if spend(c) >= target {
+            return Some(c);
+        }
+        w *= 2.0;
+        c = top - w;
+        if !c.is_finite() {
+            return None;
+        }
+    }
+    None
+}
+
+/// The CVaR-worst map (see [`Noise::CvarWorst`]) for a continuous base, with
+/// `G` the base's integrated CDF:
+///
+/// * no cap: `q = F⁻¹(α)`, `δ = r / P(W ≥ q)`;
+/// * cap `h`, `r ≤ H_max = ∫_q^h (h − w) dF = G(h) − G(q) − F(q)(h − q)`:
+///   `cut ∈ [q, h]` with `H(cut) = H_max − r`, `H(c) = G(c) − G(q) − F(q)(c − q)`
+///   (the cost is then `δ·P(q ≤ W < cut) + ∫_cut^h (h − w) dF = H_max − H(cut)`),
+///   `δ = h − cut`;
+/// * cap binding (`r > H_max`): `q' ≤ min(q, h)` with
+///   `J(q') = G(h) − G(q') − F(q')(h − q') = r`, everything in `[q', h]` to `h`.
+///
+/// `H` is increasing on `[q, h]`, `J` decreasing: both solved by bisection to
+/// adjacent floats. Infeasible radii (more than `G(h)`) saturate (`cost < r`).
+fn solve_cvar_worst(base: &Noise, alpha: f64, radius: f64, hi: Option<f64>) -> CvarWorstMap {
+    let q = base.quantile(alpha);
+    let identity = CvarWorstMap {
+        level: alpha,
+        q,
+        delta: 0.0,
+        cut: f64::INFINITY,
+        hi: f64::INFINITY,
+        atom_mass: 0.0,
+        cap_binds: false,
+        cost: 0.0,
+    };
+    if radius.is_nan() || radius <= 0.0 {
+        return identity;
+    }
+    let g = |x: f64| crate::premise::integrated_cdf(base, x);
+    let Some(h) = hi else {
+        let tail = base.sf(q);
+        let delta = radius / tail;
+        return CvarWorstMap {
+            delta,
+            cost: delta * tail,
+            ..identity
+        };
+    };
+    let (gq, fq, gh) = (g(q), base.cdf(q), g(h));
+    let h_of = |c: f64| g(c) - gq - fq * (c - q);
+    let h_max = if h > q { h_of(h).max(0.0) } else { 0.0 };
+    if radius <= h_max {
+        let target = h_max - radius;
+        let cut = bisect_root(|c| h_of(c) - target, q, h);
+        return CvarWorstMap {
+            delta: h - cut,
+            cut,
+            hi: h,
+            atom_mass: base.interval_mass(cut, h),
+            cost: h_max - h_of(cut),
+            ..identity
+        };
+    }
+    let j_of = |c: f64| gh - g(c) - base.cdf(c) * (h - c);
+    let top = q.min(h);
+    let (a, b) = base.central_range();
+    let lo = match bracket_below(j_of, radius, top, 0.0625 * (b - a)) {
+        Some(lo) => lo,
+        // Infeasible (r > G(h)): everything below h goes to h.
+        None => a - 1e3 * (b - a),
+    };
+    let c = if j_of(lo) >= radius {
+        bisect_root(|c| radius - j_of(c), lo, top)
+    } else {
+        lo
+    };
+    CvarWorstMap {
+        level: base.cdf(c),
+        q: c,
+        delta: h - c,
+        cut: c,
+        hi: h,
+        atom_mass: base.interval_mass(c, h),
+        cap_binds: true,
+        cost: j_of(c).max(0.0),
+    }
+}
+
+/// The chance-worst map (see [`Noise::ChanceWorst`]) for a continuous base:
+/// `lo ≤ t` with `K(lo) = G(t⁺) − G(lo) − F(lo)(t⁺ − lo) = ∫_lo^t (t⁺ − w) dF = r`
+/// (`K` decreasing), by bisection to adjacent floats. Infeasible radii (more than
+/// `G(t⁺)`) saturate (`cost < r`).
+fn solve_chance_worst(base: &Noise, threshold: f64, radius: f64) -> ChanceWorstMap {
+    let t = threshold;
+    let atom = t.next_up();
+    let identity = ChanceWorstMap {
+        threshold: t,
+        lo: t,
+        atom,
+        mass: 0.0,
+        cost: 0.0,
+    };
+    if radius.is_nan() || radius <= 0.0 {
+        return identity;
+    }
+    let g = |x: f64| crate::premise::integrated_cdf(base, x);
+    let gt = g(atom);
+    let k_of = |c: f64| gt - g(c) - base.cdf(c) * (atom - c);
+    let (a, b) = base.central_range();
+    let lo = match bracket_below(k_of, radius, t, 0.0625 * (b - a)) {
+        Some(lo) => lo,
+        None => a - 1e3 * (b - a),
+    };
+    let c = if k_of(lo) >= radius {
+        bisect_root(|c| radius - k_of(c), lo, t)
+    } else {
+        lo
+    };
+    ChanceWorstMap {
+        threshold: t,
+        lo: c,
+        atom,
+        mass: base.interval_mass(c, t),
+        cost: k_of(c).max(0.0),
+    }
+}
+
+impl Noise {
+    /// Whether this is an adversarial push-forward law ([`Noise::CvarWorst`],
+    /// [`Noise::ChanceWorst`]).
+    pub fn is_adversarial(&self) -> bool {
+        matches!(self, Noise::CvarWorst { .. } | Noise::ChanceWorst { .. })
+    }
+
+    /// The solved monotone map of an adversarial law (`None` for the others).
+    ///
+    /// Solving costs a quantile and a bisection through the base's integrated
+    /// CDF; the result is memoised per thread (the last 16 laws), so repeated
+    /// `cdf`/`sample` calls on the same law are cheap.
+    pub fn adversarial_map(&self) -> Option<AdversarialMap> {
+        self.solved_map()
+    }
+
+    fn solved_map(&self) -> Option<AdversarialMap> {
+        if !self.is_adversarial() {
+            return None;
+        }
+        let hit = SOLVED_MAPS.with(|c| c.borrow().iter().find(|(k, _)| k == self).map(|(_, m)| *m));
+        if hit.is_some() {
+            return hit;
+        }
+        let map = match self {
+            Noise::CvarWorst {
+                base,
+                alpha,
+                radius,
+                hi,
+            } => AdversarialMap::CvarWorst(solve_cvar_worst(base, *alpha, *radius, *hi)),
+            Noise::ChanceWorst {
+                base,
+                threshold,
+                radius,
+            } => AdversarialMap::ChanceWorst(solve_chance_worst(base, *threshold, *radius)),
+            _ => return None,
+        };
+        SOLVED_MAPS.with(|c| {
+            let mut c = c.borrow_mut();
+            if c.len() >= SOLVED_MAPS_CAP {
+                c.remove(0);
+            }
+            c.push((self.clone(), map));
+        });
+        Some(map)
+    }
+
+    /// The atoms of the law as `(location, mass)`: the cap `hi` of a capped
+    /// [`Noise::CvarWorst`], `t⁺` of a [`Noise::ChanceWorst`] (when their mass is
+    /// positive); none for the continuous laws. [`Noise::pdf`] is the density of
+    /// the remaining, absolutely continuous part.
+    pub fn atoms(&self) -> Vec<(f64, f64)> {
+        match self.solved_map() {
+            Some(AdversarialMap::CvarWorst(m)) if m.atom_mass > 0.0 => vec![(m.hi, m.atom_mass)],
+            Some(AdversarialMap::ChanceWorst(m)) if m.mass > 0.0 => vec![(m.atom, m.mass)],
+            _ => Vec::new(),
+        }
+    }
+
+    /// Standard deviation of an adversarial law `T#P`, `D = T(W) − W`:
+    /// `Var(T(W)) = Var(W) + E[D·(2(W − μ) + D)] − (E D)²`. Where `T` shifts by δ
+    /// the term is `2δ E[(W − μ); ·] + δ² P(·)` (closed form through `G`:
+    /// `E[(W − μ) 1{W ≤ x}] = (x − μ)F(x) − G(x)`); where it collapses onto a point
+    /// `K` it is `∫ ((K − μ)² − (w − μ)²) f(w) dw` (adaptive Gauss–Legendre).
+    fn adversarial_std_dev(&self, base: &Noise) -> f64 {
+        let sd = base.std_dev();
+        let (Some(map), Some(mu)) = (self.solved_map(), base.mean()) else {
+            return f64::NAN;
+        };
+        if !sd.is_finite() {
+            return sd;
+        }
+        let g = |x: f64| crate::premise::integrated_cdf(base, x);
+        let below = |x: f64| (x - mu) * base.cdf(x) - g(x);
+        let density = base.density();
+        let kinks = base.kinks();
+        let collapse = |a: f64, b: f64, k: f64| {
+            if b <= a {
+                return 0.0;
+            }
+            let mut cuts = vec![a, b];
+            cuts.extend(kinks.iter().copied().filter(|x| *x > a && *x < b));
+            cuts.sort_by(f64::total_cmp);
+            let f = |w: f64| ((k - mu).powi(2) - (w - mu).powi(2)) * density(w);
+            adaptive_gauss_legendre(&f, &cuts, 1e-15).value
+        };
+        let extra = match map {
+            AdversarialMap::CvarWorst(m) => {
+                let mut e = 0.0;
+                if m.cut > m.q {
+                    let (first, mass) = if m.cut.is_finite() {
+                        (below(m.cut) - below(m.q), base.interval_mass(m.q, m.cut))
+                    } else {
+                        (-below(m.q), base.sf(m.q))
+                    };
+                    e += 2.0 * m.delta * first + m.delta * m.delta * mass;
+                }
+                if m.hi.is_finite() {
+                    e += collapse(m.cut, m.hi, m.hi);
+                }
+                e
+            }
+            AdversarialMap::ChanceWorst(m) => collapse(m.lo, m.threshold, m.atom),
+        };
+        let cost = map.cost();
+        (sd * sd + extra - cost * cost).max(0.0).sqrt()
     }
 }
 

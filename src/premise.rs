@@ -26,7 +26,7 @@
 //!   ∫_a^b (F − c) = G(b) − G(a) − c (b − a),   split at F(t*) = c when F − c changes sign.
 //! ```
 
-use crate::noise::{normal_cdf, normal_pdf, student_t_cdf, Noise};
+use crate::noise::{normal_cdf, normal_pdf, student_t_cdf, AdversarialMap, Noise};
 
 /// `G(t) = ∫_{−∞}^t F(s) ds = E[(t − X)₊]` of a law (∞ for a Student-t with
 /// ν ≤ 1, which has no mean).
@@ -34,6 +34,20 @@ use crate::noise::{normal_cdf, normal_pdf, student_t_cdf, Noise};
 /// Closed forms: Gaussian `(t−μ)Φ(z) + σφ(z)`; Laplace `(b/2)e^{z}` for `z < 0`,
 /// `(t−μ) + (b/2)e^{−z}` otherwise; Student-t `s[z F_ν(z) + (ν+z²)/(ν−1) f_ν(z)]`;
 /// uniform `(t−lo)²/(2(hi−lo))` inside; a mixture the weighted sum.
+///
+/// Adversarial push-forwards `T#P` ([`Noise::CvarWorst`], [`Noise::ChanceWorst`],
+/// base `P` continuous with `G_P`) through `L(x, b) = E_P[(x − W)₊ 1{W ≤ b}] =
+/// G_P(min(x, b)) + (x − b)₊ F_P(b)`: splitting `E[(t − T(W))₊]` over the pieces
+/// of the map,
+///
+/// ```text
+///   CVaR-worst:   L(t, q) + [L(t − δ, cut) − L(t − δ, q)] + (t − hi)₊ m_hi + [G_P(t) − L(t, hi)]
+///   chance-worst: L(t, lo) + (t − t⁺)₊ m + [G_P(t) − L(t, thr)]
+/// ```
+///
+/// (`W < q` stays, `[q, cut)` shifts by δ, `[cut, hi]` is the atom `m_hi` at `hi`,
+/// `W > hi` stays; see [`noise::CvarWorstMap`](crate::noise::CvarWorstMap) and
+/// [`noise::ChanceWorstMap`](crate::noise::ChanceWorstMap)).
 pub fn integrated_cdf(law: &Noise, t: f64) -> f64 {
     match *law {
         Noise::Gaussian { mean, std } => gaussian_g(t, mean, std),
@@ -70,6 +84,39 @@ pub fn integrated_cdf(law: &Noise, t: f64) -> f64 {
             std2,
             weight,
         } => (1.0 - weight) * gaussian_g(t, mean1, std1) + weight * gaussian_g(t, mean2, std2),
+        Noise::CvarWorst { ref base, .. } => match law.adversarial_map() {
+            Some(AdversarialMap::CvarWorst(m)) => {
+                let mut g = lower_g(base, t, m.q);
+                if m.cut > m.q {
+                    let s = t - m.delta;
+                    g += lower_g(base, s, m.cut) - lower_g(base, s, m.q);
+                }
+                if m.hi.is_finite() {
+                    g += (t - m.hi).max(0.0) * m.atom_mass;
+                    g += integrated_cdf(base, t) - lower_g(base, t, m.hi);
+                }
+                g
+            }
+            _ => f64::NAN,
+        },
+        Noise::ChanceWorst { ref base, .. } => match law.adversarial_map() {
+            Some(AdversarialMap::ChanceWorst(m)) => {
+                lower_g(base, t, m.lo)
+                    + (t - m.atom).max(0.0) * m.mass
+                    + (integrated_cdf(base, t) - lower_g(base, t, m.threshold))
+            }
+            _ => f64::NAN,
+        },
+    }
+}
+
+/// `L(x, b) = E[(x − W)₊ 1{W ≤ b}] = G(min(x, b)) + (x − b)₊ F(b)` (`b = +∞`
+/// gives `G(x)`).
+fn lower_g(law: &Noise, x: f64, b: f64) -> f64 {
+    if b >= x {
+        integrated_cdf(law, x)
+    } else {
+        integrated_cdf(law, b) + (x - b) * law.cdf(b)
     }
 }
 
@@ -96,6 +143,10 @@ pub fn mean(law: &Noise) -> f64 {
             weight,
             ..
         } => (1.0 - weight) * mean1 + weight * mean2,
+        // T only moves mass up, by the transport cost in total.
+        Noise::CvarWorst { ref base, .. } | Noise::ChanceWorst { ref base, .. } => {
+            mean(base) + law.adversarial_map().map_or(f64::NAN, |m| m.cost())
+        }
     }
 }
 

@@ -12,12 +12,18 @@ use drcbf::scenario::Scenario;
 struct Premises {
     /// (time, W1 to samples, premise held)
     steps: Vec<(f64, f64, bool)>,
+    /// Largest noise-free barrier value h(x, 0) of the run (closest approach).
+    h_max: f64,
 }
 
 impl Observer for Premises {
     fn on_step(&mut self, v: &StepView<'_>) {
         let p = v.premise[0];
         self.steps.push((v.time_secs, p.w1_to_samples, p.holds));
+        if self.steps.len() == 1 {
+            self.h_max = f64::NEG_INFINITY;
+        }
+        self.h_max = self.h_max.max(v.diag.obstacles[0].h);
     }
 }
 
@@ -172,4 +178,165 @@ fn mass_outside_the_support_fails_the_premise_and_is_not_counted() {
     );
     assert!(s.premise_on_support_held > 100);
     assert_eq!(s.support_bound_violations, 0);
+}
+
+#[test]
+fn physical_violations_in_mujoco_agree_with_the_sum_of_p_true() {
+    // world.realize = "per-step": each step the world draws w_t and the obstacle's
+    // true extent {h(x, w_t) > 0} becomes a non-colliding MuJoCo twin; a physical
+    // violation is MuJoCo's signed distance from the robot to it below 0. Over the
+    // steps these are independent Bernoulli trials with success P_true(x_t), so the
+    // count must sit within a binomial interval of Σ P_true.
+    use drcbf::scenario::Realize;
+    let (mut count, mut expected, mut var) = (0usize, 0.0, 0.0);
+    for seed in 1..=4 {
+        let mut scn = Scenario::builtin("dubins", &[format!("seed={seed}")]).unwrap();
+        scn.world.realize = Realize::PerStep;
+        let (s, _) = run(&scn, FilterKind::Cbf);
+        // The twins never touch the dynamics: the same episode as without them.
+        let mut plain = scn.clone();
+        plain.world.realize = Realize::Off;
+        let (p, _) = run(&plain, FilterKind::Cbf);
+        assert_eq!(s.path_length_m, p.path_length_m, "seed {seed}");
+        assert_eq!(s.steps, p.steps, "seed {seed}");
+        assert_eq!(s.realised_steps, s.steps);
+        count += s.realised_violations;
+        expected += s.realised_expected;
+        var += s.realised_variance;
+    }
+    let sd = var.sqrt();
+    println!(
+        "cbf, 4 episodes: {count} physical violations in MuJoCo vs Σ P_true = {expected:.1} (sd {sd:.1})"
+    );
+    assert!(expected > 50.0, "the CBF rides the noisy band: {expected}");
+    assert!(
+        (count as f64 - expected).abs() <= 4.0 * sd + 1.0,
+        "{count} vs {expected:.1} ± {sd:.1}"
+    );
+    // The DR-CBF keeps P_true tiny, and the realised obstacle is then not entered.
+    let mut scn = Scenario::builtin("dubins", &[]).unwrap();
+    scn.world.realize = Realize::PerStep;
+    let (s, _) = run(&scn, FilterKind::DrCbf);
+    println!(
+        "dr-cbf: {} physical violations vs Σ P_true = {:.4}",
+        s.realised_violations, s.realised_expected
+    );
+    assert!(s.realised_expected < 1.0);
+    assert!(
+        s.realised_violations as f64
+            <= s.realised_expected + 4.0 * s.realised_variance.sqrt() + 1.0
+    );
+}
+
+/// Dubins with a uniform nominal law U[−0.3, 0.3] inside the declared support
+/// [−0.5, 0.5], the ball at α = 0.8 and ε = 0.02 (uncapped there: CVaR_0.8(U) +
+/// Kε = 0.24 + 0.1 = 0.34 < 0.5), N = 1000 nominal samples (sampling gap ≈ 0.005),
+/// and the world `truth`.
+fn adversarial(truth: Noise) -> Scenario {
+    let mut s = Scenario::builtin(
+        "dubins",
+        &[
+            "filter.measure=wasserstein-ball".into(),
+            "filter.alpha=0.8".into(),
+            "filter.epsilon=0.02".into(),
+            "filter.support=[-0.5, 0.5]".into(),
+            "filter.n_samples=1000".into(),
+        ],
+    )
+    .unwrap();
+    s.controller_noise = Noise::Uniform { lo: -0.3, hi: 0.3 };
+    s.true_noise = truth;
+    s
+}
+
+#[test]
+fn adversarial_truths_at_radius_eps_keep_the_theorem_and_at_two_eps_need_not() {
+    let base = Box::new(Noise::Uniform { lo: -0.3, hi: 0.3 });
+    // The DR-CBF on nominal samples keeps −h ≥ CVaR_0.8(P̂) + Kε ≈ 0.34. Its path
+    // does not depend on the world's law (the samples are nominal), so one run
+    // gives the closest approach −h_min, and the chance-worst law at a threshold
+    // just beyond it moves mass across the boundary exactly where the robot is.
+    let (_, p) = run(&adversarial(*base.clone()), FilterKind::DrCbf);
+    let t = -p.h_max + 1e-3;
+    println!(
+        "closest approach: −h = {:.4}; chance-worst threshold {t:.4}",
+        -p.h_max
+    );
+    assert!(t > 0.3 && t < 0.4, "{t}");
+    let cvar_worst = |radius| Noise::CvarWorst {
+        base: base.clone(),
+        alpha: 0.8,
+        radius,
+        hi: Some(0.5),
+    };
+    let chance_worst = |radius| Noise::ChanceWorst {
+        base: base.clone(),
+        threshold: t,
+        radius,
+    };
+    let cases = [
+        // W1 to the world's own samples is the sampling gap (≈ 0.005 ≤ ε).
+        (
+            "true samples, cvar-worst r = ε",
+            SampleSource::True,
+            cvar_worst(0.02),
+        ),
+        (
+            "true samples, chance-worst r = ε",
+            SampleSource::True,
+            chance_worst(0.02),
+        ),
+        // Nominal samples: W1 to them is ≈ r + the gap, so r = ε/2 keeps it ≤ ε.
+        (
+            "nominal samples, cvar-worst r = ε/2",
+            SampleSource::Nominal,
+            cvar_worst(0.01),
+        ),
+        (
+            "nominal samples, chance-worst r = ε/2",
+            SampleSource::Nominal,
+            chance_worst(0.01),
+        ),
+        (
+            "nominal samples, chance-worst r = 2ε",
+            SampleSource::Nominal,
+            chance_worst(0.04),
+        ),
+    ];
+    let mut results = vec![];
+    for (name, source, truth) in cases {
+        let mut scn = adversarial(truth);
+        scn.filter.samples = source;
+        let (s, _) = run(&scn, FilterKind::DrCbf);
+        println!(
+            "{name}: premise held on {} / {} obstacle-steps, theorem violations {}, P_true > 1 − α outside the premise {}, max P_true {:.4}, W1 to samples mean {:.4}",
+            s.premise_held,
+            s.premise_held + s.premise_failed,
+            s.theorem_violations,
+            s.violations_outside_premise,
+            s.max_p_violation,
+            s.mean_w1_to_samples
+        );
+        assert_eq!(
+            s.theorem_violations, 0,
+            "{name}: {:?}",
+            s.first_theorem_violation
+        );
+        results.push(s);
+    }
+    // Where the truth is within ε of the samples the premise holds on most of the
+    // run, and the theorem is tested there.
+    for s in &results[..4] {
+        assert!(s.premise_held > 300, "{}", s.premise_held);
+    }
+    // At 2ε the chance-worst law pushes about a quarter of its mass across the
+    // closest approach: P_true exceeds 1 − α = 0.2, on steps where the premise
+    // fails (W1 ≈ 2ε > ε); at ε/2 the same law stays below it.
+    assert!(
+        results[4].max_p_violation > 0.2,
+        "{}",
+        results[4].max_p_violation
+    );
+    assert!(results[3].max_p_violation > 0.05 && results[3].max_p_violation <= 0.2);
+    assert!(results[4].violations_outside_premise > 0);
 }

@@ -91,6 +91,28 @@ pub enum Shift {
         /// Offset of its mean.
         offset: f64,
     },
+    /// The CVaR-worst law at level `alpha` in the type-1 Wasserstein ball of
+    /// radius `radius` around the nominal ([`Noise::CvarWorst`]): the upper
+    /// `1 − alpha` tail moved up, by `radius / (1 − alpha)` without a cap, never
+    /// above `hi` with one. Works for any (continuous) nominal law.
+    CvarWorst {
+        /// Ball radius r ≥ 0 (W1 to the nominal is exactly r).
+        radius: f64,
+        /// CVaR level α ∈ (0, 1).
+        alpha: f64,
+        /// Optional support upper bound nothing is moved above.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        hi: Option<f64>,
+    },
+    /// The chance-worst law at `threshold` in the ball of radius `radius` around
+    /// the nominal ([`Noise::ChanceWorst`]): the mass just below the threshold
+    /// moved just above it. Works for any (continuous) nominal law.
+    ChanceWorst {
+        /// Ball radius r ≥ 0 (W1 to the nominal is exactly r).
+        radius: f64,
+        /// Threshold t of the chance `P(w > t)`.
+        threshold: f64,
+    },
 }
 
 impl Shift {
@@ -103,11 +125,37 @@ impl Shift {
             Shift::Laplace { delta } => format!("laplace{delta:+}"),
             Shift::StudentT { dof } => format!("t{dof}"),
             Shift::Mixture { weight, offset } => format!("mix{weight}@{offset:+}"),
+            Shift::CvarWorst { radius, alpha, hi } => match hi {
+                Some(h) => format!("cvar-worst r={radius} α={alpha} hi={h}"),
+                None => format!("cvar-worst r={radius} α={alpha}"),
+            },
+            Shift::ChanceWorst { radius, threshold } => {
+                format!("chance-worst r={radius} @{threshold}")
+            }
         }
     }
 
     /// The true noise for a nominal law.
     pub fn apply(&self, nominal: &Noise) -> Result<Noise, String> {
+        // The adversarial laws are push-forwards of any continuous nominal.
+        let adversarial = match *self {
+            Shift::CvarWorst { radius, alpha, hi } => Some(Noise::CvarWorst {
+                base: Box::new(nominal.clone()),
+                alpha,
+                radius,
+                hi,
+            }),
+            Shift::ChanceWorst { radius, threshold } => Some(Noise::ChanceWorst {
+                base: Box::new(nominal.clone()),
+                threshold,
+                radius,
+            }),
+            _ => None,
+        };
+        if let Some(n) = adversarial {
+            n.validate().map_err(|e| e.to_string())?;
+            return Ok(n);
+        }
         let Noise::Gaussian { mean, std } = *nominal else {
             return match self {
                 Shift::None => Ok(nominal.clone()),
@@ -147,6 +195,9 @@ impl Shift {
                 std2: std,
                 weight,
             },
+            Shift::CvarWorst { .. } | Shift::ChanceWorst { .. } => {
+                unreachable!("handled above")
+            }
         };
         n.validate().map_err(|e| e.to_string())?;
         Ok(n)

@@ -19,7 +19,7 @@ use crate::filter::{
 };
 use crate::noise::Noise;
 use crate::premise;
-use crate::scenario::{Robot, Scenario, BUILTIN_MODELS};
+use crate::scenario::{Realize, Robot, Scenario, BUILTIN_MODELS};
 use crate::sim::{inject_obstacles, ObstacleSpec, Plant, RobotKind, SharedModel, SimError};
 
 /// Errors that stop an episode before it starts.
@@ -184,6 +184,16 @@ pub struct EpisodeSummary {
     pub max_w1_to_samples: f64,
     /// Largest mass of the world's law outside the declared support.
     pub max_mass_outside_support: f64,
+    /// Obstacle-steps measured against realised geometry (`world.realize`).
+    pub realised_steps: usize,
+    /// Of those, steps where MuJoCo's signed distance from the robot to the
+    /// realised obstacle was < 0: physical violations of `h(x_t, w_t) ≤ 0`.
+    pub realised_violations: usize,
+    /// `Σ_t P_true(x_t)` over the same obstacle-steps: the expected number of
+    /// physical violations (per-step realisation: independent Bernoulli trials).
+    pub realised_expected: f64,
+    /// `Σ_t P_true(1 − P_true)`: their variance.
+    pub realised_variance: f64,
     /// Largest true violation probability over the run.
     pub max_p_violation: f64,
     /// Mean (over steps) of the largest per-obstacle true violation probability.
@@ -265,7 +275,15 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         Robot::Unicycle => RobotKind::Unicycle,
         Robot::PlanarQuadcopter => RobotKind::PlanarQuadcopter,
     };
-    Ok(SharedModel::from_xml_str(&xml, &source, Some(kind))?)
+    if scn.world.realize == Realize::Off {
+        Ok(SharedModel::from_xml_str(&xml, &source, Some(kind))?)
+    } else {
+        Ok(SharedModel::from_xml_str_realised(
+            &xml,
+            &source,
+            Some(kind),
+        )?)
+    }
 }
 
 /// The scenario's barriers, each obstacle inflated by the robot's radius (read from
@@ -396,6 +414,8 @@ struct SampleFeed {
     dims: Vec<usize>,
     /// Window length in values, `N × noise_dim`.
     caps: Vec<usize>,
+    /// This step's realised noise per obstacle (`noise_dim` values).
+    current: Vec<Vec<f64>>,
     nominal: Noise,
     /// Draws for `true` and the window's warm-up.
     data_rng: ChaCha8Rng,
@@ -414,6 +434,7 @@ impl SampleFeed {
                 .map(|d| std::collections::VecDeque::with_capacity(n * d))
                 .collect(),
             caps: dims.iter().map(|d| n * d).collect(),
+            current: dims.iter().map(|d| vec![0.0; *d]).collect(),
             dims,
             nominal: scn.controller_noise.clone(),
             data_rng: ChaCha8Rng::seed_from_u64(seed ^ 0xda7a_5eed),
@@ -439,18 +460,65 @@ impl SampleFeed {
         &self.sets
     }
 
-    /// The world realises this step's noise; the window keeps the last N.
-    fn observe(&mut self, world: &Noise) {
-        for (j, win) in self.window.iter_mut().enumerate() {
-            let cap = self.caps[j];
+    /// The world realises this step's noise `w_t` (one value per noise dimension
+    /// and obstacle) from its law.
+    fn realise(&mut self, world: &Noise) {
+        for (j, cur) in self.current.iter_mut().enumerate() {
+            cur.clear();
             for _ in 0..self.dims[j] {
-                if win.len() >= cap {
-                    win.pop_front();
-                }
-                win.push_back(world.sample(&mut self.world_rng));
+                cur.push(world.sample(&mut self.world_rng));
             }
         }
     }
+
+    /// The robot observes this step's realised noise; the window keeps the last N.
+    fn observe(&mut self) {
+        for (j, win) in self.window.iter_mut().enumerate() {
+            let cap = self.caps[j];
+            for &w in &self.current[j] {
+                if win.len() >= cap {
+                    win.pop_front();
+                }
+                win.push_back(w);
+            }
+        }
+    }
+}
+
+/// Sets each obstacle's realised twin in MuJoCo from this step's noise `w_t` and
+/// returns MuJoCo's signed distance from the robot to it (`None` for noise without
+/// a fixed shape: the noisy rim's scale depends on the state).
+///
+/// Additive noise `h = ρ_b² − ‖p − c‖² + w`: the unsafe set is the disc of radius
+/// `sqrt(ρ_b² + w)` around c (empty when `ρ_b² + w ≤ 0`); the uncertain centre
+/// moves the disc to `c + w`.
+fn realise_and_measure(
+    plant: &mut Plant,
+    barriers: &[Box<dyn Barrier>],
+    x: &[f64],
+    current: &[Vec<f64>],
+) -> Result<Vec<Option<f64>>, SimError> {
+    let mut out = Vec::with_capacity(barriers.len());
+    for (j, b) in barriers.iter().enumerate() {
+        let w = &current[j];
+        let shaped = match (b.noise_entry(x), b.noise_dim()) {
+            (NoiseEntry::Additive, 1) => {
+                plant.set_realised_additive(j, w[0])?;
+                true
+            }
+            (NoiseEntry::General, 2) => {
+                plant.set_realised_centre_shift(j, [w[0], w[1]])?;
+                true
+            }
+            _ => false,
+        };
+        out.push(if shaped {
+            Some(plant.realised_distance(j)?)
+        } else {
+            None
+        });
+    }
+    Ok(out)
 }
 
 /// Runs one episode of `kind` on a fresh plant.
@@ -518,6 +586,10 @@ pub fn run_episode(
         mean_w1_to_samples: 0.0,
         max_w1_to_samples: 0.0,
         max_mass_outside_support: 0.0,
+        realised_steps: 0,
+        realised_violations: 0,
+        realised_expected: 0.0,
+        realised_variance: 0.0,
         max_p_violation: 0.0,
         mean_p_violation: 0.0,
         collision_steps: 0,
@@ -548,6 +620,13 @@ pub fn run_episode(
         _ => (0.0, None),
     };
     let mut sources = SampleFeed::new(scn, &filter, seed);
+    let realize = scn.world.realize;
+    if realize != Realize::Off {
+        plant.enable_realised_obstacles()?;
+    }
+    // Per obstacle: MuJoCo's signed distance from the robot to the realised
+    // obstacle this step (`None` where the noise has no fixed shape to realise).
+    let mut realised_distance: Vec<Option<f64>> = vec![None; n_obs];
     let (mut w1_sum, mut w1_count) = (0.0, 0usize);
     let mut sorted = Vec::new();
     for step in 0..n_steps {
@@ -579,6 +658,25 @@ pub fn run_episode(
             sq_track += (pos[0] - r[0]).powi(2) + (pos[1] - r[1]).powi(2);
         }
         let world = scn.world_noise_at(t);
+        // The world's noise of this step: drawn per step, or once per episode.
+        let fresh = match realize {
+            Realize::PerStep => true,
+            Realize::PerEpisode => step == 0,
+            Realize::Off => scn.filter.samples == SampleSource::Window,
+        };
+        if fresh {
+            sources.realise(world);
+        }
+        if realize != Realize::Off {
+            match realise_and_measure(&mut plant, filter.barriers(), &x, &sources.current) {
+                Ok(d) => realised_distance = d,
+                Err(e) => {
+                    summary.outcome = Outcome::Failed;
+                    summary.reason = format!("realised obstacles: {e}");
+                    break;
+                }
+            }
+        }
         let stepped = match scn.filter.samples {
             SampleSource::Nominal => filter.step(t, &x, u_nom.as_deref()),
             source => {
@@ -588,7 +686,7 @@ pub fn run_episode(
             }
         };
         if scn.filter.samples == SampleSource::Window {
-            sources.observe(world);
+            sources.observe();
         }
         let out = match stepped {
             Ok(o) => o,
@@ -631,7 +729,9 @@ pub fn run_episode(
             pr.holds = pr.w1_to_samples <= epsilon
                 && pr.mass_outside_support == 0.0
                 && pr.risk_nonpositive;
-            let exceeds = p_true[j] > 1.0 - alpha;
+            // The adversarial laws reach P_true = 1 − α exactly at the boundary; a
+            // rounding-level excess is not a defect.
+            let exceeds = p_true[j] > 1.0 - alpha + 1e-9;
             pr.theorem_violated = pr.holds && exceeds;
             pr.holds_on_support = pr.w1_clamped <= epsilon && pr.risk_nonpositive;
             pr.support_bound_violated = pr.holds_on_support
@@ -639,6 +739,12 @@ pub fn run_episode(
                 && p_true[j] > 1.0 - alpha + pr.mass_outside_support + 1e-12;
             summary.premise_on_support_held += pr.holds_on_support as usize;
             summary.support_bound_violations += pr.support_bound_violated as usize;
+            if let Some(Some(d)) = realised_distance.get(j) {
+                summary.realised_steps += 1;
+                summary.realised_violations += usize::from(*d < 0.0);
+                summary.realised_expected += p_true[j];
+                summary.realised_variance += p_true[j] * (1.0 - p_true[j]);
+            }
             if pr.w1_to_samples.is_finite() {
                 w1_sum += pr.w1_to_samples;
                 w1_count += 1;

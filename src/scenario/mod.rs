@@ -237,6 +237,31 @@ pub struct FilterSpec {
     pub qp_solver: QpSolver,
 }
 
+/// Whether the world's realised noise `w_t` becomes MuJoCo geometry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Realize {
+    /// The noise lives in the metrics only (P_true); obstacles are their nominal
+    /// geometry.
+    #[default]
+    Off,
+    /// A fresh `w_t` from the world's law every control step: the obstacle's true
+    /// extent `{h(x, w_t) > 0}` is a non-colliding twin geom, and physical
+    /// violations are MuJoCo distance queries against it.
+    PerStep,
+    /// One `w` per episode, drawn at the start.
+    PerEpisode,
+}
+
+/// The `[world]` table of a scenario.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldSpec {
+    /// `off` (default), `per-step` or `per-episode`.
+    #[serde(default)]
+    pub realize: Realize,
+}
+
 /// The Wasserstein radius as a scenario gives it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
@@ -377,6 +402,9 @@ pub struct Scenario {
     /// [s]; 0 (the default) means from the start.
     #[serde(default)]
     pub shift_start_secs: f64,
+    /// How the world's noise becomes physical.
+    #[serde(default)]
+    pub world: WorldSpec,
     /// Filter.
     pub filter: FilterSpec,
     /// QP.

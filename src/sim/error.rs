@@ -126,6 +126,41 @@ pub enum SimError {
         /// The file path or label.
         source_name: String,
     },
+    /// Realised obstacles were requested from a model without realised twins (load it
+    /// with [`SharedModel::from_xml_str_realised`](super::SharedModel::from_xml_str_realised)
+    /// or a sibling).
+    #[error("model {source_name} has no realised obstacle twins (load it with a `*_realised` constructor)")]
+    NoRealisedTwins {
+        /// The file path or label.
+        source_name: String,
+    },
+    /// A realised-obstacle call before [`Plant::enable_realised_obstacles`](super::Plant::enable_realised_obstacles).
+    #[error(
+        "realised obstacles are not enabled on this plant (call enable_realised_obstacles first)"
+    )]
+    RealisedDisabled,
+    /// An obstacle index out of range.
+    #[error("obstacle index {index} out of range ({count} obstacles)")]
+    ObstacleIndex {
+        /// The index given.
+        index: usize,
+        /// Number of obstacles.
+        count: usize,
+    },
+    /// The robot has no colliding geom to measure distances from.
+    #[error("model {source_name}: the robot has no colliding geom to measure distances from")]
+    NoRobotGeoms {
+        /// The file path or label.
+        source_name: String,
+    },
+    /// A MuJoCo call through mujoco-rs failed (`call` names it, `message` is the wrapper's).
+    #[error("MuJoCo {call} failed: {message}")]
+    MuJoCo {
+        /// The call, e.g. `mj_geomDistance`.
+        call: &'static str,
+        /// The error message.
+        message: String,
+    },
     /// The parameters read from the model are not physical.
     #[error(transparent)]
     Params(#[from] DynamicsError),

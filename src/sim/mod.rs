@@ -8,6 +8,12 @@
 //! - [`Plant`] owns one `MjData`: reset to a controller state, read the controller's state
 //!   vector, write clamped controls, step with substeps, report obstacle contacts, apply
 //!   wind-gust wrenches, expose the scene's geoms for recorders.
+//! - Realised uncertainty ([`realise`]): models loaded with
+//!   [`SharedModel::from_xml_str_realised`] (or a sibling) carry one non-colliding twin
+//!   geom per obstacle; [`Plant::enable_realised_obstacles`] gives a plant its own model
+//!   copy, [`Plant::set_realised_obstacle`] moves / resizes a twin per step, and
+//!   [`Plant::realised_distance`] measures the robot's signed distance to it with
+//!   `mj_geomDistance` (negative = physical violation of the realised obstacle).
 //! - [`inject_obstacles`] rewrites the obstacle block of a model file (the region between
 //!   [`OBSTACLES_BEGIN`] and [`OBSTACLES_END`]) so scenarios can place their own obstacles.
 //!
@@ -25,11 +31,16 @@ mod error;
 mod model;
 mod obstacles;
 mod plant;
+pub mod realise;
 
 pub use error::SimError;
 pub use model::{GeomInfo, GeomShape, Obstacle, RobotKind, ServoLag, SharedModel};
 pub use obstacles::{inject_obstacles, ObstacleSpec, OBSTACLES_BEGIN, OBSTACLES_END};
 pub use plant::{ControlReport, GeomView, ObstacleContact, Plant, StepReport};
+pub use realise::{
+    additive_realised_radius, RealisedObstacle, MIN_TWIN_RADIUS_M, QUERY_CCD_ITERATIONS,
+    QUERY_CCD_TOLERANCE, REALISED_BODY, REALISED_GROUP, REALISED_PREFIX, REALISED_RGBA,
+};
 
 /// Re-export of the MuJoCo model type the plant is built on.
 pub use mujoco_rs::prelude::MjModel;

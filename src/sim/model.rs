@@ -172,6 +172,9 @@ pub struct GeomInfo {
     pub is_obstacle: bool,
     /// Takes part in collisions (`contype` or `conaffinity` non-zero).
     pub collides: bool,
+    /// For a realised twin (a non-colliding geom named `realised_<obstacle name>`, see
+    /// [`SharedModel::from_xml_str_realised`]): the index of its obstacle.
+    pub realised_of: Option<usize>,
 }
 
 /// Velocity-servo lag time constants of the unicycle's actuators: a step in the
@@ -198,6 +201,10 @@ pub(crate) struct Layout {
     pub(crate) geom_obstacle: Vec<Option<usize>>,
     pub(crate) obstacles: Vec<Obstacle>,
     pub(crate) geoms: Vec<GeomInfo>,
+    /// Realised twin geom id of each obstacle (empty: the model has no twins).
+    pub(crate) realised_twins: Vec<usize>,
+    /// The robot's colliding geoms (the ones distances are measured from).
+    pub(crate) robot_collision_geoms: Vec<usize>,
 }
 
 #[derive(Debug)]
@@ -852,8 +859,15 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
             is_robot: body == robot_body,
             is_obstacle,
             collides: model.geom_contype()[g] != 0 || model.geom_conaffinity()[g] != 0,
+            realised_of: None,
         });
     }
+    let realised_twins = super::realise::find_twins(model, &obstacles, &mut geoms, &invalid)?;
+    let robot_collision_geoms = geoms
+        .iter()
+        .filter(|g| g.is_robot && g.collides)
+        .map(|g| g.id)
+        .collect();
 
     Ok(Layout {
         kind,
@@ -866,5 +880,7 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
         geom_obstacle,
         obstacles,
         geoms,
+        realised_twins,
+        robot_collision_geoms,
     })
 }

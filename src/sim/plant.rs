@@ -6,6 +6,7 @@ use mujoco_rs::prelude::{MjData, MjModel, MjtWarning};
 use nalgebra::DVector;
 
 use super::model::{GeomInfo, RobotKind, SharedModel};
+use super::realise::RealisedState;
 use super::SimError;
 
 /// What [`Plant::set_control`] applied.
@@ -55,8 +56,12 @@ impl StepReport {
 /// A geom's static description and current world pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GeomView<'a> {
-    /// Static description (name, shape, size, colour).
+    /// Static description (name, shape, size at load time, colour).
     pub info: &'a GeomInfo,
+    /// Current size parameters (MuJoCo's `geom_size` of the model this plant steps):
+    /// equal to `info.size` except for realised twins resized by
+    /// [`Plant::set_realised_obstacle`].
+    pub size: [f64; 3],
     /// World position of the geom frame (m).
     pub pos: [f64; 3],
     /// World orientation, row-major 3×3 (MuJoCo's `geom_xmat`).
@@ -72,9 +77,13 @@ const DIVERGENCE_WARNINGS: [(MjtWarning, &str); 3] = [
 /// One MuJoCo rollout of a [`SharedModel`] (owns one `MjData`; `Send`).
 #[derive(Debug)]
 pub struct Plant {
-    shared: SharedModel,
-    data: MjData<Arc<MjModel>>,
+    pub(super) shared: SharedModel,
+    /// Holds the shared `Arc<MjModel>`, or this plant's own copy once realised obstacles
+    /// are enabled (see [`Plant::enable_realised_obstacles`]).
+    pub(super) data: MjData<Arc<MjModel>>,
     warning_counts: [i32; 3],
+    /// Per-step realised obstacle geometry; `None` (the default) costs nothing.
+    pub(super) realised: Option<RealisedState>,
 }
 
 impl Plant {
@@ -96,6 +105,7 @@ impl Plant {
             shared,
             data,
             warning_counts: [0; 3],
+            realised: None,
         };
         plant.warning_counts = plant.read_warning_counts();
         Ok(plant)
@@ -111,7 +121,8 @@ impl Plant {
         self.shared.kind()
     }
 
-    /// Escape hatch: the MuJoCo data.
+    /// Escape hatch: the MuJoCo data. Its model is the shared one, or this plant's own
+    /// copy (with the twins' current geometry) once realised obstacles are enabled.
     pub fn data(&self) -> &MjData<Arc<MjModel>> {
         &self.data
     }
@@ -123,7 +134,8 @@ impl Plant {
 
     /// Resets MuJoCo's data (time 0, zero controls and external forces) and sets the
     /// robot to the controller state `state`: `(x, y, θ)` for the unicycle (at rest),
-    /// `(x, y, θ, ẋ, ẏ, θ̇)` for the quadcopter.
+    /// `(x, y, θ, ẋ, ẏ, θ̇)` for the quadcopter. With realised obstacles enabled, the
+    /// twins go back to their nominal geometry (the plant keeps its model copy).
     ///
     /// # Errors
     /// [`SimError::Length`] or [`SimError::NonFinite`] for a bad `state`.
@@ -151,6 +163,10 @@ impl Plant {
                 if state.len() == 6 { state[3 + i] } else { 0.0 };
         }
         self.data.forward();
+        if self.realised.is_some() {
+            // After `forward`: the twins' static body poses are needed (reset zeroes them).
+            self.restore_realised_nominal()?;
+        }
         self.warning_counts = self.read_warning_counts();
         Ok(())
     }
@@ -409,6 +425,7 @@ impl Plant {
     pub fn geoms(&self) -> Vec<GeomView<'_>> {
         let pos = self.data.geom_xpos();
         let mat = self.data.geom_xmat();
+        let size = self.data.model().geom_size();
         self.shared
             .geoms()
             .iter()
@@ -416,6 +433,7 @@ impl Plant {
                 info,
                 pos: pos[info.id],
                 mat: mat[info.id],
+                size: size[info.id],
             })
             .collect()
     }
