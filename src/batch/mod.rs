@@ -598,6 +598,18 @@ pub struct Metrics {
     /// model. The report counts distinct ones and puts intervals over them only.
     #[serde(default)]
     pub trajectory_fingerprint: u64,
+    /// Obstacle-steps measured against realised geometry (`world.realize`).
+    #[serde(default)]
+    pub realised_steps: usize,
+    /// Physical violations among them (MuJoCo's signed distance < 0).
+    #[serde(default)]
+    pub realised_violations: usize,
+    /// `Σ P_true` over them (expected physical violations).
+    #[serde(default)]
+    pub realised_expected: f64,
+    /// `Σ P_true(1 − P_true)` over them.
+    #[serde(default)]
+    pub realised_variance: f64,
 }
 
 /// Machine-dependent numbers.
@@ -805,6 +817,10 @@ mod runner {
                 relaxed_steps: s.relaxed_steps,
                 fallback_steps: s.fallback_steps,
                 risk_positive_steps: s.risk_positive_steps,
+                realised_steps: s.realised_steps,
+                realised_violations: s.realised_violations,
+                realised_expected: s.realised_expected,
+                realised_variance: s.realised_variance,
                 trajectory_fingerprint: {
                     // FNV-1a over the bit patterns: stable across runs and machines.
                     let mut h: u64 = 0xcbf2_9ce4_8422_2325;

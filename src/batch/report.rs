@@ -111,6 +111,8 @@ pub struct CellStats {
     pub n_samples: usize,
     /// Shift label.
     pub shift: String,
+    /// Where the controller's samples came from (`nominal`, `true`, `window`).
+    pub samples: String,
     /// W1 of the shift.
     pub shift_w1: f64,
     /// Episodes.
@@ -171,6 +173,16 @@ pub struct CellStats {
     pub premise_on_support_held: usize,
     /// Of those, P_true > 1 − α + P(w ∉ support), total (must be 0).
     pub support_bound_violations: usize,
+    /// Obstacle-steps against realised MuJoCo geometry, total.
+    pub realised_steps: usize,
+    /// Physical violations among them, total.
+    pub realised_violations: usize,
+    /// Their expected number, `Σ P_true`.
+    pub realised_expected: f64,
+    /// The variance of that count, `Σ P_true(1 − P_true)`.
+    pub realised_variance: f64,
+    /// Steps with the filter's own R > 0, total.
+    pub risk_positive_steps: usize,
     /// Mean over episodes of the mean W1 from the world's law to the samples.
     pub w1_to_samples: Estimate,
     /// Filter latency p50 [µs], median over episodes.
@@ -231,6 +243,7 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                 epsilon: j.epsilon,
                 n_samples: j.n_samples,
                 shift: j.shift.label(),
+                samples: j.samples.as_str().to_owned(),
                 shift_w1: rs
                     .iter()
                     .map(|r| r.shift_w1)
@@ -287,6 +300,11 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                     .iter()
                     .map(|r| r.metrics.support_bound_violations)
                     .sum(),
+                realised_steps: ok.iter().map(|r| r.metrics.realised_steps).sum(),
+                realised_violations: ok.iter().map(|r| r.metrics.realised_violations).sum(),
+                realised_expected: ok.iter().map(|r| r.metrics.realised_expected).sum(),
+                realised_variance: ok.iter().map(|r| r.metrics.realised_variance).sum(),
+                risk_positive_steps: ok.iter().map(|r| r.metrics.risk_positive_steps).sum(),
                 violations_outside_premise: ok
                     .iter()
                     .map(|r| r.metrics.violations_outside_premise)
@@ -304,11 +322,11 @@ pub fn markdown(cells: &[CellStats]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "| scenario | filter | measure | α | ε | N_s | shift | W1 to nominal | episodes (distinct) | P ≤ 1−α every step | premise held | theorem violations | P > 1−α outside premise | W1 to samples | success | collision | max P_true | worst max P_true | min clearance [m] | worst min clearance [m] | time to goal [s] / RMSE [m] | path [m] | relaxed | p50 / p99 [µs] |"
+        "| scenario | filter | measure | α | ε | N_s | samples | shift | W1 to nominal | episodes (distinct) | P ≤ 1−α every step | premise held | theorem violations | P > 1−α outside premise | W1 to samples | success | collision | max P_true | worst max P_true | min clearance [m] | worst min clearance [m] | time to goal [s] / RMSE [m] | path [m] | relaxed | p50 / p99 [µs] |"
     );
     let _ = writeln!(
         s,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for c in cells {
         let perf = if c.time_to_goal_secs.n > 0 {
@@ -318,13 +336,14 @@ pub fn markdown(cells: &[CellStats]) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {:.4} | {} ({}){} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {} | {:.3} | {} | {} | {} | {:.1} / {:.1} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.4} | {} ({}){} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {} | {:.3} | {} | {} | {} | {:.1} / {:.1} |",
             c.scenario,
             c.filter,
             c.measure,
             c.alpha,
             c.epsilon,
             c.n_samples,
+            c.samples,
             c.shift,
             c.shift_w1,
             c.episodes,
