@@ -145,6 +145,75 @@ struct RunArgs {
     /// Write the summary table as JSON.
     #[arg(long)]
     summary: Option<PathBuf>,
+    /// Write one JSON line per controller and step: state, per-obstacle h, R,
+    /// P_true, clearance and the premise of the guarantee (W1 to the samples, mass
+    /// outside the support, whether it held, theorem violation).
+    #[arg(long)]
+    steps: Option<PathBuf>,
+}
+
+/// Collects `--steps` lines; written once, atomically, after the episodes.
+#[cfg(feature = "mujoco")]
+#[derive(Default)]
+struct StepLog {
+    lines: String,
+}
+
+#[cfg(feature = "mujoco")]
+impl drcbf::episode::Observer for StepLog {
+    fn on_step(&mut self, v: &drcbf::episode::StepView<'_>) {
+        let obstacles: Vec<serde_json::Value> = v
+            .diag
+            .obstacles
+            .iter()
+            .enumerate()
+            .map(|(j, o)| {
+                let p = v.premise.get(j).copied().unwrap_or_default();
+                serde_json::json!({
+                    "name": o.name,
+                    "h": o.h,
+                    "risk": o.risk,
+                    "row_value": o.row_value,
+                    "p_true": v.p_true.get(j),
+                    "clearance_m": v.clearance.get(j),
+                    "premise": p,
+                })
+            })
+            .collect();
+        let line = serde_json::json!({
+            "controller": v.controller,
+            "step": v.step,
+            "time_secs": v.time_secs,
+            "state": v.state,
+            "u": v.diag.u,
+            "obstacles": obstacles,
+        });
+        self.lines.push_str(&line.to_string());
+        self.lines.push('\n');
+    }
+}
+
+/// Two observers in turn.
+#[cfg(feature = "mujoco")]
+struct Tee<'a>(
+    &'a mut dyn drcbf::episode::Observer,
+    &'a mut dyn drcbf::episode::Observer,
+);
+
+#[cfg(feature = "mujoco")]
+impl drcbf::episode::Observer for Tee<'_> {
+    fn on_start(&mut self, c: &str, p: &drcbf::sim::Plant) {
+        self.0.on_start(c, p);
+        self.1.on_start(c, p);
+    }
+    fn on_step(&mut self, v: &drcbf::episode::StepView<'_>) {
+        self.0.on_step(v);
+        self.1.on_step(v);
+    }
+    fn on_end(&mut self, c: &str, s: &drcbf::episode::EpisodeSummary) {
+        self.0.on_end(c, s);
+        self.1.on_end(c, s);
+    }
 }
 
 #[cfg(feature = "mujoco")]
@@ -536,6 +605,7 @@ fn cmd_run(a: RunArgs) -> Result<()> {
     // fails: the table and the summary file come before the recording is closed.
     let mut summaries: Vec<EpisodeSummary> = Vec::new();
     let mut failure = None;
+    let mut step_log = StepLog::default();
     for (kind, label) in &kinds {
         #[cfg(feature = "rerun")]
         let obs: &mut dyn Observer = match recorder.as_mut() {
@@ -544,6 +614,8 @@ fn cmd_run(a: RunArgs) -> Result<()> {
         };
         #[cfg(not(feature = "rerun"))]
         let obs: &mut dyn Observer = &mut NoObserver;
+        let mut tee = Tee(obs, &mut step_log);
+        let obs: &mut dyn Observer = if a.steps.is_some() { &mut tee } else { tee.0 };
         match episode::run_episode(&scn, *kind, label, &shared, obs) {
             Ok(s) => summaries.push(s),
             Err(e) => {
@@ -554,6 +626,9 @@ fn cmd_run(a: RunArgs) -> Result<()> {
     }
     if !summaries.is_empty() {
         print_summary(&scn, &summaries);
+    }
+    if let Some(p) = &a.steps {
+        write_atomic(p, step_log.lines.as_bytes())?;
     }
     if let Some(p) = &a.summary {
         let mut j = serde_json::json!({

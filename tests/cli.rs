@@ -284,6 +284,62 @@ fn run_prints_the_table_and_writes_json() {
     assert!(!d.join("out/s.json.partial").exists());
 }
 
+#[cfg(feature = "mujoco")]
+#[test]
+fn run_summary_and_step_log_carry_the_premise_of_the_guarantee() {
+    let d = scratch("run-premise");
+    let (code, out, err) = run(
+        &d,
+        &[
+            "run",
+            "dubins",
+            "--compare",
+            "cbf,dr-cbf",
+            "--set",
+            "duration_secs=1.0",
+            "--set",
+            "filter.measure=wasserstein-ball",
+            "--set",
+            "filter.epsilon=0.05",
+            "--summary",
+            "s.json",
+            "--steps",
+            "steps.jsonl",
+        ],
+        None,
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("theorem violations 0"), "{out}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
+    for c in v["controllers"].as_array().unwrap() {
+        for key in [
+            "premise_held",
+            "premise_failed",
+            "theorem_violations",
+            "violations_outside_premise",
+            "mean_w1_to_samples",
+            "risk_positive_steps",
+            "samples",
+        ] {
+            assert!(c.get(key).is_some(), "summary lacks {key}: {c}");
+        }
+        let steps = c["steps"].as_u64().unwrap();
+        let evaluated = c["premise_held"].as_u64().unwrap() + c["premise_failed"].as_u64().unwrap();
+        assert_eq!(evaluated, steps, "one obstacle: one premise per step");
+    }
+    let log = std::fs::read_to_string(d.join("steps.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = log
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(lines.len() > 150, "{}", lines.len());
+    let p = &lines[10]["obstacles"][0]["premise"];
+    let w1 = p["w1_to_samples"].as_f64().unwrap();
+    assert!(w1 > 0.0 && w1 < 0.05, "{p}");
+    assert!(p["holds"].is_boolean());
+}
+
 #[cfg(all(feature = "mujoco", feature = "rerun"))]
 fn run_with_path(dir: &Path, args: &[&str], path: &str) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_drcbf"))
