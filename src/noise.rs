@@ -1261,6 +1261,23 @@ fn bracket_below<S: Fn(f64) -> f64>(spend: S, target: f64, top: f64, step: f64) 
 ///
 /// `H` is increasing on `[q, h]`, `J` decreasing: both solved by bisection to
 /// adjacent floats. Infeasible radii (more than `G(h)`) saturate (`cost < r`).
+/// The cut point `c ≤ top` where moving the mass of `[c, top)` costs `spend(c) =
+/// radius` (`spend` decreasing in c): bracketed below `top`, then bisected. When
+/// even everything below `top` costs less than `radius`, a point far below the
+/// base's central range (all its mass).
+fn cut_spending<S: Fn(f64) -> f64>(base: &Noise, spend: S, radius: f64, top: f64) -> f64 {
+    let (a, b) = base.central_range();
+    let lo = match bracket_below(&spend, radius, top, 0.0625 * (b - a)) {
+        Some(lo) => lo,
+        None => a - 1e3 * (b - a),
+    };
+    if spend(lo) >= radius {
+        bisect_root(|c| radius - spend(c), lo, top)
+    } else {
+        lo
+    }
+}
+
 fn solve_cvar_worst(base: &Noise, alpha: f64, radius: f64, hi: Option<f64>) -> CvarWorstMap {
     let q = base.quantile(alpha);
     let identity = CvarWorstMap {
@@ -1302,18 +1319,7 @@ fn solve_cvar_worst(base: &Noise, alpha: f64, radius: f64, hi: Option<f64>) -> C
         };
     }
     let j_of = |c: f64| gh - g(c) - base.cdf(c) * (h - c);
-    let top = q.min(h);
-    let (a, b) = base.central_range();
-    let lo = match bracket_below(j_of, radius, top, 0.0625 * (b - a)) {
-        Some(lo) => lo,
-        // Infeasible (r > G(h)): everything below h goes to h.
-        None => a - 1e3 * (b - a),
-    };
-    let c = if j_of(lo) >= radius {
-        bisect_root(|c| radius - j_of(c), lo, top)
-    } else {
-        lo
-    };
+    let c = cut_spending(base, j_of, radius, q.min(h));
     CvarWorstMap {
         level: base.cdf(c),
         q: c,
@@ -1346,16 +1352,7 @@ fn solve_chance_worst(base: &Noise, threshold: f64, radius: f64) -> ChanceWorstM
     let g = |x: f64| crate::premise::integrated_cdf(base, x);
     let gt = g(atom);
     let k_of = |c: f64| gt - g(c) - base.cdf(c) * (atom - c);
-    let (a, b) = base.central_range();
-    let lo = match bracket_below(k_of, radius, t, 0.0625 * (b - a)) {
-        Some(lo) => lo,
-        None => a - 1e3 * (b - a),
-    };
-    let c = if k_of(lo) >= radius {
-        bisect_root(|c| radius - k_of(c), lo, t)
-    } else {
-        lo
-    };
+    let c = cut_spending(base, k_of, radius, t);
     ChanceWorstMap {
         threshold: t,
         lo: c,

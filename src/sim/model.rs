@@ -270,13 +270,7 @@ impl SharedModel {
         path: impl AsRef<Path>,
         obstacles: &[ObstacleSpec],
     ) -> Result<Self, SimError> {
-        let path = path.as_ref();
-        let source_name = path.display().to_string();
-        let xml = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let xml = inject_obstacles(&xml, obstacles, &source_name)?;
+        let (xml, source_name) = read_with_obstacles(path.as_ref(), obstacles)?;
         Self::from_xml_str(&xml, &source_name, None)
     }
 
@@ -883,4 +877,20 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
         realised_twins,
         robot_collision_geoms,
     })
+}
+
+/// Reads an MJCF file and injects the obstacles: `(xml, source name)`.
+pub(super) fn read_with_obstacles(
+    path: &Path,
+    obstacles: &[ObstacleSpec],
+) -> Result<(String, String), SimError> {
+    let source_name = path.display().to_string();
+    let xml = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok((
+        inject_obstacles(&xml, obstacles, &source_name)?,
+        source_name,
+    ))
 }

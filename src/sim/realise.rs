@@ -46,7 +46,7 @@ use std::sync::Arc;
 use mujoco_rs::prelude::{MjModel, MjSpec, MjtGeomBase, MjtObjBase, MjtSameFrame, SpecItem};
 
 use super::model::{GeomInfo, Obstacle};
-use super::obstacles::{inject_obstacles, ObstacleSpec};
+use super::obstacles::ObstacleSpec;
 use super::plant::Plant;
 use super::{RobotKind, SharedModel, SimError};
 
@@ -265,13 +265,7 @@ impl SharedModel {
         path: impl AsRef<Path>,
         obstacles: &[ObstacleSpec],
     ) -> Result<Self, SimError> {
-        let path = path.as_ref();
-        let source_name = path.display().to_string();
-        let xml = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let xml = inject_obstacles(&xml, obstacles, &source_name)?;
+        let (xml, source_name) = super::model::read_with_obstacles(path.as_ref(), obstacles)?;
         Self::from_xml_str_realised(&xml, &source_name, None)
     }
 
