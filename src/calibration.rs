@@ -53,16 +53,16 @@ pub fn calibrate(
 ) -> EpsilonRow {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut buf = vec![0.0; n];
-    let mut scratch = Vec::with_capacity(n);
+    let mut calc = premise::W1ToSamples::new();
     let mut w1s: Vec<f64> = (0..reps)
         .map(|_| {
             law.fill(&mut rng, &mut buf);
             match support {
                 Some((lo, hi)) => {
                     buf.iter_mut().for_each(|w| *w = w.clamp(lo, hi));
-                    premise::w1_clamped_to_empirical(law, &buf, (lo, hi), &mut scratch)
+                    calc.w1_clamped(law, &buf, (lo, hi))
                 }
-                None => premise::w1_to_empirical(law, &buf, &mut scratch),
+                None => calc.w1(law, &buf),
             }
         })
         .collect();

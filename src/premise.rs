@@ -120,6 +120,18 @@ fn lower_g(law: &Noise, x: f64, b: f64) -> f64 {
     }
 }
 
+/// `(F(t), G(t))` together: for the Gaussian one Φ and one φ serve both.
+fn cdf_and_g(law: &Noise, t: f64) -> (f64, f64) {
+    match *law {
+        Noise::Gaussian { mean, std } => {
+            let z = (t - mean) / std;
+            let f = normal_cdf(z);
+            (f, (t - mean) * f + std * normal_pdf(z))
+        }
+        _ => (law.cdf(t), integrated_cdf(law, t)),
+    }
+}
+
 fn gaussian_g(t: f64, mean: f64, std: f64) -> f64 {
     let z = (t - mean) / std;
     (t - mean) * normal_cdf(z) + std * normal_pdf(z)
@@ -266,6 +278,105 @@ pub fn w1_clamped_to_empirical(
     }
     let end = at(hi);
     w + abs_dev(law, 1.0, prev, end)
+}
+
+/// `W1(P, P̂_N)` for one law and many sample sets of the same size N — the
+/// per-step premise — without a root search per gap.
+///
+/// In quantile form `W1 = Σ_k ∫_{(k−1)/N}^{k/N} |Q(u) − s_(k)| du`. With the partial
+/// first moment `M(u) = ∫_0^u Q = Q(u)·u − G(Q(u))`, each piece splits at
+/// `u* = F(s_(k))` (clamped into its interval), where `M(u*) = s F(s) − G(s)`:
+///
+/// ```text
+///   ∫ |Q − s| = s(u* − u_{k−1}) − (M(u*) − M_{k−1}) + (M_k − M(u*)) − s(u_k − u*).
+/// ```
+///
+/// `M_k = M(k/N)` depend on the law and N only and are cached (N quantiles, once);
+/// a sample set then costs a sort and one `(F, G)` per sample. The W1 of the law
+/// clamped onto a support `[lo, hi]` holding the samples follows in O(1):
+/// `W1(T#P, P̂) = W1(P, P̂) − G(lo) − (G(hi) − hi + E X)`.
+#[derive(Debug, Clone, Default)]
+pub struct W1ToSamples {
+    law: Option<Noise>,
+    n: usize,
+    /// `M_k`, k = 0..=N.
+    m: Vec<f64>,
+    mean: f64,
+    sorted: Vec<f64>,
+}
+
+impl W1ToSamples {
+    /// An empty calculator (the grid is built on first use).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn prepare(&mut self, law: &Noise, n: usize) {
+        if self.n == n && self.law.as_ref() == Some(law) {
+            return;
+        }
+        self.law = Some(law.clone());
+        self.n = n;
+        self.mean = mean(law);
+        self.m.clear();
+        self.m.push(0.0);
+        for k in 1..n {
+            let u = k as f64 / n as f64;
+            let q = law.quantile(u);
+            self.m.push(q * u - integrated_cdf(law, q));
+        }
+        self.m.push(self.mean);
+    }
+
+    /// Exact `W1(P, P̂_N)` (∞ for a law without a mean, NaN for no samples or a
+    /// non-finite one); equal to [`w1_to_empirical`] up to rounding.
+    pub fn w1(&mut self, law: &Noise, samples: &[f64]) -> f64 {
+        if samples.is_empty() || samples.iter().any(|s| !s.is_finite()) {
+            return f64::NAN;
+        }
+        let n = samples.len();
+        self.prepare(law, n);
+        if !self.mean.is_finite() {
+            return f64::INFINITY;
+        }
+        self.sorted.clear();
+        self.sorted.extend_from_slice(samples);
+        self.sorted.sort_by(f64::total_cmp);
+        let nf = n as f64;
+        let mut w = 0.0;
+        for (i, &s) in self.sorted.iter().enumerate() {
+            let (u0, u1) = (i as f64 / nf, (i + 1) as f64 / nf);
+            let (m0, m1) = (self.m[i], self.m[i + 1]);
+            let (f, g) = cdf_and_g(law, s);
+            let (u, m) = if f <= u0 {
+                (u0, m0)
+            } else if f >= u1 {
+                (u1, m1)
+            } else {
+                (f, s * f - g)
+            };
+            w += (s * (u - u0) - (m - m0)).max(0.0) + ((m1 - m) - s * (u1 - u)).max(0.0);
+        }
+        w
+    }
+
+    /// `W1(T#P, P̂_N)` for the law clamped onto `[lo, hi]`, all samples inside
+    /// (see [`w1_clamped_to_empirical`]); NaN if a sample lies outside.
+    pub fn w1_clamped(&mut self, law: &Noise, samples: &[f64], (lo, hi): (f64, f64)) -> f64 {
+        if lo > hi || samples.iter().any(|s| !(*s >= lo && *s <= hi)) {
+            return f64::NAN;
+        }
+        let full = self.w1(law, samples);
+        self.clamped_from(full, law, (lo, hi))
+    }
+
+    /// The clamped W1 from an unclamped `full = self.w1(law, samples)` of samples
+    /// inside `[lo, hi]`, in O(1): the two tails outside the support drop out.
+    pub fn clamped_from(&mut self, full: f64, law: &Noise, (lo, hi): (f64, f64)) -> f64 {
+        let mu = mean(law);
+        let tails = integrated_cdf(law, lo) + (integrated_cdf(law, hi) - hi + mu);
+        (full - tails).max(0.0)
+    }
 }
 
 /// The mass a law puts outside `[lo, hi]`: `F(lo) + 1 − F(hi)`.
@@ -436,6 +547,38 @@ mod tests {
         let wide = w1_clamped_to_empirical(&law, &samples, (-20.0, 20.0), &mut vec![]);
         assert!((wide - full).abs() < 1e-12, "{wide} vs {full}");
         assert!(w1_clamped_to_empirical(&law, &[0.7], (lo, hi), &mut vec![]).is_nan());
+    }
+
+    #[test]
+    fn cached_quantile_form_equals_the_direct_integral() {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let mut calc = W1ToSamples::new();
+        let mut worst: f64 = 0.0;
+        for law in laws() {
+            for n in [1, 2, 10, 100] {
+                for _ in 0..5 {
+                    let mut s = vec![0.0; n];
+                    law.fill(&mut rng, &mut s);
+                    if n > 2 {
+                        s[1] = s[0]; // a tie
+                    }
+                    let direct = w1_to_empirical(&law, &s, &mut vec![]);
+                    let fast = calc.w1(&law, &s);
+                    worst = worst.max((fast - direct).abs());
+                    assert!(
+                        (fast - direct).abs() < 1e-10,
+                        "{law:?} N = {n}: {fast} vs {direct}"
+                    );
+                    let (lo, hi) = (-0.6, 0.7);
+                    let c: Vec<f64> = s.iter().map(|w| w.clamp(lo, hi)).collect();
+                    let a = w1_clamped_to_empirical(&law, &c, (lo, hi), &mut vec![]);
+                    let b = calc.w1_clamped(&law, &c, (lo, hi));
+                    assert!((a - b).abs() < 1e-10, "{law:?} N = {n} clamped: {b} vs {a}");
+                }
+            }
+        }
+        println!("quantile form vs direct integral: worst difference {worst:.1e}");
     }
 
     #[test]

@@ -628,7 +628,7 @@ pub fn run_episode(
     // obstacle this step (`None` where the noise has no fixed shape to realise).
     let mut realised_distance: Vec<Option<f64>> = vec![None; n_obs];
     let (mut w1_sum, mut w1_count) = (0.0, 0usize);
-    let mut sorted = Vec::new();
+    let mut w1calc = premise::W1ToSamples::new();
     for step in 0..n_steps {
         let t = plant.time_secs();
         let x: Vec<f64> = plant.state().iter().copied().collect();
@@ -713,16 +713,14 @@ pub fn run_episode(
             summary.min_clearance_m = summary.min_clearance_m.min(clearance[j]);
             let pr = &mut premises[j];
             pr.w1_to_samples = if b.noise_dim() == 1 {
-                premise::w1_to_empirical(world, filter.samples(j), &mut sorted)
+                w1calc.w1(world, filter.samples(j))
             } else {
                 f64::NAN
             };
             pr.mass_outside_support =
                 support.map_or(0.0, |(lo, hi)| premise::mass_outside(world, lo, hi));
             pr.w1_clamped = match support {
-                Some(s) if b.noise_dim() == 1 => {
-                    premise::w1_clamped_to_empirical(world, filter.samples(j), s, &mut sorted)
-                }
+                Some(s) if b.noise_dim() == 1 => w1calc.clamped_from(pr.w1_to_samples, world, s),
                 _ => pr.w1_to_samples,
             };
             pr.risk_nonpositive = out.diagnostics.obstacles[j].risk <= 0.0;
