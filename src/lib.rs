@@ -28,6 +28,7 @@ pub mod dynamics;
 pub mod episode;
 pub mod error;
 pub mod filter;
+pub mod fsio;
 pub mod noise;
 pub mod premise;
 #[cfg(feature = "rerun")]
