@@ -10,6 +10,23 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use drcbf::risk::{self, Measure};
 use drcbf::scenario::MeasureName;
 
+/// `println!` that returns an error instead of panicking when standard output is
+/// closed (`| head -c1`) or full (`> /dev/full`).
+macro_rules! outln {
+    ($($t:tt)*) => {
+        writeln!(std::io::stdout().lock(), $($t)*)
+            .map_err(|e| anyhow!("cannot write to standard output: {e}"))?
+    };
+}
+
+/// `print!` with the same error handling as [`outln!`].
+macro_rules! out {
+    ($($t:tt)*) => {
+        write!(std::io::stdout().lock(), $($t)*)
+            .map_err(|e| anyhow!("cannot write to standard output: {e}"))?
+    };
+}
+
 /// Distributionally robust safety filters (Wasserstein DR-CBF with CVaR), judged in MuJoCo.
 #[derive(Parser, Debug)]
 #[command(name = "drcbf", version, about, long_about = None)]
@@ -130,8 +147,9 @@ struct RunArgs {
     /// Run these filters side by side on identical noise, e.g. cbf,dr-cbf.
     #[arg(long, value_delimiter = ',')]
     compare: Vec<String>,
-    /// Override the seed.
-    #[arg(long)]
+    /// Override the seed (0 ..= 2⁶³ − 1: the largest integer TOML can hold, so the
+    /// scenario with its seed can be written back as TOML).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
     seed: Option<u64>,
     /// Write a Rerun recording to this .rrd file.
     #[arg(long)]
@@ -252,27 +270,28 @@ enum BatchSub {
 }
 
 fn main() -> ExitCode {
+    #[cfg(feature = "mujoco")]
+    drcbf::sim::keep_mujoco_log_off_disk();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
             use clap::error::ErrorKind;
-            if matches!(
-                e.kind(),
-                ErrorKind::DisplayHelp
-                    | ErrorKind::DisplayVersion
-                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
-            ) {
-                let _ = e.print();
-                return ExitCode::SUCCESS;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+                return match e.print() {
+                    Ok(()) => ExitCode::SUCCESS,
+                    Err(_) => ExitCode::from(2),
+                };
             }
-            // One line: clap's first line, without the usage block.
-            let text = e.to_string();
-            let first = text
-                .lines()
-                .next()
-                .unwrap_or("bad arguments")
-                .trim_start_matches("error: ");
-            eprintln!("error: {first} (see drcbf --help)");
+            if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+                // `drcbf` alone: the help, on stderr, and a usage error.
+                let _ = writeln!(std::io::stderr(), "{}", e.render());
+                return ExitCode::from(2);
+            }
+            let _ = writeln!(
+                std::io::stderr(),
+                "error: {} (see drcbf --help)",
+                clap_one_line(&e)
+            );
             return ExitCode::from(2);
         }
     };
@@ -302,9 +321,29 @@ fn main() -> ExitCode {
                 }
                 msg.push_str(&c);
             }
-            eprintln!("error: {}", msg.replace('\n', " "));
+            // stderr may be closed too: nothing left to report to, the code says it.
+            let _ = writeln!(std::io::stderr(), "error: {}", msg.replace('\n', " "));
             ExitCode::from(2)
         }
+    }
+}
+
+/// clap's message on one line: its text up to the usage block, the lines joined
+/// (a missing argument's name is on the line after "were not provided:").
+fn clap_one_line(e: &clap::Error) -> String {
+    let text = e.render().to_string();
+    let parts: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+        .filter(|l| !l.is_empty())
+        .collect();
+    let joined = parts.join(" ");
+    let joined = joined.trim_start_matches("error: ");
+    if joined.is_empty() {
+        "bad arguments".to_owned()
+    } else {
+        joined.to_owned()
     }
 }
 
@@ -340,7 +379,7 @@ fn cmd_calibrate(a: CalibrateArgs) -> Result<()> {
         }
     }
     match a.format {
-        Format::Json => println!(
+        Format::Json => outln!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({
                 "scenario": scn.name,
@@ -350,16 +389,24 @@ fn cmd_calibrate(a: CalibrateArgs) -> Result<()> {
             }))?
         ),
         Format::Table => {
-            println!(
+            outln!(
                 "scenario {} · true noise {:?} · support {:?} · {} sets per N · seed {}",
-                scn.name, scn.true_noise, scn.filter.support, a.reps, a.seed
+                scn.name,
+                scn.true_noise,
+                scn.filter.support,
+                a.reps,
+                a.seed
             );
-            println!("| N | 1 − β | median W1(P, P̂_N) | measured ε (1−β quantile) | DKW ε |");
-            println!("|---:|---:|---:|---:|---:|");
+            outln!("| N | 1 − β | median W1(P, P̂_N) | measured ε (1−β quantile) | DKW ε |");
+            outln!("|---:|---:|---:|---:|---:|");
             for r in &rows {
-                println!(
+                outln!(
                     "| {} | {} | {:.4} | {:.4} | {:.4} |",
-                    r.n, r.confidence, r.median, r.measured, r.dkw
+                    r.n,
+                    r.confidence,
+                    r.median,
+                    r.measured,
+                    r.dkw
                 );
             }
         }
@@ -377,7 +424,7 @@ fn cmd_scenarios(name: Option<String>) -> Result<()> {
                     .unwrap_or("")
                     .trim_start_matches('#')
                     .trim();
-                println!("{n:<12} {first}");
+                outln!("{n:<12} {first}");
             }
             Ok(())
         }
@@ -386,7 +433,7 @@ fn cmd_scenarios(name: Option<String>) -> Result<()> {
                 .iter()
                 .find(|(b, _)| *b == n)
                 .ok_or_else(|| anyhow!("unknown scenario `{n}` (built-ins: dubins, quadcopter)"))?;
-            print!("{text}");
+            out!("{text}");
             Ok(())
         }
     }
@@ -407,8 +454,21 @@ fn parse_support(s: &str) -> Result<[f64; 2]> {
     Ok([lo, hi])
 }
 
+/// The longest line a samples file may have: a number needs a few dozen bytes.
+const MAX_SAMPLE_LINE_BYTES: u64 = 4096;
+
+/// At most `max` characters of `s`, with an ellipsis when cut (error messages
+/// quote user input; a 2 GB token must not be echoed).
+fn clip(s: &str, max: usize) -> String {
+    match s.char_indices().nth(max) {
+        Some((i, _)) => format!("{}…", &s[..i]),
+        None => s.to_owned(),
+    }
+}
+
 fn read_samples(src: &str) -> Result<Vec<f64>> {
-    let reader: Box<dyn BufRead> = if src == "-" {
+    use std::io::Read;
+    let mut reader: Box<dyn BufRead> = if src == "-" {
         Box::new(std::io::BufReader::new(std::io::stdin()))
     } else {
         let f =
@@ -416,15 +476,28 @@ fn read_samples(src: &str) -> Result<Vec<f64>> {
         Box::new(std::io::BufReader::new(f))
     };
     let mut out = Vec::new();
-    for (i, line) in reader.lines().enumerate() {
-        let line = line.with_context(|| format!("reading {src}"))?;
+    let mut buf = Vec::new();
+    for i in 1.. {
+        buf.clear();
+        // Bounded: a line longer than any number is an error, not an allocation.
+        let n = (&mut reader)
+            .take(MAX_SAMPLE_LINE_BYTES + 1)
+            .read_until(b'\n', &mut buf)
+            .with_context(|| format!("reading {src}"))?;
+        if n == 0 {
+            break;
+        }
+        if buf.len() as u64 > MAX_SAMPLE_LINE_BYTES && buf.last() != Some(&b'\n') {
+            bail!("{src}:{i}: line longer than {MAX_SAMPLE_LINE_BYTES} bytes, not a number");
+        }
+        let line = String::from_utf8_lossy(&buf);
         let t = line.trim();
         if t.is_empty() || t.starts_with('#') {
             continue;
         }
         let v: f64 = t
             .parse()
-            .map_err(|_| anyhow!("{src}:{}: `{t}` is not a number", i + 1))?;
+            .map_err(|_| anyhow!("{src}:{i}: `{}` is not a number", clip(t, 40)))?;
         out.push(v);
     }
     if out.is_empty() {
@@ -501,41 +574,15 @@ fn cmd_risk(a: RiskArgs) -> Result<()> {
     Ok(())
 }
 
-/// Creates the parent folder of an output and checks it can be written, before any work.
+/// Checks before any work that an output can be written (see [`drcbf::fsio`]).
 #[cfg(feature = "mujoco")]
 fn prepare_output(path: &Path) -> Result<()> {
-    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).with_context(|| {
-            format!(
-                "cannot create folder {} for {}",
-                parent.display(),
-                path.display()
-            )
-        })?;
-    }
-    if path.is_dir() {
-        bail!("{} is a folder, not a file", path.display());
-    }
-    let probe = tmp_path(path);
-    std::fs::File::create(&probe).with_context(|| format!("cannot write {}", path.display()))?;
-    let _ = std::fs::remove_file(&probe);
-    Ok(())
+    Ok(drcbf::fsio::probe_output(path)?)
 }
 
-#[cfg(feature = "mujoco")]
-fn tmp_path(path: &Path) -> PathBuf {
-    let mut s = path.as_os_str().to_owned();
-    s.push(".partial");
-    PathBuf::from(s)
-}
-
-/// Writes via a temporary file and a rename, so a half-written file never looks complete.
 #[cfg(feature = "mujoco")]
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = tmp_path(path);
-    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))?;
+    drcbf::fsio::write_atomic(path, bytes)?;
     Ok(())
 }
 
@@ -580,10 +627,20 @@ fn cmd_run(a: RunArgs) -> Result<()> {
             })
             .collect::<Result<_>>()?
     };
-    if let Some(p) = &a.summary {
-        prepare_output(p)?;
+    let sinks = [a.save.is_some(), a.connect.is_some(), a.spawn];
+    if sinks.iter().filter(|s| **s).count() > 1 {
+        bail!("give one of --save, --connect, --spawn: a recording goes to one sink");
     }
-    if let Some(p) = &a.save {
+    let outputs: Vec<(&str, &Path)> = [
+        ("--summary", a.summary.as_deref()),
+        ("--save", a.save.as_deref()),
+        ("--steps", a.steps.as_deref()),
+    ]
+    .into_iter()
+    .filter_map(|(n, p)| p.map(|p| (n, p)))
+    .collect();
+    drcbf::fsio::check_distinct(&outputs)?;
+    for (_, p) in &outputs {
         prepare_output(p)?;
     }
     let shared = episode::load_model(&scn)?;
@@ -624,9 +681,22 @@ fn cmd_run(a: RunArgs) -> Result<()> {
             }
         }
     }
-    if !summaries.is_empty() {
-        print_summary(&scn, &summaries);
+    // An episode that ended in the outcome `failed` (its filter or plant gave up)
+    // is a result, kept in the table and the summary, but the run is not complete.
+    if failure.is_none() {
+        if let Some(f) = summaries
+            .iter()
+            .find(|s| s.outcome == drcbf::episode::Outcome::Failed)
+        {
+            failure = Some(anyhow!(
+                "controller {}: the episode failed at step {}: {}",
+                f.controller,
+                f.steps,
+                f.reason
+            ));
+        }
     }
+    // Files first, then the terminal: a closed standard output must not lose them.
     if let Some(p) = &a.steps {
         write_atomic(p, step_log.lines.as_bytes())?;
     }
@@ -646,6 +716,9 @@ fn cmd_run(a: RunArgs) -> Result<()> {
             format!("{}\n", serde_json::to_string_pretty(&j)?).as_bytes(),
         )?;
     }
+    if !summaries.is_empty() {
+        print_summary(&scn, &summaries)?;
+    }
     #[cfg(feature = "rerun")]
     if let Some(r) = recorder {
         if failure.is_some() {
@@ -662,15 +735,18 @@ fn cmd_run(a: RunArgs) -> Result<()> {
 }
 
 #[cfg(feature = "mujoco")]
-fn print_summary(scn: &drcbf::scenario::Scenario, s: &[drcbf::episode::EpisodeSummary]) {
-    println!(
+fn print_summary(
+    scn: &drcbf::scenario::Scenario,
+    s: &[drcbf::episode::EpisodeSummary],
+) -> Result<()> {
+    outln!(
         "scenario {} · seed {} · true-noise shift W1 = {:.4} · α = {}",
         scn.name,
         scn.seed,
         scn.shift_w1(),
         scn.filter.alpha
     );
-    println!(
+    outln!(
         "{:<18} {:<10} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>9} {:>8} {:>9} {:>9}",
         "controller",
         "outcome",
@@ -691,7 +767,7 @@ fn print_summary(scn: &drcbf::scenario::Scenario, s: &[drcbf::episode::EpisodeSu
             (None, Some(r)) => format!("{r:.3} m"),
             _ => "-".to_owned(),
         };
-        println!(
+        outln!(
             "{:<18} {:<10} {:>9.4} {:>9} {:>9} {:>9.4} {:>9} {:>10} {:>9.3} {:>8} {:>9.1} {:>9.1}",
             e.controller,
             e.outcome.as_str(),
@@ -711,7 +787,7 @@ fn print_summary(scn: &drcbf::scenario::Scenario, s: &[drcbf::episode::EpisodeSu
     // (W1 to the samples ≤ ε, no mass outside the support, R ≤ 0), none may have
     // P_true > 1 − α.
     for e in s {
-        println!(
+        outln!(
             "{:<18} premise held on {} of {} obstacle-steps · theorem violations {} · P_true > 1 − α outside the premise {} · W1 to samples mean {:.4} max {:.4}",
             e.controller,
             e.premise_held,
@@ -722,12 +798,15 @@ fn print_summary(scn: &drcbf::scenario::Scenario, s: &[drcbf::episode::EpisodeSu
             e.max_w1_to_samples
         );
         if let Some(first) = &e.first_theorem_violation {
-            eprintln!(
+            let _ = writeln!(
+                std::io::stderr(),
                 "THEOREM CHECK FAILED for {}: {} violations, first at {first}",
-                e.controller, e.theorem_violations
+                e.controller,
+                e.theorem_violations
             );
         }
     }
+    Ok(())
 }
 
 fn cmd_report(results: &Path, out: Option<&Path>) -> Result<()> {
@@ -740,7 +819,7 @@ fn cmd_report(results: &Path, out: Option<&Path>) -> Result<()> {
     };
     let files = drcbf::batch::report::write_report(results, &dir)?;
     for f in files {
-        println!("wrote {}", f.display());
+        outln!("wrote {}", f.display());
     }
     Ok(())
 }
@@ -753,7 +832,7 @@ fn cmd_batch(a: BatchArgs) -> Result<()> {
             bail!("batch merge: give the shard results files to merge");
         }
         let n = batch::merge(&inputs, &out)?;
-        println!("merged {n} episodes into {}", out.display());
+        outln!("merged {n} episodes into {}", out.display());
         return Ok(());
     }
     let path = a
@@ -784,7 +863,7 @@ fn cmd_batch(a: BatchArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let (ran, skipped) = batch::run_batch(&spec, &opts)?;
     let secs = t0.elapsed().as_secs_f64();
-    println!(
+    outln!(
         "batch {}: ran {ran} episodes, skipped {skipped} already done, in {secs:.1} s with {jobs} jobs ({:.1} episodes/s) -> {}",
         spec.name,
         if secs > 0.0 { ran as f64 / secs } else { 0.0 },

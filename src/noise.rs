@@ -15,7 +15,7 @@ use crate::error::Error;
 /// A scalar noise law. `mean` is a location, `std`/`scale` a spread (standard
 /// deviation for the Gaussian; the Laplace `b` and Student-t scale otherwise).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case")]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Noise {
     /// Gaussian `N(mean, std²)`.
     Gaussian {
@@ -300,7 +300,17 @@ impl Noise {
             Noise::StudentT { mean, scale, dof } => {
                 finite("noise.mean", mean)?;
                 positive("noise.scale", scale)?;
-                positive("noise.dof", dof)
+                // ν ≤ 1 has no mean: W1 to any other law, and the premise's W1 to
+                // the samples, are infinite.
+                if dof.is_finite() && dof > 1.0 {
+                    Ok(())
+                } else {
+                    Err(Error::InvalidParameter {
+                        name: "noise.dof",
+                        value: format!("{dof}"),
+                        reason: "must exceed 1 (a finite mean, so W1 is finite)",
+                    })
+                }
             }
             Noise::Uniform { lo, hi } => {
                 finite("noise.lo", lo)?;

@@ -66,7 +66,7 @@ pub trait Barrier: Send + Sync + std::fmt::Debug {
 
 /// Serializable description of a barrier, as scenario files spell it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case")]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum BarrierSpec {
     /// Circular obstacle with additive noise (the paper's).
     Circle {
@@ -117,6 +117,16 @@ impl BarrierSpec {
                 })
             }
         };
+        let (BarrierSpec::Circle { centre, .. }
+        | BarrierSpec::NoisyRim { centre, .. }
+        | BarrierSpec::UncertainCentre { centre, .. }) = self;
+        if let Some(c) = centre.iter().find(|c| !c.is_finite()) {
+            return Err(crate::Error::InvalidParameter {
+                name: "obstacle.centre",
+                value: format!("{c}"),
+                reason: "must be finite",
+            });
+        }
         Ok(match self {
             BarrierSpec::Circle {
                 name,

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 /// A circular reference `r(t) = c + R (cos(ωt + φ), sin(ωt + φ))` in the plane.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CircularReference {
     /// Centre `c` [m].
     pub centre: [f64; 2],
@@ -49,6 +50,7 @@ impl CircularReference {
 
 /// Gains of the quadcopter tracker.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TrackerGains {
     /// Position gain [1/s²].
     pub kp: f64,

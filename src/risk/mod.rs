@@ -148,6 +148,45 @@ impl Measure {
             Measure::WassersteinBall { .. } => "WassersteinBall",
         }
     }
+    /// The same measure for data multiplied by `k > 0`: support and radius scale,
+    /// α and λ do not.
+    fn scaled(&self, k: f64) -> Measure {
+        let sup = |s: Support| Support {
+            lo: s.lo * k,
+            hi: s.hi * k,
+        };
+        match *self {
+            Measure::PaperCase2 {
+                alpha,
+                lambda,
+                support,
+            } => Measure::PaperCase2 {
+                alpha,
+                lambda,
+                support: sup(support),
+            },
+            Measure::WassersteinPenalty {
+                alpha,
+                lambda,
+                support,
+            } => Measure::WassersteinPenalty {
+                alpha,
+                lambda,
+                support: sup(support),
+            },
+            Measure::WassersteinBall {
+                alpha,
+                epsilon,
+                support,
+            } => Measure::WassersteinBall {
+                alpha,
+                epsilon: epsilon * k,
+                support: support.map(sup),
+            },
+            m => m,
+        }
+    }
+
     fn support(&self) -> Option<Support> {
         match *self {
             Measure::PaperCase2 { support, .. } | Measure::WassersteinPenalty { support, .. } => {
@@ -570,7 +609,33 @@ impl RiskEngine {
                     None
                 },
             };
-            let sol = programs::solve(measure, input, &self.upper, &self.lower, &mut run, out)?;
+            // Clarabel's tolerances are partly absolute, so data of order 1e9 came
+            // back "Solved" but percents off. Every measure here is positively
+            // homogeneous when c, w, the support and ε scale together (λ, π and
+            // the sensitivities are invariant), so the program solves a copy
+            // scaled by a power of two (exact in floating point) and the value is
+            // scaled back. Data of ordinary size is solved as it is.
+            let scale = program_scale(measure, input, &self.upper, &self.lower);
+            let sol = if scale == 1.0 {
+                programs::solve(measure, input, &self.upper, &self.lower, &mut run, out)?
+            } else {
+                let inv = 1.0 / scale;
+                let sc = |v: &[f64]| -> Vec<f64> { v.iter().map(|x| x * inv).collect() };
+                let values = sc(input.values);
+                let noise = input.noise.map(sc);
+                let (upper, lower) = (sc(&self.upper), sc(&self.lower));
+                let scaled = RiskInput {
+                    values: &values,
+                    weights: input.weights,
+                    noise: noise.as_deref(),
+                    radius_scale: input.radius_scale,
+                };
+                let sol =
+                    programs::solve(&measure.scaled(inv), &scaled, &upper, &lower, &mut run, out)?;
+                out.value *= scale;
+                out.var = out.var.map(|v| v * scale);
+                sol
+            };
             out.nonunique = nonunique;
             out.status = SolveStatus::Clarabel {
                 status: sol.status,
@@ -718,6 +783,28 @@ pub fn estimate(
     path: Path,
 ) -> Result<RiskEstimate, RiskError> {
     RiskEngine::new().estimate(measure, input, path)
+}
+
+/// The power of two the program's data is divided by: 1 while the largest
+/// magnitude (values, support-shifted values, radius) is within [2⁻¹⁰, 2¹⁰].
+fn program_scale(measure: &Measure, input: &RiskInput<'_>, upper: &[f64], lower: &[f64]) -> f64 {
+    let radius = match *measure {
+        Measure::WassersteinBall { epsilon, .. } => epsilon * input.radius_scale,
+        _ => 0.0,
+    };
+    let big = input
+        .values
+        .iter()
+        .chain(upper)
+        .chain(lower)
+        .fold(radius.abs(), |m, v| m.max(v.abs()));
+    const LO: f64 = 1.0 / 1024.0;
+    const HI: f64 = 1024.0;
+    if !(big.is_finite() && big > 0.0) || (LO..=HI).contains(&big) {
+        1.0
+    } else {
+        2f64.powi(big.log2().round() as i32)
+    }
 }
 
 /// Chain rule through the sensitivities: `∇R = Σ_m π_m ∇c_m` and, when per-sample

@@ -264,7 +264,7 @@ pub struct WorldSpec {
 
 /// The Wasserstein radius as a scenario gives it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, deny_unknown_fields)]
 pub enum Epsilon {
     /// ε itself.
     Value(f64),
@@ -416,6 +416,48 @@ pub struct Scenario {
     /// state entry, or empty for none): Monte-Carlo batches vary the start with it.
     #[serde(default)]
     pub initial_jitter: Vec<f64>,
+    /// Size caps checked before any work (see [`Limits`]).
+    #[serde(default)]
+    pub limits: Limits,
+}
+
+/// Size caps of one episode, checked by [`Scenario::validate`] before anything is
+/// allocated: an episode keeps a few hundred bytes per control step (trajectory,
+/// latencies, premise log) and the filter draws `n_samples` per step, so a typo such
+/// as `duration_secs = 1e9` would otherwise ask for hundreds of gigabytes. Raise a
+/// cap in the scenario (`--set limits.max_steps=5000000`) to go past it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// Most control steps of an episode (`duration_secs / control_dt_secs`).
+    #[serde(default = "default_max_steps")]
+    pub max_steps: u64,
+    /// Most samples per step (`filter.n_samples`).
+    #[serde(default = "default_max_samples")]
+    pub max_samples: u64,
+}
+
+/// 10⁶ control steps: 1 000 times the built-in episodes, about 1 GB of records.
+pub const DEFAULT_MAX_STEPS: u64 = 1_000_000;
+/// 10⁶ samples per step: 1 000 times the built-ins.
+pub const DEFAULT_MAX_SAMPLES: u64 = 1_000_000;
+/// Bytes an episode keeps per control step (an estimate for the limit's message).
+const BYTES_PER_STEP: u64 = 1_000;
+
+fn default_max_steps() -> u64 {
+    DEFAULT_MAX_STEPS
+}
+fn default_max_samples() -> u64 {
+    DEFAULT_MAX_SAMPLES
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            max_steps: DEFAULT_MAX_STEPS,
+            max_samples: DEFAULT_MAX_SAMPLES,
+        }
+    }
 }
 
 /// Sets `key` (dotted, e.g. `filter.alpha`) in a TOML table to `value`, parsed as a
@@ -533,6 +575,29 @@ impl Scenario {
                 "must be > 0 and ≤ duration_secs",
             ));
         }
+        let steps = self.duration_secs / self.control_dt_secs;
+        if steps.round() > self.limits.max_steps as f64 {
+            return Err(self.invalid(
+                "duration_secs",
+                self.duration_secs,
+                &format!(
+                    "{steps:.3e} control steps at control_dt_secs = {} exceed limits.max_steps = {} (about {} MB of episode records); raise limits.max_steps to allow it",
+                    self.control_dt_secs,
+                    self.limits.max_steps,
+                    self.limits.max_steps.saturating_mul(BYTES_PER_STEP) / 1_000_000
+                ),
+            ));
+        }
+        if self.filter.n_samples as u64 > self.limits.max_samples {
+            return Err(self.invalid(
+                "filter.n_samples",
+                self.filter.n_samples,
+                &format!(
+                    "exceeds limits.max_samples = {}; raise limits.max_samples to allow it",
+                    self.limits.max_samples
+                ),
+            ));
+        }
         if FilterKind::parse(&self.filter.kind).is_none() {
             return Err(self.invalid(
                 "filter.kind",
@@ -577,6 +642,71 @@ impl Scenario {
         }
         if self.filter.n_samples == 0 {
             return Err(self.invalid("filter.n_samples", 0, "must be ≥ 1"));
+        }
+        if let Some([k1, k2]) = self
+            .filter
+            .gains
+            .iter()
+            .find(|g| !g.iter().all(|k| k.is_finite() && *k > 0.0))
+        {
+            return Err(self.invalid("filter.gains", [k1, k2], "gains must be finite and > 0"));
+        }
+        if !(self.filter.slack_penalty.is_finite() && self.filter.slack_penalty > 0.0) {
+            return Err(self.invalid(
+                "filter.slack_penalty",
+                self.filter.slack_penalty,
+                "must be finite and > 0",
+            ));
+        }
+        for (key, v) in [
+            ("qp.q_delta", self.qp.q_delta),
+            ("qp.clf_rate", self.qp.clf_rate),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(self.invalid(key, v, "must be finite and > 0"));
+            }
+        }
+        if let Some(q) = self.qp.q_u.iter().find(|q| !(q.is_finite() && **q > 0.0)) {
+            return Err(self.invalid("qp.q_u", q, "entries must be finite and > 0"));
+        }
+        if let Some(g) = &self.goal {
+            if g.state.iter().any(|v| !v.is_finite()) {
+                return Err(self.invalid("goal.state", &g.state, "entries must be finite"));
+            }
+            if !(g.tolerance_m.is_finite() && g.tolerance_m > 0.0) {
+                return Err(self.invalid(
+                    "goal.tolerance_m",
+                    g.tolerance_m,
+                    "must be finite and > 0",
+                ));
+            }
+        }
+        if let Some(r) = &self.reference {
+            if !(r.radius.is_finite() && r.radius > 0.0) {
+                return Err(self.invalid("reference.radius", r.radius, "must be finite and > 0"));
+            }
+            for (key, v) in [
+                ("reference.centre", r.centre[0]),
+                ("reference.centre", r.centre[1]),
+                ("reference.omega", r.omega),
+                ("reference.phase", r.phase),
+            ] {
+                if !v.is_finite() {
+                    return Err(self.invalid(key, v, "must be finite"));
+                }
+            }
+        }
+        if let Some(t) = &self.tracker {
+            for (key, v) in [
+                ("tracker.kp", t.kp),
+                ("tracker.kd", t.kd),
+                ("tracker.k_theta", t.k_theta),
+                ("tracker.k_omega", t.k_omega),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(self.invalid(key, v, "must be finite and > 0"));
+                }
+            }
         }
         if self.filter.gains.is_empty() {
             return Err(self.invalid(
@@ -647,11 +777,12 @@ impl Scenario {
         for g in &self.gusts {
             if !(g.start_secs.is_finite() && g.duration_secs.is_finite() && g.duration_secs >= 0.0)
                 || g.force.iter().any(|f| !f.is_finite())
+                || !g.torque.is_finite()
             {
                 return Err(self.invalid(
                     "gusts",
                     g,
-                    "needs finite start, duration ≥ 0, finite force",
+                    "needs finite start, duration ≥ 0, finite force and torque",
                 ));
             }
         }
@@ -706,6 +837,7 @@ impl Scenario {
 
     /// Number of control steps.
     pub fn n_steps(&self) -> usize {
+        // Validation caps the ratio at `limits.max_steps`, so the cast is exact.
         (self.duration_secs / self.control_dt_secs).round() as usize
     }
 
@@ -789,6 +921,94 @@ mod tests {
             Scenario::from_toml_str("name = \"x\"\nrobot = = 3\n", "bad.toml", &[]).unwrap_err();
         let msg = e.to_string();
         assert!(msg.contains("bad.toml") && msg.contains("line 2"), "{msg}");
+    }
+
+    /// Each of these was accepted (or panicked, or aborted on an allocation) before
+    /// the nested tables denied unknown keys and every number was range-checked.
+    #[test]
+    fn hostile_overrides_fail_naming_the_key() {
+        let cases: &[(&str, &[&str], &str)] = &[
+            ("dubins", &["controller_noise.stdd=1"], "stdd"),
+            ("dubins", &["true_noise.sigma=1"], "sigma"),
+            (
+                "dubins",
+                &["obstacles=[{kind='circle', name='o', centre=[1,1], radiuss=0.2}]"],
+                "radiuss",
+            ),
+            ("quadcopter", &["tracker.kq=1"], "kq"),
+            ("quadcopter", &["reference.radiuss=1"], "radiuss"),
+            (
+                "dubins",
+                &[
+                    "filter.epsilon={confidence=0.9, extra=1}",
+                    "filter.support=[-1,1]",
+                ],
+                "epsilon",
+            ),
+            ("dubins", &["goal.state=[nan, 0, 0]"], "goal.state"),
+            ("dubins", &["goal.tolerance_m=0"], "goal.tolerance_m"),
+            ("dubins", &["goal.tolerance_m=-1"], "goal.tolerance_m"),
+            ("dubins", &["goal.tolerance_m=nan"], "goal.tolerance_m"),
+            ("quadcopter", &["reference.radius=0"], "reference.radius"),
+            ("quadcopter", &["reference.radius=-1.5"], "reference.radius"),
+            ("quadcopter", &["tracker.kp=nan"], "tracker.kp"),
+            ("quadcopter", &["tracker.kd=-3"], "tracker.kd"),
+            (
+                "quadcopter",
+                &["gusts=[{start_secs=1, duration_secs=1, force=[0,0], torque=nan}]"],
+                "gusts",
+            ),
+            (
+                "quadcopter",
+                &["gusts=[{start_secs=1, duration_secs=1, force=[0,0], torque=inf}]"],
+                "gusts",
+            ),
+            (
+                "dubins",
+                &["true_noise={kind='student-t', mean=0, scale=0.1, dof=1}"],
+                "dof",
+            ),
+            (
+                "dubins",
+                &["true_noise={kind='student-t', mean=0, scale=0.1, dof=0.5}"],
+                "dof",
+            ),
+            ("dubins", &["duration_secs=1e20"], "limits.max_steps"),
+            ("dubins", &["duration_secs=1e9"], "limits.max_steps"),
+            (
+                "dubins",
+                &["filter.n_samples=1000000000000000000"],
+                "limits.max_samples",
+            ),
+            ("dubins", &["filter.gains=[[nan, 1]]"], "filter.gains"),
+            (
+                "dubins",
+                &["filter.slack_penalty=-1"],
+                "filter.slack_penalty",
+            ),
+            ("dubins", &["qp.clf_rate=nan"], "qp.clf_rate"),
+            (
+                "dubins",
+                &["obstacles=[{kind='circle', name='o', centre=[nan,1], radius=0.2}]"],
+                "centre",
+            ),
+            ("dubins", &["limits.max_stepz=1"], "max_stepz"),
+        ];
+        for (name, overrides, needle) in cases {
+            let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+            let e = Scenario::builtin(name, &o).expect_err(&format!("{overrides:?} accepted"));
+            let msg = e.to_string();
+            assert!(
+                msg.contains(needle),
+                "{overrides:?}: `{msg}` does not name {needle}"
+            );
+        }
+        // A raised cap lets a long episode through.
+        let o = [
+            "duration_secs=20000".to_owned(),
+            "limits.max_steps=3000000".to_owned(),
+        ];
+        assert!(Scenario::builtin("dubins", &o).is_ok());
     }
 
     #[test]

@@ -44,3 +44,18 @@ pub use realise::{
 
 /// Re-export of the MuJoCo model type the plant is built on.
 pub use mujoco_rs::prelude::MjModel;
+
+/// Keeps MuJoCo's warnings on the console and out of `MUJOCO_LOG.TXT`, which its
+/// default handler otherwise appends to in the working directory (a user's
+/// checkout, a batch's folder). drcbf reports what matters itself (a diverged
+/// simulation is [`SimError::Unstable`]).
+///
+/// Call it once at program start, before any model exists and before other
+/// threads run: MuJoCo's handler configuration is a process global.
+pub fn keep_mujoco_log_off_disk() {
+    use mujoco_rs::wrappers::mj_logging::{log_config, set_log_config};
+    // SAFETY: the caller runs this before any MuJoCo object exists and before any
+    // other thread starts (the function's documented contract), so nothing reads
+    // the global configuration while it changes.
+    unsafe { set_log_config(log_config().with_logto_file(false)) }
+}

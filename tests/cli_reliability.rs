@@ -1,0 +1,324 @@
+//! Reliability of `drcbf run` / `drcbf risk` on hostile input: outputs that never
+//! replace special files or links, nothing left half-written, closed or full
+//! standard output, failed episodes reported as such, and one-line exit-2 errors.
+//! Each test reproduces a defect found by trying the tool as a new user would.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+fn scratch(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-rel-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+fn drcbf(dir: &Path, args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_drcbf"));
+    c.args(args).current_dir(dir);
+    c
+}
+
+fn run(dir: &Path, args: &[&str]) -> (i32, String, String) {
+    let out = drcbf(dir, args)
+        .stdin(Stdio::null())
+        .output()
+        .expect("spawn drcbf");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn fails_with(dir: &Path, args: &[&str], needle: &str) -> String {
+    let (code, _, err) = run(dir, args);
+    assert_eq!(code, 2, "{args:?}: exit {code}, stderr {err}");
+    assert_eq!(
+        err.trim().lines().count(),
+        1,
+        "{args:?}: one line, got {err}"
+    );
+    assert!(err.contains(needle), "{args:?}: `{needle}` not in {err}");
+    err
+}
+
+fn entries(d: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(d)
+        .expect("read dir")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+const SHORT: &str = "duration_secs=0.3";
+
+#[test]
+fn outputs_never_replace_devices_and_write_through_links() {
+    let d = scratch("special");
+    // /dev/null as --summary / --save / --steps: refused, the device untouched.
+    for flag in ["--summary", "--save", "--steps"] {
+        fails_with(
+            &d,
+            &["run", "dubins", "--set", SHORT, flag, "/dev/null"],
+            "character device",
+        );
+        let m = std::fs::metadata("/dev/null").expect("meta");
+        assert!(
+            std::os::unix::fs::FileTypeExt::is_char_device(&m.file_type()),
+            "/dev/null is no longer a device"
+        );
+    }
+    fails_with(
+        &d,
+        &["run", "dubins", "--set", SHORT, "--summary", "/dev/full"],
+        "character device",
+    );
+    // A folder as the summary.
+    fails_with(
+        &d,
+        &["run", "dubins", "--set", SHORT, "--summary", "."],
+        "directory",
+    );
+    // A symlinked summary: the link stays a link, its target gets the summary.
+    std::fs::write(d.join("real.json"), "old").expect("write");
+    std::os::unix::fs::symlink("real.json", d.join("link.json")).expect("symlink");
+    let (code, _, err) = run(
+        &d,
+        &["run", "dubins", "--set", SHORT, "--summary", "link.json"],
+    );
+    assert_eq!(code, 0, "{err}");
+    let meta = std::fs::symlink_metadata(d.join("link.json")).expect("meta");
+    assert!(meta.file_type().is_symlink(), "the link was replaced");
+    let text = std::fs::read_to_string(d.join("real.json")).expect("read");
+    assert!(text.contains("\"complete\": true"), "{text}");
+    // No temporary left beside them.
+    assert_eq!(entries(&d), ["link.json", "real.json"]);
+}
+
+#[test]
+fn one_file_for_two_outputs_is_refused() {
+    let d = scratch("same");
+    fails_with(
+        &d,
+        &[
+            "run",
+            "dubins",
+            "--set",
+            SHORT,
+            "--summary",
+            "x",
+            "--save",
+            "x",
+        ],
+        "--summary",
+    );
+    fails_with(
+        &d,
+        &[
+            "run",
+            "dubins",
+            "--set",
+            SHORT,
+            "--steps",
+            "a.jsonl",
+            "--summary",
+            "./a.jsonl",
+        ],
+        "--steps",
+    );
+    assert!(entries(&d).is_empty(), "{:?}", entries(&d));
+}
+
+#[test]
+fn a_closed_or_full_stdout_is_an_error_and_the_summary_is_kept() {
+    let d = scratch("pipe");
+    // Standard output is /dev/full: the summary file is written first, then the
+    // table fails with one line and exit 2 (it used to panic).
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .expect("/dev/full");
+    let out = drcbf(
+        &d,
+        &["run", "dubins", "--set", SHORT, "--summary", "s.json"],
+    )
+    .stdout(full)
+    .stderr(Stdio::piped())
+    .output()
+    .expect("spawn");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("standard output"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let s = std::fs::read_to_string(d.join("s.json")).expect("summary kept");
+    assert!(s.contains("\"controllers\""), "{s}");
+    // A pipe closed after one byte (`| head -c1`).
+    let mut child = drcbf(&d, &["scenarios", "dubins"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("wait");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(matches!(out.status.code(), Some(0) | Some(2)), "{err}");
+}
+
+#[test]
+fn a_failed_episode_is_not_complete_and_exits_2_without_a_mujoco_log() {
+    let d = scratch("failed");
+    // A gust far beyond anything physical: MuJoCo diverges at the first step.
+    let (code, out, err) = run(
+        &d,
+        &[
+            "run",
+            "quadcopter",
+            "--set",
+            "duration_secs=0.5",
+            "--set",
+            "gusts=[{start_secs=0, duration_secs=1, force=[1e300, 0]}]",
+            "--summary",
+            "s.json",
+        ],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(out.contains("failed"), "the table shows the outcome: {out}");
+    let last = err.trim().lines().last().unwrap_or("");
+    assert!(
+        last.starts_with("error:") && last.contains("failed"),
+        "{err}"
+    );
+    let s = std::fs::read_to_string(d.join("s.json")).expect("summary");
+    assert!(s.contains("\"complete\": false"), "{s}");
+    assert!(s.contains("\"error\""), "{s}");
+    // MuJoCo's default handler used to append its warning to MUJOCO_LOG.TXT here.
+    assert_eq!(entries(&d), ["s.json"]);
+}
+
+#[test]
+fn argument_errors_name_the_argument_and_a_bare_call_is_an_error() {
+    let d = scratch("args");
+    // A missing required argument: its name is on clap's second line.
+    fails_with(&d, &["risk", "--measure", "cvar"], "--samples");
+    // The largest u64 seed used to pass clap and fail later in TOML.
+    fails_with(
+        &d,
+        &["run", "dubins", "--seed", "18446744073709551615"],
+        "--seed",
+    );
+    // `drcbf` alone printed help and exited 0.
+    let (code, out, err) = run(&d, &[]);
+    assert_eq!(code, 2, "{out}{err}");
+    assert!(err.contains("Usage"), "{err}");
+    // --connect used to be ignored silently when --save was given.
+    fails_with(
+        &d,
+        &[
+            "run",
+            "dubins",
+            "--set",
+            SHORT,
+            "--save",
+            "a.rrd",
+            "--connect",
+        ],
+        "one of --save, --connect, --spawn",
+    );
+    assert!(entries(&d).is_empty(), "{:?}", entries(&d));
+}
+
+#[test]
+fn hostile_scenario_values_exit_2_naming_the_key() {
+    let d = scratch("values");
+    for (set, key) in [
+        ("duration_secs=1e20", "limits.max_steps"),
+        ("duration_secs=1e9", "limits.max_steps"),
+        ("filter.n_samples=1000000000000000000", "limits.max_samples"),
+        ("controller_noise.stdd=1", "stdd"),
+        ("goal.tolerance_m=nan", "goal.tolerance_m"),
+    ] {
+        fails_with(&d, &["run", "dubins", "--set", set], key);
+    }
+}
+
+#[test]
+fn a_huge_token_in_a_samples_file_is_not_echoed() {
+    let d = scratch("token");
+    let mut f = std::fs::File::create(d.join("big.txt")).expect("create");
+    let chunk = vec![b'7'; 1 << 16];
+    for _ in 0..64 {
+        f.write_all(&chunk).expect("write");
+    }
+    drop(f);
+    let err = fails_with(
+        &d,
+        &["risk", "--measure", "cvar", "--samples", "big.txt"],
+        "longer than",
+    );
+    assert!(err.len() < 300, "{} bytes of error", err.len());
+    std::fs::write(d.join("word.txt"), format!("0.1\n{}\n", "x".repeat(1000))).expect("w");
+    let err = fails_with(
+        &d,
+        &["risk", "--measure", "cvar", "--samples", "word.txt"],
+        "word.txt:2",
+    );
+    assert!(err.len() < 300, "{err}");
+}
+
+#[test]
+fn the_program_path_is_accurate_at_large_magnitudes() {
+    // Samples of order 1e9: Clarabel's absolute tolerances used to leave the
+    // "Solved" value 4–47 % off the closed form; the program now solves a scaled
+    // copy (the measures are positively homogeneous) and scales back.
+    let d = scratch("magnitude");
+    let mut text = String::new();
+    let mut x: u64 = 12345;
+    for _ in 0..100 {
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+        text.push_str(&format!("{}\n", 1e9 * (2.0 * u - 1.0)));
+    }
+    std::fs::write(d.join("s.txt"), text).expect("write");
+    for (measure, extra) in [
+        ("worst", vec![]),
+        ("cvar", vec!["--h", "1e10"]),
+        ("wasserstein-ball", vec!["--epsilon", "1e8"]),
+        (
+            "wasserstein-penalty",
+            vec!["--lambda", "0.5", "--support", "-2e9,2e9"],
+        ),
+    ] {
+        let value = |path: &str| -> f64 {
+            let mut args = vec![
+                "risk",
+                "--measure",
+                measure,
+                "--samples",
+                "s.txt",
+                "--format",
+                "json",
+                "--path",
+                path,
+            ];
+            args.extend(extra.iter().copied());
+            let (code, out, err) = run(&d, &args);
+            assert_eq!(code, 0, "{measure} {path}: {err}");
+            let j: serde_json::Value = serde_json::from_str(out.trim()).expect("json");
+            j["value"].as_f64().expect("value")
+        };
+        let cf = value("closed-form");
+        let pr = value("program");
+        let rel = (cf - pr).abs() / cf.abs().max(1.0);
+        assert!(
+            rel < 1e-6,
+            "{measure}: closed form {cf}, program {pr} (rel {rel:.2e})"
+        );
+    }
+}
