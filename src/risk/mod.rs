@@ -327,6 +327,16 @@ pub enum RiskError {
         /// The value.
         value: f64,
     },
+    /// A value so large that sums of it overflow.
+    #[error("`{name}` at index {index} = {value:e} exceeds 1e150 in magnitude")]
+    TooLarge {
+        /// Which array.
+        name: &'static str,
+        /// Index into it.
+        index: usize,
+        /// The value.
+        value: f64,
+    },
     /// `lo > hi`.
     #[error("support inverted: lo = {lo} > hi = {hi}")]
     SupportInverted {
@@ -407,9 +417,20 @@ fn check_nonneg(name: &'static str, v: f64) -> Result<(), RiskError> {
     }
 }
 
+/// Largest magnitude of data a measure accepts: sums of a few values and support
+/// shifts must stay finite (`f64::MAX + 1.9` is `inf`), with room to spare.
+pub const MAX_MAGNITUDE: f64 = 1e150;
+
 fn check_finite_slice(name: &'static str, v: &[f64]) -> Result<(), RiskError> {
-    match v.iter().position(|x| !x.is_finite()) {
-        Some(index) => Err(RiskError::NonFinite {
+    if let Some(index) = v.iter().position(|x| !x.is_finite()) {
+        return Err(RiskError::NonFinite {
+            name,
+            index,
+            value: v[index],
+        });
+    }
+    match v.iter().position(|x| x.abs() > MAX_MAGNITUDE) {
+        Some(index) => Err(RiskError::TooLarge {
             name,
             index,
             value: v[index],
@@ -436,7 +457,7 @@ pub(crate) fn check_support(s: Support) -> Result<(), RiskError> {
     if s.lo > s.hi {
         return Err(RiskError::SupportInverted { lo: s.lo, hi: s.hi });
     }
-    Ok(())
+    check_finite_slice("support", &[s.lo, s.hi])
 }
 
 pub(crate) fn check_weights(w: &[f64], n: usize) -> Result<(), RiskError> {
@@ -644,6 +665,15 @@ impl RiskEngine {
             out.solve_time = sol.solve_time;
         } else {
             out.solve_time = start.elapsed();
+        }
+        // Inputs within MAX_MAGNITUDE keep every sum finite; a radius near f64::MAX
+        // can still overflow K·r, which is reported rather than returned as ∞.
+        if !out.value.is_finite() {
+            return Err(RiskError::NonFinite {
+                name: "value (overflow)",
+                index: 0,
+                value: out.value,
+            });
         }
         Ok(())
     }
