@@ -236,17 +236,21 @@ fn batch_toml_never_panics_and_plans_within_its_cap() {
         ("trajectories_per_cell", &["0", "1", "5"]),
         ("name", &["\"fuzz\"", "\"\"", "\"../../escape\"", "\"a/b\""]),
     ];
-    let n = (cases() / 10).max(1000);
+    let n = cases();
     let (mut ok, mut err) = (0usize, 0usize);
     for case in 0..n {
         let mut text = String::new();
         for (k, vals) in keys {
             // Required keys are dropped now and then; unknown ones added.
-            if rng.random_bool(0.9) {
-                text.push_str(&format!(
-                    "{k} = {}\n",
+            if rng.random_bool(0.98) {
+                // The first value of each key is valid and taken most of the time,
+                // so both acceptance and each single rejection are reached.
+                let v = if rng.random_bool(0.8) {
+                    vals[0]
+                } else {
                     vals[rng.random_range(0..vals.len())]
-                ));
+                };
+                text.push_str(&format!("{k} = {v}\n"));
             }
         }
         if rng.random_bool(0.05) {
