@@ -1022,4 +1022,149 @@ seeds = 3
         assert_eq!(done_keys(&p).unwrap().len(), 2);
         std::fs::remove_dir_all(&dir).ok();
     }
+
+    fn spec_with(extra: &str) -> Result<BatchSpec, BatchError> {
+        BatchSpec::from_toml_str(
+            &format!("name='x'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=2\n{extra}\n"),
+            "b.toml",
+        )
+    }
+
+    #[test]
+    fn duplicate_grid_entries_are_rejected() {
+        for (extra, key) in [
+            ("alphas=[0.95, 0.9, 0.95]", "alphas"),
+            ("epsilons=[0.01, 0.01]", "epsilons"),
+            ("n_samples=[10, 10]", "n_samples"),
+            ("shifts=[{kind='mean', delta=0.1}, {kind='mean', delta=0.1}]", "shifts"),
+            ("measures=['worst', 'worst']", "measures"),
+            ("samples=['true', 'true']", "samples"),
+        ] {
+            let e = spec_with(extra).expect_err(extra);
+            assert!(e.to_string().contains(key), "{extra}: {e}");
+        }
+        // Two spellings of one filter are one filter.
+        let e = BatchSpec::from_toml_str(
+            "name='x'\nscenarios=['dubins', 'dubins']\nfilters=['cbf']\nseeds=1\n",
+            "b.toml",
+        )
+        .expect_err("scenarios");
+        assert!(e.to_string().contains("scenarios"), "{e}");
+        let e = BatchSpec::from_toml_str(
+            "name='x'\nscenarios=['dubins']\nfilters=['none', 'nominal']\nseeds=1\n",
+            "b.toml",
+        )
+        .expect_err("filters");
+        assert!(e.to_string().contains("filters"), "{e}");
+    }
+
+    #[test]
+    fn huge_grids_and_seed_overflows_are_refused_before_planning() {
+        // Checked arithmetically: `jobs()` is never called on these.
+        let e = BatchSpec::from_toml_str(
+            "name='x'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=100000000\n",
+            "b.toml",
+        )
+        .expect_err("cap");
+        assert!(e.to_string().contains("max_jobs"), "{e}");
+        let e = BatchSpec::from_toml_str(
+            "name='x'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=18446744073709551615\nalphas=[0.9, 0.95]\nmax_jobs=18446744073709551615\n",
+            "b.toml",
+        )
+        .expect_err("overflow");
+        assert!(e.to_string().contains("jobs"), "{e}");
+        let ok = BatchSpec::from_toml_str(
+            "name='x'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=3\nmax_jobs=3\n",
+            "b.toml",
+        );
+        assert!(ok.is_ok(), "{ok:?}");
+        let e = spec_with("base_seed=9223372036854775807").expect_err("seed range");
+        assert!(e.to_string().contains("base_seed"), "{e}");
+    }
+
+    #[test]
+    fn names_must_be_one_plain_path_component() {
+        for name in ["../../escape", "a/b", "", ".", "..", "/abs"] {
+            let e = BatchSpec::from_toml_str(
+                &format!("name='{name}'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=1\n"),
+                "b.toml",
+            )
+            .expect_err(name);
+            assert!(e.to_string().contains("name"), "{name}: {e}");
+        }
+    }
+
+    fn record(spec: &str, i: usize) -> EpisodeRecord {
+        let spec = BatchSpec::from_toml_str(spec, "t.toml").unwrap();
+        let job = spec.jobs()[i].clone();
+        EpisodeRecord {
+            key: job.key(),
+            cell: job.cell(),
+            job,
+            shift_w1: 0.0,
+            metrics: Metrics::default(),
+            timing: Timing::default(),
+            trajectory: None,
+            ..serde_json::from_str::<EpisodeRecord>(RECORD_JSON).unwrap()
+        }
+    }
+
+    /// A complete record as an older writer produced it.
+    const RECORD_JSON: &str = r#"{"key":"k","cell":"c","job":{"scenario":"dubins","filter":"cbf","measure":"-","alpha":0.95,"epsilon":0.01,"n_samples":100,"shift":{"kind":"none"},"seed":0,"keep_trajectory":false},"shift_w1":0.0,"metrics":{"outcome":"goal","reason":"","success":true,"steps":1,"min_clearance_m":1.0,"max_p_violation":0.0,"mean_p_violation":0.0,"frac_steps_above":0.0,"collision_steps":0,"time_to_goal_secs":null,"tracking_rmse_m":null,"path_length_m":0.0,"control_effort":0.0,"relaxed_steps":0,"fallback_steps":0},"timing":{"latency_p50_us":1.0,"latency_p99_us":1.0,"episode_ms":1.0}}"#;
+
+    fn scratch(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("drcbf-batch-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn non_finite_numbers_read_back() {
+        let d = scratch("nonfinite");
+        let p = d.join("r.jsonl");
+        let mut r = record(SPEC, 0);
+        r.shift_w1 = f64::NAN; // a failed set-up
+        r.metrics.min_clearance_m = f64::NAN; // no obstacles
+        r.metrics.max_p_violation = f64::INFINITY;
+        r.timing.latency_p50_us = f64::NAN; // failure at step 0
+        r.trajectory = Some(vec![[0.0, 1.0], [f32::NAN, f32::NEG_INFINITY]]);
+        let line = serde_json::to_string(&r).unwrap();
+        std::fs::write(&p, format!("{line}\n")).unwrap();
+        let back = read_records(&p).unwrap();
+        assert_eq!(back.len(), 1, "{line}");
+        assert!(back[0].shift_w1.is_nan() && back[0].metrics.min_clearance_m.is_nan());
+        assert_eq!(back[0].metrics.max_p_violation, f64::INFINITY);
+        let t = back[0].trajectory.as_ref().unwrap();
+        assert!(t[1][0].is_nan() && t[1][1] == f32::NEG_INFINITY);
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn a_torn_tail_inside_a_multibyte_character_is_ignored() {
+        let d = scratch("utf8");
+        let p = d.join("r.jsonl");
+        let spec = "name='t'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=2\nshifts=[{kind='scale', factor=1.5}]\n";
+        let a = serde_json::to_string(&record(spec, 0)).unwrap();
+        let b = serde_json::to_string(&record(spec, 1)).unwrap();
+        let cut = b.find('×').unwrap() + 1; // inside the two-byte character
+        let mut bytes = format!("{a}\n").into_bytes();
+        bytes.extend_from_slice(&b.as_bytes()[..cut]);
+        std::fs::write(&p, bytes).unwrap();
+        assert_eq!(read_records(&p).unwrap().len(), 1);
+        assert_eq!(done_keys(&p).unwrap().len(), 1);
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn corrupt_middle_lines_are_errors_naming_them() {
+        let d = scratch("corrupt");
+        let p = d.join("r.jsonl");
+        let a = serde_json::to_string(&record(SPEC, 0)).unwrap();
+        let b = serde_json::to_string(&record(SPEC, 1)).unwrap();
+        std::fs::write(&p, format!("{a}\n{{\"key\":\"half\n{b}\nnot json\n{a}\n")).unwrap();
+        let e = read_records(&p).expect_err("corrupt");
+        assert!(e.to_string().contains("lines 2, 4"), "{e}");
+        std::fs::remove_dir_all(&d).ok();
+    }
 }
