@@ -738,8 +738,11 @@ fn cmd_report(results: &Path, out: Option<&Path>) -> Result<()> {
             .map(|p| p.join("report"))
             .unwrap_or_else(|| PathBuf::from("report")),
     };
-    let files = drcbf::batch::report::write_report(results, &dir)?;
-    for f in files {
+    let rep = drcbf::batch::report::write_report(results, &dir)?;
+    for n in &rep.notes {
+        eprintln!("note: {n}");
+    }
+    for f in rep.files {
         println!("wrote {}", f.display());
     }
     Ok(())
@@ -749,11 +752,37 @@ fn cmd_report(results: &Path, out: Option<&Path>) -> Result<()> {
 fn cmd_batch(a: BatchArgs) -> Result<()> {
     use drcbf::batch::{self, BatchSpec, RunOptions};
     if let Some(BatchSub::Merge { out, inputs }) = a.merge {
-        if inputs.is_empty() {
-            bail!("batch merge: give the shard results files to merge");
+        let m = batch::merge(&inputs, &out)?;
+        for p in &m.torn {
+            eprintln!(
+                "note: {}: ignored a torn last line of an interrupted run",
+                p.display()
+            );
         }
-        let n = batch::merge(&inputs, &out)?;
-        println!("merged {n} episodes into {}", out.display());
+        let mut dropped = Vec::new();
+        if m.duplicates > 0 {
+            dropped.push(format!(
+                "{} duplicate record{} (same job in several inputs)",
+                m.duplicates,
+                if m.duplicates == 1 { "" } else { "s" }
+            ));
+        }
+        if m.superseded > 0 {
+            dropped.push(format!(
+                "{} superseded by a later record of the same episode",
+                m.superseded
+            ));
+        }
+        let dropped = if dropped.is_empty() {
+            String::new()
+        } else {
+            format!("; dropped {}", dropped.join(", "))
+        };
+        println!(
+            "merged {} episodes into {}{dropped}",
+            m.episodes,
+            out.display()
+        );
         return Ok(());
     }
     let path = a
@@ -768,6 +797,8 @@ fn cmd_batch(a: BatchArgs) -> Result<()> {
         }
         (None, None) => PathBuf::from(format!("results/{}/episodes.jsonl", spec.name)),
     };
+    // Appending the results to the batch file itself would corrupt it.
+    drcbf::fsio::check_distinct(&[("the batch file", &path), ("--out", &out)])?;
     let jobs = match a.jobs {
         Some(0) => bail!("--jobs must be ≥ 1"),
         Some(j) => j,
@@ -782,12 +813,52 @@ fn cmd_batch(a: BatchArgs) -> Result<()> {
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
     };
     let t0 = std::time::Instant::now();
-    let (ran, skipped) = batch::run_batch(&spec, &opts)?;
+    let o = batch::run_batch(&spec, &opts)?;
     let secs = t0.elapsed().as_secs_f64();
+    if o.torn_tail > 0 {
+        eprintln!(
+            "note: {}: cut off a torn last line ({} bytes) of an interrupted run; its episode ran again",
+            out.display(),
+            o.torn_tail
+        );
+    }
+    if !o.unreadable.is_empty() {
+        eprintln!(
+            "WARNING: {}: {} line{} that {} not episode records (line{} {}) left in place; their episodes count as not done, and `report`/`merge` refuse the file until they are removed",
+            out.display(),
+            o.unreadable.len(),
+            if o.unreadable.len() == 1 { "" } else { "s" },
+            if o.unreadable.len() == 1 { "is" } else { "are" },
+            if o.unreadable.len() == 1 { "" } else { "s" },
+            o.unreadable
+                .iter()
+                .take(10)
+                .map(|l| l.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    let failed = if o.failed > 0 {
+        format!(" ({} failed)", o.failed)
+    } else {
+        String::new()
+    };
+    let mut ignored = String::new();
+    if o.stale > 0 {
+        ignored.push_str(&format!(
+            ", ignored {} from a different job definition (re-run)",
+            o.stale
+        ));
+    }
+    if o.foreign > 0 {
+        ignored.push_str(&format!(", {} records not in this grid left alone", o.foreign));
+    }
     println!(
-        "batch {}: ran {ran} episodes, skipped {skipped} already done, in {secs:.1} s with {jobs} jobs ({:.1} episodes/s) -> {}",
+        "batch {}: ran {} episodes{failed}, skipped {} already done{ignored}, in {secs:.1} s with {jobs} jobs ({:.1} episodes/s) -> {}",
         spec.name,
-        if secs > 0.0 { ran as f64 / secs } else { 0.0 },
+        o.ran,
+        o.skipped,
+        if secs > 0.0 { o.ran as f64 / secs } else { 0.0 },
         out.display()
     );
     if !a.no_report && shard.is_none() {

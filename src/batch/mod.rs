@@ -3,16 +3,29 @@
 //!
 //! * **Deterministic.** The job list is the grid in a fixed order; every episode is
 //!   seeded by its own seed, so results never depend on `--jobs` or on order.
+//! * **Checked before work.** The grid size is computed before anything is
+//!   allocated and refused past [`DEFAULT_MAX_JOBS`] (`max_jobs` raises it);
+//!   duplicate grid entries and names that are not one plain path component are
+//!   refused; every cell's scenario is resolved (and, in the runner, its filter
+//!   built) before the first episode, so one bad cell stops the batch at planning.
 //! * **Crash-safe.** Each finished episode is appended as one line and flushed; a
-//!   killed batch keeps them, and the same command resumes, skipping every key it
-//!   finds (a torn last line is ignored and its episode re-run).
+//!   killed batch keeps them, and the same command resumes. A torn last line is
+//!   cut off (its episode re-run); an unreadable line elsewhere is an error for
+//!   `report` and `merge` and a warning for a resume, never skipped silently.
+//! * **Identified.** Every record carries an [`Identity`]: hashes of the batch
+//!   definition (name, `set`, `base_seed`, record format), of the scenario as
+//!   resolved with `set`, and of the full resolved job. A resume skips only
+//!   records of identical jobs; an edited batch or scenario file re-runs.
+//! * **One writer.** The results file is locked exclusively while a batch
+//!   appends to it; a second batch (or a merge onto it) is refused.
 //! * **Shards.** `--shard k/n` keeps job `i` iff `i mod n = k − 1`; `merge` combines
-//!   shard outputs (deduplicated by key, sorted).
+//!   shard outputs of one batch (same name and identity; duplicates dropped and
+//!   counted, conflicting ones refused), sorted by key.
 
 pub mod report;
 
 use std::collections::{BTreeMap, HashSet};
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -48,6 +61,159 @@ pub enum BatchError {
     /// A `--shard` that is not `k/n` with `1 ≤ k ≤ n`.
     #[error("bad --shard `{0}`: expected k/n with 1 ≤ k ≤ n")]
     Shard(String),
+    /// An output that cannot be written (a device, a folder, two options naming
+    /// one file).
+    #[error(transparent)]
+    Output(#[from] crate::fsio::OutputError),
+    /// Another process holds the results file's lock.
+    #[error("{path} is locked by another drcbf batch{}: wait for it to finish or use another --out", holder.map(|p| format!(" (pid {p})")).unwrap_or_default())]
+    Locked {
+        /// The results file.
+        path: String,
+        /// The holder's process id, when the kernel's lock table names it.
+        holder: Option<u32>,
+    },
+    /// Lines of a results file that are not records (not the torn last line).
+    #[error("{path}: {} unreadable line{} ({}): not episode records; remove or repair them", lines.len(), if lines.len() == 1 { "" } else { "s" }, line_list(lines))]
+    Unreadable {
+        /// The results file.
+        path: String,
+        /// Their 1-based line numbers.
+        lines: Vec<usize>,
+    },
+    /// Shard files that cannot be merged.
+    #[error("batch merge: {0}")]
+    Merge(String),
+    /// One cell of the grid cannot run (its scenario or filter is invalid).
+    #[error("cell `{cell}`: {message}")]
+    Cell {
+        /// The cell (its key without the seed).
+        cell: String,
+        /// Why.
+        message: String,
+    },
+}
+
+/// `2, 4, 9` (the first ten, then `…`).
+fn line_list(lines: &[usize]) -> String {
+    let mut s: Vec<String> = lines.iter().take(10).map(|l| l.to_string()).collect();
+    if lines.len() > 10 {
+        s.push("…".into());
+    }
+    format!("line{} {}", if lines.len() == 1 { "" } else { "s" }, s.join(", "))
+}
+
+/// Version of the record format. 2: records carry an [`Identity`], and non-finite
+/// numbers are written explicitly (see [`nonfinite`]). Records without an
+/// identity (format 0, older writers) are read, but a resume never reuses them.
+pub const RECORD_FORMAT: u32 = 2;
+
+/// The largest grid a batch may plan unless its file sets `max_jobs`.
+pub const DEFAULT_MAX_JOBS: u64 = 1_000_000;
+
+/// Non-finite numbers in records, written so that every record reads back:
+/// NaN is `null` (read back as NaN: the quantity is undefined for the episode,
+/// e.g. no obstacle so no clearance, a failed set-up so no shift distance, no
+/// step so no latency), `+∞`/`−∞` are the strings `"inf"`/`"-inf"`. Plain JSON
+/// numbers are read as usual (serde_json alone writes every non-finite as `null`
+/// and then refuses to read it into an `f64`).
+pub mod nonfinite {
+    use serde::{de, Deserializer, Serializer};
+
+    /// Writes finite numbers as numbers, NaN as `null`, ±∞ as `"inf"`/`"-inf"`.
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else if v.is_nan() {
+            s.serialize_none()
+        } else if *v > 0.0 {
+            s.serialize_str("inf")
+        } else {
+            s.serialize_str("-inf")
+        }
+    }
+
+    struct V;
+    impl<'de> de::Visitor<'de> for V {
+        type Value = f64;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a number, null (NaN), \"inf\" or \"-inf\"")
+        }
+        fn visit_f64<E: de::Error>(self, v: f64) -> Result<f64, E> {
+            Ok(v)
+        }
+        fn visit_i64<E: de::Error>(self, v: i64) -> Result<f64, E> {
+            Ok(v as f64)
+        }
+        fn visit_u64<E: de::Error>(self, v: u64) -> Result<f64, E> {
+            Ok(v as f64)
+        }
+        fn visit_unit<E: de::Error>(self) -> Result<f64, E> {
+            Ok(f64::NAN)
+        }
+        fn visit_none<E: de::Error>(self) -> Result<f64, E> {
+            Ok(f64::NAN)
+        }
+        fn visit_some<D: Deserializer<'de>>(self, d: D) -> Result<f64, D::Error> {
+            d.deserialize_any(V)
+        }
+        fn visit_str<E: de::Error>(self, v: &str) -> Result<f64, E> {
+            match v {
+                "inf" | "+inf" => Ok(f64::INFINITY),
+                "-inf" => Ok(f64::NEG_INFINITY),
+                "nan" | "NaN" => Ok(f64::NAN),
+                _ => Err(E::invalid_value(de::Unexpected::Str(v), &self)),
+            }
+        }
+    }
+
+    /// Reads what [`serialize`] writes.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        d.deserialize_any(V)
+    }
+
+    /// A number written with [`serialize`] (for arrays of them).
+    #[derive(Debug, Clone, Copy)]
+    pub struct Num(pub f64);
+    impl serde::Serialize for Num {
+        fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+            serialize(&self.0, s)
+        }
+    }
+    impl<'de> serde::Deserialize<'de> for Num {
+        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            deserialize(d).map(Num)
+        }
+    }
+
+    /// An optional trajectory of `f32` points, each coordinate as in [`serialize`]
+    /// (a trajectory that ran into a non-finite state keeps its last points).
+    pub mod trajectory {
+        use super::Num;
+        use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+        /// Writes the points.
+        pub fn serialize<S: Serializer>(
+            v: &Option<Vec<[f32; 2]>>,
+            s: S,
+        ) -> Result<S::Ok, S::Error> {
+            v.as_ref()
+                .map(|t| {
+                    t.iter()
+                        .map(|p| [Num(f64::from(p[0])), Num(f64::from(p[1]))])
+                        .collect::<Vec<_>>()
+                })
+                .serialize(s)
+        }
+
+        /// Reads them.
+        pub fn deserialize<'de, D: Deserializer<'de>>(
+            d: D,
+        ) -> Result<Option<Vec<[f32; 2]>>, D::Error> {
+            let v: Option<Vec<[Num; 2]>> = Option::deserialize(d)?;
+            Ok(v.map(|t| t.iter().map(|p| [p[0].0 as f32, p[1].0 as f32]).collect()))
+        }
+    }
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> BatchError + '_ {
@@ -244,6 +410,11 @@ pub struct BatchSpec {
     /// How many seeds per cell keep a (downsampled) trajectory for plots.
     #[serde(default = "default_traj")]
     pub trajectories_per_cell: u64,
+    /// The largest grid (jobs) this batch may plan; [`DEFAULT_MAX_JOBS`] when
+    /// absent. A guard against typos such as `seeds = 100000000`, which would
+    /// otherwise exhaust memory while planning.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_jobs: Option<u64>,
 }
 
 fn default_measures() -> Vec<MeasureName> {
@@ -278,8 +449,10 @@ pub struct Job {
     /// Measure (`-` for filters without a risk layer).
     pub measure: String,
     /// α.
+    #[serde(with = "nonfinite")]
     pub alpha: f64,
     /// ε.
+    #[serde(with = "nonfinite")]
     pub epsilon: f64,
     /// N_s.
     pub n_samples: usize,
@@ -339,6 +512,58 @@ impl Job {
     }
 }
 
+/// What a record was computed from, as hashes (64-bit FNV-1a, hex): records of
+/// one batch definition share `batch_name` and `batch`; a resume reuses a record
+/// only when its `job` hash equals the planned job's.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Identity {
+    /// Record format ([`RECORD_FORMAT`]); 0 for records written before identities.
+    pub format: u32,
+    /// The batch's `name`.
+    pub batch_name: String,
+    /// Hash of the batch definition all its jobs share: `name`, `set`,
+    /// `base_seed` and the record format (the grid lists are not in it, so a
+    /// grown grid keeps it).
+    pub batch: String,
+    /// Hash of the scenario's full content as resolved with `set` (not its name).
+    pub scenario: String,
+    /// Hash of the full resolved job: `batch`, the cell, the seed and the
+    /// scenario exactly as the episode runs it (after every override and shift).
+    pub job: String,
+}
+
+/// A job of the plan with its identity.
+#[derive(Debug, Clone)]
+pub struct PlannedJob {
+    /// The job.
+    pub job: Job,
+    /// What its record will carry.
+    pub identity: Identity,
+}
+
+/// 64-bit FNV-1a over parts, each followed by a separator byte.
+#[derive(Clone, Copy)]
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Self {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+    fn part(mut self, bytes: &[u8]) -> Self {
+        for &b in bytes.iter().chain(std::iter::once(&0xff)) {
+            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+        self
+    }
+    fn hex(self) -> String {
+        format!("{:016x}", self.0)
+    }
+}
+
+fn scenario_bytes(s: &Scenario) -> Result<Vec<u8>, String> {
+    serde_json::to_vec(s).map_err(|e| format!("cannot serialise the scenario: {e}"))
+}
+
 fn fmt_f(v: f64) -> String {
     // TOML needs a decimal point or exponent for floats.
     let s = format!("{v:?}");
@@ -362,7 +587,51 @@ fn uses_risk(filter: &str) -> bool {
     !matches!(filter, "cbf" | "none" | "nominal")
 }
 
+/// One normal path component: not empty, no separator, not `.` or `..`.
+fn is_plain_name(name: &str) -> bool {
+    let mut c = Path::new(name).components();
+    matches!(
+        (c.next(), c.next()),
+        (Some(std::path::Component::Normal(n)), None) if n == std::ffi::OsStr::new(name)
+    ) && !name.contains(['/', '\\', '\0'])
+}
+
+/// Refuses a list with a repeated entry, naming it.
+fn check_unique(key: &str, items: impl Iterator<Item = String>) -> Result<(), String> {
+    let mut seen = HashSet::new();
+    for it in items {
+        if !seen.insert(it.clone()) {
+            return Err(format!(
+                "`{key}` lists `{it}` twice: a repeated entry would run the same episodes twice"
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl BatchSpec {
+    /// Number of jobs of the grid (`None` on overflow), computed without
+    /// building it.
+    pub fn job_count(&self) -> Option<u64> {
+        let per_filter = |f: &String| -> Option<u64> {
+            let mut n = self.alphas.len() as u64;
+            if uses_risk(f) {
+                n = n
+                    .checked_mul(self.measures.len() as u64)?
+                    .checked_mul(self.epsilons.len() as u64)?
+                    .checked_mul(self.n_samples.len() as u64)?;
+            }
+            n.checked_mul(self.shifts.len() as u64)?
+                .checked_mul(self.samples.len() as u64)?
+                .checked_mul(self.seeds)
+        };
+        let mut total: u64 = 0;
+        for f in &self.filters {
+            total = total.checked_add(per_filter(f)?)?;
+        }
+        total.checked_mul(self.scenarios.len() as u64)
+    }
+
     /// Reads and checks a batch file.
     pub fn from_file(path: &Path) -> Result<Self, BatchError> {
         let text = std::fs::read_to_string(path).map_err(io_err(path))?;
@@ -414,10 +683,80 @@ impl BatchSpec {
             || spec.epsilons.is_empty()
             || spec.n_samples.is_empty()
             || spec.shifts.is_empty()
+            || spec.samples.is_empty()
         {
             return Err(bad(
-                "`measures`, `alphas`, `epsilons`, `n_samples`, `shifts` must not be empty".into(),
+                "`measures`, `alphas`, `epsilons`, `n_samples`, `shifts`, `samples` must not be empty"
+                    .into(),
             ));
+        }
+        if !is_plain_name(&spec.name) {
+            return Err(bad(format!(
+                "`name` = {:?} must be one plain file name (it names the folder results/<name>/): no `/`, not `.` or `..`, not empty",
+                spec.name
+            )));
+        }
+        // A repeated grid entry would run (and count) the same episodes twice.
+        check_unique("scenarios", spec.scenarios.iter().cloned())
+            .and_then(|_| {
+                check_unique(
+                    "filters",
+                    spec.filters.iter().map(|f| {
+                        crate::filter::FilterKind::parse(f)
+                            .map(|k| k.as_str().to_owned())
+                            .unwrap_or_else(|| f.clone())
+                    }),
+                )
+            })
+            .and_then(|_| {
+                check_unique(
+                    "measures",
+                    spec.measures.iter().map(|m| m.as_str().to_owned()),
+                )
+            })
+            .and_then(|_| check_unique("alphas", spec.alphas.iter().map(|a| format!("{a}"))))
+            .and_then(|_| {
+                check_unique("epsilons", spec.epsilons.iter().map(|e| format!("{e}")))
+            })
+            .and_then(|_| {
+                check_unique("n_samples", spec.n_samples.iter().map(|n| n.to_string()))
+            })
+            .and_then(|_| check_unique("shifts", spec.shifts.iter().map(Shift::label)))
+            .and_then(|_| {
+                check_unique(
+                    "samples",
+                    spec.samples.iter().map(|s| s.as_str().to_owned()),
+                )
+            })
+            .map_err(bad)?;
+        let cap = spec.max_jobs.unwrap_or(DEFAULT_MAX_JOBS);
+        match spec.job_count() {
+            None => {
+                return Err(bad(format!(
+                    "the grid has more than {} jobs (`seeds` = {})",
+                    u64::MAX,
+                    spec.seeds
+                )))
+            }
+            Some(n) if n > cap => {
+                return Err(bad(format!(
+                    "the grid has {n} jobs, more than the cap of {cap}: reduce `seeds` or the lists, or raise the cap with `max_jobs = {n}`"
+                )))
+            }
+            Some(_) => {}
+        }
+        // Seeds reach the scenario as TOML integers (i64).
+        if spec
+            .base_seed
+            .checked_add(spec.seeds - 1)
+            .is_none_or(|last| last > i64::MAX as u64)
+        {
+            return Err(bad(format!(
+                "`base_seed` = {} with `seeds` = {}: the last seed exceeds {}",
+                spec.base_seed,
+                spec.seeds,
+                i64::MAX
+            )));
         }
         // Every scenario must load, and every shift apply to it.
         for s in &spec.scenarios {
@@ -429,6 +768,78 @@ impl BatchSpec {
             }
         }
         Ok(spec)
+    }
+
+    /// Hash of the batch definition shared by all its jobs ([`Identity::batch`]).
+    pub fn batch_hash(&self) -> String {
+        let mut h = Fnv::new()
+            .part(&RECORD_FORMAT.to_le_bytes())
+            .part(self.name.as_bytes())
+            .part(&self.base_seed.to_le_bytes());
+        for o in &self.set {
+            h = h.part(o.as_bytes());
+        }
+        h.hex()
+    }
+
+    /// The job list with identities. Every cell's scenario is resolved (its
+    /// overrides, filter settings and shift applied and validated) and passed to
+    /// `check` once, with the cell's first seed, before any episode runs: a bad
+    /// cell fails the plan with an error naming it.
+    pub fn plan_with(
+        &self,
+        check: &mut dyn FnMut(&Job, &Scenario) -> Result<(), String>,
+    ) -> Result<Vec<PlannedJob>, BatchError> {
+        let batch = self.batch_hash();
+        let mut scenario_hash = BTreeMap::new();
+        for s in &self.scenarios {
+            let scn = load_scenario(s, &self.set)?;
+            let bytes = scenario_bytes(&scn).map_err(|m| BatchError::Spec {
+                path: s.clone(),
+                message: m,
+            })?;
+            scenario_hash.insert(s.clone(), Fnv::new().part(&bytes).hex());
+        }
+        let jobs = self.jobs();
+        let mut out = Vec::with_capacity(jobs.len());
+        // The seed is the innermost loop of the grid: a cell's jobs are adjacent.
+        let mut current: Option<(String, Fnv)> = None;
+        for job in jobs {
+            let cell = job.cell();
+            let cell_hash = match &current {
+                Some((c, h)) if *c == cell => *h,
+                _ => {
+                    let bad = |message: String| BatchError::Cell {
+                        cell: cell.clone(),
+                        message,
+                    };
+                    let mut scn = job.scenario(self).map_err(bad)?;
+                    check(&job, &scn).map_err(bad)?;
+                    // The seed enters the job hash on its own.
+                    scn.seed = 0;
+                    let h = Fnv::new()
+                        .part(batch.as_bytes())
+                        .part(cell.as_bytes())
+                        .part(&scenario_bytes(&scn).map_err(bad)?);
+                    current = Some((cell.clone(), h));
+                    h
+                }
+            };
+            let identity = Identity {
+                format: RECORD_FORMAT,
+                batch_name: self.name.clone(),
+                batch: batch.clone(),
+                scenario: scenario_hash.get(&job.scenario).cloned().unwrap_or_default(),
+                job: cell_hash.part(&job.seed.to_le_bytes()).hex(),
+            };
+            out.push(PlannedJob { job, identity });
+        }
+        Ok(out)
+    }
+
+    /// [`plan_with`](Self::plan_with) without an extra check.
+    pub fn plan(&self) -> Result<Vec<PlannedJob>, BatchError> {
+        self.plan_with(&mut |_, _| Ok(()))
     }
 
     /// The full job list in its fixed order.
@@ -517,7 +928,12 @@ pub struct EpisodeRecord {
     pub cell: String,
     /// The job.
     pub job: Job,
-    /// W1 distance of the true noise to the nominal.
+    /// What the record was computed from; default (format 0) in older records.
+    #[serde(default)]
+    pub identity: Identity,
+    /// W1 distance of the true noise to the nominal (`null`/NaN: the set-up
+    /// failed before it was known).
+    #[serde(with = "nonfinite")]
     pub shift_w1: f64,
     /// Metrics (see [`crate::episode::EpisodeSummary`]); `timing` holds the
     /// machine-dependent ones.
@@ -525,7 +941,7 @@ pub struct EpisodeRecord {
     /// Latencies (machine dependent, excluded from determinism checks).
     pub timing: Timing,
     /// Downsampled planar trajectory, when kept.
-    #[serde(default)]
+    #[serde(default, with = "nonfinite::trajectory")]
     pub trajectory: Option<Vec<[f32; 2]>>,
 }
 
@@ -540,13 +956,18 @@ pub struct Metrics {
     pub success: bool,
     /// Steps.
     pub steps: usize,
-    /// Minimum clearance [m].
+    /// Minimum clearance [m] (`null`/NaN: no obstacle, or no step).
+    #[serde(with = "nonfinite")]
     pub min_clearance_m: f64,
-    /// Max over steps of the true violation probability.
+    /// Max over steps of the true violation probability (`null`/NaN: no step
+    /// or no obstacle).
+    #[serde(with = "nonfinite")]
     pub max_p_violation: f64,
-    /// Mean over steps.
+    /// Mean over steps (`null`/NaN as above).
+    #[serde(with = "nonfinite")]
     pub mean_p_violation: f64,
     /// Fraction of steps with P_true > 1 − α.
+    #[serde(with = "nonfinite")]
     pub frac_steps_above: f64,
     /// Steps in contact.
     pub collision_steps: usize,
@@ -555,8 +976,10 @@ pub struct Metrics {
     /// Tracking RMSE [m].
     pub tracking_rmse_m: Option<f64>,
     /// Path length [m].
+    #[serde(with = "nonfinite")]
     pub path_length_m: f64,
     /// Control effort.
+    #[serde(with = "nonfinite")]
     pub control_effort: f64,
     /// Relaxed-QP steps.
     pub relaxed_steps: u64,
@@ -605,69 +1028,184 @@ pub struct Metrics {
     #[serde(default)]
     pub realised_violations: usize,
     /// `Σ P_true` over them (expected physical violations).
-    #[serde(default)]
+    #[serde(default, with = "nonfinite")]
     pub realised_expected: f64,
     /// `Σ P_true(1 − P_true)` over them.
-    #[serde(default)]
+    #[serde(default, with = "nonfinite")]
     pub realised_variance: f64,
 }
 
 /// Machine-dependent numbers.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct Timing {
-    /// Filter latency p50 [µs].
+    /// Filter latency p50 [µs] (`null`/NaN: no filter step ran).
+    #[serde(with = "nonfinite")]
     pub latency_p50_us: f64,
-    /// Filter latency p99 [µs].
+    /// Filter latency p99 [µs] (`null`/NaN as above).
+    #[serde(with = "nonfinite")]
     pub latency_p99_us: f64,
     /// Wall time of the whole episode [ms].
+    #[serde(with = "nonfinite")]
     pub episode_ms: f64,
 }
 
-/// Reads the records of a results file; torn or foreign lines are skipped.
-pub fn read_records(path: &Path) -> Result<Vec<EpisodeRecord>, BatchError> {
-    let f = match std::fs::File::open(path) {
-        Ok(f) => f,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![]),
-        Err(e) => return Err(io_err(path)(e)),
-    };
-    let mut out = Vec::new();
-    for line in std::io::BufReader::new(f).lines() {
-        let line = line.map_err(io_err(path))?;
-        if let Ok(r) = serde_json::from_str::<EpisodeRecord>(&line) {
-            out.push(r);
-        }
-    }
-    Ok(out)
+/// What reading a results file found.
+#[derive(Debug, Default)]
+pub struct ReadOutcome {
+    /// The records, in file order.
+    pub records: Vec<EpisodeRecord>,
+    /// 1-based numbers of complete lines that are not records.
+    pub unreadable: Vec<usize>,
+    /// Bytes of an unterminated last line that is not a record (a write cut
+    /// short by a kill): ignored, its episode counts as not done.
+    pub torn_tail: usize,
+    /// Bytes up to the end of the last record or complete line: what remains
+    /// once the torn tail is cut off.
+    pub valid_len: u64,
 }
 
-/// Appends lines to the results file, one flushed write per record.
+/// Parses the bytes of a results file, line by line. Bytes, not text: a torn
+/// tail may end inside a multi-byte character.
+pub fn parse_results(bytes: &[u8]) -> ReadOutcome {
+    let mut out = ReadOutcome::default();
+    let mut start = 0;
+    let mut lineno = 0;
+    while start < bytes.len() {
+        lineno += 1;
+        let (end, next) = match bytes[start..].iter().position(|&b| b == b'\n') {
+            Some(i) => (start + i, start + i + 1),
+            None => (bytes.len(), bytes.len()),
+        };
+        let terminated = next > end;
+        let line = bytes[start..end].trim_ascii();
+        if !line.is_empty() {
+            match serde_json::from_slice::<EpisodeRecord>(line) {
+                Ok(r) => out.records.push(r),
+                Err(_) if !terminated => {
+                    out.torn_tail = end - start;
+                    break;
+                }
+                Err(_) => out.unreadable.push(lineno),
+            }
+        }
+        start = next;
+        out.valid_len = start as u64;
+    }
+    out
+}
+
+/// Reads and parses a results file (a missing file is an error).
+pub fn read_results(path: &Path) -> Result<ReadOutcome, BatchError> {
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    Ok(parse_results(&bytes))
+}
+
+/// The records of a results file: a missing file has none, a torn last line is
+/// ignored, any other line that is not a record is an error naming it.
+pub fn read_records(path: &Path) -> Result<Vec<EpisodeRecord>, BatchError> {
+    let r = match read_results(path) {
+        Ok(r) => r,
+        Err(BatchError::Io { source, .. }) if source.kind() == std::io::ErrorKind::NotFound => {
+            return Ok(vec![])
+        }
+        Err(e) => return Err(e),
+    };
+    if !r.unreadable.is_empty() {
+        return Err(BatchError::Unreadable {
+            path: path.display().to_string(),
+            lines: r.unreadable,
+        });
+    }
+    Ok(r.records)
+}
+
+/// The last record of each key, in file order, and how many earlier ones it
+/// superseded (a resume after an edit appends a new record beside the old one).
+pub fn latest_by_key(records: Vec<EpisodeRecord>) -> (Vec<EpisodeRecord>, usize) {
+    let mut last: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
+    for (i, r) in records.iter().enumerate() {
+        last.insert(r.key.clone(), i);
+    }
+    let n = records.len();
+    let kept: Vec<EpisodeRecord> = records
+        .into_iter()
+        .enumerate()
+        .filter(|(i, r)| last.get(&r.key) == Some(i))
+        .map(|(_, r)| r)
+        .collect();
+    let superseded = n - kept.len();
+    (kept, superseded)
+}
+
+/// The process holding a `flock` on `file`, from the kernel's lock table.
+fn lock_holder(file: &std::fs::File) -> Option<u32> {
+    use std::os::unix::fs::MetadataExt;
+    let ino = file.metadata().ok()?.ino();
+    let table = std::fs::read_to_string("/proc/locks").ok()?;
+    table.lines().find_map(|l| {
+        // "1: FLOCK  ADVISORY  WRITE 1234 08:01:5678 0 EOF"
+        let f: Vec<&str> = l.split_whitespace().collect();
+        let inode = f.get(5)?.rsplit(':').next()?.parse::<u64>().ok()?;
+        (f.get(1) == Some(&"FLOCK") && inode == ino)
+            .then(|| f.get(4)?.parse().ok())
+            .flatten()
+    })
+}
+
+/// Takes the exclusive lock of a results file, or names who holds it.
+fn lock_exclusive(file: &std::fs::File, path: &Path) -> Result<(), BatchError> {
+    match file.try_lock() {
+        Ok(()) => Ok(()),
+        Err(std::fs::TryLockError::WouldBlock) => Err(BatchError::Locked {
+            path: path.display().to_string(),
+            holder: lock_holder(file),
+        }),
+        Err(std::fs::TryLockError::Error(e)) => Err(io_err(path)(e)),
+    }
+}
+
+/// Appends lines to the results file, one flushed write per record. The file is
+/// locked exclusively while the writer lives (the lock ends with the process, so
+/// a killed batch leaves none behind).
 pub struct ResultsWriter {
     path: PathBuf,
     file: std::fs::File,
 }
 
 impl ResultsWriter {
-    /// Opens `path` for appending; a torn last line gets its newline first.
-    pub fn open(path: &Path) -> Result<Self, BatchError> {
-        if let Some(p) = path.parent() {
+    /// Opens `path` for appending (a symbolic link is followed; a device, FIFO or
+    /// folder is refused), takes its lock, reads what it holds, and cuts off a
+    /// torn last line so that the next record starts on a line of its own.
+    pub fn open(path: &Path) -> Result<(Self, ReadOutcome), BatchError> {
+        use std::io::Read;
+        let target = crate::fsio::resolve_output(path)?;
+        if let Some(p) = target.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(p).map_err(io_err(p))?;
         }
-        let needs_nl = match std::fs::read(path) {
-            Ok(bytes) => !bytes.is_empty() && bytes.last() != Some(&b'\n'),
-            Err(_) => false,
-        };
         let mut file = std::fs::OpenOptions::new()
-            .create(true)
+            .read(true)
             .append(true)
-            .open(path)
+            .create(true)
+            .open(&target)
             .map_err(io_err(path))?;
-        if needs_nl {
+        lock_exclusive(&file, path)?;
+        let mut bytes = Vec::new();
+        file.read_to_end(&mut bytes).map_err(io_err(path))?;
+        let read = parse_results(&bytes);
+        let valid = read.valid_len as usize;
+        if valid < bytes.len() {
+            file.set_len(read.valid_len).map_err(io_err(path))?;
+        }
+        if valid > 0 && bytes[valid - 1] != b'\n' {
             file.write_all(b"\n").map_err(io_err(path))?;
         }
-        Ok(Self {
-            path: path.to_path_buf(),
-            file,
-        })
+        Ok((
+            Self {
+                path: path.to_path_buf(),
+                file,
+            },
+            read,
+        ))
     }
 
     /// Appends one record as one line.
@@ -684,31 +1222,125 @@ impl ResultsWriter {
     }
 }
 
-/// Merges results files: deduplicated by key (first wins), sorted by key.
-pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<usize, BatchError> {
-    let mut all: BTreeMap<String, EpisodeRecord> = BTreeMap::new();
-    for p in inputs {
-        for r in read_records(p)? {
-            all.entry(r.key.clone()).or_insert(r);
+/// What [`merge`] did.
+#[derive(Debug, Default, Clone)]
+pub struct MergeOutcome {
+    /// Records written.
+    pub episodes: usize,
+    /// Records dropped because another input held the same job (same key and
+    /// job identity).
+    pub duplicates: usize,
+    /// Records dropped because a later line of the same input re-ran the key.
+    pub superseded: usize,
+    /// Inputs whose torn last line was ignored.
+    pub torn: Vec<PathBuf>,
+}
+
+/// Merges the results files of one batch's shards into `out` (sorted by key,
+/// written atomically). Refused: no inputs, a missing or empty input, an input
+/// with unreadable lines, inputs of different batches (name or [`Identity`]),
+/// the same scenario name with different content, the same key with different
+/// job identities, and an `out` that a running batch holds locked.
+pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<MergeOutcome, BatchError> {
+    let fail = |m: String| Err(BatchError::Merge(m));
+    if inputs.is_empty() {
+        return fail("give the shard results files to merge".into());
+    }
+    let target = crate::fsio::resolve_output(out)?;
+    // Replacing a file a batch is appending to would lose its later records.
+    let _held = match std::fs::File::open(&target) {
+        Ok(f) => {
+            lock_exclusive(&f, out)?;
+            Some(f)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(io_err(out)(e)),
+    };
+    let mut outcome = MergeOutcome::default();
+    let mut all: BTreeMap<String, (EpisodeRecord, usize)> = BTreeMap::new();
+    let mut batch: Option<(String, String, usize)> = None;
+    let mut scenarios: BTreeMap<String, (String, usize)> = BTreeMap::new();
+    for (i, p) in inputs.iter().enumerate() {
+        let r = read_results(p)?;
+        if !r.unreadable.is_empty() {
+            return Err(BatchError::Unreadable {
+                path: p.display().to_string(),
+                lines: r.unreadable,
+            });
+        }
+        if r.torn_tail > 0 {
+            outcome.torn.push(p.clone());
+        }
+        if r.records.is_empty() {
+            return fail(format!("{} holds no episode records", p.display()));
+        }
+        let (recs, superseded) = latest_by_key(r.records);
+        outcome.superseded += superseded;
+        for rec in recs {
+            let id = &rec.identity;
+            match &batch {
+                None => batch = Some((id.batch_name.clone(), id.batch.clone(), i)),
+                Some((name, hash, j)) if *name != id.batch_name || *hash != id.batch => {
+                    let why = if *name != id.batch_name {
+                        format!("batch `{name}` and batch `{}`", id.batch_name)
+                    } else {
+                        format!(
+                            "batch `{name}` with different `set`, `base_seed` or record format (identity {hash} and {})",
+                            id.batch
+                        )
+                    };
+                    return fail(format!(
+                        "{} and {} hold different batches ({why}): merge the shards of one batch definition",
+                        inputs[*j].display(),
+                        p.display()
+                    ));
+                }
+                Some(_) => {}
+            }
+            match scenarios.get(&rec.job.scenario) {
+                None => {
+                    scenarios.insert(rec.job.scenario.clone(), (id.scenario.clone(), i));
+                }
+                Some((h, j)) if *h != id.scenario => {
+                    return fail(format!(
+                        "{} and {} ran different contents of scenario `{}`",
+                        inputs[*j].display(),
+                        p.display(),
+                        rec.job.scenario
+                    ));
+                }
+                Some(_) => {}
+            }
+            match all.get(&rec.key) {
+                None => {
+                    all.insert(rec.key.clone(), (rec, i));
+                }
+                Some((old, j)) if old.identity.job != rec.identity.job => {
+                    return fail(format!(
+                        "{} and {} hold different jobs under one key `{}`",
+                        inputs[*j].display(),
+                        p.display(),
+                        rec.key
+                    ));
+                }
+                Some(_) => outcome.duplicates += 1,
+            }
         }
     }
-    let tmp = out.with_extension("jsonl.partial");
-    {
-        if let Some(p) = out.parent() {
-            std::fs::create_dir_all(p).map_err(io_err(p))?;
-        }
-        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(io_err(&tmp))?);
-        for r in all.values() {
-            let line = serde_json::to_string(r).map_err(|e| BatchError::Io {
-                path: tmp.display().to_string(),
-                source: std::io::Error::other(e),
-            })?;
-            writeln!(f, "{line}").map_err(io_err(&tmp))?;
-        }
-        f.flush().map_err(io_err(&tmp))?;
+    let mut f = std::io::BufWriter::new(crate::fsio::AtomicFile::create(&target)?);
+    for (r, _) in all.values() {
+        let line = serde_json::to_string(r).map_err(|e| BatchError::Io {
+            path: out.display().to_string(),
+            source: std::io::Error::other(e),
+        })?;
+        writeln!(f, "{line}").map_err(io_err(out))?;
     }
-    std::fs::rename(&tmp, out).map_err(io_err(out))?;
-    Ok(all.len())
+    let f = f
+        .into_inner()
+        .map_err(|e| io_err(out)(std::io::Error::other(e.to_string())))?;
+    f.commit()?;
+    outcome.episodes = all.len();
+    Ok(outcome)
 }
 
 /// Keys already present in a results file.
@@ -717,7 +1349,7 @@ pub fn done_keys(path: &Path) -> Result<HashSet<String>, BatchError> {
 }
 
 #[cfg(feature = "mujoco")]
-pub use runner::{run_batch, run_job, RunOptions};
+pub use runner::{run_batch, run_job, BatchOutcome, RunOptions};
 
 #[cfg(feature = "mujoco")]
 mod runner {
@@ -750,17 +1382,42 @@ mod runner {
         }
     }
 
+    /// What [`run_batch`] did.
+    #[derive(Debug, Default, Clone)]
+    pub struct BatchOutcome {
+        /// Episodes run now.
+        pub ran: usize,
+        /// Of those, episodes that failed (outcome `failed`: a non-finite state,
+        /// a filter or simulation error).
+        pub failed: usize,
+        /// Jobs skipped: the file held a record of the identical job.
+        pub skipped: usize,
+        /// Jobs re-run although the file held a record under their key: it came
+        /// from a different job definition (edited `set`, scenario content,
+        /// `base_seed`, or an older record format). The new record supersedes it.
+        pub stale: usize,
+        /// Records of the file whose key is not in this (shard of the) grid.
+        pub foreign: usize,
+        /// Bytes of a torn last line cut off before appending.
+        pub torn_tail: usize,
+        /// Lines of the file that are not records (left in place; their
+        /// episodes count as not done).
+        pub unreadable: Vec<usize>,
+    }
+
     /// Runs one job to a record (a setup failure is a failed record, not an error).
     pub fn run_job(
         spec: &BatchSpec,
-        job: &Job,
+        planned: &PlannedJob,
         models: &HashMap<String, crate::sim::SharedModel>,
     ) -> EpisodeRecord {
+        let job = &planned.job;
         let t0 = Instant::now();
         let failed = |reason: String| EpisodeRecord {
             key: job.key(),
             cell: job.cell(),
             job: job.clone(),
+            identity: planned.identity.clone(),
             shift_w1: f64::NAN,
             metrics: Metrics {
                 outcome: "failed".into(),
@@ -795,6 +1452,7 @@ mod runner {
             key: job.key(),
             cell: job.cell(),
             job: job.clone(),
+            identity: planned.identity.clone(),
             shift_w1: s.shift_w1,
             metrics: Metrics {
                 outcome: s.outcome.as_str().to_owned(),
@@ -858,16 +1516,11 @@ mod runner {
         }
     }
 
-    /// Runs (or resumes) a batch; returns `(ran, skipped)`.
-    pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<(usize, usize), BatchError> {
-        let mut jobs = spec.jobs();
-        if let Some((k, n)) = opts.shard {
-            jobs = shard(jobs, k, n);
-        }
-        let done = done_keys(&opts.out)?;
-        let total = jobs.len();
-        jobs.retain(|j| !done.contains(&j.key()));
-        let skipped = total - jobs.len();
+    /// Runs (or resumes) a batch. Planning comes first and touches no file:
+    /// every cell's scenario is resolved and its filter built, so a bad cell is
+    /// an error naming it before any episode runs. Then the results file is
+    /// locked, read, and every job whose identical record it holds is skipped.
+    pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, BatchError> {
         let mut models = HashMap::new();
         for s in &spec.scenarios {
             let scn = load_scenario(s, &spec.set)?;
@@ -877,7 +1530,52 @@ mod runner {
             })?;
             models.insert(s.clone(), m);
         }
-        let writer = Mutex::new(ResultsWriter::open(&opts.out)?);
+        let mut jobs = spec.plan_with(&mut |job, scn| {
+            let kind = FilterKind::parse(&job.filter)
+                .ok_or_else(|| format!("unknown filter {}", job.filter))?;
+            let shared = models
+                .get(&job.scenario)
+                .ok_or_else(|| "model not loaded".to_owned())?;
+            episode::build_filter(scn, kind, shared, scn.seed)
+                .map(drop)
+                .map_err(|e| e.to_string())
+        })?;
+        if let Some((k, n)) = opts.shard {
+            jobs = jobs
+                .into_iter()
+                .enumerate()
+                .filter(|(i, _)| i % n == k - 1)
+                .map(|(_, j)| j)
+                .collect();
+        }
+        let (writer, read) = ResultsWriter::open(&opts.out)?;
+        let mut outcome = BatchOutcome {
+            torn_tail: read.torn_tail,
+            unreadable: read.unreadable,
+            ..Default::default()
+        };
+        let mut held: HashMap<String, HashSet<String>> = HashMap::new();
+        for r in read.records {
+            held.entry(r.key).or_default().insert(r.identity.job);
+        }
+        let planned: HashSet<String> = jobs.iter().map(|j| j.job.key()).collect();
+        outcome.foreign = held
+            .iter()
+            .filter(|(k, _)| !planned.contains(*k))
+            .map(|(_, ids)| ids.len())
+            .sum();
+        jobs.retain(|j| match held.get(&j.job.key()) {
+            Some(ids) if ids.contains(&j.identity.job) => {
+                outcome.skipped += 1;
+                false
+            }
+            Some(_) => {
+                outcome.stale += 1;
+                true
+            }
+            None => true,
+        });
+        let writer = Mutex::new(writer);
         let bar = if opts.progress {
             let b = indicatif::ProgressBar::new(jobs.len() as u64);
             b.set_style(
@@ -898,10 +1596,14 @@ mod runner {
                 source: std::io::Error::other(e),
             })?;
         let first_err: Mutex<Option<BatchError>> = Mutex::new(None);
+        let failed = std::sync::atomic::AtomicUsize::new(0);
         pool.install(|| {
             use rayon::prelude::*;
             jobs.par_iter().for_each(|job| {
                 let rec = run_job(spec, job, &models);
+                if rec.metrics.outcome == "failed" {
+                    failed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                }
                 if let Ok(mut w) = writer.lock() {
                     if let Err(e) = w.append(&rec) {
                         if let Ok(mut fe) = first_err.lock() {
@@ -916,7 +1618,9 @@ mod runner {
         if let Some(e) = first_err.into_inner().ok().flatten() {
             return Err(e);
         }
-        Ok((jobs.len(), skipped))
+        outcome.ran = jobs.len();
+        outcome.failed = failed.into_inner();
+        Ok(outcome)
     }
 }
 
@@ -1002,12 +1706,13 @@ seeds = 3
             key: job.key(),
             cell: job.cell(),
             job,
+            identity: Identity::default(),
             shift_w1: 0.0,
             metrics: Metrics::default(),
             timing: Timing::default(),
             trajectory: None,
         };
-        let mut w = ResultsWriter::open(&p).unwrap();
+        let (mut w, _) = ResultsWriter::open(&p).unwrap();
         w.append(&rec).unwrap();
         drop(w);
         // A killed writer leaves half a line.
@@ -1015,7 +1720,8 @@ seeds = 3
         f.write_all(b"{\"key\":\"half").unwrap();
         drop(f);
         assert_eq!(done_keys(&p).unwrap().len(), 1);
-        let mut w = ResultsWriter::open(&p).unwrap();
+        let (mut w, read) = ResultsWriter::open(&p).unwrap();
+        assert_eq!(read.torn_tail, "{\"key\":\"half".len());
         let mut rec2 = rec.clone();
         rec2.key.push('2');
         w.append(&rec2).unwrap();
@@ -1068,7 +1774,7 @@ seeds = 3
         .expect_err("cap");
         assert!(e.to_string().contains("max_jobs"), "{e}");
         let e = BatchSpec::from_toml_str(
-            "name='x'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=18446744073709551615\nalphas=[0.9, 0.95]\nmax_jobs=18446744073709551615\n",
+            "name='x'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=9223372036854775807\nalphas=[0.9, 0.95, 0.99]\nmax_jobs=9223372036854775807\n",
             "b.toml",
         )
         .expect_err("overflow");

@@ -12,7 +12,8 @@ use plotters::coord::Shift as PlotShift;
 use plotters::prelude::*;
 use serde::Serialize;
 
-use super::{load_scenario, read_records, BatchError, EpisodeRecord};
+use super::{latest_by_key, load_scenario, read_results, BatchError, EpisodeRecord};
+use crate::fsio::{write_atomic, AtomicFile};
 
 /// Mean with a 95% interval.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -402,21 +403,31 @@ fn e2s<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
-/// Draws one plot twice, to `<stem>.png` and `<stem>.svg`.
+/// Draws one plot twice, to `<stem>.png` and `<stem>.svg`, each into a temporary
+/// (named with the target's extension, which the encoder reads) renamed onto the
+/// target when complete: a kill leaves the previous plot, never a truncated one.
 macro_rules! render_both {
     ($dir:expr, $stem:expr, $size:expr, |$root:ident| $body:block) => {{
         (|| -> Result<Vec<PathBuf>, String> {
             let png = $dir.join(format!("{}.png", $stem));
             let svg = $dir.join(format!("{}.svg", $stem));
             {
-                let $root = BitMapBackend::new(&png, $size).into_drawing_area();
-                let r: PlotResult = $body;
-                r?;
+                let f = AtomicFile::create(&png).map_err(e2s)?;
+                {
+                    let $root = BitMapBackend::new(f.temp_path(), $size).into_drawing_area();
+                    let r: PlotResult = $body;
+                    r?;
+                }
+                f.commit_external().map_err(e2s)?;
             }
             {
-                let $root = SVGBackend::new(&svg, $size).into_drawing_area();
-                let r: PlotResult = $body;
-                r?;
+                let f = AtomicFile::create(&svg).map_err(e2s)?;
+                {
+                    let $root = SVGBackend::new(f.temp_path(), $size).into_drawing_area();
+                    let r: PlotResult = $body;
+                    r?;
+                }
+                f.commit_external().map_err(e2s)?;
             }
             Ok(vec![png, svg])
         })()
@@ -712,23 +723,56 @@ fn series_label(c: &CellStats) -> String {
     }
 }
 
-/// Writes `report.md`, `report.json` and the plots into `dir`; returns the files.
-pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchError> {
-    let records = read_records(results)?;
-    let io = |p: &Path| {
-        let p = p.to_path_buf();
-        move |source| BatchError::Io {
-            path: p.display().to_string(),
-            source,
-        }
-    };
+/// What [`write_report`] wrote, and what it noticed in the results.
+#[derive(Debug, Default)]
+pub struct ReportOutput {
+    /// The files written.
+    pub files: Vec<PathBuf>,
+    /// Notes for the user: a torn last line ignored, records superseded by a
+    /// later record of the same episode, records of several batch definitions.
+    pub notes: Vec<String>,
+}
+
+/// Writes `report.md`, `report.json` and the plots into `dir`, each atomically.
+/// Each episode counts once: the last record of its key. Lines that are not
+/// records (other than a torn last line) are an error naming them.
+pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchError> {
+    let read = read_results(results)?;
+    let src = results.display().to_string();
+    if !read.unreadable.is_empty() {
+        return Err(BatchError::Unreadable {
+            path: src,
+            lines: read.unreadable,
+        });
+    }
+    let mut notes = Vec::new();
+    if read.torn_tail > 0 {
+        notes.push(format!(
+            "{src}: ignored a torn last line ({} bytes) of an interrupted run",
+            read.torn_tail
+        ));
+    }
+    let (records, superseded) = latest_by_key(read.records);
+    if superseded > 0 {
+        notes.push(format!(
+            "{src}: {superseded} records superseded by a later record of the same episode (a resume after an edit) left out"
+        ));
+    }
+    let mut batches: Vec<&str> = records.iter().map(|r| r.identity.batch.as_str()).collect();
+    batches.sort_unstable();
+    batches.dedup();
+    if batches.len() > 1 {
+        notes.push(format!(
+            "{src}: WARNING: records of {} batch definitions (different `set`, `base_seed` or record format) are mixed in this file",
+            batches.len()
+        ));
+    }
     if records.is_empty() {
         return Err(BatchError::Spec {
-            path: results.display().to_string(),
+            path: src,
             message: "no episode records".into(),
         });
     }
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
     let cells = aggregate(&records);
     let mut files = Vec::new();
     let md = format!(
@@ -739,14 +783,14 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchErr
         markdown(&cells)
     );
     let md_path = dir.join("report.md");
-    std::fs::write(&md_path, md).map_err(io(&md_path))?;
+    write_atomic(&md_path, md.as_bytes())?;
     files.push(md_path);
     let js_path = dir.join("report.json");
     let js = serde_json::to_string_pretty(&cells).map_err(|e| BatchError::Io {
         path: js_path.display().to_string(),
         source: std::io::Error::other(e),
     })?;
-    std::fs::write(&js_path, js).map_err(io(&js_path))?;
+    write_atomic(&js_path, js.as_bytes())?;
     files.push(js_path);
 
     register_font();
@@ -920,7 +964,7 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<Vec<PathBuf>, BatchErr
         .map_err(|e| plot_err(&stem, e))?;
         files.extend(out);
     }
-    Ok(files)
+    Ok(ReportOutput { files, notes })
 }
 
 #[cfg(test)]
