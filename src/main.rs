@@ -797,8 +797,17 @@ fn cmd_batch(a: BatchArgs) -> Result<()> {
         }
         (None, None) => PathBuf::from(format!("results/{}/episodes.jsonl", spec.name)),
     };
-    // Appending the results to the batch file itself would corrupt it.
+    // Appending the results to the batch file itself would corrupt it; a device
+    // or folder is refused here, before planning.
     drcbf::fsio::check_distinct(&[("the batch file", &path), ("--out", &out)])?;
+    let report_dir = out
+        .parent()
+        .map(|p| p.join("report"))
+        .unwrap_or_else(|| PathBuf::from("report"));
+    if !a.no_report && shard.is_none() {
+        // An unwritable report folder is found now, not after the last episode.
+        drcbf::fsio::probe_output(&report_dir.join("report.md"))?;
+    }
     let jobs = match a.jobs {
         Some(0) => bail!("--jobs must be ≥ 1"),
         Some(j) => j,
@@ -824,16 +833,14 @@ fn cmd_batch(a: BatchArgs) -> Result<()> {
     }
     if !o.unreadable.is_empty() {
         eprintln!(
-            "WARNING: {}: {} line{} that {} not episode records (line{} {}) left in place; their episodes count as not done, and `report`/`merge` refuse the file until they are removed",
+            "WARNING: {}: {} unreadable line{} ({}) left in place and ignored (an episode they held is run again); `report` and `merge` refuse the file until the lines are removed",
             out.display(),
             o.unreadable.len(),
-            if o.unreadable.len() == 1 { "" } else { "s" },
-            if o.unreadable.len() == 1 { "is" } else { "are" },
             if o.unreadable.len() == 1 { "" } else { "s" },
             o.unreadable
                 .iter()
                 .take(10)
-                .map(|l| l.to_string())
+                .map(|l| format!("line {l}"))
                 .collect::<Vec<_>>()
                 .join(", ")
         );
@@ -846,12 +853,15 @@ fn cmd_batch(a: BatchArgs) -> Result<()> {
     let mut ignored = String::new();
     if o.stale > 0 {
         ignored.push_str(&format!(
-            ", ignored {} from a different job definition (re-run)",
+            ", ignored {} from a different job definition or an older record format (re-run)",
             o.stale
         ));
     }
     if o.foreign > 0 {
-        ignored.push_str(&format!(", {} records not in this grid left alone", o.foreign));
+        ignored.push_str(&format!(
+            ", {} records not in this grid left alone",
+            o.foreign
+        ));
     }
     println!(
         "batch {}: ran {} episodes{failed}, skipped {} already done{ignored}, in {secs:.1} s with {jobs} jobs ({:.1} episodes/s) -> {}",

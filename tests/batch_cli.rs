@@ -227,7 +227,12 @@ fn stderr(o: &std::process::Output) -> String {
 /// Exit 2 with one line on stderr containing every `needle`.
 fn assert_refused(o: &std::process::Output, needles: &[&str]) {
     let err = stderr(o);
-    assert_eq!(o.status.code(), Some(2), "stdout {}\nstderr {err}", stdout(o));
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "stdout {}\nstderr {err}",
+        stdout(o)
+    );
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     for n in needles {
         assert!(err.contains(n), "`{n}` not in: {err}");
@@ -253,29 +258,90 @@ fn merge_writes_through_links_and_refuses_missing_foreign_empty_or_corrupt_shard
     for k in 1..=2 {
         let s = format!("{k}/2");
         let o = format!("s{k}.jsonl");
-        drcbf(&d, &["batch", "tiny.toml", "--jobs", "1", "--shard", &s, "--out", &o]);
+        drcbf(
+            &d,
+            &[
+                "batch",
+                "tiny.toml",
+                "--jobs",
+                "1",
+                "--shard",
+                &s,
+                "--out",
+                &o,
+            ],
+        );
     }
     // The same batch name with other overrides: a different batch.
     std::fs::write(d.join("other.toml"), TINY.replace("0.3", "0.4")).unwrap();
     drcbf(
         &d,
-        &["batch", "other.toml", "--jobs", "1", "--shard", "2/2", "--out", "s2b.jsonl"],
+        &[
+            "batch",
+            "other.toml",
+            "--jobs",
+            "1",
+            "--shard",
+            "2/2",
+            "--out",
+            "s2b.jsonl",
+        ],
     );
     // A link is written through, not replaced.
     std::fs::write(d.join("real.jsonl"), "old\n").unwrap();
     std::os::unix::fs::symlink("real.jsonl", d.join("out.jsonl")).unwrap();
-    let o = drcbf(&d, &["batch", "merge", "--out", "out.jsonl", "s1.jsonl", "s2.jsonl"]);
+    let o = drcbf(
+        &d,
+        &[
+            "batch",
+            "merge",
+            "--out",
+            "out.jsonl",
+            "s1.jsonl",
+            "s2.jsonl",
+        ],
+    );
     assert!(stdout(&o).contains("merged 2 episodes"), "{}", stdout(&o));
     let meta = std::fs::symlink_metadata(d.join("out.jsonl")).unwrap();
     assert!(meta.file_type().is_symlink(), "the link was replaced");
     assert_eq!(read_records(&d.join("real.jsonl")).unwrap().len(), 2);
     // A missing shard, a shard of another batch, an empty shard, a corrupt line.
-    let o = drcbf_any(&d, &["batch", "merge", "--out", "m.jsonl", "s1.jsonl", "gone.jsonl"]);
+    let o = drcbf_any(
+        &d,
+        &[
+            "batch",
+            "merge",
+            "--out",
+            "m.jsonl",
+            "s1.jsonl",
+            "gone.jsonl",
+        ],
+    );
     assert_refused(&o, &["gone.jsonl"]);
-    let o = drcbf_any(&d, &["batch", "merge", "--out", "m.jsonl", "s1.jsonl", "s2b.jsonl"]);
+    let o = drcbf_any(
+        &d,
+        &[
+            "batch",
+            "merge",
+            "--out",
+            "m.jsonl",
+            "s1.jsonl",
+            "s2b.jsonl",
+        ],
+    );
     assert_refused(&o, &["s2b.jsonl"]);
     std::fs::write(d.join("empty.jsonl"), "").unwrap();
-    let o = drcbf_any(&d, &["batch", "merge", "--out", "m.jsonl", "s1.jsonl", "empty.jsonl"]);
+    let o = drcbf_any(
+        &d,
+        &[
+            "batch",
+            "merge",
+            "--out",
+            "m.jsonl",
+            "s1.jsonl",
+            "empty.jsonl",
+        ],
+    );
     assert_refused(&o, &["empty.jsonl"]);
     let s1 = std::fs::read_to_string(d.join("s1.jsonl")).unwrap();
     let s2 = std::fs::read_to_string(d.join("s2.jsonl")).unwrap();
@@ -286,7 +352,9 @@ fn merge_writes_through_links_and_refuses_missing_foreign_empty_or_corrupt_shard
     // Duplicates are dropped and said so.
     let o = drcbf(
         &d,
-        &["batch", "merge", "--out", "m.jsonl", "s1.jsonl", "s1.jsonl", "s2.jsonl"],
+        &[
+            "batch", "merge", "--out", "m.jsonl", "s1.jsonl", "s1.jsonl", "s2.jsonl",
+        ],
     );
     assert!(stdout(&o).contains("1 duplicate"), "{}", stdout(&o));
     assert_eq!(lines(&d.join("m.jsonl")), 2);
@@ -297,7 +365,10 @@ fn merge_writes_through_links_and_refuses_missing_foreign_empty_or_corrupt_shard
 fn report_files_are_replaced_atomically_and_special_files_refused() {
     use std::os::unix::fs::MetadataExt;
     let d = tiny_dir("report-atomic", TINY);
-    drcbf(&d, &["batch", "tiny.toml", "--jobs", "1", "--out", "r.jsonl"]);
+    drcbf(
+        &d,
+        &["batch", "tiny.toml", "--jobs", "1", "--out", "r.jsonl"],
+    );
     let rep = d.join("report");
     // Hard links see an in-place write; an atomic replacement leaves them alone.
     for f in ["report.md", "report.json", "latency.png", "latency.svg"] {
@@ -306,7 +377,9 @@ fn report_files_are_replaced_atomically_and_special_files_refused() {
     drcbf(&d, &["report", "r.jsonl"]);
     for f in ["report.md", "report.json", "latency.png", "latency.svg"] {
         let new = std::fs::metadata(rep.join(f)).unwrap().ino();
-        let old = std::fs::metadata(d.join(format!("keep-{f}"))).unwrap().ino();
+        let old = std::fs::metadata(d.join(format!("keep-{f}")))
+            .unwrap()
+            .ino();
         assert_ne!(new, old, "{f} was rewritten in place");
     }
     // A plot whose path is a link to a device is refused, not written into it.
@@ -322,11 +395,20 @@ fn episodes_with_undefined_metrics_count_as_done() {
     // No obstacles: the minimum clearance is undefined (NaN).
     let d = tiny_dir(
         "no-obstacles",
-        &TINY.replace("\"duration_secs=0.3\"", "\"duration_secs=0.3\", \"obstacles=[]\""),
+        &TINY.replace(
+            "\"duration_secs=0.3\"",
+            "\"duration_secs=0.3\", \"obstacles=[]\"",
+        ),
     );
-    drcbf(&d, &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"]);
+    drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
     assert_eq!(read_records(&d.join("r.jsonl")).unwrap().len(), 2);
-    let o = drcbf(&d, &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"]);
+    let o = drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
     assert!(stdout(&o).contains("ran 0 episodes"), "{}", stdout(&o));
     assert_eq!(lines(&d.join("r.jsonl")), 2);
     drcbf(&d, &["report", "r.jsonl"]);
@@ -339,10 +421,16 @@ fn an_edited_batch_or_scenario_file_reruns_instead_of_reusing() {
     std::fs::write(d.join("s.toml"), &dubins).unwrap();
     let batch = TINY.replace("[\"dubins\"]", "[\"s.toml\"]");
     std::fs::write(d.join("tiny.toml"), &batch).unwrap();
-    drcbf(&d, &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"]);
+    drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
     // Edited overrides.
     std::fs::write(d.join("tiny.toml"), batch.replace("0.3", "0.4")).unwrap();
-    let o = drcbf(&d, &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"]);
+    let o = drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
     let msg = stdout(&o);
     assert!(msg.contains("ran 2 episodes"), "{msg}");
     assert!(msg.contains("2 from a different job definition"), "{msg}");
@@ -351,7 +439,10 @@ fn an_edited_batch_or_scenario_file_reruns_instead_of_reusing() {
     let edited = text.replacen("control_dt_secs = 0.01", "control_dt_secs = 0.02", 1);
     assert_ne!(edited, text, "the edit must change the file");
     std::fs::write(d.join("s.toml"), edited).unwrap();
-    let o = drcbf(&d, &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"]);
+    let o = drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
     assert!(stdout(&o).contains("ran 2 episodes"), "{}", stdout(&o));
     // The report counts each episode once: the latest record of each key.
     drcbf(&d, &["report", "r.jsonl"]);
@@ -372,11 +463,17 @@ fn a_locked_output_is_refused() {
     let d = tiny_dir("locked", TINY);
     let f = std::fs::File::create(d.join("r.jsonl")).unwrap();
     f.lock().unwrap();
-    let o = drcbf_any(&d, &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"]);
+    let o = drcbf_any(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
     assert_refused(&o, &["r.jsonl", "locked"]);
     assert_eq!(lines(&d.join("r.jsonl")), 0);
     // Merging onto an output a batch is writing is refused too.
-    drcbf(&d, &["batch", "tiny.toml", "--out", "s.jsonl", "--no-report"]);
+    drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "s.jsonl", "--no-report"],
+    );
     let o = drcbf_any(&d, &["batch", "merge", "--out", "r.jsonl", "s.jsonl"]);
     assert_refused(&o, &["r.jsonl", "locked"]);
     drop(f);
@@ -386,9 +483,15 @@ fn a_locked_output_is_refused() {
 fn a_bad_cell_fails_at_planning_naming_it() {
     let d = tiny_dir(
         "bad-cell",
-        &TINY.replace("[\"cbf\"]", "[\"cbf\", \"cvar-cbc\"]\nmeasures = [\"worst\"]"),
+        &TINY.replace(
+            "[\"cbf\"]",
+            "[\"cbf\", \"cvar-cbc\"]\nmeasures = [\"worst\"]",
+        ),
     );
-    let o = drcbf_any(&d, &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"]);
+    let o = drcbf_any(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
     assert_refused(&o, &["cvar-cbc|worst"]);
     assert!(!d.join("r.jsonl").exists());
 }
@@ -396,10 +499,16 @@ fn a_bad_cell_fails_at_planning_naming_it() {
 #[test]
 fn out_equal_to_the_batch_file_or_a_device_is_refused() {
     let d = tiny_dir("out-checks", TINY);
-    let o = drcbf_any(&d, &["batch", "tiny.toml", "--out", "tiny.toml", "--no-report"]);
+    let o = drcbf_any(
+        &d,
+        &["batch", "tiny.toml", "--out", "tiny.toml", "--no-report"],
+    );
     assert_refused(&o, &["tiny.toml"]);
     assert_eq!(std::fs::read_to_string(d.join("tiny.toml")).unwrap(), TINY);
-    let o = drcbf_any(&d, &["batch", "tiny.toml", "--out", "/dev/null", "--no-report"]);
+    let o = drcbf_any(
+        &d,
+        &["batch", "tiny.toml", "--out", "/dev/null", "--no-report"],
+    );
     assert_refused(&o, &["/dev/null", "character device"]);
 }
 
@@ -413,6 +522,34 @@ fn failed_episodes_are_counted_in_the_final_line() {
             "\"duration_secs=0.3\", \"gusts=[{start_secs=0.0, duration_secs=1.0, force=[1e300, 0.0], torque=0.0}]\"",
         ),
     );
-    let o = drcbf(&d, &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"]);
-    assert!(stdout(&o).contains("ran 2 episodes (2 failed)"), "{}", stdout(&o));
+    let o = drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
+    assert!(
+        stdout(&o).contains("ran 2 episodes (2 failed)"),
+        "{}",
+        stdout(&o)
+    );
+}
+
+#[test]
+fn unreadable_lines_are_named_by_report_merge_and_resume() {
+    let d = tiny_dir("unreadable", TINY);
+    drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
+    let text = std::fs::read_to_string(d.join("r.jsonl")).unwrap();
+    let (first, rest) = text.split_once('\n').unwrap();
+    std::fs::write(d.join("r.jsonl"), format!("{first}\nnot a record\n{rest}")).unwrap();
+    let o = drcbf_any(&d, &["report", "r.jsonl"]);
+    assert_refused(&o, &["r.jsonl", "line 2"]);
+    // A resume warns, naming the line, and runs nothing twice.
+    let o = drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
+    assert!(stdout(&o).contains("ran 0 episodes"), "{}", stdout(&o));
+    assert!(stderr(&o).contains("line 2"), "{}", stderr(&o));
 }

@@ -100,7 +100,11 @@ fn line_list(lines: &[usize]) -> String {
     if lines.len() > 10 {
         s.push("…".into());
     }
-    format!("line{} {}", if lines.len() == 1 { "" } else { "s" }, s.join(", "))
+    format!(
+        "line{} {}",
+        if lines.len() == 1 { "" } else { "s" },
+        s.join(", ")
+    )
 }
 
 /// Version of the record format. 2: records carry an [`Identity`], and non-finite
@@ -715,12 +719,8 @@ impl BatchSpec {
                 )
             })
             .and_then(|_| check_unique("alphas", spec.alphas.iter().map(|a| format!("{a}"))))
-            .and_then(|_| {
-                check_unique("epsilons", spec.epsilons.iter().map(|e| format!("{e}")))
-            })
-            .and_then(|_| {
-                check_unique("n_samples", spec.n_samples.iter().map(|n| n.to_string()))
-            })
+            .and_then(|_| check_unique("epsilons", spec.epsilons.iter().map(|e| format!("{e}"))))
+            .and_then(|_| check_unique("n_samples", spec.n_samples.iter().map(|n| n.to_string())))
             .and_then(|_| check_unique("shifts", spec.shifts.iter().map(Shift::label)))
             .and_then(|_| {
                 check_unique(
@@ -829,7 +829,10 @@ impl BatchSpec {
                 format: RECORD_FORMAT,
                 batch_name: self.name.clone(),
                 batch: batch.clone(),
-                scenario: scenario_hash.get(&job.scenario).cloned().unwrap_or_default(),
+                scenario: scenario_hash
+                    .get(&job.scenario)
+                    .cloned()
+                    .unwrap_or_default(),
                 job: cell_hash.part(&job.seed.to_le_bytes()).hex(),
             };
             out.push(PlannedJob { job, identity });
@@ -911,7 +914,7 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize), BatchError> {
 }
 
 /// Keeps job `i` iff `i mod n = k − 1`.
-pub fn shard(jobs: Vec<Job>, k: usize, n: usize) -> Vec<Job> {
+pub fn shard<T>(jobs: Vec<T>, k: usize, n: usize) -> Vec<T> {
     jobs.into_iter()
         .enumerate()
         .filter(|(i, _)| i % n == k - 1)
@@ -1541,12 +1544,7 @@ mod runner {
                 .map_err(|e| e.to_string())
         })?;
         if let Some((k, n)) = opts.shard {
-            jobs = jobs
-                .into_iter()
-                .enumerate()
-                .filter(|(i, _)| i % n == k - 1)
-                .map(|(_, j)| j)
-                .collect();
+            jobs = shard(jobs, k, n);
         }
         let (writer, read) = ResultsWriter::open(&opts.out)?;
         let mut outcome = BatchOutcome {
@@ -1742,7 +1740,10 @@ seeds = 3
             ("alphas=[0.95, 0.9, 0.95]", "alphas"),
             ("epsilons=[0.01, 0.01]", "epsilons"),
             ("n_samples=[10, 10]", "n_samples"),
-            ("shifts=[{kind='mean', delta=0.1}, {kind='mean', delta=0.1}]", "shifts"),
+            (
+                "shifts=[{kind='mean', delta=0.1}, {kind='mean', delta=0.1}]",
+                "shifts",
+            ),
             ("measures=['worst', 'worst']", "measures"),
             ("samples=['true', 'true']", "samples"),
         ] {
