@@ -804,8 +804,8 @@ fn cmd_batch(a: BatchArgs) -> Result<()> {
         .parent()
         .map(|p| p.join("report"))
         .unwrap_or_else(|| PathBuf::from("report"));
-    if !a.no_report && shard.is_none() {
-        // An unwritable report folder is found now, not after the last episode.
+    if !a.no_report && shard.is_none() && report_dir.exists() {
+        // A report that cannot be written is found now, not after the last episode.
         drcbf::fsio::probe_output(&report_dir.join("report.md"))?;
     }
     let jobs = match a.jobs {

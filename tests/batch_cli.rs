@@ -438,7 +438,27 @@ fn an_edited_batch_or_scenario_file_reruns_instead_of_reusing() {
     let text = String::from_utf8(dubins).unwrap();
     let edited = text.replacen("control_dt_secs = 0.01", "control_dt_secs = 0.02", 1);
     assert_ne!(edited, text, "the edit must change the file");
-    std::fs::write(d.join("s.toml"), edited).unwrap();
+    std::fs::write(d.join("s.toml"), &edited).unwrap();
+    let o = drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
+    assert!(stdout(&o).contains("ran 2 episodes"), "{}", stdout(&o));
+    // An edited MJCF file that the scenario names.
+    let xml = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/unicycle.xml");
+    std::fs::copy(xml, d.join("m.xml")).unwrap();
+    let with_file = edited.replacen("\"builtin:unicycle\"", "\"m.xml\"", 1);
+    assert_ne!(with_file, edited, "the scenario must name the model file");
+    std::fs::write(d.join("s.toml"), with_file).unwrap();
+    drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(d.join("m.xml"))
+        .unwrap();
+    std::io::Write::write_all(&mut f, b"<!-- edited -->\n").unwrap();
     let o = drcbf(
         &d,
         &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],

@@ -529,7 +529,8 @@ pub struct Identity {
     /// `base_seed` and the record format (the grid lists are not in it, so a
     /// grown grid keeps it).
     pub batch: String,
-    /// Hash of the scenario's full content as resolved with `set` (not its name).
+    /// Hash of the scenario's full content as resolved with `set` (not its
+    /// name), and of its MJCF file when it names one.
     pub scenario: String,
     /// Hash of the full resolved job: `batch`, the cell, the seed and the
     /// scenario exactly as the episode runs it (after every override and shift).
@@ -566,6 +567,17 @@ impl Fnv {
 
 fn scenario_bytes(s: &Scenario) -> Result<Vec<u8>, String> {
     serde_json::to_vec(s).map_err(|e| format!("cannot serialise the scenario: {e}"))
+}
+
+/// The scenario's content and, for an MJCF file (not `builtin:`), the file's
+/// bytes: an edited model is a different scenario.
+fn scenario_hash(s: &Scenario) -> Result<String, String> {
+    let mut h = Fnv::new().part(&scenario_bytes(s)?);
+    if !s.model.starts_with("builtin:") {
+        let model = std::fs::read(&s.model).map_err(|e| format!("model `{}`: {e}", s.model))?;
+        h = h.part(&model);
+    }
+    Ok(h.hex())
 }
 
 fn fmt_f(v: f64) -> String {
@@ -791,14 +803,14 @@ impl BatchSpec {
         check: &mut dyn FnMut(&Job, &Scenario) -> Result<(), String>,
     ) -> Result<Vec<PlannedJob>, BatchError> {
         let batch = self.batch_hash();
-        let mut scenario_hash = BTreeMap::new();
+        let mut scenario_hashes = BTreeMap::new();
         for s in &self.scenarios {
             let scn = load_scenario(s, &self.set)?;
-            let bytes = scenario_bytes(&scn).map_err(|m| BatchError::Spec {
+            let h = scenario_hash(&scn).map_err(|m| BatchError::Spec {
                 path: s.clone(),
                 message: m,
             })?;
-            scenario_hash.insert(s.clone(), Fnv::new().part(&bytes).hex());
+            scenario_hashes.insert(s.clone(), h);
         }
         let jobs = self.jobs();
         let mut out = Vec::with_capacity(jobs.len());
@@ -820,6 +832,11 @@ impl BatchSpec {
                     let h = Fnv::new()
                         .part(batch.as_bytes())
                         .part(cell.as_bytes())
+                        .part(
+                            scenario_hashes
+                                .get(&job.scenario)
+                                .map_or(&[][..], |h: &String| h.as_bytes()),
+                        )
                         .part(&scenario_bytes(&scn).map_err(bad)?);
                     current = Some((cell.clone(), h));
                     h
@@ -829,7 +846,7 @@ impl BatchSpec {
                 format: RECORD_FORMAT,
                 batch_name: self.name.clone(),
                 batch: batch.clone(),
-                scenario: scenario_hash
+                scenario: scenario_hashes
                     .get(&job.scenario)
                     .cloned()
                     .unwrap_or_default(),
