@@ -554,7 +554,7 @@ fn failed_episodes_are_counted_in_the_final_line() {
 }
 
 #[test]
-fn unreadable_lines_are_named_by_report_merge_and_resume() {
+fn unreadable_lines_are_named_by_report_and_resume() {
     let d = tiny_dir("unreadable", TINY);
     drcbf(
         &d,
