@@ -537,13 +537,47 @@ pub struct Identity {
     pub job: String,
 }
 
-/// A job of the plan with its identity.
+/// A job of the plan.
 #[derive(Debug, Clone)]
 pub struct PlannedJob {
     /// The job.
     pub job: Job,
-    /// What its record will carry.
-    pub identity: Identity,
+    /// Its [`Identity::job`] hash (kept as a number: a plan may hold 10⁶ jobs).
+    pub job_hash: u64,
+}
+
+/// The planned jobs of a batch, with what their identities share.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The jobs, in grid order.
+    pub jobs: Vec<PlannedJob>,
+    batch_name: String,
+    batch: String,
+    scenarios: BTreeMap<String, String>,
+}
+
+impl Plan {
+    /// The identity a record of `j` carries.
+    pub fn identity(&self, j: &PlannedJob) -> Identity {
+        Identity {
+            format: RECORD_FORMAT,
+            batch_name: self.batch_name.clone(),
+            batch: self.batch.clone(),
+            scenario: self
+                .scenarios
+                .get(&j.job.scenario)
+                .cloned()
+                .unwrap_or_default(),
+            job: format!("{:016x}", j.job_hash),
+        }
+    }
+}
+
+/// An [`Identity::job`] hash as written, or `None` (older records have none).
+fn parse_job_hash(s: &str) -> Option<u64> {
+    (s.len() == 16)
+        .then(|| u64::from_str_radix(s, 16).ok())
+        .flatten()
 }
 
 /// 64-bit FNV-1a over parts, each followed by a separator byte.
@@ -801,7 +835,7 @@ impl BatchSpec {
     pub fn plan_with(
         &self,
         check: &mut dyn FnMut(&Job, &Scenario) -> Result<(), String>,
-    ) -> Result<Vec<PlannedJob>, BatchError> {
+    ) -> Result<Plan, BatchError> {
         let batch = self.batch_hash();
         let mut scenario_hashes = BTreeMap::new();
         for s in &self.scenarios {
@@ -842,23 +876,19 @@ impl BatchSpec {
                     h
                 }
             };
-            let identity = Identity {
-                format: RECORD_FORMAT,
-                batch_name: self.name.clone(),
-                batch: batch.clone(),
-                scenario: scenario_hashes
-                    .get(&job.scenario)
-                    .cloned()
-                    .unwrap_or_default(),
-                job: cell_hash.part(&job.seed.to_le_bytes()).hex(),
-            };
-            out.push(PlannedJob { job, identity });
+            let job_hash = cell_hash.part(&job.seed.to_le_bytes()).0;
+            out.push(PlannedJob { job, job_hash });
         }
-        Ok(out)
+        Ok(Plan {
+            jobs: out,
+            batch_name: self.name.clone(),
+            batch,
+            scenarios: scenario_hashes,
+        })
     }
 
     /// [`plan_with`](Self::plan_with) without an extra check.
-    pub fn plan(&self) -> Result<Vec<PlannedJob>, BatchError> {
+    pub fn plan(&self) -> Result<Plan, BatchError> {
         self.plan_with(&mut |_, _| Ok(()))
     }
 
@@ -1428,16 +1458,18 @@ mod runner {
     /// Runs one job to a record (a setup failure is a failed record, not an error).
     pub fn run_job(
         spec: &BatchSpec,
+        plan: &Plan,
         planned: &PlannedJob,
         models: &HashMap<String, crate::sim::SharedModel>,
     ) -> EpisodeRecord {
         let job = &planned.job;
+        let identity = plan.identity(planned);
         let t0 = Instant::now();
         let failed = |reason: String| EpisodeRecord {
             key: job.key(),
             cell: job.cell(),
             job: job.clone(),
-            identity: planned.identity.clone(),
+            identity: identity.clone(),
             shift_w1: f64::NAN,
             metrics: Metrics {
                 outcome: "failed".into(),
@@ -1472,7 +1504,7 @@ mod runner {
             key: job.key(),
             cell: job.cell(),
             job: job.clone(),
-            identity: planned.identity.clone(),
+            identity,
             shift_w1: s.shift_w1,
             metrics: Metrics {
                 outcome: s.outcome.as_str().to_owned(),
@@ -1550,7 +1582,7 @@ mod runner {
             })?;
             models.insert(s.clone(), m);
         }
-        let mut jobs = spec.plan_with(&mut |job, scn| {
+        let mut plan = spec.plan_with(&mut |job, scn| {
             let kind = FilterKind::parse(&job.filter)
                 .ok_or_else(|| format!("unknown filter {}", job.filter))?;
             let shared = models
@@ -1560,6 +1592,7 @@ mod runner {
                 .map(drop)
                 .map_err(|e| e.to_string())
         })?;
+        let mut jobs = std::mem::take(&mut plan.jobs);
         if let Some((k, n)) = opts.shard {
             jobs = shard(jobs, k, n);
         }
@@ -1569,18 +1602,16 @@ mod runner {
             unreadable: read.unreadable,
             ..Default::default()
         };
-        let mut held: HashMap<String, HashSet<String>> = HashMap::new();
+        // Key → job hashes the file holds (`None`: a record without identity).
+        let mut held: HashMap<String, Vec<Option<u64>>> = HashMap::new();
         for r in read.records {
-            held.entry(r.key).or_default().insert(r.identity.job);
+            held.entry(r.key)
+                .or_default()
+                .push(parse_job_hash(&r.identity.job));
         }
-        let planned: HashSet<String> = jobs.iter().map(|j| j.job.key()).collect();
-        outcome.foreign = held
-            .iter()
-            .filter(|(k, _)| !planned.contains(*k))
-            .map(|(_, ids)| ids.len())
-            .sum();
-        jobs.retain(|j| match held.get(&j.job.key()) {
-            Some(ids) if ids.contains(&j.identity.job) => {
+        // Keys are unique in a plan: what is left in `held` afterwards is foreign.
+        jobs.retain(|j| match held.remove(&j.job.key()) {
+            Some(ids) if ids.contains(&Some(j.job_hash)) => {
                 outcome.skipped += 1;
                 false
             }
@@ -1590,6 +1621,7 @@ mod runner {
             }
             None => true,
         });
+        outcome.foreign = held.values().map(Vec::len).sum();
         let writer = Mutex::new(writer);
         let bar = if opts.progress {
             let b = indicatif::ProgressBar::new(jobs.len() as u64);
@@ -1615,7 +1647,7 @@ mod runner {
         pool.install(|| {
             use rayon::prelude::*;
             jobs.par_iter().for_each(|job| {
-                let rec = run_job(spec, job, &models);
+                let rec = run_job(spec, &plan, job, &models);
                 if rec.metrics.outcome == "failed" {
                     failed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 }
