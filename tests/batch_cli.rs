@@ -555,7 +555,10 @@ fn failed_episodes_are_counted_in_the_final_line() {
     let recs = read_records(&d.join("r.jsonl")).unwrap();
     assert_eq!(recs.len(), 2);
     assert!(recs.iter().all(|r| r.metrics.outcome == "failed"));
-    let o = drcbf(&d, &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"]);
+    let o = drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
     assert!(stdout(&o).contains("ran 0 episodes"), "{}", stdout(&o));
 }
 

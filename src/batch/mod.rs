@@ -1691,6 +1691,7 @@ seeds = 3
         let jobs = spec.jobs();
         // cbf: 1 × 1 × 2 shifts × 3 seeds = 6; dr-cbf: 2 measures × 2 ε × 2 × 3 = 24
         assert_eq!(jobs.len(), 30);
+        assert_eq!(spec.job_count(), Some(30), "counted without building");
         let keys: HashSet<_> = jobs.iter().map(|j| j.key()).collect();
         assert_eq!(keys.len(), 30, "keys are unique");
     }
@@ -1922,5 +1923,38 @@ seeds = 3
         let e = read_records(&p).expect_err("corrupt");
         assert!(e.to_string().contains("lines 2, 4"), "{e}");
         std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn identities_follow_the_definition_not_the_grid_size() {
+        let plan = |extra: &str| {
+            let seeds = if extra.contains("seeds=") {
+                ""
+            } else {
+                "seeds=2\n"
+            };
+            let spec = BatchSpec::from_toml_str(
+                &format!("name='x'\nscenarios=['dubins']\nfilters=['cbf']\n{seeds}{extra}\n"),
+                "b.toml",
+            )
+            .unwrap();
+            let p = spec.plan().unwrap();
+            let ids: Vec<Identity> = p.jobs.iter().map(|j| p.identity(j)).collect();
+            ids
+        };
+        let a = plan("");
+        // More seeds: the first two jobs keep their identities.
+        let b = plan("seeds=3");
+        assert_eq!(a[..], b[..2]);
+        // Edited overrides: every hash but the format changes.
+        let c = plan("set=['duration_secs=5.0']");
+        assert_ne!(a[0].batch, c[0].batch);
+        assert_ne!(a[0].scenario, c[0].scenario);
+        assert_ne!(a[0].job, c[0].job);
+        // Another base seed: the job of seed 1 is not the same job.
+        let d = plan("base_seed=1\nseeds=1");
+        assert_ne!(a[1].job, d[0].job);
+        assert_eq!(a[0].format, RECORD_FORMAT);
+        assert_ne!(a[0].job, a[1].job);
     }
 }
