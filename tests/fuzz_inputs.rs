@@ -237,7 +237,7 @@ fn batch_toml_never_panics_and_plans_within_its_cap() {
         ("name", &["\"fuzz\"", "\"\"", "\"../../escape\"", "\"a/b\""]),
     ];
     let n = cases();
-    let (mut ok, mut err) = (0usize, 0usize);
+    let (mut ok, mut err, mut planned) = (0usize, 0usize, 0usize);
     for case in 0..n {
         let mut text = String::new();
         for (k, vals) in keys {
@@ -259,7 +259,19 @@ fn batch_toml_never_panics_and_plans_within_its_cap() {
         match BatchSpec::from_toml_str(&text, "fuzz.toml") {
             Ok(spec) => {
                 ok += 1;
-                let _ = spec.name.len();
+                // Planning resolves every cell's scenario; a sample of the accepted
+                // specs is planned (the rest would dominate the test's time).
+                if ok % 50 == 1 {
+                    let count = spec.job_count().expect("accepted specs have a count");
+                    assert!(count <= 1_000_000, "case {case}: {count} jobs accepted");
+                    match spec.plan() {
+                        Ok(plan) => {
+                            assert_eq!(plan.jobs.len() as u64, count, "case {case}");
+                            planned += 1;
+                        }
+                        Err(e) => assert!(!e.to_string().is_empty(), "case {case}"),
+                    }
+                }
             }
             Err(e) => {
                 err += 1;
@@ -267,7 +279,7 @@ fn batch_toml_never_panics_and_plans_within_its_cap() {
             }
         }
     }
-    println!("batch fuzz: {ok} accepted, {err} rejected");
+    println!("batch fuzz: {ok} accepted ({planned} planned), {err} rejected");
     assert!(err > 0, "the generator must reach the error side");
 }
 
