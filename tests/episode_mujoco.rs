@@ -77,6 +77,12 @@ fn same_seed_gives_identical_summaries() {
         Scenario::builtin("dubins", &["duration_secs=3.0".into(), "seed=99".into()]).unwrap();
     let c = run(&other, FilterKind::DrCbf);
     assert_eq!(c.seed, 99);
+    // Another seed draws other noise: the episode itself differs, not just its label.
+    assert!(
+        c.control_effort != a.control_effort || c.min_clearance_m != a.min_clearance_m,
+        "seed 99 flew seed {}'s episode: {c:?}",
+        a.seed
+    );
 }
 
 #[test]

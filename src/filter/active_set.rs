@@ -470,7 +470,8 @@ mod tests {
             ActiveSetOutcome::Solved { z, y } => {
                 assert!((z[0] - 1.0).abs() < 1e-12 && z[1].abs() < 1e-12, "{z:?}");
                 assert!((y[0] - 1.0).abs() < 1e-12 && y[1].abs() < 1e-12, "{y:?}");
-                assert!((y[2] - 0.0).abs() < 1e-12 || y[2] > 0.0, "{y:?}");
+                // KKT: z − (2, 1) + Aᵀy = 0 with y₁ = 0 gives y₀ = 1 and y₂ = 0.
+                assert!(y[2].abs() < 1e-12, "{y:?}");
             }
             other => panic!("{other:?}"),
         }
