@@ -1,6 +1,6 @@
 //! `drcbf batch` end to end: shards as separate processes, merge, resume after a
 //! crash, and independence of `--jobs`.
-#![cfg(feature = "mujoco")]
+#![cfg(all(feature = "mujoco", feature = "cli"))]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

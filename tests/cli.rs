@@ -1,5 +1,7 @@
 //! The `drcbf` command line: outputs and errors (exit code 2, one line).
 
+#![cfg(feature = "cli")]
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

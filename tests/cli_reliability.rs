@@ -3,6 +3,8 @@
 //! standard output, failed episodes reported as such, and one-line exit-2 errors.
 //! Each test reproduces a defect found by trying the tool as a new user would.
 
+#![cfg(feature = "cli")]
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -54,8 +56,10 @@ fn entries(d: &Path) -> Vec<String> {
     v
 }
 
+#[cfg(feature = "mujoco")]
 const SHORT: &str = "duration_secs=0.3";
 
+#[cfg(feature = "mujoco")]
 #[test]
 fn outputs_never_replace_devices_and_write_through_links() {
     let d = scratch("special");
@@ -99,6 +103,7 @@ fn outputs_never_replace_devices_and_write_through_links() {
     assert_eq!(entries(&d), ["link.json", "real.json"]);
 }
 
+#[cfg(feature = "mujoco")]
 #[test]
 fn one_file_for_two_outputs_is_refused() {
     let d = scratch("same");
@@ -133,6 +138,7 @@ fn one_file_for_two_outputs_is_refused() {
     assert!(entries(&d).is_empty(), "{:?}", entries(&d));
 }
 
+#[cfg(feature = "mujoco")]
 #[test]
 fn a_closed_or_full_stdout_is_an_error_and_the_summary_is_kept() {
     let d = scratch("pipe");
@@ -169,6 +175,7 @@ fn a_closed_or_full_stdout_is_an_error_and_the_summary_is_kept() {
     assert!(matches!(out.status.code(), Some(0) | Some(2)), "{err}");
 }
 
+#[cfg(feature = "mujoco")]
 #[test]
 fn a_failed_episode_is_not_complete_and_exits_2_without_a_mujoco_log() {
     let d = scratch("failed");
@@ -200,6 +207,7 @@ fn a_failed_episode_is_not_complete_and_exits_2_without_a_mujoco_log() {
     assert_eq!(entries(&d), ["s.json"]);
 }
 
+#[cfg(feature = "mujoco")]
 #[test]
 fn argument_errors_name_the_argument_and_a_bare_call_is_an_error() {
     let d = scratch("args");
@@ -232,6 +240,7 @@ fn argument_errors_name_the_argument_and_a_bare_call_is_an_error() {
     assert!(entries(&d).is_empty(), "{:?}", entries(&d));
 }
 
+#[cfg(feature = "mujoco")]
 #[test]
 fn hostile_scenario_values_exit_2_naming_the_key() {
     let d = scratch("values");

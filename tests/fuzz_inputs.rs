@@ -416,6 +416,7 @@ fn risk_estimates_never_panic_and_ok_is_well_formed() {
     assert!(ok > 0 && err > 0, "the generator must reach both sides");
 }
 
+#[cfg(feature = "cli")]
 #[test]
 fn the_risk_cli_exits_0_or_2_with_one_line() {
     use std::io::Write;

@@ -22,6 +22,7 @@
 //!   shard outputs of one batch (same name and identity; duplicates dropped and
 //!   counted, conflicting ones refused), sorted by key.
 
+#[cfg(feature = "cli")]
 pub mod report;
 
 use std::collections::{BTreeMap, HashSet};
@@ -574,6 +575,7 @@ impl Plan {
 }
 
 /// An [`Identity::job`] hash as written, or `None` (older records have none).
+#[cfg(all(feature = "mujoco", feature = "cli"))]
 fn parse_job_hash(s: &str) -> Option<u64> {
     (s.len() == 16)
         .then(|| u64::from_str_radix(s, 16).ok())
@@ -1398,10 +1400,10 @@ pub fn done_keys(path: &Path) -> Result<HashSet<String>, BatchError> {
     Ok(read_records(path)?.into_iter().map(|r| r.key).collect())
 }
 
-#[cfg(feature = "mujoco")]
+#[cfg(all(feature = "mujoco", feature = "cli"))]
 pub use runner::{run_batch, run_job, BatchOutcome, RunOptions};
 
-#[cfg(feature = "mujoco")]
+#[cfg(all(feature = "mujoco", feature = "cli"))]
 mod runner {
     use super::*;
     use crate::episode::{self, Observer, StepView};
