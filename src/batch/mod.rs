@@ -232,8 +232,10 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> BatchError + '_ {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Shift {
-    /// The true noise is the nominal.
-    None,
+    /// The true noise is the nominal. A struct variant, not a unit one: serde's
+    /// `deny_unknown_fields` ignores extra keys of a unit variant in an
+    /// internally tagged enum, so `{ kind = "none", delta = 0.1 }` was accepted.
+    None {},
     /// `N(μ + delta, σ²)`.
     Mean {
         /// Shift of the mean.
@@ -290,7 +292,7 @@ impl Shift {
     /// Short label used in keys and tables.
     pub fn label(&self) -> String {
         match self {
-            Shift::None => "none".into(),
+            Shift::None {} => "none".into(),
             Shift::Mean { delta } => format!("mean{delta:+}"),
             Shift::Scale { factor } => format!("scale×{factor}"),
             Shift::Laplace { delta } => format!("laplace{delta:+}"),
@@ -329,12 +331,12 @@ impl Shift {
         }
         let Noise::Gaussian { mean, std } = *nominal else {
             return match self {
-                Shift::None => Ok(nominal.clone()),
+                Shift::None {} => Ok(nominal.clone()),
                 _ => Err("shifts are defined against a Gaussian controller_noise".into()),
             };
         };
         let n = match *self {
-            Shift::None => nominal.clone(),
+            Shift::None {} => nominal.clone(),
             Shift::Mean { delta } => Noise::Gaussian {
                 mean: mean + delta,
                 std,
@@ -435,7 +437,7 @@ fn default_ns() -> Vec<usize> {
     vec![100]
 }
 fn default_shifts() -> Vec<Shift> {
-    vec![Shift::None]
+    vec![Shift::None {}]
 }
 fn default_sources() -> Vec<SampleSource> {
     vec![SampleSource::Nominal]
@@ -1696,6 +1698,26 @@ seeds = 3
         assert_eq!(spec.job_count(), Some(30), "counted without building");
         let keys: HashSet<_> = jobs.iter().map(|j| j.key()).collect();
         assert_eq!(keys.len(), 30, "keys are unique");
+    }
+
+    #[test]
+    fn a_shift_with_a_key_it_does_not_have_is_rejected() {
+        let base = "name = \"s\"\nscenarios = [\"dubins\"]\nfilters = [\"cbf\"]\nseeds = 1\n";
+        for shift in [
+            "{ kind = \"none\", delta = 0.1 }",
+            "{ kind = \"scale\", factor = 2.0, delta = 0.1 }",
+        ] {
+            let text = format!("{base}shifts = [{shift}]\n");
+            let e = BatchSpec::from_toml_str(&text, "t.toml").expect_err(shift);
+            assert!(e.to_string().contains("delta"), "{shift}: {e}");
+        }
+        let ok = format!("{base}shifts = [{{ kind = \"none\" }}]\n");
+        assert_eq!(
+            BatchSpec::from_toml_str(&ok, "t.toml")
+                .expect("none")
+                .shifts,
+            [Shift::None {}]
+        );
     }
 
     #[test]
