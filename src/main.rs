@@ -142,6 +142,10 @@ struct RunArgs {
     /// Spawn a Rerun viewer (needs `rerun` on PATH: pip install rerun-sdk==0.36.3).
     #[arg(long)]
     spawn: bool,
+    /// Lay the recording out with this blueprint (.rbl, e.g. saved from the
+    /// viewer) instead of the default one.
+    #[arg(long, value_name = "FILE.rbl")]
+    blueprint: Option<PathBuf>,
     /// Write the summary table as JSON.
     #[arg(long)]
     summary: Option<PathBuf>,
@@ -586,6 +590,17 @@ fn cmd_run(a: RunArgs) -> Result<()> {
     if let Some(p) = &a.save {
         prepare_output(p)?;
     }
+    let recording = a.save.is_some() || a.connect.is_some() || a.spawn;
+    if a.blueprint.is_some() && !recording {
+        bail!("--blueprint lays out a recording: add --save FILE.rrd, --connect or --spawn");
+    }
+    // Read before the episodes, so a bad file fails at the door.
+    #[cfg(feature = "rerun")]
+    let user_blueprint = a
+        .blueprint
+        .as_deref()
+        .map(drcbf::record::read_blueprint_file)
+        .transpose()?;
     let shared = episode::load_model(&scn)?;
 
     #[cfg(feature = "rerun")]
@@ -596,8 +611,13 @@ fn cmd_run(a: RunArgs) -> Result<()> {
         a.connect.as_deref(),
         a.spawn,
     )?;
+    #[cfg(feature = "rerun")]
+    if let Some(r) = recorder.as_mut() {
+        let labels: Vec<String> = kinds.iter().map(|(_, l)| l.clone()).collect();
+        r.start(&labels, user_blueprint)?;
+    }
     #[cfg(not(feature = "rerun"))]
-    if a.save.is_some() || a.connect.is_some() || a.spawn {
+    if recording {
         bail!("this build has no Rerun support (feature `rerun`)");
     }
 

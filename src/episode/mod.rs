@@ -521,6 +521,19 @@ fn realise_and_measure(
     Ok(out)
 }
 
+/// The ambiguity set the premise of the guarantee is checked against: the W1
+/// radius ε (0 for measures without a ball) and the declared support, if any.
+pub fn premise_ball(scn: &Scenario) -> (f64, Option<(f64, f64)>) {
+    match scn.measure() {
+        crate::risk::Measure::WassersteinBall {
+            epsilon, support, ..
+        } => (epsilon, support.map(|s| (s.lo, s.hi))),
+        crate::risk::Measure::WassersteinPenalty { support, .. }
+        | crate::risk::Measure::PaperCase2 { support, .. } => (0.0, Some((support.lo, support.hi))),
+        _ => (0.0, None),
+    }
+}
+
 /// Runs one episode of `kind` on a fresh plant.
 pub fn run_episode(
     scn: &Scenario,
@@ -611,14 +624,7 @@ pub fn run_episode(
     let mut p_true = vec![0.0; n_obs];
     let mut clearance = vec![0.0; n_obs];
     let mut premises = vec![PremiseStep::default(); n_obs];
-    let (epsilon, support) = match scn.measure() {
-        crate::risk::Measure::WassersteinBall {
-            epsilon, support, ..
-        } => (epsilon, support.map(|s| (s.lo, s.hi))),
-        crate::risk::Measure::WassersteinPenalty { support, .. }
-        | crate::risk::Measure::PaperCase2 { support, .. } => (0.0, Some((support.lo, support.hi))),
-        _ => (0.0, None),
-    };
+    let (epsilon, support) = premise_ball(scn);
     let mut sources = SampleFeed::new(scn, &filter, seed);
     let realize = scn.world.realize;
     if realize != Realize::Off {

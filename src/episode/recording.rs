@@ -1,14 +1,20 @@
 //! The closed loop's Rerun observer: copies each step into [`crate::record`]'s plain
 //! data types. The first error is kept and returned by [`RunRecorder::finish`].
+//!
+//! Every recording carries a blueprint: the default [`Layout`] of the compared
+//! controllers (or a user's file), sent by [`RunRecorder::start`], or at the
+//! latest by [`RunRecorder::finish`]; and a legend naming each controller's
+//! colour, updated with its outcome when its episode ends.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use crate::episode::{EpisodeSummary, Observer, StepView};
+use crate::episode::{premise_ball, EpisodeSummary, Observer, StepView};
 use crate::filter::FilterStatus;
 use crate::record::{
-    EventLevel, GeomShape, GeomVisual, Goal, NoiseBand, ObstacleStep, PlacedGeom, Pose,
-    RecordConfig, RecordError, RecordSink, Recorder, Scene, StepRecord,
+    paths, BlueprintMessages, Camera, EventLevel, GeomShape, GeomVisual, Goal, Layout, NoiseBand,
+    ObstacleStep, PlacedGeom, Pose, RecordConfig, RecordError, RecordSink, Recorder, Scene,
+    StepRecord,
 };
 use crate::scenario::Scenario;
 use crate::sim::{self, GeomView, Plant, SharedModel};
@@ -21,6 +27,15 @@ pub struct RunRecorder {
     error: Option<RecordError>,
     saturated: HashMap<String, bool>,
     last_status: HashMap<String, i32>,
+    /// The default blueprint's layout; its controllers fill in as they start.
+    layout: Layout,
+    blueprint_sent: bool,
+    /// Head of the legend: scenario and filter parameters.
+    legend_head: String,
+    /// Legend rows: (controller, outcome so far), in colour order.
+    legend_rows: Vec<(String, String)>,
+    /// The premise's W1 radius, drawn as the ε line.
+    premise_epsilon: f64,
 }
 
 /// Opens the recorder the CLI flags ask for (`None` when none is asked).
@@ -40,14 +55,73 @@ pub fn open(
     let rec = Recorder::from_config(
         &RecordConfig::from_sink(sink).with_application_id(format!("drcbf-{}", scn.name)),
     )?;
+    let kind = shared.kind();
+    let inputs: Vec<String> = kind.actuators().iter().map(|s| (*s).to_owned()).collect();
+    rec.set_input_names(&inputs);
+    let scene = scene_of(scn, shared);
+    let camera = camera_bounds(&scene).map(|(lo, hi)| {
+        let normal = kind.plane_normal();
+        // Seen straight at the plane of motion: the plane's second axis points up
+        // (y for the unicycle seen from above, z for the quadcopter from the side).
+        let up = kind.plane_to_world([0.0, 1.0]);
+        // The quadcopter's plane is seen from −y so that x runs to the right.
+        let normal = if normal[1] > 0.0 {
+            normal.map(|v| -v)
+        } else {
+            normal
+        };
+        Camera::fitted(lo, hi, normal, up)
+    });
+    let layout = Layout {
+        controllers: Vec::new(),
+        obstacles: shared.obstacles().iter().map(|o| o.name.clone()).collect(),
+        inputs,
+        premise: true,
+        camera,
+    };
+    let f = &scn.filter;
+    let (premise_epsilon, _) = premise_ball(scn);
+    let legend_head = format!(
+        "**{}** · {} · seed {}\n\nα = {} · ε = {} · N = {} samples · measure `{}` · true-noise shift W1 = {:.4}",
+        scn.name,
+        kind.label(),
+        scn.seed,
+        f.alpha,
+        f.epsilon_value(),
+        f.n_samples,
+        f.measure.as_str(),
+        scn.shift_w1(),
+    );
     Ok(Some(RunRecorder {
         rec,
-        scene: scene_of(scn, shared),
+        scene,
         scene_logged: false,
         error: None,
         saturated: HashMap::new(),
         last_status: HashMap::new(),
+        layout,
+        blueprint_sent: false,
+        legend_head,
+        legend_rows: Vec::new(),
+        premise_epsilon,
     }))
+}
+
+/// What the camera must see: the scene and the floor under it (which covers
+/// the start too).
+fn camera_bounds(scene: &Scene) -> Option<([f64; 3], [f64; 3])> {
+    let (mut lo, mut hi) = scene.bounds()?;
+    if let Some(floor) = &scene.floor {
+        let half = match floor.visual.shape {
+            GeomShape::Plane { half_extents } => [half_extents[0], half_extents[1], 0.0],
+            _ => [0.0; 3],
+        };
+        for i in 0..3 {
+            lo[i] = lo[i].min(floor.pose.pos[i] - half[i]);
+            hi[i] = hi[i].max(floor.pose.pos[i] + half[i]);
+        }
+    }
+    Some((lo, hi))
 }
 
 fn shape_of(v: &GeomView<'_>) -> Option<GeomShape> {
@@ -110,6 +184,10 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
             }
         }
     }
+    let start = kind.plane_to_world([
+        scn.initial_state.first().copied().unwrap_or(0.0),
+        scn.initial_state.get(1).copied().unwrap_or(0.0),
+    ]);
     // Noisy band of the robot's centre: where ρ² − d² + w = 0 for |w| ≤ 2σ of the
     // controller's noise, ρ the obstacle radius grown by the robot's.
     let two_sigma = 2.0 * scn.controller_noise.std_dev();
@@ -121,7 +199,9 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
             center: kind.plane_to_world(o.centre),
             inner_radius_m: (r2 - two_sigma).max(0.0).sqrt(),
             outer_radius_m: (r2 + two_sigma).sqrt(),
-            rgba: [1.0, 0.6, 0.2, 0.5],
+            // Light and neutral: the controllers' colours are for the robots.
+            rgba: [0.95, 0.95, 0.85, 0.7],
+            normal: kind.plane_normal(),
         });
     }
     if let Some(g) = &scn.goal {
@@ -137,7 +217,33 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
             .map(|p| kind.plane_to_world(p))
             .collect();
     }
+    fit_floor(&mut scene, start);
     scene
+}
+
+/// Sizes the floor to the scene and the start, with a margin, instead of the
+/// model's (MuJoCo's plane is as large as its MJCF says, 20 m × 20 m in the
+/// built-in models, or infinite), centres it under them, and darkens it so the
+/// light bands and coloured trajectories stand out.
+fn fit_floor(scene: &mut Scene, start: [f64; 3]) {
+    let Some(bounds) = scene.bounds() else { return };
+    let Some(floor) = &mut scene.floor else {
+        return;
+    };
+    let lo = [0, 1, 2].map(|i| bounds.0[i].min(start[i]));
+    let hi = [0, 1, 2].map(|i| bounds.1[i].max(start[i]));
+    let extent = (0..3).map(|i| hi[i] - lo[i]).fold(0.0, f64::max);
+    let margin = 0.1 * extent + 0.3;
+    // The floor plane spans world x and y (MuJoCo's planes lie in their own xy
+    // plane; the built-in floors are not rotated); its height stays.
+    let half = [0, 1].map(|i| 0.5 * (hi[i] - lo[i]) + margin);
+    floor.pose.pos = [
+        0.5 * (lo[0] + hi[0]),
+        0.5 * (lo[1] + hi[1]),
+        floor.pose.pos[2],
+    ];
+    floor.visual.shape = GeomShape::Plane { half_extents: half };
+    floor.visual.rgba = [0.16, 0.17, 0.19, 1.0];
 }
 
 impl RunRecorder {
@@ -145,6 +251,71 @@ impl RunRecorder {
         if let Err(e) = r {
             self.error.get_or_insert(e);
         }
+    }
+
+    /// Gives the `controllers` their colours in this order, writes the legend,
+    /// and sends the blueprint: `user`'s if given (see
+    /// [`crate::record::read_blueprint_file`]), else the default one. Call it
+    /// before the episodes; without it, [`RunRecorder::finish`] sends the default
+    /// blueprint of the controllers that ran.
+    pub fn start(
+        &mut self,
+        controllers: &[String],
+        user: Option<BlueprintMessages>,
+    ) -> Result<(), RecordError> {
+        self.rec.register_controllers(controllers)?;
+        for c in controllers {
+            self.add_controller(c);
+        }
+        self.log_legend()?;
+        let blueprint = match user {
+            Some(b) => b,
+            None => self.default_blueprint()?,
+        };
+        self.rec.send_blueprint(blueprint);
+        self.blueprint_sent = true;
+        Ok(())
+    }
+
+    fn add_controller(&mut self, controller: &str) {
+        if !self.layout.controllers.iter().any(|c| c == controller) {
+            self.layout.controllers.push(controller.to_owned());
+            self.legend_rows
+                .push((controller.to_owned(), "running".to_owned()));
+        }
+    }
+
+    fn default_blueprint(&self) -> Result<BlueprintMessages, RecordError> {
+        self.layout.blueprint()
+    }
+
+    fn log_legend(&self) -> Result<(), RecordError> {
+        let mut md = format!("{}\n\n| colour | controller | outcome |\n|---|---|---|\n", self.legend_head);
+        for (c, outcome) in &self.legend_rows {
+            let (colour, _) = self.rec.colour_of(c);
+            md.push_str(&format!("| {colour} | `{c}` | {outcome} |\n"));
+        }
+        md.push_str(
+            "\nOne colour per controller (robot, path, series, events). \
+             Thin light lines: nominal u, risk-program µs. Grey: 0 and ε. \
+             Rings: each obstacle's noisy band (±2σ).",
+        );
+        self.rec.log_legend(&md)
+    }
+
+    /// Logs the reference lines at this thread's current time.
+    fn log_limits(&mut self) {
+        let r = self
+            .rec
+            .log_limit(paths::LIMIT_ZERO, "0", 0.0)
+            .and_then(|()| {
+                self.rec.log_limit(
+                    paths::LIMIT_EPSILON,
+                    &format!("ε = {}", self.premise_epsilon),
+                    self.premise_epsilon,
+                )
+            });
+        self.keep(r);
     }
 
     /// Ends the recording incomplete (a saved file stays at its `.partial` path).
@@ -159,6 +330,15 @@ impl RunRecorder {
             self.rec.abandon();
             return Err(e);
         }
+        if !self.blueprint_sent {
+            match self.default_blueprint() {
+                Ok(b) => self.rec.send_blueprint(b),
+                Err(e) => {
+                    self.rec.abandon();
+                    return Err(e);
+                }
+            }
+        }
         self.rec.finish()
     }
 }
@@ -169,6 +349,11 @@ impl Observer for RunRecorder {
             let r = self.rec.log_scene_static(&self.scene);
             self.keep(r);
             self.scene_logged = true;
+        }
+        if !self.layout.controllers.iter().any(|c| c == controller) {
+            self.add_controller(controller);
+            let r = self.log_legend();
+            self.keep(r);
         }
         let geoms: Vec<GeomVisual> = plant
             .geoms()
@@ -239,6 +424,9 @@ impl Observer for RunRecorder {
         };
         let r = self.rec.log_step(v.controller, &rec);
         self.keep(r);
+        if v.step == 0 {
+            self.log_limits();
+        }
         let code = status.code();
         let prev = self.last_status.insert(v.controller.to_owned(), code);
         if prev != Some(code) {
@@ -295,6 +483,18 @@ impl Observer for RunRecorder {
     }
 
     fn on_end(&mut self, controller: &str, s: &EpisodeSummary) {
+        // The last step's time is still this thread's: the lines end there.
+        self.log_limits();
+        if let Some(row) = self.legend_rows.iter_mut().find(|(c, _)| c == controller) {
+            row.1 = format!(
+                "{} · clearance ≥ {:.3} m · {} steps h > 0",
+                s.outcome.as_str(),
+                s.min_clearance_m,
+                s.steps_violating
+            );
+        }
+        let r = self.log_legend();
+        self.keep(r);
         let level = match s.outcome {
             crate::episode::Outcome::Goal | crate::episode::Outcome::Timeout => EventLevel::Info,
             _ => EventLevel::Error,

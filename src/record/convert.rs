@@ -70,12 +70,13 @@ pub(crate) enum ShapeArchetype {
     Cylinders(Cylinders3D),
 }
 
-/// Builds the archetype for `shape` in colour `rgba`, placed at `pose`.
+/// Builds the archetype for `shape` in colour `rgba`, placed at `pose`, with
+/// `label` if any (planes never have one).
 pub(crate) fn shape_archetype(
     shape: &GeomShape,
     rgba: [f32; 4],
     pose: Option<&Pose>,
-    label: &str,
+    label: Option<&str>,
 ) -> ShapeArchetype {
     let center = pose.map_or([0.0; 3], |p| vec3(p.pos));
     let rot = pose.map_or(Quaternion::IDENTITY, |p| quaternion(&p.mat));
@@ -87,7 +88,7 @@ pub(crate) fn shape_archetype(
                 .with_quaternions([rot])
                 .with_colors([col])
                 .with_fill_mode(FillMode::Solid)
-                .with_labels([label]),
+                .with_labels(label),
         ),
         GeomShape::Plane { half_extents } => ShapeArchetype::Boxes(
             Boxes3D::from_centers_and_half_sizes(
@@ -103,14 +104,14 @@ pub(crate) fn shape_archetype(
                 .with_quaternions([rot])
                 .with_colors([col])
                 .with_fill_mode(FillMode::Solid)
-                .with_labels([label]),
+                .with_labels(label),
         ),
         GeomShape::Ellipsoid { half_extents } => ShapeArchetype::Ellipsoids(
             Ellipsoids3D::from_centers_and_half_sizes([center], [h3(half_extents)])
                 .with_quaternions([rot])
                 .with_colors([col])
                 .with_fill_mode(FillMode::Solid)
-                .with_labels([label]),
+                .with_labels(label),
         ),
         GeomShape::Capsule {
             radius,
@@ -130,7 +131,7 @@ pub(crate) fn shape_archetype(
                     .with_quaternions([rot])
                     .with_colors([col])
                     .with_fill_mode(FillMode::Solid)
-                    .with_labels([label]),
+                    .with_labels(label),
             )
         }
         GeomShape::Cylinder {
@@ -142,23 +143,45 @@ pub(crate) fn shape_archetype(
                 .with_quaternions([rot])
                 .with_colors([col])
                 .with_fill_mode(FillMode::Solid)
-                .with_labels([label]),
+                .with_labels(label),
         ),
     }
 }
 
-/// A closed horizontal circle of `radius` around `center`.
-pub(crate) fn ring(center: [f64; 3], radius: f64) -> Vec<[f32; 3]> {
+/// A closed circle of `radius` around `center` in the plane of normal
+/// `normal` (horizontal for `[0, 0, 1]`).
+pub(crate) fn ring(center: [f64; 3], radius: f64, normal: [f64; 3]) -> Vec<[f32; 3]> {
+    let (e1, e2) = plane_basis(normal);
     (0..=RING_SEGMENTS)
         .map(|k| {
             let a = std::f64::consts::TAU * k as f64 / RING_SEGMENTS as f64;
-            vec3([
-                center[0] + radius * a.cos(),
-                center[1] + radius * a.sin(),
-                center[2],
-            ])
+            let (c, s) = (radius * a.cos(), radius * a.sin());
+            vec3([0, 1, 2].map(|i| center[i] + c * e1[i] + s * e2[i]))
         })
         .collect()
+}
+
+/// Two orthonormal vectors spanning the plane of normal `n`, right-handed
+/// (`e1 × e2 = n`): x and y for a z normal.
+fn plane_basis(n: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+    let len = n.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let n = if len > 0.0 && len.is_finite() {
+        n.map(|v| v / len)
+    } else {
+        [0.0, 0.0, 1.0]
+    };
+    // Start from the world axis least aligned with n.
+    let a = if n[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+    let d = a[0] * n[0] + a[1] * n[1] + a[2] * n[2];
+    let e1 = [0, 1, 2].map(|i| a[i] - d * n[i]);
+    let l1 = e1.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let e1 = e1.map(|v| v / l1);
+    let e2 = [
+        n[1] * e1[2] - n[2] * e1[1],
+        n[2] * e1[0] - n[0] * e1[2],
+        n[0] * e1[1] - n[1] * e1[0],
+    ];
+    (e1, e2)
 }
 
 /// The path so far with a bounded number of points: every point is kept until
@@ -300,7 +323,7 @@ mod tests {
 
     #[test]
     fn ring_is_closed_and_has_the_radius() {
-        let r = ring([1.0, 2.0, 0.5], 0.3);
+        let r = ring([1.0, 2.0, 0.5], 0.3, [0.0, 0.0, 1.0]);
         assert_eq!(r.len(), RING_SEGMENTS + 1);
         assert_eq!(r.first(), r.last());
         for p in r {
@@ -308,6 +331,21 @@ mod tests {
             assert!((d - 0.3).abs() < 1e-5);
             assert!((p[2] - 0.5).abs() < 1e-7);
         }
+    }
+
+    #[test]
+    fn ring_lies_in_the_plane_of_its_normal() {
+        // The quadcopter moves in the x-z plane: its rings stand upright.
+        let r = ring([1.0, 0.0, 2.0], 0.4, [0.0, 1.0, 0.0]);
+        assert_eq!(r.first(), r.last());
+        let mut z_span = (f32::MAX, f32::MIN);
+        for p in &r {
+            let d = ((p[0] - 1.0).powi(2) + (p[2] - 2.0).powi(2)).sqrt();
+            assert!((d - 0.4).abs() < 1e-5, "{p:?}");
+            assert!(p[1].abs() < 1e-7, "{p:?}");
+            z_span = (z_span.0.min(p[2]), z_span.1.max(p[2]));
+        }
+        assert!((z_span.1 - z_span.0 - 0.8).abs() < 1e-3, "{z_span:?}");
     }
 
     #[test]

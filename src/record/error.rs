@@ -80,8 +80,24 @@ pub enum RecordError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// Building the blueprint failed (Rerun's error).
+    #[error("cannot build the viewer blueprint: {message}")]
+    Blueprint {
+        /// Rerun's error message.
+        message: String,
+    },
+    /// A blueprint file (`--blueprint`) cannot be used.
+    #[error("cannot use blueprint {}: {reason}", path.display())]
+    BlueprintFile {
+        /// The file.
+        path: PathBuf,
+        /// Why: unreadable, not a Rerun file, or no blueprint in it.
+        reason: String,
+    },
     /// A controller name that would collide with the scene's entities.
-    #[error("controller name {name:?} is reserved (it names a scene entity under world/)")]
+    #[error(
+        "controller name {name:?} is reserved (it names a scene entity under world/ or the reference lines under plots/)"
+    )]
     ReservedController {
         /// The offending name.
         name: String,

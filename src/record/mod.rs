@@ -25,6 +25,7 @@
 //! skips `finish`) never looks complete; the partial file is left for
 //! inspection.
 
+pub mod blueprint;
 mod convert;
 mod error;
 pub mod paths;
@@ -33,8 +34,10 @@ mod recorder;
 mod types;
 
 pub use error::RecordError;
+pub use blueprint::{read_blueprint_file, BlueprintMessages, Camera, Layout};
 pub use recorder::{
-    RecordConfig, RecordSink, Recorder, DEFAULT_APPLICATION_ID, DEFAULT_TRAJECTORY_MAX_POINTS,
+    controller_colour, RecordConfig, RecordSink, Recorder, CONTROLLER_COLOURS, DEFAULT_APPLICATION_ID,
+    DEFAULT_TRAJECTORY_MAX_POINTS,
 };
 pub use types::{
     EventLevel, GeomShape, GeomVisual, Goal, NoiseBand, ObstacleStep, PlacedGeom, Pose, Scene,

@@ -28,7 +28,15 @@
 //! | `plots/<controller>/qp_status` | `Scalars` (+ `SeriesLines`) | per step | QP status code |
 //! | `plots/<controller>/solve_time_us/risk` | `Scalars` (+ `SeriesLines`) | per step | risk program solve time, µs |
 //! | `plots/<controller>/solve_time_us/qp` | `Scalars` (+ `SeriesLines`) | per step | control QP solve time, µs |
-//! | `events/<controller>` | `TextLog` | when it happens | fallback, collision, saturation, QP status change, episode end |
+//! | `plots/limits/zero` | `Scalars` (+ `SeriesLines`) | first and last step | the 0 line of the h(x, 0) and R(x) views |
+//! | `plots/limits/epsilon` | `Scalars` (+ `SeriesLines`) | first and last step | the ε line of the premise W1 view |
+//! | `events/<controller>` | `TextLog` | when it happens | fallback, collision, saturation, QP status change, episode end (in the controller's colour) |
+//! | `legend` | `TextDocument` (markdown) | static | colour → controller (with its outcome at the end), scenario, α, ε, N, seed |
+//!
+//! Every controller has one colour ([`crate::record::controller_colour`]), used
+//! for its robot, trajectory, series and events; series are named after their
+//! controller (`cbf · h obstacle_0`). The recording also carries a blueprint (a
+//! separate store, see [`crate::record::blueprint`]).
 //!
 //! Timelines: `step` (sequence) and `sim_time` (duration, seconds), set per step
 //! on the logging thread.
@@ -46,6 +54,16 @@ pub const WORLD: &str = "world";
 pub const PLOTS: &str = "plots";
 /// Root of the text event logs.
 pub const EVENTS: &str = "events";
+
+/// Root of the legend text document.
+pub const LEGEND: &str = "legend";
+/// Controller-independent reference lines under `plots/limits`. A controller
+/// may not be named `limits`, or its series would mix with them.
+pub const LIMITS: &str = "limits";
+/// Name of the 0 line under `plots/limits`.
+pub const LIMIT_ZERO: &str = "zero";
+/// Name of the ε line under `plots/limits`.
+pub const LIMIT_EPSILON: &str = "epsilon";
 
 /// Second-level names under `world` that are not controllers. A controller may
 /// not use one of these names, or its entities would mix with the scene's.
@@ -159,6 +177,21 @@ pub fn solve_time_us_risk(controller: &str) -> EntityPath {
 /// `plots/<controller>/solve_time_us/qp`.
 pub fn solve_time_us_qp(controller: &str) -> EntityPath {
     path([PLOTS, controller, "solve_time_us", "qp"])
+}
+
+/// `plots/limits/<name>`: a horizontal reference line.
+pub fn limit(name: &str) -> EntityPath {
+    path([PLOTS, LIMITS, name])
+}
+
+/// `events`: root of the event logs.
+pub fn events_root() -> EntityPath {
+    path([EVENTS])
+}
+
+/// `legend`.
+pub fn legend() -> EntityPath {
+    path([LEGEND])
 }
 
 /// `events/<controller>`.

@@ -7,9 +7,11 @@ use std::time::Duration;
 
 use rerun::{
     components::TextLogLevel, EntityPath, LineStrips3D, Points3D, RecordingStream,
-    RecordingStreamBuilder, Scalars, SeriesLines, TextLog, Transform3D, ViewCoordinates,
+    RecordingStreamBuilder, Scalars, SeriesLines, TextDocument, TextLog, Transform3D,
+    ViewCoordinates,
 };
 
+use super::blueprint::BlueprintMessages;
 use super::convert::{self, ShapeArchetype, Trail};
 use super::error::RecordError;
 use super::paths;
@@ -97,9 +99,11 @@ enum Output {
     Live,
 }
 
-/// Per-controller state: what has been styled, the trail, the geoms.
+/// Per-controller state: its colour, what has been styled, the trail, the geoms.
 #[derive(Default)]
 struct ControllerState {
+    /// Index into [`CONTROLLER_COLOURS`]: the order the controller was first seen.
+    colour: usize,
     /// Plot entities whose static `SeriesLines` style has been logged.
     styled: HashSet<EntityPath>,
     trail: Option<Trail>,
@@ -121,25 +125,66 @@ pub struct Recorder {
     output: Output,
     trajectory_max_points: usize,
     controllers: Mutex<HashMap<String, ControllerState>>,
+    /// Reference lines whose static style has been logged.
+    limits_styled: Mutex<HashSet<String>>,
+    /// Names of the control inputs, for the series names (`u vx`); index
+    /// numbers when not given.
+    input_names: Mutex<Vec<String>>,
+    application_id: rerun::ApplicationId,
 }
 
-/// Colours of plot series, cycled by index (Rerun's default look, distinct
-/// on dark backgrounds).
-const PALETTE: [[u8; 3]; 8] = [
-    [31, 119, 180],
-    [255, 127, 14],
-    [44, 160, 44],
-    [214, 39, 40],
-    [148, 103, 189],
-    [140, 86, 75],
-    [227, 119, 194],
-    [188, 189, 34],
+/// The state of `controller`, created with the next colour on first use.
+fn state_of<'a>(
+    map: &'a mut HashMap<String, ControllerState>,
+    controller: &str,
+) -> &'a mut ControllerState {
+    let next = map.len();
+    map.entry(controller.to_owned())
+        .or_insert_with(|| ControllerState {
+            colour: next,
+            ..ControllerState::default()
+        })
+}
+
+/// Colours of the controllers, by their index in the comparison, with the
+/// names the legend gives them: Tableau 10 without its red and grey, which the
+/// obstacles and the floor use, so a controller never looks like the scene.
+pub const CONTROLLER_COLOURS: [(&str, [u8; 3]); 8] = [
+    ("blue", [31, 119, 180]),
+    ("orange", [255, 127, 14]),
+    ("green", [44, 160, 44]),
+    ("purple", [148, 103, 189]),
+    ("pink", [227, 119, 194]),
+    ("brown", [140, 86, 75]),
+    ("olive", [188, 189, 34]),
+    ("cyan", [23, 190, 207]),
 ];
 
-fn palette(i: usize) -> rerun::Color {
-    let [r, g, b] = PALETTE[i % PALETTE.len()];
-    rerun::Color::from_rgb(r, g, b)
+/// Name and RGB of the colour of the `index`-th controller (cycled past 8).
+pub fn controller_colour(index: usize) -> (&'static str, [u8; 3]) {
+    CONTROLLER_COLOURS[index % CONTROLLER_COLOURS.len()]
 }
+
+fn rgb(c: [u8; 3]) -> rerun::Color {
+    rerun::Color::from_rgb(c[0], c[1], c[2])
+}
+
+/// `c` mixed halfway with white: the controller's secondary tone (robot
+/// accents, nominal inputs).
+fn light(c: [u8; 3]) -> [u8; 3] {
+    c.map(|v| ((u16::from(v) + 255) / 2) as u8)
+}
+
+/// Line widths of the series: the filtered input and every other quantity
+/// drawn wider than the nominal input it overlays.
+const SERIES_WIDTH: f32 = 2.0;
+const NOMINAL_WIDTH: f32 = 1.0;
+
+/// Colour of the goal: gold, no controller's.
+const GOAL_RGB: [u8; 3] = [255, 205, 40];
+
+/// Colour of the reference lines (0, ε).
+const LIMIT_RGB: [u8; 3] = [170, 170, 170];
 
 /// The in-progress file for `path`: same folder, so the final rename stays on
 /// one file system and is atomic.
@@ -187,7 +232,7 @@ fn level_of(level: EventLevel) -> TextLogLevel {
 }
 
 fn check_controller(name: &str) -> Result<(), RecordError> {
-    if paths::RESERVED_WORLD_CHILDREN.contains(&name) {
+    if paths::RESERVED_WORLD_CHILDREN.contains(&name) || name == paths::LIMITS {
         return Err(RecordError::ReservedController {
             name: name.to_owned(),
         });
@@ -211,7 +256,7 @@ impl Recorder {
             })?;
         // A sink was asked for explicitly (--save, --connect, --spawn), so the
         // `RERUN=off` environment switch must not silently produce an empty file.
-        let mut builder = RecordingStreamBuilder::new(application_id).enabled(true);
+        let mut builder = RecordingStreamBuilder::new(application_id.clone()).enabled(true);
         if let Some(id) = &config.recording_id {
             builder = builder.recording_id(id.clone());
         }
@@ -259,6 +304,9 @@ impl Recorder {
             output,
             trajectory_max_points: config.trajectory_max_points,
             controllers: Mutex::new(HashMap::new()),
+            limits_styled: Mutex::new(HashSet::new()),
+            input_names: Mutex::new(Vec::new()),
+            application_id,
         };
         recorder.log_static(&paths::world(), &ViewCoordinates::RIGHT_HAND_Z_UP())?;
         Ok(recorder)
@@ -305,6 +353,74 @@ impl Recorder {
             Output::File { partial, .. } => Some(partial),
             _ => None,
         }
+    }
+
+    /// Gives the controllers their colours in this order (the order of the
+    /// comparison), before anything is logged; a controller first seen later
+    /// gets the next free colour.
+    pub fn register_controllers<S: AsRef<str>>(&self, names: &[S]) -> Result<(), RecordError> {
+        let mut map = self.controllers();
+        for name in names {
+            check_controller(name.as_ref())?;
+            state_of(&mut map, name.as_ref());
+        }
+        Ok(())
+    }
+
+    /// Names the control inputs in the series names (`u vx` instead of `u 0`);
+    /// call before the first step.
+    pub fn set_input_names<S: AsRef<str>>(&self, names: &[S]) {
+        *self
+            .input_names
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) =
+            names.iter().map(|n| n.as_ref().to_owned()).collect();
+    }
+
+    fn input_names(&self) -> Vec<String> {
+        self.input_names
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
+    }
+
+    /// Name and RGB of `controller`'s colour (registering it if new).
+    pub fn colour_of(&self, controller: &str) -> (&'static str, [u8; 3]) {
+        controller_colour(state_of(&mut self.controllers(), controller).colour)
+    }
+
+    /// Sends a blueprint (the default one of [`crate::record::blueprint::Layout`],
+    /// or a user's file) and makes it the active and default layout of this
+    /// recording's application.
+    pub fn send_blueprint(&self, blueprint: BlueprintMessages) {
+        let (msgs, activation) = blueprint.for_application(&self.application_id);
+        self.stream.send_blueprint(msgs, activation);
+    }
+
+    /// Logs the legend, a markdown document at `legend` (static: a later call
+    /// replaces it).
+    pub fn log_legend(&self, markdown: &str) -> Result<(), RecordError> {
+        self.log_static(&paths::legend(), &TextDocument::from_markdown(markdown))
+    }
+
+    /// Logs a point of the reference line `plots/limits/<name>` at this thread's
+    /// current time; a line needs a point at its first and its last step.
+    /// `label` names it in the plot legend.
+    pub fn log_limit(&self, name: &str, label: &str, value: f64) -> Result<(), RecordError> {
+        let entity = paths::limit(name);
+        let new = self
+            .limits_styled
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .insert(name.to_owned());
+        if new {
+            let style = SeriesLines::new()
+                .with_names([label])
+                .with_colors([rgb(LIMIT_RGB)])
+                .with_widths([NOMINAL_WIDTH]);
+            self.log_static(&entity, &style)?;
+        }
+        self.log(&entity, &Scalars::single(value))
     }
 
     fn controllers(&self) -> MutexGuard<'_, HashMap<String, ControllerState>> {
@@ -366,7 +482,7 @@ impl Recorder {
                 &floor.visual.shape,
                 floor.visual.rgba,
                 Some(&floor.pose),
-                &floor.visual.name,
+                None,
             );
             self.log_shape(&paths::floor(), shape)?;
         }
@@ -375,14 +491,14 @@ impl Recorder {
                 &obstacle.visual.shape,
                 obstacle.visual.rgba,
                 Some(&obstacle.pose),
-                &obstacle.visual.name,
+                Some(&obstacle.visual.name),
             );
             self.log_shape(&paths::obstacle(&obstacle.visual.name), shape)?;
         }
         for band in &scene.bands {
             let rings = LineStrips3D::new([
-                convert::ring(band.center, band.inner_radius_m),
-                convert::ring(band.center, band.outer_radius_m),
+                convert::ring(band.center, band.inner_radius_m, band.normal),
+                convert::ring(band.center, band.outer_radius_m, band.normal),
             ])
             .with_colors([convert::color(band.rgba)])
             .with_radii([0.005]);
@@ -391,7 +507,7 @@ impl Recorder {
         if let Some(goal) = &scene.goal {
             let point = Points3D::new([convert::vec3(goal.position)])
                 .with_radii([goal.radius_m as f32])
-                .with_colors([rerun::Color::from_rgb(44, 160, 44)])
+                .with_colors([rgb(GOAL_RGB)])
                 .with_labels(["goal"]);
             self.log_static(&paths::goal(), &point)?;
         }
@@ -405,41 +521,56 @@ impl Recorder {
         Ok(())
     }
 
-    /// Logs a controller's robot geoms (shapes in their own frames), once.
-    /// Each [`StepRecord::robot_geom_poses`] then poses them, in this order.
+    /// Logs a controller's robot geoms (shapes in their own frames), once, in
+    /// the controller's colour: the first geom (the body) in it and labelled
+    /// with the controller's name, the others (accents) in a lighter tone; the
+    /// geoms' own colours are not used, so robots of different controllers
+    /// differ. Each [`StepRecord::robot_geom_poses`] then poses them, in this order.
     pub fn log_robot_geoms_static(
         &self,
         controller: &str,
         geoms: &[GeomVisual],
     ) -> Result<(), RecordError> {
         check_controller(controller)?;
+        let (_, colour) = self.colour_of(controller);
         let mut entities = Vec::with_capacity(geoms.len());
-        for geom in geoms {
+        for (i, geom) in geoms.iter().enumerate() {
             let entity = paths::robot_geom(controller, &geom.name);
-            let shape = convert::shape_archetype(&geom.shape, geom.rgba, None, &geom.name);
+            let c = if i == 0 { colour } else { light(colour) };
+            let rgba = [c[0], c[1], c[2]].map(|v| f32::from(v) / 255.0);
+            let rgba = [rgba[0], rgba[1], rgba[2], geom.rgba[3]];
+            let label = (i == 0).then_some(controller);
+            let shape = convert::shape_archetype(&geom.shape, rgba, None, label);
             self.log_shape(&entity, shape)?;
             entities.push(entity);
         }
-        self.controllers()
-            .entry(controller.to_owned())
-            .or_default()
-            .robot_geoms = entities;
+        state_of(&mut self.controllers(), controller).robot_geoms = entities;
         Ok(())
     }
 
-    /// Logs one scalar, styling its series once (static `SeriesLines`).
+    /// Logs one scalar, styling its series once (static `SeriesLines`: named
+    /// `<controller> · <name>`, in the controller's colour, `nominal` ones
+    /// lighter and thinner).
     fn log_scalar(
         &self,
+        controller: &str,
         state: &mut ControllerState,
         entity: EntityPath,
         name: &str,
-        color_index: usize,
+        nominal: bool,
         value: f64,
     ) -> Result<(), RecordError> {
         if !state.styled.contains(&entity) {
+            let (_, colour) = controller_colour(state.colour);
+            let (colour, width) = if nominal {
+                (light(colour), NOMINAL_WIDTH)
+            } else {
+                (colour, SERIES_WIDTH)
+            };
             let style = SeriesLines::new()
-                .with_names([name])
-                .with_colors([palette(color_index)]);
+                .with_names([format!("{controller} · {name}")])
+                .with_colors([rgb(colour)])
+                .with_widths([width]);
             self.log_static(&entity, &style)?;
             state.styled.insert(entity.clone());
         }
@@ -453,7 +584,8 @@ impl Recorder {
         check_controller(controller)?;
         self.set_time(step.step, step.time_secs);
         let mut controllers = self.controllers();
-        let state = controllers.entry(controller.to_owned()).or_default();
+        let state = state_of(&mut controllers, controller);
+        let (_, colour) = controller_colour(state.colour);
 
         if step.robot_geom_poses.len() != state.robot_geoms.len() {
             return Err(RecordError::GeomCount {
@@ -477,109 +609,56 @@ impl Recorder {
             .push(convert::vec3(step.robot_position));
         self.log(
             &paths::trajectory(controller),
-            &LineStrips3D::new([strip]).with_radii([0.01]),
+            &LineStrips3D::new([strip])
+                .with_radii([0.01])
+                .with_colors([rgb(colour)]),
         )?;
 
-        for (i, o) in step.obstacles.iter().enumerate() {
+        // Obstacles are told apart by name (and by when they peak), controllers
+        // by colour.
+        for o in &step.obstacles {
             let name = o.name.as_str();
-            self.log_scalar(
-                state,
-                paths::h(controller, name),
-                &format!("h {name}"),
-                i,
-                o.h,
-            )?;
-            if let Some(risk) = o.risk {
-                self.log_scalar(
-                    state,
-                    paths::risk(controller, name),
-                    &format!("risk {name}"),
-                    i,
-                    risk,
-                )?;
-            }
-            if let Some(row) = o.row_value {
-                self.log_scalar(
-                    state,
-                    paths::row_value(controller, name),
-                    &format!("row value {name}"),
-                    i,
-                    row,
-                )?;
-            }
-            if let Some(w1) = o.w1_to_samples {
-                self.log_scalar(
-                    state,
-                    paths::premise_w1(controller, name),
-                    &format!("W1 to samples {name}"),
-                    i,
-                    w1,
-                )?;
-            }
-            if let Some(held) = o.premise_held {
-                self.log_scalar(
-                    state,
+            let series = [
+                (paths::h(controller, name), "h", Some(o.h)),
+                (paths::risk(controller, name), "R", o.risk),
+                (paths::row_value(controller, name), "row value", o.row_value),
+                (paths::premise_w1(controller, name), "W1 to samples", o.w1_to_samples),
+                (
                     paths::premise_held(controller, name),
-                    &format!("premise held {name}"),
-                    i,
-                    f64::from(u8::from(held)),
-                )?;
+                    "premise held",
+                    o.premise_held.map(|h| f64::from(u8::from(h))),
+                ),
+                (paths::var(controller, name), "VaR", o.var),
+                (paths::slack(controller, name), "condition", Some(o.slack)),
+            ];
+            for (entity, what, value) in series {
+                if let Some(v) = value {
+                    self.log_scalar(controller, state, entity, &format!("{what} {name}"), false, v)?;
+                }
             }
-            if let Some(var) = o.var {
-                self.log_scalar(
-                    state,
-                    paths::var(controller, name),
-                    &format!("VaR {name}"),
-                    i,
-                    var,
-                )?;
-            }
-            self.log_scalar(
-                state,
-                paths::slack(controller, name),
-                &format!("condition {name}"),
-                i,
-                o.slack,
-            )?;
         }
+        let inputs = self.input_names();
+        let input = |i: usize| inputs.get(i).cloned().unwrap_or_else(|| i.to_string());
         for (i, &v) in step.u_nom.iter().enumerate() {
-            self.log_scalar(
-                state,
-                paths::u_nom(controller, i),
-                &format!("u_nom[{i}]"),
-                i,
-                v,
-            )?;
+            let name = format!("u_nom {}", input(i));
+            self.log_scalar(controller, state, paths::u_nom(controller, i), &name, true, v)?;
         }
         for (i, &v) in step.u.iter().enumerate() {
-            self.log_scalar(state, paths::u(controller, i), &format!("u[{i}]"), i, v)?;
+            let name = format!("u {}", input(i));
+            self.log_scalar(controller, state, paths::u(controller, i), &name, false, v)?;
         }
         if let Some(delta) = step.delta {
-            self.log_scalar(state, paths::delta(controller), "δ", 0, delta)?;
+            self.log_scalar(controller, state, paths::delta(controller), "δ", false, delta)?;
         }
-        self.log_scalar(
-            state,
-            paths::qp_status(controller),
-            "QP status",
-            0,
-            step.qp_status_code as f64,
-        )?;
+        let code = step.qp_status_code as f64;
+        self.log_scalar(controller, state, paths::qp_status(controller), "QP status", false, code)?;
         if let Some(t) = step.risk_solve_time_us {
-            self.log_scalar(
-                state,
-                paths::solve_time_us_risk(controller),
-                "risk µs",
-                0,
-                t,
-            )?;
+            let entity = paths::solve_time_us_risk(controller);
+            // Thin and light: the QP's time is the wide line of the same colour.
+            self.log_scalar(controller, state, entity, "risk µs", true, t)?;
         }
-        self.log_scalar(
-            state,
-            paths::solve_time_us_qp(controller),
-            "QP µs",
-            1,
-            step.qp_solve_time_us,
-        )?;
+        let (entity, t) = (paths::solve_time_us_qp(controller), step.qp_solve_time_us);
+        self.log_scalar(controller, state, entity, "QP µs", false, t)?;
 
         if state.last_qp_status.as_deref() != Some(step.qp_status.as_str()) {
             let text = match &state.last_qp_status {
@@ -602,9 +681,12 @@ impl Recorder {
         text: &str,
     ) -> Result<(), RecordError> {
         check_controller(controller)?;
+        let (_, colour) = self.colour_of(controller);
         self.log(
             &paths::events(controller),
-            &TextLog::new(text).with_level(level_of(level)),
+            &TextLog::new(text)
+                .with_level(level_of(level))
+                .with_color(rgb(colour)),
         )
     }
 

@@ -88,7 +88,7 @@ pub struct PlacedGeom {
     pub pose: Pose,
 }
 
-/// The noisy region around an obstacle, drawn as two horizontal rings.
+/// The noisy region around an obstacle, drawn as two rings in the plane of motion.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NoiseBand {
     /// Name of the obstacle the band belongs to; the band is logged under it.
@@ -99,6 +99,9 @@ pub struct NoiseBand {
     pub inner_radius_m: f64,
     /// Radius of the outer ring, metres.
     pub outer_radius_m: f64,
+    /// Normal of the rings' plane (the plane of motion): `[0, 0, 1]` for
+    /// horizontal rings.
+    pub normal: [f64; 3],
     /// Colour of the rings, RGBA in `[0, 1]`.
     pub rgba: [f32; 4],
 }
@@ -125,6 +128,57 @@ pub struct Scene {
     pub goal: Option<Goal>,
     /// Reference path (world positions, metres); not logged when empty.
     pub reference: Vec<[f64; 3]>,
+}
+
+impl GeomShape {
+    /// Radius of a sphere about the geom's origin that holds the shape.
+    pub fn bounding_radius(&self) -> f64 {
+        let norm = |h: &[f64]| h.iter().map(|v| v * v).sum::<f64>().sqrt();
+        match *self {
+            GeomShape::Box { half_extents } | GeomShape::Ellipsoid { half_extents } => {
+                norm(&half_extents)
+            }
+            GeomShape::Sphere { radius } => radius,
+            GeomShape::Capsule {
+                radius,
+                half_length,
+            } => radius + half_length,
+            GeomShape::Cylinder {
+                radius,
+                half_length,
+            } => norm(&[radius, half_length]),
+            GeomShape::Plane { half_extents } => norm(&half_extents),
+        }
+    }
+}
+
+impl Scene {
+    /// The axis-aligned box `(min, max)` holding the obstacles, their bands,
+    /// the goal and the reference path — everything but the floor — or `None`
+    /// for an empty scene.
+    pub fn bounds(&self) -> Option<([f64; 3], [f64; 3])> {
+        let mut b: Option<([f64; 3], [f64; 3])> = None;
+        let mut add = |p: [f64; 3], r: f64| {
+            let (lo, hi) = b.get_or_insert((p, p));
+            for i in 0..3 {
+                lo[i] = lo[i].min(p[i] - r);
+                hi[i] = hi[i].max(p[i] + r);
+            }
+        };
+        for o in &self.obstacles {
+            add(o.pose.pos, o.visual.shape.bounding_radius());
+        }
+        for band in &self.bands {
+            add(band.center, band.outer_radius_m);
+        }
+        if let Some(g) = &self.goal {
+            add(g.position, g.radius_m);
+        }
+        for &p in &self.reference {
+            add(p, 0.0);
+        }
+        b
+    }
 }
 
 /// Per-obstacle diagnostics of one control step.
