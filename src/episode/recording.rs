@@ -17,7 +17,7 @@ use crate::record::{
     StepRecord,
 };
 use crate::scenario::Scenario;
-use crate::sim::{self, GeomView, Plant, SharedModel};
+use crate::sim::{self, GeomView, Plant, RobotKind, SharedModel};
 
 /// Records every controller of a run into one recording.
 pub struct RunRecorder {
@@ -59,18 +59,10 @@ pub fn open(
     let inputs: Vec<String> = kind.actuators().iter().map(|s| (*s).to_owned()).collect();
     rec.set_input_names(&inputs);
     let scene = scene_of(scn, shared);
-    let camera = camera_bounds(&scene).map(|(lo, hi)| {
-        let normal = kind.plane_normal();
-        // Seen straight at the plane of motion: the plane's second axis points up
-        // (y for the unicycle seen from above, z for the quadcopter from the side).
-        let up = kind.plane_to_world([0.0, 1.0]);
-        // The quadcopter's plane is seen from −y so that x runs to the right.
-        let normal = if normal[1] > 0.0 {
-            normal.map(|v| -v)
-        } else {
-            normal
-        };
-        Camera::fitted(lo, hi, normal, up)
+    // Seen straight at the plane of motion, whose second axis points up (y for
+    // the unicycle seen from above, z for the quadcopter seen from the side).
+    let camera = camera_bounds(&scene, kind, start_of(scn, kind)).map(|(lo, hi)| {
+        Camera::fitted(lo, hi, view_normal(kind), kind.plane_to_world([0.0, 1.0]))
     });
     let layout = Layout {
         controllers: Vec::new(),
@@ -107,11 +99,47 @@ pub fn open(
     }))
 }
 
-/// What the camera must see: the scene and the floor under it (which covers
-/// the start too).
-fn camera_bounds(scene: &Scene) -> Option<([f64; 3], [f64; 3])> {
+/// The side of the plane of motion the camera looks from: +z above the
+/// unicycle, −y in front of the quadcopter (so that x runs to the right).
+fn view_normal(kind: RobotKind) -> [f64; 3] {
+    let n = kind.plane_normal();
+    if n[1] > 0.0 {
+        n.map(|v| -v)
+    } else {
+        n
+    }
+}
+
+/// `p` moved 2 cm towards the camera: lines in the plane of motion (rings,
+/// trajectories) would otherwise be drawn exactly on the floor and flicker
+/// in and out of it.
+fn lift(kind: RobotKind, p: [f64; 3]) -> [f64; 3] {
+    let n = view_normal(kind);
+    [0, 1, 2].map(|i| p[i] + 0.02 * n[i])
+}
+
+/// The robot's start in the world.
+fn start_of(scn: &Scenario, kind: RobotKind) -> [f64; 3] {
+    kind.plane_to_world([
+        scn.initial_state.first().copied().unwrap_or(0.0),
+        scn.initial_state.get(1).copied().unwrap_or(0.0),
+    ])
+}
+
+/// What the camera must see: the scene, and the floor when it is seen from
+/// above (it covers the start too). Seen from the side (the quadcopter), the
+/// floor is far below the motion and left out of the fit.
+fn camera_bounds(
+    scene: &Scene,
+    kind: RobotKind,
+    start: [f64; 3],
+) -> Option<([f64; 3], [f64; 3])> {
     let (mut lo, mut hi) = scene.bounds()?;
-    if let Some(floor) = &scene.floor {
+    for i in 0..3 {
+        lo[i] = lo[i].min(start[i]);
+        hi[i] = hi[i].max(start[i]);
+    }
+    if let Some(floor) = scene.floor.as_ref().filter(|_| view_normal(kind)[2] > 0.5) {
         let half = match floor.visual.shape {
             GeomShape::Plane { half_extents } => [half_extents[0], half_extents[1], 0.0],
             _ => [0.0; 3],
@@ -184,10 +212,7 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
             }
         }
     }
-    let start = kind.plane_to_world([
-        scn.initial_state.first().copied().unwrap_or(0.0),
-        scn.initial_state.get(1).copied().unwrap_or(0.0),
-    ]);
+    let start = start_of(scn, kind);
     // Noisy band of the robot's centre: where ρ² − d² + w = 0 for |w| ≤ 2σ of the
     // controller's noise, ρ the obstacle radius grown by the robot's.
     let two_sigma = 2.0 * scn.controller_noise.std_dev();
@@ -196,7 +221,7 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
         let r2 = (o.radius_m + grow).powi(2);
         scene.bands.push(NoiseBand {
             obstacle: o.name.clone(),
-            center: kind.plane_to_world(o.centre),
+            center: lift(kind, kind.plane_to_world(o.centre)),
             inner_radius_m: (r2 - two_sigma).max(0.0).sqrt(),
             outer_radius_m: (r2 + two_sigma).sqrt(),
             // Light and neutral: the controllers' colours are for the robots.
@@ -217,7 +242,7 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
             .map(|p| kind.plane_to_world(p))
             .collect();
     }
-    fit_floor(&mut scene, start);
+    fit_floor(&mut scene, start, kind.plane_normal());
     scene
 }
 
@@ -225,7 +250,7 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
 /// model's (MuJoCo's plane is as large as its MJCF says, 20 m × 20 m in the
 /// built-in models, or infinite), centres it under them, and darkens it so the
 /// light bands and coloured trajectories stand out.
-fn fit_floor(scene: &mut Scene, start: [f64; 3]) {
+fn fit_floor(scene: &mut Scene, start: [f64; 3], normal: [f64; 3]) {
     let Some(bounds) = scene.bounds() else { return };
     let Some(floor) = &mut scene.floor else {
         return;
@@ -233,10 +258,15 @@ fn fit_floor(scene: &mut Scene, start: [f64; 3]) {
     let lo = [0, 1, 2].map(|i| bounds.0[i].min(start[i]));
     let hi = [0, 1, 2].map(|i| bounds.1[i].max(start[i]));
     let extent = (0..3).map(|i| hi[i] - lo[i]).fold(0.0, f64::max);
-    let margin = 0.1 * extent + 0.3;
     // The floor plane spans world x and y (MuJoCo's planes lie in their own xy
-    // plane; the built-in floors are not rotated); its height stays.
-    let half = [0, 1].map(|i| 0.5 * (hi[i] - lo[i]) + margin);
+    // plane; the built-in floors are not rotated); its height stays. Along the
+    // plane of motion it gets a margin; across it (the quadcopter's y, the
+    // depth of a side view) only a little, so it is seen as a ground strip.
+    let half = [0, 1].map(|i| {
+        let across = normal[i].abs() > 0.5;
+        let margin = if across { 0.05 } else { 0.1 * extent + 0.3 };
+        0.5 * (hi[i] - lo[i]) + margin
+    });
     floor.pose.pos = [
         0.5 * (lo[0] + hi[0]),
         0.5 * (lo[1] + hi[1]),
@@ -281,7 +311,7 @@ impl RunRecorder {
         if !self.layout.controllers.iter().any(|c| c == controller) {
             self.layout.controllers.push(controller.to_owned());
             self.legend_rows
-                .push((controller.to_owned(), "running".to_owned()));
+                .push((controller.to_owned(), "running | | ".to_owned()));
         }
     }
 
@@ -290,7 +320,10 @@ impl RunRecorder {
     }
 
     fn log_legend(&self) -> Result<(), RecordError> {
-        let mut md = format!("{}\n\n| colour | controller | outcome |\n|---|---|---|\n", self.legend_head);
+        let mut md = format!(
+            "{}\n\n| colour | controller | outcome | min clearance | steps h > 0 |\n|---|---|---|---|---|\n",
+            self.legend_head
+        );
         for (c, outcome) in &self.legend_rows {
             let (colour, _) = self.rec.colour_of(c);
             md.push_str(&format!("| {colour} | `{c}` | {outcome} |\n"));
@@ -420,7 +453,7 @@ impl Observer for RunRecorder {
             risk_solve_time_us: Some(d.risk_time.as_secs_f64() * 1e6),
             qp_solve_time_us: d.qp_time.as_secs_f64() * 1e6,
             robot_geom_poses: poses,
-            robot_position: kind.plane_to_world([v.state[0], v.state[1]]),
+            robot_position: lift(kind, kind.plane_to_world([v.state[0], v.state[1]])),
         };
         let r = self.rec.log_step(v.controller, &rec);
         self.keep(r);
@@ -487,7 +520,7 @@ impl Observer for RunRecorder {
         self.log_limits();
         if let Some(row) = self.legend_rows.iter_mut().find(|(c, _)| c == controller) {
             row.1 = format!(
-                "{} · clearance ≥ {:.3} m · {} steps h > 0",
+                "{} | {:.3} m | {}",
                 s.outcome.as_str(),
                 s.min_clearance_m,
                 s.steps_violating

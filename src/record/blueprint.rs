@@ -15,7 +15,14 @@ use rerun::blueprint::{
 };
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::external::re_log_types::BlueprintActivationCommand;
-use rerun::external::re_sdk_types::blueprint::archetypes::EyeControls3D;
+use rerun::external::re_sdk_types::blueprint::archetypes::{
+    EyeControls3D, LineGrid3D, PlotLegend, TextLogColumns, TextLogRows,
+};
+use rerun::external::re_sdk_types::blueprint::components::{Corner2D, TextLogColumn};
+use rerun::external::re_sdk_types::blueprint::datatypes::{
+    TextLogColumn as ColumnSpec, TextLogColumnKind,
+};
+use rerun::components::TextLogLevel;
 use rerun::log::LogMsg;
 use rerun::{
     ApplicationId, AsComponents, EntityPath, RecordingStreamBuilder, SerializedComponentBatch,
@@ -38,8 +45,13 @@ pub struct Camera {
     pub up: [f64; 3],
 }
 
-/// Vertical field of view the fit assumes (the viewer's default is close to it).
-const FIT_FOV_Y_DEG: f64 = 50.0;
+/// Vertical field of view the fit assumes: a little under the viewer's
+/// (about 58° measured on Rerun 0.36 screenshots), so the box keeps a margin.
+const FIT_FOV_Y_DEG: f64 = 55.0;
+
+/// Width over height the fit assumes for the scene view: the default layout's
+/// is about 1.3.
+const FIT_ASPECT: f64 = 1.25;
 
 impl Camera {
     /// A camera on the `normal` side of the box `[min, max]`, looking straight at
@@ -55,10 +67,7 @@ impl Camera {
         let along = |d: [f64; 3]| (0..3).map(|i| half[i] * d[i].abs()).sum::<f64>();
         let (across, upwards, depth) = (along(r), along(u), along(n));
         let tan = (0.5 * FIT_FOV_Y_DEG).to_radians().tan();
-        // Views are wider than tall, so the vertical extent usually binds; the
-        // horizontal one is checked against the same angle, which errs on the
-        // roomy side.
-        let distance = depth + across.max(upwards).max(0.1) / tan;
+        let distance = depth + (upwards / tan).max(across / (FIT_ASPECT * tan)).max(0.1);
         Self {
             position: [0, 1, 2].map(|i| centre[i] + distance * n[i]),
             look_target: centre,
@@ -177,6 +186,30 @@ fn blueprint_error(e: impl std::fmt::Display) -> RecordError {
     }
 }
 
+/// Most series a time-series view shows a legend for; past it the legend
+/// would cover the plot (colours are named in the legend panel, and hovering
+/// a line names it).
+const MAX_LEGEND_ENTRIES: usize = 6;
+
+/// View properties Rerun's builder has no setter for: (blueprint path of the
+/// property, its components).
+type Properties = Vec<(EntityPath, Vec<SerializedComponentBatch>)>;
+
+/// Adds property archetype `name` of `view` (a view, not a container).
+fn property(
+    properties: &mut Properties,
+    view: &ContainerLike,
+    name: &str,
+    archetype: &dyn AsComponents,
+) {
+    if let ContainerLike::View(v) = view {
+        let path = v
+            .blueprint_path()
+            .join(&EntityPath::from_single_string(name));
+        properties.push((path, archetype.as_serialized_batches()));
+    }
+}
+
 /// `+ <path>` lines of a view's contents.
 fn include(paths: impl IntoIterator<Item = EntityPath>) -> Vec<String> {
     paths.into_iter().map(|p| format!("+ {p}")).collect()
@@ -203,28 +236,33 @@ impl Layout {
     ///
     /// Returns the blueprint and the view properties Rerun's builder has no
     /// setter for (the scene's eye), as (blueprint path, components).
-    fn build(&self) -> (Blueprint, Vec<(EntityPath, Vec<SerializedComponentBatch>)>) {
-        let mut properties = Vec::new();
+    fn build(&self) -> (Blueprint, Properties) {
+        let mut properties = Properties::new();
         let scene: ContainerLike = Spatial3DView::new(view_names::SCENE)
             .with_origin(paths::world())
             .into();
-        if let (ContainerLike::View(view), Some(cam)) = (&scene, self.camera) {
+        if let Some(cam) = self.camera {
             let f = |v: [f64; 3]| v.map(|x| x as f32);
             let eye = EyeControls3D::new()
                 .with_position(f(cam.position))
                 .with_look_target(f(cam.look_target))
                 .with_eye_up(f(cam.up));
-            properties.push((
-                view.blueprint_path().join(&EntityPath::from_single_string(
-                    "EyeControls3D",
-                )),
-                eye.as_serialized_batches(),
-            ));
+            property(&mut properties, &scene, "EyeControls3D", &eye);
+            // The grid lies in the plane looked at (through the look target's
+            // origin-parallel plane), as graph paper behind the motion.
+            let n = unit([0, 1, 2].map(|i| cam.position[i] - cam.look_target[i]));
+            let grid = LineGrid3D::new().with_plane(rerun::components::Plane3D::new(f(n), 0.0));
+            property(&mut properties, &scene, "LineGrid3D", &grid);
         }
         let zero = paths::limit(paths::LIMIT_ZERO);
-        let series = |name: &str, mut p: Vec<EntityPath>, limit: Option<&EntityPath>| {
+        let mut series = |name: &str, mut p: Vec<EntityPath>, limit: Option<&EntityPath>| {
+            let legend = PlotLegend::new()
+                .with_corner(Corner2D::RightTop)
+                .with_visible(p.len() <= MAX_LEGEND_ENTRIES);
             p.extend(limit.cloned());
-            ContainerLike::from(TimeSeriesView::new(name).with_contents(include(p)))
+            let view = ContainerLike::from(TimeSeriesView::new(name).with_contents(include(p)));
+            property(&mut properties, &view, "PlotLegend", &legend);
+            view
         };
         let h = series(
             view_names::H,
@@ -268,11 +306,32 @@ impl Layout {
         ));
 
         let legend = TextDocumentView::new(view_names::LEGEND).with_origin(paths::legend());
-        let events = TextLogView::new(view_names::EVENTS).with_origin(paths::events_root());
+        let events: ContainerLike = TextLogView::new(view_names::EVENTS)
+            .with_origin(paths::events_root())
+            .into();
+        // QP status changes are debug events: many on a chattering run, and the
+        // ones that matter (relaxed, fallback) are warnings of their own.
+        let rows = TextLogRows::new().with_filter_by_log_level(
+            [TextLogLevel::INFO, TextLogLevel::WARN, TextLogLevel::ERROR].map(TextLogLevel::from),
+        );
+        property(&mut properties, &events, "TextLogRows", &rows);
+        // The entity path column only repeats the controller, which the colour shows.
+        let column = |kind, visible: bool| {
+            TextLogColumn(ColumnSpec {
+                visible: visible.into(),
+                kind,
+            })
+        };
+        let columns = TextLogColumns::new().with_text_log_columns([
+            column(TextLogColumnKind::LogLevel, true),
+            column(TextLogColumnKind::Body, true),
+            column(TextLogColumnKind::EntityPath, false),
+        ]);
+        property(&mut properties, &events, "TextLogColumns", &columns);
         let left = Vertical::new([
             scene,
-            Horizontal::new([legend.into(), events.into()])
-                .with_column_shares([1.0, 1.6])
+            Horizontal::new([legend.into(), events])
+                .with_column_shares([1.25, 1.0])
                 .into(),
         ])
         .with_row_shares([2.6, 1.0]);
