@@ -399,3 +399,45 @@ fn spawn_without_a_working_viewer_exits_2_and_keeps_the_results() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["controllers"].as_array().map(Vec::len), Some(1));
 }
+
+#[cfg(all(feature = "mujoco", feature = "rerun"))]
+#[test]
+fn run_blueprint_file_replaces_the_default_layout_and_bad_files_exit_2() {
+    use drcbf::record::blueprint::view_names;
+    use rerun::blueprint::{Blueprint, BlueprintActivation, TextDocumentView};
+
+    let d = scratch("blueprint");
+    // A user's blueprint, saved for another application: it is moved to the
+    // recording's, so it applies.
+    {
+        let rec = rerun::RecordingStreamBuilder::new("someone-else")
+            .save(d.join("mine.rbl"))
+            .unwrap();
+        Blueprint::new(TextDocumentView::new("my own view"))
+            .send(&rec, BlueprintActivation::default())
+            .unwrap();
+        rec.flush_blocking().unwrap();
+    }
+    let args = |bp: &'static str, save: bool| {
+        let mut a = vec!["run", "dubins", "--set", "duration_secs=0.2", "--compare", "cbf"];
+        if save {
+            a.extend(["--save", "out.rrd"]);
+        }
+        a.extend(["--blueprint", bp]);
+        a
+    };
+    let (code, _, err) = run(&d, &args("mine.rbl", true), None);
+    assert_eq!(code, 0, "{err}");
+    let c = drcbf::record::readback::read_rrd_file(&d.join("out.rrd")).unwrap();
+    let bp = c.blueprint.expect("a blueprint");
+    assert_eq!(bp.application_id, "drcbf-dubins");
+    assert_eq!(bp.activation, Some((true, true)));
+    let names = bp.values("ViewBlueprint:display_name");
+    assert!(names.contains(&"my own view"), "{names:?}");
+    assert!(!names.contains(&view_names::SCENE), "not the default: {names:?}");
+
+    fails_with(&d, &args("missing.rbl", true), None, "missing.rbl");
+    std::fs::write(d.join("notes.rbl"), "not a blueprint\n").unwrap();
+    fails_with(&d, &args("notes.rbl", true), None, "notes.rbl");
+    fails_with(&d, &args("mine.rbl", false), None, "--blueprint");
+}

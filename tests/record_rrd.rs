@@ -66,6 +66,7 @@ fn scene() -> Scene {
                 inner_radius_m: 0.2,
                 outer_radius_m: 0.45,
                 rgba: [1.0, 0.6, 0.0, 0.4],
+                normal: [0.0, 0.0, 1.0],
             })
             .collect(),
         goal: Some(Goal {

@@ -3,8 +3,102 @@
 
 use drcbf::episode::{load_model, recording, run_episode};
 use drcbf::filter::FilterKind;
-use drcbf::record::readback::read_rrd_file;
+use drcbf::record::blueprint::view_names;
+use drcbf::record::readback::{read_rrd_file, Contents};
+use drcbf::record::{controller_colour, paths};
 use drcbf::scenario::Scenario;
+
+/// `0xRRGGBBAA` of an opaque RGB colour, as Rerun stores it.
+fn rgba(rgb: [u8; 3]) -> u32 {
+    u32::from_be_bytes([rgb[0], rgb[1], rgb[2], 255])
+}
+
+/// The recording has a blueprint for its own application, activated, with
+/// the scene, the per-quantity views overlaying both controllers, the legend
+/// and the events; each controller has its own colour and named series.
+fn assert_blueprint_colours_and_names(c: &Contents, controllers: &[&str]) {
+    let bp = c.blueprint.as_ref().expect("the recording carries a blueprint");
+    assert_eq!(bp.application_id, "drcbf-dubins");
+    assert_eq!(bp.activation, Some((true, true)), "activated and default");
+    let names = bp.values("ViewBlueprint:display_name");
+    for want in [
+        view_names::SCENE,
+        view_names::H,
+        view_names::RISK,
+        view_names::PREMISE_W1,
+        view_names::SOLVE_TIMES,
+        view_names::LEGEND,
+        view_names::EVENTS,
+        view_names::input("vx").as_str(),
+        view_names::input("omega").as_str(),
+    ] {
+        assert!(names.contains(&want), "no view {want:?} in {names:?}");
+    }
+    let classes = bp.values("ViewBlueprint:class_identifier");
+    for class in ["3D", "TimeSeries", "TextDocument", "TextLog"] {
+        assert!(classes.contains(&class), "no {class} view in {classes:?}");
+    }
+    let h = bp.view_contents(view_names::H).expect("h view");
+    let u = bp.view_contents(&view_names::input("vx")).expect("u view");
+    for c_name in controllers {
+        let want = format!("+ {}", paths::h(c_name, "obstacle_0"));
+        assert!(h.contains(&want.as_str()), "{want} not in {h:?}");
+        let want = format!("+ {}", paths::u_nom(c_name, 0));
+        assert!(u.contains(&want.as_str()), "{want} not in {u:?}");
+    }
+    let zero = format!("+ {}", paths::limit(paths::LIMIT_ZERO));
+    assert!(h.contains(&zero.as_str()), "{h:?}");
+    assert!(
+        bp.entities.iter().any(|e| e.ends_with("/EyeControls3D")),
+        "the scene view has a camera: {:?}",
+        bp.entities
+    );
+
+    let text = |entity: String, component: &str| {
+        c.static_text
+            .get(&(entity.clone(), component.to_owned()))
+            .unwrap_or_else(|| panic!("no {component} at {entity}"))
+            .clone()
+    };
+    let colour = |entity: String, component: &str| {
+        c.colors
+            .get(&(entity.clone(), component.to_owned()))
+            .unwrap_or_else(|| panic!("no {component} at {entity}"))
+            .clone()
+    };
+    let legend = text(paths::legend().to_string(), "TextDocument:text").join("");
+    let mut seen = Vec::new();
+    for (i, c_name) in controllers.iter().enumerate() {
+        let (name, rgb) = controller_colour(i);
+        seen.push(rgb);
+        assert!(
+            legend.contains(&format!("| {name} | `{c_name}` |")),
+            "legend row of {c_name}: {legend}"
+        );
+        assert_eq!(
+            text(paths::h(c_name, "obstacle_0").to_string(), "SeriesLines:names"),
+            vec![format!("{c_name} · h obstacle_0")]
+        );
+        let one = |e: String, comp: &str| {
+            assert_eq!(colour(e.clone(), comp), [rgba(rgb)].into(), "{e} {comp}");
+        };
+        one(paths::h(c_name, "obstacle_0").to_string(), "SeriesLines:colors");
+        one(paths::u(c_name, 1).to_string(), "SeriesLines:colors");
+        one(paths::trajectory(c_name).to_string(), "LineStrips3D:colors");
+        one(paths::robot_geom(c_name, "chassis").to_string(), "Cylinders3D:colors");
+        one(paths::events(c_name).to_string(), "TextLog:color");
+        assert_eq!(
+            text(paths::robot_geom(c_name, "chassis").to_string(), "Cylinders3D:labels"),
+            vec![(*c_name).to_owned()]
+        );
+    }
+    seen.dedup();
+    assert_eq!(seen.len(), controllers.len(), "one colour each");
+    for p in [paths::limit(paths::LIMIT_ZERO), paths::limit(paths::LIMIT_EPSILON)] {
+        let r = c.rows.get(&p.to_string()).copied().unwrap_or_default();
+        assert!(r.temporal_rows >= 2, "{p}: a line needs two points, has {r:?}");
+    }
+}
 
 #[test]
 fn dubins_recording_holds_the_documented_entities() {
@@ -61,4 +155,5 @@ fn dubins_recording_holds_the_documented_entities() {
             "episode-end event"
         );
     }
+    assert_blueprint_colours_and_names(&c, &["cbf", "dr-cbf"]);
 }

@@ -1,8 +1,10 @@
-//! Reading a recording back with Rerun's own decoder: rows per entity path and the
-//! time values of each timeline — what tests (and users checking a run) need.
+//! Reading a recording back with Rerun's own decoder: rows per entity path, the
+//! time values of each timeline, the text and colours logged, and the blueprint
+//! the recording carries — what tests (and users checking a run) need.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
+use rerun::external::arrow::array::{Array, LargeStringArray, StringArray, UInt32Array};
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
 
@@ -17,39 +19,163 @@ pub struct Rows {
     pub temporal_rows: usize,
 }
 
-/// What a recording holds, per entity path.
+/// (entity path, component) keys, e.g. `("/plots/cbf/h/o1", "SeriesLines:names")`.
+pub type ComponentKey = (String, String);
+
+/// What a recording holds, per entity path (its data store; the blueprint
+/// is in [`Contents::blueprint`]).
 #[derive(Debug, Default)]
 pub struct Contents {
     /// Rows per entity path (as printed, e.g. `/plots/cbf/h/obstacle_0`).
     pub rows: BTreeMap<String, Rows>,
     /// Raw time values per (entity, timeline) of temporal rows, sorted.
     pub times: BTreeMap<(String, String), Vec<i64>>,
+    /// Text of static rows per (entity, component): series names, labels, the
+    /// legend document.
+    pub static_text: BTreeMap<ComponentKey, Vec<String>>,
+    /// Distinct colours (`0xRRGGBBAA`) per (entity, component), static and
+    /// temporal rows alike.
+    pub colors: BTreeMap<ComponentKey, BTreeSet<u32>>,
+    /// The blueprint store, if the recording carries one.
+    pub blueprint: Option<BlueprintContents>,
 }
 
-/// Decodes `.rrd` bytes and counts rows per entity.
+/// A blueprint store read back.
+#[derive(Debug, Default)]
+pub struct BlueprintContents {
+    /// Application it applies to (the viewer matches it to the recording's).
+    pub application_id: String,
+    /// Whether an activation command came with it, and its flags
+    /// (`make_active`, `make_default`).
+    pub activation: Option<(bool, bool)>,
+    /// Every blueprint entity (`/viewport`, `/container/<id>`, `/view/<id>`,
+    /// `/view/<id>/EyeControls3D`, …).
+    pub entities: BTreeSet<String>,
+    /// Text per (blueprint entity, component): view names
+    /// (`ViewBlueprint:display_name`), classes (`ViewBlueprint:class_identifier`),
+    /// origins (`ViewBlueprint:space_origin`), contents (`ViewContents:query`), …
+    pub text: BTreeMap<ComponentKey, Vec<String>>,
+}
+
+impl BlueprintContents {
+    /// All values of component `component` (e.g. `ViewBlueprint:display_name`),
+    /// over every blueprint entity.
+    pub fn values(&self, component: &str) -> Vec<&str> {
+        self.text
+            .iter()
+            .filter(|((_, c), _)| c == component)
+            .flat_map(|(_, v)| v.iter().map(String::as_str))
+            .collect()
+    }
+
+    /// The contents queries of the view displayed as `name`, or `None` when no
+    /// view has that name.
+    pub fn view_contents(&self, name: &str) -> Option<Vec<&str>> {
+        let (entity, _) = self
+            .text
+            .iter()
+            .find(|((_, c), v)| c == "ViewBlueprint:display_name" && v.iter().any(|n| n == name))?
+            .0
+            .clone();
+        let key = (format!("{entity}/ViewContents"), "ViewContents:query".to_owned());
+        Some(
+            self.text
+                .get(&key)
+                .map(|v| v.iter().map(String::as_str).collect())
+                .unwrap_or_default(),
+        )
+    }
+}
+
+/// The strings of a component column, if it holds strings.
+fn strings(values: &dyn Array) -> Option<Vec<String>> {
+    let any = values.as_any();
+    if let Some(a) = any.downcast_ref::<StringArray>() {
+        return Some(a.iter().flatten().map(str::to_owned).collect());
+    }
+    any.downcast_ref::<LargeStringArray>()
+        .map(|a| a.iter().flatten().map(str::to_owned).collect())
+}
+
+/// Text and colours of one chunk, into `text` (when given) and `colors`.
+fn components_of(
+    chunk: &Chunk,
+    entity: &str,
+    mut text: Option<&mut BTreeMap<ComponentKey, Vec<String>>>,
+    colors: &mut BTreeMap<ComponentKey, BTreeSet<u32>>,
+) {
+    for column in chunk.components().0.values() {
+        let key = (
+            entity.to_owned(),
+            column.descriptor.component.as_str().to_owned(),
+        );
+        let values = column.list_array.values();
+        let is_color = column
+            .descriptor
+            .component_type
+            .is_some_and(|t| t.as_str() == "rerun.components.Color");
+        if is_color {
+            if let Some(a) = values.as_any().downcast_ref::<UInt32Array>() {
+                colors.entry(key).or_default().extend(a.iter().flatten());
+            }
+        } else if let (Some(text), Some(s)) = (text.as_deref_mut(), strings(values.as_ref())) {
+            text.entry(key).or_default().extend(s);
+        }
+    }
+}
+
+/// Decodes `.rrd` bytes: rows, times, text and colours per entity, and the
+/// blueprint.
 pub fn read_rrd(bytes: &[u8]) -> Result<Contents, RecordError> {
     let mut out = Contents::default();
+    let mut blueprint_colors = BTreeMap::new();
     for msg in DecoderApp::decode_lazy(bytes) {
         let msg = msg.map_err(|e| RecordError::Encode {
             message: format!("decoding: {e}"),
         })?;
-        if let LogMsg::ArrowMsg(_, arrow) = msg {
-            let chunk = Chunk::from_arrow_msg(&arrow).map_err(|e| RecordError::Encode {
-                message: format!("chunk: {e}"),
-            })?;
-            let entity = chunk.entity_path().to_string();
-            let entry = out.rows.entry(entity.clone()).or_default();
-            if chunk.is_static() {
-                entry.static_rows += chunk.num_rows();
-            } else {
-                entry.temporal_rows += chunk.num_rows();
-                for (name, column) in chunk.timelines() {
-                    out.times
-                        .entry((entity.clone(), name.as_str().to_owned()))
-                        .or_default()
-                        .extend_from_slice(column.times_raw());
+        match msg {
+            LogMsg::ArrowMsg(store, arrow) => {
+                let chunk = Chunk::from_arrow_msg(&arrow).map_err(|e| RecordError::Encode {
+                    message: format!("chunk: {e}"),
+                })?;
+                let entity = chunk.entity_path().to_string();
+                if store.is_blueprint() {
+                    let bp = out.blueprint.get_or_insert_with(|| BlueprintContents {
+                        application_id: store.application_id().to_string(),
+                        ..BlueprintContents::default()
+                    });
+                    components_of(&chunk, &entity, Some(&mut bp.text), &mut blueprint_colors);
+                    bp.entities.insert(entity);
+                    continue;
+                }
+                let entry = out.rows.entry(entity.clone()).or_default();
+                if chunk.is_static() {
+                    entry.static_rows += chunk.num_rows();
+                    components_of(
+                        &chunk,
+                        &entity,
+                        Some(&mut out.static_text),
+                        &mut out.colors,
+                    );
+                } else {
+                    entry.temporal_rows += chunk.num_rows();
+                    components_of(&chunk, &entity, None, &mut out.colors);
+                    for (name, column) in chunk.timelines() {
+                        out.times
+                            .entry((entity.clone(), name.as_str().to_owned()))
+                            .or_default()
+                            .extend_from_slice(column.times_raw());
+                    }
                 }
             }
+            LogMsg::BlueprintActivationCommand(cmd) => {
+                let bp = out.blueprint.get_or_insert_with(|| BlueprintContents {
+                    application_id: cmd.blueprint_id.application_id().to_string(),
+                    ..BlueprintContents::default()
+                });
+                bp.activation = Some((cmd.make_active, cmd.make_default));
+            }
+            LogMsg::SetStoreInfo(_) => {}
         }
     }
     for values in out.times.values_mut() {
