@@ -419,7 +419,14 @@ fn run_blueprint_file_replaces_the_default_layout_and_bad_files_exit_2() {
         rec.flush_blocking().unwrap();
     }
     let args = |bp: &'static str, save: bool| {
-        let mut a = vec!["run", "dubins", "--set", "duration_secs=0.2", "--compare", "cbf"];
+        let mut a = vec![
+            "run",
+            "dubins",
+            "--set",
+            "duration_secs=0.2",
+            "--compare",
+            "cbf",
+        ];
         if save {
             a.extend(["--save", "out.rrd"]);
         }
@@ -434,7 +441,10 @@ fn run_blueprint_file_replaces_the_default_layout_and_bad_files_exit_2() {
     assert_eq!(bp.activation, Some((true, true)));
     let names = bp.values("ViewBlueprint:display_name");
     assert!(names.contains(&"my own view"), "{names:?}");
-    assert!(!names.contains(&view_names::SCENE), "not the default: {names:?}");
+    assert!(
+        !names.contains(&view_names::SCENE),
+        "not the default: {names:?}"
+    );
 
     fails_with(&d, &args("missing.rbl", true), None, "missing.rbl");
     std::fs::write(d.join("notes.rbl"), "not a blueprint\n").unwrap();

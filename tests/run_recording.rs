@@ -17,7 +17,10 @@ fn rgba(rgb: [u8; 3]) -> u32 {
 /// the scene, the per-quantity views overlaying both controllers, the legend
 /// and the events; each controller has its own colour and named series.
 fn assert_blueprint_colours_and_names(c: &Contents, controllers: &[&str]) {
-    let bp = c.blueprint.as_ref().expect("the recording carries a blueprint");
+    let bp = c
+        .blueprint
+        .as_ref()
+        .expect("the recording carries a blueprint");
     assert_eq!(bp.application_id, "drcbf-dubins");
     assert_eq!(bp.activation, Some((true, true)), "activated and default");
     let names = bp.values("ViewBlueprint:display_name");
@@ -76,27 +79,45 @@ fn assert_blueprint_colours_and_names(c: &Contents, controllers: &[&str]) {
             "legend row of {c_name}: {legend}"
         );
         assert_eq!(
-            text(paths::h(c_name, "obstacle_0").to_string(), "SeriesLines:names"),
+            text(
+                paths::h(c_name, "obstacle_0").to_string(),
+                "SeriesLines:names"
+            ),
             vec![format!("{c_name} · h obstacle_0")]
         );
         let one = |e: String, comp: &str| {
             assert_eq!(colour(e.clone(), comp), [rgba(rgb)].into(), "{e} {comp}");
         };
-        one(paths::h(c_name, "obstacle_0").to_string(), "SeriesLines:colors");
+        one(
+            paths::h(c_name, "obstacle_0").to_string(),
+            "SeriesLines:colors",
+        );
         one(paths::u(c_name, 1).to_string(), "SeriesLines:colors");
         one(paths::trajectory(c_name).to_string(), "LineStrips3D:colors");
-        one(paths::robot_geom(c_name, "chassis").to_string(), "Cylinders3D:colors");
+        one(
+            paths::robot_geom(c_name, "chassis").to_string(),
+            "Cylinders3D:colors",
+        );
         one(paths::events(c_name).to_string(), "TextLog:color");
         assert_eq!(
-            text(paths::robot_geom(c_name, "chassis").to_string(), "Cylinders3D:labels"),
+            text(
+                paths::robot_geom(c_name, "chassis").to_string(),
+                "Cylinders3D:labels"
+            ),
             vec![(*c_name).to_owned()]
         );
     }
     seen.dedup();
     assert_eq!(seen.len(), controllers.len(), "one colour each");
-    for p in [paths::limit(paths::LIMIT_ZERO), paths::limit(paths::LIMIT_EPSILON)] {
+    for p in [
+        paths::limit(paths::LIMIT_ZERO),
+        paths::limit(paths::LIMIT_EPSILON),
+    ] {
         let r = c.rows.get(&p.to_string()).copied().unwrap_or_default();
-        assert!(r.temporal_rows >= 2, "{p}: a line needs two points, has {r:?}");
+        assert!(
+            r.temporal_rows >= 2,
+            "{p}: a line needs two points, has {r:?}"
+        );
     }
 }
 

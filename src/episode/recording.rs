@@ -61,9 +61,8 @@ pub fn open(
     let scene = scene_of(scn, shared);
     // Seen straight at the plane of motion, whose second axis points up (y for
     // the unicycle seen from above, z for the quadcopter seen from the side).
-    let camera = camera_bounds(&scene, kind, start_of(scn, kind)).map(|(lo, hi)| {
-        Camera::fitted(lo, hi, view_normal(kind), kind.plane_to_world([0.0, 1.0]))
-    });
+    let camera = camera_bounds(&scene, kind, start_of(scn, kind))
+        .map(|(lo, hi)| Camera::fitted(lo, hi, view_normal(kind), kind.plane_to_world([0.0, 1.0])));
     let layout = Layout {
         controllers: Vec::new(),
         obstacles: shared.obstacles().iter().map(|o| o.name.clone()).collect(),
@@ -129,11 +128,7 @@ fn start_of(scn: &Scenario, kind: RobotKind) -> [f64; 3] {
 /// What the camera must see: the scene, and the floor when it is seen from
 /// above (it covers the start too). Seen from the side (the quadcopter), the
 /// floor is far below the motion and left out of the fit.
-fn camera_bounds(
-    scene: &Scene,
-    kind: RobotKind,
-    start: [f64; 3],
-) -> Option<([f64; 3], [f64; 3])> {
+fn camera_bounds(scene: &Scene, kind: RobotKind, start: [f64; 3]) -> Option<([f64; 3], [f64; 3])> {
     let (mut lo, mut hi) = scene.bounds()?;
     for i in 0..3 {
         lo[i] = lo[i].min(start[i]);
@@ -544,5 +539,82 @@ impl Observer for RunRecorder {
             ),
         );
         self.keep(r);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scene() -> Scene {
+        let placed = |name: &str, shape, pos| PlacedGeom {
+            visual: GeomVisual {
+                name: name.to_owned(),
+                shape,
+                rgba: [0.8; 4],
+            },
+            pose: Pose::from_position(pos),
+        };
+        Scene {
+            // The built-in models' floor: 10 m half sizes.
+            floor: Some(placed(
+                "floor",
+                GeomShape::Plane {
+                    half_extents: [10.0, 10.0],
+                },
+                [0.0; 3],
+            )),
+            obstacles: vec![placed(
+                "obstacle_0",
+                GeomShape::Cylinder {
+                    radius: 0.4,
+                    half_length: 0.25,
+                },
+                [1.6, 1.4, 0.25],
+            )],
+            goal: Some(Goal {
+                position: [3.0, 3.0, 0.0],
+                radius_m: 0.1,
+            }),
+            ..Scene::default()
+        }
+    }
+
+    #[test]
+    fn the_floor_covers_the_start_obstacles_and_goal_with_a_margin_not_20_m() {
+        let mut s = scene();
+        fit_floor(&mut s, [0.0; 3], [0.0, 0.0, 1.0]);
+        let floor = s.floor.expect("floor");
+        let GeomShape::Plane { half_extents } = floor.visual.shape else {
+            panic!("{:?}", floor.visual.shape)
+        };
+        for i in 0..2 {
+            let (lo, hi) = (
+                floor.pose.pos[i] - half_extents[i],
+                floor.pose.pos[i] + half_extents[i],
+            );
+            // Start at 0, goal at 3.1 with its tolerance, a margin of 0.1·3.1 + 0.3.
+            assert!(lo < -0.3 && lo > -1.0, "axis {i}: from {lo}");
+            assert!(hi > 3.4 && hi < 4.2, "axis {i}: to {hi}");
+        }
+        assert_eq!(floor.pose.pos[2], 0.0, "its height stays");
+    }
+
+    #[test]
+    fn seen_from_the_side_the_floor_is_a_narrow_strip() {
+        // The quadcopter's plane of motion is x-z: the scene is thin in y.
+        let mut s = scene();
+        s.obstacles[0].pose.pos = [1.6, 0.0, 1.4];
+        s.goal = Some(Goal {
+            position: [3.0, 0.0, 3.0],
+            radius_m: 0.1,
+        });
+        fit_floor(&mut s, [0.0; 3], [0.0, 1.0, 0.0]);
+        let Some(GeomShape::Plane { half_extents }) = s.floor.map(|f| f.visual.shape) else {
+            panic!("no floor plane")
+        };
+        assert!(half_extents[0] > 1.8, "{half_extents:?}");
+        // Across the plane of motion only the scene's depth and 5 cm.
+        assert!(half_extents[1] < 1.0, "{half_extents:?}");
     }
 }

@@ -13,6 +13,7 @@ use rerun::blueprint::{
     Blueprint, BlueprintActivation, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel,
     Spatial3DView, Tabs, TextDocumentView, TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
+use rerun::components::TextLogLevel;
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::external::re_log_types::BlueprintActivationCommand;
 use rerun::external::re_sdk_types::blueprint::archetypes::{
@@ -22,7 +23,6 @@ use rerun::external::re_sdk_types::blueprint::components::{Corner2D, TextLogColu
 use rerun::external::re_sdk_types::blueprint::datatypes::{
     TextLogColumn as ColumnSpec, TextLogColumnKind,
 };
-use rerun::components::TextLogLevel;
 use rerun::log::LogMsg;
 use rerun::{
     ApplicationId, AsComponents, EntityPath, RecordingStreamBuilder, SerializedComponentBatch,
@@ -447,4 +447,97 @@ pub fn read_blueprint_file(path: &Path) -> Result<BlueprintMessages, RecordError
             make_default: true,
         },
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Largest angle (degrees) from the view axis to a corner of the box, along
+    /// `dir` (up or across the view).
+    fn corner_angle(cam: &Camera, min: [f64; 3], max: [f64; 3], dir: [f64; 3]) -> f64 {
+        let axis = unit([0, 1, 2].map(|i| cam.look_target[i] - cam.position[i]));
+        let dot = |a: [f64; 3], b: [f64; 3]| (0..3).map(|i| a[i] * b[i]).sum::<f64>();
+        let mut worst: f64 = 0.0;
+        for k in 0..8 {
+            let c = [0, 1, 2].map(|i| if k >> i & 1 == 0 { min[i] } else { max[i] });
+            let v = [0, 1, 2].map(|i| c[i] - cam.position[i]);
+            worst = worst.max(dot(v, dir).abs().atan2(dot(v, axis)).to_degrees());
+        }
+        worst
+    }
+
+    #[test]
+    fn a_fitted_camera_looks_straight_at_the_box_and_sees_all_of_it() {
+        // The Dubins scene seen from above, and the quadcopter's from the side.
+        for (min, max, normal, up) in [
+            (
+                [-0.7, -0.7, 0.0],
+                [3.7, 3.7, 0.5],
+                [0.0, 0.0, 1.0],
+                [0.0, 1.0, 0.0],
+            ),
+            (
+                [-2.2, -0.7, 0.3],
+                [2.2, 0.7, 3.8],
+                [0.0, -1.0, 0.0],
+                [0.0, 0.0, 1.0],
+            ),
+        ] {
+            let cam = Camera::fitted(min, max, normal, up);
+            let centre = [0, 1, 2].map(|i| 0.5 * (min[i] + max[i]));
+            assert_eq!(cam.look_target, centre);
+            let off = [0, 1, 2].map(|i| cam.position[i] - centre[i]);
+            let d = off.iter().map(|v| v * v).sum::<f64>().sqrt();
+            for i in 0..3 {
+                assert!(
+                    (off[i] - d * normal[i]).abs() < 1e-12,
+                    "along the normal: {off:?}"
+                );
+            }
+            let half = 0.5 * FIT_FOV_Y_DEG;
+            let up_angle = corner_angle(&cam, min, max, up);
+            assert!(up_angle <= half + 1e-9, "{up_angle}° > {half}°");
+            // Tight: the binding extent reaches the edge of the assumed view.
+            let across = cross(normal, up);
+            let horizontal = (FIT_ASPECT * half.to_radians().tan()).atan().to_degrees();
+            let across_angle = corner_angle(&cam, min, max, across);
+            assert!(
+                across_angle <= horizontal + 1e-9,
+                "{across_angle}° > {horizontal}°"
+            );
+            assert!(
+                up_angle > half - 3.0 || across_angle > horizontal - 3.0,
+                "needlessly far: {up_angle}°, {across_angle}°"
+            );
+        }
+    }
+
+    #[test]
+    fn the_default_blueprint_is_one_activated_blueprint_store() {
+        let layout = Layout {
+            controllers: vec!["cbf".into(), "dr-cbf".into()],
+            obstacles: vec!["o1".into()],
+            inputs: vec!["vx".into()],
+            premise: true,
+            camera: Some(Camera::fitted(
+                [0.0; 3],
+                [1.0; 3],
+                [0.0, 0.0, 1.0],
+                [0.0, 1.0, 0.0],
+            )),
+        };
+        let bp = layout.blueprint().expect("build");
+        assert!(bp.activation.blueprint_id.is_blueprint());
+        assert!(bp.activation.make_active && bp.activation.make_default);
+        assert!(bp.msgs.len() > 3, "{} messages", bp.msgs.len());
+        assert!(bp
+            .msgs
+            .iter()
+            .all(|m| m.store_id() == &bp.activation.blueprint_id));
+        let app = ApplicationId::from("drcbf-test");
+        let (msgs, activation) = bp.for_application(&app);
+        assert_eq!(activation.blueprint_id.application_id(), &app);
+        assert!(msgs.iter().all(|m| m.store_id().application_id() == &app));
+    }
 }

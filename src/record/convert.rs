@@ -171,7 +171,11 @@ fn plane_basis(n: [f64; 3]) -> ([f64; 3], [f64; 3]) {
         [0.0, 0.0, 1.0]
     };
     // Start from the world axis least aligned with n.
-    let a = if n[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+    let a = if n[0].abs() < 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
     let d = a[0] * n[0] + a[1] * n[1] + a[2] * n[2];
     let e1 = [0, 1, 2].map(|i| a[i] - d * n[i]);
     let l1 = e1.iter().map(|v| v * v).sum::<f64>().sqrt();

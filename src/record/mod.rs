@@ -33,11 +33,11 @@ pub mod readback;
 mod recorder;
 mod types;
 
-pub use error::RecordError;
 pub use blueprint::{read_blueprint_file, BlueprintMessages, Camera, Layout};
+pub use error::RecordError;
 pub use recorder::{
-    controller_colour, RecordConfig, RecordSink, Recorder, CONTROLLER_COLOURS, DEFAULT_APPLICATION_ID,
-    DEFAULT_TRAJECTORY_MAX_POINTS,
+    controller_colour, RecordConfig, RecordSink, Recorder, CONTROLLER_COLOURS,
+    DEFAULT_APPLICATION_ID, DEFAULT_TRAJECTORY_MAX_POINTS,
 };
 pub use types::{
     EventLevel, GeomShape, GeomVisual, Goal, NoiseBand, ObstacleStep, PlacedGeom, Pose, Scene,

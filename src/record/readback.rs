@@ -77,7 +77,10 @@ impl BlueprintContents {
             .find(|((_, c), v)| c == "ViewBlueprint:display_name" && v.iter().any(|n| n == name))?
             .0
             .clone();
-        let key = (format!("{entity}/ViewContents"), "ViewContents:query".to_owned());
+        let key = (
+            format!("{entity}/ViewContents"),
+            "ViewContents:query".to_owned(),
+        );
         Some(
             self.text
                 .get(&key)
@@ -151,12 +154,7 @@ pub fn read_rrd(bytes: &[u8]) -> Result<Contents, RecordError> {
                 let entry = out.rows.entry(entity.clone()).or_default();
                 if chunk.is_static() {
                     entry.static_rows += chunk.num_rows();
-                    components_of(
-                        &chunk,
-                        &entity,
-                        Some(&mut out.static_text),
-                        &mut out.colors,
-                    );
+                    components_of(&chunk, &entity, Some(&mut out.static_text), &mut out.colors);
                 } else {
                     entry.temporal_rows += chunk.num_rows();
                     components_of(&chunk, &entity, None, &mut out.colors);

@@ -622,7 +622,11 @@ impl Recorder {
                 (paths::h(controller, name), "h", Some(o.h)),
                 (paths::risk(controller, name), "R", o.risk),
                 (paths::row_value(controller, name), "row value", o.row_value),
-                (paths::premise_w1(controller, name), "W1 to samples", o.w1_to_samples),
+                (
+                    paths::premise_w1(controller, name),
+                    "W1 to samples",
+                    o.w1_to_samples,
+                ),
                 (
                     paths::premise_held(controller, name),
                     "premise held",
@@ -633,7 +637,14 @@ impl Recorder {
             ];
             for (entity, what, value) in series {
                 if let Some(v) = value {
-                    self.log_scalar(controller, state, entity, &format!("{what} {name}"), false, v)?;
+                    self.log_scalar(
+                        controller,
+                        state,
+                        entity,
+                        &format!("{what} {name}"),
+                        false,
+                        v,
+                    )?;
                 }
             }
         }
@@ -641,17 +652,38 @@ impl Recorder {
         let input = |i: usize| inputs.get(i).cloned().unwrap_or_else(|| i.to_string());
         for (i, &v) in step.u_nom.iter().enumerate() {
             let name = format!("u_nom {}", input(i));
-            self.log_scalar(controller, state, paths::u_nom(controller, i), &name, true, v)?;
+            self.log_scalar(
+                controller,
+                state,
+                paths::u_nom(controller, i),
+                &name,
+                true,
+                v,
+            )?;
         }
         for (i, &v) in step.u.iter().enumerate() {
             let name = format!("u {}", input(i));
             self.log_scalar(controller, state, paths::u(controller, i), &name, false, v)?;
         }
         if let Some(delta) = step.delta {
-            self.log_scalar(controller, state, paths::delta(controller), "δ", false, delta)?;
+            self.log_scalar(
+                controller,
+                state,
+                paths::delta(controller),
+                "δ",
+                false,
+                delta,
+            )?;
         }
         let code = step.qp_status_code as f64;
-        self.log_scalar(controller, state, paths::qp_status(controller), "QP status", false, code)?;
+        self.log_scalar(
+            controller,
+            state,
+            paths::qp_status(controller),
+            "QP status",
+            false,
+            code,
+        )?;
         if let Some(t) = step.risk_solve_time_us {
             let entity = paths::solve_time_us_risk(controller);
             // Thin and light: the QP's time is the wide line of the same colour.
