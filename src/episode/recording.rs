@@ -588,11 +588,8 @@ mod tests {
         let GeomShape::Plane { half_extents } = floor.visual.shape else {
             panic!("{:?}", floor.visual.shape)
         };
-        for i in 0..2 {
-            let (lo, hi) = (
-                floor.pose.pos[i] - half_extents[i],
-                floor.pose.pos[i] + half_extents[i],
-            );
+        for (i, half) in half_extents.iter().enumerate() {
+            let (lo, hi) = (floor.pose.pos[i] - half, floor.pose.pos[i] + half);
             // Start at 0, goal at 3.1 with its tolerance, a margin of 0.1·3.1 + 0.3.
             assert!(lo < -0.3 && lo > -1.0, "axis {i}: from {lo}");
             assert!(hi > 3.4 && hi < 4.2, "axis {i}: to {hi}");
