@@ -316,7 +316,7 @@ impl RunRecorder {
 
     fn log_legend(&self) -> Result<(), RecordError> {
         let mut md = format!(
-            "{}\n\n| colour | controller | outcome | min clearance | steps h > 0 |\n|---|---|---|---|---|\n",
+            "{}\n\n| colour | controller | outcome | min clearance | steps P_true > 1 − α |\n|---|---|---|---|---|\n",
             self.legend_head
         );
         for (c, outcome) in &self.legend_rows {
