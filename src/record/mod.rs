@@ -7,6 +7,12 @@
 //! the entity paths of [`paths`] (the table there is the layout of a recording).
 //! This module knows nothing of MuJoCo or of the filter.
 //!
+//! Each controller gets one colour ([`CONTROLLER_COLOURS`], in the order of
+//! [`Recorder::register_controllers`] or of first use) for its robot, trajectory,
+//! series and events, and its series are named after it (`cbf · h obstacle_0`).
+//! [`Recorder::send_blueprint`] lays the viewer out: the default [`Layout`] of
+//! [`blueprint`], or a user's `.rbl` ([`read_blueprint_file`]).
+//!
 //! ```no_run
 //! use drcbf::record::{Recorder, StepRecord, EventLevel};
 //! # fn main() -> Result<(), drcbf::record::RecordError> {
