@@ -750,8 +750,13 @@ fn cmd_run(a: RunArgs) -> Result<()> {
     #[cfg(feature = "rerun")]
     if let Some(r) = recorder {
         if failure.is_some() {
-            // The recording stays at its .partial path: it is not complete.
-            r.abandon();
+            // Not complete: kept under a name that says so, never at --save.
+            if let Some(kept) = r.abandon() {
+                ewriteln!(
+                    "note: the recording of the incomplete run is kept as {}",
+                    kept.display()
+                );
+            }
         } else {
             r.finish()?;
         }

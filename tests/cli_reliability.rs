@@ -205,6 +205,48 @@ fn a_failed_episode_is_not_complete_and_exits_2_without_a_mujoco_log() {
     assert!(s.contains("\"error\""), "{s}");
     // MuJoCo's default handler used to append its warning to MUJOCO_LOG.TXT here.
     assert_eq!(entries(&d), ["s.json"]);
+
+    // With a recording: nothing at --save (the run is not complete), no
+    // `.partial-<pid>` left behind, the data kept under a name that says so.
+    let (code, _, err) = run(
+        &d,
+        &[
+            "run",
+            "quadcopter",
+            "--set",
+            "duration_secs=0.5",
+            "--set",
+            "gusts=[{start_secs=0, duration_secs=1, force=[1e300, 0]}]",
+            "--save",
+            "q.rrd",
+        ],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("q.incomplete.rrd"), "{err}");
+    assert_eq!(entries(&d), ["q.incomplete.rrd", "s.json"]);
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn a_recording_writes_through_a_link_and_sweeps_dead_runs_partials() {
+    let d = scratch("rrd-link");
+    std::os::unix::fs::symlink("real.rrd", d.join("link.rrd")).expect("symlink");
+    // The partial file of a run killed with -9 (pid 0 is never a live process).
+    std::fs::write(d.join("real.rrd.partial-0"), "torn").expect("write");
+    let (code, _, err) = run(&d, &["run", "dubins", "--set", SHORT, "--save", "link.rrd"]);
+    assert_eq!(code, 0, "{err}");
+    let meta = std::fs::symlink_metadata(d.join("link.rrd")).expect("meta");
+    assert!(
+        meta.file_type().is_symlink(),
+        "the link was replaced by the recording"
+    );
+    let rrd = std::fs::read(d.join("real.rrd")).expect("the link's target holds it");
+    assert!(
+        rrd.starts_with(b"RRF"),
+        "not an .rrd: {:?}",
+        &rrd[..rrd.len().min(8)]
+    );
+    assert_eq!(entries(&d), ["link.rrd", "real.rrd"]);
 }
 
 #[cfg(feature = "mujoco")]

@@ -346,23 +346,24 @@ impl RunRecorder {
         self.keep(r);
     }
 
-    /// Ends the recording incomplete (a saved file stays at its `.partial` path).
-    pub fn abandon(self) {
-        self.rec.abandon();
+    /// Ends the recording incomplete: a saved file is kept as
+    /// `<stem>.incomplete.rrd` (returned), never at the output path.
+    pub fn abandon(self) -> Option<PathBuf> {
+        self.rec.abandon()
     }
 
     /// Flushes the recording (renaming a saved file into place) and reports the
     /// first logging error, if any.
     pub fn finish(self) -> Result<Option<PathBuf>, RecordError> {
         if let Some(e) = self.error {
-            self.rec.abandon();
+            let _ = self.rec.abandon();
             return Err(e);
         }
         if !self.blueprint_sent {
             match self.default_blueprint() {
                 Ok(b) => self.rec.send_blueprint(b),
                 Err(e) => {
-                    self.rec.abandon();
+                    let _ = self.rec.abandon();
                     return Err(e);
                 }
             }

@@ -16,6 +16,10 @@ pub enum RecordError {
         /// Why it cannot be used.
         reason: &'static str,
     },
+    /// The output is not a regular file (a device, FIFO or folder) or its link
+    /// cannot be resolved.
+    #[error(transparent)]
+    Output(#[from] crate::fsio::OutputError),
     /// The in-progress file beside the output could not be created.
     #[error("cannot write recording to {} (creating {}): {source}", path.display(), partial.display())]
     Unwritable {

@@ -42,7 +42,7 @@ mod types;
 pub use blueprint::{read_blueprint_file, BlueprintMessages, Camera, Layout};
 pub use error::RecordError;
 pub use recorder::{
-    controller_colour, RecordConfig, RecordSink, Recorder, CONTROLLER_COLOURS,
+    controller_colour, incomplete_path, RecordConfig, RecordSink, Recorder, CONTROLLER_COLOURS,
     DEFAULT_APPLICATION_ID, DEFAULT_TRAJECTORY_MAX_POINTS,
 };
 pub use types::{

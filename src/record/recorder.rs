@@ -198,11 +198,14 @@ fn partial_path(path: &Path) -> Option<PathBuf> {
 /// Checks that a recording can be written at `path` and returns its
 /// in-progress file, created empty. Runs before the episode, so a bad path
 /// fails at the door.
-fn prepare_output(path: &Path) -> Result<PathBuf, RecordError> {
+fn prepare_output(path: &Path) -> Result<(PathBuf, PathBuf), RecordError> {
     let bad = |reason| RecordError::OutputPath {
         path: path.to_owned(),
         reason,
     };
+    // A link is written through and a device or FIFO refused: the final rename
+    // must replace only a regular file (as root, `/dev/null` would become one).
+    let path = &crate::fsio::resolve_output(path)?;
     let partial = partial_path(path).ok_or_else(|| bad("the path has no file name"))?;
     if path.is_dir() {
         return Err(bad("a folder is in the way"));
@@ -214,12 +217,51 @@ fn prepare_output(path: &Path) -> Result<PathBuf, RecordError> {
     if !parent.is_dir() {
         return Err(bad("its folder does not exist"));
     }
+    sweep_stale_partials(path);
     std::fs::File::create(&partial).map_err(|source| RecordError::Unwritable {
         path: path.to_owned(),
         partial: partial.clone(),
         source,
     })?;
-    Ok(partial)
+    Ok((path.clone(), partial))
+}
+
+/// Removes `<name>.partial-<pid>` files of `path` whose process no longer runs
+/// (a run killed with `-9`): nothing else can ever complete them.
+fn sweep_stale_partials(path: &Path) {
+    let (Some(name), Some(dir)) = (path.file_name(), path.parent()) else {
+        return;
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let prefix = format!("{}.partial-", name.to_string_lossy());
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let pid = file
+            .strip_prefix(&prefix)
+            .and_then(|p| p.parse::<u32>().ok());
+        if let Some(pid) = pid {
+            if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
+/// Where an abandoned recording of `path` is kept: `<stem>.incomplete.rrd`, a
+/// name that cannot be mistaken for the finished file and that the viewer opens.
+pub fn incomplete_path(path: &Path) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "recording".to_owned());
+    path.with_file_name(format!("{stem}.incomplete.rrd"))
 }
 
 fn level_of(level: EventLevel) -> TextLogLevel {
@@ -268,17 +310,11 @@ impl Recorder {
         };
         let (stream, output) = match &config.sink {
             RecordSink::Save(path) => {
-                let partial = prepare_output(path)?;
+                let (path, partial) = prepare_output(path)?;
                 let stream = builder
                     .save(&partial)
                     .map_err(stream_err(format!("file {}", partial.display())))?;
-                (
-                    stream,
-                    Output::File {
-                        path: path.clone(),
-                        partial,
-                    },
-                )
+                (stream, Output::File { path, partial })
             }
             RecordSink::Connect(url) => {
                 let url = url.as_deref().unwrap_or(rerun::DEFAULT_CONNECT_URL);
@@ -738,14 +774,26 @@ impl Recorder {
         }
     }
 
-    /// Ends the recording without completing it: a saved recording stays at its
-    /// `.partial` path, so it never looks finished.
-    pub fn abandon(self) {
+    /// Ends the recording without completing it. A saved recording is closed and
+    /// kept as [`incomplete_path`] (`<stem>.incomplete.rrd`), which it returns, so
+    /// it never looks finished yet can still be inspected; `None` for other sinks
+    /// or when the rename fails (the data then stays at its `.partial-<pid>`).
+    pub fn abandon(self) -> Option<PathBuf> {
         let delivered = match &self.output {
             Output::Live => self.stream.flush_with_timeout(LIVE_FLUSH_TIMEOUT).is_ok(),
             Output::File { .. } | Output::Memory(_) => true,
         };
+        let kept = match &self.output {
+            Output::File { path, partial } => {
+                let _ = self.stream.flush_blocking();
+                self.stream.finalize_deferred_sinks();
+                let to = incomplete_path(path);
+                std::fs::rename(partial, &to).ok().map(|()| to)
+            }
+            _ => None,
+        };
         self.release(delivered);
+        kept
     }
 
     /// Drops the stream, except a live one that could not deliver: dropping a
