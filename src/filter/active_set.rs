@@ -89,6 +89,27 @@ impl ActiveSetQp {
         }
     }
 
+    /// Re-sizes the workspace for `n` variables and `m` rows (buffers only grow,
+    /// so a solver reused over problems of varying size stops allocating).
+    pub fn reshape(&mut self, n: usize, m: usize) {
+        if (n, m) == (self.n, self.m) {
+            return;
+        }
+        let p = n + 1;
+        self.n = n;
+        self.m = m;
+        self.mat.resize(p * m, 0.0);
+        self.row_norm.resize(m, 0.0);
+        self.u.resize(m, 0.0);
+        self.z_ls.resize(p, 0.0);
+        self.in_passive.resize(m, false);
+        self.blocked.resize(m, false);
+        self.resid.resize(p, 0.0);
+        self.w.resize(m, 0.0);
+        self.qr.resize(p * p, 0.0);
+        self.rhs.resize(p, 0.0);
+    }
+
     /// NNLS iterations (columns entering the passive set) of the last solve.
     pub fn iterations(&self) -> u32 {
         self.iterations

@@ -26,6 +26,7 @@
 //! input clamped to the box, flagged [`FilterStatus::Fallback`]. Neither panics.
 
 pub mod active_set;
+mod cbc_exact;
 mod qp;
 
 pub use qp::{DenseQp, QpOutcome, QpSolver, QpStats};
@@ -399,6 +400,12 @@ pub struct SafetyFilter {
     hess_buf: Vec<f64>,
     relaxed_count: u64,
     fallback_count: u64,
+    /// The exact `cvar-cbc` QP (cutting planes over the active-set method) and its
+    /// data, rebuilt in place each step.
+    cbc_solver: cbc_exact::CbcCutSolver,
+    cbc_prob: cbc_exact::CbcProblem,
+    /// `cvar-cbc` solves the cutting-plane loop left to Clarabel.
+    cbc_handed_over: u64,
 }
 
 impl std::fmt::Debug for SafetyFilter {
@@ -672,14 +679,16 @@ impl SafetyFilter {
             cfg.reuse_solver,
             |r, c| layout.stored(r, c, false),
         )
-        .with_solver(cfg.qp_solver);
+        .with_solver(cfg.qp_solver)
+        .with_tight_tolerances(cbc_n > 0);
         let qp_relaxed = DenseQp::with_pattern(
             layout.n_hard() + n_obs,
             layout.m_hard() + n_obs,
             cfg.reuse_solver,
             |r, c| layout.stored(r, c, true),
         )
-        .with_solver(cfg.qp_solver);
+        .with_solver(cfg.qp_solver)
+        .with_tight_tolerances(cbc_n > 0);
         let (u_lo, u_hi) = model.input_bounds();
         let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let samples = barriers
@@ -704,6 +713,9 @@ impl SafetyFilter {
             hess_buf: vec![0.0; n * n],
             relaxed_count: 0,
             fallback_count: 0,
+            cbc_solver: cbc_exact::CbcCutSolver::default(),
+            cbc_prob: cbc_exact::CbcProblem::default(),
+            cbc_handed_over: 0,
         };
         f.init_costs();
         Ok(f)
@@ -732,7 +744,7 @@ impl SafetyFilter {
     /// QP solves the active-set method left to Clarabel, so far (0 with
     /// [`QpSolver::Clarabel`]).
     pub fn qp_handed_over(&self) -> u64 {
-        self.qp_hard.handed_over() + self.qp_relaxed.handed_over()
+        self.qp_hard.handed_over() + self.qp_relaxed.handed_over() + self.cbc_handed_over
     }
 
     /// Reseeds the sampling RNG and forgets per-episode samples (a new episode).
@@ -1022,10 +1034,29 @@ impl SafetyFilter {
 
         // ---- QP ----------------------------------------------------------------
         let t_qp = Instant::now();
-        self.fill_qp(&xv, &f, &g, &u_nom, &rows, &cbc_rows);
-        let hard = self.qp_hard.solve();
-        diag.qp_iterations = self.qp_hard.stats().iterations;
-        diag.qp_solver = Some(self.qp_hard.stats().solver);
+        // cvar-cbc on the active-set solver: the exact cutting-plane loop first; the
+        // full Rockafellar–Uryasev QP goes to Clarabel only when the loop gives up.
+        let exact_cbc =
+            self.cfg.kind == FilterKind::CvarCbc && self.cfg.qp_solver == QpSolver::ActiveSet;
+        let mut filled = false;
+        let hard = match exact_cbc
+            .then(|| self.solve_cbc_exact(false, &xv, &f, &g, &u_nom, &cbc_rows))
+            .flatten()
+        {
+            Some(o) => {
+                diag.qp_iterations = self.cbc_solver.iterations();
+                diag.qp_solver = Some(QpSolver::ActiveSet);
+                o
+            }
+            None => {
+                self.fill_qp(&xv, &f, &g, &u_nom, &rows, &cbc_rows);
+                filled = true;
+                let o = self.qp_hard.solve();
+                diag.qp_iterations = self.qp_hard.stats().iterations;
+                diag.qp_solver = Some(self.qp_hard.stats().solver);
+                o
+            }
+        };
         let (z, y, status, qp_used_relaxed) = match hard {
             QpOutcome::Solved { z, y, .. } => (Some(z), y, FilterStatus::Optimal, false),
             QpOutcome::Infeasible | QpOutcome::Failed(_) => {
@@ -1033,9 +1064,25 @@ impl SafetyFilter {
                     QpOutcome::Failed(r) => r.clone(),
                     _ => "infeasible".to_owned(),
                 };
-                let relaxed = self.qp_relaxed.solve();
-                diag.qp_iterations += self.qp_relaxed.stats().iterations;
-                diag.qp_solver = Some(self.qp_relaxed.stats().solver);
+                let exact = exact_cbc
+                    .then(|| self.solve_cbc_exact(true, &xv, &f, &g, &u_nom, &cbc_rows))
+                    .flatten();
+                let relaxed = match exact {
+                    Some(o) => {
+                        diag.qp_iterations += self.cbc_solver.iterations();
+                        diag.qp_solver = Some(QpSolver::ActiveSet);
+                        o
+                    }
+                    None => {
+                        if !filled {
+                            self.fill_qp(&xv, &f, &g, &u_nom, &rows, &cbc_rows);
+                        }
+                        let o = self.qp_relaxed.solve();
+                        diag.qp_iterations += self.qp_relaxed.stats().iterations;
+                        diag.qp_solver = Some(self.qp_relaxed.stats().solver);
+                        o
+                    }
+                };
                 match relaxed {
                     QpOutcome::Solved { z, y, .. } => {
                         let max_slack = (0..l.n_obs)
@@ -1535,6 +1582,144 @@ impl SafetyFilter {
             grad,
             hess: None,
             nonunique: est.nonunique,
+        })
+    }
+
+    /// The hard (`relaxed = false`) or relaxed `cvar-cbc` QP by the exact
+    /// cutting-plane loop ([`cbc_exact`]), its answer in the full QP's layout
+    /// (`η`, `s_m` and every row's multiplier recovered); `None` (counted as handed
+    /// over) when the loop cannot certify one.
+    fn solve_cbc_exact(
+        &mut self,
+        relaxed: bool,
+        x: &DVector<f64>,
+        f: &DVector<f64>,
+        g: &DMatrix<f64>,
+        u_nom: &DVector<f64>,
+        cbc: &[CbcRows],
+    ) -> Option<QpOutcome> {
+        let l = self.layout;
+        let alpha = cbc_alpha(&self.cfg.measure)?;
+        let m = l.m;
+        let nd = l.has_delta as usize;
+        let prob = &mut self.cbc_prob;
+        prob.m = m;
+        prob.has_delta = l.has_delta;
+        prob.relaxed = relaxed;
+        prob.beta = 1.0 - alpha;
+        let n_obs = cbc.len();
+        let nv = m + nd + if relaxed { n_obs } else { 0 };
+        prob.p.clear();
+        prob.p.resize(nv, 0.0);
+        prob.q.clear();
+        prob.q.resize(nv, 0.0);
+        match &self.cfg.objective {
+            Objective::Clf { q_u, q_delta, .. } => {
+                for (i, qi) in q_u.iter().enumerate() {
+                    prob.p[i] = 2.0 * qi;
+                }
+                prob.p[m] = 2.0 * q_delta;
+            }
+            Objective::MinNorm => {
+                for i in 0..m {
+                    prob.p[i] = 2.0;
+                    prob.q[i] = -2.0 * u_nom[i];
+                }
+            }
+        }
+        if relaxed {
+            for j in 0..n_obs {
+                prob.p[m + nd + j] = 2.0 * self.cfg.slack_penalty;
+                prob.q[m + nd + j] = self.cfg.slack_penalty;
+            }
+        }
+        // Fixed rows: CLF, box, σ ≥ 0 — in the order the multipliers map back.
+        prob.fixed_a.clear();
+        prob.fixed_b.clear();
+        if let Objective::Clf { goal, rate, .. } = &self.cfg.objective {
+            let e = x - DVector::from_column_slice(goal);
+            let a = g.transpose() * &e;
+            let start = prob.fixed_a.len();
+            prob.fixed_a.resize(start + nv, 0.0);
+            prob.fixed_a[start..start + m].copy_from_slice(a.as_slice());
+            prob.fixed_a[start + m] = -1.0;
+            prob.fixed_b.push(-e.dot(f) - rate * 0.5 * e.norm_squared());
+        }
+        for i in 0..m {
+            for (sign, bound) in [(1.0, self.u_hi[i]), (-1.0, -self.u_lo[i])] {
+                let start = prob.fixed_a.len();
+                prob.fixed_a.resize(start + nv, 0.0);
+                prob.fixed_a[start + i] = sign;
+                prob.fixed_b.push(bound);
+            }
+        }
+        if relaxed {
+            for j in 0..n_obs {
+                let start = prob.fixed_a.len();
+                prob.fixed_a.resize(start + nv, 0.0);
+                prob.fixed_a[start + m + nd + j] = -1.0;
+                prob.fixed_b.push(0.0);
+            }
+        }
+        // c_m(u) = (gᵀ∇φ_m)·u + ∇φ_m·f + κ φ_m.
+        prob.obstacles.resize_with(n_obs, Default::default);
+        for (o, rows) in prob.obstacles.iter_mut().zip(cbc) {
+            o.lg.clear();
+            o.d.clear();
+            for (v, gr) in rows.vals.iter().zip(&rows.grads) {
+                for i in 0..m {
+                    o.lg.push(g.column(i).dot(gr));
+                }
+                o.d.push(gr.dot(f) + rows.gain * v);
+            }
+            o.margin = rows.margin;
+        }
+        let Some(out) = self.cbc_solver.solve(&self.cbc_prob) else {
+            self.cbc_handed_over += 1;
+            return None;
+        };
+        let (v, y_fixed, obstacles) = match out {
+            cbc_exact::CbcOutcome::Infeasible => return Some(QpOutcome::Infeasible),
+            cbc_exact::CbcOutcome::Solved {
+                v,
+                y_fixed,
+                obstacles,
+            } => (v, y_fixed, obstacles),
+        };
+        let extra = if relaxed { n_obs } else { 0 };
+        let mut z = vec![0.0; l.n_hard() + extra];
+        z[..m + nd].copy_from_slice(&v[..m + nd]);
+        let mut y = vec![0.0; l.m_hard() + extra];
+        let mut k = 0;
+        if l.has_delta {
+            y[l.row_clf()] = y_fixed[0];
+            k = 1;
+        }
+        for r in 0..2 * m {
+            y[l.row_box0() + r] = y_fixed[k + r];
+        }
+        let ns = l.cbc_n;
+        let w = 1.0 / (ns as f64 * (1.0 - alpha));
+        for (j, od) in obstacles.iter().enumerate() {
+            let base = l.cbc_base(j);
+            z[base] = od.eta;
+            z[base + 1..base + 1 + ns].copy_from_slice(&od.s);
+            let r0 = self.first_row_of_obstacle(j);
+            y[r0] = od.lambda;
+            for s in 0..ns {
+                y[r0 + 1 + s] = od.mu[s];
+                // Stationarity in s_m: λ/(βN) = μ_m + ν_m.
+                y[r0 + 1 + ns + s] = (od.lambda * w - od.mu[s]).max(0.0);
+            }
+            if relaxed {
+                z[l.slack(j)] = v[m + nd + j];
+                y[l.m_hard() + j] = y_fixed[k + 2 * m + j];
+            }
+        }
+        Some(QpOutcome::Solved {
+            z,
+            y,
+            reduced_accuracy: false,
         })
     }
 

@@ -100,6 +100,8 @@ pub struct DenseQp {
     /// Solves the active-set method handed to Clarabel.
     handed_over: u64,
     reuse: bool,
+    /// Clarabel at tight tolerances ([`DenseQp::with_tight_tolerances`]).
+    tight: bool,
     p_dirty: bool,
     stats: QpStats,
 }
@@ -115,14 +117,22 @@ impl std::fmt::Debug for DenseQp {
     }
 }
 
-fn settings() -> DefaultSettings<f64> {
-    DefaultSettingsBuilder::default()
-        .verbose(false)
+fn settings(tight: bool) -> DefaultSettings<f64> {
+    let mut b = DefaultSettingsBuilder::default();
+    b.verbose(false)
         .presolve_enable(false)
         .input_sparse_dropzeros(false)
-        .max_iter(100)
-        .build()
-        .unwrap_or_default()
+        .max_iter(100);
+    if tight {
+        // The reference of an exact solver: Clarabel's default 1e-8 gap leaves
+        // 1e-5-size errors in u when a slack penalty of 1e4 dominates the cost.
+        b.tol_gap_abs(1e-10)
+            .tol_gap_rel(1e-10)
+            .tol_feas(1e-10)
+            .tol_ktratio(1e-8)
+            .max_iter(200);
+    }
+    b.build().unwrap_or_default()
 }
 
 impl DenseQp {
@@ -174,6 +184,7 @@ impl DenseQp {
             active: None,
             handed_over: 0,
             reuse,
+            tight: false,
             p_dirty: true,
             stats: QpStats::default(),
         }
@@ -186,6 +197,13 @@ impl DenseQp {
             QpSolver::ActiveSet => Some(ActiveSetQp::new(self.n, self.m)),
             QpSolver::Clarabel => None,
         };
+        self
+    }
+
+    /// Clarabel to a relative gap and feasibility of 1e-12 instead of its default
+    /// 1e-8 (for QPs that serve as the reference of an exact method).
+    pub fn with_tight_tolerances(mut self, tight: bool) -> Self {
+        self.tight = tight;
         self
     }
 
@@ -310,7 +328,7 @@ impl DenseQp {
                 &self.a_csc,
                 &self.b,
                 &cones,
-                settings(),
+                settings(self.tight),
             ) {
                 Ok(s) => self.solver = Some(s),
                 Err(e) => {

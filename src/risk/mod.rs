@@ -43,7 +43,7 @@
 //! [`centre`].
 
 pub mod centre;
-mod cvar;
+pub(crate) mod cvar;
 mod programs;
 
 use std::time::{Duration, Instant};

@@ -1,0 +1,376 @@
+//! The exact `cvar-cbc` QP (cutting planes over the CVaR's tail-weight vertices on
+//! the active-set solver) against the full Rockafellar–Uryasev QP on Clarabel, the
+//! reference: 3 000 seeded random filter steps on the unicycle (relative degree 1,
+//! CLF and min-norm objectives) and the planar quadcopter (relative degree 2),
+//! plain CVaR and its distributionally robust variant (with and without a
+//! support), fractional and integral tail mass βN, samples with ties, and states
+//! inside obstacles where the hard QP is infeasible and the relaxed QP answers.
+//! Both filters get the same samples; their status must match and their inputs
+//! (and relaxation slacks) agree to 1e-6.
+
+use drcbf::barrier::{Barrier, BarrierSpec};
+use drcbf::dynamics::{PlanarQuadcopter, QuadcopterParams, Unicycle, UnicycleParams};
+use drcbf::filter::{
+    FilterConfig, FilterKind, FilterStatus, Gains, Objective, QpSolver, SafetyFilter,
+};
+use drcbf::risk::{Measure, Support};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const CASES: usize = 3000;
+const TOL: f64 = 1e-6;
+
+struct Case {
+    exact: SafetyFilter,
+    reference: SafetyFilter,
+    x: Vec<f64>,
+    u_nom: Option<Vec<f64>>,
+    samples: Vec<Vec<f64>>,
+    /// `q_u`, `q_δ` of the CLF objective (`None`: min-norm).
+    clf: Option<(Vec<f64>, f64)>,
+}
+
+fn circles(rng: &mut ChaCha8Rng, k: usize, radius: (f64, f64)) -> Vec<BarrierSpec> {
+    (0..k)
+        .map(|i| BarrierSpec::Circle {
+            name: format!("o{i}"),
+            centre: [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)],
+            radius: rng.random_range(radius.0..radius.1),
+        })
+        .collect()
+}
+
+/// A point at `frac` radii from the centre of one of the circles (inside for
+/// `frac < 1`).
+fn near(rng: &mut ChaCha8Rng, specs: &[BarrierSpec]) -> [f64; 2] {
+    let BarrierSpec::Circle { centre, radius, .. } = &specs[rng.random_range(0..specs.len())]
+    else {
+        unreachable!()
+    };
+    let frac = rng.random_range(0.6..1.8);
+    let a = rng.random_range(0.0..std::f64::consts::TAU);
+    [
+        centre[0] + frac * radius * a.cos(),
+        centre[1] + frac * radius * a.sin(),
+    ]
+}
+
+fn measure(rng: &mut ChaCha8Rng, n: usize) -> Measure {
+    // Every fourth case an α with integral βN (a tie of the Rockafellar–Uryasev η).
+    let alpha = if rng.random_range(0..4) == 0 {
+        let k = rng.random_range(1..=n);
+        1.0 - k as f64 / n as f64
+    } else {
+        rng.random_range(0.5..0.99)
+    }
+    .clamp(0.01, 0.99);
+    match rng.random_range(0..3) {
+        0 => Measure::Cvar { alpha },
+        1 => Measure::WassersteinBall {
+            alpha,
+            epsilon: rng.random_range(0.001..0.05),
+            support: None,
+        },
+        _ => Measure::WassersteinBall {
+            alpha,
+            epsilon: rng.random_range(0.001..0.05),
+            support: Some(Support { lo: -0.3, hi: 0.3 }),
+        },
+    }
+}
+
+/// `N` samples per obstacle; in a third of the cases on a coarse grid (ties).
+fn samples(rng: &mut ChaCha8Rng, n_obs: usize, n: usize) -> Vec<Vec<f64>> {
+    let std = rng.random_range(0.02..0.2);
+    let grid = rng.random_range(0..3) == 0;
+    (0..n_obs)
+        .map(|_| {
+            (0..n)
+                .map(|_| {
+                    let w: f64 = std * rng.random_range(-2.0f64..2.0);
+                    if grid {
+                        (w / 0.05).round() * 0.05
+                    } else {
+                        w
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn pair(
+    rng: &mut ChaCha8Rng,
+    specs: &[BarrierSpec],
+    cfg: FilterConfig,
+    model: impl Fn() -> Box<dyn drcbf::dynamics::ControlAffine + Send + Sync>,
+) -> (SafetyFilter, SafetyFilter) {
+    let _ = rng;
+    let build = |solver: QpSolver| {
+        let barriers: Vec<Box<dyn Barrier>> =
+            specs.iter().map(|s| s.build().expect("barrier")).collect();
+        let cfg = FilterConfig {
+            qp_solver: solver,
+            ..cfg.clone()
+        };
+        SafetyFilter::new(cfg, model(), barriers).expect("filter")
+    };
+    (build(QpSolver::ActiveSet), build(QpSolver::Clarabel))
+}
+
+fn unicycle_case(rng: &mut ChaCha8Rng) -> Case {
+    let n_obs = rng.random_range(1..=3);
+    let specs = circles(rng, n_obs, (0.2, 0.6));
+    let n = rng.random_range(1..=24);
+    let clf = rng.random_bool(0.5);
+    let objective = if clf {
+        Objective::Clf {
+            goal: vec![
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-2.0..2.0),
+                0.0,
+            ],
+            q_u: (0..3).map(|_| rng.random_range(0.5..2.0)).collect(),
+            q_delta: 10f64.powf(rng.random_range(1.0..3.0)),
+            rate: rng.random_range(0.5..2.0),
+        }
+    } else {
+        Objective::MinNorm
+    };
+    let cfg = FilterConfig {
+        kind: FilterKind::CvarCbc,
+        measure: measure(rng, n),
+        n_samples: n,
+        gains: vec![Gains {
+            k1: rng.random_range(0.5..3.0),
+            k2: 1.0,
+        }],
+        relative_degree: 1,
+        objective,
+        ..FilterConfig::default()
+    };
+    let (vmax, wmax) = (rng.random_range(0.3..2.0), rng.random_range(1.0..3.0));
+    let (exact, reference) = pair(rng, &specs, cfg, || {
+        Box::new(Unicycle::new(
+            UnicycleParams::symmetric(vmax, wmax).expect("params"),
+        ))
+    });
+    let p = near(rng, &specs);
+    let x = vec![p[0], p[1], rng.random_range(-3.0..3.0)];
+    let u_nom = (!clf).then(|| (0..3).map(|_| rng.random_range(-3.0..3.0)).collect());
+    let clf = match &exact.config().objective {
+        Objective::Clf { q_u, q_delta, .. } => Some((q_u.clone(), *q_delta)),
+        Objective::MinNorm => None,
+    };
+    Case {
+        clf,
+        exact,
+        reference,
+        x,
+        u_nom,
+        samples: samples(rng, n_obs, n),
+    }
+}
+
+fn quadcopter_case(rng: &mut ChaCha8Rng) -> Case {
+    let n_obs = rng.random_range(1..=4);
+    let specs: Vec<BarrierSpec> = circles(rng, n_obs, (0.2, 0.4))
+        .into_iter()
+        .map(|s| match s {
+            BarrierSpec::Circle {
+                name,
+                centre,
+                radius,
+            } => BarrierSpec::Circle {
+                name,
+                centre: [centre[0], centre[1] + 2.0],
+                radius,
+            },
+            other => other,
+        })
+        .collect();
+    let n = rng.random_range(1..=16);
+    let cfg = FilterConfig {
+        kind: FilterKind::CvarCbc,
+        measure: measure(rng, n),
+        n_samples: n,
+        gains: vec![Gains {
+            k1: rng.random_range(2.0..8.0),
+            k2: rng.random_range(1.0..4.0),
+        }],
+        relative_degree: 2,
+        objective: Objective::MinNorm,
+        ..FilterConfig::default()
+    };
+    let (exact, reference) = pair(rng, &specs, cfg, || {
+        Box::new(PlanarQuadcopter::new(
+            QuadcopterParams::new(0.5, 0.004, 0.15, 9.81, 6.0).expect("params"),
+        ))
+    });
+    let p = near(rng, &specs);
+    let x = vec![
+        p[0],
+        p[1],
+        rng.random_range(-0.3..0.3),
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-0.5..0.5),
+    ];
+    let u_nom = Some(vec![rng.random_range(0.0..6.0), rng.random_range(0.0..6.0)]);
+    Case {
+        clf: None,
+        exact,
+        reference,
+        x,
+        u_nom,
+        samples: samples(rng, n_obs, n),
+    }
+}
+
+/// The relaxed QP's cost at a step's answer, with each slack at its least value
+/// for that input, `σ_j = max(0, CVaR row_j)`: `J(u, δ) + M Σ (σ_j² + σ_j)`.
+/// Returns it with the strong-convexity modulus μ of the cost in u.
+fn relaxed_cost(c: &Case, d: &drcbf::filter::StepDiagnostics, u: &[f64]) -> (f64, f64) {
+    let pen = c.exact.config().slack_penalty;
+    let slack: f64 = d
+        .obstacles
+        .iter()
+        .map(|o| {
+            let s = o.condition.max(0.0);
+            pen * (s * s + s)
+        })
+        .sum();
+    match (&c.clf, &c.u_nom) {
+        (Some((q_u, q_delta)), _) => (
+            u.iter().zip(q_u).map(|(v, q)| q * v * v).sum::<f64>()
+                + q_delta * d.delta * d.delta
+                + slack,
+            2.0 * q_u.iter().copied().fold(f64::INFINITY, f64::min),
+        ),
+        (None, Some(un)) => (
+            u.iter()
+                .zip(un)
+                .map(|(v, n)| (v - n) * (v - n))
+                .sum::<f64>()
+                + slack,
+            2.0,
+        ),
+        (None, None) => (f64::NAN, f64::NAN),
+    }
+}
+
+fn kind(s: &Option<FilterStatus>) -> &'static str {
+    match s {
+        Some(FilterStatus::Optimal) => "optimal",
+        Some(FilterStatus::Relaxed { .. }) => "relaxed",
+        Some(FilterStatus::Fallback { .. }) => "fallback",
+        _ => "other",
+    }
+}
+
+fn slack(s: &Option<FilterStatus>) -> f64 {
+    match s {
+        Some(FilterStatus::Relaxed { max_slack }) => *max_slack,
+        _ => 0.0,
+    }
+}
+
+#[test]
+fn exact_cvar_cbc_matches_clarabel() {
+    let mut rng = ChaCha8Rng::seed_from_u64(16);
+    let mut worst = (0.0f64, String::new());
+    let mut counts = std::collections::BTreeMap::new();
+    let mut exact_answers = 0;
+    let mut explained_by_cost = 0;
+    let mut worst_relaxed_ref = 0.0f64;
+    for i in 0..CASES {
+        let mut c = if i % 3 == 2 {
+            quadcopter_case(&mut rng)
+        } else {
+            unicycle_case(&mut rng)
+        };
+        let views: Vec<&[f64]> = c.samples.iter().map(|s| &s[..]).collect();
+        let a = c
+            .exact
+            .step_with_samples(0.0, &c.x, c.u_nom.as_deref(), &views)
+            .expect("exact step");
+        let b = c
+            .reference
+            .step_with_samples(0.0, &c.x, c.u_nom.as_deref(), &views)
+            .expect("reference step");
+        let (da, db) = (&a.diagnostics, &b.diagnostics);
+        assert_eq!(
+            kind(&da.status),
+            kind(&db.status),
+            "case {i}: {:?} vs Clarabel {:?} at x = {:?}",
+            da.status,
+            db.status,
+            c.x
+        );
+        *counts.entry(kind(&db.status)).or_insert(0) += 1;
+        if da.qp_solver == Some(QpSolver::ActiveSet) {
+            exact_answers += 1;
+        }
+        let err =
+            a.u.iter()
+                .zip(&b.u)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f64::max)
+                .max((slack(&da.status) - slack(&db.status)).abs());
+        let relaxed = kind(&db.status) == "relaxed";
+        if err > TOL && relaxed {
+            // The relaxed QP's slack penalty (1e4) leaves Clarabel off by more
+            // than 1e-6 in u on some cases even at a 1e-10 gap. Then the exact
+            // answer must be the better one, by enough to explain the distance:
+            // for a cost strongly convex in u with modulus μ, any feasible point
+            // has J − J* ≥ μ/2 ‖u − u*‖².
+            let (j_exact, mu) = relaxed_cost(&c, da, &a.u);
+            let (j_ref, _) = relaxed_cost(&c, db, &b.u);
+            let du2: f64 = a.u.iter().zip(&b.u).map(|(p, q)| (p - q) * (p - q)).sum();
+            // Both answers meet their rows to ~1e-12 relative, and the slack term
+            // (M σ² with M = 1e4) dominates J, so cost differences below 1e-12 |J|
+            // count as ties.
+            let ulps = 1e-12 * j_ref.abs().max(j_exact.abs());
+            let explained = 2.0 * (j_ref - j_exact + ulps) / mu;
+            assert!(
+                j_exact <= j_ref + ulps && du2 <= explained,
+                "case {i}: |Δu| = {err:.3e} not explained by Clarabel's suboptimality: J = {j_exact} vs {j_ref}, |Δu|² = {du2:.3e} > {explained:.3e}"
+            );
+            explained_by_cost += 1;
+            worst_relaxed_ref = worst_relaxed_ref.max(err);
+            continue;
+        }
+        assert!(
+            err <= TOL,
+            "case {i}: |Δu| = {err:.3e}: {:?} vs Clarabel {:?} ({:?}) at x = {:?}",
+            a.u,
+            b.u,
+            db.status,
+            c.x
+        );
+        if err > worst.0 {
+            worst = (err, format!("case {i}, {}", kind(&db.status)));
+        }
+    }
+    println!(
+        "{CASES} cases {counts:?}; exact solver answered {exact_answers}; worst |Δu| vs Clarabel {:.3e} ({}); \
+         {explained_by_cost} relaxed cases beyond 1e-6 (up to {worst_relaxed_ref:.3e}), each with the exact answer's cost lower by enough to explain it",
+        worst.0, worst.1
+    );
+    assert!(
+        explained_by_cost <= CASES / 10,
+        "{explained_by_cost} cases off by more than 1e-6"
+    );
+    // The cutting-plane loop must answer (nearly) every case itself, not hand
+    // them to Clarabel.
+    assert!(
+        exact_answers >= CASES * 99 / 100,
+        "only {exact_answers} of {CASES} answered by the exact solver"
+    );
+    for k in ["optimal", "relaxed"] {
+        assert!(
+            counts.get(k).copied().unwrap_or(0) >= CASES / 20,
+            "too few {k} cases: {counts:?}"
+        );
+    }
+}
