@@ -295,14 +295,25 @@ pub fn w1_clamped_to_empirical(
 /// a sample set then costs a sort and one `(F, G)` per sample. The W1 of the law
 /// clamped onto a support `[lo, hi]` holding the samples follows in O(1):
 /// `W1(T#P, P̂) = W1(P, P̂) − G(lo) − (G(hi) − hi + E X)`.
+///
+/// Most samples lie outside their piece's level interval (`F(s_(k)) ∉ (u_{k−1},
+/// u_k)`), and then the piece needs only which side, not `F` or `G`: the grid
+/// also keeps the quantiles `Q(u_k)` widened by a guard band that is checked
+/// against `F` itself when the grid is built, and a sample clearly beyond a guard
+/// skips its `(F, G)` — the same branch, so the same sum, bit for bit.
 #[derive(Debug, Clone, Default)]
 pub struct W1ToSamples {
     law: Option<Noise>,
     n: usize,
     /// `M_k`, k = 0..=N.
     m: Vec<f64>,
+    /// Below `below[k]` the computed `F` is ≤ u_k; above `above[k]`, ≥ u_k.
+    below: Vec<f64>,
+    above: Vec<f64>,
     mean: f64,
     sorted: Vec<f64>,
+    /// `(lo, hi)` and the two tails `G(lo) + (G(hi) − hi + E X)` outside it.
+    tails: Option<((f64, f64), f64)>,
 }
 
 impl W1ToSamples {
@@ -318,19 +329,84 @@ impl W1ToSamples {
         self.law = Some(law.clone());
         self.n = n;
         self.mean = mean(law);
+        self.tails = None;
         self.m.clear();
         self.m.push(0.0);
+        self.below.clear();
+        self.above.clear();
+        // F ≥ 0 = u_0 everywhere; F ≤ 1 = u_N everywhere.
+        self.below.push(f64::NEG_INFINITY);
+        self.above.push(f64::NEG_INFINITY);
         for k in 1..n {
             let u = k as f64 / n as f64;
             let q = law.quantile(u);
             self.m.push(q * u - integrated_cdf(law, q));
+            // Q(u) = inf{t : F(t) ≥ u}, so F < u below it and F ≥ u above it; the
+            // band absorbs the rounding of Q and F, and is kept only where F
+            // confirms it (a flat or jumping F, or a band lost in rounding, leaves
+            // that side to the full evaluation).
+            let band = 1e-7 * (1.0 + q.abs());
+            let (lo, hi) = (q - band, q + band);
+            let ok = q.is_finite() && lo < q && hi > q;
+            self.below.push(if ok && law.cdf(lo) < u {
+                lo
+            } else {
+                f64::NEG_INFINITY
+            });
+            self.above.push(if ok && law.cdf(hi) >= u {
+                hi
+            } else {
+                f64::INFINITY
+            });
         }
         self.m.push(self.mean);
+        self.below.push(f64::INFINITY);
+        self.above.push(f64::INFINITY);
     }
 
     /// Exact `W1(P, P̂_N)` (∞ for a law without a mean, NaN for no samples or a
     /// non-finite one); equal to [`w1_to_empirical`] up to rounding.
     pub fn w1(&mut self, law: &Noise, samples: &[f64]) -> f64 {
+        if samples.is_empty() || samples.iter().any(|s| !s.is_finite()) {
+            return f64::NAN;
+        }
+        let n = samples.len();
+        self.prepare(law, n);
+        if !self.mean.is_finite() {
+            return f64::INFINITY;
+        }
+        self.sorted.clear();
+        self.sorted.extend_from_slice(samples);
+        // Equal keys under total_cmp are identical values, so the unstable sort
+        // gives the same sequence as a stable one.
+        self.sorted.sort_unstable_by(f64::total_cmp);
+        let nf = n as f64;
+        let mut w = 0.0;
+        for (i, &s) in self.sorted.iter().enumerate() {
+            let (u0, u1) = (i as f64 / nf, (i + 1) as f64 / nf);
+            let (m0, m1) = (self.m[i], self.m[i + 1]);
+            let (u, m) = if s < self.below[i] {
+                (u0, m0)
+            } else if s > self.above[i + 1] {
+                (u1, m1)
+            } else {
+                let (f, g) = cdf_and_g(law, s);
+                if f <= u0 {
+                    (u0, m0)
+                } else if f >= u1 {
+                    (u1, m1)
+                } else {
+                    (f, s * f - g)
+                }
+            };
+            w += (s * (u - u0) - (m - m0)).max(0.0) + ((m1 - m) - s * (u1 - u)).max(0.0);
+        }
+        w
+    }
+
+    /// [`Self::w1`] with every `(F, G)` evaluated (no guard bands): the reference
+    /// the fast path must equal bit for bit.
+    pub fn w1_unguarded(&mut self, law: &Noise, samples: &[f64]) -> f64 {
         if samples.is_empty() || samples.iter().any(|s| !s.is_finite()) {
             return f64::NAN;
         }
@@ -373,8 +449,18 @@ impl W1ToSamples {
     /// The clamped W1 from an unclamped `full = self.w1(law, samples)` of samples
     /// inside `[lo, hi]`, in O(1): the two tails outside the support drop out.
     pub fn clamped_from(&mut self, full: f64, law: &Noise, (lo, hi): (f64, f64)) -> f64 {
-        let mu = mean(law);
-        let tails = integrated_cdf(law, lo) + (integrated_cdf(law, hi) - hi + mu);
+        let tails = match self.tails {
+            // Cached for the law of the grid (reset when the law changes).
+            Some((b, t)) if b == (lo, hi) && self.law.as_ref() == Some(law) => t,
+            _ => {
+                let mu = mean(law);
+                let t = integrated_cdf(law, lo) + (integrated_cdf(law, hi) - hi + mu);
+                if self.law.as_ref() == Some(law) {
+                    self.tails = Some(((lo, hi), t));
+                }
+                t
+            }
+        };
         (full - tails).max(0.0)
     }
 }
@@ -579,6 +665,46 @@ mod tests {
             }
         }
         println!("quantile form vs direct integral: worst difference {worst:.1e}");
+    }
+
+    #[test]
+    fn guarded_path_is_bit_identical_to_the_full_evaluation() {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        let (mut fast, mut full) = (W1ToSamples::new(), W1ToSamples::new());
+        let mut skipped_some = false;
+        for law in laws() {
+            for n in [1, 3, 10, 100, 400] {
+                for rep in 0..20 {
+                    let mut s = vec![0.0; n];
+                    // Draws from the law itself and from a shifted, wider one.
+                    law.fill(&mut rng, &mut s);
+                    if rep % 2 == 1 {
+                        s.iter_mut().for_each(|v| *v = 1.5 * *v + 0.05);
+                    }
+                    // Samples on the grid's quantiles and on its guard bands.
+                    if n >= 10 {
+                        fast.prepare(&law, n);
+                        for (k, v) in s.iter_mut().enumerate().take(n / 2) {
+                            let g = 1 + k % (n - 1);
+                            *v = match k % 3 {
+                                0 => law.quantile(g as f64 / n as f64),
+                                1 => fast.below[g],
+                                _ => fast.above[g],
+                            };
+                            if !v.is_finite() {
+                                *v = 0.0;
+                            }
+                        }
+                        skipped_some |= fast.below.iter().any(|b| b.is_finite());
+                    }
+                    let a = fast.w1(&law, &s);
+                    let b = full.w1_unguarded(&law, &s);
+                    assert_eq!(a.to_bits(), b.to_bits(), "{law:?} N = {n}: {a} vs {b}");
+                }
+            }
+        }
+        assert!(skipped_some, "no guard band was ever set");
     }
 
     #[test]

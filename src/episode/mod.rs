@@ -5,7 +5,7 @@
 //! Observers ([`Observer`]) see every step as plain data — the Rerun recorder is one;
 //! the loop itself knows nothing of recording.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -521,6 +521,57 @@ fn realise_and_measure(
     Ok(out)
 }
 
+/// Where the control steps' time went, summed over the steps of the episodes run
+/// with [`run_episode_budgeted`].
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct StepBudget {
+    /// Control steps timed.
+    pub steps: u64,
+    /// MuJoCo: the control write and the substeps.
+    #[serde(serialize_with = "ser_dur_us")]
+    pub physics: Duration,
+    /// The filter drawing (or taking) its samples.
+    #[serde(serialize_with = "ser_dur_us")]
+    pub sampling: Duration,
+    /// Risk estimates and barrier rows, gradients excluded.
+    #[serde(serialize_with = "ser_dur_us")]
+    pub risk: Duration,
+    /// Risk gradients `Σ π_m ∇h_m` (and support terms).
+    #[serde(serialize_with = "ser_dur_us")]
+    pub gradient: Duration,
+    /// The QP(s).
+    #[serde(serialize_with = "ser_dur_us")]
+    pub qp: Duration,
+    /// The rest of the filter step (model terms, nominal, diagnostics).
+    #[serde(serialize_with = "ser_dur_us")]
+    pub filter_other: Duration,
+    /// Per-step metrics: P_true, clearance, the premise (W1 to the samples).
+    #[serde(serialize_with = "ser_dur_us")]
+    pub metrics: Duration,
+    /// Observers' `on_step`.
+    #[serde(serialize_with = "ser_dur_us")]
+    pub observers: Duration,
+    /// Everything else in the loop (state read, goal check, world noise).
+    #[serde(serialize_with = "ser_dur_us")]
+    pub other: Duration,
+}
+
+fn ser_dur_us<S: serde::Serializer>(d: &Duration, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_f64(d.as_secs_f64() * 1e6)
+}
+
+impl StepBudget {
+    /// The filter step: sampling + risk + gradient + QP + the rest of the step.
+    pub fn filter(&self) -> Duration {
+        self.sampling + self.risk + self.gradient + self.qp + self.filter_other
+    }
+
+    /// The whole loop.
+    pub fn total(&self) -> Duration {
+        self.filter() + self.physics + self.metrics + self.observers + self.other
+    }
+}
+
 /// Runs one episode of `kind` on a fresh plant.
 pub fn run_episode(
     scn: &Scenario,
@@ -529,6 +580,33 @@ pub fn run_episode(
     shared: &SharedModel,
     observer: &mut dyn Observer,
 ) -> Result<EpisodeSummary, EpisodeError> {
+    run_episode_inner(scn, kind, label, shared, observer, None)
+}
+
+/// [`run_episode`] that also adds each control step's phase times to `budget`
+/// (a few clock reads per step; the results are the same).
+pub fn run_episode_budgeted(
+    scn: &Scenario,
+    kind: FilterKind,
+    label: &str,
+    shared: &SharedModel,
+    observer: &mut dyn Observer,
+    budget: &mut StepBudget,
+) -> Result<EpisodeSummary, EpisodeError> {
+    run_episode_inner(scn, kind, label, shared, observer, Some(budget))
+}
+
+fn run_episode_inner(
+    scn: &Scenario,
+    kind: FilterKind,
+    label: &str,
+    shared: &SharedModel,
+    observer: &mut dyn Observer,
+    mut budget: Option<&mut StepBudget>,
+) -> Result<EpisodeSummary, EpisodeError> {
+    let clock = |on: bool| on.then(Instant::now);
+    let lap = |from: Option<Instant>| from.map_or(Duration::ZERO, |t| t.elapsed());
+    let timed = budget.is_some();
     let seed = scn.seed;
     let mut filter = build_filter(scn, kind, shared, seed)?;
     let mut plant = shared.spawn()?;
@@ -629,9 +707,14 @@ pub fn run_episode(
     let mut realised_distance: Vec<Option<f64>> = vec![None; n_obs];
     let (mut w1_sum, mut w1_count) = (0.0, 0usize);
     let mut w1calc = premise::W1ToSamples::new();
+    let mut x = vec![0.0; plant.kind().state_dim()];
+    // World-law constants of the per-step premise, recomputed only when the law
+    // changes (at a shift).
+    let mut outside_cache: Option<(Noise, f64)> = None;
     for step in 0..n_steps {
+        let t_step = clock(timed);
         let t = plant.time_secs();
-        let x: Vec<f64> = plant.state().iter().copied().collect();
+        plant.state_into(&mut x);
         if x.iter().any(|v| !v.is_finite()) {
             summary.outcome = Outcome::Failed;
             summary.reason = format!("non-finite state at t = {t:.3} s");
@@ -677,6 +760,7 @@ pub fn run_episode(
                 }
             }
         }
+        let t_filter = clock(timed);
         let stepped = match scn.filter.samples {
             SampleSource::Nominal => filter.step(t, &x, u_nom.as_deref()),
             source => {
@@ -696,6 +780,8 @@ pub fn run_episode(
                 break;
             }
         };
+        let filter_time = lap(t_filter);
+        let t_metrics = clock(timed);
         latencies.push((out.diagnostics.risk_time + out.diagnostics.qp_time).as_secs_f64() * 1e6);
         let risk_max = out
             .diagnostics
@@ -717,8 +803,17 @@ pub fn run_episode(
             } else {
                 f64::NAN
             };
-            pr.mass_outside_support =
-                support.map_or(0.0, |(lo, hi)| premise::mass_outside(world, lo, hi));
+            pr.mass_outside_support = match support {
+                None => 0.0,
+                Some((lo, hi)) => match &outside_cache {
+                    Some((law, m)) if law == world => *m,
+                    _ => {
+                        let m = premise::mass_outside(world, lo, hi);
+                        outside_cache = Some((world.clone(), m));
+                        m
+                    }
+                },
+            };
             pr.w1_clamped = match support {
                 Some(s) if b.noise_dim() == 1 => w1calc.clamped_from(pr.w1_to_samples, world, s),
                 _ => pr.w1_to_samples,
@@ -780,6 +875,8 @@ pub fn run_episode(
             summary.steps_violating += 1;
         }
         summary.control_effort += out.u.iter().map(|v| v * v).sum::<f64>() * dt;
+        let metrics_time = lap(t_metrics);
+        let t_physics = clock(timed);
         // Disturbances.
         let gust = scn
             .gusts
@@ -793,6 +890,7 @@ pub fn run_episode(
             }
         };
         let stepped = gust_result.and_then(|_| plant.advance(&out.u, substeps));
+        let physics_time = lap(t_physics);
         let (ctrl, rep) = match stepped {
             Ok(v) => v,
             Err(e) => {
@@ -812,6 +910,7 @@ pub fn run_episode(
             .collect();
         summary.steps = step + 1;
         summary.sim_time_secs = rep.time_secs;
+        let t_observers = clock(timed);
         observer.on_step(&StepView {
             controller: label,
             step,
@@ -825,6 +924,23 @@ pub fn run_episode(
             contacts: &contacts,
             plant: &plant,
         });
+        if let Some(b) = budget.as_deref_mut() {
+            let d = &out.diagnostics;
+            let observers = lap(t_observers);
+            let grad = d.gradient_time.min(d.risk_time);
+            let inner = d.sample_time + d.risk_time + d.qp_time;
+            b.steps += 1;
+            b.physics += physics_time;
+            b.sampling += d.sample_time;
+            b.risk += d.risk_time - grad;
+            b.gradient += grad;
+            b.qp += d.qp_time;
+            b.filter_other += filter_time.saturating_sub(inner);
+            b.metrics += metrics_time;
+            b.observers += observers;
+            b.other +=
+                lap(t_step).saturating_sub(filter_time + metrics_time + physics_time + observers);
+        }
         if !contacts.is_empty() {
             summary.collision_steps += 1;
             summary.outcome = Outcome::Collision;

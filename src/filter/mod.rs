@@ -347,6 +347,14 @@ pub struct StepDiagnostics {
     /// Time in the QP(s).
     #[serde(serialize_with = "ser_us")]
     pub qp_time: Duration,
+    /// Time drawing (or copying and clamping) the step's samples, outside
+    /// `risk_time` (for the per-phase budget; not serialised).
+    #[serde(skip)]
+    pub sample_time: Duration,
+    /// The part of `risk_time` spent on the gradients `Σ π_m ∇h_m` and the
+    /// support terms (not serialised).
+    #[serde(skip)]
+    pub gradient_time: Duration,
 }
 
 fn ser_us<S: serde::Serializer>(d: &Duration, s: S) -> Result<S::Ok, S::Error> {
@@ -406,6 +414,9 @@ pub struct SafetyFilter {
     cbc_prob: cbc_exact::CbcProblem,
     /// `cvar-cbc` solves the cutting-plane loop left to Clarabel.
     cbc_handed_over: u64,
+    /// Phase times of the current step (see [`StepDiagnostics::sample_time`]).
+    sample_time: Duration,
+    gradient_time: Duration,
 }
 
 impl std::fmt::Debug for SafetyFilter {
@@ -716,6 +727,8 @@ impl SafetyFilter {
             cbc_solver: cbc_exact::CbcCutSolver::default(),
             cbc_prob: cbc_exact::CbcProblem::default(),
             cbc_handed_over: 0,
+            sample_time: Duration::ZERO,
+            gradient_time: Duration::ZERO,
         };
         f.init_costs();
         Ok(f)
@@ -814,7 +827,9 @@ impl SafetyFilter {
         x: &[f64],
         u_nom: Option<&[f64]>,
     ) -> Result<FilterOutput, FilterError> {
+        let t0 = Instant::now();
         self.draw_samples();
+        self.sample_time = t0.elapsed();
         self.step_on_current_samples(t, x, u_nom)
     }
 
@@ -840,6 +855,7 @@ impl SafetyFilter {
                 ),
             ));
         }
+        let t0 = Instant::now();
         let support = support_of(&self.cfg.measure);
         for (j, given) in samples.iter().enumerate() {
             let want = self.samples[j].len();
@@ -870,6 +886,7 @@ impl SafetyFilter {
             }
         }
         self.episode_samples_drawn = true;
+        self.sample_time = t0.elapsed();
         self.step_on_current_samples(t, x, u_nom)
     }
 
@@ -906,8 +923,10 @@ impl SafetyFilter {
         };
         let mut diag = StepDiagnostics {
             u_nom: u_nom.iter().copied().collect(),
+            sample_time: std::mem::take(&mut self.sample_time),
             ..Default::default()
         };
+        self.gradient_time = Duration::ZERO;
         if self.cfg.kind == FilterKind::None {
             let u: Vec<f64> = (0..l.m)
                 .map(|i| u_nom[i].clamp(self.u_lo[i], self.u_hi[i]))
@@ -1021,6 +1040,7 @@ impl SafetyFilter {
             diag.obstacles.push(od);
         }
         diag.risk_time = t_risk.elapsed();
+        diag.gradient_time = self.gradient_time;
         // R(x) of the filters whose rows do not compute it, observed outside the
         // timed part so that latencies stay comparable.
         if matches!(
@@ -1400,6 +1420,7 @@ impl SafetyFilter {
         )
         .map_err(wrap)?;
         // ∇R = Σ π_m ∇h_m + ∂ρ/∂radius · ε ∇σ + ∂ρ/∂c_hi ∇c_hi + ∂ρ/∂c_lo ∇c_lo.
+        let t_grad = Instant::now();
         let mut grad = DVector::zeros(n);
         let mut hess = if want_hess {
             Some(DMatrix::zeros(n, n))
@@ -1419,6 +1440,7 @@ impl SafetyFilter {
             }
         }
         self.add_support_terms(j, x, &est, &mut grad, hess.as_mut());
+        self.gradient_time += t_grad.elapsed();
         Ok(RiskEval {
             value: est.value,
             var: est.var,

@@ -720,14 +720,40 @@ impl Scenario {
     ///   δ per component, otherwise the upper bound `min(√2·W2₁, 2·W1₁)` of the
     ///   comonotone per-component coupling (true value ≥ `max(W1₁, √2·|Δmean|)`).
     ///   [`Scenario::shift_w1_kind`] says which.
+    ///
+    /// The distance depends on the two laws only, so it is computed once per pair
+    /// and thread (a batch cell's episodes share it) and remembered.
     pub fn shift_w1(&self) -> f64 {
-        if self.has_centre_noise() {
+        let centre = self.has_centre_noise();
+        let key = (centre, &self.controller_noise, &self.true_noise);
+        if let Some(v) = SHIFT_W1.with(|c| {
+            c.borrow()
+                .iter()
+                .find(|(k, a, b, _)| (*k, a, b) == key)
+                .map(|e| e.3)
+        }) {
+            return v;
+        }
+        let v = if centre {
             self.controller_noise
                 .w1_distance_iid2(&self.true_noise)
                 .upper
         } else {
             self.controller_noise.w1_distance(&self.true_noise)
-        }
+        };
+        SHIFT_W1.with(|c| {
+            let mut c = c.borrow_mut();
+            if c.len() >= 16 {
+                c.remove(0);
+            }
+            c.push((
+                centre,
+                self.controller_noise.clone(),
+                self.true_noise.clone(),
+                v,
+            ));
+        });
+        v
     }
 
     /// Whether [`Scenario::shift_w1`] is the distance itself
@@ -752,6 +778,12 @@ impl Scenario {
             .iter()
             .any(|o| matches!(o, BarrierSpec::UncertainCentre { .. }))
     }
+}
+
+thread_local! {
+    /// [`Scenario::shift_w1`] of the last few (2-D?, nominal, true) law pairs.
+    static SHIFT_W1: std::cell::RefCell<Vec<(bool, Noise, Noise, f64)>> =
+        const { std::cell::RefCell::new(Vec::new()) };
 }
 
 #[cfg(test)]
