@@ -123,6 +123,26 @@ fn cases() -> Vec<Case> {
             });
         }
     }
+    // The DR-CBF step at N = 10⁴ (the CVaR by O(N) selection, not a sort).
+    out.push(Case {
+        name: "dubins/dr-cbf/wasserstein-ball/N=10000".into(),
+        filter: dubins_filter(FilterKind::DrCbf, ball, 10_000, QpSolver::ActiveSet),
+        x: xd.clone(),
+        u_nom: None,
+    });
+    // cvar-cbc with every QP on Clarabel (the reference and fallback of the exact
+    // cutting-plane solver).
+    out.push(Case {
+        name: "dubins/cvar-cbc/N=100 (QP on Clarabel)".into(),
+        filter: dubins_filter(
+            FilterKind::CvarCbc,
+            Measure::Cvar { alpha: 0.95 },
+            100,
+            QpSolver::Clarabel,
+        ),
+        x: xd.clone(),
+        u_nom: None,
+    });
     // The same steps with every QP on Clarabel (the reference solver).
     out.push(Case {
         name: "dubins/dr-cbf/wasserstein-ball/N=100 (QP on Clarabel)".into(),

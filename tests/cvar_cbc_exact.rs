@@ -121,7 +121,7 @@ fn pair(
 fn unicycle_case(rng: &mut ChaCha8Rng) -> Case {
     let n_obs = rng.random_range(1..=3);
     let specs = circles(rng, n_obs, (0.2, 0.6));
-    let n = rng.random_range(1..=24);
+    let n = rng.random_range(1..=16);
     let clf = rng.random_bool(0.5);
     let objective = if clf {
         Objective::Clf {

@@ -374,7 +374,8 @@ pub struct FilterOutput {
 /// `cvar-cbc` obstacle (its row reads `CVaR_α(cond_m) + margin ≤ 0`).
 struct CbcRows {
     vals: Vec<f64>,
-    grads: Vec<DVector<f64>>,
+    /// `∇φ_m` row-major, `N × n` (one buffer: no allocation per sample).
+    grads: Vec<f64>,
     gain: f64,
     margin: f64,
 }
@@ -1154,8 +1155,8 @@ impl SafetyFilter {
                 let conds: Vec<f64> = cbc
                     .vals
                     .iter()
-                    .zip(&cbc.grads)
-                    .map(|(v, gr)| gr.dot(&xdot) + cbc.gain * v)
+                    .zip(cbc.grads.chunks_exact(n))
+                    .map(|(v, gr)| dot(gr, xdot.as_slice()) + cbc.gain * v)
                     .collect();
                 cbc_value(&mut self.engine, &self.cfg.measure, &conds) + cbc.margin
             } else {
@@ -1199,18 +1200,23 @@ impl SafetyFilter {
     ) -> Result<CbcRows, FilterError> {
         let d = self.barriers[j].noise_dim();
         let ns = self.cfg.n_samples;
+        let n = x.len();
         let mut vals = Vec::with_capacity(ns);
-        let mut grads = Vec::with_capacity(ns);
+        let mut grads = Vec::with_capacity(ns * n);
         for s in 0..ns {
-            let w = self.samples[j][s * d..(s + 1) * d].to_vec();
-            let (v, gr, he) = self.eval(j, x, &w);
+            let w = &self.samples[j][s * d..(s + 1) * d];
             if self.cfg.relative_degree == 1 {
-                vals.push(v);
-                grads.push(gr);
+                // No Hessian at relative degree 1.
+                let b = &self.barriers[j];
+                vals.push(b.value(x, w));
+                b.gradient(x, w, &mut self.grad_buf);
+                grads.extend_from_slice(&self.grad_buf);
             } else {
+                let w = w.to_vec();
+                let (v, gr, he) = self.eval(j, x, &w);
                 let (psi, dpsi) = hocbf_psi(v, &gr, &he, f, jf, gains.k1);
                 vals.push(psi);
-                grads.push(dpsi);
+                grads.extend_from_slice(dpsi.as_slice());
             }
         }
         let (gain, slope) = if self.cfg.relative_degree == 1 {
@@ -1688,11 +1694,12 @@ impl SafetyFilter {
         for (o, rows) in prob.obstacles.iter_mut().zip(cbc) {
             o.lg.clear();
             o.d.clear();
-            for (v, gr) in rows.vals.iter().zip(&rows.grads) {
+            let n = f.len();
+            for (v, gr) in rows.vals.iter().zip(rows.grads.chunks_exact(n)) {
                 for i in 0..m {
-                    o.lg.push(g.column(i).dot(gr));
+                    o.lg.push(dot(g.column(i).as_slice(), gr));
                 }
-                o.d.push(gr.dot(f) + rows.gain * v);
+                o.d.push(dot(gr, f.as_slice()) + rows.gain * v);
             }
             o.margin = rows.margin;
         }
@@ -1815,13 +1822,13 @@ impl SafetyFilter {
                     }
                     for s in 0..ns {
                         let r = r0 + 1 + s;
-                        let lg = g.transpose() * &grads[s];
+                        let gr = &grads[s * x.len()..(s + 1) * x.len()];
                         for i in 0..l.m {
-                            qp.set_a(r, i, lg[i]);
+                            qp.set_a(r, i, dot(g.column(i).as_slice(), gr));
                         }
                         qp.set_a(r, base, -1.0);
                         qp.set_a(r, base + 1 + s, -1.0);
-                        qp.set_b(r, -grads[s].dot(f) - gain * vals[s]);
+                        qp.set_b(r, -dot(gr, f.as_slice()) - gain * vals[s]);
                         let r2 = r0 + 1 + ns + s;
                         qp.set_a(r2, base + 1 + s, -1.0);
                         qp.set_b(r2, 0.0);
@@ -1975,6 +1982,10 @@ fn cvar_value(engine: &mut risk::RiskEngine, values: &[f64], alpha: f64) -> f64 
         )
         .map(|e| e.value)
         .unwrap_or(f64::NAN)
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// First layer of a high-order CBF: `ψ = ∇φ·f + κ₁ φ`, `∇ψ = ∇²φ f + J_fᵀ∇φ + κ₁∇φ`
