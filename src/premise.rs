@@ -377,9 +377,7 @@ impl W1ToSamples {
         }
         self.sorted.clear();
         self.sorted.extend_from_slice(samples);
-        // Equal keys under total_cmp are identical values, so the unstable sort
-        // gives the same sequence as a stable one.
-        self.sorted.sort_unstable_by(f64::total_cmp);
+        self.sorted.sort_by(f64::total_cmp);
         let nf = n as f64;
         let mut w = 0.0;
         for (i, &s) in self.sorted.iter().enumerate() {

@@ -1438,11 +1438,22 @@ impl SafetyFilter {
             if p == 0.0 {
                 continue;
             }
-            let w = self.samples[j][s * d..(s + 1) * d].to_vec();
-            let (_, gr, he) = self.eval(j, x, &w);
-            grad.axpy(p, &gr, 1.0);
+            // In the scratch buffers (no allocation per sample); the same
+            // operations as `grad += p ∇h_m`, `H += ∇²h_m p`, so the same bits.
+            let w = &self.samples[j][s * d..(s + 1) * d];
+            let b = &self.barriers[j];
+            b.gradient(x, w, &mut self.grad_buf);
+            for (g, v) in grad.iter_mut().zip(&self.grad_buf) {
+                *g += p * v;
+            }
             if let Some(h) = hess.as_mut() {
-                *h += he * p;
+                b.hessian(x, w, &mut self.hess_buf);
+                // hess_buf is row-major, H column-major.
+                for r in 0..n {
+                    for c in 0..n {
+                        h[(r, c)] += self.hess_buf[r * n + c] * p;
+                    }
+                }
             }
         }
         self.add_support_terms(j, x, &est, &mut grad, hess.as_mut());
