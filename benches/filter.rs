@@ -177,6 +177,7 @@ fn bench(c: &mut Criterion) {
 fn latency_table() {
     let mut rows =
         String::from("| case | steps | p50 [µs] | p99 [µs] | QP share of p50 | QP solved by |\n|---|---:|---:|---:|---:|---|\n");
+    let mut p50s = std::collections::BTreeMap::new();
     for mut case in cases() {
         let x = case.x.clone();
         let u = case.u_nom.clone();
@@ -204,6 +205,7 @@ fn latency_table() {
         qp.sort_by(f64::total_cmp);
         let p50 = t[t.len() / 2];
         let p99 = t[(t.len() * 99) / 100];
+        p50s.insert(case.name.clone(), p50);
         rows.push_str(&format!(
             "| {} | {} | {:.1} | {:.1} | {:.0}% | {} |\n",
             case.name,
@@ -214,6 +216,17 @@ fn latency_table() {
             by.into_iter().collect::<Vec<_>>().join(", ")
         ));
     }
+    // The exact cvar-cbc step against the dr-cbf step of the same run.
+    let get = |k: &str| p50s.get(k).copied().unwrap_or(f64::NAN);
+    let cbc = get("dubins/cvar-cbc/N=100");
+    rows.push_str(&format!(
+        "\ncvar-cbc at N = 100: {cbc:.1} µs p50, {:.1}× the dr-cbf/cvar step and {:.1}× the dr-cbf/wasserstein-ball step (Clarabel on the same QP: {:.1} µs); at N = 1000: {:.1} µs. dr-cbf/wasserstein-ball at N = 10 000: {:.1} µs.\n",
+        cbc / get("dubins/dr-cbf/cvar/N=100"),
+        cbc / get("dubins/dr-cbf/wasserstein-ball/N=100"),
+        get("dubins/cvar-cbc/N=100 (QP on Clarabel)"),
+        get("dubins/cvar-cbc/N=1000"),
+        get("dubins/dr-cbf/wasserstein-ball/N=10000"),
+    ));
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/drcbf-bench");
     let _ = std::fs::create_dir_all(&dir);
     let _ = std::fs::write(dir.join("filter-latency.md"), &rows);

@@ -685,13 +685,20 @@ impl SafetyFilter {
             n_obs,
             cbc_n,
         };
+        // The full cvar-cbc QP (zero cost on η, s_m) is outside the active-set
+        // method, so its dense copy serves only Clarabel; no NNLS workspace for it.
+        let dense_solver = if cbc_n > 0 {
+            QpSolver::Clarabel
+        } else {
+            cfg.qp_solver
+        };
         let qp_hard = DenseQp::with_pattern(
             layout.n_hard(),
             layout.m_hard(),
             cfg.reuse_solver,
             |r, c| layout.stored(r, c, false),
         )
-        .with_solver(cfg.qp_solver)
+        .with_solver(dense_solver)
         .with_tight_tolerances(cbc_n > 0);
         let qp_relaxed = DenseQp::with_pattern(
             layout.n_hard() + n_obs,
@@ -699,7 +706,7 @@ impl SafetyFilter {
             cfg.reuse_solver,
             |r, c| layout.stored(r, c, true),
         )
-        .with_solver(cfg.qp_solver)
+        .with_solver(dense_solver)
         .with_tight_tolerances(cbc_n > 0);
         let (u_lo, u_hi) = model.input_bounds();
         let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
