@@ -341,7 +341,7 @@ pub struct StepDiagnostics {
     pub qp_iterations: u32,
     /// Which solver answered the last QP of the step (`None` without a QP).
     pub qp_solver: Option<QpSolver>,
-    /// Time in sampling + risk + gradients.
+    /// Time in risk + gradients + barrier rows (sampling is `sample_time`).
     #[serde(serialize_with = "ser_us")]
     pub risk_time: Duration,
     /// Time in the QP(s).
