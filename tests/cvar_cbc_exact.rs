@@ -283,6 +283,7 @@ fn exact_cvar_cbc_matches_clarabel() {
     let mut exact_answers = 0;
     let mut explained_by_cost = 0;
     let mut worst_relaxed_ref = 0.0f64;
+    let mut worst_optimal = 0.0f64;
     for i in 0..CASES {
         let mut c = if i % 3 == 2 {
             quadcopter_case(&mut rng)
@@ -351,9 +352,12 @@ fn exact_cvar_cbc_matches_clarabel() {
         if err > worst.0 {
             worst = (err, format!("case {i}, {}", kind(&db.status)));
         }
+        if !relaxed {
+            worst_optimal = worst_optimal.max(err);
+        }
     }
     println!(
-        "{CASES} cases {counts:?}; exact solver answered {exact_answers}; worst |Δu| vs Clarabel {:.3e} ({}); \
+        "{CASES} cases {counts:?}; exact solver answered {exact_answers}; worst |Δu| vs Clarabel {:.3e} ({}; {worst_optimal:.3e} where the hard QP is solved); \
          {explained_by_cost} relaxed cases beyond 1e-6 (up to {worst_relaxed_ref:.3e}), each with the exact answer's cost lower by enough to explain it",
         worst.0, worst.1
     );
