@@ -26,6 +26,7 @@
 //! input clamped to the box, flagged [`FilterStatus::Fallback`]. Neither panics.
 
 pub mod active_set;
+mod cbc_exact;
 mod qp;
 
 pub use qp::{DenseQp, QpOutcome, QpSolver, QpStats};
@@ -340,12 +341,20 @@ pub struct StepDiagnostics {
     pub qp_iterations: u32,
     /// Which solver answered the last QP of the step (`None` without a QP).
     pub qp_solver: Option<QpSolver>,
-    /// Time in sampling + risk + gradients.
+    /// Time in risk + gradients + barrier rows (sampling is `sample_time`).
     #[serde(serialize_with = "ser_us")]
     pub risk_time: Duration,
     /// Time in the QP(s).
     #[serde(serialize_with = "ser_us")]
     pub qp_time: Duration,
+    /// Time drawing (or copying and clamping) the step's samples, outside
+    /// `risk_time` (for the per-phase budget; not serialised).
+    #[serde(skip)]
+    pub sample_time: Duration,
+    /// The part of `risk_time` spent on the gradients `Σ π_m ∇h_m` and the
+    /// support terms (not serialised).
+    #[serde(skip)]
+    pub gradient_time: Duration,
 }
 
 fn ser_us<S: serde::Serializer>(d: &Duration, s: S) -> Result<S::Ok, S::Error> {
@@ -365,7 +374,8 @@ pub struct FilterOutput {
 /// `cvar-cbc` obstacle (its row reads `CVaR_α(cond_m) + margin ≤ 0`).
 struct CbcRows {
     vals: Vec<f64>,
-    grads: Vec<DVector<f64>>,
+    /// `∇φ_m` row-major, `N × n` (one buffer: no allocation per sample).
+    grads: Vec<f64>,
     gain: f64,
     margin: f64,
 }
@@ -399,6 +409,15 @@ pub struct SafetyFilter {
     hess_buf: Vec<f64>,
     relaxed_count: u64,
     fallback_count: u64,
+    /// The exact `cvar-cbc` QP (cutting planes over the active-set method) and its
+    /// data, rebuilt in place each step.
+    cbc_solver: cbc_exact::CbcCutSolver,
+    cbc_prob: cbc_exact::CbcProblem,
+    /// `cvar-cbc` solves the cutting-plane loop left to Clarabel.
+    cbc_handed_over: u64,
+    /// Phase times of the current step (see [`StepDiagnostics::sample_time`]).
+    sample_time: Duration,
+    gradient_time: Duration,
 }
 
 impl std::fmt::Debug for SafetyFilter {
@@ -666,20 +685,29 @@ impl SafetyFilter {
             n_obs,
             cbc_n,
         };
+        // The full cvar-cbc QP (zero cost on η, s_m) is outside the active-set
+        // method, so its dense copy serves only Clarabel; no NNLS workspace for it.
+        let dense_solver = if cbc_n > 0 {
+            QpSolver::Clarabel
+        } else {
+            cfg.qp_solver
+        };
         let qp_hard = DenseQp::with_pattern(
             layout.n_hard(),
             layout.m_hard(),
             cfg.reuse_solver,
             |r, c| layout.stored(r, c, false),
         )
-        .with_solver(cfg.qp_solver);
+        .with_solver(dense_solver)
+        .with_tight_tolerances(cbc_n > 0);
         let qp_relaxed = DenseQp::with_pattern(
             layout.n_hard() + n_obs,
             layout.m_hard() + n_obs,
             cfg.reuse_solver,
             |r, c| layout.stored(r, c, true),
         )
-        .with_solver(cfg.qp_solver);
+        .with_solver(dense_solver)
+        .with_tight_tolerances(cbc_n > 0);
         let (u_lo, u_hi) = model.input_bounds();
         let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let samples = barriers
@@ -704,6 +732,11 @@ impl SafetyFilter {
             hess_buf: vec![0.0; n * n],
             relaxed_count: 0,
             fallback_count: 0,
+            cbc_solver: cbc_exact::CbcCutSolver::default(),
+            cbc_prob: cbc_exact::CbcProblem::default(),
+            cbc_handed_over: 0,
+            sample_time: Duration::ZERO,
+            gradient_time: Duration::ZERO,
         };
         f.init_costs();
         Ok(f)
@@ -732,7 +765,7 @@ impl SafetyFilter {
     /// QP solves the active-set method left to Clarabel, so far (0 with
     /// [`QpSolver::Clarabel`]).
     pub fn qp_handed_over(&self) -> u64 {
-        self.qp_hard.handed_over() + self.qp_relaxed.handed_over()
+        self.qp_hard.handed_over() + self.qp_relaxed.handed_over() + self.cbc_handed_over
     }
 
     /// Reseeds the sampling RNG and forgets per-episode samples (a new episode).
@@ -802,7 +835,9 @@ impl SafetyFilter {
         x: &[f64],
         u_nom: Option<&[f64]>,
     ) -> Result<FilterOutput, FilterError> {
+        let t0 = Instant::now();
         self.draw_samples();
+        self.sample_time = t0.elapsed();
         self.step_on_current_samples(t, x, u_nom)
     }
 
@@ -828,6 +863,7 @@ impl SafetyFilter {
                 ),
             ));
         }
+        let t0 = Instant::now();
         let support = support_of(&self.cfg.measure);
         for (j, given) in samples.iter().enumerate() {
             let want = self.samples[j].len();
@@ -858,6 +894,7 @@ impl SafetyFilter {
             }
         }
         self.episode_samples_drawn = true;
+        self.sample_time = t0.elapsed();
         self.step_on_current_samples(t, x, u_nom)
     }
 
@@ -894,8 +931,10 @@ impl SafetyFilter {
         };
         let mut diag = StepDiagnostics {
             u_nom: u_nom.iter().copied().collect(),
+            sample_time: std::mem::take(&mut self.sample_time),
             ..Default::default()
         };
+        self.gradient_time = Duration::ZERO;
         if self.cfg.kind == FilterKind::None {
             let u: Vec<f64> = (0..l.m)
                 .map(|i| u_nom[i].clamp(self.u_lo[i], self.u_hi[i]))
@@ -1009,6 +1048,7 @@ impl SafetyFilter {
             diag.obstacles.push(od);
         }
         diag.risk_time = t_risk.elapsed();
+        diag.gradient_time = self.gradient_time;
         // R(x) of the filters whose rows do not compute it, observed outside the
         // timed part so that latencies stay comparable.
         if matches!(
@@ -1022,10 +1062,29 @@ impl SafetyFilter {
 
         // ---- QP ----------------------------------------------------------------
         let t_qp = Instant::now();
-        self.fill_qp(&xv, &f, &g, &u_nom, &rows, &cbc_rows);
-        let hard = self.qp_hard.solve();
-        diag.qp_iterations = self.qp_hard.stats().iterations;
-        diag.qp_solver = Some(self.qp_hard.stats().solver);
+        // cvar-cbc on the active-set solver: the exact cutting-plane loop first; the
+        // full Rockafellar–Uryasev QP goes to Clarabel only when the loop gives up.
+        let exact_cbc =
+            self.cfg.kind == FilterKind::CvarCbc && self.cfg.qp_solver == QpSolver::ActiveSet;
+        let mut filled = false;
+        let hard = match exact_cbc
+            .then(|| self.solve_cbc_exact(false, &xv, &f, &g, &u_nom, &cbc_rows))
+            .flatten()
+        {
+            Some(o) => {
+                diag.qp_iterations = self.cbc_solver.iterations();
+                diag.qp_solver = Some(QpSolver::ActiveSet);
+                o
+            }
+            None => {
+                self.fill_qp(&xv, &f, &g, &u_nom, &rows, &cbc_rows);
+                filled = true;
+                let o = self.qp_hard.solve();
+                diag.qp_iterations = self.qp_hard.stats().iterations;
+                diag.qp_solver = Some(self.qp_hard.stats().solver);
+                o
+            }
+        };
         let (z, y, status, qp_used_relaxed) = match hard {
             QpOutcome::Solved { z, y, .. } => (Some(z), y, FilterStatus::Optimal, false),
             QpOutcome::Infeasible | QpOutcome::Failed(_) => {
@@ -1033,9 +1092,25 @@ impl SafetyFilter {
                     QpOutcome::Failed(r) => r.clone(),
                     _ => "infeasible".to_owned(),
                 };
-                let relaxed = self.qp_relaxed.solve();
-                diag.qp_iterations += self.qp_relaxed.stats().iterations;
-                diag.qp_solver = Some(self.qp_relaxed.stats().solver);
+                let exact = exact_cbc
+                    .then(|| self.solve_cbc_exact(true, &xv, &f, &g, &u_nom, &cbc_rows))
+                    .flatten();
+                let relaxed = match exact {
+                    Some(o) => {
+                        diag.qp_iterations += self.cbc_solver.iterations();
+                        diag.qp_solver = Some(QpSolver::ActiveSet);
+                        o
+                    }
+                    None => {
+                        if !filled {
+                            self.fill_qp(&xv, &f, &g, &u_nom, &rows, &cbc_rows);
+                        }
+                        let o = self.qp_relaxed.solve();
+                        diag.qp_iterations += self.qp_relaxed.stats().iterations;
+                        diag.qp_solver = Some(self.qp_relaxed.stats().solver);
+                        o
+                    }
+                };
                 match relaxed {
                     QpOutcome::Solved { z, y, .. } => {
                         let max_slack = (0..l.n_obs)
@@ -1087,8 +1162,8 @@ impl SafetyFilter {
                 let conds: Vec<f64> = cbc
                     .vals
                     .iter()
-                    .zip(&cbc.grads)
-                    .map(|(v, gr)| gr.dot(&xdot) + cbc.gain * v)
+                    .zip(cbc.grads.chunks_exact(n))
+                    .map(|(v, gr)| dot(gr, xdot.as_slice()) + cbc.gain * v)
                     .collect();
                 cbc_value(&mut self.engine, &self.cfg.measure, &conds) + cbc.margin
             } else {
@@ -1132,18 +1207,23 @@ impl SafetyFilter {
     ) -> Result<CbcRows, FilterError> {
         let d = self.barriers[j].noise_dim();
         let ns = self.cfg.n_samples;
+        let n = x.len();
         let mut vals = Vec::with_capacity(ns);
-        let mut grads = Vec::with_capacity(ns);
+        let mut grads = Vec::with_capacity(ns * n);
         for s in 0..ns {
-            let w = self.samples[j][s * d..(s + 1) * d].to_vec();
-            let (v, gr, he) = self.eval(j, x, &w);
+            let w = &self.samples[j][s * d..(s + 1) * d];
             if self.cfg.relative_degree == 1 {
-                vals.push(v);
-                grads.push(gr);
+                // No Hessian at relative degree 1.
+                let b = &self.barriers[j];
+                vals.push(b.value(x, w));
+                b.gradient(x, w, &mut self.grad_buf);
+                grads.extend_from_slice(&self.grad_buf);
             } else {
+                let w = w.to_vec();
+                let (v, gr, he) = self.eval(j, x, &w);
                 let (psi, dpsi) = hocbf_psi(v, &gr, &he, f, jf, gains.k1);
                 vals.push(psi);
-                grads.push(dpsi);
+                grads.extend_from_slice(dpsi.as_slice());
             }
         }
         let (gain, slope) = if self.cfg.relative_degree == 1 {
@@ -1353,6 +1433,7 @@ impl SafetyFilter {
         )
         .map_err(wrap)?;
         // ∇R = Σ π_m ∇h_m + ∂ρ/∂radius · ε ∇σ + ∂ρ/∂c_hi ∇c_hi + ∂ρ/∂c_lo ∇c_lo.
+        let t_grad = Instant::now();
         let mut grad = DVector::zeros(n);
         let mut hess = if want_hess {
             Some(DMatrix::zeros(n, n))
@@ -1364,14 +1445,26 @@ impl SafetyFilter {
             if p == 0.0 {
                 continue;
             }
-            let w = self.samples[j][s * d..(s + 1) * d].to_vec();
-            let (_, gr, he) = self.eval(j, x, &w);
-            grad.axpy(p, &gr, 1.0);
+            // In the scratch buffers (no allocation per sample); the same
+            // operations as `grad += p ∇h_m`, `H += ∇²h_m p`, so the same bits.
+            let w = &self.samples[j][s * d..(s + 1) * d];
+            let b = &self.barriers[j];
+            b.gradient(x, w, &mut self.grad_buf);
+            for (g, v) in grad.iter_mut().zip(&self.grad_buf) {
+                *g += p * v;
+            }
             if let Some(h) = hess.as_mut() {
-                *h += he * p;
+                b.hessian(x, w, &mut self.hess_buf);
+                // hess_buf is row-major, H column-major.
+                for r in 0..n {
+                    for c in 0..n {
+                        h[(r, c)] += self.hess_buf[r * n + c] * p;
+                    }
+                }
             }
         }
         self.add_support_terms(j, x, &est, &mut grad, hess.as_mut());
+        self.gradient_time += t_grad.elapsed();
         Ok(RiskEval {
             value: est.value,
             var: est.var,
@@ -1538,6 +1631,145 @@ impl SafetyFilter {
         })
     }
 
+    /// The hard (`relaxed = false`) or relaxed `cvar-cbc` QP by the exact
+    /// cutting-plane loop ([`cbc_exact`]), its answer in the full QP's layout
+    /// (`η`, `s_m` and every row's multiplier recovered); `None` (counted as handed
+    /// over) when the loop cannot certify one.
+    fn solve_cbc_exact(
+        &mut self,
+        relaxed: bool,
+        x: &DVector<f64>,
+        f: &DVector<f64>,
+        g: &DMatrix<f64>,
+        u_nom: &DVector<f64>,
+        cbc: &[CbcRows],
+    ) -> Option<QpOutcome> {
+        let l = self.layout;
+        let alpha = cbc_alpha(&self.cfg.measure)?;
+        let m = l.m;
+        let nd = l.has_delta as usize;
+        let prob = &mut self.cbc_prob;
+        prob.m = m;
+        prob.has_delta = l.has_delta;
+        prob.relaxed = relaxed;
+        prob.beta = 1.0 - alpha;
+        let n_obs = cbc.len();
+        let nv = m + nd + if relaxed { n_obs } else { 0 };
+        prob.p.clear();
+        prob.p.resize(nv, 0.0);
+        prob.q.clear();
+        prob.q.resize(nv, 0.0);
+        match &self.cfg.objective {
+            Objective::Clf { q_u, q_delta, .. } => {
+                for (i, qi) in q_u.iter().enumerate() {
+                    prob.p[i] = 2.0 * qi;
+                }
+                prob.p[m] = 2.0 * q_delta;
+            }
+            Objective::MinNorm => {
+                for i in 0..m {
+                    prob.p[i] = 2.0;
+                    prob.q[i] = -2.0 * u_nom[i];
+                }
+            }
+        }
+        if relaxed {
+            for j in 0..n_obs {
+                prob.p[m + nd + j] = 2.0 * self.cfg.slack_penalty;
+                prob.q[m + nd + j] = self.cfg.slack_penalty;
+            }
+        }
+        // Fixed rows: CLF, box, σ ≥ 0 — in the order the multipliers map back.
+        prob.fixed_a.clear();
+        prob.fixed_b.clear();
+        if let Objective::Clf { goal, rate, .. } = &self.cfg.objective {
+            let e = x - DVector::from_column_slice(goal);
+            let a = g.transpose() * &e;
+            let start = prob.fixed_a.len();
+            prob.fixed_a.resize(start + nv, 0.0);
+            prob.fixed_a[start..start + m].copy_from_slice(a.as_slice());
+            prob.fixed_a[start + m] = -1.0;
+            prob.fixed_b.push(-e.dot(f) - rate * 0.5 * e.norm_squared());
+        }
+        for i in 0..m {
+            for (sign, bound) in [(1.0, self.u_hi[i]), (-1.0, -self.u_lo[i])] {
+                let start = prob.fixed_a.len();
+                prob.fixed_a.resize(start + nv, 0.0);
+                prob.fixed_a[start + i] = sign;
+                prob.fixed_b.push(bound);
+            }
+        }
+        if relaxed {
+            for j in 0..n_obs {
+                let start = prob.fixed_a.len();
+                prob.fixed_a.resize(start + nv, 0.0);
+                prob.fixed_a[start + m + nd + j] = -1.0;
+                prob.fixed_b.push(0.0);
+            }
+        }
+        // c_m(u) = (gᵀ∇φ_m)·u + ∇φ_m·f + κ φ_m.
+        prob.obstacles.resize_with(n_obs, Default::default);
+        for (o, rows) in prob.obstacles.iter_mut().zip(cbc) {
+            o.lg.clear();
+            o.d.clear();
+            let n = f.len();
+            for (v, gr) in rows.vals.iter().zip(rows.grads.chunks_exact(n)) {
+                for i in 0..m {
+                    o.lg.push(dot(g.column(i).as_slice(), gr));
+                }
+                o.d.push(dot(gr, f.as_slice()) + rows.gain * v);
+            }
+            o.margin = rows.margin;
+        }
+        let Some(out) = self.cbc_solver.solve(&self.cbc_prob) else {
+            self.cbc_handed_over += 1;
+            return None;
+        };
+        let (v, y_fixed, obstacles) = match out {
+            cbc_exact::CbcOutcome::Infeasible => return Some(QpOutcome::Infeasible),
+            cbc_exact::CbcOutcome::Solved {
+                v,
+                y_fixed,
+                obstacles,
+            } => (v, y_fixed, obstacles),
+        };
+        let extra = if relaxed { n_obs } else { 0 };
+        let mut z = vec![0.0; l.n_hard() + extra];
+        z[..m + nd].copy_from_slice(&v[..m + nd]);
+        let mut y = vec![0.0; l.m_hard() + extra];
+        let mut k = 0;
+        if l.has_delta {
+            y[l.row_clf()] = y_fixed[0];
+            k = 1;
+        }
+        for r in 0..2 * m {
+            y[l.row_box0() + r] = y_fixed[k + r];
+        }
+        let ns = l.cbc_n;
+        let w = 1.0 / (ns as f64 * (1.0 - alpha));
+        for (j, od) in obstacles.iter().enumerate() {
+            let base = l.cbc_base(j);
+            z[base] = od.eta;
+            z[base + 1..base + 1 + ns].copy_from_slice(&od.s);
+            let r0 = self.first_row_of_obstacle(j);
+            y[r0] = od.lambda;
+            for s in 0..ns {
+                y[r0 + 1 + s] = od.mu[s];
+                // Stationarity in s_m: λ/(βN) = μ_m + ν_m.
+                y[r0 + 1 + ns + s] = (od.lambda * w - od.mu[s]).max(0.0);
+            }
+            if relaxed {
+                z[l.slack(j)] = v[m + nd + j];
+                y[l.m_hard() + j] = y_fixed[k + 2 * m + j];
+            }
+        }
+        Some(QpOutcome::Solved {
+            z,
+            y,
+            reduced_accuracy: false,
+        })
+    }
+
     fn fill_qp(
         &mut self,
         x: &DVector<f64>,
@@ -1608,13 +1840,13 @@ impl SafetyFilter {
                     }
                     for s in 0..ns {
                         let r = r0 + 1 + s;
-                        let lg = g.transpose() * &grads[s];
+                        let gr = &grads[s * x.len()..(s + 1) * x.len()];
                         for i in 0..l.m {
-                            qp.set_a(r, i, lg[i]);
+                            qp.set_a(r, i, dot(g.column(i).as_slice(), gr));
                         }
                         qp.set_a(r, base, -1.0);
                         qp.set_a(r, base + 1 + s, -1.0);
-                        qp.set_b(r, -grads[s].dot(f) - gain * vals[s]);
+                        qp.set_b(r, -dot(gr, f.as_slice()) - gain * vals[s]);
                         let r2 = r0 + 1 + ns + s;
                         qp.set_a(r2, base + 1 + s, -1.0);
                         qp.set_b(r2, 0.0);
@@ -1768,6 +2000,10 @@ fn cvar_value(engine: &mut risk::RiskEngine, values: &[f64], alpha: f64) -> f64 
         )
         .map(|e| e.value)
         .unwrap_or(f64::NAN)
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// First layer of a high-order CBF: `ψ = ∇φ·f + κ₁ φ`, `∇ψ = ∇²φ f + J_fᵀ∇φ + κ₁∇φ`
