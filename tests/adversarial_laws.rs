@@ -667,7 +667,8 @@ fn bad_parameters_are_named() {
             "noise.threshold",
         ),
         (
-            // Cauchy: no mean, so no integrated CDF to solve through.
+            // Cauchy: no mean, so no integrated CDF to solve through — and no
+            // finite W1 to anything, so the base law itself is rejected first.
             Noise::ChanceWorst {
                 base: Box::new(Noise::StudentT {
                     mean: 0.0,
@@ -677,7 +678,7 @@ fn bad_parameters_are_named() {
                 threshold: 0.1,
                 radius: 0.01,
             },
-            "noise.base",
+            "noise.dof",
         ),
         (
             // E[(−0.3 − W)₊] = 0 for U[-0.3, 0.3]: nothing below to move.
