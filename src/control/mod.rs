@@ -2,7 +2,12 @@
 //!
 //! The Dubins car uses the paper's CLF objective inside the QP itself
 //! ([`crate::filter::Objective::Clf`]); the planar quadcopter uses the tracker
-//! below as the nominal input of a min-norm filter.
+//! below as the nominal input of a min-norm filter; the differential-drive robot uses
+//! [`LookAheadGoToGoal`] as its min-norm nominal.
+
+mod goto;
+
+pub use goto::LookAheadGoToGoal;
 
 use serde::{Deserialize, Serialize};
 

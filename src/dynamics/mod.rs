@@ -7,6 +7,11 @@
 //! - [`PlanarQuadcopter`] (eq. *Quadkinematics*): state `(x, y, θ, ẋ, ẏ, θ̇)`, input the
 //!   rotor thrusts `(T_r, T_l)`.
 //!
+//! The unicycle above is the paper's equation as written: body-frame `(v_x, v_y, ω)`,
+//! so it is holonomic (it can strafe). [`DiffDrive`] is a real wheeled robot: the
+//! standard non-holonomic unicycle `ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω` with `(v, ω)`
+//! realised by two wheels, in look-ahead coordinates (see [`diffdrive`]).
+//!
 //! [`RobotModel`] wraps either one behind the same [`ControlAffine`] interface, and
 //! [`rk4_step`] integrates any of them with the input held constant (zero-order hold).
 //!
@@ -14,8 +19,11 @@
 //! for any state dimension; the dimensions are tiny (3 or 6), so each call costs a few
 //! small heap allocations, negligible next to the risk program and QP of a control step.
 
+pub mod diffdrive;
 mod quadcopter;
 mod unicycle;
+
+pub use diffdrive::{DiffDrive, DiffDriveParams};
 
 pub use quadcopter::{PlanarQuadcopter, QuadcopterParams};
 pub use unicycle::{Unicycle, UnicycleParams};
@@ -126,13 +134,15 @@ pub fn rk4_step<M: ControlAffine + ?Sized>(
     x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0)
 }
 
-/// Either robot of the paper, behind one [`ControlAffine`] interface (delegates).
+/// Any of the robots (the paper's two and the wheeled one), behind one [`ControlAffine`] interface (delegates).
 #[derive(Debug, Clone, PartialEq)]
 pub enum RobotModel {
     /// The Dubins car / unicycle.
     Unicycle(Unicycle),
     /// The planar quadcopter.
     PlanarQuadcopter(PlanarQuadcopter),
+    /// The wheeled differential-drive robot (look-ahead coordinates).
+    DiffDrive(DiffDrive),
 }
 
 macro_rules! delegate {
@@ -140,6 +150,7 @@ macro_rules! delegate {
         match $self {
             RobotModel::Unicycle($m) => $e,
             RobotModel::PlanarQuadcopter($m) => $e,
+            RobotModel::DiffDrive($m) => $e,
         }
     };
 }

@@ -274,6 +274,7 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
     let kind = match scn.robot {
         Robot::Unicycle => RobotKind::Unicycle,
         Robot::PlanarQuadcopter => RobotKind::PlanarQuadcopter,
+        Robot::DiffDrive => RobotKind::DiffDrive,
     };
     if scn.world.realize == Realize::Off {
         Ok(SharedModel::from_xml_str(&xml, &source, Some(kind))?)
@@ -292,7 +293,12 @@ pub fn build_barriers(
     scn: &Scenario,
     shared: &SharedModel,
 ) -> Result<Vec<Box<dyn Barrier>>, EpisodeError> {
-    let r = shared.robot_radius_m();
+    // The diff-drive's barrier is on its look-ahead point, ℓ ahead of the chassis:
+    // inflating by ℓ more keeps the chassis itself a robot radius clear.
+    let r = shared.robot_radius_m()
+        + shared
+            .diffdrive_params()
+            .map_or(0.0, |p| p.barrier_margin_m());
     scn.obstacles
         .iter()
         .map(|o| {
@@ -337,7 +343,8 @@ pub fn build_filter(
         noise: scn.controller_noise.clone(),
         gains: scn.gains(),
         relative_degree: match scn.robot {
-            Robot::Unicycle => 1,
+            // The diff-drive's barriers are on its look-ahead point: degree 1 in (v, ω).
+            Robot::Unicycle | Robot::DiffDrive => 1,
             Robot::PlanarQuadcopter => 2,
         },
         objective,
@@ -557,7 +564,16 @@ pub fn run_episode(
                 },
             })
         }
-        Robot::Unicycle => None,
+        Robot::Unicycle | Robot::DiffDrive => None,
+    };
+    // The diff-drive's min-norm nominal: go to the goal with its look-ahead point.
+    let goto = match (scn.robot, scn.qp.objective.as_str(), &scn.goal) {
+        (Robot::DiffDrive, "min-norm", Some(goal)) => Some(crate::control::LookAheadGoToGoal {
+            goal: [goal.state[0], goal.state[1]],
+            gain: 1.0,
+            params: shared.diffdrive_params()?,
+        }),
+        _ => None,
     };
 
     observer.on_start(label, &plant);
@@ -652,7 +668,10 @@ pub fn run_episode(
                 break;
             }
         }
-        let u_nom = tracker.as_ref().map(|tr| tr.control(t, &x).to_vec());
+        let u_nom = tracker
+            .as_ref()
+            .map(|tr| tr.control(t, &x).to_vec())
+            .or_else(|| goto.as_ref().map(|g| g.control(&x).to_vec()));
         if let Some(tr) = &tracker {
             let (r, _, _) = tr.reference.at(t);
             sq_track += (pos[0] - r[0]).powi(2) + (pos[1] - r[1]).powi(2);

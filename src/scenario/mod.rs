@@ -21,6 +21,7 @@ pub const BUILTINS: &[(&str, &str)] = &[
         "quadcopter",
         include_str!("../../scenarios/quadcopter.toml"),
     ),
+    ("diffdrive", include_str!("../../scenarios/diffdrive.toml")),
 ];
 
 /// The built-in MJCF models: `(name, XML text)` for `model = "builtin:<name>"`.
@@ -30,13 +31,16 @@ pub const BUILTIN_MODELS: &[(&str, &str)] = &[
         "planar_quadcopter",
         include_str!("../../models/planar_quadcopter.xml"),
     ),
+    ("diffdrive", include_str!("../../models/diffdrive.xml")),
 ];
 
 /// Errors reading a scenario.
 #[derive(Debug, Error)]
 pub enum ScenarioError {
     /// Not a built-in and not a file.
-    #[error("unknown scenario `{0}` (built-ins: dubins, quadcopter; or give --config FILE)")]
+    #[error(
+        "unknown scenario `{0}` (built-ins: dubins, quadcopter, diffdrive; or give --config FILE)"
+    )]
     Unknown(String),
     /// The TOML does not parse or does not match the schema (message carries the line).
     #[error("{source_name}: {message}")]
@@ -80,6 +84,9 @@ pub enum Robot {
     Unicycle,
     /// Planar quadcopter, state (x, y, θ, ẋ, ẏ, θ̇).
     PlanarQuadcopter,
+    /// Wheeled differential-drive robot (`diff-drive`), look-ahead state (q_x, q_y, θ),
+    /// input (v, ω).
+    DiffDrive,
 }
 
 /// Goal of a go-to-goal scenario.
@@ -545,7 +552,7 @@ impl Scenario {
     /// Checks ranges and consistency.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let n = match self.robot {
-            Robot::Unicycle => 3,
+            Robot::Unicycle | Robot::DiffDrive => 3,
             Robot::PlanarQuadcopter => 6,
         };
         if self.initial_state.len() != n || self.initial_state.iter().any(|v| !v.is_finite()) {
@@ -755,11 +762,20 @@ impl Scenario {
                         "the quadcopter tracker needs a reference",
                     ));
                 }
-                if self.robot == Robot::Unicycle && self.goal.is_none() {
+                if self.robot != Robot::PlanarQuadcopter && self.goal.is_none() {
                     return Err(self.invalid("goal", "missing", "the unicycle needs a goal"));
                 }
             }
             other => return Err(self.invalid("qp.objective", other, "one of clf, min-norm")),
+        }
+        if self.robot == Robot::DiffDrive && self.world.realize != Realize::Off {
+            // The twin would be the look-ahead point's inflated disc measured from the
+            // chassis: a different quantity from the one the barrier guards.
+            return Err(self.invalid(
+                "world.realize",
+                self.world.realize,
+                "is not available for the diff-drive (its barrier is on the look-ahead point, not the chassis)",
+            ));
         }
         if !self.initial_jitter.is_empty()
             && (self.initial_jitter.len() != n

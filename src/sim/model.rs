@@ -8,7 +8,10 @@ use mujoco_rs::prelude::{MjModel, MjModelError, MjtGeomBase, MjtJoint, MjtObjBas
 use super::obstacles::{inject_obstacles, ObstacleSpec};
 use super::plant::Plant;
 use super::SimError;
-use crate::dynamics::{PlanarQuadcopter, QuadcopterParams, RobotModel, Unicycle, UnicycleParams};
+use crate::dynamics::{
+    DiffDrive, DiffDriveParams, PlanarQuadcopter, QuadcopterParams, RobotModel, Unicycle,
+    UnicycleParams,
+};
 
 /// Tolerance for "this model quantity is zero / equal" checks (lengths in m, unitless).
 const GEOMETRY_TOL: f64 = 1e-9;
@@ -20,6 +23,9 @@ pub enum RobotKind {
     Unicycle,
     /// Planar quadcopter: state `(x, y, θ, ẋ, ẏ, θ̇)`, input `(T_r, T_l)`.
     PlanarQuadcopter,
+    /// Wheeled differential-drive robot on a free joint: controller state the
+    /// look-ahead state `(q_x, q_y, θ)`, input `(v, ω)` written as wheel speeds.
+    DiffDrive,
 }
 
 impl RobotKind {
@@ -28,13 +34,14 @@ impl RobotKind {
         match self {
             RobotKind::Unicycle => "unicycle",
             RobotKind::PlanarQuadcopter => "planar quadcopter",
+            RobotKind::DiffDrive => "differential-drive robot",
         }
     }
 
     /// Length of the controller's state vector.
     pub fn state_dim(self) -> usize {
         match self {
-            RobotKind::Unicycle => 3,
+            RobotKind::Unicycle | RobotKind::DiffDrive => 3,
             RobotKind::PlanarQuadcopter => 6,
         }
     }
@@ -54,6 +61,7 @@ impl RobotKind {
         match self {
             RobotKind::Unicycle => &["vx", "vy", "omega"],
             RobotKind::PlanarQuadcopter => &["thrust_r", "thrust_l"],
+            RobotKind::DiffDrive => &super::diffdrive::WHEELS,
         }
     }
 
@@ -62,7 +70,8 @@ impl RobotKind {
         const H: MjtJoint = MjtJoint::mjJNT_HINGE;
         const S: MjtJoint = MjtJoint::mjJNT_SLIDE;
         match self {
-            RobotKind::Unicycle => [
+            // The diff-drive's joints are resolved by `super::diffdrive::build`.
+            RobotKind::Unicycle | RobotKind::DiffDrive => [
                 (S, [1.0, 0.0, 0.0]),
                 (S, [0.0, 1.0, 0.0]),
                 (H, [0.0, 0.0, 1.0]),
@@ -78,7 +87,7 @@ impl RobotKind {
     /// World coordinates of a paper-plane point `(a, b)` (third coordinate 0).
     pub fn plane_to_world(self, p: [f64; 2]) -> [f64; 3] {
         match self {
-            RobotKind::Unicycle => [p[0], p[1], 0.0],
+            RobotKind::Unicycle | RobotKind::DiffDrive => [p[0], p[1], 0.0],
             RobotKind::PlanarQuadcopter => [p[0], 0.0, p[1]],
         }
     }
@@ -86,7 +95,7 @@ impl RobotKind {
     /// Paper-plane coordinates of a world point.
     pub fn world_to_plane(self, w: [f64; 3]) -> [f64; 2] {
         match self {
-            RobotKind::Unicycle => [w[0], w[1]],
+            RobotKind::Unicycle | RobotKind::DiffDrive => [w[0], w[1]],
             RobotKind::PlanarQuadcopter => [w[0], w[2]],
         }
     }
@@ -95,7 +104,7 @@ impl RobotKind {
     /// of the heading / pitch hinge, so a positive torque about it increases θ).
     pub fn plane_normal(self) -> [f64; 3] {
         match self {
-            RobotKind::Unicycle => [0.0, 0.0, 1.0],
+            RobotKind::Unicycle | RobotKind::DiffDrive => [0.0, 0.0, 1.0],
             RobotKind::PlanarQuadcopter => [0.0, 1.0, 0.0],
         }
     }
@@ -205,6 +214,8 @@ pub(crate) struct Layout {
     pub(crate) realised_twins: Vec<usize>,
     /// The robot's colliding geoms (the ones distances are measured from).
     pub(crate) robot_collision_geoms: Vec<usize>,
+    /// The diff-drive's wheels and parameters (`None` for the other kinds).
+    pub(crate) diffdrive: Option<super::diffdrive::DiffDriveLayout>,
 }
 
 #[derive(Debug)]
@@ -321,6 +332,9 @@ impl SharedModel {
             RobotKind::PlanarQuadcopter => {
                 shared.quadcopter_params()?;
             }
+            RobotKind::DiffDrive => {
+                shared.diffdrive_params()?;
+            }
         }
         Ok(shared)
     }
@@ -403,7 +417,32 @@ impl SharedModel {
     /// its colliding geoms (cylinder/sphere/capsule: the radius; box: its half
     /// diagonal; geoms are assumed centred on the body). Barriers inflate obstacles by it, so a
     /// point-robot barrier `h ≤ 0` means no physical contact.
+    ///
+    /// The diff-drive's geoms sit on several bodies (wheels, caster): for it the radius
+    /// is the largest `‖offset_xy‖ + bounding-sphere radius` over its colliding geoms,
+    /// offsets from the chassis origin (conservative by at most the bounding sphere's
+    /// excess over the planar extent).
     pub fn robot_radius_m(&self) -> f64 {
+        if self.kind() == RobotKind::DiffDrive {
+            let m = &self.inner.model;
+            let root = self.inner.layout.robot_body;
+            return self
+                .geoms()
+                .iter()
+                .filter(|g| g.is_robot && g.collides)
+                .map(|g| {
+                    let mut p = m.geom_pos()[g.id];
+                    let mut b = m.geom_bodyid()[g.id] as usize;
+                    while b != root && b != 0 {
+                        let r = quat_to_mat(m.body_quat()[b]);
+                        let o = m.body_pos()[b];
+                        p = [0, 1, 2].map(|i| o[i] + (0..3).map(|k| r[i][k] * p[k]).sum::<f64>());
+                        b = m.body_parentid()[b] as usize;
+                    }
+                    p[0].hypot(p[1]) + m.geom_rbound()[g.id]
+                })
+                .fold(0.0, f64::max);
+        }
         self.geoms()
             .iter()
             .filter(|g| g.is_robot && g.collides)
@@ -634,7 +673,22 @@ impl SharedModel {
             RobotKind::PlanarQuadcopter => {
                 RobotModel::PlanarQuadcopter(PlanarQuadcopter::new(self.quadcopter_params()?))
             }
+            RobotKind::DiffDrive => RobotModel::DiffDrive(DiffDrive::new(self.diffdrive_params()?)),
         })
+    }
+
+    /// Differential-drive parameters read from the model: wheel radius `r` (size of geom
+    /// `wheel_l`), track `b` (distance between the wheel bodies), and the custom numerics
+    /// `lookahead_m`, `v_max_mps`, `omega_max_radps` (checked at load: the input box maps
+    /// into the wheels' `ctrlrange`).
+    ///
+    /// # Errors
+    /// [`SimError::WrongKind`] for another robot kind.
+    pub fn diffdrive_params(&self) -> Result<DiffDriveParams, SimError> {
+        match &self.inner.layout.diffdrive {
+            Some(d) => Ok(d.params),
+            None => Err(self.wrong_kind(RobotKind::DiffDrive)),
+        }
     }
 
     fn missing(&self, element: &'static str, name: &str) -> SimError {
@@ -690,6 +744,11 @@ fn detect_kind(model: &MjModel, source_name: &str) -> Result<RobotKind, SimError
         Ok(RobotKind::PlanarQuadcopter)
     } else if model.name_to_id(MjtObjBase::mjOBJ_ACTUATOR, "vx").is_some() {
         Ok(RobotKind::Unicycle)
+    } else if model
+        .name_to_id(MjtObjBase::mjOBJ_ACTUATOR, "wheel_l")
+        .is_some()
+    {
+        Ok(RobotKind::DiffDrive)
     } else {
         Err(SimError::UnknownRobot {
             source_name: source_name.to_string(),
@@ -711,11 +770,25 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
         problem,
     };
 
-    // Joints: x, y, theta on one body, with the types and axes the analytic model assumes.
+    // Joints: x, y, theta on one body, with the types and axes the analytic model assumes
+    // (the diff-drive: a free joint and two wheel hinges).
     let mut qpos_adr = [0; 3];
     let mut dof_adr = [0; 3];
     let mut robot_body = None;
-    for (i, (name, (jtype, axis))) in kind.joints().into_iter().zip(kind.joint_spec()).enumerate() {
+    let mut diffdrive = None;
+    if kind == RobotKind::DiffDrive {
+        let (d, q, v) = super::diffdrive::build(model, source_name)?;
+        robot_body = Some(d.body);
+        qpos_adr = q;
+        dof_adr = v;
+        diffdrive = Some(d);
+    }
+    let generic_joints = if kind == RobotKind::DiffDrive {
+        Vec::new()
+    } else {
+        kind.joints().into_iter().zip(kind.joint_spec()).collect()
+    };
+    for (i, (name, (jtype, axis))) in generic_joints.into_iter().enumerate() {
         let j = model
             .name_to_id(MjtObjBase::mjOBJ_JOINT, name)
             .ok_or_else(|| missing("joint", name))?;
@@ -755,7 +828,7 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
         dof_adr[i] = model.jnt_dofadr()[j] as usize;
     }
     let robot_body = robot_body.ok_or_else(|| missing("joint", "x"))?;
-    if model.body_jntnum()[robot_body] != 3 {
+    if kind != RobotKind::DiffDrive && model.body_jntnum()[robot_body] != 3 {
         return Err(invalid(
             "body",
             model
@@ -792,7 +865,7 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
         return Err(missing("site", "base"));
     }
     for name in match kind {
-        RobotKind::Unicycle => &[][..],
+        RobotKind::Unicycle | RobotKind::DiffDrive => &[][..],
         RobotKind::PlanarQuadcopter => &["rotor_r", "rotor_l"][..],
     } {
         if model.name_to_id(MjtObjBase::mjOBJ_SITE, name).is_none() {
@@ -812,6 +885,13 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
             .map(str::to_string);
         let shape = GeomShape::from_mj(model.geom_type()[g]);
         let body = model.geom_bodyid()[g] as usize;
+        // The robot is its body and every body below it (the diff-drive's wheels).
+        let mut on_robot = body == robot_body;
+        let mut b = body;
+        while !on_robot && b != 0 {
+            b = model.body_parentid()[b] as usize;
+            on_robot = b == robot_body;
+        }
         let is_obstacle = name.as_deref().is_some_and(|n| n.starts_with("obstacle"));
         let mut obstacle_index = None;
         if let (true, Some(n)) = (is_obstacle, name.as_deref()) {
@@ -850,7 +930,7 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
             shape,
             size: model.geom_size()[g],
             rgba: model.geom_rgba()[g],
-            is_robot: body == robot_body,
+            is_robot: on_robot,
             is_obstacle,
             collides: model.geom_contype()[g] != 0 || model.geom_conaffinity()[g] != 0,
             realised_of: None,
@@ -876,6 +956,7 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
         geoms,
         realised_twins,
         robot_collision_geoms,
+        diffdrive,
     })
 }
 

@@ -84,6 +84,9 @@ pub struct Plant {
     warning_counts: [i32; 3],
     /// Per-step realised obstacle geometry; `None` (the default) costs nothing.
     pub(super) realised: Option<RealisedState>,
+    /// The diff-drive's unwrapped yaw (rad), tracked every substep so the heading the
+    /// controller reads is continuous across ±π (unused by the other kinds).
+    yaw: f64,
 }
 
 impl Plant {
@@ -106,6 +109,7 @@ impl Plant {
             data,
             warning_counts: [0; 3],
             realised: None,
+            yaw: 0.0,
         };
         plant.warning_counts = plant.read_warning_counts();
         Ok(plant)
@@ -157,6 +161,23 @@ impl Plant {
         }
         self.data.reset();
         let layout = self.shared.layout();
+        if let Some(d) = &layout.diffdrive {
+            // Controller state = look-ahead state; MuJoCo's is the chassis' free joint.
+            let [x, y, th] = d.params.chassis_of([state[0], state[1], state[2]]);
+            let q = &mut self.data.qpos_mut()[d.qpos..d.qpos + 7];
+            q[0] = x;
+            q[1] = y;
+            // q[2] keeps the model's initial height (wheels on the floor).
+            let (s, c) = (0.5 * th).sin_cos();
+            q[3..7].copy_from_slice(&[c, 0.0, 0.0, s]);
+            self.yaw = th;
+            self.data.forward();
+            if self.realised.is_some() {
+                self.restore_realised_nominal()?;
+            }
+            self.warning_counts = self.read_warning_counts();
+            return Ok(());
+        }
         for i in 0..3 {
             self.data.qpos_mut()[layout.qpos_adr[i]] = state[i];
             self.data.qvel_mut()[layout.dof_adr[i]] =
@@ -182,6 +203,13 @@ impl Plant {
     /// entries are left alone, missing ones skipped).
     pub fn state_into(&self, out: &mut [f64]) {
         let layout = self.shared.layout();
+        if let Some(d) = &layout.diffdrive {
+            let la = d.params.lookahead_of(self.chassis_pose_of(d));
+            for (o, v) in out.iter_mut().zip(la) {
+                *o = v;
+            }
+            return;
+        }
         let qpos = self.data.qpos();
         let qvel = self.data.qvel();
         for (i, o) in out.iter_mut().take(3).enumerate() {
@@ -199,6 +227,16 @@ impl Plant {
     pub fn joint_velocity(&self) -> [f64; 3] {
         let layout = self.shared.layout();
         let qvel = self.data.qvel();
+        if let Some(d) = &layout.diffdrive {
+            // Free joint: linear velocity in world axes, angular in the body frame.
+            let w = &qvel[d.dof + 3..d.dof + 6];
+            let r = self.data.xmat()[d.body];
+            return [
+                qvel[d.dof],
+                qvel[d.dof + 1],
+                r[6] * w[0] + r[7] * w[1] + r[8] * w[2],
+            ];
+        }
         [0, 1, 2].map(|i| qvel[layout.dof_adr[i]])
     }
 
@@ -228,6 +266,30 @@ impl Plant {
         }
         let mut applied = Vec::with_capacity(n);
         let mut clamped = Vec::with_capacity(n);
+        if let Some(d) = &layout.diffdrive {
+            // u = (v, v_⊥ = ℓω), clamped to the controller's box, written as wheel speeds
+            // (the box maps into the wheels' ctrlrange, checked at load).
+            let hi = [
+                d.params.v_max_mps(),
+                d.params.lookahead_m() * d.params.omega_max_radps(),
+            ];
+            for i in 0..2 {
+                let v = u[i].clamp(-hi[i], hi[i]);
+                applied.push(v);
+                clamped.push(v != u[i]);
+            }
+            let [v, w] = d.params.body_of_input([applied[0], applied[1]]);
+            let wheels = d.params.wheel_speeds(v, w);
+            for (i, &a) in layout.actuators.iter().enumerate() {
+                self.data.ctrl_mut()[a] = wheels[i].clamp(layout.ctrl_lo[i], layout.ctrl_hi[i]);
+            }
+            let saturated = clamped.iter().any(|&c| c);
+            return Ok(ControlReport {
+                applied,
+                clamped,
+                saturated,
+            });
+        }
         for (i, &a) in layout.actuators.iter().enumerate() {
             let v = u[i].clamp(layout.ctrl_lo[i], layout.ctrl_hi[i]);
             self.data.ctrl_mut()[a] = v;
@@ -259,6 +321,14 @@ impl Plant {
             self.data.step();
             self.collect_contacts(&mut report.contacts);
             self.check_health(before)?;
+            if let Some(d) = &self.shared.layout().diffdrive {
+                // A substep turns far less than π, so unwrapping near the last yaw is exact.
+                let q = &self.data.qpos()[d.qpos + 3..d.qpos + 7];
+                self.yaw = super::diffdrive::unwrap_near(
+                    super::diffdrive::yaw_of([q[0], q[1], q[2], q[3]]),
+                    self.yaw,
+                );
+            }
         }
         report.time_secs = self.data.time();
         Ok(report)
@@ -436,6 +506,32 @@ impl Plant {
                 size: size[info.id],
             })
             .collect()
+    }
+
+    /// The diff-drive's chassis pose `(x, y, θ)` (axle midpoint, unwrapped yaw), or
+    /// `None` for the other kinds, whose state is their pose.
+    pub fn chassis_pose(&self) -> Option<[f64; 3]> {
+        self.shared
+            .layout()
+            .diffdrive
+            .as_ref()
+            .map(|d| self.chassis_pose_of(d))
+    }
+
+    /// The diff-drive's wheel spin rates `(ω_L, ω_R)` (rad/s), or `None`.
+    pub fn wheel_speeds(&self) -> Option<[f64; 2]> {
+        let d = self.shared.layout().diffdrive.as_ref()?;
+        let qvel = self.data.qvel();
+        Some(d.wheel_dof.map(|i| qvel[i]))
+    }
+
+    fn chassis_pose_of(&self, d: &super::diffdrive::DiffDriveLayout) -> [f64; 3] {
+        let q = &self.data.qpos()[d.qpos..d.qpos + 7];
+        let yaw = super::diffdrive::unwrap_near(
+            super::diffdrive::yaw_of([q[3], q[4], q[5], q[6]]),
+            self.yaw,
+        );
+        [q[0], q[1], yaw]
     }
 
     /// World position of the robot body's frame origin (m).
