@@ -65,7 +65,7 @@ enum Command {
 
 #[derive(Args, Debug)]
 struct CalibrateArgs {
-    /// Built-in scenario (dubins, quadcopter); omit with --config.
+    /// Built-in scenario (dubins, quadcopter, diffdrive); omit with --config.
     scenario: Option<String>,
     /// Scenario TOML file.
     #[arg(long)]
@@ -136,7 +136,7 @@ struct RiskArgs {
 #[cfg(feature = "mujoco")]
 #[derive(Args, Debug)]
 struct RunArgs {
-    /// Built-in scenario (dubins, quadcopter); omit with --config.
+    /// Built-in scenario (dubins, quadcopter, diffdrive); omit with --config.
     scenario: Option<String>,
     /// Scenario TOML file.
     #[arg(long)]
@@ -353,7 +353,9 @@ fn cmd_calibrate(a: CalibrateArgs) -> Result<()> {
         (Some(_), Some(_)) => bail!("give a built-in scenario name or --config FILE, not both"),
         (Some(name), None) => Scenario::builtin(name, &a.set)?,
         (None, Some(path)) => Scenario::from_file(path, &a.set)?,
-        (None, None) => bail!("name a scenario (dubins, quadcopter) or give --config FILE"),
+        (None, None) => {
+            bail!("name a scenario (dubins, quadcopter, diffdrive) or give --config FILE")
+        }
     };
     if a.reps == 0 || a.reps > 1_000_000 {
         bail!("--reps {} must be in 1..=1000000", a.reps);
@@ -432,7 +434,9 @@ fn cmd_scenarios(name: Option<String>) -> Result<()> {
             let (_, text) = drcbf::scenario::BUILTINS
                 .iter()
                 .find(|(b, _)| *b == n)
-                .ok_or_else(|| anyhow!("unknown scenario `{n}` (built-ins: dubins, quadcopter)"))?;
+                .ok_or_else(|| {
+                    anyhow!("unknown scenario `{n}` (built-ins: dubins, quadcopter, diffdrive)")
+                })?;
             out!("{text}");
             Ok(())
         }
@@ -600,7 +604,9 @@ fn cmd_run(a: RunArgs) -> Result<()> {
         (Some(_), Some(_)) => bail!("give a built-in scenario name or --config FILE, not both"),
         (Some(name), None) => Scenario::builtin(name, &overrides)?,
         (None, Some(path)) => Scenario::from_file(path, &overrides)?,
-        (None, None) => bail!("name a scenario (dubins, quadcopter) or give --config FILE"),
+        (None, None) => {
+            bail!("name a scenario (dubins, quadcopter, diffdrive) or give --config FILE")
+        }
     };
     let kinds: Vec<(FilterKind, String)> = if a.compare.is_empty() {
         let k = FilterKind::parse(&scn.filter.kind).ok_or_else(|| {
