@@ -276,15 +276,26 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         Robot::PlanarQuadcopter => RobotKind::PlanarQuadcopter,
         Robot::DiffDrive => RobotKind::DiffDrive,
     };
-    if scn.world.realize == Realize::Off {
-        Ok(SharedModel::from_xml_str(&xml, &source, Some(kind))?)
-    } else {
-        Ok(SharedModel::from_xml_str_realised(
-            &xml,
-            &source,
-            Some(kind),
-        )?)
+    let load = |xml: &str| {
+        if scn.world.realize == Realize::Off {
+            SharedModel::from_xml_str(xml, &source, Some(kind))
+        } else {
+            SharedModel::from_xml_str_realised(xml, &source, Some(kind))
+        }
+    };
+    let nominal = load(&xml)?;
+    if !scn.mismatch.changes_model() {
+        return Ok(nominal);
     }
+    // The simulated robot departs from the model; the controller keeps `nominal`'s
+    // parameters (see `crate::sim::mismatch`).
+    let tau = scn.mismatch.rotor_time_constant_secs;
+    let actual = if tau > 0.0 {
+        load(&crate::sim::mismatch::rotor_filter_xml(&xml, tau, &source)?)?
+    } else {
+        nominal.clone()
+    };
+    Ok(actual.with_mismatch(&nominal, &scn.mismatch)?)
 }
 
 /// The scenario's barriers, each obstacle inflated by the robot's radius (read from
@@ -408,6 +419,41 @@ pub fn violation_probability(b: &dyn Barrier, x: &[f64], truth: &Noise, mc: &[f6
                 .count();
             hits as f64 / n.max(1) as f64
         }
+    }
+}
+
+/// What the controller reads of the state: the truth plus independent zero-mean
+/// Gaussian errors of the given standard deviations per component (the
+/// `mismatch.state_noise_std` knob), seeded.
+#[derive(Debug, Clone)]
+pub struct StateEstimate {
+    std: Vec<f64>,
+    rng: ChaCha8Rng,
+    buf: Vec<f64>,
+}
+
+impl StateEstimate {
+    /// Errors of standard deviations `std` (empty: the exact state), stream `seed`.
+    pub fn new(std: Vec<f64>, seed: u64) -> Self {
+        Self {
+            std,
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x57a7_e5e7),
+            buf: Vec::new(),
+        }
+    }
+
+    /// The estimate of the true state `x` (`x` itself without noise; no allocation).
+    pub fn observe<'a>(&'a mut self, x: &'a [f64]) -> &'a [f64] {
+        if self.std.is_empty() {
+            return x;
+        }
+        use rand_distr::Distribution;
+        self.buf.clear();
+        for (v, &s) in x.iter().zip(&self.std) {
+            let z: f64 = rand_distr::StandardNormal.sample(&mut self.rng);
+            self.buf.push(v + s * z);
+        }
+        &self.buf
     }
 }
 
@@ -539,7 +585,10 @@ pub fn run_episode(
     let seed = scn.seed;
     let mut filter = build_filter(scn, kind, shared, seed)?;
     let mut plant = shared.spawn()?;
+    plant.set_control_delay(scn.mismatch.control_delay_steps as usize);
     plant.reset(&scn.start_state())?;
+    // State-estimate noise (mismatch): what the controller reads; metrics use the truth.
+    let mut estimate = StateEstimate::new(scn.mismatch.state_noise_std.clone(), seed);
     let substeps = shared.substeps_for(scn.control_dt_secs)?;
     let dt = scn.control_dt_secs;
     let alpha = match scn.measure() {
@@ -668,10 +717,11 @@ pub fn run_episode(
                 break;
             }
         }
+        let x_obs = estimate.observe(&x);
         let u_nom = tracker
             .as_ref()
-            .map(|tr| tr.control(t, &x).to_vec())
-            .or_else(|| goto.as_ref().map(|g| g.control(&x).to_vec()));
+            .map(|tr| tr.control(t, x_obs).to_vec())
+            .or_else(|| goto.as_ref().map(|g| g.control(x_obs).to_vec()));
         if let Some(tr) = &tracker {
             let (r, _, _) = tr.reference.at(t);
             sq_track += (pos[0] - r[0]).powi(2) + (pos[1] - r[1]).powi(2);
@@ -697,11 +747,11 @@ pub fn run_episode(
             }
         }
         let stepped = match scn.filter.samples {
-            SampleSource::Nominal => filter.step(t, &x, u_nom.as_deref()),
+            SampleSource::Nominal => filter.step(t, x_obs, u_nom.as_deref()),
             source => {
                 let sets = sources.samples(source, world);
                 let views: Vec<&[f64]> = sets.iter().map(|s| &s[..]).collect();
-                filter.step_with_samples(t, &x, u_nom.as_deref(), &views)
+                filter.step_with_samples(t, x_obs, u_nom.as_deref(), &views)
             }
         };
         if scn.filter.samples == SampleSource::Window {

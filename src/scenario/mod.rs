@@ -5,6 +5,10 @@
 //! [`Scenario::from_toml_str`]; `--set key=value` overrides any dotted key
 //! ([`apply_override`]) before validation. Unknown keys are errors.
 
+mod mismatch;
+
+pub use mismatch::Mismatch;
+
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -412,6 +416,9 @@ pub struct Scenario {
     /// How the world's noise becomes physical.
     #[serde(default)]
     pub world: WorldSpec,
+    /// How the simulated robot differs from the controller's model (default: not).
+    #[serde(default)]
+    pub mismatch: Mismatch,
     /// Filter.
     pub filter: FilterSpec,
     /// QP.
@@ -767,6 +774,30 @@ impl Scenario {
                 }
             }
             other => return Err(self.invalid("qp.objective", other, "one of clf, min-norm")),
+        }
+        self.mismatch
+            .check(n)
+            .map_err(|(key, value, reason)| self.invalid(key, value, &reason))?;
+        if self.mismatch.rotor_time_constant_secs > 0.0 && self.robot != Robot::PlanarQuadcopter {
+            return Err(self.invalid(
+                "mismatch.rotor_time_constant_secs",
+                self.mismatch.rotor_time_constant_secs,
+                "only the quadcopter has rotors",
+            ));
+        }
+        if self.mismatch.wheel_friction.is_some() && self.robot != Robot::DiffDrive {
+            return Err(self.invalid(
+                "mismatch.wheel_friction",
+                self.mismatch.wheel_friction,
+                "only the diff-drive has wheels",
+            ));
+        }
+        if self.mismatch.servo_gain_scale != 1.0 && self.robot == Robot::PlanarQuadcopter {
+            return Err(self.invalid(
+                "mismatch.servo_gain_scale",
+                self.mismatch.servo_gain_scale,
+                "the quadcopter has no velocity servos (use rotor_time_constant_secs)",
+            ));
         }
         if self.robot == Robot::DiffDrive && self.world.realize != Realize::Off {
             // The twin would be the look-ahead point's inflated disc measured from the

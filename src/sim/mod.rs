@@ -30,6 +30,7 @@
 
 mod diffdrive;
 mod error;
+pub mod mismatch;
 mod model;
 mod obstacles;
 mod plant;

@@ -223,6 +223,9 @@ struct Inner {
     model: Arc<MjModel>,
     source_name: String,
     layout: Layout,
+    /// The controller's quadcopter parameters when the simulated model was altered by a
+    /// mismatch (see [`SharedModel::with_mismatch`]); `None`: read them from `model`.
+    nominal_quad: Option<QuadcopterParams>,
 }
 
 /// A validated robot model shared by many [`Plant`]s (one `Arc<MjModel>`).
@@ -322,6 +325,7 @@ impl SharedModel {
                 model: Arc::new(model),
                 source_name,
                 layout,
+                nominal_quad: None,
             }),
         };
         // Fail at the door if the analytic parameters cannot be read.
@@ -337,6 +341,33 @@ impl SharedModel {
             }
         }
         Ok(shared)
+    }
+
+    /// A model whose physics was altered (`model`, same structure as `nominal`) while
+    /// the controller keeps `nominal`'s analytic parameters. No analytic-model checks
+    /// run on `model`: mismatch may add effects the model lacks (e.g. damping).
+    ///
+    /// # Errors
+    /// As [`SharedModel::from_model`]'s layout validation.
+    pub(crate) fn from_model_with_nominal(
+        model: MjModel,
+        nominal: &SharedModel,
+    ) -> Result<Self, SimError> {
+        let kind = nominal.kind();
+        let source_name = nominal.source_name().to_string();
+        let layout = build_layout(&model, &source_name, kind)?;
+        let nominal_quad = match kind {
+            RobotKind::PlanarQuadcopter => Some(nominal.quadcopter_params()?),
+            _ => None,
+        };
+        Ok(Self {
+            inner: Arc::new(Inner {
+                model: Arc::new(model),
+                source_name,
+                layout,
+                nominal_quad,
+            }),
+        })
     }
 
     /// A fresh plant (its own `MjData`) at the model's initial state.
@@ -528,7 +559,8 @@ impl SharedModel {
         })
     }
 
-    /// Quadcopter parameters read from the model: `m` = robot body mass, `J` = its inertia
+    /// Quadcopter parameters read from the model (for a model altered by a mismatch, the
+    /// nominal model's: the controller keeps them): `m` = robot body mass, `J` = its inertia
     /// about the hinge axis, `L` = the rotor sites' distance from the centre of mass along
     /// body x, `g` = −gravity z, `T_max` = upper `ctrlrange` of the thrust actuators.
     ///
@@ -542,6 +574,9 @@ impl SharedModel {
     pub fn quadcopter_params(&self) -> Result<QuadcopterParams, SimError> {
         if self.kind() != RobotKind::PlanarQuadcopter {
             return Err(self.wrong_kind(RobotKind::PlanarQuadcopter));
+        }
+        if let Some(p) = self.inner.nominal_quad {
+            return Ok(p);
         }
         let m = &self.inner.model;
         let l = &self.inner.layout;

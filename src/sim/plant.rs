@@ -87,6 +87,10 @@ pub struct Plant {
     /// The diff-drive's unwrapped yaw (rad), tracked every substep so the heading the
     /// controller reads is continuous across ±π (unused by the other kinds).
     yaw: f64,
+    /// Control delay in control steps (see [`Plant::set_control_delay`]).
+    delay: usize,
+    /// Requests not yet applied, oldest first (`delay` of them once started).
+    pending: std::collections::VecDeque<Vec<f64>>,
 }
 
 impl Plant {
@@ -110,6 +114,8 @@ impl Plant {
             warning_counts: [0; 3],
             realised: None,
             yaw: 0.0,
+            delay: 0,
+            pending: std::collections::VecDeque::new(),
         };
         plant.warning_counts = plant.read_warning_counts();
         Ok(plant)
@@ -160,6 +166,7 @@ impl Plant {
             });
         }
         self.data.reset();
+        self.pending.clear();
         let layout = self.shared.layout();
         if let Some(d) = &layout.diffdrive {
             // Controller state = look-ahead state; MuJoCo's is the chassis' free joint.
@@ -264,6 +271,22 @@ impl Plant {
                 time_secs: self.data.time(),
             });
         }
+        // Control delay: the request joins the queue and the one `delay` calls old is
+        // applied; the first request fills the queue, as if it had been commanded
+        // before the episode started.
+        let delayed;
+        let u = if self.delay > 0 {
+            if self.pending.is_empty() {
+                self.pending
+                    .extend(std::iter::repeat_n(u.to_vec(), self.delay));
+            }
+            self.pending.push_back(u.to_vec());
+            delayed = self.pending.pop_front().unwrap_or_else(|| u.to_vec());
+            &delayed[..]
+        } else {
+            u
+        };
+        let layout = self.shared.layout();
         let mut applied = Vec::with_capacity(n);
         let mut clamped = Vec::with_capacity(n);
         if let Some(d) = &layout.diffdrive {
@@ -332,6 +355,15 @@ impl Plant {
         }
         report.time_secs = self.data.time();
         Ok(report)
+    }
+
+    /// Delays every control by `steps` calls of [`set_control`](Self::set_control)
+    /// (0: none, the default): the actuators receive the request of `steps` control
+    /// periods ago — a transport delay the controller's model does not have. Clears
+    /// the queue; [`reset`](Self::reset) clears it too and keeps the delay.
+    pub fn set_control_delay(&mut self, steps: usize) {
+        self.delay = steps;
+        self.pending.clear();
     }
 
     /// [`set_control`](Self::set_control) then [`step`](Self::step).
