@@ -812,6 +812,27 @@ fn print_summary(
             );
         }
     }
+    // Path following against the reference circle (tracking scenarios).
+    for e in s {
+        if let Some(p) = &e.path {
+            let dev: Vec<String> = p
+                .obstacle_deviation_m
+                .iter()
+                .map(|d| format!("{d:.3}"))
+                .collect();
+            outln!(
+                "{:<18} path: cross-track RMSE {:.4} m (away from obstacles {:.4} m; the path just clearing each barrier: {:.4} m per lap) · laps {:.2} · deviation at obstacles [{}] m · stuck {} time(s), {:.2} s",
+                e.controller,
+                p.cross_track_rmse_m,
+                p.cross_track_rmse_away_m,
+                p.clearing_path_rmse_m,
+                p.laps,
+                dev.join(", "),
+                p.stuck_events.len(),
+                p.stuck_secs
+            );
+        }
+    }
     Ok(())
 }
 

@@ -6,8 +6,10 @@
 //! [`LookAheadGoToGoal`] as its min-norm nominal.
 
 mod goto;
+pub mod path;
 
 pub use goto::LookAheadGoToGoal;
+pub use path::{CircleFollower, PathFollowingSpec};
 
 use serde::{Deserialize, Serialize};
 
@@ -112,6 +114,13 @@ impl QuadcopterTracker {
     /// Nominal thrusts `(T_r, T_l)` at time `t`, state `(x, y, θ, ẋ, ẏ, θ̇)`.
     pub fn control(&self, t: f64, x: &[f64]) -> [f64; 2] {
         let (r, v, a) = self.reference.at(t);
+        self.control_to(r, v, a, x)
+    }
+
+    /// Nominal thrusts toward the reference point `r` with velocity `v` and
+    /// acceleration `a` (the time-indexed [`control`](Self::control) and the path
+    /// follower [`CircleFollower`] both end here).
+    pub fn control_to(&self, r: [f64; 2], v: [f64; 2], a: [f64; 2], x: &[f64]) -> [f64; 2] {
         let k = self.gains;
         let c = self.constants;
         let ax = a[0] + k.kp * (r[0] - x[0]) + k.kd * (v[0] - x[3]);

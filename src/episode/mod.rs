@@ -204,6 +204,10 @@ pub struct EpisodeSummary {
     pub time_to_goal_secs: Option<f64>,
     /// Tracking RMSE [m] (tracking scenarios).
     pub tracking_rmse_m: Option<f64>,
+    /// Path metrics against the reference circle (tracking scenarios): cross-track
+    /// error, laps, deviation at each obstacle, stuck events.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathMetrics>,
     /// Path length [m].
     pub path_length_m: f64,
     /// Control effort `Σ ‖u‖² Δt`.
@@ -422,6 +426,139 @@ pub fn violation_probability(b: &dyn Barrier, x: &[f64], truth: &Noise, mc: &[f6
     }
 }
 
+/// A stretch of time in which the robot's speed stayed below the stuck threshold
+/// ([`crate::control::PathFollowingSpec`]) for at least the stuck time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StuckEvent {
+    /// When the speed fell below the threshold [s].
+    pub start_secs: f64,
+    /// How long it stayed below [s] (to the end of the run if it never recovered).
+    pub duration_secs: f64,
+}
+
+/// Path metrics of a tracking run against its reference circle (true state).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PathMetrics {
+    /// Cross-track error `|‖p − c‖ − R|`, RMSE over all steps [m].
+    pub cross_track_rmse_m: f64,
+    /// The same over the steps farther than two barrier radii (inflated radius) from
+    /// every obstacle's centre [m] (NaN if there were none).
+    pub cross_track_rmse_away_m: f64,
+    /// Cross-track RMSE per lap of the path that follows the circle and goes around
+    /// each barrier disc along its boundary (what avoiding the obstacles costs at
+    /// least) [m].
+    pub clearing_path_rmse_m: f64,
+    /// Laps completed along the circle (unwrapped angle about its centre / 2π, in the
+    /// reference's direction).
+    pub laps: f64,
+    /// Per obstacle: the largest cross-track error while within two barrier radii of it
+    /// [m] (0 if never near it).
+    pub obstacle_deviation_m: Vec<f64>,
+    /// Stuck events (speed below the threshold for at least the stuck time).
+    pub stuck_events: Vec<StuckEvent>,
+    /// Total time stuck [s].
+    pub stuck_secs: f64,
+}
+
+/// Accumulates [`PathMetrics`] step by step.
+struct PathMeter {
+    reference: crate::control::CircularReference,
+    discs: Vec<([f64; 2], f64)>,
+    spec: crate::control::PathFollowingSpec,
+    sq: f64,
+    n: usize,
+    sq_away: f64,
+    n_away: usize,
+    angle0: f64,
+    angle: f64,
+    deviation: Vec<f64>,
+    slow_since: Option<f64>,
+    events: Vec<StuckEvent>,
+}
+
+impl PathMeter {
+    fn new(
+        reference: crate::control::CircularReference,
+        barriers: &[Box<dyn Barrier>],
+        spec: crate::control::PathFollowingSpec,
+        p0: [f64; 2],
+    ) -> Self {
+        let c = reference.centre;
+        let a0 = (p0[1] - c[1]).atan2(p0[0] - c[0]);
+        Self {
+            reference,
+            discs: barriers.iter().map(|b| b.geometry()).collect(),
+            spec,
+            sq: 0.0,
+            n: 0,
+            sq_away: 0.0,
+            n_away: 0,
+            angle0: a0,
+            angle: a0,
+            deviation: vec![0.0; barriers.len()],
+            slow_since: None,
+            events: Vec::new(),
+        }
+    }
+
+    fn observe(&mut self, t: f64, p: [f64; 2], speed: f64) {
+        let e = crate::control::path::cross_track(&self.reference, p);
+        self.sq += e * e;
+        self.n += 1;
+        let mut away = true;
+        for (j, (c, rho)) in self.discs.iter().enumerate() {
+            if (p[0] - c[0]).hypot(p[1] - c[1]) <= 2.0 * rho {
+                away = false;
+                self.deviation[j] = self.deviation[j].max(e);
+            }
+        }
+        if away {
+            self.sq_away += e * e;
+            self.n_away += 1;
+        }
+        let c = self.reference.centre;
+        self.angle =
+            crate::control::path::unwrap_near((p[1] - c[1]).atan2(p[0] - c[0]), self.angle);
+        if speed < self.spec.stuck_speed_mps {
+            let since = *self.slow_since.get_or_insert(t);
+            let d = t - since;
+            match self.events.last_mut() {
+                Some(ev) if ev.start_secs == since => ev.duration_secs = d,
+                _ if d >= self.spec.stuck_secs => self.events.push(StuckEvent {
+                    start_secs: since,
+                    duration_secs: d,
+                }),
+                _ => {}
+            }
+        } else {
+            self.slow_since = None;
+        }
+    }
+
+    fn finish(self) -> PathMetrics {
+        let rmse = |sq: f64, n: usize| {
+            if n > 0 {
+                (sq / n as f64).sqrt()
+            } else {
+                f64::NAN
+            }
+        };
+        PathMetrics {
+            cross_track_rmse_m: rmse(self.sq, self.n),
+            cross_track_rmse_away_m: rmse(self.sq_away, self.n_away),
+            clearing_path_rmse_m: crate::control::path::clearing_path_rmse(
+                &self.reference,
+                &self.discs,
+            ),
+            laps: (self.angle - self.angle0) * self.reference.omega.signum()
+                / std::f64::consts::TAU,
+            obstacle_deviation_m: self.deviation,
+            stuck_secs: self.events.iter().map(|e| e.duration_secs).sum(),
+            stuck_events: self.events,
+        }
+    }
+}
+
 /// What the controller reads of the state: the truth plus independent zero-mean
 /// Gaussian errors of the given standard deviations per component (the
 /// `mismatch.state_noise_std` knob), seeded.
@@ -615,6 +752,28 @@ pub fn run_episode(
         }
         Robot::Unicycle | Robot::DiffDrive => None,
     };
+    // Path following: the quadcopter's nominal tracks the circle by progress, not time.
+    let mut follower = match (&tracker, &scn.path_following) {
+        (Some(tr), Some(pf)) => {
+            let x0 = plant.state();
+            Some(crate::control::CircleFollower::new(
+                *tr,
+                pf.max_lead_rad,
+                scn.control_dt_secs,
+                [x0[0], x0[1]],
+            ))
+        }
+        _ => None,
+    };
+    let mut path_meter = scn.reference.map(|r| {
+        let x0 = plant.state();
+        PathMeter::new(
+            r,
+            filter.barriers(),
+            scn.path_following.unwrap_or_default(),
+            [x0[0], x0[1]],
+        )
+    });
     // The diff-drive's min-norm nominal: go to the goal with its look-ahead point.
     let goto = match (scn.robot, scn.qp.objective.as_str(), &scn.goal) {
         (Robot::DiffDrive, "min-norm", Some(goal)) => Some(crate::control::LookAheadGoToGoal {
@@ -660,6 +819,7 @@ pub fn run_episode(
         collision_steps: 0,
         time_to_goal_secs: None,
         tracking_rmse_m: None,
+        path: None,
         path_length_m: 0.0,
         control_effort: 0.0,
         relaxed_steps: 0,
@@ -718,10 +878,17 @@ pub fn run_episode(
             }
         }
         let x_obs = estimate.observe(&x);
-        let u_nom = tracker
-            .as_ref()
-            .map(|tr| tr.control(t, x_obs).to_vec())
-            .or_else(|| goto.as_ref().map(|g| g.control(x_obs).to_vec()));
+        let u_nom = match follower.as_mut() {
+            Some(f) => Some(f.control(x_obs).to_vec()),
+            None => tracker
+                .as_ref()
+                .map(|tr| tr.control(t, x_obs).to_vec())
+                .or_else(|| goto.as_ref().map(|g| g.control(x_obs).to_vec())),
+        };
+        if let Some(m) = path_meter.as_mut() {
+            let v = plant.joint_velocity();
+            m.observe(t, pos, v[0].hypot(v[1]));
+        }
         if let Some(tr) = &tracker {
             let (r, _, _) = tr.reference.at(t);
             sq_track += (pos[0] - r[0]).powi(2) + (pos[1] - r[1]).powi(2);
@@ -911,6 +1078,7 @@ pub fn run_episode(
     if summary.steps > 0 {
         summary.mean_p_violation /= latencies.len().max(1) as f64;
     }
+    summary.path = path_meter.map(PathMeter::finish);
     if tracker.is_some() && !latencies.is_empty() {
         summary.tracking_rmse_m = Some((sq_track / latencies.len() as f64).sqrt());
     }

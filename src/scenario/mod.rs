@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::barrier::BarrierSpec;
-use crate::control::{CircularReference, TrackerGains};
+use crate::control::{CircularReference, PathFollowingSpec, TrackerGains};
 use crate::filter::{CbfMeasurement, FilterKind, Gains, QpSolver, SampleSource, Sampling};
 use crate::noise::Noise;
 use crate::risk::{self, Measure};
@@ -403,6 +403,10 @@ pub struct Scenario {
     /// Tracker gains (quadcopter).
     #[serde(default)]
     pub tracker: Option<TrackerGains>,
+    /// The quadcopter's nominal follows the reference circle by a progress variable
+    /// (not by time) and a stuck detector runs (see [`PathFollowingSpec`]).
+    #[serde(default)]
+    pub path_following: Option<PathFollowingSpec>,
     /// Obstacles.
     pub obstacles: Vec<BarrierSpec>,
     /// What the controller samples.
@@ -774,6 +778,20 @@ impl Scenario {
                 }
             }
             other => return Err(self.invalid("qp.objective", other, "one of clf, min-norm")),
+        }
+        if let Some(pf) = &self.path_following {
+            if self.reference.is_none() {
+                return Err(self.invalid("path_following", "set", "needs a [reference] circle"));
+            }
+            for (key, v) in [
+                ("path_following.max_lead_rad", pf.max_lead_rad),
+                ("path_following.stuck_speed_mps", pf.stuck_speed_mps),
+                ("path_following.stuck_secs", pf.stuck_secs),
+            ] {
+                if !(v.is_finite() && (0.0..=1e3).contains(&v)) {
+                    return Err(self.invalid(key, v, "must be in [0, 1000]"));
+                }
+            }
         }
         self.mismatch
             .check(n)
