@@ -65,7 +65,7 @@ enum Command {
 
 #[derive(Args, Debug)]
 struct CalibrateArgs {
-    /// Built-in scenario (dubins, quadcopter, diffdrive); omit with --config.
+    /// Built-in scenario (dubins, quadcopter, quadcopter-path, diffdrive); omit with --config.
     scenario: Option<String>,
     /// Scenario TOML file.
     #[arg(long)]
@@ -136,7 +136,7 @@ struct RiskArgs {
 #[cfg(feature = "mujoco")]
 #[derive(Args, Debug)]
 struct RunArgs {
-    /// Built-in scenario (dubins, quadcopter, diffdrive); omit with --config.
+    /// Built-in scenario (dubins, quadcopter, quadcopter-path, diffdrive); omit with --config.
     scenario: Option<String>,
     /// Scenario TOML file.
     #[arg(long)]
@@ -354,7 +354,7 @@ fn cmd_calibrate(a: CalibrateArgs) -> Result<()> {
         (Some(name), None) => Scenario::builtin(name, &a.set)?,
         (None, Some(path)) => Scenario::from_file(path, &a.set)?,
         (None, None) => {
-            bail!("name a scenario (dubins, quadcopter, diffdrive) or give --config FILE")
+            bail!("name a scenario (dubins, quadcopter, quadcopter-path, diffdrive) or give --config FILE")
         }
     };
     if a.reps == 0 || a.reps > 1_000_000 {
@@ -435,7 +435,7 @@ fn cmd_scenarios(name: Option<String>) -> Result<()> {
                 .iter()
                 .find(|(b, _)| *b == n)
                 .ok_or_else(|| {
-                    anyhow!("unknown scenario `{n}` (built-ins: dubins, quadcopter, diffdrive)")
+                    anyhow!("unknown scenario `{n}` (built-ins: dubins, quadcopter, quadcopter-path, diffdrive)")
                 })?;
             out!("{text}");
             Ok(())
@@ -605,7 +605,7 @@ fn cmd_run(a: RunArgs) -> Result<()> {
         (Some(name), None) => Scenario::builtin(name, &overrides)?,
         (None, Some(path)) => Scenario::from_file(path, &overrides)?,
         (None, None) => {
-            bail!("name a scenario (dubins, quadcopter, diffdrive) or give --config FILE")
+            bail!("name a scenario (dubins, quadcopter, quadcopter-path, diffdrive) or give --config FILE")
         }
     };
     let kinds: Vec<(FilterKind, String)> = if a.compare.is_empty() {
@@ -821,11 +821,17 @@ fn print_summary(
                 .map(|d| format!("{d:.3}"))
                 .collect();
             outln!(
-                "{:<18} path: cross-track RMSE {:.4} m (away from obstacles {:.4} m; the path just clearing each barrier: {:.4} m per lap) · laps {:.2} · deviation at obstacles [{}] m · stuck {} time(s), {:.2} s",
+                "{:<18} path: cross-track RMSE {:.4} m (away from obstacles {:.4} m) · the path just clearing each barrier: {:.4} m per lap, {:.4} m with this filter's margin (radii {}) · laps {:.2} · deviation at obstacles [{}] m · stuck {} time(s), {:.2} s",
                 e.controller,
                 p.cross_track_rmse_m,
                 p.cross_track_rmse_away_m,
                 p.clearing_path_rmse_m,
+                p.clearing_path_dr_rmse_m,
+                p.effective_radius_m
+                    .iter()
+                    .map(|r| format!("{r:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
                 p.laps,
                 dev.join(", "),
                 p.stuck_events.len(),

@@ -15,6 +15,11 @@ pub struct PathFollowingSpec {
     /// projection on the circle: while the robot is held back it waits there.
     #[serde(default = "default_max_lead")]
     pub max_lead_rad: f64,
+    /// The tracker's position error is saturated at this length (m): a reference
+    /// waiting far ahead pulls with at most `k_p` times it, so a released robot
+    /// catches up without overshooting the circle (0: no saturation).
+    #[serde(default = "default_max_error")]
+    pub max_error_m: f64,
     /// Speed below which the robot counts as stalled, m/s.
     #[serde(default = "default_stuck_speed")]
     pub stuck_speed_mps: f64,
@@ -25,6 +30,9 @@ pub struct PathFollowingSpec {
 
 fn default_max_lead() -> f64 {
     0.8
+}
+fn default_max_error() -> f64 {
+    0.3
 }
 fn default_stuck_speed() -> f64 {
     0.05
@@ -37,6 +45,7 @@ impl Default for PathFollowingSpec {
     fn default() -> Self {
         Self {
             max_lead_rad: default_max_lead(),
+            max_error_m: default_max_error(),
             stuck_speed_mps: default_stuck_speed(),
             stuck_secs: default_stuck_secs(),
         }
@@ -67,19 +76,28 @@ pub struct CircleFollower {
     pub max_lead_rad: f64,
     /// Control period (s): the progress variable's integration step.
     pub dt_secs: f64,
+    /// Saturation of the position error (m; 0: none).
+    pub max_error_m: f64,
     progress: f64,
     reference: f64,
 }
 
 impl CircleFollower {
     /// A follower whose progress starts at the projection of the position `p`.
-    pub fn new(tracker: QuadcopterTracker, max_lead_rad: f64, dt_secs: f64, p: [f64; 2]) -> Self {
+    pub fn new(
+        tracker: QuadcopterTracker,
+        max_lead_rad: f64,
+        max_error_m: f64,
+        dt_secs: f64,
+        p: [f64; 2],
+    ) -> Self {
         let c = tracker.reference.centre;
         let a = (p[1] - c[1]).atan2(p[0] - c[0]);
         Self {
             tracker,
             max_lead_rad,
             dt_secs,
+            max_error_m,
             progress: a,
             reference: a,
         }
@@ -112,9 +130,21 @@ impl CircleFollower {
         let phi = self.reference;
         let (s, co) = phi.sin_cos();
         let rad = r.radius;
-        let pos = [c[0] + rad * co, c[1] + rad * s];
-        let vel = [-rad * rate * s, rad * rate * co];
-        let acc = [-rad * rate * rate * co, -rad * rate * rate * s];
+        let mut pos = [c[0] + rad * co, c[1] + rad * s];
+        let e = [pos[0] - x[0], pos[1] - x[1]];
+        let norm = e[0].hypot(e[1]);
+        if self.max_error_m > 0.0 && norm > self.max_error_m {
+            let k = self.max_error_m / norm;
+            pos = [x[0] + k * e[0], x[1] + k * e[1]];
+        }
+        // Velocity and acceleration of the path at the robot's own projection, at the
+        // reference speed: the nominal keeps flowing along the path even while the
+        // progress variable waits, so a robot pressed against a barrier slides around
+        // it instead of resting where the pull and the barrier balance.
+        let (sp, cp) = self.progress.sin_cos();
+        let w = r.omega;
+        let vel = [-rad * w * sp, rad * w * cp];
+        let acc = [-rad * w * w * cp, -rad * w * w * sp];
         self.tracker.control_to(pos, vel, acc, x)
     }
 }

@@ -448,6 +448,12 @@ pub struct PathMetrics {
     /// each barrier disc along its boundary (what avoiding the obstacles costs at
     /// least) [m].
     pub clearing_path_rmse_m: f64,
+    /// The same for this controller's effective barrier discs: radius
+    /// `sqrt(ρ_b² + m)` with `m` the mean margin `R − h` its risk added to each
+    /// obstacle's barrier over the run (the DR margin; 0 for the vanilla CBF) [m].
+    pub clearing_path_dr_rmse_m: f64,
+    /// Those effective radii, per obstacle [m].
+    pub effective_radius_m: Vec<f64>,
     /// Laps completed along the circle (unwrapped angle about its centre / 2π, in the
     /// reference's direction).
     pub laps: f64,
@@ -474,6 +480,8 @@ struct PathMeter {
     deviation: Vec<f64>,
     slow_since: Option<f64>,
     events: Vec<StuckEvent>,
+    margin_sum: Vec<f64>,
+    margin_n: usize,
 }
 
 impl PathMeter {
@@ -498,7 +506,20 @@ impl PathMeter {
             deviation: vec![0.0; barriers.len()],
             slow_since: None,
             events: Vec::new(),
+            margin_sum: vec![0.0; barriers.len()],
+            margin_n: 0,
         }
+    }
+
+    /// The margin `R − h` the filter's risk put on each barrier this step.
+    fn observe_margins(&mut self, obstacles: &[crate::filter::ObstacleDiagnostics]) {
+        if obstacles.len() != self.margin_sum.len() {
+            return;
+        }
+        for (m, o) in self.margin_sum.iter_mut().zip(obstacles) {
+            *m += o.risk - o.h;
+        }
+        self.margin_n += 1;
     }
 
     fn observe(&mut self, t: f64, p: [f64; 2], speed: f64) {
@@ -543,7 +564,25 @@ impl PathMeter {
                 f64::NAN
             }
         };
+        let effective: Vec<([f64; 2], f64)> = self
+            .discs
+            .iter()
+            .zip(&self.margin_sum)
+            .map(|(&(c, rho), &m)| {
+                let m = if self.margin_n > 0 {
+                    m / self.margin_n as f64
+                } else {
+                    0.0
+                };
+                (c, (rho * rho + m).max(0.0).sqrt())
+            })
+            .collect();
         PathMetrics {
+            clearing_path_dr_rmse_m: crate::control::path::clearing_path_rmse(
+                &self.reference,
+                &effective,
+            ),
+            effective_radius_m: effective.iter().map(|d| d.1).collect(),
             cross_track_rmse_m: rmse(self.sq, self.n),
             cross_track_rmse_away_m: rmse(self.sq_away, self.n_away),
             clearing_path_rmse_m: crate::control::path::clearing_path_rmse(
@@ -553,7 +592,7 @@ impl PathMeter {
             laps: (self.angle - self.angle0) * self.reference.omega.signum()
                 / std::f64::consts::TAU,
             obstacle_deviation_m: self.deviation,
-            stuck_secs: self.events.iter().map(|e| e.duration_secs).sum(),
+            stuck_secs: self.events.iter().fold(0.0, |t, e| t + e.duration_secs),
             stuck_events: self.events,
         }
     }
@@ -759,6 +798,7 @@ pub fn run_episode(
             Some(crate::control::CircleFollower::new(
                 *tr,
                 pf.max_lead_rad,
+                pf.max_error_m,
                 scn.control_dt_secs,
                 [x0[0], x0[1]],
             ))
@@ -940,6 +980,14 @@ pub fn run_episode(
             .map(|o| o.risk)
             .fold(f64::NEG_INFINITY, f64::max);
         summary.max_risk = summary.max_risk.max(risk_max);
+        // The margin the filter itself puts on the barriers (the vanilla CBF and the
+        // bare nominal use none; `risk` is reported for every filter).
+        if let (Some(m), false) = (
+            path_meter.as_mut(),
+            matches!(kind, FilterKind::Cbf | FilterKind::None),
+        ) {
+            m.observe_margins(&out.diagnostics.obstacles);
+        }
         if risk_max > 0.0 {
             summary.risk_positive_steps += 1;
         }

@@ -26,6 +26,10 @@ pub const BUILTINS: &[(&str, &str)] = &[
         include_str!("../../scenarios/quadcopter.toml"),
     ),
     ("diffdrive", include_str!("../../scenarios/diffdrive.toml")),
+    (
+        "quadcopter-path",
+        include_str!("../../scenarios/quadcopter-path.toml"),
+    ),
 ];
 
 /// The built-in MJCF models: `(name, XML text)` for `model = "builtin:<name>"`.
@@ -43,7 +47,7 @@ pub const BUILTIN_MODELS: &[(&str, &str)] = &[
 pub enum ScenarioError {
     /// Not a built-in and not a file.
     #[error(
-        "unknown scenario `{0}` (built-ins: dubins, quadcopter, diffdrive; or give --config FILE)"
+        "unknown scenario `{0}` (built-ins: dubins, quadcopter, quadcopter-path, diffdrive; or give --config FILE)"
     )]
     Unknown(String),
     /// The TOML does not parse or does not match the schema (message carries the line).
@@ -785,6 +789,7 @@ impl Scenario {
             }
             for (key, v) in [
                 ("path_following.max_lead_rad", pf.max_lead_rad),
+                ("path_following.max_error_m", pf.max_error_m),
                 ("path_following.stuck_speed_mps", pf.stuck_speed_mps),
                 ("path_following.stuck_secs", pf.stuck_secs),
             ] {
