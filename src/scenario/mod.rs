@@ -811,7 +811,7 @@ impl Scenario {
         if self.mismatch.wheel_friction.is_some() && self.robot != Robot::DiffDrive {
             return Err(self.invalid(
                 "mismatch.wheel_friction",
-                self.mismatch.wheel_friction,
+                self.mismatch.wheel_friction.unwrap_or(0.0),
                 "only the diff-drive has wheels",
             ));
         }
@@ -827,7 +827,11 @@ impl Scenario {
             // chassis: a different quantity from the one the barrier guards.
             return Err(self.invalid(
                 "world.realize",
-                self.world.realize,
+                if self.world.realize == Realize::PerStep {
+                    "per-step"
+                } else {
+                    "per-episode"
+                },
                 "is not available for the diff-drive (its barrier is on the look-ahead point, not the chassis)",
             ));
         }
@@ -1063,6 +1067,33 @@ mod tests {
                 "centre",
             ),
             ("dubins", &["limits.max_stepz=1"], "max_stepz"),
+            ("dubins", &["mismatch.masss_scale=2"], "masss_scale"),
+            ("dubins", &["mismatch.mass_scale=0"], "mismatch.mass_scale"),
+            (
+                "dubins",
+                &["mismatch.inertia_scale=nan"],
+                "mismatch.inertia_scale",
+            ),
+            ("dubins", &["mismatch.linear_drag_nspm=-1"], "linear_drag"),
+            (
+                "dubins",
+                &["mismatch.state_noise_std=[0.1]"],
+                "state_noise_std",
+            ),
+            ("dubins", &["mismatch.wheel_friction=0.1"], "wheel_friction"),
+            (
+                "dubins",
+                &["mismatch.rotor_time_constant_secs=0.1"],
+                "rotor_time_constant",
+            ),
+            ("quadcopter", &["mismatch.servo_gain_scale=2"], "servo_gain"),
+            ("diffdrive", &["world.realize='per-step'"], "world.realize"),
+            (
+                "quadcopter-path",
+                &["path_following.max_lead_rad=-1"],
+                "max_lead_rad",
+            ),
+            ("quadcopter-path", &["path_following.leed=1"], "leed"),
         ];
         for (name, overrides, needle) in cases {
             let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
