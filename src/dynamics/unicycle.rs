@@ -80,6 +80,10 @@ impl UnicycleParams {
 /// ```
 ///
 /// State `(x, y, θ)` (m, m, rad), input body-frame `(v_x, v_y, ω)` (m/s, m/s, rad/s).
+///
+/// These are the paper's equations as written: with a lateral velocity `v_y` the robot
+/// is holonomic (it can strafe), unlike a wheeled robot; the non-holonomic wheeled base
+/// is [`super::DiffDrive`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Unicycle {
     params: UnicycleParams,
