@@ -73,7 +73,7 @@ enum Command {
 
 #[derive(Args, Debug)]
 struct CalibrateArgs {
-    /// Built-in scenario (dubins, quadcopter); omit with --config.
+    /// Built-in scenario (dubins, quadcopter, quadcopter-path, diffdrive); omit with --config.
     scenario: Option<String>,
     /// Scenario TOML file.
     #[arg(long)]
@@ -144,7 +144,7 @@ struct RiskArgs {
 #[cfg(feature = "mujoco")]
 #[derive(Args, Debug)]
 struct RunArgs {
-    /// Built-in scenario (dubins, quadcopter); omit with --config.
+    /// Built-in scenario (dubins, quadcopter, quadcopter-path, diffdrive); omit with --config.
     scenario: Option<String>,
     /// Scenario TOML file.
     #[arg(long)]
@@ -365,7 +365,9 @@ fn cmd_calibrate(a: CalibrateArgs) -> Result<()> {
         (Some(_), Some(_)) => bail!("give a built-in scenario name or --config FILE, not both"),
         (Some(name), None) => Scenario::builtin(name, &a.set)?,
         (None, Some(path)) => Scenario::from_file(path, &a.set)?,
-        (None, None) => bail!("name a scenario (dubins, quadcopter) or give --config FILE"),
+        (None, None) => {
+            bail!("name a scenario (dubins, quadcopter, quadcopter-path, diffdrive) or give --config FILE")
+        }
     };
     if a.reps == 0 || a.reps > 1_000_000 {
         bail!("--reps {} must be in 1..=1000000", a.reps);
@@ -444,7 +446,9 @@ fn cmd_scenarios(name: Option<String>) -> Result<()> {
             let (_, text) = drcbf::scenario::BUILTINS
                 .iter()
                 .find(|(b, _)| *b == n)
-                .ok_or_else(|| anyhow!("unknown scenario `{n}` (built-ins: dubins, quadcopter)"))?;
+                .ok_or_else(|| {
+                    anyhow!("unknown scenario `{n}` (built-ins: dubins, quadcopter, quadcopter-path, diffdrive)")
+                })?;
             out!("{text}");
             Ok(())
         }
@@ -612,7 +616,9 @@ fn cmd_run(a: RunArgs) -> Result<()> {
         (Some(_), Some(_)) => bail!("give a built-in scenario name or --config FILE, not both"),
         (Some(name), None) => Scenario::builtin(name, &overrides)?,
         (None, Some(path)) => Scenario::from_file(path, &overrides)?,
-        (None, None) => bail!("name a scenario (dubins, quadcopter) or give --config FILE"),
+        (None, None) => {
+            bail!("name a scenario (dubins, quadcopter, quadcopter-path, diffdrive) or give --config FILE")
+        }
     };
     let kinds: Vec<(FilterKind, String)> = if a.compare.is_empty() {
         let k = FilterKind::parse(&scn.filter.kind).ok_or_else(|| {
@@ -836,6 +842,33 @@ fn print_summary(
                 "THEOREM CHECK FAILED for {}: {} violations, first at {first}",
                 e.controller,
                 e.theorem_violations
+            );
+        }
+    }
+    // Path following against the reference circle (tracking scenarios).
+    for e in s {
+        if let Some(p) = &e.path {
+            let dev: Vec<String> = p
+                .obstacle_deviation_m
+                .iter()
+                .map(|d| format!("{d:.3}"))
+                .collect();
+            outln!(
+                "{:<18} path: cross-track RMSE {:.4} m (away from obstacles {:.4} m) · the path just clearing each barrier: {:.4} m per lap, {:.4} m with this filter's margin (radii {}) · laps {:.2} · deviation at obstacles [{}] m · stuck {} time(s), {:.2} s",
+                e.controller,
+                p.cross_track_rmse_m,
+                p.cross_track_rmse_away_m,
+                p.clearing_path_rmse_m,
+                p.clearing_path_dr_rmse_m,
+                p.effective_radius_m
+                    .iter()
+                    .map(|r| format!("{r:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                p.laps,
+                dev.join(", "),
+                p.stuck_events.len(),
+                p.stuck_secs
             );
         }
     }

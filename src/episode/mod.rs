@@ -204,6 +204,10 @@ pub struct EpisodeSummary {
     pub time_to_goal_secs: Option<f64>,
     /// Tracking RMSE [m] (tracking scenarios).
     pub tracking_rmse_m: Option<f64>,
+    /// Path metrics against the reference circle (tracking scenarios): cross-track
+    /// error, laps, deviation at each obstacle, stuck events.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathMetrics>,
     /// Path length [m].
     pub path_length_m: f64,
     /// Control effort `Σ ‖u‖² Δt`.
@@ -274,16 +278,28 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
     let kind = match scn.robot {
         Robot::Unicycle => RobotKind::Unicycle,
         Robot::PlanarQuadcopter => RobotKind::PlanarQuadcopter,
+        Robot::DiffDrive => RobotKind::DiffDrive,
     };
-    if scn.world.realize == Realize::Off {
-        Ok(SharedModel::from_xml_str(&xml, &source, Some(kind))?)
-    } else {
-        Ok(SharedModel::from_xml_str_realised(
-            &xml,
-            &source,
-            Some(kind),
-        )?)
+    let load = |xml: &str| {
+        if scn.world.realize == Realize::Off {
+            SharedModel::from_xml_str(xml, &source, Some(kind))
+        } else {
+            SharedModel::from_xml_str_realised(xml, &source, Some(kind))
+        }
+    };
+    let nominal = load(&xml)?;
+    if !scn.mismatch.changes_model() {
+        return Ok(nominal);
     }
+    // The simulated robot departs from the model; the controller keeps `nominal`'s
+    // parameters (see `crate::sim::mismatch`).
+    let tau = scn.mismatch.rotor_time_constant_secs;
+    let actual = if tau > 0.0 {
+        load(&crate::sim::mismatch::rotor_filter_xml(&xml, tau, &source)?)?
+    } else {
+        nominal.clone()
+    };
+    Ok(actual.with_mismatch(&nominal, &scn.mismatch)?)
 }
 
 /// The scenario's barriers, each obstacle inflated by the robot's radius (read from
@@ -292,7 +308,12 @@ pub fn build_barriers(
     scn: &Scenario,
     shared: &SharedModel,
 ) -> Result<Vec<Box<dyn Barrier>>, EpisodeError> {
-    let r = shared.robot_radius_m();
+    // The diff-drive's barrier is on its look-ahead point, ℓ ahead of the chassis:
+    // inflating by ℓ more keeps the chassis itself a robot radius clear.
+    let r = shared.robot_radius_m()
+        + shared
+            .diffdrive_params()
+            .map_or(0.0, |p| p.barrier_margin_m());
     scn.obstacles
         .iter()
         .map(|o| {
@@ -337,7 +358,8 @@ pub fn build_filter(
         noise: scn.controller_noise.clone(),
         gains: scn.gains(),
         relative_degree: match scn.robot {
-            Robot::Unicycle => 1,
+            // The diff-drive's barriers are on its look-ahead point: degree 1 in (v, ω).
+            Robot::Unicycle | Robot::DiffDrive => 1,
             Robot::PlanarQuadcopter => 2,
         },
         objective,
@@ -401,6 +423,213 @@ pub fn violation_probability(b: &dyn Barrier, x: &[f64], truth: &Noise, mc: &[f6
                 .count();
             hits as f64 / n.max(1) as f64
         }
+    }
+}
+
+/// A stretch of time in which the robot's speed stayed below the stuck threshold
+/// ([`crate::control::PathFollowingSpec`]) for at least the stuck time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StuckEvent {
+    /// When the speed fell below the threshold [s].
+    pub start_secs: f64,
+    /// How long it stayed below [s] (to the end of the run if it never recovered).
+    pub duration_secs: f64,
+}
+
+/// Path metrics of a tracking run against its reference circle (true state).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PathMetrics {
+    /// Cross-track error `|‖p − c‖ − R|`, RMSE over all steps [m].
+    pub cross_track_rmse_m: f64,
+    /// The same over the steps farther than two barrier radii (inflated radius) from
+    /// every obstacle's centre [m] (NaN if there were none).
+    pub cross_track_rmse_away_m: f64,
+    /// Cross-track RMSE per lap of the path that follows the circle and goes around
+    /// each barrier disc along its boundary (what avoiding the obstacles costs at
+    /// least) [m].
+    pub clearing_path_rmse_m: f64,
+    /// The same for this controller's effective barrier discs: radius
+    /// `sqrt(ρ_b² + m)` with `m` the mean margin `R − h` its risk added to each
+    /// obstacle's barrier over the run (the DR margin; 0 for the vanilla CBF) [m].
+    pub clearing_path_dr_rmse_m: f64,
+    /// Those effective radii, per obstacle [m].
+    pub effective_radius_m: Vec<f64>,
+    /// Laps completed along the circle (unwrapped angle about its centre / 2π, in the
+    /// reference's direction).
+    pub laps: f64,
+    /// Per obstacle: the largest cross-track error while within two barrier radii of it
+    /// [m] (0 if never near it).
+    pub obstacle_deviation_m: Vec<f64>,
+    /// Stuck events (speed below the threshold for at least the stuck time).
+    pub stuck_events: Vec<StuckEvent>,
+    /// Total time stuck [s].
+    pub stuck_secs: f64,
+}
+
+/// Accumulates [`PathMetrics`] step by step.
+struct PathMeter {
+    reference: crate::control::CircularReference,
+    discs: Vec<([f64; 2], f64)>,
+    spec: crate::control::PathFollowingSpec,
+    sq: f64,
+    n: usize,
+    sq_away: f64,
+    n_away: usize,
+    angle0: f64,
+    angle: f64,
+    deviation: Vec<f64>,
+    slow_since: Option<f64>,
+    events: Vec<StuckEvent>,
+    margin_sum: Vec<f64>,
+    margin_n: usize,
+}
+
+impl PathMeter {
+    fn new(
+        reference: crate::control::CircularReference,
+        barriers: &[Box<dyn Barrier>],
+        spec: crate::control::PathFollowingSpec,
+        p0: [f64; 2],
+    ) -> Self {
+        let c = reference.centre;
+        let a0 = (p0[1] - c[1]).atan2(p0[0] - c[0]);
+        Self {
+            reference,
+            discs: barriers.iter().map(|b| b.geometry()).collect(),
+            spec,
+            sq: 0.0,
+            n: 0,
+            sq_away: 0.0,
+            n_away: 0,
+            angle0: a0,
+            angle: a0,
+            deviation: vec![0.0; barriers.len()],
+            slow_since: None,
+            events: Vec::new(),
+            margin_sum: vec![0.0; barriers.len()],
+            margin_n: 0,
+        }
+    }
+
+    /// The margin `R − h` the filter's risk put on each barrier this step.
+    fn observe_margins(&mut self, obstacles: &[crate::filter::ObstacleDiagnostics]) {
+        if obstacles.len() != self.margin_sum.len() {
+            return;
+        }
+        for (m, o) in self.margin_sum.iter_mut().zip(obstacles) {
+            *m += o.risk - o.h;
+        }
+        self.margin_n += 1;
+    }
+
+    fn observe(&mut self, t: f64, p: [f64; 2], speed: f64) {
+        let e = crate::control::path::cross_track(&self.reference, p);
+        self.sq += e * e;
+        self.n += 1;
+        let mut away = true;
+        for (j, (c, rho)) in self.discs.iter().enumerate() {
+            if (p[0] - c[0]).hypot(p[1] - c[1]) <= 2.0 * rho {
+                away = false;
+                self.deviation[j] = self.deviation[j].max(e);
+            }
+        }
+        if away {
+            self.sq_away += e * e;
+            self.n_away += 1;
+        }
+        let c = self.reference.centre;
+        self.angle =
+            crate::control::path::unwrap_near((p[1] - c[1]).atan2(p[0] - c[0]), self.angle);
+        if speed < self.spec.stuck_speed_mps {
+            let since = *self.slow_since.get_or_insert(t);
+            let d = t - since;
+            match self.events.last_mut() {
+                Some(ev) if ev.start_secs == since => ev.duration_secs = d,
+                _ if d >= self.spec.stuck_secs => self.events.push(StuckEvent {
+                    start_secs: since,
+                    duration_secs: d,
+                }),
+                _ => {}
+            }
+        } else {
+            self.slow_since = None;
+        }
+    }
+
+    fn finish(self) -> PathMetrics {
+        let rmse = |sq: f64, n: usize| {
+            if n > 0 {
+                (sq / n as f64).sqrt()
+            } else {
+                f64::NAN
+            }
+        };
+        let effective: Vec<([f64; 2], f64)> = self
+            .discs
+            .iter()
+            .zip(&self.margin_sum)
+            .map(|(&(c, rho), &m)| {
+                let m = if self.margin_n > 0 {
+                    m / self.margin_n as f64
+                } else {
+                    0.0
+                };
+                (c, (rho * rho + m).max(0.0).sqrt())
+            })
+            .collect();
+        PathMetrics {
+            clearing_path_dr_rmse_m: crate::control::path::clearing_path_rmse(
+                &self.reference,
+                &effective,
+            ),
+            effective_radius_m: effective.iter().map(|d| d.1).collect(),
+            cross_track_rmse_m: rmse(self.sq, self.n),
+            cross_track_rmse_away_m: rmse(self.sq_away, self.n_away),
+            clearing_path_rmse_m: crate::control::path::clearing_path_rmse(
+                &self.reference,
+                &self.discs,
+            ),
+            laps: (self.angle - self.angle0) * self.reference.omega.signum()
+                / std::f64::consts::TAU,
+            obstacle_deviation_m: self.deviation,
+            stuck_secs: self.events.iter().fold(0.0, |t, e| t + e.duration_secs),
+            stuck_events: self.events,
+        }
+    }
+}
+
+/// What the controller reads of the state: the truth plus independent zero-mean
+/// Gaussian errors of the given standard deviations per component (the
+/// `mismatch.state_noise_std` knob), seeded.
+#[derive(Debug, Clone)]
+pub struct StateEstimate {
+    std: Vec<f64>,
+    rng: ChaCha8Rng,
+    buf: Vec<f64>,
+}
+
+impl StateEstimate {
+    /// Errors of standard deviations `std` (empty: the exact state), stream `seed`.
+    pub fn new(std: Vec<f64>, seed: u64) -> Self {
+        Self {
+            std,
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x57a7_e5e7),
+            buf: Vec::new(),
+        }
+    }
+
+    /// The estimate of the true state `x` (`x` itself without noise; no allocation).
+    pub fn observe<'a>(&'a mut self, x: &'a [f64]) -> &'a [f64] {
+        if self.std.is_empty() {
+            return x;
+        }
+        use rand_distr::Distribution;
+        self.buf.clear();
+        for (v, &s) in x.iter().zip(&self.std) {
+            let z: f64 = rand_distr::StandardNormal.sample(&mut self.rng);
+            self.buf.push(v + s * z);
+        }
+        &self.buf
     }
 }
 
@@ -623,7 +852,10 @@ fn run_episode_inner(
     let seed = scn.seed;
     let mut filter = build_filter(scn, kind, shared, seed)?;
     let mut plant = shared.spawn()?;
+    plant.set_control_delay(scn.mismatch.control_delay_steps as usize);
     plant.reset(&scn.start_state())?;
+    // State-estimate noise (mismatch): what the controller reads; metrics use the truth.
+    let mut estimate = StateEstimate::new(scn.mismatch.state_noise_std.clone(), seed);
     let substeps = shared.substeps_for(scn.control_dt_secs)?;
     let dt = scn.control_dt_secs;
     let alpha = match scn.measure() {
@@ -648,7 +880,39 @@ fn run_episode_inner(
                 },
             })
         }
-        Robot::Unicycle => None,
+        Robot::Unicycle | Robot::DiffDrive => None,
+    };
+    // Path following: the quadcopter's nominal tracks the circle by progress, not time.
+    let mut follower = match (&tracker, &scn.path_following) {
+        (Some(tr), Some(pf)) => {
+            let x0 = plant.state();
+            Some(crate::control::CircleFollower::new(
+                *tr,
+                pf.max_lead_rad,
+                pf.max_error_m,
+                scn.control_dt_secs,
+                [x0[0], x0[1]],
+            ))
+        }
+        _ => None,
+    };
+    let mut path_meter = scn.reference.map(|r| {
+        let x0 = plant.state();
+        PathMeter::new(
+            r,
+            filter.barriers(),
+            scn.path_following.unwrap_or_default(),
+            [x0[0], x0[1]],
+        )
+    });
+    // The diff-drive's min-norm nominal: go to the goal with its look-ahead point.
+    let goto = match (scn.robot, scn.qp.objective.as_str(), &scn.goal) {
+        (Robot::DiffDrive, "min-norm", Some(goal)) => Some(crate::control::LookAheadGoToGoal {
+            goal: [goal.state[0], goal.state[1]],
+            gain: 1.0,
+            params: shared.diffdrive_params()?,
+        }),
+        _ => None,
     };
 
     observer.on_start(label, &plant);
@@ -686,6 +950,7 @@ fn run_episode_inner(
         collision_steps: 0,
         time_to_goal_secs: None,
         tracking_rmse_m: None,
+        path: None,
         path_length_m: 0.0,
         control_effort: 0.0,
         relaxed_steps: 0,
@@ -741,7 +1006,18 @@ fn run_episode_inner(
                 break;
             }
         }
-        let u_nom = tracker.as_ref().map(|tr| tr.control(t, &x).to_vec());
+        let x_obs = estimate.observe(&x);
+        let u_nom = match follower.as_mut() {
+            Some(f) => Some(f.control(x_obs).to_vec()),
+            None => tracker
+                .as_ref()
+                .map(|tr| tr.control(t, x_obs).to_vec())
+                .or_else(|| goto.as_ref().map(|g| g.control(x_obs).to_vec())),
+        };
+        if let Some(m) = path_meter.as_mut() {
+            let v = plant.joint_velocity();
+            m.observe(t, pos, v[0].hypot(v[1]));
+        }
         if let Some(tr) = &tracker {
             let (r, _, _) = tr.reference.at(t);
             sq_track += (pos[0] - r[0]).powi(2) + (pos[1] - r[1]).powi(2);
@@ -768,11 +1044,11 @@ fn run_episode_inner(
         }
         let t_filter = clock(timed);
         let stepped = match scn.filter.samples {
-            SampleSource::Nominal => filter.step(t, &x, u_nom.as_deref()),
+            SampleSource::Nominal => filter.step(t, x_obs, u_nom.as_deref()),
             source => {
                 let sets = sources.samples(source, world);
                 let views: Vec<&[f64]> = sets.iter().map(|s| &s[..]).collect();
-                filter.step_with_samples(t, &x, u_nom.as_deref(), &views)
+                filter.step_with_samples(t, x_obs, u_nom.as_deref(), &views)
             }
         };
         if scn.filter.samples == SampleSource::Window {
@@ -796,6 +1072,14 @@ fn run_episode_inner(
             .map(|o| o.risk)
             .fold(f64::NEG_INFINITY, f64::max);
         summary.max_risk = summary.max_risk.max(risk_max);
+        // The margin the filter itself puts on the barriers (the vanilla CBF and the
+        // bare nominal use none; `risk` is reported for every filter).
+        if let (Some(m), false) = (
+            path_meter.as_mut(),
+            matches!(kind, FilterKind::Cbf | FilterKind::None),
+        ) {
+            m.observe_margins(&out.diagnostics.obstacles);
+        }
         if risk_max > 0.0 {
             summary.risk_positive_steps += 1;
         }
@@ -964,6 +1248,7 @@ fn run_episode_inner(
     if summary.steps > 0 {
         summary.mean_p_violation /= latencies.len().max(1) as f64;
     }
+    summary.path = path_meter.map(PathMeter::finish);
     if tracker.is_some() && !latencies.is_empty() {
         summary.tracking_rmse_m = Some((sq_track / latencies.len() as f64).sqrt());
     }

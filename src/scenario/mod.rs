@@ -5,11 +5,15 @@
 //! [`Scenario::from_toml_str`]; `--set key=value` overrides any dotted key
 //! ([`apply_override`]) before validation. Unknown keys are errors.
 
+mod mismatch;
+
+pub use mismatch::Mismatch;
+
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::barrier::BarrierSpec;
-use crate::control::{CircularReference, TrackerGains};
+use crate::control::{CircularReference, PathFollowingSpec, TrackerGains};
 use crate::filter::{CbfMeasurement, FilterKind, Gains, QpSolver, SampleSource, Sampling};
 use crate::noise::Noise;
 use crate::risk::{self, Measure};
@@ -21,6 +25,11 @@ pub const BUILTINS: &[(&str, &str)] = &[
         "quadcopter",
         include_str!("../../scenarios/quadcopter.toml"),
     ),
+    ("diffdrive", include_str!("../../scenarios/diffdrive.toml")),
+    (
+        "quadcopter-path",
+        include_str!("../../scenarios/quadcopter-path.toml"),
+    ),
 ];
 
 /// The built-in MJCF models: `(name, XML text)` for `model = "builtin:<name>"`.
@@ -30,13 +39,16 @@ pub const BUILTIN_MODELS: &[(&str, &str)] = &[
         "planar_quadcopter",
         include_str!("../../models/planar_quadcopter.xml"),
     ),
+    ("diffdrive", include_str!("../../models/diffdrive.xml")),
 ];
 
 /// Errors reading a scenario.
 #[derive(Debug, Error)]
 pub enum ScenarioError {
     /// Not a built-in and not a file.
-    #[error("unknown scenario `{0}` (built-ins: dubins, quadcopter; or give --config FILE)")]
+    #[error(
+        "unknown scenario `{0}` (built-ins: dubins, quadcopter, quadcopter-path, diffdrive; or give --config FILE)"
+    )]
     Unknown(String),
     /// The TOML does not parse or does not match the schema (message carries the line).
     #[error("{source_name}: {message}")]
@@ -80,6 +92,9 @@ pub enum Robot {
     Unicycle,
     /// Planar quadcopter, state (x, y, θ, ẋ, ẏ, θ̇).
     PlanarQuadcopter,
+    /// Wheeled differential-drive robot (`diff-drive`), look-ahead state (q_x, q_y, θ),
+    /// input (v, ω).
+    DiffDrive,
 }
 
 /// Goal of a go-to-goal scenario.
@@ -392,6 +407,10 @@ pub struct Scenario {
     /// Tracker gains (quadcopter).
     #[serde(default)]
     pub tracker: Option<TrackerGains>,
+    /// The quadcopter's nominal follows the reference circle by a progress variable
+    /// (not by time) and a stuck detector runs (see [`PathFollowingSpec`]).
+    #[serde(default)]
+    pub path_following: Option<PathFollowingSpec>,
     /// Obstacles.
     pub obstacles: Vec<BarrierSpec>,
     /// What the controller samples.
@@ -405,6 +424,9 @@ pub struct Scenario {
     /// How the world's noise becomes physical.
     #[serde(default)]
     pub world: WorldSpec,
+    /// How the simulated robot differs from the controller's model (default: not).
+    #[serde(default)]
+    pub mismatch: Mismatch,
     /// Filter.
     pub filter: FilterSpec,
     /// QP.
@@ -545,7 +567,7 @@ impl Scenario {
     /// Checks ranges and consistency.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let n = match self.robot {
-            Robot::Unicycle => 3,
+            Robot::Unicycle | Robot::DiffDrive => 3,
             Robot::PlanarQuadcopter => 6,
         };
         if self.initial_state.len() != n || self.initial_state.iter().any(|v| !v.is_finite()) {
@@ -755,11 +777,63 @@ impl Scenario {
                         "the quadcopter tracker needs a reference",
                     ));
                 }
-                if self.robot == Robot::Unicycle && self.goal.is_none() {
+                if self.robot != Robot::PlanarQuadcopter && self.goal.is_none() {
                     return Err(self.invalid("goal", "missing", "the unicycle needs a goal"));
                 }
             }
             other => return Err(self.invalid("qp.objective", other, "one of clf, min-norm")),
+        }
+        if let Some(pf) = &self.path_following {
+            if self.reference.is_none() {
+                return Err(self.invalid("path_following", "set", "needs a [reference] circle"));
+            }
+            for (key, v) in [
+                ("path_following.max_lead_rad", pf.max_lead_rad),
+                ("path_following.max_error_m", pf.max_error_m),
+                ("path_following.stuck_speed_mps", pf.stuck_speed_mps),
+                ("path_following.stuck_secs", pf.stuck_secs),
+            ] {
+                if !(v.is_finite() && (0.0..=1e3).contains(&v)) {
+                    return Err(self.invalid(key, v, "must be in [0, 1000]"));
+                }
+            }
+        }
+        self.mismatch
+            .check(n)
+            .map_err(|(key, value, reason)| self.invalid(key, value, &reason))?;
+        if self.mismatch.rotor_time_constant_secs > 0.0 && self.robot != Robot::PlanarQuadcopter {
+            return Err(self.invalid(
+                "mismatch.rotor_time_constant_secs",
+                self.mismatch.rotor_time_constant_secs,
+                "only the quadcopter has rotors",
+            ));
+        }
+        if self.mismatch.wheel_friction.is_some() && self.robot != Robot::DiffDrive {
+            return Err(self.invalid(
+                "mismatch.wheel_friction",
+                self.mismatch.wheel_friction.unwrap_or(0.0),
+                "only the diff-drive has wheels",
+            ));
+        }
+        if self.mismatch.servo_gain_scale != 1.0 && self.robot == Robot::PlanarQuadcopter {
+            return Err(self.invalid(
+                "mismatch.servo_gain_scale",
+                self.mismatch.servo_gain_scale,
+                "the quadcopter has no velocity servos (use rotor_time_constant_secs)",
+            ));
+        }
+        if self.robot == Robot::DiffDrive && self.world.realize != Realize::Off {
+            // The twin would be the look-ahead point's inflated disc measured from the
+            // chassis: a different quantity from the one the barrier guards.
+            return Err(self.invalid(
+                "world.realize",
+                if self.world.realize == Realize::PerStep {
+                    "per-step"
+                } else {
+                    "per-episode"
+                },
+                "is not available for the diff-drive (its barrier is on the look-ahead point, not the chassis)",
+            ));
         }
         if !self.initial_jitter.is_empty()
             && (self.initial_jitter.len() != n
@@ -1025,6 +1099,33 @@ mod tests {
                 "centre",
             ),
             ("dubins", &["limits.max_stepz=1"], "max_stepz"),
+            ("dubins", &["mismatch.masss_scale=2"], "masss_scale"),
+            ("dubins", &["mismatch.mass_scale=0"], "mismatch.mass_scale"),
+            (
+                "dubins",
+                &["mismatch.inertia_scale=nan"],
+                "mismatch.inertia_scale",
+            ),
+            ("dubins", &["mismatch.linear_drag_nspm=-1"], "linear_drag"),
+            (
+                "dubins",
+                &["mismatch.state_noise_std=[0.1]"],
+                "state_noise_std",
+            ),
+            ("dubins", &["mismatch.wheel_friction=0.1"], "wheel_friction"),
+            (
+                "dubins",
+                &["mismatch.rotor_time_constant_secs=0.1"],
+                "rotor_time_constant",
+            ),
+            ("quadcopter", &["mismatch.servo_gain_scale=2"], "servo_gain"),
+            ("diffdrive", &["world.realize='per-step'"], "world.realize"),
+            (
+                "quadcopter-path",
+                &["path_following.max_lead_rad=-1"],
+                "max_lead_rad",
+            ),
+            ("quadcopter-path", &["path_following.leed=1"], "leed"),
         ];
         for (name, overrides, needle) in cases {
             let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
