@@ -94,7 +94,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "largest R(x) seen along the same path: own N(0, 0.05²) samples {worst_own:.4}, \
          observed window {worst_fed:.4} (the window sees the drift: its R is larger)"
     );
-    if !(worst_fed > worst_own) {
+    if worst_fed.is_nan() || worst_fed <= worst_own {
         return Err("the observed samples did not raise the risk estimate".into());
     }
     Ok(())

@@ -136,7 +136,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // The filter keeps the worst-case CVaR ≤ 0 (forward invariance of R ≤ 0 in
     // continuous time, for its samples): the robot must stay short of the nominal
     // wall by at least that margin, ≈ 0.30 m.
-    if !(closest > 0.25) {
+    if closest.is_nan() || closest <= 0.25 {
         return Err(format!("the wall was approached to {closest} m").into());
     }
     Ok(())
