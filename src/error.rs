@@ -1,5 +1,5 @@
 //! Typed errors of the library. Each module has its own error enum naming the bad
-//! value; [`Error`] gathers them for callers that handle everything in one place.
+//! value; [`Error`](enum@Error) gathers them for callers that handle everything in one place.
 
 use thiserror::Error;
 

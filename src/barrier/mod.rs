@@ -72,33 +72,33 @@ pub enum BarrierSpec {
     Circle {
         /// Name.
         name: String,
-        /// Centre `c` [m].
+        /// Centre `c` \[m\].
         centre: [f64; 2],
-        /// Radius `ρ` [m].
+        /// Radius `ρ` \[m\].
         radius: f64,
     },
     /// Circular obstacle whose noise scale peaks on its rim.
     NoisyRim {
         /// Name.
         name: String,
-        /// Centre [m].
+        /// Centre \[m\].
         centre: [f64; 2],
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
         /// Base scale σ₀ (multiplies ξ).
         sigma0: f64,
         /// Rim scale σ₁.
         sigma1: f64,
-        /// Rim band width b [m].
+        /// Rim band width b \[m\].
         band: f64,
     },
     /// Circular obstacle whose centre is uncertain (`w ∈ ℝ²`).
     UncertainCentre {
         /// Name.
         name: String,
-        /// Nominal centre [m].
+        /// Nominal centre \[m\].
         centre: [f64; 2],
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
     },
 }
@@ -210,9 +210,9 @@ fn zero(buf: &mut [f64]) {
 #[derive(Debug, Clone)]
 pub struct CircularObstacle {
     name: String,
-    /// Centre `c` [m].
+    /// Centre `c` \[m\].
     pub centre: [f64; 2],
-    /// Radius `ρ` [m].
+    /// Radius `ρ` \[m\].
     pub radius: f64,
 }
 
@@ -281,7 +281,7 @@ pub struct NoisyRimObstacle {
     pub sigma0: f64,
     /// Rim scale σ₁.
     pub sigma1: f64,
-    /// Band width b [m].
+    /// Band width b \[m\].
     pub band: f64,
 }
 

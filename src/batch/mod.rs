@@ -1010,7 +1010,7 @@ pub struct Metrics {
     pub success: bool,
     /// Steps.
     pub steps: usize,
-    /// Minimum clearance [m] (`null`/NaN: no obstacle, or no step).
+    /// Minimum clearance \[m\] (`null`/NaN: no obstacle, or no step).
     #[serde(with = "nonfinite")]
     pub min_clearance_m: f64,
     /// Max over steps of the true violation probability (`null`/NaN: no step
@@ -1025,11 +1025,11 @@ pub struct Metrics {
     pub frac_steps_above: f64,
     /// Steps in contact.
     pub collision_steps: usize,
-    /// Time to goal [s].
+    /// Time to goal \[s\].
     pub time_to_goal_secs: Option<f64>,
-    /// Tracking RMSE [m].
+    /// Tracking RMSE \[m\].
     pub tracking_rmse_m: Option<f64>,
-    /// Path length [m].
+    /// Path length \[m\].
     #[serde(with = "nonfinite")]
     pub path_length_m: f64,
     /// Control effort.
@@ -1092,13 +1092,13 @@ pub struct Metrics {
 /// Machine-dependent numbers.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct Timing {
-    /// Filter latency p50 [µs] (`null`/NaN: no filter step ran).
+    /// Filter latency p50 \[µs\] (`null`/NaN: no filter step ran).
     #[serde(with = "nonfinite")]
     pub latency_p50_us: f64,
-    /// Filter latency p99 [µs] (`null`/NaN as above).
+    /// Filter latency p99 \[µs\] (`null`/NaN as above).
     #[serde(with = "nonfinite")]
     pub latency_p99_us: f64,
-    /// Wall time of the whole episode [ms].
+    /// Wall time of the whole episode \[ms\].
     #[serde(with = "nonfinite")]
     pub episode_ms: f64,
 }

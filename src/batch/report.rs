@@ -127,7 +127,7 @@ pub struct CellStats {
     pub fingerprints: Vec<u64>,
     /// Worst episode: the largest max-over-steps P_true.
     pub worst_max_p_violation: f64,
-    /// Worst episode: the smallest minimum clearance [m].
+    /// Worst episode: the smallest minimum clearance \[m\].
     pub worst_min_clearance_m: f64,
     /// Failed episodes (non-finite state, setup errors).
     pub failed: usize,
@@ -143,13 +143,13 @@ pub struct CellStats {
     pub mean_p_violation: Estimate,
     /// Fraction of steps above 1 − α.
     pub frac_steps_above: Estimate,
-    /// Minimum clearance [m].
+    /// Minimum clearance \[m\].
     pub min_clearance_m: Estimate,
-    /// Time to goal [s] (successful episodes).
+    /// Time to goal \[s\] (successful episodes).
     pub time_to_goal_secs: Estimate,
-    /// Tracking RMSE [m].
+    /// Tracking RMSE \[m\].
     pub tracking_rmse_m: Estimate,
-    /// Path length [m].
+    /// Path length \[m\].
     pub path_length_m: Estimate,
     /// Control effort.
     pub control_effort: Estimate,
@@ -186,9 +186,9 @@ pub struct CellStats {
     pub risk_positive_steps: usize,
     /// Mean over episodes of the mean W1 from the world's law to the samples.
     pub w1_to_samples: Estimate,
-    /// Filter latency p50 [µs], median over episodes.
+    /// Filter latency p50 \[µs\], median over episodes.
     pub latency_p50_us: f64,
-    /// Filter latency p99 [µs], median over episodes.
+    /// Filter latency p99 \[µs\], median over episodes.
     pub latency_p99_us: f64,
 }
 

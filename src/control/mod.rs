@@ -17,13 +17,13 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CircularReference {
-    /// Centre `c` [m].
+    /// Centre `c` \[m\].
     pub centre: [f64; 2],
-    /// Radius `R` [m].
+    /// Radius `R` \[m\].
     pub radius: f64,
     /// Angular rate `ω` [rad/s].
     pub omega: f64,
-    /// Phase `φ` [rad].
+    /// Phase `φ` \[rad\].
     pub phase: f64,
 }
 
@@ -83,15 +83,15 @@ impl Default for TrackerGains {
 /// Physical constants the tracker needs (read from the MJCF by the caller).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct QuadcopterConstants {
-    /// Mass m [kg].
+    /// Mass m \[kg\].
     pub mass: f64,
     /// Pitch inertia J [kg m²].
     pub inertia: f64,
-    /// Arm length L [m].
+    /// Arm length L \[m\].
     pub arm: f64,
     /// Gravity g [m/s²].
     pub gravity: f64,
-    /// Thrust limit per rotor [N].
+    /// Thrust limit per rotor \[N\].
     pub t_max: f64,
 }
 

@@ -68,7 +68,7 @@ pub struct StepView<'a> {
     pub controller: &'a str,
     /// Step index.
     pub step: usize,
-    /// Simulation time at the start of the step [s].
+    /// Simulation time at the start of the step \[s\].
     pub time_secs: f64,
     /// Controller state read from MuJoCo.
     pub state: &'a [f64],
@@ -76,7 +76,7 @@ pub struct StepView<'a> {
     pub diag: &'a StepDiagnostics,
     /// True per-obstacle violation probability `P_true(h(x, w) > 0)`.
     pub p_true: &'a [f64],
-    /// Per-obstacle signed clearance [m].
+    /// Per-obstacle signed clearance \[m\].
     pub clearance: &'a [f64],
     /// Per-obstacle premise of the distributionally robust guarantee at this step.
     pub premise: &'a [PremiseStep],
@@ -145,9 +145,9 @@ pub struct EpisodeSummary {
     pub reason: String,
     /// Steps run.
     pub steps: usize,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub sim_time_secs: f64,
-    /// Minimum signed clearance over the run and obstacles [m].
+    /// Minimum signed clearance over the run and obstacles \[m\].
     pub min_clearance_m: f64,
     /// Steps where some obstacle's true violation probability exceeds 1 − α.
     pub steps_violating: usize,
@@ -200,15 +200,15 @@ pub struct EpisodeSummary {
     pub mean_p_violation: f64,
     /// Steps in contact with an obstacle.
     pub collision_steps: usize,
-    /// Time to goal [s] (go-to-goal, when reached).
+    /// Time to goal \[s\] (go-to-goal, when reached).
     pub time_to_goal_secs: Option<f64>,
-    /// Tracking RMSE [m] (tracking scenarios).
+    /// Tracking RMSE \[m\] (tracking scenarios).
     pub tracking_rmse_m: Option<f64>,
     /// Path metrics against the reference circle (tracking scenarios): cross-track
     /// error, laps, deviation at each obstacle, stuck events.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub path: Option<PathMetrics>,
-    /// Path length [m].
+    /// Path length \[m\].
     pub path_length_m: f64,
     /// Control effort `Σ ‖u‖² Δt`.
     pub control_effort: f64,
@@ -218,9 +218,9 @@ pub struct EpisodeSummary {
     pub fallback_steps: u64,
     /// Steps where MuJoCo clamped the control.
     pub saturated_steps: usize,
-    /// Filter latency (risk + QP) median [µs].
+    /// Filter latency (risk + QP) median \[µs\].
     pub latency_p50_us: f64,
-    /// Filter latency 99th percentile [µs].
+    /// Filter latency 99th percentile \[µs\].
     pub latency_p99_us: f64,
     /// W1 distance of the true noise to the controller's nominal.
     pub shift_w1: f64,
@@ -430,39 +430,39 @@ pub fn violation_probability(b: &dyn Barrier, x: &[f64], truth: &Noise, mc: &[f6
 /// ([`crate::control::PathFollowingSpec`]) for at least the stuck time.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct StuckEvent {
-    /// When the speed fell below the threshold [s].
+    /// When the speed fell below the threshold \[s\].
     pub start_secs: f64,
-    /// How long it stayed below [s] (to the end of the run if it never recovered).
+    /// How long it stayed below \[s\] (to the end of the run if it never recovered).
     pub duration_secs: f64,
 }
 
 /// Path metrics of a tracking run against its reference circle (true state).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PathMetrics {
-    /// Cross-track error `|‖p − c‖ − R|`, RMSE over all steps [m].
+    /// Cross-track error `|‖p − c‖ − R|`, RMSE over all steps \[m\].
     pub cross_track_rmse_m: f64,
     /// The same over the steps farther than two barrier radii (inflated radius) from
-    /// every obstacle's centre [m] (NaN if there were none).
+    /// every obstacle's centre \[m\] (NaN if there were none).
     pub cross_track_rmse_away_m: f64,
     /// Cross-track RMSE per lap of the path that follows the circle and goes around
     /// each barrier disc along its boundary (what avoiding the obstacles costs at
-    /// least) [m].
+    /// least) \[m\].
     pub clearing_path_rmse_m: f64,
     /// The same for this controller's effective barrier discs: radius
     /// `sqrt(ρ_b² + m)` with `m` the mean margin `R − h` its risk added to each
-    /// obstacle's barrier over the run (the DR margin; 0 for the vanilla CBF) [m].
+    /// obstacle's barrier over the run (the DR margin; 0 for the vanilla CBF) \[m\].
     pub clearing_path_dr_rmse_m: f64,
-    /// Those effective radii, per obstacle [m].
+    /// Those effective radii, per obstacle \[m\].
     pub effective_radius_m: Vec<f64>,
     /// Laps completed along the circle (unwrapped angle about its centre / 2π, in the
     /// reference's direction).
     pub laps: f64,
     /// Per obstacle: the largest cross-track error while within two barrier radii of it
-    /// [m] (0 if never near it).
+    /// \[m\] (0 if never near it).
     pub obstacle_deviation_m: Vec<f64>,
     /// Stuck events (speed below the threshold for at least the stuck time).
     pub stuck_events: Vec<StuckEvent>,
-    /// Total time stuck [s].
+    /// Total time stuck \[s\].
     pub stuck_secs: f64,
 }
 

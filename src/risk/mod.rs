@@ -842,7 +842,7 @@ fn program_scale(measure: &Measure, input: &RiskInput<'_>, upper: &[f64], lower:
 /// measures, whose π is locally constant). The support and radius
 /// terms (`d_support_hi ∇c_hi + d_radius ∇(σε)`) are left to the caller.
 ///
-/// `grads[m]` is `∇_x c_m` (all of one dimension n); `hessians[m]` is `∇²_x c_m`
+/// `grads\[m\]` is `∇_x c_m` (all of one dimension n); `hessians\[m\]` is `∇²_x c_m`
 /// (n × n).
 pub fn chain_rule(
     pi: &[f64],

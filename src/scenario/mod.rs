@@ -103,7 +103,7 @@ pub enum Robot {
 pub struct GoalSpec {
     /// Goal state `r_f`.
     pub state: Vec<f64>,
-    /// The episode succeeds when the position is within this distance [m].
+    /// The episode succeeds when the position is within this distance \[m\].
     pub tolerance_m: f64,
 }
 
@@ -111,11 +111,11 @@ pub struct GoalSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Gust {
-    /// Start [s].
+    /// Start \[s\].
     pub start_secs: f64,
-    /// Duration [s].
+    /// Duration \[s\].
     pub duration_secs: f64,
-    /// Force in the plane `(f_x, f_y)` [N].
+    /// Force in the plane `(f_x, f_y)` \[N\].
     pub force: [f64; 2],
     /// Torque about the plane normal [N m].
     #[serde(default)]
@@ -392,9 +392,9 @@ pub struct Scenario {
     pub model: String,
     /// Initial controller state.
     pub initial_state: Vec<f64>,
-    /// Episode length [s].
+    /// Episode length \[s\].
     pub duration_secs: f64,
-    /// Control period [s].
+    /// Control period \[s\].
     pub control_dt_secs: f64,
     /// Seed of everything random in the episode.
     pub seed: u64,
@@ -418,7 +418,7 @@ pub struct Scenario {
     /// What the world does.
     pub true_noise: Noise,
     /// When the world switches from the controller's nominal law to `true_noise`
-    /// [s]; 0 (the default) means from the start.
+    /// \[s\]; 0 (the default) means from the start.
     #[serde(default)]
     pub shift_start_secs: f64,
     /// How the world's noise becomes physical.
