@@ -582,3 +582,60 @@ fn unreadable_lines_are_named_by_report_and_resume() {
     assert!(stdout(&o).contains("ran 0 episodes"), "{}", stdout(&o));
     assert!(stderr(&o).contains("line 2"), "{}", stderr(&o));
 }
+
+/// The `mismatches` axis: two levels of one cell run as two cells whose records carry
+/// their level (key, job and the level's effect on the episode), the default level
+/// keeps the key of a batch without the axis, the report gets a mismatch column, a
+/// resume skips both, and a repeated level is refused.
+#[test]
+fn a_mismatch_axis_runs_each_level_and_resumes() {
+    let d = scratch("mismatch-axis");
+    let batch = r#"
+name = "mismatch-axis"
+scenarios = ["dubins"]
+filters = ["cbf"]
+mismatches = [{}, { control_delay_steps = 3 }]
+seeds = 1
+set = ["duration_secs=0.5"]
+"#;
+    std::fs::write(d.join("m.toml"), batch).unwrap();
+    let o = drcbf(&d, &["batch", "m.toml", "--out", "m.jsonl"]);
+    assert!(stdout(&o).contains("ran 2 episodes"), "{}", stdout(&o));
+    let recs = read_records(&d.join("m.jsonl")).unwrap();
+    assert_eq!(recs.len(), 2);
+    let none = recs.iter().find(|r| r.job.mismatch.is_none()).unwrap();
+    let late = recs.iter().find(|r| !r.job.mismatch.is_none()).unwrap();
+    assert_eq!(late.job.mismatch.control_delay_steps, 3);
+    assert!(!none.key.contains("mismatch"), "{}", none.key);
+    assert!(
+        late.key.contains("|mismatch=control_delay_steps=3|"),
+        "{}",
+        late.key
+    );
+    assert_ne!(none.identity.job, late.identity.job);
+    // The delay changes the physics, so the two trajectories differ.
+    assert_ne!(
+        none.metrics.trajectory_fingerprint,
+        late.metrics.trajectory_fingerprint
+    );
+    let table = std::fs::read_to_string(d.join("report").join("report.md")).unwrap();
+    assert!(table.contains("| mismatch |") && table.contains("control_delay_steps=3"));
+    let o = drcbf(&d, &["batch", "m.toml", "--out", "m.jsonl", "--no-report"]);
+    assert!(
+        stdout(&o).contains("ran 0 episodes, skipped 2"),
+        "{}",
+        stdout(&o)
+    );
+    std::fs::write(
+        d.join("dup.toml"),
+        batch.replace("{}, { control", "{ control_delay_steps = 3 }, { control"),
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_drcbf"))
+        .args(["batch", "dup.toml", "--out", "dup.jsonl"])
+        .current_dir(&d)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("`mismatches` lists"));
+}

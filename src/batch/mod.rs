@@ -34,7 +34,7 @@ use thiserror::Error;
 
 use crate::filter::SampleSource;
 use crate::noise::Noise;
-use crate::scenario::{MeasureName, Scenario, ScenarioError};
+use crate::scenario::{MeasureName, Mismatch, Scenario, ScenarioError};
 
 /// Errors of a batch.
 #[derive(Debug, Error)]
@@ -406,6 +406,10 @@ pub struct BatchSpec {
     /// `true`, `window`.
     #[serde(default = "default_sources")]
     pub samples: Vec<SampleSource>,
+    /// `[mismatch]` levels: each entry replaces the scenario's own `mismatch` table
+    /// for its cells (`{}`, the default, keeps the scenario's own).
+    #[serde(default = "default_mismatches")]
+    pub mismatches: Vec<Mismatch>,
     /// Seeds per cell.
     pub seeds: u64,
     /// First seed.
@@ -442,6 +446,9 @@ fn default_shifts() -> Vec<Shift> {
 fn default_sources() -> Vec<SampleSource> {
     vec![SampleSource::Nominal]
 }
+fn default_mismatches() -> Vec<Mismatch> {
+    vec![Mismatch::default()]
+}
 fn default_traj() -> u64 {
     1
 }
@@ -468,6 +475,10 @@ pub struct Job {
     /// Where the controller's samples come from.
     #[serde(default)]
     pub samples: SampleSource,
+    /// The `[mismatch]` level (none: the scenario's own); absent in records written
+    /// before the axis.
+    #[serde(default, skip_serializing_if = "Mismatch::is_none")]
+    pub mismatch: Mismatch,
     /// Seed.
     pub seed: u64,
     /// Keep a trajectory.
@@ -482,8 +493,14 @@ impl Job {
             SampleSource::Nominal => String::new(),
             s => format!("|samples={}", s.as_str()),
         };
+        // Likewise no mismatch keeps the keys of records written before that axis.
+        let mismatch = if self.mismatch.is_none() {
+            String::new()
+        } else {
+            format!("|mismatch={}", mismatch_label(&self.mismatch))
+        };
         format!(
-            "{}|{}|{}|a={}|e={}|n={}|{}{source}",
+            "{}|{}|{}|a={}|e={}|n={}|{}{source}{mismatch}",
             self.scenario,
             self.filter,
             self.measure,
@@ -514,6 +531,9 @@ impl Job {
         let base = load_scenario(&self.scenario, &ov).map_err(|e| e.to_string())?;
         let mut s = base;
         s.true_noise = self.shift.apply(&s.controller_noise)?;
+        if !self.mismatch.is_none() {
+            s.mismatch = self.mismatch.clone();
+        }
         s.validate().map_err(|e| e.to_string())?;
         Ok(s)
     }
@@ -650,6 +670,27 @@ fn is_plain_name(name: &str) -> bool {
     ) && !name.contains(['/', '\\', '\0'])
 }
 
+/// A `[mismatch]` level as its non-default knobs, `key=value` joined by `,` in key
+/// order (`none` when there are none): the batch's cell label of that level.
+pub fn mismatch_label(m: &Mismatch) -> String {
+    let (Ok(serde_json::Value::Object(set)), Ok(serde_json::Value::Object(base))) = (
+        serde_json::to_value(m),
+        serde_json::to_value(Mismatch::default()),
+    ) else {
+        return format!("{m:?}");
+    };
+    let parts: Vec<String> = set
+        .iter()
+        .filter(|(k, v)| base.get(*k) != Some(*v))
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect();
+    if parts.is_empty() {
+        "none".to_owned()
+    } else {
+        parts.join(",")
+    }
+}
+
 /// Refuses a list with a repeated entry, naming it.
 fn check_unique(key: &str, items: impl Iterator<Item = String>) -> Result<(), String> {
     let mut seen = HashSet::new();
@@ -677,6 +718,7 @@ impl BatchSpec {
             }
             n.checked_mul(self.shifts.len() as u64)?
                 .checked_mul(self.samples.len() as u64)?
+                .checked_mul(self.mismatches.len() as u64)?
                 .checked_mul(self.seeds)
         };
         let mut total: u64 = 0;
@@ -738,9 +780,10 @@ impl BatchSpec {
             || spec.n_samples.is_empty()
             || spec.shifts.is_empty()
             || spec.samples.is_empty()
+            || spec.mismatches.is_empty()
         {
             return Err(bad(
-                "`measures`, `alphas`, `epsilons`, `n_samples`, `shifts`, `samples` must not be empty"
+                "`measures`, `alphas`, `epsilons`, `n_samples`, `shifts`, `samples`, `mismatches` must not be empty"
                     .into(),
             ));
         }
@@ -778,6 +821,7 @@ impl BatchSpec {
                     spec.samples.iter().map(|s| s.as_str().to_owned()),
                 )
             })
+            .and_then(|_| check_unique("mismatches", spec.mismatches.iter().map(mismatch_label)))
             .map_err(bad)?;
         let cap = spec.max_jobs.unwrap_or(DEFAULT_MAX_JOBS);
         match spec.job_count() {
@@ -815,6 +859,16 @@ impl BatchSpec {
             for sh in &spec.shifts {
                 sh.apply(&scn.controller_noise)
                     .map_err(|e| bad(format!("`shifts` {}: {e}", sh.label())))?;
+            }
+            for m in spec.mismatches.iter().filter(|m| !m.is_none()) {
+                let mut with = scn.clone();
+                with.mismatch = m.clone();
+                with.validate().map_err(|e| {
+                    bad(format!(
+                        "`mismatches` {} on scenario `{s}`: {e}",
+                        mismatch_label(m)
+                    ))
+                })?;
             }
         }
         Ok(spec)
@@ -926,19 +980,22 @@ impl BatchSpec {
                             for &n_samples in &ns {
                                 for shift in &self.shifts {
                                     for &samples in &self.samples {
-                                        for i in 0..self.seeds {
-                                            out.push(Job {
-                                                scenario: scenario.clone(),
-                                                filter: filter.clone(),
-                                                measure: measure.clone(),
-                                                alpha,
-                                                epsilon,
-                                                n_samples,
-                                                shift: shift.clone(),
-                                                samples,
-                                                seed: self.base_seed + i,
-                                                keep_trajectory: i < self.trajectories_per_cell,
-                                            });
+                                        for mismatch in &self.mismatches {
+                                            for i in 0..self.seeds {
+                                                out.push(Job {
+                                                    scenario: scenario.clone(),
+                                                    filter: filter.clone(),
+                                                    measure: measure.clone(),
+                                                    alpha,
+                                                    epsilon,
+                                                    n_samples,
+                                                    shift: shift.clone(),
+                                                    samples,
+                                                    mismatch: mismatch.clone(),
+                                                    seed: self.base_seed + i,
+                                                    keep_trajectory: i < self.trajectories_per_cell,
+                                                });
+                                            }
                                         }
                                     }
                                 }

@@ -114,6 +114,8 @@ pub struct CellStats {
     pub shift: String,
     /// Where the controller's samples came from (`nominal`, `true`, `window`).
     pub samples: String,
+    /// The `[mismatch]` level ([`super::mismatch_label`]; `none`: the scenario's own).
+    pub mismatch: String,
     /// W1 of the shift.
     pub shift_w1: f64,
     /// Episodes.
@@ -245,6 +247,7 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                 n_samples: j.n_samples,
                 shift: j.shift.label(),
                 samples: j.samples.as_str().to_owned(),
+                mismatch: super::mismatch_label(&j.mismatch),
                 shift_w1: rs
                     .iter()
                     .map(|r| r.shift_w1)
@@ -321,13 +324,23 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
 /// The markdown table of a set of cells.
 pub fn markdown(cells: &[CellStats]) -> String {
     let mut s = String::new();
+    // The mismatch column only when a cell has one: tables of batches without the
+    // axis stay as they were.
+    let show_mismatch = cells.iter().any(|c| c.mismatch != "none");
     let _ = writeln!(
         s,
-        "| scenario | filter | measure | α | ε | N_s | samples | shift | W1 to nominal | episodes (distinct) | P ≤ 1−α every step | premise held | theorem violations | P > 1−α outside premise | W1 to samples | success | collision | max P_true | worst max P_true | min clearance [m] | worst min clearance [m] | time to goal [s] / RMSE [m] | path [m] | relaxed | p50 / p99 [µs] |"
+        "| scenario | filter | measure | α | ε | N_s | samples |{} shift |",
+        if show_mismatch { " mismatch |" } else { "" }
+    );
+    s.pop();
+    let _ = writeln!(
+        s,
+        " W1 to nominal | episodes (distinct) | P ≤ 1−α every step | premise held | theorem violations | P > 1−α outside premise | W1 to samples | success | collision | max P_true | worst max P_true | min clearance [m] | worst min clearance [m] | time to goal [s] / RMSE [m] | path [m] | relaxed | p50 / p99 [µs] |"
     );
     let _ = writeln!(
         s,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|{}---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        if show_mismatch { "---|" } else { "" }
     );
     for c in cells {
         let perf = if c.time_to_goal_secs.n > 0 {
@@ -344,7 +357,11 @@ pub fn markdown(cells: &[CellStats]) -> String {
             c.alpha,
             c.epsilon,
             c.n_samples,
-            c.samples,
+            if show_mismatch {
+                format!("{} | {}", c.samples, c.mismatch)
+            } else {
+                c.samples.clone()
+            },
             c.shift,
             c.shift_w1,
             c.episodes,
