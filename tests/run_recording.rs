@@ -178,3 +178,43 @@ fn dubins_recording_holds_the_documented_entities() {
     }
     assert_blueprint_colours_and_names(&c, &["cbf", "dr-cbf"]);
 }
+
+/// The stuck detector's event reaches the recording: a hovering quadcopter (reference
+/// at rest) logs one "stuck" warning, one stuck time after the stall began, and none
+/// of "moving again" since it never recovers.
+#[test]
+fn a_stuck_event_is_logged_and_read_back() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("run-recording-stuck");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("stuck.rrd");
+    let set: Vec<String> = [
+        "reference.omega=0",
+        "duration_secs=2",
+        "initial_state=[1.5, 2.0, 0.0, 0.0, 0.0, 0.0]",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let scn = Scenario::builtin("quadcopter-path", &set).unwrap();
+    let shared = load_model(&scn).unwrap();
+    let mut rec = recording::open(&scn, &shared, Some(&path), None, false)
+        .unwrap()
+        .unwrap();
+    let s = run_episode(&scn, FilterKind::None, "none", &shared, &mut rec).unwrap();
+    rec.finish().unwrap();
+    assert_eq!(s.path.as_ref().unwrap().stuck_events.len(), 1);
+    let c = read_rrd_file(&path).unwrap();
+    let events = c.event_text.get("/events/none").expect("event log");
+    let stuck: Vec<&String> = events.iter().filter(|e| e.contains("stuck")).collect();
+    assert_eq!(stuck.len(), 1, "{events:?}");
+    assert!(
+        stuck[0].starts_with("t = 1.0") && stuck[0].contains("since t = 0.00 s"),
+        "{}",
+        stuck[0]
+    );
+    assert!(
+        !events.iter().any(|e| e.contains("moving again")),
+        "{events:?}"
+    );
+}

@@ -86,6 +86,9 @@ pub struct StepView<'a> {
     pub contacts: &'a [String],
     /// The plant (after the step), for drawing.
     pub plant: &'a Plant,
+    /// While a stuck event is under way (path following: the speed below the
+    /// threshold for at least the stuck time), when it began [s].
+    pub stuck_since: Option<f64>,
 }
 
 /// Sees the loop.
@@ -554,6 +557,15 @@ impl PathMeter {
         } else {
             self.slow_since = None;
         }
+    }
+
+    /// The start of the stuck event under way, if the robot is stuck now.
+    fn stuck_since(&self) -> Option<f64> {
+        let since = self.slow_since?;
+        self.events
+            .last()
+            .filter(|e| e.start_secs == since)
+            .map(|e| e.start_secs)
     }
 
     fn finish(self) -> PathMetrics {
@@ -1213,6 +1225,7 @@ fn run_episode_inner(
             saturated: ctrl.saturated,
             contacts: &contacts,
             plant: &plant,
+            stuck_since: path_meter.as_ref().and_then(PathMeter::stuck_since),
         });
         if let Some(b) = budget.as_deref_mut() {
             let d = &out.diagnostics;

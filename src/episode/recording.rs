@@ -26,6 +26,8 @@ pub struct RunRecorder {
     scene_logged: bool,
     error: Option<RecordError>,
     saturated: HashMap<String, bool>,
+    /// Controllers whose robot is stuck now (an event was logged at its start).
+    stuck: std::collections::HashSet<String>,
     last_status: HashMap<String, i32>,
     /// The default blueprint's layout; its controllers fill in as they start.
     layout: Layout,
@@ -89,6 +91,7 @@ pub fn open(
         scene_logged: false,
         error: None,
         saturated: HashMap::new(),
+        stuck: std::collections::HashSet::new(),
         last_status: HashMap::new(),
         layout,
         blueprint_sent: false,
@@ -496,6 +499,34 @@ impl Observer for RunRecorder {
                 &format!("t = {:.2} s: control saturated at ctrlrange", v.time_secs),
             );
             self.keep(r);
+        }
+        // A stuck event is logged once, when the detector fires (the stuck time after
+        // the stall began), and once more when the robot moves again.
+        let changed = match v.stuck_since {
+            Some(_) => self.stuck.insert(v.controller.to_owned()),
+            None => self.stuck.remove(v.controller),
+        };
+        match v.stuck_since {
+            Some(since) if changed => {
+                let r = self.rec.log_event(
+                    v.controller,
+                    EventLevel::Warn,
+                    &format!(
+                        "t = {:.2} s: stuck (speed below the threshold since t = {since:.2} s)",
+                        v.time_secs
+                    ),
+                );
+                self.keep(r);
+            }
+            None if changed => {
+                let r = self.rec.log_event(
+                    v.controller,
+                    EventLevel::Info,
+                    &format!("t = {:.2} s: moving again", v.time_secs),
+                );
+                self.keep(r);
+            }
+            _ => {}
         }
         if !v.contacts.is_empty() {
             let r = self.rec.log_event(

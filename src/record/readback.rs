@@ -33,6 +33,8 @@ pub struct Contents {
     /// Text of static rows per (entity, component): series names, labels, the
     /// legend document.
     pub static_text: BTreeMap<ComponentKey, Vec<String>>,
+    /// Text of the temporal `TextLog` rows per entity, in log order: the event logs.
+    pub event_text: BTreeMap<String, Vec<String>>,
     /// Distinct colours (`0xRRGGBBAA`) per (entity, component), static and
     /// temporal rows alike.
     pub colors: BTreeMap<ComponentKey, BTreeSet<u32>>,
@@ -158,6 +160,13 @@ pub fn read_rrd(bytes: &[u8]) -> Result<Contents, RecordError> {
                 } else {
                     entry.temporal_rows += chunk.num_rows();
                     components_of(&chunk, &entity, None, &mut out.colors);
+                    for column in chunk.components().0.values() {
+                        if column.descriptor.component.as_str() == "TextLog:text" {
+                            if let Some(s) = strings(column.list_array.values().as_ref()) {
+                                out.event_text.entry(entity.clone()).or_default().extend(s);
+                            }
+                        }
+                    }
                     for (name, column) in chunk.timelines() {
                         out.times
                             .entry((entity.clone(), name.as_str().to_owned()))
