@@ -594,17 +594,29 @@ fn a_mismatch_axis_runs_each_level_and_resumes() {
 name = "mismatch-axis"
 scenarios = ["dubins"]
 filters = ["cbf"]
-mismatches = [{}, { control_delay_steps = 3 }]
+mismatches = [{}, { control_delay_steps = 3 }, { mass_scale = 4.0 }]
 seeds = 1
 set = ["duration_secs=0.5"]
 "#;
     std::fs::write(d.join("m.toml"), batch).unwrap();
     let o = drcbf(&d, &["batch", "m.toml", "--out", "m.jsonl"]);
-    assert!(stdout(&o).contains("ran 2 episodes"), "{}", stdout(&o));
+    assert!(stdout(&o).contains("ran 3 episodes"), "{}", stdout(&o));
     let recs = read_records(&d.join("m.jsonl")).unwrap();
-    assert_eq!(recs.len(), 2);
+    assert_eq!(recs.len(), 3);
     let none = recs.iter().find(|r| r.job.mismatch.is_none()).unwrap();
-    let late = recs.iter().find(|r| !r.job.mismatch.is_none()).unwrap();
+    let late = recs
+        .iter()
+        .find(|r| r.job.mismatch.control_delay_steps == 3)
+        .unwrap();
+    let heavy = recs
+        .iter()
+        .find(|r| r.job.mismatch.mass_scale == 4.0)
+        .unwrap();
+    assert!(
+        heavy.key.contains("|mismatch=mass_scale=4.0|"),
+        "{}",
+        heavy.key
+    );
     assert_eq!(late.job.mismatch.control_delay_steps, 3);
     assert!(!none.key.contains("mismatch"), "{}", none.key);
     assert!(
@@ -613,16 +625,16 @@ set = ["duration_secs=0.5"]
         late.key
     );
     assert_ne!(none.identity.job, late.identity.job);
-    // The delay changes the physics, so the two trajectories differ.
-    assert_ne!(
-        none.metrics.trajectory_fingerprint,
-        late.metrics.trajectory_fingerprint
-    );
+    // The delay (a change of the loop) and the mass (an edit of the MuJoCo model,
+    // loaded per level) each change the physics, so the trajectories differ.
+    let fp = |r: &EpisodeRecord| r.metrics.trajectory_fingerprint;
+    assert_ne!(fp(none), fp(late));
+    assert_ne!(fp(none), fp(heavy));
     let table = std::fs::read_to_string(d.join("report").join("report.md")).unwrap();
     assert!(table.contains("| mismatch |") && table.contains("control_delay_steps=3"));
     let o = drcbf(&d, &["batch", "m.toml", "--out", "m.jsonl", "--no-report"]);
     assert!(
-        stdout(&o).contains("ran 0 episodes, skipped 2"),
+        stdout(&o).contains("ran 0 episodes, skipped 3"),
         "{}",
         stdout(&o)
     );

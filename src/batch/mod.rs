@@ -691,6 +691,12 @@ pub fn mismatch_label(m: &Mismatch) -> String {
     }
 }
 
+/// The key of a job's MuJoCo model in the runner: its scenario and mismatch level.
+#[cfg(all(feature = "mujoco", feature = "cli"))]
+fn model_key(job: &Job) -> String {
+    format!("{}|{}", job.scenario, mismatch_label(&job.mismatch))
+}
+
 /// Refuses a list with a repeated entry, naming it.
 fn check_unique(key: &str, items: impl Iterator<Item = String>) -> Result<(), String> {
     let mut seen = HashSet::new();
@@ -1547,7 +1553,7 @@ mod runner {
         let Some(kind) = FilterKind::parse(&job.filter) else {
             return failed(format!("unknown filter {}", job.filter));
         };
-        let Some(shared) = models.get(&job.scenario) else {
+        let Some(shared) = models.get(&model_key(job)) else {
             return failed("model not loaded".into());
         };
         let mut traj = Trajectory(Vec::new());
@@ -1634,20 +1640,28 @@ mod runner {
     /// an error naming it before any episode runs. Then the results file is
     /// locked, read, and every job whose identical record it holds is skipped.
     pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, BatchError> {
+        // One MuJoCo model per scenario and mismatch level: mass, inertia, servo
+        // gains, rotor lag, friction and drag are edits of the model itself.
         let mut models = HashMap::new();
         for s in &spec.scenarios {
-            let scn = load_scenario(s, &spec.set)?;
-            let m = episode::load_model(&scn).map_err(|e| BatchError::Spec {
-                path: s.clone(),
-                message: e.to_string(),
-            })?;
-            models.insert(s.clone(), m);
+            let base = load_scenario(s, &spec.set)?;
+            for m in &spec.mismatches {
+                let mut scn = base.clone();
+                if !m.is_none() {
+                    scn.mismatch = m.clone();
+                }
+                let model = episode::load_model(&scn).map_err(|e| BatchError::Spec {
+                    path: s.clone(),
+                    message: e.to_string(),
+                })?;
+                models.insert(format!("{s}|{}", mismatch_label(m)), model);
+            }
         }
         let mut plan = spec.plan_with(&mut |job, scn| {
             let kind = FilterKind::parse(&job.filter)
                 .ok_or_else(|| format!("unknown filter {}", job.filter))?;
             let shared = models
-                .get(&job.scenario)
+                .get(&model_key(job))
                 .ok_or_else(|| "model not loaded".to_owned())?;
             episode::build_filter(scn, kind, shared, scn.seed)
                 .map(drop)
