@@ -1,8 +1,10 @@
 //! Safety constraints `h(x, w) ≤ 0` with analytic state derivatives.
 //!
-//! Every barrier here acts on the planar position `p = (x₀, x₁)` of the state (both
-//! robots keep their position in the first two state coordinates) and knows how its
-//! noise enters:
+//! [`Barrier`] is the math the filters need: the value, state gradient and Hessian of
+//! `h(x, w)`, the dimension of `w` and how `w` enters. Drawing and clearance are a
+//! separate, optional [`Shape`]. The built-in barriers act on a planar position
+//! `p = (x[i], x[j])` of the state (`[i, j] = [0, 1]` unless set with
+//! `with_position`) and say how their noise enters:
 //!
 //! | type | `h(x, w)` | noise |
 //! |---|---|---|
@@ -22,18 +24,32 @@ use serde::{Deserialize, Serialize};
 pub enum NoiseEntry {
     /// `h(x, w) = h₀(x) + w`.
     Additive,
-    /// `h(x, ξ) = h₀(x) + σ(x) ξ` with `σ(x)`, its gradient and Hessian (position
-    /// part; both are zero outside the position).
+    /// `h(x, ξ) = h₀(x) + σ(x) ξ` with `σ(x)`, its gradient and Hessian in the two
+    /// state coordinates `position` (σ depends on no other coordinate).
     Scaled {
         /// σ(x).
         sigma: f64,
-        /// ∂σ/∂p.
+        /// ∂σ/∂(x[position[0]], x[position[1]]).
         dsigma: [f64; 2],
-        /// ∂²σ/∂p², row-major 2 × 2 (the support bounds `h₀ + σ ξ_hi` and the ball
-        /// radius `σ ε` curve with it, so the high-order filters need it).
+        /// The matching 2 × 2 Hessian, row-major (the support bounds `h₀ + σ ξ_hi`
+        /// and the ball radius `σ ε` curve with it, so the high-order filters need
+        /// it).
         d2sigma: [f64; 4],
+        /// The state indices σ depends on.
+        position: [usize; 2],
     },
-    /// Anything else (e.g. the uncertain centre): only per-sample values count.
+    /// `h(x, w) = ρ² − ‖p − (c + w)‖²`, `w ∈ ℝ²`, `p = (x[position[0]],
+    /// x[position[1]])`: a disc whose centre is uncertain. The filters solve the
+    /// exact second-order cone program of the W1 ball for it.
+    UncertainCentre {
+        /// Nominal centre `c`.
+        centre: [f64; 2],
+        /// Radius `ρ`.
+        radius: f64,
+        /// The state indices of `p`.
+        position: [usize; 2],
+    },
+    /// Anything else: only per-sample values count.
     General,
 }
 
@@ -41,7 +57,8 @@ pub enum NoiseEntry {
 ///
 /// `x` is the full state; `w` the noise sample (length [`Barrier::noise_dim`]).
 /// Gradients are written into `grad` (length `x.len()`), Hessians into the
-/// row-major `hess` (length `x.len()²`); both are *overwritten*.
+/// row-major `hess` (length `x.len()²`); both are *overwritten*. The noise-free
+/// barrier is `h(x, 0)` with `0` of length `noise_dim`.
 pub trait Barrier: Send + Sync + std::fmt::Debug {
     /// Name of the obstacle (used in diagnostics and recordings).
     fn name(&self) -> &str;
@@ -55,13 +72,30 @@ pub trait Barrier: Send + Sync + std::fmt::Debug {
     fn hessian(&self, x: &[f64], w: &[f64], hess: &mut [f64]);
     /// How the noise enters at `x`.
     fn noise_entry(&self, x: &[f64]) -> NoiseEntry;
-    /// Centre and radius of the physical obstacle (for clearance and drawing).
-    fn geometry(&self) -> ([f64; 2], f64);
-    /// Signed clearance from the obstacle's boundary: `‖p − c‖ − ρ` (negative inside).
-    fn clearance(&self, x: &[f64]) -> f64 {
-        let (c, r) = self.geometry();
-        ((x[0] - c[0]).powi(2) + (x[1] - c[1]).powi(2)).sqrt() - r
+    /// The obstacle's physical shape, for drawing and clearance (`None`: the
+    /// barrier has none; recordings then draw nothing and clearance is NaN).
+    fn shape(&self) -> Option<&dyn Shape> {
+        None
     }
+}
+
+/// The physical shape of an obstacle: what recordings draw and what clearance is
+/// measured to (not used by the filters).
+pub trait Shape {
+    /// Centre and radius of the disc that draws the obstacle.
+    fn disc(&self) -> ([f64; 2], f64);
+    /// Signed clearance from the obstacle's boundary (negative inside).
+    fn clearance(&self, x: &[f64]) -> f64;
+}
+
+/// Clearance of `b` at `x`, NaN when it has no [`Shape`].
+pub fn clearance(b: &dyn Barrier, x: &[f64]) -> f64 {
+    b.shape().map_or(f64::NAN, |s| s.clearance(x))
+}
+
+/// The disc drawing `b`, if it has a [`Shape`].
+pub fn disc(b: &dyn Barrier) -> Option<([f64; 2], f64)> {
+    b.shape().map(|s| s.disc())
 }
 
 /// Serializable description of a barrier, as scenario files spell it.
@@ -214,6 +248,8 @@ pub struct CircularObstacle {
     pub centre: [f64; 2],
     /// Radius `ρ` \[m\].
     pub radius: f64,
+    /// State indices of the position `p`.
+    pub position: [usize; 2],
 }
 
 impl CircularObstacle {
@@ -223,28 +259,55 @@ impl CircularObstacle {
             name: name.to_owned(),
             centre,
             radius,
+            position: [0, 1],
         }
+    }
+
+    /// The same disc on the position `(x[i], x[j])` instead of `(x[0], x[1])`.
+    pub fn with_position(mut self, i: usize, j: usize) -> Self {
+        self.position = [i, j];
+        self
+    }
+
+    /// `p − c`.
+    fn offset(&self, x: &[f64]) -> [f64; 2] {
+        [
+            x[self.position[0]] - self.centre[0],
+            x[self.position[1]] - self.centre[1],
+        ]
     }
 
     /// Noise-free part `h₀(p) = ρ² − ‖p − c‖²`.
     fn h0(&self, x: &[f64]) -> f64 {
-        self.radius * self.radius
-            - (x[0] - self.centre[0]).powi(2)
-            - (x[1] - self.centre[1]).powi(2)
+        let d = self.offset(x);
+        self.radius * self.radius - d[0].powi(2) - d[1].powi(2)
     }
 
     /// `∇h₀ = −2 (p − c)` on the position block.
     fn grad0(&self, x: &[f64], grad: &mut [f64]) {
         zero(grad);
-        grad[0] = -2.0 * (x[0] - self.centre[0]);
-        grad[1] = -2.0 * (x[1] - self.centre[1]);
+        let d = self.offset(x);
+        grad[self.position[0]] = -2.0 * d[0];
+        grad[self.position[1]] = -2.0 * d[1];
     }
 
     /// `∇²h₀ = −2 I` on the position block.
-    fn hess0(n: usize, hess: &mut [f64]) {
+    fn hess0(&self, n: usize, hess: &mut [f64]) {
         zero(hess);
-        hess[0] = -2.0;
-        hess[n + 1] = -2.0;
+        let [i, j] = self.position;
+        hess[i * n + i] = -2.0;
+        hess[j * n + j] = -2.0;
+    }
+}
+
+impl Shape for CircularObstacle {
+    fn disc(&self) -> ([f64; 2], f64) {
+        (self.centre, self.radius)
+    }
+    /// `‖p − c‖ − ρ`.
+    fn clearance(&self, x: &[f64]) -> f64 {
+        let d = self.offset(x);
+        (d[0].powi(2) + d[1].powi(2)).sqrt() - self.radius
     }
 }
 
@@ -262,13 +325,13 @@ impl Barrier for CircularObstacle {
         self.grad0(x, grad);
     }
     fn hessian(&self, x: &[f64], _w: &[f64], hess: &mut [f64]) {
-        Self::hess0(x.len(), hess);
+        self.hess0(x.len(), hess);
     }
     fn noise_entry(&self, _x: &[f64]) -> NoiseEntry {
         NoiseEntry::Additive
     }
-    fn geometry(&self) -> ([f64; 2], f64) {
-        (self.centre, self.radius)
+    fn shape(&self) -> Option<&dyn Shape> {
+        Some(self)
     }
 }
 
@@ -303,9 +366,15 @@ impl NoisyRimObstacle {
         }
     }
 
+    /// The same obstacle on the position `(x[i], x[j])`.
+    pub fn with_position(mut self, i: usize, j: usize) -> Self {
+        self.base = self.base.with_position(i, j);
+        self
+    }
+
     /// `σ`, `∇_p σ`, `∇²_p σ` (2×2 row-major) at `x`.
     pub fn sigma(&self, x: &[f64]) -> (f64, [f64; 2], [f64; 4]) {
-        let d = [x[0] - self.base.centre[0], x[1] - self.base.centre[1]];
+        let d = self.base.offset(x);
         let r = (d[0] * d[0] + d[1] * d[1]).sqrt().max(1e-12);
         let b2 = self.band * self.band;
         let e = (-(r - self.base.radius).powi(2) / (2.0 * b2)).exp();
@@ -344,18 +413,20 @@ impl Barrier for NoisyRimObstacle {
         self.base.grad0(x, grad);
         let xi = w.first().copied().unwrap_or(0.0);
         let (_, g, _) = self.sigma(x);
-        grad[0] += xi * g[0];
-        grad[1] += xi * g[1];
+        let [i, j] = self.base.position;
+        grad[i] += xi * g[0];
+        grad[j] += xi * g[1];
     }
     fn hessian(&self, x: &[f64], w: &[f64], hess: &mut [f64]) {
         let n = x.len();
-        CircularObstacle::hess0(n, hess);
+        self.base.hess0(n, hess);
         let xi = w.first().copied().unwrap_or(0.0);
         let (_, _, h) = self.sigma(x);
-        hess[0] += xi * h[0];
-        hess[1] += xi * h[1];
-        hess[n] += xi * h[2];
-        hess[n + 1] += xi * h[3];
+        let [i, j] = self.base.position;
+        hess[i * n + i] += xi * h[0];
+        hess[i * n + j] += xi * h[1];
+        hess[j * n + i] += xi * h[2];
+        hess[j * n + j] += xi * h[3];
     }
     fn noise_entry(&self, x: &[f64]) -> NoiseEntry {
         let (sigma, dsigma, d2sigma) = self.sigma(x);
@@ -363,10 +434,11 @@ impl Barrier for NoisyRimObstacle {
             sigma,
             dsigma,
             d2sigma,
+            position: self.base.position,
         }
     }
-    fn geometry(&self) -> ([f64; 2], f64) {
-        self.base.geometry()
+    fn shape(&self) -> Option<&dyn Shape> {
+        Some(&self.base)
     }
 }
 
@@ -384,6 +456,12 @@ impl UncertainCentreObstacle {
             base: CircularObstacle::new(name, centre, radius),
         }
     }
+
+    /// The same obstacle on the position `(x[i], x[j])`.
+    pub fn with_position(mut self, i: usize, j: usize) -> Self {
+        self.base = self.base.with_position(i, j);
+        self
+    }
 }
 
 impl Barrier for UncertainCentreObstacle {
@@ -398,9 +476,10 @@ impl Barrier for UncertainCentreObstacle {
             w.first().copied().unwrap_or(0.0),
             w.get(1).copied().unwrap_or(0.0),
         );
+        let [i, j] = self.base.position;
         self.base.radius.powi(2)
-            - (x[0] - self.base.centre[0] - w0).powi(2)
-            - (x[1] - self.base.centre[1] - w1).powi(2)
+            - (x[i] - self.base.centre[0] - w0).powi(2)
+            - (x[j] - self.base.centre[1] - w1).powi(2)
     }
     fn gradient(&self, x: &[f64], w: &[f64], grad: &mut [f64]) {
         let (w0, w1) = (
@@ -408,17 +487,22 @@ impl Barrier for UncertainCentreObstacle {
             w.get(1).copied().unwrap_or(0.0),
         );
         zero(grad);
-        grad[0] = -2.0 * (x[0] - self.base.centre[0] - w0);
-        grad[1] = -2.0 * (x[1] - self.base.centre[1] - w1);
+        let [i, j] = self.base.position;
+        grad[i] = -2.0 * (x[i] - self.base.centre[0] - w0);
+        grad[j] = -2.0 * (x[j] - self.base.centre[1] - w1);
     }
     fn hessian(&self, x: &[f64], _w: &[f64], hess: &mut [f64]) {
-        CircularObstacle::hess0(x.len(), hess);
+        self.base.hess0(x.len(), hess);
     }
     fn noise_entry(&self, _x: &[f64]) -> NoiseEntry {
-        NoiseEntry::General
+        NoiseEntry::UncertainCentre {
+            centre: self.base.centre,
+            radius: self.base.radius,
+            position: self.base.position,
+        }
     }
-    fn geometry(&self) -> ([f64; 2], f64) {
-        self.base.geometry()
+    fn shape(&self) -> Option<&dyn Shape> {
+        Some(&self.base)
     }
 }
 
@@ -473,6 +557,18 @@ mod tests {
             fd_check(&rim, x, &[-1.3]);
             fd_check(&cen, x, &[0.05, -0.02]);
         }
+        // On another pair of coordinates (the position is not assumed to be x[0..2]).
+        let x6 = [0.2, 0.1, -0.1, 0.45, 0.3, 0.3];
+        let circle = CircularObstacle::new("c", [0.5, 0.1], 0.4).with_position(3, 5);
+        let rim = NoisyRimObstacle::new("r", [0.5, 0.1], 0.4, 0.05, 0.2, 0.15).with_position(4, 2);
+        let cen = UncertainCentreObstacle::new("u", [0.5, 0.1], 0.4).with_position(1, 3);
+        fd_check(&circle, &x6, &[0.03]);
+        fd_check(&rim, &x6, &[0.7]);
+        fd_check(&cen, &x6, &[0.05, -0.02]);
+        let mut g = [0.0; 6];
+        circle.gradient(&x6, &[0.0], &mut g);
+        assert_eq!((g[0], g[1], g[2], g[4]), (0.0, 0.0, 0.0, 0.0), "{g:?}");
+        assert!(g[3] != 0.0 && g[5] != 0.0, "{g:?}");
     }
 
     #[test]
@@ -502,7 +598,8 @@ mod tests {
     #[test]
     fn clearance_is_signed_distance() {
         let c = CircularObstacle::new("c", [1.0, 0.0], 0.5);
-        assert!((c.clearance(&[2.0, 0.0, 0.0]) - 0.5).abs() < 1e-12);
-        assert!((c.clearance(&[1.0, 0.25, 0.0]) + 0.25).abs() < 1e-12);
+        assert!((clearance(&c, &[2.0, 0.0, 0.0]) - 0.5).abs() < 1e-12);
+        assert!((clearance(&c, &[1.0, 0.25, 0.0]) + 0.25).abs() < 1e-12);
+        assert_eq!(disc(&c), Some(([1.0, 0.0], 0.5)));
     }
 }

@@ -826,7 +826,11 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
         let obstacles: Vec<([f64; 2], f64)> = scn
             .obstacles
             .iter()
-            .filter_map(|o| o.build().ok().map(|b| b.geometry()))
+            .filter_map(|o| {
+                o.build()
+                    .ok()
+                    .and_then(|b| crate::barrier::disc(b.as_ref()))
+            })
             .collect();
         let band = 2.0 * scn.controller_noise.std_dev();
         #[cfg(feature = "mujoco")]

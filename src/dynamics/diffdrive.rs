@@ -220,19 +220,6 @@ impl ControlAffine for DiffDrive {
         DMatrix::zeros(3, 3)
     }
 
-    /// Only the θ column is non-zero: `∂g_v/∂θ = (−sin θ, cos θ, 0)`,
-    /// `∂g_⊥/∂θ = (−cos θ, −sin θ, 0)`.
-    fn jac_g(&self, x: &DVector<f64>) -> Vec<DMatrix<f64>> {
-        let (s, c) = x[2].sin_cos();
-        let mut jv = DMatrix::zeros(3, 3);
-        jv[(0, 2)] = -s;
-        jv[(1, 2)] = c;
-        let mut jw = DMatrix::zeros(3, 3);
-        jw[(0, 2)] = -c;
-        jw[(1, 2)] = -s;
-        vec![jv, jw]
-    }
-
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
         let (v, w) = (
             self.params.v_max_mps,
@@ -242,11 +229,6 @@ impl ControlAffine for DiffDrive {
             DVector::from_row_slice(&[-v, -w]),
             DVector::from_row_slice(&[v, w]),
         )
-    }
-
-    /// The look-ahead point `(q_x, q_y)`.
-    fn position(&self, x: &DVector<f64>) -> [f64; 2] {
-        [x[0], x[1]]
     }
 }
 

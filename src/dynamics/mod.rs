@@ -16,8 +16,9 @@
 //! [`rk4_step`] integrates any of them with the input held constant (zero-order hold).
 //!
 //! Vectors are `DVector<f64>` / `DMatrix<f64>` so barriers and filters can be written once
-//! for any state dimension; the dimensions are tiny (3 or 6), so each call costs a few
-//! small heap allocations, negligible next to the risk program and QP of a control step.
+//! for any state dimension. `f`, `g` and `jac_f` return fresh values (a few small
+//! allocations); the filter's per-step [`ControlAffine::eval_into`] writes into its
+//! own buffers instead, without allocating for the built-in models.
 
 pub mod diffdrive;
 mod quadcopter;
@@ -81,10 +82,11 @@ pub(crate) fn require_positive(name: &'static str, value: f64) -> Result<(), Dyn
 /// - `x` has length [`state_dim`](Self::state_dim) `= n`, `u` has length
 ///   [`input_dim`](Self::input_dim) `= m`; callers pass correctly sized vectors
 ///   (implementations may panic on a size mismatch, as nalgebra does).
-/// - [`jac_f`](Self::jac_f) is the `n × n` matrix `∂f/∂x`.
-/// - [`jac_g`](Self::jac_g) returns `m` matrices, one **per input column**:
-///   entry `j` is the `n × n` Jacobian `∂g_j/∂x` of column `g_j` of `g`, so that
-///   `∂(g(x) u)/∂x = Σ_j u_j ∂g_j/∂x`.
+/// - [`jac_f`](Self::jac_f) is the `n × n` matrix `∂f/∂x` (the high-order filters
+///   need it for `∇ψ = ∇²φ f + J_fᵀ∇φ + κ₁∇φ`).
+/// - [`eval_into`](Self::eval_into) writes `f`, `g` and `∂f/∂x` into the caller's
+///   buffers: the filter calls it once per step; override it to keep the step free
+///   of allocations (the default calls the three allocating methods).
 pub trait ControlAffine {
     /// State dimension `n`.
     fn state_dim(&self) -> usize;
@@ -96,17 +98,21 @@ pub trait ControlAffine {
     fn g(&self, x: &DVector<f64>) -> DMatrix<f64>;
     /// `∂f/∂x` (`n × n`).
     fn jac_f(&self, x: &DVector<f64>) -> DMatrix<f64>;
-    /// `∂g_j/∂x` for each input column `j` (`m` matrices of `n × n`).
-    fn jac_g(&self, x: &DVector<f64>) -> Vec<DMatrix<f64>>;
     /// Box bounds `(u_lo, u_hi)` of the input, elementwise `u_lo ≤ u ≤ u_hi`.
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>);
-    /// Planar position `r = (x, y)` used by the barriers (`h = ρ² − ‖r − r_obs‖²`).
-    fn position(&self, x: &DVector<f64>) -> [f64; 2];
 
-    /// State indices of the position components: `r = (x[i], x[j])`, so `∂r/∂x` is a
-    /// selection matrix. `[0, 1]` for both models of the paper.
-    fn position_indices(&self) -> [usize; 2] {
-        [0, 1]
+    /// `f(x)`, `g(x)` and `∂f/∂x` into `f` (length `n`), `g` (`n × m`) and `jf`
+    /// (`n × n`), overwritten.
+    fn eval_into(
+        &self,
+        x: &DVector<f64>,
+        f: &mut DVector<f64>,
+        g: &mut DMatrix<f64>,
+        jf: &mut DMatrix<f64>,
+    ) {
+        f.copy_from(&self.f(x));
+        g.copy_from(&self.g(x));
+        jf.copy_from(&self.jac_f(x));
     }
 
     /// The vector field `ẋ = f(x) + g(x) u`.
@@ -171,13 +177,16 @@ impl ControlAffine for RobotModel {
     fn jac_f(&self, x: &DVector<f64>) -> DMatrix<f64> {
         delegate!(self, m => m.jac_f(x))
     }
-    fn jac_g(&self, x: &DVector<f64>) -> Vec<DMatrix<f64>> {
-        delegate!(self, m => m.jac_g(x))
-    }
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
         delegate!(self, m => m.input_bounds())
     }
-    fn position(&self, x: &DVector<f64>) -> [f64; 2] {
-        delegate!(self, m => m.position(x))
+    fn eval_into(
+        &self,
+        x: &DVector<f64>,
+        f: &mut DVector<f64>,
+        g: &mut DMatrix<f64>,
+        jf: &mut DMatrix<f64>,
+    ) {
+        delegate!(self, m => m.eval_into(x, f, g, jf))
     }
 }

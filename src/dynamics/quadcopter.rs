@@ -143,14 +143,28 @@ impl ControlAffine for PlanarQuadcopter {
         j
     }
 
-    /// Both columns share `∂g_j/∂θ = (0, 0, 0, cos θ/m, −sin θ/m, 0)` (column 2 of the
-    /// Jacobian); every other entry is zero.
-    fn jac_g(&self, x: &DVector<f64>) -> Vec<DMatrix<f64>> {
+    fn eval_into(
+        &self,
+        x: &DVector<f64>,
+        f: &mut DVector<f64>,
+        g: &mut DMatrix<f64>,
+        jf: &mut DMatrix<f64>,
+    ) {
+        let p = &self.params;
+        f.copy_from_slice(&[x[3], x[4], x[5], 0.0, -p.gravity_mps2, 0.0]);
         let (s, c) = x[2].sin_cos();
-        let mut j = DMatrix::zeros(6, 6);
-        j[(3, 2)] = c / self.params.mass_kg;
-        j[(4, 2)] = -s / self.params.mass_kg;
-        vec![j.clone(), j]
+        let a = p.arm_length_m / p.inertia_kgm2;
+        g.fill(0.0);
+        for j in 0..2 {
+            g[(3, j)] = s / p.mass_kg;
+            g[(4, j)] = c / p.mass_kg;
+        }
+        g[(5, 0)] = a;
+        g[(5, 1)] = -a;
+        jf.fill(0.0);
+        jf[(0, 3)] = 1.0;
+        jf[(1, 4)] = 1.0;
+        jf[(2, 5)] = 1.0;
     }
 
     /// `[0, T_max]` for both rotors.
@@ -159,10 +173,5 @@ impl ControlAffine for PlanarQuadcopter {
             DVector::zeros(2),
             DVector::from_element(2, self.params.thrust_max_n),
         )
-    }
-
-    /// `(x, y)`.
-    fn position(&self, x: &DVector<f64>) -> [f64; 2] {
-        [x[0], x[1]]
     }
 }

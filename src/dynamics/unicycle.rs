@@ -126,17 +126,17 @@ impl ControlAffine for Unicycle {
         DMatrix::zeros(3, 3)
     }
 
-    /// Only column 2 of each `∂g_j/∂x` (the θ derivative) is non-zero:
-    /// `∂g_0/∂θ = (−sin θ, cos θ, 0)`, `∂g_1/∂θ = (−cos θ, −sin θ, 0)`, `∂g_2/∂θ = 0`.
-    fn jac_g(&self, x: &DVector<f64>) -> Vec<DMatrix<f64>> {
+    fn eval_into(
+        &self,
+        x: &DVector<f64>,
+        f: &mut DVector<f64>,
+        g: &mut DMatrix<f64>,
+        jf: &mut DMatrix<f64>,
+    ) {
         let (s, c) = x[2].sin_cos();
-        let mut j0 = DMatrix::zeros(3, 3);
-        j0[(0, 2)] = -s;
-        j0[(1, 2)] = c;
-        let mut j1 = DMatrix::zeros(3, 3);
-        j1[(0, 2)] = -c;
-        j1[(1, 2)] = -s;
-        vec![j0, j1, DMatrix::zeros(3, 3)]
+        f.fill(0.0);
+        jf.fill(0.0);
+        g.copy_from_slice(&[c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0]);
     }
 
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
@@ -144,10 +144,5 @@ impl ControlAffine for Unicycle {
             DVector::from_row_slice(&self.params.input_lo),
             DVector::from_row_slice(&self.params.input_hi),
         )
-    }
-
-    /// `(x, y)`.
-    fn position(&self, x: &DVector<f64>) -> [f64; 2] {
-        [x[0], x[1]]
     }
 }

@@ -269,7 +269,9 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
             let b = o
                 .build()
                 .map_err(|e| EpisodeError::Mismatch(e.to_string()))?;
-            let (c, r) = b.geometry();
+            let (c, r) = crate::barrier::disc(b.as_ref()).ok_or_else(|| {
+                EpisodeError::Mismatch(format!("obstacle `{}` has no shape", o.name()))
+            })?;
             Ok(ObstacleSpec {
                 name: o.name().to_owned(),
                 centre: c,
@@ -360,11 +362,6 @@ pub fn build_filter(
         sampling: scn.filter.sampling,
         noise: scn.controller_noise.clone(),
         gains: scn.gains(),
-        relative_degree: match scn.robot {
-            // The diff-drive's barriers are on its look-ahead point: degree 1 in (v, ω).
-            Robot::Unicycle | Robot::DiffDrive => 1,
-            Robot::PlanarQuadcopter => 2,
-        },
         objective,
         slack_penalty: scn.filter.slack_penalty,
         reuse_solver: scn.filter.reuse_solver,
@@ -396,8 +393,13 @@ pub fn violation_probability(b: &dyn Barrier, x: &[f64], truth: &Noise, mc: &[f6
         // h₀ + σ ξ > 0  ⇔  ξ > −h₀/σ  (σ > 0)
         NoiseEntry::Scaled { sigma, .. } if sigma > 0.0 => truth.sf(-h0 / sigma),
         NoiseEntry::Scaled { .. } => (h0 > 0.0) as u8 as f64,
+        NoiseEntry::UncertainCentre {
+            centre,
+            radius,
+            position: [i, j],
+        } => truth.disc_probability([x[i] - centre[0], x[j] - centre[1]], radius),
         NoiseEntry::General => {
-            let (c, rho) = b.geometry();
+            let (c, rho) = crate::barrier::disc(b).unwrap_or(([0.0; 2], f64::NAN));
             let d = [x[0] - c[0], x[1] - c[1]];
             let disc = |w: &[f64; 2]| rho * rho - (d[0] - w[0]).powi(2) - (d[1] - w[1]).powi(2);
             let probes = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-0.7, 0.3]];
@@ -498,7 +500,10 @@ impl PathMeter {
         let a0 = (p0[1] - c[1]).atan2(p0[0] - c[0]);
         Self {
             reference,
-            discs: barriers.iter().map(|b| b.geometry()).collect(),
+            discs: barriers
+                .iter()
+                .map(|b| crate::barrier::disc(b.as_ref()).unwrap_or(([f64::NAN; 2], 0.0)))
+                .collect(),
             spec,
             sq: 0.0,
             n: 0,
@@ -747,7 +752,7 @@ fn realise_and_measure(
                 plant.set_realised_additive(j, w[0])?;
                 true
             }
-            (NoiseEntry::General, 2) => {
+            (NoiseEntry::UncertainCentre { .. } | NoiseEntry::General, 2) => {
                 plant.set_realised_centre_shift(j, [w[0], w[1]])?;
                 true
             }
@@ -1097,7 +1102,7 @@ fn run_episode_inner(
         }
         for (j, b) in filter.barriers().iter().enumerate() {
             p_true[j] = violation_probability(b.as_ref(), &x, world, &[]);
-            clearance[j] = b.clearance(&x);
+            clearance[j] = crate::barrier::clearance(b.as_ref(), &x);
             summary.min_clearance_m = summary.min_clearance_m.min(clearance[j]);
             let pr = &mut premises[j];
             pr.w1_to_samples = if b.noise_dim() == 1 {

@@ -64,7 +64,21 @@ pub struct ActiveSetQp {
     /// QR workspace: `(n+1) × (n+1)` and the right-hand side.
     qr: Vec<f64>,
     rhs: Vec<f64>,
+    /// The last answer of [`ActiveSetQp::solve_in_place`]: `z` and the multipliers
+    /// (or the Farkas certificate).
+    z_out: Vec<f64>,
+    y_out: Vec<f64>,
     iterations: u32,
+}
+
+/// What [`ActiveSetQp::solve_in_place`] concluded; the numbers stay in the
+/// workspace ([`ActiveSetQp::solution`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActiveSetVerdict {
+    /// Solved and KKT-checked.
+    Solved,
+    /// A checked Farkas certificate.
+    Infeasible,
 }
 
 impl ActiveSetQp {
@@ -85,6 +99,8 @@ impl ActiveSetQp {
             w: vec![0.0; m],
             qr: vec![0.0; p * p],
             rhs: vec![0.0; p],
+            z_out: Vec::with_capacity(n),
+            y_out: Vec::with_capacity(m),
             iterations: 0,
         }
     }
@@ -125,6 +141,29 @@ impl ActiveSetQp {
         a: &[f64],
         b: &[f64],
     ) -> Option<ActiveSetOutcome> {
+        Some(match self.solve_in_place(d, q, a, b)? {
+            ActiveSetVerdict::Solved => ActiveSetOutcome::Solved {
+                z: self.z_out.clone(),
+                y: self.y_out.clone(),
+            },
+            ActiveSetVerdict::Infeasible => ActiveSetOutcome::Infeasible,
+        })
+    }
+
+    /// `z` and the row multipliers `y` of the last [`ActiveSetVerdict::Solved`].
+    pub fn solution(&self) -> (&[f64], &[f64]) {
+        (&self.z_out, &self.y_out)
+    }
+
+    /// [`ActiveSetQp::solve`] without allocating once the workspace has seen the
+    /// problem's size: the answer stays in the workspace ([`Self::solution`]).
+    pub fn solve_in_place(
+        &mut self,
+        d: &[f64],
+        q: &[f64],
+        a: &[f64],
+        b: &[f64],
+    ) -> Option<ActiveSetVerdict> {
         let (n, m, p) = (self.n, self.m, self.n + 1);
         self.iterations = 0;
         if d.len() != n || q.len() != n || a.len() != n * m || b.len() != m {
@@ -153,7 +192,7 @@ impl ActiveSetQp {
             if nu == 0.0 {
                 // 0 ≤ b_i: satisfied or a one-row certificate.
                 if b[i] < 0.0 {
-                    return Some(ActiveSetOutcome::Infeasible);
+                    return Some(ActiveSetVerdict::Infeasible);
                 }
                 col.iter_mut().for_each(|v| *v = 0.0);
                 continue;
@@ -197,34 +236,31 @@ impl ActiveSetQp {
         let rn = -self.resid[n];
         if rn <= 1e-10 {
             // Candidate certificate: y_i = u_i / ν_i (un-normalised rows).
-            let y: Vec<f64> = (0..m)
-                .map(|i| {
-                    if self.row_norm[i] > 0.0 {
-                        self.u[i] / self.row_norm[i]
-                    } else {
-                        0.0
-                    }
-                })
-                .collect();
-            return farkas_holds(a, b, n, m, &y).then_some(ActiveSetOutcome::Infeasible);
-        }
-        // x = r_{1:n} / rn (scaled by β), multipliers u / rn (scaled by β).
-        let z: Vec<f64> = (0..n)
-            .map(|j| {
-                let x = self.resid[j] / rn / beta;
-                x / d[j].sqrt() - q[j] / d[j]
-            })
-            .collect();
-        let y: Vec<f64> = (0..m)
-            .map(|i| {
+            self.y_out.clear();
+            self.y_out.extend((0..m).map(|i| {
                 if self.row_norm[i] > 0.0 {
-                    self.u[i] / rn / beta / self.row_norm[i]
+                    self.u[i] / self.row_norm[i]
                 } else {
                     0.0
                 }
-            })
-            .collect();
-        kkt_holds(d, q, a, b, &z, &y).then_some(ActiveSetOutcome::Solved { z, y })
+            }));
+            return farkas_holds(a, b, n, m, &self.y_out).then_some(ActiveSetVerdict::Infeasible);
+        }
+        // x = r_{1:n} / rn (scaled by β), multipliers u / rn (scaled by β).
+        self.z_out.clear();
+        self.z_out.extend((0..n).map(|j| {
+            let x = self.resid[j] / rn / beta;
+            x / d[j].sqrt() - q[j] / d[j]
+        }));
+        self.y_out.clear();
+        self.y_out.extend((0..m).map(|i| {
+            if self.row_norm[i] > 0.0 {
+                self.u[i] / rn / beta / self.row_norm[i]
+            } else {
+                0.0
+            }
+        }));
+        kkt_holds(d, q, a, b, &self.z_out, &self.y_out).then_some(ActiveSetVerdict::Solved)
     }
 
     /// Lawson–Hanson NNLS on `self.mat` with target `e_{n+1}`; `false` when it

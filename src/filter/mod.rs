@@ -20,6 +20,17 @@
 //! `add_support_terms`). Dropping the support terms is wrong exactly where the ball
 //! is capped (`R = h + w_hi`, every π = 0).
 //!
+//! The relative degree of the barriers (1 or 2) is derived at construction from
+//! the Lie derivatives `L_g h` and `L_g L_f h` at probe states, not configured.
+//! Samples come from the filter's own noise model ([`SafetyFilter::step`]), from
+//! the caller ([`SafetyFilter::step_with_samples`]) or from any [`Sampler`]
+//! ([`SafetyFilter::step_with_sampler`], e.g. [`Empirical`] over observed data).
+//!
+//! Modules: [`config`](FilterConfig) (settings, validating builder, errors),
+//! diagnostics, the QP layout with its one row writer, the rows of each kind
+//! behind one trait, the samplers, and the QP solvers (`qp`, [`active_set`],
+//! `cbc_exact`).
+//!
 //! When the barrier rows and the input box conflict, the filter re-solves with a
 //! nonnegative slack on every barrier row at a large penalty and reports
 //! [`FilterStatus::Relaxed`]; if Clarabel fails outright it returns the nominal
@@ -27,386 +38,57 @@
 
 pub mod active_set;
 mod cbc_exact;
+mod config;
+mod diagnostics;
+mod layout;
 mod qp;
+mod rows;
+mod sampler;
 
-pub use qp::{DenseQp, QpOutcome, QpSolver, QpStats};
+pub use config::{
+    CbfMeasurement, FilterConfig, FilterConfigBuilder, FilterError, FilterKind, Gains, Objective,
+    SampleSource, Sampling,
+};
+pub use diagnostics::{FilterOutput, FilterStatus, ObstacleDiagnostics, StepDiagnostics};
+pub use qp::{DenseQp, QpOutcome, QpSolver, QpStats, QpStatus};
+pub use sampler::{Empirical, ModelSampler, Sampler, SamplerError};
 
 use std::time::{Duration, Instant};
 
 use nalgebra::{DMatrix, DVector};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
-use thiserror::Error;
 
 use crate::barrier::{Barrier, NoiseEntry};
 use crate::dynamics::ControlAffine;
-use crate::noise::Noise;
-use crate::risk::{self, Measure, RiskError};
+use crate::risk::{self, Measure, RiskEstimate};
+use config::{cbc_alpha, invalid, support_of};
+use layout::{dot, Layout, RowData};
+use rows::{BarrierRows, ObstacleRow, RowCx, Scratch};
 
-/// Which filter.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum FilterKind {
-    /// No filter: the nominal input, clamped to the box.
-    None,
-    /// Vanilla CBF on the nominal barrier (the paper's baseline).
-    Cbf,
-    /// The paper's Algorithm 1: barrier row on the risk `R(x)`.
-    DrCbf,
-    /// CVaR over samples of the per-sample barrier condition (Long et al. 2022).
-    CvarCbc,
-    /// High-order DR-CBF, the paper's approximate method (risk of `ψ_m`).
-    HoDrCbfApprox,
-    /// High-order DR-CBF, exact (`∇²R = Σ π_m ∇²h_m`).
-    HoDrCbfExact,
-}
-
-impl FilterKind {
-    /// Parses the CLI spelling: `none`, `cbf`, `dr-cbf`, `cvar-cbc`, `ho-dr-cbf`
-    /// (= exact), `ho-dr-cbf-exact`, `ho-dr-cbf-approx`.
-    pub fn parse(s: &str) -> Option<Self> {
-        Some(match s {
-            "none" | "nominal" => FilterKind::None,
-            "cbf" => FilterKind::Cbf,
-            "dr-cbf" => FilterKind::DrCbf,
-            "cvar-cbc" => FilterKind::CvarCbc,
-            "ho-dr-cbf" | "ho-dr-cbf-exact" => FilterKind::HoDrCbfExact,
-            "ho-dr-cbf-approx" | "ho-dr-cbf-approximate" => FilterKind::HoDrCbfApprox,
-            _ => return None,
-        })
-    }
-
-    /// The CLI spelling.
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            FilterKind::None => "none",
-            FilterKind::Cbf => "cbf",
-            FilterKind::DrCbf => "dr-cbf",
-            FilterKind::CvarCbc => "cvar-cbc",
-            FilterKind::HoDrCbfApprox => "ho-dr-cbf-approx",
-            FilterKind::HoDrCbfExact => "ho-dr-cbf",
-        }
-    }
-
-    /// All spellings, for error messages.
-    pub const NAMES: &'static str =
-        "none, cbf, dr-cbf, cvar-cbc, ho-dr-cbf (exact), ho-dr-cbf-approx";
-}
-
-/// What the vanilla CBF sees of the noise.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum CbfMeasurement {
-    /// The noise-free barrier `h(x, 0)`.
-    #[default]
-    NoiseFree,
-    /// One noisy measurement `h(x, w)` per step, `w` from the nominal model.
-    OneSample,
-}
-
-/// How the controller's noise samples are drawn.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Sampling {
-    /// Fresh samples every control step.
-    #[default]
-    PerStep,
-    /// One fixed sample set for the whole episode (the data-driven setting).
-    PerEpisode,
-}
-
-/// Where the controller's noise samples come from (the episode loop supplies them
-/// through [`SafetyFilter::step_with_samples`] for all but `Nominal`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum SampleSource {
-    /// The controller's nominal noise model (`controller_noise`): model mismatch
-    /// when the world is shifted, the samples never see it.
-    #[default]
-    Nominal,
-    /// N fresh draws from the world's law at each step: the paper's data-driven
-    /// setting, the samples follow a shift at once.
-    True,
-    /// The last N noise values the robot observed, one per control step (the
-    /// world's realised `w_t`). Warm-up: until N are observed the window is topped
-    /// up with draws from the nominal model, so a shift reaches the samples at a
-    /// rate of one per step, as real data does.
-    Window,
-}
-
-impl SampleSource {
-    /// The spelling in files: `nominal`, `true`, `window`.
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            SampleSource::Nominal => "nominal",
-            SampleSource::True => "true",
-            SampleSource::Window => "window",
-        }
-    }
-}
-
-/// The QP objective.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case")]
-pub enum Objective {
-    /// The paper's CLF-CBF QP: `min uᵀQu + q δ²` with the CLF row
-    /// `∇V·(f + g u) + γ V ≤ δ`, `V = ½‖x − x_goal‖²` (full state, as in the paper).
-    Clf {
-        /// Goal state `x_goal`.
-        goal: Vec<f64>,
-        /// Diagonal of `Q`.
-        q_u: Vec<f64>,
-        /// Weight `q` of the CLF relaxation `δ²`.
-        q_delta: f64,
-        /// CLF rate `γ`.
-        rate: f64,
-    },
-    /// Minimally invasive: `min ‖u − u_nom‖²` for a nominal input supplied each step.
-    MinNorm,
-}
-
-/// Class-K gains of one obstacle: `κ₁` (first order) and `κ₂` (second order).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Gains {
-    /// First-order gain κ₁ (`κ` of a first-order condition).
-    pub k1: f64,
-    /// Second-order gain κ₂ (only used at relative degree 2).
-    pub k2: f64,
-}
-
-/// Configuration of a [`SafetyFilter`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct FilterConfig {
-    /// Which filter.
-    pub kind: FilterKind,
-    /// What the vanilla CBF sees.
-    pub cbf_measurement: CbfMeasurement,
-    /// Risk measure of the DR filters (and `α` of `cvar-cbc`).
-    pub measure: Measure,
-    /// Closed form or Clarabel program.
-    pub path: risk::Path,
-    /// Number of noise samples `N_s` per step.
-    pub n_samples: usize,
-    /// Fresh samples per step or one set per episode.
-    pub sampling: Sampling,
-    /// The controller's nominal noise model (what it samples), per noise dimension.
-    pub noise: Noise,
-    /// Gains per obstacle (one entry is broadcast to all).
-    pub gains: Vec<Gains>,
-    /// Relative degree of the position barriers (1: unicycle, 2: quadcopter).
-    pub relative_degree: u8,
-    /// The QP objective.
-    pub objective: Objective,
-    /// Penalty on the barrier-row slacks of the relaxed QP.
-    pub slack_penalty: f64,
-    /// Update Clarabel's data in place instead of rebuilding each step.
-    pub reuse_solver: bool,
-    /// The QP solver tried first (the exact active-set method by default).
-    pub qp_solver: QpSolver,
-    /// Seed of the controller's sampling RNG.
-    pub seed: u64,
-}
-
-impl Default for FilterConfig {
-    fn default() -> Self {
-        Self {
-            kind: FilterKind::DrCbf,
-            cbf_measurement: CbfMeasurement::NoiseFree,
-            measure: Measure::Worst,
-            path: risk::Path::ClosedForm,
-            n_samples: 100,
-            sampling: Sampling::PerStep,
-            noise: Noise::default(),
-            gains: vec![Gains { k1: 1.0, k2: 1.0 }],
-            relative_degree: 1,
-            objective: Objective::MinNorm,
-            slack_penalty: 1e4,
-            reuse_solver: true,
-            qp_solver: QpSolver::ActiveSet,
-            seed: 0,
-        }
-    }
-}
-
-/// Errors of the filter.
-#[derive(Debug, Error)]
-pub enum FilterError {
-    /// A configuration value outside its valid range.
-    #[error("invalid filter setting `{name}` = {value}: {reason}")]
-    InvalidConfig {
-        /// Setting name.
-        name: &'static str,
-        /// The offending value.
-        value: String,
-        /// Why.
-        reason: String,
-    },
-    /// The state handed to the filter has a non-finite entry.
-    #[error("non-finite state: x[{index}] = {value}")]
-    NonFiniteState {
-        /// Index.
-        index: usize,
-        /// Value.
-        value: f64,
-    },
-    /// The risk layer failed (bad input or solver failure).
-    #[error("risk layer, obstacle `{obstacle}`: {source}")]
-    Risk {
-        /// Obstacle name.
-        obstacle: String,
-        /// Cause.
-        #[source]
-        source: RiskError,
-    },
-}
-
-/// Outcome of the control QP.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[serde(tag = "kind", rename_all = "kebab-case")]
-pub enum FilterStatus {
-    /// The hard QP was solved.
-    Optimal,
-    /// The hard QP was infeasible; the barrier rows were relaxed by slacks.
-    Relaxed {
-        /// Largest slack used.
-        max_slack: f64,
-    },
-    /// No QP solution at all: the nominal input clamped to the box.
-    Fallback {
-        /// Why.
-        reason: String,
-    },
-    /// No filter (`kind = none`).
-    Unfiltered,
-}
-
-impl FilterStatus {
-    /// A small integer for time-series plots: 0 optimal, 1 relaxed, 2 fallback, −1 none.
-    pub fn code(&self) -> i32 {
-        match self {
-            FilterStatus::Optimal => 0,
-            FilterStatus::Relaxed { .. } => 1,
-            FilterStatus::Fallback { .. } => 2,
-            FilterStatus::Unfiltered => -1,
-        }
-    }
-}
-
-/// Per-obstacle diagnostics of a step.
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct ObstacleDiagnostics {
-    /// Obstacle name.
-    pub name: String,
-    /// Noise-free barrier value `h(x, 0)`.
-    pub h: f64,
-    /// The risk `R(x) = ρ(h(x, w_1..w_N))` of the filter's measure on the
-    /// controller's samples of this step, for every filter kind (the first-order
-    /// rows of `dr-cbf` keep it ≤ 0; for the others it is observed, not enforced).
-    /// Samples are redrawn every step under `sampling = per-step`, so R can exceed 0
-    /// on a step although the previous step's row held (see README).
-    pub risk: f64,
-    /// The function the QP row keeps ≤ 0 when it is not `R` itself: `h(x, 0)` (or
-    /// `h(x, w₁)`) for `cbf`; at relative degree 2 the first high-order layer —
-    /// `ψ = ∇h·f + κ₁h` (`cbf`), `ψ = ∇R·f + κ₁R` (`ho-dr-cbf`), `ρ(ψ_1..ψ_N)`
-    /// (`ho-dr-cbf-approx`); for `cvar-cbc` the (DR) CVaR of the per-sample `φ_m`.
-    /// `None` for `dr-cbf` and `none`, whose row value is `risk`.
-    pub row_value: Option<f64>,
-    /// VaR / η of the risk program where defined.
-    pub var: Option<f64>,
-    /// Barrier-condition value at the chosen input (≤ 0 when satisfied).
-    pub condition: f64,
-    /// Slack used on this row by the relaxed QP (0 otherwise).
-    pub slack: f64,
-    /// Whether the row is active (positive dual).
-    pub active: bool,
-    /// Whether the risk sensitivities were not unique (a subgradient was used).
-    pub nonunique: bool,
-}
-
-/// Diagnostics of one filter step.
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct StepDiagnostics {
-    /// Nominal input.
-    pub u_nom: Vec<f64>,
-    /// Filtered input.
-    pub u: Vec<f64>,
-    /// Per obstacle.
-    pub obstacles: Vec<ObstacleDiagnostics>,
-    /// CLF relaxation δ (0 for min-norm).
-    pub delta: f64,
-    /// QP outcome.
-    pub status: Option<FilterStatus>,
-    /// QP iterations (summed over the hard and relaxed solves).
-    pub qp_iterations: u32,
-    /// Which solver answered the last QP of the step (`None` without a QP).
-    pub qp_solver: Option<QpSolver>,
-    /// Time in risk + gradients + barrier rows (sampling is `sample_time`).
-    #[serde(serialize_with = "ser_us")]
-    pub risk_time: Duration,
-    /// Time in the QP(s).
-    #[serde(serialize_with = "ser_us")]
-    pub qp_time: Duration,
-    /// Time drawing (or copying and clamping) the step's samples, outside
-    /// `risk_time` (for the per-phase budget; not serialised).
-    #[serde(skip)]
-    pub sample_time: Duration,
-    /// The part of `risk_time` spent on the gradients `Σ π_m ∇h_m` and the
-    /// support terms (not serialised).
-    #[serde(skip)]
-    pub gradient_time: Duration,
-}
-
-fn ser_us<S: serde::Serializer>(d: &Duration, s: S) -> Result<S::Ok, S::Error> {
-    s.serialize_f64(d.as_secs_f64() * 1e6)
-}
-
-/// The result of a filter step.
-#[derive(Debug, Clone)]
-pub struct FilterOutput {
-    /// The input to apply.
-    pub u: Vec<f64>,
-    /// Everything the filter used.
-    pub diagnostics: StepDiagnostics,
-}
-
-/// Per-sample `φ_m`, `∇φ_m`, the gain and the distributionally robust margin of one
-/// `cvar-cbc` obstacle (its row reads `CVaR_α(cond_m) + margin ≤ 0`).
-struct CbcRows {
-    vals: Vec<f64>,
-    /// `∇φ_m` row-major, `N × n` (one buffer: no allocation per sample).
-    grads: Vec<f64>,
-    gain: f64,
-    margin: f64,
-}
-
-/// One scalar barrier function `φ(x)` ready for a first-order row.
-struct Row {
-    value: f64,
-    grad: DVector<f64>,
-    gain: f64,
-}
-
-/// A filter over a model and a set of barriers. Holds its RNG, sample buffers and
-/// QP solvers (built once, updated in place each step).
+/// A filter over a model and a set of barriers. Holds its sampler, sample
+/// buffers, QP solvers and every scratch buffer of a step (built once, updated in
+/// place).
 pub struct SafetyFilter {
     cfg: FilterConfig,
     model: Box<dyn ControlAffine + Send + Sync>,
     barriers: Vec<Box<dyn Barrier>>,
     gains: Vec<Gains>,
-    rng: ChaCha8Rng,
+    /// Relative degree of the barriers, derived at construction.
+    degree: u8,
+    /// The rows of the configured kind (`None` for `kind = none`).
+    kind_rows: Option<Box<dyn BarrierRows>>,
+    own: ModelSampler,
     engine: risk::RiskEngine,
     /// Samples per obstacle: `N × noise_dim`, row-major.
     samples: Vec<Vec<f64>>,
+    /// `noise_dim` zeros per obstacle.
+    zero_noise: Vec<Vec<f64>>,
     episode_samples_drawn: bool,
     qp_hard: DenseQp,
     qp_relaxed: DenseQp,
     layout: Layout,
     u_lo: DVector<f64>,
     u_hi: DVector<f64>,
-    // Scratch.
-    grad_buf: Vec<f64>,
-    hess_buf: Vec<f64>,
+    ws: Workspace,
     relaxed_count: u64,
     fallback_count: u64,
     /// The exact `cvar-cbc` QP (cutting planes over the active-set method) and its
@@ -420,6 +102,30 @@ pub struct SafetyFilter {
     gradient_time: Duration,
 }
 
+/// The step's model data and scratch, sized at construction.
+struct Workspace {
+    x: DVector<f64>,
+    f: DVector<f64>,
+    g: DMatrix<f64>,
+    gt: DMatrix<f64>,
+    jf: DMatrix<f64>,
+    jft: DMatrix<f64>,
+    u_nom: DVector<f64>,
+    /// `x − x_goal`, `∇V·g` of the CLF row.
+    e: DVector<f64>,
+    clf_a: DVector<f64>,
+    u: DVector<f64>,
+    gu: DVector<f64>,
+    xdot: DVector<f64>,
+    rows: Vec<ObstacleRow>,
+    scratch: Scratch,
+    /// The answer of the step's QP: `z`, `y`.
+    z: Vec<f64>,
+    y: Vec<f64>,
+    conds: Vec<f64>,
+    est_aux: RiskEstimate,
+}
+
 impl std::fmt::Debug for SafetyFilter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SafetyFilter")
@@ -429,133 +135,65 @@ impl std::fmt::Debug for SafetyFilter {
     }
 }
 
-/// Variable and row layout of the QP.
-///
-/// Variables `z = [u (m) | δ (1 if CLF) | per cvar-cbc obstacle: η, s_1..s_N | slacks σ_j (relaxed only)]`.
-/// Rows, each `aᵀz ≤ b`:
-/// ```text
-///   CLF        ∇V·g u − δ            ≤ −∇V·f − γV                     (if CLF)
-///   barrier j  ∇φ_j·g u  [− σ_j]     ≤ −∇φ_j·f − κ_j φ_j              (not cvar-cbc)
-///   cvar-cbc j η_j + Σ_m p_m s_jm/(1−α) ≤ 0  [− σ_j]
-///              ∇φ_jm·g u − η_j − s_jm ≤ −∇φ_jm·f − κ_j φ_jm,  −s_jm ≤ 0
-///   box        u ≤ u_hi,  −u ≤ −u_lo
-///   slacks     −σ_j ≤ 0                                              (relaxed only)
-/// ```
-#[derive(Debug, Clone, Copy)]
-struct Layout {
-    m: usize,
-    has_delta: bool,
-    n_obs: usize,
-    /// Samples per obstacle in cvar-cbc (0 otherwise).
-    cbc_n: usize,
+/// Probe states of the relative-degree test: deterministic, generic (no entry is
+/// 0, no two equal), so a Lie derivative that is not structurally zero is not zero
+/// at all of them.
+fn probe_states(n: usize) -> impl Iterator<Item = DVector<f64>> {
+    (0..4).map(move |k| {
+        DVector::from_iterator(
+            n,
+            (0..n).map(|i| 0.37 + 0.61 * (1.3 * (i + 1) as f64 + 2.1 * k as f64).sin()),
+        )
+    })
 }
 
-impl Layout {
-    fn delta(&self) -> usize {
-        self.m
+/// The relative degree of `b` under `model`: 1 when `L_g h = ∇h·g` is non-zero at
+/// some probe state, 2 when it vanishes there but `L_g ψ` (`ψ = L_f h + h`) does
+/// not; an error otherwise (the filters handle degrees 1 and 2).
+fn relative_degree(
+    model: &(dyn ControlAffine + Send + Sync),
+    b: &dyn Barrier,
+) -> Result<u8, FilterError> {
+    let n = model.state_dim();
+    let m = model.input_dim();
+    let w = vec![0.0; b.noise_dim()];
+    let (mut f, mut g, mut jf) = (
+        DVector::zeros(n),
+        DMatrix::zeros(n, m),
+        DMatrix::zeros(n, n),
+    );
+    let (mut grad, mut hess) = (vec![0.0; n], vec![0.0; n * n]);
+    let nonzero = |v: &DVector<f64>, g: &DMatrix<f64>| {
+        let lg = g.transpose() * v;
+        let scale = v.amax() * g.amax();
+        lg.amax() > 1e-9 * scale && scale > 0.0
+    };
+    let mut first = false;
+    let mut second = false;
+    for x in probe_states(n) {
+        model.eval_into(&x, &mut f, &mut g, &mut jf);
+        b.gradient(x.as_slice(), &w, &mut grad);
+        b.hessian(x.as_slice(), &w, &mut hess);
+        let dh = DVector::from_column_slice(&grad);
+        first |= nonzero(&dh, &g);
+        let h2 = DMatrix::from_row_slice(n, n, &hess);
+        let dpsi = &h2 * &f + jf.transpose() * &dh + &dh;
+        second |= nonzero(&dpsi, &g);
     }
-    fn cbc_base(&self, j: usize) -> usize {
-        self.m + self.has_delta as usize + j * (1 + self.cbc_n)
-    }
-    fn n_hard(&self) -> usize {
-        self.m
-            + self.has_delta as usize
-            + if self.cbc_n > 0 {
-                self.n_obs * (1 + self.cbc_n)
-            } else {
-                0
-            }
-    }
-    fn slack(&self, j: usize) -> usize {
-        self.n_hard() + j
-    }
-    fn rows_barrier(&self) -> usize {
-        if self.cbc_n > 0 {
-            self.n_obs * (1 + 2 * self.cbc_n)
-        } else {
-            self.n_obs
-        }
-    }
-    fn row_clf(&self) -> usize {
-        0
-    }
-    fn row_barrier0(&self) -> usize {
-        self.has_delta as usize
-    }
-    fn row_box0(&self) -> usize {
-        self.row_barrier0() + self.rows_barrier()
-    }
-    fn m_hard(&self) -> usize {
-        self.row_box0() + 2 * self.m
-    }
-
-    /// Whether `A[row][col]` is a structural entry (the rows listed above).
-    fn stored(&self, row: usize, col: usize, relaxed: bool) -> bool {
-        let is_u = col < self.m;
-        let is_slack = relaxed && col >= self.n_hard();
-        let slack_j = col.wrapping_sub(self.n_hard());
-        if self.has_delta && row == self.row_clf() {
-            return is_u || col == self.delta();
-        }
-        let rb = self.row_barrier0();
-        if row >= rb && row < self.row_box0() {
-            if self.cbc_n == 0 {
-                let j = row - rb;
-                return is_u || (is_slack && slack_j == j);
-            }
-            let per = 1 + 2 * self.cbc_n;
-            let j = (row - rb) / per;
-            let k = (row - rb) % per;
-            let base = self.cbc_base(j);
-            return match k {
-                0 => (col >= base && col <= base + self.cbc_n) || (is_slack && slack_j == j),
-                k if k <= self.cbc_n => is_u || col == base || col == base + k,
-                k => col == base + (k - self.cbc_n),
-            };
-        }
-        if row >= self.row_box0() && row < self.m_hard() {
-            return col == (row - self.row_box0()) / 2;
-        }
-        // Slack rows of the relaxed QP.
-        relaxed && row >= self.m_hard() && is_slack && slack_j == row - self.m_hard()
-    }
-}
-
-fn invalid(
-    name: &'static str,
-    value: impl std::fmt::Display,
-    reason: impl Into<String>,
-) -> FilterError {
-    FilterError::InvalidConfig {
-        name,
-        value: value.to_string(),
-        reason: reason.into(),
-    }
-}
-
-/// `α` of the `cvar-cbc` rows: the measure must be `cvar` (Long et al.'s CVaR of
-/// the barrier condition) or `wasserstein-ball` (its distributionally robust
-/// variant); [`SafetyFilter::new`] rejects the others, so α is never defaulted.
-fn cbc_alpha(m: &Measure) -> Option<f64> {
-    match *m {
-        Measure::Cvar { alpha } | Measure::WassersteinBall { alpha, .. } => Some(alpha),
-        _ => None,
-    }
-}
-
-/// The noise support of a measure, if it has one.
-fn support_of(m: &Measure) -> Option<(f64, f64)> {
-    match m {
-        Measure::PaperCase2 { support, .. } | Measure::WassersteinPenalty { support, .. } => {
-            Some((support.lo, support.hi))
-        }
-        Measure::WassersteinBall { support, .. } => support.as_ref().map(|s| (s.lo, s.hi)),
-        _ => None,
+    match (first, second) {
+        (true, _) => Ok(1),
+        (false, true) => Ok(2),
+        (false, false) => Err(invalid(
+            "obstacle",
+            b.name(),
+            "the input enters neither ∇h·g nor ∇(L_f h)·g at the probe states: relative degree > 2 (or h constant) is not supported",
+        )),
     }
 }
 
 impl SafetyFilter {
-    /// Builds a filter; checks the configuration against the model and barriers.
+    /// Builds a filter; checks the configuration against the model and barriers
+    /// and derives the barriers' relative degree.
     pub fn new(
         cfg: FilterConfig,
         model: Box<dyn ControlAffine + Send + Sync>,
@@ -564,28 +202,31 @@ impl SafetyFilter {
         let m = model.input_dim();
         let n = model.state_dim();
         let n_obs = barriers.len();
-        if cfg.n_samples == 0 {
-            return Err(invalid("n_samples", 0, "must be ≥ 1"));
+        cfg.validate()?;
+        let mut degree = 1;
+        for (j, b) in barriers.iter().enumerate() {
+            let d = relative_degree(model.as_ref(), b.as_ref())?;
+            if j > 0 && d != degree {
+                return Err(invalid(
+                    "obstacle",
+                    b.name(),
+                    format!(
+                        "has relative degree {d}, obstacle `{}` {degree}: one filter needs one degree",
+                        barriers[0].name()
+                    ),
+                ));
+            }
+            degree = d;
         }
-        if !(cfg.relative_degree == 1 || cfg.relative_degree == 2) {
-            return Err(invalid(
-                "relative_degree",
-                cfg.relative_degree,
-                "must be 1 or 2",
-            ));
-        }
-        cfg.noise
-            .validate()
-            .map_err(|e| invalid("noise", format!("{:?}", cfg.noise), e.to_string()))?;
         match cfg.kind {
-            FilterKind::DrCbf if cfg.relative_degree == 2 => {
+            FilterKind::DrCbf if degree == 2 => {
                 return Err(invalid(
                     "filter",
                     "dr-cbf",
                     "needs relative degree 1; use ho-dr-cbf or ho-dr-cbf-approx for the quadcopter",
                 ))
             }
-            FilterKind::HoDrCbfApprox | FilterKind::HoDrCbfExact if cfg.relative_degree == 1 => {
+            FilterKind::HoDrCbfApprox | FilterKind::HoDrCbfExact if degree == 1 => {
                 return Err(invalid(
                     "filter",
                     cfg.kind.as_str(),
@@ -594,34 +235,20 @@ impl SafetyFilter {
             }
             _ => {}
         }
-        if cfg.kind == FilterKind::CvarCbc {
-            if cbc_alpha(&cfg.measure).is_none() {
+        if let (FilterKind::CvarCbc, Measure::WassersteinBall { epsilon, .. }) =
+            (cfg.kind, cfg.measure)
+        {
+            let x0 = vec![0.0; n];
+            if let Some(b) = barriers
+                .iter()
+                .find(|b| epsilon > 0.0 && !matches!(b.noise_entry(&x0), NoiseEntry::Additive))
+            {
                 return Err(invalid(
-                    "measure",
-                    format!("{:?}", cfg.measure),
-                    "cvar-cbc is the CVaR_α of the barrier condition: use measure = cvar (α), or wasserstein-ball (α, ε) for its distributionally robust variant",
+                    "obstacle",
+                    b.name(),
+                    "the distributionally robust cvar-cbc needs additive noise (h = h₀ + w: the condition is affine in w with a state-independent slope, so its worst case over the ball is exact); use dr-cbf for this obstacle",
                 ));
             }
-            if let Measure::WassersteinBall { epsilon, .. } = cfg.measure {
-                let x0 = vec![0.0; n];
-                if let Some(b) = barriers
-                    .iter()
-                    .find(|b| epsilon > 0.0 && !matches!(b.noise_entry(&x0), NoiseEntry::Additive))
-                {
-                    return Err(invalid(
-                        "obstacle",
-                        b.name(),
-                        "the distributionally robust cvar-cbc needs additive noise (h = h₀ + w: the condition is affine in w with a state-independent slope, so its worst case over the ball is exact); use dr-cbf for this obstacle",
-                    ));
-                }
-            }
-        }
-        if !(cfg.slack_penalty.is_finite() && cfg.slack_penalty > 0.0) {
-            return Err(invalid(
-                "slack_penalty",
-                cfg.slack_penalty,
-                "must be finite and > 0",
-            ));
         }
         let gains = match cfg.gains.len() {
             1 => vec![cfg.gains[0]; n_obs],
@@ -634,22 +261,8 @@ impl SafetyFilter {
                 ))
             }
         };
-        for g in &gains {
-            if !(g.k1.is_finite() && g.k1 > 0.0 && g.k2.is_finite() && g.k2 > 0.0) {
-                return Err(invalid(
-                    "gains",
-                    format!("{g:?}"),
-                    "κ must be finite and > 0",
-                ));
-            }
-        }
         let has_delta = match &cfg.objective {
-            Objective::Clf {
-                goal,
-                q_u,
-                q_delta,
-                rate,
-            } => {
+            Objective::Clf { goal, q_u, .. } => {
                 if goal.len() != n {
                     return Err(invalid(
                         "goal",
@@ -657,18 +270,12 @@ impl SafetyFilter {
                         format!("needs {n} entries (the state)"),
                     ));
                 }
-                if q_u.len() != m || q_u.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                if q_u.len() != m {
                     return Err(invalid(
                         "q_u",
                         format!("{q_u:?}"),
                         format!("needs {m} entries > 0"),
                     ));
-                }
-                if !(q_delta.is_finite() && *q_delta > 0.0) {
-                    return Err(invalid("q_delta", q_delta, "must be > 0"));
-                }
-                if !(rate.is_finite() && *rate > 0.0) {
-                    return Err(invalid("clf_rate", rate, "must be > 0"));
                 }
                 true
             }
@@ -692,44 +299,64 @@ impl SafetyFilter {
         } else {
             cfg.qp_solver
         };
-        let qp_hard = DenseQp::with_pattern(
-            layout.n_hard(),
-            layout.m_hard(),
-            cfg.reuse_solver,
-            |r, c| layout.stored(r, c, false),
-        )
-        .with_solver(dense_solver)
-        .with_tight_tolerances(cbc_n > 0);
-        let qp_relaxed = DenseQp::with_pattern(
-            layout.n_hard() + n_obs,
-            layout.m_hard() + n_obs,
-            cfg.reuse_solver,
-            |r, c| layout.stored(r, c, true),
-        )
-        .with_solver(dense_solver)
-        .with_tight_tolerances(cbc_n > 0);
+        let qp_hard = layout
+            .qp(false, cfg.reuse_solver)
+            .with_solver(dense_solver)
+            .with_tight_tolerances(cbc_n > 0);
+        let qp_relaxed = layout
+            .qp(true, cfg.reuse_solver)
+            .with_solver(dense_solver)
+            .with_tight_tolerances(cbc_n > 0);
         let (u_lo, u_hi) = model.input_bounds();
-        let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let ns = cfg.n_samples;
         let samples = barriers
             .iter()
-            .map(|b| vec![0.0; cfg.n_samples * b.noise_dim()])
+            .map(|b| vec![0.0; ns * b.noise_dim()])
             .collect();
+        let zero_noise = barriers.iter().map(|b| vec![0.0; b.noise_dim()]).collect();
+        let ws = Workspace {
+            x: DVector::zeros(n),
+            f: DVector::zeros(n),
+            g: DMatrix::zeros(n, m),
+            gt: DMatrix::zeros(m, n),
+            jf: DMatrix::zeros(n, n),
+            jft: DMatrix::zeros(n, n),
+            u_nom: DVector::zeros(m),
+            e: DVector::zeros(n),
+            clf_a: DVector::zeros(m),
+            u: DVector::zeros(m),
+            gu: DVector::zeros(n),
+            xdot: DVector::zeros(n),
+            rows: (0..n_obs)
+                .map(|_| ObstacleRow::new(n, m, ns, cbc_n > 0))
+                .collect(),
+            scratch: Scratch::new(n, ns, cfg.kind),
+            z: Vec::with_capacity(layout.n_hard() + n_obs),
+            y: Vec::with_capacity(layout.m_hard() + n_obs),
+            conds: Vec::with_capacity(if cbc_n > 0 { ns } else { 0 }),
+            est_aux: RiskEstimate {
+                pi: Vec::with_capacity(if cbc_n > 0 { ns } else { 0 }),
+                ..RiskEstimate::default()
+            },
+        };
         let mut f = Self {
+            own: ModelSampler::new(cfg.noise.clone(), cfg.seed),
+            kind_rows: rows::rows_of(cfg.kind),
             cfg,
             model,
             barriers,
             gains,
-            rng,
+            degree,
             engine: risk::RiskEngine::new(),
             samples,
+            zero_noise,
             episode_samples_drawn: false,
             qp_hard,
             qp_relaxed,
             layout,
             u_lo,
             u_hi,
-            grad_buf: vec![0.0; n],
-            hess_buf: vec![0.0; n * n],
+            ws,
             relaxed_count: 0,
             fallback_count: 0,
             cbc_solver: cbc_exact::CbcCutSolver::default(),
@@ -745,6 +372,12 @@ impl SafetyFilter {
     /// The configuration.
     pub fn config(&self) -> &FilterConfig {
         &self.cfg
+    }
+
+    /// The relative degree of the barriers (1 or 2), derived from the model and
+    /// the barriers at construction.
+    pub fn relative_degree(&self) -> u8 {
+        self.degree
     }
 
     /// The barriers.
@@ -770,7 +403,7 @@ impl SafetyFilter {
 
     /// Reseeds the sampling RNG and forgets per-episode samples (a new episode).
     pub fn reset(&mut self, seed: u64) {
-        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.own.reseed(seed);
         self.episode_samples_drawn = false;
     }
 
@@ -806,7 +439,9 @@ impl SafetyFilter {
         }
     }
 
-    fn draw_samples(&mut self) {
+    /// Draws the step's samples from the filter's own noise model (every step, or
+    /// once per episode).
+    fn draw_own_samples(&mut self) {
         let fresh = match self.cfg.sampling {
             Sampling::PerStep => true,
             Sampling::PerEpisode => !self.episode_samples_drawn,
@@ -815,8 +450,9 @@ impl SafetyFilter {
             return;
         }
         let support = support_of(&self.cfg.measure);
-        for buf in self.samples.iter_mut() {
-            self.cfg.noise.fill(&mut self.rng, buf);
+        for (j, buf) in self.samples.iter_mut().enumerate() {
+            // The model sampler cannot fail.
+            let _ = self.own.fill(j, self.barriers[j].noise_dim(), buf);
             if let Some((lo, hi)) = support {
                 // The controller's samples live in the declared support.
                 buf.iter_mut().for_each(|w| *w = w.clamp(lo, hi));
@@ -835,10 +471,26 @@ impl SafetyFilter {
         x: &[f64],
         u_nom: Option<&[f64]>,
     ) -> Result<FilterOutput, FilterError> {
+        let mut out = FilterOutput::default();
+        self.step_into(t, x, u_nom, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`SafetyFilter::step`] into `out`, reusing its buffers: after the first
+    /// step, no allocation on the closed-form risk path with the active-set QP
+    /// (the uncertain-centre ball's cone program, `path = program` and Clarabel
+    /// allocate inside their solvers).
+    pub fn step_into(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        u_nom: Option<&[f64]>,
+        out: &mut FilterOutput,
+    ) -> Result<(), FilterError> {
         let t0 = Instant::now();
-        self.draw_samples();
+        self.draw_own_samples();
         self.sample_time = t0.elapsed();
-        self.step_on_current_samples(t, x, u_nom)
+        self.filter(t, x, u_nom, out)
     }
 
     /// One filter step on the caller's samples: `samples[j]` holds obstacle `j`'s
@@ -864,7 +516,6 @@ impl SafetyFilter {
             ));
         }
         let t0 = Instant::now();
-        let support = support_of(&self.cfg.measure);
         for (j, given) in samples.iter().enumerate() {
             let want = self.samples[j].len();
             if given.len() != want {
@@ -877,7 +528,41 @@ impl SafetyFilter {
                     ),
                 ));
             }
-            if let Some((index, v)) = given.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            self.samples[j].copy_from_slice(given);
+        }
+        self.accept_given_samples()?;
+        self.sample_time = t0.elapsed();
+        let mut out = FilterOutput::default();
+        self.filter(t, x, u_nom, &mut out)?;
+        Ok(out)
+    }
+
+    /// One filter step on samples from `sampler` (asked for each obstacle's
+    /// `N × noise_dim` values), clamped into a declared support as in
+    /// [`SafetyFilter::step_with_samples`].
+    pub fn step_with_sampler(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        u_nom: Option<&[f64]>,
+        sampler: &mut dyn Sampler,
+    ) -> Result<FilterOutput, FilterError> {
+        let t0 = Instant::now();
+        for (j, buf) in self.samples.iter_mut().enumerate() {
+            sampler.fill(j, self.barriers[j].noise_dim(), buf)?;
+        }
+        self.accept_given_samples()?;
+        self.sample_time = t0.elapsed();
+        let mut out = FilterOutput::default();
+        self.filter(t, x, u_nom, &mut out)?;
+        Ok(out)
+    }
+
+    /// Checks the caller's samples (finite) and clamps them into the support.
+    fn accept_given_samples(&mut self) -> Result<(), FilterError> {
+        let support = support_of(&self.cfg.measure);
+        for (j, buf) in self.samples.iter_mut().enumerate() {
+            if let Some((index, v)) = buf.iter().enumerate().find(|(_, v)| !v.is_finite()) {
                 return Err(invalid(
                     "samples",
                     v,
@@ -887,24 +572,61 @@ impl SafetyFilter {
                     ),
                 ));
             }
-            let buf = &mut self.samples[j];
-            buf.copy_from_slice(given);
             if let Some((lo, hi)) = support {
                 buf.iter_mut().for_each(|w| *w = w.clamp(lo, hi));
             }
         }
         self.episode_samples_drawn = true;
-        self.sample_time = t0.elapsed();
-        self.step_on_current_samples(t, x, u_nom)
+        Ok(())
     }
 
-    fn step_on_current_samples(
+    /// The step on the current samples: state → risk → rows → QP → input.
+    fn filter(
         &mut self,
-        t: f64,
+        _t: f64,
         x: &[f64],
         u_nom: Option<&[f64]>,
-    ) -> Result<FilterOutput, FilterError> {
-        let _ = t;
+        out: &mut FilterOutput,
+    ) -> Result<(), FilterError> {
+        self.load_state(x, u_nom)?;
+        let diag = &mut out.diagnostics;
+        diag.u_nom.clear();
+        diag.u_nom.extend(self.ws.u_nom.iter());
+        diag.sample_time = std::mem::take(&mut self.sample_time);
+        diag.risk_time = Duration::ZERO;
+        diag.qp_time = Duration::ZERO;
+        diag.delta = 0.0;
+        diag.qp_iterations = 0;
+        diag.qp_solver = None;
+        diag.obstacles
+            .resize_with(self.barriers.len(), Default::default);
+        for (od, b) in diag.obstacles.iter_mut().zip(&self.barriers) {
+            let name = std::mem::take(&mut od.name);
+            *od = ObstacleDiagnostics {
+                name,
+                h: 0.0,
+                ..Default::default()
+            };
+            od.name.clear();
+            od.name.push_str(b.name());
+        }
+        self.gradient_time = Duration::ZERO;
+        if self.kind_rows.is_none() {
+            self.unfiltered(x, out);
+            return Ok(());
+        }
+        let t_risk = Instant::now();
+        self.rows(x, &mut out.diagnostics)?;
+        out.diagnostics.risk_time = t_risk.elapsed();
+        out.diagnostics.gradient_time = self.gradient_time;
+        self.observe_risk(x, &mut out.diagnostics);
+        let status = self.solve_qp(&mut out.diagnostics);
+        self.apply(status, out);
+        Ok(())
+    }
+
+    /// `f`, `g`, `J_f` at `x` and the nominal input, into the workspace.
+    fn load_state(&mut self, x: &[f64], u_nom: Option<&[f64]>) -> Result<(), FilterError> {
         let n = self.model.state_dim();
         if x.len() != n {
             return Err(invalid("state", x.len(), format!("needs {n} entries")));
@@ -912,189 +634,136 @@ impl SafetyFilter {
         if let Some((index, &value)) = x.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(FilterError::NonFiniteState { index, value });
         }
-        let l = self.layout;
-        let xv = DVector::from_column_slice(x);
-        let f = self.model.f(&xv);
-        let g = self.model.g(&xv);
-        let jf = self.model.jac_f(&xv);
-
-        let u_nom = match (&self.cfg.objective, u_nom) {
-            (Objective::MinNorm, Some(u)) if u.len() == l.m => DVector::from_column_slice(u),
+        let m = self.layout.m;
+        let ws = &mut self.ws;
+        ws.x.copy_from_slice(x);
+        self.model
+            .eval_into(&ws.x, &mut ws.f, &mut ws.g, &mut ws.jf);
+        ws.g.transpose_to(&mut ws.gt);
+        ws.jf.transpose_to(&mut ws.jft);
+        match (&self.cfg.objective, u_nom) {
+            (Objective::MinNorm, Some(u)) if u.len() == m => ws.u_nom.copy_from_slice(u),
             (Objective::MinNorm, _) => {
                 return Err(invalid(
                     "u_nom",
                     "missing",
-                    format!("min-norm needs {} entries", l.m),
+                    format!("min-norm needs {m} entries"),
                 ))
             }
-            (Objective::Clf { .. }, _) => self.clf_nominal(&xv, &f, &g),
-        };
-        let mut diag = StepDiagnostics {
-            u_nom: u_nom.iter().copied().collect(),
-            sample_time: std::mem::take(&mut self.sample_time),
-            ..Default::default()
-        };
-        self.gradient_time = Duration::ZERO;
-        if self.cfg.kind == FilterKind::None {
-            let u: Vec<f64> = (0..l.m)
-                .map(|i| u_nom[i].clamp(self.u_lo[i], self.u_hi[i]))
-                .collect();
-            diag.u = u.clone();
-            diag.status = Some(FilterStatus::Unfiltered);
-            for j in 0..self.barriers.len() {
-                let od = ObstacleDiagnostics {
-                    name: self.barriers[j].name().to_owned(),
-                    h: self.barriers[j].value(x, &[0.0, 0.0]),
-                    risk: self.observed_risk(j, x),
-                    ..Default::default()
-                };
-                diag.obstacles.push(od);
-            }
-            return Ok(FilterOutput {
-                u,
-                diagnostics: diag,
-            });
+            (Objective::Clf { .. }, _) => self.clf_nominal(),
         }
+        Ok(())
+    }
 
-        // ---- risk and barrier rows --------------------------------------------
-        let t_risk = Instant::now();
-        let mut rows: Vec<Row> = Vec::with_capacity(self.barriers.len());
-        let mut cbc_rows: Vec<CbcRows> = Vec::new();
+    /// `kind = none`: the nominal input clamped, `h` and `R` observed.
+    fn unfiltered(&mut self, x: &[f64], out: &mut FilterOutput) {
+        let m = self.layout.m;
+        out.u.clear();
+        out.u
+            .extend((0..m).map(|i| self.ws.u_nom[i].clamp(self.u_lo[i], self.u_hi[i])));
+        let diag = &mut out.diagnostics;
+        diag.u.clear();
+        diag.u.extend_from_slice(&out.u);
+        diag.status = Some(FilterStatus::Unfiltered);
         for j in 0..self.barriers.len() {
-            let h_nom = self.barriers[j].value(x, &[0.0, 0.0]);
-            let mut od = ObstacleDiagnostics {
-                name: self.barriers[j].name().to_owned(),
-                h: h_nom,
-                ..Default::default()
-            };
-            let gains = self.gains[j];
-            match self.cfg.kind {
-                FilterKind::Cbf => {
-                    let w = match self.cfg.cbf_measurement {
-                        CbfMeasurement::NoiseFree => vec![0.0; self.barriers[j].noise_dim()],
-                        CbfMeasurement::OneSample => {
-                            let d = self.barriers[j].noise_dim();
-                            self.samples[j][..d].to_vec()
-                        }
-                    };
-                    let (v, gr, he) = self.eval(j, x, &w);
-                    let row = if self.cfg.relative_degree == 1 {
-                        Row {
-                            value: v,
-                            grad: gr,
-                            gain: gains.k1,
-                        }
-                    } else {
-                        let (psi, dpsi) = hocbf_psi(v, &gr, &he, &f, &jf, gains.k1);
-                        Row {
-                            value: psi,
-                            grad: dpsi,
-                            gain: gains.k2,
-                        }
-                    };
-                    od.row_value = Some(row.value);
-                    rows.push(row);
-                }
-                FilterKind::DrCbf => {
-                    let est = self.risk_of_h(j, x, false)?;
-                    est.describe(&mut od);
-                    rows.push(Row {
-                        value: est.value,
-                        grad: est.grad,
-                        gain: gains.k1,
-                    });
-                }
-                FilterKind::HoDrCbfExact => {
-                    let est = self.risk_of_h(j, x, true)?;
-                    est.describe(&mut od);
-                    let hess = est.hess.unwrap_or_else(|| DMatrix::zeros(n, n));
-                    let (psi, dpsi) = hocbf_psi(est.value, &est.grad, &hess, &f, &jf, gains.k1);
-                    od.row_value = Some(psi);
-                    rows.push(Row {
-                        value: psi,
-                        grad: dpsi,
-                        gain: gains.k2,
-                    });
-                }
-                FilterKind::HoDrCbfApprox => {
-                    let est = self.risk_of_psi(j, x, &f, &jf, gains.k1)?;
-                    // ρ(ψ_m) is the row's value, not R(x) (observed below).
-                    od.var = est.var;
-                    od.nonunique = est.nonunique;
-                    od.row_value = Some(est.value);
-                    rows.push(Row {
-                        value: est.value,
-                        grad: est.grad,
-                        gain: gains.k2,
-                    });
-                }
-                FilterKind::CvarCbc => {
-                    let cbc = self.cbc_rows(j, x, &f, &jf, gains)?;
-                    // The margin L·Δ is on the condition's scale; on φ's it is
-                    // Δ (κ₁Δ at relative degree 2), i.e. margin / gain.
-                    od.row_value = Some(
-                        cbc_value(&mut self.engine, &self.cfg.measure, &cbc.vals)
-                            + cbc.margin / cbc.gain,
-                    );
-                    rows.push(Row {
-                        value: od.row_value.unwrap_or(f64::NAN),
-                        grad: DVector::zeros(n),
-                        gain: cbc.gain,
-                    });
-                    cbc_rows.push(cbc);
-                }
-                FilterKind::None => {}
-            }
-            diag.obstacles.push(od);
+            diag.obstacles[j].h = self.barriers[j].value(x, &self.zero_noise[j]);
+            diag.obstacles[j].risk = self.observed_risk(j, x);
         }
-        diag.risk_time = t_risk.elapsed();
-        diag.gradient_time = self.gradient_time;
-        // R(x) of the filters whose rows do not compute it, observed outside the
-        // timed part so that latencies stay comparable.
-        if matches!(
-            self.cfg.kind,
-            FilterKind::Cbf | FilterKind::HoDrCbfApprox | FilterKind::CvarCbc
-        ) {
+    }
+
+    /// The context a row builder sees for obstacle `j`.
+    fn cx<'a>(
+        &'a mut self,
+        j: usize,
+        x: &'a [f64],
+    ) -> (RowCx<'a>, &'a mut ObstacleRow, Option<&'a dyn BarrierRows>) {
+        let ws = &mut self.ws;
+        (
+            RowCx {
+                cfg: &self.cfg,
+                degree: self.degree,
+                barrier: self.barriers[j].as_ref(),
+                samples: &self.samples[j],
+                zero_noise: &self.zero_noise[j],
+                x,
+                f: &ws.f,
+                jft: &ws.jft,
+                gains: self.gains[j],
+                engine: &mut self.engine,
+                s: &mut ws.scratch,
+                gradient_time: &mut self.gradient_time,
+            },
+            &mut ws.rows[j],
+            self.kind_rows.as_deref(),
+        )
+    }
+
+    /// Risk → rows: each obstacle's row by the kind's [`BarrierRows`], then its
+    /// input coefficients `gᵀ∇φ`.
+    fn rows(&mut self, x: &[f64], diag: &mut StepDiagnostics) -> Result<(), FilterError> {
+        for j in 0..self.barriers.len() {
+            let od = &mut diag.obstacles[j];
+            od.h = self.barriers[j].value(x, &self.zero_noise[j]);
+            let (mut cx, row, kind) = self.cx(j, x);
+            if let Some(kind) = kind {
+                kind.write(&mut cx, row, od)?;
+            }
+            let ObstacleRow { grad, lg, .. } = &mut self.ws.rows[j];
+            self.ws.gt.mul_to(grad, lg);
+        }
+        Ok(())
+    }
+
+    /// `R(x)` of the filters whose rows do not compute it, observed outside the
+    /// timed part so that latencies stay comparable.
+    fn observe_risk(&mut self, x: &[f64], diag: &mut StepDiagnostics) {
+        if self.kind_rows.as_ref().is_some_and(|k| k.observes_risk()) {
             for j in 0..self.barriers.len() {
                 diag.obstacles[j].risk = self.observed_risk(j, x);
             }
         }
+    }
 
-        // ---- QP ----------------------------------------------------------------
+    fn observed_risk(&mut self, j: usize, x: &[f64]) -> f64 {
+        let (mut cx, _, _) = self.cx(j, x);
+        rows::observed_risk(&mut cx)
+    }
+
+    /// Rows → QP: the hard QP, and the relaxed one if the hard one has no
+    /// solution; the answer in `ws.z`, `ws.y`. Returns the status and whether the
+    /// relaxed QP answered.
+    fn solve_qp(&mut self, diag: &mut StepDiagnostics) -> (FilterStatus, bool, bool) {
+        let l = self.layout;
         let t_qp = Instant::now();
         // cvar-cbc on the active-set solver: the exact cutting-plane loop first; the
         // full Rockafellar–Uryasev QP goes to Clarabel only when the loop gives up.
         let exact_cbc =
             self.cfg.kind == FilterKind::CvarCbc && self.cfg.qp_solver == QpSolver::ActiveSet;
         let mut filled = false;
-        let hard = match exact_cbc
-            .then(|| self.solve_cbc_exact(false, &xv, &f, &g, &u_nom, &cbc_rows))
-            .flatten()
-        {
+        let hard = match exact_cbc.then(|| self.solve_cbc_exact(false)).flatten() {
             Some(o) => {
                 diag.qp_iterations = self.cbc_solver.iterations();
                 diag.qp_solver = Some(QpSolver::ActiveSet);
                 o
             }
             None => {
-                self.fill_qp(&xv, &f, &g, &u_nom, &rows, &cbc_rows);
+                self.fill_qp();
                 filled = true;
-                let o = self.qp_hard.solve();
+                let o = self.qp_hard.solve_in_place();
                 diag.qp_iterations = self.qp_hard.stats().iterations;
                 diag.qp_solver = Some(self.qp_hard.stats().solver);
+                if let QpStatus::Solved { .. } = o {
+                    let (z, y) = self.qp_hard.solution();
+                    copy_into(&mut self.ws.z, z);
+                    copy_into(&mut self.ws.y, y);
+                }
                 o
             }
         };
-        let (z, y, status, qp_used_relaxed) = match hard {
-            QpOutcome::Solved { z, y, .. } => (Some(z), y, FilterStatus::Optimal, false),
-            QpOutcome::Infeasible | QpOutcome::Failed(_) => {
-                let hard_reason = match &hard {
-                    QpOutcome::Failed(r) => r.clone(),
-                    _ => "infeasible".to_owned(),
-                };
-                let exact = exact_cbc
-                    .then(|| self.solve_cbc_exact(true, &xv, &f, &g, &u_nom, &cbc_rows))
-                    .flatten();
+        let result = match hard {
+            QpStatus::Solved { .. } => (FilterStatus::Optimal, true, false),
+            QpStatus::Infeasible | QpStatus::Failed(_) => {
+                let exact = exact_cbc.then(|| self.solve_cbc_exact(true)).flatten();
                 let relaxed = match exact {
                     Some(o) => {
                         diag.qp_iterations += self.cbc_solver.iterations();
@@ -1103,36 +772,44 @@ impl SafetyFilter {
                     }
                     None => {
                         if !filled {
-                            self.fill_qp(&xv, &f, &g, &u_nom, &rows, &cbc_rows);
+                            self.fill_qp();
                         }
-                        let o = self.qp_relaxed.solve();
+                        let o = self.qp_relaxed.solve_in_place();
                         diag.qp_iterations += self.qp_relaxed.stats().iterations;
                         diag.qp_solver = Some(self.qp_relaxed.stats().solver);
+                        if let QpStatus::Solved { .. } = o {
+                            let (z, y) = self.qp_relaxed.solution();
+                            copy_into(&mut self.ws.z, z);
+                            copy_into(&mut self.ws.y, y);
+                        }
                         o
                     }
                 };
                 match relaxed {
-                    QpOutcome::Solved { z, y, .. } => {
+                    QpStatus::Solved { .. } => {
+                        let z = &self.ws.z;
                         let max_slack = (0..l.n_obs)
                             .map(|j| z[l.slack(j)].max(0.0))
                             .fold(0.0, f64::max);
                         self.relaxed_count += 1;
-                        (Some(z), y, FilterStatus::Relaxed { max_slack }, true)
+                        (FilterStatus::Relaxed { max_slack }, true, true)
                     }
                     other => {
-                        let relaxed_reason = match other {
-                            QpOutcome::Failed(r) => r,
+                        let reason = |o: &QpStatus| match o {
+                            QpStatus::Failed(r) => r.clone(),
                             _ => "infeasible".to_owned(),
                         };
                         self.fallback_count += 1;
+                        self.ws.y.clear();
                         (
-                            None,
-                            vec![],
                             FilterStatus::Fallback {
                                 reason: format!(
-                                    "hard QP {hard_reason}; relaxed QP {relaxed_reason}"
+                                    "hard QP {}; relaxed QP {}",
+                                    reason(&hard),
+                                    reason(&other)
                                 ),
                             },
+                            false,
                             false,
                         )
                     }
@@ -1140,135 +817,63 @@ impl SafetyFilter {
             }
         };
         diag.qp_time = t_qp.elapsed();
+        result
+    }
 
-        let u: Vec<f64> = match &z {
-            Some(z) => (0..l.m)
-                .map(|i| z[i].clamp(self.u_lo[i], self.u_hi[i]))
-                .collect(),
-            None => (0..l.m)
-                .map(|i| u_nom[i].clamp(self.u_lo[i], self.u_hi[i]))
-                .collect(),
-        };
-        if let (Some(z), true) = (&z, l.has_delta) {
-            diag.delta = z[l.delta()];
+    /// QP → input: the solution (or the nominal input) clamped to the box, and the
+    /// barrier conditions, slacks and activity at the applied input.
+    fn apply(
+        &mut self,
+        (status, solved, relaxed): (FilterStatus, bool, bool),
+        out: &mut FilterOutput,
+    ) {
+        let l = self.layout;
+        let n = self.model.state_dim();
+        let ws = &mut self.ws;
+        for i in 0..l.m {
+            let v = if solved { ws.z[i] } else { ws.u_nom[i] };
+            ws.u[i] = v.clamp(self.u_lo[i], self.u_hi[i]);
         }
-        // Barrier-condition values at the applied input, slacks and activity.
-        let uv = DVector::from_column_slice(&u);
-        let xdot = &f + &g * &uv;
-        for (j, row) in rows.iter().enumerate() {
+        out.u.clear();
+        out.u.extend(ws.u.iter());
+        let diag = &mut out.diagnostics;
+        if solved && l.has_delta {
+            diag.delta = ws.z[l.delta()];
+        }
+        // xdot = f + g u
+        ws.g.mul_to(&ws.u, &mut ws.gu);
+        for i in 0..n {
+            ws.xdot[i] = ws.f[i] + ws.gu[i];
+        }
+        for (j, row) in ws.rows.iter().enumerate() {
             let od = &mut diag.obstacles[j];
             od.condition = if self.cfg.kind == FilterKind::CvarCbc {
-                let cbc = &cbc_rows[j];
-                let conds: Vec<f64> = cbc
-                    .vals
-                    .iter()
-                    .zip(cbc.grads.chunks_exact(n))
-                    .map(|(v, gr)| dot(gr, xdot.as_slice()) + cbc.gain * v)
-                    .collect();
-                cbc_value(&mut self.engine, &self.cfg.measure, &conds) + cbc.margin
+                let cbc = &row.cbc;
+                ws.conds.clear();
+                ws.conds.extend(
+                    cbc.vals
+                        .iter()
+                        .zip(cbc.grads.chunks_exact(n))
+                        .map(|(v, gr)| dot(gr, ws.xdot.as_slice()) + row.gain * v),
+                );
+                rows::cbc_value(
+                    &mut self.engine,
+                    &self.cfg.measure,
+                    &ws.conds,
+                    &mut ws.est_aux,
+                ) + cbc.margin
             } else {
-                row.grad.dot(&xdot) + row.gain * row.value
+                row.grad.dot(&ws.xdot) + row.gain * row.value
             };
-            if let Some(z) = &z {
-                if qp_used_relaxed {
-                    od.slack = z[l.slack(j)].max(0.0);
-                }
+            if solved && relaxed {
+                od.slack = ws.z[l.slack(j)].max(0.0);
             }
-            let r = self.first_row_of_obstacle(j);
-            od.active = y.get(r).is_some_and(|v| *v > 1e-6);
+            let r = l.first_row_of_obstacle(j);
+            od.active = ws.y.get(r).is_some_and(|v| *v > 1e-6);
         }
-        diag.u = u.clone();
+        diag.u.clear();
+        diag.u.extend_from_slice(&out.u);
         diag.status = Some(status);
-        Ok(FilterOutput {
-            u,
-            diagnostics: diag,
-        })
-    }
-
-    /// The `cvar-cbc` rows of obstacle `j`: per-sample `φ_m` (`h_m`, or `ψ_m` at
-    /// relative degree 2) with `∇φ_m`, and the margin that makes them
-    /// distributionally robust.
-    ///
-    /// With additive noise `h_m = h₀ + w_m` every `∇φ_m` is the same, so the
-    /// condition is `cond_m(u) = a(u) + L w_m` with `L = κ` (`L = κ₁κ₂` at relative
-    /// degree 2): affine in w with a state- and input-independent slope. Its worst
-    /// CVaR over the W1 ball of radius ε around the samples is then
-    /// `a(u) + L·ρ_ball(w) = CVaR_α(cond) + L·Δ` with
-    /// `Δ = ρ_ball(w) − CVaR_α(w) = min(Kε, w_hi − CVaR_α(w))` (`Kε` without a
-    /// support), independent of u: the DR row is Long et al.'s row with the
-    /// right-hand side lowered by `L·Δ`. Δ = 0 for `measure = cvar`.
-    fn cbc_rows(
-        &mut self,
-        j: usize,
-        x: &[f64],
-        f: &DVector<f64>,
-        jf: &DMatrix<f64>,
-        gains: Gains,
-    ) -> Result<CbcRows, FilterError> {
-        let d = self.barriers[j].noise_dim();
-        let ns = self.cfg.n_samples;
-        let n = x.len();
-        let mut vals = Vec::with_capacity(ns);
-        let mut grads = Vec::with_capacity(ns * n);
-        for s in 0..ns {
-            let w = &self.samples[j][s * d..(s + 1) * d];
-            if self.cfg.relative_degree == 1 {
-                // No Hessian at relative degree 1.
-                let b = &self.barriers[j];
-                vals.push(b.value(x, w));
-                b.gradient(x, w, &mut self.grad_buf);
-                grads.extend_from_slice(&self.grad_buf);
-            } else {
-                let w = w.to_vec();
-                let (v, gr, he) = self.eval(j, x, &w);
-                let (psi, dpsi) = hocbf_psi(v, &gr, &he, f, jf, gains.k1);
-                vals.push(psi);
-                grads.extend_from_slice(dpsi.as_slice());
-            }
-        }
-        let (gain, slope) = if self.cfg.relative_degree == 1 {
-            (gains.k1, gains.k1)
-        } else {
-            (gains.k2, gains.k1 * gains.k2)
-        };
-        let margin = match self.cfg.measure {
-            Measure::WassersteinBall {
-                alpha,
-                epsilon,
-                support,
-            } if epsilon > 0.0 => {
-                if !matches!(self.barriers[j].noise_entry(x), NoiseEntry::Additive) {
-                    return Err(invalid(
-                        "obstacle",
-                        self.barriers[j].name(),
-                        "the distributionally robust cvar-cbc needs additive noise",
-                    ));
-                }
-                let k = 1.0 / (1.0 - alpha);
-                let w: Vec<f64> = self.samples[j].chunks_exact(d).map(|c| c[0]).collect();
-                let cvar_w = cvar_value(&mut self.engine, &w, alpha);
-                let delta = match support {
-                    Some(s) => (k * epsilon).min(s.hi - cvar_w).max(0.0),
-                    None => k * epsilon,
-                };
-                slope * delta
-            }
-            _ => 0.0,
-        };
-        Ok(CbcRows {
-            vals,
-            grads,
-            gain,
-            margin,
-        })
-    }
-
-    /// `R(x) = ρ(h(x, w_m))` on the current samples, value only (NaN if the risk
-    /// layer rejects the input, which the configuration checks make unreachable).
-    fn observed_risk(&mut self, j: usize, x: &[f64]) -> f64 {
-        self.risk_of_h(j, x, false)
-            .map(|e| e.value)
-            .unwrap_or(f64::NAN)
     }
 
     /// The risk `R(x)` of obstacle `j` with `∇R` and `∇²R` (`Σ π_m ∇²h_m`), on the
@@ -1286,30 +891,24 @@ impl SafetyFilter {
                 format!("only {} obstacles", self.barriers.len()),
             ));
         }
+        let n = self.model.state_dim();
+        if x.len() != n {
+            return Err(invalid("state", x.len(), format!("needs {n} entries")));
+        }
         if !self.episode_samples_drawn {
-            self.draw_samples();
+            self.draw_own_samples();
         }
-        let n = x.len();
-        let est = self.risk_of_h(j, x, true)?;
-        Ok((
-            est.value,
-            est.grad,
-            est.hess.unwrap_or_else(|| DMatrix::zeros(n, n)),
-        ))
-    }
-
-    fn first_row_of_obstacle(&self, j: usize) -> usize {
-        let l = self.layout;
-        if l.cbc_n > 0 {
-            l.row_barrier0() + j * (1 + 2 * l.cbc_n)
-        } else {
-            l.row_barrier0() + j
-        }
+        let (mut cx, _, _) = self.cx(j, x);
+        let est = rows::risk_of_h(&mut cx, true)?;
+        let s = &self.ws.scratch;
+        Ok((est.value, s.risk_grad.clone(), s.risk_hess.clone()))
     }
 
     /// The CLF-QP's own nominal: `min uᵀQu + qδ²` s.t. the CLF row, without
     /// barriers, in closed form (the row is the only constraint), then clamped.
-    fn clf_nominal(&self, x: &DVector<f64>, f: &DVector<f64>, g: &DMatrix<f64>) -> DVector<f64> {
+    fn clf_nominal(&mut self) {
+        let ws = &mut self.ws;
+        ws.u_nom.fill(0.0);
         let Objective::Clf {
             goal,
             q_u,
@@ -1317,334 +916,73 @@ impl SafetyFilter {
             rate,
         } = &self.cfg.objective
         else {
-            return DVector::zeros(self.layout.m);
+            return;
         };
-        let e = x - DVector::from_column_slice(goal);
-        let v = 0.5 * e.norm_squared();
-        let a = g.transpose() * &e; // ∇V·g
-        let b = -e.dot(f) - rate * v;
-        let mut u = DVector::zeros(self.layout.m);
+        for i in 0..ws.e.len() {
+            ws.e[i] = ws.x[i] - goal[i];
+        }
+        let v = 0.5 * ws.e.norm_squared();
+        ws.gt.mul_to(&ws.e, &mut ws.clf_a); // ∇V·g
+        let a = &ws.clf_a;
+        let b = -ws.e.dot(&ws.f) - rate * v;
         if b < 0.0 {
             // Active: u = −μ Q⁻¹a/2, δ = μ/(2q), μ = −2b/(aᵀQ⁻¹a + 1/q).
             let aqa: f64 = (0..a.len()).map(|i| a[i] * a[i] / q_u[i]).sum();
             let mu = -2.0 * b / (aqa + 1.0 / q_delta);
             for i in 0..a.len() {
-                u[i] = (-mu * a[i] / (2.0 * q_u[i])).clamp(self.u_lo[i], self.u_hi[i]);
+                ws.u_nom[i] = (-mu * a[i] / (2.0 * q_u[i])).clamp(self.u_lo[i], self.u_hi[i]);
             }
         }
-        u
     }
 
-    /// `h`, `∇h`, `∇²h` of obstacle `j` at `(x, w)`.
-    fn eval(&mut self, j: usize, x: &[f64], w: &[f64]) -> (f64, DVector<f64>, DMatrix<f64>) {
-        let n = x.len();
-        let b = &self.barriers[j];
-        let v = b.value(x, w);
-        b.gradient(x, w, &mut self.grad_buf);
-        b.hessian(x, w, &mut self.hess_buf);
-        (
-            v,
-            DVector::from_column_slice(&self.grad_buf),
-            DMatrix::from_row_slice(n, n, &self.hess_buf),
-        )
+    /// The CLF row `(∇V·g, −∇V·f − γV)` at the current state, into `ws.clf_a`.
+    fn clf_row(&mut self) -> Option<f64> {
+        let Objective::Clf { goal, rate, .. } = &self.cfg.objective else {
+            return None;
+        };
+        let ws = &mut self.ws;
+        for i in 0..ws.e.len() {
+            ws.e[i] = ws.x[i] - goal[i];
+        }
+        ws.gt.mul_to(&ws.e, &mut ws.clf_a);
+        Some(-ws.e.dot(&ws.f) - rate * 0.5 * ws.e.norm_squared())
     }
 
-    /// `R(x) = ρ(h(x, w_m))` with `∇R` (and `∇²R` when asked) for obstacle `j`.
-    fn risk_of_h(&mut self, j: usize, x: &[f64], want_hess: bool) -> Result<RiskEval, FilterError> {
-        let n = x.len();
-        let ns = self.cfg.n_samples;
-        let d = self.barriers[j].noise_dim();
-        let entry = self.barriers[j].noise_entry(x);
-        let name = self.barriers[j].name().to_owned();
-        let wrap = |source| FilterError::Risk {
-            obstacle: name.clone(),
-            source,
+    /// Writes the step's costs and rows into both QPs.
+    fn fill_qp(&mut self) {
+        let l = self.layout;
+        let clf_b = self.clf_row();
+        let ws = &self.ws;
+        let data = RowData {
+            f: &ws.f,
+            g: &ws.g,
+            clf: clf_b.map(|b| (ws.clf_a.as_slice(), b)),
+            rows: &ws.rows,
+            u_lo: &self.u_lo,
+            u_hi: &self.u_hi,
+            alpha: cbc_alpha(&self.cfg.measure).unwrap_or(0.5),
         };
-        if d == 2 {
-            if let Measure::WassersteinBall { alpha, epsilon, .. } = self.cfg.measure {
-                // Uncertain centre: the exact SOCP over the 2-D ball.
-                let (c, r) = self.barriers[j].geometry();
-                let dvec = [x[0] - c[0], x[1] - c[1]];
-                let pts: Vec<[f64; 2]> = self.samples[j]
-                    .chunks_exact(2)
-                    .map(|s| [s[0], s[1]])
-                    .collect();
-                let est =
-                    risk::uncertain_centre_ball(alpha, epsilon, r, dvec, &pts).map_err(wrap)?;
-                let mut grad = DVector::zeros(n);
-                grad[0] = est.gradient[0];
-                grad[1] = est.gradient[1];
-                // The SOCP's second-order sensitivity (its duals differentiated
-                // through the KKT conditions) on the position block. Where it is
-                // not defined (a tie at the VaR, a sample on a face of the dual
-                // ball) the sample-Hessian sum −2Σπ I stands in, flagged non-unique.
-                let degenerate = est.hessian.is_none();
-                let hess = want_hess.then(|| {
-                    let mut h = DMatrix::zeros(n, n);
-                    match est.hessian {
-                        Some(m) => {
-                            for r in 0..2 {
-                                for c in 0..2 {
-                                    h[(r, c)] = m[r][c];
-                                }
-                            }
-                        }
-                        None => {
-                            let s: f64 = est.pi.iter().sum();
-                            h[(0, 0)] = -2.0 * s;
-                            h[(1, 1)] = -2.0 * s;
-                        }
-                    }
-                    h
-                });
-                return Ok(RiskEval {
-                    value: est.value,
-                    var: Some(est.var),
-                    grad,
-                    hess,
-                    nonunique: want_hess && degenerate,
-                });
-            }
-        }
-        // Per-sample values and the additive noise as the risk layer sees it.
-        let mut values = Vec::with_capacity(ns);
-        let mut noise = Vec::with_capacity(ns);
-        for s in 0..ns {
-            let w = &self.samples[j][s * d..(s + 1) * d];
-            values.push(self.barriers[j].value(x, w));
-            noise.push(match entry {
-                NoiseEntry::Additive => w[0],
-                NoiseEntry::Scaled { sigma, .. } => sigma * w[0],
-                NoiseEntry::General => 0.0,
-            });
-        }
-        let scale = match entry {
-            NoiseEntry::Additive | NoiseEntry::General => 1.0,
-            NoiseEntry::Scaled { sigma, .. } => sigma,
-        };
-        let noise_arg = (!matches!(entry, NoiseEntry::General)).then_some(&noise[..]);
-        let est = scaled_risk_call(
-            &mut self.engine,
-            &self.cfg.measure,
-            self.cfg.path,
-            &values,
-            noise_arg,
-            scale,
-        )
-        .map_err(wrap)?;
-        // ∇R = Σ π_m ∇h_m + ∂ρ/∂radius · ε ∇σ + ∂ρ/∂c_hi ∇c_hi + ∂ρ/∂c_lo ∇c_lo.
-        let t_grad = Instant::now();
-        let mut grad = DVector::zeros(n);
-        let mut hess = if want_hess {
-            Some(DMatrix::zeros(n, n))
-        } else {
-            None
-        };
-        for s in 0..ns {
-            let p = est.pi[s];
-            if p == 0.0 {
-                continue;
-            }
-            // In the scratch buffers (no allocation per sample); the same
-            // operations as `grad += p ∇h_m`, `H += ∇²h_m p`, so the same bits.
-            let w = &self.samples[j][s * d..(s + 1) * d];
-            let b = &self.barriers[j];
-            b.gradient(x, w, &mut self.grad_buf);
-            for (g, v) in grad.iter_mut().zip(&self.grad_buf) {
-                *g += p * v;
-            }
-            if let Some(h) = hess.as_mut() {
-                b.hessian(x, w, &mut self.hess_buf);
-                // hess_buf is row-major, H column-major.
-                for r in 0..n {
-                    for c in 0..n {
-                        h[(r, c)] += self.hess_buf[r * n + c] * p;
-                    }
+        for (qi, qp) in [&mut self.qp_hard, &mut self.qp_relaxed]
+            .into_iter()
+            .enumerate()
+        {
+            // Cost: −2 u_nom for min-norm; the CLF objective has no linear term.
+            if let Objective::MinNorm = self.cfg.objective {
+                for i in 0..l.m {
+                    qp.q_mut()[i] = -2.0 * ws.u_nom[i];
                 }
             }
-        }
-        self.add_support_terms(j, x, &est, &mut grad, hess.as_mut());
-        self.gradient_time += t_grad.elapsed();
-        Ok(RiskEval {
-            value: est.value,
-            var: est.var,
-            grad,
-            hess,
-            nonunique: est.nonunique,
-        })
-    }
-
-    /// Adds the state derivatives of the data terms other than the samples, each
-    /// weighted by its sensitivity: the support bounds `c_hi = h₀ + σ ξ_hi`,
-    /// `c_lo = h₀ + σ ξ_lo` and the ball radius `σ ε` (σ = 1 for additive noise):
-    ///
-    /// ```text
-    ///   ∇R  += (d_hi + d_lo) ∇h₀  + (d_hi ξ_hi + d_lo ξ_lo + d_r ε + c_λ) ∇σ
-    ///   ∇²R += (d_hi + d_lo) ∇²h₀ + (d_hi ξ_hi + d_lo ξ_lo + d_r ε + c_λ) ∇²σ
-    /// ```
-    ///
-    /// The duals are locally constant, so the Hessian is the dual-weighted sum of
-    /// every data term's Hessian (dropping the support terms gives ∇²R = 0 on a capped
-    /// ball, where R = h₀ + ξ_hi). `c_λ` is the penalised forms' λ term: on the
-    /// c-scale their penalty is λ/σ(x) (the paper penalises |ξ − ξ_m|), and when
-    /// λ/σ < 1 every sample is moved to the bound, `ĉ_m = h₀ + σ ξ_hi − λ(ξ_hi − ξ_m)`,
-    /// so `∇ĉ_m = ∇c_hi`; the risk layer's split `λ'∇c_m + (1 − λ')∇c_hi` misses
-    /// `c_λ = Σ_m π_m (ξ_hi − ξ_m)` (with `π_m = λ' π̂_m` as it returns them).
-    fn add_support_terms(
-        &mut self,
-        j: usize,
-        x: &[f64],
-        est: &RiskSummary,
-        grad: &mut DVector<f64>,
-        hess: Option<&mut DMatrix<f64>>,
-    ) {
-        let entry = self.barriers[j].noise_entry(x);
-        let (lo, hi) = support_of(&self.cfg.measure).unwrap_or((0.0, 0.0));
-        let c_lambda = match (entry, self.cfg.measure) {
-            (
-                NoiseEntry::Scaled { sigma, .. },
-                Measure::WassersteinPenalty { lambda, .. } | Measure::PaperCase2 { lambda, .. },
-            ) if lambda < sigma => {
-                let d = self.barriers[j].noise_dim();
-                est.pi
-                    .iter()
-                    .zip(self.samples[j].chunks_exact(d))
-                    .map(|(p, w)| p * (hi - w[0]))
-                    .sum()
-            }
-            _ => 0.0,
-        };
-        if est.d_hi == 0.0 && est.d_lo == 0.0 && est.d_radius == 0.0 && c_lambda == 0.0 {
-            return;
-        }
-        let eps = match self.cfg.measure {
-            Measure::WassersteinBall { epsilon, .. } => epsilon,
-            _ => 0.0,
-        };
-        let zero = vec![0.0; self.barriers[j].noise_dim()];
-        let (_, g0, h0) = self.eval(j, x, &zero);
-        let (ds, d2s) = match entry {
-            NoiseEntry::Scaled {
-                dsigma, d2sigma, ..
-            } => (dsigma, d2sigma),
-            _ => ([0.0; 2], [0.0; 4]),
-        };
-        let w_h0 = est.d_hi + est.d_lo;
-        let w_sigma = est.d_hi * hi + est.d_lo * lo + est.d_radius * eps + c_lambda;
-        grad.axpy(w_h0, &g0, 1.0);
-        grad[0] += w_sigma * ds[0];
-        grad[1] += w_sigma * ds[1];
-        if let Some(h) = hess {
-            *h += h0 * w_h0;
-            h[(0, 0)] += w_sigma * d2s[0];
-            h[(0, 1)] += w_sigma * d2s[1];
-            h[(1, 0)] += w_sigma * d2s[2];
-            h[(1, 1)] += w_sigma * d2s[3];
+            l.write(qi == 1, Some(&data), qp);
         }
     }
-
-    /// The paper's approximate high-order risk: `ρ(ψ_1..ψ_N)` with
-    /// `ψ_m = ∇h_m·f + κ₁ h_m` and `∇ψ_m = ∇²h_m f + J_fᵀ ∇h_m + κ₁ ∇h_m`.
-    fn risk_of_psi(
-        &mut self,
-        j: usize,
-        x: &[f64],
-        f: &DVector<f64>,
-        jf: &DMatrix<f64>,
-        k1: f64,
-    ) -> Result<RiskEval, FilterError> {
-        let n = x.len();
-        let ns = self.cfg.n_samples;
-        let d = self.barriers[j].noise_dim();
-        let entry = self.barriers[j].noise_entry(x);
-        let name = self.barriers[j].name().to_owned();
-        let mut values = Vec::with_capacity(ns);
-        let mut grads = Vec::with_capacity(ns);
-        let additive = matches!(entry, NoiseEntry::Additive);
-        if additive {
-            // h(x, w) = h₀(x) + w: every sample shares ∇h and ∇²h, so ψ_m = ψ₀ + κ₁ w_m
-            // and ∇ψ_m = ∇ψ₀ — one evaluation instead of N (same numbers).
-            let zero = vec![0.0; d];
-            let (v0, g0, he0) = self.eval(j, x, &zero);
-            let (psi0, dpsi0) = hocbf_psi(v0, &g0, &he0, f, jf, k1);
-            values.extend((0..ns).map(|s| psi0 + k1 * self.samples[j][s * d]));
-            grads.push(dpsi0);
-        } else {
-            for s in 0..ns {
-                let w = self.samples[j][s * d..(s + 1) * d].to_vec();
-                let (v, gr, he) = self.eval(j, x, &w);
-                let (psi, dpsi) = hocbf_psi(v, &gr, &he, f, jf, k1);
-                values.push(psi);
-                grads.push(dpsi);
-            }
-        }
-        // ψ_m = ψ₀ + κ₁ w_m (additive): noise κ₁ w_m, support κ₁·[lo, hi], radius κ₁ε.
-        // For state-dependent or general noise the support-aware measures are not
-        // defined on ψ; those combinations are rejected.
-        let noise: Vec<f64> = match entry {
-            NoiseEntry::Additive => (0..ns).map(|s| k1 * self.samples[j][s * d]).collect(),
-            _ => {
-                if support_of(&self.cfg.measure).is_some()
-                    || matches!(self.cfg.measure, Measure::WassersteinBall { .. })
-                {
-                    return Err(invalid(
-                        "measure",
-                        format!("{:?}", self.cfg.measure),
-                        "ho-dr-cbf-approx supports support-aware measures only with additive noise; use ho-dr-cbf (exact)",
-                    ));
-                }
-                vec![0.0; ns]
-            }
-        };
-        let noise_arg = matches!(entry, NoiseEntry::Additive).then_some(&noise[..]);
-        let est = scaled_risk_call(
-            &mut self.engine,
-            &self.cfg.measure,
-            self.cfg.path,
-            &values,
-            noise_arg,
-            k1,
-        )
-        .map_err(|source| FilterError::Risk {
-            obstacle: name,
-            source,
-        })?;
-        let mut grad = DVector::zeros(n);
-        if additive {
-            // ∇R = (Σ π_m) ∇ψ₀.
-            grad.axpy(est.pi.iter().sum::<f64>(), &grads[0], 1.0);
-        } else {
-            for (s, gr) in grads.iter().enumerate() {
-                grad.axpy(est.pi[s], gr, 1.0);
-            }
-        }
-        if est.d_hi != 0.0 || est.d_lo != 0.0 {
-            // c_hi = ψ₀ + κ₁ w_hi: ∇c_hi = ∇ψ₀ (additive noise: ∇ψ_m is the same for all m).
-            grad.axpy(est.d_hi + est.d_lo, &grads[0], 1.0);
-        }
-        Ok(RiskEval {
-            value: est.value,
-            var: est.var,
-            grad,
-            hess: None,
-            nonunique: est.nonunique,
-        })
-    }
-
     /// The hard (`relaxed = false`) or relaxed `cvar-cbc` QP by the exact
     /// cutting-plane loop ([`cbc_exact`]), its answer in the full QP's layout
     /// (`η`, `s_m` and every row's multiplier recovered); `None` (counted as handed
     /// over) when the loop cannot certify one.
-    fn solve_cbc_exact(
-        &mut self,
-        relaxed: bool,
-        x: &DVector<f64>,
-        f: &DVector<f64>,
-        g: &DMatrix<f64>,
-        u_nom: &DVector<f64>,
-        cbc: &[CbcRows],
-    ) -> Option<QpOutcome> {
+    fn solve_cbc_exact(&mut self, relaxed: bool) -> Option<QpStatus> {
         let l = self.layout;
+        let ws = &mut self.ws;
+        let (x, f, g, u_nom) = (&ws.x, &ws.f, &ws.g, &ws.u_nom);
         let alpha = cbc_alpha(&self.cfg.measure)?;
         let m = l.m;
         let nd = l.has_delta as usize;
@@ -1653,7 +991,7 @@ impl SafetyFilter {
         prob.has_delta = l.has_delta;
         prob.relaxed = relaxed;
         prob.beta = 1.0 - alpha;
-        let n_obs = cbc.len();
+        let n_obs = ws.rows.len();
         let nv = m + nd + if relaxed { n_obs } else { 0 };
         prob.p.clear();
         prob.p.resize(nv, 0.0);
@@ -1709,15 +1047,16 @@ impl SafetyFilter {
         }
         // c_m(u) = (gᵀ∇φ_m)·u + ∇φ_m·f + κ φ_m.
         prob.obstacles.resize_with(n_obs, Default::default);
-        for (o, rows) in prob.obstacles.iter_mut().zip(cbc) {
+        for (o, row) in prob.obstacles.iter_mut().zip(&ws.rows) {
             o.lg.clear();
             o.d.clear();
             let n = f.len();
+            let rows = &row.cbc;
             for (v, gr) in rows.vals.iter().zip(rows.grads.chunks_exact(n)) {
                 for i in 0..m {
                     o.lg.push(dot(g.column(i).as_slice(), gr));
                 }
-                o.d.push(dot(gr, f.as_slice()) + rows.gain * v);
+                o.d.push(dot(gr, f.as_slice()) + row.gain * v);
             }
             o.margin = rows.margin;
         }
@@ -1726,7 +1065,7 @@ impl SafetyFilter {
             return None;
         };
         let (v, y_fixed, obstacles) = match out {
-            cbc_exact::CbcOutcome::Infeasible => return Some(QpOutcome::Infeasible),
+            cbc_exact::CbcOutcome::Infeasible => return Some(QpStatus::Infeasible),
             cbc_exact::CbcOutcome::Solved {
                 v,
                 y_fixed,
@@ -1734,9 +1073,12 @@ impl SafetyFilter {
             } => (v, y_fixed, obstacles),
         };
         let extra = if relaxed { n_obs } else { 0 };
-        let mut z = vec![0.0; l.n_hard() + extra];
+        let (z, y) = (&mut ws.z, &mut ws.y);
+        z.clear();
+        z.resize(l.n_hard() + extra, 0.0);
         z[..m + nd].copy_from_slice(&v[..m + nd]);
-        let mut y = vec![0.0; l.m_hard() + extra];
+        y.clear();
+        y.resize(l.m_hard() + extra, 0.0);
         let mut k = 0;
         if l.has_delta {
             y[l.row_clf()] = y_fixed[0];
@@ -1751,7 +1093,7 @@ impl SafetyFilter {
             let base = l.cbc_base(j);
             z[base] = od.eta;
             z[base + 1..base + 1 + ns].copy_from_slice(&od.s);
-            let r0 = self.first_row_of_obstacle(j);
+            let r0 = l.first_row_of_obstacle(j);
             y[r0] = od.lambda;
             for s in 0..ns {
                 y[r0 + 1 + s] = od.mu[s];
@@ -1763,260 +1105,13 @@ impl SafetyFilter {
                 y[l.m_hard() + j] = y_fixed[k + 2 * m + j];
             }
         }
-        Some(QpOutcome::Solved {
-            z,
-            y,
+        Some(QpStatus::Solved {
             reduced_accuracy: false,
         })
     }
-
-    fn fill_qp(
-        &mut self,
-        x: &DVector<f64>,
-        f: &DVector<f64>,
-        g: &DMatrix<f64>,
-        u_nom: &DVector<f64>,
-        rows: &[Row],
-        cbc: &[CbcRows],
-    ) {
-        let l = self.layout;
-        let alpha = cbc_alpha(&self.cfg.measure).unwrap_or(0.5);
-        let clf = match &self.cfg.objective {
-            Objective::Clf { goal, rate, .. } => {
-                let e = x - DVector::from_column_slice(goal);
-                Some((
-                    g.transpose() * &e,
-                    -e.dot(f) - rate * 0.5 * e.norm_squared(),
-                ))
-            }
-            Objective::MinNorm => None,
-        };
-        for (qi, qp) in [&mut self.qp_hard, &mut self.qp_relaxed]
-            .into_iter()
-            .enumerate()
-        {
-            let relaxed = qi == 1;
-            // Cost: −2 u_nom for min-norm; the CLF objective has no linear term.
-            if let Objective::MinNorm = self.cfg.objective {
-                for i in 0..l.m {
-                    qp.q_mut()[i] = -2.0 * u_nom[i];
-                }
-            }
-            if let Some((a, b)) = &clf {
-                let r = l.row_clf();
-                for i in 0..l.m {
-                    qp.set_a(r, i, a[i]);
-                }
-                qp.set_a(r, l.delta(), -1.0);
-                qp.set_b(r, *b);
-            }
-            if l.cbc_n == 0 {
-                for (j, row) in rows.iter().enumerate() {
-                    let r = l.row_barrier0() + j;
-                    let lg = g.transpose() * &row.grad;
-                    for i in 0..l.m {
-                        qp.set_a(r, i, lg[i]);
-                    }
-                    qp.set_b(r, -row.grad.dot(f) - row.gain * row.value);
-                    if relaxed {
-                        qp.set_a(r, l.slack(j), -1.0);
-                    }
-                }
-            } else {
-                let ns = l.cbc_n;
-                let p = 1.0 / ns as f64;
-                for (j, rows) in cbc.iter().enumerate() {
-                    let (vals, grads, gain) = (&rows.vals, &rows.grads, rows.gain);
-                    let r0 = l.row_barrier0() + j * (1 + 2 * ns);
-                    let base = l.cbc_base(j);
-                    // η + Σ p s_m/(1−α) ≤ 0
-                    qp.set_a(r0, base, 1.0);
-                    for s in 0..ns {
-                        qp.set_a(r0, base + 1 + s, p / (1.0 - alpha));
-                    }
-                    qp.set_b(r0, -rows.margin);
-                    if relaxed {
-                        qp.set_a(r0, l.slack(j), -1.0);
-                    }
-                    for s in 0..ns {
-                        let r = r0 + 1 + s;
-                        let gr = &grads[s * x.len()..(s + 1) * x.len()];
-                        for i in 0..l.m {
-                            qp.set_a(r, i, dot(g.column(i).as_slice(), gr));
-                        }
-                        qp.set_a(r, base, -1.0);
-                        qp.set_a(r, base + 1 + s, -1.0);
-                        qp.set_b(r, -dot(gr, f.as_slice()) - gain * vals[s]);
-                        let r2 = r0 + 1 + ns + s;
-                        qp.set_a(r2, base + 1 + s, -1.0);
-                        qp.set_b(r2, 0.0);
-                    }
-                }
-            }
-            let rb = l.row_box0();
-            for i in 0..l.m {
-                qp.set_a(rb + 2 * i, i, 1.0);
-                qp.set_b(rb + 2 * i, self.u_hi[i]);
-                qp.set_a(rb + 2 * i + 1, i, -1.0);
-                qp.set_b(rb + 2 * i + 1, -self.u_lo[i]);
-            }
-            if relaxed {
-                let rs = l.m_hard();
-                for j in 0..l.n_obs {
-                    qp.set_a(rs + j, l.slack(j), -1.0);
-                    qp.set_b(rs + j, 0.0);
-                }
-            }
-        }
-    }
 }
 
-/// What the filter keeps of a risk estimate.
-struct RiskEval {
-    value: f64,
-    var: Option<f64>,
-    grad: DVector<f64>,
-    hess: Option<DMatrix<f64>>,
-    nonunique: bool,
-}
-
-impl RiskEval {
-    /// Copies the risk, VaR and uniqueness flag into the step's diagnostics.
-    fn describe(&self, od: &mut ObstacleDiagnostics) {
-        od.risk = self.value;
-        od.var = self.var;
-        od.nonunique = self.nonunique;
-    }
-}
-
-/// Risk-layer output as the filter consumes it.
-struct RiskSummary {
-    value: f64,
-    var: Option<f64>,
-    pi: Vec<f64>,
-    d_hi: f64,
-    d_lo: f64,
-    d_radius: f64,
-    nonunique: bool,
-}
-
-/// The measure on the c-scale of noise `s ξ` with `ξ ∈ [lo, hi]`: the support
-/// becomes `s·[lo, hi]` and the penalty λ of the penalised forms `λ/|s|`, because
-/// the paper penalises the transport of ξ, `λ|ξ − ξ_m| = (λ/|s|)|sξ − sξ_m|` (the
-/// ball radius is scaled by the caller through the radius scale `|s|`).
-fn scaled_measure(measure: &Measure, s: f64) -> Measure {
-    // s = 0: the noise vanishes and any λ' ≥ 1 gives the same value.
-    let per_c = |lambda: f64| {
-        let l = lambda / s.abs();
-        if l.is_finite() {
-            l
-        } else {
-            f64::MAX
-        }
-    };
-    let scale = |sup: &risk::Support| {
-        let (a, b) = (s * sup.lo, s * sup.hi);
-        risk::Support {
-            lo: a.min(b),
-            hi: a.max(b),
-        }
-    };
-    match measure {
-        Measure::PaperCase2 {
-            alpha,
-            lambda,
-            support,
-        } => Measure::PaperCase2 {
-            alpha: *alpha,
-            lambda: per_c(*lambda),
-            support: scale(support),
-        },
-        Measure::WassersteinPenalty {
-            alpha,
-            lambda,
-            support,
-        } => Measure::WassersteinPenalty {
-            alpha: *alpha,
-            lambda: per_c(*lambda),
-            support: scale(support),
-        },
-        Measure::WassersteinBall {
-            alpha,
-            epsilon,
-            support,
-        } => Measure::WassersteinBall {
-            alpha: *alpha,
-            epsilon: *epsilon,
-            support: support.as_ref().map(scale),
-        },
-        other => *other,
-    }
-}
-
-/// Calls the risk layer on values `c_m = φ₀ + s ξ_m`: `noise` holds the additive
-/// parts `s ξ_m`, the support becomes `s·[lo, hi]` and the ball radius `|s| ε`
-/// (`noise = None` for noise that enters otherwise).
-fn scaled_risk_call(
-    engine: &mut risk::RiskEngine,
-    measure: &Measure,
-    path: risk::Path,
-    values: &[f64],
-    noise: Option<&[f64]>,
-    s: f64,
-) -> Result<RiskSummary, RiskError> {
-    let m = scaled_measure(measure, s);
-    let mut input = risk::RiskInput::new(values).with_radius_scale(s.abs());
-    if let Some(w) = noise {
-        input = input.with_noise(w);
-    }
-    let est = engine.estimate(&m, &input, path)?;
-    Ok(RiskSummary {
-        value: est.value,
-        var: est.var,
-        pi: est.pi,
-        d_hi: est.d_support_hi,
-        d_lo: est.d_support_lo,
-        d_radius: est.d_radius,
-        nonunique: est.nonunique,
-    })
-}
-
-/// The (undisturbed) CVaR_α of `cvar-cbc` values: α from the measure, which the
-/// constructor has checked to be `cvar` or `wasserstein-ball`.
-fn cbc_value(engine: &mut risk::RiskEngine, measure: &Measure, values: &[f64]) -> f64 {
-    match cbc_alpha(measure) {
-        Some(alpha) => cvar_value(engine, values, alpha),
-        None => f64::NAN,
-    }
-}
-
-/// Empirical CVaR_α of `values` (closed form), NaN if the input is invalid.
-fn cvar_value(engine: &mut risk::RiskEngine, values: &[f64], alpha: f64) -> f64 {
-    engine
-        .estimate(
-            &Measure::Cvar { alpha },
-            &risk::RiskInput::new(values),
-            risk::Path::ClosedForm,
-        )
-        .map(|e| e.value)
-        .unwrap_or(f64::NAN)
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-/// First layer of a high-order CBF: `ψ = ∇φ·f + κ₁ φ`, `∇ψ = ∇²φ f + J_fᵀ∇φ + κ₁∇φ`
-/// (valid when `∇φ·g = 0`, i.e. `φ` has relative degree 2).
-fn hocbf_psi(
-    v: f64,
-    grad: &DVector<f64>,
-    hess: &DMatrix<f64>,
-    f: &DVector<f64>,
-    jf: &DMatrix<f64>,
-    k1: f64,
-) -> (f64, DVector<f64>) {
-    let psi = grad.dot(f) + k1 * v;
-    let dpsi = hess * f + jf.transpose() * grad + grad * k1;
-    (psi, dpsi)
+fn copy_into(dst: &mut Vec<f64>, src: &[f64]) {
+    dst.clear();
+    dst.extend_from_slice(src);
 }

@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 use clarabel::algebra::CscMatrix;
 use serde::{Deserialize, Serialize};
 
-use super::active_set::{ActiveSetOutcome, ActiveSetQp};
+use super::active_set::{ActiveSetQp, ActiveSetVerdict};
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
@@ -39,6 +39,21 @@ pub enum QpOutcome {
         reduced_accuracy: bool,
     },
     /// The rows admit no point (Clarabel's primal infeasibility certificate).
+    Infeasible,
+    /// Clarabel stopped without a solution (iterations, numerical error, …).
+    Failed(String),
+}
+
+/// What [`DenseQp::solve_in_place`] concluded; a solution stays in the QP
+/// ([`DenseQp::solution`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum QpStatus {
+    /// Solved (or, `reduced_accuracy`, Clarabel's `AlmostSolved`).
+    Solved {
+        /// `true` for Clarabel's `AlmostSolved`.
+        reduced_accuracy: bool,
+    },
+    /// The rows admit no point.
     Infeasible,
     /// Clarabel stopped without a solution (iterations, numerical error, …).
     Failed(String),
@@ -104,6 +119,9 @@ pub struct DenseQp {
     tight: bool,
     p_dirty: bool,
     stats: QpStats,
+    /// The last solution: primal `z` and row duals `y`.
+    z: Vec<f64>,
+    y: Vec<f64>,
 }
 
 impl std::fmt::Debug for DenseQp {
@@ -187,6 +205,8 @@ impl DenseQp {
             tight: false,
             p_dirty: true,
             stats: QpStats::default(),
+            z: vec![0.0; n],
+            y: vec![0.0; m],
         }
     }
 
@@ -274,10 +294,29 @@ impl DenseQp {
 
     /// Solves the current data.
     pub fn solve(&mut self) -> QpOutcome {
+        match self.solve_in_place() {
+            QpStatus::Solved { reduced_accuracy } => QpOutcome::Solved {
+                z: self.z.clone(),
+                y: self.y.clone(),
+                reduced_accuracy,
+            },
+            QpStatus::Infeasible => QpOutcome::Infeasible,
+            QpStatus::Failed(r) => QpOutcome::Failed(r),
+        }
+    }
+
+    /// `z` and the row duals `y` of the last [`QpStatus::Solved`].
+    pub fn solution(&self) -> (&[f64], &[f64]) {
+        (&self.z, &self.y)
+    }
+
+    /// [`DenseQp::solve`] with the solution kept in the QP ([`Self::solution`]):
+    /// the active-set path does not allocate; Clarabel's does.
+    pub fn solve_in_place(&mut self) -> QpStatus {
         let t0 = Instant::now();
         if let Some(active) = self.active.as_mut() {
             if self.p_upper.iter().all(|v| *v > 0.0) {
-                let got = active.solve(&self.p_upper, &self.q, &self.a, &self.b);
+                let got = active.solve_in_place(&self.p_upper, &self.q, &self.a, &self.b);
                 let iterations = active.iterations();
                 let solved = |stats: &mut QpStats| {
                     *stats = QpStats {
@@ -287,17 +326,18 @@ impl DenseQp {
                     }
                 };
                 match got {
-                    Some(ActiveSetOutcome::Solved { z, y }) => {
+                    Some(ActiveSetVerdict::Solved) => {
                         solved(&mut self.stats);
-                        return QpOutcome::Solved {
-                            z,
-                            y,
+                        let (z, y) = active.solution();
+                        self.z.copy_from_slice(z);
+                        self.y.copy_from_slice(y);
+                        return QpStatus::Solved {
                             reduced_accuracy: false,
                         };
                     }
-                    Some(ActiveSetOutcome::Infeasible) => {
+                    Some(ActiveSetVerdict::Infeasible) => {
                         solved(&mut self.stats);
-                        return QpOutcome::Infeasible;
+                        return QpStatus::Infeasible;
                     }
                     None => self.handed_over += 1,
                 }
@@ -338,13 +378,13 @@ impl DenseQp {
                         time: t0.elapsed(),
                         solver: QpSolver::Clarabel,
                     };
-                    return QpOutcome::Failed(format!("setup: {e}"));
+                    return QpStatus::Failed(format!("setup: {e}"));
                 }
             }
         }
         self.p_dirty = false;
         let Some(solver) = self.solver.as_mut() else {
-            return QpOutcome::Failed("no solver".into());
+            return QpStatus::Failed("no solver".into());
         };
         solver.solve();
         let sol = &solver.solution;
@@ -354,15 +394,17 @@ impl DenseQp {
             solver: QpSolver::Clarabel,
         };
         let out = match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved {
-                z: sol.x.clone(),
-                y: sol.z.clone(),
-                reduced_accuracy: sol.status == SolverStatus::AlmostSolved,
-            },
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                QpOutcome::Infeasible
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                self.z.copy_from_slice(&sol.x);
+                self.y.copy_from_slice(&sol.z);
+                QpStatus::Solved {
+                    reduced_accuracy: sol.status == SolverStatus::AlmostSolved,
+                }
             }
-            other => QpOutcome::Failed(format!("{other:?}")),
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                QpStatus::Infeasible
+            }
+            other => QpStatus::Failed(format!("{other:?}")),
         };
         if !self.reuse {
             self.solver = None;
