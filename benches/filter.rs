@@ -30,7 +30,6 @@ fn dubins_filter(
         measure,
         n_samples: n,
         gains: vec![Gains { k1: 1.0, k2: 1.0 }],
-        relative_degree: 1,
         objective: Objective::Clf {
             goal: vec![3.0, 3.0, 0.0],
             q_u: vec![1.0, 1.0, 1.0],
@@ -63,7 +62,6 @@ fn quad_filter(kind: FilterKind, n: usize, qp_solver: QpSolver) -> SafetyFilter 
         measure: Measure::Worst,
         n_samples: n,
         gains: vec![Gains { k1: 6.0, k2: 2.0 }],
-        relative_degree: 2,
         objective: Objective::MinNorm,
         qp_solver,
         ..FilterConfig::default()

@@ -1,42 +1,23 @@
 //! A filter fed from observed data instead of its own noise model.
 //!
 //! The world's noise drifts (its mean grows from 0 to 0.15 over the run) but the
-//! controller's model says `N(0, 0.05²)`. A sampler of your own — here the last
-//! 100 observed values of the noise, a sliding window — supplies the samples,
-//! and `SafetyFilter::step_with_samples` uses them in place of the filter's own
-//! draws. The example compares the DR-CBF row value `R(x)` it sees with both
-//! sources on the same states of a unicycle passing an obstacle.
+//! controller's model says `N(0, 0.05²)`. An empirical noise source —
+//! `drcbf::filter::Empirical`, a sliding window over the last 100 observed values
+//! of the noise — supplies the samples, and `SafetyFilter::step_with_sampler` uses
+//! them in place of the filter's own draws (any type implementing
+//! `drcbf::filter::Sampler` can; `step_with_samples` takes plain slices). The
+//! example compares the DR-CBF risk `R(x)` it sees with both sources on the same
+//! states of a unicycle passing an obstacle.
 //!
 //! Run: `cargo run --example observed_samples`
 
-use std::collections::VecDeque;
-
 use drcbf::barrier::{Barrier, CircularObstacle};
 use drcbf::dynamics::{rk4_step, Unicycle, UnicycleParams};
-use drcbf::filter::{FilterConfig, FilterKind, Gains, Objective, SafetyFilter};
+use drcbf::filter::{Empirical, FilterConfig, FilterKind, Gains, Objective, SafetyFilter};
 use drcbf::noise::Noise;
 use drcbf::risk::Measure;
 use nalgebra::DVector;
 use rand::SeedableRng;
-
-/// The caller's sampler: a window over what was observed.
-struct Window {
-    values: VecDeque<f64>,
-    len: usize,
-}
-
-impl Window {
-    fn observe(&mut self, w: f64) {
-        if self.values.len() == self.len {
-            self.values.pop_front();
-        }
-        self.values.push_back(w);
-    }
-    /// The window, repeated to fill `n` samples until enough was observed.
-    fn samples(&self, n: usize) -> Vec<f64> {
-        self.values.iter().copied().cycle().take(n).collect()
-    }
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let n = 100;
@@ -53,7 +34,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             std: 0.05,
         },
         gains: vec![Gains { k1: 1.0, k2: 1.0 }],
-        relative_degree: 1,
         objective: Objective::MinNorm,
         seed,
         ..FilterConfig::default()
@@ -65,10 +45,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut own = SafetyFilter::new(cfg(1), Box::new(Unicycle::new(params)), obstacle())?;
     let mut fed = SafetyFilter::new(cfg(1), Box::new(Unicycle::new(params)), obstacle())?;
     let mut world = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-    let mut window = Window {
-        values: VecDeque::new(),
-        len: n,
-    };
+    // The last n observed noise values (1-dimensional), handed out oldest first and
+    // repeated while the window is still filling up.
+    let mut window = Empirical::window(1, n)?;
     let dt = 0.01;
     let mut x = DVector::from_vec(vec![0.0, 0.0, 0.0]);
     let (mut worst_own, mut worst_fed) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
@@ -80,11 +59,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             std: 0.05,
         }
         .sample(&mut world);
-        window.observe(w);
+        window.observe(&[w])?;
         let u_nom = [0.6, 0.0, 0.0];
         let a = own.step(t, x.as_slice(), Some(&u_nom))?;
-        let samples = window.samples(n);
-        let b = fed.step_with_samples(t, x.as_slice(), Some(&u_nom), &[&samples])?;
+        let b = fed.step_with_sampler(t, x.as_slice(), Some(&u_nom), &mut window)?;
         worst_own = worst_own.max(a.diagnostics.obstacles[0].risk);
         worst_fed = worst_fed.max(b.diagnostics.obstacles[0].risk);
         // Drive with the data-fed filter's input.

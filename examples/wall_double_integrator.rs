@@ -3,9 +3,12 @@
 //! A planar double integrator `ẍ = u` (state `(pₓ, p_y, vₓ, v_y)`, |u| ≤ 2 m/s²)
 //! is pushed by its nominal controller towards `pₓ = 3` through a wall at
 //! `pₓ = 1`, whose position is uncertain: `h(x, w) = pₓ − (1 − w) ≤ 0` with
-//! `w ~ N(0, 0.05²)` (the wall may be closer). The barrier has relative degree 2
-//! in `u`, so the filter is `ho-dr-cbf` (the exact high-order DR-CBF on the
-//! worst-case CVaR over a W1 ball). The example integrates the closed loop with
+//! `w ~ N(0, 0.05²)` (the wall may be closer). The model implements only
+//! `ControlAffine`'s `f`, `g`, `∂f/∂x` and input box; the barrier only `Barrier`'s
+//! math (value, gradient, Hessian, noise dimension, how the noise enters — here
+//! additively). The filter derives the relative degree itself: `∇h·g = 0` but
+//! `∇(L_f h)·g ≠ 0`, so it is 2, and the filter is `ho-dr-cbf` (the exact
+//! high-order DR-CBF on the worst-case CVaR over a W1 ball). The example integrates the closed loop with
 //! RK4 and prints the closest approach: the filtered robot stops short of the
 //! nominal wall by the risk's margin — the noise's upper tail (CVaR₀.₉₅ of
 //! N(0, 0.05²) ≈ 0.10 m) plus the ball's `ε/(1 − α)` = 0.2 m — and the
@@ -45,17 +48,11 @@ impl ControlAffine for DoubleIntegrator {
         j[(1, 3)] = 1.0;
         j
     }
-    fn jac_g(&self, _x: &DVector<f64>) -> Vec<DMatrix<f64>> {
-        vec![DMatrix::zeros(4, 4), DMatrix::zeros(4, 4)]
-    }
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
         (
             DVector::from_element(2, -2.0),
             DVector::from_element(2, 2.0),
         )
-    }
-    fn position(&self, x: &DVector<f64>) -> [f64; 2] {
-        [x[0], x[1]]
     }
 }
 
@@ -86,13 +83,7 @@ impl Barrier for Wall {
     fn noise_entry(&self, _x: &[f64]) -> NoiseEntry {
         NoiseEntry::Additive
     }
-    /// Only for drawing: a wall is not a disc, so clearance is overridden below.
-    fn geometry(&self) -> ([f64; 2], f64) {
-        ([self.at_m, 0.0], 0.0)
-    }
-    fn clearance(&self, x: &[f64]) -> f64 {
-        self.at_m - x[0]
-    }
+    // No `shape()`: a wall is not drawn, and the filter needs none of it.
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -109,13 +100,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             std: 0.05,
         },
         gains: vec![Gains { k1: 2.0, k2: 2.0 }],
-        relative_degree: 2,
         objective: Objective::MinNorm,
         seed: 7,
         ..FilterConfig::default()
     };
     let wall = Wall { at_m: 1.0 };
     let mut filter = SafetyFilter::new(cfg, Box::new(DoubleIntegrator), vec![Box::new(wall)])?;
+    assert_eq!(
+        filter.relative_degree(),
+        2,
+        "derived from ∇h·g = 0, ∇(L_f h)·g ≠ 0"
+    );
     let model = DoubleIntegrator;
     let dt = 0.01;
     let mut x = DVector::from_vec(vec![0.0, 0.0, 0.0, 0.0]);

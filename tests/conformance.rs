@@ -97,14 +97,8 @@ impl ControlAffine for SwappedRotors {
     fn jac_f(&self, x: &DVector<f64>) -> nalgebra::DMatrix<f64> {
         self.0.jac_f(x)
     }
-    fn jac_g(&self, x: &DVector<f64>) -> Vec<nalgebra::DMatrix<f64>> {
-        self.0.jac_g(x)
-    }
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
         self.0.input_bounds()
-    }
-    fn position(&self, x: &DVector<f64>) -> [f64; 2] {
-        self.0.position(x)
     }
 }
 
@@ -326,14 +320,8 @@ impl ControlAffine for LaggedUnicycle {
     fn jac_f(&self, _x: &DVector<f64>) -> nalgebra::DMatrix<f64> {
         unimplemented!("not needed for simulation")
     }
-    fn jac_g(&self, _x: &DVector<f64>) -> Vec<nalgebra::DMatrix<f64>> {
-        unimplemented!("not needed for simulation")
-    }
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
         unimplemented!("not needed for simulation")
-    }
-    fn position(&self, x: &DVector<f64>) -> [f64; 2] {
-        [x[0], x[1]]
     }
 }
 

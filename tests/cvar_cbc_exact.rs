@@ -145,7 +145,6 @@ fn unicycle_case(rng: &mut ChaCha8Rng) -> Case {
             k1: rng.random_range(0.5..3.0),
             k2: 1.0,
         }],
-        relative_degree: 1,
         objective,
         ..FilterConfig::default()
     };
@@ -198,7 +197,6 @@ fn quadcopter_case(rng: &mut ChaCha8Rng) -> Case {
             k1: rng.random_range(2.0..8.0),
             k2: rng.random_range(1.0..4.0),
         }],
-        relative_degree: 2,
         objective: Objective::MinNorm,
         ..FilterConfig::default()
     };

@@ -32,18 +32,22 @@ fn fd_jacobian(x: &DVector<f64>, f: impl Fn(&DVector<f64>) -> DVector<f64>) -> D
     j
 }
 
-/// Analytic `∂f/∂x` and `∂g_j/∂x` match central differences to 1e-7 (the FD truncation
-/// error is O(h²) ≈ 1e-12 times the third derivative, rounding O(ε/h) ≈ 1e-10).
+/// Analytic `∂f/∂x` matches central differences to 1e-7 (the FD truncation error is
+/// O(h²) ≈ 1e-12 times the third derivative, rounding O(ε/h) ≈ 1e-10), and the
+/// in-place `eval_into` gives exactly `f`, `g` and `∂f/∂x`.
 fn check_jacobians(model: &dyn ControlAffine, x: &DVector<f64>) {
     let jf = model.jac_f(x);
     let jf_fd = fd_jacobian(x, |x| model.f(x));
     assert!((&jf - &jf_fd).amax() < 1e-7, "jac_f\n{jf}\nvs FD\n{jf_fd}");
-    let jg = model.jac_g(x);
-    assert_eq!(jg.len(), model.input_dim());
-    for (j, jgj) in jg.iter().enumerate() {
-        let fd = fd_jacobian(x, |x| model.g(x).column(j).into_owned());
-        assert!((jgj - &fd).amax() < 1e-7, "jac_g[{j}]\n{jgj}\nvs FD\n{fd}");
-    }
+    let (n, m) = (model.state_dim(), model.input_dim());
+    // Start from garbage: eval_into must overwrite every entry.
+    let mut f = DVector::from_element(n, 7.0);
+    let mut g = nalgebra::DMatrix::from_element(n, m, 7.0);
+    let mut j = nalgebra::DMatrix::from_element(n, n, 7.0);
+    model.eval_into(x, &mut f, &mut g, &mut j);
+    assert_eq!(f, model.f(x));
+    assert_eq!(g, model.g(x));
+    assert_eq!(j, jf);
 }
 
 proptest! {
@@ -72,7 +76,6 @@ fn unicycle_g_is_the_papers_rotation() {
     assert!((dx[0] - (th.cos() * 1.0 - th.sin() * 0.5)).abs() < 1e-15);
     assert!((dx[1] - (th.sin() * 1.0 + th.cos() * 0.5)).abs() < 1e-15);
     assert!((dx[2] + 0.3).abs() < 1e-15);
-    assert_eq!(m.position(&x), [1.0, 2.0]);
 }
 
 #[test]

@@ -32,7 +32,6 @@ fn dubins_cfg(kind: FilterKind, measure: Measure) -> FilterConfig {
         measure,
         n_samples: 100,
         gains: vec![Gains { k1: 1.0, k2: 1.0 }],
-        relative_degree: 1,
         objective: Objective::Clf {
             goal: vec![3.0, 3.0, 0.0],
             q_u: vec![1.0, 1.0, 1.0],
@@ -75,7 +74,9 @@ fn run_dubins(
         for (j, o) in out.diagnostics.obstacles.iter().enumerate() {
             run.h_max = run.h_max.max(o.h);
             run.risk_max = run.risk_max.max(o.risk);
-            run.min_clearance = run.min_clearance.min(f.barriers()[j].clearance(&xs));
+            run.min_clearance = run
+                .min_clearance
+                .min(f.barriers()[j].shape().unwrap().clearance(&xs));
         }
         run.statuses.push(out.diagnostics.status.clone().unwrap());
         x = rk4_step(&model, &x, &DVector::from_vec(out.u), DT);
@@ -264,7 +265,6 @@ fn run_quad(kind: FilterKind, measure: Measure) -> (f64, usize) {
             Gains { k1: 15.0, k2: 5.0 },
             Gains { k1: 8.0, k2: 5.0 },
         ],
-        relative_degree: 2,
         objective: Objective::MinNorm,
         seed: 3,
         ..FilterConfig::default()
@@ -297,7 +297,7 @@ fn run_quad(kind: FilterKind, measure: Measure) -> (f64, usize) {
         let u_nom = tracker.control(t, &xs);
         let out = f.step(t, &xs, Some(&u_nom)).unwrap();
         for (j, b) in f.barriers().iter().enumerate() {
-            let c = b.clearance(&xs);
+            let c = b.shape().unwrap().clearance(&xs);
             min_clear = min_clear.min(c);
             per[j] = per[j].min(c);
         }
@@ -370,7 +370,6 @@ fn non_finite_state_is_an_error_not_a_panic() {
 fn wrong_relative_degree_is_rejected() {
     let e = SafetyFilter::new(
         FilterConfig {
-            relative_degree: 2,
             objective: Objective::MinNorm,
             ..dubins_cfg(FilterKind::DrCbf, Measure::Worst)
         },
@@ -379,6 +378,59 @@ fn wrong_relative_degree_is_rejected() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("ho-dr-cbf"), "{e}");
+    // And the other way round: the unicycle's barriers have degree 1.
+    let e = SafetyFilter::new(
+        dubins_cfg(FilterKind::HoDrCbfExact, Measure::Worst),
+        Box::new(unicycle()),
+        vec![circle("o", [1.55, 1.45], 0.5)],
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("relative degree 2; use dr-cbf"),
+        "{e}"
+    );
+}
+
+/// The relative degree comes from the Lie derivatives of the model and barrier, not
+/// from a setting: 1 for the unicycle (the input moves the position), 2 for the
+/// quadcopter (thrust moves the velocity); a barrier on the quadcopter's velocity
+/// has degree 1 there.
+#[test]
+fn relative_degree_is_derived_from_the_model_and_barrier() {
+    let cfg = |kind| FilterConfig {
+        objective: Objective::MinNorm,
+        ..dubins_cfg(kind, Measure::Worst)
+    };
+    let f = SafetyFilter::new(
+        cfg(FilterKind::DrCbf),
+        Box::new(unicycle()),
+        vec![circle("o", [1.55, 1.45], 0.5)],
+    )
+    .unwrap();
+    assert_eq!(f.relative_degree(), 1);
+    let f = SafetyFilter::new(
+        cfg(FilterKind::HoDrCbfExact),
+        Box::new(quad_model()),
+        quad_obstacles(),
+    )
+    .unwrap();
+    assert_eq!(f.relative_degree(), 2);
+    let on_velocity: Vec<Box<dyn Barrier>> = vec![Box::new(
+        drcbf::barrier::CircularObstacle::new("v", [0.0, 0.0], 1.0).with_position(3, 4),
+    )];
+    let f = SafetyFilter::new(cfg(FilterKind::DrCbf), Box::new(quad_model()), on_velocity).unwrap();
+    assert_eq!(f.relative_degree(), 1);
+    // One filter, one degree: a position and a velocity barrier together are refused.
+    let mut mixed = quad_obstacles();
+    mixed.push(Box::new(
+        drcbf::barrier::CircularObstacle::new("v", [0.0, 0.0], 1.0).with_position(3, 4),
+    ));
+    let e = SafetyFilter::new(cfg(FilterKind::HoDrCbfExact), Box::new(quad_model()), mixed)
+        .unwrap_err();
+    assert!(
+        e.to_string().contains("`v`") && e.to_string().contains("relative degree 1"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -407,7 +459,7 @@ fn cvar_cbc_keeps_the_cvar_of_the_condition_nonpositive() {
             "step {k}: {}",
             d.obstacles[0].condition
         );
-        min_clear = min_clear.min(f.barriers()[0].clearance(&xs));
+        min_clear = min_clear.min(f.barriers()[0].shape().unwrap().clearance(&xs));
         x = rk4_step(&model, &x, &DVector::from_vec(out.u), DT);
     }
     assert!(min_clear > 0.0, "{min_clear}");
@@ -445,7 +497,6 @@ fn exact_and_approximate_high_order_filters_agree_under_additive_noise() {
         measure,
         n_samples: 40,
         gains: vec![Gains { k1: 6.0, k2: 2.0 }],
-        relative_degree: 2,
         objective: Objective::MinNorm,
         seed: 9,
         ..FilterConfig::default()

@@ -281,7 +281,6 @@ fn approximate_high_order_penalty_is_the_papers_form_of_psi_in_w() {
             n_samples: 40,
             sampling: Sampling::PerEpisode,
             gains: vec![Gains { k1, k2: 2.0 }],
-            relative_degree: 2,
             objective: Objective::MinNorm,
             seed: 3,
             ..FilterConfig::default()
@@ -308,7 +307,6 @@ fn dubins_cbc(measure: Measure, barrier: Box<dyn Barrier>) -> Result<SafetyFilte
         measure,
         n_samples: 30,
         gains: vec![Gains { k1: 1.0, k2: 1.0 }],
-        relative_degree: 1,
         objective: Objective::Clf {
             goal: vec![3.0, 3.0, 0.0],
             q_u: vec![1.0, 1.0, 1.0],
@@ -411,7 +409,7 @@ fn robust_cvar_cbc_row_is_the_worst_case_cvar_of_the_condition_over_the_ball() {
 }
 
 fn b_clear(x: &[f64]) -> f64 {
-    circle().clearance(x)
+    drcbf::barrier::clearance(circle().as_ref(), x)
 }
 
 #[test]
