@@ -428,7 +428,7 @@ fn relative_degree_is_derived_from_the_model_and_barrier() {
     let e = SafetyFilter::new(cfg(FilterKind::HoDrCbfExact), Box::new(quad_model()), mixed)
         .unwrap_err();
     assert!(
-        e.to_string().contains("`v`") && e.to_string().contains("relative degree 1"),
+        e.to_string().contains("= v") && e.to_string().contains("relative degree 1"),
         "{e}"
     );
 }
