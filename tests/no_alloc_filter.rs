@@ -155,7 +155,7 @@ fn filter_steps_do_not_allocate_after_warm_up() {
     }
     // ho-dr-cbf on the planar quadcopter, hovering into an obstacle.
     let qp = QuadcopterParams::new(0.5, 0.004, 0.15, 9.81, 6.0).unwrap();
-    let quad = PlanarQuadcopter::new(qp.clone());
+    let quad = PlanarQuadcopter::new(qp);
     let hover = 0.5 * 9.81 / 2.0;
     for measure in [Measure::Worst, ball] {
         let f = SafetyFilter::new(

@@ -918,8 +918,8 @@ impl SafetyFilter {
         else {
             return;
         };
-        for i in 0..ws.e.len() {
-            ws.e[i] = ws.x[i] - goal[i];
+        for ((e, x), g) in ws.e.iter_mut().zip(ws.x.iter()).zip(goal) {
+            *e = x - g;
         }
         let v = 0.5 * ws.e.norm_squared();
         ws.gt.mul_to(&ws.e, &mut ws.clf_a); // ∇V·g
@@ -941,8 +941,8 @@ impl SafetyFilter {
             return None;
         };
         let ws = &mut self.ws;
-        for i in 0..ws.e.len() {
-            ws.e[i] = ws.x[i] - goal[i];
+        for ((e, x), g) in ws.e.iter_mut().zip(ws.x.iter()).zip(goal) {
+            *e = x - g;
         }
         ws.gt.mul_to(&ws.e, &mut ws.clf_a);
         Some(-ws.e.dot(&ws.f) - rate * 0.5 * ws.e.norm_squared())

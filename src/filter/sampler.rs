@@ -116,7 +116,7 @@ impl Empirical {
         if dim == 0 {
             return Err(SamplerError::Zero { name: "dim" });
         }
-        if data.len() % dim != 0 {
+        if !data.len().is_multiple_of(dim) {
             return Err(SamplerError::Dimension {
                 got: data.len() % dim,
                 dim,
