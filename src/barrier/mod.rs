@@ -29,7 +29,7 @@ pub enum NoiseEntry {
     Scaled {
         /// σ(x).
         sigma: f64,
-        /// ∂σ/∂(x[position[0]], x[position[1]]).
+        /// ∂σ/∂(x\[position\[0\]\], x\[position\[1\]\]).
         dsigma: [f64; 2],
         /// The matching 2 × 2 Hessian, row-major (the support bounds `h₀ + σ ξ_hi`
         /// and the ball radius `σ ε` curve with it, so the high-order filters need

@@ -87,7 +87,7 @@ pub struct StepView<'a> {
     /// The plant (after the step), for drawing.
     pub plant: &'a Plant,
     /// While a stuck event is under way (path following: the speed below the
-    /// threshold for at least the stuck time), when it began [s].
+    /// threshold for at least the stuck time), when it began \[s\].
     pub stuck_since: Option<f64>,
 }
 
@@ -376,10 +376,10 @@ pub fn build_filter(
 ///
 /// * [`NoiseEntry::Additive`] `h₀ + w`: `P(w > −h₀)`, the survival function.
 /// * [`NoiseEntry::Scaled`] `h₀ + σξ`: `P(ξ > −h₀/σ)` (σ > 0), else the indicator.
-/// * [`NoiseEntry::General`] with the uncertain-centre structure
-///   `h = ρ² − ‖p − (c + w)‖²`, `w ∈ ℝ²` (recognised by checking `h` against that
-///   formula, with `(c, ρ)` from [`Barrier::geometry`], at four probe values of
-///   `w`): `P(‖d − w‖ < ρ)`, `d = p − c`, by [`Noise::disc_probability`] — exact
+/// * [`NoiseEntry::UncertainCentre`] `h = ρ² − ‖p − (c + w)‖²`, `w ∈ ℝ²` (or a
+///   [`NoiseEntry::General`] barrier recognised as that formula by checking `h`,
+///   with `(c, ρ)` from its [`Shape::disc`](crate::barrier::Shape::disc), at four
+///   probe values of `w`): `P(‖d − w‖ < ρ)`, `d = p − c`, by [`Noise::disc_probability`] — exact
 ///   non-central χ² series for Gaussian noise, adaptive Gauss–Legendre quadrature
 ///   (absolute error ≤ 1e-12) for every other law. No Monte Carlo.
 /// * any other `General` barrier (none is built in): a Monte-Carlo estimate over

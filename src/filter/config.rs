@@ -80,7 +80,7 @@ pub enum Sampling {
 }
 
 /// Where the controller's noise samples come from (the episode loop supplies them
-/// through [`SafetyFilter::step_with_samples`] for all but `Nominal`).
+/// through [`SafetyFilter::step_with_samples`](super::SafetyFilter::step_with_samples) for all but `Nominal`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SampleSource {
@@ -138,7 +138,7 @@ pub struct Gains {
     pub k2: f64,
 }
 
-/// Configuration of a [`SafetyFilter`].
+/// Configuration of a [`SafetyFilter`](super::SafetyFilter).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FilterConfig {
     /// Which filter.
