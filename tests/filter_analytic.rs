@@ -555,3 +555,59 @@ fn exact_and_approximate_high_order_filters_agree_under_additive_noise() {
         "filters modified the input at {active} of 15 points"
     );
 }
+
+/// A caller's `Sampler` and plain slices are the same step: an `Empirical` source
+/// over a data set gives exactly the input and risk of `step_with_samples` on that
+/// data; a sampler of the wrong dimension is a typed error naming it, and a
+/// non-finite sample is refused by index.
+#[test]
+fn a_sampler_feeds_the_filter_like_slices() {
+    use drcbf::filter::{Empirical, FilterError};
+    let cfg = FilterConfig {
+        objective: Objective::MinNorm,
+        n_samples: 40,
+        ..dubins_cfg(FilterKind::DrCbf, Measure::Cvar { alpha: 0.9 })
+    };
+    let mk = || {
+        SafetyFilter::new(
+            cfg.clone(),
+            Box::new(unicycle()),
+            vec![circle("o", [1.0, 0.9], 0.5)],
+        )
+        .unwrap()
+    };
+    let data: Vec<f64> = (0..40)
+        .map(|k| 0.02 * ((k * 7 % 40) as f64 - 20.0) / 20.0)
+        .collect();
+    let mut source = Empirical::from_data(1, &data).unwrap();
+    let (mut a, mut b) = (mk(), mk());
+    let x = [0.4, 0.3, 0.1];
+    let u_nom = [1.0, 1.0, 0.0];
+    let by_sampler = a
+        .step_with_sampler(0.0, &x, Some(&u_nom), &mut source)
+        .unwrap();
+    let by_slices = b
+        .step_with_samples(0.0, &x, Some(&u_nom), &[&data])
+        .unwrap();
+    assert_eq!(by_sampler.u, by_slices.u);
+    assert_eq!(
+        by_sampler.diagnostics.obstacles[0].risk,
+        by_slices.diagnostics.obstacles[0].risk
+    );
+    assert!(
+        by_sampler.diagnostics.obstacles[0].active,
+        "the row should bind here"
+    );
+    let mut wrong = Empirical::window(2, 10).unwrap();
+    wrong.observe(&[0.0, 0.0]).unwrap();
+    let e = a
+        .step_with_sampler(0.0, &x, Some(&u_nom), &mut wrong)
+        .unwrap_err();
+    assert!(matches!(e, FilterError::Sampler(_)), "{e}");
+    let mut bad = data.clone();
+    bad[7] = f64::NAN;
+    let e = b
+        .step_with_samples(0.0, &x, Some(&u_nom), &[&bad])
+        .unwrap_err();
+    assert!(e.to_string().contains("index 7"), "{e}");
+}

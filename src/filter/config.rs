@@ -380,3 +380,48 @@ impl FilterConfigBuilder {
         Ok(self.cfg)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builder_validates_and_names_the_bad_value() {
+        let cfg = FilterConfig::builder()
+            .kind(FilterKind::CvarCbc)
+            .measure(Measure::Cvar { alpha: 0.9 })
+            .n_samples(20)
+            .build()
+            .unwrap();
+        assert_eq!((cfg.kind, cfg.n_samples), (FilterKind::CvarCbc, 20));
+        let e = FilterConfig::builder().n_samples(0).build().unwrap_err();
+        assert!(e.to_string().contains("`n_samples` = 0"), "{e}");
+        let e = FilterConfig::builder()
+            .slack_penalty(f64::NAN)
+            .build()
+            .unwrap_err();
+        assert!(e.to_string().contains("`slack_penalty` = NaN"), "{e}");
+        let e = FilterConfig::builder()
+            .gains(vec![Gains { k1: 1.0, k2: -2.0 }])
+            .build()
+            .unwrap_err();
+        assert!(e.to_string().contains("k2: -2.0"), "{e}");
+        // cvar-cbc needs α from its measure.
+        let e = FilterConfig::builder()
+            .kind(FilterKind::CvarCbc)
+            .measure(Measure::Worst)
+            .build()
+            .unwrap_err();
+        assert!(e.to_string().contains("`measure` = Worst"), "{e}");
+        let e = FilterConfig::builder()
+            .objective(Objective::Clf {
+                goal: vec![0.0; 3],
+                q_u: vec![1.0, 0.0, 1.0],
+                q_delta: 1.0,
+                rate: 1.0,
+            })
+            .build()
+            .unwrap_err();
+        assert!(e.to_string().contains("`q_u` = 0"), "{e}");
+    }
+}

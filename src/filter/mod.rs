@@ -528,9 +528,12 @@ impl SafetyFilter {
                     ),
                 ));
             }
-            self.samples[j].copy_from_slice(given);
+            check_finite(given, self.barriers[j].name())?;
         }
-        self.accept_given_samples()?;
+        for (buf, given) in self.samples.iter_mut().zip(samples) {
+            buf.copy_from_slice(given);
+        }
+        self.accept_given_samples();
         self.sample_time = t0.elapsed();
         let mut out = FilterOutput::default();
         self.filter(t, x, u_nom, &mut out)?;
@@ -547,37 +550,46 @@ impl SafetyFilter {
         u_nom: Option<&[f64]>,
         sampler: &mut dyn Sampler,
     ) -> Result<FilterOutput, FilterError> {
-        let t0 = Instant::now();
-        for (j, buf) in self.samples.iter_mut().enumerate() {
-            sampler.fill(j, self.barriers[j].noise_dim(), buf)?;
-        }
-        self.accept_given_samples()?;
-        self.sample_time = t0.elapsed();
         let mut out = FilterOutput::default();
-        self.filter(t, x, u_nom, &mut out)?;
+        self.step_with_sampler_into(t, x, u_nom, sampler, &mut out)?;
         Ok(out)
     }
 
-    /// Checks the caller's samples (finite) and clamps them into the support.
-    fn accept_given_samples(&mut self) -> Result<(), FilterError> {
-        let support = support_of(&self.cfg.measure);
+    /// [`SafetyFilter::step_with_sampler`] into `out`, reusing its buffers (no
+    /// allocation by the filter after the first step, as [`SafetyFilter::step_into`]).
+    pub fn step_with_sampler_into(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        u_nom: Option<&[f64]>,
+        sampler: &mut dyn Sampler,
+        out: &mut FilterOutput,
+    ) -> Result<(), FilterError> {
+        let t0 = Instant::now();
         for (j, buf) in self.samples.iter_mut().enumerate() {
-            if let Some((index, v)) = buf.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(invalid(
-                    "samples",
-                    v,
-                    format!(
-                        "non-finite at index {index} of obstacle `{}`",
-                        self.barriers[j].name()
-                    ),
-                ));
+            let filled = sampler
+                .fill(j, self.barriers[j].noise_dim(), buf)
+                .map_err(FilterError::from)
+                .and_then(|()| check_finite(buf, self.barriers[j].name()));
+            if let Err(e) = filled {
+                // The buffers hold a partial set: the filter's own next step redraws.
+                self.episode_samples_drawn = false;
+                return Err(e);
             }
-            if let Some((lo, hi)) = support {
+        }
+        self.accept_given_samples();
+        self.sample_time = t0.elapsed();
+        self.filter(t, x, u_nom, out)
+    }
+
+    /// Clamps the caller's (checked) samples into the declared support.
+    fn accept_given_samples(&mut self) {
+        if let Some((lo, hi)) = support_of(&self.cfg.measure) {
+            for buf in self.samples.iter_mut() {
                 buf.iter_mut().for_each(|w| *w = w.clamp(lo, hi));
             }
         }
         self.episode_samples_drawn = true;
-        Ok(())
     }
 
     /// The step on the current samples: state → risk → rows → QP → input.
@@ -601,14 +613,14 @@ impl SafetyFilter {
         diag.obstacles
             .resize_with(self.barriers.len(), Default::default);
         for (od, b) in diag.obstacles.iter_mut().zip(&self.barriers) {
-            let name = std::mem::take(&mut od.name);
+            // Reset every field but keep the name's buffer (no allocation).
+            let mut name = std::mem::take(&mut od.name);
+            name.clear();
+            name.push_str(b.name());
             *od = ObstacleDiagnostics {
                 name,
-                h: 0.0,
                 ..Default::default()
             };
-            od.name.clear();
-            od.name.push_str(b.name());
         }
         self.gradient_time = Duration::ZERO;
         if self.kind_rows.is_none() {
@@ -1108,6 +1120,18 @@ impl SafetyFilter {
         Some(QpStatus::Solved {
             reduced_accuracy: false,
         })
+    }
+}
+
+/// The first non-finite sample of obstacle `name`, as an error.
+fn check_finite(samples: &[f64], name: &str) -> Result<(), FilterError> {
+    match samples.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        Some((index, v)) => Err(invalid(
+            "samples",
+            v,
+            format!("non-finite at index {index} of obstacle `{name}`"),
+        )),
+        None => Ok(()),
     }
 }
 
