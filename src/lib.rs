@@ -30,6 +30,7 @@ pub mod error;
 pub mod filter;
 pub mod fsio;
 pub mod noise;
+pub mod outcome;
 pub mod premise;
 #[cfg(feature = "rerun")]
 pub mod record;

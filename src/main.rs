@@ -99,12 +99,6 @@ struct CalibrateArgs {
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
-enum PathArg {
-    ClosedForm,
-    Program,
-}
-
-#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
 enum Format {
     Table,
     Json,
@@ -131,8 +125,8 @@ struct RiskArgs {
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     h: f64,
     /// closed-form (default) or program (Clarabel).
-    #[arg(long, value_enum, default_value_t = PathArg::ClosedForm)]
-    path: PathArg,
+    #[arg(long, value_enum, default_value_t = risk::Path::ClosedForm)]
+    path: risk::Path,
     /// table or json.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -538,10 +532,7 @@ fn cmd_risk(a: RiskArgs) -> Result<()> {
         bail!("--h = {} must be finite", a.h);
     }
     let c: Vec<f64> = w.iter().map(|wi| a.h + wi).collect();
-    let path = match a.path {
-        PathArg::ClosedForm => risk::Path::ClosedForm,
-        PathArg::Program => risk::Path::Program,
-    };
+    let path = a.path;
     let input = risk::RiskInput::new(&c).with_noise(&w);
     let est = risk::estimate(&measure, &input, path)?;
     let path_s = match est.path {
@@ -621,14 +612,7 @@ fn cmd_run(a: RunArgs) -> Result<()> {
         }
     };
     let kinds: Vec<(FilterKind, String)> = if a.compare.is_empty() {
-        let k = FilterKind::parse(&scn.filter.kind).ok_or_else(|| {
-            anyhow!(
-                "unknown filter `{}` (one of {})",
-                scn.filter.kind,
-                FilterKind::NAMES
-            )
-        })?;
-        vec![(k, scn.filter.kind.clone())]
+        vec![(scn.filter.kind, scn.filter.kind.as_str().to_owned())]
     } else {
         a.compare
             .iter()

@@ -554,7 +554,9 @@ fn failed_episodes_are_counted_in_the_final_line() {
     // Failed records read back and count as done.
     let recs = read_records(&d.join("r.jsonl")).unwrap();
     assert_eq!(recs.len(), 2);
-    assert!(recs.iter().all(|r| r.metrics.outcome == "failed"));
+    assert!(recs
+        .iter()
+        .all(|r| r.metrics.outcome == drcbf::outcome::Outcome::Failed));
     let o = drcbf(
         &d,
         &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],

@@ -5,7 +5,7 @@
 #![cfg(feature = "mujoco")]
 
 use drcbf::dynamics::DiffDriveParams;
-use drcbf::sim::{RobotKind, SharedModel};
+use drcbf::sim::{Robot, SharedModel};
 
 fn model_xml() -> String {
     std::fs::read_to_string(format!(
@@ -24,7 +24,7 @@ fn with_wheel_friction(mu: f64) -> SharedModel {
         needle,
         &format!(r#"priority="1" friction="{mu} 0.005 0.0001""#),
     );
-    SharedModel::from_xml_str(&xml, "diffdrive (test)", Some(RobotKind::DiffDrive)).expect("load")
+    SharedModel::from_xml_str(&xml, "diffdrive (test)", Some(Robot::DiffDrive)).expect("load")
 }
 
 struct Run {

@@ -1,7 +1,7 @@
 //! Safety filters on the analytic models (RK4 at the control period, no MuJoCo).
 
 use drcbf::barrier::{Barrier, BarrierSpec};
-use drcbf::control::{CircularReference, QuadcopterConstants, QuadcopterTracker, TrackerGains};
+use drcbf::control::{CircularReference, QuadcopterTracker, TrackerGains};
 use drcbf::dynamics::{rk4_step, PlanarQuadcopter, QuadcopterParams, Unicycle, UnicycleParams};
 use drcbf::filter::{
     FilterConfig, FilterKind, FilterStatus, Gains, Objective, SafetyFilter, Sampling,
@@ -279,13 +279,7 @@ fn run_quad(kind: FilterKind, measure: Measure) -> (f64, usize) {
             phase: 0.0,
         },
         gains: TrackerGains::default(),
-        constants: QuadcopterConstants {
-            mass: p.mass_kg(),
-            inertia: p.inertia_kgm2(),
-            arm: p.arm_length_m(),
-            gravity: p.gravity_mps2(),
-            t_max: p.thrust_max_n(),
-        },
+        params: *p,
     };
     let mut x = DVector::from_vec(vec![1.5, 2.0, 0.0, 0.0, 0.75, 0.0]);
     let mut min_clear = f64::INFINITY;

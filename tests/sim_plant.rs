@@ -3,9 +3,7 @@
 #![cfg(feature = "mujoco")]
 
 use drcbf::dynamics::QuadcopterParams;
-use drcbf::sim::{
-    inject_obstacles, GeomShape, ObstacleSpec, Plant, RobotKind, SharedModel, SimError,
-};
+use drcbf::sim::{inject_obstacles, GeomShape, ObstacleSpec, Plant, Robot, SharedModel, SimError};
 
 fn model_path(name: &str) -> String {
     format!("{}/models/{name}", env!("CARGO_MANIFEST_DIR"))
@@ -40,7 +38,7 @@ const QUAD_ACTUATORS: &str = r#"<motor name="thrust_r" site="rotor_r" gear="0 0 
 #[test]
 fn shipped_models_load_with_their_parameters() {
     let q = quadcopter();
-    assert_eq!(q.kind(), RobotKind::PlanarQuadcopter);
+    assert_eq!(q.kind(), Robot::PlanarQuadcopter);
     let p = q.quadcopter_params().expect("params");
     assert_eq!(
         (
@@ -59,7 +57,7 @@ fn shipped_models_load_with_their_parameters() {
     ));
 
     let u = unicycle();
-    assert_eq!(u.kind(), RobotKind::Unicycle);
+    assert_eq!(u.kind(), Robot::Unicycle);
     let up = u.unicycle_params().expect("params");
     assert_eq!(up.input_lo(), [-2.0, -2.0, -3.0]);
     assert_eq!(up.input_hi(), [2.0, 2.0, 3.0]);
@@ -147,7 +145,7 @@ fn missing_joint_actuator_or_site_is_named() {
           <actuator><motor name="vx" joint="x" ctrlrange="-1 1"/><motor name="vy" joint="y" ctrlrange="-1 1"/>
           <motor name="omega" joint="theta" ctrlrange="-1 1"/></actuator></mujoco>"#,
         "nobase",
-        Some(RobotKind::Unicycle),
+        Some(Robot::Unicycle),
     )
     .expect_err("no base site");
     assert!(e.to_string().contains("site `base`"), "{e}");
@@ -467,7 +465,7 @@ fn plants_run_in_parallel_threads_deterministically() {
 #[test]
 fn plant_from_path_is_a_shortcut() {
     let p = Plant::from_path(model_path("unicycle.xml")).expect("plant");
-    assert_eq!(p.kind(), RobotKind::Unicycle);
+    assert_eq!(p.kind(), Robot::Unicycle);
     assert_eq!(p.state().len(), 3);
     let e = p.shared().analytic_model().expect("analytic");
     assert_eq!(drcbf::dynamics::ControlAffine::input_dim(&e), 3);
@@ -493,9 +491,8 @@ fn scenario_defaults_are_read_from_custom_numerics() {
             "{o:?}"
         );
     }
-    let k =
-        SharedModel::from_path_with_kind(model_path("unicycle.xml"), RobotKind::PlanarQuadcopter)
-            .expect_err("a unicycle is not a quadcopter");
+    let k = SharedModel::from_path_with_kind(model_path("unicycle.xml"), Robot::PlanarQuadcopter)
+        .expect_err("a unicycle is not a quadcopter");
     assert!(
         k.to_string().contains("thrust_r") || k.to_string().contains("joint"),
         "{k}"

@@ -32,8 +32,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::filter::SampleSource;
+use crate::filter::{FilterKind, SampleSource};
 use crate::noise::Noise;
+use crate::outcome::Outcome;
 use crate::scenario::{MeasureName, Mismatch, Scenario, ScenarioError};
 
 /// Errors of a batch.
@@ -386,7 +387,8 @@ pub struct BatchSpec {
     /// Built-in scenario names or scenario files.
     pub scenarios: Vec<String>,
     /// Filters.
-    pub filters: Vec<String>,
+    #[serde(with = "crate::scenario::filter_kind::vec")]
+    pub filters: Vec<FilterKind>,
     /// Risk measures (DR filters only; others run once).
     #[serde(default = "default_measures")]
     pub measures: Vec<MeasureName>,
@@ -459,9 +461,11 @@ pub struct Job {
     /// Scenario name or file.
     pub scenario: String,
     /// Filter.
-    pub filter: String,
-    /// Measure (`-` for filters without a risk layer).
-    pub measure: String,
+    #[serde(with = "crate::scenario::filter_kind")]
+    pub filter: FilterKind,
+    /// Measure (`None`, written `-`, for filters without a risk layer).
+    #[serde(with = "measure_or_dash")]
+    pub measure: Option<MeasureName>,
     /// α.
     #[serde(with = "nonfinite")]
     pub alpha: f64,
@@ -502,8 +506,8 @@ impl Job {
         format!(
             "{}|{}|{}|a={}|e={}|n={}|{}{source}{mismatch}",
             self.scenario,
-            self.filter,
-            self.measure,
+            self.filter.as_str(),
+            measure_or_dash::label(self.measure),
             self.alpha,
             self.epsilon,
             self.n_samples,
@@ -516,26 +520,61 @@ impl Job {
         format!("{}|seed={}", self.cell(), self.seed)
     }
 
-    /// The scenario of this job with its overrides applied.
+    /// The scenario of this job: the batch's `set` overrides applied to its
+    /// scenario, then the job's own settings and shift.
     pub fn scenario(&self, spec: &BatchSpec) -> Result<Scenario, String> {
-        let mut ov = spec.set.clone();
-        ov.push(format!("filter.kind=\"{}\"", self.filter));
-        if self.measure != "-" {
-            ov.push(format!("filter.measure=\"{}\"", self.measure));
-            ov.push(format!("filter.epsilon={}", fmt_f(self.epsilon)));
-            ov.push(format!("filter.n_samples={}", self.n_samples));
+        let mut s = load_scenario(&self.scenario, &spec.set).map_err(|e| e.to_string())?;
+        self.apply(&mut s)?;
+        s.validate().map_err(|e| e.to_string())?;
+        Ok(s)
+    }
+
+    /// Writes the job's filter, risk parameters, sample source, seed, shift and
+    /// mismatch level into `s` (a filter without a risk layer keeps the
+    /// scenario's measure, ε and N).
+    fn apply(&self, s: &mut Scenario) -> Result<(), String> {
+        s.filter.kind = self.filter;
+        if let Some(m) = self.measure {
+            s.filter.measure = m;
+            s.filter.epsilon = crate::scenario::Epsilon::Value(self.epsilon);
+            s.filter.n_samples = self.n_samples;
         }
-        ov.push(format!("filter.alpha={}", fmt_f(self.alpha)));
-        ov.push(format!("filter.samples=\"{}\"", self.samples.as_str()));
-        ov.push(format!("seed={}", self.seed));
-        let base = load_scenario(&self.scenario, &ov).map_err(|e| e.to_string())?;
-        let mut s = base;
+        s.filter.alpha = self.alpha;
+        s.filter.samples = self.samples;
+        s.seed = self.seed;
         s.true_noise = self.shift.apply(&s.controller_noise)?;
         if !self.mismatch.is_none() {
             s.mismatch = self.mismatch.clone();
         }
-        s.validate().map_err(|e| e.to_string())?;
-        Ok(s)
+        Ok(())
+    }
+}
+
+/// Serde of [`Job::measure`]: a measure's name, or `-` for none (as records have
+/// always spelled it).
+pub(crate) mod measure_or_dash {
+    use crate::scenario::MeasureName;
+    use serde::{de::Error as _, Deserialize, Deserializer, Serializer};
+
+    /// The measure's name, or `-`.
+    pub fn label(m: Option<MeasureName>) -> &'static str {
+        m.map_or("-", |m| m.as_str())
+    }
+
+    /// Writes [`label`].
+    pub fn serialize<S: Serializer>(m: &Option<MeasureName>, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(label(*m))
+    }
+
+    /// Reads a measure's name, or `-`.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<MeasureName>, D::Error> {
+        let s = String::deserialize(d)?;
+        if s == "-" {
+            return Ok(None);
+        }
+        MeasureName::parse(&s)
+            .map(Some)
+            .ok_or_else(|| D::Error::custom(format!("unknown measure `{s}`")))
     }
 }
 
@@ -638,16 +677,6 @@ fn scenario_hash(s: &Scenario) -> Result<String, String> {
     Ok(h.hex())
 }
 
-fn fmt_f(v: f64) -> String {
-    // TOML needs a decimal point or exponent for floats.
-    let s = format!("{v:?}");
-    if s.contains('.') || s.contains('e') || s.contains("inf") || s.contains("NaN") {
-        s
-    } else {
-        format!("{s}.0")
-    }
-}
-
 /// A built-in name or a file.
 pub fn load_scenario(name: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
     if crate::scenario::BUILTINS.iter().any(|(n, _)| *n == name) {
@@ -657,8 +686,8 @@ pub fn load_scenario(name: &str, overrides: &[String]) -> Result<Scenario, Scena
     }
 }
 
-fn uses_risk(filter: &str) -> bool {
-    !matches!(filter, "cbf" | "none" | "nominal")
+fn uses_risk(filter: FilterKind) -> bool {
+    !matches!(filter, FilterKind::Cbf | FilterKind::None)
 }
 
 /// One normal path component: not empty, no separator, not `.` or `..`.
@@ -714,7 +743,7 @@ impl BatchSpec {
     /// Number of jobs of the grid (`None` on overflow), computed without
     /// building it.
     pub fn job_count(&self) -> Option<u64> {
-        let per_filter = |f: &String| -> Option<u64> {
+        let per_filter = |f: FilterKind| -> Option<u64> {
             let mut n = self.alphas.len() as u64;
             if uses_risk(f) {
                 n = n
@@ -728,7 +757,7 @@ impl BatchSpec {
                 .checked_mul(self.seeds)
         };
         let mut total: u64 = 0;
-        for f in &self.filters {
+        for &f in &self.filters {
             total = total.checked_add(per_filter(f)?)?;
         }
         total.checked_mul(self.scenarios.len() as u64)
@@ -755,14 +784,6 @@ impl BatchSpec {
         }
         if spec.filters.is_empty() {
             return Err(bad("`filters` is empty".into()));
-        }
-        for f in &spec.filters {
-            if crate::filter::FilterKind::parse(f).is_none() {
-                return Err(bad(format!(
-                    "`filters`: unknown filter `{f}` (one of {})",
-                    crate::filter::FilterKind::NAMES
-                )));
-            }
         }
         if spec.seeds == 0 {
             return Err(bad("`seeds` must be ≥ 1".into()));
@@ -804,11 +825,7 @@ impl BatchSpec {
             .and_then(|_| {
                 check_unique(
                     "filters",
-                    spec.filters.iter().map(|f| {
-                        crate::filter::FilterKind::parse(f)
-                            .map(|k| k.as_str().to_owned())
-                            .unwrap_or_else(|| f.clone())
-                    }),
+                    spec.filters.iter().map(|f| f.as_str().to_owned()),
                 )
             })
             .and_then(|_| {
@@ -960,15 +977,12 @@ impl BatchSpec {
     pub fn jobs(&self) -> Vec<Job> {
         let mut out = Vec::new();
         for scenario in &self.scenarios {
-            for filter in &self.filters {
+            for &filter in &self.filters {
                 let risk = uses_risk(filter);
-                let measures: Vec<String> = if risk {
-                    self.measures
-                        .iter()
-                        .map(|m| m.as_str().to_owned())
-                        .collect()
+                let measures: Vec<Option<MeasureName>> = if risk {
+                    self.measures.iter().copied().map(Some).collect()
                 } else {
-                    vec!["-".into()]
+                    vec![None]
                 };
                 let eps = if risk {
                     self.epsilons.clone()
@@ -980,7 +994,7 @@ impl BatchSpec {
                 } else {
                     vec![self.n_samples[0]]
                 };
-                for measure in &measures {
+                for &measure in &measures {
                     for &alpha in &self.alphas {
                         for &epsilon in &eps {
                             for &n_samples in &ns {
@@ -990,8 +1004,8 @@ impl BatchSpec {
                                             for i in 0..self.seeds {
                                                 out.push(Job {
                                                     scenario: scenario.clone(),
-                                                    filter: filter.clone(),
-                                                    measure: measure.clone(),
+                                                    filter,
+                                                    measure,
                                                     alpha,
                                                     epsilon,
                                                     n_samples,
@@ -1066,7 +1080,7 @@ pub struct EpisodeRecord {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// goal | timeout | collision | failed
-    pub outcome: String,
+    pub outcome: Outcome,
     /// Why.
     pub reason: String,
     /// Success: goal reached (go-to-goal) or full run without collision (tracking).
@@ -1472,7 +1486,6 @@ pub use runner::{run_batch, run_job, BatchOutcome, RunOptions};
 mod runner {
     use super::*;
     use crate::episode::{self, Observer, StepView};
-    use crate::filter::FilterKind;
     use std::collections::HashMap;
     use std::sync::Mutex;
     use std::time::Instant;
@@ -1539,7 +1552,7 @@ mod runner {
             identity: identity.clone(),
             shift_w1: f64::NAN,
             metrics: Metrics {
-                outcome: "failed".into(),
+                outcome: Outcome::Failed,
                 reason,
                 ..Default::default()
             },
@@ -1550,14 +1563,11 @@ mod runner {
             Ok(s) => s,
             Err(e) => return failed(e),
         };
-        let Some(kind) = FilterKind::parse(&job.filter) else {
-            return failed(format!("unknown filter {}", job.filter));
-        };
         let Some(shared) = models.get(&model_key(job)) else {
             return failed("model not loaded".into());
         };
         let mut traj = Trajectory(Vec::new());
-        let res = episode::run_episode(&scn, kind, &job.filter, shared, &mut traj);
+        let res = episode::run_episode(&scn, job.filter, job.filter.as_str(), shared, &mut traj);
         let s = match res {
             Ok(s) => s,
             Err(e) => return failed(e.to_string()),
@@ -1574,7 +1584,7 @@ mod runner {
             identity,
             shift_w1: s.shift_w1,
             metrics: Metrics {
-                outcome: s.outcome.as_str().to_owned(),
+                outcome: s.outcome,
                 reason: s.reason.clone(),
                 success,
                 steps: s.steps,
@@ -1658,12 +1668,10 @@ mod runner {
             }
         }
         let mut plan = spec.plan_with(&mut |job, scn| {
-            let kind = FilterKind::parse(&job.filter)
-                .ok_or_else(|| format!("unknown filter {}", job.filter))?;
             let shared = models
                 .get(&model_key(job))
                 .ok_or_else(|| "model not loaded".to_owned())?;
-            episode::build_filter(scn, kind, shared, scn.seed)
+            episode::build_filter(scn, job.filter, shared, scn.seed)
                 .map(drop)
                 .map_err(|e| e.to_string())
         })?;
@@ -1723,7 +1731,7 @@ mod runner {
             use rayon::prelude::*;
             jobs.par_iter().for_each(|job| {
                 let rec = run_job(spec, &plan, job, &models);
-                if rec.metrics.outcome == "failed" {
+                if rec.metrics.outcome == Outcome::Failed {
                     failed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 }
                 if let Ok(mut w) = writer.lock() {
@@ -1759,6 +1767,29 @@ epsilons = [0.0, 0.01]
 shifts = [{ kind = "none" }, { kind = "mean", delta = 0.05 }]
 seeds = 3
 "#;
+
+    const PINNED: [&str; 5] = [
+        "dubins|cbf|-|a=0.95|e=0|n=100|none|seed=0=e436a507b2194a85",
+        "dubins|dr-cbf|worst|a=0.95|e=0|n=100|none|seed=1=059a81e9010adb77",
+        "dubins|dr-cbf|worst|a=0.95|e=0.01|n=100|none|seed=2=9cb32b234310f8b4",
+        "dubins|dr-cbf|wasserstein-ball|a=0.95|e=0|n=100|mean+0.05|seed=0=6bd7ed30b226c99c",
+        "dubins|dr-cbf|wasserstein-ball|a=0.95|e=0.01|n=100|mean+0.05|seed=1=9966ee395e9c7541",
+    ];
+    #[test]
+    fn job_hashes_do_not_depend_on_how_the_job_is_typed() {
+        // Pinned from the plan of records written before jobs were typed (the
+        // filter and measure as strings, the scenario built from override strings):
+        // the same inputs must keep their identities, or every resume re-runs.
+        let spec = BatchSpec::from_toml_str(SPEC, "t.toml").unwrap();
+        let plan = spec.plan().unwrap();
+        let got: Vec<String> = plan
+            .jobs
+            .iter()
+            .step_by(7)
+            .map(|j| format!("{}={:016x}", j.job.key(), j.job_hash))
+            .collect();
+        assert_eq!(got, PINNED);
+    }
 
     #[test]
     fn grid_collapses_risk_dimensions_for_cbf() {

@@ -13,7 +13,10 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use super::{latest_by_key, load_scenario, read_results, BatchError, EpisodeRecord};
+use crate::filter::FilterKind;
 use crate::fsio::{write_atomic, AtomicFile};
+use crate::outcome::Outcome;
+use crate::scenario::MeasureName;
 
 /// Mean with a 95% interval.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -101,9 +104,11 @@ pub struct CellStats {
     /// Scenario.
     pub scenario: String,
     /// Filter.
-    pub filter: String,
-    /// Measure.
-    pub measure: String,
+    #[serde(serialize_with = "crate::scenario::filter_kind::serialize")]
+    pub filter: FilterKind,
+    /// Measure (`-`: the filter has no risk layer).
+    #[serde(serialize_with = "super::measure_or_dash::serialize")]
+    pub measure: Option<MeasureName>,
     /// α.
     pub alpha: f64,
     /// ε.
@@ -215,7 +220,7 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
             let j = &rs[0].job;
             let all_ok: Vec<&&EpisodeRecord> = rs
                 .iter()
-                .filter(|r| r.metrics.outcome != "failed")
+                .filter(|r| r.metrics.outcome != Outcome::Failed)
                 .collect();
             // One episode per distinct trajectory: re-scoring the same path under
             // another shift is not an independent trial. Records without a
@@ -240,8 +245,8 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
             let m = |f: &dyn Fn(&EpisodeRecord) -> f64| Estimate::of(ok.iter().map(|r| f(r)));
             CellStats {
                 scenario: j.scenario.clone(),
-                filter: j.filter.clone(),
-                measure: j.measure.clone(),
+                filter: j.filter,
+                measure: j.measure,
                 alpha: j.alpha,
                 epsilon: j.epsilon,
                 n_samples: j.n_samples,
@@ -352,8 +357,8 @@ pub fn markdown(cells: &[CellStats]) -> String {
             s,
             "| {} | {} | {} | {} | {} | {} | {} | {} | {:.4} | {} ({}){} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {} | {:.3} | {} | {} | {} | {:.1} / {:.1} |",
             c.scenario,
-            c.filter,
-            c.measure,
+            c.filter.as_str(),
+            super::measure_or_dash::label(c.measure),
             c.alpha,
             c.epsilon,
             c.n_samples,
@@ -733,10 +738,9 @@ fn draw_hist<DB: DrawingBackend>(
 }
 
 fn series_label(c: &CellStats) -> String {
-    if c.measure == "-" {
-        c.filter.clone()
-    } else {
-        format!("{} ({}, ε={})", c.filter, c.measure, c.epsilon)
+    match c.measure {
+        None => c.filter.as_str().to_owned(),
+        Some(m) => format!("{} ({}, ε={})", c.filter.as_str(), m.as_str(), c.epsilon),
     }
 }
 
@@ -848,10 +852,14 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
         recs.sort_by(|a, b| a.key.cmp(&b.key));
         for r in recs {
             if let Some(t) = &r.trajectory {
-                let label = if r.job.measure == "-" {
-                    r.job.filter.clone()
-                } else {
-                    format!("{} ({}, ε={})", r.job.filter, r.job.measure, r.job.epsilon)
+                let label = match r.job.measure {
+                    None => r.job.filter.as_str().to_owned(),
+                    Some(m) => format!(
+                        "{} ({}, ε={})",
+                        r.job.filter.as_str(),
+                        m.as_str(),
+                        r.job.epsilon
+                    ),
                 };
                 if seen.insert(label.clone()) {
                     series.push((label, t.clone()));
@@ -915,21 +923,20 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
         let mut perf: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
         let mut path: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
         let mut reached_goal = false;
-        for c in cells
-            .iter()
-            .filter(|c| &c.scenario == s && c.measure == "wasserstein-ball" && c.shift == "none")
-        {
+        for c in cells.iter().filter(|c| {
+            &c.scenario == s && c.measure == Some(MeasureName::WassersteinBall) && c.shift == "none"
+        }) {
             let e = if c.time_to_goal_secs.n > 0 {
                 reached_goal = true;
                 c.time_to_goal_secs
             } else {
                 c.tracking_rmse_m
             };
-            perf.entry(c.filter.clone())
+            perf.entry(c.filter.as_str().to_owned())
                 .or_default()
                 .push((c.epsilon, e.mean, e.lo, e.hi));
             let p = c.path_length_m;
-            path.entry(c.filter.clone())
+            path.entry(c.filter.as_str().to_owned())
                 .or_default()
                 .push((c.epsilon, p.mean, p.lo, p.hi));
         }
@@ -969,7 +976,7 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
     {
         let mut by: BTreeMap<String, Vec<f64>> = BTreeMap::new();
         for r in &records {
-            by.entry(r.job.filter.clone())
+            by.entry(r.job.filter.as_str().to_owned())
                 .or_default()
                 .push(r.timing.latency_p50_us);
         }

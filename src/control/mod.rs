@@ -11,6 +11,7 @@ pub mod path;
 pub use goto::LookAheadGoToGoal;
 pub use path::{CircleFollower, PathFollowingSpec};
 
+use crate::dynamics::QuadcopterParams;
 use serde::{Deserialize, Serialize};
 
 /// A circular reference `r(t) = c + R (cos(ωt + φ), sin(ωt + φ))` in the plane.
@@ -80,21 +81,6 @@ impl Default for TrackerGains {
     }
 }
 
-/// Physical constants the tracker needs (read from the MJCF by the caller).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct QuadcopterConstants {
-    /// Mass m \[kg\].
-    pub mass: f64,
-    /// Pitch inertia J [kg m²].
-    pub inertia: f64,
-    /// Arm length L \[m\].
-    pub arm: f64,
-    /// Gravity g [m/s²].
-    pub gravity: f64,
-    /// Thrust limit per rotor \[N\].
-    pub t_max: f64,
-}
-
 /// Cascaded tracker for the planar quadcopter (`ẍ = T/m sinθ`, `ÿ = T/m cosθ − g`,
 /// `θ̈ = (T_r − T_l) L/J`): a PD on position gives the desired acceleration
 /// `a = r̈ + k_p (r − p) + k_d (ṙ − v)`, hence `T = m‖(a_x, a_y + g)‖` and
@@ -106,8 +92,8 @@ pub struct QuadcopterTracker {
     pub reference: CircularReference,
     /// Gains.
     pub gains: TrackerGains,
-    /// Physical constants.
-    pub constants: QuadcopterConstants,
+    /// Mass, inertia, arm, gravity and thrust limit (read from the MJCF by the caller).
+    pub params: QuadcopterParams,
 }
 
 impl QuadcopterTracker {
@@ -122,17 +108,17 @@ impl QuadcopterTracker {
     /// follower [`CircleFollower`] both end here).
     pub fn control_to(&self, r: [f64; 2], v: [f64; 2], a: [f64; 2], x: &[f64]) -> [f64; 2] {
         let k = self.gains;
-        let c = self.constants;
+        let c = self.params;
         let ax = a[0] + k.kp * (r[0] - x[0]) + k.kd * (v[0] - x[3]);
         let ay = a[1] + k.kp * (r[1] - x[1]) + k.kd * (v[1] - x[4]);
-        let fy = (ay + c.gravity).max(0.2 * c.gravity);
-        let thrust = c.mass * (ax * ax + fy * fy).sqrt();
+        let fy = (ay + c.gravity_mps2()).max(0.2 * c.gravity_mps2());
+        let thrust = c.mass_kg() * (ax * ax + fy * fy).sqrt();
         let theta_d = ax.atan2(fy).clamp(-0.6, 0.6);
         let alpha = k.k_theta * (theta_d - x[2]) - k.k_omega * x[5];
-        let diff = c.inertia * alpha / c.arm;
+        let diff = c.inertia_kgm2() * alpha / c.arm_length_m();
         [
-            (0.5 * (thrust + diff)).clamp(0.0, c.t_max),
-            (0.5 * (thrust - diff)).clamp(0.0, c.t_max),
+            (0.5 * (thrust + diff)).clamp(0.0, c.thrust_max_n()),
+            (0.5 * (thrust - diff)).clamp(0.0, c.thrust_max_n()),
         ]
     }
 }
@@ -162,13 +148,7 @@ mod tests {
 
     #[test]
     fn tracker_hovers_at_the_reference() {
-        let c = QuadcopterConstants {
-            mass: 1.0,
-            inertia: 0.01,
-            arm: 0.2,
-            gravity: 9.81,
-            t_max: 10.0,
-        };
+        let c = QuadcopterParams::new(1.0, 0.01, 0.2, 9.81, 10.0).expect("physical");
         let tr = QuadcopterTracker {
             reference: CircularReference {
                 centre: [0.0, 1.0],
@@ -177,7 +157,7 @@ mod tests {
                 phase: 0.0,
             },
             gains: TrackerGains::default(),
-            constants: c,
+            params: c,
         };
         let u = tr.control(0.0, &[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
         assert!(

@@ -13,14 +13,14 @@ use serde::Serialize;
 use thiserror::Error;
 
 use crate::barrier::{Barrier, NoiseEntry};
-use crate::control::{QuadcopterConstants, QuadcopterTracker};
+use crate::control::QuadcopterTracker;
 use crate::filter::{
     FilterConfig, FilterKind, FilterStatus, Objective, SafetyFilter, SampleSource, StepDiagnostics,
 };
 use crate::noise::Noise;
 use crate::premise;
-use crate::scenario::{Realize, Robot, Scenario, BUILTIN_MODELS};
-use crate::sim::{inject_obstacles, ObstacleSpec, Plant, RobotKind, SharedModel, SimError};
+use crate::scenario::{QpObjective, Realize, Robot, Scenario, BUILTIN_MODELS};
+use crate::sim::{inject_obstacles, ObstacleSpec, Plant, SharedModel, SimError};
 
 /// Errors that stop an episode before it starts.
 #[derive(Debug, Error)]
@@ -36,31 +36,7 @@ pub enum EpisodeError {
     Mismatch(String),
 }
 
-/// Why an episode ended.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Outcome {
-    /// Reached the goal (go-to-goal scenarios).
-    Goal,
-    /// Ran for the whole duration (the normal end of a tracking scenario).
-    Timeout,
-    /// A MuJoCo contact between the robot and an obstacle.
-    Collision,
-    /// The state or the simulation became non-finite / unstable, or the filter failed.
-    Failed,
-}
-
-impl Outcome {
-    /// Short label.
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Outcome::Goal => "goal",
-            Outcome::Timeout => "timeout",
-            Outcome::Collision => "collision",
-            Outcome::Failed => "failed",
-        }
-    }
-}
+pub use crate::outcome::Outcome;
 
 /// One step as observers see it.
 pub struct StepView<'a> {
@@ -278,11 +254,7 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         })
         .collect::<Result<_, EpisodeError>>()?;
     let xml = inject_obstacles(&xml, &specs, &source)?;
-    let kind = match scn.robot {
-        Robot::Unicycle => RobotKind::Unicycle,
-        Robot::PlanarQuadcopter => RobotKind::PlanarQuadcopter,
-        Robot::DiffDrive => RobotKind::DiffDrive,
-    };
+    let kind = scn.robot;
     let load = |xml: &str| {
         if scn.world.realize == Realize::Off {
             SharedModel::from_xml_str(xml, &source, Some(kind))
@@ -336,8 +308,8 @@ pub fn build_filter(
 ) -> Result<SafetyFilter, EpisodeError> {
     let model = shared.analytic_model()?;
     let barriers = build_barriers(scn, shared)?;
-    let objective = match scn.qp.objective.as_str() {
-        "clf" => {
+    let objective = match scn.qp.objective {
+        QpObjective::Clf => {
             let goal = scn
                 .goal
                 .as_ref()
@@ -349,13 +321,13 @@ pub fn build_filter(
                 rate: scn.qp.clf_rate,
             }
         }
-        _ => Objective::MinNorm,
+        QpObjective::MinNorm => Objective::MinNorm,
     };
     let cfg = FilterConfig {
         kind,
         cbf_measurement: scn.filter.cbf_measurement,
         measure: scn.measure(),
-        path: scn.filter.path.into(),
+        path: scn.filter.path,
         n_samples: scn.filter.n_samples,
         sampling: scn.filter.sampling,
         noise: scn.controller_noise.clone(),
@@ -883,13 +855,7 @@ fn run_episode_inner(
             Some(QuadcopterTracker {
                 reference,
                 gains: scn.tracker.unwrap_or_default(),
-                constants: QuadcopterConstants {
-                    mass: p.mass_kg(),
-                    inertia: p.inertia_kgm2(),
-                    arm: p.arm_length_m(),
-                    gravity: p.gravity_mps2(),
-                    t_max: p.thrust_max_n(),
-                },
+                params: p,
             })
         }
         Robot::Unicycle | Robot::DiffDrive => None,
@@ -918,12 +884,14 @@ fn run_episode_inner(
         )
     });
     // The diff-drive's min-norm nominal: go to the goal with its look-ahead point.
-    let goto = match (scn.robot, scn.qp.objective.as_str(), &scn.goal) {
-        (Robot::DiffDrive, "min-norm", Some(goal)) => Some(crate::control::LookAheadGoToGoal {
-            goal: [goal.state[0], goal.state[1]],
-            gain: 1.0,
-            params: shared.diffdrive_params()?,
-        }),
+    let goto = match (scn.robot, scn.qp.objective, &scn.goal) {
+        (Robot::DiffDrive, QpObjective::MinNorm, Some(goal)) => {
+            Some(crate::control::LookAheadGoToGoal {
+                goal: [goal.state[0], goal.state[1]],
+                gain: 1.0,
+                params: shared.diffdrive_params()?,
+            })
+        }
         _ => None,
     };
 

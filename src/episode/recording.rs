@@ -17,7 +17,7 @@ use crate::record::{
     StepRecord,
 };
 use crate::scenario::Scenario;
-use crate::sim::{self, GeomView, Plant, RobotKind, SharedModel};
+use crate::sim::{self, GeomView, Plant, Robot, SharedModel};
 
 /// Records every controller of a run into one recording.
 pub struct RunRecorder {
@@ -103,7 +103,7 @@ pub fn open(
 
 /// The side of the plane of motion the camera looks from: +z above the
 /// unicycle, −y in front of the quadcopter (so that x runs to the right).
-fn view_normal(kind: RobotKind) -> [f64; 3] {
+fn view_normal(kind: Robot) -> [f64; 3] {
     let n = kind.plane_normal();
     if n[1] > 0.0 {
         n.map(|v| -v)
@@ -115,13 +115,13 @@ fn view_normal(kind: RobotKind) -> [f64; 3] {
 /// `p` moved 2 cm towards the camera: lines in the plane of motion (rings,
 /// trajectories) would otherwise be drawn exactly on the floor and flicker
 /// in and out of it.
-fn lift(kind: RobotKind, p: [f64; 3]) -> [f64; 3] {
+fn lift(kind: Robot, p: [f64; 3]) -> [f64; 3] {
     let n = view_normal(kind);
     [0, 1, 2].map(|i| p[i] + 0.02 * n[i])
 }
 
 /// The robot's start in the world.
-fn start_of(scn: &Scenario, kind: RobotKind) -> [f64; 3] {
+fn start_of(scn: &Scenario, kind: Robot) -> [f64; 3] {
     kind.plane_to_world([
         scn.initial_state.first().copied().unwrap_or(0.0),
         scn.initial_state.get(1).copied().unwrap_or(0.0),
@@ -131,7 +131,7 @@ fn start_of(scn: &Scenario, kind: RobotKind) -> [f64; 3] {
 /// What the camera must see: the scene, and the floor when it is seen from
 /// above (it covers the start too). Seen from the side (the quadcopter), the
 /// floor is far below the motion and left out of the fit.
-fn camera_bounds(scene: &Scene, kind: RobotKind, start: [f64; 3]) -> Option<([f64; 3], [f64; 3])> {
+fn camera_bounds(scene: &Scene, kind: Robot, start: [f64; 3]) -> Option<([f64; 3], [f64; 3])> {
     let (mut lo, mut hi) = scene.bounds()?;
     for i in 0..3 {
         lo[i] = lo[i].min(start[i]);

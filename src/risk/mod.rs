@@ -198,8 +198,11 @@ impl Measure {
     }
 }
 
-/// How to evaluate a measure.
+/// How to evaluate a measure; spelled `closed-form` / `program` in scenario files,
+/// on the command line and in outputs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Path {
     /// The closed form (every measure here has one).
     #[default]

@@ -84,8 +84,9 @@ pub enum ScenarioError {
     },
 }
 
-/// Which robot.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// Which robot: the scenario's `robot` key, and the kind of MuJoCo model the
+/// simulation loads for it (`crate::sim` adds what each model must hold).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Robot {
     /// Dubins car / unicycle, state (x, y, θ).
@@ -206,7 +207,8 @@ impl MeasureName {
 #[serde(deny_unknown_fields)]
 pub struct FilterSpec {
     /// Filter kind (`cbf`, `dr-cbf`, `cvar-cbc`, `ho-dr-cbf`, `ho-dr-cbf-approx`, `none`).
-    pub kind: String,
+    #[serde(with = "filter_kind")]
+    pub kind: FilterKind,
     /// What the vanilla CBF sees.
     #[serde(default)]
     pub cbf_measurement: CbfMeasurement,
@@ -227,7 +229,7 @@ pub struct FilterSpec {
     pub support: Option<[f64; 2]>,
     /// Closed form or program.
     #[serde(default)]
-    pub path: PathName,
+    pub path: risk::Path,
     /// Samples per step.
     pub n_samples: usize,
     /// Sampling mode.
@@ -323,26 +325,6 @@ impl FilterSpec {
     }
 }
 
-/// Risk computation path as spelled in files.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum PathName {
-    /// Closed form where one exists.
-    #[default]
-    ClosedForm,
-    /// The Clarabel program.
-    Program,
-}
-
-impl From<PathName> for risk::Path {
-    fn from(p: PathName) -> Self {
-        match p {
-            PathName::ClosedForm => risk::Path::ClosedForm,
-            PathName::Program => risk::Path::Program,
-        }
-    }
-}
-
 fn default_alpha() -> f64 {
     0.95
 }
@@ -361,7 +343,7 @@ fn default_true() -> bool {
 #[serde(deny_unknown_fields)]
 pub struct QpSpec {
     /// `clf` (the paper's) or `min-norm` (around the nominal tracker).
-    pub objective: String,
+    pub objective: QpObjective,
     /// Diagonal of Q (CLF).
     #[serde(default)]
     pub q_u: Vec<f64>,
@@ -371,6 +353,59 @@ pub struct QpSpec {
     /// CLF rate γ.
     #[serde(default = "default_rate")]
     pub clf_rate: f64,
+}
+
+/// The QP objective a scenario names (its weights are the other [`QpSpec`] keys).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum QpObjective {
+    /// The paper's CLF objective toward the goal, `‖u‖²_Q + q_δ δ²` with the CLF row.
+    Clf,
+    /// The least change `‖u − u_nom‖²` of the nominal controller's input.
+    MinNorm,
+}
+
+/// Serde of [`FilterKind`] in its file and command-line spelling
+/// ([`FilterKind::as_str`]; [`FilterKind::parse`] also takes its aliases).
+pub mod filter_kind {
+    use crate::filter::FilterKind;
+    use serde::{de::Error as _, Deserialize, Deserializer, Serializer};
+
+    /// Writes [`FilterKind::as_str`].
+    pub fn serialize<S: Serializer>(k: &FilterKind, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(k.as_str())
+    }
+
+    /// Reads any spelling [`FilterKind::parse`] takes.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<FilterKind, D::Error> {
+        let s = String::deserialize(d)?;
+        parse(&s).map_err(D::Error::custom)
+    }
+
+    /// [`FilterKind::parse`] with the error naming the value and the choices.
+    pub fn parse(s: &str) -> Result<FilterKind, String> {
+        FilterKind::parse(s)
+            .ok_or_else(|| format!("unknown filter `{s}` (one of {})", FilterKind::NAMES))
+    }
+
+    /// A list of filter kinds.
+    pub mod vec {
+        use crate::filter::FilterKind;
+        use serde::{de::Error as _, Deserialize, Deserializer, Serializer};
+
+        /// Writes each [`FilterKind::as_str`].
+        pub fn serialize<S: Serializer>(ks: &[FilterKind], s: S) -> Result<S::Ok, S::Error> {
+            s.collect_seq(ks.iter().map(|k| k.as_str()))
+        }
+
+        /// Reads each spelling [`FilterKind::parse`] takes.
+        pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<FilterKind>, D::Error> {
+            Vec::<String>::deserialize(d)?
+                .iter()
+                .map(|s| super::parse(s).map_err(D::Error::custom))
+                .collect()
+        }
+    }
 }
 
 fn default_q_delta() -> f64 {
@@ -620,13 +655,6 @@ impl Scenario {
                 ),
             ));
         }
-        if FilterKind::parse(&self.filter.kind).is_none() {
-            return Err(self.invalid(
-                "filter.kind",
-                &self.filter.kind,
-                &format!("unknown filter; one of {}", FilterKind::NAMES),
-            ));
-        }
         let a = self.filter.alpha;
         if !(a > 0.0 && a < 1.0) {
             return Err(self.invalid("filter.alpha", a, "must be in (0, 1)"));
@@ -756,8 +784,8 @@ impl Scenario {
             o.build()
                 .map_err(|e| self.invalid("obstacles", o.name(), &e.to_string()))?;
         }
-        match self.qp.objective.as_str() {
-            "clf" => {
+        match self.qp.objective {
+            QpObjective::Clf => {
                 let goal = self.goal.as_ref().ok_or_else(|| {
                     self.invalid("goal", "missing", "the clf objective needs a goal")
                 })?;
@@ -769,7 +797,7 @@ impl Scenario {
                     ));
                 }
             }
-            "min-norm" => {
+            QpObjective::MinNorm => {
                 if self.robot == Robot::PlanarQuadcopter && self.reference.is_none() {
                     return Err(self.invalid(
                         "reference",
@@ -781,7 +809,6 @@ impl Scenario {
                     return Err(self.invalid("goal", "missing", "the unicycle needs a goal"));
                 }
             }
-            other => return Err(self.invalid("qp.objective", other, "one of clf, min-norm")),
         }
         if let Some(pf) = &self.path_following {
             if self.reference.is_none() {
@@ -1012,7 +1039,7 @@ mod tests {
         )
         .unwrap();
         assert_eq!(s.filter.alpha, 0.9);
-        assert_eq!(s.filter.kind, "cbf");
+        assert_eq!(s.filter.kind, FilterKind::Cbf);
         let e = Scenario::builtin("dubins", &["filter.alpah=0.9".into()]).unwrap_err();
         assert!(e.to_string().contains("alpah"), "{e}");
         let e = Scenario::builtin("dubins", &["filter.alpha=1.5".into()]).unwrap_err();

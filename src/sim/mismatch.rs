@@ -16,7 +16,7 @@
 
 use mujoco_rs::prelude::{MjData, MjModel, MjtJoint, MjtObjBase};
 
-use super::model::{RobotKind, SharedModel};
+use super::model::{Robot, SharedModel};
 use super::SimError;
 use crate::scenario::Mismatch;
 
@@ -98,7 +98,7 @@ impl SharedModel {
             }
         }
         if let Some(mu) = m.wheel_friction {
-            if self.kind() != RobotKind::DiffDrive {
+            if self.kind() != Robot::DiffDrive {
                 return Err(invalid(
                     "geom",
                     "wheel_l",

@@ -21,9 +21,9 @@
 //!
 //! | kind | joints (qpos) | actuators (ctrl) | controller state |
 //! |---|---|---|---|
-//! | [`RobotKind::Unicycle`] | slide `x`, slide `y`, hinge `theta` (z) | `vx`, `vy`, `omega` (velocity servos, site `base`) | `(x, y, θ)` |
-//! | [`RobotKind::DiffDrive`] | free joint `root`, hinges `wheel_l`, `wheel_r` | `wheel_l`, `wheel_r` (velocity servos; the input `(v, ω)` is written as wheel speeds) | look-ahead `(q_x, q_y, θ)` |
-//! | [`RobotKind::PlanarQuadcopter`] | slide `x`, slide `y` (world z), hinge `theta` (world y) | `thrust_r`, `thrust_l` (motors, sites `rotor_r`, `rotor_l`) | `(x, y, θ, ẋ, ẏ, θ̇)` |
+//! | [`Robot::Unicycle`] | slide `x`, slide `y`, hinge `theta` (z) | `vx`, `vy`, `omega` (velocity servos, site `base`) | `(x, y, θ)` |
+//! | [`Robot::DiffDrive`] | free joint `root`, hinges `wheel_l`, `wheel_r` | `wheel_l`, `wheel_r` (velocity servos; the input `(v, ω)` is written as wheel speeds) | look-ahead `(q_x, q_y, θ)` |
+//! | [`Robot::PlanarQuadcopter`] | slide `x`, slide `y` (world z), hinge `theta` (world y) | `thrust_r`, `thrust_l` (motors, sites `rotor_r`, `rotor_l`) | `(x, y, θ, ẋ, ẏ, θ̇)` |
 //!
 //! The "plane" of the paper is MuJoCo's x–y plane for the unicycle and x–z plane for the
 //! quadcopter; obstacle centres and planar forces are given in paper coordinates.
@@ -37,7 +37,7 @@ mod plant;
 pub mod realise;
 
 pub use error::SimError;
-pub use model::{GeomInfo, GeomShape, Obstacle, RobotKind, ServoLag, SharedModel};
+pub use model::{GeomInfo, GeomShape, Obstacle, Robot, ServoLag, SharedModel};
 pub use obstacles::{inject_obstacles, ObstacleSpec, OBSTACLES_BEGIN, OBSTACLES_END};
 pub use plant::{ControlReport, GeomView, ObstacleContact, Plant, StepReport};
 pub use realise::{

@@ -12,37 +12,28 @@ use crate::dynamics::{
     DiffDrive, DiffDriveParams, PlanarQuadcopter, QuadcopterParams, RobotModel, Unicycle,
     UnicycleParams,
 };
+pub use crate::scenario::Robot;
 
 /// Tolerance for "this model quantity is zero / equal" checks (lengths in m, unitless).
 const GEOMETRY_TOL: f64 = 1e-9;
 
-/// Which of the paper's robots a model is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum RobotKind {
-    /// Dubins car: state `(x, y, θ)`, input `(v_x, v_y, ω)`.
-    Unicycle,
-    /// Planar quadcopter: state `(x, y, θ, ẋ, ẏ, θ̇)`, input `(T_r, T_l)`.
-    PlanarQuadcopter,
-    /// Wheeled differential-drive robot on a free joint: controller state the
-    /// look-ahead state `(q_x, q_y, θ)`, input `(v, ω)` written as wheel speeds.
-    DiffDrive,
-}
-
-impl RobotKind {
+// `Robot` (scenario files spell it `unicycle`, `planar-quadcopter`, `diff-drive`)
+// is defined with the scenario; what a MuJoCo model of each robot must hold is here.
+impl Robot {
     /// Human-readable name.
     pub fn label(self) -> &'static str {
         match self {
-            RobotKind::Unicycle => "unicycle",
-            RobotKind::PlanarQuadcopter => "planar quadcopter",
-            RobotKind::DiffDrive => "differential-drive robot",
+            Robot::Unicycle => "unicycle",
+            Robot::PlanarQuadcopter => "planar quadcopter",
+            Robot::DiffDrive => "differential-drive robot",
         }
     }
 
     /// Length of the controller's state vector.
     pub fn state_dim(self) -> usize {
         match self {
-            RobotKind::Unicycle | RobotKind::DiffDrive => 3,
-            RobotKind::PlanarQuadcopter => 6,
+            Robot::Unicycle | Robot::DiffDrive => 3,
+            Robot::PlanarQuadcopter => 6,
         }
     }
 
@@ -59,9 +50,9 @@ impl RobotKind {
     /// Actuator names, in input order.
     pub fn actuators(self) -> &'static [&'static str] {
         match self {
-            RobotKind::Unicycle => &["vx", "vy", "omega"],
-            RobotKind::PlanarQuadcopter => &["thrust_r", "thrust_l"],
-            RobotKind::DiffDrive => &super::diffdrive::WHEELS,
+            Robot::Unicycle => &["vx", "vy", "omega"],
+            Robot::PlanarQuadcopter => &["thrust_r", "thrust_l"],
+            Robot::DiffDrive => &super::diffdrive::WHEELS,
         }
     }
 
@@ -71,12 +62,12 @@ impl RobotKind {
         const S: MjtJoint = MjtJoint::mjJNT_SLIDE;
         match self {
             // The diff-drive's joints are resolved by `super::diffdrive::build`.
-            RobotKind::Unicycle | RobotKind::DiffDrive => [
+            Robot::Unicycle | Robot::DiffDrive => [
                 (S, [1.0, 0.0, 0.0]),
                 (S, [0.0, 1.0, 0.0]),
                 (H, [0.0, 0.0, 1.0]),
             ],
-            RobotKind::PlanarQuadcopter => [
+            Robot::PlanarQuadcopter => [
                 (S, [1.0, 0.0, 0.0]),
                 (S, [0.0, 0.0, 1.0]),
                 (H, [0.0, 1.0, 0.0]),
@@ -87,16 +78,16 @@ impl RobotKind {
     /// World coordinates of a paper-plane point `(a, b)` (third coordinate 0).
     pub fn plane_to_world(self, p: [f64; 2]) -> [f64; 3] {
         match self {
-            RobotKind::Unicycle | RobotKind::DiffDrive => [p[0], p[1], 0.0],
-            RobotKind::PlanarQuadcopter => [p[0], 0.0, p[1]],
+            Robot::Unicycle | Robot::DiffDrive => [p[0], p[1], 0.0],
+            Robot::PlanarQuadcopter => [p[0], 0.0, p[1]],
         }
     }
 
     /// Paper-plane coordinates of a world point.
     pub fn world_to_plane(self, w: [f64; 3]) -> [f64; 2] {
         match self {
-            RobotKind::Unicycle | RobotKind::DiffDrive => [w[0], w[1]],
-            RobotKind::PlanarQuadcopter => [w[0], w[2]],
+            Robot::Unicycle | Robot::DiffDrive => [w[0], w[1]],
+            Robot::PlanarQuadcopter => [w[0], w[2]],
         }
     }
 
@@ -104,8 +95,8 @@ impl RobotKind {
     /// of the heading / pitch hinge, so a positive torque about it increases θ).
     pub fn plane_normal(self) -> [f64; 3] {
         match self {
-            RobotKind::Unicycle | RobotKind::DiffDrive => [0.0, 0.0, 1.0],
-            RobotKind::PlanarQuadcopter => [0.0, 1.0, 0.0],
+            Robot::Unicycle | Robot::DiffDrive => [0.0, 0.0, 1.0],
+            Robot::PlanarQuadcopter => [0.0, 1.0, 0.0],
         }
     }
 }
@@ -199,7 +190,7 @@ pub struct ServoLag {
 /// Indices resolved once at load time.
 #[derive(Debug)]
 pub(crate) struct Layout {
-    pub(crate) kind: RobotKind,
+    pub(crate) kind: Robot,
     pub(crate) robot_body: usize,
     pub(crate) qpos_adr: [usize; 3],
     pub(crate) dof_adr: [usize; 3],
@@ -266,7 +257,7 @@ impl SharedModel {
     ///
     /// # Errors
     /// As [`SharedModel::from_path`].
-    pub fn from_path_with_kind(path: impl AsRef<Path>, kind: RobotKind) -> Result<Self, SimError> {
+    pub fn from_path_with_kind(path: impl AsRef<Path>, kind: Robot) -> Result<Self, SimError> {
         let path = path.as_ref();
         let source_name = path.display().to_string();
         let model = MjModel::from_xml(path).map_err(|e| load_error(&source_name, e))?;
@@ -297,7 +288,7 @@ impl SharedModel {
     pub fn from_xml_str(
         xml: &str,
         source_name: &str,
-        kind: Option<RobotKind>,
+        kind: Option<Robot>,
     ) -> Result<Self, SimError> {
         let model = MjModel::from_xml_string(xml).map_err(|e| load_error(source_name, e))?;
         Self::from_model(model, source_name.to_string(), kind)
@@ -313,7 +304,7 @@ impl SharedModel {
     pub fn from_model(
         model: MjModel,
         source_name: String,
-        kind: Option<RobotKind>,
+        kind: Option<Robot>,
     ) -> Result<Self, SimError> {
         let kind = match kind {
             Some(k) => k,
@@ -330,13 +321,13 @@ impl SharedModel {
         };
         // Fail at the door if the analytic parameters cannot be read.
         match kind {
-            RobotKind::Unicycle => {
+            Robot::Unicycle => {
                 shared.unicycle_params()?;
             }
-            RobotKind::PlanarQuadcopter => {
+            Robot::PlanarQuadcopter => {
                 shared.quadcopter_params()?;
             }
-            RobotKind::DiffDrive => {
+            Robot::DiffDrive => {
                 shared.diffdrive_params()?;
             }
         }
@@ -357,7 +348,7 @@ impl SharedModel {
         let source_name = nominal.source_name().to_string();
         let layout = build_layout(&model, &source_name, kind)?;
         let nominal_quad = match kind {
-            RobotKind::PlanarQuadcopter => Some(nominal.quadcopter_params()?),
+            Robot::PlanarQuadcopter => Some(nominal.quadcopter_params()?),
             _ => None,
         };
         Ok(Self {
@@ -389,7 +380,7 @@ impl SharedModel {
     }
 
     /// Robot kind.
-    pub fn kind(&self) -> RobotKind {
+    pub fn kind(&self) -> Robot {
         self.inner.layout.kind
     }
 
@@ -454,7 +445,7 @@ impl SharedModel {
     /// offsets from the chassis origin (conservative by at most the bounding sphere's
     /// excess over the planar extent).
     pub fn robot_radius_m(&self) -> f64 {
-        if self.kind() == RobotKind::DiffDrive {
+        if self.kind() == Robot::DiffDrive {
             let m = &self.inner.model;
             let root = self.inner.layout.robot_body;
             return self
@@ -494,7 +485,7 @@ impl SharedModel {
         (&self.inner.layout.ctrl_lo, &self.inner.layout.ctrl_hi)
     }
 
-    fn wrong_kind(&self, requested: RobotKind) -> SimError {
+    fn wrong_kind(&self, requested: Robot) -> SimError {
         SimError::WrongKind {
             source_name: self.inner.source_name.clone(),
             actual: self.kind().label(),
@@ -516,8 +507,8 @@ impl SharedModel {
     /// # Errors
     /// [`SimError::WrongKind`] for a quadcopter model; [`SimError::Params`] for empty ranges.
     pub fn unicycle_params(&self) -> Result<UnicycleParams, SimError> {
-        if self.kind() != RobotKind::Unicycle {
-            return Err(self.wrong_kind(RobotKind::Unicycle));
+        if self.kind() != Robot::Unicycle {
+            return Err(self.wrong_kind(Robot::Unicycle));
         }
         let l = &self.inner.layout;
         Ok(UnicycleParams::new(
@@ -533,8 +524,8 @@ impl SharedModel {
     /// [`SimError::WrongKind`] for a quadcopter; [`SimError::Invalid`] if an actuator is
     /// not a velocity servo (`gainprm[0] = kv > 0`, `biasprm = (0, 0, −kv)`).
     pub fn unicycle_servo_lag(&self) -> Result<ServoLag, SimError> {
-        if self.kind() != RobotKind::Unicycle {
-            return Err(self.wrong_kind(RobotKind::Unicycle));
+        if self.kind() != Robot::Unicycle {
+            return Err(self.wrong_kind(Robot::Unicycle));
         }
         let m = &self.inner.model;
         let l = &self.inner.layout;
@@ -545,7 +536,7 @@ impl SharedModel {
             if !(gain > 0.0 && bias[0] == 0.0 && bias[1] == 0.0 && bias[2] == -gain) {
                 return Err(self.invalid(
                     "actuator",
-                    RobotKind::Unicycle.actuators()[i],
+                    Robot::Unicycle.actuators()[i],
                     "is not a velocity servo (expected <velocity kv=...>)".to_string(),
                 ));
             }
@@ -572,8 +563,8 @@ impl SharedModel {
     /// not along −z, joint damping/armature/friction/stiffness; [`SimError::Params`] if a
     /// value is not physical.
     pub fn quadcopter_params(&self) -> Result<QuadcopterParams, SimError> {
-        if self.kind() != RobotKind::PlanarQuadcopter {
-            return Err(self.wrong_kind(RobotKind::PlanarQuadcopter));
+        if self.kind() != Robot::PlanarQuadcopter {
+            return Err(self.wrong_kind(Robot::PlanarQuadcopter));
         }
         if let Some(p) = self.inner.nominal_quad {
             return Ok(p);
@@ -632,7 +623,7 @@ impl SharedModel {
 
         // Thrust actuators: gear along site z, unit gain, no bias, ctrlrange [0, T_max].
         for (i, &a) in l.actuators.iter().enumerate() {
-            let name = RobotKind::PlanarQuadcopter.actuators()[i];
+            let name = Robot::PlanarQuadcopter.actuators()[i];
             let gear = m.actuator_gear()[a];
             if gear != [0.0, 0.0, 1.0, 0.0, 0.0, 0.0] {
                 return Err(self.invalid(
@@ -674,7 +665,7 @@ impl SharedModel {
                 ("armature", m.dof_armature()[d]),
                 ("frictionloss", m.dof_frictionloss()[d]),
             ];
-            let jnt = RobotKind::PlanarQuadcopter.joints()[i];
+            let jnt = Robot::PlanarQuadcopter.joints()[i];
             for (what, v) in effects {
                 if v != 0.0 {
                     return Err(self.invalid(
@@ -704,11 +695,11 @@ impl SharedModel {
     /// As [`SharedModel::unicycle_params`] / [`SharedModel::quadcopter_params`].
     pub fn analytic_model(&self) -> Result<RobotModel, SimError> {
         Ok(match self.kind() {
-            RobotKind::Unicycle => RobotModel::Unicycle(Unicycle::new(self.unicycle_params()?)),
-            RobotKind::PlanarQuadcopter => {
+            Robot::Unicycle => RobotModel::Unicycle(Unicycle::new(self.unicycle_params()?)),
+            Robot::PlanarQuadcopter => {
                 RobotModel::PlanarQuadcopter(PlanarQuadcopter::new(self.quadcopter_params()?))
             }
-            RobotKind::DiffDrive => RobotModel::DiffDrive(DiffDrive::new(self.diffdrive_params()?)),
+            Robot::DiffDrive => RobotModel::DiffDrive(DiffDrive::new(self.diffdrive_params()?)),
         })
     }
 
@@ -722,7 +713,7 @@ impl SharedModel {
     pub fn diffdrive_params(&self) -> Result<DiffDriveParams, SimError> {
         match &self.inner.layout.diffdrive {
             Some(d) => Ok(d.params),
-            None => Err(self.wrong_kind(RobotKind::DiffDrive)),
+            None => Err(self.wrong_kind(Robot::DiffDrive)),
         }
     }
 
@@ -771,19 +762,19 @@ fn inertia_about(m: &MjModel, body: usize, axis: [f64; 3]) -> f64 {
         .sum()
 }
 
-fn detect_kind(model: &MjModel, source_name: &str) -> Result<RobotKind, SimError> {
+fn detect_kind(model: &MjModel, source_name: &str) -> Result<Robot, SimError> {
     if model
         .name_to_id(MjtObjBase::mjOBJ_ACTUATOR, "thrust_r")
         .is_some()
     {
-        Ok(RobotKind::PlanarQuadcopter)
+        Ok(Robot::PlanarQuadcopter)
     } else if model.name_to_id(MjtObjBase::mjOBJ_ACTUATOR, "vx").is_some() {
-        Ok(RobotKind::Unicycle)
+        Ok(Robot::Unicycle)
     } else if model
         .name_to_id(MjtObjBase::mjOBJ_ACTUATOR, "wheel_l")
         .is_some()
     {
-        Ok(RobotKind::DiffDrive)
+        Ok(Robot::DiffDrive)
     } else {
         Err(SimError::UnknownRobot {
             source_name: source_name.to_string(),
@@ -791,7 +782,7 @@ fn detect_kind(model: &MjModel, source_name: &str) -> Result<RobotKind, SimError
     }
 }
 
-fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<Layout, SimError> {
+fn build_layout(model: &MjModel, source_name: &str, kind: Robot) -> Result<Layout, SimError> {
     let missing = |element, name: &str| SimError::Missing {
         source_name: source_name.to_string(),
         element,
@@ -811,14 +802,14 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
     let mut dof_adr = [0; 3];
     let mut robot_body = None;
     let mut diffdrive = None;
-    if kind == RobotKind::DiffDrive {
+    if kind == Robot::DiffDrive {
         let (d, q, v) = super::diffdrive::build(model, source_name)?;
         robot_body = Some(d.body);
         qpos_adr = q;
         dof_adr = v;
         diffdrive = Some(d);
     }
-    let generic_joints = if kind == RobotKind::DiffDrive {
+    let generic_joints = if kind == Robot::DiffDrive {
         Vec::new()
     } else {
         kind.joints().into_iter().zip(kind.joint_spec()).collect()
@@ -863,7 +854,7 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
         dof_adr[i] = model.jnt_dofadr()[j] as usize;
     }
     let robot_body = robot_body.ok_or_else(|| missing("joint", "x"))?;
-    if kind != RobotKind::DiffDrive && model.body_jntnum()[robot_body] != 3 {
+    if kind != Robot::DiffDrive && model.body_jntnum()[robot_body] != 3 {
         return Err(invalid(
             "body",
             model
@@ -896,12 +887,12 @@ fn build_layout(model: &MjModel, source_name: &str, kind: RobotKind) -> Result<L
         ctrl_lo.push(range[0]);
         ctrl_hi.push(range[1]);
     }
-    if kind == RobotKind::Unicycle && model.name_to_id(MjtObjBase::mjOBJ_SITE, "base").is_none() {
+    if kind == Robot::Unicycle && model.name_to_id(MjtObjBase::mjOBJ_SITE, "base").is_none() {
         return Err(missing("site", "base"));
     }
     for name in match kind {
-        RobotKind::Unicycle | RobotKind::DiffDrive => &[][..],
-        RobotKind::PlanarQuadcopter => &["rotor_r", "rotor_l"][..],
+        Robot::Unicycle | Robot::DiffDrive => &[][..],
+        Robot::PlanarQuadcopter => &["rotor_r", "rotor_l"][..],
     } {
         if model.name_to_id(MjtObjBase::mjOBJ_SITE, name).is_none() {
             return Err(missing("site", name));

@@ -5,7 +5,7 @@ use std::sync::Arc;
 use mujoco_rs::prelude::{MjData, MjModel, MjtWarning};
 use nalgebra::DVector;
 
-use super::model::{GeomInfo, RobotKind, SharedModel};
+use super::model::{GeomInfo, Robot, SharedModel};
 use super::realise::RealisedState;
 use super::SimError;
 
@@ -127,7 +127,7 @@ impl Plant {
     }
 
     /// Robot kind.
-    pub fn kind(&self) -> RobotKind {
+    pub fn kind(&self) -> Robot {
         self.shared.kind()
     }
 
@@ -206,7 +206,7 @@ impl Plant {
         x
     }
 
-    /// Writes the controller's state into `out` (length [`RobotKind::state_dim`]; extra
+    /// Writes the controller's state into `out` (length [`Robot::state_dim`]; extra
     /// entries are left alone, missing ones skipped).
     pub fn state_into(&self, out: &mut [f64]) {
         let layout = self.shared.layout();
@@ -222,7 +222,7 @@ impl Plant {
         for (i, o) in out.iter_mut().take(3).enumerate() {
             *o = qpos[layout.qpos_adr[i]];
         }
-        if self.kind() == RobotKind::PlanarQuadcopter {
+        if self.kind() == Robot::PlanarQuadcopter {
             for (i, o) in out.iter_mut().skip(3).take(3).enumerate() {
                 *o = qvel[layout.dof_adr[i]];
             }
@@ -247,7 +247,7 @@ impl Plant {
         [0, 1, 2].map(|i| qvel[layout.dof_adr[i]])
     }
 
-    /// Writes `u` (input order of [`RobotKind::actuators`]) to `ctrl`, clamped to each
+    /// Writes `u` (input order of [`Robot::actuators`]) to `ctrl`, clamped to each
     /// actuator's `ctrlrange`, and reports what was clamped. Controls persist until the
     /// next call.
     ///

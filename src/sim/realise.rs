@@ -48,7 +48,7 @@ use mujoco_rs::prelude::{MjModel, MjSpec, MjtGeomBase, MjtObjBase, MjtSameFrame,
 use super::model::{GeomInfo, Obstacle};
 use super::obstacles::ObstacleSpec;
 use super::plant::Plant;
-use super::{RobotKind, SharedModel, SimError};
+use super::{Robot, SharedModel, SimError};
 
 /// Name prefix of a realised twin: the twin of obstacle `obstacle_3` is `realised_obstacle_3`.
 pub const REALISED_PREFIX: &str = "realised_";
@@ -233,7 +233,7 @@ impl SharedModel {
     pub fn from_xml_str_realised(
         xml: &str,
         source_name: &str,
-        kind: Option<RobotKind>,
+        kind: Option<Robot>,
     ) -> Result<Self, SimError> {
         let spec = MjSpec::from_xml_string(xml).map_err(|e| edit_error(source_name, e))?;
         let model = compile_with_twins(spec, source_name)?;
@@ -247,7 +247,7 @@ impl SharedModel {
     /// As [`SharedModel::from_xml_str_realised`].
     pub fn from_path_realised(
         path: impl AsRef<Path>,
-        kind: Option<RobotKind>,
+        kind: Option<Robot>,
     ) -> Result<Self, SimError> {
         let path = path.as_ref();
         let source_name = path.display().to_string();
@@ -339,7 +339,7 @@ impl Plant {
     }
 
     /// Places obstacle `index`'s twin: centre `centre_plane` in the paper's plane (m;
-    /// world via [`RobotKind::plane_to_world`], the out-of-plane coordinate stays the
+    /// world via [`Robot::plane_to_world`], the out-of-plane coordinate stays the
     /// obstacle's), physical radius `radius_m` (m, any finite value: below
     /// [`MIN_TWIN_RADIUS_M`] the geom keeps that radius and
     /// [`realised_distance`](Self::realised_distance) corrects for it). Takes effect at
