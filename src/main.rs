@@ -107,8 +107,8 @@ enum Format {
 #[derive(Args, Debug)]
 struct RiskArgs {
     /// mean | worst | cvar | paper-case2 | wasserstein-penalty | wasserstein-ball
-    #[arg(long)]
-    measure: String,
+    #[arg(long, value_enum)]
+    measure: MeasureName,
     /// CVaR level α ∈ (0, 1).
     #[arg(long, default_value_t = 0.95, allow_hyphen_values = true)]
     alpha: f64,
@@ -517,12 +517,7 @@ fn read_samples(src: &str) -> Result<Vec<f64>> {
 }
 
 fn cmd_risk(a: RiskArgs) -> Result<()> {
-    let name = MeasureName::parse(&a.measure).ok_or_else(|| {
-        anyhow!(
-            "unknown measure `{}` (one of mean, worst, cvar, paper-case2, wasserstein-penalty, wasserstein-ball)",
-            a.measure
-        )
-    })?;
+    let name = a.measure;
     let support = a.support.as_deref().map(parse_support).transpose()?;
     let measure: Measure = name
         .build(a.alpha, a.lambda, a.epsilon, support)

@@ -84,8 +84,8 @@ pub enum DiffOptError {
     /// Clarabel did not reach `Solved` or `AlmostSolved`.
     #[error("Clarabel status {status} after {iterations} iterations")]
     Solver {
-        /// Clarabel's status, as its `Debug` name.
-        status: String,
+        /// Clarabel's status (displayed as its name, e.g. `PrimalInfeasible`).
+        status: SolverStatus,
         /// Iterations taken.
         iterations: u32,
     },
@@ -218,7 +218,8 @@ pub struct ConicSolution {
     /// Primal objective value.
     pub value: f64,
     /// Clarabel status (`Solved` or `AlmostSolved`).
-    pub status: String,
+    #[serde(serialize_with = "serialize_status")]
+    pub status: SolverStatus,
     /// Interior-point iterations.
     pub iterations: u32,
     /// Clarabel's solve time (of the last attempt).
@@ -623,6 +624,12 @@ impl ConicProgram {
     }
 }
 
+/// Serialises a Clarabel status as its name (`Solved`, `PrimalInfeasible`, ...);
+/// Clarabel's own type has no serde.
+pub fn serialize_status<S: serde::Serializer>(st: &SolverStatus, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_str(st)
+}
+
 /// Read a finished Clarabel solver into a [`ConicSolution`], or the typed error.
 pub fn solution_of(solver: &DefaultSolver<f64>) -> Result<ConicSolution, DiffOptError> {
     let sol = &solver.solution;
@@ -632,13 +639,13 @@ pub fn solution_of(solver: &DefaultSolver<f64>) -> Result<ConicSolution, DiffOpt
             y: sol.z.clone(),
             s: sol.s.clone(),
             value: sol.obj_val,
-            status: format!("{:?}", sol.status),
+            status: sol.status,
             iterations: sol.iterations,
             solve_time: std::time::Duration::from_secs_f64(sol.solve_time.max(0.0)),
             retried: false,
         }),
         other => Err(DiffOptError::Solver {
-            status: format!("{other:?}"),
+            status: other,
             iterations: sol.iterations,
         }),
     }

@@ -115,8 +115,9 @@ pub struct UncertainCentreEstimate {
     pub hessian: Option<[[f64; 2]; 2]>,
     /// Why `hessian` is `None` (`None` when it is available).
     pub hessian_degenerate: Option<&'static str>,
-    /// Clarabel status name.
-    pub status: String,
+    /// Clarabel status (serialised as its name).
+    #[serde(serialize_with = "crate::diffopt::serialize_status")]
+    pub status: clarabel::solver::SolverStatus,
     /// Clarabel iterations.
     pub iterations: u32,
     /// Wall time of build + solve.

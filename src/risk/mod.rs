@@ -260,8 +260,9 @@ pub enum SolveStatus {
     ClosedForm,
     /// Clarabel, with its status (`Solved` or `AlmostSolved`) and iterations.
     Clarabel {
-        /// Clarabel's status name.
-        status: String,
+        /// Clarabel's status (serialised as its name).
+        #[serde(serialize_with = "crate::diffopt::serialize_status")]
+        status: clarabel::solver::SolverStatus,
         /// Interior-point iterations.
         iterations: u32,
     },
@@ -377,8 +378,8 @@ pub enum RiskError {
     /// Clarabel did not solve the program.
     #[error("Clarabel status {status} after {iterations} iterations")]
     Solver {
-        /// Clarabel's status name.
-        status: String,
+        /// Clarabel's status.
+        status: clarabel::solver::SolverStatus,
         /// Iterations taken.
         iterations: u32,
     },

@@ -123,9 +123,10 @@ pub struct Gust {
     pub torque: f64,
 }
 
-/// Risk measure name as scenario files and the CLI spell it.
+/// Risk measure name as scenario files, batch records and the CLI spell it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum MeasureName {
     /// Mean.
     Mean,
