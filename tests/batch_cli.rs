@@ -653,3 +653,48 @@ set = ["duration_secs=0.5"]
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("`mismatches` lists"));
 }
+
+#[test]
+fn a_report_draws_the_scene_the_records_hold_not_todays_files() {
+    let d = scratch("scene");
+    let dubins = drcbf(&d, &["scenarios", "dubins"]).stdout;
+    let xml = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/unicycle.xml");
+    std::fs::copy(xml, d.join("m.xml")).unwrap();
+    let text = String::from_utf8(dubins)
+        .unwrap()
+        .replacen("\"builtin:unicycle\"", "\"m.xml\"", 1);
+    assert!(
+        text.contains("\"m.xml\""),
+        "the scenario must name the model file"
+    );
+    std::fs::write(d.join("s.toml"), &text).unwrap();
+    let batch = TINY.replace("[\"dubins\"]", "[\"s.toml\"]");
+    std::fs::write(d.join("tiny.toml"), &batch).unwrap();
+    drcbf(
+        &d,
+        &["batch", "tiny.toml", "--out", "r.jsonl", "--no-report"],
+    );
+    let recs = read_records(&d.join("r.jsonl")).unwrap();
+    let scene = recs
+        .iter()
+        .find_map(|r| r.scene.clone())
+        .expect("a record with a trajectory carries its scene");
+    assert!(!scene.obstacles.is_empty(), "{scene:?}");
+    assert!(scene.robot_radius_m > 0.0, "{scene:?}");
+    assert!(scene.goal.is_some(), "{scene:?}");
+    drcbf(&d, &["report", "r.jsonl", "--out", "before"]);
+    let plot = "trajectories-s.toml.svg";
+    let before = std::fs::read(d.join("before").join(plot)).expect("trajectory plot");
+    // The scenario moved its obstacles, then scenario and model went away.
+    let moved = text.replacen("centre = [1.6, 1.4]", "centre = [5.0, 5.0]", 1);
+    assert_ne!(moved, text, "the edit must move an obstacle");
+    std::fs::write(d.join("s.toml"), moved).unwrap();
+    drcbf(&d, &["report", "r.jsonl", "--out", "edited"]);
+    std::fs::remove_file(d.join("s.toml")).unwrap();
+    std::fs::remove_file(d.join("m.xml")).unwrap();
+    drcbf(&d, &["report", "r.jsonl", "--out", "after"]);
+    for dir in ["edited", "after"] {
+        let again = std::fs::read(d.join(dir).join(plot)).expect(dir);
+        assert!(again == before, "{dir}: the plot changed with the files");
+    }
+}

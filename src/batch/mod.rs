@@ -1074,96 +1074,239 @@ pub struct EpisodeRecord {
     /// Downsampled planar trajectory, when kept.
     #[serde(default, with = "nonfinite::trajectory")]
     pub trajectory: Option<Vec<[f32; 2]>>,
+    /// The scene the episode ran in, as reports draw it (with its trajectory;
+    /// absent in records written before scenes were recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scene: Option<Scene>,
 }
 
-/// Deterministic per-episode metrics.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Metrics {
-    /// goal | timeout | collision | failed
-    pub outcome: Outcome,
-    /// Why.
-    pub reason: String,
-    /// Success: goal reached (go-to-goal) or full run without collision (tracking).
-    pub success: bool,
-    /// Steps.
-    pub steps: usize,
-    /// Minimum clearance \[m\] (`null`/NaN: no obstacle, or no step).
+/// What a report draws of an episode's world, written into its record so a
+/// report never reloads a scenario or a model (which may have changed since).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    /// Obstacles as discs in the plane: nominal centre and radius \[m\].
+    pub obstacles: Vec<SceneObstacle>,
+    /// Half-width of the noisy band drawn around each obstacle: twice the
+    /// controller noise's standard deviation \[m\].
     #[serde(with = "nonfinite")]
-    pub min_clearance_m: f64,
-    /// Max over steps of the true violation probability (`null`/NaN: no step
-    /// or no obstacle).
+    pub noise_band_m: f64,
+    /// Radius of the robot's collision geometry \[m\] (obstacles are drawn grown by it).
     #[serde(with = "nonfinite")]
-    pub max_p_violation: f64,
-    /// Mean over steps (`null`/NaN as above).
-    #[serde(with = "nonfinite")]
-    pub mean_p_violation: f64,
-    /// Fraction of steps with P_true > 1 − α.
-    #[serde(with = "nonfinite")]
-    pub frac_steps_above: f64,
-    /// Steps in contact.
-    pub collision_steps: usize,
-    /// Time to goal \[s\].
-    pub time_to_goal_secs: Option<f64>,
-    /// Tracking RMSE \[m\].
-    pub tracking_rmse_m: Option<f64>,
-    /// Path length \[m\].
-    #[serde(with = "nonfinite")]
-    pub path_length_m: f64,
-    /// Control effort.
-    #[serde(with = "nonfinite")]
-    pub control_effort: f64,
-    /// Relaxed-QP steps.
-    pub relaxed_steps: u64,
-    /// Fallback steps.
-    pub fallback_steps: u64,
-    /// Steps where the filter's own R(x) > 0 (fresh samples re-estimate it).
-    #[serde(default)]
-    pub risk_positive_steps: usize,
-    /// Obstacle-steps where the premise of the DR guarantee held
-    /// ([`crate::episode::PremiseStep`]).
-    #[serde(default)]
-    pub premise_held: usize,
-    /// Obstacle-steps where it failed.
-    #[serde(default)]
-    pub premise_failed: usize,
-    /// Obstacle-steps with the premise held and P_true > 1 − α (must be 0).
-    #[serde(default)]
-    pub theorem_violations: usize,
-    /// Obstacle-steps with the premise failed and P_true > 1 − α.
-    #[serde(default)]
-    pub violations_outside_premise: usize,
-    /// Obstacle-steps where the premise on the support held (the world's law
-    /// clamped onto the declared support within ε of the samples, R ≤ 0).
-    #[serde(default)]
-    pub premise_on_support_held: usize,
-    /// Obstacle-steps with it held and P_true > 1 − α + P(w ∉ support) (must be 0).
-    #[serde(default)]
-    pub support_bound_violations: usize,
-    /// Mean W1 between the world's law and the controller's samples (`None` when
-    /// not evaluated, e.g. 2-D noise).
-    #[serde(default)]
-    pub mean_w1_to_samples: Option<f64>,
-    /// Largest of them.
-    #[serde(default)]
-    pub max_w1_to_samples: Option<f64>,
-    /// A fingerprint of the trajectory (steps, path length, clearance, effort, bit
-    /// for bit): episodes with equal fingerprints drove the same path, e.g. the same
-    /// seed re-scored under another shift when the samples come from the nominal
-    /// model. The report counts distinct ones and puts intervals over them only.
-    #[serde(default)]
-    pub trajectory_fingerprint: u64,
-    /// Obstacle-steps measured against realised geometry (`world.realize`).
-    #[serde(default)]
-    pub realised_steps: usize,
-    /// Physical violations among them (MuJoCo's signed distance < 0).
-    #[serde(default)]
-    pub realised_violations: usize,
-    /// `Σ P_true` over them (expected physical violations).
-    #[serde(default, with = "nonfinite")]
-    pub realised_expected: f64,
-    /// `Σ P_true(1 − P_true)` over them.
-    #[serde(default, with = "nonfinite")]
-    pub realised_variance: f64,
+    pub robot_radius_m: f64,
+    /// Initial position `(x, y)`.
+    pub start: [f64; 2],
+    /// Goal position, if the scenario has one.
+    pub goal: Option<[f64; 2]>,
+    /// The reference circle, if the scenario tracks one.
+    pub reference: Option<crate::control::CircularReference>,
+}
+
+/// One obstacle of a [`Scene`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneObstacle {
+    /// Name.
+    pub name: String,
+    /// Nominal centre `(x, y)` \[m\].
+    pub centre: [f64; 2],
+    /// Nominal radius \[m\].
+    pub radius_m: f64,
+}
+
+impl Scene {
+    /// The scene of `scn` for a robot of collision radius `robot_radius_m`
+    /// (obstacles whose barrier does not build are left out, as they were never run).
+    pub fn of(scn: &Scenario, robot_radius_m: f64) -> Self {
+        Scene {
+            obstacles: scn
+                .obstacles
+                .iter()
+                .filter_map(|o| {
+                    let (centre, radius_m) = o.build().ok()?.geometry();
+                    Some(SceneObstacle {
+                        name: o.name().to_owned(),
+                        centre,
+                        radius_m,
+                    })
+                })
+                .collect(),
+            noise_band_m: 2.0 * scn.controller_noise.std_dev(),
+            robot_radius_m,
+            start: [
+                scn.initial_state.first().copied().unwrap_or(f64::NAN),
+                scn.initial_state.get(1).copied().unwrap_or(f64::NAN),
+            ],
+            goal: scn.goal.as_ref().map(|g| [g.state[0], g.state[1]]),
+            reference: scn.reference,
+        }
+    }
+}
+
+/// Declares [`Metrics`]: the fields of the first list have the name, type and
+/// meaning of the [`crate::episode::EpisodeSummary`] field they are copied from
+/// (the copy is generated, so a field is named once); the second list is
+/// computed from the summary by [`Metrics::from_summary`].
+macro_rules! metrics {
+    (
+        copied { $( $(#[$cm:meta])* $cf:ident : $ct:ty, )* }
+        derived { $( $(#[$dm:meta])* $df:ident : $dt:ty, )* }
+    ) => {
+        /// Deterministic per-episode metrics.
+        #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+        pub struct Metrics {
+            $( $(#[$cm])* pub $cf: $ct, )*
+            $( $(#[$dm])* pub $df: $dt, )*
+        }
+
+        #[cfg(feature = "mujoco")]
+        impl Metrics {
+            /// The summary's fields of the first list, and the derived ones.
+            fn with_derived(s: &crate::episode::EpisodeSummary, d: Derived) -> Self {
+                Self {
+                    $( $cf: s.$cf.clone(), )*
+                    $( $df: d.$df, )*
+                }
+            }
+        }
+
+        /// The computed fields of [`Metrics`].
+        #[cfg(feature = "mujoco")]
+        struct Derived {
+            $( $df: $dt, )*
+        }
+    };
+}
+
+metrics! {
+    copied {
+        /// goal | timeout | collision | failed
+        outcome: Outcome,
+        /// Why.
+        reason: String,
+        /// Steps.
+        steps: usize,
+        /// Minimum clearance \[m\] (`null`/NaN: no obstacle, or no step).
+        #[serde(with = "nonfinite")]
+        min_clearance_m: f64,
+        /// Max over steps of the true violation probability (`null`/NaN: no step
+        /// or no obstacle).
+        #[serde(with = "nonfinite")]
+        max_p_violation: f64,
+        /// Mean over steps (`null`/NaN as above).
+        #[serde(with = "nonfinite")]
+        mean_p_violation: f64,
+        /// Steps in contact.
+        collision_steps: usize,
+        /// Time to goal \[s\].
+        time_to_goal_secs: Option<f64>,
+        /// Tracking RMSE \[m\].
+        tracking_rmse_m: Option<f64>,
+        /// Path length \[m\].
+        #[serde(with = "nonfinite")]
+        path_length_m: f64,
+        /// Control effort.
+        #[serde(with = "nonfinite")]
+        control_effort: f64,
+        /// Relaxed-QP steps.
+        relaxed_steps: u64,
+        /// Fallback steps.
+        fallback_steps: u64,
+        /// Steps where the filter's own R(x) > 0 (fresh samples re-estimate it).
+        #[serde(default)]
+        risk_positive_steps: usize,
+        /// Obstacle-steps where the premise of the DR guarantee held
+        /// ([`crate::episode::PremiseStep`]).
+        #[serde(default)]
+        premise_held: usize,
+        /// Obstacle-steps where it failed.
+        #[serde(default)]
+        premise_failed: usize,
+        /// Obstacle-steps with the premise held and P_true > 1 − α (must be 0).
+        #[serde(default)]
+        theorem_violations: usize,
+        /// Obstacle-steps with the premise failed and P_true > 1 − α.
+        #[serde(default)]
+        violations_outside_premise: usize,
+        /// Obstacle-steps where the premise on the support held (the world's law
+        /// clamped onto the declared support within ε of the samples, R ≤ 0).
+        #[serde(default)]
+        premise_on_support_held: usize,
+        /// Obstacle-steps with it held and P_true > 1 − α + P(w ∉ support) (must be 0).
+        #[serde(default)]
+        support_bound_violations: usize,
+        /// Obstacle-steps measured against realised geometry (`world.realize`).
+        #[serde(default)]
+        realised_steps: usize,
+        /// Physical violations among them (MuJoCo's signed distance < 0).
+        #[serde(default)]
+        realised_violations: usize,
+        /// `Σ P_true` over them (expected physical violations).
+        #[serde(default, with = "nonfinite")]
+        realised_expected: f64,
+        /// `Σ P_true(1 − P_true)` over them.
+        #[serde(default, with = "nonfinite")]
+        realised_variance: f64,
+    }
+    derived {
+        /// Success: goal reached (go-to-goal) or full run without collision (tracking).
+        success: bool,
+        /// Fraction of steps with P_true > 1 − α.
+        #[serde(with = "nonfinite")]
+        frac_steps_above: f64,
+        /// Mean W1 between the world's law and the controller's samples (`None` when
+        /// not evaluated, e.g. 2-D noise).
+        #[serde(default)]
+        mean_w1_to_samples: Option<f64>,
+        /// Largest of them.
+        #[serde(default)]
+        max_w1_to_samples: Option<f64>,
+        /// A fingerprint of the trajectory (steps, path length, clearance, effort, bit
+        /// for bit): episodes with equal fingerprints drove the same path, e.g. the same
+        /// seed re-scored under another shift when the samples come from the nominal
+        /// model. The report counts distinct ones and puts intervals over them only.
+        #[serde(default)]
+        trajectory_fingerprint: u64,
+    }
+}
+
+#[cfg(feature = "mujoco")]
+impl Metrics {
+    /// The metrics of an episode whose scenario declares a goal or not
+    /// (`has_goal`: a timeout is then no success).
+    pub fn from_summary(s: &crate::episode::EpisodeSummary, has_goal: bool) -> Self {
+        use crate::episode::Outcome;
+        let success = match s.outcome {
+            Outcome::Goal => true,
+            Outcome::Timeout => !has_goal,
+            _ => false,
+        };
+        // FNV-1a over the bit patterns: stable across runs and machines.
+        let mut fingerprint: u64 = 0xcbf2_9ce4_8422_2325;
+        for v in [
+            s.steps as u64,
+            s.path_length_m.to_bits(),
+            s.min_clearance_m.to_bits(),
+            s.control_effort.to_bits(),
+        ] {
+            for b in v.to_le_bytes() {
+                fingerprint = (fingerprint ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+        let w1 = s.mean_w1_to_samples.is_finite();
+        Self::with_derived(
+            s,
+            Derived {
+                success,
+                frac_steps_above: if s.steps > 0 {
+                    s.steps_violating as f64 / s.steps as f64
+                } else {
+                    0.0
+                },
+                trajectory_fingerprint: fingerprint,
+                mean_w1_to_samples: w1.then_some(s.mean_w1_to_samples),
+                max_w1_to_samples: w1.then_some(s.max_w1_to_samples),
+            },
+        )
+    }
 }
 
 /// Machine-dependent numbers.
@@ -1558,6 +1701,7 @@ mod runner {
             },
             timing: Timing::default(),
             trajectory: None,
+            scene: None,
         };
         let scn = match job.scenario(spec) {
             Ok(s) => s,
@@ -1572,76 +1716,22 @@ mod runner {
             Ok(s) => s,
             Err(e) => return failed(e.to_string()),
         };
-        let success = match s.outcome {
-            episode::Outcome::Goal => true,
-            episode::Outcome::Timeout => scn.goal.is_none(),
-            _ => false,
-        };
         EpisodeRecord {
             key: job.key(),
             cell: job.cell(),
             job: job.clone(),
             identity,
             shift_w1: s.shift_w1,
-            metrics: Metrics {
-                outcome: s.outcome,
-                reason: s.reason.clone(),
-                success,
-                steps: s.steps,
-                min_clearance_m: s.min_clearance_m,
-                max_p_violation: s.max_p_violation,
-                mean_p_violation: s.mean_p_violation,
-                frac_steps_above: if s.steps > 0 {
-                    s.steps_violating as f64 / s.steps as f64
-                } else {
-                    0.0
-                },
-                collision_steps: s.collision_steps,
-                time_to_goal_secs: s.time_to_goal_secs,
-                tracking_rmse_m: s.tracking_rmse_m,
-                path_length_m: s.path_length_m,
-                control_effort: s.control_effort,
-                relaxed_steps: s.relaxed_steps,
-                fallback_steps: s.fallback_steps,
-                risk_positive_steps: s.risk_positive_steps,
-                realised_steps: s.realised_steps,
-                realised_violations: s.realised_violations,
-                realised_expected: s.realised_expected,
-                realised_variance: s.realised_variance,
-                trajectory_fingerprint: {
-                    // FNV-1a over the bit patterns: stable across runs and machines.
-                    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-                    for v in [
-                        s.steps as u64,
-                        s.path_length_m.to_bits(),
-                        s.min_clearance_m.to_bits(),
-                        s.control_effort.to_bits(),
-                    ] {
-                        for b in v.to_le_bytes() {
-                            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
-                        }
-                    }
-                    h
-                },
-                premise_held: s.premise_held,
-                premise_failed: s.premise_failed,
-                theorem_violations: s.theorem_violations,
-                violations_outside_premise: s.violations_outside_premise,
-                premise_on_support_held: s.premise_on_support_held,
-                support_bound_violations: s.support_bound_violations,
-                mean_w1_to_samples: s
-                    .mean_w1_to_samples
-                    .is_finite()
-                    .then_some(s.mean_w1_to_samples),
-                max_w1_to_samples: (s.mean_w1_to_samples.is_finite())
-                    .then_some(s.max_w1_to_samples),
-            },
+            metrics: Metrics::from_summary(&s, scn.goal.is_some()),
             timing: Timing {
                 latency_p50_us: s.latency_p50_us,
                 latency_p99_us: s.latency_p99_us,
                 episode_ms: t0.elapsed().as_secs_f64() * 1e3,
             },
             trajectory: job.keep_trajectory.then_some(traj.0),
+            scene: job
+                .keep_trajectory
+                .then(|| Scene::of(&scn, shared.robot_radius_m())),
         }
     }
 

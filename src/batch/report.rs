@@ -12,7 +12,7 @@ use plotters::coord::Shift as PlotShift;
 use plotters::prelude::*;
 use serde::Serialize;
 
-use super::{latest_by_key, load_scenario, read_results, BatchError, EpisodeRecord};
+use super::{latest_by_key, read_results, BatchError, EpisodeRecord};
 use crate::filter::FilterKind;
 use crate::fsio::{write_atomic, AtomicFile};
 use crate::outcome::Outcome;
@@ -824,21 +824,33 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
     scen.sort();
     scen.dedup();
     for s in &scen {
-        let Ok(scn) = load_scenario(s, &[]) else {
+        // The scene as the episodes ran it (records carry it with their trajectory).
+        let Some(scene) = records
+            .iter()
+            .filter(|r| &r.job.scenario == s)
+            .find_map(|r| r.scene.as_ref())
+        else {
+            if records
+                .iter()
+                .any(|r| &r.job.scenario == s && r.trajectory.is_some())
+            {
+                notes.push(format!(
+                    "{src}: no trajectory plot of `{s}`: its records carry no scene (written before scenes were recorded); re-run the batch to draw it"
+                ));
+            }
             continue;
         };
-        let obstacles: Vec<([f64; 2], f64)> = scn
+        let obstacles: Vec<([f64; 2], f64)> = scene
             .obstacles
             .iter()
-            .filter_map(|o| o.build().ok().map(|b| b.geometry()))
+            .map(|o| (o.centre, o.radius_m))
             .collect();
-        let band = 2.0 * scn.controller_noise.std_dev();
-        #[cfg(feature = "mujoco")]
-        let grow = crate::episode::load_model(&scn)
-            .map(|m| m.robot_radius_m())
-            .unwrap_or(0.0);
-        #[cfg(not(feature = "mujoco"))]
-        let grow = 0.0;
+        let band = scene.noise_band_m;
+        let grow = if scene.robot_radius_m.is_finite() {
+            scene.robot_radius_m
+        } else {
+            0.0
+        };
         let first_shift = records
             .iter()
             .find(|r| &r.job.scenario == s)
@@ -869,7 +881,7 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
         if series.is_empty() {
             continue;
         }
-        let goal = scn.goal.as_ref().map(|g| [g.state[0], g.state[1]]);
+        let goal = scene.goal;
         let title = format!(
             "{s}: robot-centre paths; red: obstacle, shaded: noisy band (±2σ) of the centre"
         );
