@@ -203,8 +203,8 @@ fn latency_table() {
         }
         t.sort_by(f64::total_cmp);
         qp.sort_by(f64::total_cmp);
-        let p50 = t[t.len() / 2];
-        let p99 = t[(t.len() * 99) / 100];
+        let p50 = drcbf::stats::quantile(&t, 0.5);
+        let p99 = drcbf::stats::quantile(&t, 0.99);
         p50s.insert(case.name.clone(), p50);
         rows.push_str(&format!(
             "| {} | {} | {:.1} | {:.1} | {:.0}% | {} |\n",
@@ -212,7 +212,7 @@ fn latency_table() {
             t.len(),
             p50,
             p99,
-            100.0 * qp[qp.len() / 2] / p50,
+            100.0 * drcbf::stats::quantile(&qp, 0.5) / p50,
             by.into_iter().collect::<Vec<_>>().join(", ")
         ));
     }

@@ -38,10 +38,9 @@
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast" gravity="0 0 -9.81"/>
 
+  <!-- Start and goal are the scenario's (scenarios/diffdrive.toml); the model holds
+       only what the controller reads of the robot itself. -->
   <custom>
-    <!-- Start/goal of the look-ahead point (x, y) and heading. -->
-    <numeric name="start" data="0 0 0"/>
-    <numeric name="goal" data="3 3 0.785"/>
     <!-- Look-ahead distance l (m): the barrier acts on p + l (cos th, sin th). -->
     <numeric name="lookahead_m" data="0.2"/>
     <!-- The controller's input box |v| <= v_max (m/s), |omega| <= omega_max (rad/s); it

@@ -27,14 +27,9 @@
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81"/>
 
-  <!-- Scenario defaults (read by name, e.g. SharedModel::numeric): the paper's circular
-       reference (centre, radius in the x-y plane of the paper) with four obstacles on it,
-       at 45, 135, 225 and 315 degrees; the start state lies on the circle at 0 degrees. -->
-  <custom>
-    <numeric name="reference_centre" data="0 0"/>
-    <numeric name="reference_radius_m" data="2"/>
-    <numeric name="start" data="2 0 0 0 0 0"/>
-  </custom>
+  <!-- Reference circle, start state and obstacles are the scenario's
+       (scenarios/quadcopter.toml): the obstacle block below (four on the circle of
+       radius 2 about the origin) is a placeholder that every scenario replaces. -->
 
   <default>
     <default class="robot">

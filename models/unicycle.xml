@@ -21,12 +21,8 @@
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast" gravity="0 0 -9.81"/>
 
-  <!-- Scenario defaults (read by name, e.g. SharedModel::numeric): the paper's Dubins
-       setting, start at the origin facing +x, goal beyond the default obstacle. -->
-  <custom>
-    <numeric name="start" data="0 0 0"/>
-    <numeric name="goal" data="3 3 0"/>
-  </custom>
+  <!-- Start, goal and obstacles are the scenario's (scenarios/dubins.toml): the
+       obstacle block below is a placeholder that every scenario replaces. -->
 
   <default>
     <default class="robot">

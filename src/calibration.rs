@@ -67,14 +67,7 @@ pub fn calibrate(
         })
         .collect();
     w1s.sort_by(f64::total_cmp);
-    let rank = |q: f64| {
-        if w1s.is_empty() {
-            f64::NAN
-        } else {
-            let i = ((q * w1s.len() as f64).ceil() as usize).clamp(1, w1s.len()) - 1;
-            w1s[i]
-        }
-    };
+    let rank = |q: f64| crate::stats::quantile(&w1s, q);
     EpsilonRow {
         n,
         confidence,

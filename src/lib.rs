@@ -38,5 +38,6 @@ pub mod risk;
 pub mod scenario;
 #[cfg(feature = "mujoco")]
 pub mod sim;
+pub mod stats;
 
 pub use error::{Error, Result};

@@ -1,5 +1,8 @@
 //! Each closed form against its Clarabel program, sensitivities against central
-//! finite differences, translation equivariance, and the DESIGN facts 1–5.
+//! finite differences, translation equivariance, and the closed-form facts the
+//! measures rest on (`closed_form_facts`: the paper's case 1 is the sample maximum,
+//! its case 2 is at least `h + hi + α/(1−α)(hi − lo)`, the penalised form at λ = 1
+//! is the empirical CVaR, the ball is `min(h + hi, CVaR + rε/(1−α))`).
 
 use drcbf::risk::{estimate, Measure, Path, RiskEngine, RiskEstimate, RiskInput, Support};
 use rand::{Rng, SeedableRng};
@@ -378,7 +381,7 @@ fn cvar_integrality_in_floating_point() {
 }
 
 #[test]
-fn design_facts() {
+fn closed_form_facts() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     for i in 0..100 {
         let case = random_case(&mut rng, i);
@@ -387,9 +390,9 @@ fn design_facts() {
         let k = 1.0 / (1.0 - alpha);
         let cvar = value_at(&Measure::Cvar { alpha }, &case);
         let max = case.c.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        // Fact 2: case 1 is the maximum, whatever α.
+        // The paper's case 1 is the maximum, whatever α.
         assert!((value_at(&Measure::Worst, &case) - max).abs() < 1e-12);
-        // Fact 3: case 2 is at least h + hi + α/(1−α)(hi − lo).
+        // Its case 2 as written is at least h + hi + α/(1−α)(hi − lo).
         let c2 = value_at(
             &Measure::PaperCase2 {
                 alpha,
@@ -399,7 +402,7 @@ fn design_facts() {
             &case,
         );
         assert!(c2 >= h + support.hi + alpha / (1.0 - alpha) * (support.hi - support.lo) - 1e-9);
-        // Fact 4: λ = 1 is the empirical CVaR.
+        // The penalised Wasserstein form at λ = 1 is the empirical CVaR.
         let pen = value_at(
             &Measure::WassersteinPenalty {
                 alpha,
@@ -409,7 +412,8 @@ fn design_facts() {
             &case,
         );
         assert!((pen - cvar).abs() < 1e-12);
-        // Fact 5: the ball.
+        // The ball of radius r = σε: min(h + hi, CVaR + r/(1−α)) with a support,
+        // CVaR + r/(1−α) without.
         let r = case.epsilon * case.sigma;
         let ball = value_at(
             &Measure::WassersteinBall {

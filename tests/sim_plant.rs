@@ -472,18 +472,25 @@ fn plant_from_path_is_a_shortcut() {
 }
 
 #[test]
-fn scenario_defaults_are_read_from_custom_numerics() {
+fn robot_constants_are_read_from_custom_numerics_and_scenario_facts_are_not_there() {
+    let d = SharedModel::from_path_with_kind(model_path("diffdrive.xml"), Robot::DiffDrive)
+        .expect("diffdrive");
+    assert_eq!(d.numeric("lookahead_m"), Some(&[0.2][..]));
     let u = unicycle();
-    assert_eq!(u.numeric("start"), Some(&[0.0, 0.0, 0.0][..]));
-    assert_eq!(u.numeric("goal"), Some(&[3.0, 3.0, 0.0][..]));
+    // Start, goal and reference live in the scenario only (one source of truth).
+    for m in [&u, &d] {
+        assert_eq!(m.numeric("start"), None);
+        assert_eq!(m.numeric("goal"), None);
+    }
     assert_eq!(u.numeric("nope"), None);
     assert_eq!(u.numeric("bad\0name"), None);
     assert_eq!(u.numeric_or("nope", &[1.0]), &[1.0]);
     let q = quadcopter();
-    assert_eq!(q.numeric("reference_radius_m"), Some(&[2.0][..]));
-    let start = q.numeric("start").expect("start");
+    assert_eq!(q.numeric("reference_radius_m"), None);
     let mut plant = q.spawn().expect("plant");
-    plant.reset(start).expect("start state is valid");
+    plant
+        .reset(&[2.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        .expect("a state on the placeholder circle is valid");
     // The obstacles lie on the reference circle.
     for o in q.obstacles() {
         assert!(

@@ -1975,6 +1975,7 @@ seeds = 3
             metrics: Metrics::default(),
             timing: Timing::default(),
             trajectory: None,
+            scene: None,
         };
         let (mut w, _) = ResultsWriter::open(&p).unwrap();
         w.append(&rec).unwrap();
@@ -2078,6 +2079,7 @@ seeds = 3
             metrics: Metrics::default(),
             timing: Timing::default(),
             trajectory: None,
+            scene: None,
             ..serde_json::from_str::<EpisodeRecord>(RECORD_JSON).unwrap()
         }
     }

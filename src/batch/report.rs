@@ -199,13 +199,8 @@ pub struct CellStats {
     pub latency_p99_us: f64,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| x.is_finite());
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+fn median(v: Vec<f64>) -> f64 {
+    crate::stats::quantile_of_finite(v, 0.5)
 }
 
 /// Groups records by cell, in cell order.

@@ -207,14 +207,7 @@ pub struct EpisodeSummary {
     pub alpha: f64,
 }
 
-/// Quantile of a sorted slice (nearest rank).
-pub fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1;
-    sorted[i]
-}
+pub use crate::stats::quantile;
 
 /// Loads the scenario's model (built-in or file) with its obstacles injected.
 pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {

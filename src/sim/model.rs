@@ -413,7 +413,8 @@ impl SharedModel {
     }
 
     /// The custom numeric field `name` (`<custom><numeric name=… data=…/>`), if present —
-    /// scenario defaults such as `start`, `goal` or `reference_radius_m`.
+    /// robot constants such as the diff-drive's `lookahead_m` (start, goal and
+    /// reference belong to the scenario, not the model).
     pub fn numeric(&self, name: &str) -> Option<&[f64]> {
         if name.contains('\0') {
             return None; // MuJoCo's name lookup would panic on an interior NUL
