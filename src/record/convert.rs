@@ -28,29 +28,18 @@ pub(crate) fn mat3x3(mat: &[f64; 9]) -> Mat3x3 {
     Mat3x3::from([[m(0), m(3), m(6)], [m(1), m(4), m(7)], [m(2), m(5), m(8)]])
 }
 
-/// Unit quaternion `[x, y, z, w]` of a row-major rotation matrix (Shepperd's
-/// method: branch on the largest of trace and diagonal for accuracy).
+/// Unit quaternion `[x, y, z, w]` of a row-major rotation matrix (nalgebra's
+/// conversion, renormalised: MuJoCo's matrices are orthonormal only to rounding).
 pub(crate) fn quat_xyzw(mat: &[f64; 9]) -> [f64; 4] {
-    let (m00, m01, m02) = (mat[0], mat[1], mat[2]);
-    let (m10, m11, m12) = (mat[3], mat[4], mat[5]);
-    let (m20, m21, m22) = (mat[6], mat[7], mat[8]);
-    let trace = m00 + m11 + m22;
-    let q = if trace > 0.0 {
-        let s = 2.0 * (trace + 1.0).sqrt();
-        [(m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s]
-    } else if m00 > m11 && m00 > m22 {
-        let s = 2.0 * (1.0 + m00 - m11 - m22).sqrt();
-        [0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s]
-    } else if m11 > m22 {
-        let s = 2.0 * (1.0 + m11 - m00 - m22).sqrt();
-        [(m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s]
-    } else {
-        let s = 2.0 * (1.0 + m22 - m00 - m11).sqrt();
-        [(m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s]
-    };
-    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let m = nalgebra::Matrix3::from_row_slice(mat);
+    let q = nalgebra::UnitQuaternion::from_rotation_matrix(
+        &nalgebra::Rotation3::from_matrix_unchecked(m),
+    )
+    .into_inner();
+    let norm = q.norm();
     if norm > 0.0 && norm.is_finite() {
-        q.map(|v| v / norm)
+        let q = q / norm;
+        [q.i, q.j, q.k, q.w]
     } else {
         [0.0, 0.0, 0.0, 1.0]
     }

@@ -728,26 +728,13 @@ impl SharedModel {
     }
 }
 
-/// Rotation matrix (row-major) of a unit quaternion `(w, x, y, z)`.
+/// Rotation matrix (row-major) of a unit quaternion `(w, x, y, z)` (MuJoCo's order).
 pub(crate) fn quat_to_mat(q: [f64; 4]) -> [[f64; 3]; 3] {
     let [w, x, y, z] = q;
-    [
-        [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - w * z),
-            2.0 * (x * z + w * y),
-        ],
-        [
-            2.0 * (x * y + w * z),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - w * x),
-        ],
-        [
-            2.0 * (x * z - w * y),
-            2.0 * (y * z + w * x),
-            1.0 - 2.0 * (x * x + y * y),
-        ],
-    ]
+    let r = nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(w, x, y, z))
+        .to_rotation_matrix();
+    let m = r.matrix();
+    std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
 }
 
 /// Moment of inertia of `body` about the body-frame unit `axis` through its centre of mass:
