@@ -1751,7 +1751,8 @@ pub fn erfc(x: f64) -> f64 {
     libm::erfc(x)
 }
 
-/// Student-t CDF with ν degrees of freedom, through the regularised incomplete beta.
+/// Student-t CDF with ν degrees of freedom, through the regularised incomplete beta
+/// (statrs'); NaN for a NaN `t` or a `dof` that is not > 0.
 pub fn student_t_cdf(t: f64, dof: f64) -> f64 {
     let x = dof / (dof + t * t);
     let tail = 0.5 * reg_inc_beta(0.5 * dof, 0.5, x);
@@ -1762,74 +1763,15 @@ pub fn student_t_cdf(t: f64, dof: f64) -> f64 {
     }
 }
 
+/// ln Γ(x) (statrs' Lanczos approximation, about 1e-15 relative).
 fn ln_gamma(x: f64) -> f64 {
-    // Lanczos approximation (g = 7, n = 9), accurate to ~1e-15.
-    const C: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if x < 0.5 {
-        let pi = std::f64::consts::PI;
-        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
-    }
-    let x = x - 1.0;
-    let mut a = C[0];
-    let t = x + 7.5;
-    for (i, c) in C.iter().enumerate().skip(1) {
-        a += c / (x + i as f64);
-    }
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+    statrs::function::gamma::ln_gamma(x)
 }
 
-/// Regularised incomplete beta `I_x(a, b)` by Lentz's continued fraction.
+/// Regularised incomplete beta `I_x(a, b)` (statrs'), NaN outside its domain
+/// rather than statrs' panic.
 fn reg_inc_beta(a: f64, b: f64, x: f64) -> f64 {
-    if x <= 0.0 {
-        return 0.0;
-    }
-    if x >= 1.0 {
-        return 1.0;
-    }
-    let ln_front = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln();
-    if x > (a + 1.0) / (a + b + 2.0) {
-        return 1.0 - reg_inc_beta(b, a, 1.0 - x);
-    }
-    let tiny = 1e-300;
-    let mut c = 1.0;
-    let mut d = 1.0 - (a + b) * x / (a + 1.0);
-    if d.abs() < tiny {
-        d = tiny;
-    }
-    d = 1.0 / d;
-    let mut f = d;
-    for m in 1..300 {
-        let m = m as f64;
-        let num = m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m));
-        d = 1.0 + num * d;
-        d = if d.abs() < tiny { tiny } else { d };
-        c = 1.0 + num / c;
-        c = if c.abs() < tiny { tiny } else { c };
-        d = 1.0 / d;
-        f *= d * c;
-        let num = -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0));
-        d = 1.0 + num * d;
-        d = if d.abs() < tiny { tiny } else { d };
-        c = 1.0 + num / c;
-        c = if c.abs() < tiny { tiny } else { c };
-        d = 1.0 / d;
-        let delta = d * c;
-        f *= delta;
-        if (delta - 1.0).abs() < 1e-15 {
-            break;
-        }
-    }
-    ln_front.exp() * f / a
+    statrs::function::beta::checked_beta_reg(a, b, x).unwrap_or(f64::NAN)
 }
 
 #[cfg(test)]
