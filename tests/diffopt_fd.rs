@@ -439,7 +439,9 @@ fn infeasible_program_is_a_typed_error() {
     )
     .unwrap();
     match prog.solve(&SolveOptions::default()) {
-        Err(DiffOptError::Solver { status, .. }) => assert_eq!(status, "PrimalInfeasible"),
+        Err(DiffOptError::Solver { status, .. }) => {
+            assert_eq!(status, clarabel::solver::SolverStatus::PrimalInfeasible)
+        }
         other => panic!("expected a solver error, got {other:?}"),
     }
 }

@@ -3,6 +3,7 @@
 //! barrier rows, repeated and empty rows, feasible and infeasible layouts.
 
 use clarabel::algebra::CscMatrix;
+use clarabel::solver::SolverStatus;
 use drcbf::diffopt::{csc_from_triplets, Cone, ConicProgram, DiffOptError, SolveOptions};
 use drcbf::filter::active_set::{ActiveSetOutcome, ActiveSetQp};
 use drcbf::filter::{DenseQp, QpOutcome, QpSolver};
@@ -85,7 +86,14 @@ fn reference(c: &Case) -> Option<(Vec<f64>, Vec<f64>)> {
     .expect("well-formed program");
     match prog.solve(&SolveOptions::default()) {
         Ok(sol) => Some((sol.x, sol.y)),
-        Err(DiffOptError::Solver { status, .. }) if status.contains("Infeasible") => None,
+        Err(DiffOptError::Solver {
+            status:
+                SolverStatus::PrimalInfeasible
+                | SolverStatus::AlmostPrimalInfeasible
+                | SolverStatus::DualInfeasible
+                | SolverStatus::AlmostDualInfeasible,
+            ..
+        }) => None,
         Err(e) => panic!("reference failed: {e}"),
     }
 }

@@ -203,7 +203,8 @@ fn solver_failure_is_typed() {
         .unwrap_err();
     match e {
         RiskError::Solver { status, iterations } => {
-            assert_eq!(status, "MaxIterations");
+            assert_eq!(status, clarabel::solver::SolverStatus::MaxIterations);
+            assert_eq!(status.to_string(), "MaxIterations", "displayed by name");
             assert!(iterations <= 1);
         }
         other => panic!("expected a solver error, got {other:?}"),
