@@ -30,6 +30,7 @@ pub mod error;
 pub mod filter;
 pub mod fsio;
 pub mod noise;
+pub mod outcome;
 pub mod premise;
 #[cfg(feature = "rerun")]
 pub mod record;
@@ -37,5 +38,6 @@ pub mod risk;
 pub mod scenario;
 #[cfg(feature = "mujoco")]
 pub mod sim;
+pub mod stats;
 
 pub use error::{Error, Result};

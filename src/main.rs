@@ -99,12 +99,6 @@ struct CalibrateArgs {
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
-enum PathArg {
-    ClosedForm,
-    Program,
-}
-
-#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
 enum Format {
     Table,
     Json,
@@ -113,8 +107,8 @@ enum Format {
 #[derive(Args, Debug)]
 struct RiskArgs {
     /// mean | worst | cvar | paper-case2 | wasserstein-penalty | wasserstein-ball
-    #[arg(long)]
-    measure: String,
+    #[arg(long, value_enum)]
+    measure: MeasureName,
     /// CVaR level α ∈ (0, 1).
     #[arg(long, default_value_t = 0.95, allow_hyphen_values = true)]
     alpha: f64,
@@ -131,8 +125,8 @@ struct RiskArgs {
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     h: f64,
     /// closed-form (default) or program (Clarabel).
-    #[arg(long, value_enum, default_value_t = PathArg::ClosedForm)]
-    path: PathArg,
+    #[arg(long, value_enum, default_value_t = risk::Path::ClosedForm)]
+    path: risk::Path,
     /// table or json.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -523,12 +517,7 @@ fn read_samples(src: &str) -> Result<Vec<f64>> {
 }
 
 fn cmd_risk(a: RiskArgs) -> Result<()> {
-    let name = MeasureName::parse(&a.measure).ok_or_else(|| {
-        anyhow!(
-            "unknown measure `{}` (one of mean, worst, cvar, paper-case2, wasserstein-penalty, wasserstein-ball)",
-            a.measure
-        )
-    })?;
+    let name = a.measure;
     let support = a.support.as_deref().map(parse_support).transpose()?;
     let measure: Measure = name
         .build(a.alpha, a.lambda, a.epsilon, support)
@@ -538,10 +527,7 @@ fn cmd_risk(a: RiskArgs) -> Result<()> {
         bail!("--h = {} must be finite", a.h);
     }
     let c: Vec<f64> = w.iter().map(|wi| a.h + wi).collect();
-    let path = match a.path {
-        PathArg::ClosedForm => risk::Path::ClosedForm,
-        PathArg::Program => risk::Path::Program,
-    };
+    let path = a.path;
     let input = risk::RiskInput::new(&c).with_noise(&w);
     let est = risk::estimate(&measure, &input, path)?;
     let path_s = match est.path {
@@ -621,14 +607,7 @@ fn cmd_run(a: RunArgs) -> Result<()> {
         }
     };
     let kinds: Vec<(FilterKind, String)> = if a.compare.is_empty() {
-        let k = FilterKind::parse(&scn.filter.kind).ok_or_else(|| {
-            anyhow!(
-                "unknown filter `{}` (one of {})",
-                scn.filter.kind,
-                FilterKind::NAMES
-            )
-        })?;
-        vec![(k, scn.filter.kind.clone())]
+        vec![(scn.filter.kind, scn.filter.kind.as_str().to_owned())]
     } else {
         a.compare
             .iter()

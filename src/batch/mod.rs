@@ -32,8 +32,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::filter::SampleSource;
+use crate::filter::{FilterKind, SampleSource};
 use crate::noise::Noise;
+use crate::outcome::Outcome;
 use crate::scenario::{MeasureName, Mismatch, Scenario, ScenarioError};
 
 /// Errors of a batch.
@@ -386,7 +387,8 @@ pub struct BatchSpec {
     /// Built-in scenario names or scenario files.
     pub scenarios: Vec<String>,
     /// Filters.
-    pub filters: Vec<String>,
+    #[serde(with = "crate::scenario::filter_kind::vec")]
+    pub filters: Vec<FilterKind>,
     /// Risk measures (DR filters only; others run once).
     #[serde(default = "default_measures")]
     pub measures: Vec<MeasureName>,
@@ -459,9 +461,11 @@ pub struct Job {
     /// Scenario name or file.
     pub scenario: String,
     /// Filter.
-    pub filter: String,
-    /// Measure (`-` for filters without a risk layer).
-    pub measure: String,
+    #[serde(with = "crate::scenario::filter_kind")]
+    pub filter: FilterKind,
+    /// Measure (`None`, written `-`, for filters without a risk layer).
+    #[serde(with = "measure_or_dash")]
+    pub measure: Option<MeasureName>,
     /// α.
     #[serde(with = "nonfinite")]
     pub alpha: f64,
@@ -502,8 +506,8 @@ impl Job {
         format!(
             "{}|{}|{}|a={}|e={}|n={}|{}{source}{mismatch}",
             self.scenario,
-            self.filter,
-            self.measure,
+            self.filter.as_str(),
+            measure_or_dash::label(self.measure),
             self.alpha,
             self.epsilon,
             self.n_samples,
@@ -516,26 +520,61 @@ impl Job {
         format!("{}|seed={}", self.cell(), self.seed)
     }
 
-    /// The scenario of this job with its overrides applied.
+    /// The scenario of this job: the batch's `set` overrides applied to its
+    /// scenario, then the job's own settings and shift.
     pub fn scenario(&self, spec: &BatchSpec) -> Result<Scenario, String> {
-        let mut ov = spec.set.clone();
-        ov.push(format!("filter.kind=\"{}\"", self.filter));
-        if self.measure != "-" {
-            ov.push(format!("filter.measure=\"{}\"", self.measure));
-            ov.push(format!("filter.epsilon={}", fmt_f(self.epsilon)));
-            ov.push(format!("filter.n_samples={}", self.n_samples));
+        let mut s = load_scenario(&self.scenario, &spec.set).map_err(|e| e.to_string())?;
+        self.apply(&mut s)?;
+        s.validate().map_err(|e| e.to_string())?;
+        Ok(s)
+    }
+
+    /// Writes the job's filter, risk parameters, sample source, seed, shift and
+    /// mismatch level into `s` (a filter without a risk layer keeps the
+    /// scenario's measure, ε and N).
+    fn apply(&self, s: &mut Scenario) -> Result<(), String> {
+        s.filter.kind = self.filter;
+        if let Some(m) = self.measure {
+            s.filter.measure = m;
+            s.filter.epsilon = crate::scenario::Epsilon::Value(self.epsilon);
+            s.filter.n_samples = self.n_samples;
         }
-        ov.push(format!("filter.alpha={}", fmt_f(self.alpha)));
-        ov.push(format!("filter.samples=\"{}\"", self.samples.as_str()));
-        ov.push(format!("seed={}", self.seed));
-        let base = load_scenario(&self.scenario, &ov).map_err(|e| e.to_string())?;
-        let mut s = base;
+        s.filter.alpha = self.alpha;
+        s.filter.samples = self.samples;
+        s.seed = self.seed;
         s.true_noise = self.shift.apply(&s.controller_noise)?;
         if !self.mismatch.is_none() {
             s.mismatch = self.mismatch.clone();
         }
-        s.validate().map_err(|e| e.to_string())?;
-        Ok(s)
+        Ok(())
+    }
+}
+
+/// Serde of [`Job::measure`]: a measure's name, or `-` for none (as records have
+/// always spelled it).
+pub(crate) mod measure_or_dash {
+    use crate::scenario::MeasureName;
+    use serde::{de::Error as _, Deserialize, Deserializer, Serializer};
+
+    /// The measure's name, or `-`.
+    pub fn label(m: Option<MeasureName>) -> &'static str {
+        m.map_or("-", |m| m.as_str())
+    }
+
+    /// Writes [`label`].
+    pub fn serialize<S: Serializer>(m: &Option<MeasureName>, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(label(*m))
+    }
+
+    /// Reads a measure's name, or `-`.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<MeasureName>, D::Error> {
+        let s = String::deserialize(d)?;
+        if s == "-" {
+            return Ok(None);
+        }
+        MeasureName::parse(&s)
+            .map(Some)
+            .ok_or_else(|| D::Error::custom(format!("unknown measure `{s}`")))
     }
 }
 
@@ -638,16 +677,6 @@ fn scenario_hash(s: &Scenario) -> Result<String, String> {
     Ok(h.hex())
 }
 
-fn fmt_f(v: f64) -> String {
-    // TOML needs a decimal point or exponent for floats.
-    let s = format!("{v:?}");
-    if s.contains('.') || s.contains('e') || s.contains("inf") || s.contains("NaN") {
-        s
-    } else {
-        format!("{s}.0")
-    }
-}
-
 /// A built-in name or a file.
 pub fn load_scenario(name: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
     if crate::scenario::BUILTINS.iter().any(|(n, _)| *n == name) {
@@ -657,8 +686,8 @@ pub fn load_scenario(name: &str, overrides: &[String]) -> Result<Scenario, Scena
     }
 }
 
-fn uses_risk(filter: &str) -> bool {
-    !matches!(filter, "cbf" | "none" | "nominal")
+fn uses_risk(filter: FilterKind) -> bool {
+    !matches!(filter, FilterKind::Cbf | FilterKind::None)
 }
 
 /// One normal path component: not empty, no separator, not `.` or `..`.
@@ -714,7 +743,7 @@ impl BatchSpec {
     /// Number of jobs of the grid (`None` on overflow), computed without
     /// building it.
     pub fn job_count(&self) -> Option<u64> {
-        let per_filter = |f: &String| -> Option<u64> {
+        let per_filter = |f: FilterKind| -> Option<u64> {
             let mut n = self.alphas.len() as u64;
             if uses_risk(f) {
                 n = n
@@ -728,7 +757,7 @@ impl BatchSpec {
                 .checked_mul(self.seeds)
         };
         let mut total: u64 = 0;
-        for f in &self.filters {
+        for &f in &self.filters {
             total = total.checked_add(per_filter(f)?)?;
         }
         total.checked_mul(self.scenarios.len() as u64)
@@ -755,14 +784,6 @@ impl BatchSpec {
         }
         if spec.filters.is_empty() {
             return Err(bad("`filters` is empty".into()));
-        }
-        for f in &spec.filters {
-            if crate::filter::FilterKind::parse(f).is_none() {
-                return Err(bad(format!(
-                    "`filters`: unknown filter `{f}` (one of {})",
-                    crate::filter::FilterKind::NAMES
-                )));
-            }
         }
         if spec.seeds == 0 {
             return Err(bad("`seeds` must be ≥ 1".into()));
@@ -804,11 +825,7 @@ impl BatchSpec {
             .and_then(|_| {
                 check_unique(
                     "filters",
-                    spec.filters.iter().map(|f| {
-                        crate::filter::FilterKind::parse(f)
-                            .map(|k| k.as_str().to_owned())
-                            .unwrap_or_else(|| f.clone())
-                    }),
+                    spec.filters.iter().map(|f| f.as_str().to_owned()),
                 )
             })
             .and_then(|_| {
@@ -960,15 +977,12 @@ impl BatchSpec {
     pub fn jobs(&self) -> Vec<Job> {
         let mut out = Vec::new();
         for scenario in &self.scenarios {
-            for filter in &self.filters {
+            for &filter in &self.filters {
                 let risk = uses_risk(filter);
-                let measures: Vec<String> = if risk {
-                    self.measures
-                        .iter()
-                        .map(|m| m.as_str().to_owned())
-                        .collect()
+                let measures: Vec<Option<MeasureName>> = if risk {
+                    self.measures.iter().copied().map(Some).collect()
                 } else {
-                    vec!["-".into()]
+                    vec![None]
                 };
                 let eps = if risk {
                     self.epsilons.clone()
@@ -980,7 +994,7 @@ impl BatchSpec {
                 } else {
                     vec![self.n_samples[0]]
                 };
-                for measure in &measures {
+                for &measure in &measures {
                     for &alpha in &self.alphas {
                         for &epsilon in &eps {
                             for &n_samples in &ns {
@@ -990,8 +1004,8 @@ impl BatchSpec {
                                             for i in 0..self.seeds {
                                                 out.push(Job {
                                                     scenario: scenario.clone(),
-                                                    filter: filter.clone(),
-                                                    measure: measure.clone(),
+                                                    filter,
+                                                    measure,
                                                     alpha,
                                                     epsilon,
                                                     n_samples,
@@ -1060,96 +1074,239 @@ pub struct EpisodeRecord {
     /// Downsampled planar trajectory, when kept.
     #[serde(default, with = "nonfinite::trajectory")]
     pub trajectory: Option<Vec<[f32; 2]>>,
+    /// The scene the episode ran in, as reports draw it (with its trajectory;
+    /// absent in records written before scenes were recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scene: Option<Scene>,
 }
 
-/// Deterministic per-episode metrics.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Metrics {
-    /// goal | timeout | collision | failed
-    pub outcome: String,
-    /// Why.
-    pub reason: String,
-    /// Success: goal reached (go-to-goal) or full run without collision (tracking).
-    pub success: bool,
-    /// Steps.
-    pub steps: usize,
-    /// Minimum clearance \[m\] (`null`/NaN: no obstacle, or no step).
+/// What a report draws of an episode's world, written into its record so a
+/// report never reloads a scenario or a model (which may have changed since).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    /// Obstacles as discs in the plane: nominal centre and radius \[m\].
+    pub obstacles: Vec<SceneObstacle>,
+    /// Half-width of the noisy band drawn around each obstacle: twice the
+    /// controller noise's standard deviation \[m\].
     #[serde(with = "nonfinite")]
-    pub min_clearance_m: f64,
-    /// Max over steps of the true violation probability (`null`/NaN: no step
-    /// or no obstacle).
+    pub noise_band_m: f64,
+    /// Radius of the robot's collision geometry \[m\] (obstacles are drawn grown by it).
     #[serde(with = "nonfinite")]
-    pub max_p_violation: f64,
-    /// Mean over steps (`null`/NaN as above).
-    #[serde(with = "nonfinite")]
-    pub mean_p_violation: f64,
-    /// Fraction of steps with P_true > 1 − α.
-    #[serde(with = "nonfinite")]
-    pub frac_steps_above: f64,
-    /// Steps in contact.
-    pub collision_steps: usize,
-    /// Time to goal \[s\].
-    pub time_to_goal_secs: Option<f64>,
-    /// Tracking RMSE \[m\].
-    pub tracking_rmse_m: Option<f64>,
-    /// Path length \[m\].
-    #[serde(with = "nonfinite")]
-    pub path_length_m: f64,
-    /// Control effort.
-    #[serde(with = "nonfinite")]
-    pub control_effort: f64,
-    /// Relaxed-QP steps.
-    pub relaxed_steps: u64,
-    /// Fallback steps.
-    pub fallback_steps: u64,
-    /// Steps where the filter's own R(x) > 0 (fresh samples re-estimate it).
-    #[serde(default)]
-    pub risk_positive_steps: usize,
-    /// Obstacle-steps where the premise of the DR guarantee held
-    /// ([`crate::episode::PremiseStep`]).
-    #[serde(default)]
-    pub premise_held: usize,
-    /// Obstacle-steps where it failed.
-    #[serde(default)]
-    pub premise_failed: usize,
-    /// Obstacle-steps with the premise held and P_true > 1 − α (must be 0).
-    #[serde(default)]
-    pub theorem_violations: usize,
-    /// Obstacle-steps with the premise failed and P_true > 1 − α.
-    #[serde(default)]
-    pub violations_outside_premise: usize,
-    /// Obstacle-steps where the premise on the support held (the world's law
-    /// clamped onto the declared support within ε of the samples, R ≤ 0).
-    #[serde(default)]
-    pub premise_on_support_held: usize,
-    /// Obstacle-steps with it held and P_true > 1 − α + P(w ∉ support) (must be 0).
-    #[serde(default)]
-    pub support_bound_violations: usize,
-    /// Mean W1 between the world's law and the controller's samples (`None` when
-    /// not evaluated, e.g. 2-D noise).
-    #[serde(default)]
-    pub mean_w1_to_samples: Option<f64>,
-    /// Largest of them.
-    #[serde(default)]
-    pub max_w1_to_samples: Option<f64>,
-    /// A fingerprint of the trajectory (steps, path length, clearance, effort, bit
-    /// for bit): episodes with equal fingerprints drove the same path, e.g. the same
-    /// seed re-scored under another shift when the samples come from the nominal
-    /// model. The report counts distinct ones and puts intervals over them only.
-    #[serde(default)]
-    pub trajectory_fingerprint: u64,
-    /// Obstacle-steps measured against realised geometry (`world.realize`).
-    #[serde(default)]
-    pub realised_steps: usize,
-    /// Physical violations among them (MuJoCo's signed distance < 0).
-    #[serde(default)]
-    pub realised_violations: usize,
-    /// `Σ P_true` over them (expected physical violations).
-    #[serde(default, with = "nonfinite")]
-    pub realised_expected: f64,
-    /// `Σ P_true(1 − P_true)` over them.
-    #[serde(default, with = "nonfinite")]
-    pub realised_variance: f64,
+    pub robot_radius_m: f64,
+    /// Initial position `(x, y)`.
+    pub start: [f64; 2],
+    /// Goal position, if the scenario has one.
+    pub goal: Option<[f64; 2]>,
+    /// The reference circle, if the scenario tracks one.
+    pub reference: Option<crate::control::CircularReference>,
+}
+
+/// One obstacle of a [`Scene`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneObstacle {
+    /// Name.
+    pub name: String,
+    /// Nominal centre `(x, y)` \[m\].
+    pub centre: [f64; 2],
+    /// Nominal radius \[m\].
+    pub radius_m: f64,
+}
+
+impl Scene {
+    /// The scene of `scn` for a robot of collision radius `robot_radius_m`
+    /// (obstacles whose barrier does not build are left out, as they were never run).
+    pub fn of(scn: &Scenario, robot_radius_m: f64) -> Self {
+        Scene {
+            obstacles: scn
+                .obstacles
+                .iter()
+                .filter_map(|o| {
+                    let (centre, radius_m) = crate::barrier::disc(o.build().ok()?.as_ref())?;
+                    Some(SceneObstacle {
+                        name: o.name().to_owned(),
+                        centre,
+                        radius_m,
+                    })
+                })
+                .collect(),
+            noise_band_m: 2.0 * scn.controller_noise.std_dev(),
+            robot_radius_m,
+            start: [
+                scn.initial_state.first().copied().unwrap_or(f64::NAN),
+                scn.initial_state.get(1).copied().unwrap_or(f64::NAN),
+            ],
+            goal: scn.goal.as_ref().map(|g| [g.state[0], g.state[1]]),
+            reference: scn.reference,
+        }
+    }
+}
+
+/// Declares [`Metrics`]: the fields of the first list have the name, type and
+/// meaning of the [`crate::episode::EpisodeSummary`] field they are copied from
+/// (the copy is generated, so a field is named once); the second list is
+/// computed from the summary by [`Metrics::from_summary`].
+macro_rules! metrics {
+    (
+        copied { $( $(#[$cm:meta])* $cf:ident : $ct:ty, )* }
+        derived { $( $(#[$dm:meta])* $df:ident : $dt:ty, )* }
+    ) => {
+        /// Deterministic per-episode metrics.
+        #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+        pub struct Metrics {
+            $( $(#[$cm])* pub $cf: $ct, )*
+            $( $(#[$dm])* pub $df: $dt, )*
+        }
+
+        #[cfg(feature = "mujoco")]
+        impl Metrics {
+            /// The summary's fields of the first list, and the derived ones.
+            fn with_derived(s: &crate::episode::EpisodeSummary, d: Derived) -> Self {
+                Self {
+                    $( $cf: s.$cf.clone(), )*
+                    $( $df: d.$df, )*
+                }
+            }
+        }
+
+        /// The computed fields of [`Metrics`].
+        #[cfg(feature = "mujoco")]
+        struct Derived {
+            $( $df: $dt, )*
+        }
+    };
+}
+
+metrics! {
+    copied {
+        /// goal | timeout | collision | failed
+        outcome: Outcome,
+        /// Why.
+        reason: String,
+        /// Steps.
+        steps: usize,
+        /// Minimum clearance \[m\] (`null`/NaN: no obstacle, or no step).
+        #[serde(with = "nonfinite")]
+        min_clearance_m: f64,
+        /// Max over steps of the true violation probability (`null`/NaN: no step
+        /// or no obstacle).
+        #[serde(with = "nonfinite")]
+        max_p_violation: f64,
+        /// Mean over steps (`null`/NaN as above).
+        #[serde(with = "nonfinite")]
+        mean_p_violation: f64,
+        /// Steps in contact.
+        collision_steps: usize,
+        /// Time to goal \[s\].
+        time_to_goal_secs: Option<f64>,
+        /// Tracking RMSE \[m\].
+        tracking_rmse_m: Option<f64>,
+        /// Path length \[m\].
+        #[serde(with = "nonfinite")]
+        path_length_m: f64,
+        /// Control effort.
+        #[serde(with = "nonfinite")]
+        control_effort: f64,
+        /// Relaxed-QP steps.
+        relaxed_steps: u64,
+        /// Fallback steps.
+        fallback_steps: u64,
+        /// Steps where the filter's own R(x) > 0 (fresh samples re-estimate it).
+        #[serde(default)]
+        risk_positive_steps: usize,
+        /// Obstacle-steps where the premise of the DR guarantee held
+        /// ([`crate::episode::PremiseStep`]).
+        #[serde(default)]
+        premise_held: usize,
+        /// Obstacle-steps where it failed.
+        #[serde(default)]
+        premise_failed: usize,
+        /// Obstacle-steps with the premise held and P_true > 1 − α (must be 0).
+        #[serde(default)]
+        theorem_violations: usize,
+        /// Obstacle-steps with the premise failed and P_true > 1 − α.
+        #[serde(default)]
+        violations_outside_premise: usize,
+        /// Obstacle-steps where the premise on the support held (the world's law
+        /// clamped onto the declared support within ε of the samples, R ≤ 0).
+        #[serde(default)]
+        premise_on_support_held: usize,
+        /// Obstacle-steps with it held and P_true > 1 − α + P(w ∉ support) (must be 0).
+        #[serde(default)]
+        support_bound_violations: usize,
+        /// Obstacle-steps measured against realised geometry (`world.realize`).
+        #[serde(default)]
+        realised_steps: usize,
+        /// Physical violations among them (MuJoCo's signed distance < 0).
+        #[serde(default)]
+        realised_violations: usize,
+        /// `Σ P_true` over them (expected physical violations).
+        #[serde(default, with = "nonfinite")]
+        realised_expected: f64,
+        /// `Σ P_true(1 − P_true)` over them.
+        #[serde(default, with = "nonfinite")]
+        realised_variance: f64,
+    }
+    derived {
+        /// Success: goal reached (go-to-goal) or full run without collision (tracking).
+        success: bool,
+        /// Fraction of steps with P_true > 1 − α.
+        #[serde(with = "nonfinite")]
+        frac_steps_above: f64,
+        /// Mean W1 between the world's law and the controller's samples (`None` when
+        /// not evaluated, e.g. 2-D noise).
+        #[serde(default)]
+        mean_w1_to_samples: Option<f64>,
+        /// Largest of them.
+        #[serde(default)]
+        max_w1_to_samples: Option<f64>,
+        /// A fingerprint of the trajectory (steps, path length, clearance, effort, bit
+        /// for bit): episodes with equal fingerprints drove the same path, e.g. the same
+        /// seed re-scored under another shift when the samples come from the nominal
+        /// model. The report counts distinct ones and puts intervals over them only.
+        #[serde(default)]
+        trajectory_fingerprint: u64,
+    }
+}
+
+#[cfg(feature = "mujoco")]
+impl Metrics {
+    /// The metrics of an episode whose scenario declares a goal or not
+    /// (`has_goal`: a timeout is then no success).
+    pub fn from_summary(s: &crate::episode::EpisodeSummary, has_goal: bool) -> Self {
+        use crate::episode::Outcome;
+        let success = match s.outcome {
+            Outcome::Goal => true,
+            Outcome::Timeout => !has_goal,
+            _ => false,
+        };
+        // FNV-1a over the bit patterns: stable across runs and machines.
+        let mut fingerprint: u64 = 0xcbf2_9ce4_8422_2325;
+        for v in [
+            s.steps as u64,
+            s.path_length_m.to_bits(),
+            s.min_clearance_m.to_bits(),
+            s.control_effort.to_bits(),
+        ] {
+            for b in v.to_le_bytes() {
+                fingerprint = (fingerprint ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+        let w1 = s.mean_w1_to_samples.is_finite();
+        Self::with_derived(
+            s,
+            Derived {
+                success,
+                frac_steps_above: if s.steps > 0 {
+                    s.steps_violating as f64 / s.steps as f64
+                } else {
+                    0.0
+                },
+                trajectory_fingerprint: fingerprint,
+                mean_w1_to_samples: w1.then_some(s.mean_w1_to_samples),
+                max_w1_to_samples: w1.then_some(s.max_w1_to_samples),
+            },
+        )
+    }
 }
 
 /// Machine-dependent numbers.
@@ -1472,7 +1629,6 @@ pub use runner::{run_batch, run_job, BatchOutcome, RunOptions};
 mod runner {
     use super::*;
     use crate::episode::{self, Observer, StepView};
-    use crate::filter::FilterKind;
     use std::collections::HashMap;
     use std::sync::Mutex;
     use std::time::Instant;
@@ -1539,33 +1695,26 @@ mod runner {
             identity: identity.clone(),
             shift_w1: f64::NAN,
             metrics: Metrics {
-                outcome: "failed".into(),
+                outcome: Outcome::Failed,
                 reason,
                 ..Default::default()
             },
             timing: Timing::default(),
             trajectory: None,
+            scene: None,
         };
         let scn = match job.scenario(spec) {
             Ok(s) => s,
             Err(e) => return failed(e),
         };
-        let Some(kind) = FilterKind::parse(&job.filter) else {
-            return failed(format!("unknown filter {}", job.filter));
-        };
         let Some(shared) = models.get(&model_key(job)) else {
             return failed("model not loaded".into());
         };
         let mut traj = Trajectory(Vec::new());
-        let res = episode::run_episode(&scn, kind, &job.filter, shared, &mut traj);
+        let res = episode::run_episode(&scn, job.filter, job.filter.as_str(), shared, &mut traj);
         let s = match res {
             Ok(s) => s,
             Err(e) => return failed(e.to_string()),
-        };
-        let success = match s.outcome {
-            episode::Outcome::Goal => true,
-            episode::Outcome::Timeout => scn.goal.is_none(),
-            _ => false,
         };
         EpisodeRecord {
             key: job.key(),
@@ -1573,65 +1722,16 @@ mod runner {
             job: job.clone(),
             identity,
             shift_w1: s.shift_w1,
-            metrics: Metrics {
-                outcome: s.outcome.as_str().to_owned(),
-                reason: s.reason.clone(),
-                success,
-                steps: s.steps,
-                min_clearance_m: s.min_clearance_m,
-                max_p_violation: s.max_p_violation,
-                mean_p_violation: s.mean_p_violation,
-                frac_steps_above: if s.steps > 0 {
-                    s.steps_violating as f64 / s.steps as f64
-                } else {
-                    0.0
-                },
-                collision_steps: s.collision_steps,
-                time_to_goal_secs: s.time_to_goal_secs,
-                tracking_rmse_m: s.tracking_rmse_m,
-                path_length_m: s.path_length_m,
-                control_effort: s.control_effort,
-                relaxed_steps: s.relaxed_steps,
-                fallback_steps: s.fallback_steps,
-                risk_positive_steps: s.risk_positive_steps,
-                realised_steps: s.realised_steps,
-                realised_violations: s.realised_violations,
-                realised_expected: s.realised_expected,
-                realised_variance: s.realised_variance,
-                trajectory_fingerprint: {
-                    // FNV-1a over the bit patterns: stable across runs and machines.
-                    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-                    for v in [
-                        s.steps as u64,
-                        s.path_length_m.to_bits(),
-                        s.min_clearance_m.to_bits(),
-                        s.control_effort.to_bits(),
-                    ] {
-                        for b in v.to_le_bytes() {
-                            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
-                        }
-                    }
-                    h
-                },
-                premise_held: s.premise_held,
-                premise_failed: s.premise_failed,
-                theorem_violations: s.theorem_violations,
-                violations_outside_premise: s.violations_outside_premise,
-                premise_on_support_held: s.premise_on_support_held,
-                support_bound_violations: s.support_bound_violations,
-                mean_w1_to_samples: s
-                    .mean_w1_to_samples
-                    .is_finite()
-                    .then_some(s.mean_w1_to_samples),
-                max_w1_to_samples: (s.mean_w1_to_samples.is_finite())
-                    .then_some(s.max_w1_to_samples),
-            },
+            metrics: Metrics::from_summary(&s, scn.goal.is_some()),
             timing: Timing {
                 latency_p50_us: s.latency_p50_us,
                 latency_p99_us: s.latency_p99_us,
                 episode_ms: t0.elapsed().as_secs_f64() * 1e3,
             },
             trajectory: job.keep_trajectory.then_some(traj.0),
+            scene: job
+                .keep_trajectory
+                .then(|| Scene::of(&scn, shared.robot_radius_m())),
         }
     }
 
@@ -1658,12 +1758,10 @@ mod runner {
             }
         }
         let mut plan = spec.plan_with(&mut |job, scn| {
-            let kind = FilterKind::parse(&job.filter)
-                .ok_or_else(|| format!("unknown filter {}", job.filter))?;
             let shared = models
                 .get(&model_key(job))
                 .ok_or_else(|| "model not loaded".to_owned())?;
-            episode::build_filter(scn, kind, shared, scn.seed)
+            episode::build_filter(scn, job.filter, shared, scn.seed)
                 .map(drop)
                 .map_err(|e| e.to_string())
         })?;
@@ -1723,7 +1821,7 @@ mod runner {
             use rayon::prelude::*;
             jobs.par_iter().for_each(|job| {
                 let rec = run_job(spec, &plan, job, &models);
-                if rec.metrics.outcome == "failed" {
+                if rec.metrics.outcome == Outcome::Failed {
                     failed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 }
                 if let Ok(mut w) = writer.lock() {
@@ -1759,6 +1857,29 @@ epsilons = [0.0, 0.01]
 shifts = [{ kind = "none" }, { kind = "mean", delta = 0.05 }]
 seeds = 3
 "#;
+
+    const PINNED: [&str; 5] = [
+        "dubins|cbf|-|a=0.95|e=0|n=100|none|seed=0=e436a507b2194a85",
+        "dubins|dr-cbf|worst|a=0.95|e=0|n=100|none|seed=1=059a81e9010adb77",
+        "dubins|dr-cbf|worst|a=0.95|e=0.01|n=100|none|seed=2=9cb32b234310f8b4",
+        "dubins|dr-cbf|wasserstein-ball|a=0.95|e=0|n=100|mean+0.05|seed=0=6bd7ed30b226c99c",
+        "dubins|dr-cbf|wasserstein-ball|a=0.95|e=0.01|n=100|mean+0.05|seed=1=9966ee395e9c7541",
+    ];
+    #[test]
+    fn job_hashes_do_not_depend_on_how_the_job_is_typed() {
+        // Pinned from the plan of records written before jobs were typed (the
+        // filter and measure as strings, the scenario built from override strings):
+        // the same inputs must keep their identities, or every resume re-runs.
+        let spec = BatchSpec::from_toml_str(SPEC, "t.toml").unwrap();
+        let plan = spec.plan().unwrap();
+        let got: Vec<String> = plan
+            .jobs
+            .iter()
+            .step_by(7)
+            .map(|j| format!("{}={:016x}", j.job.key(), j.job_hash))
+            .collect();
+        assert_eq!(got, PINNED);
+    }
 
     #[test]
     fn grid_collapses_risk_dimensions_for_cbf() {
@@ -1854,6 +1975,7 @@ seeds = 3
             metrics: Metrics::default(),
             timing: Timing::default(),
             trajectory: None,
+            scene: None,
         };
         let (mut w, _) = ResultsWriter::open(&p).unwrap();
         w.append(&rec).unwrap();
@@ -1957,6 +2079,7 @@ seeds = 3
             metrics: Metrics::default(),
             timing: Timing::default(),
             trajectory: None,
+            scene: None,
             ..serde_json::from_str::<EpisodeRecord>(RECORD_JSON).unwrap()
         }
     }

@@ -12,8 +12,11 @@ use plotters::coord::Shift as PlotShift;
 use plotters::prelude::*;
 use serde::Serialize;
 
-use super::{latest_by_key, load_scenario, read_results, BatchError, EpisodeRecord};
+use super::{latest_by_key, read_results, BatchError, EpisodeRecord};
+use crate::filter::FilterKind;
 use crate::fsio::{write_atomic, AtomicFile};
+use crate::outcome::Outcome;
+use crate::scenario::MeasureName;
 
 /// Mean with a 95% interval.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -101,9 +104,11 @@ pub struct CellStats {
     /// Scenario.
     pub scenario: String,
     /// Filter.
-    pub filter: String,
-    /// Measure.
-    pub measure: String,
+    #[serde(serialize_with = "crate::scenario::filter_kind::serialize")]
+    pub filter: FilterKind,
+    /// Measure (`-`: the filter has no risk layer).
+    #[serde(serialize_with = "super::measure_or_dash::serialize")]
+    pub measure: Option<MeasureName>,
     /// α.
     pub alpha: f64,
     /// ε.
@@ -194,13 +199,8 @@ pub struct CellStats {
     pub latency_p99_us: f64,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| x.is_finite());
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+fn median(v: Vec<f64>) -> f64 {
+    crate::stats::quantile_of_finite(v, 0.5)
 }
 
 /// Groups records by cell, in cell order.
@@ -215,7 +215,7 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
             let j = &rs[0].job;
             let all_ok: Vec<&&EpisodeRecord> = rs
                 .iter()
-                .filter(|r| r.metrics.outcome != "failed")
+                .filter(|r| r.metrics.outcome != Outcome::Failed)
                 .collect();
             // One episode per distinct trajectory: re-scoring the same path under
             // another shift is not an independent trial. Records without a
@@ -240,8 +240,8 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
             let m = |f: &dyn Fn(&EpisodeRecord) -> f64| Estimate::of(ok.iter().map(|r| f(r)));
             CellStats {
                 scenario: j.scenario.clone(),
-                filter: j.filter.clone(),
-                measure: j.measure.clone(),
+                filter: j.filter,
+                measure: j.measure,
                 alpha: j.alpha,
                 epsilon: j.epsilon,
                 n_samples: j.n_samples,
@@ -352,8 +352,8 @@ pub fn markdown(cells: &[CellStats]) -> String {
             s,
             "| {} | {} | {} | {} | {} | {} | {} | {} | {:.4} | {} ({}){} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {} | {:.3} | {} | {} | {} | {:.1} / {:.1} |",
             c.scenario,
-            c.filter,
-            c.measure,
+            c.filter.as_str(),
+            super::measure_or_dash::label(c.measure),
             c.alpha,
             c.epsilon,
             c.n_samples,
@@ -733,10 +733,9 @@ fn draw_hist<DB: DrawingBackend>(
 }
 
 fn series_label(c: &CellStats) -> String {
-    if c.measure == "-" {
-        c.filter.clone()
-    } else {
-        format!("{} ({}, ε={})", c.filter, c.measure, c.epsilon)
+    match c.measure {
+        None => c.filter.as_str().to_owned(),
+        Some(m) => format!("{} ({}, ε={})", c.filter.as_str(), m.as_str(), c.epsilon),
     }
 }
 
@@ -820,25 +819,33 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
     scen.sort();
     scen.dedup();
     for s in &scen {
-        let Ok(scn) = load_scenario(s, &[]) else {
+        // The scene as the episodes ran it (records carry it with their trajectory).
+        let Some(scene) = records
+            .iter()
+            .filter(|r| &r.job.scenario == s)
+            .find_map(|r| r.scene.as_ref())
+        else {
+            if records
+                .iter()
+                .any(|r| &r.job.scenario == s && r.trajectory.is_some())
+            {
+                notes.push(format!(
+                    "{src}: no trajectory plot of `{s}`: its records carry no scene (written before scenes were recorded); re-run the batch to draw it"
+                ));
+            }
             continue;
         };
-        let obstacles: Vec<([f64; 2], f64)> = scn
+        let obstacles: Vec<([f64; 2], f64)> = scene
             .obstacles
             .iter()
-            .filter_map(|o| {
-                o.build()
-                    .ok()
-                    .and_then(|b| crate::barrier::disc(b.as_ref()))
-            })
+            .map(|o| (o.centre, o.radius_m))
             .collect();
-        let band = 2.0 * scn.controller_noise.std_dev();
-        #[cfg(feature = "mujoco")]
-        let grow = crate::episode::load_model(&scn)
-            .map(|m| m.robot_radius_m())
-            .unwrap_or(0.0);
-        #[cfg(not(feature = "mujoco"))]
-        let grow = 0.0;
+        let band = scene.noise_band_m;
+        let grow = if scene.robot_radius_m.is_finite() {
+            scene.robot_radius_m
+        } else {
+            0.0
+        };
         let first_shift = records
             .iter()
             .find(|r| &r.job.scenario == s)
@@ -852,10 +859,14 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
         recs.sort_by(|a, b| a.key.cmp(&b.key));
         for r in recs {
             if let Some(t) = &r.trajectory {
-                let label = if r.job.measure == "-" {
-                    r.job.filter.clone()
-                } else {
-                    format!("{} ({}, ε={})", r.job.filter, r.job.measure, r.job.epsilon)
+                let label = match r.job.measure {
+                    None => r.job.filter.as_str().to_owned(),
+                    Some(m) => format!(
+                        "{} ({}, ε={})",
+                        r.job.filter.as_str(),
+                        m.as_str(),
+                        r.job.epsilon
+                    ),
                 };
                 if seen.insert(label.clone()) {
                     series.push((label, t.clone()));
@@ -865,7 +876,7 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
         if series.is_empty() {
             continue;
         }
-        let goal = scn.goal.as_ref().map(|g| [g.state[0], g.state[1]]);
+        let goal = scene.goal;
         let title = format!(
             "{s}: robot-centre paths; red: obstacle, shaded: noisy band (±2σ) of the centre"
         );
@@ -919,21 +930,20 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
         let mut perf: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
         let mut path: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
         let mut reached_goal = false;
-        for c in cells
-            .iter()
-            .filter(|c| &c.scenario == s && c.measure == "wasserstein-ball" && c.shift == "none")
-        {
+        for c in cells.iter().filter(|c| {
+            &c.scenario == s && c.measure == Some(MeasureName::WassersteinBall) && c.shift == "none"
+        }) {
             let e = if c.time_to_goal_secs.n > 0 {
                 reached_goal = true;
                 c.time_to_goal_secs
             } else {
                 c.tracking_rmse_m
             };
-            perf.entry(c.filter.clone())
+            perf.entry(c.filter.as_str().to_owned())
                 .or_default()
                 .push((c.epsilon, e.mean, e.lo, e.hi));
             let p = c.path_length_m;
-            path.entry(c.filter.clone())
+            path.entry(c.filter.as_str().to_owned())
                 .or_default()
                 .push((c.epsilon, p.mean, p.lo, p.hi));
         }
@@ -973,7 +983,7 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
     {
         let mut by: BTreeMap<String, Vec<f64>> = BTreeMap::new();
         for r in &records {
-            by.entry(r.job.filter.clone())
+            by.entry(r.job.filter.as_str().to_owned())
                 .or_default()
                 .push(r.timing.latency_p50_us);
         }

@@ -198,8 +198,11 @@ impl Measure {
     }
 }
 
-/// How to evaluate a measure.
+/// How to evaluate a measure; spelled `closed-form` / `program` in scenario files,
+/// on the command line and in outputs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Path {
     /// The closed form (every measure here has one).
     #[default]
@@ -257,8 +260,9 @@ pub enum SolveStatus {
     ClosedForm,
     /// Clarabel, with its status (`Solved` or `AlmostSolved`) and iterations.
     Clarabel {
-        /// Clarabel's status name.
-        status: String,
+        /// Clarabel's status (serialised as its name).
+        #[serde(serialize_with = "crate::diffopt::serialize_status")]
+        status: clarabel::solver::SolverStatus,
         /// Interior-point iterations.
         iterations: u32,
     },
@@ -374,8 +378,8 @@ pub enum RiskError {
     /// Clarabel did not solve the program.
     #[error("Clarabel status {status} after {iterations} iterations")]
     Solver {
-        /// Clarabel's status name.
-        status: String,
+        /// Clarabel's status.
+        status: clarabel::solver::SolverStatus,
         /// Iterations taken.
         iterations: u32,
     },
