@@ -18,6 +18,8 @@ fn run(name: &str, set: &[&str], kind: FilterKind) -> drcbf::episode::EpisodeSum
 /// deviation recorded near each), overall cross-track RMSE within 1.5× that of the
 /// path that just clears each barrier with the filter's own margin, and the return to
 /// the circle away from the obstacles much closer than the time-indexed reference's.
+/// The 0.10 m away from the obstacles is not met (0.1216 m measured, see the
+/// README); 0.13 m guards what holds (a lead of 0.5 rad gives 0.138 m and fails it).
 #[test]
 fn ho_dr_cbf_follows_the_circle_around_every_obstacle() {
     let s = run("quadcopter-path", &[], FilterKind::HoDrCbfExact);
@@ -34,6 +36,11 @@ fn ho_dr_cbf_follows_the_circle_around_every_obstacle() {
         p.clearing_path_dr_rmse_m
     );
     assert!(p.stuck_events.is_empty(), "{:?}", p.stuck_events);
+    assert!(
+        p.cross_track_rmse_away_m <= 0.13,
+        "away {}",
+        p.cross_track_rmse_away_m
+    );
     // The time-indexed reference (`quadcopter`) cuts across the circle.
     let t = run("quadcopter", &[], FilterKind::HoDrCbfExact);
     let tp = t.path.as_ref().expect("path metrics");
