@@ -63,7 +63,7 @@ pub struct StepView<'a> {
     /// The plant (after the step), for drawing.
     pub plant: &'a Plant,
     /// While a stuck event is under way (path following: the speed below the
-    /// threshold for at least the stuck time), when it began [s].
+    /// threshold for at least the stuck time), when it began \[s\].
     pub stuck_since: Option<f64>,
 }
 
