@@ -6,7 +6,10 @@
 //! support), fractional and integral tail mass βN, samples with ties, and states
 //! inside obstacles where the hard QP is infeasible and the relaxed QP answers.
 //! Both filters get the same samples; their status must match and their inputs
-//! (and relaxation slacks) agree to 1e-6.
+//! (and relaxation slacks) agree to 1e-6 in every case. The reference runs Clarabel
+//! at 1e-10 tolerances and polishes its answer (`DenseQp`'s reference mode): an
+//! interior point alone stops at a gap relative to the cost, and the relaxed QP's
+//! slack penalty (1e4) makes that cost large, which left u off by up to 2e-3.
 
 use drcbf::barrier::{Barrier, BarrierSpec};
 use drcbf::dynamics::{PlanarQuadcopter, QuadcopterParams, Unicycle, UnicycleParams};
@@ -227,38 +230,6 @@ fn quadcopter_case(rng: &mut ChaCha8Rng) -> Case {
     }
 }
 
-/// The relaxed QP's cost at a step's answer, with each slack at its least value
-/// for that input, `σ_j = max(0, CVaR row_j)`: `J(u, δ) + M Σ (σ_j² + σ_j)`.
-/// Returns it with the strong-convexity modulus μ of the cost in u.
-fn relaxed_cost(c: &Case, d: &drcbf::filter::StepDiagnostics, u: &[f64]) -> (f64, f64) {
-    let pen = c.exact.config().slack_penalty;
-    let slack: f64 = d
-        .obstacles
-        .iter()
-        .map(|o| {
-            let s = o.condition.max(0.0);
-            pen * (s * s + s)
-        })
-        .sum();
-    match (&c.clf, &c.u_nom) {
-        (Some((q_u, q_delta)), _) => (
-            u.iter().zip(q_u).map(|(v, q)| q * v * v).sum::<f64>()
-                + q_delta * d.delta * d.delta
-                + slack,
-            2.0 * q_u.iter().copied().fold(f64::INFINITY, f64::min),
-        ),
-        (None, Some(un)) => (
-            u.iter()
-                .zip(un)
-                .map(|(v, n)| (v - n) * (v - n))
-                .sum::<f64>()
-                + slack,
-            2.0,
-        ),
-        (None, None) => (f64::NAN, f64::NAN),
-    }
-}
-
 fn kind(s: &Option<FilterStatus>) -> &'static str {
     match s {
         Some(FilterStatus::Optimal) => "optimal",
@@ -278,12 +249,10 @@ fn slack(s: &Option<FilterStatus>) -> f64 {
 #[test]
 fn exact_cvar_cbc_matches_clarabel() {
     let mut rng = ChaCha8Rng::seed_from_u64(16);
-    let mut worst = (0.0f64, String::new());
+    // Per status of the reference: (worst error, case).
+    let mut worst = std::collections::BTreeMap::<&str, (f64, usize)>::new();
     let mut counts = std::collections::BTreeMap::new();
     let mut exact_answers = 0;
-    let mut explained_by_cost = 0;
-    let mut worst_relaxed_ref = 0.0f64;
-    let mut worst_optimal = 0.0f64;
     for i in 0..CASES {
         let mut c = if i % 3 == 2 {
             quadcopter_case(&mut rng)
@@ -318,29 +287,6 @@ fn exact_cvar_cbc_matches_clarabel() {
                 .map(|(p, q)| (p - q).abs())
                 .fold(0.0, f64::max)
                 .max((slack(&da.status) - slack(&db.status)).abs());
-        let relaxed = kind(&db.status) == "relaxed";
-        if err > TOL && relaxed {
-            // The relaxed QP's slack penalty (1e4) leaves Clarabel off by more
-            // than 1e-6 in u on some cases even at a 1e-10 gap. Then the exact
-            // answer must be the better one, by enough to explain the distance:
-            // for a cost strongly convex in u with modulus μ, any feasible point
-            // has J − J* ≥ μ/2 ‖u − u*‖².
-            let (j_exact, mu) = relaxed_cost(&c, da, &a.u);
-            let (j_ref, _) = relaxed_cost(&c, db, &b.u);
-            let du2: f64 = a.u.iter().zip(&b.u).map(|(p, q)| (p - q) * (p - q)).sum();
-            // Both answers meet their rows to ~1e-12 relative, and the slack term
-            // (M σ² with M = 1e4) dominates J, so cost differences below 1e-12 |J|
-            // count as ties.
-            let ulps = 1e-12 * j_ref.abs().max(j_exact.abs());
-            let explained = 2.0 * (j_ref - j_exact + ulps) / mu;
-            assert!(
-                j_exact <= j_ref + ulps && du2 <= explained,
-                "case {i}: |Δu| = {err:.3e} not explained by Clarabel's suboptimality: J = {j_exact} vs {j_ref}, |Δu|² = {du2:.3e} > {explained:.3e}"
-            );
-            explained_by_cost += 1;
-            worst_relaxed_ref = worst_relaxed_ref.max(err);
-            continue;
-        }
         assert!(
             err <= TOL,
             "case {i}: |Δu| = {err:.3e}: {:?} vs Clarabel {:?} ({:?}) at x = {:?}",
@@ -349,21 +295,13 @@ fn exact_cvar_cbc_matches_clarabel() {
             db.status,
             c.x
         );
-        if err > worst.0 {
-            worst = (err, format!("case {i}, {}", kind(&db.status)));
-        }
-        if !relaxed {
-            worst_optimal = worst_optimal.max(err);
+        let w = worst.entry(kind(&db.status)).or_insert((0.0, 0));
+        if err > w.0 {
+            *w = (err, i);
         }
     }
     println!(
-        "{CASES} cases {counts:?}; exact solver answered {exact_answers}; worst |Δu| vs Clarabel {:.3e} ({}; {worst_optimal:.3e} where the hard QP is solved); \
-         {explained_by_cost} relaxed cases beyond 1e-6 (up to {worst_relaxed_ref:.3e}), each with the exact answer's cost lower by enough to explain it",
-        worst.0, worst.1
-    );
-    assert!(
-        explained_by_cost <= CASES / 10,
-        "{explained_by_cost} cases off by more than 1e-6"
+        "{CASES} cases {counts:?}; exact solver answered {exact_answers}; worst |Δu| (and slack) vs Clarabel per status: {worst:?}"
     );
     // The cutting-plane loop must answer (nearly) every case itself, not hand
     // them to Clarabel.

@@ -200,8 +200,9 @@ impl DenseQp {
         self
     }
 
-    /// Clarabel to a relative gap and feasibility of 1e-12 instead of its default
-    /// 1e-8 (for QPs that serve as the reference of an exact method).
+    /// Clarabel to a gap and feasibility of 1e-10 instead of its default 1e-8, and
+    /// its answer polished on the active rows it identifies (for QPs that serve as
+    /// the reference of an exact method; see [`DenseQp::solve`]).
     pub fn with_tight_tolerances(mut self, tight: bool) -> Self {
         self.tight = tight;
         self
@@ -272,7 +273,9 @@ impl DenseQp {
         self.stats
     }
 
-    /// Solves the current data.
+    /// Solves the current data. With tight tolerances a Clarabel answer is
+    /// polished: the equality-constrained KKT system on its active rows is solved
+    /// exactly and kept when it meets every KKT condition to ~1e-10 relative.
     pub fn solve(&mut self) -> QpOutcome {
         let t0 = Instant::now();
         if let Some(active) = self.active.as_mut() {
@@ -354,11 +357,37 @@ impl DenseQp {
             solver: QpSolver::Clarabel,
         };
         let out = match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved {
-                z: sol.x.clone(),
-                y: sol.z.clone(),
-                reduced_accuracy: sol.status == SolverStatus::AlmostSolved,
-            },
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                // A reference run is polished: an interior point stops at a duality
+                // gap relative to the cost, which the relaxed QP's slack penalty
+                // makes large in absolute terms (up to 2e-3 in u at a 1e-10 gap on
+                // the cvar-cbc agreement test).
+                let polished = if self.tight {
+                    polish(
+                        &self.p_upper,
+                        &self.q,
+                        &self.a,
+                        &self.b,
+                        &sol.x,
+                        &sol.z,
+                        &sol.s,
+                    )
+                } else {
+                    None
+                };
+                match polished {
+                    Some((z, y)) => QpOutcome::Solved {
+                        z,
+                        y,
+                        reduced_accuracy: false,
+                    },
+                    None => QpOutcome::Solved {
+                        z: sol.x.clone(),
+                        y: sol.z.clone(),
+                        reduced_accuracy: sol.status == SolverStatus::AlmostSolved,
+                    },
+                }
+            }
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
                 QpOutcome::Infeasible
             }
@@ -369,6 +398,143 @@ impl DenseQp {
         }
         out
     }
+}
+
+/// Polishes an interior-point answer of `min ½ zᵀ diag(p) z + qᵀz, A z ≤ b` (`A`
+/// column-major), as OSQP's polish: starting from the rows Clarabel treats as
+/// active (dual above slack), solves the equality-constrained KKT system on them
+/// exactly (a regularised LU with iterative refinement on the unregularised
+/// system), adds the rows that point violates and drops those with a negative
+/// multiplier, for a few rounds. Returns the point and its multipliers once they
+/// satisfy every KKT condition to ~1e-10 relative — else `None` (keep Clarabel's
+/// answer).
+fn polish(
+    p: &[f64],
+    q: &[f64],
+    a: &[f64],
+    b: &[f64],
+    x: &[f64],
+    z: &[f64],
+    s: &[f64],
+) -> Option<(Vec<f64>, Vec<f64>)> {
+    let (n, m) = (p.len(), b.len());
+    if x.len() != n || z.len() != m || s.len() != m || a.len() != n * m {
+        return None;
+    }
+    // Degenerate rows (slack and dual both small: ties, the `s_m ≥ 0` of samples
+    // at the VaR) are ambiguous at an interior point's stopping gap: guesses that
+    // count more of them as active are tried in turn, the first point that meets
+    // every KKT condition wins.
+    for thr in [0.0, 1e-6] {
+        let mut active: Vec<bool> = (0..m)
+            .map(|i| z[i] > s[i] || s[i] <= thr * (1.0 + b[i].abs()))
+            .collect();
+        for _ in 0..30 {
+            let (zp, y) = kkt_solve(p, q, a, b, &active)?;
+            if !zp.iter().chain(&y).all(|v| v.is_finite()) {
+                break;
+            }
+            // Scales of the checks: the data and the answer's magnitudes.
+            let y_scale = 1.0 + y.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
+            let mut b_scale = 1.0f64;
+            let mut violated = false;
+            let mut slack = vec![0.0; m];
+            for row in 0..m {
+                let ax: f64 = (0..n).map(|c| a[c * m + row] * zp[c]).sum();
+                slack[row] = b[row] - ax;
+                b_scale = b_scale.max(b[row].abs()).max(ax.abs());
+            }
+            for row in 0..m {
+                if !active[row] && slack[row] < -TOL * b_scale {
+                    // A violated row joins the guess.
+                    active[row] = true;
+                    violated = true;
+                }
+            }
+            if violated {
+                continue;
+            }
+            let mut stationarity = 0.0f64;
+            let mut g_scale = 1.0f64;
+            for c in 0..n {
+                let aty: f64 = (0..m).map(|row| a[c * m + row] * y[row]).sum();
+                let g = p[c] * zp[c] + q[c];
+                stationarity = stationarity.max((g + aty).abs());
+                g_scale = g_scale.max(g.abs()).max(aty.abs());
+            }
+            // Else the most negative multiplier leaves (one at a time, so that
+            // the rounds do not cycle between adding and dropping).
+            let worst = (0..m)
+                .filter(|&r| active[r] && y[r] < -TOL * y_scale)
+                .min_by(|&r, &t| y[r].total_cmp(&y[t]));
+            match worst {
+                Some(r) => active[r] = false,
+                None if stationarity <= TOL * g_scale => {
+                    return Some((zp, y.into_iter().map(|v| v.max(0.0)).collect()));
+                }
+                None => break,
+            }
+        }
+    }
+    None
+}
+
+/// Relative tolerance of the polished KKT conditions.
+const TOL: f64 = 1e-10;
+
+/// The KKT point of `min ½ zᵀ diag(p) z + qᵀz` with the `active` rows of `A z ≤ b`
+/// held as equalities: `[P Aᵀ; A 0]` regularised by ±1e-9 (rank-deficient rows,
+/// ties, stay solvable), refined on the exact system.
+fn kkt_solve(
+    p: &[f64],
+    q: &[f64],
+    a: &[f64],
+    b: &[f64],
+    active: &[bool],
+) -> Option<(Vec<f64>, Vec<f64>)> {
+    use nalgebra::{DMatrix, DVector};
+    const REG: f64 = 1e-9;
+    let (n, m) = (p.len(), b.len());
+    let rows: Vec<usize> = (0..m).filter(|&i| active[i]).collect();
+    let k = rows.len();
+    let kkt = |reg: f64| {
+        let mut mat = DMatrix::<f64>::zeros(n + k, n + k);
+        for i in 0..n {
+            mat[(i, i)] = p[i] + reg;
+        }
+        for (r, &row) in rows.iter().enumerate() {
+            for c in 0..n {
+                let v = a[c * m + row];
+                mat[(n + r, c)] = v;
+                mat[(c, n + r)] = v;
+            }
+            mat[(n + r, n + r)] = -reg;
+        }
+        mat
+    };
+    let exact = kkt(0.0);
+    let lu = kkt(REG).lu();
+    let mut rhs = DVector::<f64>::zeros(n + k);
+    for i in 0..n {
+        rhs[i] = -q[i];
+    }
+    for (r, &row) in rows.iter().enumerate() {
+        rhs[n + r] = b[row];
+    }
+    let mut w = lu.solve(&rhs)?;
+    for _ in 0..20 {
+        let res = &rhs - &exact * &w;
+        if res.amax() <= 1e-15 * (1.0 + rhs.amax()) {
+            break;
+        }
+        w += lu.solve(&res)?;
+    }
+    let zp = w.as_slice()[..n].to_vec();
+    let mut y = vec![0.0; m];
+    for (r, &row) in rows.iter().enumerate() {
+        y[row] = w[n + r];
+    }
+    Some((zp, y))
 }
 
 #[cfg(test)]
