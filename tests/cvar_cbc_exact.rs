@@ -29,8 +29,6 @@ struct Case {
     x: Vec<f64>,
     u_nom: Option<Vec<f64>>,
     samples: Vec<Vec<f64>>,
-    /// `q_u`, `q_δ` of the CLF objective (`None`: min-norm).
-    clf: Option<(Vec<f64>, f64)>,
 }
 
 fn circles(rng: &mut ChaCha8Rng, k: usize, radius: (f64, f64)) -> Vec<BarrierSpec> {
@@ -161,12 +159,7 @@ fn unicycle_case(rng: &mut ChaCha8Rng) -> Case {
     let p = near(rng, &specs);
     let x = vec![p[0], p[1], rng.random_range(-3.0..3.0)];
     let u_nom = (!clf).then(|| (0..3).map(|_| rng.random_range(-3.0..3.0)).collect());
-    let clf = match &exact.config().objective {
-        Objective::Clf { q_u, q_delta, .. } => Some((q_u.clone(), *q_delta)),
-        Objective::MinNorm => None,
-    };
     Case {
-        clf,
         exact,
         reference,
         x,
@@ -221,7 +214,6 @@ fn quadcopter_case(rng: &mut ChaCha8Rng) -> Case {
     ];
     let u_nom = Some(vec![rng.random_range(0.0..6.0), rng.random_range(0.0..6.0)]);
     Case {
-        clf: None,
         exact,
         reference,
         x,
