@@ -17,9 +17,9 @@ fn run(name: &str, set: &[&str], kind: FilterKind) -> drcbf::episode::EpisodeSum
 /// Over the default run: no contact, at least one lap, every obstacle passed (a
 /// deviation recorded near each), overall cross-track RMSE within 1.5× that of the
 /// path that just clears each barrier with the filter's own margin, and the return to
-/// the circle away from the obstacles much closer than the time-indexed reference's.
-/// The 0.10 m away from the obstacles is not met (0.1216 m measured, see the
-/// README); 0.13 m guards what holds (a lead of 0.5 rad gives 0.138 m and fails it).
+/// the circle away from the obstacles within the 0.10 m (0.0946 m measured;
+/// the paper's sample-maximum measure gives 0.109 m and fails it, see the README) and
+/// much closer than the time-indexed reference's.
 #[test]
 fn ho_dr_cbf_follows_the_circle_around_every_obstacle() {
     let s = run("quadcopter-path", &[], FilterKind::HoDrCbfExact);
@@ -37,7 +37,7 @@ fn ho_dr_cbf_follows_the_circle_around_every_obstacle() {
     );
     assert!(p.stuck_events.is_empty(), "{:?}", p.stuck_events);
     assert!(
-        p.cross_track_rmse_away_m <= 0.13,
+        p.cross_track_rmse_away_m <= 0.10,
         "away {}",
         p.cross_track_rmse_away_m
     );
