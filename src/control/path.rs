@@ -7,7 +7,8 @@ use serde::{Deserialize, Serialize};
 use super::{CircularReference, QuadcopterTracker};
 
 /// The `[path_following]` table of a scenario: the nominal follows the reference circle
-/// by a progress variable instead of time, and a stuck detector watches the speed.
+/// by a progress variable instead of time, and a stuck detector watches the speed and
+/// the net progress along the circle.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PathFollowingSpec {
@@ -26,6 +27,16 @@ pub struct PathFollowingSpec {
     /// How long it must stay below that speed to be stuck, s.
     #[serde(default = "default_stuck_secs")]
     pub stuck_secs: f64,
+    /// Window of the net-progress criterion, s: the robot also counts as stalled while
+    /// its arc length along the circle (in the reference's direction) over the last
+    /// window is below [`Self::stuck_progress_m`], so a craft hovering beside an
+    /// obstacle with a speed that jitters above the threshold is caught (0: off).
+    #[serde(default = "default_stuck_window")]
+    pub stuck_window_secs: f64,
+    /// Net progress below which the window counts as stalled, m (2 s × 0.05 m/s by
+    /// default: the speed threshold's, averaged).
+    #[serde(default = "default_stuck_progress")]
+    pub stuck_progress_m: f64,
 }
 
 fn default_max_lead() -> f64 {
@@ -40,6 +51,12 @@ fn default_stuck_speed() -> f64 {
 fn default_stuck_secs() -> f64 {
     1.0
 }
+fn default_stuck_window() -> f64 {
+    2.0
+}
+fn default_stuck_progress() -> f64 {
+    0.1
+}
 
 impl Default for PathFollowingSpec {
     fn default() -> Self {
@@ -48,6 +65,8 @@ impl Default for PathFollowingSpec {
             max_error_m: default_max_error(),
             stuck_speed_mps: default_stuck_speed(),
             stuck_secs: default_stuck_secs(),
+            stuck_window_secs: default_stuck_window(),
+            stuck_progress_m: default_stuck_progress(),
         }
     }
 }

@@ -429,13 +429,15 @@ pub fn violation_probability(b: &dyn Barrier, x: &[f64], truth: &Noise, mc: &[f6
     }
 }
 
-/// A stretch of time in which the robot's speed stayed below the stuck threshold
-/// ([`crate::control::PathFollowingSpec`]) for at least the stuck time.
+/// A stretch of time of at least the stuck time in which the robot stalled
+/// ([`crate::control::PathFollowingSpec`]): its speed stayed below the stuck threshold,
+/// or its net progress along the circle over the last window stayed below the
+/// progress threshold.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct StuckEvent {
-    /// When the speed fell below the threshold \[s\].
+    /// When the stall began (speed or net progress below its threshold) \[s\].
     pub start_secs: f64,
-    /// How long it stayed below \[s\] (to the end of the run if it never recovered).
+    /// How long it lasted \[s\] (to the end of the run if it never recovered).
     pub duration_secs: f64,
 }
 
@@ -485,6 +487,8 @@ struct PathMeter {
     events: Vec<StuckEvent>,
     margin_sum: Vec<f64>,
     margin_n: usize,
+    /// `(t, unwrapped angle)` over the last progress window.
+    history: std::collections::VecDeque<(f64, f64)>,
 }
 
 impl PathMeter {
@@ -511,6 +515,7 @@ impl PathMeter {
             events: Vec::new(),
             margin_sum: vec![0.0; barriers.len()],
             margin_n: 0,
+            history: std::collections::VecDeque::new(),
         }
     }
 
@@ -543,7 +548,9 @@ impl PathMeter {
         let c = self.reference.centre;
         self.angle =
             crate::control::path::unwrap_near((p[1] - c[1]).atan2(p[0] - c[0]), self.angle);
-        if speed < self.spec.stuck_speed_mps {
+        // Evaluated every step: it keeps the window's history.
+        let stalled = self.progress_stalled(t);
+        if speed < self.spec.stuck_speed_mps || stalled {
             let since = *self.slow_since.get_or_insert(t);
             let d = t - since;
             match self.events.last_mut() {
@@ -556,6 +563,27 @@ impl PathMeter {
             }
         } else {
             self.slow_since = None;
+        }
+    }
+
+    /// Whether the arc length travelled along the circle over the last full progress
+    /// window is below the progress threshold (false until a window has elapsed).
+    fn progress_stalled(&mut self, t: f64) -> bool {
+        let w = self.spec.stuck_window_secs;
+        if w <= 0.0 {
+            return false;
+        }
+        self.history.push_back((t, self.angle));
+        // Keep the newest sample at least a window old as the front.
+        while self.history.len() > 1 && self.history[1].0 <= t - w + 1e-9 {
+            self.history.pop_front();
+        }
+        match self.history.front() {
+            Some(&(t0, a0)) if t0 <= t - w + 1e-9 => {
+                let arc = (self.angle - a0) * self.reference.omega.signum() * self.reference.radius;
+                arc < self.spec.stuck_progress_m
+            }
+            _ => false,
         }
     }
 
@@ -1295,3 +1323,60 @@ pub fn latency(d: &StepDiagnostics) -> Duration {
 
 #[cfg(feature = "rerun")]
 pub mod recording;
+
+#[cfg(test)]
+mod stuck_tests {
+    use super::*;
+
+    fn meter() -> PathMeter {
+        let reference = crate::control::CircularReference {
+            centre: [0.0, 2.0],
+            radius: 1.5,
+            omega: 0.5,
+            phase: 0.0,
+        };
+        PathMeter::new(
+            reference,
+            &[],
+            crate::control::PathFollowingSpec::default(),
+            [1.5, 2.0],
+        )
+    }
+
+    /// A craft hovering at one spot on the circle with a speed that jitters between
+    /// 0.04 and 0.2 m/s (above the 0.05 m/s threshold most of the time): the speed
+    /// criterion alone never holds for 1 s, the net progress over the 2 s window is nil,
+    /// so one event is reported; the same speeds with the craft moving along the circle
+    /// at 0.75 m/s report none.
+    #[test]
+    fn a_craft_jittering_in_place_is_stuck_by_its_net_progress() {
+        let dt = 0.01;
+        let mut hover = meter();
+        let mut moving = meter();
+        for k in 0..600 {
+            let t = k as f64 * dt;
+            let jitter = if k % 3 == 0 { 0.04 } else { 0.2 };
+            // A 1 cm wobble about (1.5, 2.0).
+            let p = [1.5 + 0.01 * (7.0 * t).sin(), 2.0 + 0.01 * (5.0 * t).cos()];
+            hover.observe(t, p, jitter);
+            let a = 0.5 * t;
+            moving.observe(t, [1.5 * a.cos(), 2.0 + 1.5 * a.sin()], jitter);
+        }
+        let h = hover.finish();
+        assert_eq!(h.stuck_events.len(), 1, "{:?}", h.stuck_events);
+        // The window fills at t = 2 s; the stall is reported from then on.
+        let e = h.stuck_events[0];
+        assert!((e.start_secs - 2.0).abs() < 0.02, "{e:?}");
+        assert!(e.duration_secs > 3.9, "{e:?}");
+        assert!(moving.finish().stuck_events.is_empty());
+        // With the progress criterion off, the hover goes unreported (the gap).
+        let mut off = meter();
+        off.spec.stuck_window_secs = 0.0;
+        for k in 0..600 {
+            let t = k as f64 * dt;
+            let jitter = if k % 3 == 0 { 0.04 } else { 0.2 };
+            off.observe(t, [1.5, 2.0], jitter);
+        }
+        assert!(off.finish().stuck_events.is_empty());
+    }
+}

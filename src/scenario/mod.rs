@@ -792,6 +792,8 @@ impl Scenario {
                 ("path_following.max_error_m", pf.max_error_m),
                 ("path_following.stuck_speed_mps", pf.stuck_speed_mps),
                 ("path_following.stuck_secs", pf.stuck_secs),
+                ("path_following.stuck_window_secs", pf.stuck_window_secs),
+                ("path_following.stuck_progress_m", pf.stuck_progress_m),
             ] {
                 if !(v.is_finite() && (0.0..=1e3).contains(&v)) {
                     return Err(self.invalid(key, v, "must be in [0, 1000]"));
