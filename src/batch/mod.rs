@@ -387,7 +387,6 @@ pub struct BatchSpec {
     /// Built-in scenario names or scenario files.
     pub scenarios: Vec<String>,
     /// Filters.
-    #[serde(with = "crate::scenario::filter_kind::vec")]
     pub filters: Vec<FilterKind>,
     /// Risk measures (DR filters only; others run once).
     #[serde(default = "default_measures")]
@@ -461,7 +460,6 @@ pub struct Job {
     /// Scenario name or file.
     pub scenario: String,
     /// Filter.
-    #[serde(with = "crate::scenario::filter_kind")]
     pub filter: FilterKind,
     /// Measure (`None`, written `-`, for filters without a risk layer).
     #[serde(with = "measure_or_dash")]

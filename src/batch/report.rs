@@ -104,7 +104,6 @@ pub struct CellStats {
     /// Scenario.
     pub scenario: String,
     /// Filter.
-    #[serde(serialize_with = "crate::scenario::filter_kind::serialize")]
     pub filter: FilterKind,
     /// Measure (`-`: the filter has no risk layer).
     #[serde(serialize_with = "super::measure_or_dash::serialize")]

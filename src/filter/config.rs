@@ -8,20 +8,28 @@ use crate::noise::Noise;
 use crate::risk::{self, Measure, RiskError};
 
 /// Which filter.
+///
+/// Serde reads and writes the file and command-line spelling: it writes
+/// [`FilterKind::as_str`] and reads every spelling [`FilterKind::parse`] takes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
 pub enum FilterKind {
     /// No filter: the nominal input, clamped to the box.
+    #[serde(rename = "none", alias = "nominal")]
     None,
     /// Vanilla CBF on the nominal barrier (the paper's baseline).
+    #[serde(rename = "cbf")]
     Cbf,
     /// The paper's Algorithm 1: barrier row on the risk `R(x)`.
+    #[serde(rename = "dr-cbf")]
     DrCbf,
     /// CVaR over samples of the per-sample barrier condition (Long et al. 2022).
+    #[serde(rename = "cvar-cbc")]
     CvarCbc,
     /// High-order DR-CBF, the paper's approximate method (risk of `ψ_m`).
+    #[serde(rename = "ho-dr-cbf-approx", alias = "ho-dr-cbf-approximate")]
     HoDrCbfApprox,
     /// High-order DR-CBF, exact (`∇²R = Σ π_m ∇²h_m`).
+    #[serde(rename = "ho-dr-cbf", alias = "ho-dr-cbf-exact")]
     HoDrCbfExact,
 }
 
@@ -423,5 +431,43 @@ mod tests {
             .build()
             .unwrap_err();
         assert!(e.to_string().contains("`q_u` = 0"), "{e}");
+    }
+
+    #[test]
+    fn serde_spelling_is_the_cli_spelling() {
+        use FilterKind::*;
+        // A new variant must be added here (the match fails to compile otherwise).
+        let all = [None, Cbf, DrCbf, CvarCbc, HoDrCbfApprox, HoDrCbfExact];
+        for k in all {
+            match k {
+                None | Cbf | DrCbf | CvarCbc | HoDrCbfApprox | HoDrCbfExact => {}
+            }
+            let json = serde_json::to_string(&k).unwrap();
+            assert_eq!(json, format!("\"{}\"", k.as_str()), "{k:?}");
+            assert_eq!(serde_json::from_str::<FilterKind>(&json).unwrap(), k);
+            assert_eq!(FilterKind::parse(k.as_str()), Some(k));
+        }
+        // Every spelling `parse` takes, aliases included, reads the same via serde.
+        let spellings = [
+            ("none", None),
+            ("nominal", None),
+            ("cbf", Cbf),
+            ("dr-cbf", DrCbf),
+            ("cvar-cbc", CvarCbc),
+            ("ho-dr-cbf", HoDrCbfExact),
+            ("ho-dr-cbf-exact", HoDrCbfExact),
+            ("ho-dr-cbf-approx", HoDrCbfApprox),
+            ("ho-dr-cbf-approximate", HoDrCbfApprox),
+        ];
+        for (s, k) in spellings {
+            assert_eq!(FilterKind::parse(s), Some(k), "{s}");
+            let got: FilterKind = serde_json::from_str(&format!("\"{s}\"")).unwrap();
+            assert_eq!(got, k, "{s}");
+        }
+        for bad in ["ho-dr-cbf-exact ", "DR-CBF", "drcbf", ""] {
+            assert_eq!(FilterKind::parse(bad), Option::None, "{bad}");
+            let e = serde_json::from_str::<FilterKind>(&format!("\"{bad}\"")).unwrap_err();
+            assert!(e.to_string().contains(&format!("`{bad}`")), "{e}");
+        }
     }
 }

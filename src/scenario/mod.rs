@@ -208,7 +208,6 @@ impl MeasureName {
 #[serde(deny_unknown_fields)]
 pub struct FilterSpec {
     /// Filter kind (`cbf`, `dr-cbf`, `cvar-cbc`, `ho-dr-cbf`, `ho-dr-cbf-approx`, `none`).
-    #[serde(with = "filter_kind")]
     pub kind: FilterKind,
     /// What the vanilla CBF sees.
     #[serde(default)]
@@ -364,49 +363,6 @@ pub enum QpObjective {
     Clf,
     /// The least change `‖u − u_nom‖²` of the nominal controller's input.
     MinNorm,
-}
-
-/// Serde of [`FilterKind`] in its file and command-line spelling
-/// ([`FilterKind::as_str`]; [`FilterKind::parse`] also takes its aliases).
-pub mod filter_kind {
-    use crate::filter::FilterKind;
-    use serde::{de::Error as _, Deserialize, Deserializer, Serializer};
-
-    /// Writes [`FilterKind::as_str`].
-    pub fn serialize<S: Serializer>(k: &FilterKind, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(k.as_str())
-    }
-
-    /// Reads any spelling [`FilterKind::parse`] takes.
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<FilterKind, D::Error> {
-        let s = String::deserialize(d)?;
-        parse(&s).map_err(D::Error::custom)
-    }
-
-    /// [`FilterKind::parse`] with the error naming the value and the choices.
-    pub fn parse(s: &str) -> Result<FilterKind, String> {
-        FilterKind::parse(s)
-            .ok_or_else(|| format!("unknown filter `{s}` (one of {})", FilterKind::NAMES))
-    }
-
-    /// A list of filter kinds.
-    pub mod vec {
-        use crate::filter::FilterKind;
-        use serde::{de::Error as _, Deserialize, Deserializer, Serializer};
-
-        /// Writes each [`FilterKind::as_str`].
-        pub fn serialize<S: Serializer>(ks: &[FilterKind], s: S) -> Result<S::Ok, S::Error> {
-            s.collect_seq(ks.iter().map(|k| k.as_str()))
-        }
-
-        /// Reads each spelling [`FilterKind::parse`] takes.
-        pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<FilterKind>, D::Error> {
-            Vec::<String>::deserialize(d)?
-                .iter()
-                .map(|s| super::parse(s).map_err(D::Error::custom))
-                .collect()
-        }
-    }
 }
 
 fn default_q_delta() -> f64 {
