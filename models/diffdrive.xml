@@ -31,8 +31,8 @@
   ~ 1.1 * 0.05^2 + 2.5e-4 = 3e-3 kg m^2, and kv = 1 N m s, the spin-up time constant is
   ~3 ms, well under the 10 ms control period (the actuator-lag mismatch knob scales kv).
 
-  Obstacles are vertical cylinders on the world body, named obstacle_<i>, between the
-  OBSTACLES BEGIN/END markers (replaced by drcbf::sim with the scenario's obstacles).
+  Obstacles are vertical cylinders on the world body, named obstacle_<i>, in the frame
+  obstacle_plane (replaced by drcbf::sim::place_obstacles with the scenario's obstacles).
 -->
 <mujoco model="diffdrive">
   <compiler angle="radian" autolimits="true"/>
@@ -96,9 +96,7 @@
     </body>
 
     <frame name="obstacle_plane" pos="0 0 0.25">
-      <!-- OBSTACLES BEGIN -->
       <geom name="obstacle_0" class="obstacle" pos="1.5 1.5 0" size="0.5"/>
-      <!-- OBSTACLES END -->
     </frame>
   </worldbody>
 

@@ -60,12 +60,10 @@
     </body>
 
     <frame name="obstacle_plane" euler="1.5707963267948966 0 0">
-      <!-- OBSTACLES BEGIN -->
       <geom name="obstacle_0" class="obstacle" pos="1.4142135623730951 1.4142135623730951 0" size="0.3"/>
       <geom name="obstacle_1" class="obstacle" pos="-1.4142135623730951 1.4142135623730951 0" size="0.3"/>
       <geom name="obstacle_2" class="obstacle" pos="-1.4142135623730951 -1.4142135623730951 0" size="0.3"/>
       <geom name="obstacle_3" class="obstacle" pos="1.4142135623730951 -1.4142135623730951 0" size="0.3"/>
-      <!-- OBSTACLES END -->
     </frame>
   </worldbody>
 

@@ -13,8 +13,8 @@
   = 0.05 s (yaw). ctrlrange bounds the commanded velocities (the controller's input bounds).
   Gravity acts along -z, along which the body has no degree of freedom, so it does nothing.
 
-  Obstacles are vertical cylinders on the world body, named obstacle_<i>, between the
-  OBSTACLES BEGIN/END markers: drcbf::sim can replace that block with generated geoms
+  Obstacles are vertical cylinders on the world body, named obstacle_<i>, in the frame
+  obstacle_plane: drcbf::sim::place_obstacles can replace them with generated geoms
   (class "obstacle", which supplies the half-height); their centre (x, y) and radius are read back from the model.
 -->
 <mujoco model="unicycle">
@@ -55,9 +55,7 @@
     <!-- The frame lifts obstacles so they stand on the floor; inside it a geom at
          (x, y, 0) is the circle of centre (x, y) in the plane. -->
     <frame name="obstacle_plane" pos="0 0 0.25">
-      <!-- OBSTACLES BEGIN -->
       <geom name="obstacle_0" class="obstacle" pos="1.5 1.5 0" size="0.5"/>
-      <!-- OBSTACLES END -->
     </frame>
   </worldbody>
 

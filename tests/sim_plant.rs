@@ -3,7 +3,8 @@
 #![cfg(feature = "mujoco")]
 
 use drcbf::dynamics::QuadcopterParams;
-use drcbf::sim::{inject_obstacles, GeomShape, ObstacleSpec, Plant, Robot, SharedModel, SimError};
+use drcbf::sim::{place_obstacles, GeomShape, ObstacleSpec, Plant, Robot, SharedModel, SimError};
+use mujoco_rs::prelude::MjSpec;
 
 fn model_path(name: &str) -> String {
     format!("{}/models/{name}", env!("CARGO_MANIFEST_DIR"))
@@ -391,7 +392,12 @@ fn scene_geoms_are_exposed_with_poses() {
 #[test]
 fn obstacle_injection_validates_its_input() {
     let xml = std::fs::read_to_string(model_path("unicycle.xml")).expect("read");
-    let bad = |o: ObstacleSpec| inject_obstacles(&xml, &[o], "u").expect_err("bad obstacle");
+    let spec = || MjSpec::from_xml_string(&xml).expect("parses");
+    let place = |obstacles: &[ObstacleSpec]| {
+        let mut s = spec();
+        place_obstacles(&mut s, obstacles, "u").map(|()| s)
+    };
+    let bad = |o: ObstacleSpec| place(&[o]).expect_err("bad obstacle");
     assert!(matches!(
         bad(ObstacleSpec::numbered(0, [0.0, 0.0], 0.0)),
         SimError::BadObstacle { .. }
@@ -411,17 +417,50 @@ fn obstacle_injection_validates_its_input() {
     assert!(bad(named("rock"))
         .to_string()
         .contains("start with `obstacle`"));
-    let dup = inject_obstacles(&xml, &[named("obstacle_a"), named("obstacle_a")], "u");
+    let dup = place(&[named("obstacle_a"), named("obstacle_a")]);
     assert!(dup
         .expect_err("duplicate")
         .to_string()
         .contains("duplicate"));
-    let e = inject_obstacles("<mujoco/>", &[], "plain.xml").expect_err("no markers");
-    assert!(e.to_string().contains("OBSTACLES BEGIN") && e.to_string().contains("plain.xml"));
-    // No obstacles at all is a valid scene.
-    let empty = inject_obstacles(&xml, &[], "u").expect("empty");
-    let shared = SharedModel::from_xml_str(&empty, "u", None).expect("loads");
+    let mut plain = MjSpec::from_xml_string("<mujoco/>").expect("parses");
+    let e = place_obstacles(&mut plain, &[], "plain.xml").expect_err("no frame");
+    assert!(e.to_string().contains("obstacle_plane") && e.to_string().contains("plain.xml"));
+    // No obstacles at all is a valid scene: the file's placeholder is gone.
+    let empty = place(&[]).expect("empty");
+    let shared = SharedModel::from_spec(empty, "u", None).expect("loads");
     assert!(shared.obstacles().is_empty());
+    // Placed obstacles are what the equivalent MJCF text gives, bit for bit.
+    let obstacles = [
+        ObstacleSpec::numbered(0, [0.1, -2.0 / 3.0], 0.35),
+        ObstacleSpec::numbered(1, [1.0 / 7.0, 2.5], 0.2),
+    ];
+    let placed =
+        SharedModel::from_spec(place(&obstacles).expect("places"), "u", None).expect("loads");
+    let geoms: String = obstacles
+        .iter()
+        .map(|o| {
+            format!(
+                r#"<geom name="{}" class="obstacle" pos="{:?} {:?} 0" size="{:?}"/>"#,
+                o.name, o.centre[0], o.centre[1], o.radius_m
+            )
+        })
+        .collect();
+    // The frame's contents replaced by the geoms, as text.
+    let frame = xml.find(r#"<frame name="obstacle_plane""#).expect("frame");
+    let open = frame + xml[frame..].find('>').expect("frame tag") + 1;
+    let close = open + xml[open..].find("</frame>").expect("frame end");
+    let text = format!("{}{geoms}{}", &xml[..open], &xml[close..]);
+    assert_ne!(text, xml);
+    let typed = SharedModel::from_xml_str(&text, "u", None).expect("loads");
+    let (p, t) = (placed.model(), typed.model());
+    assert_eq!(p.ngeom(), t.ngeom());
+    assert_eq!(p.geom_pos(), t.geom_pos());
+    assert_eq!(p.geom_size(), t.geom_size());
+    assert_eq!(p.geom_quat(), t.geom_quat());
+    assert_eq!(p.geom_rgba(), t.geom_rgba());
+    assert_eq!(p.geom_contype(), t.geom_contype());
+    assert_eq!(p.geom_rbound(), t.geom_rbound());
+    assert_eq!(placed.obstacles(), typed.obstacles());
 }
 
 #[test]

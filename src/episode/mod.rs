@@ -20,7 +20,7 @@ use crate::filter::{
 use crate::noise::Noise;
 use crate::premise;
 use crate::scenario::{QpObjective, Realize, Robot, Scenario, BUILTIN_MODELS};
-use crate::sim::{inject_obstacles, ObstacleSpec, Plant, SharedModel, SimError};
+use crate::sim::{parse_spec, place_obstacles, ObstacleSpec, Plant, SharedModel, SimError};
 
 /// Errors that stop an episode before it starts.
 #[derive(Debug, Error)]
@@ -248,13 +248,14 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
             })
         })
         .collect::<Result<_, EpisodeError>>()?;
-    let xml = inject_obstacles(&xml, &specs, &source)?;
     let kind = scn.robot;
     let load = |xml: &str| {
+        let mut spec = parse_spec(xml, &source)?;
+        place_obstacles(&mut spec, &specs, &source)?;
         if scn.world.realize == Realize::Off {
-            SharedModel::from_xml_str(xml, &source, Some(kind))
+            SharedModel::from_spec(spec, &source, Some(kind))
         } else {
-            SharedModel::from_xml_str_realised(xml, &source, Some(kind))
+            SharedModel::from_spec_realised(spec, &source, Some(kind))
         }
     };
     let nominal = load(&xml)?;

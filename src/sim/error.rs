@@ -112,13 +112,14 @@ pub enum SimError {
         /// What is wrong.
         problem: String,
     },
-    /// The MJCF text lacks the obstacle-block markers.
-    #[error("model {source_name}: marker `{marker}` not found, cannot inject obstacles")]
-    MissingMarker {
+    /// The model lacks what obstacles are placed with (the world body's frame
+    /// `obstacle_plane`, the default class `obstacle`).
+    #[error("model {source_name}: {what} not found, cannot place obstacles")]
+    MissingObstacleFrame {
         /// The file path or label.
         source_name: String,
-        /// The missing marker.
-        marker: &'static str,
+        /// What is missing.
+        what: &'static str,
     },
     /// MuJoCo could not allocate its data.
     #[error("MuJoCo could not allocate data for {source_name}")]

@@ -14,8 +14,9 @@
 //!   copy, [`Plant::set_realised_obstacle`] moves / resizes a twin per step, and
 //!   [`Plant::realised_distance`] measures the robot's signed distance to it with
 //!   `mj_geomDistance` (negative = physical violation of the realised obstacle).
-//! - [`inject_obstacles`] rewrites the obstacle block of a model file (the region between
-//!   [`OBSTACLES_BEGIN`] and [`OBSTACLES_END`]) so scenarios can place their own obstacles.
+//! - [`place_obstacles`] replaces a model's obstacle geoms in its `mjSpec` (in the world
+//!   body's frame [`OBSTACLE_FRAME`], class [`OBSTACLE_CLASS`]) so scenarios can place
+//!   their own obstacles; [`SharedModel::from_spec`] compiles the edited spec.
 //!
 //! Robot conventions (see `models/*.xml`):
 //!
@@ -38,7 +39,7 @@ pub mod realise;
 
 pub use error::SimError;
 pub use model::{GeomInfo, GeomShape, Obstacle, Robot, ServoLag, SharedModel};
-pub use obstacles::{inject_obstacles, ObstacleSpec, OBSTACLES_BEGIN, OBSTACLES_END};
+pub use obstacles::{parse_spec, place_obstacles, ObstacleSpec, OBSTACLE_CLASS, OBSTACLE_FRAME};
 pub use plant::{ControlReport, GeomView, ObstacleContact, Plant, StepReport};
 pub use realise::{
     additive_realised_radius, RealisedObstacle, MIN_TWIN_RADIUS_M, QUERY_CCD_ITERATIONS,

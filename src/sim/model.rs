@@ -3,9 +3,9 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use mujoco_rs::prelude::{MjModel, MjModelError, MjtGeomBase, MjtJoint, MjtObjBase};
+use mujoco_rs::prelude::{MjModel, MjModelError, MjSpec, MjtGeomBase, MjtJoint, MjtObjBase};
 
-use super::obstacles::{inject_obstacles, ObstacleSpec};
+use super::obstacles::{parse_spec, place_obstacles, spec_error, ObstacleSpec};
 use super::plant::Plant;
 use super::SimError;
 use crate::dynamics::{
@@ -264,19 +264,34 @@ impl SharedModel {
         Self::from_model(model, source_name, Some(kind))
     }
 
-    /// Loads the MJCF file at `path` with its obstacle block replaced by `obstacles`
-    /// (see [`inject_obstacles`]). The edited text is loaded from memory, so the file must
-    /// not reference other files by relative path (the shipped models do not).
+    /// Loads the MJCF file at `path` with its obstacles replaced by `obstacles` (see
+    /// [`place_obstacles`]). The text is parsed from memory, so the file must not
+    /// reference other files by relative path (the shipped models do not).
     ///
     /// # Errors
-    /// [`SimError::Io`] if the file cannot be read, the errors of [`inject_obstacles`], and
-    /// those of [`SharedModel::from_xml_str`].
+    /// [`SimError::Io`] if the file cannot be read, the errors of [`place_obstacles`], and
+    /// those of [`SharedModel::from_spec`].
     pub fn from_path_with_obstacles(
         path: impl AsRef<Path>,
         obstacles: &[ObstacleSpec],
     ) -> Result<Self, SimError> {
-        let (xml, source_name) = read_with_obstacles(path.as_ref(), obstacles)?;
-        Self::from_xml_str(&xml, &source_name, None)
+        let (spec, source_name) = read_with_obstacles(path.as_ref(), obstacles)?;
+        Self::from_spec(spec, &source_name, None)
+    }
+
+    /// Compiles an edited `mjSpec` (e.g. after [`place_obstacles`]); `source_name` labels
+    /// errors. `kind` forces the robot kind (`None` detects it).
+    ///
+    /// # Errors
+    /// [`SimError::Load`] with `source_name` and MuJoCo's message; validation errors as
+    /// [`SharedModel::from_model`].
+    pub fn from_spec(
+        mut spec: MjSpec,
+        source_name: &str,
+        kind: Option<Robot>,
+    ) -> Result<Self, SimError> {
+        let model = spec.compile().map_err(|e| spec_error(source_name, e))?;
+        Self::from_model(model, source_name.to_string(), kind)
     }
 
     /// Loads MJCF text; `source_name` labels errors. `kind` forces the robot kind
@@ -974,18 +989,18 @@ fn build_layout(model: &MjModel, source_name: &str, kind: Robot) -> Result<Layou
     })
 }
 
-/// Reads an MJCF file and injects the obstacles: `(xml, source name)`.
+/// Parses the MJCF file at `path` into a spec and places the obstacles:
+/// `(spec, source name)`.
 pub(super) fn read_with_obstacles(
     path: &Path,
     obstacles: &[ObstacleSpec],
-) -> Result<(String, String), SimError> {
+) -> Result<(MjSpec, String), SimError> {
     let source_name = path.display().to_string();
     let xml = std::fs::read_to_string(path).map_err(|source| SimError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    Ok((
-        inject_obstacles(&xml, obstacles, &source_name)?,
-        source_name,
-    ))
+    let mut spec = parse_spec(&xml, &source_name)?;
+    place_obstacles(&mut spec, obstacles, &source_name)?;
+    Ok((spec, source_name))
 }

@@ -265,8 +265,22 @@ impl SharedModel {
         path: impl AsRef<Path>,
         obstacles: &[ObstacleSpec],
     ) -> Result<Self, SimError> {
-        let (xml, source_name) = super::model::read_with_obstacles(path.as_ref(), obstacles)?;
-        Self::from_xml_str_realised(&xml, &source_name, None)
+        let (spec, source_name) = super::model::read_with_obstacles(path.as_ref(), obstacles)?;
+        Self::from_spec_realised(spec, &source_name, None)
+    }
+
+    /// As [`SharedModel::from_spec`], with realised twins (see
+    /// [`SharedModel::from_xml_str_realised`]).
+    ///
+    /// # Errors
+    /// As [`SharedModel::from_xml_str_realised`].
+    pub fn from_spec_realised(
+        spec: MjSpec,
+        source_name: &str,
+        kind: Option<Robot>,
+    ) -> Result<Self, SimError> {
+        let model = compile_with_twins(spec, source_name)?;
+        Self::from_model(model, source_name.to_string(), kind)
     }
 
     /// Geom id of each obstacle's realised twin, in obstacle order (empty without twins).
