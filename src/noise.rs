@@ -411,13 +411,11 @@ impl Noise {
                 let u: f64 = rng.random::<f64>() - 0.5;
                 mean - scale * u.signum() * (1.0 - 2.0 * u.abs()).max(f64::MIN_POSITIVE).ln()
             }
-            Noise::StudentT { mean, scale, dof } => {
-                let z: f64 = StandardNormal.sample(rng);
-                let chi2 = rand_distr::ChiSquared::new(dof)
-                    .map(|d| d.sample(rng))
-                    .unwrap_or(dof);
-                mean + scale * z / (chi2 / dof).sqrt()
-            }
+            // rand_distr's Student-t (a normal over the root of a scaled χ²);
+            // `validate` keeps dof > 1, so construction cannot fail on a checked law.
+            Noise::StudentT { mean, scale, dof } => rand_distr::StudentT::new(dof)
+                .map(|d| mean + scale * d.sample(rng))
+                .unwrap_or(mean),
             Noise::Uniform { lo, hi } => lo + (hi - lo) * rng.random::<f64>(),
             Noise::Mixture {
                 mean1,
