@@ -15,7 +15,8 @@ use thiserror::Error;
 use crate::barrier::{Barrier, NoiseEntry};
 use crate::control::QuadcopterTracker;
 use crate::filter::{
-    FilterConfig, FilterKind, FilterStatus, Objective, SafetyFilter, SampleSource, StepDiagnostics,
+    FilterConfig, FilterKind, FilterOutput, FilterStatus, Objective, SafetyFilter, SampleSource,
+    Sampler, SamplerError, StepDiagnostics,
 };
 use crate::noise::Noise;
 use crate::premise;
@@ -696,6 +697,35 @@ impl SampleFeed {
     }
 }
 
+/// Copies `src` into `dst` (reusing its capacity); true, for the "some nominal" flag.
+fn copy_into(dst: &mut Vec<f64>, src: &[f64]) -> bool {
+    dst.clear();
+    dst.extend_from_slice(src);
+    true
+}
+
+/// The episode's per-obstacle sample sets handed to the filter as a [`Sampler`],
+/// so that the step can write into the episode's buffers (`step_with_sampler_into`
+/// takes the same copy-check-clamp path as `step_with_samples`).
+struct GivenSets<'a>(&'a [Vec<f64>]);
+
+impl Sampler for GivenSets<'_> {
+    fn fill(&mut self, obstacle: usize, dim: usize, out: &mut [f64]) -> Result<(), SamplerError> {
+        match self.0.get(obstacle) {
+            Some(set) if set.len() == out.len() => {
+                out.copy_from_slice(set);
+                Ok(())
+            }
+            // The feed sizes every set N × noise_dim; a mismatch is a bug upstream.
+            Some(set) => Err(SamplerError::Dimension {
+                got: set.len(),
+                dim,
+            }),
+            None => Err(SamplerError::Empty),
+        }
+    }
+}
+
 /// Sets each obstacle's realised twin in MuJoCo from this step's noise `w_t` and
 /// returns MuJoCo's signed distance from the robot to it (`None` for noise without
 /// a fixed shape: the noisy rim's scale depends on the state).
@@ -708,8 +738,9 @@ fn realise_and_measure(
     barriers: &[Box<dyn Barrier>],
     x: &[f64],
     current: &[Vec<f64>],
-) -> Result<Vec<Option<f64>>, SimError> {
-    let mut out = Vec::with_capacity(barriers.len());
+    out: &mut Vec<Option<f64>>,
+) -> Result<(), SimError> {
+    out.clear();
     for (j, b) in barriers.iter().enumerate() {
         let w = &current[j];
         let shaped = match (b.noise_entry(x), b.noise_dim()) {
@@ -729,7 +760,7 @@ fn realise_and_measure(
             None
         });
     }
-    Ok(out)
+    Ok(())
 }
 
 /// The ambiguity set the premise of the guarantee is checked against: the W1
@@ -896,6 +927,8 @@ fn run_episode_inner(
     observer.on_start(label, &plant);
     let n_steps = scn.n_steps();
     let mut latencies: Vec<f64> = Vec::with_capacity(n_steps);
+    let mut out = FilterOutput::default();
+    let mut u_nom_buf: Vec<f64> = Vec::new();
     let mut summary = EpisodeSummary {
         scenario: scn.name.clone(),
         controller: label.to_owned(),
@@ -985,13 +1018,16 @@ fn run_episode_inner(
             }
         }
         let x_obs = estimate.observe(&x);
-        let u_nom = match follower.as_mut() {
-            Some(f) => Some(f.control(x_obs).to_vec()),
-            None => tracker
-                .as_ref()
-                .map(|tr| tr.control(t, x_obs).to_vec())
-                .or_else(|| goto.as_ref().map(|g| g.control(x_obs).to_vec())),
+        // The nominal input into a buffer kept across steps (no per-step allocation).
+        let has_nom = match follower.as_mut() {
+            Some(f) => copy_into(&mut u_nom_buf, &f.control(x_obs)),
+            None => match (&tracker, &goto) {
+                (Some(tr), _) => copy_into(&mut u_nom_buf, &tr.control(t, x_obs)),
+                (None, Some(g)) => copy_into(&mut u_nom_buf, &g.control(x_obs)),
+                (None, None) => false,
+            },
         };
+        let u_nom = has_nom.then_some(&u_nom_buf[..]);
         if let Some(m) = path_meter.as_mut() {
             let v = plant.joint_velocity();
             m.observe(t, pos, v[0].hypot(v[1]));
@@ -1011,8 +1047,14 @@ fn run_episode_inner(
             sources.realise(world);
         }
         if realize != Realize::Off {
-            match realise_and_measure(&mut plant, filter.barriers(), &x, &sources.current) {
-                Ok(d) => realised_distance = d,
+            match realise_and_measure(
+                &mut plant,
+                filter.barriers(),
+                &x,
+                &sources.current,
+                &mut realised_distance,
+            ) {
+                Ok(()) => {}
                 Err(e) => {
                     summary.outcome = Outcome::Failed;
                     summary.reason = format!("realised obstacles: {e}");
@@ -1021,19 +1063,19 @@ fn run_episode_inner(
             }
         }
         let t_filter = clock(timed);
+        // Into the episode's output buffers: the filter allocates nothing per step.
         let stepped = match scn.filter.samples {
-            SampleSource::Nominal => filter.step(t, x_obs, u_nom.as_deref()),
+            SampleSource::Nominal => filter.step_into(t, x_obs, u_nom, &mut out),
             source => {
-                let sets = sources.samples(source, world);
-                let views: Vec<&[f64]> = sets.iter().map(|s| &s[..]).collect();
-                filter.step_with_samples(t, x_obs, u_nom.as_deref(), &views)
+                let mut given = GivenSets(sources.samples(source, world));
+                filter.step_with_sampler_into(t, x_obs, u_nom, &mut given, &mut out)
             }
         };
         if scn.filter.samples == SampleSource::Window {
             sources.observe();
         }
-        let out = match stepped {
-            Ok(o) => o,
+        match stepped {
+            Ok(()) => {}
             Err(e) => {
                 summary.outcome = Outcome::Failed;
                 summary.reason = format!("filter: {e}");
