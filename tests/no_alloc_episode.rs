@@ -1,0 +1,101 @@
+//! A MuJoCo Dubins episode's control steps after warm-up allocate only the two
+//! vectors of the `ControlReport` that `Plant::set_control` returns (`applied`,
+//! `clamped`): the loop steps the filter into an episode-owned output (`step_into`,
+//! `step_with_sampler_into`), keeps the nominal input and the realised distances
+//! in reused buffers, and its metrics in preallocated state. A counting global
+//! allocator sees every heap allocation of this test binary; the observer reads
+//! the count once per step, so a step's allocations are those between two
+//! consecutive `on_step` calls (the whole loop body: filter, metrics, MuJoCo
+//! substeps). One test function, so no other test thread allocates meanwhile.
+#![cfg(feature = "mujoco")]
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use drcbf::episode::{load_model, run_episode, Observer, Outcome, StepView};
+use drcbf::filter::FilterKind;
+use drcbf::scenario::Scenario;
+
+struct Counting;
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// The allocation count at each step (capacity reserved up front, so recording
+/// allocates nothing).
+struct PerStep(Vec<usize>);
+
+impl Observer for PerStep {
+    fn on_step(&mut self, _view: &StepView<'_>) {
+        if self.0.len() < self.0.capacity() {
+            self.0.push(ALLOCS.load(Ordering::SeqCst));
+        }
+    }
+}
+
+/// Allocations of each step after the first `warm` ones.
+fn per_step(scn: &Scenario, kind: FilterKind, warm: usize) -> (Vec<usize>, Outcome) {
+    let shared = load_model(scn).expect("model");
+    let mut obs = PerStep(Vec::with_capacity(scn.n_steps() + 1));
+    ALLOCS.store(0, Ordering::SeqCst);
+    COUNTING.store(true, Ordering::SeqCst);
+    let summary = run_episode(scn, kind, kind.as_str(), &shared, &mut obs);
+    COUNTING.store(false, Ordering::SeqCst);
+    let summary = summary.expect("episode");
+    let deltas = obs.0.windows(2).skip(warm).map(|w| w[1] - w[0]).collect();
+    (deltas, summary.outcome)
+}
+
+/// Allocations per step left in `Plant::set_control` (its report's two vectors).
+const PLANT_REPORT: usize = 2;
+
+#[test]
+fn dubins_episode_steps_allocate_only_the_plant_report_after_warm_up() {
+    let base = Scenario::builtin("dubins", &[]).expect("scenario");
+    let window =
+        Scenario::builtin("dubins", &["filter.samples=\"window\"".into()]).expect("scenario");
+    let truth = Scenario::builtin("dubins", &["filter.samples=\"true\"".into()]).expect("scenario");
+    for (name, scn, kind) in [
+        ("cbf", &base, FilterKind::Cbf),
+        ("dr-cbf", &base, FilterKind::DrCbf),
+        ("dr-cbf, window samples", &window, FilterKind::DrCbf),
+        ("dr-cbf, true samples", &truth, FilterKind::DrCbf),
+    ] {
+        let (deltas, outcome) = per_step(scn, kind, 5);
+        assert_eq!(outcome, Outcome::Goal, "{name}");
+        assert!(deltas.len() > 100, "{name}: only {} steps", deltas.len());
+        let total: usize = deltas.iter().sum();
+        let first = deltas.iter().position(|&d| d > 0);
+        eprintln!("{name}: {total} allocations over {} steps after warm-up (first at {first:?}), max per step {:?}", deltas.len(), deltas.iter().max());
+        // Before the loop stepped into its own buffers: 7 per step (nominal samples),
+        // 8 (window or true samples).
+        assert!(
+            deltas.iter().all(|&d| d <= PLANT_REPORT),
+            "{name}: {total} allocations over {} steps after warm-up, first over {PLANT_REPORT} at step {:?}",
+            deltas.len(),
+            deltas.iter().position(|&d| d > PLANT_REPORT),
+        );
+        let _ = first;
+    }
+}
