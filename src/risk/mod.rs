@@ -619,8 +619,16 @@ impl RiskEngine {
             // u_m − c_m = hi − w_m ≥ 0 exactly in floating point.
             self.upper
                 .extend(input.values.iter().zip(w).map(|(&c, &wm)| c + (s.hi - wm)));
-            self.lower
-                .extend(input.values.iter().zip(w).map(|(&c, &wm)| c - (wm - s.lo)));
+            // The ball's closed form reads only the upper bounds.
+            let needs_lower = path == Path::Program
+                || matches!(
+                    measure,
+                    Measure::PaperCase2 { .. } | Measure::WassersteinPenalty { .. }
+                );
+            if needs_lower {
+                self.lower
+                    .extend(input.values.iter().zip(w).map(|(&c, &wm)| c - (wm - s.lo)));
+            }
         }
         self.closed_form(measure, input, out);
         if path == Path::Program {
@@ -774,7 +782,7 @@ impl RiskEngine {
                 out.var = Some(r.var);
                 out.d_radius = k;
                 out.nonunique = r.nonunique;
-                if support.is_some() {
+                if support.is_some() && !cap_surely_above(&out.pi, &self.upper, ball) {
                     self.scratch_pi.clear();
                     self.scratch_pi.resize(n, 0.0);
                     let cap = cvar::cvar_kernel(
@@ -802,6 +810,25 @@ impl RiskEngine {
             }
         }
     }
+}
+
+/// Whether `CVaR(upper) > ball` by far more than rounding, without computing it:
+/// CVaR is the largest `q·u` over its dual set, which holds the π just found for
+/// c, so `CVaR(upper) ≥ π·upper`. Then the capped branch is not taken and the
+/// near-tie flag stays off, exactly as the full evaluation decides (the margin,
+/// 1e-9 relative plus N roundings, is far above both sums' rounding error and
+/// the 1e-12 tie tolerance), and the second kernel call can be skipped.
+fn cap_surely_above(pi: &[f64], upper: &[f64], ball: f64) -> bool {
+    if pi.len() != upper.len() || upper.is_empty() {
+        return false;
+    }
+    let (mut lb, mut big) = (0.0, ball.abs());
+    for (&p, &u) in pi.iter().zip(upper) {
+        lb += p * u;
+        big = big.max(u.abs());
+    }
+    let tol = (1e-9 + 4.0 * upper.len() as f64 * f64::EPSILON) * (1.0 + big + lb.abs());
+    lb.is_finite() && lb - ball > tol
 }
 
 fn on_a_bound(c: &[f64], upper: &[f64], lower: &[f64]) -> bool {
