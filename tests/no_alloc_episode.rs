@@ -1,7 +1,7 @@
-//! A MuJoCo Dubins episode's control steps after warm-up allocate only the two
-//! vectors of the `ControlReport` that `Plant::set_control` returns (`applied`,
-//! `clamped`): the loop steps the filter into an episode-owned output (`step_into`,
-//! `step_with_sampler_into`), keeps the nominal input and the realised distances
+//! A MuJoCo Dubins episode's control steps after warm-up allocate nothing: the
+//! loop steps the filter into an episode-owned output (`step_into`,
+//! `step_with_sampler_into`) and the plant into a reused control report
+//! (`Plant::advance_into`, delayed controls cycling their buffers), keeps the nominal input and the realised distances
 //! in reused buffers, and its metrics in preallocated state. A counting global
 //! allocator sees every heap allocation of this test binary; the observer reads
 //! the count once per step, so a step's allocations are those between two
@@ -67,20 +67,23 @@ fn per_step(scn: &Scenario, kind: FilterKind, warm: usize) -> (Vec<usize>, Outco
     (deltas, summary.outcome)
 }
 
-/// Allocations per step left in `Plant::set_control` (its report's two vectors).
-const PLANT_REPORT: usize = 2;
+/// Allocations allowed per step after warm-up.
+const PLANT_REPORT: usize = 0;
 
 #[test]
-fn dubins_episode_steps_allocate_only_the_plant_report_after_warm_up() {
+fn dubins_episode_steps_allocate_nothing_after_warm_up() {
     let base = Scenario::builtin("dubins", &[]).expect("scenario");
     let window =
         Scenario::builtin("dubins", &["filter.samples=\"window\"".into()]).expect("scenario");
     let truth = Scenario::builtin("dubins", &["filter.samples=\"true\"".into()]).expect("scenario");
+    let delayed =
+        Scenario::builtin("dubins", &["mismatch.control_delay_steps=3".into()]).expect("scenario");
     for (name, scn, kind) in [
         ("cbf", &base, FilterKind::Cbf),
         ("dr-cbf", &base, FilterKind::DrCbf),
         ("dr-cbf, window samples", &window, FilterKind::DrCbf),
         ("dr-cbf, true samples", &truth, FilterKind::DrCbf),
+        ("dr-cbf, control delay 3", &delayed, FilterKind::DrCbf),
     ] {
         let (deltas, outcome) = per_step(scn, kind, 5);
         assert_eq!(outcome, Outcome::Goal, "{name}");
@@ -89,7 +92,7 @@ fn dubins_episode_steps_allocate_only_the_plant_report_after_warm_up() {
         let first = deltas.iter().position(|&d| d > 0);
         eprintln!("{name}: {total} allocations over {} steps after warm-up (first at {first:?}), max per step {:?}", deltas.len(), deltas.iter().max());
         // Before the loop stepped into its own buffers: 7 per step (nominal samples),
-        // 8 (window or true samples).
+        // 8 (window or true samples); before `advance_into`, 2 (the control report).
         assert!(
             deltas.iter().all(|&d| d <= PLANT_REPORT),
             "{name}: {total} allocations over {} steps after warm-up, first over {PLANT_REPORT} at step {:?}",

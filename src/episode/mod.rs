@@ -21,7 +21,9 @@ use crate::filter::{
 use crate::noise::Noise;
 use crate::premise;
 use crate::scenario::{QpObjective, Realize, Robot, Scenario, BUILTIN_MODELS};
-use crate::sim::{parse_spec, place_obstacles, ObstacleSpec, Plant, SharedModel, SimError};
+use crate::sim::{
+    parse_spec, place_obstacles, ControlReport, ObstacleSpec, Plant, SharedModel, SimError,
+};
 
 /// Errors that stop an episode before it starts.
 #[derive(Debug, Error)]
@@ -957,6 +959,7 @@ fn run_episode_inner(
     let n_steps = scn.n_steps();
     let mut latencies: Vec<f64> = Vec::with_capacity(n_steps);
     let mut out = FilterOutput::default();
+    let mut ctrl = ControlReport::default();
     let mut u_nom_buf: Vec<f64> = Vec::new();
     let mut summary = EpisodeSummary {
         scenario: scn.name.clone(),
@@ -1228,9 +1231,9 @@ fn run_episode_inner(
                 Ok(())
             }
         };
-        let stepped = gust_result.and_then(|_| plant.advance(&out.u, substeps));
+        let stepped = gust_result.and_then(|_| plant.advance_into(&out.u, substeps, &mut ctrl));
         let physics_time = lap(t_physics);
-        let (ctrl, rep) = match stepped {
+        let rep = match stepped {
             Ok(v) => v,
             Err(e) => {
                 summary.outcome = Outcome::Failed;

@@ -10,7 +10,7 @@ use super::realise::RealisedState;
 use super::SimError;
 
 /// What [`Plant::set_control`] applied.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ControlReport {
     /// The controls written to `ctrl`, after clamping to `ctrlrange`.
     pub applied: Vec<f64>,
@@ -91,6 +91,9 @@ pub struct Plant {
     delay: usize,
     /// Requests not yet applied, oldest first (`delay` of them once started).
     pending: std::collections::VecDeque<Vec<f64>>,
+    /// The delayed request being applied this call (a buffer cycled through
+    /// `pending`, so a delayed control allocates nothing after the first call).
+    delayed: Vec<f64>,
 }
 
 impl Plant {
@@ -116,6 +119,7 @@ impl Plant {
             yaw: 0.0,
             delay: 0,
             pending: std::collections::VecDeque::new(),
+            delayed: Vec::new(),
         };
         plant.warning_counts = plant.read_warning_counts();
         Ok(plant)
@@ -255,6 +259,21 @@ impl Plant {
     /// [`SimError::Length`] for a wrong length, [`SimError::NonFinite`] for NaN or ±∞
     /// (nothing is written then).
     pub fn set_control(&mut self, u: &[f64]) -> Result<ControlReport, SimError> {
+        let mut report = ControlReport::default();
+        self.set_control_into(u, &mut report)?;
+        Ok(report)
+    }
+
+    /// [`set_control`](Self::set_control) into `report`, reusing its vectors: no
+    /// allocation after the first call (the episode loop's path).
+    ///
+    /// # Errors
+    /// As [`set_control`](Self::set_control); `report` is unspecified on error.
+    pub fn set_control_into(
+        &mut self,
+        u: &[f64],
+        report: &mut ControlReport,
+    ) -> Result<(), SimError> {
         let layout = self.shared.layout();
         let n = layout.actuators.len();
         if u.len() != n {
@@ -273,22 +292,35 @@ impl Plant {
         }
         // Control delay: the request joins the queue and the one `delay` calls old is
         // applied; the first request fills the queue, as if it had been commanded
-        // before the episode started.
-        let delayed;
-        let u = if self.delay > 0 {
-            if self.pending.is_empty() {
-                self.pending
-                    .extend(std::iter::repeat_n(u.to_vec(), self.delay));
-            }
-            self.pending.push_back(u.to_vec());
-            delayed = self.pending.pop_front().unwrap_or_else(|| u.to_vec());
-            &delayed[..]
-        } else {
-            u
-        };
+        // before the episode started. The applied request's buffer takes the new
+        // request's place at the back, so the queue's buffers are reused.
+        if self.delay == 0 {
+            self.write_control(u, report);
+            return Ok(());
+        }
+        if self.pending.is_empty() {
+            self.pending
+                .extend(std::iter::repeat_n(u.to_vec(), self.delay));
+        }
+        let mut delayed = std::mem::take(&mut self.delayed);
+        if let Some(front) = self.pending.pop_front() {
+            let mut back = std::mem::replace(&mut delayed, front);
+            back.clear();
+            back.extend_from_slice(u);
+            self.pending.push_back(back);
+        }
+        self.write_control(&delayed, report);
+        self.delayed = delayed;
+        Ok(())
+    }
+
+    /// Writes the (checked) request `u` to `ctrl`, clamped, into `report`.
+    fn write_control(&mut self, u: &[f64], report: &mut ControlReport) {
         let layout = self.shared.layout();
-        let mut applied = Vec::with_capacity(n);
-        let mut clamped = Vec::with_capacity(n);
+        let applied = &mut report.applied;
+        let clamped = &mut report.clamped;
+        applied.clear();
+        clamped.clear();
         if let Some(d) = &layout.diffdrive {
             // u = (v, v_⊥ = ℓω), clamped to the controller's box, written as wheel speeds
             // (the box maps into the wheels' ctrlrange, checked at load).
@@ -306,25 +338,15 @@ impl Plant {
             for (i, &a) in layout.actuators.iter().enumerate() {
                 self.data.ctrl_mut()[a] = wheels[i].clamp(layout.ctrl_lo[i], layout.ctrl_hi[i]);
             }
-            let saturated = clamped.iter().any(|&c| c);
-            return Ok(ControlReport {
-                applied,
-                clamped,
-                saturated,
-            });
+        } else {
+            for (i, &a) in layout.actuators.iter().enumerate() {
+                let v = u[i].clamp(layout.ctrl_lo[i], layout.ctrl_hi[i]);
+                self.data.ctrl_mut()[a] = v;
+                applied.push(v);
+                clamped.push(v != u[i]);
+            }
         }
-        for (i, &a) in layout.actuators.iter().enumerate() {
-            let v = u[i].clamp(layout.ctrl_lo[i], layout.ctrl_hi[i]);
-            self.data.ctrl_mut()[a] = v;
-            applied.push(v);
-            clamped.push(v != u[i]);
-        }
-        let saturated = clamped.iter().any(|&c| c);
-        Ok(ControlReport {
-            applied,
-            clamped,
-            saturated,
-        })
+        report.saturated = clamped.iter().any(|&c| c);
     }
 
     /// Runs `substeps` MuJoCo steps (each of the model timestep) with the current
@@ -378,6 +400,21 @@ impl Plant {
         let c = self.set_control(u)?;
         let s = self.step(substeps)?;
         Ok((c, s))
+    }
+
+    /// [`advance`](Self::advance) with the control report written into `ctrl`
+    /// (no allocation for it after the first call).
+    ///
+    /// # Errors
+    /// As [`set_control`](Self::set_control) and [`step`](Self::step).
+    pub fn advance_into(
+        &mut self,
+        u: &[f64],
+        substeps: usize,
+        ctrl: &mut ControlReport,
+    ) -> Result<StepReport, SimError> {
+        self.set_control_into(u, ctrl)?;
+        self.step(substeps)
     }
 
     /// Robot–obstacle contacts of the last collision detection.
