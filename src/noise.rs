@@ -448,8 +448,25 @@ impl Noise {
             }
             return;
         }
-        for v in out.iter_mut() {
-            *v = self.sample(rng);
+        // The law's match is hoisted out of the loop for the common laws (the
+        // filter fills up to 10⁴ values a step); the draws are `sample`'s, in order.
+        match *self {
+            Noise::Gaussian { mean, std } => {
+                for v in out.iter_mut() {
+                    let z: f64 = StandardNormal.sample(rng);
+                    *v = mean + std * z;
+                }
+            }
+            Noise::Uniform { lo, hi } => {
+                for v in out.iter_mut() {
+                    *v = lo + (hi - lo) * rng.random::<f64>();
+                }
+            }
+            _ => {
+                for v in out.iter_mut() {
+                    *v = self.sample(rng);
+                }
+            }
         }
     }
 

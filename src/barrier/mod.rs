@@ -22,10 +22,13 @@ use serde::{Deserialize, Serialize};
 /// form the state gradient of the support bounds and of the ball radius.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum NoiseEntry {
-    /// `h(x, w) = h₀(x) + w`.
+    /// `h(x, w) = h₀(x) + w`, `w` scalar, so `∇ₓh` and `∇²ₓh` do not depend on `w`:
+    /// the filters evaluate `h(x, 0)`, `∇ₓh(x, 0)` and `∇²ₓh(x, 0)` once per step and
+    /// form `h(x, 0) + w_m` for the samples.
     Additive,
-    /// `h(x, ξ) = h₀(x) + σ(x) ξ` with `σ(x)`, its gradient and Hessian in the two
-    /// state coordinates `position` (σ depends on no other coordinate).
+    /// `h(x, ξ) = h₀(x) + σ(x) ξ`, `ξ` scalar, with `σ(x)`, its gradient and Hessian
+    /// in the two state coordinates `position` (σ depends on no other coordinate);
+    /// the filters form `h(x, 0) + σ ξ_m` for the samples.
     Scaled {
         /// σ(x).
         sigma: f64,

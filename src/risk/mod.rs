@@ -426,6 +426,11 @@ fn check_nonneg(name: &'static str, v: f64) -> Result<(), RiskError> {
 pub const MAX_MAGNITUDE: f64 = 1e150;
 
 fn check_finite_slice(name: &'static str, v: &[f64]) -> Result<(), RiskError> {
+    // One branch-free pass first (it vectorises; NaN and ±∞ fail `≤` too): the
+    // filter calls this on every step's N values, and N reaches 10⁴.
+    if all_within(v, MAX_MAGNITUDE) {
+        return Ok(());
+    }
     if let Some(index) = v.iter().position(|x| !x.is_finite()) {
         return Err(RiskError::NonFinite {
             name,
@@ -441,6 +446,16 @@ fn check_finite_slice(name: &'static str, v: &[f64]) -> Result<(), RiskError> {
         }),
         None => Ok(()),
     }
+}
+
+/// Whether every `|x| ≤ bound` (false for NaN), without early exit.
+fn all_within(v: &[f64], bound: f64) -> bool {
+    v.iter().fold(true, |ok, x| ok & (x.abs() <= bound))
+}
+
+/// Whether every `lo ≤ x ≤ hi` (false for NaN), without early exit.
+fn all_in(v: &[f64], lo: f64, hi: f64) -> bool {
+    v.iter().fold(true, |ok, &x| ok & (x >= lo) & (x <= hi))
 }
 
 pub(crate) fn check_support(s: Support) -> Result<(), RiskError> {
@@ -534,6 +549,9 @@ pub fn validate(measure: &Measure, input: &RiskInput<'_>) -> Result<(), RiskErro
             });
         }
         check_finite_slice("noise", w)?;
+        if all_in(w, s.lo, s.hi) {
+            return Ok(());
+        }
         if let Some(index) = w.iter().position(|&x| x < s.lo || x > s.hi) {
             return Err(RiskError::OutsideSupport {
                 index,

@@ -190,19 +190,39 @@ pub(in crate::filter) fn risk_of_h(
             nonunique: want_hess && degenerate,
         });
     }
-    // Per-sample values and the additive noise as the risk layer sees it.
+    // Per-sample values and the additive noise as the risk layer sees it. For
+    // additive and scaled noise `h(x, w) = h₀(x) + σ(x) w` by the entry's contract,
+    // so `h₀ = h(x, 0)` is evaluated once: the same sum `h₀ + σ w` the barrier
+    // forms, without N dynamic calls.
     {
         let Scratch { values, noise, .. } = &mut *cx.s;
         values.clear();
         noise.clear();
-        for s in 0..ns {
-            let w = &cx.samples[s * d..(s + 1) * d];
-            values.push(cx.barrier.value(x, w));
-            noise.push(match entry {
-                NoiseEntry::Additive => w[0],
-                NoiseEntry::Scaled { sigma, .. } => sigma * w[0],
-                NoiseEntry::UncertainCentre { .. } | NoiseEntry::General => 0.0,
-            });
+        let separable = match entry {
+            NoiseEntry::Additive => Some(None),
+            NoiseEntry::Scaled { sigma, .. } => Some(Some(sigma)),
+            NoiseEntry::UncertainCentre { .. } | NoiseEntry::General => None,
+        };
+        match separable {
+            Some(sigma) if d == 1 => {
+                let h0 = cx.barrier.value(x, cx.zero_noise);
+                noise.extend(cx.samples.iter().map(|&w| match sigma {
+                    None => w,
+                    Some(s) => s * w,
+                }));
+                values.extend(noise.iter().map(|&e| h0 + e));
+            }
+            _ => {
+                for s in 0..ns {
+                    let w = &cx.samples[s * d..(s + 1) * d];
+                    values.push(cx.barrier.value(x, w));
+                    noise.push(match entry {
+                        NoiseEntry::Additive => w[0],
+                        NoiseEntry::Scaled { sigma, .. } => sigma * w[0],
+                        NoiseEntry::UncertainCentre { .. } | NoiseEntry::General => 0.0,
+                    });
+                }
+            }
         }
     }
     let scale = match entry {
@@ -242,18 +262,31 @@ pub(in crate::filter) fn risk_of_h(
         if want_hess {
             risk_hess.fill(0.0);
         }
+        // Additive noise: ∇h and ∇²h do not depend on w, so one evaluation serves
+        // every sample (the weighted sum itself keeps its per-sample order).
+        let constant = matches!(entry, NoiseEntry::Additive);
+        if constant {
+            cx.barrier.gradient(x, cx.zero_noise, grad_buf);
+            if want_hess {
+                cx.barrier.hessian(x, cx.zero_noise, hess_buf);
+            }
+        }
         for s in 0..ns {
             let p = est.pi[s];
             if p == 0.0 {
                 continue;
             }
             let w = &cx.samples[s * d..(s + 1) * d];
-            cx.barrier.gradient(x, w, grad_buf);
+            if !constant {
+                cx.barrier.gradient(x, w, grad_buf);
+            }
             for (g, v) in risk_grad.iter_mut().zip(grad_buf.iter()) {
                 *g += p * v;
             }
             if want_hess {
-                cx.barrier.hessian(x, w, hess_buf);
+                if !constant {
+                    cx.barrier.hessian(x, w, hess_buf);
+                }
                 // hess_buf is row-major, H column-major.
                 for r in 0..n {
                     for c in 0..n {
