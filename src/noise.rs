@@ -102,9 +102,10 @@ pub enum Noise {
     /// is *strictly* above the threshold: `cdf(t)` excludes it, `sf(t)` and samples
     /// `w > t` include it) and `d` solves `∫_{t−d}^{t} (t⁺ − w) dP(w) = radius`
     /// (bisection through the base's integrated CDF). `W1(P, T#P) = radius`
-    /// exactly; the brief's `∫ (t − w) dP = r` differs by the moved mass times
-    /// one ulp of `t` (≈ 1e-17). `P_T(W > t) = P(W > t) + P(t − d ≤ W ≤ t)`. The
-    /// law has an atom at `t⁺` ([`Noise::atoms`]); see [`ChanceWorstMap`].
+    /// exactly; the cost `∫ (t − w) dP = r` of moving to `t` itself differs by the
+    /// moved mass times one ulp of `t` (≈ 1e-17).
+    /// `P_T(W > t) = P(W > t) + P(t − d ≤ W ≤ t)`. The law has an atom at `t⁺`
+    /// ([`Noise::atoms`]); see [`ChanceWorstMap`].
     ChanceWorst {
         /// The nominal law P (continuous).
         base: Box<Noise>,

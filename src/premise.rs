@@ -25,6 +25,9 @@
 //!   ∫_{−∞}^{s_1} F = G(s_1),    ∫_{s_N}^{∞} (1 − F) = E[(X − s_N)₊] = G(s_N) − s_N + E[X],
 //!   ∫_a^b (F − c) = G(b) − G(a) − c (b − a),   split at F(t*) = c when F − c changes sign.
 //! ```
+//!
+//! The theorem, the per-step check and what a violation means:
+//! `docs/math.md#the-guarantee-and-its-premise`.
 
 use crate::noise::{normal_cdf, normal_pdf, student_t_cdf, AdversarialMap, Noise};
 

@@ -15,6 +15,8 @@
 //! with the "noisy rim" scale `σ(x) = σ₀ + σ₁ exp(−(‖p − c‖ − ρ)² / (2 b²))`: the
 //! noise is strongest on the obstacle's rim, like the shaded band of the paper's
 //! figures.
+//!
+//! How each kind of noise reaches the risk layer: `docs/math.md#the-safety-constraint`.
 
 use serde::{Deserialize, Serialize};
 

@@ -37,6 +37,8 @@
 //! A solve whose Clarabel status is neither `Solved` nor `AlmostSolved` (after one
 //! retry without equilibration, see [`SolveOptions::retry_unequilibrated`]) is a
 //! [`DiffOptError::Solver`] carrying the status and the iteration count.
+//!
+//! How the risk layer uses it: `docs/math.md#differentiating-through-a-convex-program`.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{

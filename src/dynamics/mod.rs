@@ -12,7 +12,7 @@
 //! standard non-holonomic unicycle `ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω` with `(v, ω)`
 //! realised by two wheels, in look-ahead coordinates (see [`diffdrive`]).
 //!
-//! [`RobotModel`] wraps either one behind the same [`ControlAffine`] interface, and
+//! [`RobotModel`] wraps any of them behind the same [`ControlAffine`] interface, and
 //! [`rk4_step`] integrates any of them with the input held constant (zero-order hold).
 //!
 //! Vectors are `DVector<f64>` / `DMatrix<f64>` so barriers and filters can be written once

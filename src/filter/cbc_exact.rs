@@ -24,6 +24,8 @@
 //! Anything the loop cannot finish — an unchecked active-set answer, a repeated
 //! cut (rounding), the iteration budget — returns `None`, and the filter solves the
 //! full Rockafellar–Uryasev QP with Clarabel instead.
+//!
+//! The row and its robust margin: `docs/math.md#cvar-of-the-barrier-condition`.
 
 use super::active_set::{ActiveSetOutcome, ActiveSetQp};
 use crate::risk::cvar::cvar_kernel;

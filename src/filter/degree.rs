@@ -1,4 +1,6 @@
 //! The relative degree of a barrier under a model, from its Lie derivatives.
+//!
+//! The test and the conditions it selects: `docs/math.md#barrier-conditions`.
 
 use nalgebra::{DMatrix, DVector};
 

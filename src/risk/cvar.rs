@@ -5,6 +5,8 @@
 //! a sample fully inside gets dual weight `p_m/β`, the boundary sample gets the
 //! remainder over β, the rest 0. Those weights are `π_m = ∂CVaR/∂c_m`; the boundary
 //! value is the VaR η.
+//!
+//! Derivation and non-uniqueness: `docs/math.md#empirical-cvar`.
 
 /// Mass comparisons within this tolerance count as "exactly used up": this is how
 /// `(1−0.9)·10 = 0.9999999999999998` is recognised as k = 1.

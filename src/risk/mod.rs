@@ -41,6 +41,9 @@
 //!
 //! The uncertain-obstacle-centre measure (non-additive, two-dimensional noise) is in
 //! [`centre`].
+//!
+//! Worked derivations: `docs/math.md#empirical-cvar`, `#wasserstein-dr-cvar` and
+//! `#sensitivities-and-the-state-gradient`.
 
 pub mod centre;
 pub(crate) mod cvar;

@@ -8,6 +8,8 @@
 //! per-sample conditions. The high-order layer `ψ` and the choice of gain are
 //! shared ([`high_order`], [`row_gain`]). Everything is written into buffers the
 //! filter owns, so a step allocates nothing on the closed-form risk path.
+//!
+//! The conditions and gains, worked: `docs/math.md#barrier-conditions`.
 
 use std::time::Duration;
 
