@@ -1,7 +1,9 @@
 //! Scenarios as TOML: what runs, in which world, with which filter.
 //!
-//! The two built-ins reproduce the paper (`dubins`: Sec. IV.A, `quadcopter`:
-//! Sec. IV.B) and are embedded in the binary. A user file is read with
+//! The built-ins `dubins` and `quadcopter` reproduce the paper (Sec. IV.A and
+//! IV.B); `quadcopter-path` (the quadcopter with a path-following nominal) and
+//! `diffdrive` (a wheeled robot) go beyond it. All are embedded in the binary. A
+//! user file is read with
 //! [`Scenario::from_toml_str`]; `--set key=value` overrides any dotted key
 //! ([`apply_override`]) before validation. Unknown keys are errors.
 
