@@ -1,4 +1,4 @@
-//! The adversarial truths of issue 10 (point 4): the CVaR-worst and the
+//! The adversarial truths: the CVaR-worst and the
 //! chance-worst laws inside a type-1 Wasserstein ball, as push-forwards of a base
 //! law by a monotone map. Every identity is checked against an independent
 //! numerical integral (composite Gauss–Legendre split at every break point of the

@@ -190,7 +190,7 @@ fn bad_batch_file_exits_2_with_one_line_naming_the_key() {
     assert!(err.contains("sedes"), "{err}");
 }
 
-// ---- Reliability (issue 14): outputs, records, identity, locks, limits. ----
+// ---- Reliability: outputs, records, identity, locks, limits. ----
 
 /// Two one-second-of-physics-or-less episodes: cheap enough for every check below.
 const TINY: &str = r#"

@@ -67,9 +67,6 @@ fn per_step(scn: &Scenario, kind: FilterKind, warm: usize) -> (Vec<usize>, Outco
     (deltas, summary.outcome)
 }
 
-/// Allocations allowed per step after warm-up.
-const PLANT_REPORT: usize = 0;
-
 #[test]
 fn dubins_episode_steps_allocate_nothing_after_warm_up() {
     let base = Scenario::builtin("dubins", &[]).expect("scenario");
@@ -94,10 +91,10 @@ fn dubins_episode_steps_allocate_nothing_after_warm_up() {
         // Before the loop stepped into its own buffers: 7 per step (nominal samples),
         // 8 (window or true samples); before `advance_into`, 2 (the control report).
         assert!(
-            deltas.iter().all(|&d| d <= PLANT_REPORT),
-            "{name}: {total} allocations over {} steps after warm-up, first over {PLANT_REPORT} at step {:?}",
+            deltas.iter().all(|&d| d == 0),
+            "{name}: {total} allocations over {} steps after warm-up, first at step {:?}",
             deltas.len(),
-            deltas.iter().position(|&d| d > PLANT_REPORT),
+            deltas.iter().position(|&d| d > 0),
         );
         let _ = first;
     }

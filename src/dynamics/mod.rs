@@ -47,22 +47,6 @@ pub enum DynamicsError {
     },
 }
 
-impl From<DynamicsError> for crate::Error {
-    fn from(e: DynamicsError) -> Self {
-        match e {
-            DynamicsError::InvalidParameter {
-                name,
-                value,
-                reason,
-            } => crate::Error::InvalidParameter {
-                name,
-                value: value.to_string(),
-                reason,
-            },
-        }
-    }
-}
-
 /// Checks that `value` is finite and strictly positive.
 pub(crate) fn require_positive(name: &'static str, value: f64) -> Result<(), DynamicsError> {
     if value.is_finite() && value > 0.0 {

@@ -36,8 +36,9 @@
 //!
 //! When the barrier rows and the input box conflict, the filter re-solves with a
 //! nonnegative slack on every barrier row at a large penalty and reports
-//! [`FilterStatus::Relaxed`]; if Clarabel fails outright it returns the nominal
-//! input clamped to the box, flagged [`FilterStatus::Fallback`]. Neither panics.
+//! [`FilterStatus::Relaxed`]; if the relaxed QP fails too (whichever solver ran)
+//! it returns the nominal input clamped to the box, flagged
+//! [`FilterStatus::Fallback`]. Neither panics.
 
 pub mod active_set;
 mod cbc_exact;
