@@ -1,7 +1,9 @@
 //! The closed loop in MuJoCo on the built-in scenarios.
 #![cfg(feature = "mujoco")]
 
-use drcbf::episode::{load_model, run_episode, EpisodeSummary, NoObserver, Outcome};
+use drcbf::episode::{
+    load_model, run_episode, run_episode_budgeted, EpisodeSummary, NoObserver, Outcome, StepBudget,
+};
 use drcbf::filter::FilterKind;
 use drcbf::scenario::Scenario;
 
@@ -189,5 +191,32 @@ fn the_active_set_qp_answers_the_closed_loop_steps() {
             c.active_set,
             c.steps
         );
+    }
+}
+
+#[test]
+fn the_budgeted_episode_is_the_same_episode_and_times_every_step() {
+    let scn = Scenario::builtin("dubins", &["duration_secs=3.0".into()]).unwrap();
+    let shared = load_model(&scn).unwrap();
+    let plain = run(&scn, FilterKind::DrCbf);
+    let mut budget = StepBudget::default();
+    let timed = run_episode_budgeted(
+        &scn,
+        FilterKind::DrCbf,
+        "dr-cbf",
+        &shared,
+        &mut NoObserver,
+        &mut budget,
+    )
+    .unwrap();
+    assert_eq!(deterministic(&timed), deterministic(&plain));
+    assert_eq!(budget.steps as usize, timed.steps, "{budget:?}");
+    // Every phase the loop runs was timed (the metrics phase included).
+    for (phase, d) in [
+        ("physics", budget.physics),
+        ("qp", budget.qp),
+        ("metrics", budget.metrics),
+    ] {
+        assert!(d > std::time::Duration::ZERO, "{phase}: {budget:?}");
     }
 }
