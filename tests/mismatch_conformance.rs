@@ -7,6 +7,7 @@
 use drcbf::episode::{load_model, StateEstimate};
 use drcbf::scenario::Scenario;
 use drcbf::sim::{Plant, SharedModel};
+use mujoco_rs::prelude::MjModel;
 
 fn model(scenario: &str, set: &[&str]) -> SharedModel {
     let o: Vec<String> = set.iter().map(|s| s.to_string()).collect();
@@ -119,6 +120,41 @@ fn rotor_time_constant_filters_the_thrust() {
         // before that step's update), so allow one step of the filter: 4 (dt/τ) e⁻¹ ≈ 0.03 N.
         assert!((force - expect).abs() < 0.03, "{force} vs {expect}");
     }
+}
+
+/// The rotor lag set on the `MjSpec` compiles to the same actuators as the MJCF
+/// `<general dyntype="filterexact" dynprm="τ" gainprm="1">` written in place of each
+/// `<motor>`: dynamics, gain and bias types and parameters, one activation each.
+#[test]
+fn rotor_lag_on_the_spec_is_the_mjcf_filtered_general_actuator() {
+    let tau = 0.05;
+    let lagged = model(
+        "quadcopter",
+        &[&format!("mismatch.rotor_time_constant_secs={tau}")],
+    );
+    let nominal = model("quadcopter", &[]);
+    let xml = drcbf::scenario::BUILTIN_MODELS
+        .iter()
+        .find(|(n, _)| *n == "planar_quadcopter")
+        .expect("built-in quadcopter")
+        .1
+        .replace(
+            "<motor ",
+            &format!(r#"<general dyntype="filterexact" dynprm="{tau}" gainprm="1" "#),
+        );
+    let text = MjModel::from_xml_string(&xml).expect("MJCF with general actuators");
+    let (a, b, n) = (lagged.model(), &text, nominal.model());
+    assert_eq!(a.actuator_dyntype(), b.actuator_dyntype());
+    assert_eq!(a.actuator_dynprm(), b.actuator_dynprm());
+    assert_eq!(a.actuator_gaintype(), b.actuator_gaintype());
+    assert_eq!(a.actuator_gainprm(), b.actuator_gainprm());
+    assert_eq!(a.actuator_biastype(), b.actuator_biastype());
+    assert_eq!(a.actuator_biasprm(), b.actuator_biasprm());
+    assert_eq!(a.actuator_actnum(), b.actuator_actnum());
+    assert_eq!(a.actuator_actnum(), &[1, 1]);
+    // The nominal motors have no dynamics: the check above is not vacuous.
+    assert_eq!(n.actuator_actnum(), &[0, 0]);
+    assert_ne!(n.actuator_dyntype(), a.actuator_dyntype());
 }
 
 /// Wheel friction 0.05: the base is traction limited, so a step to 0.5 m/s gains at

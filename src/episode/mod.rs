@@ -229,16 +229,20 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         })
         .collect::<Result<_, EpisodeError>>()?;
     let kind = scn.robot;
-    let load = |xml: &str| {
-        let mut spec = parse_spec(xml, &source)?;
+    // `rotor_tau`: the thrust motors' first-order lag (mismatch), set on the spec.
+    let load = |rotor_tau: Option<f64>| {
+        let mut spec = parse_spec(&xml, &source)?;
         place_obstacles(&mut spec, &specs, &source)?;
+        if let Some(tau) = rotor_tau {
+            crate::sim::mismatch::filter_rotors(&mut spec, tau, &source)?;
+        }
         if scn.world.realize == Realize::Off {
             SharedModel::from_spec(spec, &source, Some(kind))
         } else {
             SharedModel::from_spec_realised(spec, &source, Some(kind))
         }
     };
-    let nominal = load(&xml)?;
+    let nominal = load(None)?;
     if !scn.mismatch.changes_model() {
         return Ok(nominal);
     }
@@ -246,7 +250,7 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
     // parameters (see `crate::sim::mismatch`).
     let tau = scn.mismatch.rotor_time_constant_secs;
     let actual = if tau > 0.0 {
-        load(&crate::sim::mismatch::rotor_filter_xml(&xml, tau, &source)?)?
+        load(Some(tau))?
     } else {
         nominal.clone()
     };

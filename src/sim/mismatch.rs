@@ -7,28 +7,44 @@
 //! | `mass_scale` | `body_mass` of every robot body × s |
 //! | `inertia_scale` | `body_inertia` of every robot body × s |
 //! | `servo_gain_scale` | velocity actuators' `kv` (gain and velocity bias) × s |
-//! | `rotor_time_constant_secs` | thrust motors become `general` actuators with `dyntype="filterexact"`, `dynprm = τ` (MJCF edit before compiling) |
+//! | `rotor_time_constant_secs` | thrust motors become `general` actuators with `dyntype="filterexact"`, `dynprm = τ` (set on the `MjSpec` before compiling: [`filter_rotors`]) |
 //! | `wheel_friction` | sliding friction of the diff-drive's wheel geoms |
 //! | `linear_drag_nspm` | `dof_damping` of the translational degrees of freedom (a force `−c v` in world axes) |
 //!
 //! Control delay and state-estimate noise act on what the plant receives and what the
 //! controller reads ([`super::Plant::set_control_delay`], the episode loop).
 
-use mujoco_rs::prelude::{MjData, MjModel, MjtJoint, MjtObjBase};
+use mujoco_rs::prelude::{MjData, MjModel, MjSpec, MjtDyn, MjtJoint, MjtObjBase};
+use mujoco_rs::wrappers::mj_editing::MjtActuator;
 
 use super::model::{Robot, SharedModel};
 use super::SimError;
 use crate::scenario::Mismatch;
 
-/// The MJCF with every `<motor` turned into a first-order-filtered general actuator of
-/// time constant `tau_secs` (MuJoCo's exact discretisation, `filterexact`), so a thrust
-/// command `u` produces the force `T` with `τ Ṫ = u − T`. Gain 1 and no bias, as the
-/// motor's, so the nominal analytic model is unchanged.
+/// Turns every thrust motor (an actuator written as `<motor>`) of `spec` into a
+/// first-order-filtered `general` actuator of time constant `tau_secs` (MuJoCo's exact
+/// discretisation, `filterexact`, `dynprm[0] = τ`), so a thrust command `u` produces
+/// the force `T` with `τ Ṫ = u − T`. The motor's gain 1 and no bias are kept, so the
+/// nominal analytic model is unchanged. Call it on the parsed spec before compiling.
 ///
 /// # Errors
-/// [`SimError::Invalid`] if the text has no `<motor` element.
-pub fn rotor_filter_xml(xml: &str, tau_secs: f64, source_name: &str) -> Result<String, SimError> {
-    if !xml.contains("<motor ") {
+/// [`SimError::Invalid`] if the spec has no motor actuator.
+pub fn filter_rotors(spec: &mut MjSpec, tau_secs: f64, source_name: &str) -> Result<(), SimError> {
+    let mut any = false;
+    for a in spec.actuator_iter_mut() {
+        if a.type_() != MjtActuator::mjACTUATOR_MOTOR {
+            continue;
+        }
+        // As `<general dyntype="filterexact" dynprm="τ">` would write it: the other
+        // dynamics parameters keep their defaults, gain and bias stay the motor's.
+        let mut dynprm = *a.dynprm();
+        dynprm[0] = tau_secs;
+        a.set_type(MjtActuator::mjACTUATOR_GENERAL);
+        a.set_dyntype(MjtDyn::mjDYN_FILTEREXACT);
+        a.with_dynprm(dynprm);
+        any = true;
+    }
+    if !any {
         return Err(SimError::Invalid {
             source_name: source_name.to_string(),
             element: "actuator",
@@ -36,16 +52,14 @@ pub fn rotor_filter_xml(xml: &str, tau_secs: f64, source_name: &str) -> Result<S
             problem: "mismatch.rotor_time_constant_secs needs <motor> thrust actuators".into(),
         });
     }
-    Ok(xml.replace(
-        "<motor ",
-        &format!(r#"<general dyntype="filterexact" dynprm="{tau_secs}" gainprm="1" "#),
-    ))
+    Ok(())
 }
 
 impl SharedModel {
     /// This model with the numeric mismatch knobs applied to a copy of its MuJoCo
-    /// model; the controller's parameters stay `nominal`'s. (Rotor lag needs the MJCF
-    /// edit [`rotor_filter_xml`] first: load that text, then call this on it.)
+    /// model; the controller's parameters stay `nominal`'s. (Rotor lag changes the
+    /// actuators' dynamics, which needs [`filter_rotors`] on the spec before compiling:
+    /// compile that spec, then call this on it.)
     ///
     /// # Errors
     /// [`SimError::Invalid`] when a knob has nothing to act on (no wheels, no velocity
