@@ -1,46 +1,21 @@
 //! A MuJoCo Dubins episode's control steps after warm-up allocate nothing: the
 //! loop steps the filter into an episode-owned output (`step_into`,
 //! `step_with_sampler_into`) and the plant into a reused control report
-//! (`Plant::advance_into`, delayed controls cycling their buffers), keeps the nominal input and the realised distances
-//! in reused buffers, and its metrics in preallocated state. A counting global
-//! allocator sees every heap allocation of this test binary; the observer reads
-//! the count once per step, so a step's allocations are those between two
-//! consecutive `on_step` calls (the whole loop body: filter, metrics, MuJoCo
-//! substeps). One test function, so no other test thread allocates meanwhile.
+//! (`Plant::advance_into`, delayed controls cycling their buffers), keeps the nominal
+//! input and the realised distances in reused buffers, and its metrics in preallocated
+//! state. A counting global allocator (`tests/common/counting_alloc.rs`) sees every
+//! heap allocation of the test's thread; the observer reads the count once per step,
+//! so a step's allocations are those between two consecutive `on_step` calls (the
+//! whole loop body: filter, metrics, MuJoCo substeps).
 #![cfg(feature = "mujoco")]
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use drcbf::episode::{load_model, run_episode, Observer, Outcome, StepView};
 use drcbf::filter::FilterKind;
 use drcbf::scenario::Scenario;
 
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "common/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::{allocations, count};
 
 /// The allocation count at each step (capacity reserved up front, so recording
 /// allocates nothing).
@@ -49,7 +24,7 @@ struct PerStep(Vec<usize>);
 impl Observer for PerStep {
     fn on_step(&mut self, _view: &StepView<'_>) {
         if self.0.len() < self.0.capacity() {
-            self.0.push(ALLOCS.load(Ordering::SeqCst));
+            self.0.push(allocations());
         }
     }
 }
@@ -58,17 +33,11 @@ impl Observer for PerStep {
 fn per_step(scn: &Scenario, kind: FilterKind, warm: usize) -> (Vec<usize>, Outcome) {
     let shared = load_model(scn).expect("model");
     let mut obs = PerStep(Vec::with_capacity(scn.n_steps() + 1));
-    ALLOCS.store(0, Ordering::SeqCst);
-    COUNTING.store(true, Ordering::SeqCst);
-    let summary = run_episode(scn, kind, kind.as_str(), &shared, &mut obs);
-    COUNTING.store(false, Ordering::SeqCst);
+    let (summary, _) = count(|| run_episode(scn, kind, kind.as_str(), &shared, &mut obs));
     let summary = summary.expect("episode");
     let deltas = obs.0.windows(2).skip(warm).map(|w| w[1] - w[0]).collect();
     (deltas, summary.outcome)
 }
-
-/// Allocations allowed per step after warm-up.
-const PLANT_REPORT: usize = 0;
 
 #[test]
 fn dubins_episode_steps_allocate_nothing_after_warm_up() {
@@ -93,12 +62,11 @@ fn dubins_episode_steps_allocate_nothing_after_warm_up() {
         eprintln!("{name}: {total} allocations over {} steps after warm-up (first at {first:?}), max per step {:?}", deltas.len(), deltas.iter().max());
         // Before the loop stepped into its own buffers: 7 per step (nominal samples),
         // 8 (window or true samples); before `advance_into`, 2 (the control report).
-        assert!(
-            deltas.iter().all(|&d| d <= PLANT_REPORT),
-            "{name}: {total} allocations over {} steps after warm-up, first over {PLANT_REPORT} at step {:?}",
+        assert_eq!(
+            total,
+            0,
+            "{name}: {total} allocations over {} steps after warm-up, the first at step {first:?}",
             deltas.len(),
-            deltas.iter().position(|&d| d > PLANT_REPORT),
         );
-        let _ = first;
     }
 }

@@ -1,16 +1,12 @@
 //! A filter step allocates nothing after warm-up: `dr-cbf` on the unicycle and
 //! `ho-dr-cbf` on the planar quadcopter, closed-form risk, active-set QP, through
 //! `SafetyFilter::step_into` (which reuses the caller's output; `step` allocates
-//! only the output it returns). A counting global allocator sees every heap
-//! allocation of this test binary; the test is one function so that no other
-//! test thread allocates while it counts.
+//! only the output it returns). A counting global allocator
+//! (`tests/common/counting_alloc.rs`) sees every heap allocation of the test's thread.
 //!
 //! Not covered (they allocate inside their solvers): `path = program` and the
 //! uncertain-centre ball (Clarabel cone programs), the Clarabel QP fallback, and
 //! `cvar-cbc`'s cutting-plane loop.
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use drcbf::barrier::{Barrier, CircularObstacle, NoisyRimObstacle};
 use drcbf::dynamics::{rk4_step, PlanarQuadcopter, QuadcopterParams, Unicycle, UnicycleParams};
@@ -19,40 +15,9 @@ use drcbf::noise::Noise;
 use drcbf::risk::Measure;
 use nalgebra::DVector;
 
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Allocations during `f`.
-fn count(f: impl FnOnce()) -> usize {
-    ALLOCS.store(0, Ordering::SeqCst);
-    COUNTING.store(true, Ordering::SeqCst);
-    f();
-    COUNTING.store(false, Ordering::SeqCst);
-    ALLOCS.load(Ordering::SeqCst)
-}
+#[path = "common/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::count;
 
 fn cfg(kind: FilterKind, measure: Measure, objective: Objective) -> FilterConfig {
     FilterConfig {
@@ -88,7 +53,7 @@ fn run(
     for k in 0..steps {
         let un = u_nom(x.as_slice());
         let t = k as f64 * dt;
-        let a = count(|| {
+        let ((), a) = count(|| {
             filter
                 .step_into(t, x.as_slice(), Some(&un), &mut out)
                 .expect("step");

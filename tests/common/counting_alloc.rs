@@ -1,0 +1,62 @@
+//! A counting global allocator for the allocation tests (`tests/no_alloc_*.rs`, each
+//! includes this file with `#[path]`): while [`count`] runs, every heap allocation and
+//! reallocation made by the thread that called it adds one. Only that thread: the test
+//! harness's main thread allocates now and then while a test runs (it books the running
+//! test), which made a count over all threads fail at random (4 allocations in about 1
+//! run of 20). The code under test spawns no threads; MuJoCo's own buffers come from
+//! its C allocator and are never counted.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+
+thread_local! {
+    // `const` and without a destructor: reading it never allocates.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+/// Whether this thread is counting (false while its thread-locals are torn down).
+fn counting() -> bool {
+    COUNTING.try_with(Cell::get).unwrap_or(false)
+}
+
+// SAFETY: every call is forwarded to the system allocator unchanged; counting touches
+// only an atomic and a thread-local flag, never the heap.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if counting() {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if counting() {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations counted so far by the [`count`] under way (or the last one's total).
+pub fn allocations() -> usize {
+    ALLOCS.load(Ordering::SeqCst)
+}
+
+/// Runs `f`, counting the allocations this thread makes meanwhile; returns its result
+/// and the count.
+pub fn count<R>(f: impl FnOnce() -> R) -> (R, usize) {
+    ALLOCS.store(0, Ordering::SeqCst);
+    COUNTING.with(|c| c.set(true));
+    let r = f();
+    COUNTING.with(|c| c.set(false));
+    (r, allocations())
+}
