@@ -1,10 +1,10 @@
 //! A counting global allocator for the allocation tests (`tests/no_alloc_*.rs`, each
 //! includes this file with `#[path]`): while [`count`] runs, every heap allocation and
-//! reallocation made by the thread that called it adds one. Only that thread: the test
-//! harness's main thread allocates now and then while a test runs (it books the running
-//! test), which made a count over all threads fail at random (4 allocations in about 1
-//! run of 20). The code under test spawns no threads; MuJoCo's own buffers come from
-//! its C allocator and are never counted.
+//! reallocation made by the thread that called it adds one. Only that thread: counted
+//! over all threads, `no_alloc_filter` saw 4 allocations from another thread (the test
+//! harness's, which runs beside the test) in 2 of 40 runs on an idle machine and 32 of
+//! 60 under load. The code under test spawns no threads; MuJoCo's own buffers come
+//! from its C allocator and are never counted.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
