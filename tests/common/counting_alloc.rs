@@ -2,8 +2,8 @@
 //! includes this file with `#[path]`): while [`count`] runs, every heap allocation and
 //! reallocation made by the thread that called it adds one. Only that thread: counted
 //! over all threads, `no_alloc_filter` saw 4 allocations from another thread (the test
-//! harness's, which runs beside the test) in 2 of 40 runs on an idle machine and 32 of
-//! 60 under load. The code under test spawns no threads; MuJoCo's own buffers come
+//! harness's, which runs beside the test) in 2 of 40 runs of one series and 32 of 60 of
+//! another, on a shared 2-core machine. The code under test spawns no threads; MuJoCo's own buffers come
 //! from its C allocator and are never counted.
 
 use std::alloc::{GlobalAlloc, Layout, System};
