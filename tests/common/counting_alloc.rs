@@ -3,8 +3,8 @@
 //! reallocation made by the thread that called it adds one. Only that thread: counted
 //! over all threads, `no_alloc_filter` saw 4 allocations from another thread (the test
 //! harness's, which runs beside the test) in 2 of 40 runs of one series and 32 of 60 of
-//! another, on a shared 2-core machine. The code under test spawns no threads; MuJoCo's own buffers come
-//! from its C allocator and are never counted.
+//! another, on a shared 2-core machine. The code under test spawns no threads;
+//! MuJoCo's own buffers come from its C allocator and are never counted.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
