@@ -340,3 +340,39 @@ fn adversarial_truths_at_radius_eps_keep_the_theorem_and_at_two_eps_need_not() {
     assert!(results[3].max_p_violation > 0.05 && results[3].max_p_violation <= 0.2);
     assert!(results[4].violations_outside_premise > 0);
 }
+
+/// With state-estimate noise the controller's `R ≤ 0` is a statement at the state
+/// it read, not at the true one: the theorem is checked where the risk was
+/// evaluated. The unfiltered robot drives through the obstacle's noisy rim with
+/// noisy estimates, so on some steps `R(x̂) ≤ 0` while the true state is deeper
+/// (`P_true(x) > 1 − α`): checked at the true state, 2 such steps were counted as
+/// theorem violations. The safety metrics stay at the true state.
+#[test]
+fn state_noise_is_not_a_theorem_violation() {
+    let scn = Scenario::builtin(
+        "dubins",
+        &[
+            "filter.measure=wasserstein-ball".into(),
+            "filter.alpha=0.8".into(),
+            "filter.epsilon=0.003".into(),
+            "filter.n_samples=4000".into(),
+            "filter.samples=\"true\"".into(),
+            "mismatch.state_noise_std=[0.2, 0.2, 0.0]".into(),
+        ],
+    )
+    .unwrap();
+    let (s, _) = run(&scn, FilterKind::None);
+    println!(
+        "premise held on {} steps, theorem violations {}, P_true > 1 − α outside the premise {}, max P_true {:.4}",
+        s.premise_held, s.theorem_violations, s.violations_outside_premise, s.max_p_violation
+    );
+    assert!(s.premise_held > 50, "{}", s.premise_held);
+    assert_eq!(s.theorem_violations, 0, "{:?}", s.first_theorem_violation);
+    // The noise is large enough that the true state does exceed 1 − α: the test
+    // would count violations if the check used the true state.
+    assert!(
+        s.max_p_violation > 1.0 - scn.filter.alpha,
+        "{}",
+        s.max_p_violation
+    );
+}

@@ -31,8 +31,9 @@ pub struct PremiseStep {
     /// `W1 ≤ ε`, no mass outside the support, and `R ≤ 0` (ε = 0 for measures other
     /// than the ball, so the premise then never holds for a continuous law).
     pub holds: bool,
-    /// The premise held and `P_true > 1 − α`: the theorem says this cannot happen, so
-    /// it is a defect of the implementation.
+    /// The premise held and `P_true > 1 − α` at the state the controller read (its
+    /// estimate under `mismatch.state_noise_std`, where its `R` was evaluated): the
+    /// theorem says this cannot happen, so it is a defect of the implementation.
     pub theorem_violated: bool,
     /// `W1` between the world's law *clamped onto the support* and the samples
     /// (equal to `w1_to_samples` without a support; [`premise::w1_clamped_to_empirical`]).
@@ -126,6 +127,9 @@ pub struct MetricsStep<'a> {
     pub time_secs: f64,
     /// The true state at the start of the step (not the controller's estimate).
     pub state: &'a [f64],
+    /// The state the controller read (equal to `state` without state noise): the
+    /// theorem's `R ≤ 0` is a statement at this state, so it is checked here.
+    pub observed: &'a [f64],
     /// The robot's planar speed at the start of the step \[m/s\] (stuck detection).
     pub speed_mps: f64,
     /// The world's noise law at `time_secs`.
@@ -362,11 +366,19 @@ impl EpisodeMetrics {
             // The adversarial laws reach P_true = 1 − α exactly at the boundary; a
             // rounding-level excess is not a defect.
             let exceeds = p_true > 1.0 - alpha + 1e-9;
-            pr.theorem_violated = pr.holds && exceeds;
+            // The theorem bounds the violation probability at the state where R was
+            // evaluated: the controller's estimate under state noise.
+            let seen = s.observed;
+            let p_seen = if seen == x {
+                p_true
+            } else {
+                violation_probability(b.as_ref(), seen, world, &[])
+            };
+            pr.theorem_violated = pr.holds && p_seen > 1.0 - alpha + 1e-9;
             pr.holds_on_support = pr.w1_clamped <= epsilon && pr.risk_nonpositive;
             pr.support_bound_violated = pr.holds_on_support
-                && matches!(b.noise_entry(x), NoiseEntry::Additive)
-                && p_true > 1.0 - alpha + pr.mass_outside_support + 1e-12;
+                && matches!(b.noise_entry(seen), NoiseEntry::Additive)
+                && p_seen > 1.0 - alpha + pr.mass_outside_support + 1e-12;
             sum.premise_on_support_held += pr.holds_on_support as usize;
             sum.support_bound_violations += pr.support_bound_violated as usize;
             if let Some(Some(d)) = s.realised_distance.get(j) {

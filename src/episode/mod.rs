@@ -768,6 +768,7 @@ fn run_episode_inner(
             step,
             time_secs: t,
             state: &x,
+            observed: x_obs,
             speed_mps: speed,
             world,
             filter: &filter,
