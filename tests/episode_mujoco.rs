@@ -42,9 +42,18 @@ fn dubins_dr_cbf_reaches_the_goal_with_more_clearance_than_cbf() {
     );
     assert_eq!(dr.steps_violating, 0, "{dr:?}");
     assert!(dr.max_p_violation <= 0.05, "{dr:?}");
+    // Both arrive; the DR margin's wider berth makes the way longer and later.
+    assert_eq!(cbf.outcome, Outcome::Goal, "{cbf:?}");
+    let (t_dr, t_cbf) = (
+        dr.time_to_goal_secs.expect("dr-cbf reached the goal"),
+        cbf.time_to_goal_secs.expect("cbf reached the goal"),
+    );
+    assert!(t_dr > t_cbf, "DR {t_dr} s vs CBF {t_cbf} s");
     assert!(
-        dr.time_to_goal_secs.unwrap() > cbf.time_to_goal_secs.unwrap_or(0.0) - 1e-9
-            || cbf.outcome != Outcome::Goal
+        dr.path_length_m > cbf.path_length_m,
+        "DR {} m vs CBF {} m",
+        dr.path_length_m,
+        cbf.path_length_m
     );
 }
 
@@ -79,12 +88,11 @@ fn same_seed_gives_identical_summaries() {
         Scenario::builtin("dubins", &["duration_secs=3.0".into(), "seed=99".into()]).unwrap();
     let c = run(&other, FilterKind::DrCbf);
     assert_eq!(c.seed, 99);
-    // Another seed draws other noise: the episode itself differs, not just its label.
-    assert!(
-        c.control_effort != a.control_effort || c.min_clearance_m != a.min_clearance_m,
-        "seed 99 flew seed {}'s episode: {c:?}",
-        a.seed
-    );
+    // Another seed draws other noise: the filter's samples differ at every step, so
+    // its inputs and the closest approach differ too, not just the label.
+    assert_ne!(c.control_effort, a.control_effort, "{c:?} vs {a:?}");
+    assert_ne!(c.min_clearance_m, a.min_clearance_m, "{c:?} vs {a:?}");
+    assert_ne!(c.mean_w1_to_samples, a.mean_w1_to_samples, "{c:?} vs {a:?}");
 }
 
 #[test]
@@ -136,9 +144,11 @@ fn gusts_push_the_robot_through_mujoco() {
     let s0 = run(&base, FilterKind::DrCbf);
     for (what, scn) in [("force", &force), ("torque", &torque)] {
         let s = run(scn, FilterKind::DrCbf);
+        // Neither gust moves the closest approach (the minimum clearance is the same to
+        // the last digit); both show in the way travelled: 2.7 cm longer with the
+        // force, 6.1 cm with the torque.
         assert!(
-            (s.path_length_m - s0.path_length_m).abs() > 1e-3
-                || (s.min_clearance_m - s0.min_clearance_m).abs() > 1e-3,
+            (s.path_length_m - s0.path_length_m).abs() > 1e-2,
             "{what} gust changed nothing: {s:?}"
         );
         assert_eq!(s.collision_steps, 0, "{what}: {s:?}");

@@ -314,7 +314,7 @@ fn param(rng: &mut ChaCha8Rng) -> f64 {
 fn risk_estimates_never_panic_and_ok_is_well_formed() {
     let mut rng = ChaCha8Rng::seed_from_u64(0x2157);
     let mut engine = risk::RiskEngine::new();
-    let (mut ok, mut err) = (0usize, 0usize);
+    let (mut ok, mut err, mut on_bound) = (0usize, 0usize, 0usize);
     for case in 0..cases() {
         let n = match rng.random_range(0..10) {
             0 => 0,
@@ -398,13 +398,15 @@ fn risk_estimates_never_panic_and_ok_is_well_formed() {
                     "case {case}: {measure:?} π {:?}",
                     est.pi
                 );
-                // π sums to 1 except where part of the mass sits on the support
-                // bound (d_support) — the chain rule's other terms.
+                // Translation equivariance: Σπ + d_support_hi + d_support_lo = 1 (the
+                // support terms carry the mass that sits on a support bound; 0 without).
+                // It holds for every optimal dual, so for the degenerate LP's too.
                 let rest = est.d_support_hi + est.d_support_lo;
                 assert!(
-                    degenerate || (total + rest - 1.0).abs() < 1e-5 || (total - 1.0).abs() < 1e-5,
+                    (total + rest - 1.0).abs() < 1e-5,
                     "case {case}: {measure:?} Σπ = {total}, d_support {rest}"
                 );
+                on_bound += usize::from(rest.abs() > 1e-5);
             }
             Err(e) => {
                 err += 1;
@@ -412,7 +414,9 @@ fn risk_estimates_never_panic_and_ok_is_well_formed() {
             }
         }
     }
-    println!("risk fuzz: {ok} estimates, {err} rejected");
+    println!("risk fuzz: {ok} estimates ({on_bound} with mass on a support bound), {err} rejected");
+    // The support terms are exercised, not always 0.
+    assert!(on_bound > 0, "no estimate put mass on a support bound");
     assert!(ok > 0 && err > 0, "the generator must reach both sides");
 }
 

@@ -332,7 +332,11 @@ fn w1_2d_bounds_are_ordered_for_mixed_pairs() {
             nominal.w1_distance(&truth)
         );
         assert!(b.lower <= b.upper + 1e-12, "{name}: {b:?}");
-        assert!(b.upper.is_finite());
+        // Projecting onto one coordinate is 1-Lipschitz, so W1 in ℝ² is at least the
+        // 1-D W1; the product of the two 1-D quantile couplings costs at most twice it.
+        let w1 = nominal.w1_distance(&truth);
+        assert!(b.lower >= w1 - 1e-12, "{name}: {b:?} vs 1-D W1 {w1}");
+        assert!(b.upper <= 2.0 * w1 + 1e-9, "{name}: {b:?} vs 1-D W1 {w1}");
     }
 }
 

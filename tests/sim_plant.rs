@@ -539,10 +539,13 @@ fn robot_constants_are_read_from_custom_numerics_and_scenario_facts_are_not_ther
     }
     let k = SharedModel::from_path_with_kind(model_path("unicycle.xml"), Robot::PlanarQuadcopter)
         .expect_err("a unicycle is not a quadcopter");
+    // The first layout check that fails: the unicycle's `y` slide runs along world y,
+    // the quadcopter's vertical one along world z.
     assert!(
-        k.to_string().contains("thrust_r") || k.to_string().contains("joint"),
-        "{k}"
+        matches!(&k, SimError::Invalid { element: "joint", name, .. } if name == "y"),
+        "{k:?}"
     );
+    assert!(k.to_string().contains("joint `y`"), "{k}");
 }
 
 /// A wrench so large that the velocity overflows: the plant reports it instead of

@@ -2048,8 +2048,10 @@ seeds = 3
         let ok = BatchSpec::from_toml_str(
             "name='x'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=3\nmax_jobs=3\n",
             "b.toml",
-        );
-        assert!(ok.is_ok(), "{ok:?}");
+        )
+        .expect("3 jobs under a cap of 3");
+        assert_eq!(ok.job_count(), Some(3));
+        assert_eq!(ok.jobs().len(), 3);
         let e = spec_with("base_seed=9223372036854775807").expect_err("seed range");
         assert!(e.to_string().contains("base_seed"), "{e}");
     }

@@ -1127,7 +1127,8 @@ mod tests {
             "duration_secs=20000".to_owned(),
             "limits.max_steps=3000000".to_owned(),
         ];
-        assert!(Scenario::builtin("dubins", &o).is_ok());
+        let long = Scenario::builtin("dubins", &o).expect("a raised cap lets it through");
+        assert_eq!(long.n_steps(), 2_000_000);
     }
 
     #[test]
