@@ -190,46 +190,32 @@ pub(in crate::filter) fn risk_of_h(
             nonunique: want_hess && degenerate,
         });
     }
-    // Per-sample values and the additive noise as the risk layer sees it. For
-    // additive and scaled noise `h(x, w) = h₀(x) + σ(x) w` by the entry's contract,
-    // so `h₀ = h(x, 0)` is evaluated once: the same sum `h₀ + σ w` the barrier
-    // forms, without N dynamic calls.
-    {
-        let Scratch { values, noise, .. } = &mut *cx.s;
-        values.clear();
-        noise.clear();
-        let separable = match entry {
-            NoiseEntry::Additive => Some(None),
-            NoiseEntry::Scaled { sigma, .. } => Some(Some(sigma)),
-            NoiseEntry::UncertainCentre { .. } | NoiseEntry::General => None,
-        };
-        match separable {
-            Some(sigma) if d == 1 => {
-                let h0 = cx.barrier.value(x, cx.zero_noise);
-                noise.extend(cx.samples.iter().map(|&w| match sigma {
-                    None => w,
-                    Some(s) => s * w,
-                }));
-                values.extend(noise.iter().map(|&e| h0 + e));
-            }
-            _ => {
-                for s in 0..ns {
-                    let w = &cx.samples[s * d..(s + 1) * d];
-                    values.push(cx.barrier.value(x, w));
-                    noise.push(match entry {
-                        NoiseEntry::Additive => w[0],
-                        NoiseEntry::Scaled { sigma, .. } => sigma * w[0],
-                        NoiseEntry::UncertainCentre { .. } | NoiseEntry::General => 0.0,
-                    });
-                }
-            }
-        }
-    }
     let scale = match entry {
         NoiseEntry::Scaled { sigma, .. } => sigma,
         _ => 1.0,
     };
     let has_noise = matches!(entry, NoiseEntry::Additive | NoiseEntry::Scaled { .. });
+    // Per-sample values and the additive noise as the risk layer sees it. For
+    // additive and scaled noise `h(x, w) = h₀(x) + σ(x) w` by the entry's contract
+    // (σ = 1 for additive noise, and `1 · w = w` exactly), so `h₀ = h(x, 0)` is
+    // evaluated once: the same sum `h₀ + σ w` the barrier forms, without N dynamic
+    // calls.
+    {
+        let Scratch { values, noise, .. } = &mut *cx.s;
+        values.clear();
+        noise.clear();
+        if has_noise && d == 1 {
+            let h0 = cx.barrier.value(x, cx.zero_noise);
+            noise.extend(cx.samples.iter().map(|&w| scale * w));
+            values.extend(noise.iter().map(|&e| h0 + e));
+        } else {
+            for s in 0..ns {
+                let w = &cx.samples[s * d..(s + 1) * d];
+                values.push(cx.barrier.value(x, w));
+                noise.push(if has_noise { scale * w[0] } else { 0.0 });
+            }
+        }
+    }
     {
         let Scratch {
             values, noise, est, ..
