@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use drcbf::risk::{
-    uncertain_centre_ball, Measure, Path, RiskEngine, RiskEstimate, RiskInput, Support,
+    uncertain_centre_ball, EvalPath, Measure, RiskEngine, RiskEstimate, RiskInput, Support,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -78,7 +78,7 @@ fn bench_measures(c: &mut Criterion) {
             group.bench_with_input(BenchmarkId::new("closed_form", n), &n, |b, _| {
                 b.iter(|| {
                     engine
-                        .evaluate(&m, black_box(&input), Path::ClosedForm, &mut out)
+                        .evaluate(&m, black_box(&input), EvalPath::ClosedForm, &mut out)
                         .unwrap();
                     black_box(out.value)
                 })
@@ -87,7 +87,7 @@ fn bench_measures(c: &mut Criterion) {
                 group.bench_with_input(BenchmarkId::new("program", n), &n, |b, _| {
                     b.iter(|| {
                         engine
-                            .evaluate(&m, black_box(&input), Path::Program, &mut out)
+                            .evaluate(&m, black_box(&input), EvalPath::Program, &mut out)
                             .unwrap();
                         black_box(out.value)
                     })
@@ -97,7 +97,7 @@ fn bench_measures(c: &mut Criterion) {
                 kept.reuse_solver = true;
                 group.bench_with_input(BenchmarkId::new("program_reuse", n), &n, |b, _| {
                     b.iter(|| {
-                        kept.evaluate(&m, black_box(&input), Path::Program, &mut out)
+                        kept.evaluate(&m, black_box(&input), EvalPath::Program, &mut out)
                             .unwrap();
                         black_box(out.value)
                     })

@@ -10,7 +10,7 @@
 //! Run: `cargo run --example risk_on_your_data`
 
 use drcbf::noise::Noise;
-use drcbf::risk::{self, Measure, Path, RiskInput, Support};
+use drcbf::risk::{self, EvalPath, Measure, RiskInput, Support};
 use rand::SeedableRng;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -34,8 +34,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             },
         ),
     ] {
-        let cf = risk::estimate(&measure, &input, Path::ClosedForm)?;
-        let pr = risk::estimate(&measure, &input, Path::Program)?;
+        let cf = risk::estimate(&measure, &input, EvalPath::ClosedForm)?;
+        let pr = risk::estimate(&measure, &input, EvalPath::Program)?;
         let nz = cf.pi.iter().filter(|p| **p > 1e-12).count();
         println!(
             "{label}: R = {:.6} (program {:.6}), VaR η = {:?}, {nz} of {} weights > 0, Σπ = {:.6}, ∂R/∂ε = {:.4}",

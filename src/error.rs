@@ -1,7 +1,7 @@
-//! Typed errors of the library. Each module has its own error enum naming the bad
-//! value; [`Error`](enum@Error) is the parameter error of the noise laws and
-//! barriers, and converts every module's error (`?` into `drcbf::Result`) for
-//! callers that handle everything in one place.
+//! One error for callers that handle everything in one place. Each module has its
+//! own error enum naming the bad value; [`Error`](enum@Error) converts every one of
+//! them (`?` into `drcbf::Result`), and the parameter error of the noise laws and
+//! barriers ([`drcbf_core::ParamError`]) into [`Error::InvalidParameter`].
 
 use thiserror::Error;
 
@@ -22,41 +22,79 @@ pub enum Error {
     },
     /// Dynamics parameters.
     #[error(transparent)]
-    Dynamics(#[from] crate::dynamics::DynamicsError),
+    Dynamics(#[from] drcbf_core::dynamics::DynamicsError),
     /// The risk layer.
     #[error(transparent)]
-    Risk(#[from] crate::risk::RiskError),
+    Risk(#[from] drcbf_core::risk::RiskError),
     /// Differentiation through a convex program.
     #[error(transparent)]
-    DiffOpt(#[from] crate::diffopt::DiffOptError),
+    DiffOpt(#[from] drcbf_core::diffopt::DiffOptError),
     /// Filter configuration or step.
     #[error(transparent)]
-    Filter(#[from] crate::filter::FilterError),
+    Filter(#[from] drcbf_core::filter::FilterError),
     /// A caller's sampler.
     #[error(transparent)]
-    Sampler(#[from] crate::filter::SamplerError),
+    Sampler(#[from] drcbf_core::filter::SamplerError),
     /// A scenario file or override.
     #[error(transparent)]
-    Scenario(#[from] crate::scenario::ScenarioError),
+    Scenario(#[from] drcbf_core::scenario::ScenarioError),
     /// Writing an output file.
     #[error(transparent)]
-    Output(#[from] crate::fsio::OutputError),
+    Output(#[from] drcbf_core::fsio::OutputError),
     /// MuJoCo models and plants.
     #[cfg(feature = "mujoco")]
     #[error(transparent)]
-    Sim(#[from] crate::sim::SimError),
+    Sim(#[from] drcbf_sim::SimError),
     /// A MuJoCo episode.
     #[cfg(feature = "mujoco")]
     #[error(transparent)]
-    Episode(#[from] crate::episode::EpisodeError),
+    Episode(#[from] drcbf_sim::episode::EpisodeError),
     /// A batch of episodes.
     #[error(transparent)]
-    Batch(#[from] crate::batch::BatchError),
+    Batch(#[from] drcbf_core::batch::BatchError),
     /// A Rerun recording.
     #[cfg(feature = "rerun")]
     #[error(transparent)]
-    Record(#[from] crate::record::RecordError),
+    Record(#[from] drcbf_record::RecordError),
+}
+
+impl From<drcbf_core::ParamError> for Error {
+    fn from(e: drcbf_core::ParamError) -> Self {
+        Error::InvalidParameter {
+            name: e.name,
+            value: e.value,
+            reason: e.reason,
+        }
+    }
 }
 
 /// Result alias of the library.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use drcbf_core::dynamics::QuadcopterParams;
+    use drcbf_core::noise::Noise;
+
+    /// Module errors convert into the crate-wide error, keeping the name and value.
+    #[test]
+    fn module_errors_convert_keeping_the_name() {
+        let e = QuadcopterParams::new(-2.0, 0.005, 0.2, 9.81, 10.0).expect_err("negative mass");
+        let crate_err: Error = e.into();
+        assert!(crate_err.to_string().contains("mass_kg"), "{crate_err}");
+        let p = Noise::Gaussian {
+            mean: 0.0,
+            std: -1.0,
+        }
+        .validate()
+        .expect_err("negative std");
+        let crate_err: Error = p.clone().into();
+        match crate_err {
+            Error::InvalidParameter { name, value, .. } => {
+                assert_eq!((name, value.as_str()), (p.name, p.value.as_str()));
+            }
+            other => panic!("expected InvalidParameter, got {other:?}"),
+        }
+    }
+}

@@ -13,31 +13,45 @@
 //! invariant.
 //!
 //! ## Layout
-//! The math core — [`dynamics`], [`barrier`], [`risk`], [`diffopt`], [`filter`],
-//! [`control`] — is pure Rust over plain vectors: it never touches MuJoCo or Rerun.
-//! Physics ([`sim`], feature `mujoco`) and recordings ([`record`], feature `rerun`)
-//! sit at the edges.
+//! This crate is a facade over a workspace of crates with one-way layers
+//! (`docs/architecture.md`): the math core `drcbf-core` (noise, premise, risk,
+//! barriers, dynamics, filters, scenarios, metrics, batch records) is pure Rust over
+//! plain vectors and never touches MuJoCo or Rerun; physics (`drcbf-sim`:
+//! [`sim`], [`episode`], feature `mujoco`), recordings (`drcbf-record`: [`record`],
+//! feature `rerun`) and the command line (`drcbf-cli`, feature `cli`) sit above it.
+//! The paths below are the same as when drcbf was one crate.
 
-pub mod barrier;
-pub mod batch;
-pub mod calibration;
-pub mod control;
-pub mod diffopt;
-pub mod dynamics;
+pub use drcbf_core::{
+    barrier, calibration, control, diffopt, dynamics, filter, fsio, metrics, noise, outcome,
+    premise, risk, scenario, stats,
+};
+
+/// Monte-Carlo batches: the batch file, its plan, records and stores
+/// (`drcbf-core`); with feature `cli`, the parallel runner and reports.
+pub mod batch {
+    #[cfg(feature = "cli")]
+    pub use drcbf_cli::report;
+    #[cfg(feature = "cli")]
+    pub use drcbf_cli::runner::{run_batch, run_job, BatchOutcome, RunOptions};
+    pub use drcbf_core::batch::*;
+}
+
+/// MuJoCo physics plant (feature `mujoco`): the `drcbf-sim` crate.
 #[cfg(feature = "mujoco")]
-pub mod episode;
-pub mod error;
-pub mod filter;
-pub mod fsio;
-pub mod noise;
-pub mod outcome;
-pub mod premise;
+pub use drcbf_sim as sim;
+
+/// The closed loop in MuJoCo (feature `mujoco`); with feature `rerun`, its
+/// recording observer as [`episode::recording`].
+#[cfg(feature = "mujoco")]
+pub mod episode {
+    #[cfg(feature = "rerun")]
+    pub use drcbf_record::episode as recording;
+    pub use drcbf_sim::episode::*;
+}
+
+/// Rerun recordings (feature `rerun`): the `drcbf-record` crate.
 #[cfg(feature = "rerun")]
-pub mod record;
-pub mod risk;
-pub mod scenario;
-#[cfg(feature = "mujoco")]
-pub mod sim;
-pub mod stats;
+pub use drcbf_record as record;
 
+pub mod error;
 pub use error::{Error, Result};

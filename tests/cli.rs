@@ -2,47 +2,16 @@
 
 #![cfg(feature = "cli")]
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
+#[path = "common/cli.rs"]
+mod cli;
+mod common;
+use cli::{fails_with, run};
+
 fn scratch(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(dir: &Path, args: &[&str], stdin: Option<&str>) -> (i32, String, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_drcbf"))
-        .args(args)
-        .current_dir(dir)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    if let Some(s) = stdin {
-        // The tool may exit on a bad flag before reading its input.
-        let _ = child.stdin.take().unwrap().write_all(s.as_bytes());
-    }
-    let out = child.wait_with_output().unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn fails_with(dir: &Path, args: &[&str], stdin: Option<&str>, needle: &str) {
-    let (code, _, err) = run(dir, args, stdin);
-    assert_eq!(code, 2, "{args:?}: {err}");
-    assert_eq!(
-        err.trim().lines().count(),
-        1,
-        "{args:?}: one line expected, got {err}"
-    );
-    assert!(err.contains(needle), "{args:?}: `{needle}` not in {err}");
+    common::scratch(&format!("cli-{name}"))
 }
 
 #[test]

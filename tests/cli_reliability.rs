@@ -7,43 +7,23 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
+
+#[path = "common/cli.rs"]
+mod cli;
+mod common;
+use cli::drcbf;
 
 fn scratch(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-rel-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("scratch dir");
-    d
-}
-
-fn drcbf(dir: &Path, args: &[&str]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_drcbf"));
-    c.args(args).current_dir(dir);
-    c
+    common::scratch(&format!("cli-rel-{name}"))
 }
 
 fn run(dir: &Path, args: &[&str]) -> (i32, String, String) {
-    let out = drcbf(dir, args)
-        .stdin(Stdio::null())
-        .output()
-        .expect("spawn drcbf");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    cli::run(dir, args, None)
 }
 
 fn fails_with(dir: &Path, args: &[&str], needle: &str) -> String {
-    let (code, _, err) = run(dir, args);
-    assert_eq!(code, 2, "{args:?}: exit {code}, stderr {err}");
-    assert_eq!(
-        err.trim().lines().count(),
-        1,
-        "{args:?}: one line, got {err}"
-    );
-    assert!(err.contains(needle), "{args:?}: `{needle}` not in {err}");
-    err
+    cli::fails_with(dir, args, None, needle)
 }
 
 fn entries(d: &Path) -> Vec<String> {

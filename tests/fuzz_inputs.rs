@@ -10,7 +10,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use drcbf::risk::{self, Measure, Path, RiskInput, Support};
+use drcbf::risk::{self, EvalPath, Measure, RiskInput, Support};
 use drcbf::scenario::Scenario;
 
 fn cases() -> usize {
@@ -372,9 +372,9 @@ fn risk_estimates_never_panic_and_ok_is_well_formed() {
         };
         // The program path (Clarabel) on a tenth of the cases keeps the run short.
         let path = if case % 10 == 0 {
-            Path::Program
+            EvalPath::Program
         } else {
-            Path::ClosedForm
+            EvalPath::ClosedForm
         };
         let input = RiskInput::new(&c).with_noise(&w);
         match engine.estimate(&measure, &input, path) {
@@ -390,7 +390,7 @@ fn risk_estimates_never_panic_and_ok_is_well_formed() {
                 // The paper's case-2 LP is degenerate (its optimum sits on a face),
                 // so Clarabel's duals there are one of many and may be signed.
                 let degenerate =
-                    path == Path::Program && matches!(measure, Measure::PaperCase2 { .. });
+                    path == EvalPath::Program && matches!(measure, Measure::PaperCase2 { .. });
                 assert!(
                     est.pi
                         .iter()

@@ -1,0 +1,188 @@
+//! The command line's clap structs: the subcommands, their arguments and the
+//! parser of the core's named choices.
+
+use std::path::PathBuf;
+
+use clap::builder::TypedValueParser;
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+use drcbf_core::risk;
+use drcbf_core::scenario::MeasureName;
+
+/// Distributionally robust safety filters (Wasserstein DR-CBF with CVaR), judged in MuJoCo.
+#[derive(Parser, Debug)]
+#[command(name = "drcbf", version, about, long_about = None)]
+pub(crate) struct Cli {
+    #[command(subcommand)]
+    pub(crate) command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub(crate) enum Command {
+    /// Apply a risk estimator to your own samples.
+    Risk(RiskArgs),
+    /// Run a scenario in MuJoCo with one or more filters, optionally recording to Rerun.
+    Run(RunArgs),
+    /// Run (or resume) a Monte-Carlo batch, or merge shard outputs.
+    Batch(BatchArgs),
+    /// Write markdown/JSON tables and PNG/SVG plots of a results file.
+    Report {
+        /// Results file (episodes.jsonl) of a batch.
+        results: PathBuf,
+        /// Output folder (default: beside the results).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Choose ε from data: the (1 − β) quantile of W1(P, P̂_N) by simulation for a
+    /// scenario's true noise, next to the DKW bound of its declared support.
+    Calibrate(CalibrateArgs),
+    /// List the built-in scenarios, or print one as TOML.
+    Scenarios {
+        /// Print this built-in's TOML.
+        name: Option<String>,
+    },
+}
+
+#[derive(Args, Debug)]
+pub(crate) struct CalibrateArgs {
+    /// Built-in scenario (dubins, quadcopter, quadcopter-path, diffdrive); omit with --config.
+    pub(crate) scenario: Option<String>,
+    /// Scenario TOML file.
+    #[arg(long)]
+    pub(crate) config: Option<PathBuf>,
+    /// Override a scenario key (repeatable), e.g. --set 'filter.support=[-0.5, 0.5]'.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub(crate) set: Vec<String>,
+    /// Sample counts N, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "10,100,1000")]
+    pub(crate) n: Vec<usize>,
+    /// Confidence levels 1 − β, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "0.9,0.95,0.99")]
+    pub(crate) confidence: Vec<f64>,
+    /// Simulated sample sets per N.
+    #[arg(long, default_value_t = 2000)]
+    pub(crate) reps: usize,
+    /// Seed of the simulation.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) seed: u64,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    pub(crate) format: Format,
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub(crate) enum Format {
+    Table,
+    Json,
+}
+
+#[derive(Args, Debug)]
+pub(crate) struct RiskArgs {
+    /// mean | worst | cvar | paper-case2 | wasserstein-penalty | wasserstein-ball
+    #[arg(long, value_parser = choice::<MeasureName, 6>(MeasureName::ALL.map(|m| m.as_str())))]
+    pub(crate) measure: MeasureName,
+    /// CVaR level α ∈ (0, 1).
+    #[arg(long, default_value_t = 0.95, allow_hyphen_values = true)]
+    pub(crate) alpha: f64,
+    /// Penalty λ ≥ 0 of the penalised Wasserstein form.
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    pub(crate) lambda: f64,
+    /// Wasserstein radius ε ≥ 0.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub(crate) epsilon: f64,
+    /// Noise support LO,HI.
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) support: Option<String>,
+    /// Nominal constraint value H: the measure is of c_m = H + w_m.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub(crate) h: f64,
+    /// closed-form (default) or program (Clarabel).
+    #[arg(long, default_value = "closed-form", value_parser = choice::<risk::EvalPath, 2>(risk::EvalPath::ALL.map(|p| p.as_str())))]
+    pub(crate) path: risk::EvalPath,
+    /// table or json.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    pub(crate) format: Format,
+    /// Noise samples w_m, one a line; `-` for standard input.
+    #[arg(long)]
+    pub(crate) samples: String,
+}
+#[derive(Args, Debug)]
+pub(crate) struct RunArgs {
+    /// Built-in scenario (dubins, quadcopter, quadcopter-path, diffdrive); omit with --config.
+    pub(crate) scenario: Option<String>,
+    /// Scenario TOML file.
+    #[arg(long)]
+    pub(crate) config: Option<PathBuf>,
+    /// Override a scenario key, e.g. --set filter.alpha=0.9 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub(crate) set: Vec<String>,
+    /// Run these filters side by side on identical noise, e.g. cbf,dr-cbf.
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) compare: Vec<String>,
+    /// Override the seed (0 ..= 2⁶³ − 1: the largest integer TOML can hold, so the
+    /// scenario with its seed can be written back as TOML).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
+    pub(crate) seed: Option<u64>,
+    /// Write a Rerun recording to this .rrd file.
+    #[arg(long)]
+    pub(crate) save: Option<PathBuf>,
+    /// Stream to a Rerun viewer (default url when no value).
+    #[arg(long, num_args = 0..=1, default_missing_value = "")]
+    pub(crate) connect: Option<String>,
+    /// Spawn a Rerun viewer (needs `rerun` on PATH: pip install rerun-sdk==0.36.3).
+    #[arg(long)]
+    pub(crate) spawn: bool,
+    /// Lay the recording out with this blueprint (.rbl, e.g. saved from the
+    /// viewer) instead of the default one.
+    #[arg(long, value_name = "FILE.rbl")]
+    pub(crate) blueprint: Option<PathBuf>,
+    /// Write the summary table as JSON.
+    #[arg(long)]
+    pub(crate) summary: Option<PathBuf>,
+    /// Write one JSON line per controller and step: state, per-obstacle h, R,
+    /// P_true, clearance and the premise of the guarantee (W1 to the samples, mass
+    /// outside the support, whether it held, theorem violation).
+    #[arg(long)]
+    pub(crate) steps: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
+pub(crate) struct BatchArgs {
+    #[command(subcommand)]
+    pub(crate) merge: Option<BatchSub>,
+    /// Batch file (TOML).
+    pub(crate) batch: Option<PathBuf>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub(crate) jobs: Option<usize>,
+    /// Run only shard k of n (`k/n`), e.g. from a Slurm job array.
+    #[arg(long)]
+    pub(crate) shard: Option<String>,
+    /// Results file (default: results/<name>/episodes.jsonl, or episodes.k-of-n.jsonl for a shard).
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+    /// Skip the report at the end.
+    #[arg(long)]
+    pub(crate) no_report: bool,
+}
+#[derive(Subcommand, Debug)]
+pub(crate) enum BatchSub {
+    /// Combine shard outputs into one results file (deduplicated, sorted by key).
+    Merge {
+        /// Output results file.
+        #[arg(long)]
+        out: PathBuf,
+        /// Shard results files.
+        inputs: Vec<PathBuf>,
+    },
+}
+
+/// A parser of one of `names` into the core's type: the core has no clap, so its
+/// choices parse through `FromStr`; clap lists the names in help and errors.
+fn choice<T, const N: usize>(names: [&'static str; N]) -> impl clap::builder::TypedValueParser<Value = T>
+where
+    T: std::str::FromStr<Err = String> + Clone + Send + Sync + 'static,
+{
+    clap::builder::PossibleValuesParser::new(names).try_map(|s| s.parse::<T>())
+}

@@ -1,0 +1,222 @@
+//! The batch runner: plans a batch, skips the jobs its results file already
+//! holds, runs the rest in parallel (rayon; each episode seeded by its own seed, so
+//! the records do not depend on `--jobs`) and appends one record per episode.
+
+use std::path::PathBuf;
+
+use drcbf_core::batch::*;
+use drcbf_core::outcome::Outcome;
+use drcbf_sim::episode::{self, Observer, StepView};
+use std::collections::HashMap;
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// Options of [`run_batch`].
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Worker threads.
+    pub jobs: usize,
+    /// `(k, n)` shard.
+    pub shard: Option<(usize, usize)>,
+    /// Results file.
+    pub out: PathBuf,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+struct Trajectory(Vec<[f32; 2]>);
+impl Observer for Trajectory {
+    fn on_step(&mut self, v: &StepView<'_>) {
+        if v.step.is_multiple_of(5) {
+            self.0.push([v.state[0] as f32, v.state[1] as f32]);
+        }
+    }
+}
+
+/// What [`run_batch`] did.
+#[derive(Debug, Default, Clone)]
+pub struct BatchOutcome {
+    /// Episodes run now.
+    pub ran: usize,
+    /// Of those, episodes that failed (outcome `failed`: a non-finite state,
+    /// a filter or simulation error).
+    pub failed: usize,
+    /// Jobs skipped: the file held a record of the identical job.
+    pub skipped: usize,
+    /// Jobs re-run although the file held a record under their key: it came
+    /// from a different job definition (edited `set`, scenario content,
+    /// `base_seed`, or an older record format). The new record supersedes it.
+    pub stale: usize,
+    /// Records of the file whose key is not in this (shard of the) grid.
+    pub foreign: usize,
+    /// Bytes of a torn last line cut off before appending.
+    pub torn_tail: usize,
+    /// Lines of the file that are not records (left in place; their
+    /// episodes count as not done).
+    pub unreadable: Vec<usize>,
+}
+
+/// Runs one job to a record (a setup failure is a failed record, not an error).
+pub fn run_job(
+    spec: &BatchSpec,
+    plan: &Plan,
+    planned: &PlannedJob,
+    models: &HashMap<String, drcbf_sim::SharedModel>,
+) -> EpisodeRecord {
+    let job = &planned.job;
+    let identity = plan.identity(planned);
+    let t0 = Instant::now();
+    let failed = |reason: String| EpisodeRecord {
+        key: job.key(),
+        cell: job.cell(),
+        job: job.clone(),
+        identity: identity.clone(),
+        shift_w1: f64::NAN,
+        metrics: Metrics {
+            outcome: Outcome::Failed,
+            reason,
+            ..Default::default()
+        },
+        timing: Timing::default(),
+        trajectory: None,
+        scene: None,
+    };
+    let scn = match job.scenario(spec) {
+        Ok(s) => s,
+        Err(e) => return failed(e),
+    };
+    let Some(shared) = models.get(&model_key(job)) else {
+        return failed("model not loaded".into());
+    };
+    let mut traj = Trajectory(Vec::new());
+    let res = episode::run_episode(&scn, job.filter, job.filter.as_str(), shared, &mut traj);
+    let s = match res {
+        Ok(s) => s,
+        Err(e) => return failed(e.to_string()),
+    };
+    EpisodeRecord {
+        key: job.key(),
+        cell: job.cell(),
+        job: job.clone(),
+        identity,
+        shift_w1: s.shift_w1,
+        metrics: Metrics::from_summary(&s, scn.goal.is_some()),
+        timing: Timing {
+            latency_p50_us: s.latency_p50_us,
+            latency_p99_us: s.latency_p99_us,
+            episode_ms: t0.elapsed().as_secs_f64() * 1e3,
+        },
+        trajectory: job.keep_trajectory.then_some(traj.0),
+        scene: job
+            .keep_trajectory
+            .then(|| EpisodeScene::of(&scn, shared.robot_radius_m())),
+    }
+}
+
+/// Runs (or resumes) a batch. Planning comes first and touches no file:
+/// every cell's scenario is resolved and its filter built, so a bad cell is
+/// an error naming it before any episode runs. Then the results file is
+/// locked, read, and every job whose identical record it holds is skipped.
+pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, BatchError> {
+    // One MuJoCo model per scenario and mismatch level: mass, inertia, servo
+    // gains, rotor lag, friction and drag are edits of the model itself.
+    let mut models = HashMap::new();
+    for s in &spec.scenarios {
+        let base = load_scenario(s, &spec.set)?;
+        for m in &spec.mismatches {
+            let mut scn = base.clone();
+            if !m.is_none() {
+                scn.mismatch = m.clone();
+            }
+            let model = episode::load_model(&scn).map_err(|e| BatchError::Spec {
+                path: s.clone(),
+                message: e.to_string(),
+            })?;
+            models.insert(format!("{s}|{}", mismatch_label(m)), model);
+        }
+    }
+    let mut plan = spec.plan_with(&mut |job, scn| {
+        let shared = models
+            .get(&model_key(job))
+            .ok_or_else(|| "model not loaded".to_owned())?;
+        episode::build_filter(scn, job.filter, shared, scn.seed)
+            .map(drop)
+            .map_err(|e| e.to_string())
+    })?;
+    let mut jobs = std::mem::take(&mut plan.jobs);
+    if let Some((k, n)) = opts.shard {
+        jobs = shard(jobs, k, n);
+    }
+    let (writer, read) = ResultsWriter::open(&opts.out)?;
+    let mut outcome = BatchOutcome {
+        torn_tail: read.torn_tail,
+        unreadable: read.unreadable,
+        ..Default::default()
+    };
+    // Key → job hashes the file holds (`None`: a record without identity).
+    let mut held: HashMap<String, Vec<Option<u64>>> = HashMap::new();
+    for r in read.records {
+        held.entry(r.key)
+            .or_default()
+            .push(parse_job_hash(&r.identity.job));
+    }
+    // Keys are unique in a plan: what is left in `held` afterwards is foreign.
+    jobs.retain(|j| match held.remove(&j.job.key()) {
+        Some(ids) if ids.contains(&Some(j.job_hash)) => {
+            outcome.skipped += 1;
+            false
+        }
+        Some(_) => {
+            outcome.stale += 1;
+            true
+        }
+        None => true,
+    });
+    outcome.foreign = held.values().map(Vec::len).sum();
+    let writer = Mutex::new(writer);
+    let bar = if opts.progress {
+        let b = indicatif::ProgressBar::new(jobs.len() as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} episodes · {per_sec} · ETA {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.jobs.max(1))
+        .build()
+        .map_err(|e| BatchError::Io {
+            path: "thread pool".into(),
+            source: std::io::Error::other(e),
+        })?;
+    let first_err: Mutex<Option<BatchError>> = Mutex::new(None);
+    let failed = std::sync::atomic::AtomicUsize::new(0);
+    pool.install(|| {
+        use rayon::prelude::*;
+        jobs.par_iter().for_each(|job| {
+            let rec = run_job(spec, &plan, job, &models);
+            if rec.metrics.outcome == Outcome::Failed {
+                failed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+            if let Ok(mut w) = writer.lock() {
+                if let Err(e) = w.append(&rec) {
+                    if let Ok(mut fe) = first_err.lock() {
+                        fe.get_or_insert(e);
+                    }
+                }
+            }
+            bar.inc(1);
+        });
+    });
+    bar.finish_and_clear();
+    if let Some(e) = first_err.into_inner().ok().flatten() {
+        return Err(e);
+    }
+    outcome.ran = jobs.len();
+    outcome.failed = failed.into_inner();
+    Ok(outcome)
+}

@@ -1,0 +1,612 @@
+//! Safety constraints `h(x, w) ≤ 0` with analytic state derivatives.
+//!
+//! [`Barrier`] is the math the filters need: the value, state gradient and Hessian of
+//! `h(x, w)`, the dimension of `w` and how `w` enters. Drawing and clearance are a
+//! separate, optional [`Shape`]. The built-in barriers act on a planar position
+//! `p = (x[i], x[j])` of the state (`[i, j] = [0, 1]` unless set with
+//! `with_position`) and say how their noise enters:
+//!
+//! | type | `h(x, w)` | noise |
+//! |---|---|---|
+//! | [`CircularObstacle`] | `ρ² − ‖p − c‖² + w` | additive, `w ∈ ℝ` |
+//! | [`NoisyRimObstacle`] | `ρ² − ‖p − c‖² + σ(x) ξ` | state-dependent scale, `ξ ∈ ℝ` |
+//! | [`UncertainCentreObstacle`] | `ρ² − ‖p − (c + w)‖²` | uncertain centre, `w ∈ ℝ²` |
+//!
+//! with the "noisy rim" scale `σ(x) = σ₀ + σ₁ exp(−(‖p − c‖ − ρ)² / (2 b²))`: the
+//! noise is strongest on the obstacle's rim, like the shaded band of the paper's
+//! figures.
+//!
+//! How each kind of noise reaches the risk layer: `docs/math.md#the-safety-constraint`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ParamError;
+
+/// How the noise enters `h`; the risk layer uses it to pick its fast path and to
+/// form the state gradient of the support bounds and of the ball radius.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NoiseEntry {
+    /// `h(x, w) = h₀(x) + w`, `w` scalar, so `∇ₓh` and `∇²ₓh` do not depend on `w`:
+    /// the filters evaluate `h(x, 0)`, `∇ₓh(x, 0)` and `∇²ₓh(x, 0)` once per step and
+    /// form `h(x, 0) + w_m` for the samples.
+    Additive,
+    /// `h(x, ξ) = h₀(x) + σ(x) ξ`, `ξ` scalar, with `σ(x)`, its gradient and Hessian
+    /// in the two state coordinates `position` (σ depends on no other coordinate);
+    /// the filters form `h(x, 0) + σ ξ_m` for the samples.
+    Scaled {
+        /// σ(x).
+        sigma: f64,
+        /// ∂σ/∂(x\[position\[0\]\], x\[position\[1\]\]).
+        dsigma: [f64; 2],
+        /// The matching 2 × 2 Hessian, row-major (the support bounds `h₀ + σ ξ_hi`
+        /// and the ball radius `σ ε` curve with it, so the high-order filters need
+        /// it).
+        d2sigma: [f64; 4],
+        /// The state indices σ depends on.
+        position: [usize; 2],
+    },
+    /// `h(x, w) = ρ² − ‖p − (c + w)‖²`, `w ∈ ℝ²`, `p = (x[position[0]],
+    /// x[position[1]])`: a disc whose centre is uncertain. The filters solve the
+    /// exact second-order cone program of the W1 ball for it.
+    UncertainCentre {
+        /// Nominal centre `c`.
+        centre: [f64; 2],
+        /// Radius `ρ`.
+        radius: f64,
+        /// The state indices of `p`.
+        position: [usize; 2],
+    },
+    /// Anything else: only per-sample values count.
+    General,
+}
+
+/// A safety constraint `h(x, w) ≤ 0` with analytic `∇ₓh` and `∇²ₓh`.
+///
+/// `x` is the full state; `w` the noise sample (length [`Barrier::noise_dim`]).
+/// Gradients are written into `grad` (length `x.len()`), Hessians into the
+/// row-major `hess` (length `x.len()²`); both are *overwritten*. The noise-free
+/// barrier is `h(x, 0)` with `0` of length `noise_dim`.
+pub trait Barrier: Send + Sync + std::fmt::Debug {
+    /// Name of the obstacle (used in diagnostics and recordings).
+    fn name(&self) -> &str;
+    /// Dimension of the noise sample.
+    fn noise_dim(&self) -> usize;
+    /// `h(x, w)`.
+    fn value(&self, x: &[f64], w: &[f64]) -> f64;
+    /// `∇ₓh(x, w)`.
+    fn gradient(&self, x: &[f64], w: &[f64], grad: &mut [f64]);
+    /// `∇²ₓh(x, w)`, row-major.
+    fn hessian(&self, x: &[f64], w: &[f64], hess: &mut [f64]);
+    /// How the noise enters at `x`.
+    fn noise_entry(&self, x: &[f64]) -> NoiseEntry;
+    /// The obstacle's physical shape, for drawing and clearance (`None`: the
+    /// barrier has none; recordings then draw nothing and clearance is NaN).
+    fn shape(&self) -> Option<&dyn Shape> {
+        None
+    }
+}
+
+/// The physical shape of an obstacle: what recordings draw and what clearance is
+/// measured to (not used by the filters).
+pub trait Shape {
+    /// Centre and radius of the disc that draws the obstacle.
+    fn disc(&self) -> ([f64; 2], f64);
+    /// Signed clearance from the obstacle's boundary (negative inside).
+    fn clearance(&self, x: &[f64]) -> f64;
+}
+
+/// Clearance of `b` at `x`, NaN when it has no [`Shape`].
+pub fn clearance(b: &dyn Barrier, x: &[f64]) -> f64 {
+    b.shape().map_or(f64::NAN, |s| s.clearance(x))
+}
+
+/// The disc drawing `b`, if it has a [`Shape`].
+pub fn disc(b: &dyn Barrier) -> Option<([f64; 2], f64)> {
+    b.shape().map(|s| s.disc())
+}
+
+/// Serializable description of a barrier, as scenario files spell it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum BarrierSpec {
+    /// Circular obstacle with additive noise (the paper's).
+    Circle {
+        /// Name.
+        name: String,
+        /// Centre `c` \[m\].
+        centre: [f64; 2],
+        /// Radius `ρ` \[m\].
+        radius: f64,
+    },
+    /// Circular obstacle whose noise scale peaks on its rim.
+    NoisyRim {
+        /// Name.
+        name: String,
+        /// Centre \[m\].
+        centre: [f64; 2],
+        /// Radius \[m\].
+        radius: f64,
+        /// Base scale σ₀ (multiplies ξ).
+        sigma0: f64,
+        /// Rim scale σ₁.
+        sigma1: f64,
+        /// Rim band width b \[m\].
+        band: f64,
+    },
+    /// Circular obstacle whose centre is uncertain (`w ∈ ℝ²`).
+    UncertainCentre {
+        /// Name.
+        name: String,
+        /// Nominal centre \[m\].
+        centre: [f64; 2],
+        /// Radius \[m\].
+        radius: f64,
+    },
+}
+
+impl BarrierSpec {
+    /// Builds the barrier, checking its parameters.
+    pub fn build(&self) -> Result<Box<dyn Barrier>, ParamError> {
+        let check = |name: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ParamError {
+                    name,
+                    value: format!("{v}"),
+                    reason: "must be finite and > 0",
+                })
+            }
+        };
+        let (BarrierSpec::Circle { centre, .. }
+        | BarrierSpec::NoisyRim { centre, .. }
+        | BarrierSpec::UncertainCentre { centre, .. }) = self;
+        if let Some(c) = centre.iter().find(|c| !c.is_finite()) {
+            return Err(ParamError {
+                name: "obstacle.centre",
+                value: format!("{c}"),
+                reason: "must be finite",
+            });
+        }
+        Ok(match self {
+            BarrierSpec::Circle {
+                name,
+                centre,
+                radius,
+            } => {
+                check("obstacle.radius", *radius)?;
+                Box::new(CircularObstacle::new(name, *centre, *radius))
+            }
+            BarrierSpec::NoisyRim {
+                name,
+                centre,
+                radius,
+                sigma0,
+                sigma1,
+                band,
+            } => {
+                check("obstacle.radius", *radius)?;
+                check("obstacle.band", *band)?;
+                if !(sigma0.is_finite() && *sigma0 >= 0.0) {
+                    return Err(ParamError {
+                        name: "obstacle.sigma0",
+                        value: format!("{sigma0}"),
+                        reason: "must be finite and ≥ 0",
+                    });
+                }
+                if !(sigma1.is_finite() && *sigma1 >= 0.0) {
+                    return Err(ParamError {
+                        name: "obstacle.sigma1",
+                        value: format!("{sigma1}"),
+                        reason: "must be finite and ≥ 0",
+                    });
+                }
+                Box::new(NoisyRimObstacle {
+                    base: CircularObstacle::new(name, *centre, *radius),
+                    sigma0: *sigma0,
+                    sigma1: *sigma1,
+                    band: *band,
+                })
+            }
+            BarrierSpec::UncertainCentre {
+                name,
+                centre,
+                radius,
+            } => {
+                check("obstacle.radius", *radius)?;
+                Box::new(UncertainCentreObstacle {
+                    base: CircularObstacle::new(name, *centre, *radius),
+                })
+            }
+        })
+    }
+
+    /// The same barrier with its radius grown by `margin` (e.g. the robot's radius,
+    /// so that a point-robot barrier means no physical contact).
+    pub fn inflated(&self, margin: f64) -> Self {
+        let mut s = self.clone();
+        match &mut s {
+            BarrierSpec::Circle { radius, .. }
+            | BarrierSpec::NoisyRim { radius, .. }
+            | BarrierSpec::UncertainCentre { radius, .. } => *radius += margin,
+        }
+        s
+    }
+
+    /// Name of the obstacle.
+    pub fn name(&self) -> &str {
+        match self {
+            BarrierSpec::Circle { name, .. }
+            | BarrierSpec::NoisyRim { name, .. }
+            | BarrierSpec::UncertainCentre { name, .. } => name,
+        }
+    }
+}
+
+fn zero(buf: &mut [f64]) {
+    buf.iter_mut().for_each(|v| *v = 0.0);
+}
+
+/// `h = ρ² − ‖p − c‖² + w`: outside a disc, additive noise (the paper's barrier).
+#[derive(Debug, Clone)]
+pub struct CircularObstacle {
+    name: String,
+    /// Centre `c` \[m\].
+    pub centre: [f64; 2],
+    /// Radius `ρ` \[m\].
+    pub radius: f64,
+    /// State indices of the position `p`.
+    pub position: [usize; 2],
+}
+
+impl CircularObstacle {
+    /// A disc of radius `radius` at `centre`.
+    pub fn new(name: &str, centre: [f64; 2], radius: f64) -> Self {
+        Self {
+            name: name.to_owned(),
+            centre,
+            radius,
+            position: [0, 1],
+        }
+    }
+
+    /// The same disc on the position `(x[i], x[j])` instead of `(x[0], x[1])`.
+    pub fn with_position(mut self, i: usize, j: usize) -> Self {
+        self.position = [i, j];
+        self
+    }
+
+    /// `p − c`.
+    fn offset(&self, x: &[f64]) -> [f64; 2] {
+        [
+            x[self.position[0]] - self.centre[0],
+            x[self.position[1]] - self.centre[1],
+        ]
+    }
+
+    /// Noise-free part `h₀(p) = ρ² − ‖p − c‖²`.
+    fn h0(&self, x: &[f64]) -> f64 {
+        let d = self.offset(x);
+        self.radius * self.radius - d[0].powi(2) - d[1].powi(2)
+    }
+
+    /// `∇h₀ = −2 (p − c)` on the position block.
+    fn grad0(&self, x: &[f64], grad: &mut [f64]) {
+        zero(grad);
+        let d = self.offset(x);
+        grad[self.position[0]] = -2.0 * d[0];
+        grad[self.position[1]] = -2.0 * d[1];
+    }
+
+    /// `∇²h₀ = −2 I` on the position block.
+    fn hess0(&self, n: usize, hess: &mut [f64]) {
+        zero(hess);
+        let [i, j] = self.position;
+        hess[i * n + i] = -2.0;
+        hess[j * n + j] = -2.0;
+    }
+}
+
+impl Shape for CircularObstacle {
+    fn disc(&self) -> ([f64; 2], f64) {
+        (self.centre, self.radius)
+    }
+    /// `‖p − c‖ − ρ`.
+    fn clearance(&self, x: &[f64]) -> f64 {
+        let d = self.offset(x);
+        (d[0].powi(2) + d[1].powi(2)).sqrt() - self.radius
+    }
+}
+
+impl Barrier for CircularObstacle {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn noise_dim(&self) -> usize {
+        1
+    }
+    fn value(&self, x: &[f64], w: &[f64]) -> f64 {
+        self.h0(x) + w.first().copied().unwrap_or(0.0)
+    }
+    fn gradient(&self, x: &[f64], _w: &[f64], grad: &mut [f64]) {
+        self.grad0(x, grad);
+    }
+    fn hessian(&self, x: &[f64], _w: &[f64], hess: &mut [f64]) {
+        self.hess0(x.len(), hess);
+    }
+    fn noise_entry(&self, _x: &[f64]) -> NoiseEntry {
+        NoiseEntry::Additive
+    }
+    fn shape(&self) -> Option<&dyn Shape> {
+        Some(self)
+    }
+}
+
+/// `h = ρ² − ‖p − c‖² + σ(x) ξ` with `σ(x) = σ₀ + σ₁ exp(−(r − ρ)²/(2b²))`,
+/// `r = ‖p − c‖`: state-dependent noise that peaks on the rim.
+#[derive(Debug, Clone)]
+pub struct NoisyRimObstacle {
+    base: CircularObstacle,
+    /// Base scale σ₀.
+    pub sigma0: f64,
+    /// Rim scale σ₁.
+    pub sigma1: f64,
+    /// Band width b \[m\].
+    pub band: f64,
+}
+
+impl NoisyRimObstacle {
+    /// Builds the obstacle (parameters as in [`BarrierSpec::NoisyRim`]).
+    pub fn new(
+        name: &str,
+        centre: [f64; 2],
+        radius: f64,
+        sigma0: f64,
+        sigma1: f64,
+        band: f64,
+    ) -> Self {
+        Self {
+            base: CircularObstacle::new(name, centre, radius),
+            sigma0,
+            sigma1,
+            band,
+        }
+    }
+
+    /// The same obstacle on the position `(x[i], x[j])`.
+    pub fn with_position(mut self, i: usize, j: usize) -> Self {
+        self.base = self.base.with_position(i, j);
+        self
+    }
+
+    /// `σ`, `∇_p σ`, `∇²_p σ` (2×2 row-major) at `x`.
+    pub fn sigma(&self, x: &[f64]) -> (f64, [f64; 2], [f64; 4]) {
+        let d = self.base.offset(x);
+        let r = (d[0] * d[0] + d[1] * d[1]).sqrt().max(1e-12);
+        let b2 = self.band * self.band;
+        let e = (-(r - self.base.radius).powi(2) / (2.0 * b2)).exp();
+        let s = self.sigma0 + self.sigma1 * e;
+        // dσ/dr = −σ₁ e (r − ρ)/b², d²σ/dr² = σ₁ e ((r − ρ)²/b² − 1)/b².
+        let u = r - self.base.radius;
+        let ds_dr = -self.sigma1 * e * u / b2;
+        let d2s_dr2 = self.sigma1 * e * (u * u / b2 - 1.0) / b2;
+        let n = [d[0] / r, d[1] / r];
+        let g = [ds_dr * n[0], ds_dr * n[1]];
+        // ∇²σ = σ'' n nᵀ + (σ'/r)(I − n nᵀ).
+        let mut h = [0.0; 4];
+        for i in 0..2 {
+            for j in 0..2 {
+                let nn = n[i] * n[j];
+                let id = if i == j { 1.0 } else { 0.0 };
+                h[2 * i + j] = d2s_dr2 * nn + ds_dr / r * (id - nn);
+            }
+        }
+        (s, g, h)
+    }
+}
+
+impl Barrier for NoisyRimObstacle {
+    fn name(&self) -> &str {
+        &self.base.name
+    }
+    fn noise_dim(&self) -> usize {
+        1
+    }
+    fn value(&self, x: &[f64], w: &[f64]) -> f64 {
+        let (s, _, _) = self.sigma(x);
+        self.base.h0(x) + s * w.first().copied().unwrap_or(0.0)
+    }
+    fn gradient(&self, x: &[f64], w: &[f64], grad: &mut [f64]) {
+        self.base.grad0(x, grad);
+        let xi = w.first().copied().unwrap_or(0.0);
+        let (_, g, _) = self.sigma(x);
+        let [i, j] = self.base.position;
+        grad[i] += xi * g[0];
+        grad[j] += xi * g[1];
+    }
+    fn hessian(&self, x: &[f64], w: &[f64], hess: &mut [f64]) {
+        let n = x.len();
+        self.base.hess0(n, hess);
+        let xi = w.first().copied().unwrap_or(0.0);
+        let (_, _, h) = self.sigma(x);
+        let [i, j] = self.base.position;
+        hess[i * n + i] += xi * h[0];
+        hess[i * n + j] += xi * h[1];
+        hess[j * n + i] += xi * h[2];
+        hess[j * n + j] += xi * h[3];
+    }
+    fn noise_entry(&self, x: &[f64]) -> NoiseEntry {
+        let (sigma, dsigma, d2sigma) = self.sigma(x);
+        NoiseEntry::Scaled {
+            sigma,
+            dsigma,
+            d2sigma,
+            position: self.base.position,
+        }
+    }
+    fn shape(&self) -> Option<&dyn Shape> {
+        Some(&self.base)
+    }
+}
+
+/// `h = ρ² − ‖p − (c + w)‖²`, `w ∈ ℝ²`: the obstacle's centre is uncertain.
+/// The loss is concave in `w`.
+#[derive(Debug, Clone)]
+pub struct UncertainCentreObstacle {
+    base: CircularObstacle,
+}
+
+impl UncertainCentreObstacle {
+    /// Builds the obstacle at nominal centre `centre`.
+    pub fn new(name: &str, centre: [f64; 2], radius: f64) -> Self {
+        Self {
+            base: CircularObstacle::new(name, centre, radius),
+        }
+    }
+
+    /// The same obstacle on the position `(x[i], x[j])`.
+    pub fn with_position(mut self, i: usize, j: usize) -> Self {
+        self.base = self.base.with_position(i, j);
+        self
+    }
+}
+
+impl Barrier for UncertainCentreObstacle {
+    fn name(&self) -> &str {
+        &self.base.name
+    }
+    fn noise_dim(&self) -> usize {
+        2
+    }
+    fn value(&self, x: &[f64], w: &[f64]) -> f64 {
+        let (w0, w1) = (
+            w.first().copied().unwrap_or(0.0),
+            w.get(1).copied().unwrap_or(0.0),
+        );
+        let [i, j] = self.base.position;
+        self.base.radius.powi(2)
+            - (x[i] - self.base.centre[0] - w0).powi(2)
+            - (x[j] - self.base.centre[1] - w1).powi(2)
+    }
+    fn gradient(&self, x: &[f64], w: &[f64], grad: &mut [f64]) {
+        let (w0, w1) = (
+            w.first().copied().unwrap_or(0.0),
+            w.get(1).copied().unwrap_or(0.0),
+        );
+        zero(grad);
+        let [i, j] = self.base.position;
+        grad[i] = -2.0 * (x[i] - self.base.centre[0] - w0);
+        grad[j] = -2.0 * (x[j] - self.base.centre[1] - w1);
+    }
+    fn hessian(&self, x: &[f64], _w: &[f64], hess: &mut [f64]) {
+        self.base.hess0(x.len(), hess);
+    }
+    fn noise_entry(&self, _x: &[f64]) -> NoiseEntry {
+        NoiseEntry::UncertainCentre {
+            centre: self.base.centre,
+            radius: self.base.radius,
+            position: self.base.position,
+        }
+    }
+    fn shape(&self) -> Option<&dyn Shape> {
+        Some(&self.base)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fd_check(b: &dyn Barrier, x: &[f64], w: &[f64]) {
+        let n = x.len();
+        let mut g = vec![0.0; n];
+        let mut hmat = vec![0.0; n * n];
+        b.gradient(x, w, &mut g);
+        b.hessian(x, w, &mut hmat);
+        let eps = 1e-5;
+        for i in 0..n {
+            let mut xp = x.to_vec();
+            let mut xm = x.to_vec();
+            xp[i] += eps;
+            xm[i] -= eps;
+            let fd = (b.value(&xp, w) - b.value(&xm, w)) / (2.0 * eps);
+            assert!(
+                (fd - g[i]).abs() < 1e-6,
+                "{} grad[{i}]: fd {fd} vs {}",
+                b.name(),
+                g[i]
+            );
+            let mut gp = vec![0.0; n];
+            let mut gm = vec![0.0; n];
+            b.gradient(&xp, w, &mut gp);
+            b.gradient(&xm, w, &mut gm);
+            for j in 0..n {
+                let fd = (gp[j] - gm[j]) / (2.0 * eps);
+                assert!(
+                    (fd - hmat[j * n + i]).abs() < 1e-5,
+                    "{} hess[{j},{i}]",
+                    b.name()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let x3 = [0.3, -0.2, 0.7];
+        let x6 = [1.1, 0.4, -0.1, 0.5, 0.2, 0.3];
+        let circle = CircularObstacle::new("c", [0.5, 0.1], 0.4);
+        let rim = NoisyRimObstacle::new("r", [0.5, 0.1], 0.4, 0.05, 0.2, 0.15);
+        let cen = UncertainCentreObstacle::new("u", [0.5, 0.1], 0.4);
+        for x in [&x3[..], &x6[..]] {
+            fd_check(&circle, x, &[0.03]);
+            fd_check(&rim, x, &[0.7]);
+            fd_check(&rim, x, &[-1.3]);
+            fd_check(&cen, x, &[0.05, -0.02]);
+        }
+        // On another pair of coordinates (the position is not assumed to be x[0..2]).
+        let x6 = [0.2, 0.1, -0.1, 0.45, 0.3, 0.3];
+        let circle = CircularObstacle::new("c", [0.5, 0.1], 0.4).with_position(3, 5);
+        let rim = NoisyRimObstacle::new("r", [0.5, 0.1], 0.4, 0.05, 0.2, 0.15).with_position(4, 2);
+        let cen = UncertainCentreObstacle::new("u", [0.5, 0.1], 0.4).with_position(1, 3);
+        fd_check(&circle, &x6, &[0.03]);
+        fd_check(&rim, &x6, &[0.7]);
+        fd_check(&cen, &x6, &[0.05, -0.02]);
+        let mut g = [0.0; 6];
+        circle.gradient(&x6, &[0.0], &mut g);
+        assert_eq!((g[0], g[1], g[2], g[4]), (0.0, 0.0, 0.0, 0.0), "{g:?}");
+        assert!(g[3] != 0.0 && g[5] != 0.0, "{g:?}");
+    }
+
+    #[test]
+    fn noisy_rim_scale_peaks_on_the_rim() {
+        let rim = NoisyRimObstacle::new("r", [0.0, 0.0], 1.0, 0.01, 0.3, 0.1);
+        let on = rim.sigma(&[1.0, 0.0]).0;
+        let far = rim.sigma(&[2.0, 0.0]).0;
+        assert!((on - 0.31).abs() < 1e-12);
+        assert!(far < 0.011);
+        match rim.noise_entry(&[1.0, 0.0]) {
+            NoiseEntry::Scaled { sigma, .. } => assert!((sigma - on).abs() < 1e-15),
+            other => panic!("expected Scaled, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn spec_rejects_bad_radius() {
+        let spec = BarrierSpec::Circle {
+            name: "o".into(),
+            centre: [0.0, 0.0],
+            radius: -1.0,
+        };
+        let e = spec.build().unwrap_err();
+        assert!(e.to_string().contains("obstacle.radius"), "{e}");
+    }
+
+    #[test]
+    fn clearance_is_signed_distance() {
+        let c = CircularObstacle::new("c", [1.0, 0.0], 0.5);
+        assert!((clearance(&c, &[2.0, 0.0, 0.0]) - 0.5).abs() < 1e-12);
+        assert!((clearance(&c, &[1.0, 0.25, 0.0]) + 0.25).abs() < 1e-12);
+        assert_eq!(disc(&c), Some(([1.0, 0.0], 0.5)));
+    }
+}

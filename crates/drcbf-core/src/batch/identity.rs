@@ -1,0 +1,162 @@
+//! What a record was computed from, as hashes, and the helpers that name a job.
+
+use super::*;
+
+/// What a record was computed from, as hashes (64-bit FNV-1a, hex): records of
+/// one batch definition share `batch_name` and `batch`; a resume reuses a record
+/// only when its `job` hash equals the planned job's.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Identity {
+    /// Record format ([`RECORD_FORMAT`]); 0 for records written before identities.
+    pub format: u32,
+    /// The batch's `name`.
+    pub batch_name: String,
+    /// Hash of the batch definition all its jobs share: `name`, `set`,
+    /// `base_seed` and the record format (the grid lists are not in it, so a
+    /// grown grid keeps it).
+    pub batch: String,
+    /// Hash of the scenario's full content as resolved with `set` (not its
+    /// name), and of its MJCF file when it names one.
+    pub scenario: String,
+    /// Hash of the full resolved job: `batch`, the cell, the seed and the
+    /// scenario exactly as the episode runs it (after every override and shift).
+    pub job: String,
+}
+
+/// A job of the plan.
+#[derive(Debug, Clone)]
+pub struct PlannedJob {
+    /// The job.
+    pub job: Job,
+    /// Its [`Identity::job`] hash (kept as a number: a plan may hold 10⁶ jobs).
+    pub job_hash: u64,
+}
+
+/// The planned jobs of a batch, with what their identities share.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The jobs, in grid order.
+    pub jobs: Vec<PlannedJob>,
+    pub(super) batch_name: String,
+    pub(super) batch: String,
+    pub(super) scenarios: BTreeMap<String, String>,
+}
+
+impl Plan {
+    /// The identity a record of `j` carries.
+    pub fn identity(&self, j: &PlannedJob) -> Identity {
+        Identity {
+            format: RECORD_FORMAT,
+            batch_name: self.batch_name.clone(),
+            batch: self.batch.clone(),
+            scenario: self
+                .scenarios
+                .get(&j.job.scenario)
+                .cloned()
+                .unwrap_or_default(),
+            job: format!("{:016x}", j.job_hash),
+        }
+    }
+}
+
+/// An [`Identity::job`] hash as written, or `None` (older records have none).
+pub fn parse_job_hash(s: &str) -> Option<u64> {
+    (s.len() == 16)
+        .then(|| u64::from_str_radix(s, 16).ok())
+        .flatten()
+}
+
+/// 64-bit FNV-1a over parts, each followed by a separator byte.
+#[derive(Clone, Copy)]
+pub(super) struct Fnv(pub(super) u64);
+
+impl Fnv {
+    pub(super) fn new() -> Self {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+    pub(super) fn part(mut self, bytes: &[u8]) -> Self {
+        for &b in bytes.iter().chain(std::iter::once(&0xff)) {
+            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+        self
+    }
+    pub(super) fn hex(self) -> String {
+        format!("{:016x}", self.0)
+    }
+}
+
+pub(super) fn scenario_bytes(s: &Scenario) -> Result<Vec<u8>, String> {
+    serde_json::to_vec(s).map_err(|e| format!("cannot serialise the scenario: {e}"))
+}
+
+/// The scenario's content and, for an MJCF file (not `builtin:`), the file's
+/// bytes: an edited model is a different scenario.
+pub(super) fn scenario_hash(s: &Scenario) -> Result<String, String> {
+    let mut h = Fnv::new().part(&scenario_bytes(s)?);
+    if !s.model.starts_with("builtin:") {
+        let model = std::fs::read(&s.model).map_err(|e| format!("model `{}`: {e}", s.model))?;
+        h = h.part(&model);
+    }
+    Ok(h.hex())
+}
+
+/// A built-in name or a file.
+pub fn load_scenario(name: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+    if crate::scenario::BUILTINS.iter().any(|(n, _)| *n == name) {
+        Scenario::builtin(name, overrides)
+    } else {
+        Scenario::from_file(Path::new(name), overrides)
+    }
+}
+
+pub(super) fn uses_risk(filter: FilterKind) -> bool {
+    !matches!(filter, FilterKind::Cbf | FilterKind::None)
+}
+
+/// One normal path component: not empty, no separator, not `.` or `..`.
+pub(super) fn is_plain_name(name: &str) -> bool {
+    let mut c = Path::new(name).components();
+    matches!(
+        (c.next(), c.next()),
+        (Some(std::path::Component::Normal(n)), None) if n == std::ffi::OsStr::new(name)
+    ) && !name.contains(['/', '\\', '\0'])
+}
+
+/// A `[mismatch]` level as its non-default knobs, `key=value` joined by `,` in key
+/// order (`none` when there are none): the batch's cell label of that level.
+pub fn mismatch_label(m: &Mismatch) -> String {
+    let (Ok(serde_json::Value::Object(set)), Ok(serde_json::Value::Object(base))) = (
+        serde_json::to_value(m),
+        serde_json::to_value(Mismatch::default()),
+    ) else {
+        return format!("{m:?}");
+    };
+    let parts: Vec<String> = set
+        .iter()
+        .filter(|(k, v)| base.get(*k) != Some(*v))
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect();
+    if parts.is_empty() {
+        "none".to_owned()
+    } else {
+        parts.join(",")
+    }
+}
+
+/// The key of a job's MuJoCo model in the runner: its scenario and mismatch level.
+pub fn model_key(job: &Job) -> String {
+    format!("{}|{}", job.scenario, mismatch_label(&job.mismatch))
+}
+
+/// Refuses a list with a repeated entry, naming it.
+pub(super) fn check_unique(key: &str, items: impl Iterator<Item = String>) -> Result<(), String> {
+    let mut seen = HashSet::new();
+    for it in items {
+        if !seen.insert(it.clone()) {
+            return Err(format!(
+                "`{key}` lists `{it}` twice: a repeated entry would run the same episodes twice"
+            ));
+        }
+    }
+    Ok(())
+}

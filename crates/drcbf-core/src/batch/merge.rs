@@ -1,0 +1,129 @@
+//! Merging shard outputs of one batch.
+
+use super::*;
+
+/// What [`merge`] did.
+#[derive(Debug, Default, Clone)]
+pub struct MergeOutcome {
+    /// Records written.
+    pub episodes: usize,
+    /// Records dropped because another input held the same job (same key and
+    /// job identity).
+    pub duplicates: usize,
+    /// Records dropped because a later line of the same input re-ran the key.
+    pub superseded: usize,
+    /// Inputs whose torn last line was ignored.
+    pub torn: Vec<PathBuf>,
+}
+
+/// Merges the results files of one batch's shards into `out` (sorted by key,
+/// written atomically). Refused: no inputs, a missing or empty input, an input
+/// with unreadable lines, inputs of different batches (name or [`Identity`]),
+/// the same scenario name with different content, the same key with different
+/// job identities, and an `out` that a running batch holds locked.
+pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<MergeOutcome, BatchError> {
+    let fail = |m: String| Err(BatchError::Merge(m));
+    if inputs.is_empty() {
+        return fail("give the shard results files to merge".into());
+    }
+    let target = crate::fsio::resolve_output(out)?;
+    // Replacing a file a batch is appending to would lose its later records.
+    let _held = match std::fs::File::open(&target) {
+        Ok(f) => {
+            lock_exclusive(&f, out)?;
+            Some(f)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(io_err(out)(e)),
+    };
+    let mut outcome = MergeOutcome::default();
+    let mut all: BTreeMap<String, (EpisodeRecord, usize)> = BTreeMap::new();
+    let mut batch: Option<(String, String, usize)> = None;
+    let mut scenarios: BTreeMap<String, (String, usize)> = BTreeMap::new();
+    for (i, p) in inputs.iter().enumerate() {
+        let r = read_results(p)?;
+        if !r.unreadable.is_empty() {
+            return Err(BatchError::Unreadable {
+                path: p.display().to_string(),
+                lines: r.unreadable,
+            });
+        }
+        if r.torn_tail > 0 {
+            outcome.torn.push(p.clone());
+        }
+        if r.records.is_empty() {
+            return fail(format!("{} holds no episode records", p.display()));
+        }
+        let (recs, superseded) = latest_by_key(r.records);
+        outcome.superseded += superseded;
+        for rec in recs {
+            let id = &rec.identity;
+            match &batch {
+                None => batch = Some((id.batch_name.clone(), id.batch.clone(), i)),
+                Some((name, hash, j)) if *name != id.batch_name || *hash != id.batch => {
+                    let why = if *name != id.batch_name {
+                        format!("batch `{name}` and batch `{}`", id.batch_name)
+                    } else {
+                        format!(
+                            "batch `{name}` with different `set`, `base_seed` or record format (identity {hash} and {})",
+                            id.batch
+                        )
+                    };
+                    return fail(format!(
+                        "{} and {} hold different batches ({why}): merge the shards of one batch definition",
+                        inputs[*j].display(),
+                        p.display()
+                    ));
+                }
+                Some(_) => {}
+            }
+            match scenarios.get(&rec.job.scenario) {
+                None => {
+                    scenarios.insert(rec.job.scenario.clone(), (id.scenario.clone(), i));
+                }
+                Some((h, j)) if *h != id.scenario => {
+                    return fail(format!(
+                        "{} and {} ran different contents of scenario `{}`",
+                        inputs[*j].display(),
+                        p.display(),
+                        rec.job.scenario
+                    ));
+                }
+                Some(_) => {}
+            }
+            match all.get(&rec.key) {
+                None => {
+                    all.insert(rec.key.clone(), (rec, i));
+                }
+                Some((old, j)) if old.identity.job != rec.identity.job => {
+                    return fail(format!(
+                        "{} and {} hold different jobs under one key `{}`",
+                        inputs[*j].display(),
+                        p.display(),
+                        rec.key
+                    ));
+                }
+                Some(_) => outcome.duplicates += 1,
+            }
+        }
+    }
+    let mut f = std::io::BufWriter::new(crate::fsio::AtomicFile::create(&target)?);
+    for (r, _) in all.values() {
+        let line = serde_json::to_string(r).map_err(|e| BatchError::Io {
+            path: out.display().to_string(),
+            source: std::io::Error::other(e),
+        })?;
+        writeln!(f, "{line}").map_err(io_err(out))?;
+    }
+    let f = f
+        .into_inner()
+        .map_err(|e| io_err(out)(std::io::Error::other(e.to_string())))?;
+    f.commit()?;
+    outcome.episodes = all.len();
+    Ok(outcome)
+}
+
+/// Keys already present in a results file.
+pub fn done_keys(path: &Path) -> Result<HashSet<String>, BatchError> {
+    Ok(read_records(path)?.into_iter().map(|r| r.key).collect())
+}

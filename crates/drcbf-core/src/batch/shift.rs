@@ -1,0 +1,152 @@
+//! Shifts of the world's noise against the nominal law: one axis of the grid.
+
+use super::*;
+
+/// A shift of the true noise against the controller's nominal Gaussian `N(μ, σ²)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Shift {
+    /// The true noise is the nominal. A struct variant, not a unit one: serde's
+    /// `deny_unknown_fields` ignores extra keys of a unit variant in an
+    /// internally tagged enum, so `{ kind = "none", delta = 0.1 }` was accepted.
+    None {},
+    /// `N(μ + delta, σ²)`.
+    Mean {
+        /// Shift of the mean.
+        delta: f64,
+    },
+    /// `N(μ, (factor σ)²)`.
+    Scale {
+        /// Inflation factor.
+        factor: f64,
+    },
+    /// Laplace with the nominal's mean and standard deviation.
+    Laplace {
+        /// Extra mean shift.
+        #[serde(default)]
+        delta: f64,
+    },
+    /// Student-t with ν degrees of freedom, the nominal's mean and standard deviation.
+    StudentT {
+        /// Degrees of freedom ν > 2.
+        dof: f64,
+    },
+    /// `(1 − weight) N(μ, σ²) + weight N(μ + offset, σ²)`.
+    Mixture {
+        /// Weight of the shifted component.
+        weight: f64,
+        /// Offset of its mean.
+        offset: f64,
+    },
+    /// The CVaR-worst law at level `alpha` in the type-1 Wasserstein ball of
+    /// radius `radius` around the nominal ([`Noise::CvarWorst`]): the upper
+    /// `1 − alpha` tail moved up, by `radius / (1 − alpha)` without a cap, never
+    /// above `hi` with one. Works for any (continuous) nominal law.
+    CvarWorst {
+        /// Ball radius r ≥ 0 (W1 to the nominal is exactly r).
+        radius: f64,
+        /// CVaR level α ∈ (0, 1).
+        alpha: f64,
+        /// Optional support upper bound nothing is moved above.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        hi: Option<f64>,
+    },
+    /// The chance-worst law at `threshold` in the ball of radius `radius` around
+    /// the nominal ([`Noise::ChanceWorst`]): the mass just below the threshold
+    /// moved just above it. Works for any (continuous) nominal law.
+    ChanceWorst {
+        /// Ball radius r ≥ 0 (W1 to the nominal is exactly r).
+        radius: f64,
+        /// Threshold t of the chance `P(w > t)`.
+        threshold: f64,
+    },
+}
+
+impl Shift {
+    /// Short label used in keys and tables.
+    pub fn label(&self) -> String {
+        match self {
+            Shift::None {} => "none".into(),
+            Shift::Mean { delta } => format!("mean{delta:+}"),
+            Shift::Scale { factor } => format!("scale×{factor}"),
+            Shift::Laplace { delta } => format!("laplace{delta:+}"),
+            Shift::StudentT { dof } => format!("t{dof}"),
+            Shift::Mixture { weight, offset } => format!("mix{weight}@{offset:+}"),
+            Shift::CvarWorst { radius, alpha, hi } => match hi {
+                Some(h) => format!("cvar-worst r={radius} α={alpha} hi={h}"),
+                None => format!("cvar-worst r={radius} α={alpha}"),
+            },
+            Shift::ChanceWorst { radius, threshold } => {
+                format!("chance-worst r={radius} @{threshold}")
+            }
+        }
+    }
+
+    /// The true noise for a nominal law.
+    pub fn apply(&self, nominal: &Noise) -> Result<Noise, String> {
+        // The adversarial laws are push-forwards of any continuous nominal.
+        let adversarial = match *self {
+            Shift::CvarWorst { radius, alpha, hi } => Some(Noise::CvarWorst {
+                base: Box::new(nominal.clone()),
+                alpha,
+                radius,
+                hi,
+            }),
+            Shift::ChanceWorst { radius, threshold } => Some(Noise::ChanceWorst {
+                base: Box::new(nominal.clone()),
+                threshold,
+                radius,
+            }),
+            _ => None,
+        };
+        if let Some(n) = adversarial {
+            n.validate().map_err(|e| e.to_string())?;
+            return Ok(n);
+        }
+        let Noise::Gaussian { mean, std } = *nominal else {
+            return match self {
+                Shift::None {} => Ok(nominal.clone()),
+                _ => Err("shifts are defined against a Gaussian controller_noise".into()),
+            };
+        };
+        let n = match *self {
+            Shift::None {} => nominal.clone(),
+            Shift::Mean { delta } => Noise::Gaussian {
+                mean: mean + delta,
+                std,
+            },
+            Shift::Scale { factor } => Noise::Gaussian {
+                mean,
+                std: factor * std,
+            },
+            Shift::Laplace { delta } => Noise::Laplace {
+                mean: mean + delta,
+                scale: std / std::f64::consts::SQRT_2,
+            },
+            Shift::StudentT { dof } => {
+                if dof <= 2.0 {
+                    return Err(format!(
+                        "student-t dof = {dof} must exceed 2 (finite variance)"
+                    ));
+                }
+                Noise::StudentT {
+                    mean,
+                    scale: std * ((dof - 2.0) / dof).sqrt(),
+                    dof,
+                }
+            }
+            Shift::Mixture { weight, offset } => Noise::Mixture {
+                mean1: mean,
+                std1: std,
+                mean2: mean + offset,
+                std2: std,
+                weight,
+            },
+            Shift::CvarWorst { .. } | Shift::ChanceWorst { .. } => {
+                unreachable!("handled above")
+            }
+        };
+        n.validate().map_err(|e| e.to_string())?;
+        Ok(n)
+    }
+}

@@ -1,0 +1,512 @@
+//! The batch file, its grid and its plan: jobs in a fixed order, checked before work; shards.
+
+use super::*;
+
+/// A batch file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatchSpec {
+    /// Name (the default output folder is `results/<name>`).
+    pub name: String,
+    /// Built-in scenario names or scenario files.
+    pub scenarios: Vec<String>,
+    /// Filters.
+    pub filters: Vec<FilterKind>,
+    /// Risk measures (DR filters only; others run once).
+    #[serde(default = "default_measures")]
+    pub measures: Vec<MeasureName>,
+    /// CVaR levels.
+    #[serde(default = "default_alphas")]
+    pub alphas: Vec<f64>,
+    /// Ball radii (DR filters).
+    #[serde(default = "default_eps")]
+    pub epsilons: Vec<f64>,
+    /// Sample counts (DR filters).
+    #[serde(default = "default_ns")]
+    pub n_samples: Vec<usize>,
+    /// True-noise shifts.
+    #[serde(default = "default_shifts")]
+    pub shifts: Vec<Shift>,
+    /// Where the controller's samples come from (`filter.samples`): `nominal`,
+    /// `true`, `window`.
+    #[serde(default = "default_sources")]
+    pub samples: Vec<SampleSource>,
+    /// `[mismatch]` levels: each entry replaces the scenario's own `mismatch` table
+    /// for its cells (`{}`, the default, keeps the scenario's own).
+    #[serde(default = "default_mismatches")]
+    pub mismatches: Vec<Mismatch>,
+    /// Seeds per cell.
+    pub seeds: u64,
+    /// First seed.
+    #[serde(default)]
+    pub base_seed: u64,
+    /// Scenario overrides applied to every episode (`key=value`).
+    #[serde(default)]
+    pub set: Vec<String>,
+    /// How many seeds per cell keep a (downsampled) trajectory for plots.
+    #[serde(default = "default_traj")]
+    pub trajectories_per_cell: u64,
+    /// The largest grid (jobs) this batch may plan; [`DEFAULT_MAX_JOBS`] when
+    /// absent. A guard against typos such as `seeds = 100000000`, which would
+    /// otherwise exhaust memory while planning.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_jobs: Option<u64>,
+}
+
+pub(super) fn default_measures() -> Vec<MeasureName> {
+    vec![MeasureName::Worst]
+}
+pub(super) fn default_alphas() -> Vec<f64> {
+    vec![0.95]
+}
+pub(super) fn default_eps() -> Vec<f64> {
+    vec![0.01]
+}
+pub(super) fn default_ns() -> Vec<usize> {
+    vec![100]
+}
+pub(super) fn default_shifts() -> Vec<Shift> {
+    vec![Shift::None {}]
+}
+pub(super) fn default_sources() -> Vec<SampleSource> {
+    vec![SampleSource::Nominal]
+}
+pub(super) fn default_mismatches() -> Vec<Mismatch> {
+    vec![Mismatch::default()]
+}
+pub(super) fn default_traj() -> u64 {
+    1
+}
+
+/// One episode of the grid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Job {
+    /// Scenario name or file.
+    pub scenario: String,
+    /// Filter.
+    pub filter: FilterKind,
+    /// Measure (`None`, written `-`, for filters without a risk layer).
+    #[serde(with = "measure_or_dash")]
+    pub measure: Option<MeasureName>,
+    /// α.
+    #[serde(with = "nonfinite")]
+    pub alpha: f64,
+    /// ε.
+    #[serde(with = "nonfinite")]
+    pub epsilon: f64,
+    /// N_s.
+    pub n_samples: usize,
+    /// Shift.
+    pub shift: Shift,
+    /// Where the controller's samples come from.
+    #[serde(default)]
+    pub samples: SampleSource,
+    /// The `[mismatch]` level (none: the scenario's own); absent in records written
+    /// before the axis.
+    #[serde(default, skip_serializing_if = "Mismatch::is_none")]
+    pub mismatch: Mismatch,
+    /// Seed.
+    pub seed: u64,
+    /// Keep a trajectory.
+    pub keep_trajectory: bool,
+}
+
+impl Job {
+    /// The cell (everything but the seed).
+    pub fn cell(&self) -> String {
+        // The nominal source keeps the keys of records written before the axis.
+        let source = match self.samples {
+            SampleSource::Nominal => String::new(),
+            s => format!("|samples={}", s.as_str()),
+        };
+        // Likewise no mismatch keeps the keys of records written before that axis.
+        let mismatch = if self.mismatch.is_none() {
+            String::new()
+        } else {
+            format!("|mismatch={}", mismatch_label(&self.mismatch))
+        };
+        format!(
+            "{}|{}|{}|a={}|e={}|n={}|{}{source}{mismatch}",
+            self.scenario,
+            self.filter.as_str(),
+            measure_or_dash::label(self.measure),
+            self.alpha,
+            self.epsilon,
+            self.n_samples,
+            self.shift.label()
+        )
+    }
+
+    /// Unique key of the episode.
+    pub fn key(&self) -> String {
+        format!("{}|seed={}", self.cell(), self.seed)
+    }
+
+    /// The scenario of this job: the batch's `set` overrides applied to its
+    /// scenario, then the job's own settings and shift.
+    pub fn scenario(&self, spec: &BatchSpec) -> Result<Scenario, String> {
+        let mut s = load_scenario(&self.scenario, &spec.set).map_err(|e| e.to_string())?;
+        self.apply(&mut s)?;
+        s.validate().map_err(|e| e.to_string())?;
+        Ok(s)
+    }
+
+    /// Writes the job's filter, risk parameters, sample source, seed, shift and
+    /// mismatch level into `s` (a filter without a risk layer keeps the
+    /// scenario's measure, ε and N).
+    fn apply(&self, s: &mut Scenario) -> Result<(), String> {
+        s.filter.kind = self.filter;
+        if let Some(m) = self.measure {
+            s.filter.measure = m;
+            s.filter.epsilon = crate::scenario::Epsilon::Value(self.epsilon);
+            s.filter.n_samples = self.n_samples;
+        }
+        s.filter.alpha = self.alpha;
+        s.filter.samples = self.samples;
+        s.seed = self.seed;
+        s.true_noise = self.shift.apply(&s.controller_noise)?;
+        if !self.mismatch.is_none() {
+            s.mismatch = self.mismatch.clone();
+        }
+        Ok(())
+    }
+}
+
+/// Serde of [`Job::measure`]: a measure's name, or `-` for none (as records have
+/// always spelled it).
+pub mod measure_or_dash {
+    use crate::scenario::MeasureName;
+    use serde::{de::Error as _, Deserialize, Deserializer, Serializer};
+
+    /// The measure's name, or `-`.
+    pub fn label(m: Option<MeasureName>) -> &'static str {
+        m.map_or("-", |m| m.as_str())
+    }
+
+    /// Writes [`label`].
+    pub fn serialize<S: Serializer>(m: &Option<MeasureName>, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(label(*m))
+    }
+
+    /// Reads a measure's name, or `-`.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<MeasureName>, D::Error> {
+        let s = String::deserialize(d)?;
+        if s == "-" {
+            return Ok(None);
+        }
+        MeasureName::parse(&s)
+            .map(Some)
+            .ok_or_else(|| D::Error::custom(format!("unknown measure `{s}`")))
+    }
+}
+
+impl BatchSpec {
+    /// Number of jobs of the grid (`None` on overflow), computed without
+    /// building it.
+    pub fn job_count(&self) -> Option<u64> {
+        let per_filter = |f: FilterKind| -> Option<u64> {
+            let mut n = self.alphas.len() as u64;
+            if uses_risk(f) {
+                n = n
+                    .checked_mul(self.measures.len() as u64)?
+                    .checked_mul(self.epsilons.len() as u64)?
+                    .checked_mul(self.n_samples.len() as u64)?;
+            }
+            n.checked_mul(self.shifts.len() as u64)?
+                .checked_mul(self.samples.len() as u64)?
+                .checked_mul(self.mismatches.len() as u64)?
+                .checked_mul(self.seeds)
+        };
+        let mut total: u64 = 0;
+        for &f in &self.filters {
+            total = total.checked_add(per_filter(f)?)?;
+        }
+        total.checked_mul(self.scenarios.len() as u64)
+    }
+
+    /// Reads and checks a batch file.
+    pub fn from_file(path: &Path) -> Result<Self, BatchError> {
+        let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parses and checks batch TOML.
+    pub fn from_toml_str(text: &str, source: &str) -> Result<Self, BatchError> {
+        let spec: BatchSpec = toml::from_str(text).map_err(|e| BatchError::Spec {
+            path: source.to_owned(),
+            message: e.to_string().trim().replace('\n', " "),
+        })?;
+        let bad = |m: String| BatchError::Spec {
+            path: source.to_owned(),
+            message: m,
+        };
+        if spec.scenarios.is_empty() {
+            return Err(bad("`scenarios` is empty".into()));
+        }
+        if spec.filters.is_empty() {
+            return Err(bad("`filters` is empty".into()));
+        }
+        if spec.seeds == 0 {
+            return Err(bad("`seeds` must be ≥ 1".into()));
+        }
+        for a in &spec.alphas {
+            if !(*a > 0.0 && *a < 1.0) {
+                return Err(bad(format!("`alphas`: {a} is not in (0, 1)")));
+            }
+        }
+        for e in &spec.epsilons {
+            if !(e.is_finite() && *e >= 0.0) {
+                return Err(bad(format!("`epsilons`: {e} must be ≥ 0")));
+            }
+        }
+        if spec.n_samples.contains(&0) {
+            return Err(bad("`n_samples`: 0 is not allowed".into()));
+        }
+        if spec.measures.is_empty()
+            || spec.alphas.is_empty()
+            || spec.epsilons.is_empty()
+            || spec.n_samples.is_empty()
+            || spec.shifts.is_empty()
+            || spec.samples.is_empty()
+            || spec.mismatches.is_empty()
+        {
+            return Err(bad(
+                "`measures`, `alphas`, `epsilons`, `n_samples`, `shifts`, `samples`, `mismatches` must not be empty"
+                    .into(),
+            ));
+        }
+        if !is_plain_name(&spec.name) {
+            return Err(bad(format!(
+                "`name` = {:?} must be one plain file name (it names the folder results/<name>/): no `/`, not `.` or `..`, not empty",
+                spec.name
+            )));
+        }
+        // A repeated grid entry would run (and count) the same episodes twice.
+        check_unique("scenarios", spec.scenarios.iter().cloned())
+            .and_then(|_| {
+                check_unique(
+                    "filters",
+                    spec.filters.iter().map(|f| f.as_str().to_owned()),
+                )
+            })
+            .and_then(|_| {
+                check_unique(
+                    "measures",
+                    spec.measures.iter().map(|m| m.as_str().to_owned()),
+                )
+            })
+            .and_then(|_| check_unique("alphas", spec.alphas.iter().map(|a| format!("{a}"))))
+            .and_then(|_| check_unique("epsilons", spec.epsilons.iter().map(|e| format!("{e}"))))
+            .and_then(|_| check_unique("n_samples", spec.n_samples.iter().map(|n| n.to_string())))
+            .and_then(|_| check_unique("shifts", spec.shifts.iter().map(Shift::label)))
+            .and_then(|_| {
+                check_unique(
+                    "samples",
+                    spec.samples.iter().map(|s| s.as_str().to_owned()),
+                )
+            })
+            .and_then(|_| check_unique("mismatches", spec.mismatches.iter().map(mismatch_label)))
+            .map_err(bad)?;
+        let cap = spec.max_jobs.unwrap_or(DEFAULT_MAX_JOBS);
+        match spec.job_count() {
+            None => {
+                return Err(bad(format!(
+                    "the grid has more than {} jobs (`seeds` = {})",
+                    u64::MAX,
+                    spec.seeds
+                )))
+            }
+            Some(n) if n > cap => {
+                return Err(bad(format!(
+                    "the grid has {n} jobs, more than the cap of {cap}: reduce `seeds` or the lists, or raise the cap with `max_jobs = {n}`"
+                )))
+            }
+            Some(_) => {}
+        }
+        // Seeds reach the scenario as TOML integers (i64).
+        if spec
+            .base_seed
+            .checked_add(spec.seeds - 1)
+            .is_none_or(|last| last > i64::MAX as u64)
+        {
+            return Err(bad(format!(
+                "`base_seed` = {} with `seeds` = {}: the last seed exceeds {}",
+                spec.base_seed,
+                spec.seeds,
+                i64::MAX
+            )));
+        }
+        // Every scenario must load, and every shift apply to it.
+        for s in &spec.scenarios {
+            let scn =
+                load_scenario(s, &spec.set).map_err(|e| bad(format!("scenario `{s}`: {e}")))?;
+            for sh in &spec.shifts {
+                sh.apply(&scn.controller_noise)
+                    .map_err(|e| bad(format!("`shifts` {}: {e}", sh.label())))?;
+            }
+            for m in spec.mismatches.iter().filter(|m| !m.is_none()) {
+                let mut with = scn.clone();
+                with.mismatch = m.clone();
+                with.validate().map_err(|e| {
+                    bad(format!(
+                        "`mismatches` {} on scenario `{s}`: {e}",
+                        mismatch_label(m)
+                    ))
+                })?;
+            }
+        }
+        Ok(spec)
+    }
+
+    /// Hash of the batch definition shared by all its jobs ([`Identity::batch`]).
+    pub fn batch_hash(&self) -> String {
+        let mut h = Fnv::new()
+            .part(&RECORD_FORMAT.to_le_bytes())
+            .part(self.name.as_bytes())
+            .part(&self.base_seed.to_le_bytes());
+        for o in &self.set {
+            h = h.part(o.as_bytes());
+        }
+        h.hex()
+    }
+
+    /// The job list with identities. Every cell's scenario is resolved (its
+    /// overrides, filter settings and shift applied and validated) and passed to
+    /// `check` once, with the cell's first seed, before any episode runs: a bad
+    /// cell fails the plan with an error naming it.
+    pub fn plan_with(
+        &self,
+        check: &mut dyn FnMut(&Job, &Scenario) -> Result<(), String>,
+    ) -> Result<Plan, BatchError> {
+        let batch = self.batch_hash();
+        let mut scenario_hashes = BTreeMap::new();
+        for s in &self.scenarios {
+            let scn = load_scenario(s, &self.set)?;
+            let h = scenario_hash(&scn).map_err(|m| BatchError::Spec {
+                path: s.clone(),
+                message: m,
+            })?;
+            scenario_hashes.insert(s.clone(), h);
+        }
+        let jobs = self.jobs();
+        let mut out = Vec::with_capacity(jobs.len());
+        // The seed is the innermost loop of the grid: a cell's jobs are adjacent.
+        let mut current: Option<(String, Fnv)> = None;
+        for job in jobs {
+            let cell = job.cell();
+            let cell_hash = match &current {
+                Some((c, h)) if *c == cell => *h,
+                _ => {
+                    let bad = |message: String| BatchError::Cell {
+                        cell: cell.clone(),
+                        message,
+                    };
+                    let mut scn = job.scenario(self).map_err(bad)?;
+                    check(&job, &scn).map_err(bad)?;
+                    // The seed enters the job hash on its own.
+                    scn.seed = 0;
+                    let h = Fnv::new()
+                        .part(batch.as_bytes())
+                        .part(cell.as_bytes())
+                        .part(
+                            scenario_hashes
+                                .get(&job.scenario)
+                                .map_or(&[][..], |h: &String| h.as_bytes()),
+                        )
+                        .part(&scenario_bytes(&scn).map_err(bad)?);
+                    current = Some((cell.clone(), h));
+                    h
+                }
+            };
+            let job_hash = cell_hash.part(&job.seed.to_le_bytes()).0;
+            out.push(PlannedJob { job, job_hash });
+        }
+        Ok(Plan {
+            jobs: out,
+            batch_name: self.name.clone(),
+            batch,
+            scenarios: scenario_hashes,
+        })
+    }
+
+    /// [`plan_with`](Self::plan_with) without an extra check.
+    pub fn plan(&self) -> Result<Plan, BatchError> {
+        self.plan_with(&mut |_, _| Ok(()))
+    }
+
+    /// The full job list in its fixed order.
+    pub fn jobs(&self) -> Vec<Job> {
+        let mut out = Vec::new();
+        for scenario in &self.scenarios {
+            for &filter in &self.filters {
+                let risk = uses_risk(filter);
+                let measures: Vec<Option<MeasureName>> = if risk {
+                    self.measures.iter().copied().map(Some).collect()
+                } else {
+                    vec![None]
+                };
+                let eps = if risk {
+                    self.epsilons.clone()
+                } else {
+                    vec![self.epsilons[0]]
+                };
+                let ns = if risk {
+                    self.n_samples.clone()
+                } else {
+                    vec![self.n_samples[0]]
+                };
+                for &measure in &measures {
+                    for &alpha in &self.alphas {
+                        for &epsilon in &eps {
+                            for &n_samples in &ns {
+                                for shift in &self.shifts {
+                                    for &samples in &self.samples {
+                                        for mismatch in &self.mismatches {
+                                            for i in 0..self.seeds {
+                                                out.push(Job {
+                                                    scenario: scenario.clone(),
+                                                    filter,
+                                                    measure,
+                                                    alpha,
+                                                    epsilon,
+                                                    n_samples,
+                                                    shift: shift.clone(),
+                                                    samples,
+                                                    mismatch: mismatch.clone(),
+                                                    seed: self.base_seed + i,
+                                                    keep_trajectory: i < self.trajectories_per_cell,
+                                                });
+                                            }
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// `k/n` → `(k, n)`.
+pub fn parse_shard(s: &str) -> Result<(usize, usize), BatchError> {
+    let bad = || BatchError::Shard(s.to_owned());
+    let (k, n) = s.split_once('/').ok_or_else(bad)?;
+    let k: usize = k.trim().parse().map_err(|_| bad())?;
+    let n: usize = n.trim().parse().map_err(|_| bad())?;
+    if k == 0 || n == 0 || k > n {
+        return Err(bad());
+    }
+    Ok((k, n))
+}
+
+/// Keeps job `i` iff `i mod n = k − 1`.
+pub fn shard<T>(jobs: Vec<T>, k: usize, n: usize) -> Vec<T> {
+    jobs.into_iter()
+        .enumerate()
+        .filter(|(i, _)| i % n == k - 1)
+        .map(|(_, j)| j)
+        .collect()
+}

@@ -1,0 +1,648 @@
+//! What an episode measures, step by step: the true violation probability, the
+//! clearance, the premise of the guarantee, path and tracking errors, effort. The
+//! loop hands each control step to [`EpisodeMetrics`] after MuJoCo has stepped,
+//! before the observers, and [`EpisodeMetrics::finish`] turns the totals into the
+//! [`EpisodeSummary`].
+
+mod summary;
+pub use summary::{EpisodeSummary, PathMetrics, StuckEvent};
+
+use crate::barrier::{Barrier, NoiseEntry};
+use crate::control::CircularReference;
+use crate::filter::{FilterKind, FilterOutput, SafetyFilter};
+use crate::noise::Noise;
+use crate::outcome::Outcome;
+use crate::premise;
+use crate::premise::{violation_probability, PremiseStep};
+use crate::scenario::{Robot, Scenario};
+use crate::stats::quantile;
+
+/// The ambiguity set the premise of the guarantee is checked against: the W1
+/// radius ε (0 for measures without a ball) and the declared support, if any.
+pub fn premise_ball(scn: &Scenario) -> (f64, Option<(f64, f64)>) {
+    match scn.measure() {
+        crate::risk::Measure::WassersteinBall {
+            epsilon, support, ..
+        } => (epsilon, support.map(|s| (s.lo, s.hi))),
+        crate::risk::Measure::WassersteinPenalty { support, .. }
+        | crate::risk::Measure::PaperCase2 { support, .. } => (0.0, Some((support.lo, support.hi))),
+        _ => (0.0, None),
+    }
+}
+
+/// One control step as the metrics see it: the true state read at its start, the
+/// world's law then, the filter's decision, and what MuJoCo did with it.
+pub struct MetricsStep<'a> {
+    /// Step index.
+    pub step: usize,
+    /// Simulation time at the start of the step \[s\].
+    pub time_secs: f64,
+    /// The true state at the start of the step (not the controller's estimate).
+    pub state: &'a [f64],
+    /// The state the controller read (equal to `state` without state noise): the
+    /// theorem's `R ≤ 0` is a statement at this state, so it is checked here.
+    pub observed: &'a [f64],
+    /// The robot's planar speed at the start of the step \[m/s\] (stuck detection).
+    pub speed_mps: f64,
+    /// The world's noise law at `time_secs`.
+    pub world: &'a Noise,
+    /// The filter after its step: its barriers and the samples the step used.
+    pub filter: &'a SafetyFilter,
+    /// The filter's input and diagnostics of the step.
+    pub output: &'a FilterOutput,
+    /// Per obstacle: MuJoCo's signed distance from the robot to the realised
+    /// obstacle this step (`None` where nothing was realised).
+    pub realised_distance: &'a [Option<f64>],
+    /// Whether MuJoCo clamped the control.
+    pub saturated: bool,
+    /// Whether the robot touched an obstacle during the step.
+    pub in_contact: bool,
+}
+
+/// How the loop ended: the facts of the run that are not accumulated per step.
+#[derive(Debug, Clone)]
+pub struct EpisodeEnd {
+    /// Outcome.
+    pub outcome: Outcome,
+    /// Why, in words.
+    pub reason: String,
+    /// Steps run.
+    pub steps: usize,
+    /// Simulated time \[s\].
+    pub sim_time_secs: f64,
+    /// Time to goal \[s\] (go-to-goal, when reached).
+    pub time_to_goal_secs: Option<f64>,
+    /// Steps that needed the relaxed QP.
+    pub relaxed_steps: u64,
+    /// Steps that fell back to the clamped nominal.
+    pub fallback_steps: u64,
+}
+
+/// Accumulates the measured fields of an [`EpisodeSummary`] over an episode: see
+/// the states read with [`on_state`](Self::on_state), each control step with
+/// [`on_step`](Self::on_step), and build the summary with [`finish`](Self::finish).
+/// After a step, [`p_true`](Self::p_true), [`clearance`](Self::clearance),
+/// [`premise`](Self::premise) and [`stuck_since`](Self::stuck_since) hold what
+/// observers are shown of it. Buffers are sized up front: a step allocates nothing
+/// (except when the world's law changes, once, and for the first theorem violation's
+/// message).
+pub struct EpisodeMetrics {
+    alpha: f64,
+    dt: f64,
+    epsilon: f64,
+    support: Option<(f64, f64)>,
+    /// Whether the filter's risk puts a margin on the barriers (the vanilla CBF and
+    /// the bare nominal use none; `risk` is reported for every filter).
+    margins: bool,
+    /// The quadcopter's reference, for the tracking RMSE.
+    tracking: Option<CircularReference>,
+    path: Option<PathMeter>,
+    p_true: Vec<f64>,
+    clearance: Vec<f64>,
+    premises: Vec<PremiseStep>,
+    w1calc: premise::W1ToSamples,
+    /// World-law constants of the per-step premise, recomputed only when the law
+    /// changes (at a shift).
+    outside_cache: Option<(Noise, f64)>,
+    /// Filter latency (risk + QP) per step \[µs\].
+    latencies: Vec<f64>,
+    prev_pos: Option<[f64; 2]>,
+    sq_track: f64,
+    w1_sum: f64,
+    w1_count: usize,
+    t: Totals,
+}
+
+/// The running totals behind the summary's fields of the same names.
+struct Totals {
+    min_clearance_m: f64,
+    steps_violating: usize,
+    risk_positive_steps: usize,
+    max_risk: f64,
+    premise_held: usize,
+    premise_failed: usize,
+    theorem_violations: usize,
+    first_theorem_violation: Option<String>,
+    premise_on_support_held: usize,
+    support_bound_violations: usize,
+    violations_outside_premise: usize,
+    max_w1_to_samples: f64,
+    max_mass_outside_support: f64,
+    realised_steps: usize,
+    realised_violations: usize,
+    realised_expected: f64,
+    realised_variance: f64,
+    max_p_violation: f64,
+    /// Summed over the steps until `finish`.
+    mean_p_violation: f64,
+    collision_steps: usize,
+    path_length_m: f64,
+    control_effort: f64,
+    saturated_steps: usize,
+}
+
+impl EpisodeMetrics {
+    /// Metrics of a `kind` filter on `scn` with these `barriers` (the filter's), the
+    /// robot starting at the planar position `p0`.
+    pub fn new(
+        scn: &Scenario,
+        kind: FilterKind,
+        barriers: &[Box<dyn Barrier>],
+        p0: [f64; 2],
+    ) -> Self {
+        let n_obs = barriers.len();
+        let (epsilon, support) = premise_ball(scn);
+        Self {
+            alpha: scn.filter.alpha,
+            dt: scn.control_dt_secs,
+            epsilon,
+            support,
+            margins: !matches!(kind, FilterKind::Cbf | FilterKind::None),
+            tracking: match scn.robot {
+                Robot::PlanarQuadcopter => scn.reference,
+                Robot::Unicycle | Robot::DiffDrive => None,
+            },
+            path: scn
+                .reference
+                .map(|r| PathMeter::new(r, barriers, scn.path_following.unwrap_or_default(), p0)),
+            p_true: vec![0.0; n_obs],
+            clearance: vec![0.0; n_obs],
+            premises: vec![PremiseStep::default(); n_obs],
+            w1calc: premise::W1ToSamples::new(),
+            outside_cache: None,
+            latencies: Vec::with_capacity(scn.n_steps()),
+            prev_pos: None,
+            sq_track: 0.0,
+            w1_sum: 0.0,
+            w1_count: 0,
+            t: Totals {
+                min_clearance_m: f64::INFINITY,
+                steps_violating: 0,
+                risk_positive_steps: 0,
+                max_risk: f64::NEG_INFINITY,
+                premise_held: 0,
+                premise_failed: 0,
+                theorem_violations: 0,
+                first_theorem_violation: None,
+                premise_on_support_held: 0,
+                support_bound_violations: 0,
+                violations_outside_premise: 0,
+                max_w1_to_samples: 0.0,
+                max_mass_outside_support: 0.0,
+                realised_steps: 0,
+                realised_violations: 0,
+                realised_expected: 0.0,
+                realised_variance: 0.0,
+                max_p_violation: 0.0,
+                mean_p_violation: 0.0,
+                collision_steps: 0,
+                path_length_m: 0.0,
+                control_effort: 0.0,
+                saturated_steps: 0,
+            },
+        }
+    }
+
+    /// A finite true state read at the start of a step — also the one the goal check
+    /// ends the episode on — adds its segment to the path length.
+    pub fn on_state(&mut self, x: &[f64]) {
+        let pos = [x[0], x[1]];
+        if let Some(p) = self.prev_pos {
+            self.t.path_length_m += ((pos[0] - p[0]).powi(2) + (pos[1] - p[1]).powi(2)).sqrt();
+        }
+        self.prev_pos = Some(pos);
+    }
+
+    /// One control step the filter decided.
+    pub fn on_step(&mut self, s: &MetricsStep<'_>) {
+        let (step, t, x, world) = (s.step, s.time_secs, s.state, s.world);
+        let diag = &s.output.diagnostics;
+        let alpha = self.alpha;
+        let pos = [x[0], x[1]];
+        if let Some(m) = self.path.as_mut() {
+            m.observe(t, pos, s.speed_mps);
+        }
+        if let Some(reference) = &self.tracking {
+            let (r, _, _) = reference.at(t);
+            self.sq_track += (pos[0] - r[0]).powi(2) + (pos[1] - r[1]).powi(2);
+        }
+        self.latencies
+            .push((diag.risk_time + diag.qp_time).as_secs_f64() * 1e6);
+        let sum = &mut self.t;
+        let risk_max = diag
+            .obstacles
+            .iter()
+            .map(|o| o.risk)
+            .fold(f64::NEG_INFINITY, f64::max);
+        sum.max_risk = sum.max_risk.max(risk_max);
+        if let (Some(m), true) = (self.path.as_mut(), self.margins) {
+            m.observe_margins(&diag.obstacles);
+        }
+        if risk_max > 0.0 {
+            sum.risk_positive_steps += 1;
+        }
+        let (epsilon, support) = (self.epsilon, self.support);
+        for (j, b) in s.filter.barriers().iter().enumerate() {
+            let p_true = violation_probability(b.as_ref(), x, world, &[]);
+            self.p_true[j] = p_true;
+            self.clearance[j] = crate::barrier::clearance(b.as_ref(), x);
+            sum.min_clearance_m = sum.min_clearance_m.min(self.clearance[j]);
+            let pr = &mut self.premises[j];
+            pr.w1_to_samples = if b.noise_dim() == 1 {
+                self.w1calc.w1(world, s.filter.samples(j))
+            } else {
+                f64::NAN
+            };
+            pr.mass_outside_support = match support {
+                None => 0.0,
+                Some((lo, hi)) => match &self.outside_cache {
+                    Some((law, m)) if law == world => *m,
+                    _ => {
+                        let m = premise::mass_outside(world, lo, hi);
+                        self.outside_cache = Some((world.clone(), m));
+                        m
+                    }
+                },
+            };
+            pr.w1_clamped = match support {
+                Some(s) if b.noise_dim() == 1 => {
+                    self.w1calc.clamped_from(pr.w1_to_samples, world, s)
+                }
+                _ => pr.w1_to_samples,
+            };
+            let risk = diag.obstacles[j].risk;
+            pr.risk_nonpositive = risk <= 0.0;
+            pr.holds = pr.w1_to_samples <= epsilon
+                && pr.mass_outside_support == 0.0
+                && pr.risk_nonpositive;
+            // The adversarial laws reach P_true = 1 − α exactly at the boundary; a
+            // rounding-level excess is not a defect.
+            let exceeds = p_true > 1.0 - alpha + 1e-9;
+            // The theorem bounds the violation probability at the state where R was
+            // evaluated: the controller's estimate under state noise.
+            let seen = s.observed;
+            let p_seen = if seen == x {
+                p_true
+            } else {
+                violation_probability(b.as_ref(), seen, world, &[])
+            };
+            pr.theorem_violated = pr.holds && p_seen > 1.0 - alpha + 1e-9;
+            pr.holds_on_support = pr.w1_clamped <= epsilon && pr.risk_nonpositive;
+            pr.support_bound_violated = pr.holds_on_support
+                && matches!(b.noise_entry(seen), NoiseEntry::Additive)
+                && p_seen > 1.0 - alpha + pr.mass_outside_support + 1e-12;
+            sum.premise_on_support_held += pr.holds_on_support as usize;
+            sum.support_bound_violations += pr.support_bound_violated as usize;
+            if let Some(Some(d)) = s.realised_distance.get(j) {
+                sum.realised_steps += 1;
+                sum.realised_violations += usize::from(*d < 0.0);
+                sum.realised_expected += p_true;
+                sum.realised_variance += p_true * (1.0 - p_true);
+            }
+            if pr.w1_to_samples.is_finite() {
+                self.w1_sum += pr.w1_to_samples;
+                self.w1_count += 1;
+                sum.max_w1_to_samples = sum.max_w1_to_samples.max(pr.w1_to_samples);
+            }
+            sum.max_mass_outside_support =
+                sum.max_mass_outside_support.max(pr.mass_outside_support);
+            if pr.holds {
+                sum.premise_held += 1;
+            } else {
+                sum.premise_failed += 1;
+                if exceeds {
+                    sum.violations_outside_premise += 1;
+                }
+            }
+            if pr.theorem_violated {
+                sum.theorem_violations += 1;
+                if sum.first_theorem_violation.is_none() {
+                    sum.first_theorem_violation = Some(format!(
+                        "step {step} (t = {t:.3} s), obstacle `{}`: P_true = {p_true:.6} > 1 − α = {:.6} with W1 = {:.6} ≤ ε = {epsilon}, R = {risk:.6} ≤ 0",
+                        b.name(),
+                        1.0 - alpha,
+                        pr.w1_to_samples,
+                    ));
+                }
+            }
+        }
+        let pmax = self.p_true.iter().copied().fold(0.0, f64::max);
+        sum.max_p_violation = sum.max_p_violation.max(pmax);
+        sum.mean_p_violation += pmax;
+        if pmax > 1.0 - alpha {
+            sum.steps_violating += 1;
+        }
+        sum.control_effort += s.output.u.iter().map(|v| v * v).sum::<f64>() * self.dt;
+        sum.saturated_steps += usize::from(s.saturated);
+        sum.collision_steps += usize::from(s.in_contact);
+    }
+
+    /// Per-obstacle true violation probability `P_true(h(x, w) > 0)` of the last step.
+    pub fn p_true(&self) -> &[f64] {
+        &self.p_true
+    }
+
+    /// Per-obstacle signed clearance of the last step \[m\].
+    pub fn clearance(&self) -> &[f64] {
+        &self.clearance
+    }
+
+    /// Per-obstacle premise of the guarantee at the last step.
+    pub fn premise(&self) -> &[PremiseStep] {
+        &self.premises
+    }
+
+    /// While a stuck event is under way (path following), when it began \[s\].
+    pub fn stuck_since(&self) -> Option<f64> {
+        self.path.as_ref().and_then(PathMeter::stuck_since)
+    }
+
+    /// The summary of the episode of `scn` run by the controller `label`, ended as
+    /// `end` says.
+    pub fn finish(self, scn: &Scenario, label: &str, end: EpisodeEnd) -> EpisodeSummary {
+        let t = self.t;
+        let mut latencies = self.latencies;
+        let n = latencies.len();
+        latencies.sort_by(f64::total_cmp);
+        let finite_or_nan = |v: f64| if v.is_finite() { v } else { f64::NAN };
+        EpisodeSummary {
+            scenario: scn.name.clone(),
+            controller: label.to_owned(),
+            seed: scn.seed,
+            outcome: end.outcome,
+            reason: end.reason,
+            steps: end.steps,
+            sim_time_secs: end.sim_time_secs,
+            min_clearance_m: finite_or_nan(t.min_clearance_m),
+            steps_violating: t.steps_violating,
+            risk_positive_steps: t.risk_positive_steps,
+            max_risk: finite_or_nan(t.max_risk),
+            samples: scn.filter.samples,
+            premise_held: t.premise_held,
+            premise_failed: t.premise_failed,
+            theorem_violations: t.theorem_violations,
+            first_theorem_violation: t.first_theorem_violation,
+            premise_on_support_held: t.premise_on_support_held,
+            support_bound_violations: t.support_bound_violations,
+            violations_outside_premise: t.violations_outside_premise,
+            mean_w1_to_samples: if self.w1_count > 0 {
+                self.w1_sum / self.w1_count as f64
+            } else {
+                f64::NAN
+            },
+            max_w1_to_samples: t.max_w1_to_samples,
+            max_mass_outside_support: t.max_mass_outside_support,
+            realised_steps: t.realised_steps,
+            realised_violations: t.realised_violations,
+            realised_expected: t.realised_expected,
+            realised_variance: t.realised_variance,
+            max_p_violation: t.max_p_violation,
+            mean_p_violation: if n > 0 {
+                t.mean_p_violation / n as f64
+            } else {
+                t.mean_p_violation
+            },
+            collision_steps: t.collision_steps,
+            time_to_goal_secs: end.time_to_goal_secs,
+            tracking_rmse_m: (self.tracking.is_some() && n > 0)
+                .then(|| (self.sq_track / n as f64).sqrt()),
+            path: self.path.map(PathMeter::finish),
+            path_length_m: t.path_length_m,
+            control_effort: t.control_effort,
+            relaxed_steps: end.relaxed_steps,
+            fallback_steps: end.fallback_steps,
+            saturated_steps: t.saturated_steps,
+            latency_p50_us: quantile(&latencies, 0.5),
+            latency_p99_us: quantile(&latencies, 0.99),
+            shift_w1: scn.shift_w1(),
+            alpha: self.alpha,
+        }
+    }
+}
+
+/// Accumulates [`PathMetrics`] step by step.
+struct PathMeter {
+    reference: crate::control::CircularReference,
+    discs: Vec<([f64; 2], f64)>,
+    spec: crate::control::PathFollowingSpec,
+    sq: f64,
+    n: usize,
+    sq_away: f64,
+    n_away: usize,
+    angle0: f64,
+    angle: f64,
+    deviation: Vec<f64>,
+    slow_since: Option<f64>,
+    events: Vec<StuckEvent>,
+    margin_sum: Vec<f64>,
+    margin_n: usize,
+    /// `(t, unwrapped angle)` over the last progress window.
+    history: std::collections::VecDeque<(f64, f64)>,
+}
+
+impl PathMeter {
+    fn new(
+        reference: crate::control::CircularReference,
+        barriers: &[Box<dyn Barrier>],
+        spec: crate::control::PathFollowingSpec,
+        p0: [f64; 2],
+    ) -> Self {
+        let c = reference.centre;
+        let a0 = (p0[1] - c[1]).atan2(p0[0] - c[0]);
+        Self {
+            reference,
+            discs: barriers
+                .iter()
+                .map(|b| crate::barrier::disc(b.as_ref()).unwrap_or(([f64::NAN; 2], 0.0)))
+                .collect(),
+            spec,
+            sq: 0.0,
+            n: 0,
+            sq_away: 0.0,
+            n_away: 0,
+            angle0: a0,
+            angle: a0,
+            deviation: vec![0.0; barriers.len()],
+            slow_since: None,
+            events: Vec::new(),
+            margin_sum: vec![0.0; barriers.len()],
+            margin_n: 0,
+            history: std::collections::VecDeque::new(),
+        }
+    }
+
+    /// The margin `R − h` the filter's risk put on each barrier this step.
+    fn observe_margins(&mut self, obstacles: &[crate::filter::ObstacleDiagnostics]) {
+        if obstacles.len() != self.margin_sum.len() {
+            return;
+        }
+        for (m, o) in self.margin_sum.iter_mut().zip(obstacles) {
+            *m += o.risk - o.h;
+        }
+        self.margin_n += 1;
+    }
+
+    fn observe(&mut self, t: f64, p: [f64; 2], speed: f64) {
+        let e = crate::control::path::cross_track(&self.reference, p);
+        self.sq += e * e;
+        self.n += 1;
+        let mut away = true;
+        for (j, (c, rho)) in self.discs.iter().enumerate() {
+            if (p[0] - c[0]).hypot(p[1] - c[1]) <= 2.0 * rho {
+                away = false;
+                self.deviation[j] = self.deviation[j].max(e);
+            }
+        }
+        if away {
+            self.sq_away += e * e;
+            self.n_away += 1;
+        }
+        let c = self.reference.centre;
+        self.angle =
+            crate::control::path::unwrap_near((p[1] - c[1]).atan2(p[0] - c[0]), self.angle);
+        // Evaluated every step: it keeps the window's history.
+        let stalled = self.progress_stalled(t);
+        if speed < self.spec.stuck_speed_mps || stalled {
+            let since = *self.slow_since.get_or_insert(t);
+            let d = t - since;
+            match self.events.last_mut() {
+                Some(ev) if ev.start_secs == since => ev.duration_secs = d,
+                _ if d >= self.spec.stuck_secs => self.events.push(StuckEvent {
+                    start_secs: since,
+                    duration_secs: d,
+                }),
+                _ => {}
+            }
+        } else {
+            self.slow_since = None;
+        }
+    }
+
+    /// Whether the arc length travelled along the circle over the last full progress
+    /// window is below the progress threshold (false until a window has elapsed).
+    fn progress_stalled(&mut self, t: f64) -> bool {
+        let w = self.spec.stuck_window_secs;
+        if w <= 0.0 {
+            return false;
+        }
+        self.history.push_back((t, self.angle));
+        // Keep the newest sample at least a window old as the front.
+        while self.history.len() > 1 && self.history[1].0 <= t - w + 1e-9 {
+            self.history.pop_front();
+        }
+        match self.history.front() {
+            Some(&(t0, a0)) if t0 <= t - w + 1e-9 => {
+                let arc = (self.angle - a0) * self.reference.omega.signum() * self.reference.radius;
+                arc < self.spec.stuck_progress_m
+            }
+            _ => false,
+        }
+    }
+
+    /// The start of the stuck event under way, if the robot is stuck now.
+    fn stuck_since(&self) -> Option<f64> {
+        let since = self.slow_since?;
+        self.events
+            .last()
+            .filter(|e| e.start_secs == since)
+            .map(|e| e.start_secs)
+    }
+
+    fn finish(self) -> PathMetrics {
+        let rmse = |sq: f64, n: usize| {
+            if n > 0 {
+                (sq / n as f64).sqrt()
+            } else {
+                f64::NAN
+            }
+        };
+        let effective: Vec<([f64; 2], f64)> = self
+            .discs
+            .iter()
+            .zip(&self.margin_sum)
+            .map(|(&(c, rho), &m)| {
+                let m = if self.margin_n > 0 {
+                    m / self.margin_n as f64
+                } else {
+                    0.0
+                };
+                (c, (rho * rho + m).max(0.0).sqrt())
+            })
+            .collect();
+        PathMetrics {
+            clearing_path_dr_rmse_m: crate::control::path::clearing_path_rmse(
+                &self.reference,
+                &effective,
+            ),
+            effective_radius_m: effective.iter().map(|d| d.1).collect(),
+            cross_track_rmse_m: rmse(self.sq, self.n),
+            cross_track_rmse_away_m: rmse(self.sq_away, self.n_away),
+            clearing_path_rmse_m: crate::control::path::clearing_path_rmse(
+                &self.reference,
+                &self.discs,
+            ),
+            laps: (self.angle - self.angle0) * self.reference.omega.signum()
+                / std::f64::consts::TAU,
+            obstacle_deviation_m: self.deviation,
+            stuck_secs: self.events.iter().fold(0.0, |t, e| t + e.duration_secs),
+            stuck_events: self.events,
+        }
+    }
+}
+
+#[cfg(test)]
+mod stuck_tests {
+    use super::*;
+
+    fn meter() -> PathMeter {
+        let reference = crate::control::CircularReference {
+            centre: [0.0, 2.0],
+            radius: 1.5,
+            omega: 0.5,
+            phase: 0.0,
+        };
+        PathMeter::new(
+            reference,
+            &[],
+            crate::control::PathFollowingSpec::default(),
+            [1.5, 2.0],
+        )
+    }
+
+    /// A craft hovering at one spot on the circle with a speed that jitters between
+    /// 0.04 and 0.2 m/s (above the 0.05 m/s threshold most of the time): the speed
+    /// criterion alone never holds for 1 s, the net progress over the 2 s window is nil,
+    /// so one event is reported; the same speeds with the craft moving along the circle
+    /// at 0.75 m/s report none.
+    #[test]
+    fn a_craft_jittering_in_place_is_stuck_by_its_net_progress() {
+        let dt = 0.01;
+        let mut hover = meter();
+        let mut moving = meter();
+        for k in 0..600 {
+            let t = k as f64 * dt;
+            let jitter = if k % 3 == 0 { 0.04 } else { 0.2 };
+            // A 1 cm wobble about (1.5, 2.0).
+            let p = [1.5 + 0.01 * (7.0 * t).sin(), 2.0 + 0.01 * (5.0 * t).cos()];
+            hover.observe(t, p, jitter);
+            let a = 0.5 * t;
+            moving.observe(t, [1.5 * a.cos(), 2.0 + 1.5 * a.sin()], jitter);
+        }
+        let h = hover.finish();
+        assert_eq!(h.stuck_events.len(), 1, "{:?}", h.stuck_events);
+        // The window fills at t = 2 s; the stall is reported from then on.
+        let e = h.stuck_events[0];
+        assert!((e.start_secs - 2.0).abs() < 0.02, "{e:?}");
+        assert!(e.duration_secs > 3.9, "{e:?}");
+        assert!(moving.finish().stuck_events.is_empty());
+        // With the progress criterion off, the hover goes unreported (the gap).
+        let mut off = meter();
+        off.spec.stuck_window_secs = 0.0;
+        for k in 0..600 {
+            let t = k as f64 * dt;
+            let jitter = if k % 3 == 0 { 0.04 } else { 0.2 };
+            off.observe(t, [1.5, 2.0], jitter);
+        }
+        assert!(off.finish().stuck_events.is_empty());
+    }
+}

@@ -1,0 +1,300 @@
+use super::*;
+use rand::SeedableRng;
+
+#[test]
+fn normal_cdf_matches_known_values() {
+    assert!((normal_cdf(0.0) - 0.5).abs() < 1e-9);
+    assert!((normal_cdf(1.644_853_626_951_472) - 0.95).abs() < 2e-7);
+    assert!((normal_cdf(-2.326_347_874) - 0.01).abs() < 1e-8);
+}
+
+#[test]
+fn student_t_cdf_matches_known_values() {
+    // t_{0.975, 5} = 2.570581836
+    assert!((student_t_cdf(2.570_581_836, 5.0) - 0.975).abs() < 1e-8);
+    // ν = 1 is Cauchy: F(1) = 3/4
+    assert!((student_t_cdf(1.0, 1.0) - 0.75).abs() < 1e-10);
+    assert!((student_t_cdf(0.0, 3.0) - 0.5).abs() < 1e-12);
+}
+
+#[test]
+fn w1_of_mean_shift_is_the_shift() {
+    let p = Noise::Gaussian {
+        mean: 0.0,
+        std: 0.1,
+    };
+    let q = Noise::Gaussian {
+        mean: 0.07,
+        std: 0.1,
+    };
+    assert!((p.w1_distance(&q) - 0.07).abs() < 1e-6);
+}
+
+#[test]
+fn w1_of_scale_inflation_matches_closed_form() {
+    // W1(N(0,s1), N(0,s2)) = |s1 − s2|·E|Z| = |s1 − s2|·√(2/π)
+    let p = Noise::Gaussian {
+        mean: 0.0,
+        std: 0.1,
+    };
+    let q = Noise::Gaussian {
+        mean: 0.0,
+        std: 0.25,
+    };
+    let expect = 0.15 * (2.0 / std::f64::consts::PI).sqrt();
+    assert!((p.w1_distance(&q) - expect).abs() < 1e-6);
+}
+
+#[test]
+fn sampling_matches_cdf() {
+    let laws = [
+        Noise::Gaussian {
+            mean: 0.1,
+            std: 0.2,
+        },
+        Noise::Laplace {
+            mean: 0.0,
+            scale: 0.1,
+        },
+        Noise::StudentT {
+            mean: 0.0,
+            scale: 0.1,
+            dof: 4.0,
+        },
+        Noise::Uniform { lo: -0.3, hi: 0.2 },
+        Noise::Mixture {
+            mean1: 0.0,
+            std1: 0.1,
+            mean2: 0.3,
+            std2: 0.05,
+            weight: 0.2,
+        },
+    ];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    for law in laws {
+        law.validate().unwrap();
+        let n = 40_000;
+        let t = 0.05;
+        let hits = (0..n).filter(|_| law.sample(&mut rng) <= t).count();
+        let emp = hits as f64 / n as f64;
+        // 5 binomial standard errors.
+        assert!(
+            (emp - law.cdf(t)).abs() < 5.0 * (0.25 / n as f64).sqrt(),
+            "{law:?}"
+        );
+        assert!((law.cdf(t) + law.sf(t) - 1.0).abs() < 1e-9);
+    }
+}
+
+fn all_laws() -> Vec<Noise> {
+    vec![
+        Noise::Gaussian {
+            mean: 0.1,
+            std: 0.2,
+        },
+        Noise::Laplace {
+            mean: 0.05,
+            scale: 0.1,
+        },
+        Noise::StudentT {
+            mean: -0.02,
+            scale: 0.1,
+            dof: 4.0,
+        },
+        Noise::StudentT {
+            mean: 0.0,
+            scale: 0.1,
+            dof: 1.5,
+        },
+        Noise::Uniform { lo: -0.3, hi: 0.2 },
+        Noise::Mixture {
+            mean1: 0.0,
+            std1: 0.1,
+            mean2: 0.3,
+            std2: 0.05,
+            weight: 0.2,
+        },
+    ]
+}
+
+#[test]
+fn gauss_legendre_is_exact_to_degree_19() {
+    let q = gauss_legendre(&|x: f64| x.powi(18) + x.powi(19), -1.0, 1.0);
+    assert!((q - 2.0 / 19.0).abs() < 1e-14, "{q}");
+    let q = gauss_legendre(&|_| 1.0, 0.0, 3.0);
+    assert!((q - 3.0).abs() < 1e-14);
+}
+
+#[test]
+fn pdf_is_the_derivative_of_the_cdf() {
+    for law in all_laws() {
+        let kinks = law.kinks();
+        let h = 1e-6;
+        for i in 0..=120 {
+            let t = -0.6 + 0.01 * i as f64 + 1.3e-3;
+            if kinks.iter().any(|k| (t - k).abs() < 10.0 * h) {
+                continue;
+            }
+            let fd = (law.cdf(t + h) - law.cdf(t - h)) / (2.0 * h);
+            let p = law.pdf(t);
+            assert!(
+                (fd - p).abs() < 1e-6 * (1.0 + p),
+                "{law:?} at {t}: fd {fd} vs pdf {p}"
+            );
+        }
+    }
+}
+
+#[test]
+fn quantile_inverts_the_cdf() {
+    for law in all_laws() {
+        for u in [1e-12, 1e-4, 0.1, 0.5, 0.77, 0.999, 1.0 - 1e-10] {
+            let t = law.quantile(u);
+            // Compare in the tail that was solved (sf above the median).
+            let (got, want) = if u > 0.5 {
+                (law.sf(t), 1.0 - u)
+            } else {
+                (law.cdf(t), u)
+            };
+            assert!(
+                (got - want).abs() < 1e-10 * want + 1e-15,
+                "{law:?} u={u}: {got} vs {want}"
+            );
+        }
+    }
+}
+
+#[test]
+fn gaussian_disc_closed_forms() {
+    // Centred: P(‖σz‖ < ρ) = 1 − exp(−ρ²/(2σ²)).
+    let p = gaussian_disc_probability(0.3, 0.2, [0.3, 0.3], 0.25);
+    let e = -(-(0.25f64 * 0.25) / (2.0 * 0.04)).exp_m1();
+    assert!((p - e).abs() < 1e-15, "{p} vs {e}");
+    // Degenerate σ = 0: the indicator; far away: 0; deep inside: 1.
+    assert_eq!(gaussian_disc_probability(0.0, 0.0, [0.1, 0.0], 0.2), 1.0);
+    assert_eq!(gaussian_disc_probability(0.0, 0.0, [0.3, 0.0], 0.2), 0.0);
+    assert_eq!(gaussian_disc_probability(0.0, 0.1, [10.0, 0.0], 0.2), 0.0);
+    assert_eq!(gaussian_disc_probability(0.0, 0.01, [0.0, 0.0], 1.0), 1.0);
+}
+
+#[test]
+fn gaussian_series_matches_quadrature() {
+    let law = Noise::Gaussian {
+        mean: 0.05,
+        std: 0.1,
+    };
+    for d in [
+        [0.0, 0.0],
+        [0.3, -0.2],
+        [0.5, 0.05],
+        [0.9, 0.7],
+        [-1.5, 0.3],
+        [3.0, 3.0],
+    ] {
+        for rho in [0.05, 0.3, 0.6, 2.0] {
+            let s = gaussian_disc_probability(0.05, 0.1, d, rho);
+            let q = law.disc_probability_quadrature(d, rho);
+            assert!(q.converged && q.error < 1e-10, "{d:?} {rho}: {q:?}");
+            assert!((s - q.value).abs() < 1e-12, "{d:?} {rho}: {s} vs {q:?}");
+        }
+    }
+}
+
+#[test]
+fn disc_quadrature_converges_for_every_law() {
+    for law in all_laws() {
+        for d in [[0.0, 0.0], [0.4, -0.1], [0.55, 0.05], [1.0, 1.0]] {
+            let q = law.disc_probability_quadrature(d, 0.5);
+            assert!(q.converged && q.error < 1e-10, "{law:?} {d:?}: {q:?}");
+            assert!((0.0..=1.0).contains(&q.value));
+        }
+    }
+}
+
+#[test]
+fn w2_closed_form_and_numeric_agree() {
+    let p = Noise::Gaussian {
+        mean: 0.0,
+        std: 0.1,
+    };
+    let q = Noise::Gaussian {
+        mean: 0.05,
+        std: 0.2,
+    };
+    let exact = p.w2_distance(&q);
+    assert!((exact - (0.05f64 * 0.05 + 0.01).sqrt()).abs() < 1e-15);
+    // The same pair as one-component mixtures goes through the quadrature.
+    let pm = Noise::Mixture {
+        mean1: 0.0,
+        std1: 0.1,
+        mean2: 0.0,
+        std2: 0.1,
+        weight: 0.0,
+    };
+    let qm = Noise::Mixture {
+        mean1: 0.05,
+        std1: 0.2,
+        mean2: 0.05,
+        std2: 0.2,
+        weight: 0.5,
+    };
+    let num = pm.w2_distance(&qm);
+    assert!((num - exact).abs() < 1e-9 * exact, "{num} vs {exact}");
+    // Uniform pair: W2 of a translation is the shift.
+    let u1 = Noise::Uniform { lo: 0.0, hi: 1.0 };
+    let u2 = Noise::Uniform { lo: 0.0, hi: 2.0 };
+    // F⁻¹(u) = u vs 2u: W2² = ∫ u² du = 1/3.
+    assert!((u1.w2_distance(&u2) - (1.0f64 / 3.0).sqrt()).abs() < 1e-9);
+    let t = Noise::StudentT {
+        mean: 0.0,
+        scale: 1.0,
+        dof: 2.0,
+    };
+    assert!(t.w2_distance(&p).is_infinite());
+}
+
+#[test]
+fn w1_iid2_translation_is_exact() {
+    for (a, b) in [
+        (
+            Noise::Laplace {
+                mean: 0.0,
+                scale: 0.1,
+            },
+            Noise::Laplace {
+                mean: -0.04,
+                scale: 0.1,
+            },
+        ),
+        (
+            Noise::Uniform { lo: -0.3, hi: 0.2 },
+            Noise::Uniform { lo: -0.2, hi: 0.3 },
+        ),
+    ] {
+        let w = a.w1_distance_iid2(&b);
+        let delta = (a.mean().unwrap() - b.mean().unwrap()).abs();
+        assert_eq!(w.kind, W1Kind::Exact);
+        assert!((w.upper - std::f64::consts::SQRT_2 * delta).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn bad_parameters_are_named() {
+    let e = Noise::Gaussian {
+        mean: 0.0,
+        std: -1.0,
+    }
+    .validate()
+    .unwrap_err();
+    assert!(e.to_string().contains("noise.std"));
+    let e = Noise::Mixture {
+        mean1: 0.0,
+        std1: 1.0,
+        mean2: 0.0,
+        std2: 1.0,
+        weight: 2.0,
+    }
+    .validate()
+    .unwrap_err();
+    assert!(e.to_string().contains("noise.weight"));
+}

@@ -1,0 +1,78 @@
+//! Reading a scenario: built-in or file, TOML parsing, `--set key=value`
+//! overrides, then validation.
+
+use super::{Scenario, ScenarioError, BUILTINS};
+
+/// Sets `key` (dotted, e.g. `filter.alpha`) in a TOML table to `value`, parsed as a
+/// TOML value when it parses (numbers, booleans, arrays), else as a string.
+pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), ScenarioError> {
+    let bad = |why: &str| ScenarioError::Override(assignment.to_owned(), why.to_owned());
+    let (key, raw) = assignment
+        .split_once('=')
+        .ok_or_else(|| bad("expected key=value"))?;
+    let key = key.trim();
+    let raw = raw.trim();
+    let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_owned())),
+        Err(_) => toml::Value::String(raw.to_owned()),
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(bad("empty key"));
+    }
+    let mut cur = table;
+    for (i, p) in parts.iter().enumerate() {
+        if i + 1 == parts.len() {
+            cur.insert((*p).to_owned(), value);
+            return Ok(());
+        }
+        let entry = cur
+            .entry((*p).to_owned())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cur = match entry {
+            toml::Value::Table(t) => t,
+            _ => return Err(bad(&format!("`{p}` is not a table"))),
+        };
+    }
+    Err(bad("empty key"))
+}
+
+impl Scenario {
+    /// A built-in by name.
+    pub fn builtin(name: &str, overrides: &[String]) -> Result<Self, ScenarioError> {
+        let text = BUILTINS
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, t)| *t)
+            .ok_or_else(|| ScenarioError::Unknown(name.to_owned()))?;
+        Self::from_toml_str(text, name, overrides)
+    }
+
+    /// Reads a scenario file.
+    pub fn from_file(path: &std::path::Path, overrides: &[String]) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string(), overrides)
+    }
+
+    /// Parses TOML text, applies overrides, validates.
+    pub fn from_toml_str(
+        text: &str,
+        source_name: &str,
+        overrides: &[String],
+    ) -> Result<Self, ScenarioError> {
+        let toml_err = |e: toml::de::Error| ScenarioError::Toml {
+            source_name: source_name.to_owned(),
+            message: e.to_string().trim().replace('\n', " "),
+        };
+        let mut table: toml::Table = toml::from_str(text).map_err(toml_err)?;
+        for o in overrides {
+            apply_override(&mut table, o)?;
+        }
+        let s: Scenario = toml::Value::Table(table).try_into().map_err(toml_err)?;
+        s.validate()?;
+        Ok(s)
+    }
+}

@@ -1,0 +1,36 @@
+//! Scenarios as TOML: what runs, in which world, with which filter.
+//!
+//! The built-ins `dubins` and `quadcopter` reproduce the paper (Sec. IV.A and
+//! IV.B); `quadcopter-path` (the quadcopter with a path-following nominal) and
+//! `diffdrive` (a wheeled robot) go beyond it. All are embedded in the binary. A
+//! user file is read with
+//! [`Scenario::from_toml_str`]; `--set key=value` overrides any dotted key
+//! ([`apply_override`]) before validation. Unknown keys are errors.
+//!
+//! The module's files: `builtins` (the embedded tables), `error`, `spec` (the
+//! schema), `measure_name`, `mismatch`, `load` (parsing and overrides),
+//! `validate` and `derived` (quantities computed from a scenario).
+
+mod builtins;
+mod derived;
+mod error;
+mod load;
+mod measure_name;
+mod mismatch;
+mod spec;
+mod validate;
+
+#[cfg(test)]
+mod tests;
+
+pub use builtins::{BUILTINS, BUILTIN_MODELS};
+pub use error::ScenarioError;
+pub use load::apply_override;
+pub use measure_name::MeasureName;
+pub use mismatch::Mismatch;
+pub use spec::{
+    Epsilon, FilterSpec, GoalSpec, Gust, Limits, QpObjective, QpSpec, Realize, Scenario, WorldSpec,
+    DEFAULT_MAX_SAMPLES, DEFAULT_MAX_STEPS,
+};
+
+pub use crate::dynamics::Robot;

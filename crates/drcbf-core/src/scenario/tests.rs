@@ -1,0 +1,158 @@
+//! Unit tests of scenario loading, overrides and validation.
+
+use super::*;
+use crate::filter::FilterKind;
+
+#[test]
+fn builtins_parse_and_validate() {
+    for (name, _) in BUILTINS {
+        let s = Scenario::builtin(name, &[]).unwrap();
+        assert_eq!(&s.name, name);
+    }
+}
+
+#[test]
+fn overrides_apply_and_unknown_keys_fail() {
+    let s = Scenario::builtin(
+        "dubins",
+        &["filter.alpha=0.9".into(), "filter.kind=cbf".into()],
+    )
+    .unwrap();
+    assert_eq!(s.filter.alpha, 0.9);
+    assert_eq!(s.filter.kind, FilterKind::Cbf);
+    let e = Scenario::builtin("dubins", &["filter.alpah=0.9".into()]).unwrap_err();
+    assert!(e.to_string().contains("alpah"), "{e}");
+    let e = Scenario::builtin("dubins", &["filter.alpha=1.5".into()]).unwrap_err();
+    assert!(e.to_string().contains("filter.alpha"), "{e}");
+    let e = Scenario::builtin("dubins", &["nonsense".into()]).unwrap_err();
+    assert!(matches!(e, ScenarioError::Override(..)), "{e}");
+}
+
+#[test]
+fn bad_toml_reports_the_line() {
+    let e = Scenario::from_toml_str("name = \"x\"\nrobot = = 3\n", "bad.toml", &[]).unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("bad.toml") && msg.contains("line 2"), "{msg}");
+}
+
+/// Each of these was accepted (or panicked, or aborted on an allocation) before
+/// the nested tables denied unknown keys and every number was range-checked.
+#[test]
+fn hostile_overrides_fail_naming_the_key() {
+    let cases: &[(&str, &[&str], &str)] = &[
+        ("dubins", &["controller_noise.stdd=1"], "stdd"),
+        ("dubins", &["true_noise.sigma=1"], "sigma"),
+        (
+            "dubins",
+            &["obstacles=[{kind='circle', name='o', centre=[1,1], radiuss=0.2}]"],
+            "radiuss",
+        ),
+        ("quadcopter", &["tracker.kq=1"], "kq"),
+        ("quadcopter", &["reference.radiuss=1"], "radiuss"),
+        (
+            "dubins",
+            &[
+                "filter.epsilon={confidence=0.9, extra=1}",
+                "filter.support=[-1,1]",
+            ],
+            "epsilon",
+        ),
+        ("dubins", &["goal.state=[nan, 0, 0]"], "goal.state"),
+        ("dubins", &["goal.tolerance_m=0"], "goal.tolerance_m"),
+        ("dubins", &["goal.tolerance_m=-1"], "goal.tolerance_m"),
+        ("dubins", &["goal.tolerance_m=nan"], "goal.tolerance_m"),
+        ("quadcopter", &["reference.radius=0"], "reference.radius"),
+        ("quadcopter", &["reference.radius=-1.5"], "reference.radius"),
+        ("quadcopter", &["tracker.kp=nan"], "tracker.kp"),
+        ("quadcopter", &["tracker.kd=-3"], "tracker.kd"),
+        (
+            "quadcopter",
+            &["gusts=[{start_secs=1, duration_secs=1, force=[0,0], torque=nan}]"],
+            "gusts",
+        ),
+        (
+            "quadcopter",
+            &["gusts=[{start_secs=1, duration_secs=1, force=[0,0], torque=inf}]"],
+            "gusts",
+        ),
+        (
+            "dubins",
+            &["true_noise={kind='student-t', mean=0, scale=0.1, dof=1}"],
+            "dof",
+        ),
+        (
+            "dubins",
+            &["true_noise={kind='student-t', mean=0, scale=0.1, dof=0.5}"],
+            "dof",
+        ),
+        ("dubins", &["duration_secs=1e20"], "limits.max_steps"),
+        ("dubins", &["duration_secs=1e9"], "limits.max_steps"),
+        (
+            "dubins",
+            &["filter.n_samples=1000000000000000000"],
+            "limits.max_samples",
+        ),
+        ("dubins", &["filter.gains=[[nan, 1]]"], "filter.gains"),
+        (
+            "dubins",
+            &["filter.slack_penalty=-1"],
+            "filter.slack_penalty",
+        ),
+        ("dubins", &["qp.clf_rate=nan"], "qp.clf_rate"),
+        (
+            "dubins",
+            &["obstacles=[{kind='circle', name='o', centre=[nan,1], radius=0.2}]"],
+            "centre",
+        ),
+        ("dubins", &["limits.max_stepz=1"], "max_stepz"),
+        ("dubins", &["mismatch.masss_scale=2"], "masss_scale"),
+        ("dubins", &["mismatch.mass_scale=0"], "mismatch.mass_scale"),
+        (
+            "dubins",
+            &["mismatch.inertia_scale=nan"],
+            "mismatch.inertia_scale",
+        ),
+        ("dubins", &["mismatch.linear_drag_nspm=-1"], "linear_drag"),
+        (
+            "dubins",
+            &["mismatch.state_noise_std=[0.1]"],
+            "state_noise_std",
+        ),
+        ("dubins", &["mismatch.wheel_friction=0.1"], "wheel_friction"),
+        (
+            "dubins",
+            &["mismatch.rotor_time_constant_secs=0.1"],
+            "rotor_time_constant",
+        ),
+        ("quadcopter", &["mismatch.servo_gain_scale=2"], "servo_gain"),
+        ("diffdrive", &["world.realize='per-step'"], "world.realize"),
+        (
+            "quadcopter-path",
+            &["path_following.max_lead_rad=-1"],
+            "max_lead_rad",
+        ),
+        ("quadcopter-path", &["path_following.leed=1"], "leed"),
+    ];
+    for (name, overrides, needle) in cases {
+        let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        let e = Scenario::builtin(name, &o).expect_err(&format!("{overrides:?} accepted"));
+        let msg = e.to_string();
+        assert!(
+            msg.contains(needle),
+            "{overrides:?}: `{msg}` does not name {needle}"
+        );
+    }
+    // A raised cap lets a long episode through.
+    let o = [
+        "duration_secs=20000".to_owned(),
+        "limits.max_steps=3000000".to_owned(),
+    ];
+    let long = Scenario::builtin("dubins", &o).expect("a raised cap lets it through");
+    assert_eq!(long.n_steps(), 2_000_000);
+}
+
+#[test]
+fn unknown_scenario_is_named() {
+    let e = Scenario::builtin("dubbins", &[]).unwrap_err();
+    assert!(e.to_string().contains("dubbins"));
+}

@@ -1,0 +1,392 @@
+//! [`Scenario::validate`]: range and consistency checks, section by section, each
+//! failure naming its dotted key.
+
+use super::{Epsilon, QpObjective, Realize, Robot, Scenario, ScenarioError};
+
+/// Bytes an episode keeps per control step (an estimate for the limit's message).
+const BYTES_PER_STEP: u64 = 1_000;
+
+impl Scenario {
+    fn invalid(&self, key: &str, value: impl std::fmt::Debug, reason: &str) -> ScenarioError {
+        ScenarioError::Invalid {
+            scenario: self.name.clone(),
+            key: key.to_owned(),
+            value: format!("{value:?}"),
+            reason: reason.to_owned(),
+        }
+    }
+
+    /// Checks ranges and consistency.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let n = match self.robot {
+            Robot::Unicycle | Robot::DiffDrive => 3,
+            Robot::PlanarQuadcopter => 6,
+        };
+        self.validate_episode(n)?;
+        self.validate_limits()?;
+        self.validate_filter_numbers()?;
+        self.validate_qp_weights()?;
+        self.validate_goal_and_tracking()?;
+        self.validate_gains_and_measure()?;
+        self.validate_noise_and_obstacles()?;
+        self.validate_objective(n)?;
+        self.validate_path_following()?;
+        self.validate_mismatch(n)?;
+        self.validate_world()?;
+        self.validate_jitter(n)?;
+        self.validate_gusts()
+    }
+
+    /// `initial_state` (`n` finite entries), the duration, the shift start and the
+    /// control period.
+    fn validate_episode(&self, n: usize) -> Result<(), ScenarioError> {
+        if self.initial_state.len() != n || self.initial_state.iter().any(|v| !v.is_finite()) {
+            return Err(self.invalid(
+                "initial_state",
+                &self.initial_state,
+                &format!("needs {n} finite entries"),
+            ));
+        }
+        if !(self.duration_secs.is_finite() && self.duration_secs > 0.0) {
+            return Err(self.invalid("duration_secs", self.duration_secs, "must be > 0"));
+        }
+        if !(self.shift_start_secs.is_finite() && self.shift_start_secs >= 0.0) {
+            return Err(self.invalid(
+                "shift_start_secs",
+                self.shift_start_secs,
+                "must be finite and ≥ 0",
+            ));
+        }
+        if !(self.control_dt_secs.is_finite()
+            && self.control_dt_secs > 0.0
+            && self.control_dt_secs <= self.duration_secs)
+        {
+            return Err(self.invalid(
+                "control_dt_secs",
+                self.control_dt_secs,
+                "must be > 0 and ≤ duration_secs",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The size caps: control steps against `limits.max_steps`, samples per step
+    /// against `limits.max_samples`.
+    fn validate_limits(&self) -> Result<(), ScenarioError> {
+        let steps = self.duration_secs / self.control_dt_secs;
+        if steps.round() > self.limits.max_steps as f64 {
+            return Err(self.invalid(
+                "duration_secs",
+                self.duration_secs,
+                &format!(
+                    "{steps:.3e} control steps at control_dt_secs = {} exceed limits.max_steps = {} (about {} MB of episode records); raise limits.max_steps to allow it",
+                    self.control_dt_secs,
+                    self.limits.max_steps,
+                    self.limits.max_steps.saturating_mul(BYTES_PER_STEP) / 1_000_000
+                ),
+            ));
+        }
+        if self.filter.n_samples as u64 > self.limits.max_samples {
+            return Err(self.invalid(
+                "filter.n_samples",
+                self.filter.n_samples,
+                &format!(
+                    "exceeds limits.max_samples = {}; raise limits.max_samples to allow it",
+                    self.limits.max_samples
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The filter's numbers: α, ε, λ, the support, `n_samples`, the gains' values
+    /// and the slack penalty.
+    fn validate_filter_numbers(&self) -> Result<(), ScenarioError> {
+        let a = self.filter.alpha;
+        if !(a > 0.0 && a < 1.0) {
+            return Err(self.invalid("filter.alpha", a, "must be in (0, 1)"));
+        }
+        match self.filter.epsilon {
+            Epsilon::Value(e) => {
+                if !(e.is_finite() && e >= 0.0) {
+                    return Err(self.invalid("filter.epsilon", e, "must be ≥ 0"));
+                }
+            }
+            Epsilon::Confidence { confidence } => {
+                if !(confidence > 0.0 && confidence < 1.0) {
+                    return Err(self.invalid(
+                        "filter.epsilon.confidence",
+                        confidence,
+                        "must be in (0, 1)",
+                    ));
+                }
+                if self.filter.support.is_none() {
+                    return Err(self.invalid(
+                        "filter.epsilon",
+                        self.filter.epsilon,
+                        "a confidence needs filter.support (the DKW radius scales with its width)",
+                    ));
+                }
+            }
+        }
+        if !(self.filter.lambda.is_finite() && self.filter.lambda >= 0.0) {
+            return Err(self.invalid("filter.lambda", self.filter.lambda, "must be ≥ 0"));
+        }
+        if let Some([lo, hi]) = self.filter.support {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(self.invalid("filter.support", [lo, hi], "needs lo ≤ hi, finite"));
+            }
+        }
+        if self.filter.n_samples == 0 {
+            return Err(self.invalid("filter.n_samples", 0, "must be ≥ 1"));
+        }
+        if let Some([k1, k2]) = self
+            .filter
+            .gains
+            .iter()
+            .find(|g| !g.iter().all(|k| k.is_finite() && *k > 0.0))
+        {
+            return Err(self.invalid("filter.gains", [k1, k2], "gains must be finite and > 0"));
+        }
+        if !(self.filter.slack_penalty.is_finite() && self.filter.slack_penalty > 0.0) {
+            return Err(self.invalid(
+                "filter.slack_penalty",
+                self.filter.slack_penalty,
+                "must be finite and > 0",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The QP's weights and CLF rate.
+    fn validate_qp_weights(&self) -> Result<(), ScenarioError> {
+        for (key, v) in [
+            ("qp.q_delta", self.qp.q_delta),
+            ("qp.clf_rate", self.qp.clf_rate),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(self.invalid(key, v, "must be finite and > 0"));
+            }
+        }
+        if let Some(q) = self.qp.q_u.iter().find(|q| !(q.is_finite() && **q > 0.0)) {
+            return Err(self.invalid("qp.q_u", q, "entries must be finite and > 0"));
+        }
+        Ok(())
+    }
+
+    /// The goal, the reference circle and the tracker gains, where given.
+    fn validate_goal_and_tracking(&self) -> Result<(), ScenarioError> {
+        if let Some(g) = &self.goal {
+            if g.state.iter().any(|v| !v.is_finite()) {
+                return Err(self.invalid("goal.state", &g.state, "entries must be finite"));
+            }
+            if !(g.tolerance_m.is_finite() && g.tolerance_m > 0.0) {
+                return Err(self.invalid(
+                    "goal.tolerance_m",
+                    g.tolerance_m,
+                    "must be finite and > 0",
+                ));
+            }
+        }
+        if let Some(r) = &self.reference {
+            if !(r.radius.is_finite() && r.radius > 0.0) {
+                return Err(self.invalid("reference.radius", r.radius, "must be finite and > 0"));
+            }
+            for (key, v) in [
+                ("reference.centre", r.centre[0]),
+                ("reference.centre", r.centre[1]),
+                ("reference.omega", r.omega),
+                ("reference.phase", r.phase),
+            ] {
+                if !v.is_finite() {
+                    return Err(self.invalid(key, v, "must be finite"));
+                }
+            }
+        }
+        if let Some(t) = &self.tracker {
+            for (key, v) in [
+                ("tracker.kp", t.kp),
+                ("tracker.kd", t.kd),
+                ("tracker.k_theta", t.k_theta),
+                ("tracker.k_omega", t.k_omega),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(self.invalid(key, v, "must be finite and > 0"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// At least one gain pair, and a measure that builds from the filter settings.
+    fn validate_gains_and_measure(&self) -> Result<(), ScenarioError> {
+        if self.filter.gains.is_empty() {
+            return Err(self.invalid(
+                "filter.gains",
+                &self.filter.gains,
+                "needs at least one [κ₁, κ₂]",
+            ));
+        }
+        self.filter
+            .measure
+            .build(
+                self.filter.alpha,
+                self.filter.lambda,
+                self.filter.epsilon_value(),
+                self.filter.support,
+            )
+            .map_err(|e| self.invalid("filter.measure", self.filter.measure.as_str(), &e))?;
+        Ok(())
+    }
+
+    /// Both noise laws and every obstacle.
+    fn validate_noise_and_obstacles(&self) -> Result<(), ScenarioError> {
+        self.controller_noise.validate().map_err(|e| {
+            self.invalid("controller_noise", &self.controller_noise, &e.to_string())
+        })?;
+        self.true_noise
+            .validate()
+            .map_err(|e| self.invalid("true_noise", &self.true_noise, &e.to_string()))?;
+        for o in &self.obstacles {
+            o.build()
+                .map_err(|e| self.invalid("obstacles", o.name(), &e.to_string()))?;
+        }
+        Ok(())
+    }
+
+    /// What the QP objective needs: a goal of `n` entries (CLF); a reference (the
+    /// quadcopter) or a goal (the others) for min-norm.
+    fn validate_objective(&self, n: usize) -> Result<(), ScenarioError> {
+        match self.qp.objective {
+            QpObjective::Clf => {
+                let goal = self.goal.as_ref().ok_or_else(|| {
+                    self.invalid("goal", "missing", "the clf objective needs a goal")
+                })?;
+                if goal.state.len() != n {
+                    return Err(self.invalid(
+                        "goal.state",
+                        &goal.state,
+                        &format!("needs {n} entries"),
+                    ));
+                }
+            }
+            QpObjective::MinNorm => {
+                if self.robot == Robot::PlanarQuadcopter && self.reference.is_none() {
+                    return Err(self.invalid(
+                        "reference",
+                        "missing",
+                        "the quadcopter tracker needs a reference",
+                    ));
+                }
+                if self.robot != Robot::PlanarQuadcopter && self.goal.is_none() {
+                    return Err(self.invalid("goal", "missing", "the unicycle needs a goal"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The path-following settings: a reference circle and parameters in [0, 1000].
+    fn validate_path_following(&self) -> Result<(), ScenarioError> {
+        if let Some(pf) = &self.path_following {
+            if self.reference.is_none() {
+                return Err(self.invalid("path_following", "set", "needs a [reference] circle"));
+            }
+            for (key, v) in [
+                ("path_following.max_lead_rad", pf.max_lead_rad),
+                ("path_following.max_error_m", pf.max_error_m),
+                ("path_following.stuck_speed_mps", pf.stuck_speed_mps),
+                ("path_following.stuck_secs", pf.stuck_secs),
+                ("path_following.stuck_window_secs", pf.stuck_window_secs),
+                ("path_following.stuck_progress_m", pf.stuck_progress_m),
+            ] {
+                if !(v.is_finite() && (0.0..=1e3).contains(&v)) {
+                    return Err(self.invalid(key, v, "must be in [0, 1000]"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The model mismatch, and that each of its knobs exists on the robot.
+    fn validate_mismatch(&self, n: usize) -> Result<(), ScenarioError> {
+        self.mismatch
+            .check(n)
+            .map_err(|(key, value, reason)| self.invalid(key, value, &reason))?;
+        if self.mismatch.rotor_time_constant_secs > 0.0 && self.robot != Robot::PlanarQuadcopter {
+            return Err(self.invalid(
+                "mismatch.rotor_time_constant_secs",
+                self.mismatch.rotor_time_constant_secs,
+                "only the quadcopter has rotors",
+            ));
+        }
+        if self.mismatch.wheel_friction.is_some() && self.robot != Robot::DiffDrive {
+            return Err(self.invalid(
+                "mismatch.wheel_friction",
+                self.mismatch.wheel_friction.unwrap_or(0.0),
+                "only the diff-drive has wheels",
+            ));
+        }
+        if self.mismatch.servo_gain_scale != 1.0 && self.robot == Robot::PlanarQuadcopter {
+            return Err(self.invalid(
+                "mismatch.servo_gain_scale",
+                self.mismatch.servo_gain_scale,
+                "the quadcopter has no velocity servos (use rotor_time_constant_secs)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// How the world's noise becomes physical, for the robot.
+    fn validate_world(&self) -> Result<(), ScenarioError> {
+        if self.robot == Robot::DiffDrive && self.world.realize != Realize::Off {
+            // The twin would be the look-ahead point's inflated disc measured from the
+            // chassis: a different quantity from the one the barrier guards.
+            return Err(self.invalid(
+                "world.realize",
+                if self.world.realize == Realize::PerStep {
+                    "per-step"
+                } else {
+                    "per-episode"
+                },
+                "is not available for the diff-drive (its barrier is on the look-ahead point, not the chassis)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The initial jitter: none, or `n` half-widths ≥ 0.
+    fn validate_jitter(&self, n: usize) -> Result<(), ScenarioError> {
+        if !self.initial_jitter.is_empty()
+            && (self.initial_jitter.len() != n
+                || self
+                    .initial_jitter
+                    .iter()
+                    .any(|v| !(v.is_finite() && *v >= 0.0)))
+        {
+            return Err(self.invalid(
+                "initial_jitter",
+                &self.initial_jitter,
+                &format!("needs {n} entries ≥ 0 (or none)"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The gusts' times, forces and torques.
+    fn validate_gusts(&self) -> Result<(), ScenarioError> {
+        for g in &self.gusts {
+            if !(g.start_secs.is_finite() && g.duration_secs.is_finite() && g.duration_secs >= 0.0)
+                || g.force.iter().any(|f| !f.is_finite())
+                || !g.torque.is_finite()
+            {
+                return Err(self.invalid(
+                    "gusts",
+                    g,
+                    "needs finite start, duration ≥ 0, finite force and torque",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
