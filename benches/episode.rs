@@ -2,7 +2,7 @@
 //! `scripts/bench-speed` workload (10 s Dubins episodes at 100 Hz, DR-CBF with the
 //! Wasserstein ball, N_s = 100, 5 MuJoCo substeps per step), run with
 //! [`run_episode_budgeted`]. Writes `target/drcbf-bench/episode-budget.json` (µs
-//! per step by phase) for `scripts/bench-speed`, which puts it in README.
+//! per step by phase) for `scripts/bench-speed`, which puts it in `docs/results.md`.
 //!
 //! Arguments: `[episodes]` (default 200).
 

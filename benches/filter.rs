@@ -1,7 +1,7 @@
 //! One full control step (sampling + risk + gradient + QP) of each filter, on the
 //! analytic models, at N_s ∈ {10, 100, 1000}. Criterion reports the median; a second
 //! pass times 5 000 single steps per case (fewer when they take over 10 s) for the p50/p99 table written to
-//! `target/drcbf-bench/filter-latency.md` (what `scripts/bench-filter` puts in README).
+//! `target/drcbf-bench/filter-latency.md` (what `scripts/bench-filter` puts in `docs/results.md`).
 
 use std::time::{Duration, Instant};
 

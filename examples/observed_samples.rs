@@ -13,7 +13,7 @@
 
 use drcbf::barrier::{Barrier, CircularObstacle};
 use drcbf::dynamics::{rk4_step, Unicycle, UnicycleParams};
-use drcbf::filter::{Empirical, FilterConfig, FilterKind, Gains, Objective, SafetyFilter};
+use drcbf::filter::{EmpiricalSampler, FilterConfig, FilterKind, Gains, Objective, SafetyFilter};
 use drcbf::noise::Noise;
 use drcbf::risk::Measure;
 use nalgebra::DVector;
@@ -47,7 +47,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut world = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     // The last n observed noise values (1-dimensional), handed out oldest first and
     // repeated while the window is still filling up.
-    let mut window = Empirical::window(1, n)?;
+    let mut window = EmpiricalSampler::window(1, n)?;
     let dt = 0.01;
     let mut x = DVector::from_vec(vec![0.0, 0.0, 0.0]);
     let (mut worst_own, mut worst_fed) = (f64::NEG_INFINITY, f64::NEG_INFINITY);

@@ -99,7 +99,7 @@ const KEYS: &[&str] = &[
     "controller_noise.mean",
     "obstacles",
     "gusts",
-    "world.realize",
+    "world.realise",
     "limits.max_steps",
     "limits.max_samples",
     "filter.stdd",

@@ -180,7 +180,9 @@ pub(crate) enum BatchSub {
 
 /// A parser of one of `names` into the core's type: the core has no clap, so its
 /// choices parse through `FromStr`; clap lists the names in help and errors.
-fn choice<T, const N: usize>(names: [&'static str; N]) -> impl clap::builder::TypedValueParser<Value = T>
+fn choice<T, const N: usize>(
+    names: [&'static str; N],
+) -> impl clap::builder::TypedValueParser<Value = T>
 where
     T: std::str::FromStr<Err = String> + Clone + Send + Sync + 'static,
 {

@@ -6,7 +6,7 @@ use drcbf_core::dynamics::{
     rk4_step, PlanarQuadcopter, QuadcopterParams, Unicycle, UnicycleParams,
 };
 use drcbf_core::filter::{
-    FilterConfig, FilterKind, FilterStatus, Gains, Objective, SafetyFilter, Sampling,
+    FilterConfig, FilterKind, FilterStatus, Gains, Objective, SafetyFilter, SampleRefresh,
 };
 use drcbf_core::noise::Noise;
 use drcbf_core::risk::{Measure, Support};
@@ -155,7 +155,7 @@ fn dr_cbf_keeps_the_risk_nonpositive_and_more_clearance_than_cbf() {
 
 fn fd_check(barrier: Box<dyn Barrier>, measure: Measure, x: &[f64]) {
     let cfg = FilterConfig {
-        sampling: Sampling::PerEpisode,
+        sampling: SampleRefresh::PerEpisode,
         noise: Noise::Gaussian {
             mean: 0.0,
             std: 0.3,
@@ -465,7 +465,7 @@ fn cvar_cbc_keeps_the_cvar_of_the_condition_nonpositive() {
 fn exact_and_approximate_high_order_filters_agree_under_additive_noise() {
     // With h(x, w) = h₀(x) + w every measure is translation equivariant, so
     // ρ(ψ_m) = ∇h·f + κ₁ ρ(h_m): both high-order filters build the same rows and
-    // must choose the same input (README, modelling notes). At α = 0.95, ε = 0.05
+    // must choose the same input (`docs/math.md`, modelling notes). At α = 0.95, ε = 0.05
     // the ball is capped by its support (R = h + w_hi, every π = 0): the exact
     // filter's ∇²R must then come from the support term, ∇²h.
     let sup = Some(Support { lo: -0.5, hi: 0.5 });
@@ -552,13 +552,13 @@ fn exact_and_approximate_high_order_filters_agree_under_additive_noise() {
     );
 }
 
-/// A caller's `Sampler` and plain slices are the same step: an `Empirical` source
+/// A caller's `Sampler` and plain slices are the same step: an `EmpiricalSampler` source
 /// over a data set gives exactly the input and risk of `step_with_samples` on that
 /// data; a sampler of the wrong dimension is a typed error naming it, and a
 /// non-finite sample is refused by index.
 #[test]
 fn a_sampler_feeds_the_filter_like_slices() {
-    use drcbf_core::filter::{Empirical, FilterError};
+    use drcbf_core::filter::{EmpiricalSampler, FilterError};
     let cfg = FilterConfig {
         objective: Objective::MinNorm,
         n_samples: 40,
@@ -575,7 +575,7 @@ fn a_sampler_feeds_the_filter_like_slices() {
     let data: Vec<f64> = (0..40)
         .map(|k| 0.02 * ((k * 7 % 40) as f64 - 20.0) / 20.0)
         .collect();
-    let mut source = Empirical::from_data(1, &data).unwrap();
+    let mut source = EmpiricalSampler::from_data(1, &data).unwrap();
     let (mut a, mut b) = (mk(), mk());
     let x = [0.4, 0.3, 0.1];
     let u_nom = [1.0, 1.0, 0.0];
@@ -594,7 +594,7 @@ fn a_sampler_feeds_the_filter_like_slices() {
         by_sampler.diagnostics.obstacles[0].active,
         "the row should bind here"
     );
-    let mut wrong = Empirical::window(2, 10).unwrap();
+    let mut wrong = EmpiricalSampler::window(2, 10).unwrap();
     wrong.observe(&[0.0, 0.0]).unwrap();
     let e = a
         .step_with_sampler(0.0, &x, Some(&u_nom), &mut wrong)

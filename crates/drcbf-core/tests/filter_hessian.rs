@@ -6,7 +6,7 @@ use drcbf_core::barrier::{Barrier, BarrierSpec, NoiseEntry};
 use drcbf_core::dynamics::{
     ControlAffine, PlanarQuadcopter, QuadcopterParams, Unicycle, UnicycleParams,
 };
-use drcbf_core::filter::{FilterConfig, FilterKind, Gains, Objective, SafetyFilter, Sampling};
+use drcbf_core::filter::{FilterConfig, FilterKind, Gains, Objective, SafetyFilter, SampleRefresh};
 use drcbf_core::noise::Noise;
 use drcbf_core::risk::{self, Measure, RiskInput, Support};
 use nalgebra::DVector;
@@ -43,7 +43,7 @@ fn filter(barrier: Box<dyn Barrier>, measure: Measure, std: f64) -> SafetyFilter
         kind: FilterKind::DrCbf,
         measure,
         n_samples: 60,
-        sampling: Sampling::PerEpisode,
+        sampling: SampleRefresh::PerEpisode,
         noise: Noise::Gaussian { mean: 0.0, std },
         objective: Objective::MinNorm,
         seed: 11,
@@ -279,7 +279,7 @@ fn approximate_high_order_penalty_is_the_papers_form_of_psi_in_w() {
                 support: sup,
             },
             n_samples: 40,
-            sampling: Sampling::PerEpisode,
+            sampling: SampleRefresh::PerEpisode,
             gains: vec![Gains { k1, k2: 2.0 }],
             objective: Objective::MinNorm,
             seed: 3,
@@ -417,7 +417,7 @@ fn uncertain_centre_hessian_is_the_socp_second_order_sensitivity() {
     // ∇²R of the uncertain-centre SOCP through the filter, against central
     // differences of its gradient. The SOCP's gradient is accurate to ~1e-6 at the
     // filter's default tolerances, so the step is 1e-3 and the tolerance 5e-3
-    // (tests/risk_centre_hessian.rs checks the Hessian at tight tolerances).
+    // (crates/drcbf-core/tests/risk_centre_hessian.rs checks the Hessian at tight tolerances).
     let cen = || {
         BarrierSpec::UncertainCentre {
             name: "c".into(),

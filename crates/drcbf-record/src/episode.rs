@@ -9,14 +9,14 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use drcbf_sim::episode::{premise_ball, EpisodeSummary, Observer, StepView};
-use drcbf_core::filter::FilterStatus;
 use crate::{
-    paths, BlueprintMessages, Camera, EventLevel, GeomShape, GeomVisual, Goal, ViewLayout, NoiseBand,
+    paths, BlueprintMessages, Camera, EventLevel, GeomShape, GeomVisual, Goal, NoiseBand,
     ObstacleStep, PlacedGeom, Pose, RecordConfig, RecordError, RecordSink, Recorder, Scene,
-    StepRecord,
+    StepRecord, ViewLayout,
 };
+use drcbf_core::filter::FilterStatus;
 use drcbf_core::scenario::Scenario;
+use drcbf_sim::episode::{premise_ball, EpisodeSummary, Observer, StepView};
 use drcbf_sim::{GeomView, Plant, Robot, SharedModel};
 
 /// Records every controller of a run into one recording.
@@ -556,7 +556,9 @@ impl Observer for RunRecorder {
         let r = self.log_legend();
         self.keep(r);
         let level = match s.outcome {
-            drcbf_sim::episode::Outcome::Goal | drcbf_sim::episode::Outcome::Timeout => EventLevel::Info,
+            drcbf_sim::episode::Outcome::Goal | drcbf_sim::episode::Outcome::Timeout => {
+                EventLevel::Info
+            }
             _ => EventLevel::Error,
         };
         let r = self.rec.log_event(

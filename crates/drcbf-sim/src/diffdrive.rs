@@ -83,54 +83,7 @@ pub(crate) fn build(
     let mut wheel_y = [0.0; 2];
     let mut radius = [0.0; 2];
     for (i, name) in WHEELS.into_iter().enumerate() {
-        let j = model
-            .name_to_id(MjtObjBase::mjOBJ_JOINT, name)
-            .ok_or_else(|| missing("joint", name))?;
-        if model.jnt_type()[j] != MjtJoint::mjJNT_HINGE {
-            return Err(invalid("joint", name, "must be a hinge".into()));
-        }
-        let a = model.jnt_axis()[j];
-        if (a[0].abs() + (a[1] - 1.0).abs() + a[2].abs()) > TOL {
-            return Err(invalid(
-                "joint",
-                name,
-                format!("axis {a:?} must be 0 1 0 (positive spin rolls forward)"),
-            ));
-        }
-        let wb = model.jnt_bodyid()[j] as usize;
-        if model.body_parentid()[wb] as usize != body {
-            return Err(invalid(
-                "joint",
-                name,
-                "must be on a child body of the chassis".into(),
-            ));
-        }
-        let pos = model.body_pos()[wb];
-        if pos[0].abs() > TOL || pos[2].abs() > TOL {
-            return Err(invalid(
-                "body",
-                name,
-                format!("wheel body at {pos:?} must be on the chassis' y axis (the axle)"),
-            ));
-        }
-        wheel_y[i] = pos[1];
-        wheel_dof[i] = model.jnt_dofadr()[j] as usize;
-        let g = model
-            .name_to_id(MjtObjBase::mjOBJ_GEOM, name)
-            .ok_or_else(|| missing("geom", name))?;
-        radius[i] = model.geom_size()[g][0];
-        let act = model
-            .name_to_id(MjtObjBase::mjOBJ_ACTUATOR, name)
-            .ok_or_else(|| missing("actuator", name))?;
-        if model.actuator_trntype()[act] != MjtTrn::mjTRN_JOINT
-            || model.actuator_trnid()[act][0] as usize != j
-        {
-            return Err(invalid(
-                "actuator",
-                name,
-                format!("must drive joint `{name}`"),
-            ));
-        }
+        (wheel_dof[i], wheel_y[i], radius[i]) = wheel(model, body, name, &missing, &invalid)?;
     }
     if !(wheel_y[0] > 0.0 && (wheel_y[0] + wheel_y[1]).abs() <= TOL) {
         return Err(invalid(
@@ -193,5 +146,70 @@ pub(crate) fn build(
         },
         [qpos, qpos + 1, qpos + 3],
         [dof, dof + 1, dof + 5],
+    ))
+}
+
+type Missing<'a> = &'a dyn Fn(&'static str, &str) -> SimError;
+type Invalid<'a> = &'a dyn Fn(&'static str, &str, String) -> SimError;
+
+/// One wheel `name` on the chassis `body`: its hinge (axis 0 1 0, on a child body on
+/// the axle), geom and actuator; `(dof address, y on the axle, radius)`.
+fn wheel(
+    model: &MjModel,
+    body: usize,
+    name: &str,
+    missing: Missing<'_>,
+    invalid: Invalid<'_>,
+) -> Result<(usize, f64, f64), SimError> {
+    let j = model
+        .name_to_id(MjtObjBase::mjOBJ_JOINT, name)
+        .ok_or_else(|| missing("joint", name))?;
+    if model.jnt_type()[j] != MjtJoint::mjJNT_HINGE {
+        return Err(invalid("joint", name, "must be a hinge".into()));
+    }
+    let a = model.jnt_axis()[j];
+    if (a[0].abs() + (a[1] - 1.0).abs() + a[2].abs()) > TOL {
+        return Err(invalid(
+            "joint",
+            name,
+            format!("axis {a:?} must be 0 1 0 (positive spin rolls forward)"),
+        ));
+    }
+    let wb = model.jnt_bodyid()[j] as usize;
+    if model.body_parentid()[wb] as usize != body {
+        return Err(invalid(
+            "joint",
+            name,
+            "must be on a child body of the chassis".into(),
+        ));
+    }
+    let pos = model.body_pos()[wb];
+    if pos[0].abs() > TOL || pos[2].abs() > TOL {
+        return Err(invalid(
+            "body",
+            name,
+            format!("wheel body at {pos:?} must be on the chassis' y axis (the axle)"),
+        ));
+    }
+    let g = model
+        .name_to_id(MjtObjBase::mjOBJ_GEOM, name)
+        .ok_or_else(|| missing("geom", name))?;
+    let act = model
+        .name_to_id(MjtObjBase::mjOBJ_ACTUATOR, name)
+        .ok_or_else(|| missing("actuator", name))?;
+    if model.actuator_trntype()[act] != MjtTrn::mjTRN_JOINT
+        || model.actuator_trnid()[act][0] as usize != j
+    {
+        return Err(invalid(
+            "actuator",
+            name,
+            format!("must drive joint `{name}`"),
+        ));
+    }
+
+    Ok((
+        model.jnt_dofadr()[j] as usize,
+        pos[1],
+        model.geom_size()[g][0],
     ))
 }

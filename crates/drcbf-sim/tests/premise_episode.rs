@@ -101,7 +101,7 @@ fn a_window_lags_behind_a_mid_episode_shift_and_recovers() {
 #[test]
 fn true_samples_follow_the_shift_at_once_and_nominal_ones_never() {
     let start = 2.0;
-    let (st, pt) = run(&shifted(SampleSource::True, start), FilterKind::DrCbf);
+    let (st, pt) = run(&shifted(SampleSource::World, start), FilterKind::DrCbf);
     let (sn, pn) = run(&shifted(SampleSource::Nominal, start), FilterKind::DrCbf);
     // The world's own draws are within the sampling gap of it at once; R itself
     // jumps by ≈ 0.15 with them and the row brings it back below 0 at rate κ, so
@@ -148,7 +148,7 @@ fn mass_outside_the_support_fails_the_premise_and_is_not_counted() {
         ],
     )
     .unwrap();
-    scn.filter.samples = SampleSource::True;
+    scn.filter.samples = SampleSource::World;
     scn.true_noise = Noise::Gaussian {
         mean: 0.4,
         std: 0.1,
@@ -181,20 +181,20 @@ fn mass_outside_the_support_fails_the_premise_and_is_not_counted() {
 
 #[test]
 fn physical_violations_in_mujoco_agree_with_the_sum_of_p_true() {
-    // world.realize = "per-step": each step the world draws w_t and the obstacle's
+    // world.realise = "per-step": each step the world draws w_t and the obstacle's
     // true extent {h(x, w_t) > 0} becomes a non-colliding MuJoCo twin; a physical
     // violation is MuJoCo's signed distance from the robot to it below 0. Over the
     // steps these are independent Bernoulli trials with success P_true(x_t), so the
     // count must sit within a binomial interval of Σ P_true.
-    use drcbf_core::scenario::Realize;
+    use drcbf_core::scenario::Realise;
     let (mut count, mut expected, mut var) = (0usize, 0.0, 0.0);
     for seed in 1..=4 {
         let mut scn = Scenario::builtin("dubins", &[format!("seed={seed}")]).unwrap();
-        scn.world.realize = Realize::PerStep;
+        scn.world.realise = Realise::PerStep;
         let (s, _) = run(&scn, FilterKind::Cbf);
         // The twins never touch the dynamics: the same episode as without them.
         let mut plain = scn.clone();
-        plain.world.realize = Realize::Off;
+        plain.world.realise = Realise::Off;
         let (p, _) = run(&plain, FilterKind::Cbf);
         assert_eq!(s.path_length_m, p.path_length_m, "seed {seed}");
         assert_eq!(s.steps, p.steps, "seed {seed}");
@@ -214,7 +214,7 @@ fn physical_violations_in_mujoco_agree_with_the_sum_of_p_true() {
     );
     // The DR-CBF keeps P_true tiny, and the realised obstacle is then not entered.
     let mut scn = Scenario::builtin("dubins", &[]).unwrap();
-    scn.world.realize = Realize::PerStep;
+    scn.world.realise = Realise::PerStep;
     let (s, _) = run(&scn, FilterKind::DrCbf);
     println!(
         "dr-cbf: {} physical violations vs Σ P_true = {:.4}",
@@ -277,12 +277,12 @@ fn adversarial_truths_at_radius_eps_keep_the_theorem_and_at_two_eps_need_not() {
         // W1 to the world's own samples is the sampling gap (≈ 0.005 ≤ ε).
         (
             "true samples, cvar-worst r = ε",
-            SampleSource::True,
+            SampleSource::World,
             cvar_worst(0.02),
         ),
         (
             "true samples, chance-worst r = ε",
-            SampleSource::True,
+            SampleSource::World,
             chance_worst(0.02),
         ),
         // Nominal samples: W1 to them is ≈ r + the gap, so r = ε/2 keeps it ≤ ε.

@@ -17,7 +17,7 @@ fn run(name: &str, set: &[&str], kind: FilterKind) -> drcbf_sim::episode::Episod
 /// deviation recorded near each), overall cross-track RMSE within 1.5× that of the
 /// path that just clears each barrier with the filter's own margin, and the return to
 /// the circle away from the obstacles within the 0.10 m (0.0946 m measured;
-/// the paper's sample-maximum measure gives 0.109 m and fails it, see the README) and
+/// the paper's sample-maximum measure gives 0.109 m and fails it, see `docs/results.md`) and
 /// much closer than the time-indexed reference's.
 #[test]
 fn ho_dr_cbf_follows_the_circle_around_every_obstacle() {

@@ -85,8 +85,18 @@ impl Fnv {
     }
 }
 
+/// The scenario as its hashes read it: its JSON in the spellings that records of
+/// format 2 were hashed with (`"realize"`, `"samples":"true"`), so the identities of
+/// results written before `world.realise` and the sample source `world` got their
+/// names stay the same; otherwise every resume would re-run them. Both patterns can
+/// only be keys (a quote inside a JSON string is escaped).
 pub(super) fn scenario_bytes(s: &Scenario) -> Result<Vec<u8>, String> {
-    serde_json::to_vec(s).map_err(|e| format!("cannot serialise the scenario: {e}"))
+    let json =
+        serde_json::to_string(s).map_err(|e| format!("cannot serialise the scenario: {e}"))?;
+    Ok(json
+        .replace("\"realise\":", "\"realize\":")
+        .replace("\"samples\":\"world\"", "\"samples\":\"true\"")
+        .into_bytes())
 }
 
 /// The scenario's content and, for an MJCF file (not `builtin:`), the file's

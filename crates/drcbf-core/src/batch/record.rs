@@ -182,7 +182,7 @@ metrics! {
         /// Obstacle-steps with it held and P_true > 1 − α + P(w ∉ support) (must be 0).
         #[serde(default)]
         support_bound_violations: usize,
-        /// Obstacle-steps measured against realised geometry (`world.realize`).
+        /// Obstacle-steps measured against realised geometry (`world.realise`).
         #[serde(default)]
         realised_steps: usize,
         /// Physical violations among them (MuJoCo's signed distance < 0).

@@ -114,9 +114,12 @@ pub struct Job {
 impl Job {
     /// The cell (everything but the seed).
     pub fn cell(&self) -> String {
-        // The nominal source keeps the keys of records written before the axis.
+        // The nominal source keeps the keys of records written before the axis, and
+        // `world` keeps its old spelling `true` in keys, so records written before the
+        // rename are still this job's (not a second cell of the same episodes).
         let source = match self.samples {
             SampleSource::Nominal => String::new(),
+            SampleSource::World => "|samples=true".to_owned(),
             s => format!("|samples={}", s.as_str()),
         };
         // Likewise no mismatch keeps the keys of records written before that axis.

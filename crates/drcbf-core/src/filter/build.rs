@@ -6,7 +6,7 @@ use std::time::Duration;
 use nalgebra::{DMatrix, DVector};
 
 use super::config::invalid;
-use super::layout::Layout;
+use super::layout::QpLayout;
 use super::rows::{self, ObstacleRow, Scratch};
 use super::{
     cbc_exact, degree, FilterConfig, FilterError, FilterKind, Gains, ModelSampler, Objective,
@@ -37,7 +37,7 @@ impl SafetyFilter {
         } else {
             0
         };
-        let layout = Layout {
+        let layout = QpLayout {
             m,
             has_delta,
             n_obs,
@@ -233,8 +233,8 @@ fn objective_has_delta(cfg: &FilterConfig, n: usize, m: usize) -> Result<bool, F
 
 impl Workspace {
     /// The step's buffers for state dimension `n` and `ns` samples per obstacle.
-    fn new(layout: &Layout, n: usize, ns: usize, kind: FilterKind) -> Self {
-        let Layout {
+    fn new(layout: &QpLayout, n: usize, ns: usize, kind: FilterKind) -> Self {
+        let QpLayout {
             m, n_obs, cbc_n, ..
         } = *layout;
         Self {

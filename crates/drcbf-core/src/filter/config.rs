@@ -79,7 +79,7 @@ pub enum CbfMeasurement {
 /// How the controller's noise samples are drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
-pub enum Sampling {
+pub enum SampleRefresh {
     /// Fresh samples every control step.
     #[default]
     PerStep,
@@ -89,7 +89,11 @@ pub enum Sampling {
 
 /// Where the controller's noise samples come from (the episode loop supplies them
 /// through [`SafetyFilter::step_with_samples`](super::SafetyFilter::step_with_samples) for all but `Nominal`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+///
+/// Spelled `nominal`, `world`, `window`. `world` was spelled `true` before, which
+/// TOML reads as a boolean when unquoted (`--set filter.samples=true`): both the
+/// string `"true"` and the boolean `true` are still read as `world`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SampleSource {
     /// The controller's nominal noise model (`controller_noise`): model mismatch
@@ -98,7 +102,7 @@ pub enum SampleSource {
     Nominal,
     /// N fresh draws from the world's law at each step: the paper's data-driven
     /// setting, the samples follow a shift at once.
-    True,
+    World,
     /// The last N noise values the robot observed, one per control step (the
     /// world's realised `w_t`). Warm-up: until N are observed the window is topped
     /// up with draws from the nominal model, so a shift reaches the samples at a
@@ -107,13 +111,41 @@ pub enum SampleSource {
 }
 
 impl SampleSource {
-    /// The spelling in files: `nominal`, `true`, `window`.
+    /// The spelling in files: `nominal`, `world`, `window`.
     pub fn as_str(&self) -> &'static str {
         match self {
             SampleSource::Nominal => "nominal",
-            SampleSource::True => "true",
+            SampleSource::World => "world",
             SampleSource::Window => "window",
         }
+    }
+}
+
+impl<'de> Deserialize<'de> for SampleSource {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = SampleSource;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("`nominal`, `world` or `window`")
+            }
+            fn visit_str<E: serde::de::Error>(self, s: &str) -> Result<SampleSource, E> {
+                match s {
+                    "nominal" => Ok(SampleSource::Nominal),
+                    "world" | "true" => Ok(SampleSource::World),
+                    "window" => Ok(SampleSource::Window),
+                    _ => Err(E::unknown_variant(s, &["nominal", "world", "window"])),
+                }
+            }
+            fn visit_bool<E: serde::de::Error>(self, b: bool) -> Result<SampleSource, E> {
+                if b {
+                    Ok(SampleSource::World)
+                } else {
+                    Err(E::invalid_value(serde::de::Unexpected::Bool(b), &self))
+                }
+            }
+        }
+        d.deserialize_any(Visitor)
     }
 }
 
@@ -160,7 +192,7 @@ pub struct FilterConfig {
     /// Number of noise samples `N_s` per step.
     pub n_samples: usize,
     /// Fresh samples per step or one set per episode.
-    pub sampling: Sampling,
+    pub sampling: SampleRefresh,
     /// The controller's nominal noise model (what it samples), per noise dimension.
     pub noise: Noise,
     /// Gains per obstacle (one entry is broadcast to all).
@@ -185,7 +217,7 @@ impl Default for FilterConfig {
             measure: Measure::Worst,
             path: risk::EvalPath::ClosedForm,
             n_samples: 100,
-            sampling: Sampling::PerStep,
+            sampling: SampleRefresh::PerStep,
             noise: Noise::default(),
             gains: vec![Gains { k1: 1.0, k2: 1.0 }],
             objective: Objective::MinNorm,
@@ -364,7 +396,7 @@ setters! {
     /// Samples per step.
     n_samples: usize;
     /// Fresh samples per step or one set per episode.
-    sampling: Sampling;
+    sampling: SampleRefresh;
     /// The controller's own noise model.
     noise: Noise;
     /// Class-K gains (one pair for all obstacles, or one per obstacle).

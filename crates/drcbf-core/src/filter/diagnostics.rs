@@ -49,7 +49,7 @@ pub struct ObstacleDiagnostics {
     /// controller's samples of this step, for every filter kind (the first-order
     /// rows of `dr-cbf` keep it ≤ 0; for the others it is observed, not enforced).
     /// Samples are redrawn every step under `sampling = per-step`, so R can exceed 0
-    /// on a step although the previous step's row held (see README).
+    /// on a step although the previous step's row held (see `docs/math.md`, modelling notes).
     pub risk: f64,
     /// The function the QP row keeps ≤ 0 when it is not `R` itself: `h(x, 0)` (or
     /// `h(x, w₁)`) for `cbf`; at relative degree 2 the first high-order layer —

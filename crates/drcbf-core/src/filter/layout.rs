@@ -19,7 +19,7 @@ use super::rows::ObstacleRow;
 
 /// Sizes of the QP and the index of every variable and row.
 #[derive(Debug, Clone, Copy)]
-pub(super) struct Layout {
+pub(super) struct QpLayout {
     pub m: usize,
     pub has_delta: bool,
     pub n_obs: usize,
@@ -27,7 +27,7 @@ pub(super) struct Layout {
     pub cbc_n: usize,
 }
 
-impl Layout {
+impl QpLayout {
     pub fn delta(&self) -> usize {
         self.m
     }
@@ -75,7 +75,7 @@ impl Layout {
     }
 
     /// The hard (`relaxed = false`) or relaxed QP with this layout and the sparsity
-    /// pattern [`Layout::write`] produces.
+    /// pattern [`QpLayout::write`] produces.
     pub fn qp(&self, relaxed: bool, reuse: bool) -> DenseQp {
         let n = self.n_hard() + if relaxed { self.n_obs } else { 0 };
         let m = self.m_hard() + if relaxed { self.n_obs } else { 0 };
@@ -190,7 +190,7 @@ pub(super) struct RowData<'a> {
     pub alpha: f64,
 }
 
-/// Where [`Layout::write`] puts the entries.
+/// Where [`QpLayout::write`] puts the entries.
 pub(super) trait Sink {
     fn a(&mut self, row: usize, col: usize, v: f64);
     fn b(&mut self, row: usize, v: f64);

@@ -24,7 +24,7 @@
 //! the Lie derivatives `L_g h` and `L_g L_f h` at probe states, not configured.
 //! Samples come from the filter's own noise model ([`SafetyFilter::step`]), from
 //! the caller ([`SafetyFilter::step_with_samples`]) or from any [`Sampler`]
-//! ([`SafetyFilter::step_with_sampler`], e.g. [`Empirical`] over observed data).
+//! ([`SafetyFilter::step_with_sampler`], e.g. [`EmpiricalSampler`] over observed data).
 //!
 //! The step reads as its data flow: samples (the filter's own [`ModelSampler`],
 //! the caller's slices or [`Sampler`]) → risk → rows (one `BarrierRows`
@@ -54,11 +54,11 @@ mod solve;
 
 pub use config::{
     CbfMeasurement, FilterConfig, FilterConfigBuilder, FilterError, FilterKind, Gains, Objective,
-    SampleSource, Sampling,
+    SampleRefresh, SampleSource,
 };
 pub use diagnostics::{FilterOutput, FilterStatus, ObstacleDiagnostics, StepDiagnostics};
 pub use qp::{DenseQp, QpOutcome, QpSolver, QpStats, QpStatus};
-pub use sampler::{Empirical, ModelSampler, Sampler, SamplerError};
+pub use sampler::{EmpiricalSampler, ModelSampler, Sampler, SamplerError};
 
 use std::time::{Duration, Instant};
 
@@ -68,7 +68,7 @@ use crate::barrier::Barrier;
 use crate::dynamics::ControlAffine;
 use crate::risk::{self, RiskEstimate};
 use config::{invalid, support_of};
-use layout::Layout;
+use layout::QpLayout;
 use rows::{BarrierRows, ObstacleRow, RowCx, Scratch};
 
 /// A filter over a model and a set of barriers. Holds its sampler, sample
@@ -92,7 +92,7 @@ pub struct SafetyFilter {
     episode_samples_drawn: bool,
     qp_hard: DenseQp,
     qp_relaxed: DenseQp,
-    layout: Layout,
+    layout: QpLayout,
     u_lo: DVector<f64>,
     u_hi: DVector<f64>,
     ws: Workspace,
@@ -190,8 +190,8 @@ impl SafetyFilter {
     /// once per episode).
     fn draw_own_samples(&mut self) {
         let fresh = match self.cfg.sampling {
-            Sampling::PerStep => true,
-            Sampling::PerEpisode => !self.episode_samples_drawn,
+            SampleRefresh::PerStep => true,
+            SampleRefresh::PerEpisode => !self.episode_samples_drawn,
         };
         if !fresh {
             return;

@@ -1,6 +1,6 @@
 //! Where a filter's noise samples come from: the [`Sampler`] trait, the filter's
 //! own draws from a noise model ([`ModelSampler`]) and an empirical source over
-//! observed data ([`Empirical`]).
+//! observed data ([`EmpiricalSampler`]).
 //!
 //! [`super::SafetyFilter::step_with_sampler`] asks a sampler for each obstacle's
 //! `N × noise_dim` values at every step; [`super::SafetyFilter::step`] uses the
@@ -89,13 +89,13 @@ impl Sampler for ModelSampler {
 /// that is still filling up is used as it is). The same data serve every obstacle
 /// of its dimension.
 #[derive(Debug, Clone)]
-pub struct Empirical {
+pub struct EmpiricalSampler {
     dim: usize,
     capacity: usize,
     data: VecDeque<f64>,
 }
 
-impl Empirical {
+impl EmpiricalSampler {
     /// An empty window of `capacity` samples of dimension `dim`.
     pub fn window(dim: usize, capacity: usize) -> Result<Self, SamplerError> {
         if dim == 0 {
@@ -158,7 +158,7 @@ impl Empirical {
     }
 }
 
-impl Sampler for Empirical {
+impl Sampler for EmpiricalSampler {
     fn fill(&mut self, _obstacle: usize, dim: usize, out: &mut [f64]) -> Result<(), SamplerError> {
         if dim != self.dim {
             return Err(SamplerError::Dimension {
@@ -183,7 +183,7 @@ mod tests {
 
     #[test]
     fn window_slides_and_cycles() {
-        let mut e = Empirical::window(1, 3).unwrap();
+        let mut e = EmpiricalSampler::window(1, 3).unwrap();
         let mut out = [0.0; 5];
         assert_eq!(e.fill(0, 1, &mut out), Err(SamplerError::Empty));
         for w in [1.0, 2.0, 3.0, 4.0] {
@@ -197,10 +197,10 @@ mod tests {
     #[test]
     fn rejects_bad_data() {
         assert_eq!(
-            Empirical::from_data(2, &[1.0, 2.0, 3.0]).unwrap_err(),
+            EmpiricalSampler::from_data(2, &[1.0, 2.0, 3.0]).unwrap_err(),
             SamplerError::Dimension { got: 1, dim: 2 }
         );
-        let mut e = Empirical::window(2, 4).unwrap();
+        let mut e = EmpiricalSampler::window(2, 4).unwrap();
         assert!(matches!(
             e.observe(&[0.0, f64::NAN]),
             Err(SamplerError::NonFinite { index: 1, .. })

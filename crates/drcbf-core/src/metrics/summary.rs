@@ -30,7 +30,7 @@ pub struct EpisodeSummary {
     /// Steps where the filter's own risk `R(x)` of some obstacle was > 0. Under
     /// per-step sampling the row keeps R ≤ 0 for the samples of the step it was
     /// solved with; the next step's fresh samples re-estimate R, which can land above
-    /// 0 by the sampling noise of the measure (README, modelling notes).
+    /// 0 by the sampling noise of the measure (`docs/math.md`, modelling notes).
     pub risk_positive_steps: usize,
     /// Largest `R(x)` over the run and obstacles.
     pub max_risk: f64,
@@ -60,7 +60,7 @@ pub struct EpisodeSummary {
     pub max_w1_to_samples: f64,
     /// Largest mass of the world's law outside the declared support.
     pub max_mass_outside_support: f64,
-    /// Obstacle-steps measured against realised geometry (`world.realize`).
+    /// Obstacle-steps measured against realised geometry (`world.realise`).
     pub realised_steps: usize,
     /// Of those, steps where MuJoCo's signed distance from the robot to the
     /// realised obstacle was < 0: physical violations of `h(x_t, w_t) ≤ 0`.

@@ -130,7 +130,7 @@ pub enum Noise {
 
 impl Default for Noise {
     /// The paper's noise: mean 0, standard deviation 0.1 (the paper says
-    /// "variance 0.1"; we read it as the standard deviation, see README).
+    /// "variance 0.1"; we read it as the standard deviation, see `docs/math.md`, modelling notes).
     fn default() -> Self {
         Noise::Gaussian {
             mean: 0.0,

@@ -29,7 +29,7 @@ pub use load::apply_override;
 pub use measure_name::MeasureName;
 pub use mismatch::Mismatch;
 pub use spec::{
-    Epsilon, FilterSpec, GoalSpec, Gust, Limits, QpObjective, QpSpec, Realize, Scenario, WorldSpec,
+    Epsilon, FilterSpec, GoalSpec, Gust, Limits, QpObjective, QpSpec, Realise, Scenario, WorldSpec,
     DEFAULT_MAX_SAMPLES, DEFAULT_MAX_STEPS,
 };
 

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use super::{MeasureName, Mismatch, Robot};
 use crate::barrier::BarrierSpec;
 use crate::control::{CircularReference, PathFollowingSpec, TrackerGains};
-use crate::filter::{CbfMeasurement, FilterKind, QpSolver, SampleSource, Sampling};
+use crate::filter::{CbfMeasurement, FilterKind, QpSolver, SampleRefresh, SampleSource};
 use crate::noise::Noise;
 use crate::risk;
 
@@ -66,9 +66,9 @@ pub struct FilterSpec {
     pub n_samples: usize,
     /// Sampling mode.
     #[serde(default)]
-    pub sampling: Sampling,
-    /// Where the samples come from: `nominal` (the controller's model), `true`
-    /// (fresh draws from the world's law each step) or `window` (the last N
+    pub sampling: SampleRefresh,
+    /// Where the samples come from: `nominal` (the controller's model), `world`
+    /// (fresh draws from the world's law each step; `true` before, still read) or `window` (the last N
     /// observed noise values).
     #[serde(default)]
     pub samples: SampleSource,
@@ -89,7 +89,7 @@ pub struct FilterSpec {
 /// Whether the world's realised noise `w_t` becomes MuJoCo geometry.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
-pub enum Realize {
+pub enum Realise {
     /// The noise lives in the metrics only (P_true); obstacles are their nominal
     /// geometry.
     #[default]
@@ -106,9 +106,10 @@ pub enum Realize {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorldSpec {
-    /// `off` (default), `per-step` or `per-episode`.
-    #[serde(default)]
-    pub realize: Realize,
+    /// `off` (default), `per-step` or `per-episode`. `realize` is the old spelling of
+    /// the key, still read.
+    #[serde(default, alias = "realize")]
+    pub realise: Realise,
 }
 
 /// The Wasserstein radius as a scenario gives it.

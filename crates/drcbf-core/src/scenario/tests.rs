@@ -125,7 +125,7 @@ fn hostile_overrides_fail_naming_the_key() {
             "rotor_time_constant",
         ),
         ("quadcopter", &["mismatch.servo_gain_scale=2"], "servo_gain"),
-        ("diffdrive", &["world.realize='per-step'"], "world.realize"),
+        ("diffdrive", &["world.realise='per-step'"], "world.realise"),
         (
             "quadcopter-path",
             &["path_following.max_lead_rad=-1"],
@@ -155,4 +155,38 @@ fn hostile_overrides_fail_naming_the_key() {
 fn unknown_scenario_is_named() {
     let e = Scenario::builtin("dubbins", &[]).unwrap_err();
     assert!(e.to_string().contains("dubbins"));
+}
+
+/// The sample source `world` was spelled `true`, which TOML reads as a boolean when
+/// unquoted: `--set filter.samples=true` failed with "invalid type: unit variant".
+/// Both old spellings still read as `world`; so does the old key `world.realize`.
+#[test]
+fn old_spellings_of_the_world_sample_source_and_realise_are_read() {
+    use crate::filter::SampleSource;
+    for set in [
+        "filter.samples=world",
+        "filter.samples=true",
+        "filter.samples=\"true\"",
+    ] {
+        let s =
+            Scenario::builtin("dubins", &[set.to_owned()]).unwrap_or_else(|e| panic!("{set}: {e}"));
+        assert_eq!(s.filter.samples, SampleSource::World, "{set}");
+    }
+    let e = Scenario::builtin("dubins", &["filter.samples=false".to_owned()]).unwrap_err();
+    assert!(
+        e.to_string().contains("`nominal`, `world` or `window`"),
+        "{e}"
+    );
+    for key in ["world.realise", "world.realize"] {
+        let s = Scenario::builtin("dubins", &[format!("{key}=\"per-step\"")])
+            .unwrap_or_else(|e| panic!("{key}: {e}"));
+        assert_eq!(s.world.realise, Realise::PerStep, "{key}");
+    }
+    // Written with the new spelling.
+    let s = Scenario::builtin("dubins", &["filter.samples=world".to_owned()]).unwrap();
+    let json = serde_json::to_string(&s).unwrap();
+    assert!(
+        json.contains("\"samples\":\"world\"") && json.contains("\"realise\":"),
+        "{json}"
+    );
 }

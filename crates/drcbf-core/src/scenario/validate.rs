@@ -1,7 +1,7 @@
 //! [`Scenario::validate`]: range and consistency checks, section by section, each
 //! failure naming its dotted key.
 
-use super::{Epsilon, QpObjective, Realize, Robot, Scenario, ScenarioError};
+use super::{Epsilon, QpObjective, Realise, Robot, Scenario, ScenarioError};
 
 /// Bytes an episode keeps per control step (an estimate for the limit's message).
 const BYTES_PER_STEP: u64 = 1_000;
@@ -339,12 +339,12 @@ impl Scenario {
 
     /// How the world's noise becomes physical, for the robot.
     fn validate_world(&self) -> Result<(), ScenarioError> {
-        if self.robot == Robot::DiffDrive && self.world.realize != Realize::Off {
+        if self.robot == Robot::DiffDrive && self.world.realise != Realise::Off {
             // The twin would be the look-ahead point's inflated disc measured from the
             // chassis: a different quantity from the one the barrier guards.
             return Err(self.invalid(
-                "world.realize",
-                if self.world.realize == Realize::PerStep {
+                "world.realise",
+                if self.world.realise == Realise::PerStep {
                     "per-step"
                 } else {
                     "per-episode"

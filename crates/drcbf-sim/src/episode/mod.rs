@@ -5,24 +5,25 @@
 //! Observers ([`Observer`]) see every step as plain data — the Rerun recorder is one;
 //! the loop itself knows nothing of recording.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use thiserror::Error;
 
+use crate::{parse_spec, place_obstacles, ModelLoader, ObstacleSpec, Plant, SharedModel, SimError};
 use drcbf_core::barrier::{Barrier, NoiseEntry};
-use drcbf_core::control::QuadcopterTracker;
 use drcbf_core::filter::{
-    FilterConfig, FilterKind, FilterOutput, FilterStatus, Objective, SafetyFilter, SampleSource,
-    Sampler, SamplerError, StepDiagnostics,
+    FilterConfig, FilterKind, FilterStatus, Objective, SafetyFilter, SampleSource, Sampler,
+    SamplerError, StepDiagnostics,
 };
 use drcbf_core::noise::Noise;
-use drcbf_core::scenario::{QpObjective, Realize, Robot, Scenario, BUILTIN_MODELS};
-use crate::{ModelLoader, 
-    parse_spec, place_obstacles, ControlReport, ObstacleSpec, Plant, SharedModel, SimError,
-};
+use drcbf_core::scenario::{QpObjective, Realise, Scenario, BUILTIN_MODELS};
+
+mod closed_loop;
+
+use self::closed_loop::run_episode_inner;
 
 /// Errors that stop an episode before it starts.
 #[derive(Debug, Error)]
@@ -138,10 +139,13 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         if let Some(tau) = rotor_tau {
             crate::mismatch::filter_rotors(&mut spec, tau, &source)?;
         }
-        if scn.world.realize == Realize::Off {
+        if scn.world.realise == Realise::Off {
             ModelLoader::spec(spec, &source).kind(kind).build()
         } else {
-            ModelLoader::spec(spec, &source).kind(kind).realised(true).build()
+            ModelLoader::spec(spec, &source)
+                .kind(kind)
+                .realised(true)
+                .build()
         }
     };
     let nominal = load(None)?;
@@ -260,7 +264,7 @@ impl StateEstimate {
 
 /// The controller's samples when they do not come from its own model: fresh draws
 /// from the world's law (`true`), or the last N observed noise values (`window`).
-struct SampleFeed {
+struct EpisodeSamples {
     /// Per obstacle: `N × noise_dim` buffer handed to the filter.
     sets: Vec<Vec<f64>>,
     /// Per obstacle: observed noise values, newest last, at most `N × noise_dim`.
@@ -277,7 +281,7 @@ struct SampleFeed {
     world_rng: ChaCha8Rng,
 }
 
-impl SampleFeed {
+impl EpisodeSamples {
     fn new(scn: &Scenario, filter: &SafetyFilter, seed: u64) -> Self {
         let n = scn.filter.n_samples;
         let dims: Vec<usize> = filter.barriers().iter().map(|b| b.noise_dim()).collect();
@@ -300,7 +304,7 @@ impl SampleFeed {
     fn samples(&mut self, source: SampleSource, world: &Noise) -> &[Vec<f64>] {
         for (j, set) in self.sets.iter_mut().enumerate() {
             match source {
-                SampleSource::True => world.fill(&mut self.data_rng, set),
+                SampleSource::World => world.fill(&mut self.data_rng, set),
                 SampleSource::Window | SampleSource::Nominal => {
                     // Observed values first; the rest (warm-up) from the nominal model.
                     let seen = self.window[j].len().min(set.len());
@@ -349,9 +353,9 @@ fn copy_into(dst: &mut Vec<f64>, src: &[f64]) -> bool {
 /// The episode's per-obstacle sample sets handed to the filter as a [`Sampler`],
 /// so that the step can write into the episode's buffers (`step_with_sampler_into`
 /// takes the same copy-check-clamp path as `step_with_samples`).
-struct GivenSets<'a>(&'a [Vec<f64>]);
+struct SetSampler<'a>(&'a [Vec<f64>]);
 
-impl Sampler for GivenSets<'_> {
+impl Sampler for SetSampler<'_> {
     fn fill(&mut self, obstacle: usize, dim: usize, out: &mut [f64]) -> Result<(), SamplerError> {
         match self.0.get(obstacle) {
             Some(set) if set.len() == out.len() => {
@@ -481,265 +485,6 @@ pub fn run_episode_budgeted(
     run_episode_inner(scn, kind, label, shared, observer, Some(budget))
 }
 
-fn run_episode_inner(
-    scn: &Scenario,
-    kind: FilterKind,
-    label: &str,
-    shared: &SharedModel,
-    observer: &mut dyn Observer,
-    mut budget: Option<&mut StepBudget>,
-) -> Result<EpisodeSummary, EpisodeError> {
-    let clock = |on: bool| on.then(Instant::now);
-    let lap = |from: Option<Instant>| from.map_or(Duration::ZERO, |t| t.elapsed());
-    let timed = budget.is_some();
-    let seed = scn.seed;
-    let mut filter = build_filter(scn, kind, shared, seed)?;
-    let mut plant = shared.spawn()?;
-    plant.set_control_delay(scn.mismatch.control_delay_steps as usize);
-    plant.reset(&scn.start_state())?;
-    // State-estimate noise (mismatch): what the controller reads; metrics use the truth.
-    let mut estimate = StateEstimate::new(scn.mismatch.state_noise_std.clone(), seed);
-    let substeps = shared.substeps_for(scn.control_dt_secs)?;
-    let tracker = match scn.robot {
-        Robot::PlanarQuadcopter => {
-            let p = shared.quadcopter_params()?;
-            let reference = scn
-                .reference
-                .ok_or_else(|| EpisodeError::Mismatch("quadcopter needs a reference".into()))?;
-            Some(QuadcopterTracker {
-                reference,
-                gains: scn.tracker.unwrap_or_default(),
-                params: p,
-            })
-        }
-        Robot::Unicycle | Robot::DiffDrive => None,
-    };
-    let x0 = plant.state();
-    // Path following: the quadcopter's nominal tracks the circle by progress, not time.
-    let mut follower = match (&tracker, &scn.path_following) {
-        (Some(tr), Some(pf)) => Some(drcbf_core::control::CircleFollower::new(
-            *tr,
-            pf.max_lead_rad,
-            pf.max_error_m,
-            scn.control_dt_secs,
-            [x0[0], x0[1]],
-        )),
-        _ => None,
-    };
-    // The diff-drive's min-norm nominal: go to the goal with its look-ahead point.
-    let goto = match (scn.robot, scn.qp.objective, &scn.goal) {
-        (Robot::DiffDrive, QpObjective::MinNorm, Some(goal)) => {
-            Some(drcbf_core::control::LookAheadGoToGoal {
-                goal: [goal.state[0], goal.state[1]],
-                gain: 1.0,
-                params: shared.diffdrive_params()?,
-            })
-        }
-        _ => None,
-    };
-    let mut metrics = EpisodeMetrics::new(scn, kind, filter.barriers(), [x0[0], x0[1]]);
-
-    observer.on_start(label, &plant);
-    let n_steps = scn.n_steps();
-    let mut out = FilterOutput::default();
-    let mut ctrl = ControlReport::default();
-    let mut u_nom_buf: Vec<f64> = Vec::new();
-    let mut end = EpisodeEnd {
-        outcome: Outcome::Timeout,
-        reason: format!("ran the full {} s", scn.duration_secs),
-        steps: 0,
-        sim_time_secs: 0.0,
-        time_to_goal_secs: None,
-        relaxed_steps: 0,
-        fallback_steps: 0,
-    };
-    let n_obs = filter.barriers().len();
-    let mut sources = SampleFeed::new(scn, &filter, seed);
-    let realize = scn.world.realize;
-    if realize != Realize::Off {
-        plant.enable_realised_obstacles()?;
-    }
-    // Per obstacle: MuJoCo's signed distance from the robot to the realised
-    // obstacle this step (`None` where the noise has no fixed shape to realise).
-    let mut realised_distance: Vec<Option<f64>> = vec![None; n_obs];
-    let mut x = vec![0.0; plant.kind().state_dim()];
-    for step in 0..n_steps {
-        let t_step = clock(timed);
-        // Read the state.
-        let t = plant.time_secs();
-        plant.state_into(&mut x);
-        if x.iter().any(|v| !v.is_finite()) {
-            end.outcome = Outcome::Failed;
-            end.reason = format!("non-finite state at t = {t:.3} s");
-            break;
-        }
-        metrics.on_state(&x);
-        // Goal check before acting.
-        if let Some(goal) = &scn.goal {
-            let d = ((x[0] - goal.state[0]).powi(2) + (x[1] - goal.state[1]).powi(2)).sqrt();
-            if d < goal.tolerance_m {
-                end.outcome = Outcome::Goal;
-                end.reason = format!("within {} m of the goal", goal.tolerance_m);
-                end.time_to_goal_secs = Some(t);
-                break;
-            }
-        }
-        let speed = {
-            let v = plant.joint_velocity();
-            v[0].hypot(v[1])
-        };
-        let x_obs = estimate.observe(&x);
-        // The nominal input into a buffer kept across steps (no per-step allocation).
-        let has_nom = match follower.as_mut() {
-            Some(f) => copy_into(&mut u_nom_buf, &f.control(x_obs)),
-            None => match (&tracker, &goto) {
-                (Some(tr), _) => copy_into(&mut u_nom_buf, &tr.control(t, x_obs)),
-                (None, Some(g)) => copy_into(&mut u_nom_buf, &g.control(x_obs)),
-                (None, None) => false,
-            },
-        };
-        let u_nom = has_nom.then_some(&u_nom_buf[..]);
-        let world = scn.world_noise_at(t);
-        // The world's noise of this step: drawn per step, or once per episode.
-        let fresh = match realize {
-            Realize::PerStep => true,
-            Realize::PerEpisode => step == 0,
-            Realize::Off => scn.filter.samples == SampleSource::Window,
-        };
-        if fresh {
-            sources.realise(world);
-        }
-        if realize != Realize::Off {
-            if let Err(e) = realise_and_measure(
-                &mut plant,
-                filter.barriers(),
-                &x,
-                &sources.current,
-                &mut realised_distance,
-            ) {
-                end.outcome = Outcome::Failed;
-                end.reason = format!("realised obstacles: {e}");
-                break;
-            }
-        }
-        // Filter, into the episode's output buffers: it allocates nothing per step.
-        let t_filter = clock(timed);
-        let stepped = match scn.filter.samples {
-            SampleSource::Nominal => filter.step_into(t, x_obs, u_nom, &mut out),
-            source => {
-                let mut given = GivenSets(sources.samples(source, world));
-                filter.step_with_sampler_into(t, x_obs, u_nom, &mut given, &mut out)
-            }
-        };
-        if scn.filter.samples == SampleSource::Window {
-            sources.observe();
-        }
-        if let Err(e) = stepped {
-            end.outcome = Outcome::Failed;
-            end.reason = format!("filter: {e}");
-            break;
-        }
-        let filter_time = lap(t_filter);
-        // Plant step, with this step's disturbance.
-        let t_physics = clock(timed);
-        let gust = scn
-            .gusts
-            .iter()
-            .find(|g| t >= g.start_secs && t < g.start_secs + g.duration_secs);
-        let gust_result = match gust {
-            Some(g) => plant.set_planar_wrench(g.force, g.torque),
-            None => {
-                plant.clear_external_wrench();
-                Ok(())
-            }
-        };
-        let stepped = gust_result.and_then(|_| plant.advance_into(&out.u, substeps, &mut ctrl));
-        let physics_time = lap(t_physics);
-        let contacts: Vec<String> = match &stepped {
-            Ok(rep) => rep
-                .contacts
-                .iter()
-                .map(|c| c.obstacle_name.clone())
-                .collect(),
-            Err(_) => Vec::new(),
-        };
-        // Metrics of the state read and the filter's decision on it (also when MuJoCo
-        // then failed: the decision was made).
-        let t_metrics = clock(timed);
-        metrics.on_step(&MetricsStep {
-            step,
-            time_secs: t,
-            state: &x,
-            observed: x_obs,
-            speed_mps: speed,
-            world,
-            filter: &filter,
-            output: &out,
-            realised_distance: &realised_distance,
-            saturated: stepped.is_ok() && ctrl.saturated,
-            in_contact: !contacts.is_empty(),
-        });
-        let metrics_time = lap(t_metrics);
-        let rep = match stepped {
-            Ok(v) => v,
-            Err(e) => {
-                end.outcome = Outcome::Failed;
-                end.reason = format!("simulation: {e}");
-                end.steps = step + 1;
-                break;
-            }
-        };
-        end.steps = step + 1;
-        end.sim_time_secs = rep.time_secs;
-        // Observers.
-        let t_observers = clock(timed);
-        observer.on_step(&StepView {
-            controller: label,
-            step,
-            time_secs: t,
-            state: &x,
-            diag: &out.diagnostics,
-            p_true: metrics.p_true(),
-            clearance: metrics.clearance(),
-            premise: metrics.premise(),
-            saturated: ctrl.saturated,
-            contacts: &contacts,
-            plant: &plant,
-            stuck_since: metrics.stuck_since(),
-        });
-        if let Some(b) = budget.as_deref_mut() {
-            let d = &out.diagnostics;
-            let observers = lap(t_observers);
-            let grad = d.gradient_time.min(d.risk_time);
-            let inner = d.sample_time + d.risk_time + d.qp_time;
-            b.steps += 1;
-            b.physics += physics_time;
-            b.sampling += d.sample_time;
-            b.risk += d.risk_time - grad;
-            b.gradient += grad;
-            b.qp += d.qp_time;
-            b.filter_other += filter_time.saturating_sub(inner);
-            b.metrics += metrics_time;
-            b.observers += observers;
-            b.other +=
-                lap(t_step).saturating_sub(filter_time + metrics_time + physics_time + observers);
-        }
-        if !contacts.is_empty() {
-            end.outcome = Outcome::Collision;
-            end.reason = format!(
-                "contact with {} at t = {:.3} s",
-                contacts.join(", "),
-                rep.time_secs
-            );
-            break;
-        }
-    }
-    (end.relaxed_steps, end.fallback_steps) = filter.counts();
-    let summary = metrics.finish(scn, label, end);
-    observer.on_end(label, &summary);
-    Ok(summary)
-}
-
 /// Whether a filter status is the hard QP's optimum.
 pub fn is_optimal(s: &Option<FilterStatus>) -> bool {
     matches!(s, Some(FilterStatus::Optimal))
@@ -749,4 +494,3 @@ pub fn is_optimal(s: &Option<FilterStatus>) -> bool {
 pub fn latency(d: &StepDiagnostics) -> Duration {
     d.risk_time + d.qp_time
 }
-

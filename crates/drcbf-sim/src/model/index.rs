@@ -44,6 +44,23 @@ pub(super) fn detect_kind(model: &MjModel, source_name: &str) -> Result<Robot, S
     }
 }
 
+type Missing<'a> = &'a dyn Fn(&'static str, &str) -> SimError;
+type Invalid<'a> = &'a dyn Fn(&'static str, &str, String) -> SimError;
+
+/// The joints' addresses in state order, the robot's body and (diff-drive) its wheels.
+type Joints = (
+    [usize; 3],
+    [usize; 3],
+    usize,
+    Option<crate::diffdrive::DiffDriveLayout>,
+);
+
+/// The actuators in input order and their control ranges.
+type Actuators = (Vec<usize>, Vec<f64>, Vec<f64>);
+
+/// Every geom, the obstacles among them, and each geom's obstacle index.
+type Geoms = (Vec<GeomInfo>, Vec<Obstacle>, Vec<Option<usize>>);
+
 pub(super) fn build_index(
     model: &MjModel,
     source_name: &str,
@@ -61,9 +78,43 @@ pub(super) fn build_index(
         name: name.to_string(),
         problem,
     };
+    let (qpos_adr, dof_adr, robot_body, diffdrive) =
+        resolve_joints(model, source_name, kind, &missing, &invalid)?;
+    let (actuators, ctrl_lo, ctrl_hi) = resolve_actuators(model, kind, &missing, &invalid)?;
+    let (mut geoms, obstacles, geom_obstacle) = scan_geoms(model, kind, robot_body, &invalid)?;
+    let realised_twins = crate::realise::find_twins(model, &obstacles, &mut geoms, &invalid)?;
+    let robot_collision_geoms = geoms
+        .iter()
+        .filter(|g| g.is_robot && g.collides)
+        .map(|g| g.id)
+        .collect();
 
-    // Joints: x, y, theta on one body, with the types and axes the analytic model assumes
-    // (the diff-drive: a free joint and two wheel hinges).
+    Ok(ModelIndex {
+        kind,
+        robot_body,
+        qpos_adr,
+        dof_adr,
+        actuators,
+        ctrl_lo,
+        ctrl_hi,
+        geom_obstacle,
+        obstacles,
+        geoms,
+        realised_twins,
+        robot_collision_geoms,
+        diffdrive,
+    })
+}
+
+/// Joints: x, y, theta on one body, with the types and axes the analytic model
+/// assumes (the diff-drive: a free joint and two wheel hinges).
+fn resolve_joints(
+    model: &MjModel,
+    source_name: &str,
+    kind: Robot,
+    missing: Missing<'_>,
+    invalid: Invalid<'_>,
+) -> Result<Joints, SimError> {
     let mut qpos_adr = [0; 3];
     let mut dof_adr = [0; 3];
     let mut robot_body = None;
@@ -129,8 +180,17 @@ pub(super) fn build_index(
             "must have exactly the joints x, y, theta".into(),
         ));
     }
+    Ok((qpos_adr, dof_adr, robot_body, diffdrive))
+}
 
-    // Actuators in input order, with finite control ranges.
+/// Actuators in input order, with finite control ranges, and the sites the model
+/// needs.
+fn resolve_actuators(
+    model: &MjModel,
+    kind: Robot,
+    missing: Missing<'_>,
+    invalid: Invalid<'_>,
+) -> Result<Actuators, SimError> {
     let mut actuators = Vec::new();
     let mut ctrl_lo = Vec::new();
     let mut ctrl_hi = Vec::new();
@@ -164,8 +224,16 @@ pub(super) fn build_index(
             return Err(missing("site", name));
         }
     }
+    Ok((actuators, ctrl_lo, ctrl_hi))
+}
 
-    // Geoms and obstacles.
+/// Geoms and obstacles: the robot's geoms are its body's and every body's below it.
+fn scan_geoms(
+    model: &MjModel,
+    kind: Robot,
+    robot_body: usize,
+    invalid: Invalid<'_>,
+) -> Result<Geoms, SimError> {
     let ngeom = model.ngeom() as usize;
     let mut geoms = Vec::with_capacity(ngeom);
     let mut obstacles = Vec::new();
@@ -228,26 +296,5 @@ pub(super) fn build_index(
             realised_of: None,
         });
     }
-    let realised_twins = crate::realise::find_twins(model, &obstacles, &mut geoms, &invalid)?;
-    let robot_collision_geoms = geoms
-        .iter()
-        .filter(|g| g.is_robot && g.collides)
-        .map(|g| g.id)
-        .collect();
-
-    Ok(ModelIndex {
-        kind,
-        robot_body,
-        qpos_adr,
-        dof_adr,
-        actuators,
-        ctrl_lo,
-        ctrl_hi,
-        geom_obstacle,
-        obstacles,
-        geoms,
-        realised_twins,
-        robot_collision_geoms,
-        diffdrive,
-    })
+    Ok((geoms, obstacles, geom_obstacle))
 }

@@ -1,0 +1,217 @@
+//! `drcbf run`: a scenario in MuJoCo with one or more filters side by side,
+//! optionally recorded to Rerun, with its summary, step log and terminal table.
+
+mod observers;
+mod table;
+
+use std::path::Path;
+
+use anyhow::{anyhow, bail, Result};
+
+use drcbf_core::filter::FilterKind;
+use drcbf_core::scenario::Scenario;
+use drcbf_record::episode::RunRecorder;
+use drcbf_record::BlueprintMessages;
+use drcbf_sim::episode::{self, EpisodeSummary, NoObserver, Observer};
+use drcbf_sim::SharedModel;
+
+use self::observers::{StepLog, Tee};
+use self::table::print_summary;
+use crate::args::RunArgs;
+use crate::output::{prepare_output, write_atomic};
+
+/// Runs the episodes of the scenario and reports them: the files first, then the
+/// table, then the recording closed (kept aside when the run is incomplete).
+pub(crate) fn cmd_run(a: RunArgs) -> Result<()> {
+    let mut overrides = a.set.clone();
+    if let Some(seed) = a.seed {
+        overrides.push(format!("seed={seed}"));
+    }
+    let scn = super::load_scenario(a.scenario.as_deref(), a.config.as_deref(), &overrides)?;
+    let kinds = controllers(&a.compare, &scn)?;
+    check_outputs(&a)?;
+    let user_blueprint = user_blueprint(&a)?;
+    let shared = episode::load_model(&scn)?;
+    let mut recorder = drcbf_record::episode::open(
+        &scn,
+        &shared,
+        a.save.as_deref(),
+        a.connect.as_deref(),
+        a.spawn,
+    )?;
+    if let Some(r) = recorder.as_mut() {
+        let labels: Vec<String> = kinds.iter().map(|(_, l)| l.clone()).collect();
+        r.start(&labels, user_blueprint)?;
+    }
+
+    let mut step_log = StepLog::default();
+    let (summaries, failure) = run_episodes(
+        &scn,
+        &kinds,
+        &shared,
+        &mut recorder,
+        &mut step_log,
+        a.steps.is_some(),
+    );
+    // Files first, then the terminal: a closed standard output must not lose them.
+    if let Some(p) = &a.steps {
+        write_atomic(p, step_log.lines.as_bytes())?;
+    }
+    if let Some(p) = &a.summary {
+        write_summary(p, &scn, &summaries, failure.as_ref())?;
+    }
+    if !summaries.is_empty() {
+        print_summary(&scn, &summaries)?;
+    }
+    if let Some(r) = recorder {
+        close_recording(r, failure.is_some())?;
+    }
+    match failure {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// The filters to run with their labels: `--compare`'s, else the scenario's own.
+fn controllers(compare: &[String], scn: &Scenario) -> Result<Vec<(FilterKind, String)>> {
+    Ok(if compare.is_empty() {
+        vec![(scn.filter.kind, scn.filter.kind.as_str().to_owned())]
+    } else {
+        compare
+            .iter()
+            .map(|s| {
+                let s = s.trim();
+                FilterKind::parse(s)
+                    .map(|k| (k, s.to_owned()))
+                    .ok_or_else(|| {
+                        anyhow!(
+                            "unknown controller `{s}` in --compare (one of {})",
+                            FilterKind::NAMES
+                        )
+                    })
+            })
+            .collect::<Result<_>>()?
+    })
+}
+
+/// Checks before any work that the recording goes to one sink and that the
+/// output files are distinct and can be written.
+fn check_outputs(a: &RunArgs) -> Result<()> {
+    let sinks = [a.save.is_some(), a.connect.is_some(), a.spawn];
+    if sinks.iter().filter(|s| **s).count() > 1 {
+        bail!("give one of --save, --connect, --spawn: a recording goes to one sink");
+    }
+    let outputs: Vec<(&str, &Path)> = [
+        ("--summary", a.summary.as_deref()),
+        ("--save", a.save.as_deref()),
+        ("--steps", a.steps.as_deref()),
+    ]
+    .into_iter()
+    .filter_map(|(n, p)| p.map(|p| (n, p)))
+    .collect();
+    drcbf_core::fsio::check_distinct(&outputs)?;
+    for (_, p) in &outputs {
+        prepare_output(p)?;
+    }
+    Ok(())
+}
+
+/// The `--blueprint` file, if given; refused without a recording to lay out.
+fn user_blueprint(a: &RunArgs) -> Result<Option<BlueprintMessages>> {
+    let recording = a.save.is_some() || a.connect.is_some() || a.spawn;
+    if a.blueprint.is_some() && !recording {
+        bail!("--blueprint lays out a recording: add --save FILE.rrd, --connect or --spawn");
+    }
+    // Read before the episodes, so a bad file fails at the door.
+    Ok(a.blueprint
+        .as_deref()
+        .map(drcbf_record::read_blueprint_file)
+        .transpose()?)
+}
+
+/// Runs the episodes in turn, each seen by the recorder (if any) and, with
+/// `log_steps`, by the step log; and the error that makes the run incomplete.
+fn run_episodes(
+    scn: &Scenario,
+    kinds: &[(FilterKind, String)],
+    shared: &SharedModel,
+    recorder: &mut Option<RunRecorder>,
+    step_log: &mut StepLog,
+    log_steps: bool,
+) -> (Vec<EpisodeSummary>, Option<anyhow::Error>) {
+    // Every finished episode is reported even when a later one, or the recording,
+    // fails: the table and the summary file come before the recording is closed.
+    let mut summaries: Vec<EpisodeSummary> = Vec::new();
+    let mut failure = None;
+    for (kind, label) in kinds {
+        let obs: &mut dyn Observer = match recorder.as_mut() {
+            Some(r) => r,
+            None => &mut NoObserver,
+        };
+        let mut tee = Tee(obs, &mut *step_log);
+        let obs: &mut dyn Observer = if log_steps { &mut tee } else { tee.0 };
+        match episode::run_episode(scn, *kind, label, shared, obs) {
+            Ok(s) => summaries.push(s),
+            Err(e) => {
+                failure = Some(anyhow::Error::new(e).context(format!("controller {label}")));
+                break;
+            }
+        }
+    }
+    // An episode that ended in the outcome `failed` (its filter or plant gave up)
+    // is a result, kept in the table and the summary, but the run is not complete.
+    if failure.is_none() {
+        if let Some(f) = summaries
+            .iter()
+            .find(|s| s.outcome == drcbf_sim::episode::Outcome::Failed)
+        {
+            failure = Some(anyhow!(
+                "controller {}: the episode failed at step {}: {}",
+                f.controller,
+                f.steps,
+                f.reason
+            ));
+        }
+    }
+    (summaries, failure)
+}
+
+/// Writes the `--summary` JSON: the scenario, whether the run is complete (and
+/// else why not) and the summaries of the episodes that finished.
+fn write_summary(
+    p: &Path,
+    scn: &Scenario,
+    summaries: &[EpisodeSummary],
+    failure: Option<&anyhow::Error>,
+) -> Result<()> {
+    let mut j = serde_json::json!({
+        "scenario": scn.name,
+        "seed": scn.seed,
+        "shift_w1": scn.shift_w1(),
+        "complete": failure.is_none(),
+        "controllers": summaries,
+    });
+    if let Some(e) = failure {
+        j["error"] = serde_json::Value::String(format!("{e:#}"));
+    }
+    write_atomic(
+        p,
+        format!("{}\n", serde_json::to_string_pretty(&j)?).as_bytes(),
+    )
+}
+
+/// Closes the recording: finished, or abandoned when the run is `incomplete`.
+fn close_recording(r: RunRecorder, incomplete: bool) -> Result<()> {
+    if incomplete {
+        // Not complete: kept under a name that says so, never at --save.
+        if let Some(kept) = r.abandon() {
+            ewriteln!(
+                "note: the recording of the incomplete run is kept as {}",
+                kept.display()
+            );
+        }
+    } else {
+        r.finish()?;
+    }
+    Ok(())
+}

@@ -1,0 +1,60 @@
+//! The observers of `drcbf run`: the `--steps` log and a tee that feeds two
+//! observers (the recording and the log) from one episode.
+
+/// Collects `--steps` lines; written once, atomically, after the episodes.
+#[derive(Default)]
+pub(super) struct StepLog {
+    pub(super) lines: String,
+}
+impl drcbf_sim::episode::Observer for StepLog {
+    fn on_step(&mut self, v: &drcbf_sim::episode::StepView<'_>) {
+        let obstacles: Vec<serde_json::Value> = v
+            .diag
+            .obstacles
+            .iter()
+            .enumerate()
+            .map(|(j, o)| {
+                let p = v.premise.get(j).copied().unwrap_or_default();
+                serde_json::json!({
+                    "name": o.name,
+                    "h": o.h,
+                    "risk": o.risk,
+                    "row_value": o.row_value,
+                    "p_true": v.p_true.get(j),
+                    "clearance_m": v.clearance.get(j),
+                    "premise": p,
+                })
+            })
+            .collect();
+        let line = serde_json::json!({
+            "controller": v.controller,
+            "step": v.step,
+            "time_secs": v.time_secs,
+            "state": v.state,
+            "u": v.diag.u,
+            "obstacles": obstacles,
+        });
+        self.lines.push_str(&line.to_string());
+        self.lines.push('\n');
+    }
+}
+
+/// Two observers in turn.
+pub(super) struct Tee<'a>(
+    pub(super) &'a mut dyn drcbf_sim::episode::Observer,
+    pub(super) &'a mut dyn drcbf_sim::episode::Observer,
+);
+impl drcbf_sim::episode::Observer for Tee<'_> {
+    fn on_start(&mut self, c: &str, p: &drcbf_sim::Plant) {
+        self.0.on_start(c, p);
+        self.1.on_start(c, p);
+    }
+    fn on_step(&mut self, v: &drcbf_sim::episode::StepView<'_>) {
+        self.0.on_step(v);
+        self.1.on_step(v);
+    }
+    fn on_end(&mut self, c: &str, s: &drcbf_sim::episode::EpisodeSummary) {
+        self.0.on_end(c, s);
+        self.1.on_end(c, s);
+    }
+}

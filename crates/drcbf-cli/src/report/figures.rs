@@ -1,0 +1,298 @@
+//! The report's figures: which plots a batch's records and cells make, each
+//! drawn to PNG and SVG and written atomically.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+
+use drcbf_core::batch::{BatchError, EpisodeRecord};
+use drcbf_core::fsio::AtomicFile;
+use drcbf_core::scenario::MeasureName;
+
+use super::cells::CellStats;
+use super::draw::{draw_hist, draw_trajectories, draw_xy, e2s, register_font, PlotResult};
+
+/// Draws one plot twice, to `<stem>.png` and `<stem>.svg`, each into a temporary
+/// (named with the target's extension, which the encoder reads) renamed onto the
+/// target when complete: a kill leaves the previous plot, never a truncated one.
+macro_rules! render_both {
+    ($dir:expr, $stem:expr, $size:expr, |$root:ident| $body:block) => {{
+        (|| -> Result<Vec<PathBuf>, String> {
+            let png = $dir.join(format!("{}.png", $stem));
+            let svg = $dir.join(format!("{}.svg", $stem));
+            {
+                let f = AtomicFile::create(&png).map_err(e2s)?;
+                {
+                    let $root = BitMapBackend::new(f.temp_path(), $size).into_drawing_area();
+                    let r: PlotResult = $body;
+                    r?;
+                }
+                f.commit_external().map_err(e2s)?;
+            }
+            {
+                let f = AtomicFile::create(&svg).map_err(e2s)?;
+                {
+                    let $root = SVGBackend::new(f.temp_path(), $size).into_drawing_area();
+                    let r: PlotResult = $body;
+                    r?;
+                }
+                f.commit_external().map_err(e2s)?;
+            }
+            Ok(vec![png, svg])
+        })()
+    }};
+}
+
+/// A plot that failed, as the report's error.
+fn plot_err(p: &str, e: String) -> BatchError {
+    BatchError::Spec {
+        path: p.to_owned(),
+        message: format!("plot: {e}"),
+    }
+}
+
+/// Draws every figure of the report into `dir`, adding the files to `files` and
+/// what it could not draw to `notes`.
+pub(super) fn write_figures(
+    dir: &Path,
+    src: &str,
+    records: &[EpisodeRecord],
+    cells: &[CellStats],
+    files: &mut Vec<PathBuf>,
+    notes: &mut Vec<String>,
+) -> Result<(), BatchError> {
+    register_font();
+    // Trajectory overlays per scenario (first shift, first kept trajectory per cell).
+    let mut scen: Vec<String> = records.iter().map(|r| r.job.scenario.clone()).collect();
+    scen.sort();
+    scen.dedup();
+    trajectory_plots(dir, src, records, &scen, files, notes)?;
+    // Violation probability against shift distance, per filter configuration.
+    violation_plots(dir, cells, &scen, files)?;
+    // Conservatism against ε (unshifted cells of DR filters): time to goal (or
+    // tracking RMSE) and path length, side by side.
+    conservatism_plots(dir, cells, &scen, files)?;
+    // Latency histogram per filter.
+    latency_plot(dir, records, files)
+}
+
+/// The robot-centre paths of each scenario over its obstacles.
+fn trajectory_plots(
+    dir: &Path,
+    src: &str,
+    records: &[EpisodeRecord],
+    scen: &[String],
+    files: &mut Vec<PathBuf>,
+    notes: &mut Vec<String>,
+) -> Result<(), BatchError> {
+    for s in scen {
+        // The scene as the episodes ran it (records carry it with their trajectory).
+        let Some(scene) = records
+            .iter()
+            .filter(|r| &r.job.scenario == s)
+            .find_map(|r| r.scene.as_ref())
+        else {
+            if records
+                .iter()
+                .any(|r| &r.job.scenario == s && r.trajectory.is_some())
+            {
+                notes.push(format!(
+                    "{src}: no trajectory plot of `{s}`: its records carry no scene (written before scenes were recorded); re-run the batch to draw it"
+                ));
+            }
+            continue;
+        };
+        let obstacles: Vec<([f64; 2], f64)> = scene
+            .obstacles
+            .iter()
+            .map(|o| (o.centre, o.radius_m))
+            .collect();
+        let band = scene.noise_band_m;
+        let grow = if scene.robot_radius_m.is_finite() {
+            scene.robot_radius_m
+        } else {
+            0.0
+        };
+        let first_shift = records
+            .iter()
+            .find(|r| &r.job.scenario == s)
+            .map(|r| r.job.shift.label());
+        let mut series: Vec<(String, Vec<[f32; 2]>)> = Vec::new();
+        let mut seen = std::collections::BTreeSet::new();
+        let mut recs: Vec<&EpisodeRecord> = records
+            .iter()
+            .filter(|r| &r.job.scenario == s && Some(r.job.shift.label()) == first_shift)
+            .collect();
+        recs.sort_by(|a, b| a.key.cmp(&b.key));
+        for r in recs {
+            if let Some(t) = &r.trajectory {
+                let label = match r.job.measure {
+                    None => r.job.filter.as_str().to_owned(),
+                    Some(m) => format!(
+                        "{} ({}, ε={})",
+                        r.job.filter.as_str(),
+                        m.as_str(),
+                        r.job.epsilon
+                    ),
+                };
+                if seen.insert(label.clone()) {
+                    series.push((label, t.clone()));
+                }
+            }
+        }
+        if series.is_empty() {
+            continue;
+        }
+        let goal = scene.goal;
+        let title = format!(
+            "{s}: robot-centre paths; red: obstacle, shaded: noisy band (±2σ) of the centre"
+        );
+        let stem = format!("trajectories-{s}");
+        let out = render_both!(dir, stem, (900, 900), |root| {
+            draw_trajectories(&root, &title, &obstacles, band, grow, &series, goal)
+        })
+        .map_err(|e| plot_err(&stem, e))?;
+        files.extend(out);
+    }
+    Ok(())
+}
+
+/// The max-over-steps violation probability against the shift's W1, per scenario.
+fn violation_plots(
+    dir: &Path,
+    cells: &[CellStats],
+    scen: &[String],
+    files: &mut Vec<PathBuf>,
+) -> Result<(), BatchError> {
+    for s in scen {
+        let mut by: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
+        let mut alpha = 0.95;
+        for c in cells.iter().filter(|c| &c.scenario == s) {
+            alpha = c.alpha;
+            let e = c.max_p_violation;
+            by.entry(series_label(c))
+                .or_default()
+                .push((c.shift_w1, e.mean, e.lo, e.hi));
+        }
+        let distinct_w1 = {
+            let mut w: Vec<i64> = by.values().flatten().map(|p| (p.0 * 1e9) as i64).collect();
+            w.sort();
+            w.dedup();
+            w.len()
+        };
+        if distinct_w1 < 2 {
+            continue;
+        }
+        let series: Vec<_> = by.into_iter().collect();
+        let stem = format!("violation-vs-shift-{s}");
+        let title = format!("{s}: max-over-steps true violation probability");
+        let line = format!("1 − α = {:.2}", 1.0 - alpha);
+        let out = render_both!(dir, stem, (900, 600), |root| {
+            draw_xy(
+                &root,
+                &title,
+                "W1(true, nominal)",
+                "max_t P_true(h > 0) (mean, 95% CI)",
+                &series,
+                Some((1.0 - alpha, &line)),
+            )
+        })
+        .map_err(|e| plot_err(&stem, e))?;
+        files.extend(out);
+    }
+    Ok(())
+}
+
+/// Time to goal (or tracking RMSE) and path length against ε, per scenario.
+fn conservatism_plots(
+    dir: &Path,
+    cells: &[CellStats],
+    scen: &[String],
+    files: &mut Vec<PathBuf>,
+) -> Result<(), BatchError> {
+    for s in scen {
+        let mut perf: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
+        let mut path: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
+        let mut reached_goal = false;
+        for c in cells.iter().filter(|c| {
+            &c.scenario == s && c.measure == Some(MeasureName::WassersteinBall) && c.shift == "none"
+        }) {
+            let e = if c.time_to_goal_secs.n > 0 {
+                reached_goal = true;
+                c.time_to_goal_secs
+            } else {
+                c.tracking_rmse_m
+            };
+            perf.entry(c.filter.as_str().to_owned())
+                .or_default()
+                .push((c.epsilon, e.mean, e.lo, e.hi));
+            let p = c.path_length_m;
+            path.entry(c.filter.as_str().to_owned())
+                .or_default()
+                .push((c.epsilon, p.mean, p.lo, p.hi));
+        }
+        if perf.values().all(|v| v.len() < 2) {
+            continue;
+        }
+        let perf: Vec<_> = perf.into_iter().collect();
+        let path: Vec<_> = path.into_iter().collect();
+        let perf_desc = if reached_goal {
+            "time to goal [s] (mean, 95% CI)"
+        } else {
+            "tracking RMSE [m] (mean, 95% CI)"
+        };
+        let stem = format!("conservatism-vs-epsilon-{s}");
+        let left = format!(
+            "{s}: {} against ε",
+            perf_desc.split(" (").next().unwrap_or("")
+        );
+        let right = format!("{s}: path length against ε");
+        let out = render_both!(dir, stem, (1200, 520), |root| {
+            let halves = root.split_evenly((1, 2));
+            draw_xy(&halves[0], &left, "ball radius ε", perf_desc, &perf, None).and_then(|_| {
+                draw_xy(
+                    &halves[1],
+                    &right,
+                    "ball radius ε",
+                    "path length [m] (mean, 95% CI)",
+                    &path,
+                    None,
+                )
+            })
+        })
+        .map_err(|e| plot_err(&stem, e))?;
+        files.extend(out);
+    }
+    Ok(())
+}
+
+/// The histogram of the per-episode filter latency, per filter.
+fn latency_plot(
+    dir: &Path,
+    records: &[EpisodeRecord],
+    files: &mut Vec<PathBuf>,
+) -> Result<(), BatchError> {
+    let mut by: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for r in records {
+        by.entry(r.job.filter.as_str().to_owned())
+            .or_default()
+            .push(r.timing.latency_p50_us);
+    }
+    let series: Vec<_> = by.into_iter().collect();
+    let stem = "latency".to_owned();
+    let out = render_both!(dir, stem, (900, 600), |root| {
+        draw_hist(&root, "filter latency per step", &series)
+    })
+    .map_err(|e| plot_err(&stem, e))?;
+    files.extend(out);
+    Ok(())
+}
+
+/// The legend name of a cell's filter configuration.
+fn series_label(c: &CellStats) -> String {
+    match c.measure {
+        None => c.filter.as_str().to_owned(),
+        Some(m) => format!("{} ({}, ε={})", c.filter.as_str(), m.as_str(), c.epsilon),
+    }
+}
