@@ -373,96 +373,14 @@ impl RunRecorder {
         }
         self.rec.finish()
     }
-}
 
-impl Observer for RunRecorder {
-    fn on_start(&mut self, controller: &str, plant: &Plant) {
-        if !self.scene_logged {
-            let r = self.rec.log_scene_static(&self.scene);
-            self.keep(r);
-            self.scene_logged = true;
-        }
-        if !self.layout.controllers.iter().any(|c| c == controller) {
-            self.add_controller(controller);
-            let r = self.log_legend();
-            self.keep(r);
-        }
-        let geoms: Vec<GeomVisual> = plant
-            .geoms()
-            .iter()
-            .filter(|g| g.info.is_robot)
-            .filter_map(|g| {
-                shape_of(g).map(|shape| GeomVisual {
-                    name: geom_name(g),
-                    shape,
-                    rgba: g.info.rgba,
-                })
-            })
-            .collect();
-        let r = self.rec.log_robot_geoms_static(controller, &geoms);
-        self.keep(r);
-    }
-
-    fn on_step(&mut self, v: &StepView<'_>) {
-        let d = v.diag;
-        let status = d.status.clone().unwrap_or(FilterStatus::Unfiltered);
-        let kind = v.plant.kind();
-        let poses: Vec<Pose> = v
-            .plant
-            .geoms()
-            .iter()
-            .filter(|g| g.info.is_robot && shape_of(g).is_some())
-            .map(|g| Pose {
-                pos: g.pos,
-                mat: g.mat,
-            })
-            .collect();
-        let rec = StepRecord {
-            step: v.step as i64,
-            time_secs: v.time_secs,
-            obstacles: d
-                .obstacles
-                .iter()
-                .enumerate()
-                .map(|(j, o)| ObstacleStep {
-                    name: o.name.clone(),
-                    h: o.h,
-                    risk: Some(o.risk),
-                    row_value: o.row_value,
-                    var: o.var,
-                    w1_to_samples: v
-                        .premise
-                        .get(j)
-                        .map(|p| p.w1_to_samples)
-                        .filter(|w| w.is_finite()),
-                    premise_held: v.premise.get(j).map(|p| p.holds),
-                    slack: o.condition,
-                })
-                .collect(),
-            u_nom: d.u_nom.clone(),
-            u: d.u.clone(),
-            delta: Some(d.delta),
-            qp_status_code: status.code() as i64,
-            qp_status: match &status {
-                FilterStatus::Optimal => "optimal".to_owned(),
-                FilterStatus::Relaxed { .. } => "relaxed".to_owned(),
-                FilterStatus::Fallback { .. } => "fallback".to_owned(),
-                FilterStatus::Unfiltered => "unfiltered".to_owned(),
-            },
-            risk_solve_time_us: Some(d.risk_time.as_secs_f64() * 1e6),
-            qp_solve_time_us: d.qp_time.as_secs_f64() * 1e6,
-            robot_geom_poses: poses,
-            robot_position: lift(kind, kind.plane_to_world([v.state[0], v.state[1]])),
-        };
-        let r = self.rec.log_step(v.controller, &rec);
-        self.keep(r);
-        if v.step == 0 {
-            self.log_limits();
-        }
+    /// The step's events: a change of QP status (relaxed, fallback), saturation,
+    /// stuck and moving again, collisions.
+    fn log_step_events(&mut self, v: &StepView<'_>, status: &FilterStatus) {
         let code = status.code();
         let prev = self.last_status.insert(v.controller.to_owned(), code);
         if prev != Some(code) {
-            match &status {
+            match status {
                 FilterStatus::Relaxed { max_slack } => {
                     let r = self.rec.log_event(
                         v.controller,
@@ -541,6 +459,46 @@ impl Observer for RunRecorder {
             self.keep(r);
         }
     }
+}
+
+impl Observer for RunRecorder {
+    fn on_start(&mut self, controller: &str, plant: &Plant) {
+        if !self.scene_logged {
+            let r = self.rec.log_scene_static(&self.scene);
+            self.keep(r);
+            self.scene_logged = true;
+        }
+        if !self.layout.controllers.iter().any(|c| c == controller) {
+            self.add_controller(controller);
+            let r = self.log_legend();
+            self.keep(r);
+        }
+        let geoms: Vec<GeomVisual> = plant
+            .geoms()
+            .iter()
+            .filter(|g| g.info.is_robot)
+            .filter_map(|g| {
+                shape_of(g).map(|shape| GeomVisual {
+                    name: geom_name(g),
+                    shape,
+                    rgba: g.info.rgba,
+                })
+            })
+            .collect();
+        let r = self.rec.log_robot_geoms_static(controller, &geoms);
+        self.keep(r);
+    }
+
+    fn on_step(&mut self, v: &StepView<'_>) {
+        let status = v.diag.status.clone().unwrap_or(FilterStatus::Unfiltered);
+        let rec = step_record(v, &status);
+        let r = self.rec.log_step(v.controller, &rec);
+        self.keep(r);
+        if v.step == 0 {
+            self.log_limits();
+        }
+        self.log_step_events(v, &status);
+    }
 
     fn on_end(&mut self, controller: &str, s: &EpisodeSummary) {
         // The last step's time is still this thread's: the lines end there.
@@ -573,6 +531,59 @@ impl Observer for RunRecorder {
             ),
         );
         self.keep(r);
+    }
+}
+
+/// The recorder's plain-data view of one step.
+fn step_record(v: &StepView<'_>, status: &FilterStatus) -> StepRecord {
+    let d = v.diag;
+    let kind = v.plant.kind();
+    let poses: Vec<Pose> = v
+        .plant
+        .geoms()
+        .iter()
+        .filter(|g| g.info.is_robot && shape_of(g).is_some())
+        .map(|g| Pose {
+            pos: g.pos,
+            mat: g.mat,
+        })
+        .collect();
+    StepRecord {
+        step: v.step as i64,
+        time_secs: v.time_secs,
+        obstacles: d
+            .obstacles
+            .iter()
+            .enumerate()
+            .map(|(j, o)| ObstacleStep {
+                name: o.name.clone(),
+                h: o.h,
+                risk: Some(o.risk),
+                row_value: o.row_value,
+                var: o.var,
+                w1_to_samples: v
+                    .premise
+                    .get(j)
+                    .map(|p| p.w1_to_samples)
+                    .filter(|w| w.is_finite()),
+                premise_held: v.premise.get(j).map(|p| p.holds),
+                slack: o.condition,
+            })
+            .collect(),
+        u_nom: d.u_nom.clone(),
+        u: d.u.clone(),
+        delta: Some(d.delta),
+        qp_status_code: status.code() as i64,
+        qp_status: match status {
+            FilterStatus::Optimal => "optimal".to_owned(),
+            FilterStatus::Relaxed { .. } => "relaxed".to_owned(),
+            FilterStatus::Fallback { .. } => "fallback".to_owned(),
+            FilterStatus::Unfiltered => "unfiltered".to_owned(),
+        },
+        risk_solve_time_us: Some(d.risk_time.as_secs_f64() * 1e6),
+        qp_solve_time_us: d.qp_time.as_secs_f64() * 1e6,
+        robot_geom_poses: poses,
+        robot_position: lift(kind, kind.plane_to_world([v.state[0], v.state[1]])),
     }
 }
 
