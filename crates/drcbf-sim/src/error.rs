@@ -128,9 +128,8 @@ pub enum SimError {
         source_name: String,
     },
     /// Realised obstacles were requested from a model without realised twins (load it
-    /// with [`ModelLoader::realised`](crate::ModelLoader::realised)
-    /// or a sibling).
-    #[error("model {source_name} has no realised obstacle twins (load it with a `*_realised` constructor)")]
+    /// with [`ModelLoader::realised`](crate::ModelLoader::realised)).
+    #[error("model {source_name} has no realised obstacle twins (load it with `ModelLoader::realised(true)`)")]
     NoRealisedTwins {
         /// The file path or label.
         source_name: String,
