@@ -8,6 +8,7 @@
 mod output;
 mod args;
 mod cmd;
+pub mod front;
 pub mod report;
 pub mod runner;
 
@@ -56,21 +57,9 @@ pub fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            // One line: the chain of causes joined, skipping a cause that its
-            // parent's message already quotes.
-            let mut msg = String::new();
-            for cause in e.chain() {
-                let c = cause.to_string();
-                if msg.contains(&c) {
-                    continue;
-                }
-                if !msg.is_empty() {
-                    msg.push_str(": ");
-                }
-                msg.push_str(&c);
-            }
+            let msg = front::one_line(&e);
             // stderr may be closed too: nothing left to report to, the code says it.
-            let _ = writeln!(std::io::stderr(), "error: {}", msg.replace('\n', " "));
+            let _ = writeln!(std::io::stderr(), "error: {msg}");
             ExitCode::from(2)
         }
     }

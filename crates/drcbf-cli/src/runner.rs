@@ -8,7 +8,8 @@ use drcbf_core::batch::*;
 use drcbf_core::outcome::Outcome;
 use drcbf_sim::episode::{self, Observer, StepView};
 use std::collections::HashMap;
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 /// Options of [`run_batch`].
@@ -22,6 +23,15 @@ pub struct RunOptions {
     pub out: PathBuf,
     /// Show a progress bar.
     pub progress: bool,
+    /// Set from another thread to stop: the jobs not yet started are skipped and
+    /// the records written so far are kept (a later run resumes from them).
+    pub cancel: Option<Arc<AtomicBool>>,
+}
+
+impl RunOptions {
+    fn cancelled(&self) -> bool {
+        self.cancel.as_ref().is_some_and(|c| c.load(Ordering::Relaxed))
+    }
 }
 
 struct Trajectory(Vec<[f32; 2]>);
@@ -54,6 +64,8 @@ pub struct BatchOutcome {
     /// Lines of the file that are not records (left in place; their
     /// episodes count as not done).
     pub unreadable: Vec<usize>,
+    /// Stopped by [`RunOptions::cancel`] before every job ran.
+    pub cancelled: bool,
 }
 
 /// Runs one job to a record (a setup failure is a failed record, not an error).
@@ -194,13 +206,18 @@ pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, Ba
             source: std::io::Error::other(e),
         })?;
     let first_err: Mutex<Option<BatchError>> = Mutex::new(None);
-    let failed = std::sync::atomic::AtomicUsize::new(0);
+    let failed = AtomicUsize::new(0);
+    let ran = AtomicUsize::new(0);
     pool.install(|| {
         use rayon::prelude::*;
         jobs.par_iter().for_each(|job| {
+            if opts.cancelled() {
+                return;
+            }
             let rec = run_job(spec, &plan, job, &models);
+            ran.fetch_add(1, Ordering::Relaxed);
             if rec.metrics.outcome == Outcome::Failed {
-                failed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                failed.fetch_add(1, Ordering::Relaxed);
             }
             if let Ok(mut w) = writer.lock() {
                 if let Err(e) = w.append(&rec) {
@@ -216,7 +233,8 @@ pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, Ba
     if let Some(e) = first_err.into_inner().ok().flatten() {
         return Err(e);
     }
-    outcome.ran = jobs.len();
+    outcome.ran = ran.into_inner();
     outcome.failed = failed.into_inner();
+    outcome.cancelled = opts.cancelled();
     Ok(outcome)
 }

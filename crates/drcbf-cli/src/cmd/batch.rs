@@ -51,6 +51,7 @@ pub(crate) fn cmd_batch(a: BatchArgs) -> Result<()> {
         shard,
         out: out.clone(),
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        cancel: None,
     };
     let t0 = std::time::Instant::now();
     let o = runner::run_batch(&spec, &opts)?;

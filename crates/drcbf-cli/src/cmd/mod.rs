@@ -10,7 +10,7 @@ pub(crate) mod scenarios;
 
 use std::path::Path;
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 
 use drcbf_core::scenario::Scenario;
 
@@ -21,12 +21,5 @@ fn load_scenario(
     config: Option<&Path>,
     overrides: &[String],
 ) -> Result<Scenario> {
-    Ok(match (scenario, config) {
-        (Some(_), Some(_)) => bail!("give a built-in scenario name or --config FILE, not both"),
-        (Some(name), None) => Scenario::builtin(name, overrides)?,
-        (None, Some(path)) => Scenario::from_file(path, overrides)?,
-        (None, None) => {
-            bail!("name a scenario (dubins, quadcopter, quadcopter-path, diffdrive) or give --config FILE")
-        }
-    })
+    crate::front::load_scenario(scenario, config, overrides)
 }

@@ -496,6 +496,21 @@ impl SafetyFilter {
         j: usize,
         x: &[f64],
     ) -> Result<(f64, DVector<f64>, DMatrix<f64>), FilterError> {
+        let value = self.risk_eval(j, x, true)?;
+        let s = &self.ws.scratch;
+        Ok((value, s.risk_grad.clone(), s.risk_hess.clone()))
+    }
+
+    /// The risk weights `π_m = ∂R/∂h(x, w_m)` of obstacle `j` at `x`, on the current
+    /// samples as [`SafetyFilter::risk_at`] (no Hessian is evaluated).
+    pub fn risk_weights_at(&mut self, j: usize, x: &[f64]) -> Result<Vec<f64>, FilterError> {
+        self.risk_eval(j, x, false)?;
+        Ok(self.ws.scratch.last_weights().to_vec())
+    }
+
+    /// `R` of obstacle `j` at `x` on the current samples (drawn if none are yet),
+    /// its sensitivities left in the scratch; checks `j` and the state's length.
+    fn risk_eval(&mut self, j: usize, x: &[f64], want_hess: bool) -> Result<f64, FilterError> {
         if j >= self.barriers.len() {
             return Err(invalid(
                 "obstacle",
@@ -511,9 +526,7 @@ impl SafetyFilter {
             self.draw_own_samples();
         }
         let (mut cx, _, _) = self.cx(j, x);
-        let est = rows::risk_of_h(&mut cx, true)?;
-        let s = &self.ws.scratch;
-        Ok((est.value, s.risk_grad.clone(), s.risk_hess.clone()))
+        Ok(rows::risk_of_h(&mut cx, want_hess)?.value)
     }
 
     /// The CLF-QP's own nominal: `min uᵀQu + qδ²` s.t. the CLF row, without

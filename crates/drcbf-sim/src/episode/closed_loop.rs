@@ -55,6 +55,9 @@ pub(super) fn run_episode_inner(
         if flow.is_break() {
             break;
         }
+        if observer.interrupted() {
+            return Err(EpisodeError::Interrupted);
+        }
     }
     (end.relaxed_steps, end.fallback_steps) = ep.filter.counts();
     let summary = ep.metrics.finish(scn, label, end);

@@ -37,6 +37,10 @@ pub enum EpisodeError {
     /// The scenario and model disagree.
     #[error("{0}")]
     Mismatch(String),
+    /// The observer asked the loop to stop (Ctrl-C in the Python package); the
+    /// episode has no summary.
+    #[error("interrupted")]
+    Interrupted,
 }
 
 pub use drcbf_core::outcome::Outcome;
@@ -84,6 +88,11 @@ pub trait Observer {
     fn on_step(&mut self, _view: &StepView<'_>) {}
     /// At the end.
     fn on_end(&mut self, _controller: &str, _summary: &EpisodeSummary) {}
+    /// Asked after each step: `true` stops the episode with
+    /// [`EpisodeError::Interrupted`].
+    fn interrupted(&self) -> bool {
+        false
+    }
 }
 
 /// An observer that does nothing.

@@ -6,7 +6,7 @@ mod table;
 
 use std::path::Path;
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{bail, Result};
 
 use drcbf_core::filter::FilterKind;
 use drcbf_core::scenario::Scenario;
@@ -28,7 +28,7 @@ pub(crate) fn cmd_run(a: RunArgs) -> Result<()> {
         overrides.push(format!("seed={seed}"));
     }
     let scn = super::load_scenario(a.scenario.as_deref(), a.config.as_deref(), &overrides)?;
-    let kinds = controllers(&a.compare, &scn)?;
+    let kinds = crate::front::controllers(&a.compare, &scn)?;
     check_outputs(&a)?;
     let user_blueprint = user_blueprint(&a)?;
     let shared = episode::load_model(&scn)?;
@@ -70,28 +70,6 @@ pub(crate) fn cmd_run(a: RunArgs) -> Result<()> {
         Some(e) => Err(e),
         None => Ok(()),
     }
-}
-
-/// The filters to run with their labels: `--compare`'s, else the scenario's own.
-fn controllers(compare: &[String], scn: &Scenario) -> Result<Vec<(FilterKind, String)>> {
-    Ok(if compare.is_empty() {
-        vec![(scn.filter.kind, scn.filter.kind.as_str().to_owned())]
-    } else {
-        compare
-            .iter()
-            .map(|s| {
-                let s = s.trim();
-                FilterKind::parse(s)
-                    .map(|k| (k, s.to_owned()))
-                    .ok_or_else(|| {
-                        anyhow!(
-                            "unknown controller `{s}` in --compare (one of {})",
-                            FilterKind::NAMES
-                        )
-                    })
-            })
-            .collect::<Result<_>>()?
-    })
 }
 
 /// Checks before any work that the recording goes to one sink and that the
@@ -139,41 +117,13 @@ fn run_episodes(
     step_log: &mut StepLog,
     log_steps: bool,
 ) -> (Vec<EpisodeSummary>, Option<anyhow::Error>) {
-    // Every finished episode is reported even when a later one, or the recording,
-    // fails: the table and the summary file come before the recording is closed.
-    let mut summaries: Vec<EpisodeSummary> = Vec::new();
-    let mut failure = None;
-    for (kind, label) in kinds {
-        let obs: &mut dyn Observer = match recorder.as_mut() {
-            Some(r) => r,
-            None => &mut NoObserver,
-        };
-        let mut tee = Tee(obs, &mut *step_log);
-        let obs: &mut dyn Observer = if log_steps { &mut tee } else { tee.0 };
-        match episode::run_episode(scn, *kind, label, shared, obs) {
-            Ok(s) => summaries.push(s),
-            Err(e) => {
-                failure = Some(anyhow::Error::new(e).context(format!("controller {label}")));
-                break;
-            }
-        }
-    }
-    // An episode that ended in the outcome `failed` (its filter or plant gave up)
-    // is a result, kept in the table and the summary, but the run is not complete.
-    if failure.is_none() {
-        if let Some(f) = summaries
-            .iter()
-            .find(|s| s.outcome == drcbf_sim::episode::Outcome::Failed)
-        {
-            failure = Some(anyhow!(
-                "controller {}: the episode failed at step {}: {}",
-                f.controller,
-                f.steps,
-                f.reason
-            ));
-        }
-    }
-    (summaries, failure)
+    let obs: &mut dyn Observer = match recorder.as_mut() {
+        Some(r) => r,
+        None => &mut NoObserver,
+    };
+    let mut tee = Tee(obs, &mut *step_log);
+    let obs: &mut dyn Observer = if log_steps { &mut tee } else { tee.0 };
+    crate::front::run_episodes(scn, kinds, shared, obs)
 }
 
 /// Writes the `--summary` JSON: the scenario, whether the run is complete (and
@@ -184,16 +134,7 @@ fn write_summary(
     summaries: &[EpisodeSummary],
     failure: Option<&anyhow::Error>,
 ) -> Result<()> {
-    let mut j = serde_json::json!({
-        "scenario": scn.name,
-        "seed": scn.seed,
-        "shift_w1": scn.shift_w1(),
-        "complete": failure.is_none(),
-        "controllers": summaries,
-    });
-    if let Some(e) = failure {
-        j["error"] = serde_json::Value::String(format!("{e:#}"));
-    }
+    let j = crate::front::summary_json(scn, summaries, failure);
     write_atomic(
         p,
         format!("{}\n", serde_json::to_string_pretty(&j)?).as_bytes(),

@@ -93,6 +93,13 @@ pub(super) struct Scratch {
 }
 
 impl Scratch {
+    /// The weights π of the last risk evaluated into this scratch.
+    pub(super) fn last_weights(&self) -> &[f64] {
+        &self.est.pi
+    }
+}
+
+impl Scratch {
     pub fn new(n: usize, ns: usize, kind: FilterKind) -> Self {
         let n_psi = if kind == FilterKind::HoDrCbfApprox {
             ns

@@ -218,6 +218,9 @@ fn uncertain_centre_risk(
     // the VaR, a sample on a face of the dual ball) the sample-Hessian sum
     // −2Σπ I stands in, flagged non-unique.
     let degenerate = est.hessian.is_none();
+    // The weights, where `SafetyFilter::risk_weights_at` reads every obstacle's.
+    cx.s.est.pi.clear();
+    cx.s.est.pi.extend_from_slice(&est.pi);
     if want_hess {
         let h = &mut cx.s.risk_hess;
         h.fill(0.0);

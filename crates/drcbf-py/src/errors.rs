@@ -1,0 +1,59 @@
+//! Rust errors as Python exceptions, with the command line's one-line message.
+//!
+//! Files → `OSError` (`FileNotFoundError`, `PermissionError` where they fit); bad
+//! values, scenarios and batch definitions → `ValueError`; a solver or simulation
+//! that gave up → `RuntimeError`.
+
+use pyo3::exceptions::{
+    PyFileNotFoundError, PyOSError, PyPermissionError, PyRuntimeError, PyValueError,
+};
+use pyo3::PyErr;
+
+use drcbf_core::batch::BatchError;
+use drcbf_core::error::ParamError;
+use drcbf_core::filter::FilterError;
+use drcbf_core::scenario::ScenarioError;
+
+/// The exception for `e`, its message the CLI's one line.
+pub(crate) fn to_py(e: anyhow::Error) -> PyErr {
+    let msg = drcbf_cli::front::one_line(&e);
+    for cause in e.chain() {
+        if let Some(io) = cause.downcast_ref::<std::io::Error>() {
+            return match io.kind() {
+                std::io::ErrorKind::NotFound => PyFileNotFoundError::new_err(msg),
+                std::io::ErrorKind::PermissionDenied => PyPermissionError::new_err(msg),
+                _ => PyOSError::new_err(msg),
+            };
+        }
+    }
+    let bad_value = e.chain().any(|c| {
+        c.is::<ParamError>()
+            || c.is::<ScenarioError>()
+            || matches!(c.downcast_ref::<BatchError>(), Some(BatchError::Spec { .. }))
+            || matches!(
+                c.downcast_ref::<FilterError>(),
+                Some(FilterError::InvalidConfig { .. } | FilterError::NonFiniteState { .. })
+            )
+    });
+    if bad_value {
+        PyValueError::new_err(msg)
+    } else {
+        PyRuntimeError::new_err(msg)
+    }
+}
+
+/// A `ValueError` with `msg`.
+pub(crate) fn value_error(msg: impl Into<String>) -> PyErr {
+    PyValueError::new_err(msg.into())
+}
+
+/// `Result<T, E>` into a Python result, through [`to_py`].
+pub(crate) trait PyResultExt<T> {
+    fn py(self) -> pyo3::PyResult<T>;
+}
+
+impl<T, E: Into<anyhow::Error>> PyResultExt<T> for Result<T, E> {
+    fn py(self) -> pyo3::PyResult<T> {
+        self.map_err(|e| to_py(e.into()))
+    }
+}

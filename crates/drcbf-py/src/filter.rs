@@ -1,0 +1,514 @@
+//! `SafetyFilter`: a drcbf filter in front of the caller's controller — built
+//! from a scenario (its robot's model and obstacles) or from the caller's own
+//! dynamics and barriers — and what one step reports (`StepInfo`).
+
+use std::time::Instant;
+
+use numpy::PyArray1;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use drcbf_core::barrier::{Barrier, BarrierSpec};
+use drcbf_core::filter::{
+    FilterConfig, FilterKind, FilterOutput, FilterStatus, Gains, Objective, SafetyFilter as Core,
+    SampleRefresh,
+};
+
+use crate::arrays::{array1, array2, check_finite, matrix, vector, vector_of};
+use crate::callbacks::{Pending, PyBarrier, PyDynamics};
+use crate::errors::{value_error, PyResultExt};
+use crate::noise::Noise;
+use crate::risk::measure_of;
+use crate::run::{scenario_of, Overrides};
+
+/// The names of the filter kinds.
+#[pyfunction]
+pub(crate) fn filter_kinds() -> Vec<&'static str> {
+    FilterKind::NAMES.split(", ").map(|s| s.split(' ').next().unwrap_or(s)).collect()
+}
+
+pub(crate) fn kind_of(name: &str) -> PyResult<FilterKind> {
+    FilterKind::parse(name).ok_or_else(|| {
+        value_error(format!(
+            "unknown filter kind `{name}` (one of {})",
+            FilterKind::NAMES
+        ))
+    })
+}
+
+/// A safety filter: each `step` maps the state (and a nominal input) to the input
+/// closest to the nominal that keeps every obstacle's risk condition.
+#[pyclass(module = "drcbf", unsendable)]
+pub(crate) struct SafetyFilter {
+    inner: Core,
+    pending: Pending,
+    out: FilterOutput,
+}
+
+impl SafetyFilter {
+    fn raise_pending(&self) -> PyResult<()> {
+        match self.pending.take() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+
+    /// The caller's samples: one 1-D set for a single obstacle, else a 2-D array
+    /// (one row per obstacle) or a list of 1-D sets.
+    fn samples_arg(&self, obj: &Bound<'_, PyAny>) -> PyResult<Vec<Vec<f64>>> {
+        let j = self.inner.barriers().len();
+        let is_2d = obj
+            .getattr("ndim")
+            .and_then(|d| d.extract::<usize>())
+            .is_ok_and(|d| d == 2);
+        if is_2d {
+            let (v, r, c) = matrix(obj, "samples")?;
+            if r != j {
+                return Err(value_error(format!(
+                    "samples has {r} rows, needs one per obstacle ({j})"
+                )));
+            }
+            return Ok(v.chunks(c.max(1)).map(<[f64]>::to_vec).collect());
+        }
+        if let Ok(list) = obj.cast::<PyList>() {
+            if list.len() == j && list.iter().all(|e| !e.is_instance_of::<pyo3::types::PyFloat>() && !e.is_instance_of::<pyo3::types::PyInt>()) {
+                return list
+                    .iter()
+                    .enumerate()
+                    .map(|(i, e)| vector(&e, &format!("samples[{i}]")))
+                    .collect();
+            }
+        }
+        if j != 1 {
+            return Err(value_error(format!(
+                "samples: give one set per obstacle ({j}) as a 2-D array or a list"
+            )));
+        }
+        Ok(vec![vector(obj, "samples")?])
+    }
+}
+
+#[pymethods]
+impl SafetyFilter {
+    /// A filter over your own dynamics and barriers.
+    #[new]
+    #[pyo3(signature = (
+        dynamics, barriers, *, kind = "dr-cbf", measure = "wasserstein-ball", alpha = 0.95,
+        epsilon = 0.01, n_samples = 100, noise = None, gains = None, support = None, lam = 1.0,
+        sampling = "per-step", slack_penalty = None, seed = 1
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        dynamics: &Bound<'_, PyAny>,
+        barriers: &Bound<'_, PyAny>,
+        kind: &str,
+        measure: &str,
+        alpha: f64,
+        epsilon: f64,
+        n_samples: usize,
+        noise: Option<PyRef<'_, Noise>>,
+        gains: Option<Vec<(f64, f64)>>,
+        support: Option<(f64, f64)>,
+        lam: f64,
+        sampling: &str,
+        slack_penalty: Option<f64>,
+        seed: u64,
+    ) -> PyResult<Self> {
+        let pending = Pending::default();
+        let model = PyDynamics::new(dynamics, pending.clone())?;
+        let n = drcbf_core::dynamics::ControlAffine::state_dim(&model);
+        let mut built: Vec<Box<dyn Barrier>> = Vec::new();
+        for (i, b) in barriers.try_iter()?.enumerate() {
+            let b = b?;
+            if b.is_instance_of::<PyDict>() {
+                let text: String = b
+                    .py()
+                    .import("json")?
+                    .call_method1("dumps", (&b,))?
+                    .extract()?;
+                let spec: BarrierSpec = serde_json::from_str(&text)
+                    .map_err(|e| value_error(format!("barriers[{i}]: {e}")))?;
+                built.push(spec.build().py()?);
+            } else {
+                built.push(Box::new(PyBarrier::new(&b, i, n, pending.clone())?));
+            }
+        }
+        if built.is_empty() {
+            return Err(value_error("barriers: give at least one barrier"));
+        }
+        let sampling: SampleRefresh =
+            serde_json::from_value(serde_json::Value::String(sampling.to_owned()))
+                .map_err(|_| value_error(format!("sampling `{sampling}` (per-step or per-episode)")))?;
+        let defaults = FilterConfig::default();
+        let gains = gains
+            .unwrap_or_else(|| vec![(1.0, 1.0)])
+            .into_iter()
+            .map(|(k1, k2)| Gains { k1, k2 })
+            .collect();
+        let cfg = FilterConfig {
+            kind: kind_of(kind)?,
+            measure: measure_of(measure, alpha, lam, epsilon, support)?,
+            n_samples,
+            sampling,
+            noise: noise.map_or(defaults.noise.clone(), |n| n.law.clone()),
+            gains,
+            objective: Objective::MinNorm,
+            slack_penalty: slack_penalty.unwrap_or(defaults.slack_penalty),
+            seed,
+            ..defaults
+        };
+        let inner = Core::new(cfg, Box::new(model), built).py()?;
+        let out = SafetyFilter {
+            inner,
+            pending,
+            out: FilterOutput::default(),
+        };
+        out.raise_pending()?;
+        Ok(out)
+    }
+
+    /// The filter of a scenario's robot and obstacles (`scenario`: a built-in
+    /// name, a TOML file, or a dict), of `kind` (default: the scenario's own).
+    #[staticmethod]
+    #[pyo3(signature = (scenario, *, kind = None, set = None, seed = None))]
+    fn from_scenario(
+        scenario: &Bound<'_, PyAny>,
+        kind: Option<&str>,
+        set: Option<&Bound<'_, PyAny>>,
+        seed: Option<u64>,
+    ) -> PyResult<Self> {
+        let mut overrides = Overrides::from_py(set)?;
+        if let Some(s) = seed {
+            overrides.0.push(format!("seed={s}"));
+        }
+        let scn = scenario_of(scenario, &overrides.0)?;
+        let kind = match kind {
+            Some(k) => kind_of(k)?,
+            None => scn.filter.kind,
+        };
+        let py = scenario.py();
+        let inner = py
+            .detach(|| -> anyhow::Result<Core> {
+                let shared = drcbf_sim::episode::load_model(&scn)?;
+                Ok(drcbf_sim::episode::build_filter(&scn, kind, &shared, scn.seed)?)
+            })
+            .py()?;
+        Ok(SafetyFilter {
+            inner,
+            pending: Pending::default(),
+            out: FilterOutput::default(),
+        })
+    }
+
+    /// One step: `(u, info)` for state `x` at time `t` (seconds), with the
+    /// nominal input `u_nom` (required unless the filter's objective is the CLF)
+    /// and, optionally, the caller's noise `samples` instead of the filter's own
+    /// draws. `weights=True` adds the risk weights π per obstacle to `info`.
+    #[pyo3(signature = (x, u_nom = None, samples = None, *, t = 0.0, weights = false))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u_nom: Option<&Bound<'py, PyAny>>,
+        samples: Option<&Bound<'py, PyAny>>,
+        t: f64,
+        weights: bool,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, StepInfo)> {
+        let n = self.inner.model().state_dim();
+        let m = self.inner.model().input_dim();
+        let x = vector_of(x, "x", n)?;
+        let u_nom = u_nom.map(|u| vector_of(u, "u_nom", m)).transpose()?;
+        check_finite(&[t], "t")?;
+        let result = match samples {
+            Some(s) => {
+                let sets = self.samples_arg(s)?;
+                let refs: Vec<&[f64]> = sets.iter().map(Vec::as_slice).collect();
+                self.inner
+                    .step_with_samples(t, &x, u_nom.as_deref(), &refs)
+                    .map(|o| self.out = o)
+            }
+            None => self
+                .inner
+                .step_into(t, &x, u_nom.as_deref(), &mut self.out),
+        };
+        self.raise_pending()?;
+        result.py()?;
+        let weights = if weights {
+            let j = self.inner.barriers().len();
+            let mut all = Vec::with_capacity(j);
+            for k in 0..j {
+                all.push(self.inner.risk_weights_at(k, &x).py()?);
+            }
+            self.raise_pending()?;
+            Some(all)
+        } else {
+            None
+        };
+        let info = StepInfo {
+            out: self.out.clone(),
+            weights,
+        };
+        Ok((array1(py, self.out.u.clone()), info))
+    }
+
+    /// `n` steps at the same `x` and `u_nom`, each timed inside Rust around the
+    /// filter's step (ns): the cost of the step without the Python call.
+    #[pyo3(signature = (x, u_nom = None, n = 1000))]
+    fn time_steps<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u_nom: Option<&Bound<'py, PyAny>>,
+        n: usize,
+    ) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let dim = self.inner.model().state_dim();
+        let m = self.inner.model().input_dim();
+        let x = vector_of(x, "x", dim)?;
+        let u_nom = u_nom.map(|u| vector_of(u, "u_nom", m)).transpose()?;
+        let mut times = Vec::with_capacity(n.min(10_000_000));
+        for k in 0..n {
+            let t0 = Instant::now();
+            let r = self
+                .inner
+                .step_into(k as f64 * 0.01, &x, u_nom.as_deref(), &mut self.out);
+            times.push(t0.elapsed().as_nanos() as i64);
+            self.raise_pending()?;
+            r.py()?;
+            if k % 4096 == 4095 {
+                py.check_signals()?;
+            }
+        }
+        Ok(PyArray1::from_vec(py, times))
+    }
+
+    /// `(R, ∇R, ∇²R)` of obstacle `obstacle` at `x` on the current samples (what
+    /// the `dr-cbf` row uses), for checking gradients by finite differences.
+    #[pyo3(signature = (x, obstacle = 0))]
+    fn risk_at<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        obstacle: usize,
+    ) -> PyResult<(f64, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let n = self.inner.model().state_dim();
+        let x = vector_of(x, "x", n)?;
+        let r = self.inner.risk_at(obstacle, &x);
+        self.raise_pending()?;
+        let (v, g, h) = r.py()?;
+        let hess: Vec<f64> = (0..n)
+            .flat_map(|i| (0..n).map(move |k| (i, k)))
+            .map(|(i, k)| h[(i, k)])
+            .collect();
+        Ok((
+            v,
+            array1(py, g.as_slice().to_vec()).into_any(),
+            array2(py, hess, n, n)?.into_any(),
+        ))
+    }
+
+    /// Reseeds the filter's sampler and forgets per-episode samples.
+    fn reset(&mut self, seed: u64) {
+        self.inner.reset(seed);
+    }
+
+    /// The current noise samples of `obstacle` (`N × noise_dim`, flat).
+    #[pyo3(signature = (obstacle = 0))]
+    fn samples<'py>(&self, py: Python<'py>, obstacle: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let j = self.inner.barriers().len();
+        if obstacle >= j {
+            return Err(value_error(format!("obstacle = {obstacle}: only {j} obstacles")));
+        }
+        Ok(array1(py, self.inner.samples(obstacle).to_vec()))
+    }
+
+    /// The relative degree of the barriers, derived from the model (1 or 2).
+    #[getter]
+    fn relative_degree(&self) -> u8 {
+        self.inner.relative_degree()
+    }
+    /// Dimension of the state.
+    #[getter]
+    fn state_dim(&self) -> usize {
+        self.inner.model().state_dim()
+    }
+    /// Dimension of the input.
+    #[getter]
+    fn input_dim(&self) -> usize {
+        self.inner.model().input_dim()
+    }
+    /// The filter's kind.
+    #[getter]
+    fn kind(&self) -> &'static str {
+        self.inner.config().kind.as_str()
+    }
+    /// Samples per obstacle and step.
+    #[getter]
+    fn n_samples(&self) -> usize {
+        self.inner.config().n_samples
+    }
+    /// The obstacles' names, in the order of the per-obstacle arrays.
+    #[getter]
+    fn obstacles(&self) -> Vec<String> {
+        self.inner.barriers().iter().map(|b| b.name().to_owned()).collect()
+    }
+    /// `(lo, hi)` of the input box.
+    #[getter]
+    fn input_bounds<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+        let (lo, hi) = self.inner.model().input_bounds();
+        (array1(py, lo.as_slice().to_vec()), array1(py, hi.as_slice().to_vec()))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "SafetyFilter(kind={:?}, obstacles={:?}, state_dim={}, input_dim={}, relative_degree={})",
+            self.kind(),
+            self.obstacles(),
+            self.state_dim(),
+            self.input_dim(),
+            self.relative_degree()
+        )
+    }
+}
+
+/// What one filter step reports; per-obstacle values are numpy arrays in the
+/// order of `SafetyFilter.obstacles`.
+#[pyclass(module = "drcbf", frozen)]
+pub(crate) struct StepInfo {
+    out: FilterOutput,
+    weights: Option<Vec<Vec<f64>>>,
+}
+
+impl StepInfo {
+    fn per_obstacle<'py>(
+        &self,
+        py: Python<'py>,
+        f: impl Fn(&drcbf_core::filter::ObstacleDiagnostics) -> f64,
+    ) -> Bound<'py, PyArray1<f64>> {
+        array1(py, self.out.diagnostics.obstacles.iter().map(f).collect())
+    }
+}
+
+#[pymethods]
+impl StepInfo {
+    /// `optimal` (the hard QP), `relaxed` (slacks on the barrier rows),
+    /// `fallback` (no QP answer: the nominal clamped) or `unfiltered`.
+    #[getter]
+    fn status(&self) -> &'static str {
+        match self.out.diagnostics.status {
+            Some(FilterStatus::Optimal) => "optimal",
+            Some(FilterStatus::Relaxed { .. }) => "relaxed",
+            Some(FilterStatus::Fallback { .. }) => "fallback",
+            Some(FilterStatus::Unfiltered) | None => "unfiltered",
+        }
+    }
+    /// Why the step fell back (empty otherwise).
+    #[getter]
+    fn reason(&self) -> String {
+        match &self.out.diagnostics.status {
+            Some(FilterStatus::Fallback { reason }) => reason.clone(),
+            _ => String::new(),
+        }
+    }
+    /// The filtered input.
+    #[getter]
+    fn u<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array1(py, self.out.u.clone())
+    }
+    /// The nominal input the filter used.
+    #[getter]
+    fn u_nom<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array1(py, self.out.diagnostics.u_nom.clone())
+    }
+    /// The risk `R(x)` per obstacle on the step's samples (≤ 0: the risk condition holds).
+    #[getter]
+    fn risk<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.per_obstacle(py, |o| o.risk)
+    }
+    /// The noise-free barrier value `h(x, 0)` per obstacle.
+    #[getter]
+    fn h<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.per_obstacle(py, |o| o.h)
+    }
+    /// The value the QP row keeps ≤ 0 where it is not `risk` (NaN otherwise).
+    #[getter]
+    fn row_value<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.per_obstacle(py, |o| o.row_value.unwrap_or(f64::NAN))
+    }
+    /// The VaR η of the risk program where defined (NaN otherwise).
+    #[getter]
+    fn var<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.per_obstacle(py, |o| o.var.unwrap_or(f64::NAN))
+    }
+    /// The barrier condition at the chosen input per obstacle (≤ 0 when kept).
+    #[getter]
+    fn condition<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.per_obstacle(py, |o| o.condition)
+    }
+    /// The slack each row used (0 unless `status` is `relaxed`).
+    #[getter]
+    fn slack<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.per_obstacle(py, |o| o.slack)
+    }
+    /// Whether each row was active (positive dual).
+    #[getter]
+    fn active(&self) -> Vec<bool> {
+        self.out.diagnostics.obstacles.iter().map(|o| o.active).collect()
+    }
+    /// The risk weights π per obstacle (`step(..., weights=True)`; else None).
+    #[getter]
+    fn weights<'py>(&self, py: Python<'py>) -> Option<Vec<Bound<'py, PyArray1<f64>>>> {
+        self.weights
+            .as_ref()
+            .map(|w| w.iter().map(|p| array1(py, p.clone())).collect())
+    }
+    /// The obstacles' names.
+    #[getter]
+    fn obstacles(&self) -> Vec<String> {
+        self.out.diagnostics.obstacles.iter().map(|o| o.name.clone()).collect()
+    }
+    /// The largest slack of a relaxed step (0 otherwise).
+    #[getter]
+    fn max_slack(&self) -> f64 {
+        match self.out.diagnostics.status {
+            Some(FilterStatus::Relaxed { max_slack }) => max_slack,
+            _ => 0.0,
+        }
+    }
+    /// The CLF relaxation δ (0 for the min-norm objective).
+    #[getter]
+    fn delta(&self) -> f64 {
+        self.out.diagnostics.delta
+    }
+    /// QP iterations of the step.
+    #[getter]
+    fn qp_iterations(&self) -> u32 {
+        self.out.diagnostics.qp_iterations
+    }
+
+    /// Everything as a dict (the `--steps` log's per-step fields).
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let text = serde_json::to_string(&self.out.diagnostics)
+            .map_err(|e| value_error(e.to_string()))?;
+        let d = py.import("json")?.call_method1("loads", (text,))?;
+        if let Some(w) = &self.weights {
+            d.set_item("weights", w.clone())?;
+        }
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        let risk: Vec<String> = self
+            .out
+            .diagnostics
+            .obstacles
+            .iter()
+            .map(|o| format!("{:.4}", o.risk))
+            .collect();
+        format!(
+            "StepInfo(status={:?}, risk=[{}], max_slack={})",
+            self.status(),
+            risk.join(", "),
+            self.max_slack()
+        )
+    }
+}
