@@ -126,8 +126,9 @@ def risk(
         :class:`RiskResult` ``(value, weights, d_epsilon, var, nonunique)``.
 
     Example:
-        >>> drcbf.risk([0.1, 0.2, 0.3], measure="cvar", alpha=0.5).value
-        0.25
+        >>> r = drcbf.risk([0.1, 0.2, 0.3], measure="cvar", alpha=0.5)
+        >>> round(r.value, 4), r.weights.round(4).tolist()   # (0.3 + ½·0.2) / 1.5
+        (0.2667, [0.0, 0.3333, 0.6667])
     """
     arr = _float_array(samples, "samples", (1, 2))
     w = None if weights is None else _float_array(weights, "weights", (1,))

@@ -5,7 +5,9 @@
 //! the argument.
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 
@@ -95,10 +97,7 @@ pub(crate) fn matrix(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<f64>, 
 /// Refuses a NaN or infinity, naming the first one.
 pub(crate) fn check_finite(v: &[f64], name: &str) -> PyResult<()> {
     match v.iter().position(|x| !x.is_finite()) {
-        Some(i) => Err(value_error(format!(
-            "{name}[{i}] = {} is not finite",
-            v[i]
-        ))),
+        Some(i) => Err(value_error(format!("{name}[{i}] = {} is not finite", v[i]))),
         None => Ok(()),
     }
 }

@@ -95,9 +95,9 @@ impl PyDynamics {
     /// Reads `state_dim`, `input_dim` and `input_bounds` (attributes or methods).
     pub(crate) fn new(obj: &Bound<'_, PyAny>, pending: Pending) -> PyResult<Self> {
         let attr = |name: &str| -> PyResult<Bound<'_, PyAny>> {
-            let a = obj.getattr(name).map_err(|_| {
-                PyValueError::new_err(format!("dynamics has no `{name}`"))
-            })?;
+            let a = obj
+                .getattr(name)
+                .map_err(|_| PyValueError::new_err(format!("dynamics has no `{name}`")))?;
             if a.is_callable() {
                 a.call0()
             } else {
@@ -196,7 +196,9 @@ pub(crate) struct PyBarrier {
 
 impl std::fmt::Debug for PyBarrier {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("PyBarrier").field("name", &self.name).finish()
+        f.debug_struct("PyBarrier")
+            .field("name", &self.name)
+            .finish()
     }
 }
 
@@ -271,7 +273,11 @@ impl Barrier for PyBarrier {
     fn value(&self, x: &[f64], w: &[f64]) -> f64 {
         let r = Python::attach(|py| -> PyResult<f64> {
             let (xa, wa) = (PyArray1::from_slice(py, x), PyArray1::from_slice(py, w));
-            let v: f64 = self.obj.bind(py).call_method1("value", (xa, wa))?.extract()?;
+            let v: f64 = self
+                .obj
+                .bind(py)
+                .call_method1("value", (xa, wa))?
+                .extract()?;
             Ok(v)
         });
         r.unwrap_or_else(|e| {

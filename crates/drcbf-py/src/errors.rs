@@ -29,7 +29,10 @@ pub(crate) fn to_py(e: anyhow::Error) -> PyErr {
     let bad_value = e.chain().any(|c| {
         c.is::<ParamError>()
             || c.is::<ScenarioError>()
-            || matches!(c.downcast_ref::<BatchError>(), Some(BatchError::Spec { .. }))
+            || matches!(
+                c.downcast_ref::<BatchError>(),
+                Some(BatchError::Spec { .. })
+            )
             || matches!(
                 c.downcast_ref::<FilterError>(),
                 Some(FilterError::InvalidConfig { .. } | FilterError::NonFiniteState { .. })

@@ -24,7 +24,10 @@ use crate::run::{scenario_of, Overrides};
 /// The names of the filter kinds.
 #[pyfunction]
 pub(crate) fn filter_kinds() -> Vec<&'static str> {
-    FilterKind::NAMES.split(", ").map(|s| s.split(' ').next().unwrap_or(s)).collect()
+    FilterKind::NAMES
+        .split(", ")
+        .map(|s| s.split(' ').next().unwrap_or(s))
+        .collect()
 }
 
 pub(crate) fn kind_of(name: &str) -> PyResult<FilterKind> {
@@ -71,7 +74,12 @@ impl SafetyFilter {
             return Ok(v.chunks(c.max(1)).map(<[f64]>::to_vec).collect());
         }
         if let Ok(list) = obj.cast::<PyList>() {
-            if list.len() == j && list.iter().all(|e| !e.is_instance_of::<pyo3::types::PyFloat>() && !e.is_instance_of::<pyo3::types::PyInt>()) {
+            if list.len() == j
+                && list.iter().all(|e| {
+                    !e.is_instance_of::<pyo3::types::PyFloat>()
+                        && !e.is_instance_of::<pyo3::types::PyInt>()
+                })
+            {
                 return list
                     .iter()
                     .enumerate()
@@ -136,9 +144,10 @@ impl SafetyFilter {
         if built.is_empty() {
             return Err(value_error("barriers: give at least one barrier"));
         }
-        let sampling: SampleRefresh =
-            serde_json::from_value(serde_json::Value::String(sampling.to_owned()))
-                .map_err(|_| value_error(format!("sampling `{sampling}` (per-step or per-episode)")))?;
+        let sampling: SampleRefresh = serde_json::from_value(serde_json::Value::String(
+            sampling.to_owned(),
+        ))
+        .map_err(|_| value_error(format!("sampling `{sampling}` (per-step or per-episode)")))?;
         let defaults = FilterConfig::default();
         let gains = gains
             .unwrap_or_else(|| vec![(1.0, 1.0)])
@@ -190,7 +199,9 @@ impl SafetyFilter {
         let inner = py
             .detach(|| -> anyhow::Result<Core> {
                 let shared = drcbf_sim::episode::load_model(&scn)?;
-                Ok(drcbf_sim::episode::build_filter(&scn, kind, &shared, scn.seed)?)
+                Ok(drcbf_sim::episode::build_filter(
+                    &scn, kind, &shared, scn.seed,
+                )?)
             })
             .py()?;
         Ok(SafetyFilter {
@@ -227,9 +238,7 @@ impl SafetyFilter {
                     .step_with_samples(t, &x, u_nom.as_deref(), &refs)
                     .map(|o| self.out = o)
             }
-            None => self
-                .inner
-                .step_into(t, &x, u_nom.as_deref(), &mut self.out),
+            None => self.inner.step_into(t, &x, u_nom.as_deref(), &mut self.out),
         };
         self.raise_pending()?;
         result.py()?;
@@ -313,10 +322,16 @@ impl SafetyFilter {
 
     /// The current noise samples of `obstacle` (`N × noise_dim`, flat).
     #[pyo3(signature = (obstacle = 0))]
-    fn samples<'py>(&self, py: Python<'py>, obstacle: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn samples<'py>(
+        &self,
+        py: Python<'py>,
+        obstacle: usize,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let j = self.inner.barriers().len();
         if obstacle >= j {
-            return Err(value_error(format!("obstacle = {obstacle}: only {j} obstacles")));
+            return Err(value_error(format!(
+                "obstacle = {obstacle}: only {j} obstacles"
+            )));
         }
         Ok(array1(py, self.inner.samples(obstacle).to_vec()))
     }
@@ -349,13 +364,23 @@ impl SafetyFilter {
     /// The obstacles' names, in the order of the per-obstacle arrays.
     #[getter]
     fn obstacles(&self) -> Vec<String> {
-        self.inner.barriers().iter().map(|b| b.name().to_owned()).collect()
+        self.inner
+            .barriers()
+            .iter()
+            .map(|b| b.name().to_owned())
+            .collect()
     }
     /// `(lo, hi)` of the input box.
     #[getter]
-    fn input_bounds<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+    fn input_bounds<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
         let (lo, hi) = self.inner.model().input_bounds();
-        (array1(py, lo.as_slice().to_vec()), array1(py, hi.as_slice().to_vec()))
+        (
+            array1(py, lo.as_slice().to_vec()),
+            array1(py, hi.as_slice().to_vec()),
+        )
     }
 
     fn __repr__(&self) -> String {
@@ -452,7 +477,12 @@ impl StepInfo {
     /// Whether each row was active (positive dual).
     #[getter]
     fn active(&self) -> Vec<bool> {
-        self.out.diagnostics.obstacles.iter().map(|o| o.active).collect()
+        self.out
+            .diagnostics
+            .obstacles
+            .iter()
+            .map(|o| o.active)
+            .collect()
     }
     /// The risk weights π per obstacle (`step(..., weights=True)`; else None).
     #[getter]
@@ -464,7 +494,12 @@ impl StepInfo {
     /// The obstacles' names.
     #[getter]
     fn obstacles(&self) -> Vec<String> {
-        self.out.diagnostics.obstacles.iter().map(|o| o.name.clone()).collect()
+        self.out
+            .diagnostics
+            .obstacles
+            .iter()
+            .map(|o| o.name.clone())
+            .collect()
     }
     /// The largest slack of a relaxed step (0 otherwise).
     #[getter]
@@ -487,8 +522,8 @@ impl StepInfo {
 
     /// Everything as a dict (the `--steps` log's per-step fields).
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let text = serde_json::to_string(&self.out.diagnostics)
-            .map_err(|e| value_error(e.to_string()))?;
+        let text =
+            serde_json::to_string(&self.out.diagnostics).map_err(|e| value_error(e.to_string()))?;
         let d = py.import("json")?.call_method1("loads", (text,))?;
         if let Some(w) = &self.weights {
             d.set_item("weights", w.clone())?;

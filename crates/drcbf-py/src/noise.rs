@@ -51,8 +51,8 @@ impl Noise {
     /// A law from its JSON description (the scenario's `[true_noise]` table).
     #[staticmethod]
     fn from_json(text: &str) -> PyResult<Self> {
-        let law: Law = serde_json::from_str(text)
-            .map_err(|e| value_error(format!("noise law: {e}")))?;
+        let law: Law =
+            serde_json::from_str(text).map_err(|e| value_error(format!("noise law: {e}")))?;
         Self::checked(law)
     }
 
@@ -109,7 +109,9 @@ impl Noise {
     #[pyo3(signature = (n, seed = 1))]
     fn sample<'py>(&self, py: Python<'py>, n: usize, seed: u64) -> PyResult<Bound<'py, PyAny>> {
         if n > MAX_DRAWS {
-            return Err(value_error(format!("n = {n}: at most {MAX_DRAWS} draws per call")));
+            return Err(value_error(format!(
+                "n = {n}: at most {MAX_DRAWS} draws per call"
+            )));
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut out = vec![0.0; n];
@@ -133,11 +135,7 @@ impl Noise {
     }
 
     /// The `u`-quantile, `0 < u < 1`.
-    fn quantile<'py>(
-        &self,
-        py: Python<'py>,
-        u: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyAny>> {
+    fn quantile<'py>(&self, py: Python<'py>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         self.map(py, u, "u", Law::quantile)
     }
 
@@ -174,7 +172,11 @@ impl Noise {
                 parts.push(format!("{}={}", k.str()?, v.repr()?));
             }
         }
-        Ok(format!("Noise.{}({})", self.kind(py)?.str()?.to_string().replace('-', "_"), parts.join(", ")))
+        Ok(format!(
+            "Noise.{}({})",
+            self.kind(py)?.str()?.to_string().replace('-', "_"),
+            parts.join(", ")
+        ))
     }
 }
 
@@ -232,7 +234,9 @@ pub(crate) fn calibrate<'py>(
     seed: u64,
 ) -> PyResult<Bound<'py, PyAny>> {
     if n == 0 || reps == 0 {
-        return Err(value_error(format!("needs n ≥ 1 and reps ≥ 1, got n = {n}, reps = {reps}")));
+        return Err(value_error(format!(
+            "needs n ≥ 1 and reps ≥ 1, got n = {n}, reps = {reps}"
+        )));
     }
     if !(confidence > 0.0 && confidence < 1.0) {
         return Err(value_error(format!(

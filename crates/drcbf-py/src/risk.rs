@@ -113,7 +113,9 @@ pub(crate) fn risk<'py>(
             array1(py, e.pi.clone()).into_any(),
             e.d_radius.into_pyobject(py)?.into_any(),
             e.var.unwrap_or(f64::NAN).into_pyobject(py)?.into_any(),
-            pyo3::types::PyBool::new(py, e.nonunique).to_owned().into_any(),
+            pyo3::types::PyBool::new(py, e.nonunique)
+                .to_owned()
+                .into_any(),
         ));
     }
     let value: Vec<f64> = ests.iter().map(|e| e.value).collect();

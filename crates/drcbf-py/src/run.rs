@@ -58,14 +58,16 @@ fn toml_value(v: &serde_json::Value, key: &str) -> PyResult<String> {
             "set[{key:?}] = None: TOML has no null"
         )));
     }
-    let t = toml::Value::try_from(v)
-        .map_err(|e| value_error(format!("set[{key:?}]: {e}")))?;
+    let t = toml::Value::try_from(v).map_err(|e| value_error(format!("set[{key:?}]: {e}")))?;
     Ok(t.to_string())
 }
 
 /// A JSON document (a Python dict) as TOML text.
 fn toml_text(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<String> {
-    let json: String = py.import("json")?.call_method1("dumps", (obj,))?.extract()?;
+    let json: String = py
+        .import("json")?
+        .call_method1("dumps", (obj,))?
+        .extract()?;
     let value: serde_json::Value =
         serde_json::from_str(&json).map_err(|e| value_error(format!("{what}: {e}")))?;
     let table = toml::Value::try_from(&value)
@@ -94,7 +96,8 @@ pub(crate) fn scenario_of(obj: &Bound<'_, PyAny>, overrides: &[String]) -> PyRes
     }
     let s = path_or_name(obj)?;
     let is_name = BUILTINS.iter().any(|(n, _)| *n == s);
-    let looks_like_path = s.contains('/') || s.ends_with(".toml") || !obj.is_instance_of::<PyString>();
+    let looks_like_path =
+        s.contains('/') || s.ends_with(".toml") || !obj.is_instance_of::<PyString>();
     if is_name || !looks_like_path {
         drcbf_cli::front::load_scenario(Some(&s), None, overrides).py()
     } else {
@@ -217,7 +220,9 @@ impl Trace {
         d.set_item("slack", array2(py, self.slack, s, j)?)?;
         d.set_item("w1_to_samples", array2(py, self.w1, s, j)?)?;
         let bools = |v: Vec<bool>| -> PyResult<Bound<'py, PyAny>> {
-            PyArray1::from_vec(py, v).reshape([s, j]).map(Bound::into_any)
+            PyArray1::from_vec(py, v)
+                .reshape([s, j])
+                .map(Bound::into_any)
         };
         d.set_item("premise", bools(self.premise)?)?;
         d.set_item("theorem_violated", bools(self.theorem_violated)?)?;
@@ -280,46 +285,54 @@ pub(crate) fn run<'py>(
     }
     let stop = Arc::new(AtomicBool::new(false));
     let worker_stop = stop.clone();
-    let result = interruptible(py, &stop, move || -> anyhow::Result<(String, Vec<Trace>)> {
-        let shared = drcbf_sim::episode::load_model(&scn)?;
-        let mut recorder = drcbf_record::episode::open(&scn, &shared, save.as_deref(), None, false)?;
-        if let Some(r) = recorder.as_mut() {
-            let labels: Vec<String> = kinds.iter().map(|(_, l)| l.clone()).collect();
-            r.start(&labels, None)?;
-        }
-        let mut traces = Traces {
-            keep: steps,
-            traces: Vec::new(),
-            stop: worker_stop,
-        };
-        let (summaries, failure) = {
-            let mut both = Both(recorder.as_mut().map(|r| r as &mut dyn Observer), &mut traces);
-            drcbf_cli::front::run_episodes(&scn, &kinds, &shared, &mut both)
-        };
-        let summary = drcbf_cli::front::summary_json(&scn, &summaries, failure.as_ref());
-        if let Some(r) = recorder {
-            if failure.is_some() {
-                r.abandon();
-            } else {
-                r.finish()?;
+    let result = interruptible(
+        py,
+        &stop,
+        move || -> anyhow::Result<(String, Vec<Trace>)> {
+            let shared = drcbf_sim::episode::load_model(&scn)?;
+            let mut recorder =
+                drcbf_record::episode::open(&scn, &shared, save.as_deref(), None, false)?;
+            if let Some(r) = recorder.as_mut() {
+                let labels: Vec<String> = kinds.iter().map(|(_, l)| l.clone()).collect();
+                r.start(&labels, None)?;
             }
-        }
-        if let Some(e) = failure {
-            if e.chain().any(|c| {
-                matches!(
-                    c.downcast_ref::<drcbf_sim::episode::EpisodeError>(),
-                    Some(drcbf_sim::episode::EpisodeError::Interrupted)
-                )
-            }) {
-                return Err(e);
+            let mut traces = Traces {
+                keep: steps,
+                traces: Vec::new(),
+                stop: worker_stop,
+            };
+            let (summaries, failure) = {
+                let mut both = Both(
+                    recorder.as_mut().map(|r| r as &mut dyn Observer),
+                    &mut traces,
+                );
+                drcbf_cli::front::run_episodes(&scn, &kinds, &shared, &mut both)
+            };
+            let summary = drcbf_cli::front::summary_json(&scn, &summaries, failure.as_ref());
+            if let Some(r) = recorder {
+                if failure.is_some() {
+                    r.abandon();
+                } else {
+                    r.finish()?;
+                }
             }
-            // Incomplete, but the finished episodes are results: the summary says so.
-            let mut traces = traces.traces;
-            traces.truncate(summaries.len());
-            return Ok((serde_json::to_string(&summary)?, traces));
-        }
-        Ok((serde_json::to_string(&summary)?, traces.traces))
-    })?;
+            if let Some(e) = failure {
+                if e.chain().any(|c| {
+                    matches!(
+                        c.downcast_ref::<drcbf_sim::episode::EpisodeError>(),
+                        Some(drcbf_sim::episode::EpisodeError::Interrupted)
+                    )
+                }) {
+                    return Err(e);
+                }
+                // Incomplete, but the finished episodes are results: the summary says so.
+                let mut traces = traces.traces;
+                traces.truncate(summaries.len());
+                return Ok((serde_json::to_string(&summary)?, traces));
+            }
+            Ok((serde_json::to_string(&summary)?, traces.traces))
+        },
+    )?;
     let (summary, traces) = result.map_err(to_py)?;
     let out = PyList::empty(py);
     for t in traces {
@@ -403,32 +416,36 @@ pub(crate) fn batch<'py>(
         cancel: Some(stop.clone()),
     };
     let write_report = report && shard.is_none();
-    let done = interruptible(py, &stop, move || -> anyhow::Result<(String, Option<PathBuf>)> {
-        let o = drcbf_cli::runner::run_batch(&spec, &opts)?;
-        let summary = serde_json::json!({
-            "name": spec.name,
-            "ran": o.ran,
-            "failed": o.failed,
-            "skipped": o.skipped,
-            "stale": o.stale,
-            "foreign": o.foreign,
-            "torn_tail": o.torn_tail,
-            "unreadable": o.unreadable,
-            "cancelled": o.cancelled,
-        });
-        let dir = if write_report && !o.cancelled {
-            let dir = opts
-                .out
-                .parent()
-                .map(|p| p.join("report"))
-                .unwrap_or_else(|| PathBuf::from("report"));
-            drcbf_cli::report::write_report(&opts.out, &dir)?;
-            Some(dir)
-        } else {
-            None
-        };
-        Ok((summary.to_string(), dir))
-    })?;
+    let done = interruptible(
+        py,
+        &stop,
+        move || -> anyhow::Result<(String, Option<PathBuf>)> {
+            let o = drcbf_cli::runner::run_batch(&spec, &opts)?;
+            let summary = serde_json::json!({
+                "name": spec.name,
+                "ran": o.ran,
+                "failed": o.failed,
+                "skipped": o.skipped,
+                "stale": o.stale,
+                "foreign": o.foreign,
+                "torn_tail": o.torn_tail,
+                "unreadable": o.unreadable,
+                "cancelled": o.cancelled,
+            });
+            let dir = if write_report && !o.cancelled {
+                let dir = opts
+                    .out
+                    .parent()
+                    .map(|p| p.join("report"))
+                    .unwrap_or_else(|| PathBuf::from("report"));
+                drcbf_cli::report::write_report(&opts.out, &dir)?;
+                Some(dir)
+            } else {
+                None
+            };
+            Ok((summary.to_string(), dir))
+        },
+    )?;
     let (summary, dir) = done.map_err(to_py)?;
     Ok((summary, out, dir))
 }
@@ -438,30 +455,31 @@ pub(crate) fn batch<'py>(
 /// scene left out.
 #[pyfunction]
 pub(crate) fn results_columns(py: Python<'_>, path: PathBuf) -> PyResult<String> {
-    let text = py.detach(|| -> anyhow::Result<String> {
-        let records = core_batch::read_records(&path)?;
-        let mut cols: std::collections::BTreeMap<String, Vec<serde_json::Value>> =
-            std::collections::BTreeMap::new();
-        for (i, r) in records.iter().enumerate() {
-            let mut v = serde_json::to_value(r)?;
-            if let Some(o) = v.as_object_mut() {
-                o.remove("trajectory");
-                o.remove("scene");
+    let text = py
+        .detach(|| -> anyhow::Result<String> {
+            let records = core_batch::read_records(&path)?;
+            let mut cols: std::collections::BTreeMap<String, Vec<serde_json::Value>> =
+                std::collections::BTreeMap::new();
+            for (i, r) in records.iter().enumerate() {
+                let mut v = serde_json::to_value(r)?;
+                if let Some(o) = v.as_object_mut() {
+                    o.remove("trajectory");
+                    o.remove("scene");
+                }
+                let mut flat = Vec::new();
+                flatten("", &v, &mut flat);
+                for (k, val) in flat {
+                    let col = cols.entry(k).or_default();
+                    col.resize(i, serde_json::Value::Null);
+                    col.push(val);
+                }
             }
-            let mut flat = Vec::new();
-            flatten("", &v, &mut flat);
-            for (k, val) in flat {
-                let col = cols.entry(k).or_default();
-                col.resize(i, serde_json::Value::Null);
-                col.push(val);
+            for col in cols.values_mut() {
+                col.resize(records.len(), serde_json::Value::Null);
             }
-        }
-        for col in cols.values_mut() {
-            col.resize(records.len(), serde_json::Value::Null);
-        }
-        Ok(serde_json::to_string(&cols)?)
-    })
-    .map_err(to_py)?;
+            Ok(serde_json::to_string(&cols)?)
+        })
+        .map_err(to_py)?;
     Ok(text)
 }
 

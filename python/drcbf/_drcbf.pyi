@@ -1,0 +1,201 @@
+"""Type stubs of drcbf's native module (PyO3). Use it through ``drcbf``."""
+
+from __future__ import annotations
+
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+ArrayLike = npt.ArrayLike
+FloatArray = npt.NDArray[np.float64]
+
+class Noise:
+    """A scalar noise law, seeded sampling and its distribution functions."""
+
+    @staticmethod
+    def from_json(text: str) -> Noise: ...
+    @staticmethod
+    def gaussian(mean: float = 0.0, std: float = 1.0) -> Noise:
+        """Gaussian N(mean, std²) (``std`` is the standard deviation)."""
+    @staticmethod
+    def laplace(mean: float = 0.0, scale: float = 1.0) -> Noise:
+        """Laplace with location ``mean`` and scale b (std = √2·b)."""
+    @staticmethod
+    def student_t(dof: float, mean: float = 0.0, scale: float = 1.0) -> Noise:
+        """Student-t with ``dof`` degrees of freedom, location and scale."""
+    @staticmethod
+    def uniform(lo: float, hi: float) -> Noise:
+        """Uniform on [lo, hi]."""
+    @staticmethod
+    def mixture(mean1: float, std1: float, mean2: float, std2: float, weight: float) -> Noise:
+        """Two Gaussians; with probability ``weight`` the second."""
+    def to_json(self) -> str: ...
+    def to_dict(self) -> Dict[str, Any]:
+        """The law as the scenario's table (``{"kind": "gaussian", "mean": 0.0, "std": 0.1}``)."""
+    def sample(self, n: int, seed: int = 1) -> FloatArray:
+        """``n`` seeded draws (at most 10⁸)."""
+    def cdf(self, t: Union[float, ArrayLike]) -> Union[float, FloatArray]: ...
+    def sf(self, t: Union[float, ArrayLike]) -> Union[float, FloatArray]: ...
+    def pdf(self, t: Union[float, ArrayLike]) -> Union[float, FloatArray]: ...
+    def quantile(self, u: Union[float, ArrayLike]) -> Union[float, FloatArray]: ...
+    def w1(self, other: Noise) -> float:
+        """Exact type-1 Wasserstein distance to ``other``."""
+    @property
+    def mean(self) -> float: ...
+    @property
+    def std(self) -> float: ...
+    @property
+    def kind(self) -> str: ...
+
+class StepInfo:
+    """What one filter step reports; per-obstacle values in the order of ``obstacles``."""
+
+    @property
+    def status(self) -> str:
+        """``optimal``, ``relaxed``, ``fallback`` or ``unfiltered``."""
+    @property
+    def reason(self) -> str: ...
+    @property
+    def u(self) -> FloatArray: ...
+    @property
+    def u_nom(self) -> FloatArray: ...
+    @property
+    def risk(self) -> FloatArray:
+        """R(x) per obstacle on the step's samples (≤ 0: the risk condition holds)."""
+    @property
+    def h(self) -> FloatArray: ...
+    @property
+    def row_value(self) -> FloatArray: ...
+    @property
+    def var(self) -> FloatArray: ...
+    @property
+    def condition(self) -> FloatArray: ...
+    @property
+    def slack(self) -> FloatArray: ...
+    @property
+    def active(self) -> List[bool]: ...
+    @property
+    def weights(self) -> Optional[List[FloatArray]]:
+        """π per obstacle when the step was called with ``weights=True``."""
+    @property
+    def obstacles(self) -> List[str]: ...
+    @property
+    def max_slack(self) -> float: ...
+    @property
+    def delta(self) -> float: ...
+    @property
+    def qp_iterations(self) -> int: ...
+    def to_dict(self) -> Dict[str, Any]: ...
+
+class SafetyFilter:
+    """A safety filter: ``step(x, u_nom)`` → the input closest to ``u_nom`` that
+    keeps every obstacle's risk condition (relaxed by slacks when infeasible)."""
+
+    def __init__(
+        self,
+        dynamics: Any,
+        barriers: Sequence[Any],
+        *,
+        kind: str = "dr-cbf",
+        measure: str = "wasserstein-ball",
+        alpha: float = 0.95,
+        epsilon: float = 0.01,
+        n_samples: int = 100,
+        noise: Optional[Noise] = None,
+        gains: Optional[Sequence[Tuple[float, float]]] = None,
+        support: Optional[Tuple[float, float]] = None,
+        lam: float = 1.0,
+        sampling: str = "per-step",
+        slack_penalty: Optional[float] = None,
+        seed: int = 1,
+    ) -> None:
+        """A filter over your own dynamics and barriers.
+
+        ``dynamics``: an object with ``state_dim``, ``input_dim``, ``input_bounds``
+        (``(lo, hi)`` arrays) and methods ``f(x)`` (n,), ``g(x)`` (n, m),
+        ``jac_f(x)`` (n, n) — ẋ = f(x) + g(x)u. Each barrier: an object with
+        ``name``, ``noise_dim`` (1), ``noise_entry`` (``"additive"``: h(x, w) =
+        h(x, 0) + w, or ``"general"``) and methods ``value(x, w)``,
+        ``gradient(x, w)`` (n,), ``hessian(x, w)`` (n, n; needed at relative degree
+        2) — safe while h ≤ 0 — or a dict of a built-in barrier
+        (``{"kind": "circle", "name": ..., "centre": [x, y], "radius": r}``). The
+        relative degree (1 or 2) is derived from ∇h·g and ∇(L_f h)·g.
+        """
+    @staticmethod
+    def from_scenario(
+        scenario: Union[str, Any, Mapping[str, Any]],
+        *,
+        kind: Optional[str] = None,
+        set: Optional[Union[Mapping[str, Any], Sequence[str]]] = None,
+        seed: Optional[int] = None,
+    ) -> SafetyFilter:
+        """The filter of a scenario's robot model and obstacles (a built-in name,
+        a TOML file or a dict), of ``kind`` (default: the scenario's)."""
+    def step(
+        self,
+        x: ArrayLike,
+        u_nom: Optional[ArrayLike] = None,
+        samples: Optional[Any] = None,
+        *,
+        t: float = 0.0,
+        weights: bool = False,
+    ) -> Tuple[FloatArray, StepInfo]:
+        """One step at state ``x`` (time ``t`` [s]); ``samples``: your noise
+        samples (one set per obstacle, N·noise_dim values) instead of the filter's
+        own draws."""
+    def time_steps(self, x: ArrayLike, u_nom: Optional[ArrayLike] = None, n: int = 1000) -> npt.NDArray[np.int64]:
+        """``n`` steps timed inside Rust [ns each]."""
+    def risk_at(self, x: ArrayLike, obstacle: int = 0) -> Tuple[float, FloatArray, FloatArray]:
+        """(R, ∇R, ∇²R) of ``obstacle`` at ``x`` on the current samples."""
+    def reset(self, seed: int) -> None: ...
+    def samples(self, obstacle: int = 0) -> FloatArray: ...
+    @property
+    def relative_degree(self) -> int: ...
+    @property
+    def state_dim(self) -> int: ...
+    @property
+    def input_dim(self) -> int: ...
+    @property
+    def kind(self) -> str: ...
+    @property
+    def n_samples(self) -> int: ...
+    @property
+    def obstacles(self) -> List[str]: ...
+    @property
+    def input_bounds(self) -> Tuple[FloatArray, FloatArray]: ...
+
+def measures() -> List[str]: ...
+def filter_kinds() -> List[str]: ...
+def scenario_names() -> List[str]: ...
+def scenario_toml(name: str) -> str: ...
+def risk(
+    samples: FloatArray,
+    measure: str,
+    alpha: float,
+    epsilon: float,
+    support: Optional[Tuple[float, float]],
+    lam: float,
+    h: float,
+    path: str,
+    weights: Optional[FloatArray],
+) -> Tuple[Any, Any, Any, Any, Any]: ...
+def w1_to_samples(law: Noise, samples: FloatArray, support: Optional[Tuple[float, float]] = None) -> float: ...
+def dkw_radius(n: int, confidence: float, support: Tuple[float, float]) -> float: ...
+def calibrate(
+    law: Noise, n: int, confidence: float, support: Optional[Tuple[float, float]], reps: int, seed: int
+) -> Dict[str, Any]: ...
+def run(
+    scenario: Any,
+    compare: List[str],
+    seed: Optional[int],
+    save: Optional[str],
+    set: Any,
+    steps: bool,
+) -> Tuple[str, List[Tuple[str, Dict[str, np.ndarray]]]]: ...
+def batch(
+    spec: Any, jobs: Optional[int], shard: Optional[Tuple[int, int]], out: Optional[str], report: bool
+) -> Tuple[str, str, Optional[str]]: ...
+def results_columns(path: str) -> str: ...
