@@ -262,7 +262,9 @@ def run(
     )
     doc = json.loads(summary)
     by_label = dict(traces)
-    episodes = [Episode(c["controller"], c, by_label.get(c["controller"], {})) for c in doc["controllers"]]
+    episodes = [
+        Episode(c["controller"], c, by_label.get(c["controller"], {}) if steps else {}) for c in doc["controllers"]
+    ]
     return RunResult(doc, episodes)
 
 
@@ -307,8 +309,9 @@ def read_results(path: Union[str, "os.PathLike[str]"], *, dataframe: Optional[bo
     """The records of a results file as columns.
 
     Nested fields are flattened with dots (``job.filter``,
-    ``metrics.min_clearance_m``, ``timing.filter_p50_us``); numbers become float
-    arrays (a missing value is NaN), booleans bool arrays, the rest object arrays.
+    ``metrics.min_clearance_m``, ``timing.filter_p50_us``); integers become int64
+    (or uint64) arrays, other numbers float arrays (a missing value is NaN),
+    booleans bool arrays, the rest object arrays.
     Returns a dict of numpy arrays, or a ``pandas.DataFrame`` when pandas is
     installed (``dataframe=False`` forces the dict; ``True`` requires pandas).
     """
@@ -375,9 +378,19 @@ def _overrides(set_: Overrides) -> Any:
 
 def _column(values: List[Any]) -> np.ndarray:
     present = [v for v in values if v is not None]
-    if present and all(isinstance(v, bool) for v in present) and len(present) == len(values):
+    if not present:
+        # No record has the field (e.g. a path metric of a goal scenario): no value.
+        return np.full(len(values), np.nan)
+    if all(isinstance(v, bool) for v in present) and len(present) == len(values):
         return np.array(values, dtype=bool)
-    if present and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in present) and len(present) == len(values):
+        # Integers exactly (seeds, counts, 64-bit fingerprints), not through float64.
+        for dtype in (np.int64, np.uint64):
+            try:
+                return np.array(values, dtype=dtype)
+            except OverflowError:
+                continue
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
         return np.array([np.nan if v is None else v for v in values], dtype=np.float64)
     out = np.empty(len(values), dtype=object)
     out[:] = values

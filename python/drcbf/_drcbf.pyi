@@ -131,9 +131,13 @@ class SafetyFilter:
         kind: Optional[str] = None,
         set: Optional[Union[Mapping[str, Any], Sequence[str]]] = None,
         seed: Optional[int] = None,
+        objective: Optional[str] = None,
     ) -> SafetyFilter:
         """The filter of a scenario's robot model and obstacles (a built-in name,
-        a TOML file or a dict), of ``kind`` (default: the scenario's)."""
+        a TOML file or a dict), of ``kind`` (default: the scenario's), with the QP
+        ``objective`` ``"min-norm"`` (closest to your ``u_nom``) or ``"clf"`` (the
+        scenario's CLF-QP, which makes its own nominal; ``step`` then refuses a
+        ``u_nom``). Default: the scenario's (``clf`` for dubins)."""
     def step(
         self,
         x: ArrayLike,
@@ -162,6 +166,8 @@ class SafetyFilter:
     def kind(self) -> str: ...
     @property
     def n_samples(self) -> int: ...
+    @property
+    def objective(self) -> str: ...
     @property
     def obstacles(self) -> List[str]: ...
     @property

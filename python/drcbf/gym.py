@@ -30,7 +30,8 @@ class SafetyFilterWrapper(gymnasium.Wrapper):
     Args:
         env: any Gymnasium environment with a continuous (Box) action space of the
             filter's input dimension.
-        filter: a :class:`drcbf.SafetyFilter` whose input is the action.
+        filter: a :class:`drcbf.SafetyFilter` whose input is the action, with the
+            ``min-norm`` objective (the input closest to the policy's action).
         state_fn: ``state_fn(env, obs) -> x``, the filter's state from the last
             observation.
         samples_fn: optional ``samples_fn(env, obs) -> samples``: noise samples the
@@ -64,6 +65,11 @@ class SafetyFilterWrapper(gymnasium.Wrapper):
         if shape is None or len(shape) != 1 or shape[0] != filter.input_dim:
             raise ValueError(
                 f"the action space {space} must be a 1-D Box of the filter's input dimension ({filter.input_dim})"
+            )
+        if filter.objective != "min-norm":
+            raise ValueError(
+                f"the filter's objective is {filter.objective!r}, which ignores the policy's action: "
+                "build it with objective='min-norm' (SafetyFilter.from_scenario(..., objective='min-norm'))"
             )
         self.filter = filter
         self.state_fn = state_fn

@@ -28,7 +28,7 @@ pub(crate) fn vector(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
     } else {
         if let Some(d) = ndim(obj) {
             if d != 1 {
-                return Err(PyTypeError::new_err(format!(
+                return Err(value_error(format!(
                     "{name} must be a 1-D array, got {d} dimensions"
                 )));
             }
@@ -61,15 +61,17 @@ pub(crate) fn matrix(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<f64>, 
     let (v, r, c) = if let Ok(a) = obj.extract::<PyReadonlyArray2<'_, f64>>() {
         let shape = a.shape();
         let (r, c) = (shape[0], shape[1]);
+        // Row-major whatever the memory order (a Fortran-ordered array's slice is
+        // column-major).
         let v: Vec<f64> = match a.as_slice() {
-            Ok(s) => s.to_vec(),
-            Err(_) => a.as_array().iter().copied().collect(),
+            Ok(s) if a.is_c_contiguous() => s.to_vec(),
+            _ => a.as_array().iter().copied().collect(),
         };
         (v, r, c)
     } else {
         if let Some(d) = ndim(obj) {
             if d != 2 {
-                return Err(PyTypeError::new_err(format!(
+                return Err(value_error(format!(
                     "{name} must be a 2-D array, got {d} dimensions"
                 )));
             }
@@ -90,7 +92,14 @@ pub(crate) fn matrix(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<f64>, 
         let r = rows.len();
         (rows.concat(), r, c)
     };
-    check_finite(&v, name)?;
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(value_error(format!(
+            "{name}[{}, {}] = {} is not finite",
+            i / c.max(1),
+            i % c.max(1),
+            v[i]
+        )));
+    }
     Ok((v, r, c))
 }
 

@@ -203,6 +203,11 @@ impl std::fmt::Debug for PyBarrier {
 }
 
 impl PyBarrier {
+    /// Whether the object has a `hessian(x, w)` method.
+    pub(crate) fn has_hessian(&self) -> bool {
+        self.has_hessian
+    }
+
     /// Reads `name` (default `barrier_J`), `noise_dim` (default 1) and
     /// `noise_entry` (`"additive"`, the default: `h(x, w) = h(x, 0) + w`; or
     /// `"general"`).
@@ -296,11 +301,9 @@ impl Barrier for PyBarrier {
     }
     fn hessian(&self, x: &[f64], w: &[f64], hess: &mut [f64]) {
         if !self.has_hessian {
-            self.pending.keep(PyValueError::new_err(format!(
-                "barrier `{}` has no method `hessian(x, w)`, which this filter needs (relative degree 2 or a high-order kind)",
-                self.name
-            )));
-            hess.fill(f64::NAN);
+            // Unused by first-order rows; `SafetyFilter::new` refuses a barrier
+            // without one where the filter needs it (relative degree 2).
+            hess.fill(0.0);
             return;
         }
         let n = self.n;

@@ -12,12 +12,27 @@ use pyo3::PyErr;
 use drcbf_core::batch::BatchError;
 use drcbf_core::error::ParamError;
 use drcbf_core::filter::FilterError;
+use drcbf_core::fsio::OutputError;
+use drcbf_core::risk::RiskError;
 use drcbf_core::scenario::ScenarioError;
 
 /// The exception for `e`, its message the CLI's one line.
 pub(crate) fn to_py(e: anyhow::Error) -> PyErr {
     let msg = drcbf_cli::front::one_line(&e);
     for cause in e.chain() {
+        if cause.is::<OutputError>()
+            || matches!(
+                cause.downcast_ref::<BatchError>(),
+                Some(BatchError::Locked { .. })
+            )
+        {
+            if let Some(io) = e.chain().find_map(|c| c.downcast_ref::<std::io::Error>()) {
+                if io.kind() == std::io::ErrorKind::PermissionDenied {
+                    return PyPermissionError::new_err(msg);
+                }
+            }
+            return PyOSError::new_err(msg);
+        }
         if let Some(io) = cause.downcast_ref::<std::io::Error>() {
             return match io.kind() {
                 std::io::ErrorKind::NotFound => PyFileNotFoundError::new_err(msg),
@@ -29,9 +44,17 @@ pub(crate) fn to_py(e: anyhow::Error) -> PyErr {
     let bad_value = e.chain().any(|c| {
         c.is::<ParamError>()
             || c.is::<ScenarioError>()
+            || c.is::<RiskError>()
             || matches!(
                 c.downcast_ref::<BatchError>(),
-                Some(BatchError::Spec { .. })
+                Some(
+                    BatchError::Spec { .. }
+                        | BatchError::Scenario(_)
+                        | BatchError::Shard(_)
+                        | BatchError::Merge(_)
+                        | BatchError::Cell { .. }
+                        | BatchError::Unreadable { .. }
+                )
             )
             || matches!(
                 c.downcast_ref::<FilterError>(),

@@ -126,6 +126,7 @@ impl SafetyFilter {
         let model = PyDynamics::new(dynamics, pending.clone())?;
         let n = drcbf_core::dynamics::ControlAffine::state_dim(&model);
         let mut built: Vec<Box<dyn Barrier>> = Vec::new();
+        let mut without_hessian: Vec<String> = Vec::new();
         for (i, b) in barriers.try_iter()?.enumerate() {
             let b = b?;
             if b.is_instance_of::<PyDict>() {
@@ -138,7 +139,11 @@ impl SafetyFilter {
                     .map_err(|e| value_error(format!("barriers[{i}]: {e}")))?;
                 built.push(spec.build().py()?);
             } else {
-                built.push(Box::new(PyBarrier::new(&b, i, n, pending.clone())?));
+                let pb = PyBarrier::new(&b, i, n, pending.clone())?;
+                if !pb.has_hessian() {
+                    without_hessian.push(pb.name().to_owned());
+                }
+                built.push(Box::new(pb));
             }
         }
         if built.is_empty() {
@@ -166,29 +171,58 @@ impl SafetyFilter {
             seed,
             ..defaults
         };
-        let inner = Core::new(cfg, Box::new(model), built).py()?;
-        let out = SafetyFilter {
-            inner,
+        let kind = cfg.kind;
+        let built = Core::new(cfg, Box::new(model), built);
+        // A callback's own exception explains a failure best.
+        if let Some(e) = pending.take() {
+            return Err(e);
+        }
+        let needs_hessian = match &built {
+            Ok(f) => {
+                f.relative_degree() == 2
+                    || matches!(kind, FilterKind::HoDrCbfExact | FilterKind::HoDrCbfApprox)
+            }
+            Err(_) => true,
+        };
+        if needs_hessian {
+            if let Some(name) = without_hessian.first() {
+                return Err(value_error(format!(
+                    "barrier `{name}` has no method `hessian(x, w)`, which this filter needs (relative degree 2, a high-order kind, or ∇h·g = 0 at the probe states)"
+                )));
+            }
+        }
+        Ok(SafetyFilter {
+            inner: built.py()?,
             pending,
             out: FilterOutput::default(),
-        };
-        out.raise_pending()?;
-        Ok(out)
+        })
     }
 
     /// The filter of a scenario's robot and obstacles (`scenario`: a built-in
-    /// name, a TOML file, or a dict), of `kind` (default: the scenario's own).
+    /// name, a TOML file, or a dict), of `kind` (default: the scenario's own), with
+    /// the QP `objective` `min-norm` (closest to the caller's `u_nom`) or `clf` (the
+    /// scenario's CLF-QP, which makes its own nominal); default: the scenario's.
     #[staticmethod]
-    #[pyo3(signature = (scenario, *, kind = None, set = None, seed = None))]
+    #[pyo3(signature = (scenario, *, kind = None, set = None, seed = None, objective = None))]
     fn from_scenario(
         scenario: &Bound<'_, PyAny>,
         kind: Option<&str>,
         set: Option<&Bound<'_, PyAny>>,
         seed: Option<u64>,
+        objective: Option<&str>,
     ) -> PyResult<Self> {
         let mut overrides = Overrides::from_py(set)?;
         if let Some(s) = seed {
             overrides.0.push(format!("seed={s}"));
+        }
+        match objective {
+            None => {}
+            Some(o @ ("min-norm" | "clf")) => overrides.0.push(format!("qp.objective=\"{o}\"")),
+            Some(o) => {
+                return Err(value_error(format!(
+                    "objective `{o}` (min-norm: closest to your u_nom; clf: the scenario's CLF-QP)"
+                )))
+            }
         }
         let scn = scenario_of(scenario, &overrides.0)?;
         let kind = match kind {
@@ -230,6 +264,11 @@ impl SafetyFilter {
         let x = vector_of(x, "x", n)?;
         let u_nom = u_nom.map(|u| vector_of(u, "u_nom", m)).transpose()?;
         check_finite(&[t], "t")?;
+        if u_nom.is_some() && self.objective() == "clf" {
+            return Err(value_error(
+                "this filter's objective is the scenario's CLF-QP, which makes its own nominal and would ignore u_nom: build it with objective=\"min-norm\" to filter your input",
+            ));
+        }
         let result = match samples {
             Some(s) => {
                 let sets = self.samples_arg(s)?;
@@ -355,6 +394,14 @@ impl SafetyFilter {
     #[getter]
     fn kind(&self) -> &'static str {
         self.inner.config().kind.as_str()
+    }
+    /// The QP objective: `min-norm` (closest to `u_nom`) or `clf`.
+    #[getter]
+    fn objective(&self) -> &'static str {
+        match self.inner.config().objective {
+            Objective::Clf { .. } => "clf",
+            Objective::MinNorm => "min-norm",
+        }
     }
     /// Samples per obstacle and step.
     #[getter]

@@ -136,6 +136,18 @@ impl Noise {
 
     /// The `u`-quantile, `0 < u < 1`.
     fn quantile<'py>(&self, py: Python<'py>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let check = |v: f64| -> PyResult<()> {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(value_error(format!("quantile: u = {v} must lie in [0, 1]")))
+            }
+        };
+        if let Ok(v) = u.extract::<f64>() {
+            check(v)?;
+        } else {
+            vector(u, "u")?.into_iter().try_for_each(check)?;
+        }
         self.map(py, u, "u", Law::quantile)
     }
 
@@ -193,6 +205,19 @@ pub(crate) fn w1_to_samples(
     let s = vector(samples, "samples")?;
     if s.is_empty() {
         return Err(value_error("samples: no samples (N = 0)"));
+    }
+    if let Some((lo, hi)) = support {
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(value_error(format!(
+                "support = ({lo}, {hi}): needs finite lo < hi"
+            )));
+        }
+        if let Some(i) = s.iter().position(|w| !(lo..=hi).contains(w)) {
+            return Err(value_error(format!(
+                "samples[{i}] = {} lies outside the support [{lo}, {hi}]",
+                s[i]
+            )));
+        }
     }
     let mut scratch = Vec::new();
     let law = law.law.clone();

@@ -27,6 +27,18 @@ pub(crate) fn measure_of(
     let measure = m
         .build(alpha, lam, epsilon, support.map(|(lo, hi)| [lo, hi]))
         .map_err(value_error)?;
+    // The parameters are checked by the risk layer: one evaluation on a sample
+    // inside the support finds a bad α, ε, λ or support before any step.
+    let w = [support.map_or(0.0, |(lo, hi)| 0.5 * (lo + hi))];
+    if w[0].is_finite() {
+        RiskEngine::new()
+            .estimate(
+                &measure,
+                &RiskInput::new(&w).with_noise(&w),
+                EvalPath::ClosedForm,
+            )
+            .py()?;
+    }
     Ok(measure)
 }
 

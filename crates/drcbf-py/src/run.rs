@@ -279,9 +279,11 @@ pub(crate) fn run<'py>(
         overrides.0.push(format!("seed={s}"));
     }
     let scn = scenario_of(scenario, &overrides.0)?;
-    let kinds = drcbf_cli::front::controllers(&compare, &scn).py()?;
+    let kinds = drcbf_cli::front::controllers(&compare, &scn)
+        .map_err(|e| value_error(drcbf_cli::front::one_line(&e)))?;
     if let Some(p) = &save {
         drcbf_core::fsio::check_distinct(&[("save", p.as_path())]).py()?;
+        drcbf_core::fsio::probe_output(p).py()?;
     }
     let stop = Arc::new(AtomicBool::new(false));
     let worker_stop = stop.clone();
@@ -455,6 +457,12 @@ pub(crate) fn batch<'py>(
 /// scene left out.
 #[pyfunction]
 pub(crate) fn results_columns(py: Python<'_>, path: PathBuf) -> PyResult<String> {
+    // A missing file is an error (as `drcbf report` says), not an empty table.
+    if let Err(e) = std::fs::File::open(&path) {
+        return Err(to_py(
+            anyhow::Error::new(e).context(path.display().to_string()),
+        ));
+    }
     let text = py
         .detach(|| -> anyhow::Result<String> {
             let records = core_batch::read_records(&path)?;

@@ -33,6 +33,7 @@ mod diffdrive;
 mod error;
 mod geometry;
 pub mod mismatch;
+pub mod mjcf;
 mod model;
 mod obstacles;
 mod plant;
@@ -42,6 +43,7 @@ pub mod episode;
 
 pub use error::SimError;
 pub use geometry::{GeomInfo, GeomType, Obstacle};
+pub use mjcf::{MjcfError, MjcfModel, MjcfOptions, SiteDisc};
 pub use model::{ModelLoader, Robot, ServoLag, SharedModel};
 pub use obstacles::{parse_spec, place_obstacles, ObstacleSpec, OBSTACLE_CLASS, OBSTACLE_FRAME};
 pub use plant::{ControlReport, GeomView, ObstacleContact, Plant, StepReport};

@@ -1,0 +1,93 @@
+//! The generalised forces of the derived model, read from one `MjData` after MuJoCo's
+//! position and velocity stages, and `M⁻¹` through `mj_solveM`.
+
+use std::os::raw::c_int;
+use std::sync::Arc;
+
+use mujoco_rs::mujoco_c::{mjData, mjModel, mj_solveM};
+use mujoco_rs::prelude::{MjData, MjModel};
+
+use super::layout::Layout;
+
+/// Position stage at `q` (kinematics, `M` and its factorisation, transmissions).
+pub(super) fn set_position(d: &mut MjData<Arc<MjModel>>, q: &[f64]) {
+    d.qpos_mut().copy_from_slice(q);
+    d.fwd_position();
+}
+
+/// Velocity stage at `v` (actuator velocities, passive and bias forces).
+pub(super) fn set_velocity(d: &mut MjData<Arc<MjModel>>, v: &[f64]) {
+    d.qvel_mut().copy_from_slice(v);
+    d.fwd_velocity();
+}
+
+/// The sparse actuator moment row `out`: `(dof, moment)` pairs.
+pub(super) fn moment_row(
+    d: &MjData<Arc<MjModel>>,
+    out: usize,
+) -> impl Iterator<Item = (usize, f64)> + '_ {
+    let adr = d.moment_rowadr()[out] as usize;
+    let nnz = d.moment_rownnz()[out] as usize;
+    let cols = &d.moment_colind()[adr..adr + nnz];
+    let vals = &d.actuator_moment()[adr..adr + nnz];
+    cols.iter().zip(vals).map(|(c, v)| (*c as usize, *v))
+}
+
+/// `qfrc_actuator_bias`: `Σ_a momentᵀ_a (b0 + b1 l + b2 l̇)` plus actuator-level
+/// gravity compensation, into `out` (`nv`, overwritten).
+pub(super) fn actuator_bias_force(d: &MjData<Arc<MjModel>>, layout: &Layout, out: &mut [f64]) {
+    out.fill(0.0);
+    let (len, vel) = (d.actuator_length(), d.actuator_velocity());
+    for input in &layout.inputs {
+        let o = input.out;
+        let b = input.bias[0] + input.bias[1] * len[o] + input.bias[2] * vel[o];
+        for (dof, r) in moment_row(d, o) {
+            out[dof] += r * b;
+        }
+    }
+    let gravcomp = d.qfrc_gravcomp();
+    for &dof in &layout.actgravcomp_dofs {
+        out[dof] += gravcomp[dof];
+    }
+}
+
+/// The generalised drift force `qfrc_passive − qfrc_bias + qfrc_actuator_bias` into
+/// `out` (`nv`).
+pub(super) fn drift_force(d: &MjData<Arc<MjModel>>, layout: &Layout, out: &mut [f64]) {
+    actuator_bias_force(d, layout, out);
+    for ((o, p), b) in out.iter_mut().zip(d.qfrc_passive()).zip(d.qfrc_bias()) {
+        *o += p - b;
+    }
+}
+
+/// Row `a` of `rows` (`m × nv`, row-major): `gain_a(l, l̇) · moment_a`.
+pub(super) fn actuation_rows(d: &MjData<Arc<MjModel>>, layout: &Layout, rows: &mut [f64]) {
+    let nv = layout.nv;
+    rows.fill(0.0);
+    let (len, vel) = (d.actuator_length(), d.actuator_velocity());
+    for (a, input) in layout.inputs.iter().enumerate() {
+        let o = input.out;
+        let gain = input.gain[0] + input.gain[1] * len[o] + input.gain[2] * vel[o];
+        for (dof, r) in moment_row(d, o) {
+            rows[a * nv + dof] += gain * r;
+        }
+    }
+}
+
+/// `x = M⁻¹ y` for `n` row vectors of length `nv`, with the factorisation of the last
+/// position stage.
+pub(super) fn solve(d: &mut MjData<Arc<MjModel>>, x: &mut [f64], y: &[f64], n: usize) {
+    let nv = d.model().ffi().nv as usize;
+    assert!(
+        x.len() >= n * nv && y.len() >= n * nv,
+        "solve buffers too small"
+    );
+    let m: *const mjModel = d.model().ffi();
+    // SAFETY: `m` and the data are live for the call (the data owns an `Arc` of the
+    // model); `x` and `y` hold `n · nv` entries (checked above) and do not alias;
+    // `qLD` was computed by `mj_fwdPosition` for the loaded positions.
+    unsafe {
+        let dp: *mut mjData = d.ffi_mut();
+        mj_solveM(m, dp, x.as_mut_ptr(), y.as_ptr(), n as c_int);
+    }
+}

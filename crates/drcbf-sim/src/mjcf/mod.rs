@@ -1,0 +1,75 @@
+//! Your own robot from its MJCF: a control-affine model and a site barrier derived
+//! through MuJoCo, for the filters of `drcbf-core`.
+//!
+//! - [`MjcfModel`] implements [`ControlAffine`](drcbf_core::dynamics::ControlAffine)
+//!   for a model whose joints are hinges and slides and whose actuators are affine in
+//!   their controls: state `x = (qpos, qvel)`, input `u = ctrl`,
+//!   `f(x) = (q̇, M⁻¹(qfrc_passive − qfrc_bias + qfrc_actuator_bias))`,
+//!   `g(x) = (0, M⁻¹ momentᵀ diag(gain))`, the input box from `ctrlrange`.
+//! - [`SiteDisc`] implements [`Barrier`](drcbf_core::barrier::Barrier): a named site
+//!   (an end effector) kept out of a disc in a plane of two world axes, with the
+//!   gradient from the exact site Jacobian.
+//!
+//! What is accepted, and what is refused with a typed [`MjcfError`] naming the element:
+//!
+//! | element | accepted | refused |
+//! |---|---|---|
+//! | joints | hinge, slide | free, ball ([`MjcfError::UnsupportedJoint`]) |
+//! | actuators | `dyntype` none with `gaintype` fixed or affine and `biastype` none or affine: `motor`, `position`, `velocity`, `damper`, affine `general`; any transmission with one output | activation dynamics (`filter`, `integrator`, `cylinder`, `muscle`, …), muscle / dcmotor / so3 / pid / user gains and biases, delays, plugins, wrapped rotational servo setpoints ([`MjcfError::UnsupportedActuator`] with an [`ActuatorIssue`]) |
+//! | force limits | with [`ForceLimits::Ignore`]: the unclipped law | `forcerange`, joint / tendon `actuatorfrcrange` by default ([`MjcfError::ForceLimited`]) |
+//! | `ctrlrange` | `ctrllimited` → the input box; unlimited with [`MjcfOptions::unlimited_ctrl`] = `Some(b)` → `[−b, b]` | unlimited by default ([`MjcfError::UnlimitedControl`]) |
+//! | constraints | contacts and limits are left out of `f` (free motion) | active equalities, friction loss unless [`MjcfOptions::ignore_constraints`] ([`MjcfError::Constraint`]) |
+//!
+//! A servo's bias (`−kp·l` of a position servo, `−kv·l̇` of a velocity servo) depends
+//! on the state only, so it goes into `f`; the controller then commands the servo's
+//! setpoint, not a force.
+//!
+//! Derivatives by finite differences use [`fd_step`]: `h_j = ε^{1/3} max(1, |x_j|)`
+//! (`ε` the machine epsilon), the step that balances a central difference's `O(h²)`
+//! truncation against its `O(ε/h)` rounding error.
+
+mod error;
+mod forces;
+mod layout;
+mod model;
+mod site;
+
+pub use error::{ActuatorIssue, MjcfError};
+pub use model::{MjcfModel, MjcfTerms};
+pub use site::SiteDisc;
+
+/// `ε^{1/3}` for `f64` (`ε = 2⁻⁵²`): the relative step of the central differences.
+pub const FD_REL_STEP: f64 = 6.055_454_452_393_343e-6;
+
+/// The central-difference step for a coordinate of value `x`:
+/// [`FD_REL_STEP`]` · max(1, |x|)`.
+pub fn fd_step(x: f64) -> f64 {
+    FD_REL_STEP * x.abs().max(1.0)
+}
+
+/// What to do with actuator force limits, which make the force clipped (affine only
+/// inside the limit).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ForceLimits {
+    /// Refuse models with `forcerange` on an actuator or `actuatorfrcrange` on a joint
+    /// or driven tendon ([`MjcfError::ForceLimited`]).
+    #[default]
+    Refuse,
+    /// Derive the unclipped model: exact while every limited force stays inside its
+    /// range, an overestimate of the control authority outside.
+    Ignore,
+}
+
+/// Options of [`MjcfModel::from_path_with`] and friends; the default refuses
+/// everything that is not exact.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MjcfOptions {
+    /// Force limits: refused (default) or ignored.
+    pub force_limits: ForceLimits,
+    /// The input box `[−b, b]` of actuators without `ctrlrange`; `None` (default)
+    /// refuses them.
+    pub unlimited_ctrl: Option<f64>,
+    /// Accept active equality constraints and friction loss and leave them out of `f`
+    /// (default: refuse).
+    pub ignore_constraints: bool,
+}

@@ -1,0 +1,325 @@
+//! [`SiteDisc`]: a disc obstacle on a named site's planar position, differentiated
+//! through MuJoCo's kinematics.
+
+use std::os::raw::c_int;
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use drcbf_core::barrier::{Barrier, NoiseEntry, Shape};
+use mujoco_rs::mujoco_c::mj_jacSite;
+use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
+
+use super::{fd_step, MjcfError, MjcfModel};
+
+/// The site's own MuJoCo data and Jacobian buffers (`3 × nv`, row-major).
+struct SiteWork {
+    data: MjData<Arc<MjModel>>,
+    jac: Vec<f64>,
+    jac_p: Vec<f64>,
+    jac_m: Vec<f64>,
+    /// `Σ_k (p − c)_k ∂J_k/∂q` before symmetrising (`nv × nv`).
+    curv: Vec<f64>,
+    /// Perturbed positions (`nv`).
+    qs: Vec<f64>,
+}
+
+/// `h(x, w) = ρ² − ‖P p_site(q) − c‖² + w`: the site (an end effector, a tool tip)
+/// must stay out of the disc of radius `ρ` about `c` in the plane of two world axes
+/// (`P` picks them; x and y unless [`SiteDisc::with_axes`]); safe while `h ≤ 0`, the
+/// noise `w ∈ ℝ` additive.
+///
+/// For a [`MjcfModel`]'s state `x = (q, q̇)`:
+/// * `∂h/∂q = −2 (P p − c)ᵀ P J_p(q)` with the exact site Jacobian `J_p` of
+///   `mj_jacSite`, `∂h/∂q̇ = 0`;
+/// * `∂²h/∂q² = −2 (J_Pᵀ J_P + Σ_k (P p − c)_k ∂²p_k/∂q²)` (`J_P = P J_p`), the second
+///   derivatives of the site position by central differences of `J_p` with the step
+///   [`fd_step`]`(q_j)` (then symmetrised); the `q̇` rows and columns are zero.
+///
+/// It shares the model's `MjModel` and keeps its own `MjData` behind a [`Mutex`]
+/// (the trait takes `&self` and must be `Sync`); each call writes the positions it
+/// reads, so a poisoned lock is recovered.
+pub struct SiteDisc {
+    name: String,
+    source_name: String,
+    site: usize,
+    site_name: String,
+    axes: [usize; 2],
+    centre: [f64; 2],
+    radius: f64,
+    nv: usize,
+    work: Mutex<SiteWork>,
+}
+
+impl std::fmt::Debug for SiteDisc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SiteDisc")
+            .field("name", &self.name)
+            .field("source_name", &self.source_name)
+            .field("site", &self.site_name)
+            .field("axes", &self.axes)
+            .field("centre", &self.centre)
+            .field("radius", &self.radius)
+            .finish()
+    }
+}
+
+impl SiteDisc {
+    /// The disc of radius `radius` about `centre` (world x, y) that the site `site` of
+    /// `model` must avoid; `name` names the obstacle.
+    ///
+    /// # Errors
+    /// [`MjcfError::UnknownSite`]; [`MjcfError::InvalidParameter`] for a radius that is
+    /// not finite and `> 0` or a non-finite centre; [`MjcfError::Allocation`].
+    pub fn new(
+        model: &MjcfModel,
+        name: &str,
+        site: &str,
+        centre: [f64; 2],
+        radius: f64,
+    ) -> Result<Self, MjcfError> {
+        let source_name = model.source_name().to_string();
+        let m = model.model();
+        let id =
+            m.name_to_id(MjtObjBase::mjOBJ_SITE, site)
+                .ok_or_else(|| MjcfError::UnknownSite {
+                    source_name: source_name.clone(),
+                    site: site.to_string(),
+                })?;
+        if !(radius.is_finite() && radius > 0.0) {
+            return Err(MjcfError::InvalidParameter {
+                name: "SiteDisc radius",
+                value: format!("{radius}"),
+                reason: "must be finite and > 0",
+            });
+        }
+        if let Some(c) = centre.iter().find(|c| !c.is_finite()) {
+            return Err(MjcfError::InvalidParameter {
+                name: "SiteDisc centre",
+                value: format!("{c}"),
+                reason: "must be finite",
+            });
+        }
+        let nv = model.dofs();
+        let data = MjData::try_new(Arc::clone(m)).map_err(|_| MjcfError::Allocation {
+            source_name: source_name.clone(),
+        })?;
+        Ok(Self {
+            name: name.to_string(),
+            source_name,
+            site: id,
+            site_name: site.to_string(),
+            axes: [0, 1],
+            centre,
+            radius,
+            nv,
+            work: Mutex::new(SiteWork {
+                data,
+                jac: vec![0.0; 3 * nv],
+                jac_p: vec![0.0; 3 * nv],
+                jac_m: vec![0.0; 3 * nv],
+                curv: vec![0.0; nv * nv],
+                qs: vec![0.0; nv],
+            }),
+        })
+    }
+
+    /// The same disc in the plane of the world axes `axes` (0 = x, 1 = y, 2 = z; the
+    /// centre's coordinates follow them): `[0, 2]` for an x–z plane.
+    ///
+    /// # Errors
+    /// [`MjcfError::InvalidParameter`] unless the axes are distinct and below 3.
+    pub fn with_axes(mut self, axes: [usize; 2]) -> Result<Self, MjcfError> {
+        if axes[0] == axes[1] || axes.iter().any(|a| *a > 2) {
+            return Err(MjcfError::InvalidParameter {
+                name: "SiteDisc axes",
+                value: format!("{axes:?}"),
+                reason: "must be two distinct world axes among 0, 1, 2",
+            });
+        }
+        self.axes = axes;
+        Ok(self)
+    }
+
+    /// The site's name.
+    pub fn site(&self) -> &str {
+        &self.site_name
+    }
+
+    /// The world axes of the plane.
+    pub fn axes(&self) -> [usize; 2] {
+        self.axes
+    }
+
+    /// The site's world position at the state `x = (q, q̇)` (or positions `q` alone).
+    ///
+    /// # Panics
+    /// If `x` has fewer than `nv` entries.
+    pub fn site_position(&self, x: &[f64]) -> [f64; 3] {
+        let mut w = self.work();
+        self.place(&mut w, x, false);
+        w.data.site_xpos()[self.site]
+    }
+
+    fn work(&self) -> MutexGuard<'_, SiteWork> {
+        self.work.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Kinematics at `q = x[..nv]` (and what the Jacobian needs when `jacobian`).
+    fn place(&self, w: &mut SiteWork, x: &[f64], jacobian: bool) {
+        assert!(
+            x.len() >= self.nv,
+            "{}: state has length {}, expected at least nv = {}",
+            self.source_name,
+            x.len(),
+            self.nv
+        );
+        load(&mut w.data, &x[..self.nv], jacobian);
+    }
+
+    /// `P p − c` at the loaded positions.
+    fn offset(&self, d: &MjData<Arc<MjModel>>) -> [f64; 2] {
+        let p = d.site_xpos()[self.site];
+        [
+            p[self.axes[0]] - self.centre[0],
+            p[self.axes[1]] - self.centre[1],
+        ]
+    }
+
+    fn check_state(&self, x: &[f64], out: usize, what: &str) {
+        let n = 2 * self.nv;
+        assert!(
+            x.len() == n && out == n * if what == "hessian" { n } else { 1 },
+            "{} ({}): {what} of a state of length {} into {out} entries, expected state length {n}",
+            self.name,
+            self.source_name,
+            x.len()
+        );
+    }
+}
+
+/// Positions `q` and the kinematics (`mj_kinematics`, and `mj_comPos` for Jacobians).
+fn load(d: &mut MjData<Arc<MjModel>>, q: &[f64], jacobian: bool) {
+    d.qpos_mut().copy_from_slice(q);
+    d.kinematics();
+    if jacobian {
+        d.com_pos();
+    }
+}
+
+/// `mj_jacSite`'s translational Jacobian (`3 × nv`, row-major) into `jac`.
+fn site_jacobian(d: &MjData<Arc<MjModel>>, site: usize, jac: &mut [f64]) {
+    let nv = d.model().ffi().nv as usize;
+    assert!(jac.len() >= 3 * nv, "Jacobian buffer too small");
+    // SAFETY: model and data are live; `jac` holds 3·nv entries (checked); the rotational
+    // Jacobian is not requested (null); `site` was resolved by name, so it is in range;
+    // kinematics and comPos ran for the loaded positions.
+    unsafe {
+        mj_jacSite(
+            d.model().ffi(),
+            d.ffi(),
+            jac.as_mut_ptr(),
+            std::ptr::null_mut(),
+            site as c_int,
+        );
+    }
+}
+
+impl Barrier for SiteDisc {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn noise_dim(&self) -> usize {
+        1
+    }
+
+    fn value(&self, x: &[f64], w: &[f64]) -> f64 {
+        let mut work = self.work();
+        self.place(&mut work, x, false);
+        let d = self.offset(&work.data);
+        self.radius * self.radius - d[0] * d[0] - d[1] * d[1] + w[0]
+    }
+
+    fn gradient(&self, x: &[f64], _w: &[f64], grad: &mut [f64]) {
+        self.check_state(x, grad.len(), "gradient");
+        let nv = self.nv;
+        let mut guard = self.work();
+        let w = &mut *guard;
+        self.place(w, x, true);
+        site_jacobian(&w.data, self.site, &mut w.jac);
+        let d = self.offset(&w.data);
+        let [a0, a1] = self.axes;
+        grad.fill(0.0);
+        for (i, g) in grad[..nv].iter_mut().enumerate() {
+            *g = -2.0 * (d[0] * w.jac[a0 * nv + i] + d[1] * w.jac[a1 * nv + i]);
+        }
+    }
+
+    fn hessian(&self, x: &[f64], _w: &[f64], hess: &mut [f64]) {
+        self.check_state(x, hess.len(), "hessian");
+        let (nv, n) = (self.nv, 2 * self.nv);
+        let [a0, a1] = self.axes;
+        let mut guard = self.work();
+        let SiteWork {
+            data,
+            jac,
+            jac_p,
+            jac_m,
+            curv,
+            qs,
+        } = &mut *guard;
+        // The weights d = P p − c and J at x itself.
+        qs.copy_from_slice(&x[..nv]);
+        load(data, qs, true);
+        site_jacobian(data, self.site, jac);
+        let d = self.offset(data);
+        // curv[i, j] = Σ_k d_k ∂J_k,i/∂q_j by central differences of the Jacobian.
+        for j in 0..nv {
+            let h = fd_step(x[j]);
+            let (qp, qm) = (x[j] + h, x[j] - h);
+            qs[j] = qp;
+            load(data, qs, true);
+            site_jacobian(data, self.site, jac_p);
+            qs[j] = qm;
+            load(data, qs, true);
+            site_jacobian(data, self.site, jac_m);
+            qs[j] = x[j];
+            let span = qp - qm;
+            for i in 0..nv {
+                let dj0 = jac_p[a0 * nv + i] - jac_m[a0 * nv + i];
+                let dj1 = jac_p[a1 * nv + i] - jac_m[a1 * nv + i];
+                curv[i * nv + j] = (d[0] * dj0 + d[1] * dj1) / span;
+            }
+        }
+        hess.fill(0.0);
+        for i in 0..nv {
+            for j in 0..nv {
+                let gauss =
+                    jac[a0 * nv + i] * jac[a0 * nv + j] + jac[a1 * nv + i] * jac[a1 * nv + j];
+                let second = 0.5 * (curv[i * nv + j] + curv[j * nv + i]);
+                hess[i * n + j] = -2.0 * (gauss + second);
+            }
+        }
+    }
+
+    fn noise_entry(&self, _x: &[f64]) -> NoiseEntry {
+        NoiseEntry::Additive
+    }
+
+    fn shape(&self) -> Option<&dyn Shape> {
+        Some(self)
+    }
+}
+
+impl Shape for SiteDisc {
+    fn disc(&self) -> ([f64; 2], f64) {
+        (self.centre, self.radius)
+    }
+
+    /// `‖P p − c‖ − ρ` (negative inside the disc).
+    fn clearance(&self, x: &[f64]) -> f64 {
+        let mut w = self.work();
+        self.place(&mut w, x, false);
+        let d = self.offset(&w.data);
+        d[0].hypot(d[1]) - self.radius
+    }
+}

@@ -1,0 +1,165 @@
+"""Figures 1–4, drcbf's side, from the installed `drcbf` package. Own process (no jax).
+
+    python part_drcbf.py OUT.json CALLS RISK_REPEATS
+"""
+import importlib.metadata as md
+import os
+import resource
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import common as C  # noqa: E402
+
+import drcbf  # noqa: E402
+
+DR_SET = {"filter.measure": "wasserstein-ball", "filter.n_samples": 100,
+          "qp.objective": "min-norm"}
+WARMUP = 1000
+
+
+def step_stats(f, calls):
+    """Python-timed f.step beside Rust-timed f.time_steps on the same filter."""
+    x, u = C.X_TEST.copy(), C.U_NOM.copy()
+    py = C.time_calls(lambda: f.step(x, u), calls, WARMUP)
+    rust = np.asarray(f.time_steps(x, u, calls), dtype=np.int64)
+    # The crossing alone: a call that converts x and u_nom and returns an empty array.
+    cross = C.time_calls(lambda: f.time_steps(x, u, 0), calls, WARMUP)
+    if rust.shape != (calls,):
+        raise RuntimeError(f"time_steps returned shape {rust.shape}, expected ({calls},)")
+    return {"python": C.percentiles_ns(py), "rust": C.percentiles_ns(rust),
+            "crossing": C.percentiles_ns(cross)}
+
+
+class PyUnicycle:
+    """The paper's unicycle as a Python dynamics object (numpy in/out)."""
+    state_dim = 3
+    input_dim = 3
+    input_bounds = (C.U_LO.copy(), C.U_HI.copy())
+
+    def f(self, x):
+        return np.zeros(3)
+
+    def g(self, x):
+        return C.rot_g(x[2])
+
+    def jac_f(self, x):
+        return np.zeros((3, 3))
+
+
+class PyCircle:
+    """The dubins obstacle's barrier h(x, w) = ρ² − ‖r − c‖² + w (safe while h ≤ 0)."""
+    name = "obstacle_0"
+    noise_dim = 1
+    noise_entry = "additive"
+
+    def value(self, x, w):
+        d = np.asarray(x)[:2] - C.OBSTACLE_CENTRE
+        return C.RHO**2 - d @ d + float(np.sum(w))
+
+    def gradient(self, x, w):
+        d = np.asarray(x)[:2] - C.OBSTACLE_CENTRE
+        return np.array([-2.0 * d[0], -2.0 * d[1], 0.0])
+
+    def hessian(self, x, w):
+        return np.diag([-2.0, -2.0, 0.0])
+
+
+def debug_assertions(path):
+    """Whether the extension module was compiled with debug assertions (a dev-profile
+    build): its symbol table then names core's `precondition_check`s, which release
+    code (the `wheel` profile of `pip install ./python`) does not carry."""
+    import mmap
+    with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+        return mm.find(b"precondition_check") != -1
+
+
+def cpu_seconds():
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def main():
+    out, calls, risk_repeats = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+    res = {"versions": {"drcbf": md.version("drcbf"), "numpy": md.version("numpy")},
+           "drcbf_file": drcbf.__file__,
+           "extension": drcbf._drcbf.__file__,
+           "extension_debug_assertions": debug_assertions(drcbf._drcbf.__file__)}
+
+    # 1. DR-CBF step, built-in dubins.
+    f = drcbf.SafetyFilter.from_scenario("dubins", kind="dr-cbf", set=DR_SET, seed=1)
+    u, _ = f.step(C.X_TEST, C.U_NOM)
+    res["dr_cbf"] = step_stats(f, calls)
+    res["dr_cbf"]["u"] = np.asarray(u).tolist()
+
+    # 2. Vanilla CBF step, same problem. Its row uses h(x, 0) only; the samples feed
+    # just the observed-risk diagnostic, so the CBF-to-CBF comparison draws N = 1
+    # (CBFpy computes no risk). The step at the scenario's N = 100 is reported too.
+    fc = drcbf.SafetyFilter.from_scenario("dubins", kind="cbf",
+                                          set={"qp.objective": "min-norm", "filter.n_samples": 1},
+                                          seed=1)
+    u, _ = fc.step(C.X_TEST, C.U_NOM)
+    res["cbf"] = step_stats(fc, calls)
+    f100 = drcbf.SafetyFilter.from_scenario("dubins", kind="cbf",
+                                            set={"qp.objective": "min-norm"}, seed=1)
+    u100, _ = f100.step(C.X_TEST, C.U_NOM)
+    res["cbf_n100"] = step_stats(f100, calls)
+    if not np.array_equal(np.asarray(u), np.asarray(u100)):
+        raise RuntimeError(f"the CBF input depends on N: {u} vs {u100}")
+    res["cbf"]["u"] = np.asarray(u).tolist()
+    ref, _ = C.reference_cbf_input(C.X_TEST, C.U_NOM)
+    res["cbf"]["max_abs_diff_vs_reference"] = float(np.max(np.abs(np.asarray(u) - ref)))
+
+    # 3. Risk with gradients on 1000 sample sets.
+    S = C.risk_samples()
+    kw = dict(measure="wasserstein-ball", alpha=C.RISK_ALPHA, epsilon=C.RISK_EPSILON,
+              support=None)
+    r = drcbf.risk(S, **kw)
+    for _ in range(2):
+        drcbf.risk(S, **kw)
+    walls, cpus = [], []
+    for _ in range(risk_repeats):
+        c0, t0 = cpu_seconds(), time.perf_counter_ns()
+        r = drcbf.risk(S, **kw)
+        walls.append(time.perf_counter_ns() - t0)
+        cpus.append(cpu_seconds() - c0)
+    value = np.asarray(r.value)
+    weights = np.asarray(r.weights)
+    if value.shape != (S.shape[0],) or weights.shape != S.shape:
+        raise RuntimeError(f"risk shapes {value.shape}, {weights.shape} for S {S.shape}")
+    np.save(C.OUT / "python-drcbf-values.npy", value)
+    np.save(C.OUT / "python-drcbf-weights.npy", weights)
+    closed, w = C.closed_form_risk(S, C.RISK_ALPHA, C.RISK_EPSILON)
+    res["risk"] = {"max_abs_value_diff_vs_closed_form": float(np.max(np.abs(value - closed))),
+                   "max_abs_weight_diff_vs_closed_form": float(np.max(np.abs(weights - w))),
+                   "repeats": risk_repeats, "wall_ns": walls,
+                   "median_wall_ns": float(np.median(walls)), "cpu_s": cpus}
+
+    # 3b. The same batch on drcbf's program path (its LP on Clarabel, duals as weights).
+    rp = drcbf.risk(S, path="program", **kw)
+    walls = []
+    for _ in range(max(1, risk_repeats // 4)):
+        t0 = time.perf_counter_ns()
+        rp = drcbf.risk(S, path="program", **kw)
+        walls.append(time.perf_counter_ns() - t0)
+    res["risk_program"] = {
+        "median_wall_ns": float(np.median(walls)), "repeats": len(walls),
+        "max_abs_value_diff_vs_closed_form": float(np.max(np.abs(np.asarray(rp.value) - closed))),
+        "max_abs_weight_diff_vs_closed_form": float(np.max(np.abs(np.asarray(rp.weights) - w))),
+    }
+
+    # 4. DR-CBF step with Python-callback dynamics and barrier.
+    fp = drcbf.SafetyFilter(dynamics=PyUnicycle(), barriers=[PyCircle()], kind="dr-cbf",
+                            measure="wasserstein-ball", alpha=0.95, epsilon=0.01,
+                            n_samples=100, noise=drcbf.Noise.gaussian(0.0, 0.1),
+                            gains=[(4.0, 1.0)], seed=1)
+    u, _ = fp.step(C.X_TEST, C.U_NOM)
+    res["callback"] = step_stats(fp, calls)
+    res["callback"]["u"] = np.asarray(u).tolist()
+    C.write_json(out, res)
+
+
+if __name__ == "__main__":
+    main()
