@@ -6,7 +6,8 @@
 
 use numpy::ndarray::Array2;
 use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+    IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
+    PyUntypedArrayMethods,
 };
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
@@ -20,11 +21,16 @@ fn ndim(obj: &Bound<'_, PyAny>) -> Option<usize> {
 
 /// `obj` as a 1-D vector of finite floats.
 pub(crate) fn vector(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
-    let v: Vec<f64> = if let Ok(a) = obj.extract::<PyReadonlyArray1<'_, f64>>() {
-        match a.as_slice() {
+    let v: Vec<f64> = if let Ok(a) = obj.cast::<PyArray1<f64>>() {
+        // SAFETY: the slice is copied at once with the GIL held and no Python code
+        // runs in between, so nothing can write the array while it is read (this
+        // skips rust-numpy's borrow registry, the larger part of a small call's cost).
+        match unsafe { a.as_slice() } {
             Ok(s) => s.to_vec(),
-            Err(_) => a.as_array().iter().copied().collect(),
+            Err(_) => a.readonly().as_array().iter().copied().collect(),
         }
+    } else if let Ok(a) = obj.extract::<PyReadonlyArray1<'_, f64>>() {
+        a.as_array().iter().copied().collect()
     } else {
         if let Some(d) = ndim(obj) {
             if d != 1 {

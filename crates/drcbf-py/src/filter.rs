@@ -296,7 +296,7 @@ impl SafetyFilter {
             out: self.out.clone(),
             weights,
         };
-        Ok((array1(py, self.out.u.clone()), info))
+        Ok((PyArray1::from_slice(py, &self.out.u), info))
     }
 
     /// `n` steps at the same `x` and `u_nom`, each timed inside Rust around the
