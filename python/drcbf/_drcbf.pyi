@@ -150,6 +150,14 @@ class SafetyFilter:
         """One step at state ``x`` (time ``t`` [s]); ``samples``: your noise
         samples (one set per obstacle, N·noise_dim values) instead of the filter's
         own draws."""
+    def filter(
+        self, x: ArrayLike, u_nom: Optional[ArrayLike] = None, samples: Optional[Any] = None, *, t: float = 0.0
+    ) -> FloatArray:
+        """One step returning only ``u`` (the lean call of a control loop);
+        ``last_info`` holds the step's diagnostics."""
+    @property
+    def last_info(self) -> StepInfo:
+        """The diagnostics of the last ``step`` or ``filter`` call."""
     def time_steps(self, x: ArrayLike, u_nom: Optional[ArrayLike] = None, n: int = 1000) -> npt.NDArray[np.int64]:
         """``n`` steps timed inside Rust [ns each]."""
     def risk_at(self, x: ArrayLike, obstacle: int = 0) -> Tuple[float, FloatArray, FloatArray]:

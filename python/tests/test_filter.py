@@ -293,3 +293,20 @@ def test_repr():
     assert repr(f) == 'SafetyFilter(kind="dr-cbf", obstacles=["obstacle_0"], state_dim=3, input_dim=3, relative_degree=1)'
     _, info = f.step([0.9, 0.7, 0.6])
     assert repr(info).startswith('StepInfo(status="optimal", risk=[')
+
+
+def test_lean_filter_call_equals_step():
+    # `filter` is `step` without building the diagnostics object: same input, and
+    # `last_info` holds what `step` would have returned.
+    a = drcbf.SafetyFilter.from_scenario("dubins", objective="min-norm", seed=3)
+    b = drcbf.SafetyFilter.from_scenario("dubins", objective="min-norm", seed=3)
+    x, u_nom = np.array([1.0, 0.8, 0.5]), np.array([1.0, 1.0, 0.0])
+    for k in range(5):
+        u_step, info = a.step(x, u_nom, t=0.01 * k)
+        u_lean = b.filter(x, u_nom, t=0.01 * k)
+        np.testing.assert_array_equal(u_lean, u_step)
+        last = b.last_info
+        np.testing.assert_array_equal(last.risk, info.risk)
+        assert last.status == info.status and last.weights is None
+    with pytest.raises(ValueError, match="x has 2 entries, needs 3"):
+        b.filter([0.0, 0.0], u_nom)

@@ -24,12 +24,15 @@ def step_stats(f, calls):
     """Python-timed f.step beside Rust-timed f.time_steps on the same filter."""
     x, u = C.X_TEST.copy(), C.U_NOM.copy()
     py = C.time_calls(lambda: f.step(x, u), calls, WARMUP)
+    # The lean call (the input only, no diagnostics object), as CBFpy's returns.
+    lean = C.time_calls(lambda: f.filter(x, u), calls, WARMUP)
     rust = np.asarray(f.time_steps(x, u, calls), dtype=np.int64)
     # The crossing alone: a call that converts x and u_nom and returns an empty array.
     cross = C.time_calls(lambda: f.time_steps(x, u, 0), calls, WARMUP)
     if rust.shape != (calls,):
         raise RuntimeError(f"time_steps returned shape {rust.shape}, expected ({calls},)")
-    return {"python": C.percentiles_ns(py), "rust": C.percentiles_ns(rust),
+    return {"python": C.percentiles_ns(py), "lean": C.percentiles_ns(lean),
+            "rust": C.percentiles_ns(rust),
             "crossing": C.percentiles_ns(cross)}
 
 

@@ -82,7 +82,7 @@ def main():
                f"{f(cb['jitted_device_arrays']['p99_ns'])}); numpy in/out "
                f"{f(cb['jitted_numpy_io']['p50_ns'])}")
         if d:
-            dp = d["cbf"]["python"]
+            dp = d["cbf"]["lean"]
             ratio = cp50 / dp["p50_ns"]
             n100 = d["cbf_n100"]
             notes.append(f"The vanilla CBF's row uses h(x, 0) only; its samples feed the observed-risk "
@@ -90,7 +90,11 @@ def main():
                          f"the same at any N). At the scenario's N = 100 the step is "
                          f"{f(n100['python']['p50_ns'])} from Python, {f(n100['rust']['p50_ns'])} in Rust "
                          f"({cp50 / n100['python']['p50_ns']:.3g}× faster than CBFpy).")
-            rows.append(("Vanilla CBF step (dubins, min-norm, N = 1), from Python",
+            notes.append(f"The vanilla CBF from Python through `f.step` (the input and a StepInfo): "
+                         f"p50 {f(d['cbf']['python']['p50_ns'])} ({cp50 / d['cbf']['python']['p50_ns']:.3g}× "
+                         f"faster than CBFpy); the table's figure is the lean `f.filter` (the input only, "
+                         f"as CBFpy's call returns).")
+            rows.append(("Vanilla CBF step (dubins, min-norm, N = 1), `f.filter` from Python",
                          f"{f(dp['p50_ns'])} (p99 {f(dp['p99_ns'])}); Rust "
                          f"{f(d['cbf']['rust']['p50_ns'])}", cmp,
                          f"{ratio:.3g}× (CBFpy p50 / drcbf p50)", "drcbf ≥ 5× faster", yes(ratio >= 5)))
@@ -101,12 +105,6 @@ def main():
                          f"{d['cbf']['max_abs_diff_vs_reference']:.1e}, CBFpy "
                          f"{cb['max_abs_diff_vs_reference']:.1e}).")
         else:
-            n100 = d["cbf_n100"]
-            notes.append(f"The vanilla CBF's row uses h(x, 0) only; its samples feed the observed-risk "
-                         f"diagnostic, so it is timed with N = 1 (CBFpy computes no risk; the input is "
-                         f"the same at any N). At the scenario's N = 100 the step is "
-                         f"{f(n100['python']['p50_ns'])} from Python, {f(n100['rust']['p50_ns'])} in Rust "
-                         f"({cp50 / n100['python']['p50_ns']:.3g}× faster than CBFpy).")
             rows.append(("Vanilla CBF step (dubins, min-norm, N = 1), from Python", "not measured",
                          cmp, "–", "drcbf ≥ 5× faster", "–"))
             notes.append(f"CBFpy's input at the timed state {np.round(cb['u'], 6).tolist()}, "

@@ -49,6 +49,39 @@ pub(crate) struct SafetyFilter {
 }
 
 impl SafetyFilter {
+    /// One filter step into `self.out`; returns the state it was given.
+    fn run_step(
+        &mut self,
+        x: &Bound<'_, PyAny>,
+        u_nom: Option<&Bound<'_, PyAny>>,
+        samples: Option<&Bound<'_, PyAny>>,
+        t: f64,
+    ) -> PyResult<Vec<f64>> {
+        let n = self.inner.model().state_dim();
+        let m = self.inner.model().input_dim();
+        let x = vector_of(x, "x", n)?;
+        let u_nom = u_nom.map(|u| vector_of(u, "u_nom", m)).transpose()?;
+        check_finite(&[t], "t")?;
+        if u_nom.is_some() && matches!(self.inner.config().objective, Objective::Clf { .. }) {
+            return Err(value_error(
+                "this filter's objective is the scenario's CLF-QP, which makes its own nominal and would ignore u_nom: build it with objective=\"min-norm\" to filter your input",
+            ));
+        }
+        let result = match samples {
+            Some(s) => {
+                let sets = self.samples_arg(s)?;
+                let refs: Vec<&[f64]> = sets.iter().map(Vec::as_slice).collect();
+                self.inner
+                    .step_with_samples(t, &x, u_nom.as_deref(), &refs)
+                    .map(|o| self.out = o)
+            }
+            None => self.inner.step_into(t, &x, u_nom.as_deref(), &mut self.out),
+        };
+        self.raise_pending()?;
+        result.py()?;
+        Ok(x)
+    }
+
     fn raise_pending(&self) -> PyResult<()> {
         match self.pending.take() {
             Some(e) => Err(e),
@@ -259,28 +292,7 @@ impl SafetyFilter {
         t: f64,
         weights: bool,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, StepInfo)> {
-        let n = self.inner.model().state_dim();
-        let m = self.inner.model().input_dim();
-        let x = vector_of(x, "x", n)?;
-        let u_nom = u_nom.map(|u| vector_of(u, "u_nom", m)).transpose()?;
-        check_finite(&[t], "t")?;
-        if u_nom.is_some() && self.objective() == "clf" {
-            return Err(value_error(
-                "this filter's objective is the scenario's CLF-QP, which makes its own nominal and would ignore u_nom: build it with objective=\"min-norm\" to filter your input",
-            ));
-        }
-        let result = match samples {
-            Some(s) => {
-                let sets = self.samples_arg(s)?;
-                let refs: Vec<&[f64]> = sets.iter().map(Vec::as_slice).collect();
-                self.inner
-                    .step_with_samples(t, &x, u_nom.as_deref(), &refs)
-                    .map(|o| self.out = o)
-            }
-            None => self.inner.step_into(t, &x, u_nom.as_deref(), &mut self.out),
-        };
-        self.raise_pending()?;
-        result.py()?;
+        let x = self.run_step(x, u_nom, samples, t)?;
         let weights = if weights {
             let j = self.inner.barriers().len();
             let mut all = Vec::with_capacity(j);
@@ -297,6 +309,31 @@ impl SafetyFilter {
             weights,
         };
         Ok((PyArray1::from_slice(py, &self.out.u), info))
+    }
+
+    /// One step returning only the input `u` (the lean call of a control loop:
+    /// no diagnostics object is built; `last_info` has them on demand). Arguments
+    /// as for `step`.
+    #[pyo3(signature = (x, u_nom = None, samples = None, *, t = 0.0))]
+    fn filter<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u_nom: Option<&Bound<'py, PyAny>>,
+        samples: Option<&Bound<'py, PyAny>>,
+        t: f64,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        self.run_step(x, u_nom, samples, t)?;
+        Ok(PyArray1::from_slice(py, &self.out.u))
+    }
+
+    /// The diagnostics of the last step (`step` or `filter`), without weights.
+    #[getter]
+    fn last_info(&self) -> StepInfo {
+        StepInfo {
+            out: self.out.clone(),
+            weights: None,
+        }
     }
 
     /// `n` steps at the same `x` and `u_nom`, each timed inside Rust around the
