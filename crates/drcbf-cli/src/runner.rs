@@ -40,7 +40,7 @@ struct Trajectory(Vec<[f32; 2]>);
 impl Observer for Trajectory {
     fn on_step(&mut self, v: &StepView<'_>) {
         if v.step.is_multiple_of(5) {
-            self.0.push([v.state[0] as f32, v.state[1] as f32]);
+            self.0.push([v.position[0] as f32, v.position[1] as f32]);
         }
     }
 }

@@ -58,12 +58,12 @@ pub fn open(
         &RecordConfig::from_sink(sink).with_application_id(format!("drcbf-{}", scn.name)),
     )?;
     let kind = shared.kind();
-    let inputs: Vec<String> = kind.actuators().iter().map(|s| (*s).to_owned()).collect();
+    let inputs: Vec<String> = shared.actuator_names();
     rec.set_input_names(&inputs);
     let scene = scene_of(scn, shared);
     // Seen straight at the plane of motion, whose second axis points up (y for
     // the unicycle seen from above, z for the quadcopter seen from the side).
-    let camera = camera_bounds(&scene, kind, start_of(scn, kind))
+    let camera = camera_bounds(&scene, kind, start_of(scn, kind, shared))
         .map(|(lo, hi)| Camera::fitted(lo, hi, view_normal(kind), kind.plane_to_world([0.0, 1.0])));
     let layout = ViewLayout {
         controllers: Vec::new(),
@@ -121,11 +121,25 @@ fn lift(kind: Robot, p: [f64; 3]) -> [f64; 3] {
 }
 
 /// The robot's start in the world.
-fn start_of(scn: &Scenario, kind: Robot) -> [f64; 3] {
+fn start_of(scn: &Scenario, kind: Robot, shared: &SharedModel) -> [f64; 3] {
+    if kind == Robot::Mjcf {
+        // The barrier site's position at the initial state (its first entries are
+        // joint coordinates, not a position).
+        return mjcf_site_start(scn, shared).unwrap_or([0.0; 3]);
+    }
     kind.plane_to_world([
         scn.initial_state.first().copied().unwrap_or(0.0),
         scn.initial_state.get(1).copied().unwrap_or(0.0),
     ])
+}
+
+/// Where an MJCF robot's site is at the scenario's initial state.
+fn mjcf_site_start(scn: &Scenario, shared: &SharedModel) -> Option<[f64; 3]> {
+    let site = &scn.mjcf.as_ref()?.site;
+    let id = shared.site_id(site)?;
+    let mut plant = shared.spawn().ok()?;
+    plant.reset(&scn.initial_state).ok()?;
+    Some(plant.data().site_xpos()[id])
 }
 
 /// What the camera must see: the scene, and the floor when it is seen from
@@ -210,7 +224,7 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
             }
         }
     }
-    let start = start_of(scn, kind);
+    let start = start_of(scn, kind, shared);
     // Noisy band of the robot's centre: where ρ² − d² + w = 0 for |w| ≤ 2σ of the
     // controller's noise, ρ the obstacle radius grown by the robot's.
     let two_sigma = 2.0 * scn.controller_noise.std_dev();
@@ -583,7 +597,7 @@ fn step_record(v: &StepView<'_>, status: &FilterStatus) -> StepRecord {
         risk_solve_time_us: Some(d.risk_time.as_secs_f64() * 1e6),
         qp_solve_time_us: d.qp_time.as_secs_f64() * 1e6,
         robot_geom_poses: poses,
-        robot_position: lift(kind, kind.plane_to_world([v.state[0], v.state[1]])),
+        robot_position: lift(kind, kind.plane_to_world(v.position)),
     }
 }
 

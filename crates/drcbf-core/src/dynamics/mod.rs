@@ -136,6 +136,10 @@ pub enum Robot {
     /// Wheeled differential-drive robot (`diff-drive`), look-ahead state (q_x, q_y, θ),
     /// input (v, ω).
     DiffDrive,
+    /// Any MJCF robot of hinge and slide joints moving in the x–y plane: state
+    /// `(qpos, qvel)`, input `ctrl`; the controller's model is derived from MuJoCo
+    /// (the scenario's `[mjcf]` table names the site its barriers act on).
+    Mjcf,
 }
 
 impl Robot {
@@ -145,14 +149,17 @@ impl Robot {
             Robot::Unicycle => "unicycle",
             Robot::PlanarQuadcopter => "planar quadcopter",
             Robot::DiffDrive => "differential-drive robot",
+            Robot::Mjcf => "MJCF robot",
         }
     }
 
-    /// Length of the controller's state vector.
-    pub fn state_dim(self) -> usize {
+    /// Length of the controller's state vector (`None` for [`Robot::Mjcf`], whose
+    /// state is `(qpos, qvel)` of its model).
+    pub fn state_dim(self) -> Option<usize> {
         match self {
-            Robot::Unicycle | Robot::DiffDrive => 3,
-            Robot::PlanarQuadcopter => 6,
+            Robot::Unicycle | Robot::DiffDrive => Some(3),
+            Robot::PlanarQuadcopter => Some(6),
+            Robot::Mjcf => None,
         }
     }
 
@@ -166,19 +173,21 @@ impl Robot {
         ["x", "y", "theta"]
     }
 
-    /// Actuator names, in input order.
+    /// Actuator names, in input order (none for [`Robot::Mjcf`]: every actuator of
+    /// its model, in model order).
     pub fn actuators(self) -> &'static [&'static str] {
         match self {
             Robot::Unicycle => &["vx", "vy", "omega"],
             Robot::PlanarQuadcopter => &["thrust_r", "thrust_l"],
             Robot::DiffDrive => &diffdrive::WHEELS,
+            Robot::Mjcf => &[],
         }
     }
 
     /// World coordinates of a paper-plane point `(a, b)` (third coordinate 0).
     pub fn plane_to_world(self, p: [f64; 2]) -> [f64; 3] {
         match self {
-            Robot::Unicycle | Robot::DiffDrive => [p[0], p[1], 0.0],
+            Robot::Unicycle | Robot::DiffDrive | Robot::Mjcf => [p[0], p[1], 0.0],
             Robot::PlanarQuadcopter => [p[0], 0.0, p[1]],
         }
     }
@@ -186,7 +195,7 @@ impl Robot {
     /// Paper-plane coordinates of a world point.
     pub fn world_to_plane(self, w: [f64; 3]) -> [f64; 2] {
         match self {
-            Robot::Unicycle | Robot::DiffDrive => [w[0], w[1]],
+            Robot::Unicycle | Robot::DiffDrive | Robot::Mjcf => [w[0], w[1]],
             Robot::PlanarQuadcopter => [w[0], w[2]],
         }
     }
@@ -195,7 +204,7 @@ impl Robot {
     /// of the heading / pitch hinge, so a positive torque about it increases θ).
     pub fn plane_normal(self) -> [f64; 3] {
         match self {
-            Robot::Unicycle | Robot::DiffDrive => [0.0, 0.0, 1.0],
+            Robot::Unicycle | Robot::DiffDrive | Robot::Mjcf => [0.0, 0.0, 1.0],
             Robot::PlanarQuadcopter => [0.0, 1.0, 0.0],
         }
     }

@@ -42,6 +42,10 @@ pub struct MetricsStep<'a> {
     /// The state the controller read (equal to `state` without state noise): the
     /// theorem's `R ≤ 0` is a statement at this state, so it is checked here.
     pub observed: &'a [f64],
+    /// The robot's position in the plane at the start of the step: the state's
+    /// first two entries for the built-in robots, the barrier site's position for
+    /// an MJCF robot (path length, tracking, the trajectory).
+    pub position: [f64; 2],
     /// The robot's planar speed at the start of the step \[m/s\] (stuck detection).
     pub speed_mps: f64,
     /// The world's noise law at `time_secs`.
@@ -160,7 +164,7 @@ impl EpisodeMetrics {
             margins: !matches!(kind, FilterKind::Cbf | FilterKind::None),
             tracking: match scn.robot {
                 Robot::PlanarQuadcopter => scn.reference,
-                Robot::Unicycle | Robot::DiffDrive => None,
+                Robot::Unicycle | Robot::DiffDrive | Robot::Mjcf => None,
             },
             path: scn
                 .reference
@@ -203,10 +207,9 @@ impl EpisodeMetrics {
         }
     }
 
-    /// A finite true state read at the start of a step — also the one the goal check
-    /// ends the episode on — adds its segment to the path length.
-    pub fn on_state(&mut self, x: &[f64]) {
-        let pos = [x[0], x[1]];
+    /// The position of a finite true state read at the start of a step — also the
+    /// one the goal check ends the episode on — adds its segment to the path length.
+    pub fn on_state(&mut self, pos: [f64; 2]) {
         if let Some(p) = self.prev_pos {
             self.t.path_length_m += ((pos[0] - p[0]).powi(2) + (pos[1] - p[1]).powi(2)).sqrt();
         }
@@ -218,7 +221,7 @@ impl EpisodeMetrics {
         let (step, t, x, world) = (s.step, s.time_secs, s.state, s.world);
         let diag = &s.output.diagnostics;
         let alpha = self.alpha;
-        let pos = [x[0], x[1]];
+        let pos = s.position;
         if let Some(m) = self.path.as_mut() {
             m.observe(t, pos, s.speed_mps);
         }

@@ -29,8 +29,8 @@ pub use load::apply_override;
 pub use measure_name::MeasureName;
 pub use mismatch::Mismatch;
 pub use spec::{
-    Epsilon, FilterSpec, GoalSpec, Gust, Limits, QpObjective, QpSpec, Realise, Scenario, WorldSpec,
-    DEFAULT_MAX_SAMPLES, DEFAULT_MAX_STEPS,
+    Epsilon, FilterSpec, GoalSpec, Gust, Limits, MjcfNominal, MjcfSpec, QpObjective, QpSpec,
+    Realise, Scenario, WorldSpec, DEFAULT_MAX_SAMPLES, DEFAULT_MAX_STEPS,
 };
 
 pub use crate::dynamics::Robot;

@@ -266,6 +266,62 @@ pub struct Scenario {
     /// Size caps checked before any work (see [`Limits`]).
     #[serde(default)]
     pub limits: Limits,
+    /// The MJCF robot's settings (`robot = "mjcf"`; absent for the built-in robots).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mjcf: Option<MjcfSpec>,
+}
+
+/// `[mjcf]`: a robot brought as its MJCF (`robot = "mjcf"`). The controller's
+/// control-affine model is derived from MuJoCo (state `(qpos, qvel)`, input
+/// `ctrl`); each obstacle's barrier acts on the position of `site` in the x–y
+/// plane, `h = ρ² − ‖p_site(q) − c‖² + w`; the goal is a position for that site.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MjcfSpec {
+    /// The site the barriers and the goal refer to (e.g. the end effector).
+    pub site: String,
+    /// The MJCF of the controller's model, when it differs from the simulated
+    /// `model` (e.g. nominal masses; the world's are the real ones). Same joints
+    /// and actuators, in the same order.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller_model: Option<String>,
+    /// The nominal controller (see [`MjcfNominal`]).
+    #[serde(default)]
+    pub nominal: MjcfNominal,
+    /// Proportional gain of the nominal \[1/s² per m or per rad\].
+    #[serde(default = "default_kp")]
+    pub kp: f64,
+    /// Derivative gain of the nominal \[1/s\].
+    #[serde(default = "default_kd")]
+    pub kd: f64,
+    /// Joint targets of the `joint-pd` nominal (one per joint).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub q_target: Vec<f64>,
+    /// The robot's radius about the site, added to every obstacle (default: the
+    /// site's `size`, its sphere radius).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub site_radius_m: Option<f64>,
+}
+
+/// The nominal controller of an MJCF robot; its generalised forces `τ` are mapped
+/// to `ctrl` through the actuators (least squares on `τ = B u`), then clamped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MjcfNominal {
+    /// Operational-space PD of the site to the goal, `τ = M Jᵀ(J Jᵀ)⁺ (kp (g − p) − kd ṗ)`
+    /// with `p`, `J` the site's planar position and Jacobian (inertia-weighted, so
+    /// the gains are rates).
+    #[default]
+    SitePd,
+    /// Joint-space PD to `q_target`, `τ = M (kp (q* − q) − kd q̇)`.
+    JointPd,
+}
+
+fn default_kp() -> f64 {
+    4.0
+}
+fn default_kd() -> f64 {
+    4.0
 }
 
 /// Size caps of one episode, checked by [`Scenario::validate`] before anything is

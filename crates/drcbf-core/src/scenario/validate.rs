@@ -18,10 +18,10 @@ impl Scenario {
 
     /// Checks ranges and consistency.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        let n = match self.robot {
-            Robot::Unicycle | Robot::DiffDrive => 3,
-            Robot::PlanarQuadcopter => 6,
-        };
+        // An MJCF robot's state length comes from its model: `validate_mjcf` checks
+        // the form, the physics layer the length against the model.
+        let n = self.robot.state_dim().unwrap_or(self.initial_state.len());
+        self.validate_mjcf()?;
         self.validate_episode(n)?;
         self.validate_limits()?;
         self.validate_filter_numbers()?;
@@ -279,7 +279,11 @@ impl Scenario {
                     ));
                 }
                 if self.robot != Robot::PlanarQuadcopter && self.goal.is_none() {
-                    return Err(self.invalid("goal", "missing", "the unicycle needs a goal"));
+                    return Err(self.invalid(
+                        "goal",
+                        "missing",
+                        &format!("the {} needs a goal", self.robot.label()),
+                    ));
                 }
             }
         }
@@ -304,6 +308,115 @@ impl Scenario {
                     return Err(self.invalid(key, v, "must be in [0, 1000]"));
                 }
             }
+        }
+        Ok(())
+    }
+
+    /// `[mjcf]`: present exactly for `robot = "mjcf"`, and what such a robot
+    /// supports (a site goal, the min-norm objective, circular obstacles, no
+    /// reference, realised obstacles or model-changing mismatch).
+    fn validate_mjcf(&self) -> Result<(), ScenarioError> {
+        let Some(m) = &self.mjcf else {
+            if self.robot == Robot::Mjcf {
+                return Err(self.invalid(
+                    "mjcf",
+                    "missing",
+                    "robot = \"mjcf\" needs an [mjcf] table naming the barrier site (mjcf.site)",
+                ));
+            }
+            return Ok(());
+        };
+        if self.robot != Robot::Mjcf {
+            return Err(self.invalid(
+                "mjcf",
+                self.robot.label(),
+                "an [mjcf] table needs robot = \"mjcf\"",
+            ));
+        }
+        if m.site.is_empty() {
+            return Err(self.invalid("mjcf.site", &m.site, "must name a site of the model"));
+        }
+        let n = self.initial_state.len();
+        if n < 2 || !n.is_multiple_of(2) {
+            return Err(self.invalid(
+                "initial_state",
+                &self.initial_state,
+                "an MJCF robot's state is (qpos, qvel): an even number ≥ 2 of entries",
+            ));
+        }
+        for (key, v) in [("mjcf.kp", m.kp), ("mjcf.kd", m.kd)] {
+            if !(v.is_finite() && (0.0..=1e6).contains(&v)) {
+                return Err(self.invalid(key, v, "must be in [0, 1e6]"));
+            }
+        }
+        if let Some(r) = m.site_radius_m {
+            if !(r.is_finite() && r >= 0.0) {
+                return Err(self.invalid("mjcf.site_radius_m", r, "must be finite and ≥ 0"));
+            }
+        }
+        match m.nominal {
+            crate::scenario::MjcfNominal::JointPd => {
+                if m.q_target.len() != n / 2 || m.q_target.iter().any(|v| !v.is_finite()) {
+                    return Err(self.invalid(
+                        "mjcf.q_target",
+                        &m.q_target,
+                        &format!("the joint-pd nominal needs {} finite joint targets", n / 2),
+                    ));
+                }
+            }
+            crate::scenario::MjcfNominal::SitePd => {}
+        }
+        match &self.goal {
+            Some(g) if g.state.len() == 2 && g.state.iter().all(|v| v.is_finite()) => {}
+            Some(g) => {
+                return Err(self.invalid(
+                    "goal.state",
+                    &g.state,
+                    "an MJCF robot's goal is a position (x, y) of its site",
+                ))
+            }
+            None => {
+                return Err(self.invalid("goal", "missing", "the MJCF robot needs a goal"));
+            }
+        }
+        if self.qp.objective != QpObjective::MinNorm {
+            return Err(self.invalid(
+                "qp.objective",
+                "clf",
+                "an MJCF robot uses the min-norm objective (its nominal is [mjcf].nominal)",
+            ));
+        }
+        if let Some(o) = self
+            .obstacles
+            .iter()
+            .find(|o| !matches!(o, crate::barrier::BarrierSpec::Circle { .. }))
+        {
+            return Err(self.invalid(
+                "obstacles",
+                o.name(),
+                "an MJCF robot's barriers are circles on its site (kind = \"circle\")",
+            ));
+        }
+        if self.reference.is_some() || self.path_following.is_some() || self.tracker.is_some() {
+            return Err(self.invalid(
+                "reference",
+                "set",
+                "an MJCF robot has no reference, tracker or path following",
+            ));
+        }
+        if self.world.realise != Realise::Off {
+            return Err(self.invalid(
+                "world.realise",
+                "on",
+                "realised obstacles are not supported for an MJCF robot",
+            ));
+        }
+        if self.mismatch.changes_model() {
+            return Err(self.invalid(
+                "mismatch",
+                "set",
+                "an MJCF robot's model mismatch is its mjcf.controller_model (a second MJCF)",
+            ));
         }
         Ok(())
     }

@@ -8,6 +8,7 @@ use drcbf_core::control::{CircleFollower, LookAheadGoToGoal, QuadcopterTracker};
 use drcbf_core::filter::{FilterKind, FilterOutput, SafetyFilter, SampleSource, StepDiagnostics};
 use drcbf_core::scenario::{QpObjective, Realise, Robot, Scenario};
 
+use super::mjcf::MjcfNominalController;
 use super::{
     build_filter, copy_into, realise_and_measure, EpisodeEnd, EpisodeError, EpisodeMetrics,
     EpisodeSamples, EpisodeSummary, MetricsStep, Observer, Outcome, SetSampler, StateEstimate,
@@ -72,6 +73,8 @@ struct Nominal {
     follower: Option<CircleFollower>,
     /// The diff-drive's min-norm nominal: go to the goal with its look-ahead point.
     goto: Option<LookAheadGoToGoal>,
+    /// An MJCF robot's nominal (site or joint PD through its derived model).
+    mjcf: Option<MjcfNominalController>,
     /// The nominal input, kept across steps (no per-step allocation).
     buf: Vec<f64>,
 }
@@ -94,7 +97,7 @@ impl Nominal {
                     params: p,
                 })
             }
-            Robot::Unicycle | Robot::DiffDrive => None,
+            Robot::Unicycle | Robot::DiffDrive | Robot::Mjcf => None,
         })
     }
 
@@ -123,16 +126,36 @@ impl Nominal {
             }),
             _ => None,
         };
+        let mjcf = match scn.robot {
+            Robot::Mjcf => {
+                let model = super::mjcf::controller_model(scn, shared)?;
+                Some(MjcfNominalController::new(scn, &model)?)
+            }
+            _ => None,
+        };
         Ok(Self {
             tracker,
             follower,
             goto,
+            mjcf,
             buf: Vec::new(),
         })
     }
 
+    /// The robot's planar position at the state `x`.
+    fn position(&self, x: &[f64]) -> [f64; 2] {
+        match &self.mjcf {
+            Some(m) => m.position(x),
+            None => [x[0], x[1]],
+        }
+    }
+
     /// The nominal input at time `t` for the observed state `x_obs`, if any.
     fn input(&mut self, t: f64, x_obs: &[f64]) -> Option<&[f64]> {
+        if let Some(m) = &self.mjcf {
+            m.control(x_obs, &mut self.buf);
+            return Some(&self.buf[..]);
+        }
         let has_nom = match self.follower.as_mut() {
             Some(f) => copy_into(&mut self.buf, &f.control(x_obs)),
             None => match (&self.tracker, &self.goto) {
@@ -177,10 +200,11 @@ impl Episode {
         let tracker = Nominal::tracker(scn, shared)?;
         let x0 = plant.state();
         let nominal = Nominal::new(scn, shared, tracker, [x0[0], x0[1]])?;
-        let metrics = EpisodeMetrics::new(scn, kind, filter.barriers(), [x0[0], x0[1]]);
+        let p0 = nominal.position(x0.as_slice());
+        let metrics = EpisodeMetrics::new(scn, kind, filter.barriers(), p0);
         let n_obs = filter.barriers().len();
         let sources = EpisodeSamples::new(scn, &filter, seed);
-        let x = vec![0.0; plant.kind().state_dim()];
+        let x = vec![0.0; shared.state_dim()];
         Ok(Self {
             filter,
             plant,
@@ -215,9 +239,10 @@ impl Episode {
         if x.iter().any(|v| !v.is_finite()) {
             return fail(end, format!("non-finite state at t = {t:.3} s"));
         }
-        self.metrics.on_state(x);
+        let position = self.nominal.position(x);
+        self.metrics.on_state(position);
         // Goal check before acting.
-        if reached_goal(scn, x, t, end) {
+        if reached_goal(scn, position, t, end) {
             return ControlFlow::Break(());
         }
         let velocity = self.plant.joint_velocity();
@@ -275,6 +300,7 @@ impl Episode {
             time_secs: t,
             state: x,
             observed: x_obs,
+            position,
             speed_mps: speed,
             world,
             filter: &self.filter,
@@ -297,6 +323,7 @@ impl Episode {
             step,
             time_secs: t,
             state: x,
+            position,
             diag: &self.out.diagnostics,
             p_true: self.metrics.p_true(),
             clearance: self.metrics.clearance(),
@@ -336,11 +363,11 @@ fn fail(end: &mut EpisodeEnd, reason: String) -> ControlFlow<()> {
     ControlFlow::Break(())
 }
 
-/// Whether the state `x` read at `t` is within the goal's tolerance; then `end`
+/// Whether the position `p` read at `t` is within the goal's tolerance; then `end`
 /// says so.
-fn reached_goal(scn: &Scenario, x: &[f64], t: f64, end: &mut EpisodeEnd) -> bool {
+fn reached_goal(scn: &Scenario, p: [f64; 2], t: f64, end: &mut EpisodeEnd) -> bool {
     if let Some(goal) = &scn.goal {
-        let d = ((x[0] - goal.state[0]).powi(2) + (x[1] - goal.state[1]).powi(2)).sqrt();
+        let d = ((p[0] - goal.state[0]).powi(2) + (p[1] - goal.state[1]).powi(2)).sqrt();
         if d < goal.tolerance_m {
             end.outcome = Outcome::Goal;
             end.reason = format!("within {} m of the goal", goal.tolerance_m);

@@ -14,6 +14,7 @@ use thiserror::Error;
 
 use crate::{parse_spec, place_obstacles, ModelLoader, ObstacleSpec, Plant, SharedModel, SimError};
 use drcbf_core::barrier::{Barrier, NoiseEntry};
+use drcbf_core::dynamics::{ControlAffine, Robot};
 use drcbf_core::filter::{
     FilterConfig, FilterKind, FilterStatus, Objective, SafetyFilter, SampleSource, Sampler,
     SamplerError, StepDiagnostics,
@@ -22,6 +23,7 @@ use drcbf_core::noise::Noise;
 use drcbf_core::scenario::{QpObjective, Realise, Scenario, BUILTIN_MODELS};
 
 mod closed_loop;
+pub(crate) mod mjcf;
 
 use self::closed_loop::run_episode_inner;
 
@@ -61,6 +63,9 @@ pub struct StepView<'a> {
     pub time_secs: f64,
     /// Controller state read from MuJoCo.
     pub state: &'a [f64],
+    /// The robot's position in the plane: `state[0..2]` for the built-in robots, the
+    /// barrier site's position for an MJCF robot.
+    pub position: [f64; 2],
     /// The filter's diagnostics.
     pub diag: &'a StepDiagnostics,
     /// True per-obstacle violation probability `P_true(h(x, w) > 0)`.
@@ -178,6 +183,10 @@ pub fn build_barriers(
     scn: &Scenario,
     shared: &SharedModel,
 ) -> Result<Vec<Box<dyn Barrier>>, EpisodeError> {
+    if scn.robot == Robot::Mjcf {
+        let model = mjcf::controller_model(scn, shared)?;
+        return mjcf::barriers(scn, &model, shared);
+    }
     // The diff-drive's barrier is on its look-ahead point, ℓ ahead of the chassis:
     // inflating by ℓ more keeps the chassis itself a robot radius clear.
     let r = shared.robot_radius_m()
@@ -201,8 +210,17 @@ pub fn build_filter(
     shared: &SharedModel,
     seed: u64,
 ) -> Result<SafetyFilter, EpisodeError> {
-    let model = shared.analytic_model()?;
-    let barriers = build_barriers(scn, shared)?;
+    let (model, barriers): (Box<dyn ControlAffine + Send + Sync>, _) = if scn.robot == Robot::Mjcf {
+        // The controller's model derived from its MJCF, the barriers on its site.
+        let model = mjcf::controller_model(scn, shared)?;
+        let barriers = mjcf::barriers(scn, &model, shared)?;
+        (Box::new(model), barriers)
+    } else {
+        (
+            Box::new(shared.analytic_model()?),
+            build_barriers(scn, shared)?,
+        )
+    };
     let objective = match scn.qp.objective {
         QpObjective::Clf => {
             let goal = scn
@@ -233,7 +251,7 @@ pub fn build_filter(
         qp_solver: scn.filter.qp_solver,
         seed,
     };
-    Ok(SafetyFilter::new(cfg, Box::new(model), barriers)?)
+    Ok(SafetyFilter::new(cfg, model, barriers)?)
 }
 
 /// What the controller reads of the state: the truth plus independent zero-mean

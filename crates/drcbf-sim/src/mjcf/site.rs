@@ -159,6 +159,19 @@ impl SiteDisc {
         w.data.site_xpos()[self.site]
     }
 
+    /// The site's world position and its translational Jacobian (`3 × nv`,
+    /// row-major, `mj_jacSite`) at the positions `q = x[..nv]`.
+    ///
+    /// # Panics
+    /// If `x` has fewer than `nv` entries.
+    pub fn site_kinematics(&self, x: &[f64]) -> ([f64; 3], Vec<f64>) {
+        let mut w = self.work();
+        self.place(&mut w, x, true);
+        let SiteWork { data, jac, .. } = &mut *w;
+        site_jacobian(data, self.site, jac);
+        (data.site_xpos()[self.site], jac[..3 * self.nv].to_vec())
+    }
+
     fn work(&self) -> MutexGuard<'_, SiteWork> {
         self.work.lock().unwrap_or_else(|e| e.into_inner())
     }

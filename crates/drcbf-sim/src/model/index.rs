@@ -10,8 +10,9 @@ pub(super) fn joint_spec(robot: Robot) -> [(MjtJoint, [f64; 3]); 3] {
     const H: MjtJoint = MjtJoint::mjJNT_HINGE;
     const S: MjtJoint = MjtJoint::mjJNT_SLIDE;
     match robot {
-        // The diff-drive's joints are resolved by `crate::diffdrive::build`.
-        Robot::Unicycle | Robot::DiffDrive => [
+        // The diff-drive's joints are resolved by `crate::diffdrive::build`, an MJCF
+        // robot's by `resolve_mjcf_joints`: neither reads this.
+        Robot::Unicycle | Robot::DiffDrive | Robot::Mjcf => [
             (S, [1.0, 0.0, 0.0]),
             (S, [0.0, 1.0, 0.0]),
             (H, [0.0, 0.0, 1.0]),
@@ -49,8 +50,8 @@ type Invalid<'a> = &'a dyn Fn(&'static str, &str, String) -> SimError;
 
 /// The joints' addresses in state order, the robot's body and (diff-drive) its wheels.
 type Joints = (
-    [usize; 3],
-    [usize; 3],
+    Vec<usize>,
+    Vec<usize>,
     usize,
     Option<crate::diffdrive::DiffDriveLayout>,
 );
@@ -115,15 +116,18 @@ fn resolve_joints(
     missing: Missing<'_>,
     invalid: Invalid<'_>,
 ) -> Result<Joints, SimError> {
-    let mut qpos_adr = [0; 3];
-    let mut dof_adr = [0; 3];
+    if kind == Robot::Mjcf {
+        return resolve_mjcf_joints(model, invalid, missing);
+    }
+    let mut qpos_adr = vec![0; 3];
+    let mut dof_adr = vec![0; 3];
     let mut robot_body = None;
     let mut diffdrive = None;
     if kind == Robot::DiffDrive {
         let (d, q, v) = crate::diffdrive::build(model, source_name)?;
         robot_body = Some(d.body);
-        qpos_adr = q;
-        dof_adr = v;
+        qpos_adr = q.to_vec();
+        dof_adr = v.to_vec();
         diffdrive = Some(d);
     }
     let generic_joints = if kind == Robot::DiffDrive {
@@ -183,6 +187,39 @@ fn resolve_joints(
     Ok((qpos_adr, dof_adr, robot_body, diffdrive))
 }
 
+/// An MJCF robot's joints: every joint, in model order, each a hinge or a slide (the
+/// state is `(qpos, qvel)`); its body is the first joint's.
+fn resolve_mjcf_joints(
+    model: &MjModel,
+    invalid: Invalid<'_>,
+    missing: Missing<'_>,
+) -> Result<Joints, SimError> {
+    let nj = model.njnt() as usize;
+    let mut qpos_adr = Vec::with_capacity(nj);
+    let mut dof_adr = Vec::with_capacity(nj);
+    for j in 0..nj {
+        let t = model.jnt_type()[j];
+        if t != MjtJoint::mjJNT_HINGE && t != MjtJoint::mjJNT_SLIDE {
+            let name = model
+                .id_to_name(MjtObjBase::mjOBJ_JOINT, j)
+                .map_or_else(|| format!("joint {j}"), str::to_string);
+            return Err(invalid(
+                "joint",
+                &name,
+                "an MJCF robot's joints must be hinges or slides (the state is (qpos, qvel))"
+                    .into(),
+            ));
+        }
+        qpos_adr.push(model.jnt_qposadr()[j] as usize);
+        dof_adr.push(model.jnt_dofadr()[j] as usize);
+    }
+    if nj == 0 {
+        return Err(missing("joint", "any hinge or slide"));
+    }
+    let robot_body = model.jnt_bodyid()[0] as usize;
+    Ok((qpos_adr, dof_adr, robot_body, None))
+}
+
 /// Actuators in input order, with finite control ranges, and the sites the model
 /// needs.
 fn resolve_actuators(
@@ -194,10 +231,30 @@ fn resolve_actuators(
     let mut actuators = Vec::new();
     let mut ctrl_lo = Vec::new();
     let mut ctrl_hi = Vec::new();
-    for &name in kind.actuators() {
-        let a = model
-            .name_to_id(MjtObjBase::mjOBJ_ACTUATOR, name)
-            .ok_or_else(|| missing("actuator", name))?;
+    // An MJCF robot: every actuator, in model order.
+    let all: Vec<String> = if kind == Robot::Mjcf {
+        (0..model.nu() as usize)
+            .map(|a| {
+                model
+                    .id_to_name(MjtObjBase::mjOBJ_ACTUATOR, a)
+                    .map_or_else(|| format!("actuator {a}"), str::to_string)
+            })
+            .collect()
+    } else {
+        kind.actuators().iter().map(|s| (*s).to_string()).collect()
+    };
+    if all.is_empty() {
+        return Err(missing("actuator", "any"));
+    }
+    for (k, name) in all.iter().enumerate() {
+        let name = name.as_str();
+        let a = if kind == Robot::Mjcf {
+            k
+        } else {
+            model
+                .name_to_id(MjtObjBase::mjOBJ_ACTUATOR, name)
+                .ok_or_else(|| missing("actuator", name))?
+        };
         let range = model.actuator_ctrlrange()[a];
         if !model.actuator_ctrllimited()[a]
             || range[0] >= range[1]
@@ -217,7 +274,7 @@ fn resolve_actuators(
         return Err(missing("site", "base"));
     }
     for name in match kind {
-        Robot::Unicycle | Robot::DiffDrive => &[][..],
+        Robot::Unicycle | Robot::DiffDrive | Robot::Mjcf => &[][..],
         Robot::PlanarQuadcopter => &["rotor_r", "rotor_l"][..],
     } {
         if model.name_to_id(MjtObjBase::mjOBJ_SITE, name).is_none() {

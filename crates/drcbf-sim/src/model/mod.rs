@@ -28,8 +28,10 @@ use index::{build_index, detect_kind};
 pub(crate) struct ModelIndex {
     pub(crate) kind: Robot,
     pub(crate) robot_body: usize,
-    pub(crate) qpos_adr: [usize; 3],
-    pub(crate) dof_adr: [usize; 3],
+    /// The state's joints, in state order (3 for the built-in robots, every joint
+    /// of an MJCF robot).
+    pub(crate) qpos_adr: Vec<usize>,
+    pub(crate) dof_adr: Vec<usize>,
     pub(crate) actuators: Vec<usize>,
     pub(crate) ctrl_lo: Vec<f64>,
     pub(crate) ctrl_hi: Vec<f64>,
@@ -112,6 +114,8 @@ impl SharedModel {
             Robot::DiffDrive => {
                 shared.diffdrive_params()?;
             }
+            // Its controller model is derived from MuJoCo (`crate::mjcf`).
+            Robot::Mjcf => {}
         }
         Ok(shared)
     }
@@ -160,6 +164,33 @@ impl SharedModel {
 
     pub(crate) fn index(&self) -> &ModelIndex {
         &self.inner.index
+    }
+
+    /// Length of the controller's state: the built-in robot's, or `2 · joints` of an
+    /// MJCF robot (`(qpos, qvel)`).
+    pub fn state_dim(&self) -> usize {
+        self.kind()
+            .state_dim()
+            .unwrap_or(2 * self.inner.index.qpos_adr.len())
+    }
+
+    /// The id of the site `name`, if the model has one.
+    pub fn site_id(&self, name: &str) -> Option<usize> {
+        self.inner.model.name_to_id(MjtObjBase::mjOBJ_SITE, name)
+    }
+
+    /// The actuators' names, in input order.
+    pub fn actuator_names(&self) -> Vec<String> {
+        let m = &self.inner.model;
+        self.inner
+            .index
+            .actuators
+            .iter()
+            .map(|&a| {
+                m.id_to_name(MjtObjBase::mjOBJ_ACTUATOR, a)
+                    .map_or_else(|| format!("actuator_{a}"), str::to_string)
+            })
+            .collect()
     }
 
     /// MuJoCo timestep (s).

@@ -253,6 +253,8 @@ impl SharedModel {
                 RobotModel::PlanarQuadcopter(PlanarQuadcopter::new(self.quadcopter_params()?))
             }
             Robot::DiffDrive => RobotModel::DiffDrive(DiffDrive::new(self.diffdrive_params()?)),
+            // Derived from MuJoCo instead: `crate::mjcf::MjcfModel`.
+            Robot::Mjcf => return Err(self.wrong_kind(Robot::Unicycle)),
         })
     }
 

@@ -157,11 +157,11 @@ impl Plant {
     /// # Errors
     /// [`SimError::Length`] or [`SimError::NonFinite`] for a bad `state`.
     pub fn reset(&mut self, state: &[f64]) -> Result<(), SimError> {
-        let kind = self.kind();
-        if state.len() != kind.state_dim() {
+        let n = self.shared.state_dim();
+        if state.len() != n {
             return Err(SimError::Length {
                 what: "state",
-                expected: kind.state_dim(),
+                expected: n,
                 got: state.len(),
             });
         }
@@ -192,10 +192,15 @@ impl Plant {
             self.warning_counts = self.read_warning_counts();
             return Ok(());
         }
-        for i in 0..3 {
+        let nj = layout.qpos_adr.len();
+        for i in 0..nj {
             self.data.qpos_mut()[layout.qpos_adr[i]] = state[i];
-            self.data.qvel_mut()[layout.dof_adr[i]] =
-                if state.len() == 6 { state[3 + i] } else { 0.0 };
+            // (x, y, θ) robots start at rest; the others' state carries velocities.
+            self.data.qvel_mut()[layout.dof_adr[i]] = if state.len() == 2 * nj {
+                state[nj + i]
+            } else {
+                0.0
+            };
         }
         self.data.forward();
         if self.realised.is_some() {
@@ -208,7 +213,7 @@ impl Plant {
 
     /// The controller's state read from `qpos` / `qvel` (see [`Plant::reset`]).
     pub fn state(&self) -> DVector<f64> {
-        let mut x = DVector::zeros(self.kind().state_dim());
+        let mut x = DVector::zeros(self.shared.state_dim());
         self.state_into(x.as_mut_slice());
         x
     }
@@ -226,11 +231,12 @@ impl Plant {
         }
         let qpos = self.data.qpos();
         let qvel = self.data.qvel();
-        for (i, o) in out.iter_mut().take(3).enumerate() {
+        let nj = layout.qpos_adr.len();
+        for (i, o) in out.iter_mut().take(nj).enumerate() {
             *o = qpos[layout.qpos_adr[i]];
         }
-        if self.kind() == Robot::PlanarQuadcopter {
-            for (i, o) in out.iter_mut().skip(3).take(3).enumerate() {
+        if matches!(self.kind(), Robot::PlanarQuadcopter | Robot::Mjcf) {
+            for (i, o) in out.iter_mut().skip(nj).take(nj).enumerate() {
                 *o = qvel[layout.dof_adr[i]];
             }
         }
@@ -250,6 +256,11 @@ impl Plant {
                 qvel[d.dof + 1],
                 r[6] * w[0] + r[7] * w[1] + r[8] * w[2],
             ];
+        }
+        if self.kind() == Robot::Mjcf {
+            // Joint rates of an arbitrary robot are no planar velocity; the planar
+            // speed only feeds path following, which an MJCF robot has not.
+            return [0.0; 3];
         }
         [0, 1, 2].map(|i| qvel[layout.dof_adr[i]])
     }
@@ -490,7 +501,7 @@ impl Plant {
             }
         }
         let layout = self.shared.index();
-        for i in 0..3 {
+        for i in 0..layout.qpos_adr.len() {
             let ok = self.data.qpos()[layout.qpos_adr[i]].is_finite()
                 && self.data.qvel()[layout.dof_adr[i]].is_finite();
             if !ok {

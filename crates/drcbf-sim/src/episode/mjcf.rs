@@ -1,0 +1,202 @@
+//! An MJCF robot (`robot = "mjcf"`) in the episode: the controller's model derived
+//! from its MJCF ([`MjcfModel`]), its barriers on the scenario's site
+//! ([`SiteDisc`]), the site's position (goal, path, drawing) and the nominal
+//! controller ([`MjcfNominalController`]).
+
+use nalgebra::{DMatrix, DVector};
+
+use drcbf_core::barrier::{Barrier, BarrierSpec};
+use drcbf_core::dynamics::ControlAffine;
+use drcbf_core::scenario::{MjcfNominal, MjcfSpec, Scenario, BUILTIN_MODELS};
+use mujoco_rs::prelude::MjtObjBase;
+
+use super::EpisodeError;
+use crate::mjcf::{MjcfModel, SiteDisc};
+use crate::SharedModel;
+
+fn spec(scn: &Scenario) -> Result<&MjcfSpec, EpisodeError> {
+    scn.mjcf
+        .as_ref()
+        .ok_or_else(|| EpisodeError::Mismatch("robot = \"mjcf\" needs an [mjcf] table".into()))
+}
+
+/// The controller's model: `mjcf.controller_model`, else the scenario's `model`,
+/// derived by MuJoCo; its state and input must match the simulated robot's.
+pub(crate) fn controller_model(
+    scn: &Scenario,
+    shared: &SharedModel,
+) -> Result<MjcfModel, EpisodeError> {
+    let m = spec(scn)?;
+    let path = m.controller_model.as_deref().unwrap_or(&scn.model);
+    let model = match path.strip_prefix("builtin:") {
+        Some(name) => {
+            let xml = BUILTIN_MODELS
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, t)| *t)
+                .ok_or_else(|| {
+                    EpisodeError::Mismatch(format!("unknown built-in model `{name}`"))
+                })?;
+            MjcfModel::from_xml(xml, path)
+        }
+        None => MjcfModel::from_path(path),
+    }
+    .map_err(|e| EpisodeError::Mismatch(e.to_string()))?;
+    let (n, m_in) = (model.state_dim(), model.input_dim());
+    let (want_n, want_m) = (shared.state_dim(), shared.index().actuators.len());
+    if (n, m_in) != (want_n, want_m) {
+        return Err(EpisodeError::Mismatch(format!(
+            "the controller's model {path} has state {n} and {m_in} inputs, the simulated {} has {want_n} and {want_m}",
+            shared.source_name()
+        )));
+    }
+    Ok(model)
+}
+
+/// The robot's radius about the site: `mjcf.site_radius_m`, else the site's size.
+pub(crate) fn site_radius(scn: &Scenario, shared: &SharedModel) -> Result<f64, EpisodeError> {
+    let m = spec(scn)?;
+    if let Some(r) = m.site_radius_m {
+        return Ok(r);
+    }
+    let model = shared.model();
+    let id = model
+        .name_to_id(MjtObjBase::mjOBJ_SITE, &m.site)
+        .ok_or_else(|| {
+            EpisodeError::Mismatch(format!(
+                "mjcf.site = `{}`: {} has no such site",
+                m.site,
+                shared.source_name()
+            ))
+        })?;
+    Ok(model.site_size()[id][0])
+}
+
+/// One [`SiteDisc`] per obstacle (circles only; the scenario's validation says so),
+/// each inflated by the site's radius.
+pub(crate) fn barriers(
+    scn: &Scenario,
+    model: &MjcfModel,
+    shared: &SharedModel,
+) -> Result<Vec<Box<dyn Barrier>>, EpisodeError> {
+    let m = spec(scn)?;
+    let r = site_radius(scn, shared)?;
+    scn.obstacles
+        .iter()
+        .map(|o| match o {
+            BarrierSpec::Circle {
+                name,
+                centre,
+                radius,
+            } => SiteDisc::new(model, name, &m.site, *centre, radius + r)
+                .map(|b| Box::new(b) as Box<dyn Barrier>)
+                .map_err(|e| EpisodeError::Mismatch(e.to_string())),
+            other => Err(EpisodeError::Mismatch(format!(
+                "obstacle `{}`: an MJCF robot's barriers are circles on its site",
+                other.name()
+            ))),
+        })
+        .collect()
+}
+
+/// Reads the site's planar position from the controller's state.
+pub(crate) fn position_reader(scn: &Scenario, model: &MjcfModel) -> Result<SiteDisc, EpisodeError> {
+    let m = spec(scn)?;
+    SiteDisc::new(model, "position", &m.site, [0.0, 0.0], 1.0)
+        .map_err(|e| EpisodeError::Mismatch(e.to_string()))
+}
+
+/// The MJCF robot's nominal: a desired joint acceleration `q̈*` (operational-space
+/// PD of the site, or joint-space PD), realised through the derived model
+/// `q̈ = f_q̈(x) + G(x) u` as the least-squares input `u = G⁺ (q̈* − f_q̈)`, clamped
+/// to the input box.
+pub(crate) struct MjcfNominalController {
+    model: MjcfModel,
+    reader: SiteDisc,
+    kind: MjcfNominal,
+    kp: f64,
+    kd: f64,
+    goal: [f64; 2],
+    q_target: Vec<f64>,
+    lo: DVector<f64>,
+    hi: DVector<f64>,
+}
+
+impl MjcfNominalController {
+    /// The scenario's nominal on the controller's `model`.
+    pub(crate) fn new(scn: &Scenario, model: &MjcfModel) -> Result<Self, EpisodeError> {
+        let m = spec(scn)?;
+        let goal = scn
+            .goal
+            .as_ref()
+            .filter(|g| g.state.len() == 2)
+            .map(|g| [g.state[0], g.state[1]])
+            .ok_or_else(|| {
+                EpisodeError::Mismatch("an MJCF robot's goal is a site position (x, y)".into())
+            })?;
+        let (lo, hi) = model.input_bounds();
+        Ok(Self {
+            model: model.clone(),
+            reader: position_reader(scn, model)?,
+            kind: m.nominal,
+            kp: m.kp,
+            kd: m.kd,
+            goal,
+            q_target: m.q_target.clone(),
+            lo,
+            hi,
+        })
+    }
+
+    /// The nominal input at the controller's state `x` into `out`.
+    pub(crate) fn control(&self, x: &[f64], out: &mut Vec<f64>) {
+        let n = x.len();
+        let nv = n / 2;
+        let (q, qd) = (&x[..nv], DVector::from_column_slice(&x[nv..]));
+        let acc = match self.kind {
+            MjcfNominal::JointPd => DVector::from_fn(nv, |i, _| {
+                self.kp * (self.q_target[i] - q[i]) - self.kd * qd[i]
+            }),
+            MjcfNominal::SitePd => {
+                let (p, jac) = self.reader.site_kinematics(x);
+                // The planar rows (world x, y) of the translational Jacobian.
+                let j = DMatrix::from_fn(2, nv, |r, c| jac[r * nv + c]);
+                let pd = &j * &qd;
+                let a_x =
+                    DVector::from_fn(2, |r, _| self.kp * (self.goal[r] - p[r]) - self.kd * pd[r]);
+                let j_pinv = j
+                    .clone()
+                    .pseudo_inverse(1e-9)
+                    .unwrap_or_else(|_| DMatrix::zeros(nv, 2));
+                // The joints the site does not see are damped in the null space.
+                let null = DMatrix::identity(nv, nv) - &j_pinv * &j;
+                &j_pinv * a_x - null * (&qd * self.kd)
+            }
+        };
+        let xv = DVector::from_column_slice(x);
+        let f = self.model.f(&xv);
+        let g = self.model.g(&xv);
+        let m = g.ncols();
+        let f_acc = f.rows(nv, nv).into_owned();
+        let g_acc = g.rows(nv, nv).into_owned();
+        let u = g_acc
+            .pseudo_inverse(1e-9)
+            .map(|gp| gp * (acc - f_acc))
+            .unwrap_or_else(|_| DVector::zeros(m));
+        out.clear();
+        out.extend((0..m).map(|i| {
+            let v = u[i];
+            if v.is_finite() {
+                v.clamp(self.lo[i], self.hi[i])
+            } else {
+                0.0
+            }
+        }));
+    }
+
+    /// The site's planar position at `x`.
+    pub(crate) fn position(&self, x: &[f64]) -> [f64; 2] {
+        let p = self.reader.site_position(x);
+        [p[0], p[1]]
+    }
+}
