@@ -69,6 +69,39 @@ fn quad_filter(kind: FilterKind, n: usize, qp_solver: QpSolver) -> SafetyFilter 
     SafetyFilter::new(cfg, Box::new(model), barriers).expect("filter")
 }
 
+/// The quadcopter's ho-dr-cbf step on the shipped MJCF: its hand-written model (the
+/// parameters read from the file) or the model MuJoCo derives from it.
+#[cfg(feature = "mujoco")]
+fn quad_mjcf_filter(derived: bool) -> SafetyFilter {
+    use drcbf::dynamics::ControlAffine;
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/planar_quadcopter.xml");
+    let model: Box<dyn ControlAffine + Send + Sync> = if derived {
+        Box::new(drcbf::sim::MjcfModel::from_path(path).expect("derived model"))
+    } else {
+        let shared = drcbf::sim::ModelLoader::path(path)
+            .kind(drcbf::sim::Robot::PlanarQuadcopter)
+            .build()
+            .expect("model");
+        Box::new(shared.analytic_model().expect("analytic model"))
+    };
+    let barriers: Vec<Box<dyn Barrier>> = vec![BarrierSpec::Circle {
+        name: "obstacle_0".into(),
+        centre: [1.2, 2.8],
+        radius: 0.4,
+    }
+    .build()
+    .expect("barrier")];
+    let cfg = FilterConfig {
+        kind: FilterKind::HoDrCbfExact,
+        measure: Measure::Worst,
+        n_samples: 100,
+        gains: vec![Gains { k1: 6.0, k2: 2.0 }],
+        objective: Objective::MinNorm,
+        ..FilterConfig::default()
+    };
+    SafetyFilter::new(cfg, model, barriers).expect("filter")
+}
+
 struct Case {
     name: String,
     filter: SafetyFilter,
@@ -148,6 +181,17 @@ fn cases() -> Vec<Case> {
         x: xd.clone(),
         u_nom: None,
     });
+    // The same step with the model MuJoCo derives from the MJCF, beside the
+    // hand-written model of the same file.
+    #[cfg(feature = "mujoco")]
+    for (label, derived) in [("hand-written", false), ("derived from the MJCF", true)] {
+        out.push(Case {
+            name: format!("quadcopter MJCF/ho-dr-cbf/N=100 ({label} model)"),
+            filter: quad_mjcf_filter(derived),
+            x: vec![1.0, 3.0, 0.05, -0.4, 0.6, 0.0],
+            u_nom: Some(vec![2.5, 2.4]),
+        });
+    }
     out.push(Case {
         name: "quadcopter/ho-dr-cbf/N=100 (QP on Clarabel)".into(),
         filter: quad_filter(FilterKind::HoDrCbfExact, 100, QpSolver::Clarabel),

@@ -167,7 +167,9 @@ fn camera_bounds(scene: &Scene, kind: Robot, start: [f64; 3]) -> Option<([f64; 3
 fn shape_of(v: &GeomView<'_>) -> Option<GeomShape> {
     let s = v.info.size;
     Some(match v.info.shape {
-        drcbf_sim::GeomType::Box => GeomShape::Box { half_extents: s },
+        // A mesh is drawn as the box MuJoCo sizes it by (its `geom_size`, the
+        // bounding box's half-extents), not as its triangles.
+        drcbf_sim::GeomType::Box | drcbf_sim::GeomType::Mesh => GeomShape::Box { half_extents: s },
         drcbf_sim::GeomType::Sphere => GeomShape::Sphere { radius: s[0] },
         drcbf_sim::GeomType::Ellipsoid => GeomShape::Ellipsoid { half_extents: s },
         drcbf_sim::GeomType::Capsule => GeomShape::Capsule {

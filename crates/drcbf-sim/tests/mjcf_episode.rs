@@ -1,0 +1,155 @@
+//! Robots brought as their MJCF (`robot = "mjcf"`), in the closed loop: the shipped
+//! scenario files `scenarios/point-mass.toml` and `scenarios/arm.toml`, whose
+//! controller models are derived from MuJoCo and whose barriers act on a site.
+
+#[path = "../../../tests/common/mod.rs"]
+mod common;
+
+use drcbf_core::filter::FilterKind;
+use drcbf_core::scenario::Scenario;
+use drcbf_sim::episode::{load_model, run_episode, EpisodeSummary, NoObserver, Outcome};
+
+/// The shipped scenario file `name`, its model path made absolute (the files name
+/// it relative to the repository's root), with `extra` overrides.
+fn scenario(name: &str, model: &str, extra: &[&str]) -> Scenario {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../drcbf-core/scenarios")
+        .join(name);
+    let mut set = vec![format!("model=\"{}\"", common::model_path(model))];
+    set.extend(extra.iter().map(|s| s.to_string()));
+    Scenario::from_file(&path, &set).unwrap()
+}
+
+fn run(scn: &Scenario, kind: FilterKind) -> EpisodeSummary {
+    let shared = load_model(scn).unwrap();
+    run_episode(scn, kind, kind.as_str(), &shared, &mut NoObserver).unwrap()
+}
+
+/// The unfiltered robot hits the obstacle; the vanilla CBF passes it at its rim
+/// (its true violation probability above 1 − α on many steps); the high-order
+/// DR-CBF reaches the goal with no step above 1 − α and a wider berth.
+fn compare(scn: &Scenario) -> (EpisodeSummary, EpisodeSummary) {
+    let none = run(scn, FilterKind::None);
+    assert_eq!(none.outcome, Outcome::Collision, "{none:?}");
+    let cbf = run(scn, FilterKind::Cbf);
+    let dr = run(scn, FilterKind::HoDrCbfExact);
+    for s in [&cbf, &dr] {
+        assert_eq!(s.outcome, Outcome::Goal, "{s:?}");
+        assert_eq!(s.collision_steps, 0, "{s:?}");
+    }
+    assert!(cbf.steps_violating > 0, "{cbf:?}");
+    assert_eq!(dr.steps_violating, 0, "{dr:?}");
+    assert!(dr.max_p_violation <= 0.05, "{dr:?}");
+    assert!(
+        dr.min_clearance_m > cbf.min_clearance_m + 0.05,
+        "DR {} vs CBF {}",
+        dr.min_clearance_m,
+        cbf.min_clearance_m
+    );
+    (cbf, dr)
+}
+
+#[test]
+fn point_mass_from_its_mjcf_passes_the_obstacle_with_the_dr_filter() {
+    let scn = scenario("point-mass.toml", "point_mass.xml", &[]);
+    let (cbf, dr) = compare(&scn);
+    eprintln!(
+        "point mass: cbf clearance {:.4} m, {} steps > 1 − α; ho-dr-cbf clearance {:.4} m, goal at {:?} s",
+        cbf.min_clearance_m, cbf.steps_violating, dr.min_clearance_m, dr.time_to_goal_secs
+    );
+}
+
+#[test]
+fn two_link_arm_from_its_mjcf_reaches_past_the_obstacle_with_the_dr_filter() {
+    let scn = scenario("arm.toml", "two_link_arm.xml", &[]);
+    let (cbf, dr) = compare(&scn);
+    eprintln!(
+        "arm: cbf clearance {:.4} m, {} steps > 1 − α; ho-dr-cbf clearance {:.4} m, goal at {:?} s",
+        cbf.min_clearance_m, cbf.steps_violating, dr.min_clearance_m, dr.time_to_goal_secs
+    );
+}
+
+#[test]
+fn the_joint_pd_nominal_drives_the_arm_to_its_joint_targets() {
+    // No obstacle in the way: the joint-space PD alone, through the derived model.
+    let scn = scenario(
+        "arm.toml",
+        "two_link_arm.xml",
+        &[
+            "mjcf.nominal=\"joint-pd\"",
+            "mjcf.q_target=[0.5, 0.8]",
+            "obstacles=[{kind=\"circle\", name=\"obstacle_0\", centre=[-1.5, -1.5], radius=0.1}]",
+            // A goal the site never reaches: the episode runs its full duration.
+            "goal.state=[5.0, 5.0]",
+            "duration_secs=6.0",
+        ],
+    );
+    let shared = load_model(&scn).unwrap();
+    struct Last(Vec<f64>);
+    impl drcbf_sim::episode::Observer for Last {
+        fn on_step(&mut self, v: &drcbf_sim::episode::StepView<'_>) {
+            self.0 = v.state.to_vec();
+        }
+    }
+    let mut last = Last(Vec::new());
+    let s = run_episode(&scn, FilterKind::Cbf, "cbf", &shared, &mut last).unwrap();
+    assert_eq!(s.outcome, Outcome::Timeout, "{s:?}");
+    let q = &last.0;
+    assert!(
+        (q[0] - 0.5).abs() < 1e-3 && (q[1] - 0.8).abs() < 1e-3,
+        "joints at {q:?}"
+    );
+}
+
+#[test]
+fn mjcf_scenarios_refuse_what_they_do_not_support_in_one_line() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../drcbf-core/scenarios/arm.toml");
+    let err = |set: &[&str]| {
+        let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        Scenario::from_file(&path, &set).unwrap_err().to_string()
+    };
+    let e = err(&["qp.objective=\"clf\""]);
+    assert!(e.contains("min-norm objective"), "{e}");
+    let e = err(&[
+        "obstacles=[{kind=\"uncertain-centre\", name=\"o\", centre=[1.0, 1.0], radius=0.2}]",
+    ]);
+    assert!(e.contains("circles on its site"), "{e}");
+    let e = err(&["goal.state=[1.0, 2.0, 3.0]"]);
+    assert!(e.contains("position (x, y) of its site"), "{e}");
+    let e = err(&["initial_state=[0.0, 0.0, 0.0]"]);
+    assert!(e.contains("(qpos, qvel)"), "{e}");
+    let e = err(&["robot=\"unicycle\""]);
+    assert!(e.contains("needs robot = \"mjcf\""), "{e}");
+    // The physics layer: a site the model does not have, a model of another size.
+    let scn = scenario("arm.toml", "two_link_arm.xml", &["mjcf.site=\"wrist\""]);
+    let shared = load_model(&scn).unwrap();
+    let e = run_episode(&scn, FilterKind::Cbf, "cbf", &shared, &mut NoObserver)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("wrist"), "{e}");
+    let scn = scenario(
+        "arm.toml",
+        "two_link_arm.xml",
+        &["initial_state=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]"],
+    );
+    let e = match load_model(&scn) {
+        Ok(shared) => run_episode(&scn, FilterKind::Cbf, "cbf", &shared, &mut NoObserver)
+            .unwrap_err()
+            .to_string(),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("state"), "{e}");
+}
+
+#[test]
+fn a_free_joint_robot_is_refused_naming_the_joint() {
+    // The diff-drive's MJCF has a free joint: not a (qpos, qvel) robot of hinges and
+    // slides.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../drcbf-core/scenarios/point-mass.toml");
+    let set = vec![format!("model=\"{}\"", common::model_path("diffdrive.xml"))];
+    let scn = Scenario::from_file(&path, &set).unwrap();
+    let e = load_model(&scn).unwrap_err().to_string();
+    assert!(e.contains("root") && e.contains("hinges or slides"), "{e}");
+}

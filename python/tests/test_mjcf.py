@@ -1,0 +1,66 @@
+"""Robots brought as their MJCF (robot = "mjcf"): the shipped scenario files run
+from Python, as episodes and as a batch, with the DR filter keeping its distance."""
+
+import pathlib
+
+import numpy as np
+import pytest
+
+import drcbf
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+CASES = [
+    ("point-mass.toml", "point_mass.xml"),
+    ("arm.toml", "two_link_arm.xml"),
+]
+
+
+def _paths(scenario, model):
+    return ROOT / "scenarios" / scenario, ROOT / "models" / model
+
+
+@pytest.mark.parametrize("scenario,model", CASES)
+def test_mjcf_scenario_runs_from_python(scenario, model):
+    path, mjcf = _paths(scenario, model)
+    r = drcbf.run(path, compare=["cbf", "ho-dr-cbf"], set={"model": str(mjcf)})
+    assert r.complete, r.summary
+    cbf, dr = r["cbf"], r["ho-dr-cbf"]
+    for e in (cbf, dr):
+        assert e.summary["outcome"] == "goal", e.summary
+        assert e.summary["collision_steps"] == 0
+    assert dr.summary["steps_violating"] == 0
+    assert cbf.summary["steps_violating"] > 0
+    assert dr.summary["min_clearance_m"] > cbf.summary["min_clearance_m"]
+    # The state is (qpos, qvel); the per-step clearance is the site's.
+    steps = dr.steps
+    assert steps["state"].shape[1] == 4
+    assert np.nanmin(steps["clearance"]) == pytest.approx(dr.summary["min_clearance_m"])
+
+
+def test_mjcf_filter_from_a_scenario_file():
+    path, mjcf = _paths("arm.toml", "two_link_arm.xml")
+    f = drcbf.SafetyFilter.from_scenario(path, set={"model": str(mjcf)})
+    assert (f.state_dim, f.input_dim, f.relative_degree) == (4, 2, 2)
+    assert f.objective == "min-norm"
+    u, info = f.step([-0.3, 1.2, 0.0, 0.0], [1.0, -1.0])
+    assert u.shape == (2,) and info.status == "optimal"
+
+
+def test_mjcf_scenario_in_a_batch(tmp_path):
+    path, mjcf = _paths("point-mass.toml", "point_mass.xml")
+    spec = {
+        "name": "mjcf-batch",
+        "scenarios": [str(path)],
+        "filters": ["cbf", "ho-dr-cbf"],
+        "measures": ["wasserstein-ball"],
+        "epsilons": [0.01],
+        "n_samples": [100],
+        "shifts": [{"kind": "none"}],
+        "seeds": 1,
+        "set": [f'model="{mjcf}"'],
+    }
+    res = drcbf.batch(spec, jobs=1, out=tmp_path / "episodes.jsonl", report=False)
+    assert res.outcome["ran"] == 2 and res.outcome["failed"] == 0, res.outcome
+    cols = drcbf.read_results(res.results, dataframe=False)
+    assert sorted(cols["job.filter"].tolist()) == ["cbf", "ho-dr-cbf"]
+    assert (cols["metrics.collision_steps"] == 0).all()
