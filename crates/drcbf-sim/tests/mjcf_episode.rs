@@ -153,3 +153,57 @@ fn a_free_joint_robot_is_refused_naming_the_joint() {
     let e = load_model(&scn).unwrap_err().to_string();
     assert!(e.contains("root") && e.contains("hinges or slides"), "{e}");
 }
+
+#[test]
+fn the_controller_can_model_the_arm_with_its_own_mjcf() {
+    // The world's arm as shipped; the controller's file with a heavier link 1: the
+    // derived models differ, so do the inputs, and the episode still ends at the goal.
+    let world = std::fs::read_to_string(common::model_path("two_link_arm.xml")).unwrap();
+    let heavier = world.replace(
+        r#"<inertial pos="0.5 0 0" mass="1.0""#,
+        r#"<inertial pos="0.5 0 0" mass="1.3""#,
+    );
+    assert_ne!(heavier, world, "the edit applied");
+    let dir = common::scratch("mjcf-controller-model");
+    let ctrl = dir.join("arm_controller.xml");
+    std::fs::write(&ctrl, heavier).unwrap();
+    let base = scenario("arm.toml", "two_link_arm.xml", &[]);
+    let own = scenario(
+        "arm.toml",
+        "two_link_arm.xml",
+        &[&format!("mjcf.controller_model=\"{}\"", ctrl.display())],
+    );
+    let a = run(&base, FilterKind::HoDrCbfExact);
+    let b = run(&own, FilterKind::HoDrCbfExact);
+    assert_eq!(b.outcome, Outcome::Goal, "{b:?}");
+    assert_eq!(b.collision_steps, 0);
+    assert_ne!(
+        a.control_effort, b.control_effort,
+        "the controller's model is used"
+    );
+    // A controller model of another size is refused, naming both files.
+    let one_joint = dir.join("one_joint.xml");
+    std::fs::write(
+        &one_joint,
+        r#"<mujoco><worldbody><body><joint name="q" type="hinge" axis="0 0 1"/>
+           <geom type="sphere" size="0.1" mass="1"/><site name="ee"/></body></worldbody>
+           <actuator><motor joint="q" ctrlrange="-1 1"/></actuator></mujoco>"#,
+    )
+    .unwrap();
+    let bad = scenario(
+        "arm.toml",
+        "two_link_arm.xml",
+        &[&format!(
+            "mjcf.controller_model=\"{}\"",
+            one_joint.display()
+        )],
+    );
+    let shared = load_model(&bad).unwrap();
+    let e = run_episode(&bad, FilterKind::Cbf, "cbf", &shared, &mut NoObserver)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("one_joint.xml") && e.contains("has state 2"),
+        "{e}"
+    );
+}
