@@ -179,9 +179,7 @@ def scenario(name: str) -> Dict[str, Any]:
     try:
         import tomllib  # Python ≥ 3.11
     except ImportError:  # pragma: no cover - Python 3.9/3.10
-        tomllib = None
-    if tomllib is None:
-        raise RuntimeError("drcbf.scenario needs Python ≥ 3.11 (tomllib); pass the name instead")
+        raise RuntimeError("drcbf.scenario needs Python ≥ 3.11 (tomllib); pass the name instead") from None
     return tomllib.loads(text)
 
 

@@ -2,16 +2,35 @@
 
 from __future__ import annotations
 
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
 
+__all__ = [
+    "__version__",
+    "risk",
+    "measures",
+    "Noise",
+    "w1_to_samples",
+    "dkw_radius",
+    "calibrate",
+    "SafetyFilter",
+    "StepInfo",
+    "filter_kinds",
+    "run",
+    "batch",
+    "scenario_toml",
+    "scenario_names",
+    "results_columns",
+]
+
 __version__: str
 
-ArrayLike = npt.ArrayLike
-FloatArray = npt.NDArray[np.float64]
+_ArrayLike = npt.ArrayLike
+_FloatArray = npt.NDArray[np.float64]
 
+@final
 class Noise:
     """A scalar noise law, seeded sampling and its distribution functions."""
 
@@ -35,12 +54,12 @@ class Noise:
     def to_json(self) -> str: ...
     def to_dict(self) -> Dict[str, Any]:
         """The law as the scenario's table (``{"kind": "gaussian", "mean": 0.0, "std": 0.1}``)."""
-    def sample(self, n: int, seed: int = 1) -> FloatArray:
+    def sample(self, n: int, seed: int = 1) -> _FloatArray:
         """``n`` seeded draws (at most 10⁸)."""
-    def cdf(self, t: Union[float, ArrayLike]) -> Union[float, FloatArray]: ...
-    def sf(self, t: Union[float, ArrayLike]) -> Union[float, FloatArray]: ...
-    def pdf(self, t: Union[float, ArrayLike]) -> Union[float, FloatArray]: ...
-    def quantile(self, u: Union[float, ArrayLike]) -> Union[float, FloatArray]: ...
+    def cdf(self, t: Union[float, _ArrayLike]) -> Union[float, _FloatArray]: ...
+    def sf(self, t: Union[float, _ArrayLike]) -> Union[float, _FloatArray]: ...
+    def pdf(self, t: Union[float, _ArrayLike]) -> Union[float, _FloatArray]: ...
+    def quantile(self, u: Union[float, _ArrayLike]) -> Union[float, _FloatArray]: ...
     def w1(self, other: Noise) -> float:
         """Exact type-1 Wasserstein distance to ``other``."""
     @property
@@ -50,6 +69,7 @@ class Noise:
     @property
     def kind(self) -> str: ...
 
+@final
 class StepInfo:
     """What one filter step reports; per-obstacle values in the order of ``obstacles``."""
 
@@ -59,26 +79,26 @@ class StepInfo:
     @property
     def reason(self) -> str: ...
     @property
-    def u(self) -> FloatArray: ...
+    def u(self) -> _FloatArray: ...
     @property
-    def u_nom(self) -> FloatArray: ...
+    def u_nom(self) -> _FloatArray: ...
     @property
-    def risk(self) -> FloatArray:
+    def risk(self) -> _FloatArray:
         """R(x) per obstacle on the step's samples (≤ 0: the risk condition holds)."""
     @property
-    def h(self) -> FloatArray: ...
+    def h(self) -> _FloatArray: ...
     @property
-    def row_value(self) -> FloatArray: ...
+    def row_value(self) -> _FloatArray: ...
     @property
-    def var(self) -> FloatArray: ...
+    def var(self) -> _FloatArray: ...
     @property
-    def condition(self) -> FloatArray: ...
+    def condition(self) -> _FloatArray: ...
     @property
-    def slack(self) -> FloatArray: ...
+    def slack(self) -> _FloatArray: ...
     @property
     def active(self) -> List[bool]: ...
     @property
-    def weights(self) -> Optional[List[FloatArray]]:
+    def weights(self) -> Optional[List[_FloatArray]]:
         """π per obstacle when the step was called with ``weights=True``."""
     @property
     def obstacles(self) -> List[str]: ...
@@ -90,12 +110,13 @@ class StepInfo:
     def qp_iterations(self) -> int: ...
     def to_dict(self) -> Dict[str, Any]: ...
 
+@final
 class SafetyFilter:
     """A safety filter: ``step(x, u_nom)`` → the input closest to ``u_nom`` that
     keeps every obstacle's risk condition (relaxed by slacks when infeasible)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         dynamics: Any,
         barriers: Sequence[Any],
         *,
@@ -111,7 +132,7 @@ class SafetyFilter:
         sampling: str = "per-step",
         slack_penalty: Optional[float] = None,
         seed: int = 1,
-    ) -> None:
+    ) -> SafetyFilter:
         """A filter over your own dynamics and barriers.
 
         ``dynamics``: an object with ``state_dim``, ``input_dim``, ``input_bounds``
@@ -140,30 +161,30 @@ class SafetyFilter:
         ``u_nom``). Default: the scenario's (``clf`` for dubins)."""
     def step(
         self,
-        x: ArrayLike,
-        u_nom: Optional[ArrayLike] = None,
+        x: _ArrayLike,
+        u_nom: Optional[_ArrayLike] = None,
         samples: Optional[Any] = None,
         *,
         t: float = 0.0,
         weights: bool = False,
-    ) -> Tuple[FloatArray, StepInfo]:
+    ) -> Tuple[_FloatArray, StepInfo]:
         """One step at state ``x`` (time ``t`` [s]); ``samples``: your noise
         samples (one set per obstacle, N·noise_dim values) instead of the filter's
         own draws."""
     def filter(
-        self, x: ArrayLike, u_nom: Optional[ArrayLike] = None, samples: Optional[Any] = None, *, t: float = 0.0
-    ) -> FloatArray:
+        self, x: _ArrayLike, u_nom: Optional[_ArrayLike] = None, samples: Optional[Any] = None, *, t: float = 0.0
+    ) -> _FloatArray:
         """One step returning only ``u`` (the lean call of a control loop);
         ``last_info`` holds the step's diagnostics."""
     @property
     def last_info(self) -> StepInfo:
         """The diagnostics of the last ``step`` or ``filter`` call."""
-    def time_steps(self, x: ArrayLike, u_nom: Optional[ArrayLike] = None, n: int = 1000) -> npt.NDArray[np.int64]:
+    def time_steps(self, x: _ArrayLike, u_nom: Optional[_ArrayLike] = None, n: int = 1000) -> npt.NDArray[np.int64]:
         """``n`` steps timed inside Rust [ns each]."""
-    def risk_at(self, x: ArrayLike, obstacle: int = 0) -> Tuple[float, FloatArray, FloatArray]:
+    def risk_at(self, x: _ArrayLike, obstacle: int = 0) -> Tuple[float, _FloatArray, _FloatArray]:
         """(R, ∇R, ∇²R) of ``obstacle`` at ``x`` on the current samples."""
     def reset(self, seed: int) -> None: ...
-    def samples(self, obstacle: int = 0) -> FloatArray: ...
+    def samples(self, obstacle: int = 0) -> _FloatArray: ...
     @property
     def relative_degree(self) -> int: ...
     @property
@@ -179,14 +200,14 @@ class SafetyFilter:
     @property
     def obstacles(self) -> List[str]: ...
     @property
-    def input_bounds(self) -> Tuple[FloatArray, FloatArray]: ...
+    def input_bounds(self) -> Tuple[_FloatArray, _FloatArray]: ...
 
 def measures() -> List[str]: ...
 def filter_kinds() -> List[str]: ...
 def scenario_names() -> List[str]: ...
 def scenario_toml(name: str) -> str: ...
 def risk(
-    samples: FloatArray,
+    samples: _FloatArray,
     measure: str,
     alpha: float,
     epsilon: float,
@@ -194,9 +215,9 @@ def risk(
     lam: float,
     h: float,
     path: str,
-    weights: Optional[FloatArray],
+    weights: Optional[_FloatArray],
 ) -> Tuple[Any, Any, Any, Any, Any]: ...
-def w1_to_samples(law: Noise, samples: FloatArray, support: Optional[Tuple[float, float]] = None) -> float: ...
+def w1_to_samples(law: Noise, samples: _FloatArray, support: Optional[Tuple[float, float]] = None) -> float: ...
 def dkw_radius(n: int, confidence: float, support: Tuple[float, float]) -> float: ...
 def calibrate(
     law: Noise, n: int, confidence: float, support: Optional[Tuple[float, float]], reps: int, seed: int
