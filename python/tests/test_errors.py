@@ -353,3 +353,14 @@ def test_calibrate_arguments():
         drcbf.calibrate(law, 10, confidence=1.5)
     with pytest.raises(ValueError, match="^n × reps"):
         drcbf.calibrate(law, 10**6, reps=10**3)
+
+
+def test_no_rust_panic_crosses_into_python():
+    # `goal.state = []` on the diff-drive panicked inside the episode (a known bug of
+    # the engine, to be refused by validation): whatever the engine does, Python
+    # sees an ordinary Exception (RuntimeError or, once validated, ValueError), never
+    # pyo3's PanicException, which `except Exception` would not catch.
+    with pytest.raises(Exception) as e:
+        drcbf.run("diffdrive", set={"goal.state": []})
+    assert type(e.value).__name__ != "PanicException"
+    assert isinstance(e.value, (RuntimeError, ValueError)), repr(e.value)

@@ -83,3 +83,22 @@ impl<T, E: Into<anyhow::Error>> PyResultExt<T> for Result<T, E> {
         self.map_err(|e| to_py(e.into()))
     }
 }
+
+/// The message of a caught panic, as a `RuntimeError` that says it is a bug.
+pub(crate) fn panic_error(payload: &(dyn std::any::Any + Send)) -> PyErr {
+    let msg = payload
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_owned())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".to_owned());
+    PyRuntimeError::new_err(format!(
+        "internal error (a bug in drcbf; please report it with the call that caused it): {msg}"
+    ))
+}
+
+/// Runs `f`, turning a Rust panic into a `RuntimeError` instead of pyo3's
+/// `PanicException` (a `BaseException` that `except Exception` would not catch).
+pub(crate) fn no_panic<T>(f: impl FnOnce() -> pyo3::PyResult<T>) -> pyo3::PyResult<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
+        .unwrap_or_else(|p| Err(panic_error(&*p)))
+}

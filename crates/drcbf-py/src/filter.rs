@@ -16,7 +16,7 @@ use drcbf_core::filter::{
 
 use crate::arrays::{array1, array2, check_finite, matrix, vector, vector_of};
 use crate::callbacks::{Pending, PyBarrier, PyDynamics};
-use crate::errors::{value_error, PyResultExt};
+use crate::errors::{no_panic, value_error, PyResultExt};
 use crate::noise::Noise;
 use crate::risk::measure_of;
 use crate::run::{scenario_of, Overrides};
@@ -205,7 +205,7 @@ impl SafetyFilter {
             ..defaults
         };
         let kind = cfg.kind;
-        let built = Core::new(cfg, Box::new(model), built);
+        let built = no_panic(|| Ok(Core::new(cfg, Box::new(model), built)))?;
         // A callback's own exception explains a failure best.
         if let Some(e) = pending.take() {
             return Err(e);
@@ -263,14 +263,15 @@ impl SafetyFilter {
             None => scn.filter.kind,
         };
         let py = scenario.py();
-        let inner = py
-            .detach(|| -> anyhow::Result<Core> {
+        let inner = no_panic(|| {
+            py.detach(|| -> anyhow::Result<Core> {
                 let shared = drcbf_sim::episode::load_model(&scn)?;
                 Ok(drcbf_sim::episode::build_filter(
                     &scn, kind, &shared, scn.seed,
                 )?)
             })
-            .py()?;
+            .py()
+        })?;
         Ok(SafetyFilter {
             inner,
             pending: Pending::default(),
@@ -292,7 +293,7 @@ impl SafetyFilter {
         t: f64,
         weights: bool,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, StepInfo)> {
-        let x = self.run_step(x, u_nom, samples, t)?;
+        let x = no_panic(|| self.run_step(x, u_nom, samples, t))?;
         let weights = if weights {
             let j = self.inner.barriers().len();
             let mut all = Vec::with_capacity(j);
@@ -323,7 +324,7 @@ impl SafetyFilter {
         samples: Option<&Bound<'py, PyAny>>,
         t: f64,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        self.run_step(x, u_nom, samples, t)?;
+        no_panic(|| self.run_step(x, u_nom, samples, t))?;
         Ok(PyArray1::from_slice(py, &self.out.u))
     }
 

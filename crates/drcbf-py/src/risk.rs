@@ -102,8 +102,8 @@ pub(crate) fn risk<'py>(
             )));
         }
     }
-    let ests: Vec<RiskEstimate> = py
-        .detach(|| {
+    let ests: Vec<RiskEstimate> = crate::errors::no_panic(|| {
+        py.detach(|| {
             let mut engine = RiskEngine::new();
             let mut c = vec![0.0; cols];
             w.chunks(cols)
@@ -117,7 +117,8 @@ pub(crate) fn risk<'py>(
                 })
                 .collect::<Result<Vec<_>, _>>()
         })
-        .py()?;
+        .py()
+    })?;
     if !two_d {
         let e = &ests[0];
         return Ok((

@@ -250,9 +250,7 @@ fn interruptible<T: Send>(
                     }
                 }
             }
-            let out = worker.join().map_err(|_| {
-                pyo3::exceptions::PyRuntimeError::new_err("internal error: the worker panicked")
-            });
+            let out = worker.join().map_err(|p| crate::errors::panic_error(&*p));
             match interrupt {
                 Some(e) => Err(e),
                 None => out,
