@@ -207,3 +207,17 @@ fn the_controller_can_model_the_arm_with_its_own_mjcf() {
         "{e}"
     );
 }
+
+#[test]
+fn a_scenario_file_finds_its_models_beside_it() {
+    // The shipped files name `../models/…`: not there from this crate's folder (the
+    // tests' working folder), so it is read beside the scenario file.
+    for name in ["point-mass.toml", "arm.toml"] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../drcbf-core/scenarios")
+            .join(name);
+        let scn = Scenario::from_file(&path, &[]).unwrap();
+        assert!(std::path::Path::new(&scn.model).is_file(), "{}", scn.model);
+        load_model(&scn).unwrap();
+    }
+}

@@ -48,13 +48,22 @@ impl Scenario {
         Self::from_toml_str(text, name, overrides)
     }
 
-    /// Reads a scenario file.
+    /// Reads a scenario file. A relative MJCF path (`model`,
+    /// `mjcf.controller_model`) is read from the working folder when it is there,
+    /// else from the scenario file's folder (so a file and its models can move
+    /// together).
     pub fn from_file(path: &std::path::Path, overrides: &[String]) -> Result<Self, ScenarioError> {
         let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
             path: path.display().to_string(),
             source,
         })?;
-        Self::from_toml_str(&text, &path.display().to_string(), overrides)
+        let mut s = Self::from_toml_str(&text, &path.display().to_string(), overrides)?;
+        let dir = path.parent().unwrap_or(std::path::Path::new(""));
+        s.model = beside(dir, &s.model);
+        if let Some(m) = s.mjcf.as_mut() {
+            m.controller_model = m.controller_model.as_deref().map(|c| beside(dir, c));
+        }
+        Ok(s)
     }
 
     /// Parses TOML text, applies overrides, validates.
@@ -74,5 +83,20 @@ impl Scenario {
         let s: Scenario = toml::Value::Table(table).try_into().map_err(toml_err)?;
         s.validate()?;
         Ok(s)
+    }
+}
+
+/// `model` as given, unless it is a relative path missing from the working folder
+/// but present in `dir` (the scenario file's folder): then that one.
+fn beside(dir: &std::path::Path, model: &str) -> String {
+    let p = std::path::Path::new(model);
+    if model.starts_with("builtin:") || p.is_absolute() || p.exists() {
+        return model.to_owned();
+    }
+    let q = dir.join(p);
+    if q.exists() {
+        q.display().to_string()
+    } else {
+        model.to_owned()
     }
 }
