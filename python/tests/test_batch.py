@@ -150,3 +150,30 @@ def test_read_results_of_a_missing_file(tmp_path):
     # ("error: nope.jsonl: No such file or directory (os error 2)").
     with pytest.raises(FileNotFoundError, match="No such file or directory"):
         drcbf.read_results(tmp_path / "nope.jsonl")
+
+
+def test_read_results_gives_a_dataframe_when_pandas_is_installed(tmp_path, monkeypatch):
+    # pandas is not a dependency (nor in the test venv): a stand-in module checks
+    # that read_results hands it the columns when it is importable.
+    import sys
+    import types
+
+    import drcbf
+
+    spec = {
+        "name": "df",
+        "scenarios": ["dubins"],
+        "filters": ["cbf"],
+        "measures": ["worst"],
+        "epsilons": [0.01],
+        "n_samples": [100],
+        "shifts": [{"kind": "none"}],
+        "seeds": 1,
+    }
+    res = drcbf.batch(spec, jobs=1, out=tmp_path / "e.jsonl", report=False)
+    fake = types.ModuleType("pandas")
+    fake.DataFrame = lambda columns: ("DataFrame", columns)
+    monkeypatch.setitem(sys.modules, "pandas", fake)
+    kind, cols = drcbf.read_results(res.results)
+    assert kind == "DataFrame" and cols["job.filter"].tolist() == ["cbf"]
+    assert isinstance(drcbf.read_results(res.results, dataframe=False), dict)

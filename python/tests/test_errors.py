@@ -364,3 +364,10 @@ def test_no_rust_panic_crosses_into_python():
         drcbf.run("diffdrive", set={"goal.state": []})
     assert type(e.value).__name__ != "PanicException"
     assert isinstance(e.value, (RuntimeError, ValueError)), repr(e.value)
+
+
+def test_a_model_that_does_not_fit_the_scenario_is_a_value_error():
+    # The physics layer's refusals of the user's input (an obstacle name MuJoCo's
+    # model cannot take, a site the MJCF lacks) are bad values, not solver failures.
+    with pytest.raises(ValueError, match="name must start with `obstacle`"):
+        drcbf.run("dubins", set={"obstacles": [{"kind": "circle", "name": "o", "centre": [1.0, 1.0], "radius": 0.3}]})

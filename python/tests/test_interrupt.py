@@ -97,3 +97,31 @@ def test_ctrl_c_stops_time_steps(seconds, tmp_path):
     proc.send_signal(signal.SIGINT)
     rest, _ = proc.communicate(timeout=60)
     assert proc.returncode == 3, rest
+
+
+def test_ctrl_c_stops_a_run_between_steps(tmp_path):
+    script = textwrap.dedent(
+        """
+        import sys, drcbf
+        print("started", flush=True)
+        try:
+            # About 500 000 control steps: far longer than the test waits.
+            drcbf.run("dubins", compare=["cbf"], set={
+                "duration_secs": 5000.0,
+                "goal.state": [1e5, 1e5, 0.0],
+                "obstacles": [{"kind": "circle", "name": "obstacle_0", "centre": [-50.0, -50.0], "radius": 0.4}],
+            })
+        except KeyboardInterrupt:
+            print("interrupted", flush=True)
+            sys.exit(3)
+        print("finished", flush=True)
+        """
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, cwd=tmp_path)
+    assert proc.stdout.readline().strip() == "started"
+    time.sleep(1.5)
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    rest, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 3, rest
+    assert time.monotonic() - t0 < 10

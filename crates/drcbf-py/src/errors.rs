@@ -1,8 +1,8 @@
 //! Rust errors as Python exceptions, with the command line's one-line message.
 //!
 //! Files → `OSError` (`FileNotFoundError`, `PermissionError` where they fit); bad
-//! values, scenarios and batch definitions → `ValueError`; a solver or simulation
-//! that gave up → `RuntimeError`.
+//! values, scenarios, models that do not fit them and batch definitions →
+//! `ValueError`; a solver or simulation that gave up → `RuntimeError`.
 
 use pyo3::exceptions::{
     PyFileNotFoundError, PyOSError, PyPermissionError, PyRuntimeError, PyValueError,
@@ -15,6 +15,8 @@ use drcbf_core::filter::FilterError;
 use drcbf_core::fsio::OutputError;
 use drcbf_core::risk::RiskError;
 use drcbf_core::scenario::ScenarioError;
+use drcbf_sim::episode::EpisodeError;
+use drcbf_sim::SimError;
 
 /// The exception for `e`, its message the CLI's one line.
 pub(crate) fn to_py(e: anyhow::Error) -> PyErr {
@@ -45,6 +47,14 @@ pub(crate) fn to_py(e: anyhow::Error) -> PyErr {
         c.is::<ParamError>()
             || c.is::<ScenarioError>()
             || c.is::<RiskError>()
+            || c.downcast_ref::<SimError>().is_some_and(sim_bad_value)
+            || c.downcast_ref::<EpisodeError>().is_some_and(|e| match e {
+                // Transparent wrappers: their inner error is not in the chain.
+                EpisodeError::Sim(s) => sim_bad_value(s),
+                EpisodeError::Filter(f) => filter_bad_value(f),
+                EpisodeError::Mismatch(_) => true,
+                EpisodeError::Interrupted => false,
+            })
             || matches!(
                 c.downcast_ref::<BatchError>(),
                 Some(
@@ -56,16 +66,40 @@ pub(crate) fn to_py(e: anyhow::Error) -> PyErr {
                         | BatchError::Unreadable { .. }
                 )
             )
-            || matches!(
-                c.downcast_ref::<FilterError>(),
-                Some(FilterError::InvalidConfig { .. } | FilterError::NonFiniteState { .. })
-            )
+            || c.downcast_ref::<FilterError>()
+                .is_some_and(filter_bad_value)
     });
     if bad_value {
         PyValueError::new_err(msg)
     } else {
         PyRuntimeError::new_err(msg)
     }
+}
+
+/// A physics-layer error caused by the input (a model or scenario that does not fit).
+fn sim_bad_value(e: &SimError) -> bool {
+    matches!(
+        e,
+        SimError::Load { .. }
+            | SimError::Missing { .. }
+            | SimError::Invalid { .. }
+            | SimError::UnknownRobot { .. }
+            | SimError::WrongKind { .. }
+            | SimError::Length { .. }
+            | SimError::Period { .. }
+            | SimError::BadObstacle { .. }
+            | SimError::MissingObstacleFrame { .. }
+            | SimError::Params(_)
+    )
+}
+
+/// A filter error caused by the input (its settings, a non-finite state, a bad
+/// risk parameter).
+fn filter_bad_value(e: &FilterError) -> bool {
+    matches!(
+        e,
+        FilterError::InvalidConfig { .. } | FilterError::NonFiniteState { .. }
+    ) || std::error::Error::source(e).is_some_and(|s| s.is::<RiskError>())
 }
 
 /// A `ValueError` with `msg`.
