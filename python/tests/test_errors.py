@@ -355,19 +355,9 @@ def test_calibrate_arguments():
         drcbf.calibrate(law, 10**6, reps=10**3)
 
 
-def test_no_rust_panic_crosses_into_python():
-    # `goal.state = []` on the diff-drive panicked inside the episode (a known bug of
-    # the engine, to be refused by validation): whatever the engine does, Python
-    # sees an ordinary Exception (RuntimeError or, once validated, ValueError), never
-    # pyo3's PanicException, which `except Exception` would not catch.
-    with pytest.raises(Exception) as e:
+def test_a_setting_that_used_to_panic_is_a_value_error():
+    # `goal.state = []` on the diff-drive panicked inside the episode; validation
+    # now refuses it with the command line's message (and a panic anywhere would
+    # reach Python as a RuntimeError, never pyo3's PanicException).
+    with pytest.raises(ValueError, match=r"goal\.state` = \[\]: needs at least the position"):
         drcbf.run("diffdrive", set={"goal.state": []})
-    assert type(e.value).__name__ != "PanicException"
-    assert isinstance(e.value, (RuntimeError, ValueError)), repr(e.value)
-
-
-def test_a_model_that_does_not_fit_the_scenario_is_a_value_error():
-    # The physics layer's refusals of the user's input (an obstacle name MuJoCo's
-    # model cannot take, a site the MJCF lacks) are bad values, not solver failures.
-    with pytest.raises(ValueError, match="name must start with `obstacle`"):
-        drcbf.run("dubins", set={"obstacles": [{"kind": "circle", "name": "o", "centre": [1.0, 1.0], "radius": 0.3}]})

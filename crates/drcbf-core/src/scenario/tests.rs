@@ -58,6 +58,13 @@ fn hostile_overrides_fail_naming_the_key() {
             "epsilon",
         ),
         ("dubins", &["goal.state=[nan, 0, 0]"], "goal.state"),
+        // These two panicked in the episode before validation refused them.
+        ("diffdrive", &["goal.state=[]"], "goal.state"),
+        (
+            "dubins",
+            &["initial_jitter=[1e308, 1e308, 1e308]"],
+            "initial_jitter",
+        ),
         ("dubins", &["goal.tolerance_m=0"], "goal.tolerance_m"),
         ("dubins", &["goal.tolerance_m=-1"], "goal.tolerance_m"),
         ("dubins", &["goal.tolerance_m=nan"], "goal.tolerance_m"),

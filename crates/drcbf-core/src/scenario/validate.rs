@@ -3,6 +3,9 @@
 
 use super::{Epsilon, QpObjective, Realise, Robot, Scenario, ScenarioError};
 
+/// The widest `initial_jitter` half-width accepted.
+const MAX_JITTER: f64 = 1e6;
+
 /// Bytes an episode keeps per control step (an estimate for the limit's message).
 const BYTES_PER_STEP: u64 = 1_000;
 
@@ -179,6 +182,14 @@ impl Scenario {
         if let Some(g) = &self.goal {
             if g.state.iter().any(|v| !v.is_finite()) {
                 return Err(self.invalid("goal.state", &g.state, "entries must be finite"));
+            }
+            // Every robot's goal check reads the position (x, y) from it.
+            if g.state.len() < 2 {
+                return Err(self.invalid(
+                    "goal.state",
+                    &g.state,
+                    "needs at least the position (x, y): 2 entries or more",
+                ));
             }
             if !(g.tolerance_m.is_finite() && g.tolerance_m > 0.0) {
                 return Err(self.invalid(
@@ -468,19 +479,20 @@ impl Scenario {
         Ok(())
     }
 
-    /// The initial jitter: none, or `n` half-widths ≥ 0.
+    /// `initial_jitter`: none, or `n` half-widths in `[0, MAX_JITTER]` (a wider one would
+    /// overflow the uniform draw; no state is that far from its start).
     fn validate_jitter(&self, n: usize) -> Result<(), ScenarioError> {
         if !self.initial_jitter.is_empty()
             && (self.initial_jitter.len() != n
                 || self
                     .initial_jitter
                     .iter()
-                    .any(|v| !(v.is_finite() && *v >= 0.0)))
+                    .any(|v| !(v.is_finite() && (0.0..=MAX_JITTER).contains(v))))
         {
             return Err(self.invalid(
                 "initial_jitter",
                 &self.initial_jitter,
-                &format!("needs {n} entries ≥ 0 (or none)"),
+                &format!("needs {n} entries in [0, {MAX_JITTER:e}] (or none)"),
             ));
         }
         Ok(())
