@@ -353,3 +353,56 @@ fn the_program_path_is_accurate_at_large_magnitudes() {
         );
     }
 }
+
+#[test]
+fn an_output_is_never_one_of_the_inputs() {
+    // `drcbf run --config c.toml --summary c.toml` replaced the scenario with JSON;
+    // `batch merge --out s1.jsonl s1.jsonl s2.jsonl` overwrote a shard.
+    let d = scratch("output-is-input");
+    let (code, scenario, _) = run(&d, &["scenarios", "dubins"]);
+    assert_eq!(code, 0);
+    std::fs::write(d.join("c.toml"), &scenario).unwrap();
+    for opt in ["--summary", "--steps", "--save"] {
+        fails_with(
+            &d,
+            &["run", "--config", "c.toml", opt, "c.toml"],
+            &format!("c.toml is given as both --config and {opt}"),
+        );
+    }
+    // Through a link too.
+    std::os::unix::fs::symlink("c.toml", d.join("link.json")).unwrap();
+    fails_with(
+        &d,
+        &["run", "--config", "c.toml", "--summary", "link.json"],
+        "is given as both --config and --summary",
+    );
+    assert_eq!(std::fs::read_to_string(d.join("c.toml")).unwrap(), scenario);
+    std::fs::write(d.join("s1.jsonl"), "shard one\n").unwrap();
+    std::fs::write(d.join("s2.jsonl"), "shard two\n").unwrap();
+    fails_with(
+        &d,
+        &[
+            "batch", "merge", "--out", "s1.jsonl", "s1.jsonl", "s2.jsonl",
+        ],
+        "s1.jsonl is given as both an input shard and --out",
+    );
+    assert_eq!(
+        std::fs::read_to_string(d.join("s1.jsonl")).unwrap(),
+        "shard one\n"
+    );
+}
+
+#[test]
+fn a_controller_named_twice_is_refused_as_in_a_batch() {
+    let d = scratch("compare-twice");
+    fails_with(
+        &d,
+        &["run", "dubins", "--compare", "cbf,cbf"],
+        "controller `cbf` is given twice in --compare: each runs once",
+    );
+    fails_with(
+        &d,
+        &["run", "dubins", "--compare", "none,nominal"],
+        "controller `nominal` is given twice in --compare (as `none` too)",
+    );
+}

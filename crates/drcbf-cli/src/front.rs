@@ -2,7 +2,7 @@
 //! package): the scenario a user names, the controllers to compare, the episodes
 //! run in turn, and the summary document (`drcbf run --summary`).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Result};
 
@@ -28,8 +28,56 @@ pub fn load_scenario(
     })
 }
 
-/// The filters to run with their labels: `compare`'s, else the scenario's own.
+/// The files a run reads besides its built-in data: the scenario file and the
+/// MJCF files it names (`model`, `mjcf.controller_model`), with the option or key
+/// that names each.
+pub fn input_files(config: Option<&Path>, scn: &Scenario) -> Vec<(&'static str, PathBuf)> {
+    let mut v = Vec::new();
+    if let Some(c) = config {
+        v.push(("--config", c.to_path_buf()));
+    }
+    if !scn.model.starts_with("builtin:") {
+        v.push(("the scenario's model", PathBuf::from(&scn.model)));
+    }
+    if let Some(c) = scn.mjcf.as_ref().and_then(|m| m.controller_model.as_ref()) {
+        v.push(("mjcf.controller_model", PathBuf::from(c)));
+    }
+    v
+}
+
+/// Refuses an output that resolves (through links) to one of the inputs: writing
+/// it would replace the file being read.
+pub fn check_not_inputs<'a>(
+    outputs: &[(&str, &Path)],
+    inputs: impl IntoIterator<Item = (&'a str, &'a Path)>,
+) -> Result<()> {
+    for (input, i) in inputs {
+        for (output, o) in outputs {
+            drcbf_core::fsio::check_distinct(&[(input, i), (output, o)])?;
+        }
+    }
+    Ok(())
+}
+
+/// The filters to run with their labels: `compare`'s, else the scenario's own;
+/// a filter named twice (also through an alias, `none` and `nominal`) is refused,
+/// as a batch refuses it.
 pub fn controllers(compare: &[String], scn: &Scenario) -> Result<Vec<(FilterKind, String)>> {
+    let kinds = controllers_as_given(compare, scn)?;
+    for (i, (k, label)) in kinds.iter().enumerate() {
+        if let Some((_, first)) = kinds[..i].iter().find(|(k0, _)| k0 == k) {
+            let alias = if first == label {
+                String::new()
+            } else {
+                format!(" (as `{first}` too)")
+            };
+            bail!("controller `{label}` is given twice in --compare{alias}: each runs once");
+        }
+    }
+    Ok(kinds)
+}
+
+fn controllers_as_given(compare: &[String], scn: &Scenario) -> Result<Vec<(FilterKind, String)>> {
     Ok(if compare.is_empty() {
         vec![(scn.filter.kind, scn.filter.kind.as_str().to_owned())]
     } else {

@@ -65,6 +65,11 @@ pub(crate) fn cmd_batch(a: BatchArgs) -> Result<()> {
 
 /// `drcbf batch merge`: combines shard outputs into `out`.
 fn cmd_merge(out: &Path, inputs: &[PathBuf]) -> Result<()> {
+    // The output must not be one of the shards it reads.
+    crate::front::check_not_inputs(
+        &[("--out", out)],
+        inputs.iter().map(|p| ("an input shard", p.as_path())),
+    )?;
     let m = batch::merge(inputs, out)?;
     for p in &m.torn {
         ewriteln!(

@@ -29,7 +29,7 @@ pub(crate) fn cmd_run(a: RunArgs) -> Result<()> {
     }
     let scn = super::load_scenario(a.scenario.as_deref(), a.config.as_deref(), &overrides)?;
     let kinds = crate::front::controllers(&a.compare, &scn)?;
-    check_outputs(&a)?;
+    check_outputs(&a, &scn)?;
     let user_blueprint = user_blueprint(&a)?;
     let shared = episode::load_model(&scn)?;
     let mut recorder = drcbf_record::episode::open(
@@ -73,8 +73,9 @@ pub(crate) fn cmd_run(a: RunArgs) -> Result<()> {
 }
 
 /// Checks before any work that the recording goes to one sink and that the
-/// output files are distinct and can be written.
-fn check_outputs(a: &RunArgs) -> Result<()> {
+/// output files are distinct, none of them an input (the scenario file, the
+/// blueprint, an MJCF), and can be written.
+fn check_outputs(a: &RunArgs, scn: &Scenario) -> Result<()> {
     let sinks = [a.save.is_some(), a.connect.is_some(), a.spawn];
     if sinks.iter().filter(|s| **s).count() > 1 {
         bail!("give one of --save, --connect, --spawn: a recording goes to one sink");
@@ -88,6 +89,15 @@ fn check_outputs(a: &RunArgs) -> Result<()> {
     .filter_map(|(n, p)| p.map(|p| (n, p)))
     .collect();
     drcbf_core::fsio::check_distinct(&outputs)?;
+    let inputs = crate::front::input_files(a.config.as_deref(), scn);
+    let blueprint = a.blueprint.as_deref().map(|p| ("--blueprint", p));
+    crate::front::check_not_inputs(
+        &outputs,
+        inputs
+            .iter()
+            .map(|(n, p)| (*n, p.as_path()))
+            .chain(blueprint),
+    )?;
     for (_, p) in &outputs {
         prepare_output(p)?;
     }
