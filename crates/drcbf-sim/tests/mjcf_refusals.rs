@@ -1,0 +1,173 @@
+//! What the MJCF-derived model refuses, each refusal naming the element: free and
+//! ball joints, actuators not affine in their control, unlimited controls, force
+//! limits and constraints (unless the options allow them). The models it accepts
+//! are checked against closed forms and MuJoCo in `mjcf_model.rs`.
+
+use drcbf_core::dynamics::ControlAffine;
+use drcbf_sim::mjcf::ActuatorIssue;
+use drcbf_sim::{MjcfError, MjcfModel, MjcfOptions};
+
+#[path = "../../../tests/common/mod.rs"]
+mod common;
+use common::model_path;
+#[path = "mjcf_common/mod.rs"]
+mod mjcf_common;
+use mjcf_common::point_mass_variant;
+
+#[test]
+fn diffdrive_is_refused_for_its_free_joint() {
+    let err = MjcfModel::from_path(model_path("diffdrive.xml")).expect_err("free joint");
+    eprintln!("diff-drive: {err}");
+    assert!(
+        matches!(&err, MjcfError::UnsupportedJoint { joint, kind: "free", .. } if joint == "root"),
+        "{err:?}"
+    );
+}
+
+fn refused(xml: &str, label: &str) -> MjcfError {
+    let err = MjcfModel::from_xml(xml, label).expect_err(label);
+    eprintln!("{label}: {err}");
+    err
+}
+
+#[test]
+fn free_and_ball_joints_are_refused_by_name() {
+    let free = r#"<mujoco><worldbody><body><freejoint name="root"/>
+        <geom type="sphere" size="0.1"/></body></worldbody>
+        <actuator><motor joint="root" gear="1 0 0 0 0 0" ctrlrange="-1 1"/></actuator></mujoco>"#;
+    let err = refused(free, "free joint");
+    assert!(
+        matches!(&err, MjcfError::UnsupportedJoint { joint, kind: "free", .. } if joint == "root")
+    );
+    assert!(err.to_string().contains("`root`"));
+    let ball = r#"<mujoco><worldbody><body><joint name="hip" type="ball"/>
+        <geom type="sphere" size="0.1"/></body></worldbody>
+        <actuator><motor joint="hip" gear="1 0 0" ctrlrange="-1 1"/></actuator></mujoco>"#;
+    let err = refused(ball, "ball joint");
+    assert!(
+        matches!(&err, MjcfError::UnsupportedJoint { joint, kind: "ball", .. } if joint == "hip")
+    );
+}
+
+#[test]
+fn actuators_with_activation_dynamics_are_refused_by_name() {
+    let motors = r#"<motor joint="y" ctrlrange="-1 1"/>"#;
+    let cases = [
+        (
+            r#"<general name="lagged" joint="x" dyntype="filter" dynprm="0.1" ctrlrange="-1 1"/>"#,
+            "lagged",
+            ActuatorIssue::Dynamics("filter"),
+        ),
+        (
+            r#"<general name="summed" joint="x" dyntype="integrator" actrange="-1 1" ctrlrange="-1 1"/>"#,
+            "summed",
+            ActuatorIssue::Dynamics("integrator"),
+        ),
+        (
+            r#"<intvelocity name="intv" joint="x" kp="10" actrange="-1 1" ctrlrange="-1 1"/>"#,
+            "intv",
+            ActuatorIssue::Dynamics("integrator"),
+        ),
+        (
+            r#"<cylinder name="piston" joint="x" ctrlrange="0 1"/>"#,
+            "piston",
+            ActuatorIssue::Dynamics("filter"),
+        ),
+    ];
+    for (actuator, name, issue) in cases {
+        let xml = point_mass_variant("", &format!("{actuator}{motors}"));
+        let err = refused(&xml, name);
+        match &err {
+            MjcfError::UnsupportedActuator {
+                actuator, issue: i, ..
+            } => assert_eq!((actuator.as_str(), i), (name, &issue)),
+            other => panic!("{name}: expected UnsupportedActuator, got {other:?}"),
+        }
+        assert!(err.to_string().contains(&format!("`{name}`")));
+    }
+}
+
+#[test]
+fn unlimited_controls_constraints_and_limits_are_refused_unless_allowed() {
+    let unlimited = point_mass_variant(
+        "",
+        r#"<motor name="free_ux" joint="x"/><motor joint="y" ctrlrange="-1 1"/>"#,
+    );
+    let err = refused(&unlimited, "unlimited control");
+    assert!(matches!(&err, MjcfError::UnlimitedControl { actuator, .. } if actuator == "free_ux"));
+    let allowed = MjcfModel::from_xml_with(
+        &unlimited,
+        "unlimited control, bound 50",
+        &MjcfOptions {
+            unlimited_ctrl: Some(50.0),
+            ..MjcfOptions::default()
+        },
+    )
+    .expect("bounded by the option");
+    let (lo, hi) = allowed.input_bounds();
+    assert_eq!((lo[0], hi[0], lo[1], hi[1]), (-50.0, 50.0, -1.0, 1.0));
+    let bad_bound = MjcfModel::from_xml_with(
+        &unlimited,
+        "bad bound",
+        &MjcfOptions {
+            unlimited_ctrl: Some(f64::INFINITY),
+            ..MjcfOptions::default()
+        },
+    );
+    assert!(matches!(bad_bound, Err(MjcfError::InvalidParameter { .. })));
+
+    let friction = point_mass_variant(
+        r#"frictionloss="0.1""#,
+        r#"<motor joint="x" ctrlrange="-1 1"/><motor joint="y" ctrlrange="-1 1"/>"#,
+    );
+    let err = refused(&friction, "friction loss");
+    assert!(matches!(&err, MjcfError::Constraint { element: "joint", name, .. } if name == "x"));
+    let ignored = MjcfModel::from_xml_with(
+        &friction,
+        "friction loss ignored",
+        &MjcfOptions {
+            ignore_constraints: true,
+            ..MjcfOptions::default()
+        },
+    );
+    assert!(ignored.is_ok());
+
+    let equality = r#"<mujoco><worldbody><body><joint name="a" type="hinge"/><geom type="sphere" size="0.1"/>
+        <body pos="0 0 1"><joint name="b" type="hinge"/><geom type="sphere" size="0.1"/></body></body></worldbody>
+        <equality><joint name="coupled" joint1="a" joint2="b"/></equality>
+        <actuator><motor joint="a" ctrlrange="-1 1"/></actuator></mujoco>"#;
+    let err = refused(equality, "equality");
+    assert!(
+        matches!(&err, MjcfError::Constraint { element: "equality", name, .. } if name == "coupled")
+    );
+
+    let joint_limit = point_mass_variant(
+        r#"actuatorfrcrange="-0.5 0.5""#,
+        r#"<motor joint="x" ctrlrange="-1 1"/><motor joint="y" ctrlrange="-1 1"/>"#,
+    );
+    let err = refused(&joint_limit, "joint actuator force range");
+    assert!(matches!(&err, MjcfError::ForceLimited { element: "joint", name, .. } if name == "x"));
+
+    let no_actuators = point_mass_variant("", "");
+    assert!(matches!(
+        refused(&no_actuators, "no actuators"),
+        MjcfError::Empty {
+            what: "actuators",
+            ..
+        }
+    ));
+    assert!(matches!(
+        refused(
+            "<mujoco><worldbody><geom size=\"1\"/></worldbody></mujoco>",
+            "no dofs"
+        ),
+        MjcfError::Empty {
+            what: "degrees of freedom",
+            ..
+        }
+    ));
+    assert!(matches!(
+        refused("<mujoco><bogus/></mujoco>", "malformed"),
+        MjcfError::Load { .. }
+    ));
+}
