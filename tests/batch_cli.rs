@@ -359,6 +359,51 @@ fn merge_writes_through_links_and_refuses_missing_foreign_empty_or_corrupt_shard
     assert!(stdout(&o).contains("1 duplicate"), "{}", stdout(&o));
     assert_eq!(lines(&d.join("m.jsonl")), 2);
     assert!(partials(&d).is_empty(), "{:?}", partials(&d));
+    // A shard left out is named (before, "merged 1 episodes" and exit 0) …
+    std::fs::remove_file(d.join("m.jsonl")).unwrap();
+    let o = drcbf_any(&d, &["batch", "merge", "--out", "m.jsonl", "s1.jsonl"]);
+    assert_refused(&o, &["shard 2/2", "--allow-missing"]);
+    assert!(!d.join("m.jsonl").exists());
+    // … and merged without only when asked, with a warning; the incomplete
+    // result keeps its shard tags, so adding the missing shard later completes it.
+    let o = drcbf(
+        &d,
+        &[
+            "batch",
+            "merge",
+            "--allow-missing",
+            "--out",
+            "m.jsonl",
+            "s1.jsonl",
+        ],
+    );
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("without shard 2/2"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    drcbf(
+        &d,
+        &[
+            "batch",
+            "merge",
+            "--out",
+            "all.jsonl",
+            "m.jsonl",
+            "s2.jsonl",
+        ],
+    );
+    assert!(read_records(&d.join("all.jsonl"))
+        .unwrap()
+        .iter()
+        .all(|r| r.shard.is_none()));
+    // More shards than jobs: some shard would be empty, indistinguishable from a
+    // lost one.
+    let o = drcbf_any(
+        &d,
+        &["batch", "tiny.toml", "--shard", "1/3", "--out", "x.jsonl"],
+    );
+    assert_refused(&o, &["1/3", "2 jobs"]);
 }
 
 #[test]

@@ -406,3 +406,284 @@ fn a_controller_named_twice_is_refused_as_in_a_batch() {
         "controller `nominal` is given twice in --compare (as `none` too)",
     );
 }
+
+#[cfg(feature = "mujoco")]
+const TINY_BATCH: &str = "name = \"tiny\"\nscenarios = [\"dubins\"]\nfilters = [\"cbf\"]\nseeds = 2\nset = [\"duration_secs=0.3\"]\n";
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn a_batch_whose_stdout_fails_still_writes_its_report() {
+    let d = scratch("batch-stdout");
+    std::fs::write(d.join("b.toml"), TINY_BATCH).expect("write");
+    // `drcbf batch b.toml > /dev/full` (or `| true`): before, the tally line failed
+    // first and `report/` was never written.
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .expect("/dev/full");
+    let out = drcbf(&d, &["batch", "b.toml", "--jobs", "1", "--out", "r.jsonl"])
+        .stdout(full)
+        .stderr(Stdio::piped())
+        .output()
+        .expect("spawn");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("standard output"), "{err}");
+    assert!(d.join("report/report.md").is_file(), "{:?}", entries(&d));
+    assert!(d.join("report/report.json").is_file());
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn a_report_counts_only_the_current_batch_definition() {
+    let d = scratch("stale");
+    std::fs::write(d.join("b.toml"), TINY_BATCH).expect("write");
+    let ok = |args: &[&str]| {
+        let (code, out, err) = run(&d, args);
+        assert_eq!(code, 0, "{args:?}: {out}{err}");
+        (out, err)
+    };
+    ok(&["batch", "b.toml", "--jobs", "1", "--out", "r.jsonl"]);
+    // A resume with `base_seed` changed: seeds 1 and 2 now; seed 0 is stale.
+    std::fs::write(d.join("b.toml"), format!("{TINY_BATCH}base_seed = 1\n")).expect("write");
+    let (_, err) = ok(&["batch", "b.toml", "--jobs", "1", "--out", "r.jsonl"]);
+    assert!(err.contains("left out 2 records"), "{err}");
+    let episodes = |dir: &str| -> Vec<u64> {
+        let text = std::fs::read_to_string(d.join(dir).join("report.json")).expect("report");
+        let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+        v.as_array()
+            .expect("cells")
+            .iter()
+            .map(|c| c["episodes"].as_u64().expect("episodes"))
+            .collect()
+    };
+    // Before, the cell counted 3 episodes: seed 0 of the old definition too.
+    assert_eq!(episodes("report"), [2]);
+    // `report` alone: the newest definition, unless told otherwise.
+    ok(&["report", "r.jsonl", "--out", "newest"]);
+    assert_eq!(episodes("newest"), [2]);
+    let (_, err) = ok(&["report", "r.jsonl", "--out", "all", "--all-definitions"]);
+    assert!(err.contains("counted together"), "{err}");
+    assert_eq!(episodes("all"), [3]);
+}
+
+#[test]
+fn every_risk_option_is_checked_and_the_program_is_checked_against_the_closed_form() {
+    let d = scratch("risk-options");
+    std::fs::write(d.join("s.txt"), "0.1\n-0.2\n0.3\n0.05\n").expect("write");
+    let risk = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = ["risk", "--samples", "s.txt"]
+            .iter()
+            .map(|s| (*s).to_owned())
+            .collect();
+        v.extend(extra.iter().map(|s| (*s).to_owned()));
+        v
+    };
+    // Options the measure does not read were accepted out of range; 1e151 passed
+    // the documented 1e150 bound; 1e308 ended in "non-finite `value (overflow)`"
+    // or Clarabel's "DualInfeasible" without naming the option.
+    for (extra, needle) in [
+        (&["--measure", "cvar", "--epsilon", "-1"][..], "--epsilon"),
+        (&["--measure", "cvar", "--lambda", "nan"][..], "--lambda"),
+        (&["--measure", "cvar", "--support", "5,-5"][..], "--support"),
+        (&["--measure", "mean", "--alpha", "1.5"][..], "--alpha"),
+        (
+            &["--measure", "wasserstein-ball", "--epsilon", "1e151"][..],
+            "--epsilon",
+        ),
+        (
+            &["--measure", "wasserstein-ball", "--epsilon", "1e308"][..],
+            "--epsilon",
+        ),
+        (
+            &[
+                "--measure",
+                "wasserstein-penalty",
+                "--lambda",
+                "1e308",
+                "--support",
+                "-1,1",
+                "--path",
+                "program",
+            ][..],
+            "--lambda",
+        ),
+    ] {
+        let args = risk(extra);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        fails_with(&d, &args, needle);
+    }
+    let err = fails_with(
+        &d,
+        &[
+            "risk",
+            "--measure",
+            "cvar",
+            "--samples",
+            "s.txt",
+            "--epsilon",
+            "-1",
+        ],
+        "does not use it",
+    );
+    assert!(err.contains("cvar"), "{err}");
+    // `--epsilon 1e12 --path program` said "Solved" with the value 131.1 where
+    // the closed form is 0.3: now an error naming both.
+    fails_with(
+        &d,
+        &[
+            "risk",
+            "--measure",
+            "wasserstein-ball",
+            "--epsilon",
+            "1e12",
+            "--support",
+            "-0.5,0.5",
+            "--path",
+            "program",
+            "--samples",
+            "s.txt",
+        ],
+        "inaccurate",
+    );
+}
+
+#[test]
+fn negative_numbers_are_errors_naming_their_option() {
+    let d = scratch("negative");
+    // clap read `-1` as an unknown flag: "unexpected argument '-1'".
+    for (args, name) in [
+        (&["batch", "b.toml", "--jobs", "-1"][..], "--jobs"),
+        (&["batch", "b.toml", "--jobs", "1000000000"][..], "--jobs"),
+        (&["batch", "b.toml", "--jobs", "0"][..], "--jobs"),
+        (&["run", "dubins", "--seed", "-1"][..], "--seed"),
+        (
+            &["calibrate", "dubins", "--confidence", "-0.5"][..],
+            "--confidence",
+        ),
+        (&["calibrate", "dubins", "--reps", "-3"][..], "--reps"),
+    ] {
+        let err = fails_with(&d, args, name);
+        assert!(!err.contains("unexpected argument"), "{args:?}: {err}");
+    }
+}
+
+#[cfg(all(feature = "mujoco", feature = "rerun"))]
+#[test]
+fn a_recording_that_cannot_be_written_names_the_file_and_the_cause_and_leaves_nothing() {
+    use std::os::unix::process::CommandExt;
+    let d = scratch("fsize");
+    std::fs::write(d.join("old.rrd"), b"previous").expect("write");
+    // A 64 KiB file-size limit stands in for a full disk (with SIGXFSZ ignored a
+    // write past it fails with EFBIG, as a full disk fails with ENOSPC). Before:
+    // "cannot flush the recording: File-writer thread shut down prematurely" and
+    // an `old.rrd.partial-<pid>` left behind.
+    let mut cmd = drcbf(
+        &d,
+        &[
+            "run",
+            "dubins",
+            "--set",
+            "duration_secs=2.0",
+            "--save",
+            "old.rrd",
+        ],
+    );
+    // SAFETY: async-signal-safe calls only, between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            let lim = libc::rlimit {
+                rlim_cur: 64 * 1024,
+                rlim_max: 64 * 1024,
+            };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &lim) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let out = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .output()
+        .expect("spawn");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("old.rrd"), "{err}");
+    assert!(err.contains("os error"), "no cause in: {err}");
+    assert_eq!(entries(&d), ["old.rrd"], "partial left behind");
+    assert_eq!(std::fs::read(d.join("old.rrd")).expect("read"), b"previous");
+}
+
+#[test]
+fn a_closed_stdout_or_a_full_one_for_help_is_an_error_on_stderr() {
+    let d = scratch("closed");
+    // `drcbf --help > /dev/full` exited 2 with nothing on stderr.
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .expect("/dev/full");
+    let out = drcbf(&d, &["--help"])
+        .stdout(full)
+        .stderr(Stdio::piped())
+        .output()
+        .expect("spawn");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("standard output"), "{err}");
+    // `drcbf scenarios dubins >&-` (stdout closed, not a pipe) exited 0 with the
+    // output silently lost: now exit 2 before any work.
+    use std::os::unix::process::CommandExt;
+    let mut cmd = drcbf(&d, &["scenarios", "dubins"]);
+    // SAFETY: close(2) only, between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::close(1);
+            Ok(())
+        });
+    }
+    let out = cmd.stderr(Stdio::piped()).output().expect("spawn");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("standard output is closed"), "{err}");
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn records_of_a_newer_format_and_control_characters_are_not_taken_in() {
+    let d = scratch("format");
+    std::fs::write(d.join("b.toml"), TINY_BATCH).expect("write");
+    let (code, _, err) = run(
+        &d,
+        &[
+            "batch",
+            "b.toml",
+            "--jobs",
+            "1",
+            "--out",
+            "r.jsonl",
+            "--no-report",
+        ],
+    );
+    assert_eq!(code, 0, "{err}");
+    // `identity.format = 9` was counted by `report` as if this build knew it.
+    let text = std::fs::read_to_string(d.join("r.jsonl")).expect("read");
+    assert!(text.contains("\"format\":2"), "{text}");
+    std::fs::write(
+        d.join("r.jsonl"),
+        text.replacen("\"format\":2", "\"format\":9", 1),
+    )
+    .expect("write");
+    fails_with(&d, &["report", "r.jsonl"], "record format 9");
+    // A carriage return in a samples file was echoed raw into the terminal.
+    std::fs::write(d.join("s.txt"), "0.1\n1\r2\n").expect("write");
+    let err = fails_with(
+        &d,
+        &["risk", "--measure", "cvar", "--samples", "s.txt"],
+        "s.txt:2",
+    );
+    assert!(!err.contains('\r'), "{err:?}");
+    assert!(err.contains("\\r"), "{err:?}");
+}

@@ -32,6 +32,10 @@ pub(crate) enum Command {
         /// Output folder (default: beside the results).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Count the records of every batch definition in the file, not only the
+        /// newest run's (an edit of `set` or `base_seed` starts a new definition).
+        #[arg(long)]
+        all_definitions: bool,
     },
     /// Choose ε from data: the (1 − β) quantile of W1(P, P̂_N) by simulation for a
     /// scenario's true noise, next to the DKW bound of its declared support.
@@ -54,16 +58,26 @@ pub(crate) struct CalibrateArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub(crate) set: Vec<String>,
     /// Sample counts N, comma separated.
-    #[arg(long, value_delimiter = ',', default_value = "10,100,1000")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "10,100,1000",
+        allow_hyphen_values = true
+    )]
     pub(crate) n: Vec<usize>,
     /// Confidence levels 1 − β, comma separated.
-    #[arg(long, value_delimiter = ',', default_value = "0.9,0.95,0.99")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.9,0.95,0.99",
+        allow_hyphen_values = true
+    )]
     pub(crate) confidence: Vec<f64>,
     /// Simulated sample sets per N.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, allow_hyphen_values = true)]
     pub(crate) reps: usize,
     /// Seed of the simulation.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
     pub(crate) seed: u64,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
@@ -121,7 +135,7 @@ pub(crate) struct RunArgs {
     pub(crate) compare: Vec<String>,
     /// Override the seed (0 ..= 2⁶³ − 1: the largest integer TOML can hold, so the
     /// scenario with its seed can be written back as TOML).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64), allow_hyphen_values = true)]
     pub(crate) seed: Option<u64>,
     /// Write a Rerun recording to this .rrd file.
     #[arg(long)]
@@ -153,9 +167,9 @@ pub(crate) struct BatchArgs {
     pub(crate) merge: Option<BatchSub>,
     /// Batch file (TOML).
     pub(crate) batch: Option<PathBuf>,
-    /// Worker threads (default: all cores). Results do not depend on it.
-    #[arg(long)]
-    pub(crate) jobs: Option<usize>,
+    /// Worker threads, 1 ..= 1024 (default: all cores). Results do not depend on it.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=MAX_JOBS as u64), allow_hyphen_values = true)]
+    pub(crate) jobs: Option<u64>,
     /// Run only shard k of n (`k/n`), e.g. from a Slurm job array.
     #[arg(long)]
     pub(crate) shard: Option<String>,
@@ -166,6 +180,11 @@ pub(crate) struct BatchArgs {
     #[arg(long)]
     pub(crate) no_report: bool,
 }
+/// The most worker threads `--jobs` takes: far above any core count this tool
+/// runs on, far below what spawning would exhaust (`--jobs 1000000000` spent 25 s
+/// spawning threads before the system refused).
+pub(crate) const MAX_JOBS: usize = 1024;
+
 #[derive(Subcommand, Debug)]
 pub(crate) enum BatchSub {
     /// Combine shard outputs into one results file (deduplicated, sorted by key).
@@ -175,6 +194,9 @@ pub(crate) enum BatchSub {
         out: PathBuf,
         /// Shard results files.
         inputs: Vec<PathBuf>,
+        /// Merge although shards of the split are missing (they are named).
+        #[arg(long)]
+        allow_missing: bool,
     },
 }
 

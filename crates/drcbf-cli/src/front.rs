@@ -171,5 +171,28 @@ pub fn one_line(e: &anyhow::Error) -> String {
         }
         msg.push_str(&c);
     }
-    msg.replace('\n', " ")
+    printable(&msg)
+}
+
+/// The most characters an error line shows: messages quote the user's input,
+/// which may be a whole file.
+const MAX_LINE_CHARS: usize = 2000;
+
+/// `s` as one printable line: line breaks and tabs are spaces, other control
+/// characters are escaped (`\r`, `\u{1b}`), so a quoted input cannot move the
+/// cursor or rewrite the terminal; cut to [`MAX_LINE_CHARS`] with an ellipsis.
+pub fn printable(s: &str) -> String {
+    let mut out = String::with_capacity(s.len().min(MAX_LINE_CHARS + 8));
+    for (i, c) in s.chars().enumerate() {
+        if i == MAX_LINE_CHARS {
+            out.push('…');
+            break;
+        }
+        match c {
+            '\n' | '\t' => out.push(' '),
+            c if c.is_control() => out.extend(c.escape_default()),
+            c => out.push(c),
+        }
+    }
+    out
 }

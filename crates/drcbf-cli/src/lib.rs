@@ -28,9 +28,17 @@ pub fn main() -> ExitCode {
         Err(e) => {
             use clap::error::ErrorKind;
             if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
-                return match e.print() {
+                let text = e.render().to_string();
+                let mut out = std::io::stdout().lock();
+                return match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
                     Ok(()) => ExitCode::SUCCESS,
-                    Err(_) => ExitCode::from(2),
+                    Err(e) => {
+                        let _ = writeln!(
+                            std::io::stderr(),
+                            "error: cannot write to standard output: {e}"
+                        );
+                        ExitCode::from(2)
+                    }
                 };
             }
             if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
@@ -41,16 +49,37 @@ pub fn main() -> ExitCode {
             let _ = writeln!(
                 std::io::stderr(),
                 "error: {} (see drcbf --help)",
-                clap_one_line(&e)
+                front::printable(&clap_one_line(&e))
             );
             return ExitCode::from(2);
         }
     };
+    if stdout_is_closed() {
+        // Rust's standard output swallows writes to a closed descriptor (EBADF):
+        // the table would be lost while the exit code said success.
+        let _ = writeln!(
+            std::io::stderr(),
+            "error: standard output is closed: nothing printed would reach anyone (redirect it, e.g. > /dev/null)"
+        );
+        return ExitCode::from(2);
+    }
     let result = match cli.command {
         Command::Risk(a) => cmd::risk::cmd_risk(a),
         Command::Run(a) => cmd::run::cmd_run(a),
         Command::Batch(a) => cmd::batch::cmd_batch(a),
-        Command::Report { results, out } => cmd::report::cmd_report(&results, out.as_deref()),
+        Command::Report {
+            results,
+            out,
+            all_definitions,
+        } => cmd::report::cmd_report(
+            &results,
+            out.as_deref(),
+            if all_definitions {
+                report::Definitions::All
+            } else {
+                report::Definitions::Newest
+            },
+        ),
         Command::Calibrate(a) => cmd::calibrate::cmd_calibrate(a),
         Command::Scenarios { name } => cmd::scenarios::cmd_scenarios(name),
     };
@@ -63,6 +92,26 @@ pub fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// Whether the process started with file descriptor 1 closed (`drcbf run … >&-`).
+/// Rust's runtime reopens a closed standard descriptor on `/dev/null` before
+/// `main`, read-write (`O_RDWR`); a shell's `> /dev/null` opens it write-only, so
+/// the access mode tells the two apart. `false` where `/proc` cannot be read.
+fn stdout_is_closed() -> bool {
+    let Ok(target) = std::fs::read_link("/proc/self/fd/1") else {
+        return false;
+    };
+    if target != std::path::Path::new("/dev/null") {
+        return false;
+    }
+    let Ok(info) = std::fs::read_to_string("/proc/self/fdinfo/1") else {
+        return false;
+    };
+    info.lines()
+        .find_map(|l| l.strip_prefix("flags:"))
+        .and_then(|f| u32::from_str_radix(f.trim(), 8).ok())
+        .is_some_and(|flags| flags & 0o3 == 0o2)
 }
 
 /// clap's message on one line: its text up to the usage block, the lines joined

@@ -94,6 +94,7 @@ pub fn run_job(
         timing: Timing::default(),
         trajectory: None,
         scene: None,
+        shard: None,
     };
     let scn = match job.scenario(spec) {
         Ok(s) => s,
@@ -124,6 +125,7 @@ pub fn run_job(
         scene: job
             .keep_trajectory
             .then(|| EpisodeScene::of(&scn, shared.robot_radius_m())),
+        shard: None,
     }
 }
 
@@ -159,8 +161,18 @@ pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, Ba
     })?;
     let mut jobs = std::mem::take(&mut plan.jobs);
     if let Some((k, n)) = opts.shard {
+        // An empty shard writes no record, so `merge` could not tell it from a
+        // missing one.
+        if n > jobs.len() {
+            return Err(BatchError::ShardTooFine {
+                k,
+                n,
+                jobs: jobs.len(),
+            });
+        }
         jobs = shard(jobs, k, n);
     }
+    let tag = opts.shard.map(|(k, n)| ShardTag { k, n });
     let (writer, read) = ResultsWriter::open(&opts.out)?;
     let mut outcome = BatchOutcome {
         torn_tail: read.torn_tail,
@@ -216,7 +228,8 @@ pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, Ba
             if opts.cancelled() {
                 return;
             }
-            let rec = run_job(spec, &plan, job, &models);
+            let mut rec = run_job(spec, &plan, job, &models);
+            rec.shard = tag;
             ran.fetch_add(1, Ordering::Relaxed);
             if rec.metrics.outcome == Outcome::Failed {
                 failed.fetch_add(1, Ordering::Relaxed);

@@ -37,9 +37,25 @@ fn parameter_errors() {
         RiskError::InvalidParameter {
             name: "epsilon",
             value: -0.1,
-            reason: "must be finite and ≥ 0"
+            reason: "must lie in [0, 1e150]"
         }
     );
+    // Past the 1e150 bound of the data: before, ε = 1e151 passed and 1e308 ended
+    // in "non-finite `value (overflow)`".
+    for epsilon in [1e151, 1e308] {
+        let e = err(
+            Measure::WassersteinBall {
+                alpha: 0.9,
+                epsilon,
+                support: None,
+            },
+            inp,
+        );
+        assert!(
+            matches!(e, RiskError::InvalidParameter { name: "epsilon", .. }),
+            "{e}"
+        );
+    }
     let e = err(
         Measure::WassersteinPenalty {
             alpha: 0.9,

@@ -438,7 +438,12 @@ pub(crate) fn batch<'py>(
                     .parent()
                     .map(|p| p.join("report"))
                     .unwrap_or_else(|| PathBuf::from("report"));
-                drcbf_cli::report::write_report(&opts.out, &dir)?;
+                let hash = spec.batch_hash();
+                drcbf_cli::report::write_report(
+                    &opts.out,
+                    &dir,
+                    drcbf_cli::report::Definitions::Of(&hash),
+                )?;
                 Some(dir)
             } else {
                 None

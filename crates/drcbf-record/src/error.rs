@@ -74,6 +74,16 @@ pub enum RecordError {
         /// Rerun's error message.
         message: String,
     },
+    /// Writing the recording's file failed (a full disk, a file-size limit); the
+    /// in-progress file has been removed, the output path left as it was.
+    #[error("cannot write the recording {}: {cause}; nothing was written there", path.display())]
+    Write {
+        /// The requested output path.
+        path: PathBuf,
+        /// The I/O error when it could be recovered (Rerun's file writer reports
+        /// only that it stopped), else Rerun's message.
+        cause: String,
+    },
     /// The finished in-progress file could not be renamed to the output path.
     #[error("cannot move finished recording {} to {}: {source}", partial.display(), path.display())]
     Finalize {

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, Result};
 
 use drcbf_core::batch::{self, BatchSpec};
 
@@ -13,8 +13,13 @@ use crate::runner::{self, BatchOutcome, RunOptions};
 /// `drcbf batch`: runs (or resumes) a batch, then writes its report; or merges
 /// shard outputs.
 pub(crate) fn cmd_batch(a: BatchArgs) -> Result<()> {
-    if let Some(BatchSub::Merge { out, inputs }) = a.merge {
-        return cmd_merge(&out, &inputs);
+    if let Some(BatchSub::Merge {
+        out,
+        inputs,
+        allow_missing,
+    }) = a.merge
+    {
+        return cmd_merge(&out, &inputs, allow_missing);
     }
     let path = a
         .batch
@@ -40,8 +45,8 @@ pub(crate) fn cmd_batch(a: BatchArgs) -> Result<()> {
         drcbf_core::fsio::probe_output(&report_dir.join("report.md"))?;
     }
     let jobs = match a.jobs {
-        Some(0) => bail!("--jobs must be ≥ 1"),
-        Some(j) => j,
+        // clap bounds it to 1 ..= MAX_JOBS.
+        Some(j) => usize::try_from(j).unwrap_or(crate::args::MAX_JOBS),
         None => std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1),
@@ -56,21 +61,50 @@ pub(crate) fn cmd_batch(a: BatchArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let o = runner::run_batch(&spec, &opts)?;
     let secs = t0.elapsed().as_secs_f64();
+    // The report is written before anything goes to standard output, which may be
+    // a closed pipe (`drcbf batch f.toml | true`): the results never come without it.
+    let report = if !a.no_report && shard.is_none() {
+        let hash = spec.batch_hash();
+        Some(crate::report::write_report(
+            &out,
+            &report_dir,
+            crate::report::Definitions::Of(&hash),
+        )?)
+    } else {
+        None
+    };
     print_outcome(&spec.name, &out, &o, secs, jobs)?;
-    if !a.no_report && shard.is_none() {
-        super::report::cmd_report(&out, None)?;
+    if let Some(rep) = report {
+        for n in &rep.notes {
+            ewriteln!("note: {n}");
+        }
+        for f in rep.files {
+            outln!("wrote {}", f.display());
+        }
     }
     Ok(())
 }
 
 /// `drcbf batch merge`: combines shard outputs into `out`.
-fn cmd_merge(out: &Path, inputs: &[PathBuf]) -> Result<()> {
+fn cmd_merge(out: &Path, inputs: &[PathBuf], allow_missing: bool) -> Result<()> {
     // The output must not be one of the shards it reads.
     crate::front::check_not_inputs(
         &[("--out", out)],
         inputs.iter().map(|p| ("an input shard", p.as_path())),
     )?;
-    let m = batch::merge(inputs, out)?;
+    let m = batch::merge(inputs, out, allow_missing)?;
+    if let (Some(n), false) = (m.shards, m.missing_shards.is_empty()) {
+        let names: Vec<String> = m
+            .missing_shards
+            .iter()
+            .map(|k| format!("{k}/{n}"))
+            .collect();
+        ewriteln!(
+            "WARNING: merged without shard{} {} (--allow-missing): the result is incomplete",
+            if names.len() == 1 { "" } else { "s" },
+            names.join(", ")
+        );
+    }
     for p in &m.torn {
         ewriteln!(
             "note: {}: ignored a torn last line of an interrupted run",

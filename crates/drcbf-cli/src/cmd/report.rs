@@ -6,7 +6,11 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 
 /// Writes the report of `results` into `out` (default: `report/` beside it).
-pub(crate) fn cmd_report(results: &Path, out: Option<&Path>) -> Result<()> {
+pub(crate) fn cmd_report(
+    results: &Path,
+    out: Option<&Path>,
+    definitions: crate::report::Definitions<'_>,
+) -> Result<()> {
     let dir = match out {
         Some(d) => d.to_path_buf(),
         None => results
@@ -14,7 +18,7 @@ pub(crate) fn cmd_report(results: &Path, out: Option<&Path>) -> Result<()> {
             .map(|p| p.join("report"))
             .unwrap_or_else(|| PathBuf::from("report")),
     };
-    let rep = crate::report::write_report(results, &dir)?;
+    let rep = crate::report::write_report(results, &dir, definitions)?;
     for n in &rep.notes {
         ewriteln!("note: {n}");
     }

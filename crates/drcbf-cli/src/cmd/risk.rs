@@ -76,16 +76,71 @@ fn read_samples(src: &str) -> Result<Vec<f64>> {
     Ok(out)
 }
 
+/// Checks every option, whether the measure reads it or not: a value out of range
+/// is a mistake either way (`--measure mean --alpha 1.5` used to pass).
+fn check_options(a: &RiskArgs, support: Option<[f64; 2]>) -> Result<()> {
+    use drcbf_core::risk::MAX_MAGNITUDE;
+    let measure = a.measure;
+    let unused = |reads: bool| {
+        if reads {
+            String::new()
+        } else {
+            format!(" (checked although `{}` does not use it)", measure.as_str())
+        }
+    };
+    let (alpha, lambda, epsilon, sup) = {
+        use drcbf_core::scenario::MeasureName as M;
+        let m = measure;
+        (
+            !matches!(m, M::Mean | M::Worst),
+            matches!(m, M::PaperCase2 | M::WassersteinPenalty),
+            matches!(m, M::WassersteinBall),
+            matches!(
+                m,
+                M::PaperCase2 | M::WassersteinPenalty | M::WassersteinBall
+            ),
+        )
+    };
+    if !(a.alpha > 0.0 && a.alpha < 1.0) {
+        bail!("--alpha = {} must lie in (0, 1){}", a.alpha, unused(alpha));
+    }
+    if !(0.0..=MAX_MAGNITUDE).contains(&a.lambda) {
+        bail!(
+            "--lambda = {} must lie in [0, 1e150]{}",
+            a.lambda,
+            unused(lambda)
+        );
+    }
+    if !(0.0..=MAX_MAGNITUDE).contains(&a.epsilon) {
+        bail!(
+            "--epsilon = {} must lie in [0, 1e150]{}",
+            a.epsilon,
+            unused(epsilon)
+        );
+    }
+    if let Some([lo, hi]) = support {
+        let ok = |x: f64| x.abs() <= MAX_MAGNITUDE;
+        if !(ok(lo) && ok(hi) && lo <= hi) {
+            bail!(
+                "--support {lo},{hi} must be finite with LO ≤ HI, within ±1e150{}",
+                unused(sup)
+            );
+        }
+    }
+    if a.h.is_nan() || a.h.abs() > MAX_MAGNITUDE {
+        bail!("--h = {} must be finite, within ±1e150", a.h);
+    }
+    Ok(())
+}
+
 pub(crate) fn cmd_risk(a: RiskArgs) -> Result<()> {
     let name = a.measure;
     let support = a.support.as_deref().map(parse_support).transpose()?;
+    check_options(&a, support)?;
     let measure: Measure = name
         .build(a.alpha, a.lambda, a.epsilon, support)
         .map_err(|e| anyhow!("{e}"))?;
     let w = read_samples(&a.samples)?;
-    if !a.h.is_finite() {
-        bail!("--h = {} must be finite", a.h);
-    }
     let c: Vec<f64> = w.iter().map(|wi| a.h + wi).collect();
     let path = a.path;
     let input = risk::RiskInput::new(&c).with_noise(&w);

@@ -12,4 +12,4 @@ mod writer;
 
 pub use cells::{aggregate, CellStats, Estimate};
 pub use markdown::markdown;
-pub use writer::{write_report, ReportOutput};
+pub use writer::{write_report, Definitions, ReportOutput};

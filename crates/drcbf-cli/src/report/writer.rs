@@ -20,11 +20,29 @@ pub struct ReportOutput {
     pub notes: Vec<String>,
 }
 
+/// Which batch definitions' records a report counts. A resume after an edit of
+/// `set` or `base_seed` appends records of a new definition to the old ones; counting
+/// both would count some cells' episodes twice.
+#[derive(Debug, Clone, Copy)]
+pub enum Definitions<'a> {
+    /// The definition of the file's last record (the newest run).
+    Newest,
+    /// This definition ([`drcbf_core::batch::BatchSpec::batch_hash`]).
+    Of(&'a str),
+    /// Every record (`drcbf report --all-definitions`).
+    All,
+}
+
 /// Writes `report.md`, `report.json` and the plots into `dir`, each atomically.
-/// Each episode counts once: the last record of its key. Lines that are not
+/// Only the records of `definitions` count (the others are left out and said so);
+/// each episode counts once: the last record of its key. Lines that are not
 /// records (other than a torn last line) are an error naming them.
-pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchError> {
-    let read = read_results(results)?;
+pub fn write_report(
+    results: &Path,
+    dir: &Path,
+    definitions: Definitions<'_>,
+) -> Result<ReportOutput, BatchError> {
+    let mut read = read_results(results)?;
     let src = results.display().to_string();
     if !read.unreadable.is_empty() {
         return Err(BatchError::Unreadable {
@@ -39,6 +57,31 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
             read.torn_tail
         ));
     }
+    let keep = match definitions {
+        Definitions::All => None,
+        Definitions::Of(h) => Some(h.to_owned()),
+        Definitions::Newest => read.records.last().map(|r| r.identity.batch.clone()),
+    };
+    if let Some(keep) = keep {
+        let before = read.records.len();
+        let mut others: Vec<String> = Vec::new();
+        read.records.retain(|r| {
+            let ok = r.identity.batch == keep;
+            if !ok && !others.contains(&r.identity.batch) {
+                others.push(r.identity.batch.clone());
+            }
+            ok
+        });
+        let left = before - read.records.len();
+        if left > 0 {
+            notes.push(format!(
+                "{src}: left out {left} record{} of {} other batch definition{} (an earlier `set`, `base_seed` or record format); `drcbf report --all-definitions` counts them",
+                if left == 1 { "" } else { "s" },
+                others.len(),
+                if others.len() == 1 { "" } else { "s" },
+            ));
+        }
+    }
     let (records, superseded) = latest_by_key(read.records);
     if superseded > 0 {
         notes.push(format!(
@@ -50,7 +93,7 @@ pub fn write_report(results: &Path, dir: &Path) -> Result<ReportOutput, BatchErr
     batches.dedup();
     if batches.len() > 1 {
         notes.push(format!(
-            "{src}: WARNING: records of {} batch definitions (different `set`, `base_seed` or record format) are mixed in this file",
+            "{src}: WARNING: records of {} batch definitions (different `set`, `base_seed` or record format) are counted together (--all-definitions)",
             batches.len()
         ));
     }

@@ -28,6 +28,17 @@ pub enum BatchError {
     /// A `--shard` that is not `k/n` with `1 ≤ k ≤ n`.
     #[error("bad --shard `{0}`: expected k/n with 1 ≤ k ≤ n")]
     Shard(String),
+    /// A `--shard k/n` that splits the grid into more shards than it has jobs: some
+    /// shard would write no record, and `merge` could not tell it from a lost one.
+    #[error("--shard {k}/{n}: the grid has {jobs} jobs, so some shards would be empty: split it into at most {jobs}")]
+    ShardTooFine {
+        /// The shard asked for.
+        k: usize,
+        /// The number of shards.
+        n: usize,
+        /// Jobs in the grid.
+        jobs: usize,
+    },
     /// An output that cannot be written (a device, a folder, two options naming
     /// one file).
     #[error(transparent)]
@@ -47,6 +58,18 @@ pub enum BatchError {
         path: String,
         /// Their 1-based line numbers.
         lines: Vec<usize>,
+    },
+    /// A record written in a newer record format than this build reads.
+    #[error("{path}: record {record} (`{key}`) has record format {format}, newer than this drcbf's {}: read it with the drcbf that wrote it", RECORD_FORMAT)]
+    NewerFormat {
+        /// The results file.
+        path: String,
+        /// The record's key.
+        key: String,
+        /// Its 1-based position among the file's records.
+        record: usize,
+        /// Its format.
+        format: u32,
     },
     /// Shard files that cannot be merged.
     #[error("batch merge: {0}")]

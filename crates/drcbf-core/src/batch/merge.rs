@@ -14,14 +14,25 @@ pub struct MergeOutcome {
     pub superseded: usize,
     /// Inputs whose torn last line was ignored.
     pub torn: Vec<PathBuf>,
+    /// The split the records were run in (`n` of their `k/n`), if they say.
+    pub shards: Option<usize>,
+    /// Shards of that split no input held (merged anyway: `allow_missing`).
+    pub missing_shards: Vec<usize>,
 }
 
 /// Merges the results files of one batch's shards into `out` (sorted by key,
 /// written atomically). Refused: no inputs, a missing or empty input, an input
 /// with unreadable lines, inputs of different batches (name or [`Identity`]),
 /// the same scenario name with different content, the same key with different
-/// job identities, and an `out` that a running batch holds locked.
-pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<MergeOutcome, BatchError> {
+/// job identities, records of different splits (`k/n` with different `n`), an
+/// incomplete set of shards unless `allow_missing` (then
+/// [`MergeOutcome::missing_shards`] names them), and an `out` that a running batch
+/// holds locked.
+pub fn merge(
+    inputs: &[PathBuf],
+    out: &Path,
+    allow_missing: bool,
+) -> Result<MergeOutcome, BatchError> {
     let fail = |m: String| Err(BatchError::Merge(m));
     if inputs.is_empty() {
         return fail("give the shard results files to merge".into());
@@ -40,6 +51,9 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<MergeOutcome, BatchError>
     let mut all: BTreeMap<String, (EpisodeRecord, usize)> = BTreeMap::new();
     let mut batch: Option<(String, String, usize)> = None;
     let mut scenarios: BTreeMap<String, (String, usize)> = BTreeMap::new();
+    // The split (n, first input saying it) and the shards seen.
+    let mut split: Option<(usize, usize)> = None;
+    let mut seen_shards = std::collections::BTreeSet::new();
     for (i, p) in inputs.iter().enumerate() {
         let r = read_results(p)?;
         if !r.unreadable.is_empty() {
@@ -77,6 +91,20 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<MergeOutcome, BatchError>
                 }
                 Some(_) => {}
             }
+            if let Some(ShardTag { k, n }) = rec.shard {
+                match split {
+                    None => split = Some((n, i)),
+                    Some((m, j)) if m != n => {
+                        return fail(format!(
+                            "{} holds shards of {m} and {} of {n}: merge the shards of one split",
+                            inputs[j].display(),
+                            p.display()
+                        ));
+                    }
+                    Some(_) => {}
+                }
+                seen_shards.insert(k);
+            }
             match scenarios.get(&rec.job.scenario) {
                 None => {
                     scenarios.insert(rec.job.scenario.clone(), (id.scenario.clone(), i));
@@ -107,8 +135,30 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<MergeOutcome, BatchError>
             }
         }
     }
+    if let Some((n, _)) = split {
+        let missing: Vec<usize> = (1..=n).filter(|k| !seen_shards.contains(k)).collect();
+        if !missing.is_empty() && !allow_missing {
+            let names: Vec<String> = missing.iter().map(|k| format!("{k}/{n}")).collect();
+            return fail(format!(
+                "shard{} {} of the {n} missing: give {} results file{}, or --allow-missing to merge without {}",
+                if missing.len() == 1 { "" } else { "s" },
+                names.join(", "),
+                if missing.len() == 1 { "its" } else { "their" },
+                if missing.len() == 1 { "" } else { "s" },
+                if missing.len() == 1 { "it" } else { "them" },
+            ));
+        }
+        outcome.shards = Some(n);
+        outcome.missing_shards = missing;
+    }
     let mut f = std::io::BufWriter::new(crate::fsio::AtomicFile::create(&target)?);
-    for (r, _) in all.values() {
+    // A complete merge is the unsharded run, record for record; an incomplete one
+    // keeps its tags, so merging the missing shards in later is checked again.
+    let complete = outcome.missing_shards.is_empty();
+    for (r, _) in all.values_mut() {
+        if complete {
+            r.shard = None;
+        }
         let line = serde_json::to_string(r).map_err(|e| BatchError::Io {
             path: out.display().to_string(),
             source: std::io::Error::other(e),

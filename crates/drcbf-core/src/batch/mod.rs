@@ -182,6 +182,7 @@ seeds = 3
             timing: Timing::default(),
             trajectory: None,
             scene: None,
+            shard: None,
         };
         let (mut w, _) = ResultsWriter::open(&p).unwrap();
         w.append(&rec).unwrap();
@@ -219,6 +220,12 @@ seeds = 3
             ),
             ("measures=['worst', 'worst']", "measures"),
             ("samples=['true', 'true']", "samples"),
+            // −0.0 is 0.0: before, `e=0` and `e=-0` were two cells of one episode set.
+            ("epsilons=[0.0, -0.0]", "epsilons"),
+            (
+                "shifts=[{kind='mean', delta=0.0}, {kind='mean', delta=-0.0}]",
+                "shifts",
+            ),
         ] {
             let e = spec_with(extra).expect_err(extra);
             assert!(e.to_string().contains(key), "{extra}: {e}");
@@ -236,6 +243,61 @@ seeds = 3
         )
         .expect_err("filters");
         assert!(e.to_string().contains("filters"), "{e}");
+    }
+
+    #[test]
+    fn one_scenario_under_two_names_is_one_entry() {
+        let d = scratch("same-scenario");
+        let file = d.join("scn.toml");
+        let (_, text) = crate::scenario::BUILTINS
+            .iter()
+            .find(|(n, _)| *n == "dubins")
+            .unwrap();
+        std::fs::write(&file, text).unwrap();
+        let dotted = d.join(".").join("scn.toml");
+        for other in [dotted.display().to_string(), "dubins".to_owned()] {
+            let e = BatchSpec::from_toml_str(
+                &format!(
+                    "name='x'\nscenarios=['{}', '{other}']\nfilters=['cbf']\nseeds=1\n",
+                    file.display()
+                ),
+                "b.toml",
+            )
+            .expect_err(&other);
+            assert!(
+                e.to_string().contains("resolve to the same scenario"),
+                "{other}: {e}"
+            );
+        }
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn a_set_entry_the_grid_overrides_is_refused() {
+        for (extra, axis) in [
+            (
+                "set=['filter.n_samples=300']\nfilters=['dr-cbf']",
+                "n_samples",
+            ),
+            ("set=['filter.alpha = 0.9']\nfilters=['cbf']", "alphas"),
+            ("set=['seed=4']\nfilters=['cbf']", "seeds"),
+            ("set=['true_noise.std=0.2']\nfilters=['cbf']", "shifts"),
+            ("set=['filter={kind=\"cbf\"}']\nfilters=['cbf']", "filters"),
+        ] {
+            let e = BatchSpec::from_toml_str(
+                &format!("name='x'\nscenarios=['dubins']\nseeds=1\n{extra}\n"),
+                "b.toml",
+            )
+            .expect_err(extra);
+            let m = e.to_string();
+            assert!(m.contains("overridden") && m.contains(axis), "{extra}: {m}");
+        }
+        // Risk keys are free when no filter reads them; other filter keys always.
+        BatchSpec::from_toml_str(
+            "name='x'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=1\nset=['filter.n_samples=300', 'filter.support=[-0.5, 0.5]']\n",
+            "b.toml",
+        )
+        .expect("cbf reads no n_samples");
     }
 
     #[test]
@@ -260,6 +322,15 @@ seeds = 3
         .expect("3 jobs under a cap of 3");
         assert_eq!(ok.job_count(), Some(3));
         assert_eq!(ok.jobs().len(), 3);
+        // A raised cap is still bounded by memory: before, `seeds = 10⁸` with
+        // `max_jobs = 10⁹` allocated 6 GB while planning (here 10¹² jobs, past any
+        // machine).
+        let e = BatchSpec::from_toml_str(
+            "name='x'\nscenarios=['dubins']\nfilters=['cbf']\nseeds=1000000000000\nmax_jobs=10000000000000\n",
+            "b.toml",
+        )
+        .expect_err("memory");
+        assert!(e.to_string().contains("memory"), "{e}");
         let e = spec_with("base_seed=9223372036854775807").expect_err("seed range");
         assert!(e.to_string().contains("base_seed"), "{e}");
     }

@@ -30,6 +30,20 @@ pub struct EpisodeRecord {
     /// absent in records written before scenes were recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scene: Option<EpisodeScene>,
+    /// The shard `k/n` of the run that wrote the record (`--shard`); absent for an
+    /// unsharded run and in records written before shards were recorded. `merge`
+    /// reads it to find a missing shard.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<ShardTag>,
+}
+
+/// Shard `k` of `n` (1 ≤ k ≤ n).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct ShardTag {
+    /// This shard, from 1.
+    pub k: usize,
+    /// How many shards the grid was split into.
+    pub n: usize,
 }
 
 /// What a report draws of an episode's world, written into its record so a

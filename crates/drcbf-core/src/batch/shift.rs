@@ -82,6 +82,31 @@ impl Shift {
         }
     }
 
+    /// The same shift with every −0.0 written 0.0 (one label, one cell).
+    pub fn normalised(&self) -> Shift {
+        let z = |x: f64| x + 0.0;
+        match *self {
+            Shift::None {} => Shift::None {},
+            Shift::Mean { delta } => Shift::Mean { delta: z(delta) },
+            Shift::Scale { factor } => Shift::Scale { factor: z(factor) },
+            Shift::Laplace { delta } => Shift::Laplace { delta: z(delta) },
+            Shift::StudentT { dof } => Shift::StudentT { dof: z(dof) },
+            Shift::Mixture { weight, offset } => Shift::Mixture {
+                weight: z(weight),
+                offset: z(offset),
+            },
+            Shift::CvarWorst { radius, alpha, hi } => Shift::CvarWorst {
+                radius: z(radius),
+                alpha: z(alpha),
+                hi: hi.map(z),
+            },
+            Shift::ChanceWorst { radius, threshold } => Shift::ChanceWorst {
+                radius: z(radius),
+                threshold: z(threshold),
+            },
+        }
+    }
+
     /// The true noise for a nominal law.
     pub fn apply(&self, nominal: &Noise) -> Result<Noise, String> {
         // The adversarial laws are push-forwards of any continuous nominal.

@@ -235,7 +235,7 @@ impl BatchSpec {
 
     /// Parses and checks batch TOML.
     pub fn from_toml_str(text: &str, source: &str) -> Result<Self, BatchError> {
-        let spec: BatchSpec = toml::from_str(text).map_err(|e| BatchError::Spec {
+        let mut spec: BatchSpec = toml::from_str(text).map_err(|e| BatchError::Spec {
             path: source.to_owned(),
             message: e.to_string().trim().replace('\n', " "),
         })?;
@@ -278,6 +278,16 @@ impl BatchSpec {
                     .into(),
             ));
         }
+        // −0.0 and 0.0 are one grid entry (and one cell key): `e=-0` would run the
+        // episodes of `e=0` again.
+        for e in &mut spec.epsilons {
+            *e += 0.0;
+        }
+        for a in &mut spec.alphas {
+            *a += 0.0;
+        }
+        spec.shifts = spec.shifts.iter().map(Shift::normalised).collect();
+        check_set_against_axes(&spec).map_err(bad)?;
         if !is_plain_name(&spec.name) {
             return Err(bad(format!(
                 "`name` = {:?} must be one plain file name (it names the folder results/<name>/): no `/`, not `.` or `..`, not empty",
@@ -324,7 +334,20 @@ impl BatchSpec {
                     "the grid has {n} jobs, more than the cap of {cap}: reduce `seeds` or the lists, or raise the cap with `max_jobs = {n}`"
                 )))
             }
-            Some(_) => {}
+            Some(n) => {
+                // A raised cap is still bounded by the machine: the plan holds every
+                // job (twice while it is built) with its key.
+                let longest = spec.scenarios.iter().map(String::len).max().unwrap_or(0);
+                let per_job = (std::mem::size_of::<PlannedJob>() + 2 * longest + 160) as u64;
+                let bytes = n.saturating_mul(2 * per_job);
+                if let Err(budget) = crate::memory::check(bytes) {
+                    return Err(bad(format!(
+                        "the grid has {n} jobs, whose plan would need about {} of memory, more than the {} available: reduce `seeds` or the lists",
+                        crate::memory::human(bytes),
+                        crate::memory::human(budget)
+                    )));
+                }
+            }
         }
         // Seeds reach the scenario as TOML integers (i64).
         if spec
@@ -339,10 +362,19 @@ impl BatchSpec {
                 i64::MAX
             )));
         }
-        // Every scenario must load, and every shift apply to it.
+        // Every scenario must load, and every shift apply to it. Two entries that
+        // resolve to one scenario (`scn.toml` and `./scn.toml`, or a built-in and
+        // its dump) would run the same episodes twice under two names.
+        let mut seen: BTreeMap<String, &str> = BTreeMap::new();
         for s in &spec.scenarios {
             let scn =
                 load_scenario(s, &spec.set).map_err(|e| bad(format!("scenario `{s}`: {e}")))?;
+            let hash = scenario_hash(&scn).map_err(|e| bad(format!("scenario `{s}`: {e}")))?;
+            if let Some(first) = seen.insert(hash, s) {
+                return Err(bad(format!(
+                    "`scenarios` lists `{first}` and `{s}`, which resolve to the same scenario: a repeated entry would run the same episodes twice"
+                )));
+            }
             for sh in &spec.shifts {
                 sh.apply(&scn.controller_noise)
                     .map_err(|e| bad(format!("`shifts` {}: {e}", sh.label())))?;
@@ -491,6 +523,47 @@ impl BatchSpec {
         }
         out
     }
+}
+
+/// Refuses a `set` entry whose key a grid axis writes in every job (the axis
+/// would silently win): `filter.kind`, `filter.alpha`, `filter.samples`, `seed`,
+/// `true_noise`; `filter.measure`, `filter.epsilon`, `filter.n_samples` when a
+/// filter with a risk layer is in the grid; `mismatch` when `mismatches` lists a
+/// level. The whole `filter` table is refused for the same reason.
+fn check_set_against_axes(spec: &BatchSpec) -> Result<(), String> {
+    let risk = spec.filters.iter().any(|&f| uses_risk(f));
+    let mismatch = spec.mismatches.iter().any(|m| !m.is_none());
+    let axes: &[(&str, &str, bool)] = &[
+        (
+            "filter",
+            "filters, alphas, samples (and measures, epsilons, n_samples)",
+            true,
+        ),
+        ("filter.kind", "filters", true),
+        ("filter.alpha", "alphas", true),
+        ("filter.samples", "samples", true),
+        ("filter.measure", "measures", risk),
+        ("filter.epsilon", "epsilons", risk),
+        ("filter.n_samples", "n_samples", risk),
+        ("seed", "seeds and base_seed", true),
+        ("true_noise", "shifts (applied to controller_noise)", true),
+        ("mismatch", "mismatches", mismatch),
+    ];
+    for entry in &spec.set {
+        let key = entry
+            .split_once('=')
+            .map_or(entry.as_str(), |(k, _)| k)
+            .trim();
+        for &(axis, by, applies) in axes {
+            let hit = key == axis || (axis != "filter" && key.starts_with(&format!("{axis}.")));
+            if applies && hit {
+                return Err(format!(
+                    "`set` entry `{entry}` would be overridden in every job by the grid's `{by}`: give the value there instead"
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// `k/n` → `(k, n)`.

@@ -50,7 +50,23 @@ pub fn parse_results(bytes: &[u8]) -> ReadOutcome {
 /// Reads and parses a results file (a missing file is an error).
 pub fn read_results(path: &Path) -> Result<ReadOutcome, BatchError> {
     let bytes = std::fs::read(path).map_err(io_err(path))?;
-    Ok(parse_results(&bytes))
+    let read = parse_results(&bytes);
+    // A record of a format this build does not know would be read by the rules
+    // of an older one (`identity.format = 9` used to be counted).
+    if let Some((i, r)) = read
+        .records
+        .iter()
+        .enumerate()
+        .find(|(_, r)| r.identity.format > RECORD_FORMAT)
+    {
+        return Err(BatchError::NewerFormat {
+            path: path.display().to_string(),
+            key: r.key.chars().take(200).collect(),
+            record: i + 1,
+            format: r.identity.format,
+        });
+    }
+    Ok(read)
 }
 
 /// The records of a results file: a missing file has none, a torn last line is

@@ -15,13 +15,14 @@ pub(super) fn check_alpha(alpha: f64) -> Result<(), RiskError> {
 }
 
 fn check_nonneg(name: &'static str, v: f64) -> Result<(), RiskError> {
-    if v.is_finite() && v >= 0.0 {
+    // Bounded like the data: `ε · K` and `λ · dist` must stay finite.
+    if (0.0..=MAX_MAGNITUDE).contains(&v) {
         Ok(())
     } else {
         Err(RiskError::InvalidParameter {
             name,
             value: v,
-            reason: "must be finite and ≥ 0",
+            reason: "must lie in [0, 1e150]",
         })
     }
 }

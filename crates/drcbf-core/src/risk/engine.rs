@@ -94,6 +94,7 @@ impl RiskEngine {
         }
         self.closed_form(measure, input, out);
         if path == EvalPath::Program {
+            let closed_form = out.value;
             // The closed form has set the uniqueness flag; the program overwrites the numbers.
             let nonunique = out.nonunique;
             let mut run = programs::Runner {
@@ -132,6 +133,27 @@ impl RiskEngine {
                 sol
             };
             out.nonunique = nonunique;
+            // Every measure here has a closed form: the program's "Solved" is checked
+            // against it rather than trusted.
+            let magnitude = input
+                .values
+                .iter()
+                .chain(&self.upper)
+                .chain(&self.lower)
+                .fold(1.0f64, |m, v| m.max(v.abs()))
+                .max(closed_form.abs());
+            let tolerance = PROGRAM_TOLERANCE * magnitude;
+            // NaN is inaccurate too.
+            let close = (out.value - closed_form).abs() <= tolerance;
+            if !close {
+                return Err(RiskError::Inaccurate {
+                    program: out.value,
+                    closed_form,
+                    tolerance,
+                    status: sol.status,
+                    iterations: sol.iterations,
+                });
+            }
             out.status = SolveStatus::Clarabel {
                 status: sol.status,
                 iterations: sol.iterations,
@@ -307,6 +329,12 @@ pub fn estimate(
 ) -> Result<RiskEstimate, RiskError> {
     RiskEngine::new().estimate(measure, input, path)
 }
+
+/// How far the program's value may lie from the closed form, relative to the
+/// largest magnitude of the data (values, support-shifted values) and of the
+/// closed form's value; Clarabel's answers at its default tolerances agree to
+/// about 1e-8 of it.
+pub const PROGRAM_TOLERANCE: f64 = 1e-5;
 
 /// The power of two the program's data is divided by: 1 while the largest
 /// magnitude (values, support-shifted values, radius) is within [2⁻¹⁰, 2¹⁰].

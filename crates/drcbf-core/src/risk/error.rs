@@ -92,6 +92,23 @@ pub enum RiskError {
         /// Iterations taken.
         iterations: u32,
     },
+    /// Clarabel reported success but its value is off the closed form of the same
+    /// measure by more than [`PROGRAM_TOLERANCE`](super::PROGRAM_TOLERANCE) of the
+    /// data's magnitude (its tolerances are partly absolute: a radius of 1e12 next
+    /// to data of order 1 came back "Solved" with a value 400 times too large).
+    #[error("the program's value {program:e} (Clarabel {status} after {iterations} iterations) is off the closed form {closed_form:e} by more than {tolerance:e}: the program is inaccurate here, use the closed form")]
+    Inaccurate {
+        /// The program's value.
+        program: f64,
+        /// The closed form's value.
+        closed_form: f64,
+        /// The allowed difference.
+        tolerance: f64,
+        /// Clarabel's status.
+        status: clarabel::solver::SolverStatus,
+        /// Iterations taken.
+        iterations: u32,
+    },
     /// The conic program could not be set up (a bug, reported rather than hidden).
     #[error("conic program setup failed: {0}")]
     Program(String),

@@ -65,7 +65,7 @@ pub use centre::{
 };
 pub use chain::chain_rule;
 pub use checks::{validate, MAX_MAGNITUDE};
-pub use engine::{estimate, RiskEngine};
+pub use engine::{estimate, RiskEngine, PROGRAM_TOLERANCE};
 pub use error::RiskError;
 pub use measure::{Measure, Support};
 pub use types::{EvalPath, RiskEstimate, RiskInput, SolveStatus};

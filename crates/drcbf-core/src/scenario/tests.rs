@@ -99,6 +99,24 @@ fn hostile_overrides_fail_naming_the_key() {
             &["filter.n_samples=1000000000000000000"],
             "limits.max_samples",
         ),
+        // A raised cap is still checked against the machine's memory: before, the
+        // episode allocated 8·10¹⁷ bytes and aborted, or panicked on "capacity overflow".
+        (
+            "dubins",
+            &["limits.max_steps=9000000000000000000", "duration_secs=1e15"],
+            "memory",
+        ),
+        (
+            "dubins",
+            &[
+                "limits.max_samples=9000000000000000000",
+                "filter.n_samples=1000000000000000000",
+            ],
+            "memory",
+        ),
+        // A weight per input, whether the objective reads it or not.
+        ("dubins", &["qp.q_u=[1.0]"], "qp.q_u"),
+        ("diffdrive", &["qp.q_u=[1.0, 2.0, 3.0]"], "qp.q_u"),
         ("dubins", &["filter.gains=[[nan, 1]]"], "filter.gains"),
         (
             "dubins",

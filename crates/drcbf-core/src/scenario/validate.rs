@@ -6,8 +6,14 @@ use super::{Epsilon, QpObjective, Realise, Robot, Scenario, ScenarioError};
 /// The widest `initial_jitter` half-width accepted.
 const MAX_JITTER: f64 = 1e6;
 
-/// Bytes an episode keeps per control step (an estimate for the limit's message).
+/// Bytes an episode keeps per control step (an estimate for the limit's message
+/// and the memory check).
 const BYTES_PER_STEP: u64 = 1_000;
+
+/// Bytes the filter keeps per sample and obstacle (the draws, the barrier's values,
+/// the risk layer's bounds and weights, the gradients): an estimate for the memory
+/// check.
+const BYTES_PER_SAMPLE: u64 = 256;
 
 impl Scenario {
     fn invalid(&self, key: &str, value: impl std::fmt::Debug, reason: &str) -> ScenarioError {
@@ -99,6 +105,30 @@ impl Scenario {
                 ),
             ));
         }
+        // A raised cap is still bounded by the machine: the estimate is checked
+        // against the memory available before anything is allocated.
+        let step_bytes = (steps.round() as u64).saturating_mul(BYTES_PER_STEP);
+        let sample_bytes = (self.filter.n_samples as u64)
+            .saturating_mul(BYTES_PER_SAMPLE)
+            .saturating_mul(self.obstacles.len().max(1) as u64);
+        if let Err(budget) = crate::memory::check(step_bytes.saturating_add(sample_bytes)) {
+            let (key, value) = if step_bytes >= sample_bytes {
+                ("duration_secs", format!("{:?}", self.duration_secs))
+            } else {
+                ("filter.n_samples", self.filter.n_samples.to_string())
+            };
+            return Err(ScenarioError::Invalid {
+                scenario: self.name.clone(),
+                key: key.to_owned(),
+                value,
+                reason: format!(
+                    "the episode would need about {} of memory ({steps:.3e} control steps, {} samples a step), more than the {} available",
+                    crate::memory::human(step_bytes.saturating_add(sample_bytes)),
+                    self.filter.n_samples,
+                    crate::memory::human(budget)
+                ),
+            });
+        }
         Ok(())
     }
 
@@ -173,6 +203,19 @@ impl Scenario {
         }
         if let Some(q) = self.qp.q_u.iter().find(|q| !(q.is_finite() && **q > 0.0)) {
             return Err(self.invalid("qp.q_u", q, "entries must be finite and > 0"));
+        }
+        // One weight per input, whether the objective reads them or not (an MJCF
+        // robot's inputs are known only from its model: the filter checks them).
+        let m = self.robot.input_dim();
+        if self.robot != Robot::Mjcf && !self.qp.q_u.is_empty() && self.qp.q_u.len() != m {
+            return Err(self.invalid(
+                "qp.q_u",
+                &self.qp.q_u,
+                &format!(
+                    "needs one weight per input: the {} has {m}",
+                    self.robot.label()
+                ),
+            ));
         }
         Ok(())
     }

@@ -82,3 +82,19 @@ pub fn incomplete_path(path: &Path) -> PathBuf {
         .unwrap_or_else(|| "recording".to_owned());
     path.with_file_name(format!("{stem}.incomplete.rrd"))
 }
+
+/// Why writes to `partial` fail, found by appending one byte to it: Rerun's file
+/// writer thread stops on an I/O error and reports only "shut down prematurely",
+/// so the errno (no space left, file too large) is recovered this way. `None` when
+/// the probe succeeds (the cause was something else).
+pub(super) fn write_error(partial: &Path) -> Option<String> {
+    use std::io::Write;
+    let mut f = match std::fs::OpenOptions::new().append(true).open(partial) {
+        Ok(f) => f,
+        Err(e) => return Some(e.to_string()),
+    };
+    match f.write_all(b"\0").and_then(|()| f.sync_data()) {
+        Ok(()) => None,
+        Err(e) => Some(e.to_string()),
+    }
+}

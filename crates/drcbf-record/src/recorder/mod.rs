@@ -420,6 +420,14 @@ impl Recorder {
             Output::File { .. } | Output::Memory(_) => self.stream.flush_blocking(),
         };
         if let Err(source) = flushed {
+            if let Output::File { path, partial } = &self.output {
+                let (path, partial) = (path.clone(), partial.clone());
+                self.release(false);
+                let cause = files::write_error(&partial).unwrap_or_else(|| source.to_string());
+                // Nothing half-written is left beside the output.
+                let _ = std::fs::remove_file(&partial);
+                return Err(RecordError::Write { path, cause });
+            }
             self.release(false);
             return Err(RecordError::Flush { source });
         }
