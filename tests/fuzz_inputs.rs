@@ -192,6 +192,7 @@ fn batch_toml_never_panics_and_plans_within_its_cap() {
                 "[]",
                 "[\"nope\"]",
                 "[\"dubins\", \"dubins\"]",
+                "[\"dubins\", \"scenarios/../dubins\"]",
             ],
         ),
         (
@@ -203,7 +204,17 @@ fn batch_toml_never_panics_and_plans_within_its_cap() {
             &["[\"cvar\"]", "[\"wasserstein-ball\"]", "[\"nope\"]", "[]"],
         ),
         ("alphas", &["[0.9]", "[0.95, 0.95]", "[1.5]", "[nan]", "[]"]),
-        ("epsilons", &["[0.0]", "[-1]", "[0.05, 0.1]", "[inf]"]),
+        (
+            "epsilons",
+            &[
+                "[0.0]",
+                "[-1]",
+                "[0.05, 0.1]",
+                "[inf]",
+                "[0.0, -0.0]",
+                "[-0.0]",
+            ],
+        ),
         (
             "n_samples",
             &["[10]", "[0]", "[100, 1000]", "[1000000000000]"],
@@ -216,6 +227,8 @@ fn batch_toml_never_panics_and_plans_within_its_cap() {
                 "[{ kind = \"scale\", factor = 2.0 }]",
                 "[{ kind = \"student-t\", dof = 1.0 }]",
                 "[{ kind = \"bogus\" }]",
+                "[{ kind = \"student-t\", dof = nan }]",
+                "[{ kind = \"mean\", delta = 0.0 }, { kind = \"mean\", delta = -0.0 }]",
             ],
         ),
         (
@@ -231,9 +244,14 @@ fn batch_toml_never_panics_and_plans_within_its_cap() {
                 "[\"duration_secs=1e20\"]",
                 "[\"goal.tolerance_m=nan\"]",
                 "[\"nope=1\"]",
+                "[\"filter.n_samples=300\"]",
+                "[\"seed=3\"]",
+                "[\"limits.max_steps=9000000000000000000\", \"duration_secs=1e15\"]",
             ],
         ),
         ("trajectories_per_cell", &["0", "1", "5"]),
+        // A raised cap is still bounded by memory.
+        ("max_jobs", &["1000000", "10", "100000000000000"]),
         ("name", &["\"fuzz\"", "\"\"", "\"../../escape\"", "\"a/b\""]),
     ];
     let n = cases();
@@ -267,6 +285,10 @@ fn batch_toml_never_panics_and_plans_within_its_cap() {
                     match spec.plan() {
                         Ok(plan) => {
                             assert_eq!(plan.jobs.len() as u64, count, "case {case}");
+                            // One episode, one key: no grid entry counted twice.
+                            let keys: std::collections::HashSet<String> =
+                                plan.jobs.iter().map(|j| j.job.key()).collect();
+                            assert_eq!(keys.len(), plan.jobs.len(), "case {case}: {text}");
                             planned += 1;
                         }
                         Err(e) => assert!(!e.to_string().is_empty(), "case {case}"),
@@ -440,6 +462,8 @@ fn the_risk_cli_exits_0_or_2_with_one_line() {
         let mut args: Vec<String> = vec!["risk".into(), "--measure".into()];
         args.push(measures[rng.random_range(0..measures.len())].into());
         for flag in ["--alpha", "--lambda", "--epsilon", "--h"] {
+            // Negative numbers and out-of-range values of options the measure
+            // does not read are in NUMBERS too: each must be an error naming it.
             if rng.random_bool(0.4) {
                 args.push(flag.into());
                 args.push(NUMBERS[rng.random_range(0..NUMBERS.len())].into());
@@ -468,7 +492,8 @@ fn the_risk_cli_exits_0_or_2_with_one_line() {
                 } else {
                     format!(
                         "{}\n",
-                        ["x", "nan", "", "# c", "1e400", "×"][rng.random_range(0..6)]
+                        ["x", "nan", "", "# c", "1e400", "×", "1\r2", "\u{1b}[2J"]
+                            [rng.random_range(0..8)]
                     )
                 }
             })
@@ -494,6 +519,14 @@ fn the_risk_cli_exits_0_or_2_with_one_line() {
         );
         if code == Some(2) {
             assert_eq!(err.trim().lines().count(), 1, "case {case} {args:?}: {err}");
+            assert!(
+                !err.trim_end().chars().any(char::is_control),
+                "case {case}: a control character in {err:?}"
+            );
+            assert!(
+                !err.contains("unexpected argument"),
+                "case {case} {args:?}: {err}"
+            );
         } else {
             let text = String::from_utf8_lossy(&out.stdout);
             if args.iter().any(|a| a == "json") {

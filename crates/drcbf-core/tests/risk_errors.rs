@@ -52,7 +52,13 @@ fn parameter_errors() {
             inp,
         );
         assert!(
-            matches!(e, RiskError::InvalidParameter { name: "epsilon", .. }),
+            matches!(
+                e,
+                RiskError::InvalidParameter {
+                    name: "epsilon",
+                    ..
+                }
+            ),
             "{e}"
         );
     }

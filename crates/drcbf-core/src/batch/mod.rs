@@ -163,6 +163,16 @@ seeds = 3
         let t = Shift::StudentT { dof: 4.0 }.apply(&nom).unwrap();
         assert!((t.std_dev() - 0.1).abs() < 1e-12);
         assert!(Shift::StudentT { dof: 2.0 }.apply(&nom).is_err());
+        // A NaN of the shift is named as the shift's key (it blamed `noise.scale`).
+        let e = Shift::StudentT { dof: f64::NAN }.apply(&nom).unwrap_err();
+        assert!(e.contains("`dof`"), "{e}");
+        let e = Shift::Mixture {
+            weight: f64::NAN,
+            offset: 0.1,
+        }
+        .apply(&nom)
+        .unwrap_err();
+        assert!(e.contains("`weight`"), "{e}");
     }
 
     #[test]

@@ -107,8 +107,32 @@ impl Shift {
         }
     }
 
+    /// The shift's own numbers by name.
+    fn fields(&self) -> Vec<(&'static str, f64)> {
+        match *self {
+            Shift::None {} => vec![],
+            Shift::Mean { delta } | Shift::Laplace { delta } => vec![("delta", delta)],
+            Shift::Scale { factor } => vec![("factor", factor)],
+            Shift::StudentT { dof } => vec![("dof", dof)],
+            Shift::Mixture { weight, offset } => vec![("weight", weight), ("offset", offset)],
+            Shift::CvarWorst { radius, alpha, hi } => {
+                let mut v = vec![("radius", radius), ("alpha", alpha)];
+                v.extend(hi.map(|h| ("hi", h)));
+                v
+            }
+            Shift::ChanceWorst { radius, threshold } => {
+                vec![("radius", radius), ("threshold", threshold)]
+            }
+        }
+    }
+
     /// The true noise for a nominal law.
     pub fn apply(&self, nominal: &Noise) -> Result<Noise, String> {
+        // The shift's own key is named, not the law field it would corrupt (a NaN
+        // `dof` used to be reported as `noise.scale`).
+        if let Some((name, v)) = self.fields().into_iter().find(|(_, v)| !v.is_finite()) {
+            return Err(format!("`{name}` = {v} must be finite"));
+        }
         // The adversarial laws are push-forwards of any continuous nominal.
         let adversarial = match *self {
             Shift::CvarWorst { radius, alpha, hi } => Some(Noise::CvarWorst {
