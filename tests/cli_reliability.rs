@@ -489,11 +489,11 @@ fn every_risk_option_is_checked_and_the_program_is_checked_against_the_closed_fo
         (&["--measure", "mean", "--alpha", "1.5"][..], "--alpha"),
         (
             &["--measure", "wasserstein-ball", "--epsilon", "1e151"][..],
-            "--epsilon",
+            "epsilon",
         ),
         (
             &["--measure", "wasserstein-ball", "--epsilon", "1e308"][..],
-            "--epsilon",
+            "epsilon",
         ),
         (
             &[
@@ -506,7 +506,7 @@ fn every_risk_option_is_checked_and_the_program_is_checked_against_the_closed_fo
                 "--path",
                 "program",
             ][..],
-            "--lambda",
+            "lambda",
         ),
     ] {
         let args = risk(extra);
@@ -527,8 +527,24 @@ fn every_risk_option_is_checked_and_the_program_is_checked_against_the_closed_fo
         "does not use it",
     );
     assert!(err.contains("cvar"), "{err}");
-    // `--epsilon 1e12 --path program` said "Solved" with the value 131.1 where
-    // the closed form is 0.3: now an error naming both.
+    // `--epsilon 1e12 --path program` said "Solved" with the VaR 131.1 where the
+    // closed form's is 0.3 (the value right only because ε·K dwarfs the rest): now
+    // an error naming both; with a support the value itself was off (0.858 for 0.5).
+    fails_with(
+        &d,
+        &[
+            "risk",
+            "--measure",
+            "wasserstein-ball",
+            "--epsilon",
+            "1e12",
+            "--path",
+            "program",
+            "--samples",
+            "s.txt",
+        ],
+        "VaR",
+    );
     fails_with(
         &d,
         &[

@@ -361,3 +361,15 @@ def test_a_setting_that_used_to_panic_is_a_value_error():
     # reach Python as a RuntimeError, never pyo3's PanicException).
     with pytest.raises(ValueError, match=r"goal\.state` = \[\]: needs at least the position"):
         drcbf.run("diffdrive", set={"goal.state": []})
+
+
+def test_save_onto_the_scenario_file_is_refused(tmp_path):
+    # Was a bug: drcbf.run("c.toml", save="c.toml") replaced the scenario with a
+    # recording (the CLI refuses `--config c.toml --save c.toml`).
+    scn = tmp_path / "c.toml"
+    scn.write_text(drcbf._drcbf.scenario_toml("dubins"))
+    before = scn.read_bytes()
+    e = raised(lambda: drcbf.run(scn, compare=["cbf"], save=scn, set={"duration_secs": 0.3}))
+    assert isinstance(e, OSError), type(e)
+    assert "scenario" in str(e) and "save" in str(e), e
+    assert scn.read_bytes() == before

@@ -5,7 +5,7 @@
 //! checks for Ctrl-C every 50 ms and, on one, asks the worker to stop (between
 //! steps of an episode, between jobs of a batch) before raising it.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -90,18 +90,35 @@ fn path_or_name(obj: &Bound<'_, PyAny>) -> PyResult<String> {
 
 /// The scenario the caller names: a built-in name, a TOML file, or a dict.
 pub(crate) fn scenario_of(obj: &Bound<'_, PyAny>, overrides: &[String]) -> PyResult<Scenario> {
+    Ok(scenario_and_file(obj, overrides)?.0)
+}
+
+/// [`scenario_of`] with the scenario's file, when it came from one (an output must
+/// not replace it).
+fn scenario_and_file(
+    obj: &Bound<'_, PyAny>,
+    overrides: &[String],
+) -> PyResult<(Scenario, Option<PathBuf>)> {
     if obj.is_instance_of::<PyDict>() {
         let text = toml_text(obj.py(), obj, "scenario")?;
-        return Scenario::from_toml_str(&text, "<dict>", overrides).py();
+        return Ok((
+            Scenario::from_toml_str(&text, "<dict>", overrides).py()?,
+            None,
+        ));
     }
     let s = path_or_name(obj)?;
     let is_name = BUILTINS.iter().any(|(n, _)| *n == s);
     let looks_like_path =
         s.contains('/') || s.ends_with(".toml") || !obj.is_instance_of::<PyString>();
     if is_name || !looks_like_path {
-        drcbf_cli::front::load_scenario(Some(&s), None, overrides).py()
+        Ok((
+            drcbf_cli::front::load_scenario(Some(&s), None, overrides).py()?,
+            None,
+        ))
     } else {
-        drcbf_cli::front::load_scenario(None, Some(Path::new(&s)), overrides).py()
+        let file = PathBuf::from(&s);
+        let scn = drcbf_cli::front::load_scenario(None, Some(&file), overrides).py()?;
+        Ok((scn, Some(file)))
     }
 }
 
@@ -276,11 +293,17 @@ pub(crate) fn run<'py>(
     if let Some(s) = seed {
         overrides.0.push(format!("seed={s}"));
     }
-    let scn = scenario_of(scenario, &overrides.0)?;
+    let (scn, file) = scenario_and_file(scenario, &overrides.0)?;
     let kinds = drcbf_cli::front::controllers(&compare, &scn)
         .map_err(|e| value_error(drcbf_cli::front::one_line(&e)))?;
     if let Some(p) = &save {
         drcbf_core::fsio::check_distinct(&[("save", p.as_path())]).py()?;
+        // `save=` naming the scenario file or its model would replace the input.
+        for (name, input) in drcbf_cli::front::input_files(file.as_deref(), &scn) {
+            let name = if name == "--config" { "scenario" } else { name };
+            drcbf_core::fsio::check_distinct(&[(name, input.as_path()), ("save", p.as_path())])
+                .py()?;
+        }
         drcbf_core::fsio::probe_output(p).py()?;
     }
     let stop = Arc::new(AtomicBool::new(false));

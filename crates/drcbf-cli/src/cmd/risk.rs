@@ -76,59 +76,36 @@ fn read_samples(src: &str) -> Result<Vec<f64>> {
     Ok(out)
 }
 
-/// Checks every option, whether the measure reads it or not: a value out of range
-/// is a mistake either way (`--measure mean --alpha 1.5` used to pass).
-fn check_options(a: &RiskArgs, support: Option<[f64; 2]>) -> Result<()> {
+/// Checks the options the measure does not read, which the risk layer never sees:
+/// a value out of range is a mistake either way (`--measure mean --alpha 1.5` used
+/// to pass). The ones it reads are checked by the risk layer, whose messages the
+/// Python package shares.
+fn check_unused_options(a: &RiskArgs, support: Option<[f64; 2]>) -> Result<()> {
     use drcbf_core::risk::MAX_MAGNITUDE;
-    let measure = a.measure;
-    let unused = |reads: bool| {
-        if reads {
-            String::new()
-        } else {
-            format!(" (checked although `{}` does not use it)", measure.as_str())
-        }
-    };
-    let (alpha, lambda, epsilon, sup) = {
-        use drcbf_core::scenario::MeasureName as M;
-        let m = measure;
-        (
-            !matches!(m, M::Mean | M::Worst),
-            matches!(m, M::PaperCase2 | M::WassersteinPenalty),
-            matches!(m, M::WassersteinBall),
-            matches!(
-                m,
-                M::PaperCase2 | M::WassersteinPenalty | M::WassersteinBall
-            ),
-        )
-    };
-    if !(a.alpha > 0.0 && a.alpha < 1.0) {
-        bail!("--alpha = {} must lie in (0, 1){}", a.alpha, unused(alpha));
+    use drcbf_core::scenario::MeasureName as M;
+    let m = a.measure;
+    let unused = format!("(checked although `{}` does not use it)", m.as_str());
+    if matches!(m, M::Mean | M::Worst) && !(a.alpha > 0.0 && a.alpha < 1.0) {
+        bail!("--alpha = {:?} must lie in (0, 1) {unused}", a.alpha);
     }
-    if !(0.0..=MAX_MAGNITUDE).contains(&a.lambda) {
+    let in_range = |v: f64| (0.0..=MAX_MAGNITUDE).contains(&v);
+    if !matches!(m, M::PaperCase2 | M::WassersteinPenalty) && !in_range(a.lambda) {
+        bail!("--lambda = {:?} must lie in [0, 1e150] {unused}", a.lambda);
+    }
+    if m != M::WassersteinBall && !in_range(a.epsilon) {
         bail!(
-            "--lambda = {} must lie in [0, 1e150]{}",
-            a.lambda,
-            unused(lambda)
+            "--epsilon = {:?} must lie in [0, 1e150] {unused}",
+            a.epsilon
         );
     }
-    if !(0.0..=MAX_MAGNITUDE).contains(&a.epsilon) {
-        bail!(
-            "--epsilon = {} must lie in [0, 1e150]{}",
-            a.epsilon,
-            unused(epsilon)
-        );
-    }
-    if let Some([lo, hi]) = support {
+    if let (Some([lo, hi]), true) = (support, matches!(m, M::Mean | M::Worst | M::Cvar)) {
         let ok = |x: f64| x.abs() <= MAX_MAGNITUDE;
         if !(ok(lo) && ok(hi) && lo <= hi) {
-            bail!(
-                "--support {lo},{hi} must be finite with LO ≤ HI, within ±1e150{}",
-                unused(sup)
-            );
+            bail!("--support {lo},{hi} must be finite with LO ≤ HI, within ±1e150 {unused}");
         }
     }
     if a.h.is_nan() || a.h.abs() > MAX_MAGNITUDE {
-        bail!("--h = {} must be finite, within ±1e150", a.h);
+        bail!("--h = {:?} must be finite, within ±1e150", a.h);
     }
     Ok(())
 }
@@ -136,7 +113,7 @@ fn check_options(a: &RiskArgs, support: Option<[f64; 2]>) -> Result<()> {
 pub(crate) fn cmd_risk(a: RiskArgs) -> Result<()> {
     let name = a.measure;
     let support = a.support.as_deref().map(parse_support).transpose()?;
-    check_options(&a, support)?;
+    check_unused_options(&a, support)?;
     let measure: Measure = name
         .build(a.alpha, a.lambda, a.epsilon, support)
         .map_err(|e| anyhow!("{e}"))?;

@@ -94,7 +94,7 @@ impl RiskEngine {
         }
         self.closed_form(measure, input, out);
         if path == EvalPath::Program {
-            let closed_form = out.value;
+            let (closed_form, closed_var) = (out.value, out.var);
             // The closed form has set the uniqueness flag; the program overwrites the numbers.
             let nonunique = out.nonunique;
             let mut run = programs::Runner {
@@ -135,24 +135,35 @@ impl RiskEngine {
             out.nonunique = nonunique;
             // Every measure here has a closed form: the program's "Solved" is checked
             // against it rather than trusted.
-            let magnitude = input
+            // The VaR too, where it is unique: a radius of 1e12 leaves the value
+            // right to 15 digits while the VaR came back 131 for 0.3.
+            let data = input
                 .values
                 .iter()
                 .chain(&self.upper)
                 .chain(&self.lower)
-                .fold(1.0f64, |m, v| m.max(v.abs()))
-                .max(closed_form.abs());
-            let tolerance = PROGRAM_TOLERANCE * magnitude;
-            // NaN is inaccurate too.
-            let close = (out.value - closed_form).abs() <= tolerance;
-            if !close {
-                return Err(RiskError::Inaccurate {
-                    program: out.value,
-                    closed_form,
-                    tolerance,
-                    status: sol.status,
-                    iterations: sol.iterations,
-                });
+                .fold(1.0f64, |m, v| m.max(v.abs()));
+            let checks = [
+                Some(("value", out.value, closed_form, data.max(closed_form.abs()))),
+                match (nonunique, out.var, closed_var) {
+                    (false, Some(p), Some(c)) => Some(("VaR", p, c, data)),
+                    _ => None,
+                },
+            ];
+            for (what, program, closed, magnitude) in checks.into_iter().flatten() {
+                let tolerance = PROGRAM_TOLERANCE * magnitude;
+                // NaN is inaccurate too.
+                let close = (program - closed).abs() <= tolerance;
+                if !close {
+                    return Err(RiskError::Inaccurate {
+                        what,
+                        program,
+                        closed_form: closed,
+                        tolerance,
+                        status: sol.status,
+                        iterations: sol.iterations,
+                    });
+                }
             }
             out.status = SolveStatus::Clarabel {
                 status: sol.status,

@@ -96,8 +96,10 @@ pub enum RiskError {
     /// measure by more than [`PROGRAM_TOLERANCE`](super::PROGRAM_TOLERANCE) of the
     /// data's magnitude (its tolerances are partly absolute: a radius of 1e12 next
     /// to data of order 1 came back "Solved" with a value 400 times too large).
-    #[error("the program's value {program:e} (Clarabel {status} after {iterations} iterations) is off the closed form {closed_form:e} by more than {tolerance:e}: the program is inaccurate here, use the closed form")]
+    #[error("the program's {what} {program:e} (Clarabel {status} after {iterations} iterations) is off the closed form's {closed_form:e} by more than {tolerance:e}: the program is inaccurate here, use the closed form")]
     Inaccurate {
+        /// What disagrees: `value` or `VaR`.
+        what: &'static str,
         /// The program's value.
         program: f64,
         /// The closed form's value.
