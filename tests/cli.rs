@@ -422,3 +422,77 @@ fn run_blueprint_file_replaces_the_default_layout_and_bad_files_exit_2() {
     fails_with(&d, &args("notes.rbl", true), None, "notes.rbl");
     fails_with(&d, &args("mine.rbl", false), None, "--blueprint");
 }
+
+/// The `drcbf run` command lines of `scripts/run-main`, with `runs/` moved into `dir`.
+#[cfg(feature = "mujoco")]
+fn main_job_commands(dir: &Path) -> Vec<Vec<String>> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let script = std::fs::read_to_string(root.join("scripts/run-main")).expect("run-main");
+    script
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("./target/release/drcbf "))
+        .map(|l| {
+            l.split_whitespace()
+                .filter(|a| *a != "\"$@\"")
+                .map(|a| {
+                    if let Some(rest) = a.strip_prefix("runs/") {
+                        dir.join(rest).display().to_string()
+                    } else if a.starts_with("scenarios/") {
+                        root.join(a).display().to_string()
+                    } else {
+                        a.to_owned()
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+#[cfg(all(feature = "mujoco", feature = "rerun"))]
+#[test]
+fn the_main_job_checks_a_premise_that_holds_and_says_where_there_is_none() {
+    // Before, the main job's guarantee line was empty by construction: "premise held
+    // on 0 of 747 obstacle-steps" for both controllers (measure `worst`, no ball).
+    let d = scratch("main-job");
+    let cmds = main_job_commands(&d);
+    assert_eq!(cmds.len(), 2, "{cmds:?}");
+    let mut outputs = Vec::new();
+    for c in &cmds {
+        let args: Vec<&str> = c.iter().map(String::as_str).collect();
+        let (code, out, err) = run(&d, &args, None);
+        assert_eq!(code, 0, "{args:?}: {out}{err}");
+        outputs.push(out);
+    }
+    // The paper's case: neither controller has a premise, and each says why.
+    let paper = &outputs[0];
+    assert!(
+        paper.contains("cbf                no premise: no risk layer"),
+        "{paper}"
+    );
+    assert!(
+        paper.contains("dr-cbf             no premise: `worst`"),
+        "{paper}"
+    );
+    // The data-driven setting: the header says what decides the episodes …
+    let data = &outputs[1];
+    for needle in [
+        "measure wasserstein-ball · ε = 0.022 (given) · N = 100",
+        "samples (filter.samples = world): drawn from the world's law",
+        "world noise: gaussian mean=0 std=0.1",
+        "not realised in MuJoCo",
+    ] {
+        assert!(data.contains(needle), "`{needle}` not in {data}");
+    }
+    // … and the DR-CBF's premise held on most steps, with no theorem violation.
+    let line = data
+        .lines()
+        .find(|l| l.starts_with("dr-cbf") && l.contains("premise held on"))
+        .unwrap_or_else(|| panic!("no premise line in {data}"));
+    let words: Vec<&str> = line.split_whitespace().collect();
+    let at = words.iter().position(|w| *w == "on").expect("held on");
+    let held: usize = words[at + 1].parse().expect("held");
+    let of: usize = words[at + 3].parse().expect("of");
+    assert!(held > 0 && 10 * held >= 8 * of, "{line}");
+    assert!(line.contains("theorem violations 0 "), "{line}");
+    assert!(d.join("dubins-data.rrd").is_file() && d.join("dubins-data-summary.json").is_file());
+}

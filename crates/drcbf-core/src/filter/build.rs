@@ -160,7 +160,7 @@ fn check_kind(
             return Err(invalid(
                 "filter",
                 "dr-cbf",
-                "needs relative degree 1; use ho-dr-cbf or ho-dr-cbf-approx for the quadcopter",
+                "needs relative degree 1, and these barriers have relative degree 2: use ho-dr-cbf or ho-dr-cbf-approx",
             ))
         }
         FilterKind::HoDrCbfApprox | FilterKind::HoDrCbfExact if degree == 1 => {

@@ -319,3 +319,47 @@ impl Noise {
 
 #[cfg(test)]
 mod tests;
+
+impl Noise {
+    /// The law as a scenario file spells it, in one line: `gaussian mean=0 std=0.1`,
+    /// `cvar-worst radius=0.05 alpha=0.9 of (gaussian mean=0 std=0.1)`.
+    pub fn label(&self) -> String {
+        match self {
+            Noise::Gaussian { mean, std } => format!("gaussian mean={mean} std={std}"),
+            Noise::Laplace { mean, scale } => format!("laplace mean={mean} scale={scale}"),
+            Noise::StudentT { mean, scale, dof } => {
+                format!("student-t mean={mean} scale={scale} dof={dof}")
+            }
+            Noise::Uniform { lo, hi } => format!("uniform lo={lo} hi={hi}"),
+            Noise::Mixture {
+                mean1,
+                std1,
+                mean2,
+                std2,
+                weight,
+            } => format!(
+                "mixture mean1={mean1} std1={std1} mean2={mean2} std2={std2} weight={weight}"
+            ),
+            Noise::CvarWorst {
+                base,
+                alpha,
+                radius,
+                hi,
+            } => {
+                let cap = hi.map(|h| format!(" hi={h}")).unwrap_or_default();
+                format!(
+                    "cvar-worst radius={radius} alpha={alpha}{cap} of ({})",
+                    base.label()
+                )
+            }
+            Noise::ChanceWorst {
+                base,
+                threshold,
+                radius,
+            } => format!(
+                "chance-worst radius={radius} threshold={threshold} of ({})",
+                base.label()
+            ),
+        }
+    }
+}

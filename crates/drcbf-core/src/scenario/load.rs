@@ -23,6 +23,9 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), S
     let mut cur = table;
     for (i, p) in parts.iter().enumerate() {
         if i + 1 == parts.len() {
+            if *p == "kind" {
+                drop_fields_of_another_law(cur, &value);
+            }
             cur.insert((*p).to_owned(), value);
             return Ok(());
         }
@@ -35,6 +38,57 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), S
         };
     }
     Err(bad("empty key"))
+}
+
+/// The fields of each noise law kind (the `kind` tag aside), as the scenario files,
+/// batch shifts and the Python package spell them.
+pub const NOISE_FIELDS: &[(&str, &[&str])] = &[
+    ("gaussian", &["mean", "std"]),
+    ("laplace", &["mean", "scale"]),
+    ("student-t", &["mean", "scale", "dof"]),
+    ("uniform", &["lo", "hi"]),
+    ("mixture", &["mean1", "std1", "mean2", "std2", "weight"]),
+    ("cvar-worst", &["base", "alpha", "radius", "hi"]),
+    ("chance-worst", &["base", "threshold", "radius"]),
+];
+
+/// `--set true_noise.kind=student-t` on a Gaussian table: the Gaussian's `std` would
+/// be an unknown field of the new law. A change of a noise law's kind drops the
+/// fields the new kind does not have (`mean` stays); the ones it needs and lacks
+/// are then named by the error of [`law_hint`].
+fn drop_fields_of_another_law(table: &mut toml::Table, kind: &toml::Value) {
+    let fields = |k: &str| NOISE_FIELDS.iter().find(|(n, _)| *n == k).map(|(_, f)| *f);
+    let (Some(new), Some(old)) = (
+        kind.as_str().and_then(fields),
+        table.get("kind").and_then(|k| k.as_str()).and_then(fields),
+    ) else {
+        return;
+    };
+    if old == new {
+        return;
+    }
+    table.retain(|k, _| {
+        let key: &str = k;
+        key == "kind" || new.contains(&key)
+    });
+}
+
+/// A hint for a law table's error: the fields of every kind and how to write a
+/// whole law on the command line.
+fn law_hint(message: &str) -> String {
+    let laws = ["true_noise", "controller_noise"];
+    if !laws.iter().any(|l| message.contains(&format!("`{l}`"))) {
+        return String::new();
+    }
+    let kinds: Vec<String> = NOISE_FIELDS
+        .iter()
+        .take(5)
+        .map(|(k, f)| format!("{k}: {}", f.join(", ")))
+        .collect();
+    format!(
+        " (noise laws: {}; change a kind with its fields, e.g. --set true_noise.kind=student-t --set true_noise.scale=0.08 --set true_noise.dof=3, or whole: --set 'true_noise={{kind=\"student-t\", mean=0.0, scale=0.08, dof=3.0}}'; `drcbf scenarios --schema` lists every key)",
+        kinds.join("; ")
+    )
 }
 
 impl Scenario {
@@ -80,7 +134,14 @@ impl Scenario {
         for o in overrides {
             apply_override(&mut table, o)?;
         }
-        let s: Scenario = toml::Value::Table(table).try_into().map_err(toml_err)?;
+        let s: Scenario = toml::Value::Table(table).try_into().map_err(|e| {
+            let message = e.to_string().trim().replace('\n', " ");
+            let hint = law_hint(&message);
+            ScenarioError::Toml {
+                source_name: source_name.to_owned(),
+                message: format!("{message}{hint}"),
+            }
+        })?;
         s.validate()?;
         Ok(s)
     }

@@ -61,7 +61,8 @@ pub(crate) fn cmd_run(a: RunArgs) -> Result<()> {
         write_summary(p, &scn, &summaries, failure.as_ref())?;
     }
     if !summaries.is_empty() {
-        print_summary(&scn, &summaries)?;
+        let ran: Vec<FilterKind> = kinds.iter().map(|(k, _)| *k).collect();
+        print_summary(&scn, &ran, &summaries)?;
     }
     if let Some(r) = recorder {
         close_recording(r, failure.is_some())?;

@@ -1,45 +1,123 @@
-//! The terminal table of `drcbf run`: one row per controller, then the theorem
-//! check and, for tracking scenarios, the path-following lines.
+//! The terminal table of `drcbf run`: the settings that decide the episodes (risk
+//! layer, where the samples come from, the world's noise), one row per controller,
+//! then each controller's premise line and, for tracking scenarios, the
+//! path-following lines. Every column is defined in `docs/cli.md` ("Reading the
+//! output").
 
 use std::io::Write;
 
 use anyhow::Result;
 
-/// Prints the summary table of the episodes `s` of `scn`.
+use drcbf_core::filter::{FilterKind, SampleSource};
+use drcbf_core::scenario::{Epsilon, MeasureName, Realise, Scenario};
+use drcbf_sim::episode::EpisodeSummary;
+
+/// Whether the filter has a risk layer (it samples the noise).
+fn has_risk(kind: FilterKind) -> bool {
+    !matches!(kind, FilterKind::Cbf | FilterKind::None)
+}
+
+/// The measures with an ambiguity set around the samples, whose `R ≤ 0` says
+/// something of the world's law when it lies in the set.
+fn has_premise(m: MeasureName) -> bool {
+    matches!(
+        m,
+        MeasureName::WassersteinBall | MeasureName::WassersteinPenalty | MeasureName::PaperCase2
+    )
+}
+
+/// The header: scenario and seed, the risk layer's settings, the samples' source
+/// and the world's noise.
+pub(super) fn header(scn: &Scenario, kinds: &[FilterKind]) -> Vec<String> {
+    let f = &scn.filter;
+    let mut lines = vec![format!(
+        "scenario {} · seed {} · α = {}",
+        scn.name, scn.seed, f.alpha
+    )];
+    if kinds.iter().any(|k| has_risk(*k)) {
+        let eps = if f.measure == MeasureName::WassersteinBall {
+            match f.epsilon {
+                Epsilon::Value(v) => format!("ε = {v} (given)"),
+                Epsilon::Confidence { confidence } => format!(
+                    "ε = {:.4} (DKW at confidence {confidence} for N and the support's width)",
+                    f.epsilon_value()
+                ),
+            }
+        } else {
+            format!("ε unused by `{}`", f.measure.as_str())
+        };
+        let support = f
+            .support
+            .map(|[lo, hi]| format!(" · support [{lo}, {hi}]"))
+            .unwrap_or_default();
+        lines.push(format!(
+            "risk layer: measure {} · {eps} · N = {} samples a step{support}",
+            f.measure.as_str(),
+            f.n_samples
+        ));
+        let source = match f.samples {
+            SampleSource::Nominal => format!(
+                "drawn from the controller's nominal law ({}), not the world's",
+                scn.controller_noise.label()
+            ),
+            SampleSource::World => "drawn from the world's law each step".to_owned(),
+            SampleSource::Window => {
+                "the last N noise values the world realised (topped up from the nominal law)"
+                    .to_owned()
+            }
+        };
+        lines.push(format!(
+            "samples (filter.samples = {}): {source}",
+            f.samples.as_str()
+        ));
+    }
+    let realised = match scn.world.realise {
+        Realise::Off => {
+            "not realised in MuJoCo (world.realise = off): it enters P_true and the premise only"
+        }
+        Realise::PerStep => "realised in MuJoCo each step (world.realise = per-step)",
+        Realise::PerEpisode => "realised in MuJoCo once per episode (world.realise = per-episode)",
+    };
+    lines.push(format!(
+        "world noise: {} · W1 = {:.4} from the nominal · {realised}",
+        scn.true_noise.label(),
+        scn.shift_w1()
+    ));
+    lines
+}
+
+/// Prints the summary table of the episodes `s` of `scn` (run with `kinds`, in order).
 pub(super) fn print_summary(
-    scn: &drcbf_core::scenario::Scenario,
-    s: &[drcbf_sim::episode::EpisodeSummary],
+    scn: &Scenario,
+    kinds: &[FilterKind],
+    s: &[EpisodeSummary],
 ) -> Result<()> {
+    for l in header(scn, kinds) {
+        outln!("{l}");
+    }
     outln!(
-        "scenario {} · seed {} · true-noise shift W1 = {:.4} · α = {}",
-        scn.name,
-        scn.seed,
-        scn.shift_w1(),
-        scn.filter.alpha
-    );
-    outln!(
-        "{:<18} {:<10} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>9} {:>8} {:>9} {:>9}",
+        "{:<18} {:<10} {:>9} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>8} {:>7} {:>7} {:>7}",
         "controller",
         "outcome",
-        "min clr m",
-        "viol stp",
-        "R>0 stp",
+        "clear m",
+        "P>1-α",
+        "R>0",
         "max P",
-        "collis",
-        "goal s/rmse",
+        "collide",
+        "goal s",
+        "rmse m",
         "effort",
         "relaxed",
-        "p50 us",
-        "p99 us"
+        "p50 µs",
+        "p99 µs"
     );
+    let opt = |v: Option<f64>, digits: usize| match v {
+        Some(v) => format!("{v:.digits$}"),
+        None => "-".to_owned(),
+    };
     for e in s {
-        let perf = match (e.time_to_goal_secs, e.tracking_rmse_m) {
-            (Some(t), _) => format!("{t:.2} s"),
-            (None, Some(r)) => format!("{r:.3} m"),
-            _ => "-".to_owned(),
-        };
         outln!(
-            "{:<18} {:<10} {:>9.4} {:>9} {:>9} {:>9.4} {:>9} {:>10} {:>9.3} {:>8} {:>9.1} {:>9.1}",
+            "{:<18} {:<10} {:>9.4} {:>7} {:>7} {:>7.4} {:>7} {:>7} {:>7} {:>8.3} {:>7} {:>7.1} {:>7.1}",
             e.controller,
             e.outcome.as_str(),
             e.min_clearance_m,
@@ -47,27 +125,16 @@ pub(super) fn print_summary(
             e.risk_positive_steps,
             e.max_p_violation,
             e.collision_steps,
-            perf,
+            opt(e.time_to_goal_secs, 2),
+            opt(e.tracking_rmse_m, 3),
             e.control_effort,
             e.relaxed_steps,
             e.latency_p50_us,
             e.latency_p99_us
         );
     }
-    // The theorem check: among obstacle-steps where the guarantee's premise held
-    // (W1 to the samples ≤ ε, no mass outside the support, R ≤ 0), none may have
-    // P_true > 1 − α.
-    for e in s {
-        outln!(
-            "{:<18} premise held on {} of {} obstacle-steps · theorem violations {} · P_true > 1 − α outside the premise {} · W1 to samples mean {:.4} max {:.4}",
-            e.controller,
-            e.premise_held,
-            e.premise_held + e.premise_failed,
-            e.theorem_violations,
-            e.violations_outside_premise,
-            e.mean_w1_to_samples,
-            e.max_w1_to_samples
-        );
+    for (e, kind) in s.iter().zip(kinds) {
+        outln!("{}", premise_line(scn, *kind, e));
         if let Some(first) = &e.first_theorem_violation {
             let _ = writeln!(
                 std::io::stderr(),
@@ -77,32 +144,65 @@ pub(super) fn print_summary(
             );
         }
     }
-    // Path following against the reference circle (tracking scenarios).
     for e in s {
-        if let Some(p) = &e.path {
-            let dev: Vec<String> = p
-                .obstacle_deviation_m
-                .iter()
-                .map(|d| format!("{d:.3}"))
-                .collect();
-            outln!(
-                "{:<18} path: cross-track RMSE {:.4} m (away from obstacles {:.4} m) · the path just clearing each barrier: {:.4} m per lap, {:.4} m with this filter's margin (radii {}) · laps {:.2} · deviation at obstacles [{}] m · stuck {} time(s), {:.2} s",
-                e.controller,
-                p.cross_track_rmse_m,
-                p.cross_track_rmse_away_m,
-                p.clearing_path_rmse_m,
-                p.clearing_path_dr_rmse_m,
-                p.effective_radius_m
-                    .iter()
-                    .map(|r| format!("{r:.3}"))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                p.laps,
-                dev.join(", "),
-                p.stuck_events.len(),
-                p.stuck_secs
-            );
+        if let Some(line) = path_line(e) {
+            outln!("{line}");
         }
     }
     Ok(())
+}
+
+/// The theorem check of one controller: among obstacle-steps where the
+/// guarantee's premise held (W1 to the samples ≤ ε, no mass outside the support,
+/// R ≤ 0), none may have P_true > 1 − α. A filter without a risk layer, or a
+/// measure without an ambiguity set, has no premise: said so instead.
+fn premise_line(scn: &Scenario, kind: FilterKind, e: &EpisodeSummary) -> String {
+    if !has_risk(kind) {
+        return format!(
+            "{:<18} no premise: no risk layer, so nothing is promised about P_true",
+            e.controller
+        );
+    }
+    let m = scn.filter.measure;
+    if !has_premise(m) {
+        return format!(
+            "{:<18} no premise: `{}` has no ambiguity set, so R ≤ 0 bounds the samples, not the world's law (filter.measure = wasserstein-ball has one)",
+            e.controller,
+            m.as_str()
+        );
+    }
+    format!(
+        "{:<18} premise held on {} of {} obstacle-steps · theorem violations {} · P_true > 1 − α outside the premise {} · W1 to samples mean {:.4} max {:.4}",
+        e.controller,
+        e.premise_held,
+        e.premise_held + e.premise_failed,
+        e.theorem_violations,
+        e.violations_outside_premise,
+        e.mean_w1_to_samples,
+        e.max_w1_to_samples
+    )
+}
+
+/// Path following against the reference circle (tracking scenarios).
+fn path_line(e: &EpisodeSummary) -> Option<String> {
+    let p = e.path.as_ref()?;
+    let fmt = |v: &[f64]| {
+        v.iter()
+            .map(|d| format!("{d:.3}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    Some(format!(
+        "{:<18} path: cross-track RMSE {:.4} m (away from obstacles {:.4} m) · the path just clearing each barrier: {:.4} m per lap, {:.4} m with this filter's margin (radii {}) · laps {:.2} · deviation at obstacles [{}] m · stuck {} time(s), {:.2} s",
+        e.controller,
+        p.cross_track_rmse_m,
+        p.cross_track_rmse_away_m,
+        p.clearing_path_rmse_m,
+        p.clearing_path_dr_rmse_m,
+        fmt(&p.effective_radius_m),
+        p.laps,
+        fmt(&p.obstacle_deviation_m),
+        p.stuck_events.len(),
+        p.stuck_secs
+    ))
 }
