@@ -496,3 +496,79 @@ fn the_main_job_checks_a_premise_that_holds_and_says_where_there_is_none() {
     assert!(line.contains("theorem violations 0 "), "{line}");
     assert!(d.join("dubins-data.rrd").is_file() && d.join("dubins-data-summary.json").is_file());
 }
+
+#[test]
+fn the_schema_lists_every_key_and_is_the_docs_page() {
+    let d = scratch("schema");
+    let (code, out, err) = run(&d, &["scenarios", "--schema"], None);
+    assert_eq!(code, 0, "{err}");
+    for row in [
+        "| `filter.alpha` | float | - | (0, 1) | 0.95 |",
+        "| `true_noise.dof` |",
+        "| `obstacles[].centre` |",
+        "| `limits.max_steps` |",
+    ] {
+        assert!(out.contains(row), "`{row}` not in the schema");
+    }
+    let page = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/scenario-keys.md"),
+    )
+    .expect("docs/scenario-keys.md");
+    assert_eq!(
+        page, out,
+        "docs/scenario-keys.md is stale: drcbf scenarios --schema > docs/scenario-keys.md"
+    );
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn a_noise_law_changes_kind_through_set_and_errors_show_how() {
+    let d = scratch("kind");
+    // Before: "unknown field `std`" (the Gaussian's) for any kind change by --set.
+    let (code, out, err) = run(
+        &d,
+        &[
+            "run",
+            "dubins",
+            "--compare",
+            "cbf",
+            "--set",
+            "duration_secs=0.3",
+            "--set",
+            "true_noise.kind=student-t",
+            "--set",
+            "true_noise.scale=0.08",
+            "--set",
+            "true_noise.dof=3",
+        ],
+        None,
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("world noise: student-t mean=0 scale=0.08 dof=3"),
+        "{out}"
+    );
+    // A kind without its fields: the error names the missing one and how to write it.
+    let err = fails_with(
+        &d,
+        &["run", "dubins", "--set", "true_noise.kind=student-t"],
+        None,
+        "missing field `scale`",
+    );
+    assert!(err.contains("student-t: mean, scale, dof"), "{err}");
+    // The sample source reads as `world` also when TOML makes it a boolean.
+    let (code, out, err) = run(
+        &d,
+        &[
+            "run",
+            "dubins",
+            "--set",
+            "duration_secs=0.3",
+            "--set",
+            "filter.samples=true",
+        ],
+        None,
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("filter.samples = world"), "{out}");
+}

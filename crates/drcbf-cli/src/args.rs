@@ -44,6 +44,10 @@ pub(crate) enum Command {
     Scenarios {
         /// Print this built-in's TOML.
         name: Option<String>,
+        /// List every key of a scenario file: type, unit, range, default, meaning
+        /// (markdown; docs/scenario-keys.md is this output).
+        #[arg(long, conflicts_with = "name")]
+        schema: bool,
     },
 }
 

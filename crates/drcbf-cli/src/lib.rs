@@ -81,7 +81,7 @@ pub fn main() -> ExitCode {
             },
         ),
         Command::Calibrate(a) => cmd::calibrate::cmd_calibrate(a),
-        Command::Scenarios { name } => cmd::scenarios::cmd_scenarios(name),
+        Command::Scenarios { name, schema } => cmd::scenarios::cmd_scenarios(name, schema),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

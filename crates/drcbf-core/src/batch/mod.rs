@@ -176,6 +176,32 @@ seeds = 3
     }
 
     #[test]
+    fn a_shift_can_give_the_world_law_whole_in_the_scenario_schema() {
+        // Before, a batch's mixture was `weight`/`offset` relative to the nominal and
+        // no shift could give the scenario's `mean1`/`std1`/… table.
+        let spec = spec_with(
+            "shifts=[{kind='law', law={kind='mixture', mean1=0.0, std1=0.1, mean2=0.3, std2=0.05, weight=0.2}}]",
+        )
+        .expect("law shift");
+        let job = &spec.jobs()[0];
+        let scn = job.scenario(&spec).expect("scenario");
+        assert_eq!(
+            scn.true_noise,
+            Noise::Mixture {
+                mean1: 0.0,
+                std1: 0.1,
+                mean2: 0.3,
+                std2: 0.05,
+                weight: 0.2
+            }
+        );
+        assert!(job.key().contains("law mixture mean1=0"), "{}", job.key());
+        let e = spec_with("shifts=[{kind='law', law={kind='gaussian', mean=0.0, std=-1.0}}]")
+            .expect_err("bad law");
+        assert!(e.to_string().contains("std"), "{e}");
+    }
+
+    #[test]
     fn torn_lines_are_ignored_and_resumed() {
         let dir = std::env::temp_dir().join(format!("drcbf-batch-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

@@ -60,6 +60,13 @@ pub enum Shift {
         /// Threshold t of the chance `P(w > t)`.
         threshold: f64,
     },
+    /// The world's law given whole, in the scenario files' schema
+    /// (`{ kind = "law", law = { kind = "mixture", mean1 = 0.0, … } }`): the same
+    /// table as `true_noise`, for laws no relative shift reaches.
+    Law {
+        /// The world's law.
+        law: Noise,
+    },
 }
 
 impl Shift {
@@ -79,6 +86,7 @@ impl Shift {
             Shift::ChanceWorst { radius, threshold } => {
                 format!("chance-worst r={radius} @{threshold}")
             }
+            Shift::Law { law } => format!("law {}", law.label()),
         }
     }
 
@@ -104,6 +112,7 @@ impl Shift {
                 radius: z(radius),
                 threshold: z(threshold),
             },
+            Shift::Law { ref law } => Shift::Law { law: law.clone() },
         }
     }
 
@@ -123,6 +132,8 @@ impl Shift {
             Shift::ChanceWorst { radius, threshold } => {
                 vec![("radius", radius), ("threshold", threshold)]
             }
+            // Checked by the law's own validation.
+            Shift::Law { .. } => vec![],
         }
     }
 
@@ -151,6 +162,10 @@ impl Shift {
         if let Some(n) = adversarial {
             n.validate().map_err(|e| e.to_string())?;
             return Ok(n);
+        }
+        if let Shift::Law { law } = self {
+            law.validate().map_err(|e| e.to_string())?;
+            return Ok(law.clone());
         }
         let Noise::Gaussian { mean, std } = *nominal else {
             return match self {
@@ -191,7 +206,7 @@ impl Shift {
                 std2: std,
                 weight,
             },
-            Shift::CvarWorst { .. } | Shift::ChanceWorst { .. } => {
+            Shift::CvarWorst { .. } | Shift::ChanceWorst { .. } | Shift::Law { .. } => {
                 unreachable!("handled above")
             }
         };

@@ -26,6 +26,7 @@ mod tests;
 pub use builtins::{BUILTINS, BUILTIN_MODELS};
 pub use error::ScenarioError;
 pub use load::apply_override;
+pub mod schema;
 pub use measure_name::MeasureName;
 pub use mismatch::Mismatch;
 pub use spec::{
