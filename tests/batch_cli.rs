@@ -743,3 +743,94 @@ fn a_report_draws_the_scene_the_records_hold_not_todays_files() {
         assert!(again == before, "{dir}: the plot changed with the files");
     }
 }
+
+#[test]
+fn a_batch_starts_at_the_seed_drcbf_run_shows() {
+    // Before, batch seeds started at 0 while `drcbf run` (and every built-in) uses
+    // seed 1: a batch's first episode was never the one the table showed.
+    let d = tiny_dir("seed-convention", TINY);
+    drcbf(
+        &d,
+        &[
+            "batch",
+            "tiny.toml",
+            "--jobs",
+            "1",
+            "--out",
+            "r.jsonl",
+            "--no-report",
+        ],
+    );
+    let recs = read_records(&d.join("r.jsonl")).unwrap();
+    let first = recs.iter().min_by_key(|r| r.job.seed).unwrap();
+    assert_eq!(first.job.seed, 1);
+    drcbf(
+        &d,
+        &[
+            "run",
+            "dubins",
+            "--compare",
+            "cbf",
+            "--set",
+            "duration_secs=0.3",
+            "--summary",
+            "s.json",
+        ],
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
+    let run = &s["controllers"][0];
+    assert_eq!(s["seed"], 1);
+    assert_eq!(
+        run["min_clearance_m"].as_f64().unwrap(),
+        first.metrics.min_clearance_m,
+        "the batch's seed-1 episode is drcbf run's"
+    );
+    assert_eq!(
+        run["control_effort"].as_f64().unwrap(),
+        first.metrics.control_effort
+    );
+}
+
+#[test]
+fn plots_name_the_batch_and_mark_each_shift_kind_apart() {
+    // Before: titles named the scenario only, one line joined every shift kind at
+    // increasing W1, the legend left out the measure's ε rule, and cbf (which reads
+    // no ε) and `worst` (neither) ran once per ε.
+    let d = tiny_dir(
+        "plot-kinds",
+        r#"
+name = "kinds"
+scenarios = ["dubins"]
+filters = ["cbf", "dr-cbf"]
+measures = ["worst"]
+epsilons = [0.01, 0.05]
+shifts = [{ kind = "none" }, { kind = "mean", delta = 0.05 }, { kind = "scale", factor = 1.5 }]
+seeds = 1
+set = ["duration_secs=0.5"]
+"#,
+    );
+    let o = drcbf(
+        &d,
+        &["batch", "tiny.toml", "--jobs", "1", "--out", "r.jsonl"],
+    );
+    // 2 filters × 3 shifts: `worst` ran once, not once per ε.
+    assert!(stdout(&o).contains("ran 6 episodes"), "{}", stdout(&o));
+    let svg = std::fs::read_to_string(d.join("report/violation-vs-shift-dubins.svg")).unwrap();
+    for needle in [
+        "kinds · dubins: largest true violation probability",
+        "shift: mean",
+        "shift: scale",
+        "shift: none",
+        "dr-cbf (worst), N=100, nominal samples",
+    ] {
+        assert!(svg.contains(needle), "`{needle}` not in the figure");
+    }
+    assert!(!svg.contains("ε=0.05"), "`worst` reads no ε");
+    let traj = std::fs::read_to_string(d.join("report/trajectories-dubins.svg")).unwrap();
+    assert!(
+        traj.contains("kinds · dubins · shift none"),
+        "no shift in the title"
+    );
+    assert!(traj.contains("seed 1"), "no seed in the legend");
+}

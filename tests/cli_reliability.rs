@@ -444,8 +444,8 @@ fn a_report_counts_only_the_current_batch_definition() {
         (out, err)
     };
     ok(&["batch", "b.toml", "--jobs", "1", "--out", "r.jsonl"]);
-    // A resume with `base_seed` changed: seeds 1 and 2 now; seed 0 is stale.
-    std::fs::write(d.join("b.toml"), format!("{TINY_BATCH}base_seed = 1\n")).expect("write");
+    // A resume with `base_seed` changed: seeds 2 and 3 now; seed 1 is stale.
+    std::fs::write(d.join("b.toml"), format!("{TINY_BATCH}base_seed = 2\n")).expect("write");
     let (_, err) = ok(&["batch", "b.toml", "--jobs", "1", "--out", "r.jsonl"]);
     assert!(err.contains("left out 2 records"), "{err}");
     let episodes = |dir: &str| -> Vec<u64> {
@@ -457,7 +457,7 @@ fn a_report_counts_only_the_current_batch_definition() {
             .map(|c| c["episodes"].as_u64().expect("episodes"))
             .collect()
     };
-    // Before, the cell counted 3 episodes: seed 0 of the old definition too.
+    // Before, the cell counted 3 episodes: seed 1 of the old definition too.
     assert_eq!(episodes("report"), [2]);
     // `report` alone: the newest definition, unless told otherwise.
     ok(&["report", "r.jsonl", "--out", "newest"]);

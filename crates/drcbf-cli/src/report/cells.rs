@@ -109,6 +109,8 @@ pub struct CellStats {
     pub n_samples: usize,
     /// Shift label.
     pub shift: String,
+    /// Its kind (`none`, `mean`, `cvar-worst`, …).
+    pub shift_kind: String,
     /// Where the controller's samples came from (`nominal`, `world`, `window`).
     pub samples: String,
     /// The `[mismatch]` level ([`drcbf_core::batch::mismatch_label`]; `none`: the scenario's own).
@@ -238,6 +240,7 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                 epsilon: j.epsilon,
                 n_samples: j.n_samples,
                 shift: j.shift.label(),
+                shift_kind: j.shift.kind_name().to_owned(),
                 samples: j.samples.as_str().to_owned(),
                 mismatch: drcbf_core::batch::mismatch_label(&j.mismatch),
                 shift_w1: rs

@@ -239,6 +239,154 @@ pub(super) fn draw_xy<DB: DrawingBackend>(
     root.present().map_err(e2s)
 }
 
+/// One curve of [`draw_markers`]: a filter configuration (its colour) at one shift
+/// kind (its marker), `(x, mean, lo, hi)` points.
+pub(super) struct KindSeries {
+    /// Index of the configuration (colour) in `configs`.
+    pub config: usize,
+    /// Index of the kind (marker) in `kinds`.
+    pub kind: usize,
+    /// The points.
+    pub points: Vec<(f64, f64, f64, f64)>,
+}
+
+/// Points with error bars, coloured by configuration and marked by kind; lines join
+/// the points of one configuration and kind only; each configuration is dodged
+/// sideways by a small fraction of the x range so equal values stay visible. The
+/// legend lists the configurations (colours) and the kinds (markers).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn draw_markers<DB: DrawingBackend>(
+    root: &DrawingArea<DB, PlotShift>,
+    title: &str,
+    xdesc: &str,
+    ydesc: &str,
+    configs: &[String],
+    kinds: &[String],
+    series: &[KindSeries],
+    hline: Option<(f64, &str)>,
+) -> PlotResult {
+    root.fill(&WHITE).map_err(e2s)?;
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &(x, _, lo, hi) in series.iter().flat_map(|s| s.points.iter()) {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(lo);
+        y1 = y1.max(hi);
+    }
+    if let Some((h, _)) = hline {
+        y0 = y0.min(h);
+        y1 = y1.max(h);
+    }
+    if !(x0.is_finite() && y0.is_finite()) {
+        return Err("no finite points to plot".into());
+    }
+    let dx = (x1 - x0).max(1e-3) * 0.08;
+    let dy = (y1 - y0).max(1e-3) * 0.1;
+    let rows = (configs.len() + kinds.len()) as f64;
+    let top = y1 + (2.0 + 0.6 * rows) * dy;
+    let dodge = (x1 - x0).max(1e-3) * 0.012;
+    let offset = |c: usize| (c as f64 - (configs.len() as f64 - 1.0) / 2.0) * dodge;
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(
+            (x0 - dx)..(x1 + dx),
+            (y0 - dy).max(if y0 >= 0.0 { 0.0 } else { f64::NEG_INFINITY })..top,
+        )
+        .map_err(e2s)?;
+    chart
+        .configure_mesh()
+        .x_desc(xdesc)
+        .y_desc(ydesc)
+        .draw()
+        .map_err(e2s)?;
+    if let Some((h, label)) = hline {
+        chart
+            .draw_series(LineSeries::new(
+                vec![(x0 - dx, h), (x1 + dx, h)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(e2s)?
+            .label(label.to_owned())
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+    }
+    for s in series {
+        let col = COLORS[s.config % COLORS.len()];
+        let off = offset(s.config);
+        let mut v = s.points.clone();
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let pts: Vec<(f64, f64)> = v.iter().map(|p| (p.0 + off, p.1)).collect();
+        if pts.len() > 1 {
+            chart
+                .draw_series(LineSeries::new(pts.clone(), col.stroke_width(1)))
+                .map_err(e2s)?;
+        }
+        chart
+            .draw_series(
+                v.iter()
+                    .map(|p| ErrorBar::new_vertical(p.0 + off, p.2, p.1, p.3, col.filled(), 6)),
+            )
+            .map_err(e2s)?;
+        let style = col.filled();
+        match s.kind % 4 {
+            0 => chart
+                .draw_series(pts.iter().map(|p| Circle::new(*p, 5, style)))
+                .map(|_| ()),
+            1 => chart
+                .draw_series(pts.iter().map(|p| TriangleMarker::new(*p, 7, style)))
+                .map(|_| ()),
+            2 => chart
+                .draw_series(pts.iter().map(|p| Cross::new(*p, 6, col.stroke_width(2))))
+                .map(|_| ()),
+            _ => chart
+                .draw_series(
+                    pts.iter()
+                        .map(|p| EmptyElement::at(*p) + Rectangle::new([(-5, -5), (5, 5)], style)),
+                )
+                .map(|_| ()),
+        }
+        .map_err(e2s)?;
+    }
+    // The legend: one line per configuration (its colour), one marker per kind.
+    for (i, name) in configs.iter().enumerate() {
+        let col = COLORS[i % COLORS.len()];
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+            .map_err(e2s)?
+            .label(name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(3)));
+    }
+    for (k, name) in kinds.iter().enumerate() {
+        let series = chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+            .map_err(e2s)?
+            .label(format!("shift: {name}"));
+        let style = BLACK.filled();
+        match k % 4 {
+            0 => series.legend(move |(x, y)| Circle::new((x + 10, y), 5, style)),
+            1 => series.legend(move |(x, y)| TriangleMarker::new((x + 10, y), 7, style)),
+            2 => series.legend(move |(x, y)| Cross::new((x + 10, y), 6, BLACK.stroke_width(2))),
+            _ => series
+                .legend(move |(x, y)| Rectangle::new([(x + 5, y - 5), (x + 15, y + 5)], style)),
+        };
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e2s)?;
+    root.present().map_err(e2s)
+}
+
 pub(super) fn draw_hist<DB: DrawingBackend>(
     root: &DrawingArea<DB, PlotShift>,
     title: &str,
@@ -284,7 +432,15 @@ pub(super) fn draw_hist<DB: DrawingBackend>(
         .map_err(e2s)?;
     chart
         .configure_mesh()
-        .x_desc("log10 filter latency p50 per episode [µs]")
+        .x_desc("filter latency, median per episode [µs, log scale]")
+        .x_label_formatter(&|x| {
+            let v = 10f64.powf(*x);
+            if v >= 10.0 {
+                format!("{v:.0}")
+            } else {
+                format!("{v:.2}")
+            }
+        })
         .y_desc("fraction of episodes")
         .draw()
         .map_err(e2s)?;

@@ -6,12 +6,15 @@ use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
 
-use drcbf_core::batch::{BatchError, EpisodeRecord};
+use drcbf_core::batch::{uses_epsilon, BatchError, EpisodeRecord};
+use drcbf_core::filter::FilterKind;
 use drcbf_core::fsio::AtomicFile;
 use drcbf_core::scenario::MeasureName;
 
 use super::cells::CellStats;
-use super::draw::{draw_hist, draw_trajectories, draw_xy, e2s, register_font, PlotResult};
+use super::draw::{
+    draw_hist, draw_markers, draw_trajectories, draw_xy, e2s, register_font, KindSeries, PlotResult,
+};
 
 /// Draws one plot twice, to `<stem>.png` and `<stem>.svg`, each into a temporary
 /// (named with the target's extension, which the encoder reads) renamed onto the
@@ -63,24 +66,32 @@ pub(super) fn write_figures(
     notes: &mut Vec<String>,
 ) -> Result<(), BatchError> {
     register_font();
+    // Every title starts with the batch's name (records of older formats: the file).
+    let batch = records
+        .iter()
+        .map(|r| r.identity.batch_name.as_str())
+        .find(|n| !n.is_empty())
+        .unwrap_or(src)
+        .to_owned();
     // Trajectory overlays per scenario (first shift, first kept trajectory per cell).
     let mut scen: Vec<String> = records.iter().map(|r| r.job.scenario.clone()).collect();
     scen.sort();
     scen.dedup();
-    trajectory_plots(dir, src, records, &scen, files, notes)?;
+    trajectory_plots(dir, src, &batch, records, &scen, files, notes)?;
     // Violation probability against shift distance, per filter configuration.
-    violation_plots(dir, cells, &scen, files)?;
+    violation_plots(dir, &batch, cells, &scen, files)?;
     // Conservatism against ε (unshifted cells of DR filters): time to goal (or
     // tracking RMSE) and path length, side by side.
-    conservatism_plots(dir, cells, &scen, files)?;
+    conservatism_plots(dir, &batch, cells, &scen, files)?;
     // Latency histogram per filter.
-    latency_plot(dir, records, files)
+    latency_plot(dir, &batch, records, files)
 }
 
 /// The robot-centre paths of each scenario over its obstacles.
 fn trajectory_plots(
     dir: &Path,
     src: &str,
+    batch: &str,
     records: &[EpisodeRecord],
     scen: &[String],
     files: &mut Vec<PathBuf>,
@@ -127,17 +138,9 @@ fn trajectory_plots(
         recs.sort_by(|a, b| a.key.cmp(&b.key));
         for r in recs {
             if let Some(t) = &r.trajectory {
-                let label = match r.job.measure {
-                    None => r.job.filter.as_str().to_owned(),
-                    Some(m) => format!(
-                        "{} ({}, ε={})",
-                        r.job.filter.as_str(),
-                        m.as_str(),
-                        r.job.epsilon
-                    ),
-                };
-                if seen.insert(label.clone()) {
-                    series.push((label, t.clone()));
+                let config = config_label(r.job.filter, r.job.measure, r.job.epsilon);
+                if seen.insert(config.clone()) {
+                    series.push((format!("{config}, seed {}", r.job.seed), t.clone()));
                 }
             }
         }
@@ -146,7 +149,8 @@ fn trajectory_plots(
         }
         let goal = scene.goal;
         let title = format!(
-            "{s}: robot-centre paths; red: obstacle, shaded: noisy band (±2σ) of the centre"
+            "{batch} · {s} · shift {}: robot-centre paths (obstacle red, ±2σ noisy band shaded)",
+            first_shift.as_deref().unwrap_or("none")
         );
         let stem = format!("trajectories-{s}");
         let out = render_both!(dir, stem, (900, 900), |root| {
@@ -158,20 +162,26 @@ fn trajectory_plots(
     Ok(())
 }
 
+/// `(x, mean, lo, hi)` of a plotted estimate.
+type Point = (f64, f64, f64, f64);
+
 /// The max-over-steps violation probability against the shift's W1, per scenario.
 fn violation_plots(
     dir: &Path,
+    batch: &str,
     cells: &[CellStats],
     scen: &[String],
     files: &mut Vec<PathBuf>,
 ) -> Result<(), BatchError> {
     for s in scen {
-        let mut by: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
+        // Colour per filter configuration, marker per shift kind: a line joins the
+        // points of one configuration and one kind, never two kinds at one W1.
+        let mut by: BTreeMap<(String, String), Vec<Point>> = BTreeMap::new();
         let mut alpha = 0.95;
         for c in cells.iter().filter(|c| &c.scenario == s) {
             alpha = c.alpha;
             let e = c.max_p_violation;
-            by.entry(series_label(c))
+            by.entry((series_label(c), c.shift_kind.clone()))
                 .or_default()
                 .push((c.shift_w1, e.mean, e.lo, e.hi));
         }
@@ -184,16 +194,30 @@ fn violation_plots(
         if distinct_w1 < 2 {
             continue;
         }
-        let series: Vec<_> = by.into_iter().collect();
+        let mut configs: Vec<String> = by.keys().map(|(c, _)| c.clone()).collect();
+        configs.dedup();
+        let mut kinds: Vec<String> = by.keys().map(|(_, k)| k.clone()).collect();
+        kinds.sort();
+        kinds.dedup();
+        let series: Vec<KindSeries> = by
+            .into_iter()
+            .map(|((c, k), points)| KindSeries {
+                config: configs.iter().position(|x| *x == c).unwrap_or(0),
+                kind: kinds.iter().position(|x| *x == k).unwrap_or(0),
+                points,
+            })
+            .collect();
         let stem = format!("violation-vs-shift-{s}");
-        let title = format!("{s}: max-over-steps true violation probability");
+        let title = format!("{batch} · {s}: largest true violation probability against the shift");
         let line = format!("1 − α = {:.2}", 1.0 - alpha);
         let out = render_both!(dir, stem, (900, 600), |root| {
-            draw_xy(
+            draw_markers(
                 &root,
                 &title,
-                "W1(true, nominal)",
-                "max_t P_true(h > 0) (mean, 95% CI)",
+                "W1 distance of the world's law from the nominal (as h)",
+                "max over steps of P_true(h > 0) (mean, 95% CI)",
+                &configs,
+                &kinds,
                 &series,
                 Some((1.0 - alpha, &line)),
             )
@@ -207,6 +231,7 @@ fn violation_plots(
 /// Time to goal (or tracking RMSE) and path length against ε, per scenario.
 fn conservatism_plots(
     dir: &Path,
+    batch: &str,
     cells: &[CellStats],
     scen: &[String],
     files: &mut Vec<PathBuf>,
@@ -224,11 +249,21 @@ fn conservatism_plots(
             } else {
                 c.tracking_rmse_m
             };
-            perf.entry(c.filter.as_str().to_owned())
-                .or_default()
-                .push((c.epsilon, e.mean, e.lo, e.hi));
+            // The legend names the measure and the samples' source with the filter.
+            let name = format!(
+                "{} (wasserstein-ball, N={}, {} samples)",
+                c.filter.as_str(),
+                c.n_samples,
+                c.samples
+            );
+            // An estimate without episodes (no goal reached) has no point.
+            if e.mean.is_finite() {
+                perf.entry(name.clone())
+                    .or_default()
+                    .push((c.epsilon, e.mean, e.lo, e.hi));
+            }
             let p = c.path_length_m;
-            path.entry(c.filter.as_str().to_owned())
+            path.entry(name)
                 .or_default()
                 .push((c.epsilon, p.mean, p.lo, p.hi));
         }
@@ -244,17 +279,25 @@ fn conservatism_plots(
         };
         let stem = format!("conservatism-vs-epsilon-{s}");
         let left = format!(
-            "{s}: {} against ε",
+            "{batch} · {s}: {} against ε",
             perf_desc.split(" (").next().unwrap_or("")
         );
-        let right = format!("{s}: path length against ε");
+        let right = format!("{batch} · {s}: path length against ε (no shift)");
         let out = render_both!(dir, stem, (1200, 520), |root| {
             let halves = root.split_evenly((1, 2));
-            draw_xy(&halves[0], &left, "ball radius ε", perf_desc, &perf, None).and_then(|_| {
+            draw_xy(
+                &halves[0],
+                &left,
+                "ball radius ε (as h)",
+                perf_desc,
+                &perf,
+                None,
+            )
+            .and_then(|_| {
                 draw_xy(
                     &halves[1],
                     &right,
-                    "ball radius ε",
+                    "ball radius ε (as h)",
                     "path length [m] (mean, 95% CI)",
                     &path,
                     None,
@@ -270,6 +313,7 @@ fn conservatism_plots(
 /// The histogram of the per-episode filter latency, per filter.
 fn latency_plot(
     dir: &Path,
+    batch: &str,
     records: &[EpisodeRecord],
     files: &mut Vec<PathBuf>,
 ) -> Result<(), BatchError> {
@@ -282,17 +326,36 @@ fn latency_plot(
     let series: Vec<_> = by.into_iter().collect();
     let stem = "latency".to_owned();
     let out = render_both!(dir, stem, (900, 600), |root| {
-        draw_hist(&root, "filter latency per step", &series)
+        draw_hist(
+            &root,
+            &format!("{batch}: filter step latency (this machine)"),
+            &series,
+        )
     })
     .map_err(|e| plot_err(&stem, e))?;
     files.extend(out);
     Ok(())
 }
 
-/// The legend name of a cell's filter configuration.
-fn series_label(c: &CellStats) -> String {
-    match c.measure {
-        None => c.filter.as_str().to_owned(),
-        Some(m) => format!("{} ({}, ε={})", c.filter.as_str(), m.as_str(), c.epsilon),
+/// The legend name of a filter configuration: the filter, and its measure with ε
+/// where the measure reads it.
+fn config_label(filter: FilterKind, measure: Option<MeasureName>, epsilon: f64) -> String {
+    match measure {
+        None => filter.as_str().to_owned(),
+        Some(m) if uses_epsilon(m) => format!("{} ({}, ε={epsilon})", filter.as_str(), m.as_str()),
+        Some(m) => format!("{} ({})", filter.as_str(), m.as_str()),
     }
+}
+
+/// The legend name of a cell's filter configuration, with its samples' source.
+fn series_label(c: &CellStats) -> String {
+    if c.measure.is_none() {
+        return c.filter.as_str().to_owned();
+    }
+    format!(
+        "{}, N={}, {} samples",
+        config_label(c.filter, c.measure, c.epsilon),
+        c.n_samples,
+        c.samples
+    )
 }

@@ -38,8 +38,16 @@ pub fn markdown(cells: &[CellStats]) -> String {
             c.filter.as_str(),
             drcbf_core::batch::measure_or_dash::label(c.measure),
             c.alpha,
-            c.epsilon,
-            c.n_samples,
+            // What the cell's filter does not read is not shown as if it did.
+            match c.measure {
+                Some(m) if drcbf_core::batch::uses_epsilon(m) => c.epsilon.to_string(),
+                _ => "-".to_owned(),
+            },
+            if c.measure.is_some() {
+                c.n_samples.to_string()
+            } else {
+                "-".to_owned()
+            },
             if show_mismatch {
                 format!("{} | {}", c.samples, c.mismatch)
             } else {

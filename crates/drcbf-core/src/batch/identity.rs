@@ -119,8 +119,14 @@ pub fn load_scenario(name: &str, overrides: &[String]) -> Result<Scenario, Scena
     }
 }
 
-pub(super) fn uses_risk(filter: FilterKind) -> bool {
+/// Whether the filter has a risk layer (reads the measure, ε and N).
+pub fn uses_risk(filter: FilterKind) -> bool {
     !matches!(filter, FilterKind::Cbf | FilterKind::None)
+}
+
+/// Whether the measure reads ε (the Wasserstein ball only).
+pub fn uses_epsilon(measure: MeasureName) -> bool {
+    measure == MeasureName::WassersteinBall
 }
 
 /// One normal path component: not empty, no separator, not `.` or `..`.

@@ -70,6 +70,22 @@ pub enum Shift {
 }
 
 impl Shift {
+    /// The kind as batch files spell it (`mean`, `cvar-worst`, …): shifts of one
+    /// kind lie on one curve in a figure, different kinds never do.
+    pub fn kind_name(&self) -> &'static str {
+        match self {
+            Shift::None {} => "none",
+            Shift::Mean { .. } => "mean",
+            Shift::Scale { .. } => "scale",
+            Shift::Laplace { .. } => "laplace",
+            Shift::StudentT { .. } => "student-t",
+            Shift::Mixture { .. } => "mixture",
+            Shift::CvarWorst { .. } => "cvar-worst",
+            Shift::ChanceWorst { .. } => "chance-worst",
+            Shift::Law { .. } => "law",
+        }
+    }
+
     /// Short label used in keys and tables.
     pub fn label(&self) -> String {
         match self {

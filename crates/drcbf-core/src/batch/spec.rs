@@ -37,8 +37,9 @@ pub struct BatchSpec {
     pub mismatches: Vec<Mismatch>,
     /// Seeds per cell.
     pub seeds: u64,
-    /// First seed.
-    #[serde(default)]
+    /// First seed: 1 by default, the built-in scenarios' seed and `drcbf run`'s, so
+    /// a batch's first episode of a cell is the one `drcbf run` shows.
+    #[serde(default = "default_base_seed")]
     pub base_seed: u64,
     /// Scenario overrides applied to every episode (`key=value`).
     #[serde(default)]
@@ -73,6 +74,9 @@ pub(super) fn default_sources() -> Vec<SampleSource> {
 }
 pub(super) fn default_mismatches() -> Vec<Mismatch> {
     vec![Mismatch::default()]
+}
+pub(super) fn default_base_seed() -> u64 {
+    1
 }
 pub(super) fn default_traj() -> u64 {
     1
@@ -207,12 +211,15 @@ impl BatchSpec {
     /// Number of jobs of the grid (`None` on overflow), computed without
     /// building it.
     pub fn job_count(&self) -> Option<u64> {
+        // Measures without a ball run once per cell, not once per ε.
+        let ball = self.measures.iter().filter(|m| uses_epsilon(**m)).count() as u64;
+        let measure_eps = (self.measures.len() as u64 - ball)
+            .checked_add(ball.checked_mul(self.epsilons.len() as u64)?)?;
         let per_filter = |f: FilterKind| -> Option<u64> {
             let mut n = self.alphas.len() as u64;
             if uses_risk(f) {
                 n = n
-                    .checked_mul(self.measures.len() as u64)?
-                    .checked_mul(self.epsilons.len() as u64)?
+                    .checked_mul(measure_eps)?
                     .checked_mul(self.n_samples.len() as u64)?;
             }
             n.checked_mul(self.shifts.len() as u64)?
@@ -491,6 +498,12 @@ impl BatchSpec {
                     vec![self.n_samples[0]]
                 };
                 for &measure in &measures {
+                    // ε is read by the ball only: other measures run once, not once
+                    // per ε with identical episodes.
+                    let eps = match measure {
+                        Some(m) if !uses_epsilon(m) => vec![self.epsilons[0]],
+                        _ => eps.clone(),
+                    };
                     for &alpha in &self.alphas {
                         for &epsilon in &eps {
                             for &n_samples in &ns {
