@@ -12,8 +12,8 @@ Main entry points:
 
 - :func:`risk` — a risk measure of your own samples, with its weights π (∂R/∂c_m)
   and ∂R/∂ε, for one set or a batch of sets.
-- :class:`Noise`, :func:`w1_to_samples`, :func:`dkw_radius`, :func:`calibrate` —
-  noise laws and the radius ε.
+- :class:`Noise`, :func:`w1_to_samples`, :func:`dkw_radius`, :func:`calibrate`,
+  :func:`calibrate_samples` — noise laws and the radius ε (also from your own data).
 - :class:`SafetyFilter` — a filter from a scenario or from your own dynamics and
   barriers (Python objects); ``step(x, u_nom)`` → ``(u, info)``.
 - :func:`run` — a scenario's episodes in MuJoCo: summaries (the fields of
@@ -52,6 +52,7 @@ __all__ = [
     "w1_to_samples",
     "dkw_radius",
     "calibrate",
+    "calibrate_samples",
     "scenario",
     "run",
     "batch",
@@ -170,6 +171,30 @@ def calibrate(
     the DKW radius for ``support`` (``dkw``, None without a support).
     """
     return _drcbf.calibrate(law, int(n), float(confidence), _pair(support, "support"), int(reps), int(seed))
+
+
+def calibrate_samples(
+    samples: Any,
+    n: Union[int, Sequence[int]] = (10, 100, 1000),
+    confidence: Union[float, Sequence[float]] = (0.9, 0.95, 0.99),
+    support: Optional[Tuple[float, float]] = None,
+    reps: int = 2000,
+    seed: int = 1,
+) -> Dict[str, Any]:
+    """ε from your own noise samples, for the filter's ``n`` samples per step.
+
+    Returns a dict: ``m`` (how many values), ``support`` and ``support_estimated``
+    (``support`` declared, or the data's range), ``rows``: per ``n`` and
+    ``confidence``, ``dkw`` (with probability ≥ confidence, W1(P, P̂_n) ≤ ε for every
+    law on the support: a finite-sample bound) and ``bootstrap`` (the confidence
+    quantile of W1 between the data and n values resampled from it: an estimate,
+    low when the data are few or miss the tails), with ``bootstrap_median``.
+    Raises ValueError for fewer than 2 samples, a non-finite one, one outside the
+    declared support, or equal samples without a support.
+    """
+    ns = [int(n)] if isinstance(n, (int, np.integer)) else [int(v) for v in n]
+    cs = [float(confidence)] if isinstance(confidence, (float, int)) else [float(v) for v in confidence]
+    return _drcbf.calibrate_samples(samples, ns, cs, _pair(support, "support"), int(reps), int(seed))
 
 
 def scenario(name: str) -> Dict[str, Any]:

@@ -15,6 +15,7 @@ __all__ = [
     "w1_to_samples",
     "dkw_radius",
     "calibrate",
+    "calibrate_samples",
     "SafetyFilter",
     "StepInfo",
     "filter_kinds",
@@ -221,6 +222,14 @@ def w1_to_samples(law: Noise, samples: _FloatArray, support: Optional[Tuple[floa
 def dkw_radius(n: int, confidence: float, support: Tuple[float, float]) -> float: ...
 def calibrate(
     law: Noise, n: int, confidence: float, support: Optional[Tuple[float, float]], reps: int, seed: int
+) -> Dict[str, Any]: ...
+def calibrate_samples(
+    samples: _FloatArray,
+    n: List[int],
+    confidence: List[float],
+    support: Optional[Tuple[float, float]],
+    reps: int,
+    seed: int,
 ) -> Dict[str, Any]: ...
 def run(
     scenario: Any,

@@ -71,7 +71,8 @@ def test_read_results_columns(tiny):
     assert c["job.filter"].dtype == object
     assert c["metrics.min_clearance_m"].dtype == np.float64
     assert c["metrics.success"].dtype == bool
-    assert sorted(c["job.seed"].tolist()) == [0.0, 0.0, 1.0, 1.0]
+    # seeds from 1 (base_seed defaults to drcbf run's seed)
+    assert sorted(c["job.seed"].tolist()) == [1, 1, 2, 2]
     assert (c["metrics.outcome"] == "goal").all()
     assert {k.split(".")[0] for k in c} >= {"job", "metrics", "timing", "identity"}
 

@@ -373,3 +373,28 @@ def test_save_onto_the_scenario_file_is_refused(tmp_path):
     assert isinstance(e, OSError), type(e)
     assert "scenario" in str(e) and "save" in str(e), e
     assert scn.read_bytes() == before
+
+
+def test_calibrate_samples_from_your_own_data(tmp_path):
+    # Was missing: ε could be calibrated only against a scenario's (unknown) true law.
+    rng = np.random.default_rng(3)
+    data = rng.normal(0.0, 0.1, 2000)
+    c = drcbf.calibrate_samples(data, n=100, confidence=0.95)
+    assert c["m"] == 2000 and c["support_estimated"] is True
+    (row,) = c["rows"]
+    # The bootstrap estimate is near the need measured on the law itself (0.022 at N = 100).
+    law = drcbf.calibrate(drcbf.Noise.gaussian(0.0, 0.1), 100, 0.95, reps=2000)
+    assert abs(row["bootstrap"] - law["measured"]) < 0.15 * law["measured"], (row, law)
+    assert row["dkw"] > row["bootstrap"]
+    # The CLI gives the same numbers.
+    path = tmp_path / "w.txt"
+    path.write_text("\n".join(repr(float(v)) for v in data))
+    out = run_cli(["calibrate", "--samples", path, "--n", "100", "--confidence", "0.95", "--format", "json"])
+    assert out.returncode == 0, out.stderr
+    import json
+
+    assert json.loads(out.stdout)["rows"][0]["bootstrap"] == row["bootstrap"]
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        drcbf.calibrate_samples([0.1], n=10)
+    with pytest.raises(ValueError, match="outside the declared support"):
+        drcbf.calibrate_samples(data, n=10, support=(-0.1, 0.1))

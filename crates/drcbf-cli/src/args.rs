@@ -37,8 +37,9 @@ pub(crate) enum Command {
         #[arg(long)]
         all_definitions: bool,
     },
-    /// Choose ε from data: the (1 − β) quantile of W1(P, P̂_N) by simulation for a
-    /// scenario's true noise, next to the DKW bound of its declared support.
+    /// Choose ε: from your own noise samples (--samples: the DKW bound of the
+    /// support and a bootstrap estimate), or for a scenario's true noise (the
+    /// simulated (1 − β) quantile of W1(P, P̂_N) next to the DKW bound).
     Calibrate(CalibrateArgs),
     /// List the built-in scenarios, or print one as TOML.
     Scenarios {
@@ -61,6 +62,14 @@ pub(crate) struct CalibrateArgs {
     /// Override a scenario key (repeatable), e.g. --set 'filter.support=[-0.5, 0.5]'.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub(crate) set: Vec<String>,
+    /// Your noise samples, one a line (`-`: standard input): ε from the data, no
+    /// scenario needed.
+    #[arg(long, conflicts_with_all = ["scenario", "config", "set"])]
+    pub(crate) samples: Option<String>,
+    /// The noise support LO,HI for the DKW bound with --samples (default: the data's
+    /// range, said so).
+    #[arg(long, allow_hyphen_values = true, requires = "samples")]
+    pub(crate) support: Option<String>,
     /// Sample counts N, comma separated.
     #[arg(
         long,

@@ -27,6 +27,7 @@ fn _drcbf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(noise::w1_to_samples, m)?)?;
     m.add_function(wrap_pyfunction!(noise::dkw_radius, m)?)?;
     m.add_function(wrap_pyfunction!(noise::calibrate, m)?)?;
+    m.add_function(wrap_pyfunction!(noise::calibrate_samples, m)?)?;
     m.add_class::<filter::SafetyFilter>()?;
     m.add_class::<filter::StepInfo>()?;
     m.add_function(wrap_pyfunction!(filter::filter_kinds, m)?)?;

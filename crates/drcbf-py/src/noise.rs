@@ -278,3 +278,31 @@ pub(crate) fn calibrate<'py>(
     let text = serde_json::to_string(&row).map_err(|e| value_error(e.to_string()))?;
     py.import("json")?.call_method1("loads", (text,))
 }
+
+/// ε from the user's own noise samples: the DKW radius of the declared support (or
+/// of the data's range, said so) and the bootstrap quantile, per N and confidence,
+/// as a dict.
+#[pyfunction]
+#[pyo3(signature = (samples, n, confidence, support, reps, seed))]
+pub(crate) fn calibrate_samples<'py>(
+    py: Python<'py>,
+    samples: &Bound<'py, PyAny>,
+    n: Vec<usize>,
+    confidence: Vec<f64>,
+    support: Option<(f64, f64)>,
+    reps: usize,
+    seed: u64,
+) -> PyResult<Bound<'py, PyAny>> {
+    let data = vector(samples, "samples")?;
+    let draws = n.iter().sum::<usize>().saturating_mul(reps);
+    if draws > MAX_DRAWS {
+        return Err(value_error(format!(
+            "sum(n) × reps = {draws}: at most 10⁸ draws"
+        )));
+    }
+    let c = py
+        .detach(|| calibration::calibrate_from_samples(&data, &n, &confidence, support, reps, seed))
+        .map_err(|e| value_error(format!("samples: {e}")))?;
+    let text = serde_json::to_string(&c).map_err(|e| value_error(e.to_string()))?;
+    py.import("json")?.call_method1("loads", (text,))
+}

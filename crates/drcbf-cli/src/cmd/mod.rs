@@ -6,6 +6,7 @@ pub(crate) mod calibrate;
 pub(crate) mod report;
 pub(crate) mod risk;
 pub(crate) mod run;
+mod samples;
 pub(crate) mod scenarios;
 
 use std::path::Path;
