@@ -309,6 +309,20 @@ fn run_summary_and_step_log_carry_the_premise_of_the_guarantee() {
     let w1 = p["w1_to_samples"].as_f64().unwrap();
     assert!(w1 > 0.0 && w1 < 0.05, "{p}");
     assert!(p["holds"].is_boolean());
+    // The QP's side of the step (missing before): the nominal input, the status,
+    // the solver and the rows' slacks.
+    let l = &lines[10];
+    assert_eq!(
+        l["u_nom"].as_array().map(Vec::len),
+        l["u"].as_array().map(Vec::len)
+    );
+    let status = l["qp"]["status"]["kind"].as_str().unwrap();
+    assert!(
+        ["optimal", "relaxed", "fallback", "unfiltered"].contains(&status),
+        "{l}"
+    );
+    assert!(l["obstacles"][0]["slack"].is_f64(), "{l}");
+    assert!(lines.iter().any(|l| l["qp"]["solver"] == "active-set"));
 }
 
 #[cfg(all(feature = "mujoco", feature = "rerun"))]

@@ -132,6 +132,17 @@ pub mod view_names {
     pub fn input(name: &str) -> String {
         format!("u {name}")
     }
+
+    /// With several obstacles, h(x, 0) gets one view per obstacle (in tabs), each
+    /// overlaying the controllers: this one's name.
+    pub fn h_of(obstacle: &str) -> String {
+        format!("h(x, 0) · {obstacle} · safe ≤ 0")
+    }
+
+    /// With several obstacles, the view of R(x) of `obstacle`.
+    pub fn risk_of(obstacle: &str) -> String {
+        format!("R(x) · {obstacle} · keep ≤ 0")
+    }
 }
 
 /// A blueprint ready to send: its messages and its activation command.
@@ -264,16 +275,41 @@ impl ViewLayout {
             property(&mut properties, &view, "PlotLegend", &legend);
             view
         };
-        let h = series(
-            view_names::H,
-            self.per_controller(self.per_obstacle(paths::h)),
-            Some(&zero),
-        );
-        let risk = series(
-            view_names::RISK,
-            self.per_controller(self.per_obstacle(paths::risk)),
-            Some(&zero),
-        );
+        // One obstacle: one view each. Several: a view per obstacle in tabs, each
+        // with the controllers' lines only, so many obstacles stay readable (eight
+        // tangled lines in one panel for quadcopter-path's four, before).
+        let (h, risk) = if self.obstacles.len() <= 1 {
+            (
+                series(
+                    view_names::H,
+                    self.per_controller(self.per_obstacle(paths::h)),
+                    Some(&zero),
+                ),
+                series(
+                    view_names::RISK,
+                    self.per_controller(self.per_obstacle(paths::risk)),
+                    Some(&zero),
+                ),
+            )
+        } else {
+            let mut per = |name: fn(&str) -> String, path: fn(&str, &str) -> EntityPath| {
+                let views: Vec<ContainerLike> = self
+                    .obstacles
+                    .iter()
+                    .map(|o| {
+                        series(
+                            &name(o),
+                            self.per_controller(|c| vec![path(c, o)]),
+                            Some(&zero),
+                        )
+                    })
+                    .collect();
+                ContainerLike::from(Tabs::new(views))
+            };
+            let h = per(view_names::h_of, paths::h);
+            let r = per(view_names::risk_of, paths::risk);
+            (h, r)
+        };
         let inputs: Vec<ContainerLike> = self
             .inputs
             .iter()

@@ -36,8 +36,9 @@ pub struct RunRecorder {
     legend_head: String,
     /// Legend rows: (controller, outcome so far), in colour order.
     legend_rows: Vec<(String, String)>,
-    /// The premise's W1 radius, drawn as the ε line.
-    premise_epsilon: f64,
+    /// The premise's W1 radius, drawn as the ε line (`None`: the measure has no
+    /// ball, no line).
+    premise_epsilon: Option<f64>,
 }
 
 /// Opens the recorder the CLI flags ask for (`None` when none is asked).
@@ -74,15 +75,24 @@ pub fn open(
     };
     let f = &scn.filter;
     let (premise_epsilon, _) = premise_ball(scn);
+    // Only the ball reads ε: for the other measures the legend says so and no ε
+    // line is drawn (the legend used to say "ε = 0.01" over an ε = 0 line).
+    let has_ball = f.measure == drcbf_core::scenario::MeasureName::WassersteinBall;
+    let eps = if has_ball {
+        format!("ε = {}", f.epsilon_value())
+    } else {
+        format!("ε unused by `{}`", f.measure.as_str())
+    };
     let legend_head = format!(
-        "**{}** · {} · seed {}\n\nα = {} · ε = {} · N = {} samples · measure `{}` · true-noise shift W1 = {:.4}",
+        "**{}** · {} · seed {}\n\nα = {} · {eps} · N = {} samples ({}) · measure `{}` · world noise {} (W1 = {:.4} from the nominal)",
         scn.name,
         kind.label(),
         scn.seed,
         f.alpha,
-        f.epsilon_value(),
         f.n_samples,
+        f.samples.as_str(),
         f.measure.as_str(),
+        scn.true_noise.label(),
         scn.shift_w1(),
     );
     Ok(Some(RunRecorder {
@@ -97,7 +107,7 @@ pub fn open(
         blueprint_sent: false,
         legend_head,
         legend_rows: Vec::new(),
-        premise_epsilon,
+        premise_epsilon: has_ball.then_some(premise_epsilon),
     }))
 }
 
@@ -291,6 +301,11 @@ fn fit_floor(scene: &mut Scene, start: [f64; 3], normal: [f64; 3]) {
 }
 
 impl RunRecorder {
+    /// The URL a live recording streams to (see [`Recorder::live_url`]).
+    pub fn live_url(&self) -> Option<&str> {
+        self.rec.live_url()
+    }
+
     fn keep(&mut self, r: Result<(), RecordError>) {
         if let Err(e) = r {
             self.error.get_or_insert(e);
@@ -355,12 +370,11 @@ impl RunRecorder {
         let r = self
             .rec
             .log_limit(paths::LIMIT_ZERO, "0", 0.0)
-            .and_then(|()| {
-                self.rec.log_limit(
-                    paths::LIMIT_EPSILON,
-                    &format!("ε = {}", self.premise_epsilon),
-                    self.premise_epsilon,
-                )
+            .and_then(|()| match self.premise_epsilon {
+                Some(e) => self
+                    .rec
+                    .log_limit(paths::LIMIT_EPSILON, &format!("ε = {e}"), e),
+                None => Ok(()),
             });
         self.keep(r);
     }

@@ -11,7 +11,9 @@
 //! | `world/floor` | `Boxes3D` (flat) | static | the floor plane |
 //! | `world/obstacles/<obstacle>` | `Ellipsoids3D` / `Boxes3D` / `Capsules3D` / `Cylinders3D` | static | obstacle geometry, world frame |
 //! | `world/obstacles/<obstacle>/band` | `LineStrips3D` | static | inner and outer ring of the noisy region |
-//! | `world/goal` | `Points3D` | static | goal position, radius = goal tolerance |
+//! | `world/goal` | `LineStrips3D` | static | ring of the goal tolerance and a pole out of the plane |
+//! | `world/goal/label` | `Points3D` | static | the pole's tip, labelled `goal` |
+//! | `world/obstacles/<obstacle>/label` | `Points3D` | static | the obstacle's name, in front of it |
 //! | `world/reference` | `LineStrips3D` | static | reference path |
 //! | `world/<controller>/robot/<geom>` | shape + `Transform3D` | shape static, pose per step | robot geoms in their local frame, posed each step |
 //! | `world/<controller>/trajectory` | `LineStrips3D` | per step | path so far (thinned past a point budget) |
@@ -94,9 +96,19 @@ pub fn obstacle_band(obstacle: &str) -> EntityPath {
     path([WORLD, "obstacles", obstacle, "band"])
 }
 
-/// `world/goal`.
+/// `world/obstacles/<obstacle>/label`: the name, on a point in front of it.
+pub fn obstacle_label(obstacle: &str) -> EntityPath {
+    path([WORLD, "obstacles", obstacle, "label"])
+}
+
+/// `world/goal`: a ring of the goal tolerance and a pole out of the plane.
 pub fn goal() -> EntityPath {
     path([WORLD, "goal"])
+}
+
+/// `world/goal/label`: the point at the pole's tip, labelled `goal`.
+pub fn goal_label() -> EntityPath {
+    path([WORLD, "goal", "label"])
 }
 
 /// `world/reference`.

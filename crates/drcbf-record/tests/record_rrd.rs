@@ -173,6 +173,7 @@ fn expected_rows(events: &BTreeMap<String, usize>) -> BTreeMap<String, Rows> {
         paths::world(),
         paths::floor(),
         paths::goal(),
+        paths::goal_label(),
         paths::reference(),
     ] {
         e.insert(p.to_string(), st);
@@ -180,6 +181,7 @@ fn expected_rows(events: &BTreeMap<String, usize>) -> BTreeMap<String, Rows> {
     for o in OBSTACLES {
         e.insert(paths::obstacle(o).to_string(), st);
         e.insert(paths::obstacle_band(o).to_string(), st);
+        e.insert(paths::obstacle_label(o).to_string(), st);
     }
     for c in CONTROLLERS {
         for g in ["chassis", "bumper"] {

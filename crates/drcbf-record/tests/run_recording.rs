@@ -109,16 +109,19 @@ fn assert_blueprint_colours_and_names(c: &Contents, controllers: &[&str]) {
     }
     seen.dedup();
     assert_eq!(seen.len(), controllers.len(), "one colour each");
-    for p in [
-        paths::limit(paths::LIMIT_ZERO),
-        paths::limit(paths::LIMIT_EPSILON),
-    ] {
-        let r = c.rows.get(&p.to_string()).copied().unwrap_or_default();
-        assert!(
-            r.temporal_rows >= 2,
-            "{p}: a line needs two points, has {r:?}"
-        );
-    }
+    let zero = paths::limit(paths::LIMIT_ZERO);
+    let r = c.rows.get(&zero.to_string()).copied().unwrap_or_default();
+    assert!(r.temporal_rows >= 2, "{zero}: a line needs two points, has {r:?}");
+    // `dubins` measures `worst`, which reads no ε: no ε line (it was drawn at 0
+    // under a legend saying ε = 0.01), and the legend says so.
+    let eps = paths::limit(paths::LIMIT_EPSILON);
+    let r = c.rows.get(&eps.to_string()).copied().unwrap_or_default();
+    assert_eq!(r.temporal_rows, 0, "{eps}: {r:?}");
+    let legend = text(paths::legend().to_string(), "TextDocument:text");
+    assert!(
+        legend.iter().any(|t| t.contains("ε unused by `worst`")),
+        "{legend:?}"
+    );
 }
 
 #[test]
@@ -151,6 +154,10 @@ fn dubins_recording_holds_the_documented_entities() {
     assert_eq!(rows("/world/obstacles/obstacle_0").static_rows, 1);
     assert_eq!(rows("/world/obstacles/obstacle_0/band").static_rows, 1);
     assert_eq!(rows("/world/goal").static_rows, 1);
+    // The goal's tip and each obstacle's name are points of their own (the label
+    // used to sit on the red obstacle in red, the goal under the robots).
+    assert_eq!(rows("/world/goal/label").static_rows, 1);
+    assert_eq!(rows("/world/obstacles/obstacle_0/label").static_rows, 1);
     assert_eq!(rows("/world/floor").static_rows, 1);
     for (c_name, n) in steps {
         assert_eq!(n, 200, "2 s at 100 Hz");
@@ -217,4 +224,46 @@ fn a_stuck_event_is_logged_and_read_back() {
         !events.iter().any(|e| e.contains("moving again")),
         "{events:?}"
     );
+}
+
+#[test]
+fn several_obstacles_get_a_view_each_with_every_controller() {
+    // quadcopter-path's four obstacles drew eight unlabelled lines in one h panel.
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("run-recording-obstacles");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("qp.rrd");
+    let scn = Scenario::builtin("quadcopter-path", &["duration_secs=0.3".into()]).unwrap();
+    let shared = load_model(&scn).unwrap();
+    let mut rec = recording::open(&scn, &shared, Some(&path), None, false)
+        .unwrap()
+        .unwrap();
+    let kinds = [FilterKind::Cbf, FilterKind::HoDrCbfExact];
+    for kind in kinds {
+        run_episode(&scn, kind, kind.as_str(), &shared, &mut rec).unwrap();
+    }
+    rec.finish().unwrap();
+    let c = read_rrd_file(&path).unwrap();
+    let bp = c.blueprint.as_ref().expect("blueprint");
+    let names: Vec<String> = scn.obstacles.iter().map(|o| o.name().to_owned()).collect();
+    assert!(names.len() > 1, "{names:?}");
+    for o in &names {
+        for (view, path) in [
+            (view_names::h_of(o), paths::h as fn(&str, &str) -> _),
+            (view_names::risk_of(o), paths::risk as fn(&str, &str) -> _),
+        ] {
+            let contents = bp
+                .view_contents(&view)
+                .unwrap_or_else(|| panic!("no view {view:?}"));
+            for k in kinds {
+                let want = format!("+ {}", path(k.as_str(), o));
+                assert!(
+                    contents.contains(&want.as_str()),
+                    "{want} not in {view}: {contents:?}"
+                );
+            }
+            // Only this obstacle's lines (and the 0 line).
+            assert_eq!(contents.len(), kinds.len() + 1, "{view}: {contents:?}");
+        }
+    }
 }

@@ -7,7 +7,7 @@ use rerun::{
 };
 
 use super::style::{
-    controller_colour, light, rgb, GOAL_RGB, LIMIT_RGB, NOMINAL_WIDTH, SERIES_WIDTH,
+    controller_colour, light, rgb, series_width, GOAL_RGB, LABEL_RGB, LIMIT_RGB, NOMINAL_WIDTH,
 };
 use super::{check_controller, state_of, ControllerState, Recorder};
 use crate::convert::{self, Trail};
@@ -63,14 +63,26 @@ impl Recorder {
             );
             self.log_shape(&paths::floor(), shape)?;
         }
+        // The plane's normal (towards the viewer): the bands carry it.
+        let normal = scene.bands.first().map_or([0.0, 0.0, 1.0], |b| b.normal);
+        let lift = |p: [f64; 3], d: f64| [0, 1, 2].map(|i| p[i] + d * normal[i]);
         for obstacle in &scene.obstacles {
             let shape = convert::shape_archetype(
                 &obstacle.visual.shape,
                 obstacle.visual.rgba,
                 Some(&obstacle.pose),
-                Some(&obstacle.visual.name),
+                None,
             );
-            self.log_shape(&paths::obstacle(&obstacle.visual.name), shape)?;
+            let name = &obstacle.visual.name;
+            self.log_shape(&paths::obstacle(name), shape)?;
+            // The name on a dark point in front of the obstacle (it was written on
+            // the red shape in red).
+            let at = lift(obstacle.pose.pos, 0.25);
+            let label = Points3D::new([convert::vec3(at)])
+                .with_radii([0.015])
+                .with_colors([rgb(LABEL_RGB)])
+                .with_labels([name.as_str()]);
+            self.log_static(&paths::obstacle_label(name), &label)?;
         }
         for band in &scene.bands {
             let rings = LineStrips3D::new([
@@ -82,11 +94,23 @@ impl Recorder {
             self.log_static(&paths::obstacle_band(&band.obstacle), &rings)?;
         }
         if let Some(goal) = &scene.goal {
-            let point = Points3D::new([convert::vec3(goal.position)])
-                .with_radii([goal.radius_m as f32])
+            // A ring of the goal's tolerance on the plane and a pole out of it, so
+            // the goal stays visible under a robot standing on it (a disc at the
+            // robot's height was hidden by it), labelled at the pole's tip.
+            let r = goal.radius_m.max(0.02);
+            let tip = lift(goal.position, (4.0 * r).max(0.3));
+            let marks = LineStrips3D::new([
+                convert::ring(goal.position, r, normal),
+                vec![convert::vec3(goal.position), convert::vec3(tip)],
+            ])
+            .with_colors([rgb(GOAL_RGB)])
+            .with_radii([0.01]);
+            self.log_static(&paths::goal(), &marks)?;
+            let label = Points3D::new([convert::vec3(tip)])
+                .with_radii([0.025])
                 .with_colors([rgb(GOAL_RGB)])
                 .with_labels(["goal"]);
-            self.log_static(&paths::goal(), &point)?;
+            self.log_static(&paths::goal_label(), &label)?;
         }
         if !scene.reference.is_empty() {
             let strip: Vec<[f32; 3]> = scene.reference.iter().copied().map(convert::vec3).collect();
@@ -142,7 +166,7 @@ impl Recorder {
             let (colour, width) = if nominal {
                 (light(colour), NOMINAL_WIDTH)
             } else {
-                (colour, SERIES_WIDTH)
+                (colour, series_width(state.colour))
             };
             let style = SeriesLines::new()
                 .with_names([format!("{controller} · {name}")])

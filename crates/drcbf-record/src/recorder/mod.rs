@@ -136,6 +136,14 @@ pub struct Recorder {
     /// numbers when not given.
     input_names: Mutex<Vec<String>>,
     application_id: rerun::ApplicationId,
+    /// The viewer's URL of a live recording (`--connect`, `--spawn`).
+    live: Option<String>,
+}
+
+/// A TCP port free on the loopback interface now (the OS picks it).
+fn free_port() -> Option<u16> {
+    let l = std::net::TcpListener::bind(("127.0.0.1", 0)).ok()?;
+    Some(l.local_addr().ok()?.port())
 }
 
 /// The state of `controller`, created with the next colour on first use.
@@ -186,6 +194,7 @@ impl Recorder {
                 source: Box::new(e),
             }
         };
+        let mut live = None;
         let (stream, output) = match &config.sink {
             RecordSink::Save(path) => {
                 let (path, partial) = prepare_output(path)?;
@@ -199,12 +208,21 @@ impl Recorder {
                 let stream = builder
                     .connect_grpc_opts(url)
                     .map_err(stream_err(format!("connect to {url}")))?;
+                live = Some(url.to_owned());
                 (stream, Output::Live)
             }
             RecordSink::Spawn => {
-                let stream = builder.spawn().map_err(|e| RecordError::Spawn {
+                // A port of its own: on Rerun's default 9876 a second run would
+                // stream into the first run's viewer.
+                let port = free_port().unwrap_or(rerun::DEFAULT_SERVER_PORT);
+                let opts = rerun::SpawnOptions {
+                    port,
+                    ..Default::default()
+                };
+                let stream = builder.spawn_opts(&opts).map_err(|e| RecordError::Spawn {
                     source: Box::new(e),
                 })?;
+                live = Some(format!("rerun+http://127.0.0.1:{port}/proxy"));
                 (stream, Output::Live)
             }
             RecordSink::Memory => {
@@ -221,9 +239,16 @@ impl Recorder {
             limits_styled: Mutex::new(HashSet::new()),
             input_names: Mutex::new(Vec::new()),
             application_id,
+            live,
         };
         recorder.log_static(&paths::world(), &ViewCoordinates::RIGHT_HAND_Z_UP())?;
         Ok(recorder)
+    }
+
+    /// The URL a live recording streams to (`None` for a file or memory): a
+    /// spawned viewer listens on a port of its own.
+    pub fn live_url(&self) -> Option<&str> {
+        self.live.as_deref()
     }
 
     /// Opens a recording written to `path` (see [`RecordSink::Save`]).

@@ -35,6 +35,16 @@ pub(super) fn light(c: [u8; 3]) -> [u8; 3] {
 pub(super) const SERIES_WIDTH: f32 = 2.0;
 pub(super) const NOMINAL_WIDTH: f32 = 1.0;
 
+/// Width of the `index`-th controller's series: the first drawn widest, each next
+/// one narrower, so a controller whose series equals another's (the same samples'
+/// W1, the same h) shows as a thin line inside a wide one instead of hiding it.
+pub(super) fn series_width(index: usize) -> f32 {
+    SERIES_WIDTH + 1.5 * (2usize.saturating_sub(index)) as f32
+}
+
+/// Colour of the scene's labels: dark grey, readable on the obstacles' red.
+pub(super) const LABEL_RGB: [u8; 3] = [40, 40, 40];
+
 /// Colour of the goal: gold, no controller's.
 pub(super) const GOAL_RGB: [u8; 3] = [255, 205, 40];
 

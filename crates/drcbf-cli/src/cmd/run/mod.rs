@@ -42,6 +42,9 @@ pub(crate) fn cmd_run(a: RunArgs) -> Result<()> {
     if let Some(r) = recorder.as_mut() {
         let labels: Vec<String> = kinds.iter().map(|(_, l)| l.clone()).collect();
         r.start(&labels, user_blueprint)?;
+        if let Some(url) = r.live_url() {
+            ewriteln!("note: streaming the recording to {url}");
+        }
     }
 
     let mut step_log = StepLog::default();

@@ -20,6 +20,9 @@ impl drcbf_sim::episode::Observer for StepLog {
                     "h": o.h,
                     "risk": o.risk,
                     "row_value": o.row_value,
+                    "condition": o.condition,
+                    "slack": o.slack,
+                    "active": o.active,
                     "p_true": v.p_true.get(j),
                     "clearance_m": v.clearance.get(j),
                     "premise": p,
@@ -31,7 +34,17 @@ impl drcbf_sim::episode::Observer for StepLog {
             "step": v.step,
             "time_secs": v.time_secs,
             "state": v.state,
+            "u_nom": v.diag.u_nom,
             "u": v.diag.u,
+            // The QP's outcome: optimal, relaxed (with its largest slack), fallback
+            // (with why), or unfiltered; the solver, its iterations and the CLF δ.
+            "qp": {
+                "status": v.diag.status,
+                "solver": v.diag.qp_solver.map(|s| s.name()),
+                "iterations": v.diag.qp_iterations,
+                "clf_delta": v.diag.delta,
+            },
+            "saturated": v.saturated,
             "obstacles": obstacles,
         });
         self.lines.push_str(&line.to_string());
