@@ -39,7 +39,11 @@ pub(super) const NOMINAL_WIDTH: f32 = 1.0;
 /// one narrower, so a controller whose series equals another's (the same samples'
 /// W1, the same h) shows as a thin line inside a wide one instead of hiding it.
 pub(super) fn series_width(index: usize) -> f32 {
-    SERIES_WIDTH + 1.5 * (2usize.saturating_sub(index)) as f32
+    match index {
+        0 => 2.5 * SERIES_WIDTH,
+        1 => SERIES_WIDTH,
+        _ => 0.6 * SERIES_WIDTH,
+    }
 }
 
 /// Colour of the scene's labels: dark grey, readable on the obstacles' red.
