@@ -703,3 +703,39 @@ fn records_of_a_newer_format_and_control_characters_are_not_taken_in() {
     assert!(!err.contains('\r'), "{err:?}");
     assert!(err.contains("\\r"), "{err:?}");
 }
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn a_far_goal_keeps_the_clf_qp_solvable_and_the_robot_off_the_obstacle() {
+    // `goal.state = [300, 300, 0]`: V = ½‖x − x_goal‖² ≈ 9·10⁴ made both QPs
+    // "infeasible" to Clarabel at every step; the fallback (the clamped nominal)
+    // drove cbf and dr-cbf straight into the obstacle on the way.
+    let d = scratch("far-goal");
+    let (code, out, err) = run(
+        &d,
+        &[
+            "run",
+            "dubins",
+            "--compare",
+            "cbf,dr-cbf",
+            "--set",
+            "goal.state=[300.0, 300.0, 0.0]",
+            "--set",
+            "duration_secs=3.0",
+            "--summary",
+            "s.json",
+        ],
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).expect("summary"))
+            .expect("json");
+    for c in s["controllers"].as_array().expect("controllers") {
+        assert_eq!(c["collision_steps"], 0, "{c}");
+        assert_eq!(c["fallback_steps"], 0, "{c}");
+        assert!(
+            c["min_clearance_m"].as_f64().expect("clearance") > 0.0,
+            "{c}"
+        );
+    }
+}

@@ -111,7 +111,10 @@ fn assert_blueprint_colours_and_names(c: &Contents, controllers: &[&str]) {
     assert_eq!(seen.len(), controllers.len(), "one colour each");
     let zero = paths::limit(paths::LIMIT_ZERO);
     let r = c.rows.get(&zero.to_string()).copied().unwrap_or_default();
-    assert!(r.temporal_rows >= 2, "{zero}: a line needs two points, has {r:?}");
+    assert!(
+        r.temporal_rows >= 2,
+        "{zero}: a line needs two points, has {r:?}"
+    );
     // `dubins` measures `worst`, which reads no ε: no ε line (it was drawn at 0
     // under a legend saying ε = 0.01), and the legend says so.
     let eps = paths::limit(paths::LIMIT_EPSILON);

@@ -11,6 +11,10 @@ use super::layout::{dot, RowData};
 use super::qp::{QpSolver, QpStatus};
 use super::{cbc_exact, copy_into, rows, SafetyFilter};
 
+/// The largest CLF error norm the QP sees (state units: metres and radians for the
+/// built-in robots, 2.4 times the Dubins car's start-to-goal distance).
+pub const CLF_MAX_ERROR: f64 = 10.0;
+
 impl SafetyFilter {
     /// Rows → QP: the hard QP, and the relaxed one if the hard one has no
     /// solution; the answer in `ws.z`, `ws.y`. Returns the status and whether the
@@ -160,6 +164,12 @@ impl SafetyFilter {
     }
 
     /// The CLF row `(∇V·g, −∇V·f − γV)` at the current state, into `ws.clf_a`.
+    ///
+    /// The error `e = x − x_goal` is capped at [`CLF_MAX_ERROR`] in norm (a goal
+    /// farther away is replaced by the point that far towards it, each step): with
+    /// `V = ½‖e‖²` of a goal 400 away, `γV ≈ 8·10⁴` made both QPs numerically
+    /// infeasible to Clarabel and every step fell back to the clamped nominal input,
+    /// straight into the obstacle. Within the cap nothing changes.
     fn clf_row(&mut self) -> Option<f64> {
         let Objective::Clf { goal, rate, .. } = &self.cfg.objective else {
             return None;
@@ -167,6 +177,10 @@ impl SafetyFilter {
         let ws = &mut self.ws;
         for ((e, x), g) in ws.e.iter_mut().zip(ws.x.iter()).zip(goal) {
             *e = x - g;
+        }
+        let norm = ws.e.norm();
+        if norm > CLF_MAX_ERROR {
+            ws.e.scale_mut(CLF_MAX_ERROR / norm);
         }
         ws.gt.mul_to(&ws.e, &mut ws.clf_a);
         Some(-ws.e.dot(&ws.f) - rate * 0.5 * ws.e.norm_squared())
