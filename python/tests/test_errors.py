@@ -398,3 +398,14 @@ def test_calibrate_samples_from_your_own_data(tmp_path):
         drcbf.calibrate_samples([0.1], n=10)
     with pytest.raises(ValueError, match="outside the declared support"):
         drcbf.calibrate_samples(data, n=10, support=(-0.1, 0.1))
+
+
+def test_risk_options_the_measure_does_not_read_are_checked(tmp_path):
+    # Was a bug (CLI and Python): `measure="mean", alpha=1.5` passed because mean
+    # reads no α; the CLI now refuses it, and Python the same way.
+    with pytest.raises(ValueError, match=r"^alpha = 1\.5 must lie in \(0, 1\) \(checked although `mean` does not use it\)$"):
+        drcbf.risk(S, measure="mean", alpha=1.5)
+    with pytest.raises(ValueError, match="epsilon"):
+        drcbf.risk(S, measure="cvar", epsilon=-1.0)
+    line = cli_risk_error(tmp_path, "--measure", "mean", "--alpha=1.5")
+    assert line == "--alpha = 1.5 must lie in (0, 1) (checked although `mean` does not use it)"

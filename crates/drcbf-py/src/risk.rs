@@ -24,9 +24,16 @@ pub(crate) fn measure_of(
             MeasureName::ALL.map(|m| m.as_str()).join(", ")
         ))
     })?;
-    let measure = m
-        .build(alpha, lam, epsilon, support.map(|(lo, hi)| [lo, hi]))
-        .map_err(value_error)?;
+    let sup = support.map(|(lo, hi)| [lo, hi]);
+    // What the measure does not read is checked too, as the CLI does.
+    if let Some((p, v, range)) = m.unused_out_of_range(alpha, lam, epsilon, sup) {
+        let p = if p == "lambda" { "lam" } else { p };
+        return Err(value_error(format!(
+            "{p} = {v:?} must lie in {range} (checked although `{}` does not use it)",
+            m.as_str()
+        )));
+    }
+    let measure = m.build(alpha, lam, epsilon, sup).map_err(value_error)?;
     // The parameters are checked by the risk layer: one evaluation on a sample
     // inside the support finds a bad α, ε, λ or support before any step.
     let w = [support.map_or(0.0, |(lo, hi)| 0.5 * (lo + hi))];

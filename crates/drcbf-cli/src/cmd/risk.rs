@@ -11,33 +11,24 @@ use drcbf_core::risk::{self, Measure};
 
 use crate::args::{Format, RiskArgs};
 
-/// Checks the options the measure does not read, which the risk layer never sees:
-/// a value out of range is a mistake either way (`--measure mean --alpha 1.5` used
-/// to pass). The ones it reads are checked by the risk layer, whose messages the
-/// Python package shares.
+/// Checks the options the measure does not read, which the risk layer never sees
+/// (`--measure mean --alpha 1.5` used to pass); the ones it reads are checked by the
+/// risk layer, whose messages the Python package shares.
 fn check_unused_options(a: &RiskArgs, support: Option<[f64; 2]>) -> Result<()> {
     use drcbf_core::risk::MAX_MAGNITUDE;
-    use drcbf_core::scenario::MeasureName as M;
-    let m = a.measure;
-    let unused = format!("(checked although `{}` does not use it)", m.as_str());
-    if matches!(m, M::Mean | M::Worst) && !(a.alpha > 0.0 && a.alpha < 1.0) {
-        bail!("--alpha = {:?} must lie in (0, 1) {unused}", a.alpha);
-    }
-    let in_range = |v: f64| (0.0..=MAX_MAGNITUDE).contains(&v);
-    if !matches!(m, M::PaperCase2 | M::WassersteinPenalty) && !in_range(a.lambda) {
-        bail!("--lambda = {:?} must lie in [0, 1e150] {unused}", a.lambda);
-    }
-    if m != M::WassersteinBall && !in_range(a.epsilon) {
+    if let Some((name, value, range)) = a
+        .measure
+        .unused_out_of_range(a.alpha, a.lambda, a.epsilon, support)
+    {
+        let shown = match (name, support) {
+            ("support", Some([lo, hi])) => format!("{lo},{hi}"),
+            _ => format!("{value:?}"),
+        };
+        let op = if name == "support" { " " } else { " = " };
         bail!(
-            "--epsilon = {:?} must lie in [0, 1e150] {unused}",
-            a.epsilon
+            "--{name}{op}{shown} must lie in {range} (checked although `{}` does not use it)",
+            a.measure.as_str()
         );
-    }
-    if let (Some([lo, hi]), true) = (support, matches!(m, M::Mean | M::Worst | M::Cvar)) {
-        let ok = |x: f64| x.abs() <= MAX_MAGNITUDE;
-        if !(ok(lo) && ok(hi) && lo <= hi) {
-            bail!("--support {lo},{hi} must be finite with LO ≤ HI, within ±1e150 {unused}");
-        }
     }
     if a.h.is_nan() || a.h.abs() > MAX_MAGNITUDE {
         bail!("--h = {:?} must be finite, within ±1e150", a.h);

@@ -41,6 +41,41 @@ impl MeasureName {
         Self::WassersteinBall,
     ];
 
+    /// The first parameter this measure does not read that is out of the range it
+    /// would have if read, as `(name, value, range)` (`support` as its width):
+    /// a mistake either way, so callers refuse it (`--measure mean --alpha 1.5`).
+    /// The parameters it reads are checked by the risk layer.
+    pub fn unused_out_of_range(
+        self,
+        alpha: f64,
+        lambda: f64,
+        epsilon: f64,
+        support: Option<[f64; 2]>,
+    ) -> Option<(&'static str, f64, &'static str)> {
+        use crate::risk::MAX_MAGNITUDE;
+        let penalised = matches!(self, Self::PaperCase2 | Self::WassersteinPenalty);
+        let in_range = |v: f64| (0.0..=MAX_MAGNITUDE).contains(&v);
+        if matches!(self, Self::Mean | Self::Worst) && !(alpha > 0.0 && alpha < 1.0) {
+            return Some(("alpha", alpha, "(0, 1)"));
+        }
+        if !penalised && !in_range(lambda) {
+            return Some(("lambda", lambda, "[0, 1e150]"));
+        }
+        if self != Self::WassersteinBall && !in_range(epsilon) {
+            return Some(("epsilon", epsilon, "[0, 1e150]"));
+        }
+        if let (Some([lo, hi]), true) = (
+            support,
+            matches!(self, Self::Mean | Self::Worst | Self::Cvar),
+        ) {
+            let ok = |x: f64| x.abs() <= MAX_MAGNITUDE;
+            if !(ok(lo) && ok(hi) && lo <= hi) {
+                return Some(("support", hi - lo, "finite with lo ≤ hi, within ±1e150"));
+            }
+        }
+        None
+    }
+
     /// Parses the CLI spelling.
     pub fn parse(s: &str) -> Option<Self> {
         Some(match s {
