@@ -822,7 +822,8 @@ set = ["duration_secs=0.5"]
         "shift: mean",
         "shift: scale",
         "shift: none",
-        "dr-cbf (worst), N=100, nominal samples",
+        "dr-cbf (worst)",
+        "nominal samples · N = 100",
     ] {
         assert!(svg.contains(needle), "`{needle}` not in the figure");
     }

@@ -174,19 +174,9 @@ fn violation_plots(
     files: &mut Vec<PathBuf>,
 ) -> Result<(), BatchError> {
     for s in scen {
-        // Colour per filter configuration, marker per shift kind: a line joins the
-        // points of one configuration and one kind, never two kinds at one W1.
-        let mut by: BTreeMap<(String, String), Vec<Point>> = BTreeMap::new();
-        let mut alpha = 0.95;
-        for c in cells.iter().filter(|c| &c.scenario == s) {
-            alpha = c.alpha;
-            let e = c.max_p_violation;
-            by.entry((series_label(c), c.shift_kind.clone()))
-                .or_default()
-                .push((c.shift_w1, e.mean, e.lo, e.hi));
-        }
+        let here: Vec<&CellStats> = cells.iter().filter(|c| &c.scenario == s).collect();
         let distinct_w1 = {
-            let mut w: Vec<i64> = by.values().flatten().map(|p| (p.0 * 1e9) as i64).collect();
+            let mut w: Vec<i64> = here.iter().map(|c| (c.shift_w1 * 1e9) as i64).collect();
             w.sort();
             w.dedup();
             w.len()
@@ -194,38 +184,126 @@ fn violation_plots(
         if distinct_w1 < 2 {
             continue;
         }
-        let mut configs: Vec<String> = by.keys().map(|(c, _)| c.clone()).collect();
-        configs.dedup();
-        let mut kinds: Vec<String> = by.keys().map(|(_, k)| k.clone()).collect();
-        kinds.sort();
-        kinds.dedup();
-        let series: Vec<KindSeries> = by
-            .into_iter()
-            .map(|((c, k), points)| KindSeries {
-                config: configs.iter().position(|x| *x == c).unwrap_or(0),
-                kind: kinds.iter().position(|x| *x == k).unwrap_or(0),
-                points,
+        let alpha = here.first().map_or(0.95, |c| c.alpha);
+        // One panel per samples source and N (a question each: how does this
+        // configuration hold up as the world moves?); filters without a risk layer
+        // read no N and appear in every panel of their source.
+        let mut keys: Vec<(String, usize)> = here
+            .iter()
+            .filter(|c| c.measure.is_some())
+            .map(|c| (c.samples.clone(), c.n_samples))
+            .collect();
+        keys.sort();
+        keys.dedup();
+        if keys.is_empty() {
+            let mut sources: Vec<String> = here.iter().map(|c| c.samples.clone()).collect();
+            sources.sort();
+            sources.dedup();
+            keys = sources.into_iter().map(|src| (src, 0)).collect();
+        }
+        let panels: Vec<Panel> = keys
+            .iter()
+            .map(|(src, n)| {
+                let members: Vec<&CellStats> = here
+                    .iter()
+                    .copied()
+                    .filter(|c| &c.samples == src && (c.measure.is_none() || c.n_samples == *n))
+                    .collect();
+                let title = if keys.len() > 1 || *n > 0 {
+                    format!("{src} samples · N = {n}")
+                } else {
+                    format!("{src} samples")
+                };
+                panel(title, &members)
             })
             .collect();
+        let mut sources: Vec<&String> = keys.iter().map(|(s, _)| s).collect();
+        sources.dedup();
+        let mut ns: Vec<usize> = keys.iter().map(|(_, n)| *n).collect();
+        ns.sort();
+        ns.dedup();
+        let (rows, cols) = if panels.len() == 1 {
+            (1, 1)
+        } else {
+            (sources.len(), ns.len())
+        };
+        let size = (
+            (900 / cols.max(1) as u32).max(600) * cols as u32,
+            (600 / rows.max(1) as u32).max(480) * rows as u32 + 40,
+        );
         let stem = format!("violation-vs-shift-{s}");
         let title = format!("{batch} · {s}: largest true violation probability against the shift");
         let line = format!("1 − α = {:.2}", 1.0 - alpha);
-        let out = render_both!(dir, stem, (900, 600), |root| {
-            draw_markers(
-                &root,
-                &title,
-                "W1 distance of the world's law from the nominal (as h)",
-                "max over steps of P_true(h > 0) (mean, 95% CI)",
-                &configs,
-                &kinds,
-                &series,
-                Some((1.0 - alpha, &line)),
-            )
+        let out = render_both!(dir, stem, size, |root| {
+            root.fill(&WHITE).map_err(e2s)?;
+            let (head, body) = root.split_vertically(40);
+            head.titled(&title, ("sans-serif", 22)).map_err(e2s)?;
+            let areas = body.split_evenly((rows, cols));
+            for (key, p) in keys.iter().zip(&panels) {
+                // Panels by source (rows) and N (columns).
+                let r = sources.iter().position(|x| **x == key.0).unwrap_or(0);
+                let c = ns.iter().position(|x| *x == key.1).unwrap_or(0);
+                let at = if panels.len() == 1 { 0 } else { r * cols + c };
+                draw_markers(
+                    &areas[at],
+                    &p.title,
+                    "W1 of the world's law from the nominal (as h)",
+                    "max over steps of P_true(h > 0), mean, 95% CI",
+                    &p.configs,
+                    &p.kinds,
+                    &p.series,
+                    Some((1.0 - alpha, &line)),
+                )?;
+            }
+            Ok(())
         })
         .map_err(|e| plot_err(&stem, e))?;
         files.extend(out);
     }
     Ok(())
+}
+
+/// One panel of the shift figure: its configurations (colours), shift kinds
+/// (markers) and curves.
+struct Panel {
+    title: String,
+    configs: Vec<String>,
+    kinds: Vec<String>,
+    series: Vec<KindSeries>,
+}
+
+/// The panel of `members`: a curve per configuration and shift kind, never
+/// joining two kinds.
+fn panel(title: String, members: &[&CellStats]) -> Panel {
+    let mut by: BTreeMap<(String, String), Vec<Point>> = BTreeMap::new();
+    for c in members {
+        let e = c.max_p_violation;
+        by.entry((
+            config_label(c.filter, c.measure, c.epsilon),
+            c.shift_kind.clone(),
+        ))
+        .or_default()
+        .push((c.shift_w1, e.mean, e.lo, e.hi));
+    }
+    let mut configs: Vec<String> = by.keys().map(|(c, _)| c.clone()).collect();
+    configs.dedup();
+    let mut kinds: Vec<String> = by.keys().map(|(_, k)| k.clone()).collect();
+    kinds.sort();
+    kinds.dedup();
+    let series = by
+        .into_iter()
+        .map(|((c, k), points)| KindSeries {
+            config: configs.iter().position(|x| *x == c).unwrap_or(0),
+            kind: kinds.iter().position(|x| *x == k).unwrap_or(0),
+            points,
+        })
+        .collect();
+    Panel {
+        title,
+        configs,
+        kinds,
+        series,
+    }
 }
 
 /// Time to goal (or tracking RMSE) and path length against ε, per scenario.
@@ -345,17 +423,4 @@ fn config_label(filter: FilterKind, measure: Option<MeasureName>, epsilon: f64) 
         Some(m) if uses_epsilon(m) => format!("{} ({}, ε={epsilon})", filter.as_str(), m.as_str()),
         Some(m) => format!("{} ({})", filter.as_str(), m.as_str()),
     }
-}
-
-/// The legend name of a cell's filter configuration, with its samples' source.
-fn series_label(c: &CellStats) -> String {
-    if c.measure.is_none() {
-        return c.filter.as_str().to_owned();
-    }
-    format!(
-        "{}, N={}, {} samples",
-        config_label(c.filter, c.measure, c.epsilon),
-        c.n_samples,
-        c.samples
-    )
 }
