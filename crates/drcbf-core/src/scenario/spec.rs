@@ -119,8 +119,9 @@ pub enum Epsilon {
     /// ε itself.
     Value(f64),
     /// ε from N and the support's width at confidence `1 − β`
-    /// ([`crate::premise::dkw_epsilon`]): covers any law on the support with that
-    /// probability.
+    /// ([`crate::premise::dkw_epsilon`]): for scalar noise, covers any law on the
+    /// support with that probability (the DKW inequality is one-dimensional:
+    /// refused for an uncertain centre's `w ∈ ℝ²`).
     Confidence {
         /// `1 − β` ∈ (0, 1).
         confidence: f64,

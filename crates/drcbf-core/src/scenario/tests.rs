@@ -114,6 +114,16 @@ fn hostile_overrides_fail_naming_the_key() {
             ],
             "memory",
         ),
+        // DKW is a bound for scalar noise only.
+        (
+            "dubins",
+            &[
+                "obstacles=[{kind='uncertain-centre', name='u', centre=[1.6, 1.4], radius=0.4}]",
+                "filter.support=[-0.5, 0.5]",
+                "filter.epsilon={confidence=0.95}",
+            ],
+            "uncertain centre",
+        ),
         // A weight per input, whether the objective reads it or not.
         ("dubins", &["qp.q_u=[1.0]"], "qp.q_u"),
         ("diffdrive", &["qp.q_u=[1.0, 2.0, 3.0]"], "qp.q_u"),

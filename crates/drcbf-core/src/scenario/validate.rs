@@ -160,6 +160,22 @@ impl Scenario {
                         "a confidence needs filter.support (the DKW radius scales with its width)",
                     ));
                 }
+                // DKW bounds the sup-distance of one-dimensional CDFs: for the
+                // uncertain centre's w ∈ ℝ² it is no bound on W1.
+                if let Some(o) = self
+                    .obstacles
+                    .iter()
+                    .find(|o| matches!(o, crate::barrier::BarrierSpec::UncertainCentre { .. }))
+                {
+                    return Err(self.invalid(
+                        "filter.epsilon",
+                        self.filter.epsilon,
+                        &format!(
+                            "a confidence gives the DKW radius of scalar noise; obstacle `{}` has an uncertain centre (w ∈ ℝ²), where it bounds nothing: give ε as a number",
+                            o.name()
+                        ),
+                    ));
+                }
             }
         }
         if !(self.filter.lambda.is_finite() && self.filter.lambda >= 0.0) {
