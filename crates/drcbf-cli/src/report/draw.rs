@@ -239,6 +239,55 @@ pub(super) fn draw_xy<DB: DrawingBackend>(
     root.present().map_err(e2s)
 }
 
+/// Evaluates `$then` with `$m` bound to a closure making the marker of shift kind
+/// `$kind` at a point, in `$col`: filled circle, triangle, cross, square, then the
+/// hollow circle, triangle, square and a ringed dot, so up to eight kinds in one
+/// figure look different. (A macro: each marker is its own element type.)
+macro_rules! with_marker {
+    ($kind:expr, $col:expr, |$m:ident| $then:expr) => {{
+        let fill = $col.filled();
+        let line = $col.stroke_width(2);
+        match $kind % 8 {
+            0 => {
+                let $m = move |p| EmptyElement::at(p) + Circle::new((0, 0), 5, fill);
+                $then
+            }
+            1 => {
+                let $m = move |p| EmptyElement::at(p) + TriangleMarker::new((0, 0), 7, fill);
+                $then
+            }
+            2 => {
+                let $m = move |p| EmptyElement::at(p) + Cross::new((0, 0), 6, line);
+                $then
+            }
+            3 => {
+                let $m = move |p| EmptyElement::at(p) + Rectangle::new([(-5, -5), (5, 5)], fill);
+                $then
+            }
+            4 => {
+                let $m = move |p| EmptyElement::at(p) + Circle::new((0, 0), 6, line);
+                $then
+            }
+            5 => {
+                let $m = move |p| EmptyElement::at(p) + TriangleMarker::new((0, 0), 8, line);
+                $then
+            }
+            6 => {
+                let $m = move |p| EmptyElement::at(p) + Rectangle::new([(-5, -5), (5, 5)], line);
+                $then
+            }
+            _ => {
+                let $m = move |p| {
+                    EmptyElement::at(p)
+                        + Circle::new((0, 0), 7, line)
+                        + Circle::new((0, 0), 2, fill)
+                };
+                $then
+            }
+        }
+    }};
+}
+
 /// One curve of [`draw_markers`]: a filter configuration (its colour) at one shift
 /// kind (its marker), `(x, mean, lo, hi)` points.
 pub(super) struct KindSeries {
@@ -334,24 +383,9 @@ pub(super) fn draw_markers<DB: DrawingBackend>(
                     .map(|p| ErrorBar::new_vertical(p.0 + off, p.2, p.1, p.3, col.filled(), 6)),
             )
             .map_err(e2s)?;
-        let style = col.filled();
-        match s.kind % 4 {
-            0 => chart
-                .draw_series(pts.iter().map(|p| Circle::new(*p, 5, style)))
-                .map(|_| ()),
-            1 => chart
-                .draw_series(pts.iter().map(|p| TriangleMarker::new(*p, 7, style)))
-                .map(|_| ()),
-            2 => chart
-                .draw_series(pts.iter().map(|p| Cross::new(*p, 6, col.stroke_width(2))))
-                .map(|_| ()),
-            _ => chart
-                .draw_series(
-                    pts.iter()
-                        .map(|p| EmptyElement::at(*p) + Rectangle::new([(-5, -5), (5, 5)], style)),
-                )
-                .map(|_| ()),
-        }
+        with_marker!(s.kind, col, |m| chart
+            .draw_series(pts.iter().map(|p| m(*p)))
+            .map(|_| ()))
         .map_err(e2s)?;
     }
     // The legend: one line per configuration (its colour), one marker per kind.
@@ -368,14 +402,9 @@ pub(super) fn draw_markers<DB: DrawingBackend>(
             .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
             .map_err(e2s)?
             .label(format!("shift: {name}"));
-        let style = BLACK.filled();
-        match k % 4 {
-            0 => series.legend(move |(x, y)| Circle::new((x + 10, y), 5, style)),
-            1 => series.legend(move |(x, y)| TriangleMarker::new((x + 10, y), 7, style)),
-            2 => series.legend(move |(x, y)| Cross::new((x + 10, y), 6, BLACK.stroke_width(2))),
-            _ => series
-                .legend(move |(x, y)| Rectangle::new([(x + 5, y - 5), (x + 15, y + 5)], style)),
-        };
+        with_marker!(k, BLACK, |m| {
+            series.legend(move |(x, y)| m((x + 10, y)));
+        });
     }
     chart
         .configure_series_labels()
