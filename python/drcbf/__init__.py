@@ -53,6 +53,7 @@ __all__ = [
     "dkw_radius",
     "calibrate",
     "calibrate_samples",
+    "read_recording",
     "scenario",
     "run",
     "batch",
@@ -195,6 +196,19 @@ def calibrate_samples(
     ns = [int(n)] if isinstance(n, (int, np.integer)) else [int(v) for v in n]
     cs = [float(confidence)] if isinstance(confidence, (float, int)) else [float(v) for v in confidence]
     return _drcbf.calibrate_samples(samples, ns, cs, _pair(support, "support"), int(reps), int(seed))
+
+
+def read_recording(path: Union[str, "os.PathLike[str]"]) -> Dict[str, Any]:
+    """A ``.rrd`` recording (``run(save=...)``, ``drcbf run --save``) read back.
+
+    Returns a dict: ``series`` maps each plot entity (``plots/dr-cbf/h/obstacle_0``,
+    ``plots/cbf/u/0``, ``plots/dr-cbf/premise/w1/obstacle_0``, …) to ``(t, v)``, two
+    float arrays of simulated time [s] and value; ``events`` maps each event log
+    (``events/dr-cbf``) to its texts; ``legend`` is the legend document (markdown);
+    ``views`` the names of the blueprint's views. Raises RuntimeError for a file
+    that is not a Rerun recording.
+    """
+    return _drcbf.read_recording(os.fspath(path))
 
 
 def scenario(name: str) -> Dict[str, Any]:

@@ -16,6 +16,7 @@ __all__ = [
     "dkw_radius",
     "calibrate",
     "calibrate_samples",
+    "read_recording",
     "SafetyFilter",
     "StepInfo",
     "filter_kinds",
@@ -231,6 +232,7 @@ def calibrate_samples(
     reps: int,
     seed: int,
 ) -> Dict[str, Any]: ...
+def read_recording(path: str) -> Dict[str, Any]: ...
 def run(
     scenario: Any,
     compare: List[str],

@@ -185,3 +185,20 @@ def test_scenario_as_dict_and_file(tmp_path):
     from_file = drcbf.run(toml_path, compare=["dr-cbf"], steps=False)
     default = drcbf.run("dubins", compare=["dr-cbf"], steps=False)
     assert without_timings(from_file.summary)["controllers"] == without_timings(default.summary)["controllers"]
+
+
+def test_a_recording_reads_back_as_arrays(tmp_path):
+    # Was missing: a .rrd could not be read back from Python.
+    path = tmp_path / "d.rrd"
+    r = drcbf.run("dubins", compare=["cbf", "dr-cbf"], save=path, set={"duration_secs": 1.0}, steps=True)
+    rec = drcbf.read_recording(path)
+    t, h = rec["series"]["plots/dr-cbf/h/obstacle_0"]
+    assert t.dtype == np.float64 and len(t) == len(h) == 100
+    assert np.all(np.diff(t) > 0)
+    # The recorded h(x, 0) is the episode's own, step for step.
+    steps = r["dr-cbf"].steps
+    np.testing.assert_allclose(h, steps["h"][:, 0], rtol=0, atol=0)
+    np.testing.assert_allclose(t, steps["time"], rtol=0, atol=1e-9)
+    assert "events/dr-cbf" in rec["events"]
+    assert "dubins" in rec["legend"]
+    assert "plane of motion" in rec["views"]

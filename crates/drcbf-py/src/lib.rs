@@ -12,6 +12,7 @@ mod callbacks;
 mod errors;
 mod filter;
 mod noise;
+mod recording;
 mod risk;
 mod run;
 
@@ -28,6 +29,7 @@ fn _drcbf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(noise::dkw_radius, m)?)?;
     m.add_function(wrap_pyfunction!(noise::calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(noise::calibrate_samples, m)?)?;
+    m.add_function(wrap_pyfunction!(recording::read_recording, m)?)?;
     m.add_class::<filter::SafetyFilter>()?;
     m.add_class::<filter::StepInfo>()?;
     m.add_function(wrap_pyfunction!(filter::filter_kinds, m)?)?;

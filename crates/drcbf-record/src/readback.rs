@@ -4,7 +4,9 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use rerun::external::arrow::array::{Array, LargeStringArray, StringArray, UInt32Array};
+use rerun::external::arrow::array::{
+    Array, Float64Array, LargeStringArray, StringArray, UInt32Array,
+};
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
 
@@ -40,6 +42,9 @@ pub struct Contents {
     pub colors: BTreeMap<ComponentKey, BTreeSet<u32>>,
     /// The blueprint store, if the recording carries one.
     pub blueprint: Option<BlueprintContents>,
+    /// Scalar series per entity (`/plots/...`): `(sim_time [s], value)` of each
+    /// row with one scalar, sorted by time.
+    pub scalars: BTreeMap<String, Vec<(f64, f64)>>,
 }
 
 /// A blueprint store read back.
@@ -167,6 +172,7 @@ pub fn read_rrd(bytes: &[u8]) -> Result<Contents, RecordError> {
                             }
                         }
                     }
+                    scalars_of(&chunk, &entity, &mut out.scalars);
                     for (name, column) in chunk.timelines() {
                         out.times
                             .entry((entity.clone(), name.as_str().to_owned()))
@@ -188,7 +194,41 @@ pub fn read_rrd(bytes: &[u8]) -> Result<Contents, RecordError> {
     for values in out.times.values_mut() {
         values.sort_unstable();
     }
+    for series in out.scalars.values_mut() {
+        series.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
     Ok(out)
+}
+
+/// The `Scalars:scalars` rows of a temporal chunk with their `sim_time`, into `out`
+/// (rows with other than one scalar are left out).
+fn scalars_of(chunk: &Chunk, entity: &str, out: &mut BTreeMap<String, Vec<(f64, f64)>>) {
+    let Some(times) = chunk
+        .timelines()
+        .iter()
+        .find(|(n, _)| n.as_str() == crate::paths::TIMELINE_SIM_TIME)
+        .map(|(_, c)| c.times_raw().to_vec())
+    else {
+        return;
+    };
+    for column in chunk.components().0.values() {
+        if column.descriptor.component.as_str() != "Scalars:scalars" {
+            continue;
+        }
+        let list = &column.list_array;
+        let Some(values) = list.values().as_any().downcast_ref::<Float64Array>() else {
+            continue;
+        };
+        let offsets = list.value_offsets();
+        let series = out.entry(entity.to_owned()).or_default();
+        for (row, t) in times.iter().enumerate().take(list.len()) {
+            let (a, b) = (offsets[row] as usize, offsets[row + 1] as usize);
+            if b == a + 1 && list.is_valid(row) {
+                // The sim_time timeline holds nanoseconds.
+                series.push((*t as f64 * 1e-9, values.value(a)));
+            }
+        }
+    }
 }
 
 /// Reads and decodes an `.rrd` file.

@@ -160,6 +160,15 @@ fn dubins_recording_holds_the_documented_entities() {
     // The goal's tip and each obstacle's name are points of their own (the label
     // used to sit on the red obstacle in red, the goal under the robots).
     assert_eq!(rows("/world/goal/label").static_rows, 1);
+    // The scalar series read back with their times: one value a step, in order.
+    let h = &c.scalars["/plots/dr-cbf/h/obstacle_0"];
+    assert_eq!(h.len(), 200);
+    assert!(h.windows(2).all(|w| w[0].0 < w[1].0), "times increase");
+    assert!((h[1].0 - h[0].0 - 0.01).abs() < 1e-9, "{:?}", &h[..2]);
+    assert!(
+        h.iter().all(|(_, v)| v.is_finite() && *v < 0.0),
+        "h ≤ 0 held"
+    );
     assert_eq!(rows("/world/obstacles/obstacle_0/label").static_rows, 1);
     assert_eq!(rows("/world/floor").static_rows, 1);
     for (c_name, n) in steps {
