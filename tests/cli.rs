@@ -508,6 +508,13 @@ fn the_main_job_checks_a_premise_that_holds_and_says_where_there_is_none() {
     let of: usize = words[at + 3].parse().expect("of");
     assert!(held > 0 && 10 * held >= 8 * of, "{line}");
     assert!(line.contains("theorem violations 0 "), "{line}");
+    // … and the sharper CVaR check held on every one of those steps.
+    assert!(
+        line.contains(&format!(
+            "CVaR check on {held} held steps: the world's CVaR above R 0 times"
+        )),
+        "{line}"
+    );
     assert!(d.join("dubins-data.rrd").is_file() && d.join("dubins-data-summary.json").is_file());
 }
 

@@ -375,3 +375,39 @@ fn state_noise_is_not_a_theorem_violation() {
         s.max_p_violation
     );
 }
+
+/// The CVaR check: where the premise holds, the world's exact CVaR of h at the
+/// state the controller read is at most the ball's R, on ordinary and adversarial
+/// worlds; the slack R − CVaR is the conservatism paid, here about the radius term
+/// K·ε = ε/(1 − α) (an R without that term would leave the slack near 0 and below it
+/// on many steps).
+#[test]
+fn where_the_premise_holds_the_worlds_cvar_is_below_r() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../drcbf-core/scenarios/dubins-data.toml");
+    for world in [
+        "true_noise={kind='gaussian', mean=0.0, std=0.1}",
+        "true_noise={kind='cvar-worst', base={kind='gaussian', mean=0.0, std=0.1}, alpha=0.95, radius=0.02}",
+        "true_noise={kind='student-t', mean=0.0, scale=0.08, dof=3.0}",
+    ] {
+        let scn = Scenario::from_file(&path, &[world.to_owned()]).expect(world);
+        let shared = load_model(&scn).expect("model");
+        let mut none = drcbf_sim::episode::NoObserver;
+        let s = run_episode(&scn, FilterKind::DrCbf, "dr-cbf", &shared, &mut none).expect("episode");
+        println!(
+            "{world}: premise held {} steps, CVaR checked {} · violations {} · R − CVaR mean {:.4} min {:.4}",
+            s.premise_held, s.cvar_checked_steps, s.cvar_check_violations, s.mean_cvar_slack, s.min_cvar_slack
+        );
+        assert!(s.cvar_checked_steps > 100, "{world}: {}", s.cvar_checked_steps);
+        assert_eq!(s.cvar_checked_steps, s.premise_held, "{world}");
+        assert_eq!(s.cvar_check_violations, 0, "{world}");
+        assert!(s.min_cvar_slack >= 0.0, "{world}: {}", s.min_cvar_slack);
+        // The slack is the radius term give or take the samples' gap to the world.
+        let k_eps = scn.filter.epsilon_value() / (1.0 - scn.filter.alpha);
+        assert!(
+            (s.mean_cvar_slack - k_eps).abs() < 0.3 * k_eps,
+            "{world}: mean slack {} vs K·ε {k_eps}",
+            s.mean_cvar_slack
+        );
+    }
+}

@@ -17,6 +17,10 @@ use crate::premise::{violation_probability, PremiseStep};
 use crate::scenario::{Robot, Scenario};
 use crate::stats::quantile;
 
+/// Rounding allowed in the CVaR check, relative to `1 + |R|`: R and the world's
+/// CVaR are sums of a few terms of that size.
+pub const CVAR_TOLERANCE: f64 = 1e-9;
+
 /// The ambiguity set the premise of the guarantee is checked against: the W1
 /// radius ε (0 for measures without a ball) and the declared support, if any.
 pub fn premise_ball(scn: &Scenario) -> (f64, Option<(f64, f64)>) {
@@ -108,6 +112,11 @@ pub struct EpisodeMetrics {
     /// World-law constants of the per-step premise, recomputed only when the law
     /// changes (at a shift).
     outside_cache: Option<(Noise, f64)>,
+    /// Whether the measure is the Wasserstein ball, whose `R` bounds the world's
+    /// CVaR where the premise holds (the CVaR check).
+    ball: bool,
+    /// The world's `CVaR_α` of the noise, recomputed only when the law changes.
+    cvar_cache: Option<(Noise, f64)>,
     /// Filter latency (risk + QP) per step \[µs\].
     latencies: Vec<f64>,
     prev_pos: Option<[f64; 2]>,
@@ -130,6 +139,10 @@ struct Totals {
     premise_on_support_held: usize,
     support_bound_violations: usize,
     violations_outside_premise: usize,
+    cvar_checked: usize,
+    cvar_violations: usize,
+    cvar_slack_sum: f64,
+    cvar_slack_min: f64,
     max_w1_to_samples: f64,
     max_mass_outside_support: f64,
     realised_steps: usize,
@@ -174,6 +187,8 @@ impl EpisodeMetrics {
             premises: vec![PremiseStep::default(); n_obs],
             w1calc: premise::W1ToSamples::new(),
             outside_cache: None,
+            ball: matches!(scn.measure(), crate::risk::Measure::WassersteinBall { .. }),
+            cvar_cache: None,
             latencies: Vec::with_capacity(scn.n_steps()),
             prev_pos: None,
             sq_track: 0.0,
@@ -191,6 +206,10 @@ impl EpisodeMetrics {
                 premise_on_support_held: 0,
                 support_bound_violations: 0,
                 violations_outside_premise: 0,
+                cvar_checked: 0,
+                cvar_violations: 0,
+                cvar_slack_sum: 0.0,
+                cvar_slack_min: f64::INFINITY,
                 max_w1_to_samples: 0.0,
                 max_mass_outside_support: 0.0,
                 realised_steps: 0,
@@ -296,6 +315,38 @@ impl EpisodeMetrics {
                 && p_seen > 1.0 - alpha + pr.mass_outside_support + 1e-12;
             sum.premise_on_support_held += pr.holds_on_support as usize;
             sum.support_bound_violations += pr.support_bound_violated as usize;
+            // The CVaR check: where the premise holds, the world's law is in the
+            // ball, so its CVaR of h at the state the controller read is at most the
+            // ball's worst case R. Far sharper than P_true ≤ 1 − α (CVaR ≥ VaR): an
+            // R that left out its radius term would pass the P_true check.
+            pr.cvar_world = f64::NAN;
+            pr.cvar_violated = false;
+            if self.ball && b.noise_dim() == 1 {
+                let scale = match b.noise_entry(seen) {
+                    NoiseEntry::Additive => Some(1.0),
+                    NoiseEntry::Scaled { sigma, .. } if sigma > 0.0 => Some(sigma),
+                    _ => None,
+                };
+                if let Some(sigma) = scale {
+                    let cvar_w = match &self.cvar_cache {
+                        Some((law, c)) if law == world => *c,
+                        _ => {
+                            let c = world.cvar_upper(alpha);
+                            self.cvar_cache = Some((world.clone(), c));
+                            c
+                        }
+                    };
+                    pr.cvar_world = b.value(seen, &[0.0, 0.0]) + sigma * cvar_w;
+                    if pr.holds && pr.cvar_world.is_finite() {
+                        let slack = risk - pr.cvar_world;
+                        pr.cvar_violated = slack < -CVAR_TOLERANCE * (1.0 + risk.abs());
+                        sum.cvar_checked += 1;
+                        sum.cvar_violations += pr.cvar_violated as usize;
+                        sum.cvar_slack_sum += slack;
+                        sum.cvar_slack_min = sum.cvar_slack_min.min(slack);
+                    }
+                }
+            }
             if let Some(Some(d)) = s.realised_distance.get(j) {
                 sum.realised_steps += 1;
                 sum.realised_violations += usize::from(*d < 0.0);
@@ -388,6 +439,14 @@ impl EpisodeMetrics {
             premise_on_support_held: t.premise_on_support_held,
             support_bound_violations: t.support_bound_violations,
             violations_outside_premise: t.violations_outside_premise,
+            cvar_checked_steps: t.cvar_checked,
+            cvar_check_violations: t.cvar_violations,
+            mean_cvar_slack: if t.cvar_checked > 0 {
+                t.cvar_slack_sum / t.cvar_checked as f64
+            } else {
+                f64::NAN
+            },
+            min_cvar_slack: finite_or_nan(t.cvar_slack_min),
             mean_w1_to_samples: if self.w1_count > 0 {
                 self.w1_sum / self.w1_count as f64
             } else {

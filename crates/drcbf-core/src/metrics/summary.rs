@@ -53,6 +53,18 @@ pub struct EpisodeSummary {
     /// Obstacle-steps with the premise failed and `P_true > 1 − α` (not covered by
     /// the guarantee; reported apart from it).
     pub violations_outside_premise: usize,
+    /// Obstacle-steps of the CVaR check: the premise held and the world's
+    /// `CVaR_α(h)` at the state the controller read was computed exactly (measure
+    /// `wasserstein-ball`, additive or scaled scalar noise).
+    pub cvar_checked_steps: usize,
+    /// Of those, steps with the world's CVaR above the filter's `R` (beyond
+    /// rounding): must be 0 — the ball's worst case bounds every law inside it.
+    pub cvar_check_violations: usize,
+    /// Mean over the checked steps of `R − CVaR_world`: the conservatism the ball
+    /// paid (NaN without checked steps).
+    pub mean_cvar_slack: f64,
+    /// The smallest `R − CVaR_world` over the checked steps (NaN without any).
+    pub min_cvar_slack: f64,
     /// Mean and largest W1 between the world's law and the controller's samples
     /// over the evaluated obstacle-steps.
     pub mean_w1_to_samples: f64,

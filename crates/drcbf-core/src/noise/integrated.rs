@@ -28,6 +28,23 @@ impl Noise {
         g_of(self, t)
     }
 
+    /// The upper CVaR at level `alpha ∈ (0, 1)`, exact: the mean of the upper
+    /// `1 − α` tail, `CVaR_α(W) = q + E[(W − q)₊]/(1 − α)` with `q = F⁻¹(α)` (the
+    /// Rockafellar–Uryasev minimum, exact also with atoms at q) and
+    /// `E[(W − q)₊] = E[W] − q + G(q)`. NaN for a law without a mean (Student-t
+    /// with ν ≤ 1) or `alpha` outside `(0, 1)`.
+    pub fn cvar_upper(&self, alpha: f64) -> f64 {
+        if !(alpha > 0.0 && alpha < 1.0) {
+            return f64::NAN;
+        }
+        let Some(mean) = self.mean() else {
+            return f64::NAN;
+        };
+        let q = self.quantile(alpha);
+        let tail = (mean - q + self.integrated_cdf(q)).max(0.0);
+        q + tail / (1.0 - alpha)
+    }
+
     /// `(F(t), G(t))` together ([`Noise::integrated_cdf`]): for the Gaussian one Φ
     /// and one φ serve both.
     pub fn cdf_and_integrated(&self, t: f64) -> (f64, f64) {

@@ -298,3 +298,104 @@ fn bad_parameters_are_named() {
     .unwrap_err();
     assert!(e.to_string().contains("noise.weight"));
 }
+
+/// `CVaR_α` by quadrature of the quantile function: `(1/(1−α)) ∫_α^1 F⁻¹(u) du`
+/// (midpoints, fine enough near 1 by a change of variable).
+fn cvar_by_quadrature(law: &Noise, alpha: f64) -> f64 {
+    let n = 20_000;
+    let mut s = 0.0;
+    for i in 0..n {
+        // u = 1 − (1 − α)(1 − v)², dense near u = 1 where F⁻¹ grows.
+        let v = (i as f64 + 0.5) / n as f64;
+        let u = 1.0 - (1.0 - alpha) * (1.0 - v) * (1.0 - v);
+        let du = (1.0 - alpha) * 2.0 * (1.0 - v) / n as f64;
+        s += law.quantile(u) * du;
+    }
+    s / (1.0 - alpha)
+}
+
+#[test]
+fn cvar_upper_is_exact_for_every_law_kind() {
+    // Closed forms: Gaussian μ + σ φ(z)/(1 − α).
+    let g = Noise::Gaussian {
+        mean: 0.1,
+        std: 0.2,
+    };
+    let z: f64 = 1.6448536269514722; // Φ⁻¹(0.95)
+    let closed = 0.1 + 0.2 * (-z * z / 2.0).exp() / (2.0 * std::f64::consts::PI).sqrt() / 0.05;
+    assert!(
+        (g.cvar_upper(0.95) - closed).abs() < 1e-9,
+        "{}",
+        g.cvar_upper(0.95)
+    );
+    // Uniform: the midpoint of the upper tail.
+    let u = Noise::Uniform { lo: -1.0, hi: 1.0 };
+    assert!((u.cvar_upper(0.9) - 0.9).abs() < 1e-9);
+    let base = Noise::Gaussian {
+        mean: 0.0,
+        std: 0.1,
+    };
+    let laws = [
+        g.clone(),
+        Noise::Laplace {
+            mean: 0.0,
+            scale: 0.07,
+        },
+        Noise::StudentT {
+            mean: 0.0,
+            scale: 0.08,
+            dof: 3.0,
+        },
+        Noise::Mixture {
+            mean1: 0.0,
+            std1: 0.1,
+            mean2: 0.3,
+            std2: 0.05,
+            weight: 0.1,
+        },
+        Noise::CvarWorst {
+            base: Box::new(base.clone()),
+            alpha: 0.95,
+            radius: 0.02,
+            hi: None,
+        },
+        Noise::CvarWorst {
+            base: Box::new(base.clone()),
+            alpha: 0.9,
+            radius: 0.02,
+            hi: Some(0.25),
+        },
+        Noise::ChanceWorst {
+            base: Box::new(base.clone()),
+            threshold: 0.2,
+            radius: 0.01,
+        },
+    ];
+    for law in &laws {
+        for alpha in [0.5, 0.9, 0.95, 0.99] {
+            let exact = law.cvar_upper(alpha);
+            let quad = cvar_by_quadrature(law, alpha);
+            assert!(
+                (exact - quad).abs() < 2e-4 * (1.0 + quad.abs()),
+                "{law:?} at α = {alpha}: {exact} vs quadrature {quad}"
+            );
+        }
+    }
+    // The CVaR-worst law at level α raises the CVaR by exactly radius/(1 − α).
+    let r = 0.02;
+    let worst = Noise::CvarWorst {
+        base: Box::new(base.clone()),
+        alpha: 0.95,
+        radius: r,
+        hi: None,
+    };
+    let gain = worst.cvar_upper(0.95) - base.cvar_upper(0.95);
+    assert!((gain - r / 0.05).abs() < 1e-9, "{gain}");
+    assert!(Noise::StudentT {
+        mean: 0.0,
+        scale: 1.0,
+        dof: 1.0
+    }
+    .cvar_upper(0.9)
+    .is_nan());
+}

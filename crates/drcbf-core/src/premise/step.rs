@@ -35,6 +35,11 @@ pub struct PremiseStep {
     pub holds_on_support: bool,
     /// `holds_on_support` and `P_true > 1 − α + mass_outside_support`: a defect too.
     pub support_bound_violated: bool,
+    /// The world's exact `CVaR_α(h(x, w))` at the state the controller read
+    /// (measure `wasserstein-ball`, additive or scaled scalar noise; NaN otherwise).
+    pub cvar_world: f64,
+    /// The premise held and `cvar_world > R` beyond rounding: a defect.
+    pub cvar_violated: bool,
 }
 
 /// Exact true violation probability `P_true(h(x, w) > 0)` of one barrier under the

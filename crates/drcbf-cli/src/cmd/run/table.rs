@@ -171,8 +171,16 @@ fn premise_line(scn: &Scenario, kind: FilterKind, e: &EpisodeSummary) -> String 
             m.as_str()
         );
     }
+    let cvar = if e.cvar_checked_steps > 0 {
+        format!(
+            " · CVaR check on {} held steps: the world's CVaR above R {} times, R − CVaR mean {:.4} min {:.4}",
+            e.cvar_checked_steps, e.cvar_check_violations, e.mean_cvar_slack, e.min_cvar_slack
+        )
+    } else {
+        String::new()
+    };
     format!(
-        "{:<18} premise held on {} of {} obstacle-steps · theorem violations {} · P_true > 1 − α outside the premise {} · W1 to samples mean {:.4} max {:.4}",
+        "{:<18} premise held on {} of {} obstacle-steps · theorem violations {} · P_true > 1 − α outside the premise {} · W1 to samples mean {:.4} max {:.4}{cvar}",
         e.controller,
         e.premise_held,
         e.premise_held + e.premise_failed,
