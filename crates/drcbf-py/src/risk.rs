@@ -28,8 +28,12 @@ pub(crate) fn measure_of(
     // What the measure does not read is checked too, as the CLI does.
     if let Some((p, v, range)) = m.unused_out_of_range(alpha, lam, epsilon, sup) {
         let p = if p == "lambda" { "lam" } else { p };
+        let (shown, verb) = match (p, sup) {
+            ("support", Some([lo, hi])) => (format!("({lo}, {hi})"), "must be"),
+            _ => (format!("{v:?}"), "must lie in"),
+        };
         return Err(value_error(format!(
-            "{p} = {v:?} must lie in {range} (checked although `{}` does not use it)",
+            "{p} = {shown} {verb} {range} (checked although `{}` does not use it)",
             m.as_str()
         )));
     }

@@ -24,9 +24,13 @@ fn check_unused_options(a: &RiskArgs, support: Option<[f64; 2]>) -> Result<()> {
             ("support", Some([lo, hi])) => format!("{lo},{hi}"),
             _ => format!("{value:?}"),
         };
-        let op = if name == "support" { " " } else { " = " };
+        let (op, verb) = if name == "support" {
+            (" ", "must be")
+        } else {
+            (" = ", "must lie in")
+        };
         bail!(
-            "--{name}{op}{shown} must lie in {range} (checked although `{}` does not use it)",
+            "--{name}{op}{shown} {verb} {range} (checked although `{}` does not use it)",
             a.measure.as_str()
         );
     }

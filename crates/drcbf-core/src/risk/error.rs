@@ -8,7 +8,7 @@ use crate::diffopt::DiffOptError;
 #[derive(Debug, Clone, Error, PartialEq)]
 pub enum RiskError {
     /// A scalar parameter outside its range.
-    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    #[error("invalid parameter `{name}` = {}: {reason}", short_number(*value))]
     InvalidParameter {
         /// Parameter name (`alpha`, `epsilon`, `lambda`, `radius_scale`, `weights`).
         name: &'static str,
@@ -114,6 +114,16 @@ pub enum RiskError {
     /// The conic program could not be set up (a bug, reported rather than hidden).
     #[error("conic program setup failed: {0}")]
     Program(String),
+}
+
+/// A number for a message: as written for ordinary magnitudes, in e-notation past
+/// 1e16 (`1e151`, not 152 digits).
+fn short_number(v: f64) -> String {
+    if v.is_finite() && v.abs() >= 1e16 {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
 }
 
 impl From<DiffOptError> for RiskError {

@@ -156,7 +156,8 @@ impl Scenario {
                 if self.filter.support.is_none() {
                     return Err(self.invalid(
                         "filter.epsilon",
-                        self.filter.epsilon,
+                        // As the file spells it, `{ confidence = 0.95 }`.
+                        format_args!("{}", self.filter.epsilon),
                         "a confidence needs filter.support (the DKW radius scales with its width)",
                     ));
                 }
@@ -169,7 +170,8 @@ impl Scenario {
                 {
                     return Err(self.invalid(
                         "filter.epsilon",
-                        self.filter.epsilon,
+                        // As the file spells it, `{ confidence = 0.95 }`.
+                        format_args!("{}", self.filter.epsilon),
                         &format!(
                             "a confidence gives the DKW radius of scalar noise; obstacle `{}` has an uncertain centre (w ∈ ℝ²), where it bounds nothing: give ε as a number",
                             o.name()
