@@ -17,6 +17,12 @@ use crate::premise::{violation_probability, PremiseStep};
 use crate::scenario::{Robot, Scenario};
 use crate::stats::quantile;
 
+/// Rounding allowed in the probability checks (theorem and support bound), one
+/// for both: `P_true` is a survival function evaluated in floating point, and
+/// where the premise holds `R ≤ 0` gives `P_true < 1 − α` strictly (the adversarial
+/// laws come close but never reach it), so an excess beyond rounding is a defect.
+pub const P_TOLERANCE: f64 = 1e-9;
+
 /// Rounding allowed in the CVaR check, relative to `1 + |R|`: R and the world's
 /// CVaR are sums of a few terms of that size.
 pub const CVAR_TOLERANCE: f64 = 1e-9;
@@ -297,9 +303,7 @@ impl EpisodeMetrics {
             pr.holds = pr.w1_to_samples <= epsilon
                 && pr.mass_outside_support == 0.0
                 && pr.risk_nonpositive;
-            // The adversarial laws reach P_true = 1 − α exactly at the boundary; a
-            // rounding-level excess is not a defect.
-            let exceeds = p_true > 1.0 - alpha + 1e-9;
+            let exceeds = p_true > 1.0 - alpha + P_TOLERANCE;
             // The theorem bounds the violation probability at the state where R was
             // evaluated: the controller's estimate under state noise.
             let seen = s.observed;
@@ -308,11 +312,11 @@ impl EpisodeMetrics {
             } else {
                 violation_probability(b.as_ref(), seen, world, &[])
             };
-            pr.theorem_violated = pr.holds && p_seen > 1.0 - alpha + 1e-9;
+            pr.theorem_violated = pr.holds && p_seen > 1.0 - alpha + P_TOLERANCE;
             pr.holds_on_support = pr.w1_clamped <= epsilon && pr.risk_nonpositive;
             pr.support_bound_violated = pr.holds_on_support
                 && matches!(b.noise_entry(seen), NoiseEntry::Additive)
-                && p_seen > 1.0 - alpha + pr.mass_outside_support + 1e-12;
+                && p_seen > 1.0 - alpha + pr.mass_outside_support + P_TOLERANCE;
             sum.premise_on_support_held += pr.holds_on_support as usize;
             sum.support_bound_violations += pr.support_bound_violated as usize;
             // The CVaR check: where the premise holds, the world's law is in the
@@ -372,7 +376,7 @@ impl EpisodeMetrics {
                 sum.theorem_violations += 1;
                 if sum.first_theorem_violation.is_none() {
                     sum.first_theorem_violation = Some(format!(
-                        "step {step} (t = {t:.3} s), obstacle `{}`: P_true = {p_true:.6} > 1 − α = {:.6} with W1 = {:.6} ≤ ε = {epsilon}, R = {risk:.6} ≤ 0",
+                        "step {step} (t = {t:.3} s), obstacle `{}`: P_true = {p_seen:.6} (at the state the controller read) > 1 − α = {:.6} with W1 = {:.6} ≤ ε = {epsilon}, R = {risk:.6} ≤ 0",
                         b.name(),
                         1.0 - alpha,
                         pr.w1_to_samples,
