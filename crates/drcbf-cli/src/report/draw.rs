@@ -148,26 +148,41 @@ pub(super) fn draw_trajectories<DB: DrawingBackend>(
     root.present().map_err(e2s)
 }
 
-/// A named series of `(x, mean, lo, hi)` points.
-pub(super) type XySeries = (String, Vec<(f64, f64, f64, f64)>);
-
-pub(super) fn draw_xy<DB: DrawingBackend>(
-    root: &DrawingArea<DB, PlotShift>,
+/// A chart on `root` fitted to `points` (`(x, mean, lo, hi)`) and the reference
+/// line `hline` (drawn, labelled), with `headroom` rows of `dy` above the data for
+/// the legend; returns it and the data's x width.
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+fn framed<'a, 'p, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, PlotShift>,
     title: &str,
+    font: u32,
     xdesc: &str,
     ydesc: &str,
-    series: &[XySeries],
+    points: impl Iterator<Item = &'p (f64, f64, f64, f64)>,
     hline: Option<(f64, &str)>,
-) -> PlotResult {
+    headroom: f64,
+) -> Result<
+    (
+        ChartContext<
+            'a,
+            DB,
+            Cartesian2d<
+                plotters::coord::types::RangedCoordf64,
+                plotters::coord::types::RangedCoordf64,
+            >,
+        >,
+        f64,
+    ),
+    String,
+> {
     root.fill(&WHITE).map_err(e2s)?;
-    let pts = series.iter().flat_map(|(_, v)| v.iter());
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
         f64::INFINITY,
         f64::NEG_INFINITY,
     );
-    for &(x, _, lo, hi) in pts {
+    for &(x, _, lo, hi) in points {
         x0 = x0.min(x);
         x1 = x1.max(x);
         y0 = y0.min(lo);
@@ -182,16 +197,14 @@ pub(super) fn draw_xy<DB: DrawingBackend>(
     }
     let dx = (x1 - x0).max(1e-3) * 0.08;
     let dy = (y1 - y0).max(1e-3) * 0.1;
-    // Headroom above the data for the legend (upper left), so it covers no line.
-    let top = y1 + 4.0 * dy;
     let mut chart = ChartBuilder::on(root)
-        .caption(title, ("sans-serif", 22))
+        .caption(title, ("sans-serif", font))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(56)
         .build_cartesian_2d(
             (x0 - dx)..(x1 + dx),
-            (y0 - dy).max(if y0 >= 0.0 { 0.0 } else { f64::NEG_INFINITY })..top,
+            (y0 - dy).max(if y0 >= 0.0 { 0.0 } else { f64::NEG_INFINITY })..y1 + headroom * dy,
         )
         .map_err(e2s)?;
     chart
@@ -210,6 +223,23 @@ pub(super) fn draw_xy<DB: DrawingBackend>(
             .label(label.to_owned())
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
     }
+    Ok((chart, x1 - x0))
+}
+
+/// A named series of `(x, mean, lo, hi)` points.
+pub(super) type XySeries = (String, Vec<(f64, f64, f64, f64)>);
+
+pub(super) fn draw_xy<DB: DrawingBackend>(
+    root: &DrawingArea<DB, PlotShift>,
+    title: &str,
+    xdesc: &str,
+    ydesc: &str,
+    series: &[XySeries],
+    hline: Option<(f64, &str)>,
+) -> PlotResult {
+    let pts = series.iter().flat_map(|(_, v)| v.iter());
+    // Headroom above the data for the legend (upper left), so it covers no line.
+    let (mut chart, _) = framed(root, title, 22, xdesc, ydesc, pts, hline, 4.0)?;
     for (i, (name, v)) in series.iter().enumerate() {
         let col = COLORS[i % COLORS.len()];
         let mut v = v.clone();
@@ -314,58 +344,11 @@ pub(super) fn draw_markers<DB: DrawingBackend>(
     series: &[KindSeries],
     hline: Option<(f64, &str)>,
 ) -> PlotResult {
-    root.fill(&WHITE).map_err(e2s)?;
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for &(x, _, lo, hi) in series.iter().flat_map(|s| s.points.iter()) {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(lo);
-        y1 = y1.max(hi);
-    }
-    if let Some((h, _)) = hline {
-        y0 = y0.min(h);
-        y1 = y1.max(h);
-    }
-    if !(x0.is_finite() && y0.is_finite()) {
-        return Err("no finite points to plot".into());
-    }
-    let dx = (x1 - x0).max(1e-3) * 0.08;
-    let dy = (y1 - y0).max(1e-3) * 0.1;
     let rows = (configs.len() + kinds.len()) as f64;
-    let top = y1 + (2.0 + 0.6 * rows) * dy;
-    let dodge = (x1 - x0).max(1e-3) * 0.012;
+    let pts = series.iter().flat_map(|s| s.points.iter());
+    let (mut chart, width) = framed(root, title, 20, xdesc, ydesc, pts, hline, 2.0 + 0.6 * rows)?;
+    let dodge = width.max(1e-3) * 0.012;
     let offset = |c: usize| (c as f64 - (configs.len() as f64 - 1.0) / 2.0) * dodge;
-    let mut chart = ChartBuilder::on(root)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(56)
-        .build_cartesian_2d(
-            (x0 - dx)..(x1 + dx),
-            (y0 - dy).max(if y0 >= 0.0 { 0.0 } else { f64::NEG_INFINITY })..top,
-        )
-        .map_err(e2s)?;
-    chart
-        .configure_mesh()
-        .x_desc(xdesc)
-        .y_desc(ydesc)
-        .draw()
-        .map_err(e2s)?;
-    if let Some((h, label)) = hline {
-        chart
-            .draw_series(LineSeries::new(
-                vec![(x0 - dx, h), (x1 + dx, h)],
-                BLACK.stroke_width(1),
-            ))
-            .map_err(e2s)?
-            .label(label.to_owned())
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
-    }
     for s in series {
         let col = COLORS[s.config % COLORS.len()];
         let off = offset(s.config);
