@@ -104,6 +104,7 @@ def risk(
     h: float = 0.0,
     weights: Any = None,
     path: str = "closed-form",
+    delta: float = 0.05,
 ) -> RiskResult:
     """The risk measure of ``h + samples`` with its weights and ∂R/∂ε.
 
@@ -114,7 +115,11 @@ def risk(
             maximum), ``cvar`` (the empirical upper CVaR at level ``alpha``),
             ``wasserstein-ball`` (the worst-case CVaR over the type-1 Wasserstein
             ball of radius ``epsilon``), ``wasserstein-penalty`` and
-            ``paper-case2`` (which need ``support``).
+            ``paper-case2`` (which need ``support``), and the field's baselines
+            ``gaussian`` (mean + Φ⁻¹(α)·std), ``moment`` (Cantelli: mean +
+            sqrt(α/(1−α))·std), ``conformal`` (the ⌈(N+1)α⌉-th smallest sample)
+            and ``sample-var`` (the order statistic that bounds the α-quantile
+            with probability ≥ 1 − ``delta``), closed forms only.
         alpha: the CVaR level in (0, 1) (``0.95``: the mean of the worst 5 %).
         epsilon: the Wasserstein radius ε ≥ 0, in the units of the samples.
         support: ``(lo, hi)`` bounds of the noise, or None.
@@ -123,6 +128,7 @@ def risk(
         weights: probability weights of the samples (default uniform).
         path: ``closed-form`` (exact closed forms where they exist) or
             ``program`` (the convex program on Clarabel).
+        delta: δ ∈ (0, 1) of ``sample-var``.
 
     Returns:
         :class:`RiskResult` ``(value, weights, d_epsilon, var, nonunique)``.
@@ -134,7 +140,7 @@ def risk(
     """
     arr = _float_array(samples, "samples", (1, 2))
     w = None if weights is None else _float_array(weights, "weights", (1,))
-    return RiskResult(*_drcbf.risk(arr, measure, float(alpha), float(epsilon), _pair(support, "support"), float(lam), float(h), path, w))
+    return RiskResult(*_drcbf.risk(arr, measure, float(alpha), float(epsilon), _pair(support, "support"), float(lam), float(h), path, w, float(delta)))
 
 
 def w1_to_samples(law: Noise, samples: Any, support: Optional[Tuple[float, float]] = None) -> float:

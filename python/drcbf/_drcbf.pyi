@@ -134,6 +134,7 @@ class SafetyFilter:
         sampling: str = "per-step",
         slack_penalty: Optional[float] = None,
         seed: int = 1,
+        delta: float = 0.05,
     ) -> SafetyFilter:
         """A filter over your own dynamics and barriers.
 
@@ -218,6 +219,7 @@ def risk(
     h: float,
     path: str,
     weights: Optional[_FloatArray],
+    delta: float,
 ) -> Tuple[Any, Any, Any, Any, Any]: ...
 def w1_to_samples(law: Noise, samples: _FloatArray, support: Optional[Tuple[float, float]] = None) -> float: ...
 def dkw_radius(n: int, confidence: float, support: Tuple[float, float]) -> float: ...

@@ -105,8 +105,9 @@ pub(crate) enum Format {
 
 #[derive(Args, Debug)]
 pub(crate) struct RiskArgs {
-    /// mean | worst | cvar | paper-case2 | wasserstein-penalty | wasserstein-ball
-    #[arg(long, value_parser = choice::<MeasureName, 6>(MeasureName::ALL.map(|m| m.as_str())))]
+    /// mean | worst | cvar | paper-case2 | wasserstein-penalty | wasserstein-ball |
+    /// gaussian | moment | conformal | sample-var
+    #[arg(long, value_parser = choice::<MeasureName, 10>(MeasureName::ALL.map(|m| m.as_str())))]
     pub(crate) measure: MeasureName,
     /// CVaR level α ∈ (0, 1).
     #[arg(long, default_value_t = 0.95, allow_hyphen_values = true)]
@@ -117,6 +118,10 @@ pub(crate) struct RiskArgs {
     /// Wasserstein radius ε ≥ 0.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub(crate) epsilon: f64,
+    /// δ ∈ (0, 1) of sample-var: its order statistic bounds the VaR with
+    /// probability ≥ 1 − δ over the draw of the samples.
+    #[arg(long, default_value_t = drcbf_core::scenario::DEFAULT_DELTA, allow_hyphen_values = true)]
+    pub(crate) delta: f64,
     /// Noise support LO,HI.
     #[arg(long, allow_hyphen_values = true)]
     pub(crate) support: Option<String>,

@@ -136,7 +136,7 @@ impl SafetyFilter {
     #[pyo3(signature = (
         dynamics, barriers, *, kind = "dr-cbf", measure = "wasserstein-ball", alpha = 0.95,
         epsilon = 0.01, n_samples = 100, noise = None, gains = None, support = None, lam = 1.0,
-        sampling = "per-step", slack_penalty = None, seed = 1
+        sampling = "per-step", slack_penalty = None, seed = 1, delta = 0.05
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -154,6 +154,7 @@ impl SafetyFilter {
         sampling: &str,
         slack_penalty: Option<f64>,
         seed: u64,
+        delta: f64,
     ) -> PyResult<Self> {
         let pending = Pending::default();
         let model = PyDynamics::new(dynamics, pending.clone())?;
@@ -194,7 +195,7 @@ impl SafetyFilter {
             .collect();
         let cfg = FilterConfig {
             kind: kind_of(kind)?,
-            measure: measure_of(measure, alpha, lam, epsilon, support)?,
+            measure: measure_of(measure, alpha, lam, epsilon, delta, support)?,
             n_samples,
             sampling,
             noise: noise.map_or(defaults.noise.clone(), |n| n.law.clone()),

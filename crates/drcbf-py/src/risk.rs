@@ -16,6 +16,7 @@ pub(crate) fn measure_of(
     alpha: f64,
     lam: f64,
     epsilon: f64,
+    delta: f64,
     support: Option<(f64, f64)>,
 ) -> PyResult<Measure> {
     let m = MeasureName::parse(name).ok_or_else(|| {
@@ -26,7 +27,7 @@ pub(crate) fn measure_of(
     })?;
     let sup = support.map(|(lo, hi)| [lo, hi]);
     // What the measure does not read is checked too, as the CLI does.
-    if let Some((p, v, range)) = m.unused_out_of_range(alpha, lam, epsilon, sup) {
+    if let Some((p, v, range)) = m.unused_out_of_range(alpha, lam, epsilon, delta, sup) {
         let p = if p == "lambda" { "lam" } else { p };
         let (shown, verb) = match (p, sup) {
             ("support", Some([lo, hi])) => (format!("({lo}, {hi})"), "must be"),
@@ -37,7 +38,7 @@ pub(crate) fn measure_of(
             m.as_str()
         )));
     }
-    let measure = m.build(alpha, lam, epsilon, sup).map_err(value_error)?;
+    let measure = m.build(alpha, lam, epsilon, delta, sup).map_err(value_error)?;
     // The parameters are checked by the risk layer: one evaluation on a sample
     // inside the support finds a bad α, ε, λ or support before any step.
     let w = [support.map_or(0.0, |(lo, hi)| 0.5 * (lo + hi))];
@@ -71,7 +72,7 @@ type RiskTuple<'py> = (
 /// noise `w_m`; the constraint values are `c_m = h + w_m`). A 2-D array is a batch:
 /// one set per row, evaluated with the GIL released.
 #[pyfunction]
-#[pyo3(signature = (samples, measure, alpha, epsilon, support, lam, h, path, weights))]
+#[pyo3(signature = (samples, measure, alpha, epsilon, support, lam, h, path, weights, delta))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn risk<'py>(
     py: Python<'py>,
@@ -84,8 +85,9 @@ pub(crate) fn risk<'py>(
     h: f64,
     path: &str,
     weights: Option<&Bound<'py, PyAny>>,
+    delta: f64,
 ) -> PyResult<RiskTuple<'py>> {
-    let m = measure_of(measure, alpha, lam, epsilon, support)?;
+    let m = measure_of(measure, alpha, lam, epsilon, delta, support)?;
     if !h.is_finite() {
         return Err(value_error(format!("h = {h} must be finite")));
     }

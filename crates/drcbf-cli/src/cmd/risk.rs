@@ -18,7 +18,7 @@ fn check_unused_options(a: &RiskArgs, support: Option<[f64; 2]>) -> Result<()> {
     use drcbf_core::risk::MAX_MAGNITUDE;
     if let Some((name, value, range)) = a
         .measure
-        .unused_out_of_range(a.alpha, a.lambda, a.epsilon, support)
+        .unused_out_of_range(a.alpha, a.lambda, a.epsilon, a.delta, support)
     {
         let shown = match (name, support) {
             ("support", Some([lo, hi])) => format!("{lo},{hi}"),
@@ -45,7 +45,7 @@ pub(crate) fn cmd_risk(a: RiskArgs) -> Result<()> {
     let support = a.support.as_deref().map(parse_support).transpose()?;
     check_unused_options(&a, support)?;
     let measure: Measure = name
-        .build(a.alpha, a.lambda, a.epsilon, support)
+        .build(a.alpha, a.lambda, a.epsilon, a.delta, support)
         .map_err(|e| anyhow!("{e}"))?;
     let w = read_samples(&a.samples)?;
     let c: Vec<f64> = w.iter().map(|wi| a.h + wi).collect();

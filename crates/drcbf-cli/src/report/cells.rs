@@ -187,10 +187,59 @@ pub struct CellStats {
     pub risk_positive_steps: usize,
     /// Mean over episodes of the mean W1 from the world's law to the samples.
     pub w1_to_samples: Estimate,
+    /// Obstacle-steps of the CVaR check, total.
+    pub cvar_checked_steps: usize,
+    /// Of those, the world's CVaR above R (must be 0), total.
+    pub cvar_check_violations: usize,
+    /// A baseline measure's own check, summed over the cell's episodes, with its
+    /// coverage limit (`None` for every other measure).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub baseline: Option<CellBaseline>,
     /// Filter latency p50 \[µs\], median over episodes.
     pub latency_p50_us: f64,
     /// Filter latency p99 \[µs\], median over episodes.
     pub latency_p99_us: f64,
+}
+
+/// A baseline's check over a cell: the summed counts, the most misses its
+/// promise allows at confidence 1 − 1e-3 over the cell's independent draws, and
+/// whether they exceeded it.
+#[derive(Debug, Clone, Serialize)]
+pub struct CellBaseline {
+    /// The summed check.
+    #[serde(flatten)]
+    pub check: drcbf_core::metrics::baselines::BaselineCheck,
+    /// [`BaselineCheck::miss_limit`](drcbf_core::metrics::baselines::BaselineCheck::miss_limit).
+    #[serde(serialize_with = "crate::report::cells::nan_as_null")]
+    pub miss_limit: f64,
+    /// Misses above the limit.
+    pub coverage_violated: bool,
+}
+
+/// NaN as JSON `null` (serde_json writes NaN as null already; explicit here).
+pub(crate) fn nan_as_null<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if v.is_finite() {
+        s.serialize_f64(*v)
+    } else {
+        s.serialize_none()
+    }
+}
+
+fn cell_baseline(ok: &[&&EpisodeRecord]) -> Option<CellBaseline> {
+    let mut sum: Option<drcbf_core::metrics::baselines::BaselineCheck> = None;
+    for r in ok {
+        if let Some(b) = &r.metrics.baseline {
+            match sum.as_mut() {
+                Some(s) => s.merge(b),
+                None => sum = Some(b.clone()),
+            }
+        }
+    }
+    sum.map(|check| CellBaseline {
+        miss_limit: check.miss_limit(),
+        coverage_violated: check.coverage_violated(),
+        check,
+    })
 }
 
 fn median(v: Vec<f64>) -> f64 {
@@ -309,6 +358,9 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                     .map(|r| r.metrics.violations_outside_premise)
                     .sum(),
                 w1_to_samples: m(&|r| r.metrics.mean_w1_to_samples.unwrap_or(f64::NAN)),
+                cvar_checked_steps: ok.iter().map(|r| r.metrics.cvar_checked_steps).sum(),
+                cvar_check_violations: ok.iter().map(|r| r.metrics.cvar_check_violations).sum(),
+                baseline: cell_baseline(&ok),
                 latency_p50_us: median(ok.iter().map(|r| r.timing.latency_p50_us).collect()),
                 latency_p99_us: median(ok.iter().map(|r| r.timing.latency_p99_us).collect()),
             }

@@ -208,6 +208,16 @@ metrics! {
         /// `Σ P_true(1 − P_true)` over them.
         #[serde(default, with = "nonfinite")]
         realised_variance: f64,
+        /// Obstacle-steps of the CVaR check (premise held, the world's CVaR exact).
+        #[serde(default)]
+        cvar_checked_steps: usize,
+        /// Of those, the world's CVaR above R beyond rounding (must be 0).
+        #[serde(default)]
+        cvar_check_violations: usize,
+        /// A baseline measure's own premise and promise
+        /// ([`crate::metrics::baselines::BaselineCheck`]).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        baseline: Option<crate::metrics::baselines::BaselineCheck>,
     }
     derived {
         /// Success: goal reached (go-to-goal) or full run without collision (tracking).

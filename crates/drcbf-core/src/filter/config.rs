@@ -323,6 +323,25 @@ impl FilterConfig {
                 "cvar-cbc is the CVaR_α of the barrier condition: use measure = cvar (α), or wasserstein-ball (α, ε) for its distributionally robust variant",
             ));
         }
+        if self.measure.is_baseline() && self.path == risk::EvalPath::Program {
+            return Err(invalid(
+                "path",
+                "program",
+                "the baselines (gaussian, moment, conformal, sample-var) have no convex program: use path = closed-form",
+            ));
+        }
+        if let Some(needed) = risk::baselines::min_samples(&self.measure) {
+            if self.n_samples < needed {
+                return Err(invalid(
+                    "n_samples",
+                    self.n_samples,
+                    format!(
+                        "{:?} needs N ≥ {needed}: no order statistic of fewer samples keeps its promise",
+                        self.measure
+                    ),
+                ));
+            }
+        }
         if !(self.slack_penalty.is_finite() && self.slack_penalty > 0.0) {
             return Err(invalid(
                 "slack_penalty",

@@ -4,6 +4,7 @@
 //! before the observers, and [`EpisodeMetrics::finish`] turns the totals into the
 //! [`EpisodeSummary`].
 
+pub mod baselines;
 mod summary;
 pub use summary::{EpisodeSummary, PathMetrics, StuckEvent};
 
@@ -123,6 +124,8 @@ pub struct EpisodeMetrics {
     ball: bool,
     /// The world's `CVaR_α` of the noise, recomputed only when the law changes.
     cvar_cache: Option<(Noise, f64)>,
+    /// A baseline measure's own premise and promise, checked each obstacle-step.
+    baseline: Option<(baselines::BaselineSetup, baselines::BaselineCheck)>,
     /// Filter latency (risk + QP) per step \[µs\].
     latencies: Vec<f64>,
     prev_pos: Option<[f64; 2]>,
@@ -195,6 +198,24 @@ impl EpisodeMetrics {
             outside_cache: None,
             ball: matches!(scn.measure(), crate::risk::Measure::WassersteinBall { .. }),
             cvar_cache: None,
+            baseline: if matches!(
+                kind,
+                FilterKind::DrCbf | FilterKind::HoDrCbfExact | FilterKind::HoDrCbfApprox
+            ) {
+                baselines::BaselineSetup::new(
+                    scn.measure(),
+                    scn.filter.n_samples,
+                    scn.filter.samples,
+                    scn.filter.sampling,
+                    scn.controller_noise.clone(),
+                )
+                .map(|b| {
+                    let check = baselines::BaselineCheck::new(b.name());
+                    (b, check)
+                })
+            } else {
+                None
+            },
             latencies: Vec::with_capacity(scn.n_steps()),
             prev_pos: None,
             sq_track: 0.0,
@@ -351,6 +372,14 @@ impl EpisodeMetrics {
                     }
                 }
             }
+            if let Some((setup, check)) = self.baseline.as_mut() {
+                let c = match b.noise_entry(seen) {
+                    NoiseEntry::Additive => Some((b.value(seen, &[0.0, 0.0]), 1.0)),
+                    NoiseEntry::Scaled { sigma, .. } => Some((b.value(seen, &[0.0, 0.0]), sigma)),
+                    _ => None,
+                };
+                check.add(&setup.step(world, c, risk, p_seen, P_TOLERANCE));
+            }
             if let Some(Some(d)) = s.realised_distance.get(j) {
                 sum.realised_steps += 1;
                 sum.realised_violations += usize::from(*d < 0.0);
@@ -444,6 +473,7 @@ impl EpisodeMetrics {
             support_bound_violations: t.support_bound_violations,
             violations_outside_premise: t.violations_outside_premise,
             cvar_checked_steps: t.cvar_checked,
+            baseline: self.baseline.map(|(_, c)| c),
             cvar_check_violations: t.cvar_violations,
             mean_cvar_slack: if t.cvar_checked > 0 {
                 t.cvar_slack_sum / t.cvar_checked as f64

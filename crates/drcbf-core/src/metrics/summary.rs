@@ -65,6 +65,10 @@ pub struct EpisodeSummary {
     pub mean_cvar_slack: f64,
     /// The smallest `R − CVaR_world` over the checked steps (NaN without any).
     pub min_cvar_slack: f64,
+    /// A baseline measure's own premise and promise, checked per obstacle-step
+    /// ([`super::baselines`]); absent for every other measure.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub baseline: Option<super::baselines::BaselineCheck>,
     /// Mean and largest W1 between the world's law and the controller's samples
     /// over the evaluated obstacle-steps.
     pub mean_w1_to_samples: f64,

@@ -141,6 +141,19 @@ pub fn validate(measure: &Measure, input: &RiskInput<'_>) -> Result<(), RiskErro
             check_alpha(alpha)?;
             check_nonneg("epsilon", epsilon)?;
         }
+        Measure::Gaussian { alpha } | Measure::Moment { alpha } | Measure::Conformal { alpha } => {
+            check_alpha(alpha)?
+        }
+        Measure::SampleVar { alpha, delta } => {
+            check_alpha(alpha)?;
+            if !(delta > 0.0 && delta < 1.0) {
+                return Err(RiskError::InvalidParameter {
+                    name: "delta",
+                    value: delta,
+                    reason: "must lie in (0, 1)",
+                });
+            }
+        }
     }
     if let Some(s) = measure.support() {
         check_support(s)?;

@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use super::{
-    cvar, programs, validate, EvalPath, Measure, RiskError, RiskEstimate, RiskInput, SolveStatus,
+    baselines, cvar, programs, validate, EvalPath, Measure, RiskError, RiskEstimate, RiskInput, SolveStatus,
 };
 use crate::diffopt::{ReusableSolver, SolveOptions};
 
@@ -18,6 +18,9 @@ pub struct RiskEngine {
     lower: Vec<f64>,
     shifted: Vec<f64>,
     scratch_pi: Vec<f64>,
+    /// The last order-statistic rank: `(N, α, δ, k)` (the binomial search costs
+    /// a few incomplete-beta evaluations, too many for every step).
+    rank_cache: Option<(usize, u64, u64, usize)>,
     solver: Option<ReusableSolver>,
     /// Clarabel tolerances for the program path.
     pub solve_options: SolveOptions,
@@ -72,6 +75,7 @@ impl RiskEngine {
         out.d_support_hi = 0.0;
         out.d_support_lo = 0.0;
         out.var = None;
+        out.spread = None;
         out.nonunique = false;
         out.path = path;
         out.status = SolveStatus::ClosedForm;
@@ -91,6 +95,16 @@ impl RiskEngine {
                 self.lower
                     .extend(input.values.iter().zip(w).map(|(&c, &wm)| c - (wm - s.lo)));
             }
+        }
+        if measure.is_baseline() {
+            if path == EvalPath::Program {
+                return Err(RiskError::NoProgram {
+                    measure: measure.name(),
+                });
+            }
+            self.baseline(measure, input, out)?;
+            out.solve_time = start.elapsed();
+            return Ok(());
         }
         self.closed_form(measure, input, out);
         if path == EvalPath::Program {
@@ -182,6 +196,66 @@ impl RiskEngine {
                 value: out.value,
             });
         }
+        Ok(())
+    }
+
+    /// The baselines' closed forms ([`baselines`]).
+    fn baseline(
+        &mut self,
+        measure: &Measure,
+        input: &RiskInput<'_>,
+        out: &mut RiskEstimate,
+    ) -> Result<(), RiskError> {
+        let c = input.values;
+        let n = c.len();
+        let score = match *measure {
+            Measure::Gaussian { alpha } => Some(baselines::gaussian_score(alpha)),
+            Measure::Moment { alpha } => Some(baselines::cantelli_score(alpha)),
+            _ => None,
+        };
+        if let Some(z) = score {
+            let (value, spread, flat) = baselines::moment_form(c, input.weights, z, &mut out.pi);
+            out.value = value;
+            out.spread = Some(spread);
+            out.nonunique = flat;
+            return Ok(());
+        }
+        if input.weights.is_some() {
+            return Err(RiskError::UniformOnly {
+                measure: measure.name(),
+            });
+        }
+        let (alpha, delta) = match *measure {
+            Measure::SampleVar { alpha, delta } => (alpha, delta),
+            Measure::Conformal { alpha } => (alpha, f64::NAN),
+            _ => unreachable!("only the order statistics are left"),
+        };
+        let key = (n, alpha.to_bits(), delta.to_bits());
+        let k = match self.rank_cache {
+            Some((kn, ka, kd, k)) if (kn, ka, kd) == key => k,
+            _ => {
+                let k = match *measure {
+                    Measure::Conformal { alpha } => baselines::rank_or_error(
+                        measure.name(),
+                        n,
+                        baselines::conformal_rank(n, alpha),
+                        || baselines::conformal_min_samples(alpha),
+                    )?,
+                    _ => baselines::rank_or_error(
+                        measure.name(),
+                        n,
+                        baselines::sample_var_rank(n, alpha, delta),
+                        || baselines::sample_var_min_samples(alpha, delta),
+                    )?,
+                };
+                self.rank_cache = Some((key.0, key.1, key.2, k));
+                k
+            }
+        };
+        let (value, ties) = baselines::order_statistic(c, k, &mut self.pairs, &mut out.pi);
+        out.value = value;
+        out.var = Some(value);
+        out.nonunique = ties;
         Ok(())
     }
 
@@ -302,6 +376,12 @@ impl RiskEngine {
                             cap.nonunique && self.upper.iter().any(|&u| u != self.upper[0]);
                     }
                 }
+            }
+            Measure::Gaussian { .. }
+            | Measure::Moment { .. }
+            | Measure::Conformal { .. }
+            | Measure::SampleVar { .. } => {
+                unreachable!("the baselines are evaluated by `baseline`")
             }
         }
     }

@@ -111,6 +111,28 @@ pub enum RiskError {
         /// Iterations taken.
         iterations: u32,
     },
+    /// An order-statistic measure given fewer samples than its promise needs.
+    #[error("measure {measure} needs at least {needed} samples at these parameters, got N = {got}: no order statistic of {got} samples promises it")]
+    TooFewSamples {
+        /// The measure.
+        measure: &'static str,
+        /// Samples given.
+        got: usize,
+        /// The least N that works.
+        needed: usize,
+    },
+    /// A measure without a convex program asked for on the program path.
+    #[error("measure {measure} has no convex program (use the closed form)")]
+    NoProgram {
+        /// The measure.
+        measure: &'static str,
+    },
+    /// Probability weights given to a measure defined for uniform samples only.
+    #[error("measure {measure} is defined for equally weighted samples: give no weights")]
+    UniformOnly {
+        /// The measure.
+        measure: &'static str,
+    },
     /// The conic program could not be set up (a bug, reported rather than hidden).
     #[error("conic program setup failed: {0}")]
     Program(String),

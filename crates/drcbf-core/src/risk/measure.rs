@@ -80,9 +80,49 @@ pub enum Measure {
         /// Noise support, or `None` for the whole line.
         support: Option<Support>,
     },
+    /// Gaussian chance constraint `m + Φ⁻¹(α) s` (empirical mean and standard
+    /// deviation): `VaR_α` exactly when `c` is Gaussian with those moments.
+    /// See [`super::baselines`].
+    Gaussian {
+        /// Confidence level α ∈ (0, 1).
+        alpha: f64,
+    },
+    /// Cantelli's distribution-free moment bound `m + sqrt(α/(1−α)) s`: with the
+    /// law's own mean and variance, `ρ ≤ 0` gives `P(c > 0) ≤ 1 − α` for every law.
+    Moment {
+        /// Confidence level α ∈ (0, 1).
+        alpha: f64,
+    },
+    /// The conformal / scenario quantile: the `⌈(N+1)α⌉`-th smallest sample,
+    /// covering a new draw with probability ≥ α over the draw of the samples.
+    Conformal {
+        /// Coverage level α ∈ (0, 1).
+        alpha: f64,
+    },
+    /// The sample VaR with a binomial confidence correction: the k-th smallest
+    /// sample, k the least rank that bounds `VaR_α` from above with probability
+    /// ≥ `1 − δ` over the draw of the samples.
+    SampleVar {
+        /// Level α ∈ (0, 1).
+        alpha: f64,
+        /// Allowed probability δ ∈ (0, 1) that the bound fails.
+        delta: f64,
+    },
 }
 
 impl Measure {
+    /// Whether this is one of the field's baselines ([`super::baselines`]), which
+    /// have closed forms only.
+    pub fn is_baseline(&self) -> bool {
+        matches!(
+            self,
+            Measure::Gaussian { .. }
+                | Measure::Moment { .. }
+                | Measure::Conformal { .. }
+                | Measure::SampleVar { .. }
+        )
+    }
+
     pub(super) fn name(&self) -> &'static str {
         match self {
             Measure::Mean => "Mean",
@@ -91,6 +131,10 @@ impl Measure {
             Measure::PaperCase2 { .. } => "PaperCase2",
             Measure::WassersteinPenalty { .. } => "WassersteinPenalty",
             Measure::WassersteinBall { .. } => "WassersteinBall",
+            Measure::Gaussian { .. } => "Gaussian",
+            Measure::Moment { .. } => "Moment",
+            Measure::Conformal { .. } => "Conformal",
+            Measure::SampleVar { .. } => "SampleVar",
         }
     }
     /// The same measure for data multiplied by `k > 0`: support and radius scale,

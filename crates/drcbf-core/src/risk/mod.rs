@@ -39,6 +39,9 @@
 //! solves it with Clarabel, reading π from the optimal duals (envelope theorem).
 //! Both give the same numbers; the tests check that on hundreds of random cases.
 //!
+//! The field's baselines (Gaussian, Cantelli moment, conformal and sample-VaR
+//! order statistics) are closed forms only; see [`baselines`].
+//!
 //! The uncertain-obstacle-centre measure (non-additive, two-dimensional noise) is in
 //! [`centre`].
 //!
@@ -50,6 +53,7 @@
 //! LPs), `chain` ([`chain_rule`]), `error`, `cvar` (the CVaR kernel) and
 //! [`centre`].
 
+pub mod baselines;
 pub mod centre;
 mod chain;
 mod checks;
@@ -60,6 +64,7 @@ mod measure;
 mod programs;
 mod types;
 
+pub use baselines::{Spread, SpreadCurvature};
 pub use centre::{
     uncertain_centre_ball, uncertain_centre_ball_with_norm, GroundNorm, UncertainCentreEstimate,
 };

@@ -97,6 +97,12 @@ pub(crate) fn solve(
             epsilon,
             support,
         } => solve_ball(alpha, epsilon, support, input, upper, run, out),
+        Measure::Gaussian { .. }
+        | Measure::Moment { .. }
+        | Measure::Conformal { .. }
+        | Measure::SampleVar { .. } => Err(RiskError::NoProgram {
+            measure: measure.name(),
+        }),
     }
 }
 

@@ -110,6 +110,10 @@ pub struct RiskEstimate {
     pub d_support_hi: f64,
     /// ∂ρ/∂c_lo, a common shift of the lower support bounds on c.
     pub d_support_lo: f64,
+    /// The moment forms' mean, standard deviation and score, for their Hessian
+    /// ([`SpreadCurvature`](super::SpreadCurvature)); `None` for every other measure.
+    #[serde(skip)]
+    pub spread: Option<super::Spread>,
     /// Which path produced the numbers.
     pub path: EvalPath,
     /// Closed form, or Clarabel's status and iterations.

@@ -16,6 +16,7 @@ impl Scenario {
                 self.filter.alpha,
                 self.filter.lambda,
                 self.filter.epsilon_value(),
+                self.filter.delta_value(),
                 self.filter.support,
             )
             .unwrap_or(Measure::Worst)

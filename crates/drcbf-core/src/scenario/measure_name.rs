@@ -5,6 +5,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::risk::{self, Measure};
 
+/// The default δ of `sample-var`: the bound on the true VaR fails on at most 5 %
+/// of sample draws.
+pub const DEFAULT_DELTA: f64 = 0.05;
+
 /// Risk measure name as scenario files, batch records and the CLI spell it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -21,6 +25,15 @@ pub enum MeasureName {
     WassersteinPenalty,
     /// Exact Wasserstein-ball worst-case CVaR.
     WassersteinBall,
+    /// Gaussian chance constraint, `mean + Φ⁻¹(α)·std` of the samples.
+    Gaussian,
+    /// Cantelli's moment bound, `mean + sqrt(α/(1−α))·std` (`cantelli` too).
+    #[serde(alias = "cantelli")]
+    Moment,
+    /// The conformal / scenario quantile, the `⌈(N+1)α⌉`-th smallest sample.
+    Conformal,
+    /// The sample VaR with a binomial (1 − δ) confidence correction.
+    SampleVar,
 }
 
 impl std::str::FromStr for MeasureName {
@@ -32,14 +45,27 @@ impl std::str::FromStr for MeasureName {
 
 impl MeasureName {
     /// Every measure, in the order the command line lists them.
-    pub const ALL: [MeasureName; 6] = [
+    pub const ALL: [MeasureName; 10] = [
         Self::Mean,
         Self::Worst,
         Self::Cvar,
         Self::PaperCase2,
         Self::WassersteinPenalty,
         Self::WassersteinBall,
+        Self::Gaussian,
+        Self::Moment,
+        Self::Conformal,
+        Self::SampleVar,
     ];
+
+    /// Whether this is one of the field's baselines (closed forms only, each with
+    /// its own premise: `crate::metrics::baselines`).
+    pub fn is_baseline(self) -> bool {
+        matches!(
+            self,
+            Self::Gaussian | Self::Moment | Self::Conformal | Self::SampleVar
+        )
+    }
 
     /// The first parameter this measure does not read that is out of the range it
     /// would have if read, as `(name, value, range)` (`support` as its width):
@@ -50,6 +76,7 @@ impl MeasureName {
         alpha: f64,
         lambda: f64,
         epsilon: f64,
+        delta: f64,
         support: Option<[f64; 2]>,
     ) -> Option<(&'static str, f64, &'static str)> {
         use crate::risk::MAX_MAGNITUDE;
@@ -64,9 +91,12 @@ impl MeasureName {
         if self != Self::WassersteinBall && !in_range(epsilon) {
             return Some(("epsilon", epsilon, "[0, 1e150]"));
         }
+        if self != Self::SampleVar && !(delta > 0.0 && delta < 1.0) {
+            return Some(("delta", delta, "(0, 1)"));
+        }
         if let (Some([lo, hi]), true) = (
             support,
-            matches!(self, Self::Mean | Self::Worst | Self::Cvar),
+            matches!(self, Self::Mean | Self::Worst | Self::Cvar) || self.is_baseline(),
         ) {
             let ok = |x: f64| x.abs() <= MAX_MAGNITUDE;
             if !(ok(lo) && ok(hi) && lo <= hi) {
@@ -85,6 +115,10 @@ impl MeasureName {
             "paper-case2" => Self::PaperCase2,
             "wasserstein-penalty" => Self::WassersteinPenalty,
             "wasserstein-ball" => Self::WassersteinBall,
+            "gaussian" => Self::Gaussian,
+            "moment" | "cantelli" => Self::Moment,
+            "conformal" => Self::Conformal,
+            "sample-var" => Self::SampleVar,
             _ => return None,
         })
     }
@@ -98,15 +132,21 @@ impl MeasureName {
             Self::PaperCase2 => "paper-case2",
             Self::WassersteinPenalty => "wasserstein-penalty",
             Self::WassersteinBall => "wasserstein-ball",
+            Self::Gaussian => "gaussian",
+            Self::Moment => "moment",
+            Self::Conformal => "conformal",
+            Self::SampleVar => "sample-var",
         }
     }
 
-    /// Builds the measure; `support` is required by the penalty and case-2 forms.
+    /// Builds the measure; `support` is required by the penalty and case-2 forms,
+    /// `delta` read by `sample-var` only.
     pub fn build(
         &self,
         alpha: f64,
         lambda: f64,
         epsilon: f64,
+        delta: f64,
         support: Option<[f64; 2]>,
     ) -> Result<Measure, String> {
         let sup = support.map(|[lo, hi]| risk::Support { lo, hi });
@@ -132,6 +172,10 @@ impl MeasureName {
                 epsilon,
                 support: sup,
             },
+            Self::Gaussian => Measure::Gaussian { alpha },
+            Self::Moment => Measure::Moment { alpha },
+            Self::Conformal => Measure::Conformal { alpha },
+            Self::SampleVar => Measure::SampleVar { alpha, delta },
         })
     }
 }

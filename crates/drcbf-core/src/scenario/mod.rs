@@ -27,7 +27,7 @@ pub use builtins::{BUILTINS, BUILTIN_MODELS};
 pub use error::ScenarioError;
 pub use load::apply_override;
 pub mod schema;
-pub use measure_name::MeasureName;
+pub use measure_name::{MeasureName, DEFAULT_DELTA};
 pub use mismatch::Mismatch;
 pub use spec::{
     Epsilon, FilterSpec, GoalSpec, Gust, Limits, MjcfNominal, MjcfSpec, QpObjective, QpSpec,

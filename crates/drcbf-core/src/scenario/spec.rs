@@ -59,6 +59,10 @@ pub struct FilterSpec {
     /// Noise support `[lo, hi]` (optional for the ball).
     #[serde(default)]
     pub support: Option<[f64; 2]>,
+    /// δ of `sample-var`: its order statistic bounds the true VaR with probability
+    /// ≥ 1 − δ over the draw of the samples (default 0.05; written only when given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delta: Option<f64>,
     /// Closed form or program.
     #[serde(default)]
     pub path: risk::EvalPath,
@@ -144,6 +148,11 @@ impl std::fmt::Display for Epsilon {
 }
 
 impl FilterSpec {
+    /// δ of `sample-var` (the default when not given).
+    pub fn delta_value(&self) -> f64 {
+        self.delta.unwrap_or(super::measure_name::DEFAULT_DELTA)
+    }
+
     /// The radius ε the filter uses: the value, or the DKW radius for the declared
     /// support and `n_samples` (NaN when a confidence is given without a support).
     pub fn epsilon_value(&self) -> f64 {

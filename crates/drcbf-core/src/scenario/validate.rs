@@ -305,6 +305,7 @@ impl Scenario {
                 self.filter.alpha,
                 self.filter.lambda,
                 self.filter.epsilon_value(),
+                self.filter.delta_value(),
                 self.filter.support,
             )
             .map_err(|e| self.invalid("filter.measure", self.filter.measure.as_str(), &e))?;

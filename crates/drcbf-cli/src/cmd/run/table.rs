@@ -164,6 +164,9 @@ fn premise_line(scn: &Scenario, kind: FilterKind, e: &EpisodeSummary) -> String 
         );
     }
     let m = scn.filter.measure;
+    if let Some(b) = &e.baseline {
+        return baseline_line(&e.controller, b);
+    }
     if !has_premise(m) {
         return format!(
             "{:<18} no premise: `{}` has no ambiguity set, so R ≤ 0 bounds the samples, not the world's law (filter.measure = wasserstein-ball has one)",
@@ -189,6 +192,65 @@ fn premise_line(scn: &Scenario, kind: FilterKind, e: &EpisodeSummary) -> String 
         e.mean_w1_to_samples,
         e.max_w1_to_samples
     )
+}
+
+/// A baseline's own premise and promise (`drcbf_core::metrics::baselines`): the
+/// exact-moment row for the moment forms, the coverage count for the order
+/// statistics.
+fn baseline_line(who: &str, b: &drcbf_core::metrics::baselines::BaselineCheck) -> String {
+    let states = |premise: &str| {
+        format!(
+            "premise ({premise}) held on {} of {} obstacle-steps, {} undecided",
+            b.held,
+            b.held + b.failed + b.undecided,
+            b.undecided
+        )
+    };
+    let certified = format!(
+        "R ≤ 0 on {} of them, P_true > 1 − α on {}",
+        b.certified, b.certified_exceed
+    );
+    match b.measure.as_str() {
+        "gaussian" | "moment" => {
+            let premise = if b.measure == "gaussian" {
+                "the world's h is Gaussian"
+            } else {
+                "the world's h has a finite variance"
+            };
+            format!(
+                "{who:<18} {} · {certified} · with the world's exact moments: {} steps with ρ ≤ 0, P_true > 1 − α on {} (must be 0) · the sample moments were optimistic on {} steps",
+                states(premise),
+                b.exact_rows, b.exact_row_violations, b.optimistic_steps
+            )
+        }
+        _ => {
+            let what = if b.measure == "conformal" {
+                "Σ P(new draw > R)"
+            } else {
+                "R below the world's VaR"
+            };
+            let theorem = if b.measure == "sample-var" {
+                format!(" · theorem violations {} (must be 0)", b.theorem_violations)
+            } else {
+                String::new()
+            };
+            format!(
+                "{who:<18} {} · {certified} · coverage: {what} {:.2} on {} steps, promised {:.2}, limit {:.2} at 1 − 1e-3: {}{theorem}",
+                states("the step's samples are i.i.d. draws of the world's law"),
+                b.misses,
+                b.coverage_steps,
+                b.promised_misses,
+                b.miss_limit(),
+                if b.coverage_steps == 0 {
+                    "not checked"
+                } else if b.coverage_violated() {
+                    "EXCEEDED"
+                } else {
+                    "within"
+                }
+            )
+        }
+    }
 }
 
 /// Path following against the reference circle (tracking scenarios).

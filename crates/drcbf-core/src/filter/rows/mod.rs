@@ -90,6 +90,8 @@ pub(super) struct Scratch {
     /// `∇ψ_m` of `ho-dr-cbf-approx` (one per sample; one with additive noise).
     psi_grads: Vec<DVector<f64>>,
     psi: DVector<f64>,
+    /// The moment baselines' extra Hessian term for general noise entries.
+    spread: crate::risk::SpreadCurvature,
 }
 
 impl Scratch {
@@ -128,6 +130,7 @@ impl Scratch {
             jg: DVector::zeros(n),
             psi_grads: (0..n_psi).map(|_| DVector::zeros(n)).collect(),
             psi: DVector::zeros(n),
+            spread: crate::risk::SpreadCurvature::new(n),
         }
     }
 }

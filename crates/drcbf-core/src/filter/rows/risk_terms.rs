@@ -271,6 +271,8 @@ fn sample_values(cx: &mut RowCx<'_>, has_noise: bool, scale: f64) {
 
 /// `Σ π_m ∇h_m` (and `Σ π_m ∇²h_m` when asked) into the scratch's `risk_grad`
 /// (`risk_hess`), from the risk estimate's weights.
+// π, the values and the samples are indexed by the same s.
+#[allow(clippy::needless_range_loop)]
 fn sample_gradients(cx: &mut RowCx<'_>, entry: NoiseEntry, want_hess: bool) {
     let n = cx.x.len();
     let ns = cx.cfg.n_samples;
@@ -282,6 +284,8 @@ fn sample_gradients(cx: &mut RowCx<'_>, entry: NoiseEntry, want_hess: bool) {
         est,
         risk_grad,
         risk_hess,
+        values,
+        spread: curvature,
         ..
     } = &mut *cx.s;
     risk_grad.fill(0.0);
@@ -297,14 +301,27 @@ fn sample_gradients(cx: &mut RowCx<'_>, entry: NoiseEntry, want_hess: bool) {
             cx.barrier.hessian(x, cx.zero_noise, hess_buf);
         }
     }
+    // The moment baselines are not linear in the values: their Hessian has the
+    // term `risk::SpreadCurvature` sums, which vanishes for additive and scaled
+    // noise (`h₀ + σ w`, proved in `risk::baselines`), so only general entries
+    // pay for it — over every sample, as it weighs all of them.
+    let spread = est
+        .spread
+        .filter(|_| want_hess && matches!(entry, NoiseEntry::General | NoiseEntry::UncertainCentre { .. }));
+    if spread.is_some() {
+        curvature.clear();
+    }
     for s in 0..ns {
         let p = est.pi[s];
-        if p == 0.0 {
+        if p == 0.0 && spread.is_none() {
             continue;
         }
         let w = &cx.samples[s * d..(s + 1) * d];
         if !constant {
             cx.barrier.gradient(x, w, grad_buf);
+        }
+        if let Some(sp) = &spread {
+            curvature.add(sp, 1.0 / ns as f64, values[s], grad_buf);
         }
         for (g, v) in risk_grad.iter_mut().zip(grad_buf.iter()) {
             *g += p * v;
@@ -320,6 +337,9 @@ fn sample_gradients(cx: &mut RowCx<'_>, entry: NoiseEntry, want_hess: bool) {
                 }
             }
         }
+    }
+    if let Some(sp) = &spread {
+        curvature.add_to(sp, risk_hess);
     }
 }
 
