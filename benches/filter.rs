@@ -42,7 +42,7 @@ fn dubins_filter(
     SafetyFilter::new(cfg, Box::new(model), barriers).expect("filter")
 }
 
-fn quad_filter(kind: FilterKind, n: usize, qp_solver: QpSolver) -> SafetyFilter {
+fn quad_filter(kind: FilterKind, measure: Measure, n: usize, qp_solver: QpSolver) -> SafetyFilter {
     let p = QuadcopterParams::new(0.5, 0.004, 0.15, 9.81, 6.0).expect("params");
     let model = PlanarQuadcopter::new(p);
     let barriers: Vec<Box<dyn Barrier>> = (0..4)
@@ -59,7 +59,7 @@ fn quad_filter(kind: FilterKind, n: usize, qp_solver: QpSolver) -> SafetyFilter 
         .collect();
     let cfg = FilterConfig {
         kind,
-        measure: Measure::Worst,
+        measure,
         n_samples: n,
         gains: vec![Gains { k1: 6.0, k2: 2.0 }],
         objective: Objective::MinNorm,
@@ -133,7 +133,35 @@ fn cases() -> Vec<Case> {
                 FilterKind::CvarCbc,
                 Measure::Cvar { alpha: 0.95 },
             ),
+            // The field's baselines on the same rows.
+            (
+                "dr-cbf/gaussian",
+                FilterKind::DrCbf,
+                Measure::Gaussian { alpha: 0.95 },
+            ),
+            (
+                "dr-cbf/moment",
+                FilterKind::DrCbf,
+                Measure::Moment { alpha: 0.95 },
+            ),
+            (
+                "dr-cbf/conformal",
+                FilterKind::DrCbf,
+                Measure::Conformal { alpha: 0.95 },
+            ),
+            (
+                "dr-cbf/sample-var",
+                FilterKind::DrCbf,
+                Measure::SampleVar {
+                    alpha: 0.95,
+                    delta: 0.05,
+                },
+            ),
         ] {
+            // The order statistics need N ≥ 19 (conformal) and 59 (sample-var).
+            if drcbf::risk::baselines::min_samples(&m).is_some_and(|k| n < k) {
+                continue;
+            }
             out.push(Case {
                 name: format!("dubins/{label}/N={n}"),
                 filter: dubins_filter(kind, m, n, QpSolver::ActiveSet),
@@ -148,11 +176,32 @@ fn cases() -> Vec<Case> {
         ] {
             out.push(Case {
                 name: format!("quadcopter/{label}/N={n}"),
-                filter: quad_filter(kind, n, QpSolver::ActiveSet),
+                filter: quad_filter(kind, Measure::Worst, n, QpSolver::ActiveSet),
                 x: xq.clone(),
                 u_nom: Some(vec![2.5, 2.4]),
             });
         }
+    }
+    // The high-order filter on the baselines (quadcopter, N = 100).
+    let xq = vec![1.0, 3.0, 0.05, -0.4, 0.6, 0.0];
+    for (label, m) in [
+        ("gaussian", Measure::Gaussian { alpha: 0.95 }),
+        ("moment", Measure::Moment { alpha: 0.95 }),
+        ("conformal", Measure::Conformal { alpha: 0.95 }),
+        (
+            "sample-var",
+            Measure::SampleVar {
+                alpha: 0.95,
+                delta: 0.05,
+            },
+        ),
+    ] {
+        out.push(Case {
+            name: format!("quadcopter/ho-dr-cbf/{label}/N=100"),
+            filter: quad_filter(FilterKind::HoDrCbfExact, m, 100, QpSolver::ActiveSet),
+            x: xq.clone(),
+            u_nom: Some(vec![2.5, 2.4]),
+        });
     }
     // The DR-CBF step at N = 10⁴ (the CVaR by O(N) selection, not a sort).
     out.push(Case {
@@ -194,7 +243,12 @@ fn cases() -> Vec<Case> {
     }
     out.push(Case {
         name: "quadcopter/ho-dr-cbf/N=100 (QP on Clarabel)".into(),
-        filter: quad_filter(FilterKind::HoDrCbfExact, 100, QpSolver::Clarabel),
+        filter: quad_filter(
+            FilterKind::HoDrCbfExact,
+            Measure::Worst,
+            100,
+            QpSolver::Clarabel,
+        ),
         x: vec![1.0, 3.0, 0.05, -0.4, 0.6, 0.0],
         u_nom: Some(vec![2.5, 2.4]),
     });

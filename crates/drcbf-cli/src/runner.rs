@@ -159,6 +159,9 @@ pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, Ba
             .map(drop)
             .map_err(|e| e.to_string())
     })?;
+    for why in &plan.skipped {
+        eprintln!("note: cell {why}");
+    }
     let mut jobs = std::mem::take(&mut plan.jobs);
     if let Some((k, n)) = opts.shard {
         // An empty shard writes no record, so `merge` could not tell it from a

@@ -38,7 +38,9 @@ pub(crate) fn measure_of(
             m.as_str()
         )));
     }
-    let measure = m.build(alpha, lam, epsilon, delta, sup).map_err(value_error)?;
+    let measure = m
+        .build(alpha, lam, epsilon, delta, sup)
+        .map_err(value_error)?;
     // The parameters are checked by the risk layer: one evaluation on a sample
     // inside the support finds a bad α, ε, λ or support before any step.
     let w = [support.map_or(0.0, |(lo, hi)| 0.5 * (lo + hi))];

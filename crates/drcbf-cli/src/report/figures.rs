@@ -83,6 +83,9 @@ pub(super) fn write_figures(
     // Conservatism against ε (unshifted cells of DR filters): time to goal (or
     // tracking RMSE) and path length, side by side.
     conservatism_plots(dir, &batch, cells, &scen, files)?;
+    // Conservatism against N (unshifted, samples of the world): what each risk
+    // layer's promise costs as the data grows.
+    conservatism_vs_n_plots(dir, &batch, cells, &scen, files)?;
     // Latency histogram per filter.
     latency_plot(dir, &batch, records, files)
 }
@@ -378,6 +381,85 @@ fn conservatism_plots(
                     "ball radius ε (as h)",
                     "path length [m] (mean, 95% CI)",
                     &path,
+                    None,
+                )
+            })
+        })
+        .map_err(|e| plot_err(&stem, e))?;
+        files.extend(out);
+    }
+    Ok(())
+}
+
+/// Minimum clearance and time to goal (or tracking RMSE) against N, one series per
+/// risk-layer configuration, in the unshifted cells whose samples are the world's
+/// (the data-driven setting where every method's premise can hold).
+fn conservatism_vs_n_plots(
+    dir: &Path,
+    batch: &str,
+    cells: &[CellStats],
+    scen: &[String],
+    files: &mut Vec<PathBuf>,
+) -> Result<(), BatchError> {
+    for s in scen {
+        let mut clear: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
+        let mut perf: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
+        let mut reached_goal = false;
+        for c in cells.iter().filter(|c| {
+            &c.scenario == s && c.measure.is_some() && c.shift == "none" && c.samples == "world"
+        }) {
+            let name = config_label(c.filter, c.measure, c.epsilon);
+            let x = (c.n_samples as f64).log10();
+            let m = c.min_clearance_m;
+            if m.mean.is_finite() {
+                clear
+                    .entry(name.clone())
+                    .or_default()
+                    .push((x, m.mean, m.lo, m.hi));
+            }
+            let e = if c.time_to_goal_secs.n > 0 {
+                reached_goal = true;
+                c.time_to_goal_secs
+            } else {
+                c.tracking_rmse_m
+            };
+            if e.mean.is_finite() {
+                perf.entry(name).or_default().push((x, e.mean, e.lo, e.hi));
+            }
+        }
+        if clear.values().all(|v| v.len() < 2) {
+            continue;
+        }
+        let clear: Vec<_> = clear.into_iter().collect();
+        let perf: Vec<_> = perf.into_iter().collect();
+        let perf_desc = if reached_goal {
+            "time to goal [s] (mean, 95% CI)"
+        } else {
+            "tracking RMSE [m] (mean, 95% CI)"
+        };
+        let stem = format!("conservatism-vs-n-{s}");
+        let left = format!("{batch} · {s}: min clearance against N (no shift, world samples)");
+        let right = format!(
+            "{batch} · {s}: {} against N",
+            perf_desc.split(" (").next().unwrap_or("")
+        );
+        let out = render_both!(dir, stem, (1200, 520), |root| {
+            let halves = root.split_evenly((1, 2));
+            draw_xy(
+                &halves[0],
+                &left,
+                "log10 N (samples a step)",
+                "min clearance [m] (mean, 95% CI)",
+                &clear,
+                None,
+            )
+            .and_then(|_| {
+                draw_xy(
+                    &halves[1],
+                    &right,
+                    "log10 N (samples a step)",
+                    perf_desc,
+                    &perf,
                     None,
                 )
             })

@@ -59,13 +59,27 @@ pub fn markdown(cells: &[CellStats]) -> String {
             c.distinct_trajectories,
             if c.failed > 0 { format!(" ({} failed)", c.failed) } else { String::new() },
             c.kept_every_step.cell(3),
-            if c.premise_held_share.is_finite() {
-                format!("{:.3}", c.premise_held_share)
-            } else {
-                "–".to_owned()
+            // A baseline's own premise and defects, its coverage check beside them.
+            match &c.baseline {
+                Some(b) => {
+                    let all = b.check.held + b.check.failed + b.check.undecided;
+                    if all > 0 {
+                        format!("{:.3} ({})", b.check.held as f64 / all as f64, b.check.measure)
+                    } else {
+                        "–".to_owned()
+                    }
+                }
+                None if c.premise_held_share.is_finite() => format!("{:.3}", c.premise_held_share),
+                None => "–".to_owned(),
             },
-            c.theorem_violations,
-            c.violations_outside_premise,
+            match &c.baseline {
+                Some(b) if b.coverage_violated => format!("{} · coverage EXCEEDED", b.check.defects()),
+                Some(b) => b.check.defects().to_string(),
+                None => c.theorem_violations.to_string(),
+            },
+            c.baseline
+                .as_ref()
+                .map_or(c.violations_outside_premise, |b| b.check.exceed_outside),
             c.w1_to_samples.cell(4),
             c.success.cell(3),
             c.collision.cell(3),

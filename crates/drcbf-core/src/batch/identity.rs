@@ -37,6 +37,9 @@ pub struct PlannedJob {
 pub struct Plan {
     /// The jobs, in grid order.
     pub jobs: Vec<PlannedJob>,
+    /// Cells left out, with why: an order-statistic measure (`conformal`,
+    /// `sample-var`) at an N below the least one its promise needs.
+    pub skipped: Vec<String>,
     pub(super) batch_name: String,
     pub(super) batch: String,
     pub(super) scenarios: BTreeMap<String, String>,

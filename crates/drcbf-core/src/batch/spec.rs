@@ -434,8 +434,13 @@ impl BatchSpec {
         let mut out = Vec::with_capacity(jobs.len());
         // The seed is the innermost loop of the grid: a cell's jobs are adjacent.
         let mut current: Option<(String, Fnv)> = None;
+        let mut skipped = Vec::new();
+        let mut skipping: Option<String> = None;
         for job in jobs {
             let cell = job.cell();
+            if skipping.as_ref() == Some(&cell) {
+                continue;
+            }
             let cell_hash = match &current {
                 Some((c, h)) if *c == cell => *h,
                 _ => {
@@ -444,6 +449,34 @@ impl BatchSpec {
                         message,
                     };
                     let mut scn = job.scenario(self).map_err(bad)?;
+                    // An order statistic with too few samples promises nothing:
+                    // the grid's other N still run, and the plan says which cell
+                    // was left out.
+                    // cvar-cbc reads α (and ε) from cvar or the ball only: a grid
+                    // crossing it with the other measures runs those with it alone.
+                    if job.filter == crate::filter::FilterKind::CvarCbc
+                        && !matches!(
+                            job.measure,
+                            Some(MeasureName::Cvar | MeasureName::WassersteinBall)
+                        )
+                    {
+                        skipped.push(format!(
+                            "{cell}: cvar-cbc takes its α from cvar or wasserstein-ball only, not run"
+                        ));
+                        skipping = Some(cell);
+                        continue;
+                    }
+                    if let Some(needed) = crate::risk::baselines::min_samples(&scn.measure()) {
+                        if scn.filter.n_samples < needed {
+                            skipped.push(format!(
+                                "{cell}: `{}` needs N ≥ {needed} at α = {}, not run",
+                                scn.filter.measure.as_str(),
+                                scn.filter.alpha
+                            ));
+                            skipping = Some(cell);
+                            continue;
+                        }
+                    }
                     check(&job, &scn).map_err(bad)?;
                     // The seed enters the job hash on its own.
                     scn.seed = 0;
@@ -465,6 +498,7 @@ impl BatchSpec {
         }
         Ok(Plan {
             jobs: out,
+            skipped,
             batch_name: self.name.clone(),
             batch,
             scenarios: scenario_hashes,

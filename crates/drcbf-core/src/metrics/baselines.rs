@@ -140,15 +140,25 @@ impl BaselineSetup {
         p_seen: f64,
         tolerance: f64,
     ) -> BaselineStep {
-        let mut out = BaselineStep {
-            exact_risk: f64::NAN,
-            ..BaselineStep::default()
-        };
+        let out = BaselineStep::default();
+        let exceeds = p_seen > 1.0 - self.alpha + tolerance;
+        let mut out = self.decide(world, c, risk, exceeds, out);
+        out.exceed_outside = exceeds && out.state != PremiseState::Held;
+        out
+    }
+
+    fn decide(
+        &self,
+        world: &Noise,
+        c: Option<(f64, f64)>,
+        risk: f64,
+        exceeds: bool,
+        mut out: BaselineStep,
+    ) -> BaselineStep {
         let Some((h0, sigma)) = c.filter(|&(_, s)| s >= 0.0) else {
             out.state = PremiseState::Undecided;
             return out;
         };
-        let exceeds = p_seen > 1.0 - self.alpha + tolerance;
         let score = match self.measure {
             Measure::Gaussian { alpha } => Some(baselines::gaussian_score(alpha)),
             Measure::Moment { alpha } => Some(baselines::cantelli_score(alpha)),
@@ -178,7 +188,7 @@ impl BaselineSetup {
         } else {
             PremiseState::Failed
         };
-        if out.state != PremiseState::Held || !(sigma > 0.0) {
+        if out.state != PremiseState::Held || sigma <= 0.0 {
             if sigma == 0.0 && out.state == PremiseState::Held {
                 // No noise at all: every sample is h0, nothing to cover.
                 out.state = PremiseState::Undecided;
@@ -229,6 +239,8 @@ pub struct BaselineStep {
     pub promised_miss: f64,
     /// Sample-var: premise held, no miss, `R ≤ 0` and `P_true > 1 − α`: a defect.
     pub theorem_violated: bool,
+    /// The premise failed or was undecided and `P_true > 1 − α`.
+    pub exceed_outside: bool,
 }
 
 impl Default for BaselineStep {
@@ -244,6 +256,7 @@ impl Default for BaselineStep {
             miss: 0.0,
             promised_miss: f64::NAN,
             theorem_violated: false,
+            exceed_outside: false,
         }
     }
 }
@@ -278,6 +291,9 @@ pub struct BaselineCheck {
     /// Sample-var: theorem violations (premise held, no miss, R ≤ 0, P_true >
     /// 1 − α; must be 0).
     pub theorem_violations: usize,
+    /// Steps with the premise failed or undecided and P_true > 1 − α.
+    #[serde(default)]
+    pub exceed_outside: usize,
 }
 
 impl BaselineCheck {
@@ -307,6 +323,7 @@ impl BaselineCheck {
             self.promised_misses += s.promised_miss;
         }
         self.theorem_violations += usize::from(s.theorem_violated);
+        self.exceed_outside += usize::from(s.exceed_outside);
     }
 
     /// Adds another check of the same measure (a cell of a batch).
@@ -323,6 +340,7 @@ impl BaselineCheck {
         self.misses += o.misses;
         self.promised_misses += o.promised_misses;
         self.theorem_violations += o.theorem_violations;
+        self.exceed_outside += o.exceed_outside;
     }
 
     /// The largest total of misses the promise allows at confidence

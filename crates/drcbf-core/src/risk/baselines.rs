@@ -120,11 +120,7 @@ pub(super) fn moment_form(
             p(m) * (1.0 + score * (c[m] - mean) / std)
         };
     }
-    (
-        mean + score * std,
-        Spread { score, mean, std },
-        flat,
-    )
+    (mean + score * std, Spread { score, mean, std }, flat)
 }
 
 /// The k-th smallest of `c` (1-based) with `π = 1` on it; `(value, ties)`.

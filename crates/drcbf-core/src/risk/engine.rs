@@ -4,7 +4,8 @@
 use std::time::Instant;
 
 use super::{
-    baselines, cvar, programs, validate, EvalPath, Measure, RiskError, RiskEstimate, RiskInput, SolveStatus,
+    baselines, cvar, programs, validate, EvalPath, Measure, RiskError, RiskEstimate, RiskInput,
+    SolveStatus,
 };
 use crate::diffopt::{ReusableSolver, SolveOptions};
 

@@ -247,14 +247,15 @@ const OBSTACLES_AND_GUSTS: [SchemaKey; 11] = [
     k("gusts[].torque", "float", "N m", "finite", "required", "torque"),
 ];
 
-const FILTER_AND_QP: [SchemaKey; 19] = [
+const FILTER_AND_QP: [SchemaKey; 20] = [
     k("filter.kind", "\"none\" | \"cbf\" | \"dr-cbf\" | \"cvar-cbc\" | \"ho-dr-cbf\" | \"ho-dr-cbf-approx\"", "-", "-", "required", "the filter (`nominal` = `none`; `ho-dr-cbf-exact` = `ho-dr-cbf`)"),
     k("filter.cbf_measurement", "\"noise-free\" | \"one-sample\"", "-", "-", "\"noise-free\"", "what the vanilla CBF sees: h(x, 0) or h(x, w) of one sample"),
-    k("filter.measure", "\"mean\" | \"worst\" | \"cvar\" | \"paper-case2\" | \"wasserstein-penalty\" | \"wasserstein-ball\"", "-", "-", "required", "the risk R of the samples (worst: their maximum; wasserstein-ball: the worst CVaR within ε)"),
+    k("filter.measure", "\"mean\" | \"worst\" | \"cvar\" | \"paper-case2\" | \"wasserstein-penalty\" | \"wasserstein-ball\" | \"gaussian\" | \"moment\" | \"conformal\" | \"sample-var\"", "-", "-", "required", "the risk R of the samples (worst: their maximum; wasserstein-ball: the worst CVaR within ε; the baselines: mean + Φ⁻¹(α)·std, Cantelli's mean + sqrt(α/(1−α))·std, the ⌈(N+1)α⌉-th sample, the binomial 1 − δ order statistic)"),
     k("filter.alpha", "float", "-", "(0, 1)", "0.95", "CVaR level α: R ≤ 0 promises P(h > 0) ≤ 1 − α under the premise"),
     k("filter.lambda", "float", "-", "[0, 1e150]", "1.0", "penalty λ of the penalised Wasserstein forms"),
     k("filter.epsilon", "float | { confidence = float }", "as h", "[0, 1e150]; confidence in (0, 1)", "0.0", "ball radius ε (wasserstein-ball only), or the DKW radius of the support's width and N at a confidence"),
     k("filter.support", "[float, float]", "as h", "lo ≤ hi, finite", "none", "declared noise support [lo, hi] (required by the penalised forms, optional for the ball)"),
+    k("filter.delta", "float", "-", "(0, 1)", "0.05", "sample-var only: its order statistic bounds the world's VaR_α with probability ≥ 1 − δ over the samples"),
     k("filter.path", "\"closed-form\" | \"program\"", "-", "-", "\"closed-form\"", "how R is evaluated (program: Clarabel, checked against the closed form)"),
     k("filter.n_samples", "integer", "samples", "1 ..= limits.max_samples", "required", "samples N per step"),
     k("filter.sampling", "\"per-step\" | \"per-episode\"", "-", "-", "\"per-step\"", "fresh samples every step, or one set per episode"),

@@ -305,9 +305,13 @@ fn sample_gradients(cx: &mut RowCx<'_>, entry: NoiseEntry, want_hess: bool) {
     // term `risk::SpreadCurvature` sums, which vanishes for additive and scaled
     // noise (`h₀ + σ w`, proved in `risk::baselines`), so only general entries
     // pay for it — over every sample, as it weighs all of them.
-    let spread = est
-        .spread
-        .filter(|_| want_hess && matches!(entry, NoiseEntry::General | NoiseEntry::UncertainCentre { .. }));
+    let spread = est.spread.filter(|_| {
+        want_hess
+            && matches!(
+                entry,
+                NoiseEntry::General | NoiseEntry::UncertainCentre { .. }
+            )
+    });
     if spread.is_some() {
         curvature.clear();
     }

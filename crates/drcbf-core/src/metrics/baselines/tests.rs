@@ -4,14 +4,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 fn setup(measure: Measure, n: usize, source: SampleSource) -> BaselineSetup {
-    BaselineSetup::new(
-        measure,
-        n,
-        source,
-        SampleRefresh::PerStep,
-        Noise::default(),
-    )
-    .unwrap()
+    BaselineSetup::new(measure, n, source, SampleRefresh::PerStep, Noise::default()).unwrap()
 }
 
 /// The sample-var check over many independent draws at a fixed state: the
@@ -44,7 +37,11 @@ fn sample_var_misses_stay_within_the_binomial_limit() {
     }
     assert_eq!(check.theorem_violations, 0);
     assert!(check.misses > 0.0, "{check:?}");
-    assert!(!check.coverage_violated(), "{check:?} limit {}", check.miss_limit());
+    assert!(
+        !check.coverage_violated(),
+        "{check:?} limit {}",
+        check.miss_limit()
+    );
     assert!(check.promised_misses <= delta * 5000.0);
     // Nominal samples from a law other than the world's: the premise fails.
     let other = setup(measure, n, SampleSource::Nominal);
@@ -91,7 +88,10 @@ fn conformal_coverage_holds_and_a_low_rank_is_caught() {
     let s = setup(measure, n, SampleSource::World);
     let k = baselines::conformal_rank(n, alpha).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(8);
-    let (mut good, mut bad) = (BaselineCheck::new("conformal"), BaselineCheck::new("conformal"));
+    let (mut good, mut bad) = (
+        BaselineCheck::new("conformal"),
+        BaselineCheck::new("conformal"),
+    );
     let mut w = vec![0.0; n];
     for _ in 0..20_000 {
         world.fill(&mut rng, &mut w);

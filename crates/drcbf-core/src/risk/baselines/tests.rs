@@ -423,9 +423,13 @@ fn order_statistic_coverage_is_within_its_binomial_interval() {
         let mut w = vec![0.0; n];
         for _ in 0..draws {
             law.fill(&mut rng, &mut w);
-            let q = estimate(&Measure::Conformal { alpha }, &RiskInput::new(&w), EvalPath::ClosedForm)
-                .unwrap()
-                .value;
+            let q = estimate(
+                &Measure::Conformal { alpha },
+                &RiskInput::new(&w),
+                EvalPath::ClosedForm,
+            )
+            .unwrap()
+            .value;
             let new = law.sample(&mut rng);
             missed += usize::from(new > q);
             let v = estimate(
