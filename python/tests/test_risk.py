@@ -37,7 +37,47 @@ def test_docstring_example_of_risk():
 
 
 def test_measure_names():
-    assert drcbf.MEASURES == ("mean", "worst", "cvar", "paper-case2", "wasserstein-penalty", "wasserstein-ball")
+    assert drcbf.MEASURES == (
+        "mean", "worst", "cvar", "paper-case2", "wasserstein-penalty", "wasserstein-ball",
+        "gaussian", "moment", "conformal", "sample-var",
+    )
+
+
+def test_baselines_against_numpy():
+    # Each baseline's value by its textbook formula, computed here with numpy/scipy.
+    from scipy.stats import binom, norm
+
+    rng = np.random.default_rng(26)
+    w = rng.normal(0.0, 0.1, size=200)
+    h, alpha, delta = -0.3, 0.9, 0.05
+    c = h + w
+    m, s = c.mean(), c.std()  # the empirical law's moments (population std)
+    g = drcbf.risk(w, measure="gaussian", alpha=alpha, h=h)
+    assert g.value == pytest.approx(m + norm.ppf(alpha) * s, abs=1e-12)
+    # π = p (1 + z (c − m)/s): the derivative of m + z s in each sample.
+    np.testing.assert_allclose(g.weights, (1 + norm.ppf(alpha) * (c - m) / s) / c.size, atol=1e-12)
+    mo = drcbf.risk(w, measure="moment", alpha=alpha, h=h)
+    assert mo.value == pytest.approx(m + math.sqrt(alpha / (1 - alpha)) * s, abs=1e-12)
+    k = math.ceil((c.size + 1) * alpha)
+    q = drcbf.risk(w, measure="conformal", alpha=alpha, h=h)
+    assert q.value == np.sort(c)[k - 1]
+    assert q.weights[np.argsort(c)[k - 1]] == 1.0
+    # The least k with P(Bin(N, α) ≤ k − 1) ≥ 1 − δ.
+    kv = next(j for j in range(1, c.size + 1) if binom.cdf(j - 1, c.size, alpha) >= 1 - delta)
+    v = drcbf.risk(w, measure="sample-var", alpha=alpha, h=h, delta=delta)
+    assert v.value == np.sort(c)[kv - 1]
+    assert v.value >= q.value
+
+
+def test_baselines_refuse_what_they_cannot_promise():
+    with pytest.raises(ValueError, match="at least 19 samples"):
+        drcbf.risk([0.1, 0.2, 0.3], measure="conformal", alpha=0.95)
+    with pytest.raises(ValueError, match="no convex program"):
+        drcbf.risk([0.1, 0.2, 0.3], measure="gaussian", path="program")
+    with pytest.raises(ValueError, match="delta"):
+        drcbf.risk(np.zeros(100), measure="sample-var", alpha=0.5, delta=1.5)
+    with pytest.raises(ValueError, match="delta"):
+        drcbf.risk([0.1, 0.2], measure="cvar", delta=0.0)
 
 
 # --- independent programs -----------------------------------------------------

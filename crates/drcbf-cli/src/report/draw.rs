@@ -371,8 +371,12 @@ pub(super) fn draw_markers<DB: DrawingBackend>(
             .map(|_| ()))
         .map_err(e2s)?;
     }
-    // The legend: one line per configuration (its colour), one marker per kind.
+    // The legend: one line per configuration drawn here (its colour, the same in
+    // every panel of a figure), one marker per kind.
     for (i, name) in configs.iter().enumerate() {
+        if !series.iter().any(|s| s.config == i) {
+            continue;
+        }
         let col = COLORS[i % COLORS.len()];
         chart
             .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
@@ -381,6 +385,9 @@ pub(super) fn draw_markers<DB: DrawingBackend>(
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(3)));
     }
     for (k, name) in kinds.iter().enumerate() {
+        if !series.iter().any(|s| s.kind == k) {
+            continue;
+        }
         let series = chart
             .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
             .map_err(e2s)?

@@ -204,6 +204,17 @@ fn violation_plots(
             sources.dedup();
             keys = sources.into_iter().map(|src| (src, 0)).collect();
         }
+        // Colours by configuration across the whole figure, so a colour means one
+        // thing in every panel.
+        let mut all_configs: Vec<String> = here
+            .iter()
+            .map(|c| config_label(c.filter, c.measure, c.epsilon))
+            .collect();
+        all_configs.sort();
+        all_configs.dedup();
+        let mut all_kinds: Vec<String> = here.iter().map(|c| c.shift_kind.clone()).collect();
+        all_kinds.sort();
+        all_kinds.dedup();
         let panels: Vec<Panel> = keys
             .iter()
             .map(|(src, n)| {
@@ -217,7 +228,7 @@ fn violation_plots(
                 } else {
                     format!("{src} samples")
                 };
-                panel(title, &members)
+                panel(title, &members, &all_configs, &all_kinds)
             })
             .collect();
         let mut sources: Vec<&String> = keys.iter().map(|(s, _)| s).collect();
@@ -276,8 +287,9 @@ struct Panel {
 }
 
 /// The panel of `members`: a curve per configuration and shift kind, never
-/// joining two kinds.
-fn panel(title: String, members: &[&CellStats]) -> Panel {
+/// joining two kinds; `configs` and `kinds` (the figure's) fix each
+/// configuration's colour and each kind's marker.
+fn panel(title: String, members: &[&CellStats], configs: &[String], kinds: &[String]) -> Panel {
     let mut by: BTreeMap<(String, String), Vec<Point>> = BTreeMap::new();
     for c in members {
         let e = c.max_p_violation;
@@ -288,11 +300,7 @@ fn panel(title: String, members: &[&CellStats]) -> Panel {
         .or_default()
         .push((c.shift_w1, e.mean, e.lo, e.hi));
     }
-    let mut configs: Vec<String> = by.keys().map(|(c, _)| c.clone()).collect();
-    configs.dedup();
-    let mut kinds: Vec<String> = by.keys().map(|(_, k)| k.clone()).collect();
-    kinds.sort();
-    kinds.dedup();
+    let (configs, kinds) = (configs.to_vec(), kinds.to_vec());
     let series = by
         .into_iter()
         .map(|((c, k), points)| KindSeries {

@@ -118,12 +118,16 @@ pub struct EpisodeMetrics {
     w1calc: premise::W1ToSamples,
     /// World-law constants of the per-step premise, recomputed only when the law
     /// changes (at a shift).
-    outside_cache: Option<(Noise, f64)>,
+    /// `(law, P(w ∉ [lo, hi]), P(w > hi))`.
+    outside_cache: Option<(Noise, f64, f64)>,
     /// Whether the measure is the Wasserstein ball, whose `R` bounds the world's
     /// CVaR where the premise holds (the CVaR check).
     ball: bool,
     /// The world's `CVaR_α` of the noise, recomputed only when the law changes.
     cvar_cache: Option<(Noise, f64)>,
+    /// One realised `w` per episode (per law in force): its steps are dependent
+    /// trials, so the count of physical violations gets no binomial variance.
+    dependent_realisation: bool,
     /// A baseline measure's own premise and promise, checked each obstacle-step.
     baseline: Option<(baselines::BaselineSetup, baselines::BaselineCheck)>,
     /// Filter latency (risk + QP) per step \[µs\].
@@ -198,6 +202,7 @@ impl EpisodeMetrics {
             outside_cache: None,
             ball: matches!(scn.measure(), crate::risk::Measure::WassersteinBall { .. }),
             cvar_cache: None,
+            dependent_realisation: scn.world.realise == crate::scenario::Realise::PerEpisode,
             baseline: if matches!(
                 kind,
                 FilterKind::DrCbf | FilterKind::HoDrCbfExact | FilterKind::HoDrCbfApprox
@@ -302,17 +307,18 @@ impl EpisodeMetrics {
             } else {
                 f64::NAN
             };
-            pr.mass_outside_support = match support {
-                None => 0.0,
+            let (outside, above) = match support {
+                None => (0.0, 0.0),
                 Some((lo, hi)) => match &self.outside_cache {
-                    Some((law, m)) if law == world => *m,
+                    Some((law, m, a)) if law == world => (*m, *a),
                     _ => {
-                        let m = premise::mass_outside(world, lo, hi);
-                        self.outside_cache = Some((world.clone(), m));
-                        m
+                        let (m, a) = (premise::mass_outside(world, lo, hi), world.sf(hi));
+                        self.outside_cache = Some((world.clone(), m, a));
+                        (m, a)
                     }
                 },
             };
+            pr.mass_outside_support = outside;
             pr.w1_clamped = match support {
                 Some(s) if b.noise_dim() == 1 => {
                     self.w1calc.clamped_from(pr.w1_to_samples, world, s)
@@ -335,9 +341,17 @@ impl EpisodeMetrics {
             };
             pr.theorem_violated = pr.holds && p_seen > 1.0 - alpha + P_TOLERANCE;
             pr.holds_on_support = pr.w1_clamped <= epsilon && pr.risk_nonpositive;
+            // Clamping onto the support lowers only the values above hi, and h
+            // rises with w (additive, or scaled by σ > 0): the slack is the
+            // one-sided P(w > hi), for the noise ξ of a scaled entry too.
+            pr.support_slack = above;
             pr.support_bound_violated = pr.holds_on_support
-                && matches!(b.noise_entry(seen), NoiseEntry::Additive)
-                && p_seen > 1.0 - alpha + pr.mass_outside_support + P_TOLERANCE;
+                && match b.noise_entry(seen) {
+                    NoiseEntry::Additive => true,
+                    NoiseEntry::Scaled { sigma, .. } => sigma > 0.0,
+                    _ => false,
+                }
+                && p_seen > 1.0 - alpha + above + P_TOLERANCE;
             sum.premise_on_support_held += pr.holds_on_support as usize;
             sum.support_bound_violations += pr.support_bound_violated as usize;
             // The CVaR check: where the premise holds, the world's law is in the
@@ -491,7 +505,12 @@ impl EpisodeMetrics {
             realised_steps: t.realised_steps,
             realised_violations: t.realised_violations,
             realised_expected: t.realised_expected,
-            realised_variance: t.realised_variance,
+            // Steps sharing one realised w are not independent trials.
+            realised_variance: if self.dependent_realisation {
+                f64::NAN
+            } else {
+                t.realised_variance
+            },
             max_p_violation: t.max_p_violation,
             mean_p_violation: if n > 0 {
                 t.mean_p_violation / n as f64

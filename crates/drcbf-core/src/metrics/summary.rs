@@ -84,7 +84,9 @@ pub struct EpisodeSummary {
     /// `Σ_t P_true(x_t)` over the same obstacle-steps: the expected number of
     /// physical violations (per-step realisation: independent Bernoulli trials).
     pub realised_expected: f64,
-    /// `Σ_t P_true(1 − P_true)`: their variance.
+    /// `Σ_t P_true(1 − P_true)`: their variance as independent trials (per-step
+    /// realisation); NaN for per-episode realisation, whose steps share one `w`
+    /// and are no binomial count.
     pub realised_variance: f64,
     /// Largest true violation probability over the run.
     pub max_p_violation: f64,

@@ -31,9 +31,13 @@ pub struct PremiseStep {
     /// (equal to `w1_to_samples` without a support; [`super::w1_clamped_to_empirical`]).
     pub w1_clamped: f64,
     /// The premise on the support: `w1_clamped ≤ ε` and `R ≤ 0`. It implies the
-    /// weaker `P_true ≤ 1 − α + mass_outside_support` (additive noise).
+    /// weaker `P_true ≤ 1 − α + support_slack` (additive noise, or scaled noise
+    /// `h₀ + σξ` with σ > 0 and the support on ξ).
     pub holds_on_support: bool,
-    /// `holds_on_support` and `P_true > 1 − α + mass_outside_support`: a defect too.
+    /// The slack of that bound, the one-sided `P(w > hi)`: clamping onto the
+    /// support lowers only the values above hi (0 without a support).
+    pub support_slack: f64,
+    /// `holds_on_support` and `P_true > 1 − α + support_slack`: a defect too.
     pub support_bound_violated: bool,
     /// The world's exact `CVaR_α(h(x, w))` at the state the controller read
     /// (measure `wasserstein-ball`, additive or scaled scalar noise; NaN otherwise).

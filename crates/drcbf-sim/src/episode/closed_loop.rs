@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 
 use drcbf_core::control::{CircleFollower, LookAheadGoToGoal, QuadcopterTracker};
 use drcbf_core::filter::{FilterKind, FilterOutput, SafetyFilter, SampleSource, StepDiagnostics};
+use drcbf_core::noise::Noise;
 use drcbf_core::scenario::{QpObjective, Realise, Robot, Scenario};
 
 use super::mjcf::MjcfNominalController;
@@ -185,6 +186,9 @@ struct Episode {
     realised_distance: Vec<Option<f64>>,
     /// The state read this step.
     x: Vec<f64>,
+    /// The law the realised noise was last drawn from (per-episode realisation
+    /// draws again when a shift changes the law, so `w` follows the law in force).
+    realised_under: Option<Noise>,
 }
 
 impl Episode {
@@ -217,6 +221,7 @@ impl Episode {
             sources,
             realised_distance: vec![None; n_obs],
             x,
+            realised_under: None,
         })
     }
 
@@ -250,8 +255,11 @@ impl Episode {
         let x_obs = self.estimate.observe(x);
         let u_nom = self.nominal.input(t, x_obs);
         let world = scn.world_noise_at(t);
-        if fresh_noise(scn, step) {
+        if fresh_noise(scn, step, world, self.realised_under.as_ref()) {
             self.sources.realise(world);
+            if self.realised_under.as_ref() != Some(world) {
+                self.realised_under = Some(world.clone());
+            }
         }
         if scn.world.realise != Realise::Off {
             if let Err(e) = realise_and_measure(
@@ -378,11 +386,12 @@ fn reached_goal(scn: &Scenario, p: [f64; 2], t: f64, end: &mut EpisodeEnd) -> bo
     false
 }
 
-/// Whether the world draws its noise this step: per step, or once per episode.
-fn fresh_noise(scn: &Scenario, step: usize) -> bool {
+/// Whether the world draws its noise this step: per step, or once per episode —
+/// once per law in force, so a shift mid-episode draws `w` from the new law.
+fn fresh_noise(scn: &Scenario, step: usize, world: &Noise, drawn_under: Option<&Noise>) -> bool {
     match scn.world.realise {
         Realise::PerStep => true,
-        Realise::PerEpisode => step == 0,
+        Realise::PerEpisode => step == 0 || drawn_under != Some(world),
         Realise::Off => scn.filter.samples == SampleSource::Window,
     }
 }
