@@ -38,6 +38,16 @@ fn rim() -> Box<dyn Barrier> {
     .unwrap()
 }
 
+fn centre() -> Box<dyn Barrier> {
+    BarrierSpec::UncertainCentre {
+        name: "c".into(),
+        centre: [1.55, 1.45],
+        radius: 0.5,
+    }
+    .build()
+    .unwrap()
+}
+
 fn filter(barrier: Box<dyn Barrier>, measure: Measure, std: f64) -> SafetyFilter {
     let cfg = FilterConfig {
         kind: FilterKind::DrCbf,
@@ -136,6 +146,60 @@ fn risk_hessian_includes_support_radius_and_penalty_terms() {
                 lambda: 0.1,
                 support: sup,
             },
+            0.1,
+        ),
+        // The field's baselines: the moment forms weigh every sample (additive,
+        // scaled, and the uncertain centre's general h, where their spread term
+        // enters the Hessian), the order statistics one.
+        (
+            "circle gaussian",
+            circle(),
+            Measure::Gaussian { alpha: 0.95 },
+            0.1,
+        ),
+        (
+            "circle moment",
+            circle(),
+            Measure::Moment { alpha: 0.95 },
+            0.1,
+        ),
+        (
+            "rim gaussian (scaled)",
+            rim(),
+            Measure::Gaussian { alpha: 0.95 },
+            0.3,
+        ),
+        (
+            "rim moment (scaled)",
+            rim(),
+            Measure::Moment { alpha: 0.9 },
+            0.3,
+        ),
+        (
+            "circle conformal",
+            circle(),
+            Measure::Conformal { alpha: 0.9 },
+            0.1,
+        ),
+        (
+            "rim sample-var",
+            rim(),
+            Measure::SampleVar {
+                alpha: 0.9,
+                delta: 0.05,
+            },
+            0.3,
+        ),
+        (
+            "uncertain centre gaussian (general h)",
+            centre(),
+            Measure::Gaussian { alpha: 0.95 },
+            0.1,
+        ),
+        (
+            "uncertain centre moment (general h)",
+            centre(),
+            Measure::Moment { alpha: 0.9 },
             0.1,
         ),
     ];

@@ -81,7 +81,19 @@ fn filter_steps_do_not_allocate_after_warm_up() {
     // state-dependent noise, worst case and W1 ball.
     let params = UnicycleParams::new([-1.0, -1.0, -2.0], [1.0, 1.0, 2.0]).unwrap();
     let uni = Unicycle::new(params);
-    for (measure, rim) in [(Measure::Worst, false), (ball, false), (ball, true)] {
+    let gaussian = Measure::Gaussian { alpha: 0.95 };
+    let sample_var = Measure::SampleVar {
+        alpha: 0.9,
+        delta: 0.1,
+    };
+    for (measure, rim) in [
+        (Measure::Worst, false),
+        (ball, false),
+        (ball, true),
+        (gaussian, false),
+        (gaussian, true),
+        (sample_var, true),
+    ] {
         for objective in [
             Objective::MinNorm,
             Objective::Clf {

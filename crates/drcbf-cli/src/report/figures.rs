@@ -446,16 +446,18 @@ fn conservatism_vs_n_plots(
             "tracking RMSE [m] (mean, 95% CI)"
         };
         let stem = format!("conservatism-vs-n-{s}");
-        let left = format!("{batch} · {s}: min clearance against N (no shift, world samples)");
-        let right = format!(
-            "{batch} · {s}: {} against N",
-            perf_desc.split(" (").next().unwrap_or("")
+        let title = format!(
+            "{batch} · {s}: what each risk layer costs against N (no shift, world samples)"
         );
-        let out = render_both!(dir, stem, (1200, 520), |root| {
-            let halves = root.split_evenly((1, 2));
+        let right = format!("{} against N", perf_desc.split(" (").next().unwrap_or(""));
+        let out = render_both!(dir, stem, (1200, 560), |root| {
+            root.fill(&WHITE).map_err(e2s)?;
+            let (head, body) = root.split_vertically(40);
+            head.titled(&title, ("sans-serif", 20)).map_err(e2s)?;
+            let halves = body.split_evenly((1, 2));
             draw_xy(
                 &halves[0],
-                &left,
+                "min clearance against N",
                 "log10 N (samples a step)",
                 "min clearance [m] (mean, 95% CI)",
                 &clear,

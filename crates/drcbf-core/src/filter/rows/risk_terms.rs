@@ -315,6 +315,22 @@ fn sample_gradients(cx: &mut RowCx<'_>, entry: NoiseEntry, want_hess: bool) {
     if spread.is_some() {
         curvature.clear();
     }
+    // The moment forms weigh every sample: with additive noise all share ∇h and
+    // ∇²h, so Σ π_m (= 1) times them once, not N passes over an n × n Hessian.
+    if constant && est.spread.is_some() {
+        let total: f64 = est.pi.iter().sum();
+        for (g, v) in risk_grad.iter_mut().zip(grad_buf.iter()) {
+            *g = total * v;
+        }
+        if want_hess {
+            for r in 0..n {
+                for c in 0..n {
+                    risk_hess[(r, c)] = hess_buf[r * n + c] * total;
+                }
+            }
+        }
+        return;
+    }
     for s in 0..ns {
         let p = est.pi[s];
         if p == 0.0 && spread.is_none() {
