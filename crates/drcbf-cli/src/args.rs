@@ -41,6 +41,9 @@ pub(crate) enum Command {
     /// support and a bootstrap estimate), or for a scenario's true noise (the
     /// simulated (1 − β) quantile of W1(P, P̂_N) next to the DKW bound).
     Calibrate(CalibrateArgs),
+    /// Search for the worst episode of one filter (start, shift within a W1
+    /// radius, seed) and print the `drcbf run` command that reproduces it.
+    Falsify(FalsifyArgs),
     /// List the built-in scenarios, or print one as TOML.
     Scenarios {
         /// Print this built-in's TOML.
@@ -50,6 +53,68 @@ pub(crate) enum Command {
         #[arg(long, conflicts_with = "name")]
         schema: bool,
     },
+}
+
+/// What `drcbf falsify` maximises.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub(crate) enum FalsifyObjective {
+    /// The largest true violation probability over the episode.
+    MaxP,
+    /// The smallest clearance (searched as its negative).
+    MinClearance,
+    /// The largest CVaR_world − R on a step with the premise held.
+    CvarGap,
+    /// Theorem, CVaR-check, support-bound and baseline defects (then max P_true).
+    Violations,
+}
+
+impl FalsifyObjective {
+    /// The spelling.
+    pub(crate) fn as_str(self) -> &'static str {
+        match self {
+            Self::MaxP => "max-p",
+            Self::MinClearance => "min-clearance",
+            Self::CvarGap => "cvar-gap",
+            Self::Violations => "violations",
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub(crate) struct FalsifyArgs {
+    /// Built-in scenario (dubins, quadcopter, quadcopter-path, diffdrive); omit with --config.
+    pub(crate) scenario: Option<String>,
+    /// Scenario TOML file.
+    #[arg(long)]
+    pub(crate) config: Option<PathBuf>,
+    /// Override a scenario key (repeatable), as for drcbf run.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub(crate) set: Vec<String>,
+    /// The filter to falsify (cbf, dr-cbf, ho-dr-cbf, …).
+    #[arg(long)]
+    pub(crate) filter: String,
+    /// What to maximise.
+    #[arg(long, value_enum, default_value_t = FalsifyObjective::MaxP)]
+    pub(crate) objective: FalsifyObjective,
+    /// W1 radius of the searched shifts of the world's law (translation, then the
+    /// CVaR-worst push-forward; 0: the scenario's law).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub(crate) radius: f64,
+    /// Half-width of the box around the start position searched [m].
+    #[arg(long, default_value_t = 0.2, allow_hyphen_values = true)]
+    pub(crate) start_box: f64,
+    /// Episodes in all.
+    #[arg(long, default_value_t = 64)]
+    pub(crate) budget: usize,
+    /// Cross-entropy rounds (the budget is split evenly).
+    #[arg(long, default_value_t = 4)]
+    pub(crate) rounds: usize,
+    /// Seed of the search (candidates and their episode seeds).
+    #[arg(long, default_value_t = 1)]
+    pub(crate) seed: u64,
+    /// Episodes run at once.
+    #[arg(long, default_value_t = 2)]
+    pub(crate) jobs: usize,
 }
 
 #[derive(Args, Debug)]

@@ -81,6 +81,7 @@ pub fn main() -> ExitCode {
             },
         ),
         Command::Calibrate(a) => cmd::calibrate::cmd_calibrate(a),
+        Command::Falsify(a) => cmd::falsify::cmd_falsify(a),
         Command::Scenarios { name, schema } => cmd::scenarios::cmd_scenarios(name, schema),
     };
     match result {

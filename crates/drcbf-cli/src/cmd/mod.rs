@@ -3,6 +3,7 @@
 
 pub(crate) mod batch;
 pub(crate) mod calibrate;
+pub(crate) mod falsify;
 pub(crate) mod report;
 pub(crate) mod risk;
 pub(crate) mod run;

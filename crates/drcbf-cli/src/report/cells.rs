@@ -191,6 +191,11 @@ pub struct CellStats {
     pub cvar_checked_steps: usize,
     /// Of those, the world's CVaR above R (must be 0), total.
     pub cvar_check_violations: usize,
+    /// Mean `R − CVaR_world` over the checked steps of the cell: the conservatism
+    /// the ball paid (NaN without checked steps).
+    pub mean_cvar_slack: f64,
+    /// The smallest `R − CVaR_world` over them.
+    pub min_cvar_slack: f64,
     /// A baseline measure's own check, summed over the cell's episodes, with its
     /// coverage limit (`None` for every other measure).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -360,6 +365,23 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                 w1_to_samples: m(&|r| r.metrics.mean_w1_to_samples.unwrap_or(f64::NAN)),
                 cvar_checked_steps: ok.iter().map(|r| r.metrics.cvar_checked_steps).sum(),
                 cvar_check_violations: ok.iter().map(|r| r.metrics.cvar_check_violations).sum(),
+                mean_cvar_slack: {
+                    let (mut sum, mut n) = (0.0, 0usize);
+                    for r in ok.iter().filter(|r| r.metrics.cvar_checked_steps > 0) {
+                        sum += r.metrics.mean_cvar_slack * r.metrics.cvar_checked_steps as f64;
+                        n += r.metrics.cvar_checked_steps;
+                    }
+                    if n > 0 {
+                        sum / n as f64
+                    } else {
+                        f64::NAN
+                    }
+                },
+                min_cvar_slack: ok
+                    .iter()
+                    .filter(|r| r.metrics.cvar_checked_steps > 0)
+                    .map(|r| r.metrics.min_cvar_slack)
+                    .fold(f64::NAN, f64::min),
                 baseline: cell_baseline(&ok),
                 latency_p50_us: median(ok.iter().map(|r| r.timing.latency_p50_us).collect()),
                 latency_p99_us: median(ok.iter().map(|r| r.timing.latency_p99_us).collect()),

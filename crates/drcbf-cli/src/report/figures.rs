@@ -86,6 +86,8 @@ pub(super) fn write_figures(
     // Conservatism against N (unshifted, samples of the world): what each risk
     // layer's promise costs as the data grows.
     conservatism_vs_n_plots(dir, &batch, cells, &scen, files)?;
+    // The CVaR slack R − CVaR_world against ε, per N and samples source.
+    cvar_slack_plots(dir, &batch, cells, &scen, files)?;
     // Latency histogram per filter.
     latency_plot(dir, &batch, records, files)
 }
@@ -473,6 +475,60 @@ fn conservatism_vs_n_plots(
                     None,
                 )
             })
+        })
+        .map_err(|e| plot_err(&stem, e))?;
+        files.extend(out);
+    }
+    Ok(())
+}
+
+/// The mean CVaR slack `R − CVaR_world` over the held steps (the margin the ball
+/// pays above the world's own CVaR) against ε, one series per filter, N and
+/// samples source, in the unshifted cells.
+fn cvar_slack_plots(
+    dir: &Path,
+    batch: &str,
+    cells: &[CellStats],
+    scen: &[String],
+    files: &mut Vec<PathBuf>,
+) -> Result<(), BatchError> {
+    for s in scen {
+        let mut by: BTreeMap<String, Vec<(f64, f64, f64, f64)>> = BTreeMap::new();
+        for c in cells.iter().filter(|c| {
+            &c.scenario == s
+                && c.measure == Some(MeasureName::WassersteinBall)
+                && c.shift == "none"
+                && c.mean_cvar_slack.is_finite()
+        }) {
+            let name = format!(
+                "{} (N={}, {} samples)",
+                c.filter.as_str(),
+                c.n_samples,
+                c.samples
+            );
+            // The band runs from the smallest slack of the cell to its mean.
+            by.entry(name).or_default().push((
+                c.epsilon,
+                c.mean_cvar_slack,
+                c.min_cvar_slack.min(c.mean_cvar_slack),
+                c.mean_cvar_slack,
+            ));
+        }
+        if by.values().all(|v| v.len() < 2) {
+            continue;
+        }
+        let series: Vec<_> = by.into_iter().collect();
+        let stem = format!("cvar-slack-vs-epsilon-{s}");
+        let title = format!("{batch} · {s}: R − CVaR_world on the held steps (no shift)");
+        let out = render_both!(dir, stem, (900, 600), |root| {
+            draw_xy(
+                &root,
+                &title,
+                "ball radius ε (as h)",
+                "R − CVaR_world (mean; bar down to the smallest)",
+                &series,
+                Some((0.0, "0: R equals the world's CVaR")),
+            )
         })
         .map_err(|e| plot_err(&stem, e))?;
         files.extend(out);

@@ -214,6 +214,12 @@ metrics! {
         /// Of those, the world's CVaR above R beyond rounding (must be 0).
         #[serde(default)]
         cvar_check_violations: usize,
+        /// Mean of `R − CVaR_world` over them (NaN without any).
+        #[serde(default, with = "nonfinite")]
+        mean_cvar_slack: f64,
+        /// The smallest `R − CVaR_world` (NaN without any).
+        #[serde(default, with = "nonfinite")]
+        min_cvar_slack: f64,
         /// A baseline measure's own premise and promise
         /// ([`crate::metrics::baselines::BaselineCheck`]).
         #[serde(default, skip_serializing_if = "Option::is_none")]

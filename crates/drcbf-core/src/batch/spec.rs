@@ -454,11 +454,14 @@ impl BatchSpec {
                     // was left out.
                     // cvar-cbc reads α (and ε) from cvar or the ball only: a grid
                     // crossing it with the other measures runs those with it alone.
+                    let cbc_reads = |m: Option<MeasureName>| {
+                        matches!(m, Some(MeasureName::Cvar | MeasureName::WassersteinBall))
+                    };
+                    // Only when the grid has a measure it reads: else the cell
+                    // fails the plan below, as a mistake.
                     if job.filter == crate::filter::FilterKind::CvarCbc
-                        && !matches!(
-                            job.measure,
-                            Some(MeasureName::Cvar | MeasureName::WassersteinBall)
-                        )
+                        && !cbc_reads(job.measure)
+                        && self.measures.iter().any(|m| cbc_reads(Some(*m)))
                     {
                         skipped.push(format!(
                             "{cell}: cvar-cbc takes its α from cvar or wasserstein-ball only, not run"
@@ -467,7 +470,10 @@ impl BatchSpec {
                         continue;
                     }
                     if let Some(needed) = crate::risk::baselines::min_samples(&scn.measure()) {
-                        if scn.filter.n_samples < needed {
+                        // Only when another N of the grid runs: else the cell fails
+                        // the plan below with the least N.
+                        let some_n_runs = self.n_samples.iter().any(|&n| n >= needed);
+                        if scn.filter.n_samples < needed && some_n_runs {
                             skipped.push(format!(
                                 "{cell}: `{}` needs N ≥ {needed} at α = {}, not run",
                                 scn.filter.measure.as_str(),

@@ -335,10 +335,15 @@ impl FilterConfig {
                 return Err(invalid(
                     "n_samples",
                     self.n_samples,
-                    format!(
-                        "{:?} needs N ≥ {needed}: no order statistic of fewer samples keeps its promise",
-                        self.measure
-                    ),
+                    match self.measure {
+                        Measure::SampleVar { alpha, delta } => format!(
+                            "sample-var at α = {alpha}, δ = {delta} needs N ≥ {needed} (α^N ≤ δ): no order statistic of fewer samples bounds the VaR with probability 1 − δ"
+                        ),
+                        Measure::Conformal { alpha } => format!(
+                            "conformal at α = {alpha} needs N ≥ {needed} (⌈(N + 1)α⌉ ≤ N): no order statistic of fewer samples covers with probability α"
+                        ),
+                        _ => format!("needs N ≥ {needed}"),
+                    },
                 ));
             }
         }
