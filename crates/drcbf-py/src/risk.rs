@@ -44,14 +44,9 @@ pub(crate) fn measure_of(
     // The parameters are checked by the risk layer: one evaluation on a sample
     // inside the support finds a bad α, ε, λ or support before any step.
     let w = [support.map_or(0.0, |(lo, hi)| 0.5 * (lo + hi))];
+    // (Validation only: an order statistic needs more samples than this probe.)
     if w[0].is_finite() {
-        RiskEngine::new()
-            .estimate(
-                &measure,
-                &RiskInput::new(&w).with_noise(&w),
-                EvalPath::ClosedForm,
-            )
-            .py()?;
+        drcbf_core::risk::validate(&measure, &RiskInput::new(&w).with_noise(&w)).py()?;
     }
     Ok(measure)
 }
