@@ -411,3 +411,50 @@ fn where_the_premise_holds_the_worlds_cvar_is_below_r() {
         );
     }
 }
+
+/// The uncertain centre's planar premise is decided by W1 bounds: at ε above
+/// the upper bound it holds on the steps with R ≤ 0 (bar a few undecided), at ε
+/// below the lower bound it fails, in between it stays undecided — never counted
+/// as held; the theorem check holds where the premise does.
+#[test]
+fn the_planar_premise_is_decided_by_bounds() {
+    let run_at = |eps: f64| {
+        let scn = Scenario::builtin(
+            "dubins",
+            &[
+                "obstacles=[{kind=\"uncertain-centre\", name=\"obstacle_0\", centre=[1.6, 1.4], radius=0.3}]".into(),
+                "filter.measure=wasserstein-ball".into(),
+                format!("filter.epsilon={eps}"),
+                "filter.samples=world".into(),
+                "filter.n_samples=64".into(),
+                "duration_secs=4.0".into(),
+            ],
+        )
+        .unwrap();
+        run(&scn, FilterKind::DrCbf).0
+    };
+    for (eps, regime) in [(0.08, "held"), (0.01, "failed"), (0.045, "undecided")] {
+        let s = run_at(eps);
+        let all = s.premise_held + s.premise_failed + s.premise_undecided;
+        let [lo, hi] = s.mean_w1_bounds.expect("planar bounds");
+        println!(
+            "ε = {eps}: held {} failed {} undecided {} of {all}, R > 0 on {}, mean W1 bounds [{lo:.4}, {hi:.4}]",
+            s.premise_held, s.premise_failed, s.premise_undecided, s.risk_positive_steps
+        );
+        assert!(lo <= hi);
+        assert_eq!(s.theorem_violations, 0);
+        let decided_among_r_nonpositive =
+            |n: usize| n as f64 / (all - s.risk_positive_steps).max(1) as f64;
+        match regime {
+            "held" => assert!(decided_among_r_nonpositive(s.premise_held) > 0.9, "{s:?}"),
+            "failed" => assert!(
+                s.premise_held == 0 && s.premise_failed as f64 > 0.95 * all as f64,
+                "{s:?}"
+            ),
+            _ => assert!(
+                decided_among_r_nonpositive(s.premise_undecided) > 0.5 && s.premise_held < all / 10,
+                "{s:?}"
+            ),
+        }
+    }
+}

@@ -169,8 +169,10 @@ pub struct CellStats {
     pub violations_outside_premise: usize,
     /// Obstacle-steps with the premise held, total.
     pub premise_held: usize,
-    /// Obstacle-steps, total (held + failed).
+    /// Obstacle-steps, total (held + failed + undecided).
     pub obstacle_steps: usize,
+    /// Obstacle-steps whose premise could not be decided (planar noise), total.
+    pub premise_undecided: usize,
     /// Obstacle-steps with the premise on the support held, total.
     pub premise_on_support_held: usize,
     /// Of those, P_true > 1 − α + P(w ∉ support), total (must be 0).
@@ -334,7 +336,11 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                     let held: usize = ok.iter().map(|r| r.metrics.premise_held).sum();
                     let all: usize = ok
                         .iter()
-                        .map(|r| r.metrics.premise_held + r.metrics.premise_failed)
+                        .map(|r| {
+                            r.metrics.premise_held
+                                + r.metrics.premise_failed
+                                + r.metrics.premise_undecided
+                        })
                         .sum();
                     if all > 0 {
                         held as f64 / all as f64
@@ -346,8 +352,13 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                 premise_held: ok.iter().map(|r| r.metrics.premise_held).sum(),
                 obstacle_steps: ok
                     .iter()
-                    .map(|r| r.metrics.premise_held + r.metrics.premise_failed)
+                    .map(|r| {
+                        r.metrics.premise_held
+                            + r.metrics.premise_failed
+                            + r.metrics.premise_undecided
+                    })
                     .sum(),
+                premise_undecided: ok.iter().map(|r| r.metrics.premise_undecided).sum(),
                 premise_on_support_held: ok.iter().map(|r| r.metrics.premise_on_support_held).sum(),
                 support_bound_violations: ok
                     .iter()

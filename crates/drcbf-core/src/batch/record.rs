@@ -183,6 +183,9 @@ metrics! {
         /// Obstacle-steps where it failed.
         #[serde(default)]
         premise_failed: usize,
+        /// Obstacle-steps where it could not be decided (planar noise).
+        #[serde(default, skip_serializing_if = "crate::batch::record::is_zero")]
+        premise_undecided: usize,
         /// Obstacle-steps with the premise held and P_true > 1 − α (must be 0).
         #[serde(default)]
         theorem_violations: usize,
@@ -297,4 +300,8 @@ pub struct Timing {
     /// Wall time of the whole episode \[ms\].
     #[serde(with = "nonfinite")]
     pub episode_ms: f64,
+}
+
+pub(crate) fn is_zero(v: &usize) -> bool {
+    *v == 0
 }

@@ -136,6 +136,9 @@ pub struct EpisodeMetrics {
     sq_track: f64,
     w1_sum: f64,
     w1_count: usize,
+    /// Sums of the planar W1 bounds and their count.
+    planar_sum: (f64, f64),
+    planar_count: usize,
     t: Totals,
 }
 
@@ -147,6 +150,7 @@ struct Totals {
     max_risk: f64,
     premise_held: usize,
     premise_failed: usize,
+    premise_undecided: usize,
     theorem_violations: usize,
     first_theorem_violation: Option<String>,
     premise_on_support_held: usize,
@@ -226,6 +230,8 @@ impl EpisodeMetrics {
             sq_track: 0.0,
             w1_sum: 0.0,
             w1_count: 0,
+            planar_sum: (0.0, 0.0),
+            planar_count: 0,
             t: Totals {
                 min_clearance_m: f64::INFINITY,
                 steps_violating: 0,
@@ -233,6 +239,7 @@ impl EpisodeMetrics {
                 max_risk: f64::NEG_INFINITY,
                 premise_held: 0,
                 premise_failed: 0,
+                premise_undecided: 0,
                 theorem_violations: 0,
                 first_theorem_violation: None,
                 premise_on_support_held: 0,
@@ -307,6 +314,12 @@ impl EpisodeMetrics {
             } else {
                 f64::NAN
             };
+            // Planar noise (the uncertain centre, i.i.d. coordinates): W1 has no
+            // closed form, so the ball's premise is decided by bounds.
+            let planar = (b.noise_dim() == 2 && self.ball)
+                .then(|| premise::w1_bounds_iid2(world, s.filter.samples(j)));
+            (pr.w1_lower, pr.w1_upper) =
+                planar.map_or((pr.w1_to_samples, pr.w1_to_samples), |p| (p.lower, p.upper));
             let (outside, above) = match support {
                 None => (0.0, 0.0),
                 Some((lo, hi)) => match &self.outside_cache {
@@ -327,7 +340,11 @@ impl EpisodeMetrics {
             };
             let risk = diag.obstacles[j].risk;
             pr.risk_nonpositive = risk <= 0.0;
-            pr.holds = pr.w1_to_samples <= epsilon
+            pr.holds =
+                pr.w1_upper <= epsilon && pr.mass_outside_support == 0.0 && pr.risk_nonpositive;
+            pr.undecided = planar.is_some()
+                && !pr.holds
+                && (pr.w1_lower <= epsilon || pr.w1_lower.is_nan())
                 && pr.mass_outside_support == 0.0
                 && pr.risk_nonpositive;
             let exceeds = p_true > 1.0 - alpha + P_TOLERANCE;
@@ -400,6 +417,11 @@ impl EpisodeMetrics {
                 sum.realised_expected += p_true;
                 sum.realised_variance += p_true * (1.0 - p_true);
             }
+            if planar.is_some() && pr.w1_lower.is_finite() && pr.w1_upper.is_finite() {
+                self.planar_sum.0 += pr.w1_lower;
+                self.planar_sum.1 += pr.w1_upper;
+                self.planar_count += 1;
+            }
             if pr.w1_to_samples.is_finite() {
                 self.w1_sum += pr.w1_to_samples;
                 self.w1_count += 1;
@@ -410,7 +432,11 @@ impl EpisodeMetrics {
             if pr.holds {
                 sum.premise_held += 1;
             } else {
-                sum.premise_failed += 1;
+                if pr.undecided {
+                    sum.premise_undecided += 1;
+                } else {
+                    sum.premise_failed += 1;
+                }
                 if exceeds {
                     sum.violations_outside_premise += 1;
                 }
@@ -481,6 +507,7 @@ impl EpisodeMetrics {
             samples: scn.filter.samples,
             premise_held: t.premise_held,
             premise_failed: t.premise_failed,
+            premise_undecided: t.premise_undecided,
             theorem_violations: t.theorem_violations,
             first_theorem_violation: t.first_theorem_violation,
             premise_on_support_held: t.premise_on_support_held,
@@ -495,6 +522,10 @@ impl EpisodeMetrics {
                 f64::NAN
             },
             min_cvar_slack: finite_or_nan(t.cvar_slack_min),
+            mean_w1_bounds: (self.planar_count > 0).then(|| {
+                let n = self.planar_count as f64;
+                [self.planar_sum.0 / n, self.planar_sum.1 / n]
+            }),
             mean_w1_to_samples: if self.w1_count > 0 {
                 self.w1_sum / self.w1_count as f64
             } else {

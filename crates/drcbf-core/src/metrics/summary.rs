@@ -41,6 +41,10 @@ pub struct EpisodeSummary {
     /// Obstacle-steps where it did not (W1 > ε, mass outside the support, R > 0, or
     /// not evaluated).
     pub premise_failed: usize,
+    /// Obstacle-steps where the premise could not be decided (planar noise: the
+    /// W1 bounds straddle ε); neither held nor failed.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub premise_undecided: usize,
     /// Obstacle-steps with the premise held and `P_true > 1 − α`: must be 0.
     pub theorem_violations: usize,
     /// The first of them, in words (step, time, obstacle, P_true, W1), if any.
@@ -72,6 +76,10 @@ pub struct EpisodeSummary {
     /// Mean and largest W1 between the world's law and the controller's samples
     /// over the evaluated obstacle-steps.
     pub mean_w1_to_samples: f64,
+    /// Planar noise: the means of the W1 bounds `[lower, upper]` that decide its
+    /// premise (absent without planar noise under the ball).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mean_w1_bounds: Option<[f64; 2]>,
     /// See `mean_w1_to_samples`.
     pub max_w1_to_samples: f64,
     /// Largest mass of the world's law outside the declared support.
@@ -162,4 +170,8 @@ pub struct PathMetrics {
     pub stuck_events: Vec<StuckEvent>,
     /// Total time stuck \[s\].
     pub stuck_secs: f64,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }

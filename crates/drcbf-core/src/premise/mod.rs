@@ -29,7 +29,9 @@
 //! The theorem, the per-step check and what a violation means:
 //! `docs/math.md#the-guarantee-and-its-premise`.
 
+pub mod planar;
 mod step;
+pub use planar::{w1_bounds_iid2, PlanarW1};
 pub use step::{violation_probability, PremiseStep};
 
 use crate::noise::Noise;

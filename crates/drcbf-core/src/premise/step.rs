@@ -18,10 +18,19 @@ pub struct PremiseStep {
     pub w1_to_samples: f64,
     /// The world's mass outside the declared support (0 without a support).
     pub mass_outside_support: f64,
+    /// Bounds on that W1 where it has no closed form (the uncertain centre's
+    /// planar noise, [`super::planar`]); both equal `w1_to_samples` otherwise.
+    pub w1_lower: f64,
+    /// The upper bound.
+    pub w1_upper: f64,
     /// Whether the filter's own `R(x_t) ≤ 0` held on those samples.
     pub risk_nonpositive: bool,
-    /// `W1 ≤ ε`, no mass outside the support, and `R ≤ 0` (ε = 0 for measures other
-    /// than the ball, so the premise then never holds for a continuous law).
+    /// The premise could not be decided: `w1_lower ≤ ε < w1_upper` (and the rest
+    /// held). Counted apart, never as held.
+    pub undecided: bool,
+    /// `W1 ≤ ε` (its upper bound, for planar noise), no mass outside the support,
+    /// and `R ≤ 0` (ε = 0 for measures other than the ball, so the premise then
+    /// never holds for a continuous law).
     pub holds: bool,
     /// The premise held and `P_true > 1 − α` at the state the controller read (its
     /// estimate under `mismatch.state_noise_std`, where its `R` was evaluated): the

@@ -182,15 +182,30 @@ fn premise_line(scn: &Scenario, kind: FilterKind, e: &EpisodeSummary) -> String 
     } else {
         String::new()
     };
+    let undecided = if e.premise_undecided > 0 {
+        format!(
+            " ({} undecided: the planar W1 bounds straddle ε)",
+            e.premise_undecided
+        )
+    } else {
+        String::new()
+    };
+    let w1 = match e.mean_w1_bounds {
+        Some([lo, hi]) if !e.mean_w1_to_samples.is_finite() => {
+            format!("W1 to samples (planar, bounds) mean [{lo:.4}, {hi:.4}]")
+        }
+        _ => format!(
+            "W1 to samples mean {:.4} max {:.4}",
+            e.mean_w1_to_samples, e.max_w1_to_samples
+        ),
+    };
     format!(
-        "{:<18} premise held on {} of {} obstacle-steps · theorem violations {} · P_true > 1 − α outside the premise {} · W1 to samples mean {:.4} max {:.4}{cvar}",
+        "{:<18} premise held on {} of {} obstacle-steps{undecided} · theorem violations {} · P_true > 1 − α outside the premise {} · {w1}{cvar}",
         e.controller,
         e.premise_held,
-        e.premise_held + e.premise_failed,
+        e.premise_held + e.premise_failed + e.premise_undecided,
         e.theorem_violations,
         e.violations_outside_premise,
-        e.mean_w1_to_samples,
-        e.max_w1_to_samples
     )
 }
 
