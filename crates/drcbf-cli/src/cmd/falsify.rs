@@ -344,12 +344,19 @@ pub(crate) fn cmd_falsify(a: FalsifyArgs) -> Result<()> {
         cmd.push(s.clone());
     }
     let shown: Vec<String> = cmd.iter().map(|s| quote(s)).collect();
+    // The premise the filter's measure has: a baseline's own, else the ball's.
+    let held = match &worst.summary.baseline {
+        Some(b) => format!("{}'s premise held on {} obstacle-steps", b.measure, b.held),
+        None => format!(
+            "premise held on {} obstacle-steps",
+            worst.summary.premise_held
+        ),
+    };
     writeln!(
         out,
-        "worst of {evaluated} episodes: {} · outcome {} · premise held on {} obstacle-steps",
+        "worst of {evaluated} episodes: {} · outcome {} · {held}",
         describe(a.objective, &worst.summary),
         worst.summary.outcome.as_str(),
-        worst.summary.premise_held
     )?;
     writeln!(out, "reproduce: {}", shown.join(" "))?;
     Ok(())
