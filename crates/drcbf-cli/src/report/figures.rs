@@ -334,12 +334,8 @@ fn conservatism_plots(
         for c in cells.iter().filter(|c| {
             &c.scenario == s && c.measure == Some(MeasureName::WassersteinBall) && c.shift == "none"
         }) {
-            let e = if c.time_to_goal_secs.n > 0 {
-                reached_goal = true;
-                c.time_to_goal_secs
-            } else {
-                c.tracking_rmse_m
-            };
+            let (e, goal) = performance(c);
+            reached_goal |= goal;
             // The legend names the measure and the samples' source with the filter.
             let name = format!(
                 "{} (wasserstein-ball, N={}, {} samples)",
@@ -363,11 +359,7 @@ fn conservatism_plots(
         }
         let perf: Vec<_> = perf.into_iter().collect();
         let path: Vec<_> = path.into_iter().collect();
-        let perf_desc = if reached_goal {
-            "time to goal [s] (mean, 95% CI)"
-        } else {
-            "tracking RMSE [m] (mean, 95% CI)"
-        };
+        let perf_desc = performance_desc(reached_goal);
         let stem = format!("conservatism-vs-epsilon-{s}");
         let left = format!(
             "{batch} · {s}: {} against ε",
@@ -427,12 +419,8 @@ fn conservatism_vs_n_plots(
                     .or_default()
                     .push((x, m.mean, m.lo, m.hi));
             }
-            let e = if c.time_to_goal_secs.n > 0 {
-                reached_goal = true;
-                c.time_to_goal_secs
-            } else {
-                c.tracking_rmse_m
-            };
+            let (e, goal) = performance(c);
+            reached_goal |= goal;
             if e.mean.is_finite() {
                 perf.entry(name).or_default().push((x, e.mean, e.lo, e.hi));
             }
@@ -442,11 +430,7 @@ fn conservatism_vs_n_plots(
         }
         let clear: Vec<_> = clear.into_iter().collect();
         let perf: Vec<_> = perf.into_iter().collect();
-        let perf_desc = if reached_goal {
-            "time to goal [s] (mean, 95% CI)"
-        } else {
-            "tracking RMSE [m] (mean, 95% CI)"
-        };
+        let perf_desc = performance_desc(reached_goal);
         let stem = format!("conservatism-vs-n-{s}");
         let title = format!(
             "{batch} · {s}: what each risk layer costs against N (no shift, world samples)"
@@ -561,6 +545,25 @@ fn latency_plot(
     .map_err(|e| plot_err(&stem, e))?;
     files.extend(out);
     Ok(())
+}
+
+/// A cell's task performance: time to goal where episodes reached it (`true`),
+/// else the tracking RMSE (`false`).
+fn performance(c: &CellStats) -> (super::cells::Estimate, bool) {
+    if c.time_to_goal_secs.n > 0 {
+        (c.time_to_goal_secs, true)
+    } else {
+        (c.tracking_rmse_m, false)
+    }
+}
+
+/// The axis label of [`performance`].
+fn performance_desc(reached_goal: bool) -> &'static str {
+    if reached_goal {
+        "time to goal [s] (mean, 95% CI)"
+    } else {
+        "tracking RMSE [m] (mean, 95% CI)"
+    }
 }
 
 /// The legend name of a filter configuration: the filter, and its measure with ε
