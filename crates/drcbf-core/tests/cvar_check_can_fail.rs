@@ -94,6 +94,7 @@ fn episode(eps_filter: f64, seed: u64) -> EpisodeSummary {
             position: [x[0], x[1]],
             speed_mps: 0.0,
             world: &world,
+            adversary: None,
             filter: &filter,
             output: &out,
             realised_distance: &[None],

@@ -198,6 +198,10 @@ pub struct CellStats {
     pub mean_cvar_slack: f64,
     /// The smallest `R − CVaR_world` over them.
     pub min_cvar_slack: f64,
+    /// Largest `P_true` over the steps where the premise held, over the cell's
+    /// episodes: how close the world came to the promise `1 − α` (`None`: never held).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_p_premise_held: Option<f64>,
     /// A baseline measure's own check, summed over the cell's episodes, with its
     /// coverage limit (`None` for every other measure).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -393,6 +397,10 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
                     .filter(|r| r.metrics.cvar_checked_steps > 0)
                     .map(|r| r.metrics.min_cvar_slack)
                     .fold(f64::NAN, f64::min),
+                max_p_premise_held: ok
+                    .iter()
+                    .filter_map(|r| r.metrics.max_p_premise_held)
+                    .reduce(f64::max),
                 baseline: cell_baseline(&ok),
                 latency_p50_us: median(ok.iter().map(|r| r.timing.latency_p50_us).collect()),
                 latency_p99_us: median(ok.iter().map(|r| r.timing.latency_p99_us).collect()),

@@ -60,6 +60,18 @@ pub enum NoiseEntry {
     General,
 }
 
+impl NoiseEntry {
+    /// σ where `h = h₀ + σw` rises with a scalar w (1 for additive noise, σ for a
+    /// scaled entry with σ > 0); `None` otherwise.
+    pub fn rising_scale(&self) -> Option<f64> {
+        match *self {
+            NoiseEntry::Additive => Some(1.0),
+            NoiseEntry::Scaled { sigma, .. } if sigma > 0.0 => Some(sigma),
+            _ => None,
+        }
+    }
+}
+
 /// A safety constraint `h(x, w) ≤ 0` with analytic `∇ₓh` and `∇²ₓh`.
 ///
 /// `x` is the full state; `w` the noise sample (length [`Barrier::noise_dim`]).

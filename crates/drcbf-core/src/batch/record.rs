@@ -223,6 +223,10 @@ metrics! {
         /// The smallest `R − CVaR_world` (NaN without any).
         #[serde(default, with = "nonfinite")]
         min_cvar_slack: f64,
+        /// Largest `P_true` at the state read over the premise-held steps (`None`:
+        /// the premise never held).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        max_p_premise_held: Option<f64>,
         /// A baseline measure's own premise and promise
         /// ([`crate::metrics::baselines::BaselineCheck`]).
         #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -60,6 +60,20 @@ pub enum Shift {
         /// Threshold t of the chance `P(w > t)`.
         threshold: f64,
     },
+    /// The world plays, each step, the CVaR-worst law inside the W1 ball of radius
+    /// `radius` around the controller's own samples of the step
+    /// ([`SampleAdversary::SampleWorst`](crate::noise::SampleAdversary)): at
+    /// `radius = ε` it attains the ball's R. The samples' source is the job's.
+    SampleWorst {
+        /// Ball radius r ≥ 0 around the samples.
+        radius: f64,
+    },
+    /// The world plays, each step, the chance-worst law inside that ball
+    /// ([`SampleAdversary::SampleChanceWorst`](crate::noise::SampleAdversary)).
+    SampleChanceWorst {
+        /// Ball radius r ≥ 0 around the samples.
+        radius: f64,
+    },
     /// The world's law given whole, in the scenario files' schema
     /// (`{ kind = "law", law = { kind = "mixture", mean1 = 0.0, … } }`): the same
     /// table as `true_noise`, for laws no relative shift reaches.
@@ -82,6 +96,8 @@ impl Shift {
             Shift::Mixture { .. } => "mixture",
             Shift::CvarWorst { .. } => "cvar-worst",
             Shift::ChanceWorst { .. } => "chance-worst",
+            Shift::SampleWorst { .. } => "sample-worst",
+            Shift::SampleChanceWorst { .. } => "sample-chance-worst",
             Shift::Law { .. } => "law",
         }
     }
@@ -102,6 +118,8 @@ impl Shift {
             Shift::ChanceWorst { radius, threshold } => {
                 format!("chance-worst r={radius} @{threshold}")
             }
+            Shift::SampleWorst { radius } => format!("sample-worst r={radius}"),
+            Shift::SampleChanceWorst { radius } => format!("sample-chance-worst r={radius}"),
             Shift::Law { law } => format!("law {}", law.label()),
         }
     }
@@ -128,6 +146,8 @@ impl Shift {
                 radius: z(radius),
                 threshold: z(threshold),
             },
+            Shift::SampleWorst { radius } => Shift::SampleWorst { radius: z(radius) },
+            Shift::SampleChanceWorst { radius } => Shift::SampleChanceWorst { radius: z(radius) },
             Shift::Law { ref law } => Shift::Law { law: law.clone() },
         }
     }
@@ -148,12 +168,27 @@ impl Shift {
             Shift::ChanceWorst { radius, threshold } => {
                 vec![("radius", radius), ("threshold", threshold)]
             }
+            Shift::SampleWorst { radius } | Shift::SampleChanceWorst { radius } => {
+                vec![("radius", radius)]
+            }
             // Checked by the law's own validation.
             Shift::Law { .. } => vec![],
         }
     }
 
-    /// The true noise for a nominal law.
+    /// The adversary of a `sample-worst` / `sample-chance-worst` shift (`None` for
+    /// every shift that is a fixed law).
+    pub fn adversary(&self) -> Option<crate::noise::SampleAdversary> {
+        use crate::noise::SampleAdversary as A;
+        match *self {
+            Shift::SampleWorst { radius } => Some(A::SampleWorst { radius }),
+            Shift::SampleChanceWorst { radius } => Some(A::SampleChanceWorst { radius }),
+            _ => None,
+        }
+    }
+
+    /// The true noise for a nominal law (the nominal itself for an adversary that
+    /// answers the samples: [`Shift::adversary`]).
     pub fn apply(&self, nominal: &Noise) -> Result<Noise, String> {
         // The shift's own key is named, not the law field it would corrupt (a NaN
         // `dof` used to be reported as `noise.scale`).
@@ -178,6 +213,10 @@ impl Shift {
         if let Some(n) = adversarial {
             n.validate().map_err(|e| e.to_string())?;
             return Ok(n);
+        }
+        if let Some(a) = self.adversary() {
+            a.validate().map_err(|e| format!("`radius` {}", e.reason))?;
+            return Ok(nominal.clone());
         }
         if let Shift::Law { law } = self {
             law.validate().map_err(|e| e.to_string())?;
@@ -222,7 +261,11 @@ impl Shift {
                 std2: std,
                 weight,
             },
-            Shift::CvarWorst { .. } | Shift::ChanceWorst { .. } | Shift::Law { .. } => {
+            Shift::CvarWorst { .. }
+            | Shift::ChanceWorst { .. }
+            | Shift::SampleWorst { .. }
+            | Shift::SampleChanceWorst { .. }
+            | Shift::Law { .. } => {
                 unreachable!("handled above")
             }
         };

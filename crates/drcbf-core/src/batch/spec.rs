@@ -172,6 +172,9 @@ impl Job {
         s.filter.samples = self.samples;
         s.seed = self.seed;
         s.true_noise = self.shift.apply(&s.controller_noise)?;
+        if let Some(a) = self.shift.adversary() {
+            s.world.adversary = Some(a);
+        }
         if !self.mismatch.is_none() {
             s.mismatch = self.mismatch.clone();
         }

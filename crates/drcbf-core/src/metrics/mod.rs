@@ -4,14 +4,18 @@
 //! before the observers, and [`EpisodeMetrics::finish`] turns the totals into the
 //! [`EpisodeSummary`].
 
+mod adversary;
+pub use adversary::play_adversary;
 pub mod baselines;
+mod path;
 mod summary;
+use path::PathMeter;
 pub use summary::{EpisodeSummary, PathMetrics, StuckEvent};
 
 use crate::barrier::{Barrier, NoiseEntry};
 use crate::control::CircularReference;
 use crate::filter::{FilterKind, FilterOutput, SafetyFilter};
-use crate::noise::Noise;
+use crate::noise::{DiscreteLaw, Noise};
 use crate::outcome::Outcome;
 use crate::premise;
 use crate::premise::{violation_probability, PremiseStep};
@@ -61,6 +65,10 @@ pub struct MetricsStep<'a> {
     pub speed_mps: f64,
     /// The world's noise law at `time_secs`.
     pub world: &'a Noise,
+    /// Per obstacle, the law the world played this step instead of `world` when an
+    /// adversary answers the controller's samples (`world.adversary`): `None`
+    /// otherwise.
+    pub adversary: Option<&'a [DiscreteLaw]>,
     /// The filter after its step: its barriers and the samples the step used.
     pub filter: &'a SafetyFilter,
     /// The filter's input and diagnostics of the step.
@@ -116,6 +124,8 @@ pub struct EpisodeMetrics {
     clearance: Vec<f64>,
     premises: Vec<PremiseStep>,
     w1calc: premise::W1ToSamples,
+    /// Sorted samples for an adversary's W1.
+    scratch: Vec<f64>,
     /// World-law constants of the per-step premise, recomputed only when the law
     /// changes (at a shift).
     /// `(law, P(w ∉ [lo, hi]), P(w > hi))`.
@@ -167,6 +177,7 @@ struct Totals {
     realised_expected: f64,
     realised_variance: f64,
     max_p_violation: f64,
+    max_p_premise_held: f64,
     /// Summed over the steps until `finish`.
     mean_p_violation: f64,
     collision_steps: usize,
@@ -203,6 +214,7 @@ impl EpisodeMetrics {
             clearance: vec![0.0; n_obs],
             premises: vec![PremiseStep::default(); n_obs],
             w1calc: premise::W1ToSamples::new(),
+            scratch: Vec::with_capacity(scn.filter.n_samples),
             outside_cache: None,
             ball: matches!(scn.measure(), crate::risk::Measure::WassersteinBall { .. }),
             cvar_cache: None,
@@ -256,6 +268,7 @@ impl EpisodeMetrics {
                 realised_expected: 0.0,
                 realised_variance: 0.0,
                 max_p_violation: 0.0,
+                max_p_premise_held: f64::NEG_INFINITY,
                 mean_p_violation: 0.0,
                 collision_steps: 0,
                 path_length_m: 0.0,
@@ -304,12 +317,18 @@ impl EpisodeMetrics {
         }
         let (epsilon, support) = (self.epsilon, self.support);
         for (j, b) in s.filter.barriers().iter().enumerate() {
-            let p_true = violation_probability(b.as_ref(), x, world, &[]);
+            let played = s.adversary.and_then(|a| a.get(j));
+            let p_true = match played {
+                Some(law) => adversary::violation_probability(b.as_ref(), x, law),
+                None => violation_probability(b.as_ref(), x, world, &[]),
+            };
             self.p_true[j] = p_true;
             self.clearance[j] = crate::barrier::clearance(b.as_ref(), x);
             sum.min_clearance_m = sum.min_clearance_m.min(self.clearance[j]);
             let pr = &mut self.premises[j];
-            pr.w1_to_samples = if b.noise_dim() == 1 {
+            pr.w1_to_samples = if let Some(law) = played {
+                law.w1_to_samples(s.filter.samples(j), &mut self.scratch)
+            } else if b.noise_dim() == 1 {
                 self.w1calc.w1(world, s.filter.samples(j))
             } else {
                 f64::NAN
@@ -320,9 +339,10 @@ impl EpisodeMetrics {
                 .then(|| premise::w1_bounds_iid2(world, s.filter.samples(j)));
             (pr.w1_lower, pr.w1_upper) =
                 planar.map_or((pr.w1_to_samples, pr.w1_to_samples), |p| (p.lower, p.upper));
-            let (outside, above) = match support {
-                None => (0.0, 0.0),
-                Some((lo, hi)) => match &self.outside_cache {
+            let (outside, above) = match (support, played) {
+                (None, _) => (0.0, 0.0),
+                (Some((lo, hi)), Some(law)) => (law.mass_outside(lo, hi), law.sf(hi)),
+                (Some((lo, hi)), None) => match &self.outside_cache {
                     Some((law, m, a)) if law == world => (*m, *a),
                     _ => {
                         let (m, a) = (premise::mass_outside(world, lo, hi), world.sf(hi));
@@ -333,6 +353,10 @@ impl EpisodeMetrics {
             };
             pr.mass_outside_support = outside;
             pr.w1_clamped = match support {
+                // The adversary's moves go up and stop at hi: its law is on the
+                // support whenever the samples are.
+                Some(_) if played.is_some() && outside == 0.0 => pr.w1_to_samples,
+                Some(_) if played.is_some() => f64::NAN,
                 Some(s) if b.noise_dim() == 1 => {
                     self.w1calc.clamped_from(pr.w1_to_samples, world, s)
                 }
@@ -351,10 +375,10 @@ impl EpisodeMetrics {
             // The theorem bounds the violation probability at the state where R was
             // evaluated: the controller's estimate under state noise.
             let seen = s.observed;
-            let p_seen = if seen == x {
-                p_true
-            } else {
-                violation_probability(b.as_ref(), seen, world, &[])
+            let p_seen = match played {
+                _ if seen == x => p_true,
+                Some(law) => adversary::violation_probability(b.as_ref(), seen, law),
+                None => violation_probability(b.as_ref(), seen, world, &[]),
             };
             pr.theorem_violated = pr.holds && p_seen > 1.0 - alpha + P_TOLERANCE;
             pr.holds_on_support = pr.w1_clamped <= epsilon && pr.risk_nonpositive;
@@ -384,8 +408,9 @@ impl EpisodeMetrics {
                     _ => None,
                 };
                 if let Some(sigma) = scale {
-                    let cvar_w = match &self.cvar_cache {
-                        Some((law, c)) if law == world => *c,
+                    let cvar_w = match (&self.cvar_cache, played) {
+                        (_, Some(law)) => law.cvar_upper(alpha),
+                        (Some((law, c)), None) if law == world => *c,
                         _ => {
                             let c = world.cvar_upper(alpha);
                             self.cvar_cache = Some((world.clone(), c));
@@ -403,7 +428,9 @@ impl EpisodeMetrics {
                     }
                 }
             }
-            if let Some((setup, check)) = self.baseline.as_mut() {
+            // A baseline's premise check needs a fixed world law with its exact
+            // moments and quantiles: not run against an adversary's per-step law.
+            if let (Some((setup, check)), None) = (self.baseline.as_mut(), played) {
                 let c = match b.noise_entry(seen) {
                     NoiseEntry::Additive => Some((b.value(seen, &[0.0, 0.0]), 1.0)),
                     NoiseEntry::Scaled { sigma, .. } => Some((b.value(seen, &[0.0, 0.0]), sigma)),
@@ -431,6 +458,7 @@ impl EpisodeMetrics {
                 sum.max_mass_outside_support.max(pr.mass_outside_support);
             if pr.holds {
                 sum.premise_held += 1;
+                sum.max_p_premise_held = sum.max_p_premise_held.max(p_seen);
             } else {
                 if pr.undecided {
                     sum.premise_undecided += 1;
@@ -543,6 +571,7 @@ impl EpisodeMetrics {
                 t.realised_variance
             },
             max_p_violation: t.max_p_violation,
+            max_p_premise_held: (t.premise_held > 0).then_some(t.max_p_premise_held),
             mean_p_violation: if n > 0 {
                 t.mean_p_violation / n as f64
             } else {
@@ -563,232 +592,5 @@ impl EpisodeMetrics {
             shift_w1: scn.shift_w1(),
             alpha: self.alpha,
         }
-    }
-}
-
-/// Accumulates [`PathMetrics`] step by step.
-struct PathMeter {
-    reference: crate::control::CircularReference,
-    discs: Vec<([f64; 2], f64)>,
-    spec: crate::control::PathFollowingSpec,
-    sq: f64,
-    n: usize,
-    sq_away: f64,
-    n_away: usize,
-    angle0: f64,
-    angle: f64,
-    deviation: Vec<f64>,
-    slow_since: Option<f64>,
-    events: Vec<StuckEvent>,
-    margin_sum: Vec<f64>,
-    margin_n: usize,
-    /// `(t, unwrapped angle)` over the last progress window.
-    history: std::collections::VecDeque<(f64, f64)>,
-}
-
-impl PathMeter {
-    fn new(
-        reference: crate::control::CircularReference,
-        barriers: &[Box<dyn Barrier>],
-        spec: crate::control::PathFollowingSpec,
-        p0: [f64; 2],
-    ) -> Self {
-        let c = reference.centre;
-        let a0 = (p0[1] - c[1]).atan2(p0[0] - c[0]);
-        Self {
-            reference,
-            discs: barriers
-                .iter()
-                .map(|b| crate::barrier::disc(b.as_ref()).unwrap_or(([f64::NAN; 2], 0.0)))
-                .collect(),
-            spec,
-            sq: 0.0,
-            n: 0,
-            sq_away: 0.0,
-            n_away: 0,
-            angle0: a0,
-            angle: a0,
-            deviation: vec![0.0; barriers.len()],
-            slow_since: None,
-            events: Vec::new(),
-            margin_sum: vec![0.0; barriers.len()],
-            margin_n: 0,
-            history: std::collections::VecDeque::new(),
-        }
-    }
-
-    /// The margin `R − h` the filter's risk put on each barrier this step.
-    fn observe_margins(&mut self, obstacles: &[crate::filter::ObstacleDiagnostics]) {
-        if obstacles.len() != self.margin_sum.len() {
-            return;
-        }
-        for (m, o) in self.margin_sum.iter_mut().zip(obstacles) {
-            *m += o.risk - o.h;
-        }
-        self.margin_n += 1;
-    }
-
-    fn observe(&mut self, t: f64, p: [f64; 2], speed: f64) {
-        let e = crate::control::path::cross_track(&self.reference, p);
-        self.sq += e * e;
-        self.n += 1;
-        let mut away = true;
-        for (j, (c, rho)) in self.discs.iter().enumerate() {
-            if (p[0] - c[0]).hypot(p[1] - c[1]) <= 2.0 * rho {
-                away = false;
-                self.deviation[j] = self.deviation[j].max(e);
-            }
-        }
-        if away {
-            self.sq_away += e * e;
-            self.n_away += 1;
-        }
-        let c = self.reference.centre;
-        self.angle =
-            crate::control::path::unwrap_near((p[1] - c[1]).atan2(p[0] - c[0]), self.angle);
-        // Evaluated every step: it keeps the window's history.
-        let stalled = self.progress_stalled(t);
-        if speed < self.spec.stuck_speed_mps || stalled {
-            let since = *self.slow_since.get_or_insert(t);
-            let d = t - since;
-            match self.events.last_mut() {
-                Some(ev) if ev.start_secs == since => ev.duration_secs = d,
-                _ if d >= self.spec.stuck_secs => self.events.push(StuckEvent {
-                    start_secs: since,
-                    duration_secs: d,
-                }),
-                _ => {}
-            }
-        } else {
-            self.slow_since = None;
-        }
-    }
-
-    /// Whether the arc length travelled along the circle over the last full progress
-    /// window is below the progress threshold (false until a window has elapsed).
-    fn progress_stalled(&mut self, t: f64) -> bool {
-        let w = self.spec.stuck_window_secs;
-        if w <= 0.0 {
-            return false;
-        }
-        self.history.push_back((t, self.angle));
-        // Keep the newest sample at least a window old as the front.
-        while self.history.len() > 1 && self.history[1].0 <= t - w + 1e-9 {
-            self.history.pop_front();
-        }
-        match self.history.front() {
-            Some(&(t0, a0)) if t0 <= t - w + 1e-9 => {
-                let arc = (self.angle - a0) * self.reference.omega.signum() * self.reference.radius;
-                arc < self.spec.stuck_progress_m
-            }
-            _ => false,
-        }
-    }
-
-    /// The start of the stuck event under way, if the robot is stuck now.
-    fn stuck_since(&self) -> Option<f64> {
-        let since = self.slow_since?;
-        self.events
-            .last()
-            .filter(|e| e.start_secs == since)
-            .map(|e| e.start_secs)
-    }
-
-    fn finish(self) -> PathMetrics {
-        let rmse = |sq: f64, n: usize| {
-            if n > 0 {
-                (sq / n as f64).sqrt()
-            } else {
-                f64::NAN
-            }
-        };
-        let effective: Vec<([f64; 2], f64)> = self
-            .discs
-            .iter()
-            .zip(&self.margin_sum)
-            .map(|(&(c, rho), &m)| {
-                let m = if self.margin_n > 0 {
-                    m / self.margin_n as f64
-                } else {
-                    0.0
-                };
-                (c, (rho * rho + m).max(0.0).sqrt())
-            })
-            .collect();
-        PathMetrics {
-            clearing_path_dr_rmse_m: crate::control::path::clearing_path_rmse(
-                &self.reference,
-                &effective,
-            ),
-            effective_radius_m: effective.iter().map(|d| d.1).collect(),
-            cross_track_rmse_m: rmse(self.sq, self.n),
-            cross_track_rmse_away_m: rmse(self.sq_away, self.n_away),
-            clearing_path_rmse_m: crate::control::path::clearing_path_rmse(
-                &self.reference,
-                &self.discs,
-            ),
-            laps: (self.angle - self.angle0) * self.reference.omega.signum()
-                / std::f64::consts::TAU,
-            obstacle_deviation_m: self.deviation,
-            stuck_secs: self.events.iter().fold(0.0, |t, e| t + e.duration_secs),
-            stuck_events: self.events,
-        }
-    }
-}
-
-#[cfg(test)]
-mod stuck_tests {
-    use super::*;
-
-    fn meter() -> PathMeter {
-        let reference = crate::control::CircularReference {
-            centre: [0.0, 2.0],
-            radius: 1.5,
-            omega: 0.5,
-            phase: 0.0,
-        };
-        PathMeter::new(
-            reference,
-            &[],
-            crate::control::PathFollowingSpec::default(),
-            [1.5, 2.0],
-        )
-    }
-
-    /// A craft hovering at one spot on the circle with a speed that jitters between
-    /// 0.04 and 0.2 m/s (above the 0.05 m/s threshold most of the time): the speed
-    /// criterion alone never holds for 1 s, the net progress over the 2 s window is nil,
-    /// so one event is reported; the same speeds with the craft moving along the circle
-    /// at 0.75 m/s report none.
-    #[test]
-    fn a_craft_jittering_in_place_is_stuck_by_its_net_progress() {
-        let dt = 0.01;
-        let mut hover = meter();
-        let mut moving = meter();
-        for k in 0..600 {
-            let t = k as f64 * dt;
-            let jitter = if k % 3 == 0 { 0.04 } else { 0.2 };
-            // A 1 cm wobble about (1.5, 2.0).
-            let p = [1.5 + 0.01 * (7.0 * t).sin(), 2.0 + 0.01 * (5.0 * t).cos()];
-            hover.observe(t, p, jitter);
-            let a = 0.5 * t;
-            moving.observe(t, [1.5 * a.cos(), 2.0 + 1.5 * a.sin()], jitter);
-        }
-        let h = hover.finish();
-        assert_eq!(h.stuck_events.len(), 1, "{:?}", h.stuck_events);
-        // The window fills at t = 2 s; the stall is reported from then on.
-        let e = h.stuck_events[0];
-        assert!((e.start_secs - 2.0).abs() < 0.02, "{e:?}");
-        assert!(e.duration_secs > 3.9, "{e:?}");
-        assert!(moving.finish().stuck_events.is_empty());
-        // With the progress criterion off, the hover goes unreported (the gap).
-        let mut off = meter();
-        off.spec.stuck_window_secs = 0.0;
-        for k in 0..600 {
-            let t = k as f64 * dt;
-            let jitter = if k % 3 == 0 { 0.04 } else { 0.2 };
-            off.observe(t, [1.5, 2.0], jitter);
-        }
-        assert!(off.finish().stuck_events.is_empty());
     }
 }

@@ -98,6 +98,11 @@ pub struct EpisodeSummary {
     pub realised_variance: f64,
     /// Largest true violation probability over the run.
     pub max_p_violation: f64,
+    /// Largest `P_true` (at the state the controller read) over the steps where the
+    /// premise held: how close to its promise `1 − α` the world came (`None`
+    /// where the premise never held).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_p_premise_held: Option<f64>,
     /// Mean (over steps) of the largest per-obstacle true violation probability.
     pub mean_p_violation: f64,
     /// Steps in contact with an obstacle.

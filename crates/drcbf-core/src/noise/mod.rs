@@ -17,6 +17,8 @@ mod integrated;
 mod sampling;
 mod special;
 pub use special::*;
+mod sample_worst;
+pub use sample_worst::{DiscreteLaw, SampleAdversary};
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal, StandardNormal};

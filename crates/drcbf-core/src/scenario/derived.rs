@@ -55,6 +55,12 @@ impl Scenario {
         }
     }
 
+    /// The adversary the world plays at time `t` (`world.adversary`, from
+    /// `shift_start_secs` on), if any.
+    pub fn adversary_at(&self, t: f64) -> Option<crate::noise::SampleAdversary> {
+        self.world.adversary.filter(|_| t >= self.shift_start_secs)
+    }
+
     /// Number of control steps.
     pub fn n_steps(&self) -> usize {
         // Validation caps the ratio at `limits.max_steps`, so the cast is exact.
@@ -73,9 +79,16 @@ impl Scenario {
     ///   comonotone per-component coupling (true value ≥ `max(W1₁, √2·|Δmean|)`).
     ///   [`Scenario::shift_w1_kind`] says which.
     ///
+    /// Under a `world.adversary`, its radius: each step's law is that far (in W1)
+    /// from the controller's samples of the step, not from `controller_noise`.
+    ///
     /// The distance depends on the two laws only, so it is computed once per pair
     /// and thread (a batch cell's episodes share it) and remembered.
     pub fn shift_w1(&self) -> f64 {
+        // An adversary's law is at its radius from the controller's samples.
+        if let Some(a) = self.world.adversary {
+            return a.radius();
+        }
         let centre = self.has_centre_noise();
         let key = (centre, &self.controller_noise, &self.true_noise);
         if let Some(v) = SHIFT_W1.with(|c| {

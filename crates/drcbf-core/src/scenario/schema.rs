@@ -78,7 +78,7 @@ const TOP: [SchemaKey; 12] = [
     k("mismatch", "table", "-", "-", "none", "physics that departs from the controller's model"),
 ];
 
-const GOAL_AND_PATH: [SchemaKey; 19] = [
+const GOAL_AND_PATH: [SchemaKey; 21] = [
     k(
         "goal.state",
         "[float, …]",
@@ -214,6 +214,22 @@ const GOAL_AND_PATH: [SchemaKey; 19] = [
         "-",
         "\"off\"",
         "whether MuJoCo realises the world's noise as obstacle geometry (`realize` also read)",
+    ),
+    k(
+        "world.adversary.kind",
+        "\"sample-worst\" | \"sample-chance-worst\"",
+        "-",
+        "-",
+        "none",
+        "the world plays, each step and obstacle, the worst law in the W1 ball around the controller's own samples: for CVaR_α (the upper 1 − α tail moved up by radius/(1 − α), never above filter.support), or for P(h > 0) (the samples nearest below h = 0 moved just above it); replaces true_noise from shift_start_secs on",
+    ),
+    k(
+        "world.adversary.radius",
+        "float",
+        "as h",
+        "≥ 0",
+        "required",
+        "the ball's W1 radius around the samples (at filter.epsilon the sample-worst law attains R)",
     ),
     k(
         "limits.max_steps",

@@ -107,13 +107,19 @@ pub enum Realise {
 }
 
 /// The `[world]` table of a scenario.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorldSpec {
     /// `off` (default), `per-step` or `per-episode`. `realize` is the old spelling of
     /// the key, still read.
     #[serde(default, alias = "realize")]
     pub realise: Realise,
+    /// An adversary that plays, from `shift_start_secs` on, the worst law in the W1
+    /// ball around the controller's own samples of each step (per obstacle) instead
+    /// of `true_noise`; `true_noise` is then only what `filter.samples = "world"`
+    /// draws its data from. See [`SampleAdversary`](crate::noise::SampleAdversary).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adversary: Option<crate::noise::SampleAdversary>,
 }
 
 /// The Wasserstein radius as a scenario gives it.

@@ -525,6 +525,31 @@ impl Scenario {
 
     /// How the world's noise becomes physical, for the robot.
     fn validate_world(&self) -> Result<(), ScenarioError> {
+        if let Some(adv) = self.world.adversary {
+            adv.validate()
+                .map_err(|e| self.invalid(e.name, adv.radius(), e.reason))?;
+            if let Some(b) = self
+                .obstacles
+                .iter()
+                .find(|b| matches!(b, crate::barrier::BarrierSpec::UncertainCentre { .. }))
+            {
+                return Err(self.invalid(
+                    "world.adversary",
+                    adv.kind_name(),
+                    &format!(
+                        "needs scalar noise on every obstacle; `{}` has an uncertain centre (planar noise)",
+                        b.name()
+                    ),
+                ));
+            }
+            if self.world.realise == Realise::PerEpisode {
+                return Err(self.invalid(
+                    "world.adversary",
+                    adv.kind_name(),
+                    "plays a new law every step, so it cannot be realised once per episode (use world.realise = \"per-step\" or \"off\")",
+                ));
+            }
+        }
         if self.robot == Robot::DiffDrive && self.world.realise != Realise::Off {
             // The twin would be the look-ahead point's inflated disc measured from the
             // chassis: a different quantity from the one the barrier guards.

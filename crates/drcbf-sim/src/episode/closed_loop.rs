@@ -6,7 +6,8 @@ use std::time::{Duration, Instant};
 
 use drcbf_core::control::{CircleFollower, LookAheadGoToGoal, QuadcopterTracker};
 use drcbf_core::filter::{FilterKind, FilterOutput, SafetyFilter, SampleSource, StepDiagnostics};
-use drcbf_core::noise::Noise;
+use drcbf_core::metrics::play_adversary;
+use drcbf_core::noise::{DiscreteLaw, Noise};
 use drcbf_core::scenario::{QpObjective, Realise, Robot, Scenario};
 
 use super::mjcf::MjcfNominalController;
@@ -189,6 +190,9 @@ struct Episode {
     /// The law the realised noise was last drawn from (per-episode realisation
     /// draws again when a shift changes the law, so `w` follows the law in force).
     realised_under: Option<Noise>,
+    /// Per obstacle, the law a `world.adversary` played this step, and scratch.
+    played: Vec<DiscreteLaw>,
+    scratch: Vec<f64>,
 }
 
 impl Episode {
@@ -222,6 +226,10 @@ impl Episode {
             realised_distance: vec![None; n_obs],
             x,
             realised_under: None,
+            played: (0..n_obs)
+                .map(|_| DiscreteLaw::with_capacity(scn.filter.n_samples))
+                .collect(),
+            scratch: Vec::with_capacity(scn.filter.n_samples),
         })
     }
 
@@ -255,21 +263,24 @@ impl Episode {
         let x_obs = self.estimate.observe(x);
         let u_nom = self.nominal.input(t, x_obs);
         let world = scn.world_noise_at(t);
-        if fresh_noise(scn, step, world, self.realised_under.as_ref()) {
-            self.sources.realise(world);
-            if self.realised_under.as_ref() != Some(world) {
-                self.realised_under = Some(world.clone());
+        // An adversary answers the samples of this step: it plays after the filter.
+        let adversary = scn.adversary_at(t);
+        if adversary.is_none() {
+            if fresh_noise(scn, step, world, self.realised_under.as_ref()) {
+                self.sources.realise(world);
+                if self.realised_under.as_ref() != Some(world) {
+                    self.realised_under = Some(world.clone());
+                }
             }
-        }
-        if scn.world.realise != Realise::Off {
-            if let Err(e) = realise_and_measure(
+            if let Err(e) = realise_obstacles(
+                scn,
                 &mut self.plant,
                 self.filter.barriers(),
                 x,
                 &self.sources.current,
                 &mut self.realised_distance,
             ) {
-                return fail(end, format!("realised obstacles: {e}"));
+                return fail(end, e);
             }
         }
         // Filter, into the episode's output buffers: it allocates nothing per step.
@@ -282,11 +293,36 @@ impl Episode {
                     .step_with_sampler_into(t, x_obs, u_nom, &mut given, &mut self.out)
             }
         };
-        if scn.filter.samples == SampleSource::Window {
-            self.sources.observe();
-        }
         if let Err(e) = stepped {
             return fail(end, format!("filter: {e}"));
+        }
+        if let Some(adv) = adversary {
+            let hi = scn.filter.support.map(|s| s[1]);
+            let level = (scn.filter.alpha, hi);
+            play_adversary(
+                adv,
+                &self.filter,
+                x_obs,
+                level,
+                &mut self.played,
+                &mut self.scratch,
+            );
+            if scn.world.realise != Realise::Off || scn.filter.samples == SampleSource::Window {
+                self.sources.realise_from(&self.played);
+            }
+            if let Err(e) = realise_obstacles(
+                scn,
+                &mut self.plant,
+                self.filter.barriers(),
+                x,
+                &self.sources.current,
+                &mut self.realised_distance,
+            ) {
+                return fail(end, e);
+            }
+        }
+        if scn.filter.samples == SampleSource::Window {
+            self.sources.observe();
         }
         let filter_time = lap(t_filter);
         let t_physics = clock(timed);
@@ -311,6 +347,7 @@ impl Episode {
             position,
             speed_mps: speed,
             world,
+            adversary: adversary.map(|_| &self.played[..]),
             filter: &self.filter,
             output: &self.out,
             realised_distance: &self.realised_distance,
@@ -351,6 +388,23 @@ impl Episode {
         }
         ControlFlow::Continue(())
     }
+}
+
+/// Sets the realised twins from this step's noise `current` and measures the
+/// robot's distance to them, when the world is realised.
+fn realise_obstacles(
+    scn: &Scenario,
+    plant: &mut Plant,
+    barriers: &[Box<dyn drcbf_core::barrier::Barrier>],
+    x: &[f64],
+    current: &[Vec<f64>],
+    out: &mut Vec<Option<f64>>,
+) -> Result<(), String> {
+    if scn.world.realise == Realise::Off {
+        return Ok(());
+    }
+    realise_and_measure(plant, barriers, x, current, out)
+        .map_err(|e| format!("realised obstacles: {e}"))
 }
 
 /// Ends the episode at a contact with the obstacles `contacts`.

@@ -19,7 +19,7 @@ use drcbf_core::filter::{
     FilterConfig, FilterKind, FilterStatus, Objective, SafetyFilter, SampleSource, Sampler,
     SamplerError, StepDiagnostics,
 };
-use drcbf_core::noise::Noise;
+use drcbf_core::noise::{DiscreteLaw, Noise};
 use drcbf_core::scenario::{QpObjective, Realise, Scenario, BUILTIN_MODELS};
 
 mod closed_loop;
@@ -353,6 +353,15 @@ impl EpisodeSamples {
             for _ in 0..self.dims[j] {
                 cur.push(world.sample(&mut self.world_rng));
             }
+        }
+    }
+
+    /// The world realises this step's noise from the laws an adversary played, one
+    /// per obstacle (scalar noise).
+    fn realise_from(&mut self, laws: &[DiscreteLaw]) {
+        for (cur, law) in self.current.iter_mut().zip(laws) {
+            cur.clear();
+            cur.push(law.sample(&mut self.world_rng));
         }
     }
 

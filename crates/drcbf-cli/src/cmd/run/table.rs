@@ -78,11 +78,23 @@ pub(super) fn header(scn: &Scenario, kinds: &[FilterKind]) -> Vec<String> {
         Realise::PerStep => "realised in MuJoCo each step (world.realise = per-step)",
         Realise::PerEpisode => "realised in MuJoCo once per episode (world.realise = per-episode)",
     };
-    lines.push(format!(
-        "world noise: {} · W1 = {:.4} from the nominal · {realised}",
-        scn.true_noise.label(),
-        scn.shift_w1()
-    ));
+    lines.push(match scn.world.adversary {
+        Some(a) => format!(
+            "world noise: {} r = {} — each step the worst law in the W1 ball of radius r around the controller's own samples{} · {realised}",
+            a.kind_name(),
+            a.radius(),
+            if scn.shift_start_secs > 0.0 {
+                format!(" (from t = {} s)", scn.shift_start_secs)
+            } else {
+                String::new()
+            }
+        ),
+        None => format!(
+            "world noise: {} · W1 = {:.4} from the nominal · {realised}",
+            scn.true_noise.label(),
+            scn.shift_w1()
+        ),
+    });
     lines
 }
 
@@ -199,8 +211,14 @@ fn premise_line(scn: &Scenario, kind: FilterKind, e: &EpisodeSummary) -> String 
             e.mean_w1_to_samples, e.max_w1_to_samples
         ),
     };
+    let closest = e.max_p_premise_held.map_or(String::new(), |p| {
+        format!(
+            " (max P_true where it held {p:.4}, promise ≤ {:.4})",
+            1.0 - e.alpha
+        )
+    });
     format!(
-        "{:<18} premise held on {} of {} obstacle-steps{undecided} · theorem violations {} · P_true > 1 − α outside the premise {} · {w1}{cvar}",
+        "{:<18} premise held on {} of {} obstacle-steps{undecided} · theorem violations {}{closest} · P_true > 1 − α outside the premise {} · {w1}{cvar}",
         e.controller,
         e.premise_held,
         e.premise_held + e.premise_failed + e.premise_undecided,
