@@ -12,8 +12,10 @@
 use drcbf_core::barrier::{Barrier, BarrierSpec};
 use drcbf_core::dynamics::{rk4_step, Unicycle, UnicycleParams};
 use drcbf_core::filter::{FilterConfig, FilterKind, Gains, Objective, SafetyFilter};
-use drcbf_core::metrics::{EpisodeEnd, EpisodeMetrics, EpisodeSummary, MetricsStep};
-use drcbf_core::noise::Noise;
+use drcbf_core::metrics::{
+    play_adversary, EpisodeEnd, EpisodeMetrics, EpisodeSummary, MetricsStep,
+};
+use drcbf_core::noise::{Noise, SampleAdversary};
 use drcbf_core::outcome::Outcome;
 use drcbf_core::risk::Measure;
 use drcbf_core::scenario::Scenario;
@@ -24,8 +26,10 @@ use rand_chacha::ChaCha8Rng;
 const EPS: f64 = 0.05;
 
 /// One episode on dubins whose scenario claims the ball of radius `EPS` under the
-/// CVaR-worst law at r = `EPS`, the filter's R using radius `eps_filter`.
-fn episode(eps_filter: f64, seed: u64) -> EpisodeSummary {
+/// CVaR-worst law at r = `EPS` (around the nominal, or — `answer_samples` — around
+/// the controller's own samples of each step), the filter's R using radius
+/// `eps_filter`.
+fn episode(eps_filter: f64, seed: u64, answer_samples: bool) -> EpisodeSummary {
     let world = Noise::CvarWorst {
         base: Box::new(Noise::default()),
         alpha: 0.95,
@@ -33,17 +37,28 @@ fn episode(eps_filter: f64, seed: u64) -> EpisodeSummary {
         hi: None,
     };
     let world_toml = serde_json::to_string(&world).expect("law");
-    let scn = Scenario::builtin(
-        "dubins",
-        &[
-            "filter.measure=wasserstein-ball".into(),
-            format!("filter.epsilon={EPS}"),
-            "filter.samples=world".into(),
-            format!("true_noise={}", json_to_toml_inline(&world_toml)),
-        ],
-    )
-    .expect("scenario");
+    let mut sets = vec![
+        "filter.measure=wasserstein-ball".into(),
+        format!("filter.epsilon={EPS}"),
+        "filter.samples=world".into(),
+    ];
+    let adversary = SampleAdversary::SampleWorst { radius: EPS };
+    let world = if answer_samples {
+        // The world's samples (the data) are nominal draws; the law it plays is
+        // the worst one around them.
+        sets.push(format!(
+            "world.adversary={{kind='sample-worst', radius={EPS}}}"
+        ));
+        Noise::default()
+    } else {
+        sets.push(format!("true_noise={}", json_to_toml_inline(&world_toml)));
+        world
+    };
+    let scn = Scenario::builtin("dubins", &sets).expect("scenario");
     assert_eq!(scn.true_noise, world);
+    assert_eq!(scn.world.adversary.is_some(), answer_samples);
+    let mut played = Vec::new();
+    let mut scratch = Vec::new();
     let barriers = || -> Vec<Box<dyn Barrier>> {
         vec![BarrierSpec::Circle {
             name: "obstacle_0".into(),
@@ -86,6 +101,16 @@ fn episode(eps_filter: f64, seed: u64) -> EpisodeSummary {
         let out = filter
             .step_with_samples(t, x.as_slice(), None, &[&w])
             .expect("step");
+        if answer_samples {
+            play_adversary(
+                adversary,
+                &filter,
+                x.as_slice(),
+                (0.95, None),
+                &mut played,
+                &mut scratch,
+            );
+        }
         metrics.on_step(&MetricsStep {
             step,
             time_secs: t,
@@ -94,7 +119,7 @@ fn episode(eps_filter: f64, seed: u64) -> EpisodeSummary {
             position: [x[0], x[1]],
             speed_mps: 0.0,
             world: &world,
-            adversary: None,
+            adversary: answer_samples.then_some(&played[..]),
             filter: &filter,
             output: &out,
             realised_distance: &[None],
@@ -148,7 +173,7 @@ fn a_weakened_r_is_caught_by_the_cvar_check_and_not_by_the_p_true_check() {
     ] {
         let (mut held, mut checked, mut cvar_viol, mut theorem) = (0, 0, 0, 0);
         for seed in 1..=3 {
-            let s = episode(eps_filter, seed);
+            let s = episode(eps_filter, seed, false);
             held += s.premise_held;
             checked += s.cvar_checked_steps;
             cvar_viol += s.cvar_check_violations;
@@ -174,5 +199,38 @@ fn a_weakened_r_is_caught_by_the_cvar_check_and_not_by_the_p_true_check() {
             theorem, 0,
             "{label}: the P_true check alone does not: {totals:?}"
         );
+    }
+}
+
+/// Against the world that attains the bound (the sample-worst law at r = ε), the
+/// CVaR check is tight: the correct R equals the world's CVaR on every held step,
+/// and an R understated by as little as a millionth of its radius term fails the
+/// check on every held step — while the P_true check still reports nothing.
+#[test]
+fn against_the_sample_worst_world_any_understatement_fails_every_held_step() {
+    for (label, eps_filter) in [
+        ("correct", EPS),
+        ("radius × (1 − 1e-6)", EPS * (1.0 - 1e-6)),
+        ("radius / 4", EPS / 4.0),
+    ] {
+        let (mut held, mut checked, mut cvar_viol, mut theorem) = (0, 0, 0, 0);
+        let mut slack = f64::INFINITY;
+        for seed in 1..=2 {
+            let s = episode(eps_filter, seed, true);
+            held += s.premise_held;
+            checked += s.cvar_checked_steps;
+            cvar_viol += s.cvar_check_violations;
+            theorem += s.theorem_violations;
+            slack = slack.min(s.min_cvar_slack);
+        }
+        println!("{label}: premise held {held}, CVaR-checked {checked}, CVaR violations {cvar_viol}, theorem violations {theorem}, min R − CVaR_world {slack:e}");
+        assert!(held > 100 && checked == held, "{label}");
+        assert_eq!(theorem, 0, "{label}: the P_true check reports nothing");
+        if label == "correct" {
+            assert_eq!(cvar_viol, 0);
+            assert!(slack.abs() < 1e-9, "tight: {slack:e}");
+        } else {
+            assert_eq!(cvar_viol, held, "{label}: every held step fails");
+        }
     }
 }

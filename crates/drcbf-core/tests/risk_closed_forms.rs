@@ -520,3 +520,60 @@ fn reused_solver_gives_the_same_answers() {
         }
     }
 }
+
+/// The sample-worst law attains the ball's worst case: its CVaR equals the value
+/// of the ball's convex program (Clarabel) on the same samples without a
+/// support, and with one it is a law on the support inside the ball, so never
+/// above the program's value.
+#[test]
+fn the_sample_worst_law_attains_the_balls_program_value() {
+    use drcbf_core::noise::{DiscreteLaw, SampleAdversary};
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let (mut law, mut scratch) = (DiscreteLaw::default(), Vec::new());
+    let mut worst: f64 = 0.0;
+    for trial in 0..40 {
+        let n = [5, 20, 60, 100][trial % 4];
+        let alpha = [0.9, 0.95][trial % 2];
+        let eps = 0.01 + 0.002 * trial as f64;
+        let h0 = -0.3 + 0.01 * trial as f64;
+        let w: Vec<f64> = (0..n).map(|_| rng.random_range(-0.3..0.3)).collect();
+        let c: Vec<f64> = w.iter().map(|v| h0 + v).collect();
+        for support in [None, Some(Support { lo: -0.3, hi: 0.3 })] {
+            let m = Measure::WassersteinBall {
+                alpha,
+                epsilon: eps,
+                support,
+            };
+            let program = estimate(&m, &RiskInput::new(&c).with_noise(&w), EvalPath::Program)
+                .expect("program")
+                .value;
+            SampleAdversary::SampleWorst { radius: eps }.law_into(
+                &w,
+                alpha,
+                (h0, 1.0),
+                support.map(|s| s.hi),
+                &mut law,
+                &mut scratch,
+            );
+            let attained = h0 + law.cvar_upper(alpha);
+            assert!(law.w1_to_samples(&w, &mut scratch) <= eps);
+            match support {
+                None => {
+                    worst = worst.max((attained - program).abs());
+                    assert!(
+                        (attained - program).abs() < 1e-6 * (1.0 + program.abs()),
+                        "trial {trial}: law {attained} vs program {program}"
+                    );
+                }
+                Some(s) => {
+                    assert_eq!(law.mass_outside(s.lo, s.hi), 0.0);
+                    assert!(
+                        attained <= program + 1e-6,
+                        "trial {trial}: {attained} > {program}"
+                    );
+                }
+            }
+        }
+    }
+    println!("worst |CVaR(sample-worst) − program| without a support: {worst:e}");
+}

@@ -458,3 +458,90 @@ fn the_planar_premise_is_decided_by_bounds() {
         }
     }
 }
+
+/// Records, per step where the premise held, `|CVaR_world − R|` relative to
+/// `1 + |R|`, and the largest `P_true` there.
+#[derive(Default)]
+struct Tightness {
+    held: usize,
+    worst_gap: f64,
+    max_p_held: f64,
+}
+
+impl Observer for Tightness {
+    fn on_step(&mut self, v: &StepView<'_>) {
+        for (p, o) in v.premise.iter().zip(&v.diag.obstacles) {
+            if p.holds {
+                self.held += 1;
+                let gap = (p.cvar_world - o.risk).abs() / (1.0 + o.risk.abs());
+                self.worst_gap = self
+                    .worst_gap
+                    .max(if gap.is_nan() { f64::INFINITY } else { gap });
+            }
+        }
+        self.max_p_held = self
+            .max_p_held
+            .max(v.p_true.iter().copied().fold(0.0, f64::max));
+    }
+}
+
+/// At `r = ε` the sample-worst world attains the ball's bound: the world's CVaR
+/// equals R (to 1e-9) at every step where the premise held — so an R understated
+/// by any amount would fail the CVaR check there — for every sample source, on
+/// additive and on scaled (noisy-rim) noise, with the noise realised in MuJoCo.
+/// The chance-worst world in the same ball pushes `P_true` up to, never past, 1 − α.
+#[test]
+fn the_sample_worst_world_attains_r_at_radius_epsilon() {
+    let rim = "obstacles=[{kind='noisy-rim', name='obstacle', centre=[1.5, 1.5], radius=0.5, sigma0=1.0, sigma1=0.5, band=1.0}]";
+    let cases: [(&str, &[&str]); 4] = [
+        ("nominal samples", &[]),
+        ("world samples", &["filter.samples='world'"]),
+        ("window samples", &["filter.samples='window'"]),
+        ("noisy rim (scaled)", &[rim, "world.realise='off'"]),
+    ];
+    let mut worst_all: f64 = 0.0;
+    for (what, extra) in cases {
+        for kind in ["sample-worst", "sample-chance-worst"] {
+            let mut sets: Vec<String> = vec![
+                "filter.measure=wasserstein-ball".into(),
+                "filter.epsilon=0.05".into(),
+                "world.realise='per-step'".into(),
+                format!("world.adversary={{kind='{kind}', radius=0.05}}"),
+            ];
+            sets.extend(extra.iter().map(|s| s.to_string()));
+            let scn = Scenario::builtin("dubins", &sets).expect(what);
+            let shared = load_model(&scn).expect("model");
+            let mut obs = Tightness::default();
+            let s = run_episode(&scn, FilterKind::DrCbf, "dr-cbf", &shared, &mut obs).expect(what);
+            println!(
+                "{what}, {kind}: premise held {} of {} steps · CVaR checked {} · violations {} · worst |CVaR_world − R|/(1 + |R|) {:e} · max P_true where held {:?} · theorem violations {}",
+                s.premise_held,
+                s.premise_held + s.premise_failed,
+                s.cvar_checked_steps,
+                s.cvar_check_violations,
+                obs.worst_gap,
+                s.max_p_premise_held,
+                s.theorem_violations
+            );
+            assert!(obs.held > 300, "{what}: {} held", obs.held);
+            assert_eq!(s.cvar_checked_steps, s.premise_held, "{what}");
+            assert_eq!(s.cvar_check_violations, 0, "{what}");
+            assert_eq!(s.theorem_violations, 0, "{what}");
+            let p_held = s.max_p_premise_held.expect("held");
+            assert!(p_held <= 0.05 + 1e-9, "{what}: {p_held}");
+            if kind == "sample-worst" {
+                assert!(
+                    obs.worst_gap <= 1e-9,
+                    "{what}: CVaR_world − R off by {:e}",
+                    obs.worst_gap
+                );
+                worst_all = worst_all.max(obs.worst_gap);
+            } else {
+                // Every atom below the threshold within reach is moved across: the
+                // world comes within a step's reach of the promise.
+                assert!(p_held > 0.04, "{what}: max P_true where held {p_held}");
+            }
+        }
+    }
+    println!("worst |CVaR_world − R| / (1 + |R|) over all sample-worst steps: {worst_all:e}");
+}
