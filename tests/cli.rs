@@ -325,6 +325,57 @@ fn run_summary_and_step_log_carry_the_premise_of_the_guarantee() {
     assert!(lines.iter().any(|l| l["qp"]["solver"] == "active-set"));
 }
 
+/// `world.adversary` from the command line: the run table names it, the CVaR
+/// check's slack is 0 at r = ε (the world attains R), the summary says how close
+/// to 1 − α the chance adversary came, and a bad radius is one line, exit 2.
+#[cfg(feature = "mujoco")]
+#[test]
+fn run_against_a_world_that_answers_the_samples() {
+    let d = scratch("run-adversary");
+    let base = [
+        "run",
+        "dubins",
+        "--compare",
+        "dr-cbf",
+        "--set",
+        "filter.measure=wasserstein-ball",
+        "--set",
+        "filter.epsilon=0.05",
+    ];
+    let mut args: Vec<&str> = base.to_vec();
+    args.extend([
+        "--set",
+        "world.adversary={kind=\"sample-worst\", radius=0.05}",
+    ]);
+    let (code, out, err) = run(&d, &args, None);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("world noise: sample-worst r = 0.05"), "{out}");
+    assert!(out.contains("R − CVaR mean 0.0000 min 0.0000"), "{out}");
+    assert!(out.contains("above R 0 times"), "{out}");
+    let mut args: Vec<&str> = base.to_vec();
+    args.extend([
+        "--set",
+        "world.adversary={kind=\"sample-chance-worst\", radius=0.05}",
+        "--summary",
+        "s.json",
+    ]);
+    let (code, _, err) = run(&d, &args, None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("s.json")).unwrap()).unwrap();
+    let p = v["controllers"][0]["max_p_premise_held"].as_f64().unwrap();
+    assert!(p > 0.04 && p <= 0.05, "{p}");
+    let mut args: Vec<&str> = base.to_vec();
+    args.extend([
+        "--set",
+        "world.adversary={kind=\"sample-worst\", radius=-1}",
+    ]);
+    let (code, out, err) = run(&d, &args, None);
+    assert_eq!(code, 2, "{out}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("world.adversary.radius"), "{err}");
+}
+
 #[cfg(all(feature = "mujoco", feature = "rerun"))]
 fn run_with_path(dir: &Path, args: &[&str], path: &str) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_drcbf"))

@@ -255,6 +255,13 @@ fn violation_plots(
             let (head, body) = root.split_vertically(40);
             head.titled(&title, ("sans-serif", 22)).map_err(e2s)?;
             let areas = body.split_evenly((rows, cols));
+            // The sample-* shifts sit at W1 = r from each step's samples, not from
+            // the nominal: the axis says so when they are present.
+            let xlabel = if here.iter().any(|c| c.shift_kind.starts_with("sample-")) {
+                "W1 of the world's law from the nominal (sample-*: from the step's samples), as h"
+            } else {
+                "W1 of the world's law from the nominal (as h)"
+            };
             for (key, p) in keys.iter().zip(&panels) {
                 // Panels by source (rows) and N (columns).
                 let r = sources.iter().position(|x| **x == key.0).unwrap_or(0);
@@ -263,7 +270,7 @@ fn violation_plots(
                 draw_markers(
                     &areas[at],
                     &p.title,
-                    "W1 of the world's law from the nominal (as h)",
+                    xlabel,
                     "max over steps of P_true(h > 0), mean, 95% CI",
                     &p.configs,
                     &p.kinds,

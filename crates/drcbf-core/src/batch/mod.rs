@@ -186,6 +186,33 @@ base_seed = 0
     }
 
     #[test]
+    fn a_sample_worst_shift_sets_the_worlds_adversary_and_keeps_the_nominal() {
+        use crate::noise::SampleAdversary;
+        let spec = spec_with(
+            "shifts=[{kind='sample-worst', radius=0.02}, {kind='sample-chance-worst', radius=0.05}]",
+        )
+        .expect("sample shifts");
+        let jobs = spec.jobs();
+        let want = [
+            SampleAdversary::SampleWorst { radius: 0.02 },
+            SampleAdversary::SampleChanceWorst { radius: 0.05 },
+        ];
+        for want in want {
+            let job = jobs
+                .iter()
+                .find(|j| j.shift.adversary() == Some(want))
+                .expect("a job per shift");
+            let scn = job.scenario(&spec).expect("scenario");
+            assert_eq!(scn.world.adversary, Some(want));
+            assert_eq!(scn.true_noise, scn.controller_noise);
+            assert_eq!(scn.shift_w1(), want.radius());
+            assert_eq!(job.shift.kind_name(), want.kind_name());
+        }
+        let e = spec_with("shifts=[{kind='sample-worst', radius=-1.0}]").unwrap_err();
+        assert!(e.to_string().contains("radius"), "{e}");
+    }
+
+    #[test]
     fn a_shift_can_give_the_world_law_whole_in_the_scenario_schema() {
         // Before, a batch's mixture was `weight`/`offset` relative to the nominal and
         // no shift could give the scenario's `mean1`/`std1`/… table.

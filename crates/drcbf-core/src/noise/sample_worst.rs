@@ -160,15 +160,17 @@ impl DiscreteLaw {
 
     /// `P(W > t)`.
     pub fn sf(&self, t: f64) -> f64 {
-        self.atoms().filter(|&(v, _)| v > t).map(|(_, p)| p).sum()
+        // A fold from +0.0: `sum()` of no terms is −0.0.
+        self.atoms()
+            .filter(|&(v, _)| v > t)
+            .fold(0.0, |acc, (_, p)| acc + p)
     }
 
     /// `P(W ∉ [lo, hi])`.
     pub fn mass_outside(&self, lo: f64, hi: f64) -> f64 {
         self.atoms()
             .filter(|&(v, _)| v < lo || v > hi)
-            .map(|(_, p)| p)
-            .sum()
+            .fold(0.0, |acc, (_, p)| acc + p)
     }
 
     /// Upper `CVaR_α(W)`: the mean of the upper `1 − α` of the mass (the atom on

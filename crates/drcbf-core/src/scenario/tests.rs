@@ -162,6 +162,32 @@ fn hostile_overrides_fail_naming_the_key() {
         ("quadcopter", &["mismatch.servo_gain_scale=2"], "servo_gain"),
         ("diffdrive", &["world.realise='per-step'"], "world.realise"),
         (
+            "dubins",
+            &["world.adversary={kind='sample-worst', radius=-0.1}"],
+            "world.adversary.radius",
+        ),
+        (
+            "dubins",
+            &[
+                "world.adversary={kind='sample-chance-worst', radius=0.05}",
+                "world.realise='per-episode'",
+            ],
+            "once per episode",
+        ),
+        (
+            "dubins",
+            &[
+                "world.adversary={kind='sample-worst', radius=0.05}",
+                "obstacles=[{kind='uncertain-centre', name='obstacle', centre=[1.5, 1.5], radius=0.5}]",
+            ],
+            "uncertain centre",
+        ),
+        (
+            "dubins",
+            &["world.adversary={kind='sample-worst', r=0.05}"],
+            "world.adversary",
+        ),
+        (
             "quadcopter-path",
             &["path_following.max_lead_rad=-1"],
             "max_lead_rad",
