@@ -202,3 +202,19 @@ def test_a_recording_reads_back_as_arrays(tmp_path):
     assert "events/dr-cbf" in rec["events"]
     assert "dubins" in rec["legend"]
     assert "plane of motion" in rec["views"]
+
+
+def test_a_world_that_answers_the_samples_attains_r():
+    # world.adversary as a nested mapping: at r = ε the sample-worst law's CVaR is R
+    # on every held step (slack 0), and the chance-worst one comes close to 1 − α.
+    ball = {"filter.measure": "wasserstein-ball", "filter.epsilon": 0.05}
+    r = drcbf.run("dubins", compare=["dr-cbf"], set={**ball, "world.adversary": {"kind": "sample-worst", "radius": 0.05}})
+    m = r["dr-cbf"].summary
+    assert m["premise_held"] > 700 and m["cvar_checked_steps"] == m["premise_held"]
+    assert m["cvar_check_violations"] == 0
+    assert abs(m["min_cvar_slack"]) < 1e-9 and abs(m["mean_cvar_slack"]) < 1e-9
+    assert np.allclose(r["dr-cbf"].steps["w1_to_samples"], 0.05, atol=1e-12)
+    c = drcbf.run("dubins", compare=["dr-cbf"], set={**ball, "world.adversary": {"kind": "sample-chance-worst", "radius": 0.05}})
+    assert 0.04 < c["dr-cbf"].summary["max_p_premise_held"] <= 0.05
+    with pytest.raises(ValueError, match="world.adversary.radius"):
+        drcbf.run("dubins", set={"world.adversary": {"kind": "sample-worst", "radius": -1.0}})
