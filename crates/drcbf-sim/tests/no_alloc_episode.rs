@@ -46,8 +46,31 @@ fn dubins_episode_steps_allocate_nothing_after_warm_up() {
     let truth = Scenario::builtin("dubins", &["filter.samples=\"true\"".into()]).expect("scenario");
     let delayed =
         Scenario::builtin("dubins", &["mismatch.control_delay_steps=3".into()]).expect("scenario");
+    let adversary = Scenario::builtin(
+        "dubins",
+        &[
+            "filter.measure=\"wasserstein-ball\"".into(),
+            "filter.epsilon=0.05".into(),
+            "world.adversary={kind=\"sample-worst\", radius=0.05}".into(),
+        ],
+    )
+    .expect("scenario");
+    let chance = Scenario::builtin(
+        "dubins",
+        &[
+            "filter.samples=\"window\"".into(),
+            "world.adversary={kind=\"sample-chance-worst\", radius=0.01}".into(),
+        ],
+    )
+    .expect("scenario");
     for (name, scn, kind) in [
         ("cbf", &base, FilterKind::Cbf),
+        ("dr-cbf, sample-worst world", &adversary, FilterKind::DrCbf),
+        (
+            "dr-cbf, window samples, sample-chance-worst world",
+            &chance,
+            FilterKind::DrCbf,
+        ),
         ("dr-cbf", &base, FilterKind::DrCbf),
         ("dr-cbf, window samples", &window, FilterKind::DrCbf),
         ("dr-cbf, true samples", &truth, FilterKind::DrCbf),

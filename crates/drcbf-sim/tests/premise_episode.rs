@@ -460,17 +460,22 @@ fn the_planar_premise_is_decided_by_bounds() {
 }
 
 /// Records, per step where the premise held, `|CVaR_world − R|` relative to
-/// `1 + |R|`, and the largest `P_true` there.
+/// `1 + |R|`, and the smallest W1 of the law played to the samples.
 #[derive(Default)]
 struct Tightness {
     held: usize,
     worst_gap: f64,
-    max_p_held: f64,
+    /// Smallest W1 from the law played to the samples (the radius, every step).
+    min_w1: Option<f64>,
 }
 
 impl Observer for Tightness {
     fn on_step(&mut self, v: &StepView<'_>) {
         for (p, o) in v.premise.iter().zip(&v.diag.obstacles) {
+            self.min_w1 = Some(
+                self.min_w1
+                    .map_or(p.w1_to_samples, |m| m.min(p.w1_to_samples)),
+            );
             if p.holds {
                 self.held += 1;
                 let gap = (p.cvar_world - o.risk).abs() / (1.0 + o.risk.abs());
@@ -479,9 +484,6 @@ impl Observer for Tightness {
                     .max(if gap.is_nan() { f64::INFINITY } else { gap });
             }
         }
-        self.max_p_held = self
-            .max_p_held
-            .max(v.p_true.iter().copied().fold(0.0, f64::max));
     }
 }
 
@@ -524,6 +526,12 @@ fn the_sample_worst_world_attains_r_at_radius_epsilon() {
                 s.theorem_violations
             );
             assert!(obs.held > 300, "{what}: {} held", obs.held);
+            // The adversary played on every step: its law is r from the samples.
+            let w1 = obs.min_w1.expect("steps");
+            assert!(
+                w1 > 0.05 * (1.0 - 1e-12) && w1 <= 0.05,
+                "{what}, {kind}: W1 {w1}"
+            );
             assert_eq!(s.cvar_checked_steps, s.premise_held, "{what}");
             assert_eq!(s.cvar_check_violations, 0, "{what}");
             assert_eq!(s.theorem_violations, 0, "{what}");

@@ -80,7 +80,8 @@ impl SampleAdversary {
     /// not rise with w) the law is the samples' own. `scratch` is reused.
     ///
     /// The law's W1 to the samples (by [`DiscreteLaw::w1_to_samples`]) is at most
-    /// the radius: the budget is trimmed by the rounding the construction made.
+    /// the radius: where rounding puts it above, the budget is trimmed (by at most
+    /// a few parts in 1e8 of r, in practice a few in 1e15) and the law built again.
     pub fn law_into(
         &self,
         samples: &[f64],
@@ -92,7 +93,7 @@ impl SampleAdversary {
     ) {
         let r = self.radius();
         let mut budget = r;
-        for _ in 0..8 {
+        for k in 0..8 {
             out.set_empirical(samples);
             if sigma > 0.0 && budget > 0.0 {
                 match self {
@@ -106,9 +107,11 @@ impl SampleAdversary {
             if w1 <= r || w1.is_nan() {
                 return;
             }
-            budget -= (w1 - r) + r * f64::EPSILON;
+            // The excess is rounding of the W1 sum (≈ 1e-17 per unit of span), not
+            // of the budget: trim by more than it, growing ×16 a try (≤ 3e-8 r).
+            budget -= (w1 - r) + r * f64::EPSILON * 16f64.powi(k);
         }
-        // Rounding could not be trimmed away: no move at all is in any ball.
+        // Never reached in practice: no move at all is in any ball.
         out.set_empirical(samples);
     }
 }

@@ -209,3 +209,52 @@ fn draws_follow_the_weights() {
     let above = (0..n).filter(|_| law.sample(&mut rng) > 0.5).count() as f64 / n as f64;
     assert!((above - 0.75).abs() < 4.0 * (0.75f64 * 0.25 / n as f64).sqrt());
 }
+
+/// A window an adversary fed before: 10 distinct values over a span of 4.9 (the
+/// atoms it moved to earlier thresholds), threshold 4.733 (`h₀` of a step of
+/// `dubins`, window samples, `sample-chance-worst` r = 0.05). The W1 sum's
+/// rounding (1e-17) exceeded what a one-ulp trim of the budget removed, every try,
+/// and the law fell back to the samples' own: W1 = 0, no adversary on that step.
+#[test]
+fn a_wide_window_of_repeated_values_still_spends_the_radius() {
+    let counts = [
+        (-0.2658736514250279, 2),
+        (-0.08342834925120064, 53),
+        (-0.016125872260219172, 16),
+        (0.03281641967702653, 5),
+        (0.05650985225072637, 16),
+        (3.0417430760772746, 4),
+        (4.358641579628467, 1),
+        (4.366850333581211, 1),
+        (4.494988701782734, 1),
+        (4.62625586955747, 1),
+    ];
+    let mut s: Vec<f64> = counts
+        .iter()
+        .flat_map(|&(v, n)| std::iter::repeat_n(v, n))
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut scratch = Vec::new();
+    let mut law = DiscreteLaw::default();
+    let mut fewest: f64 = 1.0;
+    for trial in 0..50 {
+        // The same values in another order, as the window holds them.
+        for k in (1..s.len()).rev() {
+            s.swap(k, rand::Rng::random_range(&mut rng, 0..=k));
+        }
+        let h0 = -4.733148757002793 + 0.01 * trial as f64;
+        for adv in [
+            SampleAdversary::SampleChanceWorst { radius: 0.05 },
+            SampleAdversary::SampleWorst { radius: 0.05 },
+        ] {
+            adv.law_into(&s, 0.95, (h0, 1.0), None, &mut law, &mut scratch);
+            let w1 = law.w1_to_samples(&s, &mut scratch);
+            assert!(w1 <= 0.05, "trial {trial}: {w1}");
+            fewest = fewest.min(w1 / 0.05);
+        }
+    }
+    assert!(
+        fewest > 1.0 - 1e-12,
+        "a law spent only {fewest} of its radius"
+    );
+}
