@@ -1,7 +1,7 @@
 //! What the MJCF-derived model refuses, each refusal naming the element: free and
 //! ball joints, actuators not affine in their control, unlimited controls, force
 //! limits and constraints (unless the options allow them). The models it accepts
-//! are checked against closed forms and MuJoCo in `mjcf_model.rs`.
+//! are checked against closed forms and MuJoCo in `mjcf_model/`.
 
 use drcbf_core::dynamics::ControlAffine;
 use drcbf_sim::mjcf::ActuatorIssue;
