@@ -66,6 +66,10 @@ pub(crate) enum FalsifyObjective {
     CvarGap,
     /// Theorem, CVaR-check, support-bound and baseline defects (then max P_true).
     Violations,
+    /// The largest P_true on a step with the premise held: how close the world
+    /// comes to the promise 1 − α from inside it (with `world.adversary`, the
+    /// chance-worst law in the ball around each step's samples).
+    MaxPHeld,
 }
 
 impl FalsifyObjective {
@@ -76,6 +80,7 @@ impl FalsifyObjective {
             Self::MinClearance => "min-clearance",
             Self::CvarGap => "cvar-gap",
             Self::Violations => "violations",
+            Self::MaxPHeld => "max-p-held",
         }
     }
 }

@@ -149,6 +149,7 @@ fn score(o: FalsifyObjective, s: &EpisodeSummary) -> f64 {
         FalsifyObjective::MaxP => or_low(s.max_p_violation),
         FalsifyObjective::MinClearance => or_low(-s.min_clearance_m),
         FalsifyObjective::CvarGap => or_low(-s.min_cvar_slack),
+        FalsifyObjective::MaxPHeld => s.max_p_premise_held.map_or(f64::NEG_INFINITY, or_low),
         // Defects first; among equals, the largest P_true.
         FalsifyObjective::Violations => {
             let defects = s.theorem_violations
@@ -169,6 +170,14 @@ fn describe(o: FalsifyObjective, s: &EpisodeSummary) -> String {
             "max CVaR_world − R = {:?} on {} CVaR-checked steps",
             -s.min_cvar_slack, s.cvar_checked_steps
         ),
+        FalsifyObjective::MaxPHeld => match s.max_p_premise_held {
+            Some(p) => format!(
+                "max P_true where the premise held = {p:?} on {} held steps (promise ≤ {:.4})",
+                s.premise_held,
+                1.0 - s.alpha
+            ),
+            None => "the premise never held".to_owned(),
+        },
         FalsifyObjective::Violations => format!(
             "theorem violations {} · CVaR-check violations {} · support-bound violations {} · baseline defects {} · max P_true = {:?}",
             s.theorem_violations,
