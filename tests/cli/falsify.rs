@@ -29,6 +29,37 @@ fn shell_words(s: &str) -> Vec<String> {
     out
 }
 
+/// The number after `after` on the `worst of` line of a falsify output.
+fn worst_value(out: &str, after: &str) -> f64 {
+    let worst = out
+        .lines()
+        .find(|l| l.starts_with("worst of"))
+        .unwrap_or_else(|| panic!("{out}"));
+    worst
+        .split(after)
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{worst}"))
+}
+
+/// Runs the `reproduce:` command of a falsify output in `d`, and returns its
+/// first controller's summary.
+fn reproduce(d: &Path, out: &str) -> serde_json::Value {
+    let line = out
+        .lines()
+        .find_map(|l| l.strip_prefix("reproduce: drcbf "))
+        .unwrap_or_else(|| panic!("{out}"));
+    let mut args = shell_words(line);
+    args.extend(["--summary".into(), "reproduced.json".into()]);
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let (code, _, err) = run(d, &refs, None);
+    assert_eq!(code, 0, "{refs:?}: {err}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("reproduced.json")).unwrap()).unwrap();
+    s["controllers"][0].clone()
+}
+
 /// `falsify`: against the vanilla CBF it finds P_true > 1 − α within a small
 /// budget, and the command it prints reproduces the value bit for bit; against
 /// the DR-CBF with its premise checked it finds no theorem or CVaR-check
@@ -46,30 +77,11 @@ fn falsify_finds_the_cbf_failing_and_prints_a_command_that_reproduces_it() {
         None,
     );
     assert_eq!(code, 0, "{err}");
-    let worst = out
-        .lines()
-        .find(|l| l.starts_with("worst of 8 episodes"))
-        .unwrap_or_else(|| panic!("{out}"));
-    let p: f64 = worst
-        .split("max P_true = ")
-        .nth(1)
-        .and_then(|r| r.split(' ').next())
-        .and_then(|v| v.parse().ok())
-        .unwrap_or_else(|| panic!("{worst}"));
-    assert!(p > 0.05, "{worst}");
-    let line = out
-        .lines()
-        .find_map(|l| l.strip_prefix("reproduce: drcbf "))
-        .unwrap_or_else(|| panic!("{out}"));
-    let mut args = shell_words(line);
-    args.extend(["--summary".into(), "worst.json".into()]);
-    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-    let (code, _, err) = run(&d, &refs, None);
-    assert_eq!(code, 0, "{refs:?}: {err}");
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("worst.json")).unwrap()).unwrap();
+    assert!(out.contains("worst of 8 episodes"), "{out}");
+    let p = worst_value(&out, "max P_true = ");
+    assert!(p > 0.05, "{out}");
     assert_eq!(
-        s["controllers"][0]["max_p_violation"].as_f64(),
+        reproduce(&d, &out)["max_p_violation"].as_f64(),
         Some(p),
         "the printed command reproduces the worst case"
     );
@@ -133,26 +145,9 @@ fn falsify_finds_the_cbf_failing_and_prints_a_command_that_reproduces_it() {
         None,
     );
     assert_eq!(code, 0, "{err}");
-    let worst = out.lines().find(|l| l.starts_with("worst of")).unwrap();
-    let p: f64 = worst
-        .split("premise held = ")
-        .nth(1)
-        .and_then(|r| r.split(' ').next())
-        .and_then(|v| v.parse().ok())
-        .unwrap_or_else(|| panic!("{worst}"));
-    assert!(p > 0.04 && p <= 0.05, "{worst}");
-    let line = out
-        .lines()
-        .find_map(|l| l.strip_prefix("reproduce: drcbf "))
-        .unwrap_or_else(|| panic!("{out}"));
-    let mut args = shell_words(line);
-    args.extend(["--summary".into(), "held.json".into()]);
-    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-    let (code, _, err) = run(&d, &refs, None);
-    assert_eq!(code, 0, "{refs:?}: {err}");
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("held.json")).unwrap()).unwrap();
-    assert_eq!(s["controllers"][0]["max_p_premise_held"].as_f64(), Some(p));
+    let p = worst_value(&out, "premise held = ");
+    assert!(p > 0.04 && p <= 0.05, "{out}");
+    assert_eq!(reproduce(&d, &out)["max_p_premise_held"].as_f64(), Some(p));
 
     fails_with(
         &d,
