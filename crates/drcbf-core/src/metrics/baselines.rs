@@ -147,6 +147,40 @@ impl BaselineSetup {
         out
     }
 
+    /// One obstacle-step against a law an adversary built from this step's
+    /// samples ([`crate::noise::SampleAdversary`]): the samples are then no draws
+    /// of the world's law, so the order statistics' premise (i.i.d. draws) fails,
+    /// and the Gaussian form's (a Gaussian world) too; the moment bound's premise
+    /// (a finite variance) holds, and its exact row is checked with the played
+    /// law's own moments — Cantelli's bound holds for every law with them.
+    pub fn step_played(
+        &self,
+        played: &crate::noise::DiscreteLaw,
+        c: Option<(f64, f64)>,
+        risk: f64,
+        p_seen: f64,
+        tolerance: f64,
+    ) -> BaselineStep {
+        let mut out = BaselineStep::default();
+        let exceeds = p_seen > 1.0 - self.alpha + tolerance;
+        match (self.measure, c.filter(|&(_, s)| s >= 0.0)) {
+            (_, None) => out.state = PremiseState::Undecided,
+            (Measure::Moment { alpha }, Some((h0, sigma))) => {
+                let (mean, sd) = played.mean_and_std();
+                out.exact_risk = h0 + sigma * (mean + baselines::cantelli_score(alpha) * sd);
+                out.state = PremiseState::Held;
+                out.exact_row = out.exact_risk <= 0.0;
+                out.exact_row_violated = out.exact_row && exceeds;
+                out.optimistic = risk <= 0.0 && out.exact_risk > 0.0;
+                out.certified = risk <= 0.0;
+                out.certified_exceed = out.certified && exceeds;
+            }
+            _ => out.state = PremiseState::Failed,
+        }
+        out.exceed_outside = exceeds && out.state != PremiseState::Held;
+        out
+    }
+
     fn decide(
         &self,
         world: &Noise,

@@ -428,15 +428,16 @@ impl EpisodeMetrics {
                     }
                 }
             }
-            // A baseline's premise check needs a fixed world law with its exact
-            // moments and quantiles: not run against an adversary's per-step law.
-            if let (Some((setup, check)), None) = (self.baseline.as_mut(), played) {
+            if let Some((setup, check)) = self.baseline.as_mut() {
                 let c = match b.noise_entry(seen) {
                     NoiseEntry::Additive => Some((b.value(seen, &[0.0, 0.0]), 1.0)),
                     NoiseEntry::Scaled { sigma, .. } => Some((b.value(seen, &[0.0, 0.0]), sigma)),
                     _ => None,
                 };
-                check.add(&setup.step(world, c, risk, p_seen, P_TOLERANCE));
+                check.add(&match played {
+                    Some(law) => setup.step_played(law, c, risk, p_seen, P_TOLERANCE),
+                    None => setup.step(world, c, risk, p_seen, P_TOLERANCE),
+                });
             }
             if let Some(Some(d)) = s.realised_distance.get(j) {
                 sum.realised_steps += 1;

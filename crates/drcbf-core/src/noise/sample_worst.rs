@@ -192,6 +192,15 @@ impl DiscreteLaw {
         acc / tail
     }
 
+    /// `(E[W], sd(W))`, two-pass.
+    pub fn mean_and_std(&self) -> (f64, f64) {
+        let mean = self.atoms().fold(0.0, |acc, (v, p)| acc + p * v);
+        let var = self
+            .atoms()
+            .fold(0.0, |acc, (v, p)| acc + p * (v - mean) * (v - mean));
+        (mean, var.max(0.0).sqrt())
+    }
+
     /// A draw: atom `k` with probability `weights[k]`.
     pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> f64 {
         let u: f64 = rng.random();

@@ -143,3 +143,50 @@ fn exact_rows_hold_and_the_gaussian_premise_names_its_law() {
     assert_eq!(st.state, PremiseState::Failed);
     assert!(t3.sf(-h0) < 1.0 - alpha || !st.exact_row);
 }
+
+/// Against a law an adversary built from the step's samples: the order
+/// statistics' and the Gaussian form's premises fail (the samples are no draws
+/// of it, it is no Gaussian), and the moment bound's exact row — the played law's
+/// own moments — is never violated, over laws pushed to the chance-worst in the
+/// ball (Cantelli holds for every law).
+#[test]
+fn against_a_played_law_only_the_moment_premise_holds_and_its_rows_are_never_violated() {
+    use crate::noise::{DiscreteLaw, SampleAdversary};
+    let alpha = 0.95;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (mut law, mut scratch) = (DiscreteLaw::default(), Vec::new());
+    let moment = setup(Measure::Moment { alpha }, 100, SampleSource::World);
+    let mut check = BaselineCheck::new(moment.name());
+    let mut w = vec![0.0; 100];
+    for step in 0..3000 {
+        let h0 = -0.9 + 0.0003 * step as f64;
+        Noise::default().fill(&mut rng, &mut w);
+        let r = (step % 3) as f64 * 0.05;
+        SampleAdversary::SampleChanceWorst { radius: r }.law_into(
+            &w,
+            alpha,
+            (h0, 1.0),
+            None,
+            &mut law,
+            &mut scratch,
+        );
+        let p = law.sf(-h0);
+        let st = moment.step_played(&law, Some((h0, 1.0)), -1.0, p, 1e-9);
+        assert_eq!(st.state, PremiseState::Held);
+        let (m, sd) = law.mean_and_std();
+        let direct = h0 + m + (alpha / (1.0 - alpha)).sqrt() * sd;
+        assert!((st.exact_risk - direct).abs() < 1e-12);
+        check.add(&st);
+    }
+    assert!(check.exact_rows > 500, "{check:?}");
+    assert_eq!(check.exact_row_violations, 0, "{check:?}");
+    for m in [
+        Measure::Gaussian { alpha },
+        Measure::Conformal { alpha },
+        Measure::SampleVar { alpha, delta: 0.05 },
+    ] {
+        let st =
+            setup(m, 100, SampleSource::World).step_played(&law, Some((0.0, 1.0)), -1.0, 0.0, 1e-9);
+        assert_eq!(st.state, PremiseState::Failed, "{m:?}");
+    }
+}
