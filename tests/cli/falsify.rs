@@ -86,9 +86,9 @@ fn falsify_finds_the_cbf_failing_and_prints_a_command_that_reproduces_it() {
         "the printed command reproduces the worst case"
     );
 
-    let (code, out, err) = run(
-        &d,
-        &[
+    // The DR-CBF with the uncapped ball, as both searches below run it.
+    let dr_ball = |rest: &[&'static str]| -> Vec<&'static str> {
+        let mut a = vec![
             "falsify",
             "dubins",
             "--filter",
@@ -97,6 +97,13 @@ fn falsify_finds_the_cbf_failing_and_prints_a_command_that_reproduces_it() {
             "filter.measure=wasserstein-ball",
             "--set",
             "filter.epsilon=0.05",
+        ];
+        a.extend_from_slice(rest);
+        a
+    };
+    let (code, out, err) = run(
+        &d,
+        &dr_ball(&[
             "--set",
             "filter.samples=world",
             "--objective",
@@ -107,7 +114,7 @@ fn falsify_finds_the_cbf_failing_and_prints_a_command_that_reproduces_it() {
             "8",
             "--rounds",
             "2",
-        ],
+        ]),
         None,
     );
     assert_eq!(code, 0, "{err}");
@@ -124,15 +131,7 @@ fn falsify_finds_the_cbf_failing_and_prints_a_command_that_reproduces_it() {
     // samples, the closest approach to 1 − α, never past it, reproduced exactly.
     let (code, out, err) = run(
         &d,
-        &[
-            "falsify",
-            "dubins",
-            "--filter",
-            "dr-cbf",
-            "--set",
-            "filter.measure=wasserstein-ball",
-            "--set",
-            "filter.epsilon=0.05",
+        &dr_ball(&[
             "--set",
             "world.adversary={kind=\"sample-chance-worst\", radius=0.05}",
             "--objective",
@@ -141,7 +140,7 @@ fn falsify_finds_the_cbf_failing_and_prints_a_command_that_reproduces_it() {
             "4",
             "--rounds",
             "2",
-        ],
+        ]),
         None,
     );
     assert_eq!(code, 0, "{err}");
