@@ -56,6 +56,10 @@ pub enum Error {
     #[cfg(feature = "rerun")]
     #[error(transparent)]
     Record(#[from] drcbf_record::RecordError),
+    /// An application service: scenario loading, a run, the falsifier.
+    #[cfg(feature = "lab")]
+    #[error(transparent)]
+    Lab(#[from] drcbf_lab::LabError),
 }
 
 impl From<drcbf_core::ParamError> for Error {

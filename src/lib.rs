@@ -18,7 +18,8 @@
 //! barriers, dynamics, filters, scenarios, metrics, batch records) is pure Rust over
 //! plain vectors and never touches MuJoCo or Rerun; physics (`drcbf-sim`:
 //! [`sim`], [`episode`], feature `mujoco`), recordings (`drcbf-record`: [`record`],
-//! feature `rerun`) and the command line (`drcbf-cli`, feature `cli`) sit above it.
+//! feature `rerun`), the application services over both (`drcbf-lab`: [`lab`],
+//! feature `lab`) and the command line (`drcbf-cli`, feature `cli`) sit above it.
 //! The paths below are the same as when drcbf was one crate.
 
 pub use drcbf_core::{
@@ -27,31 +28,37 @@ pub use drcbf_core::{
 };
 
 /// Monte-Carlo batches: the batch file, its plan, records and stores
-/// (`drcbf-core`); with feature `cli`, the parallel runner and reports.
+/// (`drcbf-core`); with feature `lab`, the parallel runner and reports.
 pub mod batch {
-    #[cfg(feature = "cli")]
-    pub use drcbf_cli::report;
-    #[cfg(feature = "cli")]
-    pub use drcbf_cli::runner::{run_batch, run_job, BatchOutcome, RunOptions};
     pub use drcbf_core::batch::*;
+    #[cfg(feature = "lab")]
+    pub use drcbf_lab::report;
+    #[cfg(feature = "lab")]
+    pub use drcbf_lab::runner::{
+        run_batch, run_batch_with, run_job, BatchOutcome, Progress, RunOptions, Silent,
+    };
 }
 
 /// MuJoCo physics plant (feature `mujoco`): the `drcbf-sim` crate.
 #[cfg(feature = "mujoco")]
 pub use drcbf_sim as sim;
 
-/// The closed loop in MuJoCo (feature `mujoco`); with feature `rerun`, its
+/// The closed loop in MuJoCo (feature `mujoco`); with feature `lab`, its
 /// recording observer as [`episode::recording`].
 #[cfg(feature = "mujoco")]
 pub mod episode {
-    #[cfg(feature = "rerun")]
-    pub use drcbf_record::episode as recording;
+    #[cfg(feature = "lab")]
+    pub use drcbf_lab::recording;
     pub use drcbf_sim::episode::*;
 }
 
 /// Rerun recordings (feature `rerun`): the `drcbf-record` crate.
 #[cfg(feature = "rerun")]
 pub use drcbf_record as record;
+
+/// The application services (feature `lab`): the `drcbf-lab` crate.
+#[cfg(feature = "lab")]
+pub use drcbf_lab as lab;
 
 pub mod error;
 pub use error::{Error, Result};

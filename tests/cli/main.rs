@@ -441,13 +441,13 @@ fn spawn_without_a_working_viewer_exits_2_and_keeps_the_results() {
 #[test]
 fn run_blueprint_file_replaces_the_default_layout_and_bad_files_exit_2() {
     use drcbf::record::blueprint::view_names;
-    use rerun::blueprint::{Blueprint, BlueprintActivation, TextDocumentView};
+    use drcbf::record::rerun::blueprint::{Blueprint, BlueprintActivation, TextDocumentView};
 
     let d = scratch("blueprint");
     // A user's blueprint, saved for another application: it is moved to the
     // recording's, so it applies.
     {
-        let rec = rerun::RecordingStreamBuilder::new("someone-else")
+        let rec = drcbf::record::rerun::RecordingStreamBuilder::new("someone-else")
             .save(d.join("mine.rbl"))
             .unwrap();
         Blueprint::new(TextDocumentView::new("my own view"))

@@ -72,19 +72,6 @@ pub(crate) enum FalsifyObjective {
     MaxPHeld,
 }
 
-impl FalsifyObjective {
-    /// The spelling.
-    pub(crate) fn as_str(self) -> &'static str {
-        match self {
-            Self::MaxP => "max-p",
-            Self::MinClearance => "min-clearance",
-            Self::CvarGap => "cvar-gap",
-            Self::Violations => "violations",
-            Self::MaxPHeld => "max-p-held",
-        }
-    }
-}
-
 #[derive(Args, Debug)]
 pub(crate) struct FalsifyArgs {
     /// Built-in scenario (dubins, quadcopter, quadcopter-path, diffdrive); omit with --config.

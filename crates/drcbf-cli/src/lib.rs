@@ -1,6 +1,7 @@
-//! The `drcbf` command-line tool: argument parsing, the commands, the batch
-//! runner ([`runner`]) and reports ([`report`]). The binary is the facade package's
-//! `src/main.rs`, which calls [`main`].
+//! The `drcbf` command-line tool: argument parsing and printing over the
+//! application services of `drcbf-lab` (scenario loading, the batch runner,
+//! reports, the falsifier). The binary is the facade package's `src/main.rs`,
+//! which calls [`main`].
 
 // The output macros (`outln!`, `ewriteln!`, `out!`) come first, for the modules
 // after them.
@@ -8,9 +9,7 @@
 mod output;
 mod args;
 mod cmd;
-pub mod front;
-pub mod report;
-pub mod runner;
+mod progress;
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -49,7 +48,7 @@ pub fn main() -> ExitCode {
             let _ = writeln!(
                 std::io::stderr(),
                 "error: {} (see drcbf --help)",
-                front::printable(&clap_one_line(&e))
+                drcbf_lab::printable(&clap_one_line(&e))
             );
             return ExitCode::from(2);
         }
@@ -75,9 +74,9 @@ pub fn main() -> ExitCode {
             &results,
             out.as_deref(),
             if all_definitions {
-                report::Definitions::All
+                drcbf_lab::report::Definitions::All
             } else {
-                report::Definitions::Newest
+                drcbf_lab::report::Definitions::Newest
             },
         ),
         Command::Calibrate(a) => cmd::calibrate::cmd_calibrate(a),
@@ -87,7 +86,7 @@ pub fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            let msg = front::one_line(&e);
+            let msg = drcbf_lab::one_line(e.as_ref());
             // stderr may be closed too: nothing left to report to, the code says it.
             let _ = writeln!(std::io::stderr(), "error: {msg}");
             ExitCode::from(2)

@@ -15,12 +15,14 @@ use drcbf_core::filter::FilterError;
 use drcbf_core::fsio::OutputError;
 use drcbf_core::risk::RiskError;
 use drcbf_core::scenario::ScenarioError;
+use drcbf_lab::LabError;
 use drcbf_sim::episode::EpisodeError;
 use drcbf_sim::SimError;
 
 /// The exception for `e`, its message the CLI's one line.
 pub(crate) fn to_py(e: anyhow::Error) -> PyErr {
-    let msg = drcbf_cli::front::one_line(&e);
+    let e = unwrap_lab(e);
+    let msg = drcbf_lab::one_line(e.as_ref());
     for cause in e.chain() {
         if cause.is::<OutputError>()
             || matches!(
@@ -68,12 +70,41 @@ pub(crate) fn to_py(e: anyhow::Error) -> PyErr {
             )
             || c.downcast_ref::<FilterError>()
                 .is_some_and(filter_bad_value)
+            || c.downcast_ref::<LabError>().is_some_and(lab_bad_value)
     });
     if bad_value {
         PyValueError::new_err(msg)
     } else {
         PyRuntimeError::new_err(msg)
     }
+}
+
+/// The error a transparent [`LabError`] wraps, as itself: its type (a scenario's,
+/// a batch's, a file's) decides the exception.
+fn unwrap_lab(e: anyhow::Error) -> anyhow::Error {
+    match e.downcast::<LabError>() {
+        Ok(LabError::Scenario(s)) => s.into(),
+        Ok(LabError::Output(o)) => o.into(),
+        Ok(LabError::Batch(b)) => b.into(),
+        Ok(LabError::Episode(x)) => x.into(),
+        Ok(LabError::Io(i)) => i.into(),
+        Ok(other) => anyhow::Error::new(other),
+        Err(e) => e,
+    }
+}
+
+/// An application error caused by the input (a name, a parameter, a request the
+/// scenario cannot serve).
+fn lab_bad_value(e: &LabError) -> bool {
+    matches!(
+        e,
+        LabError::BothScenarioSources
+            | LabError::NoScenario
+            | LabError::UnknownController { .. }
+            | LabError::DuplicateController { .. }
+            | LabError::Parameter { .. }
+            | LabError::Unsupported(_)
+    )
 }
 
 /// A physics-layer error caused by the input (a model or scenario that does not fit).

@@ -16,6 +16,8 @@ use pyo3::types::{PyDict, PyList, PyString};
 
 use drcbf_core::batch::{self as core_batch, BatchSpec};
 use drcbf_core::scenario::{Scenario, BUILTINS};
+use drcbf_lab::runner::Progress;
+use drcbf_record::RecordSink;
 use drcbf_sim::episode::{Observer, StepView};
 
 use crate::arrays::{array1, array2};
@@ -112,12 +114,12 @@ fn scenario_and_file(
         s.contains('/') || s.ends_with(".toml") || !obj.is_instance_of::<PyString>();
     if is_name || !looks_like_path {
         Ok((
-            drcbf_cli::front::load_scenario(Some(&s), None, overrides).py()?,
+            drcbf_lab::front::load_scenario(Some(&s), None, overrides).py()?,
             None,
         ))
     } else {
         let file = PathBuf::from(&s);
-        let scn = drcbf_cli::front::load_scenario(None, Some(&file), overrides).py()?;
+        let scn = drcbf_lab::front::load_scenario(None, Some(&file), overrides).py()?;
         Ok((scn, Some(file)))
     }
 }
@@ -294,12 +296,12 @@ pub(crate) fn run<'py>(
         overrides.0.push(format!("seed={s}"));
     }
     let (scn, file) = scenario_and_file(scenario, &overrides.0)?;
-    let kinds = drcbf_cli::front::controllers(&compare, &scn)
-        .map_err(|e| value_error(drcbf_cli::front::one_line(&e)))?;
+    let kinds = drcbf_lab::front::controllers(&compare, &scn)
+        .map_err(|e| value_error(drcbf_lab::one_line(&e)))?;
     if let Some(p) = &save {
         drcbf_core::fsio::check_distinct(&[("save", p.as_path())]).py()?;
         // `save=` naming the scenario file or its model would replace the input.
-        for (name, input) in drcbf_cli::front::input_files(file.as_deref(), &scn) {
+        for (name, input) in drcbf_lab::front::input_files(file.as_deref(), &scn) {
             let name = if name == "--config" { "scenario" } else { name };
             drcbf_core::fsio::check_distinct(&[(name, input.as_path()), ("save", p.as_path())])
                 .py()?;
@@ -313,8 +315,10 @@ pub(crate) fn run<'py>(
         &stop,
         move || -> anyhow::Result<(String, Vec<Trace>)> {
             let shared = drcbf_sim::episode::load_model(&scn)?;
-            let mut recorder =
-                drcbf_record::episode::open(&scn, &shared, save.as_deref(), None, false)?;
+            let mut recorder = save
+                .clone()
+                .map(|p| drcbf_lab::recording::open(&scn, &shared, RecordSink::Save(p)))
+                .transpose()?;
             if let Some(r) = recorder.as_mut() {
                 let labels: Vec<String> = kinds.iter().map(|(_, l)| l.clone()).collect();
                 r.start(&labels, None)?;
@@ -329,9 +333,9 @@ pub(crate) fn run<'py>(
                     recorder.as_mut().map(|r| r as &mut dyn Observer),
                     &mut traces,
                 );
-                drcbf_cli::front::run_episodes(&scn, &kinds, &shared, &mut both)
+                drcbf_lab::front::run_episodes(&scn, &kinds, &shared, &mut both)
             };
-            let summary = drcbf_cli::front::summary_json(&scn, &summaries, failure.as_ref());
+            let summary = drcbf_lab::front::summary_json(&scn, &summaries, failure.as_ref());
             if let Some(r) = recorder {
                 if failure.is_some() {
                     r.abandon();
@@ -340,6 +344,7 @@ pub(crate) fn run<'py>(
                 }
             }
             if let Some(e) = failure {
+                let e = anyhow::Error::new(e);
                 if e.chain().any(|c| {
                     matches!(
                         c.downcast_ref::<drcbf_sim::episode::EpisodeError>(),
@@ -431,11 +436,10 @@ pub(crate) fn batch<'py>(
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
     let stop = Arc::new(AtomicBool::new(false));
-    let opts = drcbf_cli::runner::RunOptions {
+    let opts = drcbf_lab::runner::RunOptions {
         jobs,
         shard,
         out: out.clone(),
-        progress: false,
         cancel: Some(stop.clone()),
     };
     let write_report = report && shard.is_none();
@@ -443,7 +447,7 @@ pub(crate) fn batch<'py>(
         py,
         &stop,
         move || -> anyhow::Result<(String, Option<PathBuf>)> {
-            let o = drcbf_cli::runner::run_batch(&spec, &opts)?;
+            let o = drcbf_lab::runner::run_batch_with(&spec, &opts, &Notes)?;
             let summary = serde_json::json!({
                 "name": spec.name,
                 "ran": o.ran,
@@ -462,10 +466,10 @@ pub(crate) fn batch<'py>(
                     .map(|p| p.join("report"))
                     .unwrap_or_else(|| PathBuf::from("report"));
                 let hash = spec.batch_hash();
-                drcbf_cli::report::write_report(
+                drcbf_lab::report::write_report(
                     &opts.out,
                     &dir,
-                    drcbf_cli::report::Definitions::Of(&hash),
+                    drcbf_lab::report::Definitions::Of(&hash),
                 )?;
                 Some(dir)
             } else {
@@ -476,6 +480,16 @@ pub(crate) fn batch<'py>(
     )?;
     let (summary, dir) = done.map_err(to_py)?;
     Ok((summary, out, dir))
+}
+
+/// A batch's plan notes (a cell skipped, and why) on standard error, as the
+/// command line shows them; no progress bar.
+struct Notes;
+impl Progress for Notes {
+    fn note(&self, text: &str) {
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), "note: {text}");
+    }
 }
 
 /// The records of a results file as columns: `{name: [values]}` as JSON, nested

@@ -8,23 +8,23 @@
 
 use std::path::Path;
 
-use rerun::blueprint::components::{PanelState, PlayState};
-use rerun::blueprint::{
+use crate::rerun::blueprint::components::{PanelState, PlayState};
+use crate::rerun::blueprint::{
     Blueprint, BlueprintActivation, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel,
     Spatial3DView, Tabs, TextDocumentView, TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
-use rerun::components::TextLogLevel;
-use rerun::external::re_log_encoding::DecoderApp;
-use rerun::external::re_log_types::BlueprintActivationCommand;
-use rerun::external::re_sdk_types::blueprint::archetypes::{
+use crate::rerun::components::TextLogLevel;
+use crate::rerun::external::re_log_encoding::DecoderApp;
+use crate::rerun::external::re_log_types::BlueprintActivationCommand;
+use crate::rerun::external::re_sdk_types::blueprint::archetypes::{
     EyeControls3D, LineGrid3D, PlotLegend, TextLogColumns, TextLogRows,
 };
-use rerun::external::re_sdk_types::blueprint::components::{Corner2D, TextLogColumn};
-use rerun::external::re_sdk_types::blueprint::datatypes::{
+use crate::rerun::external::re_sdk_types::blueprint::components::{Corner2D, TextLogColumn};
+use crate::rerun::external::re_sdk_types::blueprint::datatypes::{
     TextLogColumn as ColumnSpec, TextLogColumnKind,
 };
-use rerun::log::LogMsg;
-use rerun::{
+use crate::rerun::log::LogMsg;
+use crate::rerun::{
     ApplicationId, AsComponents, EntityPath, RecordingStreamBuilder, SerializedComponentBatch,
     StoreId,
 };
@@ -226,6 +226,34 @@ fn include(paths: impl IntoIterator<Item = EntityPath>) -> Vec<String> {
     paths.into_iter().map(|p| format!("+ {p}")).collect()
 }
 
+/// The event log, debug events (QP status changes) filtered out, without the
+/// entity path column.
+fn events_view(properties: &mut Properties) -> ContainerLike {
+    let events: ContainerLike = TextLogView::new(view_names::EVENTS)
+        .with_origin(paths::events_root())
+        .into();
+    // QP status changes are debug events: many on a chattering run, and the
+    // ones that matter (relaxed, fallback) are warnings of their own.
+    let rows = TextLogRows::new().with_filter_by_log_level(
+        [TextLogLevel::INFO, TextLogLevel::WARN, TextLogLevel::ERROR].map(TextLogLevel::from),
+    );
+    property(properties, &events, "TextLogRows", &rows);
+    // The entity path column only repeats the controller, which the colour shows.
+    let column = |kind, visible: bool| {
+        TextLogColumn(ColumnSpec {
+            visible: visible.into(),
+            kind,
+        })
+    };
+    let columns = TextLogColumns::new().with_text_log_columns([
+        column(TextLogColumnKind::LogLevel, true),
+        column(TextLogColumnKind::Body, true),
+        column(TextLogColumnKind::EntityPath, false),
+    ]);
+    property(properties, &events, "TextLogColumns", &columns);
+    events
+}
+
 impl ViewLayout {
     fn per_controller(&self, f: impl Fn(&str) -> Vec<EntityPath>) -> Vec<EntityPath> {
         self.controllers.iter().flat_map(|c| f(c)).collect()
@@ -236,6 +264,29 @@ impl ViewLayout {
         f: impl Fn(&str, &str) -> EntityPath + Copy + 'a,
     ) -> impl Fn(&str) -> Vec<EntityPath> + 'a {
         move |c| self.obstacles.iter().map(|o| f(c, o)).collect()
+    }
+
+    /// The scene, seen from the layout's camera (if any) with a grid in the plane
+    /// looked at.
+    fn scene_view(&self, properties: &mut Properties) -> ContainerLike {
+        let scene: ContainerLike = Spatial3DView::new(view_names::SCENE)
+            .with_origin(paths::world())
+            .into();
+        if let Some(cam) = self.camera {
+            let f = |v: [f64; 3]| v.map(|x| x as f32);
+            let eye = EyeControls3D::new()
+                .with_position(f(cam.position))
+                .with_look_target(f(cam.look_target))
+                .with_eye_up(f(cam.up));
+            property(properties, &scene, "EyeControls3D", &eye);
+            // The grid lies in the plane looked at (through the look target's
+            // origin-parallel plane), as graph paper behind the motion.
+            let n = unit([0, 1, 2].map(|i| cam.position[i] - cam.look_target[i]));
+            let grid =
+                LineGrid3D::new().with_plane(crate::rerun::components::Plane3D::new(f(n), 0.0));
+            property(properties, &scene, "LineGrid3D", &grid);
+        }
+        scene
     }
 
     /// The default layout: the scene (large, left, seen straight at the plane of
@@ -249,22 +300,7 @@ impl ViewLayout {
     /// setter for (the scene's eye), as (blueprint path, components).
     fn build(&self) -> (Blueprint, Properties) {
         let mut properties = Properties::new();
-        let scene: ContainerLike = Spatial3DView::new(view_names::SCENE)
-            .with_origin(paths::world())
-            .into();
-        if let Some(cam) = self.camera {
-            let f = |v: [f64; 3]| v.map(|x| x as f32);
-            let eye = EyeControls3D::new()
-                .with_position(f(cam.position))
-                .with_look_target(f(cam.look_target))
-                .with_eye_up(f(cam.up));
-            property(&mut properties, &scene, "EyeControls3D", &eye);
-            // The grid lies in the plane looked at (through the look target's
-            // origin-parallel plane), as graph paper behind the motion.
-            let n = unit([0, 1, 2].map(|i| cam.position[i] - cam.look_target[i]));
-            let grid = LineGrid3D::new().with_plane(rerun::components::Plane3D::new(f(n), 0.0));
-            property(&mut properties, &scene, "LineGrid3D", &grid);
-        }
+        let scene = self.scene_view(&mut properties);
         let zero = paths::limit(paths::LIMIT_ZERO);
         let mut series = |name: &str, mut p: Vec<EntityPath>, limit: Option<&EntityPath>| {
             let legend = PlotLegend::new()
@@ -342,28 +378,7 @@ impl ViewLayout {
         ));
 
         let legend = TextDocumentView::new(view_names::LEGEND).with_origin(paths::legend());
-        let events: ContainerLike = TextLogView::new(view_names::EVENTS)
-            .with_origin(paths::events_root())
-            .into();
-        // QP status changes are debug events: many on a chattering run, and the
-        // ones that matter (relaxed, fallback) are warnings of their own.
-        let rows = TextLogRows::new().with_filter_by_log_level(
-            [TextLogLevel::INFO, TextLogLevel::WARN, TextLogLevel::ERROR].map(TextLogLevel::from),
-        );
-        property(&mut properties, &events, "TextLogRows", &rows);
-        // The entity path column only repeats the controller, which the colour shows.
-        let column = |kind, visible: bool| {
-            TextLogColumn(ColumnSpec {
-                visible: visible.into(),
-                kind,
-            })
-        };
-        let columns = TextLogColumns::new().with_text_log_columns([
-            column(TextLogColumnKind::LogLevel, true),
-            column(TextLogColumnKind::Body, true),
-            column(TextLogColumnKind::EntityPath, false),
-        ]);
-        property(&mut properties, &events, "TextLogColumns", &columns);
+        let events = events_view(&mut properties);
         let left = Vertical::new([
             scene,
             Horizontal::new([legend.into(), events])

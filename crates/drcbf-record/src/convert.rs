@@ -1,7 +1,7 @@
 //! Pure conversions from the plain-data types to Rerun's: colours, rotations,
 //! shapes, rings, and the bounded trajectory buffer.
 
-use rerun::{
+use crate::rerun::{
     datatypes::Mat3x3, Boxes3D, Capsules3D, Color, Cylinders3D, Ellipsoids3D, FillMode, Quaternion,
 };
 

@@ -44,7 +44,7 @@ pub enum RecordError {
         /// Which sink was being opened, with its path or URL.
         sink: String,
         /// Rerun's error.
-        source: Box<rerun::RecordingStreamError>,
+        source: Box<crate::rerun::RecordingStreamError>,
     },
     /// The viewer could not be spawned (usually: `rerun` is not on `PATH`).
     #[error(
@@ -52,7 +52,7 @@ pub enum RecordError {
     )]
     Spawn {
         /// Rerun's error.
-        source: Box<rerun::RecordingStreamError>,
+        source: Box<crate::rerun::RecordingStreamError>,
     },
     /// Logging to an entity failed (serialisation).
     #[error("cannot log {entity}: {source}")]
@@ -60,13 +60,13 @@ pub enum RecordError {
         /// The entity path.
         entity: String,
         /// Rerun's error.
-        source: Box<rerun::RecordingStreamError>,
+        source: Box<crate::rerun::RecordingStreamError>,
     },
     /// Flushing the recording to its sink failed.
     #[error("cannot flush the recording: {source}")]
     Flush {
         /// Rerun's error.
-        source: rerun::sink::SinkFlushError,
+        source: crate::rerun::sink::SinkFlushError,
     },
     /// Encoding the in-memory recording failed.
     #[error("cannot encode the in-memory recording: {message}")]

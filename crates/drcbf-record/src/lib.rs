@@ -1,6 +1,6 @@
 //! Rerun recordings of drcbf runs (feature `rerun`).
 //!
-//! A [`Recorder`] wraps a [`rerun::RecordingStream`] opened for one of the
+//! A [`Recorder`] wraps a [`crate::rerun::RecordingStream`] opened for one of the
 //! [`RecordSink`]s (`--save file.rrd`, `--connect [url]`, `--spawn`, or memory
 //! for tests). The closed loop hands it plain data — [`Scene`], [`GeomVisual`],
 //! [`StepRecord`] — and small `log_*` helpers turn that into Rerun archetypes at
@@ -33,11 +33,11 @@
 
 pub mod blueprint;
 mod convert;
-pub mod episode;
 mod error;
 pub mod paths;
 pub mod readback;
 mod recorder;
+pub mod rerun;
 mod types;
 
 pub use blueprint::{read_blueprint_file, BlueprintMessages, Camera, ViewLayout};

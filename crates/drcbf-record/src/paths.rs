@@ -43,7 +43,7 @@
 //! Timelines: `step` (sequence) and `sim_time` (duration, seconds), set per step
 //! on the logging thread.
 
-use rerun::{EntityPath, EntityPathPart};
+use crate::rerun::{EntityPath, EntityPathPart};
 
 /// Name of the sequence timeline: the control step index.
 pub const TIMELINE_STEP: &str = "step";

@@ -4,11 +4,11 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use rerun::external::arrow::array::{
+use crate::rerun::external::arrow::array::{
     Array, Float64Array, LargeStringArray, StringArray, UInt32Array,
 };
-use rerun::external::re_log_encoding::DecoderApp;
-use rerun::log::{Chunk, LogMsg};
+use crate::rerun::external::re_log_encoding::DecoderApp;
+use crate::rerun::log::{Chunk, LogMsg};
 
 use super::RecordError;
 

@@ -8,7 +8,7 @@ use anyhow::{anyhow, Result};
 use drcbf_core::batch::{self, BatchSpec};
 
 use crate::args::{BatchArgs, BatchSub};
-use crate::runner::{self, BatchOutcome, RunOptions};
+use drcbf_lab::runner::{self, BatchOutcome, RunOptions};
 
 /// `drcbf batch`: runs (or resumes) a batch, then writes its report; or merges
 /// shard outputs.
@@ -55,20 +55,20 @@ pub(crate) fn cmd_batch(a: BatchArgs) -> Result<()> {
         jobs,
         shard,
         out: out.clone(),
-        progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         cancel: None,
     };
+    let bar = crate::progress::Bar::new(std::io::IsTerminal::is_terminal(&std::io::stderr()));
     let t0 = std::time::Instant::now();
-    let o = runner::run_batch(&spec, &opts)?;
+    let o = runner::run_batch_with(&spec, &opts, &bar)?;
     let secs = t0.elapsed().as_secs_f64();
     // The report is written before anything goes to standard output, which may be
     // a closed pipe (`drcbf batch f.toml | true`): the results never come without it.
     let report = if !a.no_report && shard.is_none() {
         let hash = spec.batch_hash();
-        Some(crate::report::write_report(
+        Some(drcbf_lab::report::write_report(
             &out,
             &report_dir,
-            crate::report::Definitions::Of(&hash),
+            drcbf_lab::report::Definitions::Of(&hash),
         )?)
     } else {
         None
@@ -88,7 +88,7 @@ pub(crate) fn cmd_batch(a: BatchArgs) -> Result<()> {
 /// `drcbf batch merge`: combines shard outputs into `out`.
 fn cmd_merge(out: &Path, inputs: &[PathBuf], allow_missing: bool) -> Result<()> {
     // The output must not be one of the shards it reads.
-    crate::front::check_not_inputs(
+    drcbf_lab::front::check_not_inputs(
         &[("--out", out)],
         inputs.iter().map(|p| ("an input shard", p.as_path())),
     )?;

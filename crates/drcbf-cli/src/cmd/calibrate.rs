@@ -1,7 +1,7 @@
 //! `drcbf calibrate`: ε from data, the simulated (1 − β) quantile of W1(P, P̂_N)
 //! next to the DKW bound, as a table or JSON.
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 
 use crate::args::{CalibrateArgs, Format};
 
@@ -11,29 +11,7 @@ pub(crate) fn cmd_calibrate(a: CalibrateArgs) -> Result<()> {
         return calibrate_samples(&a, src);
     }
     let scn = super::load_scenario(a.scenario.as_deref(), a.config.as_deref(), &a.set)?;
-    if a.reps == 0 || a.reps > 1_000_000 {
-        bail!("--reps {} must be in 1..=1000000", a.reps);
-    }
-    if let Some(n) = a.n.iter().find(|n| **n == 0 || **n > 100_000) {
-        bail!("--n {n} must be in 1..=100000");
-    }
-    if let Some(c) = a.confidence.iter().find(|c| !(**c > 0.0 && **c < 1.0)) {
-        bail!("--confidence {c} must be in (0, 1)");
-    }
-    let support = scn.filter.support.map(|[lo, hi]| (lo, hi));
-    let mut rows = vec![];
-    for &n in &a.n {
-        for &c in &a.confidence {
-            rows.push(drcbf_core::calibration::calibrate(
-                &scn.true_noise,
-                n,
-                c,
-                support,
-                a.reps,
-                a.seed,
-            ));
-        }
-    }
+    let rows = drcbf_lab::calibrate::scenario_table(&scn, &a.n, &a.confidence, a.reps, a.seed)?;
     match a.format {
         Format::Json => outln!(
             "{}",

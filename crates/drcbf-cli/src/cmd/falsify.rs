@@ -1,191 +1,23 @@
-//! `drcbf falsify`: a seeded cross-entropy search for the worst episode of one
-//! filter — over the start position (a box around the scenario's), the world's
-//! law within a W1 radius of the scenario's (a translation δ, then the CVaR-worst
-//! push-forward of radius r, with |δ| + r ≤ the radius, so W1 ≤ it), and the
-//! episode seed — printing the worst case found as the `drcbf run` command that
-//! reproduces it exactly.
-//!
-//! Every candidate of a round (parameters and seed) is drawn from the search's own
-//! RNG before any episode runs, and episodes are independent, so the result does
-//! not depend on `--jobs`.
+//! `drcbf falsify`: the falsifier's search (`drcbf_lab::falsify`), its log on
+//! standard output and the `drcbf run` command that reproduces the worst case.
 
 use std::io::Write;
 
-use anyhow::{bail, Context, Result};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
+use anyhow::Result;
 
-use drcbf_core::noise::Noise;
-use drcbf_core::scenario::Scenario;
-use drcbf_sim::episode::{self, EpisodeSummary, NoObserver};
+use drcbf_lab::falsify::{self, Objective, Search};
 
 use crate::args::{FalsifyArgs, FalsifyObjective};
 
-/// One candidate: start offset, translation, CVaR-worst radius, seed.
-#[derive(Debug, Clone, Copy)]
-struct Candidate {
-    dx: f64,
-    dy: f64,
-    delta: f64,
-    radius: f64,
-    seed: u64,
-}
-
-/// A candidate with its episode's score (larger is worse for the filter).
-#[derive(Debug, Clone)]
-struct Scored {
-    c: Candidate,
-    score: f64,
-    summary: EpisodeSummary,
-}
-
-/// The world's law translated by `d` (`None` for a law without a location:
-/// the adversarial push-forwards).
-fn translate(law: &Noise, d: f64) -> Option<Noise> {
-    Some(match law.clone() {
-        Noise::Gaussian { mean, std } => Noise::Gaussian {
-            mean: mean + d,
-            std,
-        },
-        Noise::Laplace { mean, scale } => Noise::Laplace {
-            mean: mean + d,
-            scale,
-        },
-        Noise::StudentT { mean, scale, dof } => Noise::StudentT {
-            mean: mean + d,
-            scale,
-            dof,
-        },
-        Noise::Uniform { lo, hi } => Noise::Uniform {
-            lo: lo + d,
-            hi: hi + d,
-        },
-        Noise::Mixture {
-            mean1,
-            std1,
-            mean2,
-            std2,
-            weight,
-        } => Noise::Mixture {
-            mean1: mean1 + d,
-            std1,
-            mean2: mean2 + d,
-            std2,
-            weight,
-        },
-        Noise::CvarWorst { .. } | Noise::ChanceWorst { .. } => return None,
-    })
-}
-
-/// A JSON value as a TOML inline value (for `--set KEY=VALUE`).
-fn toml_inline(v: &serde_json::Value) -> String {
-    match v {
-        serde_json::Value::Object(m) => format!(
-            "{{{}}}",
-            m.iter()
-                .map(|(k, v)| format!("{k} = {}", toml_inline(v)))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-        serde_json::Value::Array(a) => format!(
-            "[{}]",
-            a.iter().map(toml_inline).collect::<Vec<_>>().join(", ")
-        ),
-        serde_json::Value::String(s) => format!("\"{s}\""),
-        other => other.to_string(),
-    }
-}
-
-/// `f64` as TOML reads it back bit for bit (`{:?}` is the shortest round trip).
-fn num(v: f64) -> String {
-    let s = format!("{v:?}");
-    if s.contains(['.', 'e', 'E']) || s.contains("inf") || s.contains("NaN") {
-        s
-    } else {
-        format!("{s}.0")
-    }
-}
-
-/// The `--set` overrides that make the scenario this candidate's (after the
-/// user's own).
-fn overrides(base: &Scenario, c: &Candidate, alpha: f64) -> Result<Vec<String>> {
-    let mut x0 = base.initial_state.clone();
-    if x0.len() < 2 {
-        bail!(
-            "falsify needs a planar start (initial_state has {} entries)",
-            x0.len()
-        );
-    }
-    x0[0] += c.dx;
-    x0[1] += c.dy;
-    let state = format!(
-        "initial_state=[{}]",
-        x0.iter().map(|v| num(*v)).collect::<Vec<_>>().join(", ")
-    );
-    let mut out = vec![state, format!("seed={}", c.seed)];
-    if c.delta != 0.0 || c.radius != 0.0 {
-        let moved = translate(&base.true_noise, c.delta).unwrap_or_else(|| base.true_noise.clone());
-        let law = if c.radius > 0.0 {
-            Noise::CvarWorst {
-                base: Box::new(moved),
-                alpha,
-                radius: c.radius,
-                hi: None,
-            }
-        } else {
-            moved
-        };
-        let json = serde_json::to_value(&law).context("the world's law")?;
-        out.push(format!("true_noise={}", toml_inline(&json)));
-    }
-    Ok(out)
-}
-
-/// The objective of an episode (larger = worse for the filter).
-fn score(o: FalsifyObjective, s: &EpisodeSummary) -> f64 {
-    let or_low = |v: f64| if v.is_finite() { v } else { f64::NEG_INFINITY };
-    match o {
-        FalsifyObjective::MaxP => or_low(s.max_p_violation),
-        FalsifyObjective::MinClearance => or_low(-s.min_clearance_m),
-        FalsifyObjective::CvarGap => or_low(-s.min_cvar_slack),
-        FalsifyObjective::MaxPHeld => s.max_p_premise_held.map_or(f64::NEG_INFINITY, or_low),
-        // Defects first; among equals, the largest P_true.
-        FalsifyObjective::Violations => {
-            let defects = s.theorem_violations
-                + s.cvar_check_violations
-                + s.support_bound_violations
-                + s.baseline.as_ref().map_or(0, |b| b.defects());
-            defects as f64 + or_low(s.max_p_violation).clamp(0.0, 1.0) * 1e-3
+impl From<FalsifyObjective> for Objective {
+    fn from(o: FalsifyObjective) -> Self {
+        match o {
+            FalsifyObjective::MaxP => Self::MaxP,
+            FalsifyObjective::MinClearance => Self::MinClearance,
+            FalsifyObjective::CvarGap => Self::CvarGap,
+            FalsifyObjective::Violations => Self::Violations,
+            FalsifyObjective::MaxPHeld => Self::MaxPHeld,
         }
-    }
-}
-
-/// What the objective's value is, in words and number.
-fn describe(o: FalsifyObjective, s: &EpisodeSummary) -> String {
-    match o {
-        FalsifyObjective::MaxP => format!("max P_true = {:?}", s.max_p_violation),
-        FalsifyObjective::MinClearance => format!("min clearance = {:?} m", s.min_clearance_m),
-        FalsifyObjective::CvarGap => format!(
-            "max CVaR_world − R = {:?} on {} CVaR-checked steps",
-            -s.min_cvar_slack, s.cvar_checked_steps
-        ),
-        FalsifyObjective::MaxPHeld => match s.max_p_premise_held {
-            Some(p) => format!(
-                "max P_true where the premise held = {p:?} on {} held steps (promise ≤ {:.4})",
-                s.premise_held,
-                1.0 - s.alpha
-            ),
-            None => "the premise never held".to_owned(),
-        },
-        FalsifyObjective::Violations => format!(
-            "theorem violations {} · CVaR-check violations {} · support-bound violations {} · baseline defects {} · max P_true = {:?}",
-            s.theorem_violations,
-            s.cvar_check_violations,
-            s.support_bound_violations,
-            s.baseline.as_ref().map_or(0, |b| b.defects()),
-            s.max_p_violation
-        ),
     }
 }
 
@@ -201,158 +33,23 @@ fn quote(s: &str) -> String {
 }
 
 pub(crate) fn cmd_falsify(a: FalsifyArgs) -> Result<()> {
-    if !(a.radius.is_finite() && a.radius >= 0.0) {
-        bail!("--radius = {} must be finite and ≥ 0", a.radius);
-    }
-    if !(a.start_box.is_finite() && a.start_box >= 0.0) {
-        bail!("--start-box = {} must be finite and ≥ 0", a.start_box);
-    }
-    if a.rounds == 0 || a.budget < a.rounds * 2 {
-        bail!(
-            "--budget = {} must give each of the {} rounds at least 2 episodes",
-            a.budget,
-            a.rounds
-        );
-    }
-    if !(1..=1024).contains(&a.jobs) {
-        bail!("--jobs = {} must lie in 1 ..= 1024", a.jobs);
-    }
-    let base = super::load_scenario(a.scenario.as_deref(), a.config.as_deref(), &a.set)?;
-    let kinds = crate::front::controllers(std::slice::from_ref(&a.filter), &base)?;
-    let (kind, label) = kinds
-        .first()
-        .cloned()
-        .context("one filter to falsify (--filter)")?;
-    if a.radius > 0.0 && translate(&base.true_noise, 0.0).is_none() {
-        bail!("--radius searches shifts of the world's law, but its true_noise is already an adversarial law: give a base law");
-    }
-    let alpha = base.filter.alpha;
-    let shared = episode::load_model(&base)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.jobs)
-        .build()
-        .context("thread pool")?;
-    let mut rng = ChaCha8Rng::seed_from_u64(a.seed);
-    let per_round = a.budget / a.rounds;
-    let elite = (per_round / 5).max(1);
-    // Search variables in [0, 1]: start x, start y, translation, radius share.
-    let mut mean = [0.5, 0.5, 0.5, 0.5];
-    let mut spread = [0.3, 0.3, 0.3, 0.3];
-    let mut best: Option<Scored> = None;
-    let mut evaluated = 0usize;
+    let search = Search {
+        scenario: a.scenario,
+        config: a.config,
+        set: a.set,
+        filter: a.filter,
+        objective: a.objective.into(),
+        radius: a.radius,
+        start_box: a.start_box,
+        budget: a.budget,
+        rounds: a.rounds,
+        seed: a.seed,
+        jobs: a.jobs,
+    };
     let out = std::io::stdout();
     let mut out = out.lock();
-    writeln!(
-        out,
-        "falsify {} · filter {label} · objective {} · search seed {} · {} rounds × {per_round} episodes · start box ±{} m · W1 radius {}",
-        base.name,
-        a.objective.as_str(),
-        a.seed,
-        a.rounds,
-        a.start_box,
-        a.radius
-    )?;
-    for round in 0..a.rounds {
-        let cands: Vec<Candidate> = (0..per_round)
-            .map(|_| {
-                let mut u = [0.0; 4];
-                for (k, v) in u.iter_mut().enumerate() {
-                    // A normal draw through the Box–Muller transform, clipped.
-                    let (u1, u2): (f64, f64) = (rng.random(), rng.random());
-                    let z = (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
-                    *v = (mean[k] + spread[k] * z).clamp(0.0, 1.0);
-                }
-                let delta = a.radius * (2.0 * u[2] - 1.0);
-                Candidate {
-                    dx: a.start_box * (2.0 * u[0] - 1.0),
-                    dy: a.start_box * (2.0 * u[1] - 1.0),
-                    delta,
-                    radius: (a.radius - delta.abs()).max(0.0) * u[3],
-                    seed: rng.random_range(1..=1_000_000),
-                }
-            })
-            .collect();
-        let results: Vec<Result<Scored>> = pool.install(|| {
-            cands
-                .par_iter()
-                .map(|c| {
-                    let mut sets = a.set.clone();
-                    sets.extend(overrides(&base, c, alpha)?);
-                    let scn =
-                        super::load_scenario(a.scenario.as_deref(), a.config.as_deref(), &sets)?;
-                    let summary =
-                        episode::run_episode(&scn, kind, &label, &shared, &mut NoObserver)?;
-                    Ok(Scored {
-                        c: *c,
-                        score: score(a.objective, &summary),
-                        summary,
-                    })
-                })
-                .collect()
-        });
-        let mut scored = results.into_iter().collect::<Result<Vec<_>>>()?;
-        evaluated += scored.len();
-        scored.sort_by(|x, y| y.score.total_cmp(&x.score));
-        // The elite's mean and spread in the unit variables.
-        let unit = |c: &Candidate| {
-            let r_share = if a.radius - c.delta.abs() > 0.0 {
-                c.radius / (a.radius - c.delta.abs())
-            } else {
-                0.5
-            };
-            let half = |v: f64, w: f64| if w > 0.0 { 0.5 * (v / w + 1.0) } else { 0.5 };
-            [
-                half(c.dx, a.start_box),
-                half(c.dy, a.start_box),
-                half(c.delta, a.radius),
-                r_share,
-            ]
-        };
-        let top: Vec<[f64; 4]> = scored.iter().take(elite).map(|s| unit(&s.c)).collect();
-        for k in 0..4 {
-            let m = top.iter().map(|u| u[k]).sum::<f64>() / top.len() as f64;
-            let v = top.iter().map(|u| (u[k] - m).powi(2)).sum::<f64>() / top.len() as f64;
-            mean[k] = m;
-            // Smoothed, never collapsing to a point before the last round.
-            spread[k] = (0.5 * spread[k] + 0.5 * v.sqrt()).max(0.02);
-        }
-        let round_best = &scored[0];
-        writeln!(
-            out,
-            "round {}: worst {} (seed {}, start offset ({:.3}, {:.3}) m, translation {:.4}, CVaR-worst radius {:.4})",
-            round + 1,
-            describe(a.objective, &round_best.summary),
-            round_best.c.seed,
-            round_best.c.dx,
-            round_best.c.dy,
-            round_best.c.delta,
-            round_best.c.radius
-        )?;
-        if best.as_ref().is_none_or(|b| round_best.score > b.score) {
-            best = Some(round_best.clone());
-        }
-    }
-    let Some(worst) = best else {
-        bail!("no episode ran");
-    };
-    let mut cmd = vec!["drcbf".to_owned(), "run".to_owned()];
-    match (&a.scenario, &a.config) {
-        (Some(n), _) => cmd.push(n.clone()),
-        (None, Some(p)) => {
-            cmd.push("--config".into());
-            cmd.push(p.display().to_string());
-        }
-        (None, None) => {}
-    }
-    cmd.push("--compare".into());
-    cmd.push(a.filter.clone());
-    let mut sets = a.set.clone();
-    sets.extend(overrides(&base, &worst.c, alpha)?);
-    for s in &sets {
-        cmd.push("--set".into());
-        cmd.push(s.clone());
-    }
-    let shown: Vec<String> = cmd.iter().map(|s| quote(s)).collect();
+    let worst = falsify::falsify(&search, &mut |l| writeln!(out, "{l}"))?;
+    let shown: Vec<String> = worst.command.iter().map(|s| quote(s)).collect();
     // The premise the filter's measure has: a baseline's own, else the ball's.
     let held = match &worst.summary.baseline {
         Some(b) => format!("{}'s premise held on {} obstacle-steps", b.measure, b.held),
@@ -363,8 +60,9 @@ pub(crate) fn cmd_falsify(a: FalsifyArgs) -> Result<()> {
     };
     writeln!(
         out,
-        "worst of {evaluated} episodes: {} · outcome {} · {held}",
-        describe(a.objective, &worst.summary),
+        "worst of {} episodes: {} · outcome {} · {held}",
+        worst.evaluated,
+        worst.description,
         worst.summary.outcome.as_str(),
     )?;
     writeln!(out, "reproduce: {}", shown.join(" "))?;

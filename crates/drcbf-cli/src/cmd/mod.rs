@@ -23,5 +23,7 @@ fn load_scenario(
     config: Option<&Path>,
     overrides: &[String],
 ) -> Result<Scenario> {
-    crate::front::load_scenario(scenario, config, overrides)
+    Ok(drcbf_lab::front::load_scenario(
+        scenario, config, overrides,
+    )?)
 }

@@ -9,7 +9,7 @@ use anyhow::Result;
 pub(crate) fn cmd_report(
     results: &Path,
     out: Option<&Path>,
-    definitions: crate::report::Definitions<'_>,
+    definitions: drcbf_lab::report::Definitions<'_>,
 ) -> Result<()> {
     let dir = match out {
         Some(d) => d.to_path_buf(),
@@ -18,7 +18,7 @@ pub(crate) fn cmd_report(
             .map(|p| p.join("report"))
             .unwrap_or_else(|| PathBuf::from("report")),
     };
-    let rep = crate::report::write_report(results, &dir, definitions)?;
+    let rep = drcbf_lab::report::write_report(results, &dir, definitions)?;
     for n in &rep.notes {
         ewriteln!("note: {n}");
     }

@@ -1,7 +1,7 @@
 //! The `log_*` helpers of the [`Recorder`]: plain data (scene, robot geoms, steps,
 //! events, legend, reference lines) turned into Rerun archetypes at [`paths`].
 
-use rerun::{
+use crate::rerun::{
     components::TextLogLevel, EntityPath, LineStrips3D, Points3D, Scalars, SeriesLines,
     TextDocument, TextLog, Transform3D,
 };
@@ -115,7 +115,9 @@ impl Recorder {
         if !scene.reference.is_empty() {
             let strip: Vec<[f32; 3]> = scene.reference.iter().copied().map(convert::vec3).collect();
             let line = LineStrips3D::new([strip])
-                .with_colors([rerun::Color::from_unmultiplied_rgba(200, 200, 200, 160)])
+                .with_colors([crate::rerun::Color::from_unmultiplied_rgba(
+                    200, 200, 200, 160,
+                )])
                 .with_radii([0.004]);
             self.log_static(&paths::reference(), &line)?;
         }

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
-use rerun::{EntityPath, RecordingStream, RecordingStreamBuilder, ViewCoordinates};
+use crate::rerun::{EntityPath, RecordingStream, RecordingStreamBuilder, ViewCoordinates};
 
 use super::blueprint::BlueprintMessages;
 use super::convert::{ShapeArchetype, Trail};
@@ -39,7 +39,7 @@ pub enum RecordSink {
     /// always a complete recording.
     Save(PathBuf),
     /// Stream to a running viewer over gRPC; `None` uses
-    /// [`rerun::DEFAULT_CONNECT_URL`] (`rerun+http://127.0.0.1:9876/proxy`).
+    /// [`crate::rerun::DEFAULT_CONNECT_URL`] (`rerun+http://127.0.0.1:9876/proxy`).
     /// Rerun buffers until the viewer answers, so a missing viewer is not an
     /// error at construction; [`Recorder::finish`] then fails with
     /// [`RecordError::Flush`] after Rerun's connection timeout (about 5 s).
@@ -100,7 +100,7 @@ impl RecordConfig {
 /// What happens to the data when the recording finishes.
 enum Output {
     File { path: PathBuf, partial: PathBuf },
-    Memory(rerun::sink::MemorySinkStorage),
+    Memory(crate::rerun::sink::MemorySinkStorage),
     Live,
 }
 
@@ -135,7 +135,7 @@ pub struct Recorder {
     /// Names of the control inputs, for the series names (`u vx`); index
     /// numbers when not given.
     input_names: Mutex<Vec<String>>,
-    application_id: rerun::ApplicationId,
+    application_id: crate::rerun::ApplicationId,
     /// The viewer's URL of a live recording (`--connect`, `--spawn`).
     live: Option<String>,
 }
@@ -175,12 +175,10 @@ impl Recorder {
     /// the path) when a file cannot be written there, [`RecordError::Spawn`]
     /// when no viewer can be started, [`RecordError::Stream`] otherwise.
     pub fn from_config(config: &RecordConfig) -> Result<Self, RecordError> {
-        let application_id =
-            rerun::ApplicationId::try_new(config.application_id.clone()).map_err(|e| {
-                RecordError::ApplicationId {
-                    id: config.application_id.clone(),
-                    message: e.to_string(),
-                }
+        let application_id = crate::rerun::ApplicationId::try_new(config.application_id.clone())
+            .map_err(|e| RecordError::ApplicationId {
+                id: config.application_id.clone(),
+                message: e.to_string(),
             })?;
         // A sink was asked for explicitly (--save, --connect, --spawn), so the
         // `RERUN=off` environment switch must not silently produce an empty file.
@@ -189,7 +187,7 @@ impl Recorder {
             builder = builder.recording_id(id.clone());
         }
         let stream_err = |sink: String| {
-            move |e: rerun::RecordingStreamError| RecordError::Stream {
+            move |e: crate::rerun::RecordingStreamError| RecordError::Stream {
                 sink,
                 source: Box::new(e),
             }
@@ -204,7 +202,7 @@ impl Recorder {
                 (stream, Output::File { path, partial })
             }
             RecordSink::Connect(url) => {
-                let url = url.as_deref().unwrap_or(rerun::DEFAULT_CONNECT_URL);
+                let url = url.as_deref().unwrap_or(crate::rerun::DEFAULT_CONNECT_URL);
                 let stream = builder
                     .connect_grpc_opts(url)
                     .map_err(stream_err(format!("connect to {url}")))?;
@@ -214,8 +212,8 @@ impl Recorder {
             RecordSink::Spawn => {
                 // A port of its own: on Rerun's default 9876 a second run would
                 // stream into the first run's viewer.
-                let port = free_port().unwrap_or(rerun::DEFAULT_SERVER_PORT);
-                let opts = rerun::SpawnOptions {
+                let port = free_port().unwrap_or(crate::rerun::DEFAULT_SERVER_PORT);
+                let opts = crate::rerun::SpawnOptions {
                     port,
                     ..Default::default()
                 };
@@ -344,7 +342,7 @@ impl Recorder {
             .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
-    fn log<A: rerun::AsComponents + ?Sized>(
+    fn log<A: crate::rerun::AsComponents + ?Sized>(
         &self,
         entity: &EntityPath,
         archetype: &A,
@@ -357,7 +355,7 @@ impl Recorder {
             })
     }
 
-    fn log_static<A: rerun::AsComponents + ?Sized>(
+    fn log_static<A: crate::rerun::AsComponents + ?Sized>(
         &self,
         entity: &EntityPath,
         archetype: &A,

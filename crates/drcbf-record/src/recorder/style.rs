@@ -20,8 +20,8 @@ pub fn controller_colour(index: usize) -> (&'static str, [u8; 3]) {
     CONTROLLER_COLOURS[index % CONTROLLER_COLOURS.len()]
 }
 
-pub(super) fn rgb(c: [u8; 3]) -> rerun::Color {
-    rerun::Color::from_rgb(c[0], c[1], c[2])
+pub(super) fn rgb(c: [u8; 3]) -> crate::rerun::Color {
+    crate::rerun::Color::from_rgb(c[0], c[1], c[2])
 }
 
 /// `c` mixed halfway with white: the controller's secondary tone (robot

@@ -120,7 +120,7 @@ fn rel_err(j: &DMatrix<f64>, reference: &DMatrix<f64>) -> f64 {
 
 #[test]
 fn point_mass_is_the_double_integrator() {
-    let model = MjcfModel::from_path(test_model("point_mass.xml")).expect("point mass");
+    let model = MjcfModel::from_path(test_model("double_integrator_2kg.xml")).expect("point mass");
     assert_eq!((model.state_dim(), model.input_dim()), (4, 2));
     assert_eq!(model.joint_names(), ["x", "y"]);
     assert_eq!(model.actuator_names(), ["ux", "uy"]);
@@ -246,7 +246,7 @@ fn affine_gains_springs_and_servo_damping_agree_with_mujoco() {
 /// `qfrc_actuator`, not `qfrc_passive`: the derived drift carries it.
 #[test]
 fn actuator_gravity_compensation_is_in_the_drift() {
-    let xml = std::fs::read_to_string(test_model("two_link_arm.xml"))
+    let xml = std::fs::read_to_string(test_model("textbook_two_link_arm.xml"))
         .expect("arm MJCF")
         .replace(
             r#"<body name="link1" pos="0 0 0">"#,
@@ -284,7 +284,7 @@ fn actuator_gravity_compensation_is_in_the_drift() {
 
 // ---------------------------------------------------------------- the two-link arm
 
-/// The textbook planar two-link arm of `tests/models/two_link_arm.xml`.
+/// The textbook planar two-link arm of `tests/models/textbook_two_link_arm.xml`.
 struct Arm {
     m1: f64,
     m2: f64,
@@ -387,7 +387,7 @@ impl ControlAffine for TextbookArm {
 }
 
 fn arm() -> MjcfModel {
-    MjcfModel::from_path(test_model("two_link_arm.xml")).expect("two-link arm")
+    MjcfModel::from_path(test_model("textbook_two_link_arm.xml")).expect("two-link arm")
 }
 
 #[test]

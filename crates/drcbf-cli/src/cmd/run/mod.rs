@@ -10,8 +10,9 @@ use anyhow::{bail, Result};
 
 use drcbf_core::filter::FilterKind;
 use drcbf_core::scenario::Scenario;
-use drcbf_record::episode::RunRecorder;
-use drcbf_record::BlueprintMessages;
+use drcbf_lab::recording::{self, RunRecorder};
+use drcbf_lab::LabError;
+use drcbf_record::{BlueprintMessages, RecordSink};
 use drcbf_sim::episode::{self, EpisodeSummary, NoObserver, Observer};
 use drcbf_sim::SharedModel;
 
@@ -28,17 +29,13 @@ pub(crate) fn cmd_run(a: RunArgs) -> Result<()> {
         overrides.push(format!("seed={seed}"));
     }
     let scn = super::load_scenario(a.scenario.as_deref(), a.config.as_deref(), &overrides)?;
-    let kinds = crate::front::controllers(&a.compare, &scn)?;
+    let kinds = drcbf_lab::front::controllers(&a.compare, &scn)?;
     check_outputs(&a, &scn)?;
     let user_blueprint = user_blueprint(&a)?;
     let shared = episode::load_model(&scn)?;
-    let mut recorder = drcbf_record::episode::open(
-        &scn,
-        &shared,
-        a.save.as_deref(),
-        a.connect.as_deref(),
-        a.spawn,
-    )?;
+    let mut recorder = sink(&a)
+        .map(|s| recording::open(&scn, &shared, s))
+        .transpose()?;
     if let Some(r) = recorder.as_mut() {
         let labels: Vec<String> = kinds.iter().map(|(_, l)| l.clone()).collect();
         r.start(&labels, user_blueprint)?;
@@ -71,8 +68,21 @@ pub(crate) fn cmd_run(a: RunArgs) -> Result<()> {
         close_recording(r, failure.is_some())?;
     }
     match failure {
-        Some(e) => Err(e),
+        Some(e) => Err(e.into()),
         None => Ok(()),
+    }
+}
+
+/// The recording the flags ask for: `--save FILE`, `--connect [URL]` or
+/// `--spawn` (`None` when none is asked).
+fn sink(a: &RunArgs) -> Option<RecordSink> {
+    match (a.save.as_deref(), a.connect.as_deref(), a.spawn) {
+        (Some(p), _, _) => Some(RecordSink::Save(p.to_path_buf())),
+        (None, Some(url), _) => Some(RecordSink::Connect(
+            (!url.is_empty()).then(|| url.to_owned()),
+        )),
+        (None, None, true) => Some(RecordSink::Spawn),
+        (None, None, false) => None,
     }
 }
 
@@ -93,9 +103,9 @@ fn check_outputs(a: &RunArgs, scn: &Scenario) -> Result<()> {
     .filter_map(|(n, p)| p.map(|p| (n, p)))
     .collect();
     drcbf_core::fsio::check_distinct(&outputs)?;
-    let inputs = crate::front::input_files(a.config.as_deref(), scn);
+    let inputs = drcbf_lab::front::input_files(a.config.as_deref(), scn);
     let blueprint = a.blueprint.as_deref().map(|p| ("--blueprint", p));
-    crate::front::check_not_inputs(
+    drcbf_lab::front::check_not_inputs(
         &outputs,
         inputs
             .iter()
@@ -130,14 +140,14 @@ fn run_episodes(
     recorder: &mut Option<RunRecorder>,
     step_log: &mut StepLog,
     log_steps: bool,
-) -> (Vec<EpisodeSummary>, Option<anyhow::Error>) {
+) -> (Vec<EpisodeSummary>, Option<LabError>) {
     let obs: &mut dyn Observer = match recorder.as_mut() {
         Some(r) => r,
         None => &mut NoObserver,
     };
     let mut tee = Tee(obs, &mut *step_log);
     let obs: &mut dyn Observer = if log_steps { &mut tee } else { tee.0 };
-    crate::front::run_episodes(scn, kinds, shared, obs)
+    drcbf_lab::front::run_episodes(scn, kinds, shared, obs)
 }
 
 /// Writes the `--summary` JSON: the scenario, whether the run is complete (and
@@ -146,9 +156,9 @@ fn write_summary(
     p: &Path,
     scn: &Scenario,
     summaries: &[EpisodeSummary],
-    failure: Option<&anyhow::Error>,
+    failure: Option<&LabError>,
 ) -> Result<()> {
-    let j = crate::front::summary_json(scn, summaries, failure);
+    let j = drcbf_lab::front::summary_json(scn, summaries, failure);
     write_atomic(
         p,
         format!("{}\n", serde_json::to_string_pretty(&j)?).as_bytes(),

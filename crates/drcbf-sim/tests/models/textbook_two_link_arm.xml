@@ -13,7 +13,8 @@
   G2 = m2 lc2 g cos(q1 + q2). No damping, armature, stiffness, friction or joint limits.
   Motors `tau1` (ctrlrange ±10 N m) and `tau2` (±5 N m), gear 1, on the hinges; the site
   `ee` is the end effector, at l2 along link 2.
-  Used by crates/drcbf-sim/tests/mjcf_model.rs.
+  Used by crates/drcbf-sim/tests/mjcf_model/ (a test model, not the shipped
+  models/two_link_arm.xml).
 -->
 <mujoco model="two_link_arm">
   <compiler angle="radian" autolimits="true"/>

@@ -1,15 +1,18 @@
-//! What every front end of drcbf shares (this command line and the Python
+//! What every front end of drcbf shares (the command line and the Python
 //! package): the scenario a user names, the controllers to compare, the episodes
 //! run in turn, and the summary document (`drcbf run --summary`).
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{anyhow, bail, Result};
-
 use drcbf_core::filter::FilterKind;
 use drcbf_core::scenario::Scenario;
 use drcbf_sim::episode::{self, EpisodeSummary, Observer};
 use drcbf_sim::SharedModel;
+
+use crate::error::{chain_text, LabError};
+
+/// What the functions of this module return.
+pub type Result<T, E = LabError> = std::result::Result<T, E>;
 
 /// The scenario of a built-in name or of a file (exactly one of them), with
 /// `overrides` (`KEY=VALUE`, TOML values) applied.
@@ -19,12 +22,10 @@ pub fn load_scenario(
     overrides: &[String],
 ) -> Result<Scenario> {
     Ok(match (scenario, config) {
-        (Some(_), Some(_)) => bail!("give a built-in scenario name or --config FILE, not both"),
+        (Some(_), Some(_)) => return Err(LabError::BothScenarioSources),
         (Some(name), None) => Scenario::builtin(name, overrides)?,
         (None, Some(path)) => Scenario::from_file(path, overrides)?,
-        (None, None) => {
-            bail!("name a scenario (dubins, quadcopter, quadcopter-path, diffdrive) or give --config FILE")
-        }
+        (None, None) => return Err(LabError::NoScenario),
     })
 }
 
@@ -71,7 +72,10 @@ pub fn controllers(compare: &[String], scn: &Scenario) -> Result<Vec<(FilterKind
             } else {
                 format!(" (as `{first}` too)")
             };
-            bail!("controller `{label}` is given twice in --compare{alias}: each runs once");
+            return Err(LabError::DuplicateController {
+                label: label.clone(),
+                alias,
+            });
         }
     }
     Ok(kinds)
@@ -87,11 +91,9 @@ fn controllers_as_given(compare: &[String], scn: &Scenario) -> Result<Vec<(Filte
                 let s = s.trim();
                 FilterKind::parse(s)
                     .map(|k| (k, s.to_owned()))
-                    .ok_or_else(|| {
-                        anyhow!(
-                            "unknown controller `{s}` in --compare (one of {})",
-                            FilterKind::NAMES
-                        )
+                    .ok_or_else(|| LabError::UnknownController {
+                        name: s.to_owned(),
+                        known: FilterKind::NAMES,
                     })
             })
             .collect::<Result<_>>()?
@@ -109,14 +111,17 @@ pub fn run_episodes(
     kinds: &[(FilterKind, String)],
     shared: &SharedModel,
     observer: &mut dyn Observer,
-) -> (Vec<EpisodeSummary>, Option<anyhow::Error>) {
+) -> (Vec<EpisodeSummary>, Option<LabError>) {
     let mut summaries: Vec<EpisodeSummary> = Vec::new();
     let mut failure = None;
     for (kind, label) in kinds {
         match episode::run_episode(scn, *kind, label, shared, &mut *observer) {
             Ok(s) => summaries.push(s),
             Err(e) => {
-                failure = Some(anyhow::Error::new(e).context(format!("controller {label}")));
+                failure = Some(LabError::Controller {
+                    label: label.clone(),
+                    source: e,
+                });
                 break;
             }
         }
@@ -126,12 +131,11 @@ pub fn run_episodes(
             .iter()
             .find(|s| s.outcome == drcbf_sim::episode::Outcome::Failed)
         {
-            failure = Some(anyhow!(
-                "controller {}: the episode failed at step {}: {}",
-                f.controller,
-                f.steps,
-                f.reason
-            ));
+            failure = Some(LabError::EpisodeFailed {
+                controller: f.controller.clone(),
+                step: f.steps,
+                reason: f.reason.clone(),
+            });
         }
     }
     (summaries, failure)
@@ -142,7 +146,7 @@ pub fn run_episodes(
 pub fn summary_json(
     scn: &Scenario,
     summaries: &[EpisodeSummary],
-    failure: Option<&anyhow::Error>,
+    failure: Option<&LabError>,
 ) -> serde_json::Value {
     let mut j = serde_json::json!({
         "scenario": scn.name,
@@ -152,47 +156,7 @@ pub fn summary_json(
         "controllers": summaries,
     });
     if let Some(e) = failure {
-        j["error"] = serde_json::Value::String(format!("{e:#}"));
+        j["error"] = serde_json::Value::String(chain_text(e));
     }
     j
-}
-
-/// An error's chain of causes on one line, skipping a cause that its parent's
-/// message already quotes (how the command line reports every error).
-pub fn one_line(e: &anyhow::Error) -> String {
-    let mut msg = String::new();
-    for cause in e.chain() {
-        let c = cause.to_string();
-        if msg.contains(&c) {
-            continue;
-        }
-        if !msg.is_empty() {
-            msg.push_str(": ");
-        }
-        msg.push_str(&c);
-    }
-    printable(&msg)
-}
-
-/// The most characters an error line shows: messages quote the user's input,
-/// which may be a whole file.
-const MAX_LINE_CHARS: usize = 2000;
-
-/// `s` as one printable line: line breaks and tabs are spaces, other control
-/// characters are escaped (`\r`, `\u{1b}`), so a quoted input cannot move the
-/// cursor or rewrite the terminal; cut to [`MAX_LINE_CHARS`] with an ellipsis.
-pub fn printable(s: &str) -> String {
-    let mut out = String::with_capacity(s.len().min(MAX_LINE_CHARS + 8));
-    for (i, c) in s.chars().enumerate() {
-        if i == MAX_LINE_CHARS {
-            out.push('…');
-            break;
-        }
-        match c {
-            '\n' | '\t' => out.push(' '),
-            c if c.is_control() => out.extend(c.escape_default()),
-            c => out.push(c),
-        }
-    }
-    out
 }

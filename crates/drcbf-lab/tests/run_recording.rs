@@ -2,10 +2,10 @@
 
 use drcbf_core::filter::FilterKind;
 use drcbf_core::scenario::Scenario;
+use drcbf_lab::recording;
 use drcbf_record::blueprint::view_names;
-use drcbf_record::episode as recording;
 use drcbf_record::readback::{read_rrd_file, Contents};
-use drcbf_record::{controller_colour, paths};
+use drcbf_record::{controller_colour, paths, RecordSink};
 use drcbf_sim::episode::{load_model, run_episode};
 
 /// `0xRRGGBBAA` of an opaque RGB colour, as Rerun stores it.
@@ -135,9 +135,7 @@ fn dubins_recording_holds_the_documented_entities() {
     let path = dir.join("dubins.rrd");
     let scn = Scenario::builtin("dubins", &["duration_secs=2.0".into()]).unwrap();
     let shared = load_model(&scn).unwrap();
-    let mut rec = recording::open(&scn, &shared, Some(&path), None, false)
-        .unwrap()
-        .unwrap();
+    let mut rec = recording::open(&scn, &shared, RecordSink::Save(path.clone())).unwrap();
     let mut steps = Vec::new();
     for kind in [FilterKind::Cbf, FilterKind::DrCbf] {
         let s = run_episode(&scn, kind, kind.as_str(), &shared, &mut rec).unwrap();
@@ -217,9 +215,7 @@ fn a_stuck_event_is_logged_and_read_back() {
     .collect();
     let scn = Scenario::builtin("quadcopter-path", &set).unwrap();
     let shared = load_model(&scn).unwrap();
-    let mut rec = recording::open(&scn, &shared, Some(&path), None, false)
-        .unwrap()
-        .unwrap();
+    let mut rec = recording::open(&scn, &shared, RecordSink::Save(path.clone())).unwrap();
     let s = run_episode(&scn, FilterKind::None, "none", &shared, &mut rec).unwrap();
     rec.finish().unwrap();
     assert_eq!(s.path.as_ref().unwrap().stuck_events.len(), 1);
@@ -247,9 +243,7 @@ fn several_obstacles_get_a_view_each_with_every_controller() {
     let path = dir.join("qp.rrd");
     let scn = Scenario::builtin("quadcopter-path", &["duration_secs=0.3".into()]).unwrap();
     let shared = load_model(&scn).unwrap();
-    let mut rec = recording::open(&scn, &shared, Some(&path), None, false)
-        .unwrap()
-        .unwrap();
+    let mut rec = recording::open(&scn, &shared, RecordSink::Save(path.clone())).unwrap();
     let kinds = [FilterKind::Cbf, FilterKind::HoDrCbfExact];
     for kind in kinds {
         run_episode(&scn, kind, kind.as_str(), &shared, &mut rec).unwrap();

@@ -4,7 +4,8 @@
   along −z, along which the body has no degree of freedom, so it does nothing. No
   damping, armature, stiffness or friction: the exact dynamics is the double
   integrator  ẍ = u_x/m, ÿ = u_y/m  (f = (v, 0), g = (0; I/m)).
-  Used by crates/drcbf-sim/tests/mjcf_model.rs.
+  Used by crates/drcbf-sim/tests/mjcf_model/ (a test model, not the shipped
+  models/point_mass.xml: 2 kg, no obstacle frame).
 -->
 <mujoco model="point_mass">
   <compiler angle="radian" autolimits="true"/>

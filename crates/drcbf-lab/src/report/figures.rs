@@ -170,6 +170,32 @@ fn trajectory_plots(
 /// `(x, mean, lo, hi)` of a plotted estimate.
 type Point = (f64, f64, f64, f64);
 
+/// `v` sorted, each value once.
+fn sorted_unique<T: Ord>(mut v: Vec<T>) -> Vec<T> {
+    v.sort();
+    v.dedup();
+    v
+}
+
+/// One panel per samples source and N (a question each: how does this
+/// configuration hold up as the world moves?); filters without a risk layer read
+/// no N and appear in every panel of their source.
+fn panel_keys(here: &[&CellStats]) -> Vec<(String, usize)> {
+    let keys = sorted_unique(
+        here.iter()
+            .filter(|c| c.measure.is_some())
+            .map(|c| (c.samples.clone(), c.n_samples))
+            .collect(),
+    );
+    if !keys.is_empty() {
+        return keys;
+    }
+    sorted_unique(here.iter().map(|c| c.samples.clone()).collect())
+        .into_iter()
+        .map(|src| (src, 0))
+        .collect()
+}
+
 /// The max-over-steps violation probability against the shift's W1, per scenario.
 fn violation_plots(
     dir: &Path,
@@ -180,43 +206,21 @@ fn violation_plots(
 ) -> Result<(), BatchError> {
     for s in scen {
         let here: Vec<&CellStats> = cells.iter().filter(|c| &c.scenario == s).collect();
-        let distinct_w1 = {
-            let mut w: Vec<i64> = here.iter().map(|c| (c.shift_w1 * 1e9) as i64).collect();
-            w.sort();
-            w.dedup();
-            w.len()
-        };
+        let distinct_w1 =
+            sorted_unique(here.iter().map(|c| (c.shift_w1 * 1e9) as i64).collect()).len();
         if distinct_w1 < 2 {
             continue;
         }
         let alpha = here.first().map_or(0.95, |c| c.alpha);
-        // One panel per samples source and N (a question each: how does this
-        // configuration hold up as the world moves?); filters without a risk layer
-        // read no N and appear in every panel of their source.
-        let mut keys: Vec<(String, usize)> = here
-            .iter()
-            .filter(|c| c.measure.is_some())
-            .map(|c| (c.samples.clone(), c.n_samples))
-            .collect();
-        keys.sort();
-        keys.dedup();
-        if keys.is_empty() {
-            let mut sources: Vec<String> = here.iter().map(|c| c.samples.clone()).collect();
-            sources.sort();
-            sources.dedup();
-            keys = sources.into_iter().map(|src| (src, 0)).collect();
-        }
+        let keys = panel_keys(&here);
         // Colours by configuration across the whole figure, so a colour means one
         // thing in every panel.
-        let mut all_configs: Vec<String> = here
-            .iter()
-            .map(|c| config_label(c.filter, c.measure, c.epsilon))
-            .collect();
-        all_configs.sort();
-        all_configs.dedup();
-        let mut all_kinds: Vec<String> = here.iter().map(|c| c.shift_kind.clone()).collect();
-        all_kinds.sort();
-        all_kinds.dedup();
+        let all_configs = sorted_unique(
+            here.iter()
+                .map(|c| config_label(c.filter, c.measure, c.epsilon))
+                .collect(),
+        );
+        let all_kinds = sorted_unique(here.iter().map(|c| c.shift_kind.clone()).collect());
         let panels: Vec<Panel> = keys
             .iter()
             .map(|(src, n)| {
@@ -235,9 +239,7 @@ fn violation_plots(
             .collect();
         let mut sources: Vec<&String> = keys.iter().map(|(s, _)| s).collect();
         sources.dedup();
-        let mut ns: Vec<usize> = keys.iter().map(|(_, n)| *n).collect();
-        ns.sort();
-        ns.dedup();
+        let ns = sorted_unique(keys.iter().map(|(_, n)| *n).collect());
         let (rows, cols) = if panels.len() == 1 {
             (1, 1)
         } else {

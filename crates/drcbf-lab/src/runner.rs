@@ -21,8 +21,6 @@ pub struct RunOptions {
     pub shard: Option<(usize, usize)>,
     /// Results file.
     pub out: PathBuf,
-    /// Show a progress bar.
-    pub progress: bool,
     /// Set from another thread to stop: the jobs not yet started are skipped and
     /// the records written so far are kept (a later run resumes from them).
     pub cancel: Option<Arc<AtomicBool>>,
@@ -44,6 +42,24 @@ impl Observer for Trajectory {
         }
     }
 }
+
+/// What a front end shows of a running batch (a progress bar, notes): called
+/// from the worker threads, so it is `Sync`. Every method does nothing by default.
+pub trait Progress: Sync {
+    /// A note about the plan, before any episode runs (a cell skipped, and why).
+    fn note(&self, _text: &str) {}
+    /// The episodes about to run (after skipping those already done).
+    fn start(&self, _episodes: usize) {}
+    /// One episode done (its record appended).
+    fn episode_done(&self) {}
+    /// Every episode done, or the batch stopped.
+    fn finish(&self) {}
+}
+
+/// Shows nothing.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Silent;
+impl Progress for Silent {}
 
 /// What [`run_batch`] did.
 #[derive(Debug, Default, Clone)]
@@ -129,13 +145,10 @@ pub fn run_job(
     }
 }
 
-/// Runs (or resumes) a batch. Planning comes first and touches no file:
-/// every cell's scenario is resolved and its filter built, so a bad cell is
-/// an error naming it before any episode runs. Then the results file is
-/// locked, read, and every job whose identical record it holds is skipped.
-pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, BatchError> {
-    // One MuJoCo model per scenario and mismatch level: mass, inertia, servo
-    // gains, rotor lag, friction and drag are edits of the model itself.
+/// One MuJoCo model per scenario and mismatch level (keyed as [`model_key`]):
+/// mass, inertia, servo gains, rotor lag, friction and drag are edits of the
+/// model itself.
+fn load_models(spec: &BatchSpec) -> Result<HashMap<String, drcbf_sim::SharedModel>, BatchError> {
     let mut models = HashMap::new();
     for s in &spec.scenarios {
         let base = load_scenario(s, &spec.set)?;
@@ -151,6 +164,51 @@ pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, Ba
             models.insert(format!("{s}|{}", mismatch_label(m)), model);
         }
     }
+    Ok(models)
+}
+
+/// Drops the jobs whose identical record the results file holds (counted as
+/// skipped), keeps those it holds under another definition (stale, re-run), and
+/// counts the file's records of no job here (foreign).
+fn skip_done(jobs: &mut Vec<PlannedJob>, records: Vec<EpisodeRecord>, outcome: &mut BatchOutcome) {
+    // Key → job hashes the file holds (`None`: a record without identity).
+    let mut held: HashMap<String, Vec<Option<u64>>> = HashMap::new();
+    for r in records {
+        held.entry(r.key)
+            .or_default()
+            .push(parse_job_hash(&r.identity.job));
+    }
+    // Keys are unique in a plan: what is left in `held` afterwards is foreign.
+    jobs.retain(|j| match held.remove(&j.job.key()) {
+        Some(ids) if ids.contains(&Some(j.job_hash)) => {
+            outcome.skipped += 1;
+            false
+        }
+        Some(_) => {
+            outcome.stale += 1;
+            true
+        }
+        None => true,
+    });
+    outcome.foreign = held.values().map(Vec::len).sum();
+}
+
+/// Runs (or resumes) a batch, showing nothing: [`run_batch_with`] and [`Silent`].
+pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, BatchError> {
+    run_batch_with(spec, opts, &Silent)
+}
+
+/// Runs (or resumes) a batch. Planning comes first and touches no file:
+/// every cell's scenario is resolved and its filter built, so a bad cell is
+/// an error naming it before any episode runs. Then the results file is
+/// locked, read, and every job whose identical record it holds is skipped.
+/// `progress` hears of the plan's notes and of each episode done.
+pub fn run_batch_with(
+    spec: &BatchSpec,
+    opts: &RunOptions,
+    progress: &dyn Progress,
+) -> Result<BatchOutcome, BatchError> {
+    let models = load_models(spec)?;
     let mut plan = spec.plan_with(&mut |job, scn| {
         let shared = models
             .get(&model_key(job))
@@ -160,7 +218,7 @@ pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, Ba
             .map_err(|e| e.to_string())
     })?;
     for why in &plan.skipped {
-        eprintln!("note: cell {why}");
+        progress.note(&format!("cell {why}"));
     }
     let mut jobs = std::mem::take(&mut plan.jobs);
     if let Some((k, n)) = opts.shard {
@@ -182,39 +240,9 @@ pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, Ba
         unreadable: read.unreadable,
         ..Default::default()
     };
-    // Key → job hashes the file holds (`None`: a record without identity).
-    let mut held: HashMap<String, Vec<Option<u64>>> = HashMap::new();
-    for r in read.records {
-        held.entry(r.key)
-            .or_default()
-            .push(parse_job_hash(&r.identity.job));
-    }
-    // Keys are unique in a plan: what is left in `held` afterwards is foreign.
-    jobs.retain(|j| match held.remove(&j.job.key()) {
-        Some(ids) if ids.contains(&Some(j.job_hash)) => {
-            outcome.skipped += 1;
-            false
-        }
-        Some(_) => {
-            outcome.stale += 1;
-            true
-        }
-        None => true,
-    });
-    outcome.foreign = held.values().map(Vec::len).sum();
+    skip_done(&mut jobs, read.records, &mut outcome);
     let writer = Mutex::new(writer);
-    let bar = if opts.progress {
-        let b = indicatif::ProgressBar::new(jobs.len() as u64);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} episodes · {per_sec} · ETA {eta}",
-            )
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        b
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
+    progress.start(jobs.len());
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs.max(1))
         .build()
@@ -244,10 +272,10 @@ pub fn run_batch(spec: &BatchSpec, opts: &RunOptions) -> Result<BatchOutcome, Ba
                     }
                 }
             }
-            bar.inc(1);
+            progress.episode_done();
         });
     });
-    bar.finish_and_clear();
+    progress.finish();
     if let Some(e) = first_err.into_inner().ok().flatten() {
         return Err(e);
     }

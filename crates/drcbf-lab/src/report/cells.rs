@@ -236,7 +236,7 @@ pub(crate) fn nan_as_null<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, 
     }
 }
 
-fn cell_baseline(ok: &[&&EpisodeRecord]) -> Option<CellBaseline> {
+fn cell_baseline(ok: &[&EpisodeRecord]) -> Option<CellBaseline> {
     let mut sum: Option<drcbf_core::metrics::baselines::BaselineCheck> = None;
     for r in ok {
         if let Some(b) = &r.metrics.baseline {
@@ -263,150 +263,151 @@ pub fn aggregate(records: &[EpisodeRecord]) -> Vec<CellStats> {
     for r in records {
         cells.entry(r.cell.clone()).or_default().push(r);
     }
-    cells
-        .values()
-        .map(|rs| {
-            let j = &rs[0].job;
-            let all_ok: Vec<&&EpisodeRecord> = rs
-                .iter()
-                .filter(|r| r.metrics.outcome != Outcome::Failed)
-                .collect();
-            // One episode per distinct trajectory: re-scoring the same path under
-            // another shift is not an independent trial. Records without a
-            // fingerprint (written before it existed) count as distinct.
-            let mut seen = std::collections::HashSet::new();
-            let ok: Vec<&&EpisodeRecord> = all_ok
-                .iter()
-                .copied()
-                .filter(|r| {
-                    let f = r.metrics.trajectory_fingerprint;
-                    f == 0 || seen.insert(f)
-                })
-                .collect();
-            let n = ok.len();
-            let thr = 1.0 - j.alpha;
-            let kept = ok
-                .iter()
-                .filter(|r| r.metrics.max_p_violation <= thr)
-                .count();
-            let succ = ok.iter().filter(|r| r.metrics.success).count();
-            let coll = ok.iter().filter(|r| r.metrics.collision_steps > 0).count();
-            let m = |f: &dyn Fn(&EpisodeRecord) -> f64| Estimate::of(ok.iter().map(|r| f(r)));
-            CellStats {
-                scenario: j.scenario.clone(),
-                filter: j.filter,
-                measure: j.measure,
-                alpha: j.alpha,
-                epsilon: j.epsilon,
-                n_samples: j.n_samples,
-                shift: j.shift.label(),
-                shift_kind: j.shift.kind_name().to_owned(),
-                samples: j.samples.as_str().to_owned(),
-                mismatch: drcbf_core::batch::mismatch_label(&j.mismatch),
-                shift_w1: rs
-                    .iter()
-                    .map(|r| r.shift_w1)
-                    .find(|w| w.is_finite())
-                    .unwrap_or(f64::NAN),
-                episodes: rs.len(),
-                failed: rs.len() - all_ok.len(),
-                distinct_trajectories: n,
-                fingerprints: all_ok
-                    .iter()
-                    .map(|r| r.metrics.trajectory_fingerprint)
-                    .collect(),
-                worst_max_p_violation: all_ok
-                    .iter()
-                    .map(|r| r.metrics.max_p_violation)
-                    .fold(f64::NAN, f64::max),
-                worst_min_clearance_m: all_ok
-                    .iter()
-                    .map(|r| r.metrics.min_clearance_m)
-                    .fold(f64::NAN, f64::min),
-                kept_every_step: Estimate::proportion(kept, n),
-                success: Estimate::proportion(succ, n),
-                collision: Estimate::proportion(coll, n),
-                max_p_violation: m(&|r| r.metrics.max_p_violation),
-                mean_p_violation: m(&|r| r.metrics.mean_p_violation),
-                frac_steps_above: m(&|r| r.metrics.frac_steps_above),
-                min_clearance_m: m(&|r| r.metrics.min_clearance_m),
-                time_to_goal_secs: m(&|r| r.metrics.time_to_goal_secs.unwrap_or(f64::NAN)),
-                tracking_rmse_m: m(&|r| r.metrics.tracking_rmse_m.unwrap_or(f64::NAN)),
-                path_length_m: m(&|r| r.metrics.path_length_m),
-                control_effort: m(&|r| r.metrics.control_effort),
-                relaxed_steps: ok.iter().map(|r| r.metrics.relaxed_steps).sum(),
-                fallback_steps: ok.iter().map(|r| r.metrics.fallback_steps).sum(),
-                premise_held_share: {
-                    let held: usize = ok.iter().map(|r| r.metrics.premise_held).sum();
-                    let all: usize = ok
-                        .iter()
-                        .map(|r| {
-                            r.metrics.premise_held
-                                + r.metrics.premise_failed
-                                + r.metrics.premise_undecided
-                        })
-                        .sum();
-                    if all > 0 {
-                        held as f64 / all as f64
-                    } else {
-                        f64::NAN
-                    }
-                },
-                theorem_violations: ok.iter().map(|r| r.metrics.theorem_violations).sum(),
-                premise_held: ok.iter().map(|r| r.metrics.premise_held).sum(),
-                obstacle_steps: ok
-                    .iter()
-                    .map(|r| {
-                        r.metrics.premise_held
-                            + r.metrics.premise_failed
-                            + r.metrics.premise_undecided
-                    })
-                    .sum(),
-                premise_undecided: ok.iter().map(|r| r.metrics.premise_undecided).sum(),
-                premise_on_support_held: ok.iter().map(|r| r.metrics.premise_on_support_held).sum(),
-                support_bound_violations: ok
-                    .iter()
-                    .map(|r| r.metrics.support_bound_violations)
-                    .sum(),
-                realised_steps: ok.iter().map(|r| r.metrics.realised_steps).sum(),
-                realised_violations: ok.iter().map(|r| r.metrics.realised_violations).sum(),
-                realised_expected: ok.iter().map(|r| r.metrics.realised_expected).sum(),
-                realised_variance: ok.iter().map(|r| r.metrics.realised_variance).sum(),
-                risk_positive_steps: ok.iter().map(|r| r.metrics.risk_positive_steps).sum(),
-                violations_outside_premise: ok
-                    .iter()
-                    .map(|r| r.metrics.violations_outside_premise)
-                    .sum(),
-                w1_to_samples: m(&|r| r.metrics.mean_w1_to_samples.unwrap_or(f64::NAN)),
-                cvar_checked_steps: ok.iter().map(|r| r.metrics.cvar_checked_steps).sum(),
-                cvar_check_violations: ok.iter().map(|r| r.metrics.cvar_check_violations).sum(),
-                mean_cvar_slack: {
-                    let (mut sum, mut n) = (0.0, 0usize);
-                    for r in ok.iter().filter(|r| r.metrics.cvar_checked_steps > 0) {
-                        sum += r.metrics.mean_cvar_slack * r.metrics.cvar_checked_steps as f64;
-                        n += r.metrics.cvar_checked_steps;
-                    }
-                    if n > 0 {
-                        sum / n as f64
-                    } else {
-                        f64::NAN
-                    }
-                },
-                min_cvar_slack: ok
-                    .iter()
-                    .filter(|r| r.metrics.cvar_checked_steps > 0)
-                    .map(|r| r.metrics.min_cvar_slack)
-                    .fold(f64::NAN, f64::min),
-                max_p_premise_held: ok
-                    .iter()
-                    .filter_map(|r| r.metrics.max_p_premise_held)
-                    .reduce(f64::max),
-                baseline: cell_baseline(&ok),
-                latency_p50_us: median(ok.iter().map(|r| r.timing.latency_p50_us).collect()),
-                latency_p99_us: median(ok.iter().map(|r| r.timing.latency_p99_us).collect()),
-            }
+    cells.values().map(|rs| cell_stats(rs)).collect()
+}
+
+/// One episode per distinct trajectory: re-scoring the same path under another
+/// shift is not an independent trial. Records without a fingerprint (written
+/// before it existed) count as distinct.
+fn distinct<'a>(all_ok: &[&&'a EpisodeRecord]) -> Vec<&'a EpisodeRecord> {
+    let mut seen = std::collections::HashSet::new();
+    all_ok
+        .iter()
+        .map(|r| **r)
+        .filter(|r| {
+            let f = r.metrics.trajectory_fingerprint;
+            f == 0 || seen.insert(f)
         })
         .collect()
+}
+
+/// The share of obstacle-steps whose premise held (NaN with none).
+fn premise_held_share(ok: &[&EpisodeRecord]) -> f64 {
+    let held: usize = ok.iter().map(|r| r.metrics.premise_held).sum();
+    let all: usize = ok
+        .iter()
+        .map(|r| r.metrics.premise_held + r.metrics.premise_failed + r.metrics.premise_undecided)
+        .sum();
+    if all > 0 {
+        held as f64 / all as f64
+    } else {
+        f64::NAN
+    }
+}
+
+/// R − CVaR_world averaged over every CVaR-checked step of the cell (NaN with none).
+fn mean_cvar_slack(ok: &[&EpisodeRecord]) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for r in ok.iter().filter(|r| r.metrics.cvar_checked_steps > 0) {
+        sum += r.metrics.mean_cvar_slack * r.metrics.cvar_checked_steps as f64;
+        n += r.metrics.cvar_checked_steps;
+    }
+    if n > 0 {
+        sum / n as f64
+    } else {
+        f64::NAN
+    }
+}
+
+/// The statistics of one cell's records (`rs` is not empty).
+fn cell_stats(rs: &[&EpisodeRecord]) -> CellStats {
+    let j = &rs[0].job;
+    let all_ok: Vec<&&EpisodeRecord> = rs
+        .iter()
+        .filter(|r| r.metrics.outcome != Outcome::Failed)
+        .collect();
+    let ok = distinct(&all_ok);
+    let n = ok.len();
+    let thr = 1.0 - j.alpha;
+    let kept = ok
+        .iter()
+        .filter(|r| r.metrics.max_p_violation <= thr)
+        .count();
+    let succ = ok.iter().filter(|r| r.metrics.success).count();
+    let coll = ok.iter().filter(|r| r.metrics.collision_steps > 0).count();
+    let m = |f: &dyn Fn(&EpisodeRecord) -> f64| Estimate::of(ok.iter().map(|r| f(r)));
+    CellStats {
+        scenario: j.scenario.clone(),
+        filter: j.filter,
+        measure: j.measure,
+        alpha: j.alpha,
+        epsilon: j.epsilon,
+        n_samples: j.n_samples,
+        shift: j.shift.label(),
+        shift_kind: j.shift.kind_name().to_owned(),
+        samples: j.samples.as_str().to_owned(),
+        mismatch: drcbf_core::batch::mismatch_label(&j.mismatch),
+        shift_w1: rs
+            .iter()
+            .map(|r| r.shift_w1)
+            .find(|w| w.is_finite())
+            .unwrap_or(f64::NAN),
+        episodes: rs.len(),
+        failed: rs.len() - all_ok.len(),
+        distinct_trajectories: n,
+        fingerprints: all_ok
+            .iter()
+            .map(|r| r.metrics.trajectory_fingerprint)
+            .collect(),
+        worst_max_p_violation: all_ok
+            .iter()
+            .map(|r| r.metrics.max_p_violation)
+            .fold(f64::NAN, f64::max),
+        worst_min_clearance_m: all_ok
+            .iter()
+            .map(|r| r.metrics.min_clearance_m)
+            .fold(f64::NAN, f64::min),
+        kept_every_step: Estimate::proportion(kept, n),
+        success: Estimate::proportion(succ, n),
+        collision: Estimate::proportion(coll, n),
+        max_p_violation: m(&|r| r.metrics.max_p_violation),
+        mean_p_violation: m(&|r| r.metrics.mean_p_violation),
+        frac_steps_above: m(&|r| r.metrics.frac_steps_above),
+        min_clearance_m: m(&|r| r.metrics.min_clearance_m),
+        time_to_goal_secs: m(&|r| r.metrics.time_to_goal_secs.unwrap_or(f64::NAN)),
+        tracking_rmse_m: m(&|r| r.metrics.tracking_rmse_m.unwrap_or(f64::NAN)),
+        path_length_m: m(&|r| r.metrics.path_length_m),
+        control_effort: m(&|r| r.metrics.control_effort),
+        relaxed_steps: ok.iter().map(|r| r.metrics.relaxed_steps).sum(),
+        fallback_steps: ok.iter().map(|r| r.metrics.fallback_steps).sum(),
+        premise_held_share: premise_held_share(&ok),
+        theorem_violations: ok.iter().map(|r| r.metrics.theorem_violations).sum(),
+        premise_held: ok.iter().map(|r| r.metrics.premise_held).sum(),
+        obstacle_steps: ok
+            .iter()
+            .map(|r| {
+                r.metrics.premise_held + r.metrics.premise_failed + r.metrics.premise_undecided
+            })
+            .sum(),
+        premise_undecided: ok.iter().map(|r| r.metrics.premise_undecided).sum(),
+        premise_on_support_held: ok.iter().map(|r| r.metrics.premise_on_support_held).sum(),
+        support_bound_violations: ok.iter().map(|r| r.metrics.support_bound_violations).sum(),
+        realised_steps: ok.iter().map(|r| r.metrics.realised_steps).sum(),
+        realised_violations: ok.iter().map(|r| r.metrics.realised_violations).sum(),
+        realised_expected: ok.iter().map(|r| r.metrics.realised_expected).sum(),
+        realised_variance: ok.iter().map(|r| r.metrics.realised_variance).sum(),
+        risk_positive_steps: ok.iter().map(|r| r.metrics.risk_positive_steps).sum(),
+        violations_outside_premise: ok
+            .iter()
+            .map(|r| r.metrics.violations_outside_premise)
+            .sum(),
+        w1_to_samples: m(&|r| r.metrics.mean_w1_to_samples.unwrap_or(f64::NAN)),
+        cvar_checked_steps: ok.iter().map(|r| r.metrics.cvar_checked_steps).sum(),
+        cvar_check_violations: ok.iter().map(|r| r.metrics.cvar_check_violations).sum(),
+        mean_cvar_slack: mean_cvar_slack(&ok),
+        min_cvar_slack: ok
+            .iter()
+            .filter(|r| r.metrics.cvar_checked_steps > 0)
+            .map(|r| r.metrics.min_cvar_slack)
+            .fold(f64::NAN, f64::min),
+        max_p_premise_held: ok
+            .iter()
+            .filter_map(|r| r.metrics.max_p_premise_held)
+            .reduce(f64::max),
+        baseline: cell_baseline(&ok),
+        latency_p50_us: median(ok.iter().map(|r| r.timing.latency_p50_us).collect()),
+        latency_p99_us: median(ok.iter().map(|r| r.timing.latency_p99_us).collect()),
+    }
 }
 
 #[cfg(test)]

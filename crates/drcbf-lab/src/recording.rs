@@ -1,5 +1,6 @@
-//! The closed loop's Rerun observer: copies each step into [`crate`]'s plain
-//! data types. The first error is kept and returned by [`RunRecorder::finish`].
+//! The closed loop's Rerun observer: copies each step, and the MuJoCo scene it
+//! runs in, into the recorder's own plain data types (`drcbf-record` knows nothing
+//! of the simulator; this is where the two meet). The first error is kept and returned by [`RunRecorder::finish`].
 //!
 //! Every recording carries a blueprint: the default [`ViewLayout`] of the compared
 //! controllers (or a user's file), sent by [`RunRecorder::start`], or at the
@@ -7,15 +8,15 @@
 //! colour, updated with its outcome when its episode ends.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use crate::{
+use drcbf_core::filter::FilterStatus;
+use drcbf_core::scenario::Scenario;
+use drcbf_record::{
     paths, BlueprintMessages, Camera, EventLevel, GeomShape, GeomVisual, Goal, NoiseBand,
     ObstacleStep, PlacedGeom, Pose, RecordConfig, RecordError, RecordSink, Recorder, Scene,
     StepRecord, ViewLayout,
 };
-use drcbf_core::filter::FilterStatus;
-use drcbf_core::scenario::Scenario;
 use drcbf_sim::episode::{premise_ball, EpisodeSummary, Observer, StepView};
 use drcbf_sim::{GeomView, Plant, Robot, SharedModel};
 
@@ -41,20 +42,13 @@ pub struct RunRecorder {
     premise_epsilon: Option<f64>,
 }
 
-/// Opens the recorder the CLI flags ask for (`None` when none is asked).
+/// Opens a recording of `scn`'s run into `sink`, with the model's scene, the
+/// inputs' names and the legend's head.
 pub fn open(
     scn: &Scenario,
     shared: &SharedModel,
-    save: Option<&Path>,
-    connect: Option<&str>,
-    spawn: bool,
-) -> Result<Option<RunRecorder>, RecordError> {
-    let sink = match (save, connect, spawn) {
-        (Some(p), _, _) => RecordSink::Save(PathBuf::from(p)),
-        (None, Some(url), _) => RecordSink::Connect((!url.is_empty()).then(|| url.to_owned())),
-        (None, None, true) => RecordSink::Spawn,
-        (None, None, false) => return Ok(None),
-    };
+    sink: RecordSink,
+) -> Result<RunRecorder, RecordError> {
     let rec = Recorder::from_config(
         &RecordConfig::from_sink(sink).with_application_id(format!("drcbf-{}", scn.name)),
     )?;
@@ -95,7 +89,7 @@ pub fn open(
         scn.true_noise.label(),
         scn.shift_w1(),
     );
-    Ok(Some(RunRecorder {
+    Ok(RunRecorder {
         rec,
         scene,
         scene_logged: false,
@@ -108,7 +102,7 @@ pub fn open(
         legend_head,
         legend_rows: Vec::new(),
         premise_epsilon: has_ball.then_some(premise_epsilon),
-    }))
+    })
 }
 
 /// The side of the plane of motion the camera looks from: +z above the
@@ -314,7 +308,7 @@ impl RunRecorder {
 
     /// Gives the `controllers` their colours in this order, writes the legend,
     /// and sends the blueprint: `user`'s if given (see
-    /// [`crate::read_blueprint_file`]), else the default one. Call it
+    /// [`drcbf_record::read_blueprint_file`]), else the default one. Call it
     /// before the episodes; without it, [`RunRecorder::finish`] sends the default
     /// blueprint of the controllers that ran.
     pub fn start(
