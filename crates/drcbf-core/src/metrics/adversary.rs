@@ -1,8 +1,6 @@
 //! A world that answers the controller's samples ([`SampleAdversary`]): the laws
-//! it plays each step, and the world's numbers under one, exact as sums over its
-//! atoms.
+//! it plays each step (the premise judges them, [`crate::premise::PremiseJudge`]).
 
-use crate::barrier::Barrier;
 use crate::filter::SafetyFilter;
 use crate::noise::{DiscreteLaw, SampleAdversary};
 
@@ -24,15 +22,5 @@ pub fn play_adversary(
         let h0 = b.value(observed, &[0.0, 0.0]);
         let sigma = b.noise_entry(observed).rising_scale().unwrap_or(0.0);
         adversary.law_into(filter.samples(j), alpha, (h0, sigma), hi, law, scratch);
-    }
-}
-
-/// `P(h(x, w) > 0)` under `law`: `P(w > −h₀/σ)` where h rises with w — the
-/// threshold the adversary moves its mass across — else the indicator of `h₀ > 0`.
-pub(super) fn violation_probability(b: &dyn Barrier, x: &[f64], law: &DiscreteLaw) -> f64 {
-    let h0 = b.value(x, &[0.0, 0.0]);
-    match b.noise_entry(x).rising_scale() {
-        Some(sigma) => law.sf(-h0 / sigma),
-        None => (h0 > 0.0) as u8 as f64,
     }
 }

@@ -17,20 +17,11 @@ use crate::control::CircularReference;
 use crate::filter::{FilterKind, FilterOutput, SafetyFilter};
 use crate::noise::{DiscreteLaw, Noise};
 use crate::outcome::Outcome;
-use crate::premise;
-use crate::premise::{violation_probability, PremiseStep};
+use crate::premise::{ObstacleStep, ObstacleVerdict, PremiseJudge, PremiseSet, PremiseStep};
 use crate::scenario::{Robot, Scenario};
 use crate::stats::quantile;
 
-/// Rounding allowed in the probability checks (theorem and support bound), one
-/// for both: `P_true` is a survival function evaluated in floating point, and
-/// where the premise holds `R ≤ 0` gives `P_true < 1 − α` strictly (the adversarial
-/// laws come close but never reach it), so an excess beyond rounding is a defect.
-pub const P_TOLERANCE: f64 = 1e-9;
-
-/// Rounding allowed in the CVaR check, relative to `1 + |R|`: R and the world's
-/// CVaR are sums of a few terms of that size.
-pub const CVAR_TOLERANCE: f64 = 1e-9;
+pub use crate::premise::{CVAR_TOLERANCE, P_TOLERANCE};
 
 /// The ambiguity set the premise of the guarantee is checked against: the W1
 /// radius ε (0 for measures without a ball) and the declared support, if any.
@@ -112,8 +103,6 @@ pub struct EpisodeEnd {
 pub struct EpisodeMetrics {
     alpha: f64,
     dt: f64,
-    epsilon: f64,
-    support: Option<(f64, f64)>,
     /// Whether the filter's risk puts a margin on the barriers (the vanilla CBF and
     /// the bare nominal use none; `risk` is reported for every filter).
     margins: bool,
@@ -123,18 +112,8 @@ pub struct EpisodeMetrics {
     p_true: Vec<f64>,
     clearance: Vec<f64>,
     premises: Vec<PremiseStep>,
-    w1calc: premise::W1ToSamples,
-    /// Sorted samples for an adversary's W1.
-    scratch: Vec<f64>,
-    /// World-law constants of the per-step premise, recomputed only when the law
-    /// changes (at a shift).
-    /// `(law, P(w ∉ [lo, hi]), P(w > hi))`.
-    outside_cache: Option<(Noise, f64, f64)>,
-    /// Whether the measure is the Wasserstein ball, whose `R` bounds the world's
-    /// CVaR where the premise holds (the CVaR check).
-    ball: bool,
-    /// The world's `CVaR_α` of the noise, recomputed only when the law changes.
-    cvar_cache: Option<(Noise, f64)>,
+    /// The premise, judged obstacle-step by obstacle-step.
+    judge: PremiseJudge,
     /// One realised `w` per episode (per law in force): its steps are dependent
     /// trials, so the count of physical violations gets no binomial variance.
     dependent_realisation: bool,
@@ -144,11 +123,6 @@ pub struct EpisodeMetrics {
     latencies: Vec<f64>,
     prev_pos: Option<[f64; 2]>,
     sq_track: f64,
-    w1_sum: f64,
-    w1_count: usize,
-    /// Sums of the planar W1 bounds and their count.
-    planar_sum: (f64, f64),
-    planar_count: usize,
     t: Totals,
 }
 
@@ -172,6 +146,11 @@ struct Totals {
     cvar_slack_min: f64,
     max_w1_to_samples: f64,
     max_mass_outside_support: f64,
+    w1_sum: f64,
+    w1_count: usize,
+    /// Sums of the planar W1 bounds and their count.
+    planar_sum: (f64, f64),
+    planar_count: usize,
     realised_steps: usize,
     realised_violations: usize,
     realised_expected: f64,
@@ -184,6 +163,55 @@ struct Totals {
     path_length_m: f64,
     control_effort: f64,
     saturated_steps: usize,
+}
+
+impl Totals {
+    /// Counts one obstacle-step's verdict; `realised`: MuJoCo's signed distance to
+    /// the realised obstacle, where one was realised.
+    fn add_obstacle(&mut self, v: &ObstacleVerdict, realised: Option<f64>) {
+        let pr = &v.premise;
+        self.min_clearance_m = self.min_clearance_m.min(v.clearance);
+        self.premise_on_support_held += pr.holds_on_support as usize;
+        self.support_bound_violations += pr.support_bound_violated as usize;
+        if let Some(slack) = v.cvar_slack {
+            self.cvar_checked += 1;
+            self.cvar_violations += pr.cvar_violated as usize;
+            self.cvar_slack_sum += slack;
+            self.cvar_slack_min = self.cvar_slack_min.min(slack);
+        }
+        if let Some(d) = realised {
+            let p_true = v.p_true;
+            self.realised_steps += 1;
+            self.realised_violations += usize::from(d < 0.0);
+            self.realised_expected += p_true;
+            self.realised_variance += p_true * (1.0 - p_true);
+        }
+        if v.planar && pr.w1_lower.is_finite() && pr.w1_upper.is_finite() {
+            self.planar_sum.0 += pr.w1_lower;
+            self.planar_sum.1 += pr.w1_upper;
+            self.planar_count += 1;
+        }
+        if pr.w1_to_samples.is_finite() {
+            self.w1_sum += pr.w1_to_samples;
+            self.w1_count += 1;
+            self.max_w1_to_samples = self.max_w1_to_samples.max(pr.w1_to_samples);
+        }
+        self.max_mass_outside_support = self.max_mass_outside_support.max(pr.mass_outside_support);
+        if pr.holds {
+            self.premise_held += 1;
+            self.max_p_premise_held = self.max_p_premise_held.max(v.p_seen);
+        } else {
+            if pr.undecided {
+                self.premise_undecided += 1;
+            } else {
+                self.premise_failed += 1;
+            }
+            if v.exceeds {
+                self.violations_outside_premise += 1;
+            }
+        }
+        self.theorem_violations += pr.theorem_violated as usize;
+    }
 }
 
 impl EpisodeMetrics {
@@ -200,8 +228,6 @@ impl EpisodeMetrics {
         Self {
             alpha: scn.filter.alpha,
             dt: scn.control_dt_secs,
-            epsilon,
-            support,
             margins: !matches!(kind, FilterKind::Cbf | FilterKind::None),
             tracking: match scn.robot {
                 Robot::PlanarQuadcopter => scn.reference,
@@ -213,11 +239,15 @@ impl EpisodeMetrics {
             p_true: vec![0.0; n_obs],
             clearance: vec![0.0; n_obs],
             premises: vec![PremiseStep::default(); n_obs],
-            w1calc: premise::W1ToSamples::new(),
-            scratch: Vec::with_capacity(scn.filter.n_samples),
-            outside_cache: None,
-            ball: matches!(scn.measure(), crate::risk::Measure::WassersteinBall { .. }),
-            cvar_cache: None,
+            judge: PremiseJudge::new(
+                PremiseSet {
+                    alpha: scn.filter.alpha,
+                    epsilon,
+                    support,
+                    ball: matches!(scn.measure(), crate::risk::Measure::WassersteinBall { .. }),
+                },
+                scn.filter.n_samples,
+            ),
             dependent_realisation: scn.world.realise == crate::scenario::Realise::PerEpisode,
             baseline: if matches!(
                 kind,
@@ -240,10 +270,6 @@ impl EpisodeMetrics {
             latencies: Vec::with_capacity(scn.n_steps()),
             prev_pos: None,
             sq_track: 0.0,
-            w1_sum: 0.0,
-            w1_count: 0,
-            planar_sum: (0.0, 0.0),
-            planar_count: 0,
             t: Totals {
                 min_clearance_m: f64::INFINITY,
                 steps_violating: 0,
@@ -263,6 +289,10 @@ impl EpisodeMetrics {
                 cvar_slack_min: f64::INFINITY,
                 max_w1_to_samples: 0.0,
                 max_mass_outside_support: 0.0,
+                w1_sum: 0.0,
+                w1_count: 0,
+                planar_sum: (0.0, 0.0),
+                planar_count: 0,
                 realised_steps: 0,
                 realised_violations: 0,
                 realised_expected: 0.0,
@@ -289,10 +319,75 @@ impl EpisodeMetrics {
 
     /// One control step the filter decided.
     pub fn on_step(&mut self, s: &MetricsStep<'_>) {
-        let (step, t, x, world) = (s.step, s.time_secs, s.state, s.world);
         let diag = &s.output.diagnostics;
-        let alpha = self.alpha;
-        let pos = s.position;
+        self.on_motion(s);
+        let risk_max = diag
+            .obstacles
+            .iter()
+            .map(|o| o.risk)
+            .fold(f64::NEG_INFINITY, f64::max);
+        self.t.max_risk = self.t.max_risk.max(risk_max);
+        if let (Some(m), true) = (self.path.as_mut(), self.margins) {
+            m.observe_margins(&diag.obstacles);
+        }
+        if risk_max > 0.0 {
+            self.t.risk_positive_steps += 1;
+        }
+        for (j, b) in s.filter.barriers().iter().enumerate() {
+            let played = s.adversary.and_then(|a| a.get(j));
+            let risk = diag.obstacles[j].risk;
+            let v = self.judge.judge(&ObstacleStep {
+                barrier: b.as_ref(),
+                state: s.state,
+                observed: s.observed,
+                world: s.world,
+                played,
+                samples: s.filter.samples(j),
+                risk,
+            });
+            self.p_true[j] = v.p_true;
+            self.clearance[j] = v.clearance;
+            self.premises[j] = v.premise;
+            if let Some((setup, check)) = self.baseline.as_mut() {
+                let seen = s.observed;
+                let c = match b.noise_entry(seen) {
+                    NoiseEntry::Additive => Some((b.value(seen, &[0.0, 0.0]), 1.0)),
+                    NoiseEntry::Scaled { sigma, .. } => Some((b.value(seen, &[0.0, 0.0]), sigma)),
+                    _ => None,
+                };
+                check.add(&match played {
+                    Some(law) => setup.step_played(law, c, risk, v.p_seen, P_TOLERANCE),
+                    None => setup.step(s.world, c, risk, v.p_seen, P_TOLERANCE),
+                });
+            }
+            self.t
+                .add_obstacle(&v, s.realised_distance.get(j).copied().flatten());
+            if v.premise.theorem_violated && self.t.first_theorem_violation.is_none() {
+                let (alpha, epsilon) = (self.alpha, self.judge.set().epsilon);
+                let (step, t, p_seen) = (s.step, s.time_secs, v.p_seen);
+                self.t.first_theorem_violation = Some(format!(
+                    "step {step} (t = {t:.3} s), obstacle `{}`: P_true = {p_seen:.6} (at the state the controller read) > 1 − α = {:.6} with W1 = {:.6} ≤ ε = {epsilon}, R = {risk:.6} ≤ 0",
+                    b.name(),
+                    1.0 - alpha,
+                    v.premise.w1_to_samples,
+                ));
+            }
+        }
+        let sum = &mut self.t;
+        let pmax = self.p_true.iter().copied().fold(0.0, f64::max);
+        sum.max_p_violation = sum.max_p_violation.max(pmax);
+        sum.mean_p_violation += pmax;
+        if pmax > 1.0 - self.alpha {
+            sum.steps_violating += 1;
+        }
+        sum.control_effort += s.output.u.iter().map(|v| v * v).sum::<f64>() * self.dt;
+        sum.saturated_steps += usize::from(s.saturated);
+        sum.collision_steps += usize::from(s.in_contact);
+    }
+
+    /// The step's motion: path following, tracking error and the filter's latency.
+    fn on_motion(&mut self, s: &MetricsStep<'_>) {
+        let (t, pos) = (s.time_secs, s.position);
         if let Some(m) = self.path.as_mut() {
             m.observe(t, pos, s.speed_mps);
         }
@@ -300,197 +395,9 @@ impl EpisodeMetrics {
             let (r, _, _) = reference.at(t);
             self.sq_track += (pos[0] - r[0]).powi(2) + (pos[1] - r[1]).powi(2);
         }
+        let diag = &s.output.diagnostics;
         self.latencies
             .push((diag.risk_time + diag.qp_time).as_secs_f64() * 1e6);
-        let sum = &mut self.t;
-        let risk_max = diag
-            .obstacles
-            .iter()
-            .map(|o| o.risk)
-            .fold(f64::NEG_INFINITY, f64::max);
-        sum.max_risk = sum.max_risk.max(risk_max);
-        if let (Some(m), true) = (self.path.as_mut(), self.margins) {
-            m.observe_margins(&diag.obstacles);
-        }
-        if risk_max > 0.0 {
-            sum.risk_positive_steps += 1;
-        }
-        let (epsilon, support) = (self.epsilon, self.support);
-        for (j, b) in s.filter.barriers().iter().enumerate() {
-            let played = s.adversary.and_then(|a| a.get(j));
-            let p_true = match played {
-                Some(law) => adversary::violation_probability(b.as_ref(), x, law),
-                None => violation_probability(b.as_ref(), x, world, &[]),
-            };
-            self.p_true[j] = p_true;
-            self.clearance[j] = crate::barrier::clearance(b.as_ref(), x);
-            sum.min_clearance_m = sum.min_clearance_m.min(self.clearance[j]);
-            let pr = &mut self.premises[j];
-            pr.w1_to_samples = if let Some(law) = played {
-                law.w1_to_samples(s.filter.samples(j), &mut self.scratch)
-            } else if b.noise_dim() == 1 {
-                self.w1calc.w1(world, s.filter.samples(j))
-            } else {
-                f64::NAN
-            };
-            // Planar noise (the uncertain centre, i.i.d. coordinates): W1 has no
-            // closed form, so the ball's premise is decided by bounds.
-            let planar = (b.noise_dim() == 2 && self.ball)
-                .then(|| premise::w1_bounds_iid2(world, s.filter.samples(j)));
-            (pr.w1_lower, pr.w1_upper) =
-                planar.map_or((pr.w1_to_samples, pr.w1_to_samples), |p| (p.lower, p.upper));
-            let (outside, above) = match (support, played) {
-                (None, _) => (0.0, 0.0),
-                (Some((lo, hi)), Some(law)) => (law.mass_outside(lo, hi), law.sf(hi)),
-                (Some((lo, hi)), None) => match &self.outside_cache {
-                    Some((law, m, a)) if law == world => (*m, *a),
-                    _ => {
-                        let (m, a) = (premise::mass_outside(world, lo, hi), world.sf(hi));
-                        self.outside_cache = Some((world.clone(), m, a));
-                        (m, a)
-                    }
-                },
-            };
-            pr.mass_outside_support = outside;
-            pr.w1_clamped = match support {
-                // The adversary's moves go up and stop at hi: its law is on the
-                // support whenever the samples are.
-                Some(_) if played.is_some() && outside == 0.0 => pr.w1_to_samples,
-                Some(_) if played.is_some() => f64::NAN,
-                Some(s) if b.noise_dim() == 1 => {
-                    self.w1calc.clamped_from(pr.w1_to_samples, world, s)
-                }
-                _ => pr.w1_to_samples,
-            };
-            let risk = diag.obstacles[j].risk;
-            pr.risk_nonpositive = risk <= 0.0;
-            pr.holds =
-                pr.w1_upper <= epsilon && pr.mass_outside_support == 0.0 && pr.risk_nonpositive;
-            pr.undecided = planar.is_some()
-                && !pr.holds
-                && (pr.w1_lower <= epsilon || pr.w1_lower.is_nan())
-                && pr.mass_outside_support == 0.0
-                && pr.risk_nonpositive;
-            let exceeds = p_true > 1.0 - alpha + P_TOLERANCE;
-            // The theorem bounds the violation probability at the state where R was
-            // evaluated: the controller's estimate under state noise.
-            let seen = s.observed;
-            let p_seen = match played {
-                _ if seen == x => p_true,
-                Some(law) => adversary::violation_probability(b.as_ref(), seen, law),
-                None => violation_probability(b.as_ref(), seen, world, &[]),
-            };
-            pr.theorem_violated = pr.holds && p_seen > 1.0 - alpha + P_TOLERANCE;
-            pr.holds_on_support = pr.w1_clamped <= epsilon && pr.risk_nonpositive;
-            // Clamping onto the support lowers only the values above hi, and h
-            // rises with w (additive, or scaled by σ > 0): the slack is the
-            // one-sided P(w > hi), for the noise ξ of a scaled entry too.
-            pr.support_slack = above;
-            pr.support_bound_violated = pr.holds_on_support
-                && match b.noise_entry(seen) {
-                    NoiseEntry::Additive => true,
-                    NoiseEntry::Scaled { sigma, .. } => sigma > 0.0,
-                    _ => false,
-                }
-                && p_seen > 1.0 - alpha + above + P_TOLERANCE;
-            sum.premise_on_support_held += pr.holds_on_support as usize;
-            sum.support_bound_violations += pr.support_bound_violated as usize;
-            // The CVaR check: where the premise holds, the world's law is in the
-            // ball, so its CVaR of h at the state the controller read is at most the
-            // ball's worst case R. Far sharper than P_true ≤ 1 − α (CVaR ≥ VaR): an
-            // R that left out its radius term would pass the P_true check.
-            pr.cvar_world = f64::NAN;
-            pr.cvar_violated = false;
-            if self.ball && b.noise_dim() == 1 {
-                let scale = match b.noise_entry(seen) {
-                    NoiseEntry::Additive => Some(1.0),
-                    NoiseEntry::Scaled { sigma, .. } if sigma > 0.0 => Some(sigma),
-                    _ => None,
-                };
-                if let Some(sigma) = scale {
-                    let cvar_w = match (&self.cvar_cache, played) {
-                        (_, Some(law)) => law.cvar_upper(alpha),
-                        (Some((law, c)), None) if law == world => *c,
-                        _ => {
-                            let c = world.cvar_upper(alpha);
-                            self.cvar_cache = Some((world.clone(), c));
-                            c
-                        }
-                    };
-                    pr.cvar_world = b.value(seen, &[0.0, 0.0]) + sigma * cvar_w;
-                    if pr.holds && pr.cvar_world.is_finite() {
-                        let slack = risk - pr.cvar_world;
-                        pr.cvar_violated = slack < -CVAR_TOLERANCE * (1.0 + risk.abs());
-                        sum.cvar_checked += 1;
-                        sum.cvar_violations += pr.cvar_violated as usize;
-                        sum.cvar_slack_sum += slack;
-                        sum.cvar_slack_min = sum.cvar_slack_min.min(slack);
-                    }
-                }
-            }
-            if let Some((setup, check)) = self.baseline.as_mut() {
-                let c = match b.noise_entry(seen) {
-                    NoiseEntry::Additive => Some((b.value(seen, &[0.0, 0.0]), 1.0)),
-                    NoiseEntry::Scaled { sigma, .. } => Some((b.value(seen, &[0.0, 0.0]), sigma)),
-                    _ => None,
-                };
-                check.add(&match played {
-                    Some(law) => setup.step_played(law, c, risk, p_seen, P_TOLERANCE),
-                    None => setup.step(world, c, risk, p_seen, P_TOLERANCE),
-                });
-            }
-            if let Some(Some(d)) = s.realised_distance.get(j) {
-                sum.realised_steps += 1;
-                sum.realised_violations += usize::from(*d < 0.0);
-                sum.realised_expected += p_true;
-                sum.realised_variance += p_true * (1.0 - p_true);
-            }
-            if planar.is_some() && pr.w1_lower.is_finite() && pr.w1_upper.is_finite() {
-                self.planar_sum.0 += pr.w1_lower;
-                self.planar_sum.1 += pr.w1_upper;
-                self.planar_count += 1;
-            }
-            if pr.w1_to_samples.is_finite() {
-                self.w1_sum += pr.w1_to_samples;
-                self.w1_count += 1;
-                sum.max_w1_to_samples = sum.max_w1_to_samples.max(pr.w1_to_samples);
-            }
-            sum.max_mass_outside_support =
-                sum.max_mass_outside_support.max(pr.mass_outside_support);
-            if pr.holds {
-                sum.premise_held += 1;
-                sum.max_p_premise_held = sum.max_p_premise_held.max(p_seen);
-            } else {
-                if pr.undecided {
-                    sum.premise_undecided += 1;
-                } else {
-                    sum.premise_failed += 1;
-                }
-                if exceeds {
-                    sum.violations_outside_premise += 1;
-                }
-            }
-            if pr.theorem_violated {
-                sum.theorem_violations += 1;
-                if sum.first_theorem_violation.is_none() {
-                    sum.first_theorem_violation = Some(format!(
-                        "step {step} (t = {t:.3} s), obstacle `{}`: P_true = {p_seen:.6} (at the state the controller read) > 1 − α = {:.6} with W1 = {:.6} ≤ ε = {epsilon}, R = {risk:.6} ≤ 0",
-                        b.name(),
-                        1.0 - alpha,
-                        pr.w1_to_samples,
-                    ));
-                }
-            }
-        }
-        let pmax = self.p_true.iter().copied().fold(0.0, f64::max);
-        sum.max_p_violation = sum.max_p_violation.max(pmax);
-        sum.mean_p_violation += pmax;
-        if pmax > 1.0 - alpha {
-            sum.steps_violating += 1;
-        }
-        sum.control_effort += s.output.u.iter().map(|v| v * v).sum::<f64>() * self.dt;
-        sum.saturated_steps += usize::from(s.saturated);
-        sum.collision_steps += usize::from(s.in_contact);
     }
 
     /// Per-obstacle true violation probability `P_true(h(x, w) > 0)` of the last step.
@@ -551,12 +458,12 @@ impl EpisodeMetrics {
                 f64::NAN
             },
             min_cvar_slack: finite_or_nan(t.cvar_slack_min),
-            mean_w1_bounds: (self.planar_count > 0).then(|| {
-                let n = self.planar_count as f64;
-                [self.planar_sum.0 / n, self.planar_sum.1 / n]
+            mean_w1_bounds: (t.planar_count > 0).then(|| {
+                let n = t.planar_count as f64;
+                [t.planar_sum.0 / n, t.planar_sum.1 / n]
             }),
-            mean_w1_to_samples: if self.w1_count > 0 {
-                self.w1_sum / self.w1_count as f64
+            mean_w1_to_samples: if t.w1_count > 0 {
+                t.w1_sum / t.w1_count as f64
             } else {
                 f64::NAN
             },

@@ -29,8 +29,12 @@
 //! The theorem, the per-step check and what a violation means:
 //! `docs/math.md#the-guarantee-and-its-premise`.
 
+mod obstacle;
 pub mod planar;
 mod step;
+pub use obstacle::{
+    ObstacleStep, ObstacleVerdict, PremiseJudge, PremiseSet, CVAR_TOLERANCE, P_TOLERANCE,
+};
 pub use planar::{w1_bounds_iid2, PlanarW1};
 pub use step::{violation_probability, PremiseStep};
 
