@@ -9,11 +9,13 @@
 //!
 //! The module's files: `builtins` (the embedded tables), `error`, `spec` (the
 //! schema), `measure_name`, `mismatch`, `load` (parsing and overrides),
-//! `validate` and `derived` (quantities computed from a scenario).
+//! `validate`, `derived` (quantities computed from a scenario) and `filter_config`
+//! (the [`FilterConfig`](crate::filter::FilterConfig) it declares).
 
 mod builtins;
 mod derived;
 mod error;
+mod filter_config;
 mod load;
 mod measure_name;
 mod mismatch;
@@ -25,6 +27,7 @@ mod tests;
 
 pub use builtins::{BUILTINS, BUILTIN_MODELS};
 pub use error::ScenarioError;
+pub use filter_config::FilterConfigError;
 pub use load::apply_override;
 pub mod schema;
 pub use measure_name::{MeasureName, DEFAULT_DELTA};

@@ -16,11 +16,10 @@ use crate::{parse_spec, place_obstacles, ModelLoader, ObstacleSpec, Plant, Share
 use drcbf_core::barrier::{Barrier, NoiseEntry};
 use drcbf_core::dynamics::{ControlAffine, Robot};
 use drcbf_core::filter::{
-    FilterConfig, FilterKind, FilterStatus, Objective, SafetyFilter, SampleSource, Sampler,
-    SamplerError, StepDiagnostics,
+    FilterKind, FilterStatus, SafetyFilter, SampleSource, Sampler, SamplerError, StepDiagnostics,
 };
 use drcbf_core::noise::{DiscreteLaw, Noise};
-use drcbf_core::scenario::{QpObjective, Realise, Scenario, BUILTIN_MODELS};
+use drcbf_core::scenario::{Realise, Scenario, BUILTIN_MODELS};
 
 mod closed_loop;
 pub(crate) mod mjcf;
@@ -221,36 +220,9 @@ pub fn build_filter(
             build_barriers(scn, shared)?,
         )
     };
-    let objective = match scn.qp.objective {
-        QpObjective::Clf => {
-            let goal = scn
-                .goal
-                .as_ref()
-                .ok_or_else(|| EpisodeError::Mismatch("clf objective needs a goal".into()))?;
-            Objective::Clf {
-                goal: goal.state.clone(),
-                q_u: scn.qp.q_u.clone(),
-                q_delta: scn.qp.q_delta,
-                rate: scn.qp.clf_rate,
-            }
-        }
-        QpObjective::MinNorm => Objective::MinNorm,
-    };
-    let cfg = FilterConfig {
-        kind,
-        cbf_measurement: scn.filter.cbf_measurement,
-        measure: scn.measure(),
-        path: scn.filter.path,
-        n_samples: scn.filter.n_samples,
-        sampling: scn.filter.sampling,
-        noise: scn.controller_noise.clone(),
-        gains: scn.gains(),
-        objective,
-        slack_penalty: scn.filter.slack_penalty,
-        reuse_solver: scn.filter.reuse_solver,
-        qp_solver: scn.filter.qp_solver,
-        seed,
-    };
+    let cfg = scn
+        .filter_config(kind, seed)
+        .map_err(|e| EpisodeError::Mismatch(e.to_string()))?;
     Ok(SafetyFilter::new(cfg, model, barriers)?)
 }
 
