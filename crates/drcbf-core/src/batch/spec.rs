@@ -253,41 +253,7 @@ impl BatchSpec {
             path: source.to_owned(),
             message: m,
         };
-        if spec.scenarios.is_empty() {
-            return Err(bad("`scenarios` is empty".into()));
-        }
-        if spec.filters.is_empty() {
-            return Err(bad("`filters` is empty".into()));
-        }
-        if spec.seeds == 0 {
-            return Err(bad("`seeds` must be ≥ 1".into()));
-        }
-        for a in &spec.alphas {
-            if !(*a > 0.0 && *a < 1.0) {
-                return Err(bad(format!("`alphas`: {a} is not in (0, 1)")));
-            }
-        }
-        for e in &spec.epsilons {
-            if !(e.is_finite() && *e >= 0.0) {
-                return Err(bad(format!("`epsilons`: {e} must be ≥ 0")));
-            }
-        }
-        if spec.n_samples.contains(&0) {
-            return Err(bad("`n_samples`: 0 is not allowed".into()));
-        }
-        if spec.measures.is_empty()
-            || spec.alphas.is_empty()
-            || spec.epsilons.is_empty()
-            || spec.n_samples.is_empty()
-            || spec.shifts.is_empty()
-            || spec.samples.is_empty()
-            || spec.mismatches.is_empty()
-        {
-            return Err(bad(
-                "`measures`, `alphas`, `epsilons`, `n_samples`, `shifts`, `samples`, `mismatches` must not be empty"
-                    .into(),
-            ));
-        }
+        spec.check_values().map_err(bad)?;
         // −0.0 and 0.0 are one grid entry (and one cell key): `e=-0` would run the
         // episodes of `e=0` again.
         for e in &mut spec.epsilons {
@@ -304,103 +270,154 @@ impl BatchSpec {
                 spec.name
             )));
         }
-        // A repeated grid entry would run (and count) the same episodes twice.
-        check_unique("scenarios", spec.scenarios.iter().cloned())
+        spec.check_unique_entries().map_err(bad)?;
+        spec.check_job_count().map_err(bad)?;
+        spec.check_scenarios().map_err(bad)?;
+        Ok(spec)
+    }
+
+    /// The lists are not empty and their values in range.
+    fn check_values(&self) -> Result<(), String> {
+        if self.scenarios.is_empty() {
+            return Err("`scenarios` is empty".into());
+        }
+        if self.filters.is_empty() {
+            return Err("`filters` is empty".into());
+        }
+        if self.seeds == 0 {
+            return Err("`seeds` must be ≥ 1".into());
+        }
+        for a in &self.alphas {
+            if !(*a > 0.0 && *a < 1.0) {
+                return Err(format!("`alphas`: {a} is not in (0, 1)"));
+            }
+        }
+        for e in &self.epsilons {
+            if !(e.is_finite() && *e >= 0.0) {
+                return Err(format!("`epsilons`: {e} must be ≥ 0"));
+            }
+        }
+        if self.n_samples.contains(&0) {
+            return Err("`n_samples`: 0 is not allowed".into());
+        }
+        if self.measures.is_empty()
+            || self.alphas.is_empty()
+            || self.epsilons.is_empty()
+            || self.n_samples.is_empty()
+            || self.shifts.is_empty()
+            || self.samples.is_empty()
+            || self.mismatches.is_empty()
+        {
+            return Err(
+                "`measures`, `alphas`, `epsilons`, `n_samples`, `shifts`, `samples`, `mismatches` must not be empty"
+                    .into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// No grid entry is repeated: it would run (and count) the same episodes twice.
+    fn check_unique_entries(&self) -> Result<(), String> {
+        check_unique("scenarios", self.scenarios.iter().cloned())
             .and_then(|_| {
                 check_unique(
                     "filters",
-                    spec.filters.iter().map(|f| f.as_str().to_owned()),
+                    self.filters.iter().map(|f| f.as_str().to_owned()),
                 )
             })
             .and_then(|_| {
                 check_unique(
                     "measures",
-                    spec.measures.iter().map(|m| m.as_str().to_owned()),
+                    self.measures.iter().map(|m| m.as_str().to_owned()),
                 )
             })
-            .and_then(|_| check_unique("alphas", spec.alphas.iter().map(|a| format!("{a}"))))
-            .and_then(|_| check_unique("epsilons", spec.epsilons.iter().map(|e| format!("{e}"))))
-            .and_then(|_| check_unique("n_samples", spec.n_samples.iter().map(|n| n.to_string())))
-            .and_then(|_| check_unique("shifts", spec.shifts.iter().map(Shift::label)))
+            .and_then(|_| check_unique("alphas", self.alphas.iter().map(|a| format!("{a}"))))
+            .and_then(|_| check_unique("epsilons", self.epsilons.iter().map(|e| format!("{e}"))))
+            .and_then(|_| check_unique("n_samples", self.n_samples.iter().map(|n| n.to_string())))
+            .and_then(|_| check_unique("shifts", self.shifts.iter().map(Shift::label)))
             .and_then(|_| {
                 check_unique(
                     "samples",
-                    spec.samples.iter().map(|s| s.as_str().to_owned()),
+                    self.samples.iter().map(|s| s.as_str().to_owned()),
                 )
             })
-            .and_then(|_| check_unique("mismatches", spec.mismatches.iter().map(mismatch_label)))
-            .map_err(bad)?;
-        let cap = spec.max_jobs.unwrap_or(DEFAULT_MAX_JOBS);
-        match spec.job_count() {
+            .and_then(|_| check_unique("mismatches", self.mismatches.iter().map(mismatch_label)))
+    }
+
+    /// The grid's job count is within the cap and the machine's memory, and its
+    /// seeds within TOML's integers.
+    fn check_job_count(&self) -> Result<(), String> {
+        let cap = self.max_jobs.unwrap_or(DEFAULT_MAX_JOBS);
+        match self.job_count() {
             None => {
-                return Err(bad(format!(
+                return Err(format!(
                     "the grid has more than {} jobs (`seeds` = {})",
                     u64::MAX,
-                    spec.seeds
-                )))
+                    self.seeds
+                ))
             }
             Some(n) if n > cap => {
-                return Err(bad(format!(
+                return Err(format!(
                     "the grid has {n} jobs, more than the cap of {cap}: reduce `seeds` or the lists, or raise the cap with `max_jobs = {n}`"
-                )))
+                ))
             }
             Some(n) => {
                 // A raised cap is still bounded by the machine: the plan holds every
                 // job (twice while it is built) with its key.
-                let longest = spec.scenarios.iter().map(String::len).max().unwrap_or(0);
+                let longest = self.scenarios.iter().map(String::len).max().unwrap_or(0);
                 let per_job = (std::mem::size_of::<PlannedJob>() + 2 * longest + 160) as u64;
                 let bytes = n.saturating_mul(2 * per_job);
                 if let Err(budget) = crate::memory::check(bytes) {
-                    return Err(bad(format!(
+                    return Err(format!(
                         "the grid has {n} jobs, whose plan would need about {} of memory, more than the {} available: reduce `seeds` or the lists",
                         crate::memory::human(bytes),
                         crate::memory::human(budget)
-                    )));
+                    ));
                 }
             }
         }
         // Seeds reach the scenario as TOML integers (i64).
-        if spec
+        if self
             .base_seed
-            .checked_add(spec.seeds - 1)
+            .checked_add(self.seeds - 1)
             .is_none_or(|last| last > i64::MAX as u64)
         {
-            return Err(bad(format!(
+            return Err(format!(
                 "`base_seed` = {} with `seeds` = {}: the last seed exceeds {}",
-                spec.base_seed,
-                spec.seeds,
+                self.base_seed,
+                self.seeds,
                 i64::MAX
-            )));
+            ));
         }
-        // Every scenario must load, and every shift apply to it. Two entries that
-        // resolve to one scenario (`scn.toml` and `./scn.toml`, or a built-in and
+        Ok(())
+    }
+
+    /// Every scenario loads, and every shift and mismatch applies to it.
+    fn check_scenarios(&self) -> Result<(), String> {
+        // Two entries that resolve to one scenario (`scn.toml` and `./scn.toml`, or a built-in and
         // its dump) would run the same episodes twice under two names.
         let mut seen: BTreeMap<String, &str> = BTreeMap::new();
-        for s in &spec.scenarios {
-            let scn =
-                load_scenario(s, &spec.set).map_err(|e| bad(format!("scenario `{s}`: {e}")))?;
-            let hash = scenario_hash(&scn).map_err(|e| bad(format!("scenario `{s}`: {e}")))?;
+        for s in &self.scenarios {
+            let scn = load_scenario(s, &self.set).map_err(|e| format!("scenario `{s}`: {e}"))?;
+            let hash = scenario_hash(&scn).map_err(|e| format!("scenario `{s}`: {e}"))?;
             if let Some(first) = seen.insert(hash, s) {
-                return Err(bad(format!(
+                return Err(format!(
                     "`scenarios` lists `{first}` and `{s}`, which resolve to the same scenario: a repeated entry would run the same episodes twice"
-                )));
+                ));
             }
-            for sh in &spec.shifts {
+            for sh in &self.shifts {
                 sh.apply(&scn.controller_noise)
-                    .map_err(|e| bad(format!("`shifts` {}: {e}", sh.label())))?;
+                    .map_err(|e| format!("`shifts` {}: {e}", sh.label()))?;
             }
-            for m in spec.mismatches.iter().filter(|m| !m.is_none()) {
+            for m in self.mismatches.iter().filter(|m| !m.is_none()) {
                 let mut with = scn.clone();
                 with.mismatch = m.clone();
                 with.validate().map_err(|e| {
-                    bad(format!(
-                        "`mismatches` {} on scenario `{s}`: {e}",
-                        mismatch_label(m)
-                    ))
+                    format!("`mismatches` {} on scenario `{s}`: {e}", mismatch_label(m))
                 })?;
             }
         }
-        Ok(spec)
+        Ok(())
     }
 
     /// Hash of the batch definition shared by all its jobs ([`Identity::batch`]).
