@@ -204,6 +204,57 @@ fn base_with_mean(base: &Noise) -> Result<(), ParamError> {
     }
 }
 
+/// The parameters of [`Noise::CvarWorst`].
+fn validate_cvar_worst(
+    base: &Noise,
+    alpha: f64,
+    radius: f64,
+    hi: Option<f64>,
+) -> Result<(), ParamError> {
+    continuous_base(base)?;
+    if !(alpha > 0.0 && alpha < 1.0) {
+        return Err(ParamError {
+            name: "noise.alpha",
+            value: format!("{alpha}"),
+            reason: "must be in (0, 1)",
+        });
+    }
+    non_negative("noise.radius", radius)?;
+    if let Some(h) = hi {
+        finite("noise.hi", h)?;
+        base_with_mean(base)?;
+        // Moving every bit of mass below hi up to hi is the most a
+        // cap allows: E[(hi − W)₊].
+        let most = base.integrated_cdf(h);
+        if radius > most {
+            return Err(ParamError {
+                name: "noise.radius",
+                value: format!("{radius}"),
+                reason: "exceeds E[(hi − W)₊], the cost of moving all mass below noise.hi onto it",
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The parameters of [`Noise::ChanceWorst`].
+fn validate_chance_worst(base: &Noise, threshold: f64, radius: f64) -> Result<(), ParamError> {
+    continuous_base(base)?;
+    finite("noise.threshold", threshold)?;
+    non_negative("noise.radius", radius)?;
+    base_with_mean(base)?;
+    let most = base.integrated_cdf(threshold.next_up());
+    if radius > most {
+        return Err(ParamError {
+            name: "noise.radius",
+            value: format!("{radius}"),
+            reason:
+                "exceeds E[(t − W)₊], the cost of moving all mass below noise.threshold above it",
+        });
+    }
+    Ok(())
+}
+
 impl Noise {
     /// Checks the parameters; every constructor path should call this.
     pub fn validate(&self) -> Result<(), ParamError> {
@@ -270,51 +321,12 @@ impl Noise {
                 alpha,
                 radius,
                 hi,
-            } => {
-                continuous_base(base)?;
-                if !(alpha > 0.0 && alpha < 1.0) {
-                    return Err(ParamError {
-                        name: "noise.alpha",
-                        value: format!("{alpha}"),
-                        reason: "must be in (0, 1)",
-                    });
-                }
-                non_negative("noise.radius", radius)?;
-                if let Some(h) = hi {
-                    finite("noise.hi", h)?;
-                    base_with_mean(base)?;
-                    // Moving every bit of mass below hi up to hi is the most a
-                    // cap allows: E[(hi − W)₊].
-                    let most = base.integrated_cdf(h);
-                    if radius > most {
-                        return Err(ParamError {
-                            name: "noise.radius",
-                            value: format!("{radius}"),
-                            reason: "exceeds E[(hi − W)₊], the cost of moving all mass below noise.hi onto it",
-                        });
-                    }
-                }
-                Ok(())
-            }
+            } => validate_cvar_worst(base, alpha, radius, hi),
             Noise::ChanceWorst {
                 ref base,
                 threshold,
                 radius,
-            } => {
-                continuous_base(base)?;
-                finite("noise.threshold", threshold)?;
-                non_negative("noise.radius", radius)?;
-                base_with_mean(base)?;
-                let most = base.integrated_cdf(threshold.next_up());
-                if radius > most {
-                    return Err(ParamError {
-                        name: "noise.radius",
-                        value: format!("{radius}"),
-                        reason: "exceeds E[(t − W)₊], the cost of moving all mass below noise.threshold above it",
-                    });
-                }
-                Ok(())
-            }
+            } => validate_chance_worst(base, threshold, radius),
         }
     }
 }
