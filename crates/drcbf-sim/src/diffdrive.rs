@@ -117,8 +117,31 @@ pub(crate) fn build(
         numeric("v_max_mps")?,
         numeric("omega_max_radps")?,
     )?;
-    // The controller's input box must map into the wheels' control range, or MuJoCo
-    // would clamp the wheel speeds and the robot would not do what the filter chose.
+    check_wheel_actuators(model, &params, &missing, &invalid)?;
+    Ok((
+        DiffDriveLayout {
+            body,
+            qpos,
+            dof,
+            wheel_dof,
+            params,
+        },
+        [qpos, qpos + 1, qpos + 3],
+        [dof, dof + 1, dof + 5],
+    ))
+}
+
+type Missing<'a> = &'a dyn Fn(&'static str, &str) -> SimError;
+type Invalid<'a> = &'a dyn Fn(&'static str, &str, String) -> SimError;
+
+/// The controller's input box must map into the wheels' control range, or MuJoCo
+/// would clamp the wheel speeds and the robot would not do what the filter chose.
+fn check_wheel_actuators(
+    model: &MjModel,
+    params: &DiffDriveParams,
+    missing: Missing<'_>,
+    invalid: Invalid<'_>,
+) -> Result<(), SimError> {
     let need = (params.v_max_mps() + 0.5 * params.track_m() * params.omega_max_radps())
         / params.wheel_radius_m();
     for name in WHEELS {
@@ -136,21 +159,8 @@ pub(crate) fn build(
             ));
         }
     }
-    Ok((
-        DiffDriveLayout {
-            body,
-            qpos,
-            dof,
-            wheel_dof,
-            params,
-        },
-        [qpos, qpos + 1, qpos + 3],
-        [dof, dof + 1, dof + 5],
-    ))
+    Ok(())
 }
-
-type Missing<'a> = &'a dyn Fn(&'static str, &str) -> SimError;
-type Invalid<'a> = &'a dyn Fn(&'static str, &str, String) -> SimError;
 
 /// One wheel `name` on the chassis `body`: its hinge (axis 0 1 0, on a child body on
 /// the axle), geom and actuator; `(dof address, y on the axle, radius)`.

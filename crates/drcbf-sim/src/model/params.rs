@@ -142,8 +142,26 @@ impl SharedModel {
             ));
         }
         let inertia = inertia_about(m, b, [0.0, 1.0, 0.0]);
+        let arm = self.quad_rotor_arm(b, &body_name)?;
+        self.check_quad_thrusters()?;
+        self.check_quad_joints()?;
+        let gravity = m.opt().gravity;
+        if gravity[0] != 0.0 || gravity[1] != 0.0 {
+            return Err(self.invalid("option", "gravity", format!("{gravity:?} must be along -z")));
+        }
+        Ok(QuadcopterParams::new(
+            mass,
+            inertia,
+            arm,
+            -gravity[2],
+            l.ctrl_hi[0],
+        )?)
+    }
 
-        // Rotor sites: positions along body x, no rotation (gear acts in the site frame).
+    /// The quadcopter's arm `L` from its rotor sites on body `b` (`body_name`):
+    /// positions along body x, no rotation (gear acts in the site frame).
+    fn quad_rotor_arm(&self, b: usize, body_name: &str) -> Result<f64, SimError> {
+        let m = &self.inner.model;
         let mut site_x = [0.0; 2];
         for (i, name) in ["rotor_r", "rotor_l"].into_iter().enumerate() {
             let s = m
@@ -173,8 +191,14 @@ impl SharedModel {
                 ),
             ));
         }
+        Ok(arm)
+    }
 
-        // Thrust actuators: gear along site z, unit gain, no bias, ctrlrange [0, T_max].
+    /// The quadcopter's thrust actuators: gear along site z, unit gain, no bias,
+    /// ctrlrange `[0, T_max]` equal for both.
+    fn check_quad_thrusters(&self) -> Result<(), SimError> {
+        let m = &self.inner.model;
+        let l = &self.inner.index;
         for (i, &a) in l.actuators.iter().enumerate() {
             let name = Robot::PlanarQuadcopter.actuators()[i];
             let gear = m.actuator_gear()[a];
@@ -212,6 +236,13 @@ impl SharedModel {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// The quadcopter's joints have no damping, armature or friction loss.
+    fn check_quad_joints(&self) -> Result<(), SimError> {
+        let m = &self.inner.model;
+        let l = &self.inner.index;
         for (i, &d) in l.dof_adr.iter().enumerate() {
             let effects = [
                 ("damping", m.dof_damping()[d]),
@@ -229,17 +260,7 @@ impl SharedModel {
                 }
             }
         }
-        let gravity = m.opt().gravity;
-        if gravity[0] != 0.0 || gravity[1] != 0.0 {
-            return Err(self.invalid("option", "gravity", format!("{gravity:?} must be along -z")));
-        }
-        Ok(QuadcopterParams::new(
-            mass,
-            inertia,
-            arm,
-            -gravity[2],
-            l.ctrl_hi[0],
-        )?)
+        Ok(())
     }
 
     /// The analytic model of this robot with parameters read from the MJCF.
