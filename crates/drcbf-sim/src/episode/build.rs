@@ -1,0 +1,131 @@
+//! What an episode is built from: the scenario's model with its obstacles
+//! injected, the barriers inflated by the robot's radius, and the filter.
+
+use drcbf_core::barrier::Barrier;
+use drcbf_core::dynamics::{ControlAffine, Robot};
+use drcbf_core::filter::{FilterKind, SafetyFilter};
+use drcbf_core::scenario::{Realise, Scenario, BUILTIN_MODELS};
+
+use super::{mjcf, EpisodeError};
+use crate::{parse_spec, place_obstacles, ModelLoader, ObstacleSpec, SharedModel, SimError};
+
+/// Loads the scenario's model (built-in or file) with its obstacles injected.
+pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
+    let (xml, source) = match scn.model.strip_prefix("builtin:") {
+        Some(name) => {
+            let xml = BUILTIN_MODELS
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, t)| (*t).to_owned())
+                .ok_or_else(|| {
+                    EpisodeError::Mismatch(format!("unknown built-in model `{name}`"))
+                })?;
+            (xml, format!("builtin:{name}"))
+        }
+        None => {
+            let path = std::path::Path::new(&scn.model);
+            let xml = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            (xml, path.display().to_string())
+        }
+    };
+    let specs: Vec<ObstacleSpec> = scn
+        .obstacles
+        .iter()
+        .map(|o| {
+            let b = o
+                .build()
+                .map_err(|e| EpisodeError::Mismatch(e.to_string()))?;
+            let (c, r) = drcbf_core::barrier::disc(b.as_ref()).ok_or_else(|| {
+                EpisodeError::Mismatch(format!("obstacle `{}` has no shape", o.name()))
+            })?;
+            Ok(ObstacleSpec {
+                name: o.name().to_owned(),
+                centre: c,
+                radius_m: r,
+            })
+        })
+        .collect::<Result<_, EpisodeError>>()?;
+    let kind = scn.robot;
+    // `rotor_tau`: the thrust motors' first-order lag (mismatch), set on the spec.
+    let load = |rotor_tau: Option<f64>| {
+        let mut spec = parse_spec(&xml, &source)?;
+        place_obstacles(&mut spec, &specs, &source)?;
+        if let Some(tau) = rotor_tau {
+            crate::mismatch::filter_rotors(&mut spec, tau, &source)?;
+        }
+        if scn.world.realise == Realise::Off {
+            ModelLoader::spec(spec, &source).kind(kind).build()
+        } else {
+            ModelLoader::spec(spec, &source)
+                .kind(kind)
+                .realised(true)
+                .build()
+        }
+    };
+    let nominal = load(None)?;
+    if !scn.mismatch.changes_model() {
+        return Ok(nominal);
+    }
+    // The simulated robot departs from the model; the controller keeps `nominal`'s
+    // parameters (see `crate::mismatch`).
+    let tau = scn.mismatch.rotor_time_constant_secs;
+    let actual = if tau > 0.0 {
+        load(Some(tau))?
+    } else {
+        nominal.clone()
+    };
+    Ok(actual.with_mismatch(&nominal, &scn.mismatch)?)
+}
+
+/// The scenario's barriers, each obstacle inflated by the robot's radius (read from
+/// the model), so `h ≤ 0` for the robot's centre means no contact.
+pub fn build_barriers(
+    scn: &Scenario,
+    shared: &SharedModel,
+) -> Result<Vec<Box<dyn Barrier>>, EpisodeError> {
+    if scn.robot == Robot::Mjcf {
+        let model = mjcf::controller_model(scn, shared)?;
+        return mjcf::barriers(scn, &model, shared);
+    }
+    // The diff-drive's barrier is on its look-ahead point, ℓ ahead of the chassis:
+    // inflating by ℓ more keeps the chassis itself a robot radius clear.
+    let r = shared.robot_radius_m()
+        + shared
+            .diffdrive_params()
+            .map_or(0.0, |p| p.barrier_margin_m());
+    scn.obstacles
+        .iter()
+        .map(|o| {
+            o.inflated(r)
+                .build()
+                .map_err(|e| EpisodeError::Mismatch(e.to_string()))
+        })
+        .collect()
+}
+
+/// Builds the filter of `kind` for the scenario.
+pub fn build_filter(
+    scn: &Scenario,
+    kind: FilterKind,
+    shared: &SharedModel,
+    seed: u64,
+) -> Result<SafetyFilter, EpisodeError> {
+    let (model, barriers): (Box<dyn ControlAffine + Send + Sync>, _) = if scn.robot == Robot::Mjcf {
+        // The controller's model derived from its MJCF, the barriers on its site.
+        let model = mjcf::controller_model(scn, shared)?;
+        let barriers = mjcf::barriers(scn, &model, shared)?;
+        (Box::new(model), barriers)
+    } else {
+        (
+            Box::new(shared.analytic_model()?),
+            build_barriers(scn, shared)?,
+        )
+    };
+    let cfg = scn
+        .filter_config(kind, seed)
+        .map_err(|e| EpisodeError::Mismatch(e.to_string()))?;
+    Ok(SafetyFilter::new(cfg, model, barriers)?)
+}
