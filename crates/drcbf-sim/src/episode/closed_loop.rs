@@ -2,9 +2,11 @@
 //! the world's noise → filter → MuJoCo → metrics → observers, and why it ended.
 
 use std::ops::ControlFlow;
+use std::time::Duration;
 
 use drcbf_core::filter::{FilterKind, FilterOutput, SafetyFilter, SampleSource};
 use drcbf_core::metrics::{EpisodeEnd, EpisodeMetrics, EpisodeSummary, MetricsStep};
+use drcbf_core::noise::{Noise, SampleAdversary};
 use drcbf_core::outcome::Outcome;
 use drcbf_core::scenario::{Realise, Scenario};
 
@@ -106,6 +108,33 @@ impl Episode {
         })
     }
 
+    /// The step as observers see it: read at `t` at the planar `position`, with the
+    /// obstacles in `contacts`.
+    fn view<'a>(
+        &'a self,
+        label: &'a str,
+        step: usize,
+        t: f64,
+        position: [f64; 2],
+        contacts: &'a [String],
+    ) -> StepView<'a> {
+        StepView {
+            controller: label,
+            step,
+            time_secs: t,
+            state: &self.x,
+            position,
+            diag: &self.out.diagnostics,
+            p_true: self.metrics.p_true(),
+            clearance: self.metrics.clearance(),
+            premise: self.metrics.premise(),
+            saturated: self.ctrl.saturated,
+            contacts,
+            plant: &self.plant,
+            stuck_since: self.metrics.stuck_since(),
+        }
+    }
+
     /// One control step; `Break` when the episode ends, with `end` saying why.
     fn step(
         &mut self,
@@ -135,43 +164,29 @@ impl Episode {
         let speed = velocity[0].hypot(velocity[1]);
         let x_obs = self.estimate.observe(x);
         let u_nom = self.nominal.input(t, x_obs);
-        let world = scn.world_noise_at(t);
-        // An adversary answers the samples of this step: it plays after the filter.
-        let adversary = scn.adversary_at(t);
-        if adversary.is_none() {
-            let barriers = self.filter.barriers();
-            if let Err(e) = self
-                .world
-                .realise(scn, step, world, &mut self.plant, barriers, x)
-            {
-                return fail(end, e);
-            }
-        }
-        // Filter, into the episode's output buffers: it allocates nothing per step.
-        let t_filter = clock(timed);
-        let stepped = match scn.filter.samples {
-            SampleSource::Nominal => self.filter.step_into(t, x_obs, u_nom, &mut self.out),
-            source => {
-                let mut given = SetSampler(self.world.sources.samples(source, world));
-                self.filter
-                    .step_with_sampler_into(t, x_obs, u_nom, &mut given, &mut self.out)
-            }
+        let input = StepInput {
+            step,
+            t,
+            x,
+            x_obs,
+            u_nom,
+            law: scn.world_noise_at(t),
+            // An adversary answers the samples of this step: it plays after the filter.
+            adversary: scn.adversary_at(t),
+            timed,
         };
-        if let Err(e) = stepped {
-            return fail(end, format!("filter: {e}"));
-        }
-        if let Some(adv) = adversary {
-            let answered = self
-                .world
-                .answer(adv, scn, &self.filter, &mut self.plant, x, x_obs);
-            if let Err(e) = answered {
-                return fail(end, e);
-            }
-        }
-        if scn.filter.samples == SampleSource::Window {
-            self.world.sources.observe();
-        }
-        let filter_time = lap(t_filter);
+        let decided = decide(
+            &mut self.filter,
+            &mut self.world,
+            &mut self.plant,
+            &mut self.out,
+            scn,
+            &input,
+        );
+        let filter_time = match decided {
+            Ok(d) => d,
+            Err(e) => return fail(end, e),
+        };
         let t_physics = clock(timed);
         let stepped = advance_plant(
             &mut self.plant,
@@ -193,8 +208,8 @@ impl Episode {
             observed: x_obs,
             position,
             speed_mps: speed,
-            world,
-            adversary: adversary.map(|_| &self.world.played[..]),
+            world: input.law,
+            adversary: input.adversary.map(|_| &self.world.played[..]),
             filter: &self.filter,
             output: &self.out,
             realised_distance: &self.world.realised_distance,
@@ -208,23 +223,8 @@ impl Episode {
             Err(e) => return fail(end, format!("simulation: {e}")),
         };
         end.sim_time_secs = rep.time_secs;
-        // Observers.
         let t_observers = clock(timed);
-        observer.on_step(&StepView {
-            controller: label,
-            step,
-            time_secs: t,
-            state: x,
-            position,
-            diag: &self.out.diagnostics,
-            p_true: self.metrics.p_true(),
-            clearance: self.metrics.clearance(),
-            premise: self.metrics.premise(),
-            saturated: self.ctrl.saturated,
-            contacts: &contacts,
-            plant: &self.plant,
-            stuck_since: self.metrics.stuck_since(),
-        });
+        observer.on_step(&self.view(label, step, t, position, &contacts));
         if let Some(b) = budget {
             let observers = lap(t_observers);
             let times = [filter_time, physics_time, metrics_time, observers];
@@ -235,6 +235,57 @@ impl Episode {
         }
         ControlFlow::Continue(())
     }
+}
+
+/// What a step's decision is made on: the state read at `t` (true and observed),
+/// the nominal input, the world's law then and the adversary playing, if any.
+struct StepInput<'a> {
+    step: usize,
+    t: f64,
+    x: &'a [f64],
+    x_obs: &'a [f64],
+    u_nom: Option<&'a [f64]>,
+    law: &'a Noise,
+    adversary: Option<SampleAdversary>,
+    /// Whether the step is timed.
+    timed: bool,
+}
+
+/// The world's noise and the filter's decision, into `out`: without an adversary
+/// the world draws its noise first; with one it answers the filter's samples after.
+/// The time from the filter's start to the end of the world's answer (zero when
+/// untimed), or why the episode fails.
+fn decide(
+    filter: &mut SafetyFilter,
+    world: &mut World,
+    plant: &mut Plant,
+    out: &mut FilterOutput,
+    scn: &Scenario,
+    s: &StepInput<'_>,
+) -> Result<Duration, String> {
+    let (t, x, x_obs, u_nom, law) = (s.t, s.x, s.x_obs, s.u_nom, s.law);
+    if s.adversary.is_none() {
+        world.realise(scn, s.step, law, plant, filter.barriers(), x)?;
+    }
+    // Filter, into the episode's output buffers: it allocates nothing per step.
+    let t_filter = clock(s.timed);
+    let stepped = match scn.filter.samples {
+        SampleSource::Nominal => filter.step_into(t, x_obs, u_nom, out),
+        source => {
+            let mut given = SetSampler(world.sources.samples(source, law));
+            filter.step_with_sampler_into(t, x_obs, u_nom, &mut given, out)
+        }
+    };
+    if let Err(e) = stepped {
+        return Err(format!("filter: {e}"));
+    }
+    if let Some(adv) = s.adversary {
+        world.answer(adv, scn, filter, plant, x, x_obs)?;
+    }
+    if scn.filter.samples == SampleSource::Window {
+        world.sources.observe();
+    }
+    Ok(lap(t_filter))
 }
 
 /// Ends the episode at a contact with the obstacles `contacts`.
