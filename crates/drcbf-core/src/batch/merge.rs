@@ -1,5 +1,7 @@
 //! Merging shard outputs of one batch.
 
+use std::collections::BTreeSet;
+
 use super::*;
 
 /// What [`merge`] did.
@@ -48,12 +50,7 @@ pub fn merge(
         Err(e) => return Err(io_err(out)(e)),
     };
     let mut outcome = MergeOutcome::default();
-    let mut all: BTreeMap<String, (EpisodeRecord, usize)> = BTreeMap::new();
-    let mut batch: Option<(String, String, usize)> = None;
-    let mut scenarios: BTreeMap<String, (String, usize)> = BTreeMap::new();
-    // The split (n, first input saying it) and the shards seen.
-    let mut split: Option<(usize, usize)> = None;
-    let mut seen_shards = std::collections::BTreeSet::new();
+    let mut seen = Seen::default();
     for (i, p) in inputs.iter().enumerate() {
         let r = read_results(p)?;
         if !r.unreadable.is_empty() {
@@ -71,75 +68,118 @@ pub fn merge(
         let (recs, superseded) = latest_by_key(r.records);
         outcome.superseded += superseded;
         for rec in recs {
-            let id = &rec.identity;
-            match &batch {
-                None => batch = Some((id.batch_name.clone(), id.batch.clone(), i)),
-                Some((name, hash, j)) if *name != id.batch_name || *hash != id.batch => {
-                    let why = if *name != id.batch_name {
-                        format!("batch `{name}` and batch `{}`", id.batch_name)
-                    } else {
-                        format!(
-                            "batch `{name}` with different `set`, `base_seed` or record format (identity {hash} and {})",
-                            id.batch
-                        )
-                    };
-                    return fail(format!(
-                        "{} and {} hold different batches ({why}): merge the shards of one batch definition",
-                        inputs[*j].display(),
+            seen.add(inputs, i, rec).map_err(BatchError::Merge)?;
+        }
+    }
+    outcome.duplicates = seen.duplicates;
+    if let Some((n, _)) = seen.split {
+        outcome.missing_shards = seen
+            .missing_shards(n, allow_missing)
+            .map_err(BatchError::Merge)?;
+        outcome.shards = Some(n);
+    }
+    // A complete merge is the unsharded run, record for record; an incomplete one
+    // keeps its tags, so merging the missing shards in later is checked again.
+    let complete = outcome.missing_shards.is_empty();
+    write_records(&mut seen.all, complete, &target, out)?;
+    outcome.episodes = seen.all.len();
+    Ok(outcome)
+}
+
+/// What a merge has read so far, each new record checked against it.
+#[derive(Default)]
+struct Seen {
+    /// The records by key, with the input that first held each.
+    all: BTreeMap<String, (EpisodeRecord, usize)>,
+    /// `(batch name, batch identity, first input)`.
+    batch: Option<(String, String, usize)>,
+    /// Per scenario name, its content hash and the first input running it.
+    scenarios: BTreeMap<String, (String, usize)>,
+    /// The split (n, first input saying it) and the shards seen.
+    split: Option<(usize, usize)>,
+    shards: BTreeSet<usize>,
+    /// Records of a job another input already held.
+    duplicates: usize,
+}
+
+impl Seen {
+    /// Adds record `rec` of input `i` (of `inputs`), or says why the inputs are not
+    /// the shards of one batch.
+    fn add(&mut self, inputs: &[PathBuf], i: usize, rec: EpisodeRecord) -> Result<(), String> {
+        let p = &inputs[i];
+        let id = &rec.identity;
+        match &self.batch {
+            None => self.batch = Some((id.batch_name.clone(), id.batch.clone(), i)),
+            Some((name, hash, j)) if *name != id.batch_name || *hash != id.batch => {
+                let why = if *name != id.batch_name {
+                    format!("batch `{name}` and batch `{}`", id.batch_name)
+                } else {
+                    format!(
+                        "batch `{name}` with different `set`, `base_seed` or record format (identity {hash} and {})",
+                        id.batch
+                    )
+                };
+                return Err(format!(
+                    "{} and {} hold different batches ({why}): merge the shards of one batch definition",
+                    inputs[*j].display(),
+                    p.display()
+                ));
+            }
+            Some(_) => {}
+        }
+        if let Some(ShardTag { k, n }) = rec.shard {
+            match self.split {
+                None => self.split = Some((n, i)),
+                Some((m, j)) if m != n => {
+                    return Err(format!(
+                        "{} holds shards of {m} and {} of {n}: merge the shards of one split",
+                        inputs[j].display(),
                         p.display()
                     ));
                 }
                 Some(_) => {}
             }
-            if let Some(ShardTag { k, n }) = rec.shard {
-                match split {
-                    None => split = Some((n, i)),
-                    Some((m, j)) if m != n => {
-                        return fail(format!(
-                            "{} holds shards of {m} and {} of {n}: merge the shards of one split",
-                            inputs[j].display(),
-                            p.display()
-                        ));
-                    }
-                    Some(_) => {}
-                }
-                seen_shards.insert(k);
-            }
-            match scenarios.get(&rec.job.scenario) {
-                None => {
-                    scenarios.insert(rec.job.scenario.clone(), (id.scenario.clone(), i));
-                }
-                Some((h, j)) if *h != id.scenario => {
-                    return fail(format!(
-                        "{} and {} ran different contents of scenario `{}`",
-                        inputs[*j].display(),
-                        p.display(),
-                        rec.job.scenario
-                    ));
-                }
-                Some(_) => {}
-            }
-            match all.get(&rec.key) {
-                None => {
-                    all.insert(rec.key.clone(), (rec, i));
-                }
-                Some((old, j)) if old.identity.job != rec.identity.job => {
-                    return fail(format!(
-                        "{} and {} hold different jobs under one key `{}`",
-                        inputs[*j].display(),
-                        p.display(),
-                        rec.key
-                    ));
-                }
-                Some(_) => outcome.duplicates += 1,
-            }
+            self.shards.insert(k);
         }
+        match self.scenarios.get(&rec.job.scenario) {
+            None => {
+                self.scenarios
+                    .insert(rec.job.scenario.clone(), (id.scenario.clone(), i));
+            }
+            Some((h, j)) if *h != id.scenario => {
+                return Err(format!(
+                    "{} and {} ran different contents of scenario `{}`",
+                    inputs[*j].display(),
+                    p.display(),
+                    rec.job.scenario
+                ));
+            }
+            Some(_) => {}
+        }
+        match self.all.get(&rec.key) {
+            None => {
+                self.all.insert(rec.key.clone(), (rec, i));
+            }
+            Some((old, j)) if old.identity.job != rec.identity.job => {
+                return Err(format!(
+                    "{} and {} hold different jobs under one key `{}`",
+                    inputs[*j].display(),
+                    p.display(),
+                    rec.key
+                ));
+            }
+            Some(_) => self.duplicates += 1,
+        }
+        Ok(())
     }
-    if let Some((n, _)) = split {
-        let missing: Vec<usize> = (1..=n).filter(|k| !seen_shards.contains(k)).collect();
+
+    /// The shards of the split into `n` no input held: refused unless
+    /// `allow_missing`.
+    fn missing_shards(&self, n: usize, allow_missing: bool) -> Result<Vec<usize>, String> {
+        let missing: Vec<usize> = (1..=n).filter(|k| !self.shards.contains(k)).collect();
         if !missing.is_empty() && !allow_missing {
             let names: Vec<String> = missing.iter().map(|k| format!("{k}/{n}")).collect();
-            return fail(format!(
+            return Err(format!(
                 "shard{} {} of the {n} missing: give {} results file{}, or --allow-missing to merge without {}",
                 if missing.len() == 1 { "" } else { "s" },
                 names.join(", "),
@@ -148,13 +188,19 @@ pub fn merge(
                 if missing.len() == 1 { "it" } else { "them" },
             ));
         }
-        outcome.shards = Some(n);
-        outcome.missing_shards = missing;
+        Ok(missing)
     }
-    let mut f = std::io::BufWriter::new(crate::fsio::AtomicFile::create(&target)?);
-    // A complete merge is the unsharded run, record for record; an incomplete one
-    // keeps its tags, so merging the missing shards in later is checked again.
-    let complete = outcome.missing_shards.is_empty();
+}
+
+/// Writes the records, sorted by key, atomically to `target` (named `out` in
+/// errors); `complete` drops their shard tags.
+fn write_records(
+    all: &mut BTreeMap<String, (EpisodeRecord, usize)>,
+    complete: bool,
+    target: &Path,
+    out: &Path,
+) -> Result<(), BatchError> {
+    let mut f = std::io::BufWriter::new(crate::fsio::AtomicFile::create(target)?);
     for (r, _) in all.values_mut() {
         if complete {
             r.shard = None;
@@ -169,8 +215,7 @@ pub fn merge(
         .into_inner()
         .map_err(|e| io_err(out)(std::io::Error::other(e.to_string())))?;
     f.commit()?;
-    outcome.episodes = all.len();
-    Ok(outcome)
+    Ok(())
 }
 
 /// Keys already present in a results file.
