@@ -80,6 +80,38 @@ impl RiskEngine {
         out.nonunique = false;
         out.path = path;
         out.status = SolveStatus::ClosedForm;
+        self.support_bounds(measure, input, path);
+        if measure.is_baseline() {
+            if path == EvalPath::Program {
+                return Err(RiskError::NoProgram {
+                    measure: measure.name(),
+                });
+            }
+            self.baseline(measure, input, out)?;
+            out.solve_time = start.elapsed();
+            return Ok(());
+        }
+        self.closed_form(measure, input, out);
+        if path == EvalPath::Program {
+            self.solve_program(measure, input, out)?;
+        } else {
+            out.solve_time = start.elapsed();
+        }
+        // Inputs within MAX_MAGNITUDE keep every sum finite; a radius near f64::MAX
+        // can still overflow K·r, which is reported rather than returned as ∞.
+        if !out.value.is_finite() {
+            return Err(RiskError::NonFinite {
+                name: "value (overflow)",
+                index: 0,
+                value: out.value,
+            });
+        }
+        Ok(())
+    }
+
+    /// The per-sample support bounds `u_m` (and `l_m` where the measure or the
+    /// program reads them) into `self.upper` and `self.lower`.
+    fn support_bounds(&mut self, measure: &Measure, input: &RiskInput<'_>, path: EvalPath) {
         if let (Some(s), Some(w)) = (measure.support(), input.noise) {
             self.upper.clear();
             self.lower.clear();
@@ -97,106 +129,92 @@ impl RiskEngine {
                     .extend(input.values.iter().zip(w).map(|(&c, &wm)| c - (wm - s.lo)));
             }
         }
-        if measure.is_baseline() {
-            if path == EvalPath::Program {
-                return Err(RiskError::NoProgram {
-                    measure: measure.name(),
+    }
+
+    /// The measure's program, solved by Clarabel into `out` and checked against the
+    /// closed form `out` holds.
+    fn solve_program(
+        &mut self,
+        measure: &Measure,
+        input: &RiskInput<'_>,
+        out: &mut RiskEstimate,
+    ) -> Result<(), RiskError> {
+        let (closed_form, closed_var) = (out.value, out.var);
+        // The closed form has set the uniqueness flag; the program overwrites the numbers.
+        let nonunique = out.nonunique;
+        let mut run = programs::Runner {
+            opts: &self.solve_options,
+            cache: if self.reuse_solver {
+                Some(&mut self.solver)
+            } else {
+                None
+            },
+        };
+        // Clarabel's tolerances are partly absolute, so data of order 1e9 came
+        // back "Solved" but percents off. Every measure here is positively
+        // homogeneous when c, w, the support and ε scale together (λ, π and
+        // the sensitivities are invariant), so the program solves a copy
+        // scaled by a power of two (exact in floating point) and the value is
+        // scaled back. Data of ordinary size is solved as it is.
+        let scale = program_scale(measure, input, &self.upper, &self.lower);
+        let sol = if scale == 1.0 {
+            programs::solve(measure, input, &self.upper, &self.lower, &mut run, out)?
+        } else {
+            let inv = 1.0 / scale;
+            let sc = |v: &[f64]| -> Vec<f64> { v.iter().map(|x| x * inv).collect() };
+            let values = sc(input.values);
+            let noise = input.noise.map(sc);
+            let (upper, lower) = (sc(&self.upper), sc(&self.lower));
+            let scaled = RiskInput {
+                values: &values,
+                weights: input.weights,
+                noise: noise.as_deref(),
+                radius_scale: input.radius_scale,
+            };
+            let sol =
+                programs::solve(&measure.scaled(inv), &scaled, &upper, &lower, &mut run, out)?;
+            out.value *= scale;
+            out.var = out.var.map(|v| v * scale);
+            sol
+        };
+        out.nonunique = nonunique;
+        // Every measure here has a closed form: the program's "Solved" is checked
+        // against it rather than trusted.
+        // The VaR too, where it is unique: a radius of 1e12 leaves the value
+        // right to 15 digits while the VaR came back 131 for 0.3.
+        let data = input
+            .values
+            .iter()
+            .chain(&self.upper)
+            .chain(&self.lower)
+            .fold(1.0f64, |m, v| m.max(v.abs()));
+        let checks = [
+            Some(("value", out.value, closed_form, data.max(closed_form.abs()))),
+            match (nonunique, out.var, closed_var) {
+                (false, Some(p), Some(c)) => Some(("VaR", p, c, data)),
+                _ => None,
+            },
+        ];
+        for (what, program, closed, magnitude) in checks.into_iter().flatten() {
+            let tolerance = PROGRAM_TOLERANCE * magnitude;
+            // NaN is inaccurate too.
+            let close = (program - closed).abs() <= tolerance;
+            if !close {
+                return Err(RiskError::Inaccurate {
+                    what,
+                    program,
+                    closed_form: closed,
+                    tolerance,
+                    status: sol.status,
+                    iterations: sol.iterations,
                 });
             }
-            self.baseline(measure, input, out)?;
-            out.solve_time = start.elapsed();
-            return Ok(());
         }
-        self.closed_form(measure, input, out);
-        if path == EvalPath::Program {
-            let (closed_form, closed_var) = (out.value, out.var);
-            // The closed form has set the uniqueness flag; the program overwrites the numbers.
-            let nonunique = out.nonunique;
-            let mut run = programs::Runner {
-                opts: &self.solve_options,
-                cache: if self.reuse_solver {
-                    Some(&mut self.solver)
-                } else {
-                    None
-                },
-            };
-            // Clarabel's tolerances are partly absolute, so data of order 1e9 came
-            // back "Solved" but percents off. Every measure here is positively
-            // homogeneous when c, w, the support and ε scale together (λ, π and
-            // the sensitivities are invariant), so the program solves a copy
-            // scaled by a power of two (exact in floating point) and the value is
-            // scaled back. Data of ordinary size is solved as it is.
-            let scale = program_scale(measure, input, &self.upper, &self.lower);
-            let sol = if scale == 1.0 {
-                programs::solve(measure, input, &self.upper, &self.lower, &mut run, out)?
-            } else {
-                let inv = 1.0 / scale;
-                let sc = |v: &[f64]| -> Vec<f64> { v.iter().map(|x| x * inv).collect() };
-                let values = sc(input.values);
-                let noise = input.noise.map(sc);
-                let (upper, lower) = (sc(&self.upper), sc(&self.lower));
-                let scaled = RiskInput {
-                    values: &values,
-                    weights: input.weights,
-                    noise: noise.as_deref(),
-                    radius_scale: input.radius_scale,
-                };
-                let sol =
-                    programs::solve(&measure.scaled(inv), &scaled, &upper, &lower, &mut run, out)?;
-                out.value *= scale;
-                out.var = out.var.map(|v| v * scale);
-                sol
-            };
-            out.nonunique = nonunique;
-            // Every measure here has a closed form: the program's "Solved" is checked
-            // against it rather than trusted.
-            // The VaR too, where it is unique: a radius of 1e12 leaves the value
-            // right to 15 digits while the VaR came back 131 for 0.3.
-            let data = input
-                .values
-                .iter()
-                .chain(&self.upper)
-                .chain(&self.lower)
-                .fold(1.0f64, |m, v| m.max(v.abs()));
-            let checks = [
-                Some(("value", out.value, closed_form, data.max(closed_form.abs()))),
-                match (nonunique, out.var, closed_var) {
-                    (false, Some(p), Some(c)) => Some(("VaR", p, c, data)),
-                    _ => None,
-                },
-            ];
-            for (what, program, closed, magnitude) in checks.into_iter().flatten() {
-                let tolerance = PROGRAM_TOLERANCE * magnitude;
-                // NaN is inaccurate too.
-                let close = (program - closed).abs() <= tolerance;
-                if !close {
-                    return Err(RiskError::Inaccurate {
-                        what,
-                        program,
-                        closed_form: closed,
-                        tolerance,
-                        status: sol.status,
-                        iterations: sol.iterations,
-                    });
-                }
-            }
-            out.status = SolveStatus::Clarabel {
-                status: sol.status,
-                iterations: sol.iterations,
-            };
-            out.solve_time = sol.solve_time;
-        } else {
-            out.solve_time = start.elapsed();
-        }
-        // Inputs within MAX_MAGNITUDE keep every sum finite; a radius near f64::MAX
-        // can still overflow K·r, which is reported rather than returned as ∞.
-        if !out.value.is_finite() {
-            return Err(RiskError::NonFinite {
-                name: "value (overflow)",
-                index: 0,
-                value: out.value,
-            });
-        }
+        out.status = SolveStatus::Clarabel {
+            status: sol.status,
+            iterations: sol.iterations,
+        };
+        out.solve_time = sol.solve_time;
         Ok(())
     }
 
@@ -298,28 +316,7 @@ impl RiskEngine {
                 out.nonunique = r.nonunique;
             }
             Measure::PaperCase2 { alpha, lambda, .. } => {
-                // Proof of the closed form. Per sample the rows give
-                //   s_m ≥ max(u, l, c) − η = u_m − η,
-                //   L_m ≥ max(c + (1−λ)(u−c), c − (1+λ)(c−l), c) − η = ĉ_m − η,
-                //   η ≤ min(u, l, c) = l_m;
-                // so V = min_{η ≤ min l} η(1 − 2K) + K Σ p (u + ĉ), and 1 − 2K < 0
-                // puts η at min_m l_m.
-                let k = 1.0 / (1.0 - alpha);
-                let lam = lambda.min(1.0);
-                let lmin = self.lower.iter().fold(f64::INFINITY, |a, &l| a.min(l));
-                let mut v = (1.0 - 2.0 * k) * lmin;
-                for m in 0..n {
-                    let chat = c[m] + (1.0 - lam) * (self.upper[m] - c[m]);
-                    v += k * weight(m) * (self.upper[m] + chat);
-                    out.pi[m] = k * weight(m) * lam;
-                }
-                out.value = v;
-                out.var = Some(lmin);
-                out.d_support_hi = k * (2.0 - lam);
-                out.d_support_lo = 1.0 - 2.0 * k;
-                // A sample on a support bound makes two rows of the LP coincide; their
-                // duals can split between π and d_support.
-                out.nonunique = on_a_bound(c, &self.upper, &self.lower);
+                self.paper_case2(input, alpha, lambda, out)
             }
             Measure::WassersteinPenalty { alpha, lambda, .. } => {
                 let lam = lambda.min(1.0);
@@ -343,46 +340,91 @@ impl RiskEngine {
                 alpha,
                 epsilon,
                 support,
-            } => {
-                let k = 1.0 / (1.0 - alpha);
-                let radius = epsilon * input.radius_scale;
-                let r = cvar::cvar_kernel(c, p, 1.0 - alpha, &mut self.pairs, &mut out.pi);
-                let ball = r.value + k * radius;
-                out.value = ball;
-                out.var = Some(r.var);
-                out.d_radius = k;
-                out.nonunique = r.nonunique;
-                if support.is_some() && !cap_surely_above(&out.pi, &self.upper, ball) {
-                    self.scratch_pi.clear();
-                    self.scratch_pi.resize(n, 0.0);
-                    let cap = cvar::cvar_kernel(
-                        &self.upper,
-                        p,
-                        1.0 - alpha,
-                        &mut self.pairs,
-                        &mut self.scratch_pi,
-                    );
-                    let scale = 1.0 + cap.value.abs().max(ball.abs());
-                    if (cap.value - ball).abs() <= 1e-12 * scale {
-                        out.nonunique = true;
-                    }
-                    if cap.value < ball {
-                        // λ* = 0: the worst case moves every atom to its upper bound.
-                        out.value = cap.value;
-                        out.var = Some(cap.var);
-                        out.d_radius = 0.0;
-                        out.d_support_hi = 1.0;
-                        out.pi.iter_mut().for_each(|q| *q = 0.0);
-                        out.nonunique |=
-                            cap.nonunique && self.upper.iter().any(|&u| u != self.upper[0]);
-                    }
-                }
-            }
+            } => self.ball(input, alpha, epsilon, support.is_some(), out),
             Measure::Gaussian { .. }
             | Measure::Moment { .. }
             | Measure::Conformal { .. }
             | Measure::SampleVar { .. } => {
                 unreachable!("the baselines are evaluated by `baseline`")
+            }
+        }
+    }
+
+    /// The closed form of `paper-case2` (support `[l, u]` per sample).
+    // The closed forms index c, u, l and π by the same m; keep the loops explicit.
+    #[allow(clippy::needless_range_loop)]
+    fn paper_case2(&self, input: &RiskInput<'_>, alpha: f64, lambda: f64, out: &mut RiskEstimate) {
+        let c = input.values;
+        let n = c.len();
+        let p = input.weights;
+        let weight = |m: usize| p.map_or(1.0 / n as f64, |w| w[m]);
+        // Proof of the closed form. Per sample the rows give
+        //   s_m ≥ max(u, l, c) − η = u_m − η,
+        //   L_m ≥ max(c + (1−λ)(u−c), c − (1+λ)(c−l), c) − η = ĉ_m − η,
+        //   η ≤ min(u, l, c) = l_m;
+        // so V = min_{η ≤ min l} η(1 − 2K) + K Σ p (u + ĉ), and 1 − 2K < 0
+        // puts η at min_m l_m.
+        let k = 1.0 / (1.0 - alpha);
+        let lam = lambda.min(1.0);
+        let lmin = self.lower.iter().fold(f64::INFINITY, |a, &l| a.min(l));
+        let mut v = (1.0 - 2.0 * k) * lmin;
+        for m in 0..n {
+            let chat = c[m] + (1.0 - lam) * (self.upper[m] - c[m]);
+            v += k * weight(m) * (self.upper[m] + chat);
+            out.pi[m] = k * weight(m) * lam;
+        }
+        out.value = v;
+        out.var = Some(lmin);
+        out.d_support_hi = k * (2.0 - lam);
+        out.d_support_lo = 1.0 - 2.0 * k;
+        // A sample on a support bound makes two rows of the LP coincide; their
+        // duals can split between π and d_support.
+        out.nonunique = on_a_bound(c, &self.upper, &self.lower);
+    }
+
+    /// The closed form of the Wasserstein ball, capped by the support's upper
+    /// bounds when one is declared (`supported`).
+    fn ball(
+        &mut self,
+        input: &RiskInput<'_>,
+        alpha: f64,
+        epsilon: f64,
+        supported: bool,
+        out: &mut RiskEstimate,
+    ) {
+        let c = input.values;
+        let n = c.len();
+        let p = input.weights;
+        let k = 1.0 / (1.0 - alpha);
+        let radius = epsilon * input.radius_scale;
+        let r = cvar::cvar_kernel(c, p, 1.0 - alpha, &mut self.pairs, &mut out.pi);
+        let ball = r.value + k * radius;
+        out.value = ball;
+        out.var = Some(r.var);
+        out.d_radius = k;
+        out.nonunique = r.nonunique;
+        if supported && !cap_surely_above(&out.pi, &self.upper, ball) {
+            self.scratch_pi.clear();
+            self.scratch_pi.resize(n, 0.0);
+            let cap = cvar::cvar_kernel(
+                &self.upper,
+                p,
+                1.0 - alpha,
+                &mut self.pairs,
+                &mut self.scratch_pi,
+            );
+            let scale = 1.0 + cap.value.abs().max(ball.abs());
+            if (cap.value - ball).abs() <= 1e-12 * scale {
+                out.nonunique = true;
+            }
+            if cap.value < ball {
+                // λ* = 0: the worst case moves every atom to its upper bound.
+                out.value = cap.value;
+                out.var = Some(cap.var);
+                out.d_radius = 0.0;
+                out.d_support_hi = 1.0;
+                out.pi.iter_mut().for_each(|q| *q = 0.0);
+                out.nonunique |= cap.nonunique && self.upper.iter().any(|&u| u != self.upper[0]);
             }
         }
     }
