@@ -246,3 +246,60 @@ fn played_violation_probability(b: &dyn Barrier, x: &[f64], law: &DiscreteLaw) -
         None => (h0 > 0.0) as u8 as f64,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::barrier::BarrierSpec;
+
+    fn circle() -> Box<dyn Barrier> {
+        BarrierSpec::Circle {
+            name: "o".into(),
+            centre: [1.0, 0.0],
+            radius: 0.5,
+        }
+        .build()
+        .expect("a valid circle")
+    }
+
+    #[test]
+    fn verdict_agrees_with_the_premise_functions() {
+        let b = circle();
+        let world = Noise::Gaussian {
+            mean: 0.0,
+            std: 0.1,
+        };
+        let samples = [-0.15, -0.05, 0.0, 0.02, 0.11, 0.2];
+        let x = [0.0, 0.0, 0.0];
+        let set = PremiseSet {
+            alpha: 0.9,
+            epsilon: 0.5,
+            support: None,
+            ball: true,
+        };
+        let mut judge = PremiseJudge::new(set, samples.len());
+        let step = |risk| ObstacleStep {
+            barrier: b.as_ref(),
+            state: &x,
+            observed: &x,
+            world: &world,
+            played: None,
+            samples: &samples,
+            risk,
+        };
+        let v = judge.judge(&step(-0.1));
+        assert_eq!(v.p_true, violation_probability(b.as_ref(), &x, &world, &[]));
+        assert_eq!(v.p_seen, v.p_true);
+        let w1 = super::super::w1_to_empirical(&world, &samples, &mut Vec::new());
+        assert!((v.premise.w1_to_samples - w1).abs() < 1e-12);
+        assert!(v.premise.holds && !v.premise.theorem_violated && !v.planar);
+        // Additive noise under the ball: the CVaR check ran.
+        assert!(v.cvar_slack.is_some() && v.premise.cvar_world.is_finite());
+        // R > 0: the premise fails and no CVaR check runs; the caches give the same
+        // numbers again.
+        let u = judge.judge(&step(0.1));
+        assert!(!u.premise.holds && u.cvar_slack.is_none());
+        assert_eq!(u.premise.w1_to_samples, v.premise.w1_to_samples);
+        assert_eq!(u.premise.cvar_world, v.premise.cvar_world);
+    }
+}
