@@ -164,7 +164,7 @@ impl ActiveSetQp {
         a: &[f64],
         b: &[f64],
     ) -> Option<ActiveSetVerdict> {
-        let (n, m, p) = (self.n, self.m, self.n + 1);
+        let (n, m) = (self.n, self.m);
         self.iterations = 0;
         if d.len() != n || q.len() != n || a.len() != n * m || b.len() != m {
             return None;
@@ -174,6 +174,20 @@ impl ActiveSetQp {
         {
             return None;
         }
+        let Some(beta) = self.load(d, q, a, b) else {
+            return Some(ActiveSetVerdict::Infeasible);
+        };
+        if !self.nnls() {
+            return None;
+        }
+        self.recover(d, q, a, b, beta)
+    }
+
+    /// Loads the problem into `self.mat` as the NNLS matrix `M = [−G; −βh]` (rows
+    /// normalised); β, or `None` for a zero row with `b_i < 0` (a one-row
+    /// certificate of infeasibility).
+    fn load(&mut self, d: &[f64], q: &[f64], a: &[f64], b: &[f64]) -> Option<f64> {
+        let (n, m, p) = (self.n, self.m, self.n + 1);
         // G_i = a_iᵀ D^{-1/2}, h_i = b_i + a_iᵀ D^{-1} q, each row normalised.
         let mut hmax_violated: f64 = 0.0;
         for i in 0..m {
@@ -192,7 +206,7 @@ impl ActiveSetQp {
             if nu == 0.0 {
                 // 0 ≤ b_i: satisfied or a one-row certificate.
                 if b[i] < 0.0 {
-                    return Some(ActiveSetVerdict::Infeasible);
+                    return None;
                 }
                 col.iter_mut().for_each(|v| *v = 0.0);
                 continue;
@@ -216,11 +230,20 @@ impl ActiveSetQp {
             }
             col[n] *= -beta;
         }
+        Some(beta)
+    }
 
-        if !self.nnls() {
-            return None;
-        }
-
+    /// From the NNLS solution `u`, the QP's `z` and `y` (checked by the KKT
+    /// conditions) or a Farkas certificate of infeasibility (checked too).
+    fn recover(
+        &mut self,
+        d: &[f64],
+        q: &[f64],
+        a: &[f64],
+        b: &[f64],
+        beta: f64,
+    ) -> Option<ActiveSetVerdict> {
+        let (n, m, p) = (self.n, self.m, self.n + 1);
         // r = M u − e.
         for k in 0..p {
             self.resid[k] = if k == n { -1.0 } else { 0.0 };
@@ -266,7 +289,7 @@ impl ActiveSetQp {
     /// Lawson–Hanson NNLS on `self.mat` with target `e_{n+1}`; `false` when it
     /// does not terminate within its iteration budget.
     fn nnls(&mut self) -> bool {
-        let (n, m, p) = (self.n, self.m, self.n + 1);
+        let (m, p) = (self.m, self.n + 1);
         self.u.iter_mut().for_each(|v| *v = 0.0);
         self.in_passive.iter_mut().for_each(|v| *v = false);
         self.blocked.iter_mut().for_each(|v| *v = false);
@@ -282,37 +305,8 @@ impl ActiveSetQp {
         let budget = 3 * m + 10;
         let mut inner_total = 0;
         loop {
-            // w = Mᵀ (e − M u)
-            for k in 0..p {
-                self.resid[k] = if k == n { 1.0 } else { 0.0 };
-            }
-            for i in 0..m {
-                if self.u[i] != 0.0 {
-                    let col = &self.mat[i * p..(i + 1) * p];
-                    for (r, c) in self.resid.iter_mut().zip(col) {
-                        *r -= c * self.u[i];
-                    }
-                }
-            }
-            // Rounding in w grows with the size of the iterate (large multipliers
-            // near infeasibility), so the optimality tolerance does too.
-            let u_size: f64 = self.u.iter().map(|v| v.abs()).sum();
-            let tol =
-                10.0 * f64::EPSILON * (m.max(p) as f64) * col_scale * (1.0 + u_size * col_scale);
-            let mut best: Option<(usize, f64)> = None;
-            for i in 0..m {
-                let col = &self.mat[i * p..(i + 1) * p];
-                let wi: f64 = col.iter().zip(&self.resid).map(|(c, r)| c * r).sum();
-                self.w[i] = wi;
-                if !self.in_passive[i]
-                    && !self.blocked[i]
-                    && wi > tol
-                    && best.is_none_or(|(_, bw)| wi > bw)
-                {
-                    best = Some((i, wi));
-                }
-            }
-            let Some((t, _)) = best else {
+            let best = self.entering_column(col_scale);
+            let Some(t) = best else {
                 return true;
             };
             if self.passive.len() >= p {
@@ -380,6 +374,42 @@ impl ActiveSetQp {
                 }
             }
         }
+    }
+
+    /// The NNLS gradient `w = Mᵀ (e − M u)` into `self.w`, and the column to
+    /// enter: the free, unblocked one of largest `w` above the rounding tolerance.
+    fn entering_column(&mut self, col_scale: f64) -> Option<usize> {
+        let (n, m, p) = (self.n, self.m, self.n + 1);
+        // w = Mᵀ (e − M u)
+        for k in 0..p {
+            self.resid[k] = if k == n { 1.0 } else { 0.0 };
+        }
+        for i in 0..m {
+            if self.u[i] != 0.0 {
+                let col = &self.mat[i * p..(i + 1) * p];
+                for (r, c) in self.resid.iter_mut().zip(col) {
+                    *r -= c * self.u[i];
+                }
+            }
+        }
+        // Rounding in w grows with the size of the iterate (large multipliers
+        // near infeasibility), so the optimality tolerance does too.
+        let u_size: f64 = self.u.iter().map(|v| v.abs()).sum();
+        let tol = 10.0 * f64::EPSILON * (m.max(p) as f64) * col_scale * (1.0 + u_size * col_scale);
+        let mut best: Option<(usize, f64)> = None;
+        for i in 0..m {
+            let col = &self.mat[i * p..(i + 1) * p];
+            let wi: f64 = col.iter().zip(&self.resid).map(|(c, r)| c * r).sum();
+            self.w[i] = wi;
+            if !self.in_passive[i]
+                && !self.blocked[i]
+                && wi > tol
+                && best.is_none_or(|(_, bw)| wi > bw)
+            {
+                best = Some((i, wi));
+            }
+        }
+        best.map(|(t, _)| t)
     }
 
     /// Least squares `min ‖M_P z − e‖` over the passive columns by Householder QR
