@@ -173,33 +173,14 @@ impl CbcCutSolver {
     /// Solves the reduced QP; `None` when the loop cannot certify an answer.
     pub fn solve(&mut self, prob: &CbcProblem) -> Option<CbcOutcome> {
         let nv = prob.nv();
-        let m = prob.m;
         let n_fixed = prob.fixed_b.len();
-        let sigma0 = m + prob.has_delta as usize;
         self.cuts.clear();
         self.iterations = 0;
         if prob.p.len() != nv || prob.q.len() != nv || prob.fixed_a.len() != n_fixed * nv {
             return None;
         }
         for _ in 0..MAX_ITER {
-            let rows = n_fixed + self.cuts.len();
-            self.a.clear();
-            self.a.resize(rows * nv, 0.0);
-            self.b.clear();
-            // Column-major for the active-set solver.
-            for r in 0..n_fixed {
-                for col in 0..nv {
-                    self.a[col * rows + r] = prob.fixed_a[r * nv + col];
-                }
-                self.b.push(prob.fixed_b[r]);
-            }
-            for (k, cut) in self.cuts.iter().enumerate() {
-                let r = n_fixed + k;
-                for col in 0..nv {
-                    self.a[col * rows + r] = cut.row[col];
-                }
-                self.b.push(cut.rhs);
-            }
+            let rows = self.assemble(prob);
             self.qp.reshape(nv, rows);
             let got = self.qp.solve(&prob.p, &prob.q, &self.a, &self.b);
             self.iterations += self.qp.iterations();
@@ -210,68 +191,111 @@ impl CbcCutSolver {
             // The most violated vertex of each obstacle at v.
             let mut added = false;
             for (j, o) in prob.obstacles.iter().enumerate() {
-                let n = o.d.len();
-                self.values(o, m, &v[..m]);
-                self.pi.clear();
-                self.pi.resize(n, 0.0);
-                let out = cvar_kernel(&self.c, None, prob.beta, &mut self.pairs, &mut self.pi);
-                let sigma = if prob.relaxed { v[sigma0 + j] } else { 0.0 };
-                let scale: f64 = 1.0
-                    + self
-                        .pi
-                        .iter()
-                        .zip(&self.c)
-                        .map(|(p, c)| (p * c).abs())
-                        .sum::<f64>()
-                    + o.margin.abs()
-                    + sigma.abs();
-                let viol = out.value + o.margin - sigma;
-                if !viol.is_finite() {
-                    return None;
+                if let Some(cut) = self.deepest_cut(prob, j, o, &v)? {
+                    self.cuts.push(cut);
+                    added = true;
                 }
-                if viol <= FEAS_TOL * scale {
-                    continue;
-                }
-                let support: Vec<(u32, f64)> = self
-                    .pi
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, p)| **p != 0.0)
-                    .map(|(k, p)| (k as u32, *p))
-                    .collect();
-                if self
-                    .cuts
-                    .iter()
-                    .any(|c| c.obstacle == j && c.support == support)
-                {
-                    // A cut already in the QP is violated: rounding, not progress.
-                    return None;
-                }
-                let mut row = vec![0.0; nv];
-                let mut rhs = -o.margin;
-                for &(k, p) in &support {
-                    let k = k as usize;
-                    for (i, r) in row[..m].iter_mut().enumerate() {
-                        *r += p * o.lg[k * m + i];
-                    }
-                    rhs -= p * o.d[k];
-                }
-                if prob.relaxed {
-                    row[sigma0 + j] = -1.0;
-                }
-                self.cuts.push(Cut {
-                    obstacle: j,
-                    support,
-                    row,
-                    rhs,
-                });
-                added = true;
             }
             if !added {
                 return Some(self.finish(prob, v, &y));
             }
         }
         None
+    }
+
+    /// The QP's rows, the fixed ones then the cuts, into `self.a` (column-major, for
+    /// the active-set solver) and `self.b`; their count.
+    fn assemble(&mut self, prob: &CbcProblem) -> usize {
+        let nv = prob.nv();
+        let n_fixed = prob.fixed_b.len();
+        let rows = n_fixed + self.cuts.len();
+        self.a.clear();
+        self.a.resize(rows * nv, 0.0);
+        self.b.clear();
+        for r in 0..n_fixed {
+            for col in 0..nv {
+                self.a[col * rows + r] = prob.fixed_a[r * nv + col];
+            }
+            self.b.push(prob.fixed_b[r]);
+        }
+        for (k, cut) in self.cuts.iter().enumerate() {
+            let r = n_fixed + k;
+            for col in 0..nv {
+                self.a[col * rows + r] = cut.row[col];
+            }
+            self.b.push(cut.rhs);
+        }
+        rows
+    }
+
+    /// The cut of obstacle `j` (`o`) at the QP's solution `v`: the most violated
+    /// vertex of its CVaR condition; `Some(None)` when `v` keeps it, `None` when the
+    /// loop cannot go on (a non-finite violation, or a cut already in the QP
+    /// violated again: rounding, not progress).
+    fn deepest_cut(
+        &mut self,
+        prob: &CbcProblem,
+        j: usize,
+        o: &CbcObstacle,
+        v: &[f64],
+    ) -> Option<Option<Cut>> {
+        let (nv, m) = (prob.nv(), prob.m);
+        let sigma0 = m + prob.has_delta as usize;
+        let n = o.d.len();
+        self.values(o, m, &v[..m]);
+        self.pi.clear();
+        self.pi.resize(n, 0.0);
+        let out = cvar_kernel(&self.c, None, prob.beta, &mut self.pairs, &mut self.pi);
+        let sigma = if prob.relaxed { v[sigma0 + j] } else { 0.0 };
+        let scale: f64 = 1.0
+            + self
+                .pi
+                .iter()
+                .zip(&self.c)
+                .map(|(p, c)| (p * c).abs())
+                .sum::<f64>()
+            + o.margin.abs()
+            + sigma.abs();
+        let viol = out.value + o.margin - sigma;
+        if !viol.is_finite() {
+            return None;
+        }
+        if viol <= FEAS_TOL * scale {
+            return Some(None);
+        }
+        let support: Vec<(u32, f64)> = self
+            .pi
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| **p != 0.0)
+            .map(|(k, p)| (k as u32, *p))
+            .collect();
+        if self
+            .cuts
+            .iter()
+            .any(|c| c.obstacle == j && c.support == support)
+        {
+            // A cut already in the QP is violated: rounding, not progress.
+            return None;
+        }
+        let mut row = vec![0.0; nv];
+        let mut rhs = -o.margin;
+        for &(k, p) in &support {
+            let k = k as usize;
+            for (i, r) in row[..m].iter_mut().enumerate() {
+                *r += p * o.lg[k * m + i];
+            }
+            rhs -= p * o.d[k];
+        }
+        if prob.relaxed {
+            row[sigma0 + j] = -1.0;
+        }
+        Some(Some(Cut {
+            obstacle: j,
+            support,
+            row,
+            rhs,
+        }))
     }
 
     /// The original QP's remaining primal and dual from the loop's last solve.
