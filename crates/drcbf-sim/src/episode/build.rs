@@ -6,7 +6,8 @@ use drcbf_core::dynamics::{ControlAffine, Robot};
 use drcbf_core::filter::{FilterKind, SafetyFilter};
 use drcbf_core::scenario::{Realise, Scenario, BUILTIN_MODELS};
 
-use super::{mjcf, EpisodeError};
+use super::error::EpisodeError;
+use super::mjcf;
 use crate::{parse_spec, place_obstacles, ModelLoader, ObstacleSpec, SharedModel, SimError};
 
 /// Loads the scenario's model (built-in or file) with its obstacles injected.

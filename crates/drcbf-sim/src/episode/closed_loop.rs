@@ -12,12 +12,12 @@ use drcbf_core::scenario::{Realise, Scenario};
 
 use super::budget::{clock, lap, StepBudget};
 use super::build::build_filter;
+use super::error::EpisodeError;
 use super::estimate::StateEstimate;
 use super::nominal::Nominal;
 use super::observer::{Observer, StepView};
 use super::samples::SetSampler;
 use super::world::World;
-use super::EpisodeError;
 use crate::{ControlReport, Plant, SharedModel, SimError, StepReport};
 
 /// Runs one episode of `kind` on a fresh plant; with `budget`, adds each control

@@ -10,7 +10,7 @@ use drcbf_core::dynamics::ControlAffine;
 use drcbf_core::scenario::{MjcfNominal, MjcfSpec, Scenario, BUILTIN_MODELS};
 use mujoco_rs::prelude::MjtObjBase;
 
-use super::EpisodeError;
+use super::error::EpisodeError;
 use crate::mjcf::{MjcfModel, SiteDisc};
 use crate::SharedModel;
 

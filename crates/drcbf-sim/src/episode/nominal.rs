@@ -5,8 +5,8 @@
 use drcbf_core::control::{CircleFollower, LookAheadGoToGoal, QuadcopterTracker};
 use drcbf_core::scenario::{QpObjective, Robot, Scenario};
 
+use super::error::EpisodeError;
 use super::mjcf::{self, MjcfNominalController};
-use super::EpisodeError;
 use crate::SharedModel;
 
 /// The nominal controller of the scenario, if any, and its input buffer.
