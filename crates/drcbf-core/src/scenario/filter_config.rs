@@ -61,3 +61,38 @@ impl Scenario {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_config_carries_the_scenario_and_the_callers_kind_and_seed() {
+        for (name, _) in crate::scenario::BUILTINS {
+            let scn = Scenario::builtin(name, &[]).expect("a built-in loads");
+            let cfg = scn
+                .filter_config(FilterKind::Cbf, 7)
+                .expect("a built-in declares its filter");
+            assert_eq!((cfg.kind, cfg.seed), (FilterKind::Cbf, 7));
+            assert_eq!(cfg.n_samples, scn.filter.n_samples);
+            assert_eq!(cfg.measure, scn.measure());
+            assert_eq!(cfg.gains, scn.gains());
+            assert_eq!(cfg.noise, scn.controller_noise);
+            assert_eq!(cfg.slack_penalty, scn.filter.slack_penalty);
+        }
+    }
+
+    #[test]
+    fn a_clf_objective_needs_a_goal() {
+        let mut scn = Scenario::builtin("dubins", &[]).expect("a built-in loads");
+        scn.qp.objective = QpObjective::Clf;
+        assert!(matches!(
+            scn.objective(),
+            Ok(Objective::Clf { ref goal, .. }) if goal.len() == 3
+        ));
+        scn.goal = None;
+        let e = scn.filter_config(FilterKind::DrCbf, 1).unwrap_err();
+        assert_eq!(e, FilterConfigError::ClfWithoutGoal);
+        assert_eq!(e.to_string(), "clf objective needs a goal");
+    }
+}
