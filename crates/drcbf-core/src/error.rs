@@ -1,7 +1,11 @@
-//! The parameter error of the noise laws and barriers: a leaf, so that every
-//! module can return it without importing the modules above it.
+//! The parameter error of the noise laws and barriers, and the [`Rule`] a numeric
+//! setting's range is: a leaf, so that every module can use them without importing
+//! the modules above it.
 
 use thiserror::Error;
+
+mod rule;
+pub use rule::Rule;
 
 /// A parameter outside its valid range, named with its value.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]

@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::qp::QpSolver;
+use crate::error::Rule;
 use crate::noise::Noise;
 use crate::risk::{self, Measure, RiskError};
 
@@ -276,6 +277,16 @@ pub(super) fn invalid(
     }
 }
 
+/// `v` (shown as `shown`) against `rule`, named `name`.
+fn check(
+    name: &'static str,
+    rule: Rule,
+    v: f64,
+    shown: impl std::fmt::Display,
+) -> Result<(), FilterError> {
+    rule.check(v).map_err(|reason| invalid(name, shown, reason))
+}
+
 /// `α` of the `cvar-cbc` rows: the measure must be `cvar` (Long et al.'s CVaR of
 /// the barrier condition) or `wasserstein-ball` (its distributionally robust
 /// variant); [`FilterConfig::validate`] rejects the others, so α is never defaulted.
@@ -306,13 +317,33 @@ impl FilterConfig {
         }
     }
 
+    /// The range of `n_samples` (a scenario's `filter.n_samples`).
+    pub const N_SAMPLES_RULE: Rule = Rule::AtLeast(1.0);
+    /// The range of each class-K gain κ (a scenario's `filter.gains`).
+    pub const GAIN_RULE: Rule = Rule::Positive;
+    /// The message of an empty gain list (a scenario's `filter.gains = []` too).
+    pub const GAINS_NEEDED: &'static str = "give one pair for all obstacles or one per obstacle";
+    /// The range of the slack penalty (a scenario's `filter.slack_penalty`).
+    pub const SLACK_PENALTY_RULE: Rule = Rule::Positive;
+    /// The range of each entry of the CLF objective's `q_u` (a scenario's `qp.q_u`).
+    pub const Q_U_RULE: Rule = Rule::Positive;
+    /// The range of the CLF objective's `q_delta` (a scenario's `qp.q_delta`).
+    pub const Q_DELTA_RULE: Rule = Rule::Positive;
+    /// The range of the CLF rate (a scenario's `qp.clf_rate`).
+    pub const CLF_RATE_RULE: Rule = Rule::Positive;
+
     /// Checks every setting that does not depend on the model or the barriers
     /// (those are checked by [`super::SafetyFilter::new`]): the error names the
     /// setting and its value.
     pub fn validate(&self) -> Result<(), FilterError> {
-        if self.n_samples == 0 {
-            return Err(invalid("n_samples", 0, "must be ≥ 1"));
-        }
+        // The settings a scenario also carries are checked by the rules its key
+        // table declares for them (these constants), so both say the same.
+        check(
+            "n_samples",
+            Self::N_SAMPLES_RULE,
+            self.n_samples as f64,
+            self.n_samples,
+        )?;
         self.noise
             .validate()
             .map_err(|e| invalid("noise", format!("{:?}", self.noise), e.to_string()))?;
@@ -347,42 +378,29 @@ impl FilterConfig {
                 ));
             }
         }
-        if !(self.slack_penalty.is_finite() && self.slack_penalty > 0.0) {
-            return Err(invalid(
-                "slack_penalty",
-                self.slack_penalty,
-                "must be finite and > 0",
-            ));
-        }
+        check(
+            "slack_penalty",
+            Self::SLACK_PENALTY_RULE,
+            self.slack_penalty,
+            self.slack_penalty,
+        )?;
         if self.gains.is_empty() {
-            return Err(invalid(
-                "gains",
-                0,
-                "give one pair for all obstacles or one per obstacle",
-            ));
+            return Err(invalid("gains", 0, Self::GAINS_NEEDED));
         }
         for g in &self.gains {
-            if !(g.k1.is_finite() && g.k1 > 0.0 && g.k2.is_finite() && g.k2 > 0.0) {
-                return Err(invalid(
-                    "gains",
-                    format!("{g:?}"),
-                    "κ must be finite and > 0",
-                ));
+            if let Err((_, reason)) = Self::GAIN_RULE.check_each(&[g.k1, g.k2]) {
+                return Err(invalid("gains", format!("{g:?}"), reason));
             }
         }
         if let Objective::Clf {
             q_u, q_delta, rate, ..
         } = &self.objective
         {
-            if let Some(v) = q_u.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
-                return Err(invalid("q_u", v, "every entry must be finite and > 0"));
+            if let Err((v, reason)) = Self::Q_U_RULE.check_each(q_u) {
+                return Err(invalid("q_u", v, reason));
             }
-            if !(q_delta.is_finite() && *q_delta > 0.0) {
-                return Err(invalid("q_delta", q_delta, "must be > 0"));
-            }
-            if !(rate.is_finite() && *rate > 0.0) {
-                return Err(invalid("clf_rate", rate, "must be > 0"));
-            }
+            check("q_delta", Self::Q_DELTA_RULE, *q_delta, q_delta)?;
+            check("clf_rate", Self::CLF_RATE_RULE, *rate, rate)?;
         }
         Ok(())
     }

@@ -77,52 +77,40 @@ impl Mismatch {
             || self.linear_drag_nspm != 0.0
     }
 
-    /// The first knob outside its range: `(key, value, reason)`; `state_dim` is the
-    /// length `state_noise_std` must have when not empty.
+    /// The first knob outside the range its key declares: `(key, value, reason)`;
+    /// `state_dim` is the length `state_noise_std` must have when not empty.
     pub fn check(&self, state_dim: usize) -> Result<(), (&'static str, String, String)> {
-        let positive = |key: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 && v <= 1e3 {
-                Ok(())
-            } else {
-                Err((key, format!("{v}"), "must be in (0, 1000]".to_owned()))
-            }
+        use super::keys::{self as k, Key};
+        let check = |key: &Key, v: f64| {
+            key.rule
+                .check(v)
+                .map_err(|reason| (key.key, format!("{v}"), reason))
         };
-        positive("mismatch.mass_scale", self.mass_scale)?;
-        positive("mismatch.inertia_scale", self.inertia_scale)?;
-        positive("mismatch.servo_gain_scale", self.servo_gain_scale)?;
-        let nonneg = |key: &'static str, v: f64, max: f64| {
-            if v.is_finite() && (0.0..=max).contains(&v) {
-                Ok(())
-            } else {
-                Err((key, format!("{v}"), format!("must be in [0, {max}]")))
-            }
-        };
-        nonneg(
-            "mismatch.rotor_time_constant_secs",
+        check(&k::MISMATCH_MASS_SCALE, self.mass_scale)?;
+        check(&k::MISMATCH_INERTIA_SCALE, self.inertia_scale)?;
+        check(&k::MISMATCH_SERVO_GAIN_SCALE, self.servo_gain_scale)?;
+        check(
+            &k::MISMATCH_ROTOR_TIME_CONSTANT_SECS,
             self.rotor_time_constant_secs,
-            10.0,
         )?;
         if let Some(mu) = self.wheel_friction {
-            nonneg("mismatch.wheel_friction", mu, 10.0)?;
+            check(&k::MISMATCH_WHEEL_FRICTION, mu)?;
         }
-        nonneg("mismatch.linear_drag_nspm", self.linear_drag_nspm, 1e4)?;
-        if self.control_delay_steps > 1000 {
-            return Err((
-                "mismatch.control_delay_steps",
-                self.control_delay_steps.to_string(),
-                "must be ≤ 1000".to_owned(),
-            ));
-        }
+        check(&k::MISMATCH_LINEAR_DRAG_NSPM, self.linear_drag_nspm)?;
+        check(
+            &k::MISMATCH_CONTROL_DELAY_STEPS,
+            f64::from(self.control_delay_steps),
+        )?;
         if !self.state_noise_std.is_empty() {
             if self.state_noise_std.len() != state_dim {
                 return Err((
-                    "mismatch.state_noise_std",
+                    k::MISMATCH_STATE_NOISE_STD.key,
                     format!("{:?}", self.state_noise_std),
                     format!("needs {state_dim} entries (one per state component) or none"),
                 ));
             }
             for &s in &self.state_noise_std {
-                nonneg("mismatch.state_noise_std", s, 1e3)?;
+                check(&k::MISMATCH_STATE_NOISE_STD, s)?;
             }
         }
         Ok(())

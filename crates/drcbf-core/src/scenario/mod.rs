@@ -8,12 +8,15 @@
 //! ([`apply_override`]) before validation. Unknown keys are errors.
 //!
 //! The module's files: `builtins` (the embedded tables), `error`, `spec` (the
-//! schema), `measure_name`, `mismatch`, `load` (parsing and overrides),
-//! `validate` and `derived` (quantities computed from a scenario).
+//! serde structs), `keys` (the declaration of every key: type, unit, rule, default,
+//! meaning), `schema` (the key table generated from them), `measure_name`,
+//! `mismatch`, `load` (parsing and overrides), `validate` (by the declared rules)
+//! and `derived` (quantities computed from a scenario).
 
 mod builtins;
 mod derived;
 mod error;
+pub mod keys;
 mod load;
 mod measure_name;
 mod mismatch;

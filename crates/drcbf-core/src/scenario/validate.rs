@@ -1,10 +1,12 @@
 //! [`Scenario::validate`]: range and consistency checks, section by section, each
 //! failure naming its dotted key.
+//!
+//! Each range is the [`Rule`](crate::error::Rule) its key declares in `keys.rs`
+//! (one rule, one message); what a rule cannot say (lengths, other keys, kinds) is
+//! checked here by hand.
 
+use super::keys::{self as k, Key};
 use super::{Epsilon, QpObjective, Realise, Robot, Scenario, ScenarioError};
-
-/// The widest `initial_jitter` half-width accepted.
-const MAX_JITTER: f64 = 1e6;
 
 /// Bytes an episode keeps per control step (an estimate for the limit's message
 /// and the memory check).
@@ -23,6 +25,21 @@ impl Scenario {
             value: format!("{value:?}"),
             reason: reason.to_owned(),
         }
+    }
+
+    /// `v` against the rule `key` declares.
+    fn check(&self, key: &Key, v: f64) -> Result<(), ScenarioError> {
+        key.rule
+            .check(v)
+            .map_err(|reason| self.invalid(key.key, v, &reason))
+    }
+
+    /// Every entry of `vs` against the rule `key` declares (the error shows the
+    /// first one outside it).
+    fn check_each(&self, key: &Key, vs: &[f64]) -> Result<(), ScenarioError> {
+        key.rule
+            .check_each(vs)
+            .map_err(|(v, reason)| self.invalid(key.key, v, &reason))
     }
 
     /// Checks ranges and consistency.
@@ -49,31 +66,22 @@ impl Scenario {
     /// `initial_state` (`n` finite entries), the duration, the shift start and the
     /// control period.
     fn validate_episode(&self, n: usize) -> Result<(), ScenarioError> {
-        if self.initial_state.len() != n || self.initial_state.iter().any(|v| !v.is_finite()) {
+        if self.initial_state.len() != n {
             return Err(self.invalid(
-                "initial_state",
+                k::INITIAL_STATE.key,
                 &self.initial_state,
-                &format!("needs {n} finite entries"),
+                &format!("needs {n} entries"),
             ));
         }
-        if !(self.duration_secs.is_finite() && self.duration_secs > 0.0) {
-            return Err(self.invalid("duration_secs", self.duration_secs, "must be > 0"));
-        }
-        if !(self.shift_start_secs.is_finite() && self.shift_start_secs >= 0.0) {
+        self.check_each(&k::INITIAL_STATE, &self.initial_state)?;
+        self.check(&k::DURATION_SECS, self.duration_secs)?;
+        self.check(&k::SHIFT_START_SECS, self.shift_start_secs)?;
+        self.check(&k::CONTROL_DT_SECS, self.control_dt_secs)?;
+        if self.control_dt_secs > self.duration_secs {
             return Err(self.invalid(
-                "shift_start_secs",
-                self.shift_start_secs,
-                "must be finite and ≥ 0",
-            ));
-        }
-        if !(self.control_dt_secs.is_finite()
-            && self.control_dt_secs > 0.0
-            && self.control_dt_secs <= self.duration_secs)
-        {
-            return Err(self.invalid(
-                "control_dt_secs",
+                k::CONTROL_DT_SECS.key,
                 self.control_dt_secs,
-                "must be > 0 and ≤ duration_secs",
+                "must be ≤ duration_secs",
             ));
         }
         Ok(())
@@ -135,24 +143,11 @@ impl Scenario {
     /// The filter's numbers: α, ε, λ, the support, `n_samples`, the gains' values
     /// and the slack penalty.
     fn validate_filter_numbers(&self) -> Result<(), ScenarioError> {
-        let a = self.filter.alpha;
-        if !(a > 0.0 && a < 1.0) {
-            return Err(self.invalid("filter.alpha", a, "must be in (0, 1)"));
-        }
+        self.check(&k::FILTER_ALPHA, self.filter.alpha)?;
         match self.filter.epsilon {
-            Epsilon::Value(e) => {
-                if !(e.is_finite() && e >= 0.0) {
-                    return Err(self.invalid("filter.epsilon", e, "must be ≥ 0"));
-                }
-            }
+            Epsilon::Value(e) => self.check(&k::FILTER_EPSILON, e)?,
             Epsilon::Confidence { confidence } => {
-                if !(confidence > 0.0 && confidence < 1.0) {
-                    return Err(self.invalid(
-                        "filter.epsilon.confidence",
-                        confidence,
-                        "must be in (0, 1)",
-                    ));
-                }
+                self.check(&k::FILTER_EPSILON_CONFIDENCE, confidence)?;
                 if self.filter.support.is_none() {
                     return Err(self.invalid(
                         "filter.epsilon",
@@ -180,48 +175,30 @@ impl Scenario {
                 }
             }
         }
-        if !(self.filter.lambda.is_finite() && self.filter.lambda >= 0.0) {
-            return Err(self.invalid("filter.lambda", self.filter.lambda, "must be ≥ 0"));
-        }
+        self.check(&k::FILTER_LAMBDA, self.filter.lambda)?;
         if let Some([lo, hi]) = self.filter.support {
-            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(self.invalid("filter.support", [lo, hi], "needs lo ≤ hi, finite"));
+            self.check_each(&k::FILTER_SUPPORT, &[lo, hi])?;
+            if lo > hi {
+                return Err(self.invalid(k::FILTER_SUPPORT.key, [lo, hi], "needs lo ≤ hi"));
             }
         }
-        if self.filter.n_samples == 0 {
-            return Err(self.invalid("filter.n_samples", 0, "must be ≥ 1"));
+        let n = self.filter.n_samples;
+        if let Err(reason) = k::FILTER_N_SAMPLES.rule.check(n as f64) {
+            return Err(self.invalid(k::FILTER_N_SAMPLES.key, n, &reason));
         }
-        if let Some([k1, k2]) = self
-            .filter
-            .gains
-            .iter()
-            .find(|g| !g.iter().all(|k| k.is_finite() && *k > 0.0))
-        {
-            return Err(self.invalid("filter.gains", [k1, k2], "gains must be finite and > 0"));
+        for g in &self.filter.gains {
+            if let Err((_, reason)) = k::FILTER_GAINS.rule.check_each(g) {
+                return Err(self.invalid(k::FILTER_GAINS.key, g, &reason));
+            }
         }
-        if !(self.filter.slack_penalty.is_finite() && self.filter.slack_penalty > 0.0) {
-            return Err(self.invalid(
-                "filter.slack_penalty",
-                self.filter.slack_penalty,
-                "must be finite and > 0",
-            ));
-        }
-        Ok(())
+        self.check(&k::FILTER_SLACK_PENALTY, self.filter.slack_penalty)
     }
 
     /// The QP's weights and CLF rate.
     fn validate_qp_weights(&self) -> Result<(), ScenarioError> {
-        for (key, v) in [
-            ("qp.q_delta", self.qp.q_delta),
-            ("qp.clf_rate", self.qp.clf_rate),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(self.invalid(key, v, "must be finite and > 0"));
-            }
-        }
-        if let Some(q) = self.qp.q_u.iter().find(|q| !(q.is_finite() && **q > 0.0)) {
-            return Err(self.invalid("qp.q_u", q, "entries must be finite and > 0"));
-        }
+        self.check(&k::QP_Q_DELTA, self.qp.q_delta)?;
+        self.check(&k::QP_CLF_RATE, self.qp.clf_rate)?;
+        self.check_each(&k::QP_Q_U, &self.qp.q_u)?;
         // One weight per input, whether the objective reads them or not (an MJCF
         // robot's inputs are known only from its model: the filter checks them).
         let m = self.robot.input_dim();
@@ -241,9 +218,7 @@ impl Scenario {
     /// The goal, the reference circle and the tracker gains, where given.
     fn validate_goal_and_tracking(&self) -> Result<(), ScenarioError> {
         if let Some(g) = &self.goal {
-            if g.state.iter().any(|v| !v.is_finite()) {
-                return Err(self.invalid("goal.state", &g.state, "entries must be finite"));
-            }
+            self.check_each(&k::GOAL_STATE, &g.state)?;
             // Every robot's goal check reads the position (x, y) from it.
             if g.state.len() < 2 {
                 return Err(self.invalid(
@@ -252,39 +227,22 @@ impl Scenario {
                     "needs at least the position (x, y): 2 entries or more",
                 ));
             }
-            if !(g.tolerance_m.is_finite() && g.tolerance_m > 0.0) {
-                return Err(self.invalid(
-                    "goal.tolerance_m",
-                    g.tolerance_m,
-                    "must be finite and > 0",
-                ));
-            }
+            self.check(&k::GOAL_TOLERANCE_M, g.tolerance_m)?;
         }
         if let Some(r) = &self.reference {
-            if !(r.radius.is_finite() && r.radius > 0.0) {
-                return Err(self.invalid("reference.radius", r.radius, "must be finite and > 0"));
-            }
-            for (key, v) in [
-                ("reference.centre", r.centre[0]),
-                ("reference.centre", r.centre[1]),
-                ("reference.omega", r.omega),
-                ("reference.phase", r.phase),
-            ] {
-                if !v.is_finite() {
-                    return Err(self.invalid(key, v, "must be finite"));
-                }
-            }
+            self.check(&k::REFERENCE_RADIUS, r.radius)?;
+            self.check_each(&k::REFERENCE_CENTRE, &r.centre)?;
+            self.check(&k::REFERENCE_OMEGA, r.omega)?;
+            self.check(&k::REFERENCE_PHASE, r.phase)?;
         }
         if let Some(t) = &self.tracker {
             for (key, v) in [
-                ("tracker.kp", t.kp),
-                ("tracker.kd", t.kd),
-                ("tracker.k_theta", t.k_theta),
-                ("tracker.k_omega", t.k_omega),
+                (&k::TRACKER_KP, t.kp),
+                (&k::TRACKER_KD, t.kd),
+                (&k::TRACKER_K_THETA, t.k_theta),
+                (&k::TRACKER_K_OMEGA, t.k_omega),
             ] {
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(self.invalid(key, v, "must be finite and > 0"));
-                }
+                self.check(key, v)?;
             }
         }
         Ok(())
@@ -294,9 +252,9 @@ impl Scenario {
     fn validate_gains_and_measure(&self) -> Result<(), ScenarioError> {
         if self.filter.gains.is_empty() {
             return Err(self.invalid(
-                "filter.gains",
+                k::FILTER_GAINS.key,
                 &self.filter.gains,
-                "needs at least one [κ₁, κ₂]",
+                crate::filter::FilterConfig::GAINS_NEEDED,
             ));
         }
         self.filter
@@ -370,16 +328,14 @@ impl Scenario {
                 return Err(self.invalid("path_following", "set", "needs a [reference] circle"));
             }
             for (key, v) in [
-                ("path_following.max_lead_rad", pf.max_lead_rad),
-                ("path_following.max_error_m", pf.max_error_m),
-                ("path_following.stuck_speed_mps", pf.stuck_speed_mps),
-                ("path_following.stuck_secs", pf.stuck_secs),
-                ("path_following.stuck_window_secs", pf.stuck_window_secs),
-                ("path_following.stuck_progress_m", pf.stuck_progress_m),
+                (&k::PF_MAX_LEAD_RAD, pf.max_lead_rad),
+                (&k::PF_MAX_ERROR_M, pf.max_error_m),
+                (&k::PF_STUCK_SPEED_MPS, pf.stuck_speed_mps),
+                (&k::PF_STUCK_SECS, pf.stuck_secs),
+                (&k::PF_STUCK_WINDOW_SECS, pf.stuck_window_secs),
+                (&k::PF_STUCK_PROGRESS_M, pf.stuck_progress_m),
             ] {
-                if !(v.is_finite() && (0.0..=1e3).contains(&v)) {
-                    return Err(self.invalid(key, v, "must be in [0, 1000]"));
-                }
+                self.check(key, v)?;
             }
         }
         Ok(())
@@ -417,25 +373,21 @@ impl Scenario {
                 "an MJCF robot's state is (qpos, qvel): an even number ≥ 2 of entries",
             ));
         }
-        for (key, v) in [("mjcf.kp", m.kp), ("mjcf.kd", m.kd)] {
-            if !(v.is_finite() && (0.0..=1e6).contains(&v)) {
-                return Err(self.invalid(key, v, "must be in [0, 1e6]"));
-            }
-        }
+        self.check(&k::MJCF_KP, m.kp)?;
+        self.check(&k::MJCF_KD, m.kd)?;
         if let Some(r) = m.site_radius_m {
-            if !(r.is_finite() && r >= 0.0) {
-                return Err(self.invalid("mjcf.site_radius_m", r, "must be finite and ≥ 0"));
-            }
+            self.check(&k::MJCF_SITE_RADIUS_M, r)?;
         }
         match m.nominal {
             crate::scenario::MjcfNominal::JointPd => {
-                if m.q_target.len() != n / 2 || m.q_target.iter().any(|v| !v.is_finite()) {
+                if m.q_target.len() != n / 2 {
                     return Err(self.invalid(
-                        "mjcf.q_target",
+                        k::MJCF_Q_TARGET.key,
                         &m.q_target,
-                        &format!("the joint-pd nominal needs {} finite joint targets", n / 2),
+                        &format!("the joint-pd nominal needs {} joint targets", n / 2),
                     ));
                 }
+                self.check_each(&k::MJCF_Q_TARGET, &m.q_target)?;
             }
             crate::scenario::MjcfNominal::SitePd => {}
         }
@@ -566,38 +518,26 @@ impl Scenario {
         Ok(())
     }
 
-    /// `initial_jitter`: none, or `n` half-widths in `[0, MAX_JITTER]` (a wider one would
-    /// overflow the uniform draw; no state is that far from its start).
+    /// `initial_jitter`: none, or `n` half-widths in its declared range (a wider one
+    /// would overflow the uniform draw; no state is that far from its start).
     fn validate_jitter(&self, n: usize) -> Result<(), ScenarioError> {
-        if !self.initial_jitter.is_empty()
-            && (self.initial_jitter.len() != n
-                || self
-                    .initial_jitter
-                    .iter()
-                    .any(|v| !(v.is_finite() && (0.0..=MAX_JITTER).contains(v))))
-        {
+        if !self.initial_jitter.is_empty() && self.initial_jitter.len() != n {
             return Err(self.invalid(
-                "initial_jitter",
+                k::INITIAL_JITTER.key,
                 &self.initial_jitter,
-                &format!("needs {n} entries in [0, {MAX_JITTER:e}] (or none)"),
+                &format!("needs {n} entries (or none)"),
             ));
         }
-        Ok(())
+        self.check_each(&k::INITIAL_JITTER, &self.initial_jitter)
     }
 
     /// The gusts' times, forces and torques.
     fn validate_gusts(&self) -> Result<(), ScenarioError> {
         for g in &self.gusts {
-            if !(g.start_secs.is_finite() && g.duration_secs.is_finite() && g.duration_secs >= 0.0)
-                || g.force.iter().any(|f| !f.is_finite())
-                || !g.torque.is_finite()
-            {
-                return Err(self.invalid(
-                    "gusts",
-                    g,
-                    "needs finite start, duration ≥ 0, finite force and torque",
-                ));
-            }
+            self.check(&k::GUST_START_SECS, g.start_secs)?;
+            self.check(&k::GUST_DURATION_SECS, g.duration_secs)?;
+            self.check_each(&k::GUST_FORCE, &g.force)?;
+            self.check(&k::GUST_TORQUE, g.torque)?;
         }
         Ok(())
     }
