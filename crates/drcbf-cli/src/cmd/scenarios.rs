@@ -5,7 +5,8 @@ use anyhow::{anyhow, Result};
 /// Lists the built-ins (`name` absent), prints the TOML of `name`, or the schema.
 pub(crate) fn cmd_scenarios(name: Option<String>, schema: bool) -> Result<()> {
     if schema {
-        out!("{}", drcbf_core::scenario::schema::schema_page()?);
+        let page = drcbf_core::scenario::schema::schema_page()?;
+        out!("{page}");
         return Ok(());
     }
     match name {

@@ -5,6 +5,10 @@
 //! docs/scenario-keys.md), and the schema's tests hold the declarations to the serde
 //! structs of `spec.rs` (every serialised key declared, every default as serde fills
 //! it, every rule as enforced).
+//!
+//! A new key is a field in `spec.rs` and a line here (a probe in the schema's
+//! tests when it has a rule); the tests name whatever else is missing, and
+//! `DRCBF_UPDATE_DOCS=1 cargo test -p drcbf-core schema` regenerates the docs page.
 
 use crate::error::Rule;
 use crate::filter::FilterConfig;

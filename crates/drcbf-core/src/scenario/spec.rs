@@ -1,5 +1,7 @@
-//! The scenario schema: [`Scenario`] and its tables (filter, world, QP, limits,
-//! goal, gusts) as the TOML spells them, with their defaults.
+//! The serde structs of a scenario: [`Scenario`] and its tables (filter, world, QP,
+//! limits, goal, gusts) as the TOML spells them, with their defaults. Each key's
+//! type, unit, range and meaning are declared in `keys.rs`; its tests hold the two
+//! to each other.
 
 use serde::{Deserialize, Serialize};
 
