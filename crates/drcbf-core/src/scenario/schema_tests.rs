@@ -92,6 +92,7 @@ fn every_serialised_key_is_declared_and_every_declared_key_serialised() {
             seen.insert(key);
         }
     }
+    assert!(seen.len() > 60, "{} keys seen", seen.len());
     // A table's own row ("mismatch", "gusts", "obstacles") is seen through its keys.
     let law_seen = |rel: &str| {
         k::LAW_TABLES
@@ -281,11 +282,21 @@ fn every_listed_spelling_of_a_kind_is_read() {
         let mut t = full.clone();
         crate::scenario::apply_override(&mut t, &format!("{}='no-such-kind'", key.key))
             .expect("override");
-        assert!(
-            round_trip(&t).is_err(),
-            "`{}` reads a spelling it does not list",
-            key.key
-        );
+        let Err(e) = round_trip(&t) else {
+            panic!("`{}` reads a spelling it does not list", key.key)
+        };
+        // Serde's refusal names what it reads: each is listed (or, an alias, told).
+        let msg = e.to_string();
+        for name in msg.split('`').skip(1).step_by(2) {
+            assert!(
+                name == "no-such-kind"
+                    || key.key.ends_with(name)
+                    || key.ty.contains(&format!("\"{name}\""))
+                    || key.doc.contains(&format!("`{name}`")),
+                "`{}` reads `{name}`, which its type does not list: {msg}",
+                key.key
+            );
+        }
     }
     assert!(checked > 30, "{checked} spellings");
 }
