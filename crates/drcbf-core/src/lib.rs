@@ -12,7 +12,7 @@
 //! no MuJoCo, Rerun or command line. Its modules, from the bottom up (a module
 //! imports only those before it; `scripts/check-layers` keeps it so):
 //!
-//! - leaves: [`error`] (the parameter error), [`stats`], [`outcome`], [`fsio`]
+//! - leaves: [`error`] (the parameter error and the range rules), [`stats`], [`outcome`], [`fsio`]
 //! - [`noise`] (laws, sampling, distances), [`dynamics`], [`diffopt`], [`barrier`]
 //! - [`premise`] (the ambiguity set and the world's violation probability),
 //!   [`calibration`], [`risk`]
