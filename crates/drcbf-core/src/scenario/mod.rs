@@ -8,14 +8,17 @@
 //! ([`apply_override`]) before validation. Unknown keys are errors.
 //!
 //! The module's files: `builtins` (the embedded tables), `error`, `spec` (the
-//! schema), `measure_name`, `mismatch`, `load` (parsing and overrides),
-//! `validate`, `derived` (quantities computed from a scenario) and `filter_config`
-//! (the [`FilterConfig`](crate::filter::FilterConfig) it declares).
+//! serde structs), `keys` (the declaration of every key: type, unit, rule, default,
+//! meaning), `schema` (the key table generated from them), `measure_name`,
+//! `mismatch`, `load` (parsing and overrides), `validate` (by the declared rules),
+//! `derived` (quantities computed from a scenario) and `filter_config` (the
+//! [`FilterConfig`](crate::filter::FilterConfig) it declares).
 
 mod builtins;
 mod derived;
 mod error;
 mod filter_config;
+pub mod keys;
 mod load;
 mod measure_name;
 mod mismatch;
