@@ -2,7 +2,7 @@
 //! `ho-dr-cbf` on the planar quadcopter, closed-form risk, active-set QP, through
 //! `SafetyFilter::step_into` (which reuses the caller's output; `step` allocates
 //! only the output it returns). A counting global allocator
-//! (`tests/common/counting_alloc.rs`) sees every heap allocation of the test's thread.
+//! (`drcbf_testkit::alloc`) sees every heap allocation of the test's thread.
 //!
 //! Not covered (they allocate inside their solvers): `path = program` and the
 //! uncertain-centre ball (Clarabel cone programs), the Clarabel QP fallback, and
@@ -17,9 +17,11 @@ use drcbf_core::noise::Noise;
 use drcbf_core::risk::Measure;
 use nalgebra::DVector;
 
-#[path = "../../../tests/common/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::count;
+use drcbf_testkit::alloc::count;
+
+// Every allocation of a counting thread is counted (drcbf_testkit::alloc).
+#[global_allocator]
+static GLOBAL: drcbf_testkit::alloc::Counting = drcbf_testkit::alloc::Counting;
 
 fn cfg(kind: FilterKind, measure: Measure, objective: Objective) -> FilterConfig {
     FilterConfig {

@@ -76,6 +76,15 @@ pub enum LabError {
         /// What it must satisfy.
         rule: String,
     },
+    /// Every episode of a search failed (its plant diverged or its filter gave up):
+    /// there is no worst case to report.
+    #[error("every one of the {episodes} episodes failed, so nothing was searched (the first: {reason})")]
+    AllFailed {
+        /// Episodes run.
+        episodes: usize,
+        /// Why the first failed one did.
+        reason: String,
+    },
     /// A count or level outside the range a table takes (`--reps`, `--n`,
     /// `--confidence`).
     #[error("{name} {value} must be in {range}")]

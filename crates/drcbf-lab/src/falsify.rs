@@ -16,6 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use drcbf_core::noise::Noise;
+use drcbf_core::outcome::Outcome;
 use drcbf_core::scenario::Scenario;
 use drcbf_sim::episode::{self, EpisodeSummary, NoObserver};
 
@@ -259,6 +260,15 @@ fn describe(o: Objective, s: &EpisodeSummary) -> String {
     }
 }
 
+/// The most episodes one search runs (bounded work for any `--budget`).
+pub const MAX_BUDGET: usize = 100_000;
+
+/// The episodes of round `round` (0-based): the budget shared as evenly as it
+/// goes, the first rounds taking one more, so the search runs exactly `budget`.
+fn round_size(a: &Search, round: usize) -> usize {
+    a.budget / a.rounds + usize::from(round < a.budget % a.rounds)
+}
+
 /// Refuses a search whose parameters are out of range, naming the value.
 fn check(a: &Search) -> Result<()> {
     let bad = |name, value: String, rule: &str| {
@@ -274,7 +284,12 @@ fn check(a: &Search) -> Result<()> {
     if !(a.start_box.is_finite() && a.start_box >= 0.0) {
         return bad("--start-box", a.start_box.to_string(), "be finite and ≥ 0");
     }
-    if a.rounds == 0 || a.budget < a.rounds * 2 {
+    if a.budget > MAX_BUDGET {
+        let rule = format!("be at most {MAX_BUDGET} episodes");
+        return bad("--budget", a.budget.to_string(), &rule);
+    }
+    // Divided, not multiplied: `rounds * 2` wraps for a huge --rounds.
+    if a.rounds == 0 || a.budget / 2 < a.rounds {
         let rule = format!("give each of the {} rounds at least 2 episodes", a.rounds);
         return bad("--budget", a.budget.to_string(), &rule);
     }
@@ -336,7 +351,9 @@ fn reproduce(a: &Search, base: &Scenario, c: &Candidate) -> Result<Vec<String>> 
     match (&a.scenario, &a.config) {
         (Some(n), _) => cmd.push(n.clone()),
         (None, Some(p)) => {
+            // Absolute, so the command reproduces the case from any folder.
             cmd.push("--config".into());
+            let p = std::path::absolute(p).unwrap_or_else(|_| p.clone());
             cmd.push(p.display().to_string());
         }
         (None, None) => {}
@@ -374,13 +391,20 @@ pub fn falsify(a: &Search, line: &mut dyn FnMut(&str) -> std::io::Result<()>) ->
         .map_err(|e| LabError::ThreadPool(e.to_string()))?;
     let mut rng = ChaCha8Rng::seed_from_u64(a.seed);
     let per_round = a.budget / a.rounds;
-    let elite = (per_round / 5).max(1);
+    let sizes = if a.budget.is_multiple_of(a.rounds) {
+        format!("{per_round}")
+    } else {
+        format!("{per_round}–{} ({} in all)", per_round + 1, a.budget)
+    };
     let mut mean = [0.5, 0.5, 0.5, 0.5];
     let mut spread = [0.3, 0.3, 0.3, 0.3];
     let mut best: Option<Scored> = None;
     let mut evaluated = 0usize;
+    // Episodes that ran to an end (not `failed`), and why the first failed one did.
+    let mut finished = 0usize;
+    let mut first_failure: Option<String> = None;
     line(&format!(
-        "falsify {} · filter {label} · objective {} · search seed {} · {} rounds × {per_round} episodes · start box ±{} m · W1 radius {}",
+        "falsify {} · filter {label} · objective {} · search seed {} · {} rounds × {sizes} episodes · start box ±{} m · W1 radius {}",
         base.name,
         a.objective.as_str(),
         a.seed,
@@ -389,7 +413,9 @@ pub fn falsify(a: &Search, line: &mut dyn FnMut(&str) -> std::io::Result<()>) ->
         a.radius
     ))?;
     for round in 0..a.rounds {
-        let cands = draw(a, &mut rng, &mean, &spread, per_round);
+        let n = round_size(a, round);
+        let elite = (n / 5).max(1);
+        let cands = draw(a, &mut rng, &mean, &spread, n);
         let results: Vec<Result<Scored>> = pool.install(|| {
             cands
                 .par_iter()
@@ -410,6 +436,16 @@ pub fn falsify(a: &Search, line: &mut dyn FnMut(&str) -> std::io::Result<()>) ->
         });
         let mut scored = results.into_iter().collect::<Result<Vec<_>>>()?;
         evaluated += scored.len();
+        if first_failure.is_none() {
+            first_failure = scored
+                .iter()
+                .find(|s| s.summary.outcome == Outcome::Failed)
+                .map(|s| s.summary.reason.clone());
+        }
+        finished += scored
+            .iter()
+            .filter(|s| s.summary.outcome != Outcome::Failed)
+            .count();
         scored.sort_by(|x, y| y.score.total_cmp(&x.score));
         // The elite's mean and spread in the unit variables.
         let top: Vec<[f64; 4]> = scored.iter().take(elite).map(|s| unit(a, &s.c)).collect();
@@ -438,6 +474,14 @@ pub fn falsify(a: &Search, line: &mut dyn FnMut(&str) -> std::io::Result<()>) ->
     let Some(worst) = best else {
         return Err(LabError::Unsupported("no episode ran".into()));
     };
+    if finished == 0 {
+        // A failed episode scores as the worst of any objective: reporting one
+        // as the worst case would hide that nothing was searched.
+        return Err(LabError::AllFailed {
+            episodes: evaluated,
+            reason: first_failure.unwrap_or_default(),
+        });
+    }
     Ok(Worst {
         description: describe(a.objective, &worst.summary),
         command: reproduce(a, &base, &worst.c)?,

@@ -10,10 +10,7 @@ use drcbf_lab::runner::{run_batch, run_batch_with, Progress, RunOptions};
 use drcbf_lab::{chain_text, one_line, LabError};
 
 fn scratch(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("drcbf-lab-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    drcbf_testkit::scratch!(&format!("lab-{name}"))
 }
 
 /// Counts what the runner says.
@@ -213,4 +210,81 @@ fn the_falsifier_refuses_a_budget_too_small_naming_it_before_any_episode() {
         "--budget = 3 must give each of the 2 rounds at least 2 episodes"
     );
     assert_eq!(lines, 0, "nothing logged");
+}
+
+#[test]
+fn the_falsifier_bounds_its_work_and_never_wraps_rounds_times_two() {
+    // `rounds * 2` wrapped to 0 for a huge --rounds, then indexed an empty round.
+    let huge_rounds = Search {
+        rounds: usize::MAX / 2 + 1,
+        ..search(Objective::MaxP, 4)
+    };
+    let e = falsify(&huge_rounds, &mut |_| Ok(())).unwrap_err();
+    assert!(
+        e.to_string()
+            .starts_with("--budget = 4 must give each of the"),
+        "{e}"
+    );
+    // A budget past the limit is refused before anything is allocated.
+    let e = falsify(&search(Objective::MaxP, usize::MAX), &mut |_| Ok(())).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "--budget = {} must be at most {} episodes",
+            usize::MAX,
+            drcbf_lab::falsify::MAX_BUDGET
+        )
+    );
+}
+
+#[test]
+fn the_falsifier_runs_exactly_its_budget_when_the_rounds_do_not_divide_it() {
+    let mut lines = Vec::new();
+    let worst = falsify(&search(Objective::MinClearance, 5), &mut |l| {
+        lines.push(l.to_owned());
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(worst.evaluated, 5, "3 + 2, not 2 × 2");
+    assert!(
+        lines[0].contains("2 rounds × 2–3 (5 in all) episodes"),
+        "{}",
+        lines[0]
+    );
+}
+
+#[test]
+fn the_falsifier_refuses_to_call_a_failed_episode_the_worst_case() {
+    // A plant that diverges at once: every episode fails.
+    let failing = Search {
+        set: vec![
+            "duration_secs=0.5".into(),
+            "initial_state=[1e308, 0.0, 0.0]".into(),
+        ],
+        ..search(Objective::MaxP, 4)
+    };
+    match falsify(&failing, &mut |_| Ok(())) {
+        Err(LabError::AllFailed { episodes, .. }) => assert_eq!(episodes, 4),
+        other => panic!("expected every episode to fail, got {other:?}"),
+    }
+}
+
+#[test]
+fn the_falsifiers_command_names_a_scenario_file_by_its_absolute_path() {
+    // Tests run in their crate's folder: a path relative to it.
+    let relative = "../drcbf-core/scenarios/dubins.toml";
+    assert!(std::path::Path::new(relative).is_file());
+    let a = Search {
+        scenario: None,
+        config: Some(relative.into()),
+        ..search(Objective::MinClearance, 4)
+    };
+    let worst = falsify(&a, &mut |_| Ok(())).unwrap();
+    let at = worst.command.iter().position(|s| s == "--config").unwrap();
+    let shown = std::path::Path::new(&worst.command[at + 1]);
+    assert!(shown.is_absolute(), "{shown:?}");
+    assert_eq!(
+        shown.canonicalize().unwrap(),
+        std::path::Path::new(relative).canonicalize().unwrap()
+    );
 }

@@ -226,6 +226,23 @@ fn include(paths: impl IntoIterator<Item = EntityPath>) -> Vec<String> {
     paths.into_iter().map(|p| format!("+ {p}")).collect()
 }
 
+/// A time-series view of `p` (and the `limit` line), its legend hidden when it
+/// would list too many series.
+fn series(
+    properties: &mut Properties,
+    name: &str,
+    mut p: Vec<EntityPath>,
+    limit: Option<&EntityPath>,
+) -> ContainerLike {
+    let legend = PlotLegend::new()
+        .with_corner(Corner2D::RightTop)
+        .with_visible(p.len() <= MAX_LEGEND_ENTRIES);
+    p.extend(limit.cloned());
+    let view = ContainerLike::from(TimeSeriesView::new(name).with_contents(include(p)));
+    property(properties, &view, "PlotLegend", &legend);
+    view
+}
+
 /// The event log, debug events (QP status changes) filtered out, without the
 /// entity path column.
 fn events_view(properties: &mut Properties) -> ContainerLike {
@@ -289,6 +306,53 @@ impl ViewLayout {
         scene
     }
 
+    /// The views of h and of R: one each with one obstacle; with several, a view
+    /// per obstacle in tabs.
+    fn obstacle_views(
+        &self,
+        properties: &mut Properties,
+        zero: &EntityPath,
+    ) -> (ContainerLike, ContainerLike) {
+        // One obstacle: one view each. Several: a view per obstacle in tabs, each
+        // with the controllers' lines only, so many obstacles stay readable (eight
+        // tangled lines in one panel for quadcopter-path's four, before).
+        if self.obstacles.len() <= 1 {
+            (
+                series(
+                    properties,
+                    view_names::H,
+                    self.per_controller(self.per_obstacle(paths::h)),
+                    Some(zero),
+                ),
+                series(
+                    properties,
+                    view_names::RISK,
+                    self.per_controller(self.per_obstacle(paths::risk)),
+                    Some(zero),
+                ),
+            )
+        } else {
+            let mut per = |name: fn(&str) -> String, path: fn(&str, &str) -> EntityPath| {
+                let views: Vec<ContainerLike> = self
+                    .obstacles
+                    .iter()
+                    .map(|o| {
+                        series(
+                            properties,
+                            &name(o),
+                            self.per_controller(|c| vec![path(c, o)]),
+                            Some(zero),
+                        )
+                    })
+                    .collect();
+                ContainerLike::from(Tabs::new(views))
+            };
+            let h = per(view_names::h_of, paths::h);
+            let r = per(view_names::risk_of, paths::risk);
+            (h, r)
+        }
+    }
+
     /// The default layout: the scene (large, left, seen straight at the plane of
     /// motion) over the legend and the event log; on the right, one time-series
     /// view per quantity overlaying every controller — h(x, 0) and R(x) of every
@@ -302,56 +366,14 @@ impl ViewLayout {
         let mut properties = Properties::new();
         let scene = self.scene_view(&mut properties);
         let zero = paths::limit(paths::LIMIT_ZERO);
-        let mut series = |name: &str, mut p: Vec<EntityPath>, limit: Option<&EntityPath>| {
-            let legend = PlotLegend::new()
-                .with_corner(Corner2D::RightTop)
-                .with_visible(p.len() <= MAX_LEGEND_ENTRIES);
-            p.extend(limit.cloned());
-            let view = ContainerLike::from(TimeSeriesView::new(name).with_contents(include(p)));
-            property(&mut properties, &view, "PlotLegend", &legend);
-            view
-        };
-        // One obstacle: one view each. Several: a view per obstacle in tabs, each
-        // with the controllers' lines only, so many obstacles stay readable (eight
-        // tangled lines in one panel for quadcopter-path's four, before).
-        let (h, risk) = if self.obstacles.len() <= 1 {
-            (
-                series(
-                    view_names::H,
-                    self.per_controller(self.per_obstacle(paths::h)),
-                    Some(&zero),
-                ),
-                series(
-                    view_names::RISK,
-                    self.per_controller(self.per_obstacle(paths::risk)),
-                    Some(&zero),
-                ),
-            )
-        } else {
-            let mut per = |name: fn(&str) -> String, path: fn(&str, &str) -> EntityPath| {
-                let views: Vec<ContainerLike> = self
-                    .obstacles
-                    .iter()
-                    .map(|o| {
-                        series(
-                            &name(o),
-                            self.per_controller(|c| vec![path(c, o)]),
-                            Some(&zero),
-                        )
-                    })
-                    .collect();
-                ContainerLike::from(Tabs::new(views))
-            };
-            let h = per(view_names::h_of, paths::h);
-            let r = per(view_names::risk_of, paths::risk);
-            (h, r)
-        };
+        let (h, risk) = self.obstacle_views(&mut properties, &zero);
         let inputs: Vec<ContainerLike> = self
             .inputs
             .iter()
             .enumerate()
             .map(|(i, name)| {
                 series(
+                    &mut properties,
                     &view_names::input(name),
                     self.per_controller(|c| vec![paths::u(c, i), paths::u_nom(c, i)]),
                     None,
@@ -361,17 +383,20 @@ impl ViewLayout {
         let mut tabs = Vec::new();
         if self.premise {
             tabs.push(series(
+                &mut properties,
                 view_names::PREMISE_W1,
                 self.per_controller(self.per_obstacle(paths::premise_w1)),
                 Some(&paths::limit(paths::LIMIT_EPSILON)),
             ));
             tabs.push(series(
+                &mut properties,
                 view_names::PREMISE_HELD,
                 self.per_controller(self.per_obstacle(paths::premise_held)),
                 None,
             ));
         }
         tabs.push(series(
+            &mut properties,
             view_names::SOLVE_TIMES,
             self.per_controller(|c| vec![paths::solve_time_us_risk(c), paths::solve_time_us_qp(c)]),
             None,

@@ -3,13 +3,11 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-#[path = "../../../tests/common/mod.rs"]
-mod common;
 
 /// A fresh folder under Cargo's per-test scratch space (kept after the run, so
 /// `rerun rrd verify` can be pointed at the files).
 fn scratch(name: &str) -> std::path::PathBuf {
-    common::scratch(&format!("record-{name}"))
+    drcbf_testkit::scratch!(&format!("record-{name}"))
 }
 
 use drcbf_record::readback::{self, Contents, Rows};

@@ -8,10 +8,8 @@ use drcbf_core::dynamics::{
     rk4_step, ControlAffine, PlanarQuadcopter, QuadcopterParams, RobotModel, Unicycle,
     UnicycleParams,
 };
-#[path = "../../../tests/common/mod.rs"]
-mod common;
-use common::model_path;
 use drcbf_sim::{ModelLoader, SharedModel};
+use drcbf_testkit::model_path;
 use nalgebra::DVector;
 
 /// Runs `inputs(t)` (held constant over each control period, i.e. zero-order hold) for

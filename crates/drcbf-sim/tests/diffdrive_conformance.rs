@@ -6,11 +6,9 @@
 use drcbf_core::dynamics::DiffDriveParams;
 use drcbf_sim::{ModelLoader, Robot, SharedModel};
 
-#[path = "../../../tests/common/mod.rs"]
-mod common;
-
 fn model_xml() -> String {
-    std::fs::read_to_string(common::model_path("diffdrive.xml")).expect("models/diffdrive.xml")
+    std::fs::read_to_string(drcbf_testkit::model_path("diffdrive.xml"))
+        .expect("models/diffdrive.xml")
 }
 
 /// The model with the wheels' sliding friction set to `mu`.

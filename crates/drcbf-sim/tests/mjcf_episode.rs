@@ -2,9 +2,6 @@
 //! scenario files `scenarios/point-mass.toml` and `scenarios/arm.toml`, whose
 //! controller models are derived from MuJoCo and whose barriers act on a site.
 
-#[path = "../../../tests/common/mod.rs"]
-mod common;
-
 use drcbf_core::filter::FilterKind;
 use drcbf_core::scenario::Scenario;
 use drcbf_sim::episode::{load_model, run_episode, EpisodeSummary, NoObserver, Outcome};
@@ -15,7 +12,7 @@ fn scenario(name: &str, model: &str, extra: &[&str]) -> Scenario {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../drcbf-core/scenarios")
         .join(name);
-    let mut set = vec![format!("model=\"{}\"", common::model_path(model))];
+    let mut set = vec![format!("model=\"{}\"", drcbf_testkit::model_path(model))];
     set.extend(extra.iter().map(|s| s.to_string()));
     Scenario::from_file(&path, &set).unwrap()
 }
@@ -148,7 +145,10 @@ fn a_free_joint_robot_is_refused_naming_the_joint() {
     // slides.
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../drcbf-core/scenarios/point-mass.toml");
-    let set = vec![format!("model=\"{}\"", common::model_path("diffdrive.xml"))];
+    let set = vec![format!(
+        "model=\"{}\"",
+        drcbf_testkit::model_path("diffdrive.xml")
+    )];
     let scn = Scenario::from_file(&path, &set).unwrap();
     let e = load_model(&scn).unwrap_err().to_string();
     assert!(e.contains("root") && e.contains("hinges or slides"), "{e}");
@@ -158,13 +158,13 @@ fn a_free_joint_robot_is_refused_naming_the_joint() {
 fn the_controller_can_model_the_arm_with_its_own_mjcf() {
     // The world's arm as shipped; the controller's file with a heavier link 1: the
     // derived models differ, so do the inputs, and the episode still ends at the goal.
-    let world = std::fs::read_to_string(common::model_path("two_link_arm.xml")).unwrap();
+    let world = std::fs::read_to_string(drcbf_testkit::model_path("two_link_arm.xml")).unwrap();
     let heavier = world.replace(
         r#"<inertial pos="0.5 0 0" mass="1.0""#,
         r#"<inertial pos="0.5 0 0" mass="1.3""#,
     );
     assert_ne!(heavier, world, "the edit applied");
-    let dir = common::scratch("mjcf-controller-model");
+    let dir = drcbf_testkit::scratch!("mjcf-controller-model");
     let ctrl = dir.join("arm_controller.xml");
     std::fs::write(&ctrl, heavier).unwrap();
     let base = scenario("arm.toml", "two_link_arm.xml", &[]);

@@ -7,9 +7,7 @@ use drcbf_core::dynamics::ControlAffine;
 use drcbf_sim::mjcf::ActuatorIssue;
 use drcbf_sim::{MjcfError, MjcfModel, MjcfOptions};
 
-#[path = "../../../tests/common/mod.rs"]
-mod common;
-use common::model_path;
+use drcbf_testkit::model_path;
 #[path = "mjcf_common/mod.rs"]
 mod mjcf_common;
 use mjcf_common::point_mass_variant;

@@ -3,7 +3,7 @@
 //! `step_with_sampler_into`) and the plant into a reused control report
 //! (`Plant::advance_into`, delayed controls cycling their buffers), keeps the nominal
 //! input and the realised distances in reused buffers, and its metrics in preallocated
-//! state. A counting global allocator (`tests/common/counting_alloc.rs`) sees every
+//! state. A counting global allocator (`drcbf_testkit::alloc`) sees every
 //! heap allocation of the test's thread; the observer reads the count once per step,
 //! so a step's allocations are those between two consecutive `on_step` calls (the
 //! whole loop body: filter, metrics, MuJoCo substeps).
@@ -12,9 +12,11 @@ use drcbf_core::filter::FilterKind;
 use drcbf_core::scenario::Scenario;
 use drcbf_sim::episode::{load_model, run_episode, Observer, Outcome, StepView};
 
-#[path = "../../../tests/common/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::{allocations, count};
+use drcbf_testkit::alloc::{allocations, count};
+
+// Every allocation of a counting thread is counted (drcbf_testkit::alloc).
+#[global_allocator]
+static GLOBAL: drcbf_testkit::alloc::Counting = drcbf_testkit::alloc::Counting;
 
 /// The allocation count at each step (capacity reserved up front, so recording
 /// allocates nothing).

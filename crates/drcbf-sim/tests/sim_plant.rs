@@ -5,10 +5,8 @@ use drcbf_core::dynamics::QuadcopterParams;
 use drcbf_sim::{
     place_obstacles, GeomType, ModelLoader, ObstacleSpec, Plant, Robot, SharedModel, SimError,
 };
+use drcbf_testkit::model_path;
 use mujoco_rs::prelude::MjSpec;
-#[path = "../../../tests/common/mod.rs"]
-mod common;
-use common::model_path;
 
 fn unicycle() -> SharedModel {
     SharedModel::from_path(model_path("unicycle.xml")).expect("unicycle model loads")

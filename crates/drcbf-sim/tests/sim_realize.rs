@@ -1,10 +1,8 @@
 //! Realised uncertainty as MuJoCo geometry: non-colliding twins that never change the
 //! physics, `mj_geomDistance` against them matching the analytic distance, per-step moves.
 
+use drcbf_testkit::model_path;
 use std::time::Instant;
-#[path = "../../../tests/common/mod.rs"]
-mod common;
-use common::model_path;
 
 use drcbf_sim::{
     additive_realised_radius, GeomType, ModelLoader, ObstacleSpec, Plant, RealisedObstacle,

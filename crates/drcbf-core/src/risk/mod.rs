@@ -61,6 +61,7 @@ pub(crate) mod cvar;
 mod engine;
 mod error;
 mod measure;
+mod measure_name;
 mod programs;
 mod types;
 
@@ -73,4 +74,5 @@ pub use checks::{validate, MAX_MAGNITUDE};
 pub use engine::{estimate, RiskEngine, PROGRAM_TOLERANCE};
 pub use error::RiskError;
 pub use measure::{Measure, Support};
+pub use measure_name::{MeasureName, DEFAULT_DELTA};
 pub use types::{EvalPath, RiskEstimate, RiskInput, SolveStatus};

@@ -9,7 +9,7 @@
 //!
 //! The module's files: `builtins` (the embedded tables), `error`, `spec` (the
 //! serde structs), `keys` (the declaration of every key: type, unit, rule, default,
-//! meaning), `schema` (the key table generated from them), `measure_name`,
+//! meaning), `schema` (the key table generated from them),
 //! `mismatch`, `load` (parsing and overrides), `validate` (by the declared rules),
 //! `derived` (quantities computed from a scenario) and `filter_config` (the
 //! [`FilterConfig`](crate::filter::FilterConfig) it declares).
@@ -20,7 +20,6 @@ mod error;
 mod filter_config;
 pub mod keys;
 mod load;
-mod measure_name;
 mod mismatch;
 mod spec;
 mod validate;
@@ -33,7 +32,8 @@ pub use error::ScenarioError;
 pub use filter_config::FilterConfigError;
 pub use load::apply_override;
 pub mod schema;
-pub use measure_name::{MeasureName, DEFAULT_DELTA};
+// The measure's name lives beside the measure it builds; scenario files spell it.
+pub use crate::risk::{MeasureName, DEFAULT_DELTA};
 pub use mismatch::Mismatch;
 pub use spec::{
     Epsilon, FilterSpec, GoalSpec, Gust, Limits, MjcfNominal, MjcfSpec, QpObjective, QpSpec,

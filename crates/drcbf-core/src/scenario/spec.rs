@@ -158,7 +158,7 @@ impl std::fmt::Display for Epsilon {
 impl FilterSpec {
     /// δ of `sample-var` (the default when not given).
     pub fn delta_value(&self) -> f64 {
-        self.delta.unwrap_or(super::measure_name::DEFAULT_DELTA)
+        self.delta.unwrap_or(crate::risk::DEFAULT_DELTA)
     }
 
     /// The radius ε the filter uses: the value, or the DKW radius for the declared

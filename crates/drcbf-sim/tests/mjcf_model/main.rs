@@ -16,14 +16,14 @@ use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-#[path = "../../../../tests/common/mod.rs"]
-mod common;
 #[path = "../mjcf_common/mod.rs"]
 mod mjcf_common;
 use mjcf_common::point_mass_variant;
-#[path = "../../../../tests/common/counting_alloc.rs"]
-mod counting_alloc;
-use common::model_path;
+
+// Every allocation of a counting thread is counted (drcbf_testkit::alloc).
+#[global_allocator]
+static GLOBAL: drcbf_testkit::alloc::Counting = drcbf_testkit::alloc::Counting;
+use drcbf_testkit::model_path;
 
 /// A test model of `tests/models/`.
 fn test_model(name: &str) -> String {

@@ -199,7 +199,7 @@ fn eval_into_and_the_barrier_allocate_nothing() {
     // Warm up (first locks, lazily initialised statics).
     model.eval_into(&x, &mut f, &mut g, &mut jf);
     disc.hessian(x.as_slice(), &[0.0], &mut hess);
-    let (h, allocations) = counting_alloc::count(|| {
+    let (h, allocations) = drcbf_testkit::alloc::count(|| {
         model.eval_into(&x, &mut f, &mut g, &mut jf);
         disc.gradient(x.as_slice(), &[0.0], &mut grad);
         disc.hessian(x.as_slice(), &[0.0], &mut hess);

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::risk::{self, Measure};
+use super::{self as risk, Measure};
 
 /// The default δ of `sample-var`: the bound on the true VaR fails on at most 5 %
 /// of sample draws.

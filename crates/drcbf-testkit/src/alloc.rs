@@ -1,5 +1,12 @@
-//! A counting global allocator for the allocation tests (`tests/no_alloc_*.rs`, each
-//! includes this file with `#[path]`): while [`count`] runs, every heap allocation and
+//! A counting global allocator for the allocation tests (`tests/no_alloc_*.rs`), each
+//! of which installs it itself:
+//!
+//! ```ignore
+//! #[global_allocator]
+//! static GLOBAL: drcbf_testkit::alloc::Counting = drcbf_testkit::alloc::Counting;
+//! ```
+//!
+//! While [`count`] runs, every heap allocation and
 //! reallocation made by the thread that called it adds one. Only that thread: counted
 //! over all threads, `no_alloc_filter` saw 4 allocations from another thread (the test
 //! harness's, which runs beside the test) in 2 of 40 runs of one series and 32 of 60 of
@@ -10,7 +17,8 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
+/// The counting allocator: the system's, counting what [`count`]'s thread asks of it.
+pub struct Counting;
 
 thread_local! {
     // `const` and without a destructor: reading it never allocates.
@@ -42,9 +50,6 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 /// Allocations counted so far by the [`count`] under way (or the last one's total).
 pub fn allocations() -> usize {
