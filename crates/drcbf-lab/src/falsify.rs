@@ -110,44 +110,6 @@ struct Scored {
     summary: EpisodeSummary,
 }
 
-/// The world's law translated by `d` (`None` for a law without a location:
-/// the adversarial push-forwards).
-fn translate(law: &Noise, d: f64) -> Option<Noise> {
-    Some(match law.clone() {
-        Noise::Gaussian { mean, std } => Noise::Gaussian {
-            mean: mean + d,
-            std,
-        },
-        Noise::Laplace { mean, scale } => Noise::Laplace {
-            mean: mean + d,
-            scale,
-        },
-        Noise::StudentT { mean, scale, dof } => Noise::StudentT {
-            mean: mean + d,
-            scale,
-            dof,
-        },
-        Noise::Uniform { lo, hi } => Noise::Uniform {
-            lo: lo + d,
-            hi: hi + d,
-        },
-        Noise::Mixture {
-            mean1,
-            std1,
-            mean2,
-            std2,
-            weight,
-        } => Noise::Mixture {
-            mean1: mean1 + d,
-            std1,
-            mean2: mean2 + d,
-            std2,
-            weight,
-        },
-        Noise::CvarWorst { .. } | Noise::ChanceWorst { .. } => return None,
-    })
-}
-
 /// A JSON value as a TOML inline value (for `--set KEY=VALUE`).
 fn toml_inline(v: &serde_json::Value) -> String {
     match v {
@@ -195,7 +157,10 @@ fn overrides(base: &Scenario, c: &Candidate, alpha: f64) -> Result<Vec<String>> 
     );
     let mut out = vec![state, format!("seed={}", c.seed)];
     if c.delta != 0.0 || c.radius != 0.0 {
-        let moved = translate(&base.true_noise, c.delta).unwrap_or_else(|| base.true_noise.clone());
+        let moved = base
+            .true_noise
+            .translated(c.delta)
+            .unwrap_or_else(|| base.true_noise.clone());
         let law = if c.radius > 0.0 {
             Noise::CvarWorst {
                 base: Box::new(moved),
@@ -380,7 +345,7 @@ pub fn falsify(a: &Search, line: &mut dyn FnMut(&str) -> std::io::Result<()>) ->
             "one filter to falsify (--filter)".into(),
         ));
     };
-    if a.radius > 0.0 && translate(&base.true_noise, 0.0).is_none() {
+    if a.radius > 0.0 && base.true_noise.translated(0.0).is_none() {
         return Err(LabError::Unsupported("--radius searches shifts of the world's law, but its true_noise is already an adversarial law: give a base law".into()));
     }
     let alpha = base.filter.alpha;

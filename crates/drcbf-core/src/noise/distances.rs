@@ -28,6 +28,44 @@ pub struct W1Iid2d {
 }
 
 impl Noise {
+    /// The law translated by `d` (`w + d` for `w` of this law, exactly `d` from it
+    /// in W1); `None` for a law without a location (the adversarial push-forwards).
+    pub fn translated(&self, d: f64) -> Option<Noise> {
+        Some(match self.clone() {
+            Noise::Gaussian { mean, std } => Noise::Gaussian {
+                mean: mean + d,
+                std,
+            },
+            Noise::Laplace { mean, scale } => Noise::Laplace {
+                mean: mean + d,
+                scale,
+            },
+            Noise::StudentT { mean, scale, dof } => Noise::StudentT {
+                mean: mean + d,
+                scale,
+                dof,
+            },
+            Noise::Uniform { lo, hi } => Noise::Uniform {
+                lo: lo + d,
+                hi: hi + d,
+            },
+            Noise::Mixture {
+                mean1,
+                std1,
+                mean2,
+                std2,
+                weight,
+            } => Noise::Mixture {
+                mean1: mean1 + d,
+                std1,
+                mean2: mean2 + d,
+                std2,
+                weight,
+            },
+            Noise::CvarWorst { .. } | Noise::ChanceWorst { .. } => return None,
+        })
+    }
+
     /// A range `[a, b]` holding all but ~1e-12 of the mass (wider for heavy tails).
     pub(super) fn central_range(&self) -> (f64, f64) {
         match *self {

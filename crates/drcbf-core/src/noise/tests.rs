@@ -399,3 +399,37 @@ fn cvar_upper_is_exact_for_every_law_kind() {
     .cvar_upper(0.9)
     .is_nan());
 }
+
+#[test]
+fn a_translated_law_is_its_translation_and_an_adversarial_law_has_none() {
+    let laws = [
+        Noise::Gaussian {
+            mean: 0.1,
+            std: 0.2,
+        },
+        Noise::Laplace {
+            mean: -0.1,
+            scale: 0.05,
+        },
+        Noise::StudentT {
+            mean: 0.0,
+            scale: 0.1,
+            dof: 4.0,
+        },
+        Noise::Uniform { lo: -0.2, hi: 0.3 },
+    ];
+    for law in &laws {
+        let moved = law.translated(0.25).expect("a law with a location");
+        let d = law.translation_to(&moved).expect("the same shape");
+        assert!((d - 0.25).abs() < 1e-15, "{law:?}: {d}");
+    }
+    let g = &laws[0];
+    assert!((g.w1_distance(&g.translated(0.25).unwrap()) - 0.25).abs() < 1e-12);
+    let adversarial = Noise::CvarWorst {
+        base: Box::new(laws[0].clone()),
+        alpha: 0.9,
+        radius: 0.1,
+        hi: None,
+    };
+    assert!(adversarial.translated(0.1).is_none());
+}
