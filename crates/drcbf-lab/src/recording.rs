@@ -137,13 +137,10 @@ fn start_of(scn: &Scenario, kind: Robot, shared: &SharedModel) -> [f64; 3] {
     ])
 }
 
-/// Where an MJCF robot's site is at the scenario's initial state.
+/// Where an MJCF robot's guarded point (site, body or geom) is at the scenario's
+/// initial state.
 fn mjcf_site_start(scn: &Scenario, shared: &SharedModel) -> Option<[f64; 3]> {
-    let site = &scn.mjcf.as_ref()?.site;
-    let id = shared.site_id(site)?;
-    let mut plant = shared.spawn().ok()?;
-    plant.reset(&scn.initial_state).ok()?;
-    Some(plant.data().site_xpos()[id])
+    drcbf_sim::episode::guarded_point_at(scn, shared, &scn.initial_state)
 }
 
 /// What the camera must see: the scene, and the floor when it is seen from

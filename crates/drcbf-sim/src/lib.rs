@@ -45,7 +45,10 @@ pub use error::SimError;
 pub use geometry::{GeomInfo, GeomType, Obstacle};
 pub use mjcf::{MjcfError, MjcfModel, MjcfOptions, SiteDisc};
 pub use model::{ModelLoader, Robot, ServoLag, SharedModel};
-pub use obstacles::{parse_spec, place_obstacles, ObstacleSpec, OBSTACLE_CLASS, OBSTACLE_FRAME};
+pub use obstacles::{
+    obstacle_half_height, parse_spec, parse_spec_file, place_obstacles, place_obstacles_with,
+    ObstacleSpec, OBSTACLE_CLASS, OBSTACLE_CONTACT_BITS, OBSTACLE_FRAME,
+};
 pub use plant::{ControlReport, GeomView, ObstacleContact, Plant, StepReport};
 pub use realise::{
     additive_realised_radius, RealisedObstacle, MIN_TWIN_RADIUS_M, QUERY_CCD_ITERATIONS,

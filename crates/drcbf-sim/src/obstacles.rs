@@ -1,6 +1,8 @@
 //! Placing obstacle geoms in a model's `mjSpec` before compiling.
 
-use mujoco_rs::prelude::{FrameChild, MjEditError, MjSpec, SpecElement, SpecItem, SpecObject};
+use mujoco_rs::prelude::{
+    FrameChild, MjEditError, MjSpec, MjtGeomBase, SpecElement, SpecItem, SpecObject,
+};
 
 use super::SimError;
 
@@ -12,8 +14,7 @@ pub const OBSTACLE_CLASS: &str = "obstacle";
 /// A circular obstacle to place, in the paper's plane coordinates.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObstacleSpec {
-    /// Geom name; letters, digits, `_`, `-` and `.` only. Names starting with
-    /// `obstacle` are recognised as obstacles when the model is loaded.
+    /// Geom name; letters, digits, `_`, `-` and `.` only, unique in the model.
     pub name: String,
     /// Centre `(x, y)` in the paper's plane (m).
     pub centre: [f64; 2],
@@ -41,6 +42,43 @@ pub fn parse_spec(xml: &str, source_name: &str) -> Result<MjSpec, SimError> {
     MjSpec::from_xml_string(xml).map_err(|e| spec_error(source_name, e))
 }
 
+/// Parses the MJCF file at `path` into a spec to edit. MuJoCo reads the file itself,
+/// so `<include>`, mesh and texture paths resolve against the model's own folder (as
+/// MuJoCo's loader resolves them), from any working folder.
+///
+/// # Errors
+/// [`SimError::Io`] if the file cannot be read; [`SimError::Load`] with the path and
+/// MuJoCo's message.
+pub fn parse_spec_file(path: &std::path::Path) -> Result<MjSpec, SimError> {
+    // A missing or unreadable file is an I/O error naming it, as reading it would be.
+    std::fs::metadata(path).map_err(|source| SimError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    MjSpec::from_xml(path).map_err(|e| spec_error(&path.display().to_string(), e))
+}
+
+/// The half-height of obstacles placed in `spec` without the class
+/// [`OBSTACLE_CLASS`]: the compiled model's extent (`stat.extent`, the size of the
+/// whole scene), so each pillar spans the robot's reach above and below its plane;
+/// 1 m when the spec has the class (its height is the class's) or compiles to no
+/// extent.
+///
+/// # Errors
+/// [`SimError::Load`] if the spec does not compile.
+pub fn obstacle_half_height(spec: &mut MjSpec, source_name: &str) -> Result<f64, SimError> {
+    if spec.default(OBSTACLE_CLASS).is_some() {
+        return Ok(1.0);
+    }
+    let model = spec.compile().map_err(|e| spec_error(source_name, e))?;
+    let extent = model.stat().extent;
+    Ok(if extent.is_finite() && extent > 0.0 {
+        extent
+    } else {
+        1.0
+    })
+}
+
 /// A spec error as [`SimError::Load`] with MuJoCo's own message (as loading the text
 /// directly reports it).
 pub(super) fn spec_error(source_name: &str, e: MjEditError) -> SimError {
@@ -54,41 +92,69 @@ pub(super) fn spec_error(source_name: &str, e: MjEditError) -> SimError {
     }
 }
 
+/// Contact bits of obstacles placed without the class [`OBSTACLE_CLASS`]: every bit
+/// (but the sign), so any geom with a nonzero `conaffinity` or `contype` meets them.
+pub const OBSTACLE_CONTACT_BITS: i32 = i32::MAX;
+
+/// Colour of obstacles placed without the class [`OBSTACLE_CLASS`].
+const OBSTACLE_RGBA: [f32; 4] = [0.85, 0.3, 0.25, 0.6];
+
 /// Replaces the obstacles of `spec` by one geom per obstacle: every world-body geom
-/// whose name starts with `obstacle` is deleted, then each obstacle is added to the world
-/// body in class [`OBSTACLE_CLASS`], at `(x, y, 0)` in frame [`OBSTACLE_FRAME`], with
-/// `size[0]` = its radius (the other sizes come from the class). This is what the MJCF
-/// `<geom name=… class="obstacle" pos="x y 0" size="r"/>` inside that frame gives.
+/// whose name starts with `obstacle` is deleted, then each obstacle is added to the
+/// world body as a cylinder of its radius about the vertical axis of its frame.
 ///
-/// The frame must sit where the plane coordinates `(x, y, 0)` and the geom's z axis mean
-/// what the robot needs (the shipped models lift it for the unicycle and rotate it onto
-/// the x–z plane for the quadcopter). Added geoms come after the world body's other
-/// geoms, so a model whose obstacle frame holds its last world geoms keeps its geom ids.
+/// * With a frame [`OBSTACLE_FRAME`] on the world body (the shipped models), the geom
+///   is at `(x, y, 0)` in that frame; the frame must sit where the plane coordinates
+///   `(x, y, 0)` and the geom's z axis mean what the robot needs (the shipped models
+///   lift it for the unicycle and rotate it onto the x–z plane for the quadcopter).
+/// * Without it, at world `(x, y, 0)`, axis world z: a pillar through the x–y plane.
+/// * With a default class [`OBSTACLE_CLASS`], the class gives its type, half-height,
+///   contact bits and colour (only `size[0]` is set to the radius).
+/// * Without it, a cylinder of half-height `half_height_m` with every contact bit
+///   ([`OBSTACLE_CONTACT_BITS`]), so it meets any geom that can collide at all.
+///
+/// Nothing else in the model changes: a model as its author wrote it needs neither
+/// the frame nor the class. Added geoms come after the world body's other geoms, so
+/// a model whose obstacle frame holds its last world geoms keeps its geom ids.
 /// `source_name` labels errors.
 ///
 /// # Errors
-/// [`SimError::MissingObstacleFrame`] without the frame or the class;
-/// [`SimError::BadObstacle`] for a name outside `[A-Za-z0-9_.-]`, a name not starting
-/// with `obstacle`, a duplicate name, a non-finite centre or a radius that is not finite
-/// and > 0 (checked before `spec` changes), or a name MuJoCo refuses.
+/// [`SimError::BadObstacle`] for a name outside `[A-Za-z0-9_.-]`, a duplicate name, a
+/// non-finite centre, a radius that is not finite and > 0 (checked before `spec`
+/// changes), or a name MuJoCo refuses; [`SimError::InvalidParameter`]-like
+/// [`SimError::BadObstacle`] for a half-height that is not finite and > 0;
+/// [`SimError::MissingObstacleFrame`] for a frame `obstacle_plane` that is not on the
+/// world body.
 pub fn place_obstacles(
     spec: &mut MjSpec,
     obstacles: &[ObstacleSpec],
     source_name: &str,
 ) -> Result<(), SimError> {
+    place_obstacles_with(spec, obstacles, 1.0, source_name)
+}
+
+/// [`place_obstacles`] with the half-height `half_height_m` of obstacles placed without
+/// the class [`OBSTACLE_CLASS`].
+///
+/// # Errors
+/// As [`place_obstacles`].
+pub fn place_obstacles_with(
+    spec: &mut MjSpec,
+    obstacles: &[ObstacleSpec],
+    half_height_m: f64,
+    source_name: &str,
+) -> Result<(), SimError> {
     for (i, o) in obstacles.iter().enumerate() {
         validate(o, &obstacles[..i])?;
     }
-    let missing = |what| SimError::MissingObstacleFrame {
-        source_name: source_name.to_string(),
-        what,
-    };
-    if spec.frame(OBSTACLE_FRAME).is_none() {
-        return Err(missing("frame `obstacle_plane`"));
+    if !(half_height_m.is_finite() && half_height_m > 0.0) {
+        return Err(bad_name(
+            "obstacles",
+            &format!("half-height {half_height_m} must be finite and > 0"),
+        ));
     }
-    if spec.default(OBSTACLE_CLASS).is_none() {
-        return Err(missing("default class `obstacle`"));
-    }
+    let in_frame = spec.frame(OBSTACLE_FRAME).is_some();
+    let with_class = spec.default(OBSTACLE_CLASS).is_some();
     let placeholders: Vec<String> = spec
         .world_body()
         .geom_iter(false)
@@ -103,18 +169,33 @@ pub fn place_obstacles(
         }
     }
     for o in obstacles {
-        let geom = spec
-            .world_body_mut()
-            .add_geom_with_class(OBSTACLE_CLASS)
-            .map_err(|_| missing("default class `obstacle`"))?;
+        let world = spec.world_body_mut();
+        let geom = if with_class {
+            world
+                .add_geom_with_class(OBSTACLE_CLASS)
+                .map_err(|e| bad_name(&o.name, &e.to_string()))?
+        } else {
+            world.add_geom()
+        };
         geom.set_name(&o.name)
             .map_err(|e| bad_name(&o.name, &e.to_string()))?;
         let mut size = *geom.size();
         size[0] = o.radius_m;
+        if !with_class {
+            size[1] = half_height_m;
+            geom.set_type(MjtGeomBase::mjGEOM_CYLINDER);
+            geom.set_contype(OBSTACLE_CONTACT_BITS);
+            geom.set_conaffinity(OBSTACLE_CONTACT_BITS);
+            geom.set_group(0);
+            geom.set_material("");
+            geom.with_rgba(OBSTACLE_RGBA);
+        }
         geom.with_pos([o.centre[0], o.centre[1], 0.0])
             .with_size(size);
-        geom.set_frame(OBSTACLE_FRAME)
-            .map_err(|e| missing_frame_error(source_name, e))?;
+        if in_frame {
+            geom.set_frame(OBSTACLE_FRAME)
+                .map_err(|e| missing_frame_error(source_name, e))?;
+        }
     }
     Ok(())
 }
@@ -147,9 +228,6 @@ fn validate(o: &ObstacleSpec, before: &[ObstacleSpec]) -> Result<(), SimError> {
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'));
     if !name_ok {
         return Err(bad("name must be non-empty and use only [A-Za-z0-9_.-]"));
-    }
-    if !o.name.starts_with("obstacle") {
-        return Err(bad("name must start with `obstacle`"));
     }
     if before.iter().any(|p| p.name == o.name) {
         return Err(bad("duplicate name"));

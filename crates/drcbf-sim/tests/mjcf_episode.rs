@@ -113,7 +113,7 @@ fn mjcf_scenarios_refuse_what_they_do_not_support_in_one_line() {
     ]);
     assert!(e.contains("circles on its site"), "{e}");
     let e = err(&["goal.state=[1.0, 2.0, 3.0]"]);
-    assert!(e.contains("position (x, y) of its site"), "{e}");
+    assert!(e.contains("position (x, y) of its guarded point"), "{e}");
     let e = err(&["initial_state=[0.0, 0.0, 0.0]"]);
     assert!(e.contains("(qpos, qvel)"), "{e}");
     let e = err(&["robot=\"unicycle\""]);
@@ -124,7 +124,11 @@ fn mjcf_scenarios_refuse_what_they_do_not_support_in_one_line() {
     let e = run_episode(&scn, FilterKind::Cbf, "cbf", &shared, &mut NoObserver)
         .unwrap_err()
         .to_string();
-    assert!(e.contains("wrist"), "{e}");
+    // The error names what there is to choose from.
+    assert!(
+        e.contains("no site `wrist`") && e.contains("its sites: ee"),
+        "{e}"
+    );
     let scn = scenario(
         "arm.toml",
         "two_link_arm.xml",

@@ -413,17 +413,40 @@ fn obstacle_injection_validates_its_input() {
     assert!(bad(named("obstacle\"/><geom"))
         .to_string()
         .contains("[A-Za-z0-9_.-]"));
-    assert!(bad(named("rock"))
-        .to_string()
-        .contains("start with `obstacle`"));
+    // Any name is an obstacle's name (the loader is told which geoms it placed).
+    let rock = place(&[named("rock")]).expect("a free name");
+    let shared = ModelLoader::spec(rock, "u")
+        .obstacle_names(&["rock".to_string()])
+        .build()
+        .expect("loads");
+    assert_eq!(shared.obstacles().len(), 1);
+    assert_eq!(shared.obstacles()[0].name, "rock");
     let dup = place(&[named("obstacle_a"), named("obstacle_a")]);
     assert!(dup
         .expect_err("duplicate")
         .to_string()
         .contains("duplicate"));
-    let mut plain = MjSpec::from_xml_string("<mujoco/>").expect("parses");
-    let e = place_obstacles(&mut plain, &[], "plain.xml").expect_err("no frame");
-    assert!(e.to_string().contains("obstacle_plane") && e.to_string().contains("plain.xml"));
+    // A model with neither the frame nor the class: a pillar about world z, every
+    // contact bit set, at world (x, y, 0).
+    let mut plain =
+        MjSpec::from_xml_string("<mujoco><default><geom contype=\"0\"/></default></mujoco>")
+            .expect("parses");
+    place_obstacles(
+        &mut plain,
+        &[ObstacleSpec::numbered(0, [0.3, -0.2], 0.1)],
+        "plain.xml",
+    )
+    .expect("placed without frame or class");
+    let m = plain.compile().expect("compiles");
+    assert_eq!(m.ngeom(), 1);
+    assert_eq!(
+        m.geom_type()[0],
+        mujoco_rs::prelude::MjtGeomBase::mjGEOM_CYLINDER
+    );
+    assert_eq!(m.geom_contype()[0], drcbf_sim::OBSTACLE_CONTACT_BITS);
+    assert_eq!(m.geom_conaffinity()[0], drcbf_sim::OBSTACLE_CONTACT_BITS);
+    assert_eq!(m.geom_pos()[0], [0.3, -0.2, 0.0]);
+    assert_eq!(m.geom_size()[0][0], 0.1);
     // No obstacles at all is a valid scene: the file's placeholder is gone.
     let empty = place(&[]).expect("empty");
     let shared = ModelLoader::spec(empty, "u").build().expect("loads");

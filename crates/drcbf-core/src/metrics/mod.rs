@@ -486,6 +486,7 @@ impl EpisodeMetrics {
                 t.mean_p_violation
             },
             collision_steps: t.collision_steps,
+            collisions_by_distance: None,
             time_to_goal_secs: end.time_to_goal_secs,
             tracking_rmse_m: (self.tracking.is_some() && n > 0)
                 .then(|| (self.sq_track / n as f64).sqrt()),

@@ -107,6 +107,12 @@ pub struct EpisodeSummary {
     pub mean_p_violation: f64,
     /// Steps in contact with an obstacle.
     pub collision_steps: usize,
+    /// Why the collisions were counted by signed distance (`mj_geomDistance`: a
+    /// robot geom inside an obstacle) rather than from MuJoCo's contacts, which
+    /// cannot see them in this model (contacts disabled, or no contact bits meet);
+    /// absent when contacts count them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collisions_by_distance: Option<String>,
     /// Time to goal \[s\] (go-to-goal, when reached).
     pub time_to_goal_secs: Option<f64>,
     /// Tracking RMSE \[m\] (tracking scenarios).

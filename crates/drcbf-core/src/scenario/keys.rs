@@ -81,7 +81,7 @@ keys! {
     INITIAL_STATE = "initial_state", "[float, …]", "m, rad, m/s, rad/s", Rule::Finite, "the robot's state length", Required, "start state";
     DURATION_SECS = "duration_secs", "float", "s", Rule::Positive, "steps ≤ limits.max_steps", Required, "episode length";
     CONTROL_DT_SECS = "control_dt_secs", "float", "s", Rule::Positive, "≤ duration_secs", Required, "control period";
-    SEED = "seed", "integer", "-", Rule::Any, "0 ..= 2⁶³ − 1", Required, "seed of every draw (noise, samples, jitter); `drcbf run --seed` and a batch's seeds set it";
+    SEED = "seed", "integer", "-", Rule::Any, "0 ..= 2⁶³ − 1", Serde, "seed of every draw (noise, samples, jitter); `drcbf run --seed` and a batch's seeds set it";
     OBSTACLES = "obstacles", "array of tables", "-", Rule::Any, "", Required, "the barriers, one table per obstacle (`[]` for none)";
     SHIFT_START_SECS = "shift_start_secs", "float", "s", Rule::NonNegative, "", Serde, "time from which the world's noise is `true_noise` (before: `controller_noise`)";
     GUSTS = "gusts", "array of tables", "-", Rule::Any, "", Serde, "external force/torque pulses (quadcopter)";
@@ -174,7 +174,7 @@ keys! {
     FILTER_SLACK_PENALTY = "filter.slack_penalty", "float", "-", FilterConfig::SLACK_PENALTY_RULE, "", Serde, "penalty M of the relaxed QP's slack";
     FILTER_REUSE_SOLVER = "filter.reuse_solver", "bool", "-", Rule::Any, "", Serde, "update Clarabel in place between steps";
     FILTER_QP_SOLVER = "filter.qp_solver", "\"active-set\" | \"clarabel\"", "-", Rule::Any, "", Serde, "the QP solver tried first";
-    QP_OBJECTIVE = "qp.objective", "\"clf\" | \"min-norm\"", "-", Rule::Any, "", Required, "the paper's CLF-CBF QP, or the minimally invasive ‖u − u_nom‖²";
+    QP_OBJECTIVE = "qp.objective", "\"clf\" | \"min-norm\"", "-", Rule::Any, "min-norm needs a nominal: not the unicycle's go-to-goal", Serde, "the paper's CLF-CBF QP, or the minimally invasive ‖u − u_nom‖²";
     QP_Q_U = "qp.q_u", "[float, …]", "-", FilterConfig::Q_U_RULE, "one per input, or none (ones)", Serde, "diagonal of Q (CLF)";
     QP_Q_DELTA = "qp.q_delta", "float", "-", FilterConfig::Q_DELTA_RULE, "", Serde, "weight of δ² (CLF)";
     QP_CLF_RATE = "qp.clf_rate", "float", "1/s", FilterConfig::CLF_RATE_RULE, "", Serde, "CLF rate γ";
@@ -191,13 +191,15 @@ keys! {
     MISMATCH_LINEAR_DRAG_NSPM = "mismatch.linear_drag_nspm", "float", "N s/m", Rule::InRange(0.0, 1e4), "", Serde, "linear drag on the robot's translation";
     MISMATCH_CONTROL_DELAY_STEPS = "mismatch.control_delay_steps", "integer", "steps", Rule::InRange(0.0, 1e3), "", Serde, "control delay";
     MISMATCH_STATE_NOISE_STD = "mismatch.state_noise_std", "[float, …]", "as the state", Rule::InRange(0.0, 1e3), "one per state entry, or none", Serde, "Gaussian noise on the state the controller reads";
-    MJCF_SITE = "mjcf.site", "string", "-", Rule::Any, "a site of the model", Absent("required (robot = mjcf)"), "the site the barriers and the goal refer to";
+    MJCF_SITE = "mjcf.site", "string", "-", Rule::Any, "a site of the model; one of site, body, geom", Absent("body or geom"), "the site the barriers and the goal refer to";
+    MJCF_BODY = "mjcf.body", "string", "-", Rule::Any, "a body of the model; one of site, body, geom", Absent("site or geom"), "a body whose frame origin is the guarded point";
+    MJCF_GEOM = "mjcf.geom", "string", "-", Rule::Any, "a geom of the model; one of site, body, geom", Absent("site or body"), "a geom whose centre is the guarded point";
     MJCF_CONTROLLER_MODEL = "mjcf.controller_model", "string", "-", Rule::Any, "an MJCF path", Absent("the simulated model"), "the controller's own MJCF (same joints and actuators)";
     MJCF_NOMINAL = "mjcf.nominal", "\"site-pd\" | \"joint-pd\"", "-", Rule::Any, "", Serde, "nominal controller";
     MJCF_KP = "mjcf.kp", "float", "1/s²", Rule::InRange(0.0, 1e6), "", Serde, "its proportional gain";
     MJCF_KD = "mjcf.kd", "float", "1/s", Rule::InRange(0.0, 1e6), "", Serde, "its derivative gain";
     MJCF_Q_TARGET = "mjcf.q_target", "[float, …]", "m, rad", Rule::Finite, "one per joint", Absent("required (joint-pd)"), "joint targets";
-    MJCF_SITE_RADIUS_M = "mjcf.site_radius_m", "float", "m", Rule::NonNegative, "", Absent("the site's size"), "the robot's radius about the site";
+    MJCF_POINT_RADIUS_M = "mjcf.point_radius_m", "float", "m", Rule::NonNegative, "", Absent("a site's size, a geom's bounding radius, a body's geoms' bounding sphere"), "the robot's radius about the guarded point, added to every obstacle";
 }
 
 /// The tables whose keys are a noise law's ([`LAW`]).

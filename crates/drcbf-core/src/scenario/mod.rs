@@ -36,8 +36,8 @@ pub mod schema;
 pub use crate::risk::{MeasureName, DEFAULT_DELTA};
 pub use mismatch::Mismatch;
 pub use spec::{
-    Epsilon, FilterSpec, GoalSpec, Gust, Limits, MjcfNominal, MjcfSpec, QpObjective, QpSpec,
-    Realise, Scenario, WorldSpec, DEFAULT_MAX_SAMPLES, DEFAULT_MAX_STEPS,
+    Epsilon, FilterSpec, GoalSpec, Gust, Limits, MjcfNominal, MjcfPointKind, MjcfSpec, QpObjective,
+    QpSpec, Realise, Scenario, WorldSpec, DEFAULT_MAX_SAMPLES, DEFAULT_MAX_STEPS,
 };
 
 pub use crate::dynamics::Robot;

@@ -21,7 +21,6 @@ model = "builtin:unicycle"
 initial_state = [0.0, 0.0, 0.0]
 duration_secs = 1.0
 control_dt_secs = 0.1
-seed = 0
 obstacles = []
 controller_noise = { kind = "gaussian", mean = 0.0, std = 0.1 }
 true_noise = { kind = "gaussian", mean = 0.0, std = 0.1 }
@@ -31,9 +30,6 @@ kind = "cbf"
 measure = "mean"
 n_samples = 1
 gains = [[1.0, 1.0]]
-
-[qp]
-objective = "min-norm"
 "#;
 
 /// The optional tables, each with only its keys without a default (added to

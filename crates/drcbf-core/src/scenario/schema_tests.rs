@@ -62,11 +62,17 @@ fn every_kind_of_scenario() -> Vec<Scenario> {
     let arm = [
         "mjcf.nominal='joint-pd'",
         "mjcf.q_target=[0.0, 0.0]",
-        "mjcf.site_radius_m=0.05",
+        "mjcf.point_radius_m=0.05",
         "mjcf.controller_model='../models/two_link_arm.xml'",
     ];
     let o: Vec<String> = arm.iter().map(|s| s.to_string()).collect();
     scenarios.push(Scenario::from_file(&manifest().join("scenarios/arm.toml"), &o).expect("arm"));
+    // The guarded point as a body and as a geom instead of the site.
+    let text = std::fs::read_to_string(manifest().join("scenarios/arm.toml")).expect("arm");
+    for point in ["body = \"link2\"", "geom = \"hand\""] {
+        let t = text.replace("site = \"ee\"", point);
+        scenarios.push(Scenario::from_toml_str(&t, "arm.toml", &[]).expect(point));
+    }
     scenarios
 }
 
@@ -206,7 +212,13 @@ fn the_defaults_are_what_serde_fills_in() {
             .unwrap_or_else(|| panic!("`{name}` is not declared"))
     };
     // A key the minimal scenarios give has no serde default: without it they fail.
-    for name in &given {
+    // The guarded point is one of three keys (`mjcf.site`, `.body`, `.geom`): serde
+    // reads any of them alone, so leaving all out is refused by validation instead
+    // (`the_guarded_point_is_exactly_one_key`).
+    for name in given
+        .iter()
+        .filter(|n| !matches!(n.as_str(), "mjcf.site" | "mjcf.body" | "mjcf.geom"))
+    {
         let key = declared(name);
         assert!(
             !matches!(key.default, KeyDefault::Serde),
@@ -370,7 +382,7 @@ const PROBES: &[(&Key, &str, &[&str])] = &[
     (&k::MISMATCH_STATE_NOISE_STD, "dubins", &["mismatch.state_noise_std=[V, 0.0, 0.0]"]),
     (&k::MJCF_KP, "file:point-mass", &["mjcf.kp=V"]),
     (&k::MJCF_KD, "file:point-mass", &["mjcf.kd=V"]),
-    (&k::MJCF_SITE_RADIUS_M, "file:point-mass", &["mjcf.site_radius_m=V"]),
+    (&k::MJCF_POINT_RADIUS_M, "file:point-mass", &["mjcf.point_radius_m=V"]),
     (&k::MJCF_Q_TARGET, "file:point-mass", &["mjcf.nominal='joint-pd'", "mjcf.q_target=[V, 0.0]"]),
 ];
 
@@ -496,5 +508,32 @@ fn a_declared_rule_that_validation_does_not_enforce_is_caught() {
             .iter()
             .any(|d| d.contains("outside (0, 1) but accepted")),
         "{slack:?}"
+    );
+}
+
+#[test]
+fn the_guarded_point_is_exactly_one_key() {
+    let text = std::fs::read_to_string(manifest().join("scenarios/arm.toml")).expect("arm");
+    let load = |from: &str, to: &str| {
+        let t = text.replace("site = \"ee\"", to);
+        assert!(from.is_empty() || t != text);
+        Scenario::from_toml_str(&t, "arm.toml", &[])
+    };
+    assert!(load("", "site = \"ee\"").is_ok());
+    let two = load("site", "site = \"ee\"\nbody = \"link2\"").expect_err("two points");
+    assert!(
+        two.to_string()
+            .contains("only one of mjcf.site, mjcf.body and mjcf.geom"),
+        "{two}"
+    );
+    let none = load("site", "").expect_err("no point");
+    assert!(
+        none.to_string().contains("name the guarded point"),
+        "{none}"
+    );
+    let body = load("site", "body = \"link2\"").expect("a body alone");
+    assert_eq!(
+        body.mjcf.as_ref().and_then(|m| m.point()),
+        Some((crate::scenario::MjcfPointKind::Body, "link2"))
     );
 }

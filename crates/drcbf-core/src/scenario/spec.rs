@@ -193,7 +193,8 @@ fn default_true() -> bool {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct QpSpec {
-    /// `clf` (the paper's) or `min-norm` (around the nominal tracker).
+    /// `clf` (the paper's) or `min-norm` (around the nominal tracker; the default).
+    #[serde(default = "default_objective")]
     pub objective: QpObjective,
     /// Diagonal of Q (CLF).
     #[serde(default)]
@@ -214,6 +215,22 @@ pub enum QpObjective {
     Clf,
     /// The least change `‖u − u_nom‖²` of the nominal controller's input.
     MinNorm,
+}
+
+fn default_objective() -> QpObjective {
+    QpObjective::MinNorm
+}
+
+impl Default for QpSpec {
+    /// `[qp]` left out: the min-norm objective (the CLF weights at their defaults).
+    fn default() -> Self {
+        Self {
+            objective: default_objective(),
+            q_u: Vec::new(),
+            q_delta: default_q_delta(),
+            clf_rate: default_rate(),
+        }
+    }
 }
 
 fn default_q_delta() -> f64 {
@@ -239,7 +256,8 @@ pub struct Scenario {
     pub duration_secs: f64,
     /// Control period \[s\].
     pub control_dt_secs: f64,
-    /// Seed of everything random in the episode.
+    /// Seed of everything random in the episode (default 0; printed with every result).
+    #[serde(default)]
     pub seed: u64,
     /// Goal (go-to-goal scenarios).
     #[serde(default)]
@@ -272,7 +290,8 @@ pub struct Scenario {
     pub mismatch: Mismatch,
     /// Filter.
     pub filter: FilterSpec,
-    /// QP.
+    /// QP (default: the min-norm objective around the nominal).
+    #[serde(default)]
     pub qp: QpSpec,
     /// Wind gusts.
     #[serde(default)]
@@ -296,8 +315,16 @@ pub struct Scenario {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MjcfSpec {
-    /// The site the barriers and the goal refer to (e.g. the end effector).
-    pub site: String,
+    /// The site the barriers and the goal refer to (e.g. the end effector); exactly
+    /// one of `site`, `body` and `geom` names the guarded point.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub site: Option<String>,
+    /// A body whose frame origin is the guarded point (instead of a site).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body: Option<String>,
+    /// A geom whose centre is the guarded point (instead of a site).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geom: Option<String>,
     /// The MJCF of the controller's model, when it differs from the simulated
     /// `model` (e.g. nominal masses; the world's are the real ones). Same joints
     /// and actuators, in the same order.
@@ -315,10 +342,47 @@ pub struct MjcfSpec {
     /// Joint targets of the `joint-pd` nominal (one per joint).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub q_target: Vec<f64>,
-    /// The robot's radius about the site, added to every obstacle (default: the
-    /// site's `size`, its sphere radius).
+    /// The robot's radius about the guarded point, added to every obstacle (default:
+    /// a site's `size`, its sphere radius; a geom's bounding radius; the radius about
+    /// a body's origin of the sphere holding its own geoms).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub site_radius_m: Option<f64>,
+    pub point_radius_m: Option<f64>,
+}
+
+/// What kind of element an MJCF robot's guarded point is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MjcfPointKind {
+    /// `mjcf.site`.
+    Site,
+    /// `mjcf.body` (the body frame's origin).
+    Body,
+    /// `mjcf.geom` (the geom's centre).
+    Geom,
+}
+
+impl MjcfPointKind {
+    /// The key that names it: `site`, `body` or `geom`.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Site => "site",
+            Self::Body => "body",
+            Self::Geom => "geom",
+        }
+    }
+}
+
+impl MjcfSpec {
+    /// The guarded point: the one of `site`, `body` and `geom` that is set (`site`
+    /// first when several are; validation refuses that).
+    pub fn point(&self) -> Option<(MjcfPointKind, &str)> {
+        [
+            (MjcfPointKind::Site, &self.site),
+            (MjcfPointKind::Body, &self.body),
+            (MjcfPointKind::Geom, &self.geom),
+        ]
+        .into_iter()
+        .find_map(|(k, n)| n.as_deref().map(|n| (k, n)))
+    }
 }
 
 /// The nominal controller of an MJCF robot; its generalised forces `τ` are mapped

@@ -302,6 +302,13 @@ impl Scenario {
                 }
             }
             QpObjective::MinNorm => {
+                if self.robot == Robot::Unicycle {
+                    return Err(self.invalid(
+                        "qp.objective",
+                        "min-norm",
+                        "the unicycle has no nominal input to stay close to: use objective = \"clf\" (min-norm is the default when [qp] is left out)",
+                    ));
+                }
                 if self.robot == Robot::PlanarQuadcopter && self.reference.is_none() {
                     return Err(self.invalid(
                         "reference",
@@ -309,7 +316,9 @@ impl Scenario {
                         "the quadcopter tracker needs a reference",
                     ));
                 }
-                if self.robot != Robot::PlanarQuadcopter && self.goal.is_none() {
+                if !matches!(self.robot, Robot::PlanarQuadcopter | Robot::Mjcf)
+                    && self.goal.is_none()
+                {
                     return Err(self.invalid(
                         "goal",
                         "missing",
@@ -350,7 +359,7 @@ impl Scenario {
                 return Err(self.invalid(
                     "mjcf",
                     "missing",
-                    "robot = \"mjcf\" needs an [mjcf] table naming the barrier site (mjcf.site)",
+                    "robot = \"mjcf\" needs an [mjcf] table naming the guarded point (mjcf.site, mjcf.body or mjcf.geom)",
                 ));
             }
             return Ok(());
@@ -362,8 +371,37 @@ impl Scenario {
                 "an [mjcf] table needs robot = \"mjcf\"",
             ));
         }
-        if m.site.is_empty() {
-            return Err(self.invalid("mjcf.site", &m.site, "must name a site of the model"));
+        let named: Vec<&str> = [
+            ("mjcf.site", &m.site),
+            ("mjcf.body", &m.body),
+            ("mjcf.geom", &m.geom),
+        ]
+        .into_iter()
+        .filter_map(|(k, n)| n.as_ref().map(|_| k))
+        .collect();
+        match (named.len(), m.point()) {
+            (1, Some((_, name))) if !name.is_empty() => {}
+            (1, Some((kind, name))) => {
+                return Err(self.invalid(
+                    &format!("mjcf.{}", kind.label()),
+                    name,
+                    &format!("must name a {} of the model", kind.label()),
+                ))
+            }
+            (0, _) => {
+                return Err(self.invalid(
+                    "mjcf.site",
+                    "missing",
+                    "name the guarded point: mjcf.site, mjcf.body or mjcf.geom",
+                ))
+            }
+            _ => {
+                return Err(self.invalid(
+                    &named.join(", "),
+                    "set",
+                    "name one guarded point: only one of mjcf.site, mjcf.body and mjcf.geom",
+                ))
+            }
         }
         let n = self.initial_state.len();
         if n < 2 || !n.is_multiple_of(2) {
@@ -375,8 +413,8 @@ impl Scenario {
         }
         self.check(&k::MJCF_KP, m.kp)?;
         self.check(&k::MJCF_KD, m.kd)?;
-        if let Some(r) = m.site_radius_m {
-            self.check(&k::MJCF_SITE_RADIUS_M, r)?;
+        if let Some(r) = m.point_radius_m {
+            self.check(&k::MJCF_POINT_RADIUS_M, r)?;
         }
         match m.nominal {
             crate::scenario::MjcfNominal::JointPd => {
@@ -397,11 +435,16 @@ impl Scenario {
                 return Err(self.invalid(
                     "goal.state",
                     &g.state,
-                    "an MJCF robot's goal is a position (x, y) of its site",
+                    "an MJCF robot's goal is a position (x, y) of its guarded point",
                 ))
             }
+            None if m.nominal == crate::scenario::MjcfNominal::JointPd => {}
             None => {
-                return Err(self.invalid("goal", "missing", "the MJCF robot needs a goal"));
+                return Err(self.invalid(
+                    "goal",
+                    "missing",
+                    "the site-pd nominal needs a goal for the guarded point (or use nominal = \"joint-pd\" with q_target)",
+                ));
             }
         }
         if self.qp.objective != QpObjective::MinNorm {

@@ -8,29 +8,33 @@ use drcbf_core::scenario::{Realise, Scenario, BUILTIN_MODELS};
 
 use super::error::EpisodeError;
 use super::mjcf;
-use crate::{parse_spec, place_obstacles, ModelLoader, ObstacleSpec, SharedModel, SimError};
+use crate::obstacles::{obstacle_half_height, parse_spec_file, place_obstacles_with};
+use crate::{parse_spec, ModelLoader, ObstacleSpec, SharedModel};
 
-/// Loads the scenario's model (built-in or file) with its obstacles injected.
+/// Loads the scenario's model (built-in or file) with its obstacles injected. A file
+/// is parsed by MuJoCo from its path, so its includes and assets resolve as MuJoCo
+/// resolves them (against the model's folder).
 pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
-    let (xml, source) = match scn.model.strip_prefix("builtin:") {
-        Some(name) => {
-            let xml = BUILTIN_MODELS
+    let builtin = match scn.model.strip_prefix("builtin:") {
+        Some(name) => Some(
+            BUILTIN_MODELS
                 .iter()
                 .find(|(n, _)| *n == name)
-                .map(|(_, t)| (*t).to_owned())
+                .map(|(_, t)| *t)
                 .ok_or_else(|| {
                     EpisodeError::Mismatch(format!("unknown built-in model `{name}`"))
-                })?;
-            (xml, format!("builtin:{name}"))
-        }
-        None => {
-            let path = std::path::Path::new(&scn.model);
-            let xml = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-                path: path.to_path_buf(),
-                source,
-            })?;
-            (xml, path.display().to_string())
-        }
+                })?,
+        ),
+        None => None,
+    };
+    let path = std::path::Path::new(&scn.model);
+    let source = match builtin {
+        Some(_) => scn.model.clone(),
+        None => path.display().to_string(),
+    };
+    let parse = || match builtin {
+        Some(xml) => parse_spec(xml, &source),
+        None => parse_spec_file(path),
     };
     let specs: Vec<ObstacleSpec> = scn
         .obstacles
@@ -49,22 +53,21 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
             })
         })
         .collect::<Result<_, EpisodeError>>()?;
+    let names: Vec<String> = specs.iter().map(|o| o.name.clone()).collect();
     let kind = scn.robot;
     // `rotor_tau`: the thrust motors' first-order lag (mismatch), set on the spec.
     let load = |rotor_tau: Option<f64>| {
-        let mut spec = parse_spec(&xml, &source)?;
-        place_obstacles(&mut spec, &specs, &source)?;
+        let mut spec = parse()?;
+        let half_height = obstacle_half_height(&mut spec, &source)?;
+        place_obstacles_with(&mut spec, &specs, half_height, &source)?;
         if let Some(tau) = rotor_tau {
             crate::mismatch::filter_rotors(&mut spec, tau, &source)?;
         }
-        if scn.world.realise == Realise::Off {
-            ModelLoader::spec(spec, &source).kind(kind).build()
-        } else {
-            ModelLoader::spec(spec, &source)
-                .kind(kind)
-                .realised(true)
-                .build()
-        }
+        ModelLoader::spec(spec, &source)
+            .kind(kind)
+            .obstacle_names(&names)
+            .realised(scn.world.realise != Realise::Off)
+            .build()
     };
     let nominal = load(None)?;
     if !scn.mismatch.changes_model() {

@@ -55,7 +55,8 @@ pub(super) fn run_episode_inner(
         }
     }
     (end.relaxed_steps, end.fallback_steps) = ep.filter.counts();
-    let summary = ep.metrics.finish(scn, label, end);
+    let mut summary = ep.metrics.finish(scn, label, end);
+    summary.collisions_by_distance = shared.contact_blind().map(str::to_string);
     observer.on_end(label, &summary);
     Ok(summary)
 }

@@ -7,11 +7,10 @@ use nalgebra::{DMatrix, DVector};
 
 use drcbf_core::barrier::{Barrier, BarrierSpec};
 use drcbf_core::dynamics::ControlAffine;
-use drcbf_core::scenario::{MjcfNominal, MjcfSpec, Scenario, BUILTIN_MODELS};
-use mujoco_rs::prelude::MjtObjBase;
+use drcbf_core::scenario::{MjcfNominal, MjcfPointKind, MjcfSpec, Scenario, BUILTIN_MODELS};
 
 use super::error::EpisodeError;
-use crate::mjcf::{MjcfModel, SiteDisc};
+use crate::mjcf::{MjcfModel, PointKind, SiteDisc};
 use crate::SharedModel;
 
 fn spec(scn: &Scenario) -> Result<&MjcfSpec, EpisodeError> {
@@ -53,23 +52,57 @@ pub(crate) fn controller_model(
     Ok(model)
 }
 
-/// The robot's radius about the site: `mjcf.site_radius_m`, else the site's size.
-pub(crate) fn site_radius(scn: &Scenario, shared: &SharedModel) -> Result<f64, EpisodeError> {
+/// The guarded point of the scenario, as the sim names its kind.
+fn point(scn: &Scenario) -> Result<(PointKind, &str), EpisodeError> {
+    let (kind, name) = spec(scn)?.point().ok_or_else(|| {
+        EpisodeError::Mismatch("[mjcf] names no guarded point (site, body or geom)".into())
+    })?;
+    let kind = match kind {
+        MjcfPointKind::Site => PointKind::Site,
+        MjcfPointKind::Body => PointKind::Body,
+        MjcfPointKind::Geom => PointKind::Geom,
+    };
+    Ok((kind, name))
+}
+
+/// The world position of an MJCF robot's guarded point (`[mjcf]` site, body or
+/// geom) when the simulated model is at the state `x = (qpos, qvel)`; `None` for a
+/// robot that is not an MJCF one, an unknown point or a state MuJoCo refuses.
+pub fn guarded_point_at(scn: &Scenario, shared: &SharedModel, x: &[f64]) -> Option<[f64; 3]> {
+    let (kind, name) = point(scn).ok()?;
+    let id = kind
+        .resolve(shared.model(), name, shared.source_name())
+        .ok()?;
+    let mut plant = shared.spawn().ok()?;
+    plant.reset(x).ok()?;
+    Some(kind.world_position(plant.data(), id))
+}
+
+/// The robot's radius about the guarded point: `mjcf.point_radius_m`, else a site's
+/// size, a geom's bounding radius (`geom_rbound`), or for a body the radius about its
+/// origin of the sphere holding its own geoms (`‖geom_pos‖ + geom_rbound`, the
+/// largest; 0 for a body without geoms).
+pub(crate) fn point_radius(scn: &Scenario, shared: &SharedModel) -> Result<f64, EpisodeError> {
     let m = spec(scn)?;
-    if let Some(r) = m.site_radius_m {
+    if let Some(r) = m.point_radius_m {
         return Ok(r);
     }
+    let (kind, name) = point(scn)?;
     let model = shared.model();
-    let id = model
-        .name_to_id(MjtObjBase::mjOBJ_SITE, &m.site)
-        .ok_or_else(|| {
-            EpisodeError::Mismatch(format!(
-                "mjcf.site = `{}`: {} has no such site",
-                m.site,
-                shared.source_name()
-            ))
-        })?;
-    Ok(model.site_size()[id][0])
+    let id = kind
+        .resolve(model, name, shared.source_name())
+        .map_err(|e| EpisodeError::Mismatch(format!("mjcf.{}: {e}", kind.label())))?;
+    Ok(match kind {
+        PointKind::Site => model.site_size()[id][0],
+        PointKind::Geom => model.geom_rbound()[id],
+        PointKind::Body => (0..model.ngeom() as usize)
+            .filter(|&g| model.geom_bodyid()[g] as usize == id)
+            .map(|g| {
+                let p = model.geom_pos()[g];
+                (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() + model.geom_rbound()[g]
+            })
+            .fold(0.0, f64::max),
+    })
 }
 
 /// One [`SiteDisc`] per obstacle (circles only; the scenario's validation says so),
@@ -79,8 +112,8 @@ pub(crate) fn barriers(
     model: &MjcfModel,
     shared: &SharedModel,
 ) -> Result<Vec<Box<dyn Barrier>>, EpisodeError> {
-    let m = spec(scn)?;
-    let r = site_radius(scn, shared)?;
+    let (kind, point_name) = point(scn)?;
+    let r = point_radius(scn, shared)?;
     scn.obstacles
         .iter()
         .map(|o| match o {
@@ -88,11 +121,11 @@ pub(crate) fn barriers(
                 name,
                 centre,
                 radius,
-            } => SiteDisc::new(model, name, &m.site, *centre, radius + r)
+            } => SiteDisc::on_point(model, name, kind, point_name, *centre, radius + r)
                 .map(|b| Box::new(b) as Box<dyn Barrier>)
                 .map_err(|e| EpisodeError::Mismatch(e.to_string())),
             other => Err(EpisodeError::Mismatch(format!(
-                "obstacle `{}`: an MJCF robot's barriers are circles on its site",
+                "obstacle `{}`: an MJCF robot's barriers are circles on its guarded point",
                 other.name()
             ))),
         })
@@ -101,8 +134,8 @@ pub(crate) fn barriers(
 
 /// Reads the site's planar position from the controller's state.
 pub(crate) fn position_reader(scn: &Scenario, model: &MjcfModel) -> Result<SiteDisc, EpisodeError> {
-    let m = spec(scn)?;
-    SiteDisc::new(model, "position", &m.site, [0.0, 0.0], 1.0)
+    let (kind, name) = point(scn)?;
+    SiteDisc::on_point(model, "position", kind, name, [0.0, 0.0], 1.0)
         .map_err(|e| EpisodeError::Mismatch(e.to_string()))
 }
 
@@ -126,14 +159,17 @@ impl MjcfNominalController {
     /// The scenario's nominal on the controller's `model`.
     pub(crate) fn new(scn: &Scenario, model: &MjcfModel) -> Result<Self, EpisodeError> {
         let m = spec(scn)?;
-        let goal = scn
-            .goal
-            .as_ref()
-            .filter(|g| g.state.len() == 2)
-            .map(|g| [g.state[0], g.state[1]])
-            .ok_or_else(|| {
-                EpisodeError::Mismatch("an MJCF robot's goal is a site position (x, y)".into())
-            })?;
+        // The joint-space nominal needs no goal; the site-pd one's is checked by the
+        // scenario's validation.
+        let goal = match (&scn.goal, m.nominal) {
+            (Some(g), _) if g.state.len() == 2 => [g.state[0], g.state[1]],
+            (None, MjcfNominal::JointPd) => [f64::NAN; 2],
+            _ => {
+                return Err(EpisodeError::Mismatch(
+                    "an MJCF robot's goal is a position (x, y) of its guarded point".into(),
+                ))
+            }
+        };
         let (lo, hi) = model.input_bounds();
         Ok(Self {
             model: model.clone(),

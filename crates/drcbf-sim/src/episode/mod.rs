@@ -38,6 +38,7 @@ pub use self::budget::StepBudget;
 pub use self::build::{build_barriers, build_filter, load_model};
 pub use self::error::EpisodeError;
 pub use self::estimate::StateEstimate;
+pub use self::mjcf::guarded_point_at;
 pub use self::observer::{NoObserver, Observer, StepView};
 
 pub use drcbf_core::outcome::Outcome;

@@ -145,13 +145,21 @@ pub enum MjcfError {
         /// The file path or label.
         source_name: String,
     },
-    /// No site of that name.
-    #[error("model {source_name}: no site `{site}`")]
+    /// No site (body, geom) of that name; `available` lists the names the model has
+    /// of that kind.
+    #[error(
+        "model {source_name}: no {kind} `{site}` (its {kind}s: {})",
+        list_names(available)
+    )]
     UnknownSite {
         /// The file path or label.
         source_name: String,
+        /// `site`, `body` or `geom`.
+        kind: &'static str,
         /// The name asked for.
         site: String,
+        /// The named elements of that kind in the model.
+        available: Vec<String>,
     },
     /// A parameter outside its valid range, named with its value.
     #[error("invalid {name} = {value}: {reason}")]
@@ -163,4 +171,22 @@ pub enum MjcfError {
         /// What the valid range is.
         reason: &'static str,
     },
+}
+
+/// `a, b, c` (the first 30, then how many more), or `none` for an empty list.
+pub(crate) fn list_names(names: &[String]) -> String {
+    const SHOWN: usize = 30;
+    if names.is_empty() {
+        return "none".to_string();
+    }
+    let mut out = names
+        .iter()
+        .take(SHOWN)
+        .cloned()
+        .collect::<Vec<_>>()
+        .join(", ");
+    if names.len() > SHOWN {
+        out.push_str(&format!(" and {} more", names.len() - SHOWN));
+    }
+    out
 }

@@ -36,7 +36,7 @@ mod site;
 
 pub use error::{ActuatorIssue, MjcfError};
 pub use model::{MjcfModel, MjcfTerms};
-pub use site::SiteDisc;
+pub use site::{PointKind, SiteDisc};
 
 /// `ε^{1/3}` for `f64` (`ε = 2⁻⁵²`): the relative step of the central differences.
 pub const FD_REL_STEP: f64 = 6.055_454_452_393_343e-6;

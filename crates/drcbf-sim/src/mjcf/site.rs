@@ -5,10 +5,77 @@ use std::os::raw::c_int;
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use drcbf_core::barrier::{Barrier, NoiseEntry, Shape};
-use mujoco_rs::mujoco_c::mj_jacSite;
+use mujoco_rs::mujoco_c::{mj_jacBody, mj_jacGeom, mj_jacSite};
 use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
 
 use super::{fd_step, MjcfError, MjcfModel};
+
+/// What kind of element the guarded point is: its world position is MuJoCo's
+/// `site_xpos`, `xpos` (the body frame's origin) or `geom_xpos`, and its Jacobian
+/// `mj_jacSite`, `mj_jacBody` or `mj_jacGeom`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PointKind {
+    /// A `<site>`.
+    Site,
+    /// A `<body>`'s frame origin.
+    Body,
+    /// A `<geom>`'s centre.
+    Geom,
+}
+
+impl PointKind {
+    /// `site`, `body` or `geom`.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Site => "site",
+            Self::Body => "body",
+            Self::Geom => "geom",
+        }
+    }
+
+    fn object(self) -> MjtObjBase {
+        match self {
+            Self::Site => MjtObjBase::mjOBJ_SITE,
+            Self::Body => MjtObjBase::mjOBJ_BODY,
+            Self::Geom => MjtObjBase::mjOBJ_GEOM,
+        }
+    }
+
+    fn count(self, m: &MjModel) -> usize {
+        (match self {
+            Self::Site => m.nsite(),
+            Self::Body => m.nbody(),
+            Self::Geom => m.ngeom(),
+        }) as usize
+    }
+
+    /// The id of the element `name` of this kind in `m`, or the error listing the
+    /// named ones there are.
+    pub fn resolve(self, m: &MjModel, name: &str, source_name: &str) -> Result<usize, MjcfError> {
+        m.name_to_id(self.object(), name).ok_or_else(|| {
+            let available = (0..self.count(m))
+                .filter_map(|i| m.id_to_name(self.object(), i))
+                .filter(|n| !n.is_empty())
+                .map(str::to_string)
+                .collect();
+            MjcfError::UnknownSite {
+                source_name: source_name.to_string(),
+                kind: self.label(),
+                site: name.to_string(),
+                available,
+            }
+        })
+    }
+
+    /// The element's world position in the data's current kinematics.
+    pub fn world_position(self, d: &MjData<Arc<MjModel>>, id: usize) -> [f64; 3] {
+        match self {
+            Self::Site => d.site_xpos()[id],
+            Self::Body => d.xpos()[id],
+            Self::Geom => d.geom_xpos()[id],
+        }
+    }
+}
 
 /// The site's own MuJoCo data and Jacobian buffers (`3 × nv`, row-major).
 struct SiteWork {
@@ -42,6 +109,7 @@ pub struct SiteDisc {
     source_name: String,
     site: usize,
     site_name: String,
+    kind: PointKind,
     axes: [usize; 2],
     centre: [f64; 2],
     radius: f64,
@@ -54,7 +122,7 @@ impl std::fmt::Debug for SiteDisc {
         f.debug_struct("SiteDisc")
             .field("name", &self.name)
             .field("source_name", &self.source_name)
-            .field("site", &self.site_name)
+            .field("point", &(self.kind.label(), &self.site_name))
             .field("axes", &self.axes)
             .field("centre", &self.centre)
             .field("radius", &self.radius)
@@ -67,8 +135,7 @@ impl SiteDisc {
     /// `model` must avoid; `name` names the obstacle.
     ///
     /// # Errors
-    /// [`MjcfError::UnknownSite`]; [`MjcfError::InvalidParameter`] for a radius that is
-    /// not finite and `> 0` or a non-finite centre; [`MjcfError::Allocation`].
+    /// As [`SiteDisc::on_point`].
     pub fn new(
         model: &MjcfModel,
         name: &str,
@@ -76,14 +143,28 @@ impl SiteDisc {
         centre: [f64; 2],
         radius: f64,
     ) -> Result<Self, MjcfError> {
+        Self::on_point(model, name, PointKind::Site, site, centre, radius)
+    }
+
+    /// The disc of radius `radius` about `centre` (world x, y) that the point `point`
+    /// (a site, a body's origin or a geom's centre, by `kind`) of `model` must avoid;
+    /// `name` names the obstacle.
+    ///
+    /// # Errors
+    /// [`MjcfError::UnknownSite`] (listing the model's names of that kind);
+    /// [`MjcfError::InvalidParameter`] for a radius that is not finite and `> 0` or a
+    /// non-finite centre; [`MjcfError::Allocation`].
+    pub fn on_point(
+        model: &MjcfModel,
+        name: &str,
+        kind: PointKind,
+        point: &str,
+        centre: [f64; 2],
+        radius: f64,
+    ) -> Result<Self, MjcfError> {
         let source_name = model.source_name().to_string();
         let m = model.model();
-        let id =
-            m.name_to_id(MjtObjBase::mjOBJ_SITE, site)
-                .ok_or_else(|| MjcfError::UnknownSite {
-                    source_name: source_name.clone(),
-                    site: site.to_string(),
-                })?;
+        let id = kind.resolve(m, point, &source_name)?;
         if !(radius.is_finite() && radius > 0.0) {
             return Err(MjcfError::InvalidParameter {
                 name: "SiteDisc radius",
@@ -106,7 +187,8 @@ impl SiteDisc {
             name: name.to_string(),
             source_name,
             site: id,
-            site_name: site.to_string(),
+            site_name: point.to_string(),
+            kind,
             axes: [0, 1],
             centre,
             radius,
@@ -139,9 +221,14 @@ impl SiteDisc {
         Ok(self)
     }
 
-    /// The site's name.
+    /// The guarded point's name.
     pub fn site(&self) -> &str {
         &self.site_name
+    }
+
+    /// What the guarded point is (a site, a body or a geom).
+    pub fn point_kind(&self) -> PointKind {
+        self.kind
     }
 
     /// The world axes of the plane.
@@ -156,7 +243,7 @@ impl SiteDisc {
     pub fn site_position(&self, x: &[f64]) -> [f64; 3] {
         let mut w = self.work();
         self.place(&mut w, x, false);
-        w.data.site_xpos()[self.site]
+        self.kind.world_position(&w.data, self.site)
     }
 
     /// The site's world position and its translational Jacobian (`3 × nv`,
@@ -168,8 +255,11 @@ impl SiteDisc {
         let mut w = self.work();
         self.place(&mut w, x, true);
         let SiteWork { data, jac, .. } = &mut *w;
-        site_jacobian(data, self.site, jac);
-        (data.site_xpos()[self.site], jac[..3 * self.nv].to_vec())
+        point_jacobian(data, self.kind, self.site, jac);
+        (
+            self.kind.world_position(data, self.site),
+            jac[..3 * self.nv].to_vec(),
+        )
     }
 
     fn work(&self) -> MutexGuard<'_, SiteWork> {
@@ -190,7 +280,7 @@ impl SiteDisc {
 
     /// `P p − c` at the loaded positions.
     fn offset(&self, d: &MjData<Arc<MjModel>>) -> [f64; 2] {
-        let p = d.site_xpos()[self.site];
+        let p = self.kind.world_position(d, self.site);
         [
             p[self.axes[0]] - self.centre[0],
             p[self.axes[1]] - self.centre[1],
@@ -218,20 +308,26 @@ fn load(d: &mut MjData<Arc<MjModel>>, q: &[f64], jacobian: bool) {
     }
 }
 
-/// `mj_jacSite`'s translational Jacobian (`3 × nv`, row-major) into `jac`.
-fn site_jacobian(d: &MjData<Arc<MjModel>>, site: usize, jac: &mut [f64]) {
+/// The point's translational Jacobian (`3 × nv`, row-major) into `jac`: MuJoCo's
+/// `mj_jacSite`, `mj_jacBody` or `mj_jacGeom`.
+fn point_jacobian(d: &MjData<Arc<MjModel>>, kind: PointKind, id: usize, jac: &mut [f64]) {
     let nv = d.model().ffi().nv as usize;
     assert!(jac.len() >= 3 * nv, "Jacobian buffer too small");
+    let jacobian = match kind {
+        PointKind::Site => mj_jacSite,
+        PointKind::Body => mj_jacBody,
+        PointKind::Geom => mj_jacGeom,
+    };
     // SAFETY: model and data are live; `jac` holds 3·nv entries (checked); the rotational
-    // Jacobian is not requested (null); `site` was resolved by name, so it is in range;
-    // kinematics and comPos ran for the loaded positions.
+    // Jacobian is not requested (null); `id` was resolved by name for this kind, so it
+    // is in range; kinematics and comPos ran for the loaded positions.
     unsafe {
-        mj_jacSite(
+        jacobian(
             d.model().ffi(),
             d.ffi(),
             jac.as_mut_ptr(),
             std::ptr::null_mut(),
-            site as c_int,
+            id as c_int,
         );
     }
 }
@@ -258,7 +354,7 @@ impl Barrier for SiteDisc {
         let mut guard = self.work();
         let w = &mut *guard;
         self.place(w, x, true);
-        site_jacobian(&w.data, self.site, &mut w.jac);
+        point_jacobian(&w.data, self.kind, self.site, &mut w.jac);
         let d = self.offset(&w.data);
         let [a0, a1] = self.axes;
         grad.fill(0.0);
@@ -283,7 +379,7 @@ impl Barrier for SiteDisc {
         // The weights d = P p − c and J at x itself.
         qs.copy_from_slice(&x[..nv]);
         load(data, qs, true);
-        site_jacobian(data, self.site, jac);
+        point_jacobian(data, self.kind, self.site, jac);
         let d = self.offset(data);
         // curv[i, j] = Σ_k d_k ∂J_k,i/∂q_j by central differences of the Jacobian.
         for j in 0..nv {
@@ -291,10 +387,10 @@ impl Barrier for SiteDisc {
             let (qp, qm) = (x[j] + h, x[j] - h);
             qs[j] = qp;
             load(data, qs, true);
-            site_jacobian(data, self.site, jac_p);
+            point_jacobian(data, self.kind, self.site, jac_p);
             qs[j] = qm;
             load(data, qs, true);
-            site_jacobian(data, self.site, jac_m);
+            point_jacobian(data, self.kind, self.site, jac_m);
             qs[j] = x[j];
             let span = qp - qm;
             for i in 0..nv {

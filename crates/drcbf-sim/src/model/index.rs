@@ -66,6 +66,7 @@ pub(super) fn build_index(
     model: &MjModel,
     source_name: &str,
     kind: Robot,
+    obstacle_names: Option<&[String]>,
 ) -> Result<ModelIndex, SimError> {
     let missing = |element, name: &str| SimError::Missing {
         source_name: source_name.to_string(),
@@ -82,7 +83,8 @@ pub(super) fn build_index(
     let (qpos_adr, dof_adr, robot_body, diffdrive) =
         resolve_joints(model, source_name, kind, &missing, &invalid)?;
     let (actuators, ctrl_lo, ctrl_hi) = resolve_actuators(model, kind, &missing, &invalid)?;
-    let (mut geoms, obstacles, geom_obstacle) = scan_geoms(model, kind, robot_body, &invalid)?;
+    let (mut geoms, obstacles, geom_obstacle) =
+        scan_geoms(model, kind, robot_body, obstacle_names, &invalid)?;
     let realised_twins = crate::realise::find_twins(model, &obstacles, &mut geoms, &invalid)?;
     let robot_collision_geoms = geoms
         .iter()
@@ -90,7 +92,10 @@ pub(super) fn build_index(
         .map(|g| g.id)
         .collect();
 
+    let (contact_blind, distance_geoms) = contact_blindness(model, &geoms, &obstacles);
     Ok(ModelIndex {
+        contact_blind,
+        distance_geoms,
         kind,
         robot_body,
         qpos_adr,
@@ -284,11 +289,14 @@ fn resolve_actuators(
     Ok((actuators, ctrl_lo, ctrl_hi))
 }
 
-/// Geoms and obstacles: the robot's geoms are its body's and every body's below it.
+/// Geoms and obstacles: the robot's geoms are its body's and every body's below it;
+/// the obstacles are the geoms named in `obstacle_names` (the ones placed for a
+/// scenario), else every geom whose name starts with `obstacle`.
 fn scan_geoms(
     model: &MjModel,
     kind: Robot,
     robot_body: usize,
+    obstacle_names: Option<&[String]>,
     invalid: Invalid<'_>,
 ) -> Result<Geoms, SimError> {
     let ngeom = model.ngeom() as usize;
@@ -309,7 +317,10 @@ fn scan_geoms(
             b = model.body_parentid()[b] as usize;
             on_robot = b == robot_body;
         }
-        let is_obstacle = name.as_deref().is_some_and(|n| n.starts_with("obstacle"));
+        let is_obstacle = name.as_deref().is_some_and(|n| match obstacle_names {
+            Some(names) => names.iter().any(|o| o == n),
+            None => n.starts_with("obstacle"),
+        });
         let mut obstacle_index = None;
         if let (true, Some(n)) = (is_obstacle, name.as_deref()) {
             if body != 0 {
@@ -354,4 +365,47 @@ fn scan_geoms(
         });
     }
     Ok((geoms, obstacles, geom_obstacle))
+}
+
+/// Whether MuJoCo's collision detection can report the robot touching an obstacle:
+/// not when contacts are disabled (`<flag contact="disable"/>`), nor when no robot
+/// geom's `contype`/`conaffinity` meets an obstacle's (MuJoCo's rule: a pair collides
+/// if `contype₁ & conaffinity₂` or `contype₂ & conaffinity₁` is nonzero). Then the
+/// reason, and the robot geoms to measure by distance instead: its colliding ones,
+/// else all of them.
+fn contact_blindness(
+    model: &MjModel,
+    geoms: &[GeomInfo],
+    obstacles: &[Obstacle],
+) -> (Option<String>, Vec<usize>) {
+    if obstacles.is_empty() {
+        return (None, Vec::new());
+    }
+    let robot: Vec<usize> = geoms.iter().filter(|g| g.is_robot).map(|g| g.id).collect();
+    let (ct, ca) = (model.geom_contype(), model.geom_conaffinity());
+    let meets = |r: usize| {
+        obstacles
+            .iter()
+            .any(|o| (ct[r] & ca[o.geom_id]) != 0 || (ct[o.geom_id] & ca[r]) != 0)
+    };
+    let disabled =
+        model.opt().disableflags & mujoco_rs::prelude::MjtDisableBit::mjDSBL_CONTACT as i32 != 0;
+    let reason = if disabled {
+        "the model disables contacts (<flag contact=\"disable\"/>)".to_string()
+    } else if robot.iter().any(|&r| meets(r)) {
+        return (None, Vec::new());
+    } else {
+        "no robot geom's contype/conaffinity meets an obstacle's".to_string()
+    };
+    let colliding: Vec<usize> = robot
+        .iter()
+        .copied()
+        .filter(|&r| ct[r] != 0 || ca[r] != 0)
+        .collect();
+    let measured = if colliding.is_empty() {
+        robot
+    } else {
+        colliding
+    };
+    (Some(reason), measured)
 }

@@ -26,9 +26,8 @@ enum Source {
 ///
 /// * **kind**: `None` (the default) detects the robot from its actuators (`thrust_r` →
 ///   planar quadcopter, `vx` → unicycle, the wheel servos → differential drive).
-/// * **obstacles**: replaces the model's obstacle geoms (see [`place_obstacles`]). A file
-///   is then parsed from memory, so it must not reference other files by relative path
-///   (the shipped models do not).
+/// * **obstacles**: replaces the model's obstacle geoms (see [`place_obstacles`]); a file
+///   is parsed by MuJoCo from its path, so its includes resolve against its folder.
 /// * **realised**: one realised twin geom per obstacle (see [`crate::realise`]):
 ///   non-colliding, massless, on an added static body `realised_obstacles`. Physics is
 ///   unchanged; plants spawned from it can
@@ -37,6 +36,7 @@ pub struct ModelLoader {
     source: Source,
     kind: Option<Robot>,
     obstacles: Option<Vec<ObstacleSpec>>,
+    obstacle_names: Option<Vec<String>>,
     realised: bool,
 }
 
@@ -46,6 +46,7 @@ impl ModelLoader {
             source,
             kind: None,
             obstacles: None,
+            obstacle_names: None,
             realised: false,
         }
     }
@@ -82,9 +83,19 @@ impl ModelLoader {
         self
     }
 
-    /// Replaces the model's obstacles by `obstacles`.
+    /// Replaces the model's obstacles by `obstacles` (which are then the model's
+    /// obstacles, whatever their names).
     pub fn obstacles(mut self, obstacles: &[ObstacleSpec]) -> Self {
+        self.obstacle_names = Some(obstacles.iter().map(|o| o.name.clone()).collect());
         self.obstacles = Some(obstacles.to_vec());
+        self
+    }
+
+    /// The geoms named `names` are the model's obstacles (those a spec had placed
+    /// with [`place_obstacles`]), instead of every geom whose name starts with
+    /// `obstacle`.
+    pub fn obstacle_names(mut self, names: &[String]) -> Self {
+        self.obstacle_names = Some(names.to_vec());
         self
     }
 
@@ -106,8 +117,10 @@ impl ModelLoader {
             source,
             kind,
             obstacles,
+            obstacle_names,
             realised,
         } = self;
+        let names = obstacle_names.as_deref();
         let (spec, source_name) = match (source, obstacles) {
             (Source::Path(path), None) => {
                 let source_name = path.display().to_string();
@@ -115,7 +128,7 @@ impl ModelLoader {
                     // From the file itself, so relative includes resolve.
                     let model =
                         MjModel::from_xml(&path).map_err(|e| load_error(&source_name, e))?;
-                    return SharedModel::from_model(model, source_name, kind);
+                    return SharedModel::from_model_with_obstacles(model, source_name, kind, names);
                 }
                 let spec = MjSpec::from_xml(&path).map_err(|e| edit_error(&source_name, e))?;
                 (spec, source_name)
@@ -125,7 +138,7 @@ impl ModelLoader {
                 if !realised {
                     let model =
                         MjModel::from_xml_string(&text).map_err(|e| load_error(&source_name, e))?;
-                    return SharedModel::from_model(model, source_name, kind);
+                    return SharedModel::from_model_with_obstacles(model, source_name, kind, names);
                 }
                 let spec =
                     MjSpec::from_xml_string(&text).map_err(|e| edit_error(&source_name, e))?;
@@ -155,7 +168,7 @@ impl ModelLoader {
             let mut spec = spec;
             spec.compile().map_err(|e| spec_error(&source_name, e))?
         };
-        SharedModel::from_model(model, source_name, kind)
+        SharedModel::from_model_with_obstacles(model, source_name, kind, names)
     }
 }
 
@@ -171,18 +184,14 @@ impl SharedModel {
     }
 }
 
-/// Parses the MJCF file at `path` into a spec and places the obstacles:
-/// `(spec, source name)`.
+/// Parses the MJCF file at `path` (by MuJoCo, so its includes resolve against its
+/// folder) into a spec and places the obstacles: `(spec, source name)`.
 fn read_with_obstacles(
     path: &Path,
     obstacles: &[ObstacleSpec],
 ) -> Result<(MjSpec, String), SimError> {
     let source_name = path.display().to_string();
-    let xml = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let mut spec = parse_spec(&xml, &source_name)?;
+    let mut spec = crate::obstacles::parse_spec_file(path)?;
     place_obstacles(&mut spec, obstacles, &source_name)?;
     Ok((spec, source_name))
 }

@@ -43,6 +43,14 @@ pub(crate) struct ModelIndex {
     pub(crate) realised_twins: Vec<usize>,
     /// The robot's colliding geoms (the ones distances are measured from).
     pub(crate) robot_collision_geoms: Vec<usize>,
+    /// Why MuJoCo's contacts cannot see the robot touch an obstacle (contacts
+    /// disabled, or no pair of contact bits meets), if they cannot: collisions are
+    /// then found by `mj_geomDistance` between [`distance_geoms`](Self::distance_geoms)
+    /// and the obstacles.
+    pub(crate) contact_blind: Option<String>,
+    /// The robot geoms measured against the obstacles when contacts are blind (empty
+    /// otherwise).
+    pub(crate) distance_geoms: Vec<usize>,
     /// The diff-drive's wheels and parameters (`None` for the other kinds).
     pub(crate) diffdrive: Option<super::diffdrive::DiffDriveLayout>,
 }
@@ -90,11 +98,26 @@ impl SharedModel {
         source_name: String,
         kind: Option<Robot>,
     ) -> Result<Self, SimError> {
+        Self::from_model_with_obstacles(model, source_name, kind, None)
+    }
+
+    /// As [`SharedModel::from_model`], the obstacles being the geoms named
+    /// `obstacle_names` (those [`place_obstacles`](crate::place_obstacles) placed)
+    /// instead of every geom whose name starts with `obstacle`.
+    ///
+    /// # Errors
+    /// As [`SharedModel::from_model`].
+    pub fn from_model_with_obstacles(
+        model: MjModel,
+        source_name: String,
+        kind: Option<Robot>,
+        obstacle_names: Option<&[String]>,
+    ) -> Result<Self, SimError> {
         let kind = match kind {
             Some(k) => k,
             None => detect_kind(&model, &source_name)?,
         };
-        let index = build_index(&model, &source_name, kind)?;
+        let index = build_index(&model, &source_name, kind, obstacle_names)?;
         let shared = Self {
             inner: Arc::new(Inner {
                 model: Arc::new(model),
@@ -132,7 +155,8 @@ impl SharedModel {
     ) -> Result<Self, SimError> {
         let kind = nominal.kind();
         let source_name = nominal.source_name().to_string();
-        let index = build_index(&model, &source_name, kind)?;
+        let names: Vec<String> = nominal.obstacles().iter().map(|o| o.name.clone()).collect();
+        let index = build_index(&model, &source_name, kind, Some(&names))?;
         let nominal_quad = match kind {
             Robot::PlanarQuadcopter => Some(nominal.quadcopter_params()?),
             _ => None,
@@ -236,9 +260,19 @@ impl SharedModel {
         self.numeric(name).unwrap_or(default)
     }
 
-    /// The obstacles (geoms named `obstacle*`), in geom order.
+    /// The obstacles (the geoms placed for the scenario, else those named
+    /// `obstacle*`), in geom order.
     pub fn obstacles(&self) -> &[Obstacle] {
         &self.inner.index.obstacles
+    }
+
+    /// Why MuJoCo's contacts cannot see the robot touch an obstacle, if they cannot
+    /// (the model disables contacts, or no robot geom's contact bits meet an
+    /// obstacle's). Plants then count a collision where `mj_geomDistance` finds a
+    /// robot geom inside an obstacle, so a pass-through is never a silent "no
+    /// contact"; `None` when contacts see them (or there are no obstacles).
+    pub fn contact_blind(&self) -> Option<&str> {
+        self.inner.index.contact_blind.as_deref()
     }
 
     /// Static description of every geom, indexed by geom id.

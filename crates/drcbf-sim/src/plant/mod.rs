@@ -378,7 +378,11 @@ impl Plant {
         for _ in 0..substeps {
             let before = self.data.time();
             self.data.step();
-            self.collect_contacts(&mut report.contacts);
+            if self.shared.index().contact_blind.is_some() {
+                self.collect_penetrations(&mut report.contacts);
+            } else {
+                self.collect_contacts(&mut report.contacts);
+            }
             self.check_health(before)?;
             if let Some(d) = &self.shared.index().diffdrive {
                 // A substep turns far less than π, so unwrapping near the last yaw is exact.
@@ -436,6 +440,47 @@ impl Plant {
         let mut out = Vec::new();
         self.collect_contacts(&mut out);
         out
+    }
+
+    /// Robot–obstacle overlaps found by `mj_geomDistance` (a negative signed
+    /// distance) in the kinematics of the step's start, for models whose contacts
+    /// cannot see them (see [`SharedModel::contact_blind`]).
+    fn collect_penetrations(&mut self, out: &mut Vec<ObstacleContact>) {
+        let layout = self.shared.index();
+        let t = self.data.time();
+        for (obstacle, o) in layout.obstacles.iter().enumerate() {
+            for &r in &layout.distance_geoms {
+                let mut fromto = [0.0; 6];
+                let Ok(dist) = self
+                    .data
+                    .try_geom_distance(r, o.geom_id, 0.0, Some(&mut fromto))
+                else {
+                    continue;
+                };
+                if dist >= 0.0 {
+                    continue;
+                }
+                let position = [0, 1, 2].map(|i| 0.5 * (fromto[i] + fromto[i + 3]));
+                let penetration_m = -dist;
+                match out.iter_mut().find(|p| p.obstacle == obstacle) {
+                    Some(prev) if penetration_m > prev.penetration_m => {
+                        prev.penetration_m = penetration_m;
+                        prev.position = position;
+                        prev.robot_geom = r;
+                        prev.time_secs = t;
+                    }
+                    Some(_) => {}
+                    None => out.push(ObstacleContact {
+                        obstacle,
+                        obstacle_name: o.name.clone(),
+                        robot_geom: r,
+                        penetration_m,
+                        position,
+                        time_secs: t,
+                    }),
+                }
+            }
+        }
     }
 
     fn collect_contacts(&self, out: &mut Vec<ObstacleContact>) {

@@ -33,6 +33,12 @@ pub(crate) fn cmd_run(a: RunArgs) -> Result<()> {
     check_outputs(&a, &scn)?;
     let user_blueprint = user_blueprint(&a)?;
     let shared = episode::load_model(&scn)?;
+    if let Some(why) = shared.contact_blind() {
+        ewriteln!(
+            "warning: {}: MuJoCo's contacts cannot see the robot touch an obstacle ({why}); collisions are counted where mj_geomDistance finds a robot geom inside one",
+            shared.source_name()
+        );
+    }
     let mut recorder = sink(&a)
         .map(|s| recording::open(&scn, &shared, s))
         .transpose()?;
