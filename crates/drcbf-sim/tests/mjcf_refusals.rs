@@ -1,10 +1,10 @@
 //! What the MJCF-derived model refuses, each refusal naming the element: free and
 //! ball joints, actuators not affine in their control, unlimited controls, force
-//! limits and constraints (unless the options allow them). The models it accepts
+//! limits (when asked to) and constraints (unless the options allow them). The models it accepts
 //! are checked against closed forms and MuJoCo in `mjcf_model/`.
 
 use drcbf_core::dynamics::ControlAffine;
-use drcbf_sim::mjcf::ActuatorIssue;
+use drcbf_sim::mjcf::{ActuatorIssue, ForceLimits};
 use drcbf_sim::{MjcfError, MjcfModel, MjcfOptions};
 
 use drcbf_testkit::model_path;
@@ -143,8 +143,19 @@ fn unlimited_controls_constraints_and_limits_are_refused_unless_allowed() {
         r#"actuatorfrcrange="-0.5 0.5""#,
         r#"<motor joint="x" ctrlrange="-1 1"/><motor joint="y" ctrlrange="-1 1"/>"#,
     );
-    let err = refused(&joint_limit, "joint actuator force range");
+    // Exact input bounds by default (`mjcf_force_limits.rs`); refused when asked.
+    let err = MjcfModel::from_xml_with(
+        &joint_limit,
+        "joint actuator force range",
+        &MjcfOptions {
+            force_limits: ForceLimits::Refuse,
+            ..MjcfOptions::default()
+        },
+    )
+    .expect_err("refused when asked");
+    eprintln!("joint actuator force range, refused: {err}");
     assert!(matches!(&err, MjcfError::ForceLimited { element: "joint", name, .. } if name == "x"));
+    assert!(MjcfModel::from_xml(&joint_limit, "joint actuator force range").is_ok());
 
     let no_actuators = point_mass_variant("", "");
     assert!(matches!(

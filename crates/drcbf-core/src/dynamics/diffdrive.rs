@@ -234,6 +234,16 @@ impl ControlAffine for DiffDrive {
             DVector::from_row_slice(&[v, w]),
         )
     }
+
+    /// The static box (no allocation).
+    fn input_bounds_at(&self, _x: &DVector<f64>, lo: &mut DVector<f64>, hi: &mut DVector<f64>) {
+        let (v, w) = (
+            self.params.v_max_mps,
+            self.params.lookahead_m * self.params.omega_max_radps,
+        );
+        lo.copy_from_slice(&[-v, -w]);
+        hi.copy_from_slice(&[v, w]);
+    }
 }
 
 #[cfg(test)]

@@ -82,8 +82,25 @@ pub trait ControlAffine {
     fn g(&self, x: &DVector<f64>) -> DMatrix<f64>;
     /// `∂f/∂x` (`n × n`).
     fn jac_f(&self, x: &DVector<f64>) -> DMatrix<f64>;
-    /// Box bounds `(u_lo, u_hi)` of the input, elementwise `u_lo ≤ u ≤ u_hi`.
+    /// Box bounds `(u_lo, u_hi)` of the input, elementwise `u_lo ≤ u ≤ u_hi`: the
+    /// static box (for a model whose bounds depend on the state, the widest one, see
+    /// [`input_bounds_at`](Self::input_bounds_at)).
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>);
+
+    /// The input bounds at state `x` into `lo`, `hi` (length `m`, overwritten):
+    /// `lo_i(x) ≤ u_i ≤ hi_i(x)`, with `lo_i(x) ≤ hi_i(x)`. A model whose input
+    /// saturates with the state (an actuator force limit `F_lo ≤ a(x) u + b(x) ≤ F_hi`
+    /// is the bound `u ∈ [(F_lo − b)/a, (F_hi − b)/a]` for `a > 0`) narrows its static
+    /// box here; the filter reads these bounds every step.
+    ///
+    /// The default copies [`input_bounds`](Self::input_bounds), which allocates:
+    /// override it to keep the filter's step free of allocations.
+    fn input_bounds_at(&self, x: &DVector<f64>, lo: &mut DVector<f64>, hi: &mut DVector<f64>) {
+        let _ = x;
+        let (l, h) = self.input_bounds();
+        lo.copy_from(&l);
+        hi.copy_from(&h);
+    }
 
     /// `f(x)`, `g(x)` and `∂f/∂x` into `f` (length `n`), `g` (`n × m`) and `jf`
     /// (`n × n`), overwritten.
@@ -249,6 +266,9 @@ impl ControlAffine for RobotModel {
     }
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
         delegate!(self, m => m.input_bounds())
+    }
+    fn input_bounds_at(&self, x: &DVector<f64>, lo: &mut DVector<f64>, hi: &mut DVector<f64>) {
+        delegate!(self, m => m.input_bounds_at(x, lo, hi))
     }
     fn eval_into(
         &self,

@@ -174,4 +174,10 @@ impl ControlAffine for PlanarQuadcopter {
             DVector::from_element(2, self.params.thrust_max_n),
         )
     }
+
+    /// The static box (no allocation).
+    fn input_bounds_at(&self, _x: &DVector<f64>, lo: &mut DVector<f64>, hi: &mut DVector<f64>) {
+        lo.fill(0.0);
+        hi.fill(self.params.thrust_max_n);
+    }
 }

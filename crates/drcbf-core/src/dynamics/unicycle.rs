@@ -145,4 +145,10 @@ impl ControlAffine for Unicycle {
             DVector::from_row_slice(&self.params.input_hi),
         )
     }
+
+    /// The static box (no allocation).
+    fn input_bounds_at(&self, _x: &DVector<f64>, lo: &mut DVector<f64>, hi: &mut DVector<f64>) {
+        lo.copy_from_slice(&self.params.input_lo);
+        hi.copy_from_slice(&self.params.input_hi);
+    }
 }

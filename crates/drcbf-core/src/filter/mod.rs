@@ -34,6 +34,10 @@
 //! reports in `diagnostics`, the relative-degree test in `degree`; the QP solvers
 //! are `qp` ([`DenseQp`]), [`active_set`] and `cbc_exact`.
 //!
+//! The input box `u_lo(x) ≤ u ≤ u_hi(x)` is the model's at the step's state
+//! ([`ControlAffine::input_bounds_at`]): static for the built-in robots, narrowed by
+//! the actuator force limits of an MJCF robot.
+//!
 //! When the barrier rows and the input box conflict, the filter re-solves with a
 //! nonnegative slack on every barrier row at a large penalty and reports
 //! [`FilterStatus::Relaxed`]; if the relaxed QP fails too (whichever solver ran)
@@ -93,6 +97,8 @@ pub struct SafetyFilter {
     qp_hard: DenseQp,
     qp_relaxed: DenseQp,
     layout: QpLayout,
+    /// The input box at the current state ([`ControlAffine::input_bounds_at`],
+    /// refreshed every step).
     u_lo: DVector<f64>,
     u_hi: DVector<f64>,
     ws: Workspace,
@@ -398,6 +404,22 @@ impl SafetyFilter {
         ws.x.copy_from_slice(x);
         self.model
             .eval_into(&ws.x, &mut ws.f, &mut ws.g, &mut ws.jf);
+        // The input box at x (static for most models; narrowed by force limits).
+        self.model
+            .input_bounds_at(&ws.x, &mut self.u_lo, &mut self.u_hi);
+        let empty = |i: usize| {
+            matches!(
+                self.u_lo[i].partial_cmp(&self.u_hi[i]),
+                None | Some(std::cmp::Ordering::Greater)
+            )
+        };
+        if let Some(i) = (0..m).find(|&i| empty(i)) {
+            return Err(invalid(
+                "input_bounds_at",
+                format!("[{}, {}]", self.u_lo[i], self.u_hi[i]),
+                format!("input {i}: the model's bounds at the state are empty or not numbers"),
+            ));
+        }
         ws.g.transpose_to(&mut ws.gt);
         ws.jf.transpose_to(&mut ws.jft);
         match (&self.cfg.objective, u_nom) {

@@ -109,7 +109,7 @@ pub(crate) fn position_reader(scn: &Scenario, model: &MjcfModel) -> Result<SiteD
 /// The MJCF robot's nominal: a desired joint acceleration `q̈*` (operational-space
 /// PD of the site, or joint-space PD), realised through the derived model
 /// `q̈ = f_q̈(x) + G(x) u` as the least-squares input `u = G⁺ (q̈* − f_q̈)`, clamped
-/// to the input box.
+/// to the input bounds at `x` (`ctrlrange` narrowed by the force limits).
 pub(crate) struct MjcfNominalController {
     model: MjcfModel,
     reader: SiteDisc,
@@ -118,8 +118,6 @@ pub(crate) struct MjcfNominalController {
     kd: f64,
     goal: [f64; 2],
     q_target: Vec<f64>,
-    lo: DVector<f64>,
-    hi: DVector<f64>,
 }
 
 impl MjcfNominalController {
@@ -134,7 +132,6 @@ impl MjcfNominalController {
             .ok_or_else(|| {
                 EpisodeError::Mismatch("an MJCF robot's goal is a site position (x, y)".into())
             })?;
-        let (lo, hi) = model.input_bounds();
         Ok(Self {
             model: model.clone(),
             reader: position_reader(scn, model)?,
@@ -143,8 +140,6 @@ impl MjcfNominalController {
             kd: m.kd,
             goal,
             q_target: m.q_target.clone(),
-            lo,
-            hi,
         })
     }
 
@@ -177,6 +172,8 @@ impl MjcfNominalController {
         let f = self.model.f(&xv);
         let g = self.model.g(&xv);
         let m = g.ncols();
+        let (mut lo, mut hi) = (DVector::zeros(m), DVector::zeros(m));
+        self.model.input_bounds_at(&xv, &mut lo, &mut hi);
         let f_acc = f.rows(nv, nv).into_owned();
         let g_acc = g.rows(nv, nv).into_owned();
         let u = g_acc
@@ -187,7 +184,7 @@ impl MjcfNominalController {
         out.extend((0..m).map(|i| {
             let v = u[i];
             if v.is_finite() {
-                v.clamp(self.lo[i], self.hi[i])
+                v.clamp(lo[i], hi[i])
             } else {
                 0.0
             }

@@ -105,7 +105,7 @@ pub enum MjcfError {
     },
     /// A force limit (`forcerange` of an actuator, `actuatorfrcrange` of a joint or a
     /// driven tendon): MuJoCo clips the force, so it is affine only inside the limit.
-    #[error("model {source_name}: {element} `{name}` clips the actuator force to [{lo}, {hi}], which is not affine in the control (MjcfOptions::force_limits = ForceLimits::Ignore derives the unclipped model)")]
+    #[error("model {source_name}: {element} `{name}` clips the actuator force to [{lo}, {hi}], which is not affine in the control (refused by MjcfOptions::force_limits = ForceLimits::Refuse; ForceLimits::Exact bounds the controls instead)")]
     ForceLimited {
         /// The file path or label.
         source_name: String,
@@ -117,6 +117,23 @@ pub enum MjcfError {
         lo: f64,
         /// Upper force limit.
         hi: f64,
+    },
+    /// A joint's or tendon's `actuatorfrcrange` that is no bound on one input: it
+    /// clips the sum of several actuators' forces, one component of the generalised
+    /// force of an actuator that moves the joint through a tendon or site, or (a
+    /// tendon's range without 0) a zero force MuJoCo leaves unclipped.
+    #[error("model {source_name}: {element} `{name}` {reason} (actuators {}): not a bound on one control", actuators.iter().map(|a| format!("`{a}`")).collect::<Vec<_>>().join(", "))]
+    SharedForceLimit {
+        /// The file path or label.
+        source_name: String,
+        /// `joint` or `tendon`.
+        element: &'static str,
+        /// The element's name.
+        name: String,
+        /// The actuators that drive it.
+        actuators: Vec<String>,
+        /// Why it is no per-input bound.
+        reason: &'static str,
     },
     /// An actuator without `ctrlrange`: the input box would be unbounded.
     #[error("model {source_name}: actuator `{actuator}` has no ctrlrange (MjcfOptions::unlimited_ctrl gives a bound)")]

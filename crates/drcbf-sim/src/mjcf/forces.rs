@@ -8,6 +8,7 @@ use mujoco_rs::mujoco_c::{mjData, mjModel, mj_solveM};
 use mujoco_rs::prelude::{MjData, MjModel};
 
 use super::layout::Layout;
+use super::limits::Law;
 
 /// Position stage at `q` (kinematics, `M` and its factorisation, transmissions).
 pub(super) fn set_position(d: &mut MjData<Arc<MjModel>>, q: &[f64]) {
@@ -33,21 +34,44 @@ pub(super) fn moment_row(
     cols.iter().zip(vals).map(|(c, v)| (*c as usize, *v))
 }
 
-/// `qfrc_actuator_bias`: `Σ_a momentᵀ_a (b0 + b1 l + b2 l̇)` plus actuator-level
-/// gravity compensation, into `out` (`nv`, overwritten).
+/// The force law of input `a` at the loaded state: `gain(l, l̇) u + bias(l, l̇)` on its
+/// bounds, or the constant force of a saturated actuator (see `limits`).
+pub(super) fn input_law(d: &MjData<Arc<MjModel>>, layout: &Layout, a: usize) -> Law {
+    let input = &layout.inputs[a];
+    let o = input.out;
+    let (l, v) = (d.actuator_length()[o], d.actuator_velocity()[o]);
+    let gain = input.gain[0] + input.gain[1] * l + input.gain[2] * v;
+    let bias = input.bias[0] + input.bias[1] * l + input.bias[2] * v;
+    let gravcomp = input
+        .clip
+        .joint
+        .as_ref()
+        .map_or(0.0, |j| d.qfrc_gravcomp()[j.dof]);
+    input
+        .clip
+        .law(gain, bias, [layout.lo[a], layout.hi[a]], gravcomp)
+}
+
+/// `qfrc_actuator_bias`: `Σ_a momentᵀ_a (b0 + b1 l + b2 l̇)` (a saturated actuator's
+/// constant force in place of its bias) plus actuator-level gravity compensation
+/// (clipped on a limited joint no actuator drives), into `out` (`nv`, overwritten).
 pub(super) fn actuator_bias_force(d: &MjData<Arc<MjModel>>, layout: &Layout, out: &mut [f64]) {
     out.fill(0.0);
-    let (len, vel) = (d.actuator_length(), d.actuator_velocity());
-    for input in &layout.inputs {
-        let o = input.out;
-        let b = input.bias[0] + input.bias[1] * len[o] + input.bias[2] * vel[o];
-        for (dof, r) in moment_row(d, o) {
+    for a in 0..layout.inputs.len() {
+        let b = match input_law(d, layout, a) {
+            Law::Affine { bias, .. } => bias,
+            Law::Saturated { force } => force,
+        };
+        for (dof, r) in moment_row(d, layout.inputs[a].out) {
             out[dof] += r * b;
         }
     }
     let gravcomp = d.qfrc_gravcomp();
     for &dof in &layout.actgravcomp_dofs {
         out[dof] += gravcomp[dof];
+    }
+    for u in &layout.undriven {
+        out[u.dof] = out[u.dof].clamp(u.range[0], u.range[1]);
     }
 }
 
@@ -60,17 +84,33 @@ pub(super) fn drift_force(d: &MjData<Arc<MjModel>>, layout: &Layout, out: &mut [
     }
 }
 
-/// Row `a` of `rows` (`m × nv`, row-major): `gain_a(l, l̇) · moment_a`.
+/// Row `a` of `rows` (`m × nv`, row-major): `gain_a(l, l̇) · moment_a` (zero for a
+/// saturated actuator).
 pub(super) fn actuation_rows(d: &MjData<Arc<MjModel>>, layout: &Layout, rows: &mut [f64]) {
     let nv = layout.nv;
     rows.fill(0.0);
-    let (len, vel) = (d.actuator_length(), d.actuator_velocity());
-    for (a, input) in layout.inputs.iter().enumerate() {
-        let o = input.out;
-        let gain = input.gain[0] + input.gain[1] * len[o] + input.gain[2] * vel[o];
-        for (dof, r) in moment_row(d, o) {
+    for a in 0..layout.inputs.len() {
+        let Law::Affine { gain, .. } = input_law(d, layout, a) else {
+            continue;
+        };
+        for (dof, r) in moment_row(d, layout.inputs[a].out) {
             rows[a * nv + dof] += gain * r;
         }
+    }
+}
+
+/// The input bounds at the loaded state into `lo`, `hi` (`m` each).
+pub(super) fn input_bounds(
+    d: &MjData<Arc<MjModel>>,
+    layout: &Layout,
+    lo: &mut [f64],
+    hi: &mut [f64],
+) {
+    for a in 0..layout.inputs.len() {
+        (lo[a], hi[a]) = match input_law(d, layout, a) {
+            Law::Affine { lo, hi, .. } => (lo, hi),
+            Law::Saturated { .. } => (layout.lo[a], layout.hi[a]),
+        };
     }
 }
 

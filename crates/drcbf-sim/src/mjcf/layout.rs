@@ -5,6 +5,7 @@ use mujoco_rs::prelude::{
     MjModel, MjtBias, MjtDisableBit, MjtDyn, MjtGain, MjtJoint, MjtObjBase, MjtTrn,
 };
 
+use super::limits::{self, ForceClip, UndrivenClip};
 use super::{ActuatorIssue, ForceLimits, MjcfError, MjcfOptions};
 
 /// One input `u_i`: actuator `actuator` writing `ctrl[ctrl]`, force output `out`, with
@@ -16,6 +17,8 @@ pub(super) struct Input {
     pub(super) out: usize,
     pub(super) gain: [f64; 3],
     pub(super) bias: [f64; 3],
+    /// The force limits on `force` (none with [`ForceLimits::Ignore`]).
+    pub(super) clip: ForceClip,
 }
 
 /// What the derived model reads from its MuJoCo model on each evaluation.
@@ -28,6 +31,10 @@ pub(super) struct Layout {
     /// Dofs whose gravity compensation MuJoCo adds to `qfrc_actuator` (joints with
     /// `actuatorgravcomp`), not to `qfrc_passive`: part of the drift.
     pub(super) actgravcomp_dofs: Vec<usize>,
+    /// Limited joints no actuator drives: their generalised actuator force is clipped.
+    pub(super) undriven: Vec<UndrivenClip>,
+    /// Whether any input has a force limit (else the bounds are the static box).
+    pub(super) limited: bool,
     pub(super) joint_names: Vec<String>,
     pub(super) actuator_names: Vec<String>,
 }
@@ -149,6 +156,12 @@ pub(super) fn build(
     let gravity_on = model.flg_gravcomp()
         && opt.disableflags & MjtDisableBit::mjDSBL_GRAVITY as i32 == 0
         && opt.gravity.iter().any(|g| *g != 0.0);
+    let undriven = if options.force_limits == ForceLimits::Exact {
+        limits::attach(model, source_name, &mut inputs, gravity_on)?
+    } else {
+        Vec::new()
+    };
+    let limited = inputs.iter().any(|i| i.clip.any());
     let actgravcomp_dofs = if gravity_on {
         (0..model.njnt() as usize)
             .filter(|&j| model.jnt_actgravcomp()[j])
@@ -163,6 +176,8 @@ pub(super) fn build(
         lo,
         hi,
         actgravcomp_dofs,
+        undriven,
+        limited,
         joint_names,
         actuator_names,
     })
@@ -323,5 +338,6 @@ fn actuator(model: &MjModel, a: usize) -> Result<Input, ActuatorIssue> {
         out,
         gain,
         bias,
+        clip: ForceClip::default(),
     })
 }

@@ -5,7 +5,9 @@
 //!   for a model whose joints are hinges and slides and whose actuators are affine in
 //!   their controls: state `x = (qpos, qvel)`, input `u = ctrl`,
 //!   `f(x) = (q̇, M⁻¹(qfrc_passive − qfrc_bias + qfrc_actuator_bias))`,
-//!   `g(x) = (0, M⁻¹ momentᵀ diag(gain))`, the input box from `ctrlrange`.
+//!   `g(x) = (0, M⁻¹ momentᵀ diag(gain))`, the input box from `ctrlrange` narrowed
+//!   at each state by the force limits (`u ∈ [(k_lo − bias)/gain, (k_hi − bias)/gain]`
+//!   for a force clipped to `[k_lo, k_hi]`, `gain > 0`).
 //! - [`SiteDisc`] implements [`Barrier`](drcbf_core::barrier::Barrier): a named site
 //!   (an end effector) kept out of a disc in a plane of two world axes, with the
 //!   gradient from the exact site Jacobian.
@@ -16,7 +18,7 @@
 //! |---|---|---|
 //! | joints | hinge, slide | free, ball ([`MjcfError::UnsupportedJoint`]) |
 //! | actuators | `dyntype` none with `gaintype` fixed or affine and `biastype` none or affine: `motor`, `position`, `velocity`, `damper`, affine `general`; any transmission with one output | activation dynamics (`filter`, `integrator`, `cylinder`, `muscle`, …), muscle / dcmotor / so3 / pid / user gains and biases, delays, plugins, wrapped rotational servo setpoints ([`MjcfError::UnsupportedActuator`] with an [`ActuatorIssue`]) |
-//! | force limits | with [`ForceLimits::Ignore`]: the unclipped law | `forcerange`, joint / tendon `actuatorfrcrange` by default ([`MjcfError::ForceLimited`]) |
+//! | force limits | `forcerange`, and the `actuatorfrcrange` of a joint or tendon one actuator drives, as exact state-dependent input bounds ([`ForceLimits::Exact`], default; a saturated actuator's constant force goes into `f`); with [`ForceLimits::Ignore`]: the unclipped law | a joint / tendon `actuatorfrcrange` shared by several actuators, or on a joint moved through a tendon or site ([`MjcfError::SharedForceLimit`]); every limit with [`ForceLimits::Refuse`] ([`MjcfError::ForceLimited`]) |
 //! | `ctrlrange` | `ctrllimited` → the input box; unlimited with [`MjcfOptions::unlimited_ctrl`] = `Some(b)` → `[−b, b]` | unlimited by default ([`MjcfError::UnlimitedControl`]) |
 //! | constraints | contacts and limits are left out of `f` (free motion) | active equalities, friction loss unless [`MjcfOptions::ignore_constraints`] ([`MjcfError::Constraint`]) |
 //!
@@ -31,6 +33,7 @@
 mod error;
 mod forces;
 mod layout;
+mod limits;
 mod model;
 mod site;
 
@@ -51,9 +54,22 @@ pub fn fd_step(x: f64) -> f64 {
 /// inside the limit).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ForceLimits {
+    /// Exact (default): a clipped force `clip(gain(x)·u + bias(x), k_lo, k_hi)` is the
+    /// state-dependent bound `u ∈ [(k_lo − bias)/gain, (k_hi − bias)/gain]` (ends
+    /// swapped for `gain < 0`) intersected with `ctrlrange`, inside which the force is
+    /// exactly affine ([`ControlAffine::input_bounds_at`](drcbf_core::dynamics::ControlAffine::input_bounds_at)).
+    /// `[k_lo, k_hi]` is the intersection of `forcerange` with the `actuatorfrcrange`
+    /// of the one tendon or joint the actuator drives (for a joint, less its
+    /// actuator-level gravity compensation and over the actuator's moment). If the
+    /// intersection has no interior the actuator is saturated over all of `ctrlrange`:
+    /// its constant force goes into `f`, its column of `g` is zero and its bounds stay
+    /// `ctrlrange`. A joint or tendon limit on the sum of several actuators' forces (or
+    /// on one component of a tendon or site actuator's generalised force) is not a
+    /// bound on one input and is refused ([`MjcfError::SharedForceLimit`]).
+    #[default]
+    Exact,
     /// Refuse models with `forcerange` on an actuator or `actuatorfrcrange` on a joint
     /// or driven tendon ([`MjcfError::ForceLimited`]).
-    #[default]
     Refuse,
     /// Derive the unclipped model: exact while every limited force stays inside its
     /// range, an overestimate of the control authority outside.
@@ -61,10 +77,10 @@ pub enum ForceLimits {
 }
 
 /// Options of [`MjcfModel::from_path_with`] and friends; the default refuses
-/// everything that is not exact.
+/// everything that is not exact (and represents force limits exactly).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct MjcfOptions {
-    /// Force limits: refused (default) or ignored.
+    /// Force limits: exact state-dependent input bounds (default), refused or ignored.
     pub force_limits: ForceLimits,
     /// The input box `[−b, b]` of actuators without `ctrlrange`; `None` (default)
     /// refuses them.

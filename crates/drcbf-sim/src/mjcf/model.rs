@@ -8,7 +8,8 @@ use mujoco_rs::prelude::{MjData, MjModel, MjModelError, MjtDisableBit, MjtEnable
 use nalgebra::{DMatrix, DVector};
 
 use super::forces::{
-    actuation_rows, actuator_bias_force, drift_force, set_position, set_velocity, solve,
+    actuation_rows, actuator_bias_force, drift_force, input_bounds, set_position, set_velocity,
+    solve,
 };
 use super::layout::{self, Layout};
 use super::{fd_step, MjcfError, MjcfOptions};
@@ -56,7 +57,11 @@ struct Work {
 ///   `g(x) = (0, M⁻¹(q) B(q, q̇))` — see [`MjcfTerms`]; MuJoCo's `mj_solveM` applies
 ///   `M⁻¹` with the factorisation of `mj_fwdPosition`;
 /// * the input box is `ctrlrange` ([`MjcfOptions::unlimited_ctrl`] for actuators without
-///   one);
+///   one), narrowed at each state by the actuators' force limits
+///   ([`input_bounds_at`](ControlAffine::input_bounds_at)): inside those bounds the
+///   clipped force is exactly `gain·u + bias`; an actuator saturated over its whole
+///   `ctrlrange` contributes its constant force to `f` and a zero column to `g`, its
+///   bounds staying `ctrlrange` (so the model is exact for every control there);
 /// * `∂f/∂x`: the `q̇` block is exact (`∂q̇/∂q̇ = I`), the acceleration block is a central
 ///   difference of `f` with the step [`fd_step`]`(x_j)` per coordinate.
 ///
@@ -169,8 +174,11 @@ impl MjcfModel {
     /// # Errors
     /// [`MjcfError::UnsupportedJoint`] for a free or ball joint;
     /// [`MjcfError::UnsupportedActuator`] for an actuator that is not affine in its
-    /// control (activation dynamics, a muscle, a delay, …); [`MjcfError::ForceLimited`]
-    /// and [`MjcfError::UnlimitedControl`] unless `options` allow them;
+    /// control (activation dynamics, a muscle, a delay, …);
+    /// [`MjcfError::SharedForceLimit`] for a joint or tendon `actuatorfrcrange` that is
+    /// not a bound on one input; [`MjcfError::ForceLimited`] with
+    /// [`ForceLimits::Refuse`](super::ForceLimits::Refuse);
+    /// [`MjcfError::UnlimitedControl`] unless `options` allow it;
     /// [`MjcfError::Constraint`] for an active equality or friction loss unless
     /// `options.ignore_constraints`; [`MjcfError::Empty`] without dofs or actuators;
     /// [`MjcfError::ActuationDisabled`]; [`MjcfError::InvalidParameter`] for a bad
@@ -405,11 +413,29 @@ impl ControlAffine for MjcfModel {
         jf
     }
 
+    /// The `ctrlrange` box (the widest bounds; see `input_bounds_at`).
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
         (
             DVector::from_column_slice(&self.layout.lo),
             DVector::from_column_slice(&self.layout.hi),
         )
+    }
+
+    /// `ctrlrange` narrowed by the force limits at `x`: for `force = gain·u + bias`
+    /// clipped to `[k_lo, k_hi]` (`forcerange`, a driven tendon's or joint's
+    /// `actuatorfrcrange`), `u ∈ [(k_lo − bias)/gain, (k_hi − bias)/gain] ∩ ctrlrange`
+    /// (ends swapped for `gain < 0`). A saturated actuator (the intersection has no
+    /// interior) keeps `ctrlrange`: its force is the same for every control. No
+    /// allocation; without force limits, the static box without evaluating MuJoCo.
+    fn input_bounds_at(&self, x: &DVector<f64>, lo: &mut DVector<f64>, hi: &mut DVector<f64>) {
+        if !self.layout.limited {
+            lo.copy_from_slice(&self.layout.lo);
+            hi.copy_from_slice(&self.layout.hi);
+            return;
+        }
+        let mut w = self.work();
+        w.load(self.check(x));
+        input_bounds(&w.data, &self.layout, lo.as_mut_slice(), hi.as_mut_slice());
     }
 
     /// One lock, one nominal evaluation and the `4 nv` perturbed ones of `∂f/∂x` (the

@@ -452,14 +452,10 @@ fn a_wrong_textbook_arm_is_caught() {
 
 #[test]
 fn jac_f_matches_a_central_difference_with_another_step() {
-    let unicycle = MjcfModel::from_path_with(
-        model_path("unicycle.xml"),
-        &MjcfOptions {
-            force_limits: ForceLimits::Ignore,
-            ..MjcfOptions::default()
-        },
-    )
-    .expect("unicycle, force limits ignored");
+    // The unicycle's force limits, as exact input bounds (default): a servo saturates
+    // over its whole ctrlrange only past |v| = 5 m/s, |ω| = 8 rad/s (above the |q̇| < 4
+    // drawn here), so f is the unclipped law's.
+    let unicycle = MjcfModel::from_path(model_path("unicycle.xml")).expect("unicycle");
     let quad = MjcfModel::from_path(model_path("planar_quadcopter.xml")).expect("quadcopter");
     let damped = MjcfModel::from_xml(
         &point_mass_variant(
@@ -548,9 +544,16 @@ fn quadcopter_matches_the_hand_written_model() {
 }
 
 #[test]
-fn unicycle_servos_are_refused_for_their_force_limits_by_default() {
-    let err = MjcfModel::from_path(model_path("unicycle.xml")).expect_err("force-limited servos");
-    eprintln!("unicycle, default options: {err}");
+fn unicycle_servos_are_refused_for_their_force_limits_when_asked() {
+    let err = MjcfModel::from_path_with(
+        model_path("unicycle.xml"),
+        &MjcfOptions {
+            force_limits: ForceLimits::Refuse,
+            ..MjcfOptions::default()
+        },
+    )
+    .expect_err("force-limited servos");
+    eprintln!("unicycle, force limits refused: {err}");
     match &err {
         MjcfError::ForceLimited {
             element,
@@ -576,14 +579,10 @@ fn unicycle_servos_are_refused_for_their_force_limits_by_default() {
 #[test]
 fn unicycle_derived_model_is_the_hand_written_kinematics_behind_a_servo_lag() {
     let path = model_path("unicycle.xml");
-    let derived = MjcfModel::from_path_with(
-        &path,
-        &MjcfOptions {
-            force_limits: ForceLimits::Ignore,
-            ..MjcfOptions::default()
-        },
-    )
-    .expect("unicycle, force limits ignored");
+    // Default options: the force limits are exact input bounds; a servo saturates over
+    // its whole ctrlrange only past |v| = 5 m/s, |ω| = 8 rad/s (above the |q̇| < 3 drawn
+    // here), so f and g are the unclipped law below.
+    let derived = MjcfModel::from_path(&path).expect("unicycle");
     let shared = SharedModel::from_path(&path).expect("shared model");
     let hand = Unicycle::new(shared.unicycle_params().expect("params"));
     let lag = shared.unicycle_servo_lag().expect("servo lag");
@@ -613,7 +612,7 @@ fn unicycle_derived_model_is_the_hand_written_kinematics_behind_a_servo_lag() {
     // Inside the force range (|kv (u − v)| ≤ 60 N, ≤ 1 N m) the unclipped model is MuJoCo's.
     let worst_mj = worst_against_mujoco(&derived, 42, 50, 3.0, 0.5, 1.0);
     eprintln!(
-        "unicycle (force limits ignored): |q̈ − (R(θ) u − q̇)/τ| ≤ {worst_lag:.2e} (τ = {:.3} s, {:.3} s), \
+        "unicycle: |q̈ − (R(θ) u − q̇)/τ| ≤ {worst_lag:.2e} (τ = {:.3} s, {:.3} s), \
          at q̇ = R(θ) u: |q̈|, |q̇ − R(θ) u| ≤ {worst_eq:.2e}; |f + g u − MuJoCo qacc| ≤ {worst_mj:.2e}",
         tau[0], tau[2]
     );
