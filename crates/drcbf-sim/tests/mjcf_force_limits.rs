@@ -21,6 +21,10 @@ use nalgebra::DVector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+// Every allocation of a counting thread is counted (drcbf_testkit::alloc).
+#[global_allocator]
+static GLOBAL: drcbf_testkit::alloc::Counting = drcbf_testkit::alloc::Counting;
+
 #[path = "mjcf_common/mod.rs"]
 mod mjcf_common;
 use mjcf_common::point_mass_variant;
@@ -317,6 +321,25 @@ fn the_unicycle_derives_with_its_force_limits() {
     assert!((lo[0] - -0.5).abs() <= 1e-12, "{lo}");
 }
 
+/// The bounds at a state are computed without allocating (the filter reads them
+/// every step).
+#[test]
+fn the_bounds_at_a_state_allocate_nothing() {
+    let model = arm(ForceLimits::Exact);
+    let x = DVector::from_row_slice(&[0.3, -0.2, 1.0, 0.5, -1.0, 2.0]);
+    let (mut lo, mut hi) = (DVector::zeros(3), DVector::zeros(3));
+    model.input_bounds_at(&x, &mut lo, &mut hi);
+    let ((), allocations) = drcbf_testkit::alloc::count(|| {
+        model.input_bounds_at(&x, &mut lo, &mut hi);
+    });
+    eprintln!(
+        "input_bounds_at: {allocations} allocations (bounds {:?}, {:?})",
+        lo.as_slice(),
+        hi.as_slice()
+    );
+    assert_eq!(allocations, 0);
+}
+
 /// A joint limit on the sum of several actuators' forces is no bound on one input:
 /// refused by name, as is a joint moved through a site by a limited joint's neighbour.
 #[test]
@@ -343,6 +366,49 @@ fn shared_joint_limits_are_refused_by_name() {
     assert_eq!(
         (lo.as_slice(), hi.as_slice()),
         (&[-0.5, -1.0][..], &[0.5, 1.0][..])
+    );
+}
+
+/// A point mass whose slide `x` is pulled through the fixed tendon `t` (limited to
+/// ±0.5 N) by `motors`, and pushed along `y` by a motor.
+fn tendon_variant(motors: &str) -> String {
+    format!(
+        r#"<mujoco><worldbody><body>
+        <joint name="x" type="slide" axis="1 0 0"/><joint name="y" type="slide" axis="0 1 0"/>
+        <inertial pos="0 0 0" mass="2" diaginertia="0.001 0.001 0.001"/></body></worldbody>
+        <tendon><fixed name="t" actuatorfrcrange="-0.5 0.5"><joint joint="x" coef="2"/></fixed></tendon>
+        <actuator>{motors}<motor joint="y" ctrlrange="-1 1"/></actuator></mujoco>"#
+    )
+}
+
+/// A tendon's `actuatorfrcrange` with one actuator is a bound on its control (MuJoCo
+/// clips the tendon force exactly there); with two it is refused naming the tendon.
+#[test]
+fn a_tendon_limit_with_one_actuator_is_a_bound() {
+    let xml = tendon_variant(r#"<motor name="pull" tendon="t" gear="0.8" ctrlrange="-1 1"/>"#);
+    let model = MjcfModel::from_xml(&xml, "one tendon motor").expect("one motor on the tendon");
+    let x = DVector::zeros(4);
+    let (lo, hi) = bounds_at(&model, &x);
+    // force = gear·u (MuJoCo's gain is 1; the gear scales the moment): |u| ≤ 0.5.
+    assert_eq!((lo[0], hi[0]), (-0.5, 0.5));
+    let mut worst: f64 = 0.0;
+    for u0 in [-1.0, -0.7, -0.5, -0.2, 0.0, 0.3, 0.5, 0.9, 1.0] {
+        let u = DVector::from_row_slice(&[u0, 0.0]);
+        let d = forward(&model, &x, &u);
+        worst = worst.max((d.actuator_force()[0] - f64::clamp(u0, -0.5, 0.5)).abs());
+        let xdot = model.xdot(&x, &u.map(|v: f64| v.clamp(-0.5, 0.5)));
+        worst = worst.max(max_diff(&xdot.as_slice()[2..], d.qacc()));
+    }
+    eprintln!("tendon limit: |MuJoCo force − clip(u)|, |f + g clip(u) − qacc| ≤ {worst:.2e}");
+    assert!(worst <= 1e-12);
+    let two = tendon_variant(
+        r#"<motor name="a" tendon="t" ctrlrange="-1 1"/><motor name="b" tendon="t" ctrlrange="-1 1"/>"#,
+    );
+    let err = MjcfModel::from_xml(&two, "two tendon motors").expect_err("shared tendon limit");
+    eprintln!("two motors on a limited tendon: {err}");
+    assert!(
+        matches!(&err, MjcfError::SharedForceLimit { element: "tendon", name, .. } if name == "t"),
+        "{err:?}"
     );
 }
 

@@ -25,11 +25,14 @@ pub struct MjcfTerms {
     /// `qfrc_passive`: springs, dampers (joint and actuator damping), fluid forces and
     /// passive gravity compensation.
     pub qfrc_passive: DVector<f64>,
-    /// The control-free part of the actuator force: `Σ_a momentᵀ_a bias_a(l, l̇)` plus
-    /// the gravity compensation MuJoCo routes through actuators (`actuatorgravcomp`).
+    /// The control-free part of the actuator force: `Σ_a momentᵀ_a bias_a(l, l̇)` (an
+    /// actuator saturated by its force limits over its whole `ctrlrange` contributes
+    /// its constant clipped force instead) plus the gravity compensation MuJoCo routes
+    /// through actuators (`actuatorgravcomp`).
     pub qfrc_actuator_bias: DVector<f64>,
     /// `B(q, q̇) = momentᵀ(q) diag(gain_a(l, l̇))` (`nv × m`): generalised force per unit
-    /// of each input.
+    /// of each input (a zero column for a saturated actuator); exact for inputs inside
+    /// [`input_bounds_at`](ControlAffine::input_bounds_at).
     pub actuation: DMatrix<f64>,
 }
 
