@@ -129,7 +129,9 @@ fn sim_bad_value(e: &SimError) -> bool {
 fn filter_bad_value(e: &FilterError) -> bool {
     matches!(
         e,
-        FilterError::InvalidConfig { .. } | FilterError::NonFiniteState { .. }
+        FilterError::InvalidConfig { .. }
+            | FilterError::NonFiniteState { .. }
+            | FilterError::EmptyInputBounds { .. }
     ) || std::error::Error::source(e).is_some_and(|s| s.is::<RiskError>())
 }
 

@@ -10,14 +10,15 @@
 
 use std::sync::Arc;
 
+use drcbf_core::barrier::{Barrier, CircularObstacle};
 use drcbf_core::dynamics::ControlAffine;
-use drcbf_core::filter::FilterKind;
+use drcbf_core::filter::{FilterConfig, FilterError, FilterKind, Gains, Objective, SafetyFilter};
 use drcbf_core::scenario::Scenario;
 use drcbf_sim::episode::{load_model, run_episode, Observer, Outcome, StepView};
 use drcbf_sim::mjcf::ForceLimits;
 use drcbf_sim::{MjcfError, MjcfModel, MjcfOptions};
 use mujoco_rs::prelude::MjData;
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -486,5 +487,74 @@ fn a_filtered_episode_stays_inside_the_state_dependent_bounds() {
         if label == "halved" {
             assert!(binding >= 5, "{label}: {binding}");
         }
+    }
+}
+
+/// `ẋ = u` in the plane, whose bound on `u_0` narrows with the state:
+/// `u_0 ∈ [−1, 1 − x_0]` (empty past `x_0 = 2`), `u_1 ∈ [−1, 1]`.
+struct Narrowing;
+
+impl ControlAffine for Narrowing {
+    fn state_dim(&self) -> usize {
+        2
+    }
+    fn input_dim(&self) -> usize {
+        2
+    }
+    fn f(&self, _x: &DVector<f64>) -> DVector<f64> {
+        DVector::zeros(2)
+    }
+    fn g(&self, _x: &DVector<f64>) -> DMatrix<f64> {
+        DMatrix::identity(2, 2)
+    }
+    fn jac_f(&self, _x: &DVector<f64>) -> DMatrix<f64> {
+        DMatrix::zeros(2, 2)
+    }
+    fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
+        (
+            DVector::from_element(2, -1.0),
+            DVector::from_element(2, 1.0),
+        )
+    }
+    fn input_bounds_at(&self, x: &DVector<f64>, lo: &mut DVector<f64>, hi: &mut DVector<f64>) {
+        lo.fill(-1.0);
+        hi[0] = 1.0 - x[0];
+        hi[1] = 1.0;
+    }
+}
+
+/// The filter reads the model's bounds at each step's state (filtered and
+/// unfiltered), and refuses a state where they are empty, naming them.
+#[test]
+fn the_filter_refreshes_its_bounds_every_step() {
+    for kind in [FilterKind::Cbf, FilterKind::None] {
+        let cfg = FilterConfig {
+            kind,
+            gains: vec![Gains { k1: 1.0, k2: 1.0 }],
+            objective: Objective::MinNorm,
+            ..FilterConfig::default()
+        };
+        let far: Box<dyn Barrier> = Box::new(CircularObstacle::new("far", [50.0, 50.0], 0.5));
+        let mut filter = SafetyFilter::new(cfg, Box::new(Narrowing), vec![far]).expect("filter");
+        for x0 in [-0.5, 0.0, 0.25, 0.9, 1.5] {
+            let out = filter
+                .step(0.0, &[x0, 0.0], Some(&[5.0, 5.0]))
+                .expect("step");
+            // On the bounds at the state (to the QP's tolerance), never past them.
+            let err = max_diff(&out.u, &[1.0 - x0, 1.0]);
+            assert!(err <= 1e-9, "{kind:?} at x0 = {x0}: {:?}", out.u);
+            assert!(out.u[0] <= 1.0 - x0 && out.u[1] <= 1.0, "{:?}", out.u);
+        }
+        let err = filter
+            .step(0.0, &[3.0, 0.0], Some(&[5.0, 5.0]))
+            .expect_err("empty bounds");
+        eprintln!("{kind:?}, empty bounds at x0 = 3: {err}");
+        assert!(
+            matches!(
+                &err,
+                FilterError::EmptyInputBounds { index: 0, lo, hi } if *lo == -1.0 && *hi == -2.0
+            ),
+            "{err:?}"
+        );
     }
 }

@@ -251,6 +251,17 @@ pub enum FilterError {
         /// Value.
         value: f64,
     },
+    /// The model's input bounds at the state are empty (`lo > hi`) or not numbers
+    /// ([`ControlAffine::input_bounds_at`](crate::dynamics::ControlAffine::input_bounds_at)).
+    #[error("the model's input bounds at the state are empty: u[{index}] ∈ [{lo}, {hi}]")]
+    EmptyInputBounds {
+        /// Input index.
+        index: usize,
+        /// Lower bound.
+        lo: f64,
+        /// Upper bound.
+        hi: f64,
+    },
     /// The caller's sampler failed.
     #[error("sampler: {0}")]
     Sampler(#[from] super::sampler::SamplerError),

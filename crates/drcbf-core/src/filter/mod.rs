@@ -413,12 +413,12 @@ impl SafetyFilter {
                 None | Some(std::cmp::Ordering::Greater)
             )
         };
-        if let Some(i) = (0..m).find(|&i| empty(i)) {
-            return Err(invalid(
-                "input_bounds_at",
-                format!("[{}, {}]", self.u_lo[i], self.u_hi[i]),
-                format!("input {i}: the model's bounds at the state are empty or not numbers"),
-            ));
+        if let Some(index) = (0..m).find(|&i| empty(i)) {
+            return Err(FilterError::EmptyInputBounds {
+                index,
+                lo: self.u_lo[index],
+                hi: self.u_hi[index],
+            });
         }
         ws.g.transpose_to(&mut ws.gt);
         ws.jf.transpose_to(&mut ws.jft);
