@@ -104,7 +104,8 @@ pub enum MjcfError {
         issue: ActuatorIssue,
     },
     /// A force limit (`forcerange` of an actuator, `actuatorfrcrange` of a joint or a
-    /// driven tendon): MuJoCo clips the force, so it is affine only inside the limit.
+    /// driven tendon) under [`ForceLimits::Refuse`](super::ForceLimits::Refuse):
+    /// MuJoCo clips the force, so it is affine only inside the limit.
     #[error("model {source_name}: {element} `{name}` clips the actuator force to [{lo}, {hi}], which is not affine in the control (refused by MjcfOptions::force_limits = ForceLimits::Refuse; ForceLimits::Exact bounds the controls instead)")]
     ForceLimited {
         /// The file path or label.
