@@ -426,16 +426,18 @@ impl Observer for Inputs {
 }
 
 /// The scenario `scenarios/arm-position.toml` on the model at `model_path` under
-/// the high-order DR filter: the summary, the worst excursion of an applied setpoint
+/// the filter `kind`: the summary, the worst excursion of an applied setpoint
 /// past the bounds at its state, and how many input-steps sat on a narrowed bound.
-fn episode_inside_bounds(model_path: &str) -> (drcbf_sim::episode::EpisodeSummary, f64, usize) {
+fn episode_inside_bounds(
+    model_path: &str,
+    kind: FilterKind,
+) -> (drcbf_sim::episode::EpisodeSummary, f64, usize) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../drcbf-core/scenarios/arm-position.toml");
     let set = vec![format!("model=\"{model_path}\"")];
     let scn = Scenario::from_file(&path, &set).expect("arm-position scenario");
     let shared = load_model(&scn).expect("model");
     let mut seen = Inputs::default();
-    let kind = FilterKind::HoDrCbfExact;
     let summary = run_episode(&scn, kind, kind.as_str(), &shared, &mut seen).expect("episode");
     let model = MjcfModel::from_path(model_path).expect("arm");
     let (static_lo, static_hi) = model.input_bounds();
@@ -455,10 +457,12 @@ fn episode_inside_bounds(model_path: &str) -> (drcbf_sim::episode::EpisodeSummar
     (summary, worst, binding)
 }
 
-/// The shipped position-servo arm under the high-order DR filter, and the same arm
-/// with its force limits halved (±0.6 N m, ±0.3 N m), where they bind: every applied
-/// setpoint is inside the bounds at its state (where the torque is affine), and the
-/// arm reaches its goal without touching the obstacle.
+/// The shipped position-servo arm unfiltered, under the vanilla CBF and under the
+/// high-order DR filter, and the same arm with its force limits halved (±0.6 N m,
+/// ±0.3 N m) under the DR filter, where the limits bind: every applied setpoint is
+/// inside the bounds at its state (where the torque is affine); the unfiltered arm
+/// hits the obstacle, the filtered ones reach the goal without touching it, the DR
+/// filter with no step whose true violation probability exceeds 1 − α.
 #[test]
 fn a_filtered_episode_stays_inside_the_state_dependent_bounds() {
     let shipped = drcbf_testkit::model_path("arm_position.xml");
@@ -471,19 +475,35 @@ fn a_filtered_episode_stays_inside_the_state_dependent_bounds() {
     let dir = drcbf_testkit::scratch!("mjcf-force-limits-halved");
     let tight = dir.join("arm_position_halved.xml");
     std::fs::write(&tight, halved).expect("write the variant");
-    for (label, path) in [
-        ("shipped", shipped),
-        ("halved", tight.display().to_string()),
-    ] {
-        let (summary, worst, binding) = episode_inside_bounds(&path);
+    let tight = tight.display().to_string();
+    let runs = [
+        ("shipped", &shipped, FilterKind::None),
+        ("shipped", &shipped, FilterKind::Cbf),
+        ("shipped", &shipped, FilterKind::HoDrCbfExact),
+        ("halved", &tight, FilterKind::HoDrCbfExact),
+    ];
+    for (label, path, kind) in runs {
+        let (summary, worst, binding) = episode_inside_bounds(path, kind);
         eprintln!(
-            "arm-position ({label} limits), ho-dr-cbf: {} steps, outcome {:?}, collisions {}, min clearance {:.4} m, \
-             worst excursion past the bounds {worst:.2e}, on a narrowed bound {binding} input-steps",
-            summary.steps, summary.outcome, summary.collision_steps, summary.min_clearance_m
+            "arm-position ({label} limits), {}: {} steps, outcome {:?}, collisions {}, min clearance {:.4} m, \
+             steps above 1 − α {}, worst excursion past the bounds {worst:.2e}, on a narrowed bound {binding} input-steps",
+            kind.as_str(),
+            summary.steps,
+            summary.outcome,
+            summary.collision_steps,
+            summary.min_clearance_m,
+            summary.steps_violating
         );
-        assert!(worst <= 0.0, "{label}: {worst}");
+        assert!(worst <= 0.0, "{label} {kind:?}: {worst}");
+        if kind == FilterKind::None {
+            assert_eq!(summary.outcome, Outcome::Collision, "{summary:?}");
+            continue;
+        }
         assert_eq!(summary.outcome, Outcome::Goal, "{label}: {summary:?}");
         assert_eq!(summary.collision_steps, 0, "{label}");
+        if kind == FilterKind::HoDrCbfExact {
+            assert_eq!(summary.steps_violating, 0, "{label}: {summary:?}");
+        }
         if label == "halved" {
             assert!(binding >= 5, "{label}: {binding}");
         }
