@@ -123,7 +123,10 @@ pub enum MjcfError {
     /// clips the sum of several actuators' forces, one component of the generalised
     /// force of an actuator that moves the joint through a tendon or site, or (a
     /// tendon's range without 0) a zero force MuJoCo leaves unclipped.
-    #[error("model {source_name}: {element} `{name}` {reason} (actuators {}): not a bound on one control", actuators.iter().map(|a| format!("`{a}`")).collect::<Vec<_>>().join(", "))]
+    #[error(
+        "model {source_name}: {element} `{name}` {reason}{}: not a bound on one control",
+        actuator_list(actuators)
+    )]
     SharedForceLimit {
         /// The file path or label.
         source_name: String,
@@ -181,4 +184,13 @@ pub enum MjcfError {
         /// What the valid range is.
         reason: &'static str,
     },
+}
+
+/// ` (actuators `a`, `b`)`, or nothing for no actuators.
+fn actuator_list(actuators: &[String]) -> String {
+    if actuators.is_empty() {
+        return String::new();
+    }
+    let names: Vec<String> = actuators.iter().map(|a| format!("`{a}`")).collect();
+    format!(" (actuators {})", names.join(", "))
 }

@@ -18,7 +18,7 @@
 //! the intersection has no interior the force is the same constant for every control
 //! of `ctrlrange` ([`Law::Saturated`]).
 
-use mujoco_rs::prelude::{MjModel, MjtObjBase, MjtTrn, MjtWrap};
+use mujoco_rs::prelude::{MjModel, MjtJoint, MjtObjBase, MjtTrn, MjtWrap};
 
 use super::layout::{name_of, Input};
 use super::MjcfError;
@@ -253,6 +253,18 @@ pub(super) fn attach(
     for j in 0..model.njnt() as usize {
         if !model.jnt_actfrclimited()[j] {
             continue;
+        }
+        if matches!(
+            model.jnt_type()[j],
+            MjtJoint::mjJNT_FREE | MjtJoint::mjJNT_BALL
+        ) {
+            return Err(shared(
+                "joint",
+                MjtObjBase::mjOBJ_JOINT,
+                j,
+                &[],
+                "is a free or ball joint, whose limit clips each of its dofs apart",
+            ));
         }
         let dof = model.jnt_dofadr()[j] as usize;
         let range = model.jnt_actfrcrange()[j];
