@@ -121,8 +121,9 @@ pub enum MjcfError {
     },
     /// A joint's or tendon's `actuatorfrcrange` that is no bound on one input: it
     /// clips the sum of several actuators' forces, one component of the generalised
-    /// force of an actuator that moves the joint through a tendon or site, or (a
-    /// tendon's range without 0) a zero force MuJoCo leaves unclipped.
+    /// force of an actuator that moves the joint through a tendon or site, each dof
+    /// of a free or ball joint apart, or (a tendon's range without 0) a zero force
+    /// MuJoCo leaves unclipped.
     #[error(
         "model {source_name}: {element} `{name}` {reason}{}: not a bound on one control",
         actuator_list(actuators)
