@@ -2,7 +2,8 @@
 //! shapes, rings, and the bounded trajectory buffer.
 
 use crate::rerun::{
-    datatypes::Mat3x3, Boxes3D, Capsules3D, Color, Cylinders3D, Ellipsoids3D, FillMode, Quaternion,
+    datatypes::Mat3x3, Boxes3D, Capsules3D, Color, Cylinders3D, Ellipsoids3D, FillMode, Mesh3D,
+    Quaternion,
 };
 
 use super::types::{GeomShape, Pose};
@@ -57,10 +58,12 @@ pub(crate) enum ShapeArchetype {
     Ellipsoids(Ellipsoids3D),
     Capsules(Capsules3D),
     Cylinders(Cylinders3D),
+    Mesh(Mesh3D),
 }
 
 /// Builds the archetype for `shape` in colour `rgba`, placed at `pose`, with
-/// `label` if any (planes never have one).
+/// `label` if any (planes never have one, nor meshes: Rerun's meshes carry no
+/// labels).
 pub(crate) fn shape_archetype(
     shape: &GeomShape,
     rgba: [f32; 4],
@@ -70,8 +73,41 @@ pub(crate) fn shape_archetype(
     let center = pose.map_or([0.0; 3], |p| vec3(p.pos));
     let rot = pose.map_or(Quaternion::IDENTITY, |p| quaternion(&p.mat));
     let col = color(rgba);
+    let (vertices, triangles) = match shape {
+        GeomShape::Mesh {
+            vertices,
+            triangles,
+        } => (vertices, triangles),
+        _ => return primitive_archetype(shape, center, rot, col, pose, label),
+    };
+    // A mesh has no pose of its own: placed, its vertices move into the world.
+    let placed = vertices.iter().map(|v| match pose {
+        Some(p) => vec3([0, 1, 2].map(|r| {
+            p.pos[r] + p.mat[3 * r] * v[0] + p.mat[3 * r + 1] * v[1] + p.mat[3 * r + 2] * v[2]
+        })),
+        None => vec3(*v),
+    });
+    ShapeArchetype::Mesh(
+        Mesh3D::new(placed)
+            .with_triangle_indices(triangles.iter().copied())
+            .with_albedo_factor(col.0),
+    )
+}
+
+/// The archetype of a primitive (not a mesh) `shape`, centred at `center` and
+/// rotated by `rot`.
+fn primitive_archetype(
+    shape: &GeomShape,
+    center: [f32; 3],
+    rot: Quaternion,
+    col: Color,
+    pose: Option<&Pose>,
+    label: Option<&str>,
+) -> ShapeArchetype {
     let h3 = |h: [f64; 3]| vec3(h);
     match *shape {
+        // Never reached: [`shape_archetype`] draws the meshes.
+        GeomShape::Mesh { .. } => ShapeArchetype::Mesh(Mesh3D::new(Vec::<[f32; 3]>::new())),
         GeomShape::Box { half_extents } => ShapeArchetype::Boxes(
             Boxes3D::from_centers_and_half_sizes([center], [h3(half_extents)])
                 .with_quaternions([rot])

@@ -30,6 +30,7 @@
 //! | `plots/<controller>/qp_status` | `Scalars` (+ `SeriesLines`) | per step | QP status code |
 //! | `plots/<controller>/solve_time_us/risk` | `Scalars` (+ `SeriesLines`) | per step | risk program solve time, µs |
 //! | `plots/<controller>/solve_time_us/qp` | `Scalars` (+ `SeriesLines`) | per step | control QP solve time, µs |
+//! | `plots/<controller>/guarded_point/<x\|y\|z>` | `Scalars` (+ `SeriesLines`) | per step | world position of the point the barriers guard (an MJCF robot's site; a built-in robot's planar position on its plane of motion), m |
 //! | `plots/limits/zero` | `Scalars` (+ `SeriesLines`) | first and last step | the 0 line of the h(x, 0) and R(x) views |
 //! | `plots/limits/epsilon` | `Scalars` (+ `SeriesLines`) | first and last step | the ε line of the premise W1 view |
 //! | `events/<controller>` | `TextLog` | when it happens | fallback, collision, saturation, QP status change, episode end (in the controller's colour) |
@@ -191,6 +192,11 @@ pub fn solve_time_us_qp(controller: &str) -> EntityPath {
     path([PLOTS, controller, "solve_time_us", "qp"])
 }
 
+/// `plots/<controller>/guarded_point/<axis>`, `axis` one of `x`, `y`, `z`.
+pub fn guarded_point(controller: &str, axis: &str) -> EntityPath {
+    path([PLOTS, controller, "guarded_point", axis])
+}
+
 /// `plots/limits/<name>`: a horizontal reference line.
 pub fn limit(name: &str) -> EntityPath {
     path([PLOTS, LIMITS, name])
@@ -229,6 +235,10 @@ mod tests {
             "/plots/dr/solve_time_us/qp"
         );
         assert_eq!(events("dr").to_string(), "/events/dr");
+        assert_eq!(
+            guarded_point("dr", "z").to_string(),
+            "/plots/dr/guarded_point/z"
+        );
     }
 
     #[test]

@@ -5,7 +5,8 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use crate::rerun::external::arrow::array::{
-    Array, Float64Array, LargeStringArray, StringArray, UInt32Array,
+    Array, FixedSizeListArray, Float32Array, Float64Array, LargeStringArray, StringArray,
+    UInt32Array,
 };
 use crate::rerun::external::re_log_encoding::DecoderApp;
 use crate::rerun::log::{Chunk, LogMsg};
@@ -45,6 +46,21 @@ pub struct Contents {
     /// Scalar series per entity (`/plots/...`): `(sim_time [s], value)` of each
     /// row with one scalar, sorted by time.
     pub scalars: BTreeMap<String, Vec<(f64, f64)>>,
+    /// Rows of the components whose elements are fixed-size vectors of numbers
+    /// (`Mesh3D:vertex_positions`, `Mesh3D:triangle_indices`,
+    /// `Transform3D:translation`, `Transform3D:mat3x3`, …), per (entity,
+    /// component), static and temporal rows alike, in the order they were read.
+    pub vectors: BTreeMap<ComponentKey, Vec<VectorRow>>,
+}
+
+/// One row of a component whose elements are fixed-size vectors of numbers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VectorRow {
+    /// The row's `step`, or `None` for a static row.
+    pub step: Option<i64>,
+    /// The row's elements, each a vector of numbers (a position's 3, a
+    /// triangle's 3 indices, a matrix's 9 column-major entries), as `f64`.
+    pub elements: Vec<Vec<f64>>,
 }
 
 /// A blueprint store read back.
@@ -159,6 +175,7 @@ pub fn read_rrd(bytes: &[u8]) -> Result<Contents, RecordError> {
                     continue;
                 }
                 let entry = out.rows.entry(entity.clone()).or_default();
+                vectors_of(&chunk, &entity, &mut out.vectors);
                 if chunk.is_static() {
                     entry.static_rows += chunk.num_rows();
                     components_of(&chunk, &entity, Some(&mut out.static_text), &mut out.colors);
@@ -227,6 +244,63 @@ fn scalars_of(chunk: &Chunk, entity: &str, out: &mut BTreeMap<String, Vec<(f64, 
                 // The sim_time timeline holds nanoseconds.
                 series.push((*t as f64 * 1e-9, values.value(a)));
             }
+        }
+    }
+}
+
+/// The numbers of one fixed-size vector element, if they are `f32`, `f64` or `u32`.
+fn numbers(element: &dyn Array) -> Option<Vec<f64>> {
+    let any = element.as_any();
+    if let Some(a) = any.downcast_ref::<Float32Array>() {
+        return Some(a.iter().map(|v| v.map_or(f64::NAN, f64::from)).collect());
+    }
+    if let Some(a) = any.downcast_ref::<Float64Array>() {
+        return Some(a.iter().map(|v| v.unwrap_or(f64::NAN)).collect());
+    }
+    any.downcast_ref::<UInt32Array>()
+        .map(|a| a.iter().map(|v| v.map_or(f64::NAN, f64::from)).collect())
+}
+
+/// The rows of a chunk's components whose elements are fixed-size vectors of
+/// numbers, into `out`, with their step (none for a static chunk).
+fn vectors_of(chunk: &Chunk, entity: &str, out: &mut BTreeMap<ComponentKey, Vec<VectorRow>>) {
+    let steps = chunk
+        .timelines()
+        .iter()
+        .find(|(n, _)| n.as_str() == crate::paths::TIMELINE_STEP)
+        .map(|(_, c)| c.times_raw().to_vec());
+    for column in chunk.components().0.values() {
+        let list = &column.list_array;
+        if list
+            .values()
+            .as_any()
+            .downcast_ref::<FixedSizeListArray>()
+            .is_none()
+        {
+            continue;
+        }
+        let key = (
+            entity.to_owned(),
+            column.descriptor.component.as_str().to_owned(),
+        );
+        for row in 0..list.len() {
+            if !list.is_valid(row) {
+                continue;
+            }
+            let value = list.value(row);
+            let Some(fixed) = value.as_any().downcast_ref::<FixedSizeListArray>() else {
+                continue;
+            };
+            let Some(elements) = (0..fixed.len())
+                .map(|e| numbers(fixed.value(e).as_ref()))
+                .collect::<Option<Vec<_>>>()
+            else {
+                continue;
+            };
+            out.entry(key.clone()).or_default().push(VectorRow {
+                step: steps.as_ref().and_then(|s| s.get(row).copied()),
+                elements,
+            });
         }
     }
 }

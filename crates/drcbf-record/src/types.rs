@@ -6,7 +6,7 @@
 
 /// Shape of a geom, sized as in MuJoCo (half sizes, not full sizes), expressed
 /// in the geom's own frame: centred on its origin, axis of revolution along +Z.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum GeomShape {
     /// A box with the given half extents along x, y, z.
     Box {
@@ -42,6 +42,14 @@ pub enum GeomShape {
     Plane {
         /// Half extents along x and y, metres.
         half_extents: [f64; 2],
+    },
+    /// A triangle mesh (MuJoCo's mesh geom), drawn as its triangles.
+    Mesh {
+        /// Vertex positions in the geom's frame, metres.
+        vertices: Vec<[f64; 3]>,
+        /// Triangles, as indices into `vertices` (counter-clockwise seen from
+        /// outside, as MuJoCo stores them).
+        triangles: Vec<[u32; 3]>,
     },
 }
 
@@ -134,11 +142,11 @@ impl GeomShape {
     /// Radius of a sphere about the geom's origin that holds the shape.
     pub fn bounding_radius(&self) -> f64 {
         let norm = |h: &[f64]| h.iter().map(|v| v * v).sum::<f64>().sqrt();
-        match *self {
+        match self {
             GeomShape::Box { half_extents } | GeomShape::Ellipsoid { half_extents } => {
-                norm(&half_extents)
+                norm(half_extents)
             }
-            GeomShape::Sphere { radius } => radius,
+            GeomShape::Sphere { radius } => *radius,
             GeomShape::Capsule {
                 radius,
                 half_length,
@@ -146,8 +154,11 @@ impl GeomShape {
             GeomShape::Cylinder {
                 radius,
                 half_length,
-            } => norm(&[radius, half_length]),
-            GeomShape::Plane { half_extents } => norm(&half_extents),
+            } => norm(&[*radius, *half_length]),
+            GeomShape::Plane { half_extents } => norm(half_extents),
+            GeomShape::Mesh { vertices, .. } => {
+                vertices.iter().map(|v| norm(v)).fold(0.0, f64::max)
+            }
         }
     }
 }
@@ -234,6 +245,9 @@ pub struct StepRecord {
     pub robot_geom_poses: Vec<Pose>,
     /// Robot position for the trajectory, metres.
     pub robot_position: [f64; 3],
+    /// World position of the point the barriers guard (`[x, y, z]`, metres),
+    /// if the caller has one: logged as three series, `x`, `y` and `z`.
+    pub guarded_point: Option<[f64; 3]>,
 }
 
 /// Severity of an event in `events/<controller>`.

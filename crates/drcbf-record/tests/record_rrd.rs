@@ -90,7 +90,29 @@ fn robot_geoms() -> Vec<GeomVisual> {
             },
             rgba: [0.9, 0.9, 0.9, 1.0],
         },
+        GeomVisual {
+            name: "hull".to_owned(),
+            shape: GeomShape::Mesh {
+                vertices: HULL_VERTICES.to_vec(),
+                triangles: HULL_TRIANGLES.to_vec(),
+            },
+            rgba: [0.9, 0.9, 0.9, 1.0],
+        },
     ]
+}
+
+/// A tetrahedron, the robot's third geom (a mesh).
+const HULL_VERTICES: [[f64; 3]; 4] = [
+    [0.0, 0.0, 0.0],
+    [0.2, 0.0, 0.0],
+    [0.0, 0.1, 0.0],
+    [0.0, 0.0, 0.05],
+];
+const HULL_TRIANGLES: [[u32; 3]; 4] = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]];
+
+/// The guarded point of step `k` of the controller drawn at `offset`.
+fn guarded_point(k: i64, offset: f64) -> [f64; 3] {
+    [0.02 * k as f64 + offset, 1.0, 0.25]
 }
 
 fn step_record(k: i64, offset: f64) -> StepRecord {
@@ -124,8 +146,9 @@ fn step_record(k: i64, offset: f64) -> StepRecord {
         qp_status: if k >= 30 { "relaxed" } else { "optimal" }.to_owned(),
         risk_solve_time_us: Some(12.0),
         qp_solve_time_us: 15.0,
-        robot_geom_poses: vec![pose, pose],
+        robot_geom_poses: vec![pose, pose, pose],
         robot_position: pose.pos,
+        guarded_point: Some(guarded_point(k, offset)),
     }
 }
 
@@ -182,7 +205,7 @@ fn expected_rows(events: &BTreeMap<String, usize>) -> BTreeMap<String, Rows> {
         e.insert(paths::obstacle_label(o).to_string(), st);
     }
     for c in CONTROLLERS {
-        for g in ["chassis", "bumper"] {
+        for g in ["chassis", "bumper", "hull"] {
             e.insert(paths::robot_geom(c, g).to_string(), per_step(steps));
         }
         e.insert(
@@ -214,6 +237,9 @@ fn expected_rows(events: &BTreeMap<String, usize>) -> BTreeMap<String, Rows> {
             paths::qp_status(c),
             paths::solve_time_us_risk(c),
             paths::solve_time_us_qp(c),
+            paths::guarded_point(c, "x"),
+            paths::guarded_point(c, "y"),
+            paths::guarded_point(c, "z"),
         ] {
             e.insert(p.to_string(), per_step(steps));
         }
@@ -247,6 +273,46 @@ fn assert_layout(bytes: &[u8], events: &BTreeMap<String, usize>) {
     assert!(extra.is_empty(), "undocumented entities: {extra:?}");
     for (path, want) in &expected {
         assert_eq!(&rows[path], want, "row counts of {path}");
+    }
+    for (j, c) in CONTROLLERS.iter().enumerate() {
+        // The mesh is its own triangles, once, in its frame.
+        let hull = paths::robot_geom(c, "hull").to_string();
+        let rows = |component: &str| {
+            contents
+                .vectors
+                .get(&(hull.clone(), component.to_owned()))
+                .cloned()
+                .unwrap_or_default()
+        };
+        let vertices = rows("Mesh3D:vertex_positions");
+        assert_eq!(vertices.len(), 1, "one static row of vertices");
+        assert_eq!(vertices[0].step, None);
+        let want: Vec<Vec<f64>> = HULL_VERTICES
+            .iter()
+            .map(|v| v.iter().map(|&x| f64::from(x as f32)).collect())
+            .collect();
+        assert_eq!(vertices[0].elements, want);
+        let triangles = rows("Mesh3D:triangle_indices");
+        let want: Vec<Vec<f64>> = HULL_TRIANGLES
+            .iter()
+            .map(|t| t.iter().map(|&i| f64::from(i)).collect())
+            .collect();
+        assert_eq!(triangles.len(), 1);
+        assert_eq!(triangles[0].elements, want);
+        // Posed each step like the other geoms.
+        assert_eq!(rows("Transform3D:translation").len(), STEPS as usize);
+        // The guarded point, one series per axis.
+        for (axis, i) in [("x", 0), ("y", 1), ("z", 2)] {
+            let series = &contents.scalars[&paths::guarded_point(c, axis).to_string()];
+            assert_eq!(series.len(), STEPS as usize, "{c} {axis}");
+            for (k, &(_, v)) in series.iter().enumerate() {
+                assert_eq!(
+                    v,
+                    guarded_point(k as i64, j as f64)[i],
+                    "{c} {axis} step {k}"
+                );
+            }
+        }
     }
     // Every per-step series sits at steps 0..50 and at sim_time 0.02·k s.
     let want_steps: Vec<i64> = (0..STEPS).collect();
@@ -366,7 +432,7 @@ fn record_dropping_without_finish_leaves_no_output_file() {
         assert!(matches!(
             err,
             RecordError::GeomCount {
-                expected: 2,
+                expected: 3,
                 got: 0,
                 ..
             }

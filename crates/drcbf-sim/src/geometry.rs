@@ -82,6 +82,50 @@ pub struct GeomInfo {
     pub realised_of: Option<usize>,
 }
 
+/// The triangles of a mesh geom, in the geom's own frame: MuJoCo re-centres and
+/// re-orients a mesh when it compiles the model (its vertices are stored about
+/// the mesh's centre, along its principal axes, and the geom's pose absorbs the
+/// difference), so the geom's world pose places these vertices directly.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeomMesh {
+    /// Vertex positions in the geom frame (m), MuJoCo's `mesh_vert` of the mesh.
+    pub vertices: Vec<[f64; 3]>,
+    /// Triangles as indices into [`GeomMesh::vertices`], MuJoCo's `mesh_face`.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// The mesh of geom `geom`, or `None` when it is not a mesh geom (or its mesh
+/// data is out of range, which a compiled model never has).
+pub(crate) fn mesh_of(m: &MjModel, geom: usize) -> Option<GeomMesh> {
+    if GeomType::from_mj(*m.geom_type().get(geom)?) != GeomType::Mesh {
+        return None;
+    }
+    let id = usize::try_from(*m.geom_dataid().get(geom)?).ok()?;
+    let range = |adr: &[i32], num: &[i32]| -> Option<std::ops::Range<usize>> {
+        let a = usize::try_from(*adr.get(id)?).ok()?;
+        let n = usize::try_from(*num.get(id)?).ok()?;
+        Some(a..a + n)
+    };
+    let verts = m
+        .mesh_vert()
+        .get(range(m.mesh_vertadr(), m.mesh_vertnum())?)?;
+    let faces = m
+        .mesh_face()
+        .get(range(m.mesh_faceadr(), m.mesh_facenum())?)?;
+    let n = verts.len();
+    let triangles = faces
+        .iter()
+        .map(|f| {
+            let idx = |i: i32| u32::try_from(i).ok().filter(|&v| (v as usize) < n);
+            Some([idx(f[0])?, idx(f[1])?, idx(f[2])?])
+        })
+        .collect::<Option<Vec<_>>>()?;
+    Some(GeomMesh {
+        vertices: verts.iter().map(|v| v.map(f64::from)).collect(),
+        triangles,
+    })
+}
+
 /// Rotation matrix (row-major) of a unit quaternion `(w, x, y, z)` (MuJoCo's order).
 pub(crate) fn quat_to_mat(q: [f64; 4]) -> [[f64; 3]; 3] {
     let [w, x, y, z] = q;

@@ -42,7 +42,7 @@ pub mod realise;
 pub mod episode;
 
 pub use error::SimError;
-pub use geometry::{GeomInfo, GeomType, Obstacle};
+pub use geometry::{GeomInfo, GeomMesh, GeomType, Obstacle};
 pub use mjcf::{MjcfError, MjcfModel, MjcfOptions, SiteDisc};
 pub use model::{ModelLoader, Robot, ServoLag, SharedModel};
 pub use obstacles::{parse_spec, place_obstacles, ObstacleSpec, OBSTACLE_CLASS, OBSTACLE_FRAME};

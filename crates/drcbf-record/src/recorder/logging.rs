@@ -181,7 +181,8 @@ impl Recorder {
     }
 
     /// Logs one control step of `controller`: sets the timelines, poses the
-    /// robot geoms, extends the trajectory, and logs every plot series. A QP
+    /// robot geoms, extends the trajectory, and logs every plot series (the
+    /// guarded point's coordinates among them). A QP
     /// status different from the previous step's is logged as a debug event.
     pub fn log_step(&self, controller: &str, step: &StepRecord) -> Result<(), RecordError> {
         check_controller(controller)?;
@@ -298,7 +299,7 @@ impl Recorder {
     }
 
     /// Logs the input series of this step: nominal and filtered inputs, δ, the
-    /// QP status code and the solve times.
+    /// QP status code, the solve times and the guarded point.
     fn log_input_series(
         &self,
         controller: &str,
@@ -348,6 +349,13 @@ impl Recorder {
         }
         let (entity, t) = (paths::solve_time_us_qp(controller), step.qp_solve_time_us);
         self.log_scalar(controller, state, entity, "QP µs", false, t)?;
+        if let Some(p) = step.guarded_point {
+            for (axis, v) in ["x", "y", "z"].into_iter().zip(p) {
+                let entity = paths::guarded_point(controller, axis);
+                let name = format!("guarded point {axis}");
+                self.log_scalar(controller, state, entity, &name, false, v)?;
+            }
+        }
         Ok(())
     }
 

@@ -374,6 +374,7 @@ impl Recorder {
             ShapeArchetype::Ellipsoids(a) => self.log_static(entity, &a),
             ShapeArchetype::Capsules(a) => self.log_static(entity, &a),
             ShapeArchetype::Cylinders(a) => self.log_static(entity, &a),
+            ShapeArchetype::Mesh(a) => self.log_static(entity, &a),
         }
     }
 

@@ -108,14 +108,15 @@ impl Episode {
         })
     }
 
-    /// The step as observers see it: read at `t` at the planar `position`, with the
+    /// The step as observers see it: read at `t` at the planar `position` (and the
+    /// guarded point in the world), with the
     /// obstacles in `contacts`.
     fn view<'a>(
         &'a self,
         label: &'a str,
         step: usize,
         t: f64,
-        position: [f64; 2],
+        (position, guarded_point): ([f64; 2], [f64; 3]),
         contacts: &'a [String],
     ) -> StepView<'a> {
         StepView {
@@ -124,6 +125,7 @@ impl Episode {
             time_secs: t,
             state: &self.x,
             position,
+            guarded_point,
             diag: &self.out.diagnostics,
             p_true: self.metrics.p_true(),
             clearance: self.metrics.clearance(),
@@ -154,7 +156,7 @@ impl Episode {
         if x.iter().any(|v| !v.is_finite()) {
             return fail(end, format!("non-finite state at t = {t:.3} s"));
         }
-        let position = self.nominal.position(x);
+        let (position, point) = self.nominal.locate(self.plant.kind(), x);
         self.metrics.on_state(position);
         // Goal check before acting.
         if reached_goal(scn, position, t, end) {
@@ -224,7 +226,7 @@ impl Episode {
         };
         end.sim_time_secs = rep.time_secs;
         let t_observers = clock(timed);
-        observer.on_step(&self.view(label, step, t, position, &contacts));
+        observer.on_step(&self.view(label, step, t, (position, point), &contacts));
         if let Some(b) = budget {
             let observers = lap(t_observers);
             let times = [filter_time, physics_time, metrics_time, observers];

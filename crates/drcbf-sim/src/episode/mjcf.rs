@@ -199,4 +199,9 @@ impl MjcfNominalController {
         let p = self.reader.site_position(x);
         [p[0], p[1]]
     }
+
+    /// The site's world position at `x`.
+    pub(crate) fn point(&self, x: &[f64]) -> [f64; 3] {
+        self.reader.site_position(x)
+    }
 }

@@ -93,6 +93,19 @@ impl Nominal {
         }
     }
 
+    /// The robot's planar position at the state `x` and the guarded point's world
+    /// position (see [`super::StepView::guarded_point`]): the MJCF site's, or the
+    /// planar position placed in the world by `kind`.
+    pub(super) fn locate(&self, kind: Robot, x: &[f64]) -> ([f64; 2], [f64; 3]) {
+        match &self.mjcf {
+            Some(m) => {
+                let p = m.point(x);
+                ([p[0], p[1]], p)
+            }
+            None => ([x[0], x[1]], kind.plane_to_world([x[0], x[1]])),
+        }
+    }
+
     /// The nominal input at time `t` for the observed state `x_obs`, if any.
     pub(super) fn input(&mut self, t: f64, x_obs: &[f64]) -> Option<&[f64]> {
         if let Some(m) = &self.mjcf {

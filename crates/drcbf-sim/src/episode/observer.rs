@@ -20,6 +20,13 @@ pub struct StepView<'a> {
     /// The robot's position in the plane: `state[0..2]` for the built-in robots, the
     /// barrier site's position for an MJCF robot.
     pub position: [f64; 2],
+    /// The guarded point's world position `[x, y, z]` (m) at `state`: the point the
+    /// barriers act on. For an MJCF robot, the barrier site's position (MuJoCo's
+    /// `site_xpos` at `state`, on the controller's model); for a built-in robot,
+    /// its reference point, the planar position `state[0..2]` placed in the world
+    /// on the plane of motion (`z = 0` for the ground robots, `y = 0` for the
+    /// quadcopter).
+    pub guarded_point: [f64; 3],
     /// The filter's diagnostics.
     pub diag: &'a StepDiagnostics,
     /// True per-obstacle violation probability `P_true(h(x, w) > 0)`.

@@ -20,7 +20,7 @@ use drcbf_core::dynamics::{
     UnicycleParams,
 };
 
-use super::geometry::{GeomInfo, Obstacle};
+use super::geometry::{mesh_of, GeomInfo, GeomMesh, Obstacle};
 use index::{build_index, detect_kind};
 
 /// Indices resolved once at load time.
@@ -244,6 +244,12 @@ impl SharedModel {
     /// Static description of every geom, indexed by geom id.
     pub fn geoms(&self) -> &[GeomInfo] {
         &self.inner.index.geoms
+    }
+
+    /// The triangles of geom `geom` when it is a mesh (in its own frame, placed by
+    /// its pose), else `None`.
+    pub fn geom_mesh(&self, geom: usize) -> Option<GeomMesh> {
+        mesh_of(&self.inner.model, geom)
     }
 
     /// Actuator control ranges `(lo, hi)` in input order.
