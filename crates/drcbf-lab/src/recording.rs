@@ -168,12 +168,28 @@ fn camera_bounds(scene: &Scene, kind: Robot, start: [f64; 3]) -> Option<([f64; 3
     Some((lo, hi))
 }
 
-fn shape_of(v: &GeomView<'_>) -> Option<GeomShape> {
+/// Whether the recording draws geoms of this type (everything but height
+/// fields and signed distance fields).
+fn drawn(shape: drcbf_sim::GeomType) -> bool {
+    !matches!(
+        shape,
+        drcbf_sim::GeomType::HeightField | drcbf_sim::GeomType::Other
+    )
+}
+
+/// The geom's shape for the recording; a mesh is drawn as its triangles, from
+/// `shared`'s mesh data.
+fn shape_of(v: &GeomView<'_>, shared: &SharedModel) -> Option<GeomShape> {
     let s = v.info.size;
     Some(match v.info.shape {
-        // A mesh is drawn as the box MuJoCo sizes it by (its `geom_size`, the
-        // bounding box's half-extents), not as its triangles.
-        drcbf_sim::GeomType::Box | drcbf_sim::GeomType::Mesh => GeomShape::Box { half_extents: s },
+        drcbf_sim::GeomType::Box => GeomShape::Box { half_extents: s },
+        drcbf_sim::GeomType::Mesh => {
+            let mesh = shared.geom_mesh(v.info.id)?;
+            GeomShape::Mesh {
+                vertices: mesh.vertices,
+                triangles: mesh.triangles,
+            }
+        }
         drcbf_sim::GeomType::Sphere => GeomShape::Sphere { radius: s[0] },
         drcbf_sim::GeomType::Ellipsoid => GeomShape::Ellipsoid { half_extents: s },
         drcbf_sim::GeomType::Capsule => GeomShape::Capsule {
@@ -190,8 +206,16 @@ fn shape_of(v: &GeomView<'_>) -> Option<GeomShape> {
                 if s[1] > 0.0 { s[1] } else { 10.0 },
             ],
         },
-        _ => return None,
+        drcbf_sim::GeomType::HeightField | drcbf_sim::GeomType::Other => return None,
     })
+}
+
+/// The robot geoms the recording draws, in geom order: the ones
+/// [`RunRecorder`]'s `on_start` logged and each step poses.
+fn robot_geoms<'a>(geoms: &'a [GeomView<'a>]) -> impl Iterator<Item = &'a GeomView<'a>> {
+    geoms
+        .iter()
+        .filter(|g| g.info.is_robot && drawn(g.info.shape))
 }
 
 fn geom_name(v: &GeomView<'_>) -> String {
@@ -208,7 +232,9 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
     if let Ok(mut plant) = shared.spawn() {
         let _ = plant.reset(&scn.initial_state);
         for g in plant.geoms() {
-            let Some(shape) = shape_of(&g) else { continue };
+            let Some(shape) = shape_of(&g, shared) else {
+                continue;
+            };
             let placed = PlacedGeom {
                 visual: GeomVisual {
                     name: geom_name(&g),
@@ -497,16 +523,18 @@ impl Observer for RunRecorder {
             let r = self.log_legend();
             self.keep(r);
         }
-        let geoms: Vec<GeomVisual> = plant
-            .geoms()
-            .iter()
-            .filter(|g| g.info.is_robot)
-            .filter_map(|g| {
-                shape_of(g).map(|shape| GeomVisual {
-                    name: geom_name(g),
-                    shape,
-                    rgba: g.info.rgba,
-                })
+        let views = plant.geoms();
+        // Every drawn geom gets an entity, so each step's poses match them; a
+        // mesh whose data cannot be read (never, for a compiled model) would be an
+        // empty mesh rather than a missing pose.
+        let geoms: Vec<GeomVisual> = robot_geoms(&views)
+            .map(|g| GeomVisual {
+                name: geom_name(g),
+                shape: shape_of(g, plant.shared()).unwrap_or(GeomShape::Mesh {
+                    vertices: Vec::new(),
+                    triangles: Vec::new(),
+                }),
+                rgba: g.info.rgba,
             })
             .collect();
         let r = self.rec.log_robot_geoms_static(controller, &geoms);
@@ -562,11 +590,8 @@ impl Observer for RunRecorder {
 fn step_record(v: &StepView<'_>, status: &FilterStatus) -> StepRecord {
     let d = v.diag;
     let kind = v.plant.kind();
-    let poses: Vec<Pose> = v
-        .plant
-        .geoms()
-        .iter()
-        .filter(|g| g.info.is_robot && shape_of(g).is_some())
+    let views = v.plant.geoms();
+    let poses: Vec<Pose> = robot_geoms(&views)
         .map(|g| Pose {
             pos: g.pos,
             mat: g.mat,
@@ -608,6 +633,7 @@ fn step_record(v: &StepView<'_>, status: &FilterStatus) -> StepRecord {
         qp_solve_time_us: d.qp_time.as_secs_f64() * 1e6,
         robot_geom_poses: poses,
         robot_position: lift(kind, kind.plane_to_world(v.position)),
+        guarded_point: Some(v.guarded_point),
     }
 }
 
