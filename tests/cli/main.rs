@@ -324,6 +324,49 @@ fn run_summary_and_step_log_carry_the_premise_of_the_guarantee() {
     );
     assert!(l["obstacles"][0]["slack"].is_f64(), "{l}");
     assert!(lines.iter().any(|l| l["qp"]["solver"] == "active-set"));
+    // A built-in robot's guarded point is its planar position, on the floor.
+    for l in &lines {
+        let p: Vec<f64> = serde_json::from_value(l["guarded_point"].clone()).unwrap();
+        let x: Vec<f64> = serde_json::from_value(l["state"].clone()).unwrap();
+        assert_eq!(p, vec![x[0], x[1], 0.0], "{l}");
+    }
+}
+
+/// An MJCF robot's `--steps` lines carry its guarded point (the barrier site) in
+/// the world: three finite numbers, moving with the arm.
+#[cfg(feature = "mujoco")]
+#[test]
+fn run_step_log_of_an_mjcf_robot_carries_the_guarded_point() {
+    let d = scratch("run-guarded-point");
+    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/arm.toml");
+    let (code, _, err) = run(
+        &d,
+        &[
+            "run",
+            "--config",
+            config.to_str().unwrap(),
+            "--set",
+            "duration_secs=0.2",
+            "--steps",
+            "steps.jsonl",
+        ],
+        None,
+    );
+    assert_eq!(code, 0, "{err}");
+    let log = std::fs::read_to_string(d.join("steps.jsonl")).unwrap();
+    let points: Vec<Vec<f64>> = log
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            serde_json::from_value(v["guarded_point"].clone()).unwrap()
+        })
+        .collect();
+    assert_eq!(points.len(), 20, "0.2 s at 100 Hz");
+    for p in &points {
+        assert_eq!(p.len(), 3, "{p:?}");
+        assert!(p.iter().all(|v| v.is_finite()), "{p:?}");
+    }
+    assert_ne!(points[0], points[19], "the point moves with the arm");
 }
 
 /// `world.adversary` from the command line: the run table names it, the CVaR

@@ -34,6 +34,9 @@ impl drcbf_sim::episode::Observer for StepLog {
             "step": v.step,
             "time_secs": v.time_secs,
             "state": v.state,
+            // The point the barriers act on, in the world: an MJCF robot's site, a
+            // built-in robot's planar position on its plane of motion.
+            "guarded_point": v.guarded_point,
             "u_nom": v.diag.u_nom,
             "u": v.diag.u,
             // The QP's outcome: optimal, relaxed (with its largest slack), fallback
