@@ -235,8 +235,11 @@ class Episode(NamedTuple):
     controller: str
     #: Its summary: the fields of ``drcbf run --summary``'s ``controllers`` entry.
     summary: Dict[str, Any]
-    #: Per-step arrays: ``time`` (T,) [s]; ``state`` (T, n); ``u``, ``u_nom``
-    #: (T, m); ``status`` (T,) (0 optimal, 1 relaxed, 2 fallback, −1 none);
+    #: Per-step arrays: ``time`` (T,) [s]; ``state`` (T, n); ``guarded_point``
+    #: (T, 3) [m], the world position ``[x, y, z]`` of the point the barriers act
+    #: on (an MJCF robot's site; a built-in robot's planar position on its plane
+    #: of motion: ``z = 0`` on the ground, ``y = 0`` for the quadcopter); ``u``,
+    #: ``u_nom`` (T, m); ``status`` (T,) (0 optimal, 1 relaxed, 2 fallback, −1 none);
     #: per obstacle (T, J): ``risk`` (R on the step's samples), ``h`` (h(x, 0)),
     #: ``p_true`` (the world's violation probability), ``clearance`` [m],
     #: ``slack``, ``w1_to_samples``, ``premise`` and ``theorem_violated`` (bool).

@@ -242,7 +242,13 @@ def run(
     save: Optional[str],
     set: Any,
     steps: bool,
-) -> Tuple[str, List[Tuple[str, Dict[str, np.ndarray]]]]: ...
+) -> Tuple[str, List[Tuple[str, Dict[str, np.ndarray]]]]:
+    """The summary JSON and, per controller, its per-step arrays: ``time`` (T,),
+    ``state`` (T, n), ``guarded_point`` (T, 3) (the world position of the point
+    the barriers act on), ``u``, ``u_nom`` (T, m), ``status`` (T,), and per
+    obstacle (T, J) ``risk``, ``h``, ``p_true``, ``clearance``, ``slack``,
+    ``w1_to_samples``, ``premise``, ``theorem_violated``."""
+    ...
 def batch(
     spec: Any, jobs: Optional[int], shard: Optional[Tuple[int, int]], out: Optional[str], report: bool
 ) -> Tuple[str, str, Optional[str]]: ...

@@ -35,6 +35,17 @@ def test_mjcf_scenario_runs_from_python(scenario, model):
     steps = dr.steps
     assert steps["state"].shape[1] == 4
     assert np.nanmin(steps["clearance"]) == pytest.approx(dr.summary["min_clearance_m"])
+    # The guarded point (the site) in the world, one row a step.
+    point = steps["guarded_point"]
+    assert point.shape == (len(steps["time"]), 3)
+    assert np.isfinite(point).all()
+    if scenario == "point-mass.toml":
+        # The site is the body's origin, 0.1 m up, moved by the two slides.
+        np.testing.assert_allclose(point[:, :2], steps["state"][:, :2], atol=1e-12)
+        np.testing.assert_allclose(point[:, 2], 0.1, atol=1e-12)
+    else:
+        # The arm's end effector, at its links' reach from the shoulder.
+        assert np.ptp(point[:, 0]) > 0.01 and np.ptp(point[:, 2]) < 1e-9
 
 
 def test_mjcf_filter_from_a_scenario_file():

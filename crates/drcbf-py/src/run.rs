@@ -155,6 +155,7 @@ struct Trace {
     j: usize,
     time: Vec<f64>,
     state: Vec<f64>,
+    guarded_point: Vec<f64>,
     u: Vec<f64>,
     u_nom: Vec<f64>,
     status: Vec<f64>,
@@ -196,6 +197,7 @@ impl Observer for Traces {
         t.j = d.obstacles.len();
         t.time.push(v.time_secs);
         t.state.extend_from_slice(v.state);
+        t.guarded_point.extend_from_slice(&v.guarded_point);
         t.u.extend_from_slice(&d.u);
         // The nominal has the input's length, or is empty for `none`'s steps.
         if d.u_nom.len() == d.u.len() {
@@ -229,6 +231,7 @@ impl Trace {
         let (s, n, m, j) = (self.steps, self.n, self.m, self.j);
         d.set_item("time", array1(py, self.time))?;
         d.set_item("state", array2(py, self.state, s, n)?)?;
+        d.set_item("guarded_point", array2(py, self.guarded_point, s, 3)?)?;
         d.set_item("u", array2(py, self.u, s, m)?)?;
         d.set_item("u_nom", array2(py, self.u_nom, s, m)?)?;
         d.set_item("status", array1(py, self.status))?;
@@ -279,7 +282,11 @@ fn interruptible<T: Send>(
 }
 
 /// Runs the scenario's episodes (one per controller of `compare`, else the
-/// scenario's filter): `(summary JSON, [(label, per-step arrays)])`.
+/// scenario's filter): `(summary JSON, [(label, per-step arrays)])`. The arrays
+/// are `time`, `state`, `guarded_point` (steps × 3: the world position of the
+/// point the barriers act on), `u`, `u_nom`, `status`, and per obstacle `risk`,
+/// `h`, `p_true`, `clearance`, `slack`, `w1_to_samples`, `premise`,
+/// `theorem_violated`.
 #[pyfunction]
 #[pyo3(signature = (scenario, compare, seed, save, set, steps))]
 pub(crate) fn run<'py>(
