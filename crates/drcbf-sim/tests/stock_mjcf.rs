@@ -159,7 +159,7 @@ fn the_guarded_point_is_a_body_and_bad_names_list_what_exists() {
     .expect_err("no such body");
     let text = err.to_string();
     assert!(
-        text.contains("no body `fingertp`") && text.contains("fingertip") && text.contains("body1"),
+        text.contains("no body `fingertp` (its bodies: world, body0, body1, fingertip, target)"),
         "{text}"
     );
 }
@@ -195,4 +195,23 @@ fn stock_models_run_unmodified_and_the_dr_filter_keeps_them_clear() {
             assert_eq!(dr.steps_violating, 0, "{file} seed {seed}");
         }
     }
+}
+
+/// A state of the wrong length is refused before anything runs, with the layout
+/// spelled out by joint name.
+#[test]
+fn a_wrong_state_length_names_the_joints() {
+    use drcbf_core::filter::FilterKind;
+    use drcbf_sim::episode::{run_episode, NoObserver};
+    let mut scn = scenario("gymnasium-reacher.toml");
+    scn.initial_state = vec![0.0; 4];
+    let shared = elsewhere(|| load_model(&scn)).expect("model");
+    let e = run_episode(&scn, FilterKind::Cbf, "cbf", &shared, &mut NoObserver)
+        .expect_err("a 4-entry state for an 8-entry model")
+        .to_string();
+    assert!(
+        e.contains("initial_state has 4 entries")
+            && e.contains("has 8: qpos of the joints joint0, joint1, target_x, target_y (4 entries), then qvel (4)"),
+        "{e}"
+    );
 }

@@ -170,7 +170,8 @@ pub enum MjcfError {
     /// No site (body, geom) of that name; `available` lists the names the model has
     /// of that kind.
     #[error(
-        "model {source_name}: no {kind} `{site}` (its {kind}s: {})",
+        "model {source_name}: no {kind} `{site}` (its {}: {})",
+        plural(kind),
         list_names(available)
     )]
     UnknownSite {
@@ -193,6 +194,14 @@ pub enum MjcfError {
         /// What the valid range is.
         reason: &'static str,
     },
+}
+
+/// `sites`, `bodies`, `geoms`.
+fn plural(kind: &str) -> String {
+    match kind {
+        "body" => "bodies".to_string(),
+        k => format!("{k}s"),
+    }
 }
 
 /// `a, b, c` (the first 30, then how many more), or `none` for an empty list.
