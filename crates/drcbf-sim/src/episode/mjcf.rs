@@ -42,6 +42,13 @@ pub(crate) fn controller_model(
     }
     .map_err(|e| EpisodeError::Mismatch(e.to_string()))?;
     let (n, m_in) = (model.state_dim(), model.input_dim());
+    let (want_n, want_m) = (shared.state_dim(), shared.index().actuators.len());
+    if (n, m_in) != (want_n, want_m) {
+        return Err(EpisodeError::Mismatch(format!(
+            "the controller's model {path} has state {n} and {m_in} inputs, the simulated {} has {want_n} and {want_m}",
+            shared.source_name()
+        )));
+    }
     if scn.initial_state.len() != n {
         return Err(EpisodeError::Mismatch(format!(
             "initial_state has {} entries, but the state of {} has {n}: qpos of the joints {} ({} entries), then qvel ({})",
@@ -50,13 +57,6 @@ pub(crate) fn controller_model(
             model.joint_names().join(", "),
             shared.model().nq(),
             shared.model().nv(),
-        )));
-    }
-    let (want_n, want_m) = (shared.state_dim(), shared.index().actuators.len());
-    if (n, m_in) != (want_n, want_m) {
-        return Err(EpisodeError::Mismatch(format!(
-            "the controller's model {path} has state {n} and {m_in} inputs, the simulated {} has {want_n} and {want_m}",
-            shared.source_name()
         )));
     }
     Ok(model)
