@@ -229,3 +229,18 @@ fn the_budgeted_episode_is_the_same_episode_and_times_every_step() {
         assert!(d > std::time::Duration::ZERO, "{phase}: {budget:?}");
     }
 }
+
+/// The unicycle's episodes have no nominal input: min-norm (the default when `[qp]` is
+/// left out) is refused before the first step, with what to set instead — not an
+/// episode that fails at step 0 with a missing `u_nom`.
+#[test]
+fn a_unicycle_episode_with_min_norm_is_refused_saying_what_to_set() {
+    let scn = Scenario::builtin("dubins", &["qp.objective=\"min-norm\"".to_string()]).unwrap();
+    let shared = load_model(&scn).unwrap();
+    for kind in [FilterKind::None, FilterKind::DrCbf] {
+        let e = run_episode(&scn, kind, kind.as_str(), &shared, &mut NoObserver)
+            .expect_err("min-norm without a nominal")
+            .to_string();
+        assert!(e.contains("set [qp] objective = \"clf\""), "{e}");
+    }
+}

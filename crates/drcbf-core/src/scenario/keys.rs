@@ -174,7 +174,7 @@ keys! {
     FILTER_SLACK_PENALTY = "filter.slack_penalty", "float", "-", FilterConfig::SLACK_PENALTY_RULE, "", Serde, "penalty M of the relaxed QP's slack";
     FILTER_REUSE_SOLVER = "filter.reuse_solver", "bool", "-", Rule::Any, "", Serde, "update Clarabel in place between steps";
     FILTER_QP_SOLVER = "filter.qp_solver", "\"active-set\" | \"clarabel\"", "-", Rule::Any, "", Serde, "the QP solver tried first";
-    QP_OBJECTIVE = "qp.objective", "\"clf\" | \"min-norm\"", "-", Rule::Any, "min-norm needs a nominal: not the unicycle's go-to-goal", Serde, "the paper's CLF-CBF QP, or the minimally invasive ‖u − u_nom‖²";
+    QP_OBJECTIVE = "qp.objective", "\"clf\" | \"min-norm\"", "-", Rule::Any, "an episode of the unicycle needs clf (it has no nominal); a filter stepped with u_nom takes min-norm", Serde, "the paper's CLF-CBF QP, or the minimally invasive ‖u − u_nom‖²";
     QP_Q_U = "qp.q_u", "[float, …]", "-", FilterConfig::Q_U_RULE, "one per input, or none (ones)", Serde, "diagonal of Q (CLF)";
     QP_Q_DELTA = "qp.q_delta", "float", "-", FilterConfig::Q_DELTA_RULE, "", Serde, "weight of δ² (CLF)";
     QP_CLF_RATE = "qp.clf_rate", "float", "1/s", FilterConfig::CLF_RATE_RULE, "", Serde, "CLF rate γ";

@@ -302,13 +302,6 @@ impl Scenario {
                 }
             }
             QpObjective::MinNorm => {
-                if self.robot == Robot::Unicycle {
-                    return Err(self.invalid(
-                        "qp.objective",
-                        "min-norm",
-                        "the unicycle has no nominal input to stay close to: use objective = \"clf\" (min-norm is the default when [qp] is left out)",
-                    ));
-                }
                 if self.robot == Robot::PlanarQuadcopter && self.reference.is_none() {
                     return Err(self.invalid(
                         "reference",

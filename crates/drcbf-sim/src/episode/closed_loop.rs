@@ -82,6 +82,15 @@ impl Episode {
     /// The filter and a fresh plant at the scenario's start, and the loop's buffers.
     fn new(scn: &Scenario, kind: FilterKind, shared: &SharedModel) -> Result<Self, EpisodeError> {
         let seed = scn.seed;
+        if scn.robot == drcbf_core::dynamics::Robot::Unicycle
+            && scn.qp.objective == drcbf_core::scenario::QpObjective::MinNorm
+        {
+            // The unicycle's episodes have no nominal input; a filter stepped with
+            // the caller's own `u_nom` (Python, the library) may use min-norm.
+            return Err(EpisodeError::Mismatch(
+                "qp.objective = \"min-norm\" (the default when [qp] is left out): the unicycle's episodes have no nominal input to stay close to; set [qp] objective = \"clf\"".into(),
+            ));
+        }
         let filter = build_filter(scn, kind, shared, seed)?;
         let mut plant = shared.spawn()?;
         plant.set_control_delay(scn.mismatch.control_delay_steps as usize);
