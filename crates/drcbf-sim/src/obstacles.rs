@@ -200,6 +200,77 @@ pub fn place_obstacles_with(
     Ok(())
 }
 
+/// A sphere obstacle at a world position (an MJCF robot's 3-D obstacle).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SphereObstacleSpec {
+    /// Geom name, as for [`ObstacleSpec::name`].
+    pub name: String,
+    /// Centre `(x, y, z)` in world coordinates (m).
+    pub centre: [f64; 3],
+    /// Radius (m), > 0.
+    pub radius_m: f64,
+}
+
+/// Adds one sphere geom per obstacle to the world body of `spec`, at `centre` in world
+/// coordinates (never in the obstacle frame), type sphere, `size[0]` = its radius: in
+/// class [`OBSTACLE_CLASS`] when the model has one (its contact bits and colour), else
+/// as [`place_obstacles_with`] makes its pillars (every contact bit, group 0, the
+/// obstacle colour). Call it after [`place_obstacles_with`] (which clears the
+/// placeholders); `placed` are the discs that call placed, checked for duplicate
+/// names.
+///
+/// # Errors
+/// [`SimError::BadObstacle`] for a bad or duplicate name, a non-finite centre or a
+/// radius that is not finite and > 0 (checked before `spec` changes), or a name MuJoCo
+/// refuses.
+pub fn place_spheres(
+    spec: &mut MjSpec,
+    spheres: &[SphereObstacleSpec],
+    placed: &[ObstacleSpec],
+) -> Result<(), SimError> {
+    let mut seen: Vec<ObstacleSpec> = placed.to_vec();
+    for o in spheres {
+        let flat = ObstacleSpec {
+            name: o.name.clone(),
+            centre: [o.centre[0], o.centre[1]],
+            radius_m: o.radius_m,
+        };
+        validate(&flat, &seen)?;
+        if !o.centre[2].is_finite() {
+            return Err(bad_name(
+                &o.name,
+                &format!("centre {:?} must be finite", o.centre),
+            ));
+        }
+        seen.push(flat);
+    }
+    let with_class = spec.default(OBSTACLE_CLASS).is_some();
+    for o in spheres {
+        let world = spec.world_body_mut();
+        let geom = if with_class {
+            world
+                .add_geom_with_class(OBSTACLE_CLASS)
+                .map_err(|e| bad_name(&o.name, &e.to_string()))?
+        } else {
+            world.add_geom()
+        };
+        geom.set_name(&o.name)
+            .map_err(|e| bad_name(&o.name, &e.to_string()))?;
+        let mut size = *geom.size();
+        size[0] = o.radius_m;
+        geom.set_type(MjtGeomBase::mjGEOM_SPHERE);
+        if !with_class {
+            geom.set_contype(OBSTACLE_CONTACT_BITS);
+            geom.set_conaffinity(OBSTACLE_CONTACT_BITS);
+            geom.set_group(0);
+            geom.set_material("");
+            geom.with_rgba(OBSTACLE_RGBA);
+        }
+        geom.with_pos(o.centre).with_size(size);
+    }
+    Ok(())
+}
+
 fn bad_name(name: &str, problem: &str) -> SimError {
     SimError::BadObstacle {
         name: name.to_string(),

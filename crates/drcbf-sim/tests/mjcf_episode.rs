@@ -111,11 +111,27 @@ fn mjcf_scenarios_refuse_what_they_do_not_support_in_one_line() {
     let e = err(&[
         "obstacles=[{kind=\"uncertain-centre\", name=\"o\", centre=[1.0, 1.0], radius=0.2}]",
     ]);
-    assert!(e.contains("circles on its site"), "{e}");
-    let e = err(&["goal.state=[1.0, 2.0, 3.0]"]);
-    assert!(e.contains("position (x, y) of its guarded point"), "{e}");
-    let e = err(&["initial_state=[0.0, 0.0, 0.0]"]);
+    assert!(e.contains("spheres (x, y, z) on its guarded point"), "{e}");
+    let e = err(&["goal.state=[1.0, 2.0, 3.0, 4.0]"]);
+    assert!(
+        e.contains("(x, y) or (x, y, z) of its guarded point"),
+        "{e}"
+    );
+    let e = err(&["initial_state=[0.0]"]);
     assert!(e.contains("(qpos, qvel)"), "{e}");
+    // A sphere is for a robot with a 3-D point.
+    let dubins = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../drcbf-core/scenarios/dubins.toml");
+    let e = Scenario::from_file(
+        &dubins,
+        &[
+            "obstacles=[{kind=\"sphere\", name=\"o\", centre=[1.0, 1.0, 0.5], radius=0.2}]"
+                .to_string(),
+        ],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("3-D position"), "{e}");
     let e = err(&["robot=\"unicycle\""]);
     assert!(e.contains("needs robot = \"mjcf\""), "{e}");
     // The physics layer: a site the model does not have, a model of another size.
@@ -144,18 +160,23 @@ fn mjcf_scenarios_refuse_what_they_do_not_support_in_one_line() {
 }
 
 #[test]
-fn a_free_joint_robot_is_refused_naming_the_joint() {
-    // The diff-drive's MJCF has a free joint: not a (qpos, qvel) robot of hinges and
-    // slides.
+fn a_robot_of_another_state_length_is_refused_naming_it() {
+    // The quadrotor's MJCF has a free joint: (qpos, qvel) has 7 + 6 entries, not the
+    // point mass's 4.
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../drcbf-core/scenarios/point-mass.toml");
-    let set = vec![format!(
-        "model=\"{}\"",
-        drcbf_testkit::model_path("diffdrive.xml")
-    )];
+    let set = vec![
+        format!("model=\"{}\"", drcbf_testkit::model_path("quadrotor.xml")),
+        "mjcf.site=\"centre\"".to_string(),
+    ];
     let scn = Scenario::from_file(&path, &set).unwrap();
-    let e = load_model(&scn).unwrap_err().to_string();
-    assert!(e.contains("root") && e.contains("hinges or slides"), "{e}");
+    let e = match load_model(&scn) {
+        Ok(shared) => run_episode(&scn, FilterKind::Cbf, "cbf", &shared, &mut NoObserver)
+            .unwrap_err()
+            .to_string(),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("state") && e.contains("13"), "{e}");
 }
 
 #[test]
@@ -224,4 +245,152 @@ fn a_scenario_file_finds_its_models_beside_it() {
         assert!(std::path::Path::new(&scn.model).is_file(), "{}", scn.model);
         load_model(&scn).unwrap();
     }
+}
+
+/// The shipped 3-D quadrotor at `seed`.
+fn quadrotor(seed: u64) -> Scenario {
+    scenario(
+        "quadrotor.toml",
+        "quadrotor.xml",
+        &[&format!("seed={seed}")],
+    )
+}
+
+#[test]
+fn the_quadrotor_flies_past_the_spheres_with_the_dr_filter() {
+    // The unfiltered quadrotor flies into the first sphere; the vanilla CBF passes
+    // under it at its rim, with steps whose true violation probability exceeds
+    // 1 − α; the high-order DR-CBF reaches the goal with none, on every seed.
+    let none = run(&quadrotor(1), FilterKind::None);
+    assert_eq!(none.outcome, Outcome::Collision, "{none:?}");
+    for seed in 1..=5 {
+        let scn = quadrotor(seed);
+        let cbf = run(&scn, FilterKind::Cbf);
+        let dr = run(&scn, FilterKind::HoDrCbfExact);
+        for s in [&cbf, &dr] {
+            assert_eq!(s.outcome, Outcome::Goal, "seed {seed}: {s:?}");
+            assert_eq!(s.collision_steps, 0, "seed {seed}: {s:?}");
+        }
+        assert!(cbf.steps_violating > 0, "seed {seed}: {cbf:?}");
+        assert_eq!(dr.steps_violating, 0, "seed {seed}: {dr:?}");
+        assert!(dr.max_p_violation <= 0.05, "seed {seed}: {dr:?}");
+        assert!(
+            dr.min_clearance_m > cbf.min_clearance_m + 0.03,
+            "seed {seed}: DR {} vs CBF {}",
+            dr.min_clearance_m,
+            cbf.min_clearance_m
+        );
+        eprintln!(
+            "quadrotor seed {seed}: cbf clearance {:.4} m, {} steps > 1 − α (max P_true {:.4}); ho-dr-cbf clearance {:.4} m, max P_true {:.4}, goal at {:?} s",
+            cbf.min_clearance_m,
+            cbf.steps_violating,
+            cbf.max_p_violation,
+            dr.min_clearance_m,
+            dr.max_p_violation,
+            dr.time_to_goal_secs
+        );
+    }
+}
+
+#[test]
+fn a_filtered_quadrotor_episode_replays_bit_for_bit_through_mujoco() {
+    // The states the episode read and the inputs its filter chose, replayed on a fresh
+    // data of the simulated model with mj_step alone: the same states, bit for bit.
+    let scn = quadrotor(1);
+    let shared = load_model(&scn).unwrap();
+    #[derive(Default)]
+    struct Trace(Vec<(Vec<f64>, Vec<f64>)>);
+    impl drcbf_sim::episode::Observer for Trace {
+        fn on_step(&mut self, v: &drcbf_sim::episode::StepView<'_>) {
+            self.0.push((v.state.to_vec(), v.diag.u.clone()));
+        }
+    }
+    let mut trace = Trace::default();
+    let s = run_episode(
+        &scn,
+        FilterKind::HoDrCbfExact,
+        "ho-dr-cbf",
+        &shared,
+        &mut trace,
+    )
+    .unwrap();
+    assert_eq!(s.outcome, Outcome::Goal, "{s:?}");
+    let substeps = shared.substeps_for(scn.control_dt_secs).unwrap();
+    let model = std::sync::Arc::clone(shared.model());
+    let (nq, nu) = (model.nq() as usize, model.nu() as usize);
+    let range = model.actuator_ctrlrange().to_vec();
+    let mut d = mujoco_rs::prelude::MjData::new(model);
+    d.qpos_mut().copy_from_slice(&scn.initial_state[..nq]);
+    d.qvel_mut().copy_from_slice(&scn.initial_state[nq..]);
+    d.forward();
+    let mut replayed = 0;
+    for (k, (state, u)) in trace.0.iter().enumerate() {
+        let now: Vec<f64> = d.qpos().iter().chain(d.qvel()).copied().collect();
+        assert!(
+            now.iter()
+                .zip(state)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "step {k}: replayed {now:?}, episode {state:?}"
+        );
+        for a in 0..nu {
+            d.ctrl_mut()[a] = u[a].clamp(range[a][0], range[a][1]);
+        }
+        for _ in 0..substeps {
+            d.step();
+        }
+        replayed += 1;
+    }
+    eprintln!("quadrotor: {replayed} steps replayed bit for bit ({substeps} substeps each)");
+    assert!(replayed > 100);
+}
+
+/// The shipped quadrotor with its guarded point `[mjcf] site = "centre"` replaced by
+/// `line` (written beside a scratch copy of the file).
+fn quadrotor_with_point(line: &str, extra: &[&str]) -> Scenario {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../drcbf-core/scenarios/quadrotor.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let edited = text.replace("site = \"centre\"", line);
+    assert_ne!(edited, text, "the edit applied");
+    let dir = drcbf_testkit::scratch!("quadrotor-point");
+    let file = dir.join(format!("{}.toml", line.len()));
+    std::fs::write(&file, edited).unwrap();
+    let mut set = vec![format!(
+        "model=\"{}\"",
+        drcbf_testkit::model_path("quadrotor.xml")
+    )];
+    set.extend(extra.iter().map(|s| s.to_string()));
+    Scenario::from_file(&file, &set).unwrap()
+}
+
+#[test]
+fn the_guarded_point_can_be_a_body_or_a_geom() {
+    // The site `centre`, the body's origin and the hub geom's centre are one point:
+    // the same episode, to the bit; an unknown body is refused listing the bodies.
+    let site = run(&quadrotor(1), FilterKind::Cbf);
+    for line in ["body = \"quadrotor\"", "geom = \"hub\""] {
+        let scn = quadrotor_with_point(line, &["mjcf.point_radius_m=0.22"]);
+        let s = run(&scn, FilterKind::Cbf);
+        assert_eq!(s.outcome, site.outcome, "{line}");
+        assert_eq!(
+            s.min_clearance_m.to_bits(),
+            site.min_clearance_m.to_bits(),
+            "{line}"
+        );
+        assert_eq!(s.steps_violating, site.steps_violating, "{line}");
+        assert_eq!(
+            s.control_effort.to_bits(),
+            site.control_effort.to_bits(),
+            "{line}"
+        );
+    }
+    let scn = quadrotor_with_point("body = \"frame\"", &[]);
+    let shared = load_model(&scn).unwrap();
+    let e = run_episode(&scn, FilterKind::Cbf, "cbf", &shared, &mut NoObserver)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("no body `frame`") && e.contains("quadrotor"),
+        "{e}"
+    );
 }

@@ -1,6 +1,6 @@
-//! What the MJCF-derived model refuses, each refusal naming the element: free and
-//! ball joints, actuators not affine in their control, unlimited controls, force
-//! limits (when asked to) and constraints (unless the options allow them). The models it accepts
+//! What the MJCF-derived model refuses, each refusal naming the element: actuators
+//! not affine in their control, unlimited controls, force limits (when asked to) and
+//! constraints (unless the options allow them); free and ball joints it accepts. The models it accepts
 //! are checked against closed forms and MuJoCo in `mjcf_model/`.
 
 use drcbf_core::dynamics::ControlAffine;
@@ -13,13 +13,19 @@ mod mjcf_common;
 use mjcf_common::point_mass_variant;
 
 #[test]
-fn diffdrive_is_refused_for_its_free_joint() {
-    let err = MjcfModel::from_path(model_path("diffdrive.xml")).expect_err("free joint");
-    eprintln!("diff-drive: {err}");
-    assert!(
-        matches!(&err, MjcfError::UnsupportedJoint { joint, kind: "free", .. } if joint == "root"),
-        "{err:?}"
-    );
+fn the_diffdrive_derives_with_its_free_joint() {
+    // A free joint (7 qpos, 6 qvel) and two wheel hinges: the state is (qpos, qvel).
+    let model = MjcfModel::from_path_with(
+        model_path("diffdrive.xml"),
+        &MjcfOptions {
+            force_limits: drcbf_sim::mjcf::ForceLimits::Ignore,
+            ..MjcfOptions::default()
+        },
+    )
+    .expect("free joint accepted");
+    assert_eq!((model.qpos_dim(), model.dofs()), (9, 8));
+    assert_eq!(model.state_dim(), 17);
+    assert_eq!(model.joint_names()[0], "root");
 }
 
 fn refused(xml: &str, label: &str) -> MjcfError {
@@ -29,22 +35,28 @@ fn refused(xml: &str, label: &str) -> MjcfError {
 }
 
 #[test]
-fn free_and_ball_joints_are_refused_by_name() {
+fn free_and_ball_joints_are_accepted_with_their_quaternions() {
     let free = r#"<mujoco><worldbody><body><freejoint name="root"/>
         <geom type="sphere" size="0.1"/></body></worldbody>
         <actuator><motor joint="root" gear="1 0 0 0 0 0" ctrlrange="-1 1"/></actuator></mujoco>"#;
-    let err = refused(free, "free joint");
-    assert!(
-        matches!(&err, MjcfError::UnsupportedJoint { joint, kind: "free", .. } if joint == "root")
+    let model = MjcfModel::from_xml(free, "free joint").expect("free joint");
+    assert_eq!(
+        (model.qpos_dim(), model.dofs(), model.state_dim()),
+        (7, 6, 13)
     );
-    assert!(err.to_string().contains("`root`"));
     let ball = r#"<mujoco><worldbody><body><joint name="hip" type="ball"/>
-        <geom type="sphere" size="0.1"/></body></worldbody>
+        <geom type="sphere" size="0.1" pos="0 0 -0.3"/></body></worldbody>
         <actuator><motor joint="hip" gear="1 0 0" ctrlrange="-1 1"/></actuator></mujoco>"#;
-    let err = refused(ball, "ball joint");
-    assert!(
-        matches!(&err, MjcfError::UnsupportedJoint { joint, kind: "ball", .. } if joint == "hip")
+    let model = MjcfModel::from_xml(ball, "ball joint").expect("ball joint");
+    assert_eq!(
+        (model.qpos_dim(), model.dofs(), model.state_dim()),
+        (4, 3, 7)
     );
+    assert_eq!(model.free_joint(), None);
+    // The quaternion rate at rest orientation: q̇ = ½ (1, 0, 0, 0) ⊗ (0, ω) = ½ (0, ω).
+    let x = nalgebra::DVector::from_column_slice(&[1.0, 0.0, 0.0, 0.0, 0.2, -0.4, 0.6]);
+    let f = model.f(&x);
+    assert_eq!(&f.as_slice()[..4], &[0.0, 0.1, -0.2, 0.3]);
 }
 
 #[test]

@@ -11,6 +11,7 @@
 //! | [`CircularObstacle`] | `ρ² − ‖p − c‖² + w` | additive, `w ∈ ℝ` |
 //! | [`NoisyRimObstacle`] | `ρ² − ‖p − c‖² + σ(x) ξ` | state-dependent scale, `ξ ∈ ℝ` |
 //! | [`UncertainCentreObstacle`] | `ρ² − ‖p − (c + w)‖²` | uncertain centre, `w ∈ ℝ²` |
+//! | [`SphereObstacle`] | `ρ² − ‖p₃ − c‖²` + w, `p₃, c ∈ ℝ³` | additive, `w ∈ ℝ` |
 //!
 //! with the "noisy rim" scale `σ(x) = σ₀ + σ₁ exp(−(‖p − c‖ − ρ)² / (2 b²))`: the
 //! noise is strongest on the obstacle's rim, like the shaded band of the paper's
@@ -21,6 +22,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::ParamError;
+
+mod sphere;
+pub use sphere::SphereObstacle;
 
 /// How the noise enters `h`; the risk layer uses it to pick its fast path and to
 /// form the state gradient of the support bounds and of the ball radius.
@@ -154,6 +158,16 @@ pub enum BarrierSpec {
         /// Radius \[m\].
         radius: f64,
     },
+    /// A ball in 3-D with additive noise, `h = ρ² − ‖p − c‖² + w` (for a robot with a
+    /// 3-D position: an MJCF robot's point).
+    Sphere {
+        /// Name.
+        name: String,
+        /// Centre `c` \[m\] (world x, y, z).
+        centre: [f64; 3],
+        /// Radius `ρ` \[m\].
+        radius: f64,
+    },
 }
 
 impl BarrierSpec {
@@ -170,9 +184,12 @@ impl BarrierSpec {
                 })
             }
         };
-        let (BarrierSpec::Circle { centre, .. }
-        | BarrierSpec::NoisyRim { centre, .. }
-        | BarrierSpec::UncertainCentre { centre, .. }) = self;
+        let centre: &[f64] = match self {
+            BarrierSpec::Circle { centre, .. }
+            | BarrierSpec::NoisyRim { centre, .. }
+            | BarrierSpec::UncertainCentre { centre, .. } => centre,
+            BarrierSpec::Sphere { centre, .. } => centre,
+        };
         if let Some(c) = centre.iter().find(|c| !c.is_finite()) {
             return Err(ParamError {
                 name: "obstacle.centre",
@@ -230,6 +247,14 @@ impl BarrierSpec {
                     base: CircularObstacle::new(name, *centre, *radius),
                 })
             }
+            BarrierSpec::Sphere {
+                name,
+                centre,
+                radius,
+            } => {
+                check("obstacle.radius", *radius)?;
+                Box::new(SphereObstacle::new(name, *centre, *radius))
+            }
         })
     }
 
@@ -240,7 +265,8 @@ impl BarrierSpec {
         match &mut s {
             BarrierSpec::Circle { radius, .. }
             | BarrierSpec::NoisyRim { radius, .. }
-            | BarrierSpec::UncertainCentre { radius, .. } => *radius += margin,
+            | BarrierSpec::UncertainCentre { radius, .. }
+            | BarrierSpec::Sphere { radius, .. } => *radius += margin,
         }
         s
     }
@@ -250,7 +276,8 @@ impl BarrierSpec {
         match self {
             BarrierSpec::Circle { name, .. }
             | BarrierSpec::NoisyRim { name, .. }
-            | BarrierSpec::UncertainCentre { name, .. } => name,
+            | BarrierSpec::UncertainCentre { name, .. }
+            | BarrierSpec::Sphere { name, .. } => name,
         }
     }
 }

@@ -141,9 +141,9 @@ keys! {
     /// The obstacles' and the gusts' keys (the barrier module enforces the
     /// obstacles' rules).
     OBSTACLES_AND_GUSTS:
-    OBSTACLE_KIND = "obstacles[].kind", "\"circle\" | \"noisy-rim\" | \"uncertain-centre\"", "-", Rule::Any, "", Required, "h = ρ² − ‖r − c‖² + w (circle); + σ(r) ξ with a rim peak (noisy-rim); c + w, w ∈ ℝ² (uncertain-centre)";
+    OBSTACLE_KIND = "obstacles[].kind", "\"circle\" | \"noisy-rim\" | \"uncertain-centre\" | \"sphere\"", "-", Rule::Any, "", Required, "h = ρ² − ‖r − c‖² + w (circle); + σ(r) ξ with a rim peak (noisy-rim); c + w, w ∈ ℝ² (uncertain-centre); r, c ∈ ℝ³ (sphere, MJCF robots)";
     OBSTACLE_NAME = "obstacles[].name", "string", "-", Rule::Any, "unique", Required, "name in tables and recordings";
-    OBSTACLE_CENTRE = "obstacles[].centre", "[float, float]", "m", Rule::Finite, "", Required, "centre c";
+    OBSTACLE_CENTRE = "obstacles[].centre", "[float, float]", "m", Rule::Finite, "[x, y, z] for a sphere", Required, "centre c";
     OBSTACLE_RADIUS = "obstacles[].radius", "float", "m", Rule::Positive, "", Required, "physical radius ρ (the barrier adds the robot's radius)";
     OBSTACLE_SIGMA0 = "obstacles[].sigma0", "float", "-", Rule::NonNegative, "", Required, "base noise scale σ₀ (noisy-rim)";
     OBSTACLE_SIGMA1 = "obstacles[].sigma1", "float", "-", Rule::NonNegative, "", Required, "rim noise scale σ₁ (noisy-rim)";
@@ -195,11 +195,13 @@ keys! {
     MJCF_BODY = "mjcf.body", "string", "-", Rule::Any, "a body of the model; one of site, body, geom", Absent("site or geom"), "a body whose frame origin is the guarded point";
     MJCF_GEOM = "mjcf.geom", "string", "-", Rule::Any, "a geom of the model; one of site, body, geom", Absent("site or body"), "a geom whose centre is the guarded point";
     MJCF_CONTROLLER_MODEL = "mjcf.controller_model", "string", "-", Rule::Any, "an MJCF path", Absent("the simulated model"), "the controller's own MJCF (same joints and actuators)";
-    MJCF_NOMINAL = "mjcf.nominal", "\"site-pd\" | \"joint-pd\"", "-", Rule::Any, "", Serde, "nominal controller";
+    MJCF_NOMINAL = "mjcf.nominal", "\"site-pd\" | \"joint-pd\" | \"quadrotor\"", "-", Rule::Any, "", Serde, "nominal controller";
     MJCF_KP = "mjcf.kp", "float", "1/s²", Rule::InRange(0.0, 1e6), "", Serde, "its proportional gain";
     MJCF_KD = "mjcf.kd", "float", "1/s", Rule::InRange(0.0, 1e6), "", Serde, "its derivative gain";
-    MJCF_Q_TARGET = "mjcf.q_target", "[float, …]", "m, rad", Rule::Finite, "one per joint", Absent("required (joint-pd)"), "joint targets";
+    MJCF_Q_TARGET = "mjcf.q_target", "[float, …]", "m, rad", Rule::Finite, "one per qpos entry", Absent("required (joint-pd)"), "joint targets";
     MJCF_POINT_RADIUS_M = "mjcf.point_radius_m", "float", "m", Rule::NonNegative, "", Absent("a site's size, a geom's bounding radius, a body's geoms' bounding sphere"), "the robot's radius about the guarded point, added to every obstacle";
+    MJCF_ATTITUDE_KP = "mjcf.attitude_kp", "float", "1/s²", Rule::InRange(0.0, 1e6), "quadrotor", Serde, "the quadrotor nominal's attitude gain";
+    MJCF_ATTITUDE_KD = "mjcf.attitude_kd", "float", "1/s", Rule::InRange(0.0, 1e6), "quadrotor", Serde, "the quadrotor nominal's angular-rate gain";
 }
 
 /// The tables whose keys are a noise law's ([`LAW`]).

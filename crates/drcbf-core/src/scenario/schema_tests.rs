@@ -383,6 +383,8 @@ const PROBES: &[(&Key, &str, &[&str])] = &[
     (&k::MJCF_KP, "file:point-mass", &["mjcf.kp=V"]),
     (&k::MJCF_KD, "file:point-mass", &["mjcf.kd=V"]),
     (&k::MJCF_POINT_RADIUS_M, "file:point-mass", &["mjcf.point_radius_m=V"]),
+    (&k::MJCF_ATTITUDE_KP, "file:point-mass", &["mjcf.attitude_kp=V"]),
+    (&k::MJCF_ATTITUDE_KD, "file:point-mass", &["mjcf.attitude_kd=V"]),
     (&k::MJCF_Q_TARGET, "file:point-mass", &["mjcf.nominal='joint-pd'", "mjcf.q_target=[V, 0.0]"]),
 ];
 

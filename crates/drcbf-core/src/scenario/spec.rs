@@ -309,9 +309,10 @@ pub struct Scenario {
 }
 
 /// `[mjcf]`: a robot brought as its MJCF (`robot = "mjcf"`). The controller's
-/// control-affine model is derived from MuJoCo (state `(qpos, qvel)`, input
-/// `ctrl`); each obstacle's barrier acts on the position of `site` in the x–y
-/// plane, `h = ρ² − ‖p_site(q) − c‖² + w`; the goal is a position for that site.
+/// control-affine model is derived from MuJoCo (state `(qpos, qvel)`, `nq + nv`
+/// entries, input `ctrl`); each obstacle's barrier acts on the position of `site`,
+/// `h = ρ² − ‖P p_site(q) − c‖² + w` (a circle: `P` picks world x, y; a sphere:
+/// `P = I₃`); the goal is a position (x, y) or (x, y, z) for that site.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MjcfSpec {
@@ -347,6 +348,12 @@ pub struct MjcfSpec {
     /// a body's origin of the sphere holding its own geoms).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub point_radius_m: Option<f64>,
+    /// The `quadrotor` nominal's attitude gain \[1/s²\]: `ω̇* = kR e_R − kω ω`.
+    #[serde(default = "default_attitude_kp")]
+    pub attitude_kp: f64,
+    /// The `quadrotor` nominal's angular-rate gain \[1/s\].
+    #[serde(default = "default_attitude_kd")]
+    pub attitude_kd: f64,
 }
 
 /// What kind of element an MJCF robot's guarded point is.
@@ -397,6 +404,12 @@ pub enum MjcfNominal {
     SitePd,
     /// Joint-space PD to `q_target`, `τ = M (kp (q* − q) − kd q̇)`.
     JointPd,
+    /// A free-flying body with thrust along its z axis (a quadrotor): the desired
+    /// acceleration `a* = kp (goal − p) − kd ṗ + g e₃` gives the desired body z axis
+    /// `b₃* = a*/‖a*‖` (yaw held at 0), an attitude PD gives the desired angular
+    /// acceleration, and `q̈*` on the free joint's six dofs is `((a*·b₃) b₃ − g e₃, ω̇*)`
+    /// (`b₃` the current body z axis: the thrust pushes along it only).
+    Quadrotor,
 }
 
 fn default_kp() -> f64 {
@@ -404,6 +417,12 @@ fn default_kp() -> f64 {
 }
 fn default_kd() -> f64 {
     4.0
+}
+fn default_attitude_kp() -> f64 {
+    40.0
+}
+fn default_attitude_kd() -> f64 {
+    12.0
 }
 
 /// Size caps of one episode, checked by [`Scenario::validate`] before anything is

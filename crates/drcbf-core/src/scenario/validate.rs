@@ -281,6 +281,14 @@ impl Scenario {
         for o in &self.obstacles {
             o.build()
                 .map_err(|e| self.invalid("obstacles", o.name(), &e.to_string()))?;
+            if matches!(o, crate::barrier::BarrierSpec::Sphere { .. }) && self.robot != Robot::Mjcf
+            {
+                return Err(self.invalid(
+                    "obstacles",
+                    o.name(),
+                    "a sphere needs a robot with a 3-D position (robot = \"mjcf\"); the built-in robots are planar",
+                ));
+            }
         }
         Ok(())
     }
@@ -397,38 +405,44 @@ impl Scenario {
             }
         }
         let n = self.initial_state.len();
-        if n < 2 || !n.is_multiple_of(2) {
+        if n < 2 {
             return Err(self.invalid(
                 "initial_state",
                 &self.initial_state,
-                "an MJCF robot's state is (qpos, qvel): an even number ≥ 2 of entries",
+                "an MJCF robot's state is (qpos, qvel): at least 2 entries",
             ));
         }
         self.check(&k::MJCF_KP, m.kp)?;
         self.check(&k::MJCF_KD, m.kd)?;
+        self.check(&k::MJCF_ATTITUDE_KP, m.attitude_kp)?;
+        self.check(&k::MJCF_ATTITUDE_KD, m.attitude_kd)?;
         if let Some(r) = m.point_radius_m {
             self.check(&k::MJCF_POINT_RADIUS_M, r)?;
         }
         match m.nominal {
             crate::scenario::MjcfNominal::JointPd => {
-                if m.q_target.len() != n / 2 {
+                // One target per qpos entry (n / 2 for hinges and slides; the
+                // episode checks the model's nq).
+                if m.q_target.is_empty() || m.q_target.len() >= n {
                     return Err(self.invalid(
                         k::MJCF_Q_TARGET.key,
                         &m.q_target,
-                        &format!("the joint-pd nominal needs {} joint targets", n / 2),
+                        &format!(
+                            "the joint-pd nominal needs one target per qpos entry (fewer than the state's {n})"
+                        ),
                     ));
                 }
                 self.check_each(&k::MJCF_Q_TARGET, &m.q_target)?;
             }
-            crate::scenario::MjcfNominal::SitePd => {}
+            crate::scenario::MjcfNominal::SitePd | crate::scenario::MjcfNominal::Quadrotor => {}
         }
         match &self.goal {
-            Some(g) if g.state.len() == 2 && g.state.iter().all(|v| v.is_finite()) => {}
+            Some(g) if matches!(g.state.len(), 2 | 3) && g.state.iter().all(|v| v.is_finite()) => {}
             Some(g) => {
                 return Err(self.invalid(
                     "goal.state",
                     &g.state,
-                    "an MJCF robot's goal is a position (x, y) of its guarded point",
+                    "an MJCF robot's goal is a position (x, y) or (x, y, z) of its guarded point",
                 ))
             }
             None if m.nominal == crate::scenario::MjcfNominal::JointPd => {}
@@ -436,7 +450,7 @@ impl Scenario {
                 return Err(self.invalid(
                     "goal",
                     "missing",
-                    "the site-pd nominal needs a goal for the guarded point (or use nominal = \"joint-pd\" with q_target)",
+                    "the site-pd and quadrotor nominals need a goal for the guarded point (or use nominal = \"joint-pd\" with q_target)",
                 ));
             }
         }
@@ -447,15 +461,17 @@ impl Scenario {
                 "an MJCF robot uses the min-norm objective (its nominal is [mjcf].nominal)",
             ));
         }
-        if let Some(o) = self
-            .obstacles
-            .iter()
-            .find(|o| !matches!(o, crate::barrier::BarrierSpec::Circle { .. }))
-        {
+        if let Some(o) = self.obstacles.iter().find(|o| {
+            !matches!(
+                o,
+                crate::barrier::BarrierSpec::Circle { .. }
+                    | crate::barrier::BarrierSpec::Sphere { .. }
+            )
+        }) {
             return Err(self.invalid(
                 "obstacles",
                 o.name(),
-                "an MJCF robot's barriers are circles on its site (kind = \"circle\")",
+                "an MJCF robot's barriers are circles (x, y) or spheres (x, y, z) on its guarded point (kind = \"circle\" or \"sphere\")",
             ));
         }
         if self.reference.is_some() || self.path_following.is_some() || self.tracker.is_some() {

@@ -1,14 +1,16 @@
 //! What an episode is built from: the scenario's model with its obstacles
 //! injected, the barriers inflated by the robot's radius, and the filter.
 
-use drcbf_core::barrier::Barrier;
+use drcbf_core::barrier::{Barrier, BarrierSpec};
 use drcbf_core::dynamics::{ControlAffine, Robot};
 use drcbf_core::filter::{FilterKind, SafetyFilter};
 use drcbf_core::scenario::{Realise, Scenario, BUILTIN_MODELS};
 
 use super::error::EpisodeError;
 use super::mjcf;
-use crate::obstacles::{obstacle_half_height, parse_spec_file, place_obstacles_with};
+use crate::obstacles::{
+    obstacle_half_height, parse_spec_file, place_obstacles_with, place_spheres, SphereObstacleSpec,
+};
 use crate::{parse_spec, ModelLoader, ObstacleSpec, SharedModel};
 
 /// Loads the scenario's model (built-in or file) with its obstacles injected. A file
@@ -36,9 +38,27 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         Some(xml) => parse_spec(xml, &source),
         None => parse_spec_file(path),
     };
+    // Spheres go to their world position; the others are discs (pillars).
+    let spheres: Vec<SphereObstacleSpec> = scn
+        .obstacles
+        .iter()
+        .filter_map(|o| match o {
+            BarrierSpec::Sphere {
+                name,
+                centre,
+                radius,
+            } => Some(SphereObstacleSpec {
+                name: name.clone(),
+                centre: *centre,
+                radius_m: *radius,
+            }),
+            _ => None,
+        })
+        .collect();
     let specs: Vec<ObstacleSpec> = scn
         .obstacles
         .iter()
+        .filter(|o| !matches!(o, BarrierSpec::Sphere { .. }))
         .map(|o| {
             let b = o
                 .build()
@@ -53,13 +73,18 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
             })
         })
         .collect::<Result<_, EpisodeError>>()?;
-    let names: Vec<String> = specs.iter().map(|o| o.name.clone()).collect();
+    let names: Vec<String> = specs
+        .iter()
+        .map(|o| o.name.clone())
+        .chain(spheres.iter().map(|o| o.name.clone()))
+        .collect();
     let kind = scn.robot;
     // `rotor_tau`: the thrust motors' first-order lag (mismatch), set on the spec.
     let load = |rotor_tau: Option<f64>| {
         let mut spec = parse()?;
         let half_height = obstacle_half_height(&mut spec, &source)?;
         place_obstacles_with(&mut spec, &specs, half_height, &source)?;
+        place_spheres(&mut spec, &spheres, &specs)?;
         if let Some(tau) = rotor_tau {
             crate::mismatch::filter_rotors(&mut spec, tau, &source)?;
         }

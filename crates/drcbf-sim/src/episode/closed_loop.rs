@@ -8,7 +8,7 @@ use drcbf_core::filter::{FilterKind, FilterOutput, SafetyFilter, SampleSource};
 use drcbf_core::metrics::{EpisodeEnd, EpisodeMetrics, EpisodeSummary, MetricsStep};
 use drcbf_core::noise::{Noise, SampleAdversary};
 use drcbf_core::outcome::Outcome;
-use drcbf_core::scenario::{Realise, Scenario};
+use drcbf_core::scenario::{Realise, Robot, Scenario};
 
 use super::budget::{clock, lap, StepBudget};
 use super::build::build_filter;
@@ -169,7 +169,7 @@ impl Episode {
         let (position, point) = self.nominal.locate(self.plant.kind(), x);
         self.metrics.on_state(position);
         // Goal check before acting.
-        if reached_goal(scn, position, t, end) {
+        if reached_goal(scn, position, point, t, end) {
             return ControlFlow::Break(());
         }
         let velocity = self.plant.joint_velocity();
@@ -318,11 +318,24 @@ fn fail(end: &mut EpisodeEnd, reason: String) -> ControlFlow<()> {
     ControlFlow::Break(())
 }
 
-/// Whether the position `p` read at `t` is within the goal's tolerance; then `end`
-/// says so.
-fn reached_goal(scn: &Scenario, p: [f64; 2], t: f64, end: &mut EpisodeEnd) -> bool {
+/// Whether the planar position `p` read at `t` is within the goal's tolerance (for an
+/// MJCF robot's 3-D goal, the guarded point `point` in x, y and z); then `end` says so.
+fn reached_goal(
+    scn: &Scenario,
+    p: [f64; 2],
+    point: [f64; 3],
+    t: f64,
+    end: &mut EpisodeEnd,
+) -> bool {
     if let Some(goal) = &scn.goal {
-        let d = ((p[0] - goal.state[0]).powi(2) + (p[1] - goal.state[1]).powi(2)).sqrt();
+        let d2 = if scn.robot == Robot::Mjcf && goal.state.len() == 3 {
+            (0..3)
+                .map(|k| (point[k] - goal.state[k]).powi(2))
+                .sum::<f64>()
+        } else {
+            (p[0] - goal.state[0]).powi(2) + (p[1] - goal.state[1]).powi(2)
+        };
+        let d = d2.sqrt();
         if d < goal.tolerance_m {
             end.outcome = Outcome::Goal;
             end.reason = format!("within {} m of the goal", goal.tolerance_m);

@@ -10,6 +10,8 @@ use drcbf_core::dynamics::ControlAffine;
 use drcbf_core::scenario::{MjcfNominal, MjcfPointKind, MjcfSpec, Scenario, BUILTIN_MODELS};
 
 use super::error::EpisodeError;
+
+mod quadrotor;
 use crate::mjcf::{MjcfModel, PointKind, SiteDisc};
 use crate::SharedModel;
 
@@ -115,8 +117,8 @@ pub(crate) fn point_radius(scn: &Scenario, shared: &SharedModel) -> Result<f64, 
     })
 }
 
-/// One [`SiteDisc`] per obstacle (circles only; the scenario's validation says so),
-/// each inflated by the site's radius.
+/// One [`SiteDisc`] per obstacle (circles in world x–y and spheres in 3-D; the
+/// scenario's validation says so), each inflated by the site's radius.
 pub(crate) fn barriers(
     scn: &Scenario,
     model: &MjcfModel,
@@ -134,8 +136,15 @@ pub(crate) fn barriers(
             } => SiteDisc::on_point(model, name, kind, point_name, *centre, radius + r)
                 .map(|b| Box::new(b) as Box<dyn Barrier>)
                 .map_err(|e| EpisodeError::Mismatch(e.to_string())),
+            BarrierSpec::Sphere {
+                name,
+                centre,
+                radius,
+            } => SiteDisc::sphere(model, name, kind, point_name, *centre, radius + r)
+                .map(|b| Box::new(b) as Box<dyn Barrier>)
+                .map_err(|e| EpisodeError::Mismatch(e.to_string())),
             other => Err(EpisodeError::Mismatch(format!(
-                "obstacle `{}`: an MJCF robot's barriers are circles on its guarded point",
+                "obstacle `{}`: an MJCF robot's barriers are circles or spheres on its guarded point",
                 other.name()
             ))),
         })
@@ -150,33 +159,56 @@ pub(crate) fn position_reader(scn: &Scenario, model: &MjcfModel) -> Result<SiteD
 }
 
 /// The MJCF robot's nominal: a desired joint acceleration `q̈*` (operational-space
-/// PD of the site, or joint-space PD), realised through the derived model
-/// `q̈ = f_q̈(x) + G(x) u` as the least-squares input `u = G⁺ (q̈* − f_q̈)`, clamped
-/// to the input bounds at `x` (`ctrlrange` narrowed by the force limits).
+/// PD of the site, joint-space PD, or a quadrotor's thrust-vector and attitude PD),
+/// realised through the derived model `q̈ = f_q̈(x) + G(x) u` as the least-squares
+/// input `u = G⁺ (q̈* − f_q̈)`, clamped to the input bounds at `x` (`ctrlrange`
+/// narrowed by the force limits).
 pub(crate) struct MjcfNominalController {
     model: MjcfModel,
     reader: SiteDisc,
     kind: MjcfNominal,
     kp: f64,
     kd: f64,
-    goal: [f64; 2],
+    /// The site's target: (x, y), or (x, y, z) (z = 0 for a planar goal).
+    goal: [f64; 3],
     q_target: Vec<f64>,
+    /// The quadrotor nominal's body (see [`quadrotor`]).
+    flyer: Option<quadrotor::Flyer>,
 }
 
 impl MjcfNominalController {
     /// The scenario's nominal on the controller's `model`.
     pub(crate) fn new(scn: &Scenario, model: &MjcfModel) -> Result<Self, EpisodeError> {
         let m = spec(scn)?;
-        // The joint-space nominal needs no goal; the site-pd one's is checked by the
-        // scenario's validation.
-        let goal = match (&scn.goal, m.nominal) {
-            (Some(g), _) if g.state.len() == 2 => [g.state[0], g.state[1]],
-            (None, MjcfNominal::JointPd) => [f64::NAN; 2],
-            _ => {
-                return Err(EpisodeError::Mismatch(
-                    "an MJCF robot's goal is a position (x, y) of its guarded point".into(),
-                ))
-            }
+        // The joint-space nominal needs no goal; the others' is checked by the
+        // scenario's validation. A planar goal has z = 0 (unread but by the quadrotor).
+        let goal =
+            match (&scn.goal, m.nominal) {
+                (Some(g), _) if matches!(g.state.len(), 2 | 3) => [
+                    g.state[0],
+                    g.state[1],
+                    g.state.get(2).copied().unwrap_or(0.0),
+                ],
+                (None, MjcfNominal::JointPd) => [f64::NAN; 3],
+                _ => return Err(EpisodeError::Mismatch(
+                    "an MJCF robot's goal is a position (x, y) or (x, y, z) of its guarded point"
+                        .into(),
+                )),
+            };
+        if m.nominal == MjcfNominal::JointPd && m.q_target.len() != model.qpos_dim() {
+            return Err(EpisodeError::Mismatch(format!(
+                "mjcf.q_target has {} entries; {} has {} qpos entries",
+                m.q_target.len(),
+                model.source_name(),
+                model.qpos_dim()
+            )));
+        }
+        let flyer = match m.nominal {
+            MjcfNominal::Quadrotor => Some(
+                quadrotor::Flyer::new(model, m.attitude_kp, m.attitude_kd)
+                    .map_err(EpisodeError::Mismatch)?,
+            ),
+            _ => None,
         };
         Ok(Self {
             model: model.clone(),
@@ -186,18 +218,35 @@ impl MjcfNominalController {
             kd: m.kd,
             goal,
             q_target: m.q_target.clone(),
+            flyer,
         })
     }
 
     /// The nominal input at the controller's state `x` into `out`.
     pub(crate) fn control(&self, x: &[f64], out: &mut Vec<f64>) {
-        let n = x.len();
-        let nv = n / 2;
-        let (q, qd) = (&x[..nv], DVector::from_column_slice(&x[nv..]));
+        let (nq, nv) = (self.model.qpos_dim(), self.model.dofs());
+        let (q, qd) = (&x[..nq], DVector::from_column_slice(&x[nq..]));
         let acc = match self.kind {
-            MjcfNominal::JointPd => DVector::from_fn(nv, |i, _| {
-                self.kp * (self.q_target[i] - q[i]) - self.kd * qd[i]
-            }),
+            MjcfNominal::Quadrotor => {
+                let (p, jac) = self.reader.site_kinematics(x);
+                let j = DMatrix::from_fn(3, nv, |r, c| jac[r * nv + c]);
+                let v = &j * &qd;
+                let gains = quadrotor::PositionGains {
+                    kp: self.kp,
+                    kd: self.kd,
+                    goal: self.goal,
+                };
+                match &self.flyer {
+                    Some(fl) => fl.acceleration(x, p, [v[0], v[1], v[2]], &gains, nq, nv),
+                    None => DVector::zeros(nv),
+                }
+            }
+            MjcfNominal::JointPd => {
+                // q_target ⊖ q (MuJoCo's difference of positions: quaternions too).
+                let mut err = vec![0.0; nv];
+                self.model.qpos_difference(q, &self.q_target, &mut err);
+                DVector::from_fn(nv, |i, _| self.kp * err[i] - self.kd * qd[i])
+            }
             MjcfNominal::SitePd => {
                 let (p, jac) = self.reader.site_kinematics(x);
                 // The planar rows (world x, y) of the translational Jacobian.
@@ -220,8 +269,8 @@ impl MjcfNominalController {
         let m = g.ncols();
         let (mut lo, mut hi) = (DVector::zeros(m), DVector::zeros(m));
         self.model.input_bounds_at(&xv, &mut lo, &mut hi);
-        let f_acc = f.rows(nv, nv).into_owned();
-        let g_acc = g.rows(nv, nv).into_owned();
+        let f_acc = f.rows(nq, nv).into_owned();
+        let g_acc = g.rows(nq, nv).into_owned();
         let u = g_acc
             .pseudo_inverse(1e-9)
             .map(|gp| gp * (acc - f_acc))

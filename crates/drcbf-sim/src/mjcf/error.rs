@@ -81,15 +81,15 @@ pub enum MjcfError {
         /// `degrees of freedom` or `actuators`.
         what: &'static str,
     },
-    /// A free or ball joint: the state `(qpos, qvel)` needs `nq = nv`, so only hinge
-    /// and slide joints.
-    #[error("model {source_name}: joint `{joint}` is a {kind} joint; the derived model takes hinge and slide joints only (state (qpos, qvel) with nq = nv)")]
+    /// Position or velocity coordinates that are not a joint's (e.g. a flex's): the
+    /// state `(qpos, qvel)` is the joints' coordinates in model order.
+    #[error("model {source_name}: {joint} is a {kind} coordinate layout; the derived model takes hinge, slide, ball and free joints only (state (qpos, qvel) laid out joint by joint)")]
     UnsupportedJoint {
         /// The file path or label.
         source_name: String,
         /// The joint's name.
         joint: String,
-        /// `free` or `ball`.
+        /// What was found (`non-joint`).
         kind: &'static str,
     },
     /// An actuator whose force is not affine in its control (or not a function of

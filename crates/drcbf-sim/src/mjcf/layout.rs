@@ -1,10 +1,9 @@
 //! Checking an MJCF against what the derived model can represent, and resolving the
 //! actuators' affine force laws once.
 
-use mujoco_rs::prelude::{
-    MjModel, MjtBias, MjtDisableBit, MjtDyn, MjtGain, MjtJoint, MjtObjBase, MjtTrn,
-};
+use mujoco_rs::prelude::{MjModel, MjtBias, MjtDisableBit, MjtDyn, MjtGain, MjtObjBase, MjtTrn};
 
+use super::joints::{self, JointAdr};
 use super::limits::{self, ForceClip, UndrivenClip};
 use super::{ActuatorIssue, ForceLimits, MjcfError, MjcfOptions};
 
@@ -24,7 +23,12 @@ pub(super) struct Input {
 /// What the derived model reads from its MuJoCo model on each evaluation.
 #[derive(Debug, Clone)]
 pub(super) struct Layout {
+    /// `qpos` entries (`nq = nv` for hinges and slides; 7 per free and 4 per ball
+    /// joint against 6 and 3 `qvel`).
+    pub(super) nq: usize,
     pub(super) nv: usize,
+    /// Every joint's kind and addresses, in model order.
+    pub(super) joints: Vec<JointAdr>,
     pub(super) inputs: Vec<Input>,
     pub(super) lo: Vec<f64>,
     pub(super) hi: Vec<f64>,
@@ -97,7 +101,7 @@ pub(super) fn build(
             what: "degrees of freedom",
         });
     }
-    let joint_names = joints(model, source_name, nv)?;
+    let (joint_adr, joint_names) = joints::resolve(model, source_name)?;
     let opt = model.opt();
     if opt.disableflags & MjtDisableBit::mjDSBL_ACTUATION as i32 != 0 {
         return Err(MjcfError::ActuationDisabled { source_name: src() });
@@ -171,7 +175,9 @@ pub(super) fn build(
         Vec::new()
     };
     Ok(Layout {
+        nq: model.nq() as usize,
         nv,
+        joints: joint_adr,
         inputs,
         lo,
         hi,
@@ -181,39 +187,6 @@ pub(super) fn build(
         joint_names,
         actuator_names,
     })
-}
-
-/// Hinge and slide joints only (then `qpos` and `qvel` line up one to one).
-fn joints(model: &MjModel, source_name: &str, nv: usize) -> Result<Vec<String>, MjcfError> {
-    let mut names = Vec::with_capacity(model.njnt() as usize);
-    for (j, t) in model.jnt_type().iter().enumerate() {
-        let kind = match t {
-            MjtJoint::mjJNT_FREE => "free",
-            MjtJoint::mjJNT_BALL => "ball",
-            _ => {
-                names.push(name_of(model, MjtObjBase::mjOBJ_JOINT, j));
-                continue;
-            }
-        };
-        return Err(MjcfError::UnsupportedJoint {
-            source_name: source_name.to_string(),
-            joint: name_of(model, MjtObjBase::mjOBJ_JOINT, j),
-            kind,
-        });
-    }
-    // Hinge/slide joints give nq = nv with qposadr = dofadr; anything else (a flex's
-    // own coordinates, say) breaks the one-to-one state layout.
-    let aligned = model.nq() as usize == nv
-        && names.len() == nv
-        && (0..names.len()).all(|j| model.jnt_qposadr()[j] == model.jnt_dofadr()[j]);
-    if !aligned {
-        return Err(MjcfError::UnsupportedJoint {
-            source_name: source_name.to_string(),
-            joint: format!("(nq = {}, nv = {nv}, {} joints)", model.nq(), names.len()),
-            kind: "non-joint",
-        });
-    }
-    Ok(names)
 }
 
 /// Active equality constraints and dry friction act in free motion through the

@@ -2,21 +2,22 @@
 //! through MuJoCo, for the filters of `drcbf-core`.
 //!
 //! - [`MjcfModel`] implements [`ControlAffine`](drcbf_core::dynamics::ControlAffine)
-//!   for a model whose joints are hinges and slides and whose actuators are affine in
-//!   their controls: state `x = (qpos, qvel)`, input `u = ctrl`,
-//!   `f(x) = (q̇, M⁻¹(qfrc_passive − qfrc_bias + qfrc_actuator_bias))`,
+//!   for a model whose joints are hinges, slides, balls or free joints and whose
+//!   actuators are affine in their controls: state `x = (qpos, qvel)` (`nq + nv`
+//!   entries), input `u = ctrl`,
+//!   `f(x) = (d qpos/dt, M⁻¹(qfrc_passive − qfrc_bias + qfrc_actuator_bias))`,
 //!   `g(x) = (0, M⁻¹ momentᵀ diag(gain))`, the input box from `ctrlrange` narrowed
 //!   at each state by the force limits (`u ∈ [(k_lo − bias)/gain, (k_hi − bias)/gain]`
 //!   for a force clipped to `[k_lo, k_hi]`, `gain > 0`).
-//! - [`SiteDisc`] implements [`Barrier`](drcbf_core::barrier::Barrier): a named site
-//!   (an end effector) kept out of a disc in a plane of two world axes, with the
-//!   gradient from the exact site Jacobian.
+//! - [`SiteDisc`] implements [`Barrier`](drcbf_core::barrier::Barrier): a named site,
+//!   body or geom ([`PointKind`]) kept out of a disc in a plane of two world axes or
+//!   out of a ball in 3-D, with the exact `qpos` gradient from the point's Jacobian.
 //!
 //! What is accepted, and what is refused with a typed [`MjcfError`] naming the element:
 //!
 //! | element | accepted | refused |
 //! |---|---|---|
-//! | joints | hinge, slide | free, ball ([`MjcfError::UnsupportedJoint`]) |
+//! | joints | hinge, slide, ball, free (quaternion rate `½ q ⊗ (0, ω)`) | coordinates that are not a joint's, e.g. a flex's ([`MjcfError::UnsupportedJoint`]) |
 //! | actuators | `dyntype` none with `gaintype` fixed or affine and `biastype` none or affine: `motor`, `position`, `velocity`, `damper`, affine `general`; any transmission with one output | activation dynamics (`filter`, `integrator`, `cylinder`, `muscle`, …), muscle / dcmotor / so3 / pid / user gains and biases, delays, plugins, wrapped rotational servo setpoints ([`MjcfError::UnsupportedActuator`] with an [`ActuatorIssue`]) |
 //! | force limits | `forcerange`, and the `actuatorfrcrange` of a joint or tendon one actuator drives, as exact state-dependent input bounds ([`ForceLimits::Exact`], default; a saturated actuator's constant force goes into `f`, its column of `g` is zero and its bounds stay `ctrlrange`); with [`ForceLimits::Ignore`]: the unclipped law | a joint / tendon `actuatorfrcrange` shared by several actuators, or on a joint moved through a tendon or site ([`MjcfError::SharedForceLimit`]); every limit with [`ForceLimits::Refuse`] ([`MjcfError::ForceLimited`]) |
 //! | `ctrlrange` | `ctrllimited` → the input box; unlimited with [`MjcfOptions::unlimited_ctrl`] = `Some(b)` → `[−b, b]` | unlimited by default ([`MjcfError::UnlimitedControl`]) |
@@ -32,10 +33,12 @@
 
 mod error;
 mod forces;
+mod joints;
 mod layout;
 mod limits;
 mod model;
 mod site;
+mod tangent;
 
 pub use error::{ActuatorIssue, MjcfError};
 pub use model::{MjcfModel, MjcfTerms};

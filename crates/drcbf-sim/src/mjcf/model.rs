@@ -11,6 +11,7 @@ use super::forces::{
     actuation_rows, actuator_bias_force, drift_force, input_bounds, set_position, set_velocity,
     solve,
 };
+use super::joints::{qpos_rate, qpos_rate_jacobian};
 use super::layout::{self, Layout};
 use super::{fd_step, MjcfError, MjcfOptions};
 
@@ -48,25 +49,36 @@ struct Work {
     /// `gain_a · moment_a`, one row of `nv` per input, and `M⁻¹` of them.
     rows: Vec<f64>,
     sol: Vec<f64>,
-    /// A perturbed state (`2 nv`).
+    /// A perturbed state (`nq + nv`).
     xs: Vec<f64>,
+    /// The time derivative of `qpos` (`nq`).
+    qdot: Vec<f64>,
 }
 
 /// A control-affine model derived from an MJCF through MuJoCo, for models whose joints
-/// are all hinges or slides and whose actuators are affine in their controls.
+/// are hinges, slides, balls or free joints and whose actuators are affine in their
+/// controls.
 ///
-/// * state `x = (qpos, qvel)` (`n = 2 nv`), input `u = ctrl` (`m = nu`, one per actuator);
-/// * `f(x) = (q̇, M⁻¹(q) (qfrc_passive − qfrc_bias + qfrc_actuator_bias))`,
+/// * state `x = (qpos, qvel)` (`n = nq + nv`; `nq = nv` for hinges and slides, a free
+///   joint has 7 `qpos` and 6 `qvel`, a ball 4 and 3), input `u = ctrl` (`m = nu`, one
+///   per actuator);
+/// * `f(x) = (d qpos/dt, M⁻¹(q) (qfrc_passive − qfrc_bias + qfrc_actuator_bias))`,
 ///   `g(x) = (0, M⁻¹(q) B(q, q̇))` — see [`MjcfTerms`]; MuJoCo's `mj_solveM` applies
-///   `M⁻¹` with the factorisation of `mj_fwdPosition`;
+///   `M⁻¹` with the factorisation of `mj_fwdPosition`. `d qpos/dt` is `q̇` for a hinge
+///   or slide, and for a free joint the world linear velocity (position) and
+///   `½ q ⊗ (0, ω)` (quaternion `q`, `ω` the angular velocity in the body frame, as
+///   MuJoCo's `qvel` holds it; a ball joint has the quaternion part only);
 /// * the input box is `ctrlrange` ([`MjcfOptions::unlimited_ctrl`] for actuators without
 ///   one), narrowed at each state by the actuators' force limits
 ///   ([`input_bounds_at`](ControlAffine::input_bounds_at)): inside those bounds the
 ///   clipped force is exactly `gain·u + bias`; an actuator saturated over its whole
 ///   `ctrlrange` contributes its constant force to `f` and a zero column to `g`, its
 ///   bounds staying `ctrlrange` (so the model is exact for every control there);
-/// * `∂f/∂x`: the `q̇` block is exact (`∂q̇/∂q̇ = I`), the acceleration block is a central
-///   difference of `f` with the step [`fd_step`]`(x_j)` per coordinate.
+/// * `∂f/∂x`: the `qpos` block is exact (`∂q̇/∂q̇ = I` for hinges and slides; the
+///   quaternion rate is bilinear in `q` and `ω`), the acceleration block is a central
+///   difference of `f` over all `nq + nv` coordinates with the step [`fd_step`]`(x_j)`.
+///   MuJoCo normalises a quaternion before using it, so the acceleration's derivative
+///   along `q` itself is zero (up to the difference's rounding).
 ///
 /// Servos (`position`, `velocity`, affine `general`) are accepted: their bias
 /// `b0 + b1 l + b2 l̇` depends on the state only and goes into `f`. Constraint forces
@@ -106,7 +118,7 @@ impl Clone for MjcfModel {
     /// # Panics
     /// If MuJoCo cannot allocate the data (as `MjData::new` does).
     fn clone(&self) -> Self {
-        let work = Work::new(&self.model, self.layout.nv, self.layout.inputs.len())
+        let work = Work::new(&self.model, &self.layout)
             .expect("MuJoCo could not allocate data for a clone of the derived model");
         Self {
             model: Arc::clone(&self.model),
@@ -206,10 +218,8 @@ impl MjcfModel {
             MjtDisableBit::mjDSBL_CONTACT as i32 | MjtDisableBit::mjDSBL_CONSTRAINT as i32;
         opt.enableflags &= !(MjtEnableBit::mjENBL_SLEEP as i32);
         let model = Arc::new(model);
-        let work = Work::new(&model, layout.nv, layout.inputs.len()).ok_or_else(|| {
-            MjcfError::Allocation {
-                source_name: source_name.to_string(),
-            }
+        let work = Work::new(&model, &layout).ok_or_else(|| MjcfError::Allocation {
+            source_name: source_name.to_string(),
         })?;
         Ok(Self {
             model,
@@ -230,9 +240,60 @@ impl MjcfModel {
         &self.model
     }
 
-    /// Degrees of freedom `nv` (the state has `2 nv` entries).
+    /// Degrees of freedom `nv` (the length of `qvel`).
     pub fn dofs(&self) -> usize {
         self.layout.nv
+    }
+
+    /// Position coordinates `nq` (the length of `qpos`; the state has `nq + nv`
+    /// entries).
+    pub fn qpos_dim(&self) -> usize {
+        self.layout.nq
+    }
+
+    /// Every joint's kind and addresses, in model order.
+    pub(super) fn joints(&self) -> &[super::joints::JointAdr] {
+        &self.layout.joints
+    }
+
+    /// `to ⊖ from` into `out` (`nv`): the velocity that takes the positions `from` to
+    /// `to` in unit time (MuJoCo's `mj_differentiatePos` with `dt = 1`): `to − from` for
+    /// hinges and slides and a free joint's position, the local rotation vector
+    /// `2 log(from* ⊗ to)` for a quaternion.
+    ///
+    /// # Panics
+    /// If `from` or `to` do not have `nq` entries or `out` has not `nv`.
+    pub fn qpos_difference(&self, from: &[f64], to: &[f64], out: &mut [f64]) {
+        let (nq, nv) = (self.layout.nq, self.layout.nv);
+        assert!(
+            from.len() == nq && to.len() == nq && out.len() == nv,
+            "{}: qpos difference of {} and {} entries into {}, expected {nq}, {nq}, {nv}",
+            self.source_name,
+            from.len(),
+            to.len(),
+            out.len()
+        );
+        // SAFETY: the model is live; `from`, `to` hold nq and `out` nv entries (checked).
+        unsafe {
+            mujoco_rs::mujoco_c::mj_differentiatePos(
+                self.model.ffi(),
+                out.as_mut_ptr(),
+                1.0,
+                from.as_ptr(),
+                to.as_ptr(),
+            );
+        }
+    }
+
+    /// The `qpos` and `qvel` addresses of the first free joint, if any: its position
+    /// is `qpos[a..a + 3]`, its quaternion `qpos[a + 3..a + 7]`, its world linear and
+    /// body angular velocity `qvel[d..d + 3]`, `qvel[d + 3..d + 6]`.
+    pub fn free_joint(&self) -> Option<(usize, usize)> {
+        self.layout
+            .joints
+            .iter()
+            .find(|j| j.kind == super::joints::JointKind::Free)
+            .map(|j| (j.qpos, j.dof))
     }
 
     /// Joint names in `qpos` order (unnamed joints as `#<id>`).
@@ -248,7 +309,7 @@ impl MjcfModel {
     /// The dynamics' terms at `x = (qpos, qvel)`.
     ///
     /// # Panics
-    /// If `x` does not have `2 nv` entries.
+    /// If `x` does not have `nq + nv` entries.
     pub fn terms(&self, x: &DVector<f64>) -> MjcfTerms {
         let nv = self.layout.nv;
         let m = self.layout.inputs.len();
@@ -280,7 +341,7 @@ impl MjcfModel {
     }
 
     fn check<'a>(&self, x: &'a DVector<f64>) -> &'a [f64] {
-        let n = 2 * self.layout.nv;
+        let n = self.layout.nq + self.layout.nv;
         assert_eq!(
             x.len(),
             n,
@@ -293,16 +354,14 @@ impl MjcfModel {
 
     /// `∂f/∂x` into `jf` at `x`; leaves the data at a perturbed state.
     fn jacobian(&self, w: &mut Work, x: &[f64], jf: &mut DMatrix<f64>) {
-        let nv = self.layout.nv;
+        let (nq, nv) = (self.layout.nq, self.layout.nv);
         jf.fill(0.0);
-        for i in 0..nv {
-            jf[(i, nv + i)] = 1.0;
-        }
+        qpos_rate_jacobian(&self.layout.joints, nq, x, |i, j, v| jf[(i, j)] = v);
         w.xs.copy_from_slice(x);
         // Velocity columns first: the positions stay at x, so only the velocity stage
         // reruns.
-        set_position(&mut w.data, &x[..nv]);
-        for j in (nv..2 * nv).chain(0..nv) {
+        set_position(&mut w.data, &x[..nq]);
+        for j in (nq..nq + nv).chain(0..nq) {
             let h = fd_step(x[j]);
             let (xp, xm) = (x[j] + h, x[j] - h);
             for (xj, plus) in [(xp, true), (xm, false)] {
@@ -315,10 +374,10 @@ impl MjcfModel {
                     ..
                 } = &mut *w;
                 xs[j] = xj;
-                if j < nv {
-                    set_position(data, &xs[..nv]);
+                if j < nq {
+                    set_position(data, &xs[..nq]);
                 }
-                set_velocity(data, &xs[nv..]);
+                set_velocity(data, &xs[nq..]);
                 drift_force(data, &self.layout, rhs);
                 solve(data, if plus { acc_p } else { acc_m }, rhs, 1);
             }
@@ -327,14 +386,15 @@ impl MjcfModel {
             // x ± h rounds).
             let span = xp - xm;
             for i in 0..nv {
-                jf[(nv + i, j)] = (w.acc_p[i] - w.acc_m[i]) / span;
+                jf[(nq + i, j)] = (w.acc_p[i] - w.acc_m[i]) / span;
             }
         }
     }
 }
 
 impl Work {
-    fn new(model: &Arc<MjModel>, nv: usize, m: usize) -> Option<Self> {
+    fn new(model: &Arc<MjModel>, layout: &Layout) -> Option<Self> {
+        let (nq, nv, m) = (layout.nq, layout.nv, layout.inputs.len());
         let data = MjData::try_new(Arc::clone(model)).ok()?;
         Some(Self {
             data,
@@ -344,14 +404,15 @@ impl Work {
             acc_m: vec![0.0; nv],
             rows: vec![0.0; m * nv],
             sol: vec![0.0; m * nv],
-            xs: vec![0.0; 2 * nv],
+            xs: vec![0.0; nq + nv],
+            qdot: vec![0.0; nq],
         })
     }
 
     fn load(&mut self, x: &[f64]) {
-        let nv = x.len() / 2;
-        set_position(&mut self.data, &x[..nv]);
-        set_velocity(&mut self.data, &x[nv..]);
+        let nq = self.qdot.len();
+        set_position(&mut self.data, &x[..nq]);
+        set_velocity(&mut self.data, &x[nq..]);
     }
 
     /// `f`'s acceleration block into `self.acc` and `M⁻¹ B` into `self.sol`, at the
@@ -377,7 +438,7 @@ impl Work {
 
 impl ControlAffine for MjcfModel {
     fn state_dim(&self) -> usize {
-        2 * self.layout.nv
+        self.layout.nq + self.layout.nv
     }
 
     fn input_dim(&self) -> usize {
@@ -385,31 +446,36 @@ impl ControlAffine for MjcfModel {
     }
 
     fn f(&self, x: &DVector<f64>) -> DVector<f64> {
-        let nv = self.layout.nv;
+        let nq = self.layout.nq;
         let x = self.check(x);
         let mut w = self.work();
         w.load(x);
         let Work { data, rhs, acc, .. } = &mut *w;
         drift_force(data, &self.layout, rhs);
         solve(data, acc, rhs, 1);
-        let mut f = DVector::zeros(2 * nv);
-        f.as_mut_slice()[..nv].copy_from_slice(&x[nv..]);
-        f.as_mut_slice()[nv..].copy_from_slice(acc);
+        let mut f = DVector::zeros(x.len());
+        qpos_rate(
+            &self.layout.joints,
+            &x[..nq],
+            &x[nq..],
+            &mut f.as_mut_slice()[..nq],
+        );
+        f.as_mut_slice()[nq..].copy_from_slice(acc);
         f
     }
 
     fn g(&self, x: &DVector<f64>) -> DMatrix<f64> {
-        let nv = self.layout.nv;
-        let mut g = DMatrix::zeros(2 * nv, self.layout.inputs.len());
+        let (nq, nv) = (self.layout.nq, self.layout.nv);
+        let mut g = DMatrix::zeros(nq + nv, self.layout.inputs.len());
         let mut w = self.work();
         w.load(self.check(x));
         w.drift_and_input(&self.layout);
-        write_g(&w.sol, nv, &mut g);
+        write_g(&w.sol, nq, nv, &mut g);
         g
     }
 
     fn jac_f(&self, x: &DVector<f64>) -> DMatrix<f64> {
-        let n = 2 * self.layout.nv;
+        let n = self.layout.nq + self.layout.nv;
         let mut jf = DMatrix::zeros(n, n);
         let mut w = self.work();
         self.jacobian(&mut w, self.check(x), &mut jf);
@@ -441,8 +507,8 @@ impl ControlAffine for MjcfModel {
         input_bounds(&w.data, &self.layout, lo.as_mut_slice(), hi.as_mut_slice());
     }
 
-    /// One lock, one nominal evaluation and the `4 nv` perturbed ones of `∂f/∂x` (the
-    /// `2 nv` velocity perturbations rerun only MuJoCo's velocity stage).
+    /// One lock, one nominal evaluation and the `2 (nq + nv)` perturbed ones of `∂f/∂x`
+    /// (the `2 nv` velocity perturbations rerun only MuJoCo's velocity stage).
     fn eval_into(
         &self,
         x: &DVector<f64>,
@@ -450,24 +516,29 @@ impl ControlAffine for MjcfModel {
         g: &mut DMatrix<f64>,
         jf: &mut DMatrix<f64>,
     ) {
-        let nv = self.layout.nv;
+        let (nq, nv) = (self.layout.nq, self.layout.nv);
         let x = self.check(x);
         let mut w = self.work();
         w.load(x);
         w.drift_and_input(&self.layout);
-        f.as_mut_slice()[..nv].copy_from_slice(&x[nv..]);
-        f.as_mut_slice()[nv..].copy_from_slice(&w.acc);
-        write_g(&w.sol, nv, g);
+        {
+            let Work { qdot, acc, .. } = &mut *w;
+            qpos_rate(&self.layout.joints, &x[..nq], &x[nq..], qdot);
+            f.as_mut_slice()[..nq].copy_from_slice(qdot);
+            f.as_mut_slice()[nq..].copy_from_slice(acc);
+        }
+        write_g(&w.sol, nq, nv, g);
         self.jacobian(&mut w, x, jf);
     }
 }
 
-/// `g = (0; M⁻¹ B)` from the solved rows (`m × nv`, row-major).
-fn write_g(sol: &[f64], nv: usize, g: &mut DMatrix<f64>) {
+/// `g = (0; M⁻¹ B)` from the solved rows (`m × nv`, row-major), the zero block `nq`
+/// rows.
+fn write_g(sol: &[f64], nq: usize, nv: usize, g: &mut DMatrix<f64>) {
     g.fill(0.0);
     for a in 0..g.ncols() {
         for i in 0..nv {
-            g[(nv + i, a)] = sol[a * nv + i];
+            g[(nq + i, a)] = sol[a * nv + i];
         }
     }
 }

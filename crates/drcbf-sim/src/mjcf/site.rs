@@ -1,5 +1,5 @@
-//! [`SiteDisc`]: a disc obstacle on a named site's planar position, differentiated
-//! through MuJoCo's kinematics.
+//! [`SiteDisc`]: a disc (or sphere) obstacle on a named site's, body's or geom's
+//! position, differentiated through MuJoCo's kinematics.
 
 use std::os::raw::c_int;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -8,6 +8,8 @@ use drcbf_core::barrier::{Barrier, NoiseEntry, Shape};
 use mujoco_rs::mujoco_c::{mj_jacBody, mj_jacGeom, mj_jacSite};
 use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
 
+use super::joints::{has_quaternions, JointAdr};
+use super::tangent::tangent_to_qpos;
 use super::{fd_step, MjcfError, MjcfModel};
 
 /// What kind of element the guarded point is: its world position is MuJoCo's
@@ -77,29 +79,40 @@ impl PointKind {
     }
 }
 
-/// The site's own MuJoCo data and Jacobian buffers (`3 × nv`, row-major).
+/// The point's own MuJoCo data and Jacobian buffers (`3 × nv`, row-major).
 struct SiteWork {
     data: MjData<Arc<MjModel>>,
     jac: Vec<f64>,
     jac_p: Vec<f64>,
     jac_m: Vec<f64>,
-    /// `Σ_k (p − c)_k ∂J_k/∂q` before symmetrising (`nv × nv`).
+    /// `Σ_k (p − c)_k ∂J_k/∂q` before symmetrising (`nv × nv`); with quaternions, the
+    /// differenced gradients (`nq × nq`).
     curv: Vec<f64>,
-    /// Perturbed positions (`nv`).
+    /// Perturbed positions (`nq`).
     qs: Vec<f64>,
+    /// Gradients in tangent (`nv`) and `qpos` (`nq`) coordinates, and at `q ± h e_j`.
+    gv: Vec<f64>,
+    gq_p: Vec<f64>,
+    gq_m: Vec<f64>,
 }
 
-/// `h(x, w) = ρ² − ‖P p_site(q) − c‖² + w`: the site (an end effector, a tool tip)
-/// must stay out of the disc of radius `ρ` about `c` in the plane of two world axes
-/// (`P` picks them; x and y unless [`SiteDisc::with_axes`]); safe while `h ≤ 0`, the
-/// noise `w ∈ ℝ` additive.
+/// `h(x, w) = ρ² − ‖P p(q) − c‖² + w`: the point `p` (a site such as an end
+/// effector, a body's origin or a geom's centre: [`PointKind`]) must stay out of the
+/// disc of radius `ρ` about `c` in the plane of two world axes (`P` picks them; x and
+/// y unless [`SiteDisc::with_axes`]), or out of the ball about a 3-D `c` (`P = I₃`,
+/// [`SiteDisc::sphere`]); safe while `h ≤ 0`, the noise `w ∈ ℝ` additive.
 ///
-/// For a [`MjcfModel`]'s state `x = (q, q̇)`:
-/// * `∂h/∂q = −2 (P p − c)ᵀ P J_p(q)` with the exact site Jacobian `J_p` of
-///   `mj_jacSite`, `∂h/∂q̇ = 0`;
-/// * `∂²h/∂q² = −2 (J_Pᵀ J_P + Σ_k (P p − c)_k ∂²p_k/∂q²)` (`J_P = P J_p`), the second
-///   derivatives of the site position by central differences of `J_p` with the step
-///   [`fd_step`]`(q_j)` (then symmetrised); the `q̇` rows and columns are zero.
+/// For a [`MjcfModel`]'s state `x = (q, q̇)` (`q = qpos`, `nq` entries):
+/// * `∂h/∂q = −2 (P p − c)ᵀ P J_p(q) E(q)` with the exact translational Jacobian
+///   `J_p` (`3 × nv`, w.r.t. MuJoCo's tangent coordinates: `mj_jacSite`, `mj_jac` at
+///   the body origin, `mj_jacGeom`) and `E = ∂δ/∂q` the derivative of the tangent
+///   displacement w.r.t. `qpos` (the identity for hinges and slides, the quaternion map
+///   of `tangent_to_qpos` for ball and free joints); `∂h/∂q̇ = 0`;
+/// * hinges and slides only: `∂²h/∂q² = −2 (J_Pᵀ J_P + Σ_k (P p − c)_k ∂²p_k/∂q²)`
+///   (`J_P = P J_p`), the second derivatives of the position by central differences of
+///   `J_p` with the step [`fd_step`]`(q_j)` (then symmetrised); with a ball or free
+///   joint, central differences of the exact `∂h/∂q` over the `nq` coordinates (then
+///   symmetrised). The `q̇` rows and columns are zero.
 ///
 /// It shares the model's `MjModel` and keeps its own `MjData` behind a [`Mutex`]
 /// (the trait takes `&self` and must be `Sync`); each call writes the positions it
@@ -107,13 +120,18 @@ struct SiteWork {
 pub struct SiteDisc {
     name: String,
     source_name: String,
+    kind: PointKind,
     site: usize,
     site_name: String,
-    kind: PointKind,
-    axes: [usize; 2],
-    centre: [f64; 2],
+    /// The world axes `P` picks (2, or 3 for a sphere); `centre` has as many entries.
+    axes: Vec<usize>,
+    centre: Vec<f64>,
     radius: f64,
+    nq: usize,
     nv: usize,
+    /// The joints, for the chain rule to `qpos`; `None` for hinges and slides only
+    /// (then `qpos` is the tangent coordinates).
+    joints: Option<Vec<JointAdr>>,
     work: Mutex<SiteWork>,
 }
 
@@ -122,7 +140,8 @@ impl std::fmt::Debug for SiteDisc {
         f.debug_struct("SiteDisc")
             .field("name", &self.name)
             .field("source_name", &self.source_name)
-            .field("point", &(self.kind.label(), &self.site_name))
+            .field("point", &self.kind)
+            .field("point_name", &self.site_name)
             .field("axes", &self.axes)
             .field("centre", &self.centre)
             .field("radius", &self.radius)
@@ -135,7 +154,8 @@ impl SiteDisc {
     /// `model` must avoid; `name` names the obstacle.
     ///
     /// # Errors
-    /// As [`SiteDisc::on_point`].
+    /// [`MjcfError::UnknownSite`]; [`MjcfError::InvalidParameter`] for a radius that is
+    /// not finite and `> 0` or a non-finite centre; [`MjcfError::Allocation`].
     pub fn new(
         model: &MjcfModel,
         name: &str,
@@ -162,9 +182,48 @@ impl SiteDisc {
         centre: [f64; 2],
         radius: f64,
     ) -> Result<Self, MjcfError> {
+        Self::build(model, name, kind, point, &centre, radius)
+    }
+
+    /// The ball of radius `radius` about the world point `centre` that the point
+    /// `point` (of kind `kind`) must avoid: `P = I₃`.
+    ///
+    /// # Errors
+    /// As [`SiteDisc::on_point`].
+    pub fn sphere(
+        model: &MjcfModel,
+        name: &str,
+        kind: PointKind,
+        point: &str,
+        centre: [f64; 3],
+        radius: f64,
+    ) -> Result<Self, MjcfError> {
+        Self::build(model, name, kind, point, &centre, radius)
+    }
+
+    /// A disc in world x, y (`centre` of 2 entries) or a ball (3 entries).
+    fn build(
+        model: &MjcfModel,
+        name: &str,
+        kind: PointKind,
+        point: &str,
+        centre: &[f64],
+        radius: f64,
+    ) -> Result<Self, MjcfError> {
         let source_name = model.source_name().to_string();
         let m = model.model();
         let id = kind.resolve(m, point, &source_name)?;
+        let axes = match centre.len() {
+            2 => vec![0, 1],
+            3 => vec![0, 1, 2],
+            _ => {
+                return Err(MjcfError::InvalidParameter {
+                    name: "SiteDisc centre",
+                    value: format!("{centre:?}"),
+                    reason: "must have 2 (a disc in x, y) or 3 (a sphere) entries",
+                })
+            }
+        };
         if !(radius.is_finite() && radius > 0.0) {
             return Err(MjcfError::InvalidParameter {
                 name: "SiteDisc radius",
@@ -179,27 +238,33 @@ impl SiteDisc {
                 reason: "must be finite",
             });
         }
-        let nv = model.dofs();
+        let (nq, nv) = (model.qpos_dim(), model.dofs());
+        let joints = has_quaternions(model.joints()).then(|| model.joints().to_vec());
         let data = MjData::try_new(Arc::clone(m)).map_err(|_| MjcfError::Allocation {
             source_name: source_name.clone(),
         })?;
         Ok(Self {
             name: name.to_string(),
             source_name,
+            kind,
             site: id,
             site_name: point.to_string(),
-            kind,
-            axes: [0, 1],
-            centre,
+            axes,
+            centre: centre.to_vec(),
             radius,
+            nq,
             nv,
+            joints,
             work: Mutex::new(SiteWork {
                 data,
                 jac: vec![0.0; 3 * nv],
                 jac_p: vec![0.0; 3 * nv],
                 jac_m: vec![0.0; 3 * nv],
-                curv: vec![0.0; nv * nv],
-                qs: vec![0.0; nv],
+                curv: vec![0.0; nq.max(nv) * nq.max(nv)],
+                qs: vec![0.0; nq],
+                gv: vec![0.0; nv],
+                gq_p: vec![0.0; nq],
+                gq_m: vec![0.0; nq],
             }),
         })
     }
@@ -208,16 +273,17 @@ impl SiteDisc {
     /// centre's coordinates follow them): `[0, 2]` for an x–z plane.
     ///
     /// # Errors
-    /// [`MjcfError::InvalidParameter`] unless the axes are distinct and below 3.
+    /// [`MjcfError::InvalidParameter`] unless the axes are distinct and below 3, or for
+    /// a sphere (whose `P` is `I₃`).
     pub fn with_axes(mut self, axes: [usize; 2]) -> Result<Self, MjcfError> {
-        if axes[0] == axes[1] || axes.iter().any(|a| *a > 2) {
+        if axes[0] == axes[1] || axes.iter().any(|a| *a > 2) || self.axes.len() != 2 {
             return Err(MjcfError::InvalidParameter {
                 name: "SiteDisc axes",
                 value: format!("{axes:?}"),
                 reason: "must be two distinct world axes among 0, 1, 2",
             });
         }
-        self.axes = axes;
+        self.axes = axes.to_vec();
         Ok(self)
     }
 
@@ -226,31 +292,31 @@ impl SiteDisc {
         &self.site_name
     }
 
-    /// What the guarded point is (a site, a body or a geom).
+    /// The guarded point's kind.
     pub fn point_kind(&self) -> PointKind {
         self.kind
     }
 
-    /// The world axes of the plane.
-    pub fn axes(&self) -> [usize; 2] {
-        self.axes
+    /// The world axes of the plane (all three for a sphere).
+    pub fn axes(&self) -> &[usize] {
+        &self.axes
     }
 
-    /// The site's world position at the state `x = (q, q̇)` (or positions `q` alone).
+    /// The point's world position at the state `x = (q, q̇)` (or positions `q` alone).
     ///
     /// # Panics
-    /// If `x` has fewer than `nv` entries.
+    /// If `x` has fewer than `nq` entries.
     pub fn site_position(&self, x: &[f64]) -> [f64; 3] {
         let mut w = self.work();
         self.place(&mut w, x, false);
         self.kind.world_position(&w.data, self.site)
     }
 
-    /// The site's world position and its translational Jacobian (`3 × nv`,
-    /// row-major, `mj_jacSite`) at the positions `q = x[..nv]`.
+    /// The point's world position and its translational Jacobian w.r.t. `qvel`
+    /// (`3 × nv`, row-major) at the positions `q = x[..nq]`.
     ///
     /// # Panics
-    /// If `x` has fewer than `nv` entries.
+    /// If `x` has fewer than `nq` entries.
     pub fn site_kinematics(&self, x: &[f64]) -> ([f64; 3], Vec<f64>) {
         let mut w = self.work();
         self.place(&mut w, x, true);
@@ -266,29 +332,68 @@ impl SiteDisc {
         self.work.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Kinematics at `q = x[..nv]` (and what the Jacobian needs when `jacobian`).
+    /// Kinematics at `q = x[..nq]` (and what the Jacobian needs when `jacobian`).
     fn place(&self, w: &mut SiteWork, x: &[f64], jacobian: bool) {
         assert!(
-            x.len() >= self.nv,
-            "{}: state has length {}, expected at least nv = {}",
+            x.len() >= self.nq,
+            "{}: state has length {}, expected at least nq = {}",
             self.source_name,
             x.len(),
-            self.nv
+            self.nq
         );
-        load(&mut w.data, &x[..self.nv], jacobian);
+        load(&mut w.data, &x[..self.nq], jacobian);
     }
 
-    /// `P p − c` at the loaded positions.
-    fn offset(&self, d: &MjData<Arc<MjModel>>) -> [f64; 2] {
+    /// `P p − c` at the loaded positions (the first `axes.len()` entries).
+    fn offset(&self, d: &MjData<Arc<MjModel>>) -> [f64; 3] {
         let p = self.kind.world_position(d, self.site);
-        [
-            p[self.axes[0]] - self.centre[0],
-            p[self.axes[1]] - self.centre[1],
-        ]
+        let mut out = [0.0; 3];
+        for (k, (a, c)) in self.axes.iter().zip(&self.centre).enumerate() {
+            out[k] = p[*a] - c;
+        }
+        out
+    }
+
+    /// `ρ² − ‖P p − c‖²` from the offset.
+    fn h0(&self, d: &[f64; 3]) -> f64 {
+        let mut h = self.radius * self.radius;
+        for dk in &d[..self.axes.len()] {
+            h -= dk * dk;
+        }
+        h
+    }
+
+    /// `∂h/∂q` (`nq`) into `out` at the loaded kinematics (with comPos); `jac` and `gv`
+    /// are scratch.
+    fn gradient_q(
+        &self,
+        d: &MjData<Arc<MjModel>>,
+        jac: &mut [f64],
+        gv: &mut [f64],
+        out: &mut [f64],
+    ) {
+        let nv = self.nv;
+        point_jacobian(d, self.kind, self.site, jac);
+        let off = self.offset(d);
+        let tangent = |i: usize| {
+            let mut s = 0.0;
+            for (k, a) in self.axes.iter().enumerate() {
+                s += off[k] * jac[a * nv + i];
+            }
+            -2.0 * s
+        };
+        match &self.joints {
+            None => (0..nv).for_each(|i| out[i] = tangent(i)),
+            Some(joints) => {
+                (0..nv).for_each(|i| gv[i] = tangent(i));
+                let qpos = &d.qpos()[..self.nq];
+                tangent_to_qpos(joints, qpos, gv, out);
+            }
+        }
     }
 
     fn check_state(&self, x: &[f64], out: usize, what: &str) {
-        let n = 2 * self.nv;
+        let n = self.nq + self.nv;
         assert!(
             x.len() == n && out == n * if what == "hessian" { n } else { 1 },
             "{} ({}): {what} of a state of length {} into {out} entries, expected state length {n}",
@@ -332,6 +437,47 @@ fn point_jacobian(d: &MjData<Arc<MjModel>>, kind: PointKind, id: usize, jac: &mu
     }
 }
 
+impl SiteDisc {
+    /// `∂²h/∂q²` by central differences of the exact [`Barrier::gradient`] over the
+    /// `nq` coordinates, symmetrised (models with a ball or free joint).
+    fn hessian_fd(&self, x: &[f64], hess: &mut [f64]) {
+        let (nq, n) = (self.nq, self.nq + self.nv);
+        let mut guard = self.work();
+        let SiteWork {
+            data,
+            jac,
+            curv,
+            qs,
+            gv,
+            gq_p,
+            gq_m,
+            ..
+        } = &mut *guard;
+        qs.copy_from_slice(&x[..nq]);
+        for j in 0..nq {
+            let h = fd_step(x[j]);
+            let (qp, qm) = (x[j] + h, x[j] - h);
+            qs[j] = qp;
+            load(data, qs, true);
+            self.gradient_q(data, jac, gv, gq_p);
+            qs[j] = qm;
+            load(data, qs, true);
+            self.gradient_q(data, jac, gv, gq_m);
+            qs[j] = x[j];
+            let span = qp - qm;
+            for i in 0..nq {
+                curv[i * nq + j] = (gq_p[i] - gq_m[i]) / span;
+            }
+        }
+        hess.fill(0.0);
+        for i in 0..nq {
+            for j in 0..nq {
+                hess[i * n + j] = 0.5 * (curv[i * nq + j] + curv[j * nq + i]);
+            }
+        }
+    }
+}
+
 impl Barrier for SiteDisc {
     fn name(&self) -> &str {
         &self.name
@@ -345,28 +491,26 @@ impl Barrier for SiteDisc {
         let mut work = self.work();
         self.place(&mut work, x, false);
         let d = self.offset(&work.data);
-        self.radius * self.radius - d[0] * d[0] - d[1] * d[1] + w[0]
+        self.h0(&d) + w[0]
     }
 
     fn gradient(&self, x: &[f64], _w: &[f64], grad: &mut [f64]) {
         self.check_state(x, grad.len(), "gradient");
-        let nv = self.nv;
         let mut guard = self.work();
         let w = &mut *guard;
         self.place(w, x, true);
-        point_jacobian(&w.data, self.kind, self.site, &mut w.jac);
-        let d = self.offset(&w.data);
-        let [a0, a1] = self.axes;
         grad.fill(0.0);
-        for (i, g) in grad[..nv].iter_mut().enumerate() {
-            *g = -2.0 * (d[0] * w.jac[a0 * nv + i] + d[1] * w.jac[a1 * nv + i]);
-        }
+        let SiteWork { data, jac, gv, .. } = w;
+        self.gradient_q(data, jac, gv, &mut grad[..self.nq]);
     }
 
     fn hessian(&self, x: &[f64], _w: &[f64], hess: &mut [f64]) {
         self.check_state(x, hess.len(), "hessian");
-        let (nv, n) = (self.nv, 2 * self.nv);
-        let [a0, a1] = self.axes;
+        if self.joints.is_some() {
+            return self.hessian_fd(x, hess);
+        }
+        let (nv, n) = (self.nv, self.nq + self.nv);
+        let axes = &self.axes;
         let mut guard = self.work();
         let SiteWork {
             data,
@@ -375,6 +519,7 @@ impl Barrier for SiteDisc {
             jac_m,
             curv,
             qs,
+            ..
         } = &mut *guard;
         // The weights d = P p − c and J at x itself.
         qs.copy_from_slice(&x[..nv]);
@@ -394,16 +539,20 @@ impl Barrier for SiteDisc {
             qs[j] = x[j];
             let span = qp - qm;
             for i in 0..nv {
-                let dj0 = jac_p[a0 * nv + i] - jac_m[a0 * nv + i];
-                let dj1 = jac_p[a1 * nv + i] - jac_m[a1 * nv + i];
-                curv[i * nv + j] = (d[0] * dj0 + d[1] * dj1) / span;
+                let mut s = 0.0;
+                for (k, a) in axes.iter().enumerate() {
+                    s += d[k] * (jac_p[a * nv + i] - jac_m[a * nv + i]);
+                }
+                curv[i * nv + j] = s / span;
             }
         }
         hess.fill(0.0);
         for i in 0..nv {
             for j in 0..nv {
-                let gauss =
-                    jac[a0 * nv + i] * jac[a0 * nv + j] + jac[a1 * nv + i] * jac[a1 * nv + j];
+                let mut gauss = 0.0;
+                for a in axes {
+                    gauss += jac[a * nv + i] * jac[a * nv + j];
+                }
                 let second = 0.5 * (curv[i * nv + j] + curv[j * nv + i]);
                 hess[i * n + j] = -2.0 * (gauss + second);
             }
@@ -420,15 +569,21 @@ impl Barrier for SiteDisc {
 }
 
 impl Shape for SiteDisc {
+    /// The disc's centre and radius (a sphere's x, y and radius).
     fn disc(&self) -> ([f64; 2], f64) {
-        (self.centre, self.radius)
+        ([self.centre[0], self.centre[1]], self.radius)
     }
 
-    /// `‖P p − c‖ − ρ` (negative inside the disc).
+    /// `‖P p − c‖ − ρ` (negative inside the disc or ball).
     fn clearance(&self, x: &[f64]) -> f64 {
         let mut w = self.work();
         self.place(&mut w, x, false);
         let d = self.offset(&w.data);
-        d[0].hypot(d[1]) - self.radius
+        let dist = if self.axes.len() == 2 {
+            d[0].hypot(d[1])
+        } else {
+            (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+        };
+        dist - self.radius
     }
 }

@@ -122,7 +122,7 @@ fn resolve_joints(
     invalid: Invalid<'_>,
 ) -> Result<Joints, SimError> {
     if kind == Robot::Mjcf {
-        return resolve_mjcf_joints(model, invalid, missing);
+        return resolve_mjcf_joints(model, missing);
     }
     let mut qpos_adr = vec![0; 3];
     let mut dof_adr = vec![0; 3];
@@ -192,35 +192,15 @@ fn resolve_joints(
     Ok((qpos_adr, dof_adr, robot_body, diffdrive))
 }
 
-/// An MJCF robot's joints: every joint, in model order, each a hinge or a slide (the
-/// state is `(qpos, qvel)`); its body is the first joint's.
-fn resolve_mjcf_joints(
-    model: &MjModel,
-    invalid: Invalid<'_>,
-    missing: Missing<'_>,
-) -> Result<Joints, SimError> {
-    let nj = model.njnt() as usize;
-    let mut qpos_adr = Vec::with_capacity(nj);
-    let mut dof_adr = Vec::with_capacity(nj);
-    for j in 0..nj {
-        let t = model.jnt_type()[j];
-        if t != MjtJoint::mjJNT_HINGE && t != MjtJoint::mjJNT_SLIDE {
-            let name = model
-                .id_to_name(MjtObjBase::mjOBJ_JOINT, j)
-                .map_or_else(|| format!("joint {j}"), str::to_string);
-            return Err(invalid(
-                "joint",
-                &name,
-                "an MJCF robot's joints must be hinges or slides (the state is (qpos, qvel))"
-                    .into(),
-            ));
-        }
-        qpos_adr.push(model.jnt_qposadr()[j] as usize);
-        dof_adr.push(model.jnt_dofadr()[j] as usize);
+/// An MJCF robot's joints: every `qpos` and `qvel` coordinate in order (the state is
+/// `(qpos, qvel)`: hinges, slides, balls and free joints); its body is the first
+/// joint's.
+fn resolve_mjcf_joints(model: &MjModel, missing: Missing<'_>) -> Result<Joints, SimError> {
+    if model.njnt() == 0 {
+        return Err(missing("joint", "any"));
     }
-    if nj == 0 {
-        return Err(missing("joint", "any hinge or slide"));
-    }
+    let qpos_adr = (0..model.nq() as usize).collect();
+    let dof_adr = (0..model.nv() as usize).collect();
     let robot_body = model.jnt_bodyid()[0] as usize;
     Ok((qpos_adr, dof_adr, robot_body, None))
 }

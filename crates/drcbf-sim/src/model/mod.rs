@@ -28,8 +28,8 @@ use index::{build_index, detect_kind};
 pub(crate) struct ModelIndex {
     pub(crate) kind: Robot,
     pub(crate) robot_body: usize,
-    /// The state's joints, in state order (3 for the built-in robots, every joint
-    /// of an MJCF robot).
+    /// The state's joints, in state order (3 for the built-in robots; an MJCF robot's
+    /// every `qpos` and every `qvel` coordinate, in order).
     pub(crate) qpos_adr: Vec<usize>,
     pub(crate) dof_adr: Vec<usize>,
     pub(crate) actuators: Vec<usize>,
@@ -195,7 +195,7 @@ impl SharedModel {
     pub fn state_dim(&self) -> usize {
         self.kind()
             .state_dim()
-            .unwrap_or(2 * self.inner.index.qpos_adr.len())
+            .unwrap_or(self.inner.index.qpos_adr.len() + self.inner.index.dof_adr.len())
     }
 
     /// The id of the site `name`, if the model has one.

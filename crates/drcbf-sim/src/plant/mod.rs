@@ -193,14 +193,14 @@ impl Plant {
             return Ok(());
         }
         let nj = layout.qpos_adr.len();
-        for i in 0..nj {
-            self.data.qpos_mut()[layout.qpos_adr[i]] = state[i];
-            // (x, y, θ) robots start at rest; the others' state carries velocities.
-            self.data.qvel_mut()[layout.dof_adr[i]] = if state.len() == 2 * nj {
-                state[nj + i]
-            } else {
-                0.0
-            };
+        // (x, y, θ) robots start at rest; the others' state carries velocities (an
+        // MJCF robot's is (qpos, qvel), which differ in length with ball or free joints).
+        let with_velocity = state.len() == nj + layout.dof_adr.len();
+        for (&a, &v) in layout.qpos_adr.iter().zip(state) {
+            self.data.qpos_mut()[a] = v;
+        }
+        for (i, &d) in layout.dof_adr.iter().enumerate() {
+            self.data.qvel_mut()[d] = if with_velocity { state[nj + i] } else { 0.0 };
         }
         self.data.forward();
         if self.realised.is_some() {
@@ -236,7 +236,8 @@ impl Plant {
             *o = qpos[layout.qpos_adr[i]];
         }
         if matches!(self.kind(), Robot::PlanarQuadcopter | Robot::Mjcf) {
-            for (i, o) in out.iter_mut().skip(nj).take(nj).enumerate() {
+            let nv = layout.dof_adr.len();
+            for (i, o) in out.iter_mut().skip(nj).take(nv).enumerate() {
                 *o = qvel[layout.dof_adr[i]];
             }
         }
@@ -546,16 +547,15 @@ impl Plant {
             }
         }
         let layout = self.shared.index();
-        for i in 0..layout.qpos_adr.len() {
-            let ok = self.data.qpos()[layout.qpos_adr[i]].is_finite()
-                && self.data.qvel()[layout.dof_adr[i]].is_finite();
-            if !ok {
-                return Err(SimError::NonFinite {
-                    what: "simulated state",
-                    index: i,
-                    time_secs: self.data.time(),
-                });
-            }
+        // The state's coordinates in order (positions, then velocities).
+        let coordinates = layout.qpos_adr.iter().map(|&a| self.data.qpos()[a]);
+        let rates = layout.dof_adr.iter().map(|&d| self.data.qvel()[d]);
+        if let Some(index) = coordinates.chain(rates).position(|v| !v.is_finite()) {
+            return Err(SimError::NonFinite {
+                what: "simulated state",
+                index,
+                time_secs: self.data.time(),
+            });
         }
         Ok(())
     }

@@ -52,10 +52,10 @@ fn max_diff(a: &[f64], b: &[f64]) -> f64 {
 /// fresh data of the derived model's `MjModel` (a check independent of the derived
 /// model's assembly of f and g).
 fn mujoco_qacc(model: &MjcfModel, x: &DVector<f64>, u: &DVector<f64>) -> Vec<f64> {
-    let nv = model.dofs();
+    let nq = model.qpos_dim();
     let mut d = MjData::new(Arc::clone(model.model()));
-    d.qpos_mut().copy_from_slice(&x.as_slice()[..nv]);
-    d.qvel_mut().copy_from_slice(&x.as_slice()[nv..]);
+    d.qpos_mut().copy_from_slice(&x.as_slice()[..nq]);
+    d.qvel_mut().copy_from_slice(&x.as_slice()[nq..]);
     d.ctrl_mut().copy_from_slice(u.as_slice());
     d.forward();
     d.qacc_smooth().to_vec()
@@ -621,4 +621,5 @@ fn unicycle_derived_model_is_the_hand_written_kinematics_behind_a_servo_lag() {
 
 // ---------------------------------------------------------------- the site barrier
 
+mod quadrotor;
 mod site;
