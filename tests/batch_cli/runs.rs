@@ -297,7 +297,7 @@ fn a_report_draws_the_scene_the_records_hold_not_todays_files() {
     assert!(scene.robot_radius_m > 0.0, "{scene:?}");
     assert!(scene.goal.is_some(), "{scene:?}");
     drcbf(&d, &["report", "r.jsonl", "--out", "before"]);
-    let plot = "trajectories-s.toml.svg";
+    let plot = "trajectories-s.svg";
     let before = std::fs::read(d.join("before").join(plot)).expect("trajectory plot");
     // The scenario moved its obstacles, then scenario and model went away.
     let moved = text.replacen("centre = [1.6, 1.4]", "centre = [5.0, 5.0]", 1);

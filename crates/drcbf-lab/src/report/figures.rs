@@ -157,7 +157,7 @@ fn trajectory_plots(
             "{batch} · {s} · shift {}: robot-centre paths (obstacle red, ±2σ noisy band shaded)",
             first_shift.as_deref().unwrap_or("none")
         );
-        let stem = format!("trajectories-{s}");
+        let stem = format!("trajectories-{}", file_label(s));
         let out = render_both!(dir, stem, (900, 900), |root| {
             draw_trajectories(&root, &title, &obstacles, band, grow, &series, goal)
         })
@@ -582,5 +582,43 @@ fn config_label(filter: FilterKind, measure: Option<MeasureName>, epsilon: f64) 
         None => filter.as_str().to_owned(),
         Some(m) if uses_epsilon(m) => format!("{} ({}, ε={epsilon})", filter.as_str(), m.as_str()),
         Some(m) => format!("{} ({})", filter.as_str(), m.as_str()),
+    }
+}
+
+/// A scenario's label as part of a file name: a scenario file named by its path
+/// (`scenarios/arm.toml`, `/abs/quadrotor.toml`) by its stem, and anything outside
+/// `[A-Za-z0-9_.-]` as `_`, so the figure lands in the report's folder and not in
+/// folders its path names.
+fn file_label(scenario: &str) -> String {
+    let name = match scenario.strip_suffix(".toml") {
+        Some(path) => std::path::Path::new(path)
+            .file_name()
+            .map_or_else(|| path.to_string(), |n| n.to_string_lossy().into_owned()),
+        None => scenario.to_string(),
+    };
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod file_label_tests {
+    use super::file_label;
+
+    #[test]
+    fn a_scenario_path_is_a_flat_file_name() {
+        assert_eq!(file_label("dubins"), "dubins");
+        assert_eq!(file_label("scenarios/arm.toml"), "arm");
+        assert_eq!(
+            file_label("/work/main/scenarios/quadrotor.toml"),
+            "quadrotor"
+        );
+        assert_eq!(file_label("a b/c"), "a_b_c");
     }
 }
