@@ -75,3 +75,33 @@ def test_mjcf_scenario_in_a_batch(tmp_path):
     cols = drcbf.read_results(res.results, dataframe=False)
     assert sorted(cols["job.filter"].tolist()) == ["cbf", "ho-dr-cbf"]
     assert (cols["metrics.collision_steps"] == 0).all()
+
+
+def test_the_3d_quadrotor_flies_past_its_spheres_from_python():
+    """A free-floating robot (models/quadrotor.xml, a free joint and four rotors):
+    the state is (qpos with its quaternion, qvel), 7 + 6 entries; the DR filter
+    reaches the goal with no collision and no step above 1 − α, the vanilla CBF has
+    steps above it."""
+    path, mjcf = _paths("quadrotor.toml", "quadrotor.xml")
+    r = drcbf.run(path, compare=["cbf", "ho-dr-cbf"], set={"model": str(mjcf)})
+    assert r.complete, r.summary
+    cbf, dr = r["cbf"], r["ho-dr-cbf"]
+    assert dr.summary["outcome"] == "goal", dr.summary
+    assert dr.summary["collision_steps"] == 0
+    assert dr.summary["steps_violating"] == 0
+    assert cbf.summary["steps_violating"] > 0
+    steps = dr.steps
+    assert steps["state"].shape[1] == 13  # 7 qpos (position, quaternion) + 6 qvel
+    # The guarded point (the site `centre`) in 3-D: it starts at (0, 0, 1.5).
+    np.testing.assert_allclose(steps["guarded_point"][0], [0.0, 0.0, 1.5], atol=1e-9)
+
+
+def test_stock_mjcf_files_run_unedited_from_python(tmp_path, monkeypatch):
+    """Gymnasium's reacher and dm_control's point mass as their authors wrote them
+    (tests/stock_mjcf/), run from another working folder."""
+    monkeypatch.chdir(tmp_path)
+    for name in ("gymnasium-reacher.toml", "dm-control-point-mass.toml"):
+        r = drcbf.run(ROOT / "tests" / "stock_mjcf" / name, compare=["none", "ho-dr-cbf"])
+        assert r["none"].summary["outcome"] == "collision", name
+        dr = r["ho-dr-cbf"].summary
+        assert dr["outcome"] == "goal" and dr["collision_steps"] == 0, (name, dr)
