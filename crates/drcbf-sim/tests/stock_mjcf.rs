@@ -215,3 +215,42 @@ fn a_wrong_state_length_names_the_joints() {
         "{e}"
     );
 }
+
+/// What dm_control's reacher shows, pinned: at the model's own 20 ms step neither
+/// filter keeps the finger out of the pillar (the wrist's velocity time constant,
+/// about 0.03 s, is shorter than the control period: the continuous-time condition
+/// held for 20 ms is not the motion MuJoCo integrates); with the timestep and the
+/// control period at 2 ms (a copy of the model, edited for this diagnosis only) both
+/// keep it clear. If the filters learn to handle the long period, the first half
+/// fails and the docs' finding must change with it.
+#[test]
+fn dm_controls_reacher_needs_a_control_period_short_against_its_wrist() {
+    use drcbf_core::filter::FilterKind;
+    use drcbf_sim::episode::Outcome;
+    let scn = scenario("dm-control-reacher.toml");
+    for kind in [FilterKind::Cbf, FilterKind::HoDrCbfExact] {
+        let s = run(&scn, kind);
+        assert_eq!(s.outcome, Outcome::Collision, "{kind:?} at 20 ms: {s:?}");
+    }
+    let dir = drcbf_testkit::scratch!("dm-reacher-2ms");
+    std::fs::create_dir_all(dir.join("common")).expect("scratch");
+    for f in ["skybox.xml", "visual.xml", "materials.xml"] {
+        std::fs::copy(
+            stock("dm_control/common").join(f),
+            dir.join("common").join(f),
+        )
+        .expect("copy");
+    }
+    let xml = std::fs::read_to_string(stock("dm_control/reacher.xml")).expect("reacher");
+    let fast = xml.replace("timestep=\"0.02\"", "timestep=\"0.002\"");
+    assert_ne!(fast, xml);
+    std::fs::write(dir.join("reacher.xml"), fast).expect("write");
+    let mut fast_scn = scn.clone();
+    fast_scn.model = dir.join("reacher.xml").display().to_string();
+    fast_scn.control_dt_secs = 0.002;
+    for kind in [FilterKind::Cbf, FilterKind::HoDrCbfExact] {
+        let s = run(&fast_scn, kind);
+        assert_eq!(s.collision_steps, 0, "{kind:?} at 2 ms: {s:?}");
+        assert_eq!(s.steps_violating, 0, "{kind:?} at 2 ms: {s:?}");
+    }
+}
