@@ -272,7 +272,11 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
     }
     if let Some(g) = &scn.goal {
         scene.goal = Some(Goal {
-            position: kind.plane_to_world([g.state[0], g.state[1]]),
+            // A 3-D goal (an MJCF robot's point in space) where it is.
+            position: match (kind, g.state.as_slice()) {
+                (Robot::Mjcf, [x, y, z]) => [*x, *y, *z],
+                _ => kind.plane_to_world([g.state[0], g.state[1]]),
+            },
             radius_m: g.tolerance_m,
         });
     }
@@ -629,7 +633,13 @@ fn step_record(v: &StepView<'_>, status: &FilterStatus) -> StepRecord {
         risk_solve_time_us: Some(d.risk_time.as_secs_f64() * 1e6),
         qp_solve_time_us: d.qp_time.as_secs_f64() * 1e6,
         robot_geom_poses: poses,
-        robot_position: lift(kind, kind.plane_to_world(v.position)),
+        // An MJCF robot's trail is its guarded point in 3-D (a quadrotor's dive under
+        // a sphere shows); the built-in robots' stays on their plane of motion.
+        robot_position: if kind == Robot::Mjcf {
+            v.guarded_point
+        } else {
+            lift(kind, kind.plane_to_world(v.position))
+        },
         guarded_point: Some(v.guarded_point),
     }
 }
