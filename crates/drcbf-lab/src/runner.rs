@@ -220,6 +220,19 @@ pub fn run_batch_with(
     for why in &plan.skipped {
         progress.note(&format!("cell {why}"));
     }
+    // A model whose contacts cannot see the robot touch an obstacle: its collisions
+    // are counted by distance, which the user should know before reading a 0.
+    let mut blind: Vec<(&String, &str)> = models
+        .iter()
+        .filter_map(|(k, m)| m.contact_blind().map(|why| (k, why)))
+        .collect();
+    blind.sort();
+    for (key, why) in blind {
+        let scenario = key.split('|').next().unwrap_or(key);
+        progress.note(&format!(
+            "scenario {scenario}: MuJoCo's contacts cannot see the robot touch an obstacle ({why}); collisions are counted where mj_geomDistance finds a robot geom inside one"
+        ));
+    }
     let mut jobs = std::mem::take(&mut plan.jobs);
     if let Some((k, n)) = opts.shard {
         // An empty shard writes no record, so `merge` could not tell it from a

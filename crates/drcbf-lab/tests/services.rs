@@ -288,3 +288,41 @@ fn the_falsifiers_command_names_a_scenario_file_by_its_absolute_path() {
         std::path::Path::new(relative).canonicalize().unwrap()
     );
 }
+
+/// A batch over a model whose contacts cannot see a collision (dm_control's point
+/// mass disables contacts) says so before it runs, naming the scenario: its
+/// collision counts come from distances; a model whose contacts can see them says
+/// nothing.
+#[test]
+fn a_batch_notes_a_model_whose_collisions_are_counted_by_distance() {
+    let d = scratch("contact-blind");
+    let stock = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/stock_mjcf");
+    let text = format!(
+        r#"
+name = "lab-blind"
+scenarios = ["{}", "{}"]
+filters = ["none"]
+seeds = 1
+set = ["duration_secs=0.1"]
+"#,
+        stock.join("dm-control-point-mass.toml").display(),
+        stock.join("gymnasium-reacher.toml").display()
+    );
+    let spec = BatchSpec::from_toml_str(&text, "lab-blind.toml").unwrap();
+    let opts = RunOptions {
+        jobs: 1,
+        shard: None,
+        out: d.join("episodes.jsonl"),
+        cancel: None,
+    };
+    let heard = Heard::default();
+    run_batch_with(&spec, &opts, &heard).unwrap();
+    let notes = heard.notes.lock().unwrap();
+    assert_eq!(notes.len(), 1, "{notes:?}");
+    assert!(
+        notes[0].contains("dm-control-point-mass.toml")
+            && notes[0].contains("disables contacts")
+            && notes[0].contains("mj_geomDistance"),
+        "{notes:?}"
+    );
+}
