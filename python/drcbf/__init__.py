@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from typing import Any, Dict, Iterable, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -311,6 +312,15 @@ def run(
     episodes = [
         Episode(c["controller"], c, by_label.get(c["controller"], {}) if steps else {}) for c in doc["controllers"]
     ]
+    blind = next((c["collisions_by_distance"] for c in doc["controllers"] if c.get("collisions_by_distance")), None)
+    if blind:
+        # As `drcbf run` warns: a 0 in collision_steps then comes from distances.
+        warnings.warn(
+            f"{doc.get('scenario', scenario)}: MuJoCo's contacts cannot see the robot touch an obstacle "
+            f"({blind}); collisions are counted where mj_geomDistance finds a robot geom inside one",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     return RunResult(doc, episodes)
 
 

@@ -100,8 +100,16 @@ def test_stock_mjcf_files_run_unedited_from_python(tmp_path, monkeypatch):
     """Gymnasium's reacher and dm_control's point mass as their authors wrote them
     (tests/stock_mjcf/), run from another working folder."""
     monkeypatch.chdir(tmp_path)
-    for name in ("gymnasium-reacher.toml", "dm-control-point-mass.toml"):
-        r = drcbf.run(ROOT / "tests" / "stock_mjcf" / name, compare=["none", "ho-dr-cbf"])
+    for name, blind in (("gymnasium-reacher.toml", False), ("dm-control-point-mass.toml", True)):
+        path = ROOT / "tests" / "stock_mjcf" / name
+        if blind:
+            # dm_control's point mass disables contacts: Python warns, as the CLI does.
+            with pytest.warns(RuntimeWarning, match="counted where mj_geomDistance"):
+                r = drcbf.run(path, compare=["none", "ho-dr-cbf"])
+            assert "disables contacts" in r["none"].summary["collisions_by_distance"]
+        else:
+            r = drcbf.run(path, compare=["none", "ho-dr-cbf"])
+            assert "collisions_by_distance" not in r["none"].summary
         assert r["none"].summary["outcome"] == "collision", name
         dr = r["ho-dr-cbf"].summary
         assert dr["outcome"] == "goal" and dr["collision_steps"] == 0, (name, dr)
