@@ -584,6 +584,33 @@ fn negative_numbers_are_errors_naming_their_option() {
     }
 }
 
+/// `calibrate SCENARIO --support garbage` exited 0, the value never read: it is
+/// checked and becomes the scenario's filter.support.
+#[test]
+fn calibrate_reads_its_support_for_a_scenario_too() {
+    let d = scratch("calibrate-support");
+    fails_with(
+        &d,
+        &["calibrate", "dubins", "--support", "garbage"],
+        "--support `garbage`",
+    );
+    let (code, out, err) = run(
+        &d,
+        &[
+            "calibrate",
+            "dubins",
+            "--support=-0.5,0.5",
+            "--n",
+            "20",
+            "--reps",
+            "5",
+        ],
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("support [-0.5, 0.5]"), "{out}");
+    assert!(!out.contains("DKW needs a support"), "{out}");
+}
+
 #[cfg(all(feature = "mujoco", feature = "rerun"))]
 #[test]
 fn a_recording_that_cannot_be_written_names_the_file_and_the_cause_and_leaves_nothing() {

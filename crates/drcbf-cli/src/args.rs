@@ -123,9 +123,9 @@ pub(crate) struct CalibrateArgs {
     /// scenario needed.
     #[arg(long, conflicts_with_all = ["scenario", "config", "set"])]
     pub(crate) samples: Option<String>,
-    /// The noise support LO,HI for the DKW bound with --samples (default: the data's
-    /// range, said so).
-    #[arg(long, allow_hyphen_values = true, requires = "samples")]
+    /// The noise support LO,HI for the DKW bound: of the data with --samples (default:
+    /// the data's range, said so), or the scenario's filter.support.
+    #[arg(long, allow_hyphen_values = true)]
     pub(crate) support: Option<String>,
     /// Sample counts N, comma separated.
     #[arg(

@@ -10,7 +10,14 @@ pub(crate) fn cmd_calibrate(a: CalibrateArgs) -> Result<()> {
     if let Some(src) = a.samples.as_deref() {
         return calibrate_samples(&a, src);
     }
-    let scn = super::load_scenario(a.scenario.as_deref(), a.config.as_deref(), &a.set)?;
+    // `--support` means the same for a scenario as for samples: it is checked (a
+    // garbage value was ignored here) and becomes the scenario's filter.support.
+    let mut set = a.set.clone();
+    if let Some(s) = a.support.as_deref() {
+        let [lo, hi] = super::samples::parse_support(s)?;
+        set.push(format!("filter.support=[{lo:?}, {hi:?}]"));
+    }
+    let scn = super::load_scenario(a.scenario.as_deref(), a.config.as_deref(), &set)?;
     let rows = drcbf_lab::calibrate::scenario_table(&scn, &a.n, &a.confidence, a.reps, a.seed)?;
     match a.format {
         Format::Json => outln!(

@@ -12,10 +12,16 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), S
         .ok_or_else(|| bad("expected key=value"))?;
     let key = key.trim();
     let raw = raw.trim();
-    let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
-        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_owned())),
-        Err(_) => toml::Value::String(raw.to_owned()),
-    };
+    let value: toml::Value =
+        match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+            // A value that parses as more than one assignment (a line break before a
+            // second `key = value`) would drop the rest silently: one key per override.
+            Ok(t) if t.len() > 1 => return Err(bad(
+                "one key=value per override: the value holds a line break and another assignment",
+            )),
+            Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_owned())),
+            Err(_) => toml::Value::String(raw.to_owned()),
+        };
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
         return Err(bad("empty key"));

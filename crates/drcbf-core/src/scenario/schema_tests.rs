@@ -369,6 +369,7 @@ const PROBES: &[(&Key, &str, &[&str])] = &[
     (&k::FILTER_N_SAMPLES, "dubins", &["filter.n_samples=V"]),
     (&k::FILTER_GAINS, "dubins", &["filter.gains=[[V, 1.0]]"]),
     (&k::FILTER_SLACK_PENALTY, "dubins", &["filter.slack_penalty=V"]),
+    (&k::FILTER_DELTA, "dubins", &["filter.measure='sample-var'", "filter.delta=V"]),
     (&k::QP_Q_U, "dubins", &["qp.q_u=[V, 1.0, 1.0]"]),
     (&k::QP_Q_DELTA, "dubins", &["qp.q_delta=V"]),
     (&k::QP_CLF_RATE, "dubins", &["qp.clf_rate=V"]),
@@ -389,10 +390,7 @@ const PROBES: &[(&Key, &str, &[&str])] = &[
 ];
 
 /// Keys with a rule the scenario's validation does not enforce, and why.
-const NOT_PROBED: &[(&str, &str)] = &[(
-    "filter.delta",
-    "read by sample-var only; the risk layer checks it when the filter is built",
-)];
+const NOT_PROBED: &[(&str, &str)] = &[];
 
 /// A probe as TOML: integers for integer keys, `nan`/`inf` spelled TOML's way.
 fn toml_number(v: f64, integer: bool) -> Option<String> {

@@ -65,6 +65,13 @@ fn hostile_overrides_fail_naming_the_key() {
             &["initial_jitter=[1e308, 1e308, 1e308]"],
             "initial_jitter",
         ),
+        // A second assignment after a line break was dropped silently.
+        ("dubins", &["filter.alpha=0.5\nfilter.epsilon=0.3"], "one key=value"),
+        // δ was checked only when the first episode's filter was built.
+        ("dubins", &["filter.measure='sample-var'", "filter.delta=nan"], "filter.delta"),
+        ("dubins", &["filter.measure='sample-var'", "filter.delta=0"], "filter.delta"),
+        ("dubins", &["filter.measure='sample-var'", "filter.delta=1"], "filter.delta"),
+        ("dubins", &["filter.delta=-0.5"], "filter.delta"),
         ("dubins", &["goal.tolerance_m=0"], "goal.tolerance_m"),
         ("dubins", &["goal.tolerance_m=-1"], "goal.tolerance_m"),
         ("dubins", &["goal.tolerance_m=nan"], "goal.tolerance_m"),

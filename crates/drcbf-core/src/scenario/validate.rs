@@ -191,6 +191,11 @@ impl Scenario {
                 return Err(self.invalid(k::FILTER_GAINS.key, g, &reason));
             }
         }
+        // δ is read by sample-var only, but a bad one is refused whatever the measure,
+        // before any episode runs (a batch's planning stops on it, not every episode).
+        if let Some(d) = self.filter.delta {
+            self.check(&k::FILTER_DELTA, d)?;
+        }
         self.check(&k::FILTER_SLACK_PENALTY, self.filter.slack_penalty)
     }
 
