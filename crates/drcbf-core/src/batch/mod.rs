@@ -299,6 +299,16 @@ base_seed = 0
                 "shifts=[{kind='mean', delta=0.0}, {kind='mean', delta=-0.0}]",
                 "shifts",
             ),
+            // Three spellings of the nominal ran the same episodes three times.
+            ("shifts=[{kind='none'}, {kind='mean', delta=0.0}]", "shifts"),
+            (
+                "shifts=[{kind='none'}, {kind='scale', factor=1.0}]",
+                "shifts",
+            ),
+            (
+                "shifts=[{kind='mixture', weight=0.0, offset=0.3}, {kind='none'}]",
+                "shifts",
+            ),
         ] {
             let e = spec_with(extra).expect_err(extra);
             assert!(e.to_string().contains(key), "{extra}: {e}");

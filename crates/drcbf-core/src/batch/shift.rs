@@ -102,6 +102,26 @@ impl Shift {
         }
     }
 
+    /// What the world plays, as a label: [`label`](Self::label), except that the
+    /// shifts that leave the nominal as it is (`mean` by 0, `scale` by 1, a `mixture`
+    /// of weight 0 or offset 0, a worst law in a ball of radius 0) are all `none` — two such
+    /// entries in a batch would run the same episodes under two keys.
+    pub fn played_label(&self) -> String {
+        let identity = match self {
+            Shift::None {} => true,
+            Shift::Mean { delta } => *delta == 0.0,
+            Shift::Scale { factor } => *factor == 1.0,
+            Shift::Mixture { weight, offset } => *weight == 0.0 || *offset == 0.0,
+            Shift::CvarWorst { radius, .. } | Shift::ChanceWorst { radius, .. } => *radius == 0.0,
+            _ => false,
+        };
+        if identity {
+            "none".into()
+        } else {
+            self.label()
+        }
+    }
+
     /// Short label used in keys and tables.
     pub fn label(&self) -> String {
         match self {

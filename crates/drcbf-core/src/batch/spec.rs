@@ -334,7 +334,8 @@ impl BatchSpec {
             .and_then(|_| check_unique("alphas", self.alphas.iter().map(|a| format!("{a}"))))
             .and_then(|_| check_unique("epsilons", self.epsilons.iter().map(|e| format!("{e}"))))
             .and_then(|_| check_unique("n_samples", self.n_samples.iter().map(|n| n.to_string())))
-            .and_then(|_| check_unique("shifts", self.shifts.iter().map(Shift::label)))
+            // By what the world plays: `none`, `mean` by 0 and `scale` by 1 are one.
+            .and_then(|_| check_unique("shifts", self.shifts.iter().map(Shift::played_label)))
             .and_then(|_| {
                 check_unique(
                     "samples",
