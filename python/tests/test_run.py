@@ -218,3 +218,9 @@ def test_a_world_that_answers_the_samples_attains_r():
     assert 0.04 < c["dr-cbf"].summary["max_p_premise_held"] <= 0.05
     with pytest.raises(ValueError, match="world.adversary.radius"):
         drcbf.run("dubins", set={"world.adversary": {"kind": "sample-worst", "radius": -1.0}})
+
+
+def test_reading_a_missing_recording_is_file_not_found(tmp_path):
+    # It was a RuntimeError; the documented type of a missing file is FileNotFoundError.
+    with pytest.raises(FileNotFoundError, match="nothing.rrd"):
+        drcbf.read_recording(tmp_path / "nothing.rrd")

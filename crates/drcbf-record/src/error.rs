@@ -30,6 +30,15 @@ pub enum RecordError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// A recording to read cannot be read (missing, unreadable): the I/O error kept,
+    /// so callers can tell a missing file from a malformed one.
+    #[error("cannot read recording {}: {source}", path.display())]
+    Unreadable {
+        /// The recording's path.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
     /// The application id is not one Rerun accepts.
     #[error("invalid Rerun application id {id:?}: {message}")]
     ApplicationId {

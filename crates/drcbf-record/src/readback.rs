@@ -307,8 +307,9 @@ fn vectors_of(chunk: &Chunk, entity: &str, out: &mut BTreeMap<ComponentKey, Vec<
 
 /// Reads and decodes an `.rrd` file.
 pub fn read_rrd_file(path: &std::path::Path) -> Result<Contents, RecordError> {
-    let bytes = std::fs::read(path).map_err(|e| RecordError::Encode {
-        message: format!("reading {}: {e}", path.display()),
+    let bytes = std::fs::read(path).map_err(|source| RecordError::Unreadable {
+        path: path.to_path_buf(),
+        source,
     })?;
     read_rrd(&bytes)
 }
