@@ -567,6 +567,12 @@ fn every_risk_option_is_checked_and_the_program_is_checked_against_the_closed_fo
 #[test]
 fn negative_numbers_are_errors_naming_their_option() {
     let d = scratch("negative");
+    // A batch to read (a shard is parsed once its batch is).
+    std::fs::write(
+        d.join("b.toml"),
+        "name = \"b\"\nscenarios = [\"dubins\"]\nfilters = [\"cbf\"]\nseeds = 1\n",
+    )
+    .expect("write");
     // clap read `-1` as an unknown flag: "unexpected argument '-1'".
     for (args, name) in [
         (&["batch", "b.toml", "--jobs", "-1"][..], "--jobs"),
@@ -578,6 +584,7 @@ fn negative_numbers_are_errors_naming_their_option() {
             "--confidence",
         ),
         (&["calibrate", "dubins", "--reps", "-3"][..], "--reps"),
+        (&["batch", "b.toml", "--shard", "-1/2"][..], "--shard"),
     ] {
         let err = fails_with(&d, args, name);
         assert!(!err.contains("unexpected argument"), "{args:?}: {err}");

@@ -404,3 +404,20 @@ set = ["duration_secs=0.5"]
     );
     assert!(traj.contains("seed 1"), "no seed in the legend");
 }
+
+/// A batch of unfiltered episodes only times no filter: its report is written,
+/// complete and without a latency figure (it failed with `latency: plot: no
+/// latencies` after writing half the report).
+#[test]
+fn a_batch_of_only_unfiltered_episodes_reports_without_a_latency_figure() {
+    let d = scratch("only-none");
+    std::fs::write(
+        d.join("none.toml"),
+        "name = \"only-none\"\nscenarios = [\"dubins\"]\nfilters = [\"none\"]\nseeds = 1\nset = [\"duration_secs=0.3\"]\n",
+    )
+    .unwrap();
+    drcbf(&d, &["batch", "none.toml", "--out", "n.jsonl"]);
+    let report = d.join("report");
+    assert!(report.join("report.md").is_file() && report.join("report.json").is_file());
+    assert!(!report.join("latency.svg").exists());
+}

@@ -246,7 +246,7 @@ pub(crate) struct BatchArgs {
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=MAX_JOBS as u64), allow_hyphen_values = true)]
     pub(crate) jobs: Option<u64>,
     /// Run only shard k of n (`k/n`), e.g. from a Slurm job array.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub(crate) shard: Option<String>,
     /// Results file (default: results/<name>/episodes.jsonl, or episodes.k-of-n.jsonl for a shard).
     #[arg(long)]

@@ -543,6 +543,14 @@ fn latency_plot(
             .push(r.timing.latency_p50_us);
     }
     let series: Vec<_> = by.into_iter().collect();
+    // Unfiltered episodes (`none`) time no filter: with nothing else there is no
+    // latency to draw, and no figure rather than a failed report.
+    if !series
+        .iter()
+        .any(|(_, v)| v.iter().any(|x| x.is_finite() && *x > 0.0))
+    {
+        return Ok(());
+    }
     let stem = "latency".to_owned();
     let out = render_both!(dir, stem, (900, 600), |root| {
         draw_hist(
