@@ -698,6 +698,21 @@ fn a_closed_stdout_or_a_full_one_for_help_is_an_error_on_stderr() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("standard output is closed"), "{err}");
+    // A read-write /dev/null (Python's subprocess.DEVNULL) is an output like any
+    // other: it was taken for a closed one, so every scripted command refused.
+    let devnull = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open("/dev/null")
+        .expect("/dev/null");
+    let out = drcbf(&d, &["scenarios", "dubins"])
+        .stdout(devnull)
+        .stderr(Stdio::piped())
+        .output()
+        .expect("spawn");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert!(err.is_empty(), "{err}");
 }
 
 #[cfg(feature = "mujoco")]

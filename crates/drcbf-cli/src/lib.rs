@@ -95,24 +95,32 @@ pub fn main() -> ExitCode {
 }
 
 /// Whether the process started with file descriptor 1 closed (`drcbf run … >&-`).
-/// Rust's runtime reopens a closed standard descriptor on `/dev/null` before
-/// `main`, read-write (`O_RDWR`); a shell's `> /dev/null` opens it write-only, so
-/// the access mode tells the two apart. `false` where `/proc` cannot be read.
+///
+/// Rust's runtime reopens a closed standard descriptor on `/dev/null` (read-write)
+/// before `main`, which is what a script's own read-write `/dev/null` (Python's
+/// `subprocess.DEVNULL`) looks like too; so the descriptor is looked at before the
+/// runtime starts, by a constructor in `.init_array`, and a `/dev/null` of any mode
+/// is an output like any other.
 fn stdout_is_closed() -> bool {
-    let Ok(target) = std::fs::read_link("/proc/self/fd/1") else {
-        return false;
-    };
-    if target != std::path::Path::new("/dev/null") {
-        return false;
-    }
-    let Ok(info) = std::fs::read_to_string("/proc/self/fdinfo/1") else {
-        return false;
-    };
-    info.lines()
-        .find_map(|l| l.strip_prefix("flags:"))
-        .and_then(|f| u32::from_str_radix(f.trim(), 8).ok())
-        .is_some_and(|flags| flags & 0o3 == 0o2)
+    STDOUT_CLOSED_AT_START.load(std::sync::atomic::Ordering::Relaxed)
 }
+
+static STDOUT_CLOSED_AT_START: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
+#[cfg(target_os = "linux")]
+#[used]
+#[link_section = ".init_array"]
+static CHECK_STDOUT_AT_START: extern "C" fn() = {
+    extern "C" fn check() {
+        // SAFETY: F_GETFD only reads the descriptor's flags; -1 (EBADF) means fd 1
+        // is not open.
+        if unsafe { libc::fcntl(1, libc::F_GETFD) } == -1 {
+            STDOUT_CLOSED_AT_START.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    }
+    check
+};
 
 /// clap's message on one line: its text up to the usage block, the lines joined
 /// (a missing argument's name is on the line after "were not provided:").
