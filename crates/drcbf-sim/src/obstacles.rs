@@ -3,6 +3,7 @@
 use mujoco_rs::prelude::{
     FrameChild, MjEditError, MjSpec, MjtGeomBase, SpecElement, SpecItem, SpecObject,
 };
+use mujoco_rs::wrappers::mj_editing::MjsGeom;
 
 use super::SimError;
 
@@ -169,26 +170,12 @@ pub fn place_obstacles_with(
         }
     }
     for o in obstacles {
-        let world = spec.world_body_mut();
-        let geom = if with_class {
-            world
-                .add_geom_with_class(OBSTACLE_CLASS)
-                .map_err(|e| bad_name(&o.name, &e.to_string()))?
-        } else {
-            world.add_geom()
-        };
-        geom.set_name(&o.name)
-            .map_err(|e| bad_name(&o.name, &e.to_string()))?;
+        let geom = add_obstacle_geom(spec, &o.name, with_class)?;
         let mut size = *geom.size();
         size[0] = o.radius_m;
         if !with_class {
             size[1] = half_height_m;
             geom.set_type(MjtGeomBase::mjGEOM_CYLINDER);
-            geom.set_contype(OBSTACLE_CONTACT_BITS);
-            geom.set_conaffinity(OBSTACLE_CONTACT_BITS);
-            geom.set_group(0);
-            geom.set_material("");
-            geom.with_rgba(OBSTACLE_RGBA);
         }
         geom.with_pos([o.centre[0], o.centre[1], 0.0])
             .with_size(size);
@@ -246,29 +233,42 @@ pub fn place_spheres(
     }
     let with_class = spec.default(OBSTACLE_CLASS).is_some();
     for o in spheres {
-        let world = spec.world_body_mut();
-        let geom = if with_class {
-            world
-                .add_geom_with_class(OBSTACLE_CLASS)
-                .map_err(|e| bad_name(&o.name, &e.to_string()))?
-        } else {
-            world.add_geom()
-        };
-        geom.set_name(&o.name)
-            .map_err(|e| bad_name(&o.name, &e.to_string()))?;
+        let geom = add_obstacle_geom(spec, &o.name, with_class)?;
         let mut size = *geom.size();
         size[0] = o.radius_m;
         geom.set_type(MjtGeomBase::mjGEOM_SPHERE);
-        if !with_class {
-            geom.set_contype(OBSTACLE_CONTACT_BITS);
-            geom.set_conaffinity(OBSTACLE_CONTACT_BITS);
-            geom.set_group(0);
-            geom.set_material("");
-            geom.with_rgba(OBSTACLE_RGBA);
-        }
         geom.with_pos(o.centre).with_size(size);
     }
     Ok(())
+}
+
+/// A new world-body geom named `name` for an obstacle: in class [`OBSTACLE_CLASS`]
+/// when the model has it (`with_class`), else with every contact bit
+/// ([`OBSTACLE_CONTACT_BITS`]), group 0, no material and the obstacle colour. The
+/// caller sets its type, size and position.
+fn add_obstacle_geom<'s>(
+    spec: &'s mut MjSpec,
+    name: &str,
+    with_class: bool,
+) -> Result<&'s mut MjsGeom, SimError> {
+    let world = spec.world_body_mut();
+    let geom = if with_class {
+        world
+            .add_geom_with_class(OBSTACLE_CLASS)
+            .map_err(|e| bad_name(name, &e.to_string()))?
+    } else {
+        world.add_geom()
+    };
+    geom.set_name(name)
+        .map_err(|e| bad_name(name, &e.to_string()))?;
+    if !with_class {
+        geom.set_contype(OBSTACLE_CONTACT_BITS);
+        geom.set_conaffinity(OBSTACLE_CONTACT_BITS);
+        geom.set_group(0);
+        geom.set_material("");
+        geom.with_rgba(OBSTACLE_RGBA);
+    }
+    Ok(geom)
 }
 
 fn bad_name(name: &str, problem: &str) -> SimError {
