@@ -43,19 +43,41 @@ pub fn parse_spec(xml: &str, source_name: &str) -> Result<MjSpec, SimError> {
     MjSpec::from_xml_string(xml).map_err(|e| spec_error(source_name, e))
 }
 
+/// The largest MJCF file [`parse_spec_file`] reads (64 MiB; its meshes and textures
+/// are separate files).
+pub const MAX_MJCF_BYTES: u64 = 64 << 20;
+
 /// Parses the MJCF file at `path` into a spec to edit. MuJoCo reads the file itself,
 /// so `<include>`, mesh and texture paths resolve against the model's own folder (as
 /// MuJoCo's loader resolves them), from any working folder.
 ///
 /// # Errors
-/// [`SimError::Io`] if the file cannot be read; [`SimError::Load`] with the path and
-/// MuJoCo's message.
+/// [`SimError::Io`] if the file cannot be read, is not a regular file or is larger
+/// than [`MAX_MJCF_BYTES`]; [`SimError::Load`] with the path and MuJoCo's message.
 pub fn parse_spec_file(path: &std::path::Path) -> Result<MjSpec, SimError> {
-    // A missing or unreadable file is an I/O error naming it, as reading it would be.
-    std::fs::metadata(path).map_err(|source| SimError::Io {
+    // A missing or unreadable file is an I/O error naming it, as reading it would be;
+    // a device or FIFO (`/dev/zero`) or a file past MAX_MJCF_BYTES is refused before
+    // MuJoCo reads it whole.
+    let io = |source| SimError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file",
+        )));
+    }
+    if meta.len() > MAX_MJCF_BYTES {
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!(
+                "{} bytes, more than the {MAX_MJCF_BYTES} an MJCF file may have",
+                meta.len()
+            ),
+        )));
+    }
     MjSpec::from_xml(path).map_err(|e| spec_error(&path.display().to_string(), e))
 }
 

@@ -254,3 +254,16 @@ fn dm_controls_reacher_needs_a_control_period_short_against_its_wrist() {
         assert_eq!(s.steps_violating, 0, "{kind:?} at 2 ms: {s:?}");
     }
 }
+
+/// A device as the model (`--set model=/dev/zero`) is refused naming it before MuJoCo
+/// would read it whole (it grew without bound).
+#[test]
+fn a_device_as_the_model_is_refused_naming_it() {
+    let mut scn = scenario("gymnasium-reacher.toml");
+    scn.model = "/dev/zero".to_string();
+    let e = load_model(&scn).expect_err("a device").to_string();
+    assert!(
+        e.contains("/dev/zero") && e.contains("not a regular file"),
+        "{e}"
+    );
+}
