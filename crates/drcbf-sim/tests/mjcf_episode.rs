@@ -256,6 +256,28 @@ fn quadrotor(seed: u64) -> Scenario {
     )
 }
 
+/// The summary's per-row counts: one per obstacle, a slack on some row at every
+/// relaxed step, and the filter's rows active somewhere along a run that had to steer.
+fn rows_account_for_the_relaxed_steps(s: &EpisodeSummary) {
+    let names: Vec<&str> = s.rows.iter().map(|r| r.name.as_str()).collect();
+    assert_eq!(names, ["obstacle_0", "obstacle_1"], "{:?}", s.rows);
+    let relaxed: usize = s.rows.iter().map(|r| r.relaxed_steps).sum();
+    assert!(
+        relaxed >= s.relaxed_steps as usize,
+        "{:?} vs {}",
+        s.rows,
+        s.relaxed_steps
+    );
+    for r in &s.rows {
+        assert!(
+            r.relaxed_steps <= s.steps && r.active_steps <= s.steps,
+            "{r:?}"
+        );
+        assert_eq!(r.relaxed_steps > 0, r.max_slack > 0.0, "{r:?}");
+    }
+    assert!(s.rows.iter().any(|r| r.active_steps > 0), "{:?}", s.rows);
+}
+
 #[test]
 fn the_quadrotor_flies_past_the_spheres_with_the_dr_filter() {
     // The unfiltered quadrotor flies into the first sphere; the vanilla CBF passes
@@ -263,6 +285,13 @@ fn the_quadrotor_flies_past_the_spheres_with_the_dr_filter() {
     // 1 − α; the high-order DR-CBF reaches the goal with none, on every seed.
     let none = run(&quadrotor(1), FilterKind::None);
     assert_eq!(none.outcome, Outcome::Collision, "{none:?}");
+    assert!(
+        none.rows
+            .iter()
+            .all(|r| r.active_steps == 0 && r.relaxed_steps == 0),
+        "{:?}",
+        none.rows
+    );
     for seed in 1..=5 {
         let scn = quadrotor(seed);
         let cbf = run(&scn, FilterKind::Cbf);
@@ -270,6 +299,7 @@ fn the_quadrotor_flies_past_the_spheres_with_the_dr_filter() {
         for s in [&cbf, &dr] {
             assert_eq!(s.outcome, Outcome::Goal, "seed {seed}: {s:?}");
             assert_eq!(s.collision_steps, 0, "seed {seed}: {s:?}");
+            rows_account_for_the_relaxed_steps(s);
         }
         assert!(cbf.steps_violating > 0, "seed {seed}: {cbf:?}");
         assert_eq!(dr.steps_violating, 0, "seed {seed}: {dr:?}");

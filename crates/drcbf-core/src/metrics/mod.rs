@@ -10,7 +10,7 @@ pub mod baselines;
 mod path;
 mod summary;
 use path::PathMeter;
-pub use summary::{EpisodeSummary, PathMetrics, StuckEvent};
+pub use summary::{EpisodeSummary, PathMetrics, RowCounts, StuckEvent};
 
 use crate::barrier::{Barrier, NoiseEntry};
 use crate::control::CircularReference;
@@ -121,6 +121,7 @@ pub struct EpisodeMetrics {
     baseline: Option<(baselines::BaselineSetup, baselines::BaselineCheck)>,
     /// Filter latency (risk + QP) per step \[µs\].
     latencies: Vec<f64>,
+    rows: Vec<RowCounts>,
     prev_pos: Option<[f64; 2]>,
     sq_track: f64,
     t: Totals,
@@ -268,6 +269,15 @@ impl EpisodeMetrics {
                 None
             },
             latencies: Vec::with_capacity(scn.n_steps()),
+            rows: barriers
+                .iter()
+                .map(|b| RowCounts {
+                    name: b.name().to_owned(),
+                    active_steps: 0,
+                    relaxed_steps: 0,
+                    max_slack: 0.0,
+                })
+                .collect(),
             prev_pos: None,
             sq_track: 0.0,
             t: Totals {
@@ -332,6 +342,13 @@ impl EpisodeMetrics {
         }
         if risk_max > 0.0 {
             self.t.risk_positive_steps += 1;
+        }
+        for (row, o) in self.rows.iter_mut().zip(&diag.obstacles) {
+            row.active_steps += usize::from(o.active);
+            if o.slack > 0.0 {
+                row.relaxed_steps += 1;
+                row.max_slack = row.max_slack.max(o.slack);
+            }
         }
         for (j, b) in s.filter.barriers().iter().enumerate() {
             let played = s.adversary.and_then(|a| a.get(j));
@@ -495,6 +512,7 @@ impl EpisodeMetrics {
             control_effort: t.control_effort,
             relaxed_steps: end.relaxed_steps,
             fallback_steps: end.fallback_steps,
+            rows: self.rows,
             saturated_steps: t.saturated_steps,
             latency_p50_us: quantile(&latencies, 0.5),
             latency_p99_us: quantile(&latencies, 0.99),

@@ -129,6 +129,10 @@ pub struct EpisodeSummary {
     pub relaxed_steps: u64,
     /// Steps that fell back to the clamped nominal.
     pub fallback_steps: u64,
+    /// Per barrier row (in the order of the scenario's obstacles): the steps it was
+    /// active (a positive dual) and the steps the relaxed QP put a slack on it. Which
+    /// rows were active and relaxed at each step is in the step log (`--steps`).
+    pub rows: Vec<RowCounts>,
     /// Steps where MuJoCo clamped the control.
     pub saturated_steps: usize,
     /// Filter latency (risk + QP) median \[µs\].
@@ -139,6 +143,19 @@ pub struct EpisodeSummary {
     pub shift_w1: f64,
     /// α of the chance constraint.
     pub alpha: f64,
+}
+
+/// How often one barrier row bound the filter's input over an episode.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RowCounts {
+    /// The obstacle's name.
+    pub name: String,
+    /// Steps the row was active (its dual positive).
+    pub active_steps: usize,
+    /// Steps the relaxed QP used a slack on it (the hard QP was infeasible).
+    pub relaxed_steps: usize,
+    /// The largest slack it used (0 if never relaxed).
+    pub max_slack: f64,
 }
 
 /// A stretch of time of at least the stuck time in which the robot stalled
