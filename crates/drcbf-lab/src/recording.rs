@@ -618,6 +618,8 @@ fn step_record(v: &StepView<'_>, status: &FilterStatus) -> StepRecord {
                     .filter(|w| w.is_finite()),
                 premise_held: v.premise.get(j).map(|p| p.holds),
                 slack: o.condition,
+                active: o.active,
+                relaxation: o.slack,
             })
             .collect(),
         u_nom: d.u_nom.clone(),

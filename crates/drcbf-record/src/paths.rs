@@ -24,6 +24,8 @@
 //! | `plots/<controller>/premise/held/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | 1 when the premise held (W1 ≤ ε, no mass outside the support, R ≤ 0), else 0 |
 //! | `plots/<controller>/var/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | value at risk (when the measure has one) |
 //! | `plots/<controller>/slack/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | barrier-condition value ∇R·ẋ + κR (≤ 0 when met) |
+//! | `plots/<controller>/row/<obstacle>` | `Scalars` (+ `SeriesLines`) | per step | the QP row's state: 0 inactive, 1 active (it bound the input), 2 relaxed (the hard QP was infeasible and the row got a slack) |
+//! | `world/<controller>/rows/<obstacle>` | `Points3D` | when the row's state changes | a mark on the obstacle, in the controller's colour, labelled `active` or `relaxed` while the row is; cleared when it is inactive (obstacles without geometry, such as state bounds, get no mark) |
 //! | `plots/<controller>/u_nom/<i>` | `Scalars` (+ `SeriesLines`) | per step | nominal control, component i |
 //! | `plots/<controller>/u/<i>` | `Scalars` (+ `SeriesLines`) | per step | filtered control, component i |
 //! | `plots/<controller>/delta` | `Scalars` (+ `SeriesLines`) | per step | CLF relaxation δ |
@@ -160,6 +162,16 @@ pub fn var(controller: &str, obstacle: &str) -> EntityPath {
 /// `plots/<controller>/slack/<obstacle>`.
 pub fn slack(controller: &str, obstacle: &str) -> EntityPath {
     path([PLOTS, controller, "slack", obstacle])
+}
+
+/// `plots/<controller>/row/<obstacle>`.
+pub fn row_state(controller: &str, obstacle: &str) -> EntityPath {
+    path([PLOTS, controller, "row", obstacle])
+}
+
+/// `world/<controller>/rows/<obstacle>`.
+pub fn row_mark(controller: &str, obstacle: &str) -> EntityPath {
+    path([WORLD, controller, "rows", obstacle])
 }
 
 /// `plots/<controller>/u_nom/<i>`.

@@ -215,6 +215,21 @@ pub struct ObstacleStep {
     pub premise_held: Option<bool>,
     /// Value of the barrier condition (≤ 0 when met), e.g. ∇R·ẋ + κR.
     pub slack: f64,
+    /// Whether the QP row bound the input this step (a positive dual).
+    pub active: bool,
+    /// The slack the relaxed QP put on the row (0 when the hard QP was solved).
+    pub relaxation: f64,
+}
+
+impl ObstacleStep {
+    /// The row's state as plotted and marked: 0 inactive, 1 active, 2 relaxed.
+    pub fn row_state(&self) -> u8 {
+        if self.relaxation > 0.0 {
+            2
+        } else {
+            u8::from(self.active)
+        }
+    }
 }
 
 /// Diagnostics of one control step of one controller.

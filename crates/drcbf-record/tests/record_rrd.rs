@@ -137,6 +137,14 @@ fn step_record(k: i64, offset: f64) -> StepRecord {
                 premise_held: Some(k % 2 == 0),
                 var: Some(-0.9 + 0.01 * k as f64),
                 slack: -0.05,
+                // Obstacle 0's row binds from step 10, is relaxed from 30, and
+                // lets go at 40.
+                active: i == 0 && (10..40).contains(&k),
+                relaxation: if i == 0 && (30..40).contains(&k) {
+                    0.01
+                } else {
+                    0.0
+                },
             })
             .collect(),
         u_nom: vec![1.0, 0.1 * t],
@@ -224,10 +232,20 @@ fn expected_rows(events: &BTreeMap<String, usize>) -> BTreeMap<String, Rows> {
                 paths::premise_held(c, o),
                 paths::var(c, o),
                 paths::slack(c, o),
+                paths::row_state(c, o),
             ] {
                 e.insert(p.to_string(), per_step(steps));
             }
         }
+        // o1's row: marked active at step 10, relaxed at 30, cleared at 40; o2's
+        // never binds and gets no mark.
+        e.insert(
+            paths::row_mark(c, OBSTACLES[0]).to_string(),
+            Rows {
+                static_rows: 0,
+                temporal_rows: 3,
+            },
+        );
         for i in 0..2 {
             e.insert(paths::u_nom(c, i).to_string(), per_step(steps));
             e.insert(paths::u(c, i).to_string(), per_step(steps));
@@ -313,6 +331,27 @@ fn assert_layout(bytes: &[u8], events: &BTreeMap<String, usize>) {
                 );
             }
         }
+    }
+    // The row state series: 0, then 1 from step 10, 2 from 30, 0 again from 40.
+    for c in CONTROLLERS {
+        let series = &contents.scalars[&paths::row_state(c, OBSTACLES[0]).to_string()];
+        let states: Vec<f64> = series.iter().map(|&(_, v)| v).collect();
+        let want: Vec<f64> = (0..STEPS)
+            .map(|k| match k {
+                10..30 => 1.0,
+                30..40 => 2.0,
+                _ => 0.0,
+            })
+            .collect();
+        assert_eq!(states, want, "{c}");
+        let mark = paths::row_mark(c, OBSTACLES[0]).to_string();
+        assert_eq!(
+            contents
+                .times
+                .get(&(mark.clone(), paths::TIMELINE_STEP.to_owned())),
+            Some(&vec![10, 30, 40]),
+            "{mark}"
+        );
     }
     // Every per-step series sits at steps 0..50 and at sim_time 0.02·k s.
     let want_steps: Vec<i64> = (0..STEPS).collect();

@@ -2,7 +2,7 @@
 //! events, legend, reference lines) turned into Rerun archetypes at [`paths`].
 
 use crate::rerun::{
-    components::TextLogLevel, EntityPath, LineStrips3D, Points3D, Scalars, SeriesLines,
+    components::TextLogLevel, Clear, EntityPath, LineStrips3D, Points3D, Scalars, SeriesLines,
     TextDocument, TextLog, Transform3D,
 };
 
@@ -83,6 +83,10 @@ impl Recorder {
                 .with_colors([rgb(LABEL_RGB)])
                 .with_labels([name.as_str()]);
             self.log_static(&paths::obstacle_label(name), &label)?;
+            self.row_anchors
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                .insert(name.clone(), lift(obstacle.pose.pos, 0.35));
         }
         for band in &scene.bands {
             let rings = LineStrips3D::new([
@@ -281,6 +285,11 @@ impl Recorder {
                 ),
                 (paths::var(controller, name), "VaR", o.var),
                 (paths::slack(controller, name), "condition", Some(o.slack)),
+                (
+                    paths::row_state(controller, name),
+                    "row state",
+                    Some(f64::from(o.row_state())),
+                ),
             ];
             for (entity, what, value) in series {
                 if let Some(v) = value {
@@ -294,8 +303,47 @@ impl Recorder {
                     )?;
                 }
             }
+            self.log_row_mark(controller, state, o)?;
         }
         Ok(())
+    }
+
+    /// Marks the obstacle of a row that turned active or relaxed (in the
+    /// controller's colour, labelled so), and clears the mark when it turns
+    /// inactive; logged on changes only. An obstacle the scene did not draw gets
+    /// no mark.
+    fn log_row_mark(
+        &self,
+        controller: &str,
+        state: &mut ControllerState,
+        o: &crate::types::ObstacleStep,
+    ) -> Result<(), RecordError> {
+        let now = o.row_state();
+        let before = state.row_states.insert(o.name.clone(), now).unwrap_or(0);
+        if now == before {
+            return Ok(());
+        }
+        let entity = paths::row_mark(controller, &o.name);
+        if now == 0 {
+            return self.log(&entity, &Clear::flat());
+        }
+        let anchor = self
+            .row_anchors
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .get(&o.name)
+            .copied();
+        let Some(at) = anchor else { return Ok(()) };
+        let (_, colour) = controller_colour(state.colour);
+        let label = format!(
+            "{controller}: {}",
+            if now == 2 { "relaxed" } else { "active" }
+        );
+        let mark = Points3D::new([convert::vec3(at)])
+            .with_radii([if now == 2 { 0.05 } else { 0.035 }])
+            .with_colors([rgb(colour)])
+            .with_labels([label]);
+        self.log(&entity, &mark)
     }
 
     /// Logs the input series of this step: nominal and filtered inputs, δ, the

@@ -114,6 +114,8 @@ struct ControllerState {
     trail: Option<Trail>,
     robot_geoms: Vec<EntityPath>,
     last_qp_status: Option<String>,
+    /// Each row's state at the last step ([`crate::ObstacleStep::row_state`]).
+    row_states: HashMap<String, u8>,
 }
 
 /// A Rerun recording of drcbf runs.
@@ -132,6 +134,8 @@ pub struct Recorder {
     controllers: Mutex<HashMap<String, ControllerState>>,
     /// Reference lines whose static style has been logged.
     limits_styled: Mutex<HashSet<String>>,
+    /// Where each obstacle's row mark goes (beside its label), from the scene.
+    row_anchors: Mutex<HashMap<String, [f64; 3]>>,
     /// Names of the control inputs, for the series names (`u vx`); index
     /// numbers when not given.
     input_names: Mutex<Vec<String>>,
@@ -235,6 +239,7 @@ impl Recorder {
             trajectory_max_points: config.trajectory_max_points,
             controllers: Mutex::new(HashMap::new()),
             limits_styled: Mutex::new(HashSet::new()),
+            row_anchors: Mutex::new(HashMap::new()),
             input_names: Mutex::new(Vec::new()),
             application_id,
             live,
