@@ -341,6 +341,10 @@ impl Noise {
         match self {
             Noise::Gaussian { mean, std } => format!("gaussian mean={mean} std={std}"),
             Noise::Laplace { mean, scale } => format!("laplace mean={mean} scale={scale}"),
+            // A huge ν in scientific notation (1e300 was printed in 301 digits).
+            Noise::StudentT { mean, scale, dof } if dof.abs() >= 1e6 => {
+                format!("student-t mean={mean} scale={scale} dof={dof:e}")
+            }
             Noise::StudentT { mean, scale, dof } => {
                 format!("student-t mean={mean} scale={scale} dof={dof}")
             }

@@ -3,8 +3,26 @@
 
 use super::*;
 
+/// From this many degrees of freedom on, the Student-t's normalising constant and
+/// CDF come from their large-ν expansions: the difference `ln Γ((ν+1)/2) − ln Γ(ν/2)`
+/// of two numbers near `(ν/2) ln(ν/2)` loses `log10(ν ln ν)` digits, and the
+/// incomplete beta at `x = ν/(ν + t²)` rounds `x` to 1 (`sf(0.3)` of a ν = 1e20 law
+/// was 0.5). The expansions are accurate to rounding there
+/// (`noise::tests::student_t_matches_high_precision_values_at_any_dof`).
+pub const STUDENT_T_LARGE_DOF: f64 = 1e5;
+
 /// `ln[Γ((ν+1)/2) / (√(νπ) Γ(ν/2))]`, the log normalising constant of Student-t.
+/// For ν ≥ [`STUDENT_T_LARGE_DOF`], with `z = ν/2`, the Stirling series
+/// `ln Γ(z + ½) − ln Γ(z) = ½ ln z − 1/(8z) + 1/(192z³) + 1/(640z⁵) − 17/(14336z⁷)`,
+/// so the constant is `−½ ln 2π` plus the series' tail (the Gaussian's at ν → ∞).
 pub(super) fn student_t_ln_norm(dof: f64) -> f64 {
+    if dof >= STUDENT_T_LARGE_DOF {
+        let z = 0.5 * dof;
+        let (z2, z3) = (z * z, z * z * z);
+        let tail = -1.0 / (8.0 * z) + 1.0 / (192.0 * z3) + 1.0 / (640.0 * z3 * z2)
+            - 17.0 / (14336.0 * z3 * z2 * z2);
+        return -0.5 * (2.0 * std::f64::consts::PI).ln() + tail;
+    }
     ln_gamma(0.5 * (dof + 1.0)) - ln_gamma(0.5 * dof) - 0.5 * (dof * std::f64::consts::PI).ln()
 }
 
@@ -147,7 +165,28 @@ pub fn erfc(x: f64) -> f64 {
 
 /// Student-t CDF with ν degrees of freedom, through the regularised incomplete beta
 /// (statrs'); NaN for a NaN `t` or a `dof` that is not > 0.
+///
+/// For ν ≥ [`STUDENT_T_LARGE_DOF`], Fisher's expansion in 1/ν:
+/// `F(t) = Φ(t) − φ(t) [(t³ + t)/(4ν) + (3t⁷ − 7t⁵ − 5t³ − 3t)/(96ν²)]`, its next
+/// term about `2e-3 t¹²/ν³` of the tail; used where that is below the incomplete
+/// beta's error (about `1e-16 ν ln ν`: |t| up to 4 at ν = 1e5, 21 at ν = 1e7, 100 at ν = 1e9, and
+/// everywhere from ν = 1e12), the incomplete beta elsewhere. The tail `t < 0` is computed as such, so small tail
+/// probabilities keep their digits.
 pub fn student_t_cdf(t: f64, dof: f64) -> f64 {
+    // Whichever errs less: the expansion's next term is about 2e-3 t¹²/ν³ of the
+    // tail, the incomplete beta's ln Γ differences lose about 1e-16 ν ln ν.
+    let t12 = (t * t).powi(6);
+    if dof >= STUDENT_T_LARGE_DOF
+        && t.is_finite()
+        && (dof >= 1e12 || t12 < 5e-14 * dof.powi(4) * dof.ln())
+    {
+        let a = -t.abs();
+        let (a2, a3) = (a * a, a * a * a);
+        let p = (a3 + a) / (4.0 * dof)
+            + (3.0 * a3 * a2 * a2 - 7.0 * a3 * a2 - 5.0 * a3 - 3.0 * a) / (96.0 * dof * dof);
+        let tail = normal_cdf(a) - normal_pdf(a) * p;
+        return if t > 0.0 { 1.0 - tail } else { tail };
+    }
     let x = dof / (dof + t * t);
     let tail = 0.5 * reg_inc_beta(0.5 * dof, 0.5, x);
     if t > 0.0 {
