@@ -105,7 +105,11 @@ impl Rule {
             Rule::NonNegative => (vec![0.0, 1.0, 1e3], vec![-1e-9, -1.0]),
             Rule::AtLeast(a) => (vec![a, a + 1.0], vec![a - 1.0]),
             Rule::OpenUnit => (vec![1e-6, 0.5, 1.0 - 1e-6], vec![0.0, 1.0, -0.5, 1.5]),
-            Rule::InRange(a, b) => (vec![a, (a + b) / 2.0, b], vec![a - 1.0, b * 1.5 + 1.0]),
+            // `a − 1` would round back to `a` for a bound like −1e100.
+            Rule::InRange(a, b) => (
+                vec![a, (a + b) / 2.0, b],
+                vec![a - a.abs().max(1.0), b * 1.5 + 1.0],
+            ),
             Rule::AboveUpTo(a, b) => (vec![(a + b) / 2.0, b], vec![a, b * 1.5 + 1.0]),
         };
         if !matches!(self, Rule::Any | Rule::AtLeast(_)) {

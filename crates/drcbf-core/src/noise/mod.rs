@@ -141,38 +141,54 @@ impl Default for Noise {
     }
 }
 
+/// The largest magnitude of a law's location or spread (and the inverse of the
+/// smallest spread): W1, the CDFs and the premise's quadratures square and
+/// subtract these, and past about 1e154 they overflow (a mean of 1e308 gave W1 = 0,
+/// a "held" premise and false theorem violations).
+pub const MAX_NOISE_PARAMETER: f64 = 1e100;
+
+/// `v` as a user wrote it, huge and tiny ones in scientific notation (1e308 was
+/// printed in 309 digits).
+fn shown(v: f64) -> String {
+    if v != 0.0 && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 fn positive(name: &'static str, v: f64) -> Result<(), ParamError> {
-    if v.is_finite() && v > 0.0 {
+    if v.is_finite() && (1.0 / MAX_NOISE_PARAMETER..=MAX_NOISE_PARAMETER).contains(&v) {
         Ok(())
     } else {
         Err(ParamError {
             name,
-            value: format!("{v}"),
-            reason: "must be finite and > 0",
+            value: shown(v),
+            reason: "must be finite and in [1e-100, 1e100]",
         })
     }
 }
 
 fn finite(name: &'static str, v: f64) -> Result<(), ParamError> {
-    if v.is_finite() {
+    if v.is_finite() && v.abs() <= MAX_NOISE_PARAMETER {
         Ok(())
     } else {
         Err(ParamError {
             name,
-            value: format!("{v}"),
-            reason: "must be finite",
+            value: shown(v),
+            reason: "must be finite and in [-1e100, 1e100]",
         })
     }
 }
 
 fn non_negative(name: &'static str, v: f64) -> Result<(), ParamError> {
-    if v.is_finite() && v >= 0.0 {
+    if v.is_finite() && (0.0..=MAX_NOISE_PARAMETER).contains(&v) {
         Ok(())
     } else {
         Err(ParamError {
             name,
-            value: format!("{v}"),
-            reason: "must be finite and ≥ 0",
+            value: shown(v),
+            reason: "must be finite and in [0, 1e100]",
         })
     }
 }

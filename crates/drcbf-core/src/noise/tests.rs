@@ -568,3 +568,71 @@ fn student_t_matches_high_precision_values_at_any_dof() {
         gauss.pdf(0.05)
     );
 }
+
+#[test]
+fn laws_whose_parameters_would_overflow_are_refused_naming_them() {
+    // A mean of 1e308 passed, W1 overflowed to 0, the premise "held" and every step
+    // was reported a theorem violation.
+    let cases = [
+        (
+            Noise::Gaussian {
+                mean: 1e308,
+                std: 0.1,
+            },
+            "noise.mean",
+        ),
+        (
+            Noise::Gaussian {
+                mean: 0.0,
+                std: 1e200,
+            },
+            "noise.std",
+        ),
+        (
+            Noise::Gaussian {
+                mean: 0.0,
+                std: 1e-200,
+            },
+            "noise.std",
+        ),
+        (
+            Noise::Laplace {
+                mean: 0.0,
+                scale: 1e300,
+            },
+            "noise.scale",
+        ),
+        (
+            Noise::StudentT {
+                mean: -1e250,
+                scale: 0.1,
+                dof: 3.0,
+            },
+            "noise.mean",
+        ),
+        (Noise::Uniform { lo: 0.0, hi: 1e300 }, "noise.hi"),
+    ];
+    for (law, key) in cases {
+        let e = law
+            .validate()
+            .expect_err(&format!("{law:?} must be refused"));
+        assert!(
+            e.to_string().contains(key) && e.to_string().contains("1e100"),
+            "{e}"
+        );
+    }
+    // The bound itself is a law that computes: W1 and sf stay finite.
+    let wide = Noise::Gaussian {
+        mean: 1e100,
+        std: 1e100,
+    };
+    wide.validate().unwrap();
+    let w1 = wide.w1_distance(&Noise::Gaussian {
+        mean: 0.0,
+        std: 1e100,
+    });
+    assert!(
+        w1.is_finite() && (w1 - 1e100).abs() < 1e-6 * 1e100,
+        "{w1:e}"
+    );
+}

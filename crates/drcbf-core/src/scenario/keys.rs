@@ -120,21 +120,21 @@ keys! {
     /// table; the noise module enforces their rules.
     LAW:
     LAW_KIND = "kind", "\"gaussian\" | \"laplace\" | \"student-t\" | \"uniform\" | \"mixture\" | \"cvar-worst\" | \"chance-worst\"", "-", Rule::Any, "", Required, "the law; its other keys follow (a change of kind by --set drops the keys the new kind lacks)";
-    LAW_MEAN = "mean", "float", "as h", Rule::Finite, "", Required, "location (gaussian, laplace, student-t)";
-    LAW_STD = "std", "float", "as h", Rule::Positive, "", Required, "standard deviation (gaussian; not the variance)";
-    LAW_SCALE = "scale", "float", "as h", Rule::Positive, "", Required, "scale b (laplace, std = √2·b) or scale (student-t)";
+    LAW_MEAN = "mean", "float", "as h", Rule::InRange(-1e100, 1e100), "", Required, "location (gaussian, laplace, student-t)";
+    LAW_STD = "std", "float", "as h", Rule::InRange(1e-100, 1e100), "", Required, "standard deviation (gaussian; not the variance)";
+    LAW_SCALE = "scale", "float", "as h", Rule::InRange(1e-100, 1e100), "", Required, "scale b (laplace, std = √2·b) or scale (student-t)";
     LAW_DOF = "dof", "float", "-", Rule::Positive, "", Required, "degrees of freedom ν (student-t)";
-    LAW_LO = "lo", "float", "as h", Rule::Finite, "< hi", Required, "lower end (uniform)";
-    LAW_HI = "hi", "float", "as h", Rule::Finite, "> lo", Absent("required (uniform); none (cvar-worst)"), "upper end (uniform); support bound nothing is moved above (cvar-worst)";
-    LAW_MEAN1 = "mean1", "float", "as h", Rule::Finite, "", Required, "first component's mean (mixture)";
-    LAW_STD1 = "std1", "float", "as h", Rule::Positive, "", Required, "first component's standard deviation (mixture)";
-    LAW_MEAN2 = "mean2", "float", "as h", Rule::Finite, "", Required, "second component's mean (mixture)";
-    LAW_STD2 = "std2", "float", "as h", Rule::Positive, "", Required, "second component's standard deviation (mixture)";
+    LAW_LO = "lo", "float", "as h", Rule::InRange(-1e100, 1e100), "< hi", Required, "lower end (uniform)";
+    LAW_HI = "hi", "float", "as h", Rule::InRange(-1e100, 1e100), "> lo", Absent("required (uniform); none (cvar-worst)"), "upper end (uniform); support bound nothing is moved above (cvar-worst)";
+    LAW_MEAN1 = "mean1", "float", "as h", Rule::InRange(-1e100, 1e100), "", Required, "first component's mean (mixture)";
+    LAW_STD1 = "std1", "float", "as h", Rule::InRange(1e-100, 1e100), "", Required, "first component's standard deviation (mixture)";
+    LAW_MEAN2 = "mean2", "float", "as h", Rule::InRange(-1e100, 1e100), "", Required, "second component's mean (mixture)";
+    LAW_STD2 = "std2", "float", "as h", Rule::InRange(1e-100, 1e100), "", Required, "second component's standard deviation (mixture)";
     LAW_WEIGHT = "weight", "float", "-", Rule::InRange(0.0, 1.0), "", Required, "probability of the second component (mixture)";
     LAW_BASE = "base", "law table", "-", Rule::Any, "a continuous law", Required, "the nominal law the adversarial law pushes forward (cvar-worst, chance-worst)";
     LAW_ALPHA = "alpha", "float", "-", Rule::OpenUnit, "", Required, "CVaR level whose upper tail moves (cvar-worst)";
-    LAW_RADIUS = "radius", "float", "as h", Rule::NonNegative, "", Required, "W1 radius spent exactly (cvar-worst, chance-worst)";
-    LAW_THRESHOLD = "threshold", "float", "as h", Rule::Finite, "", Required, "threshold t of P(w > t) (chance-worst)";
+    LAW_RADIUS = "radius", "float", "as h", Rule::InRange(0.0, 1e100), "", Required, "W1 radius spent exactly (cvar-worst, chance-worst)";
+    LAW_THRESHOLD = "threshold", "float", "as h", Rule::InRange(-1e100, 1e100), "", Required, "threshold t of P(w > t) (chance-worst)";
 }
 
 keys! {
