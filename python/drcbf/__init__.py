@@ -20,6 +20,8 @@ Main entry points:
   ``drcbf run --summary``) and per-step arrays.
 - :func:`batch`, :func:`read_results` — Monte-Carlo batches and their records.
 - :mod:`drcbf.gym` — a Gymnasium wrapper that filters each action.
+- :mod:`drcbf.barriers` — the built-in barriers as classes (``HalfPlane``,
+  ``StateBound``, ``Geometry``, …): the dicts ``barriers`` and scenarios take.
 
 Errors are Python exceptions with the command line's one-line message:
 ``ValueError`` for bad values, scenarios and batch files, ``OSError`` (and its
@@ -35,7 +37,7 @@ from typing import Any, Dict, Iterable, List, Mapping, NamedTuple, Optional, Seq
 
 import numpy as np
 
-from . import _drcbf
+from . import _drcbf, barriers
 from ._drcbf import Noise, SafetyFilter, StepInfo, __version__
 
 __all__ = [

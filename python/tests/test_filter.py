@@ -310,3 +310,55 @@ def test_lean_filter_call_equals_step():
         assert last.status == info.status and last.weights is None
     with pytest.raises(ValueError, match="x has 2 entries, needs 3"):
         b.filter([0.0, 0.0], u_nom)
+
+
+def test_a_filter_steps_from_any_thread_and_refuses_two_at_once():
+    # It was bound to its creator's thread: a step from another raised
+    # PanicException ("SafetyFilter is unsendable"), a BaseException that
+    # `except Exception` let through.
+    import threading
+
+    x = np.array([0.9, 0.7, 0.6])
+    here = drcbf.SafetyFilter.from_scenario("dubins", seed=4)
+    there = drcbf.SafetyFilter.from_scenario("dubins", seed=4)
+    want = [here.step(x)[0] for _ in range(3)]
+    got, errors = [], []
+
+    def work():
+        try:
+            got.extend(there.step(x)[0] for _ in range(3))
+        except BaseException as e:  # noqa: BLE001 - the test reports any
+            errors.append(e)
+
+    t = threading.Thread(target=work)
+    t.start()
+    t.join()
+    assert not errors, errors
+    for a, b in zip(want, got):
+        np.testing.assert_array_equal(a, b)
+
+    # A step from inside a callback of the same filter's own step is a second
+    # borrow: a RuntimeError (an Exception), not a crash.
+    class Dyn:
+        state_dim, input_dim = 2, 1
+        input_bounds = (np.array([-1.0]), np.array([1.0]))
+
+        def f(self, x):
+            if self.reenter:
+                self.reenter = False
+                self.filt.step(np.zeros(2), np.zeros(1))
+            return np.array([x[1], 0.0])
+
+        def g(self, x):
+            return np.array([[0.0], [1.0]])
+
+        def jac_f(self, x):
+            return np.array([[0.0, 1.0], [0.0, 0.0]])
+
+    d = Dyn()
+    d.reenter = False
+    circle = {"kind": "circle", "name": "o", "centre": [2.0, 0.0], "radius": 0.5}
+    d.filt = drcbf.SafetyFilter(d, [circle], kind="cbf", gains=[(1.0, 1.0)])
+    d.reenter = True
+    with pytest.raises(RuntimeError):
+        d.filt.step(np.zeros(2), np.zeros(1))

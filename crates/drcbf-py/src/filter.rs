@@ -41,7 +41,7 @@ pub(crate) fn kind_of(name: &str) -> PyResult<FilterKind> {
 
 /// A safety filter: each `step` maps the state (and a nominal input) to the input
 /// closest to the nominal that keeps every obstacle's risk condition.
-#[pyclass(module = "drcbf", unsendable)]
+#[pyclass(module = "drcbf")]
 pub(crate) struct SafetyFilter {
     inner: Core,
     pending: Pending,
