@@ -788,3 +788,29 @@ fn a_far_goal_keeps_the_clf_qp_solvable_and_the_robot_off_the_obstacle() {
         );
     }
 }
+
+#[test]
+fn devices_folders_and_links_to_them_are_refused_as_inputs_before_reading() {
+    // `run --config /dev/zero` (also batch, report, a link to it) read without bound
+    // and grew until the OOM killer ended it.
+    let d = scratch("input-devices");
+    let link = d.join("zero.toml");
+    let _ = std::fs::remove_file(&link);
+    std::os::unix::fs::symlink("/dev/zero", &link).expect("symlink");
+    let link = link.display().to_string();
+    for args in [
+        vec!["run", "--config", "/dev/zero"],
+        vec!["run", "--config", link.as_str()],
+        vec!["batch", "/dev/zero"],
+        vec!["report", "/dev/zero"],
+    ] {
+        let e = fails_with(&d, &args, "a character device, not a regular file");
+        assert!(e.contains("zero"), "{args:?}: {e}");
+    }
+    let e = fails_with(
+        &d,
+        &["run", "--config", "/tmp"],
+        "a directory, not a regular file",
+    );
+    assert!(e.contains("/tmp"), "{e}");
+}

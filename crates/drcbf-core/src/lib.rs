@@ -29,6 +29,7 @@ pub mod dynamics;
 pub mod error;
 pub mod filter;
 pub mod fsio;
+pub mod inputs;
 pub mod memory;
 pub mod metrics;
 pub mod noise;

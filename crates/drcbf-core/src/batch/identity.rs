@@ -102,15 +102,85 @@ pub(super) fn scenario_bytes(s: &Scenario) -> Result<Vec<u8>, String> {
         .into_bytes())
 }
 
-/// The scenario's content and, for an MJCF file (not `builtin:`), the file's
-/// bytes: an edited model is a different scenario.
+/// The scenario's content and, for MJCF files (not `builtin:`: `model` and
+/// `mjcf.controller_model`), the bytes of each and of every file it `<include>`s:
+/// an edited model, or an edited file it includes, is a different scenario (a
+/// resume kept stale records after an included file changed).
 pub(super) fn scenario_hash(s: &Scenario) -> Result<String, String> {
     let mut h = Fnv::new().part(&scenario_bytes(s)?);
-    if !s.model.starts_with("builtin:") {
-        let model = std::fs::read(&s.model).map_err(|e| format!("model `{}`: {e}", s.model))?;
-        h = h.part(&model);
+    let controller = s.mjcf.as_ref().and_then(|m| m.controller_model.as_deref());
+    for model in std::iter::once(s.model.as_str()).chain(controller) {
+        if model.starts_with("builtin:") {
+            continue;
+        }
+        for bytes in model_files(Path::new(model))? {
+            h = h.part(&bytes);
+        }
     }
     Ok(h.hex())
+}
+
+/// The most files one MJCF may pull in through `<include>` (a loop of includes is
+/// cut by the visited set; this bounds a fan-out).
+const MAX_INCLUDED_FILES: usize = 256;
+
+/// The bytes of the MJCF at `main` and of the files it includes, transitively, in
+/// the order met. An include is looked up beside the main file (MuJoCo's rule), else
+/// beside the including file; one found in neither place is left to MuJoCo, which
+/// refuses the model when it loads it.
+fn model_files(main: &Path) -> Result<Vec<Vec<u8>>, String> {
+    let read = |p: &Path| {
+        crate::inputs::read_capped(p, crate::inputs::MAX_MODEL_BYTES)
+            .map_err(|e| format!("model `{}`: {e}", p.display()))
+    };
+    let root = main.parent().unwrap_or(Path::new(""));
+    let mut out = vec![read(main)?];
+    let mut seen = vec![crate::fsio::canonical_or_self(main)];
+    let mut queue = vec![(main.to_path_buf(), 0)];
+    while let Some((file, k)) = queue.pop() {
+        let text = String::from_utf8_lossy(&out[k]).into_owned();
+        for name in included_files(&text) {
+            let beside = file.parent().unwrap_or(Path::new("")).join(&name);
+            let path = [root.join(&name), beside].into_iter().find(|p| p.is_file());
+            let Some(path) = path else { continue };
+            let canonical = crate::fsio::canonical_or_self(&path);
+            if seen.contains(&canonical) {
+                continue;
+            }
+            if out.len() >= MAX_INCLUDED_FILES {
+                return Err(format!(
+                    "model `{}` includes more than {MAX_INCLUDED_FILES} files",
+                    main.display()
+                ));
+            }
+            seen.push(canonical);
+            out.push(read(&path)?);
+            queue.push((path, out.len() - 1));
+        }
+    }
+    Ok(out)
+}
+
+/// The `file` attributes of the `<include>` elements of an MJCF text.
+fn included_files(text: &str) -> Vec<String> {
+    let mut names = Vec::new();
+    let mut rest = text;
+    while let Some(i) = rest.find("<include") {
+        rest = &rest[i + "<include".len()..];
+        let tag = &rest[..rest.find('>').unwrap_or(rest.len())];
+        if let Some(j) = tag.find("file") {
+            let after = tag[j + 4..].trim_start();
+            if let Some(v) = after.strip_prefix('=').map(str::trim_start) {
+                let mut chars = v.chars();
+                if let Some(q @ ('"' | '\'')) = chars.next() {
+                    if let Some(end) = v[1..].find(q) {
+                        names.push(v[1..1 + end].to_owned());
+                    }
+                }
+            }
+        }
+    }
+    names
 }
 
 /// A built-in name or a file.
@@ -178,4 +248,56 @@ pub(super) fn check_unique(key: &str, items: impl Iterator<Item = String>) -> Re
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod include_tests {
+    use super::*;
+
+    #[test]
+    fn an_edited_included_file_changes_the_scenario_hash_and_loops_end() {
+        let dir = std::env::temp_dir().join(format!("drcbf-include-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("common")).unwrap();
+        let main = dir.join("robot.xml");
+        std::fs::write(
+            &main,
+            r#"<mujoco><include file="common/materials.xml"/><worldbody/></mujoco>"#,
+        )
+        .unwrap();
+        // The included file includes the main one back: the walk must end.
+        std::fs::write(
+            dir.join("common/materials.xml"),
+            "<mujoco><include file='robot.xml' /></mujoco>",
+        )
+        .unwrap();
+        std::fs::write(dir.join("unrelated.xml"), "<mujoco/>").unwrap();
+        let mut s = Scenario::builtin("dubins", &[]).unwrap();
+        s.model = main.display().to_string();
+        let before = scenario_hash(&s).unwrap();
+        std::fs::write(
+            dir.join("unrelated.xml"),
+            "<mujoco><!-- edited --></mujoco>",
+        )
+        .unwrap();
+        assert_eq!(
+            scenario_hash(&s).unwrap(),
+            before,
+            "a file the model does not include"
+        );
+        std::fs::write(
+            dir.join("common/materials.xml"),
+            "<mujoco><include file='robot.xml' /><!-- edited --></mujoco>",
+        )
+        .unwrap();
+        assert_ne!(
+            scenario_hash(&s).unwrap(),
+            before,
+            "an edited included file"
+        );
+        assert_eq!(
+            included_files(r#"<include file="a.xml"/> <include  file = 'b c.xml' > <includex/>"#),
+            ["a.xml", "b c.xml"]
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

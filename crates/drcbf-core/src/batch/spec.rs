@@ -239,7 +239,8 @@ impl BatchSpec {
 
     /// Reads and checks a batch file.
     pub fn from_file(path: &Path) -> Result<Self, BatchError> {
-        let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+        let text = crate::inputs::read_capped_text(path, crate::inputs::MAX_TEXT_INPUT_BYTES)
+            .map_err(io_err(path))?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 

@@ -49,7 +49,8 @@ pub fn parse_results(bytes: &[u8]) -> ReadOutcome {
 
 /// Reads and parses a results file (a missing file is an error).
 pub fn read_results(path: &Path) -> Result<ReadOutcome, BatchError> {
-    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    let bytes =
+        crate::inputs::read_capped(path, crate::inputs::MAX_RESULTS_BYTES).map_err(io_err(path))?;
     let read = parse_results(&bytes);
     // A record of a format this build does not know would be read by the rules
     // of an older one (`identity.format = 9` used to be counted).

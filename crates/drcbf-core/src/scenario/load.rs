@@ -113,10 +113,11 @@ impl Scenario {
     /// else from the scenario file's folder (so a file and its models can move
     /// together).
     pub fn from_file(path: &std::path::Path, overrides: &[String]) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let text = crate::inputs::read_capped_text(path, crate::inputs::MAX_TEXT_INPUT_BYTES)
+            .map_err(|source| ScenarioError::Io {
+                path: path.display().to_string(),
+                source,
+            })?;
         let mut s = Self::from_toml_str(&text, &path.display().to_string(), overrides)?;
         let dir = path.parent().unwrap_or(std::path::Path::new(""));
         s.model = beside(dir, &s.model);
