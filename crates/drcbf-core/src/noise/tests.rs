@@ -435,6 +435,7 @@ fn a_translated_law_is_its_translation_and_an_adversarial_law_has_none() {
 }
 
 #[test]
+#[allow(clippy::excessive_precision)] // 20-digit references, rounded by the parser
 fn student_t_matches_high_precision_values_at_any_dof() {
     // F_ν(t) from the regularised incomplete beta at 400 digits (mpmath), the
     // Gaussian limit past ν = 1e20; ν = 1e20 gave sf(0.3·10) = 0.5 and ν = 1e12 a
