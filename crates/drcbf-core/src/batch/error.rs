@@ -59,6 +59,22 @@ pub enum BatchError {
         /// Their 1-based line numbers.
         lines: Vec<usize>,
     },
+    /// An output that holds lines but not one episode record: another file (a
+    /// scenario, notes), which appending records would corrupt.
+    #[error("{path} is not a results file ({} line{} and no episode record): refusing to append to it; give --out a new file or a results file", lines, if *lines == 1 { "" } else { "s" })]
+    NotResults {
+        /// The file.
+        path: String,
+        /// How many lines it holds.
+        lines: usize,
+    },
+    /// The results file was removed or replaced while the batch appended to it:
+    /// the records written since would be lost with the unlinked file.
+    #[error("{path} was removed or replaced while the batch wrote it: stopped so that no record goes to a file nobody can read; the same command resumes")]
+    Vanished {
+        /// The results file.
+        path: String,
+    },
     /// A record written in a newer record format than this build reads.
     #[error("{path}: record {record} (`{key}`) has record format {format}, newer than this drcbf's {}: read it with the drcbf that wrote it", RECORD_FORMAT)]
     NewerFormat {

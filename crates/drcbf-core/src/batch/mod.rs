@@ -494,6 +494,56 @@ base_seed = 0
     }
 
     #[test]
+    fn a_foreign_file_is_not_taken_for_results_and_keeps_its_last_line() {
+        // `--out notes.txt`: a text whose last line had no newline lost that line as
+        // a "torn tail", then got records appended.
+        let d = scratch("foreign");
+        let p = d.join("notes.txt");
+        std::fs::write(&p, "my notes\nlast line without newline").unwrap();
+        let e = ResultsWriter::open(&p)
+            .err()
+            .expect("a foreign file is refused");
+        assert!(matches!(e, BatchError::NotResults { lines: 2, .. }), "{e}");
+        assert!(e.to_string().contains("is not a results file"), "{e}");
+        assert_eq!(
+            std::fs::read_to_string(&p).unwrap(),
+            "my notes\nlast line without newline"
+        );
+        // In a results file, a foreign unterminated last line is an unreadable line
+        // (named), not a torn record to cut.
+        let a = serde_json::to_string(&record(SPEC, 0)).unwrap();
+        std::fs::write(&p, format!("{a}\nnot a record")).unwrap();
+        let r = parse_results(&std::fs::read(&p).unwrap());
+        assert_eq!(
+            (r.records.len(), r.unreadable.clone(), r.torn_tail),
+            (1, vec![2], 0)
+        );
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn a_results_file_moved_or_deleted_mid_run_stops_the_writer() {
+        let d = scratch("vanish");
+        let p = d.join("r.jsonl");
+        let (mut w, _) = ResultsWriter::open(&p).unwrap();
+        w.append(&record(SPEC, 0)).unwrap();
+        std::fs::rename(&p, d.join("moved.jsonl")).unwrap();
+        let e = w
+            .append(&record(SPEC, 1))
+            .err()
+            .expect("a moved file is noticed");
+        assert!(matches!(e, BatchError::Vanished { .. }), "{e}");
+        let (mut w, _) = ResultsWriter::open(&p).unwrap();
+        std::fs::remove_file(&p).unwrap();
+        let e = w
+            .append(&record(SPEC, 1))
+            .err()
+            .expect("a deleted file is noticed");
+        assert!(e.to_string().contains("removed or replaced"), "{e}");
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
     fn corrupt_middle_lines_are_errors_naming_them() {
         let d = scratch("corrupt");
         let p = d.join("r.jsonl");

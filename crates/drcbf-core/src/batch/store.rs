@@ -34,7 +34,10 @@ pub fn parse_results(bytes: &[u8]) -> ReadOutcome {
         if !line.is_empty() {
             match serde_json::from_slice::<EpisodeRecord>(line) {
                 Ok(r) => out.records.push(r),
-                Err(_) if !terminated => {
+                // Only the start of a record is a torn write; an unterminated line of
+                // another file (a text whose last line has no newline) is no record
+                // and is kept (it was cut off as a "torn tail").
+                Err(_) if !terminated && record_start(line) => {
                     out.torn_tail = end - start;
                     break;
                 }
@@ -45,6 +48,12 @@ pub fn parse_results(bytes: &[u8]) -> ReadOutcome {
         out.valid_len = start as u64;
     }
     out
+}
+
+/// Whether `line` begins as a record does, `{"key":` (or is a prefix of that).
+fn record_start(line: &[u8]) -> bool {
+    const START: &[u8] = b"{\"key\":";
+    line.starts_with(START) || START.starts_with(line)
 }
 
 /// Reads and parses a results file (a missing file is an error).
@@ -162,6 +171,12 @@ impl ResultsWriter {
         let mut bytes = Vec::new();
         file.read_to_end(&mut bytes).map_err(io_err(path))?;
         let read = parse_results(&bytes);
+        if read.records.is_empty() && !read.unreadable.is_empty() {
+            return Err(BatchError::NotResults {
+                path: path.display().to_string(),
+                lines: read.unreadable.len(),
+            });
+        }
         let valid = read.valid_len as usize;
         if valid < bytes.len() {
             file.set_len(read.valid_len).map_err(io_err(path))?;
@@ -178,8 +193,21 @@ impl ResultsWriter {
         ))
     }
 
-    /// Appends one record as one line.
+    /// Appends one record as one line; first checks that the file is still the
+    /// one at the path (a results file moved or deleted mid-run took every later
+    /// record with it).
     pub fn append(&mut self, r: &EpisodeRecord) -> Result<(), BatchError> {
+        use std::os::unix::fs::MetadataExt;
+        let open = self.file.metadata().map_err(io_err(&self.path))?;
+        let here = crate::fsio::resolve_output(&self.path)
+            .ok()
+            .and_then(|t| std::fs::metadata(t).ok());
+        if open.nlink() == 0 || here.is_none_or(|m| (m.dev(), m.ino()) != (open.dev(), open.ino()))
+        {
+            return Err(BatchError::Vanished {
+                path: self.path.display().to_string(),
+            });
+        }
         let mut line = serde_json::to_string(r).map_err(|e| BatchError::Io {
             path: self.path.display().to_string(),
             source: std::io::Error::other(e),
