@@ -814,3 +814,47 @@ fn devices_folders_and_links_to_them_are_refused_as_inputs_before_reading() {
     );
     assert!(e.contains("/tmp"), "{e}");
 }
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn a_grid_shrunk_on_resume_reports_only_its_own_cells_and_a_foreign_out_is_kept() {
+    let d = scratch("shrunk");
+    std::fs::write(d.join("b.toml"), TINY_BATCH).expect("write");
+    let ok = |args: &[&str]| {
+        let (code, out, err) = run(&d, args);
+        assert_eq!(code, 0, "{args:?}: {out}{err}");
+        (out, err)
+    };
+    ok(&["batch", "b.toml", "--jobs", "1", "--out", "r.jsonl"]);
+    // The same definition with one seed fewer: its report counted the old seed.
+    let fewer = TINY_BATCH.replace("seeds = 2", "seeds = 1");
+    assert_ne!(fewer, TINY_BATCH, "the tiny batch has seeds = 2");
+    std::fs::write(d.join("b.toml"), fewer).expect("write");
+    let (_, err) = ok(&["batch", "b.toml", "--jobs", "1", "--out", "r.jsonl"]);
+    assert!(
+        err.contains("left out 1 record of episodes no longer in the batch's grid"),
+        "{err}"
+    );
+    let text = std::fs::read_to_string(d.join("report/report.json")).expect("report");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let episodes: Vec<u64> = v
+        .as_array()
+        .expect("cells")
+        .iter()
+        .map(|c| c["episodes"].as_u64().expect("n"))
+        .collect();
+    assert_eq!(episodes, [1]);
+    // --out naming the batch file (or any text without records) is refused and the
+    // file is left as it was.
+    let before = std::fs::read_to_string(d.join("b.toml")).expect("read");
+    std::fs::hard_link(d.join("b.toml"), d.join("same.jsonl")).expect("hard link");
+    fails_with(
+        &d,
+        &["batch", "b.toml", "--out", "same.jsonl"],
+        "is not a results file",
+    );
+    assert_eq!(
+        std::fs::read_to_string(d.join("b.toml")).expect("read"),
+        before
+    );
+}

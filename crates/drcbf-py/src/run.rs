@@ -473,10 +473,14 @@ pub(crate) fn batch<'py>(
                     .map(|p| p.join("report"))
                     .unwrap_or_else(|| PathBuf::from("report"));
                 let hash = spec.batch_hash();
+                let keys = spec.jobs().iter().map(|j| j.key()).collect();
                 drcbf_lab::report::write_report(
                     &opts.out,
                     &dir,
-                    drcbf_lab::report::Definitions::Of(&hash),
+                    drcbf_lab::report::Definitions::Grid {
+                        batch: &hash,
+                        keys: &keys,
+                    },
                 )?;
                 Some(dir)
             } else {

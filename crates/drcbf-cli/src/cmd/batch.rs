@@ -65,10 +65,14 @@ pub(crate) fn cmd_batch(a: BatchArgs) -> Result<()> {
     // a closed pipe (`drcbf batch f.toml | true`): the results never come without it.
     let report = if !a.no_report && shard.is_none() {
         let hash = spec.batch_hash();
+        let keys = spec.jobs().iter().map(|j| j.key()).collect();
         Some(drcbf_lab::report::write_report(
             &out,
             &report_dir,
-            drcbf_lab::report::Definitions::Of(&hash),
+            drcbf_lab::report::Definitions::Grid {
+                batch: &hash,
+                keys: &keys,
+            },
         )?)
     } else {
         None

@@ -29,6 +29,15 @@ pub enum Definitions<'a> {
     Newest,
     /// This definition ([`drcbf_core::batch::BatchSpec::batch_hash`]).
     Of(&'a str),
+    /// This definition, and of it only the episodes whose keys are in the current
+    /// grid: what `drcbf batch` reports (a grid shrunk on resume — fewer seeds, a
+    /// filter dropped — still reported the cells it no longer has).
+    Grid {
+        /// The definition's hash.
+        batch: &'a str,
+        /// The keys of the grid's jobs.
+        keys: &'a std::collections::HashSet<String>,
+    },
     /// Every record (`drcbf report --all-definitions`).
     All,
 }
@@ -59,7 +68,7 @@ pub fn write_report(
     }
     let keep = match definitions {
         Definitions::All => None,
-        Definitions::Of(h) => Some(h.to_owned()),
+        Definitions::Of(h) | Definitions::Grid { batch: h, .. } => Some(h.to_owned()),
         Definitions::Newest => read.records.last().map(|r| r.identity.batch.clone()),
     };
     if let Some(keep) = keep {
@@ -79,6 +88,17 @@ pub fn write_report(
                 if left == 1 { "" } else { "s" },
                 others.len(),
                 if others.len() == 1 { "" } else { "s" },
+            ));
+        }
+    }
+    if let Definitions::Grid { keys, .. } = definitions {
+        let before = read.records.len();
+        read.records.retain(|r| keys.contains(&r.key));
+        let left = before - read.records.len();
+        if left > 0 {
+            notes.push(format!(
+                "{src}: left out {left} record{} of episodes no longer in the batch's grid (fewer seeds, or a filter, measure or shift dropped)",
+                if left == 1 { "" } else { "s" },
             ));
         }
     }
