@@ -143,7 +143,7 @@ def risk(
     """
     arr = _float_array(samples, "samples", (1, 2))
     w = None if weights is None else _float_array(weights, "weights", (1,))
-    return RiskResult(*_drcbf.risk(arr, measure, float(alpha), float(epsilon), _pair(support, "support"), float(lam), float(h), path, w, float(delta)))
+    return RiskResult(*_drcbf.risk(arr, measure, _real(alpha, "alpha"), _real(epsilon, "epsilon"), _pair(support, "support"), _real(lam, "lam"), _real(h, "h"), path, w, _real(delta, "delta")))
 
 
 def w1_to_samples(law: Noise, samples: Any, support: Optional[Tuple[float, float]] = None) -> float:
@@ -165,7 +165,7 @@ def dkw_radius(n: int, confidence: float = 0.95, support: Tuple[float, float] = 
     pair = _pair(support, "support")
     if pair is None:
         raise ValueError("support: give (lo, hi)")
-    return _drcbf.dkw_radius(int(n), float(confidence), pair)
+    return _drcbf.dkw_radius(_count(n, "n"), _real(confidence, "confidence"), pair)
 
 
 def calibrate(
@@ -180,7 +180,9 @@ def calibrate(
     W1(law, P̂_n) over ``reps`` seeded sample sets (``measured``), its median, and
     the DKW radius for ``support`` (``dkw``, None without a support).
     """
-    return _drcbf.calibrate(law, int(n), float(confidence), _pair(support, "support"), int(reps), int(seed))
+    return _drcbf.calibrate(
+        law, _count(n, "n"), _real(confidence, "confidence"), _pair(support, "support"), _count(reps, "reps"), _count(seed, "seed")
+    )
 
 
 def calibrate_samples(
@@ -202,9 +204,13 @@ def calibrate_samples(
     Raises ValueError for fewer than 2 samples, a non-finite one, one outside the
     declared support, or equal samples without a support.
     """
-    ns = [int(n)] if isinstance(n, (int, np.integer)) else [int(v) for v in n]
-    cs = [float(confidence)] if isinstance(confidence, (float, int)) else [float(v) for v in confidence]
-    return _drcbf.calibrate_samples(samples, ns, cs, _pair(support, "support"), int(reps), int(seed))
+    ns = [_count(n, "n")] if isinstance(n, (int, np.integer)) else [_count(v, "n") for v in n]
+    cs = (
+        [_real(confidence, "confidence")]
+        if isinstance(confidence, (float, int, np.floating, np.integer))
+        else [_real(v, "confidence") for v in confidence]
+    )
+    return _drcbf.calibrate_samples(samples, ns, cs, _pair(support, "support"), _count(reps, "reps"), _count(seed, "seed"))
 
 
 def read_recording(path: Union[str, "os.PathLike[str]"]) -> Dict[str, Any]:
@@ -402,12 +408,27 @@ def _float_array(x: Any, name: str, ndims: Iterable[int]) -> np.ndarray:
     return np.asarray(a, dtype=np.float64)
 
 
+def _real(x: Any, name: str) -> float:
+    """``x`` as a float: a Python or numpy real number (``'0.5'``, complex and
+    booleans are refused: ``float('0.5')`` had taken a string)."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(x).__name__} {x!r}")
+    return float(x)
+
+
+def _count(x: Any, name: str) -> int:
+    """``x`` as an int: a Python or numpy integer (no strings, floats or booleans)."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, np.integer)):
+        raise TypeError(f"{name} must be an integer, got {type(x).__name__} {x!r}")
+    return int(x)
+
+
 def _pair(p: Any, name: str) -> Optional[Tuple[float, float]]:
     if p is None:
         return None
     try:
         lo, hi = p
-        return float(lo), float(hi)
+        return _real(lo, name), _real(hi, name)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be (lo, hi), got {p!r}") from None
 

@@ -409,3 +409,19 @@ def test_risk_options_the_measure_does_not_read_are_checked(tmp_path):
         drcbf.risk(S, measure="cvar", epsilon=-1.0)
     line = cli_risk_error(tmp_path, "--measure", "mean", "--alpha=1.5")
     assert line == "--alpha = 1.5 must lie in (0, 1) (checked although `mean` does not use it)"
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: drcbf.risk([0.1, 0.2, 0.3], measure="cvar", alpha="0.5"),
+        lambda: drcbf.risk([0.1, 0.2, 0.3], measure="cvar", alpha=0.5 + 0j),
+        lambda: drcbf.risk([0.1, 0.2, 0.3], measure="wasserstein-ball", epsilon=True),
+        lambda: drcbf.dkw_radius("100"),
+        lambda: drcbf.dkw_radius(100.0),
+    ],
+)
+def test_numbers_given_as_strings_complex_or_booleans_are_type_errors(call):
+    # float('0.5') took a string; a complex α lost its imaginary part.
+    with pytest.raises(TypeError, match="must be a real number|must be an integer"):
+        call()
