@@ -401,3 +401,16 @@ def test_alpha_out_of_range_at_construction():
     # lie in (0, 1)"). A bad setting should be a ValueError from the constructor.
     with pytest.raises(ValueError, match="alpha"):
         wall_filter(alpha=2.0)
+
+
+def test_a_complex_result_of_f_is_a_type_error_naming_the_method():
+    # numpy's __float__ dropped the imaginary part with a warning: the filter ran on
+    # the real part.
+    class Complex(DoubleIntegrator):
+        def f(self, x):
+            return np.array([x[2], x[3], 0.0, 0.0]) + 1e-3j
+
+    wall = {"kind": "circle", "name": "o", "centre": [2.0, 0.0], "radius": 0.5}
+    f = drcbf.SafetyFilter(Complex(), [wall], kind="cbf")
+    with pytest.raises(TypeError, match=r"f\(\)'s result must hold real numbers"):
+        f.step(np.array([0.0, 0.0, 0.5, 0.0]), np.zeros(2))

@@ -19,6 +19,21 @@ fn ndim(obj: &Bound<'_, PyAny>) -> Option<usize> {
     obj.getattr("ndim").ok()?.extract::<usize>().ok()
 }
 
+/// A numpy array (or scalar) of complex numbers is refused: extracting its
+/// elements as floats would drop their imaginary parts (numpy only warns).
+fn refuse_complex(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<()> {
+    let kind = obj
+        .getattr("dtype")
+        .and_then(|d| d.getattr("kind"))
+        .and_then(|k| k.extract::<String>());
+    if kind.is_ok_and(|k| k == "c") {
+        return Err(PyTypeError::new_err(format!(
+            "{name} must hold real numbers, got a complex array"
+        )));
+    }
+    Ok(())
+}
+
 /// `obj` as a 1-D vector of finite floats.
 pub(crate) fn vector(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
     let v: Vec<f64> = if let Ok(a) = obj.cast::<PyArray1<f64>>() {
@@ -32,6 +47,7 @@ pub(crate) fn vector(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
     } else if let Ok(a) = obj.extract::<PyReadonlyArray1<'_, f64>>() {
         a.as_array().iter().copied().collect()
     } else {
+        refuse_complex(obj, name)?;
         if let Some(d) = ndim(obj) {
             if d != 1 {
                 return Err(value_error(format!(
@@ -75,6 +91,7 @@ pub(crate) fn matrix(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<f64>, 
         };
         (v, r, c)
     } else {
+        refuse_complex(obj, name)?;
         if let Some(d) = ndim(obj) {
             if d != 2 {
                 return Err(value_error(format!(
