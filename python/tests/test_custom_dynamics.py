@@ -411,6 +411,7 @@ def test_a_complex_result_of_f_is_a_type_error_naming_the_method():
             return np.array([x[2], x[3], 0.0, 0.0]) + 1e-3j
 
     wall = {"kind": "circle", "name": "o", "centre": [2.0, 0.0], "radius": 0.5}
-    f = drcbf.SafetyFilter(Complex(), [wall], kind="cbf")
+    # The relative-degree probe calls f at construction, so either call may raise.
     with pytest.raises(TypeError, match=r"f\(\)'s result must hold real numbers"):
+        f = drcbf.SafetyFilter(Complex(), [wall], kind="cbf")
         f.step(np.array([0.0, 0.0, 0.5, 0.0]), np.zeros(2))
