@@ -43,12 +43,14 @@ pub mod episode;
 
 pub use error::SimError;
 pub use geometry::{GeomInfo, GeomMesh, GeomType, Obstacle};
-pub use mjcf::{MjcfError, MjcfModel, MjcfOptions, PointKind, SiteDisc};
+pub use mjcf::{
+    GeomDistance, MjcfError, MjcfModel, MjcfOptions, PointKind, RobotGeomSet, SiteDisc,
+};
 pub use model::{ModelLoader, Robot, ServoLag, SharedModel};
 pub use obstacles::{
-    obstacle_half_height, parse_spec, parse_spec_file, place_obstacles, place_obstacles_with,
-    place_spheres, ObstacleSpec, SphereObstacleSpec, MAX_MJCF_BYTES, OBSTACLE_CLASS,
-    OBSTACLE_CONTACT_BITS, OBSTACLE_FRAME,
+    obstacle_half_height, parse_spec, parse_spec_file, place_geometry, place_obstacles,
+    place_obstacles_with, place_spheres, ObstacleSpec, SphereObstacleSpec, MAX_MJCF_BYTES,
+    OBSTACLE_CLASS, OBSTACLE_CONTACT_BITS, OBSTACLE_FRAME,
 };
 pub use plant::{ControlReport, GeomView, ObstacleContact, Plant, StepReport};
 pub use realise::{

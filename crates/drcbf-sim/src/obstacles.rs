@@ -264,6 +264,70 @@ pub fn place_spheres(
     Ok(())
 }
 
+/// Adds one geom per placed geometry-barrier obstacle (`kind = "geometry"` with a
+/// `shape`) to the world body of `spec`, in world coordinates (never in the obstacle
+/// frame): a sphere at its centre, a capsule along its segment (`fromto`), a box at
+/// its centre with its orientation; in class [`OBSTACLE_CLASS`] when the model has one
+/// (its contact bits and colour; the type set here), else with every contact bit,
+/// group 0 and the obstacle colour, as [`place_obstacles_with`] makes its pillars.
+/// Call it after [`place_obstacles_with`] and [`place_spheres`]; `placed` are the
+/// names they placed, checked for duplicates.
+///
+/// # Errors
+/// [`SimError::BadObstacle`] for a bad or duplicate name (checked before `spec`
+/// changes) or a name MuJoCo refuses.
+pub fn place_geometry(
+    spec: &mut MjSpec,
+    shapes: &[(String, drcbf_core::barrier::PlacedShape)],
+    placed: &[String],
+) -> Result<(), SimError> {
+    let mut seen: Vec<ObstacleSpec> = placed
+        .iter()
+        .map(|n| ObstacleSpec {
+            name: n.clone(),
+            centre: [0.0, 0.0],
+            radius_m: 1.0,
+        })
+        .collect();
+    for (name, _) in shapes {
+        let flat = ObstacleSpec {
+            name: name.clone(),
+            centre: [0.0, 0.0],
+            radius_m: 1.0,
+        };
+        validate(&flat, &seen)?;
+        seen.push(flat);
+    }
+    let with_class = spec.default(OBSTACLE_CLASS).is_some();
+    for (name, shape) in shapes {
+        let geom = add_obstacle_geom(spec, name, with_class)?;
+        let mut size = *geom.size();
+        use drcbf_core::barrier::PlacedShape as P;
+        match *shape {
+            P::Sphere { centre, radius } => {
+                size[0] = radius;
+                geom.set_type(MjtGeomBase::mjGEOM_SPHERE);
+                geom.with_pos(centre).with_size(size);
+            }
+            P::Capsule { from, to, radius } => {
+                size[0] = radius;
+                geom.set_type(MjtGeomBase::mjGEOM_CAPSULE);
+                geom.with_size(size)
+                    .with_fromto([from[0], from[1], from[2], to[0], to[1], to[2]]);
+            }
+            P::Box {
+                centre,
+                half_sizes,
+                quat,
+            } => {
+                geom.set_type(MjtGeomBase::mjGEOM_BOX);
+                geom.with_pos(centre).with_quat(quat).with_size(half_sizes);
+            }
+        }
+    }
+    Ok(())
+}
+
 /// A new world-body geom named `name` for an obstacle: in class [`OBSTACLE_CLASS`]
 /// when the model has it (`with_class`), else with every contact bit
 /// ([`OBSTACLE_CONTACT_BITS`]), group 0, no material and the obstacle colour. The

@@ -26,6 +26,9 @@ use crate::error::ParamError;
 mod sphere;
 pub use sphere::SphereObstacle;
 
+mod geometry_spec;
+pub use geometry_spec::{GeometryShape, GeometrySpec, PlacedShape, RobotGeoms};
+
 /// How the noise enters `h`; the risk layer uses it to pick its fast path and to
 /// form the state gradient of the support bounds and of the ball radius.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -168,11 +171,24 @@ pub enum BarrierSpec {
         /// Radius `ρ` \[m\].
         radius: f64,
     },
+    /// A geometry barrier, `h = margin − d(q) + w` with `d` MuJoCo's signed distance
+    /// between robot geoms and an obstacle geom (MJCF robots only; built by
+    /// `drcbf-sim`, not by [`BarrierSpec::build`]).
+    Geometry(GeometrySpec),
 }
 
 impl BarrierSpec {
     /// Builds the barrier, checking its parameters.
+    ///
+    /// # Errors
+    /// [`ParamError`] naming a bad parameter; for [`BarrierSpec::Geometry`] always
+    /// (its barrier needs MuJoCo: `drcbf-sim` builds it; [`GeometrySpec::check`]
+    /// checks its fields).
     pub fn build(&self) -> Result<Box<dyn Barrier>, ParamError> {
+        if let BarrierSpec::Geometry(g) = self {
+            g.check()?;
+            return Err(geometry_needs_mujoco());
+        }
         let check = |name: &'static str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -189,6 +205,7 @@ impl BarrierSpec {
             | BarrierSpec::NoisyRim { centre, .. }
             | BarrierSpec::UncertainCentre { centre, .. } => centre,
             BarrierSpec::Sphere { centre, .. } => centre,
+            BarrierSpec::Geometry(_) => &[],
         };
         if let Some(c) = centre.iter().find(|c| !c.is_finite()) {
             return Err(ParamError {
@@ -255,6 +272,7 @@ impl BarrierSpec {
                 check("obstacle.radius", *radius)?;
                 Box::new(SphereObstacle::new(name, *centre, *radius))
             }
+            BarrierSpec::Geometry(_) => return Err(geometry_needs_mujoco()),
         })
     }
 
@@ -267,6 +285,9 @@ impl BarrierSpec {
             | BarrierSpec::NoisyRim { radius, .. }
             | BarrierSpec::UncertainCentre { radius, .. }
             | BarrierSpec::Sphere { radius, .. } => *radius += margin,
+            // The distance is between the robot's own geoms and the obstacle's: no
+            // robot radius to add.
+            BarrierSpec::Geometry(_) => {}
         }
         s
     }
@@ -278,7 +299,17 @@ impl BarrierSpec {
             | BarrierSpec::NoisyRim { name, .. }
             | BarrierSpec::UncertainCentre { name, .. }
             | BarrierSpec::Sphere { name, .. } => name,
+            BarrierSpec::Geometry(g) => &g.name,
         }
+    }
+}
+
+/// What [`BarrierSpec::build`] says of a geometry barrier.
+fn geometry_needs_mujoco() -> ParamError {
+    ParamError {
+        name: "obstacle.kind",
+        value: "geometry".into(),
+        reason: "a geometry barrier is built through MuJoCo for an MJCF robot (robot = \"mjcf\"), not by BarrierSpec::build",
     }
 }
 

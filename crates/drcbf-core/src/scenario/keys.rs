@@ -141,13 +141,22 @@ keys! {
     /// The obstacles' and the gusts' keys (the barrier module enforces the
     /// obstacles' rules).
     OBSTACLES_AND_GUSTS:
-    OBSTACLE_KIND = "obstacles[].kind", "\"circle\" | \"noisy-rim\" | \"uncertain-centre\" | \"sphere\"", "-", Rule::Any, "", Required, "h = ρ² − ‖r − c‖² + w (circle); + σ(r) ξ with a rim peak (noisy-rim); c + w, w ∈ ℝ² (uncertain-centre); r, c ∈ ℝ³ (sphere, MJCF robots)";
+    OBSTACLE_KIND = "obstacles[].kind", "\"circle\" | \"noisy-rim\" | \"uncertain-centre\" | \"sphere\" | \"geometry\"", "-", Rule::Any, "", Required, "h = ρ² − ‖r − c‖² + w (circle); + σ(r) ξ with a rim peak (noisy-rim); c + w, w ∈ ℝ² (uncertain-centre); r, c ∈ ℝ³ (sphere, MJCF robots); margin − d(q) + w, d MuJoCo's signed distance between robot geoms and an obstacle geom (geometry, MJCF robots)";
     OBSTACLE_NAME = "obstacles[].name", "string", "-", Rule::Any, "unique", Required, "name in tables and recordings";
     OBSTACLE_CENTRE = "obstacles[].centre", "[float, float]", "m", Rule::Finite, "[x, y, z] for a sphere", Required, "centre c";
     OBSTACLE_RADIUS = "obstacles[].radius", "float", "m", Rule::Positive, "", Required, "physical radius ρ (the barrier adds the robot's radius)";
     OBSTACLE_SIGMA0 = "obstacles[].sigma0", "float", "-", Rule::NonNegative, "", Required, "base noise scale σ₀ (noisy-rim)";
     OBSTACLE_SIGMA1 = "obstacles[].sigma1", "float", "-", Rule::NonNegative, "", Required, "rim noise scale σ₁ (noisy-rim)";
     OBSTACLE_BAND = "obstacles[].band", "float", "m", Rule::Positive, "", Required, "rim band width (noisy-rim)";
+    OBSTACLE_ROBOT_GEOMS = "obstacles[].robot_geoms", "\"all\" | [string, …]", "-", Rule::Any, "geometry; geoms of the robot's moving bodies", Required, "the robot geoms measured: a list, or every collision geom of the robot (the row is the nearest of them)";
+    OBSTACLE_MARGIN = "obstacles[].margin", "float", "m", Rule::NonNegative, "geometry", Absent("0"), "the distance to keep (h = margin − d + w)";
+    OBSTACLE_GEOM = "obstacles[].obstacle_geom", "string", "-", Rule::Any, "geometry; a geom of the MJCF's world body; or shape", Absent("shape"), "an obstacle the MJCF already has";
+    OBSTACLE_SHAPE = "obstacles[].shape", "\"sphere\" | \"capsule\" | \"box\"", "-", Rule::Any, "geometry; or obstacle_geom", Absent("obstacle_geom"), "the obstacle drcbf places (world coordinates): sphere (centre, radius), capsule (from, to, radius), box (centre, half_sizes, yaw or quat)";
+    OBSTACLE_FROM = "obstacles[].from", "[float, float, float]", "m", Rule::Finite, "capsule", Absent("required (capsule)"), "a capsule's segment start";
+    OBSTACLE_TO = "obstacles[].to", "[float, float, float]", "m", Rule::Finite, "capsule; ≠ from", Absent("required (capsule)"), "a capsule's segment end";
+    OBSTACLE_HALF_SIZES = "obstacles[].half_sizes", "[float, float, float]", "m", Rule::Positive, "box", Absent("required (box)"), "a box's half sizes";
+    OBSTACLE_YAW = "obstacles[].yaw", "float", "rad", Rule::Finite, "box; not with quat", Absent("0"), "a box's rotation about world z";
+    OBSTACLE_QUAT = "obstacles[].quat", "[float, float, float, float]", "-", Rule::Any, "box; nonzero; not with yaw", Absent("no rotation"), "a box's orientation (w, x, y, z), normalised";
     GUST_START_SECS = "gusts[].start_secs", "float", "s", Rule::Finite, "", Required, "start of the pulse";
     GUST_DURATION_SECS = "gusts[].duration_secs", "float", "s", Rule::NonNegative, "", Required, "its length";
     GUST_FORCE = "gusts[].force", "[float, float]", "N", Rule::Finite, "", Required, "force in the plane of motion";

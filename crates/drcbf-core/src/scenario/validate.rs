@@ -284,6 +284,19 @@ impl Scenario {
             .validate()
             .map_err(|e| self.invalid("true_noise", &self.true_noise, &e.to_string()))?;
         for o in &self.obstacles {
+            if let crate::barrier::BarrierSpec::Geometry(g) = o {
+                // Built through MuJoCo (drcbf-sim); here its fields and its robot.
+                g.check()
+                    .map_err(|e| self.invalid("obstacles", o.name(), &e.to_string()))?;
+                if self.robot != Robot::Mjcf {
+                    return Err(self.invalid(
+                        "obstacles",
+                        o.name(),
+                        "a geometry barrier (kind = \"geometry\") measures MuJoCo's distance between an MJCF robot's geoms and an obstacle: it needs robot = \"mjcf\"",
+                    ));
+                }
+                continue;
+            }
             o.build()
                 .map_err(|e| self.invalid("obstacles", o.name(), &e.to_string()))?;
             if matches!(o, crate::barrier::BarrierSpec::Sphere { .. }) && self.robot != Robot::Mjcf
@@ -471,12 +484,13 @@ impl Scenario {
                 o,
                 crate::barrier::BarrierSpec::Circle { .. }
                     | crate::barrier::BarrierSpec::Sphere { .. }
+                    | crate::barrier::BarrierSpec::Geometry(_)
             )
         }) {
             return Err(self.invalid(
                 "obstacles",
                 o.name(),
-                "an MJCF robot's barriers are circles (x, y) or spheres (x, y, z) on its guarded point (kind = \"circle\" or \"sphere\")",
+                "an MJCF robot's barriers are circles (x, y) or spheres (x, y, z) on its guarded point (kind = \"circle\" or \"sphere\"), or geometry barriers between its geoms and an obstacle (kind = \"geometry\")",
             ));
         }
         if self.reference.is_some() || self.path_following.is_some() || self.tracker.is_some() {

@@ -1,7 +1,7 @@
 //! What an episode is built from: the scenario's model with its obstacles
 //! injected, the barriers inflated by the robot's radius, and the filter.
 
-use drcbf_core::barrier::{Barrier, BarrierSpec};
+use drcbf_core::barrier::{Barrier, BarrierSpec, PlacedShape};
 use drcbf_core::dynamics::{ControlAffine, Robot};
 use drcbf_core::filter::{FilterKind, SafetyFilter};
 use drcbf_core::scenario::{Realise, Scenario, BUILTIN_MODELS};
@@ -9,15 +9,21 @@ use drcbf_core::scenario::{Realise, Scenario, BUILTIN_MODELS};
 use super::error::EpisodeError;
 use super::mjcf;
 use crate::obstacles::{
-    obstacle_half_height, parse_spec_file, place_obstacles_with, place_spheres, SphereObstacleSpec,
+    obstacle_half_height, parse_spec_file, place_geometry, place_obstacles_with, place_spheres,
+    SphereObstacleSpec,
 };
 use crate::{parse_spec, ModelLoader, ObstacleSpec, SharedModel};
+use mujoco_rs::prelude::MjSpec;
 
-/// Loads the scenario's model (built-in or file) with its obstacles injected. A file
-/// is parsed by MuJoCo from its path, so its includes and assets resolve as MuJoCo
-/// resolves them (against the model's folder).
-pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
-    let builtin = match scn.model.strip_prefix("builtin:") {
+/// The MJCF `model` (`builtin:NAME` or a path) parsed into a spec with the scenario's
+/// obstacles placed (pillars, spheres, geometry barriers' shapes), its source name,
+/// and the names of the geoms that are obstacles (the placed ones, then the MJCF's
+/// own geoms the geometry barriers name).
+pub(crate) fn spec_with_obstacles(
+    scn: &Scenario,
+    model: &str,
+) -> Result<(MjSpec, String, Vec<String>), EpisodeError> {
+    let builtin = match model.strip_prefix("builtin:") {
         Some(name) => Some(
             BUILTIN_MODELS
                 .iter()
@@ -29,14 +35,10 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         ),
         None => None,
     };
-    let path = std::path::Path::new(&scn.model);
+    let path = std::path::Path::new(model);
     let source = match builtin {
-        Some(_) => scn.model.clone(),
+        Some(_) => model.to_string(),
         None => path.display().to_string(),
-    };
-    let parse = || match builtin {
-        Some(xml) => parse_spec(xml, &source),
-        None => parse_spec_file(path),
     };
     // Spheres go to their world position; the others are discs (pillars).
     let spheres: Vec<SphereObstacleSpec> = scn
@@ -58,7 +60,7 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
     let specs: Vec<ObstacleSpec> = scn
         .obstacles
         .iter()
-        .filter(|o| !matches!(o, BarrierSpec::Sphere { .. }))
+        .filter(|o| !matches!(o, BarrierSpec::Sphere { .. } | BarrierSpec::Geometry(_)))
         .map(|o| {
             let b = o
                 .build()
@@ -73,26 +75,43 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
             })
         })
         .collect::<Result<_, EpisodeError>>()?;
+    let (shapes, existing) = geometry_obstacles(scn)?;
     let names: Vec<String> = specs
         .iter()
         .map(|o| o.name.clone())
         .chain(spheres.iter().map(|o| o.name.clone()))
+        .chain(shapes.iter().map(|(n, _)| n.clone()))
+        .chain(existing)
         .collect();
+    let mut spec = match builtin {
+        Some(xml) => parse_spec(xml, &source),
+        None => parse_spec_file(path),
+    }?;
+    let half_height = obstacle_half_height(&mut spec, &source)?;
+    place_obstacles_with(&mut spec, &specs, half_height, &source)?;
+    place_spheres(&mut spec, &spheres, &specs)?;
+    if !shapes.is_empty() {
+        place_geometry(&mut spec, &shapes, &names[..specs.len() + spheres.len()])?;
+    }
+    Ok((spec, source, names))
+}
+
+/// Loads the scenario's model (built-in or file) with its obstacles injected. A file
+/// is parsed by MuJoCo from its path, so its includes and assets resolve as MuJoCo
+/// resolves them (against the model's folder).
+pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
     let kind = scn.robot;
     // `rotor_tau`: the thrust motors' first-order lag (mismatch), set on the spec.
-    let load = |rotor_tau: Option<f64>| {
-        let mut spec = parse()?;
-        let half_height = obstacle_half_height(&mut spec, &source)?;
-        place_obstacles_with(&mut spec, &specs, half_height, &source)?;
-        place_spheres(&mut spec, &spheres, &specs)?;
+    let load = |rotor_tau: Option<f64>| -> Result<SharedModel, EpisodeError> {
+        let (mut spec, source, names) = spec_with_obstacles(scn, &scn.model)?;
         if let Some(tau) = rotor_tau {
             crate::mismatch::filter_rotors(&mut spec, tau, &source)?;
         }
-        ModelLoader::spec(spec, &source)
+        Ok(ModelLoader::spec(spec, &source)
             .kind(kind)
             .obstacle_names(&names)
             .realised(scn.world.realise != Realise::Off)
-            .build()
+            .build()?)
     };
     let nominal = load(None)?;
     if !scn.mismatch.changes_model() {
@@ -107,6 +126,36 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         nominal.clone()
     };
     Ok(actual.with_mismatch(&nominal, &scn.mismatch)?)
+}
+
+/// The geometry barriers' obstacles (`kind = "geometry"`): the shapes to place
+/// (name, checked shape) and the names of the MJCF's own geoms they name
+/// (`obstacle_geom`), which count as obstacles too.
+pub(crate) fn geometry_obstacles(
+    scn: &Scenario,
+) -> Result<(Vec<(String, PlacedShape)>, Vec<String>), EpisodeError> {
+    let (mut shapes, mut existing) = (Vec::new(), Vec::new());
+    for o in &scn.obstacles {
+        let BarrierSpec::Geometry(g) = o else {
+            continue;
+        };
+        let bad = |e: String| EpisodeError::Mismatch(format!("obstacle `{}`: {e}", g.name));
+        match g.placed().map_err(|e| bad(e.to_string()))? {
+            Some(shape) => shapes.push((g.name.clone(), shape)),
+            None => {
+                let name = g.obstacle_geom.clone().unwrap_or_default();
+                if name.starts_with("obstacle") {
+                    // place_obstacles_with deletes the world geoms named `obstacle…`
+                    // (the built-in robots' placeholders).
+                    return Err(bad(format!(
+                        "obstacle_geom `{name}`: a world geom named `obstacle…` is a placeholder the scenario's obstacles replace; name the MJCF's geom otherwise"
+                    )));
+                }
+                existing.push(name);
+            }
+        }
+    }
+    Ok((shapes, existing))
 }
 
 /// The scenario's barriers, each obstacle inflated by the robot's radius (read from

@@ -5,14 +5,17 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use drcbf_core::barrier::{Barrier, BarrierSpec};
+use std::sync::Arc;
+
+use drcbf_core::barrier::{Barrier, BarrierSpec, RobotGeoms};
 use drcbf_core::dynamics::ControlAffine;
 use drcbf_core::scenario::{MjcfNominal, MjcfPointKind, MjcfSpec, Scenario, BUILTIN_MODELS};
+use mujoco_rs::prelude::MjModel;
 
 use super::error::EpisodeError;
 
 mod quadrotor;
-use crate::mjcf::{MjcfModel, PointKind, SiteDisc};
+use crate::mjcf::{GeomDistance, MjcfModel, PointKind, RobotGeomSet, SiteDisc};
 use crate::SharedModel;
 
 fn spec(scn: &Scenario) -> Result<&MjcfSpec, EpisodeError> {
@@ -117,8 +120,21 @@ pub(crate) fn point_radius(scn: &Scenario, shared: &SharedModel) -> Result<f64, 
     })
 }
 
-/// One [`SiteDisc`] per obstacle (circles in world x–y and spheres in 3-D; the
-/// scenario's validation says so), each inflated by the site's radius.
+/// The controller's MJCF (`mjcf.controller_model`, else `model`) compiled with the
+/// scenario's obstacles placed as in the world's model: what the geometry barriers
+/// measure distances in (the derived [`MjcfModel`] holds no obstacle).
+fn geometry_model(scn: &Scenario) -> Result<Arc<MjModel>, EpisodeError> {
+    let path = spec(scn)?.controller_model.as_deref().unwrap_or(&scn.model);
+    let (mut s, source, _) = super::build::spec_with_obstacles(scn, path)?;
+    let compiled = s
+        .compile()
+        .map_err(|e| EpisodeError::Mismatch(format!("{source}: {e}")))?;
+    Ok(Arc::new(compiled))
+}
+
+/// One barrier per obstacle: a [`SiteDisc`] for a circle (world x–y) or a sphere
+/// (3-D), inflated by the guarded point's radius; a [`GeomDistance`] for a geometry
+/// barrier (the scenario's validation refuses the other kinds).
 pub(crate) fn barriers(
     scn: &Scenario,
     model: &MjcfModel,
@@ -126,9 +142,47 @@ pub(crate) fn barriers(
 ) -> Result<Vec<Box<dyn Barrier>>, EpisodeError> {
     let (kind, point_name) = point(scn)?;
     let r = point_radius(scn, shared)?;
+    let geometry = if scn
+        .obstacles
+        .iter()
+        .any(|o| matches!(o, BarrierSpec::Geometry(_)))
+    {
+        Some(geometry_model(scn)?)
+    } else {
+        None
+    };
     scn.obstacles
         .iter()
         .map(|o| match o {
+            BarrierSpec::Geometry(g) => {
+                let robot = if g.robot_geoms.is_all() {
+                    RobotGeomSet::All
+                } else {
+                    match &g.robot_geoms {
+                        RobotGeoms::Named(v) => RobotGeomSet::Named(v.clone()),
+                        RobotGeoms::Keyword(k) => {
+                            return Err(EpisodeError::Mismatch(format!(
+                                "obstacle `{}`: robot_geoms = {k:?} is neither \"all\" nor a list",
+                                g.name
+                            )))
+                        }
+                    }
+                };
+                let geometry = geometry.as_ref().ok_or_else(|| {
+                    EpisodeError::Mismatch("no geometry model for a geometry barrier".into())
+                })?;
+                let obstacle = g.obstacle_geom.as_deref().unwrap_or(&g.name);
+                GeomDistance::with_geometry(
+                    model,
+                    Arc::clone(geometry),
+                    &g.name,
+                    &robot,
+                    obstacle,
+                    g.margin,
+                )
+                .map(|b| Box::new(b) as Box<dyn Barrier>)
+                .map_err(|e| EpisodeError::Mismatch(format!("obstacle `{}`: {e}", g.name)))
+            }
             BarrierSpec::Circle {
                 name,
                 centre,

@@ -194,6 +194,18 @@ pub enum MjcfError {
         /// What the valid range is.
         reason: &'static str,
     },
+    /// A geometry barrier ([`GeomDistance`](super::GeomDistance)) that cannot be posed
+    /// on this model: a robot geom that is not on a moving body, an obstacle that is
+    /// not static, no collision geom for `"all"`, a geometry model whose joints differ.
+    #[error("model {source_name}: geometry barrier `{barrier}`: {problem}")]
+    Geometry {
+        /// The file path or label.
+        source_name: String,
+        /// The barrier's name.
+        barrier: String,
+        /// What is wrong, naming the element.
+        problem: String,
+    },
 }
 
 /// `sites`, `bodies`, `geoms`.

@@ -33,6 +33,7 @@
 
 mod error;
 mod forces;
+mod geometry;
 mod joints;
 mod layout;
 mod limits;
@@ -41,6 +42,7 @@ mod site;
 mod tangent;
 
 pub use error::{ActuatorIssue, MjcfError};
+pub use geometry::{GeomDistance, RobotGeomSet};
 pub use model::{MjcfModel, MjcfTerms};
 pub use site::{PointKind, SiteDisc};
 

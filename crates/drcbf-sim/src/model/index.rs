@@ -315,6 +315,9 @@ fn scan_geoms(
             match shape {
                 GeomType::Sphere => {}
                 GeomType::Cylinder if (axis_dot - 1.0).abs() < 1e-6 => {}
+                // An MJCF robot's geometry barriers keep it from any static geom
+                // (capsules, boxes, …): contacts and mj_geomDistance see them all.
+                _ if kind == Robot::Mjcf => {}
                 _ => {
                     return Err(invalid(
                         "geom",
