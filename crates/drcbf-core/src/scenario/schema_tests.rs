@@ -67,6 +67,16 @@ fn every_kind_of_scenario() -> Vec<Scenario> {
     ];
     let o: Vec<String> = arm.iter().map(|s| s.to_string()).collect();
     scenarios.push(Scenario::from_file(&manifest().join("scenarios/arm.toml"), &o).expect("arm"));
+    // The geometry barrier's other shapes and an obstacle the MJCF has.
+    let link = manifest().join("scenarios/arm-link.toml");
+    for o in [
+        "obstacles=[{kind='geometry', name='c', shape='capsule', from=[0.9, 0.5, -0.1], to=[1.0, 0.6, 0.1], radius=0.05, robot_geoms=['forearm', 'hand']}]",
+        "obstacles=[{kind='geometry', name='b', shape='box', centre=[1.0, 0.5, 0.0], half_sizes=[0.05, 0.05, 0.1], yaw=0.3, robot_geoms='all', margin=0.01}]",
+        "obstacles=[{kind='geometry', name='q', shape='box', centre=[1.0, 0.5, 0.0], half_sizes=[0.05, 0.05, 0.1], quat=[1.0, 0.0, 0.0, 0.2], robot_geoms='all'}]",
+        "obstacles=[{kind='geometry', name='g', obstacle_geom='base', robot_geoms='all'}]",
+    ] {
+        scenarios.push(Scenario::from_file(&link, &[o.to_owned()]).unwrap_or_else(|e| panic!("{o}: {e}")));
+    }
     // The guarded point as a body and as a geom instead of the site.
     let text = std::fs::read_to_string(manifest().join("scenarios/arm.toml")).expect("arm");
     for point in ["body = \"link2\"", "geom = \"hand\""] {
@@ -357,6 +367,11 @@ const PROBES: &[(&Key, &str, &[&str])] = &[
     (&k::OBSTACLE_SIGMA0, "dubins", &["obstacles=[{kind='noisy-rim', name='o', centre=[1.6, 1.4], radius=0.4, sigma0=V, sigma1=0.1, band=0.1}]"]),
     (&k::OBSTACLE_SIGMA1, "dubins", &["obstacles=[{kind='noisy-rim', name='o', centre=[1.6, 1.4], radius=0.4, sigma0=0.1, sigma1=V, band=0.1}]"]),
     (&k::OBSTACLE_BAND, "dubins", &["obstacles=[{kind='noisy-rim', name='o', centre=[1.6, 1.4], radius=0.4, sigma0=0.1, sigma1=0.1, band=V}]"]),
+    (&k::OBSTACLE_MARGIN, "file:arm-link", &["obstacles=[{kind='geometry', name='p', shape='sphere', centre=[1.0, 0.5, 0.0], radius=0.05, robot_geoms='all', margin=V}]"]),
+    (&k::OBSTACLE_FROM, "file:arm-link", &["obstacles=[{kind='geometry', name='p', shape='capsule', from=[V, 0.5, 0.0], to=[1.0, 0.6, 1e300], radius=0.05, robot_geoms='all'}]"]),
+    (&k::OBSTACLE_TO, "file:arm-link", &["obstacles=[{kind='geometry', name='p', shape='capsule', from=[1.0, 0.5, 1e300], to=[V, 0.6, 0.0], radius=0.05, robot_geoms='all'}]"]),
+    (&k::OBSTACLE_HALF_SIZES, "file:arm-link", &["obstacles=[{kind='geometry', name='p', shape='box', centre=[1.0, 0.5, 0.0], half_sizes=[V, 0.1, 0.1], robot_geoms='all'}]"]),
+    (&k::OBSTACLE_YAW, "file:arm-link", &["obstacles=[{kind='geometry', name='p', shape='box', centre=[1.0, 0.5, 0.0], half_sizes=[0.1, 0.1, 0.1], yaw=V, robot_geoms='all'}]"]),
     (&k::GUST_START_SECS, "dubins", &["gusts=[{start_secs=V, duration_secs=1.0, force=[0.0, 0.0]}]"]),
     (&k::GUST_DURATION_SECS, "dubins", &["gusts=[{start_secs=0.0, duration_secs=V, force=[0.0, 0.0]}]"]),
     (&k::GUST_FORCE, "dubins", &["gusts=[{start_secs=0.0, duration_secs=1.0, force=[V, 0.0]}]"]),
