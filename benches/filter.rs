@@ -2,6 +2,8 @@
 //! analytic models, at N_s ∈ {10, 100, 1000}. Criterion reports the median; a second
 //! pass times 5 000 single steps per case (fewer when they take over 10 s) for the p50/p99 table written to
 //! `target/drcbf-bench/filter-latency.md` (what `scripts/bench-filter` puts in `docs/results.md`).
+//! With MuJoCo, also the arm from its MJCF: 1 and 10 circle rows on its site beside 10
+//! geometry rows (`GeomDistance`).
 
 use std::time::{Duration, Instant};
 
@@ -100,6 +102,66 @@ fn quad_mjcf_filter(derived: bool) -> SafetyFilter {
         ..FilterConfig::default()
     };
     SafetyFilter::new(cfg, model, barriers).expect("filter")
+}
+
+/// The two-link arm with colliding links (`models/arm_links.xml`), ho-dr-cbf at
+/// N = 100: `rows` circles on the end-effector site (`SiteDisc`) or `rows` geometry
+/// barriers (`GeomDistance`, every arm geom against one sphere each, so 3 MuJoCo
+/// distance calls a row).
+#[cfg(feature = "mujoco")]
+fn arm_mjcf_filter(rows: usize, geometry: bool) -> SafetyFilter {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/arm_links.xml");
+    let xml = std::fs::read_to_string(path).expect("arm_links.xml");
+    let centre = |i: usize| {
+        let a = -1.2 + 0.3 * i as f64;
+        [1.3 * a.cos(), 1.3 * a.sin()]
+    };
+    let spheres: String = (0..rows)
+        .map(|i| {
+            let c = centre(i);
+            format!(
+                r#"<geom name="ball_{i}" type="sphere" size="0.06" pos="{} {} 0"/>"#,
+                c[0], c[1]
+            )
+        })
+        .collect();
+    let xml = xml.replace("</worldbody>", &format!("{spheres}</worldbody>"));
+    let model = drcbf::sim::MjcfModel::from_xml(&xml, "arm_links").expect("derived model");
+    let barriers: Vec<Box<dyn Barrier>> = (0..rows)
+        .map(|i| -> Box<dyn Barrier> {
+            let name = format!("ball_{i}");
+            if geometry {
+                Box::new(
+                    drcbf::sim::GeomDistance::new(
+                        &model,
+                        &name,
+                        &drcbf::sim::RobotGeomSet::All,
+                        &name,
+                        0.02,
+                    )
+                    .expect("geometry barrier"),
+                )
+            } else {
+                Box::new(
+                    drcbf::sim::SiteDisc::new(&model, &name, "ee", centre(i), 0.11)
+                        .expect("site disc"),
+                )
+            }
+        })
+        .collect();
+    let cfg = FilterConfig {
+        kind: FilterKind::HoDrCbfExact,
+        measure: Measure::WassersteinBall {
+            alpha: 0.95,
+            epsilon: 0.001,
+            support: None,
+        },
+        n_samples: 100,
+        gains: vec![Gains { k1: 3.0, k2: 3.0 }],
+        objective: Objective::MinNorm,
+        ..FilterConfig::default()
+    };
+    SafetyFilter::new(cfg, Box::new(model), barriers).expect("filter")
 }
 
 struct Case {
@@ -239,6 +301,21 @@ fn cases() -> Vec<Case> {
             filter: quad_mjcf_filter(derived),
             x: vec![1.0, 3.0, 0.05, -0.4, 0.6, 0.0],
             u_nom: Some(vec![2.5, 2.4]),
+        });
+    }
+    // The arm from its MJCF: circles on its end-effector site beside geometry
+    // barriers (MuJoCo's signed distance of every arm geom to each obstacle).
+    #[cfg(feature = "mujoco")]
+    for (label, rows, geometry) in [
+        ("1 circle row on the site", 1, false),
+        ("10 circle rows on the site", 10, false),
+        ("10 geometry rows, 3 arm geoms each", 10, true),
+    ] {
+        out.push(Case {
+            name: format!("arm MJCF/ho-dr-cbf/wasserstein-ball/N=100 ({label})"),
+            filter: arm_mjcf_filter(rows, geometry),
+            x: vec![-0.2, 1.0, 0.3, -0.2],
+            u_nom: Some(vec![0.5, -0.2]),
         });
     }
     out.push(Case {

@@ -331,7 +331,12 @@ fn scan_geoms(
                 name: n.to_string(),
                 geom_id: g,
                 centre: kind.world_to_plane(model.geom_pos()[g]),
-                radius_m: model.geom_size()[g][0],
+                // A sphere's or pillar's radius; a bounding radius for the other
+                // shapes an MJCF robot's geometry barriers take.
+                radius_m: match shape {
+                    GeomType::Sphere | GeomType::Cylinder => model.geom_size()[g][0],
+                    _ => model.geom_rbound()[g],
+                },
             });
         }
         geom_obstacle.push(obstacle_index);
