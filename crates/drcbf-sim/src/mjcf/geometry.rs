@@ -74,12 +74,15 @@ struct Nearest {
 ///   `|d| < 1e-10` the normal is the direction between the two geoms' centres.
 ///   `∂h/∂q = −∂d/∂q`, `∂h/∂q̇ = 0`;
 /// * **Hessian**: central differences of that exact gradient over the `nq`
-///   coordinates (step [`fd_step`]), symmetrised; `q̇` rows and columns zero. Against
-///   second differences of the value it agrees to ~1e-6 relative on smooth pairs
-///   (sphere–sphere, capsule–sphere, measured in
-///   `crates/drcbf-sim/tests/geometry_barrier.rs`); for pairs MuJoCo solves by an
-///   iterative convex solver (boxes, meshes) the gradient is as accurate as its
-///   witness points and the Hessian is noisier;
+///   coordinates (step [`fd_step`]), symmetrised; `q̇` rows and columns zero.
+///   Measured in `crates/drcbf-sim/tests/geometry_barrier.rs` (worst of 40 states a
+///   pair): the gradient against differences of the value to 2.1e-10 (sphere,
+///   capsule and, apart, box obstacles; 1.5e-10 through a free joint), the Hessian
+///   against differences of the gradient to 1.8e-8 (4.9e-8 free joint) and against
+///   second differences of the value to 1.6e-6 (1.5e-5), the latter the second
+///   differences' own error. In penetration with a box, MuJoCo's depth (from its
+///   box–capsule contact points) is not differentiable along its normal and the
+///   gradient misses it by up to 0.11; apart it is exact;
 /// * with several robot geoms the row is the nearest: `d` is continuous but not
 ///   differentiable where the nearest geom switches (the gradient jumps there, and
 ///   the Hessian's differences straddling the switch are meaningless). A row per
