@@ -17,6 +17,10 @@ use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+// Every allocation of a counting thread is counted (drcbf_testkit::alloc).
+#[global_allocator]
+static GLOBAL: drcbf_testkit::alloc::Counting = drcbf_testkit::alloc::Counting;
+
 /// A spatial two-link arm (shoulder about z, elbow about y, so the links leave the
 /// plane) with capsule links and a sphere hand, and three static obstacles: a
 /// sphere, a capsule and a rotated box.
@@ -368,14 +372,12 @@ fn the_free_joint_gradient_goes_through_the_quaternion_chain_rule() {
     while xs.len() < 30 {
         // Positions near the obstacle, a random (non-unit) quaternion, any velocity.
         let mut x = vec![0.0; 13];
-        for k in 0..3 {
-            x[k] = r.random_range(-0.2..0.6);
-        }
-        for k in 3..7 {
-            x[k] = r.random_range(-1.0..1.0);
-        }
-        for k in 7..13 {
-            x[k] = r.random_range(-1.0..1.0);
+        for (k, v) in x.iter_mut().enumerate() {
+            *v = if k < 3 {
+                r.random_range(-0.2..0.6)
+            } else {
+                r.random_range(-1.0..1.0)
+            };
         }
         let (d, g, _) = b.distance(&x);
         let stable = (0..7).all(|k| {
@@ -508,4 +510,21 @@ fn bad_geometry_barriers_are_refused_naming_what_is_wrong() {
         e.contains("\"all\"") && e.contains("no collision geom"),
         "{e}"
     );
+}
+
+#[test]
+fn value_gradient_and_hessian_allocate_nothing() {
+    let model = arm();
+    let b = GeomDistance::new(&model, "g", &RobotGeomSet::All, "obs_box", 0.02).expect("b");
+    let x = [0.4, -0.6, 0.2, 0.1];
+    let (mut grad, mut hess) = ([0.0; 4], [0.0; 16]);
+    // Warm up (first locks, lazily initialised statics).
+    b.hessian(&x, &[0.0], &mut hess);
+    let (h, allocations) = drcbf_testkit::alloc::count(|| {
+        b.gradient(&x, &[0.0], &mut grad);
+        b.hessian(&x, &[0.0], &mut hess);
+        b.value(&x, &[0.0])
+    });
+    eprintln!("geometry barrier value, gradient, Hessian: {allocations} allocations (h = {h:.3})");
+    assert_eq!(allocations, 0);
 }

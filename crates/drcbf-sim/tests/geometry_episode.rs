@@ -115,6 +115,19 @@ fn the_geometry_obstacles_are_the_worlds_obstacles_and_the_barriers_rows() {
     assert_eq!(shared.obstacles()[0].name, "base");
     let b = build_barriers(&own, &shared).unwrap();
     assert_eq!(b[0].name(), "base_guard");
+    // With the controller's own MJCF (`mjcf.controller_model`) the obstacles are
+    // placed in it too: the same rows, the same values.
+    let model = drcbf_testkit::model_path("arm_links.xml");
+    let own_ctrl = scenario(
+        "arm-link.toml",
+        &[&format!("mjcf.controller_model=\"{model}\"")],
+    );
+    let shared = load_model(&own_ctrl).unwrap();
+    let rows = build_barriers(&own_ctrl, &shared).unwrap();
+    let plain = scenario("arm-link.toml", &[]);
+    let plain_rows = build_barriers(&plain, &load_model(&plain).unwrap()).unwrap();
+    let x = [0.1, 0.9, 0.0, 0.0];
+    assert_eq!(rows[0].value(&x, &[0.0]), plain_rows[0].value(&x, &[0.0]));
     let bad = scenario(
         "arm-link.toml",
         &["obstacles=[{kind='geometry', name='x', obstacle_geom='obstacle_7', robot_geoms='all'}]"],

@@ -174,7 +174,7 @@ pub enum BarrierSpec {
     /// A geometry barrier, `h = margin − d(q) + w` with `d` MuJoCo's signed distance
     /// between robot geoms and an obstacle geom (MJCF robots only; built by
     /// `drcbf-sim`, not by [`BarrierSpec::build`]).
-    Geometry(GeometrySpec),
+    Geometry(Box<GeometrySpec>),
 }
 
 impl BarrierSpec {

@@ -128,12 +128,15 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
     Ok(actual.with_mismatch(&nominal, &scn.mismatch)?)
 }
 
+/// A placed geometry obstacle: its name and checked shape.
+type NamedShape = (String, PlacedShape);
+
 /// The geometry barriers' obstacles (`kind = "geometry"`): the shapes to place
 /// (name, checked shape) and the names of the MJCF's own geoms they name
 /// (`obstacle_geom`), which count as obstacles too.
 pub(crate) fn geometry_obstacles(
     scn: &Scenario,
-) -> Result<(Vec<(String, PlacedShape)>, Vec<String>), EpisodeError> {
+) -> Result<(Vec<NamedShape>, Vec<String>), EpisodeError> {
     let (mut shapes, mut existing) = (Vec::new(), Vec::new());
     for o in &scn.obstacles {
         let BarrierSpec::Geometry(g) = o else {
