@@ -1,6 +1,7 @@
 //! An MJCF robot (`robot = "mjcf"`) in the episode: the controller's model derived
 //! from its MJCF ([`MjcfModel`]), its barriers on the scenario's site
-//! ([`SiteDisc`]), the site's position (goal, path, drawing) and the nominal
+//! ([`SiteDisc`]) or between its geoms and an obstacle ([`GeomDistance`]), the
+//! site's position (goal, path, drawing) and the nominal
 //! controller ([`MjcfNominalController`]).
 
 use nalgebra::{DMatrix, DVector};

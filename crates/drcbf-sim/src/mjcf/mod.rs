@@ -12,6 +12,10 @@
 //! - [`SiteDisc`] implements [`Barrier`](drcbf_core::barrier::Barrier): a named site,
 //!   body or geom ([`PointKind`]) kept out of a disc in a plane of two world axes or
 //!   out of a ball in 3-D, with the exact `qpos` gradient from the point's Jacobian.
+//! - [`GeomDistance`] implements [`Barrier`](drcbf_core::barrier::Barrier) too: robot
+//!   geoms ([`RobotGeomSet`]) kept a margin from a static obstacle geom by MuJoCo's
+//!   signed distance (`mj_geomDistance`), the gradient from the witness points and
+//!   `mj_jac`.
 //!
 //! What is accepted, and what is refused with a typed [`MjcfError`] naming the element:
 //!
