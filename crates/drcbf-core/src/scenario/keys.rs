@@ -143,8 +143,8 @@ keys! {
     OBSTACLES_AND_GUSTS:
     OBSTACLE_KIND = "obstacles[].kind", "\"circle\" | \"noisy-rim\" | \"uncertain-centre\" | \"sphere\" | \"geometry\"", "-", Rule::Any, "", Required, "h = ρ² − ‖r − c‖² + w (circle); + σ(r) ξ with a rim peak (noisy-rim); c + w, w ∈ ℝ² (uncertain-centre); r, c ∈ ℝ³ (sphere, MJCF robots); margin − d(q) + w, d MuJoCo's signed distance between robot geoms and an obstacle geom (geometry, MJCF robots)";
     OBSTACLE_NAME = "obstacles[].name", "string", "-", Rule::Any, "unique", Required, "name in tables and recordings";
-    OBSTACLE_CENTRE = "obstacles[].centre", "[float, float]", "m", Rule::Finite, "[x, y, z] for a sphere", Required, "centre c";
-    OBSTACLE_RADIUS = "obstacles[].radius", "float", "m", Rule::Positive, "", Required, "physical radius ρ (the barrier adds the robot's radius)";
+    OBSTACLE_CENTRE = "obstacles[].centre", "[float, float]", "m", Rule::Finite, "[x, y, z] for a sphere and a geometry sphere or box", Required, "centre c";
+    OBSTACLE_RADIUS = "obstacles[].radius", "float", "m", Rule::Positive, "", Required, "physical radius ρ (the barrier adds the robot's radius; not for a geometry sphere or capsule, whose distance is to the robot's own geoms)";
     OBSTACLE_SIGMA0 = "obstacles[].sigma0", "float", "-", Rule::NonNegative, "", Required, "base noise scale σ₀ (noisy-rim)";
     OBSTACLE_SIGMA1 = "obstacles[].sigma1", "float", "-", Rule::NonNegative, "", Required, "rim noise scale σ₁ (noisy-rim)";
     OBSTACLE_BAND = "obstacles[].band", "float", "m", Rule::Positive, "", Required, "rim band width (noisy-rim)";
