@@ -128,6 +128,17 @@ fn the_geometry_obstacles_are_the_worlds_obstacles_and_the_barriers_rows() {
     let plain_rows = build_barriers(&plain, &load_model(&plain).unwrap()).unwrap();
     let x = [0.1, 0.9, 0.0, 0.0];
     assert_eq!(rows[0].value(&x, &[0.0]), plain_rows[0].value(&x, &[0.0]));
+    // One row per link on one obstacle: a later entry names the placed shape.
+    let per_link = scenario(
+        "arm-link.toml",
+        &["obstacles=[{kind='geometry', name='post_upper', shape='sphere', centre=[1.0, 0.56, 0.0], radius=0.06, robot_geoms=['upper_arm']}, {kind='geometry', name='post_fore', obstacle_geom='post_upper', robot_geoms=['forearm']}]"],
+    );
+    let shared = load_model(&per_link).unwrap();
+    assert_eq!(shared.obstacles().len(), 1);
+    let rows = build_barriers(&per_link, &shared).unwrap();
+    let names: Vec<&str> = rows.iter().map(|b| b.name()).collect();
+    assert_eq!(names, ["post_upper", "post_fore"]);
+    assert_ne!(rows[0].value(&x, &[0.0]), rows[1].value(&x, &[0.0]));
     let bad = scenario(
         "arm-link.toml",
         &["obstacles=[{kind='geometry', name='x', obstacle_geom='obstacle_7', robot_geoms='all'}]"],
