@@ -12,6 +12,8 @@
 //! | [`NoisyRimObstacle`] | `ρ² − ‖p − c‖² + σ(x) ξ` | state-dependent scale, `ξ ∈ ℝ` |
 //! | [`UncertainCentreObstacle`] | `ρ² − ‖p − (c + w)‖²` | uncertain centre, `w ∈ ℝ²` |
 //! | [`SphereObstacle`] | `ρ² − ‖p₃ − c‖²` + w, `p₃, c ∈ ℝ³` | additive, `w ∈ ℝ` |
+//! | [`HalfPlane`] | `n̂·p − b + w` (`p ∈ ℝ²` or `ℝ³`, `n̂` a unit normal) | additive, `w ∈ ℝ` \[m\] |
+//! | [`StateBound`] | `x_i − max + w`, `min − x_i + w`, or `((x_i − m)² − r²)/(2r) + w` | additive, `w ∈ ℝ` (units of `x_i`) |
 //!
 //! with the "noisy rim" scale `σ(x) = σ₀ + σ₁ exp(−(‖p − c‖ − ρ)² / (2 b²))`: the
 //! noise is strongest on the obstacle's rim, like the shaded band of the paper's
@@ -23,7 +25,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ParamError;
 
+mod bound;
+mod plane;
 mod sphere;
+pub use bound::StateBound;
+pub use plane::HalfPlane;
 pub use sphere::SphereObstacle;
 
 /// How the noise enters `h`; the risk layer uses it to pick its fast path and to
@@ -100,15 +106,58 @@ pub trait Barrier: Send + Sync + std::fmt::Debug {
     fn shape(&self) -> Option<&dyn Shape> {
         None
     }
+    /// The shortest state this barrier can read (one past the largest state index it
+    /// reads; 0 when it does not say): a filter over a shorter state is refused at
+    /// build, naming both lengths, instead of indexing past the state.
+    fn min_state_dim(&self) -> usize {
+        0
+    }
+}
+
+/// What a recording draws for an obstacle, in world coordinates \[m\].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outline {
+    /// A disc in the x–y plane.
+    Disc {
+        /// Centre `(x, y)`.
+        centre: [f64; 2],
+        /// Radius.
+        radius: f64,
+    },
+    /// A ball in 3-D.
+    Ball {
+        /// Centre `(x, y, z)`.
+        centre: [f64; 3],
+        /// Radius.
+        radius: f64,
+    },
+    /// The half-space `n̂·p > b` (`n̂` a unit normal; `n̂_z = 0` for a planar one).
+    HalfPlane {
+        /// Unit normal `n̂`, pointing into the unsafe side.
+        normal: [f64; 3],
+        /// Offset `b` along `n̂`.
+        offset: f64,
+    },
+    /// Nothing to draw (a bound on a state coordinate).
+    None,
 }
 
 /// The physical shape of an obstacle: what recordings draw and what clearance is
 /// measured to (not used by the filters).
 pub trait Shape {
-    /// Centre and radius of the disc that draws the obstacle.
-    fn disc(&self) -> ([f64; 2], f64);
-    /// Signed clearance from the obstacle's boundary (negative inside).
+    /// Centre and radius of the disc that draws the obstacle (a ball's x, y and
+    /// radius); `None` for a shape that is no disc (a half-plane, a state bound).
+    fn disc(&self) -> Option<([f64; 2], f64)>;
+    /// Signed clearance from the obstacle's boundary (negative inside) \[m\]; NaN
+    /// for a shape without geometry.
     fn clearance(&self, x: &[f64]) -> f64;
+    /// What draws it: by default the [`Shape::disc`], or nothing without one.
+    fn outline(&self) -> Outline {
+        match self.disc() {
+            Some((centre, radius)) => Outline::Disc { centre, radius },
+            None => Outline::None,
+        }
+    }
 }
 
 /// Clearance of `b` at `x`, NaN when it has no [`Shape`].
@@ -116,9 +165,14 @@ pub fn clearance(b: &dyn Barrier, x: &[f64]) -> f64 {
     b.shape().map_or(f64::NAN, |s| s.clearance(x))
 }
 
-/// The disc drawing `b`, if it has a [`Shape`].
+/// The disc drawing `b`, if it has a [`Shape`] that is a disc.
 pub fn disc(b: &dyn Barrier) -> Option<([f64; 2], f64)> {
-    b.shape().map(|s| s.disc())
+    b.shape().and_then(|s| s.disc())
+}
+
+/// The outline drawing `b` ([`Outline::None`] without a [`Shape`]).
+pub fn outline(b: &dyn Barrier) -> Outline {
+    b.shape().map_or(Outline::None, |s| s.outline())
 }
 
 /// Serializable description of a barrier, as scenario files spell it.
@@ -168,6 +222,51 @@ pub enum BarrierSpec {
         /// Radius `ρ` \[m\].
         radius: f64,
     },
+    /// A wall: unsafe where `n̂·p > b`, `h = n̂·p − b + w` ([`HalfPlane`]); `p` the
+    /// planar position (built-in robots: `(x[0], x[1])`; an MJCF robot's guarded
+    /// point in world x–y), or the 3-D one for a 3-entry normal (MJCF robots).
+    HalfPlane {
+        /// Name.
+        name: String,
+        /// Normal `n` pointing into the unsafe side (2 or 3 entries; normalised).
+        normal: Vec<f64>,
+        /// Offset `b` \[m\] along the unit normal.
+        offset: f64,
+    },
+    /// Bounds on one state coordinate ([`StateBound`]); not a geometric obstacle, so
+    /// not inflated by the robot's radius.
+    StateBound {
+        /// Name.
+        name: String,
+        /// The state coordinate `i` (`< ` the state's length).
+        index: usize,
+        /// Lower bound (units of `x_i`).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        min: Option<f64>,
+        /// Upper bound (units of `x_i`).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        max: Option<f64>,
+    },
+    /// An MJCF robot's joint limit: a [`StateBound`] on the hinge's or slide's `qpos`
+    /// entry (or its `qvel` entry with `velocity`), the bounds from the joint's MJCF
+    /// `range` unless `min` / `max` are given. Built by the physics layer (it needs
+    /// the model); [`BarrierSpec::build`] refuses it.
+    JointLimit {
+        /// Name.
+        name: String,
+        /// The MJCF joint.
+        joint: String,
+        /// Lower bound (m or rad; m/s or rad/s with `velocity`); default the range's.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        min: Option<f64>,
+        /// Upper bound; default the range's.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        max: Option<f64>,
+        /// Bound the joint's velocity instead of its position (relative degree 1
+        /// for a torque-driven joint, where the position's is 2).
+        #[serde(default)]
+        velocity: bool,
+    },
 }
 
 impl BarrierSpec {
@@ -189,6 +288,9 @@ impl BarrierSpec {
             | BarrierSpec::NoisyRim { centre, .. }
             | BarrierSpec::UncertainCentre { centre, .. } => centre,
             BarrierSpec::Sphere { centre, .. } => centre,
+            BarrierSpec::HalfPlane { .. }
+            | BarrierSpec::StateBound { .. }
+            | BarrierSpec::JointLimit { .. } => &[],
         };
         if let Some(c) = centre.iter().find(|c| !c.is_finite()) {
             return Err(ParamError {
@@ -255,11 +357,31 @@ impl BarrierSpec {
                 check("obstacle.radius", *radius)?;
                 Box::new(SphereObstacle::new(name, *centre, *radius))
             }
+            BarrierSpec::HalfPlane {
+                name,
+                normal,
+                offset,
+            } => Box::new(HalfPlane::new(name, normal, *offset)?),
+            BarrierSpec::StateBound {
+                name,
+                index,
+                min,
+                max,
+            } => Box::new(StateBound::new(name, *index, *min, *max)?),
+            BarrierSpec::JointLimit { joint, .. } => {
+                return Err(ParamError {
+                    name: "obstacle.joint",
+                    value: joint.clone(),
+                    reason: "a joint limit needs an MJCF robot (robot = \"mjcf\"), whose model has the joint; elsewhere use kind = \"state-bound\" with the state index",
+                })
+            }
         })
     }
 
     /// The same barrier with its radius grown by `margin` (e.g. the robot's radius,
-    /// so that a point-robot barrier means no physical contact).
+    /// so that a point-robot barrier means no physical contact); a half-plane's
+    /// boundary moves inward by `margin` (`b − margin`). State bounds and joint
+    /// limits are no geometric obstacles: unchanged.
     pub fn inflated(&self, margin: f64) -> Self {
         let mut s = self.clone();
         match &mut s {
@@ -267,6 +389,8 @@ impl BarrierSpec {
             | BarrierSpec::NoisyRim { radius, .. }
             | BarrierSpec::UncertainCentre { radius, .. }
             | BarrierSpec::Sphere { radius, .. } => *radius += margin,
+            BarrierSpec::HalfPlane { offset, .. } => *offset -= margin,
+            BarrierSpec::StateBound { .. } | BarrierSpec::JointLimit { .. } => {}
         }
         s
     }
@@ -277,7 +401,10 @@ impl BarrierSpec {
             BarrierSpec::Circle { name, .. }
             | BarrierSpec::NoisyRim { name, .. }
             | BarrierSpec::UncertainCentre { name, .. }
-            | BarrierSpec::Sphere { name, .. } => name,
+            | BarrierSpec::Sphere { name, .. }
+            | BarrierSpec::HalfPlane { name, .. }
+            | BarrierSpec::StateBound { name, .. }
+            | BarrierSpec::JointLimit { name, .. } => name,
         }
     }
 }
@@ -347,8 +474,8 @@ impl CircularObstacle {
 }
 
 impl Shape for CircularObstacle {
-    fn disc(&self) -> ([f64; 2], f64) {
-        (self.centre, self.radius)
+    fn disc(&self) -> Option<([f64; 2], f64)> {
+        Some((self.centre, self.radius))
     }
     /// `‖p − c‖ − ρ`.
     fn clearance(&self, x: &[f64]) -> f64 {

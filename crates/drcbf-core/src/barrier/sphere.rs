@@ -1,6 +1,6 @@
 //! [`SphereObstacle`]: a ball in 3-D, on the position `(x[0], x[1], x[2])`.
 
-use super::{zero, Barrier, NoiseEntry, Shape};
+use super::{zero, Barrier, NoiseEntry, Outline, Shape};
 
 /// `h = ρ² − ‖p − c‖² + w` with `p = (x[i], x[j], x[k])` a 3-D position of the state
 /// (`[0, 1, 2]` unless [`SphereObstacle::with_position`]) and `c ∈ ℝ³`: outside a
@@ -42,8 +42,14 @@ impl SphereObstacle {
 
 impl Shape for SphereObstacle {
     /// The ball's x, y and radius.
-    fn disc(&self) -> ([f64; 2], f64) {
-        ([self.centre[0], self.centre[1]], self.radius)
+    fn disc(&self) -> Option<([f64; 2], f64)> {
+        Some(([self.centre[0], self.centre[1]], self.radius))
+    }
+    fn outline(&self) -> Outline {
+        Outline::Ball {
+            centre: self.centre,
+            radius: self.radius,
+        }
     }
     /// `‖p − c‖ − ρ`.
     fn clearance(&self, x: &[f64]) -> f64 {

@@ -28,6 +28,7 @@ impl SafetyFilter {
         let n = model.state_dim();
         let n_obs = barriers.len();
         cfg.validate()?;
+        check_state_dims(&barriers, n)?;
         let degree = common_degree(model.as_ref(), &barriers)?;
         check_kind(&cfg, degree, &barriers, n)?;
         let gains = per_obstacle_gains(&cfg, n_obs)?;
@@ -122,6 +123,23 @@ impl SafetyFilter {
             self.qp_relaxed.q_mut()[s] = pen;
         }
     }
+}
+
+/// Each barrier's state indices inside the model's state of length `n` (a state
+/// bound's `index`, a half-plane's position), refused naming both otherwise.
+fn check_state_dims(barriers: &[Box<dyn Barrier>], n: usize) -> Result<(), FilterError> {
+    if let Some(b) = barriers.iter().find(|b| b.min_state_dim() > n) {
+        return Err(invalid(
+            "obstacle",
+            b.name(),
+            format!(
+                "reads state index {} but the model's state has {n} entries (indices 0 ..= {})",
+                b.min_state_dim() - 1,
+                n.saturating_sub(1)
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The relative degree shared by all barriers (1 with none); `Err` when two differ.

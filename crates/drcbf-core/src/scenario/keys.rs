@@ -141,13 +141,20 @@ keys! {
     /// The obstacles' and the gusts' keys (the barrier module enforces the
     /// obstacles' rules).
     OBSTACLES_AND_GUSTS:
-    OBSTACLE_KIND = "obstacles[].kind", "\"circle\" | \"noisy-rim\" | \"uncertain-centre\" | \"sphere\"", "-", Rule::Any, "", Required, "h = ρ² − ‖r − c‖² + w (circle); + σ(r) ξ with a rim peak (noisy-rim); c + w, w ∈ ℝ² (uncertain-centre); r, c ∈ ℝ³ (sphere, MJCF robots)";
+    OBSTACLE_KIND = "obstacles[].kind", "\"circle\" | \"noisy-rim\" | \"uncertain-centre\" | \"sphere\" | \"half-plane\" | \"state-bound\" | \"joint-limit\"", "-", Rule::Any, "", Required, "h = ρ² − ‖r − c‖² + w (circle); + σ(r) ξ with a rim peak (noisy-rim); c + w, w ∈ ℝ² (uncertain-centre); r, c ∈ ℝ³ (sphere, MJCF robots); n̂·r − b + w (half-plane); x_i − max + w, min − x_i + w or ((x_i − m)² − r²)/(2r) + w (state-bound); a state-bound on an MJCF joint's qpos or qvel (joint-limit, MJCF robots)";
     OBSTACLE_NAME = "obstacles[].name", "string", "-", Rule::Any, "unique", Required, "name in tables and recordings";
     OBSTACLE_CENTRE = "obstacles[].centre", "[float, float]", "m", Rule::Finite, "[x, y, z] for a sphere", Required, "centre c";
     OBSTACLE_RADIUS = "obstacles[].radius", "float", "m", Rule::Positive, "", Required, "physical radius ρ (the barrier adds the robot's radius)";
     OBSTACLE_SIGMA0 = "obstacles[].sigma0", "float", "-", Rule::NonNegative, "", Required, "base noise scale σ₀ (noisy-rim)";
     OBSTACLE_SIGMA1 = "obstacles[].sigma1", "float", "-", Rule::NonNegative, "", Required, "rim noise scale σ₁ (noisy-rim)";
     OBSTACLE_BAND = "obstacles[].band", "float", "m", Rule::Positive, "", Required, "rim band width (noisy-rim)";
+    OBSTACLE_NORMAL = "obstacles[].normal", "[float, float]", "-", Rule::Finite, "not zero; [x, y, z] for an MJCF robot's 3-D point", Required, "normal n into the unsafe side, normalised (half-plane)";
+    OBSTACLE_OFFSET = "obstacles[].offset", "float", "m", Rule::Finite, "", Required, "offset b along the unit normal: unsafe where n̂·r > b (half-plane; the barrier moves it inward by the robot's radius)";
+    OBSTACLE_INDEX = "obstacles[].index", "integer", "-", Rule::Any, "< the state's length", Required, "the bounded state coordinate x_i (state-bound)";
+    OBSTACLE_MIN = "obstacles[].min", "float", "as x_i", Rule::Finite, "< max; min or max needed (state-bound)", Absent("none (state-bound); the joint's range (joint-limit)"), "lower bound (state-bound, joint-limit; not inflated by the robot's radius)";
+    OBSTACLE_MAX = "obstacles[].max", "float", "as x_i", Rule::Finite, "> min", Absent("none (state-bound); the joint's range (joint-limit)"), "upper bound (state-bound, joint-limit)";
+    OBSTACLE_JOINT = "obstacles[].joint", "string", "-", Rule::Any, "a hinge or slide of the model", Required, "the MJCF joint whose position (or velocity) is bounded (joint-limit)";
+    OBSTACLE_VELOCITY = "obstacles[].velocity", "bool", "-", Rule::Any, "", Absent("false"), "bound the joint's velocity (qvel, relative degree 1) instead of its position (qpos, degree 2) (joint-limit)";
     GUST_START_SECS = "gusts[].start_secs", "float", "s", Rule::Finite, "", Required, "start of the pulse";
     GUST_DURATION_SECS = "gusts[].duration_secs", "float", "s", Rule::NonNegative, "", Required, "its length";
     GUST_FORCE = "gusts[].force", "[float, float]", "N", Rule::Finite, "", Required, "force in the plane of motion";

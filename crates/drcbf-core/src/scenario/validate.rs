@@ -54,7 +54,7 @@ impl Scenario {
         self.validate_qp_weights()?;
         self.validate_goal_and_tracking()?;
         self.validate_gains_and_measure()?;
-        self.validate_noise_and_obstacles()?;
+        self.validate_noise_and_obstacles(n)?;
         self.validate_objective(n)?;
         self.validate_path_following()?;
         self.validate_mismatch(n)?;
@@ -275,23 +275,86 @@ impl Scenario {
         Ok(())
     }
 
-    /// Both noise laws and every obstacle.
-    fn validate_noise_and_obstacles(&self) -> Result<(), ScenarioError> {
+    /// Both noise laws and every obstacle (`n` the state's length).
+    fn validate_noise_and_obstacles(&self, n: usize) -> Result<(), ScenarioError> {
+        use crate::barrier::BarrierSpec;
         self.controller_noise.validate().map_err(|e| {
             self.invalid("controller_noise", &self.controller_noise, &e.to_string())
         })?;
         self.true_noise
             .validate()
             .map_err(|e| self.invalid("true_noise", &self.true_noise, &e.to_string()))?;
+        let mjcf = self.robot == Robot::Mjcf;
         for o in &self.obstacles {
+            // A joint limit is built from the MJCF (its joint's addresses and range):
+            // its own numbers are checked here, the joint by the physics layer.
+            if let BarrierSpec::JointLimit { min, max, .. } = o {
+                if !mjcf {
+                    return Err(self.invalid(
+                        "obstacles",
+                        o.name(),
+                        "a joint limit needs an MJCF robot (robot = \"mjcf\"); for a built-in robot bound a state entry with kind = \"state-bound\"",
+                    ));
+                }
+                self.check_bounds(o.name(), *min, *max)?;
+                continue;
+            }
             o.build()
                 .map_err(|e| self.invalid("obstacles", o.name(), &e.to_string()))?;
-            if matches!(o, crate::barrier::BarrierSpec::Sphere { .. }) && self.robot != Robot::Mjcf
-            {
+            match o {
+                BarrierSpec::Sphere { .. } if !mjcf => {
+                    return Err(self.invalid(
+                        "obstacles",
+                        o.name(),
+                        "a sphere needs a robot with a 3-D position (robot = \"mjcf\"); the built-in robots are planar",
+                    ));
+                }
+                BarrierSpec::HalfPlane { normal, .. } if !mjcf && normal.len() != 2 => {
+                    return Err(self.invalid(
+                        "obstacles[].normal",
+                        normal,
+                        &format!(
+                            "obstacle `{}`: the {} is planar: a half-plane's normal has 2 entries (3 only for an MJCF robot's 3-D point)",
+                            o.name(),
+                            self.robot.label()
+                        ),
+                    ));
+                }
+                BarrierSpec::StateBound { index, .. } if *index >= n => {
+                    return Err(self.invalid(
+                        "obstacles[].index",
+                        index,
+                        &format!(
+                            "obstacle `{}`: the state has {n} entries (index 0 ..= {})",
+                            o.name(),
+                            n.saturating_sub(1)
+                        ),
+                    ));
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// A joint limit's optional `min < max` (both finite).
+    fn check_bounds(
+        &self,
+        name: &str,
+        min: Option<f64>,
+        max: Option<f64>,
+    ) -> Result<(), ScenarioError> {
+        for (key, v) in [("obstacles[].min", min), ("obstacles[].max", max)] {
+            if let Some(v) = v.filter(|v| !v.is_finite()) {
+                return Err(self.invalid(key, v, &format!("obstacle `{name}`: must be finite")));
+            }
+        }
+        if let (Some(lo), Some(hi)) = (min, max) {
+            if lo >= hi {
                 return Err(self.invalid(
-                    "obstacles",
-                    o.name(),
-                    "a sphere needs a robot with a 3-D position (robot = \"mjcf\"); the built-in robots are planar",
+                    "obstacles[].min",
+                    lo,
+                    &format!("obstacle `{name}`: must be < max = {hi}"),
                 ));
             }
         }
@@ -471,12 +534,15 @@ impl Scenario {
                 o,
                 crate::barrier::BarrierSpec::Circle { .. }
                     | crate::barrier::BarrierSpec::Sphere { .. }
+                    | crate::barrier::BarrierSpec::HalfPlane { .. }
+                    | crate::barrier::BarrierSpec::StateBound { .. }
+                    | crate::barrier::BarrierSpec::JointLimit { .. }
             )
         }) {
             return Err(self.invalid(
                 "obstacles",
                 o.name(),
-                "an MJCF robot's barriers are circles (x, y) or spheres (x, y, z) on its guarded point (kind = \"circle\" or \"sphere\")",
+                "an MJCF robot's barriers are circles (x, y), spheres (x, y, z) or half-planes on its guarded point, joint limits and state bounds (kind = \"circle\", \"sphere\", \"half-plane\", \"joint-limit\" or \"state-bound\")",
             ));
         }
         if self.reference.is_some() || self.path_following.is_some() || self.tracker.is_some() {
@@ -556,6 +622,29 @@ impl Scenario {
                     "world.adversary",
                     adv.kind_name(),
                     "plays a new law every step, so it cannot be realised once per episode (use world.realise = \"per-step\" or \"off\")",
+                ));
+            }
+        }
+        if self.world.realise != Realise::Off {
+            if let Some(o) = self.obstacles.iter().find(|o| {
+                matches!(
+                    o,
+                    crate::barrier::BarrierSpec::HalfPlane { .. }
+                        | crate::barrier::BarrierSpec::StateBound { .. }
+                        | crate::barrier::BarrierSpec::JointLimit { .. }
+                )
+            }) {
+                return Err(self.invalid(
+                    "world.realise",
+                    if self.world.realise == Realise::PerStep {
+                        "per-step"
+                    } else {
+                        "per-episode"
+                    },
+                    &format!(
+                        "realises discs only; obstacle `{}` is a half-plane or a bound (use world.realise = \"off\")",
+                        o.name()
+                    ),
                 ));
             }
         }

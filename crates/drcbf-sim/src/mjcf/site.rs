@@ -570,8 +570,8 @@ impl Barrier for SiteDisc {
 
 impl Shape for SiteDisc {
     /// The disc's centre and radius (a sphere's x, y and radius).
-    fn disc(&self) -> ([f64; 2], f64) {
-        ([self.centre[0], self.centre[1]], self.radius)
+    fn disc(&self) -> Option<([f64; 2], f64)> {
+        Some(([self.centre[0], self.centre[1]], self.radius))
     }
 
     /// `‖P p − c‖ − ρ` (negative inside the disc or ball).

@@ -1,0 +1,131 @@
+//! [`StateBound`]: bounds `min ≤ x_i ≤ max` on one state coordinate (a joint's
+//! position or velocity, a cart's place, any entry of a built-in or Python-defined
+//! robot's state).
+
+use super::{zero, Barrier, NoiseEntry, Shape};
+use crate::error::ParamError;
+
+/// Bounds on the state coordinate `x_i`, one barrier row, additive noise `w ∈ ℝ`:
+///
+/// * `max` only: `h = x_i − max + w`;
+/// * `min` only: `h = min − x_i + w`;
+/// * both (`min < max`): `h = ((x_i − m)² − r²)/(2r) + w` with the centre
+///   `m = (min + max)/2` and half-width `r = (max − min)/2`, one smooth row that is
+///   `≤ 0` exactly on `[min, max]`; `∂h/∂x_i = (x_i − m)/r` is `±1` at the limits and
+///   `∂²h/∂x_i² = 1/r`.
+///
+/// The noise is in the coordinate's units (m, rad, m/s, rad/s) for the one-sided
+/// forms, and there at the limits for the two-sided one (where `|∂h/∂x_i| = 1`). It
+/// has no geometry: [`Shape::clearance`] is NaN (the episode's clearance is in
+/// metres; the margin to the limit is `−h(x, 0)`), and scenario inflation by the
+/// robot's radius leaves it alone.
+#[derive(Debug, Clone)]
+pub struct StateBound {
+    name: String,
+    /// The state coordinate `i`.
+    pub index: usize,
+    /// The lower bound, if any.
+    pub min: Option<f64>,
+    /// The upper bound, if any.
+    pub max: Option<f64>,
+}
+
+impl StateBound {
+    /// Bounds on `x[index]`.
+    ///
+    /// # Errors
+    /// [`ParamError`] `obstacle.min` / `obstacle.max` when neither is given, one is
+    /// not finite, or `min ≥ max`.
+    pub fn new(
+        name: &str,
+        index: usize,
+        min: Option<f64>,
+        max: Option<f64>,
+    ) -> Result<Self, ParamError> {
+        let finite = |key: &'static str, v: Option<f64>| match v {
+            Some(v) if !v.is_finite() => Err(ParamError {
+                name: key,
+                value: format!("{v}"),
+                reason: "must be finite",
+            }),
+            _ => Ok(()),
+        };
+        finite("obstacle.min", min)?;
+        finite("obstacle.max", max)?;
+        match (min, max) {
+            (None, None) => Err(ParamError {
+                name: "obstacle.max",
+                value: "missing".into(),
+                reason: "a state bound needs min, max or both",
+            }),
+            (Some(lo), Some(hi)) if lo >= hi => Err(ParamError {
+                name: "obstacle.min",
+                value: format!("{lo} (max = {hi})"),
+                reason: "must be < max",
+            }),
+            _ => Ok(Self {
+                name: name.to_owned(),
+                index,
+                min,
+                max,
+            }),
+        }
+    }
+
+    /// `(h₀, ∂h₀/∂x_i, ∂²h₀/∂x_i²)` at `x_i = v`.
+    fn local(&self, v: f64) -> (f64, f64, f64) {
+        match (self.min, self.max) {
+            (Some(lo), Some(hi)) => {
+                let m = 0.5 * (lo + hi);
+                let r = 0.5 * (hi - lo);
+                let d = v - m;
+                ((d * d - r * r) / (2.0 * r), d / r, 1.0 / r)
+            }
+            (None, Some(hi)) => (v - hi, 1.0, 0.0),
+            (Some(lo), None) => (lo - v, -1.0, 0.0),
+            // Refused by `new`.
+            (None, None) => (f64::NAN, 0.0, 0.0),
+        }
+    }
+}
+
+impl Shape for StateBound {
+    /// None: a state bound is no disc.
+    fn disc(&self) -> Option<([f64; 2], f64)> {
+        None
+    }
+    /// NaN: a bound on a coordinate has no geometry (see [`StateBound`]).
+    fn clearance(&self, _x: &[f64]) -> f64 {
+        f64::NAN
+    }
+}
+
+impl Barrier for StateBound {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn noise_dim(&self) -> usize {
+        1
+    }
+    fn value(&self, x: &[f64], w: &[f64]) -> f64 {
+        self.local(x[self.index]).0 + w.first().copied().unwrap_or(0.0)
+    }
+    fn gradient(&self, x: &[f64], _w: &[f64], grad: &mut [f64]) {
+        zero(grad);
+        grad[self.index] = self.local(x[self.index]).1;
+    }
+    fn hessian(&self, x: &[f64], _w: &[f64], hess: &mut [f64]) {
+        zero(hess);
+        let n = x.len();
+        hess[self.index * n + self.index] = self.local(x[self.index]).2;
+    }
+    fn noise_entry(&self, _x: &[f64]) -> NoiseEntry {
+        NoiseEntry::Additive
+    }
+    fn shape(&self) -> Option<&dyn Shape> {
+        Some(self)
+    }
+    fn min_state_dim(&self) -> usize {
+        self.index + 1
+    }
+}
