@@ -264,6 +264,115 @@ pub fn place_spheres(
     Ok(())
 }
 
+/// A wall to place: the half-space `n̂·p > b` an obstacle `kind = "half-plane"` makes
+/// unsafe, as a thin box on that side with its face on the boundary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WallObstacleSpec {
+    /// Geom name, as for [`ObstacleSpec::name`].
+    pub name: String,
+    /// Unit normal `n̂` into the unsafe side: `[nx, ny, 0]` with `planar`, else 3-D.
+    pub normal: [f64; 3],
+    /// Offset `b` (m) along `n̂` (the physical boundary, not inflated).
+    pub offset: f64,
+    /// A planar wall (a 2-entry normal): in the plane of the pillars (the obstacle
+    /// frame when the model has one), as tall as they are; else a slab in world
+    /// coordinates.
+    pub planar: bool,
+}
+
+/// Half-thickness of a placed wall \[m\] (a 5 cm box).
+pub const WALL_HALF_THICKNESS_M: f64 = 0.025;
+
+/// Adds one box geom per wall to the world body of `spec`: its face `n̂·p = b` on the
+/// boundary, [`WALL_HALF_THICKNESS_M`] deep into the unsafe side, `half_length_m`
+/// along the boundary either way from the point `b n̂` (and `half_height_m` across
+/// the plane for a planar wall: the pillars' height), so MuJoCo's contacts (or its
+/// distance queries) count a robot that crosses it. A planar wall goes where the
+/// pillars go (the frame [`OBSTACLE_FRAME`] when the model has one, rotated about its
+/// z axis), a 3-D one to world coordinates. In class [`OBSTACLE_CLASS`] when the
+/// model has one (its contact bits and colour), else as the pillars are made. Call it
+/// after [`place_obstacles_with`]; `placed` are the names placed before, checked for
+/// duplicates.
+///
+/// # Errors
+/// [`SimError::BadObstacle`] for a bad or duplicate name, a non-unit or non-finite
+/// normal, a non-finite offset or a size that is not finite and > 0;
+/// [`SimError::MissingObstacleFrame`] as [`place_obstacles`].
+pub fn place_walls(
+    spec: &mut MjSpec,
+    walls: &[WallObstacleSpec],
+    placed: &[String],
+    half_length_m: f64,
+    half_height_m: f64,
+    source_name: &str,
+) -> Result<(), SimError> {
+    let mut seen: Vec<ObstacleSpec> = placed
+        .iter()
+        .map(|n| ObstacleSpec {
+            name: n.clone(),
+            centre: [0.0; 2],
+            radius_m: 1.0,
+        })
+        .collect();
+    for w in walls {
+        let flat = ObstacleSpec {
+            name: w.name.clone(),
+            centre: [w.offset, 0.0],
+            radius_m: 1.0,
+        };
+        validate(&flat, &seen)?;
+        let len = w.normal.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let unit = (len - 1.0).abs() <= 1e-9;
+        if !unit || (w.planar && w.normal[2] != 0.0) {
+            return Err(bad_name(
+                &w.name,
+                &format!("normal {:?} must be a unit vector", w.normal),
+            ));
+        }
+        seen.push(flat);
+    }
+    for (what, v) in [("half-length", half_length_m), ("half-height", half_height_m)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(bad_name(
+                "walls",
+                &format!("{what} {v} must be finite and > 0"),
+            ));
+        }
+    }
+    let in_frame = spec.frame(OBSTACLE_FRAME).is_some();
+    let with_class = spec.default(OBSTACLE_CLASS).is_some();
+    for w in walls {
+        let n = w.normal;
+        let depth = w.offset + WALL_HALF_THICKNESS_M;
+        let centre = [n[0] * depth, n[1] * depth, n[2] * depth];
+        let across = if w.planar { half_height_m } else { half_length_m };
+        let geom = add_obstacle_geom(spec, &w.name, with_class)?;
+        geom.set_type(MjtGeomBase::mjGEOM_BOX);
+        geom.with_pos(centre)
+            .with_quat(quat_from_x(n))
+            .with_size([WALL_HALF_THICKNESS_M, half_length_m, across]);
+        if w.planar && in_frame {
+            geom.set_frame(OBSTACLE_FRAME)
+                .map_err(|e| missing_frame_error(source_name, e))?;
+        }
+    }
+    Ok(())
+}
+
+/// The unit quaternion `(w, x, y, z)` of the shortest rotation taking the x axis to
+/// the unit vector `n` (about z for a planar `n`).
+fn quat_from_x(n: [f64; 3]) -> [f64; 4] {
+    // q = (1 + e_x·n, e_x × n) normalised; e_x × n = (0, −n_z, n_y).
+    let w = 1.0 + n[0];
+    if w < 1e-12 {
+        // n = −e_x: a half turn about z.
+        return [0.0, 0.0, 0.0, 1.0];
+    }
+    let q = [w, 0.0, -n[2], n[1]];
+    let len = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    q.map(|v| v / len)
+}
+
 /// A new world-body geom named `name` for an obstacle: in class [`OBSTACLE_CLASS`]
 /// when the model has it (`with_class`), else with every contact bit
 /// ([`OBSTACLE_CONTACT_BITS`]), group 0, no material and the obstacle colour. The

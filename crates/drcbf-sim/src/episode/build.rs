@@ -1,7 +1,7 @@
 //! What an episode is built from: the scenario's model with its obstacles
 //! injected, the barriers inflated by the robot's radius, and the filter.
 
-use drcbf_core::barrier::{Barrier, BarrierSpec};
+use drcbf_core::barrier::{Barrier, BarrierSpec, HalfPlane};
 use drcbf_core::dynamics::{ControlAffine, Robot};
 use drcbf_core::filter::{FilterKind, SafetyFilter};
 use drcbf_core::scenario::{Realise, Scenario, BUILTIN_MODELS};
@@ -9,7 +9,8 @@ use drcbf_core::scenario::{Realise, Scenario, BUILTIN_MODELS};
 use super::error::EpisodeError;
 use super::mjcf;
 use crate::obstacles::{
-    obstacle_half_height, parse_spec_file, place_obstacles_with, place_spheres, SphereObstacleSpec,
+    obstacle_half_height, parse_spec_file, place_obstacles_with, place_spheres, place_walls,
+    SphereObstacleSpec, WallObstacleSpec,
 };
 use crate::{parse_spec, ModelLoader, ObstacleSpec, SharedModel};
 
@@ -55,10 +56,32 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
             _ => None,
         })
         .collect();
+    // Half-planes are walls (thin boxes on their unsafe side); state bounds and joint
+    // limits have no geometry and place nothing; the rest are discs (pillars).
+    let mut walls: Vec<WallObstacleSpec> = Vec::new();
+    for o in &scn.obstacles {
+        if let BarrierSpec::HalfPlane { name, .. } = o {
+            let b = half_plane(o)?;
+            walls.push(WallObstacleSpec {
+                name: name.clone(),
+                normal: b.normal(),
+                offset: b.offset,
+                planar: b.dim() == 2,
+            });
+        }
+    }
     let specs: Vec<ObstacleSpec> = scn
         .obstacles
         .iter()
-        .filter(|o| !matches!(o, BarrierSpec::Sphere { .. }))
+        .filter(|o| {
+            !matches!(
+                o,
+                BarrierSpec::Sphere { .. }
+                    | BarrierSpec::HalfPlane { .. }
+                    | BarrierSpec::StateBound { .. }
+                    | BarrierSpec::JointLimit { .. }
+            )
+        })
         .map(|o| {
             let b = o
                 .build()
@@ -78,6 +101,11 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         .map(|o| o.name.clone())
         .chain(spheres.iter().map(|o| o.name.clone()))
         .collect();
+    let placed = names.clone();
+    let names: Vec<String> = names
+        .into_iter()
+        .chain(walls.iter().map(|w| w.name.clone()))
+        .collect();
     let kind = scn.robot;
     // `rotor_tau`: the thrust motors' first-order lag (mismatch), set on the spec.
     let load = |rotor_tau: Option<f64>| {
@@ -85,6 +113,10 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         let half_height = obstacle_half_height(&mut spec, &source)?;
         place_obstacles_with(&mut spec, &specs, half_height, &source)?;
         place_spheres(&mut spec, &spheres, &specs)?;
+        if !walls.is_empty() {
+            let reach = wall_half_length(&mut spec, &source)?;
+            place_walls(&mut spec, &walls, &placed, reach, half_height, &source)?;
+        }
         if let Some(tau) = rotor_tau {
             crate::mismatch::filter_rotors(&mut spec, tau, &source)?;
         }
@@ -107,6 +139,39 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         nominal.clone()
     };
     Ok(actual.with_mismatch(&nominal, &scn.mismatch)?)
+}
+
+/// How far a wall reaches along its boundary either way \[m\]: four times the
+/// compiled scene's extent (`stat.extent`), at least 10 m, so it spans the scene.
+fn wall_half_length(
+    spec: &mut mujoco_rs::prelude::MjSpec,
+    source: &str,
+) -> Result<f64, crate::SimError> {
+    let model = spec
+        .compile()
+        .map_err(|e| crate::obstacles::spec_error(source, e))?;
+    let extent = model.stat().extent;
+    Ok(if extent.is_finite() {
+        (4.0 * extent).max(10.0)
+    } else {
+        10.0
+    })
+}
+
+/// A half-plane obstacle built (its normal normalised).
+fn half_plane(o: &BarrierSpec) -> Result<HalfPlane, EpisodeError> {
+    match o {
+        BarrierSpec::HalfPlane {
+            name,
+            normal,
+            offset,
+        } => HalfPlane::new(name, normal, *offset)
+            .map_err(|e| EpisodeError::Mismatch(format!("obstacle `{name}`: {e}"))),
+        other => Err(EpisodeError::Mismatch(format!(
+            "obstacle `{}` is not a half-plane",
+            other.name()
+        ))),
+    }
 }
 
 /// The scenario's barriers, each obstacle inflated by the robot's radius (read from

@@ -5,7 +5,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use drcbf_core::barrier::{Barrier, BarrierSpec};
+use drcbf_core::barrier::{Barrier, BarrierSpec, StateBound};
 use drcbf_core::dynamics::ControlAffine;
 use drcbf_core::scenario::{MjcfNominal, MjcfPointKind, MjcfSpec, Scenario, BUILTIN_MODELS};
 
@@ -117,8 +117,11 @@ pub(crate) fn point_radius(scn: &Scenario, shared: &SharedModel) -> Result<f64, 
     })
 }
 
-/// One [`SiteDisc`] per obstacle (circles in world x–y and spheres in 3-D; the
-/// scenario's validation says so), each inflated by the site's radius.
+/// One barrier per obstacle, in the scenario's order: a [`SiteDisc`] on the guarded
+/// point for circles (world x–y), spheres (3-D) and half-planes (x–y or 3-D), each
+/// inflated by the point's radius (a half-plane's boundary moves inward by it); a
+/// [`StateBound`] for a state bound and for a joint limit (on the joint's `qpos`
+/// entry, or its `qvel` entry with `velocity`; see [`joint_limit`]), not inflated.
 pub(crate) fn barriers(
     scn: &Scenario,
     model: &MjcfModel,
@@ -126,29 +129,120 @@ pub(crate) fn barriers(
 ) -> Result<Vec<Box<dyn Barrier>>, EpisodeError> {
     let (kind, point_name) = point(scn)?;
     let r = point_radius(scn, shared)?;
+    let mismatch = |e: crate::mjcf::MjcfError| EpisodeError::Mismatch(e.to_string());
     scn.obstacles
         .iter()
-        .map(|o| match o {
-            BarrierSpec::Circle {
-                name,
-                centre,
-                radius,
-            } => SiteDisc::on_point(model, name, kind, point_name, *centre, radius + r)
-                .map(|b| Box::new(b) as Box<dyn Barrier>)
-                .map_err(|e| EpisodeError::Mismatch(e.to_string())),
-            BarrierSpec::Sphere {
-                name,
-                centre,
-                radius,
-            } => SiteDisc::sphere(model, name, kind, point_name, *centre, radius + r)
-                .map(|b| Box::new(b) as Box<dyn Barrier>)
-                .map_err(|e| EpisodeError::Mismatch(e.to_string())),
-            other => Err(EpisodeError::Mismatch(format!(
-                "obstacle `{}`: an MJCF robot's barriers are circles or spheres on its guarded point",
-                other.name()
-            ))),
+        .map(|o| -> Result<Box<dyn Barrier>, EpisodeError> {
+            Ok(match o {
+                BarrierSpec::Circle {
+                    name,
+                    centre,
+                    radius,
+                } => Box::new(
+                    SiteDisc::on_point(model, name, kind, point_name, *centre, radius + r)
+                        .map_err(mismatch)?,
+                ),
+                BarrierSpec::Sphere {
+                    name,
+                    centre,
+                    radius,
+                } => Box::new(
+                    SiteDisc::sphere(model, name, kind, point_name, *centre, radius + r)
+                        .map_err(mismatch)?,
+                ),
+                BarrierSpec::HalfPlane {
+                    name,
+                    normal,
+                    offset,
+                } => Box::new(
+                    SiteDisc::half_plane(model, name, kind, point_name, normal, offset - r)
+                        .map_err(mismatch)?,
+                ),
+                BarrierSpec::StateBound { .. } => o
+                    .build()
+                    .map_err(|e| EpisodeError::Mismatch(format!("obstacle `{}`: {e}", o.name())))?,
+                BarrierSpec::JointLimit {
+                    name,
+                    joint,
+                    min,
+                    max,
+                    velocity,
+                } => Box::new(joint_limit(model, name, joint, *min, *max, *velocity)?),
+                other => {
+                    return Err(EpisodeError::Mismatch(format!(
+                        "obstacle `{}`: an MJCF robot's barriers are circles, spheres or half-planes on its guarded point, joint limits and state bounds",
+                        other.name()
+                    )))
+                }
+            })
         })
         .collect()
+}
+
+/// The joint limit `name` on the hinge or slide `joint` of `model`: a
+/// [`StateBound`] on its `qpos` entry (the position; relative degree 2 for a
+/// torque-driven joint), or on its `qvel` entry `nq + dof` with `velocity` (degree
+/// 1). Each of `min` / `max` given replaces that end of the joint's MJCF `range` (in
+/// radians for a hinge, as MuJoCo compiles it); a joint without a range (not
+/// `limited`) takes only the given ones; a velocity limit has no MJCF range, so it
+/// needs `min` or `max`.
+///
+/// # Errors
+/// [`EpisodeError::Mismatch`] naming the joint when the model has no joint of that
+/// name (listing those it has), it is a ball or free joint, or it has no range
+/// (`limited` off) and no `min` / `max` is given.
+pub(crate) fn joint_limit(
+    model: &MjcfModel,
+    name: &str,
+    joint: &str,
+    min: Option<f64>,
+    max: Option<f64>,
+    velocity: bool,
+) -> Result<StateBound, EpisodeError> {
+    use mujoco_rs::prelude::{MjtJoint, MjtObjBase};
+    let m = model.model();
+    let source = model.source_name();
+    let err = |why: String| {
+        EpisodeError::Mismatch(format!("obstacle `{name}`: joint `{joint}` of {source} {why}"))
+    };
+    let Some(j) = m.name_to_id(MjtObjBase::mjOBJ_JOINT, joint) else {
+        return Err(err(format!(
+            "does not exist (its joints: {})",
+            model.joint_names().join(", ")
+        )));
+    };
+    match m.jnt_type()[j] {
+        MjtJoint::mjJNT_HINGE | MjtJoint::mjJNT_SLIDE => {}
+        _ => {
+            return Err(err(
+                "is a ball or free joint: a joint limit bounds a hinge or a slide".into(),
+            ))
+        }
+    }
+    let index = if velocity {
+        model.qpos_dim() + m.jnt_dofadr()[j] as usize
+    } else {
+        m.jnt_qposadr()[j] as usize
+    };
+    let (lo, hi) = match (velocity, m.jnt_limited()[j]) {
+        // Each bound given overrides the range's.
+        (false, true) => {
+            let range = m.jnt_range()[j];
+            (min.or(Some(range[0])), max.or(Some(range[1])))
+        }
+        _ if min.is_some() || max.is_some() => (min, max),
+        (true, _) => {
+            return Err(err(
+                "has no velocity range in its MJCF: a velocity limit needs min and/or max".into(),
+            ))
+        }
+        (false, false) => {
+            return Err(err(
+                "has no range (it is not limited): give min and/or max".into(),
+            ))
+        }
+    };
+    StateBound::new(name, index, lo, hi).map_err(|e| err(format!("bounds: {e}")))
 }
 
 /// Reads the site's planar position from the controller's state.

@@ -1,10 +1,10 @@
-//! [`SiteDisc`]: a disc (or sphere) obstacle on a named site's, body's or geom's
-//! position, differentiated through MuJoCo's kinematics.
+//! [`SiteDisc`]: a disc (or sphere, or half-plane) obstacle on a named site's, body's
+//! or geom's position, differentiated through MuJoCo's kinematics.
 
 use std::os::raw::c_int;
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use drcbf_core::barrier::{Barrier, NoiseEntry, Shape};
+use drcbf_core::barrier::{Barrier, NoiseEntry, Outline, Shape};
 use mujoco_rs::mujoco_c::{mj_jacBody, mj_jacGeom, mj_jacSite};
 use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
 
@@ -114,6 +114,13 @@ struct SiteWork {
 ///   joint, central differences of the exact `∂h/∂q` over the `nq` coordinates (then
 ///   symmetrised). The `q̇` rows and columns are zero.
 ///
+/// A half-plane ([`SiteDisc::half_plane`]) is `h = n̂·P p(q) − b + w` with a unit
+/// normal `n̂` (world x–y with `P` picking x, y, or 3-D with `P = I₃`): `∂h/∂q =
+/// n̂ᵀ P J_p(q) E(q)` and, for hinges and slides, `∂²h/∂q² = Σ_k n̂_k ∂²(P p)_k/∂q²` by
+/// the same central differences of `J_p` (no Gauss–Newton term: `h` is linear in
+/// `p`); with a ball or free joint, differences of the exact gradient as for a disc.
+/// The disc and sphere arithmetic is untouched by it.
+///
 /// It shares the model's `MjModel` and keeps its own `MjData` behind a [`Mutex`]
 /// (the trait takes `&self` and must be `Sync`); each call writes the positions it
 /// reads, so a poisoned lock is recovered.
@@ -127,6 +134,9 @@ pub struct SiteDisc {
     axes: Vec<usize>,
     centre: Vec<f64>,
     radius: f64,
+    /// `Some((n̂, b))` for a half-plane (`n̂` of `axes.len()` entries, the rest 0);
+    /// `None` for a disc or sphere (`centre`, `radius`).
+    plane: Option<([f64; 3], f64)>,
     nq: usize,
     nv: usize,
     /// The joints, for the chain rule to `qpos`; `None` for hinges and slides only
@@ -145,6 +155,7 @@ impl std::fmt::Debug for SiteDisc {
             .field("axes", &self.axes)
             .field("centre", &self.centre)
             .field("radius", &self.radius)
+            .field("plane", &self.plane)
             .finish()
     }
 }
@@ -201,6 +212,50 @@ impl SiteDisc {
         Self::build(model, name, kind, point, &centre, radius)
     }
 
+    /// The half-plane `n̂·P p ≤ offset` that the point `point` (of kind `kind`) must
+    /// keep to, `n̂ = normal/‖normal‖`: world x–y for a 2-entry normal, 3-D for 3.
+    ///
+    /// # Errors
+    /// [`MjcfError::UnknownSite`]; [`MjcfError::InvalidParameter`] for a normal of
+    /// another length, not finite or zero, or a non-finite offset;
+    /// [`MjcfError::Allocation`].
+    pub fn half_plane(
+        model: &MjcfModel,
+        name: &str,
+        kind: PointKind,
+        point: &str,
+        normal: &[f64],
+        offset: f64,
+    ) -> Result<Self, MjcfError> {
+        let bad = |reason| MjcfError::InvalidParameter {
+            name: "half-plane normal",
+            value: format!("{normal:?}"),
+            reason,
+        };
+        if !matches!(normal.len(), 2 | 3) {
+            return Err(bad("must have 2 (world x, y) or 3 (x, y, z) entries"));
+        }
+        let len = normal.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(len.is_finite() && len > 0.0) {
+            return Err(bad("must be finite and not zero"));
+        }
+        if !offset.is_finite() {
+            return Err(MjcfError::InvalidParameter {
+                name: "half-plane offset",
+                value: format!("{offset}"),
+                reason: "must be finite",
+            });
+        }
+        let mut n = [0.0; 3];
+        for (k, v) in normal.iter().enumerate() {
+            n[k] = v / len;
+        }
+        // The disc's fields are placeholders (the centre at the origin, radius 1).
+        let mut b = Self::build(model, name, kind, point, &vec![0.0; normal.len()], 1.0)?;
+        b.plane = Some((n, offset));
+        Ok(b)
+    }
+
     /// A disc in world x, y (`centre` of 2 entries) or a ball (3 entries).
     fn build(
         model: &MjcfModel,
@@ -252,6 +307,7 @@ impl SiteDisc {
             axes,
             centre: centre.to_vec(),
             radius,
+            plane: None,
             nq,
             nv,
             joints,
@@ -276,7 +332,11 @@ impl SiteDisc {
     /// [`MjcfError::InvalidParameter`] unless the axes are distinct and below 3, or for
     /// a sphere (whose `P` is `I₃`).
     pub fn with_axes(mut self, axes: [usize; 2]) -> Result<Self, MjcfError> {
-        if axes[0] == axes[1] || axes.iter().any(|a| *a > 2) || self.axes.len() != 2 {
+        if axes[0] == axes[1]
+            || axes.iter().any(|a| *a > 2)
+            || self.axes.len() != 2
+            || self.plane.is_some()
+        {
             return Err(MjcfError::InvalidParameter {
                 name: "SiteDisc axes",
                 value: format!("{axes:?}"),
@@ -354,6 +414,16 @@ impl SiteDisc {
         out
     }
 
+    /// `n̂·P p` at the loaded positions.
+    fn along(&self, d: &MjData<Arc<MjModel>>, n: &[f64; 3]) -> f64 {
+        let p = self.kind.world_position(d, self.site);
+        let mut s = 0.0;
+        for (k, a) in self.axes.iter().enumerate() {
+            s += n[k] * p[*a];
+        }
+        s
+    }
+
     /// `ρ² − ‖P p − c‖²` from the offset.
     fn h0(&self, d: &[f64; 3]) -> f64 {
         let mut h = self.radius * self.radius;
@@ -376,6 +446,14 @@ impl SiteDisc {
         point_jacobian(d, self.kind, self.site, jac);
         let off = self.offset(d);
         let tangent = |i: usize| {
+            if let Some((n, _)) = &self.plane {
+                // n̂ᵀ P J_p.
+                let mut s = 0.0;
+                for (k, a) in self.axes.iter().enumerate() {
+                    s += n[k] * jac[a * nv + i];
+                }
+                return s;
+            }
             let mut s = 0.0;
             for (k, a) in self.axes.iter().enumerate() {
                 s += off[k] * jac[a * nv + i];
@@ -490,6 +568,9 @@ impl Barrier for SiteDisc {
     fn value(&self, x: &[f64], w: &[f64]) -> f64 {
         let mut work = self.work();
         self.place(&mut work, x, false);
+        if let Some((n, b)) = &self.plane {
+            return self.along(&work.data, n) - b + w[0];
+        }
         let d = self.offset(&work.data);
         self.h0(&d) + w[0]
     }
@@ -525,7 +606,11 @@ impl Barrier for SiteDisc {
         qs.copy_from_slice(&x[..nv]);
         load(data, qs, true);
         point_jacobian(data, self.kind, self.site, jac);
-        let d = self.offset(data);
+        // The weights: d = P p − c for a disc, n̂ for a half-plane.
+        let d = match &self.plane {
+            Some((n, _)) => *n,
+            None => self.offset(data),
+        };
         // curv[i, j] = Σ_k d_k ∂J_k,i/∂q_j by central differences of the Jacobian.
         for j in 0..nv {
             let h = fd_step(x[j]);
@@ -547,6 +632,15 @@ impl Barrier for SiteDisc {
             }
         }
         hess.fill(0.0);
+        if self.plane.is_some() {
+            // ∂²h/∂q² = Σ_k n̂_k ∂²(P p)_k/∂q² (h is linear in p).
+            for i in 0..nv {
+                for j in 0..nv {
+                    hess[i * n + j] = 0.5 * (curv[i * nv + j] + curv[j * nv + i]);
+                }
+            }
+            return;
+        }
         for i in 0..nv {
             for j in 0..nv {
                 let mut gauss = 0.0;
@@ -571,13 +665,38 @@ impl Barrier for SiteDisc {
 impl Shape for SiteDisc {
     /// The disc's centre and radius (a sphere's x, y and radius).
     fn disc(&self) -> Option<([f64; 2], f64)> {
+        if self.plane.is_some() {
+            return None;
+        }
         Some(([self.centre[0], self.centre[1]], self.radius))
     }
 
-    /// `‖P p − c‖ − ρ` (negative inside the disc or ball).
+    /// A disc, a ball or a half-plane in world coordinates.
+    fn outline(&self) -> Outline {
+        match (&self.plane, self.axes.len()) {
+            (Some((normal, offset)), _) => Outline::HalfPlane {
+                normal: *normal,
+                offset: *offset,
+            },
+            (None, 3) => Outline::Ball {
+                centre: [self.centre[0], self.centre[1], self.centre[2]],
+                radius: self.radius,
+            },
+            (None, _) => Outline::Disc {
+                centre: [self.centre[0], self.centre[1]],
+                radius: self.radius,
+            },
+        }
+    }
+
+    /// `‖P p − c‖ − ρ` (negative inside the disc or ball); `b − n̂·P p` for a
+    /// half-plane.
     fn clearance(&self, x: &[f64]) -> f64 {
         let mut w = self.work();
         self.place(&mut w, x, false);
+        if let Some((n, b)) = &self.plane {
+            return b - self.along(&w.data, n);
+        }
         let d = self.offset(&w.data);
         let dist = if self.axes.len() == 2 {
             d[0].hypot(d[1])

@@ -313,13 +313,14 @@ fn scan_geoms(
             let r = quat_to_mat(model.geom_quat()[g]);
             let axis_dot = (0..3).map(|i| r[i][2] * normal[i]).sum::<f64>().abs();
             match shape {
-                GeomType::Sphere => {}
+                // A box is a wall (an obstacle `kind = "half-plane"`).
+                GeomType::Sphere | GeomType::Box => {}
                 GeomType::Cylinder if (axis_dot - 1.0).abs() < 1e-6 => {}
                 _ => {
                     return Err(invalid(
                         "geom",
                         n,
-                        format!("obstacles must be spheres or cylinders with axis {normal:?}"),
+                        format!("obstacles must be spheres, boxes (walls) or cylinders with axis {normal:?}"),
                     ))
                 }
             }
