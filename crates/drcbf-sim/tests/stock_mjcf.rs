@@ -25,7 +25,7 @@ fn stock(rel: &str) -> PathBuf {
 
 /// Upstream's sha256 of each vendored file, from the wheels' `RECORD` files
 /// (gymnasium 1.4.0, dm_control 1.0.54), hex.
-const UPSTREAM: [(&str, &str); 6] = [
+const UPSTREAM: [(&str, &str); 7] = [
     (
         "dm_control/point_mass.xml",
         "2567ced7cf592f28fb4551e9de26074fd11ad0e343d2928b03ce5b21b9d9c8d0",
@@ -33,6 +33,10 @@ const UPSTREAM: [(&str, &str); 6] = [
     (
         "gymnasium/reacher.xml",
         "3fabc64fc738326485a8231a9a649f784090a0c3d8215f8d2ccd6038b8e60cc4",
+    ),
+    (
+        "gymnasium/inverted_pendulum.xml",
+        "80910a9af85cd47072be82d6f92c5e6a115d0eecc3eb464e58542b285c89fb7f",
     ),
     (
         "dm_control/reacher.xml",

@@ -182,10 +182,10 @@ pub(crate) fn barriers(
 /// The joint limit `name` on the hinge or slide `joint` of `model`: a
 /// [`StateBound`] on its `qpos` entry (the position; relative degree 2 for a
 /// torque-driven joint), or on its `qvel` entry `nq + dof` with `velocity` (degree
-/// 1). Each of `min` / `max` given replaces that end of the joint's MJCF `range` (in
-/// radians for a hinge, as MuJoCo compiles it); a joint without a range (not
-/// `limited`) takes only the given ones; a velocity limit has no MJCF range, so it
-/// needs `min` or `max`.
+/// 1). The bounds are `min` and / or `max` where either is given (one alone: a
+/// one-sided row), else both ends of the joint's MJCF `range` (in radians for a
+/// hinge, as MuJoCo compiles it; a two-sided row); a velocity limit has no MJCF
+/// range, so it needs `min` or `max`.
 ///
 /// # Errors
 /// [`EpisodeError::Mismatch`] naming the joint when the model has no joint of that
@@ -224,19 +224,19 @@ pub(crate) fn joint_limit(
     } else {
         m.jnt_qposadr()[j] as usize
     };
-    let (lo, hi) = match (velocity, m.jnt_limited()[j]) {
-        // Each bound given overrides the range's.
-        (false, true) => {
+    let (lo, hi) = match (min.is_some() || max.is_some(), velocity, m.jnt_limited()[j]) {
+        // Given bounds are the row's (one of them alone: a one-sided row).
+        (true, _, _) => (min, max),
+        (false, false, true) => {
             let range = m.jnt_range()[j];
-            (min.or(Some(range[0])), max.or(Some(range[1])))
+            (Some(range[0]), Some(range[1]))
         }
-        _ if min.is_some() || max.is_some() => (min, max),
-        (true, _) => {
+        (false, true, _) => {
             return Err(err(
                 "has no velocity range in its MJCF: a velocity limit needs min and/or max".into(),
             ))
         }
-        (false, false) => {
+        (false, false, false) => {
             return Err(err(
                 "has no range (it is not limited): give min and/or max".into(),
             ))

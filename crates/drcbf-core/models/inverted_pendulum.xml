@@ -1,0 +1,1 @@
+../../../tests/stock_mjcf/gymnasium/inverted_pendulum.xml
