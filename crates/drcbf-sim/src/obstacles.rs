@@ -331,7 +331,10 @@ pub fn place_walls(
         }
         seen.push(flat);
     }
-    for (what, v) in [("half-length", half_length_m), ("half-height", half_height_m)] {
+    for (what, v) in [
+        ("half-length", half_length_m),
+        ("half-height", half_height_m),
+    ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(bad_name(
                 "walls",
@@ -345,12 +348,18 @@ pub fn place_walls(
         let n = w.normal;
         let depth = w.offset + WALL_HALF_THICKNESS_M;
         let centre = [n[0] * depth, n[1] * depth, n[2] * depth];
-        let across = if w.planar { half_height_m } else { half_length_m };
+        let across = if w.planar {
+            half_height_m
+        } else {
+            half_length_m
+        };
         let geom = add_obstacle_geom(spec, &w.name, with_class)?;
         geom.set_type(MjtGeomBase::mjGEOM_BOX);
-        geom.with_pos(centre)
-            .with_quat(quat_from_x(n))
-            .with_size([WALL_HALF_THICKNESS_M, half_length_m, across]);
+        geom.with_pos(centre).with_quat(quat_from_x(n)).with_size([
+            WALL_HALF_THICKNESS_M,
+            half_length_m,
+            across,
+        ]);
         if w.planar && in_frame {
             geom.set_frame(OBSTACLE_FRAME)
                 .map_err(|e| missing_frame_error(source_name, e))?;

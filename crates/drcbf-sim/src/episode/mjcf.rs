@@ -203,7 +203,9 @@ pub(crate) fn joint_limit(
     let m = model.model();
     let source = model.source_name();
     let err = |why: String| {
-        EpisodeError::Mismatch(format!("obstacle `{name}`: joint `{joint}` of {source} {why}"))
+        EpisodeError::Mismatch(format!(
+            "obstacle `{name}`: joint `{joint}` of {source} {why}"
+        ))
     };
     let Some(j) = m.name_to_id(MjtObjBase::mjOBJ_JOINT, joint) else {
         return Err(err(format!(
@@ -238,7 +240,7 @@ pub(crate) fn joint_limit(
         }
         (false, false, false) => {
             return Err(err(
-                "has no range (it is not limited): give min and/or max".into(),
+                "has no range (it is not limited): give min and/or max".into()
             ))
         }
     };
