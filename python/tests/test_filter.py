@@ -310,3 +310,36 @@ def test_lean_filter_call_equals_step():
         assert last.status == info.status and last.weights is None
     with pytest.raises(ValueError, match="x has 2 entries, needs 3"):
         b.filter([0.0, 0.0], u_nom)
+
+
+def test_half_plane_and_state_bound_dicts():
+    # Walls and bounds arrive as dicts, as scenario files spell them (issue 36):
+    # h = n̂·p − b + w (the normal normalised) and h = x_i − max + w.
+    f = drcbf.SafetyFilter(
+        SingleIntegrator(),
+        [
+            {"kind": "half-plane", "name": "wall", "normal": [0.0, 2.0], "offset": 0.5},
+            {"kind": "state-bound", "name": "x_max", "index": 0, "max": 1.0},
+        ],
+        kind="cbf",
+        n_samples=10,
+        noise=drcbf.Noise.gaussian(0.0, 0.01),
+    )
+    assert f.obstacles == ["wall", "x_max"]
+    assert f.relative_degree == 1
+    x = np.array([0.2, 0.3])
+    _, info = f.step(x, [0.0, 0.0])
+    np.testing.assert_allclose(info.h, [0.3 - 0.5, 0.2 - 1.0], atol=1e-12)
+    # A nominal straight into the wall is cut to what the barrier allows.
+    u, _ = f.step(np.array([0.0, 0.49]), [0.0, 1.0])
+    assert u[1] < 1.0
+
+
+def test_bad_bound_dicts_are_refused_naming_the_value():
+    with pytest.raises(ValueError, match="obstacle.normal"):
+        drcbf.SafetyFilter(SingleIntegrator(), [{"kind": "half-plane", "name": "w", "normal": [0.0, 0.0], "offset": 0.5}])
+    # An index past the dynamics' state (2 entries) is refused at build.
+    with pytest.raises(ValueError, match=r"index 5 .*2 entries"):
+        drcbf.SafetyFilter(SingleIntegrator(), [{"kind": "state-bound", "name": "far", "index": 5, "max": 1.0}])
+    with pytest.raises(ValueError, match="MJCF"):
+        drcbf.SafetyFilter(SingleIntegrator(), [{"kind": "joint-limit", "name": "j", "joint": "hinge"}])
