@@ -294,8 +294,7 @@ fn the_filter_refuses_a_state_index_past_the_state() {
         StateBound::new("far", 7, None, Some(1.0)).unwrap(),
     )];
     let e = SafetyFilter::new(cfg(FilterKind::Cbf), Box::new(model), b)
-        .err()
-        .expect("index 7 of a 3-state")
+        .expect_err("index 7 of a 3-state")
         .to_string();
     assert!(
         e.contains("far") && e.contains("index 7") && e.contains("3 entries"),
@@ -313,8 +312,7 @@ fn position_and_velocity_bounds_cannot_share_a_filter() {
         Box::new(StateBound::new("vx", 3, None, Some(0.5)).unwrap()),
     ];
     let e = SafetyFilter::new(cfg(FilterKind::HoDrCbfExact), Box::new(model), b)
-        .err()
-        .expect("two degrees")
+        .expect_err("two degrees")
         .to_string();
     eprintln!("{e}");
     assert!(

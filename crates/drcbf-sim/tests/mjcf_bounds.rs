@@ -168,8 +168,7 @@ fn a_bad_joint_limit_is_refused_naming_the_joint() {
     let shared = load_model(&pendulum("[]")).expect("model");
     let refuse = |o: &str| {
         build_barriers(&pendulum(o), &shared)
-            .err()
-            .expect(o)
+            .expect_err(o)
             .to_string()
     };
     let e = refuse("[{kind='joint-limit', name='j', joint='elbow'}]");
@@ -185,8 +184,7 @@ fn a_bad_joint_limit_is_refused_naming_the_joint() {
     )
     .expect("quadrotor");
     let e = build_barriers(&q, &load_model(&q).expect("model"))
-        .err()
-        .expect("free")
+        .expect_err("free")
         .to_string();
     assert!(e.contains("`root`") && e.contains("ball or free"), "{e}");
     let arm =
@@ -197,8 +195,7 @@ fn a_bad_joint_limit_is_refused_naming_the_joint() {
     )
     .expect("arm");
     let e = build_barriers(&a, &load_model(&a).expect("model"))
-        .err()
-        .expect("no range")
+        .expect_err("no range")
         .to_string();
     assert!(e.contains("`elbow`") && e.contains("no range"), "{e}");
     // Validation: min < max, and only for an MJCF robot.
@@ -220,8 +217,7 @@ fn position_and_velocity_limits_need_two_filters_and_say_so() {
     );
     let shared = load_model(&scn).expect("model");
     let e = build_filter(&scn, FilterKind::HoDrCbfExact, &shared, 1)
-        .err()
-        .expect("two degrees")
+        .expect_err("two degrees")
         .to_string();
     eprintln!("{e}");
     assert!(
