@@ -111,7 +111,10 @@ fn mjcf_scenarios_refuse_what_they_do_not_support_in_one_line() {
     let e = err(&[
         "obstacles=[{kind=\"uncertain-centre\", name=\"o\", centre=[1.0, 1.0], radius=0.2}]",
     ]);
-    assert!(e.contains("spheres (x, y, z) on its guarded point"), "{e}");
+    assert!(
+        e.contains("spheres (x, y, z) or half-planes on its guarded point"),
+        "{e}"
+    );
     let e = err(&["goal.state=[1.0, 2.0, 3.0, 4.0]"]);
     assert!(
         e.contains("(x, y) or (x, y, z) of its guarded point"),
