@@ -300,3 +300,90 @@ fn half_planes_are_walls_that_mujoco_sees() {
     assert_eq!(cbf.collision_steps, 0, "{cbf:?}");
     assert!(cbf.min_clearance_m > -1e-3, "{cbf:?}");
 }
+
+/// Per-step `(max |x|, max |θ|)` of the pendulum's episode under `kind`.
+struct Extremes {
+    x: f64,
+    theta: f64,
+}
+
+struct Track(Extremes);
+
+impl drcbf_sim::episode::Observer for Track {
+    fn on_step(&mut self, v: &drcbf_sim::episode::StepView<'_>) {
+        self.0.x = self.0.x.max(v.state[0].abs());
+        self.0.theta = self.0.theta.max(v.state[1].abs());
+    }
+}
+
+#[test]
+fn the_pendulums_slider_rows_hold_the_cart_and_its_pole_rows_are_relaxed() {
+    // The slider's two rows alone: unfiltered the cart passes 0.6 m, the filters
+    // hold it (the DR filter inside, with no step of P_true > 1 − α).
+    let slider = pendulum(
+        "[{kind='joint-limit', name='cart_right', joint='slider', max=0.6}, {kind='joint-limit', name='cart_left', joint='slider', min=-0.6}]",
+    );
+    let shared = load_model(&slider).expect("model");
+    let mut rows = Vec::new();
+    for kind in [FilterKind::None, FilterKind::Cbf, FilterKind::HoDrCbfExact] {
+        let mut t = Track(Extremes { x: 0.0, theta: 0.0 });
+        let s = run_episode(&slider, kind, kind.as_str(), &shared, &mut t).expect("episode");
+        eprintln!(
+            "slider rows, {:<10} max |x| {:.4} m, max |θ| {:.4} rad, relaxed {}, steps P>1-α {}",
+            kind.as_str(),
+            t.0.x,
+            t.0.theta,
+            s.relaxed_steps,
+            s.steps_violating
+        );
+        rows.push((t.0, s));
+    }
+    assert!(rows[0].0.x > 1.0, "unfiltered {}", rows[0].0.x);
+    assert!(rows[1].0.x <= 0.6 + 1e-3, "cbf {}", rows[1].0.x);
+    assert!(rows[2].0.x < 0.6, "ho-dr-cbf {}", rows[2].0.x);
+    assert_eq!(rows[2].1.steps_violating, 0);
+    // All four rows (the shipped file): the pole's rows conflict with the cart's, the
+    // QP is relaxed and the pole falls, with every filter (measured, not hidden).
+    let all = pendulum_file();
+    let shared = load_model(&all).expect("model");
+    for kind in [FilterKind::Cbf, FilterKind::HoDrCbfExact] {
+        let mut t = Track(Extremes { x: 0.0, theta: 0.0 });
+        let s = run_episode(&all, kind, kind.as_str(), &shared, &mut t).expect("episode");
+        eprintln!(
+            "all four rows, {:<10} max |x| {:.4} m, max |θ| {:.4} rad, relaxed {}",
+            kind.as_str(),
+            t.0.x,
+            t.0.theta,
+            s.relaxed_steps
+        );
+        assert!(s.relaxed_steps > 100 && t.0.theta > 0.25, "{kind:?}");
+    }
+}
+
+fn pendulum_file() -> Scenario {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../drcbf-core/scenarios/inverted-pendulum.toml");
+    Scenario::from_file(&path, &[]).expect("pendulum")
+}
+
+#[test]
+fn the_corridor_keeps_the_unicycle_between_its_walls() {
+    let scn = corridor(&[]);
+    let shared = load_model(&scn).expect("model");
+    let none = run_episode(&scn, FilterKind::None, "none", &shared, &mut NoObserver).expect("none");
+    assert_eq!(none.outcome, Outcome::Collision, "{none:?}");
+    for kind in [FilterKind::Cbf, FilterKind::DrCbf] {
+        let s = run_episode(&scn, kind, kind.as_str(), &shared, &mut NoObserver).expect("run");
+        eprintln!(
+            "corridor {:<7} {:?} clearance {:.4} m, contacts {}, steps P>1-α {}",
+            kind.as_str(),
+            s.outcome,
+            s.min_clearance_m,
+            s.collision_steps,
+            s.steps_violating
+        );
+        assert_eq!(s.outcome, Outcome::Goal, "{s:?}");
+        assert_eq!(s.collision_steps, 0);
+        assert!(s.min_clearance_m > 0.05, "{s:?}");
+    }
+}

@@ -155,7 +155,7 @@ fn common_degree(
                 "obstacle",
                 b.name(),
                 format!(
-                    "has relative degree {d}, obstacle `{}` {degree}: one filter needs one degree",
+                    "has relative degree {d}, obstacle `{}` {degree}: one filter needs one degree (a position bound under a force input has degree 2, a velocity bound 1: give them to two filters)",
                     barriers[0].name()
                 ),
             ));
