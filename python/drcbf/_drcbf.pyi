@@ -145,7 +145,9 @@ class SafetyFilter:
         h(x, 0) + w, or ``"general"``) and methods ``value(x, w)``,
         ``gradient(x, w)`` (n,), ``hessian(x, w)`` (n, n; needed at relative degree
         2) — safe while h ≤ 0 — or a dict of a built-in barrier
-        (``{"kind": "circle", "name": ..., "centre": [x, y], "radius": r}``). The
+        (``{"kind": "circle", "name": ..., "centre": [x, y], "radius": r}``,
+        ``{"kind": "half-plane", "name": ..., "normal": [nx, ny], "offset": b}``,
+        ``{"kind": "state-bound", "name": ..., "index": i, "min": lo, "max": hi}``). The
         relative degree (1 or 2) is derived from ∇h·g and ∇(L_f h)·g.
         """
     @staticmethod
