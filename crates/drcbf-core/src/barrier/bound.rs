@@ -129,3 +129,29 @@ impl Barrier for StateBound {
         self.index + 1
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_form_is_zero_at_its_limits() {
+        let hi = StateBound::new("hi", 1, None, Some(2.0)).unwrap();
+        let lo = StateBound::new("lo", 1, Some(-1.0), None).unwrap();
+        let two = StateBound::new("two", 1, Some(-1.0), Some(2.0)).unwrap();
+        for (b, at) in [(&hi, 2.0), (&lo, -1.0), (&two, 2.0), (&two, -1.0)] {
+            assert!(b.value(&[7.0, at], &[0.0]).abs() < 1e-15, "{}", b.name());
+        }
+        // Inside, every form is negative; the noise adds.
+        for b in [&hi, &lo, &two] {
+            assert!(b.value(&[0.0, 0.5], &[0.0]) < 0.0);
+            assert_eq!(
+                b.value(&[0.0, 0.5], &[0.25]),
+                b.value(&[0.0, 0.5], &[0.0]) + 0.25
+            );
+        }
+        assert_eq!(two.min_state_dim(), 2);
+        assert!(StateBound::new("bad", 0, Some(f64::NAN), None).is_err());
+        assert!(StateBound::new("bad", 0, Some(1.0), Some(0.0)).is_err());
+    }
+}

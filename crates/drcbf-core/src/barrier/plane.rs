@@ -136,3 +136,24 @@ impl Barrier for HalfPlane {
         self.position[..self.dim].iter().max().map_or(0, |i| i + 1)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_normal_is_normalised_and_the_position_read() {
+        let b = HalfPlane::new("w", &[3.0, 4.0], 1.0)
+            .unwrap()
+            .with_position([2, 0, 1]);
+        assert_eq!(b.normal(), [0.6, 0.8, 0.0]);
+        assert_eq!((b.dim(), b.min_state_dim()), (2, 3));
+        // n̂·(x[2], x[0]) − b = 0.6·1 + 0.8·0.5 − 1 = 0.
+        assert!(b.value(&[0.5, 9.0, 1.0], &[0.0]).abs() < 1e-15);
+        let mut g = [0.0; 3];
+        b.gradient(&[0.5, 9.0, 1.0], &[0.0], &mut g);
+        assert_eq!(g, [0.8, 0.0, 0.6]);
+        let e = HalfPlane::new("w", &[0.0, 0.0, 0.0], 1.0).unwrap_err();
+        assert_eq!(e.name, "obstacle.normal");
+    }
+}
