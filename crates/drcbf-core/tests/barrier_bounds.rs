@@ -322,3 +322,25 @@ fn position_and_velocity_bounds_cannot_share_a_filter() {
         "{e}"
     );
 }
+
+#[test]
+fn extreme_numbers_stay_finite_or_are_refused() {
+    // A normal of huge or tiny entries normalises (no overflow, no underflow).
+    for scale in [1e300, 1e-300] {
+        let b = HalfPlane::new("w", &[3.0 * scale, 4.0 * scale], 1.0).unwrap();
+        assert_eq!(b.normal(), [0.6, 0.8, 0.0], "scale {scale:e}");
+    }
+    // Bounds near f64's range: h stays finite ((d − r)/(2r) · (d + r)).
+    let b = StateBound::new("b", 0, Some(-1e300), Some(1e300)).unwrap();
+    let v = b.value(&[1e299], &[0.0]);
+    assert!(v.is_finite() && v < 0.0, "{v}");
+    let e = StateBound::new("b", 0, Some(-1e308), Some(1e308)).unwrap_err();
+    assert!(e.to_string().contains("max − min"), "{e}");
+    // An index at usize::MAX is refused by the filter, not wrapped.
+    let far: Vec<Box<dyn Barrier>> = vec![Box::new(
+        StateBound::new("far", usize::MAX, None, Some(1.0)).unwrap(),
+    )];
+    let model = Unicycle::new(UnicycleParams::symmetric(2.0, 3.0).unwrap());
+    let e = SafetyFilter::new(cfg(FilterKind::Cbf), Box::new(model), far).expect_err("far");
+    assert!(e.to_string().contains("3 entries"), "{e}");
+}

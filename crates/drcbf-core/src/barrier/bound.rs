@@ -63,6 +63,11 @@ impl StateBound {
                 value: format!("{lo} (max = {hi})"),
                 reason: "must be < max",
             }),
+            (Some(lo), Some(hi)) if !(hi - lo).is_finite() => Err(ParamError {
+                name: "obstacle.max",
+                value: format!("{hi} (min = {lo})"),
+                reason: "max − min must be finite",
+            }),
             _ => Ok(Self {
                 name: name.to_owned(),
                 index,
@@ -76,10 +81,12 @@ impl StateBound {
     fn local(&self, v: f64) -> (f64, f64, f64) {
         match (self.min, self.max) {
             (Some(lo), Some(hi)) => {
-                let m = 0.5 * (lo + hi);
+                let m = 0.5 * lo + 0.5 * hi;
                 let r = 0.5 * (hi - lo);
                 let d = v - m;
-                ((d * d - r * r) / (2.0 * r), d / r, 1.0 / r)
+                // (d² − r²)/(2r) as ((d − r)/(2r))(d + r): no overflow for bounds near
+                // f64's range.
+                ((d - r) / (2.0 * r) * (d + r), d / r, 1.0 / r)
             }
             (None, Some(hi)) => (v - hi, 1.0, 0.0),
             (Some(lo), None) => (lo - v, -1.0, 0.0),
@@ -126,7 +133,7 @@ impl Barrier for StateBound {
         Some(self)
     }
     fn min_state_dim(&self) -> usize {
-        self.index + 1
+        self.index.saturating_add(1)
     }
 }
 

@@ -42,10 +42,17 @@ impl HalfPlane {
         if normal.iter().any(|v| !v.is_finite()) {
             return Err(bad("must be finite"));
         }
-        let len = normal.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !(len > 0.0 && len.is_finite()) {
+        // Scaled by its largest entry first, so a normal of huge or tiny entries
+        // normalises without overflow or underflow.
+        let scale = normal.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        if scale == 0.0 {
             return Err(bad("must not be zero (it is normalised)"));
         }
+        let len = normal
+            .iter()
+            .map(|v| (v / scale).powi(2))
+            .sum::<f64>()
+            .sqrt();
         if !offset.is_finite() {
             return Err(ParamError {
                 name: "obstacle.offset",
@@ -55,7 +62,7 @@ impl HalfPlane {
         }
         let mut n = [0.0; 3];
         for (k, v) in normal.iter().enumerate() {
-            n[k] = v / len;
+            n[k] = (v / scale) / len;
         }
         Ok(Self {
             name: name.to_owned(),

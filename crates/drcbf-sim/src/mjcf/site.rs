@@ -235,10 +235,16 @@ impl SiteDisc {
         if !matches!(normal.len(), 2 | 3) {
             return Err(bad("must have 2 (world x, y) or 3 (x, y, z) entries"));
         }
-        let len = normal.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !(len.is_finite() && len > 0.0) {
+        // Scaled by its largest entry first (no overflow or underflow).
+        let scale = normal.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        if normal.iter().any(|v| !v.is_finite()) || scale == 0.0 {
             return Err(bad("must be finite and not zero"));
         }
+        let len = normal
+            .iter()
+            .map(|v| (v / scale).powi(2))
+            .sum::<f64>()
+            .sqrt();
         if !offset.is_finite() {
             return Err(MjcfError::InvalidParameter {
                 name: "half-plane offset",
@@ -248,7 +254,7 @@ impl SiteDisc {
         }
         let mut n = [0.0; 3];
         for (k, v) in normal.iter().enumerate() {
-            n[k] = v / len;
+            n[k] = (v / scale) / len;
         }
         // The disc's fields are placeholders (the centre at the origin, radius 1).
         let mut b = Self::build(model, name, kind, point, &vec![0.0; normal.len()], 1.0)?;
