@@ -48,6 +48,13 @@ impl HalfPlane {
         if scale == 0.0 {
             return Err(bad("must not be zero (it is normalised)"));
         }
+        // Entries of ordinary size are divided by ‖n‖ as they are (exact for the
+        // common normals); only extreme ones are scaled first.
+        let scale = if (1e-100..=1e100).contains(&scale) {
+            1.0
+        } else {
+            scale
+        };
         let len = normal
             .iter()
             .map(|v| (v / scale).powi(2))

@@ -240,6 +240,13 @@ impl SiteDisc {
         if normal.iter().any(|v| !v.is_finite()) || scale == 0.0 {
             return Err(bad("must be finite and not zero"));
         }
+        // Entries of ordinary size are divided by ‖n‖ as they are (exact for the
+        // common normals); only extreme ones are scaled first.
+        let scale = if (1e-100..=1e100).contains(&scale) {
+            1.0
+        } else {
+            scale
+        };
         let len = normal
             .iter()
             .map(|v| (v / scale).powi(2))
