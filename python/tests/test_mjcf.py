@@ -113,3 +113,23 @@ def test_stock_mjcf_files_run_unedited_from_python(tmp_path, monkeypatch):
         assert r["none"].summary["outcome"] == "collision", name
         dr = r["ho-dr-cbf"].summary
         assert dr["outcome"] == "goal" and dr["collision_steps"] == 0, (name, dr)
+
+
+def test_walls_and_joint_limits_run_from_python():
+    # Issue 36's shipped files: the corridor's half-plane walls (the unicycle reaches
+    # its goal with no contact) and the pendulum's joint-limit rows (the slider's
+    # two alone hold the cart to |x| ≤ 0.6 m; unfiltered it passes 1 m).
+    r = drcbf.run(ROOT / "scenarios" / "corridor.toml", compare=["none", "cbf", "dr-cbf"])
+    assert r["none"].summary["outcome"] == "collision"
+    for k in ("cbf", "dr-cbf"):
+        assert r[k].summary["outcome"] == "goal", r[k].summary
+        assert r[k].summary["collision_steps"] == 0
+    slider = "[{kind='joint-limit', name='cart_right', joint='slider', max=0.6}, {kind='joint-limit', name='cart_left', joint='slider', min=-0.6}]"
+    p = drcbf.run(
+        ROOT / "scenarios" / "inverted-pendulum.toml",
+        compare=["none", "ho-dr-cbf"],
+        set={"obstacles": slider},
+    )
+    x_none = np.abs(p["none"].steps["state"][:, 0]).max()
+    x_dr = np.abs(p["ho-dr-cbf"].steps["state"][:, 0]).max()
+    assert x_none > 1.0 and x_dr < 0.6, (x_none, x_dr)
