@@ -128,7 +128,7 @@ def test_walls_and_joint_limits_run_from_python():
     p = drcbf.run(
         ROOT / "scenarios" / "inverted-pendulum.toml",
         compare=["none", "ho-dr-cbf"],
-        set={"obstacles": slider},
+        set=[f"obstacles={slider}"],
     )
     x_none = np.abs(p["none"].steps["state"][:, 0]).max()
     x_dr = np.abs(p["ho-dr-cbf"].steps["state"][:, 0]).max()
