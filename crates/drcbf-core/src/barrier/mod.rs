@@ -114,7 +114,9 @@ pub trait Barrier: Send + Sync + std::fmt::Debug {
     }
 }
 
-/// What a recording draws for an obstacle, in world coordinates \[m\].
+/// What a recording draws for an obstacle \[m\], in the coordinates of the position
+/// the barrier reads: a built-in robot's plane of motion (`(x, z)` for the planar
+/// quadcopter, as its discs), an MJCF robot's world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outline {
     /// A disc in the x–y plane.
