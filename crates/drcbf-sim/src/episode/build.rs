@@ -1,7 +1,7 @@
 //! What an episode is built from: the scenario's model with its obstacles
 //! injected, the barriers inflated by the robot's radius, and the filter.
 
-use drcbf_core::barrier::{Barrier, BarrierSpec, PlacedShape};
+use drcbf_core::barrier::{Barrier, BarrierSpec, HalfPlane, PlacedShape};
 use drcbf_core::dynamics::{ControlAffine, Robot};
 use drcbf_core::filter::{FilterKind, SafetyFilter};
 use drcbf_core::scenario::{Realise, Scenario, BUILTIN_MODELS};
@@ -10,15 +10,15 @@ use super::error::EpisodeError;
 use super::mjcf;
 use crate::obstacles::{
     obstacle_half_height, parse_spec_file, place_geometry, place_obstacles_with, place_spheres,
-    SphereObstacleSpec,
+    place_walls, SphereObstacleSpec, WallObstacleSpec,
 };
 use crate::{parse_spec, ModelLoader, ObstacleSpec, SharedModel};
 use mujoco_rs::prelude::MjSpec;
 
 /// The MJCF `model` (`builtin:NAME` or a path) parsed into a spec with the scenario's
-/// obstacles placed (pillars, spheres, geometry barriers' shapes), its source name,
-/// and the names of the geoms that are obstacles (the placed ones, then the MJCF's
-/// own geoms the geometry barriers name).
+/// obstacles placed (pillars, spheres, walls, geometry barriers' shapes), its source
+/// name, and the names of the geoms that are obstacles (the placed ones, then the
+/// MJCF's own geoms the geometry barriers name).
 pub(crate) fn spec_with_obstacles(
     scn: &Scenario,
     model: &str,
@@ -57,10 +57,33 @@ pub(crate) fn spec_with_obstacles(
             _ => None,
         })
         .collect();
+    // Half-planes are walls (thin boxes on their unsafe side); state bounds and joint
+    // limits have no geometry and place nothing; the rest are discs (pillars).
+    let mut walls: Vec<WallObstacleSpec> = Vec::new();
+    for o in &scn.obstacles {
+        if let BarrierSpec::HalfPlane { name, .. } = o {
+            let b = half_plane(o)?;
+            walls.push(WallObstacleSpec {
+                name: name.clone(),
+                normal: b.normal(),
+                offset: b.offset,
+                planar: b.dim() == 2,
+            });
+        }
+    }
     let specs: Vec<ObstacleSpec> = scn
         .obstacles
         .iter()
-        .filter(|o| !matches!(o, BarrierSpec::Sphere { .. } | BarrierSpec::Geometry(_)))
+        .filter(|o| {
+            !matches!(
+                o,
+                BarrierSpec::Sphere { .. }
+                    | BarrierSpec::Geometry(_)
+                    | BarrierSpec::HalfPlane { .. }
+                    | BarrierSpec::StateBound { .. }
+                    | BarrierSpec::JointLimit { .. }
+            )
+        })
         .map(|o| {
             let b = o
                 .build()
@@ -80,6 +103,7 @@ pub(crate) fn spec_with_obstacles(
         .iter()
         .map(|o| o.name.clone())
         .chain(spheres.iter().map(|o| o.name.clone()))
+        .chain(walls.iter().map(|w| w.name.clone()))
         .chain(shapes.iter().map(|(n, _)| n.clone()))
         .chain(existing)
         .collect();
@@ -90,8 +114,20 @@ pub(crate) fn spec_with_obstacles(
     let half_height = obstacle_half_height(&mut spec, &source)?;
     place_obstacles_with(&mut spec, &specs, half_height, &source)?;
     place_spheres(&mut spec, &spheres, &specs)?;
+    let discs = specs.len() + spheres.len();
+    if !walls.is_empty() {
+        let reach = wall_half_length(&mut spec, &source)?;
+        place_walls(
+            &mut spec,
+            &walls,
+            &names[..discs],
+            reach,
+            half_height,
+            &source,
+        )?;
+    }
     if !shapes.is_empty() {
-        place_geometry(&mut spec, &shapes, &names[..specs.len() + spheres.len()])?;
+        place_geometry(&mut spec, &shapes, &names[..discs + walls.len()])?;
     }
     Ok((spec, source, names))
 }
@@ -126,6 +162,36 @@ pub fn load_model(scn: &Scenario) -> Result<SharedModel, EpisodeError> {
         nominal.clone()
     };
     Ok(actual.with_mismatch(&nominal, &scn.mismatch)?)
+}
+
+/// How far a wall reaches along its boundary either way \[m\]: four times the
+/// compiled scene's extent (`stat.extent`), at least 10 m, so it spans the scene.
+fn wall_half_length(spec: &mut MjSpec, source: &str) -> Result<f64, crate::SimError> {
+    let model = spec
+        .compile()
+        .map_err(|e| crate::obstacles::spec_error(source, e))?;
+    let extent = model.stat().extent;
+    Ok(if extent.is_finite() {
+        (4.0 * extent).max(10.0)
+    } else {
+        10.0
+    })
+}
+
+/// A half-plane obstacle built (its normal normalised).
+fn half_plane(o: &BarrierSpec) -> Result<HalfPlane, EpisodeError> {
+    match o {
+        BarrierSpec::HalfPlane {
+            name,
+            normal,
+            offset,
+        } => HalfPlane::new(name, normal, *offset)
+            .map_err(|e| EpisodeError::Mismatch(format!("obstacle `{name}`: {e}"))),
+        other => Err(EpisodeError::Mismatch(format!(
+            "obstacle `{}` is not a half-plane",
+            other.name()
+        ))),
+    }
 }
 
 /// A placed geometry obstacle: its name and checked shape.

@@ -8,7 +8,7 @@ use nalgebra::{DMatrix, DVector};
 
 use std::sync::Arc;
 
-use drcbf_core::barrier::{Barrier, BarrierSpec, RobotGeoms};
+use drcbf_core::barrier::{Barrier, BarrierSpec, RobotGeoms, StateBound};
 use drcbf_core::dynamics::ControlAffine;
 use drcbf_core::scenario::{MjcfNominal, MjcfPointKind, MjcfSpec, Scenario, BUILTIN_MODELS};
 use mujoco_rs::prelude::MjModel;
@@ -133,9 +133,13 @@ fn geometry_model(scn: &Scenario) -> Result<Arc<MjModel>, EpisodeError> {
     Ok(Arc::new(compiled))
 }
 
-/// One barrier per obstacle: a [`SiteDisc`] for a circle (world x–y) or a sphere
-/// (3-D), inflated by the guarded point's radius; a [`GeomDistance`] for a geometry
-/// barrier (the scenario's validation refuses the other kinds).
+/// One barrier per obstacle, in the scenario's order: a [`SiteDisc`] on the guarded
+/// point for circles (world x–y), spheres (3-D) and half-planes (x–y or 3-D), each
+/// inflated by the point's radius (a half-plane's boundary moves inward by it); a
+/// [`StateBound`] for a state bound and for a joint limit (on the joint's `qpos`
+/// entry, or its `qvel` entry with `velocity`; see [`joint_limit`]), not inflated; a
+/// [`GeomDistance`] for a geometry barrier (no inflation: its distance is to the
+/// robot's own geoms).
 pub(crate) fn barriers(
     scn: &Scenario,
     model: &MjcfModel,
@@ -152,58 +156,152 @@ pub(crate) fn barriers(
     } else {
         None
     };
+    let mismatch = |e: crate::mjcf::MjcfError| EpisodeError::Mismatch(e.to_string());
     scn.obstacles
         .iter()
-        .map(|o| match o {
-            BarrierSpec::Geometry(g) => {
-                let robot = if g.robot_geoms.is_all() {
-                    RobotGeomSet::All
-                } else {
-                    match &g.robot_geoms {
-                        RobotGeoms::Named(v) => RobotGeomSet::Named(v.clone()),
-                        RobotGeoms::Keyword(k) => {
-                            return Err(EpisodeError::Mismatch(format!(
-                                "obstacle `{}`: robot_geoms = {k:?} is neither \"all\" nor a list",
-                                g.name
-                            )))
+        .map(|o| -> Result<Box<dyn Barrier>, EpisodeError> {
+            Ok(match o {
+                BarrierSpec::Geometry(g) => {
+                    let robot = if g.robot_geoms.is_all() {
+                        RobotGeomSet::All
+                    } else {
+                        match &g.robot_geoms {
+                            RobotGeoms::Named(v) => RobotGeomSet::Named(v.clone()),
+                            RobotGeoms::Keyword(k) => {
+                                return Err(EpisodeError::Mismatch(format!(
+                                    "obstacle `{}`: robot_geoms = {k:?} is neither \"all\" nor a list",
+                                    g.name
+                                )))
+                            }
                         }
-                    }
-                };
-                let geometry = geometry.as_ref().ok_or_else(|| {
-                    EpisodeError::Mismatch("no geometry model for a geometry barrier".into())
-                })?;
-                let obstacle = g.obstacle_geom.as_deref().unwrap_or(&g.name);
-                GeomDistance::with_geometry(
-                    model,
-                    Arc::clone(geometry),
-                    &g.name,
-                    &robot,
-                    obstacle,
-                    g.margin,
-                )
-                .map(|b| Box::new(b) as Box<dyn Barrier>)
-                .map_err(|e| EpisodeError::Mismatch(format!("obstacle `{}`: {e}", g.name)))
-            }
-            BarrierSpec::Circle {
-                name,
-                centre,
-                radius,
-            } => SiteDisc::on_point(model, name, kind, point_name, *centre, radius + r)
-                .map(|b| Box::new(b) as Box<dyn Barrier>)
-                .map_err(|e| EpisodeError::Mismatch(e.to_string())),
-            BarrierSpec::Sphere {
-                name,
-                centre,
-                radius,
-            } => SiteDisc::sphere(model, name, kind, point_name, *centre, radius + r)
-                .map(|b| Box::new(b) as Box<dyn Barrier>)
-                .map_err(|e| EpisodeError::Mismatch(e.to_string())),
-            other => Err(EpisodeError::Mismatch(format!(
-                "obstacle `{}`: an MJCF robot's barriers are circles or spheres on its guarded point",
-                other.name()
-            ))),
+                    };
+                    let geometry = geometry.as_ref().ok_or_else(|| {
+                        EpisodeError::Mismatch("no geometry model for a geometry barrier".into())
+                    })?;
+                    let obstacle = g.obstacle_geom.as_deref().unwrap_or(&g.name);
+                    Box::new(
+                        GeomDistance::with_geometry(
+                            model,
+                            Arc::clone(geometry),
+                            &g.name,
+                            &robot,
+                            obstacle,
+                            g.margin,
+                        )
+                        .map_err(|e| EpisodeError::Mismatch(format!("obstacle `{}`: {e}", g.name)))?,
+                    )
+                }
+                BarrierSpec::Circle {
+                    name,
+                    centre,
+                    radius,
+                } => Box::new(
+                    SiteDisc::on_point(model, name, kind, point_name, *centre, radius + r)
+                        .map_err(mismatch)?,
+                ),
+                BarrierSpec::Sphere {
+                    name,
+                    centre,
+                    radius,
+                } => Box::new(
+                    SiteDisc::sphere(model, name, kind, point_name, *centre, radius + r)
+                        .map_err(mismatch)?,
+                ),
+                BarrierSpec::HalfPlane {
+                    name,
+                    normal,
+                    offset,
+                } => Box::new(
+                    SiteDisc::half_plane(model, name, kind, point_name, normal, offset - r)
+                        .map_err(mismatch)?,
+                ),
+                BarrierSpec::StateBound { .. } => o
+                    .build()
+                    .map_err(|e| EpisodeError::Mismatch(format!("obstacle `{}`: {e}", o.name())))?,
+                BarrierSpec::JointLimit {
+                    name,
+                    joint,
+                    min,
+                    max,
+                    velocity,
+                } => Box::new(joint_limit(model, name, joint, *min, *max, *velocity)?),
+                other => {
+                    return Err(EpisodeError::Mismatch(format!(
+                        "obstacle `{}`: an MJCF robot's barriers are circles, spheres or half-planes on its guarded point, joint limits, state bounds and geometry barriers",
+                        other.name()
+                    )))
+                }
+            })
         })
         .collect()
+}
+
+/// The joint limit `name` on the hinge or slide `joint` of `model`: a
+/// [`StateBound`] on its `qpos` entry (the position; relative degree 2 for a
+/// torque-driven joint), or on its `qvel` entry `nq + dof` with `velocity` (degree
+/// 1). The bounds are `min` and / or `max` where either is given (one alone: a
+/// one-sided row), else both ends of the joint's MJCF `range` (in radians for a
+/// hinge, as MuJoCo compiles it; a two-sided row); a velocity limit has no MJCF
+/// range, so it needs `min` or `max`.
+///
+/// # Errors
+/// [`EpisodeError::Mismatch`] naming the joint when the model has no joint of that
+/// name (listing those it has), it is a ball or free joint, or it has no range
+/// (`limited` off) and no `min` / `max` is given.
+pub(crate) fn joint_limit(
+    model: &MjcfModel,
+    name: &str,
+    joint: &str,
+    min: Option<f64>,
+    max: Option<f64>,
+    velocity: bool,
+) -> Result<StateBound, EpisodeError> {
+    use mujoco_rs::prelude::{MjtJoint, MjtObjBase};
+    let m = model.model();
+    let source = model.source_name();
+    let err = |why: String| {
+        EpisodeError::Mismatch(format!(
+            "obstacle `{name}`: joint `{joint}` of {source} {why}"
+        ))
+    };
+    let Some(j) = m.name_to_id(MjtObjBase::mjOBJ_JOINT, joint) else {
+        return Err(err(format!(
+            "does not exist (its joints: {})",
+            model.joint_names().join(", ")
+        )));
+    };
+    match m.jnt_type()[j] {
+        MjtJoint::mjJNT_HINGE | MjtJoint::mjJNT_SLIDE => {}
+        _ => {
+            return Err(err(
+                "is a ball or free joint: a joint limit bounds a hinge or a slide".into(),
+            ))
+        }
+    }
+    let index = if velocity {
+        model.qpos_dim() + m.jnt_dofadr()[j] as usize
+    } else {
+        m.jnt_qposadr()[j] as usize
+    };
+    let (lo, hi) = match (min.is_some() || max.is_some(), velocity, m.jnt_limited()[j]) {
+        // Given bounds are the row's (one of them alone: a one-sided row).
+        (true, _, _) => (min, max),
+        (false, false, true) => {
+            let range = m.jnt_range()[j];
+            (Some(range[0]), Some(range[1]))
+        }
+        (false, true, _) => {
+            return Err(err(
+                "has no velocity range in its MJCF: a velocity limit needs min and/or max".into(),
+            ))
+        }
+        (false, false, false) => {
+            return Err(err(
+                "has no range (it is not limited): give min and/or max".into()
+            ))
+        }
+    };
+    StateBound::new(name, index, lo, hi).map_err(|e| err(format!("bounds: {e}")))
 }
 
 /// Reads the site's planar position from the controller's state.

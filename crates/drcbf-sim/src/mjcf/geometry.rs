@@ -491,11 +491,11 @@ impl Barrier for GeomDistance {
 impl Shape for GeomDistance {
     /// The obstacle geom's centre (world x, y) and bounding radius (`geom_rbound`):
     /// a disc that covers it (the recording draws the geom itself).
-    fn disc(&self) -> ([f64; 2], f64) {
+    fn disc(&self) -> Option<([f64; 2], f64)> {
         let w = self.work();
         let m = w.data.model();
         let p = m.geom_pos()[self.obstacle];
-        ([p[0], p[1]], m.geom_rbound()[self.obstacle])
+        Some(([p[0], p[1]], m.geom_rbound()[self.obstacle]))
     }
 
     /// `d(q)`: the signed distance of the nearest robot geom to the obstacle (m,
