@@ -317,19 +317,17 @@ impl drcbf_sim::episode::Observer for Track {
 }
 
 #[test]
-fn the_pendulums_slider_rows_hold_the_cart_and_its_pole_rows_are_relaxed() {
-    // The slider's two rows alone: unfiltered the cart passes 0.6 m, the filters
-    // hold it (the DR filter inside, with no step of P_true > 1 − α).
-    let slider = pendulum(
-        "[{kind='joint-limit', name='cart_right', joint='slider', max=0.6}, {kind='joint-limit', name='cart_left', joint='slider', min=-0.6}]",
-    );
-    let shared = load_model(&slider).expect("model");
+fn the_pendulum_keeps_its_limits_under_a_balancing_nominal_and_a_pushing_one_shows_the_limit() {
+    // The shipped file: the LQR nominal tips the pole past 0.15 rad on its way to
+    // x = 0.5 m; cbf and ho-dr-cbf keep |θ| ≤ 0.15 and |x| ≤ 0.6 without relaxing.
+    let all = pendulum_file();
+    let shared = load_model(&all).expect("model");
     let mut rows = Vec::new();
     for kind in [FilterKind::None, FilterKind::Cbf, FilterKind::HoDrCbfExact] {
         let mut t = Track(Extremes { x: 0.0, theta: 0.0 });
-        let s = run_episode(&slider, kind, kind.as_str(), &shared, &mut t).expect("episode");
+        let s = run_episode(&all, kind, kind.as_str(), &shared, &mut t).expect("episode");
         eprintln!(
-            "slider rows, {:<10} max |x| {:.4} m, max |θ| {:.4} rad, relaxed {}, steps P>1-α {}",
+            "lqr nominal, {:<10} max |x| {:.4} m, max |θ| {:.4} rad, relaxed {}, steps P>1-α {}",
             kind.as_str(),
             t.0.x,
             t.0.theta,
@@ -338,19 +336,60 @@ fn the_pendulums_slider_rows_hold_the_cart_and_its_pole_rows_are_relaxed() {
         );
         rows.push((t.0, s));
     }
-    assert!(rows[0].0.x > 1.0, "unfiltered {}", rows[0].0.x);
-    assert!(rows[1].0.x <= 0.6 + 1e-3, "cbf {}", rows[1].0.x);
-    assert!(rows[2].0.x < 0.6, "ho-dr-cbf {}", rows[2].0.x);
+    assert!(rows[0].0.theta > 0.15, "unfiltered {}", rows[0].0.theta);
+    for (t, s) in &rows[1..] {
+        assert!(t.theta <= 0.15 && t.x <= 0.6, "{} {}: {s:?}", t.x, t.theta);
+        assert_eq!(s.relaxed_steps, 0, "{s:?}");
+    }
     assert_eq!(rows[2].1.steps_violating, 0);
-    // All four rows (the shipped file): the pole's rows conflict with the cart's, the
-    // QP is relaxed and the pole falls, with every filter (measured, not hidden).
-    let all = pendulum_file();
-    let shared = load_model(&all).expect("model");
+    // A nominal pushing the cart past its limit (joint-pd to x = 1.5 m): the slider's
+    // rows alone hold the cart (the DR filter inside, no step of P_true > 1 − α) ...
+    let push = [
+        "mjcf.nominal='joint-pd'".to_string(),
+        "mjcf.q_target=[1.5, 0.0]".into(),
+        "mjcf.kp=4.0".into(),
+        "mjcf.kd=4.0".into(),
+        "filter.gains=[[4.0, 4.0]]".into(),
+    ];
+    let with = |obstacles: Option<&str>| {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../drcbf-core/scenarios/inverted-pendulum.toml");
+        let mut o = push.to_vec();
+        o.extend(obstacles.map(|v| format!("obstacles={v}")));
+        Scenario::from_file(&path, &o).expect("pendulum")
+    };
+    let slider = with(Some(
+        "[{kind='joint-limit', name='cart_right', joint='slider', max=0.6}, {kind='joint-limit', name='cart_left', joint='slider', min=-0.6}]",
+    ));
+    let mut held = Vec::new();
+    for kind in [FilterKind::None, FilterKind::Cbf, FilterKind::HoDrCbfExact] {
+        let mut t = Track(Extremes { x: 0.0, theta: 0.0 });
+        let s = run_episode(&slider, kind, kind.as_str(), &shared, &mut t).expect("episode");
+        eprintln!(
+            "pushed, slider rows, {:<10} max |x| {:.4} m, max |θ| {:.4} rad, relaxed {}, steps P>1-α {}",
+            kind.as_str(),
+            t.0.x,
+            t.0.theta,
+            s.relaxed_steps,
+            s.steps_violating
+        );
+        held.push((t.0, s));
+    }
+    assert!(held[0].0.x > 1.0, "unfiltered {}", held[0].0.x);
+    assert!(held[1].0.x <= 0.6 + 1e-3, "cbf {}", held[1].0.x);
+    assert!(held[2].0.x < 0.6, "ho-dr-cbf {}", held[2].0.x);
+    assert_eq!(held[2].1.steps_violating, 0);
+    // ... but with the pole's rows too they conflict (holding θ at a limit takes a
+    // constant cart acceleration): the QP is relaxed and the pole falls (measured,
+    // not hidden).
+    let four = with(Some(
+        "[{kind='joint-limit', name='cart_right', joint='slider', max=0.6}, {kind='joint-limit', name='cart_left', joint='slider', min=-0.6}, {kind='joint-limit', name='pole_right', joint='hinge', max=0.25}, {kind='joint-limit', name='pole_left', joint='hinge', min=-0.25}]",
+    ));
     for kind in [FilterKind::Cbf, FilterKind::HoDrCbfExact] {
         let mut t = Track(Extremes { x: 0.0, theta: 0.0 });
-        let s = run_episode(&all, kind, kind.as_str(), &shared, &mut t).expect("episode");
+        let s = run_episode(&four, kind, kind.as_str(), &shared, &mut t).expect("episode");
         eprintln!(
-            "all four rows, {:<10} max |x| {:.4} m, max |θ| {:.4} rad, relaxed {}",
+            "pushed, four rows, {:<10} max |x| {:.4} m, max |θ| {:.4} rad, relaxed {}",
             kind.as_str(),
             t.0.x,
             t.0.theta,

@@ -211,10 +211,10 @@ keys! {
     MJCF_BODY = "mjcf.body", "string", "-", Rule::Any, "a body of the model; one of site, body, geom", Absent("site or geom"), "a body whose frame origin is the guarded point";
     MJCF_GEOM = "mjcf.geom", "string", "-", Rule::Any, "a geom of the model; one of site, body, geom", Absent("site or body"), "a geom whose centre is the guarded point";
     MJCF_CONTROLLER_MODEL = "mjcf.controller_model", "string", "-", Rule::Any, "an MJCF path", Absent("the simulated model"), "the controller's own MJCF (same joints and actuators)";
-    MJCF_NOMINAL = "mjcf.nominal", "\"site-pd\" | \"joint-pd\" | \"quadrotor\"", "-", Rule::Any, "", Serde, "nominal controller";
-    MJCF_KP = "mjcf.kp", "float", "1/s²", Rule::InRange(0.0, 1e6), "", Serde, "its proportional gain";
-    MJCF_KD = "mjcf.kd", "float", "1/s", Rule::InRange(0.0, 1e6), "", Serde, "its derivative gain";
-    MJCF_Q_TARGET = "mjcf.q_target", "[float, …]", "m, rad", Rule::Finite, "one per qpos entry", Absent("required (joint-pd)"), "joint targets";
+    MJCF_NOMINAL = "mjcf.nominal", "\"site-pd\" | \"joint-pd\" | \"quadrotor\" | \"lqr\"", "-", Rule::Any, "", Serde, "nominal controller (lqr: a linear-quadratic regulator about (q_target, 0))";
+    MJCF_KP = "mjcf.kp", "float", "1/s²", Rule::InRange(0.0, 1e6), "", Serde, "its proportional gain (lqr: the weight of qpos in Q)";
+    MJCF_KD = "mjcf.kd", "float", "1/s", Rule::InRange(0.0, 1e6), "", Serde, "its derivative gain (lqr: the weight of qvel in Q)";
+    MJCF_Q_TARGET = "mjcf.q_target", "[float, …]", "m, rad", Rule::Finite, "one per qpos entry", Absent("required (joint-pd, lqr)"), "joint targets (lqr: the equilibrium's qpos)";
     MJCF_POINT_RADIUS_M = "mjcf.point_radius_m", "float", "m", Rule::NonNegative, "", Absent("a site's size, a geom's bounding radius, a body's geoms' bounding sphere"), "the robot's radius about the guarded point, added to every obstacle";
     MJCF_ATTITUDE_KP = "mjcf.attitude_kp", "float", "1/s²", Rule::InRange(0.0, 1e6), "quadrotor", Serde, "the quadrotor nominal's attitude gain";
     MJCF_ATTITUDE_KD = "mjcf.attitude_kd", "float", "1/s", Rule::InRange(0.0, 1e6), "quadrotor", Serde, "the quadrotor nominal's angular-rate gain";

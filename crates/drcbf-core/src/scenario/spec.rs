@@ -404,6 +404,12 @@ pub enum MjcfNominal {
     SitePd,
     /// Joint-space PD to `q_target`, `τ = M (kp (q* − q) − kd q̇)`.
     JointPd,
+    /// A linear-quadratic regulator about `x* = (q_target, 0)` of the derived model
+    /// linearised there and discretised at the control period, with state weights
+    /// `Q = diag(kp on qpos, kd on qvel)` and `R = I`: `u = u* − K (x − x*)`, `u*` the
+    /// least-squares input holding `x*` (hinges and slides only). For robots a
+    /// joint-space PD cannot hold, such as an inverted pendulum.
+    Lqr,
     /// A free-flying body with thrust along its z axis (a quadrotor): the desired
     /// acceleration `a* = kp (goal − p) − kd ṗ + g e₃` gives the desired body z axis
     /// `b₃* = a*/‖a*‖` (yaw held at 0), an attitude PD gives the desired angular

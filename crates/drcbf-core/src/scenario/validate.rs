@@ -501,7 +501,7 @@ impl Scenario {
             self.check(&k::MJCF_POINT_RADIUS_M, r)?;
         }
         match m.nominal {
-            crate::scenario::MjcfNominal::JointPd => {
+            crate::scenario::MjcfNominal::JointPd | crate::scenario::MjcfNominal::Lqr => {
                 // One target per qpos entry (n / 2 for hinges and slides; the
                 // episode checks the model's nq).
                 if m.q_target.is_empty() || m.q_target.len() >= n {
@@ -509,7 +509,8 @@ impl Scenario {
                         k::MJCF_Q_TARGET.key,
                         &m.q_target,
                         &format!(
-                            "the joint-pd nominal needs one target per qpos entry (fewer than the state's {n})"
+                            "the {} nominal needs one target per qpos entry (fewer than the state's {n})",
+                            if m.nominal == crate::scenario::MjcfNominal::Lqr { "lqr" } else { "joint-pd" }
                         ),
                     ));
                 }
@@ -526,7 +527,10 @@ impl Scenario {
                     "an MJCF robot's goal is a position (x, y) or (x, y, z) of its guarded point",
                 ))
             }
-            None if m.nominal == crate::scenario::MjcfNominal::JointPd => {}
+            None if matches!(
+                m.nominal,
+                crate::scenario::MjcfNominal::JointPd | crate::scenario::MjcfNominal::Lqr
+            ) => {}
             None => {
                 return Err(self.invalid(
                     "goal",

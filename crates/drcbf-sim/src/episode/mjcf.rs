@@ -15,6 +15,7 @@ use mujoco_rs::prelude::MjModel;
 
 use super::error::EpisodeError;
 
+mod lqr;
 mod quadrotor;
 use crate::mjcf::{GeomDistance, MjcfModel, PointKind, RobotGeomSet, SiteDisc};
 use crate::SharedModel;
@@ -327,6 +328,8 @@ pub(crate) struct MjcfNominalController {
     q_target: Vec<f64>,
     /// The quadrotor nominal's body (see [`quadrotor`]).
     flyer: Option<quadrotor::Flyer>,
+    /// The lqr nominal's regulator (see [`lqr`]).
+    regulator: Option<lqr::Regulator>,
 }
 
 impl MjcfNominalController {
@@ -342,13 +345,15 @@ impl MjcfNominalController {
                     g.state[1],
                     g.state.get(2).copied().unwrap_or(0.0),
                 ],
-                (None, MjcfNominal::JointPd) => [f64::NAN; 3],
+                (None, MjcfNominal::JointPd | MjcfNominal::Lqr) => [f64::NAN; 3],
                 _ => return Err(EpisodeError::Mismatch(
                     "an MJCF robot's goal is a position (x, y) or (x, y, z) of its guarded point"
                         .into(),
                 )),
             };
-        if m.nominal == MjcfNominal::JointPd && m.q_target.len() != model.qpos_dim() {
+        if matches!(m.nominal, MjcfNominal::JointPd | MjcfNominal::Lqr)
+            && m.q_target.len() != model.qpos_dim()
+        {
             return Err(EpisodeError::Mismatch(format!(
                 "mjcf.q_target has {} entries; {} has {} qpos entries",
                 m.q_target.len(),
@@ -363,7 +368,15 @@ impl MjcfNominalController {
             ),
             _ => None,
         };
+        let regulator = match m.nominal {
+            MjcfNominal::Lqr => Some(
+                lqr::Regulator::new(model, &m.q_target, scn.control_dt_secs, m.kp, m.kd)
+                    .map_err(EpisodeError::Mismatch)?,
+            ),
+            _ => None,
+        };
         Ok(Self {
+            regulator,
             model: model.clone(),
             reader: position_reader(scn, model)?,
             kind: m.nominal,
@@ -378,6 +391,24 @@ impl MjcfNominalController {
     /// The nominal input at the controller's state `x` into `out`.
     pub(crate) fn control(&self, x: &[f64], out: &mut Vec<f64>) {
         let (nq, nv) = (self.model.qpos_dim(), self.model.dofs());
+        if let Some(reg) = &self.regulator {
+            let xv = DVector::from_column_slice(x);
+            let m = self.model.input_dim();
+            let (mut lo, mut hi) = (DVector::zeros(m), DVector::zeros(m));
+            self.model.input_bounds_at(&xv, &mut lo, &mut hi);
+            let mut u = DVector::zeros(m);
+            reg.control(x, &mut u);
+            out.clear();
+            out.extend((0..m).map(|i| {
+                let v = u[i];
+                if v.is_finite() {
+                    v.clamp(lo[i], hi[i])
+                } else {
+                    0.0
+                }
+            }));
+            return;
+        }
         let (q, qd) = (&x[..nq], DVector::from_column_slice(&x[nq..]));
         let acc = match self.kind {
             MjcfNominal::Quadrotor => {
@@ -394,6 +425,8 @@ impl MjcfNominalController {
                     None => DVector::zeros(nv),
                 }
             }
+            // Handled above (the regulator gives the input itself).
+            MjcfNominal::Lqr => DVector::zeros(nv),
             MjcfNominal::JointPd => {
                 // q_target ⊖ q (MuJoCo's difference of positions: quaternions too).
                 let mut err = vec![0.0; nv];
