@@ -117,18 +117,24 @@ def test_stock_mjcf_files_run_unedited_from_python(tmp_path, monkeypatch):
 
 def test_walls_and_joint_limits_run_from_python():
     # Issue 36's shipped files: the corridor's half-plane walls (the unicycle reaches
-    # its goal with no contact) and the pendulum's joint-limit rows (the slider's
-    # two alone hold the cart to |x| ≤ 0.6 m; unfiltered it passes 1 m).
+    # its goal with no contact) and the pendulum's joint-limit rows (under its LQR
+    # the pole stays within 0.15 rad filtered and not unfiltered; pushed past its
+    # limit by a joint-space PD, the slider's two rows alone hold the cart to
+    # |x| ≤ 0.6 m; unfiltered it passes 1 m).
     r = drcbf.run(ROOT / "scenarios" / "corridor.toml", compare=["none", "cbf", "dr-cbf"])
     assert r["none"].summary["outcome"] == "collision"
     for k in ("cbf", "dr-cbf"):
         assert r[k].summary["outcome"] == "goal", r[k].summary
         assert r[k].summary["collision_steps"] == 0
     slider = "[{kind='joint-limit', name='cart_right', joint='slider', max=0.6}, {kind='joint-limit', name='cart_left', joint='slider', min=-0.6}]"
+    shipped = drcbf.run(ROOT / "scenarios" / "inverted-pendulum.toml", compare=["none", "ho-dr-cbf"])
+    theta = {k: np.abs(shipped[k].steps["state"][:, 1]).max() for k in ("none", "ho-dr-cbf")}
+    assert theta["none"] > 0.15 >= theta["ho-dr-cbf"], theta
+    push = ["mjcf.nominal='joint-pd'", "mjcf.q_target=[1.5, 0.0]", "mjcf.kp=4.0", "mjcf.kd=4.0", "filter.gains=[[4.0, 4.0]]"]
     p = drcbf.run(
         ROOT / "scenarios" / "inverted-pendulum.toml",
         compare=["none", "ho-dr-cbf"],
-        set=[f"obstacles={slider}"],
+        set=[*push, f"obstacles={slider}"],
     )
     x_none = np.abs(p["none"].steps["state"][:, 0]).max()
     x_dr = np.abs(p["ho-dr-cbf"].steps["state"][:, 0]).max()
