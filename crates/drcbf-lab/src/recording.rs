@@ -10,6 +10,7 @@
 use std::collections::HashMap;
 use std::path::PathBuf;
 
+use drcbf_core::barrier::BarrierSpec;
 use drcbf_core::filter::FilterStatus;
 use drcbf_core::scenario::Scenario;
 use drcbf_record::{
@@ -62,7 +63,9 @@ pub fn open(
         .map(|(lo, hi)| Camera::fitted(lo, hi, view_normal(kind), kind.plane_to_world([0.0, 1.0])));
     let layout = ViewLayout {
         controllers: Vec::new(),
-        obstacles: shared.obstacles().iter().map(|o| o.name.clone()).collect(),
+        // One view per barrier row, in the scenario's order (the model's obstacle geoms
+        // missed state bounds and joint limits, and listed walls in geom order).
+        obstacles: scn.obstacles.iter().map(|o| o.name().to_owned()).collect(),
         inputs,
         premise: true,
         camera,
@@ -243,7 +246,13 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
                     mat: g.mat,
                 },
             };
-            if g.info.is_obstacle {
+            let wall = scn.obstacles.iter().any(|o| {
+                matches!(o, BarrierSpec::HalfPlane { .. })
+                    && Some(o.name()) == g.info.name.as_deref()
+            });
+            if g.info.is_obstacle && wall {
+                scene.walls.push(placed);
+            } else if g.info.is_obstacle {
                 scene.obstacles.push(placed);
             } else if !g.info.is_robot
                 && matches!(g.info.shape, drcbf_sim::GeomType::Plane)
@@ -258,7 +267,20 @@ fn scene_of(scn: &Scenario, shared: &SharedModel) -> Scene {
     // controller's noise, ρ the obstacle radius grown by the robot's.
     let two_sigma = 2.0 * scn.controller_noise.std_dev();
     let grow = shared.robot_radius_m();
-    for o in shared.obstacles() {
+    // Discs and balls only: a wall's or a geometry obstacle's noise is no ring.
+    let ringed = |name: &str| {
+        scn.obstacles.iter().any(|o| {
+            o.name() == name
+                && matches!(
+                    o,
+                    BarrierSpec::Circle { .. }
+                        | BarrierSpec::NoisyRim { .. }
+                        | BarrierSpec::UncertainCentre { .. }
+                        | BarrierSpec::Sphere { .. }
+                )
+        })
+    };
+    for o in shared.obstacles().iter().filter(|o| ringed(&o.name)) {
         let r2 = (o.radius_m + grow).powi(2);
         scene.bands.push(NoiseBand {
             obstacle: o.name.clone(),

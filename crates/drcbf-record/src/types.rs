@@ -130,6 +130,10 @@ pub struct Scene {
     pub floor: Option<PlacedGeom>,
     /// Obstacles; each is logged under its `visual.name`.
     pub obstacles: Vec<PlacedGeom>,
+    /// Walls (half-planes), logged as obstacles are but left out of
+    /// [`Scene::bounds`]: they span the scene many times over, and the camera and
+    /// floor would fit them instead of where the robots go.
+    pub walls: Vec<PlacedGeom>,
     /// Noise bands, each under its obstacle's entity.
     pub bands: Vec<NoiseBand>,
     /// The goal, if any.
@@ -165,7 +169,7 @@ impl GeomShape {
 
 impl Scene {
     /// The axis-aligned box `(min, max)` holding the obstacles, their bands,
-    /// the goal and the reference path — everything but the floor — or `None`
+    /// the goal and the reference path — everything but the floor and the walls — or `None`
     /// for an empty scene.
     pub fn bounds(&self) -> Option<([f64; 3], [f64; 3])> {
         let mut b: Option<([f64; 3], [f64; 3])> = None;

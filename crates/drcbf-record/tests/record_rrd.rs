@@ -70,6 +70,7 @@ fn scene() -> Scene {
             radius_m: 0.1,
         }),
         reference: vec![[0.0, 0.0, 0.0], [3.0, 2.0, 0.0]],
+        walls: Vec::new(),
     }
 }
 

@@ -66,7 +66,7 @@ impl Recorder {
         // The plane's normal (towards the viewer): the bands carry it.
         let normal = scene.bands.first().map_or([0.0, 0.0, 1.0], |b| b.normal);
         let lift = |p: [f64; 3], d: f64| [0, 1, 2].map(|i| p[i] + d * normal[i]);
-        for obstacle in &scene.obstacles {
+        for obstacle in scene.obstacles.iter().chain(&scene.walls) {
             let shape = convert::shape_archetype(
                 &obstacle.visual.shape,
                 obstacle.visual.rgba,
