@@ -530,15 +530,13 @@ base_seed = 0
         std::fs::rename(&p, d.join("moved.jsonl")).unwrap();
         let e = w
             .append(&record(SPEC, 1))
-            .err()
-            .expect("a moved file is noticed");
+            .expect_err("a moved file is noticed");
         assert!(matches!(e, BatchError::Vanished { .. }), "{e}");
         let (mut w, _) = ResultsWriter::open(&p).unwrap();
         std::fs::remove_file(&p).unwrap();
         let e = w
             .append(&record(SPEC, 1))
-            .err()
-            .expect("a deleted file is noticed");
+            .expect_err("a deleted file is noticed");
         assert!(e.to_string().contains("removed or replaced"), "{e}");
         std::fs::remove_dir_all(&d).ok();
     }
