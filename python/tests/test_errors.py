@@ -319,7 +319,7 @@ def test_bad_batch_arguments(tmp_path):
 
 
 def test_invalid_noise():
-    with pytest.raises(ValueError, match=r"^invalid parameter `noise.std` = -1: must be finite and > 0$"):
+    with pytest.raises(ValueError, match=r"^invalid parameter `noise.std` = -1: must be finite and in \[1e-100, 1e100\]$"):
         drcbf.Noise.gaussian(0, -1)
     with pytest.raises(ValueError, match=r"^invalid parameter `noise.std` = NaN"):
         drcbf.Noise.gaussian(0, float("nan"))
