@@ -31,6 +31,7 @@ __all__ = [
     "UncertainCentre",
     "Sphere",
     "HalfPlane",
+    "Box",
     "StateBound",
     "JointLimit",
     "Geometry",
@@ -135,6 +136,25 @@ class HalfPlane(_Barrier):
         if not any(n):
             raise ValueError("normal must not be zero")
         super().__init__(name, normal=n, offset=_number("offset", offset))
+
+
+class Box(_Barrier):
+    """A rectangle in the plane: ``h = ρ² − d(p)² + w``, ``d`` the distance from ``p``
+    to the rectangle of ``centre``, ``half_sizes`` (along its own axes) and ``yaw``
+    (rad), ``ρ = radius`` the distance kept (built-in robots add their own radius;
+    for your own robot give ``radius > 0``: with 0 the barrier has no gradient on the
+    box)."""
+
+    kind = "box"
+
+    def __init__(self, name: str, centre: Any, half_sizes: Any, yaw: float = 0.0, radius: float = 0.0) -> None:
+        super().__init__(
+            name,
+            centre=_vector("centre", centre, [2]),
+            half_sizes=_vector("half_sizes", half_sizes, [2]),
+            yaw=_number("yaw", yaw),
+            radius=_number("radius", radius),
+        )
 
 
 class StateBound(_Barrier):

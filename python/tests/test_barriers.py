@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import drcbf
-from drcbf.barriers import Circle, Geometry, HalfPlane, JointLimit, StateBound
+from drcbf.barriers import Box, Circle, Geometry, HalfPlane, JointLimit, StateBound
 
 
 class PlanarDoubleIntegrator:
@@ -94,3 +94,22 @@ def test_a_python_robot_between_walls_and_under_a_speed_bound_stays_inside():
 def test_a_state_bound_past_the_state_is_refused_naming_it():
     with pytest.raises(ValueError, match="index"):
         drcbf.SafetyFilter(PlanarDoubleIntegrator(), [StateBound("far", 9, max=1.0)], kind="cbf")
+
+
+def test_a_python_robot_goes_around_a_box():
+    # ẍ = u in the plane past a rotated box kept 0.1 m away: the vanilla CBF at
+    # relative degree 2 keeps the distance while the nominal pushes through it.
+    crate = Box("crate", centre=[1.0, 0.05], half_sizes=[0.2, 0.3], yaw=0.3, radius=0.1)
+    f = drcbf.SafetyFilter(PlanarDoubleIntegrator(), [crate], kind="cbf", gains=[(3.0, 3.0)])
+    x, dt, nearest = np.array([0.0, 0.0, 0.0, 0.0]), 0.01, np.inf
+    c, s = np.cos(0.3), np.sin(0.3)
+    for _ in range(500):
+        u, _ = f.step(x, np.array([1.0 - x[2], -x[3]]) * 2.0)
+        x = x + dt * np.array([x[2], x[3], u[0], u[1]])
+        q = np.array([[c, s], [-s, c]]) @ (x[:2] - np.array([1.0, 0.05]))
+        e = np.maximum(np.abs(q) - np.array([0.2, 0.3]), 0.0)
+        nearest = min(nearest, float(np.hypot(*e)))
+    assert x[0] > 1.5, x  # it got past
+    assert nearest >= 0.1 - 2e-3, nearest
+    with pytest.raises(ValueError, match="radius"):
+        drcbf.SafetyFilter(PlanarDoubleIntegrator(), [Box("b", [1.0, 0.0], [0.2, 0.2])], kind="cbf")

@@ -48,10 +48,10 @@ pub use mjcf::{
 };
 pub use model::{ModelLoader, Robot, ServoLag, SharedModel};
 pub use obstacles::{
-    obstacle_half_height, parse_spec, parse_spec_file, place_geometry, place_obstacles,
-    place_obstacles_with, place_spheres, place_walls, ObstacleSpec, SphereObstacleSpec,
-    WallObstacleSpec, MAX_MJCF_BYTES, OBSTACLE_CLASS, OBSTACLE_CONTACT_BITS, OBSTACLE_FRAME,
-    WALL_HALF_THICKNESS_M,
+    obstacle_half_height, parse_spec, parse_spec_file, place_boxes, place_geometry,
+    place_obstacles, place_obstacles_with, place_spheres, place_walls, BoxObstacleSpec,
+    ObstacleSpec, SphereObstacleSpec, WallObstacleSpec, MAX_MJCF_BYTES, OBSTACLE_CLASS,
+    OBSTACLE_CONTACT_BITS, OBSTACLE_FRAME, WALL_HALF_THICKNESS_M,
 };
 pub use plant::{ControlReport, GeomView, ObstacleContact, Plant, StepReport};
 pub use realise::{

@@ -446,6 +446,80 @@ pub fn place_geometry(
     Ok(())
 }
 
+/// A planar box to place (`kind = "box"`): a rectangle in the plane of motion,
+/// extruded across it as the pillars are.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoxObstacleSpec {
+    /// Geom name, as for [`ObstacleSpec::name`].
+    pub name: String,
+    /// Centre in the plane \[m\].
+    pub centre: [f64; 2],
+    /// Half sizes along its own axes \[m\].
+    pub half_sizes: [f64; 2],
+    /// Its rotation in the plane \[rad\].
+    pub yaw: f64,
+}
+
+/// Adds one box geom per planar box to the world body of `spec`, where the pillars go
+/// (the frame [`OBSTACLE_FRAME`] when the model has one) and as tall as they are
+/// (`half_height_m`), turned by its yaw about the frame's z axis; in class
+/// [`OBSTACLE_CLASS`] when the model has one, else as the pillars are made. `placed`
+/// are the names placed before, checked for duplicates.
+///
+/// # Errors
+/// [`SimError::BadObstacle`] for a bad or duplicate name or a size that is not finite
+/// and > 0; [`SimError::MissingObstacleFrame`] as [`place_obstacles`].
+pub fn place_boxes(
+    spec: &mut MjSpec,
+    boxes: &[BoxObstacleSpec],
+    placed: &[String],
+    half_height_m: f64,
+    source_name: &str,
+) -> Result<(), SimError> {
+    let mut seen: Vec<ObstacleSpec> = placed
+        .iter()
+        .map(|n| ObstacleSpec {
+            name: n.clone(),
+            centre: [0.0; 2],
+            radius_m: 1.0,
+        })
+        .collect();
+    for b in boxes {
+        let flat = ObstacleSpec {
+            name: b.name.clone(),
+            centre: b.centre,
+            radius_m: 1.0,
+        };
+        validate(&flat, &seen)?;
+        let sizes = [b.half_sizes[0], b.half_sizes[1], half_height_m];
+        if sizes.iter().any(|v| !(v.is_finite() && *v > 0.0)) || !b.yaw.is_finite() {
+            return Err(bad_name(
+                &b.name,
+                &format!(
+                    "half sizes {sizes:?} and yaw {} must be finite (sizes > 0)",
+                    b.yaw
+                ),
+            ));
+        }
+        seen.push(flat);
+    }
+    let in_frame = spec.frame(OBSTACLE_FRAME).is_some();
+    let with_class = spec.default(OBSTACLE_CLASS).is_some();
+    for b in boxes {
+        let geom = add_obstacle_geom(spec, &b.name, with_class)?;
+        geom.set_type(MjtGeomBase::mjGEOM_BOX);
+        let (s, c) = (0.5 * b.yaw).sin_cos();
+        geom.with_pos([b.centre[0], b.centre[1], 0.0])
+            .with_quat([c, 0.0, 0.0, s])
+            .with_size([b.half_sizes[0], b.half_sizes[1], half_height_m]);
+        if in_frame {
+            geom.set_frame(OBSTACLE_FRAME)
+                .map_err(|e| missing_frame_error(source_name, e))?;
+        }
+    }
+    Ok(())
+}
+
 /// A new world-body geom named `name` for an obstacle: in class [`OBSTACLE_CLASS`]
 /// when the model has it (`with_class`), else with every contact bit
 /// ([`OBSTACLE_CONTACT_BITS`]), group 0, no material and the obstacle colour. The

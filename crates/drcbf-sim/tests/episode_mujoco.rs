@@ -244,3 +244,35 @@ fn a_unicycle_episode_with_min_norm_is_refused_saying_what_to_set() {
         assert!(e.contains("set [qp] objective = \"clf\""), "{e}");
     }
 }
+
+#[test]
+fn a_box_is_a_box_mujoco_collides_with_and_the_filters_go_around() {
+    // `kind = "box"`: a rotated rectangle on the unicycle's way, placed as a MuJoCo
+    // box. Unfiltered the car drives into it (a MuJoCo contact); cbf and dr-cbf reach
+    // the goal with no contact, the clearance measured to the rectangle itself.
+    let scn = Scenario::builtin(
+        "dubins",
+        &["obstacles=[{kind='box', name='crate', centre=[1.5, 1.5], half_sizes=[0.35, 0.2], yaw=0.5}]".into()],
+    )
+    .unwrap();
+    let none = run(&scn, FilterKind::None);
+    assert_eq!(none.outcome, Outcome::Collision, "{none:?}");
+    for kind in [FilterKind::Cbf, FilterKind::DrCbf] {
+        let s = run(&scn, kind);
+        assert_eq!(s.outcome, Outcome::Goal, "{kind:?}: {s:?}");
+        assert_eq!(s.collision_steps, 0, "{kind:?}");
+        assert!(
+            s.min_clearance_m > 0.0 && s.min_clearance_m.is_finite(),
+            "{s:?}"
+        );
+    }
+    // Its radius must leave some distance once the robot's is added: a negative one
+    // is refused naming it.
+    let e = Scenario::builtin(
+        "dubins",
+        &["obstacles=[{kind='box', name='b', centre=[1.5, 1.5], half_sizes=[0.35, 0.2], radius=-1.0}]".into()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("radius"), "{e}");
+}

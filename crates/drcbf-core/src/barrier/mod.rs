@@ -12,6 +12,7 @@
 //! | [`NoisyRimObstacle`] | `ρ² − ‖p − c‖² + σ(x) ξ` | state-dependent scale, `ξ ∈ ℝ` |
 //! | [`UncertainCentreObstacle`] | `ρ² − ‖p − (c + w)‖²` | uncertain centre, `w ∈ ℝ²` |
 //! | [`SphereObstacle`] | `ρ² − ‖p₃ − c‖²` + w, `p₃, c ∈ ℝ³` | additive, `w ∈ ℝ` |
+//! | [`BoxObstacle`] | `ρ² − d(p, rectangle)² + w` | additive, `w ∈ ℝ` |
 //! | [`HalfPlane`] | `n̂·p − b + w` (`p ∈ ℝ²` or `ℝ³`, `n̂` a unit normal) | additive, `w ∈ ℝ` \[m\] |
 //! | [`StateBound`] | `x_i − max + w`, `min − x_i + w`, or `((x_i − m)² − r²)/(2r) + w` | additive, `w ∈ ℝ` (units of `x_i`) |
 //!
@@ -27,9 +28,11 @@ use crate::error::ParamError;
 
 mod bound;
 mod plane;
+mod rect;
 mod sphere;
 pub use bound::StateBound;
 pub use plane::HalfPlane;
+pub use rect::BoxObstacle;
 pub use sphere::SphereObstacle;
 
 mod geometry_spec;
@@ -256,6 +259,24 @@ pub enum BarrierSpec {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         max: Option<f64>,
     },
+    /// A rectangle in the plane of motion ([`BoxObstacle`]), `h = ρ² − d² + w` with
+    /// `d` the distance to it: a box, a building, a table (built-in and Python
+    /// robots; an MJCF robot's is a geometry barrier with `shape = "box"`).
+    Box {
+        /// Name.
+        name: String,
+        /// Centre \[m\].
+        centre: [f64; 2],
+        /// Half sizes along its own axes \[m\].
+        half_sizes: [f64; 2],
+        /// Rotation in the plane \[rad\].
+        #[serde(default)]
+        yaw: f64,
+        /// The distance kept from it \[m\] (rounded corners; a built-in robot adds its
+        /// radius, so 0 means no contact).
+        #[serde(default)]
+        radius: f64,
+    },
     /// An MJCF robot's joint limit: a [`StateBound`] on the hinge's or slide's `qpos`
     /// entry (or its `qvel` entry with `velocity`), the bounds from the joint's MJCF
     /// `range` unless `min` / `max` are given. Built by the physics layer (it needs
@@ -309,7 +330,8 @@ impl BarrierSpec {
             BarrierSpec::Geometry(_) => &[],
             BarrierSpec::HalfPlane { .. }
             | BarrierSpec::StateBound { .. }
-            | BarrierSpec::JointLimit { .. } => &[],
+            | BarrierSpec::JointLimit { .. }
+            | BarrierSpec::Box { .. } => &[],
         };
         if let Some(c) = centre.iter().find(|c| !c.is_finite()) {
             return Err(ParamError {
@@ -388,6 +410,13 @@ impl BarrierSpec {
                 min,
                 max,
             } => Box::new(StateBound::new(name, *index, *min, *max)?),
+            BarrierSpec::Box {
+                name,
+                centre,
+                half_sizes,
+                yaw,
+                radius,
+            } => Box::new(BoxObstacle::new(name, *centre, *half_sizes, *yaw, *radius)?),
             BarrierSpec::JointLimit { joint, .. } => {
                 return Err(ParamError {
                     name: "obstacle.joint",
@@ -408,7 +437,8 @@ impl BarrierSpec {
             BarrierSpec::Circle { radius, .. }
             | BarrierSpec::NoisyRim { radius, .. }
             | BarrierSpec::UncertainCentre { radius, .. }
-            | BarrierSpec::Sphere { radius, .. } => *radius += margin,
+            | BarrierSpec::Sphere { radius, .. }
+            | BarrierSpec::Box { radius, .. } => *radius += margin,
             // The distance is between the robot's own geoms and the obstacle's: no
             // robot radius to add.
             BarrierSpec::Geometry(_) => {}
@@ -427,7 +457,8 @@ impl BarrierSpec {
             | BarrierSpec::Sphere { name, .. }
             | BarrierSpec::HalfPlane { name, .. }
             | BarrierSpec::StateBound { name, .. }
-            | BarrierSpec::JointLimit { name, .. } => name,
+            | BarrierSpec::JointLimit { name, .. }
+            | BarrierSpec::Box { name, .. } => name,
             BarrierSpec::Geometry(g) => &g.name,
         }
     }

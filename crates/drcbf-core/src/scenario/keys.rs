@@ -141,10 +141,10 @@ keys! {
     /// The obstacles' and the gusts' keys (the barrier module enforces the
     /// obstacles' rules).
     OBSTACLES_AND_GUSTS:
-    OBSTACLE_KIND = "obstacles[].kind", "\"circle\" | \"noisy-rim\" | \"uncertain-centre\" | \"sphere\" | \"half-plane\" | \"state-bound\" | \"joint-limit\" | \"geometry\"", "-", Rule::Any, "", Required, "h = ρ² − ‖r − c‖² + w (circle); + σ(r) ξ with a rim peak (noisy-rim); c + w, w ∈ ℝ² (uncertain-centre); r, c ∈ ℝ³ (sphere, MJCF robots); n̂·r − b + w (half-plane); x_i − max + w, min − x_i + w or ((x_i − m)² − r²)/(2r) + w (state-bound); a state-bound on an MJCF joint's qpos or qvel (joint-limit, MJCF robots); margin − d(q) + w, d MuJoCo's signed distance between robot geoms and an obstacle geom (geometry, MJCF robots)";
+    OBSTACLE_KIND = "obstacles[].kind", "\"circle\" | \"noisy-rim\" | \"uncertain-centre\" | \"sphere\" | \"half-plane\" | \"state-bound\" | \"joint-limit\" | \"geometry\" | \"box\"", "-", Rule::Any, "", Required, "h = ρ² − ‖r − c‖² + w (circle); + σ(r) ξ with a rim peak (noisy-rim); c + w, w ∈ ℝ² (uncertain-centre); r, c ∈ ℝ³ (sphere, MJCF robots); n̂·r − b + w (half-plane); x_i − max + w, min − x_i + w or ((x_i − m)² − r²)/(2r) + w (state-bound); a state-bound on an MJCF joint's qpos or qvel (joint-limit, MJCF robots); margin − d(q) + w, d MuJoCo's signed distance between robot geoms and an obstacle geom (geometry, MJCF robots); ρ² − d(r, rectangle)² + w (box, built-in and Python robots)";
     OBSTACLE_NAME = "obstacles[].name", "string", "-", Rule::Any, "unique", Required, "name in tables and recordings";
     OBSTACLE_CENTRE = "obstacles[].centre", "[float, float]", "m", Rule::Finite, "[x, y, z] for a sphere and a geometry sphere or box", Required, "centre c";
-    OBSTACLE_RADIUS = "obstacles[].radius", "float", "m", Rule::Positive, "", Required, "physical radius ρ (the barrier adds the robot's radius; not for a geometry sphere or capsule, whose distance is to the robot's own geoms)";
+    OBSTACLE_RADIUS = "obstacles[].radius", "float", "m", Rule::Positive, "", Required, "physical radius ρ (the barrier adds the robot's radius; not for a geometry sphere or capsule, whose distance is to the robot's own geoms); for a box the distance kept from it, ≥ 0, default 0";
     OBSTACLE_SIGMA0 = "obstacles[].sigma0", "float", "-", Rule::NonNegative, "", Required, "base noise scale σ₀ (noisy-rim)";
     OBSTACLE_SIGMA1 = "obstacles[].sigma1", "float", "-", Rule::NonNegative, "", Required, "rim noise scale σ₁ (noisy-rim)";
     OBSTACLE_BAND = "obstacles[].band", "float", "m", Rule::Positive, "", Required, "rim band width (noisy-rim)";
@@ -154,8 +154,8 @@ keys! {
     OBSTACLE_SHAPE = "obstacles[].shape", "\"sphere\" | \"capsule\" | \"box\"", "-", Rule::Any, "geometry; or obstacle_geom", Absent("obstacle_geom"), "the obstacle drcbf places (world coordinates): sphere (centre, radius), capsule (from, to, radius), box (centre, half_sizes, yaw or quat)";
     OBSTACLE_FROM = "obstacles[].from", "[float, float, float]", "m", Rule::Finite, "capsule", Absent("required (capsule)"), "a capsule's segment start";
     OBSTACLE_TO = "obstacles[].to", "[float, float, float]", "m", Rule::Finite, "capsule; ≠ from", Absent("required (capsule)"), "a capsule's segment end";
-    OBSTACLE_HALF_SIZES = "obstacles[].half_sizes", "[float, float, float]", "m", Rule::Positive, "box", Absent("required (box)"), "a box's half sizes";
-    OBSTACLE_YAW = "obstacles[].yaw", "float", "rad", Rule::Finite, "box; not with quat", Absent("0"), "a box's rotation about world z";
+    OBSTACLE_HALF_SIZES = "obstacles[].half_sizes", "[float, float, float]", "m", Rule::Positive, "box; [a, b] for kind = box", Absent("required (box)"), "a box's half sizes (a geometry box's x, y, z; a planar box's along its own axes)";
+    OBSTACLE_YAW = "obstacles[].yaw", "float", "rad", Rule::Finite, "box; not with quat", Absent("0"), "a box's rotation about world z (a planar box's in its plane of motion)";
     OBSTACLE_QUAT = "obstacles[].quat", "[float, float, float, float]", "-", Rule::Any, "box; nonzero; not with yaw", Absent("no rotation"), "a box's orientation (w, x, y, z), normalised";
     OBSTACLE_NORMAL = "obstacles[].normal", "[float, float]", "-", Rule::Finite, "not zero; [x, y, z] for an MJCF robot's 3-D point", Required, "normal n into the unsafe side, normalised (half-plane)";
     OBSTACLE_OFFSET = "obstacles[].offset", "float", "m", Rule::Finite, "", Required, "offset b along the unit normal: unsafe where n̂·r > b (half-plane; the barrier moves it inward by the robot's radius)";

@@ -312,7 +312,14 @@ impl Scenario {
                 self.check_bounds(o.name(), *min, *max)?;
                 continue;
             }
-            o.build()
+            // A box's radius is grown by the robot's before it is built (0 is then no
+            // contact): its parameters are checked with some radius.
+            let checked = match o {
+                BarrierSpec::Box { radius, .. } if *radius >= 0.0 => o.inflated(1.0),
+                _ => o.clone(),
+            };
+            checked
+                .build()
                 .map_err(|e| self.invalid("obstacles", o.name(), &e.to_string()))?;
             match o {
                 BarrierSpec::Sphere { .. } if !mjcf => {
@@ -560,7 +567,7 @@ impl Scenario {
             return Err(self.invalid(
                 "obstacles",
                 o.name(),
-                "an MJCF robot's barriers are circles (x, y), spheres (x, y, z) or half-planes on its guarded point, joint limits and state bounds, or geometry barriers between its geoms and an obstacle (kind = \"circle\", \"sphere\", \"half-plane\", \"joint-limit\", \"state-bound\" or \"geometry\")",
+                "an MJCF robot's barriers are circles (x, y), spheres (x, y, z) or half-planes on its guarded point, joint limits and state bounds, or geometry barriers between its geoms and an obstacle (kind = \"circle\", \"sphere\", \"half-plane\", \"joint-limit\", \"state-bound\" or \"geometry\"; a box is a geometry barrier with shape = \"box\")",
             ));
         }
         if self.reference.is_some() || self.path_following.is_some() || self.tracker.is_some() {
@@ -650,6 +657,7 @@ impl Scenario {
                     crate::barrier::BarrierSpec::HalfPlane { .. }
                         | crate::barrier::BarrierSpec::StateBound { .. }
                         | crate::barrier::BarrierSpec::JointLimit { .. }
+                        | crate::barrier::BarrierSpec::Box { .. }
                 )
             }) {
                 return Err(self.invalid(
@@ -660,7 +668,7 @@ impl Scenario {
                         "per-episode"
                     },
                     &format!(
-                        "realises discs only; obstacle `{}` is a half-plane or a bound (use world.realise = \"off\")",
+                        "realises discs only; obstacle `{}` is a half-plane, a box or a bound (use world.realise = \"off\")",
                         o.name()
                     ),
                 ));

@@ -9,8 +9,8 @@ use drcbf_core::scenario::{Realise, Scenario, BUILTIN_MODELS};
 use super::error::EpisodeError;
 use super::mjcf;
 use crate::obstacles::{
-    obstacle_half_height, parse_spec_file, place_geometry, place_obstacles_with, place_spheres,
-    place_walls, SphereObstacleSpec, WallObstacleSpec,
+    obstacle_half_height, parse_spec_file, place_boxes, place_geometry, place_obstacles_with,
+    place_spheres, place_walls, BoxObstacleSpec, SphereObstacleSpec, WallObstacleSpec,
 };
 use crate::{parse_spec, ModelLoader, ObstacleSpec, SharedModel};
 use mujoco_rs::prelude::MjSpec;
@@ -71,6 +71,25 @@ pub(crate) fn spec_with_obstacles(
             });
         }
     }
+    let boxes: Vec<BoxObstacleSpec> = scn
+        .obstacles
+        .iter()
+        .filter_map(|o| match o {
+            BarrierSpec::Box {
+                name,
+                centre,
+                half_sizes,
+                yaw,
+                ..
+            } => Some(BoxObstacleSpec {
+                name: name.clone(),
+                centre: *centre,
+                half_sizes: *half_sizes,
+                yaw: *yaw,
+            }),
+            _ => None,
+        })
+        .collect();
     let specs: Vec<ObstacleSpec> = scn
         .obstacles
         .iter()
@@ -78,6 +97,7 @@ pub(crate) fn spec_with_obstacles(
             !matches!(
                 o,
                 BarrierSpec::Sphere { .. }
+                    | BarrierSpec::Box { .. }
                     | BarrierSpec::Geometry(_)
                     | BarrierSpec::HalfPlane { .. }
                     | BarrierSpec::StateBound { .. }
@@ -104,6 +124,7 @@ pub(crate) fn spec_with_obstacles(
         .map(|o| o.name.clone())
         .chain(spheres.iter().map(|o| o.name.clone()))
         .chain(walls.iter().map(|w| w.name.clone()))
+        .chain(boxes.iter().map(|b| b.name.clone()))
         .chain(shapes.iter().map(|(n, _)| n.clone()))
         .chain(existing)
         .collect();
@@ -126,8 +147,18 @@ pub(crate) fn spec_with_obstacles(
             &source,
         )?;
     }
+    let before_boxes = discs + walls.len();
+    if !boxes.is_empty() {
+        place_boxes(
+            &mut spec,
+            &boxes,
+            &names[..before_boxes],
+            half_height,
+            &source,
+        )?;
+    }
     if !shapes.is_empty() {
-        place_geometry(&mut spec, &shapes, &names[..discs + walls.len()])?;
+        place_geometry(&mut spec, &shapes, &names[..before_boxes + boxes.len()])?;
     }
     Ok((spec, source, names))
 }
