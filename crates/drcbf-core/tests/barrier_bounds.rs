@@ -344,3 +344,36 @@ fn extreme_numbers_stay_finite_or_are_refused() {
     let e = SafetyFilter::new(cfg(FilterKind::Cbf), Box::new(model), far).expect_err("far");
     assert!(e.to_string().contains("3 entries"), "{e}");
 }
+
+#[test]
+fn a_boxs_p_true_is_the_closed_form_and_matches_monte_carlo() {
+    // Additive noise: P(h₀ + w > 0) = sf(−h₀), against 200 000 draws of w, at states
+    // beyond a face, beyond a corner and near the boundary.
+    let b = drcbf_core::barrier::BoxObstacle::new("b", [0.0, 0.0], [0.5, 0.2], 0.3, 0.3).unwrap();
+    let law = drcbf_core::noise::Noise::Laplace {
+        mean: 0.01,
+        scale: 0.05,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let n = 200_000;
+    for x in [[0.0, 0.45], [0.75, 0.1], [-0.6, -0.5]] {
+        let p = violation_probability(&b, &x, &law, &[]);
+        let hits = (0..n)
+            .filter(|_| b.value(&x, &[law.sample(&mut rng)]) > 0.0)
+            .count();
+        let mc = hits as f64 / n as f64;
+        let se = (p * (1.0 - p) / n as f64).sqrt().max(1e-12);
+        eprintln!(
+            "box at {x:?}: P_true {p:.5}  Monte Carlo {mc:.5}  ({:.2} se)",
+            (mc - p).abs() / se
+        );
+        assert!(
+            (mc - p).abs() < 4.0 * se,
+            "at {x:?}: P_true {p}, Monte Carlo {mc}"
+        );
+        assert!(
+            p > 0.01 && p < 0.99,
+            "{p}: the states should straddle the boundary"
+        );
+    }
+}

@@ -244,34 +244,4 @@ mod tests {
             assert!(e.contains(key), "{e}");
         }
     }
-
-    #[test]
-    fn p_true_is_the_closed_form_and_matches_monte_carlo() {
-        use rand::SeedableRng;
-        // Additive noise: P(h₀ + w > 0) = sf(−h₀), against 200 000 draws of w.
-        let b = BoxObstacle::new("b", [0.0, 0.0], [0.5, 0.2], 0.3, 0.3).unwrap();
-        let law = crate::noise::Noise::Laplace {
-            mean: 0.01,
-            scale: 0.05,
-        };
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let n = 200_000;
-        for x in [[0.0, 0.45], [0.75, 0.1], [-0.6, -0.5]] {
-            let p = crate::premise::violation_probability(&b, &x, &law, &[]);
-            let hits = (0..n)
-                .filter(|_| b.value(&x, &[law.sample(&mut rng)]) > 0.0)
-                .count();
-            let mc = hits as f64 / n as f64;
-            let se = (p * (1.0 - p) / n as f64).sqrt().max(1e-12);
-            assert!(
-                (mc - p).abs() < 4.0 * se,
-                "at {x:?}: P_true {p}, Monte Carlo {mc} ({:.1} se)",
-                (mc - p).abs() / se
-            );
-            assert!(
-                p > 0.01 && p < 0.99,
-                "{p}: the states should straddle the boundary"
-            );
-        }
-    }
 }
