@@ -57,7 +57,8 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
     }
 }
 
-fn describe(ft: &std::fs::FileType) -> &'static str {
+/// What a file that is not a regular file is ("a directory", "a FIFO", …).
+pub(crate) fn describe(ft: &std::fs::FileType) -> &'static str {
     use std::os::unix::fs::FileTypeExt;
     if ft.is_dir() {
         "a directory"

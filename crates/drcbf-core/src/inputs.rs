@@ -23,23 +23,10 @@ fn refused(what: String) -> std::io::Error {
 /// (a directory, a device, a FIFO, a socket), larger than `max`, or unreadable. A
 /// file that grows while it is read is cut at `max + 1` bytes and refused.
 pub fn read_capped(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
-    use std::os::unix::fs::FileTypeExt;
     let meta = std::fs::metadata(path)?;
     let ft = meta.file_type();
     if !ft.is_file() {
-        let what = if ft.is_dir() {
-            "a directory"
-        } else if ft.is_char_device() {
-            "a character device"
-        } else if ft.is_block_device() {
-            "a block device"
-        } else if ft.is_fifo() {
-            "a FIFO"
-        } else if ft.is_socket() {
-            "a socket"
-        } else {
-            "not a regular file"
-        };
+        let what = crate::fsio::describe(&ft);
         return Err(refused(format!("it is {what}, not a regular file")));
     }
     let too_big = |n: u64| {

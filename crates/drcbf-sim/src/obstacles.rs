@@ -306,14 +306,7 @@ pub fn place_walls(
     half_height_m: f64,
     source_name: &str,
 ) -> Result<(), SimError> {
-    let mut seen: Vec<ObstacleSpec> = placed
-        .iter()
-        .map(|n| ObstacleSpec {
-            name: n.clone(),
-            centre: [0.0; 2],
-            radius_m: 1.0,
-        })
-        .collect();
+    let mut seen = already_placed(placed);
     for w in walls {
         let flat = ObstacleSpec {
             name: w.name.clone(),
@@ -399,14 +392,7 @@ pub fn place_geometry(
     shapes: &[(String, drcbf_core::barrier::PlacedShape)],
     placed: &[String],
 ) -> Result<(), SimError> {
-    let mut seen: Vec<ObstacleSpec> = placed
-        .iter()
-        .map(|n| ObstacleSpec {
-            name: n.clone(),
-            centre: [0.0, 0.0],
-            radius_m: 1.0,
-        })
-        .collect();
+    let mut seen = already_placed(placed);
     for (name, _) in shapes {
         let flat = ObstacleSpec {
             name: name.clone(),
@@ -476,14 +462,7 @@ pub fn place_boxes(
     half_height_m: f64,
     source_name: &str,
 ) -> Result<(), SimError> {
-    let mut seen: Vec<ObstacleSpec> = placed
-        .iter()
-        .map(|n| ObstacleSpec {
-            name: n.clone(),
-            centre: [0.0; 2],
-            radius_m: 1.0,
-        })
-        .collect();
+    let mut seen = already_placed(placed);
     for b in boxes {
         let flat = ObstacleSpec {
             name: b.name.clone(),
@@ -518,6 +497,18 @@ pub fn place_boxes(
         }
     }
     Ok(())
+}
+
+/// The names placed before, as specs the duplicate check ([`validate`]) reads.
+fn already_placed(placed: &[String]) -> Vec<ObstacleSpec> {
+    placed
+        .iter()
+        .map(|n| ObstacleSpec {
+            name: n.clone(),
+            centre: [0.0; 2],
+            radius_m: 1.0,
+        })
+        .collect()
 }
 
 /// A new world-body geom named `name` for an obstacle: in class [`OBSTACLE_CLASS`]

@@ -227,44 +227,17 @@ impl SiteDisc {
         normal: &[f64],
         offset: f64,
     ) -> Result<Self, MjcfError> {
-        let bad = |reason| MjcfError::InvalidParameter {
-            name: "half-plane normal",
-            value: format!("{normal:?}"),
-            reason,
-        };
-        if !matches!(normal.len(), 2 | 3) {
-            return Err(bad("must have 2 (world x, y) or 3 (x, y, z) entries"));
-        }
-        // Scaled by its largest entry first (no overflow or underflow).
-        let scale = normal.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        if normal.iter().any(|v| !v.is_finite()) || scale == 0.0 {
-            return Err(bad("must be finite and not zero"));
-        }
-        // Entries of ordinary size are divided by ‖n‖ as they are (exact for the
-        // common normals); only extreme ones are scaled first.
-        let scale = if (1e-100..=1e100).contains(&scale) {
-            1.0
-        } else {
-            scale
-        };
-        let len = normal
-            .iter()
-            .map(|v| (v / scale).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        if !offset.is_finite() {
-            return Err(MjcfError::InvalidParameter {
-                name: "half-plane offset",
-                value: format!("{offset}"),
-                reason: "must be finite",
-            });
-        }
-        let mut n = [0.0; 3];
-        for (k, v) in normal.iter().enumerate() {
-            n[k] = (v / scale) / len;
-        }
+        // The core's half-plane checks and normalises the normal (one rule for both).
+        let plane = drcbf_core::barrier::HalfPlane::new(name, normal, offset).map_err(|e| {
+            MjcfError::InvalidParameter {
+                name: e.name,
+                value: e.value,
+                reason: e.reason,
+            }
+        })?;
+        let n = plane.normal();
         // The disc's fields are placeholders (the centre at the origin, radius 1).
-        let mut b = Self::build(model, name, kind, point, &vec![0.0; normal.len()], 1.0)?;
+        let mut b = Self::build(model, name, kind, point, &vec![0.0; plane.dim()], 1.0)?;
         b.plane = Some((n, offset));
         Ok(b)
     }
