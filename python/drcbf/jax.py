@@ -31,8 +31,6 @@ JAX is not a dependency of drcbf: ``pip install jax`` (the CPU wheel is enough).
 
 from __future__ import annotations
 
-import math
-import threading
 from functools import partial
 from typing import Any, Optional, Sequence, Tuple
 
@@ -47,7 +45,7 @@ except ImportError as e:  # pragma: no cover - exercised in a subprocess by the 
 
 import numpy as np
 
-from . import _drcbf
+from . import _layers
 
 __all__ = ["FilterLayer", "filter_layer", "risk"]
 
@@ -93,17 +91,7 @@ class FilterLayer:
     ``u = layer(x, u_nom, theta=None, samples=None)``; see :func:`filter_layer`."""
 
     def __init__(self, filter: Any, samples: Any = None, *, t: float = 0.0):
-        for attr in ("step_batch", "parameter_names", "parameters", "set_parameters"):
-            if not hasattr(filter, attr):
-                raise TypeError(
-                    f"filter_layer needs a drcbf.SafetyFilter with `{attr}` (got {type(filter).__name__}); "
-                    "this drcbf is too old for drcbf.jax"
-                )
-        if getattr(filter, "objective", "min-norm") != "min-norm":
-            raise ValueError(
-                "filter_layer needs a filter with the min-norm objective (the input closest to u_nom); "
-                "build it with objective=\"min-norm\""
-            )
+        _layers.check_filter(filter)
         if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)):
             raise TypeError(f"t must be a real number (seconds), got {type(t).__name__}")
         self.filter = filter
@@ -112,7 +100,6 @@ class FilterLayer:
         self.input_dim = int(filter.input_dim)
         self.parameter_names = list(filter.parameter_names)
         self.n_obstacles = len(filter.obstacles)
-        self._lock = threading.Lock()
         self.samples = None if samples is None else self._check_samples(np.asarray(samples), "samples", fixed=True)
         self._apply = self._build()
 
@@ -132,65 +119,6 @@ class FilterLayer:
             raise ValueError(f"{name} given to filter_layer must be 2-D ({j}, N·noise_dim), got {tuple(s.shape)}")
         return s
 
-    # -- the host side -------------------------------------------------------
-
-    def _host(self, jacobians: bool, x, u, th, s=None):
-        """One batched engine call: arrays of shape lead + (n,), lead + (m,),
-        lead + (p,) [, lead + (J, K)] (lead possibly several vmap axes)."""
-        n, m, p = self.state_dim, self.input_dim, len(self.parameter_names)
-        x = np.asarray(x, dtype=np.float64)
-        lead = x.shape[:-1]
-        b = int(math.prod(lead))
-        X = x.reshape(b, n)
-        U = np.broadcast_to(np.asarray(u, dtype=np.float64), lead + (m,)).reshape(b, m)
-        TH = np.broadcast_to(np.asarray(th, dtype=np.float64), lead + (p,)).reshape(b, p)
-        S = None
-        if s is not None:
-            s = np.asarray(s, dtype=np.float64)
-            S = np.broadcast_to(s, lead + s.shape[-2:]).reshape((b,) + s.shape[-2:])
-        out_u = np.empty((b, m))
-        jx = np.empty((b, m, n)) if jacobians else None
-        ju = np.empty((b, m, m)) if jacobians else None
-        jt = np.empty((b, m, p)) if jacobians else None
-        f = self.filter
-        with self._lock:
-            before = np.array(f.parameters, dtype=np.float64, copy=True)
-            try:
-                # Rows that share θ go to the engine together (usually: all of them).
-                if b == 0:
-                    groups = []
-                elif p == 0 or np.all(TH == TH[:1]):
-                    groups = [(TH[0], slice(None))]
-                else:
-                    uniq, inv = np.unique(TH, axis=0, return_inverse=True)
-                    groups = [(uniq[k], np.flatnonzero(inv.reshape(-1) == k)) for k in range(len(uniq))]
-                for theta, rows in groups:
-                    if p:
-                        f.set_parameters(np.ascontiguousarray(theta))
-                    uu, info = f.step_batch(
-                        np.ascontiguousarray(X[rows]),
-                        np.ascontiguousarray(U[rows]),
-                        None if S is None else np.ascontiguousarray(S[rows]),
-                        t=self.t,
-                        jacobians=jacobians,
-                    )
-                    out_u[rows] = uu
-                    if jacobians:
-                        jx[rows] = info.du_dx
-                        ju[rows] = info.du_dunom
-                        jt[rows] = np.asarray(info.du_dtheta).reshape(-1, m, p)
-            finally:
-                if p:
-                    f.set_parameters(before)
-        if not jacobians:
-            return out_u.reshape(lead + (m,))
-        return (
-            out_u.reshape(lead + (m,)),
-            jx.reshape(lead + (m, n)),
-            ju.reshape(lead + (m, m)),
-            jt.reshape(lead + (m, p)),
-        )
-
     def _build(self):
         n, m, p = self.state_dim, self.input_dim, len(self.parameter_names)
         f64 = jnp.float64
@@ -209,9 +137,8 @@ class FilterLayer:
 
         def call(jac, x, u, th, s):
             args = (x, u, th) if s is None else (x, u, th, s)
-            return jax.pure_callback(
-                partial(self._host, jac), shapes(x, jac), *args, vmap_method="broadcast_all"
-            )
+            host = partial(_host_step, self.filter, self.t, jac)
+            return jax.pure_callback(host, shapes(x, jac), *args, vmap_method="broadcast_all")
 
         @jax.custom_vjp
         def apply(x, u, th, s):
@@ -338,49 +265,13 @@ def risk(
         raise ValueError(
             f"h {tuple(hh.shape)} and epsilon {tuple(eps.shape)} must broadcast to the sets' shape {lead}"
         ) from None
-    alpha_f = _static_real(alpha, "alpha")
-    lam_f = _static_real(lam, "lam")
-    delta_f = _static_real(delta, "delta")
-    sup = None if support is None else (_static_real(support[0], "support"), _static_real(support[1], "support"))
-    p = None if weights is None else np.asarray(weights, dtype=np.float64)
-    if p is not None and p.shape != (n,):
-        raise ValueError(f"weights must have shape ({n},), got {p.shape}")
-    # The static arguments are checked once here, where the error is a plain one
-    # (inside a jitted callback it would come out wrapped in an XLA error).
     probe_eps = 0.0
-    try:
-        probe_eps = float(np.asarray(eps).reshape(-1)[0]) if eps.size else 0.0
-    except (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError, TypeError):
-        probe_eps = 0.0
-    mid = 0.0 if sup is None else 0.5 * (sup[0] + sup[1])
-    _drcbf.risk(np.full(n, mid), measure, alpha_f, probe_eps, sup, lam_f, 0.0, path, p, delta_f)
+    if not isinstance(eps, jax.core.Tracer) and eps.size:
+        probe_eps = float(np.asarray(eps).reshape(-1)[0])
+    spec = _layers.RiskSpec(n, measure, alpha, support, lam, weights, path, delta, probe_eps)
 
     def host(jac, w, hh, eps):
-        w = np.asarray(w, dtype=np.float64)
-        lead_ = w.shape[:-1]
-        b = int(math.prod(lead_))
-        W = w.reshape(b, n)
-        H = np.broadcast_to(np.asarray(hh, dtype=np.float64), lead_).reshape(b)
-        E = np.broadcast_to(np.asarray(eps, dtype=np.float64), lead_).reshape(b)
-        val = np.empty(b)
-        pi = np.empty((b, n))
-        de = np.empty(b)
-        keys = np.stack([H, E], axis=1)
-        if b == 0:
-            groups = []
-        elif np.all(keys == keys[:1]):
-            groups = [(keys[0], slice(None))]
-        else:
-            uniq, inv = np.unique(keys, axis=0, return_inverse=True)
-            groups = [(uniq[k], np.flatnonzero(inv.reshape(-1) == k)) for k in range(len(uniq))]
-        for (h0, e0), rows in groups:
-            r = _drcbf.risk(np.ascontiguousarray(W[rows]), measure, alpha_f, float(e0), sup, lam_f, float(h0), path, p, delta_f)
-            val[rows] = r[0]
-            pi[rows] = r[1]
-            de[rows] = r[2]
-        if not jac:
-            return val.reshape(lead_)
-        return val.reshape(lead_), pi.reshape(lead_ + (n,)), de.reshape(lead_)
+        return spec(w, hh, eps, jac)
 
     def call(jac, w, hh, eps):
         lead_ = _lead(w.shape, 1)
@@ -404,7 +295,5 @@ def risk(
     return value(w, hh, eps)
 
 
-def _static_real(x: Any, name: str) -> float:
-    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a real number (static), got {type(x).__name__} {x!r}")
-    return float(x)
+def _host_step(f, t, jac, x, u, th, s=None):
+    return _layers.filter_step(f, x, u, th, s, t, jac)
