@@ -78,6 +78,23 @@ def test_drcbf_jax_without_jax_says_pip_install_jax():
     assert r.stdout.startswith("ImportError:") and "pip install jax" in r.stdout, r.stdout
 
 
+def test_drcbf_torch_without_torch_says_pip_install_torch():
+    # (Here, not in test_torch.py, which is skipped where torch is missing.)
+    r = _run(
+        """
+        import sys
+        sys.modules["torch"] = None
+        import drcbf
+        try:
+            import drcbf.torch
+        except ImportError as e:
+            print("ImportError:", e)
+        """
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("ImportError:") and "pip install torch" in r.stdout, r.stdout
+
+
 # --- the layer's values ------------------------------------------------------
 
 
