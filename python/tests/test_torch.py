@@ -112,7 +112,7 @@ def test_refusals(filt, S):
     with pytest.raises(ValueError, match=r"x must have shape \(\.\.\., 3\)"):
         layer(T(np.zeros(4)), u)
     with pytest.raises(ValueError, match="theta must have shape"):
-        layer(x, u, T(np.zeros(7)))
+        layer(x, u, T(np.zeros(len(filt.parameters) + 1)))
     with pytest.raises(ValueError, match="batch axes do not match"):
         layer(T(np.zeros((4, 3))), T(np.zeros((5, 3))))
     with pytest.raises(ValueError, match="one row per obstacle"):

@@ -1,0 +1,107 @@
+"""drcbf's side of scripts/bench-learning: the batch of filter steps with exact
+Jacobians in one call, and the VJP.
+
+    python part_drcbf.py OUT.json REPEATS
+
+``f.step_batch(X, U, W, jacobians=True)`` (the filter of common.scenario_dict: the
+same robot, obstacles, measure, N, κ and QP as the peers', the samples given per
+row) returns u* and ∂u*/∂x, ∂u*/∂u_nom; the VJP is the cotangent contracted with
+them (numpy einsum), inside the timing. Also timed: the forward alone
+(jacobians=False), and the same forward + backward through drcbf.jax's layer
+(jax.vjp of jax.vmap(layer): one step_batch call with the Jacobians, plus JAX's
+dispatch) when JAX is installed.
+"""
+import os
+
+os.environ.setdefault("JAX_ENABLE_X64", "1")
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+import importlib.metadata as md
+import mmap
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import common as C  # noqa: E402
+
+import drcbf  # noqa: E402
+
+
+def debug_assertions(path):
+    """Whether the extension was compiled with debug assertions (a dev-profile
+    build): its symbol table then names core's `precondition_check`s."""
+    with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+        return mm.find(b"precondition_check") != -1
+
+
+def main():
+    out, repeats = sys.argv[1], int(sys.argv[2])
+    X, U, W, V = C.problem()
+    f = drcbf.SafetyFilter.from_scenario(C.scenario_dict(drcbf))
+    assert f.obstacles == [name for name, _, _ in C.OBSTACLES] and f.n_samples == C.N
+
+    def forward_backward():
+        u, info = f.step_batch(X, U, W, jacobians=True)
+        gx = np.einsum("bi,bij->bj", V, info.du_dx)
+        gu = np.einsum("bi,bij->bj", V, info.du_dunom)
+        return u, gx, gu, info
+
+    def forward():
+        return f.step_batch(X, U, W)[0]
+
+    forward_backward()
+    (u, gx, gu, info), walls, cpus = C.timed(forward_backward, repeats)
+    _, fwalls, _ = C.timed(forward, repeats)
+    flags = getattr(info, "sensitivity_flags", None)
+    flagged = None
+    if flags is not None:
+        flagged = int(sum(1 for fl in flags if (fl if not isinstance(fl, np.ndarray) else fl.any())))
+    status = getattr(info, "status", None)
+    res = {
+        "side": "drcbf",
+        "batch": C.BATCH,
+        "repeats": repeats,
+        "wall_ns": walls,
+        "median_wall_ns": float(np.median(walls)),
+        "cpu_s": cpus,
+        "forward_median_wall_ns": float(np.median(fwalls)),
+        "finite": bool(np.isfinite(u).all() and np.isfinite(gx).all()),
+        "rows_flagged": flagged,
+        "status_counts": None if status is None else {str(k): int(v) for k, v in zip(*np.unique(np.asarray(status), return_counts=True))},
+        "active_rows": None,
+        "versions": {"drcbf": md.version("drcbf"), "numpy": md.version("numpy")},
+        "extension": drcbf._drcbf.__file__,
+        "extension_debug_assertions": debug_assertions(drcbf._drcbf.__file__),
+    }
+    # Which rows the filter changed (active barrier rows): from the one-step API.
+    res["active_rows"] = int(sum(any(f.step(x, un, w)[1].active) for x, un, w in zip(X, U, W)))
+    try:
+        import jax
+        import jax.numpy as jnp
+
+        import drcbf.jax as djax
+    except ImportError:
+        res["jax_layer"] = None
+    else:
+        layer = djax.filter_layer(f)
+
+        def through_layer():
+            uu, vjp = jax.vjp(jax.vmap(lambda x, un, w: layer(x, un, samples=w), in_axes=(0, 0, 0)),
+                              jnp.asarray(X), jnp.asarray(U), jnp.asarray(W))
+            ox, ou, _ = vjp(jnp.asarray(V))
+            return np.asarray(uu), np.asarray(ox), np.asarray(ou)
+
+        through_layer()
+        (lu, lx, lu_), lwalls, _ = C.timed(through_layer, repeats)
+        res["jax_layer"] = {
+            "median_wall_ns": float(np.median(lwalls)),
+            "max_abs_diff_u": float(np.max(np.abs(lu - u))),
+            "max_abs_diff_vjp": float(max(np.max(np.abs(lx - gx)), np.max(np.abs(lu_ - gu)))),
+            "versions": {p: md.version(p) for p in ("jax", "jaxlib")},
+        }
+    C.save_result(out, u, gx, gu, res)
+
+
+if __name__ == "__main__":
+    main()
