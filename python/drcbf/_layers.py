@@ -70,9 +70,10 @@ def filter_step(f: Any, x, u, th, s, t: float, jacobians: bool):
         s = np.asarray(s, dtype=np.float64)
         S = np.broadcast_to(s, lead + s.shape[-2:]).reshape((b,) + s.shape[-2:])
     out_u = np.empty((b, m))
-    jx = np.empty((b, m, n)) if jacobians else None
-    ju = np.empty((b, m, m)) if jacobians else None
-    jt = np.empty((b, m, p)) if jacobians else None
+    rows_j = b if jacobians else 0
+    jx = np.empty((rows_j, m, n))
+    ju = np.empty((rows_j, m, m))
+    jt = np.empty((rows_j, m, p))
     with _lock_of(f):
         before = np.array(f.parameters, dtype=np.float64, copy=True)
         try:

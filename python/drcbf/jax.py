@@ -54,7 +54,7 @@ _F64 = np.dtype(np.float64)
 
 def _need_x64(name: str, dtype) -> TypeError:
     hint = ""
-    if not jax.config.jax_enable_x64:
+    if jnp.zeros(()).dtype != _F64:  # float64 not enabled
         hint = (
             "; JAX makes float32 arrays unless float64 is enabled: "
             "jax.config.update(\"jax_enable_x64\", True) (or JAX_ENABLE_X64=1) before creating arrays"
