@@ -61,6 +61,15 @@ OPEN_X = np.array([[0.0, 0.0, 0.0], [0.3, 2.5, 0.7]])
 OPEN_U = np.array([[0.5, 0.2, 0.1], [0.4, -0.3, 0.2]])
 
 
+def perturbed(f, scale=1.3):
+    """θ with ε and the gains scaled (the obstacles' geometry kept)."""
+    th = np.array(f.parameters, dtype=np.float64, copy=True)
+    for i, name in enumerate(f.parameter_names):
+        if name == "epsilon" or name.startswith(("k1[", "k2[")):
+            th[i] *= scale
+    return th
+
+
 def fd_grad(fun, z, h=1e-6):
     """Central differences of a scalar function of a 1-D array."""
     z = np.asarray(z, dtype=np.float64)

@@ -33,6 +33,7 @@ from _learn import (  # noqa: E402
     STEPS,
     X0,
     dubins2,
+    perturbed,
     fd_grad,
     rel_err,
     rollout_np,
@@ -115,7 +116,7 @@ def test_layer_equals_step(filt, S):
 def test_layer_at_other_parameters_equals_step_there_and_restores_the_filter(filt, S):
     layer = djax.filter_layer(filt, samples=S)
     theta = filt.parameters.copy()
-    other = theta * 1.3
+    other = perturbed(filt)
     x, u = ACTIVE_X[0], ACTIVE_U[0]
     got = np.asarray(layer(jnp.asarray(x), jnp.asarray(u), jnp.asarray(other)))
     np.testing.assert_array_equal(filt.parameters, theta)
@@ -135,7 +136,7 @@ def test_batch_axis_vmap_and_jit_equal_the_loop(filt, S):
     for got in (batch, vm, jv):
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
     # vmap over θ as well (rows grouped by θ on the host).
-    thetas = np.stack([filt.parameters * s for s in (1.0, 1.2, 1.0, 0.8, 1.2)])
+    thetas = np.stack([perturbed(filt, s) for s in (1.0, 1.2, 1.0, 0.8, 1.2)])
     got = np.asarray(jax.vmap(layer)(jnp.asarray(X), jnp.asarray(U), jnp.asarray(thetas)))
     want = np.stack([step_u(filt, x, u, th, S) for x, u, th in zip(X, U, thetas)])
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)

@@ -23,6 +23,7 @@ from _learn import (
     STEPS,
     X0,
     dubins2,
+    perturbed,
     fd_grad,
     rel_err,
     rollout_np,
@@ -58,7 +59,7 @@ def test_layer_equals_step_one_row_and_batched(filt, S):
     batch = layer(T(X), T(U)).numpy()
     for got in (rows, batch):
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
-    other = filt.parameters * 1.3
+    other = perturbed(filt)
     got = layer(T(X[0]), T(U[0]), T(other)).detach().numpy()
     np.testing.assert_allclose(got, step_u(filt, X[0], U[0], other, S), rtol=0, atol=1e-13)
 
@@ -74,7 +75,7 @@ def test_gradcheck_one_active_step(filt, S, k):
 
 def test_gradcheck_a_batch_with_per_row_parameters(filt, S):
     layer = dtorch.filter_layer(filt, samples=S)
-    thetas = np.stack([filt.parameters * s for s in (1.0, 1.1, 0.9)])
+    thetas = np.stack([perturbed(filt, s) for s in (1.0, 1.1, 0.9)])
     args = (T(ACTIVE_X, True), T(ACTIVE_U, True), T(thetas, True))
     assert torch.autograd.gradcheck(lambda x, u, th: layer(x, u, th), args, eps=1e-6, atol=1e-7, rtol=1e-6)
 
