@@ -20,6 +20,8 @@ Main entry points:
   ``drcbf run --summary``) and per-step arrays.
 - :func:`batch`, :func:`read_results` — Monte-Carlo batches and their records.
 - :mod:`drcbf.gym` — a Gymnasium wrapper that filters each action.
+- :mod:`drcbf.jax`, :mod:`drcbf.torch` — the filter and the risk as differentiable
+  JAX / PyTorch functions (optional: they need ``jax`` / ``torch``).
 - :mod:`drcbf.barriers` — the built-in barriers as classes (``HalfPlane``,
   ``StateBound``, ``Geometry``, …): the dicts ``barriers`` and scenarios take.
 
