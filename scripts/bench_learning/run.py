@@ -126,7 +126,7 @@ def main():
         + (f", {q['first_call_ns'] / 1e9:.1f} s" if q else "") + ").",
         "The problem (scripts/bench_learning/common.py): the unicycle, 2 circle obstacles (h = ρ² − ‖r − c‖² + w), "
         "N = 100 samples per obstacle and row, the worst-case CVaR over the W1 ball (α = 0.95, ε = 0.01, no support), "
-        "the min-norm QP with the input box, κ₁ = 4; 1 000 states 0.3–0.6 m outside the rims with nominal inputs toward "
+        "the min-norm QP with the input box, κ₁ = 4; 1 000 states 0.4–0.6 m outside a rim (R < 0 at both) with nominal inputs toward "
         "the goal; backward = the VJP vᵀ∂u*/∂x, vᵀ∂u*/∂u_nom for one random cotangent v.",
     ]
     if d:
