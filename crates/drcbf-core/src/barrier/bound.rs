@@ -2,7 +2,7 @@
 //! position or velocity, a cart's place, any entry of a built-in or Python-defined
 //! robot's state).
 
-use super::{zero, Barrier, NoiseEntry, Shape};
+use super::{check_params, zero, Barrier, NoiseEntry, Shape};
 use crate::error::ParamError;
 
 /// Bounds on the state coordinate `x_i`, one barrier row, additive noise `w ∈ ℝ`:
@@ -134,6 +134,31 @@ impl Barrier for StateBound {
     }
     fn min_state_dim(&self) -> usize {
         self.index.saturating_add(1)
+    }
+    fn parameter_names(&self) -> &'static [&'static str] {
+        match (self.min, self.max) {
+            (Some(_), Some(_)) => &["min", "max"],
+            (Some(_), None) => &["min"],
+            (None, _) => &["max"],
+        }
+    }
+    fn parameters(&self, out: &mut [f64]) {
+        for (o, v) in out.iter_mut().zip(self.min.iter().chain(self.max.iter())) {
+            *o = *v;
+        }
+    }
+    fn set_parameters(&mut self, v: &[f64]) -> Result<(), (usize, &'static str)> {
+        check_params(v, &[])?;
+        match (self.min, self.max) {
+            (Some(_), Some(_)) if v[0] >= v[1] => return Err((1, "must be > min")),
+            (Some(_), Some(_)) => {
+                self.min = Some(v[0]);
+                self.max = Some(v[1]);
+            }
+            (Some(_), None) => self.min = Some(v[0]),
+            (None, _) => self.max = Some(v[0]),
+        }
+        Ok(())
     }
 }
 

@@ -118,6 +118,35 @@ pub trait Barrier: Send + Sync + std::fmt::Debug {
     fn min_state_dim(&self) -> usize {
         0
     }
+    /// Names of the barrier's differentiable parameters, in the order of
+    /// [`Barrier::parameters`] (none by default). The filter names them
+    /// `<obstacle>.<name>` among its θ (`docs/derivatives.md`).
+    fn parameter_names(&self) -> &'static [&'static str] {
+        &[]
+    }
+    /// The parameters' values into `out` (length `parameter_names().len()`).
+    fn parameters(&self, _out: &mut [f64]) {}
+    /// Sets the parameters (length `parameter_names().len()`, checked by the
+    /// caller). `Err((index, reason))` names the first value outside its domain
+    /// and leaves the barrier unchanged.
+    fn set_parameters(&mut self, _v: &[f64]) -> Result<(), (usize, &'static str)> {
+        Ok(())
+    }
+}
+
+/// The first entry of `v` that is not finite, or (for the indices in `positive`)
+/// not `> 0`, as a barrier parameter error.
+pub(crate) fn check_params(v: &[f64], positive: &[usize]) -> Result<(), (usize, &'static str)> {
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err((i, "must be finite"));
+    }
+    match positive
+        .iter()
+        .find(|&&i| v.get(i).is_some_and(|x| *x <= 0.0))
+    {
+        Some(&i) => Err((i, "must be > 0")),
+        None => Ok(()),
+    }
 }
 
 /// What a recording draws for an obstacle \[m\], in the coordinates of the position
@@ -570,6 +599,20 @@ impl Barrier for CircularObstacle {
     fn shape(&self) -> Option<&dyn Shape> {
         Some(self)
     }
+    fn parameter_names(&self) -> &'static [&'static str] {
+        &["centre.x", "centre.y", "radius"]
+    }
+    fn parameters(&self, out: &mut [f64]) {
+        out[0] = self.centre[0];
+        out[1] = self.centre[1];
+        out[2] = self.radius;
+    }
+    fn set_parameters(&mut self, v: &[f64]) -> Result<(), (usize, &'static str)> {
+        check_params(v, &[2])?;
+        self.centre = [v[0], v[1]];
+        self.radius = v[2];
+        Ok(())
+    }
 }
 
 /// `h = ρ² − ‖p − c‖² + σ(x) ξ` with `σ(x) = σ₀ + σ₁ exp(−(r − ρ)²/(2b²))`,
@@ -677,6 +720,26 @@ impl Barrier for NoisyRimObstacle {
     fn shape(&self) -> Option<&dyn Shape> {
         Some(&self.base)
     }
+    fn parameter_names(&self) -> &'static [&'static str] {
+        &["centre.x", "centre.y", "radius", "sigma0", "sigma1", "band"]
+    }
+    fn parameters(&self, out: &mut [f64]) {
+        self.base.parameters(&mut out[..3]);
+        out[3] = self.sigma0;
+        out[4] = self.sigma1;
+        out[5] = self.band;
+    }
+    fn set_parameters(&mut self, v: &[f64]) -> Result<(), (usize, &'static str)> {
+        check_params(v, &[2, 5])?;
+        if let Some(i) = [3, 4].into_iter().find(|&i| v[i] < 0.0) {
+            return Err((i, "must be >= 0"));
+        }
+        self.base.set_parameters(&v[..3])?;
+        self.sigma0 = v[3];
+        self.sigma1 = v[4];
+        self.band = v[5];
+        Ok(())
+    }
 }
 
 /// `h = ρ² − ‖p − (c + w)‖²`, `w ∈ ℝ²`: the obstacle's centre is uncertain.
@@ -740,6 +803,15 @@ impl Barrier for UncertainCentreObstacle {
     }
     fn shape(&self) -> Option<&dyn Shape> {
         Some(&self.base)
+    }
+    fn parameter_names(&self) -> &'static [&'static str] {
+        self.base.parameter_names()
+    }
+    fn parameters(&self, out: &mut [f64]) {
+        self.base.parameters(out);
+    }
+    fn set_parameters(&mut self, v: &[f64]) -> Result<(), (usize, &'static str)> {
+        self.base.set_parameters(v)
     }
 }
 

@@ -1,6 +1,6 @@
 //! [`HalfPlane`]: a wall `n̂·p ≤ b` on a planar (or 3-D) position of the state.
 
-use super::{zero, Barrier, NoiseEntry, Outline, Shape};
+use super::{check_params, zero, Barrier, NoiseEntry, Outline, Shape};
 use crate::error::ParamError;
 
 /// `h = n̂·p − b + w`: the position `p = (x[i], x[j])` (or `(x[i], x[j], x[k])` for a
@@ -148,6 +148,17 @@ impl Barrier for HalfPlane {
     }
     fn min_state_dim(&self) -> usize {
         self.position[..self.dim].iter().max().map_or(0, |i| i + 1)
+    }
+    fn parameter_names(&self) -> &'static [&'static str] {
+        &["offset"]
+    }
+    fn parameters(&self, out: &mut [f64]) {
+        out[0] = self.offset;
+    }
+    fn set_parameters(&mut self, v: &[f64]) -> Result<(), (usize, &'static str)> {
+        check_params(v, &[])?;
+        self.offset = v[0];
+        Ok(())
     }
 }
 

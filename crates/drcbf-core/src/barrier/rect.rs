@@ -1,6 +1,6 @@
 //! [`BoxObstacle`]: a rectangle in the plane of motion, kept a radius away.
 
-use super::{zero, Barrier, NoiseEntry, Shape};
+use super::{check_params, zero, Barrier, NoiseEntry, Shape};
 use crate::error::ParamError;
 
 /// `h = ρ² − d(p)² + w`: the position `p = (x[i], x[j])` must stay at least `ρ` from
@@ -161,6 +161,27 @@ impl Barrier for BoxObstacle {
     }
     fn min_state_dim(&self) -> usize {
         self.position[0].max(self.position[1]) + 1
+    }
+    fn parameter_names(&self) -> &'static [&'static str] {
+        &[
+            "centre.x",
+            "centre.y",
+            "half_size.x",
+            "half_size.y",
+            "radius",
+        ]
+    }
+    fn parameters(&self, out: &mut [f64]) {
+        out[..2].copy_from_slice(&self.centre);
+        out[2..4].copy_from_slice(&self.half_sizes);
+        out[4] = self.radius;
+    }
+    fn set_parameters(&mut self, v: &[f64]) -> Result<(), (usize, &'static str)> {
+        check_params(v, &[2, 3, 4])?;
+        self.centre = [v[0], v[1]];
+        self.half_sizes = [v[2], v[3]];
+        self.radius = v[4];
+        Ok(())
     }
 }
 

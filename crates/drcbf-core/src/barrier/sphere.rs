@@ -1,6 +1,6 @@
 //! [`SphereObstacle`]: a ball in 3-D, on the position `(x[0], x[1], x[2])`.
 
-use super::{zero, Barrier, NoiseEntry, Outline, Shape};
+use super::{check_params, zero, Barrier, NoiseEntry, Outline, Shape};
 
 /// `h = ρ² − ‖p − c‖² + w` with `p = (x[i], x[j], x[k])` a 3-D position of the state
 /// (`[0, 1, 2]` unless [`SphereObstacle::with_position`]) and `c ∈ ℝ³`: outside a
@@ -89,6 +89,19 @@ impl Barrier for SphereObstacle {
     }
     fn shape(&self) -> Option<&dyn Shape> {
         Some(self)
+    }
+    fn parameter_names(&self) -> &'static [&'static str] {
+        &["centre.x", "centre.y", "centre.z", "radius"]
+    }
+    fn parameters(&self, out: &mut [f64]) {
+        out[..3].copy_from_slice(&self.centre);
+        out[3] = self.radius;
+    }
+    fn set_parameters(&mut self, v: &[f64]) -> Result<(), (usize, &'static str)> {
+        check_params(v, &[3])?;
+        self.centre = [v[0], v[1], v[2]];
+        self.radius = v[3];
+        Ok(())
     }
 }
 

@@ -224,6 +224,18 @@ impl ControlAffine for DiffDrive {
         DMatrix::zeros(3, 3)
     }
 
+    /// `∂g/∂θ = [[−sin θ, −cos θ], [cos θ, −sin θ], [0, 0]]`, else 0.
+    fn dg_dx_into(&self, x: &DVector<f64>, i: usize, dg: &mut DMatrix<f64>) {
+        dg.fill(0.0);
+        if i == 2 {
+            let (s, c) = x[2].sin_cos();
+            dg.copy_from_slice(&[-s, c, 0.0, -c, -s, 0.0]);
+        }
+    }
+    fn dg_dx_exact(&self) -> bool {
+        true
+    }
+
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
         let (v, w) = (
             self.params.v_max_mps,

@@ -116,6 +116,28 @@ pub trait ControlAffine {
         jf.copy_from(&self.jac_f(x));
     }
 
+    /// `∂g/∂x_i` at `x` into `dg` (`n × m`, overwritten): what the filter's
+    /// sensitivity needs for the exact state derivative of a row's input
+    /// coefficients `gᵀ∇φ`. Default: central differences of [`ControlAffine::g`]
+    /// with step `cbrt(ε_mach)·max(1, |x_i|)` (error `O(h²)`, and it allocates);
+    /// the built-in robots override it with the exact derivative
+    /// ([`ControlAffine::dg_dx_exact`]).
+    fn dg_dx_into(&self, x: &DVector<f64>, i: usize, dg: &mut DMatrix<f64>) {
+        let h = f64::EPSILON.cbrt() * x[i].abs().max(1.0);
+        let mut xp = x.clone();
+        xp[i] = x[i] + h;
+        let gp = self.g(&xp);
+        xp[i] = x[i] - h;
+        let gm = self.g(&xp);
+        dg.copy_from(&((gp - gm) / (2.0 * h)));
+    }
+
+    /// Whether [`ControlAffine::dg_dx_into`] is exact (false for the default
+    /// central differences).
+    fn dg_dx_exact(&self) -> bool {
+        false
+    }
+
     /// The vector field `ẋ = f(x) + g(x) u`.
     fn xdot(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
         let mut dx = self.f(x);
@@ -278,5 +300,11 @@ impl ControlAffine for RobotModel {
         jf: &mut DMatrix<f64>,
     ) {
         delegate!(self, m => m.eval_into(x, f, g, jf))
+    }
+    fn dg_dx_into(&self, x: &DVector<f64>, i: usize, dg: &mut DMatrix<f64>) {
+        delegate!(self, m => m.dg_dx_into(x, i, dg))
+    }
+    fn dg_dx_exact(&self) -> bool {
+        delegate!(self, m => m.dg_dx_exact())
     }
 }

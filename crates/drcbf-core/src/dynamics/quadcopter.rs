@@ -167,6 +167,21 @@ impl ControlAffine for PlanarQuadcopter {
         jf[(2, 5)] = 1.0;
     }
 
+    /// `∂g/∂θ`: `(cos θ/m, −sin θ/m)` in rows 3, 4 of both columns; else 0.
+    fn dg_dx_into(&self, x: &DVector<f64>, i: usize, dg: &mut DMatrix<f64>) {
+        dg.fill(0.0);
+        if i == 2 {
+            let (s, c) = x[2].sin_cos();
+            for j in 0..2 {
+                dg[(3, j)] = c / self.params.mass_kg;
+                dg[(4, j)] = -s / self.params.mass_kg;
+            }
+        }
+    }
+    fn dg_dx_exact(&self) -> bool {
+        true
+    }
+
     /// `[0, T_max]` for both rotors.
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
         (

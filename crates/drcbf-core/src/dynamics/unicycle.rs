@@ -139,6 +139,18 @@ impl ControlAffine for Unicycle {
         g.copy_from_slice(&[c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0]);
     }
 
+    /// `∂g/∂θ = [[−sin θ, −cos θ, 0], [cos θ, −sin θ, 0], [0, 0, 0]]`, else 0.
+    fn dg_dx_into(&self, x: &DVector<f64>, i: usize, dg: &mut DMatrix<f64>) {
+        dg.fill(0.0);
+        if i == 2 {
+            let (s, c) = x[2].sin_cos();
+            dg.copy_from_slice(&[-s, c, 0.0, -c, -s, 0.0, 0.0, 0.0, 0.0]);
+        }
+    }
+    fn dg_dx_exact(&self) -> bool {
+        true
+    }
+
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
         (
             DVector::from_row_slice(&self.params.input_lo),

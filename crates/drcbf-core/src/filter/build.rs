@@ -92,12 +92,14 @@ impl SafetyFilter {
             cbc_handed_over: 0,
             sample_time: Duration::ZERO,
             gradient_time: Duration::ZERO,
+            last: super::sensitivity::LastStep::new(n, m),
+            sens: None,
         };
         f.init_costs();
         Ok(f)
     }
 
-    fn init_costs(&mut self) {
+    pub(super) fn init_costs(&mut self) {
         let l = self.layout;
         for qp in [&mut self.qp_hard, &mut self.qp_relaxed] {
             match &self.cfg.objective {

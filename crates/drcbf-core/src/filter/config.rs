@@ -262,6 +262,24 @@ pub enum FilterError {
         /// Upper bound.
         hi: f64,
     },
+    /// A parameter vector handed to
+    /// [`SafetyFilter::set_parameters`](super::SafetyFilter::set_parameters) has a
+    /// bad length or a value outside its domain.
+    #[error("filter parameter {index} (`{name}`) = {value}: {reason}")]
+    InvalidParameter {
+        /// Index into θ (the length, for a bad length).
+        index: usize,
+        /// Its name ([`SafetyFilter::parameter_names`](super::SafetyFilter::parameter_names)).
+        name: String,
+        /// The offending value.
+        value: f64,
+        /// Why.
+        reason: String,
+    },
+    /// The sensitivity of the last step cannot be computed (no step yet, or a
+    /// singular KKT system; `docs/derivatives.md`).
+    #[error("sensitivity: {0}")]
+    Sensitivity(String),
     /// The caller's sampler failed.
     #[error("sampler: {0}")]
     Sampler(#[from] super::sampler::SamplerError),

@@ -51,9 +51,11 @@ mod config;
 mod degree;
 mod diagnostics;
 mod layout;
+mod params;
 mod qp;
 mod rows;
 mod sampler;
+mod sensitivity;
 mod solve;
 
 pub use config::{
@@ -63,6 +65,7 @@ pub use config::{
 pub use diagnostics::{FilterOutput, FilterStatus, ObstacleDiagnostics, StepDiagnostics};
 pub use qp::{DenseQp, QpOutcome, QpSolver, QpStats, QpStatus};
 pub use sampler::{EmpiricalSampler, ModelSampler, Sampler, SamplerError};
+pub use sensitivity::{ColumnSource, FilterSensitivity, SensitivityFlags};
 
 use std::time::{Duration, Instant};
 
@@ -113,6 +116,10 @@ pub struct SafetyFilter {
     /// Phase times of the current step (see [`StepDiagnostics::sample_time`]).
     sample_time: Duration,
     gradient_time: Duration,
+    /// What the sensitivity needs of the last step (recorded, never read by a step).
+    last: sensitivity::LastStep,
+    /// The sensitivity's buffers, built by its first call.
+    sens: Option<Box<sensitivity::SensWork>>,
 }
 
 /// The step's model data and scratch, sized at construction.
@@ -353,6 +360,7 @@ impl SafetyFilter {
         u_nom: Option<&[f64]>,
         out: &mut FilterOutput,
     ) -> Result<(), FilterError> {
+        self.last.taken = false;
         self.load_state(x, u_nom)?;
         let diag = &mut out.diagnostics;
         diag.u_nom.clear();
@@ -378,6 +386,7 @@ impl SafetyFilter {
         self.gradient_time = Duration::ZERO;
         if self.kind_rows.is_none() {
             self.unfiltered(x, out);
+            self.record_last(&out.diagnostics);
             return Ok(());
         }
         let t_risk = Instant::now();
@@ -387,6 +396,7 @@ impl SafetyFilter {
         self.observe_risk(x, &mut out.diagnostics);
         let status = self.solve_qp(&mut out.diagnostics);
         self.apply(status, out);
+        self.record_last(&out.diagnostics);
         Ok(())
     }
 

@@ -170,7 +170,7 @@ impl SafetyFilter {
     /// `V = ½‖e‖²` of a goal 400 away, `γV ≈ 8·10⁴` made both QPs numerically
     /// infeasible to Clarabel and every step fell back to the clamped nominal input,
     /// straight into the obstacle. Within the cap nothing changes.
-    fn clf_row(&mut self) -> Option<f64> {
+    pub(super) fn clf_row(&mut self) -> Option<f64> {
         let Objective::Clf { goal, rate, .. } = &self.cfg.objective else {
             return None;
         };

@@ -269,6 +269,35 @@ fn eval(cx: &mut RowCx<'_>, w: &[f64]) -> f64 {
     v
 }
 
+/// `∇²φ` of a relative-degree-1 `cbf` or `dr-cbf` row at the current state and
+/// samples into `out` (`∇²h` of the measured barrier, or `∇²R`), for the exact
+/// state derivative of the row ([`super::sensitivity`]); `false` for the other
+/// kinds (no Hessian of their `φ` at hand).
+pub(super) fn row_hessian(
+    kind: FilterKind,
+    cx: &mut RowCx<'_>,
+    out: &mut DMatrix<f64>,
+) -> Result<bool, FilterError> {
+    match kind {
+        FilterKind::Cbf if cx.degree == 1 => {
+            let d = cx.barrier.noise_dim();
+            let w = match cx.cfg.cbf_measurement {
+                CbfMeasurement::NoiseFree => cx.zero_noise,
+                CbfMeasurement::OneSample => &cx.samples[..d],
+            };
+            eval(cx, w);
+            out.copy_from(&cx.s.eh);
+            Ok(true)
+        }
+        FilterKind::DrCbf => {
+            risk_of_h(cx, true)?;
+            out.copy_from(&cx.s.risk_hess);
+            Ok(true)
+        }
+        _ => Ok(false),
+    }
+}
+
 struct Cbf;
 struct DrCbf;
 struct HoDrCbfExact;
