@@ -79,6 +79,10 @@ pub struct FilterSensitivity {
     pub du_dtheta: DMatrix<f64>,
     /// Degenerate cases and per-column sources.
     pub flags: SensitivityFlags,
+    /// A request, not a result: difference the QP data of every `x` and θ column
+    /// even where a closed form exists (to check the exact path against the
+    /// differenced one). `false` by default.
+    pub differenced_only: bool,
 }
 
 impl Default for FilterSensitivity {
@@ -88,6 +92,7 @@ impl Default for FilterSensitivity {
             du_dunom: DMatrix::zeros(0, 0),
             du_dtheta: DMatrix::zeros(0, 0),
             flags: SensitivityFlags::default(),
+            differenced_only: false,
         }
     }
 }

@@ -77,7 +77,7 @@ pub(super) fn run(
     })?;
     // Pass 1, the closed forms (they read the workspace at the base point);
     // pass 2, the differenced columns (which move it).
-    let x_exact = f.x_exact_possible() && f.base_hessians(w)?;
+    let x_exact = !sens.differenced_only && f.x_exact_possible() && f.base_hessians(w)?;
     for pass in 0..2 {
         for i in 0..n {
             if x_exact != (pass == 0) {
@@ -92,7 +92,7 @@ pub(super) fn run(
             solve_into(w, nz, dim, m, &mut sens.du_dx, i);
         }
         for t in 0..p {
-            let exact = exact_theta(f, w, t, relaxed);
+            let exact = !sens.differenced_only && exact_theta(f, w, t, relaxed);
             if exact != (pass == 0) {
                 continue;
             }
