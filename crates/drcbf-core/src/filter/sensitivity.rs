@@ -551,3 +551,38 @@ impl SafetyFilter {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::barrier::{Barrier, CircularObstacle};
+    use crate::dynamics::{Unicycle, UnicycleParams};
+    use crate::filter::FilterConfig;
+
+    /// A fallback step (both QPs failed) is hard to provoke with a sound QP, so
+    /// the recorded outcome is set by hand: the derivative is that of
+    /// `clamp(u_nom)`, flagged.
+    #[test]
+    fn a_fallback_step_is_differentiated_as_the_clamped_nominal() {
+        let cfg = FilterConfig {
+            kind: FilterKind::Cbf,
+            n_samples: 5,
+            ..FilterConfig::default()
+        };
+        let model = Unicycle::new(UnicycleParams::symmetric(2.0, 3.0).unwrap());
+        let o: Box<dyn Barrier> = Box::new(CircularObstacle::new("o", [1.5, 1.4], 0.5));
+        let mut f = SafetyFilter::new(cfg, Box::new(model), vec![o]).unwrap();
+        f.step(0.0, &[0.8, 1.4, 0.0], Some(&[1.0, 3.0, 0.2]))
+            .unwrap();
+        f.last.kind = LastKind::Fallback;
+        let s = f.sensitivity().unwrap();
+        assert!(s.flags.fallback && s.flags.box_active && !s.flags.unfiltered);
+        let want = [1.0, 0.0, 1.0];
+        for i in 0..3 {
+            for j in 0..3 {
+                assert_eq!(s.du_dunom[(i, j)], if i == j { want[i] } else { 0.0 });
+            }
+        }
+        assert!(s.du_dx.iter().chain(s.du_dtheta.iter()).all(|v| *v == 0.0));
+    }
+}
