@@ -305,8 +305,8 @@ fn check_state(
             h,
         );
         let Some(col) = col else { return false };
-        for k in 0..u0.len() {
-            wx = wx.max(err(sens.du_dx[(k, i)], col[k]));
+        for (k, c) in col.iter().enumerate() {
+            wx = wx.max(err(sens.du_dx[(k, i)], *c));
         }
     }
     for i in 0..un.len() {
@@ -320,8 +320,8 @@ fn check_state(
             fd_step(relaxed),
         );
         let Some(col) = col else { return false };
-        for k in 0..u0.len() {
-            wun = wun.max(err(sens.du_dunom[(k, i)], col[k]));
+        for (k, c) in col.iter().enumerate() {
+            wun = wun.max(err(sens.du_dunom[(k, i)], *c));
         }
     }
     let theta = f.parameters();
@@ -340,8 +340,8 @@ fn check_state(
             h,
         );
         let Some(col) = col else { return false };
-        for k in 0..u0.len() {
-            wth = wth.max(err(sens.du_dtheta[(k, t)], col[k]));
+        for (k, c) in col.iter().enumerate() {
+            wth = wth.max(err(sens.du_dtheta[(k, t)], *c));
         }
     }
     st.checked += 1;
@@ -644,9 +644,9 @@ fn unfiltered_and_box_clamped_inputs_have_the_documented_derivative() {
     let s = sens_at(&mut f, &[0.0, 0.0, 0.3], &[0.5, 5.0, -0.2], &zeros());
     assert!(s.flags.unfiltered && s.flags.box_active);
     let want = [1.0, 0.0, 1.0];
-    for i in 0..3 {
+    for (i, wi) in want.iter().enumerate() {
         for j in 0..3 {
-            let w = if i == j { want[i] } else { 0.0 };
+            let w = if i == j { *wi } else { 0.0 };
             assert_eq!(s.du_dunom[(i, j)], w, "({i}, {j})");
         }
     }

@@ -578,9 +578,9 @@ mod tests {
         let s = f.sensitivity().unwrap();
         assert!(s.flags.fallback && s.flags.box_active && !s.flags.unfiltered);
         let want = [1.0, 0.0, 1.0];
-        for i in 0..3 {
+        for (i, wi) in want.iter().enumerate() {
             for j in 0..3 {
-                assert_eq!(s.du_dunom[(i, j)], if i == j { want[i] } else { 0.0 });
+                assert_eq!(s.du_dunom[(i, j)], if i == j { *wi } else { 0.0 });
             }
         }
         assert!(s.du_dx.iter().chain(s.du_dtheta.iter()).all(|v| *v == 0.0));

@@ -317,8 +317,8 @@ fn nominal_column(
         f.unshift(w, dir, v0);
         r?;
         let buf = if plus { &mut w.u_plus } else { &mut w.u_minus };
-        for i in 0..m {
-            buf[i] = f.ws.u_nom[i].clamp(f.u_lo[i], f.u_hi[i]);
+        for (i, b) in buf.iter_mut().enumerate().take(m) {
+            *b = f.ws.u_nom[i].clamp(f.u_lo[i], f.u_hi[i]);
         }
     }
     for i in 0..m {
@@ -349,7 +349,7 @@ pub(super) fn lu_factor(k: &mut [f64], d: usize, perm: &mut [usize]) -> Result<(
                 p = r;
             }
         }
-        if !(best > PIVOT_TOL * scale) {
+        if best.is_nan() || best <= PIVOT_TOL * scale {
             return Err(best / scale);
         }
         perm[c] = p;
@@ -374,8 +374,8 @@ pub(super) fn lu_factor(k: &mut [f64], d: usize, perm: &mut [usize]) -> Result<(
 
 /// Solves with the factors of [`lu_factor`], `b` overwritten by the solution.
 pub(super) fn lu_solve(k: &[f64], d: usize, perm: &[usize], b: &mut [f64]) {
-    for c in 0..d {
-        b.swap(c, perm[c]);
+    for (c, &p) in perm.iter().enumerate().take(d) {
+        b.swap(c, p);
     }
     for r in 0..d {
         let mut s = b[r];
