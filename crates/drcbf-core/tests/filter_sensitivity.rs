@@ -263,6 +263,28 @@ fn unicycle_every_kind_and_measure_matches_finite_differences_of_u() {
                 "{mname}"
             );
         }
+        // State-dependent noise: ∇²R has the noise scale's curvature terms.
+        for (mname, measure) in measures() {
+            if measure.is_baseline() && !matches!(measure, Measure::Gaussian { .. }) {
+                continue;
+            }
+            seed += 1;
+            let st = run_combo(
+                Robot::UnicycleRim,
+                FilterKind::DrCbf,
+                mname,
+                measure,
+                objective.clone(),
+                CbfMeasurement::NoiseFree,
+                seed,
+            )
+            .expect("filter");
+            assert_stats(&st, &format!("dr-cbf rim {mname}"));
+            assert!(
+                st.x_sources.iter().all(|s| *s == ColumnSource::Exact),
+                "{mname}"
+            );
+        }
         for (mname, measure) in measures() {
             if !matches!(
                 measure,
@@ -365,8 +387,13 @@ fn exact_state_columns_agree_with_the_differenced_path_on_degree_one_rows() {
         (FilterKind::DrCbf, Measure::Gaussian { alpha: 0.9 }),
     ] {
         for objective in [Objective::MinNorm, clf(Robot::Unicycle)] {
+            let robot = if kind == FilterKind::DrCbf {
+                Robot::UnicycleRim
+            } else {
+                Robot::Unicycle
+            };
             let mut f = filter(
-                Robot::Unicycle,
+                robot,
                 kind,
                 measure,
                 objective.clone(),

@@ -2,7 +2,7 @@
 //! obstacles, measures, random states in the way, and the filter at fixed samples.
 #![allow(dead_code)]
 
-use drcbf_core::barrier::{Barrier, CircularObstacle};
+use drcbf_core::barrier::{Barrier, CircularObstacle, NoisyRimObstacle};
 use drcbf_core::dynamics::{PlanarQuadcopter, QuadcopterParams, Unicycle, UnicycleParams};
 use drcbf_core::filter::{
     CbfMeasurement, FilterConfig, FilterKind, FilterSensitivity, Gains, Objective, SafetyFilter,
@@ -81,11 +81,17 @@ pub fn measures() -> Vec<(&'static str, Measure)> {
 #[derive(Clone, Copy, PartialEq, Debug)]
 pub enum Robot {
     Unicycle,
+    /// The unicycle with a noisy-rim obstacle (state-dependent noise) and a circle.
+    UnicycleRim,
     Quad,
 }
 
 pub fn obstacles(robot: Robot) -> Vec<Box<dyn Barrier>> {
     match robot {
+        Robot::UnicycleRim => vec![
+            Box::new(NoisyRimObstacle::new("o", [1.5, 1.4], 0.5, 0.02, 0.1, 0.2)),
+            Box::new(CircularObstacle::new("p", [0.4, 2.3], 0.35)),
+        ],
         Robot::Unicycle => vec![
             Box::new(CircularObstacle::new("o", [1.5, 1.4], 0.5)),
             Box::new(CircularObstacle::new("p", [0.4, 2.3], 0.35)),
@@ -112,7 +118,7 @@ pub fn filter(
             std: 0.05,
         },
         gains: vec![match robot {
-            Robot::Unicycle => Gains { k1: 1.0, k2: 1.0 },
+            Robot::Unicycle | Robot::UnicycleRim => Gains { k1: 1.0, k2: 1.0 },
             Robot::Quad => Gains { k1: 2.0, k2: 3.0 },
         }],
         objective,
@@ -124,7 +130,9 @@ pub fn filter(
         ..FilterConfig::default()
     };
     let model: Box<dyn drcbf_core::dynamics::ControlAffine + Send + Sync> = match robot {
-        Robot::Unicycle => Box::new(Unicycle::new(UnicycleParams::symmetric(2.0, 3.0).ok()?)),
+        Robot::Unicycle | Robot::UnicycleRim => {
+            Box::new(Unicycle::new(UnicycleParams::symmetric(2.0, 3.0).ok()?))
+        }
         Robot::Quad => Box::new(PlanarQuadcopter::new(
             QuadcopterParams::new(0.5, 0.004, 0.15, 9.81, 6.0).ok()?,
         )),
@@ -134,7 +142,7 @@ pub fn filter(
 
 pub fn clf(robot: Robot) -> Objective {
     match robot {
-        Robot::Unicycle => Objective::Clf {
+        Robot::Unicycle | Robot::UnicycleRim => Objective::Clf {
             goal: vec![3.0, 3.0, 0.3],
             q_u: vec![1.0, 2.0, 0.5],
             q_delta: 10.0,
@@ -157,7 +165,7 @@ pub fn draw(robot: Robot, rng: &mut Rng, n_obs: usize) -> (Vec<f64>, Vec<f64>, V
         .collect();
     let phi = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
     match robot {
-        Robot::Unicycle => {
+        Robot::Unicycle | Robot::UnicycleRim => {
             let d = rng.range(0.62, 0.95);
             let (c, r) = ([1.5, 1.4], d);
             let p = [c[0] + r * phi.cos(), c[1] + r * phi.sin()];
