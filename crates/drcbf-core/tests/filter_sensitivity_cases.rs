@@ -242,3 +242,60 @@ fn the_sensitivity_does_not_allocate_after_the_first_call() {
         }
     }
 }
+
+#[test]
+fn the_uncertain_centre_ball_is_differenced() {
+    // The SOCP path (Clarabel): its ∇²R, from the program's KKT system, was 1e-4
+    // relative off central differences of u* (which agreed with the differenced QP
+    // data), so its state columns are differenced. Differences of anything the
+    // program returns carry its error (≈ 1e-8) divided by the step, so the
+    // reference here is coarse: central differences of u* at h = 1e-4.
+    use drcbf_core::barrier::{Barrier, UncertainCentreObstacle};
+    use drcbf_core::dynamics::{Unicycle, UnicycleParams};
+    use drcbf_core::filter::{ColumnSource, FilterConfig, Gains, SampleRefresh};
+    let cfg = FilterConfig {
+        kind: FilterKind::DrCbf,
+        measure: Measure::WassersteinBall {
+            alpha: 0.9,
+            epsilon: 0.05,
+            support: None,
+        },
+        n_samples: N,
+        sampling: SampleRefresh::PerEpisode,
+        gains: vec![Gains { k1: 1.0, k2: 1.0 }],
+        objective: Objective::MinNorm,
+        ..FilterConfig::default()
+    };
+    let model = Unicycle::new(UnicycleParams::symmetric(2.0, 3.0).unwrap());
+    let o: Box<dyn Barrier> = Box::new(UncertainCentreObstacle::new("c", [1.5, 1.4], 0.5));
+    let mut f = SafetyFilter::new(cfg, Box::new(model), vec![o]).unwrap();
+    let mut rng = Rng(4);
+    let s = vec![(0..2 * N)
+        .map(|_| 0.05 * rng.normal())
+        .collect::<Vec<f64>>()];
+    let (x, un) = ([0.8, 1.3, 0.2], [1.2, 0.1, 0.0]);
+    let sens = sens_at(&mut f, &x, &un, &s);
+    assert!(sens
+        .flags
+        .x_columns
+        .iter()
+        .all(|c| *c == ColumnSource::Central));
+    assert!(
+        sens.du_dx.iter().any(|v| v.abs() > 1e-3),
+        "the row is active"
+    );
+    let mut worst = 0.0_f64;
+    let h = 1e-4;
+    for i in 0..3 {
+        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+        xp[i] += h;
+        xm[i] -= h;
+        let (up, um) = (u_at(&mut f, &xp, &un, &s), u_at(&mut f, &xm, &un, &s));
+        for k in 0..3 {
+            let fd = (up[k] - um[k]) / (2.0 * h);
+            worst = worst.max((sens.du_dx[(k, i)] - fd).abs() / fd.abs().max(1.0));
+        }
+    }
+    println!("uncertain centre (SOCP): differenced x columns vs fd of u* (h = 1e-4) {worst:.1e}");
+    assert!(worst < 1e-4, "{worst:.2e}");
+}

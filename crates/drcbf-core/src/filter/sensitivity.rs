@@ -450,9 +450,20 @@ impl SafetyFilter {
     /// Whether the x columns can be exact: `cbf` (degree 1) or `dr-cbf` on the
     /// closed-form path, a model with exact `∂g/∂x`, an uncapped CLF error.
     fn x_exact_possible(&self) -> bool {
+        // The uncertain-centre ball's ∇²R comes from its SOCP (Clarabel): measured
+        // 1e-4 relative off the differences of u*, so those rows are differenced.
+        let socp = matches!(
+            self.cfg.measure,
+            crate::risk::Measure::WassersteinBall { .. }
+        ) && self.barriers.iter().any(|b| {
+            matches!(
+                b.noise_entry(self.ws.x.as_slice()),
+                crate::barrier::NoiseEntry::UncertainCentre { .. }
+            )
+        });
         let kind_ok = match self.cfg.kind {
             FilterKind::Cbf => self.degree == 1,
-            FilterKind::DrCbf => self.cfg.path == EvalPath::ClosedForm,
+            FilterKind::DrCbf => self.cfg.path == EvalPath::ClosedForm && !socp,
             _ => false,
         };
         let clf_ok = match &self.cfg.objective {
@@ -471,17 +482,19 @@ impl SafetyFilter {
         kind_ok && clf_ok && self.model.dg_dx_exact()
     }
 
-    /// `∇²φ_j` of every obstacle at the base state into `w.hess` (`false` if a
-    /// row kind has none).
-    fn base_hessians(&mut self, w: &mut SensWork) -> Result<bool, FilterError> {
+    /// `∇²φ_j` of every obstacle at the base state into `w.hess`: `None` if a
+    /// row kind has none, else whether any is non-unique.
+    fn base_hessians(&mut self, w: &mut SensWork) -> Result<Option<bool>, FilterError> {
         let kind = self.cfg.kind;
+        let mut nonunique = false;
         for j in 0..self.barriers.len() {
             let (mut cx, _, _) = self.cx(j, &w.x0);
-            if !rows::row_hessian(kind, &mut cx, &mut w.hess[j])? {
-                return Ok(false);
+            match rows::row_hessian(kind, &mut cx, &mut w.hess[j])? {
+                Some(nu) => nonunique |= nu,
+                None => return Ok(None),
             }
         }
-        Ok(true)
+        Ok(Some(nonunique))
     }
 
     /// Exact `∂(QP data)/∂x_i` of the degree-1 `cbf` / `dr-cbf` rows and the CLF

@@ -271,13 +271,14 @@ fn eval(cx: &mut RowCx<'_>, w: &[f64]) -> f64 {
 
 /// `∇²φ` of a relative-degree-1 `cbf` or `dr-cbf` row at the current state and
 /// samples into `out` (`∇²h` of the measured barrier, or `∇²R`), for the exact
-/// state derivative of the row ([`super::sensitivity`]); `false` for the other
-/// kinds (no Hessian of their `φ` at hand).
+/// state derivative of the row ([`super::sensitivity`]): `Some(nonunique)`
+/// (whether the Hessian is one of several, e.g. the uncertain-centre SOCP at a
+/// tie), `None` for the other kinds (no Hessian of their `φ` at hand).
 pub(super) fn row_hessian(
     kind: FilterKind,
     cx: &mut RowCx<'_>,
     out: &mut DMatrix<f64>,
-) -> Result<bool, FilterError> {
+) -> Result<Option<bool>, FilterError> {
     match kind {
         FilterKind::Cbf if cx.degree == 1 => {
             let d = cx.barrier.noise_dim();
@@ -287,14 +288,14 @@ pub(super) fn row_hessian(
             };
             eval(cx, w);
             out.copy_from(&cx.s.eh);
-            Ok(true)
+            Ok(Some(false))
         }
         FilterKind::DrCbf => {
-            risk_of_h(cx, true)?;
+            let est = risk_of_h(cx, true)?;
             out.copy_from(&cx.s.risk_hess);
-            Ok(true)
+            Ok(Some(est.nonunique))
         }
-        _ => Ok(false),
+        _ => Ok(None),
     }
 }
 

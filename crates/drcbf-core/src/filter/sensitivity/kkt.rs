@@ -77,7 +77,15 @@ pub(super) fn run(
     })?;
     // Pass 1, the closed forms (they read the workspace at the base point);
     // pass 2, the differenced columns (which move it).
-    let x_exact = !sens.differenced_only && f.x_exact_possible() && f.base_hessians(w)?;
+    let x_exact = !sens.differenced_only
+        && f.x_exact_possible()
+        && match f.base_hessians(w)? {
+            Some(nonunique) => {
+                sens.flags.nonunique_var |= nonunique;
+                true
+            }
+            None => false,
+        };
     for pass in 0..2 {
         for i in 0..n {
             if x_exact != (pass == 0) {
