@@ -21,6 +21,12 @@ fn a_sensitivity_before_any_step_is_an_error() {
     let mut f = one_obstacle(FilterKind::Cbf, Measure::Worst);
     let e = f.sensitivity().unwrap_err();
     assert!(matches!(e, FilterError::Sensitivity(_)), "{e}");
+    // Nor after new parameters, until the next step.
+    u_at(&mut f, &[0.8, 1.4, 0.0], &[1.0, 0.0, 0.0], &zeros());
+    f.sensitivity().unwrap();
+    let theta = f.parameters();
+    f.set_parameters(&theta).unwrap();
+    assert!(matches!(f.sensitivity(), Err(FilterError::Sensitivity(_))));
 }
 
 #[test]

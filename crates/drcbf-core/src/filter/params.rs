@@ -170,7 +170,7 @@ impl SafetyFilter {
     /// nothing: the length, every value finite, radii, half sizes, gains and
     /// weights `> 0`, `epsilon ≥ 0`, a state bound's `min < max`; the error names
     /// the index and value. The QPs' fixed costs are rewritten; the next step
-    /// uses the new values.
+    /// uses the new values, and [`SafetyFilter::sensitivity_into`] waits for it.
     pub fn set_parameters(&mut self, theta: &[f64]) -> Result<(), FilterError> {
         let mut slots = Vec::new();
         self.theta_slots(&mut slots);
@@ -249,6 +249,8 @@ impl SafetyFilter {
         // Keep the configuration's gains in step with the filter's.
         self.cfg.gains.clone_from(&self.gains);
         self.init_costs();
+        // The last step was taken with the old θ: no sensitivity until the next.
+        self.last.taken = false;
         Ok(())
     }
 }

@@ -239,8 +239,8 @@ impl SafetyFilter {
     /// samples) into `sens`, reusing its buffers: after the first call, no
     /// allocation on the closed-form risk path (as [`SafetyFilter::step_into`]).
     ///
-    /// `Err` when no step has been taken since construction (or the last step
-    /// failed), when a row builder fails at a perturbed point, or when the KKT
+    /// `Err` when no step has been taken since construction or since
+    /// [`SafetyFilter::set_parameters`] (or the last step failed), when a row builder fails at a perturbed point, or when the KKT
     /// matrix is singular (never a NaN). See `docs/derivatives.md`.
     pub fn sensitivity_into(&mut self, sens: &mut FilterSensitivity) -> Result<(), FilterError> {
         if !self.last.taken {
