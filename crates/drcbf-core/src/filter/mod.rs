@@ -599,3 +599,63 @@ fn copy_into(dst: &mut Vec<f64>, src: &[f64]) {
     dst.clear();
     dst.extend_from_slice(src);
 }
+
+pub use sampler::{RngState, SamplerState};
+
+/// The state of the filter's own sampling, and what a caller replaying a
+/// sequence of steps elsewhere needs (a batch of states solved in parallel, a
+/// filter restored from a snapshot).
+impl SafetyFilter {
+    /// The own sampler's stream position, the current samples and whether they
+    /// are drawn (see [`SamplerState`]).
+    pub fn sampler_state(&self) -> SamplerState {
+        SamplerState {
+            rng: self.own.rng_state(),
+            samples: self.samples.clone(),
+            drawn: self.episode_samples_drawn,
+        }
+    }
+
+    /// Restores [`SafetyFilter::sampler_state`]: the next steps draw (or, per
+    /// episode, reuse) exactly what they would have from there. Refuses samples
+    /// of another shape than this filter's.
+    pub fn set_sampler_state(&mut self, state: &SamplerState) -> Result<(), FilterError> {
+        let shapes_match = state.samples.len() == self.samples.len()
+            && state
+                .samples
+                .iter()
+                .zip(&self.samples)
+                .all(|(a, b)| a.len() == b.len());
+        if !shapes_match {
+            return Err(invalid(
+                "sampler state",
+                state.samples.len(),
+                format!(
+                    "needs one set per obstacle ({}) of N × noise_dim values each",
+                    self.samples.len()
+                ),
+            ));
+        }
+        self.own.set_rng_state(&state.rng);
+        for (buf, given) in self.samples.iter_mut().zip(&state.samples) {
+            buf.copy_from_slice(given);
+        }
+        self.episode_samples_drawn = state.drawn;
+        Ok(())
+    }
+
+    /// Draws the samples the next [`SafetyFilter::step`] would use (fresh every
+    /// step, or once per episode) without stepping, and returns them per
+    /// obstacle: a step on them with [`SafetyFilter::step_with_samples`] equals
+    /// that `step`.
+    pub fn draw_step_samples(&mut self) -> &[Vec<f64>] {
+        self.draw_own_samples();
+        &self.samples
+    }
+
+    /// Adds steps solved elsewhere to [`SafetyFilter::counts`].
+    pub fn add_counts(&mut self, relaxed: u64, fallback: u64) {
+        self.relaxed_count += relaxed;
+        self.fallback_count += fallback;
+    }
+}

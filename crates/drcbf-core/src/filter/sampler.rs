@@ -74,6 +74,50 @@ impl ModelSampler {
     pub fn reseed(&mut self, seed: u64) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
     }
+
+    /// The stream's position: its key, stream and word position (the noise
+    /// law is configuration, not state).
+    pub fn rng_state(&self) -> RngState {
+        RngState {
+            seed: self.rng.get_seed(),
+            stream: self.rng.get_stream(),
+            word_pos: self.rng.get_word_pos(),
+        }
+    }
+
+    /// Puts the stream at `state` (from [`ModelSampler::rng_state`]): the draws
+    /// that follow are those that followed there.
+    pub fn set_rng_state(&mut self, state: &RngState) {
+        let mut rng = ChaCha8Rng::from_seed(state.seed);
+        rng.set_stream(state.stream);
+        rng.set_word_pos(state.word_pos);
+        self.rng = rng;
+    }
+}
+
+/// The position of a [`ModelSampler`]'s ChaCha8 stream.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RngState {
+    /// The 32-byte key.
+    pub seed: [u8; 32],
+    /// The stream number.
+    pub stream: u64,
+    /// The position in the stream, in 32-bit words.
+    pub word_pos: u128,
+}
+
+/// What a filter's own sampling holds between steps: the stream's position,
+/// the current samples per obstacle (`N × noise_dim`, row-major) and whether an
+/// episode's samples are drawn (`sampling = per-episode`: the next steps reuse
+/// them).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SamplerState {
+    /// The stream's position.
+    pub rng: RngState,
+    /// The current samples per obstacle.
+    pub samples: Vec<Vec<f64>>,
+    /// Whether the current samples are drawn (per-episode sampling keeps them).
+    pub drawn: bool,
 }
 
 impl Sampler for ModelSampler {
@@ -180,6 +224,21 @@ impl Sampler for EmpiricalSampler {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rng_state_round_trips() {
+        let mut a = ModelSampler::new(Noise::Gaussian { mean: 0.0, std: 1.0 }, 7);
+        let mut buf = [0.0; 5];
+        a.fill(0, 1, &mut buf).unwrap();
+        let state = a.rng_state();
+        let mut b = ModelSampler::new(Noise::Gaussian { mean: 0.0, std: 1.0 }, 99);
+        b.set_rng_state(&state);
+        let (mut x, mut y) = ([0.0; 7], [0.0; 7]);
+        a.fill(0, 1, &mut x).unwrap();
+        b.fill(0, 1, &mut y).unwrap();
+        assert_eq!(x, y);
+        assert_eq!(a.rng_state(), b.rng_state());
+    }
 
     #[test]
     fn window_slides_and_cycles() {
