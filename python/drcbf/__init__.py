@@ -38,7 +38,18 @@ from typing import Any, Dict, Iterable, List, Mapping, NamedTuple, Optional, Seq
 import numpy as np
 
 from . import _drcbf, barriers
-from ._drcbf import Noise, SafetyFilter, StepInfo, __version__
+from ._drcbf import BatchInfo, Noise, SafetyFilter, StepInfo, __version__
+
+
+def _restore_filter(state):
+    """Unpickles a :class:`SafetyFilter` (the callable its ``__reduce__`` names)."""
+    return _drcbf._restore_filter(state)
+
+
+def _restore_noise(text):
+    """Unpickles a :class:`Noise` (the callable its ``__reduce__`` names)."""
+    return Noise._from_toml(text)
+
 
 __all__ = [
     "MEASURES",
@@ -48,6 +59,7 @@ __all__ = [
     "Noise",
     "SafetyFilter",
     "StepInfo",
+    "BatchInfo",
     "Episode",
     "RunResult",
     "BatchResult",

@@ -19,7 +19,11 @@ use crate::callbacks::{Pending, PyBarrier, PyDynamics};
 use crate::errors::{no_panic, value_error, PyResultExt};
 use crate::noise::Noise;
 use crate::risk::measure_of;
+use crate::batch::Workers;
+use crate::pickling::Recipe;
 use crate::run::{scenario_of, Overrides};
+use drcbf_core::scenario::Scenario;
+use drcbf_sim::SharedModel;
 
 /// The names of the filter kinds.
 #[pyfunction]
@@ -43,12 +47,39 @@ pub(crate) fn kind_of(name: &str) -> PyResult<FilterKind> {
 /// closest to the nominal that keeps every obstacle's risk condition.
 #[pyclass(module = "drcbf")]
 pub(crate) struct SafetyFilter {
-    inner: Core,
-    pending: Pending,
-    out: FilterOutput,
+    pub(crate) inner: Core,
+    pub(crate) pending: Pending,
+    pub(crate) out: FilterOutput,
+    /// What it was built from (pickling, `step_batch`'s worker copies).
+    pub(crate) recipe: Recipe,
+    /// `step_batch`'s worker copies and thread pool, built on first use.
+    pub(crate) workers: Workers,
 }
 
 impl SafetyFilter {
+    /// The filter of a resolved scenario (`from_scenario`, unpickling).
+    pub(crate) fn of_scenario(py: Python<'_>, scn: Scenario, kind: FilterKind) -> PyResult<Self> {
+        let (inner, shared) = no_panic(|| {
+            py.detach(|| -> anyhow::Result<(Core, SharedModel)> {
+                let shared = drcbf_sim::episode::load_model(&scn)?;
+                let f = drcbf_sim::episode::build_filter(&scn, kind, &shared, scn.seed)?;
+                Ok((f, shared))
+            })
+            .py()
+        })?;
+        Ok(SafetyFilter {
+            inner,
+            pending: Pending::default(),
+            out: FilterOutput::default(),
+            recipe: Recipe::Scenario {
+                scn: Box::new(scn),
+                kind,
+                shared,
+            },
+            workers: Workers::default(),
+        })
+    }
+
     /// One filter step into `self.out`; returns the state it was given.
     fn run_step(
         &mut self,
@@ -91,7 +122,7 @@ impl SafetyFilter {
 
     /// The caller's samples: one 1-D set for a single obstacle, else a 2-D array
     /// (one row per obstacle) or a list of 1-D sets.
-    fn samples_arg(&self, obj: &Bound<'_, PyAny>) -> PyResult<Vec<Vec<f64>>> {
+    pub(crate) fn samples_arg(&self, obj: &Bound<'_, PyAny>) -> PyResult<Vec<Vec<f64>>> {
         let j = self.inner.barriers().len();
         let is_2d = obj
             .getattr("ndim")
@@ -147,7 +178,7 @@ impl SafetyFilter {
         alpha: f64,
         epsilon: f64,
         n_samples: usize,
-        noise: Option<PyRef<'_, Noise>>,
+        noise: Option<Bound<'_, Noise>>,
         gains: Option<Vec<(f64, f64)>>,
         support: Option<(f64, f64)>,
         lam: f64,
@@ -161,8 +192,10 @@ impl SafetyFilter {
         let n = drcbf_core::dynamics::ControlAffine::state_dim(&model);
         let mut built: Vec<Box<dyn Barrier>> = Vec::new();
         let mut without_hessian: Vec<String> = Vec::new();
+        let given = PyList::empty(barriers.py());
         for (i, b) in barriers.try_iter()?.enumerate() {
             let b = b?;
+            given.append(&b)?;
             if b.is_instance_of::<PyDict>() {
                 let text: String = b
                     .py()
@@ -183,6 +216,9 @@ impl SafetyFilter {
         if built.is_empty() {
             return Err(value_error("barriers: give at least one barrier"));
         }
+        let noise_obj = noise.clone();
+        let gains_arg = gains.clone();
+        let sampling_arg = sampling.to_owned();
         let sampling: SampleRefresh = serde_json::from_value(serde_json::Value::String(
             sampling.to_owned(),
         ))
@@ -198,12 +234,31 @@ impl SafetyFilter {
             measure: measure_of(measure, alpha, lam, epsilon, delta, support)?,
             n_samples,
             sampling,
-            noise: noise.map_or(defaults.noise.clone(), |n| n.law.clone()),
+            noise: noise.map_or(defaults.noise.clone(), |n| n.get().law.clone()),
             gains,
             objective: Objective::MinNorm,
             slack_penalty: slack_penalty.unwrap_or(defaults.slack_penalty),
             seed,
             ..defaults
+        };
+        let kw = PyDict::new(dynamics.py());
+        kw.set_item("kind", kind)?;
+        kw.set_item("measure", measure)?;
+        kw.set_item("alpha", alpha)?;
+        kw.set_item("epsilon", epsilon)?;
+        kw.set_item("n_samples", n_samples)?;
+        kw.set_item("noise", noise_obj)?;
+        kw.set_item("gains", gains_arg)?;
+        kw.set_item("support", support)?;
+        kw.set_item("lam", lam)?;
+        kw.set_item("sampling", sampling_arg)?;
+        kw.set_item("slack_penalty", slack_penalty)?;
+        kw.set_item("seed", seed)?;
+        kw.set_item("delta", delta)?;
+        let recipe = Recipe::Custom {
+            dynamics: dynamics.clone().unbind(),
+            barriers: given.unbind(),
+            kwargs: kw.unbind(),
         };
         let kind = cfg.kind;
         let built = no_panic(|| Ok(Core::new(cfg, Box::new(model), built)))?;
@@ -229,6 +284,8 @@ impl SafetyFilter {
             inner: built.py()?,
             pending,
             out: FilterOutput::default(),
+            recipe,
+            workers: Workers::default(),
         })
     }
 
@@ -263,21 +320,7 @@ impl SafetyFilter {
             Some(k) => kind_of(k)?,
             None => scn.filter.kind,
         };
-        let py = scenario.py();
-        let inner = no_panic(|| {
-            py.detach(|| -> anyhow::Result<Core> {
-                let shared = drcbf_sim::episode::load_model(&scn)?;
-                Ok(drcbf_sim::episode::build_filter(
-                    &scn, kind, &shared, scn.seed,
-                )?)
-            })
-            .py()
-        })?;
-        Ok(SafetyFilter {
-            inner,
-            pending: Pending::default(),
-            out: FilterOutput::default(),
-        })
+        SafetyFilter::of_scenario(scenario.py(), scn, kind)
     }
 
     /// One step: `(u, info)` for state `x` at time `t` (seconds), with the
@@ -393,6 +436,36 @@ impl SafetyFilter {
         ))
     }
 
+    /// `(U, info)` for the B rows of `X` `(B, n)`: exactly the loop
+    /// `[f.step(X[i], U_nom[i], samples[i], t=t[i]) for i in range(B)]`, solved
+    /// in parallel (see `batch`).
+    #[pyo3(signature = (x, u_nom = None, samples = None, *, t = None, threads = None))]
+    fn step_batch<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u_nom: Option<&Bound<'py, PyAny>>,
+        samples: Option<&Bound<'py, PyAny>>,
+        t: Option<&Bound<'py, PyAny>>,
+        threads: Option<usize>,
+    ) -> PyResult<(Bound<'py, PyAny>, crate::batch::BatchInfo)> {
+        let zero = 0.0f64.into_pyobject(py)?.into_any();
+        crate::batch::step_batch(self, py, x, u_nom, samples, t.unwrap_or(&zero), threads)
+    }
+
+    /// Steps that needed the relaxed QP and steps that fell back, so far.
+    #[getter]
+    fn counts(&self) -> (u64, u64) {
+        self.inner.counts()
+    }
+
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, pyo3::types::PyTuple>)> {
+        crate::pickling::reduce(self, py)
+    }
+
     /// Reseeds the filter's sampler and forgets per-episode samples.
     fn reset(&mut self, seed: u64) {
         self.inner.reset(seed);
@@ -490,6 +563,11 @@ pub(crate) struct StepInfo {
 }
 
 impl StepInfo {
+    /// The report of a step's output (no weights).
+    pub(crate) fn of(out: FilterOutput) -> Self {
+        StepInfo { out, weights: None }
+    }
+
     fn per_obstacle<'py>(
         &self,
         py: Python<'py>,

@@ -8,15 +8,27 @@
 //! meant to be imported directly.
 
 mod arrays;
+mod batch;
 mod callbacks;
 mod errors;
 mod filter;
 mod noise;
+mod pickling;
 mod recording;
 mod risk;
 mod run;
 
 use pyo3::prelude::*;
+
+/// The filter of a pickled state (what `SafetyFilter.__reduce__` hands pickle,
+/// through `drcbf._restore_filter`).
+#[pyfunction]
+#[pyo3(name = "_restore_filter")]
+fn restore_filter<'py>(
+    state: &Bound<'py, pyo3::types::PyDict>,
+) -> PyResult<Bound<'py, filter::SafetyFilter>> {
+    pickling::restore(state)
+}
 
 #[pymodule]
 fn _drcbf(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -32,6 +44,8 @@ fn _drcbf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(recording::read_recording, m)?)?;
     m.add_class::<filter::SafetyFilter>()?;
     m.add_class::<filter::StepInfo>()?;
+    m.add_class::<batch::BatchInfo>()?;
+    m.add_function(wrap_pyfunction!(restore_filter, m)?)?;
     m.add_function(wrap_pyfunction!(filter::filter_kinds, m)?)?;
     m.add_function(wrap_pyfunction!(run::run, m)?)?;
     m.add_function(wrap_pyfunction!(run::batch, m)?)?;

@@ -12,6 +12,12 @@ use drcbf_core::{calibration, premise};
 use crate::arrays::{array1, vector};
 use crate::errors::{value_error, PyResultExt};
 
+/// A law as pickled (TOML needs a table at the top).
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Pickled {
+    law: Law,
+}
+
 /// The most draws one call makes (800 MB of floats): a larger request is a typo.
 const MAX_DRAWS: usize = 100_000_000;
 
@@ -173,6 +179,27 @@ impl Noise {
     /// quadrature, as the shift report uses).
     fn w1(&self, other: &Noise) -> f64 {
         self.law.w1_distance(&other.law)
+    }
+
+    /// Pickling: the law as TOML text (its floats round trip exactly), rebuilt
+    /// by `drcbf._restore_noise`.
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let text = toml::to_string(&Pickled {
+            law: self.law.clone(),
+        })
+        .map_err(|e| value_error(format!("pickling the noise law: {e}")))?;
+        Ok((py.import("drcbf")?.getattr("_restore_noise")?, (text,)))
+    }
+
+    /// The law of `Noise.__reduce__`'s text.
+    #[staticmethod]
+    fn _from_toml(text: &str) -> PyResult<Self> {
+        let p: Pickled =
+            toml::from_str(text).map_err(|e| value_error(format!("pickled noise law: {e}")))?;
+        Self::checked(p.law)
     }
 
     fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
