@@ -213,8 +213,13 @@ def test_bad_arguments():
         f.step_batch(np.zeros((4, n)), np.zeros((4, m)), threads=0)
     with pytest.raises(ValueError, match="samples has 2 rows"):
         f.step_batch(np.zeros((4, n)), np.zeros((4, m)), np.zeros((2, len(f.obstacles), f.n_samples)))
-    with pytest.raises(ValueError, match=r"row 1: "):
-        f.step_batch(np.zeros((4, n)), np.zeros((4, m)), np.zeros((4, len(f.obstacles), 3)))
+    good = np.zeros((len(f.obstacles), f.n_samples))
+    with pytest.raises(ValueError, match=r"row 2: .*needs N × noise_dim = 100 values"):
+        f.step_batch(
+            np.zeros((4, n)), np.zeros((4, m)), [good, good, np.zeros((len(f.obstacles), 3)), good]
+        )
+    assert f.last_info.status != "unfiltered"  # rows 0 and 1 ran, as in the loop
+    f = dubins()
     # an absurd batch is refused from its shape, before anything is copied
     huge = np.broadcast_to(np.zeros(n), (10**8, n))
     with pytest.raises(ValueError, match="split"):

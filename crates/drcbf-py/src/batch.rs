@@ -361,6 +361,9 @@ fn run(
     // From `first_missing` on, sequentially on the filter, from the sampler state
     // the loop would have had before that row.
     let k = first_missing;
+    if let Some(Some(r)) = k.checked_sub(1).map(|i| &results[i]) {
+        f.out = r.out.clone();
+    }
     if parallel && k > 0 {
         let before = if inp.given.is_none() {
             SamplerState {
