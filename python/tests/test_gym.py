@@ -4,13 +4,17 @@ disc. Unwrapped it enters the disc; wrapped it never does."""
 
 from __future__ import annotations
 
+import copy
+
 import gymnasium
+import gymnasium.vector
+import gymnasium.wrappers
 import numpy as np
 import pytest
 from gymnasium import spaces
 
 import drcbf
-from drcbf.gym import SafetyFilterWrapper
+from drcbf.gym import SafetyFilterVectorWrapper, SafetyFilterWrapper, env_dt
 
 CENTRE = np.array([1.0, 0.0])
 RADIUS = 0.3
@@ -182,6 +186,163 @@ def test_wrong_action_space_dimension():
 def test_wrong_filter_and_step_before_reset():
     with pytest.raises(TypeError, match="filter must be a drcbf.SafetyFilter"):
         SafetyFilterWrapper(PointRobot(), object(), state_fn=lambda env, obs: obs)
-    env = SafetyFilterWrapper(PointRobot(), make_filter(Disc(RADIUS)), state_fn=lambda env, obs: obs)
+    env = SafetyFilterWrapper(PointRobot(), make_filter(Disc(RADIUS)), state_fn=lambda env, obs: obs, dt=DT)
     with pytest.raises(RuntimeError, match="call reset"):
         env.step(np.zeros(2, dtype=np.float32))
+
+
+# --- the time step -------------------------------------------------------------
+
+
+class Integrator1D:
+    state_dim = 1
+    input_dim = 1
+    input_bounds = ([-2.0], [2.0])
+
+    def f(self, x):
+        return np.zeros(1)
+
+    def g(self, x):
+        return np.eye(1)
+
+    def jac_f(self, x):
+        return np.zeros((1, 1))
+
+
+class Below:
+    """h(x, w) = x − 1 + w: keep x ≤ 1."""
+
+    name = "below"
+
+    def value(self, x, w):
+        return x[0] - 1.0 + w[0]
+
+    def gradient(self, x, w):
+        return np.array([1.0])
+
+    def hessian(self, x, w):
+        return np.zeros((1, 1))
+
+
+def filter_1d():
+    # (measure cvar: the ball's support terms assume a planar position, a 1-D state has none)
+    return drcbf.SafetyFilter(
+        Integrator1D(), [Below()], measure="cvar", n_samples=20, noise=drcbf.Noise.gaussian(0.0, 0.01), seed=2
+    )
+
+
+def pendulum_speed(env, obs):
+    return np.asarray(obs)[2:3]
+
+
+def test_dt_is_read_from_the_environment_and_time_advances():
+    env = SafetyFilterWrapper(gymnasium.make("Pendulum-v1"), filter_1d(), state_fn=pendulum_speed)
+    assert env.dt == env.unwrapped.dt == 0.05
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.array([0.5], dtype=np.float32))
+    assert env._t == pytest.approx(0.15)
+    # an explicit dt wins
+    assert SafetyFilterWrapper(gymnasium.make("Pendulum-v1"), filter_1d(), state_fn=pendulum_speed, dt=0.01).dt == 0.01
+
+
+def test_dt_from_a_mujoco_model_and_frame_skip():
+    mujoco = pytest.importorskip("mujoco")
+
+    class Sim(PointRobot):
+        frame_skip = 4
+
+        def __init__(self):
+            super().__init__()
+            self.model = mujoco.MjModel.from_xml_string(
+                '<mujoco><option timestep="0.0125"/><worldbody><body><joint type="slide"/>'
+                '<geom size="0.1"/></body></worldbody></mujoco>'
+            )
+
+    assert env_dt(Sim()) == 0.05
+    env = SafetyFilterWrapper(Sim(), make_filter(Disc(RADIUS)), state_fn=lambda env, obs: obs)
+    assert env.dt == 0.05
+
+
+def test_a_mujoco_gymnasium_environment():
+    pytest.importorskip("mujoco")
+    pytest.importorskip("imageio")  # gymnasium's MuJoCo environments import it
+    base = gymnasium.make("InvertedPendulum-v5")
+    env = SafetyFilterWrapper(base, filter_1d(), state_fn=lambda env, obs: obs[3:4])
+    assert env.dt == base.unwrapped.dt == base.unwrapped.model.opt.timestep * base.unwrapped.frame_skip
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([1.0], dtype=np.float32))
+    assert info["drcbf"]["status"] in ("optimal", "relaxed")
+
+
+@pytest.mark.parametrize("dt", [None, 0.0, -0.1, float("nan")])
+def test_a_missing_or_non_positive_dt_is_refused(dt):
+    with pytest.raises(ValueError, match="dt="):
+        SafetyFilterWrapper(PointRobot(), make_filter(Disc(RADIUS)), state_fn=lambda env, obs: obs, dt=dt)
+
+
+# --- vector environments -------------------------------------------------------
+
+
+def test_vector_wrapper_filters_all_sub_environments_in_one_batch():
+    envs = gymnasium.vector.SyncVectorEnv([PointRobot, PointRobot, PointRobot])
+    filt = make_filter(Disc(RADIUS))
+    twin = copy.deepcopy(filt)
+    wrapped = SafetyFilterVectorWrapper(envs, filt, state_fn=lambda env, obs: obs, dt=DT)
+    obs, _ = wrapped.reset(seed=1)
+    twin.reset(1)  # as the wrapper's reset(seed=1) did to its filter
+    for k in range(40):
+        actions = np.tile(policy(None), (3, 1))
+        actions[1, 1] = 0.3  # a different nominal for one env
+        x = obs.copy()
+        obs, _, _, _, infos = wrapped.step(actions)
+        r = infos["drcbf"]
+        assert r["u_filtered"].shape == (3, 2) and r["risk"].shape == (3, 1) and r["status"].shape == (3,)
+        np.testing.assert_allclose(r["t"], np.full(3, k * DT), rtol=1e-12)
+        # the batch equals filtering each sub-environment's action in turn
+        for i in range(3):
+            u, info = twin.step(x[i], actions[i].astype(np.float64), t=r["t"][i])
+            assert np.array_equal(r["u_filtered"][i], u)
+            assert r["risk"][i, 0] == info.risk[0]
+    # every sub-environment stayed out of the disc
+    for env in envs.envs:
+        assert np.linalg.norm(env.unwrapped.p - CENTRE) > RADIUS
+
+
+def test_vector_time_restarts_after_the_autoreset():
+    envs = gymnasium.vector.SyncVectorEnv(
+        [lambda: gymnasium.wrappers.TimeLimit(PointRobot(), max_episode_steps=3)] * 2
+    )
+    wrapped = SafetyFilterVectorWrapper(envs, make_filter(Disc(RADIUS)), state_fn=lambda env, obs: obs, dt=DT)
+    wrapped.reset(seed=0)
+    ts = []
+    for _ in range(6):
+        _, _, _, trunc, infos = wrapped.step(np.zeros((2, 2)))
+        ts.append(infos["drcbf"]["t"][0])
+    # steps 1-3 at 0, DT, 2DT (truncated at 3); step 4 is the autoreset; then 0 again
+    np.testing.assert_allclose(ts, [0.0, DT, 2 * DT, 3 * DT, 0.0, DT])
+
+
+def test_async_vector_env_and_its_declared_dt():
+    envs = gymnasium.vector.AsyncVectorEnv([lambda: gymnasium.make("Pendulum-v1")] * 2)
+    try:
+        wrapped = SafetyFilterVectorWrapper(envs, filter_1d(), state_fn=lambda env, obs: obs[:, 2:3])
+        assert wrapped.dt == 0.05
+        obs, _ = wrapped.reset(seed=3)
+        _, _, _, _, infos = wrapped.step(np.full((2, 1), 1.5, dtype=np.float32))
+        r = infos["drcbf"]
+        assert r["u_filtered"].shape == (2, 1)
+        assert np.all(r["u_filtered"][:, 0] <= 1.5)
+    finally:
+        envs.close()
+
+
+def test_vector_wrapper_refusals():
+    envs = gymnasium.vector.SyncVectorEnv([PointRobot])
+    with pytest.raises(ValueError, match="declare no time step"):
+        SafetyFilterVectorWrapper(envs, make_filter(Disc(RADIUS)), state_fn=lambda env, obs: obs)
+    with pytest.raises(ValueError, match="single action space"):
+        SafetyFilterVectorWrapper(envs, filter_1d(), state_fn=lambda env, obs: obs, dt=DT)
+    wrapped = SafetyFilterVectorWrapper(envs, make_filter(Disc(RADIUS)), state_fn=lambda env, obs: obs, dt=DT)
+    with pytest.raises(RuntimeError, match="call reset"):
+        wrapped.step(np.zeros((1, 2)))
