@@ -19,6 +19,7 @@ __all__ = [
     "read_recording",
     "SafetyFilter",
     "StepInfo",
+    "BatchInfo",
     "filter_kinds",
     "run",
     "batch",
@@ -113,6 +114,50 @@ class StepInfo:
     def to_dict(self) -> Dict[str, Any]: ...
 
 @final
+class BatchInfo:
+    """What ``SafetyFilter.step_batch`` reports: per-row arrays with a leading
+    batch axis B; per-obstacle arrays are (B, J) in the order of ``obstacles``.
+    ``info[i]`` is row i's ``StepInfo``; ``len(info)`` is B."""
+
+    def __len__(self) -> int: ...
+    def __getitem__(self, i: int) -> StepInfo: ...
+    @property
+    def status(self) -> List[str]:
+        """Per row: ``optimal``, ``relaxed``, ``fallback`` or ``unfiltered``."""
+    @property
+    def reason(self) -> List[str]: ...
+    @property
+    def u(self) -> _FloatArray:
+        """(B, m) filtered inputs."""
+    @property
+    def u_nom(self) -> _FloatArray: ...
+    @property
+    def risk(self) -> _FloatArray:
+        """(B, J) R(x) per row and obstacle."""
+    @property
+    def h(self) -> _FloatArray: ...
+    @property
+    def row_value(self) -> _FloatArray: ...
+    @property
+    def var(self) -> _FloatArray: ...
+    @property
+    def condition(self) -> _FloatArray: ...
+    @property
+    def slack(self) -> _FloatArray: ...
+    @property
+    def active(self) -> npt.NDArray[np.bool_]:
+        """(B, J) whether each QP row was active."""
+    @property
+    def max_slack(self) -> _FloatArray: ...
+    @property
+    def delta(self) -> _FloatArray: ...
+    @property
+    def qp_iterations(self) -> npt.NDArray[np.int64]: ...
+    @property
+    def obstacles(self) -> List[str]: ...
+    def to_dict(self) -> Dict[str, Any]: ...
+
+@final
 class SafetyFilter:
     """A safety filter: ``step(x, u_nom)`` → the input closest to ``u_nom`` that
     keeps every obstacle's risk condition (relaxed by slacks when infeasible)."""
@@ -181,9 +226,29 @@ class SafetyFilter:
     ) -> _FloatArray:
         """One step returning only ``u`` (the lean call of a control loop);
         ``last_info`` holds the step's diagnostics."""
+    def step_batch(
+        self,
+        x: _ArrayLike,
+        u_nom: Optional[_ArrayLike] = None,
+        samples: Optional[Any] = None,
+        *,
+        t: Optional[Union[float, _ArrayLike]] = None,
+        threads: Optional[int] = None,
+    ) -> Tuple[_FloatArray, BatchInfo]:
+        """B steps at once: ``x`` (B, n), ``u_nom`` (B, m) (None for the CLF
+        objective), ``samples`` (B, J, N·noise_dim) or a list of B per-row
+        arguments as ``step`` takes them (None: the filter's own draws), ``t`` a
+        scalar or (B,) (None: 0) → ``(U (B, m), BatchInfo)``. Equal bit for bit to
+        ``[f.step(x[i], u_nom[i], samples[i], t=t[i]) for i in range(B)]``, the
+        filter's state afterwards included; a scenario filter solves the rows in
+        parallel on ``threads`` worker copies (default: the cores), a filter over
+        Python callbacks sequentially (they need the GIL)."""
+    @property
+    def counts(self) -> Tuple[int, int]:
+        """(steps that needed the relaxed QP, steps that fell back) so far."""
     @property
     def last_info(self) -> StepInfo:
-        """The diagnostics of the last ``step`` or ``filter`` call."""
+        """The diagnostics of the last ``step``, ``filter`` or ``step_batch`` row."""
     def time_steps(self, x: _ArrayLike, u_nom: Optional[_ArrayLike] = None, n: int = 1000) -> npt.NDArray[np.int64]:
         """``n`` steps timed inside Rust [ns each]."""
     def risk_at(self, x: _ArrayLike, obstacle: int = 0) -> Tuple[float, _FloatArray, _FloatArray]:

@@ -75,8 +75,7 @@ fn solve_row(f: &mut Core, row: &Row<'_>, _wants: RowWants) -> anyhow::Result<Ro
 /// Whether a worker's answer is the loop's: no Clarabel solve (its reused solver
 /// carries history) and no failure.
 fn history_free(f: &Core, handed_before: u64, r: &RowResult) -> bool {
-    f.qp_handed_over() == handed_before
-        && r.out.diagnostics.qp_solver != Some(QpSolver::Clarabel)
+    f.qp_handed_over() == handed_before && r.out.diagnostics.qp_solver != Some(QpSolver::Clarabel)
 }
 
 /// The batch's arguments as arrays.
@@ -145,9 +144,7 @@ fn inputs(
     if let Some(i) = tv.iter().position(|v| !v.is_finite()) {
         return Err(value_error(format!("t[{i}] = {} is not finite", tv[i])));
     }
-    let given = samples
-        .map(|s| given_samples(f, s, b))
-        .transpose()?;
+    let given = samples.map(|s| given_samples(f, s, b)).transpose()?;
     Ok(Inputs {
         b,
         n,
@@ -178,11 +175,7 @@ fn check_size(b: usize, per_row: usize) -> PyResult<()> {
 
 /// The caller's samples: a `(B, J, N·noise_dim)` array, or a sequence of B
 /// per-row arguments of the forms `step` takes.
-fn given_samples(
-    f: &SafetyFilter,
-    s: &Bound<'_, PyAny>,
-    b: usize,
-) -> PyResult<Vec<Vec<Vec<f64>>>> {
+fn given_samples(f: &SafetyFilter, s: &Bound<'_, PyAny>, b: usize) -> PyResult<Vec<Vec<Vec<f64>>>> {
     let is_3d = s
         .getattr("ndim")
         .and_then(|d| d.extract::<usize>())
@@ -198,9 +191,7 @@ fn given_samples(
     let mut rows = Vec::with_capacity(b);
     for i in 0..b {
         let item = s.get_item(i)?;
-        let sets = f
-            .samples_arg(&item)
-            .map_err(|e| row_error(s.py(), i, e))?;
+        let sets = f.samples_arg(&item).map_err(|e| row_error(s.py(), i, e))?;
         if is_3d && sets.len() != f.inner.barriers().len() {
             return Err(value_error(format!(
                 "samples[{i}]: one set per obstacle ({})",
@@ -331,14 +322,15 @@ fn run(
         last_samples = solve_parallel(f, py, threads, &row, &mut results, wants)?;
     }
     let first_missing = results.iter().position(Option::is_none).unwrap_or(b);
-    let (relaxed, fallback) = results[..first_missing]
-        .iter()
-        .flatten()
-        .fold((0, 0), |(r, fb), res| match res.out.diagnostics.status {
-            Some(FilterStatus::Relaxed { .. }) => (r + 1, fb),
-            Some(FilterStatus::Fallback { .. }) => (r, fb + 1),
-            _ => (r, fb),
-        });
+    let (relaxed, fallback) =
+        results[..first_missing]
+            .iter()
+            .flatten()
+            .fold((0, 0), |(r, fb), res| match res.out.diagnostics.status {
+                Some(FilterStatus::Relaxed { .. }) => (r + 1, fb),
+                Some(FilterStatus::Fallback { .. }) => (r, fb + 1),
+                _ => (r, fb),
+            });
     f.inner.add_counts(relaxed, fallback);
     if first_missing == b {
         // Every row from the workers: the filter's samples and last output as
@@ -534,7 +526,11 @@ impl BatchInfo {
         py: Python<'py>,
         f: impl Fn(&FilterOutput) -> &[f64],
     ) -> PyResult<Bound<'py, PyAny>> {
-        let v: Vec<f64> = self.rows.iter().flat_map(|o| f(o).iter().copied()).collect();
+        let v: Vec<f64> = self
+            .rows
+            .iter()
+            .flat_map(|o| f(o).iter().copied())
+            .collect();
         Ok(array2(py, v, self.rows.len(), self.m)?.into_any())
     }
 }

@@ -15,12 +15,12 @@ use drcbf_core::filter::{
 };
 
 use crate::arrays::{array1, array2, check_finite, matrix, vector, vector_of};
+use crate::batch::Workers;
 use crate::callbacks::{Pending, PyBarrier, PyDynamics};
 use crate::errors::{no_panic, value_error, PyResultExt};
 use crate::noise::Noise;
-use crate::risk::measure_of;
-use crate::batch::Workers;
 use crate::pickling::Recipe;
+use crate::risk::measure_of;
 use crate::run::{scenario_of, Overrides};
 use drcbf_core::scenario::Scenario;
 use drcbf_sim::SharedModel;

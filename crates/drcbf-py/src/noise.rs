@@ -183,10 +183,7 @@ impl Noise {
 
     /// Pickling: the law as TOML text (its floats round trip exactly), rebuilt
     /// by `drcbf._restore_noise`.
-    fn __reduce__<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
         let text = toml::to_string(&Pickled {
             law: self.law.clone(),
         })

@@ -100,11 +100,7 @@ pub(crate) fn reduce<'py>(
         }
     }
     let s = f.inner.sampler_state();
-    let rng = (
-        PyBytes::new(py, &s.rng.seed),
-        s.rng.stream,
-        s.rng.word_pos,
-    );
+    let rng = (PyBytes::new(py, &s.rng.seed), s.rng.stream, s.rng.word_pos);
     state.set_item("rng", rng)?;
     let samples: Vec<Bound<'py, PyBytes>> = s
         .samples
@@ -146,8 +142,10 @@ pub(crate) fn restore<'py>(state: &Bound<'py, PyDict>) -> PyResult<Bound<'py, Sa
             let class = py.get_type::<SafetyFilter>();
             let kwargs = item(state, "kwargs")?;
             let kwargs = kwargs.cast::<PyDict>()?;
-            let built =
-                class.call((item(state, "dynamics")?, item(state, "barriers")?), Some(kwargs))?;
+            let built = class.call(
+                (item(state, "dynamics")?, item(state, "barriers")?),
+                Some(kwargs),
+            )?;
             built.cast_into::<SafetyFilter>()?
         }
         other => {

@@ -227,11 +227,23 @@ mod tests {
 
     #[test]
     fn rng_state_round_trips() {
-        let mut a = ModelSampler::new(Noise::Gaussian { mean: 0.0, std: 1.0 }, 7);
+        let mut a = ModelSampler::new(
+            Noise::Gaussian {
+                mean: 0.0,
+                std: 1.0,
+            },
+            7,
+        );
         let mut buf = [0.0; 5];
         a.fill(0, 1, &mut buf).unwrap();
         let state = a.rng_state();
-        let mut b = ModelSampler::new(Noise::Gaussian { mean: 0.0, std: 1.0 }, 99);
+        let mut b = ModelSampler::new(
+            Noise::Gaussian {
+                mean: 0.0,
+                std: 1.0,
+            },
+            99,
+        );
         b.set_rng_state(&state);
         let (mut x, mut y) = ([0.0; 7], [0.0; 7]);
         a.fill(0, 1, &mut x).unwrap();
