@@ -21,6 +21,7 @@ __all__ = [
     "StepInfo",
     "BatchInfo",
     "filter_kinds",
+    "_restore_filter",
     "run",
     "batch",
     "scenario_toml",
@@ -120,7 +121,7 @@ class BatchInfo:
     ``info[i]`` is row i's ``StepInfo``; ``len(info)`` is B."""
 
     def __len__(self) -> int: ...
-    def __getitem__(self, i: int) -> StepInfo: ...
+    def __getitem__(self, i: int, /) -> StepInfo: ...
     @property
     def status(self) -> List[str]:
         """Per row: ``optimal``, ``relaxed``, ``fallback`` or ``unfiltered``."""
@@ -271,6 +272,9 @@ class SafetyFilter:
     def obstacles(self) -> List[str]: ...
     @property
     def input_bounds(self) -> Tuple[_FloatArray, _FloatArray]: ...
+
+def _restore_filter(state: Dict[str, Any]) -> SafetyFilter:
+    """The filter of a pickled state (``SafetyFilter.__reduce__``)."""
 
 def measures() -> List[str]: ...
 def filter_kinds() -> List[str]: ...

@@ -222,9 +222,12 @@ class SafetyFilterVectorWrapper(gymnasium.vector.VectorWrapper):
 
     @staticmethod
     def _declared_dt(env: gymnasium.vector.VectorEnv) -> float:
+        get_attr = getattr(env, "get_attr", None)
+        if get_attr is None:
+            raise ValueError(f"{type(env).__name__} has no get_attr to read the sub-environments' time step: {_DT_HELP}")
         for name in ("dt", "tau"):
             try:
-                values = env.get_attr(name)
+                values = get_attr(name)
             except AttributeError:
                 continue
             values = [float(v) for v in values]
