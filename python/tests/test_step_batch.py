@@ -267,3 +267,21 @@ def test_clarabel_for_every_qp(reuse):
     u_batch, info = b.step_batch(x, u, threads=2)
     assert_same(u_loop, infos, u_batch, info)
     assert_same_state(a, b, states(a, 3, seed=9), nominals(a, 3, seed=9))
+
+
+@pytest.mark.parametrize("sampling", ["per-step", "per-episode"])
+@pytest.mark.parametrize("redo_from", [0, 1, 17, 39])
+@pytest.mark.parametrize("given", [False, True])
+def test_the_sequential_finish_from_any_row(monkeypatch, sampling, redo_from, given):
+    """From the first row a worker cannot answer history-free (a Clarabel solve, a
+    failure), the batch finishes on the filter itself from the sampler state the
+    loop had there; a debug build's test seam forces that from a chosen row."""
+    monkeypatch.setenv("DRCBF_TEST_BATCH_REDO_FROM", str(redo_from))
+    set_ = {"filter.sampling": sampling}
+    a, b = dubins(set=set_, seed=3), dubins(set=set_, seed=3)
+    x, u = states(a, 40, seed=5), nominals(a, 40, seed=5)
+    s = np.random.default_rng(2).normal(0.0, 0.05, (40, len(a.obstacles), a.n_samples)) if given else None
+    u_loop, infos = loop(a, x, u, samples=s)
+    u_batch, info = b.step_batch(x, u, s, threads=2)
+    assert_same(u_loop, infos, u_batch, info)
+    assert_same_state(a, b, states(a, 3, seed=9), nominals(a, 3, seed=9))

@@ -16,8 +16,9 @@
 //! whole batch sequentially on the filter.
 //!
 //! Extension point: what a row yields besides its [`FilterOutput`] goes in
-//! [`RowResult`], asked for by [`RowWants`] and computed in [`solve_row`] (the
-//! one place both the workers and the sequential path call).
+//! [`RowResult`], asked for by [`RowWants`] and computed in [`row_result`] (the
+//! one place both the workers and the sequential path call, right after the
+//! row's step on the filter that took it); `BatchInfo` then stacks it.
 
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -66,9 +67,21 @@ struct Row<'a> {
     samples: Vec<&'a [f64]>,
 }
 
-/// The row's step on `f` with its samples; the extras of `wants` computed after.
-fn solve_row(f: &mut Core, row: &Row<'_>, _wants: RowWants) -> anyhow::Result<RowResult> {
+/// The row's step on `f` with its samples, then its extras ([`row_result`]).
+fn solve_row(f: &mut Core, row: &Row<'_>, wants: RowWants) -> anyhow::Result<RowResult> {
     let out = f.step_with_samples(row.t, row.x, row.u, &row.samples)?;
+    row_result(f, row, wants, out)
+}
+
+/// A row's result from its step's output on `f` (the filter that just stepped,
+/// its workspace still holding the step): where the extras of `wants` are
+/// computed, for the workers and the sequential path alike.
+fn row_result(
+    _f: &mut Core,
+    _row: &Row<'_>,
+    _wants: RowWants,
+    out: FilterOutput,
+) -> anyhow::Result<RowResult> {
     Ok(RowResult { out })
 }
 
@@ -76,6 +89,19 @@ fn solve_row(f: &mut Core, row: &Row<'_>, _wants: RowWants) -> anyhow::Result<Ro
 /// carries history) and no failure.
 fn history_free(f: &Core, handed_before: u64, r: &RowResult) -> bool {
     f.qp_handed_over() == handed_before && r.out.diagnostics.qp_solver != Some(QpSolver::Clarabel)
+}
+
+/// A test seam of debug builds: `DRCBF_TEST_BATCH_REDO_FROM=k` treats the
+/// workers' rows from `k` on as not history-free, so that the tests reach the
+/// sequential finish from a chosen row (release builds: never).
+fn forced_redo_from() -> Option<usize> {
+    if cfg!(debug_assertions) {
+        std::env::var("DRCBF_TEST_BATCH_REDO_FROM")
+            .ok()
+            .and_then(|v| v.parse().ok())
+    } else {
+        None
+    }
 }
 
 /// The batch's arguments as arrays.
@@ -374,11 +400,10 @@ fn run(
         let r = row(i);
         let got = match &inp.given {
             Some(_) => solve_row(&mut f.inner, &r, wants),
-            None => f
-                .inner
-                .step_into(r.t, r.x, r.u, &mut f.out)
-                .map_err(Into::into)
-                .map(|()| RowResult { out: f.out.clone() }),
+            None => match f.inner.step_into(r.t, r.x, r.u, &mut f.out) {
+                Ok(()) => row_result(&mut f.inner, &r, wants, f.out.clone()),
+                Err(e) => Err(e.into()),
+            },
         };
         if let Some(e) = f.pending.take() {
             return Err(row_error(py, i, e));
@@ -458,8 +483,11 @@ fn solve_parallel<'a>(
                         let got = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                             solve_row(filt, &r, wants)
                         }));
+                        let forced = forced_redo_from().is_some_and(|from| w * chunk + k >= from);
                         match got {
-                            Ok(Ok(res)) if history_free(filt, before, &res) => *slot = Some(res),
+                            Ok(Ok(res)) if !forced && history_free(filt, before, &res) => {
+                                *slot = Some(res)
+                            }
                             Ok(_) => break,
                             Err(_) => {
                                 *broken = true;
