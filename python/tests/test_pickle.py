@@ -154,3 +154,46 @@ def test_a_bad_state_is_refused():
         fn({**state, "rng": (b"abc", 0, 0)})
     with pytest.raises(ValueError, match="sampler state"):
         fn({**state, "samples": []})
+
+
+@pytest.mark.parametrize("name", drcbf.SCENARIOS)
+def test_every_scenario_round_trips_and_batches_like_the_loop(name):
+    """Each built-in scenario (MJCF robots included): the pickled filter steps as
+    the original, and a batch of perturbed initial states equals the loop."""
+    f = drcbf.SafetyFilter.from_scenario(name, objective="min-norm")
+    x0 = np.asarray(drcbf.scenario(name)["initial_state"], float)
+    rng = np.random.default_rng(0)
+    x = x0 + rng.normal(0.0, 0.05, (12, f.state_dim))
+    lo, hi = f.input_bounds
+    u = rng.uniform(lo, hi, (12, f.input_dim))
+    f.step(x[0], u[0])
+    g = pickle.loads(pickle.dumps(f))
+    h = pickle.loads(pickle.dumps(f))
+    assert (g.kind, g.obstacles, g.n_samples) == (f.kind, f.obstacles, f.n_samples)
+    ua, ra = run(f, x, u)
+    ub, rb = run(g, x, u)
+    assert np.array_equal(ua, ub) and np.array_equal(ra, rb, equal_nan=True)
+    uc, info = h.step_batch(x, u, threads=2)
+    assert np.array_equal(uc, ua) and np.array_equal(info.risk, ra, equal_nan=True)
+
+
+@pytest.mark.parametrize("file", ["point-mass.toml", "arm.toml", "inverted-pendulum.toml", "corridor.toml"])
+def test_scenario_files_with_mjcf_models_round_trip(file):
+    import pathlib
+
+    tomllib = pytest.importorskip("tomllib")  # Python ≥ 3.11
+
+    path = pathlib.Path(__file__).resolve().parents[2] / "scenarios" / file
+    f = drcbf.SafetyFilter.from_scenario(str(path), objective="min-norm")
+    x0 = np.asarray(tomllib.loads(path.read_text())["initial_state"], float)
+    rng = np.random.default_rng(1)
+    x = x0 + rng.normal(0.0, 0.01, (10, f.state_dim))
+    lo, hi = f.input_bounds
+    u = rng.uniform(lo, hi, (10, f.input_dim))
+    f.step(x[0], u[0])
+    g = pickle.loads(pickle.dumps(f))
+    h = copy.deepcopy(f)
+    ua, ra = run(f, x, u)
+    assert np.array_equal(run(g, x, u)[0], ua)
+    uc, info = h.step_batch(x, u, threads=2)
+    assert np.array_equal(uc, ua) and np.array_equal(info.risk, ra, equal_nan=True)

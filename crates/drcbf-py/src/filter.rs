@@ -436,9 +436,20 @@ impl SafetyFilter {
         ))
     }
 
-    /// `(U, info)` for the B rows of `X` `(B, n)`: exactly the loop
-    /// `[f.step(X[i], U_nom[i], samples[i], t=t[i]) for i in range(B)]`, solved
-    /// in parallel (see `batch`).
+    /// `(U, info)` for B states at once: `x` `(B, n)`, `u_nom` `(B, m)` (None for
+    /// the CLF objective), `samples` a `(B, J, N·noise_dim)` array or a list of B
+    /// per-row arguments as `step` takes them (None: the filter's own draws), `t`
+    /// a scalar or `(B,)` (None: 0). `U` is `(B, m)` float64, `info` a `BatchInfo`.
+    ///
+    /// Equal bit for bit to `[f.step(x[i], u_nom[i], samples[i], t=t[i]) for i in
+    /// range(B)]`, the filter's state afterwards included (sampler position,
+    /// `last_info` = the last row's, `counts`): the rows' samples are drawn in row
+    /// order from the filter's own sampler, then a scenario filter solves the rows
+    /// in parallel with the GIL released on `threads` worker copies (default: the
+    /// cores; the answers do not depend on it). A filter over Python callbacks
+    /// needs the GIL for each callback and runs the batch sequentially. A bad
+    /// array is a ValueError before any step; a failing row raises with `row i`
+    /// in the message (or, for a callback's own exception, in a note).
     #[pyo3(signature = (x, u_nom = None, samples = None, *, t = None, threads = None))]
     fn step_batch<'py>(
         &mut self,
