@@ -273,7 +273,7 @@ pub(crate) fn step_batch<'py>(
     Ok((
         u,
         BatchInfo {
-            rows: results.into_iter().map(|r| r.out).collect(),
+            rows: results,
             m,
             obstacles: f
                 .inner
@@ -516,7 +516,8 @@ fn solve_parallel<'a>(
 /// i's `StepInfo`.
 #[pyclass(module = "drcbf", frozen)]
 pub(crate) struct BatchInfo {
-    rows: Vec<FilterOutput>,
+    /// Each row's result (its step's output, and the extras asked for).
+    rows: Vec<RowResult>,
     m: usize,
     obstacles: Vec<String>,
 }
@@ -531,6 +532,10 @@ fn status_of(o: &FilterOutput) -> &'static str {
 }
 
 impl BatchInfo {
+    fn outs(&self) -> impl Iterator<Item = &FilterOutput> {
+        self.rows.iter().map(|r| &r.out)
+    }
+
     fn per_obstacle<'py>(
         &self,
         py: Python<'py>,
@@ -538,15 +543,14 @@ impl BatchInfo {
     ) -> PyResult<Bound<'py, PyAny>> {
         let j = self.obstacles.len();
         let v: Vec<f64> = self
-            .rows
-            .iter()
+            .outs()
             .flat_map(|o| o.diagnostics.obstacles.iter().map(&f))
             .collect();
         Ok(array2(py, v, self.rows.len(), j)?.into_any())
     }
 
     fn per_row<'py>(&self, py: Python<'py>, f: impl Fn(&FilterOutput) -> f64) -> Bound<'py, PyAny> {
-        array1(py, self.rows.iter().map(f).collect()).into_any()
+        array1(py, self.outs().map(f).collect()).into_any()
     }
 
     fn inputs<'py>(
@@ -554,11 +558,7 @@ impl BatchInfo {
         py: Python<'py>,
         f: impl Fn(&FilterOutput) -> &[f64],
     ) -> PyResult<Bound<'py, PyAny>> {
-        let v: Vec<f64> = self
-            .rows
-            .iter()
-            .flat_map(|o| f(o).iter().copied())
-            .collect();
+        let v: Vec<f64> = self.outs().flat_map(|o| f(o).iter().copied()).collect();
         Ok(array2(py, v, self.rows.len(), self.m)?.into_any())
     }
 }
@@ -578,18 +578,17 @@ impl BatchInfo {
                 "row {i} of a batch of {b}"
             )));
         }
-        Ok(StepInfo::of(self.rows[k as usize].clone()))
+        Ok(StepInfo::of(self.rows[k as usize].out.clone()))
     }
     /// Each row's status: `optimal`, `relaxed`, `fallback` or `unfiltered`.
     #[getter]
     fn status(&self) -> Vec<&'static str> {
-        self.rows.iter().map(status_of).collect()
+        self.outs().map(status_of).collect()
     }
     /// Why each row fell back (empty otherwise).
     #[getter]
     fn reason(&self) -> Vec<String> {
-        self.rows
-            .iter()
+        self.outs()
             .map(|o| match &o.diagnostics.status {
                 Some(FilterStatus::Fallback { reason }) => reason.clone(),
                 _ => String::new(),
@@ -640,8 +639,7 @@ impl BatchInfo {
     #[getter]
     fn active<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let v: Vec<bool> = self
-            .rows
-            .iter()
+            .outs()
             .flat_map(|o| o.diagnostics.obstacles.iter().map(|d| d.active))
             .collect();
         Ok(PyArray1::from_vec(py, v)
@@ -665,8 +663,7 @@ impl BatchInfo {
     #[getter]
     fn qp_iterations<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
         let v: Vec<i64> = self
-            .rows
-            .iter()
+            .outs()
             .map(|o| i64::from(o.diagnostics.qp_iterations))
             .collect();
         PyArray1::from_vec(py, v).into_any()
@@ -699,7 +696,7 @@ impl BatchInfo {
     }
 
     fn __repr__(&self) -> String {
-        let count = |s: &str| self.rows.iter().filter(|o| status_of(o) == s).count();
+        let count = |s: &str| self.outs().filter(|o| status_of(o) == s).count();
         format!(
             "BatchInfo(rows={}, optimal={}, relaxed={}, fallback={}, obstacles={:?})",
             self.rows.len(),
