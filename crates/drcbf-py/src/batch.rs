@@ -309,7 +309,7 @@ fn run(
         rngs.reserve(b);
         drawn.reserve(b * per_row);
         for _ in 0..b {
-            rngs.push(f.inner.sampler_state().rng);
+            rngs.push(f.inner.sampler_rng_state());
             for s in f.inner.draw_step_samples() {
                 drawn.extend_from_slice(s);
             }

@@ -616,6 +616,12 @@ impl SafetyFilter {
         }
     }
 
+    /// The own sampler's stream position alone (what [`SafetyFilter::sampler_state`]
+    /// holds, without copying the samples).
+    pub fn sampler_rng_state(&self) -> RngState {
+        self.own.rng_state()
+    }
+
     /// Restores [`SafetyFilter::sampler_state`]: the next steps draw (or, per
     /// episode, reuse) exactly what they would have from there. Refuses samples
     /// of another shape than this filter's.
