@@ -51,9 +51,11 @@ mod config;
 mod degree;
 mod diagnostics;
 mod layout;
+mod params;
 mod qp;
 mod rows;
 mod sampler;
+mod sensitivity;
 mod solve;
 
 pub use config::{
@@ -63,6 +65,7 @@ pub use config::{
 pub use diagnostics::{FilterOutput, FilterStatus, ObstacleDiagnostics, StepDiagnostics};
 pub use qp::{DenseQp, QpOutcome, QpSolver, QpStats, QpStatus};
 pub use sampler::{EmpiricalSampler, ModelSampler, Sampler, SamplerError};
+pub use sensitivity::{ColumnSource, FilterSensitivity, SensitivityFlags};
 
 use std::time::{Duration, Instant};
 
@@ -113,6 +116,10 @@ pub struct SafetyFilter {
     /// Phase times of the current step (see [`StepDiagnostics::sample_time`]).
     sample_time: Duration,
     gradient_time: Duration,
+    /// What the sensitivity needs of the last step (recorded, never read by a step).
+    last: sensitivity::LastStep,
+    /// The sensitivity's buffers, built by its first call.
+    sens: Option<Box<sensitivity::SensWork>>,
 }
 
 /// The step's model data and scratch, sized at construction.
@@ -353,6 +360,7 @@ impl SafetyFilter {
         u_nom: Option<&[f64]>,
         out: &mut FilterOutput,
     ) -> Result<(), FilterError> {
+        self.last.taken = false;
         self.load_state(x, u_nom)?;
         let diag = &mut out.diagnostics;
         diag.u_nom.clear();
@@ -378,6 +386,7 @@ impl SafetyFilter {
         self.gradient_time = Duration::ZERO;
         if self.kind_rows.is_none() {
             self.unfiltered(x, out);
+            self.record_last(&out.diagnostics);
             return Ok(());
         }
         let t_risk = Instant::now();
@@ -387,6 +396,7 @@ impl SafetyFilter {
         self.observe_risk(x, &mut out.diagnostics);
         let status = self.solve_qp(&mut out.diagnostics);
         self.apply(status, out);
+        self.record_last(&out.diagnostics);
         Ok(())
     }
 
@@ -598,4 +608,70 @@ fn check_finite(samples: &[f64], name: &str) -> Result<(), FilterError> {
 fn copy_into(dst: &mut Vec<f64>, src: &[f64]) {
     dst.clear();
     dst.extend_from_slice(src);
+}
+
+pub use sampler::{RngState, SamplerState};
+
+/// The state of the filter's own sampling, and what a caller replaying a
+/// sequence of steps elsewhere needs (a batch of states solved in parallel, a
+/// filter restored from a snapshot).
+impl SafetyFilter {
+    /// The own sampler's stream position, the current samples and whether they
+    /// are drawn (see [`SamplerState`]).
+    pub fn sampler_state(&self) -> SamplerState {
+        SamplerState {
+            rng: self.own.rng_state(),
+            samples: self.samples.clone(),
+            drawn: self.episode_samples_drawn,
+        }
+    }
+
+    /// The own sampler's stream position alone (what [`SafetyFilter::sampler_state`]
+    /// holds, without copying the samples).
+    pub fn sampler_rng_state(&self) -> RngState {
+        self.own.rng_state()
+    }
+
+    /// Restores [`SafetyFilter::sampler_state`]: the next steps draw (or, per
+    /// episode, reuse) exactly what they would have from there. Refuses samples
+    /// of another shape than this filter's.
+    pub fn set_sampler_state(&mut self, state: &SamplerState) -> Result<(), FilterError> {
+        let shapes_match = state.samples.len() == self.samples.len()
+            && state
+                .samples
+                .iter()
+                .zip(&self.samples)
+                .all(|(a, b)| a.len() == b.len());
+        if !shapes_match {
+            return Err(invalid(
+                "sampler state",
+                state.samples.len(),
+                format!(
+                    "needs one set per obstacle ({}) of N × noise_dim values each",
+                    self.samples.len()
+                ),
+            ));
+        }
+        self.own.set_rng_state(&state.rng);
+        for (buf, given) in self.samples.iter_mut().zip(&state.samples) {
+            buf.copy_from_slice(given);
+        }
+        self.episode_samples_drawn = state.drawn;
+        Ok(())
+    }
+
+    /// Draws the samples the next [`SafetyFilter::step`] would use (fresh every
+    /// step, or once per episode) without stepping, and returns them per
+    /// obstacle: a step on them with [`SafetyFilter::step_with_samples`] equals
+    /// that `step`.
+    pub fn draw_step_samples(&mut self) -> &[Vec<f64>] {
+        self.draw_own_samples();
+        &self.samples
+    }
+
+    /// Adds steps solved elsewhere to [`SafetyFilter::counts`].
+    pub fn add_counts(&mut self, relaxed: u64, fallback: u64) {
+        self.relaxed_count += relaxed;
+        self.fallback_count += fallback;
+    }
 }

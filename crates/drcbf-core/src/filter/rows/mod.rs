@@ -269,6 +269,36 @@ fn eval(cx: &mut RowCx<'_>, w: &[f64]) -> f64 {
     v
 }
 
+/// `∇²φ` of a relative-degree-1 `cbf` or `dr-cbf` row at the current state and
+/// samples into `out` (`∇²h` of the measured barrier, or `∇²R`), for the exact
+/// state derivative of the row ([`super::sensitivity`]): `Some(nonunique)`
+/// (whether the Hessian is one of several, e.g. the uncertain-centre SOCP at a
+/// tie), `None` for the other kinds (no Hessian of their `φ` at hand).
+pub(super) fn row_hessian(
+    kind: FilterKind,
+    cx: &mut RowCx<'_>,
+    out: &mut DMatrix<f64>,
+) -> Result<Option<bool>, FilterError> {
+    match kind {
+        FilterKind::Cbf if cx.degree == 1 => {
+            let d = cx.barrier.noise_dim();
+            let w = match cx.cfg.cbf_measurement {
+                CbfMeasurement::NoiseFree => cx.zero_noise,
+                CbfMeasurement::OneSample => &cx.samples[..d],
+            };
+            eval(cx, w);
+            out.copy_from(&cx.s.eh);
+            Ok(Some(false))
+        }
+        FilterKind::DrCbf => {
+            let est = risk_of_h(cx, true)?;
+            out.copy_from(&cx.s.risk_hess);
+            Ok(Some(est.nonunique))
+        }
+        _ => Ok(None),
+    }
+}
+
 struct Cbf;
 struct DrCbf;
 struct HoDrCbfExact;
