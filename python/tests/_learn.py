@@ -40,7 +40,7 @@ def build(theta=None):
 def dubins2():
     """The filter with the batched, differentiable step. TEMPORARY: through the
     contract shim until SafetyFilter has step_batch; then the real filter."""
-    if hasattr(drcbf.SafetyFilter, "step_batch"):
+    if hasattr(drcbf.SafetyFilter, "parameter_names"):
         return build()
     from _contract_shim import ContractFilter
 

@@ -288,7 +288,7 @@ def test_wrong_shapes_and_dtypes_raise(filt, S):
         jax.jit(layer)(jnp.zeros(2), u)
     # A CLF-objective filter makes its own nominal: no layer over u_nom.
     clf = drcbf.SafetyFilter.from_scenario("dubins")
-    if hasattr(clf, "step_batch"):
+    if hasattr(clf, "parameter_names"):
         with pytest.raises(ValueError, match="min-norm"):
             djax.filter_layer(clf)
     with pytest.raises(TypeError, match="step_batch"):
