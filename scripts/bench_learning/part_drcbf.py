@@ -76,6 +76,30 @@ def main():
     }
     # Which rows the filter changed (active barrier rows): from the one-step API.
     res["active_rows"] = int(sum(any(f.step(x, un, w)[1].active) for x, un, w in zip(X, U, W)))
+    # The VJP against central differences of f.step (h = 1e-6) on the first 100
+    # rows, skipping rows whose active set changes within ±h.
+    h, rels, skipped = 1e-6, [], 0
+    for i in range(100):
+        cols = []
+        same = True
+        act = tuple(f.step(X[i], U[i], W[i])[1].active)
+        for which in ("x", "u"):
+            for k in range(3):
+                e = np.zeros(3)
+                e[k] = h
+                arg = (lambda d: (X[i] + d, U[i])) if which == "x" else (lambda d: (X[i], U[i] + d))
+                up, ip = f.step(*arg(e), W[i])
+                dn, idn = f.step(*arg(-e), W[i])
+                same &= tuple(ip.active) == act == tuple(idn.active)
+                cols.append(V[i] @ (up - dn) / (2 * h))
+        if not same:
+            skipped += 1
+            continue
+        fd = np.array(cols)
+        ex = np.concatenate([gx[i], gu[i]])
+        rels.append(np.max(np.abs(ex - fd)) / max(np.max(np.abs(fd)), 1e-9))
+    res["vjp_vs_central_differences"] = {"rows": len(rels), "skipped": skipped,
+                                         "max_rel": float(max(rels)), "median_rel": float(np.median(rels))}
     try:
         import jax
         import jax.numpy as jnp

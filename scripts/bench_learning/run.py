@@ -136,6 +136,13 @@ def main():
             + ("" if d.get("rows_flagged") is None else f"; rows with sensitivity flags {d['rows_flagged']}")
             + f"; CPU {np.median(d['cpu_s']):.3f} s per batch."
         )
+        fd = d.get("vjp_vs_central_differences")
+        if fd:
+            notes.append(
+                f"drcbf's VJP against central differences of `f.step` (h = 1e-6) on the first {fd['rows'] + fd['skipped']} rows: "
+                f"max relative difference {fd['max_rel']:.1e}, median {fd['median_rel']:.1e}"
+                + (f" ({fd['skipped']} rows skipped: their active set changes within ±h)" if fd["skipped"] else "") + "."
+            )
     if cv:
         notes.append(f"cvxpylayers: CPU {np.median(cv['cpu_s']):.1f} s per batch over {f(cv['median_wall_ns'])} wall (diffcp's thread pool).")
     if q:
