@@ -107,6 +107,18 @@ class StepInfo:
     @property
     def obstacles(self) -> List[str]: ...
     @property
+    def du_dx(self) -> Optional[_FloatArray]:
+        """(m, n) ∂u*/∂x of a ``step(..., jacobians=True)`` (else None)."""
+    @property
+    def du_dunom(self) -> Optional[_FloatArray]:
+        """(m, m) ∂u*/∂u_nom (zero for the CLF objective)."""
+    @property
+    def du_dtheta(self) -> Optional[_FloatArray]:
+        """(m, p) ∂u*/∂θ, θ in the order of ``SafetyFilter.parameter_names``."""
+    @property
+    def sensitivity_flags(self) -> Optional[Dict[str, Any]]:
+        """Degenerate cases and per-column sources of the Jacobians."""
+    @property
     def max_slack(self) -> float: ...
     @property
     def delta(self) -> float: ...
@@ -148,6 +160,18 @@ class BatchInfo:
     @property
     def active(self) -> npt.NDArray[np.bool_]:
         """(B, J) whether each QP row was active."""
+    @property
+    def du_dx(self) -> Optional[_FloatArray]:
+        """(B, m, n) ∂u*/∂x per row (``jacobians=True``; else None)."""
+    @property
+    def du_dunom(self) -> Optional[_FloatArray]:
+        """(B, m, m) ∂u*/∂u_nom per row."""
+    @property
+    def du_dtheta(self) -> Optional[_FloatArray]:
+        """(B, m, p) ∂u*/∂θ per row."""
+    @property
+    def sensitivity_flags(self) -> Optional[List[Dict[str, Any]]]:
+        """Per row, the flags of ``StepInfo.sensitivity_flags``."""
     @property
     def max_slack(self) -> _FloatArray: ...
     @property
@@ -218,10 +242,11 @@ class SafetyFilter:
         *,
         t: float = 0.0,
         weights: bool = False,
+        jacobians: bool = False,
     ) -> Tuple[_FloatArray, StepInfo]:
         """One step at state ``x`` (time ``t`` [s]); ``samples``: your noise
         samples (one set per obstacle, N·noise_dim values) instead of the filter's
-        own draws."""
+        own draws; ``jacobians=True``: ∂u*/∂x, ∂u*/∂u_nom, ∂u*/∂θ on ``info``."""
     def filter(
         self, x: _ArrayLike, u_nom: Optional[_ArrayLike] = None, samples: Optional[Any] = None, *, t: float = 0.0
     ) -> _FloatArray:
@@ -235,6 +260,7 @@ class SafetyFilter:
         *,
         t: Optional[Union[float, _ArrayLike]] = None,
         threads: Optional[int] = None,
+        jacobians: bool = False,
     ) -> Tuple[_FloatArray, BatchInfo]:
         """B steps at once: ``x`` (B, n), ``u_nom`` (B, m) (None for the CLF
         objective), ``samples`` (B, J, N·noise_dim) or a list of B per-row
@@ -244,6 +270,14 @@ class SafetyFilter:
         filter's state afterwards included; a scenario filter solves the rows in
         parallel on ``threads`` worker copies (default: the cores), a filter over
         Python callbacks sequentially (they need the GIL)."""
+    @property
+    def parameter_names(self) -> List[str]:
+        """The parameters θ of ``du_dtheta``, in order (docs/derivatives.md)."""
+    @property
+    def parameters(self) -> _FloatArray:
+        """The current θ, (p,)."""
+    def set_parameters(self, theta: _ArrayLike) -> None:
+        """Sets all of θ; a bad value is a ValueError and changes nothing."""
     @property
     def counts(self) -> Tuple[int, int]:
         """(steps that needed the relaxed QP, steps that fell back) so far."""

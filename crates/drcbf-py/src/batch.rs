@@ -26,7 +26,8 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use drcbf_core::filter::{
-    FilterOutput, FilterStatus, Objective, QpSolver, SafetyFilter as Core, SamplerState,
+    FilterOutput, FilterSensitivity, FilterStatus, Objective, QpSolver, SafetyFilter as Core,
+    SamplerState,
 };
 
 use crate::arrays::{array1, array2, matrix, vector_of};
@@ -47,15 +48,18 @@ pub(crate) struct Workers {
     pool: Option<(usize, rayon::ThreadPool)>,
 }
 
-/// What a batch asks of each row besides its step (none yet; e.g. the
-/// sensitivities ∂u*/∂x, ∂u*/∂u_nom, ∂u*/∂θ of a `jacobians=True`).
+/// What a batch asks of each row besides its step.
 #[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct RowWants {}
+pub(crate) struct RowWants {
+    /// The sensitivities ∂u*/∂x, ∂u*/∂u_nom, ∂u*/∂θ (`jacobians=True`).
+    pub(crate) jacobians: bool,
+}
 
-/// One row's answer: the step's output (and, as [`RowWants`] grows, its extras).
+/// One row's answer: the step's output and the extras [`RowWants`] asked for.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct RowResult {
     pub(crate) out: FilterOutput,
+    pub(crate) sens: Option<Box<FilterSensitivity>>,
 }
 
 /// One row's inputs.
@@ -77,12 +81,17 @@ fn solve_row(f: &mut Core, row: &Row<'_>, wants: RowWants) -> anyhow::Result<Row
 /// its workspace still holding the step): where the extras of `wants` are
 /// computed, for the workers and the sequential path alike.
 fn row_result(
-    _f: &mut Core,
+    f: &mut Core,
     _row: &Row<'_>,
-    _wants: RowWants,
+    wants: RowWants,
     out: FilterOutput,
 ) -> anyhow::Result<RowResult> {
-    Ok(RowResult { out })
+    let sens = if wants.jacobians {
+        Some(Box::new(f.sensitivity()?))
+    } else {
+        None
+    };
+    Ok(RowResult { out, sens })
 }
 
 /// Whether a worker's answer is the loop's: no Clarabel solve (its reused solver
@@ -244,6 +253,7 @@ fn row_error(py: Python<'_>, i: usize, e: PyErr) -> PyErr {
 }
 
 /// `step_batch`: `(U, BatchInfo)`.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn step_batch<'py>(
     f: &mut SafetyFilter,
     py: Python<'py>,
@@ -252,6 +262,7 @@ pub(crate) fn step_batch<'py>(
     samples: Option<&Bound<'py, PyAny>>,
     t: &Bound<'py, PyAny>,
     threads: Option<usize>,
+    wants: RowWants,
 ) -> PyResult<(Bound<'py, PyAny>, BatchInfo)> {
     if let Some(k) = threads {
         if k == 0 || k > MAX_THREADS {
@@ -261,7 +272,6 @@ pub(crate) fn step_batch<'py>(
         }
     }
     let inp = inputs(f, x, u_nom, samples, t)?;
-    let wants = RowWants::default();
     let results = no_panic(|| run(f, py, &inp, threads, wants))?;
     let b = inp.b;
     let m = inp.m;
@@ -275,6 +285,8 @@ pub(crate) fn step_batch<'py>(
         BatchInfo {
             rows: results,
             m,
+            n: inp.n,
+            p: f.inner.parameter_names().len(),
             obstacles: f
                 .inner
                 .barriers()
@@ -447,11 +459,18 @@ fn solve_parallel<'a>(
     let b = results.len();
     let recipe = &f.recipe;
     let workers = &mut f.workers;
+    // The workers answer with the filter's current θ (`set_parameters`).
+    let theta = f.inner.parameters();
     py.detach(|| -> anyhow::Result<()> {
         while workers.filters.len() < threads {
             match recipe.build_core() {
                 Some(core) => workers.filters.push(core?),
                 None => anyhow::bail!("this filter has no recipe for worker copies"),
+            }
+        }
+        for w in workers.filters.iter_mut() {
+            if w.parameters() != theta {
+                w.set_parameters(&theta)?;
             }
         }
         if workers.pool.as_ref().is_none_or(|(k, _)| *k != threads) {
@@ -519,6 +538,9 @@ pub(crate) struct BatchInfo {
     /// Each row's result (its step's output, and the extras asked for).
     rows: Vec<RowResult>,
     m: usize,
+    n: usize,
+    /// Parameters θ (the columns of `du_dtheta`).
+    p: usize,
     obstacles: Vec<String>,
 }
 
@@ -547,6 +569,22 @@ impl BatchInfo {
             .flat_map(|o| o.diagnostics.obstacles.iter().map(&f))
             .collect();
         Ok(array2(py, v, self.rows.len(), j)?.into_any())
+    }
+
+    /// One of the stacked Jacobians (0: x, 1: u_nom, 2: θ); None unless asked.
+    fn jacobian<'py>(&self, py: Python<'py>, which: usize) -> PyResult<Option<Bound<'py, PyAny>>> {
+        let rows: Option<Vec<&FilterSensitivity>> =
+            self.rows.iter().map(|r| r.sens.as_deref()).collect();
+        let cols = [self.n, self.m, self.p][which.min(2)];
+        match rows {
+            Some(rows) if !self.rows.is_empty() => Ok(Some(crate::sensitivity::stacked(
+                py,
+                &rows,
+                which,
+                (self.m, cols),
+            )?)),
+            _ => Ok(None),
+        }
     }
 
     fn per_row<'py>(&self, py: Python<'py>, f: impl Fn(&FilterOutput) -> f64) -> Bound<'py, PyAny> {
@@ -578,7 +616,8 @@ impl BatchInfo {
                 "row {i} of a batch of {b}"
             )));
         }
-        Ok(StepInfo::of(self.rows[k as usize].out.clone()))
+        let r = &self.rows[k as usize];
+        Ok(StepInfo::of(r.out.clone(), r.sens.clone()))
     }
     /// Each row's status: `optimal`, `relaxed`, `fallback` or `unfiltered`.
     #[getter]
@@ -669,6 +708,34 @@ impl BatchInfo {
         PyArray1::from_vec(py, v).into_any()
     }
     /// The obstacles' names (the columns of the per-obstacle arrays).
+    /// `∂u*/∂x` per row, `(B, m, n)` (`jacobians=True`; else None).
+    #[getter]
+    fn du_dx<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.jacobian(py, 0)
+    }
+    /// `∂u*/∂u_nom` per row, `(B, m, m)`.
+    #[getter]
+    fn du_dunom<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.jacobian(py, 1)
+    }
+    /// `∂u*/∂θ` per row, `(B, m, p)`, θ in the order of `SafetyFilter.parameter_names`.
+    #[getter]
+    fn du_dtheta<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.jacobian(py, 2)
+    }
+    /// Each row's sensitivity flags (a list of dicts; None without `jacobians=True`).
+    #[getter]
+    fn sensitivity_flags<'py>(&self, py: Python<'py>) -> PyResult<Option<Vec<Bound<'py, PyDict>>>> {
+        self.rows
+            .iter()
+            .map(|r| {
+                r.sens
+                    .as_deref()
+                    .map(|s| crate::sensitivity::flags(py, s))
+                    .transpose()
+            })
+            .collect::<PyResult<Option<Vec<_>>>>()
+    }
     #[getter]
     fn obstacles(&self) -> Vec<String> {
         self.obstacles.clone()

@@ -132,6 +132,7 @@ fn filter_bad_value(e: &FilterError) -> bool {
         FilterError::InvalidConfig { .. }
             | FilterError::NonFiniteState { .. }
             | FilterError::EmptyInputBounds { .. }
+            | FilterError::InvalidParameter { .. }
     ) || std::error::Error::source(e).is_some_and(|s| s.is::<RiskError>())
 }
 

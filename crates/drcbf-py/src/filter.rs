@@ -10,8 +10,7 @@ use pyo3::types::{PyDict, PyList};
 
 use drcbf_core::barrier::{Barrier, BarrierSpec};
 use drcbf_core::filter::{
-    FilterConfig, FilterKind, FilterOutput, FilterStatus, Gains, Objective, SafetyFilter as Core,
-    SampleRefresh,
+    FilterConfig, FilterKind, FilterOutput, Gains, Objective, SafetyFilter as Core, SampleRefresh,
 };
 
 use crate::arrays::{array1, array2, check_finite, matrix, vector, vector_of};
@@ -22,6 +21,7 @@ use crate::noise::Noise;
 use crate::pickling::Recipe;
 use crate::risk::measure_of;
 use crate::run::{scenario_of, Overrides};
+pub(crate) use crate::step_info::StepInfo;
 use drcbf_core::scenario::Scenario;
 use drcbf_sim::SharedModel;
 
@@ -326,8 +326,12 @@ impl SafetyFilter {
     /// One step: `(u, info)` for state `x` at time `t` (seconds), with the
     /// nominal input `u_nom` (required unless the filter's objective is the CLF)
     /// and, optionally, the caller's noise `samples` instead of the filter's own
-    /// draws. `weights=True` adds the risk weights π per obstacle to `info`.
-    #[pyo3(signature = (x, u_nom = None, samples = None, *, t = 0.0, weights = false))]
+    /// draws. `weights=True` adds the risk weights π per obstacle to `info`;
+    /// `jacobians=True` adds `info.du_dx` `(m, n)`, `info.du_dunom` `(m, m)`,
+    /// `info.du_dtheta` `(m, p)` (θ in the order of `parameter_names`) and
+    /// `info.sensitivity_flags` (docs/derivatives.md).
+    #[pyo3(signature = (x, u_nom = None, samples = None, *, t = 0.0, weights = false, jacobians = false))]
+    #[allow(clippy::too_many_arguments)]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
@@ -336,8 +340,16 @@ impl SafetyFilter {
         samples: Option<&Bound<'py, PyAny>>,
         t: f64,
         weights: bool,
+        jacobians: bool,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, StepInfo)> {
         let x = no_panic(|| self.run_step(x, u_nom, samples, t))?;
+        let sens = if jacobians {
+            let s = no_panic(|| self.inner.sensitivity().py());
+            self.raise_pending()?;
+            Some(Box::new(s?))
+        } else {
+            None
+        };
         let weights = if weights {
             let j = self.inner.barriers().len();
             let mut all = Vec::with_capacity(j);
@@ -352,6 +364,7 @@ impl SafetyFilter {
         let info = StepInfo {
             out: self.out.clone(),
             weights,
+            sens,
         };
         Ok((PyArray1::from_slice(py, &self.out.u), info))
     }
@@ -378,6 +391,7 @@ impl SafetyFilter {
         StepInfo {
             out: self.out.clone(),
             weights: None,
+            sens: None,
         }
     }
 
@@ -450,7 +464,11 @@ impl SafetyFilter {
     /// needs the GIL for each callback and runs the batch sequentially. A bad
     /// array is a ValueError before any step; a failing row raises with `row i`
     /// in the message (or, for a callback's own exception, in a note).
-    #[pyo3(signature = (x, u_nom = None, samples = None, *, t = None, threads = None))]
+    /// `jacobians=True` adds each row's derivatives, stacked: `info.du_dx`
+    /// `(B, m, n)`, `info.du_dunom` `(B, m, m)`, `info.du_dtheta` `(B, m, p)` and
+    /// `info.sensitivity_flags` (a list of B dicts), as `step(..., jacobians=True)`.
+    #[pyo3(signature = (x, u_nom = None, samples = None, *, t = None, threads = None, jacobians = false))]
+    #[allow(clippy::too_many_arguments)]
     fn step_batch<'py>(
         &mut self,
         py: Python<'py>,
@@ -459,9 +477,34 @@ impl SafetyFilter {
         samples: Option<&Bound<'py, PyAny>>,
         t: Option<&Bound<'py, PyAny>>,
         threads: Option<usize>,
+        jacobians: bool,
     ) -> PyResult<(Bound<'py, PyAny>, crate::batch::BatchInfo)> {
         let zero = 0.0f64.into_pyobject(py)?.into_any();
-        crate::batch::step_batch(self, py, x, u_nom, samples, t.unwrap_or(&zero), threads)
+        let wants = crate::batch::RowWants { jacobians };
+        let t = t.unwrap_or(&zero);
+        crate::batch::step_batch(self, py, x, u_nom, samples, t, threads, wants)
+    }
+
+    /// The names of the parameters θ the Jacobians `du_dtheta` differentiate in,
+    /// in their order: `epsilon` (or `lambda`), the gains `k1[o]` (`k2[o]` at
+    /// relative degree 2), each obstacle's geometry (`o.centre.x`, `o.radius`, …),
+    /// the CLF weights, `slack_penalty` (docs/derivatives.md).
+    #[getter]
+    fn parameter_names(&self) -> Vec<String> {
+        self.inner.parameter_names()
+    }
+    /// The current values of θ, `(p,)`.
+    #[getter]
+    fn parameters<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        array1(py, self.inner.parameters())
+    }
+    /// Sets θ (all `p` values, in the order of `parameter_names`); a bad value
+    /// (wrong length, not finite, out of its domain) is a ValueError naming it
+    /// and changes nothing.
+    fn set_parameters(&mut self, theta: &Bound<'_, PyAny>) -> PyResult<()> {
+        let p = self.inner.parameter_names().len();
+        let theta = vector_of(theta, "theta", p)?;
+        no_panic(|| self.inner.set_parameters(&theta).py())
     }
 
     /// Steps that needed the relaxed QP and steps that fell back, so far.
@@ -561,164 +604,6 @@ impl SafetyFilter {
             self.state_dim(),
             self.input_dim(),
             self.relative_degree()
-        )
-    }
-}
-
-/// What one filter step reports; per-obstacle values are numpy arrays in the
-/// order of `SafetyFilter.obstacles`.
-#[pyclass(module = "drcbf", frozen)]
-pub(crate) struct StepInfo {
-    out: FilterOutput,
-    weights: Option<Vec<Vec<f64>>>,
-}
-
-impl StepInfo {
-    /// The report of a step's output (no weights).
-    pub(crate) fn of(out: FilterOutput) -> Self {
-        StepInfo { out, weights: None }
-    }
-
-    fn per_obstacle<'py>(
-        &self,
-        py: Python<'py>,
-        f: impl Fn(&drcbf_core::filter::ObstacleDiagnostics) -> f64,
-    ) -> Bound<'py, PyArray1<f64>> {
-        array1(py, self.out.diagnostics.obstacles.iter().map(f).collect())
-    }
-}
-
-#[pymethods]
-impl StepInfo {
-    /// `optimal` (the hard QP), `relaxed` (slacks on the barrier rows),
-    /// `fallback` (no QP answer: the nominal clamped) or `unfiltered`.
-    #[getter]
-    fn status(&self) -> &'static str {
-        match self.out.diagnostics.status {
-            Some(FilterStatus::Optimal) => "optimal",
-            Some(FilterStatus::Relaxed { .. }) => "relaxed",
-            Some(FilterStatus::Fallback { .. }) => "fallback",
-            Some(FilterStatus::Unfiltered) | None => "unfiltered",
-        }
-    }
-    /// Why the step fell back (empty otherwise).
-    #[getter]
-    fn reason(&self) -> String {
-        match &self.out.diagnostics.status {
-            Some(FilterStatus::Fallback { reason }) => reason.clone(),
-            _ => String::new(),
-        }
-    }
-    /// The filtered input.
-    #[getter]
-    fn u<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array1(py, self.out.u.clone())
-    }
-    /// The nominal input the filter used.
-    #[getter]
-    fn u_nom<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        array1(py, self.out.diagnostics.u_nom.clone())
-    }
-    /// The risk `R(x)` per obstacle on the step's samples (≤ 0: the risk condition holds).
-    #[getter]
-    fn risk<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.per_obstacle(py, |o| o.risk)
-    }
-    /// The noise-free barrier value `h(x, 0)` per obstacle.
-    #[getter]
-    fn h<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.per_obstacle(py, |o| o.h)
-    }
-    /// The value the QP row keeps ≤ 0 where it is not `risk` (NaN otherwise).
-    #[getter]
-    fn row_value<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.per_obstacle(py, |o| o.row_value.unwrap_or(f64::NAN))
-    }
-    /// The VaR η of the risk program where defined (NaN otherwise).
-    #[getter]
-    fn var<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.per_obstacle(py, |o| o.var.unwrap_or(f64::NAN))
-    }
-    /// The barrier condition at the chosen input per obstacle (≤ 0 when kept).
-    #[getter]
-    fn condition<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.per_obstacle(py, |o| o.condition)
-    }
-    /// The slack each row used (0 unless `status` is `relaxed`).
-    #[getter]
-    fn slack<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.per_obstacle(py, |o| o.slack)
-    }
-    /// Whether each row was active (positive dual).
-    #[getter]
-    fn active(&self) -> Vec<bool> {
-        self.out
-            .diagnostics
-            .obstacles
-            .iter()
-            .map(|o| o.active)
-            .collect()
-    }
-    /// The risk weights π per obstacle (`step(..., weights=True)`; else None).
-    #[getter]
-    fn weights<'py>(&self, py: Python<'py>) -> Option<Vec<Bound<'py, PyArray1<f64>>>> {
-        self.weights
-            .as_ref()
-            .map(|w| w.iter().map(|p| array1(py, p.clone())).collect())
-    }
-    /// The obstacles' names.
-    #[getter]
-    fn obstacles(&self) -> Vec<String> {
-        self.out
-            .diagnostics
-            .obstacles
-            .iter()
-            .map(|o| o.name.clone())
-            .collect()
-    }
-    /// The largest slack of a relaxed step (0 otherwise).
-    #[getter]
-    fn max_slack(&self) -> f64 {
-        match self.out.diagnostics.status {
-            Some(FilterStatus::Relaxed { max_slack }) => max_slack,
-            _ => 0.0,
-        }
-    }
-    /// The CLF relaxation δ (0 for the min-norm objective).
-    #[getter]
-    fn delta(&self) -> f64 {
-        self.out.diagnostics.delta
-    }
-    /// QP iterations of the step.
-    #[getter]
-    fn qp_iterations(&self) -> u32 {
-        self.out.diagnostics.qp_iterations
-    }
-
-    /// Everything as a dict (the `--steps` log's per-step fields).
-    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let text =
-            serde_json::to_string(&self.out.diagnostics).map_err(|e| value_error(e.to_string()))?;
-        let d = py.import("json")?.call_method1("loads", (text,))?;
-        if let Some(w) = &self.weights {
-            d.set_item("weights", w.clone())?;
-        }
-        Ok(d)
-    }
-
-    fn __repr__(&self) -> String {
-        let risk: Vec<String> = self
-            .out
-            .diagnostics
-            .obstacles
-            .iter()
-            .map(|o| format!("{:.4}", o.risk))
-            .collect();
-        format!(
-            "StepInfo(status={:?}, risk=[{}], max_slack={})",
-            self.status(),
-            risk.join(", "),
-            self.max_slack()
         )
     }
 }

@@ -17,6 +17,8 @@ mod pickling;
 mod recording;
 mod risk;
 mod run;
+mod sensitivity;
+mod step_info;
 
 use pyo3::prelude::*;
 

@@ -110,6 +110,11 @@ pub(crate) fn reduce<'py>(
     state.set_item("samples", samples)?;
     state.set_item("drawn", s.drawn)?;
     state.set_item("counts", f.inner.counts())?;
+    // θ as `set_parameters` left it (the recipe builds the configured values).
+    state.set_item(
+        "parameters",
+        PyBytes::new(py, &f64_bytes(&f.inner.parameters())),
+    )?;
     let restore = py.import("drcbf")?.getattr("_restore_filter")?;
     Ok((restore, PyTuple::new(py, [state])?))
 }
@@ -173,8 +178,17 @@ pub(crate) fn restore<'py>(state: &Bound<'py, PyDict>) -> PyResult<Bound<'py, Sa
         drawn: item(state, "drawn")?.extract()?,
     };
     let (relaxed, fallback): (u64, u64) = item(state, "counts")?.extract()?;
+    let theta = match state.get_item("parameters")? {
+        Some(b) => Some(bytes_f64(&b.extract::<Vec<u8>>()?, "parameters")?),
+        None => None,
+    };
     let mut f = built.borrow_mut();
     no_panic(|| {
+        if let Some(theta) = &theta {
+            if *theta != f.inner.parameters() {
+                f.inner.set_parameters(theta).py()?;
+            }
+        }
         f.inner.set_sampler_state(&sampler).py()?;
         let (r0, f0) = f.inner.counts();
         f.inner

@@ -14,6 +14,9 @@ const DUAL_TOL: f64 = 1e-9;
 const TIGHT_TOL: f64 = 1e-9;
 /// A pivot below `PIVOT_TOL·max|K|` makes the KKT matrix singular.
 const PIVOT_TOL: f64 = 1e-13;
+/// The proximal weight on curvature-free variables the active rows leave free,
+/// relative to the largest curvature.
+const PROX: f64 = 1e-10;
 
 fn reshape(mat: &mut DMatrix<f64>, r: usize, c: usize) {
     if mat.shape() != (r, c) {
@@ -70,11 +73,26 @@ pub(super) fn run(
     let k = active_set(f, w, sens, nz, nr);
     let dim = nz + k;
     assemble(w, nz, dim);
-    lu_factor(&mut w.kkt[..dim * dim], dim, &mut w.perm[..dim]).map_err(|piv| {
-        FilterError::Sensitivity(format!(
-            "singular KKT matrix (relative pivot {piv:.1e}): the active rows are linearly dependent at this point"
-        ))
-    })?;
+    if lu_factor(&mut w.kkt[..dim * dim], dim, &mut w.perm[..dim]).is_err() {
+        // A direction of the curvature-free variables that no active row fixes:
+        // `cvar-cbc`'s η when (1 − α)N samples exactly are in the tail (any η
+        // between two order statistics is optimal; `u` is unique). A tiny proximal
+        // term on those variables picks the least-change one; `u` moves by
+        // O(PROX) relative.
+        assemble(w, nz, dim);
+        let scale = w.base.pd[..nz].iter().fold(1.0_f64, |a, v| a.max(v.abs()));
+        for c in 0..nz {
+            if w.base.pd[c] == 0.0 && !w.fixed[c] {
+                w.kkt[c * dim + c] = PROX * scale;
+            }
+        }
+        lu_factor(&mut w.kkt[..dim * dim], dim, &mut w.perm[..dim]).map_err(|piv| {
+            FilterError::Sensitivity(format!(
+                "singular KKT matrix (relative pivot {piv:.1e}): the active rows are linearly dependent at this point"
+            ))
+        })?;
+        sens.flags.nonunique_var = true;
+    }
     // Pass 1, the closed forms (they read the workspace at the base point);
     // pass 2, the differenced columns (which move it).
     let x_exact = !sens.differenced_only
