@@ -250,58 +250,84 @@ fn the_sensitivity_does_not_allocate_after_the_first_call() {
 }
 
 #[test]
-fn the_uncertain_centre_ball_is_differenced() {
-    // The SOCP path (Clarabel): its ∇²R, from the program's KKT system, was 1e-4
-    // relative off central differences of u* (which agreed with the differenced QP
-    // data), so its state columns are differenced. Differences of anything the
-    // program returns carry its error (≈ 1e-8) divided by the step, so the
-    // reference here is coarse: central differences of u* at h = 1e-4.
+fn the_uncertain_centre_ball_is_exact() {
+    // The SOCP path (Clarabel). Its ∇²R is exact (`risk_centre_accuracy`: 1.6e-8
+    // off a solver-free reference); its R and ∇R carry the interior-point error
+    // (∇R up to 8.6e-6 relative), which moves with x, so the derivative of u* as
+    // computed differs from the exact one by ~4e-4 at any step h ∈ [1e-5, 1e-3];
+    // the differenced columns (h ≈ 6e-6) see that error too, amplified (up to
+    // 2.6e-2 off differences of u* on other draws). So the state columns are exact
+    // and this check is coarse: central differences of u* at h = 1e-3; the
+    // differenced path is printed for comparison.
     use drcbf_core::barrier::{Barrier, UncertainCentreObstacle};
     use drcbf_core::dynamics::{Unicycle, UnicycleParams};
     use drcbf_core::filter::{ColumnSource, FilterConfig, Gains, SampleRefresh};
-    let cfg = FilterConfig {
-        kind: FilterKind::DrCbf,
-        measure: Measure::WassersteinBall {
-            alpha: 0.9,
-            epsilon: 0.05,
-            support: None,
-        },
-        n_samples: N,
-        sampling: SampleRefresh::PerEpisode,
-        gains: vec![Gains { k1: 1.0, k2: 1.0 }],
-        objective: Objective::MinNorm,
-        ..FilterConfig::default()
-    };
-    let model = Unicycle::new(UnicycleParams::symmetric(2.0, 3.0).unwrap());
-    let o: Box<dyn Barrier> = Box::new(UncertainCentreObstacle::new("c", [1.5, 1.4], 0.5));
-    let mut f = SafetyFilter::new(cfg, Box::new(model), vec![o]).unwrap();
-    let mut rng = Rng(4);
-    let s = vec![(0..2 * N)
-        .map(|_| 0.05 * rng.normal())
-        .collect::<Vec<f64>>()];
-    let (x, un) = ([0.8, 1.3, 0.2], [1.2, 0.1, 0.0]);
-    let sens = sens_at(&mut f, &x, &un, &s);
-    assert!(sens
-        .flags
-        .x_columns
-        .iter()
-        .all(|c| *c == ColumnSource::Central));
-    assert!(
-        sens.du_dx.iter().any(|v| v.abs() > 1e-3),
-        "the row is active"
-    );
-    let mut worst = 0.0_f64;
-    let h = 1e-4;
-    for i in 0..3 {
-        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
-        xp[i] += h;
-        xm[i] -= h;
-        let (up, um) = (u_at(&mut f, &xp, &un, &s), u_at(&mut f, &xm, &un, &s));
-        for k in 0..3 {
-            let fd = (up[k] - um[k]) / (2.0 * h);
-            worst = worst.max((sens.du_dx[(k, i)] - fd).abs() / fd.abs().max(1.0));
+    for eps in [0.02, 0.05] {
+        let cfg = FilterConfig {
+            kind: FilterKind::DrCbf,
+            measure: Measure::WassersteinBall {
+                alpha: 0.9,
+                epsilon: eps,
+                support: None,
+            },
+            n_samples: N,
+            sampling: SampleRefresh::PerEpisode,
+            gains: vec![Gains { k1: 1.0, k2: 1.0 }],
+            objective: Objective::MinNorm,
+            ..FilterConfig::default()
+        };
+        let model = Unicycle::new(UnicycleParams::symmetric(2.0, 3.0).unwrap());
+        let o: Box<dyn Barrier> = Box::new(UncertainCentreObstacle::new("c", [1.5, 1.4], 0.5));
+        let mut f = SafetyFilter::new(cfg, Box::new(model), vec![o]).unwrap();
+        let mut rng = Rng(4);
+        let (mut worst, mut worst_diffed, mut active) = (0.0_f64, 0.0_f64, 0);
+        for _ in 0..10 {
+            let (x, un, _) = draw(Robot::Unicycle, &mut rng, 1);
+            let s = vec![(0..2 * N)
+                .map(|_| 0.05 * rng.normal())
+                .collect::<Vec<f64>>()];
+            let sens = sens_at(&mut f, &x, &un, &s);
+            assert!(
+                sens.flags
+                    .x_columns
+                    .iter()
+                    .all(|c| *c == ColumnSource::Exact),
+                "{:?}",
+                sens.flags.x_columns
+            );
+            if sens.du_dx.iter().all(|v| v.abs() <= 1e-3) {
+                continue; // the row is inactive
+            }
+            active += 1;
+            u_at(&mut f, &x, &un, &s);
+            let mut diffed = FilterSensitivity {
+                differenced_only: true,
+                ..FilterSensitivity::default()
+            };
+            f.sensitivity_into(&mut diffed).unwrap();
+            let h = 1e-3;
+            for i in 0..3 {
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[i] += h;
+                xm[i] -= h;
+                let (up, um) = (u_at(&mut f, &xp, &un, &s), u_at(&mut f, &xm, &un, &s));
+                for k in 0..3 {
+                    let fd = (up[k] - um[k]) / (2.0 * h);
+                    let rel = |v: f64| (v - fd).abs() / fd.abs().max(1.0);
+                    worst = worst.max(rel(sens.du_dx[(k, i)]));
+                    worst_diffed = worst_diffed.max(rel(diffed.du_dx[(k, i)]));
+                }
+            }
         }
+        println!(
+            "uncertain centre (SOCP) ε={eps}, {active} active states: vs fd of u* (h = 1e-3): \
+             exact x columns {worst:.1e}, differenced {worst_diffed:.1e}"
+        );
+        assert!(active >= 5, "{active}");
+        // Measured 1.5e-4 (ε = 0.02) and 4.2e-4 (ε = 0.05).
+        // Measured 7.4e-5 (ε = 0.02) and 4.2e-4 (ε = 0.05): the solver's error in
+        // ∇R moves with x. With ∇R computed without the solver (an experiment),
+        // both paths met differences of u* to 6e-10 / 6e-9 at h = 1e-5.
+        assert!(worst < 2e-3, "{worst:.2e}");
     }
-    println!("uncertain centre (SOCP): differenced x columns vs fd of u* (h = 1e-4) {worst:.1e}");
-    assert!(worst < 1e-4, "{worst:.2e}");
 }

@@ -450,20 +450,9 @@ impl SafetyFilter {
     /// Whether the x columns can be exact: `cbf` (degree 1) or `dr-cbf` on the
     /// closed-form path, a model with exact `∂g/∂x`, an uncapped CLF error.
     fn x_exact_possible(&self) -> bool {
-        // The uncertain-centre ball's ∇²R comes from its SOCP (Clarabel): measured
-        // 1e-4 relative off the differences of u*, so those rows are differenced.
-        let socp = matches!(
-            self.cfg.measure,
-            crate::risk::Measure::WassersteinBall { .. }
-        ) && self.barriers.iter().any(|b| {
-            matches!(
-                b.noise_entry(self.ws.x.as_slice()),
-                crate::barrier::NoiseEntry::UncertainCentre { .. }
-            )
-        });
         let kind_ok = match self.cfg.kind {
             FilterKind::Cbf => self.degree == 1,
-            FilterKind::DrCbf => self.cfg.path == EvalPath::ClosedForm && !socp,
+            FilterKind::DrCbf => self.cfg.path == EvalPath::ClosedForm,
             _ => false,
         };
         let clf_ok = match &self.cfg.objective {
