@@ -113,3 +113,32 @@ def test_a_python_robot_goes_around_a_box():
     assert nearest >= 0.1 - 2e-3, nearest
     with pytest.raises(ValueError, match="radius"):
         drcbf.SafetyFilter(PlanarDoubleIntegrator(), [Box("b", [1.0, 0.0], [0.2, 0.2])], kind="cbf")
+
+
+class Integrator1D:
+    """ẋ = u on the line: a one-entry state."""
+
+    state_dim = 1
+    input_dim = 1
+    input_bounds = (np.array([-2.0]), np.array([2.0]))
+
+    def f(self, x):
+        return np.zeros(1)
+
+    def g(self, x):
+        return np.ones((1, 1))
+
+    def jac_f(self, x):
+        return np.zeros((1, 1))
+
+
+@pytest.mark.parametrize("measure", ["wasserstein-ball", "cvar", "gaussian"])
+def test_a_one_entry_state_under_every_measure(measure):
+    # The ball's support terms once read a second state entry that a 1-D state
+    # does not have (a panic); the bound keeps x ≤ 1 under each measure.
+    f = drcbf.SafetyFilter(
+        Integrator1D(), [StateBound("wall", 0, max=1.0)], kind="dr-cbf", measure=measure, epsilon=0.05
+    )
+    u, info = f.step(np.array([0.9]), np.array([2.0]))
+    assert np.isfinite(info.risk).all() and info.status == "optimal"
+    assert u[0] < 2.0 and info.condition[0] <= 1e-9

@@ -412,14 +412,16 @@ fn add_support_terms(cx: &mut RowCx<'_>, want_hess: bool) {
     };
     let zero = cx.zero_noise;
     eval(cx, zero);
-    let (ds, d2s, [p0, p1]) = match entry {
+    // The spread σ's derivatives sit at the position's entries (scaled noise
+    // only: for the other entries σ is constant, and the state may have one entry).
+    let scaled = match entry {
         NoiseEntry::Scaled {
             dsigma,
             d2sigma,
             position,
             ..
-        } => (dsigma, d2sigma, position),
-        _ => ([0.0; 2], [0.0; 4], [0, 1]),
+        } => Some((dsigma, d2sigma, position)),
+        _ => None,
     };
     let w_h0 = d_hi + d_lo;
     let w_sigma = d_hi * hi + d_lo * lo + d_radius * eps + c_lambda;
@@ -431,16 +433,20 @@ fn add_support_terms(cx: &mut RowCx<'_>, want_hess: bool) {
         ..
     } = &mut *cx.s;
     risk_grad.axpy(w_h0, eg, 1.0);
-    risk_grad[p0] += w_sigma * ds[0];
-    risk_grad[p1] += w_sigma * ds[1];
+    if let Some((ds, _, [p0, p1])) = scaled {
+        risk_grad[p0] += w_sigma * ds[0];
+        risk_grad[p1] += w_sigma * ds[1];
+    }
     if want_hess {
         for (h, e) in risk_hess.iter_mut().zip(eh.iter()) {
             *h += e * w_h0;
         }
-        risk_hess[(p0, p0)] += w_sigma * d2s[0];
-        risk_hess[(p0, p1)] += w_sigma * d2s[1];
-        risk_hess[(p1, p0)] += w_sigma * d2s[2];
-        risk_hess[(p1, p1)] += w_sigma * d2s[3];
+        if let Some((_, d2s, [p0, p1])) = scaled {
+            risk_hess[(p0, p0)] += w_sigma * d2s[0];
+            risk_hess[(p0, p1)] += w_sigma * d2s[1];
+            risk_hess[(p1, p0)] += w_sigma * d2s[2];
+            risk_hess[(p1, p1)] += w_sigma * d2s[3];
+        }
     }
 }
 
