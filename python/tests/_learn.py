@@ -38,13 +38,8 @@ def build(theta=None):
 
 
 def dubins2():
-    """The filter with the batched, differentiable step. TEMPORARY: through the
-    contract shim until SafetyFilter has step_batch; then the real filter."""
-    if hasattr(drcbf.SafetyFilter, "parameter_names"):
-        return build()
-    from _contract_shim import ContractFilter
-
-    return ContractFilter(build, [0.01, 4.0, 4.0], ["epsilon", "k1[obstacle_0]", "k1[obstacle_1]"])
+    """The filter the layer tests differentiate through."""
+    return build()
 
 
 def samples_of(f):

@@ -22,6 +22,7 @@ import sys
 
 import numpy as np
 
+sys.dont_write_bytecode = True  # no __pycache__ in scripts/
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import common as C  # noqa: E402
 
@@ -53,10 +54,11 @@ def main():
     forward_backward()
     (u, gx, gu, info), walls, cpus = C.timed(forward_backward, repeats)
     _, fwalls, _ = C.timed(forward, repeats)
-    flags = getattr(info, "sensitivity_flags", None)
-    flagged = None
-    if flags is not None:
-        flagged = int(sum(1 for fl in flags if (fl if not isinstance(fl, np.ndarray) else fl.any())))
+    flags = info.sensitivity_flags or []
+    # Rows per degenerate case of the Jacobians (docs/derivatives.md).
+    flagged = {key: int(sum(1 for fl in flags if fl.get(key))) for key in
+               ("weakly_active_rows", "relaxed", "fallback", "box_active", "nonunique_var", "unfiltered")}
+    sources = sorted({str(c) for fl in flags for c in fl.get("x_columns", [])})
     status = getattr(info, "status", None)
     res = {
         "side": "drcbf",
@@ -68,6 +70,7 @@ def main():
         "forward_median_wall_ns": float(np.median(fwalls)),
         "finite": bool(np.isfinite(u).all() and np.isfinite(gx).all()),
         "rows_flagged": flagged,
+        "x_column_sources": sources,
         "status_counts": None if status is None else {str(k): int(v) for k, v in zip(*np.unique(np.asarray(status), return_counts=True))},
         "active_rows": None,
         "versions": {"drcbf": md.version("drcbf"), "numpy": md.version("numpy")},

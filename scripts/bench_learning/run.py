@@ -17,6 +17,7 @@ import sys
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.dont_write_bytecode = True  # no __pycache__ in scripts/
 sys.path.insert(0, HERE)
 import common as C  # noqa: E402
 
@@ -133,7 +134,9 @@ def main():
         notes.append(
             f"drcbf: forward alone {f(d['forward_median_wall_ns'])} per batch; rows with an active barrier row "
             f"{d['active_rows']} of {B}"
-            + ("" if d.get("rows_flagged") is None else f"; rows with sensitivity flags {d['rows_flagged']}")
+            + ("" if not d.get("rows_flagged") else "; rows per sensitivity flag: "
+               + ", ".join(f"{k} {v}" for k, v in d["rows_flagged"].items()))
+            + ("" if not d.get("x_column_sources") else f"; ∂u*/∂x columns: {', '.join(d['x_column_sources'])}")
             + f"; CPU {np.median(d['cpu_s']):.3f} s per batch."
         )
         fd = d.get("vjp_vs_central_differences")
