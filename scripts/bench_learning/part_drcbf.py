@@ -30,10 +30,12 @@ import drcbf  # noqa: E402
 
 
 def debug_assertions(path):
-    """Whether the extension was compiled with debug assertions (a dev-profile
-    build): its symbol table then names core's `precondition_check`s."""
+    """Whether drcbf-core was compiled with debug assertions (a dev-profile build):
+    the message of its `debug_assert!` in filter/qp.rs (`set_a`) is then in the
+    binary. (Core's `precondition_check` symbols, which scripts/bench-python looks
+    for, are also in the release wheel: its opt-level-0 dependencies emit them.)"""
     with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
-        return mm.find(b"precondition_check") != -1
+        return mm.find(b"is outside the pattern") != -1
 
 
 def main():
