@@ -10,32 +10,37 @@ import pytest
 import drcbf
 
 
-def _filter(kind="dr-cbf"):
-    # dubins with the Wasserstein ball (its own measure, `worst`, has no ε).
-    ball = ['filter.measure="wasserstein-ball"', "filter.epsilon=0.05"]
+def _filter(kind="dr-cbf", scenario="dubins", measure="wasserstein-ball"):
+    # With a measure that has an ε (dubins' own, `worst`, has none); cbf has none.
+    ball = [f'filter.measure="{measure}"', "filter.epsilon=0.05"]
     return drcbf.SafetyFilter.from_scenario(
-        "dubins", kind=kind, objective="min-norm", set=None if kind == "cbf" else ball
+        scenario, kind=kind, objective="min-norm", set=None if kind == "cbf" else ball
     )
 
 
-def _active_states(f, rng, want=6, tries=400):
-    """States near dubins' obstacle where its row is active and the QP optimal,
-    with a nominal input that drives into the obstacle."""
+def _active_states(f, rng, want=6, tries=3000):
+    """States near an obstacle where a barrier row is active and the QP optimal:
+    the position beside an obstacle's disc, the rest of the state and the
+    nominal drawn at random (for the wheeled robots the nominal drives at it)."""
     n, m = f.state_dim, f.input_dim
-    names = f.parameter_names
-    c = np.array([f.parameters[names.index(f"{f.obstacles[0]}.centre.{a}")] for a in "xy"])
-    r = f.parameters[names.index(f"{f.obstacles[0]}.radius")]
+    names, theta = f.parameter_names, f.parameters
+    discs = [
+        (np.array([theta[names.index(f"{o}.centre.{a}")] for a in "xy"]), theta[names.index(f"{o}.radius")])
+        for o in f.obstacles
+    ]
     f.step(np.zeros(n), np.zeros(m))
     samples = np.stack([f.samples(j) for j in range(len(f.obstacles))])
     lo, hi = f.input_bounds
     found = []
     for _ in range(tries):
+        c, r = discs[rng.integers(len(discs))]
         a = rng.uniform(-np.pi, np.pi)
         x = np.zeros(n)
         x[:2] = c + rng.uniform(1.1, 1.6) * r * np.array([np.cos(a), np.sin(a)])
         x[2:] = rng.uniform(-1.0, 1.0, n - 2)
-        u = rng.uniform(0.3 * lo, 0.3 * hi)
-        u[:2] = -rng.uniform(0.5, 1.0) * hi[:2] * np.array([np.cos(a), np.sin(a)])
+        u = rng.uniform(lo, hi)
+        if n == 3:
+            u[:2] = -rng.uniform(0.5, 1.0) * hi[:2] * np.array([np.cos(a), np.sin(a)])
         try:
             _, info = f.step(x, u, samples)
         except ValueError:
@@ -69,9 +74,27 @@ def _check_columns(jac, fun, v, worst, h0=1e-6):
     return checked
 
 
-@pytest.mark.parametrize("kind", ["cbf", "dr-cbf", "cvar-cbc"])
-def test_step_jacobians_match_finite_differences(kind):
-    f = _filter(kind)
+COMBOS = [
+    ("dubins", "cbf", None),
+    ("dubins", "dr-cbf", "wasserstein-ball"),
+    ("dubins", "dr-cbf", "cvar"),
+    ("dubins", "dr-cbf", "gaussian"),
+    ("dubins", "cvar-cbc", "wasserstein-ball"),
+    ("diffdrive", "cbf", None),
+    ("diffdrive", "dr-cbf", "wasserstein-ball"),
+    ("diffdrive", "cvar-cbc", "cvar"),
+    ("quadcopter", "cbf", None),
+    ("quadcopter", "ho-dr-cbf", "wasserstein-ball"),
+    ("quadcopter", "ho-dr-cbf-approx", "cvar"),
+    ("quadcopter", "cvar-cbc", "wasserstein-ball"),
+]
+
+
+@pytest.mark.parametrize("scenario,kind,measure", COMBOS)
+def test_step_jacobians_match_finite_differences(scenario, kind, measure):
+    """Every column of the three Jacobians against central differences of u* on
+    the built-in robots (MJCF models: their x columns are differenced data)."""
+    f = _filter(kind, scenario, measure or "worst")
     rng = np.random.default_rng(3)
     states, samples = _active_states(f, rng)
     assert len(states) >= 4, f"only {len(states)} active states found"
@@ -99,7 +122,7 @@ def test_step_jacobians_match_finite_differences(kind):
         checked += _check_columns(info.du_dunom, u_of_unom, u, worst)
         checked += _check_columns(info.du_dtheta, u_of_theta, theta0, worst)
     assert checked >= 20, checked
-    print(f"{kind}: {checked} columns, worst relative error {max(worst):.2e}")
+    print(f"{scenario} {kind} {measure}: {checked} columns, worst relative error {max(worst):.2e}")
     assert max(worst) <= 1e-6
 
 
