@@ -243,6 +243,7 @@ class SafetyFilter:
         t: float = 0.0,
         weights: bool = False,
         jacobians: bool = False,
+        theta: bool = True,
     ) -> Tuple[_FloatArray, StepInfo]:
         """One step at state ``x`` (time ``t`` [s]); ``samples``: your noise
         samples (one set per obstacle, N·noise_dim values) instead of the filter's
@@ -261,6 +262,7 @@ class SafetyFilter:
         t: Optional[Union[float, _ArrayLike]] = None,
         threads: Optional[int] = None,
         jacobians: bool = False,
+        theta: bool = True,
     ) -> Tuple[_FloatArray, BatchInfo]:
         """B steps at once: ``x`` (B, n), ``u_nom`` (B, m) (None for the CLF
         objective), ``samples`` (B, J, N·noise_dim) or a list of B per-row

@@ -222,3 +222,16 @@ def test_no_step_yet_is_an_error():
     # step is a failing one, which raises its own error first.
     with pytest.raises(ValueError):
         g.step(np.array([np.nan, 0.0, 0.0]), np.zeros(3), jacobians=True)
+
+
+def test_theta_false_skips_only_du_dtheta():
+    f = _filter("dr-cbf")
+    states, samples = _active_states(f, np.random.default_rng(3), want=3)
+    x = np.stack([s[0] for s in states])
+    u = np.stack([s[1] for s in states])
+    _, full = f.step_batch(x, u, samples=np.stack([samples] * len(x)), jacobians=True)
+    _, lean = f.step_batch(x, u, samples=np.stack([samples] * len(x)), jacobians=True, theta=False)
+    assert lean.du_dtheta is None and full.du_dtheta is not None
+    assert np.array_equal(lean.du_dx, full.du_dx) and np.array_equal(lean.du_dunom, full.du_dunom)
+    _, one = f.step(x[0], u[0], samples, jacobians=True, theta=False)
+    assert one.du_dtheta is None and np.array_equal(one.du_dx, full.du_dx[0])

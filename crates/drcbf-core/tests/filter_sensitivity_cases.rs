@@ -331,3 +331,23 @@ fn the_uncertain_centre_ball_is_exact() {
         assert!(worst < 2e-3, "{worst:.2e}");
     }
 }
+
+#[test]
+fn skipping_theta_leaves_the_other_columns_bit_for_bit() {
+    // `skip_theta` is a request for the cheaper x and u_nom columns only: they must
+    // equal those of the full sensitivity exactly, and du_dtheta has no columns.
+    for kind in [FilterKind::None, FilterKind::Cbf, FilterKind::DrCbf] {
+        let mut f = one_obstacle(kind, Measure::Cvar { alpha: 0.9 });
+        let (x, un) = ([0.9, 1.3, 0.2], [1.0, 0.3, 0.0]);
+        let full = sens_at(&mut f, &x, &un, &zeros());
+        let mut lean = FilterSensitivity {
+            skip_theta: true,
+            ..FilterSensitivity::default()
+        };
+        f.sensitivity_into(&mut lean).unwrap();
+        assert_eq!(lean.du_dx, full.du_dx, "{kind:?}");
+        assert_eq!(lean.du_dunom, full.du_dunom, "{kind:?}");
+        assert_eq!(lean.du_dtheta.shape(), (3, 0), "{kind:?}");
+        assert!(full.du_dtheta.ncols() > 0);
+    }
+}

@@ -53,6 +53,8 @@ pub(crate) struct Workers {
 pub(crate) struct RowWants {
     /// The sensitivities ∂u*/∂x, ∂u*/∂u_nom, ∂u*/∂θ (`jacobians=True`).
     pub(crate) jacobians: bool,
+    /// With them, ∂u*/∂θ too (`theta=True`).
+    pub(crate) theta: bool,
 }
 
 /// One row's answer: the step's output and the extras [`RowWants`] asked for.
@@ -87,7 +89,12 @@ fn row_result(
     out: FilterOutput,
 ) -> anyhow::Result<RowResult> {
     let sens = if wants.jacobians {
-        Some(Box::new(f.sensitivity()?))
+        let mut s = Box::new(FilterSensitivity {
+            skip_theta: !wants.theta,
+            ..FilterSensitivity::default()
+        });
+        f.sensitivity_into(&mut s)?;
+        Some(s)
     } else {
         None
     };
@@ -577,6 +584,7 @@ impl BatchInfo {
             self.rows.iter().map(|r| r.sens.as_deref()).collect();
         let cols = [self.n, self.m, self.p][which.min(2)];
         match rows {
+            Some(rows) if which == 2 && rows.iter().any(|s| s.skip_theta) => Ok(None),
             Some(rows) if !self.rows.is_empty() => Ok(Some(crate::sensitivity::stacked(
                 py,
                 &rows,

@@ -10,7 +10,8 @@ use pyo3::types::{PyDict, PyList};
 
 use drcbf_core::barrier::{Barrier, BarrierSpec};
 use drcbf_core::filter::{
-    FilterConfig, FilterKind, FilterOutput, Gains, Objective, SafetyFilter as Core, SampleRefresh,
+    FilterConfig, FilterKind, FilterOutput, FilterSensitivity, Gains, Objective,
+    SafetyFilter as Core, SampleRefresh,
 };
 
 use crate::arrays::{array1, array2, check_finite, matrix, vector, vector_of};
@@ -329,8 +330,9 @@ impl SafetyFilter {
     /// draws. `weights=True` adds the risk weights π per obstacle to `info`;
     /// `jacobians=True` adds `info.du_dx` `(m, n)`, `info.du_dunom` `(m, m)`,
     /// `info.du_dtheta` `(m, p)` (θ in the order of `parameter_names`) and
-    /// `info.sensitivity_flags` (docs/derivatives.md).
-    #[pyo3(signature = (x, u_nom = None, samples = None, *, t = 0.0, weights = false, jacobians = false))]
+    /// `info.sensitivity_flags` (docs/derivatives.md); `theta=False` skips
+    /// `du_dtheta` (None), which is cheaper.
+    #[pyo3(signature = (x, u_nom = None, samples = None, *, t = 0.0, weights = false, jacobians = false, theta = true))]
     #[allow(clippy::too_many_arguments)]
     fn step<'py>(
         &mut self,
@@ -341,10 +343,15 @@ impl SafetyFilter {
         t: f64,
         weights: bool,
         jacobians: bool,
+        theta: bool,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, StepInfo)> {
         let x = no_panic(|| self.run_step(x, u_nom, samples, t))?;
         let sens = if jacobians {
-            let s = no_panic(|| self.inner.sensitivity().py());
+            let mut s = FilterSensitivity {
+                skip_theta: !theta,
+                ..FilterSensitivity::default()
+            };
+            let s = no_panic(|| self.inner.sensitivity_into(&mut s).py().map(|()| s));
             self.raise_pending()?;
             Some(Box::new(s?))
         } else {
@@ -466,8 +473,9 @@ impl SafetyFilter {
     /// in the message (or, for a callback's own exception, in a note).
     /// `jacobians=True` adds each row's derivatives, stacked: `info.du_dx`
     /// `(B, m, n)`, `info.du_dunom` `(B, m, m)`, `info.du_dtheta` `(B, m, p)` and
-    /// `info.sensitivity_flags` (a list of B dicts), as `step(..., jacobians=True)`.
-    #[pyo3(signature = (x, u_nom = None, samples = None, *, t = None, threads = None, jacobians = false))]
+    /// `info.sensitivity_flags` (a list of B dicts), as `step(..., jacobians=True)`;
+    /// `theta=False` skips `du_dtheta`.
+    #[pyo3(signature = (x, u_nom = None, samples = None, *, t = None, threads = None, jacobians = false, theta = true))]
     #[allow(clippy::too_many_arguments)]
     fn step_batch<'py>(
         &mut self,
@@ -478,9 +486,10 @@ impl SafetyFilter {
         t: Option<&Bound<'py, PyAny>>,
         threads: Option<usize>,
         jacobians: bool,
+        theta: bool,
     ) -> PyResult<(Bound<'py, PyAny>, crate::batch::BatchInfo)> {
         let zero = 0.0f64.into_pyobject(py)?.into_any();
-        let wants = crate::batch::RowWants { jacobians };
+        let wants = crate::batch::RowWants { jacobians, theta };
         let t = t.unwrap_or(&zero);
         crate::batch::step_batch(self, py, x, u_nom, samples, t, threads, wants)
     }

@@ -31,6 +31,7 @@ impl StepInfo {
 
     fn jacobian<'py>(&self, py: Python<'py>, which: usize) -> PyResult<Option<Bound<'py, PyAny>>> {
         match self.sens.as_deref() {
+            Some(s) if which == 2 && s.skip_theta => Ok(None),
             Some(s) => {
                 let [a, b, c] = crate::sensitivity::arrays(py, s)?;
                 Ok(Some(match which {

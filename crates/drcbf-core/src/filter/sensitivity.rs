@@ -83,6 +83,10 @@ pub struct FilterSensitivity {
     /// even where a closed form exists (to check the exact path against the
     /// differenced one). `false` by default.
     pub differenced_only: bool,
+    /// A request: skip the θ columns (`du_dtheta` is then `m × 0`), for callers
+    /// that differentiate in `x` and `u_nom` only (the θ columns without a closed
+    /// form cost two row evaluations each). `false` by default.
+    pub skip_theta: bool,
 }
 
 impl Default for FilterSensitivity {
@@ -93,6 +97,7 @@ impl Default for FilterSensitivity {
             du_dtheta: DMatrix::zeros(0, 0),
             flags: SensitivityFlags::default(),
             differenced_only: false,
+            skip_theta: false,
         }
     }
 }

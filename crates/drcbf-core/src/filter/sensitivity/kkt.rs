@@ -38,7 +38,7 @@ pub(super) fn run(
     w.x0.copy_from_slice(&f.last.x);
     w.un0.copy_from_slice(&f.last.u_nom);
     f.theta_slots(&mut w.slots);
-    let p = w.slots.len();
+    let p = if sens.skip_theta { 0 } else { w.slots.len() };
     reshape(&mut sens.du_dx, m, n);
     reshape(&mut sens.du_dunom, m, m);
     reshape(&mut sens.du_dtheta, m, p);
@@ -307,7 +307,7 @@ fn nominal(
         let src = nominal_column(f, w, Dir::X(i), w.x0[i], &mut sens.du_dx, i)?;
         sens.flags.x_columns[i] = if clf { ColumnSource::Central } else { src };
     }
-    if clf {
+    if clf && !sens.skip_theta {
         for t in 0..w.slots.len() {
             if matches!(w.slots[t], Slot::Qu(_) | Slot::QDelta | Slot::Rate) {
                 let v0 = f.theta_get(w.slots[t]);
