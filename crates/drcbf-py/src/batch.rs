@@ -32,21 +32,14 @@ use drcbf_core::filter::{
 
 use crate::arrays::{array1, array2, matrix, vector_of};
 use crate::errors::{no_panic, value_error, PyResultExt};
-use crate::filter::{SafetyFilter, StepInfo};
+use crate::handle::SafetyFilter;
+use crate::step_info::StepInfo;
 
 /// The most sample values one batch may hold (1 GiB of floats), and the most rows.
 const MAX_SAMPLE_VALUES: usize = 1 << 27;
 const MAX_ROWS: usize = 10_000_000;
 /// The most worker threads a batch may ask for.
 const MAX_THREADS: usize = 256;
-
-/// `step_batch`'s worker copies of the filter and their thread pool (built on
-/// first use, kept on the filter).
-#[derive(Default)]
-pub(crate) struct Workers {
-    filters: Vec<Core>,
-    pool: Option<(usize, rayon::ThreadPool)>,
-}
 
 /// What a batch asks of each row besides its step.
 #[derive(Debug, Clone, Copy, Default)]

@@ -11,48 +11,16 @@
 //! filter's `last_info` is empty until its first step.
 
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
+use pyo3::types::{PyBytes, PyDict, PyTuple};
 
-use drcbf_core::filter::{FilterKind, FilterOutput, RngState, SafetyFilter as Core, SamplerState};
+use drcbf_core::filter::{FilterOutput, RngState, SamplerState};
 use drcbf_core::scenario::Scenario;
-use drcbf_sim::SharedModel;
 
 use crate::errors::{no_panic, value_error, PyResultExt};
-use crate::filter::{kind_of, SafetyFilter};
+use crate::handle::{kind_of, Recipe, SafetyFilter};
 
 /// The pickled state's format (bumped when its keys change).
 const FORMAT: u32 = 1;
-
-/// What a filter was built from: enough to build it again (for pickling and for
-/// the worker copies of `step_batch`).
-pub(crate) enum Recipe {
-    /// `SafetyFilter.from_scenario`: the resolved scenario, the kind, and the
-    /// loaded model (shared by the worker copies).
-    Scenario {
-        scn: Box<Scenario>,
-        kind: FilterKind,
-        shared: SharedModel,
-    },
-    /// `SafetyFilter(dynamics, barriers, **kwargs)`.
-    Custom {
-        dynamics: Py<PyAny>,
-        barriers: Py<PyList>,
-        kwargs: Py<PyDict>,
-    },
-}
-
-impl Recipe {
-    /// A fresh core filter of this recipe (`None` for the caller's Python
-    /// objects: those run under the GIL, on the filter itself).
-    pub(crate) fn build_core(&self) -> Option<anyhow::Result<Core>> {
-        match self {
-            Recipe::Scenario { scn, kind, shared } => Some(
-                drcbf_sim::episode::build_filter(scn, *kind, shared, scn.seed).map_err(Into::into),
-            ),
-            Recipe::Custom { .. } => None,
-        }
-    }
-}
 
 fn f64_bytes(v: &[f64]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
