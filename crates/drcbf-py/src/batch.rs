@@ -32,7 +32,8 @@ use drcbf_core::filter::{
 
 use crate::arrays::{array1, array2, matrix, vector_of};
 use crate::errors::{no_panic, value_error, PyResultExt};
-use crate::filter::{SafetyFilter, StepInfo};
+use crate::handle::SafetyFilter;
+use crate::step_info::StepInfo;
 
 /// The most sample values one batch may hold (1 GiB of floats), and the most rows.
 const MAX_SAMPLE_VALUES: usize = 1 << 27;
@@ -40,19 +41,13 @@ const MAX_ROWS: usize = 10_000_000;
 /// The most worker threads a batch may ask for.
 const MAX_THREADS: usize = 256;
 
-/// `step_batch`'s worker copies of the filter and their thread pool (built on
-/// first use, kept on the filter).
-#[derive(Default)]
-pub(crate) struct Workers {
-    filters: Vec<Core>,
-    pool: Option<(usize, rayon::ThreadPool)>,
-}
-
 /// What a batch asks of each row besides its step.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct RowWants {
     /// The sensitivities ∂u*/∂x, ∂u*/∂u_nom, ∂u*/∂θ (`jacobians=True`).
     pub(crate) jacobians: bool,
+    /// With them, ∂u*/∂θ too (`theta=True`).
+    pub(crate) theta: bool,
 }
 
 /// One row's answer: the step's output and the extras [`RowWants`] asked for.
@@ -87,7 +82,12 @@ fn row_result(
     out: FilterOutput,
 ) -> anyhow::Result<RowResult> {
     let sens = if wants.jacobians {
-        Some(Box::new(f.sensitivity()?))
+        let mut s = Box::new(FilterSensitivity {
+            skip_theta: !wants.theta,
+            ..FilterSensitivity::default()
+        });
+        f.sensitivity_into(&mut s)?;
+        Some(s)
     } else {
         None
     };
@@ -577,6 +577,7 @@ impl BatchInfo {
             self.rows.iter().map(|r| r.sens.as_deref()).collect();
         let cols = [self.n, self.m, self.p][which.min(2)];
         match rows {
+            Some(rows) if which == 2 && rows.iter().any(|s| s.skip_theta) => Ok(None),
             Some(rows) if !self.rows.is_empty() => Ok(Some(crate::sensitivity::stacked(
                 py,
                 &rows,
