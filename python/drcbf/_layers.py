@@ -52,11 +52,12 @@ def check_filter(f: Any) -> None:
         )
 
 
-def filter_step(f: Any, x, u, th, s, t: float, jacobians: bool):
+def filter_step(f: Any, x, u, th, s, t: float, jacobians: bool, theta: bool = True):
     """``u`` (and with ``jacobians`` ``∂u/∂x``, ``∂u/∂u_nom``, ``∂u/∂θ``) for arrays
     of shape lead + (n,), lead + (m,) and lead + (p,) or (p,) [, lead + (J, K) or
     (J, K)]; ``lead`` may be several axes. θ is set on ``f`` for the call and the
-    filter's own parameters restored afterwards."""
+    filter's own parameters restored afterwards. ``theta=False``: no ``∂u/∂θ``
+    (the engine skips those columns; zeros are returned in their place)."""
     n, m = int(f.state_dim), int(f.input_dim)
     p = len(f.parameter_names)
     x = np.asarray(x, dtype=np.float64)
@@ -73,7 +74,7 @@ def filter_step(f: Any, x, u, th, s, t: float, jacobians: bool):
     rows_j = b if jacobians else 0
     jx = np.empty((rows_j, m, n))
     ju = np.empty((rows_j, m, m))
-    jt = np.empty((rows_j, m, p))
+    jt = np.empty((rows_j, m, p)) if theta else np.zeros((rows_j, m, p))
     with _lock_of(f):
         before = np.array(f.parameters, dtype=np.float64, copy=True)
         try:
@@ -86,12 +87,14 @@ def filter_step(f: Any, x, u, th, s, t: float, jacobians: bool):
                     None if S is None else np.ascontiguousarray(S[rows]),
                     t=t,
                     jacobians=jacobians,
+                    theta=theta,
                 )
                 out_u[rows] = uu
                 if jacobians:
                     jx[rows] = info.du_dx
                     ju[rows] = info.du_dunom
-                    jt[rows] = np.asarray(info.du_dtheta).reshape(-1, m, p)
+                    if theta:
+                        jt[rows] = np.asarray(info.du_dtheta).reshape(-1, m, p)
         finally:
             if p:
                 f.set_parameters(before)

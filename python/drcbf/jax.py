@@ -44,6 +44,7 @@ except ImportError as e:  # pragma: no cover - exercised in a subprocess by the 
     ) from e
 
 import numpy as np
+from jax.custom_derivatives import SymbolicZero
 
 from . import _layers
 
@@ -123,37 +124,42 @@ class FilterLayer:
         n, m, p = self.state_dim, self.input_dim, len(self.parameter_names)
         f64 = jnp.float64
 
-        def shapes(x, jac):
+        def shapes(x, jac, with_theta):
             lead = _lead(x.shape, 1)
             u = jax.ShapeDtypeStruct(lead + (m,), f64)
             if not jac:
                 return u
-            return (
-                u,
-                jax.ShapeDtypeStruct(lead + (m, n), f64),
-                jax.ShapeDtypeStruct(lead + (m, m), f64),
-                jax.ShapeDtypeStruct(lead + (m, p), f64),
-            )
+            out = (u, jax.ShapeDtypeStruct(lead + (m, n), f64), jax.ShapeDtypeStruct(lead + (m, m), f64))
+            return out + ((jax.ShapeDtypeStruct(lead + (m, p), f64),) if with_theta else ())
 
-        def call(jac, x, u, th, s):
+        def call(jac, with_theta, x, u, th, s):
             args = (x, u, th) if s is None else (x, u, th, s)
-            host = partial(_host_step, self.filter, self.t, jac)
-            return jax.pure_callback(host, shapes(x, jac), *args, vmap_method="broadcast_all")
+            host = partial(_host_step, self.filter, self.t, jac, with_theta)
+            return jax.pure_callback(host, shapes(x, jac, with_theta), *args, vmap_method="broadcast_all")
 
         @jax.custom_vjp
         def apply(x, u, th, s):
-            return call(False, x, u, th, s)
+            return call(False, False, x, u, th, s)
 
         def fwd(x, u, th, s):
-            out, jx, ju, jt = call(True, x, u, th, s)
-            return out, (jx, ju, jt, s)
+            # symbolic_zeros: each array comes as (value, perturbed); ∂u/∂θ is
+            # computed only when θ is differentiated.
+            val = lambda a: None if a is None else a.value  # noqa: E731
+            with_theta = bool(th.perturbed)
+            out = call(True, with_theta, val(x), val(u), val(th), val(s))
+            jt = out[3] if with_theta else None
+            return out[0], (out[1], out[2], jt, val(s))
 
         def bwd(res, g):
             jx, ju, jt, s = res
+            lead = jx.shape[:-2]
+            if isinstance(g, SymbolicZero):
+                g = jnp.zeros(lead + (m,))
             ct = lambda jac: jnp.einsum("...i,...ij->...j", g, jac)  # noqa: E731
-            return ct(jx), ct(ju), ct(jt), None if s is None else jnp.zeros_like(s)
+            ct_th = ct(jt) if jt is not None else jnp.zeros(lead + (p,))
+            return ct(jx), ct(ju), ct_th, None if s is None else jnp.zeros_like(s)
 
-        apply.defvjp(fwd, bwd)
+        apply.defvjp(fwd, bwd, symbolic_zeros=True)
         return apply
 
     # -- the call ------------------------------------------------------------
@@ -295,5 +301,6 @@ def risk(
     return value(w, hh, eps)
 
 
-def _host_step(f, t, jac, x, u, th, s=None):
-    return _layers.filter_step(f, x, u, th, s, t, jac)
+def _host_step(f, t, jac, with_theta, x, u, th, s=None):
+    out = _layers.filter_step(f, x, u, th, s, t, jac, with_theta)
+    return out if not jac or with_theta else out[:3]

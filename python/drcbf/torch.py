@@ -54,7 +54,9 @@ class _FilterFn(torch.autograd.Function):
     def forward(ctx, layer, x, u, th, s):  # type: ignore[override]
         need = ctx.needs_input_grad[1:4]
         jac = any(need)
-        out = _layers.filter_step(layer.filter, _np(x), _np(u), _np(th), None if s is None else _np(s), layer.t, jac)
+        # ∂u/∂θ only when θ needs a gradient.
+        out = _layers.filter_step(layer.filter, _np(x), _np(u), _np(th), None if s is None else _np(s), layer.t, jac,
+                                  bool(need[2]))
         dev = x.device
         if not jac:
             return torch.from_numpy(out).to(dev)

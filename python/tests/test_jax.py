@@ -153,7 +153,7 @@ class _Counting:
         return getattr(self._f, name)
 
     def step_batch(self, X, *a, **kw):
-        self.calls.append((np.shape(X)[0], kw.get("jacobians")))
+        self.calls.append((np.shape(X)[0], kw.get("jacobians"), kw.get("theta")))
         return self._f.step_batch(X, *a, **kw)
 
 
@@ -163,11 +163,18 @@ def test_vmap_is_one_batched_call_forward_and_backward(filt, S):
     X = jnp.asarray(np.vstack([ACTIVE_X, OPEN_X]))
     U = jnp.asarray(np.vstack([ACTIVE_U, OPEN_U]))
     jax.vmap(layer)(X, U).block_until_ready()
-    assert counted.calls == [(5, False)]
+    assert counted.calls == [(5, False, True)]
     counted.calls.clear()
+    # Only x differentiated: the engine skips the θ columns (theta=False) ...
     g = jax.grad(lambda X: jnp.sum(jax.vmap(layer)(X, U) ** 2))(X)
     g.block_until_ready()
-    assert counted.calls == [(5, True)]
+    assert counted.calls == [(5, True, False)]
+    counted.calls.clear()
+    # ... and computes them when θ is differentiated too; ∂/∂x is the same.
+    th = jnp.asarray(filt.parameters)
+    g2, _ = jax.grad(lambda X, th: jnp.sum(jax.vmap(layer, in_axes=(0, 0, None))(X, U, th) ** 2), argnums=(0, 1))(X, th)
+    assert counted.calls == [(5, True, True)]
+    np.testing.assert_array_equal(np.asarray(g), np.asarray(g2))
 
 
 # --- derivatives ---------------------------------------------------------------
