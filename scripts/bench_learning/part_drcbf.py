@@ -7,7 +7,8 @@ Jacobians in one call, and the VJP.
 same robot, obstacles, measure, N, κ and QP as the peers', the samples given per
 row) returns u* and ∂u*/∂x, ∂u*/∂u_nom; the VJP is the cotangent contracted with
 them (numpy einsum), inside the timing. Also timed: the forward alone
-(jacobians=False), and the same forward + backward through drcbf.jax's layer
+(jacobians=False), the Jacobians with all of ∂u*/∂θ as well (theta=True), and
+the same forward + backward through drcbf.jax's layer
 (jax.vjp of jax.vmap(layer): one step_batch call with the Jacobians, plus JAX's
 dispatch) when JAX is installed.
 """
@@ -45,7 +46,9 @@ def main():
     assert f.obstacles == [name for name, _, _ in C.OBSTACLES] and f.n_samples == C.N
 
     def forward_backward():
-        u, info = f.step_batch(X, U, W, jacobians=True)
+        # The peers differentiate w.r.t. x and u_nom only: so does this call
+        # (theta=False: the engine skips the ∂u*/∂θ columns).
+        u, info = f.step_batch(X, U, W, jacobians=True, theta=False)
         gx = np.einsum("bi,bij->bj", V, info.du_dx)
         gu = np.einsum("bi,bij->bj", V, info.du_dunom)
         return u, gx, gu, info
@@ -53,9 +56,13 @@ def main():
     def forward():
         return f.step_batch(X, U, W)[0]
 
+    def with_theta():
+        return f.step_batch(X, U, W, jacobians=True)[0]
+
     forward_backward()
     (u, gx, gu, info), walls, cpus = C.timed(forward_backward, repeats)
     _, fwalls, _ = C.timed(forward, repeats)
+    _, twalls, _ = C.timed(with_theta, repeats)
     flags = info.sensitivity_flags or []
     # Rows per degenerate case of the Jacobians (docs/derivatives.md).
     flagged = {key: int(sum(1 for fl in flags if fl.get(key))) for key in
@@ -70,6 +77,8 @@ def main():
         "median_wall_ns": float(np.median(walls)),
         "cpu_s": cpus,
         "forward_median_wall_ns": float(np.median(fwalls)),
+        "with_theta_median_wall_ns": float(np.median(twalls)),
+        "n_parameters": len(f.parameter_names),
         "finite": bool(np.isfinite(u).all() and np.isfinite(gx).all()),
         "rows_flagged": flagged,
         "x_column_sources": sources,

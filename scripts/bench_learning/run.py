@@ -95,12 +95,18 @@ def main():
         return {"ratio": ratio, "agreement": agr, "met": met}
 
     out = {}
-    out["drcbf"] = line("drcbf `step_batch(..., jacobians=True)` + VJP (numpy)", d, None,
+    out["drcbf"] = line("drcbf `step_batch(..., jacobians=True, theta=False)` + VJP (numpy)", d, None,
                         "one call: the risk closed form, the QP (active set), the KKT Jacobians; exact")
     out["qpax"] = line("qpax `jax.jit(jax.vmap(fwd+VJP))`", q, 10,
                        "the QP only (risk weights given), PDIP to 1e-5, derivative of the relaxed QP (κ = 1e-3)")
     out["cvxpylayers"] = line("cvxpylayers (JAX): risk LP layer + QP layer, `jax.vjp`", cv, 100,
                               "2 000 LPs + 1 000 QPs per batch, diffcp/SCS default tolerances, batched calls")
+    if d and d.get("with_theta_median_wall_ns"):
+        tw = d["with_theta_median_wall_ns"]
+        rows.append(
+            f"| drcbf `step_batch(..., jacobians=True)`: ∂u*/∂θ too ({d['n_parameters']} parameters) | {f(tw)} | {f(tw / B)} | "
+            f"{tw / d['median_wall_ns']:.2f}× | (the same ∂u*/∂x, ∂u*/∂u_nom) | the forward and all three Jacobians, no VJP |"
+        )
     jl = d.get("jax_layer") if d else None
     if jl:
         ratio = jl["median_wall_ns"] / d["median_wall_ns"]
