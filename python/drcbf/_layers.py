@@ -78,9 +78,9 @@ def filter_step(f: Any, x, u, th, s, t: float, jacobians: bool, theta: bool = Tr
     with _lock_of(f):
         before = np.array(f.parameters, dtype=np.float64, copy=True)
         try:
-            for theta, rows in _groups(TH):
+            for theta_row, rows in _groups(TH):
                 if p:
-                    f.set_parameters(np.ascontiguousarray(theta))
+                    f.set_parameters(np.ascontiguousarray(theta_row))
                 uu, info = f.step_batch(
                     np.ascontiguousarray(X[rows]),
                     np.ascontiguousarray(U[rows]),
