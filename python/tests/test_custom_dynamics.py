@@ -298,8 +298,11 @@ def test_missing_hessian_at_relative_degree_two_names_hessian():
     # "relative degree > 2 (or h constant)" ValueError; the message written for
     # this case ("barrier `wall` has no method `hessian(x, w)`, which this filter
     # needs ...") is kept aside and lost.
+    # (With derivatives="none"; by default the Hessian is derived instead.)
     with pytest.raises(ValueError, match=r"has no method `hessian\(x, w\)`"):
-        wall_filter(DoubleIntegrator(), WallWithoutHessian(4))
+        wall_filter(DoubleIntegrator(), WallWithoutHessian(4), derivatives="none")
+    f = wall_filter(DoubleIntegrator(), WallWithoutHessian(4))
+    assert f.derivatives["wall"]["hessian"] != "user"
 
 
 def test_relative_degree_one_needs_no_hessian():

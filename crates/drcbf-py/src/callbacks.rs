@@ -4,96 +4,239 @@
 //! The traits return plain values, so an exception raised by a callback (or a
 //! result of the wrong shape) is kept aside, the call answers NaN — which the
 //! filter refuses as non-finite — and the step raises the kept exception itself.
+//!
+//! Derivatives the caller did not write (`∂f/∂x`, `∂g/∂x`, `∇h`, `∇²h`) come from
+//! `drcbf._derive` (JAX, complex step or central differences, chosen at
+//! construction). What a step costs is the number of calls into Python, so:
+//! - within one step (from the dynamics' evaluation, which starts it, to the next)
+//!   a barrier answers a repeated `(x, w)` from its last call (the filter asks for
+//!   `h(x, 0)`, `∇h(x, 0)`, `∇²h(x, 0)` in several places); the callbacks are taken
+//!   to be pure functions;
+//! - a JAX-derived barrier gives `h, ∇h, ∇²h` in one compiled call, JAX-derived
+//!   dynamics `f, g, ∂f/∂x` in one, and a user's `eval(x) -> (f, g, jac_f)` is one;
+//! - a vectorised barrier (`vectorized = True`, or JAX-derived) gets all N samples
+//!   `W` (N, noise_dim) in one call where the filter needs every sample;
+//! - the state array handed to Python is reused while its contents equal the next
+//!   state (it is never written: a changed state is a new array).
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use nalgebra::{DMatrix, DVector};
-use numpy::PyArray1;
-use pyo3::exceptions::PyValueError;
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use drcbf_core::barrier::{Barrier, NoiseEntry};
 use drcbf_core::dynamics::ControlAffine;
 
 use crate::arrays::{matrix, vector};
 
-/// The first exception a callback raised since the last [`Pending::take`].
+/// What the Python callbacks of one filter share: the first exception one raised
+/// since the last [`Pending::take`], the step counter (the dynamics' evaluation
+/// starts a step and ends the barriers' memo of the last one) and the report of
+/// how each derivative is obtained.
 #[derive(Clone, Default)]
-pub(crate) struct Pending(Arc<Mutex<Option<PyErr>>>);
+pub(crate) struct Pending {
+    err: Arc<Mutex<Option<PyErr>>>,
+    epoch: Arc<AtomicU64>,
+    report: Arc<Mutex<Vec<(String, Vec<(String, String)>)>>>,
+}
 
 impl Pending {
     fn keep(&self, e: PyErr) {
-        if let Ok(mut slot) = self.0.lock() {
+        if let Ok(mut slot) = self.err.lock() {
             slot.get_or_insert(e);
         }
     }
 
     /// The kept exception, if any (and forgets it).
     pub(crate) fn take(&self) -> Option<PyErr> {
-        self.0.lock().ok().and_then(|mut s| s.take())
+        self.err.lock().ok().and_then(|mut s| s.take())
+    }
+
+    fn epoch(&self) -> u64 {
+        self.epoch.load(Ordering::Relaxed)
+    }
+
+    fn next_step(&self) {
+        self.epoch.fetch_add(1, Ordering::Relaxed);
+    }
+
+    fn report(&self, who: &str, derivatives: Vec<(String, String)>) {
+        if let Ok(mut r) = self.report.lock() {
+            r.push((who.to_owned(), derivatives));
+        }
+    }
+
+    /// `{callback: {derivative: method}}`: `dynamics` and each Python barrier's
+    /// name, each derivative `user`, `jax`, `complex-step`, `central` or
+    /// `central-of-gradient`.
+    pub(crate) fn derivatives<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let out = PyDict::new(py);
+        if let Ok(r) = self.report.lock() {
+            for (who, items) in r.iter() {
+                let d = PyDict::new(py);
+                for (k, v) in items {
+                    d.set_item(k, v)?;
+                }
+                out.set_item(who, d)?;
+            }
+        }
+        Ok(out)
     }
 }
 
-/// Calls `obj.method(*args)` and reads a vector of `len` entries.
-fn call_vector(
-    py: Python<'_>,
-    obj: &Py<PyAny>,
-    method: &str,
-    args: &[&[f64]],
-    len: usize,
-) -> PyResult<Vec<f64>> {
-    let args: Vec<Bound<'_, PyArray1<f64>>> =
-        args.iter().map(|a| PyArray1::from_slice(py, a)).collect();
-    let out = obj
-        .bind(py)
-        .call_method1(method, pyo3::types::PyTuple::new(py, args)?)?;
-    let v = vector(&out, &format!("{method}()'s result"))?;
-    if v.len() != len {
-        return Err(PyValueError::new_err(format!(
-            "{method}() returned {} values, expected {len}",
-            v.len()
-        )));
+fn bits_eq(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits())
+}
+
+/// The numpy array last handed to Python for an argument: handed again while its
+/// contents equal the next argument (never written, so a callback that keeps it
+/// keeps what it was given).
+#[derive(Default)]
+struct Arg(Mutex<Option<Py<PyArray1<f64>>>>);
+
+impl Arg {
+    fn get<'py>(&self, py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
+        let Ok(mut slot) = self.0.lock() else {
+            return PyArray1::from_slice(py, v);
+        };
+        if let Some(a) = slot.as_ref() {
+            let a = a.bind(py);
+            // SAFETY: read with the GIL held and no Python code running meanwhile.
+            if unsafe { a.as_slice() }.is_ok_and(|s| bits_eq(s, v)) {
+                return a.clone();
+            }
+        }
+        let a = PyArray1::from_slice(py, v);
+        *slot = Some(a.clone().unbind());
+        a
     }
+}
+
+/// Reads a callback's result of `shape` (row-major) into `out`; `what` names the
+/// call in errors (`f()`, `eval()[1]`).
+fn read_into(obj: &Bound<'_, PyAny>, what: &str, shape: &[usize], out: &mut [f64]) -> PyResult<()> {
+    let name = format!("{what}'s result");
+    match *shape {
+        [len] => {
+            // The common case without a copy into a Vec first.
+            if let Ok(a) = obj.cast::<PyArray1<f64>>() {
+                // SAFETY: read with the GIL held and no Python code running meanwhile.
+                if let Ok(s) = unsafe { a.as_slice() } {
+                    if s.len() == len && s.iter().all(|v| v.is_finite()) {
+                        out.copy_from_slice(s);
+                        return Ok(());
+                    }
+                }
+            }
+            let v = vector(obj, &name)?;
+            if v.len() != len {
+                return Err(PyValueError::new_err(format!(
+                    "{what} returned {} values, expected {len}",
+                    v.len()
+                )));
+            }
+            out.copy_from_slice(&v);
+        }
+        [rows, cols] => {
+            let (v, r, c) = matrix(obj, &name)?;
+            if (r, c) != (rows, cols) {
+                return Err(PyValueError::new_err(format!(
+                    "{what} returned shape ({r}, {c}), expected ({rows}, {cols})"
+                )));
+            }
+            out.copy_from_slice(&v);
+        }
+        _ => {
+            let kind = obj
+                .getattr("dtype")
+                .and_then(|d| d.getattr("kind"))
+                .and_then(|k| k.extract::<String>());
+            if kind.is_ok_and(|k| k == "c") {
+                return Err(PyTypeError::new_err(format!(
+                    "{name} must hold real numbers, got a complex array"
+                )));
+            }
+            let a: PyReadonlyArrayDyn<'_, f64> = obj.extract().map_err(|_| {
+                PyTypeError::new_err(format!("{name} must be a float64 array of shape {shape:?}"))
+            })?;
+            if a.shape() != shape {
+                return Err(PyValueError::new_err(format!(
+                    "{what} returned shape {:?}, expected {shape:?}",
+                    a.shape()
+                )));
+            }
+            for (o, v) in out.iter_mut().zip(a.as_array().iter()) {
+                *o = *v;
+            }
+            if let Some(v) = out.iter().find(|v| !v.is_finite()) {
+                return Err(PyValueError::new_err(format!("{name} holds {v}")));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The optional callable `name` of the Python helper object.
+fn optional(helper: &Bound<'_, PyAny>, name: &str) -> PyResult<Option<Py<PyAny>>> {
+    let a = helper.getattr(name)?;
+    Ok(if a.is_none() { None } else { Some(a.unbind()) })
+}
+
+fn report_of(helper: &Bound<'_, PyAny>) -> PyResult<Vec<(String, String)>> {
+    let mut v: Vec<(String, String)> = helper
+        .getattr("derivatives")?
+        .extract::<std::collections::BTreeMap<String, String>>()?
+        .into_iter()
+        .collect();
+    v.sort();
     Ok(v)
 }
 
-/// Calls `obj.method(*args)` and reads a `rows × cols` matrix (row-major).
-fn call_matrix(
-    py: Python<'_>,
-    obj: &Py<PyAny>,
-    method: &str,
-    args: &[&[f64]],
-    rows: usize,
-    cols: usize,
-) -> PyResult<Vec<f64>> {
-    let args: Vec<Bound<'_, PyArray1<f64>>> =
-        args.iter().map(|a| PyArray1::from_slice(py, a)).collect();
-    let out = obj
-        .bind(py)
-        .call_method1(method, pyo3::types::PyTuple::new(py, args)?)?;
-    let (v, r, c) = matrix(&out, &format!("{method}()'s result"))?;
-    if (r, c) != (rows, cols) {
-        return Err(PyValueError::new_err(format!(
-            "{method}() returned shape ({r}, {c}), expected ({rows}, {cols})"
-        )));
-    }
-    Ok(v)
+/// `drcbf._derive.<class>(*args)`.
+fn helper<'py>(
+    py: Python<'py>,
+    class: &str,
+    args: impl pyo3::call::PyCallArgs<'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    py.import("drcbf._derive")?.getattr(class)?.call1(args)
 }
 
-/// `ẋ = f(x) + g(x) u` from a Python object with `f(x)`, `g(x)`, `jac_f(x)`, and
-/// the input box read once at construction.
+/// `ẋ = f(x) + g(x) u` from a Python object with `f(x)`, `g(x)` and (unless
+/// derived) `jac_f(x)`, and the input box read once at construction.
 pub(crate) struct PyDynamics {
-    obj: Py<PyAny>,
+    f: Py<PyAny>,
+    g: Py<PyAny>,
+    jac_f: Py<PyAny>,
+    /// The user's `eval(x) -> (f, g, jac_f)`.
+    eval: Option<Py<PyAny>>,
+    /// JAX's `x -> concat(f, g.ravel(), jac_f.ravel())`.
+    flat: Option<Py<PyAny>>,
+    /// `x -> (n, n, m)`, `[i] = ∂g/∂x_i`.
+    dg_dx: Option<Py<PyAny>>,
+    dg_exact: bool,
+    /// The last `∂g/∂x` (all i) and its state and step.
+    dg_memo: Mutex<Option<(u64, Vec<f64>, Vec<f64>)>>,
     n: usize,
     m: usize,
     lo: Vec<f64>,
     hi: Vec<f64>,
+    arg: Arg,
+    buf: Mutex<Vec<f64>>,
     pending: Pending,
 }
 
 impl PyDynamics {
-    /// Reads `state_dim`, `input_dim` and `input_bounds` (attributes or methods).
-    pub(crate) fn new(obj: &Bound<'_, PyAny>, pending: Pending) -> PyResult<Self> {
+    /// Reads `state_dim`, `input_dim` and `input_bounds` (attributes or methods);
+    /// `derivatives` picks how a missing `jac_f` is derived (`drcbf._derive`).
+    pub(crate) fn new(
+        obj: &Bound<'_, PyAny>,
+        pending: Pending,
+        derivatives: &str,
+    ) -> PyResult<Self> {
         let attr = |name: &str| -> PyResult<Bound<'_, PyAny>> {
             let a = obj
                 .getattr(name)
@@ -104,8 +247,13 @@ impl PyDynamics {
                 Ok(a)
             }
         };
-        for method in ["f", "g", "jac_f"] {
-            if !obj.getattr(method).is_ok_and(|a| a.is_callable()) {
+        let required: &[&str] = if derivatives == "none" {
+            &["f", "g", "jac_f"]
+        } else {
+            &["f", "g"]
+        };
+        for method in required {
+            if !obj.getattr(*method).is_ok_and(|a| a.is_callable()) {
                 return Err(PyValueError::new_err(format!(
                     "dynamics needs a method `{method}(x)`"
                 )));
@@ -129,31 +277,74 @@ impl PyDynamics {
                 lo[i], hi[i]
             )));
         }
+        let h = helper(obj.py(), "Dynamics", (obj, n, m, derivatives))?;
+        let report = report_of(&h)?;
+        let dg_exact = report.iter().any(|(k, v)| k == "dg_dx" && v == "jax");
+        pending.report("dynamics", report);
         Ok(Self {
-            obj: obj.clone().unbind(),
+            f: h.getattr("f")?.unbind(),
+            g: h.getattr("g")?.unbind(),
+            jac_f: h.getattr("jac_f")?.unbind(),
+            eval: optional(&h, "eval")?,
+            flat: optional(&h, "flat")?,
+            dg_dx: optional(&h, "dg_dx")?,
+            dg_exact,
+            dg_memo: Mutex::new(None),
             n,
             m,
             lo,
             hi,
+            arg: Arg::default(),
+            buf: Mutex::new(vec![0.0; n + n * m + n * n]),
             pending,
         })
     }
 
-    fn vector_or_nan(&self, method: &str, x: &[f64], len: usize) -> Vec<f64> {
-        Python::attach(|py| call_vector(py, &self.obj, method, &[x], len)).unwrap_or_else(|e| {
+    /// `call(x)` read as `shape` into `out`, or NaN (the error kept).
+    fn call_into(&self, call: &Py<PyAny>, what: &str, x: &[f64], shape: &[usize], out: &mut [f64]) {
+        let r = Python::attach(|py| -> PyResult<()> {
+            let res = call.bind(py).call1((self.arg.get(py, x),))?;
+            read_into(&res, what, shape, out)
+        });
+        if let Err(e) = r {
             self.pending.keep(e);
-            vec![f64::NAN; len]
-        })
+            out.fill(f64::NAN);
+        }
     }
 
-    fn matrix_or_nan(&self, method: &str, x: &[f64], rows: usize, cols: usize) -> DMatrix<f64> {
-        match Python::attach(|py| call_matrix(py, &self.obj, method, &[x], rows, cols)) {
-            Ok(v) => DMatrix::from_row_slice(rows, cols, &v),
-            Err(e) => {
-                self.pending.keep(e);
-                DMatrix::from_element(rows, cols, f64::NAN)
-            }
+    /// The user's `eval(x)`: a tuple `(f, g, jac_f)` into `out` (f, then g and
+    /// jac_f row-major).
+    fn call_eval(&self, eval: &Py<PyAny>, x: &[f64], out: &mut [f64]) {
+        let (n, m) = (self.n, self.m);
+        let r = Python::attach(|py| -> PyResult<()> {
+            let res = eval.bind(py).call1((self.arg.get(py, x),))?;
+            let (f, g, j): (Bound<'_, PyAny>, Bound<'_, PyAny>, Bound<'_, PyAny>) =
+                res.extract().map_err(|_| {
+                    PyTypeError::new_err("eval() must return a tuple (f, g, jac_f)")
+                })?;
+            let (of, rest) = out.split_at_mut(n);
+            let (og, oj) = rest.split_at_mut(n * m);
+            read_into(&f, "eval()[0]", &[n], of)?;
+            read_into(&g, "eval()[1]", &[n, m], og)?;
+            read_into(&j, "eval()[2]", &[n, n], oj)
+        });
+        if let Err(e) = r {
+            self.pending.keep(e);
+            out.fill(f64::NAN);
         }
+    }
+
+    fn matrix_of(
+        &self,
+        call: &Py<PyAny>,
+        what: &str,
+        x: &[f64],
+        rows: usize,
+        cols: usize,
+    ) -> DMatrix<f64> {
+        let mut v = vec![0.0; rows * cols];
+        self.call_into(call, what, x, &[rows, cols], &mut v);
+        DMatrix::from_row_slice(rows, cols, &v)
     }
 }
 
@@ -165,13 +356,15 @@ impl ControlAffine for PyDynamics {
         self.m
     }
     fn f(&self, x: &DVector<f64>) -> DVector<f64> {
-        DVector::from_vec(self.vector_or_nan("f", x.as_slice(), self.n))
+        let mut v = vec![0.0; self.n];
+        self.call_into(&self.f, "f()", x.as_slice(), &[self.n], &mut v);
+        DVector::from_vec(v)
     }
     fn g(&self, x: &DVector<f64>) -> DMatrix<f64> {
-        self.matrix_or_nan("g", x.as_slice(), self.n, self.m)
+        self.matrix_of(&self.g, "g()", x.as_slice(), self.n, self.m)
     }
     fn jac_f(&self, x: &DVector<f64>) -> DMatrix<f64> {
-        self.matrix_or_nan("jac_f", x.as_slice(), self.n, self.n)
+        self.matrix_of(&self.jac_f, "jac_f()", x.as_slice(), self.n, self.n)
     }
     fn input_bounds(&self) -> (DVector<f64>, DVector<f64>) {
         (
@@ -179,18 +372,125 @@ impl ControlAffine for PyDynamics {
             DVector::from_vec(self.hi.clone()),
         )
     }
+    fn input_bounds_at(&self, _x: &DVector<f64>, lo: &mut DVector<f64>, hi: &mut DVector<f64>) {
+        lo.copy_from_slice(&self.lo);
+        hi.copy_from_slice(&self.hi);
+    }
+    fn eval_into(
+        &self,
+        x: &DVector<f64>,
+        f: &mut DVector<f64>,
+        g: &mut DMatrix<f64>,
+        jf: &mut DMatrix<f64>,
+    ) {
+        // A new step: the barriers' memo of the last one is void.
+        self.pending.next_step();
+        let (n, m) = (self.n, self.m);
+        let fused = if let Some(flat) = &self.flat {
+            Some((flat, true))
+        } else {
+            self.eval.as_ref().map(|e| (e, false))
+        };
+        let Some((call, is_flat)) = fused else {
+            f.copy_from(&ControlAffine::f(self, x));
+            g.copy_from(&ControlAffine::g(self, x));
+            jf.copy_from(&ControlAffine::jac_f(self, x));
+            return;
+        };
+        let Ok(mut buf) = self.buf.lock() else {
+            f.fill(f64::NAN);
+            return;
+        };
+        if is_flat {
+            self.call_into(
+                call,
+                "f, g, jac_f (jax)",
+                x.as_slice(),
+                &[n + n * m + n * n],
+                &mut buf,
+            );
+        } else {
+            self.call_eval(call, x.as_slice(), &mut buf);
+        }
+        f.copy_from_slice(&buf[..n]);
+        for r in 0..n {
+            for c in 0..m {
+                g[(r, c)] = buf[n + r * m + c];
+            }
+            for c in 0..n {
+                jf[(r, c)] = buf[n + n * m + r * n + c];
+            }
+        }
+    }
+    fn dg_dx_into(&self, x: &DVector<f64>, i: usize, dg: &mut DMatrix<f64>) {
+        let (n, m) = (self.n, self.m);
+        let Some(call) = &self.dg_dx else {
+            // The trait's default: central differences of g.
+            let h = f64::EPSILON.cbrt() * x[i].abs().max(1.0);
+            let mut xp = x.clone();
+            xp[i] = x[i] + h;
+            let gp = ControlAffine::g(self, &xp);
+            xp[i] = x[i] - h;
+            let gm = ControlAffine::g(self, &xp);
+            dg.copy_from(&((gp - gm) / (2.0 * h)));
+            return;
+        };
+        let epoch = self.pending.epoch();
+        let Ok(mut memo) = self.dg_memo.lock() else {
+            dg.fill(f64::NAN);
+            return;
+        };
+        let fresh = memo
+            .as_ref()
+            .is_some_and(|(e, mx, _)| *e == epoch && bits_eq(mx, x.as_slice()));
+        if !fresh {
+            let mut all = vec![0.0; n * n * m];
+            self.call_into(call, "dg_dx (derived)", x.as_slice(), &[n, n, m], &mut all);
+            *memo = Some((epoch, x.as_slice().to_vec(), all));
+        }
+        if let Some((_, _, all)) = memo.as_ref() {
+            for r in 0..n {
+                for c in 0..m {
+                    dg[(r, c)] = all[i * n * m + r * m + c];
+                }
+            }
+        }
+    }
+    fn dg_dx_exact(&self) -> bool {
+        self.dg_exact
+    }
 }
 
-/// `h(x, w)` (safe while `h ≤ 0`) from a Python object with `value(x, w)`,
-/// `gradient(x, w)` (∂h/∂x) and `hessian(x, w)` (∂²h/∂x², needed by the
-/// high-order filters), `name`, `noise_dim` and `noise_entry`.
+/// The last `(x, w)` a barrier was asked at in this step, and what it answered.
+#[derive(Default)]
+struct Memo {
+    epoch: u64,
+    x: Vec<f64>,
+    w: Vec<f64>,
+    value: Option<f64>,
+    grad: Option<Vec<f64>>,
+    hess: Option<Vec<f64>>,
+}
+
+/// `h(x, w)` (safe while `h ≤ 0`) from a Python object with `value(x, w)` (or a
+/// plain callable `h(x, w)`), and `gradient(x, w)` (∂h/∂x), `hessian(x, w)`
+/// (∂²h/∂x²) where written (else derived), `name`, `noise_dim`, `noise_entry` and
+/// `vectorized`.
 pub(crate) struct PyBarrier {
-    obj: Py<PyAny>,
+    value: Py<PyAny>,
+    gradient: Option<Py<PyAny>>,
+    hessian: Option<Py<PyAny>>,
+    /// JAX's `(x, w) -> concat(h, ∇h, ∇²h.ravel())`.
+    flat: Option<Py<PyAny>>,
+    values: Option<Py<PyAny>>,
+    gradients: Option<Py<PyAny>>,
     name: String,
     noise_dim: usize,
     n: usize,
     entry: NoiseEntry,
-    has_hessian: bool,
+    memo: Mutex<Memo>,
+    arg: Arg,
+    warg: Arg,
     pending: Pending,
 }
 
@@ -203,26 +503,31 @@ impl std::fmt::Debug for PyBarrier {
 }
 
 impl PyBarrier {
-    /// Whether the object has a `hessian(x, w)` method.
+    /// Whether it has a Hessian (written or derived).
     pub(crate) fn has_hessian(&self) -> bool {
-        self.has_hessian
+        self.hessian.is_some()
     }
 
     /// Reads `name` (default `barrier_J`), `noise_dim` (default 1) and
     /// `noise_entry` (`"additive"`, the default: `h(x, w) = h(x, 0) + w`; or
-    /// `"general"`).
+    /// `"general"`); `derivatives` picks how missing derivatives are derived.
     pub(crate) fn new(
         obj: &Bound<'_, PyAny>,
         index: usize,
         state_dim: usize,
         pending: Pending,
+        derivatives: &str,
     ) -> PyResult<Self> {
-        for method in ["value", "gradient"] {
-            if !obj.getattr(method).is_ok_and(|a| a.is_callable()) {
-                return Err(PyValueError::new_err(format!(
-                    "barrier {index} needs a method `{method}(x, w)`"
-                )));
-            }
+        let has = |m: &str| obj.getattr(m).is_ok_and(|a| a.is_callable());
+        if !has("value") && (has("gradient") || !obj.is_callable()) {
+            return Err(PyValueError::new_err(format!(
+                "barrier {index} needs a method `value(x, w)`"
+            )));
+        }
+        if derivatives == "none" && !has("gradient") {
+            return Err(PyValueError::new_err(format!(
+                "barrier {index} needs a method `gradient(x, w)`"
+            )));
         }
         let name: String = match obj.getattr("name") {
             Ok(n) => n.extract()?,
@@ -255,16 +560,120 @@ impl PyBarrier {
                 "barrier `{name}`: noise_dim must be ≥ 1"
             )));
         }
-        let has_hessian = obj.getattr("hessian").is_ok_and(|a| a.is_callable());
+        let h = helper(
+            obj.py(),
+            "Barrier",
+            (obj, index, state_dim, noise_dim, derivatives),
+        )?;
+        pending.report(&name, report_of(&h)?);
         Ok(Self {
-            obj: obj.clone().unbind(),
+            value: h.getattr("value")?.unbind(),
+            gradient: optional(&h, "gradient")?,
+            hessian: optional(&h, "hessian")?,
+            flat: optional(&h, "flat")?,
+            values: optional(&h, "values")?,
+            gradients: optional(&h, "gradients")?,
             name,
             noise_dim,
             n: state_dim,
             entry,
-            has_hessian,
+            memo: Mutex::new(Memo::default()),
+            arg: Arg::default(),
+            warg: Arg::default(),
             pending,
         })
+    }
+
+    /// The memo's answer at `(x, w)` in this step, if any (`pick` reads it).
+    fn memo<T>(&self, x: &[f64], w: &[f64], pick: impl FnOnce(&Memo) -> Option<T>) -> Option<T> {
+        let m = self.memo.lock().ok()?;
+        if m.epoch == self.pending.epoch() && bits_eq(&m.x, x) && bits_eq(&m.w, w) {
+            pick(&m)
+        } else {
+            None
+        }
+    }
+
+    /// Stores into the memo at `(x, w)` (resetting it for a new point).
+    fn remember(&self, x: &[f64], w: &[f64], put: impl FnOnce(&mut Memo)) {
+        let Ok(mut m) = self.memo.lock() else { return };
+        let epoch = self.pending.epoch();
+        if !(m.epoch == epoch && bits_eq(&m.x, x) && bits_eq(&m.w, w)) {
+            m.epoch = epoch;
+            m.x.clear();
+            m.x.extend_from_slice(x);
+            m.w.clear();
+            m.w.extend_from_slice(w);
+            m.value = None;
+            m.grad = None;
+            m.hess = None;
+        }
+        put(&mut m);
+    }
+
+    /// JAX's fused `h, ∇h, ∇²h` at `(x, w)` into the memo.
+    fn fused(&self, flat: &Py<PyAny>, x: &[f64], w: &[f64]) {
+        let n = self.n;
+        let mut out = vec![0.0; 1 + n + n * n];
+        let r = Python::attach(|py| -> PyResult<()> {
+            let res = flat
+                .bind(py)
+                .call1((self.arg.get(py, x), self.warg.get(py, w)))?;
+            read_into(&res, "h, ∇h, ∇²h (jax)", &[1 + n + n * n], &mut out)
+        });
+        if let Err(e) = r {
+            self.pending.keep(e);
+            out.fill(f64::NAN);
+        }
+        self.remember(x, w, |m| {
+            m.value = Some(out[0]);
+            m.grad = Some(out[1..1 + n].to_vec());
+            m.hess = Some(out[1 + n..].to_vec());
+        });
+    }
+
+    /// `method(x, w)` read as `shape` into `out`, or NaN (the error kept).
+    fn call_into(
+        &self,
+        call: &Py<PyAny>,
+        what: &str,
+        x: &[f64],
+        w: &[f64],
+        shape: &[usize],
+        out: &mut [f64],
+    ) {
+        let r = Python::attach(|py| -> PyResult<()> {
+            let res = call
+                .bind(py)
+                .call1((self.arg.get(py, x), self.warg.get(py, w)))?;
+            read_into(&res, what, shape, out)
+        });
+        if let Err(e) = r {
+            self.pending.keep(e);
+            out.fill(f64::NAN);
+        }
+    }
+
+    /// `call(x, W)` over all samples (W of shape (N, noise_dim)) read as `shape`.
+    fn call_batch(
+        &self,
+        call: &Py<PyAny>,
+        what: &str,
+        x: &[f64],
+        ws: &[f64],
+        shape: &[usize],
+        out: &mut [f64],
+    ) {
+        let (d, ns) = (self.noise_dim, shape[0]);
+        let r = Python::attach(|py| -> PyResult<()> {
+            let w = PyArray1::from_slice(py, ws).reshape([ns, d])?;
+            let res = call.bind(py).call1((self.arg.get(py, x), w))?;
+            read_into(&res, what, shape, out)
+        });
+        if let Err(e) = r {
+            self.pending.keep(e);
+            out.fill(f64::NAN);
+        }
     }
 }
 
@@ -276,46 +685,112 @@ impl Barrier for PyBarrier {
         self.noise_dim
     }
     fn value(&self, x: &[f64], w: &[f64]) -> f64 {
+        if let Some(v) = self.memo(x, w, |m| m.value) {
+            return v;
+        }
+        if let Some(flat) = &self.flat {
+            self.fused(flat, x, w);
+            return self.memo(x, w, |m| m.value).unwrap_or(f64::NAN);
+        }
         let r = Python::attach(|py| -> PyResult<f64> {
-            let (xa, wa) = (PyArray1::from_slice(py, x), PyArray1::from_slice(py, w));
-            let v: f64 = self
-                .obj
+            let res = self
+                .value
                 .bind(py)
-                .call_method1("value", (xa, wa))?
-                .extract()?;
-            Ok(v)
+                .call1((self.arg.get(py, x), self.warg.get(py, w)))?;
+            res.extract::<f64>().map_err(|_| {
+                PyTypeError::new_err(format!(
+                    "value()'s result must be a real number, got {}",
+                    res.get_type()
+                        .name()
+                        .map_or_else(|_| "?".to_owned(), |n| n.to_string())
+                ))
+            })
         });
-        r.unwrap_or_else(|e| {
+        let v = r.unwrap_or_else(|e| {
             self.pending.keep(e);
             f64::NAN
-        })
+        });
+        self.remember(x, w, |m| m.value = Some(v));
+        v
     }
     fn gradient(&self, x: &[f64], w: &[f64], grad: &mut [f64]) {
-        match Python::attach(|py| call_vector(py, &self.obj, "gradient", &[x, w], self.n)) {
-            Ok(v) => grad.copy_from_slice(&v),
-            Err(e) => {
-                self.pending.keep(e);
+        if self
+            .memo(x, w, |m| m.grad.as_ref().map(|g| grad.copy_from_slice(g)))
+            .is_some()
+        {
+            return;
+        }
+        if let Some(flat) = &self.flat {
+            self.fused(flat, x, w);
+            if self
+                .memo(x, w, |m| m.grad.as_ref().map(|g| grad.copy_from_slice(g)))
+                .is_none()
+            {
                 grad.fill(f64::NAN);
             }
+            return;
         }
+        match &self.gradient {
+            Some(call) => self.call_into(call, "gradient()", x, w, &[self.n], grad),
+            None => grad.fill(f64::NAN),
+        }
+        self.remember(x, w, |m| m.grad = Some(grad.to_vec()));
     }
     fn hessian(&self, x: &[f64], w: &[f64], hess: &mut [f64]) {
-        if !self.has_hessian {
-            // Unused by first-order rows; `SafetyFilter::new` refuses a barrier
-            // without one where the filter needs it (relative degree 2).
-            hess.fill(0.0);
+        if self
+            .memo(x, w, |m| m.hess.as_ref().map(|h| hess.copy_from_slice(h)))
+            .is_some()
+        {
+            return;
+        }
+        if let Some(flat) = &self.flat {
+            self.fused(flat, x, w);
+            if self
+                .memo(x, w, |m| m.hess.as_ref().map(|h| hess.copy_from_slice(h)))
+                .is_none()
+            {
+                hess.fill(f64::NAN);
+            }
             return;
         }
         let n = self.n;
-        match Python::attach(|py| call_matrix(py, &self.obj, "hessian", &[x, w], n, n)) {
-            Ok(v) => hess.copy_from_slice(&v),
-            Err(e) => {
-                self.pending.keep(e);
-                hess.fill(f64::NAN);
-            }
+        match &self.hessian {
+            Some(call) => self.call_into(call, "hessian()", x, w, &[n, n], hess),
+            // Unused by first-order rows; `SafetyFilter::new` refuses a barrier
+            // without one where the filter needs it (relative degree 2).
+            None => hess.fill(0.0),
         }
+        self.remember(x, w, |m| m.hess = Some(hess.to_vec()));
     }
     fn noise_entry(&self, _x: &[f64]) -> NoiseEntry {
         self.entry
+    }
+    fn values_into(&self, x: &[f64], ws: &[f64], out: &mut [f64]) {
+        match &self.values {
+            Some(call) => self.call_batch(call, "value() (vectorised)", x, ws, &[out.len()], out),
+            None => {
+                let d = self.noise_dim;
+                for (o, w) in out.iter_mut().zip(ws.chunks_exact(d)) {
+                    *o = self.value(x, w);
+                }
+            }
+        }
+    }
+    fn gradients_into(&self, x: &[f64], ws: &[f64], out: &mut [f64]) {
+        let (d, n) = (self.noise_dim, self.n);
+        match &self.gradients {
+            Some(call) => {
+                let ns = out.len() / n.max(1);
+                self.call_batch(call, "gradient() (vectorised)", x, ws, &[ns, n], out);
+            }
+            None => {
+                for (o, w) in out.chunks_exact_mut(n.max(1)).zip(ws.chunks_exact(d)) {
+                    self.gradient(x, w, o);
+                }
+            }
+        }
+    }
+    fn batched(&self) -> bool {
+        self.gradients.is_some()
     }
 }

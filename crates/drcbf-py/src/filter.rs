@@ -167,7 +167,8 @@ impl SafetyFilter {
     #[pyo3(signature = (
         dynamics, barriers, *, kind = "dr-cbf", measure = "wasserstein-ball", alpha = 0.95,
         epsilon = 0.01, n_samples = 100, noise = None, gains = None, support = None, lam = 1.0,
-        sampling = "per-step", slack_penalty = None, seed = 1, delta = 0.05
+        sampling = "per-step", slack_penalty = None, seed = 1, delta = 0.05,
+        derivatives = "auto"
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -186,9 +187,15 @@ impl SafetyFilter {
         slack_penalty: Option<f64>,
         seed: u64,
         delta: f64,
+        derivatives: &str,
     ) -> PyResult<Self> {
+        if !["auto", "jax", "complex-step", "central", "none"].contains(&derivatives) {
+            return Err(value_error(format!(
+                "derivatives `{derivatives}` (auto, jax, complex-step, central or none)"
+            )));
+        }
         let pending = Pending::default();
-        let model = PyDynamics::new(dynamics, pending.clone())?;
+        let model = PyDynamics::new(dynamics, pending.clone(), derivatives)?;
         let n = drcbf_core::dynamics::ControlAffine::state_dim(&model);
         let mut built: Vec<Box<dyn Barrier>> = Vec::new();
         let mut without_hessian: Vec<String> = Vec::new();
@@ -206,7 +213,7 @@ impl SafetyFilter {
                     .map_err(|e| value_error(format!("barriers[{i}]: {e}")))?;
                 built.push(spec.build().py()?);
             } else {
-                let pb = PyBarrier::new(&b, i, n, pending.clone())?;
+                let pb = PyBarrier::new(&b, i, n, pending.clone(), derivatives)?;
                 if !pb.has_hessian() {
                     without_hessian.push(pb.name().to_owned());
                 }
@@ -255,6 +262,7 @@ impl SafetyFilter {
         kw.set_item("slack_penalty", slack_penalty)?;
         kw.set_item("seed", seed)?;
         kw.set_item("delta", delta)?;
+        kw.set_item("derivatives", derivatives)?;
         let recipe = Recipe::Custom {
             dynamics: dynamics.clone().unbind(),
             barriers: given.unbind(),
@@ -287,6 +295,15 @@ impl SafetyFilter {
             recipe,
             workers: Workers::default(),
         })
+    }
+
+    /// How each derivative of the Python callbacks is obtained: `{"dynamics":
+    /// {"jac_f": ...}, "<barrier>": {"gradient": ..., "hessian": ...}}`, each
+    /// `user`, `jax`, `complex-step`, `central` or `central-of-gradient` (empty
+    /// for a scenario's filter).
+    #[getter]
+    fn derivatives<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.pending.derivatives(py)
     }
 
     /// The filter of a scenario's robot and obstacles (`scenario`: a built-in

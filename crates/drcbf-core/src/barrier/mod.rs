@@ -107,6 +107,34 @@ pub trait Barrier: Send + Sync + std::fmt::Debug {
     fn hessian(&self, x: &[f64], w: &[f64], hess: &mut [f64]);
     /// How the noise enters at `x`.
     fn noise_entry(&self, x: &[f64]) -> NoiseEntry;
+    /// `h(x, w_s)` for the samples `ws` (`out.len()` rows of
+    /// [`Barrier::noise_dim`] entries, row-major) into `out`. The risk path calls
+    /// it once per obstacle where it needs every sample's value. Default:
+    /// [`Barrier::value`] per sample, in order; a barrier with a fixed cost per
+    /// call (a Python callback) overrides it with one call for all samples.
+    fn values_into(&self, x: &[f64], ws: &[f64], out: &mut [f64]) {
+        let d = self.noise_dim().max(1);
+        for (o, w) in out.iter_mut().zip(ws.chunks_exact(d)) {
+            *o = self.value(x, w);
+        }
+    }
+    /// `∇ₓh(x, w_s)` for the samples `ws` into the rows of `out` (`N × x.len()`,
+    /// row-major). Default: [`Barrier::gradient`] per sample, in order.
+    fn gradients_into(&self, x: &[f64], ws: &[f64], out: &mut [f64]) {
+        let (d, n) = (self.noise_dim().max(1), x.len());
+        if n == 0 {
+            return;
+        }
+        for (o, w) in out.chunks_exact_mut(n).zip(ws.chunks_exact(d)) {
+            self.gradient(x, w, o);
+        }
+    }
+    /// Whether [`Barrier::gradients_into`] over all samples is cheaper than the
+    /// single calls the risk path makes only for samples of non-zero weight (false
+    /// by default: the built-in barriers keep their per-sample path).
+    fn batched(&self) -> bool {
+        false
+    }
     /// The obstacle's physical shape, for drawing and clearance (`None`: the
     /// barrier has none; recordings then draw nothing and clearance is NaN).
     fn shape(&self) -> Option<&dyn Shape> {

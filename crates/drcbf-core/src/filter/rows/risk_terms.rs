@@ -261,11 +261,16 @@ fn sample_values(cx: &mut RowCx<'_>, has_noise: bool, scale: f64) {
         noise.extend(cx.samples.iter().map(|&w| scale * w));
         values.extend(noise.iter().map(|&e| h0 + e));
     } else {
-        for s in 0..ns {
-            let w = &cx.samples[s * d..(s + 1) * d];
-            values.push(cx.barrier.value(x, w));
-            noise.push(if has_noise { scale * w[0] } else { 0.0 });
-        }
+        // One call for all samples (a Python barrier's vectorised `value`).
+        values.resize(ns, 0.0);
+        cx.barrier.values_into(x, &cx.samples[..ns * d], values);
+        noise.extend((0..ns).map(|s| {
+            if has_noise {
+                scale * cx.samples[s * d]
+            } else {
+                0.0
+            }
+        }));
     }
 }
 
@@ -331,13 +336,24 @@ fn sample_gradients(cx: &mut RowCx<'_>, entry: NoiseEntry, want_hess: bool) {
         }
         return;
     }
+    // A batched barrier gives every sample's gradient in one call.
+    let batch = if !constant && cx.barrier.batched() {
+        let mut all = vec![0.0; ns * n];
+        cx.barrier
+            .gradients_into(x, &cx.samples[..ns * d], &mut all);
+        Some(all)
+    } else {
+        None
+    };
     for s in 0..ns {
         let p = est.pi[s];
         if p == 0.0 && spread.is_none() {
             continue;
         }
         let w = &cx.samples[s * d..(s + 1) * d];
-        if !constant {
+        if let Some(all) = &batch {
+            grad_buf.copy_from_slice(&all[s * n..(s + 1) * n]);
+        } else if !constant {
             cx.barrier.gradient(x, w, grad_buf);
         }
         if let Some(sp) = &spread {
@@ -563,14 +579,19 @@ pub(super) fn cbc_rows(cx: &mut RowCx<'_>, row: &mut ObstacleRow) -> Result<(), 
     let gains = cx.gains;
     row.cbc.vals.clear();
     row.cbc.grads.clear();
-    for s in 0..ns {
-        let w = &cx.samples[s * d..(s + 1) * d];
-        if cx.degree == 1 {
-            // No Hessian at relative degree 1.
-            row.cbc.vals.push(cx.barrier.value(x, w));
-            cx.barrier.gradient(x, w, &mut cx.s.grad_buf);
-            row.cbc.grads.extend_from_slice(&cx.s.grad_buf);
-        } else {
+    if cx.degree == 1 {
+        // No Hessian at relative degree 1; every sample's value and gradient, each
+        // in one call.
+        let n = x.len();
+        row.cbc.vals.resize(ns, 0.0);
+        row.cbc.grads.resize(ns * n, 0.0);
+        cx.barrier
+            .values_into(x, &cx.samples[..ns * d], &mut row.cbc.vals);
+        cx.barrier
+            .gradients_into(x, &cx.samples[..ns * d], &mut row.cbc.grads);
+    } else {
+        for s in 0..ns {
+            let w = &cx.samples[s * d..(s + 1) * d];
             let v = eval(cx, w);
             let Scratch {
                 eg,
