@@ -181,6 +181,7 @@ class SafetyFilter:
         slack_penalty: Optional[float] = None,
         seed: int = 1,
         delta: float = 0.05,
+        derivatives: str = "auto",
     ) -> SafetyFilter:
         """A filter over your own dynamics and barriers.
 
@@ -195,7 +196,24 @@ class SafetyFilter:
         ``{"kind": "half-plane", "name": ..., "normal": [nx, ny], "offset": b}``,
         ``{"kind": "state-bound", "name": ..., "index": i, "min": lo, "max": hi}``). The
         relative degree (1 or 2) is derived from ∇h·g and ∇(L_f h)·g.
+
+        ``jac_f``, ``gradient`` and ``hessian`` may be left out (a barrier may then
+        be a plain function ``h(x, w)``): ``derivatives`` (``"auto"``, ``"jax"``,
+        ``"complex-step"``, ``"central"`` or ``"none"``) derives them — auto: JAX
+        when your code imported jax and the callable traces (exact to rounding),
+        else complex step (step 1e-20, first derivatives to rounding; ∇²h by central
+        differences of that gradient, ~1e-10), else central differences (step
+        ε^(1/3)·max(1, |x_k|), ~1e-10; ∇²h with ε^(1/4), ~1e-7). What you wrote
+        wins; ``derivatives`` (the property) reports what is used. Optional speed-ups:
+        a dynamics ``eval(x) -> (f, g, jac_f)``, a barrier ``vectorized = True``
+        (its methods take W of shape (N, noise_dim)); see docs/python-callbacks.md.
         """
+    @property
+    def derivatives(self) -> Dict[str, Dict[str, str]]:
+        """How each derivative of the Python callbacks is obtained, per callback:
+        ``{"dynamics": {"jac_f": ...}, "<barrier>": {"gradient": ..., "hessian":
+        ...}}``, each ``user``, ``jax``, ``complex-step``, ``central`` or
+        ``central-of-gradient`` (empty for a scenario's filter)."""
     @staticmethod
     def from_scenario(
         scenario: Union[str, Any, Mapping[str, Any]],

@@ -1,4 +1,5 @@
-"""Figures 1–4, drcbf's side, from the installed `drcbf` package. Own process (no jax).
+"""Figures 1–4, drcbf's side, from the installed `drcbf` package. Own process (jax is
+imported only for the last figure, the JAX-traced callbacks).
 
     python part_drcbf.py OUT.json CALLS RISK_REPEATS
 """
@@ -52,22 +53,70 @@ class PyUnicycle:
         return np.zeros((3, 3))
 
 
+class PyUnicycleEval(PyUnicycle):
+    """The same with the fused `eval(x) -> (f, g, jac_f)`: one call for the three."""
+
+    def eval(self, x):
+        return np.zeros(3), C.rot_g(x[2]), np.zeros((3, 3))
+
+
 class PyCircle:
     """The dubins obstacle's barrier h(x, w) = ρ² − ‖r − c‖² + w (safe while h ≤ 0)."""
-    name = "obstacle_0"
     noise_dim = 1
     noise_entry = "additive"
 
+    def __init__(self, name="obstacle_0", centre=C.OBSTACLE_CENTRE):
+        self.name, self.centre = name, np.asarray(centre, dtype=float)
+
     def value(self, x, w):
-        d = np.asarray(x)[:2] - C.OBSTACLE_CENTRE
+        d = np.asarray(x)[:2] - self.centre
         return C.RHO**2 - d @ d + float(np.sum(w))
 
     def gradient(self, x, w):
-        d = np.asarray(x)[:2] - C.OBSTACLE_CENTRE
+        d = np.asarray(x)[:2] - self.centre
         return np.array([-2.0 * d[0], -2.0 * d[1], 0.0])
 
     def hessian(self, x, w):
         return np.diag([-2.0, -2.0, 0.0])
+
+
+# The callback figures' second obstacle: off the timed state's path (its row is
+# inactive), so the input equals the built-in one-obstacle filter's.
+SECOND_CENTRE = np.array([-1.5, 2.5])
+
+
+def callback_filter(dynamics, barriers):
+    return drcbf.SafetyFilter(dynamics=dynamics, barriers=barriers, kind="dr-cbf",
+                              measure="wasserstein-ball", alpha=0.95, epsilon=0.01,
+                              n_samples=100, noise=drcbf.Noise.gaussian(0.0, 0.1),
+                              gains=[(4.0, 1.0)], seed=1)
+
+
+def jax_callback_filter():
+    """Dynamics f, g and barriers h(x, w) only, in jax.numpy: ∂f/∂x, ∇h, ∇²h by JAX."""
+    import jax  # noqa: F401 - the user's script imports jax
+    import jax.numpy as jnp
+
+    class JaxUnicycle:
+        state_dim, input_dim = 3, 3
+        input_bounds = (C.U_LO.copy(), C.U_HI.copy())
+
+        def f(self, x):
+            return jnp.zeros(3)
+
+        def g(self, x):
+            c, s = jnp.cos(x[2]), jnp.sin(x[2])
+            return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+    def circle(centre):
+        def h(x, w):
+            return C.RHO**2 - jnp.sum((x[:2] - jnp.asarray(centre)) ** 2) + w[0]
+        return h
+
+    f = callback_filter(JaxUnicycle(), [circle(C.OBSTACLE_CENTRE), circle(SECOND_CENTRE)])
+    if set(f.derivatives["dynamics"].values()) != {"jax"}:
+        raise RuntimeError(f"the JAX callbacks were not traced: {f.derivatives}")
+    return f
 
 
 def debug_assertions(path):
@@ -153,14 +202,21 @@ def main():
         "max_abs_weight_diff_vs_closed_form": float(np.max(np.abs(np.asarray(rp.weights) - w))),
     }
 
-    # 4. DR-CBF step with Python-callback dynamics and barrier.
-    fp = drcbf.SafetyFilter(dynamics=PyUnicycle(), barriers=[PyCircle()], kind="dr-cbf",
-                            measure="wasserstein-ball", alpha=0.95, epsilon=0.01,
-                            n_samples=100, noise=drcbf.Noise.gaussian(0.0, 0.1),
-                            gains=[(4.0, 1.0)], seed=1)
-    u, _ = fp.step(C.X_TEST, C.U_NOM)
-    res["callback"] = step_stats(fp, calls)
-    res["callback"]["u"] = np.asarray(u).tolist()
+    # 4. DR-CBF step with Python-callback dynamics and two barriers: hand-written
+    # numpy derivatives (f, g, jac_f as three methods; then fused into `eval`), and
+    # f, g, h only in jax.numpy with the derivatives by JAX.
+    two = [PyCircle(), PyCircle("obstacle_1", SECOND_CENTRE)]
+    cases = [("callback", lambda: callback_filter(PyUnicycle(), two)),
+             ("callback_eval", lambda: callback_filter(PyUnicycleEval(), two)),
+             ("callback_jax", jax_callback_filter)]
+    for key, build in cases:
+        fp = build()
+        u, _ = fp.step(C.X_TEST, C.U_NOM)
+        res[key] = step_stats(fp, calls)
+        res[key]["u"] = np.asarray(u).tolist()
+        res[key]["derivatives"] = fp.derivatives
+    import jax
+    res["versions"]["jax"] = jax.__version__
     C.write_json(out, res)
 
 

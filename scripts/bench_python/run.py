@@ -164,20 +164,35 @@ def main():
         rows.append(("risk + gradients vs cvxpylayers", "–", "cvxpylayers part failed", "–",
                      "drcbf ≥ 1000× faster", "–"))
 
-    # 4. Python-callback dynamics.
+    # 4. Python-callback dynamics, two obstacles.
     if d:
-        pc, bi = d["callback"], d["dr_cbf"]
-        rows.append(("DR-CBF step, dynamics + barrier as Python callbacks, from Python",
-                     f"{f(pc['python']['p50_ns'])} (p99 {f(pc['python']['p99_ns'])}); "
-                     f"Rust-timed {f(pc['rust']['p50_ns'])}",
-                     f"built-in unicycle from Python {f(bi['python']['p50_ns'])}",
-                     f"{pc['python']['p50_ns'] / bi['python']['p50_ns']:.2f}× built-in",
-                     "reported", "–"))
-        du = np.max(np.abs(np.array(pc["u"]) - np.array(bi["u"])))
-        notes.append(f"First step, callback vs built-in filter (both seed 1): max |Δu| = {du:.1e}.")
+        bi = d["dr_cbf"]
+        cbf_jit = cb["jitted_device_arrays"] if cb else None
+        labels = {
+            "callback": "DR-CBF step (N = 100, 2 obstacles), dynamics + barriers as Python "
+                        "callbacks with hand-written numpy derivatives (f, g, jac_f; value, "
+                        "gradient, hessian), from Python",
+            "callback_eval": "the same with the dynamics' fused `eval(x) -> (f, g, jac_f)`",
+            "callback_jax": "the same from f, g and h(x, w) only in jax.numpy "
+                            "(∂f/∂x, ∇h, ∇²h by JAX, jit-compiled)",
+        }
+        for key, label in labels.items():
+            pc = d[key]
+            p50 = pc["python"]["p50_ns"]
+            cmp = (f"CBFpy jitted (1 obstacle) {f(cbf_jit['p50_ns'])} (p99 {f(cbf_jit['p99_ns'])}); "
+                   if cbf_jit else "") + f"built-in unicycle from Python {f(bi['python']['p50_ns'])}"
+            rows.append((label,
+                         f"{f(p50)} (p99 {f(pc['python']['p99_ns'])}); "
+                         f"Rust-timed {f(pc['rust']['p50_ns'])} (p99 {f(pc['rust']['p99_ns'])})",
+                         cmp, f"{p50 / bi['python']['p50_ns']:.2f}× built-in",
+                         "p50 ≤ 30 µs", yes(p50 <= 30_000)))
+            du = np.max(np.abs(np.array(pc["u"]) - np.array(bi["u"])))
+            notes.append(f"`{key}`: first step against the built-in one-obstacle filter (both seed 1; "
+                         f"the second obstacle's row is inactive): max |Δu| = {du:.1e}; "
+                         f"derivatives {pc['derivatives']}.")
     else:
         rows.append(("DR-CBF step with Python-callback dynamics", "not measured", "–", "–",
-                     "reported", "–"))
+                     "p50 ≤ 30 µs", "–"))
 
     vers = {}
     for part in (d, cb, cv):
