@@ -61,7 +61,7 @@ def _enable_jax(required: bool) -> Any:
         import jax
     except Exception:  # noqa: BLE001 - any import failure means "no jax"
         return None
-    _X64_BEFORE.append(bool(jax.config.jax_enable_x64))
+    _X64_BEFORE.append(bool(getattr(jax.config, "jax_enable_x64", False)))
     jax.config.update("jax_enable_x64", True)
     return jax
 
@@ -154,16 +154,18 @@ class Dynamics:
     def __init__(self, obj: Any, n: int, m: int, method: str) -> None:
         if method not in METHODS:
             raise ValueError(f"derivatives `{method}` (one of {', '.join(METHODS)})")
-        self.f = _callable(obj, "f")
-        self.g = _callable(obj, "g")
-        for name, fn in (("f", self.f), ("g", self.g)):
-            if fn is None:
-                raise ValueError(f"dynamics needs a method `{name}(x)`")
+        f_, g_ = _callable(obj, "f"), _callable(obj, "g")
+        if f_ is None or g_ is None:
+            raise ValueError(f"dynamics needs a method `{'f' if f_ is None else 'g'}(x)`")
+        self.f: Callable[[Any], Any] = f_
+        self.g: Callable[[Any], Any] = g_
         user_jac = _callable(obj, "jac_f")
         #: The user's fused x -> (f, g, ∂f/∂x), or None.
         self.eval = _callable(obj, "eval")
-        #: JAX's fused x -> concat(f, g.ravel(), (∂f/∂x).ravel()), or None.
+        #: JAX's fused x -> concat(f, g.ravel(), (∂f/∂x).ravel()), or None; and
+        #: the traceable function it compiles.
         self.flat: Optional[Callable[[Any], Any]] = None
+        self.jax_flat: Optional[Callable[[Any], Any]] = None
         #: x -> (n, n, m) array, [i] = ∂g/∂x_i; None: the core's default.
         self.dg_dx: Optional[Callable[[Any], Any]] = None
         self.derivatives: Dict[str, str] = {}
@@ -204,6 +206,7 @@ class Dynamics:
             return jnp.concatenate([jnp.ravel(f(x)), jnp.ravel(g(x)), jnp.ravel(jf)])
 
         fused = jax.jit(flat)
+        self.jax_flat = flat
         jac = jax.jit(jax.jacfwd(f))
         dg = jax.jit(lambda x: jnp.moveaxis(jax.jacfwd(g)(x), -1, 0))
         if _quiet(lambda: np.asarray(fused(x0))) is None or _quiet(lambda: np.asarray(dg(x0))) is None:
@@ -235,8 +238,10 @@ class Barrier:
         self.vectorized = bool(getattr(obj, "vectorized", False))
         gradient, hessian = _callable(obj, "gradient"), _callable(obj, "hessian")
         self.derivatives: Dict[str, str] = {}
-        #: JAX's (x, w) -> concat(h, ∇h, (∇²h).ravel()) in one call, or None.
+        #: JAX's (x, w) -> concat(h, ∇h, (∇²h).ravel()) in one call, or None; and
+        #: the traceable function it compiles.
         self.flat: Optional[Callable[..., Any]] = None
+        self.jax_flat: Optional[Callable[..., Any]] = None
         #: (x, W) -> (N,), (N, n), (N, n, n), or None (the extension loops).
         self.values: Optional[Callable[..., Any]] = None
         self.gradients: Optional[Callable[..., Any]] = None
@@ -325,6 +330,7 @@ class Barrier:
             self.derivatives["hessian"] = "jax"
         if gradient is None and hessian is None:
             self.flat = lambda x, w: np.asarray(fused(x, w))
+            self.jax_flat = flat
             vals = jax.jit(jax.vmap(h, in_axes=(None, 0)))
             grads = jax.jit(jax.vmap(grad, in_axes=(None, 0)))
             hesss = jax.jit(jax.vmap(hess, in_axes=(None, 0)))
@@ -332,6 +338,26 @@ class Barrier:
             self.gradients = lambda x, W: np.asarray(grads(x, W))
             self.hessians = lambda x, W: np.asarray(hesss(x, W))
         return True
+
+
+def joint_step(dynamics: Dynamics, barriers: List[Barrier], noise_dims: List[int]) -> Any:
+    """One compiled call per step for JAX dynamics and JAX barriers together:
+    x -> concat(f, g, ∂f/∂x, then per barrier h, ∇h, ∇²h at w = 0), or None."""
+    jax = sys.modules.get("jax")
+    dflat = dynamics.jax_flat
+    bflats = [b.jax_flat for b in barriers]
+    if jax is None or dflat is None or not bflats or any(b is None for b in bflats):
+        return None
+    jnp = jax.numpy
+
+    def step(x: Any) -> Any:
+        parts = [dflat(x)]
+        for b, d in zip(bflats, noise_dims):
+            parts.append(b(x, jnp.zeros(d, dtype=jnp.float64)))  # type: ignore[misc]
+        return jnp.concatenate(parts)
+
+    compiled = jax.jit(step)
+    return lambda x: np.asarray(compiled(x))
 
 
 def _sym(H: np.ndarray) -> np.ndarray:

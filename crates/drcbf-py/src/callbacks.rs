@@ -42,6 +42,23 @@ pub(crate) struct Pending {
     err: Arc<Mutex<Option<PyErr>>>,
     epoch: Arc<AtomicU64>,
     report: Arc<Mutex<Vec<(String, Vec<(String, String)>)>>>,
+    /// The JAX-derived barriers (helper, memo, noise_dim), for the joint call.
+    jax_barriers: Arc<Mutex<Vec<JaxBarrier>>>,
+}
+
+/// A JAX-derived barrier as the dynamics' joint call sees it.
+struct JaxBarrier {
+    helper: Py<PyAny>,
+    memo: Arc<Mutex<Memo>>,
+    noise_dim: usize,
+}
+
+/// One compiled call per step giving `f, g, ∂f/∂x` and every JAX barrier's `h, ∇h,
+/// ∇²h` at `(x, 0)` (`drcbf._derive.joint_step`).
+struct Joint {
+    call: Py<PyAny>,
+    memos: Vec<(Arc<Mutex<Memo>>, usize)>,
+    buf: Vec<f64>,
 }
 
 impl Pending {
@@ -226,6 +243,10 @@ pub(crate) struct PyDynamics {
     hi: Vec<f64>,
     arg: Arg,
     buf: Mutex<Vec<f64>>,
+    helper: Py<PyAny>,
+    /// Built at the first step (the barriers are registered by then); `None`
+    /// inside: no joint call.
+    joint: Mutex<Option<Option<Joint>>>,
     pending: Pending,
 }
 
@@ -296,8 +317,94 @@ impl PyDynamics {
             hi,
             arg: Arg::default(),
             buf: Mutex::new(vec![0.0; n + n * m + n * n]),
+            helper: h.unbind(),
+            joint: Mutex::new(None),
             pending,
         })
+    }
+
+    /// The joint call of JAX dynamics and JAX barriers, if both are.
+    fn build_joint(&self) -> Option<Joint> {
+        self.flat.as_ref()?;
+        let reg = self.pending.jax_barriers.lock().ok()?;
+        if reg.is_empty() {
+            return None;
+        }
+        Python::attach(|py| -> Option<Joint> {
+            let helpers: Vec<Bound<'_, PyAny>> =
+                reg.iter().map(|b| b.helper.bind(py).clone()).collect();
+            let dims: Vec<usize> = reg.iter().map(|b| b.noise_dim).collect();
+            let call = py
+                .import("drcbf._derive")
+                .and_then(|m| m.getattr("joint_step"))
+                .and_then(|f| f.call1((self.helper.bind(py), helpers, dims)))
+                .ok()?;
+            if call.is_none() {
+                return None;
+            }
+            let (n, m) = (self.n, self.m);
+            let len = n + n * m + n * n + reg.len() * (1 + n + n * n);
+            Some(Joint {
+                call: call.unbind(),
+                memos: reg.iter().map(|b| (b.memo.clone(), b.noise_dim)).collect(),
+                buf: vec![0.0; len],
+            })
+        })
+    }
+
+    /// The step's one joint call, when there is one: fills `f`, `g`, `jf` and the
+    /// barriers' memos; false without one.
+    fn joint_into(
+        &self,
+        x: &[f64],
+        f: &mut DVector<f64>,
+        g: &mut DMatrix<f64>,
+        jf: &mut DMatrix<f64>,
+    ) -> bool {
+        let Ok(mut slot) = self.joint.lock() else {
+            return false;
+        };
+        if slot.is_none() {
+            *slot = Some(self.build_joint());
+        }
+        let Some(Some(joint)) = slot.as_mut() else {
+            return false;
+        };
+        let (n, m) = (self.n, self.m);
+        let len = joint.buf.len();
+        self.call_into(
+            &joint.call,
+            "f, g, jac_f and the barriers (jax)",
+            x,
+            &[len],
+            &mut joint.buf,
+        );
+        let buf = &joint.buf;
+        f.copy_from_slice(&buf[..n]);
+        for r in 0..n {
+            for c in 0..m {
+                g[(r, c)] = buf[n + r * m + c];
+            }
+            for c in 0..n {
+                jf[(r, c)] = buf[n + n * m + r * n + c];
+            }
+        }
+        let epoch = self.pending.epoch();
+        let mut at = n + n * m + n * n;
+        for (memo, d) in &joint.memos {
+            if let Ok(mut mm) = memo.lock() {
+                mm.epoch = epoch;
+                mm.x.clear();
+                mm.x.extend_from_slice(x);
+                mm.w.clear();
+                mm.w.resize(*d, 0.0);
+                mm.value = Some(buf[at]);
+                mm.grad = Some(buf[at + 1..at + 1 + n].to_vec());
+                mm.hess = Some(buf[at + 1 + n..at + 1 + n + n * n].to_vec());
+            }
+            at += 1 + n + n * n;
+        }
+        true
     }
 
     /// `call(x)` read as `shape` into `out`, or NaN (the error kept).
@@ -385,6 +492,9 @@ impl ControlAffine for PyDynamics {
     ) {
         // A new step: the barriers' memo of the last one is void.
         self.pending.next_step();
+        if self.joint_into(x.as_slice(), f, g, jf) {
+            return;
+        }
         let (n, m) = (self.n, self.m);
         let fused = if let Some(flat) = &self.flat {
             Some((flat, true))
@@ -488,7 +598,7 @@ pub(crate) struct PyBarrier {
     noise_dim: usize,
     n: usize,
     entry: NoiseEntry,
-    memo: Mutex<Memo>,
+    memo: Arc<Mutex<Memo>>,
     arg: Arg,
     warg: Arg,
     pending: Pending,
@@ -566,6 +676,16 @@ impl PyBarrier {
             (obj, index, state_dim, noise_dim, derivatives),
         )?;
         pending.report(&name, report_of(&h)?);
+        let memo = Arc::new(Mutex::new(Memo::default()));
+        if !h.getattr("jax_flat")?.is_none() {
+            if let Ok(mut reg) = pending.jax_barriers.lock() {
+                reg.push(JaxBarrier {
+                    helper: h.clone().unbind(),
+                    memo: memo.clone(),
+                    noise_dim,
+                });
+            }
+        }
         Ok(Self {
             value: h.getattr("value")?.unbind(),
             gradient: optional(&h, "gradient")?,
@@ -577,7 +697,7 @@ impl PyBarrier {
             noise_dim,
             n: state_dim,
             entry,
-            memo: Mutex::new(Memo::default()),
+            memo,
             arg: Arg::default(),
             warg: Arg::default(),
             pending,

@@ -427,7 +427,13 @@ fn add_support_terms(cx: &mut RowCx<'_>, want_hess: bool) {
         _ => 0.0,
     };
     let zero = cx.zero_noise;
-    eval(cx, zero);
+    if want_hess {
+        eval(cx, zero);
+    } else {
+        // ∇h₀ only: no Hessian is asked for (a Python barrier's call saved).
+        cx.barrier.gradient(x, zero, &mut cx.s.grad_buf);
+        cx.s.eg.copy_from_slice(&cx.s.grad_buf);
+    }
     let (ds, d2s, [p0, p1]) = match entry {
         NoiseEntry::Scaled {
             dsigma,
