@@ -30,6 +30,7 @@ def test_there_are_examples():
         "risk_of_your_samples.py",
         "filter_your_policy.py",
         "episodes_as_arrays.py",
+        "point_robot_h_only.py",
     }
 
 

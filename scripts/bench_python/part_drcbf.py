@@ -120,12 +120,16 @@ def jax_callback_filter():
 
 
 def debug_assertions(path):
-    """Whether the extension module was compiled with debug assertions (a dev-profile
-    build): its symbol table then names core's `precondition_check`s, which release
-    code (the `wheel` profile of `pip install ./python`) does not carry."""
+    """Whether the extension module was compiled as a dev-profile build: its code then
+    checks integer overflow, so its symbol table names core's
+    `panic_const_add_overflow`, which the `wheel` profile of `pip install ./python`
+    (release, overflow checks off in every crate) does not carry. (Core's
+    `precondition_check`s, the former test, are also left in by the wheel profile's
+    unoptimised crates — drcbf-lab, drcbf-record and the "*" dependencies — since
+    commit 55af7ad, so they no longer tell the profiles apart.)"""
     import mmap
     with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
-        return mm.find(b"precondition_check") != -1
+        return mm.find(b"panic_const_add_overflow") != -1
 
 
 def cpu_seconds():

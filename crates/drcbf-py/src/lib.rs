@@ -9,6 +9,7 @@
 
 mod arrays;
 mod batch;
+mod callargs;
 mod callbacks;
 mod errors;
 mod filter;
