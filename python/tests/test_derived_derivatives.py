@@ -93,12 +93,14 @@ def test_user_written_derivatives_win():
         """The look-ahead barrier with a gradient that is twice the true one."""
 
     planted = Planted(look, lambda x, w: 2.0 * M.grad_look_ahead(x, w), None)
-    kw = dict(kind="dr-cbf", **M.FILTER_KW)
+    kw = dict(kind="dr-cbf", noise=drcbf.Noise.gaussian(0.0, 0.01), **M.FILTER_KW)
     f = drcbf.SafetyFilter(Uni(), [planted], derivatives="complex-step", **kw)
     assert f.derivatives["o"] == {"gradient": "user", "hessian": "central-of-gradient"}
     true = drcbf.SafetyFilter(Uni(), [look], derivatives="complex-step", **kw)
-    x, u_nom = np.array([0.8, 0.7, 0.6, 0.8]), np.array([3.0, 1.0])
-    (u_p, _), (u_t, _) = f.step(x, u_nom), true.step(x, u_nom)
+    # Slow, near the obstacle, turning towards it: the row is active, not saturated.
+    x, u_nom = np.array([1.0, 0.9, 0.5, 0.05]), np.array([3.0, 0.0])
+    (u_p, i_p), (u_t, i_t) = f.step(x, u_nom), true.step(x, u_nom)
+    assert i_p.status == i_t.status == "optimal"
     # The planted gradient is the one used: the input differs from the true one's.
     assert np.max(np.abs(np.asarray(u_p) - np.asarray(u_t))) > 1e-3
 
