@@ -10,17 +10,31 @@ import os
 import subprocess
 import sys
 import textwrap
+from typing import Any
 
 import numpy as np
 import pytest
 
-import jax
-import jax.numpy as jnp
+import drcbf
 
-jax.config.update("jax_enable_x64", True)
+# JAX is imported when this module's tests start, not when pytest collects it: with
+# `jax` in sys.modules earlier tests' callback filters would derive with JAX, and
+# test_gym's AsyncVectorEnv then forks a process with JAX's threads running.
+jax: Any = None
+jnp: Any = None
+djax: Any = None
 
-import drcbf  # noqa: E402
-import drcbf.jax as djax  # noqa: E402
+
+@pytest.fixture(autouse=True, scope="module")
+def _jax_modules():
+    global jax, jnp, djax
+    import jax as jax_
+    import jax.numpy as jnp_
+
+    jax_.config.update("jax_enable_x64", True)
+    import drcbf.jax as djax_
+
+    jax, jnp, djax = jax_, jnp_, djax_
 
 from _learn import (  # noqa: E402
     ACTIVE_U,
